@@ -28,3 +28,4 @@ def pytest_configure(config):
         return
     pv.OFF_SCREEN = True
     pv.global_theme.multi_samples = 0
+    pv.global_theme.anti_aliasing = None
