@@ -2,9 +2,38 @@
 
 NumPy + numba only: this package never imports ``ga``, VTK or PyVista, and importing it stays fast
 (numba kernels are compiled – or loaded from the cache – on first use, not at import).
+
+Public API
+----------
+Volume, voxelise, DEFAULT_DOMAIN
+    Scalar fields on regular grids (``dsr.volume``).
+Camera
+    A camera with the meaning of VTK's ``vtkCamera`` (``dsr.camera``).
+Scene, Light, Material
+    What a render simulates (``dsr.scene``).
+render, RenderResult
+    The ray caster (``dsr.render``).
+transverse_cells, transverse_bounds, auto_camera
+    Where the surface is, and cameras framed on it (``dsr.framing``).
 """
 
 from .camera import Camera
+from .framing import auto_camera, transverse_bounds, transverse_cells
+from .render import RenderResult, render
+from .scene import Light, Material, Scene
 from .volume import DEFAULT_DOMAIN, Volume, voxelise
 
-__all__ = ["Camera", "DEFAULT_DOMAIN", "Volume", "voxelise"]
+__all__ = [
+    "Camera",
+    "DEFAULT_DOMAIN",
+    "Light",
+    "Material",
+    "RenderResult",
+    "Scene",
+    "Volume",
+    "auto_camera",
+    "render",
+    "transverse_bounds",
+    "transverse_cells",
+    "voxelise",
+]

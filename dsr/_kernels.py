@@ -1,0 +1,694 @@
+"""The numba ray caster behind :func:`dsr.render` (private; see ``dsr/_reference.py`` for its
+slow NumPy twin, which the tests hold it to).
+
+Everything here works in *grid index space*: a world point ``p`` is ``(p - origin) / spacing``,
+so cell ``(i, j, k)`` is the unit cube ``[i, i+1] x [j, j+1] x [k, k+1]`` whose corners are the
+voxels ``values[i:i+2, j:j+2, k:k+2]``.  A ray ``o + t d`` maps to ``o' + t d'`` with
+``d' = d / spacing``, so the ray parameter ``t`` (world distance along a unit ``d``) is the same in
+both spaces and no conversion is needed for depths.
+
+Inputs are normalised by the wrapper (``values`` float32 or float64 Fortran-ordered, everything
+else float64/int64 arrays), so each kernel compiles for at most two signatures.  No allocation
+happens per ray: per-row counters are written into a preallocated ``(H, NCOUNTERS)`` array and
+summed by the caller.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._numba_config import njit, prange
+
+# Counter columns of the per-row counter array.
+C_RAYS = 0
+C_CELLS = 1
+C_TRANSVERSE = 2
+C_HITS = 3
+C_SHADOW = 4
+C_NORMALS = 5
+C_SPECULAR = 6
+C_BLOCKS = 7
+NCOUNTERS = 8
+COUNTER_NAMES = (
+    "rays",
+    "cells_visited",
+    "transverse_cells",
+    "hits",
+    "shadow_rays",
+    "normals_evaluated",
+    "specular_terms",
+    "blocks_skipped",
+)
+
+# Light kinds (column 0 of the light table).
+LIGHT_HEAD = 0
+LIGHT_DIRECTIONAL = 1
+LIGHT_POINT = 2
+
+_INF = np.inf
+_BISECT_STEPS = 30  # s in [0, 1] to ~1e-9: far below any interpolation error
+
+
+# ------------------------------------------------------------------------------------------------
+# Acceleration structure
+# ------------------------------------------------------------------------------------------------
+@njit(parallel=True)
+def block_minmax(values, block):
+    """Per-block min and max of the voxels, ignoring NaN.
+
+    Block ``(a, b, c)`` holds the cells ``[a*B, (a+1)*B)`` etc., i.e. the voxels
+    ``[a*B, (a+1)*B]`` inclusive (neighbouring blocks share their face voxels).  An all-NaN block
+    gets ``(+inf, -inf)`` and so never counts as containing the iso value.
+    """
+    nx, ny, nz = values.shape
+    nbx = (nx - 2) // block + 1
+    nby = (ny - 2) // block + 1
+    nbz = (nz - 2) // block + 1
+    bmin = np.empty((nbx, nby, nbz), dtype=np.float64)
+    bmax = np.empty((nbx, nby, nbz), dtype=np.float64)
+    for c in prange(nbz):
+        k0 = c * block
+        k1 = min(k0 + block, nz - 1)
+        for b in range(nby):
+            j0 = b * block
+            j1 = min(j0 + block, ny - 1)
+            for a in range(nbx):
+                i0 = a * block
+                i1 = min(i0 + block, nx - 1)
+                lo = _INF
+                hi = -_INF
+                for k in range(k0, k1 + 1):
+                    for j in range(j0, j1 + 1):
+                        for i in range(i0, i1 + 1):
+                            v = values[i, j, k]
+                            # NaN fails both comparisons and is ignored.
+                            if v < lo:
+                                lo = v
+                            if v > hi:
+                                hi = v
+                bmin[a, b, c] = lo
+                bmax[a, b, c] = hi
+    return bmin, bmax
+
+
+# ------------------------------------------------------------------------------------------------
+# Interpolation
+# ------------------------------------------------------------------------------------------------
+@njit()
+def _trilinear(c000, c100, c010, c110, c001, c101, c011, c111, u, v, w):
+    # On a facet (u, v or w in {0, 1}) this *is* the paper's bilinear F of the facet's 4 voxels.
+    c00 = c000 + u * (c100 - c000)
+    c10 = c010 + u * (c110 - c010)
+    c01 = c001 + u * (c101 - c001)
+    c11 = c011 + u * (c111 - c011)
+    c0 = c00 + v * (c10 - c00)
+    c1 = c01 + v * (c11 - c01)
+    return c0 + w * (c1 - c0)
+
+
+@njit()
+def _clamp01(x):
+    if x < 0.0:
+        return 0.0
+    if x > 1.0:
+        return 1.0
+    return x
+
+
+@njit()
+def _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw, bu, bv, bw, iso):
+    """First s in [0, 1] where the trilinear interpolant along ``a + s b`` crosses ``iso``.
+
+    Restricted to a line the trilinear interpolant is a cubic ``g(s) = A s^3 + B s^2 + C s + D``
+    (Parker et al. 1998; Marmitt et al. 2004).  Its extrema split [0, 1] into at most three
+    monotone pieces; the first piece whose ends lie on different sides of ``iso`` ("above" means
+    ``> iso``, as in equation 1) holds the first crossing, found by bisection.  Returns -1.0 when
+    there is no crossing.
+    """
+    k1 = c100 - c000
+    k2 = c010 - c000
+    k3 = c001 - c000
+    k4 = c110 - c100 - c010 + c000
+    k5 = c101 - c100 - c001 + c000
+    k6 = c011 - c010 - c001 + c000
+    k7 = c111 - c110 - c101 - c011 + c100 + c010 + c001 - c000
+    D = (
+        c000 + k1 * au + k2 * av + k3 * aw + k4 * au * av + k5 * au * aw + k6 * av * aw
+        + k7 * au * av * aw - iso
+    )
+    C = (
+        k1 * bu + k2 * bv + k3 * bw
+        + k4 * (au * bv + bu * av) + k5 * (au * bw + bu * aw) + k6 * (av * bw + bv * aw)
+        + k7 * (bu * av * aw + au * bv * aw + au * av * bw)
+    )
+    B = k4 * bu * bv + k5 * bu * bw + k6 * bv * bw + k7 * (au * bv * bw + bu * av * bw + bu * bv * aw)
+    A = k7 * bu * bv * bw
+    if not (math.isfinite(A) and math.isfinite(B) and math.isfinite(C) and math.isfinite(D)):
+        return -1.0
+    # Extrema: roots of g'(s) = 3A s^2 + 2B s + C, by the cancellation-free quadratic formula.
+    qa = 3.0 * A
+    qb = 2.0 * B
+    qc = C
+    e1 = 2.0  # sentinels outside (0, 1)
+    e2 = 2.0
+    if qa == 0.0:
+        if qb != 0.0:
+            e1 = -qc / qb
+    else:
+        disc = qb * qb - 4.0 * qa * qc
+        if disc >= 0.0:
+            q = -0.5 * (qb + math.copysign(math.sqrt(disc), qb))
+            e1 = q / qa
+            if q != 0.0:
+                e2 = qc / q
+    if e2 < e1:
+        e1, e2 = e2, e1
+    lo = 0.0
+    glo = D
+    for piece in range(3):
+        if piece == 0:
+            hi = e1
+        elif piece == 1:
+            hi = e2
+        else:
+            hi = 1.0
+        if not (hi > lo and hi <= 1.0):
+            continue
+        ghi = ((A * hi + B) * hi + C) * hi + D
+        if (glo > 0.0) != (ghi > 0.0):
+            a = lo
+            b = hi
+            ga = glo
+            for _ in range(_BISECT_STEPS):
+                m = 0.5 * (a + b)
+                gm = ((A * m + B) * m + C) * m + D
+                if (gm > 0.0) == (ga > 0.0):
+                    a = m
+                    ga = gm
+                else:
+                    b = m
+            return 0.5 * (a + b)
+        lo = hi
+        glo = ghi
+    return -1.0
+
+
+# ------------------------------------------------------------------------------------------------
+# Traversal
+# ------------------------------------------------------------------------------------------------
+@njit()
+def cast(values, cand, block, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
+         ox, oy, oz, dx, dy, dz, tlimit, iso, exact):
+    """March one ray (index space) through the cells; return its first surface hit.
+
+    ``[ilo, ihi]`` is the box, in voxel coordinates, of the blocks that may hold the surface
+    (rays that miss it are culled at once).  Cells of blocks whose voxel range excludes ``iso``
+    (``cand == 0``) are crossed a whole block at a time.
+
+    Returns ``(t, i, j, k, cells, transverse, blocks)``: ray parameter of the hit (``inf`` for
+    none), the hit cell, and the work done.
+    """
+    cells = 0
+    trans = 0
+    blocks = 0
+    # Slab clipping; a zero (or -0.0) component is tested by position, never divided by.
+    t0 = 0.0
+    t1 = tlimit
+    if dx == 0.0:
+        if ox < ilo0 or ox > ihi0:
+            return _INF, -1, -1, -1, cells, trans, blocks
+        ix = 0.0
+        sx = 0
+    else:
+        ix = 1.0 / dx
+        sx = 1 if dx > 0.0 else -1
+        ta = (ilo0 - ox) * ix
+        tb = (ihi0 - ox) * ix
+        if ta > tb:
+            ta, tb = tb, ta
+        t0 = max(t0, ta)
+        t1 = min(t1, tb)
+    if dy == 0.0:
+        if oy < ilo1 or oy > ihi1:
+            return _INF, -1, -1, -1, cells, trans, blocks
+        iy = 0.0
+        sy = 0
+    else:
+        iy = 1.0 / dy
+        sy = 1 if dy > 0.0 else -1
+        ta = (ilo1 - oy) * iy
+        tb = (ihi1 - oy) * iy
+        if ta > tb:
+            ta, tb = tb, ta
+        t0 = max(t0, ta)
+        t1 = min(t1, tb)
+    if dz == 0.0:
+        if oz < ilo2 or oz > ihi2:
+            return _INF, -1, -1, -1, cells, trans, blocks
+        iz = 0.0
+        sz = 0
+    else:
+        iz = 1.0 / dz
+        sz = 1 if dz > 0.0 else -1
+        ta = (ilo2 - oz) * iz
+        tb = (ihi2 - oz) * iz
+        if ta > tb:
+            ta, tb = tb, ta
+        t0 = max(t0, ta)
+        t1 = min(t1, tb)
+    if not (t0 <= t1):  # also false for NaN
+        return _INF, -1, -1, -1, cells, trans, blocks
+
+    # Entry cell, clamped into the box (the entry point may round to just outside it).
+    i = min(max(int(math.floor(ox + t0 * dx)), ilo0), ihi0 - 1)
+    j = min(max(int(math.floor(oy + t0 * dy)), ilo1), ihi1 - 1)
+    k = min(max(int(math.floor(oz + t0 * dz)), ilo2), ihi2 - 1)
+    tcur = t0
+    # Every iteration moves at least one index one step in the ray's direction and no index
+    # backwards, so this bound can never cut a ray short – and no loop can be endless.
+    nsteps = (ihi0 - ilo0) + (ihi1 - ilo1) + (ihi2 - ilo2) + 3
+    for _ in range(nsteps):
+        # Parameters of the next cell boundary on each axis, always recomputed from the index
+        # (no accumulated increments, so no drift on long rays).
+        tx = _INF
+        if sx > 0:
+            tx = (i + 1 - ox) * ix
+        elif sx < 0:
+            tx = (i - ox) * ix
+        ty = _INF
+        if sy > 0:
+            ty = (j + 1 - oy) * iy
+        elif sy < 0:
+            ty = (j - oy) * iy
+        tz = _INF
+        if sz > 0:
+            tz = (k + 1 - oz) * iz
+        elif sz < 0:
+            tz = (k - oz) * iz
+
+        a = i // block
+        b = j // block
+        c = k // block
+        if cand[a, b, c] == 0:
+            # Cross the whole block: find where the ray leaves it.
+            bx = _INF
+            if sx > 0:
+                bx = ((a + 1) * block - ox) * ix
+            elif sx < 0:
+                bx = (a * block - ox) * ix
+            by = _INF
+            if sy > 0:
+                by = ((b + 1) * block - oy) * iy
+            elif sy < 0:
+                by = (b * block - oy) * iy
+            bz = _INF
+            if sz > 0:
+                bz = ((c + 1) * block - oz) * iz
+            elif sz < 0:
+                bz = (c * block - oz) * iz
+            texit = min(bx, by, bz)
+            blocks += 1
+            if not (texit < t1):
+                return _INF, -1, -1, -1, cells, trans, blocks
+            if texit < tcur:
+                texit = tcur
+            # Non-exit axes: the cell containing the exit point, kept inside this block and never
+            # behind the current cell, so progress stays monotone.
+            ni = i
+            nj = j
+            nk = k
+            if sx != 0:
+                p = int(math.floor(ox + texit * dx))
+                if sx > 0:
+                    ni = min(max(p, i), min((a + 1) * block, ihi0) - 1)
+                else:
+                    ni = max(min(p, i), max(a * block, ilo0))
+            if sy != 0:
+                p = int(math.floor(oy + texit * dy))
+                if sy > 0:
+                    nj = min(max(p, j), min((b + 1) * block, ihi1) - 1)
+                else:
+                    nj = max(min(p, j), max(b * block, ilo1))
+            if sz != 0:
+                p = int(math.floor(oz + texit * dz))
+                if sz > 0:
+                    nk = min(max(p, k), min((c + 1) * block, ihi2) - 1)
+                else:
+                    nk = max(min(p, k), max(c * block, ilo2))
+            # Exit axis (ties: x, then y, then z; the other tied axis steps next iteration).
+            if bx <= by and bx <= bz:
+                ni = (a + 1) * block if sx > 0 else a * block - 1
+            elif by <= bz:
+                nj = (b + 1) * block if sy > 0 else b * block - 1
+            else:
+                nk = (c + 1) * block if sz > 0 else c * block - 1
+            i = ni
+            j = nj
+            k = nk
+            tcur = texit
+            if i < ilo0 or i >= ihi0 or j < ilo1 or j >= ihi1 or k < ilo2 or k >= ihi2:
+                return _INF, -1, -1, -1, cells, trans, blocks
+            continue
+
+        tnext = min(tx, ty, tz, t1)
+        if tnext < tcur:
+            tnext = tcur
+        cells += 1
+        c000 = values[i, j, k]
+        c100 = values[i + 1, j, k]
+        c010 = values[i, j + 1, k]
+        c110 = values[i + 1, j + 1, k]
+        c001 = values[i, j, k + 1]
+        c101 = values[i + 1, j, k + 1]
+        c011 = values[i, j + 1, k + 1]
+        c111 = values[i + 1, j + 1, k + 1]
+        # Equation 1: count voxels above iso; NaN voxels make the cell non-transverse.
+        nabove = 0
+        nbelow = 0
+        for cv in (c000, c100, c010, c110, c001, c101, c011, c111):
+            if cv > iso:
+                nabove += 1
+            elif cv <= iso:
+                nbelow += 1
+        if nabove > 0 and nbelow > 0 and nabove + nbelow == 8:
+            trans += 1
+            # Entry alpha and exit beta on the cell's facets, in cell-local coordinates.
+            au = _clamp01(ox + tcur * dx - i)
+            av = _clamp01(oy + tcur * dy - j)
+            aw = _clamp01(oz + tcur * dz - k)
+            bu = _clamp01(ox + tnext * dx - i)
+            bv = _clamp01(oy + tnext * dy - j)
+            bw = _clamp01(oz + tnext * dz - k)
+            if exact:
+                s = _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111,
+                                      au, av, aw, bu - au, bv - av, bw - aw, iso)
+                if s >= 0.0:
+                    return tcur + s * (tnext - tcur), i, j, k, cells, trans, blocks
+            else:
+                fa = _trilinear(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw)
+                fb = _trilinear(c000, c100, c010, c110, c001, c101, c011, c111, bu, bv, bw)
+                # Span test; it implies fa != fb, so equation 2 never divides by zero.
+                if (fa <= iso < fb) or (fb <= iso < fa):
+                    s = (iso - fa) / (fb - fa)
+                    return tcur + s * (tnext - tcur), i, j, k, cells, trans, blocks
+        if not (tnext < t1):
+            return _INF, -1, -1, -1, cells, trans, blocks
+        # Step to the neighbour across the nearest boundary (ties: x, then y, then z – the ray
+        # then visits the zero-length cell at the edge, so no cell is ever skipped).
+        if tx <= ty and tx <= tz:
+            i += sx
+            if i < ilo0 or i >= ihi0:
+                return _INF, -1, -1, -1, cells, trans, blocks
+        elif ty <= tz:
+            j += sy
+            if j < ilo1 or j >= ihi1:
+                return _INF, -1, -1, -1, cells, trans, blocks
+        else:
+            k += sz
+            if k < ilo2 or k >= ihi2:
+                return _INF, -1, -1, -1, cells, trans, blocks
+        tcur = tnext
+    return _INF, -1, -1, -1, cells, trans, blocks
+
+
+# ------------------------------------------------------------------------------------------------
+# Normals
+# ------------------------------------------------------------------------------------------------
+@njit()
+def _grad_axis(values, i, j, k, axis, h):
+    # Equation 3 as a derivative in world units: central inside, one-sided on the grid's faces.
+    n = values.shape[axis]
+    if axis == 0:
+        lo = i - 1 if i > 0 else i
+        hi = i + 1 if i < n - 1 else i
+        return (values[hi, j, k] - values[lo, j, k]) / ((hi - lo) * h)
+    if axis == 1:
+        lo = j - 1 if j > 0 else j
+        hi = j + 1 if j < n - 1 else j
+        return (values[i, hi, k] - values[i, lo, k]) / ((hi - lo) * h)
+    lo = k - 1 if k > 0 else k
+    hi = k + 1 if k < n - 1 else k
+    return (values[i, j, hi] - values[i, j, lo]) / ((hi - lo) * h)
+
+
+@njit()
+def normal_at(values, i, j, k, u, v, w, hx, hy, hz):
+    """Trilinear interpolation, at local ``(u, v, w)`` of cell ``(i, j, k)``, of the voxel
+    gradients (world units).  Returns the raw gradient ``(gx, gy, gz)``; may be zero or NaN."""
+    gx = 0.0
+    gy = 0.0
+    gz = 0.0
+    for dk in range(2):
+        wk = w if dk == 1 else 1.0 - w
+        for dj in range(2):
+            wj = v if dj == 1 else 1.0 - v
+            for di in range(2):
+                wi = u if di == 1 else 1.0 - u
+                wgt = wi * wj * wk
+                gx += wgt * _grad_axis(values, i + di, j + dj, k + dk, 0, hx)
+                gy += wgt * _grad_axis(values, i + di, j + dj, k + dk, 1, hy)
+                gz += wgt * _grad_axis(values, i + di, j + dj, k + dk, 2, hz)
+    return gx, gy, gz
+
+
+# ------------------------------------------------------------------------------------------------
+# The image kernel
+# ------------------------------------------------------------------------------------------------
+@njit(parallel=True)
+def render_image(values, cand, block, box, origin, spacing, cam, offsets, weights, iso, exact,
+                 lights, material, background, shadow_bias, want_rgba, want_normals,
+                 rows, rgba, depth, normals, hit, counters):
+    """Render every pixel; rows are handed out in the order ``rows`` (interleaved by the caller
+    so that both threads get a share of the surface).
+
+    cam : (13,) eye, forward, half_right, half_up, parallel flag (see ``Camera.image_plane``).
+    offsets : (P, S, 2) sub-pixel positions in [0, 1)², P = 1 (one pattern) or H*W (per pixel).
+    weights : (S,) colour weight of each sample; sample 0 gives depth / normal / mask.
+    lights : (L, 8) kind, vector (direction the light travels, or position), rgb * intensity,
+             casts_shadows.
+    material : (13,) ambient, diffuse, specular, exponent, colour (3), back colour (3),
+               specular colour (3).
+    """
+    H = depth.shape[0]
+    W = depth.shape[1]
+    nsamp = weights.shape[0]
+    per_pixel = offsets.shape[0] > 1
+    nlights = lights.shape[0]
+    ilo0 = box[0]
+    ilo1 = box[1]
+    ilo2 = box[2]
+    ihi0 = box[3]
+    ihi1 = box[4]
+    ihi2 = box[5]
+    ox0 = origin[0]
+    oy0 = origin[1]
+    oz0 = origin[2]
+    hx = spacing[0]
+    hy = spacing[1]
+    hz = spacing[2]
+    ex = cam[0]
+    ey = cam[1]
+    ez = cam[2]
+    fx = cam[3]
+    fy = cam[4]
+    fz = cam[5]
+    parallel = cam[12] != 0.0
+    ka = material[0]
+    kd = material[1]
+    ks = material[2]
+    shin = material[3]
+    for r in prange(H):
+        row = rows[r]
+        n_rays = 0
+        n_cells = 0
+        n_trans = 0
+        n_hits = 0
+        n_shadow = 0
+        n_normals = 0
+        n_spec = 0
+        n_blocks = 0
+        for col in range(W):
+            pix = row * W + col
+            acc_r = 0.0
+            acc_g = 0.0
+            acc_b = 0.0
+            acc_a = 0.0
+            for s in range(nsamp):
+                wgt = weights[s]
+                po = pix if per_pixel else 0
+                uu = (col + offsets[po, s, 0]) * (2.0 / W) - 1.0
+                vv = 1.0 - (row + offsets[po, s, 1]) * (2.0 / H)
+                rx = uu * cam[6] + vv * cam[9]
+                ry = uu * cam[7] + vv * cam[10]
+                rz = uu * cam[8] + vv * cam[11]
+                if parallel:
+                    wox = ex + rx
+                    woy = ey + ry
+                    woz = ez + rz
+                    wdx = fx
+                    wdy = fy
+                    wdz = fz
+                else:
+                    wox = ex
+                    woy = ey
+                    woz = ez
+                    wdx = fx + rx
+                    wdy = fy + ry
+                    wdz = fz + rz
+                    nrm = math.sqrt(wdx * wdx + wdy * wdy + wdz * wdz)
+                    wdx /= nrm
+                    wdy /= nrm
+                    wdz /= nrm
+                n_rays += 1
+                t, ci, cj, ck, nc, nt, nb = cast(
+                    values, cand, block, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
+                    (wox - ox0) / hx, (woy - oy0) / hy, (woz - oz0) / hz,
+                    wdx / hx, wdy / hy, wdz / hz, _INF, iso, exact)
+                n_cells += nc
+                n_trans += nt
+                n_blocks += nb
+                is_hit = t < _INF
+                if s == 0:
+                    hit[row, col] = is_hit
+                    if is_hit:
+                        depth[row, col] = t * (wdx * fx + wdy * fy + wdz * fz)
+                    else:
+                        depth[row, col] = np.nan
+                    if want_normals:
+                        normals[row, col, 0] = np.nan
+                        normals[row, col, 1] = np.nan
+                        normals[row, col, 2] = np.nan
+                if not is_hit:
+                    acc_r += wgt * background[0]
+                    acc_g += wgt * background[1]
+                    acc_b += wgt * background[2]
+                    acc_a += wgt * background[3]
+                    continue
+                if s == 0:
+                    n_hits += 1
+                need_normal = (want_rgba and wgt > 0.0) or (want_normals and s == 0)
+                if not need_normal:
+                    continue
+                # Hit point, world and cell-local.
+                gx_w = wox + t * wdx
+                gy_w = woy + t * wdy
+                gz_w = woz + t * wdz
+                lu = _clamp01((gx_w - ox0) / hx - ci)
+                lv = _clamp01((gy_w - oy0) / hy - cj)
+                lw = _clamp01((gz_w - oz0) / hz - ck)
+                gx, gy, gz = normal_at(values, ci, cj, ck, lu, lv, lw, hx, hy, hz)
+                n_normals += 1
+                gl = math.sqrt(gx * gx + gy * gy + gz * gz)
+                if gl > 0.0 and gl < _INF:
+                    nx_ = gx / gl
+                    ny_ = gy / gl
+                    nz_ = gz / gl
+                else:
+                    # Vanishing (or NaN) gradient: face the viewer.
+                    nx_ = -wdx
+                    ny_ = -wdy
+                    nz_ = -wdz
+                if want_normals and s == 0:
+                    normals[row, col, 0] = nx_
+                    normals[row, col, 1] = ny_
+                    normals[row, col, 2] = nz_
+                if not (want_rgba and wgt > 0.0):
+                    continue
+                # Two-sided shading: light the side facing the viewer; the far side of the
+                # surface (ray going from <= iso to > iso) gets the back colour.
+                vx = -wdx
+                vy = -wdy
+                vz = -wdz
+                back = nx_ * vx + ny_ * vy + nz_ * vz < 0.0
+                if back:
+                    nx_ = -nx_
+                    ny_ = -ny_
+                    nz_ = -nz_
+                    cr = material[7]
+                    cg = material[8]
+                    cb = material[9]
+                else:
+                    cr = material[4]
+                    cg = material[5]
+                    cb = material[6]
+                out_r = ka * cr
+                out_g = ka * cg
+                out_b = ka * cb
+                for li in range(nlights):
+                    kind = lights[li, 0]
+                    dist = _INF
+                    if kind == LIGHT_HEAD:
+                        lx = -fx
+                        ly = -fy
+                        lz = -fz
+                    elif kind == LIGHT_DIRECTIONAL:
+                        lx = -lights[li, 1]
+                        ly = -lights[li, 2]
+                        lz = -lights[li, 3]
+                    else:
+                        lx = lights[li, 1] - gx_w
+                        ly = lights[li, 2] - gy_w
+                        lz = lights[li, 3] - gz_w
+                        dist = math.sqrt(lx * lx + ly * ly + lz * lz)
+                        if not dist > 0.0:
+                            continue
+                        lx /= dist
+                        ly /= dist
+                        lz /= dist
+                    ndl = nx_ * lx + ny_ * ly + nz_ * lz
+                    if not ndl > 0.0:
+                        continue  # unlit side: no diffuse, no specular, no shadow ray
+                    if lights[li, 7] != 0.0:
+                        # Shadow ray from just off the surface, through the same volume.
+                        sxw = gx_w + shadow_bias * nx_
+                        syw = gy_w + shadow_bias * ny_
+                        szw = gz_w + shadow_bias * nz_
+                        n_shadow += 1
+                        st, _i, _j, _k, nc, nt, nb = cast(
+                            values, cand, block, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
+                            (sxw - ox0) / hx, (syw - oy0) / hy, (szw - oz0) / hz,
+                            lx / hx, ly / hy, lz / hz, dist, iso, exact)
+                        n_cells += nc
+                        n_trans += nt
+                        n_blocks += nb
+                        if st < _INF:
+                            continue
+                    lr = lights[li, 4]
+                    lg = lights[li, 5]
+                    lb = lights[li, 6]
+                    out_r += kd * ndl * cr * lr
+                    out_g += kd * ndl * cg * lg
+                    out_b += kd * ndl * cb * lb
+                    if ks > 0.0:
+                        # Blinn-Phong half vector, as VTK's OpenGL shaders.
+                        hx_ = lx + vx
+                        hy_ = ly + vy
+                        hz_ = lz + vz
+                        hl = math.sqrt(hx_ * hx_ + hy_ * hy_ + hz_ * hz_)
+                        if hl > 0.0:
+                            ndh = (nx_ * hx_ + ny_ * hy_ + nz_ * hz_) / hl
+                            if ndh > 0.0:
+                                sp = ks * ndh ** shin
+                                out_r += sp * material[10] * lr
+                                out_g += sp * material[11] * lg
+                                out_b += sp * material[12] * lb
+                        n_spec += 1
+                acc_r += wgt * min(out_r, 1.0)
+                acc_g += wgt * min(out_g, 1.0)
+                acc_b += wgt * min(out_b, 1.0)
+                acc_a += wgt
+            if want_rgba:
+                rgba[row, col, 0] = np.uint8(min(max(acc_r, 0.0), 1.0) * 255.0 + 0.5)
+                rgba[row, col, 1] = np.uint8(min(max(acc_g, 0.0), 1.0) * 255.0 + 0.5)
+                rgba[row, col, 2] = np.uint8(min(max(acc_b, 0.0), 1.0) * 255.0 + 0.5)
+                rgba[row, col, 3] = np.uint8(min(max(acc_a, 0.0), 1.0) * 255.0 + 0.5)
+        counters[row, C_RAYS] = n_rays
+        counters[row, C_CELLS] = n_cells
+        counters[row, C_TRANSVERSE] = n_trans
+        counters[row, C_HITS] = n_hits
+        counters[row, C_SHADOW] = n_shadow
+        counters[row, C_NORMALS] = n_normals
+        counters[row, C_SPECULAR] = n_spec
+        counters[row, C_BLOCKS] = n_blocks

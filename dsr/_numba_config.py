@@ -1,0 +1,30 @@
+"""numba compilation flags, in one place (STUMPY pattern).
+
+* ``cache=True``: a fresh process loads the machine code from ``__pycache__`` instead of
+  recompiling (compilation of the render kernel takes several seconds).
+* ``nogil=True``: callers may render from worker threads (the GUI, dask) without holding the GIL.
+* ``error_model="numpy"``: no ZeroDivisionError checks in the inner loops; every division in the
+  kernels is guarded explicitly anyway, because under ``NUMBA_DISABLE_JIT=1`` Python floats *do*
+  raise.
+* ``fastmath=False``: fastmath assumes no NaN/inf and would silently delete the NaN guards of the
+  transverse test and of the normal fallback.  Do not turn it on without running
+  ``tests/dsr/test_guards.py`` with the flags you ship.
+
+This module imports numba, so only the kernel modules import it (lazily, from ``dsr.render``).
+"""
+
+from __future__ import annotations
+
+import numba
+
+__all__ = ["JIT", "PARALLEL", "njit", "prange"]
+
+JIT = dict(cache=True, nogil=True, error_model="numpy", fastmath=False, boundscheck=False)
+PARALLEL = dict(JIT, parallel=True)
+
+prange = numba.prange
+
+
+def njit(parallel: bool = False):
+    """``numba.njit`` with the project's flags (``parallel=True`` adds the thread pool)."""
+    return numba.njit(**(PARALLEL if parallel else JIT))

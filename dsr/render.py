@@ -1,0 +1,297 @@
+"""The public renderer: :func:`render` validates, converts once, and calls the numba kernel."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .camera import Camera
+from .scene import Scene
+from .volume import Volume
+
+__all__ = ["render", "RenderResult", "OUTPUTS", "METHODS", "BLOCK_SIZE"]
+
+#: Names accepted by ``render(outputs=...)``.
+OUTPUTS = ("rgba", "depth", "normals", "hit_mask")
+#: Accuracy modes of ``render(method=...)``.
+METHODS = ("linear", "exact")
+#: Edge, in cells, of the blocks whose voxel min/max lets empty space be crossed in one step.
+BLOCK_SIZE = 4
+
+_COUNTER_NAMES = (
+    "rays",
+    "cells_visited",
+    "transverse_cells",
+    "hits",
+    "shadow_rays",
+    "normals_evaluated",
+    "specular_terms",
+    "blocks_skipped",
+)
+
+
+@dataclass(frozen=True, eq=False)
+class RenderResult:
+    """What :func:`render` returns.  Outputs not asked for are ``None``.
+
+    Attributes
+    ----------
+    rgba : ndarray of uint8, shape (H, W, 4), or None
+        Shaded image, row 0 at the top.  Alpha is 255 on the surface and the background's alpha
+        elsewhere (blended by coverage when several samples per pixel are taken).
+    depth : ndarray of float32, shape (H, W), or None
+        Eye-space distance of the hit along the direction of projection (``Camera.depth_of``,
+        world units; the quantity VTK's depth buffer yields), NaN where the ray hit nothing.
+    normals : ndarray of float32, shape (H, W, 3), or None
+        Unit surface normal at the hit, world space, NaN where nothing was hit.  It is the
+        interpolated gradient of the field, so it points towards values ``> iso`` whichever
+        side the ray came from; where the gradient vanishes it is ``-ray_direction``.
+    hit_mask : ndarray of bool, shape (H, W), or None
+        Whether the ray through the pixel centre hit the surface.
+    counters : dict of str to int
+        Work done: ``rays`` (primary rays cast, including the pixel-centre ray added for depth
+        when several colour samples are taken), ``cells_visited`` and ``transverse_cells``
+        (cells examined and cells that passed the transverse test, primary and shadow rays),
+        ``hits`` (pixel-centre rays that hit), ``shadow_rays``, ``normals_evaluated``,
+        ``specular_terms``, ``blocks_skipped`` (empty blocks crossed in one step) and
+        ``samples_per_pixel`` (colour samples per pixel; 1 when no image is asked for).
+    camera : Camera
+    iso : float
+    method : str
+    elapsed : float
+        Wall time of the render in seconds (everything after the volume exists).
+    """
+
+    rgba: np.ndarray | None
+    depth: np.ndarray | None
+    normals: np.ndarray | None
+    hit_mask: np.ndarray | None
+    counters: dict = field(default_factory=dict)
+    camera: Camera | None = None
+    iso: float = 0.0
+    method: str = "linear"
+    elapsed: float = 0.0
+
+    def world_points(self) -> np.ndarray:
+        """World positions of the hits, (H, W, 3) float64, NaN where nothing was hit."""
+        if self.depth is None or self.camera is None:
+            raise ValueError("world_points needs the depth output")
+        origins, directions = self.camera.rays()
+        forward = self.camera.frame()[0]
+        t = self.depth.astype(np.float64) / (directions @ forward)
+        return origins + t[..., None] * directions
+
+
+def _outputs(outputs) -> tuple[str, ...]:
+    if outputs is None:
+        return OUTPUTS
+    if isinstance(outputs, str):
+        outputs = (outputs,)
+    outputs = tuple(outputs)
+    bad = [o for o in outputs if o not in OUTPUTS]
+    if bad or not outputs:
+        raise ValueError(f"outputs must be a non-empty subset of {OUTPUTS}, got {outputs!r}")
+    return outputs
+
+
+def _light_table(scene: Scene) -> np.ndarray:
+    kinds = {"headlight": 0, "directional": 1, "point": 2}
+    table = np.zeros((len(scene.lights), 8), dtype=np.float64)
+    for row, light in zip(table, scene.lights):
+        row[0] = kinds[light.kind]
+        if light.kind == "directional":
+            row[1:4] = light.direction
+        elif light.kind == "point":
+            row[1:4] = light.position
+        row[4:7] = np.asarray(light.colour) * light.intensity
+        row[7] = 1.0 if light.casts_shadows else 0.0
+    return table
+
+
+def _material_array(scene: Scene) -> np.ndarray:
+    m = scene.material
+    return np.array(
+        [m.ambient, m.diffuse, m.specular, m.exponent, *m.colour, *m.back_colour, *m.specular_colour],
+        dtype=np.float64,
+    )
+
+
+def _interleaved_rows(height: int, nthreads: int) -> np.ndarray:
+    # prange hands each thread one contiguous chunk; interleaving the rows gives every thread a
+    # fair share of the surface whatever its position in the image.
+    return np.concatenate([np.arange(p, height, nthreads) for p in range(nthreads)]).astype(np.int64)
+
+
+def render(
+    volume: Volume,
+    camera: Camera,
+    scene: Scene | None = None,
+    *,
+    iso: float = 0.0,
+    method: str = "linear",
+    outputs=None,
+) -> RenderResult:
+    """Direct Surface Rendering of the iso-surface ``f = iso`` of a volume (Jones, section 2).
+
+    For each pixel a ray is cast and marched through the grid's cells by a 3-D DDA until it
+    finds a transverse cell (equation 1: among its eight voxels some are ``> iso`` and some
+    ``<= iso``; a cell with a NaN voxel never is).  Within it the ray meets the surface:
+
+    * ``method="linear"`` – exactly the paper's method: the field at the entry and exit points
+      α and β on the cell's facets (bilinear interpolation of the facet's voxels), the span test
+      ``F(α) <= iso < F(β)`` or ``F(β) <= iso < F(α)``, and the hit γ by linear interpolation
+      between them (equation 2).  A ray that enters and leaves the surface within one cell (both
+      ends on one side) is missed.
+    * ``method="exact"`` – the first root of the trilinear interpolant along the ray inside the
+      cell: a cubic in the ray parameter (Parker et al. 1998; Marmitt et al. 2004), split at its
+      extrema into monotone pieces and refined by bisection.  Finds the double crossings
+      ``linear`` misses and lies exactly on the trilinear surface that VTK's volume mapper and
+      a fine marching-cubes mesh approximate.
+
+    The normal is the trilinear interpolation of the voxels' central-difference gradients
+    (equation 3, divided by the spacing so anisotropic grids shade right; one-sided on the
+    grid's faces).  Where that gradient vanishes or is NaN the normal faces the viewer
+    (``-ray_direction``).  Shading is two-sided Phong with a Blinn–Phong specular term (see
+    :class:`Material`).
+
+    The render simulates only what ``scene`` and ``outputs`` ask for: normals only when an image
+    or normals are asked for, shadow rays only towards lights that cast shadows (and only from
+    hits those lights illuminate), the specular term only when its coefficient is non-zero, and
+    one ray per pixel unless ``scene.samples > 1``.  ``counters`` proves it.
+
+    Cost
+    ----
+    Measured on a 60³ torus at 500×500 (2 cores, warm cache): see ``bench/render.py``.  Most of
+    the time goes to marching rays through non-empty blocks; ``exact`` adds the cubic set-up
+    and a 30-step bisection only in transverse cells the ray actually crosses into, which is a
+    small fraction of the cells visited, so it costs roughly 10–30 % more than ``linear``.
+    Shadows cost one extra (shorter, culled) ray per lit hit and shadow-casting light; ``n``
+    samples per pixel cost ``n`` times the rays (plus the centre ray for depth).  Empty space is
+    crossed a block (4³ cells) at a time from the per-block voxel min/max, and rays that miss
+    the box of the blocks holding the surface are culled before marching.  The first call in a
+    fresh environment compiles the kernels (several seconds); later processes load them from
+    numba's cache.
+
+    Parameters
+    ----------
+    volume : Volume
+        The scalar field; float32 or float64 values (used as they are, no copy).
+    camera : Camera
+        View and image size (``camera.width`` × ``camera.height`` pixels).
+    scene : Scene, optional
+        Lights, material, background and sampling; ``Scene()`` (one headlight) by default.
+    iso : float, default: 0.0
+        The iso-value τ.
+    method : {"linear", "exact"}, default: "linear"
+        How the hit inside a transverse cell is found (see above).
+    outputs : str or sequence of str, optional
+        Any of ``"rgba"``, ``"depth"``, ``"normals"``, ``"hit_mask"``; all by default.  Outputs
+        not asked for are ``None`` in the result and, where possible, not computed.
+
+    Returns
+    -------
+    RenderResult
+
+    Examples
+    --------
+    >>> import dsr
+    >>> vol = dsr.voxelise(lambda x, y, z: x**2 + y**2 + z**2 - 20.0**2, 32)
+    >>> cam = dsr.auto_camera(vol, width=64, height=48)
+    >>> res = dsr.render(vol, cam)
+    >>> res.rgba.shape, res.depth.dtype, bool(res.hit_mask.any())
+    ((48, 64, 4), dtype('float32'), True)
+    """
+    started = time.perf_counter()
+    if not isinstance(volume, Volume):
+        raise TypeError(f"volume must be a dsr.Volume, got {type(volume).__name__}")
+    if not isinstance(camera, Camera):
+        raise TypeError(f"camera must be a dsr.Camera, got {type(camera).__name__}")
+    if scene is None:
+        scene = Scene()
+    elif not isinstance(scene, Scene):
+        raise TypeError(f"scene must be a dsr.Scene, got {type(scene).__name__}")
+    iso = float(iso)
+    if not math.isfinite(iso):
+        raise ValueError(f"iso must be finite, got {iso}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    outputs = _outputs(outputs)
+    want_rgba = "rgba" in outputs
+    want_normals = "normals" in outputs
+    want_geometry = any(o in outputs for o in ("depth", "normals", "hit_mask"))
+    H, W = camera.height, camera.width
+
+    # Samples: sample 0 gives depth / normals / mask and must be the pixel centre; several
+    # colour samples get a weightless centre ray in front when geometry is asked for.
+    if want_rgba:
+        offsets = scene.sample_offsets(H, W)
+        weights = np.full(scene.samples, 1.0 / scene.samples)
+        if scene.samples > 1 and want_geometry:
+            centre = np.full((offsets.shape[0], 1, 2), 0.5)
+            offsets = np.concatenate([centre, offsets], axis=1)
+            weights = np.concatenate([[0.0], weights])
+    else:
+        offsets = np.full((1, 1, 2), 0.5)
+        weights = np.zeros(1)
+    spp = scene.samples if want_rgba else 1
+
+    values = np.asfortranarray(volume.values)  # a view: Volume already stores F-ordered floats
+    from . import _kernels  # numba only now, never at `import dsr`
+
+    bmin, bmax = _kernels.block_minmax(values, BLOCK_SIZE)
+    cand = ((bmin <= iso) & (bmax > iso)).astype(np.uint8)
+
+    depth = np.empty((H, W), dtype=np.float32)
+    hit = np.empty((H, W), dtype=bool)
+    rgba = np.empty((H, W, 4), dtype=np.uint8) if want_rgba else np.empty((1, 1, 4), np.uint8)
+    normals = np.empty((H, W, 3), dtype=np.float32) if want_normals else np.empty((1, 1, 3), np.float32)
+    counts = np.zeros((H, len(_COUNTER_NAMES)), dtype=np.int64)
+    background = np.asarray(scene.background, dtype=np.float64)
+
+    occupied = np.nonzero(cand)
+    if len(occupied[0]) == 0:
+        # No surface at this iso value: every ray is culled at once.
+        depth.fill(np.nan)
+        hit.fill(False)
+        normals.fill(np.nan)
+        if want_rgba:
+            rgba[:] = np.round(np.asarray(background) * 255).astype(np.uint8)
+        counts[:, 0] = W * weights.shape[0]
+    else:
+        # Box, in voxel coordinates, of the blocks that may hold the surface.
+        shape = values.shape
+        box = np.empty(6, dtype=np.int64)
+        for axis in range(3):
+            box[axis] = occupied[axis].min() * BLOCK_SIZE
+            box[3 + axis] = min((occupied[axis].max() + 1) * BLOCK_SIZE, shape[axis] - 1)
+        eye, forward, half_right, half_up = camera.image_plane()
+        cam = np.concatenate(
+            [eye, forward, half_right, half_up, [1.0 if camera.parallel_projection else 0.0]]
+        ).astype(np.float64)
+        import numba
+
+        rows = _interleaved_rows(H, numba.get_num_threads())
+        _kernels.render_image(
+            values, cand, BLOCK_SIZE, box,
+            np.asarray(volume.origin, np.float64), np.asarray(volume.spacing, np.float64),
+            cam, np.ascontiguousarray(offsets, np.float64), weights.astype(np.float64),
+            iso, method == "exact", _light_table(scene), _material_array(scene), background,
+            scene.shadow_bias * volume.min_spacing, want_rgba, want_normals,
+            rows, rgba, depth, normals, hit, counts,
+        )
+    counters = {name: int(v) for name, v in zip(_COUNTER_NAMES, counts.sum(axis=0))}
+    counters["samples_per_pixel"] = int(spp)
+    return RenderResult(
+        rgba=rgba if want_rgba else None,
+        depth=depth if "depth" in outputs else None,
+        normals=normals if want_normals else None,
+        hit_mask=hit if "hit_mask" in outputs else None,
+        counters=counters,
+        camera=camera,
+        iso=iso,
+        method=method,
+        elapsed=time.perf_counter() - started,
+    )

@@ -1,0 +1,225 @@
+"""What a render should simulate: lights, material, background, sampling.
+
+A :class:`Scene` is a plain immutable value.  :func:`dsr.render` simulates only what it asks for:
+shadow rays only for lights with ``casts_shadows``, the specular term only when
+``Material.specular > 0``, several rays per pixel only when ``samples > 1``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Light", "Material", "Scene"]
+
+_KINDS = ("headlight", "directional", "point")
+_SAMPLINGS = ("jitter", "grid")
+
+
+def _colour(value, name: str, n: int = 3) -> tuple[float, ...]:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr < 0) or np.any(arr > 1):
+        raise ValueError(f"{name} must be {n} numbers in [0, 1], got {value!r}")
+    return tuple(float(v) for v in arr)
+
+
+def _vec3(value, name: str) -> tuple[float, float, float]:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be three finite numbers, got {value!r}")
+    return (float(arr[0]), float(arr[1]), float(arr[2]))
+
+
+def _nonneg(value, name: str) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and v >= 0):
+        raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class Light:
+    """A light source (no distance attenuation, like VTK's default).
+
+    Parameters
+    ----------
+    kind : {"headlight", "directional", "point"}, default: "headlight"
+        ``headlight``: a directional light travelling along the camera's direction of projection
+        (VTK's headlight).  ``directional``: parallel light travelling along ``direction``.
+        ``point``: light radiating from ``position``.
+    direction : (3,) float, optional
+        Direction the light *travels* (world); required for ``directional``.  Normalised.
+    position : (3,) float, optional
+        World position; required for ``point``.
+    colour : (3,) float in [0, 1], default: (1, 1, 1)
+    intensity : float >= 0, default: 1.0
+    casts_shadows : bool, default: False
+        When True every lit hit casts one shadow ray towards this light through the volume.
+    """
+
+    kind: str = "headlight"
+    direction: tuple[float, float, float] | None = None
+    position: tuple[float, float, float] | None = None
+    colour: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    intensity: float = 1.0
+    casts_shadows: bool = False
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        if self.kind not in _KINDS:
+            raise ValueError(f"light kind must be one of {_KINDS}, got {self.kind!r}")
+        if self.kind == "directional":
+            if self.direction is None:
+                raise ValueError("a directional light needs a direction")
+            d = np.asarray(_vec3(self.direction, "direction"))
+            norm = float(np.linalg.norm(d))
+            if not norm > 0:
+                raise ValueError("light direction must be non-zero")
+            set_(self, "direction", tuple(float(v) for v in d / norm))
+        elif self.direction is not None:
+            raise ValueError(f"a {self.kind} light takes no direction")
+        if self.kind == "point":
+            if self.position is None:
+                raise ValueError("a point light needs a position")
+            set_(self, "position", _vec3(self.position, "position"))
+        elif self.position is not None:
+            raise ValueError(f"a {self.kind} light takes no position")
+        set_(self, "colour", _colour(self.colour, "light colour"))
+        set_(self, "intensity", _nonneg(self.intensity, "intensity"))
+        set_(self, "casts_shadows", bool(self.casts_shadows))
+
+    @classmethod
+    def headlight(cls, **kwargs) -> "Light":
+        return cls("headlight", **kwargs)
+
+    @classmethod
+    def directional(cls, direction, **kwargs) -> "Light":
+        return cls("directional", direction=direction, **kwargs)
+
+    @classmethod
+    def point(cls, position, **kwargs) -> "Light":
+        return cls("point", position=position, **kwargs)
+
+
+@dataclass(frozen=True)
+class Material:
+    """Phong material (Blinn–Phong specular, as VTK's OpenGL shaders).
+
+    colour = ambient * C + sum over lights of intensity * light_colour *
+    (diffuse * max(0, n.L) * C + specular * max(0, n.H)^exponent * specular_colour),
+    each channel clipped to [0, 1].  ``C`` is ``colour`` on the front side of the surface (where
+    the ray passes from values above ``iso`` to values at or below it) and ``back_colour`` on the
+    other side.
+
+    Parameters
+    ----------
+    ambient, diffuse, specular : float >= 0, default: 0.1, 0.8, 0.3
+    exponent : float >= 0, default: 30.0
+        Specular power.
+    colour : (3,) float in [0, 1], default: (0.9, 0.75, 0.5)
+    back_colour : (3,) float in [0, 1], optional
+        Defaults to ``colour``.
+    specular_colour : (3,) float in [0, 1], default: (1, 1, 1)
+    """
+
+    ambient: float = 0.1
+    diffuse: float = 0.8
+    specular: float = 0.3
+    exponent: float = 30.0
+    colour: tuple[float, float, float] = (0.9, 0.75, 0.5)
+    back_colour: tuple[float, float, float] | None = None
+    specular_colour: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        for name in ("ambient", "diffuse", "specular", "exponent"):
+            set_(self, name, _nonneg(getattr(self, name), name))
+        set_(self, "colour", _colour(self.colour, "colour"))
+        back = self.colour if self.back_colour is None else self.back_colour
+        set_(self, "back_colour", _colour(back, "back_colour"))
+        set_(self, "specular_colour", _colour(self.specular_colour, "specular_colour"))
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Lights, material, background and sampling of a render.
+
+    Parameters
+    ----------
+    lights : sequence of Light, default: one headlight
+    material : Material, default: Material()
+    background : (3,) or (4,) float in [0, 1], default: (0, 0, 0, 1)
+        RGB(A) of pixels that hit nothing; alpha defaults to 1 (opaque).
+    samples : int >= 1, default: 1
+        Rays per pixel for the colour (anti-aliasing).  Depth, normals and the hit mask always
+        come from the ray through the pixel centre.
+    sampling : {"jitter", "grid"}, default: "jitter"
+        ``jitter``: one random position in each cell of an ``m x m`` stratification when
+        ``samples = m²``, else uniform random positions (seeded by ``seed``); ``grid``: the cell
+        centres of an ``m x m`` grid (``samples`` must be a perfect square).
+    seed : int, default: 0
+        Seed of the jitter; the same scene renders byte-identically.
+    shadow_bias : float > 0, default: 0.5
+        Shadow rays start this far (in units of the smallest grid spacing) off the surface along
+        its normal, so that the surface does not shadow itself ("acne").
+    """
+
+    lights: tuple[Light, ...] = field(default_factory=lambda: (Light.headlight(),))
+    material: Material = field(default_factory=Material)
+    background: tuple[float, ...] = (0.0, 0.0, 0.0, 1.0)
+    samples: int = 1
+    sampling: str = "jitter"
+    seed: int = 0
+    shadow_bias: float = 0.5
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        lights = tuple(self.lights)
+        if not all(isinstance(light, Light) for light in lights):
+            raise TypeError("lights must be dsr.Light instances")
+        set_(self, "lights", lights)
+        if not isinstance(self.material, Material):
+            raise TypeError("material must be a dsr.Material")
+        bg = tuple(np.asarray(self.background, dtype=float).ravel())
+        if len(bg) == 3:
+            bg = bg + (1.0,)
+        set_(self, "background", _colour(bg, "background", 4))
+        samples = int(self.samples)
+        if samples < 1 or samples != self.samples:
+            raise ValueError(f"samples must be an integer >= 1, got {self.samples!r}")
+        set_(self, "samples", samples)
+        if self.sampling not in _SAMPLINGS:
+            raise ValueError(f"sampling must be one of {_SAMPLINGS}, got {self.sampling!r}")
+        if self.sampling == "grid" and math.isqrt(samples) ** 2 != samples:
+            raise ValueError(f"grid sampling needs a perfect square of samples, got {samples}")
+        set_(self, "seed", int(self.seed))
+        bias = float(self.shadow_bias)
+        if not (math.isfinite(bias) and bias > 0):
+            raise ValueError(f"shadow_bias must be > 0, got {self.shadow_bias!r}")
+        set_(self, "shadow_bias", bias)
+
+    @property
+    def casts_shadows(self) -> bool:
+        return any(light.casts_shadows for light in self.lights)
+
+    def sample_offsets(self, height: int, width: int) -> np.ndarray:
+        """Sub-pixel sample positions in ``[0, 1)²`` (x right, y down), float64.
+
+        Shape ``(1, samples, 2)`` for a pattern shared by all pixels (one sample, or a grid),
+        ``(height * width, samples, 2)`` for jitter.
+        """
+        n = self.samples
+        if n == 1:
+            return np.full((1, 1, 2), 0.5)
+        m = math.isqrt(n)
+        if self.sampling == "grid":
+            cells = np.stack(np.meshgrid(np.arange(m), np.arange(m), indexing="xy"), -1)
+            return ((cells.reshape(1, n, 2) + 0.5) / m).astype(np.float64)
+        rng = np.random.default_rng(self.seed)
+        jitter = rng.random((height * width, n, 2))
+        if m * m != n:
+            return jitter  # not a square: plain uniform jitter
+        cells = np.stack(np.meshgrid(np.arange(m), np.arange(m), indexing="xy"), -1)
+        return (cells.reshape(1, n, 2) + jitter) / m
