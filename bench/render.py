@@ -1,0 +1,476 @@
+"""Benchmark of the DSR renderer against VTK's own path, measured in the same run.
+
+Run on demand (not in CI)::
+
+    python -m bench.render            # everything, a few minutes
+    python -m bench.render --quick    # fewer repeats, smaller generation (a smoke run)
+    python -m bench.render --only a,effects
+
+VTK's path is what a VTK program does to show a new iso-surface: ``vtkFlyingEdges3D`` (with
+normals) on the volume, off-screen render through the same camera, read-back of the RGBA pixels;
+multisampling off.  It uses one persistent render window, so window creation is *not* counted
+against VTK.  A "new view" is the same surface seen from another camera: VTK re-renders its
+triangles, DSR casts rays again.
+
+DSR's time is everything after voxelisation: ``dsr.render(volume, camera, scene)`` including its
+per-volume preparation (block min/max etc.) and the shading.  Both paths use the same camera,
+fitted to the transverse cells, and a headlight.
+
+Cases (issue 3, part 8)
+-----------------------
+(a)  torus and heart, 60³ grid, 500×500 image;
+(b)  a 256³ volume (the torus voxelised at 256³) at 500×500;
+(c)  a generation: 100 different surfaces (mutations of the torus and the heart) at 200×200 from
+     40³ grids, rendered one after another;
+effects  shadows, specular, 4 samples/pixel relative to plain diffuse shading (torus, 60³, 500²);
+cold     numba compile time with an empty cache (fresh process, temporary ``NUMBA_CACHE_DIR``), and
+     wall time from launching ``workbench render`` on a one-equation file to the PNG on disk
+     with a warm cache;
+memory   peak resident memory while voxelising and rendering a 512³ float32 volume, relative to
+     the volume's own bytes (fresh process, ``ru_maxrss``).
+
+Targets: new surface ≤ 0.5× VTK in (a), (b), (c); new view ≤ 1× VTK re-render; warm
+``workbench render`` of one equation ≤ 1.5 s; 512³ peak ≤ 2.5× the volume's bytes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Row", "run", "main", "VtkPath"]
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@dataclass
+class Row:
+    """One line of the table: a DSR figure, VTK's figure for the same work, and the target."""
+
+    case: str
+    what: str
+    dsr: float | None  # seconds
+    vtk: float | None = None  # seconds
+    target: str = ""
+    met: bool | None = None
+    note: str = ""
+
+    @property
+    def ratio(self) -> float | None:
+        if self.dsr is None or not self.vtk:
+            return None
+        return self.dsr / self.vtk
+
+
+def _median_time(fn, repeats: int, warmup: int = 1) -> float:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+# =============================================================================================
+# Surfaces
+# =============================================================================================
+def _surface(name: str):
+    """(expr, domain, iso) of a library surface."""
+    from ga import library
+
+    s = library.get(name)
+    return s.expr, s.domain, s.iso
+
+
+def _voxelise(expr, grid, domain):
+    import dsr
+    from ga.evaluate import compile_expr
+
+    return dsr.voxelise(compile_expr(expr), grid, domain)
+
+
+def _camera(volume, iso, w, h, direction=(1.0, -1.4, 0.9)):
+    import dsr
+
+    bounds = dsr.transverse_bounds(volume, iso)
+    return dsr.Camera.fit(bounds if bounds is not None else volume.bounds, w, h, direction=direction)
+
+
+def _other_view(volume, iso, w, h):
+    return _camera(volume, iso, w, h, direction=(-1.2, 0.5, 0.7))
+
+
+def _plain_scene(**material):
+    import dsr
+
+    return dsr.Scene(lights=(dsr.Light.headlight(),), material=dsr.Material(**material))
+
+
+def _dsr(volume, camera, scene, iso, method="linear"):
+    import dsr
+
+    return dsr.render(volume, camera, scene, iso=iso, method=method)
+
+
+# =============================================================================================
+# VTK's path
+# =============================================================================================
+class VtkPath:
+    """A persistent off-screen VTK window: contour → render → read-back, timed by the caller."""
+
+    def __init__(self, width: int, height: int):
+        os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
+        import pyvista as pv
+        import vtk
+
+        pv.OFF_SCREEN = True
+        pv.global_theme.multi_samples = 0
+        self.vtk = vtk
+        self.plotter = pv.Plotter(off_screen=True, window_size=(width, height), lighting="none")
+        self.plotter.disable_anti_aliasing()
+        self.plotter.ren_win.SetMultiSamples(0)
+        self.plotter.set_background("black")
+        self.renderer = self.plotter.renderer
+        light = vtk.vtkLight()
+        light.SetLightTypeToHeadlight()  # the same single headlight as the DSR scenes
+        self.renderer.AddLight(light)
+        self.ren_win = self.plotter.ren_win
+        self.width, self.height = width, height
+        self.contour = vtk.vtkFlyingEdges3D()
+        self.contour.ComputeNormalsOn()
+        self.contour.ComputeScalarsOff()
+        self.mapper = vtk.vtkPolyDataMapper()
+        self.mapper.ScalarVisibilityOff()
+        self.mapper.SetInputConnection(self.contour.GetOutputPort())
+        self.actor = vtk.vtkActor()
+        self.actor.SetMapper(self.mapper)
+        prop = self.actor.GetProperty()
+        prop.SetColor(0.9, 0.75, 0.5)
+        prop.SetInterpolationToPhong()
+        prop.SetAmbient(0.1)
+        prop.SetDiffuse(0.8)
+        prop.SetSpecular(0.3)
+        prop.SetSpecularPower(30.0)
+        self.renderer.AddActor(self.actor)
+        self._keep = None
+        self.ren_win.Render()
+
+    def set_camera(self, camera, volume):
+        from workbench.vtk_bridge import apply_camera
+
+        apply_camera(camera, self.renderer.GetActiveCamera(), bounds=volume.bounds)
+
+    def new_surface(self, volume, camera, iso: float) -> np.ndarray:
+        """Contour ``volume`` at ``iso``, render through ``camera``, read the pixels back."""
+        from workbench.vtk_bridge import volume_to_imagedata
+
+        grid = volume_to_imagedata(volume)
+        self._keep = (grid, volume)
+        self.contour.SetInputData(grid)
+        self.contour.SetValue(0, float(iso))
+        self.set_camera(camera, volume)
+        return self.render()
+
+    def new_view(self, camera, volume) -> np.ndarray:
+        self.set_camera(camera, volume)
+        return self.render()
+
+    def render(self) -> np.ndarray:
+        from vtkmodules.util.numpy_support import vtk_to_numpy
+
+        self.ren_win.Render()
+        arr = self.vtk.vtkUnsignedCharArray()
+        self.ren_win.GetRGBACharPixelData(0, 0, self.width - 1, self.height - 1, 0, arr)
+        return vtk_to_numpy(arr).reshape(self.height, self.width, 4)[::-1]
+
+    def close(self):
+        self.plotter.close()
+
+
+# =============================================================================================
+# Cases
+# =============================================================================================
+def case_a(repeats: int) -> list[Row]:
+    rows = []
+    vtkp = VtkPath(500, 500)
+    try:
+        for name in ("torus", "heart"):
+            expr, domain, iso = _surface(name)
+            vol = _voxelise(expr, 60, domain)
+            cam, cam2 = _camera(vol, iso, 500, 500), _other_view(vol, iso, 500, 500)
+            scene = _plain_scene()
+            t_dsr = _median_time(lambda: _dsr(vol, cam, scene, iso), repeats)
+            t_vtk = _median_time(lambda: vtkp.new_surface(vol, cam, iso), repeats)
+            rows.append(_row("a", f"{name} 60³ 500² new surface", t_dsr, t_vtk, 0.5))
+            t_dsr2 = _median_time(lambda: _dsr(vol, cam2, scene, iso), repeats)
+            vtkp.new_surface(vol, cam, iso)
+            t_vtk2 = _median_time(lambda: vtkp.new_view(cam2, vol), repeats)
+            rows.append(_row("a", f"{name} 60³ 500² new view", t_dsr2, t_vtk2, 1.0))
+            t_ex = _median_time(lambda: _dsr(vol, cam, scene, iso, "exact"), repeats)
+            rows.append(Row("a", f"{name} 60³ 500² exact mode", t_ex, t_vtk, note="method='exact'"))
+    finally:
+        vtkp.close()
+    return rows
+
+
+def case_b(repeats: int) -> list[Row]:
+    expr, domain, iso = _surface("torus")
+    t0 = time.perf_counter()
+    vol = _voxelise(expr, 256, domain)
+    t_vox = time.perf_counter() - t0
+    cam, cam2 = _camera(vol, iso, 500, 500), _other_view(vol, iso, 500, 500)
+    scene = _plain_scene()
+    vtkp = VtkPath(500, 500)
+    try:
+        t_dsr = _median_time(lambda: _dsr(vol, cam, scene, iso), repeats)
+        t_vtk = _median_time(lambda: vtkp.new_surface(vol, cam, iso), repeats)
+        t_dsr2 = _median_time(lambda: _dsr(vol, cam2, scene, iso), repeats)
+        vtkp.new_surface(vol, cam, iso)
+        t_vtk2 = _median_time(lambda: vtkp.new_view(cam2, vol), repeats)
+    finally:
+        vtkp.close()
+    return [
+        _row("b", "torus 256³ 500² new surface", t_dsr, t_vtk, 0.5),
+        _row("b", "torus 256³ 500² new view", t_dsr2, t_vtk2, 1.0),
+        Row("b", "torus 256³ voxelisation (not in the ratio)", t_vox),
+    ]
+
+
+def generation(n: int, seed: int = 1):
+    """``n`` different surfaces: seeded mutations and crossovers of the torus and the heart."""
+    from ga.breed import crossover, mutate
+
+    rng = np.random.default_rng(seed)
+    torus, dom_t, _ = _surface("torus")
+    heart, dom_h, _ = _surface("heart")
+    out = []
+    while len(out) < n:
+        k = len(out) % 3
+        if k == 0:
+            out.append((mutate(torus, rng), dom_t))
+        elif k == 1:
+            out.append((mutate(heart, rng), dom_h))
+        else:
+            out.append((crossover(torus, heart, rng), dom_t))
+    return out
+
+
+def case_c(repeats: int, n: int = 100) -> list[Row]:
+    surfaces = generation(n)
+    vols = [_voxelise(e, 40, d) for e, d in surfaces]
+    cams = [_camera(v, 0.0, 200, 200) for v in vols]
+    scene = _plain_scene()
+
+    def dsr_all():
+        for v, c in zip(vols, cams):
+            _dsr(v, c, scene, 0.0)
+
+    vtkp = VtkPath(200, 200)
+    try:
+        def vtk_all():
+            for v, c in zip(vols, cams):
+                vtkp.new_surface(v, c, 0.0)
+
+        t_dsr = _median_time(dsr_all, repeats)
+        t_vtk = _median_time(vtk_all, repeats)
+    finally:
+        vtkp.close()
+
+    # End to end through the executor (voxelisation + render + PNG), 1 and 2 local threads.
+    from workbench.executor import EquationTask, LocalExecutor, RenderSettings
+
+    tasks = [EquationTask.from_expr(e) for e, _ in surfaces]
+    settings = RenderSettings(size=200, grid=40, domain=surfaces[0][1])
+    rows = [_row("c", f"generation of {n}, 40³ → 200², new surfaces", t_dsr, t_vtk, 0.5)]
+    for workers in (1, 2):
+        with LocalExecutor(workers) as ex:
+            t = _median_time(lambda: ex.render_equations(tasks, settings), max(1, repeats // 2))
+        rows.append(Row("c", f"generation of {n} end to end, LocalExecutor({workers})", t,
+                        note="voxelise + render + PNG"))
+    return rows
+
+
+def case_effects(repeats: int) -> list[Row]:
+    import dsr
+
+    expr, domain, iso = _surface("torus")
+    vol = _voxelise(expr, 60, domain)
+    cam = _camera(vol, iso, 500, 500)
+    from workbench.executor import RenderSettings, key_light_direction
+
+    key = key_light_direction(RenderSettings())
+    scenes = {
+        "plain (diffuse, headlight)": _plain_scene(specular=0.0),
+        "+ specular": _plain_scene(specular=0.3),
+        "+ shadows (1 shadow-casting key light)": dsr.Scene(
+            lights=(dsr.Light.directional(key, casts_shadows=True),), material=dsr.Material(specular=0.0)
+        ),
+        "+ 4 samples/pixel": dsr.Scene(lights=(dsr.Light.headlight(),), material=dsr.Material(specular=0.0),
+                                        samples=4),
+    }
+    times = {k: _median_time(lambda s=s: _dsr(vol, cam, s, iso), repeats) for k, s in scenes.items()}
+    base = times["plain (diffuse, headlight)"]
+    return [Row("effects", f"torus 60³ 500² {k}", t, note=f"{t / base:.2f}× plain") for k, t in times.items()]
+
+
+_COLD_SCRIPT = """
+import time, sys
+t0 = time.perf_counter()
+import numpy as np, dsr
+t1 = time.perf_counter()
+v = dsr.voxelise(lambda x, y, z: x*x + y*y + z*z - 100.0, 20)
+cam = dsr.Camera.fit(v.bounds, 32, 32)
+r = dsr.render(v, cam, dsr.Scene(lights=(dsr.Light.headlight(),)), iso=0.0)
+t2 = time.perf_counter()
+print(t1 - t0, t2 - t1)
+"""
+
+
+def _python(code: str, env=None) -> str:
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT,
+                         check=True)
+    return out.stdout.strip().splitlines()[-1]
+
+
+def case_cold() -> list[Row]:
+    rows = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        imp_cold, first_cold = map(float, _python(_COLD_SCRIPT, env).split())
+        imp_warm, first_warm = map(float, _python(_COLD_SCRIPT, env).split())
+    rows.append(Row("cold", "first render, empty numba cache (compile)", first_cold,
+                    note=f"import dsr {imp_cold:.2f} s"))
+    rows.append(Row("cold", "first render, warm numba cache (load)", first_warm,
+                    note=f"compile ≈ {first_cold - first_warm:.2f} s"))
+
+    with tempfile.TemporaryDirectory() as tmp:
+        eq = os.path.join(tmp, "one.txt")
+        with open(eq, "w") as f:
+            f.write(textwrap.dedent("""\
+                60 60 60
+                1 1
+                3
+                12
+                5
+                4
+                xx*yy*+zz*+a1a1*a2a2*+-xx*yy*+zz*+a1a1*a2a2*+-*a3a1*a1*a2a2*zz*-*-
+                """))
+        out = os.path.join(tmp, "one.png")
+        exe = os.path.join(os.path.dirname(sys.executable), "workbench")
+        cmd = [exe] if os.path.exists(exe) else [sys.executable, "-m", "workbench.cli"]
+        cmd = cmd + ["render", eq, "-o", out, "--size", "500", "-q"]
+        env = {k: v for k, v in os.environ.items() if k != "WORKBENCH_SCHEDULER"}
+        subprocess.run(cmd, check=True, env=env)  # warms numba's cache
+        times = []
+        for _ in range(3):
+            os.unlink(out)
+            t0 = time.perf_counter()
+            subprocess.run(cmd, check=True, env=env)
+            assert os.path.exists(out)
+            times.append(time.perf_counter() - t0)
+        t = statistics.median(times)
+    rows.append(Row("cold", "`workbench render` 1 equation 60³ → 500², warm cache, launch to PNG", t,
+                    target="≤ 1.5 s", met=t <= 1.5))
+    return rows
+
+
+_MEMORY_SCRIPT = """
+import resource, numpy as np, dsr
+def rss(): return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+small = dsr.voxelise(lambda x, y, z: x*x + y*y + z*z - 100.0, 16)
+cam = dsr.Camera.fit(small.bounds, 500, 500)
+dsr.render(small, cam, dsr.Scene(lights=(dsr.Light.headlight(),)), iso=0.0)  # load kernels first
+base = rss()
+vol = dsr.voxelise(lambda x, y, z: (np.sqrt(x*x + y*y) - 12.0)**2 + z*z - 25.0, 512)
+after_vox = rss()
+cam = dsr.Camera.fit(dsr.transverse_bounds(vol, 0.0), 500, 500)
+r = dsr.render(vol, cam, dsr.Scene(lights=(dsr.Light.headlight(),)), iso=0.0)
+after_render = rss()
+print(vol.values.nbytes, base, after_vox, after_render, int(r.hit_mask.sum()))
+"""
+
+
+def case_memory() -> list[Row]:
+    nbytes, base, vox, ren, hits = map(int, _python(_MEMORY_SCRIPT).split())
+    peak = (ren - base) / nbytes
+    return [
+        Row("memory", "512³ float32: peak RSS over baseline while voxelising / volume bytes",
+            None, note=f"{(vox - base) / nbytes:.2f}×"),
+        Row("memory", "512³ float32: peak RSS over baseline, voxelise + render / volume bytes", None,
+            target="≤ 2.5×", met=peak <= 2.5,
+            note=f"{peak:.2f}× ({(ren - base) / 2**20:.0f} MiB for {nbytes / 2**20:.0f} MiB; {hits} hits)"),
+    ]
+
+
+def _row(case, what, t_dsr, t_vtk, limit) -> Row:
+    ratio = t_dsr / t_vtk
+    return Row(case, what, t_dsr, t_vtk, target=f"≤ {limit:g}× VTK", met=ratio <= limit)
+
+
+CASES = {
+    "a": lambda q: case_a(3 if q else 7),
+    "b": lambda q: case_b(2 if q else 5),
+    "c": lambda q: case_c(1 if q else 3, 30 if q else 100),
+    "effects": lambda q: case_effects(3 if q else 7),
+    "cold": lambda q: case_cold(),
+    "memory": lambda q: case_memory(),
+}
+
+
+def format_table(rows: list[Row]) -> str:
+    head = f"{'case':<8} {'what':<72} {'DSR':>9} {'VTK':>9} {'ratio':>7}  {'target':<12} {'met':<4} note"
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        dsr_s = f"{r.dsr * 1e3:7.1f}ms" if r.dsr is not None else ""
+        vtk_s = f"{r.vtk * 1e3:7.1f}ms" if r.vtk is not None else ""
+        ratio = f"{r.ratio:6.2f}×" if r.ratio is not None else ""
+        met = "" if r.met is None else ("yes" if r.met else "NO")
+        lines.append(f"{r.case:<8} {r.what:<72} {dsr_s:>9} {vtk_s:>9} {ratio:>7}  {r.target:<12} {met:<4} {r.note}")
+    return "\n".join(lines)
+
+
+def run(only=None, quick: bool = False, echo=print) -> list[Row]:
+    """Run the cases (all, or the names in ``only``) and return the rows."""
+    rows: list[Row] = []
+    for name, fn in CASES.items():
+        if only and name not in only:
+            continue
+        t0 = time.perf_counter()
+        new = fn(quick)
+        rows.extend(new)
+        if echo:
+            echo(format_table(new).split("\n", 2)[-1] + f"   [{time.perf_counter() - t0:.0f} s]", flush=True)
+    return rows
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m bench.render", description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true", help="fewer repeats and a 30-surface generation")
+    p.add_argument("--only", default="", help=f"comma-separated cases: {','.join(CASES)}")
+    args = p.parse_args(argv)
+    only = [s.strip() for s in args.only.split(",") if s.strip()] or None
+    import platform
+
+    import numba
+
+    print(f"# bench.render  {time.strftime('%Y-%m-%d %H:%M:%S')}  python {platform.python_version()}  "
+          f"numba {numba.__version__} ({numba.config.NUMBA_NUM_THREADS} threads)  cpus {os.cpu_count()}")
+    rows = run(only, args.quick)
+    print()
+    print(format_table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

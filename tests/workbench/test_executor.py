@@ -1,0 +1,164 @@
+"""The executor interface on local threads: results, errors, progress, determinism."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from workbench.executor import (
+    ENV_SCHEDULER,
+    DaskExecutor,
+    EquationTask,
+    LocalExecutor,
+    RenderSettings,
+    TaskError,
+    TileResult,
+    as_task,
+    get_executor,
+)
+
+SPHERE = EquationTask("xx*yy*+zz*+a1a1*-", {"a1": 12.0})
+TORUS = EquationTask(
+    "xx*yy*+zz*+a1a1*a2a2*+-xx*yy*+zz*+a1a1*a2a2*+-*a3a1*a1*a2a2*zz*-*-", {"a1": 12.0, "a2": 5.0, "a3": 4.0}
+)
+ELLIPSOID = EquationTask("xx*a1*yy*+zz*a2*+a3-", {"a1": 2.0, "a2": 0.5, "a3": 150.0})
+
+
+def square(x):
+    return x * x
+
+
+def fail_on_three(x):
+    if x == 3:
+        raise ValueError("three is not allowed")
+    return x + 100
+
+
+def slow_identity(x):
+    time.sleep(0.01 * (x % 3))
+    return x
+
+
+# -- generic map ------------------------------------------------------------------------------
+@pytest.mark.parametrize("workers", [1, 2])
+def test_map_yields_every_index_once_with_its_result(workers):
+    with LocalExecutor(max_workers=workers) as ex:
+        got = list(ex.map(slow_identity, range(12)))
+    assert sorted(i for i, _ in got) == list(range(12))
+    assert all(i == r for i, r in got)
+
+
+def test_run_collects_in_input_order_with_extra_args():
+    def add(x, y):
+        return x + y
+
+    with LocalExecutor(2) as ex:
+        assert ex.run(add, [5, 1, 3], args=(10,)) == [15, 11, 13]
+
+
+def test_a_failing_task_is_reported_and_the_rest_complete():
+    with LocalExecutor(2) as ex:
+        out = ex.run(fail_on_three, range(6))
+    err = out[3]
+    assert isinstance(err, TaskError)
+    assert err.index == 3 and err.kind == "input"
+    assert "ValueError" in err.message and "three is not allowed" in err.message
+    assert "fail_on_three" in err.details  # the traceback travels for debugging
+    assert [r for i, r in enumerate(out) if i != 3] == [100, 101, 102, 104, 105]
+
+
+def test_progress_accepts_tqdm_like_objects_and_callables():
+    class Bar:
+        n = 0
+
+        def update(self, k):
+            self.n += k
+
+    bar = Bar()
+    seen = []
+    with LocalExecutor(2) as ex:
+        ex.run(square, range(7), progress=bar)
+        ex.run(square, range(4), progress=lambda i, r: seen.append((i, r)))
+    assert bar.n == 7
+    assert sorted(seen) == [(0, 0), (1, 1), (2, 4), (3, 9)]
+
+
+def test_local_executor_really_runs_tasks_concurrently():
+    barrier = threading.Barrier(2, timeout=5)
+
+    def meet(_):
+        barrier.wait()  # deadlocks (then times out) unless two tasks run at once
+        return True
+
+    with LocalExecutor(2) as ex:
+        assert ex.run(meet, range(2)) == [True, True]
+
+
+def test_empty_batch():
+    with LocalExecutor(2) as ex:
+        assert ex.run(square, []) == []
+
+
+def test_local_scatter_is_the_object_itself():
+    obj = np.arange(5)
+    with LocalExecutor() as ex:
+        assert ex.scatter(obj) is obj
+
+
+# -- choosing an executor ----------------------------------------------------------------------
+def test_get_executor_defaults_to_local_threads(monkeypatch):
+    monkeypatch.delenv(ENV_SCHEDULER, raising=False)
+    ex = get_executor()
+    assert isinstance(ex, LocalExecutor)
+    monkeypatch.setenv(ENV_SCHEDULER, "local")
+    assert isinstance(get_executor(), LocalExecutor)
+    monkeypatch.setenv(ENV_SCHEDULER, "  ")
+    assert isinstance(get_executor(max_workers=1), LocalExecutor)
+    assert get_executor(max_workers=1).max_workers == 1
+
+
+def test_get_executor_reads_the_environment_and_reports_unreachable_schedulers(monkeypatch):
+    # Port 9 (discard) on loopback: nothing listens there, so the connection is refused.
+    monkeypatch.setenv(ENV_SCHEDULER, "tcp://127.0.0.1:9")
+    t0 = time.perf_counter()
+    with pytest.raises(ConnectionError, match="127.0.0.1:9"):
+        get_executor(timeout=1.0)
+    assert time.perf_counter() - t0 < 20
+
+
+def test_local_executor_validates_max_workers():
+    with pytest.raises(ValueError):
+        LocalExecutor(0)
+
+
+# -- records -----------------------------------------------------------------------------------
+def test_render_settings_normalise_and_validate():
+    s = RenderSettings(size=64, grid=20, domain=[-1, 1, -2, 2, -3, 3])
+    assert s.size == (64, 64) and s.grid == (20, 20, 20)
+    assert s.domain == ((-1.0, 1.0), (-2.0, 2.0), (-3.0, 3.0))
+    for bad in (dict(size=0), dict(grid=1), dict(method="cubic"), dict(samples=0),
+                dict(domain=[1, 0, 0, 1, 0, 1]), dict(iso=float("nan")), dict(dtype="int8")):
+        with pytest.raises(ValueError):
+            RenderSettings(**bad)
+
+
+def test_task_error_names_the_surface():
+    err = TaskError(4, "xx*+", "FormatError: <task>:1:4: '+' needs two operands")
+    assert str(err).startswith("surface 5 (xx*+): FormatError")
+
+
+def test_equation_tasks_travel_as_text_and_parse_back_exactly():
+    from ga.postfix import parse_postfix
+
+    expr = parse_postfix(TORUS.postfix, TORUS.constants)
+    task = as_task(expr)
+    assert isinstance(task.postfix, str) and task.constants == {"a1": 12.0, "a2": 5.0, "a3": 4.0}
+    assert task.expr() == expr
+    # A sequence of constants is read as a1, a2, ... (the renderer files' numbering).
+    assert EquationTask(TORUS.postfix, (12.0, 5.0, 4.0)).expr() == expr
+    assert as_task(("xx*a1-", {"a1": 2.0})).expr() == parse_postfix("xx*a1-", {"a1": 2.0})
+    with pytest.raises(TypeError):
+        as_task(3.0)

@@ -1,0 +1,203 @@
+"""``workbench render FILE -o OUT.png`` – the paper's equation renderer, by DSR.
+
+An equation-renderer file (grid line, layout line, equations with their constants) becomes one
+contact sheet in the file's layout, each tile numbered; a volume file (``.npy``, or any format
+``workbench.volume_io.load_volume`` reads) becomes one image of its iso-surface.
+
+Rendering an equation file imports neither VTK nor PyVista (only reading a VTK-format volume
+may), which is what keeps it quick to start.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+# Suffixes read as volumes; everything else is read as an equation-renderer file.
+VOLUME_SUFFIXES = (".npy", ".vti", ".vtk", ".vtr", ".mha", ".mhd", ".nrrd", ".nhdr", ".nii", ".nii.gz", ".img")
+
+_HELP = "render every equation of an equation-renderer file (or a volume) to a PNG by DSR"
+
+_EPILOG = """\
+examples:
+  workbench render examples/data/paper_renderer.txt -o sheet.png
+  workbench render gen3.txt -o gen3.png --size 150 --grid 40 --samples 4
+  workbench render head.npy --iso 80 -o head.png --size 800x600 --shadows
+  workbench render gen3.txt -o gen3.png --scheduler tcp://10.0.0.5:8786
+
+The executor is local threads unless --scheduler (or WORKBENCH_SCHEDULER) names a Dask scheduler.
+"""
+
+
+def _size(text: str) -> tuple[int, int]:
+    parts = text.lower().replace("×", "x").split("x")
+    try:
+        values = [int(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size must be N or WxH, got {text!r}") from None
+    if len(values) == 1:
+        values = values * 2
+    if len(values) != 2 or min(values) < 1 or max(values) > 16384:
+        raise argparse.ArgumentTypeError(f"size must be N or WxH with 1 <= N <= 16384, got {text!r}")
+    return (values[0], values[1])
+
+
+def _grid(text: str) -> tuple[int, int, int]:
+    parts = text.lower().replace("x", ",").split(",")
+    try:
+        values = [int(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"grid must be N or NX,NY,NZ, got {text!r}") from None
+    if len(values) == 1:
+        values = values * 3
+    if len(values) != 3 or min(values) < 2 or max(values) > 2048:
+        raise argparse.ArgumentTypeError(f"grid must be N or NX,NY,NZ with 2 <= N <= 2048, got {text!r}")
+    return tuple(values)  # type: ignore[return-value]
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "render",
+        help=_HELP,
+        description=_HELP + ".",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("file", metavar="FILE", help="equation-renderer file, or a volume (.npy, .vti, .vtk, .nii, ...)")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.png", help="PNG to write (atomically)")
+    p.add_argument("--size", type=_size, default=None, metavar="N|WxH",
+                   help="tile size for equation files (default 200), image size for volumes (default 500)")
+    p.add_argument("--grid", type=_grid, default=None, metavar="N|NX,NY,NZ",
+                   help="voxel grid, overriding the file's grid line")
+    p.add_argument("--method", choices=("linear", "exact"), default="linear",
+                   help="DSR accuracy mode: the paper's linear span test, or the exact trilinear root "
+                        "(default: linear)")
+    p.add_argument("--samples", type=_positive_int, default=1, metavar="N", help="samples per pixel (default 1)")
+    p.add_argument("--shadows", action="store_true", help="the key light casts shadows")
+    p.add_argument("--domain", type=float, nargs=6, default=None,
+                   metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"),
+                   help="voxelisation box, overriding the file's domain line (default ±29.5 on each axis)")
+    p.add_argument("--iso", type=float, default=0.0, help="iso-value tau of the surface (default 0)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="Dask scheduler address (default: $WORKBENCH_SCHEDULER, else local threads)")
+    p.add_argument("--workers", type=_positive_int, default=None, metavar="N",
+                   help="local threads (default 2); ignored with --scheduler")
+    p.add_argument("--no-numbers", dest="numbers", action="store_false", help="do not number the tiles")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def _is_volume(path: str) -> bool:
+    name = path.lower()
+    return any(name.endswith(s) for s in VOLUME_SUFFIXES)
+
+
+def _load_volume(path: str):
+    import numpy as np
+
+    import dsr
+    from workbench.cli import CliError
+
+    if path.lower().endswith(".npy"):
+        values = np.load(path, allow_pickle=False)
+        if values.ndim != 3:
+            raise CliError(f"{path}: expected a 3-D array, got shape {values.shape}")
+        return dsr.Volume(values)
+    try:
+        from workbench.volume_io import load_volume
+    except ImportError:  # pragma: no cover - volume_io ships with the workbench
+        raise CliError(f"{path}: cannot read this volume format (workbench.volume_io is missing)") from None
+    return load_volume(path)
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    from workbench.atomic import atomic_write_bytes
+    from workbench.cli import CliError
+    from workbench.executor import RenderSettings, TaskError, TileResult, get_executor
+    from workbench.render_sheet import contact_sheet, encode_png, load_equation_file
+
+    out = args.output
+    out_dir = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(out_dir):
+        raise CliError(f"output directory {out_dir} does not exist")
+    if not os.path.exists(args.file):
+        raise FileNotFoundError(f"{args.file}: no such file")
+
+    volume_mode = _is_volume(args.file)
+    try:
+        settings = RenderSettings(
+            size=args.size or ((500, 500) if volume_mode else (200, 200)),
+            iso=args.iso,
+            method=args.method,
+            samples=args.samples,
+            shadows=args.shadows,
+        )
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+
+    if volume_mode:
+        volume = _load_volume(args.file)
+        jobs = None
+    else:
+        eqfile = load_equation_file(args.file)
+        domain = args.domain if args.domain is not None else eqfile.domain
+        try:
+            settings = RenderSettings(
+                size=settings.size, grid=args.grid or eqfile.grid,
+                domain=domain if domain is not None else settings.domain,
+                iso=settings.iso, method=settings.method, samples=settings.samples,
+                shadows=settings.shadows,
+            )
+        except ValueError as exc:
+            raise CliError(str(exc)) from None
+        jobs = eqfile.equations
+        if not jobs:
+            raise CliError(f"{args.file}: the file has no equations")
+
+    try:
+        executor = get_executor(args.scheduler, max_workers=args.workers)
+    except (ConnectionError, RuntimeError) as exc:
+        raise CliError(str(exc)) from None
+
+    total = 1 if volume_mode else len(jobs)
+    with executor, tqdm(total=total, file=sys.stderr, unit="surface" if not volume_mode else "image",
+                        desc="render", disable=args.quiet, leave=False) as bar:
+        if volume_mode:
+            from workbench.executor import fit_camera
+
+            camera = fit_camera(volume, settings)
+            results = executor.render_views(volume, [camera], settings, progress=bar)
+        else:
+            results = executor.render_equations(jobs, settings, progress=bar)
+
+    errors = [r for r in results if isinstance(r, TaskError)]
+    for err in errors:
+        print(f"workbench render: {err}", file=sys.stderr)
+    if volume_mode:
+        if errors:
+            raise CliError(f"{args.file}: {errors[0].message}")
+        image = results[0].rgba()
+        hits = results[0].hits
+        if hits == 0:
+            print(f"workbench render: warning: no surface at iso {settings.iso:g} in {args.file}", file=sys.stderr)
+    else:
+        images = [r.rgba() if isinstance(r, TileResult) else None for r in results]
+        image = contact_sheet(images, eqfile.layout, tile_size=settings.size, numbers=args.numbers)
+    atomic_write_bytes(out, encode_png(image))
+    if not args.quiet:
+        h, w = image.shape[:2]
+        print(f"wrote {out} ({w}x{h}, {total - len(errors)} of {total} rendered)", file=sys.stderr)
+    return 1 if errors else 0

@@ -1,0 +1,683 @@
+"""Where rendering work runs: local threads by default, a Dask cluster when one is named.
+
+One small interface, :class:`Executor`, for every batch of rendering work – a generation of bred
+surfaces, the files of an atlas, an accuracy sweep, several views of one volume:
+
+* :class:`LocalExecutor` – a thread pool on this machine, the default; nothing to start.  The DSR
+  kernel is compiled by numba with ``nogil=True`` and NumPy's voxelisation releases the GIL in its
+  ufunc loops, so two threads keep both cores busy without the cost of pickling anything.
+* :class:`DaskExecutor` – a ``distributed`` cluster at a scheduler address (``tcp://host:8786``),
+  or an existing ``distributed.Client``.
+
+:func:`get_executor` picks one: an explicit address, else the environment variable
+``WORKBENCH_SCHEDULER``, else local threads.  Every command that renders in bulk
+(``workbench render``, ``evolve``, ``accuracy``, ``atlas``) takes ``--scheduler ADDRESS``.
+
+Data movement
+-------------
+* Equations travel as **postfix text and constants** (:class:`EquationTask`), a few hundred bytes,
+  never as pickled trees; the worker parses and voxelises them itself, so no volume is shipped.
+* A volume that exists only as data (a scan) is sent **once** per worker with :meth:`Executor.scatter`
+  (``client.scatter(..., broadcast=True)`` on Dask) and the handle is reused by every task.
+* Results come back as **PNG bytes** (:class:`TileResult`), typically 10–50× smaller than the
+  RGBA array.
+
+Failures
+--------
+* A task whose *worker dies* (crash, OOM kill, lost machine) is rescheduled by the Dask scheduler on
+  another worker; one that keeps killing workers (``distributed.scheduler.allowed-failures``, 3 by
+  default) comes back as a :class:`TaskError` instead of failing the batch.  Exceptions that escape
+  a task for environmental reasons (``MemoryError``, ``OSError``) are retried ``retries`` times.
+* A task that fails on its *input* (a bad equation, a surface that cannot be framed) returns a
+  :class:`TaskError` naming the surface and the reason; the rest of the batch completes.
+
+Determinism
+-----------
+Rendering is a pure function of (equation, settings): no clocks, no random state, PNG encoding
+with fixed parameters.  So the PNG bytes of a tile are **identical whichever executor ran it**, on
+however many workers, in whatever order (tested).
+
+Examples
+--------
+>>> from workbench.executor import LocalExecutor, RenderSettings
+>>> settings = RenderSettings(size=(64, 64), grid=20)
+>>> with LocalExecutor(max_workers=2) as ex:                       # doctest: +SKIP
+...     tiles = ex.render_equations(["xx*yy*+zz*+a1-"], settings)   # constants: a1 = 1
+"""
+
+from __future__ import annotations
+
+import abc
+import concurrent.futures as _cf
+import math
+import os
+import socket
+import time
+import traceback
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
+
+import numpy as np
+
+__all__ = [
+    "ENV_SCHEDULER",
+    "Executor",
+    "LocalExecutor",
+    "DaskExecutor",
+    "get_executor",
+    "RenderSettings",
+    "EquationTask",
+    "TileResult",
+    "TaskError",
+    "as_task",
+    "render_equation_task",
+    "render_view_task",
+    "render_volume_tile",
+    "fit_camera",
+    "make_scene",
+    "voxelise_task",
+]
+
+#: Environment variable naming a Dask scheduler address; empty or unset means local threads.
+ENV_SCHEDULER = "WORKBENCH_SCHEDULER"
+
+# Exceptions that say "this machine had a problem", not "this input is bad": worth a retry
+# elsewhere.  Everything else raised by a task is reported as a TaskError for that input.
+_ENVIRONMENTAL = (MemoryError, OSError)
+
+
+# =============================================================================================
+# Task and result records (plain, small, picklable)
+# =============================================================================================
+@dataclass(frozen=True)
+class RenderSettings:
+    """How to turn one surface (or one volume) into one image tile.
+
+    Parameters
+    ----------
+    size : (width, height) int, default: (200, 200)
+        Image size in pixels (an int means a square).
+    grid : int or (nx, ny, nz), default: 40
+        Voxelisation grid for equations (ignored for volumes).
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax)), default: dsr.DEFAULT_DOMAIN
+        World box voxelised for equations.
+    iso : float, default: 0.0
+        Iso-value τ of the surface.
+    method : {"linear", "exact"}, default: "linear"
+        DSR accuracy mode (``dsr.render``'s ``method``).
+    samples : int, default: 1
+        Samples per pixel.
+    shadows : bool, default: False
+        Whether the key light casts shadows.
+    direction : (3,) float, default: (1, -1.4, 0.9)
+        Direction from the surface towards the eye; the camera is fitted to the surface's
+        transverse cells (``dsr.Camera.fit``).
+    dtype : {"float32", "float64"}, default: "float32"
+        Voxel storage type for equations.
+    """
+
+    size: tuple[int, int] = (200, 200)
+    grid: tuple[int, int, int] = (40, 40, 40)
+    domain: tuple = ((-29.5, 29.5), (-29.5, 29.5), (-29.5, 29.5))
+    iso: float = 0.0
+    method: str = "linear"
+    samples: int = 1
+    shadows: bool = False
+    direction: tuple[float, float, float] = (1.0, -1.4, 0.9)
+    dtype: str = "float32"
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        size = (self.size, self.size) if np.isscalar(self.size) else tuple(self.size)
+        if len(size) != 2 or min(int(s) for s in size) < 1:
+            raise ValueError(f"size must be (width, height) >= 1, got {self.size!r}")
+        set_(self, "size", (int(size[0]), int(size[1])))
+        grid = (self.grid,) * 3 if np.isscalar(self.grid) else tuple(self.grid)
+        if len(grid) != 3 or min(int(g) for g in grid) < 2:
+            raise ValueError(f"grid must be three integers >= 2, got {self.grid!r}")
+        set_(self, "grid", tuple(int(g) for g in grid))
+        dom = np.asarray(self.domain, float).reshape(-1)
+        if dom.shape != (6,) or not np.all(np.isfinite(dom)) or not np.all(dom[1::2] > dom[::2]):
+            raise ValueError(f"domain must be xmin xmax ymin ymax zmin zmax with min < max, got {self.domain!r}")
+        set_(self, "domain", tuple((float(dom[2 * i]), float(dom[2 * i + 1])) for i in range(3)))
+        if self.method not in ("linear", "exact"):
+            raise ValueError(f"method must be 'linear' or 'exact', got {self.method!r}")
+        if int(self.samples) != self.samples or int(self.samples) < 1:
+            raise ValueError(f"samples must be a positive integer, got {self.samples!r}")
+        set_(self, "samples", int(self.samples))
+        set_(self, "iso", float(self.iso))
+        if not math.isfinite(self.iso):
+            raise ValueError(f"iso must be finite, got {self.iso}")
+        set_(self, "shadows", bool(self.shadows))
+        set_(self, "direction", tuple(float(v) for v in self.direction))
+        if self.dtype not in ("float32", "float64"):
+            raise ValueError(f"dtype must be 'float32' or 'float64', got {self.dtype!r}")
+
+    @property
+    def width(self) -> int:
+        return self.size[0]
+
+    @property
+    def height(self) -> int:
+        return self.size[1]
+
+
+@dataclass(frozen=True)
+class EquationTask:
+    """One surface to render, in its wire form: postfix text plus constant values.
+
+    Parameters
+    ----------
+    postfix : str
+        The equation in the paper's postfix notation (``ga.postfix.to_postfix``).
+    constants : mapping of str to float, or sequence of float
+        Values of the constants named in ``postfix``: ``{"a1": 12.0, "a2": 5.0}``, or a sequence
+        ``[12.0, 5.0]`` read as a1, a2, … (the renderer files' numbering).
+    label : str, default: ""
+        Free text carried back in errors (e.g. ``"generation 3, #17"``).
+    """
+
+    postfix: str
+    constants: Mapping[str, float] | tuple[float, ...] = ()
+    label: str = ""
+
+    def __post_init__(self):
+        consts = self.constants
+        if isinstance(consts, Mapping):
+            consts = tuple((str(k), float(v)) for k, v in consts.items())
+            object.__setattr__(self, "constants", dict(consts))
+        else:
+            object.__setattr__(self, "constants", tuple(float(v) for v in consts))
+        object.__setattr__(self, "postfix", str(self.postfix))
+
+    @classmethod
+    def from_expr(cls, expr, label: str = "") -> "EquationTask":
+        """The wire form of a ``ga.Expr`` (constants renamed a1, a2, … if they clash)."""
+        from ga.postfix import to_postfix
+
+        if not expr.has_consistent_constants():
+            expr = expr.renamed_constants()
+        return cls(to_postfix(expr), dict(expr.constants), label)
+
+    def expr(self, *, path: str | None = None):
+        """Parse back into a ``ga.Expr`` (raises ``ga.errors.FormatError`` on bad text)."""
+        from ga.postfix import parse_postfix
+
+        if isinstance(self.constants, dict):
+            return parse_postfix(self.postfix, self.constants, path=path or "<task>")
+        return parse_postfix(self.postfix, list(self.constants), path=path or "<task>", base=1)
+
+
+@dataclass(frozen=True)
+class TaskError:
+    """A task that failed on its input: which one, what it was, and why.
+
+    Attributes
+    ----------
+    index : int
+        Position of the task in the batch (0-based).
+    equation : str
+        The task's input as text – the postfix equation for a surface.
+    message : str
+        One line: the exception type and message.
+    kind : {"input", "worker"}
+        ``"input"`` – the task raised on its input; ``"worker"`` – it kept killing its workers.
+    details : str
+        The formatted traceback (empty for worker deaths).
+    """
+
+    index: int
+    equation: str
+    message: str
+    kind: str = "input"
+    details: str = field(default="", repr=False, compare=False)
+
+    def __str__(self) -> str:
+        eq = self.equation if len(self.equation) <= 80 else self.equation[:77] + "..."
+        return f"surface {self.index + 1} ({eq}): {self.message}"
+
+
+@dataclass(frozen=True, eq=False)
+class TileResult:
+    """One rendered tile, as it comes back from a worker.
+
+    Attributes
+    ----------
+    png : bytes
+        The shaded RGBA image, PNG-encoded (deterministic bytes, see :mod:`workbench.render_sheet`).
+    width, height : int
+        Image size in pixels.
+    counters : dict
+        ``dsr.render``'s counters (rays, cells_visited, hits, …).
+    voxelise_seconds, render_seconds : float
+        Wall time on the worker (zero for voxelisation of a scattered volume).
+    worker : str
+        ``host:pid`` of the process that rendered it.
+    """
+
+    png: bytes
+    width: int
+    height: int
+    counters: dict = field(default_factory=dict)
+    voxelise_seconds: float = 0.0
+    render_seconds: float = 0.0
+    worker: str = ""
+
+    def rgba(self) -> np.ndarray:
+        """The decoded image, (height, width, 4) uint8."""
+        from .render_sheet import decode_png
+
+        return decode_png(self.png)
+
+    @property
+    def hits(self) -> int:
+        return int(self.counters.get("hits", 0))
+
+
+def as_task(item) -> EquationTask:
+    """Normalise one equation: an :class:`EquationTask`, a ``ga.Expr``, ``(postfix, constants)``
+    or a bare postfix string (constants then must be absent)."""
+    if isinstance(item, EquationTask):
+        return item
+    if isinstance(item, str):
+        return EquationTask(item, ())
+    if isinstance(item, tuple) and len(item) in (2, 3) and isinstance(item[0], str):
+        return EquationTask(*item)
+    if hasattr(item, "nodes") and hasattr(item, "constants"):
+        return EquationTask.from_expr(item)
+    raise TypeError(
+        f"an equation must be an EquationTask, a ga.Expr, (postfix, constants) or a postfix string, "
+        f"not {type(item).__name__}"
+    )
+
+
+def _describe(item) -> str:
+    if isinstance(item, EquationTask):
+        return item.postfix
+    postfix = getattr(item, "postfix", None)
+    if isinstance(postfix, str):
+        return postfix
+    text = repr(item)
+    return text if len(text) <= 200 else text[:197] + "..."
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _guarded(fn: Callable, index: int, item, *args):
+    """Run one task; its input's failures become a TaskError, the machine's failures propagate."""
+    try:
+        return fn(item, *args)
+    except _ENVIRONMENTAL:
+        raise
+    except Exception as exc:  # noqa: BLE001 - the whole point: one bad surface must not sink the batch
+        return TaskError(index, _describe(item), _one_line(exc), "input", traceback.format_exc())
+
+
+def _notify(progress, index, result) -> None:
+    if progress is None:
+        return
+    update = getattr(progress, "update", None)
+    if update is not None:
+        update(1)
+    else:
+        progress(index, result)
+
+
+# =============================================================================================
+# Executors
+# =============================================================================================
+class Executor(abc.ABC):
+    """Runs a batch of independent tasks and hands back each result or :class:`TaskError`.
+
+    Subclasses implement :meth:`map` and :meth:`scatter`; the rendering conveniences
+    (:meth:`render_equations`, :meth:`render_views`) are built on those two and so behave the same
+    on every executor.  Executors are context managers (``close`` on exit).
+    """
+
+    #: Short name for logs and benchmark tables.
+    name: str = "executor"
+
+    @abc.abstractmethod
+    def map(
+        self, fn: Callable, items: Iterable, *, args: Sequence = (), progress=None
+    ) -> Iterator[tuple[int, Any]]:
+        """Run ``fn(item, *args)`` for every item; yield ``(index, result)`` as each completes.
+
+        Parameters
+        ----------
+        fn : callable
+            A module-level function (workers import it by name) that is a pure function of its
+            arguments.
+        items : iterable
+            Task inputs; each should be small (postfix text, not trees or volumes).
+        args : sequence, default: ()
+            Extra arguments passed to every call, e.g. :class:`RenderSettings` or a handle from
+            :meth:`scatter`.
+        progress : tqdm-like or callable, optional
+            ``progress.update(1)`` – or ``progress(index, result)`` – after each task.
+
+        Yields
+        ------
+        (int, object)
+            The item's 0-based index and ``fn``'s return value, or a :class:`TaskError` if the task
+            failed on its input (or kept killing workers).  Order of completion, not of input;
+            every index appears exactly once.
+        """
+
+    def run(self, fn: Callable, items: Iterable, *, args: Sequence = (), progress=None) -> list:
+        """:meth:`map`, collected in input order."""
+        items = list(items)
+        out: list = [None] * len(items)
+        for index, result in self.map(fn, items, args=args, progress=progress):
+            out[index] = result
+        return out
+
+    @abc.abstractmethod
+    def scatter(self, obj):
+        """Place a large object (a volume) where the tasks run, once; returns a handle that
+        :meth:`map` accepts in ``args`` in place of the object."""
+
+    def close(self) -> None:
+        """Release the executor's resources (threads, the client connection)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # -- rendering conveniences -------------------------------------------------------------
+    def render_equations(
+        self, equations: Iterable, settings: RenderSettings | None = None, *, progress=None
+    ) -> list:
+        """Voxelise and render every equation on the executor's workers.
+
+        Parameters
+        ----------
+        equations : iterable
+            :class:`EquationTask` s, ``ga.Expr`` s, ``(postfix, constants)`` pairs or postfix
+            strings (see :func:`as_task`).
+        settings : RenderSettings, optional
+            Shared by every tile; default ``RenderSettings()``.
+        progress : tqdm-like or callable, optional
+            Advanced once per finished surface.
+
+        Returns
+        -------
+        list of TileResult or TaskError
+            In input order.
+        """
+        tasks = [as_task(e) for e in equations]
+        return self.run(render_equation_task, tasks, args=(settings or RenderSettings(),), progress=progress)
+
+    def render_views(
+        self, volume, cameras: Iterable, settings: RenderSettings | None = None, *, progress=None
+    ) -> list:
+        """Render one (scanned) volume from several cameras; the volume is scattered once.
+
+        Returns a list of :class:`TileResult` or :class:`TaskError`, one per camera, in order.
+        """
+        handle = self.scatter(volume)
+        return self.run(
+            render_view_task, list(cameras), args=(handle, settings or RenderSettings()), progress=progress
+        )
+
+
+class LocalExecutor(Executor):
+    """Threads on this machine (the default executor).
+
+    Parameters
+    ----------
+    max_workers : int, optional
+        Thread count; default ``min(2, os.cpu_count())``.  The DSR kernel runs without the GIL,
+        so threads use every core.
+    """
+
+    name = "local"
+
+    def __init__(self, max_workers: int | None = None):
+        if max_workers is None:
+            max_workers = min(2, os.cpu_count() or 1)
+        if int(max_workers) < 1:
+            raise ValueError(f"max_workers must be >= 1, got {max_workers}")
+        self.max_workers = int(max_workers)
+        self._pool: _cf.ThreadPoolExecutor | None = None
+
+    def _get_pool(self) -> _cf.ThreadPoolExecutor:
+        if self._pool is None:
+            self._pool = _cf.ThreadPoolExecutor(self.max_workers, thread_name_prefix="workbench")
+        return self._pool
+
+    def map(self, fn, items, *, args=(), progress=None):
+        items = list(items)
+        if not items:
+            return
+        if self.max_workers == 1:
+            for index, item in enumerate(items):
+                result = _guarded(fn, index, item, *args)
+                _notify(progress, index, result)
+                yield index, result
+            return
+        pool = self._get_pool()
+        futures = {pool.submit(_guarded, fn, i, item, *args): i for i, item in enumerate(items)}
+        try:
+            for fut in _cf.as_completed(futures):
+                index = futures[fut]
+                try:
+                    result = fut.result()
+                except _ENVIRONMENTAL as exc:
+                    # No "elsewhere" to retry on for one machine: report it against the input.
+                    result = TaskError(index, _describe(items[index]), _one_line(exc), "input",
+                                       traceback.format_exc())
+                _notify(progress, index, result)
+                yield index, result
+        finally:
+            for fut in futures:
+                fut.cancel()
+
+    def scatter(self, obj):
+        return obj  # shared memory: the object itself is the handle
+
+    def close(self):
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def __repr__(self):
+        return f"LocalExecutor(max_workers={self.max_workers})"
+
+
+class DaskExecutor(Executor):
+    """A Dask ``distributed`` cluster.
+
+    Parameters
+    ----------
+    address : str or distributed.Client
+        Scheduler address (``"tcp://10.0.0.5:8786"``) – the executor then owns the connection and
+        closes it – or an existing client, which is left open.
+    retries : int, default: 2
+        Extra attempts for a task that raised an environmental error (``MemoryError``,
+        ``OSError``).  Worker deaths are handled by the scheduler (``allowed-failures``).
+    timeout : float, default: 10
+        Seconds to wait for the scheduler when connecting.
+
+    Notes
+    -----
+    Functions run on the workers must be importable there (this project installed on every
+    worker); tasks carry postfix text, not trees, and results come back as PNG bytes.
+    """
+
+    name = "dask"
+
+    def __init__(self, address, *, retries: int = 2, timeout: float = 10.0):
+        try:
+            from distributed import Client
+        except ImportError as exc:  # pragma: no cover - dask is in the test and cluster extras
+            raise RuntimeError(
+                "a Dask scheduler was named but dask.distributed is not installed "
+                "(pip install 'dsr-workbench[cluster]')"
+            ) from exc
+        if isinstance(address, Client):
+            self.client = address
+            self._owns_client = False
+        else:
+            try:
+                self.client = Client(str(address), timeout=timeout, set_as_default=False)
+            except (OSError, TimeoutError) as exc:
+                raise ConnectionError(f"cannot reach the Dask scheduler at {address}: {_one_line(exc)}") from exc
+            self._owns_client = True
+        self.retries = int(retries)
+
+    @property
+    def address(self) -> str:
+        return self.client.scheduler.address
+
+    def map(self, fn, items, *, args=(), progress=None):
+        from distributed import KilledWorker, as_completed
+
+        items = list(items)
+        if not items:
+            return
+        futures = [
+            self.client.submit(_guarded, fn, i, item, *args, retries=self.retries, pure=False)
+            for i, item in enumerate(items)
+        ]
+        index_of = {fut.key: i for i, fut in enumerate(futures)}
+        try:
+            for fut in as_completed(futures):
+                index = index_of[fut.key]
+                try:
+                    result = fut.result()
+                except KilledWorker as exc:
+                    result = TaskError(index, _describe(items[index]),
+                                       f"its worker died repeatedly ({_one_line(exc)})", "worker")
+                except Exception as exc:  # noqa: BLE001 - retries exhausted: report, keep going
+                    result = TaskError(index, _describe(items[index]), _one_line(exc), "input",
+                                       "".join(traceback.format_exception(exc)))
+                fut.release()
+                _notify(progress, index, result)
+                yield index, result
+        finally:
+            self.client.cancel([f for f in futures if not f.done()])
+
+    def scatter(self, obj):
+        # broadcast: every worker gets its copy up front, so no task waits on a transfer.
+        return self.client.scatter(obj, broadcast=True, hash=False)
+
+    def close(self):
+        if self._owns_client:
+            self.client.close()
+
+    def __repr__(self):
+        return f"DaskExecutor({self.address!r})"
+
+
+def get_executor(scheduler=None, *, max_workers: int | None = None, timeout: float = 10.0) -> Executor:
+    """The executor the user asked for.
+
+    Parameters
+    ----------
+    scheduler : str, distributed.Client or None
+        A Dask scheduler address or client; ``None`` reads :data:`ENV_SCHEDULER`
+        (``WORKBENCH_SCHEDULER``); empty, unset or ``"local"`` gives local threads.
+    max_workers : int, optional
+        Threads for the local executor.
+    timeout : float, default: 10
+        Seconds to wait for a named scheduler.
+
+    Raises
+    ------
+    ConnectionError
+        If a scheduler is named but cannot be reached (one line, for the CLI).
+    """
+    if scheduler is None:
+        scheduler = os.environ.get(ENV_SCHEDULER, "").strip() or None
+    if scheduler is None or (isinstance(scheduler, str) and scheduler.strip().lower() in ("", "local")):
+        return LocalExecutor(max_workers)
+    return DaskExecutor(scheduler, timeout=timeout)
+
+
+# =============================================================================================
+# Rendering tasks (run on the workers; module-level so that workers import them by name)
+# =============================================================================================
+def _worker_id() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def key_light_direction(settings: RenderSettings) -> tuple[float, float, float]:
+    """Direction the shadow-casting key light travels: from above the eye and a little left.
+
+    A headlight casts no visible shadow (every shadow hides behind what casts it), so
+    ``shadows=True`` swaps the headlight for this light.
+    """
+    d = np.asarray(settings.direction, float)
+    d = d / np.linalg.norm(d)
+    up = np.array([0.0, 0.0, 1.0])
+    left = np.cross(up, d)
+    n = np.linalg.norm(left)
+    left = left / n if n > 0 else np.zeros(3)
+    travel = -(d + 0.8 * up + 0.4 * left)
+    return tuple(float(v) for v in travel / np.linalg.norm(travel))
+
+
+def make_scene(settings: RenderSettings):
+    """The ``dsr.Scene`` of a tile: a headlight, or a shadow-casting key light; ``samples``."""
+    import dsr
+
+    if settings.shadows:
+        lights = (dsr.Light.directional(key_light_direction(settings), casts_shadows=True),)
+    else:
+        lights = (dsr.Light.headlight(),)
+    return dsr.Scene(lights=lights, samples=settings.samples)
+
+
+def fit_camera(volume, settings: RenderSettings):
+    import dsr
+
+    bounds = dsr.transverse_bounds(volume, settings.iso)
+    if bounds is None:
+        bounds = volume.bounds  # nothing to frame: show the (empty) grid
+    return dsr.Camera.fit(bounds, settings.width, settings.height, direction=settings.direction)
+
+
+def render_volume_tile(volume, settings: RenderSettings, camera=None, *,
+                       voxelise_seconds: float = 0.0) -> TileResult:
+    """Render one volume into a :class:`TileResult` (camera fitted to the surface if not given)."""
+    import dsr
+
+    from .render_sheet import encode_png
+
+    t0 = time.perf_counter()
+    if camera is None:
+        camera = fit_camera(volume, settings)
+    result = dsr.render(volume, camera, make_scene(settings), iso=settings.iso, method=settings.method,
+                         outputs=("rgba",))
+    png = encode_png(result.rgba)
+    seconds = time.perf_counter() - t0
+    counters = {k: (int(v) if isinstance(v, (int, np.integer)) else v) for k, v in dict(result.counters).items()}
+    return TileResult(png, camera.width, camera.height, counters, voxelise_seconds, seconds, _worker_id())
+
+
+def voxelise_task(task: EquationTask, settings: RenderSettings):
+    """Parse and voxelise one equation on the grid and domain of ``settings`` → ``dsr.Volume``."""
+    import dsr
+    from ga.evaluate import compile_expr
+
+    expr = task.expr()
+    return dsr.voxelise(compile_expr(expr), settings.grid, settings.domain, np.dtype(settings.dtype))
+
+
+def render_equation_task(task: EquationTask, settings: RenderSettings) -> TileResult:
+    """The worker side of :meth:`Executor.render_equations`: parse, voxelise, render, encode."""
+    t0 = time.perf_counter()
+    volume = voxelise_task(task, settings)
+    t1 = time.perf_counter()
+    return render_volume_tile(volume, settings, voxelise_seconds=t1 - t0)
+
+
+def render_view_task(camera, volume, settings: RenderSettings) -> TileResult:
+    """The worker side of :meth:`Executor.render_views`: one camera of a scattered volume."""
+    return render_volume_tile(volume, settings, camera)

@@ -1,0 +1,410 @@
+"""The paper's *equation renderer*: every equation of a file rendered into one numbered sheet.
+
+This module (and everything it imports) is NumPy + numba + zlib only – no VTK, no PyVista, no
+matplotlib, no Pillow – so that rendering an equation file starts fast and works where no OpenGL
+exists.  It provides
+
+* :func:`encode_png` / :func:`decode_png` – a small deterministic PNG codec (8-bit gray, RGB,
+  RGBA), the wire format of rendered tiles and the format of sheets on disk;
+* :func:`contact_sheet` – tiles laid out in a grid, each numbered with the bitmap font of
+  :mod:`workbench.bitmap_font`, failed tiles marked;
+* :func:`render_equations_sheet` / :func:`render_equation_file` – voxelise, render and tile a
+  whole file through an :class:`~workbench.executor.Executor`.
+
+Examples
+--------
+>>> import numpy as np
+>>> from workbench.render_sheet import contact_sheet, encode_png, decode_png
+>>> tiles = [np.full((32, 32, 4), 200, np.uint8) for _ in range(3)]
+>>> sheet = contact_sheet(tiles, (1, 3))
+>>> sheet.shape
+(32, 100, 3)
+>>> np.array_equal(decode_png(encode_png(sheet)), sheet)
+True
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import zlib
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from .bitmap_font import draw_text, text_size
+
+__all__ = [
+    "encode_png",
+    "decode_png",
+    "contact_sheet",
+    "tile_label_scale",
+    "SheetResult",
+    "render_equations_sheet",
+    "render_equation_file",
+    "EquationFile",
+    "load_equation_file",
+]
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_COLOR_TYPES = {1: 0, 2: 4, 3: 2, 4: 6}  # channels -> PNG colour type (gray, gray+alpha, RGB, RGBA)
+_CHANNELS = {v: k for k, v in _COLOR_TYPES.items()}
+
+#: Sheet background (between and behind tiles), RGB.
+SHEET_BACKGROUND = (24, 24, 28)
+#: Fill of a tile whose surface failed to render, RGB.
+ERROR_FILL = (90, 20, 24)
+
+
+# =============================================================================================
+# PNG
+# =============================================================================================
+def _chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+
+def encode_png(image: np.ndarray, *, level: int = 6) -> bytes:
+    """Encode an 8-bit image as PNG bytes – the same bytes for the same pixels, always.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W) or (H, W, C), uint8
+        C = 1 (gray), 2 (gray + alpha), 3 (RGB) or 4 (RGBA).  Row 0 is the top of the image.
+    level : int, default: 6
+        zlib compression level (0–9).
+
+    Returns
+    -------
+    bytes
+        A PNG with IHDR, one IDAT and IEND only (no timestamps, no text), every row with the "Up"
+        filter – cheap to compute in NumPy and good on rendered images, whose rows change little.
+    """
+    img = np.asarray(image)
+    if img.ndim == 2:
+        img = img[:, :, None]
+    if img.ndim != 3 or img.shape[2] not in _COLOR_TYPES or img.dtype != np.uint8:
+        raise ValueError(f"image must be (H, W[, 1|2|3|4]) uint8, got shape {img.shape} dtype {img.dtype}")
+    h, w, c = img.shape
+    if h < 1 or w < 1:
+        raise ValueError(f"image must be at least 1x1, got {w}x{h}")
+    rows = np.ascontiguousarray(img).reshape(h, w * c)
+    up = rows.copy()
+    up[1:] -= rows[:-1]  # uint8 wraps: the filter is defined modulo 256
+    raw = np.empty((h, w * c + 1), np.uint8)
+    raw[:, 0] = 2  # filter type "Up"
+    raw[:, 1:] = up
+    ihdr = struct.pack(">IIBBBBB", w, h, 8, _COLOR_TYPES[c], 0, 0, 0)
+    return (
+        _PNG_SIGNATURE
+        + _chunk(b"IHDR", ihdr)
+        + _chunk(b"IDAT", zlib.compress(raw.tobytes(), level))
+        + _chunk(b"IEND", b"")
+    )
+
+
+def _unfilter(kind: int, line: np.ndarray, prev: np.ndarray, bpp: int) -> np.ndarray:
+    if kind == 0:
+        return line
+    if kind == 2:
+        return line + prev
+    if kind == 1:
+        out = line.reshape(-1, bpp).astype(np.uint64).cumsum(axis=0)
+        return (out % 256).astype(np.uint8).reshape(-1)
+    out = np.empty_like(line)
+    a = np.int32(0)
+    for i in range(line.size):  # Average and Paeth depend on the reconstructed left neighbour
+        left = int(out[i - bpp]) if i >= bpp else 0
+        above = int(prev[i])
+        if kind == 3:
+            pred = (left + above) // 2
+        elif kind == 4:
+            ul = int(prev[i - bpp]) if i >= bpp else 0
+            p = left + above - ul
+            pa, pb, pc = abs(p - left), abs(p - above), abs(p - ul)
+            pred = left if pa <= pb and pa <= pc else (above if pb <= pc else ul)
+        else:
+            raise ValueError(f"bad PNG filter type {kind}")
+        out[i] = (int(line[i]) + pred + a) & 0xFF
+    return out
+
+
+def decode_png(data: bytes) -> np.ndarray:
+    """Decode an 8-bit, non-interlaced, non-palette PNG (e.g. one from :func:`encode_png`).
+
+    Returns
+    -------
+    ndarray, shape (H, W, C), uint8
+        C as stored (1, 2, 3 or 4).
+
+    Raises
+    ------
+    ValueError
+        For data that is not such a PNG (palette, 16-bit or interlaced images are not supported:
+        use Pillow for those).
+    """
+    data = bytes(data)
+    if not data.startswith(_PNG_SIGNATURE):
+        raise ValueError("not a PNG (bad signature)")
+    pos = len(_PNG_SIGNATURE)
+    header = None
+    idat = []
+    while pos + 8 <= len(data):
+        (length,) = struct.unpack(">I", data[pos : pos + 4])
+        kind = data[pos + 4 : pos + 8]
+        body = data[pos + 8 : pos + 8 + length]
+        (crc,) = struct.unpack(">I", data[pos + 8 + length : pos + 12 + length])
+        if zlib.crc32(kind + body) & 0xFFFFFFFF != crc:
+            raise ValueError(f"PNG chunk {kind!r} has a bad CRC")
+        pos += 12 + length
+        if kind == b"IHDR":
+            header = struct.unpack(">IIBBBBB", body)
+        elif kind == b"IDAT":
+            idat.append(body)
+        elif kind == b"IEND":
+            break
+    if header is None:
+        raise ValueError("PNG has no IHDR chunk")
+    w, h, depth, ctype, _, _, interlace = header
+    if depth != 8 or ctype not in _CHANNELS or interlace != 0:
+        raise ValueError(f"unsupported PNG (bit depth {depth}, colour type {ctype}, interlace {interlace})")
+    c = _CHANNELS[ctype]
+    raw = np.frombuffer(zlib.decompress(b"".join(idat)), np.uint8)
+    stride = w * c + 1
+    if raw.size != h * stride:
+        raise ValueError(f"PNG data has {raw.size} bytes, expected {h * stride}")
+    raw = raw.reshape(h, stride)
+    out = np.empty((h, w * c), np.uint8)
+    prev = np.zeros(w * c, np.uint8)
+    kinds = raw[:, 0]
+    if np.all(kinds == 2):  # our own files: one vectorised pass
+        np.cumsum(raw[:, 1:], axis=0, dtype=np.uint8, out=out)
+    else:
+        for r in range(h):
+            prev = out[r] = _unfilter(int(kinds[r]), raw[r, 1:], prev, c)
+    return out.reshape(h, w, c)
+
+
+# =============================================================================================
+# Contact sheet
+# =============================================================================================
+def tile_label_scale(tile_height: int) -> int:
+    """Font scale for tile numbers: digits about a tenth of the tile high, at least 1."""
+    return max(1, int(tile_height) // 70)
+
+
+def _to_rgb(tile: np.ndarray, background) -> np.ndarray:
+    tile = np.asarray(tile)
+    if tile.ndim != 3 or tile.shape[2] not in (3, 4) or tile.dtype != np.uint8:
+        raise ValueError(f"a tile must be (H, W, 3|4) uint8, got shape {tile.shape} dtype {tile.dtype}")
+    if tile.shape[2] == 3:
+        return tile
+    # Composite over the sheet's background in exact integer arithmetic (deterministic).
+    rgb = tile[..., :3].astype(np.uint32)
+    alpha = tile[..., 3:4].astype(np.uint32)
+    bg = np.asarray(background, np.uint32)
+    return ((rgb * alpha + bg * (255 - alpha) + 127) // 255).astype(np.uint8)
+
+
+def contact_sheet(
+    tiles: Sequence[np.ndarray | None],
+    layout: tuple[int, int] | None = None,
+    *,
+    tile_size: tuple[int, int] | None = None,
+    gap: int = 2,
+    numbers: bool = True,
+    first_number: int = 1,
+    background=SHEET_BACKGROUND,
+) -> np.ndarray:
+    """Lay tiles out row by row in a grid, numbered from ``first_number``.
+
+    Parameters
+    ----------
+    tiles : sequence of ndarray (H, W, 3|4) uint8, or None
+        The images, in reading order (left to right, then top to bottom).  ``None`` marks a tile
+        that failed: it is filled with :data:`ERROR_FILL` and labelled ``ERR``.
+    layout : (rows, cols), optional
+        Grid shape; default the squarest grid that holds every tile.  If there are more tiles
+        than cells, rows are added (the column count is kept).
+    tile_size : (width, height), optional
+        Required when every tile is ``None``; otherwise taken from the first image.
+    gap : int, default: 2
+        Pixels of background between tiles.
+    numbers : bool, default: True
+        Draw each tile's number in its top-left corner.
+    first_number : int, default: 1
+        Number of the first tile (the paper numbers equations from 1).
+    background : (3,) int
+        RGB of the gaps and of transparent pixels.
+
+    Returns
+    -------
+    ndarray, shape (rows*H + (rows-1)*gap, cols*W + (cols-1)*gap, 3), uint8
+    """
+    n = len(tiles)
+    first = next((t for t in tiles if t is not None), None)
+    if first is not None:
+        th, tw = np.asarray(first).shape[:2]
+    elif tile_size is not None:
+        tw, th = int(tile_size[0]), int(tile_size[1])
+    else:
+        raise ValueError("tile_size is required when no tile has an image")
+    if layout is None:
+        cols = max(1, math.ceil(math.sqrt(n)))
+        rows = max(1, math.ceil(n / cols))
+    else:
+        rows, cols = int(layout[0]), int(layout[1])
+        if rows < 1 or cols < 1:
+            raise ValueError(f"layout must be at least 1x1, got {layout}")
+        rows = max(rows, math.ceil(n / cols))
+    gap = int(gap)
+    if gap < 0:
+        raise ValueError(f"gap must be >= 0, got {gap}")
+    H = rows * th + (rows - 1) * gap
+    W = cols * tw + (cols - 1) * gap
+    sheet = np.empty((H, W, 3), np.uint8)
+    sheet[...] = np.asarray(background, np.uint8)
+    scale = tile_label_scale(th)
+    for i, tile in enumerate(tiles):
+        r, c = divmod(i, cols)
+        y, x = r * (th + gap), c * (tw + gap)
+        cell = sheet[y : y + th, x : x + tw]
+        if tile is None:
+            cell[...] = np.asarray(ERROR_FILL, np.uint8)
+            lh, lw = text_size("ERR", scale)
+            draw_text(cell, "ERR", ((th - lh) // 2, (tw - lw) // 2), scale=scale,
+                      color=(255, 200, 200), outline=None)
+        else:
+            tile = np.asarray(tile)
+            if tile.shape[:2] != (th, tw):
+                raise ValueError(f"tile {i + 1} is {tile.shape[1]}x{tile.shape[0]}, expected {tw}x{th}")
+            cell[...] = _to_rgb(tile, background)
+        if numbers:
+            draw_text(cell, str(first_number + i), (scale, scale), scale=scale,
+                      color=(255, 255, 255), outline=(0, 0, 0))
+    return sheet
+
+
+# =============================================================================================
+# Equation files → sheets
+# =============================================================================================
+@dataclass(frozen=True)
+class EquationFile:
+    """What the sheet renderer needs from an equation-renderer file.
+
+    Attributes
+    ----------
+    grid : (nx, ny, nz) int
+        The file's voxel grid.
+    layout : (rows, cols) int
+        The file's tile layout.
+    equations : list of ga.Expr
+    domain : ((xmin, xmax), ...) or None
+        The file's ``domain`` line, if any.
+    """
+
+    grid: tuple[int, int, int]
+    layout: tuple[int, int]
+    equations: list
+    domain: tuple | None = None
+
+
+def load_equation_file(path) -> EquationFile:
+    """Read an equation-renderer file with ``ga.files.read_equation_file``.
+
+    Raises ``ga.errors.FormatError`` (path:line:col: message) for bad files.
+    """
+    from ga.files import read_equation_file
+
+    f = read_equation_file(path)
+    grid = tuple(int(g) for g in np.broadcast_to(np.asarray(f.grid), (3,)))
+    layout = tuple(int(v) for v in f.layout)
+    domain = getattr(f, "domain", None)
+    return EquationFile(grid, layout, list(f.equations), domain)
+
+
+@dataclass(frozen=True, eq=False)
+class SheetResult:
+    """A rendered sheet and what went into it.
+
+    Attributes
+    ----------
+    image : ndarray (H, W, 3) uint8
+        The contact sheet.
+    tiles : list of TileResult or TaskError
+        Per equation, in file order.
+    layout : (rows, cols)
+    """
+
+    image: np.ndarray
+    tiles: list = field(default_factory=list)
+    layout: tuple[int, int] = (1, 1)
+
+    @property
+    def errors(self) -> list:
+        from .executor import TaskError
+
+        return [t for t in self.tiles if isinstance(t, TaskError)]
+
+    def png(self) -> bytes:
+        return encode_png(self.image)
+
+
+def render_equations_sheet(
+    equations: Sequence,
+    settings=None,
+    layout: tuple[int, int] | None = None,
+    *,
+    executor=None,
+    progress=None,
+    numbers: bool = True,
+) -> SheetResult:
+    """Render equations through ``executor`` and tile them.
+
+    Parameters
+    ----------
+    equations : sequence
+        Anything :func:`workbench.executor.as_task` accepts (``ga.Expr``, postfix text, …).
+    settings : RenderSettings, optional
+        Per-tile settings (size is the size of one tile).
+    layout : (rows, cols), optional
+        See :func:`contact_sheet`.
+    executor : Executor, optional
+        Default: a :class:`~workbench.executor.LocalExecutor`, closed afterwards.
+    progress : tqdm-like or callable, optional
+        Advanced once per rendered equation.
+    """
+    from .executor import LocalExecutor, RenderSettings, TileResult
+
+    settings = settings or RenderSettings()
+    own = executor is None
+    executor = executor or LocalExecutor()
+    try:
+        results = executor.render_equations(equations, settings, progress=progress)
+    finally:
+        if own:
+            executor.close()
+    images = [r.rgba() if isinstance(r, TileResult) else None for r in results]
+    sheet = contact_sheet(images, layout, tile_size=settings.size, numbers=numbers)
+    return SheetResult(sheet, results, layout or (0, 0))
+
+
+def render_equation_file(path, settings=None, *, executor=None, progress=None,
+                         grid=None, domain=None) -> SheetResult:
+    """Render every equation of an equation-renderer file into one sheet in the file's layout.
+
+    ``grid`` and ``domain`` override the file's; ``settings.grid``/``settings.domain`` are
+    otherwise replaced by the file's values.
+    """
+    from dataclasses import replace
+
+    from .executor import RenderSettings
+
+    f = load_equation_file(path)
+    settings = settings or RenderSettings()
+    settings = replace(
+        settings,
+        grid=grid if grid is not None else f.grid,
+        domain=domain if domain is not None else (f.domain if f.domain is not None else settings.domain),
+    )
+    return render_equations_sheet(f.equations, settings, f.layout, executor=executor, progress=progress)
