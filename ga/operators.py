@@ -1,0 +1,468 @@
+"""Genetic operators on expression trees: the paper's mutation and crossover, blend, bloat control.
+
+All operators are plain functions of immutable :class:`~ga.tree.Expr` trees and a passed-in
+:class:`numpy.random.Generator`; they never modify their inputs (they cannot: trees are
+immutable), so offspring are independent of their parents and of each other.
+
+Rules (M. W. Jones, *Direct Surface Rendering of General and Genetically Bred Implicit
+Surfaces*, section 3)
+--------------------------------------------------------------------------------------------
+Mutation (:func:`mutate`)
+    A *valid* node is chosen uniformly at random (:func:`mutation_points`).  A ``^`` node and
+    every node of the right-hand (exponent) subtree of a ``^`` are invalid; every other node is
+    valid.  Then
+
+    * ``+ - * /`` become one of the *other three* of ``+ - * /``, each with probability 1/3;
+      never ``^``;
+    * ``x y z`` become one of the other two variables, each with probability 1/2;
+    * a number ``c`` becomes ``c * (1 + u)`` with ``u ~ Uniform(-spread, spread)`` (a random
+      percentage, ``spread=0.5`` is ±50 %); a zero, which no percentage can change, becomes
+      ``u`` itself;
+    * unary negation ``neg`` (our extension; the paper's trees have none) mutates by being
+      **removed**: ``-a`` becomes ``a``.  The zero set is unchanged but inside and outside swap,
+      which matters as soon as the tree is crossed or blended with another.
+
+    Constants: by default (``constants="leaf"``) only the chosen leaf changes, even when other
+    leaves share its name (the paper's torus uses ``a4`` several times): the paper mutates a
+    *node*.  With ``constants="name"`` every leaf outside an exponent that carries the chosen
+    leaf's name changes to the same new value, so a torus stays a torus of another radius.
+    Leaves inside an exponent never change in either mode.
+
+Crossover (:func:`crossover`)
+    An *operator* node (``neg`` or binary, ``^`` included) is chosen uniformly at random in each
+    parent (:func:`crossover_points`): the root is excluded (it would pass on no genetic
+    information from that parent) and so is every node inside an exponent.  The two subtrees
+    are swapped, giving two offspring.  Because no crossover point ever lies inside an exponent,
+    no subtree – and in particular none containing a variable – ever lands in an exponent: the
+    overflow the paper warns about cannot happen.  A ``^`` moves together with its exponent.
+
+    A parent without a crossover point (a single leaf, or a tree whose only operators are the
+    root and nodes inside exponents, e.g. ``xy+``) cannot take part: the two offspring are then
+    unchanged copies of their parents.  :func:`crossover_at` raises instead, and the breeder
+    records the copy in the child's lineage.
+
+Naming
+    Every offspring is returned with its constants renamed ``a1, a2, …`` in order of first use
+    (:meth:`~ga.tree.Expr.renamed_constants`), so that a name always means one value and
+    :func:`ga.postfix.to_postfix` prints a valid file.
+
+Bloat control (:class:`Limits`, :func:`static_limit`)
+    As DEAP's ``staticLimit``: an offspring taller or larger than the limits is replaced by a
+    copy of its parent (the i-th offspring by the i-th parent).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .tree import ARITY, VARIABLES, Expr, Node, const
+
+__all__ = [
+    "MUTABLE_OPERATORS",
+    "Limits",
+    "DEFAULT_LIMITS",
+    "mutation_points",
+    "crossover_points",
+    "mutate",
+    "mutate_at",
+    "crossover",
+    "crossover_at",
+    "blend",
+    "field_scale",
+    "static_limit",
+]
+
+#: The binary operators that mutate into one another (never into ``^``).
+MUTABLE_OPERATORS = ("+", "-", "*", "/")
+
+_CONSTANT_MODES = ("leaf", "name")
+
+
+# -- bloat control -----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Limits:
+    """Static limits on the trees an operator may create (bloat control).
+
+    Parameters
+    ----------
+    max_height : int, default: 17
+        Largest number of nodes on a root-to-leaf path (:attr:`ga.tree.Expr.height`; a single
+        leaf has height 1).  17 is Koza's and DEAP's customary depth limit.
+    max_size : int, default: 512
+        Largest number of nodes.  The paper's torus has 53.
+    """
+
+    max_height: int = 17
+    max_size: int = 512
+
+    def __post_init__(self):
+        if int(self.max_height) < 1 or int(self.max_size) < 1:
+            raise ValueError(f"limits must be at least 1, got {self}")
+
+    def admits(self, expr: Expr) -> bool:
+        """True when ``expr`` is within both limits."""
+        return expr.size <= self.max_size and expr.height <= self.max_height
+
+
+#: The limits used when none are given.
+DEFAULT_LIMITS = Limits()
+
+
+def static_limit(limits: Limits = DEFAULT_LIMITS) -> Callable:
+    """Decorator: replace every oversized offspring of an operator by a copy of a parent.
+
+    The decorated operator takes its parent trees as leading positional arguments and returns
+    one tree or a tuple of trees.  The i-th offspring that breaks ``limits`` is replaced by a
+    copy of the i-th parent (of the last parent when there are fewer parents than offspring) –
+    deterministic, unlike DEAP's random choice, so that lineage stays exact.
+
+    Parameters
+    ----------
+    limits : Limits
+        The height and size limits.
+
+    Examples
+    --------
+    >>> from ga import X, Y
+    >>> @static_limit(Limits(max_height=3))
+    ... def grow(a):
+    ...     return a * a * a
+    >>> grow(X + Y) == X + Y
+    True
+    """
+
+    def decorator(operator):
+        @functools.wraps(operator)
+        def wrapper(*args, **kwargs):
+            parents = [a for a in args if isinstance(a, Expr)]
+            result = operator(*args, **kwargs)
+            single = isinstance(result, Expr)
+            children = (result,) if single else tuple(result)
+            fixed = tuple(
+                child if limits.admits(child) else parents[min(k, len(parents) - 1)].copy()
+                for k, child in enumerate(children)
+            )
+            return fixed[0] if single else fixed
+
+        return wrapper
+
+    return decorator
+
+
+# -- where operators may act -------------------------------------------------------------------
+def mutation_points(expr: Expr) -> tuple[int, ...]:
+    """Indices of the nodes that may mutate: all but ``^`` nodes and nodes inside exponents.
+
+    Never empty: the leftmost leaf of a tree is never inside an exponent.
+
+    Parameters
+    ----------
+    expr : Expr
+
+    Returns
+    -------
+    tuple of int
+        Postfix indices, increasing.
+    """
+    flags = expr.in_exponent()
+    return tuple(i for i, node in enumerate(expr.nodes) if node.kind != "^" and not flags[i])
+
+
+def crossover_points(expr: Expr) -> tuple[int, ...]:
+    """Indices of the operator nodes that may be crossover points: not the root, not in an exponent.
+
+    Parameters
+    ----------
+    expr : Expr
+
+    Returns
+    -------
+    tuple of int
+        Postfix indices, increasing; empty when the tree has no valid point.
+    """
+    flags = expr.in_exponent()
+    root = expr.size - 1
+    return tuple(
+        i for i, node in enumerate(expr.nodes) if ARITY[node.kind] > 0 and i != root and not flags[i]
+    )
+
+
+def _pick(points: Sequence[int], rng: np.random.Generator) -> int:
+    return int(points[int(rng.integers(len(points)))])
+
+
+def _check_rng(rng) -> np.random.Generator:
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy.random.Generator, not {type(rng).__name__}")
+    return rng
+
+
+# -- mutation ----------------------------------------------------------------------------------
+def mutate(
+    expr: Expr,
+    rng: np.random.Generator,
+    *,
+    spread: float = 0.5,
+    constants: str = "leaf",
+) -> Expr:
+    """The paper's mutation: one valid node, chosen at random, changes.
+
+    Parameters
+    ----------
+    expr : Expr
+        The parent; not modified.
+    rng : numpy.random.Generator
+        Source of randomness.
+    spread : float, default: 0.5
+        A number changes by a percentage drawn uniformly from ``[-100·spread, +100·spread]``.
+    constants : {"leaf", "name"}, default: "leaf"
+        Whether a mutated constant changes only at the chosen leaf or at every leaf outside an
+        exponent that shares its name (see the module notes).
+
+    Returns
+    -------
+    Expr
+        The mutant, constants renamed ``a1, a2, …``.
+
+    See Also
+    --------
+    mutation_points, mutate_at
+    """
+    child, _, _ = _mutate(expr, rng, None, spread, constants)
+    return child
+
+
+def mutate_at(
+    expr: Expr,
+    index: int,
+    rng: np.random.Generator,
+    *,
+    spread: float = 0.5,
+    constants: str = "leaf",
+) -> Expr:
+    """Mutate the node at ``index``, which must be one of :func:`mutation_points`.
+
+    Raises
+    ------
+    ValueError
+        If the node at ``index`` may not mutate (a ``^`` or a node inside an exponent).
+    """
+    child, _, _ = _mutate(expr, rng, index, spread, constants)
+    return child
+
+
+def _mutate(expr, rng, index, spread, constants) -> tuple[Expr, int, str]:
+    """Mutation returning (child, chosen index, a short description of the change)."""
+    _check_rng(rng)
+    spread = float(spread)
+    if not math.isfinite(spread) or spread < 0:
+        raise ValueError(f"spread must be a finite number >= 0, got {spread}")
+    if constants not in _CONSTANT_MODES:
+        raise ValueError(f"constants must be one of {_CONSTANT_MODES}, got {constants!r}")
+    points = mutation_points(expr)
+    if index is None:
+        index = _pick(points, rng)
+    else:
+        index = int(index)
+        if not -expr.size <= index < expr.size:
+            raise IndexError(f"node index {index} out of range for a tree of {expr.size} nodes")
+        index %= expr.size
+        if index not in set(points):
+            raise ValueError(f"node {index} ({expr.nodes[index].kind}) may not mutate: "
+                             "it is a ^ or lies inside an exponent")
+    node = expr.nodes[index]
+    kind = node.kind
+    if kind in MUTABLE_OPERATORS:
+        others = [op for op in MUTABLE_OPERATORS if op != kind]
+        new = others[int(rng.integers(len(others)))]
+        child = expr.replace_node(index, Node(new))
+        change = f"{kind} -> {new}"
+    elif kind == "var":
+        others = [v for v in VARIABLES if v != node.name]
+        new = others[int(rng.integers(len(others)))]
+        child = expr.replace_node(index, Node("var", new))
+        change = f"{node.name} -> {new}"
+    elif kind == "const":
+        u = float(rng.uniform(-spread, spread)) if spread > 0 else 0.0
+        value = node.value * (1.0 + u) if node.value != 0 else u
+        if constants == "leaf":
+            child = expr.replace_node(index, Node("const", node.name, value))
+        else:
+            flags = expr.in_exponent()
+            nodes = list(expr.nodes)
+            for i, other in enumerate(nodes):
+                if other.kind == "const" and other.name == node.name and not flags[i]:
+                    nodes[i] = Node("const", node.name, value)
+            child = Expr(nodes)
+        change = f"{node.name} {node.value!r} -> {value!r}"
+    elif kind == "neg":
+        (operand,) = expr.children(index)
+        child = expr.replace_subtree(index, expr.subtree(operand))
+        change = "neg removed"
+    else:  # pragma: no cover - mutation_points excludes ^
+        raise AssertionError(kind)
+    return child.renamed_constants(), index, change
+
+
+# -- crossover ---------------------------------------------------------------------------------
+def crossover(a: Expr, b: Expr, rng: np.random.Generator) -> tuple[Expr, Expr]:
+    """The paper's crossover: swap two random operator subtrees, giving two offspring.
+
+    Parameters
+    ----------
+    a, b : Expr
+        The parents (may be the same tree: different points give different offspring).
+    rng : numpy.random.Generator
+        Source of randomness.
+
+    Returns
+    -------
+    first, second : Expr
+        ``a`` with a subtree of ``b``, and ``b`` with the subtree of ``a``; constants renamed.
+        When either parent has no crossover point, copies of ``a`` and ``b``.
+
+    See Also
+    --------
+    crossover_points, crossover_at
+    """
+    first, second, _ = _crossover(a, b, rng)
+    return first, second
+
+
+def _crossover(a, b, rng) -> tuple[Expr, Expr, tuple[int, int] | None]:
+    _check_rng(rng)
+    pa, pb = crossover_points(a), crossover_points(b)
+    if not pa or not pb:
+        return a.copy(), b.copy(), None
+    i, j = _pick(pa, rng), _pick(pb, rng)
+    first, second = crossover_at(a, b, i, j)
+    return first, second, (i, j)
+
+
+def crossover_at(a: Expr, b: Expr, i: int, j: int) -> tuple[Expr, Expr]:
+    """Swap the subtree of ``a`` at ``i`` with the subtree of ``b`` at ``j``.
+
+    Raises
+    ------
+    ValueError
+        If ``i`` or ``j`` is not a crossover point of its tree.
+    """
+    for name, tree, k in (("a", a, i), ("b", b, j)):
+        if int(k) not in set(crossover_points(tree)):
+            raise ValueError(f"node {k} of {name} is not a crossover point (an operator, "
+                             "not the root, not inside an exponent)")
+    first = a.replace_subtree(i, b.subtree(j))
+    second = b.replace_subtree(j, a.subtree(i))
+    return first.renamed_constants(), second.renamed_constants()
+
+
+# -- blend (the paper's future work) ----------------------------------------------------------
+def blend(
+    a: Expr,
+    b: Expr,
+    weight: float = 0.5,
+    *,
+    scales: tuple[float, float] = (1.0, 1.0),
+    iso: float = 0.0,
+) -> Expr:
+    """Blend two implicit functions: a weighted interpolation of their fields.
+
+    With ``w = weight``, ``s = scales`` and ``τ = iso`` the child is
+
+    .. math:: h = τ + w\\,(f - τ)/s_a + (1 - w)\\,(g - τ)/s_b ,
+
+    built from ``+ - *`` and constants only, so it prints as postfix.  For ``0 ≤ w ≤ 1`` and
+    positive scales, ``h - τ`` is a positive combination of ``f - τ`` and ``g - τ``: where both
+    parents are on one side of ``τ`` so is the child.  Its surface therefore lies *between* the
+    parents' surfaces – inside the region where they disagree – and the region ``h ≤ τ`` contains
+    the intersection and lies inside the union of the parents' regions ``f ≤ τ``, ``g ≤ τ``.
+    The weight slides the surface from ``b`` (``w = 0``) to ``a`` (``w = 1``).
+
+    Fields of very different magnitude (a quartic torus and a quadratic sphere) blend unevenly;
+    pass ``scales`` (e.g. from :func:`field_scale`) to weigh them on a common footing.
+
+    Parameters
+    ----------
+    a, b : Expr
+        The parents, fields ``f`` and ``g``.
+    weight : float, default: 0.5
+        ``w`` in ``[0, 1]``; 1 gives (a copy of) ``a``, 0 gives ``b``.
+    scales : (float, float), default: (1.0, 1.0)
+        Positive divisors ``s_a, s_b`` of the two fields.
+    iso : float, default: 0.0
+        The threshold ``τ`` of the surfaces ``f = τ``.
+
+    Returns
+    -------
+    Expr
+        The blend, constants renamed ``a1, a2, …``.
+    """
+    w = float(weight)
+    if not 0.0 <= w <= 1.0:
+        raise ValueError(f"blend weight must lie in [0, 1], got {weight}")
+    sa, sb = (float(s) for s in scales)
+    if not (math.isfinite(sa) and math.isfinite(sb) and sa > 0 and sb > 0):
+        raise ValueError(f"blend scales must be finite and > 0, got {scales}")
+    iso = float(iso)
+    if not math.isfinite(iso):
+        raise ValueError(f"iso must be finite, got {iso}")
+    if w == 1.0:
+        return a.renamed_constants()
+    if w == 0.0:
+        return b.renamed_constants()
+
+    def k(value: float) -> Expr:
+        return const("w", value)
+
+    if iso == 0.0:
+        child = k(w / sa) * a + k((1.0 - w) / sb) * b
+    else:
+        child = k(w / sa) * (a - k(iso)) + k((1.0 - w) / sb) * (b - k(iso)) + k(iso)
+    return child.renamed_constants()
+
+
+def field_scale(
+    expr: Expr,
+    domain: Sequence[tuple[float, float]],
+    *,
+    iso: float = 0.0,
+    samples: int = 9,
+) -> float:
+    """A typical magnitude of ``f - iso`` over a box: the median of ``|f - iso|`` on a grid.
+
+    The median rather than the mean or RMS, because polynomial fields are dominated by their
+    values in the corners of the box, far from the surface.
+
+    Parameters
+    ----------
+    expr : Expr
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+        World units.
+    iso : float, default: 0.0
+    samples : int, default: 9
+        Grid points per axis.
+
+    Returns
+    -------
+    float
+        A finite positive number; 1.0 when the median is 0 or not finite.
+    """
+    from .evaluate import evaluate  # lazy: evaluate is the foundation's module
+
+    x, y, z = _grid(domain, samples)
+    values = np.abs(evaluate(expr, x, y, z) - float(iso))
+    scale = float(np.median(values))
+    return scale if math.isfinite(scale) and scale > 0 else 1.0
+
+
+def _grid(domain, samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    axes = [np.linspace(float(lo), float(hi), int(samples)) for lo, hi in domain]
+    if len(axes) != 3:
+        raise ValueError(f"domain must give three (min, max) ranges, got {domain!r}")
+    x, y, z = np.meshgrid(*axes, indexing="ij")
+    return x.ravel(), y.ravel(), z.ravel()

@@ -1,0 +1,302 @@
+"""Random expression trees and initial populations (paper, section 3: "random functions, or a
+selection from a set of traditional surfaces").
+
+The generator obeys the same rules as the genetic operators: the only operators are
+``+ - * /`` (which mutate into one another), ``neg`` and ``^``; an exponent is always a single
+small positive integer constant (never a variable, never a subtree), so the overflow the paper
+warns about cannot arise and :func:`ga.operators.mutation_points` never sees a variable below a
+``^``.
+
+Crossing the threshold
+----------------------
+A random tree is of no use if its surface ``f = τ`` misses the sampled box.  Constants are drawn
+on the scale of the box (log-uniform magnitudes between ``constant_range``, random sign), so that
+sums and differences of variables and constants change sign inside it.  :func:`crosses_level`
+tests a tree on a coarse grid, and :func:`random_population` can reject trees that do not cross.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from .operators import DEFAULT_LIMITS, Limits, MUTABLE_OPERATORS, _check_rng, _grid
+from .tree import VARIABLES, Expr, Node
+
+__all__ = [
+    "LIBRARY_DOMAIN_FALLBACK",
+    "random_expr",
+    "crosses_level",
+    "random_population",
+    "library_population",
+    "population_from_file",
+]
+
+#: The default sampling box of ``dsr`` (``dsr.DEFAULT_DOMAIN``), copied: ``ga`` never imports ``dsr``.
+LIBRARY_DOMAIN_FALLBACK = ((-29.5, 29.5),) * 3
+
+
+def _round_sig(value: float, digits: int = 3) -> float:
+    if value == 0 or not math.isfinite(value):
+        return value
+    return round(value, digits - 1 - int(math.floor(math.log10(abs(value)))))
+
+
+def random_expr(
+    rng: np.random.Generator,
+    *,
+    max_height: int = 5,
+    leaf_probability: float = 0.25,
+    variable_probability: float = 0.6,
+    power_probability: float = 0.1,
+    negation_probability: float = 0.05,
+    exponents: Sequence[float] = (2.0, 3.0),
+    constant_range: tuple[float, float] = (0.5, 30.0),
+) -> Expr:
+    """A random tree grown top-down (Koza's *grow* method), walked iteratively.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Source of randomness.
+    max_height : int, default: 5
+        Height limit (a leaf has height 1); the root is always an operator when > 1.
+    leaf_probability : float, default: 0.25
+        Probability that a node below the root, above the height limit, is a leaf.
+    variable_probability : float, default: 0.6
+        Probability that a leaf is a variable (uniform over x, y, z) rather than a number.
+    power_probability : float, default: 0.1
+        Probability that an operator is ``^``; its exponent is one of ``exponents``.
+    negation_probability : float, default: 0.05
+        Probability that an operator is ``neg``.
+    exponents : sequence of float, default: (2.0, 3.0)
+        The exponents of ``^``, drawn uniformly.
+    constant_range : (float, float), default: (0.5, 30.0)
+        Numbers have a log-uniform magnitude in this range, a random sign and 3 significant
+        digits.
+
+    Returns
+    -------
+    Expr
+        A tree with at least one variable, constants named ``a1, a2, …``.
+    """
+    _check_rng(rng)
+    max_height = int(max_height)
+    if max_height < 1:
+        raise ValueError(f"max_height must be >= 1, got {max_height}")
+    lo, hi = (float(v) for v in constant_range)
+    if not 0 < lo <= hi:
+        raise ValueError(f"constant_range must satisfy 0 < low <= high, got {constant_range}")
+    exponents = [float(e) for e in exponents]
+    if not exponents:
+        raise ValueError("exponents must not be empty")
+    for _ in range(1000):
+        tree = _grow(rng, max_height, leaf_probability, variable_probability, power_probability,
+                     negation_probability, exponents, (math.log(lo), math.log(hi)))
+        if tree.variables:
+            return tree.renamed_constants()
+    raise ValueError("could not grow a tree with a variable; raise variable_probability")
+
+
+def _grow(rng, max_height, p_leaf, p_var, p_pow, p_neg, exponents, log_range) -> Expr:
+    def number() -> Node:
+        magnitude = math.exp(float(rng.uniform(*log_range)))
+        sign = -1.0 if rng.random() < 0.5 else 1.0
+        return Node("const", "a", _round_sig(sign * magnitude))
+
+    # Prefix order first (parents before children), with an explicit stack of open slots.
+    prefix: list[Node] = []
+    pending = [(1, False)]  # (depth of the slot, slot is an exponent)
+    while pending:
+        depth, exponent = pending.pop()
+        if exponent:
+            prefix.append(Node("const", "a", exponents[int(rng.integers(len(exponents)))]))
+            continue
+        leaf = depth >= max_height or (depth > 1 and rng.random() < p_leaf)
+        if leaf:
+            if rng.random() < p_var:
+                prefix.append(Node("var", VARIABLES[int(rng.integers(3))]))
+            else:
+                prefix.append(number())
+            continue
+        u = rng.random()
+        if u < p_pow:
+            prefix.append(Node("^"))
+            pending += [(depth + 1, True), (depth + 1, False)]  # base popped first
+        elif u < p_pow + p_neg:
+            prefix.append(Node("neg"))
+            pending.append((depth + 1, False))
+        else:
+            prefix.append(Node(MUTABLE_OPERATORS[int(rng.integers(4))]))
+            pending += [(depth + 1, False), (depth + 1, False)]
+    return _prefix_to_expr(prefix)
+
+
+def _prefix_to_expr(prefix: Sequence[Node]) -> Expr:
+    # Reading prefix backwards, every operator finds its operands on the stack, left on top.
+    stack: list[list[Node]] = []
+    for node in reversed(prefix):
+        if node.arity == 0:
+            stack.append([node])
+        elif node.arity == 1:
+            stack[-1].append(node)
+        else:
+            left = stack.pop()
+            right = stack.pop()
+            left.extend(right)
+            left.append(node)
+            stack.append(left)
+    (nodes,) = stack
+    return Expr(nodes)
+
+
+def crosses_level(
+    expr: Expr,
+    domain: Sequence[tuple[float, float]] = LIBRARY_DOMAIN_FALLBACK,
+    *,
+    iso: float = 0.0,
+    samples: int = 12,
+) -> bool:
+    """True when ``f - iso`` changes sign on a coarse grid over ``domain``.
+
+    The paper's transverse test (eq. 1) on the whole grid: some sample ``<= τ`` and some ``> τ``.
+
+    Parameters
+    ----------
+    expr : Expr
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax)), default: ((-29.5, 29.5),) * 3
+        World units (the default is ``dsr.DEFAULT_DOMAIN``).
+    iso : float, default: 0.0
+    samples : int, default: 12
+        Grid points per axis (12 avoids sampling exactly the planes x = 0, y = 0, z = 0 of a
+        symmetric box, where degenerate surfaces such as ``x·x = 0`` would only touch τ).
+    """
+    from .evaluate import evaluate
+
+    values = evaluate(expr, *_grid(domain, samples))
+    return bool(np.any(values <= iso) and np.any(values > iso))
+
+
+def random_population(
+    n: int,
+    rng: np.random.Generator,
+    *,
+    domain: Sequence[tuple[float, float]] = LIBRARY_DOMAIN_FALLBACK,
+    iso: float = 0.0,
+    ensure_crossing: bool = True,
+    max_tries: int = 50,
+    limits: Limits = DEFAULT_LIMITS,
+    **tree_options,
+) -> list[Expr]:
+    """``n`` random trees (:func:`random_expr`), optionally only ones that cross ``iso``.
+
+    Parameters
+    ----------
+    n : int
+        Population size.
+    rng : numpy.random.Generator
+    domain, iso
+        Box and threshold of :func:`crosses_level`.
+    ensure_crossing : bool, default: True
+        Draw again (up to ``max_tries`` times per member, then keep the last draw) while a tree
+        does not cross ``iso`` inside ``domain``.
+    limits : Limits
+        ``max_height`` of the trees is at most ``limits.max_height``.
+    **tree_options
+        Passed to :func:`random_expr`.
+    """
+    _check_rng(rng)
+    tree_options.setdefault("max_height", min(5, limits.max_height))
+    out = []
+    for _ in range(int(n)):
+        for _ in range(max(1, int(max_tries)) if ensure_crossing else 1):
+            tree = random_expr(rng, **tree_options)
+            if not ensure_crossing or crosses_level(tree, domain, iso=iso):
+                break
+        out.append(tree)
+    return out
+
+
+def library_population(
+    n: int,
+    rng: np.random.Generator,
+    *,
+    names: Sequence[str] | None = None,
+    spread: float = 0.3,
+    limits: Limits = DEFAULT_LIMITS,
+) -> list[Expr]:
+    """``n`` trees from the classic library: the classics themselves, then variations of them.
+
+    The first members are the classics (in ``names`` order, as ``f - iso`` so that every surface
+    is ``f = 0``); the rest are, in turn, a mutation of one classic, a crossover of two and a
+    blend (weight uniform in [0.25, 0.75], fields normalised by :func:`ga.operators.field_scale`
+    on the library domain) of two, parents drawn uniformly.
+
+    Parameters
+    ----------
+    n : int
+        Population size.
+    rng : numpy.random.Generator
+    names : sequence of str, optional
+        Library names to use (default: all, in library order).
+    spread : float, default: 0.3
+        Mutation spread (see :func:`ga.operators.mutate`).
+    limits : Limits
+        Bloat control for the variations.
+    """
+    from . import library
+    from .operators import blend, crossover, field_scale, mutate, static_limit
+
+    _check_rng(rng)
+    names = list(library.LIBRARY) if names is None else list(names)
+    if not names:
+        raise ValueError("names must not be empty")
+    surfaces = [library.get(name) for name in names]
+    classics = []
+    for s in surfaces:
+        expr = s.expr
+        if float(s.iso) != 0.0:
+            expr = expr - Expr((Node("const", "t", float(s.iso)),))
+        classics.append(expr.renamed_constants())
+    scales = [field_scale(c, s.domain) for c, s in zip(classics, surfaces)]
+    limited_cross = static_limit(limits)(crossover)
+    limited_blend = static_limit(limits)(blend)
+    out = classics[: int(n)]
+    k = len(classics)
+    turn = 0
+    while len(out) < int(n):
+        i, j = int(rng.integers(k)), int(rng.integers(k))
+        if turn % 3 == 0:
+            out.append(mutate(classics[i], rng, spread=spread))
+        elif turn % 3 == 1:
+            out.append(limited_cross(classics[i], classics[j], rng)[0])
+        else:
+            w = float(rng.uniform(0.25, 0.75))
+            out.append(limited_blend(classics[i], classics[j], w, scales=(scales[i], scales[j])))
+        turn += 1
+    return out
+
+
+def population_from_file(path) -> list[Expr]:
+    """The equations of an equation-renderer or genetic-breeder file, in file order."""
+    from . import files
+
+    try:
+        result = files.read_equation_file(path)
+    except Exception as first_error:  # not an equation file: try the breeder format
+        try:
+            result = files.read_breeder_file(path)
+        except Exception:
+            raise first_error from None
+    return [e.renamed_constants() for e in _equations_of(result)]
+
+
+def _equations_of(result) -> list[Expr]:
+    if isinstance(result, (list, tuple)) and result and isinstance(result[0], Expr):
+        return list(result)
+    for attr in ("equations", "exprs"):
+        if hasattr(result, attr):
+            return list(getattr(result, attr))
+    raise TypeError(f"cannot find equations in {type(result).__name__}")

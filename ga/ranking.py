@@ -1,0 +1,188 @@
+"""From the user's ranking to a breeder description (the paper's *equation selector* output).
+
+Paper, section 4: "the first surface the user chooses is deemed to be the most important, and so
+will be used as the parent of many offspring.  The lower down the selection list / ranking an
+equation is, the less chance it will have of being used as a parent.  The breeder description
+[…] can be generated algorithmically, with a few parameters controlling mutation rate, etc."
+
+Algorithm (:func:`describe_ranking`)
+------------------------------------
+1. The best ``elites`` ranks are kept unchanged (``k<i>``).
+2. The remaining ``n - elites`` lines are split between mutations, crossovers, blends and
+   newcomers in proportion to their shares (largest-remainder rounding, ties to the earlier
+   kind in that order).
+3. Every mutation needs one parent, every crossover and blend two: these *parent slots* are
+   shared between the ranks in proportion to the weights ``(rank)^-steepness`` (rank 1 is the
+   first choice), again by largest remainder with ties to the better rank – so the number of
+   slots never increases down the ranking (``steepness = 0``: all ranks equal; larger: the first
+   choice dominates).  Elites add one slot to each of the best ranks, which keeps the order.
+4. The slots are shuffled by ``rng`` and dealt to the operations; pairs with twice the same
+   parent are repaired by swaps where possible (a crossover of one tree with itself is legal –
+   different points give different children – but a blend of a tree with itself is not useful).
+5. Blend weights are drawn uniformly from ``blend_weights`` and written with two decimals.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from .operators import _check_rng
+
+__all__ = ["RankingParams", "describe_ranking", "parent_counts"]
+
+
+@dataclass(frozen=True)
+class RankingParams:
+    """Parameters of :func:`describe_ranking`.
+
+    Parameters
+    ----------
+    mutation, crossover, blend, newcomer : float
+        Shares (any non-negative numbers; normalised) of the non-elite lines given to each kind
+        of operation.  Defaults: 0.45, 0.35, 0.1, 0.1.
+    steepness : float, default: 1.0
+        Exponent ``s`` of the rank weights ``rank^-s``.
+    elites : int, default: 1
+        How many of the best ranks are kept unchanged (``k`` lines).
+    blend_weights : (float, float), default: (0.25, 0.75)
+        Range of the blend weights.
+    """
+
+    mutation: float = 0.45
+    crossover: float = 0.35
+    blend: float = 0.1
+    newcomer: float = 0.1
+    steepness: float = 1.0
+    elites: int = 1
+    blend_weights: tuple[float, float] = (0.25, 0.75)
+
+    def __post_init__(self):
+        shares = (self.mutation, self.crossover, self.blend, self.newcomer)
+        if any(not math.isfinite(s) or s < 0 for s in shares) or sum(shares) <= 0:
+            raise ValueError(f"shares must be finite, >= 0 and not all 0, got {shares}")
+        if not math.isfinite(self.steepness) or self.steepness < 0:
+            raise ValueError(f"steepness must be finite and >= 0, got {self.steepness}")
+        if int(self.elites) < 0:
+            raise ValueError(f"elites must be >= 0, got {self.elites}")
+        lo, hi = self.blend_weights
+        if not 0 <= lo <= hi <= 1:
+            raise ValueError(f"blend_weights must satisfy 0 <= low <= high <= 1, got {self.blend_weights}")
+
+
+def _largest_remainder(total: int, weights: Sequence[float]) -> list[int]:
+    """Integers summing to ``total`` in proportion to ``weights``; ties go to the earlier entry."""
+    weights = np.asarray(weights, dtype=float)
+    if total <= 0 or weights.sum() <= 0:
+        return [0] * len(weights)
+    quotas = total * weights / weights.sum()
+    counts = np.floor(quotas).astype(int)
+    remainders = quotas - counts
+    # stable sort on -remainder keeps earlier entries first among equal remainders
+    order = np.argsort(-np.round(remainders, 12), kind="stable")
+    for k in order[: total - int(counts.sum())]:
+        counts[k] += 1
+    return [int(c) for c in counts]
+
+
+def describe_ranking(
+    ranking: Sequence[int],
+    n: int,
+    params: RankingParams | None = None,
+    rng: np.random.Generator | None = None,
+) -> list:
+    """A breeder description of ``n`` lines from a ranking of equations.
+
+    Parameters
+    ----------
+    ranking : sequence of int
+        1-based equation numbers, best first (e.g. ``[7, 3, 12]``); the lines refer to these
+        numbers.  No repeats.
+    n : int
+        Number of children (lines) in the next generation.
+    params : RankingParams, optional
+        Shares, steepness, elites (defaults: :class:`RankingParams`).
+    rng : numpy.random.Generator
+        Shuffles the order of parents and draws blend weights.
+
+    Returns
+    -------
+    list of ga.description.BreedOp
+        The lines, elites first, then mutations, crossovers, blends and newcomers.
+
+    Notes
+    -----
+    With a single ranked equation there is nobody to blend with: blend lines become mutations.
+    """
+    from .description import BreedOp
+
+    params = RankingParams() if params is None else params
+    if rng is None:
+        raise TypeError("describe_ranking needs rng, a numpy.random.Generator")
+    _check_rng(rng)
+    ranking = [int(r) for r in ranking]
+    n = int(n)
+    if not ranking:
+        raise ValueError("the ranking is empty: choose at least one equation")
+    if len(set(ranking)) != len(ranking):
+        raise ValueError(f"the ranking repeats an equation: {ranking}")
+    if any(r < 1 for r in ranking):
+        raise ValueError(f"equation numbers are 1-based, got {ranking}")
+    if n < 1:
+        raise ValueError(f"n must be >= 1, got {n}")
+
+    elites = min(int(params.elites), len(ranking), n)
+    shares = [params.mutation, params.crossover, params.blend, params.newcomer]
+    if len(ranking) == 1:
+        shares = [params.mutation + params.blend, params.crossover, 0.0, params.newcomer]
+    n_mut, n_cross, n_blend, n_new = _largest_remainder(n - elites, shares)
+
+    slots_total = n_mut + 2 * (n_cross + n_blend)
+    weights = [(r + 1) ** -float(params.steepness) for r in range(len(ranking))]
+    per_rank = _largest_remainder(slots_total, weights)
+    pool = [rank for rank, count in enumerate(per_rank) for _ in range(count)]
+    pool = [pool[k] for k in rng.permutation(len(pool))]
+
+    singles, pairs = pool[:n_mut], pool[n_mut:]
+    pairs = [[pairs[2 * k], pairs[2 * k + 1]] for k in range(len(pairs) // 2)]
+    _repair_pairs(pairs)
+
+    lines = [BreedOp("k", (ranking[r],), None) for r in range(elites)]
+    lines += [BreedOp("m", (ranking[r],), None) for r in singles]
+    lines += [BreedOp("c", (ranking[a], ranking[b]), None) for a, b in pairs[:n_cross]]
+    lo, hi = params.blend_weights
+    for a, b in pairs[n_cross:]:
+        w = round(float(rng.uniform(lo, hi)), 2)
+        lines.append(BreedOp("b", (ranking[a], ranking[b]), w))
+    lines += [BreedOp("n", (), None) for _ in range(n_new)]
+    return lines
+
+
+def _repair_pairs(pairs: list[list[int]]) -> None:
+    """Swap second members between pairs so that as few pairs as possible repeat a parent."""
+    for k, pair in enumerate(pairs):
+        if pair[0] != pair[1]:
+            continue
+        for other in pairs:
+            if other is pair:
+                continue
+            # swap pair[1] with other[j] if that leaves both pairs with distinct members
+            for j in (0, 1):
+                if other[j] != pair[0] and other[1 - j] != pair[1]:
+                    pair[1], other[j] = other[j], pair[1]
+                    break
+            if pair[0] != pair[1]:
+                break
+
+
+def parent_counts(description, ranking: Sequence[int]) -> list[int]:
+    """How often each ranked equation appears as a parent in ``description``, in rank order."""
+    counts = {int(r): 0 for r in ranking}
+    for item in description:
+        for p in item.parents:
+            if int(p) in counts:
+                counts[int(p)] += 1
+    return [counts[int(r)] for r in ranking]
