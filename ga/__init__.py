@@ -1,8 +1,82 @@
 """Expression trees for implicit surfaces, the paper's postfix file formats, genetic breeding.
 
 NumPy only: this package never imports ``dsr``, VTK or PyVista.
+
+Public API
+----------
+- trees: :class:`Expr`, :class:`Node`, :data:`X`, :data:`Y`, :data:`Z`, :func:`const`, :func:`var`
+- postfix notation: :func:`parse_postfix`, :func:`to_postfix`, :func:`to_infix`
+- evaluation: :func:`evaluate`, :func:`compile_expr` (protected semantics, see :mod:`ga.evaluate`)
+- errors: :class:`FormatError`
+
+Note that ``ga.evaluate`` is the *function* (the module of the same name is shadowed at package
+level): import module contents as ``from ga.evaluate import LIMIT``, not ``import ga.evaluate``.
 """
 
+# One block per module; each module's own __all__ says what it exports.  Engineers adding a
+# module: import it here and append its names to __all__ in a block of your own.
+from .errors import FormatError
+from .evaluate import DIVISION_EPSILON, LIMIT, CompiledExpr, compile_expr, evaluate
+from .postfix import parse_postfix, to_infix, to_postfix
 from .tree import ARITY, BINARY_OPS, VARIABLES, Expr, Node, X, Y, Z, const, var
 
-__all__ = ["ARITY", "BINARY_OPS", "VARIABLES", "Expr", "Node", "X", "Y", "Z", "const", "var"]
+__all__ = [
+    # ga.tree
+    "ARITY",
+    "BINARY_OPS",
+    "VARIABLES",
+    "Expr",
+    "Node",
+    "X",
+    "Y",
+    "Z",
+    "const",
+    "var",
+    # ga.errors
+    "FormatError",
+    # ga.postfix
+    "parse_postfix",
+    "to_postfix",
+    "to_infix",
+    # ga.evaluate
+    "evaluate",
+    "compile_expr",
+    "CompiledExpr",
+    "LIMIT",
+    "DIVISION_EPSILON",
+]
+
+# ga.breed (the breeder: ga.operators, ga.breeding, ga.ranking, ga.random_trees,
+# ga.simplification).  ``ga.breed`` at package level is the *function*; import the rest as
+# ``from ga.breed import mutate``.
+from .breed import (  # noqa: E402
+    Child,
+    Limits,
+    Lineage,
+    RankingParams,
+    blend,
+    breed,
+    crossover,
+    describe_ranking,
+    library_population,
+    mutate,
+    random_expr,
+    random_population,
+    simplify,
+)
+
+__all__ += [
+    "Child",
+    "Limits",
+    "Lineage",
+    "RankingParams",
+    "blend",
+    "breed",
+    "crossover",
+    "describe_ranking",
+    "library_population",
+    "mutate",
+    "random_expr",
+    "random_population",
+    "simplify",
+]

@@ -29,9 +29,14 @@ Examples
 >>> r = const("a1", 1.0)
 >>> sphere = X * X + Y * Y + Z * Z - r * r
 >>> sphere.size, sphere.height
-(11, 5)
+(15, 5)
 >>> sorted(sphere.variables)
 ['x', 'y', 'z']
+>>> from ga.postfix import to_postfix
+>>> to_postfix(sphere)
+'xx*yy*+zz*+a1a1*-'
+>>> sphere.constants
+{'a1': 1.0}
 """
 
 from __future__ import annotations
@@ -406,8 +411,10 @@ def _as_expr(value: "Expr | float") -> Expr:
         return value
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         value = float(value)
-        # A literal gets a name derived from its bits so equal literals share a name.
-        return Expr((Node("const", f"k{_float_key(value).hex()}", value),), _trusted=True)
+        # A literal gets a name derived from its bits, so equal literals share a name and unequal
+        # ones never do; letter + decimal digits keeps it a valid postfix token.
+        bits = struct.unpack("<Q", _float_key(value))[0]
+        return Expr((Node("const", f"k{bits}", value),), _trusted=True)
     raise TypeError(f"cannot combine an expression with {type(value).__name__}")
 
 
