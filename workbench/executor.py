@@ -547,7 +547,7 @@ class DaskExecutor(Executor):
         ]
         index_of = {fut.key: i for i, fut in enumerate(futures)}
         try:
-            for fut in as_completed(futures):
+            for fut in as_completed(futures, loop=self.client.loop):
                 index = index_of[fut.key]
                 try:
                     result = fut.result()

@@ -162,3 +162,69 @@ def test_equation_tasks_travel_as_text_and_parse_back_exactly():
     assert as_task(("xx*a1-", {"a1": 2.0})).expr() == parse_postfix("xx*a1-", {"a1": 2.0})
     with pytest.raises(TypeError):
         as_task(3.0)
+
+
+# -- rendering through the executor ------------------------------------------------------------
+SMALL = RenderSettings(size=(40, 32), grid=16)
+
+
+def test_a_tile_is_exactly_what_dsr_renders_for_the_voxelised_equation():
+    import dsr
+    from ga.evaluate import compile_expr
+
+    from workbench.executor import fit_camera, make_scene
+
+    with LocalExecutor(2) as ex:
+        (tile,) = ex.render_equations([TORUS], SMALL)
+    assert isinstance(tile, TileResult) and (tile.width, tile.height) == (40, 32)
+    vol = dsr.voxelise(compile_expr(TORUS.expr()), 16, SMALL.domain)
+    cam = fit_camera(vol, SMALL)
+    direct = dsr.render(vol, cam, make_scene(SMALL), iso=0.0).rgba
+    np.testing.assert_array_equal(tile.rgba(), direct)
+    assert tile.hits == int(np.count_nonzero(dsr.render(vol, cam, outputs="hit_mask").hit_mask))
+    assert tile.hits > 50  # the torus is framed, not lost in a corner
+
+
+def test_tiles_are_byte_identical_for_any_thread_count_and_order():
+    batch = [SPHERE, TORUS, ELLIPSOID, TORUS]
+    with LocalExecutor(1) as one, LocalExecutor(2) as two:
+        a = one.render_equations(batch, SMALL)
+        b = two.render_equations(batch[::-1], SMALL)[::-1]
+    assert [t.png for t in a] == [t.png for t in b]
+    assert a[1].png == a[3].png and a[0].png != a[1].png
+
+
+def test_settings_change_the_pictures():
+    base = RenderSettings(size=32, grid=16)
+    variants = [base, RenderSettings(size=32, grid=16, samples=4), RenderSettings(size=32, grid=16, shadows=True),
+                RenderSettings(size=32, grid=16, method="exact")]
+    with LocalExecutor(2) as ex:
+        tiles = [ex.render_equations([TORUS], s)[0] for s in variants]
+    assert tiles[1].counters["samples_per_pixel"] == 4
+    assert tiles[2].counters["shadow_rays"] > 0 and tiles[0].counters["shadow_rays"] == 0
+    assert len({t.png for t in tiles[:3]}) == 3
+
+
+def test_a_bad_equation_is_reported_by_surface_and_the_others_render():
+    batch = [SPHERE, ("xx*+", {}), ("xx*a7-", {"a1": 1.0}), TORUS]
+    with LocalExecutor(2) as ex:
+        out = ex.render_equations(batch, SMALL)
+    assert isinstance(out[0], TileResult) and isinstance(out[3], TileResult)
+    bad_syntax, bad_const = out[1], out[2]
+    assert isinstance(bad_syntax, TaskError) and bad_syntax.index == 1
+    assert bad_syntax.equation == "xx*+" and "FormatError" in bad_syntax.message
+    assert isinstance(bad_const, TaskError) and "a7" in bad_const.message
+    assert str(bad_const).startswith("surface 3 (xx*a7-)")
+
+
+def test_render_views_of_one_volume():
+    import dsr
+
+    from workbench.executor import fit_camera, make_scene
+
+    vol = dsr.voxelise(lambda x, y, z: x * x + 2 * y * y + z * z - 150.0, 20)
+    cams = [fit_camera(vol, RenderSettings(size=24, direction=d)) for d in ((1, 0, 0.3), (0, 1, 0.3), (1, 1, 1))]
+    with LocalExecutor(2) as ex:
+        tiles = ex.render_views(vol, cams, RenderSettings(size=24))
+    for cam, tile in zip(cams, tiles):
+        np.testing.assert_array_equal(tile.rgba(), dsr.render(vol, cam, make_scene(RenderSettings())).rgba)

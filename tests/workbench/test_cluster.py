@@ -1,0 +1,167 @@
+"""The Dask executor on a real two-process LocalCluster on loopback, started by the tests.
+
+Checks issue 8, part 4: images identical to the local path; a worker killed mid-batch still gives
+a complete result; a bad equation in the batch is reported and the others render.  All tests share
+one cluster (module fixture) and one xdist worker (``xdist_group``), so ``pytest -n 2 --dist
+loadgroup`` starts it once.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import numpy as np
+import pytest
+
+distributed = pytest.importorskip("distributed")
+
+import cloudpickle  # noqa: E402  (a dependency of distributed)
+import dask  # noqa: E402
+
+from workbench.executor import (  # noqa: E402
+    DaskExecutor,
+    EquationTask,
+    LocalExecutor,
+    RenderSettings,
+    TaskError,
+    TileResult,
+    get_executor,
+    render_equation_task,
+)
+
+pytestmark = pytest.mark.xdist_group("cluster")
+
+# The kill-switch tasks below are defined in this test module, which the worker processes cannot
+# import: ship them by value.
+cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
+SETTINGS = RenderSettings(size=(36, 28), grid=16)
+TORUS = EquationTask(
+    "xx*yy*+zz*+a1a1*a2a2*+-xx*yy*+zz*+a1a1*a2a2*+-*a3a1*a1*a2a2*zz*-*-", {"a1": 12.0, "a2": 5.0, "a3": 4.0}
+)
+BATCH = [
+    EquationTask("xx*yy*+zz*+a1a1*-", {"a1": 12.0}),
+    TORUS,
+    EquationTask("xx*a1*yy*+zz*a2*+a3-", {"a1": 2.0, "a2": 0.5, "a3": 150.0}),
+    EquationTask("xx*yy*a1*+zz*-a2-", {"a1": 0.5, "a2": 40.0}),  # a hyperboloid, open to the walls
+    EquationTask("xy*z*a1-", {"a1": 300.0}),
+    EquationTask("xx*yy*+a1-zz*a2*+", {"a1": 100.0, "a2": -0.2}),
+]
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    # One worker death is forgiven per task (the scheduler reschedules it); the second marks the
+    # task as a killer, which the executor reports as a TaskError instead of failing the batch.
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+        with distributed.LocalCluster(
+            n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
+            dashboard_address=None, silence_logs=40,
+        ) as lc, distributed.Client(lc, set_as_default=False) as client:
+            client.wait_for_workers(2, timeout=60)
+            yield lc, client
+
+
+@pytest.fixture(scope="module")
+def local_tiles():
+    with LocalExecutor(2) as ex:
+        return ex.render_equations(BATCH, SETTINGS)
+
+
+def _pngs(results):
+    assert all(isinstance(r, TileResult) for r in results), [str(r) for r in results if isinstance(r, TaskError)]
+    return [r.png for r in results]
+
+
+def test_cluster_tiles_are_byte_identical_to_local_threads(cluster, local_tiles):
+    _, client = cluster
+    ex = DaskExecutor(client)
+    tiles = ex.render_equations(BATCH, SETTINGS)
+    assert _pngs(tiles) == _pngs(local_tiles)
+    workers = {t.worker for t in tiles}
+    assert all(w and not w.endswith(f":{os.getpid()}") for w in workers)  # really rendered remotely
+    ex.close()  # not ours: the client stays open
+    assert client.status == "running"
+
+
+def test_get_executor_connects_by_address_and_by_environment(cluster, local_tiles, monkeypatch):
+    lc, _ = cluster
+    monkeypatch.setenv("WORKBENCH_SCHEDULER", lc.scheduler_address)
+    with get_executor() as ex:
+        assert isinstance(ex, DaskExecutor) and ex.address == lc.scheduler_address
+        assert _pngs(ex.render_equations(BATCH[:2], SETTINGS)) == _pngs(local_tiles[:2])
+    monkeypatch.delenv("WORKBENCH_SCHEDULER")
+    with get_executor(lc.scheduler_address) as ex:
+        assert isinstance(ex, DaskExecutor)
+
+
+def test_a_scattered_volume_reaches_every_worker_once_and_renders_identically(cluster):
+    import dsr
+
+    from workbench.executor import fit_camera
+
+    _, client = cluster
+    vol = dsr.voxelise(lambda x, y, z: x * x + 2 * y * y + z * z - 150.0, 20)
+    cams = [fit_camera(vol, RenderSettings(size=24, direction=d)) for d in ((1, 0, 0.3), (0, 1, 0.3), (1, 1, 1))]
+    ex = DaskExecutor(client)
+    handle = ex.scatter(vol)
+    assert len(client.who_has([handle])[handle.key]) == 2  # broadcast to both workers
+    from workbench.executor import render_view_task
+
+    remote = ex.run(render_view_task, cams, args=(handle, RenderSettings(size=24)))
+    with LocalExecutor(1) as lx:
+        local = lx.render_views(vol, cams, RenderSettings(size=24))
+    assert _pngs(remote) == _pngs(local)
+
+
+def test_a_bad_equation_is_reported_and_the_others_render(cluster, local_tiles):
+    _, client = cluster
+    batch = BATCH[:2] + [EquationTask("xx*+", {}), EquationTask("xx*a9-", {"a1": 1.0})] + BATCH[2:]
+    out = DaskExecutor(client).render_equations(batch, SETTINGS)
+    errors = [r for r in out if isinstance(r, TaskError)]
+    assert [(e.index, e.equation, e.kind) for e in errors] == [(2, "xx*+", "input"), (3, "xx*a9-", "input")]
+    assert "FormatError" in errors[0].message and "a9" in errors[1].message
+    good = [r for r in out if not isinstance(r, TaskError)]
+    assert _pngs(good) == _pngs(local_tiles)
+
+
+# -- worker deaths (last: they restart worker processes) ----------------------------------------
+def kill_once_then_render(task, settings, marker, victim):
+    """Kill this worker process the first time the victim equation runs anywhere."""
+    if task.postfix == victim:
+        try:
+            fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            pass
+        else:
+            os.close(fd)
+            os._exit(1)  # no exception, no cleanup: the process is simply gone
+    return render_equation_task(task, settings)
+
+
+def always_kill(task, settings, victim):
+    if task.postfix == victim:
+        os._exit(1)
+    return render_equation_task(task, settings)
+
+
+def test_a_worker_killed_mid_batch_still_gives_the_complete_result(cluster, local_tiles, tmp_path):
+    _, client = cluster
+    marker = str(tmp_path / "killed")
+    victim = BATCH[2].postfix
+    out = DaskExecutor(client).run(kill_once_then_render, BATCH, args=(SETTINGS, marker, victim))
+    assert os.path.exists(marker)  # a worker really died
+    assert _pngs(out) == _pngs(local_tiles)
+
+
+def test_a_task_that_keeps_killing_workers_is_reported_not_fatal(cluster, local_tiles):
+    _, client = cluster
+    victim = BATCH[1].postfix
+    out = DaskExecutor(client).run(always_kill, BATCH, args=(SETTINGS, victim))
+    err = out[1]
+    assert isinstance(err, TaskError) and err.kind == "worker" and err.equation == victim
+    assert "died" in err.message
+    rest = out[:1] + out[2:]
+    assert _pngs(rest) == _pngs(local_tiles[:1] + local_tiles[2:])
+    client.wait_for_workers(2, timeout=60)  # the nannies bring the workers back
