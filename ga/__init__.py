@@ -80,3 +80,9 @@ __all__ += [
     "random_population",
     "simplify",
 ]
+
+# ga.derivative (symbolic differentiation).  ``ga.derivative`` at package level is the
+# *function*; import the module's other names as ``from ga.derivative import gradient``.
+from .derivative import derivative, gradient  # noqa: E402
+
+__all__ += ["derivative", "gradient"]
