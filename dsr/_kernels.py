@@ -216,13 +216,15 @@ def cast(values, cand, block, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
     # Slab clipping; a zero (or -0.0) component is tested by position, never divided by.
     t0 = 0.0
     t1 = tlimit
-    if dx == 0.0:
+    # A component so small that 1/d overflows moves the ray less than 1e-300 cells per unit t:
+    # it is treated as zero (parallel to the planes), which also keeps 0 * inf = NaN out.
+    ix = 1.0 / dx if dx != 0.0 else _INF
+    if not abs(ix) < _INF:
         if ox < ilo0 or ox > ihi0:
             return _INF, -1, -1, -1, cells, trans, blocks
         ix = 0.0
         sx = 0
     else:
-        ix = 1.0 / dx
         sx = 1 if dx > 0.0 else -1
         ta = (ilo0 - ox) * ix
         tb = (ihi0 - ox) * ix
@@ -230,13 +232,13 @@ def cast(values, cand, block, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
             ta, tb = tb, ta
         t0 = max(t0, ta)
         t1 = min(t1, tb)
-    if dy == 0.0:
+    iy = 1.0 / dy if dy != 0.0 else _INF
+    if not abs(iy) < _INF:
         if oy < ilo1 or oy > ihi1:
             return _INF, -1, -1, -1, cells, trans, blocks
         iy = 0.0
         sy = 0
     else:
-        iy = 1.0 / dy
         sy = 1 if dy > 0.0 else -1
         ta = (ilo1 - oy) * iy
         tb = (ihi1 - oy) * iy
@@ -244,13 +246,13 @@ def cast(values, cand, block, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
             ta, tb = tb, ta
         t0 = max(t0, ta)
         t1 = min(t1, tb)
-    if dz == 0.0:
+    iz = 1.0 / dz if dz != 0.0 else _INF
+    if not abs(iz) < _INF:
         if oz < ilo2 or oz > ihi2:
             return _INF, -1, -1, -1, cells, trans, blocks
         iz = 0.0
         sz = 0
     else:
-        iz = 1.0 / dz
         sz = 1 if dz > 0.0 else -1
         ta = (ilo2 - oz) * iz
         tb = (ihi2 - oz) * iz

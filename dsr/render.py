@@ -125,6 +125,28 @@ def _interleaved_rows(height: int, nthreads: int) -> np.ndarray:
     return np.concatenate([np.arange(p, height, nthreads) for p in range(nthreads)]).astype(np.int64)
 
 
+def _acceleration(values: np.ndarray, iso: float, block: int):
+    """Per-block candidate flags (uint8) and the voxel-coordinate box ``(lo0, lo1, lo2, hi0, hi1,
+    hi2)`` (int64) of the candidate blocks, or ``(flags, None)`` when no block holds ``iso``.
+
+    A block is a candidate when some voxel is ``<= iso`` and some ``> iso`` (NaN ignored); without
+    NaN that is exactly "holds a transverse cell", because the voxels of a block are connected
+    through its cells.
+    """
+    from . import _kernels
+
+    bmin, bmax = _kernels.block_minmax(values, block)
+    cand = ((bmin <= iso) & (bmax > iso)).astype(np.uint8)
+    occupied = np.nonzero(cand)
+    if len(occupied[0]) == 0:
+        return cand, None
+    box = np.empty(6, dtype=np.int64)
+    for axis in range(3):
+        box[axis] = occupied[axis].min() * block
+        box[3 + axis] = min((occupied[axis].max() + 1) * block, values.shape[axis] - 1)
+    return cand, box
+
+
 def render(
     volume: Volume,
     camera: Camera,
@@ -241,8 +263,7 @@ def render(
     values = np.asfortranarray(volume.values)  # a view: Volume already stores F-ordered floats
     from . import _kernels  # numba only now, never at `import dsr`
 
-    bmin, bmax = _kernels.block_minmax(values, BLOCK_SIZE)
-    cand = ((bmin <= iso) & (bmax > iso)).astype(np.uint8)
+    cand, box = _acceleration(values, iso, BLOCK_SIZE)
 
     depth = np.empty((H, W), dtype=np.float32)
     hit = np.empty((H, W), dtype=bool)
@@ -251,22 +272,15 @@ def render(
     counts = np.zeros((H, len(_COUNTER_NAMES)), dtype=np.int64)
     background = np.asarray(scene.background, dtype=np.float64)
 
-    occupied = np.nonzero(cand)
-    if len(occupied[0]) == 0:
+    if box is None:
         # No surface at this iso value: every ray is culled at once.
         depth.fill(np.nan)
         hit.fill(False)
         normals.fill(np.nan)
         if want_rgba:
-            rgba[:] = np.round(np.asarray(background) * 255).astype(np.uint8)
+            rgba[:] = np.floor(np.clip(background, 0, 1) * 255.0 + 0.5).astype(np.uint8)
         counts[:, 0] = W * weights.shape[0]
     else:
-        # Box, in voxel coordinates, of the blocks that may hold the surface.
-        shape = values.shape
-        box = np.empty(6, dtype=np.int64)
-        for axis in range(3):
-            box[axis] = occupied[axis].min() * BLOCK_SIZE
-            box[3 + axis] = min((occupied[axis].max() + 1) * BLOCK_SIZE, shape[axis] - 1)
         eye, forward, half_right, half_up = camera.image_plane()
         cam = np.concatenate(
             [eye, forward, half_right, half_up, [1.0 if camera.parallel_projection else 0.0]]

@@ -1,0 +1,219 @@
+"""Slow, obviously correct NumPy twin of the render kernel (tests only; never used by ``render``).
+
+Same algorithm as ``dsr/_kernels.py``, written for clarity rather than speed and built
+differently wherever an independent route exists, so that agreement means something:
+
+* traversal: all parameters where the ray crosses a grid plane are computed, sorted, and each
+  segment between two of them is one cell (found from its midpoint) – no DDA, no block skipping,
+  no culling;
+* ``exact``: the first sign change of the trilinear interpolant along the segment is bracketed
+  by dense sampling and refined by bisection of the interpolant itself – no cubic coefficients;
+* normals: ``numpy.gradient`` (central differences inside, one-sided on the faces – equation 3
+  in world units) interpolated trilinearly;
+* rays: ``Camera.rays``-style vector arithmetic per pixel.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .camera import Camera
+from .scene import Scene
+from .volume import Volume
+
+__all__ = ["cast_reference", "render_reference"]
+
+_DENSE = 4001
+
+
+def _trilinear(corners: np.ndarray, p: np.ndarray) -> float:
+    """corners (2, 2, 2) indexed [di, dj, dk]; p = (u, v, w) in [0, 1]³."""
+    wu = np.array([1.0 - p[0], p[0]])
+    wv = np.array([1.0 - p[1], p[1]])
+    ww = np.array([1.0 - p[2], p[2]])
+    return float(np.einsum("ijk,i,j,k->", corners, wu, wv, ww))
+
+
+def _trilinear_many(corners: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """``_trilinear`` at many points p (N, 3)."""
+    wu = np.stack([1.0 - p[:, 0], p[:, 0]], axis=1)
+    wv = np.stack([1.0 - p[:, 1], p[:, 1]], axis=1)
+    ww = np.stack([1.0 - p[:, 2], p[:, 2]], axis=1)
+    return np.einsum("ijk,ni,nj,nk->n", corners, wu, wv, ww)
+
+
+def _segments(shape, o: np.ndarray, d: np.ndarray, tlimit: float):
+    """Consecutive ``(t_a, t_b, cell)`` of the ray inside the grid box ``[0, n-1]³``."""
+    t0, t1 = 0.0, tlimit
+    for a in range(3):
+        hi = shape[a] - 1
+        if d[a] == 0.0:
+            if not (0.0 <= o[a] <= hi):
+                return []
+        else:
+            ta, tb = sorted(((0.0 - o[a]) / d[a], (hi - o[a]) / d[a]))
+            t0, t1 = max(t0, ta), min(t1, tb)
+    if not t0 <= t1:
+        return []
+    ts = [t0, t1]
+    for a in range(3):
+        if d[a] != 0.0:
+            planes = np.arange(shape[a], dtype=np.float64)
+            t = (planes - o[a]) / d[a]
+            ts.extend(t[(t > t0) & (t < t1)].tolist())
+    ts = np.unique(ts)
+    out = []
+    for ta, tb in zip(ts[:-1], ts[1:]):
+        mid = o + 0.5 * (ta + tb) * d
+        cell = tuple(int(min(max(math.floor(mid[a]), 0), shape[a] - 2)) for a in range(3))
+        out.append((float(ta), float(tb), cell))
+    if len(ts) == 1:  # a ray that only touches the box
+        p = o + ts[0] * d
+        out.append((float(ts[0]), float(ts[0]),
+                    tuple(int(min(max(math.floor(p[a]), 0), shape[a] - 2)) for a in range(3))))
+    return out
+
+
+def cast_reference(values: np.ndarray, o, d, iso: float, exact: bool, tlimit: float = np.inf):
+    """First hit of the index-space ray ``o + t d``: ``(t, cell)`` or ``(inf, None)``."""
+    o = np.asarray(o, dtype=np.float64)
+    d = np.asarray(d, dtype=np.float64)
+    for ta, tb, (i, j, k) in _segments(values.shape, o, d, tlimit):
+        corners = np.asarray(values[i : i + 2, j : j + 2, k : k + 2], dtype=np.float64)
+        if np.isnan(corners).any():
+            continue
+        above = corners > iso
+        if above.all() or not above.any():
+            continue
+        cell = np.array([i, j, k], dtype=np.float64)
+        alpha = np.clip(o + ta * d - cell, 0.0, 1.0)
+        beta = np.clip(o + tb * d - cell, 0.0, 1.0)
+        if exact:
+            def g(s):
+                return _trilinear(corners, alpha + s * (beta - alpha)) - iso
+
+            s = np.linspace(0.0, 1.0, _DENSE)
+            vals = _trilinear_many(corners, alpha + s[:, None] * (beta - alpha)) - iso
+            side = vals > 0
+            change = np.flatnonzero(side[1:] != side[:-1])
+            if len(change) == 0:
+                continue
+            lo, hi = s[change[0]], s[change[0] + 1]
+            glo = vals[change[0]]
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                if (g(mid) > 0) == (glo > 0):
+                    lo = mid
+                else:
+                    hi = mid
+            return ta + 0.5 * (lo + hi) * (tb - ta), (i, j, k)
+        fa = _trilinear(corners, alpha)
+        fb = _trilinear(corners, beta)
+        if fa <= iso < fb or fb <= iso < fa:
+            return ta + (iso - fa) / (fb - fa) * (tb - ta), (i, j, k)
+    return np.inf, None
+
+
+def _shade(normal, view, point, scene: Scene, forward, shadow, bias):
+    """Two-sided Blinn–Phong; ``shadow(point_offset, L, dist)`` says whether a light is blocked."""
+    m = scene.material
+    back = float(normal @ view) < 0.0
+    n = -normal if back else normal
+    colour = np.asarray(m.back_colour if back else m.colour)
+    out = m.ambient * colour
+    for light in scene.lights:
+        dist = np.inf
+        if light.kind == "headlight":
+            L = -forward
+        elif light.kind == "directional":
+            L = -np.asarray(light.direction)
+        else:
+            L = np.asarray(light.position) - point
+            dist = float(np.linalg.norm(L))
+            L = L / dist
+        ndl = float(n @ L)
+        if ndl <= 0:
+            continue
+        if light.casts_shadows and shadow(point + bias * n, L, dist):
+            continue
+        lc = np.asarray(light.colour) * light.intensity
+        out = out + m.diffuse * ndl * colour * lc
+        if m.specular > 0:
+            h = L + view
+            h = h / np.linalg.norm(h)
+            ndh = float(n @ h)
+            if ndh > 0:
+                out = out + m.specular * ndh**m.exponent * np.asarray(m.specular_colour) * lc
+    return np.minimum(out, 1.0)
+
+
+def render_reference(volume: Volume, camera: Camera, scene: Scene | None = None, *,
+                     iso: float = 0.0, method: str = "linear"):
+    """Reference render with all outputs: ``dict(rgba, depth, normals, hit_mask)``.
+
+    Uses the same sample positions as :func:`dsr.render` (``Scene.sample_offsets``, plus a
+    weightless pixel-centre ray in front when there are several samples).
+    """
+    scene = scene or Scene()
+    exact = method == "exact"
+    values = np.asarray(volume.values, dtype=np.float64)
+    origin = np.asarray(volume.origin)
+    spacing = np.asarray(volume.spacing)
+    grads = np.stack(np.gradient(values, *spacing, edge_order=1), axis=-1)
+    bias = scene.shadow_bias * volume.min_spacing
+    H, W = camera.height, camera.width
+    eye, forward, half_right, half_up = camera.image_plane()
+    offsets = scene.sample_offsets(H, W)
+    weights = np.full(scene.samples, 1.0 / scene.samples)
+    if scene.samples > 1:
+        offsets = np.concatenate([np.full((offsets.shape[0], 1, 2), 0.5), offsets], axis=1)
+        weights = np.concatenate([[0.0], weights])
+    bg = np.asarray(scene.background)
+
+    def to_index(p):
+        return (p - origin) / spacing
+
+    def shadow(p, L, dist):
+        t, _ = cast_reference(values, to_index(p), L / spacing, iso, exact, dist)
+        return t < np.inf
+
+    rgba = np.zeros((H, W, 4))
+    depth = np.full((H, W), np.nan)
+    normals = np.full((H, W, 3), np.nan)
+    hit = np.zeros((H, W), dtype=bool)
+    for row in range(H):
+        for col in range(W):
+            pattern = offsets[row * W + col] if offsets.shape[0] > 1 else offsets[0]
+            acc = np.zeros(4)
+            for s, (wgt, (sx, sy)) in enumerate(zip(weights, pattern)):
+                u = (col + sx) * 2.0 / W - 1.0
+                v = 1.0 - (row + sy) * 2.0 / H
+                if camera.parallel_projection:
+                    o, d = eye + u * half_right + v * half_up, forward
+                else:
+                    o = eye
+                    d = forward + u * half_right + v * half_up
+                    d = d / np.linalg.norm(d)
+                t, cell = cast_reference(values, to_index(o), d / spacing, iso, exact)
+                if cell is None:
+                    acc += wgt * bg
+                    continue
+                point = o + t * d
+                local = np.clip(to_index(point) - np.asarray(cell), 0.0, 1.0)
+                i, j, k = cell
+                g = np.array([_trilinear(grads[i : i + 2, j : j + 2, k : k + 2, a], local)
+                              for a in range(3)])
+                norm = np.linalg.norm(g)
+                n = g / norm if (norm > 0 and np.isfinite(norm)) else -d
+                if s == 0:
+                    hit[row, col] = True
+                    depth[row, col] = t * float(d @ forward)
+                    normals[row, col] = n
+                if wgt > 0:
+                    acc[:3] += wgt * _shade(n, -d, point, scene, forward, shadow, bias)
+                    acc[3] += wgt
+            rgba[row, col] = acc
+    rgba8 = (np.clip(rgba, 0, 1) * 255 + 0.5).astype(np.uint8)
+    return dict(rgba=rgba8, depth=depth, normals=normals, hit_mask=hit)

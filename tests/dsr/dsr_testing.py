@@ -1,0 +1,36 @@
+"""Shared helpers of the dsr tests (not a test module)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+import dsr
+from dsr._reference import render_reference
+
+
+def random_volume(seed: int, shape=(6, 5, 7), dtype=np.float64, origin=(-1.0, 0.5, 2.0),
+                  spacing=(0.5, 0.7, 1.1)) -> dsr.Volume:
+    """A rough random field: many transverse cells, many double crossings."""
+    rng = np.random.default_rng(seed)
+    return dsr.Volume(rng.normal(size=shape).astype(dtype), origin=origin, spacing=spacing)
+
+
+def sphere_volume(n: int = 60, radius: float = 20.0, dtype=np.float32) -> dsr.Volume:
+    """Signed distance to a sphere at the origin, over the default domain."""
+    return dsr.voxelise(lambda x, y, z: np.sqrt(x * x + y * y + z * z) - radius, n, dtype=dtype)
+
+
+def assert_matches_reference(volume, camera, scene=None, *, iso=0.0, method="linear",
+                             rgba_tol=1, depth_tol=1e-5):
+    """Kernel and NumPy reference agree on every output; returns the kernel's result."""
+    got = dsr.render(volume, camera, scene, iso=iso, method=method)
+    ref = render_reference(volume, camera, scene, iso=iso, method=method)
+    np.testing.assert_array_equal(got.hit_mask, ref["hit_mask"])
+    np.testing.assert_array_equal(np.isnan(got.depth), ~ref["hit_mask"])
+    scale = max(1.0, float(np.nanmax(np.abs(ref["depth"]), initial=1.0)))
+    np.testing.assert_allclose(got.depth, ref["depth"], rtol=0, atol=depth_tol * scale)
+    np.testing.assert_allclose(got.normals, ref["normals"], rtol=0, atol=1e-5)
+    diff = np.abs(got.rgba.astype(int) - ref["rgba"].astype(int))
+    assert diff.max() <= rgba_tol, f"rgba differs by up to {diff.max()}"
+    assert got.counters["hits"] == int(ref["hit_mask"].sum())
+    return got
