@@ -17,8 +17,10 @@ Algorithm (:func:`describe_ranking`)
    slots never increases down the ranking (``steepness = 0``: all ranks equal; larger: the first
    choice dominates).  Elites add one slot to each of the best ranks, which keeps the order.
 4. The slots are shuffled by ``rng`` and dealt to the operations; pairs with twice the same
-   parent are repaired by swaps where possible (a crossover of one tree with itself is legal –
-   different points give different children – but a blend of a tree with itself is not useful).
+   parent are repaired by swaps where possible.  A crossover of one tree with itself is legal
+   (different points give different children) but a blend of a tree with itself is the same
+   surface: pairs that cannot be repaired are used for crossovers first, and a blend line that
+   would still repeat its parent is written as a crossover instead.
 5. Blend weights are drawn uniformly from ``blend_weights`` and written with two decimals.
 """
 
@@ -149,6 +151,9 @@ def describe_ranking(
     singles, pairs = pool[:n_mut], pool[n_mut:]
     pairs = [[pairs[2 * k], pairs[2 * k + 1]] for k in range(len(pairs) // 2)]
     _repair_pairs(pairs)
+    # pairs that still repeat a parent go to the crossovers first (c<i>,<i> is legal, a blend
+    # of a tree with itself is the same surface); any left over become crossovers too
+    pairs.sort(key=lambda pair: pair[0] != pair[1])
 
     lines = [BreedOp("k", (ranking[r],), None) for r in range(elites)]
     lines += [BreedOp("m", (ranking[r],), None) for r in singles]
@@ -156,7 +161,10 @@ def describe_ranking(
     lo, hi = params.blend_weights
     for a, b in pairs[n_cross:]:
         w = round(float(rng.uniform(lo, hi)), 2)
-        lines.append(BreedOp("b", (ranking[a], ranking[b]), w))
+        if a == b:
+            lines.append(BreedOp("c", (ranking[a], ranking[b]), None))
+        else:
+            lines.append(BreedOp("b", (ranking[a], ranking[b]), w))
     lines += [BreedOp("n", (), None) for _ in range(n_new)]
     return lines
 

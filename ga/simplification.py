@@ -5,13 +5,19 @@
 * an operator whose operands are all numbers is replaced by its value, computed by
   :func:`ga.evaluate.evaluate` itself, so that the protected semantics (division by ~0, powers
   of negative numbers …) are reproduced exactly; a fold whose value is not finite is skipped;
-* ``a + 0``, ``0 + a``, ``a - 0``, ``a * 1``, ``1 * a``, ``a / 1``, ``a ^ 1`` become ``a``,
-  ``0 - a`` becomes ``-a``, and ``--a`` becomes ``a`` – but each identity only if the
-  evaluator really treats it as one: every rule is probed once against :func:`evaluate` on
-  extreme and ordinary values (±0, ±1e-300, ±2.5, ±1e300 …) and dropped if any value differs.
+* the identities ``a * 1``, ``1 * a``, ``a / 1``, ``a - 0``, ``a ^ 1`` → ``a`` and ``--a`` → ``a``
+  – each only if the evaluator really treats it as one: every candidate rule is probed once
+  against :func:`evaluate` on extreme and ordinary values (±0, ±1e-300, ±2.5, ±1e300 …) and
+  kept only if every result is **bit for bit** the same.
+
+The probe is bitwise because the protected division tells ``-0`` from ``+0`` (``1/+0`` is
+``+1e12``, ``1/-0`` is ``-1e12``).  That rules out ``a + 0 → a`` and ``0 + a → a`` (``-0 + 0`` is
+``+0``) and ``0 - a → -a`` (``0 - 0`` is ``+0``, ``-0`` is ``-0``): with them, ``1/(x + 0)``
+would change sign at ``x = -0``.  They are candidates all the same, so an evaluator without
+that distinction would get them.
 
 No other algebra (no reassociation, no ``a * 0 → 0``), so the simplified tree evaluates to the
-same float64 values as the original, bit for bit up to the sign of zero.
+same float64 values as the original, bit for bit.
 """
 
 from __future__ import annotations
@@ -66,11 +72,15 @@ def identity_rules() -> frozenset:
         tree = Expr((c + x if side == "left" else x + c).nodes[:-1] + (Node(op),))
         want = -reference if result == "neg" else reference
         got = _evaluate(tree, _PROBES)
-        if np.array_equal(got, want):
+        if _same_bits(got, want):
             rules.add((op, side, number, result))
-    if np.array_equal(_evaluate(-(-x), _PROBES), reference):
+    if _same_bits(_evaluate(-(-x), _PROBES), reference):
         rules.add(("neg", "", 0.0, "a"))
     return frozenset(rules)
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.shape == b.shape and bool(np.all(a.view(np.int64) == b.view(np.int64)))
 
 
 def _fold(nodes: list[Node]) -> float | None:
@@ -96,6 +106,8 @@ def simplify(expr: Expr) -> Expr:
     >>> from ga.postfix import to_postfix
     >>> to_postfix(simplify(X * const("a1", 1.0) + const("a2", 2.0) * const("a3", 3.0)))
     'xa1+'
+    >>> to_postfix(simplify(-(-(X / const("a1", 1.0))) - const("a2", 0.0)))
+    'x'
     """
     rules = identity_rules()
     out: list[Node] = []  # postfix, with dead entries

@@ -17,12 +17,17 @@ from ga.tree import Expr, Node
 ZERO, ONE = const("a9", 0.0), const("a8", 1.0)
 
 
-def test_the_evaluator_honours_the_usual_identities():
+def test_the_evaluator_honours_the_usual_identities_but_not_the_signed_zero_ones():
     rules = identity_rules()
-    for rule in [("+", "right", 0.0, "a"), ("+", "left", 0.0, "a"), ("-", "right", 0.0, "a"),
-                 ("-", "left", 0.0, "neg"), ("*", "right", 1.0, "a"), ("*", "left", 1.0, "a"),
-                 ("/", "right", 1.0, "a"), ("neg", "", 0.0, "a")]:
+    for rule in [("-", "right", 0.0, "a"), ("*", "right", 1.0, "a"), ("*", "left", 1.0, "a"),
+                 ("/", "right", 1.0, "a"), ("^", "right", 1.0, "a"), ("neg", "", 0.0, "a")]:
         assert rule in rules
+    # -0 + 0 = +0 and the protected division tells the two zeros apart:
+    at_minus_zero = (np.array([-0.0]), 0.0, 0.0)
+    one = const("a1", 1.0)
+    assert evaluate(one / (X + ZERO), *at_minus_zero)[0] == -evaluate(one / X, *at_minus_zero)[0]
+    assert ("+", "right", 0.0, "a") not in rules and ("+", "left", 0.0, "a") not in rules
+    assert ("-", "left", 0.0, "neg") not in rules
 
 
 @pytest.mark.parametrize(
@@ -30,18 +35,21 @@ def test_the_evaluator_honours_the_usual_identities():
     [
         (X * ONE, X),
         (ONE * X, X),
-        (X + ZERO, X),
-        (ZERO + X, X),
+        (X + ZERO, X + ZERO),  # kept: see the signed-zero test
+        (ZERO + X, ZERO + X),
         (X - ZERO, X),
-        (ZERO - X, -X),
+        (ZERO - X, ZERO - X),
+        (X ** ONE, X),
         (X / ONE, X),
         (-(-X), X),
         (-(-(-X)), -X),
         (const("a1", 2.0) * const("a2", 3.0) + X, const("a1", 6.0) + X),
-        ((const("a1", 2.0) - const("a2", 2.0)) + Y * (const("a3", 0.5) * const("a4", 2.0)), Y),
+        ((const("a1", 2.0) - const("a2", 2.0)) + Y * (const("a3", 0.5) * const("a4", 2.0)),
+         const("a1", 0.0) + Y),
         (-const("a1", 2.0) * X, const("a1", -2.0) * X),
         (X ** (const("a1", 1.0) + const("a2", 2.0)), X ** const("a1", 3.0)),
-        (ZERO - (-(X * Y)), X * Y),
+        (-(-(X * Y)) - ZERO, X * Y),
+        (-(-(X / ONE) * ONE), X),
         (X * Y + Z, X * Y + Z),
     ],
 )
@@ -66,7 +74,7 @@ def planted(rng):
         sub = tree.subtree(i)
         c = const("a", float(rng.uniform(-5, 5)))
         choice = int(rng.integers(6))
-        sub = [sub * ONE, ZERO + sub, sub - ZERO, -(-sub), sub + c * c, ZERO - sub][choice]
+        sub = [sub * ONE, ZERO + sub, sub - ZERO, -(-sub), sub + c * c, ONE * sub / ONE][choice]
         tree = tree.replace_subtree(i, sub)
     return tree.renamed_constants()
 
@@ -82,7 +90,7 @@ def test_values_unchanged_on_random_points(seed):
     points = [rng.uniform(-30, 30, 400) for _ in range(3)]
     points[0][:3] = 0.0  # the planes where division is protected
     before, after = evaluate(tree, *points), evaluate(simple, *points)
-    np.testing.assert_array_equal(after, before)
+    np.testing.assert_array_equal(after.view(np.int64), before.view(np.int64))  # bit for bit
     assert simplify(simple) == simple  # idempotent
 
 
@@ -95,7 +103,7 @@ def test_long_chains_do_not_recurse():
     assert simplify(tree) == X
     nodes = [Node("var", "x")] + [Node("neg")] * n  # an even number of negations
     assert simplify(Expr(nodes)) == X
-    nodes = [Node("const", "a1", 0.0)] * n + [Node("var", "y")] + [Node("+")] * n  # 0+(0+(...+y))
+    nodes = [Node("const", "a1", 1.0)] * n + [Node("var", "y")] + [Node("*")] * n  # 1*(1*(...*y))
     assert simplify(Expr(nodes)) == Y
     text = to_postfix(simplify(Expr([Node("var", "z")] + [Node("var", "x"), Node("+")] * 1000)))
     assert text.count("+") == 1000

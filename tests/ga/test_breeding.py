@@ -1,0 +1,193 @@
+"""The genetic breeder: descriptions → next generation, lineage, initial populations (ga.breeding)."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from ga import X, Y, Z, const
+from ga.breeding import Child, Lineage, breed
+from ga.description import BreedOp
+from ga.evaluate import evaluate
+from ga.operators import Limits, blend, crossover_at, crossover_points, field_scale, mutation_points
+from ga.postfix import parse_postfix, to_postfix
+from ga.random_trees import (
+    crosses_level,
+    library_population,
+    population_from_file,
+    random_expr,
+    random_population,
+)
+
+DOMAIN = ((-29.5, 29.5),) * 3
+# The paper's genetic-breeder example (section 4): constants counted from a0 through the file.
+PAPER_1 = parse_postfix("xx*a0*yy*a1*+zz*a2*-a3+", [3.0, 2.0, 0.9, 1.0])
+PAPER_2 = parse_postfix(
+    "xx*yy*+zz*+a4a4*a5a5*+-xx*yy*+zz*+a4a4*a5a5*+-*a6a4*a4*a5a5*zz*-*--",
+    [3.0, 2.0, 0.9, 1.0, 12.0, 5.0, 4.0],
+)
+SPHERE = X * X + Y * Y + Z * Z - const("a1", 400.0)
+
+
+def op(text):
+    kind, rest = text[0], text[1:]
+    parts = rest.split(",") if rest else []
+    weight = float(parts[2]) if len(parts) == 3 else None
+    return BreedOp(kind, tuple(int(p) for p in parts[:2]), weight)
+
+
+def signature(expr):
+    return tuple((n.kind, n.name if n.kind == "var" else "", n.value) for n in expr.nodes)
+
+
+def grid(n=7):
+    axis = np.linspace(-29.5, 29.5, n)
+    return [a.ravel() for a in np.meshgrid(axis, axis, axis, indexing="ij")]
+
+
+def quiet(expr):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        return evaluate(expr, *grid())
+
+
+def test_paper_example_one_mutation_of_2_and_one_crossover_of_1_and_2():
+    rng = np.random.default_rng(2024)
+    children = breed([PAPER_1, PAPER_2], [op("m2"), op("c1,2")], rng)
+    assert len(children) == 2
+    mutant, cross = children
+    assert (mutant.lineage.op, mutant.lineage.parents) == ("m", (2,))
+    assert (cross.lineage.op, cross.lineage.parents) == ("c", (1, 2))
+    (node,) = mutant.lineage.nodes
+    assert node in mutation_points(PAPER_2)
+    if PAPER_2.nodes[node].kind == "neg":
+        assert mutant.expr.size == PAPER_2.size - 1
+    else:  # exactly the chosen node differs
+        diff = [k for k in range(PAPER_2.size) if signature(mutant.expr)[k] != signature(PAPER_2)[k]]
+        assert diff == [node]
+    i, j = cross.lineage.nodes
+    assert i in crossover_points(PAPER_1) and j in crossover_points(PAPER_2)
+    assert cross.expr == crossover_at(PAPER_1, PAPER_2, i, j)[0]
+    for child in children:
+        assert child.expr.has_consistent_constants()
+        assert np.all(np.isfinite(quiet(child.expr)))
+        assert parse_postfix(to_postfix(child.expr), child.expr.constants) == child.expr
+
+
+def test_keep_new_and_blend():
+    rng = np.random.default_rng(5)
+    children = breed([SPHERE, PAPER_2], [op("k2"), op("n"), op("b1,2"), op("b1,2,0.8")], rng,
+                     domain=DOMAIN)
+    kept, new, half, mostly_sphere = children
+    assert kept.expr == PAPER_2.renamed_constants() and kept.lineage.op == "k"
+    assert new.lineage == Lineage("n", note="random") and crosses_level(new.expr, DOMAIN)
+    scales = (field_scale(SPHERE, DOMAIN), field_scale(PAPER_2, DOMAIN))
+    assert half.expr == blend(SPHERE, PAPER_2, 0.5, scales=scales)
+    assert mostly_sphere.expr == blend(SPHERE, PAPER_2, 0.8, scales=scales)
+    assert half.lineage.weight is None and mostly_sphere.lineage.weight == 0.8
+    assert mostly_sphere.lineage.line == "b1,2,0.8"
+
+
+def test_same_seed_same_generation_other_seed_other_generation():
+    description = [op(t) for t in ("m1", "m2", "c1,2", "c2,1", "b1,2,0.3", "n", "k1")]
+
+    def run(seed):
+        children = breed([PAPER_1, PAPER_2], description, np.random.default_rng(seed))
+        return [(to_postfix(c.expr), c.expr.constants, str(c.lineage)) for c in children]
+
+    assert run(7) == run(7)
+    assert run(7) != run(8)
+
+
+def test_parents_are_untouched_and_children_independent():
+    parents = [PAPER_1, PAPER_2]
+    before = [signature(p) for p in parents]
+    children = breed(parents, [op("c1,2"), op("c1,2"), op("m1"), op("k1")], np.random.default_rng(3))
+    assert [signature(p) for p in parents] == before
+    kept = children[3].expr
+    snapshot = signature(kept)
+    breed([c.expr for c in children], [op("m4")] * 20, np.random.default_rng(4))
+    assert signature(kept) == snapshot
+
+
+def test_crossover_with_a_parent_without_crossover_point_is_a_recorded_copy():
+    leafy = X + Y  # the root is its only operator
+    children = breed([leafy, PAPER_2], [op("c1,2"), op("c2,1")], np.random.default_rng(0))
+    assert children[0].expr == leafy
+    assert children[0].lineage.nodes == ()
+    assert "no crossover point in parent 1: copy of parent 1" in children[0].lineage.note
+    assert children[1].expr == PAPER_2.renamed_constants()
+    assert "no crossover point in parent 2" in children[1].lineage.note
+
+
+def test_oversized_children_are_copies_of_the_first_parent():
+    limits = Limits(max_height=30, max_size=60)
+    children = breed([PAPER_2, PAPER_2], [op("b1,2")] + [op("c1,2")] * 20, np.random.default_rng(1),
+                     limits=limits)
+    assert children[0].expr == PAPER_2.renamed_constants()  # a blend of two 54-node trees
+    assert "too large" in children[0].lineage.note
+    for child in children:
+        assert limits.admits(child.expr) or child.expr == PAPER_2.renamed_constants()
+    assert any("copy of parent 1" in c.lineage.note for c in children[1:])
+
+
+@pytest.mark.parametrize(
+    "bad, match",
+    [(BreedOp("m", (3,), None), "does not exist"), (BreedOp("c", (1, 0), None), "does not exist")],
+)
+def test_bad_descriptions(bad, match):
+    with pytest.raises(ValueError, match=match):
+        breed([PAPER_1, PAPER_2], [bad], np.random.default_rng(0))
+
+
+def test_lineage_text():
+    lineage = Lineage("c", (1, 2), (5, 9), None, "")
+    assert str(lineage) == "c1,2 at node 5,9"
+    assert lineage.to_dict() == {"op": "c", "parents": [1, 2], "nodes": [5, 9], "weight": None,
+                                 "note": "", "line": "c1,2"}
+    assert isinstance(Child(X), Child)
+
+
+# -- initial populations -----------------------------------------------------------------------
+def test_random_trees_cross_the_threshold_more_often_than_not():
+    rng = np.random.default_rng(12345)
+    trees = [random_expr(rng) for _ in range(300)]
+    share = np.mean([crosses_level(t, DOMAIN) for t in trees])
+    assert share > 0.6
+    for t in trees:
+        assert t.variables and t.height <= 5
+        for i, node in enumerate(t.nodes):
+            if node.kind == "^":
+                exponent = t.subtree(t.children(i)[1])
+                assert exponent.size == 1 and exponent.nodes[0].value in (2.0, 3.0)
+
+
+def test_random_population_crosses_and_is_reproducible():
+    a = random_population(20, np.random.default_rng(9), domain=DOMAIN)
+    b = random_population(20, np.random.default_rng(9), domain=DOMAIN)
+    assert a == b
+    assert all(crosses_level(t, DOMAIN) for t in a)
+
+
+def test_library_population_mixes_and_varies_the_classics():
+    from ga import library
+
+    n = len(library.LIBRARY) + 9
+    population = library_population(n, np.random.default_rng(3))
+    assert len(population) == n
+    classics = population[: len(library.LIBRARY)]
+    assert all(t.has_consistent_constants() for t in population)
+    assert len(set(population[len(classics):])) > 5  # varied
+    assert library_population(n, np.random.default_rng(3)) == population
+    for t in population:
+        assert np.all(np.isfinite(quiet(t)))
+
+
+def test_population_from_file(tmp_path):
+    from ga import files
+
+    path = tmp_path / "gen.txt"
+    files.write_equation_file(path, [PAPER_1, SPHERE])
+    assert [signature(e) for e in population_from_file(path)] == [signature(PAPER_1), signature(SPHERE)]

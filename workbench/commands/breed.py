@@ -1,0 +1,222 @@
+"""``workbench breed FILE -o NEXT`` – the paper's genetic breeder.
+
+Reads a genetic-breeder file (paper, section 4: the equations with their constants, then the
+number of equations in the next generation and one description line per child) and writes the
+next generation as an equation-renderer file, which ``workbench render`` draws and
+``workbench breed`` reads again (with ``--rank`` or ``--describe``, since an equation file has
+no description).
+
+The output is a pure function of the input, the options and the seed: the same seed gives the
+same file, byte for byte.  Without ``--seed`` a fresh seed is drawn and printed, so that any
+run can be repeated.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+_HELP = "breed the next generation from a genetic-breeder file (mutation, crossover, blend, ...)"
+
+_EPILOG = """\
+description lines (one line = one child; equations numbered from 1):
+  m<i>          mutation of equation i           c<i>,<j>      crossover of i and j
+  k<i>          keep equation i unchanged        n             a new random equation
+  b<i>,<j>[,w]  blend of i and j (weight w of i, default 0.5)
+
+examples:
+  workbench breed examples/data/paper_breeder.txt -o gen1.txt --seed 1
+  workbench breed gen1.txt --rank 7,3,12 --population 30 -o gen2.txt --seed 2
+  workbench breed gen1.txt --describe "m1 c1,2 b1,2,0.3" -o gen2.txt --lineage gen2.json
+"""
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got {text!r}")
+    return value
+
+
+def _ranking(text: str) -> list[int]:
+    try:
+        values = [int(p) for p in text.replace(" ", "").split(",") if p]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"ranking must be equation numbers like 7,3,12, got {text!r}") from None
+    if not values:
+        raise argparse.ArgumentTypeError("ranking is empty")
+    return values
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def add_ranking_options(p) -> None:
+    """The options of :class:`ga.ranking.RankingParams` (shared with ``workbench select``)."""
+    from ga.ranking import RankingParams
+
+    d = RankingParams()
+    g = p.add_argument_group("ranking → description (see ga.ranking)")
+    g.add_argument("--mutation", type=float, default=d.mutation, metavar="SHARE",
+                   help=f"share of mutations (default {d.mutation})")
+    g.add_argument("--crossover", type=float, default=d.crossover, metavar="SHARE",
+                   help=f"share of crossovers (default {d.crossover})")
+    g.add_argument("--blend", type=float, default=d.blend, metavar="SHARE",
+                   help=f"share of blends (default {d.blend})")
+    g.add_argument("--newcomer", type=float, default=d.newcomer, metavar="SHARE",
+                   help=f"share of new random equations (default {d.newcomer})")
+    g.add_argument("--steepness", type=float, default=d.steepness, metavar="S",
+                   help=f"rank r weighs r^-S as a parent (default {d.steepness}; 0: all equal)")
+    g.add_argument("--elites", type=int, default=d.elites, metavar="K",
+                   help=f"keep the best K unchanged (default {d.elites})")
+
+
+def ranking_params(args):
+    from ga.ranking import RankingParams
+    from workbench.cli import CliError
+
+    try:
+        return RankingParams(mutation=args.mutation, crossover=args.crossover, blend=args.blend,
+                             newcomer=args.newcomer, steepness=args.steepness, elites=args.elites)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "breed",
+        help=_HELP,
+        description=_HELP + ".",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("file", metavar="FILE",
+                   help="genetic-breeder file (or an equation file with --rank / --describe)")
+    p.add_argument("-o", "--output", required=True, metavar="NEXT",
+                   help="equation-renderer file to write (atomically)")
+    p.add_argument("--seed", type=_seed, default=None, help="random seed (default: fresh, printed)")
+    p.add_argument("--describe", default=None, metavar="LINES",
+                   help="description lines separated by spaces, replacing the file's")
+    p.add_argument("--rank", type=_ranking, default=None, metavar="I,J,...",
+                   help="build the description from this ranking (best first) instead")
+    p.add_argument("--population", type=_positive_int, default=None, metavar="N",
+                   help="children to breed with --rank (default: as many as equations in FILE)")
+    p.add_argument("--spread", type=float, default=0.5,
+                   help="numbers mutate by up to ±100·SPREAD %% (default 0.5)")
+    p.add_argument("--constants", choices=("leaf", "name"), default="leaf",
+                   help="a mutated constant changes at the chosen leaf only, or at every use of its "
+                        "name (default leaf)")
+    p.add_argument("--max-height", type=_positive_int, default=17, help="bloat limit on tree height (default 17)")
+    p.add_argument("--max-size", type=_positive_int, default=512, help="bloat limit on tree size (default 512)")
+    p.add_argument("--grid", type=_positive_int, default=None, metavar="N",
+                   help="grid line of the output (default: the input's, else 40)")
+    p.add_argument("--domain", type=float, nargs=6, default=None,
+                   metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"),
+                   help="box for newcomers and blends (default: the input's, else ±29.5)")
+    p.add_argument("--iso", type=float, default=0.0, help="iso-value tau (default 0)")
+    p.add_argument("--simplify", action="store_true", help="fold constants and drop identities in the output")
+    p.add_argument("--lineage", default=None, metavar="OUT.json", help="write every child's lineage as JSON")
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
+    add_ranking_options(p)
+    p.set_defaults(func=run)
+
+
+def read_generation(path: str):
+    """``(equations, description or None, grid or None, domain or None)`` of a breeder or equation file."""
+    from ga import files
+    from ga.errors import FormatError
+
+    try:
+        bf = files.read_breeder_file(path)
+    except FormatError as breeder_error:
+        try:
+            ef = files.read_equation_file(path)
+        except FormatError:
+            raise breeder_error from None
+        return list(ef.equations), None, ef.grid, ef.domain
+    return list(bf.equations), list(bf.description), None, None
+
+
+def run(args) -> int:
+    import json
+
+    import numpy as np
+
+    from ga import files
+    from ga.breeding import breed
+    from ga.description import parse_breed_op
+    from ga.operators import Limits
+    from ga.ranking import describe_ranking
+    from ga.simplification import simplify
+    from workbench.atomic import atomic_write_text
+    from workbench.cli import CliError
+
+    equations, description, grid, domain = read_generation(args.file)
+    if not equations:
+        raise CliError(f"{args.file}: the file has no equations")
+    seed = args.seed
+    if seed is None:
+        seed = int(np.random.SeedSequence().entropy % (2**63))
+        print(f"workbench breed: seed {seed}", file=sys.stderr)
+    rng = np.random.default_rng(seed)
+
+    if args.describe is not None and args.rank is not None:
+        raise CliError("give either --describe or --rank, not both")
+    if args.describe is not None:
+        description = [parse_breed_op(t, n_equations=len(equations), path="--describe", line=1) for t in args.describe.split()]
+    elif args.rank is not None:
+        bad = [r for r in args.rank if not 1 <= r <= len(equations)]
+        if bad:
+            raise CliError(f"--rank: no equation {bad[0]} in {args.file} (it has {len(equations)})")
+        try:
+            description = describe_ranking(args.rank, args.population or len(equations),
+                                           ranking_params(args), rng)
+        except ValueError as exc:
+            raise CliError(f"--rank: {exc}") from None
+    if description is None:
+        raise CliError(f"{args.file} is an equation file without a breeder description: "
+                       "give --rank I,J,... or --describe 'm1 c1,2'")
+    if not description:
+        raise CliError(f"{args.file}: the breeder description is empty")
+
+    if args.domain is not None:
+        d = args.domain
+        domain = ((d[0], d[1]), (d[2], d[3]), (d[4], d[5]))
+    try:
+        limits = Limits(max_height=args.max_height, max_size=args.max_size)
+        kwargs = dict(spread=args.spread, constants=args.constants, limits=limits, iso=args.iso)
+        if domain is not None:
+            kwargs["domain"] = domain
+        children = breed(equations, description, rng, **kwargs)
+    except ValueError as exc:
+        raise CliError(f"{args.file}: {exc}") from None
+
+    exprs = [c.expr for c in children]
+    if args.simplify:
+        exprs = [simplify(e) for e in exprs]
+    n = len(exprs)
+    columns = math.ceil(math.sqrt(n))
+    layout = (columns, math.ceil(n / columns))
+    grid = grid if args.grid is None else (args.grid,) * 3
+    files.write_equation_file(args.output, exprs, grid=grid or (40, 40, 40), layout=layout,
+                              domain=domain)
+    if args.lineage:
+        record = {"seed": seed, "input": args.file,
+                  "children": [dict(c.lineage.to_dict(), index=k) for k, c in enumerate(children, 1)]}
+        atomic_write_text(args.lineage, json.dumps(record, indent=1, sort_keys=True) + "\n")
+    if not args.quiet:
+        for k, c in enumerate(children, 1):
+            print(f"{k:4d}  {c.lineage}")
+        print(f"wrote {n} equations to {args.output}")
+    return 0
