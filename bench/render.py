@@ -85,12 +85,31 @@ def _median_time(fn, repeats: int, warmup: int = 1) -> float:
 # =============================================================================================
 # Surfaces
 # =============================================================================================
-def _surface(name: str):
-    """(expr, domain, iso) of a library surface."""
-    from ga import library
+TORUS_POSTFIX = "xx*yy*+zz*+a1a1*a2a2*+-xx*yy*+zz*+a1a1*a2a2*+-*a3a1*a1*a2a2*zz*-*-"
 
-    s = library.get(name)
-    return s.expr, s.domain, s.iso
+
+def _surface(name: str):
+    """(expr, domain, iso) of the paper's torus or heart (from ``ga.library`` when present)."""
+    try:
+        from ga import library
+
+        s = library.get(name)
+        return s.expr, s.domain, s.iso
+    except ImportError:
+        pass
+    from ga import X, Y, Z, const
+    from ga.postfix import parse_postfix
+
+    import dsr
+
+    if name == "torus":  # the paper's renderer example: a = 12, b = 5
+        return parse_postfix(TORUS_POSTFIX, {"a1": 12.0, "a2": 5.0, "a3": 4.0}), dsr.DEFAULT_DOMAIN, 0.0
+    if name == "heart":  # -(2x² + y² + z² - 1)³ - x²z³/10 - y²z³ = 0
+        one, two, three, tenth = const("a1", 1.0), const("a2", 2.0), const("a3", 3.0), const("a4", 0.1)
+        inner = two * X * X + Y * Y + Z * Z - one
+        heart = -(inner ** three) - tenth * X * X * Z ** three - Y * Y * Z ** three
+        return heart, ((-1.5, 1.5), (-1.5, 1.5), (-1.5, 1.5)), 0.0
+    raise KeyError(name)
 
 
 def _voxelise(expr, grid, domain):
@@ -108,7 +127,7 @@ def _camera(volume, iso, w, h, direction=(1.0, -1.4, 0.9)):
 
 
 def _other_view(volume, iso, w, h):
-    return _camera(volume, iso, w, h, direction=(-1.2, 0.5, 0.7))
+    return _camera(volume, iso, w, h, direction=(-1.0, 0.3, 1.6))
 
 
 def _plain_scene(**material):
@@ -164,7 +183,6 @@ class VtkPath:
         prop.SetSpecularPower(30.0)
         self.renderer.AddActor(self.actor)
         self._keep = None
-        self.ren_win.Render()
 
     def set_camera(self, camera, volume):
         from workbench.vtk_bridge import apply_camera

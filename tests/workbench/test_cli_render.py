@@ -1,0 +1,192 @@
+"""``workbench render``: bitmap font, PNG codec, contact sheets, the command itself."""
+
+from __future__ import annotations
+
+import io
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from workbench.bitmap_font import GLYPHS, draw_text, text_mask, text_size
+from workbench.cli import main
+from workbench.render_sheet import (
+    ERROR_FILL,
+    SHEET_BACKGROUND,
+    contact_sheet,
+    decode_png,
+    encode_png,
+    tile_label_scale,
+)
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+# The paper's equation-renderer example (section 4), grid reduced from 60³ for speed.
+PAPER_TORUS = """\
+20 20 20           # Size of voxel data set
+1 1                # Equations to be displayed 1x1
+3                  # Constants in first equation
+12                 # a1
+5                  # a2
+4                  # a3
+xx*yy*+zz*+a1a1*a2a2*+-xx*yy*+zz*+a1a1*a2a2*+-*a3a1*a1*a2a2
+*zz*-*-            # Torus
+"""
+
+
+# -- bitmap font -----------------------------------------------------------------------------
+def test_every_digit_has_a_distinct_glyph():
+    digits = [GLYPHS[str(d)] for d in range(10)]
+    assert all(g.shape == (7, 5) and g.any() for g in digits)
+    assert len({g.tobytes() for g in digits}) == 10
+
+
+def test_text_mask_scales_and_outlines():
+    ink1, ring1 = text_mask("10", 1)
+    ink3, ring3 = text_mask("10", 3)
+    assert ink1.shape == text_size("10", 1) == (9, 13)
+    assert ink3.shape == text_size("10", 3)
+    assert ink3.sum() == 9 * ink1.sum()  # each dot becomes scale² pixels
+    assert not (ink1 & ring1).any() and ring1.any()
+    # The outline touches every ink pixel's neighbourhood, and nothing else.
+    assert np.array_equal(ink3[::3, ::3], ink1)
+
+
+def test_draw_text_clips_at_the_edges_and_keeps_other_pixels():
+    img = np.full((10, 10, 3), 7, np.uint8)
+    draw_text(img, "88", (-3, 6), scale=1, color=(255, 0, 0), outline=None)
+    assert (img[..., 0] == 255).any()
+    assert (img[:, :6] == 7).all()  # left of the text: untouched
+    draw_text(img, "1", (100, 100))  # entirely outside: a no-op, not an error
+    with pytest.raises(ValueError, match="no glyph"):
+        draw_text(img, "€", (0, 0))
+
+
+# -- PNG codec --------------------------------------------------------------------------------
+@pytest.mark.parametrize("channels", [1, 2, 3, 4])
+def test_png_round_trip_and_pillow_agrees(channels):
+    from PIL import Image
+
+    rng = np.random.default_rng(channels)
+    img = rng.integers(0, 256, (13, 29, channels), dtype=np.uint8)
+    data = encode_png(img)
+    assert np.array_equal(decode_png(data), img)
+    pil = np.asarray(Image.open(io.BytesIO(data)))
+    assert np.array_equal(pil.reshape(img.shape), img)
+    # ...and we read Pillow's own PNGs, whatever filters it chose.
+    buf = io.BytesIO()
+    Image.fromarray(img[..., 0] if channels == 1 else img).save(buf, "PNG", optimize=True)
+    assert np.array_equal(decode_png(buf.getvalue()).reshape(img.shape), img)
+
+
+def test_png_bytes_are_deterministic_and_validated():
+    img = np.arange(4 * 5 * 3, dtype=np.uint8).reshape(4, 5, 3)
+    assert encode_png(img) == encode_png(img.copy())
+    with pytest.raises(ValueError):
+        encode_png(img.astype(np.float32))
+    with pytest.raises(ValueError, match="not a PNG"):
+        decode_png(b"GIF89a")
+    bad = bytearray(encode_png(img))
+    bad[20] ^= 0xFF  # inside IHDR
+    with pytest.raises(ValueError, match="CRC"):
+        decode_png(bytes(bad))
+
+
+# -- contact sheet ----------------------------------------------------------------------------
+def _tile(value, h=40, w=50):
+    t = np.zeros((h, w, 4), np.uint8)
+    t[..., :3] = value
+    t[..., 3] = 255
+    return t
+
+
+def test_contact_sheet_places_tiles_row_by_row_and_numbers_them():
+    tiles = [_tile(30 * (i + 1)) for i in range(5)]
+    sheet = contact_sheet(tiles, (2, 3), gap=2)
+    assert sheet.shape == (2 * 40 + 2, 3 * 50 + 4, 3)
+    scale = tile_label_scale(40)
+    ink, ring = text_mask("5", scale)
+    cell5 = sheet[42:82, 52:102]  # tile 5: row 1, column 1
+    label = cell5[scale : scale + ink.shape[0], scale : scale + ink.shape[1]]
+    assert (label[ink] == 255).all() and (label[ring] == 0).all()
+    # Away from the label, the tile's own pixels.
+    assert (cell5[-10:, -10:] == 150).all()
+    # The sixth cell is empty: background.
+    assert (sheet[42:, 104:] == SHEET_BACKGROUND).all()
+    # Numbers differ from tile to tile.
+    corner = lambda r, c: sheet[r * 42 : r * 42 + 12, c * 52 : c * 52 + 12]  # noqa: E731
+    assert not np.array_equal(corner(0, 0) == 255, corner(0, 1) == 255)
+
+
+def test_contact_sheet_marks_failures_grows_rows_and_composites_alpha():
+    half = _tile(200)
+    half[..., 3] = 0  # fully transparent: shows the sheet background
+    sheet = contact_sheet([_tile(100), None, half], (1, 2), gap=0, numbers=False)
+    assert sheet.shape == (80, 100, 3)  # a second row was added for the third tile
+    assert (sheet[20, 60] == ERROR_FILL).all()
+    assert (sheet[60, 10] == SHEET_BACKGROUND).all()
+    with pytest.raises(ValueError, match="expected 50x40"):
+        contact_sheet([_tile(1), _tile(1, h=41)])
+    assert contact_sheet([None, None], tile_size=(8, 6)).shape == (6, 18, 3)
+
+
+# -- the command: volumes -----------------------------------------------------------------------
+def _sphere_npy(path, n=24, r=8.0):
+    ax = np.arange(n) - (n - 1) / 2
+    x, y, z = np.meshgrid(ax, ax, ax, indexing="ij")
+    np.save(path, (x * x + y * y + z * z - r * r).astype(np.float32))
+
+
+def test_render_a_volume_file(tmp_path, capsys):
+    import dsr
+
+    from workbench.executor import RenderSettings, fit_camera, make_scene
+
+    src, out = tmp_path / "ball.npy", tmp_path / "ball.png"
+    _sphere_npy(src)
+    assert main(["render", str(src), "-o", str(out), "--size", "48x32", "-q"]) == 0
+    img = decode_png(out.read_bytes())
+    assert img.shape == (32, 48, 4)
+    vol = dsr.Volume(np.load(src))
+    settings = RenderSettings(size=(48, 32))
+    expected = dsr.render(vol, fit_camera(vol, settings), make_scene(settings)).rgba
+    np.testing.assert_array_equal(img, expected)
+
+
+def test_a_volume_without_a_surface_at_iso_warns(tmp_path, capsys):
+    src, out = tmp_path / "ball.npy", tmp_path / "ball.png"
+    _sphere_npy(src)
+    assert main(["render", str(src), "-o", str(out), "--size", "16", "--iso", "1e6", "-q"]) == 0
+    assert "no surface at iso 1e+06" in capsys.readouterr().err
+    assert out.exists()
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--size", "0"], "size must be"),
+        (["--grid", "1"], "grid must be"),
+        (["--method", "cubic"], "invalid choice"),
+        (["--samples", "-2"], "positive integer"),
+    ],
+)
+def test_bad_options_exit_2(tmp_path, capsys, argv, message):
+    src = tmp_path / "ball.npy"
+    _sphere_npy(src, n=4)
+    with pytest.raises(SystemExit) as exc:
+        main(["render", str(src), "-o", str(tmp_path / "o.png"), *argv])
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_missing_input_and_output_directory_are_one_line_errors(tmp_path, capsys):
+    assert main(["render", str(tmp_path / "nope.txt"), "-o", str(tmp_path / "o.png")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "nope.txt" in err
+    src = tmp_path / "ball.npy"
+    _sphere_npy(src, n=4)
+    assert main(["render", str(src), "-o", str(tmp_path / "no" / "dir" / "o.png")]) == 2
+    assert "does not exist" in capsys.readouterr().err
