@@ -349,3 +349,41 @@ def test_ten_thousand_random_operations_keep_every_invariant(seed):
             mutate(children[0], rng)
             assert signature(children[1]) == before
         population[int(rng.integers(len(population)))] = children[0]
+
+
+# -- properties over arbitrary trees (Hypothesis builds them, exponents of any shape) ---------
+leaves = st.one_of(
+    st.sampled_from(["x", "y", "z"]).map(lambda v: Expr((Node("var", v),))),
+    st.floats(-50, 50, allow_nan=False).map(lambda v: const("a", v)),
+)
+
+
+def _combine(children):
+    unary = children.map(lambda a: -a)
+    binary = st.tuples(st.sampled_from("+-*/^"), children, children).map(
+        lambda t: Expr(t[1].nodes + t[2].nodes + (Node(t[0]),)))
+    return st.one_of(unary, binary)
+
+
+trees = st.recursive(leaves, _combine, max_leaves=25).map(lambda e: e.renamed_constants())
+
+
+@settings(max_examples=150, deadline=None)
+@given(a=trees, b=trees, seed=st.integers(0, 2**32 - 1))
+def test_operators_never_create_or_touch_exponents(a, b, seed):
+    """Even for trees that already hold variables in exponents (a user's file may), the operators
+    never mutate a ^ or an exponent and never move anything into or out of an exponent."""
+    rng = np.random.default_rng(seed)
+    parents_exponents = set(exponent_subtrees(a)) | set(exponent_subtrees(b))
+    snapshot = (signature(a), signature(b))
+    children = [mutate(a, rng), mutate(b, rng, constants="name"), *crossover(a, b, rng),
+                *crossover(a, a, rng), blend(a, b, 0.4)]
+    assert exponent_subtrees(children[0]) == exponent_subtrees(a)
+    assert exponent_subtrees(children[1]) == exponent_subtrees(b)
+    for child in children:
+        assert set(exponent_subtrees(child)) <= parents_exponents
+        assert child.has_consistent_constants()
+        assert np.all(~np.isnan(evaluate_quietly(child, grid(3))))
+    first, second = children[2:4]
+    assert first.size + second.size == a.size + b.size
+    assert (signature(a), signature(b)) == snapshot
