@@ -65,6 +65,8 @@ __all__ = [
     "LocalExecutor",
     "DaskExecutor",
     "get_executor",
+    "add_executor_arguments",
+    "executor_from_args",
     "RenderSettings",
     "EquationTask",
     "TileResult",
@@ -598,6 +600,42 @@ def get_executor(scheduler=None, *, max_workers: int | None = None, timeout: flo
     if scheduler is None or (isinstance(scheduler, str) and scheduler.strip().lower() in ("", "local")):
         return LocalExecutor(max_workers)
     return DaskExecutor(scheduler, timeout=timeout)
+
+
+def add_executor_arguments(parser) -> None:
+    """Add ``--scheduler ADDRESS`` and ``--workers N`` to an argparse parser.
+
+    Every command that renders in bulk calls this so that the options read the same everywhere;
+    :func:`executor_from_args` turns the parsed values into an executor.
+    """
+    parser.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS",
+        help=f"Dask scheduler address, e.g. tcp://10.0.0.5:8786 (default: ${ENV_SCHEDULER}, "
+             "else local threads)",
+    )
+    parser.add_argument(
+        "--workers", type=int, default=None, metavar="N",
+        help="local threads (default 2); ignored with a scheduler",
+    )
+
+
+def executor_from_args(args) -> Executor:
+    """The executor named by :func:`add_executor_arguments`' options.
+
+    Raises
+    ------
+    workbench.cli.CliError
+        One line, when the scheduler cannot be reached or ``--workers`` is not positive.
+    """
+    from .cli import CliError
+
+    workers = getattr(args, "workers", None)
+    if workers is not None and workers < 1:
+        raise CliError(f"--workers must be >= 1, got {workers}")
+    try:
+        return get_executor(getattr(args, "scheduler", None), max_workers=workers)
+    except (ConnectionError, RuntimeError) as exc:
+        raise CliError(str(exc)) from None
 
 
 # =============================================================================================

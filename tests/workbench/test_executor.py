@@ -228,3 +228,18 @@ def test_render_views_of_one_volume():
         tiles = ex.render_views(vol, cams, RenderSettings(size=24))
     for cam, tile in zip(cams, tiles):
         np.testing.assert_array_equal(tile.rgba(), dsr.render(vol, cam, make_scene(RenderSettings())).rgba)
+
+
+def test_executor_arguments_for_commands(monkeypatch):
+    import argparse
+
+    from workbench.cli import CliError
+    from workbench.executor import add_executor_arguments, executor_from_args
+
+    monkeypatch.delenv(ENV_SCHEDULER, raising=False)
+    parser = argparse.ArgumentParser()
+    add_executor_arguments(parser)
+    ex = executor_from_args(parser.parse_args(["--workers", "3"]))
+    assert isinstance(ex, LocalExecutor) and ex.max_workers == 3
+    with pytest.raises(CliError, match="--workers"):
+        executor_from_args(parser.parse_args(["--workers", "0"]))

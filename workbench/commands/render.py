@@ -89,10 +89,9 @@ def register(subparsers) -> None:
                    metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"),
                    help="voxelisation box, overriding the file's domain line (default ±29.5 on each axis)")
     p.add_argument("--iso", type=float, default=0.0, help="iso-value tau of the surface (default 0)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="Dask scheduler address (default: $WORKBENCH_SCHEDULER, else local threads)")
-    p.add_argument("--workers", type=_positive_int, default=None, metavar="N",
-                   help="local threads (default 2); ignored with --scheduler")
+    from workbench.executor import add_executor_arguments  # light: numpy only
+
+    add_executor_arguments(p)
     p.add_argument("--no-numbers", dest="numbers", action="store_false", help="do not number the tiles")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -126,7 +125,7 @@ def run(args) -> int:
 
     from workbench.atomic import atomic_write_bytes
     from workbench.cli import CliError
-    from workbench.executor import RenderSettings, TaskError, TileResult, get_executor
+    from workbench.executor import RenderSettings, TaskError, TileResult, executor_from_args, fit_camera
     from workbench.render_sheet import contact_sheet, encode_png, load_equation_file
 
     out = args.output
@@ -167,17 +166,12 @@ def run(args) -> int:
         if not jobs:
             raise CliError(f"{args.file}: the file has no equations")
 
-    try:
-        executor = get_executor(args.scheduler, max_workers=args.workers)
-    except (ConnectionError, RuntimeError) as exc:
-        raise CliError(str(exc)) from None
+    executor = executor_from_args(args)
 
     total = 1 if volume_mode else len(jobs)
     with executor, tqdm(total=total, file=sys.stderr, unit="surface" if not volume_mode else "image",
                         desc="render", disable=args.quiet, leave=False) as bar:
         if volume_mode:
-            from workbench.executor import fit_camera
-
             camera = fit_camera(volume, settings)
             results = executor.render_views(volume, [camera], settings, progress=bar)
         else:
