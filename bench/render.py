@@ -280,7 +280,7 @@ def generation(n: int, seed: int = 1):
         elif k == 1:
             out.append((mutate(heart, rng), dom_h))
         else:
-            out.append((crossover(torus, heart, rng), dom_t))
+            out.append((crossover(torus, heart, rng)[0], dom_t))
     return out
 
 
@@ -308,8 +308,8 @@ def case_c(repeats: int, n: int = 100) -> list[Row]:
     # End to end through the executor (voxelisation + render + PNG), 1 and 2 local threads.
     from workbench.executor import EquationTask, LocalExecutor, RenderSettings
 
-    tasks = [EquationTask.from_expr(e) for e, _ in surfaces]
-    settings = RenderSettings(size=200, grid=40, domain=surfaces[0][1])
+    tasks = [EquationTask.from_expr(e, domain=d) for e, d in surfaces]
+    settings = RenderSettings(size=200, grid=40)
     rows = [_row("c", f"generation of {n}, 40³ → 200², new surfaces", t_dsr, t_vtk, 0.5)]
     for workers in (1, 2):
         with LocalExecutor(workers) as ex:

@@ -177,11 +177,15 @@ class EquationTask:
         ``[12.0, 5.0]`` read as a1, a2, … (the renderer files' numbering).
     label : str, default: ""
         Free text carried back in errors (e.g. ``"generation 3, #17"``).
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax)), optional
+        This surface's own voxelisation box (e.g. a library surface's); ``None`` uses the
+        batch's ``RenderSettings.domain``.
     """
 
     postfix: str
     constants: Mapping[str, float] | tuple[float, ...] = ()
     label: str = ""
+    domain: tuple | None = None
 
     def __post_init__(self):
         consts = self.constants
@@ -191,15 +195,20 @@ class EquationTask:
         else:
             object.__setattr__(self, "constants", tuple(float(v) for v in consts))
         object.__setattr__(self, "postfix", str(self.postfix))
+        if self.domain is not None:
+            dom = np.asarray(self.domain, float).reshape(-1)
+            if dom.shape != (6,) or not np.all(np.isfinite(dom)) or not np.all(dom[1::2] > dom[::2]):
+                raise ValueError(f"domain must be xmin xmax ymin ymax zmin zmax with min < max, got {self.domain!r}")
+            object.__setattr__(self, "domain", tuple((float(dom[2 * i]), float(dom[2 * i + 1])) for i in range(3)))
 
     @classmethod
-    def from_expr(cls, expr, label: str = "") -> "EquationTask":
+    def from_expr(cls, expr, label: str = "", domain=None) -> "EquationTask":
         """The wire form of a ``ga.Expr`` (constants renamed a1, a2, … if they clash)."""
         from ga.postfix import to_postfix
 
         if not expr.has_consistent_constants():
             expr = expr.renamed_constants()
-        return cls(to_postfix(expr), dict(expr.constants), label)
+        return cls(to_postfix(expr), dict(expr.constants), label, domain)
 
     def expr(self, *, path: str | None = None):
         """Parse back into a ``ga.Expr`` (raises ``ga.errors.FormatError`` on bad text)."""
@@ -700,12 +709,16 @@ def render_volume_tile(volume, settings: RenderSettings, camera=None, *,
 
 
 def voxelise_task(task: EquationTask, settings: RenderSettings):
-    """Parse and voxelise one equation on the grid and domain of ``settings`` → ``dsr.Volume``."""
+    """Parse and voxelise one equation on the grid of ``settings`` → ``dsr.Volume``.
+
+    The box is the task's own ``domain`` if it has one, else ``settings.domain``.
+    """
     import dsr
     from ga.evaluate import compile_expr
 
     expr = task.expr()
-    return dsr.voxelise(compile_expr(expr), settings.grid, settings.domain, np.dtype(settings.dtype))
+    domain = task.domain if task.domain is not None else settings.domain
+    return dsr.voxelise(compile_expr(expr), settings.grid, domain, np.dtype(settings.dtype))
 
 
 def render_equation_task(task: EquationTask, settings: RenderSettings) -> TileResult:

@@ -243,3 +243,16 @@ def test_executor_arguments_for_commands(monkeypatch):
     assert isinstance(ex, LocalExecutor) and ex.max_workers == 3
     with pytest.raises(CliError, match="--workers"):
         executor_from_args(parser.parse_args(["--workers", "0"]))
+
+
+def test_a_task_may_carry_its_own_domain():
+    small_box = ((-15.0, 15.0),) * 3
+    with LocalExecutor(1) as ex:
+        own, shared = ex.render_equations(
+            [EquationTask(SPHERE.postfix, SPHERE.constants, domain=small_box), SPHERE],
+            RenderSettings(size=32, grid=12),
+        )
+        explicit = ex.render_equations([SPHERE], RenderSettings(size=32, grid=12, domain=small_box))[0]
+    assert own.png == explicit.png != shared.png
+    with pytest.raises(ValueError):
+        EquationTask("x", {}, domain=(1, 0, 0, 1, 0, 1))
