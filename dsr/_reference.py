@@ -46,6 +46,11 @@ def _trilinear_many(corners: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 def _segments(shape, o: np.ndarray, d: np.ndarray, tlimit: float):
     """Consecutive ``(t_a, t_b, cell)`` of the ray inside the grid box ``[0, n-1]³``."""
+    with np.errstate(over="ignore"):  # subnormal components: the planes are just far away
+        return _segments_unchecked(shape, o, d, tlimit)
+
+
+def _segments_unchecked(shape, o, d, tlimit):
     t0, t1 = 0.0, tlimit
     for a in range(3):
         hi = shape[a] - 1
