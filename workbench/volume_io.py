@@ -298,8 +298,24 @@ def _check_legacy_vtk(path: Path) -> None:
             return
 
 
+def _check_gzip(path: Path) -> None:
+    """Decompress once to check the stream: VTK's gzip reading ignores a damaged trailer."""
+    import gzip
+    import zlib
+
+    try:
+        with gzip.open(path, "rb") as fh:
+            while fh.read(1 << 22):
+                pass
+    except (EOFError, OSError, zlib.error) as exc:
+        raise FormatError(f"damaged gzip stream ({exc})", str(path)) from None
+
+
 def _reader(path: Path, ext: str):
     import vtk
+
+    if ext == ".nii.gz":
+        _check_gzip(path)
 
     if ext == ".vtk":
         _check_legacy_vtk(path)
