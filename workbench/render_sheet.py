@@ -43,8 +43,8 @@ __all__ = [
     "SheetResult",
     "render_equations_sheet",
     "render_equation_file",
-    "EquationFile",
     "load_equation_file",
+    "equation_file_tasks",
 ]
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -288,39 +288,38 @@ def contact_sheet(
 # =============================================================================================
 # Equation files → sheets
 # =============================================================================================
-@dataclass(frozen=True)
-class EquationFile:
-    """What the sheet renderer needs from an equation-renderer file.
+def load_equation_file(path):
+    """Read an equation-renderer file (``ga.files.read_equation_file``).
 
-    Attributes
-    ----------
-    grid : (nx, ny, nz) int
-        The file's voxel grid.
-    layout : (rows, cols) int
-        The file's tile layout.
-    equations : list of ga.Expr
-    domain : ((xmin, xmax), ...) or None
-        The file's ``domain`` line, if any.
-    """
+    Returns
+    -------
+    ga.files.EquationFile
+        ``grid``, ``layout`` (rows, columns), ``equations``, ``domain`` and per-equation
+        ``domains``.
 
-    grid: tuple[int, int, int]
-    layout: tuple[int, int]
-    equations: list
-    domain: tuple | None = None
-
-
-def load_equation_file(path) -> EquationFile:
-    """Read an equation-renderer file with ``ga.files.read_equation_file``.
-
-    Raises ``ga.errors.FormatError`` (path:line:col: message) for bad files.
+    Raises
+    ------
+    ga.errors.FormatError
+        ``path:line:col: message`` for a bad file.
     """
     from ga.files import read_equation_file
 
-    f = read_equation_file(path)
-    grid = tuple(int(g) for g in np.broadcast_to(np.asarray(f.grid), (3,)))
-    layout = tuple(int(v) for v in f.layout)
-    domain = getattr(f, "domain", None)
-    return EquationFile(grid, layout, list(f.equations), domain)
+    return read_equation_file(path)
+
+
+def equation_file_tasks(eqfile, domain=None) -> list:
+    """The file's equations as :class:`~workbench.executor.EquationTask` s, numbered ``#1…``.
+
+    Each task carries the domain that applies to it (its own ``domain`` line, else the file's,
+    else none – then the batch's settings decide); ``domain`` overrides them all.
+    """
+    from .executor import EquationTask
+
+    tasks = []
+    for i, expr in enumerate(eqfile.equations):
+        own = domain if domain is not None else eqfile.domain_of(i)
+        tasks.append(EquationTask.from_expr(expr, label=f"#{i + 1}", domain=own))
+    return tasks
 
 
 @dataclass(frozen=True, eq=False)
@@ -389,22 +388,27 @@ def render_equations_sheet(
     return SheetResult(sheet, results, layout or (0, 0))
 
 
-def render_equation_file(path, settings=None, *, executor=None, progress=None,
-                         grid=None, domain=None) -> SheetResult:
+def render_equation_file(path, settings=None, *, executor=None, progress=None, grid=None,
+                         domain=None, numbers: bool = True) -> SheetResult:
     """Render every equation of an equation-renderer file into one sheet in the file's layout.
 
-    ``grid`` and ``domain`` override the file's; ``settings.grid``/``settings.domain`` are
-    otherwise replaced by the file's values.
+    Parameters
+    ----------
+    path : str or path-like
+    settings : RenderSettings, optional
+        Per-tile settings; its ``grid`` is replaced by the file's (or by ``grid``).
+    grid : int or (nx, ny, nz), optional
+        Overrides the file's grid line.
+    domain : box, optional
+        Overrides the file's domain lines (file-wide and per equation).
+    executor, progress, numbers
+        As for :func:`render_equations_sheet`.
     """
     from dataclasses import replace
 
     from .executor import RenderSettings
 
     f = load_equation_file(path)
-    settings = settings or RenderSettings()
-    settings = replace(
-        settings,
-        grid=grid if grid is not None else f.grid,
-        domain=domain if domain is not None else (f.domain if f.domain is not None else settings.domain),
-    )
-    return render_equations_sheet(f.equations, settings, f.layout, executor=executor, progress=progress)
+    settings = replace(settings or RenderSettings(), grid=grid if grid is not None else f.grid)
+    return render_equations_sheet(equation_file_tasks(f, domain), settings, f.layout,
+                                  executor=executor, progress=progress, numbers=numbers)

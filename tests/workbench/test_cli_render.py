@@ -190,3 +190,109 @@ def test_missing_input_and_output_directory_are_one_line_errors(tmp_path, capsys
     _sphere_npy(src, n=4)
     assert main(["render", str(src), "-o", str(tmp_path / "no" / "dir" / "o.png")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+# -- the command: equation files ----------------------------------------------------------------
+def _write_paper_torus(tmp_path):
+    path = tmp_path / "torus.txt"
+    path.write_text(PAPER_TORUS)
+    return path
+
+
+def _library_file(tmp_path, n=5, layout=(2, 3), grid=12):
+    from ga.files import write_equation_file
+    from ga.postfix import parse_postfix
+
+    exprs = [
+        parse_postfix("xx*yy*+zz*+a1a1*-", {"a1": 10.0 + 3 * i}) if i % 2 == 0
+        else parse_postfix("xx*a1*yy*+zz*a2*+a3-", {"a1": 2.0, "a2": 0.5 + 0.2 * i, "a3": 150.0})
+        for i in range(n)
+    ]
+    path = tmp_path / "sheet.txt"
+    write_equation_file(path, exprs, grid=grid, layout=layout)
+    return path, exprs
+
+
+def test_the_papers_renderer_example_renders_its_torus(tmp_path):
+    from workbench.executor import EquationTask, LocalExecutor, RenderSettings
+
+    src, out = _write_paper_torus(tmp_path), tmp_path / "torus.png"
+    assert main(["render", str(src), "-o", str(out), "--size", "40", "-q"]) == 0
+    sheet = decode_png(out.read_bytes())
+    assert sheet.shape == (40, 40, 3)
+    torus = EquationTask(
+        "xx*yy*+zz*+a1a1*a2a2*+-xx*yy*+zz*+a1a1*a2a2*+-*a3a1*a1*a2a2*zz*-*-", {"a1": 12.0, "a2": 5.0, "a3": 4.0}
+    )
+    with LocalExecutor(1) as ex:
+        (tile,) = ex.render_equations([torus], RenderSettings(size=40, grid=20))
+    assert tile.hits > 100
+    np.testing.assert_array_equal(sheet, contact_sheet([tile.rgba()], (1, 1)))
+
+
+def test_every_equation_lands_in_its_numbered_cell_of_the_files_layout(tmp_path):
+    from workbench.executor import EquationTask, LocalExecutor, RenderSettings
+
+    src, exprs = _library_file(tmp_path)
+    out = tmp_path / "sheet.png"
+    assert main(["render", str(src), "-o", str(out), "--size", "32", "-q"]) == 0
+    sheet = decode_png(out.read_bytes())
+    assert sheet.shape == (2 * 32 + 2, 3 * 32 + 4, 3)
+    with LocalExecutor(2) as ex:
+        tiles = ex.render_equations([EquationTask.from_expr(e) for e in exprs], RenderSettings(size=32, grid=12))
+    assert len({t.png for t in tiles}) == 5
+    np.testing.assert_array_equal(sheet, contact_sheet([t.rgba() for t in tiles], (2, 3)))
+    # Without numbers, each cell is exactly its tile over the sheet's background.
+    assert main(["render", str(src), "-o", str(out), "--size", "32", "-q", "--no-numbers"]) == 0
+    bare = decode_png(out.read_bytes())
+    for i, t in enumerate(tiles):
+        r, c = divmod(i, 3)
+        cell = bare[r * 34 : r * 34 + 32, c * 34 : c * 34 + 32]
+        np.testing.assert_array_equal(cell, contact_sheet([t.rgba()], (1, 1), numbers=False))
+
+
+def test_options_reach_the_renderer(tmp_path):
+    src = _write_paper_torus(tmp_path)
+
+    def render(*opts):
+        out = tmp_path / "o.png"
+        assert main(["render", str(src), "-o", str(out), "--size", "32", "-q", *opts]) == 0
+        return out.read_bytes()
+
+    base = render()
+    variants = {
+        "samples": render("--samples", "4"),
+        "shadows": render("--shadows"),
+        "grid": render("--grid", "14"),
+        "domain": render("--domain", "-20", "20", "-20", "20", "-20", "20"),
+        "size": render("--size", "30x20"),
+    }
+    assert all(v != base for v in variants.values())
+    assert decode_png(variants["size"]).shape == (20, 30, 3)
+    assert render() == base  # deterministic
+
+
+def test_a_bad_file_is_one_line_on_stderr_and_exit_2(tmp_path, capsys):
+    bad = tmp_path / "bad.txt"
+    bad.write_text("20 20 20\n1 1\n1\n5\nxx*+\n")
+    assert main(["render", str(bad), "-o", str(tmp_path / "o.png")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and f"{bad}:5:" in err
+    assert not (tmp_path / "o.png").exists()
+
+
+def test_rendering_an_equation_file_imports_neither_vtk_nor_pyvista(tmp_path):
+    src, out = _write_paper_torus(tmp_path), tmp_path / "torus.png"
+    code = textwrap.dedent(f"""
+        import sys
+        from workbench.cli import main
+        status = main(["render", {str(src)!r}, "-o", {str(out)!r}, "--size", "24"])
+        heavy = sorted(m for m in sys.modules if m.split(".")[0] in ("vtk", "vtkmodules", "pyvista", "matplotlib"))
+        print("HEAVY", heavy, "STATUS", status)
+    """)
+    env = {k: v for k, v in os.environ.items() if k != "WORKBENCH_SCHEDULER"}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "HEAVY [] STATUS 0" in proc.stdout
+    assert "100%" in proc.stderr and "1/1" in proc.stderr  # the progress bar, on stderr
+    assert out.exists()

@@ -126,6 +126,24 @@ def test_a_bad_equation_is_reported_and_the_others_render(cluster, local_tiles):
     assert _pngs(good) == _pngs(local_tiles)
 
 
+def test_workbench_render_with_scheduler_writes_the_same_png(cluster, tmp_path, monkeypatch):
+    from ga.files import write_equation_file
+
+    from workbench.cli import main
+
+    lc, _ = cluster
+    monkeypatch.delenv("WORKBENCH_SCHEDULER", raising=False)
+    src = tmp_path / "batch.txt"
+    write_equation_file(src, [t.expr() for t in BATCH], grid=16, layout=(2, 3))
+    local, remote, by_env = tmp_path / "local.png", tmp_path / "remote.png", tmp_path / "env.png"
+    assert main(["render", str(src), "-o", str(local), "--size", "30", "-q"]) == 0
+    assert main(["render", str(src), "-o", str(remote), "--size", "30", "-q",
+                 "--scheduler", lc.scheduler_address]) == 0
+    monkeypatch.setenv("WORKBENCH_SCHEDULER", lc.scheduler_address)
+    assert main(["render", str(src), "-o", str(by_env), "--size", "30", "-q"]) == 0
+    assert local.read_bytes() == remote.read_bytes() == by_env.read_bytes()
+
+
 # -- worker deaths (last: they restart worker processes) ----------------------------------------
 def kill_once_then_render(task, settings, marker, victim):
     """Kill this worker process the first time the victim equation runs anywhere."""

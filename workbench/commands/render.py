@@ -121,12 +121,14 @@ def _load_volume(path: str):
 
 
 def run(args) -> int:
+    from dataclasses import replace
+
     from tqdm import tqdm
 
     from workbench.atomic import atomic_write_bytes
     from workbench.cli import CliError
     from workbench.executor import RenderSettings, TaskError, TileResult, executor_from_args, fit_camera
-    from workbench.render_sheet import contact_sheet, encode_png, load_equation_file
+    from workbench.render_sheet import contact_sheet, encode_png, equation_file_tasks, load_equation_file
 
     out = args.output
     out_dir = os.path.dirname(os.path.abspath(out))
@@ -152,19 +154,11 @@ def run(args) -> int:
         jobs = None
     else:
         eqfile = load_equation_file(args.file)
-        domain = args.domain if args.domain is not None else eqfile.domain
         try:
-            settings = RenderSettings(
-                size=settings.size, grid=args.grid or eqfile.grid,
-                domain=domain if domain is not None else settings.domain,
-                iso=settings.iso, method=settings.method, samples=settings.samples,
-                shadows=settings.shadows,
-            )
+            settings = replace(settings, grid=args.grid or eqfile.grid)
+            jobs = equation_file_tasks(eqfile, args.domain)
         except ValueError as exc:
             raise CliError(str(exc)) from None
-        jobs = eqfile.equations
-        if not jobs:
-            raise CliError(f"{args.file}: the file has no equations")
 
     executor = executor_from_args(args)
 
