@@ -8,6 +8,8 @@ Public API
 - postfix notation: :func:`parse_postfix`, :func:`to_postfix`, :func:`to_infix`
 - evaluation: :func:`evaluate`, :func:`compile_expr` (protected semantics, see :mod:`ga.evaluate`)
 - errors: :class:`FormatError`
+- files: :func:`read_equation_file`, :func:`write_equation_file`, :func:`read_breeder_file`,
+  :func:`write_breeder_file`, :func:`read_file`; breeder description lines :class:`BreedOp`
 
 Note that ``ga.evaluate`` is the *function* (the module of the same name is shadowed at package
 level): import module contents as ``from ga.evaluate import LIMIT``, not ``import ga.evaluate``.
@@ -44,6 +46,30 @@ __all__ = [
     "CompiledExpr",
     "LIMIT",
     "DIVISION_EPSILON",
+]
+
+# ga.description and ga.files (the paper's two file formats)
+from .description import BreedOp, parse_breed_op  # noqa: E402
+from .files import (  # noqa: E402
+    BreederFile,
+    EquationFile,
+    read_breeder_file,
+    read_equation_file,
+    read_file,
+    write_breeder_file,
+    write_equation_file,
+)
+
+__all__ += [
+    "BreedOp",
+    "parse_breed_op",
+    "BreederFile",
+    "EquationFile",
+    "read_breeder_file",
+    "read_equation_file",
+    "read_file",
+    "write_breeder_file",
+    "write_equation_file",
 ]
 
 # ga.breed (the breeder: ga.operators, ga.breeding, ga.ranking, ga.random_trees,
