@@ -324,10 +324,11 @@ class Session:
             return session
         from ga import files
 
-        exprs, domain, iso = _read_equations(files, path)
-        individuals = [Individual(e, domain, iso) for e in exprs]
+        parsed = files.read_file(path)
+        individuals = [Individual(e, parsed.domain_of(k) or _DEFAULT_DOMAIN)
+                       for k, e in enumerate(parsed.equations)]
         if not individuals:
-            raise FormatError("the file holds no equations", path, 0, 0)
+            raise FormatError("the file holds no equations", path)
         params = params or SessionParams(population=len(individuals))
         return cls(params, seed, [Generation(0, None, individuals)], directory=directory)
 
@@ -628,28 +629,6 @@ def _child_individual(child, parent: Generation, lead: "Individual") -> Individu
     name = first.name if lineage.op == "k" else ""
     return Individual(child.expr, first.domain, 0.0, name=name, op=lineage.line, parents=parents,
                       nodes=tuple(lineage.nodes))
-
-
-def _read_equations(files, path: str):
-    """(exprs, domain, iso) from an equation-renderer or genetic-breeder file."""
-    errors = []
-    for reader in ("read_equation_file", "read_breeder_file"):
-        fn = getattr(files, reader, None)
-        if fn is None:
-            continue
-        try:
-            result = fn(path)
-        except FormatError as exc:
-            errors.append(exc)
-            continue
-        exprs = list(getattr(result, "equations", None) or getattr(result, "exprs", None) or [])
-        domain = getattr(result, "domain", None) or _DEFAULT_DOMAIN
-        iso = getattr(result, "iso", 0.0) or 0.0
-        exprs = [getattr(e, "expr", e) for e in exprs]
-        return exprs, domain, iso
-    if errors:
-        raise errors[0]
-    raise FormatError("cannot read equations: ga.files is not available", path)
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,0 +1,60 @@
+"""``workbench demo`` – the whole workflow: library, breeding, contact sheets, lineage, validation."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+_HELP = "run the whole workflow (headless) and then, with a display, open the evolve window"
+
+_EPILOG = """\
+Writes into OUTPUT (default demo-output/):
+  session/session.json                   the session (resume it: workbench evolve --session ...)
+  session/generations/gen-NNNN.png       one contact sheet per generation, ranking as badges
+  favourite-lineage.png                  ancestry of the favourite surface
+  favourite-validation.png               DSR vs VTK side by side, with their differences
+  favourite/gen-NNNN-III.{ply,vti,txt}   the favourite's mesh, volume and equation
+
+examples:
+  workbench demo
+  workbench demo -o /tmp/demo --generations 6 --seed 7 --no-interactive
+"""
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("demo", help=_HELP, description=_HELP + ".", epilog=_EPILOG,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("-o", "--output", default="demo-output", metavar="DIR", help="output directory (default: demo-output)")
+    p.add_argument("--generations", type=int, default=4, metavar="N", help="generations bred (default: 4)")
+    p.add_argument("--population", type=int, default=20, metavar="N", help="surfaces per generation (default: 20)")
+    p.add_argument("--seed", type=int, default=2026, metavar="S", help="seed (default: 2026)")
+    p.add_argument("--grid", type=int, default=40, metavar="G", help="voxels per axis (default: 40)")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--interactive", dest="interactive", action="store_true", default=None,
+                      help="open the evolve window at the end (default: when a display is available)")
+    mode.add_argument("--no-interactive", dest="interactive", action="store_false",
+                      help="never open a window")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from workbench.cli import CliError
+    from workbench.demo import has_display, run_demo
+
+    if args.generations < 0 or not 1 <= args.population <= 100 or args.seed < 0 or args.grid < 8:
+        raise CliError("need --generations >= 0, 1 <= --population <= 100, --seed >= 0, --grid >= 8")
+    interactive = has_display() if args.interactive is None else args.interactive
+    if interactive and not has_display():
+        raise CliError("--interactive: no display (DISPLAY is not set)")
+    result = run_demo(args.output, generations=args.generations, population=args.population, seed=args.seed,
+                      grid=args.grid, progress=sys.stderr.isatty())
+    print(f"\ndemo finished in {result.seconds:.1f} s; files written:")
+    for path in result.files():
+        print(f"  {path}")
+    print(f"resume the session: workbench evolve --session {result.session}")
+    if interactive:
+        from workbench.gui import EvolveApp
+        from workbench.session import Session
+
+        EvolveApp(Session.load(result.session)).show()
+    return 0

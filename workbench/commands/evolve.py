@@ -1,0 +1,121 @@
+"""``workbench evolve`` – breed surfaces in a window: click to rank, a key to breed."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+_HELP = "breed surfaces interactively in a grid of DSR images (click to rank, n to breed)"
+
+_EPILOG = """\
+keys (also shown in the window with h):
+  click choose / unchoose (the click order is the ranking)   drag  turn all views
+  n  breed the next generation      b  back        f  forward      s  save
+  x  export the chosen (mesh + volume)   i  inspect   t  DSR / mesh   l  lineage
+  m  mark favourite   c  clear   r  reset cameras   p  screenshot   h  help   q  quit
+
+The session directory holds session.json (autosaved after every click and every generation),
+one contact sheet per generation (generations/gen-NNNN.png), exports and lineage pictures.
+`--session DIR` on an existing session resumes it exactly.
+
+examples:
+  workbench evolve --session my-session               start (from the library) or resume
+  workbench evolve --from examples/data/paper_renderer.txt --session s2
+  workbench evolve --random --population 100 --seed 3 --session s3
+"""
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {value}")
+    return value
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("evolve", help=_HELP, description=_HELP + ".", epilog=_EPILOG,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--population", type=_positive, default=20, metavar="N",
+                   help="surfaces per generation, up to 100 (default: 20, a 4x5 grid)")
+    p.add_argument("--seed", type=_seed, default=0, metavar="S", help="seed of all random choices (default: 0)")
+    p.add_argument("--session", metavar="DIR",
+                   help="session directory: resumed if it holds a session, else created "
+                        "(default: a new directory under ./sessions)")
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--from", dest="source", metavar="FILE",
+                        help="first generation from an equation-renderer or genetic-breeder file "
+                             "(or a session.json)")
+    source.add_argument("--random", action="store_true", help="first generation of random equations")
+    p.add_argument("--grid", type=_positive, default=40, metavar="G", help="voxels per axis (default: 40)")
+    p.add_argument("--tile", type=_positive, default=200, metavar="PX", help="tile size in pixels (default: 200)")
+    p.add_argument("--window", metavar="WxH", help="window size in pixels (default: from the grid and tile)")
+    p.set_defaults(func=run)
+
+
+def open_session(args):
+    """The session ``args`` ask for: resumed, read from a file, random or from the library."""
+    from workbench.cli import CliError
+    from workbench.session import SESSION_FILE, Session, SessionParams
+
+    directory = args.session
+    if directory and os.path.exists(os.path.join(directory, SESSION_FILE)):
+        if args.source or args.random:
+            raise CliError(f"{directory} already holds a session; --from/--random start a new one "
+                           "(choose another --session DIR)")
+        return Session.load(directory), True
+    if directory is None:
+        directory = os.path.join("sessions", time.strftime("%Y%m%d-%H%M%S", time.gmtime()))
+    if args.population > 100:
+        raise CliError(f"--population {args.population}: at most 100 surfaces fit on screen (10x10)")
+    params = SessionParams(population=args.population, grid=args.grid, tile=args.tile)
+    if args.source:
+        session = Session.from_file(args.source, seed=args.seed, directory=directory)
+        if len(session.current) > 100:
+            raise CliError(f"{args.source} holds {len(session.current)} equations; at most 100 fit on screen")
+        session.params = SessionParams(population=len(session.current) if args.population == 20 else args.population,
+                                       grid=args.grid, tile=args.tile)
+    elif args.random:
+        session = Session.from_random(seed=args.seed, params=params, directory=directory)
+    else:
+        session = Session.from_library(seed=args.seed, params=params, directory=directory)
+    session.save()
+    return session, False
+
+
+def run(args) -> int:
+    from workbench.cli import CliError
+    from workbench.demo import has_display
+
+    if not has_display() and not os.environ.get("WORKBENCH_EVOLVE_OFFSCREEN"):
+        raise CliError("no display (DISPLAY is not set): `workbench demo` runs the workflow headless")
+    window = None
+    if args.window:
+        try:
+            w, h = (int(v) for v in args.window.lower().split("x"))
+            window = (w, h)
+        except ValueError:
+            raise CliError(f"--window {args.window!r}: expected WIDTHxHEIGHT, e.g. 1000x800") from None
+    session, resumed = open_session(args)
+    print(f"evolve: {'resumed' if resumed else 'new'} session {session.directory} "
+          f"(generation {session.current_id} of {len(session.generations)})", file=sys.stderr)
+    from workbench.gui import EvolveApp
+
+    app = EvolveApp(session, window_size=window, off_screen=bool(os.environ.get("WORKBENCH_EVOLVE_OFFSCREEN")))
+    app.show()
+    print(f"evolve: session saved in {session.directory}", file=sys.stderr)
+    return 0

@@ -1,0 +1,217 @@
+"""``workbench demo``: the whole workflow in one go, with or without a screen.
+
+1. a session starts from the classic library (``ga.library``), filled up with variations;
+2. several generations are bred with a *scripted* ranking – in each generation the surfaces whose
+   DSR image is neither empty nor swamped (those most of whose pixels are near a third covered)
+   are chosen, best first, the way a person keeps the interesting ones;
+3. each generation's contact sheet is written (numbered tiles, the ranking as badges);
+4. for the favourite – the first choice of the last generation – the lineage picture, a
+   DSR-vs-VTK side-by-side validation and its mesh (``.ply``), volume (``.vti``) and equation;
+5. everything written is listed at the end.
+
+With a display (or ``interactive=True``) the ``evolve`` window then opens on the same session.
+Deterministic: the same seed gives the same files.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["run_demo", "DemoResult", "scripted_ranking"]
+
+
+@dataclass
+class DemoResult:
+    """What the demo wrote (paths) and how long it took."""
+
+    output: str
+    session: str
+    contact_sheets: list[str] = field(default_factory=list)
+    lineage: str = ""
+    validation: str = ""
+    validation_metrics: dict = field(default_factory=dict)
+    mesh: str = ""
+    volume: str = ""
+    equation: str = ""
+    favourite: tuple[int, int] = (0, 0)
+    seconds: float = 0.0
+
+    def files(self) -> list[str]:
+        out = [os.path.join(self.session, "session.json"), *self.contact_sheets, self.lineage, self.validation,
+               self.mesh, self.volume, self.equation]
+        return [p for p in out if p]
+
+
+def scripted_ranking(tiles, k: int = 3, target: float = 0.3) -> list[int]:
+    """A deterministic stand-in for a person's choice: ``k`` tiles, best first.
+
+    The score of a tile is how close the fraction of its pixels showing surface is to ``target``
+    (an empty frame or one filled edge to edge is rarely what a person picks); ties go to the
+    lower index.  Tiles that failed to render are never chosen.
+    """
+    scores = []
+    for t in tiles:
+        if t.error or t.result is None:
+            continue
+        hit = getattr(t.result, "hit_mask", None)
+        frac = float(np.mean(hit)) if hit is not None else float(np.mean(t.rgba[..., 3] > 0))
+        if frac <= 0.0:
+            continue
+        scores.append((abs(frac - target), t.index))
+    scores.sort()
+    return [i for _, i in scores[:k]]
+
+
+def _validation(individual, grid: int, size: int, path: str) -> dict:
+    """DSR and VTK (contour) renderings of one surface side by side, with their agreement."""
+    try:
+        from . import validate as _validate  # vtk-validation's side-by-side, when present
+    except ImportError:
+        _validate = None
+    from .generation import composite, frame_camera, voxelise_individual, write_png
+
+    volume = voxelise_individual(individual, grid)
+    camera = frame_camera(volume, individual.iso, size, size)
+    if _validate is not None and hasattr(_validate, "side_by_side"):
+        try:
+            out = _validate.side_by_side(volume, camera, iso=individual.iso, path=path)
+            return dict(out) if isinstance(out, dict) else {}
+        except TypeError:
+            pass  # another signature: fall back to ours
+    import dsr
+
+    from .metrics import compare
+    from .vtk_render import render_contour
+
+    ours = dsr.render(volume, camera, iso=individual.iso)
+    theirs = render_contour(volume, camera, individual.iso)
+    metrics = compare(ours, theirs, volume.min_spacing)
+    a, b = composite(ours.rgba, (0, 0, 0)), composite(theirs.rgba, (0, 0, 0))
+    diff = np.abs(a.astype(int) - b.astype(int)).max(axis=2)
+    diff = np.clip(diff * 4, 0, 255).astype(np.uint8)
+    both = ours.hit_mask & theirs.hit_mask
+    depth = np.zeros(diff.shape, np.float32)
+    depth[both] = np.abs(ours.depth[both] - theirs.depth[both]) / volume.min_spacing
+    depth_img = np.clip(depth / 0.5 * 255, 0, 255).astype(np.uint8)  # 0.5 h → white
+    gap = np.full((size, 4, 3), 60, np.uint8)
+    panel = np.concatenate([a, gap, b, gap, np.repeat(diff[..., None], 3, 2), gap,
+                            np.repeat(depth_img[..., None], 3, 2)], axis=1)
+    from PIL import Image, ImageDraw
+
+    from .generation import _font
+
+    head = max(16, size // 12)
+    canvas = Image.new("RGB", (panel.shape[1], panel.shape[0] + 2 * head), (20, 20, 26))
+    canvas.paste(Image.fromarray(panel), (0, head))
+    draw = ImageDraw.Draw(canvas)
+    font = _font(head - 4)
+    for k, label in enumerate(["DSR (ours)", "VTK contour", "|colour diff| x4", "|depth diff|, white = h/2"]):
+        draw.text((k * (size + 4) + 4, 1), label, fill=(235, 235, 235), font=font)
+    summary = (f"IoU {metrics['iou']:.4f}   depth mean {metrics['depth_mean_h']:.3f} h   "
+               f"p95 {metrics['depth_p95_h']:.3f} h   normals mean {metrics['normal_mean_deg']:.2f} deg   "
+               f"SSIM {metrics['ssim']:.3f}")
+    draw.text((4, head + size + 2), summary, fill=(235, 235, 235), font=_font(max(10, head - 6)))
+    write_png(path, np.asarray(canvas))
+    return {k: metrics[k] for k in ("iou", "depth_mean_h", "depth_p95_h", "normal_mean_deg", "ssim")}
+
+
+def run_demo(output: str = "demo-output", *, generations: int = 4, population: int = 20, seed: int = 2026,
+             grid: int = 40, tile: int = 200, choose: int = 3, log=print, progress: bool = True) -> DemoResult:
+    """Run the demo workflow headless and write everything into ``output``.
+
+    Parameters
+    ----------
+    output : str, default: "demo-output"
+        Directory (created; files in it are replaced).  The session lives in ``output/session``.
+    generations : int, default: 4
+        Generations bred after the first.
+    population : int, default: 20
+        Surfaces per generation (a 4 × 5 contact sheet).
+    seed : int, default: 2026
+    grid, tile : int
+        Voxels per axis and tile size in pixels.
+    choose : int, default: 3
+        Surfaces ranked per generation by :func:`scripted_ranking`.
+    log : callable
+        Where progress lines go (``print`` by default).
+
+    Returns
+    -------
+    DemoResult
+    """
+    from .gui import contact_sheet_path, export_individual
+    from .generation import render_generation, write_contact_sheet
+    from .lineage import render_lineage
+    from .session import Session, SessionParams
+
+    start = time.perf_counter()
+    output = os.path.abspath(output)
+    session_dir = os.path.join(output, "session")
+    os.makedirs(session_dir, exist_ok=True)
+    params = SessionParams(population=population, grid=grid, tile=tile)
+    session = Session.from_library(seed=seed, params=params, directory=session_dir)
+    result = DemoResult(output=output, session=session_dir)
+    names = ", ".join(ind.name for ind in session.current.individuals if ind.name)
+    log(f"session: {session_dir} (seed {seed}; library: {names})")
+
+    def render_current():
+        gen = session.current
+        tiles = render_generation(gen.individuals, grid=grid, size=tile, progress=progress,
+                                  desc=f"generation {gen.id}")
+        return tiles
+
+    tiles = render_current()
+    for g in range(generations + 1):
+        gen = session.current
+        ranking = scripted_ranking(tiles, choose)
+        if not ranking:
+            raise RuntimeError(f"generation {gen.id}: no surface rendered; nothing to choose")
+        session.set_ranking(ranking)
+        session.autosave()
+        path = contact_sheet_path(session, gen.id)
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        write_contact_sheet(path, tiles, badges={i: r + 1 for r, i in enumerate(ranking)},
+                            title=f"generation {gen.id}" + (f" (bred from {gen.parent})" if gen.parent is not None else ""))
+        result.contact_sheets.append(path)
+        log(f"generation {gen.id}: chose {', '.join(str(i + 1) for i in ranking)} -> {path}")
+        if g == generations:
+            break
+        session.breed()
+        session.autosave()
+        tiles = render_current()
+
+    gen, index = session.current_id, session.current.ranking[0]
+    session.toggle_favourite(index)
+    session.autosave()
+    result.favourite = (gen, index)
+    favourite = session.individual(gen, index)
+    from ga.postfix import to_infix
+
+    log(f"favourite: generation {gen}, surface {index + 1} ({favourite.op or 'first generation'}): "
+        f"f = {_shorten(to_infix(favourite.expr))}")
+    result.lineage = render_lineage(session, gen, index, os.path.join(output, "favourite-lineage.png"))
+    log(f"lineage: {result.lineage}")
+    result.validation = os.path.join(output, "favourite-validation.png")
+    result.validation_metrics = _validation(favourite, grid=60, size=320, path=result.validation)
+    log(f"validation: {result.validation} " + " ".join(f"{k}={v:.4g}" for k, v in result.validation_metrics.items()))
+    paths = export_individual(session, gen, index, directory=os.path.join(output, "favourite"), grid=80)
+    result.mesh, result.volume, result.equation = paths["mesh"], paths["volume"], paths["equation"]
+    log(f"mesh: {result.mesh}\nvolume: {result.volume}\nequation: {result.equation}")
+    result.seconds = time.perf_counter() - start
+    return result
+
+
+def _shorten(text: str, n: int = 100) -> str:
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def has_display() -> bool:
+    """True when a window can be opened (an X display or Wayland on Linux; always elsewhere)."""
+    if sys.platform.startswith("linux"):
+        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    return True
