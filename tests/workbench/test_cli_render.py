@@ -296,3 +296,25 @@ def test_rendering_an_equation_file_imports_neither_vtk_nor_pyvista(tmp_path):
     assert "HEAVY [] STATUS 0" in proc.stdout
     assert "100%" in proc.stderr and "1/1" in proc.stderr  # the progress bar, on stderr
     assert out.exists()
+
+
+def test_a_vtk_format_volume_renders_like_the_same_array_as_npy(tmp_path):
+    import pyvista as pv
+
+    src = tmp_path / "ball.npy"
+    _sphere_npy(src, n=20)
+    values = np.load(src)
+    grid = pv.ImageData(dimensions=values.shape, origin=(0, 0, 0), spacing=(1, 1, 1))
+    grid.point_data["f"] = values.ravel(order="F")
+    grid.save(tmp_path / "ball.vti")
+    a, b = tmp_path / "a.png", tmp_path / "b.png"
+    assert main(["render", str(src), "-o", str(a), "--size", "24", "-q"]) == 0
+    assert main(["render", str(tmp_path / "ball.vti"), "-o", str(b), "--size", "24", "-q"]) == 0
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_a_bad_volume_file_is_exit_2(tmp_path, capsys):
+    bad = tmp_path / "flat.npy"
+    np.save(bad, np.zeros((4, 4)))
+    assert main(["render", str(bad), "-o", str(tmp_path / "o.png")]) == 2
+    assert "flat.npy" in capsys.readouterr().err

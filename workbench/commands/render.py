@@ -14,9 +14,6 @@ import argparse
 import os
 import sys
 
-# Suffixes read as volumes; everything else is read as an equation-renderer file.
-VOLUME_SUFFIXES = (".npy", ".vti", ".vtk", ".vtr", ".mha", ".mhd", ".nrrd", ".nhdr", ".nii", ".nii.gz", ".img")
-
 _HELP = "render every equation of an equation-renderer file (or a volume) to a PNG by DSR"
 
 _EPILOG = """\
@@ -74,7 +71,8 @@ def register(subparsers) -> None:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("file", metavar="FILE", help="equation-renderer file, or a volume (.npy, .vti, .vtk, .nii, ...)")
+    p.add_argument("file", metavar="FILE",
+                   help="equation-renderer file, or a volume (.npy, .vti, .vtk, .nrrd, .mha, .nii, ...)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.png", help="PNG to write (atomically)")
     p.add_argument("--size", type=_size, default=None, metavar="N|WxH",
                    help="tile size for equation files (default 200), image size for volumes (default 500)")
@@ -98,25 +96,15 @@ def register(subparsers) -> None:
 
 
 def _is_volume(path: str) -> bool:
-    name = path.lower()
-    return any(name.endswith(s) for s in VOLUME_SUFFIXES)
+    # Volume formats by extension (workbench.volume_io); everything else is an equation file.
+    from workbench.volume_io import is_volume_path
+
+    return is_volume_path(path)
 
 
 def _load_volume(path: str):
-    import numpy as np
+    from workbench.volume_io import load_volume  # VTK only for VTK-family formats
 
-    import dsr
-    from workbench.cli import CliError
-
-    if path.lower().endswith(".npy"):
-        values = np.load(path, allow_pickle=False)
-        if values.ndim != 3:
-            raise CliError(f"{path}: expected a 3-D array, got shape {values.shape}")
-        return dsr.Volume(values)
-    try:
-        from workbench.volume_io import load_volume
-    except ImportError:  # pragma: no cover - volume_io ships with the workbench
-        raise CliError(f"{path}: cannot read this volume format (workbench.volume_io is missing)") from None
     return load_volume(path)
 
 
