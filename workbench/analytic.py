@@ -487,9 +487,12 @@ def render_analytic(
     if hit.any() and ({"normals", "rgba"} & outputs):
         grad, symbolic = _gradient_at(expr, points[hit], float(np.max(box[:, 1] - box[:, 0])))
         n_normals = int(hit.sum())
-        length = np.linalg.norm(grad, axis=-1)
-        good = np.isfinite(length) & (length > 0)
-        unit = np.where(good[:, None], grad / np.where(good, length, 1.0)[:, None], -d[hit])
+        # Scale by the largest component first: a clamped gradient of 1e300 squares to inf.
+        big = np.max(np.abs(grad), axis=-1)
+        good = np.isfinite(big) & (big > 0)
+        scaled = grad / np.where(good, big, 1.0)[:, None]
+        length = np.linalg.norm(scaled, axis=-1)
+        unit = np.where(good[:, None], scaled / np.where(good, length, 1.0)[:, None], -d[hit])
         if "normals" in outputs:
             normals[hit] = unit.astype(np.float32)
         if "rgba" in outputs:

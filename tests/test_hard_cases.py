@@ -1,0 +1,437 @@
+"""Hard cases that must stay numerically stable (issue 7, part 3).
+
+Each test names the case and the behaviour it must keep – no exception, no NaN or inf pixel, no
+endless loop, no missed cell, and the right answer where one exists.  They test the DSR renderer
+(``dsr.render``, both methods) and, where the case is about a tree rather than a volume, the
+analytic ground truth as well.  Small grids and images throughout.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+import dsr
+from dsr import Camera, Light, Scene, Volume
+from ga import X, Y, Z, Expr, Node, const
+from ga.evaluate import compile_expr
+
+METHODS = ("linear", "exact")
+
+
+# -- helpers ------------------------------------------------------------------------------------
+def check_sane(res, camera):
+    """The invariants every render keeps, whatever the input."""
+    h, w = camera.height, camera.width
+    assert res.rgba.shape == (h, w, 4) and res.rgba.dtype == np.uint8
+    assert res.depth.shape == (h, w) and res.depth.dtype == np.float32
+    assert res.hit_mask.shape == (h, w) and res.hit_mask.dtype == bool
+    hit = res.hit_mask
+    # depth: finite exactly on hits, NaN elsewhere; never inf
+    assert np.isfinite(res.depth[hit]).all()
+    assert np.isnan(res.depth[~hit]).all()
+    if res.normals is not None:
+        n = res.normals[hit]
+        assert np.isfinite(n).all()
+        np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1.0, atol=1e-4)
+        assert np.isnan(res.normals[~hit]).all()
+    c = res.counters
+    assert all(isinstance(v, int) and v >= 0 for v in c.values())
+    assert c["hits"] == int(hit.sum())
+    assert c["rays"] >= h * w
+    assert c["transverse_cells"] <= c["cells_visited"]
+    assert c["normals_evaluated"] <= c["rays"] * max(1, c.get("samples_per_pixel", 1)) + c["shadow_rays"]
+
+
+def render(volume, camera, iso=0.0, method="linear", scene=None, outputs=None):
+    res = dsr.render(volume, camera, scene, iso=iso, method=method, outputs=outputs)
+    check_sane(res, camera)
+    return res
+
+
+def grid_volume(fn, n=9, origin=(0.0, 0.0, 0.0), spacing=(1.0, 1.0, 1.0), dtype=np.float64):
+    """``values[i, j, k] = fn(i, j, k)`` on index coordinates."""
+    shape = (n, n, n) if np.isscalar(n) else tuple(n)
+    i, j, k = np.meshgrid(*(np.arange(s, dtype=np.float64) for s in shape), indexing="ij")
+    with np.errstate(all="ignore"):
+        values = np.asarray(fn(i, j, k), dtype=np.float64) * np.ones(shape)
+    return Volume(values.astype(dtype), origin=origin, spacing=spacing)
+
+
+def ortho(direction, focal, scale, size=32, up=(0.0, 0.0, 1.0), distance=50.0):
+    d = np.asarray(direction, float)
+    d = d / np.linalg.norm(d)
+    position = np.asarray(focal, float) - distance * d
+    return Camera(position=tuple(position), focal_point=tuple(focal), view_up=up, width=size, height=size,
+                  parallel_projection=True, parallel_scale=scale)
+
+
+def sphere_volume(n=24, r=0.35, dtype=np.float64, spacing=None):
+    """A sphere of radius r·(n-1) voxels centred in an n³ grid (values in voxel units²)."""
+    c = (n - 1) / 2.0
+    R = r * (n - 1)
+    vol = grid_volume(lambda i, j, k: (i - c) ** 2 + (j - c) ** 2 + (k - c) ** 2 - R * R, n, dtype=dtype)
+    if spacing is not None:
+        vol = Volume(vol.values, origin=(0.0, 0.0, 0.0), spacing=spacing)
+    return vol, c, R
+
+
+# -- τ exactly equal to voxel values -------------------------------------------------------------
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("direction", [(-1.0, 0.0, 0.0), (-1.0, -0.3, -0.2), (-1.0, -1.0, -1.0)])
+def test_iso_equal_to_voxel_values_plane_is_watertight(method, direction):
+    # values = i - 4: the plane x = 4 passes exactly through a layer of grid points (value == τ,
+    # which counts as "below").  Every ray that crosses the plane inside the grid must hit it:
+    # no pinholes along cell edges or at vertices.
+    vol = grid_volume(lambda i, j, k: i - 4.0, 9)
+    cam = ortho(direction, (4.0, 4.0, 4.0), scale=6.0, size=48)
+    res = render(vol, cam, 0.0, method)
+    origins, dirs = cam.rays()
+    t = (4.0 - origins[..., 0]) / dirs[..., 0]
+    p = origins + t[..., None] * dirs
+    inside = (np.abs(p[..., 1] - 4.0) < 3.9) & (np.abs(p[..., 2] - 4.0) < 3.9)
+    assert res.hit_mask[inside].all(), f"{(~res.hit_mask[inside]).sum()} pinholes"
+    # The right answer: the hit lies on the plane (γ = α when F(α) = τ exactly, equation 2).
+    depth = cam.depth_of(p)
+    np.testing.assert_allclose(res.depth[inside], depth[inside], atol=1e-3)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_constant_volume_and_all_equal_to_iso_give_background(method):
+    cam = ortho((-1.0, -0.4, -0.3), (4.0, 4.0, 4.0), scale=6.0, size=16)
+    for value, iso in [(3.0, 0.0), (0.0, 0.0), (-2.5, -2.5), (1e30, 1e30)]:
+        vol = grid_volume(lambda i, j, k: np.full_like(i, value), 9)
+        res = render(vol, cam, iso, method)
+        assert not res.hit_mask.any()
+        assert (res.rgba == res.rgba[0, 0]).all()  # one background colour
+
+
+# -- NaN and ±inf voxels -----------------------------------------------------------------------
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_voxels_are_no_surface_cells(method, bad):
+    vol, c, R = sphere_volume(20)
+    values = vol.values.copy()
+    values[:10] = bad  # the half x < 9.5 is poisoned
+    poisoned = Volume(values)
+    cam = ortho((-1.0, 0.0, 0.0), (c, c, c), scale=10.0, size=32, up=(0.0, 0.0, 1.0))
+    res = render(poisoned, cam, 0.0, method)
+    clean = render(vol, cam, 0.0, method)
+    # Seen from -x the sphere's near half is poisoned: the rays must go on to the far half (or
+    # miss), never stop in a poisoned cell.
+    hit_points = res.world_points()[res.hit_mask]
+    assert (hit_points[:, 0] >= 9.0 - 1e-6).all()
+    assert res.hit_mask.sum() <= clean.hit_mask.sum()
+    everything_bad = Volume(np.full((6, 6, 6), bad))
+    assert not render(everything_bad, cam, 0.0, method).hit_mask.any()
+
+
+# -- values from 1e-30 to 1e30 -------------------------------------------------------------------
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("scale", [1e-30, 1e-10, 1.0, 1e10, 1e30])
+def test_extreme_magnitudes_float32_and_float64_agree(method, scale):
+    # Scaling f by s > 0 does not move the surface: same mask; float32 and float64 paths agree
+    # to float32 resolution of the interpolation weights (documented: hits within 1e-3 voxel).
+    vol, c, _ = sphere_volume(16)
+    cam = ortho((-1.0, -0.5, -0.3), (c, c, c), scale=9.0, size=32)
+    ref = render(vol, cam, 0.0, method)
+    for dtype in (np.float64, np.float32):
+        scaled = Volume((vol.values * scale).astype(dtype))
+        res = render(scaled, cam, 0.0, method)
+        assert (res.hit_mask == ref.hit_mask).mean() > 0.995
+        both = res.hit_mask & ref.hit_mask
+        np.testing.assert_allclose(res.depth[both], ref.depth[both], atol=1e-3)
+
+
+# -- tiny and thin grids -------------------------------------------------------------------------
+@pytest.mark.parametrize("method", METHODS)
+def test_two_by_two_by_two_grid(method):
+    values = -np.ones((2, 2, 2))
+    values[1, 1, 1] = 1.0  # one corner above τ: the surface cuts off that corner
+    vol = Volume(values)
+    cam = ortho((-1.0, -1.0, -1.0), (0.5, 0.5, 0.5), scale=1.0, size=32)
+    res = render(vol, cam, 0.0, method)
+    assert res.hit_mask.any()
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("shape", [(2, 12, 12), (12, 2, 12), (12, 12, 2)])
+def test_thin_grids(method, shape):
+    # A plane across the thin axis's neighbours: y + z = 11 (or x + ...): present in every thin grid.
+    vol = grid_volume(lambda i, j, k: i + j + k - 0.5 * (sum(shape) - 3), shape)
+    centre = tuple((s - 1) / 2 for s in shape)
+    cam = ortho((-1.0, -0.7, -0.4), centre, scale=8.0, size=32)
+    res = render(vol, cam, 0.0, method)
+    assert res.hit_mask.any()
+
+
+# -- anisotropic and extreme spacing -----------------------------------------------------------
+@pytest.mark.parametrize("method", METHODS)
+def test_anisotropic_spacing_matches_the_analytic_sphere(method):
+    from workbench.analytic import render_analytic
+
+    r = 6.0
+    domain = ((-8.0, 8.0), (-8.0, 8.0), (-8.0, 8.0))
+    shape = (65, 33, 17)  # spacings 0.25, 0.5, 1
+    f = X * X + Y * Y + Z * Z - const("a1", r * r)
+    vol = dsr.voxelise(compile_expr(f), shape, domain, dtype=np.float64)
+    cam = ortho((-1.0, -0.6, -0.4), (0.0, 0.0, 0.0), scale=8.0, size=40)
+    res = render(vol, cam, 0.0, method)
+    truth = render_analytic(f, cam, domain=domain)
+    # Only silhouette pixels can differ: a sphere of 6 covers ~440 of these pixels, ~75 of which
+    # are on the silhouette; interpolation moves it by far less than a pixel (0.4 world units).
+    iou = (res.hit_mask & truth.hit_mask).sum() / (res.hit_mask | truth.hit_mask).sum()
+    assert iou > 0.97
+    both = res.hit_mask & truth.hit_mask
+    # Trilinear interpolation of r² with spacing h errs by at most h²/4 in f, i.e. h²/(8r) in
+    # position: 1/48 for the coarsest axis (h = 1).
+    assert np.median(np.abs(res.depth[both] - truth.depth[both])) < 0.03
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("unit", [1e-6, 1e6])
+def test_spacing_1e_minus6_and_1e6_give_the_same_image(method, unit):
+    vol, c, _ = sphere_volume(16)
+    cam = ortho((-1.0, -0.5, -0.3), (c, c, c), scale=9.0, size=32)
+    ref = render(vol, cam, 0.0, method)
+    scaled = Volume(vol.values, origin=(0.0, 0.0, 0.0), spacing=(unit, unit, unit))
+    cam_s = Camera(
+        position=tuple(np.asarray(cam.position) * unit), focal_point=tuple(np.asarray(cam.focal_point) * unit),
+        view_up=cam.view_up, width=cam.width, height=cam.height, parallel_projection=True,
+        parallel_scale=cam.parallel_scale * unit,
+    )
+    res = render(scaled, cam_s, 0.0, method)
+    assert (res.hit_mask == ref.hit_mask).mean() > 0.998
+    both = res.hit_mask & ref.hit_mask
+    np.testing.assert_allclose(res.depth[both] / unit, ref.depth[both], rtol=1e-4, atol=1e-3)
+    # Shading depends on the normal only: the images agree too.
+    diff = np.abs(res.rgba.astype(int) - ref.rgba.astype(int))[both]
+    assert np.percentile(diff, 99) <= 2
+
+
+# -- surface touching the grid's boundary --------------------------------------------------------
+@pytest.mark.parametrize("method", METHODS)
+def test_surface_touching_the_boundary_has_one_sided_normals(method):
+    # The plane x + y = 8 runs into the grid's faces; the normals next to the faces come from
+    # one-sided differences and must still be (1, 1, 0)/√2.
+    vol = grid_volume(lambda i, j, k: i + j - 8.0, 9)
+    cam = ortho((-1.0, -1.0, -0.2), (4.0, 4.0, 4.0), scale=7.0, size=40)
+    res = render(vol, cam, 0.0, method)
+    assert res.hit_mask.sum() > 200
+    n = res.normals[res.hit_mask]
+    np.testing.assert_allclose(n, np.tile([2**-0.5, 2**-0.5, 0.0], (len(n), 1)), atol=1e-4)
+
+
+# -- vanishing gradient at the hit ---------------------------------------------------------------
+@pytest.mark.parametrize("method", METHODS)
+def test_vanishing_gradient_at_the_hit(method):
+    # x² − y² − z² is a double cone with apex at the grid's centre point, where the gradient is 0.
+    c = 4.0
+    cone = grid_volume(lambda i, j, k: (i - c) ** 2 - (j - c) ** 2 - (k - c) ** 2, 9)
+    cam = ortho((-1.0, -1e-9, 0.0), (c, c, c), scale=3.0, size=33)  # centre pixel through the apex
+    res = render(cone, cam, 0.0, method)
+    assert res.hit_mask[16, 16]
+    # The centre of (x²+y²+z²)²: at τ slightly above 0 a tiny sphere around a vanishing gradient.
+    quartic = grid_volume(lambda i, j, k: ((i - c) ** 2 + (j - c) ** 2 + (k - c) ** 2) ** 2, 9)
+    for iso in (0.0, 1e-6, 0.5):
+        render(quartic, cam, iso, method)  # sane: no NaN normal anywhere
+
+
+# -- F(α) = F(β) -------------------------------------------------------------------------------
+@pytest.mark.parametrize("method", METHODS)
+def test_equal_values_at_entry_and_exit(method):
+    # f = z - 4.5 is constant along x and y: a ray travelling in x or y through a transverse cell
+    # has F(α) = F(β); equation 2 must not divide by zero.  Rays at exactly z = 4.5 run inside
+    # the surface (F = τ everywhere: "below", no crossing) – a miss, never NaN.
+    vol = grid_volume(lambda i, j, k: k - 4.5, 9)
+    for z in (4.25, 4.5, 4.0):
+        cam = Camera(position=(-20.0, 4.0, z), focal_point=(4.0, 4.0, z), view_up=(0.0, 0.0, 1.0),
+                     width=9, height=9, parallel_projection=True, parallel_scale=1e-9)
+        res = render(vol, cam, 0.0, method)
+        if z != 4.5:  # f − τ = z − 4.5 ≠ 0 all along these rays: nothing to hit
+            assert not res.hit_mask.any()
+
+
+# -- two crossings inside one cell -------------------------------------------------------------
+def test_two_crossings_in_one_cell_linear_misses_exact_finds():
+    # One cell with the saddle f = (1 − 2x)(1 − 2y): along the diagonal x = y it is (1 − 2t)²,
+    # which dips below τ = 0.1 and comes back.  Entry and exit values are both 1 > τ, so the
+    # paper's span test sees nothing; the first root of the trilinear interpolant is at
+    # t = (1 − √0.1) / 2.
+    values = np.empty((2, 2, 2))
+    values[0, 0, :], values[1, 0, :], values[0, 1, :], values[1, 1, :] = 1.0, -1.0, -1.0, 1.0
+    vol = Volume(values)
+    cam = ortho((1.0, 1.0, 0.0), (0.5, 0.5, 0.5), scale=0.3, size=16)
+    linear = render(vol, cam, 0.1, "linear")
+    exact = render(vol, cam, 0.1, "exact")
+    centre = (slice(6, 10), slice(6, 10))
+    assert not linear.hit_mask[centre].any()
+    assert exact.hit_mask[centre].all()
+    assert exact.hit_mask.sum() > linear.hit_mask.sum()
+    p = exact.world_points()[8, 8]
+    t_expected = (1 - np.sqrt(0.1)) / 2
+    x0 = p[0] - p[1]  # the ray's offset from the diagonal
+    f = (1 - 2 * p[0]) * (1 - 2 * p[1])
+    assert f == pytest.approx(0.1, abs=1e-4)
+    assert abs(x0) < 0.2 and 0.0 < t_expected < 0.5
+
+
+# -- tangent rays, zero components, edges and vertices, grazing, camera placement ----------------
+@pytest.mark.parametrize("method", METHODS)
+def test_tangent_rays_never_give_nan(method):
+    vol, c, R = sphere_volume(24)
+    # pixel rows straddling the silhouette: many rays tangent or nearly so
+    cam = ortho((-1.0, 0.0, 0.0), (c, c, c + R), scale=0.5, size=33)
+    render(vol, cam, 0.0, method)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_rays_along_cell_edges_and_through_vertices(method):
+    # Orthographic along -z with pixel centres exactly on the grid's vertical lines: every ray
+    # runs along cell edges (its x, y direction components are 0 and -0.0) and through vertices.
+    # The plane z = 4.5 must be hit by every ray, including those on the grid's faces.
+    vol = grid_volume(lambda i, j, k: k - 4.5, 9)
+    cam = Camera(position=(4.0, 4.0, 30.0), focal_point=(4.0, 4.0, 0.0), view_up=(0.0, 1.0, 0.0),
+                 width=9, height=9, parallel_projection=True, parallel_scale=4.5)
+    origins, dirs = cam.rays()
+    np.testing.assert_allclose(origins[..., :2], np.round(origins[..., :2]), atol=1e-12)
+    assert (dirs[..., :2] == 0).all()  # zero components (some of them -0.0)
+    res = render(vol, cam, 0.0, method)
+    assert res.hit_mask.all()
+    np.testing.assert_allclose(res.depth, 30.0 - 4.5, atol=1e-4)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_rays_that_graze_the_volume(method):
+    vol = grid_volume(lambda i, j, k: k - 4.5, 9)
+    # Rays in the plane of the face y = 8 (and just outside it), travelling along x.
+    for y in (8.0, 8.0 + 1e-12, 8.0 - 1e-12, 0.0):
+        cam = Camera(position=(-20.0, y, 3.0), focal_point=(4.0, y, 5.0), view_up=(0.0, 0.0, 1.0),
+                     width=8, height=8, parallel_projection=True, parallel_scale=1e-6)
+        render(vol, cam, 0.0, method)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_camera_inside_the_volume_and_on_its_face(method):
+    vol, c, R = sphere_volume(20)
+    inside = Camera(position=(c, c, c), focal_point=(c + 1.0, c, c), width=24, height=24, view_angle=60.0)
+    res = render(vol, inside, 0.0, method)
+    assert res.hit_mask.all()  # every ray leaves the sphere
+    # depth = distance along the view direction to the sphere: at the centre pixel about R
+    assert res.depth[12, 12] == pytest.approx(R, rel=0.02)
+    on_face = Camera(position=(0.0, c, c), focal_point=(c, c, c), width=24, height=24, view_angle=60.0)
+    res = render(vol, on_face, 0.0, method)
+    assert res.hit_mask[12, 12]
+    assert res.depth[12, 12] == pytest.approx(c - R, rel=0.02)
+
+
+# -- shadows ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("method", METHODS)
+def test_shadow_ray_starting_on_the_surface_has_no_acne(method):
+    # A plane cannot shadow itself: with a shadow-casting light the image must equal the one
+    # without shadows, pixel for pixel (any self-hit would darken a pixel).
+    vol = grid_volume(lambda i, j, k: k - 0.37 * i - 0.21 * j - 2.0, 13)
+    light = dict(direction=(0.3, 0.2, -1.0))
+    cam = ortho((-0.4, -0.3, -1.0), (6.0, 6.0, 4.5), scale=6.0, size=40, up=(0.0, 1.0, 0.0))
+    lit = Scene(lights=(Light.directional(casts_shadows=False, **light),))
+    shadowed = Scene(lights=(Light.directional(casts_shadows=True, **light),))
+    a = render(vol, cam, 0.0, method, lit)
+    b = render(vol, cam, 0.0, method, shadowed)
+    assert a.hit_mask.sum() > 400 and b.counters["shadow_rays"] > 0
+    np.testing.assert_array_equal(a.rgba, b.rgba)
+
+
+# -- protected operators in trees ---------------------------------------------------------------
+TREES = {
+    "division_by_zero": X / (Y - Y) + Z,  # x/0 everywhere: guarded, huge but finite
+    "zero_to_negative": (X - X) ** const("a1", -2.0) - Y * const("a2", 1e290),
+    "negative_base_fractional": (X - const("a1", 3.0)) ** const("a2", 1.0 / 3.0) + Y * Y - const("a3", 50.0),
+    "overflow": (X * X * X * X) ** const("a1", 90.0) - const("a2", 1e200) + Z,
+}
+
+
+@pytest.mark.parametrize("name", sorted(TREES))
+def test_protected_operators_render(name):
+    from workbench.analytic import render_analytic
+
+    expr = TREES[name]
+    domain = ((-10.0, 10.0),) * 3
+    vol = dsr.voxelise(compile_expr(expr), 16, domain, dtype=np.float64)
+    assert np.isfinite(vol.values).all()
+    cam = Camera.fit(domain, 24, 24)
+    for method in METHODS:
+        render(vol, cam, 0.0, method)
+    truth = render_analytic(expr, cam, domain=domain)
+    assert np.isfinite(truth.depth[truth.hit_mask]).all()
+    assert np.isfinite(truth.normals[truth.hit_mask]).all()
+
+
+def test_a_100000_node_tree_voxelises_and_renders():
+    from workbench.analytic import render_analytic
+
+    # A sphere followed by 50,000 "+ a1 - a1" pairs: the same surface, 200,003 nodes deep.
+    base = X * X + Y * Y + Z * Z - const("a2", 25.0)
+    a = Node("const", "a1", 0.5)
+    nodes = list(base.nodes)
+    for i in range(50_000):
+        nodes += [a, Node("+" if i % 2 == 0 else "-")]
+    big = Expr(nodes)
+    assert big.size > 100_000
+    domain = ((-8.0, 8.0),) * 3
+    vol = dsr.voxelise(compile_expr(big), 12, domain, dtype=np.float64)
+    ref = dsr.voxelise(compile_expr(base), 12, domain, dtype=np.float64)
+    np.testing.assert_allclose(vol.values, ref.values, atol=1e-9)
+    cam = Camera.fit(domain, 12, 12)
+    render(vol, cam, 0.0, "exact")
+    truth = render_analytic(big, cam, domain=domain, outputs=("depth",))
+    assert truth.hit_mask.any()
+
+
+def test_bred_tree_with_nan_over_half_the_grid():
+    from ga.breed import crossover, mutate
+
+    rng = np.random.default_rng(11)
+    torus = (X * X + Y * Y + Z * Z - const("a1", 40.0)) ** const("a2", 2.0) - const("a3", 100.0) * (const("a4", 9.0) - Z * Z)
+    sphere = X * X + Y * Y + Z * Z - const("a1", 60.0)
+    child, _ = crossover(torus, sphere, rng)
+    child = mutate(child, rng)
+    domain = ((-10.0, 10.0),) * 3
+    vol = dsr.voxelise(compile_expr(child), 20, domain, dtype=np.float64)
+    values = vol.values.copy()
+    values[:, :, :10] = np.nan  # NaN over half the grid (e.g. a NaN input region)
+    half = Volume(values, vol.origin, vol.spacing)
+    cam = Camera.fit(domain, 32, 32)
+    for method in METHODS:
+        res = render(half, cam, 0.0, method)
+        if res.hit_mask.any():
+            z = res.world_points()[res.hit_mask][:, 2]
+            assert (z >= vol.origin[2] + 9 * vol.spacing[2] - 1e-6).all()
+
+
+# -- no endless loop (in a subprocess with a timeout) ------------------------------------------
+def test_nasty_rays_terminate():
+    """Edge, vertex, grazing and zero-component rays on a 2×N×N grid finish within a timeout."""
+    code = textwrap.dedent(
+        """
+        import numpy as np, dsr
+        v = np.zeros((2, 7, 7)); v[1] = 1.0
+        vol = dsr.Volume(v - 0.5)
+        for pos, foc in [((-5, 3, 3), (3, 3, 3)), ((0.5, 3, 30), (0.5, 3, 0)), ((1, 6, 30), (1, 6, 0)),
+                         ((0, 0, 0), (1, 6, 6)), ((1, 6, 6), (0, 0, 0)), ((0.5, -5, 0), (0.5, 10, 0))]:
+            for par in (False, True):
+                cam = dsr.Camera(position=pos, focal_point=foc, view_up=(0.3, 0.2, 1.0), width=7,
+                                 height=7, parallel_projection=par, parallel_scale=3.0)
+                for m in ("linear", "exact"):
+                    dsr.render(vol, cam, method=m)
+        print("ok")
+        """
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                         env={**os.environ})
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "ok"
