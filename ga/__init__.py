@@ -10,6 +10,7 @@ Public API
 - errors: :class:`FormatError`
 - files: :func:`read_equation_file`, :func:`write_equation_file`, :func:`read_breeder_file`,
   :func:`write_breeder_file`, :func:`read_file`; breeder description lines :class:`BreedOp`
+- classic surfaces: :mod:`ga.library` (:data:`LIBRARY`, :func:`ga.library.get`)
 
 Note that ``ga.evaluate`` is the *function* (the module of the same name is shadowed at package
 level): import module contents as ``from ga.evaluate import LIMIT``, not ``import ga.evaluate``.
@@ -71,6 +72,12 @@ __all__ += [
     "write_breeder_file",
     "write_equation_file",
 ]
+
+# ga.library (classic surfaces); ``ga.library`` stays the module: ``ga.library.get("torus")``
+from . import library  # noqa: E402
+from .library import LIBRARY, LibrarySurface  # noqa: E402
+
+__all__ += ["library", "LIBRARY", "LibrarySurface"]
 
 # ga.breed (the breeder: ga.operators, ga.breeding, ga.ranking, ga.random_trees,
 # ga.simplification).  ``ga.breed`` at package level is the *function*; import the rest as
