@@ -51,6 +51,7 @@ KEYS = {
     "m": ("toggle_favourite", "mark / unmark the first chosen surface as a favourite"),
     "c": ("clear", "unchoose all"),
     "r": ("reset_cameras", "reset the cameras"),
+    "p": ("save_screenshot", "save a screenshot into the session's screenshots/"),
     "h": ("toggle_help", "show / hide this help"),
     "question": ("toggle_help", None),
     "q": ("quit", "save and quit"),
@@ -660,6 +661,20 @@ class EvolveApp:
         favs = [i for (fg, i) in self.session.favourites if fg == gen]
         return write_contact_sheet(path, self.tiles[gen], badges=badges, favourites=favs,
                                    title=f"generation {gen}")
+
+    def save_screenshot(self) -> str | None:
+        """Write the window to ``SESSION/screenshots/evolve-NNN.png``; returns the path."""
+        if self.session.directory is None:
+            return self._say("the session has no directory")
+        directory = os.path.join(self.session.directory, "screenshots")
+        os.makedirs(directory, exist_ok=True)
+        n = len([f for f in os.listdir(directory) if f.startswith("evolve-")])
+        path = os.path.join(directory, f"evolve-{n:03d}.png")
+        from .generation import write_png
+
+        write_png(path, self.screenshot())
+        self._say(f"screenshot {path}")
+        return path
 
     def screenshot(self, path: str | None = None) -> np.ndarray:
         """The window as an (H, W, 3) uint8 image (also written to ``path`` if given)."""

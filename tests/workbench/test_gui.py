@@ -1,0 +1,200 @@
+"""The evolve window driven off-screen as a person would: clicks and key presses."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from ga import X, Y, Z, const
+from workbench.session import SESSION_FILE, Session, SessionParams
+
+pv = pytest.importorskip("pyvista")
+pytestmark = [pytest.mark.gui, pytest.mark.xdist_group("gui")]
+
+
+def _equations(n):
+    # Spheres and ellipsoids of different sizes: every tile shows a surface.
+    out = []
+    for k in range(n):
+        r2 = 60.0 + 25.0 * (k % 7)
+        out.append(X * X + const("a2", 1.0 + 0.5 * (k % 3)) * Y * Y + Z * Z - const("a1", r2))
+    return out
+
+
+@pytest.fixture
+def app(tmp_path):
+    from workbench.gui import EvolveApp
+
+    session = Session.from_equations(_equations(6), seed=5, directory=tmp_path,
+                                     params=SessionParams(population=6, grid=16, tile=60))
+    app = EvolveApp(session, window_size=(300, 200), off_screen=True, progress=False, workers=2)
+    yield app
+    if not app.closed:
+        app.plotter.close()
+
+
+def _saved(tmp_path):
+    return json.loads((tmp_path / SESSION_FILE).read_text())
+
+
+def test_layout_and_first_render(app):
+    assert app.shape == (2, 3)
+    assert app.tile_size() == (100, 100)
+    image = app.screenshot()
+    assert image.shape == (200, 300, 3)
+    # Every tile shows its surface (a bright blob in the middle of each subplot).
+    for i in range(6):
+        x, y = app.centre_of(i)
+        assert image[200 - y, x].max() > 60, f"tile {i} is dark at its centre"
+
+
+def test_choose_three_breed_back_save(app, tmp_path):
+    before = app.screenshot()
+    for i in (4, 0, 2):
+        app.mouse_click(*app.centre_of(i))
+    assert app.selection.ranking == [4, 0, 2]
+    assert app.session.current.ranking == [4, 0, 2]
+    assert _saved(tmp_path)["generations"][0]["ranking"] == [4, 0, 2]  # autosaved on the click
+    after = app.screenshot()
+    # The badge (top right of each chosen subplot) changed the pixels there, and only there.
+    for i in range(6):
+        r, c = divmod(i, 3)
+        box = (slice(r * 100 + 2, r * 100 + 22), slice(c * 100 + 75, c * 100 + 98))
+        changed = np.abs(after[box].astype(int) - before[box].astype(int)).sum(axis=2) > 60
+        assert changed.mean() > 0.1 if i in (4, 0, 2) else changed.mean() == 0, i
+    app.mouse_click(*app.centre_of(0))  # unchoose: 2 moves up
+    assert app.selection.ranking == [4, 2] and app.selection.badge(2) == 2
+    app.mouse_click(*app.centre_of(0))
+    assert app.selection.ranking == [4, 2, 0]
+
+    app.key("n")  # breed
+    assert app.session.current_id == 1 and len(app.session.generations) == 2
+    assert app.selection.ranking == []
+    assert len(app.tiles[1]) == 6 and all(t.rgba.shape == (100, 100, 4) for t in app.tiles[1])
+    saved = _saved(tmp_path)
+    assert saved["current"] == 1 and len(saved["generations"]) == 2  # autosaved on the generation
+    assert os.path.exists(tmp_path / "generations" / "gen-0000.png")
+    assert os.path.exists(tmp_path / "generations" / "gen-0001.png")
+    kept = app.session.current.individuals[0]
+    assert kept.op == "k5" and kept.expr == app.session.generations[0].individuals[4].expr
+
+    app.mouse_click(*app.centre_of(1))
+    app.key("b")  # back: generation 0 with its ranking and badges
+    assert app.session.current_id == 0 and app.selection.ranking == [4, 2, 0]
+    assert app.session.generations[1].ranking == [1]  # the ranking of 1 was kept
+    app.key("f")
+    assert app.session.current_id == 1 and app.selection.ranking == [1]
+    app.key("b")
+
+    app.key("s")
+    loaded = Session.load(tmp_path)
+    assert loaded.to_json() == app.session.to_json()
+    assert loaded.current_id == 0 and loaded.current.ranking == [4, 2, 0]
+
+
+def test_breed_without_ranking_says_so(app):
+    app.key("n")
+    assert app.session.current_id == 0 and len(app.session.generations) == 1
+    assert "choose" in app.messages[-1]
+
+
+def test_drag_turns_all_views_and_chooses_nothing(app):
+    start = app.centre_of(1)
+    first = app.tiles[0][0].camera.frame()[0]
+    app.mouse_drag(start, (start[0] + 40, start[1] + 15))
+    assert app.selection.ranking == []
+    cams = [app.renderers[i].GetActiveCamera() for i in range(6)]
+    dirs = [np.subtract(c.GetFocalPoint(), c.GetPosition()) for c in cams]
+    dirs = [d / np.linalg.norm(d) for d in dirs]
+    assert not np.allclose(dirs[0], first, atol=1e-3)  # it turned
+    for d in dirs[1:]:
+        np.testing.assert_allclose(d, dirs[0], atol=1e-9)  # all turned alike
+    # The DSR images were re-rendered for the new view.
+    np.testing.assert_allclose(app.tiles[0][3].camera.frame()[0], dirs[3], atol=1e-6)
+
+
+def test_toggle_mesh_view_and_help_and_lineage(app, tmp_path):
+    base = app.screenshot()
+    app.key("t")
+    assert app.mode == "mesh"
+    assert all(a is not None and a.GetVisibility() for a in app._mesh_actors[:6])
+    mesh_view = app.screenshot()
+    # The mesh shows the same surface where DSR did: the silhouettes agree closely.
+    lit_dsr, lit_mesh = base.max(axis=2) > 50, mesh_view.max(axis=2) > 50
+    assert (lit_dsr & lit_mesh).sum() / max(1, (lit_dsr | lit_mesh).sum()) > 0.8
+    app.key("t")
+    assert app.mode == "dsr" and not any(a.GetVisibility() for a in app._mesh_actors[:6])
+    app.key("h")
+    assert app.help_shown and app._help.GetVisibility()
+    app.key("h")
+    app.mouse_click(*app.centre_of(3))
+    app.key("l")
+    assert app.lineage_shown
+    assert os.path.exists(tmp_path / "lineage" / "gen-0000-004.png")
+    shown = app.screenshot()
+    assert np.abs(shown.astype(int) - base.astype(int)).mean() > 5
+    app.mouse_click(10, 10)  # a click closes the lineage view and chooses nothing
+    assert not app.lineage_shown and app.selection.ranking == [3]
+
+
+def test_export_chosen_writes_mesh_volume_equation(app, tmp_path):
+    app.mouse_click(*app.centre_of(5))
+    written = app.export_chosen()
+    assert len(written) == 1
+    mesh = pv.read(written[0]["mesh"])
+    volume = pv.read(written[0]["volume"])
+    assert mesh.n_points > 100 and volume.dimensions == (16, 16, 16)
+    text = open(written[0]["equation"]).read()
+    assert "xx*" in text and "a1=" in text
+
+
+def test_favourite_key_marks_and_persists(app, tmp_path):
+    app.mouse_click(*app.centre_of(2))
+    app.key("m")
+    assert app.session.favourites == [(0, 2)]
+    assert _saved(tmp_path)["favourites"] == [[0, 2]]
+
+
+def test_picking_every_subplot_of_a_10x10_grid(tmp_path):
+    from workbench.gui import EvolveApp
+
+    session = Session.from_equations(_equations(100), seed=1,
+                                     params=SessionParams(population=100, grid=8, tile=20))
+    app = EvolveApp(session, window_size=(500, 400), off_screen=True, progress=False)
+    try:
+        assert app.shape == (10, 10)
+        order = list(np.random.default_rng(0).permutation(100))
+        for i in order:
+            # Near a corner of the subplot, not only the centre: the borders are where VTK's
+            # own picking goes wrong.
+            cx, cy = app.centre_of(i)
+            app.mouse_click(cx - 22, cy + 17)
+        assert app.selection.ranking == order
+        for rank, i in enumerate(order[:5], 1):
+            assert app._badges[i].GetVisibility() and app._badges[i].GetInput().strip() == str(rank)
+    finally:
+        app.plotter.close()
+
+
+def test_resumes_exactly(tmp_path):
+    from workbench.gui import EvolveApp
+
+    session = Session.from_equations(_equations(4), seed=2, directory=tmp_path,
+                                     params=SessionParams(population=4, grid=12))
+    app = EvolveApp(session, window_size=(200, 200), off_screen=True, progress=False)
+    app.mouse_click(*app.centre_of(3))
+    app.mouse_click(*app.centre_of(1))
+    app.key("n")
+    app.mouse_click(*app.centre_of(2))
+    app.key("q")
+    assert app.closed
+    resumed = Session.load(tmp_path)
+    again = EvolveApp(resumed, window_size=(200, 200), off_screen=True, progress=False)
+    try:
+        assert again.session.current_id == 1 and again.selection.ranking == [2]
+        assert [i.expr for i in again.session.current.individuals] == [i.expr for i in session.current.individuals]
+    finally:
+        again.plotter.close()
