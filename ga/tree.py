@@ -334,6 +334,11 @@ class Expr:
     def __deepcopy__(self, memo) -> "Expr":
         return self.copy()
 
+    def __reduce__(self):
+        # Only the nodes travel: the cached hash depends on the process's string-hash seed and
+        # must not be carried into another process (e.g. a Dask worker).
+        return (_rebuild, (self._nodes,))
+
     def _check_index(self, index: int) -> int:
         n = len(self._nodes)
         if not -n <= index < n:
@@ -403,7 +408,8 @@ class Expr:
         return f"Expr({text!r}, size={self.size})"
 
 
-_literal_count = 0
+def _rebuild(nodes) -> "Expr":
+    return Expr(nodes, _trusted=True)
 
 
 def _as_expr(value: "Expr | float") -> Expr:
