@@ -30,7 +30,9 @@ from .random_trees import (
     population_from_file,
     random_expr,
     random_population,
+    rescaled,
 )
+from .random_trees import DEFAULT_DOMAIN
 from .ranking import RankingParams, describe_ranking, parent_counts
 from .simplification import identity_rules, simplify
 
@@ -56,6 +58,8 @@ __all__ = [
     "population_from_file",
     "random_expr",
     "random_population",
+    "rescaled",
+    "DEFAULT_DOMAIN",
     "RankingParams",
     "describe_ranking",
     "parent_counts",

@@ -35,7 +35,7 @@ from .operators import (
     blend,
     field_scale,
 )
-from .random_trees import LIBRARY_DOMAIN_FALLBACK, random_population
+from .random_trees import DEFAULT_DOMAIN, random_population
 from .tree import Expr
 
 __all__ = ["Lineage", "Child", "breed", "BREED_OPS"]
@@ -125,7 +125,7 @@ def breed(
     spread: float = 0.5,
     constants: str = "leaf",
     limits: Limits = DEFAULT_LIMITS,
-    domain: Sequence[tuple[float, float]] = LIBRARY_DOMAIN_FALLBACK,
+    domain: Sequence[tuple[float, float]] = DEFAULT_DOMAIN,
     iso: float = 0.0,
     normalise_blends: bool = True,
     random_options: dict | None = None,

@@ -26,16 +26,18 @@ from .operators import DEFAULT_LIMITS, Limits, MUTABLE_OPERATORS, _check_rng, _g
 from .tree import VARIABLES, Expr, Node
 
 __all__ = [
-    "LIBRARY_DOMAIN_FALLBACK",
+    "DEFAULT_DOMAIN",
     "random_expr",
     "crosses_level",
     "random_population",
     "library_population",
+    "rescaled",
     "population_from_file",
 ]
 
-#: The default sampling box of ``dsr`` (``dsr.DEFAULT_DOMAIN``), copied: ``ga`` never imports ``dsr``.
-LIBRARY_DOMAIN_FALLBACK = ((-29.5, 29.5),) * 3
+#: The default sampling box of ``dsr`` (``dsr.DEFAULT_DOMAIN``, world units), copied here
+#: because ``ga`` never imports ``dsr``.
+DEFAULT_DOMAIN = ((-29.5, 29.5),) * 3
 
 
 def _round_sig(value: float, digits: int = 3) -> float:
@@ -154,7 +156,7 @@ def _prefix_to_expr(prefix: Sequence[Node]) -> Expr:
 
 def crosses_level(
     expr: Expr,
-    domain: Sequence[tuple[float, float]] = LIBRARY_DOMAIN_FALLBACK,
+    domain: Sequence[tuple[float, float]] = DEFAULT_DOMAIN,
     *,
     iso: float = 0.0,
     samples: int = 12,
@@ -183,7 +185,7 @@ def random_population(
     n: int,
     rng: np.random.Generator,
     *,
-    domain: Sequence[tuple[float, float]] = LIBRARY_DOMAIN_FALLBACK,
+    domain: Sequence[tuple[float, float]] = DEFAULT_DOMAIN,
     iso: float = 0.0,
     ensure_crossing: bool = True,
     max_tries: int = 50,
@@ -219,20 +221,53 @@ def random_population(
     return out
 
 
+def rescaled(expr: Expr, source, target) -> Expr:
+    """``expr`` moved from box ``source`` to box ``target``: ``g(p) = f(A p + c)``.
+
+    Each variable ``v`` is replaced by ``v * k + c`` (``k``, ``c`` per axis, dropped when 1 and
+    0), the affine map that takes ``target`` onto ``source``; so ``g`` on ``target`` takes the
+    values of ``f`` on ``source``: the same surface, the same field values, a new size.
+
+    Parameters
+    ----------
+    expr : Expr
+    source, target : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+        World units.
+    """
+    maps = {}
+    for name, (slo, shi), (tlo, thi) in zip(VARIABLES, source, target):
+        k = (float(shi) - float(slo)) / (float(thi) - float(tlo))
+        c = float(slo) - k * float(tlo)
+        sub = Expr((Node("var", name),))
+        if k != 1.0:
+            sub = sub * Expr((Node("const", "k", k),))
+        if c != 0.0:
+            sub = sub + Expr((Node("const", "c", c),))
+        maps[name] = sub.nodes
+    nodes: list[Node] = []
+    for node in expr.nodes:
+        nodes.extend(maps[node.name] if node.kind == "var" else (node,))
+    return Expr(nodes).renamed_constants()
+
+
 def library_population(
     n: int,
     rng: np.random.Generator,
     *,
     names: Sequence[str] | None = None,
+    domain: Sequence[tuple[float, float]] = DEFAULT_DOMAIN,
     spread: float = 0.3,
     limits: Limits = DEFAULT_LIMITS,
 ) -> list[Expr]:
     """``n`` trees from the classic library: the classics themselves, then variations of them.
 
-    The first members are the classics (in ``names`` order, as ``f - iso`` so that every surface
-    is ``f = 0``); the rest are, in turn, a mutation of one classic, a crossover of two and a
-    blend (weight uniform in [0.25, 0.75], fields normalised by :func:`ga.operators.field_scale`
-    on the library domain) of two, parents drawn uniformly.
+    Every classic is first written as ``f - iso`` (so that every surface is ``f = 0``) and
+    :func:`rescaled` from its own library domain into the common box ``domain`` – the unit
+    sphere fills the box as the torus does, and crossovers and blends between them mix shapes
+    of one size.  The first members are these classics (in ``names`` order); the rest are, in
+    turn, a mutation of one classic, a crossover of two and a blend of two (weight uniform in
+    [0.25, 0.75], fields normalised by :func:`ga.operators.field_scale`), the classics drawn
+    uniformly.
 
     Parameters
     ----------
@@ -241,6 +276,8 @@ def library_population(
     rng : numpy.random.Generator
     names : sequence of str, optional
         Library names to use (default: all, in library order).
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax)), default: ((-29.5, 29.5),) * 3
+        The common box of the population, world units.
     spread : float, default: 0.3
         Mutation spread (see :func:`ga.operators.mutate`).
     limits : Limits
@@ -250,17 +287,17 @@ def library_population(
     from .operators import blend, crossover, field_scale, mutate, static_limit
 
     _check_rng(rng)
-    names = list(library.LIBRARY) if names is None else list(names)
+    names = list(library.names()) if names is None else list(names)
     if not names:
         raise ValueError("names must not be empty")
-    surfaces = [library.get(name) for name in names]
     classics = []
-    for s in surfaces:
+    for name in names:
+        s = library.get(name)
         expr = s.expr
         if float(s.iso) != 0.0:
             expr = expr - Expr((Node("const", "t", float(s.iso)),))
-        classics.append(expr.renamed_constants())
-    scales = [field_scale(c, s.domain) for c, s in zip(classics, surfaces)]
+        classics.append(rescaled(expr, s.domain, domain))
+    scales = [field_scale(c, domain) for c in classics]
     limited_cross = static_limit(limits)(crossover)
     limited_blend = static_limit(limits)(blend)
     out = classics[: int(n)]
@@ -283,20 +320,4 @@ def population_from_file(path) -> list[Expr]:
     """The equations of an equation-renderer or genetic-breeder file, in file order."""
     from . import files
 
-    try:
-        result = files.read_equation_file(path)
-    except Exception as first_error:  # not an equation file: try the breeder format
-        try:
-            result = files.read_breeder_file(path)
-        except Exception:
-            raise first_error from None
-    return [e.renamed_constants() for e in _equations_of(result)]
-
-
-def _equations_of(result) -> list[Expr]:
-    if isinstance(result, (list, tuple)) and result and isinstance(result[0], Expr):
-        return list(result)
-    for attr in ("equations", "exprs"):
-        if hasattr(result, attr):
-            return list(getattr(result, attr))
-    raise TypeError(f"cannot find equations in {type(result).__name__}")
+    return list(files.read_file(path).equations)

@@ -19,6 +19,7 @@ from ga.random_trees import (
     population_from_file,
     random_expr,
     random_population,
+    rescaled,
 )
 
 DOMAIN = ((-29.5, 29.5),) * 3
@@ -171,16 +172,34 @@ def test_random_population_crosses_and_is_reproducible():
     assert all(crosses_level(t, DOMAIN) for t in a)
 
 
+def test_rescaled_keeps_the_field_values():
+    source, target = ((-1.5, 1.5), (0.0, 3.0), (-1.0, 2.0)), DOMAIN
+    tree = X * X + Y * const("a1", 2.0) - Z
+    moved = rescaled(tree, source, target)
+    rng = np.random.default_rng(0)
+    p = [rng.uniform(lo, hi, 50) for lo, hi in target]
+    q = [lo_s + (v - lo_t) * (hi_s - lo_s) / (hi_t - lo_t)
+         for v, (lo_s, hi_s), (lo_t, hi_t) in zip(p, source, target)]
+    np.testing.assert_allclose(evaluate(moved, *p), evaluate(tree, *q), rtol=1e-12, atol=1e-12)
+    assert rescaled(tree, DOMAIN, DOMAIN) == tree.renamed_constants()
+
+
 def test_library_population_mixes_and_varies_the_classics():
     from ga import library
 
-    n = len(library.LIBRARY) + 9
+    k = len(library.names())
+    n = k + 9
     population = library_population(n, np.random.default_rng(3))
     assert len(population) == n
-    classics = population[: len(library.LIBRARY)]
     assert all(t.has_consistent_constants() for t in population)
-    assert len(set(population[len(classics):])) > 5  # varied
+    assert len(set(population[k:])) == 9  # varied
     assert library_population(n, np.random.default_rng(3)) == population
+    # every classic fills the common box: its surface crosses 0 on a coarse grid of it
+    assert all(crosses_level(t, DOMAIN, samples=16) for t in population[:k])
+    # the unit sphere, moved to the ±29.5 box, has radius 29.5 / 1.5
+    sphere = population[library.names().index("sphere")]
+    r = 29.5 / 1.5
+    np.testing.assert_allclose(evaluate(sphere, np.array([r, 0.0]), 0.0, 0.0), [0.0, -1.0], atol=1e-12)
     for t in population:
         assert np.all(np.isfinite(quiet(t)))
 
