@@ -6,7 +6,7 @@
    are chosen, best first, the way a person keeps the interesting ones;
 3. each generation's contact sheet is written (numbered tiles, the ranking as badges);
 4. for the favourite – the first choice of the last generation – the lineage picture, a
-   DSR-vs-VTK side-by-side validation and its mesh (``.ply``), volume (``.vti``) and equation;
+   DSR-vs-VTK side-by-side validation (:mod:`workbench.validate`) and its mesh (``.ply``), volume (``.vti``) and equation;
 5. everything written is listed at the end.
 
 With a display (or ``interactive=True``) the ``evolve`` window then opens on the same session.
@@ -67,57 +67,24 @@ def scripted_ranking(tiles, k: int = 3, target: float = 0.3) -> list[int]:
     return [i for _, i in scores[:k]]
 
 
-def _validation(individual, grid: int, size: int, path: str) -> dict:
-    """DSR and VTK (contour) renderings of one surface side by side, with their agreement."""
-    try:
-        from . import validate as _validate  # vtk-validation's side-by-side, when present
-    except ImportError:
-        _validate = None
-    from .generation import composite, frame_camera, voxelise_individual, write_png
+def _validation(individual, label: str, grid: int, size: int, out_dir: str) -> tuple[str, dict]:
+    """DSR vs VTK (contour and volume mapper) side by side (:mod:`workbench.validate`).
+
+    Returns the PNG's path and the DSR-vs-contour measures.
+    """
+    from ga.postfix import to_infix
+
+    from .generation import voxelise_individual
+    from .validate import Source, validate, write_outputs
 
     volume = voxelise_individual(individual, grid)
-    camera = frame_camera(volume, individual.iso, size, size)
-    if _validate is not None and hasattr(_validate, "side_by_side"):
-        try:
-            out = _validate.side_by_side(volume, camera, iso=individual.iso, path=path)
-            return dict(out) if isinstance(out, dict) else {}
-        except TypeError:
-            pass  # another signature: fall back to ours
-    import dsr
-
-    from .metrics import compare
-    from .vtk_render import render_contour
-
-    ours = dsr.render(volume, camera, iso=individual.iso)
-    theirs = render_contour(volume, camera, individual.iso)
-    metrics = compare(ours, theirs, volume.min_spacing)
-    a, b = composite(ours.rgba, (0, 0, 0)), composite(theirs.rgba, (0, 0, 0))
-    diff = np.abs(a.astype(int) - b.astype(int)).max(axis=2)
-    diff = np.clip(diff * 4, 0, 255).astype(np.uint8)
-    both = ours.hit_mask & theirs.hit_mask
-    depth = np.zeros(diff.shape, np.float32)
-    depth[both] = np.abs(ours.depth[both] - theirs.depth[both]) / volume.min_spacing
-    depth_img = np.clip(depth / 0.5 * 255, 0, 255).astype(np.uint8)  # 0.5 h → white
-    gap = np.full((size, 4, 3), 60, np.uint8)
-    panel = np.concatenate([a, gap, b, gap, np.repeat(diff[..., None], 3, 2), gap,
-                            np.repeat(depth_img[..., None], 3, 2)], axis=1)
-    from PIL import Image, ImageDraw
-
-    from .generation import _font
-
-    head = max(16, size // 12)
-    canvas = Image.new("RGB", (panel.shape[1], panel.shape[0] + 2 * head), (20, 20, 26))
-    canvas.paste(Image.fromarray(panel), (0, head))
-    draw = ImageDraw.Draw(canvas)
-    font = _font(head - 4)
-    for k, label in enumerate(["DSR (ours)", "VTK contour", "|colour diff| x4", "|depth diff|, white = h/2"]):
-        draw.text((k * (size + 4) + 4, 1), label, fill=(235, 235, 235), font=font)
-    summary = (f"IoU {metrics['iou']:.4f}   depth mean {metrics['depth_mean_h']:.3f} h   "
-               f"p95 {metrics['depth_p95_h']:.3f} h   normals mean {metrics['normal_mean_deg']:.2f} deg   "
-               f"SSIM {metrics['ssim']:.3f}")
-    draw.text((4, head + size + 2), summary, fill=(235, 235, 235), font=_font(max(10, head - 6)))
-    write_png(path, np.asarray(canvas))
-    return {k: metrics[k] for k in ("iou", "depth_mean_h", "depth_p95_h", "normal_mean_deg", "ssim")}
+    source = Source(label=label, volume=volume, iso=individual.iso, expr=individual.expr,
+                    infix=to_infix(individual.expr), domain=individual.domain)
+    result = validate(source, size=(size, size))
+    paths = write_outputs(result, out_dir)
+    m = result.metrics["dsr_vs_contour"]
+    keys = ("iou", "depth_mean_h", "depth_p95_h", "normal_mean_deg", "ssim")
+    return str(paths["png"]), {k: m[k] for k in keys} | {"passed": not result.failures}
 
 
 def run_demo(output: str = "demo-output", *, generations: int = 4, population: int = 20, seed: int = 2026,
@@ -196,9 +163,11 @@ def run_demo(output: str = "demo-output", *, generations: int = 4, population: i
         f"f = {_shorten(to_infix(favourite.expr))}")
     result.lineage = render_lineage(session, gen, index, os.path.join(output, "favourite-lineage.png"))
     log(f"lineage: {result.lineage}")
-    result.validation = os.path.join(output, "favourite-validation.png")
-    result.validation_metrics = _validation(favourite, grid=60, size=320, path=result.validation)
-    log(f"validation: {result.validation} " + " ".join(f"{k}={v:.4g}" for k, v in result.validation_metrics.items()))
+    result.validation, result.validation_metrics = _validation(
+        favourite, f"generation {gen}, surface {index + 1}", grid=60, size=320,
+        out_dir=os.path.join(output, "favourite-validation"))
+    log(f"validation: {result.validation} " + " ".join(
+        f"{k}={v:.4g}" if not isinstance(v, bool) else f"{k}={v}" for k, v in result.validation_metrics.items()))
     paths = export_individual(session, gen, index, directory=os.path.join(output, "favourite"), grid=80)
     result.mesh, result.volume, result.equation = paths["mesh"], paths["volume"], paths["equation"]
     log(f"mesh: {result.mesh}\nvolume: {result.volume}\nequation: {result.equation}")

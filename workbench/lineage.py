@@ -59,7 +59,7 @@ def _resize(rgb: np.ndarray, size: int) -> np.ndarray:
 
 
 def lineage_image(session: Session, gen: int, index: int, *, thumb: int = 110, max_depth: int | None = 8,
-                  tiles: dict | None = None, dpi: int = 100) -> np.ndarray:
+                  tiles: dict | None = None, dpi: int = 100, return_layout: bool = False):
     """The ancestry of individual ``index`` of generation ``gen`` as an RGBA image.
 
     Parameters
@@ -74,9 +74,13 @@ def lineage_image(session: Session, gen: int, index: int, *, thumb: int = 110, m
     tiles : dict, optional
         ``{generation id: [Tile, ...]}`` already rendered (the GUI's cache); others are rendered.
 
+    return_layout : bool, default: False
+        Also return ``{(generation, index): (x, y)}``, the pixel centre of every thumbnail.
+
     Returns
     -------
-    ndarray, shape (H, W, 4), uint8
+    image : ndarray, shape (H, W, 4), uint8
+    layout : dict, only if ``return_layout``
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -93,8 +97,8 @@ def lineage_image(session: Session, gen: int, index: int, *, thumb: int = 110, m
 
     cell_w, cell_h = thumb * 1.6, thumb * 1.9  # room for labels between rows
     widest = max(len(m) for m in levels.values())
-    width_px = max(widest * cell_w, 3.2 * thumb)
-    height_px = 0.25 * thumb + (len(order) - 1) * cell_h + thumb + 48
+    width_px = float(round(max(widest * cell_w, 3.2 * thumb)))
+    height_px = float(round(0.25 * thumb + (len(order) - 1) * cell_h + thumb + 48))
     fig = Figure(figsize=(width_px / dpi, height_px / dpi), dpi=dpi, facecolor=(0.09, 0.09, 0.11))
     FigureCanvasAgg(fig)
     ax = fig.add_axes((0, 0, 1, 1))
@@ -139,7 +143,8 @@ def lineage_image(session: Session, gen: int, index: int, *, thumb: int = 110, m
     ax.text(6, 6, f"lineage of generation {gen}, surface {index + 1}"
             + (f" ({describe_op(child.op)})" if child.op else ""), fontsize=9, color="white", va="top")
     fig.canvas.draw()
-    return np.asarray(fig.canvas.buffer_rgba()).copy()
+    image = np.asarray(fig.canvas.buffer_rgba()).copy()
+    return (image, centre) if return_layout else image
 
 
 def _frame(x, y, size, colour):

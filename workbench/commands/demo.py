@@ -12,7 +12,7 @@ Writes into OUTPUT (default demo-output/):
   session/session.json                   the session (resume it: workbench evolve --session ...)
   session/generations/gen-NNNN.png       one contact sheet per generation, ranking as badges
   favourite-lineage.png                  ancestry of the favourite surface
-  favourite-validation.png               DSR vs VTK side by side, with their differences
+  favourite-validation/validate.png      DSR vs VTK side by side (report.json, report.md beside it)
   favourite/gen-NNNN-III.{ply,vti,txt}   the favourite's mesh, volume and equation
 
 examples:
