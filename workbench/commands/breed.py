@@ -14,7 +14,6 @@ run can be repeated.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
 _HELP = "breed the next generation from a genetic-breeder file (mutation, crossover, blend, ...)"
@@ -27,6 +26,7 @@ description lines (one line = one child; equations numbered from 1):
 
 examples:
   workbench breed examples/data/paper_breeder.txt -o gen1.txt --seed 1
+  workbench breed --init library --population 30 -o gen0.txt --seed 1
   workbench breed gen1.txt --rank 7,3,12 --population 30 -o gen2.txt --seed 2
   workbench breed gen1.txt --describe "m1 c1,2 b1,2,0.3" -o gen2.txt --lineage gen2.json
 """
@@ -101,8 +101,12 @@ def register(subparsers) -> None:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("file", metavar="FILE",
+    p.add_argument("file", metavar="FILE", nargs="?",
                    help="genetic-breeder file (or an equation file with --rank / --describe)")
+    p.add_argument("--init", choices=("library", "random"), default=None,
+                   help="instead of FILE: an initial population of --population equations from the "
+                        "classic library (classics, then their mutations, crossovers and blends) or "
+                        "random trees that cross tau in the domain")
     p.add_argument("-o", "--output", required=True, metavar="NEXT",
                    help="equation-renderer file to write (atomically)")
     p.add_argument("--seed", type=_seed, default=None, help="random seed (default: fresh, printed)")
@@ -133,19 +137,49 @@ def register(subparsers) -> None:
 
 
 def read_generation(path: str):
-    """``(equations, description or None, grid or None, domain or None)`` of a breeder or equation file."""
-    from ga import files
-    from ga.errors import FormatError
+    """``(equations, description or None, grid or None, domain or None)`` of either file format.
 
-    try:
-        bf = files.read_breeder_file(path)
-    except FormatError as breeder_error:
-        try:
-            ef = files.read_equation_file(path)
-        except FormatError:
-            raise breeder_error from None
-        return list(ef.equations), None, ef.grid, ef.domain
-    return list(bf.equations), list(bf.description), None, None
+    The format is told from the first line (:func:`ga.files.sniff_format`).  Per-equation
+    ``domain`` lines are not carried over: children live in the file's box.
+    """
+    from ga import files
+
+    data = files.read_file(path)
+    if isinstance(data, files.BreederFile):
+        return list(data.equations), list(data.description), None, data.domain
+    return list(data.equations), None, data.grid, data.domain
+
+
+#: Grid line of a bred file when the input has none (the paper's figure 1 torus: 40³).
+DEFAULT_GRID = 40
+
+
+def _domain(d):
+    from workbench.cli import CliError
+
+    domain = ((d[0], d[1]), (d[2], d[3]), (d[4], d[5]))
+    if not all(lo < hi for lo, hi in domain):
+        raise CliError(f"--domain needs min < max on every axis, got {d}")
+    return domain
+
+
+def _initial(args, rng, seed) -> int:
+    from ga import files
+    from ga.operators import Limits
+    from ga.random_trees import DEFAULT_DOMAIN, library_population, random_population
+
+    domain = _domain(args.domain) if args.domain is not None else DEFAULT_DOMAIN
+    n = args.population or 16
+    limits = Limits(max_height=args.max_height, max_size=args.max_size)
+    if args.init == "library":
+        exprs = library_population(n, rng, domain=domain, spread=args.spread, limits=limits)
+    else:
+        exprs = random_population(n, rng, domain=domain, iso=args.iso, limits=limits)
+    files.write_equation_file(args.output, exprs, grid=args.grid or DEFAULT_GRID,
+                              domain=None if args.domain is None else domain)
+    if not args.quiet:
+        print(f"wrote {n} {args.init} equations to {args.output} (seed {seed})")
+    return 0
 
 
 def run(args) -> int:
@@ -162,14 +196,19 @@ def run(args) -> int:
     from workbench.atomic import atomic_write_text
     from workbench.cli import CliError
 
-    equations, description, grid, domain = read_generation(args.file)
-    if not equations:
-        raise CliError(f"{args.file}: the file has no equations")
+    if (args.file is None) == (args.init is None):
+        raise CliError("give either FILE or --init library|random")
     seed = args.seed
     if seed is None:
         seed = int(np.random.SeedSequence().entropy % (2**63))
         print(f"workbench breed: seed {seed}", file=sys.stderr)
     rng = np.random.default_rng(seed)
+    if args.init is not None:
+        return _initial(args, rng, seed)
+
+    equations, description, grid, domain = read_generation(args.file)
+    if not equations:
+        raise CliError(f"{args.file}: the file has no equations")
 
     if args.describe is not None and args.rank is not None:
         raise CliError("give either --describe or --rank, not both")
@@ -191,8 +230,7 @@ def run(args) -> int:
         raise CliError(f"{args.file}: the breeder description is empty")
 
     if args.domain is not None:
-        d = args.domain
-        domain = ((d[0], d[1]), (d[2], d[3]), (d[4], d[5]))
+        domain = _domain(args.domain)
     try:
         limits = Limits(max_height=args.max_height, max_size=args.max_size)
         kwargs = dict(spread=args.spread, constants=args.constants, limits=limits, iso=args.iso)
@@ -206,11 +244,8 @@ def run(args) -> int:
     if args.simplify:
         exprs = [simplify(e) for e in exprs]
     n = len(exprs)
-    columns = math.ceil(math.sqrt(n))
-    layout = (columns, math.ceil(n / columns))
-    grid = grid if args.grid is None else (args.grid,) * 3
-    files.write_equation_file(args.output, exprs, grid=grid or (40, 40, 40), layout=layout,
-                              domain=domain)
+    grid = grid if args.grid is None else args.grid
+    files.write_equation_file(args.output, exprs, grid=grid or DEFAULT_GRID, domain=domain)
     if args.lineage:
         record = {"seed": seed, "input": args.file,
                   "children": [dict(c.lineage.to_dict(), index=k) for k, c in enumerate(children, 1)]}
