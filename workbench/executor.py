@@ -54,6 +54,7 @@ import os
 import socket
 import time
 import traceback
+import weakref
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
@@ -317,9 +318,21 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def _guarded(fn: Callable, index: int, item, *args):
+def _set_kernel_threads(n: int | None) -> None:
+    # numba.set_num_threads is thread-local: it caps the parallel regions launched from this
+    # thread only.  Two tasks running side by side on two cores should each use one core, not
+    # both (oversubscribed OpenMP threads spin and wait on each other).
+    if n is None:
+        return
+    import numba
+
+    numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
+
+
+def _guarded(fn: Callable, index: int, item, *args, kernel_threads: int | None = None):
     """Run one task; its input's failures become a TaskError, the machine's failures propagate."""
     try:
+        _set_kernel_threads(kernel_threads)
         return fn(item, *args)
     except _ENVIRONMENTAL:
         raise
@@ -427,7 +440,10 @@ class Executor(abc.ABC):
     def render_views(
         self, volume, cameras: Iterable, settings: RenderSettings | None = None, *, progress=None
     ) -> list:
-        """Render one (scanned) volume from several cameras; the volume is scattered once.
+        """Render one (scanned) volume from several cameras.
+
+        The volume is sent to the workers once (:meth:`scatter`) and stays there for later
+        calls with the same volume object; ``volume`` may also be a handle from :meth:`scatter`.
 
         Returns a list of :class:`TileResult` or :class:`TaskError`, one per camera, in order.
         """
@@ -445,6 +461,13 @@ class LocalExecutor(Executor):
     max_workers : int, optional
         Thread count; default ``min(2, os.cpu_count())``.  The DSR kernel runs without the GIL,
         so threads use every core.
+
+    Notes
+    -----
+    Tasks running side by side share the cores: each caps the numba kernels it launches at
+    ``cpu_count // workers`` threads (``numba.set_num_threads`` is per thread), so two renders
+    on two cores do not fight over four kernel threads.  A batch of one task runs in the
+    caller's thread with every core.
     """
 
     name = "local"
@@ -466,14 +489,19 @@ class LocalExecutor(Executor):
         items = list(items)
         if not items:
             return
-        if self.max_workers == 1:
+        if self.max_workers == 1 or len(items) == 1:
+            # In the caller's thread, with every core for the kernel.
             for index, item in enumerate(items):
                 result = _guarded(fn, index, item, *args)
                 _notify(progress, index, result)
                 yield index, result
             return
         pool = self._get_pool()
-        futures = {pool.submit(_guarded, fn, i, item, *args): i for i, item in enumerate(items)}
+        cores = os.cpu_count() or 1
+        share = max(1, cores // min(self.max_workers, len(items)))
+        futures = {
+            pool.submit(_guarded, fn, i, item, *args, kernel_threads=share): i for i, item in enumerate(items)
+        }
         try:
             for fut in _cf.as_completed(futures):
                 index = futures[fut]
@@ -514,6 +542,10 @@ class DaskExecutor(Executor):
         ``OSError``).  Worker deaths are handled by the scheduler (``allowed-failures``).
     timeout : float, default: 10
         Seconds to wait for the scheduler when connecting.
+    kernel_threads : int, None or "auto", default: "auto"
+        numba threads each task may use.  ``"auto"``: a host's cores divided by the Dask threads
+        on that host (at least 1), so that workers sharing a machine do not oversubscribe it;
+        ``None`` leaves numba's default (all cores).
 
     Notes
     -----
@@ -523,7 +555,7 @@ class DaskExecutor(Executor):
 
     name = "dask"
 
-    def __init__(self, address, *, retries: int = 2, timeout: float = 10.0):
+    def __init__(self, address, *, retries: int = 2, timeout: float = 10.0, kernel_threads="auto"):
         try:
             from distributed import Client
         except ImportError as exc:  # pragma: no cover - dask is in the test and cluster extras
@@ -541,10 +573,30 @@ class DaskExecutor(Executor):
                 raise ConnectionError(f"cannot reach the Dask scheduler at {address}: {_one_line(exc)}") from exc
             self._owns_client = True
         self.retries = int(retries)
+        self._kernel_threads = kernel_threads
+        # Volumes already on the cluster, keyed weakly so that a dropped volume is released.
+        self._scattered: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
     @property
     def address(self) -> str:
         return self.client.scheduler.address
+
+    @property
+    def kernel_threads(self) -> int | None:
+        """numba threads per task: the host's cores shared among the Dask threads on it."""
+        if self._kernel_threads == "auto":
+            try:
+                cpus = self.client.run(os.cpu_count)  # {worker address: cores of its host}
+                workers = self.client.scheduler_info(n_workers=-1)["workers"]
+                per_host: dict[str, list] = {}
+                for addr, info in workers.items():
+                    per_host.setdefault(info["host"], []).append((cpus.get(addr) or 1, info["nthreads"]))
+                self._kernel_threads = min(
+                    max(1, entries[0][0] // sum(n for _, n in entries)) for entries in per_host.values()
+                ) if per_host else None
+            except Exception:  # noqa: BLE001 - an optimisation only: leave numba's default
+                self._kernel_threads = None
+        return self._kernel_threads
 
     def map(self, fn, items, *, args=(), progress=None):
         from distributed import KilledWorker, as_completed
@@ -553,7 +605,8 @@ class DaskExecutor(Executor):
         if not items:
             return
         futures = [
-            self.client.submit(_guarded, fn, i, item, *args, retries=self.retries, pure=False)
+            self.client.submit(_guarded, fn, i, item, *args, kernel_threads=self.kernel_threads,
+                               retries=self.retries, pure=False)
             for i, item in enumerate(items)
         ]
         index_of = {fut.key: i for i, fut in enumerate(futures)}
@@ -575,8 +628,26 @@ class DaskExecutor(Executor):
             self.client.cancel([f for f in futures if not f.done()])
 
     def scatter(self, obj):
+        """Send ``obj`` to every worker once; the same object again gives the same handle.
+
+        Returns a ``distributed.Future`` (passing one in returns it unchanged).  The data stays
+        on the workers while the object (or the handle) is alive here.
+        """
+        from distributed import Future
+
+        if isinstance(obj, Future):
+            return obj
+        try:
+            return self._scattered[obj]
+        except (KeyError, TypeError):
+            pass
         # broadcast: every worker gets its copy up front, so no task waits on a transfer.
-        return self.client.scatter(obj, broadcast=True, hash=False)
+        handle = self.client.scatter(obj, broadcast=True, hash=False)
+        try:
+            self._scattered[obj] = handle
+        except TypeError:  # not weak-referenceable: the caller keeps the handle
+            pass
+        return handle
 
     def close(self):
         if self._owns_client:
@@ -708,17 +779,34 @@ def render_volume_tile(volume, settings: RenderSettings, camera=None, *,
     return TileResult(png, camera.width, camera.height, counters, voxelise_seconds, seconds, _worker_id())
 
 
+#: Grids up to this many points are evaluated in one call (broadcast axes, no Python loop over
+#: slabs: 3× faster at 40³); larger grids go slab by slab through ``dsr.voxelise`` to bound memory.
+WHOLE_GRID_POINTS = 128**3
+
+
 def voxelise_task(task: EquationTask, settings: RenderSettings):
     """Parse and voxelise one equation on the grid of ``settings`` → ``dsr.Volume``.
 
-    The box is the task's own ``domain`` if it has one, else ``settings.domain``.
+    The box is the task's own ``domain`` if it has one, else ``settings.domain``.  The samples
+    are exactly those of ``dsr.voxelise(compile_expr(expr), grid, domain)`` (tested), however
+    the grid is evaluated.
     """
     import dsr
     from ga.evaluate import compile_expr
 
-    expr = task.expr()
+    f = compile_expr(task.expr())
     domain = task.domain if task.domain is not None else settings.domain
-    return dsr.voxelise(compile_expr(expr), settings.grid, domain, np.dtype(settings.dtype))
+    dtype = np.dtype(settings.dtype)
+    shape = settings.grid
+    if math.prod(shape) > WHOLE_GRID_POINTS:
+        return dsr.voxelise(f, shape, domain, dtype)
+    # The axes and spacing as dsr.voxelise computes them, so that both give the same volume.
+    axes = [np.linspace(lo, hi, n) for (lo, hi), n in zip(domain, shape)]
+    with np.errstate(all="ignore"):
+        values = f(axes[0][:, None, None], axes[1][None, :, None], axes[2][None, None, :])
+    values = np.asarray(np.broadcast_to(values, shape), dtype=dtype, order="F")
+    spacing = tuple((hi - lo) / (n - 1) for (lo, hi), n in zip(domain, shape))
+    return dsr.Volume(values, origin=tuple(lo for lo, _ in domain), spacing=spacing)
 
 
 def render_equation_task(task: EquationTask, settings: RenderSettings) -> TileResult:

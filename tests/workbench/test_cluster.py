@@ -81,6 +81,8 @@ def test_cluster_tiles_are_byte_identical_to_local_threads(cluster, local_tiles)
     assert _pngs(tiles) == _pngs(local_tiles)
     workers = {t.worker for t in tiles}
     assert all(w and not w.endswith(f":{os.getpid()}") for w in workers)  # really rendered remotely
+    # Two one-thread workers on this machine: each task's kernels get half the cores.
+    assert ex.kernel_threads == max(1, (os.cpu_count() or 1) // 2)
     ex.close()  # not ours: the client stays open
     assert client.status == "running"
 
@@ -113,6 +115,12 @@ def test_a_scattered_volume_reaches_every_worker_once_and_renders_identically(cl
     with LocalExecutor(1) as lx:
         local = lx.render_views(vol, cams, RenderSettings(size=24))
     assert _pngs(remote) == _pngs(local)
+    # Reused, not re-sent: the same volume gives the same handle, and render_views uses it.
+    assert ex.scatter(vol) is handle and ex.scatter(handle) is handle
+    again = ex.render_views(vol, cams[:1], RenderSettings(size=24))
+    assert _pngs(again) == _pngs(local[:1])
+    volumes = [k for keys in client.has_what().values() for k in keys if str(k).startswith("Volume-")]
+    assert volumes == [handle.key, handle.key]  # one copy per worker, none sent twice
 
 
 def test_a_bad_equation_is_reported_and_the_others_render(cluster, local_tiles):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 
@@ -256,3 +257,35 @@ def test_a_task_may_carry_its_own_domain():
     assert own.png == explicit.png != shared.png
     with pytest.raises(ValueError):
         EquationTask("x", {}, domain=(1, 0, 0, 1, 0, 1))
+
+
+def _kernel_threads(_):
+    import numba
+
+    return numba.get_num_threads()
+
+
+def test_side_by_side_tasks_share_the_cores_for_their_kernels():
+    import numba
+
+    cores = min(os.cpu_count() or 1, numba.config.NUMBA_NUM_THREADS)
+    with LocalExecutor(2) as ex:
+        assert set(ex.run(_kernel_threads, range(4))) == {max(1, cores // 2)}
+        assert ex.run(_kernel_threads, [0]) == [numba.get_num_threads()]  # one task: every core
+
+
+@pytest.mark.parametrize("grid", [(9, 7, 5), (130, 130, 130)])
+def test_worker_voxelisation_equals_dsr_voxelise(grid):
+    import dsr
+    from ga.evaluate import compile_expr
+
+    from workbench.executor import WHOLE_GRID_POINTS, voxelise_task
+
+    settings = RenderSettings(grid=grid, domain=((-20, 18), (-17, 19), (-9, 9.5)))
+    assert (np.prod(grid) > WHOLE_GRID_POINTS) == (grid[0] == 130)  # both paths covered
+    for task in (TORUS, EquationTask("a1", {"a1": 2.5})):  # a constant broadcasts to the grid
+        mine = voxelise_task(task, settings)
+        ref = dsr.voxelise(compile_expr(task.expr()), grid, settings.domain)
+        assert mine.values.flags.f_contiguous and mine.values.dtype == ref.values.dtype
+        np.testing.assert_array_equal(mine.values, ref.values)
+        assert mine.origin == ref.origin and mine.spacing == ref.spacing
