@@ -11,7 +11,7 @@ Examples
 >>> from workbench.bitmap_font import draw_text, text_size
 >>> image = np.zeros((20, 40, 4), np.uint8)
 >>> text_size("42", scale=2)
-(14, 22)
+(18, 26)
 >>> draw_text(image, "42", (1, 1), scale=2)
 >>> bool(image[..., 0].any())
 True

@@ -64,14 +64,14 @@ def _chunk(kind: bytes, data: bytes) -> bytes:
     return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
 
 
-def encode_png(image: np.ndarray, *, level: int = 6) -> bytes:
+def encode_png(image: np.ndarray, *, level: int = 3) -> bytes:
     """Encode an 8-bit image as PNG bytes – the same bytes for the same pixels, always.
 
     Parameters
     ----------
     image : ndarray, shape (H, W) or (H, W, C), uint8
         C = 1 (gray), 2 (gray + alpha), 3 (RGB) or 4 (RGBA).  Row 0 is the top of the image.
-    level : int, default: 6
+    level : int, default: 3
         zlib compression level (0–9).
 
     Returns

@@ -318,3 +318,12 @@ def test_a_bad_volume_file_is_exit_2(tmp_path, capsys):
     np.save(bad, np.zeros((4, 4)))
     assert main(["render", str(bad), "-o", str(tmp_path / "o.png")]) == 2
     assert "flat.npy" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("module", ["workbench.bitmap_font", "workbench.render_sheet", "workbench.executor"])
+def test_docstring_examples_run(module):
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
+    assert result.failed == 0
