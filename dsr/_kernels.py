@@ -125,7 +125,7 @@ def _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw
     (Parker et al. 1998; Marmitt et al. 2004).  Its extrema split [0, 1] into at most three
     monotone pieces; the first piece whose ends lie on different sides of ``iso`` ("above" means
     ``> iso``, as in equation 1) holds the first crossing, found by bisection.  Returns -1.0 when
-    there is no crossing.
+    there is no crossing, -2.0 when the coefficients are not finite (an infinite voxel).
     """
     k1 = c100 - c000
     k2 = c010 - c000
@@ -146,7 +146,7 @@ def _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw
     B = k4 * bu * bv + k5 * bu * bw + k6 * bv * bw + k7 * (au * bv * bw + bu * av * bw + bu * bv * aw)
     A = k7 * bu * bv * bw
     if not (math.isfinite(A) and math.isfinite(B) and math.isfinite(C) and math.isfinite(D)):
-        return -1.0
+        return -2.0  # an infinite voxel: no cubic; the caller falls back to the span test
     # Extrema: roots of g'(s) = 3A s^2 + 2B s + C, by the cancellation-free quadratic formula.
     qa = 3.0 * A
     qb = 2.0 * B
@@ -213,6 +213,9 @@ def cast(values, cand, block, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
     cells = 0
     trans = 0
     blocks = 0
+    if not (math.isfinite(dx) and math.isfinite(dy) and math.isfinite(dz)
+            and math.isfinite(ox) and math.isfinite(oy) and math.isfinite(oz)):
+        return _INF, -1, -1, -1, cells, trans, blocks
     # Slab clipping; a zero (or -0.0) component is tested by position, never divided by.
     t0 = 0.0
     t1 = tlimit
@@ -383,12 +386,13 @@ def cast(values, cand, block, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
             bu = _clamp01(ox + tnext * dx - i)
             bv = _clamp01(oy + tnext * dy - j)
             bw = _clamp01(oz + tnext * dz - k)
+            s = -2.0
             if exact:
                 s = _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111,
                                       au, av, aw, bu - au, bv - av, bw - aw, iso)
                 if s >= 0.0:
                     return tcur + s * (tnext - tcur), i, j, k, cells, trans, blocks
-            else:
+            if s == -2.0:
                 fa = _trilinear(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw)
                 fb = _trilinear(c000, c100, c010, c110, c001, c101, c011, c111, bu, bv, bw)
                 # Span test; it implies fa != fb, so equation 2 never divides by zero.

@@ -8,7 +8,7 @@
   raise.
 * ``fastmath=False``: fastmath assumes no NaN/inf and would silently delete the NaN guards of the
   transverse test and of the normal fallback.  Do not turn it on without running
-  ``tests/dsr/test_guards.py`` with the flags you ship.
+  ``tests/dsr/test_dsr_guards.py`` with the flags you ship.
 
 This module imports numba, so only the kernel modules import it (lazily, from ``dsr.render``).
 """

@@ -95,7 +95,7 @@ def cast_reference(values: np.ndarray, o, d, iso: float, exact: bool, tlimit: fl
         cell = np.array([i, j, k], dtype=np.float64)
         alpha = np.clip(o + ta * d - cell, 0.0, 1.0)
         beta = np.clip(o + tb * d - cell, 0.0, 1.0)
-        if exact:
+        if exact and np.isfinite(corners).all():  # infinite voxels: the span test below
             def g(s):
                 return _trilinear(corners, alpha + s * (beta - alpha)) - iso
 

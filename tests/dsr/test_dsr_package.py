@@ -1,0 +1,43 @@
+"""Package hygiene: a fast `import dsr`, and kernels that also run as plain Python."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import dsr
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_public_api():
+    for name in dsr.__all__:
+        assert hasattr(dsr, name), name
+    assert {"render", "RenderResult", "Scene", "Light", "Material", "Volume", "voxelise",
+            "Camera", "transverse_bounds", "auto_camera", "DEFAULT_DOMAIN"} <= set(dsr.__all__)
+
+
+def test_import_dsr_loads_no_kernels_and_no_heavy_packages():
+    code = (
+        "import sys, dsr\n"
+        "bad = [m for m in sys.modules if m.split('.')[0] in ('numba', 'vtk', 'vtkmodules',"
+        " 'pyvista', 'ga', 'workbench', 'matplotlib') or m in ('dsr._kernels',"
+        " 'dsr._numba_config', 'dsr._reference')]\n"
+        "print(repr(sorted(bad)))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                         check=True, timeout=120)
+    assert out.stdout.strip() == "[]", out.stdout
+
+
+def test_kernels_run_without_jit():
+    # The same kernel-vs-reference and guard tests with numba's JIT off: the kernels stay valid
+    # plain Python (STUMPY's coverage pattern).
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    tests = ["tests/dsr/test_dsr_kernel_vs_reference.py", "tests/dsr/test_dsr_guards.py"]
+    out = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-x",
+         "-W", "ignore::RuntimeWarning", *tests],
+        capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    assert " passed" in out.stdout and "skipped" not in out.stdout
