@@ -42,8 +42,11 @@ Evaluation is a postfix stack machine run over chunks of at most ``chunk_size`` 
 :class:`numpy.nditer` over the broadcast inputs, so broadcast inputs such as the axes of a grid
 are never expanded).  Operators work in place on a pool of chunk-sized buffers, and constant
 subtrees are folded once at compile time.  Peak memory is the output array plus about
-``(max stack depth + 3) * chunk_size * 8`` bytes – for a 256³ grid and a 200-node tree that is
-one 128 MiB output and a few MiB of buffers, not 200 full-size arrays.
+``(max stack depth + 3) * chunk_size * 8`` bytes.  By default the chunk size is chosen so that
+the buffers stay within :data:`BUFFER_BUDGET` (32 MiB), between 4 Ki and 256 Ki points: large
+chunks amortise Python's per-operator overhead, the budget bounds deep trees.  For a 256³ grid
+and a 200-node tree that is one 128 MiB output plus at most 32 MiB of buffers, not 200
+full-size arrays (``python -m bench.evaluate`` measures it).
 
 Examples
 --------
@@ -68,14 +71,15 @@ import numpy as np
 
 from .tree import Expr
 
-__all__ = ["evaluate", "compile_expr", "CompiledExpr", "LIMIT", "DIVISION_EPSILON", "DEFAULT_CHUNK_SIZE"]
+__all__ = ["evaluate", "compile_expr", "CompiledExpr", "LIMIT", "DIVISION_EPSILON", "BUFFER_BUDGET"]
 
 #: Results, constants and inputs are clamped to ``[-LIMIT, LIMIT]`` (rule 1).
 LIMIT = 1e300
 #: Denominators smaller than this in magnitude are replaced by a signed ``DIVISION_EPSILON``.
 DIVISION_EPSILON = 1e-12
-#: Points per chunk: 64 Ki float64 = 512 KiB per buffer, small enough to stay in cache.
-DEFAULT_CHUNK_SIZE = 65536
+#: Bytes of chunk buffers the default chunk size aims at (see Memory above).
+BUFFER_BUDGET = 32 * 1024 * 1024
+_MIN_CHUNK, _MAX_CHUNK = 4096, 262144
 
 # Instruction codes of the compiled program.
 _VAR, _CONST, _NEG, _ADD, _SUB, _MUL, _DIV, _POW = range(8)
@@ -138,18 +142,17 @@ class CompiledExpr:
     expr : Expr
         The compiled tree.
     chunk_size : int
-        Default points per chunk.
+        Default points per chunk (from :data:`BUFFER_BUDGET` unless given).
     max_depth : int
         Largest number of operands on the stack (buffers needed per chunk, at most).
     """
 
     __slots__ = ("expr", "chunk_size", "_program", "max_depth", "_constant")
 
-    def __init__(self, expr: Expr, chunk_size: int = DEFAULT_CHUNK_SIZE):
+    def __init__(self, expr: Expr, chunk_size: int | None = None):
         if not isinstance(expr, Expr):
             raise TypeError(f"expected a ga.Expr, not {type(expr).__name__}")
         self.expr = expr
-        self.chunk_size = _check_chunk(chunk_size)
         program: list[tuple[int, object]] = []
         with np.errstate(all="ignore"):
             for node in expr.nodes:
@@ -179,6 +182,9 @@ class CompiledExpr:
             max_depth = max(max_depth, depth)
         self._program = tuple(program)
         self.max_depth = max_depth
+        if chunk_size is None:
+            chunk_size = min(_MAX_CHUNK, max(_MIN_CHUNK, BUFFER_BUDGET // (8 * (max_depth + 3))))
+        self.chunk_size = _check_chunk(chunk_size)
         self._constant = program[0][1] if len(program) == 1 and program[0][0] == _CONST else None
 
     def __call__(self, x, y, z, *, chunk_size: int | None = None) -> np.ndarray:
@@ -255,15 +261,15 @@ def _check_chunk(chunk_size) -> int:
     return chunk
 
 
-def compile_expr(expr: Expr, *, chunk_size: int = DEFAULT_CHUNK_SIZE) -> CompiledExpr:
+def compile_expr(expr: Expr, *, chunk_size: int | None = None) -> CompiledExpr:
     """Compile ``expr`` into a vectorised function ``f(x, y, z) -> ndarray``.
 
     Parameters
     ----------
     expr : Expr
         The tree.
-    chunk_size : int, default: DEFAULT_CHUNK_SIZE
-        Points per chunk (see Memory in :mod:`ga.evaluate`).
+    chunk_size : int, optional
+        Points per chunk; default from :data:`BUFFER_BUDGET` (see Memory in :mod:`ga.evaluate`).
 
     Returns
     -------
@@ -273,7 +279,7 @@ def compile_expr(expr: Expr, *, chunk_size: int = DEFAULT_CHUNK_SIZE) -> Compile
     return CompiledExpr(expr, chunk_size)
 
 
-def evaluate(expr: Expr, x, y, z, *, chunk_size: int = DEFAULT_CHUNK_SIZE) -> np.ndarray:
+def evaluate(expr: Expr, x, y, z, *, chunk_size: int | None = None) -> np.ndarray:
     """Evaluate ``expr`` at the points ``(x, y, z)`` with protected semantics.
 
     Parameters
@@ -283,9 +289,10 @@ def evaluate(expr: Expr, x, y, z, *, chunk_size: int = DEFAULT_CHUNK_SIZE) -> np
     x, y, z : array_like of real numbers
         Coordinates, broadcast against each other (e.g. grid axes of shapes ``(n, 1, 1)``,
         ``(1, n, 1)``, ``(1, 1, n)``; they are not expanded in memory).
-    chunk_size : int, default: DEFAULT_CHUNK_SIZE
+    chunk_size : int, optional
         Points evaluated at once; peak memory beyond the output is about
-        ``(stack depth + 3) * chunk_size * 8`` bytes.
+        ``(stack depth + 3) * chunk_size * 8`` bytes.  Default: as many as fit
+        :data:`BUFFER_BUDGET`, within 4 Ki..256 Ki.
 
     Returns
     -------

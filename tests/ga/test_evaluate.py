@@ -244,6 +244,14 @@ def _right_deep(n_leaves: int) -> Expr:
     return Expr(leaves + [Node("+")] * (n_leaves - 1))
 
 
+def test_default_chunk_respects_the_buffer_budget():
+    from ga.evaluate import BUFFER_BUDGET
+
+    deep = compile_expr(_right_deep(100))
+    assert (deep.max_depth + 3) * deep.chunk_size * 8 <= BUFFER_BUDGET
+    assert compile_expr(X).chunk_size >= compile_expr(_right_deep(100)).chunk_size
+
+
 def test_memory_stays_near_one_output_array():
     e = _right_deep(100)  # 199 nodes, stack depth 100
     assert e.size == 199
