@@ -77,7 +77,7 @@ class Lineage:
         """The description line this child was bred from, e.g. ``"c1,2"``."""
         text = self.op + ",".join(str(p) for p in self.parents)
         if self.weight is not None:
-            text += f",{self.weight:g}"
+            text += "," + repr(float(self.weight))  # as ga.description.BreedOp writes it
         return text
 
     def __str__(self) -> str:

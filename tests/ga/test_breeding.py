@@ -91,6 +91,34 @@ def test_keep_new_and_blend():
     assert mostly_sphere.lineage.line == "b1,2,0.8"
 
 
+def test_description_lines_as_text():
+    a = breed([PAPER_1, PAPER_2], ["m2", "c1,2", "b2,1,0.125"], np.random.default_rng(1))
+    b = breed([PAPER_1, PAPER_2], [op("m2"), op("c1,2"), op("b2,1,0.125")], np.random.default_rng(1))
+    assert a == b
+    assert [c.lineage.line for c in a] == ["m2", "c1,2", "b2,1,0.125"]
+    assert [c.lineage.line for c in a] == [str(op(t)) for t in ("m2", "c1,2", "b2,1,0.125")]
+
+
+def test_a_100000_node_tree_breeds_without_recursion():
+    from ga.tree import Expr, Node
+
+    nodes = [Node("var", "x")]
+    for k in range(100_000):
+        nodes += [Node("var", "y") if k % 2 else Node("const", "a1", 2.0), Node("+-*/"[k % 4])]
+    big = Expr(nodes)
+    roomy = Limits(max_height=10**6, max_size=10**6)
+    children = breed([big, PAPER_2], ["m1", "c1,2", "c2,1", "b1,2", "k1"], np.random.default_rng(0),
+                     limits=roomy)
+    assert children[0].expr.size == big.size and children[4].expr == big
+    i, j = children[1].lineage.nodes
+    assert children[1].expr == crossover_at(big, PAPER_2, i, j)[0]
+    j, i = children[2].lineage.nodes
+    assert children[2].expr == crossover_at(PAPER_2, big, j, i)[0]
+    assert children[3].expr.size > big.size + PAPER_2.size
+    small = breed([big, PAPER_2], ["c1,2", "b1,2"], np.random.default_rng(0))  # default limits
+    assert all(c.expr == big for c in small) and all("copy of parent 1" in c.lineage.note for c in small)
+
+
 def test_same_seed_same_generation_other_seed_other_generation():
     description = [op(t) for t in ("m1", "m2", "c1,2", "c2,1", "b1,2,0.3", "n", "k1")]
 

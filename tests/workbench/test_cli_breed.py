@@ -95,6 +95,19 @@ def test_same_seed_same_bytes_other_seed_other_bytes(paper, tmp_path):
     assert run(5, "a.txt") != run(6, "c.txt")
 
 
+def test_simplify_keeps_the_values(paper, tmp_path):
+    plain, simple = tmp_path / "plain.txt", tmp_path / "simple.txt"
+    args = ["--seed", "9", "--describe", "m1 m2 c1,2 c2,1 b1,2", "-q"]
+    assert main(["breed", paper, "-o", str(plain), *args]) == 0
+    assert main(["breed", paper, "-o", str(simple), "--simplify", *args]) == 0
+    rng = np.random.default_rng(0)
+    points = [rng.uniform(-29.5, 29.5, 500) for _ in range(3)]
+    a, b = files.read_equation_file(plain).equations, files.read_equation_file(simple).equations
+    assert sum(e.size for e in b) < sum(e.size for e in a)  # the blend's 0.5 * ... folds
+    for e, f in zip(a, b):
+        np.testing.assert_array_equal(evaluate(e, *points), evaluate(f, *points))
+
+
 def test_bred_file_is_read_by_breed_and_render(paper, tmp_path):
     gen1, gen2 = tmp_path / "gen1.txt", tmp_path / "gen2.txt"
     assert main(["breed", paper, "-o", str(gen1), "--seed", "2", "-q"]) == 0
