@@ -165,6 +165,17 @@ def render_individual(individual, index: int = 0, *, grid: int = 40, size: int =
     return Tile(index, rgba, volume, camera, result, time.perf_counter() - start, error)
 
 
+def _cap_numba_threads(n: int) -> None:
+    # numba.set_num_threads is thread-local: it caps the parallel regions this worker launches,
+    # so that W workers x T numba threads never exceed the cores (no oversubscription).
+    try:
+        import numba
+
+        numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
+    except Exception:  # pragma: no cover - an optimisation only
+        pass
+
+
 def render_generation(
     individuals: Sequence,
     *,
@@ -187,7 +198,9 @@ def render_generation(
     cameras, volumes : sequence, optional
         One camera / volume per individual (None entries: the default).
     workers : int, optional
-        Threads; default ``min(len(individuals), os.cpu_count())``.
+        Threads; default ``min(len(individuals), os.cpu_count())``.  Each caps the numba threads
+        of its renders at ``cpu_count // workers``; with one worker the renderer's own parallel
+        loops use all cores.
     on_tile : callable, optional
         Called with each :class:`Tile` as soon as it is done, in the calling thread, in order of
         completion (so a GUI may draw it right away).
@@ -219,7 +232,9 @@ def render_generation(
                 if on_tile is not None:
                     on_tile(tiles[i])
         else:
-            with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="dsr") as pool:
+            cores = os.cpu_count() or 1
+            with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="dsr", initializer=_cap_numba_threads,
+                                    initargs=(max(1, cores // workers),)) as pool:
                 futures = [
                     pool.submit(render_individual, ind, i, grid=grid, size=size, camera=cameras[i],
                                 volume=volumes[i])

@@ -198,3 +198,45 @@ def test_resumes_exactly(tmp_path):
         assert [i.expr for i in again.session.current.individuals] == [i.expr for i in session.current.individuals]
     finally:
         again.plotter.close()
+
+
+# -- the `evolve` command ------------------------------------------------------------------------
+def _args(**kw):
+    import argparse
+
+    base = dict(population=20, seed=0, session=None, source=None, random=False, grid=40, tile=200, window=None)
+    base.update(kw)
+    return argparse.Namespace(**base)
+
+
+def test_evolve_needs_a_display(monkeypatch, capsys):
+    from workbench.cli import main
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["evolve", "--population", "4"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "no display" in err and len(err.splitlines()) == 1
+
+
+def test_evolve_sessions_new_resumed_and_from_file(tmp_path):
+    from workbench.cli import CliError
+    from workbench.commands.evolve import open_session
+
+    d = tmp_path / "s"
+    session, resumed = open_session(_args(session=str(d), population=6, seed=3))
+    assert not resumed and len(session.current) == 6 and (d / SESSION_FILE).exists()
+    assert session.current.individuals[0].name == "sphere"  # the classic library first
+    session.set_ranking([1])
+    session.save()
+    again, resumed = open_session(_args(session=str(d), population=99))
+    assert resumed and again.to_json() == session.to_json()  # --population ignored on resume
+    with pytest.raises(CliError, match="already holds"):
+        open_session(_args(session=str(d), random=True))
+    with pytest.raises(CliError, match="at most 100"):
+        open_session(_args(session=str(tmp_path / "big"), population=101))
+    paper = os.path.join(os.path.dirname(__file__), "..", "..", "examples", "data", "paper_breeder.txt")
+    from_file, _ = open_session(_args(session=str(tmp_path / "f"), source=paper))
+    assert len(from_file.current) == 2 and from_file.params.population == 2
+    rand, _ = open_session(_args(session=str(tmp_path / "r"), random=True, population=5, seed=1))
+    assert len(rand.current) == 5 and all(i.op == "n" for i in rand.current.individuals)
