@@ -328,18 +328,21 @@ def case_effects(repeats: int) -> list[Row]:
     from workbench.executor import RenderSettings, key_light_direction
 
     key = key_light_direction(RenderSettings())
+    plain = dict(specular=0.0)
     scenes = {
-        "plain (diffuse, headlight)": _plain_scene(specular=0.0),
+        "plain (diffuse, headlight)": _plain_scene(**plain),
         "+ specular": _plain_scene(specular=0.3),
-        "+ shadows (1 shadow-casting key light)": dsr.Scene(
-            lights=(dsr.Light.directional(key, casts_shadows=True),), material=dsr.Material(specular=0.0)
+        "key light, no shadows": dsr.Scene(lights=(dsr.Light.directional(key),), material=dsr.Material(**plain)),
+        "key light + shadows": dsr.Scene(
+            lights=(dsr.Light.directional(key, casts_shadows=True),), material=dsr.Material(**plain)
         ),
-        "+ 4 samples/pixel": dsr.Scene(lights=(dsr.Light.headlight(),), material=dsr.Material(specular=0.0),
-                                        samples=4),
+        "+ 4 samples/pixel": dsr.Scene(lights=(dsr.Light.headlight(),), material=dsr.Material(**plain), samples=4),
     }
     times = {k: _median_time(lambda s=s: _dsr(vol, cam, s, iso), repeats) for k, s in scenes.items()}
     base = times["plain (diffuse, headlight)"]
-    return [Row("effects", f"torus 60³ 500² {k}", t, note=f"{t / base:.2f}× plain") for k, t in times.items()]
+    rows = [Row("effects", f"torus 60³ 500² {k}", t, note=f"{t / base:.2f}× plain") for k, t in times.items()]
+    rows[3].note += f", {times['key light + shadows'] / times['key light, no shadows']:.2f}× the same light unshadowed"
+    return rows
 
 
 _COLD_SCRIPT = """
@@ -404,30 +407,40 @@ def case_cold() -> list[Row]:
 
 
 _MEMORY_SCRIPT = """
-import resource, numpy as np, dsr
-def rss(): return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+import resource, tracemalloc, numpy as np, dsr
+def rss(): return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024   # peak so far, bytes
 small = dsr.voxelise(lambda x, y, z: x*x + y*y + z*z - 100.0, 16)
 cam = dsr.Camera.fit(small.bounds, 500, 500)
 dsr.render(small, cam, dsr.Scene(lights=(dsr.Light.headlight(),)), iso=0.0)  # load kernels first
 base = rss()
 vol = dsr.voxelise(lambda x, y, z: (np.sqrt(x*x + y*y) - 12.0)**2 + z*z - 25.0, 512)
 after_vox = rss()
+tracemalloc.start()
 cam = dsr.Camera.fit(dsr.transverse_bounds(vol, 0.0), 500, 500)
+fit_peak = tracemalloc.get_traced_memory()[1]
+tracemalloc.reset_peak()
 r = dsr.render(vol, cam, dsr.Scene(lights=(dsr.Light.headlight(),)), iso=0.0)
-after_render = rss()
-print(vol.values.nbytes, base, after_vox, after_render, int(r.hit_mask.sum()))
+render_peak = tracemalloc.get_traced_memory()[1]
+tracemalloc.stop()
+after_all = rss()
+print(vol.values.nbytes, base, after_vox, after_all, fit_peak, render_peak, int(r.hit_mask.sum()))
 """
 
 
 def case_memory() -> list[Row]:
-    nbytes, base, vox, ren, hits = map(int, _python(_MEMORY_SCRIPT).split())
-    peak = (ren - base) / nbytes
+    nbytes, base, vox, end, fit_peak, render_peak, hits = map(int, _python(_MEMORY_SCRIPT).split())
+    peak = (end - base) / nbytes
+    mib = 2**20
     return [
-        Row("memory", "512³ float32: peak RSS over baseline while voxelising / volume bytes",
-            None, note=f"{(vox - base) / nbytes:.2f}×"),
-        Row("memory", "512³ float32: peak RSS over baseline, voxelise + render / volume bytes", None,
+        Row("memory", "512³ float32: voxelise, peak RSS over baseline / volume bytes", None,
+            note=f"{(vox - base) / nbytes:.2f}×"),
+        Row("memory", "512³ float32: extra allocations of the camera fit (transverse_bounds)", None,
+            note=f"{fit_peak / nbytes:.2f}× ({fit_peak / mib:.0f} MiB, tracemalloc)"),
+        Row("memory", "512³ float32: extra allocations of dsr.render", None,
+            note=f"{render_peak / nbytes:.2f}× ({render_peak / mib:.0f} MiB, tracemalloc)"),
+        Row("memory", "512³ float32: voxelise + fit + render, peak RSS over baseline / volume bytes", None,
             target="≤ 2.5×", met=peak <= 2.5,
-            note=f"{peak:.2f}× ({(ren - base) / 2**20:.0f} MiB for {nbytes / 2**20:.0f} MiB; {hits} hits)"),
+            note=f"{peak:.2f}× ({(end - base) / mib:.0f} MiB for {nbytes / mib:.0f} MiB; {hits} hits)"),
     ]
 
 
@@ -483,10 +496,14 @@ def main(argv=None) -> int:
     import numba
 
     print(f"# bench.render  {time.strftime('%Y-%m-%d %H:%M:%S')}  python {platform.python_version()}  "
-          f"numba {numba.__version__} ({numba.config.NUMBA_NUM_THREADS} threads)  cpus {os.cpu_count()}")
+          f"numba {numba.__version__} ({numba.config.NUMBA_NUM_THREADS} threads)  cpus {os.cpu_count()}  "
+          f"load {os.getloadavg()[0]:.2f}")
     rows = run(only, args.quick)
     print()
     print(format_table(rows))
+    load = os.getloadavg()[0]
+    print(f"# load average at the end: {load:.2f}" + (
+        "  (other work was running: timings are inflated, ratios less so)" if load > 1.0 else ""))
     return 0
 
 

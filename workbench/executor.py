@@ -37,12 +37,39 @@ Rendering is a pure function of (equation, settings): no clocks, no random state
 with fixed parameters.  So the PNG bytes of a tile are **identical whichever executor ran it**, on
 however many workers, in whatever order (tested).
 
+Using it from a command
+-----------------------
+A bulk command (``atlas``, ``evolve``, ``accuracy``) adds the standard options with
+:func:`add_executor_arguments` and gets its executor from :func:`executor_from_args`.  Results
+stream back in completion order, so tiles can be written as they arrive (and a resumable command
+submits only the tiles it does not have yet)::
+
+    from workbench.executor import (EquationTask, RenderSettings, TaskError,
+                                    executor_from_args, render_equation_task)
+
+    tasks = [EquationTask.from_expr(e, label=f"#{i + 1}") for i, e in enumerate(exprs)]
+    settings = RenderSettings(size=200, grid=40, samples=1)
+    with executor_from_args(args) as ex, tqdm(total=len(tasks), file=sys.stderr) as bar:
+        for index, result in ex.map(render_equation_task, tasks, args=(settings,), progress=bar):
+            if isinstance(result, TaskError):
+                print(f"warning: {result}", file=sys.stderr)   # "surface 17 (xx*...): why"
+            else:
+                save(index, result.png)                          # PNG bytes, deterministic
+
+:meth:`Executor.render_equations` is the same, collected in input order.  Any other pure,
+module-level function can be mapped the same way (``ex.map(fn, items, args=(...))``); a large
+shared input goes through :meth:`Executor.scatter` first and its handle into ``args``.
+
 Examples
 --------
 >>> from workbench.executor import LocalExecutor, RenderSettings
->>> settings = RenderSettings(size=(64, 64), grid=20)
->>> with LocalExecutor(max_workers=2) as ex:                       # doctest: +SKIP
-...     tiles = ex.render_equations(["xx*yy*+zz*+a1-"], settings)   # constants: a1 = 1
+>>> settings = RenderSettings(size=(48, 32), grid=16)
+>>> with LocalExecutor(max_workers=2) as ex:
+...     tiles = ex.render_equations([("xx*yy*+zz*+a1-", {"a1": 100.0}), "xx*+"], settings)
+>>> tiles[0].rgba().shape, tiles[0].hits > 0
+((32, 48, 4), True)
+>>> print(tiles[1])
+surface 2 (xx*+): FormatError: <task>:1:4: operator '+' needs 2 operands ...
 """
 
 from __future__ import annotations
