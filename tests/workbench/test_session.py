@@ -306,3 +306,16 @@ def test_individual_canonicalises_constant_names():
     ind = Individual(e)
     assert list(ind.expr.constants) == ["a1", "a2"]
     assert Session.from_json(Session.from_equations([e]).to_json()).current.individuals[0] == ind
+
+
+def test_a_100000_node_tree_saves_and_loads(tmp_path):
+    # A chain x + a1 + a1 + ... : deep enough to break anything recursive.
+    nodes = [Node("var", "x")]
+    for _ in range(49_999):
+        nodes += [Node("const", "a1", 0.5), Node("+")]
+    big = Expr(nodes)
+    assert big.size == 99_999
+    s = Session.from_equations([big, _sphere()], directory=tmp_path)
+    s.save()
+    back = Session.load(tmp_path)
+    assert back.current.individuals[0].expr == s.current.individuals[0].expr
