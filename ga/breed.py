@@ -31,6 +31,7 @@ from .random_trees import (
     random_expr,
     random_population,
     rescaled,
+    enveloped,
 )
 from .random_trees import DEFAULT_DOMAIN
 from .ranking import RankingParams, describe_ranking, parent_counts
@@ -59,6 +60,7 @@ __all__ = [
     "random_expr",
     "random_population",
     "rescaled",
+    "enveloped",
     "DEFAULT_DOMAIN",
     "RankingParams",
     "describe_ranking",

@@ -155,7 +155,8 @@ def breed(
     normalise_blends : bool, default: True
         Divide each parent field by its :func:`~ga.operators.field_scale` before blending.
     random_options : dict, optional
-        Keyword arguments of :func:`ga.random_trees.random_expr` for newcomers.
+        Keyword arguments of :func:`ga.random_trees.random_population` (e.g. ``envelope=True``)
+        and :func:`ga.random_trees.random_expr` for newcomers.
 
     Returns
     -------

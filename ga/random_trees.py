@@ -32,6 +32,7 @@ __all__ = [
     "random_population",
     "library_population",
     "rescaled",
+    "enveloped",
     "population_from_file",
 ]
 
@@ -189,6 +190,7 @@ def random_population(
     iso: float = 0.0,
     ensure_crossing: bool = True,
     max_tries: int = 50,
+    envelope: bool = False,
     limits: Limits = DEFAULT_LIMITS,
     **tree_options,
 ) -> list[Expr]:
@@ -204,6 +206,11 @@ def random_population(
     ensure_crossing : bool, default: True
         Draw again (up to ``max_tries`` times per member, then keep the last draw) while a tree
         does not cross ``iso`` inside ``domain``.
+    envelope : bool, default: False
+        Add every random tree to an ellipsoid field (:func:`enveloped`, strength uniform in
+        [0.3, 1.5]): the random part deforms a closed surface instead of cutting planes through
+        the box – far more often an "object" (the paper: random surfaces "do not often produce
+        usable objects").
     limits : Limits
         ``max_height`` of the trees is at most ``limits.max_height``.
     **tree_options
@@ -215,10 +222,52 @@ def random_population(
     for _ in range(int(n)):
         for _ in range(max(1, int(max_tries)) if ensure_crossing else 1):
             tree = random_expr(rng, **tree_options)
+            if envelope:
+                tree = enveloped(tree, domain, strength=float(rng.uniform(0.3, 1.5)), iso=iso)
             if not ensure_crossing or crosses_level(tree, domain, iso=iso):
                 break
         out.append(tree)
     return out
+
+
+def enveloped(
+    expr: Expr,
+    domain: Sequence[tuple[float, float]] = DEFAULT_DOMAIN,
+    *,
+    strength: float = 1.0,
+    iso: float = 0.0,
+) -> Expr:
+    """``q + strength · (g - iso) / s + iso``: a random field ``g`` deforming an ellipsoid ``q``.
+
+    ``q = Σ ((v - c_v) / (0.6 h_v))² - 1`` is the ellipsoid filling 60 % of the box (centre
+    ``c``, half-widths ``h``), ``s`` the :func:`~ga.operators.field_scale` of ``g``.  Built from
+    ``+ - *`` and constants only; exponents are untouched.
+
+    Parameters
+    ----------
+    expr : Expr
+        The random field ``g``.
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax)), default: ((-29.5, 29.5),) * 3
+    strength : float, default: 1.0
+        Weight of the random part relative to the ellipsoid (0: the ellipsoid itself).
+    iso : float, default: 0.0
+    """
+    from .operators import field_scale
+
+    q = None
+    for name, (lo, hi) in zip(VARIABLES, domain):
+        centre, radius = (float(lo) + float(hi)) / 2, 0.6 * (float(hi) - float(lo)) / 2
+        v = Expr((Node("var", name),))
+        if centre != 0.0:
+            v = v - Expr((Node("const", "c", centre),))
+        term = v * v * Expr((Node("const", "k", 1.0 / radius**2),))
+        q = term if q is None else q + term
+    k = float(strength) / field_scale(expr, domain, iso=iso)
+    g = expr if float(iso) == 0.0 else expr - Expr((Node("const", "t", float(iso)),))
+    out = q - Expr((Node("const", "one", 1.0),)) + Expr((Node("const", "k", k),)) * g
+    if float(iso) != 0.0:
+        out = out + Expr((Node("const", "t", float(iso)),))
+    return out.renamed_constants()
 
 
 def rescaled(expr: Expr, source, target) -> Expr:

@@ -20,6 +20,7 @@ from ga.random_trees import (
     random_expr,
     random_population,
     rescaled,
+    enveloped,
 )
 
 DOMAIN = ((-29.5, 29.5),) * 3
@@ -238,3 +239,26 @@ def test_population_from_file(tmp_path):
     path = tmp_path / "gen.txt"
     files.write_equation_file(path, [PAPER_1, SPHERE])
     assert [signature(e) for e in population_from_file(path)] == [signature(PAPER_1), signature(SPHERE)]
+
+
+def closed(expr):
+    """Crosses 0 on a 12³ grid of the box while every boundary sample is on one side."""
+    axis = np.linspace(-29.5, 29.5, 12)
+    p = [a.ravel() for a in np.meshgrid(axis, axis, axis, indexing="ij")]
+    v = evaluate(expr, *p)
+    boundary = v[np.max(np.abs(p), axis=0) == 29.5]
+    return bool(np.any(v <= 0) and np.any(v > 0) and (np.all(boundary > 0) or np.all(boundary <= 0)))
+
+
+def test_enveloped_random_trees_are_closed_far_more_often():
+    plain = random_population(60, np.random.default_rng(1), domain=DOMAIN)
+    blobs = random_population(60, np.random.default_rng(1), domain=DOMAIN, envelope=True)
+    assert sum(map(closed, blobs)) > 10 * max(1, sum(map(closed, plain)))
+    for t in blobs:
+        assert crosses_level(t, DOMAIN)
+        assert all(not t.subtree(t.children(i)[1]).variables for i, n in enumerate(t.nodes) if n.kind == "^")
+    # strength 0 is the ellipsoid filling 60 % of the box
+    ellipsoid = enveloped(X * Y, ((-10.0, 10.0), (0.0, 40.0), (-5.0, 5.0)), strength=0.0)
+    got = evaluate(ellipsoid, np.array([6.0, 0.0, 0.0]), np.array([20.0, 32.0, 20.0]),
+                   np.array([0.0, 0.0, 3.0]))
+    np.testing.assert_allclose(got, [0.0, 0.0, 0.0], atol=1e-12)

@@ -107,6 +107,9 @@ def register(subparsers) -> None:
                    help="instead of FILE: an initial population of --population equations from the "
                         "classic library (classics, then their mutations, crossovers and blends) or "
                         "random trees that cross tau in the domain")
+    p.add_argument("--envelope", action="store_true",
+                   help="random trees (--init random, and newcomers 'n') deform an ellipsoid instead "
+                        "of standing alone: closed shapes far more often")
     p.add_argument("-o", "--output", required=True, metavar="NEXT",
                    help="equation-renderer file to write (atomically)")
     p.add_argument("--seed", type=_seed, default=None, help="random seed (default: fresh, printed)")
@@ -174,7 +177,8 @@ def _initial(args, rng, seed) -> int:
     if args.init == "library":
         exprs = library_population(n, rng, domain=domain, spread=args.spread, limits=limits)
     else:
-        exprs = random_population(n, rng, domain=domain, iso=args.iso, limits=limits)
+        exprs = random_population(n, rng, domain=domain, iso=args.iso, limits=limits,
+                                  envelope=args.envelope)
     files.write_equation_file(args.output, exprs, grid=args.grid or DEFAULT_GRID,
                               domain=None if args.domain is None else domain)
     if not args.quiet:
@@ -233,7 +237,8 @@ def run(args) -> int:
         domain = _domain(args.domain)
     try:
         limits = Limits(max_height=args.max_height, max_size=args.max_size)
-        kwargs = dict(spread=args.spread, constants=args.constants, limits=limits, iso=args.iso)
+        kwargs = dict(spread=args.spread, constants=args.constants, limits=limits, iso=args.iso,
+                      random_options={"envelope": True} if args.envelope else None)
         if domain is not None:
             kwargs["domain"] = domain
         children = breed(equations, description, rng, **kwargs)
