@@ -157,7 +157,7 @@ class EvolveApp:
         self.workers = workers
         self.progress = progress
         self.mode = "dsr"
-        self.shape = grid_shape(max(len(g) for g in session.generations))
+        self.shape = grid_shape(max([session.params.population] + [len(g) for g in session.generations]))
         rows, cols = self.shape
         if window_size is None:
             tile = min(session.params.tile, 1400 // cols, 1000 // rows)
@@ -527,7 +527,10 @@ class EvolveApp:
             return self._say("choose at least one surface (click it) before breeding")
         parent = self.session.current.id
         self.session.set_ranking(self.selection.ranking)
-        self.session.breed()
+        try:
+            self.session.breed()
+        except (ValueError, TypeError) as exc:  # a breeder that refuses must not kill the window
+            return self._say(f"cannot breed: {exc}")
         self._write_sheet(parent)  # the parent's sheet, now with its ranking badges
         self.show_generation()
         self._write_sheet(self.session.current_id)
@@ -563,7 +566,10 @@ class EvolveApp:
         if not self.selection.ranking:
             return self._say("choose the surfaces to export first")
         gen = self.session.current_id
-        written = [export_individual(self.session, gen, i) for i in self.selection.ranking]
+        try:
+            written = [export_individual(self.session, gen, i) for i in self.selection.ranking]
+        except OSError as exc:
+            return self._say(f"export failed: {exc}")
         self._say(f"exported {len(written)} surface(s) to {os.path.dirname(written[0]['mesh'])}")
         return written
 

@@ -237,6 +237,24 @@ def test_evolve_sessions_new_resumed_and_from_file(tmp_path):
         open_session(_args(session=str(tmp_path / "big"), population=101))
     paper = os.path.join(os.path.dirname(__file__), "..", "..", "examples", "data", "paper_breeder.txt")
     from_file, _ = open_session(_args(session=str(tmp_path / "f"), source=paper))
-    assert len(from_file.current) == 2 and from_file.params.population == 2
+    assert len(from_file.current) == 2 and from_file.params.population == 20
     rand, _ = open_session(_args(session=str(tmp_path / "r"), random=True, population=5, seed=1))
     assert len(rand.current) == 5 and all(i.op == "n" for i in rand.current.individuals)
+
+
+def test_small_first_generation_grows_to_the_population(tmp_path):
+    from workbench.gui import EvolveApp
+
+    session = Session.from_equations(_equations(2), seed=4, params=SessionParams(population=6, grid=12))
+    app = EvolveApp(session, window_size=(300, 200), off_screen=True, progress=False)
+    try:
+        assert app.shape == (2, 3)
+        app.mouse_click(*app.centre_of(4))  # an empty subplot: nothing to choose
+        assert app.selection.ranking == [] and app.click(*app.centre_of(4)) is None
+        app.mouse_click(*app.centre_of(1))
+        assert app.selection.ranking == [1]
+        app.key("n")
+        assert len(app.session.current) == 6 and len(app.tiles[1]) == 6
+        assert all(lbl.GetVisibility() for lbl in app._labels[:6])
+    finally:
+        app.plotter.close()

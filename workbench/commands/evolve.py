@@ -87,8 +87,7 @@ def open_session(args):
         session = Session.from_file(args.source, seed=args.seed, directory=directory)
         if len(session.current) > 100:
             raise CliError(f"{args.source} holds {len(session.current)} equations; at most 100 fit on screen")
-        session.params = SessionParams(population=len(session.current) if args.population == 20 else args.population,
-                                       grid=args.grid, tile=args.tile)
+        session.params = params  # the file's equations are the first generation; children: --population
     elif args.random:
         session = Session.from_random(seed=args.seed, params=params, directory=directory)
     else:
