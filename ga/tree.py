@@ -400,9 +400,12 @@ class Expr:
         return Expr(self._nodes + (Node("neg"),), _trusted=True)
 
     def __repr__(self) -> str:
-        from .postfix import to_postfix  # local: postfix imports tree
+        from .postfix import to_infix, to_postfix  # local: postfix imports tree
 
-        text = to_postfix(self) if self.has_consistent_constants() else "<inconsistent constants>"
+        try:
+            text = to_postfix(self)
+        except ValueError:  # a constant name that is no postfix token: show the infix instead
+            text = to_infix(self)
         if len(text) > 80:
             text = text[:77] + "..."
         return f"Expr({text!r}, size={self.size})"

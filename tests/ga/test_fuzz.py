@@ -37,7 +37,8 @@ TOKENS = [
     b"\n", b" ", b"#", b"-", b"+", b"*", b"/", b"^", b"~", b"x", b"y", b"z", b"a0", b"a4", b"a99",
     b"0", b"1", b"2", b"60", b"-3", b"0.9", b"1e999", b"nan", b"0x1p3", b"domain", b"domain 0 1 0 1 0 1",
     b"m2", b"c1,2", b"b1,2,0.5", b"k1", b"n", b",", b"\r\n", b"\x00", b"\xff", b"\xc3\xa9", b"\xef\xbb\xbf",
-    b"99999999999999", b"a" + b"9" * 30,
+    b"99999999999999", b"a" + b"9" * 30, b"\x1c", "\u00a0".encode(), "\u2028".encode(), "\u0661".encode(),
+    b"\t", b"\x0b", b"\r",
 ]
 
 

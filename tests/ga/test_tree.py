@@ -104,6 +104,14 @@ class TestQueries:
             X + "1"
 
 
+def test_repr():
+    assert repr(X * Y) == "Expr('xy*', size=3)"
+    assert repr(Expr([Node("const", "radius", 1.0)])) == "Expr('radius', size=1)"
+    assert repr(const("a1", 1.0) + const("a1", 2.0)) == "Expr('a1a1+', size=3)"
+    long = Expr([Node("var", "x")] + [Node("neg")] * 1000)
+    assert len(repr(long)) < 120
+
+
 class TestExactComparison:
     def test_constants_compare_by_bits(self):
         assert const("a1", 0.0) != const("a1", -0.0)
