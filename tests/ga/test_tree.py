@@ -228,3 +228,15 @@ def test_structure_invariants(e):
     assert e.replace_subtree(e.size - 1, X) == X
     assert e.subtree(e.size - 1) == e
     assert e.height == max(e.depths()) + 1
+
+
+def test_ga_imports_numpy_only():
+    code = (
+        "import sys, ga, ga.files, ga.library\n"
+        "heavy = ('dsr', 'vtk', 'vtkmodules', 'pyvista', 'workbench', 'numba', 'skimage', 'matplotlib')\n"
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in heavy)\n"
+        "print(bad)\n"
+        "sys.exit(1 if bad else 0)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
