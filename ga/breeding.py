@@ -167,6 +167,20 @@ def breed(
     ------
     ValueError
         For an unknown operation or an equation number out of range.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from ga import X, Y, Z, const, to_infix
+    >>> sphere = X * X + Y * Y + Z * Z - const("a1", 100.0)
+    >>> children = breed([sphere, X * Y - Z], ["k1", "m1", "c1,2", "b1,2,0.25"],
+    ...                  np.random.default_rng(0))
+    >>> for child in children:
+    ...     print(child.lineage, "|", to_infix(child.expr))
+    k1 (kept) | x*x + y*y + z*z - a1
+    m1 at node 11 (a1 100.0 -> 76.97867137638703) | x*x + y*y + z*z - a1
+    c1,2 at node 9,2 | x*x + y*y + x*y - a1
+    b1,2,0.25 | a1*(x*x + y*y + z*z - a2) + a3*(x*y - z)
     """
     _check_rng(rng)
     equations = list(equations)

@@ -16,8 +16,9 @@ Algorithm (:func:`describe_ranking`)
    first choice), again by largest remainder with ties to the better rank – so the number of
    slots never increases down the ranking (``steepness = 0``: all ranks equal; larger: the first
    choice dominates).  Elites add one slot to each of the best ranks, which keeps the order.
-4. The slots are shuffled by ``rng`` and dealt to the operations; pairs with twice the same
-   parent are repaired by swaps where possible.  A crossover of one tree with itself is legal
+4. The slots are shuffled by ``rng`` and dealt to the operations; a rank holding more than
+   half of the pair slots gives its surplus to the mutations (swapping with other ranks'
+   mutation slots), and pairs with twice the same parent are repaired by swaps where possible.  A crossover of one tree with itself is legal
    (different points give different children) but a blend of a tree with itself is the same
    surface: pairs that cannot be repaired are used for crossovers first, and a blend line that
    would still repeat its parent is written as a crossover instead.
@@ -118,6 +119,15 @@ def describe_ranking(
     Notes
     -----
     With a single ranked equation there is nobody to blend with: blend lines become mutations.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> lines = describe_ranking([7, 3, 12], 10, RankingParams(), np.random.default_rng(0))
+    >>> " ".join(map(str, lines))
+    'k7 m7 m7 m3 m7 c7,12 c7,3 c7,12 b7,3,0.66 n'
+    >>> parent_counts(lines, [7, 3, 12])
+    [8, 3, 2]
     """
     from .description import BreedOp
 
@@ -148,8 +158,9 @@ def describe_ranking(
     pool = [rank for rank, count in enumerate(per_rank) for _ in range(count)]
     pool = [pool[k] for k in rng.permutation(len(pool))]
 
-    singles, pairs = pool[:n_mut], pool[n_mut:]
-    pairs = [[pairs[2 * k], pairs[2 * k + 1]] for k in range(len(pairs) // 2)]
+    singles, paired = pool[:n_mut], pool[n_mut:]
+    _balance(singles, paired)
+    pairs = [[paired[2 * k], paired[2 * k + 1]] for k in range(len(paired) // 2)]
     _repair_pairs(pairs)
     # pairs that still repeat a parent go to the crossovers first (c<i>,<i> is legal, a blend
     # of a tree with itself is the same surface); any left over become crossovers too
@@ -167,6 +178,26 @@ def describe_ranking(
             lines.append(BreedOp("b", (ranking[a], ranking[b]), w))
     lines += [BreedOp("n", (), None) for _ in range(n_new)]
     return lines
+
+
+def _balance(singles: list[int], paired: list[int]) -> None:
+    """Move a dominant parent's surplus from the pair slots to the mutation slots.
+
+    A rank holding more than half of the pair slots must repeat in some pair; swapping its
+    surplus with mutation slots of other ranks keeps every rank's count and avoids that.
+    """
+    half = len(paired) // 2
+    for _ in range(len(paired)):
+        counts = {r: paired.count(r) for r in set(paired)}
+        heavy = [r for r, c in counts.items() if c > half]
+        if not heavy:
+            return
+        r = heavy[0]
+        k = next((k for k, s in enumerate(singles) if s != r), None)
+        if k is None:
+            return
+        j = len(paired) - 1 - paired[::-1].index(r)
+        singles[k], paired[j] = paired[j], singles[k]
 
 
 def _repair_pairs(pairs: list[list[int]]) -> None:

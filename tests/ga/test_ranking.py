@@ -87,6 +87,15 @@ def test_crossover_pairs_avoid_repeating_a_parent():
     assert all(op.op == "c" and op.parents[0] != op.parents[1] for op in description)
 
 
+@pytest.mark.parametrize("n", [10, 30, 100])
+def test_a_dominant_first_choice_mutates_rather_than_crossing_with_itself(n):
+    for seed in range(10):
+        description = describe_ranking([7, 3, 12], n, RankingParams(), np.random.default_rng(seed))
+        pairs = [op.parents for op in description if op.op in "cb"]
+        assert pairs and all(a != b for a, b in pairs)
+        assert parent_counts(description, [7, 3, 12])[0] > n / 2
+
+
 def test_single_choice_has_no_blends_and_crosses_with_itself():
     description = describe_ranking([5], 10, RankingParams(elites=1), np.random.default_rng(0))
     assert {op.op for op in description} <= {"k", "m", "c", "n"}
