@@ -262,3 +262,12 @@ def test_enveloped_random_trees_are_closed_far_more_often():
     got = evaluate(ellipsoid, np.array([6.0, 0.0, 0.0]), np.array([20.0, 32.0, 20.0]),
                    np.array([0.0, 0.0, 3.0]))
     np.testing.assert_allclose(got, [0.0, 0.0, 0.0], atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["ga.operators", "ga.breeding", "ga.ranking", "ga.simplification"])
+def test_docstring_examples_run(name):
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(name))
+    assert result.attempted > 0 and result.failed == 0
