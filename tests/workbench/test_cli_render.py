@@ -260,6 +260,7 @@ def test_options_reach_the_renderer(tmp_path):
 
     base = render()
     variants = {
+        "method": render("--method", "exact"),
         "samples": render("--samples", "4"),
         "shadows": render("--shadows"),
         "grid": render("--grid", "14"),
