@@ -183,3 +183,14 @@ def test_equation_file_without_description_and_bad_files(paper, tmp_path, capsys
     assert main(["select", "--rank", "9", "--from", str(gen1), "-o", str(tmp_path / "s.txt")]) == 2
     assert "no equation 9" in capsys.readouterr().err
     assert main(["breed", "-o", str(tmp_path / "w.txt")]) == 2
+
+
+def test_without_seed_the_printed_seed_repeats_the_run(paper, tmp_path, capsys):
+    first, second = tmp_path / "first.txt", tmp_path / "second.txt"
+    assert main(["breed", paper, "-o", str(first), "--describe", "m1 m2 c1,2 n", "-q"]) == 0
+    err = capsys.readouterr().err
+    seed = err.split("seed")[-1].strip()
+    assert seed.isdigit()
+    assert main(["breed", paper, "-o", str(second), "--describe", "m1 m2 c1,2 n", "-q",
+                 "--seed", seed]) == 0
+    assert first.read_bytes() == second.read_bytes()
