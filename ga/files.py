@@ -47,9 +47,12 @@ Rules that make both of the paper's examples readable
   ``a0``..``a3`` – its comments' "constant 1 (a1)" are comments – and the torus's three are
   ``a4``..``a6``); the equation-renderer format counts from ``a1`` (the paper's example:
   ``a1``..``a3``).  Readers and writers take ``constant_base=`` to override.
-- **Continuation lines** (rule L).  An equation's postfix ends at the end of the first line
-  after which exactly one operand is on the stack; while two or more are pending the next line
-  continues it.  (The paper's breeder torus ``...a5a5`` / ``*zz*-*--`` is read this way.)
+- **Continuation lines** (rule L).  An equation's postfix continues onto the next line while
+  two or more operands are pending (the paper's breeder torus ``...a5a5`` / ``*zz*-*--`` is
+  read this way), and also when the next line starts with an operator ``+ - * / ^ ~`` that is
+  not the sign of a number (so a final ``-`` on a line of its own still negates).  Otherwise it
+  ends at the end of the line where exactly one operand is left.  No other item of either
+  format can start with such an operator, so the rule is unambiguous.
 - **Unary minus** (rule U, see :mod:`ga.postfix`): a ``-`` that finds a single operand negates
   it, so the breeder torus's last ``-`` negates the torus.
 
@@ -364,7 +367,16 @@ class _Reader:
 
 def _looks_like_item(token: str) -> bool:
     """True for a line start that cannot be postfix: a number or a ``domain`` line."""
-    return token == "domain" or token[0].isdigit() or (len(token) > 1 and token[0] in "+-." and token[1].isdigit())
+    return (
+        token == "domain"
+        or token[0].isdigit()
+        or (len(token) > 1 and token[0] in "+-." and (token[1].isdigit() or token[1] == "."))
+    )
+
+
+def _continues(token: str) -> bool:
+    """True if a line starting with ``token`` continues a complete-looking expression (rule L)."""
+    return token[0] in "+-*/^~" and not _looks_like_item(token)
 
 
 def _parse_float(token: str) -> float | None:
@@ -456,9 +468,14 @@ def _read_equation(reader: _Reader, table: _Constants, equation: int) -> Expr:
             parser.feed(reader.raw(number), number, 1)
         except FormatError as exc:
             raise FormatError(f"equation {equation}: {exc.message}", exc.path, exc.line, exc.column) from None
-        if parser.depth == 1:
-            break
         item = reader.peek()
+        if parser.depth == 1:
+            # Complete – unless the next line starts with an operator that is no number's sign
+            # (e.g. a final unary '-' put on a line of its own): that continues the equation.
+            if item is None or not _continues(reader.tokens(item[1])[0][0]):
+                break
+            number, _code = reader.next(expected)
+            continue
         if item is None or _looks_like_item(reader.tokens(item[1])[0][0]):
             # The expression is incomplete and what follows is not postfix: report it here,
             # at the end of the expression, rather than as a bad token on the next line.

@@ -34,8 +34,8 @@ U. **A** ``-`` **with a single operand is unary negation.**  Postfix evaluation 
    (x²+y²+z²−(a²+b²))² − 4a²(b²−z²): the same surface T = 0, with inside and outside swapped.
 L. **An expression may continue over several lines** (the paper splits its torus after
    ``a5a5``).  :func:`parse_postfix` reads all of its text as one expression; the file readers
-   in :mod:`ga.files` end an equation at the end of the first line after which exactly one
-   operand is on the stack.  :func:`to_postfix` with ``width`` breaks lines only where two or
+   in :mod:`ga.files` continue an equation while two or more operands are pending or the next
+   line starts with an operator, and end it otherwise.  :func:`to_postfix` with ``width`` breaks lines only where two or
    more operands are pending, so its output is read back the same way.
 C. **Constant names are looked up, not counted.**  The parser is given the constants either as
    a mapping ``{"a4": 12.0, ...}`` or as a sequence ``[v0, v1, ...]`` where ``a<k>`` is

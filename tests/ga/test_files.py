@@ -121,6 +121,27 @@ class TestPaperFiles:
         assert f.equations[0].constants == {"a0": 12.0, "a1": 5.0, "a2": 4.0}
 
 
+class TestContinuationRule:
+    def test_final_unary_minus_on_its_own_line(self):
+        want = read_breeder_file(BREEDER).equations
+        for tail in ("*zz*-*-\n-", "*zz*-*-\n  # a comment line in between\n  -   # negate"):
+            f = parse_breeder_text(B.replace("*zz*-*--", tail))
+            assert f.equations == want
+
+    def test_binary_operator_after_a_complete_line_underflows(self):
+        with pytest.raises(FormatError, match="needs 2 operands but the stack holds 1") as info:
+            parse_breeder_text(B.replace("*zz*-*--", "*zz*-*-\n*"), "b.txt")
+        assert (info.value.line, info.value.column) == (14, 1)
+
+    def test_negative_number_after_an_equation_is_not_a_continuation(self):
+        # '-3' is a (bad) count, not a unary minus continuing equation 1
+        with pytest.raises(FormatError, match="number of constants in equation 2") as info:
+            parse_equation_text("20 20 20\n1 2\n0\nx\n-3\n0\ny\n")
+        assert (info.value.line, info.value.column) == (5, 1)
+        f = parse_equation_text("20 20 20\n1 2\n0\nx\n1\n-2.5\nxa1*\n")
+        assert f.equations[1].constants == {"a1": -2.5}
+
+
 # -- round trips ----------------------------------------------------------------------------
 
 finite_exprs = exprs(finite=True, max_leaves=10)
