@@ -511,11 +511,16 @@ def plot_accuracy(rows, path, *, metrics=(("depth_mean_frac", "mean depth error 
             ax.set_ylabel(label)
             ax.set_title(f"{surface}: {label}", fontsize=10)
             ax.grid(True, which="both", alpha=0.25)
-            if row_i == 0 and col == 0:
-                ax.legend(fontsize=7, loc="upper right")
+    # One legend for all panels, under them, so that it hides no point.
+    handles: dict = {}
+    for ax in axes.ravel():
+        for handle, text in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(text, handle)
     fig.suptitle("Error against the analytic ground truth vs time per render (point labels: grid size n³)",
                  fontsize=11)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fig.legend(list(handles.values()), list(handles.keys()), loc="lower center", ncol=min(5, len(handles)),
+               fontsize=8, frameon=False)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
