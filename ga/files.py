@@ -698,13 +698,12 @@ def _check_domain(domain) -> Domain:
     return box  # type: ignore[return-value]
 
 
-def _equation_lines(expr: Expr, index: int, comments: bool, ordinal_first: bool) -> list[str]:
+def _equation_lines(expr: Expr, index: int, comments: bool) -> list[str]:
     constants = expr.constants
     for name, value in constants.items():
         if not math.isfinite(value):
             raise ValueError(f"equation {index}: constant {name} = {value!r} is not finite; files need finite numbers")
-    label = "first equation" if ordinal_first and index == 1 else f"equation {index}"
-    lines = [_line(str(len(constants)), f"Constants in {label}", comments)]
+    lines = [_line(str(len(constants)), f"Constants in equation {index}", comments)]
     lines += [_line(repr(float(v)), name, comments) for name, v in constants.items()]
     lines += to_postfix(expr, width=_WRAP).split("\n")
     return lines
@@ -761,7 +760,7 @@ def format_equation_file(
     for k, (expr, own) in enumerate(zip(number_constants(equations, base), _domains(domains, len(equations))), 1):
         if own is not None:
             lines.append(_line(_format_domain(own), f"Domain of equation {k} (extension)", comments))
-        lines += _equation_lines(expr, k, comments, True)
+        lines += _equation_lines(expr, k, comments)
     return "\n".join(lines) + "\n"
 
 
@@ -789,7 +788,7 @@ def format_breeder_file(
     for k, (expr, own) in enumerate(zip(number_constants(equations, base), _domains(domains, len(equations))), 1):
         if own is not None:
             lines.append(_line(_format_domain(own), f"Domain of equation {k} (extension)", comments))
-        lines += _equation_lines(expr, k, comments, True)
+        lines += _equation_lines(expr, k, comments)
     lines.append(_line(str(len(ops)), "Equations in next generation", comments))
     lines += [str(op) for op in ops]
     return "\n".join(lines) + "\n"
