@@ -219,7 +219,8 @@ def mutate(
     rng : numpy.random.Generator
         Source of randomness.
     spread : float, default: 0.5
-        A number changes by a percentage drawn uniformly from ``[-100·spread, +100·spread]``.
+        A number changes by a percentage drawn uniformly from ``[-100·spread, +100·spread]``
+        (``spread >= 1`` lets a number change sign).
     constants : {"leaf", "name"}, default: "leaf"
         Whether a mutated constant changes only at the chosen leaf or at every leaf outside an
         exponent that shares its name (see the module notes).
@@ -227,7 +228,8 @@ def mutate(
     Returns
     -------
     Expr
-        The mutant, constants renamed ``a1, a2, …``.
+        The mutant, constants renamed ``a1, a2, …``.  Never larger or taller than ``expr``
+        (only the removal of a negation changes the shape), so mutation needs no bloat control.
 
     See Also
     --------
