@@ -1,0 +1,139 @@
+"""workbench inspect: state without a window, then the off-screen window driven by key presses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import pyvista as pv
+
+import dsr
+from workbench.cli import main
+from workbench.inspect import EXPORT_KEYS, VIEW_KEY, VIEWS, Inspector, InspectState
+from workbench.validate import resolve_source
+from workbench.volume_io import load_volume
+
+pytestmark = pytest.mark.gui
+
+
+@pytest.fixture(scope="module")
+def torus_source():
+    return resolve_source("torus", grid=32)
+
+
+def press(plotter, key: str) -> None:
+    """A key press as the interactor delivers it (PyVista's key events observe KeyPressEvent)."""
+    iren = plotter.iren.interactor
+    iren.SetKeySym(key)
+    iren.SetKeyCode(key if len(key) == 1 else "\0")
+    iren.KeyPressEvent()
+
+
+def test_state_views_cycle_and_wrap(torus_source, tmp_path):
+    state = InspectState(torus_source, export_dir=tmp_path)
+    assert state.view == "mesh"
+    assert [state.next_view() for _ in VIEWS] == list(VIEWS[1:]) + ["mesh"]
+    assert state.mesh.n_cells > 500
+    assert "a1 = 12" in state.constants_text and "x*x" in state.infix
+
+
+def test_state_pick_reports_coordinates_and_f(torus_source, tmp_path):
+    state = InspectState(torus_source, export_dir=tmp_path)
+    on_surface = state.mesh.points[len(state.mesh.points) // 3]
+    info = state.pick(on_surface)
+    assert info.point == pytest.approx(tuple(on_surface))
+    # A mesh vertex lies on a grid edge where f interpolates linearly to τ = 0: trilinear f
+    # there is 0 up to float32 rounding; the exact f is small next to f's scale (~10⁵ here).
+    assert abs(info.f_volume) < 1.0
+    assert abs(info.f_exact) < 0.05 * np.abs(state.volume.values).max()
+    far = state.pick((0.0, 0.0, 0.0))  # the torus' centre: f = (a²+b²)² - 4a²b² = 14161
+    assert far.f_exact == pytest.approx((144 + 25) ** 2 - 4 * 144 * 25)
+    assert "f =" in far.text() and "(equation)" in far.text()
+
+
+@pytest.mark.parametrize("fmt", ["stl", "ply", "obj", "vtp"])
+def test_state_exports_the_mesh(torus_source, tmp_path, fmt):
+    state = InspectState(torus_source, export_dir=tmp_path)
+    path = state.export(fmt)
+    assert path == tmp_path / f"torus.{fmt}" and path.is_file()
+    back = pv.read(path)
+    assert back.n_cells == state.mesh.n_cells
+    np.testing.assert_allclose(np.asarray(back.bounds), np.asarray(state.mesh.bounds), atol=1e-4)
+    assert not list(tmp_path.glob(".torus*"))  # no temporary file left behind
+
+
+def test_state_exports_the_volume(torus_source, tmp_path):
+    state = InspectState(torus_source, export_dir=tmp_path)
+    back = load_volume(state.export("vti"))
+    np.testing.assert_array_equal(back.values, state.volume.values)
+    assert back.origin == state.volume.origin and back.spacing == state.volume.spacing
+    with pytest.raises(ValueError, match="unknown export format"):
+        state.export("xyz")
+
+
+def test_window_keys_switch_views_and_export(torus_source, tmp_path):
+    state = InspectState(torus_source, export_dir=tmp_path)
+    inspector = Inspector(state, off_screen=True, window_size=(240, 200))
+    pl = inspector.plotter
+    try:
+        pl.show(auto_close=False)
+        mesh_frame = pl.screenshot(return_img=True)
+        press(pl, VIEW_KEY)
+        assert state.view == "dsr"
+        assert "DSR" in inspector.status_text.GetText(inspector.status_text.LowerLeft)
+        # The window shows the DSR render of the current camera pixel for pixel (away from the
+        # text in the corners).
+        expected = dsr.render(state.volume, inspector.current_camera(), iso=0.0).rgba[..., :3]
+        shown = pl.screenshot(return_img=True)
+        band = slice(40, 160)
+        assert np.mean(np.all(shown[band] == expected[band], axis=-1)) > 0.995
+        assert not np.array_equal(shown, mesh_frame)
+        press(pl, VIEW_KEY)
+        assert state.view == "vtk-contour"
+        press(pl, VIEW_KEY)
+        assert state.view == "vtk-volume"
+        assert inspector.current_image is not None and inspector.current_image.shape == (200, 240, 4)
+        press(pl, VIEW_KEY)
+        assert state.view == "mesh" and inspector.current_image is None
+        assert not inspector.image_actor.GetVisibility() and inspector.mesh_actor.GetVisibility()
+        for key, fmt in EXPORT_KEYS.items():
+            press(pl, key)
+            assert (tmp_path / f"torus.{fmt}").is_file(), key
+        assert "wrote" in inspector.pick_text.GetText(inspector.pick_text.UpperRight)
+        assert "x*x" in inspector.equation_text.GetText(inspector.equation_text.UpperLeft)
+    finally:
+        inspector.close()
+
+
+def test_window_pick_shows_f(torus_source, tmp_path):
+    state = InspectState(torus_source, export_dir=tmp_path)
+    inspector = Inspector(state, off_screen=True, window_size=(200, 200))
+    pl = inspector.plotter
+    try:
+        pl.show(auto_close=False)
+        hit = dsr.render(state.volume, inspector.current_camera(), outputs="hit_mask").hit_mask
+        rows, cols = np.nonzero(hit)
+        r, c = rows[len(rows) // 2], cols[len(cols) // 2]
+        pl.iren.picker.Pick(float(c), float(199 - r), 0.0, pl.renderer)  # VTK: y from the bottom
+        assert state.last_pick is not None
+        assert "f =" in inspector.pick_text.GetText(inspector.pick_text.UpperRight)
+        # The picked point is on the contour mesh, so f there is small next to f's scale.
+        assert abs(state.last_pick.f_volume) < 0.02 * np.abs(state.volume.values).max()
+    finally:
+        inspector.close()
+
+
+def test_cli_screenshot(tmp_path, capsys):
+    out = tmp_path / "shot.png"
+    assert main(["inspect", "heart", "--grid", "24", "--size", "160x120", "--view", "dsr",
+                 "--screenshot", str(out), "--export-dir", str(tmp_path)]) == 0
+    from PIL import Image
+
+    with Image.open(out) as im:
+        assert im.size == (160, 120)
+        assert np.asarray(im.convert("L")).max() > 100  # something lit is in the frame
+    assert "dsr view" in capsys.readouterr().out
+
+
+def test_cli_bad_source(capsys):
+    assert main(["inspect", "no-such-surface", "--screenshot", "x.png"]) == 2
+    assert "unknown SOURCE" in capsys.readouterr().err

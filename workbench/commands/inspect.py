@@ -1,0 +1,65 @@
+"""``workbench inspect SOURCE`` – look at one surface in 3-D, pick points, compare renderers.
+
+Opens a PyVista window with the VTK contour mesh of the surface.  Keys: ``i`` cycles 3-D mesh →
+DSR image → VTK contour image → VTK volume-mapper image of the current camera; right-click picks
+a point and shows its coordinates and f; F2–F5 export the mesh as STL, PLY, OBJ, VTP and F6 the
+volume as VTI (into --export-dir); ``q`` quits.  With ``--screenshot FILE`` nothing is shown:
+one frame of ``--view`` is rendered off-screen and written as PNG.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from .validate import _grid, _positive_int, _size
+
+_HELP = "3-D inspection of one surface: contour mesh, picking, DSR/VTK images, exports"
+
+_EPILOG = """\
+SOURCE is a library surface name, an equation file (--index), or a volume file with --iso.
+
+examples:
+  workbench inspect torus
+  workbench inspect gen3.txt --index 4 --export-dir meshes/
+  workbench inspect heart --screenshot heart.png --view dsr --size 400
+"""
+
+VIEW_CHOICES = ("mesh", "dsr", "vtk-contour", "vtk-volume")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "inspect", help=_HELP, description=__doc__, epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("source", metavar="SOURCE", help="library name, equation file or volume file")
+    p.add_argument("--index", type=_positive_int, default=1, help="equation of a file, 1-based (default 1)")
+    p.add_argument("--iso", type=float, default=None, help="iso value τ (required for volume files)")
+    p.add_argument("--grid", type=_grid, default=None, help="voxel grid for equations (default: file's, else 60)")
+    p.add_argument("--size", type=_size, default=(800, 800), help="window size N or WxH (default 800)")
+    p.add_argument("--export-dir", default=".", metavar="DIR", help="where F2–F6 write (default .)")
+    p.add_argument("--screenshot", metavar="FILE", default=None,
+                   help="render one frame off-screen to FILE (PNG) instead of opening a window")
+    p.add_argument("--view", choices=VIEW_CHOICES, default="mesh", help="view of the screenshot (default mesh)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from workbench.inspect import VIEWS, Inspector, InspectState
+    from workbench.validate import resolve_source
+
+    source = resolve_source(args.source, grid=args.grid, iso=args.iso, index=args.index)
+    state = InspectState(source, export_dir=args.export_dir)
+    if args.screenshot is None:
+        Inspector(state, window_size=args.size).show()
+        return 0
+    inspector = Inspector(state, off_screen=True, window_size=args.size)
+    try:
+        inspector.plotter.show(auto_close=False)
+        while state.view != args.view:
+            inspector.on_view_key()
+        path = inspector.screenshot(args.screenshot)
+    finally:
+        inspector.close()
+    print(f"wrote {path} ({args.view} view, {VIEWS.index(args.view) + 1} of {len(VIEWS)})")
+    return 0
