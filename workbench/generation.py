@@ -33,6 +33,9 @@ __all__ = [
     "render_generation",
     "contact_sheet",
     "write_contact_sheet",
+    "write_png",
+    "composite",
+    "tile_note",
     "BACKGROUND",
 ]
 
@@ -269,8 +272,8 @@ def _font(size: int):
 
 
 def label_tile(rgb: np.ndarray, number: int | None = None, badge: int | None = None,
-               favourite: bool = False) -> np.ndarray:
-    """Draw the tile number (top left) and the rank badge (top right) onto an RGB tile."""
+               favourite: bool = False, note: str = "") -> np.ndarray:
+    """Draw the tile number (top left), the rank badge (top right) and a note (centre)."""
     from PIL import Image, ImageDraw
 
     image = Image.fromarray(np.ascontiguousarray(rgb))
@@ -285,8 +288,15 @@ def label_tile(rgb: np.ndarray, number: int | None = None, badge: int | None = N
         cx, cy = w - r - 4, r + 4
         draw.ellipse((cx - r, cy - r, cx + r, cy + r), fill=(230, 160, 20), outline=(0, 0, 0))
         draw.text((cx, cy), str(badge), fill=(0, 0, 0), font=font, anchor="mm")
-    if favourite:
-        draw.text((4, h - fs - 4), "*", fill=(255, 215, 0), font=font, stroke_width=2, stroke_fill=(0, 0, 0))
+    if favourite:  # a five-pointed star, bottom left (drawn: fonts may lack the glyph)
+        r_out = fs * 0.7
+        cx, cy = r_out + 4, h - r_out - 4
+        angles = np.pi / 2 + np.arange(10) * np.pi / 5
+        radii = np.where(np.arange(10) % 2 == 0, r_out, r_out * 0.42)
+        points = [(cx + r * np.cos(a), cy - r * np.sin(a)) for r, a in zip(radii, angles)]
+        draw.polygon(points, fill=(255, 215, 0), outline=(0, 0, 0))
+    if note:
+        draw.text((w / 2, h / 2), note, fill=(150, 150, 160), font=font, anchor="mm")
     return np.asarray(image)
 
 
@@ -296,6 +306,7 @@ def contact_sheet(
     *,
     badges: dict[int, int] | None = None,
     favourites: Sequence[int] = (),
+    notes: dict[int, str] | None = None,
     title: str | None = None,
     gap: int = 2,
 ) -> np.ndarray:
@@ -311,6 +322,8 @@ def contact_sheet(
         ``{index: rank}`` drawn as a badge on the chosen tiles.
     favourites : sequence of int
         Tiles marked with a star.
+    notes : dict, optional
+        ``{index: text}`` written in the middle of a tile (e.g. "no surface").
     title : str, optional
         A line of text above the grid.
     gap : int, default: 2
@@ -337,7 +350,7 @@ def contact_sheet(
         if img.shape[:2] != (h, w):
             raise ValueError(f"tile {i} is {img.shape[:2]}, expected {(h, w)}")
         rgb = composite(img) if img.shape[2] == 4 else img
-        rgb = label_tile(rgb, i + 1, badges.get(i), i in favourites)
+        rgb = label_tile(rgb, i + 1, badges.get(i), i in favourites, (notes or {}).get(i, ""))
         r, c = divmod(i, cols)
         y0, x0 = top + gap + r * (h + gap), gap + c * (w + gap)
         sheet[y0 : y0 + h, x0 : x0 + w] = rgb
@@ -367,4 +380,16 @@ def write_png(path, rgb: np.ndarray) -> str:
 def write_contact_sheet(path, tiles: Sequence, shape=None, **kwargs) -> str:
     """:func:`contact_sheet` of tiles (or images) written to ``path`` as PNG, atomically."""
     images = [getattr(t, "rgba", t) for t in tiles]
+    if "notes" not in kwargs:
+        kwargs["notes"] = {i: tile_note(t) for i, t in enumerate(tiles) if tile_note(t)}
     return write_png(path, contact_sheet(images, shape, **kwargs))
+
+
+def tile_note(tile) -> str:
+    """``"render failed"``, ``"no surface"`` (no pixel hit) or ``""`` for a tile."""
+    if getattr(tile, "error", ""):
+        return "render failed"
+    hit = getattr(getattr(tile, "result", None), "hit_mask", None)
+    if hit is not None and not np.asarray(hit).any():
+        return "no surface"
+    return ""

@@ -30,7 +30,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .generation import BACKGROUND, composite, render_generation, write_contact_sheet
+from .generation import BACKGROUND, composite, render_generation, tile_note, write_contact_sheet
 from .selection import Selection, grid_shape, subplot_at
 from .session import Session
 
@@ -172,6 +172,7 @@ class EvolveApp:
         self._mesh_actors: list = [None] * len(self.renderers)
         self._labels: list = []
         self._badges: list = []
+        self._notes: list = []  # "no surface" where a tile shows nothing
         self._press: tuple[int, int] | None = None
         self._dragging = False
         self._base: list = [None] * len(self.renderers)  # per subplot (focal, distance) of the fit
@@ -253,6 +254,10 @@ class EvolveApp:
             badge.GetTextProperty().SetFrameColor(0, 0, 0)
             badge.VisibilityOff()
             self._badges.append(badge)
+            note = self._text_actor(ren, "", (0.5, 0.5), max(8, size - 2), justify="center", vjustify="center",
+                                    colour=(0.6, 0.6, 0.65))
+            note.VisibilityOff()
+            self._notes.append(note)
 
     def _bind_events(self):
         iren = self.plotter.iren
@@ -299,6 +304,8 @@ class EvolveApp:
         for actor in self._mesh_actors:
             if actor is not None:
                 actor.GetProperty()  # keep a reference until removed
+        for note in self._notes:
+            note.VisibilityOff()
         for i, ren in enumerate(self.renderers):
             if self._mesh_actors[i] is not None:
                 ren.RemoveActor(self._mesh_actors[i])
@@ -344,6 +351,9 @@ class EvolveApp:
         import pyvista as pv
 
         ren = self.renderers[tile.index]
+        note = tile_note(tile)
+        self._notes[tile.index].SetInput(note)
+        self._notes[tile.index].SetVisibility(bool(note))
         rgb = composite(tile.rgba)
         texture = pv.Texture(np.ascontiguousarray(rgb))
         ren.SetBackgroundTexture(texture)

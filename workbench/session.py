@@ -277,22 +277,28 @@ class Session:
             # Their ``op`` names the classics (1-based); generation 0 has no parent generation,
             # so no lineage links.
             _, breed, _ = _breeder()
+            from ga.random_trees import crosses_level
+
             rng = _generation_rng(seed, 0)
             k = len(classics)
-            lines = []
-            for turn in range(population - len(individuals)):
-                i, j = (int(v) + 1 for v in rng.integers(k, size=2))
-                if k > 1:
-                    while j == i:
+            breed_kwargs = {key: v for key, v in params.breed.items() if key in _BREED_KEYS}
+            turn = 0
+            while len(individuals) < population:
+                # A variation with no surface in its box is drawn again (up to 20 times): a
+                # first generation should show surfaces, not empty frames.
+                for _attempt in range(20):
+                    i, j = (int(v) + 1 for v in rng.integers(k, size=2))
+                    while k > 1 and j == i:
                         j = int(rng.integers(k)) + 1
-                kind = turn % 3
-                lines.append(f"m{i}" if kind == 0 or k == 1 else f"c{i},{j}" if kind == 1 else f"b{i},{j}")
-            children = breed(classics, lines, rng, domain=individuals[0].domain,
-                             **{k: v for k, v in params.breed.items() if k in _BREED_KEYS})
-            for line, child in zip(lines, children):
-                first = individuals[child.lineage.parents[0] - 1]
+                    kind = turn % 3
+                    line = f"m{i}" if kind == 0 or k == 1 else f"c{i},{j}" if kind == 1 else f"b{i},{j}"
+                    first = individuals[i - 1]
+                    (child,) = breed(classics, [line], rng, domain=first.domain, **breed_kwargs)
+                    if crosses_level(child.expr, first.domain):
+                        break
                 individuals.append(Individual(child.expr, first.domain, 0.0, op=line,
                                               nodes=tuple(child.lineage.nodes)))
+                turn += 1
         return cls(params, seed, [Generation(0, None, individuals)], directory=directory)
 
     @classmethod
