@@ -11,7 +11,8 @@ numbers are 1-based):
 ``n``          a new random equation that crosses τ in the domain
                (:func:`ga.random_trees.random_population`)
 ``b<i>,<j>``   a blend of i and j, weight 0.5; ``b<i>,<j>,<w>`` with weight w in [0, 1]
-               (:func:`ga.operators.blend`, fields normalised by :func:`ga.operators.field_scale`)
+               (:func:`ga.operators.blend`; fields normalised by :func:`ga.operators.field_scale`
+               and oriented inside-negative by :func:`ga.operators.field_orientation`)
 =============  =================================================================================
 
 Every child carries a :class:`Lineage`: the operation, the parents, the node indices chosen and
@@ -33,6 +34,7 @@ from .operators import (
     _crossover,
     _mutate,
     blend,
+    field_orientation,
     field_scale,
 )
 from .random_trees import DEFAULT_DOMAIN, random_population
@@ -153,7 +155,9 @@ def breed(
     iso : float, default: 0.0
         The surface threshold τ.
     normalise_blends : bool, default: True
-        Divide each parent field by its :func:`~ga.operators.field_scale` before blending.
+        Before blending, divide each parent field by its :func:`~ga.operators.field_scale` and
+        turn inside-out parents the right way round (:func:`~ga.operators.field_orientation`),
+        so that the blend lies between the two surfaces.
     random_options : dict, optional
         Keyword arguments of :func:`ga.random_trees.random_population` (e.g. ``envelope=True``)
         and :func:`ga.random_trees.random_expr` for newcomers.
@@ -191,7 +195,9 @@ def breed(
 
     def scale(k: int) -> float:
         if k not in scales:
-            scales[k] = field_scale(equations[k - 1], domain, iso=iso) if normalise_blends else 1.0
+            e = equations[k - 1]
+            scales[k] = (field_orientation(e, domain, iso=iso) * field_scale(e, domain, iso=iso)
+                         if normalise_blends else 1.0)
         return scales[k]
 
     children: list[Child] = []

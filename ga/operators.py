@@ -74,6 +74,7 @@ __all__ = [
     "crossover_at",
     "blend",
     "field_scale",
+    "field_orientation",
     "static_limit",
 ]
 
@@ -378,15 +379,20 @@ def blend(
 
     .. math:: h = τ + w\\,(f - τ)/s_a + (1 - w)\\,(g - τ)/s_b ,
 
-    built from ``+ - *`` and constants only, so it prints as postfix.  For ``0 ≤ w ≤ 1`` and
-    positive scales, ``h - τ`` is a positive combination of ``f - τ`` and ``g - τ``: where both
-    parents are on one side of ``τ`` so is the child.  Its surface therefore lies *between* the
-    parents' surfaces – inside the region where they disagree – and the region ``h ≤ τ`` contains
-    the intersection and lies inside the union of the parents' regions ``f ≤ τ``, ``g ≤ τ``.
-    The weight slides the surface from ``b`` (``w = 0``) to ``a`` (``w = 1``).
+    built from ``+ - *`` and constants only, so it prints as postfix.  For ``0 ≤ w ≤ 1``,
+    ``h - τ`` is a positive combination of ``(f - τ)/s_a`` and ``(g - τ)/s_b``: where both are on
+    one side of 0 so is the child.  Its surface therefore lies *between* the parents' surfaces –
+    inside the region where they disagree – and its inside contains the intersection of the
+    parents' insides and lies within their union (inside meaning ``(f - τ)/s_a ≤ 0``, i.e.
+    ``f ≤ τ`` for a positive scale).  The weight slides the surface from ``b`` (``w = 0``) to
+    ``a`` (``w = 1``).
 
-    Fields of very different magnitude (a quartic torus and a quadratic sphere) blend unevenly;
-    pass ``scales`` (e.g. from :func:`field_scale`) to weigh them on a common footing.
+    Two things make a blend behave: fields of very different magnitude (a quartic torus and a
+    quadratic sphere) blend unevenly, so divide them by a typical magnitude
+    (:func:`field_scale`); and a parent written inside-out (``f > τ`` inside, like the paper's
+    breeder torus with its leading minus) must be flipped, by a negative scale
+    (:func:`field_orientation`), or the "between" region is the wrong one.
+    :func:`ga.breeding.breed` does both.
 
     Parameters
     ----------
@@ -395,7 +401,7 @@ def blend(
     weight : float, default: 0.5
         ``w`` in ``[0, 1]``; 1 gives (a copy of) ``a``, 0 gives ``b``.
     scales : (float, float), default: (1.0, 1.0)
-        Positive divisors ``s_a, s_b`` of the two fields.
+        Non-zero divisors ``s_a, s_b`` of the two fields; a negative one flips that field.
     iso : float, default: 0.0
         The threshold ``τ`` of the surfaces ``f = τ``.
 
@@ -408,8 +414,8 @@ def blend(
     if not 0.0 <= w <= 1.0:
         raise ValueError(f"blend weight must lie in [0, 1], got {weight}")
     sa, sb = (float(s) for s in scales)
-    if not (math.isfinite(sa) and math.isfinite(sb) and sa > 0 and sb > 0):
-        raise ValueError(f"blend scales must be finite and > 0, got {scales}")
+    if not (math.isfinite(sa) and math.isfinite(sb) and sa != 0 and sb != 0):
+        raise ValueError(f"blend scales must be finite and non-zero, got {scales}")
     iso = float(iso)
     if not math.isfinite(iso):
         raise ValueError(f"iso must be finite, got {iso}")
@@ -460,6 +466,43 @@ def field_scale(
     values = np.abs(evaluate(expr, x, y, z) - float(iso))
     scale = float(np.median(values))
     return scale if math.isfinite(scale) and scale > 0 else 1.0
+
+
+def field_orientation(
+    expr: Expr,
+    domain: Sequence[tuple[float, float]],
+    *,
+    iso: float = 0.0,
+    samples: int = 9,
+) -> int:
+    """``+1`` if ``f > iso`` on most of the box's faces (inside is ``f <= iso``), else ``-1``.
+
+    The paper's transverse test calls ``f <= τ`` inside; a field that is larger than ``τ`` far
+    away, on the faces of the box, follows that convention.  One that is smaller there (the
+    paper's heart and its breeder torus, both with a leading minus) is inside-out.
+
+    Parameters
+    ----------
+    expr : Expr
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+        World units.
+    iso : float, default: 0.0
+    samples : int, default: 9
+        Grid points per axis; only those on the faces are used.
+
+    Returns
+    -------
+    int
+        ``+1`` or ``-1`` (``+1`` when the faces are evenly split, e.g. for a plane).
+    """
+    from .evaluate import evaluate
+
+    x, y, z = _grid(domain, samples)
+    on_face = np.zeros(x.shape, dtype=bool)
+    for v, (lo, hi) in zip((x, y, z), domain):
+        on_face |= (v == float(lo)) | (v == float(hi))
+    values = evaluate(expr, x[on_face], y[on_face], z[on_face]) - float(iso)
+    return 1 if float(np.median(values)) >= 0 else -1
 
 
 def _grid(domain, samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -315,8 +315,8 @@ def library_population(
     sphere fills the box as the torus does, and crossovers and blends between them mix shapes
     of one size.  The first members are these classics (in ``names`` order); the rest are, in
     turn, a mutation of one classic, a crossover of two and a blend of two (weight uniform in
-    [0.25, 0.75], fields normalised by :func:`ga.operators.field_scale`), the classics drawn
-    uniformly.
+    [0.25, 0.75], fields normalised by :func:`ga.operators.field_scale` and oriented by
+    :func:`ga.operators.field_orientation`), the classics drawn uniformly.
 
     Parameters
     ----------
@@ -333,7 +333,7 @@ def library_population(
         Bloat control for the variations.
     """
     from . import library
-    from .operators import blend, crossover, field_scale, mutate, static_limit
+    from .operators import blend, crossover, field_orientation, field_scale, mutate, static_limit
 
     _check_rng(rng)
     names = list(library.names()) if names is None else list(names)
@@ -346,7 +346,7 @@ def library_population(
         if float(s.iso) != 0.0:
             expr = expr - Expr((Node("const", "t", float(s.iso)),))
         classics.append(rescaled(expr, s.domain, domain))
-    scales = [field_scale(c, domain) for c in classics]
+    scales = [field_orientation(c, domain) * field_scale(c, domain) for c in classics]
     limited_cross = static_limit(limits)(crossover)
     limited_blend = static_limit(limits)(blend)
     out = classics[: int(n)]

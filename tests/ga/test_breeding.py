@@ -85,7 +85,8 @@ def test_keep_new_and_blend():
     kept, new, half, mostly_sphere = children
     assert kept.expr == PAPER_2.renamed_constants() and kept.lineage.op == "k"
     assert new.lineage == Lineage("n", note="random") and crosses_level(new.expr, DOMAIN)
-    scales = (field_scale(SPHERE, DOMAIN), field_scale(PAPER_2, DOMAIN))
+    # the breeder torus is inside-out (its leading minus): its scale is negative
+    scales = (field_scale(SPHERE, DOMAIN), -field_scale(PAPER_2, DOMAIN))
     assert half.expr == blend(SPHERE, PAPER_2, 0.5, scales=scales)
     assert mostly_sphere.expr == blend(SPHERE, PAPER_2, 0.8, scales=scales)
     assert half.lineage.weight is None and mostly_sphere.lineage.weight == 0.8
@@ -118,6 +119,23 @@ def test_a_100000_node_tree_breeds_without_recursion():
     assert children[3].expr.size > big.size + PAPER_2.size
     small = breed([big, PAPER_2], ["c1,2", "b1,2"], np.random.default_rng(0))  # default limits
     assert all(c.expr == big for c in small) and all("copy of parent 1" in c.lineage.note for c in small)
+
+
+def test_bred_blend_of_an_inside_out_torus_and_a_sphere_lies_between_them():
+    axis = np.linspace(-29.5, 29.5, 41)
+    p = [a.ravel() for a in np.meshgrid(axis, axis, axis, indexing="ij")]
+    inside_torus = evaluate(PAPER_2, *p) >= 0  # -T: inside positive
+    inside_sphere = evaluate(SPHERE, *p) <= 0
+    for w in (0.3, 0.7):
+        (child,) = breed([SPHERE, PAPER_2], [op(f"b1,2,{w}")], np.random.default_rng(0))
+        h = evaluate(child.expr, *p)
+        inside = h <= 0
+        assert np.all(inside[inside_torus & inside_sphere])
+        assert not np.any(inside[~inside_torus & ~inside_sphere])
+        assert inside_torus.sum() < inside.sum() < inside_sphere.sum()
+    # without orientation the "between" region would be the wrong one
+    raw = blend(SPHERE, PAPER_2, 0.5, scales=(field_scale(SPHERE, DOMAIN), field_scale(PAPER_2, DOMAIN)))
+    assert np.any((evaluate(raw, *p) <= 0)[~inside_torus & ~inside_sphere])
 
 
 def test_same_seed_same_generation_other_seed_other_generation():

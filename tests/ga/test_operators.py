@@ -20,6 +20,7 @@ from ga.operators import (
     crossover,
     crossover_at,
     crossover_points,
+    field_orientation,
     field_scale,
     mutate,
     mutate_at,
@@ -304,6 +305,16 @@ def test_blend_of_sphere_and_torus_lies_between_them():
     h = evaluate_quietly(blend(SPHERE, TORUS, 0.5, scales=scales), on_axis)
     outer = xs[np.nonzero(h <= 0)[0].max()]
     assert 17.0 < outer < 20.0
+
+
+def test_field_orientation():
+    domain = ((-29.5, 29.5),) * 3
+    assert field_orientation(SPHERE, domain) == 1 and field_orientation(-SPHERE, domain) == -1
+    assert field_orientation(TORUS, domain) == 1 and field_orientation(-TORUS, domain) == -1
+    assert field_orientation(SPHERE, domain, iso=1e9) == -1  # every sample is below that level
+    assert field_orientation(X, domain) == 1  # a plane: the faces split evenly
+    assert field_scale(-TORUS, domain) == field_scale(TORUS, domain) > 0
+    assert field_scale(const("a1", 0.0) * X, domain) == 1.0  # a zero field has no scale
 
 
 # -- properties over random trees and 10,000 random operations -------------------------------
