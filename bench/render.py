@@ -409,10 +409,16 @@ def case_cold() -> list[Row]:
 _MEMORY_SCRIPT = """
 import resource, tracemalloc, numpy as np, dsr
 def rss(): return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024   # peak so far, bytes
+def now():  # resident now, bytes (Linux); the baseline must not include earlier transient peaks
+    try:
+        return int(open("/proc/self/statm").read().split()[1]) * resource.getpagesize()
+    except OSError:
+        return rss()
 small = dsr.voxelise(lambda x, y, z: x*x + y*y + z*z - 100.0, 16)
 cam = dsr.Camera.fit(small.bounds, 500, 500)
 dsr.render(small, cam, dsr.Scene(lights=(dsr.Light.headlight(),)), iso=0.0)  # load kernels first
-base = rss()
+import gc; gc.collect()
+base = now()
 vol = dsr.voxelise(lambda x, y, z: (np.sqrt(x*x + y*y) - 12.0)**2 + z*z - 25.0, 512)
 after_vox = rss()
 tracemalloc.start()

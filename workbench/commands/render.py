@@ -82,7 +82,8 @@ def register(subparsers) -> None:
                    help="DSR accuracy mode: the paper's linear span test, or the exact trilinear root "
                         "(default: linear)")
     p.add_argument("--samples", type=_positive_int, default=1, metavar="N", help="samples per pixel (default 1)")
-    p.add_argument("--shadows", action="store_true", help="light from a key light above the viewer that casts shadows (instead of the headlight)")
+    p.add_argument("--shadows", action="store_true",
+                   help="light by a key light above the viewer that casts shadows (instead of the headlight)")
     p.add_argument("--domain", type=float, nargs=6, default=None,
                    metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"),
                    help="voxelisation box, overriding the file's domain line (default ±29.5 on each axis)")
