@@ -194,3 +194,15 @@ def test_without_seed_the_printed_seed_repeats_the_run(paper, tmp_path, capsys):
     assert main(["breed", paper, "-o", str(second), "--describe", "m1 m2 c1,2 n", "-q",
                  "--seed", seed]) == 0
     assert first.read_bytes() == second.read_bytes()
+
+
+def test_breeding_figures_example_runs(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("breeding_figures", os.path.join(ROOT, "examples", "breeding_figures.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    pngs = module.figures(str(tmp_path), size=12, grid=8)
+    assert len(pngs) == 3 and all(open(p, "rb").read(8) == b"\x89PNG\r\n\x1a\n" for p in pngs)
+    mutations = files.read_equation_file(tmp_path / "fig6_mutations.txt").equations
+    assert len(mutations) == 16 and len(set(mutations)) > 8
