@@ -16,8 +16,10 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -106,6 +108,25 @@ def voxelise_individual(individual, grid: int = 40):
     return Volume(values, origin=tuple(lo for lo, _ in individual.domain), spacing=spacing)
 
 
+_RENDER_LOCK = threading.Lock()
+
+
+def _render_guard():
+    """A lock around ``dsr.render`` when numba's threading layer cannot take concurrent launches.
+
+    numba's ``workqueue`` layer (used when neither TBB nor OpenMP is available) aborts the process
+    if two threads launch parallel kernels at once; ``omp`` and ``tbb`` are safe.  Which one is
+    used is only known after the first parallel launch, so until then renders take turns.
+    """
+    try:
+        import numba
+
+        layer = numba.threading_layer()
+    except (ImportError, ValueError):  # ValueError: no parallel kernel has run yet
+        return _RENDER_LOCK
+    return _RENDER_LOCK if layer == "workqueue" else contextlib.nullcontext()
+
+
 def frame_camera(volume, iso: float, width: int, height: int | None = None, **fit_kwargs):
     """A camera framing the surface ``volume = iso`` (its transverse cells; the box if none)."""
     from dsr import Camera
@@ -157,7 +178,8 @@ def render_individual(individual, index: int = 0, *, grid: int = 40, size: int =
             volume = voxelise_individual(individual, grid)
         if camera is None:
             camera = frame_camera(volume, individual.iso, w, h)
-        result = dsr.render(volume, camera, iso=individual.iso)
+        with _render_guard():
+            result = dsr.render(volume, camera, iso=individual.iso)
         rgba = _to_rgba(result, camera.height, camera.width)
         error = ""
     except Exception as exc:  # a surface the renderer cannot draw must not stop a generation

@@ -78,3 +78,22 @@ def test_contact_sheet_layout_numbers_and_badges(tmp_path):
         contact_sheet([t.rgba for t in tiles], (1, 3))
     path = write_contact_sheet(tmp_path / "s.png", tiles, title="generation 0")
     assert open(path, "rb").read(4) == b"\x89PNG"
+
+
+def test_render_guard_serialises_only_the_unsafe_threading_layer(monkeypatch):
+    import contextlib
+
+    import numba
+
+    from workbench import generation
+
+    monkeypatch.setattr(numba, "threading_layer", lambda: "workqueue")
+    assert generation._render_guard() is generation._RENDER_LOCK
+    monkeypatch.setattr(numba, "threading_layer", lambda: "omp")
+    assert isinstance(generation._render_guard(), contextlib.nullcontext)
+
+    def not_yet():
+        raise ValueError("Threading layer is not initialized.")
+
+    monkeypatch.setattr(numba, "threading_layer", not_yet)
+    assert generation._render_guard() is generation._RENDER_LOCK
