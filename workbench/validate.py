@@ -258,8 +258,13 @@ def validate(
         "dsr_vs_volume_mapper": compare(ours, mapper, h, background=bg),
         "contour_vs_volume_mapper": compare(contour, mapper, h, background=bg),
     }
-    failures = thresholds.failures(metrics["dsr_vs_contour"], "DSR vs VTK contour")
-    failures += thresholds.failures(metrics["dsr_vs_volume_mapper"], "DSR vs VTK volume mapper")
+    if not (ours.hit_mask.any() or contour.hit_mask.any() or mapper.hit_mask.any()):
+        # Nothing to compare is not agreement: most likely τ lies outside the data's range.
+        lo, hi = float(np.nanmin(volume.values)), float(np.nanmax(volume.values))
+        failures = [f"no surface at τ = {iso:g} in any rendering (values span [{lo:.4g}, {hi:.4g}])"]
+    else:
+        failures = thresholds.failures(metrics["dsr_vs_contour"], "DSR vs VTK contour")
+        failures += thresholds.failures(metrics["dsr_vs_volume_mapper"], "DSR vs VTK volume mapper")
     return ValidationResult(
         source=source, camera=camera, method=method,
         renders={"dsr": ours, "contour": contour, "volume_mapper": mapper},
