@@ -159,6 +159,10 @@ def test_initial_populations(init, tmp_path):
         (["--describe", "q1"], "unknown breeder operation"),
         (["--rank", "1,1"], "repeats"),
         (["--rank", "1", "--describe", "m1"], "either --describe or --rank"),
+        (["--population", "5"], "--population"),
+        (["--grid", "1"], "grid"),
+        (["--spread", "-1"], "spread"),
+        (["--domain", "0", "1", "0", "1", "1", "0"], "min < max"),
     ],
 )
 def test_bad_arguments_are_one_line_errors(paper, tmp_path, capsys, argv, message):

@@ -166,6 +166,17 @@ def _domain(d):
     return domain
 
 
+def write_equations(path, exprs, **options) -> None:
+    """:func:`ga.files.write_equation_file`, a bad grid or domain reported as a one-line error."""
+    from ga import files
+    from workbench.cli import CliError
+
+    try:
+        files.write_equation_file(path, exprs, **options)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+
+
 def _initial(args, rng, seed) -> int:
     from ga import files
     from ga.operators import Limits
@@ -179,8 +190,8 @@ def _initial(args, rng, seed) -> int:
     else:
         exprs = random_population(n, rng, domain=domain, iso=args.iso, limits=limits,
                                   envelope=args.envelope)
-    files.write_equation_file(args.output, exprs, grid=args.grid or DEFAULT_GRID,
-                              domain=None if args.domain is None else domain)
+    write_equations(args.output, exprs, grid=args.grid or DEFAULT_GRID,
+                    domain=None if args.domain is None else domain)
     if not args.quiet:
         print(f"wrote {n} {args.init} equations to {args.output} (seed {seed})")
     return 0
@@ -216,6 +227,8 @@ def run(args) -> int:
 
     if args.describe is not None and args.rank is not None:
         raise CliError("give either --describe or --rank, not both")
+    if args.population is not None and args.rank is None:
+        raise CliError("--population sets the number of children bred from --rank (or made by --init)")
     if args.describe is not None:
         description = [parse_breed_op(t, n_equations=len(equations), path="--describe", line=1) for t in args.describe.split()]
     elif args.rank is not None:
@@ -250,7 +263,7 @@ def run(args) -> int:
         exprs = [simplify(e) for e in exprs]
     n = len(exprs)
     grid = grid if args.grid is None else args.grid
-    files.write_equation_file(args.output, exprs, grid=grid or DEFAULT_GRID, domain=domain)
+    write_equations(args.output, exprs, grid=grid or DEFAULT_GRID, domain=domain)
     if args.lineage:
         record = {"seed": seed, "input": args.file,
                   "children": [dict(c.lineage.to_dict(), index=k) for k, c in enumerate(children, 1)]}

@@ -72,7 +72,10 @@ def run(args) -> int:
     chosen = [equations[r - 1] for r in ranking]
     renumbered = list(range(1, len(chosen) + 1))
     description = describe_ranking(renumbered, args.population or len(equations), params, rng)
-    files.write_breeder_file(args.output, chosen, description)
+    try:
+        files.write_breeder_file(args.output, chosen, description)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
     if not args.quiet:
         counts = parent_counts(description, renumbered)
         shown = ", ".join(f"{r} (now {k}): {c}" for k, (r, c) in enumerate(zip(ranking, counts), 1))
