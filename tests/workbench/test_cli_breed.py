@@ -149,6 +149,8 @@ def test_initial_populations(init, tmp_path):
     out = tmp_path / "gen0.txt"
     assert main(["breed", "--init", init, "--population", "12", "-o", str(out), "--seed", "1", "-q"]) == 0
     assert len(files.read_equation_file(out).equations) == 12
+    if init == "library":
+        assert main(["breed", "--init", init, "-o", str(out), "--spread", "-1"]) == 2
 
 
 @pytest.mark.parametrize(

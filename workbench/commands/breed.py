@@ -184,12 +184,17 @@ def _initial(args, rng, seed) -> int:
 
     domain = _domain(args.domain) if args.domain is not None else DEFAULT_DOMAIN
     n = args.population or 16
-    limits = Limits(max_height=args.max_height, max_size=args.max_size)
-    if args.init == "library":
-        exprs = library_population(n, rng, domain=domain, spread=args.spread, limits=limits)
-    else:
-        exprs = random_population(n, rng, domain=domain, iso=args.iso, limits=limits,
-                                  envelope=args.envelope)
+    from workbench.cli import CliError
+
+    try:
+        limits = Limits(max_height=args.max_height, max_size=args.max_size)
+        if args.init == "library":
+            exprs = library_population(n, rng, domain=domain, spread=args.spread, limits=limits)
+        else:
+            exprs = random_population(n, rng, domain=domain, iso=args.iso, limits=limits,
+                                      envelope=args.envelope)
+    except ValueError as exc:
+        raise CliError(f"--init {args.init}: {exc}") from None
     write_equations(args.output, exprs, grid=args.grid or DEFAULT_GRID,
                     domain=None if args.domain is None else domain)
     if not args.quiet:
