@@ -88,13 +88,14 @@ def _mesh_of(volume, iso: float):
 
 def export_individual(session: Session, gen: int, index: int, directory: str | None = None,
                       grid: int | None = None) -> dict:
-    """Write one individual's mesh (``.ply``), volume (``.vti``) and equation (``.txt``).
+    """Write one individual's mesh (``.ply``), volume (``.vti``) and equation file (``.txt``).
+
+    The equation file is an equation-renderer file (``ga.files``) with the individual's domain,
+    so ``workbench inspect``, ``render`` and ``validate`` take it directly.
 
     Returns ``{"mesh": path, "volume": path, "equation": path}``.  Files are written atomically.
     """
     import tempfile
-
-    from ga.postfix import to_infix, to_postfix
 
     from .atomic import atomic_write_bytes, atomic_write_text
     from .generation import voxelise_individual
@@ -113,14 +114,14 @@ def export_individual(session: Session, gen: int, index: int, directory: str | N
             obj.save(scratch)
             with open(scratch, "rb") as handle:
                 atomic_write_bytes(paths[key], handle.read())
-    constants = " ".join(f"{k}={v!r}" for k, v in ind.expr.constants.items())
-    atomic_write_text(paths["equation"], (
-        f"# generation {gen}, surface {index + 1}{' (' + ind.name + ')' if ind.name else ''}"
-        f"{', made by ' + ind.op if ind.op else ''}\n"
-        f"# f(x, y, z) = {to_infix(ind.expr)}   surface: f = {ind.iso!r}\n"
-        f"# domain {ind.domain}\n"
-        f"{to_postfix(ind.expr)}\n{constants}\n"
-    ))
+    from ga.files import format_equation_file
+
+    from .session import _zero_level
+
+    # An equation-renderer file (the paper's format plus our domain line): `workbench render`,
+    # `workbench inspect` and `workbench validate` read it as it is.
+    atomic_write_text(paths["equation"], format_equation_file(
+        [_zero_level(ind)], grid=grid or session.params.grid, layout=(1, 1), domain=ind.domain))
     return paths
 
 
@@ -588,7 +589,8 @@ class EvolveApp:
         if not self.selection.ranking:
             return self._say("choose a surface to inspect first")
         paths = export_individual(self.session, self.session.current_id, self.selection.ranking[0])
-        cmd = [sys.executable, "-m", "workbench.cli", "inspect", paths["volume"]]
+        cmd = [sys.executable, "-m", "workbench.cli", "inspect", paths["equation"],
+               "--grid", str(max(60, self.session.params.grid)), "--export-dir", os.path.dirname(paths["equation"])]
         self._say("opening " + " ".join(cmd[2:]))
         return subprocess.Popen(cmd)
 

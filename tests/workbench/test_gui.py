@@ -147,8 +147,34 @@ def test_export_chosen_writes_mesh_volume_equation(app, tmp_path):
     mesh = pv.read(written[0]["mesh"])
     volume = pv.read(written[0]["volume"])
     assert mesh.n_points > 100 and volume.dimensions == (16, 16, 16)
-    text = open(written[0]["equation"]).read()
-    assert "xx*" in text and "a1=" in text
+    from ga.files import read_equation_file
+
+    parsed = read_equation_file(written[0]["equation"])
+    assert parsed.equations[0] == app.session.current.individuals[5].expr  # exact round trip
+    assert parsed.domain_of(0) == app.session.current.individuals[5].domain
+
+
+def test_inspect_key_opens_workbench_inspect_on_the_chosen(app, monkeypatch):
+    launched = []
+
+    class FakePopen:
+        def __init__(self, cmd):
+            launched.append(cmd)
+
+    import workbench.gui as gui
+
+    monkeypatch.setattr(gui.subprocess, "Popen", FakePopen)
+    app.key("i")
+    assert launched == [] and "choose" in app.messages[-1]
+    app.mouse_click(*app.centre_of(1))
+    app.key("i")
+    (cmd,) = launched
+    assert cmd[1:4] == ["-m", "workbench.cli", "inspect"] and cmd[4].endswith("gen-0000-002.txt")
+    # The command line is one `workbench inspect` accepts.
+    from workbench.cli import build_parser
+
+    args = build_parser().parse_args(cmd[3:])
+    assert args.command == "inspect" and os.path.exists(args.source)
 
 
 def test_favourite_key_marks_and_persists(app, tmp_path):
