@@ -284,3 +284,13 @@ def test_small_first_generation_grows_to_the_population(tmp_path):
         assert all(lbl.GetVisibility() for lbl in app._labels[:6])
     finally:
         app.plotter.close()
+
+
+def test_evolve_refuses_a_corrupt_session_in_one_line(tmp_path, monkeypatch, capsys):
+    from workbench.cli import main
+
+    monkeypatch.setenv("DISPLAY", ":9999")  # never opened: the session is refused first
+    (tmp_path / SESSION_FILE).write_text('{"format": "dsr-workbench-session", "schema_version": 99}')
+    assert main(["evolve", "--session", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "newer workbench" in err and SESSION_FILE in err
