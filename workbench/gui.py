@@ -57,6 +57,7 @@ KEYS = {
     "q": ("quit", "save and quit"),
 }
 
+_CACHED_GENERATIONS = 8  # generations whose tiles (and volumes) stay in memory
 _CLICK_SLOP = 4  # pixels a press may move and still count as a click, not a drag
 _BADGE_COLOUR = (0.95, 0.62, 0.08)
 _LABEL_COLOUR = (1.0, 1.0, 1.0)
@@ -302,9 +303,6 @@ class EvolveApp:
         """Draw the current generation (rendering it first if it is not cached)."""
         gen = self.session.current
         self.selection = Selection(len(gen), gen.ranking)
-        for actor in self._mesh_actors:
-            if actor is not None:
-                actor.GetProperty()  # keep a reference until removed
         for note in self._notes:
             note.VisibilityOff()
         for i, ren in enumerate(self.renderers):
@@ -316,6 +314,7 @@ class EvolveApp:
         if gen.id not in self.tiles:
             self._render_tiles()
         else:
+            self.tiles[gen.id] = self.tiles.pop(gen.id)  # most recently used last
             for tile in self.tiles[gen.id]:
                 self._set_tile_image(tile)
                 self._set_camera(tile.index, tile.camera)
@@ -343,7 +342,14 @@ class EvolveApp:
             gen.individuals, grid=self.session.params.grid, size=(w, h), cameras=cameras, volumes=volumes,
             workers=self.workers, on_tile=on_tile, progress=self.progress, desc=f"generation {gen.id}",
         )
+        self.tiles.pop(gen.id, None)
         self.tiles[gen.id] = tiles
+        # A bounded cache: volumes are 4·grid³ bytes per surface.  Going back further re-renders.
+        while len(self.tiles) > _CACHED_GENERATIONS:
+            old = next(iter(self.tiles))
+            del self.tiles[old]
+            for key in [k for k in self._meshes if k[0] == old]:
+                del self._meshes[key]
         for message in {t.error for t in tiles if t.error}:
             self.messages.append(message)
         return tiles

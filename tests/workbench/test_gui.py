@@ -294,3 +294,22 @@ def test_evolve_refuses_a_corrupt_session_in_one_line(tmp_path, monkeypatch, cap
     assert main(["evolve", "--session", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "newer workbench" in err and SESSION_FILE in err
+
+
+def test_tile_cache_is_bounded_and_back_re_renders(app, monkeypatch):
+    import workbench.gui as gui
+
+    monkeypatch.setattr(gui, "_CACHED_GENERATIONS", 2)
+    for _ in range(3):
+        app.mouse_click(*app.centre_of(0))
+        app.key("n")
+    assert sorted(app.tiles) == [2, 3]
+    first = app.session.generations[0]
+    app.session.go_to(0)
+    app.show_generation()  # evicted: rendered again, same pictures as a fresh render
+    from workbench.generation import render_generation
+
+    again = render_generation(first.individuals, grid=16, size=(100, 100), progress=False)
+    for a, b in zip(app.tiles[0], again):
+        np.testing.assert_array_equal(a.rgba, b.rgba)
+    assert sorted(app.tiles) == [0, 3]
