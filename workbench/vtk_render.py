@@ -26,6 +26,10 @@ specular power and colour.  Where VTK cannot follow:
 * **Specular highlight** – DSR uses the Blinn half vector; VTK's polygon shader uses the Phong
   reflection vector for scene lights (the same as Blinn for a headlight) and the GPU volume
   mapper its own shading, so highlights differ in size away from the headlight case.
+* **Two-sided lighting in the GPU mapper** – DSR and VTK's polygon shader turn the normal
+  towards the viewer and then take ``max(0, n·L)``; the GPU volume mapper takes ``|n·L|``, so a
+  light behind the surface still lights it.  Only headlight scenes shade alike there (measured:
+  SSIM 0.985 with the default headlight; 0.81 for a light from behind).
 * **Two colours** – ``Material.back_colour`` is not reproduced (VTK's front/back follows the
   triangle winding, not the direction of the ray through the field); nor is a specular colour
   other than white, nor several samples per pixel.

@@ -168,3 +168,56 @@ def test_a_shifted_tau_breaks_the_limits(validation_surfaces):
     delta = 0.1 * vol.min_spacing * 5760.0
     m = compare(dsr.render(vol, cam, iso=delta), theirs, vol.spacing)
     assert m["depth_mean_h"] > 0.016 or m["depth_p95_h"] > 0.05, m
+
+
+SCENES = {
+    # measured SSIM vs the contour: 0.9998, 0.9996, 0.9913 (highlights differ: Blinn vs Phong)
+    # (scene, min SSIM, tolerance of the mean surface colour in grey levels)
+    "directional": (dict(lights=("directional", (-1, 1, -1)), colour=(0.3, 0.6, 0.9), specular=0.0), 0.998, 1.0),
+    "point+head": (dict(lights=("point", (30, -40, 40)), colour=(0.9, 0.75, 0.5), specular=0.0,
+                        background=(0.2, 0.2, 0.3)), 0.998, 1.0),
+    # measured mean colour 3.0 grey levels apart: VTK's Phong lobe is narrower than Blinn's
+    "specular": (dict(lights=("directional", (-1, 1, -1)), colour=(0.9, 0.75, 0.5), specular=0.3), 0.985, 4.0),
+}
+
+
+@pytest.mark.parametrize("case", list(SCENES))
+def test_scene_lights_and_material_carry_over_to_vtk(validation_surfaces, case):
+    """Lights (directional, point + headlight), colour, background reach VTK's polygon path."""
+    spec, min_ssim, colour_tol = SCENES[case]
+    kind, vector = spec["lights"]
+    light = dsr.Light.directional(vector) if kind == "directional" else dsr.Light.point(vector, intensity=0.8)
+    lights = (light,) if kind == "directional" else (light, dsr.Light.headlight(intensity=0.3))
+    scene = dsr.Scene(lights=lights, material=dsr.Material(colour=spec["colour"], specular=spec["specular"]),
+                      background=spec.get("background", (0, 0, 0)))
+    vol = _volume(validation_surfaces, "torus", 60)
+    cam = dsr.auto_camera(vol, 0.0, SIZE, SIZE)
+    ours = dsr.render(vol, cam, scene)
+    theirs = render_contour(vol, cam, 0.0, scene)
+    bg = tuple(int(round(255 * c)) for c in scene.background[:3])
+    m = compare(ours, theirs, vol.spacing, background=bg)
+    assert m["ssim"] >= min_ssim, m
+    # The background and the surface's mean colour match, not only the structure.
+    # (background 0.3 → 76.5 grey levels: VTK truncates, DSR rounds)
+    np.testing.assert_allclose(theirs.rgba[0, 0, :3].astype(int), ours.rgba[0, 0, :3], atol=1)
+    both = ours.hit_mask & theirs.hit_mask
+    np.testing.assert_allclose(theirs.rgba[both, :3].mean(0), ours.rgba[both, :3].mean(0), atol=colour_tol)
+
+
+def test_volume_mapper_depth_is_corrected_for_its_texture_scaling():
+    """The GPU mapper's raw depth image is that of a grid shrunk by one voxel (VTK 9.7); after
+    ``_undo_texture_scaling`` the depth of an anisotropic sphere volume is within the expected
+    half-step of the analytic sphere.  Measured: raw bias 0.25 h; corrected 0.05 h."""
+    vol = dsr.voxelise(lambda x, y, z: x * x + y * y + z * z - 15.0**2, (30, 50, 40),
+                       ((-20, 25), (-22, 21), (-19, 24)))
+    cam = dsr.auto_camera(vol, 0.0, 120, 120, direction=(0.3, -1.0, 0.5))
+    res = render_volume_mapper(vol, cam, 0.0)
+    o, d = cam.rays()
+    b = np.sum(o * d, -1)
+    disc = b * b - (np.sum(o * o, -1) - 15.0**2)
+    t = -b - np.sqrt(np.where(disc > 0, disc, np.nan))
+    truth = cam.depth_of(o + d * t[..., None])
+    ok = res.hit_mask & np.isfinite(truth)
+    err = (res.depth[ok] - truth[ok]) / vol.min_spacing
+    assert ok.sum() > 2500
+    assert 0.0 < err.mean() < 0.12 and np.percentile(np.abs(err), 95) < 0.25, (err.mean(), err.max())
