@@ -126,6 +126,9 @@ def lineage_image(session: Session, gen: int, index: int, *, thumb: int = 110, m
     for link in links:
         cx, cy = centre[link.child]
         label = describe_op(link.op)
+        note = session.individual(*link.child).note
+        if note and note not in ("kept",):
+            label += f"\n{_shorten(note, 34)}"
         for k, parent in enumerate(link.parents):
             if parent not in centre:
                 continue
@@ -145,6 +148,10 @@ def lineage_image(session: Session, gen: int, index: int, *, thumb: int = 110, m
     fig.canvas.draw()
     image = np.asarray(fig.canvas.buffer_rgba()).copy()
     return (image, centre) if return_layout else image
+
+
+def _shorten(text: str, n: int) -> str:
+    return text if len(text) <= n else text[: n - 1] + "\u2026"
 
 
 def _frame(x, y, size, colour):

@@ -90,6 +90,8 @@ class Individual:
     nodes : tuple of int, default: ()
         The tree nodes the operation touched (crossover / mutation points), as the breeder
         reports them.
+    note : str, default: ""
+        What the breeder says happened (``"+ -> *"``, ``"too large: copy of parent 1"``).
     """
 
     expr: Expr
@@ -99,6 +101,7 @@ class Individual:
     op: str = ""
     parents: tuple[int, ...] = ()
     nodes: tuple[int, ...] = ()
+    note: str = ""
 
     def __post_init__(self):
         if not isinstance(self.expr, Expr):
@@ -297,7 +300,7 @@ class Session:
                     if crosses_level(child.expr, first.domain):
                         break
                 individuals.append(Individual(child.expr, first.domain, 0.0, op=line,
-                                              nodes=tuple(child.lineage.nodes)))
+                                              nodes=tuple(child.lineage.nodes), note=child.lineage.note))
                 turn += 1
         return cls(params, seed, [Generation(0, None, individuals)], directory=directory)
 
@@ -634,7 +637,7 @@ def _child_individual(child, parent: Generation, lead: "Individual") -> Individu
     first = parent.individuals[parents[0]] if parents else lead
     name = first.name if lineage.op == "k" else ""
     return Individual(child.expr, first.domain, 0.0, name=name, op=lineage.line, parents=parents,
-                      nodes=tuple(lineage.nodes))
+                      nodes=tuple(lineage.nodes), note=str(getattr(lineage, "note", "") or ""))
 
 
 # --------------------------------------------------------------------------------------------
@@ -659,6 +662,7 @@ def _encode_individual(ind: Individual) -> dict:
         "op": ind.op,
         "parents": list(ind.parents),
         "nodes": list(ind.nodes),
+        "note": ind.note,
     }
 
 
@@ -810,6 +814,7 @@ def _decode_session(text: str, path: str, directory) -> Session:
             individuals.append(Individual(
                 expr, domain, r.read_float(r.get(d, "iso", str, w), f"{w}.iso"),
                 name=r.get(d, "name", str, w), op=r.get(d, "op", str, w), parents=ints[0], nodes=ints[1],
+                note=r.get(d, "note", str, w),
             ))
         parent = g.get("parent") if isinstance(g, dict) else None
         if parent is not None and (not isinstance(parent, int) or isinstance(parent, bool)):
