@@ -12,14 +12,14 @@ Camera
 Scene, Light, Material
     What a render simulates (``dsr.scene``).
 render, RenderResult
-    The ray caster (``dsr.render``).
+    The ray caster (``dsr.rendering``).
 transverse_cells, transverse_bounds, auto_camera
     Where the surface is, and cameras framed on it (``dsr.framing``).
 """
 
 from .camera import Camera
 from .framing import auto_camera, transverse_bounds, transverse_cells
-from .render import RenderResult, render
+from .rendering import RenderResult, render
 from .scene import Light, Material, Scene
 from .volume import DEFAULT_DOMAIN, Volume, voxelise
 

@@ -48,7 +48,8 @@ LIGHT_DIRECTIONAL = 1
 LIGHT_POINT = 2
 
 _INF = np.inf
-_BISECT_STEPS = 30  # s in [0, 1] to ~1e-9: far below any interpolation error
+_ROOT_STEPS = 60  # Illinois needs ~6-10; the cap only guards against pathological brackets
+_ROOT_TOL = 1e-10  # in s in [0, 1]: far below any interpolation error
 
 
 # ------------------------------------------------------------------------------------------------
@@ -124,7 +125,7 @@ def _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw
     Restricted to a line the trilinear interpolant is a cubic ``g(s) = A s^3 + B s^2 + C s + D``
     (Parker et al. 1998; Marmitt et al. 2004).  Its extrema split [0, 1] into at most three
     monotone pieces; the first piece whose ends lie on different sides of ``iso`` ("above" means
-    ``> iso``, as in equation 1) holds the first crossing, found by bisection.  Returns -1.0 when
+    ``> iso``, as in equation 1) holds the first crossing, refined by Illinois regula falsi.  Returns -1.0 when
     there is no crossing, -2.0 when the coefficients are not finite (an infinite voxel).
     """
     k1 = c100 - c000
@@ -178,17 +179,34 @@ def _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw
             continue
         ghi = ((A * hi + B) * hi + C) * hi + D
         if (glo > 0.0) != (ghi > 0.0):
+            # Illinois regula falsi on the monotone bracket: superlinear, and it keeps the
+            # bracket (so it can never leave the piece or miss the first root).
             a = lo
             b = hi
             ga = glo
-            for _ in range(_BISECT_STEPS):
+            gb = ghi
+            side = 0
+            for _ in range(_ROOT_STEPS):
                 m = 0.5 * (a + b)
+                if gb != ga:
+                    m2 = (a * gb - b * ga) / (gb - ga)
+                    if a < m2 < b:
+                        m = m2
                 gm = ((A * m + B) * m + C) * m + D
                 if (gm > 0.0) == (ga > 0.0):
                     a = m
                     ga = gm
+                    if side == -1:
+                        gb *= 0.5
+                    side = -1
                 else:
                     b = m
+                    gb = gm
+                    if side == 1:
+                        ga *= 0.5
+                    side = 1
+                if b - a < _ROOT_TOL:
+                    break
             return 0.5 * (a + b)
         lo = hi
         glo = ghi
@@ -199,13 +217,17 @@ def _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw
 # Traversal
 # ------------------------------------------------------------------------------------------------
 @njit()
-def cast(values, cand, block, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
+def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
          ox, oy, oz, dx, dy, dz, tlimit, iso, exact):
     """March one ray (index space) through the cells; return its first surface hit.
 
+    ``flat`` is the volume's Fortran-order buffer (voxel ``(i, j, k)`` at ``i + nx*j + nxy*k``)
+    and ``cand`` the Fortran-order buffer of the per-block candidate flags (``nbx`` blocks along
+    x, ``nbxy`` per z-layer): one index computation per cell instead of eight.
+
     ``[ilo, ihi]`` is the box, in voxel coordinates, of the blocks that may hold the surface
-    (rays that miss it are culled at once).  Cells of blocks whose voxel range excludes ``iso``
-    (``cand == 0``) are crossed a whole block at a time.
+    (rays that miss it are culled at once).  Cells of blocks (``2**shift`` cells a side) whose
+    voxel range excludes ``iso`` (``cand == 0``) are crossed a whole block at a time.
 
     Returns ``(t, i, j, k, cells, transverse, blocks)``: ray parameter of the hit (``inf`` for
     none), the hit cell, and the work done.
@@ -271,48 +293,33 @@ def cast(values, cand, block, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
     j = min(max(int(math.floor(oy + t0 * dy)), ilo1), ihi1 - 1)
     k = min(max(int(math.floor(oz + t0 * dz)), ilo2), ihi2 - 1)
     tcur = t0
+    # Offsets from a cell index to its exit plane on each axis (1 going up, 0 going down).
+    offx = 1 if sx > 0 else 0
+    offy = 1 if sy > 0 else 0
+    offz = 1 if sz > 0 else 0
+    # Parameters of the next cell boundary on each axis.  Each is recomputed from the index when
+    # that axis steps (never accumulated), so long rays do not drift.
+    tx = (i + offx - ox) * ix if sx != 0 else _INF
+    ty = (j + offy - oy) * iy if sy != 0 else _INF
+    tz = (k + offz - oz) * iz if sz != 0 else _INF
     # Every iteration moves at least one index one step in the ray's direction and no index
     # backwards, so this bound can never cut a ray short – and no loop can be endless.
     nsteps = (ihi0 - ilo0) + (ihi1 - ilo1) + (ihi2 - ilo2) + 3
     for _ in range(nsteps):
-        # Parameters of the next cell boundary on each axis, always recomputed from the index
-        # (no accumulated increments, so no drift on long rays).
-        tx = _INF
-        if sx > 0:
-            tx = (i + 1 - ox) * ix
-        elif sx < 0:
-            tx = (i - ox) * ix
-        ty = _INF
-        if sy > 0:
-            ty = (j + 1 - oy) * iy
-        elif sy < 0:
-            ty = (j - oy) * iy
-        tz = _INF
-        if sz > 0:
-            tz = (k + 1 - oz) * iz
-        elif sz < 0:
-            tz = (k - oz) * iz
-
-        a = i // block
-        b = j // block
-        c = k // block
-        if cand[a, b, c] == 0:
+        a = i >> shift
+        b = j >> shift
+        c = k >> shift
+        if cand[a + nbx * b + nbxy * c] == 0:
             # Cross the whole block: find where the ray leaves it.
             bx = _INF
-            if sx > 0:
-                bx = ((a + 1) * block - ox) * ix
-            elif sx < 0:
-                bx = (a * block - ox) * ix
+            if sx != 0:
+                bx = (((a + offx) << shift) - ox) * ix
             by = _INF
-            if sy > 0:
-                by = ((b + 1) * block - oy) * iy
-            elif sy < 0:
-                by = (b * block - oy) * iy
+            if sy != 0:
+                by = (((b + offy) << shift) - oy) * iy
             bz = _INF
-            if sz > 0:
-                bz = ((c + 1) * block - oz) * iz
-            elif sz < 0:
-                bz = (c * block - oz) * iz
+            if sz != 0:
+                bz = (((c + offz) << shift) - oz) * iz
             texit = min(bx, by, bz)
             blocks += 1
             if not (texit < t1):
@@ -321,63 +328,57 @@ def cast(values, cand, block, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
                 texit = tcur
             # Non-exit axes: the cell containing the exit point, kept inside this block and never
             # behind the current cell, so progress stays monotone.
-            ni = i
-            nj = j
-            nk = k
-            if sx != 0:
-                p = int(math.floor(ox + texit * dx))
-                if sx > 0:
-                    ni = min(max(p, i), min((a + 1) * block, ihi0) - 1)
-                else:
-                    ni = max(min(p, i), max(a * block, ilo0))
-            if sy != 0:
-                p = int(math.floor(oy + texit * dy))
-                if sy > 0:
-                    nj = min(max(p, j), min((b + 1) * block, ihi1) - 1)
-                else:
-                    nj = max(min(p, j), max(b * block, ilo1))
-            if sz != 0:
-                p = int(math.floor(oz + texit * dz))
-                if sz > 0:
-                    nk = min(max(p, k), min((c + 1) * block, ihi2) - 1)
-                else:
-                    nk = max(min(p, k), max(c * block, ilo2))
+            if sx > 0:
+                i = min(max(int(math.floor(ox + texit * dx)), i), min((a + 1) << shift, ihi0) - 1)
+            elif sx < 0:
+                i = max(min(int(math.floor(ox + texit * dx)), i), max(a << shift, ilo0))
+            if sy > 0:
+                j = min(max(int(math.floor(oy + texit * dy)), j), min((b + 1) << shift, ihi1) - 1)
+            elif sy < 0:
+                j = max(min(int(math.floor(oy + texit * dy)), j), max(b << shift, ilo1))
+            if sz > 0:
+                k = min(max(int(math.floor(oz + texit * dz)), k), min((c + 1) << shift, ihi2) - 1)
+            elif sz < 0:
+                k = max(min(int(math.floor(oz + texit * dz)), k), max(c << shift, ilo2))
             # Exit axis (ties: x, then y, then z; the other tied axis steps next iteration).
             if bx <= by and bx <= bz:
-                ni = (a + 1) * block if sx > 0 else a * block - 1
+                i = ((a + 1) << shift) if sx > 0 else (a << shift) - 1
             elif by <= bz:
-                nj = (b + 1) * block if sy > 0 else b * block - 1
+                j = ((b + 1) << shift) if sy > 0 else (b << shift) - 1
             else:
-                nk = (c + 1) * block if sz > 0 else c * block - 1
-            i = ni
-            j = nj
-            k = nk
+                k = ((c + 1) << shift) if sz > 0 else (c << shift) - 1
             tcur = texit
             if i < ilo0 or i >= ihi0 or j < ilo1 or j >= ihi1 or k < ilo2 or k >= ihi2:
                 return _INF, -1, -1, -1, cells, trans, blocks
+            if sx != 0:
+                tx = (i + offx - ox) * ix
+            if sy != 0:
+                ty = (j + offy - oy) * iy
+            if sz != 0:
+                tz = (k + offz - oz) * iz
             continue
 
         tnext = min(tx, ty, tz, t1)
         if tnext < tcur:
             tnext = tcur
         cells += 1
-        c000 = values[i, j, k]
-        c100 = values[i + 1, j, k]
-        c010 = values[i, j + 1, k]
-        c110 = values[i + 1, j + 1, k]
-        c001 = values[i, j, k + 1]
-        c101 = values[i + 1, j, k + 1]
-        c011 = values[i, j + 1, k + 1]
-        c111 = values[i + 1, j + 1, k + 1]
-        # Equation 1: count voxels above iso; NaN voxels make the cell non-transverse.
-        nabove = 0
-        nbelow = 0
-        for cv in (c000, c100, c010, c110, c001, c101, c011, c111):
-            if cv > iso:
-                nabove += 1
-            elif cv <= iso:
-                nbelow += 1
-        if nabove > 0 and nbelow > 0 and nabove + nbelow == 8:
+        base = i + nx * j + nxy * k
+        c000 = flat[base]
+        c100 = flat[base + 1]
+        c010 = flat[base + nx]
+        c110 = flat[base + nx + 1]
+        c001 = flat[base + nxy]
+        c101 = flat[base + nxy + 1]
+        c011 = flat[base + nxy + nx]
+        c111 = flat[base + nxy + nx + 1]
+        # Equation 1: count the voxels above iso.  NaN counts as not above, so a cell with a
+        # NaN voxel is caught by the explicit check of the (rare) mixed cells.
+        nabove = (int(c000 > iso) + int(c100 > iso) + int(c010 > iso) + int(c110 > iso)
+                  + int(c001 > iso) + int(c101 > iso) + int(c011 > iso) + int(c111 > iso))
+        if 0 < nabove < 8 and not (
+            math.isnan(c000) or math.isnan(c100) or math.isnan(c010) or math.isnan(c110)
+            or math.isnan(c001) or math.isnan(c101) or math.isnan(c011) or math.isnan(c111)
+        ):
             trans += 1
             # Entry alpha and exit beta on the cell's facets, in cell-local coordinates.
             au = _clamp01(ox + tcur * dx - i)
@@ -407,14 +408,17 @@ def cast(values, cand, block, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
             i += sx
             if i < ilo0 or i >= ihi0:
                 return _INF, -1, -1, -1, cells, trans, blocks
+            tx = (i + offx - ox) * ix
         elif ty <= tz:
             j += sy
             if j < ilo1 or j >= ihi1:
                 return _INF, -1, -1, -1, cells, trans, blocks
+            ty = (j + offy - oy) * iy
         else:
             k += sz
             if k < ilo2 or k >= ihi2:
                 return _INF, -1, -1, -1, cells, trans, blocks
+            tz = (k + offz - oz) * iz
         tcur = tnext
     return _INF, -1, -1, -1, cells, trans, blocks
 
@@ -463,7 +467,7 @@ def normal_at(values, i, j, k, u, v, w, hx, hy, hz):
 # The image kernel
 # ------------------------------------------------------------------------------------------------
 @njit(parallel=True)
-def render_image(values, cand, block, box, origin, spacing, cam, offsets, weights, iso, exact,
+def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam, offsets, weights, iso, exact,
                  lights, material, background, shadow_bias, want_rgba, want_normals,
                  rows, rgba, depth, normals, hit, counters):
     """Render every pixel; rows are handed out in the order ``rows`` (interleaved by the caller
@@ -479,6 +483,8 @@ def render_image(values, cand, block, box, origin, spacing, cam, offsets, weight
     """
     H = depth.shape[0]
     W = depth.shape[1]
+    nx = values.shape[0]
+    nxy = values.shape[0] * values.shape[1]
     nsamp = weights.shape[0]
     per_pixel = offsets.shape[0] > 1
     nlights = lights.shape[0]
@@ -494,6 +500,11 @@ def render_image(values, cand, block, box, origin, spacing, cam, offsets, weight
     hx = spacing[0]
     hy = spacing[1]
     hz = spacing[2]
+    ihx = 1.0 / hx
+    ihy = 1.0 / hy
+    ihz = 1.0 / hz
+    sw = 2.0 / W
+    sh = 2.0 / H
     ex = cam[0]
     ey = cam[1]
     ez = cam[2]
@@ -524,8 +535,8 @@ def render_image(values, cand, block, box, origin, spacing, cam, offsets, weight
             for s in range(nsamp):
                 wgt = weights[s]
                 po = pix if per_pixel else 0
-                uu = (col + offsets[po, s, 0]) * (2.0 / W) - 1.0
-                vv = 1.0 - (row + offsets[po, s, 1]) * (2.0 / H)
+                uu = (col + offsets[po, s, 0]) * sw - 1.0
+                vv = 1.0 - (row + offsets[po, s, 1]) * sh
                 rx = uu * cam[6] + vv * cam[9]
                 ry = uu * cam[7] + vv * cam[10]
                 rz = uu * cam[8] + vv * cam[11]
@@ -543,15 +554,15 @@ def render_image(values, cand, block, box, origin, spacing, cam, offsets, weight
                     wdx = fx + rx
                     wdy = fy + ry
                     wdz = fz + rz
-                    nrm = math.sqrt(wdx * wdx + wdy * wdy + wdz * wdz)
-                    wdx /= nrm
-                    wdy /= nrm
-                    wdz /= nrm
+                    inrm = 1.0 / math.sqrt(wdx * wdx + wdy * wdy + wdz * wdz)
+                    wdx *= inrm
+                    wdy *= inrm
+                    wdz *= inrm
                 n_rays += 1
                 t, ci, cj, ck, nc, nt, nb = cast(
-                    values, cand, block, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
-                    (wox - ox0) / hx, (woy - oy0) / hy, (woz - oz0) / hz,
-                    wdx / hx, wdy / hy, wdz / hz, _INF, iso, exact)
+                    flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
+                    (wox - ox0) * ihx, (woy - oy0) * ihy, (woz - oz0) * ihz,
+                    wdx * ihx, wdy * ihy, wdz * ihz, _INF, iso, exact)
                 n_cells += nc
                 n_trans += nt
                 n_blocks += nb
@@ -581,9 +592,9 @@ def render_image(values, cand, block, box, origin, spacing, cam, offsets, weight
                 gx_w = wox + t * wdx
                 gy_w = woy + t * wdy
                 gz_w = woz + t * wdz
-                lu = _clamp01((gx_w - ox0) / hx - ci)
-                lv = _clamp01((gy_w - oy0) / hy - cj)
-                lw = _clamp01((gz_w - oz0) / hz - ck)
+                lu = _clamp01((gx_w - ox0) * ihx - ci)
+                lv = _clamp01((gy_w - oy0) * ihy - cj)
+                lw = _clamp01((gz_w - oz0) * ihz - ck)
                 gx, gy, gz = normal_at(values, ci, cj, ck, lu, lv, lw, hx, hy, hz)
                 n_normals += 1
                 gl = math.sqrt(gx * gx + gy * gy + gz * gz)
@@ -653,9 +664,9 @@ def render_image(values, cand, block, box, origin, spacing, cam, offsets, weight
                         szw = gz_w + shadow_bias * nz_
                         n_shadow += 1
                         st, _i, _j, _k, nc, nt, nb = cast(
-                            values, cand, block, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
-                            (sxw - ox0) / hx, (syw - oy0) / hy, (szw - oz0) / hz,
-                            lx / hx, ly / hy, lz / hz, dist, iso, exact)
+                            flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
+                            (sxw - ox0) * ihx, (syw - oy0) * ihy, (szw - oz0) * ihz,
+                            lx * ihx, ly * ihy, lz * ihz, dist, iso, exact)
                         n_cells += nc
                         n_trans += nt
                         n_blocks += nb

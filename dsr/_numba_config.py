@@ -25,6 +25,13 @@ PARALLEL = dict(JIT, parallel=True)
 prange = numba.prange
 
 
-def njit(parallel: bool = False):
-    """``numba.njit`` with the project's flags (``parallel=True`` adds the thread pool)."""
-    return numba.njit(**(PARALLEL if parallel else JIT))
+def njit(parallel: bool = False, inline: bool = False):
+    """``numba.njit`` with the project's flags (``parallel=True`` adds the thread pool).
+
+    ``inline=True`` inlines the function into its callers at numba-IR level: for the ray march
+    this saves the reference counting of the array arguments on every call (~25 ns per ray).
+    """
+    flags = dict(PARALLEL if parallel else JIT)
+    if inline:
+        flags["inline"] = "always"
+    return numba.njit(**flags)

@@ -5,7 +5,27 @@ from __future__ import annotations
 import numpy as np
 
 import dsr
+from dsr import _kernels
 from dsr._reference import render_reference
+from dsr.rendering import _acceleration
+
+
+def kernel_cast(values, o, d, iso, exact=False, block=4, cand=None, box=None, tlimit=np.inf):
+    """The kernel's ray march for one index-space ray: ``(t, cells_visited)``.
+
+    ``cand``/``box`` default to what ``dsr.render`` computes; pass them to force the blocks."""
+    values = np.asfortranarray(values)
+    if cand is None:
+        cand, box = _acceleration(values, iso, block)
+        if box is None:
+            return np.inf, 0
+    cand = np.asfortranarray(cand)
+    nx, ny, _ = values.shape
+    t, *_cell, cells, trans, blocks = _kernels.cast(
+        values.ravel(order="F"), nx, nx * ny, cand.ravel(order="F"), cand.shape[0],
+        cand.shape[0] * cand.shape[1], block.bit_length() - 1, *box,
+        *map(float, o), *map(float, d), tlimit, iso, exact)
+    return t, cells
 
 
 def random_volume(seed: int, shape=(6, 5, 7), dtype=np.float64, origin=(-1.0, 0.5, 2.0),

@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 
 import dsr
-from dsr import _kernels
 from dsr._reference import cast_reference
-from dsr.render import _acceleration
+from dsr_testing import kernel_cast
 
 R = 20.0
 
@@ -97,12 +96,11 @@ def saddle_cell():
 
 def test_exact_finds_the_double_crossing_linear_misses():
     values = saddle_cell()
-    cand, box = _acceleration(values, 0.0, 4)
     o, d = (-1.0, 2.0, 0.5), (1.0, -1.0, 0.0)  # enters the cell at (0, 1) at t = 1
     s_true = (8.0 - np.sqrt(32.0)) / 16.0
     results = {}
     for exact in (False, True):
-        t, *_ = _kernels.cast(values, cand, 4, *box, *o, *d, np.inf, 0.0, exact)
+        t, _ = kernel_cast(values, o, d, 0.0, exact)
         t_ref, _ = cast_reference(values, o, d, 0.0, exact)
         results[exact] = t
         assert (np.isinf(t) and np.isinf(t_ref)) or t == pytest.approx(t_ref, abs=1e-9)

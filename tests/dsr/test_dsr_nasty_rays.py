@@ -8,22 +8,10 @@ import numpy as np
 import pytest
 
 import dsr
-from dsr import _kernels
 from dsr._reference import _segments, cast_reference
-from dsr.render import _acceleration
-from dsr_testing import assert_matches_reference, random_volume
+from dsr_testing import assert_matches_reference, kernel_cast, random_volume
 
 N = 6  # grid of N³ voxels, index space [0, N-1]³
-
-
-def kernel_cast(values, o, d, iso, exact=False, block=4, cand=None, box=None, tlimit=np.inf):
-    if cand is None:
-        cand, box = _acceleration(values, iso, block)
-        if box is None:
-            return np.inf, 0
-    t, *_cell, cells, trans, blocks = _kernels.cast(
-        values, cand, block, *box, *map(float, o), *map(float, d), tlimit, iso, exact)
-    return t, cells
 
 
 def bump(*centers, n=N):

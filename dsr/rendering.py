@@ -18,7 +18,8 @@ __all__ = ["render", "RenderResult", "OUTPUTS", "METHODS", "BLOCK_SIZE"]
 OUTPUTS = ("rgba", "depth", "normals", "hit_mask")
 #: Accuracy modes of ``render(method=...)``.
 METHODS = ("linear", "exact")
-#: Edge, in cells, of the blocks whose voxel min/max lets empty space be crossed in one step.
+#: Edge, in cells, of the blocks whose voxel min/max lets empty space be crossed in one step
+#: (a power of two: the kernel finds a cell's block by a shift).
 BLOCK_SIZE = 4
 
 _COUNTER_NAMES = (
@@ -135,6 +136,8 @@ def _acceleration(values: np.ndarray, iso: float, block: int):
     """
     from . import _kernels
 
+    if block < 1 or block & (block - 1):
+        raise ValueError(f"block size must be a power of two, got {block}")
     bmin, bmax = _kernels.block_minmax(values, block)
     cand = ((bmin <= iso) & (bmax > iso)).astype(np.uint8)
     occupied = np.nonzero(cand)
@@ -289,7 +292,8 @@ def render(
 
         rows = _interleaved_rows(H, numba.get_num_threads())
         _kernels.render_image(
-            values, cand, BLOCK_SIZE, box,
+            values, values.ravel(order="K"), cand.ravel(order="F"), cand.shape[0],
+            cand.shape[0] * cand.shape[1], BLOCK_SIZE.bit_length() - 1, box,
             np.asarray(volume.origin, np.float64), np.asarray(volume.spacing, np.float64),
             cam, np.ascontiguousarray(offsets, np.float64), weights.astype(np.float64),
             iso, method == "exact", _light_table(scene), _material_array(scene), background,
