@@ -295,7 +295,8 @@ def volume_mapper_plotter(
 
     prop = vtk.vtkVolumeProperty()
     prop.GetIsoSurfaceValues().SetValue(0, iso)
-    lo, hi = float(np.nanmin(volume.values)), float(np.nanmax(volume.values))
+    finite = volume.values[np.isfinite(volume.values)]
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (iso, iso)
     lo, hi = min(lo, iso) - 1.0, max(hi, iso) + 1.0
     opacity = vtk.vtkPiecewiseFunction()  # opaque everywhere: the iso test alone decides a hit
     opacity.AddPoint(lo, 1.0)

@@ -261,3 +261,33 @@ def test_dsr_depth_agrees_with_vtk_depth_buffer_for_the_same_view():
     ok = both & np.isfinite(truth)
     assert np.abs(theirs.depth[ok] - truth[ok]).mean() / h < 0.1
     assert math.isclose(float(np.nanmin(theirs.depth)), float(np.nanmin(truth)), abs_tol=0.2 * h)
+
+
+def test_vtk_renders_of_a_volume_without_surface():
+    """No crossing at τ: both VTK paths return an empty hit mask over the background."""
+    from workbench.vtk_render import render_volume_mapper
+
+    vol = dsr.voxelise(lambda x, y, z: x * x + y * y + z * z + 1.0, 16, ((-1, 1),) * 3)
+    cam = dsr.auto_camera(vol, 0.0, 48, 40)
+    scene = dsr.Scene(background=(0.2, 0.4, 0.6))
+    for res in (render_contour(vol, cam, 0.0, scene), render_volume_mapper(vol, cam, 0.0, scene)):
+        assert res.rgba.shape == (40, 48, 4) and not res.hit_mask.any()
+        assert np.isnan(res.depth).all() and np.isnan(res.normals).all()
+        np.testing.assert_allclose(res.rgba[..., :3].reshape(-1, 3).mean(0), (51, 102, 153), atol=1)
+    all_nan = Volume(np.full((4, 4, 4), np.nan))
+    cam = Camera(position=(10, 10, 10), focal_point=(1.5, 1.5, 1.5), width=16, height=16)
+    assert not render_volume_mapper(all_nan, cam, 0.0).hit_mask.any()
+
+
+def test_loading_npy_needs_no_vtk(tmp_path):
+    """Issue 2 part 8: .npy volumes load without VTK (checked in a fresh interpreter)."""
+    import subprocess
+    import sys
+
+    np.save(tmp_path / "v.npy", np.zeros((3, 4, 5)))
+    code = ("import sys; from workbench.volume_io import load_volume; "
+            f"v = load_volume({str(tmp_path / 'v.npy')!r}); "
+            "assert v.shape == (3, 4, 5); "
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('vtk', 'vtkmodules', 'pyvista')]; "
+            "assert not bad, bad")
+    subprocess.run([sys.executable, "-c", code], check=True)
