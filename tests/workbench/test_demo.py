@@ -81,3 +81,14 @@ def test_demo_command(tmp_path, capsys, monkeypatch):
             assert os.path.exists(line.strip()), line
     assert main(["demo", "-o", str(out), "--interactive"]) == 2
     assert "no display" in capsys.readouterr().err
+
+
+def test_breed_session_example_runs(tmp_path, capsys):
+    import runpy
+
+    path = os.path.join(os.path.dirname(__file__), "..", "..", "examples", "breed_session.py")
+    module = runpy.run_path(path)
+    assert module["main"](["--out", str(tmp_path), "--generations", "1"]) == 0
+    session = Session.load(tmp_path)
+    assert len(session.generations) == 2 and session.favourites
+    assert (tmp_path / "lineage.png").exists() and (tmp_path / "generations" / "gen-0001.png").exists()
