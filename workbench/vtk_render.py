@@ -23,13 +23,15 @@ specular power and colour.  Where VTK cannot follow:
 
 * **Shadows** – neither path casts them (``vtkShadowMapPass`` works on polygons only and with a
   different, map-based algorithm); comparisons are made with shadows off.
-* **Specular highlight** – DSR uses the Blinn half vector; VTK's polygon shader uses the Phong
-  reflection vector for scene lights (the same as Blinn for a headlight) and the GPU volume
-  mapper its own shading, so highlights differ in size away from the headlight case.
+* **Specular highlight** – DSR uses the Blinn half vector; VTK's shaders shape their lobes
+  differently away from the headlight case (measured with a directional light and specular 0.3
+  on the torus: SSIM 0.991 against the contour, mean surface colour 3 grey levels apart, against
+  SSIM 0.9998 with specular off).
 * **Two-sided lighting in the GPU mapper** – DSR and VTK's polygon shader turn the normal
-  towards the viewer and then take ``max(0, n·L)``; the GPU volume mapper takes ``|n·L|``, so a
-  light behind the surface still lights it.  Only headlight scenes shade alike there (measured:
-  SSIM 0.985 with the default headlight; 0.81 for a light from behind).
+  towards the viewer and then take ``max(0, n·L)``.  The GPU volume mapper's image does not
+  change when a light's direction is reversed (measured), i.e. it shades with ``|n·L|`` and a
+  light behind the surface still lights it.  Only headlight scenes shade alike there (SSIM
+  0.985 with the default headlight; 0.81 for a directional light from behind).
 * **Two colours** – ``Material.back_colour`` is not reproduced (VTK's front/back follows the
   triangle winding, not the direction of the ray through the field); nor is a specular colour
   other than white, nor several samples per pixel.
