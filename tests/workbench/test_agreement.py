@@ -9,8 +9,8 @@ Why the references differ at all
 --------------------------------
 * Flying edges interpolates f linearly along cube *edges* and fills each cube with flat
   triangles; DSR (``exact``) hits the trilinear interpolant inside the cube and ``linear`` its
-  bilinear facet values joined by a line.  On curved surfaces the triangles cut chords: the
-  mean depth difference falls like h² relative to the surface's curvature radius (torus:
+  bilinear facet values joined by a line.  On curved surfaces the triangles cut chords, an
+  error of order h²/R for curvature radius R – linear in h when quoted in units of h (torus:
   0.037 h at 20³ → 0.005 h at 120³).
 * For separable quadrics (sphere, the paper's hyperboloid 3x² + 2y² − 0.9z² + 1) the trilinear
   interpolant of a sum of one-variable terms is a sum of piecewise-linear terms, i.e. *planar
@@ -22,15 +22,20 @@ Why the references differ at all
 
 The heart's crease
 ------------------
-The paper's heart −(2x² + y² + z² − 1)³ − x²z³/10 − y²z³ has a crease where its two lobes meet
-and a cusp at its tip: there f's gradient vanishes (f ≈ −(…)³ has a triple root), so f is flat
-across the surface, the cells straddling the crease hold *two* sheets of the surface, and linear
-interpolation on a coarse grid places the crease differently along edges (flying edges) than
-along the ray (DSR) – DSR ``linear`` also misses a ray that enters and leaves the surface in one
-cell.  Normals, computed from the vanishing gradient, are least reliable exactly there.  The
-result is the heart's lower IoU at 20³ (0.990 here at 200×200; the prototype's 0.992 at
-500×500) that improves with the grid (0.9996 at 120³); the mean normal angle (1.5° at 20³) is
-dominated by crease pixels.
+The paper's heart f = −(2x² + y² + z² − 1)³ − x²z³/10 − y²z³ is not a smooth surface
+everywhere.  Near the z axis, f = 0 reads A = −(x²/10 + y²)^(1/3) · z with A = 2x² + y² + z² − 1:
+a cube root, so the surface has a *crease* – the notch between the two lobes at (0, 0, −1) – and a
+cusp at its tip (0, 0, 1), and around them the lobes curve with radii of about three voxels at
+20³ (h = 0.158).  Cells there hold several crossings of the surface; flying edges resolves them
+with its fixed case table, DSR ``linear`` with the facet span test of equation 2 (which misses a
+ray that enters and leaves the surface in one cell), so silhouettes and depths part at the
+notch, the tip and along the tight flanks of the lobes: IoU 0.990 at 20³ (200² and 500²; the
+prototype's 0.992), 0.996 at 40³, 0.9996 at 120³ – a resolution effect that vanishes with h.
+Separately, ∇f = 0 on the whole ring z = 0, A = 0 (every term of ∇f carries A² or z²): the
+normals from voxel differences are unreliable there and every renderer shows a dark line
+across the heart's middle, but they share the same voxel gradients, so the ring adds nothing
+to the disagreement (measured: mean normal angle 1.47° within |z| < 0.15 against 1.58°
+elsewhere).
 """
 
 from __future__ import annotations
