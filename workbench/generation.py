@@ -144,6 +144,15 @@ def frame_camera(volume, iso: float, width: int, height: int | None = None, **fi
     return Camera.fit(bounds, width, height, **fit_kwargs)
 
 
+def _tile_scene():
+    """dsr's default scene on the workbench's background colour (the GUI's, the sheets')."""
+    from dataclasses import replace
+
+    import dsr
+
+    return replace(dsr.Scene(), background=tuple(c / 255 for c in BACKGROUND) + (1.0,))
+
+
 def _to_rgba(result, height: int, width: int) -> np.ndarray:
     rgba = np.asarray(getattr(result, "rgba", result))
     if rgba.shape != (height, width, 4) or rgba.dtype != np.uint8:
@@ -179,7 +188,7 @@ def render_individual(individual, index: int = 0, *, grid: int = 40, size: int =
         if camera is None:
             camera = frame_camera(volume, individual.iso, w, h)
         with _render_guard():
-            result = dsr.render(volume, camera, iso=individual.iso)
+            result = dsr.render(volume, camera, _tile_scene(), iso=individual.iso)
         rgba = _to_rgba(result, camera.height, camera.width)
         error = ""
     except Exception as exc:  # a surface the renderer cannot draw must not stop a generation

@@ -123,7 +123,7 @@ def test_toggle_mesh_view_and_help_and_lineage(app, tmp_path):
     assert all(a is not None and a.GetVisibility() for a in app._mesh_actors[:6])
     mesh_view = app.screenshot()
     # The mesh shows the same surface where DSR did: the silhouettes agree closely.
-    lit_dsr, lit_mesh = base.max(axis=2) > 50, mesh_view.max(axis=2) > 50
+    lit_dsr, lit_mesh = base.max(axis=2) > 70, mesh_view.max(axis=2) > 70
     assert (lit_dsr & lit_mesh).sum() / max(1, (lit_dsr | lit_mesh).sum()) > 0.8
     app.key("t")
     assert app.mode == "dsr" and not any(a.GetVisibility() for a in app._mesh_actors[:6])
