@@ -91,37 +91,15 @@ class Source:
     domain: object | None = None
 
 
-# A few paper surfaces, used only while ga.library is not importable (its owner is writing it).
-_FALLBACK_LIBRARY = {
-    "torus": ("xx*yy*+zz*+a1a1*a2a2*+-xx*yy*+zz*+a1a1*a2a2*+-*a3a1*a1*a2a2*zz*-*-",
-              {"a1": 12.0, "a2": 5.0, "a3": 4.0}, None),
-    "heart": ("a0a1xx**yy*+zz*+a2-a3^-a4xx*zz*z***-yy*zz*z**-",
-              {"a0": 0.0, "a1": 2.0, "a2": 1.0, "a3": 3.0, "a4": 0.1},
-              ((-1.5, 1.5), (-1.5, 1.5), (-1.5, 1.5))),
-    "sphere": ("xx*yy*+zz*+a1-", {"a1": 225.0}, None),
-    "hyperboloid": ("xx*a0*yy*a1*+zz*a2*-a3+", {"a0": 3.0, "a1": 2.0, "a2": 0.9, "a3": 1.0},
-                    ((-4.0, 4.0), (-4.0, 4.0), (-4.0, 4.0))),
-}
-
-
 def _library(name: str):
-    """(expr, domain, iso, description) of a library surface, or None."""
-    try:
-        from ga import library
-    except ImportError:
-        library = None
-    if library is not None:
-        try:
-            surface = library.get(name)
-        except (KeyError, ValueError, LookupError):
-            return None
-        return surface.expr, surface.domain, float(getattr(surface, "iso", 0.0)), surface.description
-    if name not in _FALLBACK_LIBRARY:
-        return None
-    from ga import parse_postfix
+    """``(expr, domain, iso)`` of a ``ga.library`` surface, or None for an unknown name."""
+    from ga import library
 
-    text, constants, domain = _FALLBACK_LIBRARY[name]
-    return parse_postfix(text, constants), domain, 0.0, name
+    try:
+        surface = library.get(name)
+    except LookupError:
+        return None
+    return surface.expr, surface.domain, float(surface.iso)
 
 
 def resolve_source(source: str, *, grid=None, iso=None, index: int = 1) -> Source:
@@ -173,8 +151,11 @@ def resolve_source(source: str, *, grid=None, iso=None, index: int = 1) -> Sourc
                       expr=expr, infix=to_infix(expr), domain=domain)
     found = _library(source)
     if found is None:
-        raise CliError(f"unknown SOURCE {source!r}: not a file and not a library surface")
-    expr, domain, lib_iso, _ = found
+        from ga import library
+
+        raise CliError(f"unknown SOURCE {source!r}: not a file and not a library surface "
+                       f"({', '.join(library.LIBRARY)})")
+    expr, domain, lib_iso = found
     domain = domain or dsr.DEFAULT_DOMAIN
     volume = dsr.voxelise(compile_expr(expr), 60 if grid is None else grid, domain)
     return Source(label=source, volume=volume, iso=lib_iso if iso is None else float(iso),
