@@ -291,3 +291,34 @@ def test_loading_npy_needs_no_vtk(tmp_path):
             "bad = [m for m in sys.modules if m.split('.')[0] in ('vtk', 'vtkmodules', 'pyvista')]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_vtk_camera_moved_in_vtk_gives_the_same_depth_in_dsr(parallel):
+    """The other direction of part 7: a camera moved with VTK's own calls (azimuth, elevation,
+    roll, zoom), read back by ``camera_from_vtk``, makes DSR see what VTK's depth buffer saw."""
+    from workbench.vtk_render import _read_zbuffer, contour_plotter
+
+    vol = dsr.voxelise(lambda x, y, z: (x / 14) ** 2 + (y / 10) ** 2 + (z / 7) ** 2 - 1.0, 40)
+    w, h = 90, 70
+    start = dsr.auto_camera(vol, 0.0, w, h, parallel_projection=parallel)
+    plotter, _ = contour_plotter(vol, start, 0.0)
+    vcam = plotter.renderer.GetActiveCamera()
+    vcam.Azimuth(37.0)
+    vcam.Elevation(21.0)
+    vcam.Roll(12.0)
+    vcam.OrthogonalizeViewUp()
+    vcam.Zoom(1.3)
+    apply_camera(camera_from_vtk(vcam, w, h), vcam, bounds=vol.bounds)  # tight clipping range
+    plotter.ren_win.Render()
+    vtk_depth = zbuffer_to_depth(_read_zbuffer(plotter.ren_win, w, h), vcam, w / h)
+    cam = camera_from_vtk(vcam, w, h)
+    plotter.close()
+    ours = dsr.render(vol, cam, method="exact", outputs=("depth", "hit_mask"))
+    vtk_hit = np.isfinite(vtk_depth)
+    both = ours.hit_mask & vtk_hit
+    assert both.sum() > 0.97 * max(ours.hit_mask.sum(), vtk_hit.sum()) > 1000
+    diff = np.abs(ours.depth[both] - vtk_depth[both]) / vol.min_spacing
+    # The ellipsoid is a separable quadric: both lie on the same planar pieces (see
+    # test_agreement), so only float and depth-buffer precision remain.
+    assert diff.mean() < 1e-3 and np.percentile(diff, 95) < 5e-3, (diff.mean(), diff.max())
