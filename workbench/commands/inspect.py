@@ -29,7 +29,7 @@ VIEW_CHOICES = ("mesh", "dsr", "vtk-contour", "vtk-volume")
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "inspect", help=_HELP, description=__doc__, epilog=_EPILOG,
+        "inspect", help=_HELP, description=__doc__.replace("``", ""), epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("source", metavar="SOURCE", help="library name, equation file or volume file")

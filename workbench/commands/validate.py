@@ -66,7 +66,7 @@ def _size(text: str):
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "validate", help=_HELP, description=__doc__, epilog=_EPILOG,
+        "validate", help=_HELP, description=__doc__.replace("``", ""), epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("source", metavar="SOURCE", help="library name, equation file or volume file")
