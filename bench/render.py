@@ -36,6 +36,7 @@ Targets: new surface ≤ 0.5× VTK in (a), (b), (c); new view ≤ 1× VTK re-ren
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import statistics
 import subprocess
@@ -69,6 +70,30 @@ class Row:
         if self.dsr is None or not self.vtk:
             return None
         return self.dsr / self.vtk
+
+
+def _paired_times(fns, repeats: int, warmup: int = 1) -> list[float]:
+    """Medians of several functions timed in alternation (a, b, a, b, ...).
+
+    On a shared machine the load drifts; alternating makes the competitors see the same load,
+    so that their *ratio* stays meaningful even when the absolute times are inflated.
+    """
+    for fn in fns:
+        for _ in range(warmup):
+            fn()
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeats):
+        for k, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t0)
+    return [statistics.median(t) for t in times]
+
+
+def _alternating(items):
+    """A function returning the items in turn, forever."""
+    it = itertools.cycle(items)
+    return lambda: next(it)
 
 
 def _median_time(fn, repeats: int, warmup: int = 1) -> float:
@@ -228,14 +253,16 @@ def case_a(repeats: int) -> list[Row]:
             vol = _voxelise(expr, 60, domain)
             cam, cam2 = _camera(vol, iso, 500, 500), _other_view(vol, iso, 500, 500)
             scene = _plain_scene()
-            t_dsr = _median_time(lambda: _dsr(vol, cam, scene, iso), repeats)
-            t_vtk = _median_time(lambda: vtkp.new_surface(vol, cam, iso), repeats)
+            t_dsr, t_vtk, t_ex = _paired_times(
+                [lambda: _dsr(vol, cam, scene, iso), lambda: vtkp.new_surface(vol, cam, iso),
+                 lambda: _dsr(vol, cam, scene, iso, "exact")], repeats)
             rows.append(_row("a", f"{name} 60³ 500² new surface", t_dsr, t_vtk, 0.5))
-            t_dsr2 = _median_time(lambda: _dsr(vol, cam2, scene, iso), repeats)
             vtkp.new_surface(vol, cam, iso)
-            t_vtk2 = _median_time(lambda: vtkp.new_view(cam2, vol), repeats)
+            # Alternate two views so that every render really is of a new camera.
+            dsr_view, vtk_view = _alternating([cam2, cam]), _alternating([cam2, cam])
+            t_dsr2, t_vtk2 = _paired_times(
+                [lambda: _dsr(vol, dsr_view(), scene, iso), lambda: vtkp.new_view(vtk_view(), vol)], repeats)
             rows.append(_row("a", f"{name} 60³ 500² new view", t_dsr2, t_vtk2, 1.0))
-            t_ex = _median_time(lambda: _dsr(vol, cam, scene, iso, "exact"), repeats)
             rows.append(Row("a", f"{name} 60³ 500² exact mode", t_ex, t_vtk, note="method='exact'"))
     finally:
         vtkp.close()
@@ -251,11 +278,12 @@ def case_b(repeats: int) -> list[Row]:
     scene = _plain_scene()
     vtkp = VtkPath(500, 500)
     try:
-        t_dsr = _median_time(lambda: _dsr(vol, cam, scene, iso), repeats)
-        t_vtk = _median_time(lambda: vtkp.new_surface(vol, cam, iso), repeats)
-        t_dsr2 = _median_time(lambda: _dsr(vol, cam2, scene, iso), repeats)
+        t_dsr, t_vtk = _paired_times(
+            [lambda: _dsr(vol, cam, scene, iso), lambda: vtkp.new_surface(vol, cam, iso)], repeats)
         vtkp.new_surface(vol, cam, iso)
-        t_vtk2 = _median_time(lambda: vtkp.new_view(cam2, vol), repeats)
+        dsr_view, vtk_view = _alternating([cam2, cam]), _alternating([cam2, cam])
+        t_dsr2, t_vtk2 = _paired_times(
+            [lambda: _dsr(vol, dsr_view(), scene, iso), lambda: vtkp.new_view(vtk_view(), vol)], repeats)
     finally:
         vtkp.close()
     return [
@@ -300,8 +328,7 @@ def case_c(repeats: int, n: int = 100) -> list[Row]:
             for v, c in zip(vols, cams):
                 vtkp.new_surface(v, c, 0.0)
 
-        t_dsr = _median_time(dsr_all, repeats)
-        t_vtk = _median_time(vtk_all, repeats)
+        t_dsr, t_vtk = _paired_times([dsr_all, vtk_all], repeats)
     finally:
         vtkp.close()
 
