@@ -328,3 +328,19 @@ def test_docstring_examples_run(module):
 
     result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_the_python_api_gives_the_commands_sheet(tmp_path):
+    from workbench.executor import LocalExecutor, RenderSettings
+    from workbench.render_sheet import render_equation_file
+
+    src, _ = _library_file(tmp_path, n=4, layout=(2, 2), grid=10)
+    out = tmp_path / "cli.png"
+    assert main(["render", str(src), "-o", str(out), "--size", "24", "-q", "--samples", "2"]) == 0
+    with LocalExecutor(2) as ex:
+        sheet = render_equation_file(src, RenderSettings(size=24, samples=2), executor=ex)
+    assert sheet.errors == [] and len(sheet.tiles) == 4 and sheet.layout == (2, 2)
+    assert sheet.png() == out.read_bytes()
+    # The file's grid is used unless overridden.
+    coarse = render_equation_file(src, RenderSettings(size=24, samples=2), grid=6)
+    assert coarse.png() != sheet.png()

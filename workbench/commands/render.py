@@ -116,8 +116,8 @@ def run(args) -> int:
 
     from workbench.atomic import atomic_write_bytes
     from workbench.cli import CliError
-    from workbench.executor import RenderSettings, TaskError, TileResult, executor_from_args, fit_camera
-    from workbench.render_sheet import contact_sheet, encode_png, equation_file_tasks, load_equation_file
+    from workbench.executor import RenderSettings, TaskError, executor_from_args, fit_camera
+    from workbench.render_sheet import encode_png, equation_file_tasks, load_equation_file, render_equations_sheet
 
     out = args.output
     out_dir = os.path.dirname(os.path.abspath(out))
@@ -158,7 +158,9 @@ def run(args) -> int:
             camera = fit_camera(volume, settings)
             results = executor.render_views(volume, [camera], settings, progress=bar)
         else:
-            results = executor.render_equations(jobs, settings, progress=bar)
+            sheet = render_equations_sheet(jobs, settings, eqfile.layout, executor=executor, progress=bar,
+                                           numbers=args.numbers)
+            results = sheet.tiles
 
     errors = [r for r in results if isinstance(r, TaskError)]
     for err in errors:
@@ -171,8 +173,7 @@ def run(args) -> int:
         if hits == 0:
             print(f"workbench render: warning: no surface at iso {settings.iso:g} in {args.file}", file=sys.stderr)
     else:
-        images = [r.rgba() if isinstance(r, TileResult) else None for r in results]
-        image = contact_sheet(images, eqfile.layout, tile_size=settings.size, numbers=args.numbers)
+        image = sheet.image
     atomic_write_bytes(out, encode_png(image))
     if not args.quiet:
         h, w = image.shape[:2]
