@@ -12,18 +12,19 @@ and ``report.md``.
 
 Default thresholds
 ------------------
-Measured on the library surfaces (torus, heart, sphere, hyperboloid) from 20³ to 120³ at
-200×200 and 500×500 (``tests/workbench/test_agreement.py`` records the figures), then loosened
-by a margin so that an honest DSR passes everywhere and a wrong one does not:
+Measured with DSR ``linear`` and ``exact`` on the library's torus, heart, sphere and hyperboloid
+and four seeded offspring of torus × heart, from 20³ to 120³ at 200×200 (and the torus and heart
+at 500×500; ``tests/workbench/test_agreement.py`` keeps the figures), then loosened so that an
+honest DSR passes everywhere and a wrong one does not:
 
 ============================  ========  ==================================================
-measure                       default   worst honest value seen (heart 20³) / what fails
+measure                       default   worst honest value seen / what fails
 ============================  ========  ==================================================
-silhouette IoU, at least      0.98      0.989; τ shifted by ~1 h on the torus gives ~0.93
-mean depth difference, ≤      0.25 h    0.11 h (contour), 0.05 h (volume mapper)
+silhouette IoU, at least      0.98      0.988 (a torus mutant at 20³); τ shifted ~1 h: 0.93
+mean depth difference, ≤      0.25 h    0.13 h (same mutant; the heart at 20³: 0.09 h)
 95th pct depth difference, ≤  1.0 h     0.38 h
-mean normal angle, ≤          5°        1.8°
-SSIM, at least                0.90      0.98
+mean normal angle, ≤          6°        4.4° (same mutant; the heart at 20³: 1.5°)
+SSIM, at least                0.90      0.975
 ============================  ========  ==================================================
 
 The same thresholds are applied to DSR vs the contour and DSR vs the volume mapper.
@@ -58,7 +59,7 @@ class Thresholds:
     min_iou: float = 0.98
     max_depth_mean_h: float = 0.25
     max_depth_p95_h: float = 1.0
-    max_normal_mean_deg: float = 5.0
+    max_normal_mean_deg: float = 6.0
     min_ssim: float = 0.90
 
     def failures(self, metrics: dict, label: str) -> list[str]:

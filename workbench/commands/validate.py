@@ -17,7 +17,7 @@ SOURCE is a library surface name (torus, heart, ...), an equation-renderer or br
 with --iso.
 
 thresholds (defaults measured on the library surfaces, 20^3 to 120^3; see workbench.validate):
-  --min-iou 0.98  --max-depth-mean 0.25  --max-depth-p95 1.0  --max-normal-mean 5  --min-ssim 0.9
+  --min-iou 0.98  --max-depth-mean 0.25  --max-depth-p95 1.0  --max-normal-mean 6  --min-ssim 0.9
 applied to DSR vs the VTK contour and DSR vs the VTK volume mapper; exit 1 if any fails.
 
 examples:
@@ -82,7 +82,7 @@ def register(subparsers) -> None:
     g.add_argument("--min-iou", type=float, default=0.98, help="silhouette IoU at least (default 0.98)")
     g.add_argument("--max-depth-mean", type=float, default=0.25, help="mean |depth difference| in h at most (default 0.25)")
     g.add_argument("--max-depth-p95", type=float, default=1.0, help="95th percentile depth difference in h at most (default 1.0)")
-    g.add_argument("--max-normal-mean", type=float, default=5.0, help="mean normal angle in degrees at most (default 5)")
+    g.add_argument("--max-normal-mean", type=float, default=6.0, help="mean normal angle in degrees at most (default 6)")
     g.add_argument("--min-ssim", type=float, default=0.90, help="SSIM of the shaded images at least (default 0.9)")
     p.add_argument("--dsr-iso-offset", type=float, default=0.0,
                    help="debugging: shift DSR's τ by this much (VTK keeps τ) to see validation fail")
