@@ -344,3 +344,23 @@ def test_the_python_api_gives_the_commands_sheet(tmp_path):
     # The file's grid is used unless overridden.
     coarse = render_equation_file(src, RenderSettings(size=24, samples=2), grid=6)
     assert coarse.png() != sheet.png()
+
+
+def test_a_surface_that_fails_to_render_is_named_marked_and_exit_1(tmp_path, capsys, monkeypatch):
+    import workbench.executor as executor
+
+    real = executor.render_equation_task
+
+    def flaky(task, settings):
+        if task.label == "#2":
+            raise RuntimeError("simulated failure")
+        return real(task, settings)
+
+    monkeypatch.setattr(executor, "render_equation_task", flaky)
+    src, _ = _library_file(tmp_path, n=3, layout=(1, 3), grid=10)
+    out = tmp_path / "o.png"
+    assert main(["render", str(src), "-o", str(out), "--size", "24", "--no-numbers"]) == 1
+    err = capsys.readouterr().err
+    assert "surface 2 (" in err and "RuntimeError: simulated failure" in err and "2 of 3 rendered" in err
+    sheet = decode_png(out.read_bytes())
+    assert (sheet[12, 26 + 3] == ERROR_FILL).all()  # the second cell is marked, the others rendered
