@@ -363,4 +363,5 @@ def test_a_surface_that_fails_to_render_is_named_marked_and_exit_1(tmp_path, cap
     err = capsys.readouterr().err
     assert "surface 2 (" in err and "RuntimeError: simulated failure" in err and "2 of 3 rendered" in err
     sheet = decode_png(out.read_bytes())
-    assert (sheet[12, 26 + 3] == ERROR_FILL).all()  # the second cell is marked, the others rendered
+    assert (sheet[2, 26 + 2] == ERROR_FILL).all()  # the second cell is marked, the others rendered
+    assert not (sheet[:, :24] == ERROR_FILL).all(axis=-1).any()
