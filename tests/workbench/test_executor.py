@@ -136,6 +136,12 @@ def test_local_executor_validates_max_workers():
 
 
 # -- records -----------------------------------------------------------------------------------
+def test_render_settings_defaults_are_the_renderers():
+    import dsr
+
+    assert RenderSettings().domain == tuple(tuple(map(float, ax)) for ax in dsr.DEFAULT_DOMAIN)
+
+
 def test_render_settings_normalise_and_validate():
     s = RenderSettings(size=64, grid=20, domain=[-1, 1, -2, 2, -3, 3])
     assert s.size == (64, 64) and s.grid == (20, 20, 20)
