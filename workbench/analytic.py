@@ -56,7 +56,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["AnalyticResult", "render_analytic", "first_roots", "clip_rays"]
+__all__ = ["AnalyticResult", "render_analytic", "render_expr", "first_roots", "clip_rays", "METHODS"]
+
+#: Methods :func:`render_expr` accepts: the two DSR modes and this module's renderer.
+METHODS = ("linear", "exact", "analytic")
 
 
 @dataclass
@@ -431,9 +434,10 @@ def render_analytic(
         Only its background colour is used (``scene.background``, RGB in [0, 1]); shading is a
         fixed two-sided headlight Phong – the image is for looking at, the accuracy study
         compares depth, normals and masks.
-    outputs : iterable of {"rgba", "depth", "normals"}, default: all
+    outputs : iterable of {"rgba", "depth", "normals", "hit_mask"}, default: rgba, depth, normals
         ``"normals"`` and ``"rgba"`` cost one gradient evaluation per hit; without them no
-        gradient is computed.
+        gradient is computed.  Depth and the hit mask are always returned (``dsr.render``'s
+        names are accepted, so one ``outputs`` serves both renderers).
     branching, levels, tolerance, max_steps
         Search parameters, see :func:`first_roots` and the module notes (the guarantee).
     chunk_rays : int, default: 32768
@@ -446,10 +450,10 @@ def render_analytic(
         counters, t (H, W), points (H, W, 3).
     """
     box = _domain_box(domain)
-    outputs = set(outputs)
-    unknown = outputs - {"rgba", "depth", "normals"}
+    outputs = {outputs} if isinstance(outputs, str) else set(outputs)
+    unknown = outputs - {"rgba", "depth", "normals", "hit_mask"}
     if unknown:
-        raise ValueError(f"unknown outputs {sorted(unknown)}; expected rgba, depth, normals")
+        raise ValueError(f"unknown outputs {sorted(unknown)}; expected rgba, depth, normals, hit_mask")
     iso = float(iso)
     if not math.isfinite(iso):
         raise ValueError(f"iso must be finite, got {iso}")
@@ -517,3 +521,55 @@ def render_analytic(
         t=t.reshape(h, w),
         points=points.reshape(h, w, 3),
     )
+
+
+def render_expr(
+    expr,
+    camera,
+    iso: float = 0.0,
+    *,
+    method: str = "linear",
+    domain=None,
+    grid=60,
+    scene=None,
+    outputs=None,
+    dtype=np.float32,
+):
+    """Render an expression by any method: voxelise + ``dsr.render``, or :func:`render_analytic`.
+
+    One entry point for everything that lets a user choose ``--method linear|exact|analytic``.
+
+    Parameters
+    ----------
+    expr : ga.Expr
+    camera : dsr.Camera
+    iso : float, default: 0.0
+    method : {"linear", "exact", "analytic"}, default: "linear"
+        ``linear`` / ``exact``: the DSR modes on a ``grid`` voxelisation of ``domain``;
+        ``analytic``: the first root on the tree itself (no grid).
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax)), optional
+        Default ``dsr.DEFAULT_DOMAIN``.
+    grid : int or (nx, ny, nz), default: 60
+        Voxel grid of the DSR methods (ignored by ``analytic``).
+    scene : dsr.Scene, optional
+    outputs : sequence of str, optional
+        As :func:`dsr.render`.
+    dtype : float32 or float64, default: float32
+        Voxel type of the DSR methods.
+
+    Returns
+    -------
+    dsr.RenderResult or AnalyticResult
+    """
+    import dsr
+
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    domain = dsr.DEFAULT_DOMAIN if domain is None else domain
+    if method == "analytic":
+        kwargs = {} if outputs is None else {"outputs": outputs}
+        return render_analytic(expr, camera, iso, domain=domain, scene=scene, **kwargs)
+    from ga.evaluate import compile_expr
+
+    volume = dsr.voxelise(compile_expr(expr), grid, domain, dtype=dtype)
+    return dsr.render(volume, camera, scene, iso=iso, method=method, outputs=outputs)

@@ -11,7 +11,7 @@ from dsr import Camera
 from ga import X, Y, Z, const
 from ga.evaluate import evaluate
 from ga.random_trees import random_expr
-from workbench.analytic import clip_rays, first_roots, render_analytic
+from workbench.analytic import clip_rays, first_roots, render_analytic, render_expr
 from workbench.interval import check_containment, interval_evaluate
 
 BOX = ((-29.5, 29.5),) * 3
@@ -191,3 +191,19 @@ def test_interval_guards_of_the_protected_operators():
     # NaN coordinates: empty bounds, may be NaN
     lo, hi, nan = interval_evaluate(X + Y, [np.nan], [np.nan], [0.0], [1.0], [0.0], [0.0])
     assert lo[0] > hi[0] and nan[0]
+
+
+def test_render_expr_selects_the_analytic_method():
+    f = sphere(10.0)
+    cam = ortho_down(40, 40)
+    results = {m: render_expr(f, cam, method=m, domain=BOX, grid=60) for m in ("linear", "exact", "analytic")}
+    truth = results["analytic"]
+    assert truth.counters["cells_visited"] == 0  # no grid was marched
+    for m in ("linear", "exact"):
+        r = results[m]
+        iou = (r.hit_mask & truth.hit_mask).sum() / (r.hit_mask | truth.hit_mask).sum()
+        assert iou > 0.97
+        both = r.hit_mask & truth.hit_mask
+        assert np.median(np.abs(r.depth[both] - truth.depth[both])) < 0.1  # h = 1 at 60³ of ±29.5
+    with pytest.raises(ValueError, match="method"):
+        render_expr(f, cam, method="cubic")
