@@ -9,8 +9,8 @@ Cases
 -----
 gui 4x5     ``workbench evolve`` off-screen, 1000 × 800 window (200 × 200 tiles), 40³ grids: the
             time of the breed key (``n``) – breeding, voxelising and rendering 20 surfaces on both
-            cores, textures, the window's render, the contact sheets and the autosave.
-            Target ≤ 1 s.
+            cores, textures, the window's render and the autosave (the two contact sheets are
+            encoded by a background thread, waited for between repeats).  Target ≤ 1 s.
 gui 10x10   the same for 100 surfaces in a 1000 × 1000 window (100 × 100 tiles).
 headless    breeding + :func:`workbench.generation.render_generation` only, 20 and 100 surfaces at
             200 × 200, with 1 and 2 threads (what the threads buy).
@@ -67,8 +67,9 @@ def bench_gui(population: int, window, repeats: int) -> list[float]:
                 assert app.session.current_id == k + 1 and len(app.tiles[k + 1]) == population
                 if k:  # the first is the warm-up
                     times.append(elapsed)
+                app.flush()  # the background contact sheets must not overlap the next repeat
         finally:
-            app.plotter.close()
+            app.close()
     return times
 
 
@@ -95,7 +96,8 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="3 repeats instead of 7")
     args = parser.parse_args(argv)
     repeats = 3 if args.quick else 7
-    print(f"cores: {os.cpu_count()}; repeats: {repeats} (median [min, max])", flush=True)
+    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    print(f"cores: {os.cpu_count()}; load average: {load}; repeats: {repeats} (median [min, max])", flush=True)
     rows = [
         ("gui 4x5: breed key -> full grid, 20 x 200x200 tiles, 40^3", lambda: bench_gui(20, (1000, 800), repeats)),
         ("gui 10x10: breed key -> full grid, 100 x 100x100 tiles, 40^3", lambda: bench_gui(100, (1000, 1000), repeats)),

@@ -184,6 +184,8 @@ class EvolveApp:
         self.help_shown = False
         self.messages: list[str] = []
         self.closed = False
+        self._writer = None  # background writer of contact sheets
+        self._pending: list = []
         self._build_overlay()
         self._build_labels()
         self._bind_events()
@@ -575,6 +577,7 @@ class EvolveApp:
             return self._say("the session has no directory (start it with --session DIR)")
         path = self.session.save()
         self._write_sheet(self.session.current_id)
+        self.flush()
         self._say(f"saved {path}")
         return path
 
@@ -658,9 +661,18 @@ class EvolveApp:
         self.plotter.render()
 
     def quit(self):
+        self.close()
+
+    def close(self):
+        """Autosave, finish writing the contact sheets and close the window."""
         self._autosave()
-        self.closed = True
-        self.plotter.close()
+        self.flush()
+        if self._writer is not None:
+            self._writer.shutdown(wait=True)
+            self._writer = None
+        if not self.closed:
+            self.closed = True
+            self.plotter.close()
 
     # -- helpers ----------------------------------------------------------------------------
     def _say(self, message: str):
@@ -676,6 +688,7 @@ class EvolveApp:
             self.session.autosave()
 
     def _write_sheet(self, gen: int):
+        """Write generation ``gen``'s contact sheet in the background (see :meth:`flush`)."""
         if self.session.directory is None or gen not in self.tiles:
             return None
         g = self.session.generations[gen]
@@ -683,8 +696,28 @@ class EvolveApp:
         os.makedirs(os.path.dirname(path), exist_ok=True)
         badges = {i: r + 1 for r, i in enumerate(g.ranking)}
         favs = [i for (fg, i) in self.session.favourites if fg == gen]
-        return write_contact_sheet(path, self.tiles[gen], badges=badges, favourites=favs,
-                                   title=f"generation {gen}")
+        title = f"generation {gen}" + (f" (bred from {g.parent})" if g.parent is not None else "")
+        # Encoding a 1000 x 800 PNG takes a noticeable fraction of the breed key's time; the
+        # window need not wait for it.  One writer thread keeps the sheets in order.
+        if self._writer is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sheets")
+        future = self._writer.submit(write_contact_sheet, path, list(self.tiles[gen]), badges=badges,
+                                     favourites=favs, title=title)
+        self._pending.append(future)
+        return path
+
+    def flush(self) -> list[str]:
+        """Wait for the contact sheets being written; returns their paths (errors are reported)."""
+        done, self._pending = self._pending, []
+        paths = []
+        for future in done:
+            try:
+                paths.append(future.result())
+            except OSError as exc:
+                self._say(f"contact sheet not written: {exc}")
+        return paths
 
     def save_screenshot(self) -> str | None:
         """Write the window to ``SESSION/screenshots/evolve-NNN.png``; returns the path."""
@@ -748,5 +781,7 @@ class EvolveApp:
 
     def show(self, **kwargs):
         """Open the window and run its event loop until it is closed."""
-        self.plotter.show(**kwargs)
-        self._autosave()
+        try:
+            self.plotter.show(**kwargs)
+        finally:
+            self.close()

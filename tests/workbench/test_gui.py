@@ -32,8 +32,7 @@ def app(tmp_path):
                                      params=SessionParams(population=6, grid=16, tile=60))
     app = EvolveApp(session, window_size=(300, 200), off_screen=True, progress=False, workers=2)
     yield app
-    if not app.closed:
-        app.plotter.close()
+    app.close()
 
 
 def _saved(tmp_path):
@@ -76,6 +75,8 @@ def test_choose_three_breed_back_save(app, tmp_path):
     assert len(app.tiles[1]) == 6 and all(t.rgba.shape == (100, 100, 4) for t in app.tiles[1])
     saved = _saved(tmp_path)
     assert saved["current"] == 1 and len(saved["generations"]) == 2  # autosaved on the generation
+    sheets = app.flush()  # contact sheets are written in the background
+    assert sorted(os.path.basename(p) for p in sheets) == ["gen-0000.png", "gen-0001.png"]
     assert os.path.exists(tmp_path / "generations" / "gen-0000.png")
     assert os.path.exists(tmp_path / "generations" / "gen-0001.png")
     kept = app.session.current.individuals[0]
@@ -202,7 +203,7 @@ def test_picking_every_subplot_of_a_10x10_grid(tmp_path):
         for rank, i in enumerate(order[:5], 1):
             assert app._badges[i].GetVisibility() and app._badges[i].GetInput().strip() == str(rank)
     finally:
-        app.plotter.close()
+        app.close()
 
 
 def test_resumes_exactly(tmp_path):
@@ -223,7 +224,7 @@ def test_resumes_exactly(tmp_path):
         assert again.session.current_id == 1 and again.selection.ranking == [2]
         assert [i.expr for i in again.session.current.individuals] == [i.expr for i in session.current.individuals]
     finally:
-        again.plotter.close()
+        again.close()
 
 
 # -- the `evolve` command ------------------------------------------------------------------------
@@ -283,7 +284,7 @@ def test_small_first_generation_grows_to_the_population(tmp_path):
         assert len(app.session.current) == 6 and len(app.tiles[1]) == 6
         assert all(lbl.GetVisibility() for lbl in app._labels[:6])
     finally:
-        app.plotter.close()
+        app.close()
 
 
 def test_evolve_refuses_a_corrupt_session_in_one_line(tmp_path, monkeypatch, capsys):
