@@ -273,12 +273,12 @@ def test_two_crossings_in_one_cell_linear_misses_exact_finds():
     assert not linear.hit_mask[centre].any()
     assert exact.hit_mask[centre].all()
     assert exact.hit_mask.sum() > linear.hit_mask.sum()
-    p = exact.world_points()[8, 8]
-    t_expected = (1 - np.sqrt(0.1)) / 2
-    x0 = p[0] - p[1]  # the ray's offset from the diagonal
-    f = (1 - 2 * p[0]) * (1 - 2 * p[1])
-    assert f == pytest.approx(0.1, abs=1e-4)
-    assert abs(x0) < 0.2 and 0.0 < t_expected < 0.5
+    # The right answer: on the surface, and the *first* of the two crossings (the ray travels
+    # towards +x+y, the second crossing is beyond the saddle point x + y = 1).
+    for row, col in [(7, 7), (8, 8), (7, 9)]:
+        p = exact.world_points()[row, col]
+        assert (1 - 2 * p[0]) * (1 - 2 * p[1]) == pytest.approx(0.1, abs=1e-4)
+        assert p[0] + p[1] < 1.0
 
 
 # -- tangent rays, zero components, edges and vertices, grazing, camera placement ----------------
