@@ -226,3 +226,18 @@ def test_volume_mapper_depth_is_corrected_for_its_texture_scaling():
     err = (res.depth[ok] - truth[ok]) / vol.min_spacing
     assert ok.sum() > 2500
     assert 0.0 < err.mean() < 0.12 and np.percentile(np.abs(err), 95) < 0.25, (err.mean(), err.max())
+
+
+def test_parallel_projection_on_an_anisotropic_grid(validation_surfaces):
+    """Orthographic camera, 40×50×30 grid (three spacings): both references still agree.
+    Measured: contour IoU 1.0000, depth 0.013 h, normals 0.11°; mapper IoU 0.9996,
+    depth bias −0.050 h (its half step), SSIM 0.977."""
+    expr, domain = validation_surfaces["torus"]
+    vol = dsr.voxelise(compile_expr(expr), (40, 50, 30), domain)
+    cam = dsr.auto_camera(vol, 0.0, 160, 120, parallel_projection=True)
+    ours = dsr.render(vol, cam, method="exact")
+    mc = compare(ours, render_contour(vol, cam, 0.0), vol.spacing)
+    _check(mc, iou=0.999, depth_mean=0.02, depth_p95=0.06, normal_mean=0.16, ssim=0.998)
+    mv = compare(ours, render_volume_mapper(vol, cam, 0.0), vol.spacing)
+    _check(mv, iou=0.998, depth_mean=0.065, depth_p95=0.12, normal_mean=0.3, ssim=0.965)
+    assert -0.08 <= mv["depth_bias_h"] <= -0.02, mv
