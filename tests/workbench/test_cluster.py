@@ -11,15 +11,12 @@ from __future__ import annotations
 import os
 import sys
 
-import numpy as np
+import cloudpickle  # a dependency of distributed
+import dask
+import distributed  # the test extra installs it: no skipping when it is missing
 import pytest
 
-distributed = pytest.importorskip("distributed")
-
-import cloudpickle  # noqa: E402  (a dependency of distributed)
-import dask  # noqa: E402
-
-from workbench.executor import (  # noqa: E402
+from workbench.executor import (
     DaskExecutor,
     EquationTask,
     LocalExecutor,
@@ -58,6 +55,9 @@ def cluster():
         with distributed.LocalCluster(
             n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
             dashboard_address=None, silence_logs=40,
+            # No dashboard; the scheduler's small HTTP server on an ephemeral loopback port, so
+            # that another cluster on this machine (port 8787) does not matter.
+            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
         ) as lc, distributed.Client(lc, set_as_default=False) as client:
             client.wait_for_workers(2, timeout=60)
             yield lc, client
