@@ -175,6 +175,7 @@ def run(args) -> int:
     with executor_from_args(args) as executor, \
             tqdm(total=args.count, desc="atlas", unit="tile", file=sys.stderr, disable=args.quiet,
                  dynamic_ncols=True) as bar:
+        where = repr(executor)  # (a closed DaskExecutor cannot say its address)
         try:
             result = build_atlas(parents, args.count, args.output, seed=args.seed, settings=settings,
                                  layout=args.sheet, domains=domains, crossover=args.crossover,
@@ -185,7 +186,7 @@ def run(args) -> int:
         print(f"workbench atlas: warning: {line}", file=sys.stderr)
     rate = result.rendered / result.seconds if result.seconds > 0 else float("nan")
     print(f"atlas: {result.count} tiles of {len(parents)} parent(s) from {described}; rendered {result.rendered} "
-          f"now ({rate:.1f} tiles/s on {executor!r}), {result.skipped} already there, "
+          f"now ({rate:.1f} tiles/s on {where}), {result.skipped} already there, "
           f"{len(result.errors)} failed; {result.seconds:.1f} s", file=sys.stderr)
     if result.missing:
         print(f"atlas: {result.missing} tiles still to render: run the same command again", file=sys.stderr)
