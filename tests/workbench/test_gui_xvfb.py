@@ -141,3 +141,49 @@ def test_evolve_in_a_real_window(xvfb, tmp_path):
             assert diff.mean() == 0, index
     resumed = Session.load(tmp_path)
     assert resumed.current.ranking == [4, 0, 2]
+
+
+def test_every_subplot_of_a_10x10_grid_in_a_real_window(xvfb, tmp_path):
+    # Real X clicks near the corners of all 100 subplots, in a random order: the ranking must
+    # come back in exactly that order.
+    equations = [X * X + Y * Y + Z * Z - const("a1", 50.0 + 5.0 * k) for k in range(100)]
+    session = Session.from_equations(equations, seed=1, directory=tmp_path,
+                                     params=SessionParams(population=100, grid=8))
+    session.save()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYVISTA_OFF_SCREEN")}
+    env.update(DISPLAY=xvfb)
+    log = open(tmp_path / "evolve.log", "w")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "workbench.cli", "evolve", "--session", str(tmp_path), "--window", "500x400"],
+        env=env, stdout=log, stderr=subprocess.STDOUT,
+    )
+    order = [int(i) for i in np.random.default_rng(3).permutation(100)]
+    try:
+        found = _xdotool(xvfb, "search", "--sync", "--onlyvisible", "--name", "workbench evolve", timeout=90)
+        assert found.returncode == 0, open(tmp_path / "evolve.log").read()
+        window = found.stdout.split()[0]
+
+        def first_click_lands():  # the event loop may start a moment after the window maps
+            _xdotool(xvfb, "mousemove", "--window", window, "3", "3", "click", "1")
+            time.sleep(0.5)
+            return json.loads((tmp_path / SESSION_FILE).read_text())["generations"][0]["ranking"] == [0]
+        _wait_for(first_click_lands, 60, "the first click to be autosaved")
+        _xdotool(xvfb, "mousemove", "--window", window, "3", "3", "click", "1")  # unchoose it again
+        chain = []
+        for k, i in enumerate(order):
+            row, col = divmod(i, 10)
+            # 50 x 40 pixel subplots; alternate between the four corners, 3 pixels inside.
+            x = col * 50 + (3 if k % 2 == 0 else 46)
+            y = row * 40 + (3 if (k // 2) % 2 == 0 else 36)
+            chain += ["mousemove", "--window", window, str(x), str(y), "click", "1", "sleep", "0.03"]
+        _xdotool(xvfb, *chain, timeout=120)
+        _wait_for(lambda: json.loads((tmp_path / SESSION_FILE).read_text())["generations"][0]["ranking"]
+                  == order, 30, "all 100 clicks to be autosaved in order")
+        _xdotool(xvfb, "key", "q")
+        proc.wait(60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        log.close()
+    assert proc.returncode == 0, open(tmp_path / "evolve.log").read()
+    assert Session.load(tmp_path).current.ranking == order
