@@ -220,8 +220,8 @@ class Session:
         self._current = 0
         self.current_id = current
         self.directory = None if directory is None else os.fspath(directory)
-        for g in self.generations:
-            self._validate_generation(g)
+        for position, g in enumerate(self.generations):
+            self._validate_generation(position, g)
 
     # -- constructors -----------------------------------------------------------------------
     @classmethod
@@ -516,8 +516,8 @@ class Session:
         if not 0 <= int(index) < len(self.generations[int(gen)]):
             raise IndexError(f"no individual {index} in generation {gen}")
 
-    def _validate_generation(self, g: Generation) -> None:
-        if g.id != self.generations.index(g):
+    def _validate_generation(self, position: int, g: Generation) -> None:
+        if g.id != position:
             raise ValueError(f"generation ids must be their positions; {g.id} is misplaced")
         if g.parent is not None and not 0 <= g.parent < g.id:
             raise ValueError(f"generation {g.id}: parent {g.parent} must be an earlier generation")
