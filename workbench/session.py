@@ -250,14 +250,18 @@ class Session:
         params: SessionParams | None = None,
         directory=None,
     ) -> "Session":
-        """A first generation of library surfaces (``ga.library``), filled up with mutants.
+        """A first generation of library surfaces (``ga.library``), filled up with variations.
 
         Parameters
         ----------
         names : sequence of str, optional
             Library names; all of them (in the library's order) when omitted.  When there are
-            fewer than ``population``, the rest of the generation are mutations of them in turn
-            (their ``op`` says so: ``"m3"`` is a mutant of the third library surface).
+            fewer than ``population``, the rest of the generation are mutations, crossovers and
+            blends of them in turn, each drawn again (up to 20 times) until it crosses 0 in its
+            box; their ``op`` names the library surfaces, e.g. ``"c3,7"``.  Every surface is
+            stored as ``f - iso = 0``.
+        population : int, default: 20
+            Ignored when ``params`` is given.
         """
         from ga import library
 
