@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from ga import X, Y, Z, Expr, Node, const
 from ga.derivative import derivative, gradient
 from ga.evaluate import DIVISION_EPSILON, evaluate
+from ga.library import LIBRARY
 from ga.postfix import parse_postfix
 from ga.random_trees import random_expr
 
@@ -83,10 +84,19 @@ def check_against_fd(expr, points, rel=2e-5):
 
 
 @pytest.mark.parametrize("name", sorted(SURFACES))
-def test_library_surfaces_match_finite_differences(name):
+def test_classic_surfaces_match_finite_differences(name):
     rng = np.random.default_rng(7)
     points = rng.uniform(-3, 3, size=(3, 400))
     assert check_against_fd(SURFACES[name], points) > 0.9 * 3 * 400
+
+
+@pytest.mark.parametrize("name", sorted(LIBRARY))
+def test_library_surfaces_match_finite_differences(name):
+    surface = LIBRARY[name]
+    rng = np.random.default_rng(11)
+    lo, hi = np.asarray(surface.domain, dtype=float).T
+    points = rng.uniform(lo[:, None], hi[:, None], size=(3, 300))
+    assert check_against_fd(surface.expr, points) > 0.9 * 3 * 300
 
 
 @settings(max_examples=40, deadline=None)
