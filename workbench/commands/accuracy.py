@@ -80,6 +80,9 @@ def register(subparsers) -> None:
     p.add_argument("--no-vtk", action="store_true", help="leave out the VTK methods")
     p.add_argument("--replot", action="store_true", help="only redraw accuracy.png and accuracy.md from DIR/accuracy.csv")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    from workbench.executor import add_executor_arguments  # light: numpy only
+
+    add_executor_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -100,6 +103,12 @@ def run(args) -> int:
         return 0
     if args.warmup < 0:
         raise CliError("--warmup must be >= 0")
+    from workbench.executor import ENV_SCHEDULER
+
+    if (args.scheduler or os.environ.get(ENV_SCHEDULER, "")).strip().lower() not in ("", "local"):
+        # Every figure of the study is a time measured here; spreading it needs per-worker timing.
+        print("workbench accuracy: warning: a Dask scheduler is not used by the accuracy study yet; "
+              "measuring on this machine", file=sys.stderr)
     surfaces = args.surfaces or list(acc.default_surfaces())
     for name in surfaces:
         try:

@@ -64,6 +64,9 @@ def register(subparsers) -> None:
     p.add_argument("--grid", type=_positive, default=40, metavar="G", help="voxels per axis (default: 40)")
     p.add_argument("--tile", type=_positive, default=200, metavar="PX", help="tile size in pixels (default: 200)")
     p.add_argument("--window", metavar="WxH", help="window size in pixels (default: from the grid and tile)")
+    from workbench.executor import add_executor_arguments  # light: numpy only
+
+    add_executor_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -109,12 +112,21 @@ def run(args) -> int:
             window = (w, h)
         except ValueError:
             raise CliError(f"--window {args.window!r}: expected WIDTHxHEIGHT, e.g. 1000x800") from None
+    if args.workers is not None and args.workers < 1:
+        raise CliError(f"--workers must be >= 1, got {args.workers}")
+    from workbench.executor import ENV_SCHEDULER
+
+    if (args.scheduler or os.environ.get(ENV_SCHEDULER, "")).strip().lower() not in ("", "local"):
+        # The grid keeps every tile's volume for the mesh view, so it renders here for now.
+        print("workbench evolve: warning: a Dask scheduler is not used by the interactive grid yet; "
+              "rendering on this machine's threads", file=sys.stderr)
     session, resumed = open_session(args)
     print(f"evolve: {'resumed' if resumed else 'new'} session {session.directory} "
           f"(generation {session.current_id} of {len(session.generations)})", file=sys.stderr)
     from workbench.gui import EvolveApp
 
-    app = EvolveApp(session, window_size=window, off_screen=bool(os.environ.get("WORKBENCH_EVOLVE_OFFSCREEN")))
+    app = EvolveApp(session, window_size=window, off_screen=bool(os.environ.get("WORKBENCH_EVOLVE_OFFSCREEN")),
+                    workers=args.workers)
     app.show()
     print(f"evolve: session saved in {session.directory}", file=sys.stderr)
     return 0
