@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from dsr import Camera
 from ga import X, Y, Z, const
 from ga.evaluate import evaluate
+from ga.library import LIBRARY
 from ga.random_trees import random_expr
 from workbench.analytic import clip_rays, first_roots, render_analytic, render_expr
 from workbench.interval import check_containment, interval_evaluate
@@ -207,3 +208,25 @@ def test_render_expr_selects_the_analytic_method():
         assert np.median(np.abs(r.depth[both] - truth.depth[both])) < 0.1  # h = 1 at 60³ of ±29.5
     with pytest.raises(ValueError, match="method"):
         render_expr(f, cam, method="cubic")
+
+
+@pytest.mark.parametrize("name", sorted(LIBRARY))
+def test_every_library_surface_agrees_with_dsr(name):
+    # Two independent methods – DSR exact on a 64³ grid and the voxel-free search – must see the
+    # same surface.  Measured at 80³ / 40×40: IoU >= 0.968 (Steiner's surface, whose self-
+    # intersections are thinner than a voxel), median depth difference <= 0.09 h (heart's crease).
+    import dsr
+    from ga.evaluate import compile_expr
+
+
+    s = LIBRARY[name]
+    vol = dsr.voxelise(compile_expr(s.expr), 64, s.domain, dtype=np.float64)
+    cam = dsr.auto_camera(vol, s.iso, width=40, height=40)
+    voxels = dsr.render(vol, cam, iso=s.iso, method="exact")
+    truth = render_analytic(s.expr, cam, s.iso, domain=s.domain)
+    assert truth.counters["unresolved"] == 0
+    union = (voxels.hit_mask | truth.hit_mask).sum()
+    assert union > 100
+    assert (voxels.hit_mask & truth.hit_mask).sum() / union > 0.95
+    both = voxels.hit_mask & truth.hit_mask
+    assert np.median(np.abs(voxels.depth[both] - truth.depth[both])) < 0.15 * vol.min_spacing
