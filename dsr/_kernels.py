@@ -55,20 +55,15 @@ _ROOT_TOL = 1e-10  # in s in [0, 1]: far below any interpolation error
 # ------------------------------------------------------------------------------------------------
 # Acceleration structure
 # ------------------------------------------------------------------------------------------------
-@njit(parallel=True)
-def block_minmax(values, block):
-    """Per-block min and max of the voxels, ignoring NaN.
+def _block_minmax(values, block, bmin, bmax):
+    """Per-block min and max of the voxels, ignoring NaN (z-layers of blocks in parallel).
 
     Block ``(a, b, c)`` holds the cells ``[a*B, (a+1)*B)`` etc., i.e. the voxels
     ``[a*B, (a+1)*B]`` inclusive (neighbouring blocks share their face voxels).  An all-NaN block
     gets ``(+inf, -inf)`` and so never counts as containing the iso value.
     """
     nx, ny, nz = values.shape
-    nbx = (nx - 2) // block + 1
-    nby = (ny - 2) // block + 1
-    nbz = (nz - 2) // block + 1
-    bmin = np.empty((nbx, nby, nbz), dtype=np.float64)
-    bmax = np.empty((nbx, nby, nbz), dtype=np.float64)
+    nbx, nby, nbz = bmin.shape
     for c in prange(nbz):
         k0 = c * block
         k1 = min(k0 + block, nz - 1)
@@ -91,6 +86,25 @@ def block_minmax(values, block):
                                 hi = v
                 bmin[a, b, c] = lo
                 bmax[a, b, c] = hi
+
+
+# Small volumes are scanned on one thread: waking the thread pool costs more than the scan
+# (and, on a loaded machine, milliseconds).
+block_minmax_serial = njit()(_block_minmax)
+block_minmax_parallel = njit(parallel=True)(_block_minmax)
+PARALLEL_MIN_VOXELS = 1 << 21
+
+
+def block_minmax(values, block):
+    """``(bmin, bmax)``, float64 arrays of shape ``((n - 2) // block + 1, ...)``."""
+    nx, ny, nz = values.shape
+    shape = ((nx - 2) // block + 1, (ny - 2) // block + 1, (nz - 2) // block + 1)
+    bmin = np.empty(shape, dtype=np.float64, order="F")
+    bmax = np.empty(shape, dtype=np.float64, order="F")
+    if values.size >= PARALLEL_MIN_VOXELS:
+        block_minmax_parallel(values, block, bmin, bmax)
+    else:
+        block_minmax_serial(values, block, bmin, bmax)
     return bmin, bmax
 
 

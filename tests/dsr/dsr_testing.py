@@ -10,13 +10,20 @@ from dsr._reference import render_reference
 from dsr.rendering import _acceleration
 
 
+_ACCEL: dict = {}
+
+
 def kernel_cast(values, o, d, iso, exact=False, block=4, cand=None, box=None, tlimit=np.inf):
     """The kernel's ray march for one index-space ray: ``(t, cells_visited)``.
 
     ``cand``/``box`` default to what ``dsr.render`` computes; pass them to force the blocks."""
     values = np.asfortranarray(values)
     if cand is None:
-        cand, box = _acceleration(values, iso, block)
+        key = (values.tobytes(), values.shape, iso, block)
+        if key not in _ACCEL:
+            _ACCEL.clear()
+            _ACCEL[key] = _acceleration(values, iso, block)
+        cand, box = _ACCEL[key]
         if box is None:
             return np.inf, 0
     cand = np.asfortranarray(cand)
