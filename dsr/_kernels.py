@@ -55,43 +55,55 @@ _ROOT_TOL = 1e-10  # in s in [0, 1]: far below any interpolation error
 # ------------------------------------------------------------------------------------------------
 # Acceleration structure
 # ------------------------------------------------------------------------------------------------
-def _block_minmax(values, block, bmin, bmax):
-    """Per-block min and max of the voxels, ignoring NaN (z-layers of blocks in parallel).
+@njit()
+def _block_layer(values, block, bmin, bmax, c):
+    """Min and max, ignoring NaN, of the voxels of each block of z-layer ``c``.
 
     Block ``(a, b, c)`` holds the cells ``[a*B, (a+1)*B)`` etc., i.e. the voxels
     ``[a*B, (a+1)*B]`` inclusive (neighbouring blocks share their face voxels).  An all-NaN block
     gets ``(+inf, -inf)`` and so never counts as containing the iso value.
     """
     nx, ny, nz = values.shape
-    nbx, nby, nbz = bmin.shape
-    for c in prange(nbz):
-        k0 = c * block
-        k1 = min(k0 + block, nz - 1)
-        for b in range(nby):
-            j0 = b * block
-            j1 = min(j0 + block, ny - 1)
-            for a in range(nbx):
-                i0 = a * block
-                i1 = min(i0 + block, nx - 1)
-                lo = _INF
-                hi = -_INF
-                for k in range(k0, k1 + 1):
-                    for j in range(j0, j1 + 1):
-                        for i in range(i0, i1 + 1):
-                            v = values[i, j, k]
-                            # NaN fails both comparisons and is ignored.
-                            if v < lo:
-                                lo = v
-                            if v > hi:
-                                hi = v
-                bmin[a, b, c] = lo
-                bmax[a, b, c] = hi
+    nbx, nby, _ = bmin.shape
+    k0 = c * block
+    k1 = min(k0 + block, nz - 1)
+    for b in range(nby):
+        j0 = b * block
+        j1 = min(j0 + block, ny - 1)
+        for a in range(nbx):
+            i0 = a * block
+            i1 = min(i0 + block, nx - 1)
+            lo = _INF
+            hi = -_INF
+            for k in range(k0, k1 + 1):
+                for j in range(j0, j1 + 1):
+                    for i in range(i0, i1 + 1):
+                        v = values[i, j, k]
+                        # NaN fails both comparisons and is ignored.
+                        if v < lo:
+                            lo = v
+                        if v > hi:
+                            hi = v
+            bmin[a, b, c] = lo
+            bmax[a, b, c] = hi
+
+
+# Two kernels, not one compiled twice: numba's cache keys on the Python function, so one
+# function under two decorators would share (and clobber) cache entries.
+@njit()
+def block_minmax_serial(values, block, bmin, bmax):
+    for c in range(bmin.shape[2]):
+        _block_layer(values, block, bmin, bmax, c)
+
+
+@njit(parallel=True)
+def block_minmax_parallel(values, block, bmin, bmax):
+    for c in prange(bmin.shape[2]):
+        _block_layer(values, block, bmin, bmax, c)
 
 
 # Small volumes are scanned on one thread: waking the thread pool costs more than the scan
 # (and, on a loaded machine, milliseconds).
-block_minmax_serial = njit()(_block_minmax)
-block_minmax_parallel = njit(parallel=True)(_block_minmax)
 PARALLEL_MIN_VOXELS = 1 << 21
 
 
