@@ -9,8 +9,12 @@ sign.
 
 Containment, not tightness, is what matters:
 
-* every operation rounds its bounds outwards (by a few ulps, more than NumPy's elementwise
-  functions can be off), so a bound is never crossed by a computed value;
+* a bound is never crossed by a *computed* value: ``+ - * /`` are correctly rounded and rounding
+  is monotone, so the rounded values at the corners bound the rounded value at every point;
+  powers (libm, not correctly rounded) are widened by a few ulps;
+* two identical operands are recognised: ``u − u`` is exactly 0 and ``u / u`` exactly 1 (outside
+  the division guard) – the commonest dependency problem in bred trees (``x − x``, ``(y − y)·z``),
+  whose naive bounds ``[−w, w]`` would never exclude a flat ``f ≡ τ``;
 * the protected operators are bounded exactly as :mod:`ga.evaluate` defines them: values
   clamped to ``[-LIMIT, LIMIT]``, a denominator in the guard band replaced by ``±eps`` (so a
   quotient's bounds stay finite even when the denominator's interval holds 0), the
@@ -81,8 +85,10 @@ def interval_evaluate(expr: Expr, xlo, xhi, ylo, yhi, zlo, zhi):
     nan_in = [np.isnan(a) for a in boxes]
     var_nan = {"x": nan_in[0] | nan_in[1], "y": nan_in[2] | nan_in[3], "z": nan_in[4] | nan_in[5]}
     stack: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    nodes = expr.nodes
+    starts = expr.starts
     with np.errstate(all="ignore"):
-        for node in expr.nodes:
+        for index, node in enumerate(nodes):
             arity = ARITY[node.kind]
             if arity == 0:
                 if node.kind == "var":
@@ -104,6 +110,15 @@ def interval_evaluate(expr: Expr, xlo, xhi, ylo, yhi, zlo, zhi):
             b = stack.pop()
             a = stack.pop()
             kind = node.kind
+            same = kind in ("-", "/") and _same_operands(nodes, starts, index)
+            if same and kind == "-":
+                # u - u is exactly 0 at every point where u is not NaN (the same float minus
+                # itself), whatever u's interval: the dependency problem's commonest case in bred
+                # trees (crossover and mutation make x - x, (y - y)*z, ...).
+                zero = np.zeros(n)
+                empty = a[0] > a[1]
+                stack.append((np.where(empty, _INF, zero), np.where(empty, -_INF, zero), a[2]))
+                continue
             if kind == "+":
                 lo, hi = a[0] + b[0], a[1] + b[1]
             elif kind == "-":
@@ -112,14 +127,23 @@ def interval_evaluate(expr: Expr, xlo, xhi, ylo, yhi, zlo, zhi):
                 lo, hi = _mul(a[0], a[1], b[0], b[1])
             elif kind == "/":
                 lo, hi = _div(a[0], a[1], b[0], b[1])
+                if same:
+                    # u / u is exactly 1 where u is outside the division guard.
+                    from ga.evaluate import DIVISION_EPSILON as eps
+
+                    unguarded = (a[0] >= eps) | (a[1] <= -eps)
+                    lo = np.where(unguarded, 1.0, lo)
+                    hi = np.where(unguarded, 1.0, hi)
             else:
                 lo, hi = _pow(a[0], a[1], b[0], b[1], LIMIT)
             nan = a[2] | b[2]
             empty = (a[0] > a[1]) | (b[0] > b[1])
-            # Pad outwards (rounding), then clamp as the evaluator does (rule 1); an operand that
-            # is NaN on the whole box makes the result NaN on the whole box.
-            lo = np.clip(_pad_lo(lo), -LIMIT, LIMIT)
-            hi = np.clip(_pad_hi(hi), -LIMIT, LIMIT)
+            # Clamp as the evaluator does (rule 1); an operand that is NaN on the whole box makes
+            # the result NaN on the whole box.  No padding for + - * /: they are correctly
+            # rounded and rounding is monotone, so the rounded corner values bound the rounded
+            # value at every point (powers, computed by libm, are padded in _pow).
+            lo = np.clip(lo, -LIMIT, LIMIT)
+            hi = np.clip(hi, -LIMIT, LIMIT)
             lo = np.where(empty, _INF, np.where(np.isnan(lo), -LIMIT, lo))
             hi = np.where(empty, -_INF, np.where(np.isnan(hi), LIMIT, hi))
             stack.append((lo, hi, nan))
@@ -127,6 +151,14 @@ def interval_evaluate(expr: Expr, xlo, xhi, ylo, yhi, zlo, zhi):
     lo = np.array(np.broadcast_to(lo, n), dtype=np.float64)
     hi = np.array(np.broadcast_to(hi, n), dtype=np.float64)
     return lo, hi, np.array(np.broadcast_to(nan, n))
+
+
+def _same_operands(nodes, starts, index: int) -> bool:
+    """Whether the two operands of binary node ``index`` are the same subtree (bitwise)."""
+    b = index - 1
+    a = starts[b] - 1
+    size = b - starts[b] + 1
+    return a - starts[a] + 1 == size and nodes[starts[a] : a + 1] == nodes[starts[b] : b + 1]
 
 
 def _corners(alo, ahi, blo, bhi, op):
@@ -176,7 +208,7 @@ def _pow(alo, ahi, blo, bhi, limit):
         lo = np.where(pos, plo, lo)
         hi = np.where(pos, phi, hi)
     if not np.any(point):
-        return lo, hi
+        return _pad_power(lo, hi)
     even = point & (np.fmod(c, 2.0) == 0.0)
     zero_in = (alo <= 0) & (ahi >= 0)
     glo, ghi = _signed_pow(alo, c), _signed_pow(ahi, c)
@@ -194,6 +226,15 @@ def _pow(alo, ahi, blo, bhi, limit):
     odd_neg = point & ~even & (c < 0) & ~zero_in
     lo = np.where(odd_neg, ghi, lo)
     hi = np.where(odd_neg, glo, hi)
+    return _pad_power(lo, hi)
+
+
+def _pad_power(lo, hi):
+    # libm's pow is not correctly rounded: widen by a few ulps.  An exact 0 bound stays 0 (pow
+    # returns 0 exactly for 0^c, c > 0, and a sign-definite result stays on its side), so that
+    # (x - x)^2 is still exactly [0, 0].
+    lo = np.where(lo == 0.0, 0.0, _pad_lo(lo))
+    hi = np.where(hi == 0.0, 0.0, _pad_hi(hi))
     return lo, hi
 
 
