@@ -23,8 +23,10 @@ front to back, as a tree of segments with ``branching`` children per node and ``
 
 Guarantee
 ---------
-Because interval bounds are conservative (outward rounding, unbounded where an operator cannot
-be bounded), a segment is dropped only if f − τ has no sign change on it.  Hence, for every ray:
+Because the interval bounds contain every value the evaluator computes on the segment's box
+(:mod:`workbench.interval`: monotone rounding of ``+ − * /``, widened powers, the protected
+operators bounded as defined, the whole clamped line where nothing better is known), a segment is
+dropped only if f − τ has no sign change on it.  Hence, for every ray:
 
 * if the reported hit is at ``t*``, there is a crossing of τ within ``tolerance·(t1−t0)`` of
   ``t*``, and every crossing **before** it lies in a leaf of length δ whose two ends are on the
