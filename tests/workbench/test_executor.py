@@ -295,3 +295,19 @@ def test_worker_voxelisation_equals_dsr_voxelise(grid):
         assert mine.values.flags.f_contiguous and mine.values.dtype == ref.values.dtype
         np.testing.assert_array_equal(mine.values, ref.values)
         assert mine.origin == ref.origin and mine.spacing == ref.spacing
+
+
+def test_abandoning_a_batch_cancels_the_rest_and_the_executor_stays_usable():
+    started = []
+
+    def slow(x):
+        started.append(x)
+        time.sleep(0.05)
+        return x
+
+    with LocalExecutor(2) as ex:
+        for _index, _result in ex.map(slow, range(40)):
+            break  # the generator closes: queued tasks are cancelled
+        time.sleep(0.2)
+        assert len(started) < 20
+        assert ex.run(square, [3]) == [9]
