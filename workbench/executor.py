@@ -260,7 +260,8 @@ class TaskError:
     message : str
         One line: the exception type and message.
     kind : {"input", "worker"}
-        ``"input"`` – the task raised on its input; ``"worker"`` – it kept killing its workers.
+        ``"input"`` – the task raised on its input; ``"worker"`` – it kept killing its workers,
+        or failed for environmental reasons (``MemoryError``, ``OSError``) on every retry.
     details : str
         The formatted traceback (empty for worker deaths).
     """
@@ -646,7 +647,8 @@ class DaskExecutor(Executor):
                     result = TaskError(index, _describe(items[index]),
                                        f"its worker died repeatedly ({_one_line(exc)})", "worker")
                 except Exception as exc:  # noqa: BLE001 - retries exhausted: report, keep going
-                    result = TaskError(index, _describe(items[index]), _one_line(exc), "input",
+                    kind = "worker" if isinstance(exc, _ENVIRONMENTAL) else "input"
+                    result = TaskError(index, _describe(items[index]), _one_line(exc), kind,
                                        "".join(traceback.format_exception(exc)))
                 fut.release()
                 _notify(progress, index, result)

@@ -152,6 +152,30 @@ def test_workbench_render_with_scheduler_writes_the_same_png(cluster, tmp_path, 
     assert local.read_bytes() == remote.read_bytes() == by_env.read_bytes()
 
 
+def oserror_once_then_render(task, settings, marker, victim):
+    if task.postfix == victim and not os.path.exists(marker):
+        open(marker, "w").close()
+        raise OSError("disk full (simulated)")
+    return render_equation_task(task, settings)
+
+
+def always_oom(task, settings, victim):
+    if task.postfix == victim:
+        raise MemoryError("simulated")
+    return render_equation_task(task, settings)
+
+
+def test_environmental_errors_are_retried_and_finally_reported(cluster, local_tiles, tmp_path):
+    _, client = cluster
+    ex = DaskExecutor(client, retries=2)
+    victim = BATCH[4].postfix
+    out = ex.run(oserror_once_then_render, BATCH, args=(SETTINGS, str(tmp_path / "once"), victim))
+    assert (tmp_path / "once").exists() and _pngs(out) == _pngs(local_tiles)  # the retry succeeded
+    out = ex.run(always_oom, BATCH, args=(SETTINGS, victim))
+    assert isinstance(out[4], TaskError) and out[4].kind == "worker" and "MemoryError" in out[4].message
+    assert _pngs(out[:4] + out[5:]) == _pngs(local_tiles[:4] + local_tiles[5:])
+
+
 # -- worker deaths (last: they restart worker processes) ----------------------------------------
 def kill_once_then_render(task, settings, marker, victim):
     """Kill this worker process the first time the victim equation runs anywhere."""
