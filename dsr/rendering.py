@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -12,7 +13,7 @@ from .camera import Camera
 from .scene import Scene
 from .volume import Volume
 
-__all__ = ["render", "RenderResult", "OUTPUTS", "METHODS", "BLOCK_SIZE"]
+__all__ = ["render", "RenderResult", "clear_cache", "OUTPUTS", "METHODS", "BLOCK_SIZE"]
 
 #: Names accepted by ``render(outputs=...)``.
 OUTPUTS = ("rgba", "depth", "normals", "hit_mask")
@@ -126,7 +127,27 @@ def _interleaved_rows(height: int, nthreads: int) -> np.ndarray:
     return np.concatenate([np.arange(p, height, nthreads) for p in range(nthreads)]).astype(np.int64)
 
 
-def _acceleration(values: np.ndarray, iso: float, block: int):
+# Per-volume block min/max, reused by every render of the same Volume (new views, other iso
+# values, other scenes).  Volumes are immutable (read-only values), so the entry cannot go stale.
+_MINMAX: "weakref.WeakKeyDictionary[Volume, tuple]" = weakref.WeakKeyDictionary()
+
+
+def _volume_minmax(volume: Volume, values: np.ndarray, block: int):
+    entry = _MINMAX.get(volume)
+    if entry is None or entry[0] != block:
+        from . import _kernels
+
+        entry = (block, *_kernels.block_minmax(values, block))
+        _MINMAX[volume] = entry
+    return entry[1], entry[2]
+
+
+def clear_cache() -> None:
+    """Forget the per-volume block min/max that renders reuse (for timing a "new surface")."""
+    _MINMAX.clear()
+
+
+def _acceleration(values: np.ndarray, iso: float, block: int, minmax=None):
     """Per-block candidate flags (uint8) and the voxel-coordinate box ``(lo0, lo1, lo2, hi0, hi1,
     hi2)`` (int64) of the candidate blocks, or ``(flags, None)`` when no block holds ``iso``.
 
@@ -138,7 +159,7 @@ def _acceleration(values: np.ndarray, iso: float, block: int):
 
     if block < 1 or block & (block - 1):
         raise ValueError(f"block size must be a power of two, got {block}")
-    bmin, bmax = _kernels.block_minmax(values, block)
+    bmin, bmax = _kernels.block_minmax(values, block) if minmax is None else minmax
     cand = ((bmin <= iso) & (bmax > iso)).astype(np.uint8)
     occupied = np.nonzero(cand)
     if len(occupied[0]) == 0:
@@ -266,7 +287,7 @@ def render(
     values = np.asfortranarray(volume.values)  # a view: Volume already stores F-ordered floats
     from . import _kernels  # numba only now, never at `import dsr`
 
-    cand, box = _acceleration(values, iso, BLOCK_SIZE)
+    cand, box = _acceleration(values, iso, BLOCK_SIZE, _volume_minmax(volume, values, BLOCK_SIZE))
 
     depth = np.empty((H, W), dtype=np.float32)
     hit = np.empty((H, W), dtype=bool)

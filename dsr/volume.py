@@ -39,7 +39,9 @@ class Volume:
     ----------
     values : ndarray, shape (nx, ny, nz)
         Samples, float32 or float64 (other real dtypes are converted to float64).  Stored
-        Fortran-contiguous (a copy is made only if the input is not already).
+        Fortran-contiguous (a copy is made only if the input is not already) as a read-only view.
+        When no copy is made the volume shares the caller's array: do not modify that array
+        afterwards (``dsr.render`` caches per-volume acceleration data).
     origin : (3,) float, default: (0, 0, 0)
         World position of sample ``[0, 0, 0]``.
     spacing : (3,) float, default: (1, 1, 1)
@@ -67,7 +69,10 @@ class Volume:
             if not (np.issubdtype(values.dtype, np.number) and not np.iscomplexobj(values)):
                 raise TypeError(f"volume values must be real numbers, got dtype {values.dtype}")
             values = values.astype(np.float64)
-        values = np.asfortranarray(values)
+        values = np.asfortranarray(values).view()
+        # A Volume is a value: renders cache per-volume data (block min/max) on it, so its
+        # samples must not change.  The view is read-only; the caller's own array is not touched.
+        values.flags.writeable = False
         origin = tuple(float(v) for v in np.broadcast_to(np.asarray(self.origin, float), (3,)))
         spacing = tuple(float(v) for v in np.broadcast_to(np.asarray(self.spacing, float), (3,)))
         if not all(np.isfinite(origin)):

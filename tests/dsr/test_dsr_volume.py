@@ -85,9 +85,14 @@ def test_volume_stores_fortran_order_from_c_input():
     assert np.shares_memory(vol.values.ravel(order="F"), vol.values)
 
 
-def test_volume_does_not_copy_fortran_float_input():
+def test_volume_does_not_copy_fortran_float_input_and_is_read_only():
     f = np.asfortranarray(np.random.default_rng(0).random((3, 3, 3)).astype(np.float32))
-    assert Volume(f).values is f
+    vol = Volume(f)
+    assert np.shares_memory(vol.values, f) and vol.values.shape == f.shape
+    with pytest.raises(ValueError):
+        vol.values[0, 0, 0] = 1.0
+    f[0, 0, 0] = 2.0  # the caller's array stays writeable
+    assert vol.values[0, 0, 0] == 2.0
 
 
 def test_astype_keeps_geometry_and_order():
