@@ -9,7 +9,8 @@ Cases
 -----
 gui 4x5     ``workbench evolve`` off-screen, 1000 × 800 window (200 × 200 tiles), 40³ grids: the
             time of the breed key (``n``) – breeding, voxelising and rendering 20 surfaces on both
-            cores, textures, the window's render and the autosave (the two contact sheets are
+            cores, textures, the window's redraws (progress and final; the window is shown first so
+            that they are real OpenGL renders) and the autosave (the two contact sheets are
             encoded by a background thread, waited for between repeats).  Target ≤ 1 s.
 gui 10x10   the same for 100 surfaces in a 1000 × 1000 window (100 × 100 tiles).
 headless    breeding + :func:`workbench.generation.render_generation` only, 20 and 100 surfaces at
@@ -53,6 +54,9 @@ def bench_gui(population: int, window, repeats: int) -> list[float]:
     with tempfile.TemporaryDirectory() as tmp:
         session = _library_session(population, tmp)
         app = EvolveApp(session, window_size=window, off_screen=True, progress=False)
+        # Until show() has run once PyVista's render() is a no-op off-screen: show, so that
+        # every redraw of the window is really drawn (and timed), as on screen.
+        app.plotter.show(auto_close=False)
         try:
             times = []
             for k in range(repeats + 1):

@@ -329,16 +329,20 @@ class EvolveApp:
     def _render_tiles(self, cameras=None, volumes=None):
         gen = self.session.current
         w, h = self.tile_size()
-        last = [0.0]
+        last = [time.perf_counter(), 0.0]  # time of the last redraw, its cost
 
         def on_tile(tile):
             self._set_tile_image(tile)
             if cameras is None:
                 self._set_camera(tile.index, tile.camera)
+            # The grid fills in as tiles finish, but a redraw of a 10 x 10 window costs tens of
+            # milliseconds in software OpenGL: redraw only after 3x its cost has passed, so
+            # that at most a quarter of the time goes to showing progress.
             now = time.perf_counter()
-            if now - last[0] > 0.05:  # the grid fills in as tiles finish
-                last[0] = now
+            if now - last[0] > max(0.05, 3.0 * last[1]):
                 self.plotter.render()
+                last[0] = time.perf_counter()
+                last[1] = last[0] - now
 
         tiles = render_generation(
             gen.individuals, grid=self.session.params.grid, size=(w, h), cameras=cameras, volumes=volumes,
