@@ -126,12 +126,17 @@ def _fit(x, y) -> float:
     return float(np.polyfit(np.log(x[ok]), np.log(y[ok]), 1)[0])
 
 
-def slopes(rows: list[dict]) -> dict:
+def slopes(rows: list[dict], tail: bool = False) -> dict:
     """Fitted log–log exponents: ``{("grid", "dsr_s"): k, ...}`` – time ∝ n^k (grid sweep) or
-    ∝ side^k (image sweep; 2 means proportional to the pixel count)."""
+    ∝ side^k (image sweep; 2 means proportional to the pixel count).
+
+    ``tail=True`` fits the two largest points only: the growth once fixed costs no longer count.
+    """
     out = {}
     for name, key in (("grid", "grid"), ("image", "width")):
-        pts = [r for r in rows if r["sweep"] == name]
+        pts = sorted((r for r in rows if r["sweep"] == name), key=lambda r: r[key])
+        if tail:
+            pts = pts[-2:]
         for col in ("voxelise_s", "dsr_s", "vtk_s"):
             out[(name, col)] = _fit([r[key] for r in pts], [r[col] for r in pts])
     return out
@@ -170,6 +175,7 @@ def plot(rows: list[dict], path: str, title: str = "") -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     from workbench.atomic import atomic_write_bytes
 
@@ -192,12 +198,16 @@ def plot(rows: list[dict], path: str, title: str = "") -> None:
             ax.loglog(x, y, marker=marker, color=colour, label=f"{text} (slope {k:.2f})")
         # Slope guides through the first DSR point.
         y0 = pts[0]["dsr_s"]
+        var = "n" if name == "grid" else "side"
         for power, style in ((1, ":"), (2, "--"), (3, "-.")):
             if name == "image" and power == 3:
                 continue
             ax.loglog(x, y0 * (x / x[0]) ** power, style, color="0.6", lw=0.8)
-            ax.annotate(f"∝ x^{power}", (x[-1], y0 * (x[-1] / x[0]) ** power), fontsize=8, color="0.45",
+            ax.annotate(f"∝ {var}$^{power}$", (x[-1], y0 * (x[-1] / x[0]) ** power), fontsize=8, color="0.45",
                         xytext=(3, 0), textcoords="offset points", va="center")
+        ax.set_xticks(x, [str(int(v)) for v in x])
+        ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+        ax.set_xlim(x[0] / 1.15, x[-1] * 1.6)
         fixed = (f"{pts[0]['width']}×{pts[0]['height']} image" if name == "grid" else f"{pts[0]['grid']}³ grid")
         ax.set_title(f"{pts[0]['surface']}: time against {name} size ({fixed})", fontsize=10)
         ax.set_xlabel(label)
@@ -233,8 +243,9 @@ def main(argv=None) -> int:
     os.makedirs(args.out, exist_ok=True)
     write_csv(rows, os.path.join(args.out, "scaling.csv"))
     plot(rows, os.path.join(args.out, "scaling.png"))
+    tail = slopes(rows, tail=True)
     for (name, col), k in slopes(rows).items():
-        print(f"slope {name:5s} {col:10s} {k:5.2f}")
+        print(f"slope {name:5s} {col:10s} {k:5.2f} (two largest points {tail[(name, col)]:5.2f})")
     print(f"{os.path.join(args.out, 'scaling.png')}  [{time.perf_counter() - t0:.0f} s]")
     return 0
 

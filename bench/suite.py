@@ -207,15 +207,16 @@ def section_paper(ctx: Context) -> list[Row]:
         p = measure_point(surface, grid, size, repeats=b.repeats)
         total = p["voxelise_s"] + p["dsr_s"]
         rows.append(Row("paper", f"{surface} {grid}³ → {size}²: voxelise + render", total, paper, "paper",
-                        note=f"voxelise {p['voxelise_s'] * 1e3:.1f} ms + DSR {p['dsr_s'] * 1e3:.1f} ms"))
+                        note=f"{paper / total:.0f}× faster; voxelise {p['voxelise_s'] * 1e3:.1f} ms + "
+                             f"DSR {p['dsr_s'] * 1e3:.1f} ms"))
     n, size, grid = b.generation_n, b.generation_size, b.generation_grid
     with LocalExecutor(2) as ex:
         atlas_time(2, size, grid, ex)  # kernels loaded, caches warm
         t, _ = atlas_time(n, size, grid, ex, seed=1)
     rows.append(Row("paper", f"a generation: {n} bred surfaces {grid}³ → {size}², 2 threads", t,
                     n * PAPER_20_200, "paper",
-                    note=f"paper ≈ {n} × {PAPER_20_200:g} s (one at a time); ours breed + voxelise + "
-                         f"render + PNG + sheet, {n / t:.0f} surfaces/s"))
+                    note=f"{n * PAPER_20_200 / t:.0f}× faster; paper ≈ {n} × {PAPER_20_200:g} s one at a "
+                         f"time; ours breed + voxelise + render + PNG + sheet, {n / t:.0f} surfaces/s"))
     return rows
 
 
@@ -288,16 +289,17 @@ def section_scaling(ctx: Context) -> list[Row]:
                         fixed_size=b.scaling_fixed_size, repeats=b.repeats, vtk=b.vtk,
                         echo=lambda s: ctx.echo("  " + s))
     ctx.scaling_rows = pts
-    k = scaling.slopes(pts)
+    k, k_tail = scaling.slopes(pts), scaling.slopes(pts, tail=True)
     rows = []
     for p in pts:
         label = (f"torus {p['grid']}³ → {p['width']}² ({'grid' if p['sweep'] == 'grid' else 'image'} sweep): DSR")
         rows.append(Row("scaling", label, p["dsr_s"], p["vtk_s"] if b.vtk else None, "VTK" if b.vtk else "",
                         note=f"voxelise {p['voxelise_s'] * 1e3:.1f} ms"))
     for name, var in (("grid", "n"), ("image", "image side")):
-        parts = [f"{col.replace('_s', '')} {k[(name, col)]:.2f}" for col in ("voxelise_s", "dsr_s", "vtk_s")
-                 if math.isfinite(k[(name, col)])]
-        rows.append(Row("scaling", f"log–log slope of time against {var}", note=", ".join(parts)))
+        parts = [f"{col.replace('_s', '')} {k[(name, col)]:.2f} ({k_tail[(name, col)]:.2f})"
+                 for col in ("voxelise_s", "dsr_s", "vtk_s") if math.isfinite(k[(name, col)])]
+        rows.append(Row("scaling", f"log–log slope of time against {var}: all points (two largest)",
+                        note=", ".join(parts)))
     return rows
 
 
