@@ -107,6 +107,76 @@ def block_minmax_parallel(values, block, bmin, bmax):
 PARALLEL_MIN_VOXELS = 1 << 21
 
 
+@njit()
+def _mask_layer(values, shift, bmin, bmax, iso, masks, c):
+    """Occupancy masks of z-layer ``c`` of blocks: bit ``li | lj << shift | lk << 2 shift`` of
+    ``masks[a, b, c]`` is set when the cell at local ``(li, lj, lk)`` of the block is transverse
+    (equation 1; a cell with a NaN voxel never is).  Blocks whose voxel range excludes ``iso``
+    are 0 without looking at their cells."""
+    nx, ny, nz = values.shape
+    nbx, nby, _ = masks.shape
+    block = 1 << shift
+    k0 = c * block
+    k1 = min(k0 + block, nz - 1)
+    for b in range(nby):
+        j0 = b * block
+        j1 = min(j0 + block, ny - 1)
+        for a in range(nbx):
+            if not (bmin[a, b, c] <= iso < bmax[a, b, c]):
+                masks[a, b, c] = 0
+                continue
+            i0 = a * block
+            i1 = min(i0 + block, nx - 1)
+            m = np.int64(0)
+            for k in range(k0, k1):
+                for j in range(j0, j1):
+                    for i in range(i0, i1):
+                        c000 = values[i, j, k]
+                        c100 = values[i + 1, j, k]
+                        c010 = values[i, j + 1, k]
+                        c110 = values[i + 1, j + 1, k]
+                        c001 = values[i, j, k + 1]
+                        c101 = values[i + 1, j, k + 1]
+                        c011 = values[i, j + 1, k + 1]
+                        c111 = values[i + 1, j + 1, k + 1]
+                        nabove = (int(c000 > iso) + int(c100 > iso) + int(c010 > iso)
+                                  + int(c110 > iso) + int(c001 > iso) + int(c101 > iso)
+                                  + int(c011 > iso) + int(c111 > iso))
+                        if 0 < nabove < 8 and not (
+                            math.isnan(c000) or math.isnan(c100) or math.isnan(c010)
+                            or math.isnan(c110) or math.isnan(c001) or math.isnan(c101)
+                            or math.isnan(c011) or math.isnan(c111)
+                        ):
+                            bit = (i - i0) | ((j - j0) << shift) | ((k - k0) << (2 * shift))
+                            m |= np.int64(1) << np.int64(bit)
+            masks[a, b, c] = m
+
+
+@njit()
+def block_masks_serial(values, shift, bmin, bmax, iso, masks):
+    for c in range(masks.shape[2]):
+        _mask_layer(values, shift, bmin, bmax, iso, masks, c)
+
+
+@njit(parallel=True)
+def block_masks_parallel(values, shift, bmin, bmax, iso, masks):
+    for c in prange(masks.shape[2]):
+        _mask_layer(values, shift, bmin, bmax, iso, masks, c)
+
+
+def block_masks(values, block, bmin, bmax, iso):
+    """Per-block occupancy masks (int64, one bit per cell, ``block`` in {1, 2, 4})."""
+    if block not in (1, 2, 4):
+        raise ValueError(f"block must be 1, 2 or 4 (its cells are the bits of an int64), got {block}")
+    masks = np.empty(bmin.shape, dtype=np.int64, order="F")
+    shift = block.bit_length() - 1
+    if values.size >= PARALLEL_MIN_VOXELS:
+        block_masks_parallel(values, shift, bmin, bmax, float(iso), masks)
+    else:
+        block_masks_serial(values, shift, bmin, bmax, float(iso), masks)
+    return masks
+
+
 def block_minmax(values, block):
     """``(bmin, bmax)``, float64 arrays of shape ``((n - 2) // block + 1, ...)``."""
     nx, ny, nz = values.shape
@@ -285,12 +355,13 @@ def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ih
     """March one ray (index space) through the cells; return its first surface hit.
 
     ``flat`` is the volume's Fortran-order buffer (voxel ``(i, j, k)`` at ``i + nx*j + nxy*k``)
-    and ``cand`` the Fortran-order buffer of the per-block candidate flags (``nbx`` blocks along
-    x, ``nbxy`` per z-layer): one index computation per cell instead of eight.
+    and ``cand`` the Fortran-order buffer of the per-block occupancy masks (``nbx`` blocks along
+    x, ``nbxy`` per z-layer; see :func:`block_masks`): a cell costs one mask bit unless it is
+    transverse, and only transverse cells load their eight voxels.
 
     ``[ilo, ihi]`` is the box, in voxel coordinates, of the blocks that may hold the surface
-    (rays that miss it are culled at once).  Cells of blocks (``2**shift`` cells a side) whose
-    voxel range excludes ``iso`` (``cand == 0``) are crossed a whole block at a time.
+    (rays that miss it are culled at once).  Blocks (``2**shift`` cells a side) without a
+    transverse cell (mask 0) are crossed a whole block at a time.
 
     Returns ``(t, i, j, k, cells, transverse, blocks)``: ray parameter of the hit (``inf`` for
     none), the hit cell, and the work done.
@@ -356,6 +427,8 @@ def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ih
     j = min(max(int(math.floor(oy + t0 * dy)), ilo1), ihi1 - 1)
     k = min(max(int(math.floor(oz + t0 * dz)), ilo2), ihi2 - 1)
     tcur = t0
+    bmask = (1 << shift) - 1
+    shift2 = 2 * shift
     # Offsets from a cell index to its exit plane on each axis (1 going up, 0 going down).
     offx = 1 if sx > 0 else 0
     offy = 1 if sy > 0 else 0
@@ -372,7 +445,8 @@ def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ih
         a = i >> shift
         b = j >> shift
         c = k >> shift
-        if cand[a + nbx * b + nbxy * c] == 0:
+        m = cand[a + nbx * b + nbxy * c]
+        if m == 0:
             # Cross the whole block: find where the ray leaves it.
             bx = _INF
             if sx != 0:
@@ -425,23 +499,18 @@ def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ih
         if tnext < tcur:
             tnext = tcur
         cells += 1
-        base = i + nx * j + nxy * k
-        c000 = flat[base]
-        c100 = flat[base + 1]
-        c010 = flat[base + nx]
-        c110 = flat[base + nx + 1]
-        c001 = flat[base + nxy]
-        c101 = flat[base + nxy + 1]
-        c011 = flat[base + nxy + nx]
-        c111 = flat[base + nxy + nx + 1]
-        # Equation 1: count the voxels above iso.  NaN counts as not above, so a cell with a
-        # NaN voxel is caught by the explicit check of the (rare) mixed cells.
-        nabove = (int(c000 > iso) + int(c100 > iso) + int(c010 > iso) + int(c110 > iso)
-                  + int(c001 > iso) + int(c101 > iso) + int(c011 > iso) + int(c111 > iso))
-        if 0 < nabove < 8 and not (
-            math.isnan(c000) or math.isnan(c100) or math.isnan(c010) or math.isnan(c110)
-            or math.isnan(c001) or math.isnan(c101) or math.isnan(c011) or math.isnan(c111)
-        ):
+        # The cell's bit in its block's occupancy mask: transverse (equation 1, NaN-free)?
+        bit = (i & bmask) | ((j & bmask) << shift) | ((k & bmask) << shift2)
+        if (m >> bit) & 1:
+            base = i + nx * j + nxy * k
+            c000 = flat[base]
+            c100 = flat[base + 1]
+            c010 = flat[base + nx]
+            c110 = flat[base + nx + 1]
+            c001 = flat[base + nxy]
+            c101 = flat[base + nxy + 1]
+            c011 = flat[base + nxy + nx]
+            c111 = flat[base + nxy + nx + 1]
             trans += 1
             # Entry alpha and exit beta on the cell's facets, in cell-local coordinates.
             au = _clamp01(ox + tcur * dx - i)

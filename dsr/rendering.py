@@ -19,8 +19,8 @@ __all__ = ["render", "RenderResult", "clear_cache", "OUTPUTS", "METHODS", "BLOCK
 OUTPUTS = ("rgba", "depth", "normals", "hit_mask")
 #: Accuracy modes of ``render(method=...)``.
 METHODS = ("linear", "exact")
-#: Edge, in cells, of the blocks whose voxel min/max lets empty space be crossed in one step
-#: (a power of two: the kernel finds a cell's block by a shift).
+#: Edge, in cells, of the blocks that let empty space be crossed in one step: 4³ = 64 cells, one
+#: bit each in the block's int64 occupancy mask.
 BLOCK_SIZE = 4
 
 _COUNTER_NAMES = (
@@ -127,48 +127,52 @@ def _interleaved_rows(height: int, nthreads: int) -> np.ndarray:
     return np.concatenate([np.arange(p, height, nthreads) for p in range(nthreads)]).astype(np.int64)
 
 
-# Per-volume block min/max, reused by every render of the same Volume (new views, other iso
-# values, other scenes).  Volumes are immutable (read-only values), so the entry cannot go stale.
-_MINMAX: "weakref.WeakKeyDictionary[Volume, tuple]" = weakref.WeakKeyDictionary()
-
-
-def _volume_minmax(volume: Volume, values: np.ndarray, block: int):
-    entry = _MINMAX.get(volume)
-    if entry is None or entry[0] != block:
-        from . import _kernels
-
-        entry = (block, *_kernels.block_minmax(values, block))
-        _MINMAX[volume] = entry
-    return entry[1], entry[2]
+# Per-volume block min/max and the occupancy masks of the last iso value, reused by every render
+# of the same Volume (new views, other scenes).  Volumes are immutable (read-only values), so an
+# entry cannot go stale; it dies with its volume.
+_CACHE: "weakref.WeakKeyDictionary[Volume, dict]" = weakref.WeakKeyDictionary()
 
 
 def clear_cache() -> None:
-    """Forget the per-volume block min/max that renders reuse (for timing a "new surface")."""
-    _MINMAX.clear()
+    """Forget the per-volume acceleration data that renders reuse (for timing a "new surface")."""
+    _CACHE.clear()
+
+
+def _volume_acceleration(volume: Volume, values: np.ndarray, iso: float, block: int):
+    entry = _CACHE.get(volume)
+    if entry is None or entry["block"] != block:
+        from . import _kernels
+
+        entry = {"block": block, "minmax": _kernels.block_minmax(values, block), "iso": None}
+        _CACHE[volume] = entry
+    if entry["iso"] != iso:
+        entry["accel"] = _acceleration(values, iso, block, entry["minmax"])
+        entry["iso"] = iso
+    return entry["accel"]
 
 
 def _acceleration(values: np.ndarray, iso: float, block: int, minmax=None):
-    """Per-block candidate flags (uint8) and the voxel-coordinate box ``(lo0, lo1, lo2, hi0, hi1,
-    hi2)`` (int64) of the candidate blocks, or ``(flags, None)`` when no block holds ``iso``.
+    """Per-block occupancy masks (int64, one bit per transverse cell) and the voxel-coordinate
+    box ``(lo0, lo1, lo2, hi0, hi1, hi2)`` (int64) of the blocks that hold transverse cells, or
+    ``(masks, None)`` when there are none.
 
-    A block is a candidate when some voxel is ``<= iso`` and some ``> iso`` (NaN ignored); without
-    NaN that is exactly "holds a transverse cell", because the voxels of a block are connected
-    through its cells.
+    The masks are computed only for blocks whose voxel min/max brackets ``iso`` (some voxel
+    ``<= iso``, some ``> iso``); the others cannot hold a transverse cell.
     """
     from . import _kernels
 
-    if block < 1 or block & (block - 1):
-        raise ValueError(f"block size must be a power of two, got {block}")
+    if block not in (1, 2, 4):
+        raise ValueError(f"block size must be 1, 2 or 4, got {block}")
     bmin, bmax = _kernels.block_minmax(values, block) if minmax is None else minmax
-    cand = ((bmin <= iso) & (bmax > iso)).astype(np.uint8)
-    occupied = np.nonzero(cand)
+    masks = _kernels.block_masks(values, block, bmin, bmax, iso)
+    occupied = np.nonzero(masks)
     if len(occupied[0]) == 0:
-        return cand, None
+        return masks, None
     box = np.empty(6, dtype=np.int64)
     for axis in range(3):
         box[axis] = occupied[axis].min() * block
         box[3 + axis] = min((occupied[axis].max() + 1) * block, values.shape[axis] - 1)
-    return cand, box
+    return masks, box
 
 
 def render(
@@ -287,7 +291,7 @@ def render(
     values = np.asfortranarray(volume.values)  # a view: Volume already stores F-ordered floats
     from . import _kernels  # numba only now, never at `import dsr`
 
-    cand, box = _acceleration(values, iso, BLOCK_SIZE, _volume_minmax(volume, values, BLOCK_SIZE))
+    cand, box = _volume_acceleration(volume, values, iso, BLOCK_SIZE)
 
     depth = np.empty((H, W), dtype=np.float32)
     hit = np.empty((H, W), dtype=bool)

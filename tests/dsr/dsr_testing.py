@@ -16,7 +16,8 @@ _ACCEL: dict = {}
 def kernel_cast(values, o, d, iso, exact=False, block=4, cand=None, box=None, tlimit=np.inf):
     """The kernel's ray march for one index-space ray: ``(t, cells_visited)``.
 
-    ``cand``/``box`` default to what ``dsr.render`` computes; pass them to force the blocks."""
+    ``cand`` (per-block int64 occupancy masks) and ``box`` default to what ``dsr.render``
+    computes; pass them to force the blocks."""
     values = np.asfortranarray(values)
     if cand is None:
         key = (values.tobytes(), values.shape, iso, block)
@@ -26,7 +27,7 @@ def kernel_cast(values, o, d, iso, exact=False, block=4, cand=None, box=None, tl
         cand, box = _ACCEL[key]
         if box is None:
             return np.inf, 0
-    cand = np.asfortranarray(cand)
+    cand = np.asfortranarray(cand, dtype=np.int64)
     nx, ny, _ = values.shape
     t, *_cell, cells, trans, blocks = _kernels.cast(
         values.ravel(order="F"), nx, nx * ny, cand.ravel(order="F"), cand.shape[0],

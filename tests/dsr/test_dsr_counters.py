@@ -142,3 +142,24 @@ def test_no_surface_casts_nothing(vol, cam):
     assert res.counters["cells_visited"] == 0 and res.counters["hits"] == 0
     assert not res.hit_mask.any() and np.isnan(res.depth).all()
     assert np.all(res.rgba == [0, 0, 0, 255])
+
+
+def test_block_minmax_is_computed_once_per_volume(monkeypatch):
+    from dsr import _kernels, rendering
+
+    rendering.clear_cache()
+    calls = []
+    real = _kernels.block_minmax
+    monkeypatch.setattr(_kernels, "block_minmax", lambda v, b: calls.append(1) or real(v, b))
+    vol = sphere_volume(12, radius=12.0)
+    cam = dsr.auto_camera(vol, 0.0, 8, 8)
+    first = dsr.render(vol, cam)
+    dsr.render(vol, cam.with_size(6, 5), iso=0.5)  # new view, new iso: same volume
+    assert len(calls) == 1
+    same_data = dsr.Volume(vol.values, vol.origin, vol.spacing)  # a new volume: computed anew
+    again = dsr.render(same_data, cam)
+    assert len(calls) == 2
+    rendering.clear_cache()
+    dsr.render(vol, cam)
+    assert len(calls) == 3
+    np.testing.assert_array_equal(first.rgba, again.rgba)

@@ -73,7 +73,7 @@ def test_bump_hits_agree_with_reference(centers, exact):
     hits = 0
     for o, d in RAYS:
         t_ref, _ = cast_reference(values, o, d, 0.0, exact)
-        for block in (1, 2, 4, 64):
+        for block in (1, 2, 4):
             t, _ = kernel_cast(values, o, d, 0.0, exact, block=block)
             if np.isinf(t_ref):
                 assert np.isinf(t), (o, d, block, t)
@@ -96,14 +96,14 @@ def test_random_field_hits_agree_with_reference(exact):
 
 
 def test_no_cell_skipped_and_loop_bounded():
-    # Every cell a candidate, no surface: the DDA must walk the ray's whole path.  It visits each
-    # cell the reference finds (segments of positive length) and at most one zero-length cell
-    # per tie, never more than the loop bound.
+    # Every cell flagged transverse, no surface: the DDA must walk the ray's whole path.  It
+    # visits each cell the reference finds (segments of positive length) and at most one
+    # zero-length cell per tie, never more than the loop bound.
     values = np.asfortranarray(-np.ones((N, N, N)))
-    cand = np.ones((1, 1, 1), np.uint8)
+    cand = np.full((2, 2, 2), -1, np.int64)  # all 64 bits of each 4³ block
     box = np.array([0, 0, 0, N - 1, N - 1, N - 1], np.int64)
     for o, d in RAYS:
-        t, cells = kernel_cast(values, o, d, 0.0, block=64, cand=cand, box=box)
+        t, cells = kernel_cast(values, o, d, 0.0, block=4, cand=cand, box=box)
         assert np.isinf(t)
         segs = [s for s in _segments(values.shape, np.array(o), np.array(d), np.inf) if s[1] > s[0]]
         assert len(segs) <= cells <= max(len(segs), 1) + 2 * (len(segs) + 1), (o, d)
@@ -112,13 +112,13 @@ def test_no_cell_skipped_and_loop_bounded():
 
 def test_generic_rays_visit_exactly_the_reference_cells():
     values = np.asfortranarray(-np.ones((N, N, N)))
-    cand = np.ones((1, 1, 1), np.uint8)
+    cand = np.full((2, 2, 2), -1, np.int64)
     box = np.array([0, 0, 0, N - 1, N - 1, N - 1], np.int64)
     rng = np.random.default_rng(4)
     for _ in range(200):
         o = rng.uniform(-2, N + 1, 3)
         d = rng.normal(size=3)
-        _, cells = kernel_cast(values, o, d, 0.0, block=64, cand=cand, box=box)
+        _, cells = kernel_cast(values, o, d, 0.0, block=4, cand=cand, box=box)
         segs = _segments(values.shape, o, d, np.inf)
         assert cells == len(segs)
 
