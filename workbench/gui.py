@@ -185,6 +185,8 @@ class EvolveApp:
         self.messages: list[str] = []
         self.closed = False
         self._writer = None  # background writer of contact sheets
+        self._resize_timer = None
+        self._drawn_tile_size = None  # subplot size the DSR images were rendered at
         self._pending: list = []
         self._build_overlay()
         self._build_labels()
@@ -284,6 +286,10 @@ class EvolveApp:
             style.AddObserver("InteractionEvent", self._on_move, 10.0)
             style.AddObserver("LeftButtonReleaseEvent", self._on_release, 10.0)
         self.plotter.render_window.AddObserver("StartEvent", self._sync_cameras)
+        # A resized window stretches the DSR images: re-render them at the new subplot size
+        # once the resizing has stopped for a moment (a one-shot timer, restarted by each event).
+        self.plotter.render_window.AddObserver("WindowResizeEvent", self._on_resize)
+        inter.AddObserver("TimerEvent", self._on_timer)
 
     # -- properties -------------------------------------------------------------------------
     @property
@@ -344,6 +350,7 @@ class EvolveApp:
                 last[0] = time.perf_counter()
                 last[1] = last[0] - now
 
+        self._drawn_tile_size = (w, h)
         tiles = render_generation(
             gen.individuals, grid=self.session.params.grid, size=(w, h), cameras=cameras, volumes=volumes,
             workers=self.workers, on_tile=on_tile, progress=self.progress, desc=f"generation {gen.id}",
@@ -480,6 +487,32 @@ class EvolveApp:
         self._update_status()
         self.plotter.render()
         return index
+
+    # -- window size ------------------------------------------------------------------------
+    def _on_resize(self, *_):
+        if self.tile_size() == self._drawn_tile_size:
+            return
+        inter = self.plotter.iren.interactor
+        if self._resize_timer is not None:
+            inter.DestroyTimer(self._resize_timer)
+        self._resize_timer = inter.CreateOneShotTimer(300)
+
+    def _on_timer(self, obj, _event):
+        # (The timer id does not reach Python observers reliably – GetTimerEventId() is 0 on
+        # X – but each resize replaces the pending timer, so a timer event while one is pending
+        # is that one.)
+        if self._resize_timer is not None:
+            self._resize_timer = None
+            self.resized()
+
+    def resized(self):
+        """Re-render the DSR images at the subplots' present pixel size (after a resize)."""
+        if self.tile_size() == self._drawn_tile_size or self.closed:
+            return
+        if self.mode == "dsr":
+            self.rerender_dsr()
+            self._say("re-rendered the images at {}x{} pixels".format(*self.tile_size()))
+        # In mesh view nothing is stretched; the DSR images are re-rendered on the way back.
 
     # -- cameras ----------------------------------------------------------------------------
     @staticmethod

@@ -314,3 +314,14 @@ def test_tile_cache_is_bounded_and_back_re_renders(app, monkeypatch):
     for a, b in zip(app.tiles[0], again):
         np.testing.assert_array_equal(a.rgba, b.rgba)
     assert sorted(app.tiles) == [0, 3]
+
+
+def test_resize_re_renders_at_the_new_subplot_size(app):
+    app.plotter.window_size = (450, 300)
+    app.resized()  # what the debounce timer calls once resizing stops
+    assert app.tile_size() == (150, 150)
+    assert all(t.rgba.shape == (150, 150, 4) for t in app.tiles[0])
+    assert app.screenshot().shape == (300, 450, 3)
+    # Clicks are mapped with the new size.
+    app.mouse_click(*app.centre_of(5))
+    assert app.selection.ranking == [5]

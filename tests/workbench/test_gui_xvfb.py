@@ -116,6 +116,13 @@ def test_evolve_in_a_real_window(xvfb, tmp_path):
         n = len(os.listdir(shots))
         press("p")
         _wait_for(lambda: len(os.listdir(shots)) > n, 30, "the second screenshot")
+        # Resizing the window re-renders the DSR images at the new subplot size (debounced).
+        _xdotool(xvfb, "windowsize", window, "750", "500")
+        _wait_for(lambda: "re-rendered the images at 250x250" in open(tmp_path / "evolve.log").read(), 30,
+                  "the images to be re-rendered after the resize")
+        n = len(os.listdir(shots))
+        press("p")
+        _wait_for(lambda: len(os.listdir(shots)) > n, 30, "the screenshot after the resize")
         press("q")
         proc.wait(60)
     finally:
@@ -126,7 +133,8 @@ def test_evolve_in_a_real_window(xvfb, tmp_path):
 
     files = sorted(os.listdir(shots))
     before = np.asarray(Image.open(shots / files[0]).convert("RGB")).astype(int)
-    after = np.asarray(Image.open(shots / files[-1]).convert("RGB")).astype(int)
+    after = np.asarray(Image.open(shots / files[1]).convert("RGB")).astype(int)
+    assert np.asarray(Image.open(shots / files[2])).shape[:2] == (500, 750)
     assert before.shape == after.shape == (400, 600, 3)
     # Badges sit in the top-right corner of the chosen subplots: those pixels changed, and
     # turned orange (the badge colour); the unchosen subplots' corners did not change.
