@@ -300,6 +300,11 @@ class AtlasResult:
         return self.missing == 0
 
 
+def _describe(progress, what: str) -> None:
+    if progress is not None and hasattr(progress, "set_postfix_str"):
+        progress.set_postfix_str(what)
+
+
 def _done(directory: str, index: int) -> bool:
     return os.path.exists(tile_path(directory, index)) or os.path.exists(tile_path(directory, index, "err"))
 
@@ -374,7 +379,7 @@ def build_atlas(
     """
     from ga.files import format_equation_file
 
-    from .atomic import atomic_write_text
+    from .atomic import atomic_write_bytes, atomic_write_text
     from .executor import EquationTask, LocalExecutor, RenderSettings, TaskError, render_equation_task
 
     t0 = time.perf_counter()
@@ -402,6 +407,7 @@ def build_atlas(
     atomic_write_text(os.path.join(directory, ATLAS_FILE),
                       json.dumps(dict(identity, count=count, source=str(source)), indent=1, sort_keys=True) + "\n")
 
+    _describe(progress, "breeding")
     variants = breed_variants(parents, domains, count, seed, crossover=crossover, max_tries=max_tries)
     _write_if_changed(os.path.join(directory, INDEX_FILE), _index_text(variants, layout).encode())
     per_sheet = rows * cols
@@ -420,6 +426,7 @@ def build_atlas(
     if progress is not None:
         progress.total = count
         progress.update(result.skipped)
+    _describe(progress, "rendering")
 
     sheet_left = [0] * n_sheets  # tiles of each sheet not on disk yet
     for v in variants:
@@ -446,8 +453,6 @@ def build_atlas(
                     atomic_write_text(tile_path(directory, v.index, "err"),
                                       f"tile {v.index + 1} ({tile.equation}): {tile.message}\n")
                 else:
-                    from .atomic import atomic_write_bytes
-
                     atomic_write_bytes(tile_path(directory, v.index), tile.png)
                 result.rendered += 1
                 s = v.index // per_sheet

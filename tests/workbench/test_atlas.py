@@ -282,4 +282,9 @@ def test_atlas_through_a_local_dask_cluster_is_byte_identical(tmp_path, referenc
         d = tmp_path / "atlas"
         result = _atlas(d, executor=DaskExecutor(client))
         assert result.complete
+        # The command through --scheduler: the same atlas as with local threads.
+        args = ["--from", "torus,heart", "--count", "5", "--size", "24", "--grid", "12", "--sheet", "2x2", "-q"]
+        assert _cli(*args, "-o", str(tmp_path / "cli-dask"), "--scheduler", lc.scheduler_address) == 0
     assert _snapshot(d) == expected
+    assert _cli(*args, "-o", str(tmp_path / "cli-local")) == 0
+    assert _snapshot(tmp_path / "cli-dask") == _snapshot(tmp_path / "cli-local")
