@@ -214,16 +214,35 @@ def render(
 
     Cost
     ----
-    Measured on a 60³ torus at 500×500 (2 cores, warm cache): see ``bench/render.py``.  Most of
-    the time goes to marching rays through non-empty blocks; ``exact`` adds the cubic set-up
-    and a 30-step bisection only in transverse cells the ray actually crosses into, which is a
-    small fraction of the cells visited, so it costs roughly 10–30 % more than ``linear``.
-    Shadows cost one extra (shorter, culled) ray per lit hit and shadow-casting light; ``n``
-    samples per pixel cost ``n`` times the rays (plus the centre ray for depth).  Empty space is
-    crossed a block (4³ cells) at a time from the per-block voxel min/max, and rays that miss
-    the box of the blocks holding the surface are culled before marching.  The first call in a
-    fresh environment compiles the kernels (several seconds); later processes load them from
-    numba's cache.
+    Measured (``/tmp``-style micro-benchmarks; ``bench/render.py`` has the full table against
+    VTK) on the torus of the paper (a = 12, b = 5) voxelised at 60³ over the default domain,
+    500×500, headlight, warm numba cache; one thread's CPU time, then wall time on two cores:
+
+    ==========================  ==============  ===========  ===================================
+    render                      CPU, 1 thread   wall, 2 thr  what it pays for
+    ==========================  ==============  ===========  ===================================
+    ``outputs="depth"``         ~11 ms                       rays, march, hit; no normals
+    plain (``linear``)          ~15 ms          ~8.5 ms      + 47k normals (48 voxel reads each)
+    ``specular=0``              ~13.5 ms                     no ``pow`` per lit hit
+    one shadow-casting light    +~11 %                       one shadow ray per lit hit
+    ``method="exact"``          ~21 ms (+40 %)               cubic set-up per transverse cell
+    ``samples=4``               ~80 ms (5.4×)                4 colour rays + the centre ray
+    ==========================  ==============  ===========  ===================================
+
+    Lessons: the march, not the shading, is the cost – about 700k cell steps for 250k rays.
+    Three things keep it down: rays that miss the box of the occupied blocks are culled before
+    the march (no call, no division beyond the slab test); empty 4³ blocks are crossed in one
+    step; and inside occupied blocks a cell costs one bit of the block's 64-bit occupancy mask,
+    so only transverse cells (about 190k here) read their eight voxels.  ``exact`` pays for the
+    cubic's coefficients and extrema in every transverse cell the ray meets, not only at hits,
+    hence +40 % rather than the few per cent its root refinement (Illinois, ~8 steps) costs; it
+    buys hits on the trilinear surface itself and the double crossings ``linear`` misses (rare
+    on smooth fields: a handful of pixels per image; common on noisy or bred fields with
+    isolated voxels).  Per-volume data (block min/max; occupancy masks of the last iso value)
+    is kept with the :class:`Volume` and reused by the next render of it, so a new view of the
+    same surface skips that preparation (about 20 ms of the ~60 ms of a 256³ volume).  The
+    first call in a fresh environment compiles the kernels (~6 s per dtype); later processes
+    load them from numba's cache (~0.5 s including ``import numba``).
 
     Parameters
     ----------
