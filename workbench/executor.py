@@ -10,8 +10,9 @@ surfaces, the files of an atlas, an accuracy sweep, several views of one volume:
   or an existing ``distributed.Client``.
 
 :func:`get_executor` picks one: an explicit address, else the environment variable
-``WORKBENCH_SCHEDULER``, else local threads.  Every command that renders in bulk
-(``workbench render``, ``evolve``, ``accuracy``, ``atlas``) takes ``--scheduler ADDRESS``.
+``WORKBENCH_SCHEDULER``, else local threads.  ``workbench render`` takes ``--scheduler ADDRESS``;
+every other command that renders in bulk adds the same options with
+:func:`add_executor_arguments`.
 
 Data movement
 -------------
@@ -19,8 +20,8 @@ Data movement
   never as pickled trees; the worker parses and voxelises them itself, so no volume is shipped.
 * A volume that exists only as data (a scan) is sent **once** per worker with :meth:`Executor.scatter`
   (``client.scatter(..., broadcast=True)`` on Dask) and the handle is reused by every task.
-* Results come back as **PNG bytes** (:class:`TileResult`), typically 10–50× smaller than the
-  RGBA array.
+* Results come back as **PNG bytes** (:class:`TileResult`), typically 10–15× smaller than the
+  RGBA array (a 200×200 tile: about 12 kB instead of 160 kB).
 
 Failures
 --------
