@@ -41,3 +41,24 @@ def test_kernels_run_without_jit():
         capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     assert " passed" in out.stdout and "skipped" not in out.stdout
+
+
+def test_inputs_are_normalised_to_two_kernel_signatures():
+    # Compile time counts in CI: whatever the scene, outputs, method or camera, the image kernel
+    # compiles once per volume dtype (float32, float64) and never for other layouts or types.
+    import numpy as np
+
+    from dsr import _kernels
+
+    vols = [dsr.voxelise(lambda x, y, z: x * x + y * y + z * z - 100.0, 10),
+            dsr.Volume(np.random.default_rng(0).random((5, 6, 7))),  # C-ordered float64 input
+            dsr.Volume(np.arange(60, dtype=np.int16).reshape(3, 4, 5))]
+    for vol in vols:
+        for scene, outputs, method, parallel in [
+            (None, None, "linear", False), (dsr.Scene(samples=4), "rgba", "exact", True),
+            (dsr.Scene(lights=(dsr.Light.point((1, 2, 3), casts_shadows=True),)), "depth",
+             "linear", True)]:
+            cam = dsr.auto_camera(vol, 0.5, 6, 5, parallel_projection=parallel)
+            dsr.render(vol, cam, scene, iso=0.5, outputs=outputs, method=method)
+    assert len(_kernels.render_image.signatures) <= 2
+    assert {sig[0].dtype.name for sig in _kernels.render_image.signatures} <= {"float32", "float64"}
