@@ -25,6 +25,11 @@ Containment, not tightness, is what matters:
   points exist.  NaN means "no surface" to every renderer, so a segment on which f is NaN or
   certainly on one side of τ holds no crossing.
 
+Known looseness: the sign of a zero is not tracked, so a denominator that is exactly ±0 on a
+whole box (``1 / ((a − y)·(y − y))``) is bounded on both sides of the guard, ``±|a|/eps``, even
+where the evaluator's zero has one sign.  Such segments are never discarded, and the analytic
+search may spend its budget there (it counts the rays in ``unresolved``).
+
 The protected semantics mirrored here are those of :mod:`ga.evaluate` (see its module docstring);
 :func:`check_containment` is the test's tool for holding the two together on random boxes.
 """

@@ -230,3 +230,13 @@ def test_every_library_surface_agrees_with_dsr(name):
     assert (voxels.hit_mask & truth.hit_mask).sum() / union > 0.95
     both = voxels.hit_mask & truth.hit_mask
     assert np.median(np.abs(voxels.depth[both] - truth.depth[both])) < 0.15 * vol.min_spacing
+
+
+def test_identical_operands_are_exact_and_flat_fields_end_the_search():
+    lo, hi, _ = interval_evaluate((X - X) * Y + (Z * Z) / (Z * Z), [-3.0], [3.0], [-2.0], [5.0], [1.0], [2.0])
+    assert (lo[0], hi[0]) == (1.0, 1.0)
+    # f = (x - x)·y is exactly τ = 0 everywhere: no crossing, and the search ends at once instead
+    # of subdividing every ray to its budget.
+    res = render_analytic((X - X) * Y, ortho_down(12, 12), domain=BOX)
+    assert not res.hit_mask.any()
+    assert res.counters["unresolved"] == 0 and res.counters["iterations"] <= 2
