@@ -267,7 +267,9 @@ def section_atlas(ctx: Context) -> list[Row]:
 
         t0 = time.perf_counter()
         with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
-                                         dashboard_address=None, silence_logs=40) as lc, \
+                                         dashboard_address=None, silence_logs=40,
+                                         # the scheduler's HTTP server on an ephemeral port: 8787 may be taken
+                                         scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}) as lc, \
                 distributed.Client(lc, set_as_default=False) as client:
             client.wait_for_workers(2, timeout=120)
             started = time.perf_counter() - t0

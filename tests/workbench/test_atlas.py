@@ -276,7 +276,9 @@ def test_atlas_through_a_local_dask_cluster_is_byte_identical(tmp_path, referenc
 
     _, expected = reference
     with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
-                                  dashboard_address=None, silence_logs=40) as lc, \
+                                  dashboard_address=None, silence_logs=40,
+                                  # the scheduler's HTTP server on an ephemeral port: 8787 may be taken
+                                  scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}) as lc, \
             distributed.Client(lc, set_as_default=False) as client:
         client.wait_for_workers(2, timeout=60)
         d = tmp_path / "atlas"
