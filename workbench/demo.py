@@ -180,7 +180,29 @@ def _shorten(text: str, n: int = 100) -> str:
 
 
 def has_display() -> bool:
-    """True when a window can be opened (an X display or Wayland on Linux; always elsewhere)."""
-    if sys.platform.startswith("linux"):
-        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    """True when a window can be opened: an X display that accepts a connection (or Wayland).
+
+    ``DISPLAY`` alone is not enough – an ssh session may set it with no X server behind it, and
+    VTK would then fail deep inside the first render – so on X the display is opened (and
+    closed again) through Xlib.
+    """
+    if not sys.platform.startswith("linux"):
+        return True
+    display = os.environ.get("DISPLAY")
+    if not display:
+        return bool(os.environ.get("WAYLAND_DISPLAY"))
+    try:
+        import ctypes
+        import ctypes.util
+
+        xlib = ctypes.CDLL(ctypes.util.find_library("X11") or "libX11.so.6")
+        xlib.XOpenDisplay.restype = ctypes.c_void_p
+        xlib.XOpenDisplay.argtypes = [ctypes.c_char_p]
+        xlib.XCloseDisplay.argtypes = [ctypes.c_void_p]
+        handle = xlib.XOpenDisplay(display.encode())
+    except (OSError, AttributeError):  # no Xlib: VTK could not open a window either
+        return False
+    if not handle:
+        return False
+    xlib.XCloseDisplay(handle)
     return True

@@ -241,9 +241,13 @@ def test_evolve_needs_a_display(monkeypatch, capsys):
 
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    assert main(["evolve", "--population", "4"]) == 2
+    assert main(["evolve", "--population", "4", "--session", "never-created"]) == 2
     err = capsys.readouterr().err.strip()
     assert "no display" in err and len(err.splitlines()) == 1
+    assert not os.path.exists("never-created")
+    monkeypatch.setenv("DISPLAY", ":987654")  # set, but no X server behind it
+    assert main(["evolve", "--population", "4"]) == 2
+    assert "cannot open display :987654" in capsys.readouterr().err
 
 
 def test_evolve_sessions_new_resumed_and_from_file(tmp_path):
@@ -290,7 +294,7 @@ def test_small_first_generation_grows_to_the_population(tmp_path):
 def test_evolve_refuses_a_corrupt_session_in_one_line(tmp_path, monkeypatch, capsys):
     from workbench.cli import main
 
-    monkeypatch.setenv("DISPLAY", ":9999")  # never opened: the session is refused first
+    monkeypatch.setenv("DISPLAY", ":9999")  # no such display: the session is refused first
     (tmp_path / SESSION_FILE).write_text('{"format": "dsr-workbench-session", "schema_version": 99}')
     assert main(["evolve", "--session", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()

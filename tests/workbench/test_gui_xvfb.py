@@ -195,3 +195,12 @@ def test_every_subplot_of_a_10x10_grid_in_a_real_window(xvfb, tmp_path):
         log.close()
     assert proc.returncode == 0, open(tmp_path / "evolve.log").read()
     assert Session.load(tmp_path).current.ranking == order
+
+
+def test_has_display_opens_the_display(xvfb, monkeypatch):
+    from workbench.demo import has_display
+
+    monkeypatch.setenv("DISPLAY", xvfb)
+    assert has_display()
+    monkeypatch.setenv("DISPLAY", ":987654")
+    assert not has_display()

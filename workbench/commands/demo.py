@@ -45,7 +45,7 @@ def run(args) -> int:
         raise CliError("need --generations >= 0, 1 <= --population <= 100, --seed >= 0, --grid >= 8")
     interactive = has_display() if args.interactive is None else args.interactive
     if interactive and not has_display():
-        raise CliError("--interactive: no display (DISPLAY is not set)")
+        raise CliError("--interactive: no display (DISPLAY is not set or cannot be opened)")
     result = run_demo(args.output, generations=args.generations, population=args.population, seed=args.seed,
                       grid=args.grid, progress=sys.stderr.isatty())
     print(f"\ndemo finished in {result.seconds:.1f} s; files written:")

@@ -103,8 +103,17 @@ def run(args) -> int:
     from workbench.cli import CliError
     from workbench.demo import has_display
 
-    if not has_display() and not os.environ.get("WORKBENCH_EVOLVE_OFFSCREEN"):
-        raise CliError("no display (DISPLAY is not set): `workbench demo` runs the workflow headless")
+    from workbench.session import SESSION_FILE
+
+    def need_display():
+        if not has_display() and not os.environ.get("WORKBENCH_EVOLVE_OFFSCREEN"):
+            where = os.environ.get("DISPLAY")
+            why = f"cannot open display {where}" if where else "DISPLAY is not set"
+            raise CliError(f"no display ({why}): `workbench demo` runs the workflow headless")
+
+    resuming = bool(args.session) and os.path.exists(os.path.join(args.session, SESSION_FILE))
+    if not resuming:
+        need_display()  # before creating a session directory that could not be shown
     window = None
     if args.window:
         try:
@@ -120,7 +129,8 @@ def run(args) -> int:
         # The grid keeps every tile's volume for the mesh view, so it renders here for now.
         print("workbench evolve: warning: a Dask scheduler is not used by the interactive grid yet; "
               "rendering on this machine's threads", file=sys.stderr)
-    session, resumed = open_session(args)
+    session, resumed = open_session(args)  # a bad session file is reported even without a display
+    need_display()
     print(f"evolve: {'resumed' if resumed else 'new'} session {session.directory} "
           f"(generation {session.current_id} of {len(session.generations)})", file=sys.stderr)
     from workbench.gui import EvolveApp
