@@ -15,19 +15,21 @@ from hypothesis import strategies as st
 import dsr
 from ga.evaluate import compile_expr
 from workbench.analytic import render_analytic
-from workbench.commands.stress import breed_stream, check_render
+from workbench.commands.stress import _full_scene, breed_stream, check_render
 
 
 @settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), generations=st.integers(1, 12), grid=st.sampled_from([6, 11, 16]))
-def test_random_bred_trees_render_cleanly(seed, generations, grid):
+@given(seed=st.integers(0, 2**32 - 1), generations=st.integers(1, 12), grid=st.sampled_from([6, 11, 16]),
+       full_scene=st.booleans())
+def test_random_bred_trees_render_cleanly(seed, generations, grid, full_scene):
     rng = np.random.default_rng(seed)
     *_, tree = breed_stream(rng, generations)
     volume = dsr.voxelise(compile_expr(tree), grid, dsr.DEFAULT_DOMAIN)
     camera = dsr.auto_camera(volume, 0.0, width=20, height=16)
     hits = {}
+    scene = _full_scene() if full_scene else None  # shadow rays and 4 samples per pixel
     for method in ("linear", "exact"):
-        res = dsr.render(volume, camera, iso=0.0, method=method)
+        res = dsr.render(volume, camera, scene, iso=0.0, method=method)
         assert check_render(res, camera, volume.shape) == []
         hits[method] = res.hit_mask
     small = camera.with_size(10, 8)

@@ -2,15 +2,17 @@
 
 Breeds ``--count`` trees (default 10,000) the way a long session would – random trees, the
 classic library rescaled into one box, and mutations, crossovers and blends of whatever was bred
-before – voxelises each on a small grid, renders it with DSR ``linear`` and ``exact`` (and every
-``--analytic-every``-th tree with the analytic renderer) and checks every result:
+before – voxelises each on a small grid, renders it with DSR ``linear`` and ``exact`` (every 10th tree
+also with a shadow-casting light and 4 jittered samples per pixel, every ``--analytic-every``-th
+with the analytic renderer) and checks every result:
 
 * no exception anywhere (voxelise, render);
 * no NaN or inf where a pixel is hit (depth, normals), NaN depth and normals exactly where none is;
 * unit normals; ``hit_mask`` agrees with ``counters["hits"]``;
 * counters within bounds: ``rays >= pixels``, ``transverse_cells <= cells_visited <=
-  rays · (nx + ny + nz)`` (a ray crosses at most that many cells), ``normals_evaluated <= rays``
-  without shadows or supersampling; the analytic search ends (``unresolved`` is reported).
+  rays · (nx + ny + nz)`` (a ray crosses at most that many cells; shadow rays count as rays of
+  their own), ``normals_evaluated <= rays``; the analytic search ends (``unresolved`` is
+  reported).
 
 Exit status 0 when every tree passed, 1 otherwise; the failing trees are printed as postfix (and
 written to ``--failures FILE``) so that each one is a reproducible test case.  The same
@@ -93,7 +95,7 @@ def check_render(res, camera, shape=None) -> list[str]:
     if any((isinstance(v, (int, float)) and v < 0) for v in c.values()):
         problems.append(f"negative counter in {c}")
     if shape is not None:
-        cells_bound = c.get("rays", 0) * sum(shape)
+        cells_bound = (c.get("rays", 0) + c.get("shadow_rays", 0)) * sum(shape)
         if not c.get("transverse_cells", 0) <= c.get("cells_visited", 0) <= cells_bound:
             problems.append(
                 f"cells: transverse {c.get('transverse_cells')} visited {c.get('cells_visited')} bound {cells_bound}"
@@ -148,6 +150,12 @@ def run(args) -> int:
                 results[method] = res
                 for problem in check_render(res, camera, volume.shape):
                     failures.append((index, f"dsr-{method}: {problem}", _postfix(tree, to_postfix)))
+            if index % 10 == 0:
+                # Every 10th tree also with everything a scene can ask for: shadow rays and
+                # jittered supersampling.
+                res = dsr.render(volume, camera, _full_scene(), iso=0.0, method="exact")
+                for problem in check_render(res, camera, volume.shape):
+                    failures.append((index, f"dsr-exact+shadows+4spp: {problem}", _postfix(tree, to_postfix)))
             if results["linear"].hit_mask.any() or results["exact"].hit_mask.any():
                 stats["with_surface"] += 1
             stats["hit_pixels"] += int(results["exact"].hit_mask.sum())
@@ -178,6 +186,13 @@ def run(args) -> int:
         atomic_write_text(args.failures, "".join(f"# tree {i}: {p}\n{t}\n" for i, p, t in failures))
     sys.stdout.flush()
     return 1 if failures else 0
+
+
+def _full_scene():
+    import dsr
+
+    lights = (dsr.Light.directional((0.3, 0.2, -1.0), casts_shadows=True), dsr.Light.headlight())
+    return dsr.Scene(lights=lights, samples=4)
 
 
 def _postfix(tree, to_postfix) -> str:
