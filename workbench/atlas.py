@@ -9,7 +9,8 @@ Directory layout
 ----------------
 ::
 
-    DIR/atlas.json        what the atlas is: parents, seed, render settings, sheet layout
+    DIR/atlas.json        what the atlas is: the parents (numbered as in the index's breeder
+                          lines), seed, render settings, sheet layout
     DIR/index.tsv         tile number → sheet, position, breeder line, postfix, constants, domain
     DIR/tiles/000001.png  one PNG per tile, written (atomically) as soon as it is rendered
     DIR/tiles/000017.err  a tile whose surface failed on its input: the one-line reason
@@ -74,6 +75,8 @@ INDEX_FILE = "index.tsv"
 _FORMAT = "dsr-workbench-atlas"
 _VERSION = 1
 _INDEX_COLUMNS = ("tile", "sheet", "row", "col", "op", "postfix", "constants", "domain")
+# Keys of atlas.json that describe an atlas without deciding whether a rerun may resume it.
+_DESCRIPTIVE = ("count", "source", "parent_equations")
 
 
 class AtlasMismatch(ValueError):
@@ -214,6 +217,14 @@ def _parents_digest(parents, domains) -> str:
     return h.hexdigest()
 
 
+def _parent_records(parents, domains) -> list[dict]:
+    # The parents that the index's breeder lines number 1, 2, ... (values as exact repr strings).
+    from ga.postfix import to_postfix
+
+    return [{"number": k + 1, "postfix": to_postfix(e), "constants": {n: _fmt(v) for n, v in e.constants.items()},
+             "domain": _domain_text(d)} for k, (e, d) in enumerate(zip(parents, domains))]
+
+
 def _identity(parents, domains, seed, crossover, max_tries, settings, layout) -> dict:
     s = asdict(settings)
     s.pop("domain", None)  # every task carries its own box
@@ -240,7 +251,7 @@ def _check_identity(directory: str, identity: dict) -> None:
         raise AtlasMismatch(f"{path}: not an atlas file ({exc})") from None
     if not isinstance(old, dict) or old.get("format") != _FORMAT:
         raise AtlasMismatch(f"{path}: not an atlas file")
-    old = {k: v for k, v in old.items() if k not in ("count", "source")}
+    old = {k: v for k, v in old.items() if k not in _DESCRIPTIVE}
     if old != identity:
         diff = sorted(k for k in set(old) | set(identity) if old.get(k) != identity.get(k))
         raise AtlasMismatch(f"{directory} holds an atlas made with other {', '.join(diff)}; "
@@ -386,7 +397,7 @@ def build_atlas(
     count = int(count)
     if count < 1:
         raise ValueError(f"count must be >= 1, got {count}")
-    parents = list(parents)
+    parents = [e if e.has_consistent_constants() else e.renamed_constants() for e in parents]
     if not parents:
         raise ValueError("an atlas needs at least one parent surface")
     settings = settings or RenderSettings()
@@ -404,8 +415,9 @@ def build_atlas(
     identity = _identity(parents, domains, seed, crossover, max_tries, settings, layout)
     _check_identity(directory, identity)
     os.makedirs(os.path.join(directory, "tiles"), exist_ok=True)
-    atomic_write_text(os.path.join(directory, ATLAS_FILE),
-                      json.dumps(dict(identity, count=count, source=str(source)), indent=1, sort_keys=True) + "\n")
+    atomic_write_text(os.path.join(directory, ATLAS_FILE), json.dumps(
+        dict(identity, count=count, source=str(source), parent_equations=_parent_records(parents, domains)),
+        indent=1, sort_keys=True) + "\n")
 
     _describe(progress, "breeding")
     variants = breed_variants(parents, domains, count, seed, crossover=crossover, max_tries=max_tries)

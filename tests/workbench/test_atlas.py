@@ -132,6 +132,13 @@ def test_sheets_tiles_and_index_agree(reference):
     composited = (t5[..., :3].astype(int) * alpha + np.array([24, 24, 28]) * (255 - alpha) + 127) // 255
     assert np.array_equal(cell[12:, 12:], composited[12:, 12:])
     assert not np.array_equal(sheet1[:20, :24], sheet2[:20, :24])
+    # atlas.json names the parents that the breeder lines number.
+    import json
+
+    meta = json.loads(files[ATLAS_FILE])
+    assert meta["count"] == COUNT and meta["seed"] == 5
+    assert [parse_postfix(p["postfix"], {k: float(x) for k, x in p["constants"].items()})
+            for p in meta["parent_equations"]] == [e.renamed_constants() for e in PARENTS]
     # Each sheet's equations, as an equation-renderer file, are the index's.
     from ga.files import read_equation_file
 
