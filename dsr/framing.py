@@ -6,6 +6,8 @@ wastes most of the image; :func:`auto_camera` frames the cells that actually hol
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .camera import Camera
@@ -47,6 +49,10 @@ def transverse_cells(volume: Volume, iso: float = 0.0) -> np.ndarray:
 def transverse_bounds(volume: Volume, iso: float = 0.0):
     """World bounding box of the transverse cells, or ``None`` when there is no surface.
 
+    Computed from the renderer's per-block occupancy masks (a few bytes per 64 cells, cached
+    with the volume, so the render that follows reuses them) rather than from a full-size mask:
+    framing a 512³ volume costs no extra volume-sized memory.
+
     Parameters
     ----------
     volume : Volume
@@ -57,17 +63,19 @@ def transverse_bounds(volume: Volume, iso: float = 0.0):
     ((xmin, xmax), (ymin, ymax), (zmin, zmax)) or None
         The union of the transverse cells' boxes (cell ``i`` spans samples ``i`` and ``i + 1``).
     """
-    mask = transverse_cells(volume, iso)
-    if not mask.any():
+    from .rendering import _transverse_box  # numba kernels: only when asked
+
+    iso = float(iso)
+    if not math.isfinite(iso):
+        raise ValueError(f"iso must be finite, got {iso}")
+    box = _transverse_box(volume, iso)
+    if box is None:
         return None
-    out = []
-    for axis in range(3):
-        other = tuple(a for a in range(3) if a != axis)
-        idx = np.flatnonzero(mask.any(axis=other))
-        lo = volume.origin[axis] + idx[0] * volume.spacing[axis]
-        hi = volume.origin[axis] + (idx[-1] + 1) * volume.spacing[axis]
-        out.append((float(lo), float(hi)))
-    return tuple(out)
+    return tuple(
+        (float(volume.origin[a] + box[a] * volume.spacing[a]),
+         float(volume.origin[a] + box[3 + a] * volume.spacing[a]))
+        for a in range(3)
+    )
 
 
 def auto_camera(volume: Volume, iso: float = 0.0, width: int = 500, height: int = 500, **fit_kwargs):

@@ -153,8 +153,8 @@ def _volume_acceleration(volume: Volume, values: np.ndarray, iso: float, block: 
 
 def _acceleration(values: np.ndarray, iso: float, block: int, minmax=None):
     """Per-block occupancy masks (int64, one bit per transverse cell) and the voxel-coordinate
-    box ``(lo0, lo1, lo2, hi0, hi1, hi2)`` (int64) of the blocks that hold transverse cells, or
-    ``(masks, None)`` when there are none.
+    box ``(lo0, lo1, lo2, hi0, hi1, hi2)`` (int64) of the transverse cells (rays that miss it
+    are culled), or ``(masks, None)`` when there are none.
 
     The masks are computed only for blocks whose voxel min/max brackets ``iso`` (some voxel
     ``<= iso``, some ``> iso``); the others cannot hold a transverse cell.
@@ -165,14 +165,46 @@ def _acceleration(values: np.ndarray, iso: float, block: int, minmax=None):
         raise ValueError(f"block size must be 1, 2 or 4, got {block}")
     bmin, bmax = _kernels.block_minmax(values, block) if minmax is None else minmax
     masks = _kernels.block_masks(values, block, bmin, bmax, iso)
-    occupied = np.nonzero(masks)
-    if len(occupied[0]) == 0:
-        return masks, None
-    box = np.empty(6, dtype=np.int64)
-    for axis in range(3):
-        box[axis] = occupied[axis].min() * block
-        box[3 + axis] = min((occupied[axis].max() + 1) * block, values.shape[axis] - 1)
+    box = _cell_box(masks, block)
     return masks, box
+
+
+def _cell_box(masks: np.ndarray, block: int):
+    """Exact box of the transverse cells, in voxel coordinates ``(lo0, lo1, lo2, hi0, hi1, hi2)``
+    (cell ``i`` spans voxels ``i`` and ``i + 1``), from the occupancy bits; None if no bit is set.
+    """
+    shift = block.bit_length() - 1
+    if not masks.any():
+        return None
+    box = np.empty(6, dtype=np.int64)
+    local = np.arange(block)
+    for axis in range(3):
+        # the bits of the cells at local position l along this axis, over the other two axes
+        others = np.meshgrid(local, local, indexing="ij")
+        lo = hi = None
+        for position in range(block):
+            coords = [None, None, None]
+            coords[axis] = np.full_like(others[0], position)
+            coords[(axis + 1) % 3], coords[(axis + 2) % 3] = others
+            bits = coords[0] | (coords[1] << shift) | (coords[2] << (2 * shift))
+            pattern = np.int64(0)
+            for b in bits.ravel():
+                pattern |= np.int64(1) << np.int64(b)
+            present = np.flatnonzero(np.any(masks & pattern, axis=tuple(a for a in range(3) if a != axis)))
+            if len(present):
+                first = present[0] * block + position
+                last = present[-1] * block + position
+                lo = first if lo is None else min(lo, first)
+                hi = last if hi is None else max(hi, last)
+        box[axis] = lo
+        box[3 + axis] = hi + 1
+    return box
+
+
+def _transverse_box(volume: Volume, iso: float):
+    """The (cached) exact voxel-coordinate box of the transverse cells of ``volume``, or None."""
+    values = np.asfortranarray(volume.values)
+    return _volume_acceleration(volume, values, float(iso), BLOCK_SIZE)[1]
 
 
 def render(

@@ -160,6 +160,26 @@ def test_transverse_cells_matches_the_definition():
         assert mask[i, j, k] == expected
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_transverse_bounds_is_the_box_of_the_transverse_cells(seed):
+    rng = np.random.default_rng(seed)
+    shape = tuple(rng.integers(2, 14, 3))
+    v = rng.normal(size=shape) + rng.uniform(-2.5, 2.5)  # sometimes only a corner is transverse
+    v[rng.random(shape) < 0.05] = np.nan
+    vol = dsr.Volume(v, origin=(1.0, -2.0, 0.5), spacing=(0.5, 2.0, 1.5))
+    mask = dsr.transverse_cells(vol, 0.0)
+    got = dsr.transverse_bounds(vol, 0.0)
+    if not mask.any():
+        assert got is None
+        return
+    expected = []
+    for axis in range(3):
+        idx = np.flatnonzero(mask.any(axis=tuple(a for a in range(3) if a != axis)))
+        o, h = vol.origin[axis], vol.spacing[axis]
+        expected.append((o + idx[0] * h, o + (idx[-1] + 1) * h))
+    np.testing.assert_allclose(got, expected)
+
+
 def test_transverse_bounds_none_without_surface_and_auto_camera_fallback():
     vol = dsr.Volume(np.ones((4, 4, 4)))
     assert dsr.transverse_bounds(vol) is None
