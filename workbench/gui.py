@@ -218,9 +218,6 @@ class EvolveApp:
                                         background=(0, 0, 0), opacity=0.6)
         self._help = self._text_actor(self._overlay, _help_text(), (0.5, 0.5), 14, justify="left",
                                       vjustify="center", background=(0.05, 0.05, 0.1), opacity=0.85)
-        self._help.GetTextProperty().SetJustificationToLeft()
-        self._help.SetPosition(0, 0)
-        self._help.GetPositionCoordinate().SetCoordinateSystemToNormalizedViewport()
         self._help.GetPositionCoordinate().SetValue(0.25, 0.5)
         self._help.VisibilityOff()
 
@@ -290,6 +287,9 @@ class EvolveApp:
         # once the resizing has stopped for a moment (a one-shot timer, restarted by each event).
         self.plotter.render_window.AddObserver("WindowResizeEvent", self._on_resize)
         inter.AddObserver("TimerEvent", self._on_timer)
+        # The wheel zooms without a release event: re-render the DSR images the same way.
+        for event in ("MouseWheelForwardEvent", "MouseWheelBackwardEvent"):
+            inter.AddObserver(event, lambda *_: self._schedule_rerender())
 
     # -- properties -------------------------------------------------------------------------
     @property
@@ -490,20 +490,28 @@ class EvolveApp:
 
     # -- window size ------------------------------------------------------------------------
     def _on_resize(self, *_):
-        if self.tile_size() == self._drawn_tile_size:
+        if self.tile_size() != self._drawn_tile_size:
+            self._schedule_rerender()
+
+    def _schedule_rerender(self, delay_ms: int = 300):
+        """Re-render the DSR images once the window has been still for ``delay_ms``."""
+        if self.mode != "dsr" or self.closed:
             return
         inter = self.plotter.iren.interactor
         if self._resize_timer is not None:
             inter.DestroyTimer(self._resize_timer)
-        self._resize_timer = inter.CreateOneShotTimer(300)
+        self._resize_timer = inter.CreateOneShotTimer(delay_ms)
 
     def _on_timer(self, obj, _event):
         # (The timer id does not reach Python observers reliably – GetTimerEventId() is 0 on
-        # X – but each resize replaces the pending timer, so a timer event while one is pending
+        # X – but each event replaces the pending timer, so a timer event while one is pending
         # is that one.)
         if self._resize_timer is not None:
             self._resize_timer = None
-            self.resized()
+            if self.tile_size() != self._drawn_tile_size:
+                self.resized()
+            elif self.mode == "dsr" and not self.closed:
+                self.rerender_dsr()
 
     def resized(self):
         """Re-render the DSR images at the subplots' present pixel size (after a resize)."""
