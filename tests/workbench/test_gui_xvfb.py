@@ -123,6 +123,12 @@ def test_evolve_in_a_real_window(xvfb, tmp_path):
         n = len(os.listdir(shots))
         press("p")
         _wait_for(lambda: len(os.listdir(shots)) > n, 30, "the screenshot after the resize")
+        # The wheel zooms every view in (linked cameras) and the DSR images follow.
+        _xdotool(xvfb, "mousemove", "--window", window, "375", "125", "click", "4", "click", "4", "click", "4")
+        time.sleep(1.5)
+        n = len(os.listdir(shots))
+        press("p")
+        _wait_for(lambda: len(os.listdir(shots)) > n, 30, "the screenshot after zooming")
         press("q")
         proc.wait(60)
     finally:
@@ -134,7 +140,11 @@ def test_evolve_in_a_real_window(xvfb, tmp_path):
     files = sorted(os.listdir(shots))
     before = np.asarray(Image.open(shots / files[0]).convert("RGB")).astype(int)
     after = np.asarray(Image.open(shots / files[1]).convert("RGB")).astype(int)
-    assert np.asarray(Image.open(shots / files[2])).shape[:2] == (500, 750)
+    resized = np.asarray(Image.open(shots / files[2]).convert("RGB")).astype(int)
+    zoomed = np.asarray(Image.open(shots / files[3]).convert("RGB")).astype(int)
+    assert resized.shape[:2] == zoomed.shape[:2] == (500, 750)
+    lit = lambda image: (image[:480].max(axis=2) > 80).mean()  # noqa: E731 - surface pixels
+    assert lit(zoomed) > 1.5 * lit(resized)
     assert before.shape == after.shape == (400, 600, 3)
     # Badges sit in the top-right corner of the chosen subplots: those pixels changed, and
     # turned orange (the badge colour); the unchosen subplots' corners did not change.
