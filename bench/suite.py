@@ -443,7 +443,8 @@ def run_suite(budget: Budget = FULL, only=None, *, out: str | None = RESULTS, ec
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m bench", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m bench", description="Every benchmark of bench/ in one run "
+                                "and one table; results in bench/results (CSV, text, PNG).")
     p.add_argument("--quick", action="store_true", help="fewer repeats, smaller batches")
     p.add_argument("--only", default="", help=f"comma-separated sections: {','.join(SECTIONS)}")
     p.add_argument("--out", default=RESULTS, help="results directory (default bench/results)")

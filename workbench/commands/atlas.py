@@ -15,6 +15,12 @@ import sys
 
 _HELP = "breed N variants of some surfaces and render them into numbered contact sheets (resumable)"
 
+_DESCRIPTION = (
+    "Breed N variants (mutations and crossovers) of the given surfaces, render them (local threads, or "
+    "a Dask cluster with --scheduler) and tile them into numbered contact sheets with an index of each "
+    "tile's postfix equation. Resumable: the same command again renders only the tiles not on disk yet."
+)
+
 _EPILOG = """\
 sources (--from):
   a session directory (or its session.json)   the current generation (--generation G, --ranked)
@@ -77,7 +83,7 @@ def _layout(text: str) -> tuple[int, int]:
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("atlas", help=_HELP, description=__doc__.split("\n\n")[0], epilog=_EPILOG,
+    p = subparsers.add_parser("atlas", help=_HELP, description=_DESCRIPTION, epilog=_EPILOG,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--from", dest="source", required=True, metavar="SESSION|FILE",
                    help="session directory, equation/breeder file, or library names (a,b,c)")
