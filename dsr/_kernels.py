@@ -576,9 +576,30 @@ def _grad_axis(values, i, j, k, axis, h):
 
 
 @njit()
-def normal_at(values, i, j, k, u, v, w, hx, hy, hz):
+def normal_at(values, flat, i, j, k, u, v, w, hx, hy, hz):
     """Trilinear interpolation, at local ``(u, v, w)`` of cell ``(i, j, k)``, of the voxel
     gradients (world units).  Returns the raw gradient ``(gx, gy, gz)``; may be zero or NaN."""
+    nx, ny, nz = values.shape
+    if 1 <= i and i + 2 < nx and 1 <= j and j + 2 < ny and 1 <= k and k + 2 < nz:
+        # All eight corners are interior: central differences straight from the flat buffer
+        # (the common case; the general loop below handles the grid's faces).
+        sy = nx
+        sz = nx * ny
+        base = i + sy * j + sz * k
+        gx = 0.0
+        gy = 0.0
+        gz = 0.0
+        for dk in range(2):
+            wk = w if dk == 1 else 1.0 - w
+            for dj in range(2):
+                wj = v if dj == 1 else 1.0 - v
+                for di in range(2):
+                    wgt = (u if di == 1 else 1.0 - u) * wj * wk
+                    p = base + di + sy * dj + sz * dk
+                    gx += wgt * (flat[p + 1] - flat[p - 1])
+                    gy += wgt * (flat[p + sy] - flat[p - sy])
+                    gz += wgt * (flat[p + sz] - flat[p - sz])
+        return gx * (0.5 / hx), gy * (0.5 / hy), gz * (0.5 / hz)
     gx = 0.0
     gy = 0.0
     gz = 0.0
@@ -745,7 +766,7 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
                 lu = _clamp01((gx_w - ox0) * ihx - ci)
                 lv = _clamp01((gy_w - oy0) * ihy - cj)
                 lw = _clamp01((gz_w - oz0) * ihz - ck)
-                gx, gy, gz = normal_at(values, ci, cj, ck, lu, lv, lw, hx, hy, hz)
+                gx, gy, gz = normal_at(values, flat, ci, cj, ck, lu, lv, lw, hx, hy, hz)
                 n_normals += 1
                 gl = math.sqrt(gx * gx + gy * gy + gz * gz)
                 if gl > 0.0 and gl < _INF:

@@ -130,7 +130,7 @@ def _interleaved_rows(height: int, nthreads: int) -> np.ndarray:
 # Per-volume block min/max and the occupancy masks of the last iso value, reused by every render
 # of the same Volume (new views, other scenes).  Volumes are immutable (read-only values), so an
 # entry cannot go stale; it dies with its volume.
-_CACHE: "weakref.WeakKeyDictionary[Volume, dict]" = weakref.WeakKeyDictionary()
+_CACHE: "weakref.WeakKeyDictionary[Volume, tuple]" = weakref.WeakKeyDictionary()
 
 
 def clear_cache() -> None:
@@ -139,16 +139,20 @@ def clear_cache() -> None:
 
 
 def _volume_acceleration(volume: Volume, values: np.ndarray, iso: float, block: int):
+    # Renders may run in several threads at once: every entry is an immutable tuple replaced in
+    # one assignment and read once, so a thread never mixes one iso value's masks with another's.
     entry = _CACHE.get(volume)
-    if entry is None or entry["block"] != block:
+    if entry is None or entry[0] != block:
         from . import _kernels
 
-        entry = {"block": block, "minmax": _kernels.block_minmax(values, block), "iso": None}
+        entry = (block, _kernels.block_minmax(values, block), None)
         _CACHE[volume] = entry
-    if entry["iso"] != iso:
-        entry["accel"] = _acceleration(values, iso, block, entry["minmax"])
-        entry["iso"] = iso
-    return entry["accel"]
+    accel = entry[2]
+    if accel is None or accel[0] != iso:
+        accel = (iso, *_acceleration(values, iso, block, entry[1]))
+        entry = (entry[0], entry[1], accel)
+        _CACHE[volume] = entry
+    return accel[1], accel[2]
 
 
 def _acceleration(values: np.ndarray, iso: float, block: int, minmax=None):

@@ -163,3 +163,19 @@ def test_block_minmax_is_computed_once_per_volume(monkeypatch):
     dsr.render(vol, cam)
     assert len(calls) == 3
     np.testing.assert_array_equal(first.rgba, again.rgba)
+
+
+def test_concurrent_renders_of_one_volume_at_different_iso_values():
+    # The per-volume cache is shared by threads: each render must use its own iso's masks.
+    from concurrent.futures import ThreadPoolExecutor
+
+    vol = sphere_volume(20, radius=12.0)
+    cam = dsr.auto_camera(vol, 0.0, 12, 12, margin=1.5)
+    isos = [-6.0, -3.0, 0.0, 3.0, 6.0] * 4
+    expected = {iso: dsr.render(dsr.Volume(vol.values, vol.origin, vol.spacing), cam, iso=iso,
+                                outputs="depth").depth for iso in set(isos)}
+    with ThreadPoolExecutor(4) as pool:
+        results = list(pool.map(lambda iso: dsr.render(vol, cam, iso=iso, outputs="depth").depth,
+                                isos))
+    for iso, depth in zip(isos, results):
+        np.testing.assert_array_equal(depth, expected[iso])
