@@ -26,9 +26,12 @@ trees       how often random trees cross τ, bare and enveloped (:mod:`bench.ran
 Columns: ``ours`` is our figure in seconds, ``reference`` the figure it is compared with (VTK in
 the same run, the paper, or our own baseline – ``vs`` says which), ``ratio`` = ours / reference.
 
-Output, in ``bench/results/`` (``--out``) so that runs can be compared (``git diff``):
+Output, in ``bench/results/`` (``--out``) so that runs can be compared:
 ``bench.csv`` (the table), ``bench.txt`` (the table as printed, with the machine),
-``scaling.csv`` and ``scaling.png``.
+``scaling.csv`` and ``scaling.png``.  To compare with the committed run::
+
+    git show HEAD:bench/results/bench.csv > /tmp/before.csv
+    python -m bench --compare /tmp/before.csv              # measure, then print before / now
 """
 
 from __future__ import annotations
@@ -49,7 +52,7 @@ from typing import Callable
 os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
 
 __all__ = ["Row", "Budget", "FULL", "QUICK", "TINY", "SECTIONS", "run_suite", "format_table",
-           "write_results", "main", "COLUMNS"]
+           "write_results", "read_results", "compare", "main", "COLUMNS"]
 
 RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
 
@@ -414,6 +417,37 @@ def write_results(rows: list[Row], out: str, *, header: str = "", scaling_rows=N
     return paths
 
 
+def read_results(path: str) -> list[Row]:
+    """The rows of a ``bench.csv`` written by :func:`write_results`."""
+    with open(path, newline="") as fh:
+        reader = csv.reader(fh)
+        header = tuple(next(reader, ()))
+        if header != COLUMNS:
+            raise ValueError(f"{path}: not a bench.csv (header {header!r})")
+        rows = []
+        for line in reader:
+            section, what, ours, vs, ref, _ratio, target, met, note = line
+            rows.append(Row(section, what, float(ours) if ours else None, float(ref) if ref else None, vs, target,
+                            None if met == "" else bool(int(met)), note))
+    return rows
+
+
+def compare(old: list[Row], new: list[Row]) -> str:
+    """A table of the rows present in both runs (matched by section and text): old, new, new / old."""
+    before = {(r.section, r.what): r for r in old}
+    cells = [("section", "what", "before", "now", "now/before")]
+    for r in new:
+        o = before.get((r.section, r.what))
+        if o is None or o.ours is None or r.ours is None:
+            continue
+        cells.append((r.section, r.what, _seconds(o.ours), _seconds(r.ours), f"{r.ours / o.ours:.2f}×"))
+    widths = [max(len(c[i]) for c in cells) for i in range(len(cells[0]))]
+    lines = ["  ".join(c[i].rjust(widths[i]) if i >= 2 else c[i].ljust(widths[i]) for i in range(len(c))).rstrip()
+             for c in cells]
+    lines.insert(1, "-" * len(lines[0]))
+    return "\n".join(lines)
+
+
 def run_suite(budget: Budget = FULL, only=None, *, out: str | None = RESULTS, echo=None) -> list[Row]:
     """Run the sections (all, or the names in ``only``), write the results, return the rows.
 
@@ -448,7 +482,16 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help="fewer repeats, smaller batches")
     p.add_argument("--only", default="", help=f"comma-separated sections: {','.join(SECTIONS)}")
     p.add_argument("--out", default=RESULTS, help="results directory (default bench/results)")
+    p.add_argument("--compare", metavar="OLD.csv",
+                   help="also print each figure against an earlier bench.csv (e.g. from git show)")
+    p.add_argument("--no-run", action="store_true",
+                   help="with --compare: compare OUT/bench.csv with OLD.csv without measuring")
     args = p.parse_args(argv)
+    if args.no_run:
+        if not args.compare:
+            p.error("--no-run needs --compare OLD.csv")
+        print(compare(read_results(args.compare), read_results(os.path.join(args.out, "bench.csv"))))
+        return 0
     only = [s.strip() for s in args.only.split(",") if s.strip()] or None
     budget = QUICK if args.quick else FULL
     print(f"# python -m bench ({budget.name})  {machine_line()}", flush=True)
@@ -462,4 +505,7 @@ def main(argv=None) -> int:
     print(f"\n# load average at the end: {load:.2f}" + (
         "  (other work was running: timings are inflated, ratios less so)" if load > 1.0 else ""))
     print(f"# written to {args.out}: bench.csv, bench.txt, scaling.csv, scaling.png")
+    if args.compare:
+        print()
+        print(compare(read_results(args.compare), rows))
     return 0

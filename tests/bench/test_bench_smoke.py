@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from bench import suite
-from bench.suite import COLUMNS, SECTIONS, TINY, Row, format_table, run_suite
+from bench.suite import COLUMNS, SECTIONS, TINY, Row, compare, format_table, read_results, run_suite
 
 
 @pytest.fixture(scope="module")
@@ -105,3 +105,17 @@ def test_a_failing_section_is_one_row_and_the_others_still_run(monkeypatch, tmp_
         suite.main(["--only", "nonesuch", "--out", str(tmp_path)])
     assert exc.value.code == 2
     assert os.path.exists(tmp_path / "bench.csv")
+
+
+def test_results_read_back_and_compare_with_an_earlier_run(tiny_run, tmp_path, capsys):
+    rows, out, _ = tiny_run
+    back = read_results(str(out / "bench.csv"))
+    assert [(r.section, r.what, r.ours, r.reference, r.met) for r in back] == \
+        [(r.section, r.what, r.ours, r.reference, r.met) for r in rows]
+    slower = [Row(r.section, r.what, None if r.ours is None else 2 * r.ours) for r in rows]
+    lines = compare(back, slower).splitlines()
+    timed = [r for r in rows if r.ours is not None]
+    assert len(lines) == len(timed) + 2 and all(line.endswith("2.00×") for line in lines[2:])
+    assert suite.main(["--compare", str(out / "bench.csv"), "--no-run", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    assert len(printed) == len(timed) + 2 and all(line.endswith("1.00×") for line in printed[2:])
