@@ -4,8 +4,10 @@ slow NumPy twin, which the tests hold it to).
 Everything here works in *grid index space*: a world point ``p`` is ``(p - origin) / spacing``,
 so cell ``(i, j, k)`` is the unit cube ``[i, i+1] x [j, j+1] x [k, k+1]`` whose corners are the
 voxels ``values[i:i+2, j:j+2, k:k+2]``.  A ray ``o + t d`` maps to ``o' + t d'`` with
-``d' = d / spacing``, so the ray parameter ``t`` (world distance along a unit ``d``) is the same in
-both spaces and no conversion is needed for depths.
+``d' = d / spacing``, so the ray parameter ``t`` is the same in both spaces.  Primary rays are
+not normalised: a perspective ray's direction is ``forward + u*half_right + v*half_up``, whose
+component along ``forward`` is 1, so ``t`` *is* the eye-space depth (VTK's depth) and rays that
+hit nothing never pay for a square root.
 
 Inputs are normalised by the wrapper (``values`` float32 or float64 Fortran-ordered, everything
 else float64/int64 arrays), so each kernel compiles for at most two signatures.  No allocation

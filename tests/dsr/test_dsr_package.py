@@ -62,3 +62,10 @@ def test_inputs_are_normalised_to_two_kernel_signatures():
             dsr.render(vol, cam, scene, iso=0.5, outputs=outputs, method=method)
     assert len(_kernels.render_image.signatures) <= 2
     assert {sig[0].dtype.name for sig in _kernels.render_image.signatures} <= {"float32", "float64"}
+
+
+def test_counter_names_agree_between_wrapper_and_kernel():
+    from dsr import _kernels, rendering
+
+    assert rendering._COUNTER_NAMES == _kernels.COUNTER_NAMES
+    assert _kernels.NCOUNTERS == len(_kernels.COUNTER_NAMES)
