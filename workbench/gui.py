@@ -156,6 +156,7 @@ class EvolveApp:
         import pyvista as pv
 
         self.session = session
+        self._title = title
         self.workers = workers
         self.progress = progress
         self.mode = "dsr"
@@ -440,6 +441,7 @@ class EvolveApp:
         chosen = ", ".join(str(i + 1) for i in self.selection.ranking) or "none"
         self._status.SetInput(f"generation {gen.id} ({origin}, {len(self.session.generations)} in session) | "
                               f"view: {self.mode} | chosen: {chosen} | h: help")
+        self.plotter.render_window.SetWindowName(f"{self._title} - generation {gen.id}")
 
     # -- mouse ------------------------------------------------------------------------------
     def _on_press(self, obj, _event):

@@ -329,3 +329,10 @@ def test_resize_re_renders_at_the_new_subplot_size(app):
     # Clicks are mapped with the new size.
     app.mouse_click(*app.centre_of(5))
     assert app.selection.ranking == [5]
+
+
+def test_window_title_names_the_generation(app):
+    assert app.plotter.render_window.GetWindowName() == "workbench evolve - generation 0"
+    app.mouse_click(*app.centre_of(0))
+    app.key("n")
+    assert app.plotter.render_window.GetWindowName().endswith("generation 1")
