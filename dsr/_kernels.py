@@ -624,7 +624,7 @@ def normal_at(values, flat, i, j, k, u, v, w, hx, hy, hz):
 @njit(parallel=True)
 def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam, offsets, weights, iso, exact,
                  lights, material, background, shadow_bias, want_rgba, want_normals,
-                 rows, rgba, depth, normals, hit, counters):
+                 rows, rect, rgba, depth, normals, hit, counters):
     """Render every pixel; rows are handed out in the order ``rows`` (interleaved by the caller
     so that both threads get a share of the surface).
 
@@ -633,6 +633,8 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
     weights : (S,) colour weight of each sample; sample 0 gives depth / normal / mask.
     lights : (L, 8) kind, vector (direction the light travels, or position), rgb * intensity,
              casts_shadows.
+    rect : (4,) int64 ``row0, row1, col0, col1``: pixels outside it cannot see the surface's box
+           (the caller projected the box); they get the background without casting rays.
     material : (13,) ambient, diffuse, specular, exponent, colour (3), back colour (3),
                specular colour (3).
     """
@@ -687,12 +689,34 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
         n_normals = 0
         n_spec = 0
         n_blocks = 0
+        row_out = row < rect[0] or row >= rect[1]
         for col in range(W):
             pix = row * W + col
             acc_r = 0.0
             acc_g = 0.0
             acc_b = 0.0
             acc_a = 0.0
+            if row_out or col < rect[2] or col >= rect[3]:
+                # Off the projected box: every sample misses (the same sums as a missed ray).
+                n_rays += nsamp
+                hit[row, col] = False
+                depth[row, col] = np.nan
+                if want_normals:
+                    normals[row, col, 0] = np.nan
+                    normals[row, col, 1] = np.nan
+                    normals[row, col, 2] = np.nan
+                if want_rgba:
+                    for s in range(nsamp):
+                        wgt = weights[s]
+                        acc_r += wgt * background[0]
+                        acc_g += wgt * background[1]
+                        acc_b += wgt * background[2]
+                        acc_a += wgt * background[3]
+                    rgba[row, col, 0] = np.uint8(min(max(acc_r, 0.0), 1.0) * 255.0 + 0.5)
+                    rgba[row, col, 1] = np.uint8(min(max(acc_g, 0.0), 1.0) * 255.0 + 0.5)
+                    rgba[row, col, 2] = np.uint8(min(max(acc_b, 0.0), 1.0) * 255.0 + 0.5)
+                    rgba[row, col, 3] = np.uint8(min(max(acc_a, 0.0), 1.0) * 255.0 + 0.5)
+                continue
             for s in range(nsamp):
                 wgt = weights[s]
                 po = pix if per_pixel else 0

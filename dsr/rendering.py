@@ -211,6 +211,36 @@ def _transverse_box(volume: Volume, iso: float):
     return _volume_acceleration(volume, values, float(iso), BLOCK_SIZE)[1]
 
 
+def _pixel_rect(camera: Camera, volume: Volume, box) -> np.ndarray:
+    """``(row0, row1, col0, col1)``: the pixels whose rays can meet the world box of ``box``
+    (voxel coordinates), from the projection of its 8 corners, with a pixel of margin.  The
+    whole image when a corner is not in front of the eye (the projection is then unbounded)."""
+    H, W = camera.height, camera.width
+    full = np.array([0, H, 0, W], dtype=np.int64)
+    lo = np.asarray(volume.origin) + np.asarray(box[:3]) * np.asarray(volume.spacing)
+    hi = np.asarray(volume.origin) + np.asarray(box[3:]) * np.asarray(volume.spacing)
+    corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T
+    eye, forward, half_right, half_up = camera.image_plane()
+    rel = corners - eye
+    x = rel @ half_right / float(half_right @ half_right)  # in units of the half-width
+    y = rel @ half_up / float(half_up @ half_up)
+    if not camera.parallel_projection:
+        z = rel @ forward
+        # near or behind the eye: no bound (also keeps the division far from zero)
+        if not np.all(z > 1e-6 * max(1.0, float(np.abs(rel).max()))):
+            return full
+        x, y = x / z, y / z
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        return full
+    # u = (col + ox) * 2/W - 1 and v = 1 - (row + oy) * 2/H with offsets ox, oy in [0, 1)
+    c0 = math.floor((x.min() + 1.0) * W / 2.0) - 1
+    c1 = math.ceil((x.max() + 1.0) * W / 2.0) + 1
+    r0 = math.floor((1.0 - y.max()) * H / 2.0) - 1
+    r1 = math.ceil((1.0 - y.min()) * H / 2.0) + 1
+    return np.array([min(max(r0, 0), H), min(max(r1, 0), H), min(max(c0, 0), W),
+                     min(max(c1, 0), W)], dtype=np.int64)
+
+
 def render(
     volume: Volume,
     camera: Camera,
@@ -378,7 +408,7 @@ def render(
             cam, np.ascontiguousarray(offsets, np.float64), weights.astype(np.float64),
             iso, method == "exact", _light_table(scene), _material_array(scene), background,
             scene.shadow_bias * volume.min_spacing, want_rgba, want_normals,
-            rows, rgba, depth, normals, hit, counts,
+            rows, _pixel_rect(camera, volume, box), rgba, depth, normals, hit, counts,
         )
     counters = {name: int(v) for name, v in zip(_COUNTER_NAMES, counts.sum(axis=0))}
     counters["samples_per_pixel"] = int(spp)
