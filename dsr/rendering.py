@@ -13,12 +13,15 @@ from .camera import Camera
 from .scene import Scene
 from .volume import Volume
 
-__all__ = ["render", "RenderResult", "clear_cache", "OUTPUTS", "METHODS", "BLOCK_SIZE"]
+__all__ = ["render", "RenderResult", "clear_cache", "OUTPUTS", "METHODS", "BLOCK_SIZE",
+           "PARALLEL_MIN_RAYS"]
 
 #: Names accepted by ``render(outputs=...)``.
 OUTPUTS = ("rgba", "depth", "normals", "hit_mask")
 #: Accuracy modes of ``render(method=...)``.
 METHODS = ("linear", "exact")
+#: Renders of fewer rays than this run on one thread unless ``threads`` says otherwise.
+PARALLEL_MIN_RAYS = 1 << 17
 #: Edge, in cells, of the blocks that let empty space be crossed in one step: 4³ = 64 cells, one
 #: bit each in the block's int64 occupancy mask.
 BLOCK_SIZE = 4
@@ -249,6 +252,7 @@ def render(
     iso: float = 0.0,
     method: str = "linear",
     outputs=None,
+    threads: int | None = None,
 ) -> RenderResult:
     """Direct Surface Rendering of the iso-surface ``f = iso`` of a volume (Jones, section 2).
 
@@ -325,6 +329,11 @@ def render(
     outputs : str or sequence of str, optional
         Any of ``"rgba"``, ``"depth"``, ``"normals"``, ``"hit_mask"``; all by default.  Outputs
         not asked for are ``None`` in the result and, where possible, not computed.
+    threads : int, optional
+        Threads for the rows of the image (at most numba's thread count).  By default all of
+        them for renders of at least ``PARALLEL_MIN_RAYS`` rays and one below: for small images
+        waking the pool costs more than it saves (a whole scheduler tick when another process
+        holds a core).  Pass 1 when rendering many images from several threads yourself.
 
     Returns
     -------
@@ -351,6 +360,8 @@ def render(
     iso = float(iso)
     if not math.isfinite(iso):
         raise ValueError(f"iso must be finite, got {iso}")
+    if threads is not None and (int(threads) != threads or threads < 1):
+        raise ValueError(f"threads must be a positive integer, got {threads!r}")
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     outputs = _outputs(outputs)
@@ -400,16 +411,29 @@ def render(
         ).astype(np.float64)
         import numba
 
-        rows = _interleaved_rows(H, numba.get_num_threads())
-        _kernels.render_image(
-            values, values.ravel(order="K"), cand.ravel(order="F"), cand.shape[0],
-            cand.shape[0] * cand.shape[1], BLOCK_SIZE.bit_length() - 1, box,
-            np.asarray(volume.origin, np.float64), np.asarray(volume.spacing, np.float64),
-            cam, np.ascontiguousarray(offsets, np.float64), weights.astype(np.float64),
-            iso, method == "exact", _light_table(scene), _material_array(scene), background,
-            scene.shadow_bias * volume.min_spacing, want_rgba, want_normals,
-            rows, _pixel_rect(camera, volume, box), rgba, depth, normals, hit, counts,
-        )
+        available = numba.get_num_threads()
+        if threads is None:
+            # Waking the pool costs up to a scheduler tick (4 ms) whenever another process holds
+            # the other core: below ~130k rays the second thread saves under a millisecond on an
+            # idle machine and costs several on a busy one.
+            nthreads = available if H * W * weights.shape[0] >= PARALLEL_MIN_RAYS else 1
+        else:
+            nthreads = min(threads, available)
+        rows = _interleaved_rows(H, nthreads)
+        previous = numba.get_num_threads()
+        numba.set_num_threads(nthreads)  # thread-local in numba: other threads are unaffected
+        try:
+            _kernels.render_image(
+                values, values.ravel(order="K"), cand.ravel(order="F"), cand.shape[0],
+                cand.shape[0] * cand.shape[1], BLOCK_SIZE.bit_length() - 1, box,
+                np.asarray(volume.origin, np.float64), np.asarray(volume.spacing, np.float64),
+                cam, np.ascontiguousarray(offsets, np.float64), weights.astype(np.float64),
+                iso, method == "exact", _light_table(scene), _material_array(scene), background,
+                scene.shadow_bias * volume.min_spacing, want_rgba, want_normals,
+                rows, _pixel_rect(camera, volume, box), rgba, depth, normals, hit, counts,
+            )
+        finally:
+            numba.set_num_threads(previous)
     counters = {name: int(v) for name, v in zip(_COUNTER_NAMES, counts.sum(axis=0))}
     counters["samples_per_pixel"] = int(spp)
     return RenderResult(

@@ -179,3 +179,19 @@ def test_concurrent_renders_of_one_volume_at_different_iso_values():
                                 isos))
     for iso, depth in zip(isos, results):
         np.testing.assert_array_equal(depth, expected[iso])
+
+
+@pytest.mark.parametrize("threads", [1, 2, 64])
+def test_thread_count_does_not_change_the_picture(vol, cam, threads):
+    scene = dsr.Scene(samples=4, lights=(dsr.Light.directional((-1.4, -1.0, 0.0), casts_shadows=True),))
+    ref = dsr.render(vol, cam, scene)
+    res = dsr.render(vol, cam, scene, threads=threads)
+    assert res.rgba.tobytes() == ref.rgba.tobytes()
+    np.testing.assert_array_equal(res.depth, ref.depth)
+    assert res.counters == ref.counters
+
+
+@pytest.mark.parametrize("threads", [0, -1, 1.5])
+def test_bad_thread_counts(vol, cam, threads):
+    with pytest.raises(ValueError):
+        dsr.render(vol, cam, threads=threads)
