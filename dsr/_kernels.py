@@ -618,6 +618,18 @@ def normal_at(values, flat, i, j, k, u, v, w, hx, hy, hz):
     return gx, gy, gz
 
 
+@njit()
+def _powi(x, n):
+    """``x ** n`` for an integer ``n >= 0`` by binary exponentiation."""
+    result = 1.0
+    while n > 0:
+        if n & 1:
+            result *= x
+        x *= x
+        n >>= 1
+    return result
+
+
 # ------------------------------------------------------------------------------------------------
 # The image kernel
 # ------------------------------------------------------------------------------------------------
@@ -679,6 +691,8 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
     kd = material[1]
     ks = material[2]
     shin = material[3]
+    # Integral exponents (the usual case) by repeated squaring: a few multiplies instead of pow.
+    shin_int = int(shin) if (shin == math.floor(shin) and shin <= 1024.0) else -1
     for r in prange(H):
         row = rows[r]
         n_rays = 0
@@ -884,7 +898,10 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
                         if hl > 0.0:
                             ndh = (nx_ * hx_ + ny_ * hy_ + nz_ * hz_) / hl
                             if ndh > 0.0:
-                                sp = ks * ndh ** shin
+                                if shin_int >= 0:
+                                    sp = ks * _powi(ndh, shin_int)
+                                else:
+                                    sp = ks * ndh ** shin
                                 out_r += sp * material[10] * lr
                                 out_g += sp * material[11] * lg
                                 out_b += sp * material[12] * lb
