@@ -58,8 +58,10 @@ class RenderResult:
         Whether the ray through the pixel centre hit the surface.
     counters : dict of str to int
         Work done: ``rays`` (primary rays cast, including the pixel-centre ray added for depth
-        when several colour samples are taken), ``cells_visited`` and ``transverse_cells``
-        (cells examined and cells that passed the transverse test, primary and shadow rays),
+        when several colour samples are taken), ``cells_visited`` (cells stepped through in
+        blocks that hold surface) and ``transverse_cells`` (those of them that are transverse,
+        i.e. had their voxels read and the span test or cubic applied), both over primary and
+        shadow rays,
         ``hits`` (pixel-centre rays that hit), ``shadow_rays``, ``normals_evaluated``,
         ``specular_terms``, ``blocks_skipped`` (empty blocks crossed in one step) and
         ``samples_per_pixel`` (colour samples per pixel; 1 when no image is asked for).
