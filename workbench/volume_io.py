@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from tokenize import TokenError
 
 import numpy as np
 
@@ -106,12 +107,18 @@ def load_volume(path, *, array_name: str | None = None, origin=None, spacing=Non
         raise FormatError(str(exc), where) from None
 
 
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
 def _read_npy(path: Path):
     where = str(path)
     try:
         values = np.load(path, allow_pickle=False, mmap_mode=None)
-    except ValueError as exc:  # pickled objects, bad header
-        raise FormatError(f"not a plain .npy array ({exc})", where) from None
+    except (ValueError, SyntaxError, TokenError, OverflowError, MemoryError) as exc:
+        # numpy parses the header with ``ast.literal_eval``: a damaged header can surface as any
+        # of the tokenizer's or parser's errors, and a damaged shape as an impossible allocation.
+        raise FormatError(f"not a plain .npy array ({_one_line(exc)})", where) from None
     except (OSError, EOFError) as exc:
         raise FormatError(f"cannot read .npy file ({exc})", where) from None
     if not isinstance(values, np.ndarray):
