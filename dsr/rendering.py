@@ -293,13 +293,16 @@ def render(
     ==========================  ==============  ===========  ===================================
     render                      CPU, 1 thread   wall, 2 thr  what it pays for
     ==========================  ==============  ===========  ===================================
-    ``outputs="depth"``         ~11 ms                       rays, march, hit; no normals
-    plain (``linear``)          ~15 ms          ~8.5 ms      + 47k normals (48 voxel reads each)
-    ``specular=0``              ~13.5 ms                     no ``pow`` per lit hit
-    one shadow-casting light    +~11 %                       one shadow ray per lit hit
-    ``method="exact"``          ~21 ms (+40 %)               cubic set-up per transverse cell
-    ``samples=4``               ~80 ms (5.4×)                4 colour rays + the centre ray
+    ``outputs="depth"``         8.4 ms          4.8 ms       rays, march, hit; no normals
+    plain (``linear``)          11.3 ms         6.6 ms       + 47k normals (48 voxel reads each)
+    ``specular=0``              10.7 ms         6.4 ms       no specular term per lit hit
+    one shadow-casting light    +25 %                        one shadow ray per lit hit
+    ``method="exact"``          17.5 ms (+55 %) 9.8 ms       cubic set-up per transverse cell
+    ``samples=4``               58 ms (5.2×)                 4 colour rays + the centre ray
     ==========================  ==============  ===========  ===================================
+
+    (Wall times on an otherwise idle machine; with another process on the second core the
+    two-thread figures can be worse than the one-thread ones, see ``threads``.)
 
     Lessons: the march, not the shading, is the cost – about 700k cell steps for 250k rays.
     Three things keep it down: rays that miss the box of the occupied blocks are culled before
@@ -307,7 +310,7 @@ def render(
     step; and inside occupied blocks a cell costs one bit of the block's 64-bit occupancy mask,
     so only transverse cells (about 190k here) read their eight voxels.  ``exact`` pays for the
     cubic's coefficients and extrema in every transverse cell the ray meets, not only at hits,
-    hence +40 % rather than the few per cent its root refinement (Illinois, ~8 steps) costs; it
+    hence +55 % rather than the few per cent its root refinement (Illinois, ~8 steps) costs; it
     buys hits on the trilinear surface itself and the double crossings ``linear`` misses (rare
     on smooth fields: a handful of pixels per image; common on noisy or bred fields with
     isolated voxels).  Per-volume data (block min/max; occupancy masks of the last iso value)
