@@ -25,10 +25,10 @@ Containment, not tightness, is what matters:
   points exist.  NaN means "no surface" to every renderer, so a segment on which f is NaN or
   certainly on one side of τ holds no crossing.
 
-Known looseness: the sign of a zero is not tracked, so a denominator that is exactly ±0 on a
-whole box (``1 / ((a − y)·(y − y))``) is bounded on both sides of the guard, ``±|a|/eps``, even
-where the evaluator's zero has one sign.  Such segments are never discarded, and the analytic
-search may spend its budget there (it counts the rays in ``unresolved``).
+The sign of zero is followed too (``may_pos_zero``, ``may_neg_zero``): the division guard sends
+``+0`` to ``+eps`` and ``-0`` to ``-eps``, so ``1 / ((a − y)·(y − y))`` – a constant ``±1/eps``
+on either side of ``y = a`` – is bounded on one side of the guard only, and the jump at ``y = a``
+is found like any other crossing.
 
 The protected semantics mirrored here are those of :mod:`ga.evaluate` (see its module docstring);
 :func:`check_containment` is the test's tool for holding the two together on random boxes.
@@ -56,7 +56,7 @@ def _pad_hi(hi: np.ndarray) -> np.ndarray:
     return hi + (np.abs(hi) * _REL + _TINY)
 
 
-def interval_evaluate(expr: Expr, xlo, xhi, ylo, yhi, zlo, zhi):
+def interval_evaluate(expr: Expr, xlo, xhi, ylo, yhi, zlo, zhi, *, zero_signs: bool = False):
     """Bounds of ``evaluate(expr, x, y, z)`` over axis-aligned boxes.
 
     Parameters
@@ -65,6 +65,8 @@ def interval_evaluate(expr: Expr, xlo, xhi, ylo, yhi, zlo, zhi):
         The function.
     xlo, xhi, ylo, yhi, zlo, zhi : ndarray, shape (n,)
         The boxes, world units, ``lo <= hi``.
+    zero_signs : bool, default: False
+        Also return which signed zeros the value may take.
 
     Returns
     -------
@@ -73,13 +75,17 @@ def interval_evaluate(expr: Expr, xlo, xhi, ylo, yhi, zlo, zhi):
         ``lo > hi`` (``+inf, -inf``) means f is NaN on the whole box.
     may_nan : ndarray, shape (n,), bool
         False only where f is certainly not NaN on the box.
+    may_pos_zero, may_neg_zero : ndarray, shape (n,), bool
+        Only with ``zero_signs``: False where f is certainly not ``+0.0`` (``-0.0``) on the box.
 
     Notes
     -----
     Mirrors the rules of :mod:`ga.evaluate`: every value clamped to ``[-LIMIT, LIMIT]``;
     denominators with ``|b| < DIVISION_EPSILON`` replaced by ``copysign(DIVISION_EPSILON, b)``;
     ``a ^ b = ±|a| ** b`` with the sign of ``a`` kept unless ``b`` is an even integer; NaN only
-    from NaN input.
+    from NaN input.  The sign of zero is followed through ``neg + - * /`` (IEEE: ``-0`` from
+    ``+`` only if both operands are ``-0``; a product's or quotient's sign is the exclusive or of
+    its operands'), because the division guard maps ``+0`` to ``+eps`` and ``-0`` to ``-eps``.
     """
     from ga.evaluate import LIMIT
 
@@ -89,7 +95,9 @@ def interval_evaluate(expr: Expr, xlo, xhi, ylo, yhi, zlo, zhi):
     var_bounds = {"x": (boxes[0], boxes[1]), "y": (boxes[2], boxes[3]), "z": (boxes[4], boxes[5])}
     nan_in = [np.isnan(a) for a in boxes]
     var_nan = {"x": nan_in[0] | nan_in[1], "y": nan_in[2] | nan_in[3], "z": nan_in[4] | nan_in[5]}
-    stack: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    false = np.zeros(n, dtype=bool)
+    # Stack entries: (lo, hi, may_nan, may_pos_zero, may_neg_zero).
+    stack: list[tuple] = []
     nodes = expr.nodes
     starts = expr.starts
     with np.errstate(all="ignore"):
@@ -99,39 +107,44 @@ def interval_evaluate(expr: Expr, xlo, xhi, ylo, yhi, zlo, zhi):
                 if node.kind == "var":
                     lo, hi = var_bounds[node.name]
                     nan = var_nan[node.name]
-                    stack.append((np.where(nan, _INF, lo), np.where(nan, -_INF, hi), nan))
+                    zero = (lo <= 0) & (hi >= 0)  # a coordinate may be either zero
+                    stack.append((np.where(nan, _INF, lo), np.where(nan, -_INF, hi), nan, zero, zero))
                 else:
                     v = float(node.value)
                     if np.isnan(v):
-                        stack.append((np.full(n, _INF), np.full(n, -_INF), np.ones(n, dtype=bool)))
+                        stack.append((np.full(n, _INF), np.full(n, -_INF), ~false, false, false))
                     else:
                         v = min(max(v, -LIMIT), LIMIT)
-                        stack.append((np.full(n, v), np.full(n, v), np.zeros(n, dtype=bool)))
+                        pz = np.full(n, v == 0 and not np.signbit(v))
+                        nz = np.full(n, v == 0 and bool(np.signbit(v)))
+                        stack.append((np.full(n, v), np.full(n, v), false, pz, nz))
                 continue
             if arity == 1:
-                lo, hi, nan = stack.pop()
-                stack.append((-hi, -lo, nan))
+                lo, hi, nan, pz, nz = stack.pop()
+                stack.append((-hi, -lo, nan, nz, pz))
                 continue
             b = stack.pop()
             a = stack.pop()
             kind = node.kind
             same = kind in ("-", "/") and _same_operands(nodes, starts, index)
             if same and kind == "-":
-                # u - u is exactly 0 at every point where u is not NaN (the same float minus
+                # u - u is exactly +0 at every point where u is not NaN (the same float minus
                 # itself), whatever u's interval: the dependency problem's commonest case in bred
                 # trees (crossover and mutation make x - x, (y - y)*z, ...).
                 zero = np.zeros(n)
                 empty = a[0] > a[1]
-                stack.append((np.where(empty, _INF, zero), np.where(empty, -_INF, zero), a[2]))
+                stack.append((np.where(empty, _INF, zero), np.where(empty, -_INF, zero), a[2], ~empty, false))
                 continue
             if kind == "+":
                 lo, hi = a[0] + b[0], a[1] + b[1]
+                nz = a[4] & b[4]
             elif kind == "-":
                 lo, hi = a[0] - b[1], a[1] - b[0]
+                nz = a[4] & b[3]
             elif kind == "*":
                 lo, hi = _mul(a[0], a[1], b[0], b[1])
             elif kind == "/":
-                lo, hi = _div(a[0], a[1], b[0], b[1])
+                lo, hi = _div(a[0], a[1], b[0], b[1], _may_be_positive(b), _may_be_negative(b))
                 if same:
                     # u / u is exactly 1 where u is outside the division guard.
                     from ga.evaluate import DIVISION_EPSILON as eps
@@ -151,11 +164,34 @@ def interval_evaluate(expr: Expr, xlo, xhi, ylo, yhi, zlo, zhi):
             hi = np.clip(hi, -LIMIT, LIMIT)
             lo = np.where(empty, _INF, np.where(np.isnan(lo), -LIMIT, lo))
             hi = np.where(empty, -_INF, np.where(np.isnan(hi), LIMIT, hi))
-            stack.append((lo, hi, nan))
-    lo, hi, nan = stack.pop()
+            zero = (lo <= 0) & (hi >= 0)
+            if kind in ("*", "/"):
+                pa, na = _may_be_positive(a), _may_be_negative(a)
+                pb, nb = _may_be_positive(b), _may_be_negative(b)
+                pz = zero & ((pa & pb) | (na & nb))
+                nz = zero & ((pa & nb) | (na & pb))
+            elif kind in ("+", "-"):
+                pz, nz = zero, zero & nz
+            else:
+                pz = nz = zero
+            stack.append((lo, hi, nan, pz, nz))
+    lo, hi, nan, pz, nz = stack.pop()
     lo = np.array(np.broadcast_to(lo, n), dtype=np.float64)
     hi = np.array(np.broadcast_to(hi, n), dtype=np.float64)
-    return lo, hi, np.array(np.broadcast_to(nan, n))
+    nan = np.array(np.broadcast_to(nan, n))
+    if zero_signs:
+        return lo, hi, nan, np.array(np.broadcast_to(pz, n)), np.array(np.broadcast_to(nz, n))
+    return lo, hi, nan
+
+
+def _may_be_positive(v) -> np.ndarray:
+    """Some value may have a clear sign bit: positive, or +0."""
+    return (v[1] > 0) | v[3]
+
+
+def _may_be_negative(v) -> np.ndarray:
+    """Some value may have its sign bit set: negative, or -0."""
+    return (v[0] < 0) | v[4]
 
 
 def _same_operands(nodes, starts, index: int) -> bool:
@@ -178,13 +214,11 @@ def _mul(alo, ahi, blo, bhi):
     return _corners(alo, ahi, blo, bhi, np.multiply)
 
 
-def _div(alo, ahi, blo, bhi):
+def _div(alo, ahi, blo, bhi, has_pos, has_neg):
     from ga.evaluate import DIVISION_EPSILON as eps
 
-    # The protected denominator: b >= 0 maps to max(b, eps), b < 0 (and -0.0) to min(b, -eps).
-    # A zero bound may stand for either signed zero, so it counts on both sides.
-    has_pos = bhi >= 0
-    has_neg = blo <= 0
+    # The protected denominator: b with a clear sign bit maps to max(b, eps), b with its sign bit
+    # set (negative, -0.0) to min(b, -eps); has_pos / has_neg say which kinds occur.
     p_lo, p_hi = _corners(alo, ahi, np.maximum(blo, eps), np.maximum(bhi, eps), np.divide)
     n_lo, n_hi = _corners(alo, ahi, np.minimum(blo, -eps), np.minimum(bhi, -eps), np.divide)
     lo = np.minimum(np.where(has_pos, p_lo, _INF), np.where(has_neg, n_lo, _INF))
@@ -254,7 +288,9 @@ def check_containment(expr: Expr, rng: np.random.Generator, n_boxes: int = 64, s
     centre = rng.uniform(-scale, scale, size=(n_boxes, 3))
     half = rng.uniform(0, scale, size=(n_boxes, 3)) * rng.choice([1e-6, 1e-2, 1.0], size=(n_boxes, 1))
     lo3, hi3 = centre - half, centre + half
-    lo, hi, may_nan = interval_evaluate(expr, lo3[:, 0], hi3[:, 0], lo3[:, 1], hi3[:, 1], lo3[:, 2], hi3[:, 2])
+    lo, hi, may_nan, pz, nz = interval_evaluate(
+        expr, lo3[:, 0], hi3[:, 0], lo3[:, 1], hi3[:, 1], lo3[:, 2], hi3[:, 2], zero_signs=True
+    )
     u = rng.uniform(0, 1, size=(n_boxes, samples, 3))
     u[:, 0, :] = 0.0  # the corners are where bounds are attained
     u[:, 1, :] = 1.0
@@ -264,6 +300,8 @@ def check_containment(expr: Expr, rng: np.random.Generator, n_boxes: int = 64, s
     finite = ~np.isnan(vals)
     escaped = finite & ((vals < lo[:, None]) | (vals > hi[:, None]))
     nan_bad = ~finite & ~may_nan[:, None]
-    bad = escaped | nan_bad
+    zero = vals == 0
+    sign_bad = zero & np.where(np.signbit(vals), ~nz[:, None], ~pz[:, None])
+    bad = escaped | nan_bad | sign_bad
     idx = np.nonzero(bad.any(axis=1))[0]
     return idx, vals[idx], lo[idx], hi[idx]
