@@ -24,7 +24,8 @@ evaluate    a 199-node tree evaluated on a 256³ grid (:mod:`bench.evaluate`'s t
 trees       how often random trees cross τ, bare and enveloped (:mod:`bench.random_trees`).
 
 Columns: ``ours`` is our figure in seconds, ``reference`` the figure it is compared with (VTK in
-the same run, the paper, or our own baseline – ``vs`` says which), ``ratio`` = ours / reference.
+the same run, the paper, or our own baseline – ``vs`` says which), ``ratio`` = ours / reference,
+``load`` the 1-minute load average as the section ended (two cores: above 2, other work competed).
 
 Output, in ``bench/results/`` (``--out``) so that runs can be compared:
 ``bench.csv`` (the table), ``bench.txt`` (the table as printed, with the machine),
@@ -79,6 +80,9 @@ class Row:
     vs : str
         What the reference is: ``"VTK"``, ``"paper"``, ``"1 thread"``, ...
     target, met, note : str, bool or None, str
+    load : float or None
+        The machine's 1-minute load average when the section finished (2 cores: above 2, other
+        work competed with the measurement).
     """
 
     section: str
@@ -89,6 +93,7 @@ class Row:
     target: str = ""
     met: bool | None = None
     note: str = ""
+    load: float | None = None
 
     @property
     def ratio(self) -> float | None:
@@ -97,7 +102,7 @@ class Row:
         return self.ours / self.reference
 
 
-COLUMNS = ("section", "what", "ours_s", "vs", "reference_s", "ratio", "target", "met", "note")
+COLUMNS = ("section", "what", "ours_s", "vs", "reference_s", "ratio", "target", "met", "note", "load")
 
 
 @dataclass(frozen=True)
@@ -369,13 +374,15 @@ def _seconds(value: float | None) -> str:
 
 def format_table(rows: list[Row]) -> str:
     """The rows as one fixed-width text table."""
-    cells = [("section", "what", "ours", "vs", "reference", "ratio", "target", "met", "note")]
+    cells = [("section", "what", "ours", "vs", "reference", "ratio", "target", "met", "load", "note")]
     for r in rows:
         ratio = f"{r.ratio:.3g}×" if r.ratio is not None else ""
         met = "" if r.met is None else ("yes" if r.met else "NO")
-        cells.append((r.section, r.what, _seconds(r.ours), r.vs, _seconds(r.reference), ratio, r.target, met, r.note))
+        load = "" if r.load is None else f"{r.load:.1f}"
+        cells.append((r.section, r.what, _seconds(r.ours), r.vs, _seconds(r.reference), ratio, r.target, met, load,
+                      r.note))
     widths = [max(len(c[i]) for c in cells) for i in range(len(cells[0]) - 1)]
-    right = {2, 4, 5}
+    right = {2, 4, 5, 8}
     lines = []
     for k, c in enumerate(cells):
         parts = [c[i].rjust(widths[i]) if i in right else c[i].ljust(widths[i]) for i in range(len(widths))]
@@ -403,7 +410,8 @@ def write_results(rows: list[Row], out: str, *, header: str = "", scaling_rows=N
     for r in rows:
         w.writerow([r.section, r.what, "" if r.ours is None else repr(float(r.ours)), r.vs,
                     "" if r.reference is None else repr(float(r.reference)),
-                    "" if r.ratio is None else repr(r.ratio), r.target, "" if r.met is None else int(r.met), r.note])
+                    "" if r.ratio is None else repr(r.ratio), r.target, "" if r.met is None else int(r.met), r.note,
+                    "" if r.load is None else f"{r.load:.2f}"])
     paths = {"csv": os.path.join(out, "bench.csv"), "table": os.path.join(out, "bench.txt")}
     atomic_write_text(paths["csv"], buf.getvalue())
     atomic_write_text(paths["table"], (header + "\n\n" if header else "") + format_table(rows) + "\n")
@@ -422,13 +430,14 @@ def read_results(path: str) -> list[Row]:
     with open(path, newline="") as fh:
         reader = csv.reader(fh)
         header = tuple(next(reader, ()))
-        if header != COLUMNS:
+        if header not in (COLUMNS, COLUMNS[:-1]):  # (files before the load column)
             raise ValueError(f"{path}: not a bench.csv (header {header!r})")
         rows = []
         for line in reader:
-            section, what, ours, vs, ref, _ratio, target, met, note = line
+            section, what, ours, vs, ref, _ratio, target, met, note = line[:9]
+            load = line[9] if len(line) > 9 else ""
             rows.append(Row(section, what, float(ours) if ours else None, float(ref) if ref else None, vs, target,
-                            None if met == "" else bool(int(met)), note))
+                            None if met == "" else bool(int(met)), note, float(load) if load else None))
     return rows
 
 
@@ -468,6 +477,9 @@ def run_suite(budget: Budget = FULL, only=None, *, out: str | None = RESULTS, ec
             new = fn(ctx)
         except Exception as exc:  # noqa: BLE001 - one broken benchmark must not lose the others
             new = [Row(name, f"FAILED: {type(exc).__name__}: {' '.join(str(exc).split())[:160]}")]
+        load = os.getloadavg()[0]
+        for r in new:
+            r.load = load
         rows.extend(new)
         ctx.echo(format_table(new).split("\n", 2)[-1] + f"\n[{name}] {time.perf_counter() - t0:.0f} s", flush=True)
     if out:

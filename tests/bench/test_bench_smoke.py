@@ -61,7 +61,7 @@ def test_the_table_has_one_line_per_row_under_its_header(tiny_run):
     rows, _, _ = tiny_run
     lines = format_table(rows).splitlines()
     assert len(lines) == len(rows) + 2
-    assert lines[0].split() == ["section", "what", "ours", "vs", "reference", "ratio", "target", "met", "note"]
+    assert lines[0].split() == ["section", "what", "ours", "vs", "reference", "ratio", "target", "met", "load", "note"]
     assert set(lines[1]) == {"-"}
     for row, line in zip(rows, lines[2:]):
         assert line.startswith(row.section) and row.what in line
@@ -97,7 +97,8 @@ def test_a_failing_section_is_one_row_and_the_others_still_run(monkeypatch, tmp_
 
     monkeypatch.setitem(SECTIONS, "evaluate", broken)
     rows = run_suite(TINY, only=["evaluate", "trees"], out=str(tmp_path))
-    assert rows[0] == Row("evaluate", "FAILED: RuntimeError: no such thing")
+    assert (rows[0].section, rows[0].what) == ("evaluate", "FAILED: RuntimeError: no such thing")
+    assert rows[0].ours is None and rows[0].load >= 0
     assert [r.section for r in rows[1:]] == ["trees", "trees"]
     with pytest.raises(ValueError, match="unknown section"):
         run_suite(TINY, only=["nonesuch"], out=None)
@@ -112,6 +113,7 @@ def test_results_read_back_and_compare_with_an_earlier_run(tiny_run, tmp_path, c
     back = read_results(str(out / "bench.csv"))
     assert [(r.section, r.what, r.ours, r.reference, r.met) for r in back] == \
         [(r.section, r.what, r.ours, r.reference, r.met) for r in rows]
+    assert all(b.load == pytest.approx(r.load, abs=0.005) for b, r in zip(back, rows))
     slower = [Row(r.section, r.what, None if r.ours is None else 2 * r.ours) for r in rows]
     lines = compare(back, slower).splitlines()
     timed = [r for r in rows if r.ours is not None]
