@@ -217,35 +217,40 @@ def _clamp01(x):
 
 
 @njit()
-def _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw, bu, bv, bw, iso):
-    """First s in [0, 1] where the trilinear interpolant along ``a + s b`` crosses ``iso``.
+def _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw, eu, ev, ew, iso):
+    """First s in [0, 1] where the trilinear interpolant along ``a + s (e - a)`` crosses ``iso``.
 
     Restricted to a line the trilinear interpolant is a cubic ``g(s) = A s^3 + B s^2 + C s + D``
     (Parker et al. 1998; Marmitt et al. 2004).  Its extrema split [0, 1] into at most three
     monotone pieces; the first piece whose ends lie on different sides of ``iso`` ("above" means
-    ``> iso``, as in equation 1) holds the first crossing, refined by Illinois regula falsi.  Returns -1.0 when
-    there is no crossing, -2.0 when the coefficients are not finite (an infinite voxel).
+    ``> iso``, as in equation 1) holds the first crossing, refined by Illinois regula falsi.
+    Returns -1.0 when there is no crossing, -2.0 when the coefficients are not finite (an
+    infinite voxel).
+
+    The end values are the trilinear interpolant at ``a`` and ``e`` – exactly ``linear``'s
+    F(α) and F(β) – so wherever the span test sees a crossing this finds one.  Most transverse
+    cells a ray meets hold no crossing for it: ``g = chord - s(1-s)(A s + A + B)``, so when both
+    ends lie on one side farther from ``iso`` than ``max(|A+B|, |2A+B|) / 4`` there is none,
+    and the extrema are never computed.
     """
-    k1 = c100 - c000
-    k2 = c010 - c000
-    k3 = c001 - c000
+    bu = eu - au
+    bv = ev - av
+    bw = ew - aw
     k4 = c110 - c100 - c010 + c000
     k5 = c101 - c100 - c001 + c000
     k6 = c011 - c010 - c001 + c000
     k7 = c111 - c110 - c101 - c011 + c100 + c010 + c001 - c000
-    D = (
-        c000 + k1 * au + k2 * av + k3 * aw + k4 * au * av + k5 * au * aw + k6 * av * aw
-        + k7 * au * av * aw - iso
-    )
-    C = (
-        k1 * bu + k2 * bv + k3 * bw
-        + k4 * (au * bv + bu * av) + k5 * (au * bw + bu * aw) + k6 * (av * bw + bv * aw)
-        + k7 * (bu * av * aw + au * bv * aw + au * av * bw)
-    )
+    D = _trilinear(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw) - iso
+    G1 = _trilinear(c000, c100, c010, c110, c001, c101, c011, c111, eu, ev, ew) - iso
     B = k4 * bu * bv + k5 * bu * bw + k6 * bv * bw + k7 * (au * bv * bw + bu * av * bw + bu * bv * aw)
     A = k7 * bu * bv * bw
-    if not (math.isfinite(A) and math.isfinite(B) and math.isfinite(C) and math.isfinite(D)):
+    if not (math.isfinite(A) and math.isfinite(B) and math.isfinite(D) and math.isfinite(G1)):
         return -2.0  # an infinite voxel: no cubic; the caller falls back to the span test
+    if (D > 0.0) == (G1 > 0.0):
+        bulge = 0.25 * max(abs(A + B), abs(2.0 * A + B))
+        if min(abs(D), abs(G1)) > bulge * (1.0 + 1e-9):
+            return -1.0
+    C = G1 - D - A - B
     # Extrema: roots of g'(s) = 3A s^2 + 2B s + C, by the cancellation-free quadratic formula.
     qa = 3.0 * A
     qb = 2.0 * B
@@ -275,7 +280,7 @@ def _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw
             hi = 1.0
         if not (hi > lo and hi <= 1.0):
             continue
-        ghi = ((A * hi + B) * hi + C) * hi + D
+        ghi = G1 if hi == 1.0 else ((A * hi + B) * hi + C) * hi + D
         if (glo > 0.0) != (ghi > 0.0):
             # Illinois regula falsi on the monotone bracket: superlinear, and it keeps the
             # bracket (so it can never leave the piece or miss the first root).
@@ -524,7 +529,7 @@ def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ih
             s = -2.0
             if exact:
                 s = _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111,
-                                      au, av, aw, bu - au, bv - av, bw - aw, iso)
+                                      au, av, aw, bu, bv, bw, iso)
                 if s >= 0.0:
                     return tcur + s * (tnext - tcur), i, j, k, cells, trans, blocks
             if s == -2.0:
