@@ -136,3 +136,31 @@ def test_exact_and_linear_agree_on_smooth_surfaces():
     both = np.isfinite(lin.depth) & np.isfinite(ex.depth)
     assert both.sum() > 0.95 * np.isfinite(ex.depth).sum()
     assert np.abs(lin.depth[both] - ex.depth[both]).max() < 0.1 * vol.min_spacing
+
+
+def test_cubic_root_finder_against_dense_sampling():
+    # The cell-level root finder (cubic coefficients, chord bound, extrema, refinement) against
+    # brute force on random cells and random segments, many of them with two or three roots.
+    from dsr import _kernels
+    from dsr._reference import _trilinear_many
+
+    rng = np.random.default_rng(7)
+    s = np.linspace(0.0, 1.0, 20001)
+    found = 0
+    for _ in range(400):
+        corners = rng.normal(size=(2, 2, 2))
+        a, e = rng.random(3), rng.random(3)
+        iso = float(rng.normal(scale=0.3))
+        g = _trilinear_many(corners, a + s[:, None] * (e - a)) - iso
+        side = g > 0
+        change = np.flatnonzero(side[1:] != side[:-1])
+        c = corners
+        got = _kernels._cubic_first_root(c[0, 0, 0], c[1, 0, 0], c[0, 1, 0], c[1, 1, 0],
+                                         c[0, 0, 1], c[1, 0, 1], c[0, 1, 1], c[1, 1, 1],
+                                         *a, *e, iso)
+        if len(change) == 0:
+            assert got == -1.0
+        else:
+            found += 1
+            assert s[change[0]] - 1e-9 <= got <= s[change[0] + 1] + 1e-9
+    assert found > 50
