@@ -102,6 +102,23 @@ def test_iso_equal_to_voxel_values_plane_is_watertight(method, direction):
 
 
 @pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("direction", [(-1.0, -0.3, -0.2), (-1.0, 0.0, -0.2), (-1.0, 0.0, -1.0), (-0.2, 0.0, -1.0),
+                                       (1.0, 0.0, -0.2), (-1.0, 0.0, 0.2), (-1.0, 0.2, 0.0)])
+def test_iso_equal_to_voxel_values_single_rays(method, direction):
+    # The watertight case one ray at a time (a minimal reproduction): values i - 4, τ = 0, a ray
+    # through (4, 4.5, 7.5) on the plane, from any side, must hit it there.
+    vol = grid_volume(lambda i, j, k: i - 4.0, 9)
+    target = np.array([4.0, 4.5, 7.5])
+    d = np.asarray(direction) / np.linalg.norm(direction)
+    up = (0.0, 1.0, 0.0) if abs(d[1]) < 0.9 else (1.0, 0.0, 0.0)
+    cam = Camera(position=tuple(target - 50 * d), focal_point=tuple(target), view_up=up, width=1, height=1,
+                 parallel_projection=True, parallel_scale=1e-6)
+    res = render(vol, cam, 0.0, method)
+    assert res.hit_mask[0, 0]
+    np.testing.assert_allclose(res.world_points()[0, 0], target, atol=1e-4)
+
+
+@pytest.mark.parametrize("method", METHODS)
 def test_constant_volume_and_all_equal_to_iso_give_background(method):
     cam = ortho((-1.0, -0.4, -0.3), (4.0, 4.0, 4.0), scale=6.0, size=16)
     for value, iso in [(3.0, 0.0), (0.0, 0.0), (-2.5, -2.5), (1e30, 1e30)]:
