@@ -12,7 +12,8 @@ Directory layout
     DIR/atlas.json        what the atlas is: the parents (numbered as in the index's breeder
                           lines), seed, render settings, sheet layout
     DIR/index.tsv         tile number → sheet, position, breeder line, postfix, constants, domain
-    DIR/tiles/000001.png  one PNG per tile, written (atomically) as soon as it is rendered
+    DIR/tiles/000001.png  one PNG per tile, written (by a rename: whole or not at all) as soon as
+                          it is rendered
     DIR/tiles/000017.err  a tile whose surface failed on its input: the one-line reason
     DIR/sheet-0001.png    sheet 1: tiles 1..100, each numbered as in the index
     DIR/sheet-0001.txt    the sheet's equations as an equation-renderer file
@@ -47,6 +48,7 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -316,8 +318,55 @@ def _describe(progress, what: str) -> None:
         progress.set_postfix_str(what)
 
 
+#: The last 12 bytes of every PNG: an IEND chunk (length 0, type, CRC).
+_PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"
+_TMP_MARK = ".part-"
+
+
+def _tile_complete(path: str) -> bool:
+    # A tile ends with IEND: one cut short (a power cut before the OS flushed it) is rendered again.
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, os.SEEK_END)
+            if fh.tell() < 8 + 25 + 12:
+                return False
+            fh.seek(-12, os.SEEK_END)
+            return fh.read(12) == _PNG_END
+    except OSError:
+        return False
+
+
+def _write_tile(path: str, data: bytes) -> None:
+    """Write a tile with a rename (all or nothing if the process dies) but no fsync.
+
+    The durable recipe of :mod:`workbench.atomic` (two fsyncs) costs about 5 ms here, more than
+    rendering a 200² tile; a tile is a cache that the next run checks (:func:`_tile_complete`)
+    and renders again if a power cut truncated it, so durability is not worth its price here.
+    The atlas's own files (atlas.json, index, sheets) are written durably.
+    """
+    directory, name = os.path.split(path)
+    tmp = os.path.join(directory, f".{name}{_TMP_MARK}{os.getpid()}")
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _remove_stale_parts(directory: str) -> None:
+    # Left by a process killed between write and rename (SIGKILL: no cleanup ran).
+    tiles = os.path.join(directory, "tiles")
+    for name in os.listdir(tiles):
+        if name.startswith(".") and _TMP_MARK in name:
+            with contextlib.suppress(OSError):
+                os.unlink(os.path.join(tiles, name))
+
+
 def _done(directory: str, index: int) -> bool:
-    return os.path.exists(tile_path(directory, index)) or os.path.exists(tile_path(directory, index, "err"))
+    return _tile_complete(tile_path(directory, index)) or os.path.exists(tile_path(directory, index, "err"))
 
 
 def _compose_sheet(directory: str, sheet: int, count: int, layout, settings) -> bytes:
@@ -390,7 +439,7 @@ def build_atlas(
     """
     from ga.files import format_equation_file
 
-    from .atomic import atomic_write_bytes, atomic_write_text
+    from .atomic import atomic_write_text
     from .executor import EquationTask, LocalExecutor, RenderSettings, TaskError, render_equation_task
 
     t0 = time.perf_counter()
@@ -415,6 +464,7 @@ def build_atlas(
     identity = _identity(parents, domains, seed, crossover, max_tries, settings, layout)
     _check_identity(directory, identity)
     os.makedirs(os.path.join(directory, "tiles"), exist_ok=True)
+    _remove_stale_parts(directory)
     atomic_write_text(os.path.join(directory, ATLAS_FILE), json.dumps(
         dict(identity, count=count, source=str(source), parent_equations=_parent_records(parents, domains)),
         indent=1, sort_keys=True) + "\n")
@@ -465,7 +515,7 @@ def build_atlas(
                     atomic_write_text(tile_path(directory, v.index, "err"),
                                       f"tile {v.index + 1} ({tile.equation}): {tile.message}\n")
                 else:
-                    atomic_write_bytes(tile_path(directory, v.index), tile.png)
+                    _write_tile(tile_path(directory, v.index), tile.png)
                 result.rendered += 1
                 s = v.index // per_sheet
                 touched.add(s)

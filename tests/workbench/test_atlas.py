@@ -169,6 +169,20 @@ def test_an_interrupted_atlas_resumes_without_redoing_tiles_and_ends_identical(t
     assert third.submitted == 0 and result.skipped == COUNT and _snapshot(d) == expected
 
 
+def test_a_truncated_tile_is_rendered_again_and_stale_parts_removed(tmp_path, reference):
+    _, expected = reference
+    d = tmp_path / "atlas"
+    _atlas(d)
+    tile3 = d / "tiles" / "000003.png"
+    tile3.write_bytes(tile3.read_bytes()[:-20])  # what a power cut may leave of an unflushed file
+    (d / "tiles" / "000004.png").write_bytes(b"")
+    (d / "tiles" / ".000005.png.part-999").write_bytes(b"half")  # a process killed mid-write
+    counter = CountingExecutor()
+    result = _atlas(d, executor=counter)
+    assert counter.submitted == 2 and result.rendered == 2 and result.complete
+    assert _snapshot(d) == expected
+
+
 def test_a_limited_run_then_a_rerun_completes_the_atlas(tmp_path, reference):
     _, expected = reference
     d = tmp_path / "atlas"
