@@ -159,8 +159,9 @@ class Scene:
         ``jitter``: one random position in each cell of an ``m x m`` stratification when
         ``samples = m²``, else uniform random positions (seeded by ``seed``); ``grid``: the cell
         centres of an ``m x m`` grid (``samples`` must be a perfect square).
-    seed : int, default: 0
-        Seed of the jitter; the same scene renders byte-identically.
+    seed : int or numpy.random.Generator, default: 0
+        Seed of the jitter; the same scene renders byte-identically.  A Generator is drawn from
+        once, at construction, for an integer seed.
     shadow_bias : float > 0, default: 0.5
         Shadow rays start this far (in units of the smallest grid spacing) off the surface along
         its normal, so that the surface does not shadow itself ("acne").
@@ -194,7 +195,13 @@ class Scene:
             raise ValueError(f"sampling must be one of {_SAMPLINGS}, got {self.sampling!r}")
         if self.sampling == "grid" and math.isqrt(samples) ** 2 != samples:
             raise ValueError(f"grid sampling needs a perfect square of samples, got {samples}")
-        set_(self, "seed", int(self.seed))
+        if isinstance(self.seed, np.random.Generator):
+            # a passed-in generator seeds the jitter once, here: the scene stays a plain value
+            set_(self, "seed", int(self.seed.integers(2**63)))
+        elif isinstance(self.seed, (bool, np.bool_)) or int(self.seed) != self.seed:
+            raise ValueError(f"seed must be an integer or a numpy Generator, got {self.seed!r}")
+        else:
+            set_(self, "seed", int(self.seed))
         bias = float(self.shadow_bias)
         if not (math.isfinite(bias) and bias > 0):
             raise ValueError(f"shadow_bias must be > 0, got {self.shadow_bias!r}")

@@ -54,6 +54,15 @@ def test_scene_rejects_bad_arguments(kwargs, exc):
         dsr.Scene(**kwargs)
 
 
+def test_scene_seed_from_a_generator_is_reproducible():
+    a = dsr.Scene(samples=4, seed=np.random.default_rng(42))
+    b = dsr.Scene(samples=4, seed=np.random.default_rng(42))
+    assert a.seed == b.seed and isinstance(a.seed, int)
+    np.testing.assert_array_equal(a.sample_offsets(2, 3), b.sample_offsets(2, 3))
+    with pytest.raises(ValueError):
+        dsr.Scene(seed=1.5)
+
+
 def test_scene_background_gets_opaque_alpha():
     assert dsr.Scene(background=(0.2, 0.4, 0.6)).background == (0.2, 0.4, 0.6, 1.0)
 
