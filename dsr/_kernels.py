@@ -380,6 +380,9 @@ def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ih
             and math.isfinite(ox) and math.isfinite(oy) and math.isfinite(oz)):
         return _INF, -1, -1, -1, cells, trans, blocks
     # Slab clipping; a zero (or -0.0) component is tested by position, never divided by.
+    # ``ent`` is the axis of the face through which the ray entered the current cell (-1: it
+    # started inside): alpha's coordinate on that axis is then exactly the face's.
+    ent = -1
     t0 = 0.0
     t1 = tlimit
     # A component so small that 1/d overflows moves the ray less than 1e-300 cells per unit t:
@@ -396,7 +399,9 @@ def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ih
         tb = (ihi0 - ox) * ix
         if ta > tb:
             ta, tb = tb, ta
-        t0 = max(t0, ta)
+        if ta > t0:
+            t0 = ta
+            ent = 0
         t1 = min(t1, tb)
     iy = 1.0 / dy if dy != 0.0 else _INF
     if not abs(iy) < _INF:
@@ -410,7 +415,9 @@ def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ih
         tb = (ihi1 - oy) * iy
         if ta > tb:
             ta, tb = tb, ta
-        t0 = max(t0, ta)
+        if ta > t0:
+            t0 = ta
+            ent = 1
         t1 = min(t1, tb)
     iz = 1.0 / dz if dz != 0.0 else _INF
     if not abs(iz) < _INF:
@@ -424,7 +431,9 @@ def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ih
         tb = (ihi2 - oz) * iz
         if ta > tb:
             ta, tb = tb, ta
-        t0 = max(t0, ta)
+        if ta > t0:
+            t0 = ta
+            ent = 2
         t1 = min(t1, tb)
     if not (t0 <= t1):  # also false for NaN
         return _INF, -1, -1, -1, cells, trans, blocks
@@ -492,6 +501,12 @@ def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ih
             else:
                 k = ((c + 1) << shift) if sz > 0 else (c << shift) - 1
             tcur = texit
+            if bx <= by and bx <= bz:
+                ent = 0
+            elif by <= bz:
+                ent = 1
+            else:
+                ent = 2
             if i < ilo0 or i >= ihi0 or j < ilo1 or j >= ihi1 or k < ilo2 or k >= ihi2:
                 return _INF, -1, -1, -1, cells, trans, blocks
             if sx != 0:
@@ -520,12 +535,27 @@ def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ih
             c111 = flat[base + nxy + nx + 1]
             trans += 1
             # Entry alpha and exit beta on the cell's facets, in cell-local coordinates.
+            # On the facet the ray crosses, the coordinate is the facet's exactly: rounding of
+            # o + t d must not move a point on the surface (F = iso on a grid plane) off it,
+            # or the span test would see no sign change and leave a pinhole.
             au = _clamp01(ox + tcur * dx - i)
             av = _clamp01(oy + tcur * dy - j)
             aw = _clamp01(oz + tcur * dz - k)
+            if ent == 0:
+                au = 0.0 if sx > 0 else 1.0
+            elif ent == 1:
+                av = 0.0 if sy > 0 else 1.0
+            elif ent == 2:
+                aw = 0.0 if sz > 0 else 1.0
             bu = _clamp01(ox + tnext * dx - i)
             bv = _clamp01(oy + tnext * dy - j)
             bw = _clamp01(oz + tnext * dz - k)
+            if tnext == tx:
+                bu = 1.0 if sx > 0 else 0.0
+            if tnext == ty:
+                bv = 1.0 if sy > 0 else 0.0
+            if tnext == tz:
+                bw = 1.0 if sz > 0 else 0.0
             s = -2.0
             if exact:
                 s = _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111,
@@ -545,16 +575,19 @@ def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ih
         # then visits the zero-length cell at the edge, so no cell is ever skipped).
         if tx <= ty and tx <= tz:
             i += sx
+            ent = 0
             if i < ilo0 or i >= ihi0:
                 return _INF, -1, -1, -1, cells, trans, blocks
             tx = (i + offx - ox) * ix
         elif ty <= tz:
             j += sy
+            ent = 1
             if j < ilo1 or j >= ihi1:
                 return _INF, -1, -1, -1, cells, trans, blocks
             ty = (j + offy - oy) * iy
         else:
             k += sz
+            ent = 2
             if k < ilo2 or k >= ihi2:
                 return _INF, -1, -1, -1, cells, trans, blocks
             tz = (k + offz - oz) * iz

@@ -51,50 +51,66 @@ def _segments(shape, o: np.ndarray, d: np.ndarray, tlimit: float):
 
 
 def _segments_unchecked(shape, o, d, tlimit):
+    # Every parameter where the ray meets a grid plane, with the planes it meets there: a point
+    # on a plane has that coordinate exactly (o + t d would round it off the plane).
     t0, t1 = 0.0, tlimit
+    on = {}  # t -> {axis: plane coordinate}
+    entry, exit_ = {}, {}
     for a in range(3):
         hi = shape[a] - 1
         if d[a] == 0.0:
             if not (0.0 <= o[a] <= hi):
                 return []
         else:
-            ta, tb = sorted(((0.0 - o[a]) / d[a], (hi - o[a]) / d[a]))
-            t0, t1 = max(t0, ta), min(t1, tb)
+            (ta, pa), (tb, pb) = sorted((((0.0 - o[a]) / d[a], 0.0), ((hi - o[a]) / d[a], float(hi))))
+            if ta > t0:
+                t0, entry = ta, {a: pa}
+            if tb < t1:
+                t1, exit_ = tb, {a: pb}
     if not t0 <= t1:
         return []
-    ts = [t0, t1]
+    on.setdefault(t0, {}).update(entry)
+    on.setdefault(t1, {}).update(exit_)
     for a in range(3):
         if d[a] != 0.0:
-            planes = np.arange(shape[a], dtype=np.float64)
-            t = (planes - o[a]) / d[a]
-            ts.extend(t[(t > t0) & (t < t1)].tolist())
-    ts = np.unique(ts)
+            for plane in range(shape[a]):
+                t = (plane - o[a]) / d[a]
+                if t0 <= t <= t1:
+                    on.setdefault(t, {})[a] = float(plane)
+    ts = np.unique([t for t in on if t0 <= t <= t1])
     out = []
     for ta, tb in zip(ts[:-1], ts[1:]):
         mid = o + 0.5 * (ta + tb) * d
         cell = tuple(int(min(max(math.floor(mid[a]), 0), shape[a] - 2)) for a in range(3))
-        out.append((float(ta), float(tb), cell))
+        out.append((float(ta), float(tb), cell, on[ta], on[tb]))
     if len(ts) == 1:  # a ray that only touches the box
         p = o + ts[0] * d
-        out.append((float(ts[0]), float(ts[0]),
-                    tuple(int(min(max(math.floor(p[a]), 0), shape[a] - 2)) for a in range(3))))
+        cell = tuple(int(min(max(math.floor(p[a]), 0), shape[a] - 2)) for a in range(3))
+        out.append((float(ts[0]), float(ts[0]), cell, on[ts[0]], on[ts[0]]))
     return out
+
+
+def _on_facets(point: np.ndarray, planes: dict, cell) -> np.ndarray:
+    """Cell-local coordinates of a point, exact on the planes it is known to lie on."""
+    local = np.clip(point - np.asarray(cell, dtype=np.float64), 0.0, 1.0)
+    for a, plane in planes.items():
+        local[a] = min(max(plane - cell[a], 0.0), 1.0)
+    return local
 
 
 def cast_reference(values: np.ndarray, o, d, iso: float, exact: bool, tlimit: float = np.inf):
     """First hit of the index-space ray ``o + t d``: ``(t, cell)`` or ``(inf, None)``."""
     o = np.asarray(o, dtype=np.float64)
     d = np.asarray(d, dtype=np.float64)
-    for ta, tb, (i, j, k) in _segments(values.shape, o, d, tlimit):
+    for ta, tb, (i, j, k), planes_a, planes_b in _segments(values.shape, o, d, tlimit):
         corners = np.asarray(values[i : i + 2, j : j + 2, k : k + 2], dtype=np.float64)
         if np.isnan(corners).any():
             continue
         above = corners > iso
         if above.all() or not above.any():
             continue
-        cell = np.array([i, j, k], dtype=np.float64)
-        alpha = np.clip(o + ta * d - cell, 0.0, 1.0)
-        beta = np.clip(o + tb * d - cell, 0.0, 1.0)
+        alpha = _on_facets(o + ta * d, planes_a, (i, j, k))
+        beta = _on_facets(o + tb * d, planes_b, (i, j, k))
         if exact and np.isfinite(corners).all():  # infinite voxels: the span test below
             def g(s):
                 return _trilinear(corners, alpha + s * (beta - alpha)) - iso

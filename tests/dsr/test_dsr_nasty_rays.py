@@ -162,3 +162,27 @@ def test_grazing_perspective_view(grid_volume):
     cam = dsr.Camera(position=(-10.0, 2.5, 5.0), focal_point=(2.5, 2.5, 5.0), view_angle=40,
                      width=8, height=9)
     assert_matches_reference(grid_volume, cam, iso=-0.3)
+
+
+@pytest.mark.parametrize("method", ["linear", "exact"])
+@pytest.mark.parametrize("direction", [(-1.0, 0.0, -0.2), (-1.0, 0.2, 0.0), (1.0, 0.1, -0.3),
+                                       (-1.0, -1.0, -1.0), (-0.3, 0.0, -1.0)])
+def test_surface_on_a_grid_plane_is_watertight(method, direction):
+    # values = i - 4: the iso-surface is the grid plane x = 4, where every voxel equals iso
+    # (and so counts as "below").  The ray's exit point from the cells at x in [4, 5] lies on that
+    # plane; were it rounded a hair into the cell, F there would be > iso and the span test
+    # would see no sign change: a pinhole.  Facet coordinates are therefore exact.
+    i = np.arange(9.0)[:, None, None] + np.zeros((9, 9, 9))
+    vol = dsr.Volume(i - 4.0)
+    d = np.asarray(direction) / np.linalg.norm(direction)
+    up = (0.0, 0.0, 1.0) if abs(d[2]) < 0.9 else (0.0, 1.0, 0.0)
+    cam = dsr.Camera(position=tuple(np.array([4.0, 4.0, 4.0]) - 30 * d), focal_point=(4.0, 4.0, 4.0),
+                     view_up=up, parallel_projection=True, parallel_scale=3.0, width=24, height=24)
+    res = assert_matches_reference(vol, cam, method=method)
+    o, rd = cam.rays()
+    t = (4.0 - o[..., 0]) / rd[..., 0]
+    p = o + t[..., None] * rd
+    inside = (np.abs(p[..., 1] - 4.0) < 3.9) & (np.abs(p[..., 2] - 4.0) < 3.9)
+    assert inside.sum() > 100
+    assert res.hit_mask[inside].all()
+    np.testing.assert_allclose(res.depth[inside], cam.depth_of(p)[inside], atol=1e-4)
