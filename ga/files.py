@@ -836,7 +836,7 @@ def write_equation_file(
         equations, grid=grid, layout=layout, domain=domain, domains=domains, comments=comments,
         constant_base=constant_base,
     )
-    from ._atomic import atomic_write_text
+    from .atomic import atomic_write_text
 
     atomic_write_text(path, text)
 
@@ -870,6 +870,6 @@ def write_breeder_file(
         equations, description, domain=domain, domains=domains, comments=comments,
         constant_base=constant_base,
     )
-    from ._atomic import atomic_write_text
+    from .atomic import atomic_write_text
 
     atomic_write_text(path, text)

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from ga import X, Y, Z, Expr, Node, const
 from ga.errors import FormatError
-from workbench import atomic
+from ga import atomic  # the recipe workbench.session writes with
 from workbench.session import SCHEMA_VERSION, SESSION_FILE, Individual, Session, SessionParams, ancestry
 
 

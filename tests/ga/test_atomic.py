@@ -8,8 +8,8 @@ import stat
 
 import pytest
 
-from workbench import atomic
-from workbench.atomic import atomic_write_bytes, atomic_write_text
+from ga import atomic
+from ga.atomic import atomic_write_bytes, atomic_write_text
 
 
 def _listing(directory):
@@ -150,3 +150,10 @@ def test_directory_fsync_failure_after_rename_leaves_new_file(tmp_path, monkeypa
         atomic_write_bytes(target, b"new")
     assert target.read_bytes() == b"new"
     assert _listing(tmp_path) == ["s.json"]
+
+
+def test_workbench_re_exports_the_same_functions():
+    import workbench.atomic
+
+    assert workbench.atomic.atomic_write_bytes is atomic_write_bytes
+    assert workbench.atomic.atomic_write_text is atomic_write_text
