@@ -12,8 +12,9 @@ multisampling off.  It uses one persistent render window, so window creation is 
 against VTK.  A "new view" is the same surface seen from another camera: VTK re-renders its
 triangles, DSR casts rays again.
 
-DSR's time is everything after voxelisation: ``dsr.render(volume, camera, scene)`` including its
-per-volume preparation (block min/max etc.) and the shading.  Both paths use the same camera,
+DSR's time is everything after voxelisation: ``dsr.render(volume, camera, scene, outputs="rgba")``
+including its per-volume preparation (block min/max etc.) and the shading – the image only, which
+is what VTK's path reads back too.  Both paths use the same camera,
 fitted to the transverse cells, and a headlight.
 
 Cases (issue 3, part 8)
@@ -161,10 +162,13 @@ def _plain_scene(**material):
     return dsr.Scene(lights=(dsr.Light.headlight(),), material=dsr.Material(**material))
 
 
-def _dsr(volume, camera, scene, iso, method="linear"):
+def _dsr(volume, camera, scene, iso, method="linear", outputs=("rgba",)):
+    # The image only, by default: VTK's path reads back only the image too.  (Depth, normals and
+    # the hit mask cost little at one sample per pixel, but add a centre ray per pixel when
+    # several samples are taken.)
     import dsr
 
-    return dsr.render(volume, camera, scene, iso=iso, method=method)
+    return dsr.render(volume, camera, scene, iso=iso, method=method, outputs=outputs)
 
 
 # =============================================================================================
