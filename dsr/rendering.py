@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 import weakref
@@ -90,6 +91,11 @@ class RenderResult:
         forward = self.camera.frame()[0]
         t = self.depth.astype(np.float64) / (directions @ forward)
         return origins + t[..., None] * directions
+
+
+@functools.lru_cache(maxsize=1)
+def _default_scene() -> Scene:
+    return Scene()  # immutable: built once
 
 
 def _outputs(outputs) -> tuple[str, ...]:
@@ -216,7 +222,7 @@ def _transverse_box(volume: Volume, iso: float):
     return _volume_acceleration(volume, values, float(iso), BLOCK_SIZE)[1]
 
 
-def _pixel_rect(camera: Camera, volume: Volume, box) -> np.ndarray:
+def _pixel_rect(camera: Camera, volume: Volume, box, plane=None) -> np.ndarray:
     """``(row0, row1, col0, col1)``: the pixels whose rays can meet the world box of ``box``
     (voxel coordinates), from the projection of its 8 corners, with a pixel of margin.  The
     whole image when a corner is not in front of the eye (the projection is then unbounded)."""
@@ -225,7 +231,7 @@ def _pixel_rect(camera: Camera, volume: Volume, box) -> np.ndarray:
     lo = np.asarray(volume.origin) + np.asarray(box[:3]) * np.asarray(volume.spacing)
     hi = np.asarray(volume.origin) + np.asarray(box[3:]) * np.asarray(volume.spacing)
     corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T
-    eye, forward, half_right, half_up = camera.image_plane()
+    eye, forward, half_right, half_up = camera.image_plane() if plane is None else plane
     rel = corners - eye
     x = rel @ half_right / float(half_right @ half_right)  # in units of the half-width
     y = rel @ half_up / float(half_up @ half_up)
@@ -359,7 +365,7 @@ def render(
     if not isinstance(camera, Camera):
         raise TypeError(f"camera must be a dsr.Camera, got {type(camera).__name__}")
     if scene is None:
-        scene = Scene()
+        scene = _default_scene()
     elif not isinstance(scene, Scene):
         raise TypeError(f"scene must be a dsr.Scene, got {type(scene).__name__}")
     iso = float(iso)
@@ -410,7 +416,8 @@ def render(
             rgba[:] = np.floor(np.clip(background, 0, 1) * 255.0 + 0.5).astype(np.uint8)
         counts[:, 0] = W * weights.shape[0]
     else:
-        eye, forward, half_right, half_up = camera.image_plane()
+        plane = camera.image_plane()
+        eye, forward, half_right, half_up = plane
         cam = np.concatenate(
             [eye, forward, half_right, half_up, [1.0 if camera.parallel_projection else 0.0]]
         ).astype(np.float64)
@@ -435,7 +442,7 @@ def render(
                 cam, np.ascontiguousarray(offsets, np.float64), weights.astype(np.float64),
                 iso, method == "exact", _light_table(scene), _material_array(scene), background,
                 scene.shadow_bias * volume.min_spacing, want_rgba, want_normals,
-                rows, _pixel_rect(camera, volume, box), rgba, depth, normals, hit, counts,
+                rows, _pixel_rect(camera, volume, box, plane), rgba, depth, normals, hit, counts,
             )
         finally:
             numba.set_num_threads(previous)
