@@ -162,12 +162,26 @@ def _plain_scene(**material):
     return dsr.Scene(lights=(dsr.Light.headlight(),), material=dsr.Material(**material))
 
 
-def _dsr(volume, camera, scene, iso, method="linear", outputs=("rgba",)):
-    # The image only, by default: VTK's path reads back only the image too.  (Depth, normals and
-    # the hit mask cost little at one sample per pixel, but add a centre ray per pixel when
-    # several samples are taken.)
+def _fresh(volume):
+    """The same samples as a new Volume object: nothing dsr caches per volume is reused."""
     import dsr
 
+    return dsr.Volume(volume.values, volume.origin, volume.spacing)
+
+
+def _dsr(volume, camera, scene, iso, method="linear", outputs=("rgba",), *, new_surface=True):
+    """One DSR render as the benchmark times it.
+
+    ``new_surface=True`` renders a fresh Volume object, so that the per-volume preparation that
+    ``dsr.render`` caches for new views of the same volume (block min/max) is paid, as it is for
+    every new surface; ``False`` is a new view of a volume rendered before.  The image only, by
+    default: VTK's path reads back only the image too (depth, normals and the hit mask cost little
+    at one sample per pixel, but add a centre ray per pixel when several samples are taken).
+    """
+    import dsr
+
+    if new_surface:
+        volume = _fresh(volume)
     return dsr.render(volume, camera, scene, iso=iso, method=method, outputs=outputs)
 
 
@@ -265,7 +279,8 @@ def case_a(repeats: int) -> list[Row]:
             # Alternate two views so that every render really is of a new camera.
             dsr_view, vtk_view = _alternating([cam2, cam]), _alternating([cam2, cam])
             t_dsr2, t_vtk2 = _paired_times(
-                [lambda: _dsr(vol, dsr_view(), scene, iso), lambda: vtkp.new_view(vtk_view(), vol)], repeats)
+                [lambda: _dsr(vol, dsr_view(), scene, iso, new_surface=False),
+                 lambda: vtkp.new_view(vtk_view(), vol)], repeats)
             rows.append(_row("a", f"{name} 60³ 500² new view", t_dsr2, t_vtk2, 1.0))
             rows.append(Row("a", f"{name} 60³ 500² exact mode", t_ex, t_vtk, note="method='exact'"))
     finally:
@@ -287,7 +302,8 @@ def case_b(repeats: int) -> list[Row]:
         vtkp.new_surface(vol, cam, iso)
         dsr_view, vtk_view = _alternating([cam2, cam]), _alternating([cam2, cam])
         t_dsr2, t_vtk2 = _paired_times(
-            [lambda: _dsr(vol, dsr_view(), scene, iso), lambda: vtkp.new_view(vtk_view(), vol)], repeats)
+            [lambda: _dsr(vol, dsr_view(), scene, iso, new_surface=False),
+             lambda: vtkp.new_view(vtk_view(), vol)], repeats)
     finally:
         vtkp.close()
     return [
