@@ -310,20 +310,23 @@ def render(
     (Wall times on an otherwise idle machine; with another process on the second core the
     two-thread figures can be worse than the one-thread ones, see ``threads``.)
 
-    Lessons: the march, not the shading, is the cost – about 700k cell steps for 250k rays.
-    Three things keep it down: rays that miss the box of the occupied blocks are culled before
-    the march (no call, no division beyond the slab test); empty 4³ blocks are crossed in one
-    step; and inside occupied blocks a cell costs one bit of the block's 64-bit occupancy mask,
-    so only transverse cells (about 190k here) read their eight voxels.  ``exact`` pays for the
-    cubic's coefficients and extrema in every transverse cell the ray meets, not only at hits,
-    hence +55 % rather than the few per cent its root refinement (Illinois, ~8 steps) costs; it
-    buys hits on the trilinear surface itself and the double crossings ``linear`` misses (rare
-    on smooth fields: a handful of pixels per image; common on noisy or bred fields with
+    Lessons: the march, not the shading, is the cost – about 530k cell steps for 250k rays.
+    Three things keep it down: pixels off the projected box of the transverse cells get the
+    background without a ray, and rays that miss the box are culled before the march; empty
+    4³ blocks are crossed in one step; inside occupied blocks a cell costs one bit of the
+    block's 64-bit occupancy mask, so only transverse cells (about 190k here) read their eight
+    voxels.  ``exact`` costs about 40 ns per transverse cell it examines against 4 ns for the
+    span test (cubic coefficients, extrema – a square root and two divisions – and the
+    refinement); a chord bound dismisses most cells the ray passes without crossing before the
+    extrema, so the extra is mostly spent in the cells that hold a hit: +55 % in all.  It buys
+    hits on the trilinear surface itself and the double crossings ``linear`` misses (rare on
+    smooth fields – a handful of pixels per image – common on noisy or bred fields with
     isolated voxels).  Per-volume data (block min/max; occupancy masks of the last iso value)
     is kept with the :class:`Volume` and reused by the next render of it, so a new view of the
-    same surface skips that preparation (about 20 ms of the ~60 ms of a 256³ volume).  The
-    first call in a fresh environment compiles the kernels (~6 s per dtype); later processes
-    load them from numba's cache (~0.5 s including ``import numba``).
+    same surface skips that preparation (a few tenths of a millisecond at 60³, ~15 ms at
+    256³; :func:`clear_cache` forgets it).  The first call in a fresh environment compiles the
+    kernels (~6 s per dtype); later processes load them from numba's cache (~0.3 s including
+    ``import numba``).
 
     Parameters
     ----------
