@@ -413,10 +413,15 @@ def _python(code: str, env=None) -> str:
 
 def case_cold() -> list[Row]:
     rows = []
-    with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        imp_cold, first_cold = map(float, _python(_COLD_SCRIPT, env).split())
-        imp_warm, first_warm = map(float, _python(_COLD_SCRIPT, env).split())
+    for _attempt in range(3):
+        with tempfile.TemporaryDirectory() as cache:
+            env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+            imp_cold, first_cold = map(float, _python(_COLD_SCRIPT, env).split())
+            imp_warm, first_warm = map(float, _python(_COLD_SCRIPT, env).split())
+        # A warm start as slow as the cold one means the kernels' source changed in between
+        # (numba keys its cache on the file's timestamp): measure again.
+        if first_warm < 0.5 * first_cold:
+            break
     rows.append(Row("cold", "first render, empty numba cache (compile)", first_cold,
                     note=f"import dsr {imp_cold:.2f} s"))
     rows.append(Row("cold", "first render, warm numba cache (load)", first_warm,
