@@ -1,7 +1,8 @@
 """Where rendering work runs: local threads by default, a Dask cluster when one is named.
 
 One small interface, :class:`Executor`, for every batch of rendering work – a generation of bred
-surfaces, the files of an atlas, an accuracy sweep, several views of one volume:
+surfaces, the files of an atlas, an accuracy sweep, several views of one volume, the bands of one
+large render (:meth:`Executor.render_large`):
 
 * :class:`LocalExecutor` – a thread pool on this machine, the default; nothing to start.  The DSR
   kernel is compiled by numba with ``nogil=True`` and NumPy's voxelisation releases the GIL in its
@@ -104,6 +105,7 @@ __all__ = [
     "render_equation_task",
     "render_view_task",
     "render_volume_tile",
+    "band_cameras",
     "fit_camera",
     "make_scene",
     "voxelise_task",
@@ -480,6 +482,86 @@ class Executor(abc.ABC):
         return self.run(
             render_view_task, list(cameras), args=(handle, settings or RenderSettings()), progress=progress
         )
+
+
+    def render_large(self, volume, camera, settings: RenderSettings | None = None, *, bands: int = 8,
+                     progress=None) -> np.ndarray:
+        """Render one large image of a volume as horizontal bands on the workers, then stitch.
+
+        Parameters
+        ----------
+        volume : dsr.Volume or a handle from :meth:`scatter`
+            Sent to the workers once.
+        camera : dsr.Camera
+            With ``parallel_projection`` (see :func:`band_cameras`).
+        settings : RenderSettings, optional
+            Scene options (``samples``, ``shadows``, ``method``, ``iso``); ``size`` is ignored –
+            the camera's is used.
+        bands : int, default: 8
+            Number of bands (at most the image height).
+
+        Returns
+        -------
+        ndarray, shape (camera.height, camera.width, 4), uint8
+            With one sample per pixel, the same pixels as a single ``dsr.render`` of ``camera``
+            (tested); with several, each band draws its own jitter pattern.
+
+        Raises
+        ------
+        RuntimeError
+            If a band failed (the message names it).
+        """
+        parts = band_cameras(camera, bands)
+        tiles = self.render_views(volume, [c for _, c in parts], settings, progress=progress)
+        for (row, _), tile in zip(parts, tiles):
+            if isinstance(tile, TaskError):
+                raise RuntimeError(f"band at row {row} failed: {tile.message}")
+        return np.concatenate([t.rgba() for t in tiles], axis=0)
+
+
+def band_cameras(camera, bands: int) -> list:
+    """Split a parallel-projection camera's image into horizontal bands, one camera each.
+
+    Band ``k`` covers rows ``[r_k, r_{k+1})`` of the full image; its camera is the full camera
+    moved along the image's up vector to the band's centre, with the band's height and a
+    proportionally smaller ``parallel_scale``, so that its pixel centres are exactly the full
+    image's (its rays are the same rays).
+
+    Parameters
+    ----------
+    camera : dsr.Camera
+        Must use parallel projection: a band of a perspective image is an off-axis frustum,
+        which ``dsr.Camera`` (like a vtkCamera without a window centre) cannot express.
+    bands : int
+        1 <= bands <= camera.height.
+
+    Returns
+    -------
+    list of (first_row, dsr.Camera)
+    """
+    from dataclasses import replace
+
+    if not camera.parallel_projection:
+        raise ValueError("only parallel-projection cameras can be split into bands: a band of a perspective "
+                         "image needs an off-axis camera, which dsr.Camera does not have")
+    bands = int(bands)
+    if not 1 <= bands <= camera.height:
+        raise ValueError(f"bands must be between 1 and the image height {camera.height}, got {bands}")
+    H = camera.height
+    _, _, up = camera.frame()
+    edges = np.linspace(0, H, bands + 1).round().astype(int)
+    out = []
+    for r0, r1 in zip(edges[:-1], edges[1:]):
+        h = int(r1 - r0)
+        shift = (1.0 - (r0 + h / 2.0) * 2.0 / H) * camera.parallel_scale * up
+        out.append((int(r0), replace(
+            camera,
+            position=tuple(np.add(camera.position, shift)),
+            focal_point=tuple(np.add(camera.focal_point, shift)),
+            height=h,
+            parallel_scale=camera.parallel_scale * h / H,
+        )))
+    return out
 
 
 class LocalExecutor(Executor):

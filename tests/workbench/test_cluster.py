@@ -123,6 +123,18 @@ def test_a_scattered_volume_reaches_every_worker_once_and_renders_identically(cl
     assert volumes == [handle.key, handle.key]  # one copy per worker, none sent twice
 
 
+def test_a_large_render_in_bands_on_the_cluster_is_the_local_one(cluster):
+    import dsr
+
+    _, client = cluster
+    vol = dsr.voxelise(lambda x, y, z: x * x + 2 * y * y + z * z - 150.0, 20)
+    cam = dsr.Camera.fit(dsr.transverse_bounds(vol, 0.0), 48, 40, parallel_projection=True)
+    with LocalExecutor(1) as lx:
+        local = lx.render_large(vol, cam, bands=1)
+    remote = DaskExecutor(client).render_large(vol, cam, bands=5)
+    assert remote.tobytes() == local.tobytes()
+
+
 def test_a_bad_equation_is_reported_and_the_others_render(cluster, local_tiles):
     _, client = cluster
     batch = BATCH[:2] + [EquationTask("xx*+", {}), EquationTask("xx*a9-", {"a1": 1.0})] + BATCH[2:]

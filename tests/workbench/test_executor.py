@@ -311,3 +311,22 @@ def test_abandoning_a_batch_cancels_the_rest_and_the_executor_stays_usable():
         time.sleep(0.2)
         assert len(started) < 20
         assert ex.run(square, [3]) == [9]
+
+
+def test_a_large_render_in_bands_is_the_single_render():
+    import dsr
+
+    from workbench.executor import band_cameras, make_scene
+
+    vol = dsr.voxelise(lambda x, y, z: x * x + 2 * y * y + z * z - 150.0 + 3 * np.sin(x / 3), 24)
+    cam = dsr.Camera.fit(dsr.transverse_bounds(vol, 0.0), 64, 50, parallel_projection=True)
+    settings = RenderSettings(shadows=True)
+    with LocalExecutor(2) as ex:
+        stitched = ex.render_large(vol, cam, settings, bands=7)
+    np.testing.assert_array_equal(stitched, dsr.render(vol, cam, make_scene(settings)).rgba)
+    rows = [r for r, _ in band_cameras(cam, 7)]
+    assert rows[0] == 0 and sum(c.height for _, c in band_cameras(cam, 7)) == 50 and len(set(rows)) == 7
+    with pytest.raises(ValueError, match="perspective"):
+        band_cameras(dsr.Camera.fit(vol.bounds, 64, 50), 2)
+    with pytest.raises(ValueError, match="bands"):
+        band_cameras(cam, 51)
