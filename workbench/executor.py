@@ -147,6 +147,8 @@ class RenderSettings:
         transverse cells (``dsr.Camera.fit``).
     dtype : {"float32", "float64"}, default: "float32"
         Voxel storage type for equations.
+    parallel_projection : bool, default: False
+        Orthographic camera (which :meth:`Executor.render_large` can split into bands).
     """
 
     size: tuple[int, int] = (200, 200)
@@ -158,9 +160,11 @@ class RenderSettings:
     shadows: bool = False
     direction: tuple[float, float, float] = (1.0, -1.4, 0.9)
     dtype: str = "float32"
+    parallel_projection: bool = False
 
     def __post_init__(self):
         set_ = object.__setattr__
+        set_(self, "parallel_projection", bool(self.parallel_projection))
         size = (self.size, self.size) if np.isscalar(self.size) else tuple(self.size)
         if len(size) != 2 or min(int(s) for s in size) < 1:
             raise ValueError(f"size must be (width, height) >= 1, got {self.size!r}")
@@ -865,12 +869,14 @@ def make_scene(settings: RenderSettings):
 
 
 def fit_camera(volume, settings: RenderSettings):
+    """The camera of a tile: ``dsr.Camera.fit`` to the transverse cells (the grid if none)."""
     import dsr
 
     bounds = dsr.transverse_bounds(volume, settings.iso)
     if bounds is None:
         bounds = volume.bounds  # nothing to frame: show the (empty) grid
-    return dsr.Camera.fit(bounds, settings.width, settings.height, direction=settings.direction)
+    return dsr.Camera.fit(bounds, settings.width, settings.height, direction=settings.direction,
+                          parallel_projection=settings.parallel_projection)
 
 
 def render_volume_tile(volume, settings: RenderSettings, camera=None, *,

@@ -365,3 +365,24 @@ def test_a_surface_that_fails_to_render_is_named_marked_and_exit_1(tmp_path, cap
     sheet = decode_png(out.read_bytes())
     assert (sheet[2, 26 + 2] == ERROR_FILL).all()  # the second cell is marked, the others rendered
     assert not (sheet[:, :24] == ERROR_FILL).all(axis=-1).any()
+
+
+def test_parallel_volume_renders_in_bands_equal_a_single_render(tmp_path):
+    import dsr
+
+    from workbench.executor import RenderSettings, fit_camera, make_scene
+
+    src, out = tmp_path / "ball.npy", tmp_path / "ball.png"
+    _sphere_npy(src, n=20)
+    assert main(["render", str(src), "-o", str(out), "--size", "40x30", "--parallel", "-q"]) == 0
+    vol = dsr.Volume(np.load(src))
+    settings = RenderSettings(size=(40, 30), parallel_projection=True)
+    cam = fit_camera(vol, settings)
+    assert cam.parallel_projection
+    np.testing.assert_array_equal(decode_png(out.read_bytes()), dsr.render(vol, cam, make_scene(settings)).rgba)
+    # Equation files take the flag too: an orthographic sheet differs from the perspective one.
+    eq = _write_paper_torus(tmp_path)
+    a, b = tmp_path / "a.png", tmp_path / "b.png"
+    assert main(["render", str(eq), "-o", str(a), "--size", "24", "-q"]) == 0
+    assert main(["render", str(eq), "-o", str(b), "--size", "24", "-q", "--parallel"]) == 0
+    assert a.read_bytes() != b.read_bytes()

@@ -88,6 +88,8 @@ def register(subparsers) -> None:
                    metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"),
                    help="voxelisation box, overriding the file's domain line (default ±29.5 on each axis)")
     p.add_argument("--iso", type=float, default=0.0, help="iso-value tau of the surface (default 0)")
+    p.add_argument("--parallel", action="store_true",
+                   help="orthographic camera; a volume is then rendered in bands across the workers")
     from workbench.executor import add_executor_arguments  # light: numpy only
 
     add_executor_arguments(p)
@@ -134,6 +136,7 @@ def run(args) -> int:
             method=args.method,
             samples=args.samples,
             shadows=args.shadows,
+            parallel_projection=args.parallel,
         )
     except ValueError as exc:
         raise CliError(str(exc)) from None
@@ -154,7 +157,18 @@ def run(args) -> int:
     total = 1 if volume_mode else len(jobs)
     with executor, tqdm(total=total, file=sys.stderr, unit="surface" if not volume_mode else "image",
                         desc="render", disable=args.quiet, leave=False) as bar:
-        if volume_mode:
+        if volume_mode and settings.parallel_projection:
+            # One large image as bands, so that every worker shares it.
+            camera = fit_camera(volume, settings)
+            bands = min(camera.height, 4 * getattr(executor, "max_workers", 4))
+            bar.unit = "band"
+            bar.reset(total=bands)
+            try:
+                image = executor.render_large(volume, camera, settings, bands=bands, progress=bar)
+            except RuntimeError as exc:
+                raise CliError(f"{args.file}: {exc}") from None
+            results = []
+        elif volume_mode:
             camera = fit_camera(volume, settings)
             results = executor.render_views(volume, [camera], settings, progress=bar)
         else:
@@ -165,14 +179,13 @@ def run(args) -> int:
     errors = [r for r in results if isinstance(r, TaskError)]
     for err in errors:
         print(f"workbench render: {err}", file=sys.stderr)
-    if volume_mode:
+    if volume_mode and not settings.parallel_projection:
         if errors:
             raise CliError(f"{args.file}: {errors[0].message}")
         image = results[0].rgba()
-        hits = results[0].hits
-        if hits == 0:
+        if results[0].hits == 0:
             print(f"workbench render: warning: no surface at iso {settings.iso:g} in {args.file}", file=sys.stderr)
-    else:
+    elif not volume_mode:
         image = sheet.image
     atomic_write_bytes(out, encode_png(image))
     if not args.quiet:
