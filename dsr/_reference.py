@@ -28,20 +28,30 @@ __all__ = ["cast_reference", "render_reference"]
 _DENSE = 4001
 
 
+def _lerp3(corners, u, v, w):
+    # Nested linear interpolation along x, then y, then z: on a facet (u, v or w in {0, 1}) it is
+    # exactly the paper's bilinear F of the facet's four voxels, and F = iso on a grid plane comes
+    # out as iso exactly (a weighted sum of eight products would not).
+    c = corners
+    c00 = c[0, 0, 0] + u * (c[1, 0, 0] - c[0, 0, 0])
+    c10 = c[0, 1, 0] + u * (c[1, 1, 0] - c[0, 1, 0])
+    c01 = c[0, 0, 1] + u * (c[1, 0, 1] - c[0, 0, 1])
+    c11 = c[0, 1, 1] + u * (c[1, 1, 1] - c[0, 1, 1])
+    c0 = c00 + v * (c10 - c00)
+    c1 = c01 + v * (c11 - c01)
+    return c0 + w * (c1 - c0)
+
+
 def _trilinear(corners: np.ndarray, p: np.ndarray) -> float:
     """corners (2, 2, 2) indexed [di, dj, dk]; p = (u, v, w) in [0, 1]³."""
-    wu = np.array([1.0 - p[0], p[0]])
-    wv = np.array([1.0 - p[1], p[1]])
-    ww = np.array([1.0 - p[2], p[2]])
-    return float(np.einsum("ijk,i,j,k->", corners, wu, wv, ww))
+    with np.errstate(invalid="ignore", over="ignore"):  # infinite voxels give inf or NaN
+        return float(_lerp3(corners, p[0], p[1], p[2]))
 
 
 def _trilinear_many(corners: np.ndarray, p: np.ndarray) -> np.ndarray:
     """``_trilinear`` at many points p (N, 3)."""
-    wu = np.stack([1.0 - p[:, 0], p[:, 0]], axis=1)
-    wv = np.stack([1.0 - p[:, 1], p[:, 1]], axis=1)
-    ww = np.stack([1.0 - p[:, 2], p[:, 2]], axis=1)
-    return np.einsum("ijk,ni,nj,nk->n", corners, wu, wv, ww)
+    with np.errstate(invalid="ignore", over="ignore"):
+        return _lerp3(corners, p[:, 0], p[:, 1], p[:, 2])
 
 
 def _segments(shape, o: np.ndarray, d: np.ndarray, tlimit: float):
@@ -62,7 +72,8 @@ def _segments_unchecked(shape, o, d, tlimit):
             if not (0.0 <= o[a] <= hi):
                 return []
         else:
-            (ta, pa), (tb, pb) = sorted((((0.0 - o[a]) / d[a], 0.0), ((hi - o[a]) / d[a], float(hi))))
+            inv = 1.0 / d[a]  # t = (plane - o) * (1/d): the kernel's arithmetic, to the ulp
+            (ta, pa), (tb, pb) = sorted((((0.0 - o[a]) * inv, 0.0), ((hi - o[a]) * inv, float(hi))))
             if ta > t0:
                 t0, entry = ta, {a: pa}
             if tb < t1:
@@ -73,8 +84,9 @@ def _segments_unchecked(shape, o, d, tlimit):
     on.setdefault(t1, {}).update(exit_)
     for a in range(3):
         if d[a] != 0.0:
+            inv = 1.0 / d[a]
             for plane in range(shape[a]):
-                t = (plane - o[a]) / d[a]
+                t = (plane - o[a]) * inv
                 if t0 <= t <= t1:
                     on.setdefault(t, {})[a] = float(plane)
     ts = np.unique([t for t in on if t0 <= t <= t1])
@@ -209,10 +221,10 @@ def render_reference(volume: Volume, camera: Camera, scene: Scene | None = None,
             pattern = offsets[row * W + col] if offsets.shape[0] > 1 else offsets[0]
             acc = np.zeros(4)
             for s, (wgt, (sx, sy)) in enumerate(zip(weights, pattern)):
-                u = (col + sx) * 2.0 / W - 1.0
-                v = 1.0 - (row + sy) * 2.0 / H
+                u = (col + sx) * (2.0 / W) - 1.0  # Camera.pixel_coordinates, to the ulp
+                v = 1.0 - (row + sy) * (2.0 / H)
                 if camera.parallel_projection:
-                    o, d = eye + u * half_right + v * half_up, forward
+                    o, d = eye + (u * half_right + v * half_up), forward
                 else:
                     o = eye
                     d = forward + u * half_right + v * half_up

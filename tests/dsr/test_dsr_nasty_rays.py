@@ -186,3 +186,18 @@ def test_surface_on_a_grid_plane_is_watertight(method, direction):
     assert inside.sum() > 100
     assert res.hit_mask[inside].all()
     np.testing.assert_allclose(res.depth[inside], cam.depth_of(p)[inside], atol=1e-4)
+
+
+@pytest.mark.parametrize("method", ["linear", "exact"])
+@pytest.mark.parametrize("seed", range(3))
+def test_integer_fields_with_iso_on_the_voxel_values(method, seed):
+    # Voxels in {-1, 0, 1} and iso = 0: F equals iso on many facets, edges and vertices, and the
+    # pixel rays of a parallel view along the grid fall on planes: ties everywhere.
+    rng = np.random.default_rng(seed)
+    vol = dsr.Volume(rng.integers(-1, 2, size=(6, 6, 6)).astype(np.float64))
+    for direction in [(-1.0, 0.0, 0.0), (-1.0, -0.5, -0.25), (-1.0, -1.0, 0.0)]:
+        d = np.asarray(direction) / np.linalg.norm(direction)
+        up = (0.0, 0.0, 1.0)
+        cam = dsr.Camera(position=tuple(np.array([2.5, 2.5, 2.5]) - 20 * d), focal_point=(2.5, 2.5, 2.5),
+                         view_up=up, parallel_projection=True, parallel_scale=3.0, width=12, height=12)
+        assert_matches_reference(vol, cam, method=method)
