@@ -66,6 +66,8 @@ def _segments_unchecked(shape, o, d, tlimit):
     t0, t1 = 0.0, tlimit
     on = {}  # t -> {axis: plane coordinate}
     entry, exit_ = {}, {}
+    # A component whose reciprocal overflows is parallel to its planes (the kernel's rule).
+    d = np.where(np.isfinite(1.0 / np.where(d == 0.0, 1.0, d)), d, 0.0)
     for a in range(3):
         hi = shape[a] - 1
         if d[a] == 0.0:
