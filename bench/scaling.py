@@ -75,7 +75,7 @@ def measure_point(surface: str, grid: int, size: int, *, repeats: int = 3, vtk: 
     t_vox = _median_time(vox, repeats, warmup=0)
     cam = _camera(volume, iso, size, size)
     scene = _plain_scene()
-    hits = int(_dsr(volume, cam, scene, iso).hit_mask.sum())
+    hits = int(_dsr(volume, cam, scene, iso, outputs=("rgba", "hit_mask")).hit_mask.sum())
     t_dsr = _median_time(lambda: _dsr(volume, cam, scene, iso), repeats)
     t_vtk = math.nan
     if vtk is not None:
