@@ -39,6 +39,7 @@ import csv
 import math
 import os
 import statistics
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -51,6 +52,9 @@ __all__ = [
     "default_surfaces",
     "surface_case",
     "run_accuracy",
+    "Measurement",
+    "truth_task",
+    "measurement_task",
     "pareto_front",
     "write_csv",
     "write_markdown",
@@ -255,6 +259,89 @@ def measure(result, truth, h: float, size: float) -> dict:
     return out
 
 
+@dataclass(frozen=True)
+class Measurement:
+    """One task of the study, as it travels to a worker: a surface name, a method, a grid.
+
+    ``grid`` is 0 for methods that use no grid (the analytic renderer).
+    """
+
+    surface: str
+    method: Method
+    grid: int = 0
+
+
+class GroundTruths:
+    """``{surface name: (camera, truth, object size)}`` as one object, so that
+    ``Executor.scatter`` sends it whole (Dask scatters a bare dict value by value)."""
+
+    def __init__(self, truths: dict):
+        self.truths = dict(truths)
+
+    def __getitem__(self, name):
+        return self.truths[name]
+
+
+def truth_task(name: str, size: int, scene):
+    """The worker side of the study's first stage: ``(camera, truth, object size)`` of a surface."""
+    case = surface_case(name)
+    _prepare(case, size, scene)
+    return case.camera, case.truth, case.size
+
+
+# Volumes voxelised on this worker, reused by the next measurement on the same surface and grid
+# (the methods of one grid follow each other in the task list): {(surface, grid): (volume, s)}.
+_VOLUMES: dict = {}
+_VOLUMES_LOCK = threading.Lock()
+_VOLUMES_KEPT = 2
+
+
+def _volume_of(case: SurfaceCase, n: int):
+    import dsr
+    from ga.evaluate import compile_expr
+
+    key = (case.name, int(n))
+    with _VOLUMES_LOCK:
+        if key in _VOLUMES:
+            return _VOLUMES[key]
+    t0 = time.perf_counter()
+    volume = dsr.voxelise(compile_expr(case.expr), n, case.domain)
+    entry = (volume, time.perf_counter() - t0)
+    with _VOLUMES_LOCK:
+        _VOLUMES[key] = entry
+        while len(_VOLUMES) > _VOLUMES_KEPT:
+            del _VOLUMES[next(iter(_VOLUMES))]
+    return entry
+
+
+def measurement_task(task: Measurement, truths, scene, repeats: int, warmup: int) -> dict:
+    """The worker side of one measurement: voxelise (or reuse), time the method, measure it.
+
+    Parameters
+    ----------
+    task : Measurement
+    truths : GroundTruths or a handle from ``Executor.scatter``
+        ``{surface name: (camera, truth, object size)}`` from :func:`truth_task`.
+    scene, repeats, warmup
+        As for :func:`run_accuracy`.
+
+    Returns
+    -------
+    dict
+        One row (keys :data:`COLUMNS`); the times are this worker's.
+    """
+    case = surface_case(task.surface)  # by name: the tree is built here, not shipped
+    case.camera, case.truth, case.size = truths[task.surface]
+    if not task.method.uses_grid:
+        result, times = _timed(task.method, case, None, scene, repeats, warmup)
+        return _row(case, task.method, 0, math.nan, times, math.nan,
+                    measure(result, case.truth, math.nan, case.size))
+    volume, vox = _volume_of(case, task.grid)
+    h = volume.min_spacing
+    result, times = _timed(task.method, case, volume, scene, repeats, warmup)
+    return _row(case, task.method, task.grid, h, times, vox, measure(result, case.truth, h, case.size))
+
+
 def run_accuracy(
     surfaces=None,
     grids=(20, 40, 60, 120, 240),
@@ -265,6 +352,7 @@ def run_accuracy(
     warmup: int = 1,
     scene=None,
     progress: bool = True,
+    executor=None,
 ) -> list[dict]:
     """Measure every method on every surface and grid.
 
@@ -284,15 +372,33 @@ def run_accuracy(
         Passed to every renderer (default: one headlight, no shadows).
     progress : bool, default: True
         A tqdm progress bar on stderr.
+    executor : workbench.executor.Executor, optional
+        Where the measurements run (left open).  Default: one after the other in this thread
+        (``LocalExecutor(max_workers=1)``), so that no measurement shares the cores with
+        another.  On a :class:`~workbench.executor.DaskExecutor` the ground truth of each
+        surface is computed on a worker, scattered to all of them, and every (surface, grid,
+        method) measurement is a task: **its times are those of the worker that ran it** (with
+        whatever else that machine was doing) – compare times from one executor only.  The
+        error figures do not depend on where a measurement ran (tested).
 
     Returns
     -------
     list of dict
         One row per surface × method × grid (analytic methods: one row per surface, grid 0),
-        with the keys of :data:`COLUMNS`.
+        with the keys of :data:`COLUMNS`, in the order: per surface, the grid-free methods, then
+        per grid the grid methods.
+
+    Raises
+    ------
+    RuntimeError
+        If the ground truth of a surface cannot be computed.  A single measurement that fails
+        is left out with a warning naming it; the others are still returned.
     """
-    import dsr
-    from ga.evaluate import compile_expr
+    import warnings
+
+    from tqdm.auto import tqdm
+
+    from .executor import LocalExecutor, TaskError
 
     surfaces = list(surfaces or default_surfaces())
     grids = [int(g) for g in grids]
@@ -301,35 +407,46 @@ def run_accuracy(
     if repeats < 1 or warmup < 0:
         raise ValueError("repeats must be >= 1 and warmup >= 0")
     methods = list(methods or default_methods())
-    cases = [surface_case(name) for name in surfaces]
+    for name in surfaces:
+        surface_case(name)  # unknown names fail here, before any work is sent out
     grid_methods = [m for m in methods if m.uses_grid]
     other = [m for m in methods if not m.uses_grid]
-    total = len(cases) * (1 + len(grids) * (1 + len(grid_methods)) + len(other))
-    from tqdm.auto import tqdm
-
+    tasks = []
+    for name in surfaces:
+        tasks += [Measurement(name, m, 0) for m in other]
+        tasks += [Measurement(name, m, n) for n in grids for m in grid_methods]
+    own = executor is None
+    if own:
+        executor = LocalExecutor(max_workers=1)
     rows: list[dict] = []
-    with tqdm(total=total, desc="accuracy", unit="run", disable=not progress, leave=False) as bar:
-        for case in cases:
-            bar.set_postfix_str(f"{case.name}: ground truth")
-            _prepare(case, size, scene)
-            bar.update()
-            for method in other:
-                bar.set_postfix_str(f"{case.name}: {method.name}")
-                result, times = _timed(method, case, None, scene, repeats, warmup)
-                rows.append(_row(case, method, 0, math.nan, times, math.nan, measure(result, case.truth, math.nan, case.size)))
+    try:
+        with tqdm(total=len(surfaces) + len(tasks), desc="accuracy", unit="run", disable=not progress,
+                  leave=False) as bar:
+            bar.set_postfix_str("ground truth")
+            truths = {}
+            for i, out in executor.map(truth_task, surfaces, args=(size, scene), progress=bar):
+                if isinstance(out, TaskError):
+                    raise RuntimeError(f"ground truth of {surfaces[i]!r} failed: {out.message}")
+                truths[surfaces[i]] = out
+            handle = executor.scatter(GroundTruths(truths))  # once per worker, not once per task
+
+            def show(index, result):
+                t = tasks[index]
+                bar.set_postfix_str(f"{t.surface}: {t.method.name}" + (f" {t.grid}³" if t.grid else ""))
                 bar.update()
-            for n in grids:
-                bar.set_postfix_str(f"{case.name}: voxelise {n}³")
-                t0 = time.perf_counter()
-                volume = dsr.voxelise(compile_expr(case.expr), n, case.domain)
-                vox = time.perf_counter() - t0
-                bar.update()
-                h = volume.min_spacing
-                for method in grid_methods:
-                    bar.set_postfix_str(f"{case.name}: {method.name} {n}³")
-                    result, times = _timed(method, case, volume, scene, repeats, warmup)
-                    rows.append(_row(case, method, n, h, times, vox, measure(result, case.truth, h, case.size)))
-                    bar.update()
+
+            results = executor.run(measurement_task, tasks, args=(handle, scene, repeats, warmup),
+                                   progress=show)
+    finally:
+        if own:
+            executor.close()
+    for task, row in zip(tasks, results):
+        if isinstance(row, TaskError):
+            where = f"{task.surface} {task.method.name}" + (f" at {task.grid}³" if task.grid else "")
+            warnings.warn(f"accuracy: {where} failed and is left out: {row.message}", RuntimeWarning,
+                          stacklevel=2)
+        else:
+            rows.append(row)
     return rows
 
 

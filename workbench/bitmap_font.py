@@ -1,5 +1,8 @@
 """A tiny 5×7 bitmap font for labelling image tiles without matplotlib, VTK or a font file.
 
+Digits, the upper-case alphabet (lower case is drawn as upper case) and a little punctuation:
+enough for tile numbers, rank badges, notes such as "no surface" and sheet titles.
+
 Contact sheets number their tiles; drawing those numbers must not pull in matplotlib or VTK
 (``workbench render`` of an equation file stays NumPy + numba only, and starts fast).  The glyphs
 are the classic 5×7 dot-matrix shapes, scaled by an integer factor, drawn with a one-pixel-per-
@@ -58,6 +61,28 @@ _SOURCE = {
     "T": ("#####", "  #  ", "  #  ", "  #  ", "  #  ", "  #  ", "  #  "),
     "H": ("#   #", "#   #", "#   #", "#####", "#   #", "#   #", "#   #"),
     "C": (" ### ", "#   #", "#    ", "#    ", "#    ", "#   #", " ### "),
+    "B": ("#### ", "#   #", "#   #", "#### ", "#   #", "#   #", "#### "),
+    "D": ("###  ", "#  # ", "#   #", "#   #", "#   #", "#  # ", "###  "),
+    "G": (" ### ", "#   #", "#    ", "# ###", "#   #", "#   #", " ####"),
+    "J": ("  ###", "   # ", "   # ", "   # ", "   # ", "#  # ", " ##  "),
+    "K": ("#   #", "#  # ", "# #  ", "##   ", "# #  ", "#  # ", "#   #"),
+    "L": ("#    ", "#    ", "#    ", "#    ", "#    ", "#    ", "#####"),
+    "M": ("#   #", "## ##", "# # #", "# # #", "#   #", "#   #", "#   #"),
+    "P": ("#### ", "#   #", "#   #", "#### ", "#    ", "#    ", "#    "),
+    "Q": (" ### ", "#   #", "#   #", "#   #", "# # #", "#  # ", " ## #"),
+    "V": ("#   #", "#   #", "#   #", "#   #", "#   #", " # # ", "  #  "),
+    "W": ("#   #", "#   #", "#   #", "# # #", "# # #", "# # #", " # # "),
+    "X": ("#   #", "#   #", " # # ", "  #  ", " # # ", "#   #", "#   #"),
+    "Y": ("#   #", "#   #", " # # ", "  #  ", "  #  ", "  #  ", "  #  "),
+    "Z": ("#####", "    #", "   # ", "  #  ", " #   ", "#    ", "#####"),
+    "(": ("   # ", "  #  ", " #   ", " #   ", " #   ", "  #  ", "   # "),
+    ")": (" #   ", "  #  ", "   # ", "   # ", "   # ", "  #  ", " #   "),
+    ",": ("     ", "     ", "     ", "     ", " ##  ", "  #  ", " #   "),
+    "+": ("     ", "  #  ", "  #  ", "#####", "  #  ", "  #  ", "     "),
+    "*": ("     ", "# # #", " ### ", "#####", " ### ", "# # #", "     "),
+    "=": ("     ", "     ", "#####", "     ", "#####", "     ", "     "),
+    "#": (" # # ", " # # ", "#####", " # # ", "#####", " # # ", " # # "),
+    "_": ("     ", "     ", "     ", "     ", "     ", "     ", "#####"),
 }
 
 #: Glyph bitmaps, character → bool array of shape (7, 5).

@@ -41,7 +41,7 @@ however many workers, in whatever order (tested).
 
 Using it from a command
 -----------------------
-A bulk command (``atlas``, ``evolve``, ``accuracy``) adds the standard options with
+A bulk command (``render``, ``atlas``, ``evolve``, ``accuracy``) adds the standard options with
 :func:`add_executor_arguments` and gets its executor from :func:`executor_from_args`.  Results
 stream back in completion order, so tiles can be written as they arrive (and a resumable command
 submits only the tiles it does not have yet)::
@@ -78,9 +78,11 @@ from __future__ import annotations
 
 import abc
 import concurrent.futures as _cf
+import contextlib
 import math
 import os
 import socket
+import threading
 import time
 import traceback
 import weakref
@@ -109,6 +111,7 @@ __all__ = [
     "fit_camera",
     "make_scene",
     "voxelise_task",
+    "kernel_guard",
 ]
 
 #: Environment variable naming a Dask scheduler address; empty or unset means local threads.
@@ -364,6 +367,28 @@ def _set_kernel_threads(n: int | None) -> None:
     numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
 
 
+_KERNEL_LOCK = threading.Lock()
+
+
+def kernel_guard():
+    """A context manager to hold around a parallel numba kernel launch (``dsr.render``).
+
+    numba's ``workqueue`` threading layer (the fallback when neither TBB nor OpenMP is
+    available) aborts the process if two threads launch parallel kernels at once; ``omp`` and
+    ``tbb`` are safe.  Which layer is in use is only known after the first parallel launch, so
+    until then – and always under ``workqueue`` – launches take turns on one process-wide lock;
+    otherwise this is a no-op.  Every task that renders uses it, so this is the one place where
+    that rule lives (with the per-task thread cap of :class:`LocalExecutor`).
+    """
+    try:
+        import numba
+
+        layer = numba.threading_layer()
+    except (ImportError, ValueError):  # ValueError: no parallel kernel has run yet
+        return _KERNEL_LOCK
+    return _KERNEL_LOCK if layer == "workqueue" else contextlib.nullcontext()
+
+
 def _guarded(fn: Callable, index: int, item, *args, kernel_threads: int | None = None):
     """Run one task; its input's failures become a TaskError, the machine's failures propagate."""
     try:
@@ -582,7 +607,8 @@ class LocalExecutor(Executor):
     Tasks running side by side share the cores: each caps the numba kernels it launches at
     ``cpu_count // workers`` threads (``numba.set_num_threads`` is per thread), so two renders
     on two cores do not fight over four kernel threads.  A batch of one task runs in the
-    caller's thread with every core.
+    caller's thread with every core.  Tasks that launch parallel kernels hold
+    :func:`kernel_guard` around them (numba's ``workqueue`` layer cannot take two at once).
     """
 
     name = "local"
@@ -650,7 +676,7 @@ class DaskExecutor(Executor):
     Parameters
     ----------
     address : str or distributed.Client
-        Scheduler address (``"tcp://10.0.0.5:8786"``) – the executor then owns the connection and
+        Scheduler address (``"tcp://scheduler-host:8786"``) – the executor then owns the connection and
         closes it – or an existing client, which is left open.
     retries : int, default: 2
         Extra attempts for a task that raised an environmental error (``MemoryError``,
@@ -806,7 +832,7 @@ def add_executor_arguments(parser) -> None:
     """
     parser.add_argument(
         "--scheduler", default=None, metavar="ADDRESS",
-        help=f"Dask scheduler address, e.g. tcp://10.0.0.5:8786 (default: ${ENV_SCHEDULER}, "
+        help=f"Dask scheduler address, e.g. tcp://scheduler-host:8786 (default: ${ENV_SCHEDULER}, "
              "else local threads)",
     )
     parser.add_argument(
@@ -889,8 +915,9 @@ def render_volume_tile(volume, settings: RenderSettings, camera=None, *,
     t0 = time.perf_counter()
     if camera is None:
         camera = fit_camera(volume, settings)
-    result = dsr.render(volume, camera, make_scene(settings), iso=settings.iso, method=settings.method,
-                         outputs=("rgba",))
+    with kernel_guard():
+        result = dsr.render(volume, camera, make_scene(settings), iso=settings.iso, method=settings.method,
+                             outputs=("rgba",))
     png = encode_png(result.rgba)
     seconds = time.perf_counter() - t0
     counters = {k: (int(v) if isinstance(v, (int, np.integer)) else v) for k, v in dict(result.counters).items()}

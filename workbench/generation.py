@@ -1,39 +1,54 @@
-"""Render a generation: voxelise and DSR-render every surface in parallel, and contact sheets.
+"""Render a generation: every surface of it through an :class:`~workbench.executor.Executor`.
 
-The numba kernels of :mod:`dsr` release the GIL (``nogil=True``) and NumPy releases it in its
-large-array loops, so a :class:`~concurrent.futures.ThreadPoolExecutor` keeps both cores busy
-without pickling volumes to other processes.  Tiles are handed to a callback as they finish (the
-GUI fills its grid that way) and a tqdm bar on stderr shows the progress.
+The ``evolve`` window, the demo and the lineage pictures render generations here.  Each surface
+travels as its postfix text (:class:`GenerationTask`); :func:`render_generation_task` voxelises
+and renders it wherever the executor runs it:
+
+* on a :class:`~workbench.executor.LocalExecutor` (the default: threads on this machine – the DSR
+  kernel releases the GIL; the executor caps each task's numba threads and serialises kernel
+  launches where numba's threading layer needs it) a :class:`Tile` comes back whole, with its
+  volume and the full ``dsr.render`` result;
+* on a :class:`~workbench.executor.DaskExecutor` (``--scheduler``) tiles come back as PNG bytes
+  plus the hit mask and counters; the volume, which the GUI's mesh view needs, is voxelised here
+  on demand the first time :attr:`Tile.volume` is read.
+
+The pixels are the same either way (tested).  Tiles are handed to a callback in order of
+completion (the GUI fills its grid that way) and a tqdm bar on stderr shows the progress.
+Contact sheets are :func:`workbench.render_sheet.contact_sheet`'s.
 
 Examples
 --------
->>> from ga import X, Y, Z, const                                     # doctest: +SKIP
+>>> from ga import X, Y, Z, const
 >>> from workbench.session import Individual
->>> tiles = render_generation([Individual(X*X + Y*Y + Z*Z - const("a1", 400.0))], size=64)
->>> tiles[0].rgba.shape
-(64, 64, 4)
+>>> tiles = render_generation([Individual(X*X + Y*Y + Z*Z - const("a1", 400.0))], grid=16, size=32,
+...                           progress=False)
+>>> tiles[0].rgba.shape, tile_note(tiles[0])
+((32, 32, 4), '')
 """
 
 from __future__ import annotations
 
-import contextlib
 import os
 import sys
-import threading
 import time
-from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
 
+from .render_sheet import composite as _composite
+from .render_sheet import write_png
+
 __all__ = [
     "Tile",
+    "RenderSummary",
+    "GenerationTask",
+    "GenerationSettings",
     "voxelise_individual",
     "frame_camera",
     "render_individual",
+    "render_generation_task",
     "render_generation",
-    "contact_sheet",
     "write_contact_sheet",
     "write_png",
     "composite",
@@ -45,7 +60,14 @@ __all__ = [
 BACKGROUND = (38, 40, 48)
 
 
-@dataclass
+@dataclass(frozen=True, eq=False)
+class RenderSummary:
+    """What comes back from a remote render besides the image: the hit mask and the counters."""
+
+    hit_mask: np.ndarray
+    counters: dict
+
+
 class Tile:
     """One rendered surface of a generation.
 
@@ -55,76 +77,121 @@ class Tile:
         Position in the generation (0-based).
     rgba : ndarray, shape (H, W, 4), uint8
         The DSR image, row 0 at the top.
-    volume : dsr.Volume
-        The voxelised function.
+    volume : dsr.Volume or None
+        The voxelised function.  For a tile rendered on a cluster it is voxelised here the first
+        time it is read (see :attr:`voxelised` to look without voxelising).
     camera : dsr.Camera
         The camera it was rendered with.
-    result : RenderResult or None
-        Everything :func:`dsr.render` returned (depth, normals, counters); None if it failed.
+    result : RenderResult, RenderSummary or None
+        What :func:`dsr.render` returned (depth, normals, counters) for a local render; the hit
+        mask and counters (:class:`RenderSummary`) for a remote one; None if it failed.
     seconds : float
-        Wall time of voxelising plus rendering.
+        Wall time of voxelising plus rendering (on the worker that did it).
     error : str
         Why the tile is blank, when it is (``""`` otherwise).
     """
 
+    def __init__(self, index: int, rgba: np.ndarray, volume, camera, result, seconds: float,
+                 error: str = "", *, source=None):
+        self.index = int(index)
+        self.rgba = rgba
+        self._volume = volume
+        self.camera = camera
+        self.result = result
+        self.seconds = float(seconds)
+        self.error = error
+        # (EquationTask, grid) to voxelise from when the volume was not brought back.
+        self._source = source
+
+    @property
+    def volume(self):
+        if self._volume is None and self._source is not None:
+            task, grid = self._source
+            self._volume = _voxelise(task, grid)
+        return self._volume
+
+    @property
+    def voxelised(self):
+        """The volume if it is here already, else None (never voxelises)."""
+        return self._volume
+
+    @property
+    def hit_mask(self) -> np.ndarray | None:
+        return getattr(self.result, "hit_mask", None)
+
+    def __repr__(self):
+        h, w = np.shape(self.rgba)[:2] if self.rgba is not None else (0, 0)
+        return f"Tile(index={self.index}, {w}x{h}, seconds={self.seconds:.3f}, error={self.error!r})"
+
+
+@dataclass(frozen=True)
+class GenerationTask:
+    """One surface of a generation in its wire form.
+
+    Attributes
+    ----------
+    index : int
+        Position in the generation.
+    equation : EquationTask
+        Postfix text, constants and the individual's domain.
+    iso : float
+        Iso-value of the surface.
+    camera : dsr.Camera, optional
+        Render from this camera (after the views turned) instead of framing the surface.
+    volume : dsr.Volume, optional
+        A volume voxelised before – only ever given to a local executor (shared memory);
+        cluster workers voxelise themselves.
+    """
+
     index: int
-    rgba: np.ndarray
-    volume: object
-    camera: object
-    result: object
-    seconds: float
-    error: str = ""
+    equation: object
+    iso: float = 0.0
+    camera: object = None
+    volume: object = None
+
+    @classmethod
+    def from_individual(cls, individual, index: int, camera=None, volume=None) -> "GenerationTask":
+        from .executor import EquationTask
+
+        return cls(int(index), EquationTask.from_expr(individual.expr, label=f"#{index + 1}",
+                                                      domain=individual.domain),
+                   float(individual.iso), camera, volume)
+
+
+@dataclass(frozen=True)
+class GenerationSettings:
+    """Shared by every tile of a generation: grid, tile size (width, height), and whether the
+    worker sends the image back as PNG (remote workers) or the whole tile (local threads)."""
+
+    grid: int = 40
+    size: tuple[int, int] = (200, 200)
+    png: bool = False
+
+
+def _voxelise(task, grid: int):
+    from .executor import RenderSettings, voxelise_task
+
+    grid = int(grid)
+    if grid < 2:
+        raise ValueError(f"grid must be at least 2, got {grid}")
+    return voxelise_task(task, RenderSettings(grid=grid, dtype="float32"))
 
 
 def voxelise_individual(individual, grid: int = 40):
     """Sample an individual's function on a ``grid³`` lattice over its domain.
 
-    Evaluates the compiled expression once on the whole lattice (rather than slab by slab, as
-    :func:`dsr.voxelise` does to bound memory): at the GUI's grid sizes that is a few hundred
-    NumPy calls on arrays large enough to release the GIL, instead of thousands of small ones.
-    The samples are those of ``dsr.voxelise(f, grid, domain)``, bit for bit.
+    This is :func:`workbench.executor.voxelise_task` of the individual's postfix form – what a
+    worker does – so a volume voxelised here for the mesh view is the one a worker rendered.
+    The samples are those of ``dsr.voxelise(f, grid, domain)``, bit for bit (tested).
 
     Returns
     -------
     dsr.Volume
         float32 values of shape ``(grid, grid, grid)``.
     """
-    from dsr import Volume
-    from ga.evaluate import compile_expr
+    from .executor import EquationTask
 
-    grid = int(grid)
-    if grid < 2:
-        raise ValueError(f"grid must be at least 2, got {grid}")
-    if grid > 128:  # the lattice evaluation holds several grid³ float64 arrays
-        from dsr import voxelise
-
-        return voxelise(compile_expr(individual.expr), grid, individual.domain)
-    axes = [np.linspace(lo, hi, grid) for lo, hi in individual.domain]
-    gx, gy, gz = np.meshgrid(*axes, indexing="ij")
-    with np.errstate(all="ignore"):
-        values = np.broadcast_to(np.asarray(compile_expr(individual.expr)(gx, gy, gz)), gx.shape)
-    values = np.asfortranarray(values, dtype=np.float32)
-    spacing = tuple((hi - lo) / (grid - 1) for lo, hi in individual.domain)
-    return Volume(values, origin=tuple(lo for lo, _ in individual.domain), spacing=spacing)
-
-
-_RENDER_LOCK = threading.Lock()
-
-
-def _render_guard():
-    """A lock around ``dsr.render`` when numba's threading layer cannot take concurrent launches.
-
-    numba's ``workqueue`` layer (used when neither TBB nor OpenMP is available) aborts the process
-    if two threads launch parallel kernels at once; ``omp`` and ``tbb`` are safe.  Which one is
-    used is only known after the first parallel launch, so until then renders take turns.
-    """
-    try:
-        import numba
-
-        layer = numba.threading_layer()
-    except (ImportError, ValueError):  # ValueError: no parallel kernel has run yet
-        return _RENDER_LOCK
-    return _RENDER_LOCK if layer == "workqueue" else contextlib.nullcontext()
+    return _voxelise(EquationTask.from_expr(individual.expr, domain=individual.domain), grid)
 
 
 def frame_camera(volume, iso: float, width: int, height: int | None = None, **fit_kwargs):
@@ -160,9 +227,55 @@ def _to_rgba(result, height: int, width: int) -> np.ndarray:
     return rgba
 
 
+def _render_task(task: GenerationTask, settings: GenerationSettings) -> Tile:
+    """Voxelise (unless given a volume) and DSR-render one surface; never raises for a bad one."""
+    import dsr
+
+    from .executor import kernel_guard
+
+    start = time.perf_counter()
+    w, h = settings.size
+    volume, camera = task.volume, task.camera
+    try:
+        if volume is None:
+            volume = _voxelise(task.equation, settings.grid)
+        if camera is None:
+            camera = frame_camera(volume, task.iso, w, h)
+        with kernel_guard():
+            result = dsr.render(volume, camera, _tile_scene(), iso=task.iso)
+        rgba = _to_rgba(result, camera.height, camera.width)
+        error = ""
+    except Exception as exc:  # noqa: BLE001 - a surface the renderer cannot draw must not stop a generation
+        if camera is not None:
+            h, w = camera.height, camera.width
+        rgba = np.zeros((h, w, 4), np.uint8)
+        result, error = None, f"{type(exc).__name__}: {exc}"
+    return Tile(task.index, rgba, volume, camera, result, time.perf_counter() - start, error)
+
+
+def render_generation_task(task: GenerationTask, settings: GenerationSettings):
+    """The worker side of :func:`render_generation` (module-level: workers import it by name).
+
+    Returns the whole :class:`Tile` when ``settings.png`` is false (local threads); otherwise a
+    light tile for the wire: the image as PNG bytes in ``rgba``, no volume, and a
+    :class:`RenderSummary` (hit mask, counters) for a result.
+    """
+    tile = _render_task(task, settings)
+    if not settings.png:
+        return tile
+    from .render_sheet import encode_png
+
+    summary = None
+    if tile.result is not None:
+        counters = {k: (int(v) if isinstance(v, (int, np.integer)) else v)
+                    for k, v in dict(getattr(tile.result, "counters", {}) or {}).items()}
+        summary = RenderSummary(np.asarray(tile.result.hit_mask, bool), counters)
+    return Tile(tile.index, encode_png(tile.rgba), None, tile.camera, summary, tile.seconds, tile.error)
+
+
 def render_individual(individual, index: int = 0, *, grid: int = 40, size: int = 200, camera=None,
                       volume=None) -> Tile:
-    """Voxelise and DSR-render one individual; never raises for a bad surface.
+    """Voxelise and DSR-render one individual here; never raises for a bad surface.
 
     Parameters
     ----------
@@ -178,36 +291,12 @@ def render_individual(individual, index: int = 0, *, grid: int = 40, size: int =
     volume : dsr.Volume, optional
         Re-use a volume voxelised before (re-rendering after the camera turned).
     """
-    import dsr
-
-    start = time.perf_counter()
-    w, h = (int(size), int(size)) if np.isscalar(size) else (int(size[0]), int(size[1]))
-    try:
-        if volume is None:
-            volume = voxelise_individual(individual, grid)
-        if camera is None:
-            camera = frame_camera(volume, individual.iso, w, h)
-        with _render_guard():
-            result = dsr.render(volume, camera, _tile_scene(), iso=individual.iso)
-        rgba = _to_rgba(result, camera.height, camera.width)
-        error = ""
-    except Exception as exc:  # a surface the renderer cannot draw must not stop a generation
-        if camera is not None:
-            h, w = camera.height, camera.width
-        rgba = np.zeros((h, w, 4), np.uint8)
-        result, error = None, f"{type(exc).__name__}: {exc}"
-    return Tile(index, rgba, volume, camera, result, time.perf_counter() - start, error)
+    task = GenerationTask.from_individual(individual, index, camera, volume)
+    return _render_task(task, GenerationSettings(int(grid), _size(size)))
 
 
-def _cap_numba_threads(n: int) -> None:
-    # numba.set_num_threads is thread-local: it caps the parallel regions this worker launches,
-    # so that W workers x T numba threads never exceed the cores (no oversubscription).
-    try:
-        import numba
-
-        numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
-    except Exception:  # pragma: no cover - an optimisation only
-        pass
+def _size(size) -> tuple[int, int]:
+    return (int(size), int(size)) if np.isscalar(size) else (int(size[0]), int(size[1]))
 
 
 def render_generation(
@@ -218,11 +307,12 @@ def render_generation(
     cameras: Sequence | None = None,
     volumes: Sequence | None = None,
     workers: int | None = None,
+    executor=None,
     on_tile: Callable[[Tile], None] | None = None,
     progress: bool = True,
     desc: str = "rendering",
 ) -> list[Tile]:
-    """Render every individual of a generation in parallel.
+    """Render every individual of a generation through an executor.
 
     Parameters
     ----------
@@ -230,11 +320,15 @@ def render_generation(
     grid, size : int
         See :func:`render_individual`.
     cameras, volumes : sequence, optional
-        One camera / volume per individual (None entries: the default).
+        One camera / volume per individual (None entries: the default).  Volumes are used by a
+        local executor only; cluster workers voxelise from the equation (the same samples).
     workers : int, optional
-        Threads; default ``min(len(individuals), os.cpu_count())``.  Each caps the numba threads
-        of its renders at ``cpu_count // workers``; with one worker the renderer's own parallel
-        loops use all cores.
+        Threads of the local executor made when ``executor`` is not given; default
+        ``min(len(individuals), os.cpu_count())``.  See :class:`~workbench.executor.LocalExecutor`
+        for how the cores are shared.
+    executor : Executor, optional
+        Where to render (left open); default a :class:`~workbench.executor.LocalExecutor` with
+        ``workers`` threads, closed afterwards.
     on_tile : callable, optional
         Called with each :class:`Tile` as soon as it is done, in the calling thread, in order of
         completion (so a GUI may draw it right away).
@@ -248,172 +342,78 @@ def render_generation(
     """
     from tqdm import tqdm
 
+    from .executor import LocalExecutor, TaskError
+    from .render_sheet import decode_png
+
     n = len(individuals)
     cameras = list(cameras) if cameras is not None else [None] * n
     volumes = list(volumes) if volumes is not None else [None] * n
     if len(cameras) != n or len(volumes) != n:
         raise ValueError("need one camera and one volume (or None) per individual")
-    tiles: list[Tile | None] = [None] * n
     if n == 0:
         return []
-    workers = max(1, min(n, workers or os.cpu_count() or 1))
+    own = executor is None
+    if own:
+        executor = LocalExecutor(max(1, min(n, workers or os.cpu_count() or 1)))
+    local = isinstance(executor, LocalExecutor)
+    settings = GenerationSettings(int(grid), _size(size), png=not local)
+    tasks = [GenerationTask.from_individual(ind, i, cameras[i], volumes[i] if local else None)
+             for i, ind in enumerate(individuals)]
+    tiles: list[Tile | None] = [None] * n
     bar = tqdm(total=n, desc=desc, unit="surface", file=sys.stderr, disable=not progress, leave=False)
     try:
-        if workers == 1:
-            for i, ind in enumerate(individuals):
-                tiles[i] = render_individual(ind, i, grid=grid, size=size, camera=cameras[i], volume=volumes[i])
-                bar.update(1)
-                if on_tile is not None:
-                    on_tile(tiles[i])
-        else:
-            cores = os.cpu_count() or 1
-            with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="dsr", initializer=_cap_numba_threads,
-                                    initargs=(max(1, cores // workers),)) as pool:
-                futures = [
-                    pool.submit(render_individual, ind, i, grid=grid, size=size, camera=cameras[i],
-                                volume=volumes[i])
-                    for i, ind in enumerate(individuals)
-                ]
-                for future in as_completed(futures):
-                    tile = future.result()
-                    tiles[tile.index] = tile
-                    bar.update(1)
-                    if on_tile is not None:
-                        on_tile(tile)
+        for i, tile in executor.map(render_generation_task, tasks, args=(settings,), progress=bar):
+            if isinstance(tile, TaskError):  # its worker kept dying: a blank tile that says so
+                w, h = (cameras[i].width, cameras[i].height) if cameras[i] is not None else settings.size
+                tile = Tile(i, np.zeros((h, w, 4), np.uint8), None, cameras[i], None, 0.0, tile.message)
+            elif not local:
+                if isinstance(tile.rgba, (bytes, bytearray)):
+                    tile.rgba = decode_png(tile.rgba)
+                # The mesh view voxelises here, when (if ever) it is asked for.
+                tile._source = (tasks[i].equation, settings.grid)
+            tiles[i] = tile
+            if on_tile is not None:
+                on_tile(tile)
     finally:
         bar.close()
+        if own:
+            executor.close()
     return tiles  # type: ignore[return-value]
 
 
 def composite(rgba: np.ndarray, background=BACKGROUND) -> np.ndarray:
-    """``rgba`` (H, W, 4) uint8 over an opaque background colour → (H, W, 3) uint8."""
-    rgba = np.asarray(rgba)
-    alpha = rgba[..., 3:4].astype(np.float32) / 255.0
-    out = rgba[..., :3].astype(np.float32) * alpha + np.asarray(background, np.float32) * (1.0 - alpha)
-    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
-
-
-def _font(size: int):
-    from PIL import ImageFont
-
-    try:
-        return ImageFont.load_default(size=size)
-    except TypeError:  # pragma: no cover - Pillow < 10.1
-        return ImageFont.load_default()
-
-
-def label_tile(rgb: np.ndarray, number: int | None = None, badge: int | None = None,
-               favourite: bool = False, note: str = "") -> np.ndarray:
-    """Draw the tile number (top left), the rank badge (top right) and a note (centre)."""
-    from PIL import Image, ImageDraw
-
-    image = Image.fromarray(np.ascontiguousarray(rgb))
-    draw = ImageDraw.Draw(image)
-    h, w = rgb.shape[:2]
-    fs = max(9, min(h, w) // 12)
-    font = _font(fs)
-    if number is not None:
-        draw.text((4, 2), str(number), fill=(255, 255, 255), font=font, stroke_width=2, stroke_fill=(0, 0, 0))
-    if badge is not None:
-        r = fs * 0.8
-        cx, cy = w - r - 4, r + 4
-        draw.ellipse((cx - r, cy - r, cx + r, cy + r), fill=(230, 160, 20), outline=(0, 0, 0))
-        draw.text((cx, cy), str(badge), fill=(0, 0, 0), font=font, anchor="mm")
-    if favourite:  # a five-pointed star, bottom left (drawn: fonts may lack the glyph)
-        r_out = fs * 0.7
-        cx, cy = r_out + 4, h - r_out - 4
-        angles = np.pi / 2 + np.arange(10) * np.pi / 5
-        radii = np.where(np.arange(10) % 2 == 0, r_out, r_out * 0.42)
-        points = [(cx + r * np.cos(a), cy - r * np.sin(a)) for r, a in zip(radii, angles)]
-        draw.polygon(points, fill=(255, 215, 0), outline=(0, 0, 0))
-    if note:
-        draw.text((w / 2, h / 2), note, fill=(150, 150, 160), font=font, anchor="mm")
-    return np.asarray(image)
-
-
-def contact_sheet(
-    images: Sequence[np.ndarray],
-    shape: tuple[int, int] | None = None,
-    *,
-    badges: dict[int, int] | None = None,
-    favourites: Sequence[int] = (),
-    notes: dict[int, str] | None = None,
-    title: str | None = None,
-    gap: int = 2,
-) -> np.ndarray:
-    """Numbered tiles in a grid, one RGB image.
-
-    Parameters
-    ----------
-    images : sequence of ndarray, each (h, w, 4) or (h, w, 3) uint8
-        One per individual, all of one size.
-    shape : (rows, cols), optional
-        Default :func:`workbench.selection.grid_shape`.
-    badges : dict, optional
-        ``{index: rank}`` drawn as a badge on the chosen tiles.
-    favourites : sequence of int
-        Tiles marked with a star.
-    notes : dict, optional
-        ``{index: text}`` written in the middle of a tile (e.g. "no surface").
-    title : str, optional
-        A line of text above the grid.
-    gap : int, default: 2
-        Pixels between tiles.
-
-    Returns
-    -------
-    ndarray, shape (H, W, 3), uint8
-    """
-    from .selection import grid_shape
-
-    if not images:
-        raise ValueError("no images for a contact sheet")
-    h, w = images[0].shape[:2]
-    rows, cols = shape or grid_shape(len(images))
-    if rows * cols < len(images):
-        raise ValueError(f"a {rows}x{cols} grid cannot hold {len(images)} tiles")
-    top = 0
-    if title:
-        top = max(14, h // 8)
-    sheet = np.full((top + rows * h + (rows + 1) * gap, cols * w + (cols + 1) * gap, 3), 12, np.uint8)
-    badges = badges or {}
-    for i, img in enumerate(images):
-        if img.shape[:2] != (h, w):
-            raise ValueError(f"tile {i} is {img.shape[:2]}, expected {(h, w)}")
-        rgb = composite(img) if img.shape[2] == 4 else img
-        rgb = label_tile(rgb, i + 1, badges.get(i), i in favourites, (notes or {}).get(i, ""))
-        r, c = divmod(i, cols)
-        y0, x0 = top + gap + r * (h + gap), gap + c * (w + gap)
-        sheet[y0 : y0 + h, x0 : x0 + w] = rgb
-    if title:
-        from PIL import Image, ImageDraw
-
-        image = Image.fromarray(sheet)
-        ImageDraw.Draw(image).text((gap + 2, 1), title, fill=(230, 230, 230), font=_font(top - 4))
-        sheet = np.asarray(image).copy()
-    return sheet
-
-
-def write_png(path, rgb: np.ndarray) -> str:
-    """Write an (H, W, 3|4) uint8 image as PNG, atomically; returns the path."""
-    import io
-
-    from PIL import Image
-
-    from .atomic import atomic_write_bytes
-
-    buffer = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(rgb)).save(buffer, format="PNG")
-    atomic_write_bytes(path, buffer.getvalue())
-    return os.fspath(path)
+    """``rgba`` (H, W, 4) uint8 over an opaque background colour → (H, W, 3) uint8
+    (:func:`workbench.render_sheet.composite` on the workbench's background)."""
+    return _composite(rgba, background)
 
 
 def write_contact_sheet(path, tiles: Sequence, shape=None, **kwargs) -> str:
-    """:func:`contact_sheet` of tiles (or images) written to ``path`` as PNG, atomically."""
+    """The contact sheet of a generation, written to ``path`` as PNG, atomically.
+
+    Parameters
+    ----------
+    path : str or path-like
+    tiles : sequence of Tile or (H, W, 3|4) images
+    shape : (rows, cols), optional
+        Default :func:`workbench.selection.grid_shape` (20 → 4 × 5, the window's layout).
+    **kwargs
+        Passed to :func:`workbench.render_sheet.contact_sheet`: ``badges``, ``favourites``,
+        ``title``, ``gap``, …  ``notes`` defaults to :func:`tile_note` of each tile.
+
+    Returns
+    -------
+    str
+        The path.
+    """
+    from .render_sheet import contact_sheet
+    from .selection import grid_shape
+
+    if not tiles:
+        raise ValueError("no tiles for a contact sheet")
     images = [getattr(t, "rgba", t) for t in tiles]
     if "notes" not in kwargs:
         kwargs["notes"] = {i: tile_note(t) for i, t in enumerate(tiles) if tile_note(t)}
-    return write_png(path, contact_sheet(images, shape, **kwargs))
+    return write_png(path, contact_sheet(images, shape or grid_shape(len(images)), **kwargs))
 
 
 def tile_note(tile) -> str:

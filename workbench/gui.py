@@ -138,7 +138,9 @@ class EvolveApp:
     off_screen : bool, default: False
         Render without a window (tests, benchmarks).
     workers : int, optional
-        Threads for rendering a generation (default: all cores).
+        Threads for rendering a generation (default: all cores); ignored with ``executor``.
+    executor : workbench.executor.Executor, optional
+        Where generations render (e.g. a ``DaskExecutor``); left open.  Default: local threads.
     progress : bool, default: True
         A tqdm progress bar on stderr while a generation renders.
 
@@ -152,12 +154,13 @@ class EvolveApp:
 
     def __init__(self, session: Session, *, window_size: Sequence[int] | None = None,
                  off_screen: bool = False, workers: int | None = None, progress: bool = True,
-                 title: str = "workbench evolve"):
+                 title: str = "workbench evolve", executor=None):
         import pyvista as pv
 
         self.session = session
         self._title = title
         self.workers = workers
+        self.executor = executor
         self.progress = progress
         self.mode = "dsr"
         self.shape = grid_shape(max([session.params.population] + [len(g) for g in session.generations]))
@@ -354,7 +357,7 @@ class EvolveApp:
         self._drawn_tile_size = (w, h)
         tiles = render_generation(
             gen.individuals, grid=self.session.params.grid, size=(w, h), cameras=cameras, volumes=volumes,
-            workers=self.workers, on_tile=on_tile, progress=self.progress, desc=f"generation {gen.id}",
+            workers=self.workers, executor=self.executor, on_tile=on_tile, progress=self.progress, desc=f"generation {gen.id}",
         )
         self.tiles.pop(gen.id, None)
         self.tiles[gen.id] = tiles
@@ -574,7 +577,7 @@ class EvolveApp:
         """Re-render the DSR images for the cameras as they are now (after the view turned)."""
         self._sync_cameras()
         gen = self.session.current
-        volumes = [t.volume for t in self.tiles[gen.id]]
+        volumes = [t.voxelised for t in self.tiles[gen.id]]  # none from a cluster: workers voxelise
         self._render_tiles(cameras=self.dsr_cameras(), volumes=volumes)
         if self.mode == "dsr":
             self._show_meshes(False)

@@ -2,12 +2,16 @@
 
 This module (and everything it imports) is NumPy + numba + zlib only – no VTK, no PyVista, no
 matplotlib, no Pillow – so that rendering an equation file starts fast and works where no OpenGL
-exists.  It provides
+exists.  It is the one contact-sheet implementation of the workbench (``workbench render``,
+``workbench atlas``, the ``evolve`` window's and the demo's generation sheets).  It provides
 
 * :func:`encode_png` / :func:`decode_png` – a small deterministic PNG codec (8-bit gray, RGB,
-  RGBA), the wire format of rendered tiles and the format of sheets on disk;
+  RGBA), the wire format of rendered tiles and the format of sheets on disk; :func:`write_png`
+  writes one atomically;
+* :func:`composite` – RGBA over an opaque colour, in exact integer arithmetic;
 * :func:`contact_sheet` – tiles laid out in a grid, each numbered with the bitmap font of
-  :mod:`workbench.bitmap_font`, failed tiles marked;
+  :mod:`workbench.bitmap_font`, failed tiles marked; optionally rank badges, favourite stars,
+  notes ("no surface") and a title line;
 * :func:`render_equations_sheet` / :func:`render_equation_file` – voxelise, render and tile a
   whole file through an :class:`~workbench.executor.Executor`.
 
@@ -38,6 +42,8 @@ from .bitmap_font import draw_text, text_size
 __all__ = [
     "encode_png",
     "decode_png",
+    "write_png",
+    "composite",
     "contact_sheet",
     "tile_label_scale",
     "SheetResult",
@@ -55,6 +61,14 @@ _CHANNELS = {v: k for k, v in _COLOR_TYPES.items()}
 SHEET_BACKGROUND = (24, 24, 28)
 #: Fill of a tile whose surface failed to render, RGB.
 ERROR_FILL = (90, 20, 24)
+#: Fill of a rank badge, and the colour of its number, RGB.
+BADGE_FILL = (230, 160, 20)
+BADGE_INK = (0, 0, 0)
+#: Fill of a favourite's star, RGB.
+STAR_FILL = (255, 215, 0)
+#: Colour of a tile's note ("no surface") and of the title, RGB.
+NOTE_INK = (170, 170, 182)
+TITLE_INK = (230, 230, 230)
 
 
 # =============================================================================================
@@ -185,6 +199,16 @@ def decode_png(data: bytes) -> np.ndarray:
     return out.reshape(h, w, c)
 
 
+def write_png(path, image: np.ndarray) -> str:
+    """Write an (H, W[, C]) uint8 image as a PNG (:func:`encode_png`), atomically; returns the path."""
+    import os
+
+    from .atomic import atomic_write_bytes
+
+    atomic_write_bytes(path, encode_png(np.ascontiguousarray(image)))
+    return os.fspath(path)
+
+
 # =============================================================================================
 # Contact sheet
 # =============================================================================================
@@ -193,17 +217,92 @@ def tile_label_scale(tile_height: int) -> int:
     return max(1, int(tile_height) // 70)
 
 
-def _to_rgb(tile: np.ndarray, background) -> np.ndarray:
-    tile = np.asarray(tile)
+def composite(image: np.ndarray, background=SHEET_BACKGROUND) -> np.ndarray:
+    """An (H, W, 4) uint8 image over an opaque ``background`` colour → (H, W, 3) uint8.
+
+    Exact integer arithmetic (``round(c·α + b·(255 − α)) / 255``), so the same on every
+    machine; an (H, W, 3) image is returned as it is.
+    """
+    tile = np.asarray(image)
     if tile.ndim != 3 or tile.shape[2] not in (3, 4) or tile.dtype != np.uint8:
         raise ValueError(f"a tile must be (H, W, 3|4) uint8, got shape {tile.shape} dtype {tile.dtype}")
     if tile.shape[2] == 3:
         return tile
-    # Composite over the sheet's background in exact integer arithmetic (deterministic).
     rgb = tile[..., :3].astype(np.uint32)
     alpha = tile[..., 3:4].astype(np.uint32)
     bg = np.asarray(background, np.uint32)
     return ((rgb * alpha + bg * (255 - alpha) + 127) // 255).astype(np.uint8)
+
+
+def _grow(mask: np.ndarray, r: int) -> np.ndarray:
+    """``mask`` dilated by a (2r+1)² square."""
+    h, w = mask.shape
+    padded = np.pad(mask, r)
+    out = np.zeros_like(mask)
+    for dy in range(-r, r + 1):
+        for dx in range(-r, r + 1):
+            out |= padded[r + dy : r + dy + h, r + dx : r + dx + w]
+    return out
+
+
+def _paint(cell: np.ndarray, mask: np.ndarray, fill, outline=(0, 0, 0), width: int = 1) -> None:
+    """Fill ``mask`` of ``cell`` with ``fill`` and ring it with a ``width``-pixel outline."""
+    if outline is not None and width > 0:
+        cell[_grow(mask, width) & ~mask] = np.asarray(outline, np.uint8)
+    cell[mask] = np.asarray(fill, np.uint8)
+
+
+def _disc(shape, cy: float, cx: float, r: float) -> np.ndarray:
+    yy, xx = np.mgrid[: shape[0], : shape[1]]
+    return (yy + 0.5 - cy) ** 2 + (xx + 0.5 - cx) ** 2 <= r * r
+
+
+def _star(shape, cy: float, cx: float, r: float) -> np.ndarray:
+    """Pixels (by their centres) inside a five-pointed star of outer radius ``r``, point up."""
+    k = np.arange(10)
+    radius = np.where(k % 2 == 0, r, 0.42 * r)
+    angle = np.pi / 2 + k * np.pi / 5
+    px, py = cx + radius * np.cos(angle), cy - radius * np.sin(angle)
+    yy, xx = np.mgrid[: shape[0], : shape[1]] + 0.5
+    inside = np.zeros(shape, bool)
+    # Even-odd rule: count the polygon's edges crossed by a ray to the right of each pixel centre.
+    for i in range(10):
+        x0, y0, x1, y1 = px[i], py[i], px[i - 1], py[i - 1]
+        if y0 == y1:
+            continue
+        crosses = (y0 > yy) != (y1 > yy)
+        x_at = x0 + (yy - y0) * (x1 - x0) / (y1 - y0)
+        inside ^= crosses & (xx < x_at)
+    return inside
+
+
+def _draw_badge(cell: np.ndarray, rank: int, scale: int) -> None:
+    """A filled circle with ``rank`` in it, top right of the cell."""
+    text = str(rank)
+    th, tw = text_size(text, scale)
+    r = max(th, tw) / 2 + scale
+    th_, tw_ = cell.shape[:2]
+    cy, cx = r + scale + 1, tw_ - r - scale - 1
+    _paint(cell, _disc((th_, tw_), cy, cx, r), BADGE_FILL, (0, 0, 0), max(1, scale // 2))
+    # text_size counts an outline ring of `scale` around the glyphs: centre the glyphs themselves.
+    draw_text(cell, text, (int(round(cy - th / 2)), int(round(cx - tw / 2)) + scale // 2), scale=scale,
+              color=BADGE_INK, outline=None)
+
+
+def _draw_star(cell: np.ndarray, scale: int) -> None:
+    """A five-pointed star, bottom left of the cell (a favourite)."""
+    h = cell.shape[0]
+    r = max(5.0 * scale, h / 14) + 1
+    _paint(cell, _star(cell.shape[:2], h - r - scale - 1, r + scale + 1, r), STAR_FILL, (0, 0, 0),
+           max(1, scale // 2))
+
+
+def _draw_centred(cell: np.ndarray, text: str, scale: int, color) -> None:
+    th, tw = cell.shape[:2]
+    while scale > 1 and text_size(text, scale)[1] > tw:
+        scale -= 1
+    lh, lw = text_size(text, scale)
+    draw_text(cell, text, ((th - lh) // 2, (tw - lw) // 2), scale=scale, color=color, outline=(0, 0, 0))
 
 
 def contact_sheet(
@@ -215,6 +314,10 @@ def contact_sheet(
     numbers: bool = True,
     first_number: int = 1,
     background=SHEET_BACKGROUND,
+    badges: dict[int, int] | None = None,
+    favourites=(),
+    notes: dict[int, str] | None = None,
+    title: str | None = None,
 ) -> np.ndarray:
     """Lay tiles out row by row in a grid, numbered from ``first_number``.
 
@@ -236,10 +339,27 @@ def contact_sheet(
         Number of the first tile (the paper numbers equations from 1).
     background : (3,) int
         RGB of the gaps and of transparent pixels.
+    badges : dict of int to int, optional
+        ``{tile index (0-based): rank}``: a numbered badge in the tile's top-right corner (the
+        ranking of a generation).
+    favourites : collection of int, optional
+        Tile indices marked with a star, bottom left.
+    notes : dict of int to str, optional
+        ``{tile index: text}`` written across the middle of the tile (``"no surface"``); on a
+        failed (``None``) tile it replaces ``ERR``.
+    title : str, optional
+        One line of text in a band above the grid.
 
     Returns
     -------
-    ndarray, shape (rows*H + (rows-1)*gap, cols*W + (cols-1)*gap, 3), uint8
+    ndarray, shape (T + rows*H + (rows-1)*gap, cols*W + (cols-1)*gap, 3), uint8
+        T is 0 without a title, else the title band's height (the text's plus ``2*gap``).
+
+    Notes
+    -----
+    Text is drawn with the bitmap font of :mod:`workbench.bitmap_font` (digits, upper-case
+    letters – lower case is drawn upper case – and some punctuation), so a sheet is the same
+    bytes on every machine.
     """
     n = len(tiles)
     first = next((t for t in tiles if t is not None), None)
@@ -260,28 +380,39 @@ def contact_sheet(
     gap = int(gap)
     if gap < 0:
         raise ValueError(f"gap must be >= 0, got {gap}")
-    H = rows * th + (rows - 1) * gap
+    scale = tile_label_scale(th)
+    top = text_size(title, scale)[0] + 2 * gap if title else 0
+    H = top + rows * th + (rows - 1) * gap
     W = cols * tw + (cols - 1) * gap
     sheet = np.empty((H, W, 3), np.uint8)
     sheet[...] = np.asarray(background, np.uint8)
-    scale = tile_label_scale(th)
+    badges, notes, favourites = badges or {}, notes or {}, set(favourites)
     for i, tile in enumerate(tiles):
         r, c = divmod(i, cols)
-        y, x = r * (th + gap), c * (tw + gap)
+        y, x = top + r * (th + gap), c * (tw + gap)
         cell = sheet[y : y + th, x : x + tw]
         if tile is None:
             cell[...] = np.asarray(ERROR_FILL, np.uint8)
-            lh, lw = text_size("ERR", scale)
-            draw_text(cell, "ERR", ((th - lh) // 2, (tw - lw) // 2), scale=scale,
-                      color=(255, 200, 200), outline=None)
+            if not notes.get(i):
+                lh, lw = text_size("ERR", scale)
+                draw_text(cell, "ERR", ((th - lh) // 2, (tw - lw) // 2), scale=scale,
+                          color=(255, 200, 200), outline=None)
         else:
             tile = np.asarray(tile)
             if tile.shape[:2] != (th, tw):
                 raise ValueError(f"tile {i + 1} is {tile.shape[1]}x{tile.shape[0]}, expected {tw}x{th}")
-            cell[...] = _to_rgb(tile, background)
+            cell[...] = composite(tile, background)
+        if notes.get(i):
+            _draw_centred(cell, notes[i], scale, NOTE_INK)
         if numbers:
             draw_text(cell, str(first_number + i), (scale, scale), scale=scale,
                       color=(255, 255, 255), outline=(0, 0, 0))
+        if i in badges:
+            _draw_badge(cell, badges[i], scale)
+        if i in favourites:
+            _draw_star(cell, scale)
+    if title:
+        draw_text(sheet, title, (gap, gap), scale=scale, color=TITLE_INK, outline=None)
     return sheet
 
 

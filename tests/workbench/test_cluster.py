@@ -227,3 +227,59 @@ def test_a_task_that_keeps_killing_workers_is_reported_not_fatal(cluster, local_
     rest = out[:1] + out[2:]
     assert _pngs(rest) == _pngs(local_tiles[:1] + local_tiles[2:])
     client.wait_for_workers(2, timeout=60)  # the nannies bring the workers back
+
+
+# ---------------------------------------------------------------------------------------------
+# The commands that render in bulk, on the cluster (issue 8 part 1: evolve and accuracy)
+# ---------------------------------------------------------------------------------------------
+def test_a_generation_on_the_cluster_is_the_local_one_and_voxelises_here_on_demand(cluster):
+    import numpy as np
+
+    from ga import X, Y, Z, const
+    from workbench.generation import render_generation, tile_note, voxelise_individual
+    from workbench.session import Individual
+
+    _, client = cluster
+    inds = [Individual(X * X + Y * Y + Z * Z - const("a1", r2)) for r2 in (100.0, -5.0, 400.0)]
+    seen = []
+    remote = render_generation(inds, grid=14, size=(30, 24), executor=DaskExecutor(client), progress=False,
+                               on_tile=lambda t: seen.append(t.index))
+    local = render_generation(inds, grid=14, size=(30, 24), workers=2, progress=False)
+    assert sorted(seen) == [0, 1, 2]
+    for r, l in zip(remote, local):
+        np.testing.assert_array_equal(r.rgba, l.rgba)
+        np.testing.assert_array_equal(r.hit_mask, l.hit_mask)
+        assert tile_note(r) == tile_note(l) and r.camera == l.camera
+    assert tile_note(remote[1]) == "no surface"
+    # No volume came back over the wire; the mesh view's is made here, the same samples.
+    assert remote[0].voxelised is None
+    np.testing.assert_array_equal(remote[0].volume.values, voxelise_individual(inds[0], 14).values)
+    assert remote[0].voxelised is remote[0].volume
+    # Re-rendering from turned cameras: workers voxelise again, the pixels still agree.
+    cams = [t.camera for t in local]
+    again = render_generation(inds, grid=14, cameras=cams, volumes=[t.volume for t in local],
+                              executor=DaskExecutor(client), progress=False)
+    for a, l in zip(again, local):
+        np.testing.assert_array_equal(a.rgba, l.rgba)
+
+
+def test_the_accuracy_study_on_the_cluster_gives_the_local_error_figures(cluster):
+    import math
+
+    from workbench import accuracy as acc
+
+    _, client = cluster
+    methods = acc.default_methods(levels=(3,), vtk=False)
+    kw = dict(grids=(8, 12), size=24, methods=methods, repeats=1, warmup=0, progress=False)
+    local = acc.run_accuracy(["sphere"], **kw)
+    remote = acc.run_accuracy(["sphere"], executor=DaskExecutor(client), **kw)
+    assert [(r["method"], r["grid"]) for r in remote] == [(r["method"], r["grid"]) for r in local]
+    assert len(local) == 1 + 2 * 2
+    timing = {"time_s", "time_min_s", "voxelise_s"}
+    for a, b in zip(local, remote):
+        for key in acc.COLUMNS:
+            if key in timing:  # the workers' own clocks; NaN (no voxelisation) where local has NaN
+                assert b[key] >= 0 or (math.isnan(a[key]) and math.isnan(b[key])), (key, a, b)
+            else:
+                assert a[key] == b[key] or (math.isnan(a[key]) and math.isnan(b[key])), (key, a, b)
+    assert all(r["time_s"] > 0 for r in remote)

@@ -330,3 +330,22 @@ def test_a_large_render_in_bands_is_the_single_render():
         band_cameras(dsr.Camera.fit(vol.bounds, 64, 50), 2)
     with pytest.raises(ValueError, match="bands"):
         band_cameras(cam, 51)
+
+
+def test_kernel_guard_serialises_only_the_unsafe_threading_layer(monkeypatch):
+    import contextlib
+
+    import numba
+
+    from workbench import executor
+
+    monkeypatch.setattr(numba, "threading_layer", lambda: "workqueue")
+    assert executor.kernel_guard() is executor._KERNEL_LOCK
+    monkeypatch.setattr(numba, "threading_layer", lambda: "omp")
+    assert isinstance(executor.kernel_guard(), contextlib.nullcontext)
+
+    def not_yet():
+        raise ValueError("Threading layer is not initialized.")
+
+    monkeypatch.setattr(numba, "threading_layer", not_yet)
+    assert executor.kernel_guard() is executor._KERNEL_LOCK

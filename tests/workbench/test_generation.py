@@ -1,4 +1,7 @@
-"""Rendering a generation: parallel = serial, tiles as they finish, contact sheets."""
+"""Rendering a generation: parallel = serial, tiles as they finish, contact sheets.
+
+The same generation on a Dask cluster is tested in ``test_cluster.py`` (one shared cluster).
+"""
 
 from __future__ import annotations
 
@@ -7,13 +10,16 @@ import pytest
 
 from ga import X, Y, Z, const
 from workbench.generation import (
+    GenerationSettings,
+    GenerationTask,
     composite,
-    contact_sheet,
     render_generation,
+    render_generation_task,
     tile_note,
     voxelise_individual,
     write_contact_sheet,
 )
+from workbench.render_sheet import contact_sheet, decode_png
 from workbench.session import Individual
 
 
@@ -62,38 +68,51 @@ def test_a_failing_surface_does_not_stop_the_generation(monkeypatch):
     assert not bad[0].rgba.any() and all(t.result is not None for t in tiles if not t.error)
 
 
-def test_contact_sheet_layout_numbers_and_badges(tmp_path):
+def test_contact_sheet_layout_numbers_badges_stars_notes_and_title(tmp_path):
     tiles = render_generation(_inds(), grid=16, size=40, progress=False)
     plain = contact_sheet([t.rgba for t in tiles], (2, 3), gap=2)
-    assert plain.shape == (2 * 40 + 3 * 2, 3 * 40 + 4 * 2, 3)
-    # Tile 1 sits at (2, 2); apart from its number (top left) it is the composited image.
-    tile1 = plain[2:42, 2:42]
-    np.testing.assert_array_equal(tile1[20:, 20:], composite(tiles[0].rgba)[20:, 20:])
+    assert plain.shape == (2 * 40 + 2, 3 * 40 + 2 * 2, 3)
+    # Tile 1 sits at (0, 0); apart from its number (top left) it is the composited image.
+    tile1 = plain[:40, :40]
+    np.testing.assert_array_equal(tile1[20:, 20:], composite(tiles[0].rgba, (24, 24, 28))[20:, 20:])
     assert np.abs(tile1[:12, :12].astype(int) - composite(tiles[0].rgba)[:12, :12]).max() > 100  # "1"
     badged = contact_sheet([t.rgba for t in tiles], (2, 3), badges={4: 1})
-    corner = (slice(44, 60), slice(2 + 42 + 24, 2 + 42 + 40))  # tile 5: row 1, col 1, top right
+    corner = (slice(42, 58), slice(42 + 24, 42 + 40))  # tile 5: row 1, col 1, top right
     assert np.abs(badged[corner].astype(int) - plain[corner]).max() > 100
     assert np.array_equal(badged[:42], plain[:42])  # the first row is untouched
-    with pytest.raises(ValueError):
-        contact_sheet([t.rgba for t in tiles], (1, 3))
-    path = write_contact_sheet(tmp_path / "s.png", tiles, title="generation 0")
-    assert open(path, "rb").read(4) == b"\x89PNG"
+    starred = contact_sheet([t.rgba for t in tiles], (2, 3), favourites=[0])
+    assert np.abs(starred[26:40, :14].astype(int) - plain[26:40, :14]).max() > 100  # bottom left
+    assert np.array_equal(starred[:, 42:], plain[:, 42:])
+    noted = contact_sheet([t.rgba for t in tiles], (2, 3), notes={2: "no surface"})
+    assert not np.array_equal(noted[15:25, 84:124], plain[15:25, 84:124])
+    assert np.array_equal(noted[:, :82], plain[:, :82])
+    titled = contact_sheet([t.rgba for t in tiles], (2, 3), title="generation 0")
+    assert titled.shape[0] > plain.shape[0] and np.array_equal(titled[-plain.shape[0]:], plain)
+    # More tiles than cells: rows are added.
+    assert contact_sheet([t.rgba for t in tiles], (1, 3)).shape == plain.shape
+    path = write_contact_sheet(tmp_path / "s.png", tiles, title="generation 0", badges={0: 1})
+    sheet = decode_png(open(path, "rb").read())
+    assert sheet.shape == titled.shape  # grid_shape(5) = 2 x 3
+    again = write_contact_sheet(tmp_path / "t.png", tiles, title="generation 0", badges={0: 1})
+    assert open(path, "rb").read() == open(again, "rb").read()
 
 
-def test_render_guard_serialises_only_the_unsafe_threading_layer(monkeypatch):
-    import contextlib
+def test_the_wire_form_of_a_tile_is_the_local_tile():
+    ind = _inds()[0]
+    task = GenerationTask.from_individual(ind, 3)
+    whole = render_generation_task(task, GenerationSettings(16, (40, 30)))
+    light = render_generation_task(task, GenerationSettings(16, (40, 30), png=True))
+    assert whole.index == light.index == 3 and whole.rgba.shape == (30, 40, 4)
+    np.testing.assert_array_equal(decode_png(light.rgba), whole.rgba)
+    np.testing.assert_array_equal(light.result.hit_mask, whole.result.hit_mask)
+    assert light.voxelised is None and light.camera == whole.camera
+    assert light.result.counters["hits"] == whole.result.counters["hits"] > 0
 
-    import numba
 
-    from workbench import generation
+def test_a_bad_equation_gives_a_blank_tile_that_says_why():
+    from workbench.executor import EquationTask
 
-    monkeypatch.setattr(numba, "threading_layer", lambda: "workqueue")
-    assert generation._render_guard() is generation._RENDER_LOCK
-    monkeypatch.setattr(numba, "threading_layer", lambda: "omp")
-    assert isinstance(generation._render_guard(), contextlib.nullcontext)
-
-    def not_yet():
-        raise ValueError("Threading layer is not initialized.")
-
-    monkeypatch.setattr(numba, "threading_layer", not_yet)
-    assert generation._render_guard() is generation._RENDER_LOCK
+    task = GenerationTask(0, EquationTask("xx*+", ()))
+    tile = render_generation_task(task, GenerationSettings(8, (20, 10)))
+    assert tile.rgba.shape == (10, 20, 4) and not tile.rgba.any()
+    assert "FormatError" in tile.error and tile_note(tile) == "render failed"

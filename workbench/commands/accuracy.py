@@ -4,6 +4,10 @@ Renders each surface with every method (DSR linear and exact, VTK contour, VTK v
 several sample distances, the analytic renderer) at each grid size, times them and measures
 their error against the voxel-free analytic ground truth; writes ``accuracy.csv``,
 ``accuracy.md`` and ``accuracy.png`` into DIR.  See :mod:`workbench.accuracy`.
+
+By default the measurements run one after the other in this process.  With ``--scheduler``
+(or ``$WORKBENCH_SCHEDULER``) each (surface, grid, method) measurement is a task on the Dask
+cluster and its times are those of the worker that ran it; the error figures are the same.
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ examples:
   workbench accuracy -o out/acc --surfaces torus --grids 20,40,60 --size 150 --repeats 5
   workbench accuracy -o out/acc --no-vtk                   DSR and analytic only
   workbench accuracy -o out/acc --replot                   redraw the figure from the CSV
+  workbench accuracy -o out/acc --scheduler tcp://scheduler-host:8786
+                                     measurements spread over a cluster (times: the workers')
 """
 
 
@@ -103,12 +109,6 @@ def run(args) -> int:
         return 0
     if args.warmup < 0:
         raise CliError("--warmup must be >= 0")
-    from workbench.executor import ENV_SCHEDULER
-
-    if (args.scheduler or os.environ.get(ENV_SCHEDULER, "")).strip().lower() not in ("", "local"):
-        # Every figure of the study is a time measured here; spreading it needs per-worker timing.
-        print("workbench accuracy: warning: a Dask scheduler is not used by the accuracy study yet; "
-              "measuring on this machine", file=sys.stderr)
     surfaces = args.surfaces or list(acc.default_surfaces())
     for name in surfaces:
         try:
@@ -120,8 +120,19 @@ def run(args) -> int:
 
         vtk.vtkObject.GlobalWarningDisplayOff()  # "bad X server connection" on headless machines
     methods = acc.default_methods(args.sample_distances, args.levels, vtk=not args.no_vtk)
-    rows = acc.run_accuracy(surfaces, args.grids, args.size, methods, repeats=args.repeats, warmup=args.warmup,
-                            progress=not args.quiet)
+    from workbench.executor import ENV_SCHEDULER, executor_from_args
+
+    # By default one measurement at a time in this process, so that no timing shares the cores.
+    # With a scheduler (or --workers N) every (surface, grid, method) is a task: its times are
+    # those of the worker that ran it.
+    named = (args.scheduler or os.environ.get(ENV_SCHEDULER, "")).strip().lower() not in ("", "local")
+    executor = executor_from_args(args) if named or args.workers is not None else None
+    try:
+        rows = acc.run_accuracy(surfaces, args.grids, args.size, methods, repeats=args.repeats,
+                                warmup=args.warmup, progress=not args.quiet, executor=executor)
+    finally:
+        if executor is not None:
+            executor.close()
     paths = acc.write_outputs(rows, args.output)
     for key in ("csv", "markdown", "figure"):
         print(paths[key])

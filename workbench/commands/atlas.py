@@ -37,7 +37,7 @@ output (DIR):
 examples:
   workbench atlas --from torus,heart --count 500 -o out/atlas
   workbench atlas --from sessions/mine --ranked --count 2000 -o out/atlas2 --size 100
-  workbench atlas --from gen3.txt --count 10000 -o out/big --scheduler tcp://10.0.0.5:8786
+  workbench atlas --from gen3.txt --count 10000 -o out/big --scheduler tcp://scheduler-host:8786
 """
 
 

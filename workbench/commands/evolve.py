@@ -123,20 +123,22 @@ def run(args) -> int:
             raise CliError(f"--window {args.window!r}: expected WIDTHxHEIGHT, e.g. 1000x800") from None
     if args.workers is not None and args.workers < 1:
         raise CliError(f"--workers must be >= 1, got {args.workers}")
-    from workbench.executor import ENV_SCHEDULER
-
-    if (args.scheduler or os.environ.get(ENV_SCHEDULER, "")).strip().lower() not in ("", "local"):
-        # The grid keeps every tile's volume for the mesh view, so it renders here for now.
-        print("workbench evolve: warning: a Dask scheduler is not used by the interactive grid yet; "
-              "rendering on this machine's threads", file=sys.stderr)
     session, resumed = open_session(args)  # a bad session file is reported even without a display
     need_display()
+    from workbench.executor import LocalExecutor, executor_from_args
+
+    # Local threads, or a Dask cluster (--scheduler / $WORKBENCH_SCHEDULER): the workers then
+    # send the tiles back as PNG and the mesh view voxelises a surface here when it is shown.
+    executor = executor_from_args(args)
+    where = "this machine" if isinstance(executor, LocalExecutor) else f"the Dask cluster at {executor.address}"
     print(f"evolve: {'resumed' if resumed else 'new'} session {session.directory} "
-          f"(generation {session.current_id} of {len(session.generations)})", file=sys.stderr)
+          f"(generation {session.current_id} of {len(session.generations)}); rendering on {where}",
+          file=sys.stderr)
     from workbench.gui import EvolveApp
 
-    app = EvolveApp(session, window_size=window, off_screen=bool(os.environ.get("WORKBENCH_EVOLVE_OFFSCREEN")),
-                    workers=args.workers)
-    app.show()
+    with executor:
+        app = EvolveApp(session, window_size=window,
+                        off_screen=bool(os.environ.get("WORKBENCH_EVOLVE_OFFSCREEN")), executor=executor)
+        app.show()
     print(f"evolve: session saved in {session.directory}", file=sys.stderr)
     return 0

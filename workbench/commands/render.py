@@ -21,7 +21,7 @@ examples:
   workbench render examples/data/paper_renderer.txt -o sheet.png
   workbench render gen3.txt -o gen3.png --size 150 --grid 40 --samples 4
   workbench render head.npy --iso 80 -o head.png --size 800x600 --shadows
-  workbench render gen3.txt -o gen3.png --scheduler tcp://10.0.0.5:8786
+  workbench render gen3.txt -o gen3.png --scheduler tcp://scheduler-host:8786
 
 The executor is local threads unless --scheduler (or WORKBENCH_SCHEDULER) names a Dask scheduler.
 """
