@@ -166,6 +166,134 @@ def block_masks_parallel(values, shift, bmin, bmax, iso, masks):
         _mask_layer(values, shift, bmin, bmax, iso, masks, c)
 
 
+@njit()
+def _cell_box_kernel(masks, shift, box):
+    """Exact box of the transverse cells from the occupancy bits (see :func:`cell_box`)."""
+    bmask = (1 << shift) - 1
+    nbx, nby, nbz = masks.shape
+    lo0 = lo1 = lo2 = np.int64(1) << 62
+    hi0 = hi1 = hi2 = -1
+    for c in range(nbz):
+        for b in range(nby):
+            for a in range(nbx):
+                m = masks[a, b, c]
+                if m == 0:
+                    continue
+                for bit in range(64):
+                    if (m >> np.int64(bit)) & 1:
+                        i = (a << shift) + (bit & bmask)
+                        j = (b << shift) + ((bit >> shift) & bmask)
+                        k = (c << shift) + ((bit >> (2 * shift)) & bmask)
+                        lo0 = min(lo0, i)
+                        lo1 = min(lo1, j)
+                        lo2 = min(lo2, k)
+                        hi0 = max(hi0, i)
+                        hi1 = max(hi1, j)
+                        hi2 = max(hi2, k)
+    if hi0 < 0:
+        return False
+    box[0] = lo0
+    box[1] = lo1
+    box[2] = lo2
+    box[3] = hi0 + 1
+    box[4] = hi1 + 1
+    box[5] = hi2 + 1
+    return True
+
+
+def cell_box(masks, block):
+    """Box of the transverse cells, in voxel coordinates ``(lo0, lo1, lo2, hi0, hi1, hi2)``
+    (int64; cell ``i`` spans voxels ``i`` and ``i + 1``), from the occupancy masks of
+    :func:`block_masks`; None if no bit is set."""
+    box = np.empty(6, dtype=np.int64)
+    if not _cell_box_kernel(masks, block.bit_length() - 1, box):
+        return None
+    return box
+
+
+@njit()
+def _clip(x, n):
+    return min(max(x, -2.0), n + 2.0)
+
+
+@njit()
+def row_spans(masks, shift, box, origin, spacing, cam, spans):
+    """Per image row, the columns ``[spans[r, 0], spans[r, 1])`` whose rays can meet an occupied
+    block (clipped to ``box``); ``spans`` (H, 2) int64 is filled, ``W`` is ``spans[0, 1]`` on
+    entry.  Returns False, leaving nothing bounded, when a corner of an occupied block is not in
+    front of a perspective eye (its projection is then unbounded).
+
+    A ray that hits the surface hits it in a transverse cell, inside an occupied block, so its
+    pixel lies in the projection of that block: the union of the blocks' projected bounding
+    rectangles (one pixel of margin for rounding and sub-pixel samples) bounds every pixel that
+    can see the surface.  The rows are the union per row, so holes between blocks on one row
+    are still cast (they cost little: their rays cross empty blocks in single steps).
+    """
+    H = spans.shape[0]
+    W = spans[0, 1]
+    for r in range(H):
+        spans[r, 0] = W
+        spans[r, 1] = 0
+    ex = cam[0]
+    ey = cam[1]
+    ez = cam[2]
+    rnorm = cam[6] * cam[6] + cam[7] * cam[7] + cam[8] * cam[8]
+    unorm = cam[9] * cam[9] + cam[10] * cam[10] + cam[11] * cam[11]
+    parallel = cam[12] != 0.0
+    nbx, nby, nbz = masks.shape
+    bs = 1 << shift
+    for c in range(nbz):
+        for b in range(nby):
+            for a in range(nbx):
+                if masks[a, b, c] == 0:
+                    continue
+                lo = (max(a * bs, box[0]), max(b * bs, box[1]), max(c * bs, box[2]))
+                hi = (min((a + 1) * bs, box[3]), min((b + 1) * bs, box[4]),
+                      min((c + 1) * bs, box[5]))
+                xmin = _INF
+                xmax = -_INF
+                ymin = _INF
+                ymax = -_INF
+                zmin = _INF
+                relmax = 1.0
+                for corner in range(8):
+                    px = origin[0] + (hi[0] if corner & 1 else lo[0]) * spacing[0] - ex
+                    py = origin[1] + (hi[1] if corner & 2 else lo[1]) * spacing[1] - ey
+                    pz = origin[2] + (hi[2] if corner & 4 else lo[2]) * spacing[2] - ez
+                    relmax = max(relmax, abs(px), abs(py), abs(pz))
+                    x = (px * cam[6] + py * cam[7] + pz * cam[8]) / rnorm
+                    y = (px * cam[9] + py * cam[10] + pz * cam[11]) / unorm
+                    if not parallel:
+                        z = px * cam[3] + py * cam[4] + pz * cam[5]
+                        zmin = min(zmin, z)
+                        if not z > 0.0:
+                            return False  # also NaN
+                        x /= z
+                        y /= z
+                    xmin = min(xmin, x)
+                    xmax = max(xmax, x)
+                    ymin = min(ymin, y)
+                    ymax = max(ymax, y)
+                # near or behind the eye: no bound (also keeps the division far from zero)
+                if not parallel and not zmin > 1e-6 * relmax:
+                    return False
+                if not (math.isfinite(xmin) and math.isfinite(xmax) and math.isfinite(ymin)
+                        and math.isfinite(ymax)):
+                    return False
+                # u = (col + ox) * 2/W - 1 and v = 1 - (row + oy) * 2/H, offsets in [0, 1)
+                # (clamped as floats first: a far-off corner must not overflow the int cast)
+                c0 = min(max(int(math.floor(_clip(0.5 * W * (xmin + 1.0), W))) - 1, 0), W)
+                c1 = min(max(int(math.ceil(_clip(0.5 * W * (xmax + 1.0), W))) + 1, 0), W)
+                r0 = min(max(int(math.floor(_clip(0.5 * H * (1.0 - ymax), H))) - 1, 0), H)
+                r1 = min(max(int(math.ceil(_clip(0.5 * H * (1.0 - ymin), H))) + 1, 0), H)
+                for r in range(r0, r1):
+                    if c0 < spans[r, 0]:
+                        spans[r, 0] = c0
+                    if c1 > spans[r, 1]:
+                        spans[r, 1] = c1
+    return True
+
+
 def block_masks(values, block, bmin, bmax, iso):
     """Per-block occupancy masks (int64, one bit per cell, ``block`` in {1, 2, 4})."""
     if block not in (1, 2, 4):
@@ -674,7 +802,7 @@ def _powi(x, n):
 @njit(parallel=True)
 def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam, offsets, weights, iso, exact,
                  lights, material, background, shadow_bias, want_rgba, want_normals,
-                 rows, rect, rgba, depth, normals, hit, counters):
+                 rows, spans, rgba, depth, normals, hit, counters):
     """Render every pixel; rows are handed out in the order ``rows`` (interleaved by the caller
     so that both threads get a share of the surface).
 
@@ -683,8 +811,8 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
     weights : (S,) colour weight of each sample; sample 0 gives depth / normal / mask.
     lights : (L, 8) kind, vector (direction the light travels, or position), rgb * intensity,
              casts_shadows.
-    rect : (4,) int64 ``row0, row1, col0, col1``: pixels outside it cannot see the surface's box
-           (the caller projected the box); they get the background without casting rays.
+    spans : (H, 2) int64, per row the columns ``[col0, col1)`` whose rays can meet an occupied
+            block (see :func:`row_spans`); the other pixels get the background without rays.
     material : (13,) ambient, diffuse, specular, exponent, colour (3), back colour (3),
                specular colour (3).
     """
@@ -731,6 +859,21 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
     shin = material[3]
     # Integral exponents (the usual case) by repeated squaring: a few multiplies instead of pow.
     shin_int = int(shin) if (shin == math.floor(shin) and shin <= 1024.0) else -1
+    # A pixel no ray is cast for: the weighted background of all its samples, in the order a
+    # pixel of missed rays sums them, so both give the same bytes.
+    sum_r = 0.0
+    sum_g = 0.0
+    sum_b = 0.0
+    sum_a = 0.0
+    for s in range(nsamp):
+        sum_r += weights[s] * background[0]
+        sum_g += weights[s] * background[1]
+        sum_b += weights[s] * background[2]
+        sum_a += weights[s] * background[3]
+    bg_r = np.uint8(min(max(sum_r, 0.0), 1.0) * 255.0 + 0.5)
+    bg_g = np.uint8(min(max(sum_g, 0.0), 1.0) * 255.0 + 0.5)
+    bg_b = np.uint8(min(max(sum_b, 0.0), 1.0) * 255.0 + 0.5)
+    bg_a = np.uint8(min(max(sum_a, 0.0), 1.0) * 255.0 + 0.5)
     for r in prange(H):
         row = rows[r]
         n_rays = 0
@@ -741,15 +884,17 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
         n_normals = 0
         n_spec = 0
         n_blocks = 0
-        row_out = row < rect[0] or row >= rect[1]
+        c0 = spans[row, 0]
+        c1 = spans[row, 1]
         for col in range(W):
             pix = row * W + col
             acc_r = 0.0
             acc_g = 0.0
             acc_b = 0.0
             acc_a = 0.0
-            if row_out or col < rect[2] or col >= rect[3]:
-                # Off the projected box: every sample misses (the same sums as a missed ray).
+            if col < c0 or col >= c1:
+                # Off the projected occupied blocks: every sample misses (the same sums as a
+                # missed ray, computed once above).
                 n_rays += nsamp
                 hit[row, col] = False
                 depth[row, col] = np.nan
@@ -758,16 +903,10 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
                     normals[row, col, 1] = np.nan
                     normals[row, col, 2] = np.nan
                 if want_rgba:
-                    for s in range(nsamp):
-                        wgt = weights[s]
-                        acc_r += wgt * background[0]
-                        acc_g += wgt * background[1]
-                        acc_b += wgt * background[2]
-                        acc_a += wgt * background[3]
-                    rgba[row, col, 0] = np.uint8(min(max(acc_r, 0.0), 1.0) * 255.0 + 0.5)
-                    rgba[row, col, 1] = np.uint8(min(max(acc_g, 0.0), 1.0) * 255.0 + 0.5)
-                    rgba[row, col, 2] = np.uint8(min(max(acc_b, 0.0), 1.0) * 255.0 + 0.5)
-                    rgba[row, col, 3] = np.uint8(min(max(acc_a, 0.0), 1.0) * 255.0 + 0.5)
+                    rgba[row, col, 0] = bg_r
+                    rgba[row, col, 1] = bg_g
+                    rgba[row, col, 2] = bg_b
+                    rgba[row, col, 3] = bg_a
                 continue
             for s in range(nsamp):
                 wgt = weights[s]

@@ -180,40 +180,8 @@ def _acceleration(values: np.ndarray, iso: float, block: int, minmax=None):
         raise ValueError(f"block size must be 1, 2 or 4, got {block}")
     bmin, bmax = _kernels.block_minmax(values, block) if minmax is None else minmax
     masks = _kernels.block_masks(values, block, bmin, bmax, iso)
-    box = _cell_box(masks, block)
+    box = _kernels.cell_box(masks, block)
     return masks, box
-
-
-def _cell_box(masks: np.ndarray, block: int):
-    """Exact box of the transverse cells, in voxel coordinates ``(lo0, lo1, lo2, hi0, hi1, hi2)``
-    (cell ``i`` spans voxels ``i`` and ``i + 1``), from the occupancy bits; None if no bit is set.
-    """
-    shift = block.bit_length() - 1
-    if not masks.any():
-        return None
-    box = np.empty(6, dtype=np.int64)
-    local = np.arange(block)
-    for axis in range(3):
-        # the bits of the cells at local position l along this axis, over the other two axes
-        others = np.meshgrid(local, local, indexing="ij")
-        lo = hi = None
-        for position in range(block):
-            coords = [None, None, None]
-            coords[axis] = np.full_like(others[0], position)
-            coords[(axis + 1) % 3], coords[(axis + 2) % 3] = others
-            bits = coords[0] | (coords[1] << shift) | (coords[2] << (2 * shift))
-            pattern = np.int64(0)
-            for b in bits.ravel():
-                pattern |= np.int64(1) << np.int64(b)
-            present = np.flatnonzero(np.any(masks & pattern, axis=tuple(a for a in range(3) if a != axis)))
-            if len(present):
-                first = present[0] * block + position
-                last = present[-1] * block + position
-                lo = first if lo is None else min(lo, first)
-                hi = last if hi is None else max(hi, last)
-        box[axis] = lo
-        box[3 + axis] = hi + 1
-    return box
 
 
 def _transverse_box(volume: Volume, iso: float):
@@ -222,34 +190,20 @@ def _transverse_box(volume: Volume, iso: float):
     return _volume_acceleration(volume, values, float(iso), BLOCK_SIZE)[1]
 
 
-def _pixel_rect(camera: Camera, volume: Volume, box, plane=None) -> np.ndarray:
-    """``(row0, row1, col0, col1)``: the pixels whose rays can meet the world box of ``box``
-    (voxel coordinates), from the projection of its 8 corners, with a pixel of margin.  The
-    whole image when a corner is not in front of the eye (the projection is then unbounded)."""
-    H, W = camera.height, camera.width
-    full = np.array([0, H, 0, W], dtype=np.int64)
-    lo = np.asarray(volume.origin) + np.asarray(box[:3]) * np.asarray(volume.spacing)
-    hi = np.asarray(volume.origin) + np.asarray(box[3:]) * np.asarray(volume.spacing)
-    corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T
-    eye, forward, half_right, half_up = camera.image_plane() if plane is None else plane
-    rel = corners - eye
-    x = rel @ half_right / float(half_right @ half_right)  # in units of the half-width
-    y = rel @ half_up / float(half_up @ half_up)
-    if not camera.parallel_projection:
-        z = rel @ forward
-        # near or behind the eye: no bound (also keeps the division far from zero)
-        if not np.all(z > 1e-6 * max(1.0, float(np.abs(rel).max()))):
-            return full
-        x, y = x / z, y / z
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
-        return full
-    # u = (col + ox) * 2/W - 1 and v = 1 - (row + oy) * 2/H with offsets ox, oy in [0, 1)
-    c0 = math.floor((x.min() + 1.0) * W / 2.0) - 1
-    c1 = math.ceil((x.max() + 1.0) * W / 2.0) + 1
-    r0 = math.floor((1.0 - y.max()) * H / 2.0) - 1
-    r1 = math.ceil((1.0 - y.min()) * H / 2.0) + 1
-    return np.array([min(max(r0, 0), H), min(max(r1, 0), H), min(max(c0, 0), W),
-                     min(max(c1, 0), W)], dtype=np.int64)
+def _row_spans(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int, W: int) -> np.ndarray:
+    """(H, 2) int64: per row the columns ``[col0, col1)`` whose rays can meet an occupied block
+    (the union of the blocks' projected rectangles, a pixel of margin); the whole image when a
+    block corner is not in front of the eye (the projection is then unbounded)."""
+    from . import _kernels
+
+    spans = np.empty((H, 2), dtype=np.int64)
+    spans[0, 1] = W
+    if not _kernels.row_spans(cand, BLOCK_SIZE.bit_length() - 1, box,
+                              np.asarray(volume.origin, np.float64),
+                              np.asarray(volume.spacing, np.float64), cam, spans):
+        spans[:, 0] = 0
+        spans[:, 1] = W
+    return spans
 
 
 def render(
@@ -419,8 +373,7 @@ def render(
             rgba[:] = np.floor(np.clip(background, 0, 1) * 255.0 + 0.5).astype(np.uint8)
         counts[:, 0] = W * weights.shape[0]
     else:
-        plane = camera.image_plane()
-        eye, forward, half_right, half_up = plane
+        eye, forward, half_right, half_up = camera.image_plane()
         cam = np.concatenate(
             [eye, forward, half_right, half_up, [1.0 if camera.parallel_projection else 0.0]]
         ).astype(np.float64)
@@ -445,7 +398,7 @@ def render(
                 cam, np.ascontiguousarray(offsets, np.float64), weights.astype(np.float64),
                 iso, method == "exact", _light_table(scene), _material_array(scene), background,
                 scene.shadow_bias * volume.min_spacing, want_rgba, want_normals,
-                rows, _pixel_rect(camera, volume, box, plane), rgba, depth, normals, hit, counts,
+                rows, _row_spans(volume, cand, box, cam, H, W), rgba, depth, normals, hit, counts,
             )
         finally:
             numba.set_num_threads(previous)
