@@ -283,3 +283,69 @@ def test_the_accuracy_study_on_the_cluster_gives_the_local_error_figures(cluster
             else:
                 assert a[key] == b[key] or (math.isnan(a[key]) and math.isnan(b[key])), (key, a, b)
     assert all(r["time_s"] > 0 for r in remote)
+
+
+def test_the_evolve_window_renders_on_the_cluster_and_meshes_here(cluster, tmp_path):
+    import numpy as np
+
+    from ga import X, Y, Z, const
+    from workbench.generation import render_generation
+    from workbench.gui import EvolveApp
+    from workbench.session import Session, SessionParams
+
+    _, client = cluster
+    eqs = [X * X + const("a2", 1.0 + 0.5 * k) * Y * Y + Z * Z - const("a1", 60.0 + 25.0 * k) for k in range(4)]
+    session = Session.from_equations(eqs, seed=5, directory=tmp_path,
+                                     params=SessionParams(population=4, grid=14, tile=50))
+    app = EvolveApp(session, window_size=(200, 100), off_screen=True, progress=False,
+                    executor=DaskExecutor(client))
+    try:
+        local = render_generation(session.current.individuals, grid=14, size=app.tile_size(), workers=2,
+                                  progress=False)
+        for remote, here in zip(app.tiles[0], local):
+            np.testing.assert_array_equal(remote.rgba, here.rgba)
+        assert all(t.voxelised is None for t in app.tiles[0])  # nothing voxelised here yet
+        image = app.screenshot()
+        for i in range(4):  # every tile's surface is drawn (a bright blob in the middle)
+            x, y = app.centre_of(i)
+            assert image[image.shape[0] - y, x].max() > 60, i
+        app.key("t")  # the mesh view needs the volumes: voxelised here, on demand
+        assert app.mode == "mesh" and all(a is not None for a in app._mesh_actors[:4])
+        assert all(t.voxelised is not None for t in app.tiles[0])
+    finally:
+        app.close()
+
+
+def test_workbench_accuracy_with_scheduler_writes_the_local_error_figures(cluster, tmp_path, capsys):
+    import math
+
+    from workbench import accuracy as acc
+    from workbench.cli import main
+
+    lc, _ = cluster
+    argv = ["accuracy", "--surfaces", "sphere", "--grids", "8,12", "--size", "20", "--repeats", "1",
+            "--warmup", "0", "--levels", "3", "--no-vtk", "--quiet"]
+    assert main(argv + ["-o", str(tmp_path / "local")]) == 0
+    assert main(argv + ["-o", str(tmp_path / "remote"), "--scheduler", lc.scheduler_address]) == 0
+    err = capsys.readouterr().err
+    assert "warning" not in err
+    local = acc.read_csv(tmp_path / "local" / "accuracy.csv")
+    remote = acc.read_csv(tmp_path / "remote" / "accuracy.csv")
+    assert len(local) == len(remote) == 5
+    for a, b in zip(local, remote):
+        for key in set(acc.COLUMNS) - {"time_s", "time_min_s", "voxelise_s"}:
+            assert a[key] == b[key] or (math.isnan(a[key]) and math.isnan(b[key])), key
+
+
+def test_workbench_evolve_with_scheduler_renders_on_the_cluster(cluster, tmp_path, capsys, monkeypatch):
+    from workbench.cli import main
+    from workbench.session import Session
+
+    lc, _ = cluster
+    monkeypatch.setenv("WORKBENCH_EVOLVE_OFFSCREEN", "1")  # the window renders and closes at once
+    argv = ["evolve", "--population", "4", "--grid", "12", "--tile", "40", "--window", "160x80",
+            "--session", str(tmp_path / "s"), "--scheduler", lc.scheduler_address]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert f"rendering on the Dask cluster at {lc.scheduler_address}" in err and "warning" not in err
+    assert len(Session.load(str(tmp_path / "s")).current) == 4

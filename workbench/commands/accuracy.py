@@ -15,6 +15,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ._types import positive_int
+
 _HELP = "time every renderer and measure its error against the analytic ground truth"
 
 _EPILOG = """\
@@ -58,16 +60,6 @@ def _names(text: str) -> list[str]:
     return names
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
 def register(subparsers) -> None:
     p = subparsers.add_parser("accuracy", help=_HELP, description=__doc__, epilog=_EPILOG,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -76,8 +68,8 @@ def register(subparsers) -> None:
                    help="library surfaces (default: torus,heart)")
     p.add_argument("--grids", type=_int_list, default=[20, 40, 60, 120, 240], metavar="N,N",
                    help="grid sizes (default: 20,40,60,120,240)")
-    p.add_argument("--size", type=_positive, default=200, metavar="PX", help="image width and height (default 200)")
-    p.add_argument("--repeats", type=_positive, default=3, help="timed calls per measurement, median reported (default 3)")
+    p.add_argument("--size", type=positive_int, default=200, metavar="PX", help="image width and height (default 200)")
+    p.add_argument("--repeats", type=positive_int, default=3, help="timed calls per measurement, median reported (default 3)")
     p.add_argument("--warmup", type=int, default=1, help="untimed calls first (default 1)")
     p.add_argument("--sample-distances", type=_float_list, default=[0.5, 0.25, 0.1], metavar="S,S",
                    help="VTK volume mapper steps in units of h (default 0.5,0.25,0.1)")

@@ -13,6 +13,8 @@ import argparse
 import os
 import sys
 
+from ._types import non_negative_int, positive_int
+
 _HELP = "breed N variants of some surfaces and render them into numbered contact sheets (resumable)"
 
 _DESCRIPTION = (
@@ -41,26 +43,6 @@ examples:
 """
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
-def _non_negative(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
-    return value
-
-
 def _probability(text: str) -> float:
     try:
         value = float(text)
@@ -87,21 +69,21 @@ def register(subparsers) -> None:
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--from", dest="source", required=True, metavar="SESSION|FILE",
                    help="session directory, equation/breeder file, or library names (a,b,c)")
-    p.add_argument("--count", type=_positive, required=True, metavar="N", help="number of variants")
+    p.add_argument("--count", type=positive_int, required=True, metavar="N", help="number of variants")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory (created; resumed if it holds this atlas)")
-    p.add_argument("--seed", type=_non_negative, default=0, metavar="S", help="seed (default 0)")
-    p.add_argument("--size", type=_positive, default=200, metavar="PX", help="tile width and height (default 200)")
-    p.add_argument("--grid", type=_positive, default=40, metavar="G", help="voxels per axis (default 40)")
+    p.add_argument("--seed", type=non_negative_int, default=0, metavar="S", help="seed (default 0)")
+    p.add_argument("--size", type=positive_int, default=200, metavar="PX", help="tile width and height (default 200)")
+    p.add_argument("--grid", type=positive_int, default=40, metavar="G", help="voxels per axis (default 40)")
     p.add_argument("--sheet", type=_layout, default=(10, 10), metavar="RxC", help="tiles per sheet (default 10x10)")
     p.add_argument("--crossover", type=_probability, default=0.5, metavar="P",
                    help="share of crossovers; the rest are mutations (default 0.5)")
     p.add_argument("--method", choices=("linear", "exact"), default="linear", help="DSR accuracy mode (default linear)")
-    p.add_argument("--samples", type=_positive, default=1, metavar="N", help="samples per pixel (default 1)")
+    p.add_argument("--samples", type=positive_int, default=1, metavar="N", help="samples per pixel (default 1)")
     p.add_argument("--shadows", action="store_true", help="the key light casts shadows")
-    p.add_argument("--generation", type=_non_negative, default=None, metavar="G",
+    p.add_argument("--generation", type=non_negative_int, default=None, metavar="G",
                    help="session source: the generation to vary (default: the current one)")
     p.add_argument("--ranked", action="store_true", help="session source: only the ranked individuals")
-    p.add_argument("--limit", type=_positive, default=None, metavar="K",
+    p.add_argument("--limit", type=positive_int, default=None, metavar="K",
                    help="render at most K new tiles now (run again to continue)")
     from workbench.executor import add_executor_arguments  # light: numpy only
 

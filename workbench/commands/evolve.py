@@ -7,6 +7,8 @@ import os
 import sys
 import time
 
+from ._types import non_negative_int, positive_int
+
 _HELP = "breed surfaces interactively in a grid of DSR images (click to rank, n to breed)"
 
 _EPILOG = """\
@@ -27,32 +29,12 @@ examples:
 """
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {value}")
-    return value
-
-
 def register(subparsers) -> None:
     p = subparsers.add_parser("evolve", help=_HELP, description=_HELP + ".", epilog=_EPILOG,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--population", type=_positive, default=20, metavar="N",
+    p.add_argument("--population", type=positive_int, default=20, metavar="N",
                    help="surfaces per generation, up to 100 (default: 20, a 4x5 grid)")
-    p.add_argument("--seed", type=_seed, default=0, metavar="S", help="seed of all random choices (default: 0)")
+    p.add_argument("--seed", type=non_negative_int, default=0, metavar="S", help="seed of all random choices (default: 0)")
     p.add_argument("--session", metavar="DIR",
                    help="session directory: resumed if it holds a session, else created "
                         "(default: a new directory under ./sessions)")
@@ -61,8 +43,8 @@ def register(subparsers) -> None:
                         help="first generation from an equation-renderer or genetic-breeder file "
                              "(or a session.json)")
     source.add_argument("--random", action="store_true", help="first generation of random equations")
-    p.add_argument("--grid", type=_positive, default=40, metavar="G", help="voxels per axis (default: 40)")
-    p.add_argument("--tile", type=_positive, default=200, metavar="PX", help="tile size in pixels (default: 200)")
+    p.add_argument("--grid", type=positive_int, default=40, metavar="G", help="voxels per axis (default: 40)")
+    p.add_argument("--tile", type=positive_int, default=200, metavar="PX", help="tile size in pixels (default: 200)")
     p.add_argument("--window", metavar="WxH", help="window size in pixels (default: from the grid and tile)")
     from workbench.executor import add_executor_arguments  # light: numpy only
 

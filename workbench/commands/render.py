@@ -14,6 +14,8 @@ import argparse
 import os
 import sys
 
+from ._types import positive_int
+
 _HELP = "render every equation of an equation-renderer file (or a volume) to a PNG by DSR"
 
 _EPILOG = """\
@@ -53,16 +55,6 @@ def _grid(text: str) -> tuple[int, int, int]:
     return tuple(values)  # type: ignore[return-value]
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "render",
@@ -81,7 +73,7 @@ def register(subparsers) -> None:
     p.add_argument("--method", choices=("linear", "exact"), default="linear",
                    help="DSR accuracy mode: the paper's linear span test, or the exact trilinear root "
                         "(default: linear)")
-    p.add_argument("--samples", type=_positive_int, default=1, metavar="N", help="samples per pixel (default 1)")
+    p.add_argument("--samples", type=positive_int, default=1, metavar="N", help="samples per pixel (default 1)")
     p.add_argument("--shadows", action="store_true",
                    help="light by a key light above the viewer that casts shadows (instead of the headlight)")
     p.add_argument("--domain", type=float, nargs=6, default=None,
