@@ -440,6 +440,8 @@ def run_accuracy(
     finally:
         if own:
             executor.close()
+        with _VOLUMES_LOCK:  # this process's cache (a worker's lives as long as the worker)
+            _VOLUMES.clear()
     for task, row in zip(tasks, results):
         if isinstance(row, TaskError):
             where = f"{task.surface} {task.method.name}" + (f" at {task.grid}³" if task.grid else "")
