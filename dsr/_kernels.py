@@ -448,43 +448,6 @@ def _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw
 # Traversal
 # ------------------------------------------------------------------------------------------------
 @njit()
-def _enters_box(lo0, lo1, lo2, hi0, hi1, hi2, ox, oy, oz, dx, dy, dz):
-    """Whether the ray meets the box for some t >= 0 (scalars only: a cheap call).
-
-    Conservative twin of the slab test at the top of :func:`cast`, used to cull rays before
-    calling it (each call of ``cast`` reference-counts its array arguments)."""
-    t0 = 0.0
-    t1 = _INF
-    if dx != 0.0:
-        r = 1.0 / dx
-        ta = (lo0 - ox) * r
-        tb = (hi0 - ox) * r
-        t0 = max(t0, min(ta, tb))
-        t1 = min(t1, max(ta, tb))
-    elif ox < lo0 or ox > hi0:
-        return False
-    if dy != 0.0:
-        r = 1.0 / dy
-        ta = (lo1 - oy) * r
-        tb = (hi1 - oy) * r
-        t0 = max(t0, min(ta, tb))
-        t1 = min(t1, max(ta, tb))
-    elif oy < lo1 or oy > hi1:
-        return False
-    if dz != 0.0:
-        r = 1.0 / dz
-        ta = (lo2 - oz) * r
-        tb = (hi2 - oz) * r
-        t0 = max(t0, min(ta, tb))
-        t1 = min(t1, max(ta, tb))
-    elif oz < lo2 or oz > hi2:
-        return False
-    # A margin of a millionth of a cell (relative) keeps rays that touch the box on the cast
-    # side: only rays clearly outside are culled here.
-    return not (t0 > t1 + 1e-6 * (1.0 + abs(t1)))
-
-
-@njit()
 def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
          ox, oy, oz, dx, dy, dz, tlimit, iso, exact):
     """March one ray (index space) through the cells; return its first surface hit.
@@ -829,12 +792,6 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
     ihi0 = box[3]
     ihi1 = box[4]
     ihi2 = box[5]
-    flo0 = float(ilo0)
-    flo1 = float(ilo1)
-    flo2 = float(ilo2)
-    fhi0 = float(ihi0)
-    fhi1 = float(ihi1)
-    fhi2 = float(ihi2)
     ox0 = origin[0]
     oy0 = origin[1]
     oz0 = origin[2]
@@ -939,17 +896,14 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
                 idx = wdx * ihx
                 idy = wdy * ihy
                 idz = wdz * ihz
-                t = _INF
-                ci = -1
-                cj = -1
-                ck = -1
-                if _enters_box(flo0, flo1, flo2, fhi0, fhi1, fhi2, iox, ioy, ioz, idx, idy, idz):
-                    t, ci, cj, ck, nc, nt, nb = cast(
-                        flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
-                        iox, ioy, ioz, idx, idy, idz, _INF, iso, exact)
-                    n_cells += nc
-                    n_trans += nt
-                    n_blocks += nb
+                # Rays that miss the box leave cast at its slab test (the per-row spans have
+                # already culled most of them, so a separate pre-test would cost more).
+                t, ci, cj, ck, nc, nt, nb = cast(
+                    flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
+                    iox, ioy, ioz, idx, idy, idz, _INF, iso, exact)
+                n_cells += nc
+                n_trans += nt
+                n_blocks += nb
                 is_hit = t < _INF
                 if s == 0:
                     hit[row, col] = is_hit

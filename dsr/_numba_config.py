@@ -15,7 +15,19 @@ This module imports numba, so only the kernel modules import it (lazily, from ``
 
 from __future__ import annotations
 
-import numba
+import os
+
+# Threads of numba's OpenMP pool sleep between parallel regions instead of spinning.  A render
+# is one short parallel region; with the default (active) policy a spinning worker competes for
+# the core with whatever else runs on this 2-core machine (the GUI, a test worker, a second
+# render), and the region then waits for a whole scheduler tick (4 ms) before the descheduled
+# thread finishes its rows: measured on the torus 60³ → 500², 2 threads, other core busy,
+# 24 ms active against 12 ms passive; on an idle machine the two are the same (7.0 ms).
+# ``setdefault``: a user's own choice wins; it must be set before the OpenMP runtime starts,
+# i.e. before the first parallel kernel runs, which is after this import.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numba  # noqa: E402  (after the environment variable above)
 
 __all__ = ["JIT", "PARALLEL", "njit", "prange"]
 
