@@ -1,0 +1,80 @@
+"""Pixel culling by the per-row spans of the projected occupied blocks must change no pixel."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import dsr
+from dsr import _kernels, rendering
+
+from dsr_testing import random_volume, sphere_volume
+
+
+def _full_spans(volume, cand, box, cam, H, W):
+    spans = np.empty((H, 2), dtype=np.int64)
+    spans[:, 0] = 0
+    spans[:, 1] = W
+    return spans
+
+
+def _cameras(volume):
+    (x0, x1), (y0, y1), (z0, z1) = volume.bounds
+    centre = ((x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2)
+    yield dsr.Camera.fit(volume.bounds, 23, 17, direction=(1.0, -1.4, 0.9))
+    yield dsr.Camera.fit(volume.bounds, 19, 21, direction=(0.0, 0.0, -1.0), view_up=(0, 1, 0),
+                         parallel_projection=True)
+    # a tight view: the surface's blocks leave the frame (spans clipped at the image's edges)
+    yield dsr.Camera.fit(volume.bounds, 16, 16, direction=(-1.0, 0.3, 1.6), margin=0.4)
+    # eye inside the volume: block corners behind the eye, nothing can be bounded
+    yield dsr.Camera(position=centre, focal_point=(x1, y1, z1), width=15, height=13, view_angle=80.0)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_culling_changes_no_pixel(monkeypatch, seed):
+    vols = [random_volume(seed, shape=(9, 8, 10)), sphere_volume(16, radius=9.0 + seed)]
+    scene = dsr.Scene(samples=4 if seed % 2 else 1, seed=seed, background=(0.1, 0.2, 0.3, 0.4))
+    for vol in vols:
+        for cam in _cameras(vol):
+            for method in rendering.METHODS:
+                culled = dsr.render(vol, cam, scene, method=method)
+                with monkeypatch.context() as m:
+                    m.setattr(rendering, "_row_spans", _full_spans)
+                    full = dsr.render(vol, cam, scene, method=method)
+                assert culled.rgba.tobytes() == full.rgba.tobytes()
+                np.testing.assert_array_equal(culled.depth, full.depth)
+                np.testing.assert_array_equal(culled.normals, full.normals)
+                np.testing.assert_array_equal(culled.hit_mask, full.hit_mask)
+                for name in ("rays", "hits", "normals_evaluated", "cells_visited"):
+                    assert culled.counters[name] == full.counters[name]
+
+
+def test_row_spans_bound_the_hits_and_cull_most_of_a_small_ball():
+    vol = sphere_volume(40, radius=5.0)
+    cam = dsr.Camera.fit(vol.bounds, 64, 48)  # the whole grid in view, the ball is small
+    cand, box = rendering._volume_acceleration(vol, np.asfortranarray(vol.values), 0.0,
+                                               rendering.BLOCK_SIZE)
+    eye, forward, half_right, half_up = cam.image_plane()
+    camv = np.concatenate([eye, forward, half_right, half_up, [0.0]])
+    spans = rendering._row_spans(vol, cand, box, camv, cam.height, cam.width)
+    inside = np.zeros((cam.height, cam.width), dtype=bool)
+    for r, (c0, c1) in enumerate(spans):
+        inside[r, c0:max(c0, c1)] = True
+    hits = dsr.render(vol, cam, outputs="hit_mask").hit_mask
+    assert hits.any() and not (hits & ~inside).any()
+    assert inside.sum() < 0.25 * inside.size
+
+
+def test_row_spans_give_up_when_a_block_is_behind_the_eye():
+    vol = sphere_volume(20, radius=8.0)
+    cand, box = rendering._volume_acceleration(vol, np.asfortranarray(vol.values), 0.0,
+                                               rendering.BLOCK_SIZE)
+    cam = dsr.Camera(position=(0.0, 0.0, 0.0), focal_point=(1.0, 0.0, 0.0), width=8, height=6)
+    eye, forward, half_right, half_up = cam.image_plane()
+    camv = np.concatenate([eye, forward, half_right, half_up, [0.0]])
+    spans = np.empty((6, 2), dtype=np.int64)
+    spans[0, 1] = 8
+    assert not _kernels.row_spans(cand, 2, box, np.asarray(vol.origin, float),
+                                  np.asarray(vol.spacing, float), camv, spans)
+    full = rendering._row_spans(vol, cand, box, camv, 6, 8)
+    assert (full[:, 0] == 0).all() and (full[:, 1] == 8).all()
