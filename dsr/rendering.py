@@ -248,31 +248,39 @@ def render(
     ----
     Measured (``/tmp``-style micro-benchmarks; ``bench/render.py`` has the full table against
     VTK) on the torus of the paper (a = 12, b = 5) voxelised at 60³ over the default domain,
-    500×500, headlight, warm numba cache; one thread's CPU time, then wall time on two cores:
+    500×500, headlight, warm numba cache; one thread's CPU time (``time.thread_time``, best of
+    15, ``threads=1``); two threads on an idle machine take about 1/1.8 of it in wall time:
 
-    ==========================  ==============  ===========  ===================================
-    render                      CPU, 1 thread   wall, 2 thr  what it pays for
-    ==========================  ==============  ===========  ===================================
-    ``outputs="depth"``         8.4 ms          4.8 ms       rays, march, hit; no normals
-    plain (``linear``)          11.3 ms         6.6 ms       + 47k normals (48 voxel reads each)
-    ``specular=0``              10.7 ms         6.4 ms       no specular term per lit hit
-    one shadow-casting light    +25 %                        one shadow ray per lit hit
-    ``method="exact"``          17.5 ms (+55 %) 9.8 ms       cubic set-up per transverse cell
-    ``samples=4``               58 ms (5.2×)                 4 colour rays + the centre ray
-    ==========================  ==============  ===========  ===================================
+    ==========================  ==============  =============================================
+    render                      CPU, 1 thread   what it pays for
+    ==========================  ==============  =============================================
+    ``outputs="depth"``         8.5 ms          rays, march, hit; no normals
+    plain (``linear``)          11.2 ms         + 49k normals (48 voxel reads each), shading
+    ``specular=0``              10.6 ms         no specular term per lit hit
+    one shadow-casting light    +17 %           one shadow ray per lit hit
+    ``method="exact"``          17.8 ms (+59 %) cubic set-up per transverse cell
+    ``samples=4``               47 ms (4.2×)    4 colour rays + the centre ray
+    a new volume                +0.4 ms         block min/max, occupancy masks, box
+    ==========================  ==============  =============================================
 
-    (Wall times on an otherwise idle machine; with another process on the second core the
-    two-thread figures can be worse than the one-thread ones, see ``threads``.)
+    Where the 11.2 ms go (variants of the kernel with parts cut out): the pixel loop and its
+    output writes 1.0 ms; calling the march and its set-up (slab test, entry cell) for the 75k
+    rays that are cast 1.0 ms; the march itself 6.5 ms; normals and shading 2.7 ms; the Python
+    wrapper ~0.07 ms.
 
-    Lessons: the march, not the shading, is the cost – about 530k cell steps for 250k rays.
-    Three things keep it down: pixels off the projected box of the transverse cells get the
-    background without a ray, and rays that miss the box are culled before the march; empty
-    4³ blocks are crossed in one step; inside occupied blocks a cell costs one bit of the
-    block's 64-bit occupancy mask, so only transverse cells (about 190k here) read their eight
-    voxels.  ``exact`` costs about 40 ns per transverse cell it examines against 4 ns for the
+    Lessons: the march, not the shading, is the cost – about 505k cell steps and 175k
+    transverse-cell tests for 49k hits.  Three things keep it down: pixels whose rays cannot
+    meet an occupied block get the background without a ray (per image row, the union of the
+    blocks' projected rectangles: 75k of the 250k rays are cast here, against 138k for the
+    rectangle of the whole box); empty 4³ blocks are crossed in one step; inside occupied
+    blocks a cell costs one bit of the block's 64-bit occupancy mask, so only transverse cells
+    read their eight voxels.  Tried and dropped: skipping empty 2³ octants of occupied blocks
+    (5 % slower: the extra test costs more than the cell steps it saves) and numba-level
+    inlining of the march (5 % faster, twice the compile time).  ``exact`` costs about 40 ns
+    per transverse cell it examines against 4 ns for the
     span test (cubic coefficients, extrema – a square root and two divisions – and the
     refinement); a chord bound dismisses most cells the ray passes without crossing before the
-    extrema, so the extra is mostly spent in the cells that hold a hit: +55 % in all.  It buys
+    extrema, so the extra is mostly spent in the cells that hold a hit.  It buys
     hits on the trilinear surface itself and the double crossings ``linear`` misses (rare on
     smooth fields – a handful of pixels per image – common on noisy or bred fields with
     isolated voxels).  Per-volume data (block min/max; occupancy masks of the last iso value)
