@@ -22,7 +22,7 @@ OUTPUTS = ("rgba", "depth", "normals", "hit_mask")
 #: Accuracy modes of ``render(method=...)``.
 METHODS = ("linear", "exact")
 #: Renders of fewer rays than this run on one thread unless ``threads`` says otherwise.
-PARALLEL_MIN_RAYS = 1 << 17
+PARALLEL_MIN_RAYS = 1 << 15
 #: Edge, in cells, of the blocks that let empty space be crossed in one step: 4³ = 64 cells, one
 #: bit each in the block's int64 occupancy mask.
 BLOCK_SIZE = 4
@@ -307,9 +307,9 @@ def render(
         not asked for are ``None`` in the result and, where possible, not computed.
     threads : int, optional
         Threads for the rows of the image (at most numba's thread count).  By default all of
-        them for renders of at least ``PARALLEL_MIN_RAYS`` rays and one below: for small images
-        waking the pool costs more than it saves (a whole scheduler tick when another process
-        holds a core).  Pass 1 when rendering many images from several threads yourself.
+        them for renders of at least ``PARALLEL_MIN_RAYS`` rays (32768: 200×200 is parallel)
+        and one below, where waking the pool costs about what the second thread saves.  Pass 1
+        when rendering many images from several threads yourself.
 
     Returns
     -------
@@ -389,9 +389,11 @@ def render(
 
         available = numba.get_num_threads()
         if threads is None:
-            # Waking the pool costs up to a scheduler tick (4 ms) whenever another process holds
-            # the other core: below ~130k rays the second thread saves under a millisecond on an
-            # idle machine and costs several on a busy one.
+            # With the pool's threads sleeping between renders (OMP_WAIT_POLICY=PASSIVE, see
+            # _numba_config) a busy second core costs next to nothing: measured on 30 bred
+            # surfaces 40³ → 200², 2 threads 45 ms against 1 thread 73-84 ms on an idle machine,
+            # 76 ms against 73-84 ms with the other core busy.  (With spinning threads it cost a
+            # scheduler tick, 4 ms, per render.)  Below ~32k rays waking the pool is not worth it.
             nthreads = available if H * W * weights.shape[0] >= PARALLEL_MIN_RAYS else 1
         else:
             nthreads = min(threads, available)
