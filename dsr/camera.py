@@ -33,6 +33,14 @@ def _vec3(value, name: str) -> tuple[float, float, float]:
     return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
+def _cross(a, b) -> np.ndarray:
+    # np.cross's products and differences in its order (the same bits), without its ~15 µs of
+    # axis handling: every render builds its camera frame.
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 @dataclass(frozen=True)
 class Camera:
     """A camera as VTK defines one.
@@ -102,9 +110,9 @@ class Camera:
         """Orthonormal ``(forward, right, up)``: direction of projection, image right, image up."""
         forward = np.subtract(self.focal_point, self.position)
         forward = forward / np.linalg.norm(forward)
-        right = np.cross(forward, self.view_up)
+        right = _cross(forward, self.view_up)
         right /= np.linalg.norm(right)
-        up = np.cross(right, forward)
+        up = _cross(right, forward)
         up /= np.linalg.norm(up)
         return forward, right, up
 
