@@ -65,7 +65,15 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
         mode = os.stat(path).st_mode & 0o7777
     except FileNotFoundError:
         mode = None
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=directory)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=directory)
+    except OSError as exc:
+        # The error would name the temporary file, which the user never asked for: name the target.
+        if not os.path.isdir(directory):
+            reason = f"cannot write: directory {directory} does not exist"
+        else:
+            reason = f"cannot create a file in {directory} ({exc.strerror})"
+        raise type(exc)(exc.errno, reason, path) from None
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)

@@ -182,7 +182,7 @@ def breed(
     >>> for child in children:
     ...     print(child.lineage, "|", to_infix(child.expr))
     k1 (kept) | x*x + y*y + z*z - a1
-    m1 at node 11 (a1 100.0 -> 76.97867137638703) | x*x + y*y + z*z - a1
+    m1 at node 11 (a1 100 -> 76.9787) | x*x + y*y + z*z - a1
     c1,2 at node 9,2 | x*x + y*y + x*y - a1
     b1,2,0.25 | a1*(x*x + y*y + z*z - a2) + a3*(x*y - z)
     """

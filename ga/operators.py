@@ -302,7 +302,9 @@ def _mutate(expr, rng, index, spread, constants) -> tuple[Expr, int, str]:
                 if other.kind == "const" and other.name == node.name and not flags[i]:
                     nodes[i] = Node("const", node.name, value)
             child = Expr(nodes)
-        change = f"{node.name} {node.value!r} -> {value!r}"
+        # Six significant digits: the record is read by people (lineage pictures, logs); the
+        # exact value is in the child's tree.
+        change = f"{node.name} {node.value:.6g} -> {value:.6g}"
     elif kind == "neg":
         (operand,) = expr.children(index)
         child = expr.replace_subtree(index, expr.subtree(operand))

@@ -1,21 +1,25 @@
 """The ``workbench`` command line.
 
 Subcommands are discovered from :mod:`workbench.commands` (one module each).  Every expected
-failure – bad input files, bad arguments – is reported as one line on stderr with exit status 2,
-never a traceback.
+failure – bad input files, bad arguments, a path that cannot be read or written, running out of
+memory – is reported as one line on stderr with exit status 2, never a traceback
+(``WORKBENCH_TRACEBACK=1`` shows it anyway).  Anything else is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
+import os
 import pkgutil
+import re
 import sys
 
 from . import __version__
 from . import commands as _commands
 
-__all__ = ["main", "build_parser", "CliError"]
+__all__ = ["main", "build_parser", "CliError", "check_bounds"]
 
 
 class CliError(Exception):
@@ -37,11 +41,47 @@ examples:
   workbench demo                                     the whole workflow, headless
 
 Run `workbench COMMAND --help` for the options of one command.
+Exit status: 0 success, 1 a check failed (validate, stress), 2 bad input (one line on stderr;
+WORKBENCH_TRACEBACK=1 prints the traceback too), 130 interrupted.
 """
 
 
+def check_bounds(args, **bounds) -> None:
+    """Raise :class:`CliError` naming the first option of ``args`` outside its bounds.
+
+    ``bounds`` maps an attribute of ``args`` to ``(low, high)`` (``None``: unbounded), e.g.
+    ``check_bounds(args, count=(1, None), grid=(2, 2048))``; the message is
+    "--grid must be >= 2, got 1", so the user knows which option to change.
+    """
+    for name, (low, high) in bounds.items():
+        value = getattr(args, name)
+        if (low is not None and value < low) or (high is not None and value > high):
+            option = "--" + name.replace("_", "-")
+            if low is not None and high is not None:
+                rule = f"between {low} and {high}"
+            elif low is not None:
+                rule = f">= {low}"
+            else:
+                rule = f"<= {high}"
+            raise CliError(f"{option} must be {rule}, got {value}")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with every float spelling accepted as a negative number.
+
+    argparse takes ``-1e3``, ``-inf`` or ``-.5e-2`` after ``--iso`` or ``--domain`` for an
+    option (its pattern knows only ``-12`` and ``-1.5``) and fails with "expected one argument".
+    Subparsers inherit the class, so every command gets this.
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(
+            r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="workbench",
         description=_DESCRIPTION,
         epilog=_EPILOG,
@@ -58,13 +98,43 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split()) or type(exc).__name__
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        # "[Errno 2] No such file or directory: 'x'" -> "x: No such file or directory"
+        text = f"{os.fsdecode(exc.filename)}: {exc.strerror}"
+        if exc.filename2 is not None:
+            text += f" (and {os.fsdecode(exc.filename2)})"
+    elif isinstance(exc, MemoryError):
+        text = f"out of memory ({exc}); ask for a smaller image, grid or sample count" if str(exc) \
+            else "out of memory; ask for a smaller image, grid or sample count"
+    else:
+        text = str(exc)
+    return " ".join(text.split()) or type(exc).__name__
+
+
+#: OSErrors that are the user's or the machine's, not the program's: a path that is missing, a
+#: directory, unwritable, on a full or read-only disk.  Reported only when they name a file;
+#: an OSError about no file is a bug and keeps its traceback.
+_USER_ERRNOS = frozenset(
+    getattr(errno, name) for name in (
+        "ENOENT", "EEXIST", "EISDIR", "ENOTDIR", "EACCES", "EPERM", "EROFS", "ENOSPC", "EDQUOT",
+        "ENAMETOOLONG", "ELOOP", "EFBIG", "EMFILE", "ENFILE", "EBUSY", "ETXTBSY", "EIO",
+        "ENXIO", "ENODEV",
+    ) if hasattr(errno, name)
+)
+
+
+def _is_user_error(exc: BaseException) -> bool:
+    from ga.errors import FormatError  # light: ga is NumPy only
+
+    if isinstance(exc, (CliError, FormatError, MemoryError)):
+        return True
+    if isinstance(exc, (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError)):
+        return True  # kept wholesale (the CLI has always reported them), filename or not
+    return isinstance(exc, OSError) and exc.filename is not None and exc.errno in _USER_ERRNOS
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit status (0 ok, 1 check failed, 2 bad input)."""
-    from ga.errors import FormatError  # light: ga is NumPy only
-
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
@@ -72,7 +142,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         return int(args.func(args) or 0)
-    except (CliError, FormatError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+    except Exception as exc:
+        # WORKBENCH_TRACEBACK=1 shows the traceback of an expected failure too (debugging).
+        if not _is_user_error(exc) or os.environ.get("WORKBENCH_TRACEBACK"):
+            raise
         print(f"workbench {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -225,8 +225,11 @@ class Inspector:
                                           show_scalar_bar=False, name="surface", scalars=None)
         apply_camera(dsr.auto_camera(state.volume, state.iso, width=w, height=h), pl,
                      bounds=state.volume.bounds)
+        # font_size 8 is about 5.6 px a character: wrap to the window, or a small window (or a
+        # --screenshot of --size 300) cuts the equation off at its right edge.
+        self._columns = columns = max(16, int((w - 10) / 5.6))
         text = state.infix if len(state.infix) <= 400 else state.infix[:397] + "..."
-        text = _wrap(text, 100) + ("\n" + _wrap(state.constants_text, 100) if state.constants_text else "")
+        text = _wrap(text, columns) + ("\n" + _wrap(state.constants_text, columns) if state.constants_text else "")
         ink = "black" if np.mean(params.background) > 0.5 else "white"
         self.equation_text = pl.add_text(text, position="upper_left", font_size=8,
                                          name="equation", color=ink)
@@ -263,8 +266,10 @@ class Inspector:
 
     # -- events ------------------------------------------------------------------------------
     def _status(self) -> str:
-        return (f"view: {_VIEW_TITLES[self.state.view]}\n"
-                f"[{VIEW_KEY}] next view   [F2] STL  [F3] PLY  [F4] OBJ  [F5] VTP  [F6] volume VTI   [q] quit")
+        columns = getattr(self, "_columns", 1000)
+        return (_wrap(f"view: {_VIEW_TITLES[self.state.view]}", columns) + "\n"
+                + _wrap(f"[{VIEW_KEY}] next view   [F2] STL  [F3] PLY  [F4] OBJ  [F5] VTP  [F6] volume VTI   [q] quit",
+                        columns))
 
     def current_camera(self):
         from .vtk_bridge import camera_from_vtk
@@ -345,7 +350,11 @@ class Inspector:
 
 def _wrap(text: str, width: int) -> str:
     lines, line = [], ""
+    words = []
     for word in text.split(" "):
+        # A word wider than the line (a long product without spaces) is cut, not left to overflow.
+        words.extend(word[i:i + width] for i in range(0, max(len(word), 1), width))
+    for word in words:
         if line and len(line) + 1 + len(word) > width:
             lines.append(line)
             line = word

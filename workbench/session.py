@@ -32,6 +32,7 @@ Examples
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -499,6 +500,9 @@ class Session:
         path = os.fspath(path)
         if os.path.isdir(path):
             directory, path = path, os.path.join(path, SESSION_FILE)
+            if not os.path.exists(path):
+                raise FileNotFoundError(errno.ENOENT, f"not a session directory (it has no {SESSION_FILE})",
+                                        directory)
         else:
             directory = os.path.dirname(os.path.abspath(path))
         with open(path, "rb") as handle:

@@ -130,6 +130,8 @@ def resolve_source(source: str, *, grid=None, iso=None, index: int = 1) -> Sourc
     from .cli import CliError
     from .volume_io import is_volume_path, load_volume
 
+    if iso is not None and not math.isfinite(float(iso)):
+        raise CliError(f"--iso must be a finite number, got {iso}")
     path = Path(source)
     if path.exists():
         if is_volume_path(path):

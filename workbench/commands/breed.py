@@ -43,13 +43,27 @@ def _seed(text: str) -> int:
 
 
 def _ranking(text: str) -> list[int]:
+    parts = text.replace(" ", "").split(",")
+    if parts == [""]:
+        raise argparse.ArgumentTypeError("ranking is empty")
     try:
-        values = [int(p) for p in text.replace(" ", "").split(",") if p]
+        # No empty parts: "1,,2" is a typo (a number left out?), not the ranking 1,2.
+        values = [int(p) for p in parts]
     except ValueError:
         raise argparse.ArgumentTypeError(f"ranking must be equation numbers like 7,3,12, got {text!r}") from None
-    if not values:
-        raise argparse.ArgumentTypeError("ranking is empty")
     return values
+
+
+def _finite_float(text: str) -> float:
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
 
 
 def _positive_int(text: str) -> int:
@@ -68,15 +82,15 @@ def add_ranking_options(p) -> None:
 
     d = RankingParams()
     g = p.add_argument_group("ranking → description (see ga.ranking)")
-    g.add_argument("--mutation", type=float, default=d.mutation, metavar="SHARE",
+    g.add_argument("--mutation", type=_finite_float, default=d.mutation, metavar="SHARE",
                    help=f"share of mutations (default {d.mutation})")
-    g.add_argument("--crossover", type=float, default=d.crossover, metavar="SHARE",
+    g.add_argument("--crossover", type=_finite_float, default=d.crossover, metavar="SHARE",
                    help=f"share of crossovers (default {d.crossover})")
-    g.add_argument("--blend", type=float, default=d.blend, metavar="SHARE",
+    g.add_argument("--blend", type=_finite_float, default=d.blend, metavar="SHARE",
                    help=f"share of blends (default {d.blend})")
-    g.add_argument("--newcomer", type=float, default=d.newcomer, metavar="SHARE",
+    g.add_argument("--newcomer", type=_finite_float, default=d.newcomer, metavar="SHARE",
                    help=f"share of new random equations (default {d.newcomer})")
-    g.add_argument("--steepness", type=float, default=d.steepness, metavar="S",
+    g.add_argument("--steepness", type=_finite_float, default=d.steepness, metavar="S",
                    help=f"rank r weighs r^-S as a parent (default {d.steepness}; 0: all equal)")
     g.add_argument("--elites", type=int, default=d.elites, metavar="K",
                    help=f"keep the best K unchanged (default {d.elites})")
@@ -119,7 +133,7 @@ def register(subparsers) -> None:
                    help="build the description from this ranking (best first) instead")
     p.add_argument("--population", type=_positive_int, default=None, metavar="N",
                    help="children to breed with --rank (default: as many as equations in FILE)")
-    p.add_argument("--spread", type=float, default=0.5,
+    p.add_argument("--spread", type=_finite_float, default=0.5,
                    help="numbers mutate by up to ±100·SPREAD %% (default 0.5)")
     p.add_argument("--constants", choices=("leaf", "name"), default="leaf",
                    help="a mutated constant changes at the chosen leaf only, or at every use of its "
@@ -128,10 +142,10 @@ def register(subparsers) -> None:
     p.add_argument("--max-size", type=_positive_int, default=512, help="bloat limit on tree size (default 512)")
     p.add_argument("--grid", type=_positive_int, default=None, metavar="N",
                    help="grid line of the output (default: the input's, else 40)")
-    p.add_argument("--domain", type=float, nargs=6, default=None,
+    p.add_argument("--domain", type=_finite_float, nargs=6, default=None,
                    metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"),
                    help="box for newcomers and blends (default: the input's, else ±29.5)")
-    p.add_argument("--iso", type=float, default=0.0, help="iso-value tau (default 0)")
+    p.add_argument("--iso", type=_finite_float, default=0.0, help="iso-value tau (default 0)")
     p.add_argument("--simplify", action="store_true", help="fold constants and drop identities in the output")
     p.add_argument("--lineage", default=None, metavar="OUT.json", help="write every child's lineage as JSON")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
@@ -214,10 +228,14 @@ def run(args) -> int:
     from ga.ranking import describe_ranking
     from ga.simplification import simplify
     from workbench.atomic import atomic_write_text
-    from workbench.cli import CliError
+    from workbench.cli import CliError, check_bounds
 
     if (args.file is None) == (args.init is None):
         raise CliError("give either FILE or --init library|random")
+    # Checked here, not by argparse, so that the message names the option (not the input file).
+    check_bounds(args, spread=(0, None))
+    if args.grid is not None:
+        check_bounds(args, grid=(2, 4096))
     seed = args.seed
     if seed is None:
         seed = int(np.random.SeedSequence().entropy % (2**63))

@@ -38,11 +38,10 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from workbench.cli import CliError
+    from workbench.cli import CliError, check_bounds
     from workbench.demo import has_display, run_demo
 
-    if args.generations < 0 or not 1 <= args.population <= 100 or args.seed < 0 or args.grid < 8:
-        raise CliError("need --generations >= 0, 1 <= --population <= 100, --seed >= 0, --grid >= 8")
+    check_bounds(args, generations=(0, None), population=(1, 100), seed=(0, None), grid=(8, None))
     interactive = has_display() if args.interactive is None else args.interactive
     if interactive and not has_display():
         raise CliError("--interactive: no display (DISPLAY is not set or cannot be opened)")

@@ -28,7 +28,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from workbench.cli import CliError
+    from workbench.cli import CliError, check_bounds
     from workbench.lineage import render_lineage
     from workbench.session import Session
 
@@ -39,8 +39,7 @@ def run(args) -> int:
     n = len(session.generations[gen])
     if not 1 <= args.index <= n:
         raise CliError(f"INDEX {args.index}: generation {gen} has surfaces 1 to {n}")
-    if args.depth < 0 or args.thumb < 16:
-        raise CliError("--depth must be >= 0 and --thumb >= 16")
+    check_bounds(args, depth=(0, None), thumb=(16, 1024))
     path = render_lineage(session, gen, args.index - 1, args.output, max_depth=args.depth, thumb=args.thumb)
     print(path)
     return 0

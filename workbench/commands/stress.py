@@ -127,10 +127,9 @@ def run(args) -> int:
     from ga.evaluate import compile_expr
     from ga.postfix import to_postfix
     from workbench.analytic import render_analytic
-    from workbench.cli import CliError
+    from workbench.cli import CliError, check_bounds
 
-    if args.count < 1 or args.grid < 2 or args.size < 1 or args.analytic_every < 0:
-        raise CliError("--count, --size must be >= 1, --grid >= 2, --analytic-every >= 0")
+    check_bounds(args, count=(1, None), grid=(2, None), size=(1, None), analytic_every=(0, None))
     rng = np.random.default_rng(args.seed)
     domain = dsr.DEFAULT_DOMAIN
     failures: list[tuple[int, str, str]] = []

@@ -1,0 +1,250 @@
+"""User acceptance: what a new user gets wrong gives one line on stderr and exit 2, no traceback.
+
+Each test is a mistake found by using the CLI: a path that cannot be written, a float argparse
+took for an option, a non-finite or out-of-range option value, a typo in a ranking, a directory
+that is not a session.  Most run ``main`` in-process (fast); one runs the real executable to see
+that nothing reaches stderr but the one line.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ga.atomic import atomic_write_text
+from workbench import cli
+from workbench.cli import CliError, check_bounds, main
+
+DATA = Path(__file__).resolve().parents[2] / "examples" / "data"
+BREEDER = str(DATA / "paper_breeder.txt")
+RENDERER = str(DATA / "paper_renderer.txt")
+
+
+def _error(capsys, argv) -> str:
+    """Run ``argv``, assert exit 2 and one error line; return that line."""
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith(f"workbench {argv[0]}: error: ")
+    assert "Traceback" not in err[0] and "Errno" not in err[0]
+    return err[0]
+
+
+def _argparse_error(capsys, argv) -> str:
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    return capsys.readouterr().err.strip().splitlines()[-1]
+
+
+# -- output paths ---------------------------------------------------------------------------
+def test_missing_output_directory_names_the_target_not_the_temp_file(tmp_path, capsys):
+    target = tmp_path / "no" / "such" / "gen1.txt"
+    line = _error(capsys, ["breed", BREEDER, "-o", str(target), "--seed", "1", "-q"])
+    assert str(target) in line and "does not exist" in line
+    assert ".tmp" not in line
+    assert not (tmp_path / "no").exists()
+
+
+def test_output_in_a_directory_that_refuses_files(tmp_path, capsys):
+    # /proc takes no new files (ENOENT even for root); a read-only directory does the same for
+    # ordinary users.  Either way: the target is named, no temporary name leaks.
+    line = _error(capsys, ["select", "--rank", "1", "--from", BREEDER, "-o", "/proc/x.txt", "-q",
+                           "--seed", "1"])
+    assert "/proc/x.txt: cannot create a file in /proc" in line
+
+
+def test_atomic_write_error_names_the_target(tmp_path):
+    target = tmp_path / "missing" / "a.txt"
+    with pytest.raises(FileNotFoundError) as info:
+        atomic_write_text(target, "x")
+    assert info.value.filename == str(target)
+    assert info.value.errno == errno.ENOENT
+    assert "does not exist" in info.value.strerror
+
+
+def test_oserror_with_a_filename_is_one_line(capsys, monkeypatch):
+    def boom(args):
+        raise OSError(errno.ENOSPC, "No space left on device", "/data/out.png")
+
+    monkeypatch.setattr(cli, "build_parser", _parser_running(boom))
+    line = _error(capsys, ["parse", "x"])
+    assert line.endswith("error: /data/out.png: No space left on device")
+
+
+def test_oserror_without_a_filename_is_a_bug_and_keeps_its_traceback(monkeypatch):
+    def boom(args):
+        raise OSError("socket went away")
+
+    monkeypatch.setattr(cli, "build_parser", _parser_running(boom))
+    with pytest.raises(OSError, match="socket went away"):
+        main(["parse", "x"])
+
+
+def test_other_exceptions_are_not_swallowed(monkeypatch):
+    def boom(args):
+        raise ValueError("a real bug")
+
+    monkeypatch.setattr(cli, "build_parser", _parser_running(boom))
+    with pytest.raises(ValueError, match="a real bug"):
+        main(["parse", "x"])
+
+
+def test_memory_error_is_one_line_with_a_hint(capsys, monkeypatch):
+    def boom(args):
+        raise MemoryError("Unable to allocate 37.3 GiB for an array")
+
+    monkeypatch.setattr(cli, "build_parser", _parser_running(boom))
+    line = _error(capsys, ["parse", "x"])
+    assert "out of memory" in line and "37.3 GiB" in line and "smaller" in line
+
+
+def test_workbench_traceback_shows_the_expected_failure_too(monkeypatch):
+    def boom(args):
+        raise CliError("expected")
+
+    monkeypatch.setattr(cli, "build_parser", _parser_running(boom))
+    monkeypatch.setenv("WORKBENCH_TRACEBACK", "1")
+    with pytest.raises(CliError):
+        main(["parse", "x"])
+
+
+def _parser_running(func):
+    original = cli.build_parser
+
+    def build():
+        parser = original()
+        parser.set_defaults(func=func)
+        # The subparser's own default wins over the parent's; replace it there.
+        for action in parser._subparsers._group_actions:
+            for sub in action.choices.values():
+                sub.set_defaults(func=func)
+        return parser
+
+    return build
+
+
+# -- numbers argparse took for options ---------------------------------------------------------
+@pytest.mark.parametrize("value", ["-1e3", "-2.5E-1", "-inf", "-.5", "-7"])
+def test_negative_floats_in_every_spelling_are_values(value):
+    args = cli.build_parser().parse_args(["render", RENDERER, "-o", "x.png", "--iso", value])
+    assert args.iso == float(value)
+
+
+def test_negative_exponent_domain_reaches_the_command(tmp_path, capsys):
+    out = tmp_path / "g.txt"
+    assert main(["breed", BREEDER, "-o", str(out), "--seed", "1", "-q",
+                 "--domain", "-3e1", "3e1", "-30", "30", "-30", "30", "--iso", "-1e-3"]) == 0
+    assert "-30.0 30.0" in out.read_text() or "-30 30" in out.read_text()
+
+
+# -- option values ------------------------------------------------------------------------------
+@pytest.mark.parametrize("option,value", [("--iso", "nan"), ("--iso", "inf"), ("--spread", "inf"),
+                                          ("--grid", "abc"), ("--domain", "nan")])
+def test_breed_rejects_bad_option_values_by_name(tmp_path, capsys, option, value):
+    values = [value] * (6 if option == "--domain" else 1)
+    line = _argparse_error(capsys, ["breed", BREEDER, "-o", str(tmp_path / "o.txt"), option, *values])
+    assert f"argument {option}:" in line and repr(value) in line
+    assert not (tmp_path / "o.txt").exists()
+
+
+@pytest.mark.parametrize("argv,expected", [(["--spread", "-1"], "--spread must be >= 0, got -1.0"),
+                                           (["--grid", "1"], "--grid must be between 2 and 4096, got 1")])
+def test_breed_range_errors_name_the_option_not_the_file(tmp_path, capsys, argv, expected):
+    line = _error(capsys, ["breed", BREEDER, "-o", str(tmp_path / "o.txt"), "--seed", "1", *argv])
+    assert line.endswith(expected) and "paper_breeder" not in line
+    assert not (tmp_path / "o.txt").exists()
+
+
+def test_ranking_with_an_empty_part_is_a_typo(tmp_path, capsys):
+    line = _argparse_error(capsys, ["select", "--rank", "1,,2", "--from", BREEDER,
+                                    "-o", str(tmp_path / "b.txt")])
+    assert "'1,,2'" in line
+    assert not (tmp_path / "b.txt").exists()
+
+
+@pytest.mark.parametrize("command", ["inspect", "validate"])
+def test_non_finite_iso_is_one_line(tmp_path, capsys, command):
+    argv = [command, "torus", "--iso", "nan", "--grid", "8"]
+    argv += ["--screenshot", str(tmp_path / "i.png")] if command == "inspect" else ["-o", str(tmp_path / "v")]
+    line = _error(capsys, argv)
+    assert "--iso must be a finite number, got nan" in line
+
+
+@pytest.mark.parametrize("argv,expected", [
+    (["stress", "--size", "0"], "--size must be >= 1, got 0"),
+    (["stress", "--grid", "1"], "--grid must be >= 2, got 1"),
+    (["demo", "--population", "101"], "--population must be between 1 and 100, got 101"),
+    (["demo", "--grid", "4"], "--grid must be >= 8, got 4"),
+])
+def test_range_errors_name_the_option(capsys, argv, expected, tmp_path):
+    if argv[0] == "demo":
+        argv = argv + ["-o", str(tmp_path / "d"), "--no-interactive"]
+    assert _error(capsys, argv).endswith(expected)
+
+
+def test_check_bounds():
+    class A:
+        count, size = 3, 0
+
+    check_bounds(A, count=(1, None))
+    with pytest.raises(CliError, match=r"^--size must be <= -1, got 0$"):
+        check_bounds(A, count=(1, 10), size=(None, -1))
+
+
+# -- sessions -----------------------------------------------------------------------------------
+def test_lineage_of_a_directory_without_a_session(tmp_path, capsys):
+    line = _error(capsys, ["lineage", str(tmp_path), "1", "-o", str(tmp_path / "l.png")])
+    assert line.endswith(f"{tmp_path}: not a session directory (it has no session.json)")
+
+
+def test_lineage_thumb_bound_is_named(tmp_path, capsys):
+    from ga.tree import X, Y, Z, const
+    from workbench.session import Session
+
+    # The bound is checked after the session is read; a one-surface session will do.
+    session = Session.from_equations([X * X + Y * Y + Z * Z - const("a1", 300.0)], seed=0)
+    session.save(tmp_path / "s")
+    line = _error(capsys, ["lineage", str(tmp_path / "s"), "1", "--thumb", "5", "-o", str(tmp_path / "l.png")])
+    assert line.endswith("--thumb must be between 16 and 1024, got 5")
+    assert not (tmp_path / "l.png").exists()
+
+
+# -- mutation records ---------------------------------------------------------------------------
+def test_constant_mutation_record_is_short():
+    import numpy as np
+
+    from ga.operators import _mutate
+    from ga.postfix import parse_postfix
+
+    tree = parse_postfix("xa1*", {"a1": 1.0 / 3.0})
+    for seed in range(20):
+        child, index, change = _mutate(tree, np.random.default_rng(seed), None, 0.5, "leaf")
+        if tree.nodes[index].kind == "const":
+            old, new = change.split(" ")[1], change.split(" ")[3]
+            assert old == "0.333333" and len(new) <= 12
+            assert float(new) == pytest.approx(child.nodes[index].value, rel=1e-5)
+            break
+    else:  # pragma: no cover
+        pytest.fail("no constant mutation in 20 seeds")
+
+
+# -- the real executable --------------------------------------------------------------------------
+def test_executable_prints_exactly_one_line(tmp_path):
+    exe = Path(sys.executable).with_name("workbench")
+    if not exe.exists():  # pragma: no cover
+        exe = None
+    argv = [str(exe)] if exe else [sys.executable, "-m", "workbench.cli"]
+    env = dict(os.environ)
+    env.pop("WORKBENCH_TRACEBACK", None)
+    proc = subprocess.run(argv + ["render", RENDERER, "-o", str(tmp_path / "a" / "b.png"), "-q"],
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "does not exist" in lines[0], proc.stderr
