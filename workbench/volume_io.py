@@ -26,6 +26,7 @@ an axis, non-finite spacing – raises :class:`ga.errors.FormatError` naming the
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 from tokenize import TokenError
 
@@ -89,6 +90,7 @@ def load_volume(path, *, array_name: str | None = None, origin=None, spacing=Non
         raise FormatError(
             f"unknown volume extension {ext!r}; expected one of {', '.join(VOLUME_EXTENSIONS)}", where
         )
+    _check_magic(path, ext)
     if ext == ".npy":
         values, file_origin, file_spacing = _read_npy(path)
     else:
@@ -105,6 +107,44 @@ def load_volume(path, *, array_name: str | None = None, origin=None, spacing=Non
         return Volume(values, origin=origin, spacing=spacing)
     except (ValueError, TypeError) as exc:
         raise FormatError(str(exc), where) from None
+
+
+#: First bytes of files people give by mistake, to say what a file is rather than how a reader
+#: choked on it ("pickled data", "XML not well-formed").
+_MAGIC = (
+    (b"\x89PNG\r\n\x1a\n", "a PNG image"), (b"\xff\xd8\xff", "a JPEG image"),
+    (b"GIF8", "a GIF image"), (b"%PDF", "a PDF document"), (b"PK\x03\x04", "a zip archive"),
+    (b"\x1f\x8b", "gzip-compressed data"), (b"\x93NUMPY", "a NumPy .npy array"),
+    (b"NRRD000", "a NRRD volume"), (b"# vtk DataFile", "a legacy VTK file"),
+)
+
+#: What each extension's file must start with (after leading whitespace for XML).
+_EXPECTED_MAGIC = {".npy": (b"\x93NUMPY",), ".vti": (b"<?xml", b"<VTKFile"), ".nii.gz": (b"\x1f\x8b",)}
+
+
+def _check_magic(path: Path, ext: str) -> None:
+    expected = _EXPECTED_MAGIC.get(ext)
+    if expected is None:
+        return
+    with open(path, "rb") as fh:
+        head = fh.read(64)
+    if ext == ".vti":
+        head = head.lstrip()
+    if not head or any(head.startswith(m) for m in expected):
+        return  # an empty file is left to the reader, which says "empty"
+    what = next((name for magic, name in _MAGIC if head.startswith(magic)), None)
+    if what is None:
+        what = "text" if _looks_like_text(head) else "binary data"
+        what = f"{what} beginning {head[:12]!r}"
+    raise FormatError(f"this is {what}, not a {ext} file", str(path), 1, 1)
+
+
+def _looks_like_text(head: bytes) -> bool:
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError:
+        return False
+    return b"\x00" not in head
 
 
 def _one_line(exc: BaseException) -> str:
@@ -364,7 +404,15 @@ def _read_vtk(path: Path, ext: str, array_name):
         with pv.VtkErrorCatcher(raise_errors=True, send_to_logging=False):
             reader.Update()
     except RuntimeError as exc:
-        first = " ".join(str(exc).split())[:300]
+        # Keep VTK's message, not its source location and object address ("ERROR: In
+        # vtkXMLParser.cxx, line 364 vtkXMLDataParser (0x5612...): "), which change run to run.
+        parts = re.split(r"(?:ERROR|Warning):\s*In\s+\S+,\s*line\s+\d+\s+\S+\s+\(0x[0-9a-fA-F]+\):\s*",
+                         " ".join(str(exc).split()))
+        # "Algorithm vtkX (0x..) returned failure for request: vtkInformation (0x..) ..." is a
+        # dump of the pipeline's state: noise to a user.
+        parts = [p.split(" Algorithm vtk")[0].strip() for p in parts if not p.strip().startswith("Algorithm vtk")]
+        first = "; ".join(dict.fromkeys(p for p in parts if p))
+        first = re.sub(r"\s*\(0x[0-9a-fA-F]+\)", "", first)[:300]
         raise FormatError(f"cannot read {ext} file: {first}", where) from None
     data = reader.GetOutputDataObject(0)
     if data is None or not isinstance(data, vtk.vtkImageData):

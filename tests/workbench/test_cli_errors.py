@@ -248,3 +248,38 @@ def test_executable_prints_exactly_one_line(tmp_path):
     assert proc.stdout == ""
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "does not exist" in lines[0], proc.stderr
+
+
+# -- volume files of the wrong kind ---------------------------------------------------------------
+PNG_BYTES = b"\x89PNG\r\n\x1a\n" + bytes(range(64))
+
+
+@pytest.mark.parametrize("name", ["img.npy", "img.vti", "img.nii.gz"])
+def test_a_png_named_as_a_volume_is_called_a_png(tmp_path, capsys, name):
+    path = tmp_path / name
+    path.write_bytes(PNG_BYTES)
+    line = _error(capsys, ["validate", str(path), "--iso", "0", "-o", str(tmp_path / "v")])
+    assert line.endswith(f"{path}:1:1: this is a PNG image, not a {name[3:]} file")
+
+
+def test_text_named_npy(tmp_path):
+    from ga.errors import FormatError
+    from workbench.volume_io import load_volume
+
+    path = tmp_path / "t.npy"
+    path.write_text("hello\n")
+    with pytest.raises(FormatError, match=r"this is text beginning b'hello\\n', not a \.npy file"):
+        load_volume(path)
+
+
+def test_vtk_reader_messages_lose_source_locations_and_addresses(tmp_path):
+    from ga.errors import FormatError
+    from workbench.volume_io import load_volume
+
+    path = tmp_path / "b.vti"
+    path.write_text("  <VTKFile broken")
+    with pytest.raises(FormatError) as info:
+        load_volume(path)
+    message = str(info.value)
+    assert "cannot read .vti file: Error parsing XML" in message
+    assert "0x" not in message and ".cxx" not in message
