@@ -283,3 +283,52 @@ def test_vtk_reader_messages_lose_source_locations_and_addresses(tmp_path):
     message = str(info.value)
     assert "cannot read .vti file: Error parsing XML" in message
     assert "0x" not in message and ".cxx" not in message
+
+
+def test_inspect_without_a_display_says_so_instead_of_returning_silently(monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    line = _error(capsys, ["inspect", "torus", "--grid", "8"])
+    assert "no display (DISPLAY is not set)" in line and "--screenshot" in line
+
+
+# -- stress: Ctrl-C and an unwritable --failures --------------------------------------------------
+def test_stress_ctrl_c_reports_the_trees_checked_and_writes_failures(tmp_path, capsys, monkeypatch):
+    from workbench.commands import stress
+
+    real = stress.breed_stream
+
+    def two_then_ctrl_c(rng, count):
+        stream = real(rng, count)
+        yield next(stream)
+        yield next(stream)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(stress, "breed_stream", two_then_ctrl_c)
+    out = tmp_path / "fails.txt"
+    assert main(["stress", "--count", "100", "--grid", "6", "--size", "8", "--quiet",
+                 "--analytic-every", "0", "--failures", str(out)]) == 130
+    captured = capsys.readouterr()
+    assert "stress: 2 trees (interrupted)" in captured.out
+    assert captured.err.strip().splitlines()[-1] == "workbench stress: interrupted"
+    assert "Traceback" not in captured.err
+    assert out.exists()  # the (here empty) list of failures was not lost
+
+
+def test_stress_refuses_an_unwritable_failures_path_before_it_starts(tmp_path, capsys, monkeypatch):
+    from workbench.commands import stress
+
+    def never(rng, count):  # pragma: no cover - must not be reached
+        raise AssertionError("stress started although --failures cannot be written")
+        yield
+
+    monkeypatch.setattr(stress, "breed_stream", never)
+    line = _error(capsys, ["stress", "--failures", str(tmp_path / "no" / "f.txt")])
+    assert line.endswith(f"directory {tmp_path / 'no'} does not exist")
+
+
+def test_stress_help_has_examples_and_no_rst_markup(capsys):
+    with pytest.raises(SystemExit):
+        main(["stress", "--help"])
+    text = capsys.readouterr().out
+    assert "examples:" in text and "workbench stress --count" in text and "``" not in text

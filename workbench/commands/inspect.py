@@ -48,6 +48,17 @@ def run(args) -> int:
     from workbench.inspect import VIEWS, Inspector, InspectState
     from workbench.validate import resolve_source
 
+    if args.screenshot is None:
+        import os
+
+        from workbench.cli import CliError
+        from workbench.demo import has_display
+
+        # Without a display VTK prints a warning, opens nothing and returns: a silent "success".
+        if not has_display():
+            where = os.environ.get("DISPLAY")
+            why = f"cannot open display {where}" if where else "DISPLAY is not set"
+            raise CliError(f"no display ({why}): --screenshot FILE renders one frame off-screen")
     source = resolve_source(args.source, grid=args.grid, iso=args.iso, index=args.index)
     state = InspectState(source, export_dir=args.export_dir)
     if args.screenshot is None:

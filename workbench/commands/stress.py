@@ -27,6 +27,16 @@ import time
 
 _HELP = "render thousands of random bred trees and check that nothing breaks"
 
+_EPILOG = """\
+Ctrl-C stops early: the trees checked so far are summarised (and their failures written to
+--failures FILE) before the exit status 130.
+
+examples:
+  workbench stress --count 1000                     a quick check (about 10 s)
+  workbench stress --seed 7 --failures fails.txt    10,000 trees; failing trees kept as test cases
+  workbench stress --count 200 --grid 32 --size 64 --analytic-every 0
+"""
+
 __all__ = ["breed_stream", "check_render", "register", "run"]
 
 
@@ -106,8 +116,8 @@ def check_render(res, camera, shape=None) -> list[str]:
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("stress", help=_HELP, description=__doc__,
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = subparsers.add_parser("stress", help=_HELP, description=__doc__.replace("``", ""),
+                              epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--count", type=int, default=10_000, help="trees to breed and render (default 10000)")
     p.add_argument("--seed", type=int, default=0, help="seed of the breeding (default 0)")
     p.add_argument("--grid", type=int, default=16, help="voxel grid n³ (default 16)")
@@ -130,15 +140,58 @@ def run(args) -> int:
     from workbench.cli import CliError, check_bounds
 
     check_bounds(args, count=(1, None), grid=(2, None), size=(1, None), analytic_every=(0, None))
+    if args.failures:
+        # Found out now, not after an hour of trees: the failures must have somewhere to go.
+        import os
+
+        directory = os.path.dirname(os.path.abspath(args.failures))
+        if os.path.isdir(args.failures):
+            raise CliError(f"--failures {args.failures} is a directory")
+        if not os.path.isdir(directory):
+            raise CliError(f"--failures {args.failures}: directory {directory} does not exist")
+        if not os.access(directory, os.W_OK):
+            raise CliError(f"--failures {args.failures}: directory {directory} is not writable")
     rng = np.random.default_rng(args.seed)
     domain = dsr.DEFAULT_DOMAIN
     failures: list[tuple[int, str, str]] = []
     stats = {"trees": 0, "with_surface": 0, "hit_pixels": 0, "analytic": 0, "unresolved_rays": 0,
              "max_nodes": 0, "linear_misses_exact_hits": 0}
     started = time.perf_counter()
+    interrupted = False
+    try:
+        _check_trees(args, rng, domain, failures, stats, tqdm, dsr, compile_expr, to_postfix, render_analytic)
+    except KeyboardInterrupt:
+        # Ctrl-C: the trees checked so far are still a result; report them, keep their failures.
+        interrupted = True
+        print(file=sys.stderr)
+    elapsed = max(time.perf_counter() - started, 1e-9)
+    if interrupted and stats["trees"] == 0:
+        raise KeyboardInterrupt
+    print(
+        f"stress: {stats['trees']} trees{' (interrupted)' if interrupted else ''} "
+        f"(seed {args.seed}, {args.grid}³ grid, {args.size}² image) in "
+        f"{elapsed:.1f} s ({stats['trees'] / elapsed:.0f} trees/s); {stats['with_surface']} with a surface "
+        f"({100.0 * stats['with_surface'] / stats['trees']:.0f} %), largest {stats['max_nodes']} nodes; "
+        f"exact found {stats['linear_misses_exact_hits']} pixels linear missed; "
+        f"analytic: {stats['analytic']} trees, {stats['unresolved_rays']} rays out of budget; "
+        f"failures: {len(failures)}"
+    )
+    for index, problem, text in failures[:20]:
+        print(f"  tree {index}: {problem}\n    {text}")
+    if args.failures:
+        from workbench.atomic import atomic_write_text
+
+        atomic_write_text(args.failures, "".join(f"# tree {i}: {p}\n{t}\n" for i, p, t in failures))
+    sys.stdout.flush()
+    if interrupted:
+        print("workbench stress: interrupted", file=sys.stderr)
+        return 130
+    return 1 if failures else 0
+
+
+def _check_trees(args, rng, domain, failures, stats, tqdm, dsr, compile_expr, to_postfix, render_analytic):
     for index, tree in enumerate(tqdm(breed_stream(rng, args.count), total=args.count, desc="stress",
                                       unit="tree", disable=args.quiet)):
-        stats["trees"] += 1
         stats["max_nodes"] = max(stats["max_nodes"], tree.size)
         try:
             volume = dsr.voxelise(compile_expr(tree), args.grid, domain)
@@ -168,23 +221,7 @@ def run(args) -> int:
                     failures.append((index, f"analytic: {problem}", _postfix(tree, to_postfix)))
         except Exception as exc:  # the point of the command: report, do not stop
             failures.append((index, f"{type(exc).__name__}: {exc}", _postfix(tree, to_postfix)))
-    elapsed = time.perf_counter() - started
-    print(
-        f"stress: {stats['trees']} trees (seed {args.seed}, {args.grid}³ grid, {args.size}² image) in "
-        f"{elapsed:.1f} s ({stats['trees'] / elapsed:.0f} trees/s); {stats['with_surface']} with a surface "
-        f"({100.0 * stats['with_surface'] / stats['trees']:.0f} %), largest {stats['max_nodes']} nodes; "
-        f"exact found {stats['linear_misses_exact_hits']} pixels linear missed; "
-        f"analytic: {stats['analytic']} trees, {stats['unresolved_rays']} rays out of budget; "
-        f"failures: {len(failures)}"
-    )
-    for index, problem, text in failures[:20]:
-        print(f"  tree {index}: {problem}\n    {text}")
-    if args.failures:
-        from workbench.atomic import atomic_write_text
-
-        atomic_write_text(args.failures, "".join(f"# tree {i}: {p}\n{t}\n" for i, p, t in failures))
-    sys.stdout.flush()
-    return 1 if failures else 0
+        stats["trees"] += 1  # counted once checked: Ctrl-C mid-tree does not count it
 
 
 def _full_scene():
