@@ -523,7 +523,20 @@ def parse_equation_text(data, path=None, *, constant_base: int | None = None) ->
     """
     reader = _Reader(data, path)
     base = _check_base(constant_base, RENDERER_CONSTANT_BASE)
-    grid, _, _ = reader.ints(3, "the voxel grid size 'nx ny nz'", 2, MAX_GRID)
+    try:
+        grid, _, _ = reader.ints(3, "the voxel grid size 'nx ny nz'", 2, MAX_GRID)
+    except FormatError as exc:
+        # One integer on the first line is how a genetic-breeder file starts: say so, since the
+        # user most likely gave the breeder's input where its output was wanted.
+        try:
+            kind = sniff_format(data, path)
+        except FormatError:
+            kind = None
+        if kind == "breeder":
+            raise FormatError("a genetic-breeder file (its first line is the number of equations); expected "
+                              "an equation-renderer file, which starts with the voxel grid size 'nx ny nz' "
+                              "(`workbench breed FILE -o NEXT` makes one)", exc.path, exc.line, 1) from None
+        raise
     domain = reader.maybe_domain()
     (rows, cols), number, _ = reader.ints(2, "the display layout 'rows columns'", 1, 100_000)
     cells = rows * cols

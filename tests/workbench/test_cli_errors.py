@@ -332,3 +332,18 @@ def test_stress_help_has_examples_and_no_rst_markup(capsys):
         main(["stress", "--help"])
     text = capsys.readouterr().out
     assert "examples:" in text and "workbench stress --count" in text and "``" not in text
+
+
+# -- a breeder file where an equation-renderer file is wanted -------------------------------------
+def test_breeder_file_given_to_render_is_named_as_such(tmp_path, capsys):
+    line = _error(capsys, ["render", BREEDER, "-o", str(tmp_path / "r.png"), "-q"])
+    assert f"{BREEDER}:1:1: a genetic-breeder file" in line and "workbench breed" in line
+    assert not (tmp_path / "r.png").exists()
+
+
+def test_other_bad_grid_lines_keep_their_message():
+    from ga.errors import FormatError
+    from ga.files import parse_equation_text
+
+    with pytest.raises(FormatError, match=r"^<string>:1:6: expected the voxel grid size .nx ny nz.: 3 integers, found 2$"):
+        parse_equation_text("20 20\n1 1\n")
