@@ -347,3 +347,12 @@ def test_other_bad_grid_lines_keep_their_message():
 
     with pytest.raises(FormatError, match=r"^<string>:1:6: expected the voxel grid size .nx ny nz.: 3 integers, found 2$"):
         parse_equation_text("20 20\n1 1\n")
+
+
+def test_inspect_screenshot_of_no_surface_says_why_it_is_empty(tmp_path, capsys):
+    out = tmp_path / "i.png"
+    assert main(["inspect", "torus", "--grid", "8", "--iso", "1e12", "--size", "64",
+                 "--screenshot", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "warning: no surface at iso 1e+12 in torus (values span [" in err
+    assert out.exists()

@@ -61,6 +61,17 @@ def run(args) -> int:
             raise CliError(f"no display ({why}): --screenshot FILE renders one frame off-screen")
     source = resolve_source(args.source, grid=args.grid, iso=args.iso, index=args.index)
     state = InspectState(source, export_dir=args.export_dir)
+    if not state.mesh.n_points:
+        import sys
+
+        import numpy as np
+
+        values = np.asarray(state.volume.values)
+        finite = values[np.isfinite(values)]
+        span = f"[{finite.min():.4g}, {finite.max():.4g}]" if finite.size else "no finite values"
+        # An empty picture with exit 0 looks like a bug; say why it is empty.
+        print(f"workbench inspect: warning: no surface at iso {state.iso:g} in {args.source} "
+              f"(values span {span}; try another --iso or a finer --grid)", file=sys.stderr)
     if args.screenshot is None:
         Inspector(state, window_size=args.size).show()
         return 0
