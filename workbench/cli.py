@@ -97,6 +97,39 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Argument names (``dest``) that are read, and files that are written, by some command.
+_INPUT_ARGS = ("file", "source", "session")
+_OUTPUT_ARGS = (("output", "-o"), ("screenshot", "--screenshot"), ("lineage", "--lineage"),
+                ("failures", "--failures"))
+
+
+def _check_overwrites(args) -> None:
+    """Refuse an output that would replace an input (or another output of the same run).
+
+    ``workbench render gen.txt -o gen.txt`` would otherwise replace the equations by a PNG, and
+    ``workbench lineage s 1 -o s/session.json`` a session by a picture: atomically, but for good.
+    """
+    inputs = {}
+    for name in _INPUT_ARGS:
+        value = getattr(args, name, None)
+        if isinstance(value, (str, os.PathLike)) and os.path.exists(value):
+            inputs[os.path.realpath(value)] = os.fspath(value)
+            if os.path.isdir(value):  # a session directory: its session.json is the input
+                inputs[os.path.realpath(os.path.join(value, "session.json"))] = os.fspath(value)
+    seen = {}
+    for name, option in _OUTPUT_ARGS:
+        value = getattr(args, name, None)
+        if not isinstance(value, (str, os.PathLike)) or os.path.isdir(value):
+            continue  # unset, or an output directory (validate, atlas, demo, accuracy)
+        real = os.path.realpath(value)
+        if real in inputs:
+            raise CliError(f"{option} {os.fspath(value)} would overwrite the input {inputs[real]}; "
+                           "choose another output file")
+        if real in seen:
+            raise CliError(f"{seen[real]} and {option} name the same file {os.fspath(value)}")
+        seen[real] = option
+
+
 def _one_line(exc: BaseException) -> str:
     if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
         # "[Errno 2] No such file or directory: 'x'" -> "x: No such file or directory"
@@ -141,6 +174,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
+        _check_overwrites(args)
         return int(args.func(args) or 0)
     except Exception as exc:
         # WORKBENCH_TRACEBACK=1 shows the traceback of an expected failure too (debugging).

@@ -356,3 +356,39 @@ def test_inspect_screenshot_of_no_surface_says_why_it_is_empty(tmp_path, capsys)
     err = capsys.readouterr().err
     assert "warning: no surface at iso 1e+12 in torus (values span [" in err
     assert out.exists()
+
+
+# -- outputs that would replace inputs ---------------------------------------------------------
+@pytest.mark.parametrize("argv", [
+    ["render", "{gen}", "-o", "{gen}", "-q"],
+    ["inspect", "{gen}", "--screenshot", "{gen}"],
+    ["breed", "{breeder}", "-o", "{breeder}", "--seed", "1", "-q"],
+    ["select", "--rank", "1", "--from", "{breeder}", "-o", "{dir}/./b.txt", "-q"],
+])
+def test_an_output_never_replaces_an_input(tmp_path, capsys, argv):
+    gen, breeder = tmp_path / "gen.txt", tmp_path / "b.txt"
+    gen.write_text(Path(RENDERER).read_text())
+    breeder.write_text(Path(BREEDER).read_text())
+    before = {p: p.read_bytes() for p in (gen, breeder)}
+    argv = [a.format(gen=gen, breeder=breeder, dir=tmp_path) for a in argv]
+    line = _error(capsys, argv)
+    assert "would overwrite the input" in line
+    assert {p: p.read_bytes() for p in (gen, breeder)} == before
+
+
+def test_lineage_png_never_replaces_the_session(tmp_path, capsys):
+    from ga.tree import X, Y, Z, const
+    from workbench.session import Session
+
+    Session.from_equations([X * X + Y * Y + Z * Z - const("a1", 300.0)], seed=0).save(tmp_path / "s")
+    before = (tmp_path / "s" / "session.json").read_bytes()
+    line = _error(capsys, ["lineage", str(tmp_path / "s"), "1", "-o", str(tmp_path / "s" / "session.json")])
+    assert "would overwrite the input" in line
+    assert (tmp_path / "s" / "session.json").read_bytes() == before
+
+
+def test_two_outputs_of_one_run_must_differ(tmp_path, capsys):
+    out = tmp_path / "x.txt"
+    line = _error(capsys, ["breed", BREEDER, "-o", str(out), "--lineage", str(out), "--seed", "1"])
+    assert line.endswith(f"-o and --lineage name the same file {out}")
+    assert not out.exists()
