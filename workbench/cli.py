@@ -36,9 +36,16 @@ General and Genetically Bred Implicit Surfaces": e.g. the unit sphere is
 
 _EPILOG = """\
 examples:
+  workbench demo -o /tmp/demo --no-interactive       the whole workflow, headless (start here)
   workbench parse examples/data/paper_renderer.txt   show each equation in infix and postfix
   workbench render FILE -o sheet.png                 render every equation of a file (DSR)
-  workbench demo                                     the whole workflow, headless
+  workbench validate torus -o out/torus              DSR against VTK, with a report
+
+the breeding loop of the paper (section 4), by hand:
+  workbench breed --init library --population 20 -o gen0.txt --seed 1
+  workbench render gen0.txt -o gen0.png              look, then rank the ones you like
+  workbench select --rank 7,3,12 --from gen0.txt -o breed0.txt --seed 1
+  workbench breed breed0.txt -o gen1.txt --seed 1    ... and again (or: workbench evolve)
 
 Run `workbench COMMAND --help` for the options of one command.
 Exit status: 0 success, 1 a check failed (validate, stress), 2 bad input (one line on stderr;
