@@ -213,8 +213,19 @@ class BreederFile:
 
 # -- reading: lines ---------------------------------------------------------------------------
 
+#: First bytes of files given by mistake for an equation file: named, rather than reported as
+#: "invalid UTF-8 byte 0x89".
+_NOT_EQUATIONS = (
+    (b"\xff\xfe", "UTF-16 text (save it as UTF-8)"), (b"\xfe\xff", "UTF-16 text (save it as UTF-8)"),
+    (b"\x89PNG\r\n\x1a\n", "a PNG image"), (b"\xff\xd8\xff", "a JPEG image"), (b"GIF8", "a GIF image"),
+    (b"%PDF", "a PDF document"), (b"PK\x03\x04", "a zip archive"), (b"\x1f\x8b", "gzip-compressed data"),
+    (b"\x93NUMPY", "a NumPy .npy array (a volume: workbench render/validate/inspect take it with --iso)"),
+    (b"NRRD000", "a NRRD volume"), (b"# vtk DataFile", "a legacy VTK file"),
+)
+
 
 def _decode(data, path: str) -> list[str]:
+    kind = None
     if isinstance(data, str):
         text = data
     else:
@@ -226,9 +237,13 @@ def _decode(data, path: str) -> list[str]:
                 1,
                 1,
             )
+        kind = next((what for magic, what in _NOT_EQUATIONS if data.startswith(magic)), None)
         try:
             text = data.decode("utf-8")
         except UnicodeDecodeError as exc:
+            if kind is not None:
+                raise FormatError(f"this is {kind}, not an equation file "
+                                  f"(invalid UTF-8 byte 0x{data[exc.start]:02x})", path, 1, 1) from None
             line = data.count(b"\n", 0, exc.start) + 1
             column = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
             raise FormatError(
@@ -241,6 +256,8 @@ def _decode(data, path: str) -> list[str]:
         raise FormatError(f"file is {len(text)} characters; at most {MAX_FILE_BYTES} expected", path, 1, 1)
     if text.startswith("\ufeff"):
         text = text[1:]
+    elif kind is not None:
+        raise FormatError(f"this is {kind}, not an equation file", path, 1, 1)
     lines = text.split("\n")
     for number, line in enumerate(lines, 1):
         if len(line) > MAX_LINE_CHARS:

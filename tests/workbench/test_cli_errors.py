@@ -392,3 +392,20 @@ def test_two_outputs_of_one_run_must_differ(tmp_path, capsys):
     line = _error(capsys, ["breed", BREEDER, "-o", str(out), "--lineage", str(out), "--seed", "1"])
     assert line.endswith(f"-o and --lineage name the same file {out}")
     assert not out.exists()
+
+
+# -- files of another kind given as equation files ----------------------------------------------
+@pytest.mark.parametrize("data,what", [
+    (PNG_BYTES, "a PNG image"),
+    ("60 60 60\n1 1\n0\nxx*\n".encode("utf-16"), "UTF-16 text (save it as UTF-8)"),
+    (b"\x93NUMPY\x01\x00", "a NumPy .npy array"),
+])
+@pytest.mark.parametrize("command", ["parse", "breed", "render"])
+def test_a_non_text_file_is_named_by_what_it_is(tmp_path, capsys, data, what, command):
+    path = tmp_path / "eq.txt"
+    path.write_bytes(data)
+    argv = {"parse": ["parse", str(path)],
+            "breed": ["breed", str(path), "-o", str(tmp_path / "o.txt"), "--seed", "1"],
+            "render": ["render", str(path), "-o", str(tmp_path / "o.png"), "-q"]}[command]
+    line = _error(capsys, argv)
+    assert f"{path}:1:1: this is {what}" in line and "not an equation file" in line
