@@ -781,7 +781,7 @@ def _powi(x, n):
 @njit(parallel=True)
 def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam, offsets, weights, iso, exact,
                  lights, material, background, shadow_bias, want_rgba, want_normals,
-                 rows, spans, rgba, depth, normals, hit, counters):
+                 rows, row0, spans, rgba, depth, normals, hit, counters):
     """Render every pixel; rows are handed out in the order ``rows`` (interleaved by the caller
     so that both threads get a share of the surface).
 
@@ -792,10 +792,13 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
              casts_shadows.
     spans : (H, 2) int64, per row the columns ``[col0, col1)`` whose rays can meet an occupied
             block (see :func:`row_spans`); the other pixels get the background without rays.
+            H is the whole image's height.
+    rows, row0 : the image rows to render (absolute), and the image row that row 0 of the output
+            arrays holds: a band of a large image is rendered into band-sized outputs.
     material : (13,) ambient, diffuse, specular, exponent, colour (3), back colour (3),
                specular colour (3).
     """
-    H = depth.shape[0]
+    H = spans.shape[0]  # the whole image; the outputs may hold only rows row0 onwards
     W = depth.shape[1]
     nx = values.shape[0]
     nxy = values.shape[0] * values.shape[1]
@@ -847,8 +850,9 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
     bg_g = np.uint8(min(max(sum_g, 0.0), 1.0) * 255.0 + 0.5)
     bg_b = np.uint8(min(max(sum_b, 0.0), 1.0) * 255.0 + 0.5)
     bg_a = np.uint8(min(max(sum_a, 0.0), 1.0) * 255.0 + 0.5)
-    for r in prange(H):
+    for r in prange(rows.shape[0]):
         row = rows[r]
+        orow = row - row0
         n_rays = 0
         n_cells = 0
         n_trans = 0
@@ -869,17 +873,17 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
                 # Off the projected occupied blocks: every sample misses (the same sums as a
                 # missed ray, computed once above).
                 n_rays += nsamp
-                hit[row, col] = False
-                depth[row, col] = np.nan
+                hit[orow, col] = False
+                depth[orow, col] = np.nan
                 if want_normals:
-                    normals[row, col, 0] = np.nan
-                    normals[row, col, 1] = np.nan
-                    normals[row, col, 2] = np.nan
+                    normals[orow, col, 0] = np.nan
+                    normals[orow, col, 1] = np.nan
+                    normals[orow, col, 2] = np.nan
                 if want_rgba:
-                    rgba[row, col, 0] = bg_r
-                    rgba[row, col, 1] = bg_g
-                    rgba[row, col, 2] = bg_b
-                    rgba[row, col, 3] = bg_a
+                    rgba[orow, col, 0] = bg_r
+                    rgba[orow, col, 1] = bg_g
+                    rgba[orow, col, 2] = bg_b
+                    rgba[orow, col, 3] = bg_a
                 continue
             for s in range(nsamp):
                 wgt = weights[s]
@@ -922,15 +926,15 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
                 n_blocks += nb
                 is_hit = t < _INF
                 if s == 0:
-                    hit[row, col] = is_hit
+                    hit[orow, col] = is_hit
                     if is_hit:
-                        depth[row, col] = t * (wdx * fx + wdy * fy + wdz * fz)
+                        depth[orow, col] = t * (wdx * fx + wdy * fy + wdz * fz)
                     else:
-                        depth[row, col] = np.nan
+                        depth[orow, col] = np.nan
                     if want_normals:
-                        normals[row, col, 0] = np.nan
-                        normals[row, col, 1] = np.nan
-                        normals[row, col, 2] = np.nan
+                        normals[orow, col, 0] = np.nan
+                        normals[orow, col, 1] = np.nan
+                        normals[orow, col, 2] = np.nan
                 if not is_hit:
                     acc_r += wgt * background[0]
                     acc_g += wgt * background[1]
@@ -966,9 +970,9 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
                     ny_ = -uy
                     nz_ = -uz
                 if want_normals and s == 0:
-                    normals[row, col, 0] = nx_
-                    normals[row, col, 1] = ny_
-                    normals[row, col, 2] = nz_
+                    normals[orow, col, 0] = nx_
+                    normals[orow, col, 1] = ny_
+                    normals[orow, col, 2] = nz_
                 if not (want_rgba and wgt > 0.0):
                     continue
                 # Two-sided shading: light the side facing the viewer; the far side of the
@@ -1058,15 +1062,15 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
                 acc_b += wgt * min(out_b, 1.0)
                 acc_a += wgt
             if want_rgba:
-                rgba[row, col, 0] = np.uint8(min(max(acc_r, 0.0), 1.0) * 255.0 + 0.5)
-                rgba[row, col, 1] = np.uint8(min(max(acc_g, 0.0), 1.0) * 255.0 + 0.5)
-                rgba[row, col, 2] = np.uint8(min(max(acc_b, 0.0), 1.0) * 255.0 + 0.5)
-                rgba[row, col, 3] = np.uint8(min(max(acc_a, 0.0), 1.0) * 255.0 + 0.5)
-        counters[row, C_RAYS] = n_rays
-        counters[row, C_CELLS] = n_cells
-        counters[row, C_TRANSVERSE] = n_trans
-        counters[row, C_HITS] = n_hits
-        counters[row, C_SHADOW] = n_shadow
-        counters[row, C_NORMALS] = n_normals
-        counters[row, C_SPECULAR] = n_spec
-        counters[row, C_BLOCKS] = n_blocks
+                rgba[orow, col, 0] = np.uint8(min(max(acc_r, 0.0), 1.0) * 255.0 + 0.5)
+                rgba[orow, col, 1] = np.uint8(min(max(acc_g, 0.0), 1.0) * 255.0 + 0.5)
+                rgba[orow, col, 2] = np.uint8(min(max(acc_b, 0.0), 1.0) * 255.0 + 0.5)
+                rgba[orow, col, 3] = np.uint8(min(max(acc_a, 0.0), 1.0) * 255.0 + 0.5)
+        counters[orow, C_RAYS] = n_rays
+        counters[orow, C_CELLS] = n_cells
+        counters[orow, C_TRANSVERSE] = n_trans
+        counters[orow, C_HITS] = n_hits
+        counters[orow, C_SHADOW] = n_shadow
+        counters[orow, C_NORMALS] = n_normals
+        counters[orow, C_SPECULAR] = n_spec
+        counters[orow, C_BLOCKS] = n_blocks

@@ -71,6 +71,8 @@ class RenderResult:
     method : str
     elapsed : float
         Wall time of the render in seconds (everything after the volume exists).
+    rows : (first, stop)
+        The rows of ``camera``'s image the arrays hold (the whole image unless a band was asked).
     """
 
     rgba: np.ndarray | None
@@ -82,12 +84,15 @@ class RenderResult:
     iso: float = 0.0
     method: str = "linear"
     elapsed: float = 0.0
+    rows: tuple[int, int] | None = None
 
     def world_points(self) -> np.ndarray:
         """World positions of the hits, (H, W, 3) float64, NaN where nothing was hit."""
         if self.depth is None or self.camera is None:
             raise ValueError("world_points needs the depth output")
         origins, directions = self.camera.rays()
+        if self.rows is not None:
+            origins, directions = origins[self.rows[0] : self.rows[1]], directions[self.rows[0] : self.rows[1]]
         forward = self.camera.frame()[0]
         t = self.depth.astype(np.float64) / (directions @ forward)
         return origins + t[..., None] * directions
@@ -130,6 +135,18 @@ def _material_array(scene: Scene) -> np.ndarray:
         [m.ambient, m.diffuse, m.specular, m.exponent, *m.colour, *m.back_colour, *m.specular_colour],
         dtype=np.float64,
     )
+
+
+def _row_band(rows, height: int) -> tuple[int, int]:
+    if rows is None:
+        return 0, height
+    try:
+        first, stop = (int(r) for r in rows)
+    except (TypeError, ValueError):
+        raise ValueError(f"rows must be (first, stop), got {rows!r}") from None
+    if not 0 <= first < stop <= height:
+        raise ValueError(f"rows must satisfy 0 <= first < stop <= {height}, got {rows!r}")
+    return first, stop
 
 
 def _interleaved_rows(height: int, nthreads: int) -> np.ndarray:
@@ -215,6 +232,7 @@ def render(
     method: str = "linear",
     outputs=None,
     threads: int | None = None,
+    rows: tuple[int, int] | None = None,
 ) -> RenderResult:
     """Direct Surface Rendering of the iso-surface ``f = iso`` of a volume (Jones, section 2).
 
@@ -310,6 +328,11 @@ def render(
         them for renders of at least ``PARALLEL_MIN_RAYS`` rays (32768: 200×200 is parallel)
         and one below, where waking the pool costs about what the second thread saves.  Pass 1
         when rendering many images from several threads yourself.
+    rows : (first, stop), optional
+        Render only the image rows ``first <= row < stop`` of ``camera``'s image: the result's
+        arrays then hold just that band, with exactly the pixels (and jitter pattern) of those
+        rows of the whole render – so bands rendered anywhere stitch into the whole image, for
+        any camera, perspective included.  Counters count the band's rays only.
 
     Returns
     -------
@@ -345,6 +368,7 @@ def render(
     want_normals = "normals" in outputs
     want_geometry = any(o in outputs for o in ("depth", "normals", "hit_mask"))
     H, W = camera.height, camera.width
+    first, stop = _row_band(rows, H)
 
     # Samples: sample 0 gives depth / normals / mask and must be the pixel centre; several
     # colour samples get a weightless centre ray in front when geometry is asked for.
@@ -365,11 +389,12 @@ def render(
 
     cand, box = _volume_acceleration(volume, values, iso, BLOCK_SIZE)
 
-    depth = np.empty((H, W), dtype=np.float32)
-    hit = np.empty((H, W), dtype=bool)
-    rgba = np.empty((H, W, 4), dtype=np.uint8) if want_rgba else np.empty((1, 1, 4), np.uint8)
-    normals = np.empty((H, W, 3), dtype=np.float32) if want_normals else np.empty((1, 1, 3), np.float32)
-    counts = np.zeros((H, len(_COUNTER_NAMES)), dtype=np.int64)
+    band = stop - first
+    depth = np.empty((band, W), dtype=np.float32)
+    hit = np.empty((band, W), dtype=bool)
+    rgba = np.empty((band, W, 4), dtype=np.uint8) if want_rgba else np.empty((1, 1, 4), np.uint8)
+    normals = np.empty((band, W, 3), dtype=np.float32) if want_normals else np.empty((1, 1, 3), np.float32)
+    counts = np.zeros((band, len(_COUNTER_NAMES)), dtype=np.int64)
     background = np.asarray(scene.background, dtype=np.float64)
 
     if box is None:
@@ -394,10 +419,10 @@ def render(
             # surfaces 40³ → 200², 2 threads 45 ms against 1 thread 73-84 ms on an idle machine,
             # 76 ms against 73-84 ms with the other core busy.  (With spinning threads it cost a
             # scheduler tick, 4 ms, per render.)  Below ~32k rays waking the pool is not worth it.
-            nthreads = available if H * W * weights.shape[0] >= PARALLEL_MIN_RAYS else 1
+            nthreads = available if band * W * weights.shape[0] >= PARALLEL_MIN_RAYS else 1
         else:
             nthreads = min(threads, available)
-        rows = _interleaved_rows(H, nthreads)
+        row_order = first + _interleaved_rows(band, nthreads)
         previous = numba.get_num_threads()
         numba.set_num_threads(nthreads)  # thread-local in numba: other threads are unaffected
         try:
@@ -408,7 +433,8 @@ def render(
                 cam, np.ascontiguousarray(offsets, np.float64), weights.astype(np.float64),
                 iso, method == "exact", _light_table(scene), _material_array(scene), background,
                 scene.shadow_bias * volume.min_spacing, want_rgba, want_normals,
-                rows, _row_spans(volume, cand, box, cam, H, W), rgba, depth, normals, hit, counts,
+                row_order, first, _row_spans(volume, cand, box, cam, H, W), rgba, depth, normals, hit,
+                counts,
             )
         finally:
             numba.set_num_threads(previous)
@@ -424,4 +450,5 @@ def render(
         iso=iso,
         method=method,
         elapsed=time.perf_counter() - started,
+        rows=(first, stop),
     )

@@ -107,7 +107,7 @@ __all__ = [
     "render_equation_task",
     "render_view_task",
     "render_volume_tile",
-    "band_cameras",
+    "row_bands",
     "fit_camera",
     "make_scene",
     "voxelise_task",
@@ -151,7 +151,7 @@ class RenderSettings:
     dtype : {"float32", "float64"}, default: "float32"
         Voxel storage type for equations.
     parallel_projection : bool, default: False
-        Orthographic camera (which :meth:`Executor.render_large` can split into bands).
+        Orthographic camera instead of a perspective one.
     """
 
     size: tuple[int, int] = (200, 200)
@@ -514,83 +514,70 @@ class Executor(abc.ABC):
 
 
     def render_large(self, volume, camera, settings: RenderSettings | None = None, *, bands: int = 8,
-                     progress=None) -> np.ndarray:
+                     progress=None, return_counters: bool = False):
         """Render one large image of a volume as horizontal bands on the workers, then stitch.
+
+        Every band is the same camera with ``dsr.render(..., rows=(first, stop))``: exactly those
+        rows of the whole render, jitter pattern included, for any camera (perspective or
+        parallel).  The volume travels once (:meth:`scatter`); each band comes back as PNG.
 
         Parameters
         ----------
         volume : dsr.Volume or a handle from :meth:`scatter`
             Sent to the workers once.
         camera : dsr.Camera
-            With ``parallel_projection`` (see :func:`band_cameras`).
+            The whole image's camera.
         settings : RenderSettings, optional
             Scene options (``samples``, ``shadows``, ``method``, ``iso``); ``size`` is ignored –
             the camera's is used.
         bands : int, default: 8
             Number of bands (at most the image height).
+        return_counters : bool, default: False
+            Also return the bands' ``dsr.render`` counters, summed.
 
         Returns
         -------
         ndarray, shape (camera.height, camera.width, 4), uint8
-            With one sample per pixel, the same pixels as a single ``dsr.render`` of ``camera``
-            (tested); with several, each band draws its own jitter pattern.
+            The same pixels as a single ``dsr.render`` of ``camera`` (tested); with
+            ``return_counters``, the tuple ``(image, counters)``.
 
         Raises
         ------
         RuntimeError
             If a band failed (the message names it).
         """
-        parts = band_cameras(camera, bands)
-        tiles = self.render_views(volume, [c for _, c in parts], settings, progress=progress)
-        for (row, _), tile in zip(parts, tiles):
+        handle = self.scatter(volume)
+        parts = row_bands(camera.height, bands)
+        tiles = self.run(render_band_task, parts, args=(handle, camera, settings or RenderSettings()),
+                         progress=progress)
+        for (first, _), tile in zip(parts, tiles):
             if isinstance(tile, TaskError):
-                raise RuntimeError(f"band at row {row} failed: {tile.message}")
-        return np.concatenate([t.rgba() for t in tiles], axis=0)
+                raise RuntimeError(f"band at row {first} failed: {tile.message}")
+        image = np.concatenate([t.rgba() for t in tiles], axis=0)
+        if not return_counters:
+            return image
+        counters: dict = {}
+        for tile in tiles:
+            for key, value in tile.counters.items():
+                counters[key] = value if key == "samples_per_pixel" else counters.get(key, 0) + value
+        return image, counters
 
 
-def band_cameras(camera, bands: int) -> list:
-    """Split a parallel-projection camera's image into horizontal bands, one camera each.
-
-    Band ``k`` covers rows ``[r_k, r_{k+1})`` of the full image; its camera is the full camera
-    moved along the image's up vector to the band's centre, with the band's height and a
-    proportionally smaller ``parallel_scale``, so that its pixel centres are exactly the full
-    image's (its rays are the same rays).
+def row_bands(height: int, bands: int) -> list[tuple[int, int]]:
+    """Split ``height`` image rows into ``bands`` nearly equal ``(first, stop)`` bands, top first.
 
     Parameters
     ----------
-    camera : dsr.Camera
-        Must use parallel projection: a band of a perspective image is an off-axis frustum,
-        which ``dsr.Camera`` (like a vtkCamera without a window centre) cannot express.
+    height : int
+        Rows of the whole image.
     bands : int
-        1 <= bands <= camera.height.
-
-    Returns
-    -------
-    list of (first_row, dsr.Camera)
+        1 <= bands <= height.
     """
-    from dataclasses import replace
-
-    if not camera.parallel_projection:
-        raise ValueError("only parallel-projection cameras can be split into bands: a band of a perspective "
-                         "image needs an off-axis camera, which dsr.Camera does not have")
     bands = int(bands)
-    if not 1 <= bands <= camera.height:
-        raise ValueError(f"bands must be between 1 and the image height {camera.height}, got {bands}")
-    H = camera.height
-    _, _, up = camera.frame()
-    edges = np.linspace(0, H, bands + 1).round().astype(int)
-    out = []
-    for r0, r1 in zip(edges[:-1], edges[1:]):
-        h = int(r1 - r0)
-        shift = (1.0 - (r0 + h / 2.0) * 2.0 / H) * camera.parallel_scale * up
-        out.append((int(r0), replace(
-            camera,
-            position=tuple(np.add(camera.position, shift)),
-            focal_point=tuple(np.add(camera.focal_point, shift)),
-            height=h,
-            parallel_scale=camera.parallel_scale * h / H,
-        )))
-    return out
+    if not 1 <= bands <= height:
+        raise ValueError(f"bands must be between 1 and the image height {height}, got {bands}")
+    edges = np.linspace(0, height, bands + 1).round().astype(int)
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 
 class LocalExecutor(Executor):
@@ -960,6 +947,21 @@ def render_equation_task(task: EquationTask, settings: RenderSettings) -> TileRe
     volume = voxelise_task(task, settings)
     t1 = time.perf_counter()
     return render_volume_tile(volume, settings, voxelise_seconds=t1 - t0)
+
+
+def render_band_task(rows, volume, camera, settings: RenderSettings) -> TileResult:
+    """The worker side of :meth:`Executor.render_large`: rows ``(first, stop)`` of one image."""
+    import dsr
+
+    from .render_sheet import encode_png
+
+    t0 = time.perf_counter()
+    with kernel_guard():
+        result = dsr.render(volume, camera, make_scene(settings), iso=settings.iso, method=settings.method,
+                            outputs=("rgba",), rows=tuple(rows))
+    counters = {k: int(v) for k, v in dict(result.counters).items()}
+    return TileResult(encode_png(result.rgba), camera.width, rows[1] - rows[0], counters, 0.0,
+                      time.perf_counter() - t0, _worker_id())
 
 
 def render_view_task(camera, volume, settings: RenderSettings) -> TileResult:

@@ -128,7 +128,7 @@ def test_a_large_render_in_bands_on_the_cluster_is_the_local_one(cluster):
 
     _, client = cluster
     vol = dsr.voxelise(lambda x, y, z: x * x + 2 * y * y + z * z - 150.0, 20)
-    cam = dsr.Camera.fit(dsr.transverse_bounds(vol, 0.0), 48, 40, parallel_projection=True)
+    cam = dsr.Camera.fit(dsr.transverse_bounds(vol, 0.0), 48, 40)  # perspective: bands of rows
     with LocalExecutor(1) as lx:
         local = lx.render_large(vol, cam, bands=1)
     remote = DaskExecutor(client).render_large(vol, cam, bands=5)

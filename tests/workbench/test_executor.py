@@ -313,23 +313,25 @@ def test_abandoning_a_batch_cancels_the_rest_and_the_executor_stays_usable():
         assert ex.run(square, [3]) == [9]
 
 
-def test_a_large_render_in_bands_is_the_single_render():
+@pytest.mark.parametrize("parallel", [True, False])
+def test_a_large_render_in_bands_is_the_single_render(parallel):
     import dsr
 
-    from workbench.executor import band_cameras, make_scene
+    from workbench.executor import make_scene, row_bands
 
     vol = dsr.voxelise(lambda x, y, z: x * x + 2 * y * y + z * z - 150.0 + 3 * np.sin(x / 3), 24)
-    cam = dsr.Camera.fit(dsr.transverse_bounds(vol, 0.0), 64, 50, parallel_projection=True)
-    settings = RenderSettings(shadows=True)
+    cam = dsr.Camera.fit(dsr.transverse_bounds(vol, 0.0), 64, 50, parallel_projection=parallel)
+    settings = RenderSettings(shadows=True, samples=4)
+    single = dsr.render(vol, cam, make_scene(settings), outputs=("rgba",))
     with LocalExecutor(2) as ex:
-        stitched = ex.render_large(vol, cam, settings, bands=7)
-    np.testing.assert_array_equal(stitched, dsr.render(vol, cam, make_scene(settings)).rgba)
-    rows = [r for r, _ in band_cameras(cam, 7)]
-    assert rows[0] == 0 and sum(c.height for _, c in band_cameras(cam, 7)) == 50 and len(set(rows)) == 7
-    with pytest.raises(ValueError, match="perspective"):
-        band_cameras(dsr.Camera.fit(vol.bounds, 64, 50), 2)
+        stitched, counters = ex.render_large(vol, cam, settings, bands=7, return_counters=True)
+    np.testing.assert_array_equal(stitched, single.rgba)
+    assert counters["rays"] == single.counters["rays"] and counters["samples_per_pixel"] == 4
+    bands = row_bands(50, 7)
+    assert bands[0][0] == 0 and bands[-1][1] == 50 and len(bands) == 7
+    assert all(a < b and b == c for (a, b), (c, _) in zip(bands, bands[1:]))
     with pytest.raises(ValueError, match="bands"):
-        band_cameras(cam, 51)
+        row_bands(50, 51)
 
 
 def test_kernel_guard_serialises_only_the_unsafe_threading_layer(monkeypatch):

@@ -149,20 +149,18 @@ def run(args) -> int:
     total = 1 if volume_mode else len(jobs)
     with executor, tqdm(total=total, file=sys.stderr, unit="surface" if not volume_mode else "image",
                         desc="render", disable=args.quiet, leave=False) as bar:
-        if volume_mode and settings.parallel_projection:
-            # One large image as bands, so that every worker shares it.
+        if volume_mode:
+            # One large image as bands of rows, so that every worker shares it.
             camera = fit_camera(volume, settings)
             bands = min(camera.height, 4 * getattr(executor, "max_workers", 4))
             bar.unit = "band"
             bar.reset(total=bands)
             try:
-                image = executor.render_large(volume, camera, settings, bands=bands, progress=bar)
+                image, counters = executor.render_large(volume, camera, settings, bands=bands, progress=bar,
+                                                        return_counters=True)
             except RuntimeError as exc:
                 raise CliError(f"{args.file}: {exc}") from None
             results = []
-        elif volume_mode:
-            camera = fit_camera(volume, settings)
-            results = executor.render_views(volume, [camera], settings, progress=bar)
         else:
             sheet = render_equations_sheet(jobs, settings, eqfile.layout, executor=executor, progress=bar,
                                            numbers=args.numbers)
@@ -171,13 +169,10 @@ def run(args) -> int:
     errors = [r for r in results if isinstance(r, TaskError)]
     for err in errors:
         print(f"workbench render: {err}", file=sys.stderr)
-    if volume_mode and not settings.parallel_projection:
-        if errors:
-            raise CliError(f"{args.file}: {errors[0].message}")
-        image = results[0].rgba()
-        if results[0].hits == 0:
+    if volume_mode:
+        if counters.get("hits", 0) == 0:
             print(f"workbench render: warning: no surface at iso {settings.iso:g} in {args.file}", file=sys.stderr)
-    elif not volume_mode:
+    else:
         image = sheet.image
     atomic_write_bytes(out, encode_png(image))
     if not args.quiet:

@@ -1,0 +1,42 @@
+"""Bands of rows: ``dsr.render(..., rows=(first, stop))`` gives exactly those rows of the whole
+render, for any camera – so a large image can be split across workers and stitched."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import dsr
+
+
+def _torus_volume(n=24):
+    def torus(x, y, z):
+        return (x * x + y * y + z * z - (12.0**2 + 5.0**2)) ** 2 - 4 * 12.0**2 * (5.0**2 - z * z)
+
+    return dsr.voxelise(torus, n, ((-20, 20),) * 3)
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+@pytest.mark.parametrize("samples", [1, 4])
+def test_bands_stitch_into_the_whole_render(parallel, samples):
+    vol = _torus_volume()
+    cam = dsr.auto_camera(vol, width=40, height=37, parallel_projection=parallel)
+    scene = dsr.Scene(samples=samples, seed=3)
+    whole = dsr.render(vol, cam, scene)
+    cuts = [0, 5, 6, 19, 37]
+    bands = [dsr.render(vol, cam, scene, rows=(a, b)) for a, b in zip(cuts[:-1], cuts[1:])]
+    for name in ("rgba", "depth", "normals", "hit_mask"):
+        stitched = np.concatenate([getattr(b, name) for b in bands], axis=0)
+        np.testing.assert_array_equal(stitched, getattr(whole, name), err_msg=name)
+    assert sum(b.counters["rays"] for b in bands) == whole.counters["rays"]
+    assert sum(b.counters["hits"] for b in bands) == whole.counters["hits"] > 0
+    band = bands[2]
+    np.testing.assert_array_equal(band.world_points(), whole.world_points()[6:19])
+
+
+@pytest.mark.parametrize("rows", [(0, 0), (-1, 3), (3, 2), (0, 38), (1.5, "x"), (1,)])
+def test_bad_bands_are_refused(rows):
+    vol = _torus_volume(8)
+    cam = dsr.auto_camera(vol, width=10, height=37)
+    with pytest.raises(ValueError, match="rows"):
+        dsr.render(vol, cam, rows=rows)
