@@ -81,7 +81,7 @@ def register(subparsers) -> None:
                    help="voxelisation box, overriding the file's domain line (default ±29.5 on each axis)")
     p.add_argument("--iso", type=float, default=0.0, help="iso-value tau of the surface (default 0)")
     p.add_argument("--parallel", action="store_true",
-                   help="orthographic camera; a volume is then rendered in bands across the workers")
+                   help="orthographic camera instead of a perspective one")
     from workbench.executor import add_executor_arguments  # light: numpy only
 
     add_executor_arguments(p)
