@@ -409,3 +409,24 @@ def test_a_non_text_file_is_named_by_what_it_is(tmp_path, capsys, data, what, co
             "render": ["render", str(path), "-o", str(tmp_path / "o.png"), "-q"]}[command]
     line = _error(capsys, argv)
     assert f"{path}:1:1: this is {what}" in line and "not an equation file" in line
+
+
+# -- description lines: where the mistake is ---------------------------------------------------
+@pytest.mark.parametrize("describe,where", [("m1 x9", "--describe:1:4: unknown breeder operation 'x9'"),
+                                            ("m1  m9", "--describe:1:6: equation number 9 out of range"),
+                                            ("m1 b1,2,7", "--describe (b1,2,7.0): blend weight must lie in [0, 1], got 7")])
+def test_describe_errors_point_at_the_operation(tmp_path, capsys, describe, where):
+    line = _error(capsys, ["breed", BREEDER, "--describe", describe, "-o", str(tmp_path / "o.txt"), "--seed", "1"])
+    assert where in line
+
+
+def test_empty_describe_names_the_option(tmp_path, capsys):
+    line = _error(capsys, ["breed", BREEDER, "--describe", " ", "-o", str(tmp_path / "o.txt"), "--seed", "1"])
+    assert line.endswith("--describe is empty; give description lines such as 'm1 c1,2'")
+
+
+def test_blend_weight_out_of_range_in_a_breeder_file_names_the_line(tmp_path, capsys):
+    path = tmp_path / "b.txt"
+    path.write_text(Path(BREEDER).read_text().replace("c1,2", "b1,2,7"))
+    line = _error(capsys, ["breed", str(path), "-o", str(tmp_path / "o.txt"), "--seed", "1"])
+    assert line.endswith(f"{path}: description line 2 (b1,2,7.0): blend weight must lie in [0, 1], got 7")

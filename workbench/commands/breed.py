@@ -253,7 +253,14 @@ def run(args) -> int:
     if args.population is not None and args.rank is None:
         raise CliError("--population sets the number of children bred from --rank (or made by --init)")
     if args.describe is not None:
-        description = [parse_breed_op(t, n_equations=len(equations), path="--describe", line=1) for t in args.describe.split()]
+        import re
+
+        # Each operation's column in the --describe string, so that errors point at it.
+        description = [parse_breed_op(m.group(), n_equations=len(equations), path="--describe", line=1,
+                                      column=m.start() + 1)
+                       for m in re.finditer(r"\S+", args.describe)]
+        if not description:
+            raise CliError("--describe is empty; give description lines such as 'm1 c1,2'")
     elif args.rank is not None:
         bad = [r for r in args.rank if not 1 <= r <= len(equations)]
         if bad:
@@ -268,6 +275,11 @@ def run(args) -> int:
                        "give --rank I,J,... or --describe 'm1 c1,2'")
     if not description:
         raise CliError(f"{args.file}: the breeder description is empty")
+    for k, op in enumerate(description, 1):
+        # The file format allows any finite weight; the breeder only [0, 1].  Say which line.
+        if op.weight is not None and not 0.0 <= op.weight <= 1.0:
+            where = "--describe" if args.describe is not None else f"{args.file}: description line {k}"
+            raise CliError(f"{where} ({op}): blend weight must lie in [0, 1], got {op.weight:g}")
 
     if args.domain is not None:
         domain = _domain(args.domain)
