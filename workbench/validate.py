@@ -35,6 +35,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import textwrap
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -165,6 +166,26 @@ def resolve_source(source: str, *, grid=None, iso=None, index: int = 1) -> Sourc
                   expr=expr, infix=to_infix(expr), domain=domain)
 
 
+#: Characters of 11 pt text across the 16-inch figure, with a margin (about 170 fit).
+_TITLE_COLUMNS = 160
+
+
+def verdict_text(failures, columns: int = _TITLE_COLUMNS, max_lines: int = 3) -> str:
+    """The figure's verdict: "PASS", or the failures wrapped to ``columns``, at most ``max_lines``.
+
+    A longer list is cut and points to report.md, which has all of it (one line of ten failures
+    ran off both edges of the figure).
+    """
+    if not failures:
+        return "PASS"
+    lines = textwrap.wrap(f"FAIL ({len(failures)}): " + "; ".join(failures), columns)
+    if len(lines) > max_lines:
+        tail = " ... (all in report.md)"
+        lines = lines[:max_lines]
+        lines[-1] = lines[-1][: columns - len(tail)] + tail
+    return "\n".join(lines)
+
+
 @dataclass
 class ValidationResult:
     """Everything :func:`validate` measured."""
@@ -288,7 +309,8 @@ def side_by_side_figure(result: ValidationResult) -> bytes:
             f"DSR method {result.method}   {result.camera.width}×{result.camera.height}"
     if result.dsr_iso_offset:
         title += f"   (DSR τ offset {result.dsr_iso_offset:g}: debugging)"
-    verdict = "PASS" if result.passed else "FAIL: " + "; ".join(result.failures)[:200]
+    verdict = verdict_text(result.failures)
+    title = "\n".join(textwrap.wrap(title, _TITLE_COLUMNS))
     fig.suptitle(f"{title}\n{verdict}", fontsize=11, color="black" if result.passed else "red")
     bg = (0, 0, 0)
     tiles = [

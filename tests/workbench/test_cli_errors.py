@@ -430,3 +430,16 @@ def test_blend_weight_out_of_range_in_a_breeder_file_names_the_line(tmp_path, ca
     path.write_text(Path(BREEDER).read_text().replace("c1,2", "b1,2,7"))
     line = _error(capsys, ["breed", str(path), "-o", str(tmp_path / "o.txt"), "--seed", "1"])
     assert line.endswith(f"{path}: description line 2 (b1,2,7.0): blend weight must lie in [0, 1], got 7")
+
+
+# -- validate.png: the verdict fits the figure ---------------------------------------------------
+def test_validate_verdict_is_wrapped_and_cut():
+    from workbench.validate import verdict_text
+
+    assert verdict_text([]) == "PASS"
+    failures = [f"DSR vs VTK contour: metric_{k} = 0.{k}, needs >= 0.98" for k in range(10)]
+    text = verdict_text(failures)
+    lines = text.split("\n")
+    assert len(lines) == 3 and all(len(line) <= 160 for line in lines)
+    assert lines[0].startswith("FAIL (10): ") and lines[-1].endswith("... (all in report.md)")
+    assert verdict_text(failures[:1]) == f"FAIL (1): {failures[0]}"
