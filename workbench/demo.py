@@ -119,6 +119,7 @@ def run_demo(output: str = "demo-output", *, generations: int = 4, population: i
     start = time.perf_counter()
     output = os.path.abspath(output)
     session_dir = os.path.join(output, "session")
+    _refuse_foreign_session(session_dir)
     os.makedirs(session_dir, exist_ok=True)
     params = SessionParams(population=population, grid=grid, tile=tile)
     session = Session.from_library(seed=seed, params=params, directory=session_dir)
@@ -171,8 +172,53 @@ def run_demo(output: str = "demo-output", *, generations: int = 4, population: i
     paths = export_individual(session, gen, index, directory=os.path.join(output, "favourite"), grid=80)
     result.mesh, result.volume, result.equation = paths["mesh"], paths["volume"], paths["equation"]
     log(f"mesh: {result.mesh}\nvolume: {result.volume}\nequation: {result.equation}")
+    # Contact sheets of an earlier, longer run would sit beside this run's and be taken for it.
+    generations_dir = os.path.dirname(result.contact_sheets[0])
+    for name in sorted(os.listdir(generations_dir)):
+        path = os.path.join(generations_dir, name)
+        if name.startswith("gen-") and name.endswith(".png") and path not in result.contact_sheets:
+            os.unlink(path)
+    _write_marker(session_dir)
     result.seconds = time.perf_counter() - start
     return result
+
+
+#: Beside ``session.json``: the digest of the session the demo wrote.  A rerun replaces the
+#: session only while it is still the demo's own – not after ``workbench evolve --session``
+#: has bred on from it, which would otherwise be lost to a second ``workbench demo``.
+DEMO_MARKER = ".written-by-demo"
+
+
+def _digest(path: str) -> str:
+    import hashlib
+
+    with open(path, "rb") as fh:
+        return hashlib.sha256(fh.read()).hexdigest()
+
+
+def _write_marker(session_dir: str) -> None:
+    from .atomic import atomic_write_text
+
+    atomic_write_text(os.path.join(session_dir, DEMO_MARKER),
+                      _digest(os.path.join(session_dir, "session.json")) + "\n")
+
+
+def _refuse_foreign_session(session_dir: str) -> None:
+    import errno
+
+    session_file = os.path.join(session_dir, "session.json")
+    if not os.path.exists(session_file):
+        return
+    try:
+        with open(os.path.join(session_dir, DEMO_MARKER)) as fh:
+            mine = fh.read().strip() == _digest(session_file)
+    except FileNotFoundError:
+        mine = False
+    if not mine:
+        raise FileExistsError(
+            errno.EEXIST,
+            "holds a session the demo did not write, or one bred on since (workbench evolve); "
+            "the demo would replace it: choose another -o, or move the session away", session_dir)
 
 
 def _shorten(text: str, n: int = 100) -> str:

@@ -443,3 +443,20 @@ def test_validate_verdict_is_wrapped_and_cut():
     assert len(lines) == 3 and all(len(line) <= 160 for line in lines)
     assert lines[0].startswith("FAIL (10): ") and lines[-1].endswith("... (all in report.md)")
     assert verdict_text(failures[:1]) == f"FAIL (1): {failures[0]}"
+
+
+# -- demo: a rerun never destroys a session bred on by hand ---------------------------------------
+def test_demo_rerun_replaces_its_own_session_but_not_one_bred_on(tmp_path, capsys):
+    argv = ["demo", "-o", str(tmp_path), "--no-interactive", "--population", "4", "--grid", "8"]
+    assert main(argv + ["--generations", "2"]) == 0
+    sheets = tmp_path / "session" / "generations"
+    assert sorted(p.name for p in sheets.iterdir()) == ["gen-0000.png", "gen-0001.png", "gen-0002.png"]
+    assert main(argv + ["--generations", "0"]) == 0  # its own: replaced, stale sheets removed
+    assert sorted(p.name for p in sheets.iterdir()) == ["gen-0000.png"]
+    session = tmp_path / "session" / "session.json"
+    session.write_bytes(session.read_bytes() + b" ")  # what `workbench evolve --session` would do
+    before = session.read_bytes()
+    capsys.readouterr()
+    line = _error(capsys, argv + ["--generations", "0"])
+    assert f"{tmp_path / 'session'}: holds a session the demo did not write" in line
+    assert session.read_bytes() == before

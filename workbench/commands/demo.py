@@ -15,6 +15,9 @@ Writes into OUTPUT (default demo-output/):
   favourite-validation/validate.png      DSR vs VTK side by side (report.json, report.md beside it)
   favourite/gen-NNNN-III.{ply,vti,txt}   the favourite's mesh, volume and equation
 
+Run again with the same OUTPUT, the demo replaces its own files; a session bred on since
+(workbench evolve --session OUTPUT/session) is never replaced – choose another -o.
+
 examples:
   workbench demo
   workbench demo -o /tmp/demo --generations 6 --seed 7 --no-interactive
