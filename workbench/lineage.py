@@ -98,6 +98,7 @@ def lineage_image(session: Session, gen: int, index: int, *, thumb: int = 110, m
     cell_w, cell_h = thumb * 1.6, thumb * 1.9  # room for labels between rows
     widest = max(len(m) for m in levels.values())
     width_px = float(round(max(widest * cell_w, 3.2 * thumb)))
+    _order_by_children(levels, order, links, width_px, cell_w)
     height_px = float(round(0.25 * thumb + (len(order) - 1) * cell_h + thumb + 48))
     fig = Figure(figsize=(width_px / dpi, height_px / dpi), dpi=dpi, facecolor=(0.09, 0.09, 0.11))
     FigureCanvasAgg(fig)
@@ -148,6 +149,28 @@ def lineage_image(session: Session, gen: int, index: int, *, thumb: int = 110, m
     fig.canvas.draw()
     image = np.asarray(fig.canvas.buffer_rgba()).copy()
     return (image, centre) if return_layout else image
+
+
+def _order_by_children(levels, order, links, width_px: float, cell_w: float) -> None:
+    """Sort each row, from the bottom up, by the mean x of its members' children (barycentre).
+
+    Sorted by surface number alone, a parent on the left of its row often had its child on the
+    right of the row below, and the links crossed.  Ties keep the number order.
+    """
+    kids: dict = {}
+    for link in links:
+        for parent in link.parents:
+            kids.setdefault(parent, []).append(link.child)
+    x_of: dict = {}
+    for g in reversed(order):  # the bottom row first: its x are known when the row above sorts
+        members = levels[g]
+        def key(node):
+            xs = [x_of[c] for c in kids.get(node, ()) if c in x_of]
+            return (sum(xs) / len(xs) if xs else float("inf"), node[1])
+        members.sort(key=key)
+        span = len(members) * cell_w
+        for k, node in enumerate(members):
+            x_of[node] = (width_px - span) / 2 + (k + 0.5) * cell_w
 
 
 def _shorten(text: str, n: int) -> str:

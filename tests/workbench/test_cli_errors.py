@@ -460,3 +460,35 @@ def test_demo_rerun_replaces_its_own_session_but_not_one_bred_on(tmp_path, capsy
     line = _error(capsys, argv + ["--generations", "0"])
     assert f"{tmp_path / 'session'}: holds a session the demo did not write" in line
     assert session.read_bytes() == before
+
+
+# -- lineage picture: parents above their children, links not crossed needlessly ------------------
+def test_lineage_rows_follow_their_children():
+    from ga.tree import X, Y, Z, const
+    from workbench.lineage import lineage_image
+    from workbench.session import Session, SessionParams, ancestry
+
+    eqs = [X * X + Y * Y + Z * Z - const("a1", 300.0),
+           X * X + const("a2", 3.0) * Y * Y + Z * Z - const("a1", 250.0),
+           X * Y * Z - const("a1", 100.0),
+           X * X + Y * Y - const("a1", 10.0) * Z - const("a2", 100.0)]
+    s = Session.from_equations(eqs, seed=4, params=SessionParams(population=6, grid=12))
+    for ranking in ([3, 1, 0], [4, 2, 1], [1, 0, 5]):
+        s.set_ranking(ranking)
+        s.breed()
+    checked = 0
+    for index in range(6):
+        nodes, links = ancestry(s, s.current_id, index, max_depth=8)
+        _, layout = lineage_image(s, s.current_id, index, thumb=32, return_layout=True)
+        kids = {}
+        for link in links:
+            for parent in link.parents:
+                kids.setdefault(parent, []).append(link.child)
+        rows = {}
+        for node, (x, y) in layout.items():
+            rows.setdefault(y, []).append((x, node))
+        for members in rows.values():
+            means = [sum(layout[c][0] for c in kids[n]) / len(kids[n]) for _, n in sorted(members) if n in kids]
+            assert means == sorted(means)
+            checked += len(means) > 1
+    assert checked  # some row had two parents to order
