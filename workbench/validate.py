@@ -32,9 +32,11 @@ The same thresholds are applied to DSR vs the contour and DSR vs the volume mapp
 
 from __future__ import annotations
 
+import errno
 import io
 import json
 import math
+import os
 import textwrap
 import time
 from dataclasses import asdict, dataclass, field
@@ -154,9 +156,18 @@ def resolve_source(source: str, *, grid=None, iso=None, index: int = 1) -> Sourc
         return Source(label=f"{path.name}#{index}", volume=volume, iso=0.0 if iso is None else float(iso),
                       expr=expr, infix=to_infix(expr), domain=domain)
     found = _library(source)
+    if found is None and (os.sep in source or "/" in source or path.suffix):
+        # A path, not a surface name: "no such file" helps more than the library's names.
+        raise FileNotFoundError(errno.ENOENT, "no such file", source)
     if found is None:
+        import difflib
+
         from ga import library
 
+        close = difflib.get_close_matches(source, list(library.LIBRARY), n=1)
+        if close:
+            raise CliError(f"unknown SOURCE {source!r}: not a file and not a library surface; "
+                           f"did you mean {close[0]!r}?")
         raise CliError(f"unknown SOURCE {source!r}: not a file and not a library surface "
                        f"({', '.join(library.LIBRARY)})")
     expr, domain, lib_iso = found

@@ -492,3 +492,15 @@ def test_lineage_rows_follow_their_children():
             assert means == sorted(means)
             checked += len(means) > 1
     assert checked  # some row had two parents to order
+
+
+# -- SOURCE: a missing path is a missing file, a typo gets a suggestion ------------------------------
+@pytest.mark.parametrize("source", ["missing/gen5.txt", "gen5.txt", "head.vti"])
+def test_missing_source_path_is_no_such_file(tmp_path, capsys, source):
+    line = _error(capsys, ["validate", source, "-o", str(tmp_path / "v")])
+    assert line.endswith(f"error: {source}: no such file")
+
+
+def test_library_typo_gets_a_suggestion(tmp_path, capsys):
+    line = _error(capsys, ["inspect", "tors", "--screenshot", str(tmp_path / "i.png")])
+    assert line.endswith("unknown SOURCE 'tors': not a file and not a library surface; did you mean 'torus'?")
