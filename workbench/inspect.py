@@ -126,7 +126,7 @@ class InspectState:
 
     @property
     def infix(self) -> str:
-        return self.source.infix or f"volume {self.source.label}, τ = {self.iso:g}"
+        return self.source.infix or f"volume {self.source.label}, iso = {self.iso:g}"  # VTK's font has no τ
 
     @property
     def constants_text(self) -> str:

@@ -504,3 +504,18 @@ def test_missing_source_path_is_no_such_file(tmp_path, capsys, source):
 def test_library_typo_gets_a_suggestion(tmp_path, capsys):
     line = _error(capsys, ["inspect", "tors", "--screenshot", str(tmp_path / "i.png")])
     assert line.endswith("unknown SOURCE 'tors': not a file and not a library surface; did you mean 'torus'?")
+
+
+def test_inspect_text_uses_only_characters_vtk_can_draw(tmp_path):
+    # VTK's default font has no Greek: "τ = 0" was drawn as "  = 0".
+    import numpy as np
+
+    from workbench.inspect import InspectState
+    from workbench.validate import resolve_source
+
+    path = tmp_path / "v.npy"
+    x, y, z = np.meshgrid(*[np.linspace(-1, 1, 8)] * 3, indexing="ij")
+    np.save(path, x * x + y * y + z * z)
+    state = InspectState(resolve_source(str(path), iso=0.5))
+    assert state.infix == "volume v.npy, iso = 0.5"
+    assert state.infix.isascii()
