@@ -81,6 +81,11 @@ class _Parser(argparse.ArgumentParser):
     Subparsers inherit the class, so every command gets this.
     """
 
+    def error(self, message):
+        """One line, as for every other bad input (argparse prints the whole usage first,
+        nine lines for ``breed``, which buries the message); ``--help`` has the usage."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = re.compile(

@@ -519,3 +519,12 @@ def test_inspect_text_uses_only_characters_vtk_can_draw(tmp_path):
     state = InspectState(resolve_source(str(path), iso=0.5))
     assert state.infix == "volume v.npy, iso = 0.5"
     assert state.infix.isascii()
+
+
+def test_argparse_errors_are_one_line_too(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["breed", BREEDER, "-o", "x.txt", "--grid", "abc"])
+    assert info.value.code == 2
+    captured = capsys.readouterr()
+    assert captured.err == ("workbench breed: error: argument --grid: expected a positive integer, "
+                            "got 'abc' (see workbench breed --help)\n")
