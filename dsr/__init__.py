@@ -20,13 +20,14 @@ transverse_cells, transverse_bounds, auto_camera
 from .camera import Camera
 from .framing import auto_camera, transverse_bounds, transverse_cells
 from .rendering import RenderResult, render
-from .scene import Light, Material, Scene
+from .scene import MAX_SAMPLES, Light, Material, Scene
 from .volume import DEFAULT_DOMAIN, Volume, voxelise
 
 __all__ = [
     "Camera",
     "DEFAULT_DOMAIN",
     "Light",
+    "MAX_SAMPLES",
     "Material",
     "RenderResult",
     "Scene",

@@ -12,10 +12,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Light", "Material", "Scene"]
+__all__ = ["Light", "MAX_SAMPLES", "Material", "Scene"]
 
 _KINDS = ("headlight", "directional", "point")
 _SAMPLINGS = ("jitter", "grid")
+#: Largest number of samples per pixel a Scene accepts.
+MAX_SAMPLES = 256
 
 
 def _colour(value, name: str, n: int = 3) -> tuple[float, ...]:
@@ -152,9 +154,11 @@ class Scene:
     material : Material, default: Material()
     background : (3,) or (4,) float in [0, 1], default: (0, 0, 0, 1)
         RGB(A) of pixels that hit nothing; alpha defaults to 1 (opaque).
-    samples : int >= 1, default: 1
+    samples : int, 1 <= samples <= MAX_SAMPLES (256), default: 1
         Rays per pixel for the colour (anti-aliasing).  Depth, normals and the hit mask always
-        come from the ray through the pixel centre.
+        come from the ray through the pixel centre.  Capped because jitter keeps 16 bytes per
+        sample and pixel (256 samples at 500×500 are 1 GiB) and more samples change no pixel
+        visibly.
     sampling : {"jitter", "grid"}, default: "jitter"
         ``jitter``: one random position in each cell of an ``m x m`` stratification when
         ``samples = m²``, else uniform random positions (seeded by ``seed``); ``grid``: the cell
@@ -188,8 +192,8 @@ class Scene:
             bg = bg + (1.0,)
         set_(self, "background", _colour(bg, "background", 4))
         samples = int(self.samples)
-        if samples < 1 or samples != self.samples:
-            raise ValueError(f"samples must be an integer >= 1, got {self.samples!r}")
+        if not 1 <= samples <= MAX_SAMPLES or samples != self.samples:
+            raise ValueError(f"samples must be an integer from 1 to {MAX_SAMPLES}, got {self.samples!r}")
         set_(self, "samples", samples)
         if self.sampling not in _SAMPLINGS:
             raise ValueError(f"sampling must be one of {_SAMPLINGS}, got {self.sampling!r}")

@@ -515,8 +515,24 @@ def render_equations_sheet(
         if own:
             executor.close()
     images = [r.rgba() if isinstance(r, TileResult) else None for r in results]
-    sheet = contact_sheet(images, layout, tile_size=settings.size, numbers=numbers)
+    notes = {i: "NO SURFACE" for i, r in enumerate(results) if isinstance(r, TileResult) and r.hits == 0}
+    layout = fitted_layout(layout, len(images)) if layout else None
+    sheet = contact_sheet(images, layout, tile_size=settings.size, numbers=numbers, notes=notes)
     return SheetResult(sheet, results, layout or (0, 0))
+
+
+def fitted_layout(layout: tuple[int, int], count: int) -> tuple[int, int]:
+    """The file's ``(rows, cols)`` layout shrunk to the rows (and columns) ``count`` tiles use.
+
+    The paper's renderer file names a 10×10 display for a file that prints one equation: the
+    layout is the most a sheet shows, not a sheet of empty tiles.  A layout too small for
+    ``count`` is returned as it is (``contact_sheet`` says so).
+    """
+    rows, cols = (int(v) for v in layout)
+    if count < 1 or count > rows * cols:
+        return rows, cols
+    cols = min(cols, count)
+    return -(-count // cols), cols
 
 
 def render_equation_file(path, settings=None, *, executor=None, progress=None, grid=None,

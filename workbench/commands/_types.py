@@ -11,6 +11,14 @@ def positive_int(text: str) -> int:
     return _int_at_least(text, 1, "a positive integer")
 
 
+def samples_per_pixel(text: str) -> int:
+    """Samples per pixel: 1 to ``dsr.MAX_SAMPLES`` (256), else an ``argparse`` error."""
+    value = _int_at_least(text, 1, "a positive integer")
+    if value > 256:  # dsr.scene.MAX_SAMPLES, without importing dsr at parser build time
+        raise argparse.ArgumentTypeError(f"at most 256 samples per pixel, got {text!r}")
+    return value
+
+
 def non_negative_int(text: str) -> int:
     """An integer >= 0 (seeds, generation numbers), else an ``argparse`` error."""
     return _int_at_least(text, 0, "a non-negative integer")

@@ -13,7 +13,7 @@ import argparse
 import os
 import sys
 
-from ._types import non_negative_int, positive_int
+from ._types import non_negative_int, positive_int, samples_per_pixel
 
 _HELP = "breed N variants of some surfaces and render them into numbered contact sheets (resumable)"
 
@@ -78,7 +78,7 @@ def register(subparsers) -> None:
     p.add_argument("--crossover", type=_probability, default=0.5, metavar="P",
                    help="share of crossovers; the rest are mutations (default 0.5)")
     p.add_argument("--method", choices=("linear", "exact"), default="linear", help="DSR accuracy mode (default linear)")
-    p.add_argument("--samples", type=positive_int, default=1, metavar="N", help="samples per pixel (default 1)")
+    p.add_argument("--samples", type=samples_per_pixel, default=1, metavar="N", help="samples per pixel, 1 to 256 (default 1)")
     p.add_argument("--shadows", action="store_true", help="the key light casts shadows")
     p.add_argument("--generation", type=non_negative_int, default=None, metavar="G",
                    help="session source: the generation to vary (default: the current one)")

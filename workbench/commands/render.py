@@ -14,7 +14,10 @@ import argparse
 import os
 import sys
 
-from ._types import positive_int
+from ._types import positive_int, samples_per_pixel
+
+#: Largest contact sheet `render` makes (RGBA bytes): checked before any tile is rendered.
+MAX_SHEET_BYTES = 2**31
 
 _HELP = "render every equation of an equation-renderer file (or a volume) to a PNG by DSR"
 
@@ -73,7 +76,7 @@ def register(subparsers) -> None:
     p.add_argument("--method", choices=("linear", "exact"), default="linear",
                    help="DSR accuracy mode: the paper's linear span test, or the exact trilinear root "
                         "(default: linear)")
-    p.add_argument("--samples", type=positive_int, default=1, metavar="N", help="samples per pixel (default 1)")
+    p.add_argument("--samples", type=samples_per_pixel, default=1, metavar="N", help="samples per pixel, 1 to 256 (default 1)")
     p.add_argument("--shadows", action="store_true",
                    help="light by a key light above the viewer that casts shadows (instead of the headlight)")
     p.add_argument("--domain", type=float, nargs=6, default=None,
@@ -111,7 +114,8 @@ def run(args) -> int:
     from workbench.atomic import atomic_write_bytes
     from workbench.cli import CliError
     from workbench.executor import RenderSettings, TaskError, executor_from_args, fit_camera
-    from workbench.render_sheet import encode_png, equation_file_tasks, load_equation_file, render_equations_sheet
+    from workbench.render_sheet import (encode_png, equation_file_tasks, fitted_layout, load_equation_file,
+                                        render_equations_sheet)
 
     out = args.output
     out_dir = os.path.dirname(os.path.abspath(out))
@@ -143,6 +147,11 @@ def run(args) -> int:
             jobs = equation_file_tasks(eqfile, args.domain)
         except ValueError as exc:
             raise CliError(str(exc)) from None
+        rows, cols = fitted_layout(eqfile.layout, len(jobs))
+        sheet_bytes = rows * cols * settings.width * settings.height * 4
+        if sheet_bytes > MAX_SHEET_BYTES:
+            raise CliError(f"a {rows}x{cols} sheet of {settings.width}x{settings.height} tiles needs "
+                           f"{sheet_bytes / 2**30:.1f} GiB; ask for a smaller --size")
 
     executor = executor_from_args(args)
 
