@@ -32,3 +32,36 @@ def _int_at_least(text: str, low: int, what: str) -> int:
     if value is None or value < low:
         raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
     return value
+
+
+def _ints(text: str, count: int, separators: str, what: str, low: int, high: int) -> tuple[int, ...]:
+    parts = text.lower().replace("×", "x")
+    for sep in separators[1:]:
+        parts = parts.replace(sep, separators[0])
+    try:
+        values = [int(p) for p in parts.split(separators[0])]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what}, got {text!r}") from None
+    if len(values) == 1:
+        values = values * count
+    if len(values) != count or min(values) < low or max(values) > high:
+        raise argparse.ArgumentTypeError(f"{what} with {low} <= N <= {high}, got {text!r}")
+    return tuple(values)
+
+
+def image_size(low: int = 1, high: int = 16384):
+    """An argparse type for ``N`` or ``WxH`` (pixels, each in ``[low, high]``) → ``(W, H)``."""
+
+    def parse(text: str) -> tuple[int, int]:
+        return _ints(text, 2, "x", "size must be N or WxH", low, high)  # type: ignore[return-value]
+
+    return parse
+
+
+def grid_shape(high: int = 2048):
+    """An argparse type for ``N`` or ``NX,NY,NZ`` (voxels, each in ``[2, high]``) → a 3-tuple."""
+
+    def parse(text: str) -> tuple[int, int, int]:
+        return _ints(text, 3, ",x", "grid must be N or NX,NY,NZ", 2, high)  # type: ignore[return-value]
+
+    return parse

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-from .validate import _grid, _positive_int, _size
+from ._types import grid_shape, image_size, positive_int
 
 _HELP = "3-D inspection of one surface: contour mesh, picking, DSR/VTK images, exports"
 
@@ -33,10 +33,10 @@ def register(subparsers) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("source", metavar="SOURCE", help="library name, equation file or volume file")
-    p.add_argument("--index", type=_positive_int, default=1, help="equation of a file, 1-based (default 1)")
+    p.add_argument("--index", type=positive_int, default=1, help="equation of a file, 1-based (default 1)")
     p.add_argument("--iso", type=float, default=None, help="iso value τ (required for volume files)")
-    p.add_argument("--grid", type=_grid, default=None, help="voxel grid for equations (default: file's, else 60)")
-    p.add_argument("--size", type=_size, default=(800, 800), help="window size N or WxH (default 800)")
+    p.add_argument("--grid", type=grid_shape(1024), default=None, help="voxel grid for equations (default: file's, else 60)")
+    p.add_argument("--size", type=image_size(8, 4096), default=(800, 800), help="window size N or WxH (default 800)")
     p.add_argument("--export-dir", default=".", metavar="DIR", help="where F2–F6 write (default .)")
     p.add_argument("--screenshot", metavar="FILE", default=None,
                    help="render one frame off-screen to FILE (PNG) instead of opening a window")

@@ -14,7 +14,7 @@ import argparse
 import os
 import sys
 
-from ._types import positive_int, samples_per_pixel
+from ._types import grid_shape, image_size, positive_int, samples_per_pixel
 
 #: Largest contact sheet `render` makes (RGBA bytes): checked before any tile is rendered.
 MAX_SHEET_BYTES = 2**31
@@ -32,30 +32,8 @@ The executor is local threads unless --scheduler (or WORKBENCH_SCHEDULER) names 
 """
 
 
-def _size(text: str) -> tuple[int, int]:
-    parts = text.lower().replace("×", "x").split("x")
-    try:
-        values = [int(p) for p in parts]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"size must be N or WxH, got {text!r}") from None
-    if len(values) == 1:
-        values = values * 2
-    if len(values) != 2 or min(values) < 1 or max(values) > 16384:
-        raise argparse.ArgumentTypeError(f"size must be N or WxH with 1 <= N <= 16384, got {text!r}")
-    return (values[0], values[1])
 
 
-def _grid(text: str) -> tuple[int, int, int]:
-    parts = text.lower().replace("x", ",").split(",")
-    try:
-        values = [int(p) for p in parts]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"grid must be N or NX,NY,NZ, got {text!r}") from None
-    if len(values) == 1:
-        values = values * 3
-    if len(values) != 3 or min(values) < 2 or max(values) > 2048:
-        raise argparse.ArgumentTypeError(f"grid must be N or NX,NY,NZ with 2 <= N <= 2048, got {text!r}")
-    return tuple(values)  # type: ignore[return-value]
 
 
 def register(subparsers) -> None:
@@ -69,9 +47,9 @@ def register(subparsers) -> None:
     p.add_argument("file", metavar="FILE",
                    help="equation-renderer file, or a volume (.npy, .vti, .vtk, .nrrd, .mha, .nii, ...)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.png", help="PNG to write (atomically)")
-    p.add_argument("--size", type=_size, default=None, metavar="N|WxH",
+    p.add_argument("--size", type=image_size(1, 16384), default=None, metavar="N|WxH",
                    help="tile size for equation files (default 200), image size for volumes (default 500)")
-    p.add_argument("--grid", type=_grid, default=None, metavar="N|NX,NY,NZ",
+    p.add_argument("--grid", type=grid_shape(2048), default=None, metavar="N|NX,NY,NZ",
                    help="voxel grid, overriding the file's grid line")
     p.add_argument("--method", choices=("linear", "exact"), default="linear",
                    help="DSR accuracy mode: the paper's linear span test, or the exact trilinear root "

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 
+from ._types import grid_shape, image_size, positive_int
+
 _HELP = "render one surface by DSR and by VTK (contour, volume mapper) and compare"
 
 _EPILOG = """\
@@ -28,42 +30,6 @@ examples:
 """
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
-    return value
-
-
-def _grid(text: str):
-    parts = text.lower().replace("x", ",").split(",")
-    try:
-        values = [int(p) for p in parts]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"grid must be N or NX,NY,NZ, got {text!r}") from None
-    if len(values) == 1:
-        values = values * 3
-    if len(values) != 3 or min(values) < 2 or max(values) > 1024:
-        raise argparse.ArgumentTypeError(f"grid must be N or NX,NY,NZ with 2 <= N <= 1024, got {text!r}")
-    return tuple(values)
-
-
-def _size(text: str):
-    parts = text.lower().split("x")
-    try:
-        values = [int(p) for p in parts]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"size must be N or WxH, got {text!r}") from None
-    if len(values) == 1:
-        values = values * 2
-    if len(values) != 2 or min(values) < 8 or max(values) > 4096:
-        raise argparse.ArgumentTypeError(f"size must be N or WxH with 8 <= N <= 4096, got {text!r}")
-    return tuple(values)
-
-
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "validate", help=_HELP, description=__doc__.replace("``", ""), epilog=_EPILOG,
@@ -71,10 +37,10 @@ def register(subparsers) -> None:
     )
     p.add_argument("source", metavar="SOURCE", help="library name, equation file or volume file")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="directory for the PNG and reports")
-    p.add_argument("--index", type=_positive_int, default=1, help="equation of a file, 1-based (default 1)")
+    p.add_argument("--index", type=positive_int, default=1, help="equation of a file, 1-based (default 1)")
     p.add_argument("--iso", type=float, default=None, help="iso value τ (required for volume files)")
-    p.add_argument("--grid", type=_grid, default=None, help="voxel grid for equations, N or NX,NY,NZ (default: file's, else 60)")
-    p.add_argument("--size", type=_size, default=(500, 500), help="image size N or WxH (default 500)")
+    p.add_argument("--grid", type=grid_shape(1024), default=None, help="voxel grid for equations, N or NX,NY,NZ (default: file's, else 60)")
+    p.add_argument("--size", type=image_size(8, 4096), default=(500, 500), help="image size N or WxH (default 500)")
     p.add_argument("--method", choices=("linear", "exact"), default="linear", help="DSR hit method (default linear, the paper's)")
     p.add_argument("--sample-distance", type=float, default=None,
                    help="VTK volume mapper ray step, world units (default 0.1 h)")
