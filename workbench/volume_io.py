@@ -400,6 +400,10 @@ def _read_vtk(path: Path, ext: str, array_name):
     reader = _reader(path, ext)
     # VTK readers report through the output window, often from internal helper readers, and
     # carry on with partial data: catch every error raised while reading.
+    # Errors reach the catcher only while VTK's global warning display is on; another part of
+    # the process (a command that silences VTK's X warnings) may have turned it off.
+    warnings_were_on = vtk.vtkObject.GetGlobalWarningDisplay()
+    vtk.vtkObject.GlobalWarningDisplayOn()
     try:
         with pv.VtkErrorCatcher(raise_errors=True, send_to_logging=False):
             reader.Update()
@@ -414,6 +418,8 @@ def _read_vtk(path: Path, ext: str, array_name):
         first = "; ".join(dict.fromkeys(p for p in parts if p))
         first = re.sub(r"\s*\(0x[0-9a-fA-F]+\)", "", first)[:300]
         raise FormatError(f"cannot read {ext} file: {first}", where) from None
+    finally:
+        vtk.vtkObject.SetGlobalWarningDisplay(warnings_were_on)
     data = reader.GetOutputDataObject(0)
     if data is None or not isinstance(data, vtk.vtkImageData):
         kind = type(data).__name__ if data is not None else "nothing"

@@ -528,3 +528,20 @@ def test_argparse_errors_are_one_line_too(capsys):
     captured = capsys.readouterr()
     assert captured.err == ("workbench breed: error: argument --grid: expected a positive integer, "
                             "got 'abc' (see workbench breed --help)\n")
+
+
+def test_vtk_reader_errors_are_caught_even_with_vtk_warnings_silenced(tmp_path):
+    import vtk
+
+    from ga.errors import FormatError
+    from workbench.volume_io import load_volume
+
+    path = tmp_path / "b.vti"
+    path.write_text("  <VTKFile broken")
+    vtk.vtkObject.GlobalWarningDisplayOff()  # as `workbench accuracy` does on headless machines
+    try:
+        with pytest.raises(FormatError, match="cannot read .vti file: Error parsing XML"):
+            load_volume(path)
+        assert not vtk.vtkObject.GetGlobalWarningDisplay()  # the caller's setting is restored
+    finally:
+        vtk.vtkObject.GlobalWarningDisplayOn()
