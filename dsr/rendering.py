@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import math
+import operator
 import time
 import weakref
 from dataclasses import dataclass, field
@@ -141,9 +142,11 @@ def _row_band(rows, height: int) -> tuple[int, int]:
     if rows is None:
         return 0, height
     try:
-        first, stop = (int(r) for r in rows)
+        first, stop = (operator.index(r) for r in rows)  # int() would truncate 0.5 to row 0
+        if any(isinstance(r, (bool, np.bool_)) for r in rows):
+            raise TypeError
     except (TypeError, ValueError):
-        raise ValueError(f"rows must be (first, stop), got {rows!r}") from None
+        raise ValueError(f"rows must be two integers (first, stop), got {rows!r}") from None
     if not 0 <= first < stop <= height:
         raise ValueError(f"rows must satisfy 0 <= first < stop <= {height}, got {rows!r}")
     return first, stop
@@ -421,7 +424,7 @@ def render(
             # scheduler tick, 4 ms, per render.)  Below ~32k rays waking the pool is not worth it.
             nthreads = available if band * W * weights.shape[0] >= PARALLEL_MIN_RAYS else 1
         else:
-            nthreads = min(threads, available)
+            nthreads = min(int(threads), available)  # 2.0 passes the check; numba wants an int
         row_order = first + _interleaved_rows(band, nthreads)
         previous = numba.get_num_threads()
         numba.set_num_threads(nthreads)  # thread-local in numba: other threads are unaffected

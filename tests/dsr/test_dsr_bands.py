@@ -40,3 +40,19 @@ def test_bad_bands_are_refused(rows):
     cam = dsr.auto_camera(vol, width=10, height=37)
     with pytest.raises(ValueError, match="rows"):
         dsr.render(vol, cam, rows=rows)
+
+
+@pytest.mark.parametrize("rows", [(0.5, 3), (1, 2.5), (True, 3)])
+def test_non_integer_bands_are_refused_not_truncated(rows):
+    # int() would silently render rows (0, 3) for (0.5, 3): a band nobody asked for.
+    vol = _torus_volume(8)
+    cam = dsr.auto_camera(vol, width=10, height=37)
+    with pytest.raises(ValueError, match="rows"):
+        dsr.render(vol, cam, rows=rows)
+
+
+def test_band_rows_may_be_numpy_integers():
+    vol = _torus_volume(8)
+    cam = dsr.auto_camera(vol, width=10, height=37)
+    res = dsr.render(vol, cam, rows=np.array([2, 9]))
+    assert res.rows == (2, 9) and res.rgba.shape == (7, 10, 4)

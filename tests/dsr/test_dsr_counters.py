@@ -195,3 +195,11 @@ def test_thread_count_does_not_change_the_picture(vol, cam, threads):
 def test_bad_thread_counts(vol, cam, threads):
     with pytest.raises(ValueError):
         dsr.render(vol, cam, threads=threads)
+
+
+@pytest.mark.parametrize("threads", [1.0, 2.0, np.int64(2)])
+def test_integral_thread_counts_that_pass_validation_render(vol, cam, threads):
+    # 2.0 passes the "positive integer" check; it must not then crash inside numba.
+    ref = dsr.render(vol, cam, threads=int(threads))
+    res = dsr.render(vol, cam, threads=threads)
+    assert res.rgba.tobytes() == ref.rgba.tobytes()
