@@ -786,7 +786,8 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
     so that both threads get a share of the surface).
 
     cam : (13,) eye, forward, half_right, half_up, parallel flag (see ``Camera.image_plane``).
-    offsets : (P, S, 2) sub-pixel positions in [0, 1)², P = 1 (one pattern) or H*W (per pixel).
+    offsets : (P, S, 2) sub-pixel positions in [0, 1)², P = 1 (one pattern) or band rows * W
+              (per pixel, row ``row0`` first).
     weights : (S,) colour weight of each sample; sample 0 gives depth / normal / mask.
     lights : (L, 8) kind, vector (direction the light travels, or position), rgb * intensity,
              casts_shadows.
@@ -864,7 +865,7 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
         c0 = spans[row, 0]
         c1 = spans[row, 1]
         for col in range(W):
-            pix = row * W + col
+            pix = orow * W + col  # per-pixel offsets hold the band's rows only
             acc_r = 0.0
             acc_g = 0.0
             acc_b = 0.0

@@ -376,7 +376,7 @@ def render(
     # Samples: sample 0 gives depth / normals / mask and must be the pixel centre; several
     # colour samples get a weightless centre ray in front when geometry is asked for.
     if want_rgba:
-        offsets = scene.sample_offsets(H, W)
+        offsets = scene.sample_offsets(H, W, rows=(first, stop))  # per-pixel jitter: the band's rows only
         weights = np.full(scene.samples, 1.0 / scene.samples)
         if scene.samples > 1 and want_geometry:
             centre = np.full((offsets.shape[0], 1, 2), 0.5)

@@ -215,13 +215,16 @@ class Scene:
     def casts_shadows(self) -> bool:
         return any(light.casts_shadows for light in self.lights)
 
-    def sample_offsets(self, height: int, width: int) -> np.ndarray:
+    def sample_offsets(self, height: int, width: int, rows: tuple[int, int] | None = None) -> np.ndarray:
         """Sub-pixel sample positions in ``[0, 1)²`` (x right, y down), float64.
 
         Shape ``(1, samples, 2)`` for a pattern shared by all pixels (one sample, or a grid),
-        ``(height * width, samples, 2)`` for jitter.
+        ``(height * width, samples, 2)`` for jitter – or, with ``rows=(first, stop)``, just
+        the jitter of those image rows, ``((stop - first) * width, samples, 2)``: exactly
+        those rows of the whole pattern, without drawing the others.
         """
         n = self.samples
+        first, stop = (0, height) if rows is None else (int(rows[0]), int(rows[1]))
         if n == 1:
             return np.full((1, 1, 2), 0.5)
         m = math.isqrt(n)
@@ -229,7 +232,10 @@ class Scene:
             cells = np.stack(np.meshgrid(np.arange(m), np.arange(m), indexing="xy"), -1)
             return ((cells.reshape(1, n, 2) + 0.5) / m).astype(np.float64)
         rng = np.random.default_rng(self.seed)
-        jitter = rng.random((height * width, n, 2))
+        # One 64-bit draw per double (PCG64): skipping the rows above the band leaves the
+        # generator exactly where the whole pattern would reach row ``first``.
+        rng.bit_generator.advance(first * width * n * 2)
+        jitter = rng.random(((stop - first) * width, n, 2))
         if m * m != n:
             return jitter  # not a square: plain uniform jitter
         cells = np.stack(np.meshgrid(np.arange(m), np.arange(m), indexing="xy"), -1)

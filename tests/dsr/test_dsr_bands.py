@@ -56,3 +56,33 @@ def test_band_rows_may_be_numpy_integers():
     cam = dsr.auto_camera(vol, width=10, height=37)
     res = dsr.render(vol, cam, rows=np.array([2, 9]))
     assert res.rows == (2, 9) and res.rgba.shape == (7, 10, 4)
+
+
+def test_a_band_draws_only_its_own_rows_jitter():
+    # Bands exist to split a large render; each must not allocate the whole image's jitter
+    # (H*W*samples*2 doubles: 4 GiB at 4000x4000 with 16 samples), or bands running side by
+    # side need more memory than the whole render.
+    import tracemalloc
+
+    vol = _torus_volume(8)
+    cam = dsr.auto_camera(vol, width=200, height=200)
+    scene = dsr.Scene(samples=16, seed=1)
+    whole_jitter = cam.height * cam.width * scene.samples * 2 * 8
+    dsr.render(vol, cam, scene, outputs="rgba", rows=(100, 101))  # compile / warm the cache
+    tracemalloc.start()
+    try:
+        dsr.render(vol, cam, scene, outputs="rgba", rows=(100, 101))
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < whole_jitter / 10
+
+
+@pytest.mark.parametrize("samples", [4, 3])
+def test_band_offsets_are_the_rows_of_the_whole_pattern(samples):
+    scene = dsr.Scene(samples=samples, seed=9)
+    whole = scene.sample_offsets(7, 5)
+    band = scene.sample_offsets(7, 5, rows=(2, 6))
+    np.testing.assert_array_equal(band, whole[2 * 5 : 6 * 5])
+    grid = dsr.Scene(samples=4, sampling="grid")
+    np.testing.assert_array_equal(grid.sample_offsets(7, 5, rows=(2, 6)), grid.sample_offsets(7, 5))
