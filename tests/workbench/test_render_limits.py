@@ -48,3 +48,16 @@ def test_samples_are_capped_like_the_scene(capsys):
     with pytest.raises(ValueError, match="samples"):
         dsr.Scene(samples=dsr.MAX_SAMPLES + 1)
     dsr.Scene(samples=dsr.MAX_SAMPLES)
+
+
+def test_a_volume_image_too_large_for_memory_is_refused_before_rendering(tmp_path, capsys):
+    import numpy as np
+
+    vol = tmp_path / "v.npy"
+    np.save(vol, np.linspace(-1, 1, 8**3).reshape(8, 8, 8))
+    out = tmp_path / "v.png"
+    code = main(["render", str(vol), "-o", str(out), "--size", "16384", "--samples", "256", "-q"])
+    assert code == 2 and not out.exists()
+    assert "GiB" in capsys.readouterr().err
+    assert main(["render", str(vol), "-o", str(out), "--size", "64", "--samples", "4", "-q"]) == 0
+    assert decode_png(out.read_bytes()).shape[:2] == (64, 64)

@@ -16,7 +16,7 @@ import sys
 
 from ._types import grid_shape, image_size, positive_int, samples_per_pixel
 
-#: Largest contact sheet `render` makes (RGBA bytes): checked before any tile is rendered.
+#: Largest sheet or image `render` makes (bytes, jitter included): checked before any rendering.
 MAX_SHEET_BYTES = 2**31
 
 _HELP = "render every equation of an equation-renderer file (or a volume) to a PNG by DSR"
@@ -130,6 +130,14 @@ def run(args) -> int:
         if sheet_bytes > MAX_SHEET_BYTES:
             raise CliError(f"a {rows}x{cols} sheet of {settings.width}x{settings.height} tiles needs "
                            f"{sheet_bytes / 2**30:.1f} GiB; ask for a smaller --size")
+
+    if volume_mode:
+        # The image (RGBA) and, with several samples, 16 bytes of jitter per sample and pixel.
+        jitter = 16 * settings.samples if settings.samples > 1 else 0
+        image_bytes = settings.width * settings.height * (4 + jitter)
+        if image_bytes > MAX_SHEET_BYTES:
+            raise CliError(f"a {settings.width}x{settings.height} image at {settings.samples} samples per "
+                           f"pixel needs {image_bytes / 2**30:.1f} GiB; ask for a smaller --size or fewer --samples")
 
     executor = executor_from_args(args)
 
