@@ -21,28 +21,19 @@ import math
 
 import numpy as np
 
-from ._numba_config import njit, prange
-
-# Counter columns of the per-row counter array.
-C_RAYS = 0
-C_CELLS = 1
-C_TRANSVERSE = 2
-C_HITS = 3
-C_SHADOW = 4
-C_NORMALS = 5
-C_SPECULAR = 6
-C_BLOCKS = 7
-NCOUNTERS = 8
-COUNTER_NAMES = (
-    "rays",
-    "cells_visited",
-    "transverse_cells",
-    "hits",
-    "shadow_rays",
-    "normals_evaluated",
-    "specular_terms",
-    "blocks_skipped",
+from ._counters import (  # the counter columns, shared with the wrapper
+    C_BLOCKS,
+    C_CELLS,
+    C_HITS,
+    C_NORMALS,
+    C_RAYS,
+    C_SHADOW,
+    C_SPECULAR,
+    C_TRANSVERSE,
+    COUNTER_NAMES,
+    NCOUNTERS,
 )
+from ._numba_config import njit, prange
 
 # Light kinds (column 0 of the light table).
 LIGHT_HEAD = 0

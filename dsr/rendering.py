@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._counters import COUNTER_NAMES as _COUNTER_NAMES
 from .camera import Camera
 from .scene import Scene
 from .volume import Volume
@@ -27,17 +28,6 @@ PARALLEL_MIN_RAYS = 1 << 15
 #: Edge, in cells, of the blocks that let empty space be crossed in one step: 4³ = 64 cells, one
 #: bit each in the block's int64 occupancy mask.
 BLOCK_SIZE = 4
-
-_COUNTER_NAMES = (
-    "rays",
-    "cells_visited",
-    "transverse_cells",
-    "hits",
-    "shadow_rays",
-    "normals_evaluated",
-    "specular_terms",
-    "blocks_skipped",
-)
 
 
 @dataclass(frozen=True, eq=False)

@@ -67,5 +67,8 @@ def test_inputs_are_normalised_to_two_kernel_signatures():
 def test_counter_names_agree_between_wrapper_and_kernel():
     from dsr import _kernels, rendering
 
-    assert rendering._COUNTER_NAMES == _kernels.COUNTER_NAMES
+    assert rendering._COUNTER_NAMES is _kernels.COUNTER_NAMES  # one list, dsr/_counters.py
     assert _kernels.NCOUNTERS == len(_kernels.COUNTER_NAMES)
+    columns = [_kernels.C_RAYS, _kernels.C_CELLS, _kernels.C_TRANSVERSE, _kernels.C_HITS,
+               _kernels.C_SHADOW, _kernels.C_NORMALS, _kernels.C_SPECULAR, _kernels.C_BLOCKS]
+    assert columns == list(range(_kernels.NCOUNTERS))
