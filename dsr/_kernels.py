@@ -455,6 +455,27 @@ def _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw
 # Traversal
 # ------------------------------------------------------------------------------------------------
 @njit()
+def _slab(o, d, lo, hi):
+    """One axis of clipping the ray ``o + t d`` to ``[lo, hi]``.
+
+    Returns ``(inverse, step, t_enter, t_exit, inside)``.  A component so small that ``1/d``
+    overflows (or NaN) moves the ray less than 1e-300 cells per unit t: it is treated as zero –
+    parallel to the planes, ``inverse = step = 0`` and the slab is ``(-inf, inf)`` if ``o`` lies
+    within it (``inside`` False otherwise) – which also keeps ``0 * inf = NaN`` out.
+    """
+    inverse = 1.0 / d if d != 0.0 else _INF
+    if not abs(inverse) < _INF:
+        if o < lo or o > hi:
+            return 0.0, 0, 0.0, 0.0, False
+        return 0.0, 0, -_INF, _INF, True
+    ta = (lo - o) * inverse
+    tb = (hi - o) * inverse
+    if ta > tb:
+        ta, tb = tb, ta
+    return inverse, 1 if d > 0.0 else -1, ta, tb, True
+
+
+@njit()
 def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
          ox, oy, oz, dx, dy, dz, tlimit, iso, exact):
     """March one ray (index space) through the cells; return its first surface hit.
@@ -483,56 +504,28 @@ def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ih
     ent = -1
     t0 = 0.0
     t1 = tlimit
-    # A component so small that 1/d overflows moves the ray less than 1e-300 cells per unit t:
-    # it is treated as zero (parallel to the planes), which also keeps 0 * inf = NaN out.
-    ix = 1.0 / dx if dx != 0.0 else _INF
-    if not abs(ix) < _INF:
-        if ox < ilo0 or ox > ihi0:
-            return _INF, -1, -1, -1, cells, trans, blocks
-        ix = 0.0
-        sx = 0
-    else:
-        sx = 1 if dx > 0.0 else -1
-        ta = (ilo0 - ox) * ix
-        tb = (ihi0 - ox) * ix
-        if ta > tb:
-            ta, tb = tb, ta
-        if ta > t0:
-            t0 = ta
-            ent = 0
-        t1 = min(t1, tb)
-    iy = 1.0 / dy if dy != 0.0 else _INF
-    if not abs(iy) < _INF:
-        if oy < ilo1 or oy > ihi1:
-            return _INF, -1, -1, -1, cells, trans, blocks
-        iy = 0.0
-        sy = 0
-    else:
-        sy = 1 if dy > 0.0 else -1
-        ta = (ilo1 - oy) * iy
-        tb = (ihi1 - oy) * iy
-        if ta > tb:
-            ta, tb = tb, ta
-        if ta > t0:
-            t0 = ta
-            ent = 1
-        t1 = min(t1, tb)
-    iz = 1.0 / dz if dz != 0.0 else _INF
-    if not abs(iz) < _INF:
-        if oz < ilo2 or oz > ihi2:
-            return _INF, -1, -1, -1, cells, trans, blocks
-        iz = 0.0
-        sz = 0
-    else:
-        sz = 1 if dz > 0.0 else -1
-        ta = (ilo2 - oz) * iz
-        tb = (ihi2 - oz) * iz
-        if ta > tb:
-            ta, tb = tb, ta
-        if ta > t0:
-            t0 = ta
-            ent = 2
-        t1 = min(t1, tb)
+    # Clip to the box axis by axis (see _slab for components too small to invert).
+    ix, sx, ta, tb, inside = _slab(ox, dx, ilo0, ihi0)
+    if not inside:
+        return _INF, -1, -1, -1, cells, trans, blocks
+    if ta > t0:
+        t0 = ta
+        ent = 0
+    t1 = min(t1, tb)
+    iy, sy, ta, tb, inside = _slab(oy, dy, ilo1, ihi1)
+    if not inside:
+        return _INF, -1, -1, -1, cells, trans, blocks
+    if ta > t0:
+        t0 = ta
+        ent = 1
+    t1 = min(t1, tb)
+    iz, sz, ta, tb, inside = _slab(oz, dz, ilo2, ihi2)
+    if not inside:
+        return _INF, -1, -1, -1, cells, trans, blocks
+    if ta > t0:
+        t0 = ta
+        ent = 2
+    t1 = min(t1, tb)
     if not (t0 <= t1):  # also false for NaN
         return _INF, -1, -1, -1, cells, trans, blocks
 
