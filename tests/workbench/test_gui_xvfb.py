@@ -63,6 +63,23 @@ def _xdotool(display, *args, timeout=30):
     return out
 
 
+def _evolve_in_window(display, directory, equations, *, seed, grid, window):
+    """Save a session of ``equations`` and start ``workbench evolve`` on it in a real window.
+
+    Returns ``(process, log file)``; the caller ends the process and closes the log.
+    """
+    Session.from_equations(equations, seed=seed, directory=directory,
+                           params=SessionParams(population=len(equations), grid=grid)).save()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYVISTA_OFF_SCREEN")}
+    env.update(DISPLAY=display)
+    log = open(directory / "evolve.log", "w")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "workbench.cli", "evolve", "--session", str(directory), "--window", window],
+        env=env, stdout=log, stderr=subprocess.STDOUT,
+    )
+    return proc, log
+
+
 def _wait_for(predicate, timeout, what):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -76,16 +93,7 @@ def test_evolve_in_a_real_window(xvfb, tmp_path):
     from PIL import Image
 
     equations = [X * X + const("a2", 1.0 + 0.4 * k) * Y * Y + Z * Z - const("a1", 80.0 + 30.0 * k) for k in range(6)]
-    session = Session.from_equations(equations, seed=9, directory=tmp_path,
-                                     params=SessionParams(population=6, grid=16))
-    session.save()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PYVISTA_OFF_SCREEN")}
-    env.update(DISPLAY=xvfb)
-    log = open(tmp_path / "evolve.log", "w")
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "workbench.cli", "evolve", "--session", str(tmp_path), "--window", "600x400"],
-        env=env, stdout=log, stderr=subprocess.STDOUT,
-    )
+    proc, log = _evolve_in_window(xvfb, tmp_path, equations, seed=9, grid=16, window="600x400")
     try:
         found = _xdotool(xvfb, "search", "--sync", "--onlyvisible", "--name", "workbench evolve", timeout=90)
         assert found.returncode == 0, open(tmp_path / "evolve.log").read()
@@ -165,16 +173,7 @@ def test_every_subplot_of_a_10x10_grid_in_a_real_window(xvfb, tmp_path):
     # Real X clicks near the corners of all 100 subplots, in a random order: the ranking must
     # come back in exactly that order.
     equations = [X * X + Y * Y + Z * Z - const("a1", 50.0 + 5.0 * k) for k in range(100)]
-    session = Session.from_equations(equations, seed=1, directory=tmp_path,
-                                     params=SessionParams(population=100, grid=8))
-    session.save()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PYVISTA_OFF_SCREEN")}
-    env.update(DISPLAY=xvfb)
-    log = open(tmp_path / "evolve.log", "w")
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "workbench.cli", "evolve", "--session", str(tmp_path), "--window", "500x400"],
-        env=env, stdout=log, stderr=subprocess.STDOUT,
-    )
+    proc, log = _evolve_in_window(xvfb, tmp_path, equations, seed=1, grid=8, window="500x400")
     order = [int(i) for i in np.random.default_rng(3).permutation(100)]
     try:
         found = _xdotool(xvfb, "search", "--sync", "--onlyvisible", "--name", "workbench evolve", timeout=90)
