@@ -13,7 +13,7 @@ gui 4x5     ``workbench evolve`` off-screen, 1000 × 800 window (200 × 200 tile
             that they are real OpenGL renders) and the autosave (the two contact sheets are
             encoded by a background thread, waited for between repeats).  Target ≤ 1 s.
 gui 10x10   the same for 100 surfaces in a 1000 × 1000 window (100 × 100 tiles).
-headless    breeding + :func:`workbench.generation.render_generation` only, 20 and 100 surfaces at
+headless    breeding + :func:`workbench.render.generation.render_generation` only, 20 and 100 surfaces at
             200 × 200, with 1 and 2 threads (what the threads buy).
 
 Each repeat breeds a new branch from the same ranked parent (so the surfaces differ from repeat
@@ -34,7 +34,7 @@ os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
 
 
 def _library_session(population: int, directory=None, seed: int = 1):
-    from workbench.session import Session, SessionParams
+    from workbench.evolve.session import Session, SessionParams
 
     return Session.from_library(seed=seed, params=SessionParams(population=population, grid=40, tile=200),
                                 directory=directory)
@@ -47,7 +47,7 @@ def _stats(times):
 def bench_gui(population: int, window, repeats: int) -> list[float]:
     import pyvista as pv
 
-    from workbench.gui import EvolveApp
+    from workbench.evolve.gui import EvolveApp
 
     pv.OFF_SCREEN = True
     pv.global_theme.multi_samples = 0
@@ -78,7 +78,7 @@ def bench_gui(population: int, window, repeats: int) -> list[float]:
 
 
 def bench_headless(population: int, size: int, workers: int, repeats: int) -> list[float]:
-    from workbench.generation import render_generation
+    from workbench.render.generation import render_generation
 
     session = _library_session(population)
     session.set_ranking([0, 3, 7])

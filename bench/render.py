@@ -228,13 +228,13 @@ class VtkPath:
         self._keep = None
 
     def set_camera(self, camera, volume):
-        from workbench.vtk_bridge import apply_camera
+        from workbench.vtk.bridge import apply_camera
 
         apply_camera(camera, self.renderer.GetActiveCamera(), bounds=volume.bounds)
 
     def new_surface(self, volume, camera, iso: float) -> np.ndarray:
         """Contour ``volume`` at ``iso``, render through ``camera``, read the pixels back."""
-        from workbench.vtk_bridge import volume_to_imagedata
+        from workbench.vtk.bridge import volume_to_imagedata
 
         grid = volume_to_imagedata(volume)
         self._keep = (grid, volume)
@@ -353,7 +353,7 @@ def case_c(repeats: int, n: int = 100) -> list[Row]:
         vtkp.close()
 
     # End to end through the executor (voxelisation + render + PNG), 1 and 2 local threads.
-    from workbench.executor import EquationTask, LocalExecutor, RenderSettings
+    from workbench.render.executor import EquationTask, LocalExecutor, RenderSettings
 
     tasks = [EquationTask.from_expr(e, domain=d) for e, d in surfaces]
     settings = RenderSettings(size=200, grid=40)
@@ -372,7 +372,7 @@ def case_effects(repeats: int) -> list[Row]:
     expr, domain, iso = _surface("torus")
     vol = _voxelise(expr, 60, domain)
     cam = _camera(vol, iso, 500, 500)
-    from workbench.executor import RenderSettings, key_light_direction
+    from workbench.render.executor import RenderSettings, key_light_direction
 
     key = key_light_direction(RenderSettings())
     plain = dict(specular=0.0)

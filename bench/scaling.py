@@ -146,7 +146,7 @@ def write_csv(rows: list[dict], path: str) -> None:
     """The points as CSV (atomically), times with full precision."""
     import io
 
-    from workbench.atomic import atomic_write_text
+    from ga.atomic import atomic_write_text
 
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
@@ -177,7 +177,7 @@ def plot(rows: list[dict], path: str, title: str = "") -> None:
     import matplotlib.pyplot as plt
     import matplotlib.ticker
 
-    from workbench.atomic import atomic_write_bytes
+    from ga.atomic import atomic_write_bytes
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), constrained_layout=True)
     styles = {"voxelise_s": ("voxelise", "tab:green", "s"), "dsr_s": ("DSR render", "tab:orange", "o"),

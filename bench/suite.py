@@ -16,7 +16,7 @@ paper       the paper's figures beside ours: about 10 s to voxelise and render a
             (the paper's renderer at ~2 s each: ~200 s a generation).
 generation  breed key → full grid (:mod:`bench.generation`): the GUI's 4×5 (target ≤ 1 s) and
             10×10, and headless with 1 and 2 threads.
-atlas       ``workbench atlas`` throughput (:mod:`workbench.atlas`): the same atlas with 1 and 2
+atlas       ``workbench atlas`` throughput (:mod:`workbench.studies.atlas`): the same atlas with 1 and 2
             local threads and through a 2-worker Dask ``LocalCluster`` on loopback.
 scaling     time against grid size and image size (:mod:`bench.scaling`), log–log slopes; every
             point in ``scaling.csv`` and the figure ``scaling.png``.
@@ -191,8 +191,8 @@ def _atlas_parents(names=("torus", "heart", "goursat")):
 def atlas_time(count: int, size: int, grid: int, executor, *, seed: int = 0) -> tuple[float, int]:
     """Wall time of ``workbench atlas``'s work (breed, render, write tiles and sheets) into a fresh
     temporary directory; returns (seconds, tiles rendered)."""
-    from workbench.atlas import build_atlas
-    from workbench.executor import RenderSettings
+    from workbench.studies.atlas import build_atlas
+    from workbench.render.executor import RenderSettings
 
     parents, domains = _atlas_parents()
     with tempfile.TemporaryDirectory(prefix="bench-atlas-") as tmp:
@@ -207,7 +207,7 @@ def atlas_time(count: int, size: int, grid: int, executor, *, seed: int = 0) -> 
 
 def section_paper(ctx: Context) -> list[Row]:
     from bench.scaling import measure_point
-    from workbench.executor import LocalExecutor
+    from workbench.render.executor import LocalExecutor
 
     b = ctx.budget
     rows = []
@@ -256,7 +256,7 @@ def section_generation(ctx: Context) -> list[Row]:
 
 
 def section_atlas(ctx: Context) -> list[Row]:
-    from workbench.executor import DaskExecutor, LocalExecutor
+    from workbench.render.executor import DaskExecutor, LocalExecutor
 
     b = ctx.budget
     n, size, grid = b.atlas_count, b.atlas_size, b.atlas_grid
@@ -401,7 +401,7 @@ def machine_line() -> str:
 
 def write_results(rows: list[Row], out: str, *, header: str = "", scaling_rows=None) -> dict[str, str]:
     """Write ``bench.csv``, ``bench.txt`` (and ``scaling.csv``/``scaling.png`` if given) into ``out``."""
-    from workbench.atomic import atomic_write_text
+    from ga.atomic import atomic_write_text
 
     os.makedirs(out, exist_ok=True)
     buf = io.StringIO()

@@ -16,9 +16,9 @@ from __future__ import annotations
 import argparse
 import os
 
-from workbench.generation import render_generation, write_contact_sheet
-from workbench.lineage import render_lineage
-from workbench.session import Session, SessionParams
+from workbench.render.generation import render_generation, write_contact_sheet
+from workbench.evolve.lineage import render_lineage
+from workbench.evolve.session import Session, SessionParams
 
 
 def main(argv=None) -> int:

@@ -11,7 +11,7 @@ import sys
 
 import pyvista as pv
 
-from workbench.validate import resolve_source, validate, write_outputs
+from workbench.vtk.validate import resolve_source, validate, write_outputs
 
 pv.OFF_SCREEN = True
 pv.global_theme.multi_samples = 0

@@ -7,7 +7,7 @@ survives a power cut.  On any failure the temporary file is removed and the prev
 exactly as it was.
 
 It lives in ``ga``, the lowest layer, so that ``ga``'s own file writers and everything in
-``workbench`` (which re-exports it as :mod:`workbench.atomic`) share one tested recipe.
+``workbench`` (which re-exports it as :mod:`ga.atomic`) share one tested recipe.
 
 Examples
 --------

@@ -2,7 +2,7 @@
 
 ``derivative(expr, "x")`` returns a new :class:`~ga.tree.Expr` – built from the same node kinds
 (``const var neg + - * / ^``) – whose value is ∂f/∂x.  The normals of the analytic renderer
-(:mod:`workbench.analytic`) are its values at the hit points, so they are exact up to rounding,
+(:mod:`workbench.studies.analytic`) are its values at the hit points, so they are exact up to rounding,
 not finite differences.
 
 Algorithm

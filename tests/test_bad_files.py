@@ -1,8 +1,8 @@
 """Bad files never lose data (issue 7, part 5).
 
 For each file format the project reads – the paper's equation-renderer and genetic-breeder files
-(:mod:`ga.files`), ``.npy`` volumes (:func:`workbench.volume_io.load_volume`) and session files
-(:class:`workbench.session.Session`) – a valid file is
+(:mod:`ga.files`), ``.npy`` volumes (:func:`workbench.vtk.volume_io.load_volume`) and session files
+(:class:`workbench.evolve.session.Session`) – a valid file is
 
 * truncated at **every** byte offset, and
 * corrupted by random byte flips (Hypothesis, bounded),
@@ -29,8 +29,8 @@ from hypothesis import strategies as st
 from ga.errors import FormatError
 from ga.files import read_breeder_file, read_equation_file
 from workbench.cli import main
-from workbench.session import Session
-from workbench.volume_io import load_volume
+from workbench.evolve.session import Session
+from workbench.vtk.volume_io import load_volume
 
 ROOT = Path(__file__).resolve().parents[1]
 EQUATION = (ROOT / "examples" / "data" / "paper_renderer.txt").read_bytes()

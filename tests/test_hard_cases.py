@@ -190,7 +190,7 @@ def test_thin_grids(method, shape):
 # -- anisotropic and extreme spacing -----------------------------------------------------------
 @pytest.mark.parametrize("method", METHODS)
 def test_anisotropic_spacing_matches_the_analytic_sphere(method):
-    from workbench.analytic import render_analytic
+    from workbench.studies.analytic import render_analytic
 
     r = 6.0
     domain = ((-8.0, 8.0), (-8.0, 8.0), (-8.0, 8.0))
@@ -374,7 +374,7 @@ TREES = {
 
 @pytest.mark.parametrize("name", sorted(TREES))
 def test_protected_operators_render(name):
-    from workbench.analytic import render_analytic
+    from workbench.studies.analytic import render_analytic
 
     expr = TREES[name]
     domain = ((-10.0, 10.0),) * 3

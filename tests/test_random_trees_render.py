@@ -1,7 +1,7 @@
 """Random bred trees never break the renderer (issue 7, part 4), on a bounded CI budget.
 
 Each example breeds a short lineage from a seed (random trees, the rescaled classics, mutation,
-crossover, blend – :func:`workbench.commands.stress.breed_stream`), voxelises the last tree on a
+crossover, blend – :func:`workbench.cli.commands.stress.breed_stream`), voxelises the last tree on a
 small grid and renders it with both DSR methods and the analytic renderer.  The long run is
 ``workbench stress --count 10000`` (see its module).
 """
@@ -14,8 +14,8 @@ from hypothesis import strategies as st
 
 import dsr
 from ga.evaluate import compile_expr
-from workbench.analytic import render_analytic
-from workbench.commands.stress import _full_scene, breed_stream, check_render
+from workbench.studies.analytic import render_analytic
+from workbench.cli.commands.stress import _full_scene, breed_stream, check_render
 
 
 @settings(max_examples=40, deadline=None)

@@ -153,7 +153,7 @@ def test_directory_fsync_failure_after_rename_leaves_new_file(tmp_path, monkeypa
 
 
 def test_workbench_re_exports_the_same_functions():
-    import workbench.atomic
+    import ga.atomic
 
-    assert workbench.atomic.atomic_write_bytes is atomic_write_bytes
-    assert workbench.atomic.atomic_write_text is atomic_write_text
+    assert ga.atomic.atomic_write_bytes is atomic_write_bytes
+    assert ga.atomic.atomic_write_text is atomic_write_text

@@ -1,4 +1,4 @@
-"""workbench.accuracy and ``workbench accuracy``: the accuracy-vs-time study, on tiny settings."""
+"""workbench.studies.accuracy and ``workbench accuracy``: the accuracy-vs-time study, on tiny settings."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 
-from workbench import accuracy as acc
+import workbench.studies.accuracy as acc
 from workbench.cli import main
 
 

@@ -47,8 +47,8 @@ import pytest
 
 import dsr
 from ga import compile_expr
-from workbench.metrics import compare
-from workbench.vtk_render import render_contour, render_volume_mapper
+from workbench.imaging.metrics import compare
+from workbench.vtk.renderers import render_contour, render_volume_mapper
 
 SIZE = 200
 
@@ -150,7 +150,7 @@ def test_scanned_mri_agrees(tmp_path):
     """
     from nibabel.testing import data_path
 
-    from workbench.volume_io import load_volume
+    from workbench.vtk.volume_io import load_volume
 
     vol = load_volume(os.path.join(data_path, "anatomical.nii")).astype(np.float32)
     iso = 8000.0

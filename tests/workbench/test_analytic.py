@@ -1,4 +1,4 @@
-"""workbench.analytic: the voxel-free ground truth, and the interval bounds it relies on."""
+"""workbench.studies.analytic: the voxel-free ground truth, and the interval bounds it relies on."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from ga import X, Y, Z, const
 from ga.evaluate import evaluate
 from ga.library import LIBRARY
 from ga.random_trees import random_expr
-from workbench.analytic import clip_rays, first_roots, render_analytic, render_expr
-from workbench.interval import check_containment, interval_evaluate
+from workbench.studies.analytic import clip_rays, first_roots, render_analytic, render_expr
+from workbench.studies.interval import check_containment, interval_evaluate
 
 BOX = ((-29.5, 29.5),) * 3
 

@@ -10,7 +10,7 @@ import pytest
 
 from ga import library
 from ga.postfix import parse_postfix
-from workbench.atlas import (
+from workbench.studies.atlas import (
     ATLAS_FILE,
     INDEX_FILE,
     AtlasMismatch,
@@ -20,8 +20,8 @@ from workbench.atlas import (
     sheet_path,
     tile_path,
 )
-from workbench.executor import LocalExecutor, RenderSettings, TaskError
-from workbench.render_sheet import decode_png
+from workbench.render.executor import LocalExecutor, RenderSettings, TaskError
+from workbench.render.sheet import decode_png
 
 SETTINGS = RenderSettings(size=(24, 20), grid=12)
 LAYOUT = (2, 3)
@@ -245,9 +245,9 @@ def test_failed_tiles_are_reported_kept_and_lost_workers_retried(tmp_path, refer
 def test_module_examples_run():
     import doctest
 
-    import workbench.atlas
+    import workbench.studies.atlas
 
-    result = doctest.testmod(workbench.atlas, optionflags=doctest.ELLIPSIS)
+    result = doctest.testmod(workbench.studies.atlas, optionflags=doctest.ELLIPSIS)
     assert result.attempted > 0 and result.failed == 0
 
 
@@ -260,7 +260,7 @@ def _cli(*argv):
 
 def test_command_from_a_file_and_from_a_session(tmp_path, capsys):
     from ga.files import write_equation_file
-    from workbench.session import Session
+    from workbench.evolve.session import Session
 
     eq = tmp_path / "parents.txt"
     write_equation_file(eq, PARENTS[:2], grid=12, domains=DOMAINS[:2])
@@ -293,7 +293,7 @@ def test_command_from_a_file_and_from_a_session(tmp_path, capsys):
 @pytest.mark.xdist_group("cluster")
 def test_atlas_through_a_local_dask_cluster_is_byte_identical(tmp_path, reference):
     distributed = pytest.importorskip("distributed")
-    from workbench.executor import DaskExecutor
+    from workbench.render.executor import DaskExecutor
 
     _, expected = reference
     with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",

@@ -18,7 +18,9 @@ import pytest
 
 from ga.atomic import atomic_write_text
 from workbench import cli
-from workbench.cli import CliError, check_bounds, main
+from workbench.cli import main
+from workbench.cli.options import check_bounds
+from workbench.errors import WorkbenchError
 
 DATA = Path(__file__).resolve().parents[2] / "examples" / "data"
 BREEDER = str(DATA / "paper_breeder.txt")
@@ -106,11 +108,11 @@ def test_memory_error_is_one_line_with_a_hint(capsys, monkeypatch):
 
 def test_workbench_traceback_shows_the_expected_failure_too(monkeypatch):
     def boom(args):
-        raise CliError("expected")
+        raise WorkbenchError("expected")
 
     monkeypatch.setattr(cli, "build_parser", _parser_running(boom))
     monkeypatch.setenv("WORKBENCH_TRACEBACK", "1")
-    with pytest.raises(CliError):
+    with pytest.raises(WorkbenchError):
         main(["parse", "x"])
 
 
@@ -193,7 +195,7 @@ def test_check_bounds():
         count, size = 3, 0
 
     check_bounds(A, count=(1, None))
-    with pytest.raises(CliError, match=r"^--size must be <= -1, got 0$"):
+    with pytest.raises(WorkbenchError, match=r"^--size must be <= -1, got 0$"):
         check_bounds(A, count=(1, 10), size=(None, -1))
 
 
@@ -205,7 +207,7 @@ def test_lineage_of_a_directory_without_a_session(tmp_path, capsys):
 
 def test_lineage_thumb_bound_is_named(tmp_path, capsys):
     from ga.tree import X, Y, Z, const
-    from workbench.session import Session
+    from workbench.evolve.session import Session
 
     # The bound is checked after the session is read; a one-surface session will do.
     session = Session.from_equations([X * X + Y * Y + Z * Z - const("a1", 300.0)], seed=0)
@@ -264,7 +266,7 @@ def test_a_png_named_as_a_volume_is_called_a_png(tmp_path, capsys, name):
 
 def test_text_named_npy(tmp_path):
     from ga.errors import FormatError
-    from workbench.volume_io import load_volume
+    from workbench.vtk.volume_io import load_volume
 
     path = tmp_path / "t.npy"
     path.write_text("hello\n")
@@ -274,7 +276,7 @@ def test_text_named_npy(tmp_path):
 
 def test_vtk_reader_messages_lose_source_locations_and_addresses(tmp_path):
     from ga.errors import FormatError
-    from workbench.volume_io import load_volume
+    from workbench.vtk.volume_io import load_volume
 
     path = tmp_path / "b.vti"
     path.write_text("  <VTKFile broken")
@@ -294,7 +296,7 @@ def test_inspect_without_a_display_says_so_instead_of_returning_silently(monkeyp
 
 # -- stress: Ctrl-C and an unwritable --failures --------------------------------------------------
 def test_stress_ctrl_c_reports_the_trees_checked_and_writes_failures(tmp_path, capsys, monkeypatch):
-    from workbench.commands import stress
+    from workbench.cli.commands import stress
 
     real = stress.breed_stream
 
@@ -316,7 +318,7 @@ def test_stress_ctrl_c_reports_the_trees_checked_and_writes_failures(tmp_path, c
 
 
 def test_stress_refuses_an_unwritable_failures_path_before_it_starts(tmp_path, capsys, monkeypatch):
-    from workbench.commands import stress
+    from workbench.cli.commands import stress
 
     def never(rng, count):  # pragma: no cover - must not be reached
         raise AssertionError("stress started although --failures cannot be written")
@@ -378,7 +380,7 @@ def test_an_output_never_replaces_an_input(tmp_path, capsys, argv):
 
 def test_lineage_png_never_replaces_the_session(tmp_path, capsys):
     from ga.tree import X, Y, Z, const
-    from workbench.session import Session
+    from workbench.evolve.session import Session
 
     Session.from_equations([X * X + Y * Y + Z * Z - const("a1", 300.0)], seed=0).save(tmp_path / "s")
     before = (tmp_path / "s" / "session.json").read_bytes()
@@ -434,7 +436,7 @@ def test_blend_weight_out_of_range_in_a_breeder_file_names_the_line(tmp_path, ca
 
 # -- validate.png: the verdict fits the figure ---------------------------------------------------
 def test_validate_verdict_is_wrapped_and_cut():
-    from workbench.validate import verdict_text
+    from workbench.vtk.validate import verdict_text
 
     assert verdict_text([]) == "PASS"
     failures = [f"DSR vs VTK contour: metric_{k} = 0.{k}, needs >= 0.98" for k in range(10)]
@@ -465,8 +467,8 @@ def test_demo_rerun_replaces_its_own_session_but_not_one_bred_on(tmp_path, capsy
 # -- lineage picture: parents above their children, links not crossed needlessly ------------------
 def test_lineage_rows_follow_their_children():
     from ga.tree import X, Y, Z, const
-    from workbench.lineage import lineage_image
-    from workbench.session import Session, SessionParams, ancestry
+    from workbench.evolve.lineage import lineage_image
+    from workbench.evolve.session import Session, SessionParams, ancestry
 
     eqs = [X * X + Y * Y + Z * Z - const("a1", 300.0),
            X * X + const("a2", 3.0) * Y * Y + Z * Z - const("a1", 250.0),
@@ -510,8 +512,8 @@ def test_inspect_text_uses_only_characters_vtk_can_draw(tmp_path):
     # VTK's default font has no Greek: "τ = 0" was drawn as "  = 0".
     import numpy as np
 
-    from workbench.inspect import InspectState
-    from workbench.validate import resolve_source
+    from workbench.vtk.inspect import InspectState
+    from workbench.vtk.validate import resolve_source
 
     path = tmp_path / "v.npy"
     x, y, z = np.meshgrid(*[np.linspace(-1, 1, 8)] * 3, indexing="ij")
@@ -534,7 +536,7 @@ def test_vtk_reader_errors_are_caught_even_with_vtk_warnings_silenced(tmp_path):
     import vtk
 
     from ga.errors import FormatError
-    from workbench.volume_io import load_volume
+    from workbench.vtk.volume_io import load_volume
 
     path = tmp_path / "b.vti"
     path.write_text("  <VTKFile broken")

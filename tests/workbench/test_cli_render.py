@@ -11,9 +11,9 @@ import textwrap
 import numpy as np
 import pytest
 
-from workbench.bitmap_font import GLYPHS, draw_text, text_mask, text_size
+from workbench.imaging.text import GLYPHS, draw_text, text_mask, text_size
 from workbench.cli import main
-from workbench.render_sheet import (
+from workbench.render.sheet import (
     ERROR_FILL,
     SHEET_BACKGROUND,
     contact_sheet,
@@ -143,7 +143,7 @@ def _sphere_npy(path, n=24, r=8.0):
 def test_render_a_volume_file(tmp_path, capsys):
     import dsr
 
-    from workbench.executor import RenderSettings, fit_camera, make_scene
+    from workbench.render.executor import RenderSettings, fit_camera, make_scene
 
     src, out = tmp_path / "ball.npy", tmp_path / "ball.png"
     _sphere_npy(src)
@@ -214,7 +214,7 @@ def _library_file(tmp_path, n=5, layout=(2, 3), grid=12):
 
 
 def test_the_papers_renderer_example_renders_its_torus(tmp_path):
-    from workbench.executor import EquationTask, LocalExecutor, RenderSettings
+    from workbench.render.executor import EquationTask, LocalExecutor, RenderSettings
 
     src, out = _write_paper_torus(tmp_path), tmp_path / "torus.png"
     assert main(["render", str(src), "-o", str(out), "--size", "40", "-q"]) == 0
@@ -230,7 +230,7 @@ def test_the_papers_renderer_example_renders_its_torus(tmp_path):
 
 
 def test_every_equation_lands_in_its_numbered_cell_of_the_files_layout(tmp_path):
-    from workbench.executor import EquationTask, LocalExecutor, RenderSettings
+    from workbench.render.executor import EquationTask, LocalExecutor, RenderSettings
 
     src, exprs = _library_file(tmp_path)
     out = tmp_path / "sheet.png"
@@ -321,7 +321,7 @@ def test_a_bad_volume_file_is_exit_2(tmp_path, capsys):
     assert "flat.npy" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("module", ["workbench.bitmap_font", "workbench.render_sheet", "workbench.executor"])
+@pytest.mark.parametrize("module", ["workbench.imaging.text", "workbench.render.sheet", "workbench.render.executor"])
 def test_docstring_examples_run(module):
     import doctest
     import importlib
@@ -331,8 +331,8 @@ def test_docstring_examples_run(module):
 
 
 def test_the_python_api_gives_the_commands_sheet(tmp_path):
-    from workbench.executor import LocalExecutor, RenderSettings
-    from workbench.render_sheet import render_equation_file
+    from workbench.render.executor import LocalExecutor, RenderSettings
+    from workbench.render.sheet import render_equation_file
 
     src, _ = _library_file(tmp_path, n=4, layout=(2, 2), grid=10)
     out = tmp_path / "cli.png"
@@ -347,7 +347,7 @@ def test_the_python_api_gives_the_commands_sheet(tmp_path):
 
 
 def test_a_surface_that_fails_to_render_is_named_marked_and_exit_1(tmp_path, capsys, monkeypatch):
-    import workbench.executor as executor
+    import workbench.render.executor as executor
 
     real = executor.render_equation_task
 
@@ -370,7 +370,7 @@ def test_a_surface_that_fails_to_render_is_named_marked_and_exit_1(tmp_path, cap
 def test_parallel_volume_renders_in_bands_equal_a_single_render(tmp_path):
     import dsr
 
-    from workbench.executor import RenderSettings, fit_camera, make_scene
+    from workbench.render.executor import RenderSettings, fit_camera, make_scene
 
     src, out = tmp_path / "ball.npy", tmp_path / "ball.png"
     _sphere_npy(src, n=20)

@@ -16,7 +16,7 @@ import dask
 import distributed  # the test extra installs it: no skipping when it is missing
 import pytest
 
-from workbench.executor import (
+from workbench.render.executor import (
     DaskExecutor,
     EquationTask,
     LocalExecutor,
@@ -101,7 +101,7 @@ def test_get_executor_connects_by_address_and_by_environment(cluster, local_tile
 def test_a_scattered_volume_reaches_every_worker_once_and_renders_identically(cluster):
     import dsr
 
-    from workbench.executor import fit_camera
+    from workbench.render.executor import fit_camera
 
     _, client = cluster
     vol = dsr.voxelise(lambda x, y, z: x * x + 2 * y * y + z * z - 150.0, 20)
@@ -109,7 +109,7 @@ def test_a_scattered_volume_reaches_every_worker_once_and_renders_identically(cl
     ex = DaskExecutor(client)
     handle = ex.scatter(vol)
     assert len(client.who_has([handle])[handle.key]) == 2  # broadcast to both workers
-    from workbench.executor import render_view_task
+    from workbench.render.executor import render_view_task
 
     remote = ex.run(render_view_task, cams, args=(handle, RenderSettings(size=24)))
     with LocalExecutor(1) as lx:
@@ -236,8 +236,8 @@ def test_a_generation_on_the_cluster_is_the_local_one_and_voxelises_here_on_dema
     import numpy as np
 
     from ga import X, Y, Z, const
-    from workbench.generation import render_generation, tile_note, voxelise_individual
-    from workbench.session import Individual
+    from workbench.render.generation import render_generation, tile_note, voxelise_individual
+    from workbench.evolve.session import Individual
 
     _, client = cluster
     inds = [Individual(X * X + Y * Y + Z * Z - const("a1", r2)) for r2 in (100.0, -5.0, 400.0)]
@@ -266,7 +266,7 @@ def test_a_generation_on_the_cluster_is_the_local_one_and_voxelises_here_on_dema
 def test_the_accuracy_study_on_the_cluster_gives_the_local_error_figures(cluster):
     import math
 
-    from workbench import accuracy as acc
+    import workbench.studies.accuracy as acc
 
     _, client = cluster
     methods = acc.default_methods(levels=(3,), vtk=False)
@@ -289,9 +289,9 @@ def test_the_evolve_window_renders_on_the_cluster_and_meshes_here(cluster, tmp_p
     import numpy as np
 
     from ga import X, Y, Z, const
-    from workbench.generation import render_generation
-    from workbench.gui import EvolveApp
-    from workbench.session import Session, SessionParams
+    from workbench.render.generation import render_generation
+    from workbench.evolve.gui import EvolveApp
+    from workbench.evolve.session import Session, SessionParams
 
     _, client = cluster
     eqs = [X * X + const("a2", 1.0 + 0.5 * k) * Y * Y + Z * Z - const("a1", 60.0 + 25.0 * k) for k in range(4)]
@@ -319,7 +319,7 @@ def test_the_evolve_window_renders_on_the_cluster_and_meshes_here(cluster, tmp_p
 def test_workbench_accuracy_with_scheduler_writes_the_local_error_figures(cluster, tmp_path, capsys):
     import math
 
-    from workbench import accuracy as acc
+    import workbench.studies.accuracy as acc
     from workbench.cli import main
 
     lc, _ = cluster
@@ -339,7 +339,7 @@ def test_workbench_accuracy_with_scheduler_writes_the_local_error_figures(cluste
 
 def test_workbench_evolve_with_scheduler_renders_on_the_cluster(cluster, tmp_path, capsys, monkeypatch):
     from workbench.cli import main
-    from workbench.session import Session
+    from workbench.evolve.session import Session
 
     lc, _ = cluster
     monkeypatch.setenv("WORKBENCH_EVOLVE_OFFSCREEN", "1")  # the window renders and closes at once

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from workbench.cli import main
-from workbench.demo import run_demo, scripted_ranking
-from workbench.session import Session
+from workbench.evolve.demo import run_demo, scripted_ranking
+from workbench.evolve.session import Session
 
 
 def _digest(path):

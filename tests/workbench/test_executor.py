@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from workbench.executor import (
+from workbench.render.executor import (
     ENV_SCHEDULER,
     DaskExecutor,
     EquationTask,
@@ -179,7 +179,7 @@ def test_a_tile_is_exactly_what_dsr_renders_for_the_voxelised_equation():
     import dsr
     from ga.evaluate import compile_expr
 
-    from workbench.executor import fit_camera, make_scene
+    from workbench.render.executor import fit_camera, make_scene
 
     with LocalExecutor(2) as ex:
         (tile,) = ex.render_equations([TORUS], SMALL)
@@ -227,7 +227,7 @@ def test_a_bad_equation_is_reported_by_surface_and_the_others_render():
 def test_render_views_of_one_volume():
     import dsr
 
-    from workbench.executor import fit_camera, make_scene
+    from workbench.render.executor import fit_camera, make_scene
 
     vol = dsr.voxelise(lambda x, y, z: x * x + 2 * y * y + z * z - 150.0, 20)
     cams = [fit_camera(vol, RenderSettings(size=24, direction=d)) for d in ((1, 0, 0.3), (0, 1, 0.3), (1, 1, 1))]
@@ -240,15 +240,15 @@ def test_render_views_of_one_volume():
 def test_executor_arguments_for_commands(monkeypatch):
     import argparse
 
-    from workbench.cli import CliError
-    from workbench.executor import add_executor_arguments, executor_from_args
+    from workbench.errors import WorkbenchError
+    from workbench.render.executor import add_executor_arguments, executor_from_args
 
     monkeypatch.delenv(ENV_SCHEDULER, raising=False)
     parser = argparse.ArgumentParser()
     add_executor_arguments(parser)
     ex = executor_from_args(parser.parse_args(["--workers", "3"]))
     assert isinstance(ex, LocalExecutor) and ex.max_workers == 3
-    with pytest.raises(CliError, match="--workers"):
+    with pytest.raises(WorkbenchError, match="--workers"):
         executor_from_args(parser.parse_args(["--workers", "0"]))
 
 
@@ -285,7 +285,7 @@ def test_worker_voxelisation_equals_dsr_voxelise(grid):
     import dsr
     from ga.evaluate import compile_expr
 
-    from workbench.executor import WHOLE_GRID_POINTS, voxelise_task
+    from workbench.render.executor import WHOLE_GRID_POINTS, voxelise_task
 
     settings = RenderSettings(grid=grid, domain=((-20, 18), (-17, 19), (-9, 9.5)))
     assert (np.prod(grid) > WHOLE_GRID_POINTS) == (grid[0] == 130)  # both paths covered
@@ -317,7 +317,7 @@ def test_abandoning_a_batch_cancels_the_rest_and_the_executor_stays_usable():
 def test_a_large_render_in_bands_is_the_single_render(parallel):
     import dsr
 
-    from workbench.executor import make_scene, row_bands
+    from workbench.render.executor import make_scene, row_bands
 
     vol = dsr.voxelise(lambda x, y, z: x * x + 2 * y * y + z * z - 150.0 + 3 * np.sin(x / 3), 24)
     cam = dsr.Camera.fit(dsr.transverse_bounds(vol, 0.0), 64, 50, parallel_projection=parallel)
@@ -339,7 +339,7 @@ def test_kernel_guard_serialises_only_the_unsafe_threading_layer(monkeypatch):
 
     import numba
 
-    from workbench import executor
+    import workbench.render.executor as executor
 
     monkeypatch.setattr(numba, "threading_layer", lambda: "workqueue")
     assert executor.kernel_guard() is executor._KERNEL_LOCK

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ga import X, Y, Z, const
-from workbench.generation import (
+from workbench.render.generation import (
     GenerationSettings,
     GenerationTask,
     composite,
@@ -19,8 +19,8 @@ from workbench.generation import (
     voxelise_individual,
     write_contact_sheet,
 )
-from workbench.render_sheet import contact_sheet, decode_png
-from workbench.session import Individual
+from workbench.render.sheet import contact_sheet, decode_png
+from workbench.evolve.session import Individual
 
 
 def _inds():
@@ -110,7 +110,7 @@ def test_the_wire_form_of_a_tile_is_the_local_tile():
 
 
 def test_a_bad_equation_gives_a_blank_tile_that_says_why():
-    from workbench.executor import EquationTask
+    from workbench.render.executor import EquationTask
 
     task = GenerationTask(0, EquationTask("xx*+", ()))
     tile = render_generation_task(task, GenerationSettings(8, (20, 10)))

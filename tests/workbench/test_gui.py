@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ga import X, Y, Z, const
-from workbench.session import SESSION_FILE, Session, SessionParams
+from workbench.evolve.session import SESSION_FILE, Session, SessionParams
 
 pv = pytest.importorskip("pyvista")
 pytestmark = [pytest.mark.gui, pytest.mark.xdist_group("gui")]
@@ -26,7 +26,7 @@ def _equations(n):
 
 @pytest.fixture
 def app(tmp_path):
-    from workbench.gui import EvolveApp
+    from workbench.evolve.gui import EvolveApp
 
     session = Session.from_equations(_equations(6), seed=5, directory=tmp_path,
                                      params=SessionParams(population=6, grid=16, tile=60))
@@ -162,7 +162,7 @@ def test_inspect_key_opens_workbench_inspect_on_the_chosen(app, monkeypatch):
         def __init__(self, cmd):
             launched.append(cmd)
 
-    import workbench.gui as gui
+    import workbench.evolve.gui as gui
 
     monkeypatch.setattr(gui.subprocess, "Popen", FakePopen)
     app.key("i")
@@ -186,7 +186,7 @@ def test_favourite_key_marks_and_persists(app, tmp_path):
 
 
 def test_picking_every_subplot_of_a_10x10_grid(tmp_path):
-    from workbench.gui import EvolveApp
+    from workbench.evolve.gui import EvolveApp
 
     session = Session.from_equations(_equations(100), seed=1,
                                      params=SessionParams(population=100, grid=8, tile=20))
@@ -207,7 +207,7 @@ def test_picking_every_subplot_of_a_10x10_grid(tmp_path):
 
 
 def test_resumes_exactly(tmp_path):
-    from workbench.gui import EvolveApp
+    from workbench.evolve.gui import EvolveApp
 
     session = Session.from_equations(_equations(4), seed=2, directory=tmp_path,
                                      params=SessionParams(population=4, grid=12))
@@ -251,8 +251,8 @@ def test_evolve_needs_a_display(monkeypatch, capsys):
 
 
 def test_evolve_sessions_new_resumed_and_from_file(tmp_path):
-    from workbench.cli import CliError
-    from workbench.commands.evolve import open_session
+    from workbench.errors import WorkbenchError
+    from workbench.cli.commands.evolve import open_session
 
     d = tmp_path / "s"
     session, resumed = open_session(_args(session=str(d), population=6, seed=3))
@@ -262,9 +262,9 @@ def test_evolve_sessions_new_resumed_and_from_file(tmp_path):
     session.save()
     again, resumed = open_session(_args(session=str(d), population=99))
     assert resumed and again.to_json() == session.to_json()  # --population ignored on resume
-    with pytest.raises(CliError, match="already holds"):
+    with pytest.raises(WorkbenchError, match="already holds"):
         open_session(_args(session=str(d), random=True))
-    with pytest.raises(CliError, match="at most 100"):
+    with pytest.raises(WorkbenchError, match="at most 100"):
         open_session(_args(session=str(tmp_path / "big"), population=101))
     paper = os.path.join(os.path.dirname(__file__), "..", "..", "examples", "data", "paper_breeder.txt")
     from_file, _ = open_session(_args(session=str(tmp_path / "f"), source=paper))
@@ -274,7 +274,7 @@ def test_evolve_sessions_new_resumed_and_from_file(tmp_path):
 
 
 def test_small_first_generation_grows_to_the_population(tmp_path):
-    from workbench.gui import EvolveApp
+    from workbench.evolve.gui import EvolveApp
 
     session = Session.from_equations(_equations(2), seed=4, params=SessionParams(population=6, grid=12))
     app = EvolveApp(session, window_size=(300, 200), off_screen=True, progress=False)
@@ -302,7 +302,7 @@ def test_evolve_refuses_a_corrupt_session_in_one_line(tmp_path, monkeypatch, cap
 
 
 def test_tile_cache_is_bounded_and_back_re_renders(app, monkeypatch):
-    import workbench.gui as gui
+    import workbench.evolve.gui as gui
 
     monkeypatch.setattr(gui, "_CACHED_GENERATIONS", 2)
     for _ in range(3):
@@ -312,7 +312,7 @@ def test_tile_cache_is_bounded_and_back_re_renders(app, monkeypatch):
     first = app.session.generations[0]
     app.session.go_to(0)
     app.show_generation()  # evicted: rendered again, same pictures as a fresh render
-    from workbench.generation import render_generation
+    from workbench.render.generation import render_generation
 
     again = render_generation(first.individuals, grid=16, size=(100, 100), progress=False)
     for a, b in zip(app.tiles[0], again):

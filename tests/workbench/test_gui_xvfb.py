@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from ga import X, Y, Z, const
-from workbench.session import SESSION_FILE, Session, SessionParams
+from workbench.evolve.session import SESSION_FILE, Session, SessionParams
 
 pytestmark = [pytest.mark.gui, pytest.mark.xdist_group("gui")]
 
@@ -207,7 +207,7 @@ def test_every_subplot_of_a_10x10_grid_in_a_real_window(xvfb, tmp_path):
 
 
 def test_has_display_opens_the_display(xvfb, monkeypatch):
-    from workbench.demo import has_display
+    from workbench.evolve.demo import has_display
 
     monkeypatch.setenv("DISPLAY", xvfb)
     assert has_display()

@@ -8,9 +8,9 @@ import pyvista as pv
 
 import dsr
 from workbench.cli import main
-from workbench.inspect import EXPORT_KEYS, VIEW_KEY, VIEWS, Inspector, InspectState
-from workbench.validate import resolve_source
-from workbench.volume_io import load_volume
+from workbench.vtk.inspect import EXPORT_KEYS, VIEW_KEY, VIEWS, Inspector, InspectState
+from workbench.vtk.validate import resolve_source
+from workbench.vtk.volume_io import load_volume
 
 pytestmark = pytest.mark.gui
 

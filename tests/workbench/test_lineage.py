@@ -7,9 +7,9 @@ import pytest
 
 from ga import X, Y, Z, const
 from workbench.cli import main
-from workbench.generation import composite, render_individual
-from workbench.lineage import describe_op, lineage_image, render_lineage
-from workbench.session import Session, SessionParams, ancestry
+from workbench.render.generation import composite, render_individual
+from workbench.evolve.lineage import describe_op, lineage_image, render_lineage
+from workbench.evolve.session import Session, SessionParams, ancestry
 
 
 @pytest.fixture(scope="module")

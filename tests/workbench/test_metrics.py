@@ -1,4 +1,4 @@
-"""workbench.metrics: each measure against a hand-made truth."""
+"""workbench.imaging.metrics: each measure against a hand-made truth."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from workbench.metrics import METRIC_KEYS, compare, difference_maps, shaded_rgb
+from workbench.imaging.metrics import METRIC_KEYS, compare, difference_maps, shaded_rgb
 
 
 @dataclass

@@ -40,7 +40,7 @@ def _write_png(path: Path, rgba: np.ndarray) -> None:
 
     from PIL import Image
 
-    from workbench.atomic import atomic_write_bytes
+    from ga.atomic import atomic_write_bytes
 
     buf = io.BytesIO()
     Image.fromarray(rgba).save(buf, format="PNG")
@@ -142,7 +142,7 @@ def test_dsr_figure2_scanned_mri(update_dsr_cache):
     """Figure 2 style: a scanned volume (nibabel's anatomical MRI) at τ = 8000."""
     from nibabel.testing import data_path
 
-    from workbench.volume_io import load_volume
+    from workbench.vtk.volume_io import load_volume
 
     vol = load_volume(os.path.join(data_path, "anatomical.nii")).astype(np.float32)
     cam = dsr.auto_camera(vol, 8000.0, 200, 200)
@@ -171,7 +171,7 @@ def vtk_cache(verify_image_cache):
 
 
 def test_vtk_contour_torus_40(paper, vtk_cache):
-    from workbench.vtk_render import contour_plotter
+    from workbench.vtk.renderers import contour_plotter
 
     vol = dsr.voxelise(compile_expr(paper["torus"][0]), 40, paper["torus"][1])
     plotter, mesh = contour_plotter(vol, dsr.auto_camera(vol, 0.0, 200, 200), 0.0)
@@ -180,7 +180,7 @@ def test_vtk_contour_torus_40(paper, vtk_cache):
 
 
 def test_vtk_volume_mapper_heart_40(paper, vtk_cache):
-    from workbench.vtk_render import volume_mapper_plotter
+    from workbench.vtk.renderers import volume_mapper_plotter
 
     vol = dsr.voxelise(compile_expr(paper["heart"][0]), 40, paper["heart"][1])
     plotter, mapper = volume_mapper_plotter(vol, dsr.auto_camera(vol, 0.0, 200, 200), 0.0)
@@ -191,8 +191,8 @@ def test_vtk_volume_mapper_heart_40(paper, vtk_cache):
 def test_vtk_contour_mri(vtk_cache):
     from nibabel.testing import data_path
 
-    from workbench.volume_io import load_volume
-    from workbench.vtk_render import contour_plotter
+    from workbench.vtk.volume_io import load_volume
+    from workbench.vtk.renderers import contour_plotter
 
     vol = load_volume(os.path.join(data_path, "anatomical.nii")).astype(np.float32)
     plotter, _ = contour_plotter(vol, dsr.auto_camera(vol, 8000.0, 200, 200), 8000.0)

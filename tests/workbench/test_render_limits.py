@@ -7,7 +7,7 @@ import pytest
 
 import dsr
 from workbench.cli import main
-from workbench.render_sheet import decode_png, fitted_layout
+from workbench.render.sheet import decode_png, fitted_layout
 
 PAPER = "examples/data/paper_renderer.txt"
 

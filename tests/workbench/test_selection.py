@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from workbench.selection import Selection, grid_shape, subplot_at, subplot_index, subplot_rect
+from workbench.evolve.selection import Selection, grid_shape, subplot_at, subplot_index, subplot_rect
 
 
 def test_click_order_is_ranking_and_badges():

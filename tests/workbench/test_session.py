@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 
 from ga import X, Y, Z, Expr, Node, const
 from ga.errors import FormatError
-from ga import atomic  # the recipe workbench.session writes with
-from workbench.session import SCHEMA_VERSION, SESSION_FILE, Individual, Session, SessionParams, ancestry
+from ga import atomic  # the recipe workbench.evolve.session writes with
+from workbench.evolve.session import SCHEMA_VERSION, SESSION_FILE, Individual, Session, SessionParams, ancestry
 
 
 def _sphere(r2=100.0):
@@ -108,7 +108,7 @@ def test_ancestry_walks_generations():
 
 def test_long_ancestry_is_iterative():
     # 3000 generations of "keep": the walk must not recurse.
-    from workbench.session import Generation
+    from workbench.evolve.session import Generation
 
     ind = Individual(_sphere())
     gens = [Generation(0, None, [ind])]

@@ -1,4 +1,4 @@
-"""workbench.volume_io.load_volume: every format, axis order, and clean errors for bad files."""
+"""workbench.vtk.volume_io.load_volume: every format, axis order, and clean errors for bad files."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import vtk
 
 from dsr import Volume
 from ga.errors import FormatError
-from workbench.volume_io import VOLUME_EXTENSIONS, is_volume_path, load_volume
-from workbench.vtk_bridge import volume_to_imagedata
+from workbench.vtk.volume_io import VOLUME_EXTENSIONS, is_volume_path, load_volume
+from workbench.vtk.bridge import volume_to_imagedata
 
 SHAPE = (12, 5, 7)  # distinct sizes: a transposed read cannot pass; first axis > 9 (NRRD rule)
 ORIGIN = (1.0, -2.0, 3.5)

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 import dsr
 from dsr import Camera, Volume
-from workbench.vtk_bridge import (
+from workbench.vtk.bridge import (
     apply_camera,
     camera_from_vtk,
     clipping_range,
@@ -21,7 +21,7 @@ from workbench.vtk_bridge import (
     volume_to_imagedata,
     zbuffer_to_depth,
 )
-from workbench.vtk_render import render_contour
+from workbench.vtk.renderers import render_contour
 
 
 def _ramp(shape=(3, 4, 5), origin=(1.0, -2.0, 0.5), spacing=(0.5, 1.0, 2.0), dtype=np.float32):
@@ -265,7 +265,7 @@ def test_dsr_depth_agrees_with_vtk_depth_buffer_for_the_same_view():
 
 def test_vtk_renders_of_a_volume_without_surface():
     """No crossing at τ: both VTK paths return an empty hit mask over the background."""
-    from workbench.vtk_render import render_volume_mapper
+    from workbench.vtk.renderers import render_volume_mapper
 
     vol = dsr.voxelise(lambda x, y, z: x * x + y * y + z * z + 1.0, 16, ((-1, 1),) * 3)
     cam = dsr.auto_camera(vol, 0.0, 48, 40)
@@ -285,7 +285,7 @@ def test_loading_npy_needs_no_vtk(tmp_path):
     import sys
 
     np.save(tmp_path / "v.npy", np.zeros((3, 4, 5)))
-    code = ("import sys; from workbench.volume_io import load_volume; "
+    code = ("import sys; from workbench.vtk.volume_io import load_volume; "
             f"v = load_volume({str(tmp_path / 'v.npy')!r}); "
             "assert v.shape == (3, 4, 5); "
             "bad = [m for m in sys.modules if m.split('.')[0] in ('vtk', 'vtkmodules', 'pyvista')]; "
@@ -297,7 +297,7 @@ def test_loading_npy_needs_no_vtk(tmp_path):
 def test_vtk_camera_moved_in_vtk_gives_the_same_depth_in_dsr(parallel):
     """The other direction of part 7: a camera moved with VTK's own calls (azimuth, elevation,
     roll, zoom), read back by ``camera_from_vtk``, makes DSR see what VTK's depth buffer saw."""
-    from workbench.vtk_render import _read_zbuffer, contour_plotter
+    from workbench.vtk.renderers import _read_zbuffer, contour_plotter
 
     vol = dsr.voxelise(lambda x, y, z: (x / 14) ** 2 + (y / 10) ** 2 + (z / 7) ** 2 - 1.0, 40)
     w, h = 90, 70

@@ -1,0 +1,311 @@
+"""``workbench breed FILE -o NEXT`` – the paper's genetic breeder.
+
+Reads a genetic-breeder file (paper, section 4: the equations with their constants, then the
+number of equations in the next generation and one description line per child) and writes the
+next generation as an equation-renderer file, which ``workbench render`` draws and
+``workbench breed`` reads again (with ``--rank`` or ``--describe``, since an equation file has
+no description).
+
+The output is a pure function of the input, the options and the seed: the same seed gives the
+same file, byte for byte.  Without ``--seed`` a fresh seed is drawn and printed, so that any
+run can be repeated.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+_HELP = "breed the next generation from a genetic-breeder file (mutation, crossover, blend, ...)"
+
+_EPILOG = """\
+description lines (one line = one child; equations numbered from 1):
+  m<i>          mutation of equation i           c<i>,<j>      crossover of i and j
+  k<i>          keep equation i unchanged        n             a new random equation
+  b<i>,<j>[,w]  blend of i and j (weight w of i, default 0.5)
+
+examples:
+  workbench breed examples/data/paper_breeder.txt -o gen1.txt --seed 1
+  workbench breed --init library --population 30 -o gen0.txt --seed 1
+  workbench breed gen1.txt --rank 7,3,12 --population 30 -o gen2.txt --seed 2
+  workbench breed gen1.txt --describe "m1 c1,2 b1,2,0.3" -o gen2.txt --lineage gen2.json
+"""
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got {text!r}")
+    return value
+
+
+def _ranking(text: str) -> list[int]:
+    parts = text.replace(" ", "").split(",")
+    if parts == [""]:
+        raise argparse.ArgumentTypeError("ranking is empty")
+    try:
+        # No empty parts: "1,,2" is a typo (a number left out?), not the ranking 1,2.
+        values = [int(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"ranking must be equation numbers like 7,3,12, got {text!r}") from None
+    return values
+
+
+def _finite_float(text: str) -> float:
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def add_ranking_options(p) -> None:
+    """The options of :class:`ga.ranking.RankingParams` (shared with ``workbench select``)."""
+    from ga.ranking import RankingParams
+
+    d = RankingParams()
+    g = p.add_argument_group("ranking → description (see ga.ranking)")
+    g.add_argument("--mutation", type=_finite_float, default=d.mutation, metavar="SHARE",
+                   help=f"share of mutations (default {d.mutation})")
+    g.add_argument("--crossover", type=_finite_float, default=d.crossover, metavar="SHARE",
+                   help=f"share of crossovers (default {d.crossover})")
+    g.add_argument("--blend", type=_finite_float, default=d.blend, metavar="SHARE",
+                   help=f"share of blends (default {d.blend})")
+    g.add_argument("--newcomer", type=_finite_float, default=d.newcomer, metavar="SHARE",
+                   help=f"share of new random equations (default {d.newcomer})")
+    g.add_argument("--steepness", type=_finite_float, default=d.steepness, metavar="S",
+                   help=f"rank r weighs r^-S as a parent (default {d.steepness}; 0: all equal)")
+    g.add_argument("--elites", type=int, default=d.elites, metavar="K",
+                   help=f"keep the best K unchanged (default {d.elites})")
+
+
+def ranking_params(args):
+    from ga.ranking import RankingParams
+    from workbench.errors import WorkbenchError
+
+    try:
+        return RankingParams(mutation=args.mutation, crossover=args.crossover, blend=args.blend,
+                             newcomer=args.newcomer, steepness=args.steepness, elites=args.elites)
+    except ValueError as exc:
+        raise WorkbenchError(str(exc)) from None
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "breed",
+        help=_HELP,
+        description=_HELP + ".",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("file", metavar="FILE", nargs="?",
+                   help="genetic-breeder file (or an equation file with --rank / --describe)")
+    p.add_argument("--init", choices=("library", "random"), default=None,
+                   help="instead of FILE: an initial population of --population equations from the "
+                        "classic library (classics, then their mutations, crossovers and blends) or "
+                        "random trees that cross tau in the domain")
+    p.add_argument("--envelope", action="store_true",
+                   help="random trees (--init random, and newcomers 'n') deform an ellipsoid instead "
+                        "of standing alone: closed shapes far more often")
+    p.add_argument("-o", "--output", required=True, metavar="NEXT",
+                   help="equation-renderer file to write (atomically)")
+    p.add_argument("--seed", type=_seed, default=None, help="random seed (default: fresh, printed)")
+    p.add_argument("--describe", default=None, metavar="LINES",
+                   help="description lines separated by spaces, replacing the file's")
+    p.add_argument("--rank", type=_ranking, default=None, metavar="I,J,...",
+                   help="build the description from this ranking (best first) instead")
+    p.add_argument("--population", type=_positive_int, default=None, metavar="N",
+                   help="children to breed with --rank (default: as many as equations in FILE)")
+    p.add_argument("--spread", type=_finite_float, default=0.5,
+                   help="numbers mutate by up to ±100·SPREAD %% (default 0.5)")
+    p.add_argument("--constants", choices=("leaf", "name"), default="leaf",
+                   help="a mutated constant changes at the chosen leaf only, or at every use of its "
+                        "name (default leaf)")
+    p.add_argument("--max-height", type=_positive_int, default=17, help="bloat limit on tree height (default 17)")
+    p.add_argument("--max-size", type=_positive_int, default=512, help="bloat limit on tree size (default 512)")
+    p.add_argument("--grid", type=_positive_int, default=None, metavar="N",
+                   help="grid line of the output (default: the input's, else 40)")
+    p.add_argument("--domain", type=_finite_float, nargs=6, default=None,
+                   metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"),
+                   help="box for newcomers and blends (default: the input's, else ±29.5)")
+    p.add_argument("--iso", type=_finite_float, default=0.0, help="iso-value tau (default 0)")
+    p.add_argument("--simplify", action="store_true", help="fold constants and drop identities in the output")
+    p.add_argument("--lineage", default=None, metavar="OUT.json", help="write every child's lineage as JSON")
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
+    add_ranking_options(p)
+    p.set_defaults(func=run)
+
+
+def read_generation(path: str):
+    """``(equations, description or None, grid or None, domain or None)`` of either file format.
+
+    The format is told from the first line (:func:`ga.files.sniff_format`).  Per-equation
+    ``domain`` lines are not carried over: children live in the file's box.
+    """
+    from ga import files
+
+    data = files.read_file(path)
+    if isinstance(data, files.BreederFile):
+        return list(data.equations), list(data.description), None, data.domain
+    return list(data.equations), None, data.grid, data.domain
+
+
+#: Grid line of a bred file when the input has none (the paper's figure 1 torus: 40³).
+DEFAULT_GRID = 40
+
+
+def _domain(d):
+    from workbench.errors import WorkbenchError
+
+    domain = ((d[0], d[1]), (d[2], d[3]), (d[4], d[5]))
+    if not all(lo < hi for lo, hi in domain):
+        raise WorkbenchError(f"--domain needs min < max on every axis, got {d}")
+    return domain
+
+
+def write_equations(path, exprs, **options) -> None:
+    """:func:`ga.files.write_equation_file`, a bad grid or domain reported as a one-line error."""
+    from ga import files
+    from workbench.errors import WorkbenchError
+
+    try:
+        files.write_equation_file(path, exprs, **options)
+    except ValueError as exc:
+        raise WorkbenchError(str(exc)) from None
+
+
+def _initial(args, rng, seed) -> int:
+    from ga import files
+    from ga.operators import Limits
+    from ga.random_trees import DEFAULT_DOMAIN, library_population, random_population
+
+    domain = _domain(args.domain) if args.domain is not None else DEFAULT_DOMAIN
+    n = args.population or 16
+    from workbench.errors import WorkbenchError
+
+    try:
+        limits = Limits(max_height=args.max_height, max_size=args.max_size)
+        if args.init == "library":
+            exprs = library_population(n, rng, domain=domain, spread=args.spread, limits=limits)
+        else:
+            exprs = random_population(n, rng, domain=domain, iso=args.iso, limits=limits,
+                                      envelope=args.envelope)
+    except ValueError as exc:
+        raise WorkbenchError(f"--init {args.init}: {exc}") from None
+    write_equations(args.output, exprs, grid=args.grid or DEFAULT_GRID,
+                    domain=None if args.domain is None else domain)
+    if not args.quiet:
+        print(f"wrote {n} {args.init} equations to {args.output} (seed {seed})")
+    return 0
+
+
+def run(args) -> int:
+    import json
+
+    import numpy as np
+
+    from ga import files
+    from ga.breeding import breed
+    from ga.description import parse_breed_op
+    from ga.operators import Limits
+    from ga.ranking import describe_ranking
+    from ga.simplification import simplify
+    from ga.atomic import atomic_write_text
+    from workbench.errors import WorkbenchError
+    from workbench.cli.options import check_bounds
+
+    if (args.file is None) == (args.init is None):
+        raise WorkbenchError("give either FILE or --init library|random")
+    # Checked here, not by argparse, so that the message names the option (not the input file).
+    check_bounds(args, spread=(0, None))
+    if args.grid is not None:
+        check_bounds(args, grid=(2, 4096))
+    seed = args.seed
+    if seed is None:
+        seed = int(np.random.SeedSequence().entropy % (2**63))
+        print(f"workbench breed: seed {seed}", file=sys.stderr)
+    rng = np.random.default_rng(seed)
+    if args.init is not None:
+        return _initial(args, rng, seed)
+
+    equations, description, grid, domain = read_generation(args.file)
+    if not equations:
+        raise WorkbenchError(f"{args.file}: the file has no equations")
+
+    if args.describe is not None and args.rank is not None:
+        raise WorkbenchError("give either --describe or --rank, not both")
+    if args.population is not None and args.rank is None:
+        raise WorkbenchError("--population sets the number of children bred from --rank (or made by --init)")
+    if args.describe is not None:
+        import re
+
+        # Each operation's column in the --describe string, so that errors point at it.
+        description = [parse_breed_op(m.group(), n_equations=len(equations), path="--describe", line=1,
+                                      column=m.start() + 1)
+                       for m in re.finditer(r"\S+", args.describe)]
+        if not description:
+            raise WorkbenchError("--describe is empty; give description lines such as 'm1 c1,2'")
+    elif args.rank is not None:
+        bad = [r for r in args.rank if not 1 <= r <= len(equations)]
+        if bad:
+            raise WorkbenchError(f"--rank: no equation {bad[0]} in {args.file} (it has {len(equations)})")
+        try:
+            description = describe_ranking(args.rank, args.population or len(equations),
+                                           ranking_params(args), rng)
+        except ValueError as exc:
+            raise WorkbenchError(f"--rank: {exc}") from None
+    if description is None:
+        raise WorkbenchError(f"{args.file} is an equation file without a breeder description: "
+                       "give --rank I,J,... or --describe 'm1 c1,2'")
+    if not description:
+        raise WorkbenchError(f"{args.file}: the breeder description is empty")
+    for k, op in enumerate(description, 1):
+        # The file format allows any finite weight; the breeder only [0, 1].  Say which line.
+        if op.weight is not None and not 0.0 <= op.weight <= 1.0:
+            where = "--describe" if args.describe is not None else f"{args.file}: description line {k}"
+            raise WorkbenchError(f"{where} ({op}): blend weight must lie in [0, 1], got {op.weight:g}")
+
+    if args.domain is not None:
+        domain = _domain(args.domain)
+    try:
+        limits = Limits(max_height=args.max_height, max_size=args.max_size)
+        kwargs = dict(spread=args.spread, constants=args.constants, limits=limits, iso=args.iso,
+                      random_options={"envelope": True} if args.envelope else None)
+        if domain is not None:
+            kwargs["domain"] = domain
+        children = breed(equations, description, rng, **kwargs)
+    except ValueError as exc:
+        raise WorkbenchError(f"{args.file}: {exc}") from None
+
+    exprs = [c.expr for c in children]
+    if args.simplify:
+        exprs = [simplify(e) for e in exprs]
+    n = len(exprs)
+    grid = grid if args.grid is None else args.grid
+    write_equations(args.output, exprs, grid=grid or DEFAULT_GRID, domain=domain)
+    if args.lineage:
+        record = {"seed": seed, "input": args.file,
+                  "children": [dict(c.lineage.to_dict(), index=k) for k, c in enumerate(children, 1)]}
+        atomic_write_text(args.lineage, json.dumps(record, indent=1, sort_keys=True) + "\n")
+    if not args.quiet:
+        for k, c in enumerate(children, 1):
+            print(f"{k:4d}  {c.lineage}")
+        print(f"wrote {n} equations to {args.output}")
+    return 0

@@ -1,0 +1,126 @@
+"""``workbench evolve`` – breed surfaces in a window: click to rank, a key to breed."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+from workbench.cli.options import non_negative_int, positive_int
+
+_HELP = "breed surfaces interactively in a grid of DSR images (click to rank, n to breed)"
+
+_EPILOG = """\
+keys (also shown in the window with h):
+  click choose / unchoose (the click order is the ranking)   drag  turn all views
+  n  breed the next generation      b  back        f  forward      s  save
+  x  export the chosen (mesh + volume)   i  inspect   t  DSR / mesh   l  lineage
+  m  mark favourite   c  clear   r  reset cameras   p  screenshot   h  help   q  quit
+
+The session directory holds session.json (autosaved after every click and every generation),
+one contact sheet per generation (generations/gen-NNNN.png), exports and lineage pictures.
+`--session DIR` on an existing session resumes it exactly.
+
+examples:
+  workbench evolve --session my-session               start (from the library) or resume
+  workbench evolve --from examples/data/paper_renderer.txt --session s2
+  workbench evolve --random --population 100 --seed 3 --session s3
+"""
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("evolve", help=_HELP, description=_HELP + ".", epilog=_EPILOG,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--population", type=positive_int, default=20, metavar="N",
+                   help="surfaces per generation, up to 100 (default: 20, a 4x5 grid)")
+    p.add_argument("--seed", type=non_negative_int, default=0, metavar="S", help="seed of all random choices (default: 0)")
+    p.add_argument("--session", metavar="DIR",
+                   help="session directory: resumed if it holds a session, else created "
+                        "(default: a new directory under ./sessions)")
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--from", dest="source", metavar="FILE",
+                        help="first generation from an equation-renderer or genetic-breeder file "
+                             "(or a session.json)")
+    source.add_argument("--random", action="store_true", help="first generation of random equations")
+    p.add_argument("--grid", type=positive_int, default=40, metavar="G", help="voxels per axis (default: 40)")
+    p.add_argument("--tile", type=positive_int, default=200, metavar="PX", help="tile size in pixels (default: 200)")
+    p.add_argument("--window", metavar="WxH", help="window size in pixels (default: from the grid and tile)")
+    from workbench.render.executor import add_executor_arguments  # light: numpy only
+
+    add_executor_arguments(p)
+    p.set_defaults(func=run)
+
+
+def open_session(args):
+    """The session ``args`` ask for: resumed, read from a file, random or from the library."""
+    from workbench.errors import WorkbenchError
+    from workbench.evolve.session import SESSION_FILE, Session, SessionParams
+
+    directory = args.session
+    if directory and os.path.exists(os.path.join(directory, SESSION_FILE)):
+        if args.source or args.random:
+            raise WorkbenchError(f"{directory} already holds a session; --from/--random start a new one "
+                           "(choose another --session DIR)")
+        return Session.load(directory), True
+    if directory is None:
+        directory = os.path.join("sessions", time.strftime("%Y%m%d-%H%M%S", time.gmtime()))
+    if args.population > 100:
+        raise WorkbenchError(f"--population {args.population}: at most 100 surfaces fit on screen (10x10)")
+    params = SessionParams(population=args.population, grid=args.grid, tile=args.tile)
+    if args.source:
+        session = Session.from_file(args.source, seed=args.seed, directory=directory)
+        if len(session.current) > 100:
+            raise WorkbenchError(f"{args.source} holds {len(session.current)} equations; at most 100 fit on screen")
+        session.params = params  # the file's equations are the first generation; children: --population
+    elif args.random:
+        session = Session.from_random(seed=args.seed, params=params, directory=directory)
+    else:
+        session = Session.from_library(seed=args.seed, params=params, directory=directory)
+    session.save()
+    return session, False
+
+
+def run(args) -> int:
+    from workbench.errors import WorkbenchError
+    from workbench.evolve.demo import has_display
+
+    from workbench.evolve.session import SESSION_FILE
+
+    def need_display():
+        if not has_display() and not os.environ.get("WORKBENCH_EVOLVE_OFFSCREEN"):
+            where = os.environ.get("DISPLAY")
+            why = f"cannot open display {where}" if where else "DISPLAY is not set"
+            raise WorkbenchError(f"no display ({why}): `workbench demo` runs the workflow headless")
+
+    resuming = bool(args.session) and os.path.exists(os.path.join(args.session, SESSION_FILE))
+    if not resuming:
+        need_display()  # before creating a session directory that could not be shown
+    window = None
+    if args.window:
+        try:
+            w, h = (int(v) for v in args.window.lower().split("x"))
+            window = (w, h)
+        except ValueError:
+            raise WorkbenchError(f"--window {args.window!r}: expected WIDTHxHEIGHT, e.g. 1000x800") from None
+    if args.workers is not None and args.workers < 1:
+        raise WorkbenchError(f"--workers must be >= 1, got {args.workers}")
+    session, resumed = open_session(args)  # a bad session file is reported even without a display
+    need_display()
+    from workbench.render.executor import LocalExecutor, executor_from_args
+
+    # Local threads, or a Dask cluster (--scheduler / $WORKBENCH_SCHEDULER): the workers then
+    # send the tiles back as PNG and the mesh view voxelises a surface here when it is shown.
+    executor = executor_from_args(args)
+    where = "this machine" if isinstance(executor, LocalExecutor) else f"the Dask cluster at {executor.address}"
+    print(f"evolve: {'resumed' if resumed else 'new'} session {session.directory} "
+          f"(generation {session.current_id} of {len(session.generations)}); rendering on {where}",
+          file=sys.stderr)
+    from workbench.evolve.gui import EvolveApp
+
+    with executor:
+        app = EvolveApp(session, window_size=window,
+                        off_screen=bool(os.environ.get("WORKBENCH_EVOLVE_OFFSCREEN")), executor=executor)
+        app.show()
+    print(f"evolve: session saved in {session.directory}", file=sys.stderr)
+    return 0

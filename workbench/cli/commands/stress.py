@@ -1,0 +1,242 @@
+"""``workbench stress`` – random bred trees never break the renderer.
+
+Breeds ``--count`` trees (default 10,000) the way a long session would – random trees, the
+classic library rescaled into one box, and mutations, crossovers and blends of whatever was bred
+before – voxelises each on a small grid, renders it with DSR ``linear`` and ``exact`` (every 10th tree
+also with a shadow-casting light and 4 jittered samples per pixel, every ``--analytic-every``-th
+with the analytic renderer) and checks every result:
+
+* no exception anywhere (voxelise, render);
+* no NaN or inf where a pixel is hit (depth, normals), NaN depth and normals exactly where none is;
+* unit normals; ``hit_mask`` agrees with ``counters["hits"]``;
+* counters within bounds: ``rays >= pixels``, ``transverse_cells <= cells_visited <=
+  rays · (nx + ny + nz)`` (a ray crosses at most that many cells; shadow rays count as rays of
+  their own), ``normals_evaluated <= rays``; the analytic search ends (``unresolved`` is
+  reported).
+
+Exit status 0 when every tree passed, 1 otherwise; the failing trees are printed as postfix (and
+written to ``--failures FILE``) so that each one is a reproducible test case.  The same
+``--seed`` breeds the same trees.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+_HELP = "render thousands of random bred trees and check that nothing breaks"
+
+_EPILOG = """\
+Ctrl-C stops early: the trees checked so far are summarised (and their failures written to
+--failures FILE) before the exit status 130.
+
+examples:
+  workbench stress --count 1000                     a quick check (about 10 s)
+  workbench stress --seed 7 --failures fails.txt    10,000 trees; failing trees kept as test cases
+  workbench stress --count 200 --grid 32 --size 64 --analytic-every 0
+"""
+
+__all__ = ["breed_stream", "check_render", "register", "run"]
+
+
+def breed_stream(rng, count: int, *, pool_size: int = 60):
+    """Yield ``count`` bred trees: a pool seeded with the library, grown by the genetic operators.
+
+    Each tree is, with equal probability, a new random tree, a mutation (1–4 times) of a pool
+    member, the first offspring of a crossover of two members, or a blend of two with a random
+    weight.  Every tree joins the pool (the oldest non-classic leaves when it is full), so later
+    trees descend from many generations.
+    """
+    from ga.breed import blend, crossover, library_population, mutate, random_expr
+
+    classics = library_population(12, rng)
+    pool = list(classics)
+    exponents = (2.0, 3.0, 0.5, 1.0 / 3.0, -1.0)
+    for _ in range(count):
+        kind = int(rng.integers(4))
+        a = pool[int(rng.integers(len(pool)))]
+        b = pool[int(rng.integers(len(pool)))]
+        if kind == 0:
+            tree = random_expr(rng, max_height=int(rng.integers(2, 8)), power_probability=0.2, exponents=exponents)
+        elif kind == 1:
+            tree = a
+            for _ in range(int(rng.integers(1, 5))):
+                tree = mutate(tree, rng)
+        elif kind == 2:
+            tree = crossover(a, b, rng)[0]
+        else:
+            tree = blend(a, b, float(rng.uniform(0.0, 1.0)))
+        pool.append(tree)
+        if len(pool) > pool_size:
+            del pool[len(classics)]
+        yield tree
+
+
+def check_render(res, camera, shape=None) -> list[str]:
+    """Problems with one render result (empty list: none).  See the module notes for the rules."""
+    import numpy as np
+
+    problems = []
+    h, w = camera.height, camera.width
+    hit = np.asarray(res.hit_mask)
+    if hit.shape != (h, w) or hit.dtype != bool:
+        return [f"hit_mask has shape {hit.shape} dtype {hit.dtype}"]
+    rgba = np.asarray(res.rgba)
+    if rgba.shape != (h, w, 4) or rgba.dtype != np.uint8:
+        problems.append(f"rgba has shape {rgba.shape} dtype {rgba.dtype}")
+    depth = np.asarray(res.depth, dtype=np.float64)
+    if not np.isfinite(depth[hit]).all():
+        problems.append(f"{int((~np.isfinite(depth[hit])).sum())} hit pixels with non-finite depth")
+    if not np.isnan(depth[~hit]).all():
+        problems.append("depth defined where nothing was hit")
+    normals = getattr(res, "normals", None)
+    if normals is not None:
+        n = np.asarray(normals, dtype=np.float64)
+        if not np.isfinite(n[hit]).all():
+            problems.append(f"{int((~np.isfinite(n[hit]).all(-1)).sum())} hit pixels with non-finite normals")
+        elif hit.any() and np.abs(np.linalg.norm(n[hit], axis=-1) - 1.0).max() > 1e-3:
+            problems.append("normals not of unit length")
+    c = res.counters
+    if c.get("hits") != int(hit.sum()):
+        problems.append(f"counters['hits'] = {c.get('hits')} but {int(hit.sum())} pixels hit")
+    if c.get("rays", 0) < h * w:
+        problems.append(f"counters['rays'] = {c.get('rays')} < {h * w} pixels")
+    if any((isinstance(v, (int, float)) and v < 0) for v in c.values()):
+        problems.append(f"negative counter in {c}")
+    if shape is not None:
+        cells_bound = (c.get("rays", 0) + c.get("shadow_rays", 0)) * sum(shape)
+        if not c.get("transverse_cells", 0) <= c.get("cells_visited", 0) <= cells_bound:
+            problems.append(
+                f"cells: transverse {c.get('transverse_cells')} visited {c.get('cells_visited')} bound {cells_bound}"
+            )
+        if c.get("normals_evaluated", 0) > c.get("rays", 0):
+            problems.append(f"normals_evaluated {c.get('normals_evaluated')} > rays {c.get('rays')}")
+    return problems
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("stress", help=_HELP, description=__doc__.replace("``", ""),
+                              epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--count", type=int, default=10_000, help="trees to breed and render (default 10000)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the breeding (default 0)")
+    p.add_argument("--grid", type=int, default=16, help="voxel grid n³ (default 16)")
+    p.add_argument("--size", type=int, default=32, help="image width and height (default 32)")
+    p.add_argument("--analytic-every", type=int, default=20, metavar="K",
+                   help="also render every K-th tree analytically at 16×16 (0: never; default 20)")
+    p.add_argument("--failures", metavar="FILE", help="write the failing trees (postfix + constants) here")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import numpy as np
+    from tqdm.auto import tqdm
+
+    import dsr
+    from ga.evaluate import compile_expr
+    from ga.postfix import to_postfix
+    from workbench.studies.analytic import render_analytic
+    from workbench.errors import WorkbenchError
+    from workbench.cli.options import check_bounds
+
+    check_bounds(args, count=(1, None), grid=(2, None), size=(1, None), analytic_every=(0, None))
+    if args.failures:
+        # Found out now, not after an hour of trees: the failures must have somewhere to go.
+        import os
+
+        directory = os.path.dirname(os.path.abspath(args.failures))
+        if os.path.isdir(args.failures):
+            raise WorkbenchError(f"--failures {args.failures} is a directory")
+        if not os.path.isdir(directory):
+            raise WorkbenchError(f"--failures {args.failures}: directory {directory} does not exist")
+        if not os.access(directory, os.W_OK):
+            raise WorkbenchError(f"--failures {args.failures}: directory {directory} is not writable")
+    rng = np.random.default_rng(args.seed)
+    domain = dsr.DEFAULT_DOMAIN
+    failures: list[tuple[int, str, str]] = []
+    stats = {"trees": 0, "with_surface": 0, "hit_pixels": 0, "analytic": 0, "unresolved_rays": 0,
+             "max_nodes": 0, "linear_misses_exact_hits": 0}
+    started = time.perf_counter()
+    interrupted = False
+    try:
+        _check_trees(args, rng, domain, failures, stats, tqdm, dsr, compile_expr, to_postfix, render_analytic)
+    except KeyboardInterrupt:
+        # Ctrl-C: the trees checked so far are still a result; report them, keep their failures.
+        interrupted = True
+        print(file=sys.stderr)
+    elapsed = max(time.perf_counter() - started, 1e-9)
+    if interrupted and stats["trees"] == 0:
+        raise KeyboardInterrupt
+    print(
+        f"stress: {stats['trees']} trees{' (interrupted)' if interrupted else ''} "
+        f"(seed {args.seed}, {args.grid}³ grid, {args.size}² image) in "
+        f"{elapsed:.1f} s ({stats['trees'] / elapsed:.0f} trees/s); {stats['with_surface']} with a surface "
+        f"({100.0 * stats['with_surface'] / stats['trees']:.0f} %), largest {stats['max_nodes']} nodes; "
+        f"exact found {stats['linear_misses_exact_hits']} pixels linear missed; "
+        f"analytic: {stats['analytic']} trees, {stats['unresolved_rays']} rays out of budget; "
+        f"failures: {len(failures)}"
+    )
+    for index, problem, text in failures[:20]:
+        print(f"  tree {index}: {problem}\n    {text}")
+    if args.failures:
+        from ga.atomic import atomic_write_text
+
+        atomic_write_text(args.failures, "".join(f"# tree {i}: {p}\n{t}\n" for i, p, t in failures))
+    sys.stdout.flush()
+    if interrupted:
+        print("workbench stress: interrupted", file=sys.stderr)
+        return 130
+    return 1 if failures else 0
+
+
+def _check_trees(args, rng, domain, failures, stats, tqdm, dsr, compile_expr, to_postfix, render_analytic):
+    for index, tree in enumerate(tqdm(breed_stream(rng, args.count), total=args.count, desc="stress",
+                                      unit="tree", disable=args.quiet)):
+        stats["max_nodes"] = max(stats["max_nodes"], tree.size)
+        try:
+            volume = dsr.voxelise(compile_expr(tree), args.grid, domain)
+            camera = dsr.auto_camera(volume, 0.0, width=args.size, height=args.size)
+            results = {}
+            for method in ("linear", "exact"):
+                res = dsr.render(volume, camera, iso=0.0, method=method)
+                results[method] = res
+                for problem in check_render(res, camera, volume.shape):
+                    failures.append((index, f"dsr-{method}: {problem}", _postfix(tree, to_postfix)))
+            if index % 10 == 0:
+                # Every 10th tree also with everything a scene can ask for: shadow rays and
+                # jittered supersampling.
+                res = dsr.render(volume, camera, _full_scene(), iso=0.0, method="exact")
+                for problem in check_render(res, camera, volume.shape):
+                    failures.append((index, f"dsr-exact+shadows+4spp: {problem}", _postfix(tree, to_postfix)))
+            if results["linear"].hit_mask.any() or results["exact"].hit_mask.any():
+                stats["with_surface"] += 1
+            stats["hit_pixels"] += int(results["exact"].hit_mask.sum())
+            stats["linear_misses_exact_hits"] += int((results["exact"].hit_mask & ~results["linear"].hit_mask).sum())
+            if args.analytic_every and index % args.analytic_every == 0:
+                small = camera.with_size(16, 16)
+                res = render_analytic(tree, small, 0.0, domain=domain, max_steps=2000)
+                stats["analytic"] += 1
+                stats["unresolved_rays"] += res.counters["unresolved"]
+                for problem in check_render(res, small):
+                    failures.append((index, f"analytic: {problem}", _postfix(tree, to_postfix)))
+        except Exception as exc:  # the point of the command: report, do not stop
+            failures.append((index, f"{type(exc).__name__}: {exc}", _postfix(tree, to_postfix)))
+        stats["trees"] += 1  # counted once checked: Ctrl-C mid-tree does not count it
+
+
+def _full_scene():
+    import dsr
+
+    lights = (dsr.Light.directional((0.3, 0.2, -1.0), casts_shadows=True), dsr.Light.headlight())
+    return dsr.Scene(lights=lights, samples=4)
+
+
+def _postfix(tree, to_postfix) -> str:
+    constants = tree.constants if tree.has_consistent_constants() else {}
+    values = " ".join(f"{k}={v!r}" for k, v in constants.items())
+    try:
+        return f"{to_postfix(tree)}    {values}"
+    except ValueError:
+        return repr(tree)
+

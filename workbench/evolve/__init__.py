@@ -1,0 +1,1 @@
+"""Interactive breeding: sessions and their store, selection, lineage, the GUI, the demo."""

@@ -1,0 +1,1 @@
+"""Headless rendering: tasks and results, the executors that map them, generation and file sheets."""

@@ -1,0 +1,1 @@
+"""Ground truth and studies: interval arithmetic, the analytic renderer, accuracy, atlases."""
