@@ -33,12 +33,36 @@ from ._counters import (  # the counter columns, shared with the wrapper
     COUNTER_NAMES,
     NCOUNTERS,
 )
+from ._layout import (  # the slots of the kernel's small arrays, shared with the wrapper
+    F_BOX,
+    F_EXACT,
+    F_NBX,
+    F_NBXY,
+    F_NORMALS,
+    F_RGBA,
+    F_ROW0,
+    F_SHIFT,
+    L_KIND,
+    L_RGB,
+    L_SHADOWS,
+    L_VEC,
+    LIGHT_DIRECTIONAL,
+    LIGHT_HEAD,
+    M_AMBIENT,
+    M_BACK,
+    M_COLOUR,
+    M_DIFFUSE,
+    M_EXPONENT,
+    M_SPECULAR,
+    M_SPECULAR_COLOUR,
+    P_BACKGROUND,
+    P_CAM,
+    P_ISO,
+    P_ORIGIN,
+    P_SHADOW_BIAS,
+    P_SPACING,
+)
 from ._numba_config import njit, prange
-
-# Light kinds (column 0 of the light table).
-LIGHT_HEAD = 0
-LIGHT_DIRECTIONAL = 1
-LIGHT_POINT = 2
 
 _INF = np.inf
 _ROOT_STEPS = 60  # Illinois needs ~6-10; the cap only guards against pathological brackets
@@ -216,6 +240,42 @@ def cell_box(masks, block):
     if not _cell_box_kernel(masks, block.bit_length() - 1, box):
         return None
     return box
+
+
+@njit()
+def _mask_cells_kernel(masks, shift, cell_mask, out):
+    """``out = masks`` without the bits of cells flagged in ``cell_mask`` (see
+    :func:`mask_cells`); returns ``(looked_up, removed)``."""
+    bmask = (1 << shift) - 1
+    nbx, nby, nbz = masks.shape
+    looked = 0
+    removed = 0
+    for c in range(nbz):
+        for b in range(nby):
+            for a in range(nbx):
+                m = masks[a, b, c]
+                if m != 0:
+                    for bit in range(64):
+                        if (m >> np.int64(bit)) & 1:
+                            i = (a << shift) + (bit & bmask)
+                            j = (b << shift) + ((bit >> shift) & bmask)
+                            k = (c << shift) + ((bit >> (2 * shift)) & bmask)
+                            looked += 1
+                            if cell_mask[i, j, k] != 0:
+                                m &= ~(np.int64(1) << np.int64(bit))
+                                removed += 1
+                out[a, b, c] = m
+    return looked, removed
+
+
+def mask_cells(masks, block, cell_mask):
+    """Occupancy masks with the cells of ``cell_mask`` (uint8, C-ordered, shape = cells of the
+    volume) removed: a flagged cell is then never transverse, so no ray can hit in it, and a
+    block left without cells is crossed in one step.  Only the set bits are looked up, so the
+    cost is one read per transverse cell.  Returns ``(masks, looked_up, removed)``."""
+    out = np.empty(masks.shape, dtype=np.int64, order="F")
+    looked, removed = _mask_cells_kernel(masks, block.bit_length() - 1, cell_mask, out)
+    return out, int(looked), int(removed)
 
 
 @njit()
@@ -476,8 +536,7 @@ def _slab(o, d, lo, hi):
 
 
 @njit()
-def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
-         ox, oy, oz, dx, dy, dz, tlimit, iso, exact):
+def cast(flat, cand, grid, ox, oy, oz, dx, dy, dz, tlimit, iso, exact):
     """March one ray (index space) through the cells; return its first surface hit.
 
     ``flat`` is the volume's Fortran-order buffer (voxel ``(i, j, k)`` at ``i + nx*j + nxy*k``)
@@ -485,13 +544,16 @@ def cast(flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ih
     x, ``nbxy`` per z-layer; see :func:`block_masks`): a cell costs one mask bit unless it is
     transverse, and only transverse cells load their eight voxels.
 
-    ``[ilo, ihi]`` is the box, in voxel coordinates, of the blocks that may hold the surface
-    (rays that miss it are culled at once).  Blocks (``2**shift`` cells a side) without a
-    transverse cell (mask 0) are crossed a whole block at a time.
+    ``grid`` is the tuple of integers ``(nx, nxy, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0,
+    ihi1, ihi2)`` (see :func:`grid_tuple`): ``[ilo, ihi]`` is the box, in voxel coordinates, of
+    the blocks that may hold the surface (rays that miss it are culled at once).  Blocks
+    (``2**shift`` cells a side) without a transverse cell (mask 0) are crossed a whole block at
+    a time.
 
     Returns ``(t, i, j, k, cells, transverse, blocks)``: ray parameter of the hit (``inf`` for
     none), the hit cell, and the work done.
     """
+    nx, nxy, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2 = grid
     cells = 0
     trans = 0
     blocks = 0
@@ -760,64 +822,206 @@ def _powi(x, n):
 
 
 # ------------------------------------------------------------------------------------------------
+# Shading
+# ------------------------------------------------------------------------------------------------
+def grid_tuple(values_shape, occupancy_shape, shift, box):
+    """The integers :func:`cast` needs, as one tuple (numba passes it by value, like scalars)."""
+    nx, ny = values_shape[0], values_shape[1]
+    nbx, nby = occupancy_shape[0], occupancy_shape[1]
+    return (np.int64(nx), np.int64(nx * ny), np.int64(nbx), np.int64(nbx * nby), np.int64(shift),
+            np.int64(box[0]), np.int64(box[1]), np.int64(box[2]),
+            np.int64(box[3]), np.int64(box[4]), np.int64(box[5]))
+
+
+# Inlined at numba-IR level into its one caller: as a call it costs the reference counting of
+# its five array arguments per hit (+12 % on a plain 60³ → 500² render, 19.3 → 21.8 ms CPU).
+@njit(inline=True)
+def shade(flat, cand, grid, params, lights, material, shin_int, exact, px, py, pz,
+          nx_, ny_, nz_, ux, uy, uz):
+    """Two-sided Blinn–Phong colour of a hit, with its shadow rays.
+
+    ``(px, py, pz)`` is the hit (world), ``(nx_, ny_, nz_)`` the unit normal (the field's
+    gradient direction), ``(ux, uy, uz)`` the unit ray direction; ``shin_int`` the specular
+    exponent when it is a small integer (else -1); ``exact`` the method of the shadow rays.  Lights (rows ``L_*`` of ``dsr._layout``)
+    that cast shadows send one ray from just off the surface through the same volume (see
+    :func:`cast`), but only from hits they illuminate.
+
+    Returns ``(r, g, b, shadow_rays, specular_terms, cells, transverse, blocks)``: each channel
+    clipped to at most 1 and the work done.
+    """
+    fx = params[P_CAM + 3]
+    fy = params[P_CAM + 4]
+    fz = params[P_CAM + 5]
+    ka = material[M_AMBIENT]
+    kd = material[M_DIFFUSE]
+    ks = material[M_SPECULAR]
+    shin = material[M_EXPONENT]
+    n_shadow = 0
+    n_spec = 0
+    n_cells = 0
+    n_trans = 0
+    n_blocks = 0
+    # Light the side facing the viewer; the far side of the surface (ray going from <= iso to
+    # > iso) gets the back colour.
+    vx = -ux
+    vy = -uy
+    vz = -uz
+    back = nx_ * vx + ny_ * vy + nz_ * vz < 0.0
+    if back:
+        nx_ = -nx_
+        ny_ = -ny_
+        nz_ = -nz_
+        cr = material[M_BACK]
+        cg = material[M_BACK + 1]
+        cb = material[M_BACK + 2]
+    else:
+        cr = material[M_COLOUR]
+        cg = material[M_COLOUR + 1]
+        cb = material[M_COLOUR + 2]
+    out_r = ka * cr
+    out_g = ka * cg
+    out_b = ka * cb
+    for li in range(lights.shape[0]):
+        kind = lights[li, L_KIND]
+        dist = _INF
+        if kind == LIGHT_HEAD:
+            lx = -fx
+            ly = -fy
+            lz = -fz
+        elif kind == LIGHT_DIRECTIONAL:
+            lx = -lights[li, L_VEC]
+            ly = -lights[li, L_VEC + 1]
+            lz = -lights[li, L_VEC + 2]
+        else:
+            lx = lights[li, L_VEC] - px
+            ly = lights[li, L_VEC + 1] - py
+            lz = lights[li, L_VEC + 2] - pz
+            dist = math.sqrt(lx * lx + ly * ly + lz * lz)
+            if not dist > 0.0:
+                continue
+            lx /= dist
+            ly /= dist
+            lz /= dist
+        ndl = nx_ * lx + ny_ * ly + nz_ * lz
+        if not ndl > 0.0:
+            continue  # unlit side: no diffuse, no specular, no shadow ray
+        if lights[li, L_SHADOWS] != 0.0:
+            # Shadow ray from just off the surface, through the same volume.
+            bias = params[P_SHADOW_BIAS]
+            ihx = 1.0 / params[P_SPACING]
+            ihy = 1.0 / params[P_SPACING + 1]
+            ihz = 1.0 / params[P_SPACING + 2]
+            sxw = px + bias * nx_
+            syw = py + bias * ny_
+            szw = pz + bias * nz_
+            n_shadow += 1
+            st, _i, _j, _k, nc, nt, nb = cast(
+                flat, cand, grid,
+                (sxw - params[P_ORIGIN]) * ihx, (syw - params[P_ORIGIN + 1]) * ihy,
+                (szw - params[P_ORIGIN + 2]) * ihz,
+                lx * ihx, ly * ihy, lz * ihz, dist, params[P_ISO], exact)
+            n_cells += nc
+            n_trans += nt
+            n_blocks += nb
+            if st < _INF:
+                continue
+        lr = lights[li, L_RGB]
+        lg = lights[li, L_RGB + 1]
+        lb = lights[li, L_RGB + 2]
+        out_r += kd * ndl * cr * lr
+        out_g += kd * ndl * cg * lg
+        out_b += kd * ndl * cb * lb
+        if ks > 0.0:
+            # Blinn-Phong half vector, as VTK's OpenGL shaders.
+            hx_ = lx + vx
+            hy_ = ly + vy
+            hz_ = lz + vz
+            hl = math.sqrt(hx_ * hx_ + hy_ * hy_ + hz_ * hz_)
+            if hl > 0.0:
+                ndh = (nx_ * hx_ + ny_ * hy_ + nz_ * hz_) / hl
+                if ndh > 0.0:
+                    if shin_int >= 0:
+                        sp = ks * _powi(ndh, shin_int)
+                    else:
+                        sp = ks * ndh ** shin
+                    out_r += sp * material[M_SPECULAR_COLOUR] * lr
+                    out_g += sp * material[M_SPECULAR_COLOUR + 1] * lg
+                    out_b += sp * material[M_SPECULAR_COLOUR + 2] * lb
+            n_spec += 1
+    return (min(out_r, 1.0), min(out_g, 1.0), min(out_b, 1.0),
+            n_shadow, n_spec, n_cells, n_trans, n_blocks)
+
+
+# ------------------------------------------------------------------------------------------------
 # The image kernel
 # ------------------------------------------------------------------------------------------------
 @njit(parallel=True)
-def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam, offsets, weights, iso, exact,
-                 lights, material, background, shadow_bias, want_rgba, want_normals,
-                 rows, row0, spans, rgba, depth, normals, hit, counters):
+def render_image(field, params, flags, samples, shading, work, out):
     """Render every pixel; rows are handed out in the order ``rows`` (interleaved by the caller
     so that both threads get a share of the surface).
 
-    cam : (13,) eye, forward, half_right, half_up, parallel flag (see ``Camera.image_plane``).
-    offsets : (P, S, 2) sub-pixel positions in [0, 1)², P = 1 (one pattern) or band rows * W
-              (per pixel, row ``row0`` first).
-    weights : (S,) colour weight of each sample; sample 0 gives depth / normal / mask.
-    lights : (L, 8) kind, vector (direction the light travels, or position), rgb * intensity,
-             casts_shadows.
-    spans : (H, 2) int64, per row the columns ``[col0, col1)`` whose rays can meet an occupied
-            block (see :func:`row_spans`); the other pixels get the background without rays.
-            H is the whole image's height.
-    rows, row0 : the image rows to render (absolute), and the image row that row 0 of the output
-            arrays holds: a band of a large image is rendered into band-sized outputs.
-    material : (13,) ambient, diffuse, specular, exponent, colour (3), back colour (3),
-               specular colour (3).
+    field : (values, flat, occupancy) – the volume (F-ordered), its flat buffer, and the flat
+            F-ordered per-block occupancy masks (see :func:`block_masks`).
+    params : (NPARAMS,) float64, slots ``P_*`` of ``dsr._layout`` (origin, spacing, camera,
+             iso, shadow bias, background).
+    flags : (NFLAGS,) int64, slots ``F_*`` (block grid, box, first row, method, outputs).
+    samples : (offsets, weights) – offsets (P, S, 2) sub-pixel positions in [0, 1)², P = 1 (one
+              pattern) or band rows * W (per pixel, row ``row0`` first); weights (S,) colour
+              weight of each sample; sample 0 gives depth / normal / mask.
+    shading : (lights, material) – (L, NLIGHT) table and (NMATERIAL,) array, ``L_*``/``M_*``.
+    work : (rows, spans) – the image rows to render (absolute), and per row of the whole image
+           the columns ``[col0, col1)`` whose rays can meet an occupied block (see
+           :func:`row_spans`); the other pixels get the background without rays.
+    out : (rgba, depth, normals, hit, counters) – band-sized outputs (row 0 is image row
+          ``row0``); ``rgba`` / ``normals`` may be (1, 1, ·) dummies when not asked for.
     """
+    values, flat, cand = field
+    offsets, weights = samples
+    lights, material = shading
+    rows, spans = work
+    rgba, depth, normals, hit, counters = out
     H = spans.shape[0]  # the whole image; the outputs may hold only rows row0 onwards
     W = depth.shape[1]
-    nx = values.shape[0]
-    nxy = values.shape[0] * values.shape[1]
+    grid = (np.int64(values.shape[0]), np.int64(values.shape[0] * values.shape[1]),
+            flags[F_NBX], flags[F_NBXY], flags[F_SHIFT],
+            flags[F_BOX], flags[F_BOX + 1], flags[F_BOX + 2],
+            flags[F_BOX + 3], flags[F_BOX + 4], flags[F_BOX + 5])
+    row0 = flags[F_ROW0]
+    exact = flags[F_EXACT] != 0
+    want_rgba = flags[F_RGBA] != 0
+    want_normals = flags[F_NORMALS] != 0
+    iso = params[P_ISO]
     nsamp = weights.shape[0]
     per_pixel = offsets.shape[0] > 1
-    nlights = lights.shape[0]
-    ilo0 = box[0]
-    ilo1 = box[1]
-    ilo2 = box[2]
-    ihi0 = box[3]
-    ihi1 = box[4]
-    ihi2 = box[5]
-    ox0 = origin[0]
-    oy0 = origin[1]
-    oz0 = origin[2]
-    hx = spacing[0]
-    hy = spacing[1]
-    hz = spacing[2]
+    ox0 = params[P_ORIGIN]
+    oy0 = params[P_ORIGIN + 1]
+    oz0 = params[P_ORIGIN + 2]
+    hx = params[P_SPACING]
+    hy = params[P_SPACING + 1]
+    hz = params[P_SPACING + 2]
     ihx = 1.0 / hx
     ihy = 1.0 / hy
     ihz = 1.0 / hz
     sw = 2.0 / W
     sh = 2.0 / H
-    ex = cam[0]
-    ey = cam[1]
-    ez = cam[2]
-    fx = cam[3]
-    fy = cam[4]
-    fz = cam[5]
-    parallel = cam[12] != 0.0
-    ka = material[0]
-    kd = material[1]
-    ks = material[2]
-    shin = material[3]
+    ex = params[P_CAM]
+    ey = params[P_CAM + 1]
+    ez = params[P_CAM + 2]
+    fx = params[P_CAM + 3]
+    fy = params[P_CAM + 4]
+    fz = params[P_CAM + 5]
+    rx_u = params[P_CAM + 6]
+    ry_u = params[P_CAM + 7]
+    rz_u = params[P_CAM + 8]
+    rx_v = params[P_CAM + 9]
+    ry_v = params[P_CAM + 10]
+    rz_v = params[P_CAM + 11]
+    parallel = params[P_CAM + 12] != 0.0
+    bg0 = params[P_BACKGROUND]
+    bg1 = params[P_BACKGROUND + 1]
+    bg2 = params[P_BACKGROUND + 2]
+    bg3 = params[P_BACKGROUND + 3]
+    shin = material[M_EXPONENT]
     # Integral exponents (the usual case) by repeated squaring: a few multiplies instead of pow.
     shin_int = int(shin) if (shin == math.floor(shin) and shin <= 1024.0) else -1
     # A pixel no ray is cast for: the weighted background of all its samples, in the order a
@@ -827,10 +1031,10 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
     sum_b = 0.0
     sum_a = 0.0
     for s in range(nsamp):
-        sum_r += weights[s] * background[0]
-        sum_g += weights[s] * background[1]
-        sum_b += weights[s] * background[2]
-        sum_a += weights[s] * background[3]
+        sum_r += weights[s] * bg0
+        sum_g += weights[s] * bg1
+        sum_b += weights[s] * bg2
+        sum_a += weights[s] * bg3
     bg_r = np.uint8(min(max(sum_r, 0.0), 1.0) * 255.0 + 0.5)
     bg_g = np.uint8(min(max(sum_g, 0.0), 1.0) * 255.0 + 0.5)
     bg_b = np.uint8(min(max(sum_b, 0.0), 1.0) * 255.0 + 0.5)
@@ -875,9 +1079,9 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
                 po = pix if per_pixel else 0
                 uu = (col + offsets[po, s, 0]) * sw - 1.0
                 vv = 1.0 - (row + offsets[po, s, 1]) * sh
-                rx = uu * cam[6] + vv * cam[9]
-                ry = uu * cam[7] + vv * cam[10]
-                rz = uu * cam[8] + vv * cam[11]
+                rx = uu * rx_u + vv * rx_v
+                ry = uu * ry_u + vv * ry_v
+                rz = uu * rz_u + vv * rz_v
                 if parallel:
                     wox = ex + rx
                     woy = ey + ry
@@ -895,17 +1099,11 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
                     wdy = fy + ry
                     wdz = fz + rz
                 n_rays += 1
-                iox = (wox - ox0) * ihx
-                ioy = (woy - oy0) * ihy
-                ioz = (woz - oz0) * ihz
-                idx = wdx * ihx
-                idy = wdy * ihy
-                idz = wdz * ihz
                 # Rays that miss the box leave cast at its slab test (the per-row spans have
                 # already culled most of them, so a separate pre-test would cost more).
                 t, ci, cj, ck, nc, nt, nb = cast(
-                    flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
-                    iox, ioy, ioz, idx, idy, idz, _INF, iso, exact)
+                    flat, cand, grid, (wox - ox0) * ihx, (woy - oy0) * ihy, (woz - oz0) * ihz,
+                    wdx * ihx, wdy * ihy, wdz * ihz, _INF, iso, exact)
                 n_cells += nc
                 n_trans += nt
                 n_blocks += nb
@@ -921,10 +1119,10 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
                         normals[orow, col, 1] = np.nan
                         normals[orow, col, 2] = np.nan
                 if not is_hit:
-                    acc_r += wgt * background[0]
-                    acc_g += wgt * background[1]
-                    acc_b += wgt * background[2]
-                    acc_a += wgt * background[3]
+                    acc_r += wgt * bg0
+                    acc_g += wgt * bg1
+                    acc_b += wgt * bg2
+                    acc_a += wgt * bg3
                     continue
                 if s == 0:
                     n_hits += 1
@@ -960,91 +1158,17 @@ def render_image(values, flat, cand, nbx, nbxy, shift, box, origin, spacing, cam
                     normals[orow, col, 2] = nz_
                 if not (want_rgba and wgt > 0.0):
                     continue
-                # Two-sided shading: light the side facing the viewer; the far side of the
-                # surface (ray going from <= iso to > iso) gets the back colour.
-                vx = -ux
-                vy = -uy
-                vz = -uz
-                back = nx_ * vx + ny_ * vy + nz_ * vz < 0.0
-                if back:
-                    nx_ = -nx_
-                    ny_ = -ny_
-                    nz_ = -nz_
-                    cr = material[7]
-                    cg = material[8]
-                    cb = material[9]
-                else:
-                    cr = material[4]
-                    cg = material[5]
-                    cb = material[6]
-                out_r = ka * cr
-                out_g = ka * cg
-                out_b = ka * cb
-                for li in range(nlights):
-                    kind = lights[li, 0]
-                    dist = _INF
-                    if kind == LIGHT_HEAD:
-                        lx = -fx
-                        ly = -fy
-                        lz = -fz
-                    elif kind == LIGHT_DIRECTIONAL:
-                        lx = -lights[li, 1]
-                        ly = -lights[li, 2]
-                        lz = -lights[li, 3]
-                    else:
-                        lx = lights[li, 1] - gx_w
-                        ly = lights[li, 2] - gy_w
-                        lz = lights[li, 3] - gz_w
-                        dist = math.sqrt(lx * lx + ly * ly + lz * lz)
-                        if not dist > 0.0:
-                            continue
-                        lx /= dist
-                        ly /= dist
-                        lz /= dist
-                    ndl = nx_ * lx + ny_ * ly + nz_ * lz
-                    if not ndl > 0.0:
-                        continue  # unlit side: no diffuse, no specular, no shadow ray
-                    if lights[li, 7] != 0.0:
-                        # Shadow ray from just off the surface, through the same volume.
-                        sxw = gx_w + shadow_bias * nx_
-                        syw = gy_w + shadow_bias * ny_
-                        szw = gz_w + shadow_bias * nz_
-                        n_shadow += 1
-                        st, _i, _j, _k, nc, nt, nb = cast(
-                            flat, nx, nxy, cand, nbx, nbxy, shift, ilo0, ilo1, ilo2, ihi0, ihi1, ihi2,
-                            (sxw - ox0) * ihx, (syw - oy0) * ihy, (szw - oz0) * ihz,
-                            lx * ihx, ly * ihy, lz * ihz, dist, iso, exact)
-                        n_cells += nc
-                        n_trans += nt
-                        n_blocks += nb
-                        if st < _INF:
-                            continue
-                    lr = lights[li, 4]
-                    lg = lights[li, 5]
-                    lb = lights[li, 6]
-                    out_r += kd * ndl * cr * lr
-                    out_g += kd * ndl * cg * lg
-                    out_b += kd * ndl * cb * lb
-                    if ks > 0.0:
-                        # Blinn-Phong half vector, as VTK's OpenGL shaders.
-                        hx_ = lx + vx
-                        hy_ = ly + vy
-                        hz_ = lz + vz
-                        hl = math.sqrt(hx_ * hx_ + hy_ * hy_ + hz_ * hz_)
-                        if hl > 0.0:
-                            ndh = (nx_ * hx_ + ny_ * hy_ + nz_ * hz_) / hl
-                            if ndh > 0.0:
-                                if shin_int >= 0:
-                                    sp = ks * _powi(ndh, shin_int)
-                                else:
-                                    sp = ks * ndh ** shin
-                                out_r += sp * material[10] * lr
-                                out_g += sp * material[11] * lg
-                                out_b += sp * material[12] * lb
-                        n_spec += 1
-                acc_r += wgt * min(out_r, 1.0)
-                acc_g += wgt * min(out_g, 1.0)
-                acc_b += wgt * min(out_b, 1.0)
+                out_r, out_g, out_b, ns, nsp, nc, nt, nb = shade(
+                    flat, cand, grid, params, lights, material, shin_int, exact,
+                    gx_w, gy_w, gz_w, nx_, ny_, nz_, ux, uy, uz)
+                n_shadow += ns
+                n_spec += nsp
+                n_cells += nc
+                n_trans += nt
+                n_blocks += nb
+                acc_r += wgt * out_r
+                acc_g += wgt * out_g
+                acc_b += wgt * out_b
                 acc_a += wgt
             if want_rgba:
                 rgba[orow, col, 0] = np.uint8(min(max(acc_r, 0.0), 1.0) * 255.0 + 0.5)

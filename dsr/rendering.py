@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import _layout as _L
 from ._counters import COUNTER_NAMES as _COUNTER_NAMES
 from .camera import Camera
 from .scene import Scene
@@ -107,25 +108,44 @@ def _outputs(outputs) -> tuple[str, ...]:
 
 
 def _light_table(scene: Scene) -> np.ndarray:
-    kinds = {"headlight": 0, "directional": 1, "point": 2}
-    table = np.zeros((len(scene.lights), 8), dtype=np.float64)
+    table = np.zeros((len(scene.lights), _L.NLIGHT), dtype=np.float64)
     for row, light in zip(table, scene.lights):
-        row[0] = kinds[light.kind]
+        row[_L.L_KIND] = _L.LIGHT_KINDS.index(light.kind)
         if light.kind == "directional":
-            row[1:4] = light.direction
+            row[_L.L_VEC : _L.L_VEC + 3] = light.direction
         elif light.kind == "point":
-            row[1:4] = light.position
-        row[4:7] = np.asarray(light.colour) * light.intensity
-        row[7] = 1.0 if light.casts_shadows else 0.0
+            row[_L.L_VEC : _L.L_VEC + 3] = light.position
+        row[_L.L_RGB : _L.L_RGB + 3] = np.asarray(light.colour) * light.intensity
+        row[_L.L_SHADOWS] = 1.0 if light.casts_shadows else 0.0
     return table
 
 
 def _material_array(scene: Scene) -> np.ndarray:
     m = scene.material
-    return np.array(
-        [m.ambient, m.diffuse, m.specular, m.exponent, *m.colour, *m.back_colour, *m.specular_colour],
-        dtype=np.float64,
-    )
+    out = np.empty(_L.NMATERIAL, dtype=np.float64)
+    out[_L.M_AMBIENT] = m.ambient
+    out[_L.M_DIFFUSE] = m.diffuse
+    out[_L.M_SPECULAR] = m.specular
+    out[_L.M_EXPONENT] = m.exponent
+    out[_L.M_COLOUR : _L.M_COLOUR + 3] = m.colour
+    out[_L.M_BACK : _L.M_BACK + 3] = m.back_colour
+    out[_L.M_SPECULAR_COLOUR : _L.M_SPECULAR_COLOUR + 3] = m.specular_colour
+    return out
+
+
+def _cell_mask(cell_mask, volume: Volume) -> np.ndarray | None:
+    """``cell_mask`` as a C-ordered uint8 array of the volume's cells (a view where possible)."""
+    if cell_mask is None:
+        return None
+    mask = np.asarray(cell_mask)
+    cells = tuple(n - 1 for n in volume.shape)
+    if mask.dtype not in (np.bool_, np.uint8):
+        raise TypeError(f"cell_mask must be a bool or uint8 array, got dtype {mask.dtype}")
+    if mask.shape != cells:
+        raise ValueError(f"cell_mask must have the shape of the volume's cells {cells}, "
+                         f"got {mask.shape}")
+    mask = np.ascontiguousarray(mask)
+    return mask.view(np.uint8) if mask.dtype == np.bool_ else mask
 
 
 def _row_band(rows, height: int) -> tuple[int, int]:
@@ -226,6 +246,7 @@ def render(
     outputs=None,
     threads: int | None = None,
     rows: tuple[int, int] | None = None,
+    cell_mask: np.ndarray | None = None,
 ) -> RenderResult:
     """Direct Surface Rendering of the iso-surface ``f = iso`` of a volume (Jones, section 2).
 
@@ -357,6 +378,7 @@ def render(
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     outputs = _outputs(outputs)
+    mask = _cell_mask(cell_mask, volume)
     want_rgba = "rgba" in outputs
     want_normals = "normals" in outputs
     want_geometry = any(o in outputs for o in ("depth", "normals", "hit_mask"))
@@ -381,6 +403,13 @@ def render(
     from . import _kernels  # numba only now, never at `import dsr`
 
     cand, box = _volume_acceleration(volume, values, iso, BLOCK_SIZE)
+    mask_looked = mask_removed = 0
+    if mask is not None and box is not None:
+        # The mask is folded into a copy of the occupancy bits: masked cells are simply not
+        # transverse any more, so the march pays nothing per ray for it (and no extra compiled
+        # signature), and blocks it empties are crossed in one step.
+        cand, mask_looked, mask_removed = _kernels.mask_cells(cand, BLOCK_SIZE, mask)
+        box = _kernels.cell_box(cand, BLOCK_SIZE)
 
     band = stop - first
     depth = np.empty((band, W), dtype=np.float32)
@@ -403,6 +432,22 @@ def render(
         cam = np.concatenate(
             [eye, forward, half_right, half_up, [1.0 if camera.parallel_projection else 0.0]]
         ).astype(np.float64)
+        params = np.empty(_L.NPARAMS, dtype=np.float64)
+        params[_L.P_ORIGIN : _L.P_ORIGIN + 3] = volume.origin
+        params[_L.P_SPACING : _L.P_SPACING + 3] = volume.spacing
+        params[_L.P_CAM : _L.P_CAM + 13] = cam
+        params[_L.P_ISO] = iso
+        params[_L.P_SHADOW_BIAS] = scene.shadow_bias * volume.min_spacing
+        params[_L.P_BACKGROUND : _L.P_BACKGROUND + 4] = background
+        flags = np.empty(_L.NFLAGS, dtype=np.int64)
+        flags[_L.F_NBX] = cand.shape[0]
+        flags[_L.F_NBXY] = cand.shape[0] * cand.shape[1]
+        flags[_L.F_SHIFT] = BLOCK_SIZE.bit_length() - 1
+        flags[_L.F_BOX : _L.F_BOX + 6] = box
+        flags[_L.F_ROW0] = first
+        flags[_L.F_EXACT] = method == "exact"
+        flags[_L.F_RGBA] = want_rgba
+        flags[_L.F_NORMALS] = want_normals
         import numba
 
         available = numba.get_num_threads()
@@ -420,19 +465,19 @@ def render(
         numba.set_num_threads(nthreads)  # thread-local in numba: other threads are unaffected
         try:
             _kernels.render_image(
-                values, values.ravel(order="K"), cand.ravel(order="F"), cand.shape[0],
-                cand.shape[0] * cand.shape[1], BLOCK_SIZE.bit_length() - 1, box,
-                np.asarray(volume.origin, np.float64), np.asarray(volume.spacing, np.float64),
-                cam, np.ascontiguousarray(offsets, np.float64), weights.astype(np.float64),
-                iso, method == "exact", _light_table(scene), _material_array(scene), background,
-                scene.shadow_bias * volume.min_spacing, want_rgba, want_normals,
-                row_order, first, _row_spans(volume, cand, box, cam, H, W), rgba, depth, normals, hit,
-                counts,
+                (values, values.ravel(order="K"), cand.ravel(order="F")),
+                params, flags,
+                (np.ascontiguousarray(offsets, np.float64), weights.astype(np.float64)),
+                (_light_table(scene), _material_array(scene)),
+                (row_order, _row_spans(volume, cand, box, cam, H, W)),
+                (rgba, depth, normals, hit, counts),
             )
         finally:
             numba.set_num_threads(previous)
     counters = {name: int(v) for name, v in zip(_COUNTER_NAMES, counts.sum(axis=0))}
     counters["samples_per_pixel"] = int(spp)
+    counters["masked_cells_tested"] = mask_looked
+    counters["masked_cells"] = mask_removed
     return RenderResult(
         rgba=rgba if want_rgba else None,
         depth=depth if "depth" in outputs else None,

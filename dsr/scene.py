@@ -12,9 +12,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._layout import LIGHT_KINDS as _KINDS  # one list of kinds, the kernels' codes
+
 __all__ = ["Light", "MAX_SAMPLES", "Material", "Scene"]
 
-_KINDS = ("headlight", "directional", "point")
 _SAMPLINGS = ("jitter", "grid")
 #: Largest number of samples per pixel a Scene accepts.
 MAX_SAMPLES = 256

@@ -28,10 +28,9 @@ def kernel_cast(values, o, d, iso, exact=False, block=4, cand=None, box=None, tl
         if box is None:
             return np.inf, 0
     cand = np.asfortranarray(cand, dtype=np.int64)
-    nx, ny, _ = values.shape
+    grid = _kernels.grid_tuple(values.shape, cand.shape, block.bit_length() - 1, box)
     t, *_cell, cells, trans, blocks = _kernels.cast(
-        values.ravel(order="F"), nx, nx * ny, cand.ravel(order="F"), cand.shape[0],
-        cand.shape[0] * cand.shape[1], block.bit_length() - 1, *box,
+        values.ravel(order="F"), cand.ravel(order="F"), grid,
         *map(float, o), *map(float, d), tlimit, iso, exact)
     return t, cells
 

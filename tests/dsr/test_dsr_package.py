@@ -61,7 +61,8 @@ def test_inputs_are_normalised_to_two_kernel_signatures():
             cam = dsr.auto_camera(vol, 0.5, 6, 5, parallel_projection=parallel)
             dsr.render(vol, cam, scene, iso=0.5, outputs=outputs, method=method)
     assert len(_kernels.render_image.signatures) <= 2
-    assert {sig[0].dtype.name for sig in _kernels.render_image.signatures} <= {"float32", "float64"}
+    # the first argument is the tuple (values, flat, occupancy): its first member the volume
+    assert {sig[0][0].dtype.name for sig in _kernels.render_image.signatures} <= {"float32", "float64"}
 
 
 def test_counter_names_agree_between_wrapper_and_kernel():
