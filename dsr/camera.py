@@ -61,6 +61,11 @@ class Camera:
         Orthographic rays when True.
     parallel_scale : float, default: 1.0
         Half the image height in world units, for parallel projection.
+
+    References
+    ----------
+    .. [1] Kitware, ``vtkCamera`` class reference (position, focal point, view up, view angle,
+       parallel scale), https://vtk.org/doc/nightly/html/classvtkCamera.html
     """
 
     position: tuple[float, float, float]

@@ -30,6 +30,11 @@ def transverse_cells(volume: Volume, iso: float = 0.0) -> np.ndarray:
     Returns
     -------
     ndarray of bool, shape (nx - 1, ny - 1, nz - 1)
+
+    References
+    ----------
+    .. [1] M. W. Jones, "Direct surface rendering of general and genetically bred implicit
+       surfaces", section 2, equation 1.
     """
     v = volume.values
     iso = float(iso)
@@ -63,12 +68,12 @@ def transverse_bounds(volume: Volume, iso: float = 0.0):
     ((xmin, xmax), (ymin, ymax), (zmin, zmax)) or None
         The union of the transverse cells' boxes (cell ``i`` spans samples ``i`` and ``i + 1``).
     """
-    from .rendering import _transverse_box  # numba kernels: only when asked
+    from .rendering import transverse_box  # numba kernels: only when asked
 
     iso = float(iso)
     if not math.isfinite(iso):
         raise ValueError(f"iso must be finite, got {iso}")
-    box = _transverse_box(volume, iso)
+    box = transverse_box(volume, iso)
     if box is None:
         return None
     return tuple(

@@ -17,7 +17,7 @@ from .camera import Camera
 from .scene import Scene
 from .volume import Volume
 
-__all__ = ["render", "RenderResult", "clear_cache", "OUTPUTS", "METHODS", "BLOCK_SIZE",
+__all__ = ["render", "RenderResult", "clear_cache", "transverse_box", "OUTPUTS", "METHODS", "BLOCK_SIZE",
            "PARALLEL_MIN_RAYS"]
 
 #: Names accepted by ``render(outputs=...)``.
@@ -56,8 +56,10 @@ class RenderResult:
         i.e. had their voxels read and the span test or cubic applied), both over primary and
         shadow rays,
         ``hits`` (pixel-centre rays that hit), ``shadow_rays``, ``normals_evaluated``,
-        ``specular_terms``, ``blocks_skipped`` (empty blocks crossed in one step) and
-        ``samples_per_pixel`` (colour samples per pixel; 1 when no image is asked for).
+        ``specular_terms``, ``blocks_skipped`` (empty blocks crossed in one step),
+        ``samples_per_pixel`` (colour samples per pixel; 1 when no image is asked for),
+        ``masked_cells_tested`` (transverse cells looked up in ``cell_mask``; 0 without one)
+        and ``masked_cells`` (those of them the mask removed).
     camera : Camera
     iso : float
     method : str
@@ -214,7 +216,7 @@ def _acceleration(values: np.ndarray, iso: float, block: int, minmax=None):
     return masks, box
 
 
-def _transverse_box(volume: Volume, iso: float):
+def transverse_box(volume: Volume, iso: float):
     """The (cached) exact voxel-coordinate box of the transverse cells of ``volume``, or None."""
     values = np.asfortranarray(volume.values)
     return _volume_acceleration(volume, values, float(iso), BLOCK_SIZE)[1]
@@ -276,51 +278,9 @@ def render(
     hits those lights illuminate), the specular term only when its coefficient is non-zero, and
     one ray per pixel unless ``scene.samples > 1``.  ``counters`` proves it.
 
-    Cost
-    ----
-    Measured (``/tmp``-style micro-benchmarks; ``bench/render.py`` has the full table against
-    VTK) on the torus of the paper (a = 12, b = 5) voxelised at 60³ over the default domain,
-    500×500, headlight, warm numba cache; one thread's CPU time (``time.thread_time``, best of
-    15, ``threads=1``); two threads on an idle machine take about 1/1.8 of it in wall time:
-
-    ==========================  ==============  =============================================
-    render                      CPU, 1 thread   what it pays for
-    ==========================  ==============  =============================================
-    ``outputs="depth"``         8.5 ms          rays, march, hit; no normals
-    plain (``linear``)          11.2 ms         + 49k normals (48 voxel reads each), shading
-    ``specular=0``              10.6 ms         no specular term per lit hit
-    one shadow-casting light    +17 %           one shadow ray per lit hit
-    ``method="exact"``          17.8 ms (+59 %) cubic set-up per transverse cell
-    ``samples=4``               47 ms (4.2×)    4 colour rays + the centre ray
-    a new volume                +0.4 ms         block min/max, occupancy masks, box
-    ==========================  ==============  =============================================
-
-    Where the 11.2 ms go (variants of the kernel with parts cut out): the pixel loop and its
-    output writes 1.0 ms; calling the march and its set-up (slab test, entry cell) for the 75k
-    rays that are cast 1.0 ms; the march itself 6.5 ms; normals and shading 2.7 ms; the Python
-    wrapper ~0.07 ms.
-
-    Lessons: the march, not the shading, is the cost – about 505k cell steps and 175k
-    transverse-cell tests for 49k hits.  Three things keep it down: pixels whose rays cannot
-    meet an occupied block get the background without a ray (per image row, the union of the
-    blocks' projected rectangles: 75k of the 250k rays are cast here, against 138k for the
-    rectangle of the whole box); empty 4³ blocks are crossed in one step; inside occupied
-    blocks a cell costs one bit of the block's 64-bit occupancy mask, so only transverse cells
-    read their eight voxels.  Tried and dropped: skipping empty 2³ octants of occupied blocks
-    (5 % slower: the extra test costs more than the cell steps it saves) and numba-level
-    inlining of the march (5 % faster, twice the compile time).  ``exact`` costs about 40 ns
-    per transverse cell it examines against 4 ns for the
-    span test (cubic coefficients, extrema – a square root and two divisions – and the
-    refinement); a chord bound dismisses most cells the ray passes without crossing before the
-    extrema, so the extra is mostly spent in the cells that hold a hit.  It buys
-    hits on the trilinear surface itself and the double crossings ``linear`` misses (rare on
-    smooth fields – a handful of pixels per image – common on noisy or bred fields with
-    isolated voxels).  Per-volume data (block min/max; occupancy masks of the last iso value)
-    is kept with the :class:`Volume` and reused by the next render of it, so a new view of the
-    same surface skips that preparation (a few tenths of a millisecond at 60³, ~15 ms at
-    256³; :func:`clear_cache` forgets it).  The first call in a fresh environment compiles the
-    kernels (~6 s per dtype); later processes load them from numba's cache (~0.3 s including
-    ``import numba``).
+    Where the time goes (per stage, measured against VTK in the same run) is in
+    ``docs/performance.md``, generated from ``python -m bench.render`` and
+    ``python -m bench.scaling``.
 
     Parameters
     ----------
@@ -347,10 +307,37 @@ def render(
         arrays then hold just that band, with exactly the pixels (and jitter pattern) of those
         rows of the whole render – so bands rendered anywhere stitch into the whole image, for
         any camera, perspective included.  Counters count the band's rays only.
+    cell_mask : ndarray of bool or uint8, shape (nx - 1, ny - 1, nz - 1), optional
+        Cells of the volume (same axis order as ``volume.values``) that are never hit: rays –
+        primary and shadow – pass through a flagged (True / non-zero) cell as if it held no
+        crossing.  It is folded into a copy of the occupancy bits before the march, so it costs
+        one look-up per transverse cell and nothing per ray; without it
+        ``counters["masked_cells_tested"]`` is 0.
 
     Returns
     -------
     RenderResult
+
+    Raises
+    ------
+    TypeError
+        ``volume``, ``camera``, ``scene`` of the wrong type; ``cell_mask`` not bool or uint8.
+    ValueError
+        A non-finite ``iso``, an unknown ``method`` or output, bad ``threads`` or ``rows``, a
+        ``cell_mask`` of another shape than the volume's cells.
+
+    References
+    ----------
+    .. [1] M. W. Jones, "Direct surface rendering of general and genetically bred implicit
+       surfaces", University of Wales Swansea, section 2 (equations 1-3).
+    .. [2] S. Parker, P. Shirley, Y. Livnat, C. Hansen, P.-P. Sloan, "Interactive ray tracing
+       for isosurface rendering", IEEE Visualization 1998.
+    .. [3] G. Marmitt, A. Kleer, I. Wald, H. Friedrich, P. Slusallek, "Fast and accurate
+       ray-voxel intersection techniques for iso-surface ray tracing", VMV 2004.
+    .. [4] J. Amanatides, A. Woo, "A fast voxel traversal algorithm for ray tracing",
+       Eurographics 1987 (the 3-D DDA).
+    .. [5] J. F. Blinn, "Models of light reflection for computer synthesized pictures",
+       SIGGRAPH 1977 (the half-vector specular term).
 
     Examples
     --------

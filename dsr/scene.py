@@ -125,6 +125,13 @@ class Material:
     back_colour : (3,) float in [0, 1], optional
         Defaults to ``colour``.
     specular_colour : (3,) float in [0, 1], default: (1, 1, 1)
+
+    References
+    ----------
+    .. [1] B. T. Phong, "Illumination for computer generated pictures", Communications of the
+       ACM 18(6), 1975.
+    .. [2] J. F. Blinn, "Models of light reflection for computer synthesized pictures",
+       SIGGRAPH 1977 (the half vector).
     """
 
     ambient: float = 0.1
@@ -170,6 +177,11 @@ class Scene:
     shadow_bias : float > 0, default: 0.5
         Shadow rays start this far (in units of the smallest grid spacing) off the surface along
         its normal, so that the surface does not shadow itself ("acne").
+
+    References
+    ----------
+    .. [1] R. L. Cook, "Stochastic sampling in computer graphics", ACM Transactions on
+       Graphics 5(1), 1986 (stratified jitter).
     """
 
     lights: tuple[Light, ...] = field(default_factory=lambda: (Light.headlight(),))

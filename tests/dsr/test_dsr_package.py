@@ -73,3 +73,21 @@ def test_counter_names_agree_between_wrapper_and_kernel():
     columns = [_kernels.C_RAYS, _kernels.C_CELLS, _kernels.C_TRANSVERSE, _kernels.C_HITS,
                _kernels.C_SHADOW, _kernels.C_NORMALS, _kernels.C_SPECULAR, _kernels.C_BLOCKS]
     assert columns == list(range(_kernels.NCOUNTERS))
+
+
+def test_kernel_array_layouts_are_gapless_and_light_kinds_are_shared():
+    from dsr import _layout, scene
+
+    def slots(prefix, sizes, total):
+        # every slot of the array is covered exactly once, in order
+        names = sorted((v, k) for k, v in vars(_layout).items() if k.startswith(prefix))
+        covered = [i for v, k in names for i in range(v, v + sizes.get(k, 1))]
+        assert covered == list(range(total)), (prefix, names)
+
+    slots("P_", {"P_ORIGIN": 3, "P_SPACING": 3, "P_CAM": 13, "P_BACKGROUND": 4}, _layout.NPARAMS)
+    slots("F_", {"F_BOX": 6}, _layout.NFLAGS)
+    slots("M_", {"M_COLOUR": 3, "M_BACK": 3, "M_SPECULAR_COLOUR": 3}, _layout.NMATERIAL)
+    slots("L_", {"L_VEC": 3, "L_RGB": 3}, _layout.NLIGHT)
+    assert scene._KINDS is _layout.LIGHT_KINDS  # one list: dsr/_layout.py
+    codes = [_layout.LIGHT_HEAD, _layout.LIGHT_DIRECTIONAL, _layout.LIGHT_POINT]
+    assert [_layout.LIGHT_KINDS[c] for c in codes] == ["headlight", "directional", "point"]

@@ -292,7 +292,7 @@ def test_command_from_a_file_and_from_a_session(tmp_path, capsys):
 
 @pytest.mark.xdist_group("cluster")
 def test_atlas_through_a_local_dask_cluster_is_byte_identical(tmp_path, reference):
-    distributed = pytest.importorskip("distributed")
+    import distributed  # in the test extra: a broken install fails, it does not skip
     from workbench.render.executor import DaskExecutor
 
     _, expected = reference

@@ -7,11 +7,11 @@ import os
 
 import numpy as np
 import pytest
+import pyvista as pv
 
 from ga import X, Y, Z, const
 from workbench.evolve.session import SESSION_FILE, Session, SessionParams
 
-pv = pytest.importorskip("pyvista")
 pytestmark = [pytest.mark.gui, pytest.mark.xdist_group("gui")]
 
 

@@ -87,7 +87,7 @@ def test_npy_origin_and_spacing_from_arguments(tmp_path, volume):
 
 def test_nibabel_shipped_mri_matches_nibabel():
     """The scanned volume of the agreement tests: VTK's reader and nibabel see the same voxels."""
-    nibabel = pytest.importorskip("nibabel")  # in the test extra; skip only without it
+    import nibabel  # in the test extra: a broken install fails here, it does not skip
     from nibabel.testing import data_path
 
     path = os.path.join(data_path, "anatomical.nii")
