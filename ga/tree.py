@@ -44,6 +44,8 @@ from __future__ import annotations
 import struct
 from typing import Iterable, Iterator, NamedTuple, Sequence
 
+from .printing import to_infix, to_postfix
+
 __all__ = [
     "Node",
     "Expr",
@@ -400,8 +402,6 @@ class Expr:
         return Expr(self._nodes + (Node("neg"),), _trusted=True)
 
     def __repr__(self) -> str:
-        from .postfix import to_infix, to_postfix  # local: postfix imports tree
-
         try:
             text = to_postfix(self)
         except ValueError:  # a constant name that is no postfix token: show the infix instead
