@@ -5,7 +5,9 @@ NumPy + numba only: this package never imports ``ga``, VTK or PyVista, and impor
 
 Public API
 ----------
-Volume, voxelise, DEFAULT_DOMAIN
+Domain, DEFAULT_DOMAIN
+    The box a field is sampled in, validated once, and the default box (``dsr.domain``).
+Volume, voxelise
     Scalar fields on regular grids (``dsr.volume``).
 Camera
     A camera with the meaning of VTK's ``vtkCamera`` (``dsr.camera``).
@@ -18,14 +20,16 @@ transverse_cells, transverse_bounds, auto_camera
 """
 
 from .camera import Camera
+from .domain import DEFAULT_DOMAIN, Domain
 from .framing import auto_camera, transverse_bounds, transverse_cells
 from .rendering import RenderResult, render
 from .scene import MAX_SAMPLES, Light, Material, Scene
-from .volume import DEFAULT_DOMAIN, Volume, voxelise
+from .volume import Volume, voxelise
 
 __all__ = [
     "Camera",
     "DEFAULT_DOMAIN",
+    "Domain",
     "Light",
     "MAX_SAMPLES",
     "Material",

@@ -36,8 +36,9 @@ __all__ = [
     "population_from_file",
 ]
 
-#: The default sampling box of ``dsr`` (``dsr.DEFAULT_DOMAIN``, world units), copied here
-#: because ``ga`` never imports ``dsr``.
+#: The default sampling box, world units: the numbers of ``dsr.DEFAULT_DOMAIN``, kept here
+#: because ``ga`` never imports ``dsr`` (a test holds the two equal).  ``ga``'s own default
+#: only: ``workbench`` uses ``dsr.DEFAULT_DOMAIN``.
 DEFAULT_DOMAIN = ((-29.5, 29.5),) * 3
 
 

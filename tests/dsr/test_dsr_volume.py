@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 
+import dsr
+import dsr.volume
 from dsr import DEFAULT_DOMAIN, Volume, voxelise
 
 
@@ -122,7 +124,8 @@ def test_voxelise_accepts_broadcastable_results_and_flat_domain():
     assert np.all(vol.values == 3.0)
 
 
-def test_voxelise_calls_function_slab_by_slab():
+def test_voxelise_calls_function_slab_by_slab_above_whole_grid_points(monkeypatch):
+    monkeypatch.setattr(dsr.volume, "WHOLE_GRID_POINTS", 5 * 6 * 7 - 1)
     shapes = []
 
     def f(x, y, z):
@@ -132,6 +135,19 @@ def test_voxelise_calls_function_slab_by_slab():
 
     voxelise(f, (5, 6, 7))
     assert shapes == [(5, 6)] * 7
+
+
+def test_voxelise_calls_function_once_on_broadcast_axes_up_to_whole_grid_points():
+    calls = []
+
+    def f(x, y, z):
+        calls.append((x.shape, y.shape, z.shape))
+        return x + y + z
+
+    assert 5 * 6 * 7 <= dsr.volume.WHOLE_GRID_POINTS
+    vol = voxelise(f, (5, 6, 7))
+    assert calls == [((5, 1, 1), (1, 6, 1), (1, 1, 7))]
+    assert vol.shape == (5, 6, 7) and vol.values.flags.f_contiguous
 
 
 def test_voxelise_silences_floating_point_warnings():

@@ -285,7 +285,8 @@ def test_worker_voxelisation_equals_dsr_voxelise(grid):
     import dsr
     from ga.evaluate import compile_expr
 
-    from workbench.render.executor import WHOLE_GRID_POINTS, voxelise_task
+    from dsr.volume import WHOLE_GRID_POINTS
+    from workbench.render.executor import voxelise_task
 
     settings = RenderSettings(grid=grid, domain=((-20, 18), (-17, 19), (-9, 9.5)))
     assert (np.prod(grid) > WHOLE_GRID_POINTS) == (grid[0] == 130)  # both paths covered

@@ -117,12 +117,12 @@ def export_individual(session: Session, gen: int, index: int, directory: str | N
                 atomic_write_bytes(paths[key], handle.read())
     from ga.files import format_equation_file
 
-    from workbench.evolve.session import _zero_level
+    from workbench.evolve.session import zero_level
 
     # An equation-renderer file (the paper's format plus our domain line): `workbench render`,
     # `workbench inspect` and `workbench validate` read it as it is.
     atomic_write_text(paths["equation"], format_equation_file(
-        [_zero_level(ind)], grid=grid or session.params.grid, layout=(1, 1), domain=ind.domain))
+        [zero_level(ind)], grid=grid or session.params.grid, layout=(1, 1), domain=ind.domain))
     return paths
 
 

@@ -34,15 +34,15 @@ from __future__ import annotations
 
 import errno
 import json
-import math
 import os
 from dataclasses import dataclass, field, replace
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from dsr import DEFAULT_DOMAIN, Domain
 from ga.errors import FormatError
-from ga.tree import Expr
+from ga.tree import Expr, Node
 
 from ga.atomic import atomic_write_text
 
@@ -54,6 +54,7 @@ __all__ = [
     "Session",
     "SessionParams",
     "ancestry",
+    "zero_level",
 ]
 
 #: Version of the ``session.json`` layout this code writes; files with a larger one are refused.
@@ -61,9 +62,6 @@ SCHEMA_VERSION = 1
 #: Name of the session file inside a session directory.
 SESSION_FILE = "session.json"
 _FORMAT = "dsr-workbench-session"
-
-_DEFAULT_DOMAIN = ((-29.5, 29.5), (-29.5, 29.5), (-29.5, 29.5))  # = dsr.DEFAULT_DOMAIN
-
 
 # --------------------------------------------------------------------------------------------
 # data model
@@ -96,7 +94,7 @@ class Individual:
     """
 
     expr: Expr
-    domain: tuple = _DEFAULT_DOMAIN
+    domain: tuple = DEFAULT_DOMAIN
     iso: float = 0.0
     name: str = ""
     op: str = ""
@@ -110,8 +108,7 @@ class Individual:
         # Canonical constant names (a1, a2, ... by first use): what the postfix format can spell,
         # so that a saved and re-loaded individual compares equal to the one in memory.
         object.__setattr__(self, "expr", self.expr.renamed_constants())
-        dom = np.asarray(self.domain, dtype=float).reshape(3, 2)
-        object.__setattr__(self, "domain", tuple((float(a), float(b)) for a, b in dom))
+        object.__setattr__(self, "domain", Domain(self.domain))
         object.__setattr__(self, "iso", float(self.iso))
         object.__setattr__(self, "parents", tuple(int(p) for p in self.parents))
         object.__setattr__(self, "nodes", tuple(int(n) for n in self.nodes))
@@ -274,10 +271,10 @@ class Session:
         params = params or SessionParams(population=population)
         population = params.population
         classics = [
-            _zero_level(Individual(s.expr, s.domain or _DEFAULT_DOMAIN, s.iso, name=s.name)) for s in surfaces
+            zero_level(Individual(s.expr, s.domain or DEFAULT_DOMAIN, s.iso, name=s.name)) for s in surfaces
         ]
         individuals = [
-            Individual(e, s.domain or _DEFAULT_DOMAIN, 0.0, name=s.name)
+            Individual(e, s.domain or DEFAULT_DOMAIN, 0.0, name=s.name)
             for e, s in zip(classics[:population], surfaces)
         ]
         if len(individuals) < population:
@@ -318,7 +315,7 @@ class Session:
 
         params = params or SessionParams(population=population)
         rng = _generation_rng(seed, 0)
-        trees = random_population(params.population, rng, domain=_DEFAULT_DOMAIN, iso=0.0)
+        trees = random_population(params.population, rng, domain=DEFAULT_DOMAIN, iso=0.0)
         individuals = [Individual(t, op="n") for t in trees]
         return cls(params, seed, [Generation(0, None, individuals)], directory=directory)
 
@@ -339,7 +336,7 @@ class Session:
         from ga import files
 
         parsed = files.read_file(path)
-        individuals = [Individual(e, parsed.domain_of(k) or _DEFAULT_DOMAIN)
+        individuals = [Individual(e, parsed.domain_of(k) or DEFAULT_DOMAIN)
                        for k, e in enumerate(parsed.equations)]
         if not individuals:
             raise FormatError("the file holds no equations", path)
@@ -443,7 +440,7 @@ class Session:
         # The breeder works on one box and threshold: those of the favourite (the first ranked),
         # whose children are the majority.
         lead = parent.individuals[parent.ranking[0]] if parent.ranking else parent.individuals[0]
-        exprs = [_zero_level(ind) for ind in parent.individuals]
+        exprs = [zero_level(ind) for ind in parent.individuals]
         children = breed(exprs, ops, rng, domain=lead.domain, iso=0.0, **breed_kwargs)
         individuals = [_child_individual(child, parent, lead) for child in children]
         lines = [_op_line(op) for op in ops]
@@ -621,12 +618,14 @@ def _breeder():
     return describe_ranking, breed, RankingParams
 
 
-def _zero_level(ind: "Individual") -> Expr:
-    # The breeder works on f = 0; an individual with iso tau is bred as f - tau.
+def zero_level(ind: "Individual") -> Expr:
+    """The individual's surface as ``f = 0``: its ``expr`` if ``iso`` is 0, else ``expr - tau``.
+
+    The breeder works on f = 0; an individual with iso tau is bred (and exported) as f - tau,
+    with the constant ``tau`` and canonical constant names (a1, a2, …).
+    """
     if ind.iso == 0.0:
         return ind.expr
-    from ga.tree import Node
-
     return Expr(ind.expr.nodes + (Node("const", "tau", ind.iso), Node("-")), _trusted=True).renamed_constants()
 
 
@@ -810,8 +809,9 @@ def _decode_session(text: str, path: str, directory) -> Session:
             dom = r.get(d, "domain", list, w)
             if len(dom) != 3 or any(not isinstance(ab, list) or len(ab) != 2 for ab in dom):
                 r.fail(f"{w}.domain", "expected three [min, max] pairs")
-            domain = tuple(tuple(r.read_float(v, f"{w}.domain") for v in ab) for ab in dom)
-            if not all(math.isfinite(v) for ab in domain for v in ab) or any(a >= b for a, b in domain):
+            try:
+                domain = Domain([[r.read_float(v, f"{w}.domain") for v in ab] for ab in dom])
+            except ValueError:
                 r.fail(f"{w}.domain", "expected finite [min, max] pairs with min < max")
             ints = []
             for key in ("parents", "nodes"):

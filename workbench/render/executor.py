@@ -91,6 +91,8 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
+from dsr import DEFAULT_DOMAIN, Domain
+
 __all__ = [
     "ENV_SCHEDULER",
     "Executor",
@@ -156,7 +158,7 @@ class RenderSettings:
 
     size: tuple[int, int] = (200, 200)
     grid: tuple[int, int, int] = (40, 40, 40)
-    domain: tuple = ((-29.5, 29.5), (-29.5, 29.5), (-29.5, 29.5))
+    domain: tuple = DEFAULT_DOMAIN
     iso: float = 0.0
     method: str = "linear"
     samples: int = 1
@@ -176,10 +178,7 @@ class RenderSettings:
         if len(grid) != 3 or min(int(g) for g in grid) < 2:
             raise ValueError(f"grid must be three integers >= 2, got {self.grid!r}")
         set_(self, "grid", tuple(int(g) for g in grid))
-        dom = np.asarray(self.domain, float).reshape(-1)
-        if dom.shape != (6,) or not np.all(np.isfinite(dom)) or not np.all(dom[1::2] > dom[::2]):
-            raise ValueError(f"domain must be xmin xmax ymin ymax zmin zmax with min < max, got {self.domain!r}")
-        set_(self, "domain", tuple((float(dom[2 * i]), float(dom[2 * i + 1])) for i in range(3)))
+        set_(self, "domain", Domain(self.domain))
         if self.method not in ("linear", "exact"):
             raise ValueError(f"method must be 'linear' or 'exact', got {self.method!r}")
         if int(self.samples) != self.samples or int(self.samples) < 1:
@@ -234,10 +233,7 @@ class EquationTask:
             object.__setattr__(self, "constants", tuple(float(v) for v in consts))
         object.__setattr__(self, "postfix", str(self.postfix))
         if self.domain is not None:
-            dom = np.asarray(self.domain, float).reshape(-1)
-            if dom.shape != (6,) or not np.all(np.isfinite(dom)) or not np.all(dom[1::2] > dom[::2]):
-                raise ValueError(f"domain must be xmin xmax ymin ymax zmin zmax with min < max, got {self.domain!r}")
-            object.__setattr__(self, "domain", tuple((float(dom[2 * i]), float(dom[2 * i + 1])) for i in range(3)))
+            object.__setattr__(self, "domain", Domain(self.domain))
 
     @classmethod
     def from_expr(cls, expr, label: str = "", domain=None) -> "EquationTask":
@@ -911,34 +907,18 @@ def render_volume_tile(volume, settings: RenderSettings, camera=None, *,
     return TileResult(png, camera.width, camera.height, counters, voxelise_seconds, seconds, _worker_id())
 
 
-#: Grids up to this many points are evaluated in one call (broadcast axes, no Python loop over
-#: slabs: 3× faster at 40³); larger grids go slab by slab through ``dsr.voxelise`` to bound memory.
-WHOLE_GRID_POINTS = 128**3
-
-
 def voxelise_task(task: EquationTask, settings: RenderSettings):
     """Parse and voxelise one equation on the grid of ``settings`` → ``dsr.Volume``.
 
-    The box is the task's own ``domain`` if it has one, else ``settings.domain``.  The samples
-    are exactly those of ``dsr.voxelise(compile_expr(expr), grid, domain)`` (tested), however
-    the grid is evaluated.
+    The box is the task's own ``domain`` if it has one, else ``settings.domain``; the samples
+    are ``dsr.voxelise``'s (which evaluates small grids in one call).
     """
     import dsr
     from ga.evaluate import compile_expr
 
     f = compile_expr(task.expr())
     domain = task.domain if task.domain is not None else settings.domain
-    dtype = np.dtype(settings.dtype)
-    shape = settings.grid
-    if math.prod(shape) > WHOLE_GRID_POINTS:
-        return dsr.voxelise(f, shape, domain, dtype)
-    # The axes and spacing as dsr.voxelise computes them, so that both give the same volume.
-    axes = [np.linspace(lo, hi, n) for (lo, hi), n in zip(domain, shape)]
-    with np.errstate(all="ignore"):
-        values = f(axes[0][:, None, None], axes[1][None, :, None], axes[2][None, None, :])
-    values = np.asarray(np.broadcast_to(values, shape), dtype=dtype, order="F")
-    spacing = tuple((hi - lo) / (n - 1) for (lo, hi), n in zip(domain, shape))
-    return dsr.Volume(values, origin=tuple(lo for lo, _ in domain), spacing=spacing)
+    return dsr.voxelise(f, settings.grid, domain, np.dtype(settings.dtype))
 
 
 def render_equation_task(task: EquationTask, settings: RenderSettings) -> TileResult:
