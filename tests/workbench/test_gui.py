@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import stat
 
 import numpy as np
 import pytest
@@ -143,8 +144,16 @@ def test_toggle_mesh_view_and_help_and_lineage(app, tmp_path):
 
 def test_export_chosen_writes_mesh_volume_equation(app, tmp_path):
     app.mouse_click(*app.centre_of(5))
-    written = app.export_chosen()
+    saved = os.umask(0o022)
+    try:
+        written = app.export_chosen()
+    finally:
+        os.umask(saved)
     assert len(written) == 1
+    # Atomic, by the shared recipe: the usual permissions, no temporary file left beside them.
+    assert {stat.S_IMODE(os.stat(p).st_mode) for p in written[0].values()} == {0o644}
+    directory = os.path.dirname(written[0]["mesh"])
+    assert sorted(os.listdir(directory)) == sorted(os.path.basename(p) for p in written[0].values())
     mesh = pv.read(written[0]["mesh"])
     volume = pv.read(written[0]["volume"])
     assert mesh.n_points > 100 and volume.dimensions == (16, 16, 16)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import stat
+
 import numpy as np
 import pytest
 import pyvista as pv
@@ -58,7 +61,18 @@ def test_state_exports_the_mesh(torus_source, tmp_path, fmt):
     back = pv.read(path)
     assert back.n_cells == state.mesh.n_cells
     np.testing.assert_allclose(np.asarray(back.bounds), np.asarray(state.mesh.bounds), atol=1e-4)
-    assert not list(tmp_path.glob(".torus*"))  # no temporary file left behind
+    assert os.listdir(tmp_path) == [f"torus.{fmt}"]  # no temporary file left behind
+
+
+@pytest.mark.parametrize("fmt", sorted(EXPORT_KEYS.values()))
+def test_exports_get_the_usual_permissions(torus_source, tmp_path, fmt):
+    # The old recipe (mkstemp) made 0600 exports; the shared one follows the umask like open().
+    saved = os.umask(0o022)
+    try:
+        path = InspectState(torus_source, export_dir=tmp_path / "new").export(fmt)
+    finally:
+        os.umask(saved)
+    assert stat.S_IMODE(os.stat(path).st_mode) == 0o644
 
 
 def test_state_exports_the_volume(torus_source, tmp_path):

@@ -96,9 +96,7 @@ def export_individual(session: Session, gen: int, index: int, directory: str | N
 
     Returns ``{"mesh": path, "volume": path, "equation": path}``.  Files are written atomically.
     """
-    import tempfile
-
-    from ga.atomic import atomic_write_bytes, atomic_write_text
+    from ga.atomic import atomic_path, atomic_write_text
     from workbench.render.generation import voxelise_individual
     from workbench.vtk.bridge import volume_to_imagedata
 
@@ -109,12 +107,9 @@ def export_individual(session: Session, gen: int, index: int, directory: str | N
     volume = voxelise_individual(ind, grid or session.params.grid)
     mesh = _mesh_of(volume, ind.iso)
     paths = {"mesh": stem + ".ply", "volume": stem + ".vti", "equation": stem + ".txt"}
-    with tempfile.TemporaryDirectory(dir=directory) as tmp:
-        for key, obj in (("mesh", mesh), ("volume", volume_to_imagedata(volume))):
-            scratch = os.path.join(tmp, os.path.basename(paths[key]))
-            obj.save(scratch)
-            with open(scratch, "rb") as handle:
-                atomic_write_bytes(paths[key], handle.read())
+    for key, obj in (("mesh", mesh), ("volume", volume_to_imagedata(volume))):
+        with atomic_path(paths[key]) as tmp:
+            obj.save(tmp)
     from ga.files import format_equation_file
 
     from workbench.evolve.session import zero_level

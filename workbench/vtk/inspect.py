@@ -16,18 +16,19 @@ right-click  pick a point of the mesh: its coordinates and f there (trilinear fr
 ``q``      quit
 =========  ===================================================================================
 
-Exports are written into ``export_dir`` as ``<label>.<ext>`` (atomically: a temporary file in
-the same directory, then renamed).
+Exports are written into ``export_dir`` as ``<label>.<ext>``, atomically by the project's one
+recipe (:func:`ga.atomic.atomic_path`): a temporary file in the same directory, then renamed; a
+new file gets the usual permissions (0644 under umask 022).
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from ga.atomic import atomic_path
 
 __all__ = ["InspectState", "Inspector", "PickInfo", "VIEWS", "EXPORT_KEYS", "VIEW_KEY"]
 
@@ -66,22 +67,6 @@ def _trilinear(volume, point) -> float:
     idx = (np.asarray(point, float) - np.asarray(volume.origin)) / np.asarray(volume.spacing)
     return float(map_coordinates(np.asarray(volume.values, np.float64), idx.reshape(3, 1),
                                  order=1, mode="nearest")[0])
-
-
-def _atomic_save(save, path: Path) -> None:
-    """Call ``save(tmp_path)`` for a temporary file beside ``path`` and rename it over ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        save(tmp)
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 class InspectState:
@@ -167,26 +152,28 @@ class InspectState:
     def export(self, fmt: str) -> Path:
         """Write the mesh (stl, ply, obj, vtp) or the volume (vti); returns the path."""
         fmt = fmt.lower().lstrip(".")
+        if fmt not in EXPORT_KEYS.values():
+            raise ValueError(f"unknown export format {fmt!r}; expected stl, ply, obj, vtp or vti")
         path = self.export_dir / f"{self.label}.{fmt}"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # Every writer here needs a file name: each writes a temporary one that replaces `path`.
         if fmt in ("stl", "ply", "vtp"):
-            _atomic_save(lambda tmp: self.mesh.save(tmp), path)
+            with atomic_path(path) as tmp:
+                self.mesh.save(tmp)
         elif fmt == "obj":
             import vtk
 
-            def save_obj(tmp):
-                writer = vtk.vtkOBJWriter()
-                writer.SetInputData(self.mesh)
+            writer = vtk.vtkOBJWriter()
+            writer.SetInputData(self.mesh)
+            with atomic_path(path) as tmp:
                 writer.SetFileName(tmp)
                 if not writer.Write():
                     raise OSError(f"could not write {path}")
-
-            _atomic_save(save_obj, path)
-        elif fmt == "vti":
+        else:
             from workbench.vtk.bridge import volume_to_imagedata
 
-            _atomic_save(lambda tmp: volume_to_imagedata(self.volume).save(tmp), path)
-        else:
-            raise ValueError(f"unknown export format {fmt!r}; expected stl, ply, obj, vtp or vti")
+            with atomic_path(path) as tmp:
+                volume_to_imagedata(self.volume).save(tmp)
         self.exported.append(path)
         return path
 
