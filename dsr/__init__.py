@@ -13,6 +13,8 @@ Scene, Light, Material
     What a render simulates (``dsr.scene``).
 render, RenderResult
     The ray caster (``dsr.rendering``).
+Tape, evaluate_tape
+    Postfix programs evaluated in compiled code (``dsr.tape``); ``voxelise`` uses them.
 transverse_cells, transverse_bounds, auto_camera
     Where the surface is, and cameras framed on it (``dsr.framing``).
 """
@@ -21,6 +23,7 @@ from .camera import Camera
 from .framing import auto_camera, transverse_bounds, transverse_cells
 from .rendering import RenderResult, render
 from .scene import MAX_SAMPLES, Light, Material, Scene
+from .tape import Tape, evaluate_tape
 from .volume import DEFAULT_DOMAIN, Volume, voxelise
 
 __all__ = [
@@ -31,8 +34,10 @@ __all__ = [
     "Material",
     "RenderResult",
     "Scene",
+    "Tape",
     "Volume",
     "auto_camera",
+    "evaluate_tape",
     "render",
     "transverse_bounds",
     "transverse_cells",

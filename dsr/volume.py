@@ -23,6 +23,8 @@ from typing import Callable
 
 import numpy as np
 
+from .tape import Tape, voxelise_tape
+
 __all__ = ["Volume", "DEFAULT_DOMAIN", "voxelise"]
 
 #: The default sampling box ``((xmin, xmax), (ymin, ymax), (zmin, zmax))``, world units.
@@ -155,7 +157,9 @@ def voxelise(
     function : callable
         ``function(x, y, z) -> values``, each argument a float64 array of one shape, returning an
         array of that shape (anything broadcastable).  Called once per z-slab so that peak memory
-        stays at a few slabs however large the grid.
+        stays at a few slabs however large the grid.  A function with an ``instructions``
+        attribute (its postfix program, e.g. ``ga.compile_expr(e)``) is not called: the program
+        runs in compiled code on all cores (:mod:`dsr.tape`), with the same values bit for bit.
     shape : int or (nx, ny, nz), default: 60
         Number of samples per axis, each at least 2.
     domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax)), default: DEFAULT_DOMAIN
@@ -178,11 +182,17 @@ def voxelise(
         raise TypeError(f"dtype must be float32 or float64, got {dtype}")
     box = _domain_tuple(domain)
     axes = [np.linspace(lo, hi, n) for (lo, hi), n in zip(box, shape)]
+    spacing = tuple((hi - lo) / (n - 1) for (lo, hi), n in zip(box, shape))
+    origin = tuple(lo for lo, _ in box)
+    instructions = getattr(function, "instructions", None)
+    if instructions is not None:
+        # A function that carries its postfix program is evaluated in compiled code, with the
+        # same values bit for bit (dsr.tape).
+        return Volume(voxelise_tape(Tape(instructions), axes, dtype), origin=origin, spacing=spacing)
     values = np.empty(shape, dtype=dtype, order="F")
     gx, gy = np.meshgrid(axes[0], axes[1], indexing="ij")
     for k, zk in enumerate(axes[2]):
         gz = np.full_like(gx, zk)
         with np.errstate(all="ignore"):
             values[:, :, k] = np.broadcast_to(np.asarray(function(gx, gy, gz)), gx.shape)
-    spacing = tuple((hi - lo) / (n - 1) for (lo, hi), n in zip(box, shape))
-    return Volume(values, origin=tuple(lo for lo, _ in box), spacing=spacing)
+    return Volume(values, origin=origin, spacing=spacing)

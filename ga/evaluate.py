@@ -187,6 +187,25 @@ class CompiledExpr:
         self.chunk_size = _check_chunk(chunk_size)
         self._constant = program[0][1] if len(program) == 1 and program[0][0] == _CONST else None
 
+    @property
+    def instructions(self) -> tuple[tuple[str, float | None], ...]:
+        """The compiled program as postfix ``(name, value)`` pairs, constants folded.
+
+        Names are ``"x" "y" "z"``, ``"const"`` (value: the clamped constant), ``"neg"`` and
+        ``"+" "-" "*" "/" "^"``: the program format of ``dsr.tape.Tape``, so that
+        ``dsr.voxelise(f, ...)`` evaluates ``f`` in compiled code with these same semantics.
+        """
+        names = {_NEG: "neg", **{code: op for op, code in _BINARY_CODE.items()}}
+        program = []
+        for code, arg in self._program:
+            if code == _VAR:
+                program.append(("xyz"[arg], None))
+            elif code == _CONST:
+                program.append(("const", arg))
+            else:
+                program.append((names[code], None))
+        return tuple(program)
+
     def __call__(self, x, y, z, *, chunk_size: int | None = None) -> np.ndarray:
         """Evaluate at points ``(x, y, z)``; see :func:`evaluate`."""
         chunk = self.chunk_size if chunk_size is None else _check_chunk(chunk_size)

@@ -1,0 +1,134 @@
+"""numba interpreter of postfix programs (private; :mod:`dsr.tape` is the public wrapper and
+``dsr/_tape_reference.py`` the slow NumPy twin the tests hold it to).
+
+A program is two arrays of equal length: ``codes`` (int64 opcodes, :data:`dsr.tape.OPCODES`) and
+``args`` (float64: the coordinate index 0/1/2 of a variable, the value of a constant, unused
+otherwise).  Evaluation works on *blocks* of points – on a grid, the ``nx`` samples of one row ``(·, j, k)``
+(x varies fastest, as in :class:`dsr.Volume`) – so every instruction is one tight loop over a
+block held in a small per-thread stack – the dispatch costs once per row, not once per sample, and the stack stays
+in cache.  The protected semantics are those of ``ga.evaluate`` (rules 1–5 of its module
+docstring), operation for operation, so results are bit-identical to it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._numba_config import njit, prange
+
+# Opcodes; dsr.tape.OPCODES names them.
+OP_VAR, OP_CONST, OP_NEG, OP_ADD, OP_SUB, OP_MUL, OP_DIV, OP_POW = range(8)
+
+LIMIT = 1e300
+DIVISION_EPSILON = 1e-12
+
+
+@njit(inline=True)
+def _clamp(v):
+    # NaN fails both comparisons and passes (rule 4).
+    if v > LIMIT:
+        return LIMIT
+    if v < -LIMIT:
+        return -LIMIT
+    return v
+
+
+@njit(inline=True)
+def _pow(a, b):
+    if math.isnan(a) or math.isnan(b):
+        return math.nan
+    base = abs(a)
+    if base == 0.0 and b < 0.0:
+        r = math.inf  # IEEE pow(0, negative); clamps to LIMIT
+    else:
+        r = base ** b
+    # Sign of a restored unless b is an even integer (fmod(b, 2) == 0).
+    if a < 0.0 or (a == 0.0 and math.copysign(1.0, a) < 0.0):
+        if np.fmod(b, 2.0) != 0.0:
+            r = -r
+    return _clamp(r)
+
+
+@njit(inline=True)
+def _div(a, b):
+    if abs(b) < DIVISION_EPSILON:
+        b = math.copysign(DIVISION_EPSILON, b)
+    return _clamp(a / b)
+
+
+@njit(parallel=True)
+def tape_grid(codes, args, depth, xs, ys, zs, out):
+    """``out[i, j, k] = program(xs[i], ys[j], zs[k])``; ``out`` (nx, ny, nz), Fortran order.
+
+    Slices ``k`` run in parallel, each with its own ``(depth, nx)`` stack and row buffer.
+    """
+    nx = xs.shape[0]
+    ny = ys.shape[0]
+    nz = zs.shape[0]
+    for k in prange(nz):
+        stack = np.empty((max(depth, 1), nx))
+        yrow = np.empty(nx)
+        zrow = np.full(nx, zs[k])
+        row = np.empty(nx)
+        for j in range(ny):
+            yrow[:] = ys[j]
+            _run_points(codes, args, xs, yrow, zrow, stack, row)
+            for i in range(nx):
+                out[i, j, k] = row[i]
+
+
+@njit(parallel=True)
+def tape_points(codes, args, depth, x, y, z, out, block):
+    """``out[p] = program(x[p], y[p], z[p])`` for 1-D arrays, in blocks of ``block`` points."""
+    n = x.shape[0]
+    nblocks = (n + block - 1) // block
+    for b in prange(nblocks):
+        start = b * block
+        stop = min(start + block, n)
+        m = stop - start
+        stack = np.empty((max(depth, 1), m))
+        _run_points(codes, args, x[start:stop], y[start:stop], z[start:stop], stack, out[start:stop])
+
+
+@njit()
+def _run_points(codes, args, x, y, z, stack, out):
+    """Evaluate the program at the points ``(x[i], y[i], z[i])`` → ``out``; one loop per opcode."""
+    n = x.shape[0]
+    top = -1
+    for p in range(codes.shape[0]):
+        code = codes[p]
+        if code == OP_VAR:
+            top += 1
+            which = int(args[p])
+            src = x if which == 0 else (y if which == 1 else z)
+            for i in range(n):
+                stack[top, i] = _clamp(src[i])
+        elif code == OP_CONST:
+            top += 1
+            v = args[p]
+            for i in range(n):
+                stack[top, i] = v
+        elif code == OP_NEG:
+            for i in range(n):
+                stack[top, i] = -stack[top, i]
+        else:
+            top -= 1
+            if code == OP_ADD:
+                for i in range(n):
+                    stack[top, i] = _clamp(stack[top, i] + stack[top + 1, i])
+            elif code == OP_SUB:
+                for i in range(n):
+                    stack[top, i] = _clamp(stack[top, i] - stack[top + 1, i])
+            elif code == OP_MUL:
+                for i in range(n):
+                    stack[top, i] = _clamp(stack[top, i] * stack[top + 1, i])
+            elif code == OP_DIV:
+                for i in range(n):
+                    stack[top, i] = _div(stack[top, i], stack[top + 1, i])
+            else:
+                for i in range(n):
+                    stack[top, i] = _pow(stack[top, i], stack[top + 1, i])
+    for i in range(n):
+        out[i] = stack[0, i]

@@ -1,0 +1,174 @@
+"""Compiled evaluation of postfix programs: a field f(x, y, z) that ``dsr`` evaluates in numba.
+
+``dsr`` knows nothing of expression trees (``ga`` owns them).  What it accepts instead is a
+*program*: the postfix instructions of f as plain ``(name, value)`` pairs – ``("x", None)``,
+``("const", 2.5)``, ``("neg", None)``, ``("+", None)`` … – which any tree library can emit
+(``ga.CompiledExpr.instructions`` does).  :class:`Tape` checks such a program once and packs it
+into two arrays; :func:`evaluate_tape` and :func:`voxelise_tape` run it in compiled code, one
+instruction at a time over blocks of points (no Python per point, no full-size temporaries), on
+all cores.
+
+Semantics
+---------
+The *protected* arithmetic of ``ga.evaluate`` (its module docstring, rules 1–5), operation for
+operation, so values are **bit-identical** to ``ga.evaluate`` for every input (tested on random
+trees and on nasty values): every result, constant and input clamped to ``[-1e300, 1e300]``;
+``a / b`` with ``|b| < 1e-12`` divides by ``copysign(1e-12, b)``; ``a ^ b`` is ``|a| ** b`` with the
+sign of ``a`` restored unless ``b`` is an even integer; NaN only from NaN input.
+
+:func:`dsr.voxelise` takes this path by itself for a function that carries its program (an
+``instructions`` attribute), so ``dsr.voxelise(ga.compile_expr(e), 60)`` is compiled.
+
+References
+----------
+.. [1] M. Keeter, "Massively Parallel Rendering of Complex Closed-Form Implicit Surfaces",
+   ACM Trans. Graph. 39(4), 2020 – the tape layout (a flat postfix program evaluated over many
+   points per instruction).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Iterable
+
+import numpy as np
+
+__all__ = ["OPCODES", "Tape", "evaluate_tape", "voxelise_tape"]
+
+#: Instruction name → opcode of the packed program (``Tape.codes``).
+OPCODES = {"x": 0, "y": 0, "z": 0, "const": 1, "neg": 2, "+": 3, "-": 4, "*": 5, "/": 6, "^": 7}
+_VAR_INDEX = {"x": 0.0, "y": 1.0, "z": 2.0}
+_LIMIT = 1e300
+#: Points per block of :func:`evaluate_tape` (a block's stack of ``depth`` rows stays in L2).
+_BLOCK = 2048
+
+
+class Tape:
+    """A checked postfix program, packed for the compiled evaluator.
+
+    Parameters
+    ----------
+    instructions : iterable of (str, float or None)
+        Postfix order.  Names: ``"x" "y" "z"`` (value ignored), ``"const"`` (value: the constant),
+        ``"neg"`` (unary minus), ``"+" "-" "*" "/" "^"`` (binary).
+
+    Attributes
+    ----------
+    codes : ndarray of int64, shape (n,)
+        Opcodes (:data:`OPCODES`).
+    args : ndarray of float64, shape (n,)
+        Variable index (0, 1, 2) or the constant (clamped to ±1e300); 0 for operators.
+    depth : int
+        Largest number of operands on the stack.
+
+    Raises
+    ------
+    ValueError
+        An unknown name, an operator short of operands, or not exactly one result.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dsr.tape import Tape, evaluate_tape
+    >>> sphere = Tape([("x", None), ("x", None), ("*", None), ("y", None), ("y", None),
+    ...                ("*", None), ("+", None), ("const", 1.0), ("-", None)])
+    >>> evaluate_tape(sphere, np.array([0.0, 1.0, 2.0]), 0.0, 0.0)
+    array([-1.,  0.,  3.])
+    """
+
+    __slots__ = ("codes", "args", "depth")
+
+    def __init__(self, instructions: Iterable):
+        codes, args = [], []
+        depth = max_depth = 0
+        for position, item in enumerate(instructions):
+            try:
+                name, value = item
+            except (TypeError, ValueError):
+                raise ValueError(f"instruction {position} must be a (name, value) pair, got {item!r}") from None
+            if name not in OPCODES:
+                raise ValueError(f"instruction {position}: unknown name {name!r}")
+            if name in _VAR_INDEX:
+                args.append(_VAR_INDEX[name])
+                depth += 1
+            elif name == "const":
+                value = float(value)
+                args.append(value if math.isnan(value) else min(max(value, -_LIMIT), _LIMIT))
+                depth += 1
+            else:
+                need = 1 if name == "neg" else 2
+                if depth < need:
+                    raise ValueError(f"instruction {position}: {name!r} needs {need} operands, has {depth}")
+                depth -= need - 1
+                args.append(0.0)
+            codes.append(OPCODES[name])
+            max_depth = max(max_depth, depth)
+        if depth != 1:
+            raise ValueError(f"a program must leave exactly one value, leaves {depth}")
+        self.codes = np.asarray(codes, dtype=np.int64)
+        self.args = np.asarray(args, dtype=np.float64)
+        self.depth = max_depth
+
+    def __len__(self) -> int:
+        return int(self.codes.shape[0])
+
+    def __repr__(self) -> str:
+        return f"Tape({len(self)} instructions, depth {self.depth})"
+
+
+def _kernels():
+    from . import _tape_kernels  # numba only on first use, never at `import dsr`
+
+    return _tape_kernels
+
+
+def evaluate_tape(tape: Tape, x, y, z) -> np.ndarray:
+    """Evaluate ``tape`` at the points ``(x, y, z)`` (broadcast), in compiled code.
+
+    Parameters
+    ----------
+    tape : Tape
+    x, y, z : array_like of real numbers
+        Coordinates, broadcast against each other.
+
+    Returns
+    -------
+    ndarray of float64, shape ``broadcast(x, y, z).shape``
+        The field, with the protected semantics (module docstring).
+    """
+    if not isinstance(tape, Tape):
+        raise TypeError(f"expected a dsr.tape.Tape, not {type(tape).__name__}")
+    arrays = [np.asarray(a) for a in (x, y, z)]
+    for name, arr in zip("xyz", arrays):
+        if arr.dtype.kind not in "biuf":
+            raise TypeError(f"{name} must be real numbers, got dtype {arr.dtype}")
+    shape = np.broadcast_shapes(*(a.shape for a in arrays))
+    # Writable C-contiguous float64 copies: one kernel signature whatever the caller passes.
+    flat = [np.array(np.broadcast_to(a, shape), dtype=np.float64, order="C").ravel() for a in arrays]
+    out = np.empty(flat[0].shape[0])
+    with np.errstate(all="ignore"):  # only reachable without JIT (NUMBA_DISABLE_JIT=1)
+        _kernels().tape_points(tape.codes, tape.args, tape.depth, *flat, out, _BLOCK)
+    return out.reshape(shape)
+
+
+def voxelise_tape(tape: Tape, axes, dtype=np.float32) -> np.ndarray:
+    """The grid ``values[i, j, k] = f(axes[0][i], axes[1][j], axes[2][k])``, Fortran order.
+
+    Parameters
+    ----------
+    tape : Tape
+    axes : three 1-D float64 arrays
+        Sample coordinates along x, y and z (world units).
+    dtype : {float32, float64}, default: float32
+        Storage type; a float64 value beyond float32's range is stored as ±inf, exactly as
+        ``numpy.asarray(values, float32)`` stores it.
+
+    Returns
+    -------
+    ndarray, shape (nx, ny, nz), Fortran-contiguous
+    """
+    xs, ys, zs = (np.array(a, dtype=np.float64, order="C").ravel() for a in axes)
+    out = np.empty((xs.shape[0], ys.shape[0], zs.shape[0]), dtype=np.dtype(dtype), order="F")
+    with np.errstate(all="ignore"):
+        _kernels().tape_grid(tape.codes, tape.args, tape.depth, xs, ys, zs, out)
+    return out

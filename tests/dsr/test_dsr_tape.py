@@ -1,0 +1,146 @@
+"""dsr.tape: the compiled postfix interpreter against its NumPy twin, on ordinary and nasty inputs."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import dsr
+from dsr import _tape_kernels
+from dsr._tape_reference import evaluate_reference
+from dsr.tape import Tape, evaluate_tape, voxelise_tape
+
+NASTY = np.array([0.0, -0.0, 1.0, -1.0, 0.5, -2.5, 3.0, 1e-13, -1e-13, 1e-300, 1e300, -1e300,
+                  1e308, np.inf, -np.inf, np.nan, 2.0, -3.0, 7.25, 1e-12, -1e-12])
+
+
+@st.composite
+def programs(draw, max_leaves=10):
+    """Random valid postfix programs (variables, constants from NASTY, unary and binary ops)."""
+    program, depth, leaves = [], 0, draw(st.integers(1, max_leaves))
+    while leaves or depth > 1:
+        moves = (["leaf"] if leaves else []) + (["neg"] if depth >= 1 else []) \
+            + (["+", "-", "*", "/", "^"] if depth >= 2 else [])
+        move = draw(st.sampled_from(moves))
+        if move == "leaf":
+            leaves -= 1
+            depth += 1
+            if draw(st.booleans()):
+                program.append((draw(st.sampled_from("xyz")), None))
+            else:
+                program.append(("const", float(draw(st.sampled_from(list(NASTY))))))
+        elif move == "neg":
+            program.append(("neg", None))
+        else:
+            depth -= 1
+            program.append((move, None))
+    return program
+
+
+def _bits(a):
+    # NaN payloads may differ; compare NaN-ness, then exact bits elsewhere.
+    a = np.asarray(a, dtype=np.float64)
+    return np.where(np.isnan(a), np.uint64(0x7FF8000000000000), a.view(np.uint64))
+
+
+@settings(max_examples=300)
+@given(programs(), st.integers(0, 2**32 - 1))
+def test_kernel_matches_reference_bit_for_bit(program, seed):
+    tape = Tape(program)
+    rng = np.random.default_rng(seed)
+    n = 97  # not a multiple of the block: the last block is short
+    with np.errstate(over="ignore"):
+        x, y, z = (rng.choice(NASTY, n) * rng.choice([1.0, 3.7, -0.3], n) for _ in range(3))
+    got = evaluate_tape(tape, x, y, z)
+    want = evaluate_reference(tape.codes, tape.args, x, y, z)
+    np.testing.assert_array_equal(_bits(got), _bits(want))
+
+
+def test_protected_rules_by_example():
+    def run(text_program, x=0.0, y=0.0, z=0.0):
+        return float(evaluate_tape(Tape(text_program), x, y, z))
+
+    xy_div = [("x", None), ("y", None), ("/", None)]
+    assert run(xy_div, 1.0, 0.0) == 1e12            # |b| < eps -> +eps
+    assert run(xy_div, 1.0, -0.0) == -1e12          # -0 -> -eps
+    assert run(xy_div, 0.0, 0.0) == 0.0             # 0/0 = 0, not NaN
+    power = [("x", None), ("y", None), ("^", None)]
+    assert run(power, -2.0, 3.0) == -8.0
+    assert run(power, -2.0, 2.0) == 4.0
+    assert run(power, -8.0, 1.0 / 3.0) == pytest.approx(-2.0)  # sign-preserving real root
+    assert run(power, 0.0, -1.0) == 1e300           # 0^-1 = inf, clamped
+    assert run(power, 1.0, np.nan) != run(power, 1.0, np.nan)  # NaN propagates through ^
+    square = [("x", None), ("x", None), ("*", None)]
+    assert run(square, 1e200) == 1e300              # overflow clamps
+    assert run(square, np.inf) == 1e300            # inputs clamp first: inf*inf -> L*L -> L
+
+
+def test_grid_matches_points_and_reference():
+    rng = np.random.default_rng(3)
+    program = [("x", None), ("y", None), ("*", None), ("z", None), ("const", -1.5), ("^", None),
+               ("/", None), ("x", None), ("neg", None), ("+", None)]
+    tape = Tape(program)
+    axes = [np.sort(rng.normal(size=n)) for n in (5, 4, 3)]
+    grid = voxelise_tape(tape, axes, np.float64)
+    assert grid.flags.f_contiguous and grid.shape == (5, 4, 3)
+    X, Y, Z = np.meshgrid(*axes, indexing="ij")
+    want = evaluate_reference(tape.codes, tape.args, X.ravel(), Y.ravel(), Z.ravel()).reshape(X.shape)
+    np.testing.assert_array_equal(_bits(grid), _bits(want))
+    np.testing.assert_array_equal(_bits(evaluate_tape(tape, X, Y, Z)), _bits(want))
+
+
+def test_float32_storage_matches_numpy_cast():
+    tape = Tape([("x", None), ("const", 1e200), ("*", None)])
+    axes = [np.array([-1.0, 0.0, 1e-190, 1.0]), np.zeros(2), np.zeros(2)]
+    got = voxelise_tape(tape, axes, np.float32)
+    with np.errstate(over="ignore"):
+        want = np.asarray(evaluate_tape(tape, axes[0][:, None, None], 0.0, 0.0) + np.zeros((4, 2, 2)),
+                          dtype=np.float32)
+    np.testing.assert_array_equal(got, want)  # +-inf beyond float32, exactly as NumPy casts
+    assert np.isinf(got[0, 0, 0]) and got[2, 0, 0] == np.float32(1e10)
+
+
+@pytest.mark.parametrize("program, message", [
+    ([], "exactly one value"),
+    ([("x", None), ("y", None)], "exactly one value"),
+    ([("+", None)], "needs 2 operands"),
+    ([("neg", None)], "needs 1 operands"),
+    ([("w", None)], "unknown name"),
+    (["x"], "pair"),
+])
+def test_bad_programs_are_refused(program, message):
+    with pytest.raises(ValueError, match=message):
+        Tape(program)
+
+
+def test_wrong_types():
+    with pytest.raises(TypeError, match="Tape"):
+        evaluate_tape([("x", None)], 0.0, 0.0, 0.0)
+    with pytest.raises(TypeError, match="real numbers"):
+        evaluate_tape(Tape([("x", None)]), np.array(["a"]), 0.0, 0.0)
+
+
+def test_voxelise_takes_the_compiled_path_for_a_function_with_its_program():
+    program = (("x", None), ("x", None), ("*", None), ("y", None), ("+", None), ("const", 3.0), ("-", None))
+
+    class WithProgram:
+        instructions = program
+
+        def __call__(self, x, y, z):
+            raise AssertionError("a function carrying its program is not called")
+
+    compiled = dsr.voxelise(WithProgram(), (6, 5, 4), ((-2, 2), (-1, 3), (0, 1)))
+    plain = dsr.voxelise(lambda x, y, z: x * x + y - 3.0, (6, 5, 4), ((-2, 2), (-1, 3), (0, 1)))
+    np.testing.assert_array_equal(compiled.values, plain.values)
+    assert compiled.origin == plain.origin and compiled.spacing == plain.spacing
+
+
+def test_one_compiled_signature_per_entry_point():
+    tape = Tape([("x", None)])
+    for dtype in (np.float32, np.float64):
+        voxelise_tape(tape, [np.zeros(2)] * 3, dtype)
+    evaluate_tape(tape, np.zeros(3), 0, 0)
+    evaluate_tape(tape, [1, 2], 0.0, 0)  # ints are converted before the kernel
+    if hasattr(_tape_kernels.tape_points, "signatures"):  # not under NUMBA_DISABLE_JIT=1
+        assert len(_tape_kernels.tape_points.signatures) == 1
+        assert len(_tape_kernels.tape_grid.signatures) == 2  # float32 and float64 storage
