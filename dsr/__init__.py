@@ -15,6 +15,8 @@ Scene, Light, Material
     What a render simulates (``dsr.scene``).
 render, RenderResult
     The ray caster (``dsr.rendering``).
+Tape, evaluate_tape
+    Postfix programs evaluated in compiled code (``dsr.tape``); ``voxelise`` uses them.
 transverse_cells, transverse_bounds, auto_camera
     Where the surface is, and cameras framed on it (``dsr.framing``).
 """
@@ -24,6 +26,7 @@ from .domain import DEFAULT_DOMAIN, Domain
 from .framing import auto_camera, transverse_bounds, transverse_cells
 from .rendering import RenderResult, render
 from .scene import MAX_SAMPLES, Light, Material, Scene
+from .tape import Tape, evaluate_tape
 from .volume import Volume, voxelise
 
 __all__ = [
@@ -35,8 +38,10 @@ __all__ = [
     "Material",
     "RenderResult",
     "Scene",
+    "Tape",
     "Volume",
     "auto_camera",
+    "evaluate_tape",
     "render",
     "transverse_bounds",
     "transverse_cells",

@@ -91,6 +91,13 @@ class Domain(tuple):
     def __new__(cls, box) -> "Domain":
         if type(box) is cls:
             return box
+        if not isinstance(box, (tuple, list, np.ndarray)):
+            # Any iterable of the six numbers or three pairs (dataclasses.asdict and copy rebuild
+            # a tuple subclass from a generator).
+            try:
+                box = tuple(tuple(v) if isinstance(v, (tuple, list)) else v for v in box)
+            except TypeError:
+                pass
         try:
             flat = np.asarray(box, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError):

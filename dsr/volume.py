@@ -23,6 +23,7 @@ from typing import Callable
 import numpy as np
 
 from .domain import DEFAULT_DOMAIN, Domain, grid_shape
+from .tape import Tape, voxelise_tape
 
 __all__ = ["Volume", "DEFAULT_DOMAIN", "WHOLE_GRID_POINTS", "voxelise"]
 
@@ -150,7 +151,9 @@ def voxelise(
         :data:`WHOLE_GRID_POINTS` points are evaluated in one call on the axes themselves,
         shapes ``(nx, 1, 1)``, ``(1, ny, 1)``, ``(1, 1, nz)``; larger ones once per z-slab on
         full ``(nx, ny)`` arrays, so that peak memory stays at a few slabs however large the
-        grid.  Both give the same samples, bit for bit.
+        grid.  Both give the same samples, bit for bit.  A function with an ``instructions``
+        attribute (its postfix program, e.g. ``ga.compile_expr(e)``) is not called: the program
+        runs in compiled code on all cores (:mod:`dsr.tape`), with the same values bit for bit.
     shape : int or (nx, ny, nz), default: 60
         Number of samples per axis, each at least 2.
     domain : Domain or ((xmin, xmax), (ymin, ymax), (zmin, zmax)), default: DEFAULT_DOMAIN
@@ -177,6 +180,12 @@ def voxelise(
         raise TypeError(f"dtype must be float32 or float64, got {dtype}")
     box = Domain(domain)
     ax, ay, az = box.axes(shape)
+    instructions = getattr(function, "instructions", None)
+    if instructions is not None:
+        # A function that carries its postfix program is evaluated in compiled code, with the
+        # same values bit for bit (dsr.tape).
+        values = voxelise_tape(Tape(instructions), (ax, ay, az), dtype)
+        return Volume(values, origin=box.lower, spacing=box.spacing(shape))
     # Overflow to inf, 0/0 and the float32 cast of huge values are part of a field's meaning
     # here (the renderer handles inf and NaN samples), not something to warn the user about.
     with np.errstate(all="ignore"):

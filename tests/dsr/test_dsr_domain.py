@@ -156,3 +156,18 @@ def test_voxelise_warns_about_nothing_on_either_path(monkeypatch):
         dsr.voxelise(overflow, 8, dtype=np.float32)  # float32 cast of 1e40 → inf, silently
         monkeypatch.setattr(dsr.volume, "WHOLE_GRID_POINTS", 0)
         dsr.voxelise(overflow, 8, dtype=np.float32)
+
+
+def test_domain_from_any_iterable_survives_dataclass_asdict():
+    # dataclasses.asdict rebuilds tuple subclasses from a generator of their items.
+    from dataclasses import asdict, dataclass
+
+    @dataclass
+    class Holder:
+        domain: dsr.Domain
+
+    box = dsr.Domain(((-1, 1), (-2, 2), (0, 3)))
+    assert asdict(Holder(box))["domain"] == box
+    assert dsr.Domain(iter([(-1, 1), (-2, 2), (0, 3)])) == box
+    with pytest.raises(ValueError, match="domain must be"):
+        dsr.Domain(iter([(-1, 1)]))
