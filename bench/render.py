@@ -353,7 +353,7 @@ def case_c(repeats: int, n: int = 100) -> list[Row]:
         vtkp.close()
 
     # End to end through the executor (voxelisation + render + PNG), 1 and 2 local threads.
-    from workbench.render.executor import EquationTask, LocalExecutor, RenderSettings
+    from workbench.render import EquationTask, LocalExecutor, RenderSettings
 
     tasks = [EquationTask.from_expr(e, domain=d) for e, d in surfaces]
     settings = RenderSettings(size=200, grid=40)
@@ -372,7 +372,7 @@ def case_effects(repeats: int) -> list[Row]:
     expr, domain, iso = _surface("torus")
     vol = _voxelise(expr, 60, domain)
     cam = _camera(vol, iso, 500, 500)
-    from workbench.render.executor import RenderSettings, key_light_direction
+    from workbench.render import RenderSettings, key_light_direction
 
     key = key_light_direction(RenderSettings())
     plain = dict(specular=0.0)

@@ -192,7 +192,7 @@ def atlas_time(count: int, size: int, grid: int, executor, *, seed: int = 0) -> 
     """Wall time of ``workbench atlas``'s work (breed, render, write tiles and sheets) into a fresh
     temporary directory; returns (seconds, tiles rendered)."""
     from workbench.studies.atlas import build_atlas
-    from workbench.render.executor import RenderSettings
+    from workbench.render import RenderSettings
 
     parents, domains = _atlas_parents()
     with tempfile.TemporaryDirectory(prefix="bench-atlas-") as tmp:
@@ -207,7 +207,7 @@ def atlas_time(count: int, size: int, grid: int, executor, *, seed: int = 0) -> 
 
 def section_paper(ctx: Context) -> list[Row]:
     from bench.scaling import measure_point
-    from workbench.render.executor import LocalExecutor
+    from workbench.render import LocalExecutor
 
     b = ctx.budget
     rows = []
@@ -256,7 +256,7 @@ def section_generation(ctx: Context) -> list[Row]:
 
 
 def section_atlas(ctx: Context) -> list[Row]:
-    from workbench.render.executor import DaskExecutor, LocalExecutor
+    from workbench.render import DaskExecutor, LocalExecutor
 
     b = ctx.budget
     n, size, grid = b.atlas_count, b.atlas_size, b.atlas_grid

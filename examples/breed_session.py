@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from workbench.render.generation import render_generation, write_contact_sheet
+from workbench.render import render_generation, write_contact_sheet
 from workbench.evolve.lineage import render_lineage
 from workbench.evolve.session import Session, SessionParams
 
@@ -34,7 +34,7 @@ def main(argv=None) -> int:
         gen = session.current
         tiles = render_generation(gen.individuals, size=160, progress=False)
         # A person clicks; a script needs a rule: the torus (or a kept copy of it) first.
-        drawn = [t.index for t in tiles if t.result is not None and t.result.hit_mask.any()]
+        drawn = [t.index for t in tiles if not t.error and t.hit_mask.any()]
         torus = [i for i in drawn if "torus" in gen.individuals[i].name]
         ranking = (torus + [i for i in drawn if i not in torus])[:3]
         session.set_ranking(ranking)

@@ -86,3 +86,44 @@ def check_bounds(args, **bounds) -> None:
             else:
                 rule = f"<= {high}"
             raise WorkbenchError(f"{option} must be {rule}, got {value}")
+
+
+# The variable of workbench.render.executors.ENV_SCHEDULER, spelled here so that building the
+# parsers (`workbench --help`) imports nothing of the render layer.
+_ENV_SCHEDULER = "WORKBENCH_SCHEDULER"
+
+
+def add_executor_arguments(parser) -> None:
+    """Add ``--scheduler ADDRESS`` and ``--workers N`` to an argparse parser.
+
+    Every command that renders in bulk calls this so that the options read the same everywhere;
+    :func:`executor_from_args` turns the parsed values into an executor.
+    """
+    parser.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS",
+        help=f"Dask scheduler address, e.g. tcp://scheduler-host:8786 (default: ${_ENV_SCHEDULER}, "
+             "else local threads)",
+    )
+    parser.add_argument(
+        "--workers", type=int, default=None, metavar="N",
+        help="local threads (default 2); ignored with a scheduler",
+    )
+
+
+def executor_from_args(args):
+    """The :class:`workbench.render.Executor` named by :func:`add_executor_arguments`' options.
+
+    Raises
+    ------
+    WorkbenchError
+        One line, when the scheduler cannot be reached or ``--workers`` is not positive.
+    """
+    from workbench.render.executors import get_executor
+
+    workers = getattr(args, "workers", None)
+    if workers is not None and workers < 1:
+        raise WorkbenchError(f"--workers must be >= 1, got {workers}")
+    try:
+        return get_executor(getattr(args, "scheduler", None), max_workers=workers)
+    except (ConnectionError, RuntimeError) as exc:
+        raise WorkbenchError(str(exc)) from None

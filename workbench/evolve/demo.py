@@ -56,9 +56,9 @@ def scripted_ranking(tiles, k: int = 3, target: float = 0.3) -> list[int]:
     """
     scores = []
     for t in tiles:
-        if t.error or t.result is None:
+        if t.error:
             continue
-        hit = getattr(t.result, "hit_mask", None)
+        hit = getattr(t, "hit_mask", None)
         frac = float(np.mean(hit)) if hit is not None else float(np.mean(t.rgba[..., 3] > 0))
         if frac <= 0.0:
             continue

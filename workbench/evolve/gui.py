@@ -139,7 +139,7 @@ class EvolveApp:
         Render without a window (tests, benchmarks).
     workers : int, optional
         Threads for rendering a generation (default: all cores); ignored with ``executor``.
-    executor : workbench.render.executor.Executor, optional
+    executor : workbench.render.executors.Executor, optional
         Where generations render (e.g. a ``DaskExecutor``); left open.  Default: local threads.
     progress : bool, default: True
         A tqdm progress bar on stderr while a generation renders.

@@ -28,6 +28,9 @@ from __future__ import annotations
 
 from typing import Iterable, Sequence
 
+# The grid layout is the contact sheets' too: it lives in the imaging layer, below render.
+from workbench.imaging.sheets import grid_shape
+
 __all__ = ["Selection", "subplot_at", "subplot_index", "subplot_rect", "grid_shape"]
 
 
@@ -102,23 +105,6 @@ class Selection:
 
     def __repr__(self) -> str:
         return f"Selection(n={self.n}, ranking={self._ranking})"
-
-
-def grid_shape(n: int, max_cols: int = 10) -> tuple[int, int]:
-    """A near-square ``(rows, cols)`` grid for ``n`` tiles: 20 → (4, 5), 100 → (10, 10).
-
-    Columns are at least rows (screens are wider than tall) and at most ``max_cols``.
-    """
-    import math
-
-    if n < 1:
-        raise ValueError(f"need at least one tile, got {n}")
-    cols = min(max_cols, max(1, math.ceil(math.sqrt(n))))
-    rows = math.ceil(n / cols)
-    # Prefer a grid with no empty row: 20 tiles → 4×5, not 5×4 or 4×6.
-    while cols > 1 and math.ceil(n / (cols - 1)) == rows:
-        cols -= 1
-    return rows, cols
 
 
 def subplot_rect(row: int, col: int, window_size: Sequence[int], shape: Sequence[int]) -> tuple[float, float, float, float]:

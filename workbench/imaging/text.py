@@ -1,203 +1,221 @@
-"""A tiny 5×7 bitmap font for labelling image tiles without matplotlib, VTK or a font file.
+"""Text on images: one TrueType typeface for every sheet and window of the workbench.
 
-Digits, the upper-case alphabet (lower case is drawn as upper case) and a little punctuation:
-enough for tile numbers, rank badges, notes such as "no surface" and sheet titles.
+The typeface is DejaVu Sans, the file matplotlib ships (``mpl-data/fonts/ttf/DejaVuSans.ttf``;
+matplotlib is a dependency of the project).  :func:`font_path` finds it without importing
+matplotlib, so labelling a sheet stays light (``workbench render`` of an equation file imports
+neither VTK nor matplotlib); the VTK windows set the same file on their text properties
+(``vtkTextProperty.SetFontFamily(VTK_FONT_FILE)`` and ``SetFontFile``, or PyVista's
+``add_text(font_file=...)``), so sheets and windows read alike.
 
-Contact sheets number their tiles; drawing those numbers must not pull in matplotlib or VTK
-(``workbench render`` of an equation file stays NumPy + numba only, and starts fast).  The glyphs
-are the classic 5×7 dot-matrix shapes, scaled by an integer factor, drawn with a one-pixel-per-
-scale dark outline so that they read on any background.
+Text is rasterised by Pillow's FreeType binding (anti-aliased, lower case and any character the
+face has) with a dark stroke around the glyphs so that it reads on any background.  The same
+text gives the same pixels on one installation (same Pillow, same FreeType); across machines
+the anti-aliasing may differ by a grey level.
+
+See Also
+--------
+workbench.imaging.sheets : contact sheets numbered, badged and annotated with this text.
+
+References
+----------
+.. [1] Pillow, ``ImageFont.truetype`` and ``ImageDraw.text``.
+   https://pillow.readthedocs.io/en/stable/reference/ImageFont.html
+.. [2] DejaVu fonts. https://dejavu-fonts.github.io/
 
 Examples
 --------
 >>> import numpy as np
 >>> from workbench.imaging.text import draw_text, text_size
->>> image = np.zeros((20, 40, 4), np.uint8)
->>> text_size("42", scale=2)
-(18, 26)
->>> draw_text(image, "42", (1, 1), scale=2)
+>>> image = np.zeros((24, 40, 3), np.uint8)
+>>> h, w = text_size("42", 12)
+>>> 0 < h <= 24 and 0 < w <= 40
+True
+>>> draw_text(image, "42", (1, 1), size=12)
 >>> bool(image[..., 0].any())
 True
 """
 
 from __future__ import annotations
 
+import functools
+import importlib.util
+import os
+import textwrap
+
 import numpy as np
 
-__all__ = ["GLYPHS", "glyph", "text_mask", "text_size", "draw_text"]
+__all__ = ["font_path", "font", "stroke_width", "text_size", "text_mask", "draw_text", "wrap_text"]
 
-GLYPH_WIDTH = 5
-GLYPH_HEIGHT = 7
-
-# Each glyph: seven rows of five columns, "#" = ink.
-_SOURCE = {
-    "0": (" ### ", "#   #", "#  ##", "# # #", "##  #", "#   #", " ### "),
-    "1": ("  #  ", " ##  ", "  #  ", "  #  ", "  #  ", "  #  ", " ### "),
-    "2": (" ### ", "#   #", "    #", "   # ", "  #  ", " #   ", "#####"),
-    "3": ("#####", "   # ", "  #  ", "   # ", "    #", "#   #", " ### "),
-    "4": ("   # ", "  ## ", " # # ", "#  # ", "#####", "   # ", "   # "),
-    "5": ("#####", "#    ", "#### ", "    #", "    #", "#   #", " ### "),
-    "6": ("  ## ", " #   ", "#    ", "#### ", "#   #", "#   #", " ### "),
-    "7": ("#####", "    #", "   # ", "  #  ", " #   ", " #   ", " #   "),
-    "8": (" ### ", "#   #", "#   #", " ### ", "#   #", "#   #", " ### "),
-    "9": (" ### ", "#   #", "#   #", " ####", "    #", "   # ", " ##  "),
-    " ": ("     ",) * 7,
-    "-": ("     ", "     ", "     ", "#####", "     ", "     ", "     "),
-    ".": ("     ", "     ", "     ", "     ", "     ", " ##  ", " ##  "),
-    ":": ("     ", " ##  ", " ##  ", "     ", " ##  ", " ##  ", "     "),
-    "/": ("     ", "    #", "   # ", "  #  ", " #   ", "#    ", "     "),
-    "x": ("     ", "     ", "#   #", " # # ", "  #  ", " # # ", "#   #"),
-    "!": ("  #  ", "  #  ", "  #  ", "  #  ", "  #  ", "     ", "  #  "),
-    "?": (" ### ", "#   #", "    #", "   # ", "  #  ", "     ", "  #  "),
-    "E": ("#####", "#    ", "#    ", "#### ", "#    ", "#    ", "#####"),
-    "R": ("#### ", "#   #", "#   #", "#### ", "# #  ", "#  # ", "#   #"),
-    "O": (" ### ", "#   #", "#   #", "#   #", "#   #", "#   #", " ### "),
-    "N": ("#   #", "##  #", "# # #", "#  ##", "#   #", "#   #", "#   #"),
-    "A": (" ### ", "#   #", "#   #", "#####", "#   #", "#   #", "#   #"),
-    "I": (" ### ", "  #  ", "  #  ", "  #  ", "  #  ", "  #  ", " ### "),
-    "S": (" ####", "#    ", "#    ", " ### ", "    #", "    #", "#### "),
-    "U": ("#   #", "#   #", "#   #", "#   #", "#   #", "#   #", " ### "),
-    "F": ("#####", "#    ", "#    ", "#### ", "#    ", "#    ", "#    "),
-    "T": ("#####", "  #  ", "  #  ", "  #  ", "  #  ", "  #  ", "  #  "),
-    "H": ("#   #", "#   #", "#   #", "#####", "#   #", "#   #", "#   #"),
-    "C": (" ### ", "#   #", "#    ", "#    ", "#    ", "#   #", " ### "),
-    "B": ("#### ", "#   #", "#   #", "#### ", "#   #", "#   #", "#### "),
-    "D": ("###  ", "#  # ", "#   #", "#   #", "#   #", "#  # ", "###  "),
-    "G": (" ### ", "#   #", "#    ", "# ###", "#   #", "#   #", " ####"),
-    "J": ("  ###", "   # ", "   # ", "   # ", "   # ", "#  # ", " ##  "),
-    "K": ("#   #", "#  # ", "# #  ", "##   ", "# #  ", "#  # ", "#   #"),
-    "L": ("#    ", "#    ", "#    ", "#    ", "#    ", "#    ", "#####"),
-    "M": ("#   #", "## ##", "# # #", "# # #", "#   #", "#   #", "#   #"),
-    "P": ("#### ", "#   #", "#   #", "#### ", "#    ", "#    ", "#    "),
-    "Q": (" ### ", "#   #", "#   #", "#   #", "# # #", "#  # ", " ## #"),
-    "V": ("#   #", "#   #", "#   #", "#   #", "#   #", " # # ", "  #  "),
-    "W": ("#   #", "#   #", "#   #", "# # #", "# # #", "# # #", " # # "),
-    "X": ("#   #", "#   #", " # # ", "  #  ", " # # ", "#   #", "#   #"),
-    "Y": ("#   #", "#   #", " # # ", "  #  ", "  #  ", "  #  ", "  #  "),
-    "Z": ("#####", "    #", "   # ", "  #  ", " #   ", "#    ", "#####"),
-    "(": ("   # ", "  #  ", " #   ", " #   ", " #   ", "  #  ", "   # "),
-    ")": (" #   ", "  #  ", "   # ", "   # ", "   # ", "  #  ", " #   "),
-    ",": ("     ", "     ", "     ", "     ", " ##  ", "  #  ", " #   "),
-    "+": ("     ", "  #  ", "  #  ", "#####", "  #  ", "  #  ", "     "),
-    "*": ("     ", "# # #", " ### ", "#####", " ### ", "# # #", "     "),
-    "=": ("     ", "     ", "#####", "     ", "#####", "     ", "     "),
-    "#": (" # # ", " # # ", "#####", " # # ", "#####", " # # ", " # # "),
-    "_": ("     ", "     ", "     ", "     ", "     ", "     ", "#####"),
-}
-
-#: Glyph bitmaps, character → bool array of shape (7, 5).
-GLYPHS: dict[str, np.ndarray] = {
-    ch: np.array([[c == "#" for c in row] for row in rows], dtype=bool)
-    for ch, rows in _SOURCE.items()
-}
+_FONT_FILE = ("mpl-data", "fonts", "ttf", "DejaVuSans.ttf")
 
 
-def glyph(char: str) -> np.ndarray:
-    """The (7, 5) bool bitmap of one character (lower-case letters map to upper case).
+@functools.lru_cache(maxsize=1)
+def font_path() -> str:
+    """Path of the workbench's one typeface, DejaVu Sans (a TrueType file matplotlib installs).
+
+    Returns
+    -------
+    str
+        An existing ``.ttf`` file.
 
     Raises
     ------
-    ValueError
-        For a character the font does not have.
+    FileNotFoundError
+        If matplotlib (a dependency) is not installed or lacks the file.
     """
-    if char in GLYPHS:
-        return GLYPHS[char]
-    if char.upper() in GLYPHS:
-        return GLYPHS[char.upper()]
-    raise ValueError(f"the bitmap font has no glyph for {char!r}; it has {''.join(sorted(GLYPHS))!r}")
+    spec = importlib.util.find_spec("matplotlib")  # locates the package without importing it
+    for root in (spec.submodule_search_locations or []) if spec is not None else []:
+        path = os.path.join(root, *_FONT_FILE)
+        if os.path.isfile(path):
+            return path
+    raise FileNotFoundError("DejaVuSans.ttf not found: matplotlib (a dependency of the workbench) is missing")
 
 
-def text_size(text: str, scale: int = 1) -> tuple[int, int]:
-    """``(height, width)`` in pixels of ``text`` drawn by :func:`draw_text`, outline included."""
-    scale = _check_scale(scale)
-    n = len(text)
-    if n == 0:
+@functools.lru_cache(maxsize=64)
+def font(size: int):
+    """The typeface at ``size`` pixels (em height) as a Pillow ``FreeTypeFont`` (cached)."""
+    from PIL import ImageFont
+
+    size = int(size)
+    if size < 1:
+        raise ValueError(f"font size must be a positive number of pixels, got {size}")
+    return ImageFont.truetype(font_path(), size)
+
+
+def stroke_width(size: int) -> int:
+    """Width in pixels of the dark outline drawn around text of ``size`` pixels."""
+    return max(1, int(size) // 10)
+
+
+@functools.lru_cache(maxsize=1)
+def _measure():
+    from PIL import Image, ImageDraw
+
+    return ImageDraw.Draw(Image.new("L", (1, 1)))
+
+
+def _box(text: str, size: int, stroke: int) -> tuple[int, int, int, int]:
+    # Pillow's box of the text drawn at (0, 0), stroke included: (left, top, right, bottom);
+    # ImageDraw's measure, not the font's, so that several lines are measured as drawn.
+    return tuple(int(v) for v in _measure().textbbox((0, 0), text, font=font(size), stroke_width=stroke))
+
+
+def text_size(text: str, size: int, *, outline: bool = True) -> tuple[int, int]:
+    """``(height, width)`` in pixels of the box :func:`draw_text` fills, outline included.
+
+    Parameters
+    ----------
+    text : str
+    size : int
+        Font size (em height), pixels.
+    outline : bool, default: True
+        Count the outline ring (``stroke_width(size)`` pixels).
+    """
+    if not text:
         return (0, 0)
-    # One blank column between glyphs, one outline pixel (×scale) around everything.
-    width = (n * GLYPH_WIDTH + (n - 1)) * scale + 2 * scale
-    height = GLYPH_HEIGHT * scale + 2 * scale
-    return (height, width)
+    left, top, right, bottom = _box(text, size, stroke_width(size) if outline else 0)
+    return (bottom - top, right - left)
 
 
-def _check_scale(scale) -> int:
-    s = int(scale)
-    if s != scale or s < 1:
-        raise ValueError(f"scale must be a positive integer, got {scale!r}")
-    return s
+def text_mask(text: str, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Where :func:`draw_text` puts fully covered ink and fully covered outline pixels.
 
-
-def text_mask(text: str, scale: int = 1) -> tuple[np.ndarray, np.ndarray]:
-    """Ink and outline masks of ``text``, each bool of shape :func:`text_size`.
+    Both masks have the shape :func:`text_size` and line up with the ``position`` given to
+    :func:`draw_text`.
 
     Returns
     -------
     ink : ndarray of bool
-        The glyph pixels.
+        Pixels the glyphs cover entirely (drawn in the ink colour exactly).
     outline : ndarray of bool
-        Pixels next to ink (8-neighbourhood, ``scale`` wide) that are not ink themselves.
+        Pixels the outline covers entirely and the glyphs not at all (the outline colour).
     """
-    scale = _check_scale(scale)
-    h, w = text_size(text, scale)
+    from PIL import Image, ImageDraw
+
+    h, w = text_size(text, size)
     if h == 0:
         empty = np.zeros((0, 0), bool)
         return empty, empty
-    small = np.zeros((GLYPH_HEIGHT + 2, len(text) * (GLYPH_WIDTH + 1) + 1), bool)
-    for i, ch in enumerate(text):
-        c0 = 1 + i * (GLYPH_WIDTH + 1)
-        small[1 : 1 + GLYPH_HEIGHT, c0 : c0 + GLYPH_WIDTH] = glyph(ch)
-    ink = np.repeat(np.repeat(small, scale, axis=0), scale, axis=1)
-    assert ink.shape == (h, w)
-    grown = ink.copy()
-    padded = np.pad(ink, scale)
-    for dy in range(-scale, scale + 1):
-        for dx in range(-scale, scale + 1):
-            grown |= padded[scale + dy : scale + dy + h, scale + dx : scale + dx + w]
-    return ink, grown & ~ink
+    stroke = stroke_width(size)
+    left, top, _, _ = _box(text, size, stroke)
+    fill, ring = Image.new("L", (w, h)), Image.new("L", (w, h))
+    ImageDraw.Draw(fill).text((-left, -top), text, font=font(size), fill=255)
+    ImageDraw.Draw(ring).text((-left, -top), text, font=font(size), fill=255, stroke_width=stroke)
+    fill_a, ring_a = np.asarray(fill), np.asarray(ring)
+    return fill_a == 255, (ring_a == 255) & (fill_a == 0)
 
 
-def draw_text(
-    image: np.ndarray,
-    text: str,
-    position: tuple[int, int] = (0, 0),
-    *,
-    scale: int = 1,
-    color=(255, 255, 255, 255),
-    outline=(0, 0, 0, 255),
-) -> None:
-    """Draw ``text`` into ``image`` in place, clipped at the image's edges.
+def draw_text(image, text: str, position: tuple[int, int] = (0, 0), *, size: int = 12,
+              color=(255, 255, 255), outline=(0, 0, 0)) -> None:
+    """Draw ``text`` into an image in place, clipped at its edges.
 
     Parameters
     ----------
-    image : ndarray, shape (H, W, C), uint8
-        Target; C is 1, 3 or 4.
+    image : ndarray (H, W, 3|4) uint8, or PIL.Image.Image
+        Target (an array is modified in place).
     text : str
-        Characters of :data:`GLYPHS` (digits, a few letters and punctuation).
+        Any characters of the typeface; ``\\n`` starts a new line.
     position : (row, col), default: (0, 0)
         Top-left corner of the text box (outline included), pixels; may be negative.
-    scale : int, default: 1
-        Integer magnification; each font dot becomes ``scale × scale`` pixels.
-    color, outline : sequence of C ints, or None
-        Ink and outline colours; ``None`` skips that layer.
+    size : int, default: 12
+        Font size (em height), pixels.
+    color, outline : RGB(A) ints, or None
+        Ink and outline colours; ``outline=None`` draws no outline (and ``color=None`` only the
+        outline).
     """
-    if image.ndim != 3 or image.dtype != np.uint8:
-        raise ValueError(f"image must be (H, W, C) uint8, got {image.shape} {image.dtype}")
-    ink, ring = text_mask(text, scale)
-    if ink.size == 0:
+    from PIL import Image, ImageDraw
+
+    if not text:
         return
-    r0, c0 = int(position[0]), int(position[1])
-    H, W = image.shape[:2]
-    # Clip the text box to the image.
-    rs, cs = max(r0, 0), max(c0, 0)
-    re, ce = min(r0 + ink.shape[0], H), min(c0 + ink.shape[1], W)
-    if rs >= re or cs >= ce:
-        return
-    sub = image[rs:re, cs:ce]
-    crop = (slice(rs - r0, re - r0), slice(cs - c0, ce - c0))
-    nc = image.shape[2]
-    for mask, col in ((ring, outline), (ink, color)):
-        if col is None:
-            continue
-        col = np.asarray(col, dtype=np.uint8).reshape(-1)[:nc]
-        if col.size != nc:
-            raise ValueError(f"colour {col.tolist()} does not have {nc} channels")
-        sub[mask[crop]] = col
+    array = None
+    if not isinstance(image, Image.Image):
+        array = image
+        if array.ndim != 3 or array.dtype != np.uint8 or array.shape[2] not in (3, 4):
+            raise ValueError(f"image must be (H, W, 3|4) uint8, got {array.shape} {array.dtype}")
+        image = Image.fromarray(np.ascontiguousarray(array))
+    stroke = stroke_width(size) if outline is not None else 0
+    left, top, _, _ = _box(text, size, stroke)
+    xy = (int(position[1]) - left, int(position[0]) - top)
+    draw = ImageDraw.Draw(image)
+    nc = len(image.getbands())
+    if color is None:  # the outline alone: the glyphs drawn in the outline's colour
+        draw.text(xy, text, font=font(size), fill=_colour(outline, nc), stroke_width=stroke)
+    elif outline is None:
+        draw.text(xy, text, font=font(size), fill=_colour(color, nc))
+    else:  # Pillow draws the stroke first, then the glyphs over it in the ink colour
+        draw.text(xy, text, font=font(size), fill=_colour(color, nc), stroke_width=stroke,
+                  stroke_fill=_colour(outline, nc))
+    if array is not None:
+        array[...] = np.asarray(image)
+
+
+def _colour(value, channels: int) -> tuple[int, ...]:
+    c = tuple(int(v) for v in np.asarray(value).reshape(-1))
+    if len(c) == 3 and channels == 4:
+        c = c + (255,)
+    if len(c) != channels:
+        raise ValueError(f"colour {list(c)} does not have {channels} channels")
+    return c
+
+
+def wrap_text(text: str, width: int, size: int) -> str:
+    """``text`` broken into lines (at spaces, by :func:`textwrap.wrap`) that fit ``width`` pixels.
+
+    A single word wider than ``width`` stays on its line (the caller shrinks the font or lets
+    the image clip it).
+
+    Returns
+    -------
+    str
+        The lines joined by ``\\n``.
+    """
+    if text_size(text, size)[1] <= width:
+        return text
+    words = text.split()
+    # The most characters any line may hold, from the widest character's advance, then fewer
+    # until every line fits: textwrap breaks at spaces, the font measures.
+    for columns in range(len(text), 0, -1):
+        lines = textwrap.wrap(text, columns) or [text]
+        if all(text_size(line, size)[1] <= width for line in lines) or columns <= max(map(len, words)):
+            return "\n".join(lines)
+    return text

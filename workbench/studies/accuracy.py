@@ -372,10 +372,10 @@ def run_accuracy(
         Passed to every renderer (default: one headlight, no shadows).
     progress : bool, default: True
         A tqdm progress bar on stderr.
-    executor : workbench.render.executor.Executor, optional
+    executor : workbench.render.executors.Executor, optional
         Where the measurements run (left open).  Default: one after the other in this thread
         (``LocalExecutor(max_workers=1)``), so that no measurement shares the cores with
-        another.  On a :class:`~workbench.render.executor.DaskExecutor` the ground truth of each
+        another.  On a :class:`~workbench.render.executors.DaskExecutor` the ground truth of each
         surface is computed on a worker, scattered to all of them, and every (surface, grid,
         method) measurement is a task: **its times are those of the worker that ran it** (with
         whatever else that machine was doing) – compare times from one executor only.  The
@@ -398,7 +398,7 @@ def run_accuracy(
 
     from tqdm.auto import tqdm
 
-    from workbench.render.executor import LocalExecutor, TaskError
+    from workbench.render import LocalExecutor, TaskError
 
     surfaces = list(surfaces or default_surfaces())
     grids = [int(g) for g in grids]

@@ -2,7 +2,7 @@
 
 Given some parent surfaces (a session's generation or the equations of a file), an atlas breeds
 ``count`` variants – mutations and crossovers of the parents by :func:`ga.breed.breed` – renders
-each through an :class:`~workbench.render.executor.Executor` (local threads, or a Dask cluster) and
+each through an :class:`~workbench.render.executors.Executor` (local threads, or a Dask cluster) and
 lays the tiles out on contact sheets of ``rows × cols`` (the paper's 10 × 10 by default).
 
 Directory layout
@@ -34,7 +34,7 @@ Examples
 >>> import tempfile
 >>> from ga import library
 >>> from workbench.studies.atlas import build_atlas
->>> from workbench.render.executor import RenderSettings
+>>> from workbench.render import RenderSettings
 >>> out = tempfile.mkdtemp()
 >>> parents = [library.get("torus").expr]
 >>> r = build_atlas(parents, 6, out, seed=1, settings=RenderSettings(size=32, grid=12),
@@ -230,6 +230,8 @@ def _parent_records(parents, domains) -> list[dict]:
 def _identity(parents, domains, seed, crossover, max_tries, settings, layout) -> dict:
     s = asdict(settings)
     s.pop("domain", None)  # every task carries its own box
+    if tuple(s.get("background", ())) == (0, 0, 0):
+        s.pop("background")  # the default, as before the setting existed: older atlases resume
     return {
         "format": _FORMAT,
         "version": _VERSION,
@@ -370,7 +372,7 @@ def _done(directory: str, index: int) -> bool:
 
 
 def _compose_sheet(directory: str, sheet: int, count: int, layout, settings) -> bytes:
-    from workbench.render.sheet import contact_sheet, decode_png, encode_png
+    from workbench.imaging import contact_sheet, decode_png, encode_png
 
     rows, cols = layout
     first = sheet * rows * cols
@@ -425,7 +427,7 @@ def build_atlas(
     crossover, max_tries
         See :func:`breed_variant`.
     executor : Executor, optional
-        Where to render; default a :class:`~workbench.render.executor.LocalExecutor` (closed after).
+        Where to render; default a :class:`~workbench.render.executors.LocalExecutor` (closed after).
     progress : tqdm-like, optional
         Given ``total=count`` and advanced by the tiles already on disk, then once per tile.
     limit : int, optional
@@ -440,7 +442,7 @@ def build_atlas(
     from ga.files import format_equation_file
 
     from ga.atomic import atomic_write_text
-    from workbench.render.executor import EquationTask, LocalExecutor, RenderSettings, TaskError, render_equation_task
+    from workbench.render import EquationTask, LocalExecutor, RenderSettings, TaskError, render_equation_task
 
     t0 = time.perf_counter()
     count = int(count)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from workbench.cli.options import positive_int
+from workbench.cli.options import add_executor_arguments, executor_from_args, positive_int
 
 _HELP = "time every renderer and measure its error against the analytic ground truth"
 
@@ -78,8 +78,6 @@ def register(subparsers) -> None:
     p.add_argument("--no-vtk", action="store_true", help="leave out the VTK methods")
     p.add_argument("--replot", action="store_true", help="only redraw accuracy.png and accuracy.md from DIR/accuracy.csv")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    from workbench.render.executor import add_executor_arguments  # light: numpy only
-
     add_executor_arguments(p)
     p.set_defaults(func=run)
 
@@ -112,7 +110,7 @@ def run(args) -> int:
 
         vtk.vtkObject.GlobalWarningDisplayOff()  # "bad X server connection" on headless machines
     methods = acc.default_methods(args.sample_distances, args.levels, vtk=not args.no_vtk)
-    from workbench.render.executor import ENV_SCHEDULER, executor_from_args
+    from workbench.render import ENV_SCHEDULER
 
     # By default one measurement at a time in this process, so that no timing shares the cores.
     # With a scheduler (or --workers N) every (surface, grid, method) is a task: its times are

@@ -13,7 +13,8 @@ import argparse
 import os
 import sys
 
-from workbench.cli.options import non_negative_int, positive_int, samples_per_pixel
+from workbench.cli.options import (add_executor_arguments, executor_from_args, non_negative_int, positive_int,
+                                    samples_per_pixel)
 
 _HELP = "breed N variants of some surfaces and render them into numbered contact sheets (resumable)"
 
@@ -85,8 +86,6 @@ def register(subparsers) -> None:
     p.add_argument("--ranked", action="store_true", help="session source: only the ranked individuals")
     p.add_argument("--limit", type=positive_int, default=None, metavar="K",
                    help="render at most K new tiles now (run again to continue)")
-    from workbench.render.executor import add_executor_arguments  # light: numpy only
-
     add_executor_arguments(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -149,7 +148,7 @@ def run(args) -> int:
 
     from workbench.studies.atlas import AtlasMismatch, build_atlas
     from workbench.errors import WorkbenchError
-    from workbench.render.executor import RenderSettings, executor_from_args
+    from workbench.render import RenderSettings
 
     parents, domains, described = load_parents(args.source, args.generation, args.ranked)
     try:

@@ -7,7 +7,7 @@ import os
 import sys
 import time
 
-from workbench.cli.options import non_negative_int, positive_int
+from workbench.cli.options import add_executor_arguments, executor_from_args, non_negative_int, positive_int
 
 _HELP = "breed surfaces interactively in a grid of DSR images (click to rank, n to breed)"
 
@@ -46,8 +46,6 @@ def register(subparsers) -> None:
     p.add_argument("--grid", type=positive_int, default=40, metavar="G", help="voxels per axis (default: 40)")
     p.add_argument("--tile", type=positive_int, default=200, metavar="PX", help="tile size in pixels (default: 200)")
     p.add_argument("--window", metavar="WxH", help="window size in pixels (default: from the grid and tile)")
-    from workbench.render.executor import add_executor_arguments  # light: numpy only
-
     add_executor_arguments(p)
     p.set_defaults(func=run)
 
@@ -107,12 +105,11 @@ def run(args) -> int:
         raise WorkbenchError(f"--workers must be >= 1, got {args.workers}")
     session, resumed = open_session(args)  # a bad session file is reported even without a display
     need_display()
-    from workbench.render.executor import LocalExecutor, executor_from_args
 
     # Local threads, or a Dask cluster (--scheduler / $WORKBENCH_SCHEDULER): the workers then
     # send the tiles back as PNG and the mesh view voxelises a surface here when it is shown.
     executor = executor_from_args(args)
-    where = "this machine" if isinstance(executor, LocalExecutor) else f"the Dask cluster at {executor.address}"
+    where = executor.where
     print(f"evolve: {'resumed' if resumed else 'new'} session {session.directory} "
           f"(generation {session.current_id} of {len(session.generations)}); rendering on {where}",
           file=sys.stderr)

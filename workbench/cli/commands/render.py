@@ -14,7 +14,8 @@ import argparse
 import os
 import sys
 
-from workbench.cli.options import grid_shape, image_size, positive_int, samples_per_pixel
+from workbench.cli.options import (add_executor_arguments, executor_from_args, grid_shape, image_size, positive_int,
+                                    samples_per_pixel)
 
 #: Largest sheet or image `render` makes (bytes, jitter included): checked before any rendering.
 MAX_SHEET_BYTES = 2**31
@@ -63,8 +64,6 @@ def register(subparsers) -> None:
     p.add_argument("--iso", type=float, default=0.0, help="iso-value tau of the surface (default 0)")
     p.add_argument("--parallel", action="store_true",
                    help="orthographic camera instead of a perspective one")
-    from workbench.render.executor import add_executor_arguments  # light: numpy only
-
     add_executor_arguments(p)
     p.add_argument("--no-numbers", dest="numbers", action="store_false", help="do not number the tiles")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
@@ -91,9 +90,9 @@ def run(args) -> int:
 
     from ga.atomic import atomic_write_bytes
     from workbench.errors import WorkbenchError
-    from workbench.render.executor import RenderSettings, TaskError, executor_from_args, fit_camera
-    from workbench.render.sheet import (encode_png, equation_file_tasks, fitted_layout, load_equation_file,
-                                        render_equations_sheet)
+    from workbench.imaging.png import encode_png
+    from workbench.render import (RenderSettings, TaskError, equation_file_tasks, fit_camera, fitted_layout,
+                                  load_equation_file, render_equations_sheet)
 
     out = args.output
     out_dir = os.path.dirname(os.path.abspath(out))
@@ -147,7 +146,7 @@ def run(args) -> int:
         if volume_mode:
             # One large image as bands of rows, so that every worker shares it.
             camera = fit_camera(volume, settings)
-            bands = min(camera.height, 4 * getattr(executor, "max_workers", 4))
+            bands = min(camera.height, 4 * executor.slots)
             bar.unit = "band"
             bar.reset(total=bands)
             try:

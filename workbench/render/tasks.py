@@ -1,0 +1,685 @@
+"""The one render pipeline: a task, its settings, its result, and the functions that run it.
+
+Every picture the workbench renders in bulk – the ``evolve`` window's generations, ``workbench
+render``, ``atlas``, the demo, the lineage thumbnails, the bands of one large volume image – is
+an :class:`EquationTask` (or a volume and a camera) run through the same few functions, on
+whatever :class:`~workbench.render.executors.Executor` maps them:
+
+* :func:`voxelise_task` – parse the postfix text, sample it on the grid;
+* :func:`fit_camera` – the one camera framer (``dsr.Camera.fit`` to the surface's transverse
+  cells, the grid's box if there are none);
+* :func:`make_scene` – the one scene builder (headlight or shadow-casting key light, samples,
+  background colour);
+* :func:`render_volume_tile` – ``dsr.render`` into a :class:`TileResult`;
+* :func:`run_task` – the one error-capture path: a task that fails on its input becomes a
+  :class:`TaskError` naming it; the machine's failures (``MemoryError``, ``OSError``) propagate so
+  that an executor may retry them elsewhere.
+
+A :class:`TileResult` keeps its image as an array where it was rendered and travels as PNG bytes
+when it is pickled (to or from a Dask worker), decoding them lazily on first use of
+:attr:`TileResult.rgba`; the volume it was rendered from stays behind and is voxelised again on
+demand (:attr:`TileResult.volume`).  So the same code serves threads and processes, and the
+executor is never asked what it is.
+
+Determinism: rendering is a pure function of (task, settings) – no clocks, no random state but
+the scene's seeded jitter – so a tile's pixels are the same whichever executor ran it.
+
+See Also
+--------
+workbench.render.executors : where tasks run (threads, a Dask cluster).
+workbench.render.generation : a generation's tiles.
+workbench.render.sheet : an equation file's sheet.
+dsr.render : the ray caster (Jones, *Direct Surface Rendering of General and Genetically Bred
+    Implicit Surfaces*, section 2).
+
+Examples
+--------
+>>> from workbench.render.tasks import EquationTask, RenderSettings, render_equation_task
+>>> tile = render_equation_task(EquationTask("xx*yy*+zz*+a1-", {"a1": 100.0}), RenderSettings(size=(48, 32), grid=16))
+>>> tile.rgba.shape, tile.hits > 0, tile.png[:4]
+((32, 48, 4), True, b'\\x89PNG')
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import socket
+import threading
+import time
+import traceback
+from dataclasses import dataclass, field, replace
+from typing import Callable, Mapping
+
+import numpy as np
+
+from workbench.imaging.png import decode_png, encode_png
+
+__all__ = [
+    "RenderSettings",
+    "EquationTask",
+    "TileResult",
+    "TaskError",
+    "ENVIRONMENTAL_ERRORS",
+    "as_task",
+    "run_task",
+    "kernel_guard",
+    "key_light_direction",
+    "make_scene",
+    "fit_camera",
+    "voxelise_task",
+    "render_volume_tile",
+    "render_equation_task",
+    "render_band_task",
+    "render_view_task",
+    "row_bands",
+    "WHOLE_GRID_POINTS",
+]
+
+#: Exceptions that say "this machine had a problem", not "this input is bad": worth a retry
+#: elsewhere.  Everything else raised by a task is reported as a :class:`TaskError` for that input.
+ENVIRONMENTAL_ERRORS = (MemoryError, OSError)
+
+
+def _box(value, name: str = "domain") -> tuple:
+    dom = np.asarray(value, float).reshape(-1)
+    if dom.shape != (6,) or not np.all(np.isfinite(dom)) or not np.all(dom[1::2] > dom[::2]):
+        raise ValueError(f"{name} must be xmin xmax ymin ymax zmin zmax with min < max, got {value!r}")
+    return tuple((float(dom[2 * i]), float(dom[2 * i + 1])) for i in range(3))
+
+
+# =============================================================================================
+# Task and result records (plain, small, picklable)
+# =============================================================================================
+@dataclass(frozen=True)
+class RenderSettings:
+    """How to turn one surface (or one volume) into one image tile.
+
+    Parameters
+    ----------
+    size : (width, height) int, default: (200, 200)
+        Image size in pixels (an int means a square).
+    grid : int or (nx, ny, nz), default: 40
+        Voxelisation grid for equations (ignored for volumes).
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax)), default: dsr.DEFAULT_DOMAIN
+        World box voxelised for equations.
+    iso : float, default: 0.0
+        Iso-value τ of the surface.
+    method : {"linear", "exact"}, default: "linear"
+        DSR accuracy mode (``dsr.render``'s ``method``).
+    samples : int, default: 1
+        Samples per pixel.
+    shadows : bool, default: False
+        Whether the key light casts shadows.
+    direction : (3,) float, default: (1, -1.4, 0.9)
+        Direction from the surface towards the eye; the camera is fitted to the surface's
+        transverse cells (``dsr.Camera.fit``).
+    dtype : {"float32", "float64"}, default: "float32"
+        Voxel storage type for equations.
+    parallel_projection : bool, default: False
+        Orthographic camera instead of a perspective one.
+    background : (3,) int in [0, 255], default: (0, 0, 0)
+        Opaque colour of pixels that hit nothing (the ``evolve`` window's tiles use
+        :data:`workbench.imaging.sheets.TILE_BACKGROUND`).
+    """
+
+    size: tuple[int, int] = (200, 200)
+    grid: tuple[int, int, int] = (40, 40, 40)
+    domain: tuple = ((-29.5, 29.5), (-29.5, 29.5), (-29.5, 29.5))
+    iso: float = 0.0
+    method: str = "linear"
+    samples: int = 1
+    shadows: bool = False
+    direction: tuple[float, float, float] = (1.0, -1.4, 0.9)
+    dtype: str = "float32"
+    parallel_projection: bool = False
+    background: tuple[int, int, int] = (0, 0, 0)
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        set_(self, "parallel_projection", bool(self.parallel_projection))
+        size = (self.size, self.size) if np.isscalar(self.size) else tuple(self.size)
+        if len(size) != 2 or min(int(s) for s in size) < 1:
+            raise ValueError(f"size must be (width, height) >= 1, got {self.size!r}")
+        set_(self, "size", (int(size[0]), int(size[1])))
+        grid = (self.grid,) * 3 if np.isscalar(self.grid) else tuple(self.grid)
+        if len(grid) != 3 or min(int(g) for g in grid) < 2:
+            raise ValueError(f"grid must be three integers >= 2, got {self.grid!r}")
+        set_(self, "grid", tuple(int(g) for g in grid))
+        set_(self, "domain", _box(self.domain))
+        if self.method not in ("linear", "exact"):
+            raise ValueError(f"method must be 'linear' or 'exact', got {self.method!r}")
+        if int(self.samples) != self.samples or int(self.samples) < 1:
+            raise ValueError(f"samples must be a positive integer, got {self.samples!r}")
+        set_(self, "samples", int(self.samples))
+        set_(self, "iso", float(self.iso))
+        if not math.isfinite(self.iso):
+            raise ValueError(f"iso must be finite, got {self.iso}")
+        set_(self, "shadows", bool(self.shadows))
+        set_(self, "direction", tuple(float(v) for v in self.direction))
+        if self.dtype not in ("float32", "float64"):
+            raise ValueError(f"dtype must be 'float32' or 'float64', got {self.dtype!r}")
+        bg = tuple(int(v) for v in np.asarray(self.background).reshape(-1))
+        if len(bg) != 3 or min(bg) < 0 or max(bg) > 255:
+            raise ValueError(f"background must be three integers 0-255, got {self.background!r}")
+        set_(self, "background", bg)
+
+    @property
+    def width(self) -> int:
+        return self.size[0]
+
+    @property
+    def height(self) -> int:
+        return self.size[1]
+
+
+@dataclass(frozen=True)
+class EquationTask:
+    """One surface to render, in its wire form: postfix text plus constant values.
+
+    Parameters
+    ----------
+    postfix : str
+        The equation in the paper's postfix notation (``ga.postfix.to_postfix``).
+    constants : mapping of str to float, or sequence of float
+        Values of the constants named in ``postfix``: ``{"a1": 12.0, "a2": 5.0}``, or a sequence
+        ``[12.0, 5.0]`` read as a1, a2, … (the renderer files' numbering).
+    label : str, default: ""
+        Free text carried back in errors (e.g. ``"generation 3, #17"``).
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax)), optional
+        This surface's own voxelisation box (e.g. a library surface's); ``None`` uses the
+        batch's ``RenderSettings.domain``.
+    iso : float, optional
+        This surface's own iso-value (a bred individual's); ``None`` uses ``RenderSettings.iso``.
+    camera : dsr.Camera, optional
+        Render from this camera (a view the user turned) instead of framing the surface.
+    volume : dsr.Volume, optional
+        The surface voxelised before, to render again without voxelising.  It never travels:
+        a pickled task (one sent to another process) drops it and the worker voxelises the
+        equation – the same samples (:func:`voxelise_task`).
+    """
+
+    postfix: str
+    constants: Mapping[str, float] | tuple[float, ...] = ()
+    label: str = ""
+    domain: tuple | None = None
+    iso: float | None = None
+    camera: object = None
+    volume: object = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self):
+        consts = self.constants
+        if isinstance(consts, Mapping):
+            consts = tuple((str(k), float(v)) for k, v in consts.items())
+            object.__setattr__(self, "constants", dict(consts))
+        else:
+            object.__setattr__(self, "constants", tuple(float(v) for v in consts))
+        object.__setattr__(self, "postfix", str(self.postfix))
+        if self.domain is not None:
+            object.__setattr__(self, "domain", _box(self.domain))
+        if self.iso is not None:
+            object.__setattr__(self, "iso", float(self.iso))
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["volume"] = None  # shared memory only; across processes the worker voxelises
+        return state
+
+    def __setstate__(self, state):
+        for key, value in state.items():
+            object.__setattr__(self, key, value)
+
+    @classmethod
+    def from_expr(cls, expr, label: str = "", domain=None, *, iso=None, camera=None,
+                  volume=None) -> "EquationTask":
+        """The wire form of a ``ga.Expr`` (constants renamed a1, a2, … if they clash)."""
+        from ga.postfix import to_postfix
+
+        if not expr.has_consistent_constants():
+            expr = expr.renamed_constants()
+        return cls(to_postfix(expr), dict(expr.constants), label, domain, iso, camera, volume)
+
+    def expr(self, *, path: str | None = None):
+        """Parse back into a ``ga.Expr`` (raises ``ga.errors.FormatError`` on bad text)."""
+        from ga.postfix import parse_postfix
+
+        if isinstance(self.constants, dict):
+            return parse_postfix(self.postfix, self.constants, path=path or "<task>")
+        return parse_postfix(self.postfix, list(self.constants), path=path or "<task>", base=1)
+
+    def settings_for(self, settings: RenderSettings) -> RenderSettings:
+        """``settings`` with this task's own iso-value, if it has one."""
+        if self.iso is None or self.iso == settings.iso:
+            return settings
+        return replace(settings, iso=self.iso)
+
+
+def _describe(item) -> str:
+    postfix = getattr(item, "postfix", None)
+    if isinstance(postfix, str):
+        return postfix
+    text = repr(item)
+    return text if len(text) <= 200 else text[:197] + "..."
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+@dataclass(frozen=True)
+class TaskError:
+    """A task that failed on its input: which one, what it was, and why.
+
+    Attributes
+    ----------
+    index : int
+        Position of the task in the batch (0-based).
+    equation : str
+        The task's input as text – the postfix equation for a surface.
+    message : str
+        One line: the exception type and message.
+    kind : {"input", "worker"}
+        ``"input"`` – the task raised on its input; ``"worker"`` – it kept killing its workers,
+        or failed for environmental reasons (``MemoryError``, ``OSError``) on every retry.
+    details : str
+        The formatted traceback (empty for worker deaths).
+    """
+
+    index: int
+    equation: str
+    message: str
+    kind: str = "input"
+    details: str = field(default="", repr=False, compare=False)
+
+    @classmethod
+    def from_exception(cls, index: int, item, exc: BaseException, kind: str = "input",
+                       details: str | None = None) -> "TaskError":
+        """The record of ``exc`` raised by the task of ``item`` (traceback from ``exc`` unless given)."""
+        if details is None:
+            details = "".join(traceback.format_exception(exc))
+        return cls(int(index), _describe(item), _one_line(exc), kind, details)
+
+    def __str__(self) -> str:
+        eq = self.equation if len(self.equation) <= 80 else self.equation[:77] + "..."
+        return f"surface {self.index + 1} ({eq}): {self.message}"
+
+
+class TileResult:
+    """One rendered tile: its image, counters, camera and hit mask.
+
+    The image is kept as an array where it was rendered and as PNG bytes where it travelled:
+    pickling (to or from another process) sends :attr:`png` only, and :attr:`rgba` decodes it
+    on first use.  The volume it was rendered from is kept only in the process that voxelised
+    it; elsewhere :attr:`volume` voxelises the task again (the same samples).
+
+    Parameters
+    ----------
+    rgba : ndarray (H, W, 4) uint8, optional
+        The shaded image, row 0 at the top.  One of ``rgba`` and ``png`` is required.
+    png : bytes, optional
+        The same, PNG-encoded (:func:`workbench.imaging.png.encode_png`).
+    width, height : int, optional
+        Image size (default: the image's).
+    counters : dict, optional
+        ``dsr.render``'s counters (rays, cells_visited, hits, …).
+    voxelise_seconds, render_seconds : float
+        Wall time on the worker (zero for a volume voxelised before).
+    worker : str
+        ``host:pid`` of the process that rendered it.
+    camera : dsr.Camera, optional
+        The camera it was rendered with.
+    hit_mask : ndarray (H, W) bool, optional
+        Whether the ray through each pixel centre hit the surface (``None`` when not measured:
+        renders of several samples per pixel, where it would cost a ray per pixel).
+    index : int, default: 0
+        Position in its batch (set by whoever collects the batch).
+    error : str, default: ""
+        Why the tile is blank, for a tile standing in for a failed task (:meth:`failed`).
+    volume : dsr.Volume, optional
+        The volume rendered (not pickled).
+    source : (EquationTask, RenderSettings), optional
+        What to voxelise :attr:`volume` from when it is not here.
+    """
+
+    def __init__(self, rgba=None, *, png: bytes | None = None, width: int | None = None,
+                 height: int | None = None, counters: dict | None = None, voxelise_seconds: float = 0.0,
+                 render_seconds: float = 0.0, worker: str = "", camera=None, hit_mask=None, index: int = 0,
+                 error: str = "", volume=None, source=None):
+        if rgba is None and png is None:
+            raise ValueError("a TileResult needs its image (rgba) or its PNG bytes")
+        self._rgba = None if rgba is None else np.asarray(rgba)
+        self._png = None if png is None else bytes(png)
+        if self._rgba is not None:
+            height, width = self._rgba.shape[:2] if height is None or width is None else (height, width)
+        self.width, self.height = int(width), int(height)
+        self.counters = dict(counters or {})
+        self.voxelise_seconds = float(voxelise_seconds)
+        self.render_seconds = float(render_seconds)
+        self.worker = str(worker)
+        self.camera = camera
+        self.hit_mask = None if hit_mask is None else np.asarray(hit_mask, bool)
+        self.index = int(index)
+        self.error = str(error)
+        self._volume = volume
+        self._source = source
+
+    @classmethod
+    def failed(cls, error: TaskError, width: int, height: int, camera=None) -> "TileResult":
+        """A blank (transparent) tile standing in for a failed task; :attr:`error` says why."""
+        if camera is not None:
+            width, height = camera.width, camera.height
+        return cls(np.zeros((int(height), int(width), 4), np.uint8), camera=camera, index=error.index,
+                   error=error.message)
+
+    @property
+    def rgba(self) -> np.ndarray:
+        """The image, (height, width, 4) uint8 (decoded from :attr:`png` on first use)."""
+        if self._rgba is None:
+            self._rgba = decode_png(self._png)
+        return self._rgba
+
+    @property
+    def png(self) -> bytes:
+        """The image as PNG bytes (encoded on first use; deterministic on one installation)."""
+        if self._png is None:
+            self._png = encode_png(self._rgba)
+        return self._png
+
+    @property
+    def hits(self) -> int:
+        """Pixels whose centre ray hit the surface (``counters["hits"]``)."""
+        return int(self.counters.get("hits", 0))
+
+    @property
+    def seconds(self) -> float:
+        """Wall time of voxelising plus rendering, on the worker that did it."""
+        return self.voxelise_seconds + self.render_seconds
+
+    @property
+    def volume(self):
+        """The volume rendered; voxelised here from the task the first time it is read if the
+        tile was rendered in another process (``None`` for a blank tile)."""
+        if self._volume is None and self._source is not None:
+            task, settings = self._source
+            self._volume = voxelise_task(task, settings)
+        return self._volume
+
+    @property
+    def voxelised(self):
+        """The volume if it is here already, else ``None`` (never voxelises)."""
+        return self._volume
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["_png"] = self.png  # travels as PNG, decoded on arrival only if looked at
+        state["_rgba"] = None
+        state["_volume"] = None
+        if self.hit_mask is not None:
+            state["hit_mask"] = (np.packbits(self.hit_mask), self.hit_mask.shape)
+        return state
+
+    def __setstate__(self, state):
+        mask = state.get("hit_mask")
+        if mask is not None:
+            bits, shape = mask
+            state["hit_mask"] = np.unpackbits(bits, count=math.prod(shape)).reshape(shape).astype(bool)
+        self.__dict__.update(state)
+
+    def __repr__(self):
+        return (f"TileResult(index={self.index}, {self.width}x{self.height}, hits={self.hits}, "
+                f"seconds={self.seconds:.3f}, error={self.error!r})")
+
+
+def as_task(item) -> EquationTask:
+    """Normalise one equation: an :class:`EquationTask`, a ``ga.Expr``, ``(postfix, constants)``
+    or a bare postfix string (constants then must be absent)."""
+    if isinstance(item, EquationTask):
+        return item
+    if isinstance(item, str):
+        return EquationTask(item, ())
+    if isinstance(item, tuple) and len(item) in (2, 3) and isinstance(item[0], str):
+        return EquationTask(*item)
+    if hasattr(item, "nodes") and hasattr(item, "constants"):
+        return EquationTask.from_expr(item)
+    raise TypeError(
+        f"an equation must be an EquationTask, a ga.Expr, (postfix, constants) or a postfix string, "
+        f"not {type(item).__name__}"
+    )
+
+
+# =============================================================================================
+# Running a task: the one error-capture path
+# =============================================================================================
+def _set_kernel_threads(n: int | None) -> None:
+    # numba.set_num_threads is thread-local: it caps the parallel regions launched from this
+    # thread only.  Two tasks running side by side on two cores should each use one core, not
+    # both (oversubscribed OpenMP threads spin and wait on each other).
+    if n is None:
+        return
+    import numba
+
+    numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
+
+
+_KERNEL_LOCK = threading.Lock()
+
+
+def kernel_guard():
+    """A context manager to hold around a parallel numba kernel launch (``dsr.render``).
+
+    numba's ``workqueue`` threading layer (the fallback when neither TBB nor OpenMP is
+    available) aborts the process if two threads launch parallel kernels at once; ``omp`` and
+    ``tbb`` are safe.  Which layer is in use is only known after the first parallel launch, so
+    until then – and always under ``workqueue`` – launches take turns on one process-wide lock;
+    otherwise this is a no-op.  Every task that renders uses it, so this is the one place where
+    that rule lives (with the per-task thread cap of :func:`run_task`).
+    """
+    try:
+        import numba
+
+        layer = numba.threading_layer()
+    except (ImportError, ValueError):  # ValueError: no parallel kernel has run yet
+        return _KERNEL_LOCK
+    return _KERNEL_LOCK if layer == "workqueue" else contextlib.nullcontext()
+
+
+def run_task(fn: Callable, index: int, item, *args, kernel_threads: int | None = None):
+    """Run ``fn(item, *args)``; a failure on its input becomes a :class:`TaskError`.
+
+    The one place where a task's exceptions are caught, for every executor.  The machine's
+    failures (:data:`ENVIRONMENTAL_ERRORS`) propagate, so that the executor may retry them on
+    another worker.
+
+    Parameters
+    ----------
+    fn : callable
+        A module-level function (so that a worker imports it by name).
+    index : int
+        The item's position in its batch (copied into a :class:`TaskError`).
+    item, *args
+        ``fn``'s arguments.
+    kernel_threads : int, optional
+        numba threads the task may use (``None``: numba's default).
+    """
+    try:
+        _set_kernel_threads(kernel_threads)
+        return fn(item, *args)
+    except ENVIRONMENTAL_ERRORS:
+        raise
+    except Exception as exc:  # noqa: BLE001 - the whole point: one bad surface must not sink the batch
+        return TaskError.from_exception(index, item, exc, "input", traceback.format_exc())
+
+
+# =============================================================================================
+# The one camera framer, the one scene builder, voxelising and rendering
+# =============================================================================================
+def _worker_id() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def key_light_direction(settings: RenderSettings) -> tuple[float, float, float]:
+    """Direction the shadow-casting key light travels: from above the eye and a little left.
+
+    A headlight casts no visible shadow (every shadow hides behind what casts it), so
+    ``shadows=True`` swaps the headlight for this light.
+    """
+    d = np.asarray(settings.direction, float)
+    d = d / np.linalg.norm(d)
+    up = np.array([0.0, 0.0, 1.0])
+    left = np.cross(up, d)
+    n = np.linalg.norm(left)
+    left = left / n if n > 0 else np.zeros(3)
+    travel = -(d + 0.8 * up + 0.4 * left)
+    return tuple(float(v) for v in travel / np.linalg.norm(travel))
+
+
+def make_scene(settings: RenderSettings):
+    """The ``dsr.Scene`` of a tile: a headlight, or a shadow-casting key light; ``samples``;
+    the opaque ``background`` colour."""
+    import dsr
+
+    if settings.shadows:
+        lights = (dsr.Light.directional(key_light_direction(settings), casts_shadows=True),)
+    else:
+        lights = (dsr.Light.headlight(),)
+    background = tuple(c / 255 for c in settings.background) + (1.0,)
+    return dsr.Scene(lights=lights, samples=settings.samples, background=background)
+
+
+def fit_camera(volume, settings: RenderSettings):
+    """The camera of a tile: ``dsr.Camera.fit`` to the cells the surface ``settings.iso`` crosses
+    (the grid's box if it crosses none), from ``settings.direction``, ``settings.size`` pixels."""
+    import dsr
+
+    bounds = dsr.transverse_bounds(volume, settings.iso)
+    if bounds is None or not np.all(np.isfinite(np.asarray(bounds, float))):
+        bounds = volume.bounds  # nothing to frame: show the (empty) grid
+    return dsr.Camera.fit(bounds, settings.width, settings.height, direction=settings.direction,
+                          parallel_projection=settings.parallel_projection)
+
+
+def _counters(result) -> dict:
+    return {k: (int(v) if isinstance(v, (int, np.integer)) else v) for k, v in dict(result.counters).items()}
+
+
+def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelise_seconds: float = 0.0,
+                       source=None) -> TileResult:
+    """Render one volume into a :class:`TileResult` (camera fitted to the surface if not given).
+
+    Parameters
+    ----------
+    volume : dsr.Volume
+    settings : RenderSettings
+        Scene, iso-value and (without ``camera``) image size.
+    camera : dsr.Camera, optional
+        Default :func:`fit_camera`.
+    voxelise_seconds : float
+        Recorded in the result.
+    source : (EquationTask, RenderSettings), optional
+        What the volume was voxelised from (for :attr:`TileResult.volume` elsewhere).
+    """
+    import dsr
+
+    t0 = time.perf_counter()
+    if camera is None:
+        camera = fit_camera(volume, settings)
+    # The hit mask is free with one sample per pixel (the colour ray is the centre ray); with
+    # several it would cost one more ray per pixel, so it is not measured then.
+    outputs = ("rgba", "hit_mask") if settings.samples == 1 else ("rgba",)
+    with kernel_guard():
+        result = dsr.render(volume, camera, make_scene(settings), iso=settings.iso, method=settings.method,
+                            outputs=outputs)
+    return TileResult(result.rgba, counters=_counters(result), voxelise_seconds=voxelise_seconds,
+                      render_seconds=time.perf_counter() - t0, worker=_worker_id(), camera=camera,
+                      hit_mask=result.hit_mask, volume=volume, source=source)
+
+
+#: Grids up to this many points are evaluated in one call (broadcast axes, no Python loop over
+#: slabs: 3× faster at 40³); larger grids go slab by slab through ``dsr.voxelise`` to bound memory.
+WHOLE_GRID_POINTS = 128**3
+
+
+def voxelise_task(task: EquationTask, settings: RenderSettings):
+    """Parse and voxelise one equation on the grid of ``settings`` → ``dsr.Volume``.
+
+    The box is the task's own ``domain`` if it has one, else ``settings.domain``.  The samples
+    are exactly those of ``dsr.voxelise(compile_expr(expr), grid, domain)`` (tested), however
+    the grid is evaluated.
+    """
+    import dsr
+    from ga.evaluate import compile_expr
+
+    f = compile_expr(task.expr())
+    domain = task.domain if task.domain is not None else settings.domain
+    dtype = np.dtype(settings.dtype)
+    shape = settings.grid
+    if math.prod(shape) > WHOLE_GRID_POINTS:
+        return dsr.voxelise(f, shape, domain, dtype)
+    # The axes and spacing as dsr.voxelise computes them, so that both give the same volume.
+    axes = [np.linspace(lo, hi, n) for (lo, hi), n in zip(domain, shape)]
+    with np.errstate(all="ignore"):
+        values = f(axes[0][:, None, None], axes[1][None, :, None], axes[2][None, None, :])
+    values = np.asarray(np.broadcast_to(values, shape), dtype=dtype, order="F")
+    spacing = tuple((hi - lo) / (n - 1) for (lo, hi), n in zip(domain, shape))
+    return dsr.Volume(values, origin=tuple(lo for lo, _ in domain), spacing=spacing)
+
+
+def render_equation_task(task: EquationTask, settings: RenderSettings, keep_volume: bool = False) -> TileResult:
+    """The worker side of every equation render: voxelise (unless the task brings its volume),
+    frame (unless it brings its camera), render.
+
+    Parameters
+    ----------
+    task : EquationTask
+        Its own ``iso`` and ``domain`` override the settings'.
+    settings : RenderSettings
+    keep_volume : bool, default: False
+        Keep the volume in the result (the ``evolve`` window's mesh view wants it; a sheet of
+        large grids must not hold every volume).  Either way :attr:`TileResult.volume` can
+        voxelise it again.
+    """
+    settings = task.settings_for(settings)
+    t0 = time.perf_counter()
+    volume = task.volume if task.volume is not None else voxelise_task(task, settings)
+    t1 = time.perf_counter()
+    source = (replace(task, volume=None, camera=None), settings)
+    tile = render_volume_tile(volume, settings, task.camera, voxelise_seconds=t1 - t0, source=source)
+    if not keep_volume:
+        tile._volume = None
+    return tile
+
+
+def render_band_task(rows, volume, camera, settings: RenderSettings) -> TileResult:
+    """The worker side of ``Executor.render_large``: rows ``(first, stop)`` of one image."""
+    import dsr
+
+    t0 = time.perf_counter()
+    with kernel_guard():
+        result = dsr.render(volume, camera, make_scene(settings), iso=settings.iso, method=settings.method,
+                            outputs=("rgba",), rows=tuple(rows))
+    return TileResult(result.rgba, counters=_counters(result), render_seconds=time.perf_counter() - t0,
+                      worker=_worker_id())
+
+
+def render_view_task(camera, volume, settings: RenderSettings) -> TileResult:
+    """The worker side of ``Executor.render_views``: one camera of a scattered volume."""
+    return render_volume_tile(volume, settings, camera)
+
+
+def row_bands(height: int, bands: int) -> list[tuple[int, int]]:
+    """Split ``height`` image rows into ``bands`` nearly equal ``(first, stop)`` bands, top first.
+
+    Parameters
+    ----------
+    height : int
+        Rows of the whole image.
+    bands : int
+        1 <= bands <= height.
+    """
+    bands = int(bands)
+    if not 1 <= bands <= height:
+        raise ValueError(f"bands must be between 1 and the image height {height}, got {bands}")
+    edges = np.linspace(0, height, bands + 1).round().astype(int)
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
