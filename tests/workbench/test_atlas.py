@@ -20,8 +20,8 @@ from workbench.studies.atlas import (
     sheet_path,
     tile_path,
 )
-from workbench.render.executor import LocalExecutor, RenderSettings, TaskError
-from workbench.render.sheet import decode_png
+from workbench.render import LocalExecutor, RenderSettings, TaskError
+from workbench.imaging import decode_png
 
 SETTINGS = RenderSettings(size=(24, 20), grid=12)
 LAYOUT = (2, 3)
@@ -293,7 +293,7 @@ def test_command_from_a_file_and_from_a_session(tmp_path, capsys):
 @pytest.mark.xdist_group("cluster")
 def test_atlas_through_a_local_dask_cluster_is_byte_identical(tmp_path, reference):
     distributed = pytest.importorskip("distributed")
-    from workbench.render.executor import DaskExecutor
+    from workbench.render import DaskExecutor
 
     _, expected = reference
     with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",

@@ -1,8 +1,7 @@
-"""``workbench render``: bitmap font, PNG codec, contact sheets, the command itself."""
+"""``workbench render``: the command itself (its PNG codec, text and sheets: tests/workbench/imaging/)."""
 
 from __future__ import annotations
 
-import io
 import os
 import subprocess
 import sys
@@ -11,16 +10,8 @@ import textwrap
 import numpy as np
 import pytest
 
-from workbench.imaging.text import GLYPHS, draw_text, text_mask, text_size
 from workbench.cli import main
-from workbench.render.sheet import (
-    ERROR_FILL,
-    SHEET_BACKGROUND,
-    contact_sheet,
-    decode_png,
-    encode_png,
-    tile_label_scale,
-)
+from workbench.imaging import ERROR_FILL, contact_sheet, decode_png
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -37,102 +28,6 @@ xx*yy*+zz*+a1a1*a2a2*+-xx*yy*+zz*+a1a1*a2a2*+-*a3a1*a1*a2a2
 """
 
 
-# -- bitmap font -----------------------------------------------------------------------------
-def test_every_digit_has_a_distinct_glyph():
-    digits = [GLYPHS[str(d)] for d in range(10)]
-    assert all(g.shape == (7, 5) and g.any() for g in digits)
-    assert len({g.tobytes() for g in digits}) == 10
-
-
-def test_text_mask_scales_and_outlines():
-    ink1, ring1 = text_mask("10", 1)
-    ink3, ring3 = text_mask("10", 3)
-    assert ink1.shape == text_size("10", 1) == (9, 13)
-    assert ink3.shape == text_size("10", 3)
-    assert ink3.sum() == 9 * ink1.sum()  # each dot becomes scale² pixels
-    assert not (ink1 & ring1).any() and ring1.any()
-    # The outline touches every ink pixel's neighbourhood, and nothing else.
-    assert np.array_equal(ink3[::3, ::3], ink1)
-
-
-def test_draw_text_clips_at_the_edges_and_keeps_other_pixels():
-    img = np.full((10, 10, 3), 7, np.uint8)
-    draw_text(img, "88", (-3, 6), scale=1, color=(255, 0, 0), outline=None)
-    assert (img[..., 0] == 255).any()
-    assert (img[:, :6] == 7).all()  # left of the text: untouched
-    draw_text(img, "1", (100, 100))  # entirely outside: a no-op, not an error
-    with pytest.raises(ValueError, match="no glyph"):
-        draw_text(img, "€", (0, 0))
-
-
-# -- PNG codec --------------------------------------------------------------------------------
-@pytest.mark.parametrize("channels", [1, 2, 3, 4])
-def test_png_round_trip_and_pillow_agrees(channels):
-    from PIL import Image
-
-    rng = np.random.default_rng(channels)
-    img = rng.integers(0, 256, (13, 29, channels), dtype=np.uint8)
-    data = encode_png(img)
-    assert np.array_equal(decode_png(data), img)
-    pil = np.asarray(Image.open(io.BytesIO(data)))
-    assert np.array_equal(pil.reshape(img.shape), img)
-    # ...and we read Pillow's own PNGs, whatever filters it chose.
-    buf = io.BytesIO()
-    Image.fromarray(img[..., 0] if channels == 1 else img).save(buf, "PNG", optimize=True)
-    assert np.array_equal(decode_png(buf.getvalue()).reshape(img.shape), img)
-
-
-def test_png_bytes_are_deterministic_and_validated():
-    img = np.arange(4 * 5 * 3, dtype=np.uint8).reshape(4, 5, 3)
-    assert encode_png(img) == encode_png(img.copy())
-    with pytest.raises(ValueError):
-        encode_png(img.astype(np.float32))
-    with pytest.raises(ValueError, match="not a PNG"):
-        decode_png(b"GIF89a")
-    bad = bytearray(encode_png(img))
-    bad[20] ^= 0xFF  # inside IHDR
-    with pytest.raises(ValueError, match="CRC"):
-        decode_png(bytes(bad))
-
-
-# -- contact sheet ----------------------------------------------------------------------------
-def _tile(value, h=40, w=50):
-    t = np.zeros((h, w, 4), np.uint8)
-    t[..., :3] = value
-    t[..., 3] = 255
-    return t
-
-
-def test_contact_sheet_places_tiles_row_by_row_and_numbers_them():
-    tiles = [_tile(30 * (i + 1)) for i in range(5)]
-    sheet = contact_sheet(tiles, (2, 3), gap=2)
-    assert sheet.shape == (2 * 40 + 2, 3 * 50 + 4, 3)
-    scale = tile_label_scale(40)
-    ink, ring = text_mask("5", scale)
-    cell5 = sheet[42:82, 52:102]  # tile 5: row 1, column 1
-    label = cell5[scale : scale + ink.shape[0], scale : scale + ink.shape[1]]
-    assert (label[ink] == 255).all() and (label[ring] == 0).all()
-    # Away from the label, the tile's own pixels.
-    assert (cell5[-10:, -10:] == 150).all()
-    # The sixth cell is empty: background.
-    assert (sheet[42:, 104:] == SHEET_BACKGROUND).all()
-    # Numbers differ from tile to tile.
-    corner = lambda r, c: sheet[r * 42 : r * 42 + 12, c * 52 : c * 52 + 12]  # noqa: E731
-    assert not np.array_equal(corner(0, 0) == 255, corner(0, 1) == 255)
-
-
-def test_contact_sheet_marks_failures_grows_rows_and_composites_alpha():
-    half = _tile(200)
-    half[..., 3] = 0  # fully transparent: shows the sheet background
-    sheet = contact_sheet([_tile(100), None, half], (1, 2), gap=0, numbers=False)
-    assert sheet.shape == (80, 100, 3)  # a second row was added for the third tile
-    assert (sheet[20, 60] == ERROR_FILL).all()
-    assert (sheet[60, 10] == SHEET_BACKGROUND).all()
-    with pytest.raises(ValueError, match="expected 50x40"):
-        contact_sheet([_tile(1), _tile(1, h=41)])
-    assert contact_sheet([None, None], tile_size=(8, 6)).shape == (6, 18, 3)
-
-
 # -- the command: volumes -----------------------------------------------------------------------
 def _sphere_npy(path, n=24, r=8.0):
     ax = np.arange(n) - (n - 1) / 2
@@ -143,7 +38,7 @@ def _sphere_npy(path, n=24, r=8.0):
 def test_render_a_volume_file(tmp_path, capsys):
     import dsr
 
-    from workbench.render.executor import RenderSettings, fit_camera, make_scene
+    from workbench.render import RenderSettings, fit_camera, make_scene
 
     src, out = tmp_path / "ball.npy", tmp_path / "ball.png"
     _sphere_npy(src)
@@ -214,7 +109,7 @@ def _library_file(tmp_path, n=5, layout=(2, 3), grid=12):
 
 
 def test_the_papers_renderer_example_renders_its_torus(tmp_path):
-    from workbench.render.executor import EquationTask, LocalExecutor, RenderSettings
+    from workbench.render import EquationTask, LocalExecutor, RenderSettings
 
     src, out = _write_paper_torus(tmp_path), tmp_path / "torus.png"
     assert main(["render", str(src), "-o", str(out), "--size", "40", "-q"]) == 0
@@ -226,11 +121,11 @@ def test_the_papers_renderer_example_renders_its_torus(tmp_path):
     with LocalExecutor(1) as ex:
         (tile,) = ex.render_equations([torus], RenderSettings(size=40, grid=20))
     assert tile.hits > 100
-    np.testing.assert_array_equal(sheet, contact_sheet([tile.rgba()], (1, 1)))
+    np.testing.assert_array_equal(sheet, contact_sheet([tile.rgba], (1, 1)))
 
 
 def test_every_equation_lands_in_its_numbered_cell_of_the_files_layout(tmp_path):
-    from workbench.render.executor import EquationTask, LocalExecutor, RenderSettings
+    from workbench.render import EquationTask, LocalExecutor, RenderSettings
 
     src, exprs = _library_file(tmp_path)
     out = tmp_path / "sheet.png"
@@ -240,14 +135,14 @@ def test_every_equation_lands_in_its_numbered_cell_of_the_files_layout(tmp_path)
     with LocalExecutor(2) as ex:
         tiles = ex.render_equations([EquationTask.from_expr(e) for e in exprs], RenderSettings(size=32, grid=12))
     assert len({t.png for t in tiles}) == 5
-    np.testing.assert_array_equal(sheet, contact_sheet([t.rgba() for t in tiles], (2, 3)))
+    np.testing.assert_array_equal(sheet, contact_sheet([t.rgba for t in tiles], (2, 3)))
     # Without numbers, each cell is exactly its tile over the sheet's background.
     assert main(["render", str(src), "-o", str(out), "--size", "32", "-q", "--no-numbers"]) == 0
     bare = decode_png(out.read_bytes())
     for i, t in enumerate(tiles):
         r, c = divmod(i, 3)
         cell = bare[r * 34 : r * 34 + 32, c * 34 : c * 34 + 32]
-        np.testing.assert_array_equal(cell, contact_sheet([t.rgba()], (1, 1), numbers=False))
+        np.testing.assert_array_equal(cell, contact_sheet([t.rgba], (1, 1), numbers=False))
 
 
 def test_options_reach_the_renderer(tmp_path):
@@ -321,7 +216,9 @@ def test_a_bad_volume_file_is_exit_2(tmp_path, capsys):
     assert "flat.npy" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("module", ["workbench.imaging.text", "workbench.render.sheet", "workbench.render.executor"])
+@pytest.mark.parametrize("module", ["workbench.imaging.text", "workbench.imaging.png", "workbench.imaging.sheets",
+                                    "workbench.render.sheet", "workbench.render.executors", "workbench.render.tasks",
+                                    "workbench.render.generation"])
 def test_docstring_examples_run(module):
     import doctest
     import importlib
@@ -331,8 +228,8 @@ def test_docstring_examples_run(module):
 
 
 def test_the_python_api_gives_the_commands_sheet(tmp_path):
-    from workbench.render.executor import LocalExecutor, RenderSettings
-    from workbench.render.sheet import render_equation_file
+    from workbench.render import LocalExecutor, RenderSettings
+    from workbench.render import render_equation_file
 
     src, _ = _library_file(tmp_path, n=4, layout=(2, 2), grid=10)
     out = tmp_path / "cli.png"
@@ -347,7 +244,7 @@ def test_the_python_api_gives_the_commands_sheet(tmp_path):
 
 
 def test_a_surface_that_fails_to_render_is_named_marked_and_exit_1(tmp_path, capsys, monkeypatch):
-    import workbench.render.executor as executor
+    import workbench.render.tasks as executor
 
     real = executor.render_equation_task
 
@@ -370,7 +267,7 @@ def test_a_surface_that_fails_to_render_is_named_marked_and_exit_1(tmp_path, cap
 def test_parallel_volume_renders_in_bands_equal_a_single_render(tmp_path):
     import dsr
 
-    from workbench.render.executor import RenderSettings, fit_camera, make_scene
+    from workbench.render import RenderSettings, fit_camera, make_scene
 
     src, out = tmp_path / "ball.npy", tmp_path / "ball.png"
     _sphere_npy(src, n=20)

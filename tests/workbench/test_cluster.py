@@ -16,7 +16,7 @@ import dask
 import distributed  # the test extra installs it: no skipping when it is missing
 import pytest
 
-from workbench.render.executor import (
+from workbench.render import (
     DaskExecutor,
     EquationTask,
     LocalExecutor,
@@ -101,7 +101,7 @@ def test_get_executor_connects_by_address_and_by_environment(cluster, local_tile
 def test_a_scattered_volume_reaches_every_worker_once_and_renders_identically(cluster):
     import dsr
 
-    from workbench.render.executor import fit_camera
+    from workbench.render import fit_camera
 
     _, client = cluster
     vol = dsr.voxelise(lambda x, y, z: x * x + 2 * y * y + z * z - 150.0, 20)
@@ -109,7 +109,7 @@ def test_a_scattered_volume_reaches_every_worker_once_and_renders_identically(cl
     ex = DaskExecutor(client)
     handle = ex.scatter(vol)
     assert len(client.who_has([handle])[handle.key]) == 2  # broadcast to both workers
-    from workbench.render.executor import render_view_task
+    from workbench.render import render_view_task
 
     remote = ex.run(render_view_task, cams, args=(handle, RenderSettings(size=24)))
     with LocalExecutor(1) as lx:

@@ -7,7 +7,8 @@ import pytest
 
 import dsr
 from workbench.cli import main
-from workbench.render.sheet import decode_png, fitted_layout
+from workbench.imaging import decode_png
+from workbench.render import fitted_layout
 
 PAPER = "examples/data/paper_renderer.txt"
 

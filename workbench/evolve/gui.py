@@ -30,6 +30,7 @@ from typing import Sequence
 
 import numpy as np
 
+from workbench.imaging.text import font_path
 from workbench.render.generation import BACKGROUND, composite, render_generation, tile_note, write_contact_sheet
 from workbench.evolve.selection import Selection, grid_shape, subplot_at
 from workbench.evolve.session import Session
@@ -233,6 +234,8 @@ class EvolveApp:
         actor = vtk.vtkTextActor()
         actor.SetInput(text)
         prop = actor.GetTextProperty()
+        prop.SetFontFamily(vtk.VTK_FONT_FILE)  # the contact sheets' typeface
+        prop.SetFontFile(font_path())
         prop.SetFontSize(int(size))
         prop.SetColor(*colour)
         prop.SetBold(bold)

@@ -100,13 +100,14 @@ def decode_png(data: bytes) -> np.ndarray:
     ValueError
         For data that is not a readable PNG (bad signature, a chunk with a bad CRC, truncated).
     """
-    from PIL import Image, UnidentifiedImageError
+    from PIL import PngImagePlugin
 
     data = bytes(data)
     if not data.startswith(_SIGNATURE):
         raise ValueError("not a PNG (bad signature)")
     try:
-        with Image.open(io.BytesIO(data), formats=("PNG",)) as pil:
+        # The PNG reader itself rather than Image.open, which hides why a file was refused.
+        with PngImagePlugin.PngImageFile(io.BytesIO(data)) as pil:
             pil.load()
             if pil.mode == "P":
                 pil = pil.convert("RGBA" if "transparency" in pil.info else "RGB")
@@ -117,7 +118,7 @@ def decode_png(data: bytes) -> np.ndarray:
         text = str(exc)
         what = "has a bad CRC" if "checksum" in text else "is malformed"
         raise ValueError(f"PNG data {what}: {text}") from None
-    except (OSError, UnidentifiedImageError, EOFError) as exc:
+    except (OSError, EOFError) as exc:
         raise ValueError(f"unreadable PNG: {exc}") from None
     if out.ndim == 2:
         out = out[:, :, None]

@@ -7,10 +7,11 @@ neither VTK nor matplotlib); the VTK windows set the same file on their text pro
 (``vtkTextProperty.SetFontFamily(VTK_FONT_FILE)`` and ``SetFontFile``, or PyVista's
 ``add_text(font_file=...)``), so sheets and windows read alike.
 
-Text is rasterised by Pillow's FreeType binding (anti-aliased, lower case and any character the
-face has) with a dark stroke around the glyphs so that it reads on any background.  The same
-text gives the same pixels on one installation (same Pillow, same FreeType); across machines
-the anti-aliasing may differ by a grey level.
+Text is rasterised by Pillow's FreeType binding – lower case and any character the face has –
+in monochrome (no anti-aliasing: every pixel is the ink or the outline colour, crisp at the ten
+to twenty pixels of a tile label) with a dark stroke around the glyphs so that it reads on any
+background.  The same text gives the same pixels on one installation (same Pillow, same
+FreeType).
 
 See Also
 --------
@@ -87,11 +88,21 @@ def stroke_width(size: int) -> int:
     return max(1, int(size) // 10)
 
 
+def _draw(image):
+    from PIL import ImageDraw
+
+    draw = ImageDraw.Draw(image)
+    # Monochrome glyphs: every pixel is exactly the ink or the outline colour, so labels stay
+    # crisp on small tiles and read the same on every FreeType build's anti-aliasing.
+    draw.fontmode = "1"
+    return draw
+
+
 @functools.lru_cache(maxsize=1)
 def _measure():
-    from PIL import Image, ImageDraw
+    from PIL import Image
 
-    return ImageDraw.Draw(Image.new("L", (1, 1)))
+    return _draw(Image.new("L", (1, 1)))
 
 
 def _box(text: str, size: int, stroke: int) -> tuple[int, int, int, int]:
@@ -130,7 +141,7 @@ def text_mask(text: str, size: int) -> tuple[np.ndarray, np.ndarray]:
     outline : ndarray of bool
         Pixels the outline covers entirely and the glyphs not at all (the outline colour).
     """
-    from PIL import Image, ImageDraw
+    from PIL import Image
 
     h, w = text_size(text, size)
     if h == 0:
@@ -139,8 +150,8 @@ def text_mask(text: str, size: int) -> tuple[np.ndarray, np.ndarray]:
     stroke = stroke_width(size)
     left, top, _, _ = _box(text, size, stroke)
     fill, ring = Image.new("L", (w, h)), Image.new("L", (w, h))
-    ImageDraw.Draw(fill).text((-left, -top), text, font=font(size), fill=255)
-    ImageDraw.Draw(ring).text((-left, -top), text, font=font(size), fill=255, stroke_width=stroke)
+    _draw(fill).text((-left, -top), text, font=font(size), fill=255)
+    _draw(ring).text((-left, -top), text, font=font(size), fill=255, stroke_width=stroke)
     fill_a, ring_a = np.asarray(fill), np.asarray(ring)
     return fill_a == 255, (ring_a == 255) & (fill_a == 0)
 
@@ -163,7 +174,7 @@ def draw_text(image, text: str, position: tuple[int, int] = (0, 0), *, size: int
         Ink and outline colours; ``outline=None`` draws no outline (and ``color=None`` only the
         outline).
     """
-    from PIL import Image, ImageDraw
+    from PIL import Image
 
     if not text:
         return
@@ -176,7 +187,7 @@ def draw_text(image, text: str, position: tuple[int, int] = (0, 0), *, size: int
     stroke = stroke_width(size) if outline is not None else 0
     left, top, _, _ = _box(text, size, stroke)
     xy = (int(position[1]) - left, int(position[0]) - top)
-    draw = ImageDraw.Draw(image)
+    draw = _draw(image)
     nc = len(image.getbands())
     if color is None:  # the outline alone: the glyphs drawn in the outline's colour
         draw.text(xy, text, font=font(size), fill=_colour(outline, nc), stroke_width=stroke)

@@ -334,7 +334,7 @@ class LocalExecutor(Executor):
         cores = os.cpu_count() or 1
         share = max(1, cores // min(self.max_workers, len(items)))
         futures = {
-            pool.submit(_guarded, fn, i, item, *args, kernel_threads=share): i for i, item in enumerate(items)
+            pool.submit(run_task, fn, i, item, *args, kernel_threads=share): i for i, item in enumerate(items)
         }
         try:
             for fut in _cf.as_completed(futures):
@@ -458,7 +458,7 @@ class DaskExecutor(Executor):
         if not items:
             return
         futures = [
-            self.client.submit(_guarded, fn, i, item, *args, kernel_threads=self.kernel_threads,
+            self.client.submit(run_task, fn, i, item, *args, kernel_threads=self.kernel_threads,
                                retries=self.retries, pure=False)
             for i, item in enumerate(items)
         ]

@@ -641,11 +641,13 @@ def render_equation_task(task: EquationTask, settings: RenderSettings, keep_volu
         voxelise it again.
     """
     settings = task.settings_for(settings)
-    t0 = time.perf_counter()
-    volume = task.volume if task.volume is not None else voxelise_task(task, settings)
-    t1 = time.perf_counter()
+    volume, seconds = task.volume, 0.0
+    if volume is None:
+        t0 = time.perf_counter()
+        volume = voxelise_task(task, settings)
+        seconds = time.perf_counter() - t0
     source = (replace(task, volume=None, camera=None), settings)
-    tile = render_volume_tile(volume, settings, task.camera, voxelise_seconds=t1 - t0, source=source)
+    tile = render_volume_tile(volume, settings, task.camera, voxelise_seconds=seconds, source=source)
     if not keep_volume:
         tile._volume = None
     return tile

@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.imaging.text import font_path
+
 __all__ = ["InspectState", "Inspector", "PickInfo", "VIEWS", "EXPORT_KEYS", "VIEW_KEY"]
 
 #: The views ``i`` cycles through, in order.
@@ -232,11 +234,11 @@ class Inspector:
         text = _wrap(text, columns) + ("\n" + _wrap(state.constants_text, columns) if state.constants_text else "")
         ink = "black" if np.mean(params.background) > 0.5 else "white"
         self.equation_text = pl.add_text(text, position="upper_left", font_size=8,
-                                         name="equation", color=ink)
+                                         name="equation", color=ink, font_file=font_path())
         self.status_text = pl.add_text(self._status(), position="lower_left", font_size=8,
-                                       name="status", color=ink)
+                                       name="status", color=ink, font_file=font_path())
         self.pick_text = pl.add_text("", position="upper_right", font_size=8, name="pick",
-                                     color=ink)
+                                     color=ink, font_file=font_path())
         # Images are shown on a second layer with a pixel-exact parallel camera, so that the
         # 3-D camera they were rendered for stays untouched underneath.
         pl.ren_win.SetNumberOfLayers(2)

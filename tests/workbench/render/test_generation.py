@@ -9,17 +9,17 @@ import numpy as np
 import pytest
 
 from ga import X, Y, Z, const
+from workbench.imaging import contact_sheet, decode_png
 from workbench.render.generation import (
-    GenerationSettings,
-    GenerationTask,
     composite,
+    generation_settings,
+    generation_tasks,
     render_generation,
-    render_generation_task,
     tile_note,
     voxelise_individual,
     write_contact_sheet,
 )
-from workbench.render.sheet import contact_sheet, decode_png
+from workbench.render.tasks import EquationTask, TaskError, TileResult, render_equation_task
 from workbench.evolve.session import Individual
 
 
@@ -48,7 +48,7 @@ def test_parallel_equals_serial_and_tiles_arrive_once_each():
     for a, b in zip(one, two):
         np.testing.assert_array_equal(a.rgba, b.rgba)
     assert tile_note(two[2]) == "no surface" and tile_note(two[0]) == ""
-    assert two[0].result.hit_mask.any() and two[0].rgba.shape == (48, 48, 4)
+    assert two[0].hit_mask.any() and two[0].rgba.shape == (48, 48, 4)
 
 
 def test_a_failing_surface_does_not_stop_the_generation(monkeypatch):
@@ -65,7 +65,7 @@ def test_a_failing_surface_does_not_stop_the_generation(monkeypatch):
     tiles = render_generation(_inds(), grid=16, size=32, progress=False)
     bad = [t for t in tiles if t.error]
     assert len(bad) == 1 and "renderer broke" in bad[0].error and tile_note(bad[0]) == "render failed"
-    assert not bad[0].rgba.any() and all(t.result is not None for t in tiles if not t.error)
+    assert not bad[0].rgba.any() and all(t.hit_mask is not None for t in tiles if not t.error)
 
 
 def test_contact_sheet_layout_numbers_badges_stars_notes_and_title(tmp_path):
@@ -98,21 +98,44 @@ def test_contact_sheet_layout_numbers_badges_stars_notes_and_title(tmp_path):
 
 
 def test_the_wire_form_of_a_tile_is_the_local_tile():
+    import pickle
+
     ind = _inds()[0]
-    task = GenerationTask.from_individual(ind, 3)
-    whole = render_generation_task(task, GenerationSettings(16, (40, 30)))
-    light = render_generation_task(task, GenerationSettings(16, (40, 30), png=True))
+    (task,) = generation_tasks([ind])
+    whole = render_equation_task(task, generation_settings(16, (40, 30)), True)
+    whole.index = 3
+    light = pickle.loads(pickle.dumps(whole))  # what a worker in another process sends back
     assert whole.index == light.index == 3 and whole.rgba.shape == (30, 40, 4)
-    np.testing.assert_array_equal(decode_png(light.rgba), whole.rgba)
-    np.testing.assert_array_equal(light.result.hit_mask, whole.result.hit_mask)
+    np.testing.assert_array_equal(decode_png(light.png), whole.rgba)
+    np.testing.assert_array_equal(light.rgba, whole.rgba)
+    np.testing.assert_array_equal(light.hit_mask, whole.hit_mask)
     assert light.voxelised is None and light.camera == whole.camera
-    assert light.result.counters["hits"] == whole.result.counters["hits"] > 0
+    assert light.counters["hits"] == whole.counters["hits"] > 0
+    assert len(pickle.dumps(whole)) < whole.rgba.nbytes / 2  # PNG, not the array or the volume
+    # The volume stays behind; where it is asked for it is voxelised again, the same samples.
+    np.testing.assert_array_equal(light.volume.values, whole.volume.values)
+
+
+def test_a_task_carrying_its_volume_sends_the_equation_only():
+    import pickle
+
+    ind = _inds()[0]
+    volume = voxelise_individual(ind, 16)
+    (task,) = generation_tasks([ind], volumes=[volume])
+    assert task.volume is volume and pickle.loads(pickle.dumps(task)).volume is None
+    here = render_equation_task(task, generation_settings(16, 24), True)
+    there = render_equation_task(pickle.loads(pickle.dumps(task)), generation_settings(16, 24), True)
+    assert here.voxelise_seconds == 0.0 and here.volume is volume
+    np.testing.assert_array_equal(here.rgba, there.rgba)
 
 
 def test_a_bad_equation_gives_a_blank_tile_that_says_why():
-    from workbench.render.executor import EquationTask
+    from workbench.render.executors import LocalExecutor
 
-    task = GenerationTask(0, EquationTask("xx*+", ()))
-    tile = render_generation_task(task, GenerationSettings(8, (20, 10)))
+    settings = generation_settings(8, (20, 10))
+    with LocalExecutor(1) as ex:
+        ((index, error),) = list(ex.map(render_equation_task, [EquationTask("xx*+", ())], args=(settings, True)))
+    assert isinstance(error, TaskError)
+    tile = TileResult.failed(error, settings.width, settings.height)
     assert tile.rgba.shape == (10, 20, 4) and not tile.rgba.any()
     assert "FormatError" in tile.error and tile_note(tile) == "render failed"

@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from workbench.render.executor import (
+from workbench.render import (
     ENV_SCHEDULER,
     DaskExecutor,
     EquationTask,
@@ -179,7 +179,7 @@ def test_a_tile_is_exactly_what_dsr_renders_for_the_voxelised_equation():
     import dsr
     from ga.evaluate import compile_expr
 
-    from workbench.render.executor import fit_camera, make_scene
+    from workbench.render import fit_camera, make_scene
 
     with LocalExecutor(2) as ex:
         (tile,) = ex.render_equations([TORUS], SMALL)
@@ -187,7 +187,7 @@ def test_a_tile_is_exactly_what_dsr_renders_for_the_voxelised_equation():
     vol = dsr.voxelise(compile_expr(TORUS.expr()), 16, SMALL.domain)
     cam = fit_camera(vol, SMALL)
     direct = dsr.render(vol, cam, make_scene(SMALL), iso=0.0).rgba
-    np.testing.assert_array_equal(tile.rgba(), direct)
+    np.testing.assert_array_equal(tile.rgba, direct)
     assert tile.hits == int(np.count_nonzero(dsr.render(vol, cam, outputs="hit_mask").hit_mask))
     assert tile.hits > 50  # the torus is framed, not lost in a corner
 
@@ -227,21 +227,21 @@ def test_a_bad_equation_is_reported_by_surface_and_the_others_render():
 def test_render_views_of_one_volume():
     import dsr
 
-    from workbench.render.executor import fit_camera, make_scene
+    from workbench.render import fit_camera, make_scene
 
     vol = dsr.voxelise(lambda x, y, z: x * x + 2 * y * y + z * z - 150.0, 20)
     cams = [fit_camera(vol, RenderSettings(size=24, direction=d)) for d in ((1, 0, 0.3), (0, 1, 0.3), (1, 1, 1))]
     with LocalExecutor(2) as ex:
         tiles = ex.render_views(vol, cams, RenderSettings(size=24))
     for cam, tile in zip(cams, tiles):
-        np.testing.assert_array_equal(tile.rgba(), dsr.render(vol, cam, make_scene(RenderSettings())).rgba)
+        np.testing.assert_array_equal(tile.rgba, dsr.render(vol, cam, make_scene(RenderSettings())).rgba)
 
 
 def test_executor_arguments_for_commands(monkeypatch):
     import argparse
 
     from workbench.errors import WorkbenchError
-    from workbench.render.executor import add_executor_arguments, executor_from_args
+    from workbench.cli.options import add_executor_arguments, executor_from_args
 
     monkeypatch.delenv(ENV_SCHEDULER, raising=False)
     parser = argparse.ArgumentParser()
@@ -285,7 +285,7 @@ def test_worker_voxelisation_equals_dsr_voxelise(grid):
     import dsr
     from ga.evaluate import compile_expr
 
-    from workbench.render.executor import WHOLE_GRID_POINTS, voxelise_task
+    from workbench.render import WHOLE_GRID_POINTS, voxelise_task
 
     settings = RenderSettings(grid=grid, domain=((-20, 18), (-17, 19), (-9, 9.5)))
     assert (np.prod(grid) > WHOLE_GRID_POINTS) == (grid[0] == 130)  # both paths covered
@@ -317,7 +317,7 @@ def test_abandoning_a_batch_cancels_the_rest_and_the_executor_stays_usable():
 def test_a_large_render_in_bands_is_the_single_render(parallel):
     import dsr
 
-    from workbench.render.executor import make_scene, row_bands
+    from workbench.render import make_scene, row_bands
 
     vol = dsr.voxelise(lambda x, y, z: x * x + 2 * y * y + z * z - 150.0 + 3 * np.sin(x / 3), 24)
     cam = dsr.Camera.fit(dsr.transverse_bounds(vol, 0.0), 64, 50, parallel_projection=parallel)
@@ -339,7 +339,7 @@ def test_kernel_guard_serialises_only_the_unsafe_threading_layer(monkeypatch):
 
     import numba
 
-    import workbench.render.executor as executor
+    import workbench.render.tasks as executor
 
     monkeypatch.setattr(numba, "threading_layer", lambda: "workqueue")
     assert executor.kernel_guard() is executor._KERNEL_LOCK
