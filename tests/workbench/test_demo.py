@@ -60,7 +60,7 @@ def test_scripted_ranking_prefers_moderate_coverage():
             self.index, self.error = index, error
             mask = np.zeros((10, 10), bool)
             mask.flat[: int(frac * 100)] = True
-            self.result = type("R", (), {"hit_mask": mask})()
+            self.hit_mask = mask
             self.rgba = np.zeros((10, 10, 4), np.uint8)
 
     tiles = [T(0, 0.0), T(1, 0.9), T(2, 0.31), T(3, 0.2), T(4, 0.3, error="boom"), T(5, 0.5)]

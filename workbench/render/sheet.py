@@ -23,7 +23,7 @@ Examples
 --------
 >>> from workbench.render.sheet import render_equations_sheet
 >>> from workbench.render.tasks import RenderSettings
->>> sheet = render_equations_sheet(["xx*yy*+zz*+a1-"], RenderSettings(size=32, grid=12))
+>>> sheet = render_equations_sheet([("xx*yy*+zz*+a1-", {"a1": 100.0})], RenderSettings(size=32, grid=12))
 >>> sheet.image.shape, sheet.errors
 ((32, 32, 3), [])
 """
