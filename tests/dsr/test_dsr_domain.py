@@ -93,7 +93,7 @@ def test_default_domain_is_a_domain_and_the_box_ga_uses():
 
 def test_workbench_uses_dsrs_default_domain_and_validation():
     from workbench.evolve.session import Individual
-    from workbench.render.executor import EquationTask, RenderSettings
+    from workbench.render import EquationTask, RenderSettings
 
     assert RenderSettings().domain is DEFAULT_DOMAIN
     assert Individual(ga.X).domain is DEFAULT_DOMAIN

@@ -30,6 +30,7 @@ from typing import Sequence
 
 import numpy as np
 
+from workbench.imaging.text import font_path
 from workbench.render.generation import BACKGROUND, composite, render_generation, tile_note, write_contact_sheet
 from workbench.evolve.selection import Selection, grid_shape, subplot_at
 from workbench.evolve.session import Session
@@ -134,7 +135,7 @@ class EvolveApp:
         Render without a window (tests, benchmarks).
     workers : int, optional
         Threads for rendering a generation (default: all cores); ignored with ``executor``.
-    executor : workbench.render.executor.Executor, optional
+    executor : workbench.render.executors.Executor, optional
         Where generations render (e.g. a ``DaskExecutor``); left open.  Default: local threads.
     progress : bool, default: True
         A tqdm progress bar on stderr while a generation renders.
@@ -228,6 +229,8 @@ class EvolveApp:
         actor = vtk.vtkTextActor()
         actor.SetInput(text)
         prop = actor.GetTextProperty()
+        prop.SetFontFamily(vtk.VTK_FONT_FILE)  # the contact sheets' typeface
+        prop.SetFontFile(font_path())
         prop.SetFontSize(int(size))
         prop.SetColor(*colour)
         prop.SetBold(bold)
