@@ -358,12 +358,45 @@ def case_c(repeats: int, n: int = 100) -> list[Row]:
     tasks = [EquationTask.from_expr(e, domain=d) for e, d in surfaces]
     settings = RenderSettings(size=200, grid=40)
     rows = [_row("c", f"generation of {n}, 40³ → 200², new surfaces", t_dsr, t_vtk, 0.5)]
+    ends = {}
     for workers in (1, 2):
         with LocalExecutor(workers) as ex:
-            t = _median_time(lambda: ex.render_equations(tasks, settings), max(1, repeats // 2))
-        rows.append(Row("c", f"generation of {n} end to end, LocalExecutor({workers})", t,
-                        note="voxelise + render + PNG"))
+            ends[workers] = _median_time(lambda: ex.render_equations(tasks, settings), max(1, repeats // 2))
+        rows.append(Row("c", f"generation of {n} end to end, LocalExecutor({workers})", ends[workers],
+                        note="voxelise (dsr.tape) + render + PNG"))
+    t_vtk_end = _vtk_end_to_end(surfaces, max(1, repeats // 2))
+    rows.append(_row("c", f"generation of {n} end to end, 2 threads, vs VTK end to end", ends[2], t_vtk_end, 0.5))
+    rows[-1].note = "VTK: NumPy voxelise + flying edges + render + read-back + PNG"
     return rows
+
+
+def _vtk_end_to_end(surfaces, repeats: int) -> float:
+    """VTK's whole path for a generation: voxelise each tree with NumPy (``ga.evaluate`` on the
+    broadcast grid axes, the fastest NumPy path), flying edges, render, read back, encode PNG."""
+    import dsr
+    from ga.evaluate import compile_expr
+    from workbench.imaging.png import encode_png
+
+    vtkp = VtkPath(200, 200)
+
+    def numpy_voxelise(expr, domain):
+        box = dsr.Domain(domain)
+        ax, ay, az = box.axes(40)
+        with np.errstate(all="ignore"):
+            values = compile_expr(expr)(ax[:, None, None], ay[None, :, None], az[None, None, :])
+            values = np.asarray(np.broadcast_to(values, (40, 40, 40)), dtype=np.float32, order="F")
+        return dsr.Volume(values, box.lower, box.spacing(40))
+
+    def run():
+        for expr, domain in surfaces:
+            vol = numpy_voxelise(expr, domain)
+            rgba = vtkp.new_surface(vol, _camera(vol, 0.0, 200, 200), 0.0)
+            encode_png(np.ascontiguousarray(rgba))
+
+    try:
+        return _median_time(run, repeats)
+    finally:
+        vtkp.close()
 
 
 def case_effects(repeats: int) -> list[Row]:
