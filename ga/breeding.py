@@ -30,9 +30,9 @@ import numpy as np
 from .operators import (
     DEFAULT_LIMITS,
     Limits,
-    _check_rng,
-    _crossover,
-    _mutate,
+    check_rng,
+    crossover_traced,
+    mutate_traced,
     blend,
     field_orientation,
     field_scale,
@@ -186,7 +186,7 @@ def breed(
     c1,2 at node 9,2 | x*x + y*y + x*y - a1
     b1,2,0.25 | a1*(x*x + y*y + z*z - a2) + a3*(x*y - z)
     """
-    _check_rng(rng)
+    check_rng(rng)
     equations = list(equations)
     for k, e in enumerate(equations, 1):
         if not isinstance(e, Expr):
@@ -211,10 +211,10 @@ def breed(
         if op == "k":
             child = Child(trees[0].renamed_constants(), Lineage("k", parents, note="kept"))
         elif op == "m":
-            tree, node, change = _mutate(trees[0], rng, None, spread, constants)
+            tree, node, change = mutate_traced(trees[0], rng, None, spread, constants)
             child = Child(tree, Lineage("m", parents, (node,), note=change))
         elif op == "c":
-            first, _, points = _crossover(trees[0], trees[1], rng)
+            first, _, points = crossover_traced(trees[0], trees[1], rng)
             if points is None:
                 which = 1 if not _has_point(trees[0]) else 2
                 child = Child(first.renamed_constants(), Lineage(

@@ -70,8 +70,12 @@ __all__ = [
     "crossover_points",
     "mutate",
     "mutate_at",
+    "mutate_traced",
     "crossover",
     "crossover_at",
+    "crossover_traced",
+    "check_rng",
+    "sample_grid",
     "blend",
     "field_scale",
     "field_orientation",
@@ -197,7 +201,12 @@ def _pick(points: Sequence[int], rng: np.random.Generator) -> int:
     return int(points[int(rng.integers(len(points)))])
 
 
-def _check_rng(rng) -> np.random.Generator:
+def check_rng(rng) -> np.random.Generator:
+    """``rng`` itself if it is a ``numpy.random.Generator``, else ``TypeError``.
+
+    Every random operation of ``ga`` takes a passed-in, seeded generator (never the global
+    state), so the same seed gives the same trees.
+    """
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, not {type(rng).__name__}")
     return rng
@@ -236,7 +245,7 @@ def mutate(
     --------
     mutation_points, mutate_at
     """
-    child, _, _ = _mutate(expr, rng, None, spread, constants)
+    child, _, _ = mutate_traced(expr, rng, None, spread, constants)
     return child
 
 
@@ -255,13 +264,22 @@ def mutate_at(
     ValueError
         If the node at ``index`` may not mutate (a ``^`` or a node inside an exponent).
     """
-    child, _, _ = _mutate(expr, rng, index, spread, constants)
+    child, _, _ = mutate_traced(expr, rng, index, spread, constants)
     return child
 
 
-def _mutate(expr, rng, index, spread, constants) -> tuple[Expr, int, str]:
-    """Mutation returning (child, chosen index, a short description of the change)."""
-    _check_rng(rng)
+def mutate_traced(expr, rng, index, spread, constants) -> tuple[Expr, int, str]:
+    """:func:`mutate` (``index=None``) or :func:`mutate_at`, with what happened, for lineages.
+
+    Returns
+    -------
+    child : Expr
+    index : int
+        The postfix index of the mutated node.
+    change : str
+        A short description of the change, e.g. ``"+ -> *"``.
+    """
+    check_rng(rng)
     spread = float(spread)
     if not math.isfinite(spread) or spread < 0:
         raise ValueError(f"spread must be a finite number >= 0, got {spread}")
@@ -335,12 +353,21 @@ def crossover(a: Expr, b: Expr, rng: np.random.Generator) -> tuple[Expr, Expr]:
     --------
     crossover_points, crossover_at
     """
-    first, second, _ = _crossover(a, b, rng)
+    first, second, _ = crossover_traced(a, b, rng)
     return first, second
 
 
-def _crossover(a, b, rng) -> tuple[Expr, Expr, tuple[int, int] | None]:
-    _check_rng(rng)
+def crossover_traced(a, b, rng) -> tuple[Expr, Expr, tuple[int, int] | None]:
+    """:func:`crossover`, with the crossover points ``(i, j)`` for lineages.
+
+    Returns
+    -------
+    first, second : Expr
+    points : (int, int) or None
+        Postfix indices in ``a`` and ``b``; ``None`` (and copies of the parents) when either
+        tree has no crossover point.
+    """
+    check_rng(rng)
     pa, pb = crossover_points(a), crossover_points(b)
     if not pa or not pb:
         return a.copy(), b.copy(), None
@@ -464,7 +491,7 @@ def field_scale(
     """
     from .evaluate import evaluate  # lazy: evaluate is the foundation's module
 
-    x, y, z = _grid(domain, samples)
+    x, y, z = sample_grid(domain, samples)
     values = np.abs(evaluate(expr, x, y, z) - float(iso))
     scale = float(np.median(values))
     return scale if math.isfinite(scale) and scale > 0 else 1.0
@@ -499,7 +526,7 @@ def field_orientation(
     """
     from .evaluate import evaluate
 
-    x, y, z = _grid(domain, samples)
+    x, y, z = sample_grid(domain, samples)
     on_face = np.zeros(x.shape, dtype=bool)
     for v, (lo, hi) in zip((x, y, z), domain):
         on_face |= (v == float(lo)) | (v == float(hi))
@@ -507,7 +534,20 @@ def field_orientation(
     return 1 if float(np.median(values)) >= 0 else -1
 
 
-def _grid(domain, samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def sample_grid(domain, samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flat coordinates of a ``samples``³ grid spanning ``domain`` (faces included).
+
+    Parameters
+    ----------
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+        World units.
+    samples : int
+        Samples per axis.
+
+    Returns
+    -------
+    x, y, z : ndarray, shape (samples**3,), float64
+    """
     axes = [np.linspace(float(lo), float(hi), int(samples)) for lo, hi in domain]
     if len(axes) != 3:
         raise ValueError(f"domain must give three (min, max) ranges, got {domain!r}")

@@ -22,7 +22,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .operators import DEFAULT_LIMITS, Limits, MUTABLE_OPERATORS, _check_rng, _grid
+from .operators import DEFAULT_LIMITS, Limits, MUTABLE_OPERATORS, check_rng, sample_grid
 from .tree import VARIABLES, Expr, Node
 
 __all__ = [
@@ -86,7 +86,7 @@ def random_expr(
     Expr
         A tree with at least one variable, constants named ``a1, a2, …``.
     """
-    _check_rng(rng)
+    check_rng(rng)
     max_height = int(max_height)
     if max_height < 1:
         raise ValueError(f"max_height must be >= 1, got {max_height}")
@@ -179,7 +179,7 @@ def crosses_level(
     """
     from .evaluate import evaluate
 
-    values = evaluate(expr, *_grid(domain, samples))
+    values = evaluate(expr, *sample_grid(domain, samples))
     return bool(np.any(values <= iso) and np.any(values > iso))
 
 
@@ -217,7 +217,7 @@ def random_population(
     **tree_options
         Passed to :func:`random_expr`.
     """
-    _check_rng(rng)
+    check_rng(rng)
     tree_options.setdefault("max_height", min(5, limits.max_height))
     out = []
     for _ in range(int(n)):
@@ -336,7 +336,7 @@ def library_population(
     from . import library
     from .operators import blend, crossover, field_orientation, field_scale, mutate, static_limit
 
-    _check_rng(rng)
+    check_rng(rng)
     names = list(library.names()) if names is None else list(names)
     if not names:
         raise ValueError("names must not be empty")

@@ -33,7 +33,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .operators import _check_rng
+from .operators import check_rng
 
 __all__ = ["RankingParams", "describe_ranking", "parent_counts"]
 
@@ -134,7 +134,7 @@ def describe_ranking(
     params = RankingParams() if params is None else params
     if rng is None:
         raise TypeError("describe_ranking needs rng, a numpy.random.Generator")
-    _check_rng(rng)
+    check_rng(rng)
     ranking = [int(r) for r in ranking]
     n = int(n)
     if not ranking:

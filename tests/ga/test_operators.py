@@ -14,8 +14,8 @@ from ga import X, Y, Z, const
 from ga.operators import (
     Limits,
     MUTABLE_OPERATORS,
-    _crossover,
-    _mutate,
+    crossover_traced,
+    mutate_traced,
     blend,
     crossover,
     crossover_at,
@@ -188,7 +188,7 @@ def test_mutate_at_rejects_invalid_nodes():
 def test_mutation_changes_exactly_one_node():
     rng = np.random.default_rng(7)
     for _ in range(200):
-        child, index, change = _mutate(TORUS, rng, None, 0.5, "leaf")
+        child, index, change = mutate_traced(TORUS, rng, None, 0.5, "leaf")
         assert index in mutation_points(TORUS)
         diff = [i for i in range(TORUS.size) if signature(child)[i] != signature(TORUS)[i]]
         assert diff == [index], change
@@ -225,9 +225,9 @@ def test_crossover_never_puts_anything_into_an_exponent():
 def test_parent_without_crossover_point_gives_copies(tree):
     assert crossover_points(tree) == ()
     rng = np.random.default_rng(0)
-    first, second, points = _crossover(tree, TORUS, rng)
+    first, second, points = crossover_traced(tree, TORUS, rng)
     assert points is None and first == tree and second == TORUS
-    first, second, points = _crossover(TORUS, tree, rng)
+    first, second, points = crossover_traced(TORUS, tree, rng)
     assert points is None and first == TORUS and second == tree
     with pytest.raises(ValueError, match="crossover point"):
         crossover_at(TORUS, tree, crossover_points(TORUS)[0], tree.size - 1)
@@ -329,7 +329,7 @@ def test_ten_thousand_random_operations_keep_every_invariant(seed):
     population = [random_expr(rng, max_height=int(rng.integers(2, 7))) for _ in range(6)]
     population.append(TORUS)
     population.append(POWER)
-    cross = static_limit(LIMITS)(lambda a, b, r: _crossover(a, b, r)[:2])
+    cross = static_limit(LIMITS)(lambda a, b, r: crossover_traced(a, b, r)[:2])
     pts = grid(3)
     for step in range(200):
         kind = step % 4
@@ -337,7 +337,7 @@ def test_ten_thousand_random_operations_keep_every_invariant(seed):
         a, b = population[i], population[j]
         snapshot = (a.nodes, b.nodes, signature(a), signature(b))
         if kind in (0, 1):
-            child, index, _ = _mutate(a, rng, None, 0.5, "leaf" if kind == 0 else "name")
+            child, index, _ = mutate_traced(a, rng, None, 0.5, "leaf" if kind == 0 else "name")
             assert a.nodes[index].kind != "^" and not a.in_exponent()[index]
             assert exponent_subtrees(child) == exponent_subtrees(a)  # no ^, no exponent mutated
             assert child.size <= a.size and child.height <= a.height

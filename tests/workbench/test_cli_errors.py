@@ -221,12 +221,12 @@ def test_lineage_thumb_bound_is_named(tmp_path, capsys):
 def test_constant_mutation_record_is_short():
     import numpy as np
 
-    from ga.operators import _mutate
+    from ga.operators import mutate_traced
     from ga.postfix import parse_postfix
 
     tree = parse_postfix("xa1*", {"a1": 1.0 / 3.0})
     for seed in range(20):
-        child, index, change = _mutate(tree, np.random.default_rng(seed), None, 0.5, "leaf")
+        child, index, change = mutate_traced(tree, np.random.default_rng(seed), None, 0.5, "leaf")
         if tree.nodes[index].kind == "const":
             old, new = change.split(" ")[1], change.split(" ")[3]
             assert old == "0.333333" and len(new) <= 12

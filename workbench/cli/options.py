@@ -1,10 +1,31 @@
-"""argparse value types and bound checks shared by the subcommands."""
+"""argparse value types, option groups and bound checks shared by the subcommands.
+
+Only the command line knows argparse: these turn option text into values (an
+``argparse.ArgumentTypeError`` names the bad text) and :class:`~workbench.errors.WorkbenchError`
+names the option whose value is out of bounds.  Building a parser imports nothing heavy (``ga``
+at most), so that ``workbench --help`` stays fast.
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
 
 from workbench.errors import WorkbenchError
+
+__all__ = [
+    "add_ranking_options",
+    "check_bounds",
+    "finite_float",
+    "grid_shape",
+    "image_size",
+    "non_negative_int",
+    "positive_int",
+    "random_seed",
+    "ranking_list",
+    "ranking_params",
+    "samples_per_pixel",
+]
 
 
 def positive_int(text: str) -> int:
@@ -23,6 +44,72 @@ def samples_per_pixel(text: str) -> int:
 def non_negative_int(text: str) -> int:
     """An integer >= 0 (seeds, generation numbers), else an ``argparse`` error."""
     return _int_at_least(text, 0, "a non-negative integer")
+
+
+def random_seed(text: str) -> int:
+    """A seed for ``numpy.random.default_rng``: an integer >= 0, else an ``argparse`` error."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value is None or value < 0:
+        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got {text!r}")
+    return value
+
+
+def finite_float(text: str) -> float:
+    """A finite number (``inf`` and ``nan`` refused), else an ``argparse`` error."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def ranking_list(text: str) -> list[int]:
+    """Equation numbers, best first, as ``7,3,12`` → ``[7, 3, 12]`` (range checked by the command)."""
+    parts = text.replace(" ", "").split(",")
+    if parts == [""]:
+        raise argparse.ArgumentTypeError("ranking is empty")
+    try:
+        # No empty parts: "1,,2" is a typo (a number left out?), not the ranking 1,2.
+        values = [int(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"ranking must be equation numbers like 7,3,12, got {text!r}") from None
+    return values
+
+
+def add_ranking_options(p) -> None:
+    """The options of :class:`ga.ranking.RankingParams` (``workbench breed`` and ``select``)."""
+    from ga.ranking import RankingParams  # light (NumPy); keeps building the parser cheap
+
+    d = RankingParams()
+    g = p.add_argument_group("ranking → description (see ga.ranking)")
+    g.add_argument("--mutation", type=finite_float, default=d.mutation, metavar="SHARE",
+                   help=f"share of mutations (default {d.mutation})")
+    g.add_argument("--crossover", type=finite_float, default=d.crossover, metavar="SHARE",
+                   help=f"share of crossovers (default {d.crossover})")
+    g.add_argument("--blend", type=finite_float, default=d.blend, metavar="SHARE",
+                   help=f"share of blends (default {d.blend})")
+    g.add_argument("--newcomer", type=finite_float, default=d.newcomer, metavar="SHARE",
+                   help=f"share of new random equations (default {d.newcomer})")
+    g.add_argument("--steepness", type=finite_float, default=d.steepness, metavar="S",
+                   help=f"rank r weighs r^-S as a parent (default {d.steepness}; 0: all equal)")
+    g.add_argument("--elites", type=int, default=d.elites, metavar="K",
+                   help=f"keep the best K unchanged (default {d.elites})")
+
+
+def ranking_params(args):
+    """The :class:`ga.ranking.RankingParams` of the options :func:`add_ranking_options` added."""
+    from ga.ranking import RankingParams
+
+    try:
+        return RankingParams(mutation=args.mutation, crossover=args.crossover, blend=args.blend,
+                             newcomer=args.newcomer, steepness=args.steepness, elites=args.elites)
+    except ValueError as exc:
+        raise WorkbenchError(str(exc)) from None
 
 
 def _int_at_least(text: str, low: int, what: str) -> int:

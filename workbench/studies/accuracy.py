@@ -142,7 +142,7 @@ def _builtin_surfaces():
         - Y * Y * z3
     )
     sphere = r2 - const("a1", 20.0**2)
-    big = ((-29.5, 29.5),) * 3
+    big = dsr.DEFAULT_DOMAIN
     return {
         "torus": (torus, 0.0, big),
         "heart": (heart, 0.0, ((-1.5, 1.5),) * 3),

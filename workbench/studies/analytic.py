@@ -110,10 +110,7 @@ def _compiled(expr):
 
 
 def _domain_box(domain) -> np.ndarray:
-    box = np.asarray(domain, dtype=float).reshape(3, 2)
-    if not np.all(np.isfinite(box)) or not np.all(box[:, 1] > box[:, 0]):
-        raise ValueError(f"domain must be finite with min < max on every axis, got {box.tolist()}")
-    return box
+    return np.array(dsr.Domain(domain), dtype=float)  # (3, 2), validated by dsr
 
 
 def clip_rays(origins: np.ndarray, directions: np.ndarray, box) -> tuple[np.ndarray, np.ndarray]:

@@ -16,6 +16,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+from workbench.cli.options import (add_ranking_options, finite_float, positive_int, random_seed, ranking_list,
+                                   ranking_params)
+
 _HELP = "breed the next generation from a genetic-breeder file (mutation, crossover, blend, ...)"
 
 _EPILOG = """\
@@ -30,81 +33,6 @@ examples:
   workbench breed gen1.txt --rank 7,3,12 --population 30 -o gen2.txt --seed 2
   workbench breed gen1.txt --describe "m1 c1,2 b1,2,0.3" -o gen2.txt --lineage gen2.json
 """
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got {text!r}")
-    return value
-
-
-def _ranking(text: str) -> list[int]:
-    parts = text.replace(" ", "").split(",")
-    if parts == [""]:
-        raise argparse.ArgumentTypeError("ranking is empty")
-    try:
-        # No empty parts: "1,,2" is a typo (a number left out?), not the ranking 1,2.
-        values = [int(p) for p in parts]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"ranking must be equation numbers like 7,3,12, got {text!r}") from None
-    return values
-
-
-def _finite_float(text: str) -> float:
-    import math
-
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
-def add_ranking_options(p) -> None:
-    """The options of :class:`ga.ranking.RankingParams` (shared with ``workbench select``)."""
-    from ga.ranking import RankingParams
-
-    d = RankingParams()
-    g = p.add_argument_group("ranking → description (see ga.ranking)")
-    g.add_argument("--mutation", type=_finite_float, default=d.mutation, metavar="SHARE",
-                   help=f"share of mutations (default {d.mutation})")
-    g.add_argument("--crossover", type=_finite_float, default=d.crossover, metavar="SHARE",
-                   help=f"share of crossovers (default {d.crossover})")
-    g.add_argument("--blend", type=_finite_float, default=d.blend, metavar="SHARE",
-                   help=f"share of blends (default {d.blend})")
-    g.add_argument("--newcomer", type=_finite_float, default=d.newcomer, metavar="SHARE",
-                   help=f"share of new random equations (default {d.newcomer})")
-    g.add_argument("--steepness", type=_finite_float, default=d.steepness, metavar="S",
-                   help=f"rank r weighs r^-S as a parent (default {d.steepness}; 0: all equal)")
-    g.add_argument("--elites", type=int, default=d.elites, metavar="K",
-                   help=f"keep the best K unchanged (default {d.elites})")
-
-
-def ranking_params(args):
-    from ga.ranking import RankingParams
-    from workbench.errors import WorkbenchError
-
-    try:
-        return RankingParams(mutation=args.mutation, crossover=args.crossover, blend=args.blend,
-                             newcomer=args.newcomer, steepness=args.steepness, elites=args.elites)
-    except ValueError as exc:
-        raise WorkbenchError(str(exc)) from None
 
 
 def register(subparsers) -> None:
@@ -126,26 +54,26 @@ def register(subparsers) -> None:
                         "of standing alone: closed shapes far more often")
     p.add_argument("-o", "--output", required=True, metavar="NEXT",
                    help="equation-renderer file to write (atomically)")
-    p.add_argument("--seed", type=_seed, default=None, help="random seed (default: fresh, printed)")
+    p.add_argument("--seed", type=random_seed, default=None, help="random seed (default: fresh, printed)")
     p.add_argument("--describe", default=None, metavar="LINES",
                    help="description lines separated by spaces, replacing the file's")
-    p.add_argument("--rank", type=_ranking, default=None, metavar="I,J,...",
+    p.add_argument("--rank", type=ranking_list, default=None, metavar="I,J,...",
                    help="build the description from this ranking (best first) instead")
-    p.add_argument("--population", type=_positive_int, default=None, metavar="N",
+    p.add_argument("--population", type=positive_int, default=None, metavar="N",
                    help="children to breed with --rank (default: as many as equations in FILE)")
-    p.add_argument("--spread", type=_finite_float, default=0.5,
+    p.add_argument("--spread", type=finite_float, default=0.5,
                    help="numbers mutate by up to ±100·SPREAD %% (default 0.5)")
     p.add_argument("--constants", choices=("leaf", "name"), default="leaf",
                    help="a mutated constant changes at the chosen leaf only, or at every use of its "
                         "name (default leaf)")
-    p.add_argument("--max-height", type=_positive_int, default=17, help="bloat limit on tree height (default 17)")
-    p.add_argument("--max-size", type=_positive_int, default=512, help="bloat limit on tree size (default 512)")
-    p.add_argument("--grid", type=_positive_int, default=None, metavar="N",
+    p.add_argument("--max-height", type=positive_int, default=17, help="bloat limit on tree height (default 17)")
+    p.add_argument("--max-size", type=positive_int, default=512, help="bloat limit on tree size (default 512)")
+    p.add_argument("--grid", type=positive_int, default=None, metavar="N",
                    help="grid line of the output (default: the input's, else 40)")
-    p.add_argument("--domain", type=_finite_float, nargs=6, default=None,
+    p.add_argument("--domain", type=finite_float, nargs=6, default=None,
                    metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"),
                    help="box for newcomers and blends (default: the input's, else ±29.5)")
-    p.add_argument("--iso", type=_finite_float, default=0.0, help="iso-value tau (default 0)")
+    p.add_argument("--iso", type=finite_float, default=0.0, help="iso-value tau (default 0)")
     p.add_argument("--simplify", action="store_true", help="fold constants and drop identities in the output")
     p.add_argument("--lineage", default=None, metavar="OUT.json", help="write every child's lineage as JSON")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
@@ -172,12 +100,13 @@ DEFAULT_GRID = 40
 
 
 def _domain(d):
+    from dsr import Domain
     from workbench.errors import WorkbenchError
 
-    domain = ((d[0], d[1]), (d[2], d[3]), (d[4], d[5]))
-    if not all(lo < hi for lo, hi in domain):
-        raise WorkbenchError(f"--domain needs min < max on every axis, got {d}")
-    return domain
+    try:
+        return Domain(d)
+    except ValueError as exc:
+        raise WorkbenchError(f"--domain: {exc}") from None
 
 
 def write_equations(path, exprs, **options) -> None:
@@ -194,7 +123,8 @@ def write_equations(path, exprs, **options) -> None:
 def _initial(args, rng, seed) -> int:
     from ga import files
     from ga.operators import Limits
-    from ga.random_trees import DEFAULT_DOMAIN, library_population, random_population
+    from dsr import DEFAULT_DOMAIN
+    from ga.random_trees import library_population, random_population
 
     domain = _domain(args.domain) if args.domain is not None else DEFAULT_DOMAIN
     n = args.population or 16

@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from workbench.cli.commands.breed import _positive_int, _ranking, _seed, add_ranking_options, ranking_params
+from workbench.cli.options import add_ranking_options, positive_int, random_seed, ranking_list, ranking_params
 
 _HELP = "write a genetic-breeder file from a ranking of the equations of a generation"
 
@@ -33,15 +33,15 @@ def register(subparsers) -> None:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--rank", type=_ranking, required=True, metavar="I,J,...",
+    p.add_argument("--rank", type=ranking_list, required=True, metavar="I,J,...",
                    help="chosen equations of GEN, best first (1-based)")
     p.add_argument("--from", dest="source", required=True, metavar="GEN",
                    help="the generation: an equation-renderer or genetic-breeder file")
     p.add_argument("-o", "--output", required=True, metavar="BREEDFILE",
                    help="genetic-breeder file to write (atomically)")
-    p.add_argument("--population", type=_positive_int, default=None, metavar="N",
+    p.add_argument("--population", type=positive_int, default=None, metavar="N",
                    help="size of the next generation (default: as many as equations in GEN)")
-    p.add_argument("--seed", type=_seed, default=None, help="random seed (default: fresh, printed)")
+    p.add_argument("--seed", type=random_seed, default=None, help="random seed (default: fresh, printed)")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
     add_ranking_options(p)
     p.set_defaults(func=run)
