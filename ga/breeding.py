@@ -27,7 +27,9 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from .description import parse_breed_op
 from .operators import (
+    crossover_points,
     DEFAULT_LIMITS,
     Limits,
     check_rng,
@@ -106,8 +108,6 @@ class Child:
 
 def _as_op(item) -> tuple[str, tuple[int, ...], float | None, str]:
     if isinstance(item, str):
-        from .description import parse_breed_op
-
         item = parse_breed_op(item)
     op, parents, weight = item.op, tuple(int(p) for p in item.parents), item.weight
     if op not in _ARITY:
@@ -235,8 +235,6 @@ def breed(
 
 
 def _has_point(expr: Expr) -> bool:
-    from .operators import crossover_points
-
     return bool(crossover_points(expr))
 
 

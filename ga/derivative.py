@@ -77,6 +77,9 @@ from __future__ import annotations
 
 import struct
 
+import numpy as np
+
+from .evaluate import evaluate
 from .tree import ARITY, VARIABLES, Expr, Node
 
 __all__ = ["derivative", "gradient", "MAX_DERIVATIVE_NODES"]
@@ -150,10 +153,6 @@ class _Ropes:
 
 def _fold_constant(expr: Expr, index: int) -> float:
     """Value of a variable-free subtree under the protected semantics."""
-    import numpy as np
-
-    from .evaluate import evaluate  # local: keeps ga.derivative importable on its own
-
     sub = expr.subtree(index)
     zero = np.zeros(1)
     return float(evaluate(sub, zero, zero, zero)[0])

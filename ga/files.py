@@ -101,6 +101,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
+from .atomic import atomic_write_text
 from .description import BreedOp, parse_breed_op
 from .errors import FormatError
 from .postfix import PostfixParser, to_postfix
@@ -866,8 +867,6 @@ def write_equation_file(
         equations, grid=grid, layout=layout, domain=domain, domains=domains, comments=comments,
         constant_base=constant_base,
     )
-    from .atomic import atomic_write_text
-
     atomic_write_text(path, text)
 
 
@@ -900,6 +899,4 @@ def write_breeder_file(
         equations, description, domain=domain, domains=domains, comments=comments,
         constant_base=constant_base,
     )
-    from .atomic import atomic_write_text
-
     atomic_write_text(path, text)

@@ -60,6 +60,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from .evaluate import evaluate
 from .tree import ARITY, VARIABLES, Expr, Node, const
 
 __all__ = [
@@ -489,8 +490,6 @@ def field_scale(
     float
         A finite positive number; 1.0 when the median is 0 or not finite.
     """
-    from .evaluate import evaluate  # lazy: evaluate is the foundation's module
-
     x, y, z = sample_grid(domain, samples)
     values = np.abs(evaluate(expr, x, y, z) - float(iso))
     scale = float(np.median(values))
@@ -524,8 +523,6 @@ def field_orientation(
     int
         ``+1`` or ``-1`` (``+1`` when the faces are evenly split, e.g. for a plane).
     """
-    from .evaluate import evaluate
-
     x, y, z = sample_grid(domain, samples)
     on_face = np.zeros(x.shape, dtype=bool)
     for v, (lo, hi) in zip((x, y, z), domain):

@@ -22,7 +22,21 @@ from typing import Sequence
 
 import numpy as np
 
-from .operators import DEFAULT_LIMITS, Limits, MUTABLE_OPERATORS, check_rng, sample_grid
+from . import files, library
+from .evaluate import evaluate
+from .operators import (
+    DEFAULT_LIMITS,
+    MUTABLE_OPERATORS,
+    Limits,
+    blend,
+    check_rng,
+    crossover,
+    field_orientation,
+    field_scale,
+    mutate,
+    sample_grid,
+    static_limit,
+)
 from .tree import VARIABLES, Expr, Node
 
 __all__ = [
@@ -177,8 +191,6 @@ def crosses_level(
         Grid points per axis (12 avoids sampling exactly the planes x = 0, y = 0, z = 0 of a
         symmetric box, where degenerate surfaces such as ``x·x = 0`` would only touch τ).
     """
-    from .evaluate import evaluate
-
     values = evaluate(expr, *sample_grid(domain, samples))
     return bool(np.any(values <= iso) and np.any(values > iso))
 
@@ -253,8 +265,6 @@ def enveloped(
         Weight of the random part relative to the ellipsoid (0: the ellipsoid itself).
     iso : float, default: 0.0
     """
-    from .operators import field_scale
-
     q = None
     for name, (lo, hi) in zip(VARIABLES, domain):
         centre, radius = (float(lo) + float(hi)) / 2, 0.6 * (float(hi) - float(lo)) / 2
@@ -333,9 +343,6 @@ def library_population(
     limits : Limits
         Bloat control for the variations.
     """
-    from . import library
-    from .operators import blend, crossover, field_orientation, field_scale, mutate, static_limit
-
     check_rng(rng)
     names = list(library.names()) if names is None else list(names)
     if not names:
@@ -368,6 +375,4 @@ def library_population(
 
 def population_from_file(path) -> list[Expr]:
     """The equations of an equation-renderer or genetic-breeder file, in file order."""
-    from . import files
-
     return list(files.read_file(path).equations)

@@ -33,6 +33,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .description import BreedOp
 from .operators import check_rng
 
 __all__ = ["RankingParams", "describe_ranking", "parent_counts"]
@@ -129,8 +130,6 @@ def describe_ranking(
     >>> parent_counts(lines, [7, 3, 12])
     [8, 3, 2]
     """
-    from .description import BreedOp
-
     params = RankingParams() if params is None else params
     if rng is None:
         raise TypeError("describe_ranking needs rng, a numpy.random.Generator")

@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 
+from .evaluate import evaluate
 from .tree import Expr, Node
 
 __all__ = ["simplify", "identity_rules"]
@@ -48,8 +49,6 @@ _PROBES = np.array([0.0, -0.0, 1e-300, -1e-300, 1e-8, -1e-8, 0.5, -0.5, 1.0, -1.
 
 
 def _evaluate(expr: Expr, x: np.ndarray) -> np.ndarray:
-    from .evaluate import evaluate  # lazy: the foundation's module
-
     zeros = np.zeros_like(x)
     return np.asarray(evaluate(expr, x, zeros, zeros), dtype=float)
 
