@@ -91,6 +91,9 @@ class Domain(tuple):
     def __new__(cls, box) -> "Domain":
         if type(box) is cls:
             return box
+        if not isinstance(box, (str, bytes, np.ndarray)) and not hasattr(box, "__len__") and hasattr(box, "__iter__"):
+            # A generator: what dataclasses.asdict and copy hand a tuple subclass to rebuild it.
+            box = [tuple(pair) if hasattr(pair, "__iter__") else pair for pair in box]
         try:
             flat = np.asarray(box, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError):

@@ -60,6 +60,21 @@ def test_domain_is_immutable_hashable_and_pickles_to_itself():
     assert repr(d) == "Domain(((-1.0, 2.0), (0.0, 4.0), (-3.0, -1.0)))"
 
 
+def test_domain_survives_dataclasses_asdict_and_deepcopy():
+    import copy
+    import dataclasses
+
+    @dataclasses.dataclass
+    class Holder:
+        domain: Domain
+
+    d = Domain(((-1, 2), (0, 4), (-3, -1)))
+    assert dataclasses.asdict(Holder(d))["domain"] == d  # rebuilds it from a generator
+    assert type(dataclasses.astuple(Holder(d))[0]) is Domain
+    assert copy.deepcopy(d) == d and type(copy.deepcopy(d)) is Domain
+    assert Domain(iter([(-1, 2), (0, 4), (-3, -1)])) == d
+
+
 def test_domain_spacing_and_axes_are_those_of_a_grid_with_samples_on_the_faces():
     d = Domain(((-1, 2), (0, 4), (-3, -1)))
     assert d.spacing((4, 5, 3)) == (1.0, 1.0, 1.0)

@@ -45,6 +45,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+import dsr
+
 __all__ = [
     "Method",
     "SurfaceCase",
@@ -176,7 +178,6 @@ def surface_case(name: str) -> SurfaceCase:
 
 def _prepare(case: SurfaceCase, size: int, scene) -> None:
     """Camera framed on the surface (transverse cells of a 60³ grid) and the ground truth."""
-    import dsr
     from ga.evaluate import compile_expr
 
     from workbench.studies.analytic import render_analytic
@@ -189,8 +190,6 @@ def _prepare(case: SurfaceCase, size: int, scene) -> None:
 
 
 def _call(method: Method, case: SurfaceCase, volume, scene):
-    import dsr
-
     if method.kind == "dsr":
         return dsr.render(volume, case.camera, scene, iso=case.iso, method=method.param)
     if method.kind == "vtk-contour":
@@ -297,7 +296,6 @@ _VOLUMES_KEPT = 2
 
 
 def _volume_of(case: SurfaceCase, n: int):
-    import dsr
     from ga.evaluate import compile_expr
 
     key = (case.name, int(n))

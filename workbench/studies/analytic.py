@@ -58,6 +58,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+import dsr
+
 __all__ = ["AnalyticResult", "render_analytic", "render_expr", "first_roots", "clip_rays", "METHODS"]
 
 #: Methods :func:`render_expr` accepts: the two DSR modes and this module's renderer.
@@ -560,8 +562,6 @@ def render_expr(
     -------
     dsr.RenderResult or AnalyticResult
     """
-    import dsr
-
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     domain = dsr.DEFAULT_DOMAIN if domain is None else domain
