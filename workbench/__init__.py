@@ -1,4 +1,29 @@
-"""The workbench: wires ``ga`` and ``dsr`` together, validates against VTK, GUI and CLI."""
+"""The workbench: wires ``ga`` and ``dsr`` together, validates against VTK, GUI and CLI.
+
+Layers
+------
+A sub-package imports only its own layer and the layers below it – never one above, also not
+inside a function (``tests/test_layering.py`` checks both, and that there are no import cycles)::
+
+    cli                   the ``workbench`` command: argparse, one-line errors, exit codes
+     |
+    evolve   studies      siblings, never importing each other: the breeding session and its
+     |          |         GUI / the accuracy study, analytic ground truth, atlas
+    vtk                   VTK and PyVista: bridge, renderers, volume files, validation, inspector
+     |
+    render                tasks, executors (threads or Dask), generations and contact sheets
+     |
+    imaging               images without VTK: PNG, text, metrics
+     |
+    errors                WorkbenchError, the one user-facing error
+     |
+    ga    dsr             expression trees (NumPy only) and the ray caster (NumPy + numba);
+                          they import neither each other nor VTK, PyVista or ``workbench``
+
+``render`` uses ``imaging`` (it encodes tiles as PNG and draws the sheets' text), not the other
+way round.  ``cli`` is the only layer that knows argparse; its command modules import heavy
+modules (VTK, PyVista, numba) inside ``run``, so that ``workbench --help`` stays fast.
+"""
 
 import os as _os
 
