@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import secrets
 from typing import Iterator
 
 __all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text"]
@@ -80,7 +79,7 @@ def _create_temporary(path: str, directory: str) -> tuple[int, str]:
     """
     base = os.path.basename(path)
     for _ in range(_ATTEMPTS):
-        tmp = os.path.join(directory, f".{secrets.token_hex(6)}.tmp-{base}")
+        tmp = os.path.join(directory, f".{os.urandom(6).hex()}.tmp-{base}")
         try:
             return os.open(tmp, _CREATE, 0o666), tmp
         except FileExistsError:

@@ -91,8 +91,6 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from dsr import DEFAULT_DOMAIN, Domain
-
 __all__ = [
     "ENV_SCHEDULER",
     "Executor",
@@ -137,8 +135,8 @@ class RenderSettings:
         Image size in pixels (an int means a square).
     grid : int or (nx, ny, nz), default: 40
         Voxelisation grid for equations (ignored for volumes).
-    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax)), default: dsr.DEFAULT_DOMAIN
-        World box voxelised for equations.
+    domain : dsr.Domain or ((xmin, xmax), (ymin, ymax), (zmin, zmax)), default: dsr.DEFAULT_DOMAIN
+        World box voxelised for equations (``None``: the default); stored as a ``dsr.Domain``.
     iso : float, default: 0.0
         Iso-value τ of the surface.
     method : {"linear", "exact"}, default: "linear"
@@ -158,7 +156,7 @@ class RenderSettings:
 
     size: tuple[int, int] = (200, 200)
     grid: tuple[int, int, int] = (40, 40, 40)
-    domain: tuple = DEFAULT_DOMAIN
+    domain: tuple | None = None
     iso: float = 0.0
     method: str = "linear"
     samples: int = 1
@@ -178,7 +176,10 @@ class RenderSettings:
         if len(grid) != 3 or min(int(g) for g in grid) < 2:
             raise ValueError(f"grid must be three integers >= 2, got {self.grid!r}")
         set_(self, "grid", tuple(int(g) for g in grid))
-        set_(self, "domain", Domain(self.domain))
+        # dsr is imported here, not at the top: `workbench --help` imports this module.
+        from dsr import DEFAULT_DOMAIN, Domain
+
+        set_(self, "domain", DEFAULT_DOMAIN if self.domain is None else Domain(self.domain))
         if self.method not in ("linear", "exact"):
             raise ValueError(f"method must be 'linear' or 'exact', got {self.method!r}")
         if int(self.samples) != self.samples or int(self.samples) < 1:
@@ -233,6 +234,8 @@ class EquationTask:
             object.__setattr__(self, "constants", tuple(float(v) for v in consts))
         object.__setattr__(self, "postfix", str(self.postfix))
         if self.domain is not None:
+            from dsr import Domain
+
             object.__setattr__(self, "domain", Domain(self.domain))
 
     @classmethod
