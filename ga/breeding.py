@@ -27,12 +27,14 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from .description import parse_breed_op
 from .operators import (
+    crossover_points,
     DEFAULT_LIMITS,
     Limits,
-    _check_rng,
-    _crossover,
-    _mutate,
+    check_rng,
+    crossover_traced,
+    mutate_traced,
     blend,
     field_orientation,
     field_scale,
@@ -106,8 +108,6 @@ class Child:
 
 def _as_op(item) -> tuple[str, tuple[int, ...], float | None, str]:
     if isinstance(item, str):
-        from .description import parse_breed_op
-
         item = parse_breed_op(item)
     op, parents, weight = item.op, tuple(int(p) for p in item.parents), item.weight
     if op not in _ARITY:
@@ -186,7 +186,7 @@ def breed(
     c1,2 at node 9,2 | x*x + y*y + x*y - a1
     b1,2,0.25 | a1*(x*x + y*y + z*z - a2) + a3*(x*y - z)
     """
-    _check_rng(rng)
+    check_rng(rng)
     equations = list(equations)
     for k, e in enumerate(equations, 1):
         if not isinstance(e, Expr):
@@ -211,10 +211,10 @@ def breed(
         if op == "k":
             child = Child(trees[0].renamed_constants(), Lineage("k", parents, note="kept"))
         elif op == "m":
-            tree, node, change = _mutate(trees[0], rng, None, spread, constants)
+            tree, node, change = mutate_traced(trees[0], rng, None, spread, constants)
             child = Child(tree, Lineage("m", parents, (node,), note=change))
         elif op == "c":
-            first, _, points = _crossover(trees[0], trees[1], rng)
+            first, _, points = crossover_traced(trees[0], trees[1], rng)
             if points is None:
                 which = 1 if not _has_point(trees[0]) else 2
                 child = Child(first.renamed_constants(), Lineage(
@@ -235,8 +235,6 @@ def breed(
 
 
 def _has_point(expr: Expr) -> bool:
-    from .operators import crossover_points
-
     return bool(crossover_points(expr))
 
 

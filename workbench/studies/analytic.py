@@ -58,6 +58,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+import dsr
+
 __all__ = ["AnalyticResult", "render_analytic", "render_expr", "first_roots", "clip_rays", "METHODS"]
 
 #: Methods :func:`render_expr` accepts: the two DSR modes and this module's renderer.
@@ -110,10 +112,7 @@ def _compiled(expr):
 
 
 def _domain_box(domain) -> np.ndarray:
-    box = np.asarray(domain, dtype=float).reshape(3, 2)
-    if not np.all(np.isfinite(box)) or not np.all(box[:, 1] > box[:, 0]):
-        raise ValueError(f"domain must be finite with min < max on every axis, got {box.tolist()}")
-    return box
+    return np.array(dsr.Domain(domain), dtype=float)  # (3, 2), validated by dsr
 
 
 def clip_rays(origins: np.ndarray, directions: np.ndarray, box) -> tuple[np.ndarray, np.ndarray]:
@@ -563,8 +562,6 @@ def render_expr(
     -------
     dsr.RenderResult or AnalyticResult
     """
-    import dsr
-
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     domain = dsr.DEFAULT_DOMAIN if domain is None else domain
