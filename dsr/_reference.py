@@ -112,11 +112,15 @@ def _on_facets(point: np.ndarray, planes: dict, cell) -> np.ndarray:
     return local
 
 
-def cast_reference(values: np.ndarray, o, d, iso: float, exact: bool, tlimit: float = np.inf):
-    """First hit of the index-space ray ``o + t d``: ``(t, cell)`` or ``(inf, None)``."""
+def cast_reference(values: np.ndarray, o, d, iso: float, exact: bool, tlimit: float = np.inf,
+                   cell_mask=None):
+    """First hit of the index-space ray ``o + t d``: ``(t, cell)`` or ``(inf, None)``; cells
+    flagged in ``cell_mask`` are passed through."""
     o = np.asarray(o, dtype=np.float64)
     d = np.asarray(d, dtype=np.float64)
     for ta, tb, (i, j, k), planes_a, planes_b in _segments(values.shape, o, d, tlimit):
+        if cell_mask is not None and cell_mask[i, j, k]:
+            continue
         corners = np.asarray(values[i : i + 2, j : j + 2, k : k + 2], dtype=np.float64)
         if np.isnan(corners).any():
             continue
@@ -185,7 +189,7 @@ def _shade(normal, view, point, scene: Scene, forward, shadow, bias):
 
 
 def render_reference(volume: Volume, camera: Camera, scene: Scene | None = None, *,
-                     iso: float = 0.0, method: str = "linear"):
+                     iso: float = 0.0, method: str = "linear", cell_mask=None):
     """Reference render with all outputs: ``dict(rgba, depth, normals, hit_mask)``.
 
     Uses the same sample positions as :func:`dsr.render` (``Scene.sample_offsets``, plus a
@@ -211,7 +215,7 @@ def render_reference(volume: Volume, camera: Camera, scene: Scene | None = None,
         return (p - origin) / spacing
 
     def shadow(p, L, dist):
-        t, _ = cast_reference(values, to_index(p), L / spacing, iso, exact, dist)
+        t, _ = cast_reference(values, to_index(p), L / spacing, iso, exact, dist, cell_mask)
         return t < np.inf
 
     rgba = np.zeros((H, W, 4))
@@ -231,7 +235,7 @@ def render_reference(volume: Volume, camera: Camera, scene: Scene | None = None,
                     o = eye
                     d = forward + u * half_right + v * half_up
                     d = d / np.linalg.norm(d)
-                t, cell = cast_reference(values, to_index(o), d / spacing, iso, exact)
+                t, cell = cast_reference(values, to_index(o), d / spacing, iso, exact, cell_mask=cell_mask)
                 if cell is None:
                     acc += wgt * bg
                     continue

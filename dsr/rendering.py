@@ -194,6 +194,29 @@ def _acceleration(values: np.ndarray, iso: float, block: int, minmax=None):
     return masks, box
 
 
+def _check_cell_mask(cell_mask, shape) -> np.ndarray:
+    mask = np.asarray(cell_mask)
+    cells = tuple(n - 1 for n in shape)
+    if mask.dtype != bool or mask.shape != cells:
+        raise ValueError(f"cell_mask must be a bool array of shape {cells} (one per cell), "
+                         f"got {mask.dtype} {mask.shape}")
+    return mask
+
+
+def _masked_occupancy(cand: np.ndarray, cell_mask: np.ndarray) -> np.ndarray:
+    """The occupancy masks with the bits of the flagged cells cleared (a new array: the cached
+    masks of the volume are shared by renders without a mask)."""
+    i, j, k = np.nonzero(cell_mask)
+    if i.size == 0:
+        return cand
+    shift = BLOCK_SIZE.bit_length() - 1
+    low = BLOCK_SIZE - 1
+    bits = (i & low) | ((j & low) << shift) | ((k & low) << (2 * shift))
+    clear = np.zeros(cand.shape, dtype=np.int64, order="F")
+    np.bitwise_or.at(clear, (i >> shift, j >> shift, k >> shift), np.left_shift(np.int64(1), bits.astype(np.int64)))
+    return np.asfortranarray(cand & ~clear)
+
+
 def _transverse_box(volume: Volume, iso: float):
     """The (cached) exact voxel-coordinate box of the transverse cells of ``volume``, or None."""
     values = np.asfortranarray(volume.values)
@@ -226,6 +249,7 @@ def render(
     outputs=None,
     threads: int | None = None,
     rows: tuple[int, int] | None = None,
+    cell_mask: np.ndarray | None = None,
 ) -> RenderResult:
     """Direct Surface Rendering of the iso-surface ``f = iso`` of a volume (Jones, section 2).
 
@@ -326,6 +350,10 @@ def render(
         arrays then hold just that band, with exactly the pixels (and jitter pattern) of those
         rows of the whole render – so bands rendered anywhere stitch into the whole image, for
         any camera, perspective included.  Counters count the band's rays only.
+    cell_mask : ndarray of bool, shape (nx - 1, ny - 1, nz - 1), optional
+        Cells (same axis order as the volume) that are never hit, by either method, primary or
+        shadow rays: e.g. the pole cells of a voxelised tree (``ga.poles.pole_mask``), where a
+        sign change is a jump through infinity rather than a surface.  Rays pass through them.
 
     Returns
     -------
@@ -381,6 +409,9 @@ def render(
     from . import _kernels  # numba only now, never at `import dsr`
 
     cand, box = _volume_acceleration(volume, values, iso, BLOCK_SIZE)
+    if cell_mask is not None:
+        cand = _masked_occupancy(cand, _check_cell_mask(cell_mask, volume.shape))
+        box = _kernels.cell_box(cand, BLOCK_SIZE)
 
     band = stop - first
     depth = np.empty((band, W), dtype=np.float32)

@@ -49,10 +49,11 @@ def sphere_volume(n: int = 60, radius: float = 20.0, dtype=np.float32) -> dsr.Vo
 
 
 def assert_matches_reference(volume, camera, scene=None, *, iso=0.0, method="linear",
-                             rgba_tol=1, depth_tol=1e-5):
+                             rgba_tol=1, depth_tol=1e-5, cell_mask=None):
     """Kernel and NumPy reference agree on every output; returns the kernel's result."""
-    got = dsr.render(volume, camera, scene, iso=iso, method=method)
-    ref = render_reference(volume, camera, scene, iso=iso, method=method)
+    kwargs = {} if cell_mask is None else {"cell_mask": cell_mask}
+    got = dsr.render(volume, camera, scene, iso=iso, method=method, **kwargs)
+    ref = render_reference(volume, camera, scene, iso=iso, method=method, **kwargs)
     np.testing.assert_array_equal(got.hit_mask, ref["hit_mask"])
     np.testing.assert_array_equal(np.isnan(got.depth), ~ref["hit_mask"])
     scale = max(1.0, float(np.nanmax(np.abs(ref["depth"]), initial=1.0)))
