@@ -119,3 +119,9 @@ __all__ += [
 from .derivative import derivative, gradient  # noqa: E402
 
 __all__ += ["derivative", "gradient"]
+
+# ga.poles (where a sign change of f is a pole or jump, not a surface).  Import the module's
+# other names as ``from ga.poles import denominators``.
+from .poles import pole_mask  # noqa: E402
+
+__all__ += ["pole_mask"]

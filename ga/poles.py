@@ -1,0 +1,426 @@
+"""Poles and discontinuities: where a sign change of f − τ is *not* a surface.
+
+With protected division (:mod:`ga.evaluate`, rule 2) ``1/x`` changes sign across ``x = 0``
+without ever equalling 0, and a voxel method that looks for sign changes draws a sheet there.
+This module decides, on the tree, which cells of a voxel grid hold such a jump rather than a
+crossing, so that every renderer can leave them out.
+
+The rule
+--------
+A **denominator** of a tree is
+
+* the right operand of a ``/`` node, and
+* the base of a ``^`` node whose exponent may be negative (a constant exponent ``< 0`` after
+  evaluation, or any exponent with a variable in it),
+
+provided the subtree holds a variable (a constant denominator cannot change sign in space).
+A denominator ``D`` *changes sign or vanishes* on a grid edge when its two end points are in
+different classes of ``P`` (``D >= eps``), ``N`` (``D <= -eps``) and ``Z`` (``|D| < eps``, the
+band where the evaluator substitutes ``±eps``), or an end point is in ``Z``;
+``eps = DIVISION_EPSILON``.
+
+A grid **edge** (two neighbouring grid points, NaN-free) is a *crossing edge* when f − τ is
+``> 0`` at one end and ``<= 0`` at the other (the side test of the renderers).  A crossing edge
+on which some denominator changes sign or vanishes is **tested** (with the first such
+denominator ``D``): ``D``'s zero on the edge is bracketed, ``[s_lo, s_hi]``, by ``steps``
+(default 6) iterations of Illinois regula falsi on ``D`` (an end in the guard band is the zero
+itself, bracketed by ``2**-20`` of the edge next to it), and f is evaluated at the bracket's
+ends.  The edge is a **pole edge** when the sign change of f − τ sits at ``D``'s zero and
+``|f − τ|`` does not shrink towards it on either side::
+
+    side(g(s_lo)) = side(g(a)),  side(g(s_hi)) = side(g(b)),
+    |g(s_lo)| >= |g(a)| / 2,     |g(s_hi)| >= |g(b)| / 2
+
+(``g = f − τ``; ``a``, ``b`` the edge's ends, ``s_lo`` on ``a``'s side).  Near a continuous
+crossing ``|g|`` shrinks towards 0; at a pole it grows without bound on both sides; at a jump
+(``0/0`` protected to 0 where the limit is 1, a guarded ``±1/eps`` step) it stays.  Every other
+crossing edge is a **root edge** – including every edge where the evidence is missing or
+doubtful (NaN, a bracket that does not straddle the jump).  An edge with both ends in the guard
+band (a denominator zero along a grid line) has no zero of ``D`` to bracket: there the sign
+change of f itself is bisected ``2 * steps`` times, with the same shrink test.
+
+A **cell** (the unit cube of 8 grid points, axis order of the volume) is a **pole cell** when at
+least one of its 12 edges is a pole edge and none is a root edge: every sign change of f − τ
+among its corners is explained by a pole or jump.  A cell with both keeps its surface (a true
+root is never dropped to remove a pole).
+
+What follows from the rule
+--------------------------
+* ``1/x − y``: the cells across ``x = 0`` are pole cells, the hyperbola's branches are not.
+* ``1/((x − 3)(y + z))``, ``1/(x² + y² + z² − r²)``: every transverse cell is a pole cell; no
+  surface at all.
+* A removable singularity ``(x − 1)/(x − 1)`` with ``x = 1`` on a grid plane: the protected
+  value 0 there is a jump from the limit 1; the cells on both sides are pole cells.
+  ``(x − 1)²/(x − 1)`` has a true root at ``x = 1``: ``|g|`` shrinks, the cells stay.
+* Even poles (``1/x²``) do not change sign and give no crossing edge: nothing to drop.
+* Known limits: a root and a pole both strictly inside one cell along one edge give no sign
+  change between the voxels and are invisible to every voxel method anyway; a cell that holds a
+  true root *and* a pole keeps both (a few cells along the line where a root surface meets a
+  pole surface).
+
+Cost
+----
+A tree without a denominator returns ``None`` at once (a walk over its nodes, nothing on the
+grid; the ``counters`` prove it).  Otherwise the work is the denominators at the ends of the
+crossing edges (the surface's edges, not the grid), ``steps`` evaluations of the denominator and
+two of f at the tested edges (the pole sheets only), and a few boolean passes over the grid.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .evaluate import DIVISION_EPSILON, compile_expr, evaluate
+from .tree import ARITY, Expr
+
+__all__ = ["DEFAULT_STEPS", "COUNTER_KEYS", "denominators", "has_denominators", "pole_mask"]
+
+#: Illinois iterations locating a denominator's zero on a tested edge.
+DEFAULT_STEPS = 6
+#: Keys of the ``counters`` dict :func:`pole_mask` fills.
+COUNTER_KEYS = ("calls", "skipped", "denominators", "crossing_edges", "tested_edges", "pole_edges",
+                "pole_cells", "points_evaluated")
+
+
+def denominators(expr: Expr) -> tuple[Expr, ...]:
+    """The distinct denominators of ``expr`` that hold a variable (see the module's rule).
+
+    Parameters
+    ----------
+    expr : Expr
+
+    Returns
+    -------
+    tuple of Expr
+        In postfix order of first occurrence; empty for a tree without ``/`` and without ``^``
+        of a possibly negative exponent.
+    """
+    if not isinstance(expr, Expr):
+        raise TypeError(f"expected a ga.Expr, not {type(expr).__name__}")
+    nodes = expr.nodes
+    # The cheap test first: a tree without / and ^ pays one pass over its node kinds.
+    if not any(node.kind in ("/", "^") for node in nodes):
+        return ()
+    starts = expr.starts
+    # has_var[i]: the subtree rooted at i holds a variable (postfix: children come first).
+    has_var = [False] * len(nodes)
+    stack: list[bool] = []
+    for i, node in enumerate(nodes):
+        arity = ARITY[node.kind]
+        if arity == 0:
+            flag = node.kind == "var"
+        elif arity == 1:
+            flag = stack.pop()
+        else:
+            b = stack.pop()
+            a = stack.pop()
+            flag = a or b
+        has_var[i] = flag
+        stack.append(flag)
+    found: list[Expr] = []
+    seen = set()
+    for i, node in enumerate(nodes):
+        if node.kind not in ("/", "^"):
+            continue
+        right = i - 1
+        left = starts[right] - 1
+        if node.kind == "/":
+            den = right
+        else:
+            if not has_var[right]:
+                c = float(evaluate(Expr(nodes[starts[right] : right + 1]), 0.0, 0.0, 0.0))
+                if not c < 0:  # NaN or >= 0: no pole at a zero base
+                    continue
+            den = left
+        if not has_var[den]:
+            continue
+        sub = nodes[starts[den] : den + 1]
+        if sub not in seen:
+            seen.add(sub)
+            found.append(Expr(sub))
+    return tuple(found)
+
+
+def has_denominators(expr: Expr) -> bool:
+    """Whether :func:`pole_mask` has anything to do for ``expr``."""
+    return bool(denominators(expr))
+
+
+def _classes(d: np.ndarray) -> np.ndarray:
+    """P = 1, N = -1, Z = 0 (``|D| < eps``); NaN gives 2 (no information)."""
+    with np.errstate(invalid="ignore"):
+        cls = np.where(np.abs(d) < DIVISION_EPSILON, 0, np.where(d > 0, 1, -1)).astype(np.int8)
+    cls[np.isnan(d)] = 2
+    return cls
+
+
+def _is_pole(g_a, g_b, g_lo, g_hi) -> np.ndarray:
+    # NaN anywhere makes the comparison False: such an edge stays a root edge (never drop a
+    # surface on doubtful evidence).
+    with np.errstate(invalid="ignore"):
+        return (np.abs(g_lo) >= 0.5 * np.abs(g_a)) & (np.abs(g_hi) >= 0.5 * np.abs(g_b))
+
+
+def _bisect_f(fn, start, end, g_a, g_b, iso, steps, counters):
+    """f − τ at the ends of the bracket of its sign change after ``steps`` bisections of the
+    segments ``start + s (end - start)``; ``(g_lo, g_hi)``, ``lo`` on ``start``'s side."""
+    s_lo = np.zeros(start.shape[0])
+    s_hi = np.ones(start.shape[0])
+    g_lo, g_hi = g_a.copy(), g_b.copy()
+    side_a = g_a > 0
+    for _ in range(steps):
+        m = 0.5 * (s_lo + s_hi)
+        p = start + m[:, None] * (end - start)
+        with np.errstate(all="ignore"):
+            gm = np.broadcast_to(np.asarray(fn(p[:, 0], p[:, 1], p[:, 2]), dtype=np.float64), m.shape) - iso
+        counters["points_evaluated"] += m.size
+        same = (gm > 0) == side_a  # NaN counts as "<= τ", the renderers' side
+        s_lo, g_lo = np.where(same, m, s_lo), np.where(same, gm, g_lo)
+        s_hi, g_hi = np.where(same, s_hi, m), np.where(same, g_hi, gm)
+    return g_lo, g_hi
+
+
+def _locate(den_fns, which, start, end, d_ends, steps, counters):
+    """Bracket each edge's denominator zero: ``(s_lo, s_hi)`` in [0, 1], ``s_lo`` on ``start``'s side.
+
+    Illinois regula falsi on the denominator ``den_fns[which]`` along the edge, ``steps``
+    iterations (every third a bisection, so a bracket always shrinks); an end in the guard band
+    ``|D| < eps`` (or a zero met exactly) is the zero itself, bracketed by ``±2**-20`` of the edge.
+    """
+    n = start.shape[0]
+    s_lo = np.zeros(n)
+    s_hi = np.ones(n)
+    d_lo = d_ends[:, 0].copy()
+    d_hi = d_ends[:, 1].copy()
+    tiny = 2.0**-20
+    z_lo = np.abs(d_lo) < DIVISION_EPSILON
+    z_hi = np.abs(d_hi) < DIVISION_EPSILON
+    # A zero at an end: the bracket is the sliver next to it (both ends in the band: the whole
+    # edge, whose test then fails the side check unless f jumps right there).
+    done = z_lo | z_hi
+    s_hi = np.where(z_lo & ~z_hi, tiny, s_hi)
+    s_lo = np.where(z_hi & ~z_lo, 1.0 - tiny, s_lo)
+    open_ = ~done
+    delta = end - start
+    for it in range(steps):
+        rows = np.nonzero(open_)[0]
+        if not rows.size:
+            break
+        a, b, fa, fb = s_lo[rows], s_hi[rows], d_lo[rows], d_hi[rows]
+        with np.errstate(all="ignore"):
+            m = a - fa * (b - a) / (fb - fa)
+        bisect = ~np.isfinite(m) | (m <= a) | (m >= b) | (it % 3 == 2)
+        m = np.where(bisect, 0.5 * (a + b), m)
+        p = start[rows] + m[:, None] * delta[rows]
+        dm = np.empty(rows.size)
+        for k in np.unique(which[rows]):
+            sel = which[rows] == k
+            with np.errstate(all="ignore"):
+                dm[sel] = np.asarray(den_fns[k](p[sel, 0], p[sel, 1], p[sel, 2]), dtype=np.float64)
+        counters["points_evaluated"] += rows.size
+        zero = np.abs(dm) < DIVISION_EPSILON
+        same = (np.signbit(dm) == np.signbit(fa)) & ~zero
+        # Illinois: halve the retained end's value when the same end moves twice.
+        new_lo = np.where(same, m, np.where(zero, np.maximum(a, m - tiny), a))
+        new_hi = np.where(same, b, np.where(zero, np.minimum(b, m + tiny), m))
+        d_lo[rows] = np.where(same, dm, np.where(zero, fa, fa * 0.5))
+        d_hi[rows] = np.where(same, fb * 0.5, np.where(zero, fb, dm))
+        s_lo[rows], s_hi[rows] = new_lo, new_hi
+        finished = zero | ~np.isfinite(dm)
+        open_[rows[finished]] = False
+    return s_lo, s_hi
+
+
+def _check_grid(domain, shape):
+    if np.isscalar(shape):
+        shape = (int(shape),) * 3
+    shape = tuple(int(n) for n in shape)
+    if len(shape) != 3 or min(shape) < 2:
+        raise ValueError(f"grid shape must be three integers >= 2, got {shape}")
+    box = np.asarray(domain, dtype=np.float64)
+    if box.shape != (3, 2) or not np.all(np.isfinite(box)) or not np.all(box[:, 1] > box[:, 0]):
+        raise ValueError(f"domain must be three finite (min, max) ranges with min < max, got {domain!r}")
+    return shape, box
+
+
+def pole_mask(
+    expr: Expr,
+    domain,
+    shape,
+    *,
+    values=None,
+    iso: float = 0.0,
+    steps: int = DEFAULT_STEPS,
+    counters: dict | None = None,
+) -> np.ndarray | None:
+    """Per-cell pole mask of ``expr`` sampled on a grid (see the module's rule).
+
+    Parameters
+    ----------
+    expr : Expr
+        The tree the grid samples.
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+        World box whose corners are the first and last samples (as ``dsr.voxelise``).
+    shape : int or (nx, ny, nz)
+        Samples per axis.
+    values : ndarray, shape (nx, ny, nz), optional
+        The samples the renderer will use (float32 or float64, e.g. ``volume.values``), so that
+        the side test is exactly the renderer's.  Evaluated from ``expr`` when not given.
+    iso : float, default: 0.0
+        τ.
+    steps : int, default: DEFAULT_STEPS
+        Iterations locating a denominator's zero on a tested edge.
+    counters : dict, optional
+        Incremented in place (keys :data:`COUNTER_KEYS`): ``calls``, ``skipped`` (trees without
+        a denominator), ``denominators``, ``crossing_edges``, ``tested_edges``, ``pole_edges``,
+        ``pole_cells``, ``points_evaluated`` (point evaluations of f or a denominator).
+
+    Returns
+    -------
+    ndarray of bool, shape (nx - 1, ny - 1, nz - 1), or None
+        True for pole cells (renderers must not hit there).  ``None`` – before anything is
+        allocated – when the tree has no denominator.
+    """
+    tally = {key: 0 for key in COUNTER_KEYS}
+    try:
+        return _pole_mask(expr, domain, shape, values, float(iso), int(steps), tally)
+    finally:
+        if counters is not None:
+            for key, v in tally.items():
+                counters[key] = counters.get(key, 0) + v
+
+
+def _pole_mask(expr, domain, shape, values, iso, steps, counters):
+    counters["calls"] += 1
+    if not math.isfinite(iso):
+        raise ValueError(f"iso must be finite, got {iso}")
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+    dens = denominators(expr)
+    if not dens:
+        counters["skipped"] += 1
+        return None
+    counters["denominators"] += len(dens)
+    shape, box = _check_grid(domain, shape)
+    axes = [np.linspace(lo, hi, n) for (lo, hi), n in zip(box, shape)]
+    fn = compile_expr(expr)
+    if values is None:
+        values = np.broadcast_to(fn(axes[0][:, None, None], axes[1][None, :, None], axes[2][None, None, :]), shape)
+        counters["points_evaluated"] += math.prod(shape)
+    values = np.asarray(values)
+    if values.shape != shape:
+        raise ValueError(f"values have shape {values.shape}, the grid is {shape}")
+    with np.errstate(invalid="ignore"):
+        g = values.astype(np.float64) - iso
+    nan = np.isnan(g)
+    any_nan = bool(nan.any())
+    above = g > 0
+    mask = np.zeros(tuple(n - 1 for n in shape), dtype=bool)
+    den_fns = [compile_expr(d) for d in dens]
+    # The crossing edges of the three axes, as one list: (axis, i, j, k) of the edge's first end.
+    crossing = []
+    starts, ends, edge_axis, edge_idx = [], [], [], []
+    for axis in range(3):
+        lo = [slice(None)] * 3
+        hi = [slice(None)] * 3
+        lo[axis] = slice(None, -1)
+        hi[axis] = slice(1, None)
+        c = above[tuple(lo)] != above[tuple(hi)]
+        if any_nan:
+            c &= ~(nan[tuple(lo)] | nan[tuple(hi)])
+        crossing.append(c)
+        idx = np.nonzero(c)
+        if idx[0].size:
+            start = np.stack([axes[a][idx[a]] for a in range(3)], axis=1)
+            end = start.copy()
+            end[:, axis] = axes[axis][idx[axis] + 1]
+            starts.append(start)
+            ends.append(end)
+            edge_axis.append(np.full(idx[0].size, axis, dtype=np.int64))
+            edge_idx.append(np.stack(idx, axis=1))
+    if not starts:
+        return mask
+    start = np.concatenate(starts)
+    end = np.concatenate(ends)
+    e_axis = np.concatenate(edge_axis)
+    e_idx = np.concatenate(edge_idx)
+    n = start.shape[0]
+    counters["crossing_edges"] += n
+    # Which crossing edges does a denominator change sign on, or vanish at an end of?  The
+    # first such denominator of each edge is the one the test follows.
+    both = np.concatenate([start, end])
+    which = np.full(n, -1, dtype=np.int64)
+    d_ends = np.zeros((n, 2))
+    for k, den in enumerate(dens):
+        with np.errstate(all="ignore"):
+            d = np.asarray(den_fns[k](both[:, 0], both[:, 1], both[:, 2]), dtype=np.float64)
+        counters["points_evaluated"] += 2 * n
+        d = np.broadcast_to(d, (2 * n,))
+        cls = _classes(d)
+        c0, c1 = cls[:n], cls[n:]
+        hit = (which < 0) & (c0 != 2) & (c1 != 2) & ((c0 != c1) | (c0 == 0) | (c1 == 0))
+        which[hit] = k
+        d_ends[hit, 0] = d[:n][hit]
+        d_ends[hit, 1] = d[n:][hit]
+    t = np.nonzero(which >= 0)[0]
+    counters["tested_edges"] += t.size
+    if not t.size:
+        return mask
+    ia = e_idx[t]
+    ib = ia.copy()
+    ib[np.arange(t.size), e_axis[t]] += 1
+    g_a = g[ia[:, 0], ia[:, 1], ia[:, 2]]
+    g_b = g[ib[:, 0], ib[:, 1], ib[:, 2]]
+    s_lo, s_hi = _locate(den_fns, which[t], start[t], end[t], d_ends[t], steps, counters)
+    seg_a, seg_b = start[t], end[t]
+    s = np.concatenate([s_lo, s_hi])
+    p = np.concatenate([seg_a, seg_a]) + s[:, None] * np.concatenate([seg_b - seg_a, seg_b - seg_a])
+    with np.errstate(all="ignore"):
+        gs = np.broadcast_to(np.asarray(fn(p[:, 0], p[:, 1], p[:, 2]), dtype=np.float64), s.shape) - iso
+    counters["points_evaluated"] += s.size
+    g_lo, g_hi = gs[: t.size].copy(), gs[t.size :].copy()
+    # The sign change must sit at the denominator's zero: each bracket end on its corner's side.
+    sides = ((g_lo > 0) == (g_a > 0)) & ((g_hi > 0) == (g_b > 0))
+    # Both ends in the guard band (a denominator zero along a grid line): no zero of D to
+    # bracket, so bracket the sign change of f itself, by bisection.
+    zz = np.nonzero((np.abs(d_ends[t, 0]) < DIVISION_EPSILON) & (np.abs(d_ends[t, 1]) < DIVISION_EPSILON))[0]
+    if zz.size:
+        g_lo[zz], g_hi[zz] = _bisect_f(fn, seg_a[zz], seg_b[zz], g_a[zz], g_b[zz], iso, 2 * steps, counters)
+        sides[zz] = True  # bisection keeps one end on each side
+    is_pole = sides & _is_pole(g_a, g_b, g_lo, g_hi)
+    counters["pole_edges"] += int(is_pole.sum())
+    if not is_pole.any():
+        return mask
+    pole = [np.zeros(c.shape, dtype=bool) for c in crossing]
+    p_axis, p_idx = e_axis[t][is_pole], ia[is_pole]
+    for axis in range(3):
+        sel = p_idx[p_axis == axis]
+        pole[axis][sel[:, 0], sel[:, 1], sel[:, 2]] = True
+    # A pole cell touches a pole edge and no root edge (crossing, not pole): two ORs over the
+    # 12 edges of every cell, as whole-grid slices (cheaper than gathering candidates).
+    root = [c & ~q for c, q in zip(crossing, pole)]
+    mask = _cells_touching(pole)
+    mask &= ~_cells_touching(root)
+    counters["pole_cells"] += int(np.count_nonzero(mask))
+    return mask
+
+
+def _cells_touching(edges) -> np.ndarray:
+    """OR over the 12 edges of every cell; ``edges[a]`` holds the grid's edges along axis ``a``
+    (shape ``n`` less one along ``a``), indexed by their first end."""
+    out = None
+    for axis, e in enumerate(edges):
+        others = [a for a in range(3) if a != axis]
+        for d0 in (0, 1):
+            for d1 in (0, 1):
+                sl = [slice(None)] * 3
+                sl[others[0]] = slice(d0, e.shape[others[0]] - 1 + d0)
+                sl[others[1]] = slice(d1, e.shape[others[1]] - 1 + d1)
+                part = e[tuple(sl)]
+                if out is None:
+                    out = part.copy()
+                else:
+                    out |= part
+    return out

@@ -1,0 +1,213 @@
+"""ga.poles: the rule that tells a pole or jump of f from a crossing, on both sides.
+
+Truth comes from the functions themselves, not from the code's output: where the pole and the
+root sets of each test function lie is known in closed form.
+"""
+
+import numpy as np
+import pytest
+
+from ga import X, Y, Z, Expr, Node, const, parse_postfix
+from ga.evaluate import compile_expr
+from ga.poles import COUNTER_KEYS, denominators, has_denominators, pole_mask
+
+DOM = ((-10.0, 10.0),) * 3
+
+
+def c(v, name="a1"):
+    return const(name, v)
+
+
+def grid_values(expr, n, domain=DOM):
+    axes = [np.linspace(lo, hi, n) for lo, hi in domain]
+    v = compile_expr(expr)(axes[0][:, None, None], axes[1][None, :, None], axes[2][None, None, :])
+    return np.broadcast_to(v, (n, n, n)), axes
+
+
+def transverse(values, iso=0.0):
+    a = values > iso
+    n = tuple(s - 1 for s in a.shape)
+    count = np.zeros(n, int)
+    for di in (0, 1):
+        for dj in (0, 1):
+            for dk in (0, 1):
+                count += a[di : di + n[0], dj : dj + n[1], dk : dk + n[2]]
+    return (count > 0) & (count < 8)
+
+
+def cell_ranges(axes, axis):
+    """(lo, hi) world coordinates of the cells along ``axis``, broadcastable to the cell grid."""
+    ax = axes[axis]
+    shape = [1, 1, 1]
+    shape[axis] = -1
+    return ax[:-1].reshape(shape), ax[1:].reshape(shape)
+
+
+# -- denominators ------------------------------------------------------------------------------
+def test_denominators_of_division_and_negative_powers():
+    assert denominators(X * X + Y - c(3.0)) == ()
+    assert denominators(X / c(2.0)) == ()  # a constant denominator never changes sign
+    assert denominators(c(1.0) / X - Y) == (X,)
+    assert denominators(X / (Y + Z) + Z / (Y + Z)) == (Y + Z,)  # once
+    assert denominators((X - c(1.0)) ** c(-1.0, "a2")) == (X - c(1.0),)
+    assert denominators((X - c(1.0)) ** c(2.0, "a2")) == ()
+    assert denominators((X - c(1.0)) ** (c(1.0, "a2") - c(3.0, "a3"))) == (X - c(1.0),)  # folded: -2
+    assert denominators(X ** Y) == (X,)  # a variable exponent may be negative
+    assert not has_denominators(X * Y) and has_denominators(X / Y)
+
+
+def test_denominators_of_a_100000_node_chain_without_recursion():
+    nodes = list((c(1.0) / X).nodes)
+    for i in range(50_000):
+        nodes += [Node("var", "y"), Node("+" if i % 2 else "-")]
+    big = Expr(nodes)
+    assert big.size > 100_000
+    assert denominators(big) == (X,)
+
+
+# -- nothing to do: nothing paid -----------------------------------------------------------------
+def test_a_tree_without_denominators_pays_nothing():
+    counters = {}
+    assert pole_mask(X * X + Y * Y + Z * Z - c(25.0), DOM, 40, counters=counters) is None
+    assert counters["calls"] == 1 and counters["skipped"] == 1
+    assert counters["points_evaluated"] == 0 and counters["crossing_edges"] == 0
+    assert set(counters) == set(COUNTER_KEYS)
+    # ... even for a grid too large to allocate: it returns before looking at the grid.
+    assert pole_mask(X + Y, DOM, 100_000) is None
+
+
+# -- no pole kept ----------------------------------------------------------------------------
+@pytest.mark.parametrize("n", [40, 41])
+@pytest.mark.parametrize("name,expr", [
+    ("two crossing pole planes", c(1.0) / ((X - c(3.0, "a2")) * (Y + Z))),
+    ("a pole on a sphere", c(1.0) / (X * X + Y * Y + Z * Z - c(25.0, "a2"))),
+    ("a pole plane of a negative power", (X - c(1.0)) ** c(-1.0, "a2")),
+    ("a pole plane of a fractional negative power", (X - c(1.0)) ** c(-1.0 / 3.0, "a2") + Z * c(1e-9, "a3")),
+])
+def test_without_a_zero_set_every_transverse_cell_is_a_pole_cell(name, expr, n):
+    values, _ = grid_values(expr, n)
+    mask = pole_mask(expr, DOM, n)
+    trans = transverse(values)
+    assert trans.sum() > 100
+    np.testing.assert_array_equal(mask, trans)
+
+
+@pytest.mark.parametrize("n", [40, 41])
+def test_one_over_x_minus_y_keeps_both_branches_and_drops_the_pole_plane(n):
+    expr = c(1.0) / X - Y
+    values, axes = grid_values(expr, n)
+    mask = pole_mask(expr, DOM, n)
+    xlo, xhi = cell_ranges(axes, 0)
+    ylo, yhi = cell_ranges(axes, 1)
+    straddles_pole = (xlo <= 0) & (xhi >= 0) & np.ones(mask.shape, bool)
+    # Every pole cell straddles x = 0 ...
+    assert mask.any() and not (mask & ~straddles_pole).any()
+    # ... and no cell the hyperbola xy = 1 passes through is one: a cell off x = 0 holds the
+    # branch when x*y - 1 changes sign over its corners.
+    off = ~straddles_pole & transverse(values)
+    assert off.sum() > 200  # both branches are there to keep
+    assert not (mask & off).any()
+    # The plane x = 0 is dropped where nothing else is: a cell across it holds a branch only
+    # where y reaches 1/xhi (x > 0 part) or -1/|xlo| (x < 0 part).
+    with np.errstate(divide="ignore"):
+        reach_pos = np.where(xhi > 0, 1.0 / xhi, np.inf)
+        reach_neg = np.where(xlo < 0, 1.0 / np.abs(xlo), np.inf)
+    lonely = straddles_pole & transverse(values) & (yhi < 0.9 * reach_pos) & (ylo > -0.9 * reach_neg)
+    assert lonely.sum() > 300
+    assert mask[lonely].all()
+
+
+def test_removable_singularity_on_a_grid_plane_is_dropped_and_the_true_root_kept():
+    n = 41  # x = 1 is... not on this grid; shift the domain so that it is
+    dom = ((-9.0, 11.0), (-10.0, 10.0), (-10.0, 10.0))  # x = -9 + 0.5 i: x = 1 at i = 20
+    removable = (X - c(1.0)) / (X - c(1.0))  # 1, but 0 (0/0 protected) on the plane x = 1
+    values, axes = grid_values(removable, n, dom)
+    assert (values == 0).any()
+    mask = pole_mask(removable, dom, n)
+    trans = transverse(values)
+    assert trans.sum() > 1000  # both layers of cells next to the plane look transverse
+    np.testing.assert_array_equal(mask, trans)
+    # (x − 1)²/(x − 1) is x − 1 with a true root at x = 1: nothing is dropped.
+    root = (X - c(1.0)) * (X - c(1.0)) / (X - c(1.0))
+    values, _ = grid_values(root, n, dom)
+    assert transverse(values).sum() > 1000
+    assert not pole_mask(root, dom, n).any()
+
+
+def test_removable_singularity_off_the_grid_draws_nothing_either():
+    f = (X - c(1.0)) / (X - c(1.0)) - c(0.5, "a2")
+    values, _ = grid_values(f, 40)
+    assert not transverse(values).any()  # the voxels never see the 0/0 point
+    assert not pole_mask(f, DOM, 40).any()
+
+
+# -- no true root lost -------------------------------------------------------------------------
+@pytest.mark.parametrize("n", [40, 41])
+@pytest.mark.parametrize("name,expr,root_axis", [
+    ("a root plane through a pole plane", Y / X, 1),
+    ("a root plane through a pole line", Z / (X * Y), 2),
+])
+def test_a_root_through_a_pole_is_kept(name, expr, root_axis, n):
+    values, axes = grid_values(expr, n)
+    mask = pole_mask(expr, DOM, n)
+    lo, hi = cell_ranges(axes, root_axis)
+    on_root = (lo <= 0) & (hi >= 0) & transverse(values)
+    assert on_root.sum() > 1000
+    assert not (mask & on_root).any()
+    assert mask.sum() > 1000  # and the pole sheets away from the root are dropped
+
+
+def test_smooth_surfaces_with_divisions_lose_nothing():
+    # Denominators that never vanish in the box, or vanish away from f's zero set.
+    for expr in (
+        (X * X + Y * Y + Z * Z - c(25.0)) / (X * X + c(1.0, "a2")),
+        (X * X + Y * Y + Z * Z - c(25.0)) / (Z - c(8.0, "a2")) ** c(2.0, "a3"),
+        X / (Y * Y + c(1.0, "a2")) + Z,
+    ):
+        values, _ = grid_values(expr, 40)
+        assert transverse(values).sum() > 500
+        mask = pole_mask(expr, DOM, 40)
+        assert mask is not None and not mask.any(), str(expr)
+
+
+def test_float32_samples_give_the_same_mask():
+    expr = c(1.0) / X - Y
+    values, _ = grid_values(expr, 40)
+    np.testing.assert_array_equal(pole_mask(expr, DOM, 40, values=values.astype(np.float32)),
+                                  pole_mask(expr, DOM, 40))
+
+
+def test_iso_shifts_the_test():
+    # f = 1/x has no zero set at τ = 0, but at τ = 2 the level set x = 1/2 is real.
+    expr = c(1.0) / X
+    for iso in (0.0, 2.0):
+        values, axes = grid_values(expr, 40)
+        mask = pole_mask(expr, DOM, 40, iso=iso)
+        xlo, xhi = cell_ranges(axes, 0)
+        straddles = ((xlo <= 0) & (xhi >= 0)) & np.ones(mask.shape, bool)
+        trans = transverse(values, iso)
+        np.testing.assert_array_equal(mask, trans & straddles)
+        if iso:
+            assert (trans & ~straddles).sum() > 1000  # the plane x = 1/2 stays
+
+
+def test_nan_and_bad_arguments():
+    expr = c(1.0) / X - Y
+    values, _ = grid_values(expr, 12)
+    poisoned = np.array(values)
+    poisoned[:, :, :6] = np.nan
+    mask = pole_mask(expr, DOM, 12, values=poisoned)
+    assert mask.shape == (11, 11, 11) and not mask[:, :, :5].any()
+    with pytest.raises(ValueError, match="shape"):
+        pole_mask(expr, DOM, 13, values=values)
+    with pytest.raises(ValueError, match="iso"):
+        pole_mask(expr, DOM, 12, iso=np.nan)
+    with pytest.raises(ValueError, match="domain"):
+        pole_mask(expr, ((1, 0), (0, 1), (0, 1)), 12)
+    with pytest.raises(TypeError):
+        pole_mask("1/x", DOM, 12)
+
+
+def test_parsed_postfix_tree():
+    expr = parse_postfix("a1x/y-", {"a1": 1.0})
+    assert pole_mask(expr, DOM, 20).any()
