@@ -451,3 +451,179 @@ def test_nasty_rays_terminate():
                          env={**os.environ})
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == "ok"
+
+
+# -- poles and discontinuities (issue 13) -----------------------------------------------------
+# A surface is where f crosses τ, not where f jumps through infinity.  Each case: the picture it
+# must give, by DSR (both methods, pole cells masked as the workbench does), the analytic
+# renderer, and – where it has a say – VTK's contour.
+POLE_DOMAIN = ((-10.0, 10.0),) * 3
+POLES_NO_ROOT = {
+    "pole plane": const("a1", 1.0) / (X - const("a2", 3.0)),
+    "two crossing pole planes": const("a1", 1.0) / ((X - const("a2", 3.0)) * (Y + Z)),
+    "pole on a sphere": const("a1", 1.0) / (X * X + Y * Y + Z * Z - const("a2", 36.0)),
+    "negative power pole": (X - const("a1", 2.0)) ** const("a2", -1.0),
+    "removable singularity": (X - const("a1", 1.0)) / (X - const("a1", 1.0)) - const("a2", 0.5),
+}
+POLES_WITH_ROOT = {
+    # name: (f, cells of the pole set to stay clear of: (axis, value) planes)
+    "1/x - y": const("a1", 1.0) / X - Y,
+    "root through a pole line": Z / (X * Y),
+    "negative powers": (X - const("a1", 2.0)) ** const("a2", -1.0) + (Y + const("a3", 1.0)) ** const("a4", -3.0),
+}
+
+
+def _pole_renders(expr, n, size=48, direction=(-1.0, -0.7, -0.5)):
+    from workbench.render.executor import volume_pole_mask, voxelise_expr
+    from workbench.studies.analytic import render_analytic
+
+    vol = voxelise_expr(expr, n, POLE_DOMAIN)
+    mask = volume_pole_mask(expr, vol, 0.0)
+    cam = Camera.fit(POLE_DOMAIN, size, size, direction=direction)
+    dsr_results = {m: render(vol, cam, 0.0, m) if mask is None else
+                   _checked(dsr.render(vol, cam, iso=0.0, method=m, cell_mask=mask), cam) for m in METHODS}
+    return vol, mask, cam, dsr_results, render_analytic(expr, cam, domain=POLE_DOMAIN)
+
+
+def _checked(res, camera):
+    check_sane(res, camera)
+    return res
+
+
+def _spurious(res, truth, h):
+    """(hits the analytic renderer does not have, hits more than 2 h from its depth)."""
+    only = res.hit_mask & ~truth.hit_mask
+    both = res.hit_mask & truth.hit_mask
+    return int(only.sum()), int((both & (np.abs(res.depth - truth.depth) > 2 * h)).sum())
+
+
+@pytest.mark.parametrize("n", [40, 41])
+@pytest.mark.parametrize("name", sorted(POLES_WITH_ROOT))
+def test_a_root_next_to_or_through_a_pole_is_drawn_and_the_pole_is_not(name, n):
+    # Measured (48², this view): unmasked DSR draws 330-450 pixels the truth does not have (the
+    # pole sheets) for the two cases below; masked, 0-4, and 0-21 more than 2 h off in depth
+    # (where a cell holds both a root and a pole, or the branch of 1/x − y nears its asymptote,
+    # finer than the grid).
+    expr = POLES_WITH_ROOT[name]
+    vol, mask, cam, results, truth = _pole_renders(expr, n, direction=(-1.0, -0.25, -0.3))
+    h = vol.min_spacing
+    assert mask is not None and mask.any()
+    assert truth.hit_mask.sum() > 150
+    plain = dsr.render(vol, cam, iso=0.0, method="linear")
+    if name != "1/x - y":  # from this side the pole sheet of 1/x − y hides behind a branch
+        assert _spurious(plain, truth, h)[0] > 0.3 * plain.hit_mask.sum()
+    for method, res in results.items():
+        only, off = _spurious(res, truth, h)
+        assert only <= 0.02 * res.hit_mask.sum(), (method, only)
+        assert off <= 0.1 * res.hit_mask.sum(), (method, off)
+        if name != "1/x - y":  # the branches near their asymptote are finer than a 40³ grid
+            iou = (res.hit_mask & truth.hit_mask).sum() / (res.hit_mask | truth.hit_mask).sum()
+            assert iou > 0.8, (method, iou)
+
+
+def test_one_over_x_minus_y_is_the_two_branches_only():
+    expr = POLES_WITH_ROOT["1/x - y"]
+    # Seen from above at a slant: the surface is the curves y = 1/x swept along z; every hit
+    # must lie near one.
+    cam = Camera.fit(POLE_DOMAIN, 64, 64, direction=(-0.4, -0.3, -1.0), view_up=(0.0, 1.0, 0.0),
+                     parallel_projection=True)
+    from workbench.render.executor import volume_pole_mask, voxelise_expr
+
+    for n in (40, 41):
+        vol = voxelise_expr(expr, n, POLE_DOMAIN)
+        mask = volume_pole_mask(expr, vol, 0.0)
+        for method in METHODS:
+            res = dsr.render(vol, cam, iso=0.0, method=method, cell_mask=mask)
+            p = res.world_points()[res.hit_mask]
+            assert len(p) > 50
+            h = vol.spacing[0]
+            # On a branch: |x·y − 1| small relative to the slope, i.e. within a cell of it.
+            assert (np.abs(p[:, 0]) > h / 2 - 1e-9).all()  # nothing on the pole plane x = 0
+            assert np.median(np.abs(p[:, 0] * p[:, 1] - 1.0)) < 0.1
+
+
+def test_overflow_to_inf_in_float32_next_to_a_real_root():
+    import warnings
+
+    from workbench.render.executor import EquationTask, RenderSettings, voxelise_task, voxelise_expr
+    from ga import to_postfix
+
+    # x^48 · z − 1: the root z = x^-48 hugs z = 0 for |x| > 1, where x^48 passes float32's
+    # 3.4e38 for |x| > 6.4: the samples next to the root overflow float32.
+    expr = (X * X * X * X) ** const("a1", 12.0) * Z - const("a2", 1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a NumPy RuntimeWarning would fail the test
+        vol = voxelise_expr(expr, 40, POLE_DOMAIN)
+        task = EquationTask(to_postfix(expr), dict(expr.constants))
+        tile_vol = voxelise_task(task, RenderSettings(grid=(40, 40, 40), domain=POLE_DOMAIN))
+    big = float(np.finfo(np.float32).max)
+    for v in (vol.values, tile_vol.values):
+        assert np.isfinite(v).all() and (v == big).any() and (v == -big).any()  # ±max, sign kept
+    np.testing.assert_array_equal(vol.values, tile_vol.values)
+    # The root is drawn where the field overflows: seen from above, the plane z ≈ 0 at |x| > 7.
+    cam = Camera.fit(POLE_DOMAIN, 48, 48, direction=(0.0, 0.0, -1.0), view_up=(0.0, 1.0, 0.0),
+                     parallel_projection=True)
+    truth = None
+    for method in METHODS:
+        res = render(vol, cam, 0.0, method)
+        p = res.world_points()[res.hit_mask]
+        far = np.abs(p[:, 0]) > 7.0
+        assert far.sum() > 100
+        assert np.abs(p[far, 2]).max() <= vol.spacing[2] + 1e-9  # within a cell of z = 0
+        if truth is None:
+            from workbench.studies.analytic import render_analytic
+
+            truth = render_analytic(expr, cam, domain=POLE_DOMAIN)
+        both = res.hit_mask & truth.hit_mask
+        assert both.sum() > 0.9 * truth.hit_mask.sum()
+
+
+def test_vtk_contour_drops_the_triangles_of_pole_cells_and_validate_counts_pole_pixels(tmp_path):
+    from ga.files import write_equation_file
+
+    from workbench.vtk.renderers import render_contour
+    from workbench.vtk.validate import resolve_source, validate
+
+    expr = POLES_NO_ROOT["two crossing pole planes"]
+    path = tmp_path / "poles.txt"
+    write_equation_file(path, [expr, POLES_WITH_ROOT["1/x - y"]], grid=40, domain=POLE_DOMAIN)
+    src = resolve_source(str(path))
+    assert src.cell_mask is not None and src.cell_mask.sum() > 1000
+    cam = Camera.fit(POLE_DOMAIN, 64, 64, direction=(-1.0, -0.7, -0.5))
+    masked = render_contour(src.volume, cam, 0.0, cell_mask=src.cell_mask)
+    plain = render_contour(src.volume, cam, 0.0)
+    assert plain.counters["triangles"] > 1000 and plain.hit_mask.sum() > 500
+    assert masked.counters["triangles"] == 0 and not masked.hit_mask.any()
+    assert masked.counters["triangles_dropped"] == plain.counters["triangles"]
+    result = validate(src, size=(64, 64), camera=cam)
+    px = result.poles["pixels"]
+    assert px["dsr"] == 0 and px["contour"] == 0 and px["volume_mapper"] > 100  # marked, not dropped
+    # 1/x − y: DSR and the contour agree on the branches once both leave the pole cells out.
+    src2 = resolve_source(str(path), index=2)
+    result2 = validate(src2, size=(64, 64), camera=cam)
+    assert result2.poles["pixels"]["dsr"] == 0 and result2.poles["pixels"]["contour"] == 0
+    assert result2.metrics["dsr_vs_contour"]["iou"] > 0.95
+
+
+def test_render_of_the_hard_cases_file_prints_no_warning(tmp_path):
+    # examples/data/poles.txt holds the cases above; `workbench render` of it must not let a
+    # NumPy warning reach the terminal (the float32 cast printed one) and must draw no sheet
+    # where there is no root (tiles 1, 2, 3 and 7 empty).
+    from pathlib import Path
+
+    from ga.files import read_file
+
+    src = Path(__file__).resolve().parents[1] / "examples" / "data" / "poles.txt"
+    out = tmp_path / "poles.png"
+    proc = subprocess.run([sys.executable, "-m", "workbench.cli", "render", str(src), "-o", str(out), "--size", "64", "-q"],
+                          capture_output=True, text=True, timeout=300, env={**os.environ, "PYTHONWARNINGS": "default"})
+    assert proc.returncode == 0, proc.stderr
+    assert "Warning" not in proc.stderr, proc.stderr
+    eq = read_file(src)
+    from workbench.render.executor import LocalExecutor, RenderSettings, as_task
+
+    settings = RenderSettings(size=(64, 64), grid=eq.grid, domain=POLE_DOMAIN)
+    with LocalExecutor(1) as ex:
+        tiles = ex.render_equations([as_task(e) for e in eq.equations], settings)
+    hits = [t.hits for t in tiles]
+    assert [h == 0 for h in hits] == [True, True, True, False, False, False, True, False]

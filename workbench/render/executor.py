@@ -107,6 +107,10 @@ __all__ = [
     "render_equation_task",
     "render_view_task",
     "render_volume_tile",
+    "storage_values",
+    "surface_bounds",
+    "volume_pole_mask",
+    "voxelise_expr",
     "row_bands",
     "fit_camera",
     "make_scene",
@@ -881,11 +885,31 @@ def make_scene(settings: RenderSettings):
     return dsr.Scene(lights=lights, samples=settings.samples)
 
 
-def fit_camera(volume, settings: RenderSettings):
-    """The camera of a tile: ``dsr.Camera.fit`` to the transverse cells (the grid if none)."""
+def surface_bounds(volume, iso: float, cell_mask=None):
+    """World box of the cells a render can hit: the transverse cells less the ``cell_mask`` ones.
+
+    Returns
+    -------
+    ((xmin, xmax), (ymin, ymax), (zmin, zmax)) or None
+        None when there is no such cell.
+    """
     import dsr
 
-    bounds = dsr.transverse_bounds(volume, settings.iso)
+    if cell_mask is None:
+        return dsr.transverse_bounds(volume, iso)
+    cells = np.argwhere(dsr.transverse_cells(volume, iso) & ~cell_mask)
+    if not cells.size:
+        return None
+    lo, hi = cells.min(axis=0), cells.max(axis=0) + 1
+    return tuple((float(o + a * s), float(o + b * s)) for o, s, a, b in zip(volume.origin, volume.spacing, lo, hi))
+
+
+def fit_camera(volume, settings: RenderSettings, cell_mask=None):
+    """The camera of a tile: ``dsr.Camera.fit`` to the transverse cells that are not pole cells
+    (the grid if none)."""
+    import dsr
+
+    bounds = surface_bounds(volume, settings.iso, cell_mask)
     if bounds is None:
         bounds = volume.bounds  # nothing to frame: show the (empty) grid
     return dsr.Camera.fit(bounds, settings.width, settings.height, direction=settings.direction,
@@ -893,21 +917,27 @@ def fit_camera(volume, settings: RenderSettings):
 
 
 def render_volume_tile(volume, settings: RenderSettings, camera=None, *,
-                       voxelise_seconds: float = 0.0) -> TileResult:
-    """Render one volume into a :class:`TileResult` (camera fitted to the surface if not given)."""
+                       voxelise_seconds: float = 0.0, cell_mask=None, extra_counters=None) -> TileResult:
+    """Render one volume into a :class:`TileResult` (camera fitted to the surface if not given).
+
+    ``cell_mask`` (the pole cells, :func:`volume_pole_mask`) goes to ``dsr.render``;
+    ``extra_counters`` are added to the tile's counters.
+    """
     import dsr
 
     from workbench.render.sheet import encode_png
 
     t0 = time.perf_counter()
     if camera is None:
-        camera = fit_camera(volume, settings)
+        camera = fit_camera(volume, settings, cell_mask)
+    kwargs = {} if cell_mask is None else {"cell_mask": cell_mask}
     with kernel_guard():
         result = dsr.render(volume, camera, make_scene(settings), iso=settings.iso, method=settings.method,
-                             outputs=("rgba",))
+                             outputs=("rgba",), **kwargs)
     png = encode_png(result.rgba)
     seconds = time.perf_counter() - t0
     counters = {k: (int(v) if isinstance(v, (int, np.integer)) else v) for k, v in dict(result.counters).items()}
+    counters.update(extra_counters or {})
     return TileResult(png, camera.width, camera.height, counters, voxelise_seconds, seconds, _worker_id())
 
 
@@ -921,7 +951,8 @@ def voxelise_task(task: EquationTask, settings: RenderSettings):
 
     The box is the task's own ``domain`` if it has one, else ``settings.domain``.  The samples
     are exactly those of ``dsr.voxelise(compile_expr(expr), grid, domain)`` (tested), however
-    the grid is evaluated.
+    the grid is evaluated – except that float32 overflow becomes ±float32 max, not ±inf, and
+    prints no warning (:func:`storage_values`).
     """
     import dsr
     from ga.evaluate import compile_expr
@@ -931,22 +962,83 @@ def voxelise_task(task: EquationTask, settings: RenderSettings):
     dtype = np.dtype(settings.dtype)
     shape = settings.grid
     if math.prod(shape) > WHOLE_GRID_POINTS:
-        return dsr.voxelise(f, shape, domain, dtype)
+        # Slab by slab; the samples stored as storage_values stores them (overflow to ±max).
+        return dsr.voxelise(lambda x, y, z: storage_values(f(x, y, z), dtype),
+                            shape, domain, dtype)
     # The axes and spacing as dsr.voxelise computes them, so that both give the same volume.
     axes = [np.linspace(lo, hi, n) for (lo, hi), n in zip(domain, shape)]
     with np.errstate(all="ignore"):
         values = f(axes[0][:, None, None], axes[1][None, :, None], axes[2][None, None, :])
-    values = np.asarray(np.broadcast_to(values, shape), dtype=dtype, order="F")
+    values = storage_values(np.broadcast_to(values, shape), dtype)
     spacing = tuple((hi - lo) / (n - 1) for (lo, hi), n in zip(domain, shape))
     return dsr.Volume(values, origin=tuple(lo for lo, _ in domain), spacing=spacing)
 
 
+def storage_values(values, dtype) -> np.ndarray:
+    """Samples (float64) as the volume stores them: ``dtype``, Fortran order, no warning.
+
+    float32 cannot hold the evaluator's range (``ga.evaluate.LIMIT = 1e300``): values beyond
+    ``±finfo(float32).max`` become **±float32 max** (finite, sign kept), not ±inf – so a cell
+    between an overflowing sample and a real root stays a transverse cell with its crossing
+    next to the finite sample, where a ±inf sample would make it a no-surface cell.  NaN stays
+    NaN.
+    """
+    dtype = np.dtype(dtype)
+    values = np.asarray(values)
+    if dtype == np.float32:
+        big = float(np.finfo(np.float32).max)
+        values = np.clip(values, -big, big)  # NaN passes through clip
+    return np.asarray(values, dtype=dtype, order="F")
+
+
+def voxelise_expr(expr, grid, domain, dtype=np.float32):
+    """``dsr.voxelise`` of a tree, its samples stored by :func:`storage_values` (float32
+    overflow to ±float32 max, no warning).
+
+    Parameters
+    ----------
+    expr : ga.Expr
+    grid : int or (nx, ny, nz)
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+    dtype : float32 or float64, default: float32
+
+    Returns
+    -------
+    dsr.Volume
+    """
+    import dsr
+    from ga.evaluate import compile_expr
+
+    f = compile_expr(expr)
+    return dsr.voxelise(lambda x, y, z: storage_values(f(x, y, z), dtype), grid, domain, dtype)
+
+
+def volume_pole_mask(expr, volume, iso: float, counters: dict | None = None):
+    """The pole cells of a volume voxelised from ``expr``: :func:`ga.poles.pole_mask` on the
+    volume's grid and samples, or None (cheaply) for a tree without denominators.
+
+    Returns
+    -------
+    ndarray of bool, shape (nx - 1, ny - 1, nz - 1), or None
+        For ``dsr.render(cell_mask=...)``.
+    """
+    from ga.poles import pole_mask
+
+    return pole_mask(expr, volume.bounds, volume.shape, values=volume.values, iso=iso, counters=counters)
+
+
 def render_equation_task(task: EquationTask, settings: RenderSettings) -> TileResult:
-    """The worker side of :meth:`Executor.render_equations`: parse, voxelise, render, encode."""
+    """The worker side of :meth:`Executor.render_equations`: parse, voxelise, mask the pole
+    cells, render, encode.  Counters ``pole_cells`` and ``pole_mask_seconds`` say what the mask
+    found and cost (0 and 0.0 for a tree without denominators)."""
     t0 = time.perf_counter()
     volume = voxelise_task(task, settings)
     t1 = time.perf_counter()
-    return render_volume_tile(volume, settings, voxelise_seconds=t1 - t0)
+    poles: dict = {}
+    mask = volume_pole_mask(task.expr(), volume, settings.iso, poles)
+    extra = {"pole_cells": poles["pole_cells"], "pole_points_evaluated": poles["points_evaluated"],
+             "pole_mask_seconds": time.perf_counter() - t1}
+    return render_volume_tile(volume, settings, voxelise_seconds=t1 - t0, cell_mask=mask, extra_counters=extra)
 
 
 def render_band_task(rows, volume, camera, settings: RenderSettings) -> TileResult:

@@ -194,18 +194,15 @@ def voxelise_individual(individual, grid: int = 40):
     return _voxelise(EquationTask.from_expr(individual.expr, domain=individual.domain), grid)
 
 
-def frame_camera(volume, iso: float, width: int, height: int | None = None, **fit_kwargs):
-    """A camera framing the surface ``volume = iso`` (its transverse cells; the box if none)."""
+def frame_camera(volume, iso: float, width: int, height: int | None = None, *, cell_mask=None, **fit_kwargs):
+    """A camera framing the surface ``volume = iso`` (its transverse cells less the ``cell_mask``
+    ones; the box if none)."""
     from dsr import Camera
 
-    height = width if height is None else height
-    bounds = None
-    try:
-        from dsr import transverse_bounds
+    from workbench.render.executor import surface_bounds
 
-        bounds = transverse_bounds(volume, iso)
-    except ImportError:  # pragma: no cover - dsr-renderer not landed
-        pass
+    height = width if height is None else height
+    bounds = surface_bounds(volume, iso, cell_mask)
     if bounds is None or not np.all(np.isfinite(np.asarray(bounds, float))):
         bounds = volume.bounds
     return Camera.fit(bounds, width, height, **fit_kwargs)
@@ -231,7 +228,7 @@ def _render_task(task: GenerationTask, settings: GenerationSettings) -> Tile:
     """Voxelise (unless given a volume) and DSR-render one surface; never raises for a bad one."""
     import dsr
 
-    from workbench.render.executor import kernel_guard
+    from workbench.render.executor import kernel_guard, volume_pole_mask
 
     start = time.perf_counter()
     w, h = settings.size
@@ -239,10 +236,12 @@ def _render_task(task: GenerationTask, settings: GenerationSettings) -> Tile:
     try:
         if volume is None:
             volume = _voxelise(task.equation, settings.grid)
+        # Pole cells (ga.poles) are never hit; None for a tree without denominators.
+        mask = None if task.equation is None else volume_pole_mask(task.equation.expr(), volume, task.iso)
         if camera is None:
-            camera = frame_camera(volume, task.iso, w, h)
+            camera = frame_camera(volume, task.iso, w, h, cell_mask=mask)
         with kernel_guard():
-            result = dsr.render(volume, camera, _tile_scene(), iso=task.iso)
+            result = dsr.render(volume, camera, _tile_scene(), iso=task.iso, cell_mask=mask)
         rgba = _to_rgba(result, camera.height, camera.width)
         error = ""
     except Exception as exc:  # noqa: BLE001 - a surface the renderer cannot draw must not stop a generation

@@ -17,7 +17,14 @@ front to back, as a tree of segments with ``branching`` children per node and ``
    is dropped; the others are visited in order of increasing t.
 2. At the last level the children are *leaves* of length ``δ = (t1 − t0) / branching**levels``;
    f − τ is evaluated at their end points (one point evaluation shared between neighbours) and
-   the first leaf whose ends are on different sides of τ brackets the hit.
+   the first leaf whose ends are on different sides of τ brackets the hit – unless it is a
+   **pole or a jump**: the leaf is bisected ``jump_steps`` times (default 30) on the side of
+   f − τ, and if ``|f − τ|`` at the final bracket's ends has not shrunk to less than half its
+   value at the leaf's ends on *either* side, f jumps there (through infinity at a zero of a
+   denominator, or a protected ``0/0``, or a guarded ``±1/eps`` step) instead of crossing τ;
+   the leaf is dropped and the search goes on (``counters["poles_rejected"]``).  This is the
+   rule of :mod:`ga.poles` on the tree's own terms: a continuous f shrinks towards its
+   crossing (by ``2**-30`` for a Lipschitz one), a pole grows, a jump stays.
 3. The bracket is refined by the Illinois variant of regula falsi, with bisection safeguards,
    to ``tolerance · (t1 − t0)`` (default 1e-10 of the ray's length in the box).
 
@@ -34,7 +41,12 @@ dropped only if f − τ has no sign change on it.  Hence, for every ray:
   ray (two crossings closer than δ);
 * if no hit is reported, every crossing on the ray is such a sub-δ pair, or the ray ran out of
   its search budget (``max_steps``), which is counted in ``counters["unresolved"]`` – never
-  silently.
+  silently;
+* a sign change of f − τ whose ``|f − τ|`` does not shrink under refinement on either side
+  (a pole or a jump, step 2) is **not** a crossing and never a hit: the hits are points where a
+  continuous f passes through τ.  (A continuous root as flat as ``|t|**p`` with
+  ``p < 1/30`` would be taken for a jump; no tree of ``+ − * /`` and the workbench's exponents
+  makes one.)
 
 With the defaults (``branching=8``, ``levels=8``) δ is 6·10⁻⁸ of the ray's path through the box
 (3.5·10⁻⁶ world units for the default 59-unit domain): a shell many orders of magnitude thinner
@@ -81,7 +93,8 @@ class AnalyticResult:
     counters : dict
         ``rays``, ``hits``, ``iterations`` (search sweeps), ``intervals_evaluated``,
         ``points_evaluated``, ``unresolved`` (rays that ran out of budget), ``normals_evaluated``,
-        ``normals_symbolic``, ``samples_per_pixel``, ``cells_visited`` and ``transverse_cells``
+        ``normals_symbolic``, ``poles_rejected`` (brackets dropped as poles or jumps),
+        ``samples_per_pixel``, ``cells_visited`` and ``transverse_cells``
         (0: there are no cells), ``shadow_rays`` (0).
     t : ndarray, shape (H, W), float64
         Ray parameter of the hit, NaN where none; ``points = origin + t * direction``.
@@ -171,6 +184,7 @@ def first_roots(
     levels: int = 8,
     tolerance: float = 1e-10,
     max_steps: int = 4000,
+    jump_steps: int = 30,
 ) -> tuple[np.ndarray, dict]:
     """The first crossing of ``f = iso`` on each ray segment ``[t0, t1]`` (see the module notes).
 
@@ -192,13 +206,17 @@ def first_roots(
         Final bracket width relative to ``t1 - t0``.
     max_steps : int, default: 4000
         Search sweeps before the remaining rays are given up (counted as ``unresolved``).
+    jump_steps : int, default: 30
+        Bisections of a bracketing leaf that tell a crossing from a pole or jump (module notes,
+        step 2); 0 accepts every sign change (the search before poles were told apart).
 
     Returns
     -------
     t : ndarray, shape (n,)
         Hit parameter, NaN where none.
     counters : dict
-        ``iterations``, ``intervals_evaluated``, ``points_evaluated``, ``unresolved``.
+        ``iterations``, ``intervals_evaluated``, ``points_evaluated``, ``unresolved``,
+        ``poles_rejected`` (leaves dropped as poles or jumps).
     """
     from workbench.studies.interval import interval_evaluate
 
@@ -217,7 +235,8 @@ def first_roots(
     t1 = np.broadcast_to(np.asarray(t1, dtype=np.float64), (n,))
     iso = float(iso)
     width = t1 - t0
-    counters = {"iterations": 0, "intervals_evaluated": 0, "points_evaluated": 0, "unresolved": 0}
+    counters = {"iterations": 0, "intervals_evaluated": 0, "points_evaluated": 0, "unresolved": 0,
+                "poles_rejected": 0}
     t_hit = np.full(n, np.nan)
     bracket_lo = np.full(n, np.nan)
     bracket_hi = np.full(n, np.nan)
@@ -277,6 +296,12 @@ def first_roots(
             valid = ~np.isnan(g)
             above = g > 0
             change = valid[:, :-1] & valid[:, 1:] & (above[:, :-1] != above[:, 1:])
+            if jump_steps > 0 and change.any():
+                r, c = np.nonzero(change)
+                jump = _jumps(fn, o[leafp[r]], d[leafp[r]], iso, tt[r, c], tt[r, c + 1], g[r, c],
+                              g[r, c + 1], int(jump_steps), counters)
+                change[r[jump], c[jump]] = False
+                counters["poles_rejected"] += int(jump.sum())
             found = change.any(axis=1)
             if found.any():
                 first = np.argmax(change, axis=1)
@@ -319,6 +344,28 @@ def first_roots(
     if hits.size:
         t_hit[hits] = _illinois(fn, o[hits], d[hits], iso, bracket_lo[hits], bracket_hi[hits], tolerance * width[hits], counters)
     return t_hit, counters
+
+
+def _jumps(fn, o, d, iso, a, b, ga, gb, steps: int, counters) -> np.ndarray:
+    """Which brackets ``[a, b]`` (f − τ on different sides at the ends) hold a pole or a jump.
+
+    ``steps`` bisections on the side of f − τ; True where ``|f − τ|`` at the final bracket's
+    ends is at least half its value at ``a`` and at ``b`` on both sides (it did not shrink
+    towards a crossing).
+    """
+    lo, hi = a.copy(), b.copy()
+    g_lo, g_hi = ga.copy(), gb.copy()
+    side_a = ga > 0
+    for _ in range(steps):
+        m = 0.5 * (lo + hi)
+        p = o + m[:, None] * d
+        gm = _evaluate(fn, p[:, 0], p[:, 1], p[:, 2]) - iso
+        counters["points_evaluated"] += int(m.size)
+        same = (gm > 0) == side_a  # NaN counts as "<= τ", the search's own rule
+        lo, g_lo = np.where(same, m, lo), np.where(same, gm, g_lo)
+        hi, g_hi = np.where(same, hi, m), np.where(same, g_hi, gm)
+    with np.errstate(invalid="ignore"):
+        return (np.abs(g_lo) >= 0.5 * np.abs(ga)) & (np.abs(g_hi) >= 0.5 * np.abs(gb))
 
 
 def _illinois(fn, o, d, iso, a, b, tol, counters, max_iter: int = 200) -> np.ndarray:
@@ -418,6 +465,7 @@ def render_analytic(
     tolerance: float = 1e-10,
     max_steps: int = 4000,
     chunk_rays: int = 32768,
+    jump_steps: int = 30,
 ) -> AnalyticResult:
     """Render ``f = iso`` by finding the first root of f − τ along every pixel's ray.
 
@@ -440,7 +488,7 @@ def render_analytic(
         ``"normals"`` and ``"rgba"`` cost one gradient evaluation per hit; without them no
         gradient is computed.  Depth and the hit mask are always returned (``dsr.render``'s
         names are accepted, so one ``outputs`` serves both renderers).
-    branching, levels, tolerance, max_steps
+    branching, levels, tolerance, max_steps, jump_steps
         Search parameters, see :func:`first_roots` and the module notes (the guarantee).
     chunk_rays : int, default: 32768
         Rays searched together; bounds the memory of one sweep.
@@ -467,15 +515,16 @@ def render_analytic(
     n = o.shape[0]
     t0, t1 = clip_rays(o, d, box)
     t = np.full(n, np.nan)
-    totals = {"iterations": 0, "intervals_evaluated": 0, "points_evaluated": 0, "unresolved": 0}
+    totals = {"iterations": 0, "intervals_evaluated": 0, "points_evaluated": 0, "unresolved": 0,
+              "poles_rejected": 0}
     for start in range(0, n, chunk_rays):
         sl = slice(start, min(n, start + chunk_rays))
         t[sl], c = first_roots(
             fn, o[sl], d[sl], iso, t0=t0[sl], t1=t1[sl], branching=branching, levels=levels,
-            tolerance=tolerance, max_steps=max_steps,
+            tolerance=tolerance, max_steps=max_steps, jump_steps=jump_steps,
         )
         totals["iterations"] = max(totals["iterations"], c["iterations"])
-        for key in ("intervals_evaluated", "points_evaluated", "unresolved"):
+        for key in ("intervals_evaluated", "points_evaluated", "unresolved", "poles_rejected"):
             totals[key] += c[key]
     hit = ~np.isnan(t)
     points = np.full((n, 3), np.nan)
@@ -537,7 +586,8 @@ def render_expr(
     outputs=None,
     dtype=np.float32,
 ):
-    """Render an expression by any method: voxelise + ``dsr.render``, or :func:`render_analytic`.
+    """Render an expression by any method: voxelise + ``dsr.render`` (pole cells masked, see
+    :mod:`ga.poles`; float32 overflow stored as ±float32 max), or :func:`render_analytic`.
 
     One entry point for everything that lets a user choose ``--method linear|exact|analytic``.
 
@@ -571,7 +621,8 @@ def render_expr(
     if method == "analytic":
         kwargs = {} if outputs is None else {"outputs": outputs}
         return render_analytic(expr, camera, iso, domain=domain, scene=scene, **kwargs)
-    from ga.evaluate import compile_expr
+    from workbench.render.executor import volume_pole_mask, voxelise_expr
 
-    volume = dsr.voxelise(compile_expr(expr), grid, domain, dtype=dtype)
-    return dsr.render(volume, camera, scene, iso=iso, method=method, outputs=outputs)
+    volume = voxelise_expr(expr, grid, domain, dtype)
+    mask = volume_pole_mask(expr, volume, iso)  # None for a tree without denominators
+    return dsr.render(volume, camera, scene, iso=iso, method=method, outputs=outputs, cell_mask=mask)

@@ -60,6 +60,10 @@ __all__ = [
     "SceneParams",
     "scene_params",
     "contour_mesh",
+    "hit_points",
+    "pole_pixel_mask",
+    "pole_pixels",
+    "world_to_cells",
     "contour_plotter",
     "volume_mapper_plotter",
     "render_contour",
@@ -215,7 +219,7 @@ def _plotter(camera: Camera, params: SceneParams, bounds) -> pv.Plotter:
     return plotter
 
 
-def contour_mesh(volume: Volume, iso: float = 0.0) -> pv.PolyData:
+def contour_mesh(volume: Volume, iso: float = 0.0, cell_mask=None) -> pv.PolyData:
     """Flying-edges triangles of ``f = iso`` with point normals ("Normals").
 
     ``vtkFlyingEdges3D`` computes normals as *minus* the central-difference gradient
@@ -223,16 +227,94 @@ def contour_mesh(volume: Volume, iso: float = 0.0) -> pv.PolyData:
     that way for drawing (VTK's two-sided lighting flips normals by winding, so flipping only the
     normals would darken every front face); :func:`render_contour` reports them negated, along
     +grad f, like the other renderers.
+
+    ``cell_mask`` (bool, shape ``(nx - 1, ny - 1, nz - 1)``, e.g. the pole cells of
+    :func:`ga.poles.pole_mask`): the triangles of flagged cells are dropped, so that the contour
+    shows what ``dsr.render(cell_mask=...)`` shows.  Each flying-edges triangle lies in one cell
+    (its corners are on that cell's edges), found from the centre of its bounding box; a
+    triangle on a cell face (the crossing at a sample, as next to a pole's ±1e12) belongs to
+    both cells and goes if either is flagged.  ``mesh.field_data["triangles_dropped"]`` says
+    how many went.
     """
     grid = volume_to_imagedata(volume)
-    return grid.contour(
+    mesh = grid.contour(
         [float(iso)], scalars=SCALARS_NAME, method="flying_edges", compute_normals=True,
         compute_scalars=True,
     )
+    if cell_mask is None:
+        return mesh
+    cell_mask = np.asarray(cell_mask, dtype=bool)
+    if cell_mask.shape != tuple(n - 1 for n in volume.shape):
+        raise ValueError(f"cell_mask must have shape {tuple(n - 1 for n in volume.shape)}, got {cell_mask.shape}")
+    dropped = 0
+    if mesh.n_cells:
+        drop = np.nonzero(_triangles_in(mesh, volume, cell_mask))[0]
+        dropped = int(drop.size)
+        if dropped:
+            mesh = mesh.remove_cells(drop, inplace=False)
+    mesh.field_data["triangles_dropped"] = np.array([dropped])
+    return mesh
 
 
-def contour_plotter(volume: Volume, camera: Camera, iso: float = 0.0, scene=None, *, mesh=None):
-    """A ready off-screen :class:`pyvista.Plotter` showing the flying-edges contour.
+def _triangles_in(mesh: pv.PolyData, volume: Volume, cell_mask: np.ndarray) -> np.ndarray:
+    """(n_triangles,) bool: the triangle touches a flagged cell (see :func:`contour_mesh`)."""
+    faces = mesh.faces.reshape(-1, 4)[:, 1:]  # flying edges makes triangles only
+    corners = np.asarray(mesh.points, dtype=np.float64)[faces]  # (n, 3, 3)
+    origin, spacing = np.asarray(volume.origin), np.asarray(volume.spacing)
+    lo = (corners.min(axis=1) - origin) / spacing
+    hi = (corners.max(axis=1) - origin) / spacing
+    mid = 0.5 * (lo + hi)
+    last = np.asarray(volume.shape) - 2
+    # Within 1e-3 of a cell face (float32 points), both cells beside it.
+    a = np.clip(np.floor(mid - 1e-3), 0, last).astype(np.int64)
+    b = np.clip(np.floor(mid + 1e-3), 0, last).astype(np.int64)
+    out = np.zeros(faces.shape[0], dtype=bool)
+    for i in (a[:, 0], b[:, 0]):
+        for j in (a[:, 1], b[:, 1]):
+            for k in (a[:, 2], b[:, 2]):
+                out |= cell_mask[i, j, k]
+    return out
+
+
+def world_to_cells(volume: Volume, points: np.ndarray) -> np.ndarray:
+    """Cell indices (n, 3) int of world points (n, 3) inside the grid (clipped to its cells)."""
+    idx = np.floor((np.asarray(points, dtype=np.float64) - np.asarray(volume.origin)) / np.asarray(volume.spacing))
+    return np.clip(idx, 0, np.asarray(volume.shape) - 2).astype(np.int64)
+
+
+def pole_pixel_mask(result, camera: Camera, volume: Volume, cell_mask) -> np.ndarray:
+    """(H, W) bool: hit pixels of a render (``dsr`` or VTK) whose hit point lies in a flagged
+    cell.  The volume mapper cannot leave cells out; this marks what it drew there."""
+    hit = np.asarray(result.hit_mask, dtype=bool)
+    out = np.zeros(hit.shape, dtype=bool)
+    if cell_mask is None or not hit.any():
+        return out
+    points = hit_points(result.depth, camera)
+    hit = hit & np.all(np.isfinite(points), axis=-1)
+    cells = world_to_cells(volume, points[hit])
+    out[hit] = np.asarray(cell_mask)[cells[:, 0], cells[:, 1], cells[:, 2]]
+    return out
+
+
+def pole_pixels(result, camera: Camera, volume: Volume, cell_mask) -> int:
+    """How many hit pixels of a render lie in flagged cells (:func:`pole_pixel_mask`); 0 without
+    a mask."""
+    return int(np.count_nonzero(pole_pixel_mask(result, camera, volume, cell_mask)))
+
+
+def hit_points(depth: np.ndarray, camera: Camera) -> np.ndarray:
+    """World points (H, W, 3) of hits from a depth image (``Camera.depth_of`` units), NaN where
+    the depth is NaN."""
+    origins, dirs = camera.rays()
+    fwd = camera.frame()[0]
+    with np.errstate(invalid="ignore"):
+        t = (np.asarray(depth, dtype=np.float64) - camera.depth_of(origins)) / (dirs @ fwd)
+    return origins + dirs * t[..., None]
+
+
+def contour_plotter(volume: Volume, camera: Camera, iso: float = 0.0, scene=None, *, mesh=None, cell_mask=None):
+    """A ready off-screen :class:`pyvista.Plotter` showing the flying-edges contour (without the
+    triangles of ``cell_mask``'s cells, see :func:`contour_mesh`).
 
     Returns
     -------
@@ -243,7 +325,7 @@ def contour_plotter(volume: Volume, camera: Camera, iso: float = 0.0, scene=None
     iso = _check(volume, camera, iso)
     params = scene_params(scene)
     if mesh is None:
-        mesh = contour_mesh(volume, iso)
+        mesh = contour_mesh(volume, iso, cell_mask)
     plotter = _plotter(camera, params, volume.bounds)
     if mesh.n_points:
         actor = plotter.add_mesh(
@@ -387,7 +469,7 @@ def _normals_value_pass(mesh: pv.PolyData, camera: Camera, bounds) -> np.ndarray
     return out
 
 
-def render_contour(volume: Volume, camera: Camera, iso: float = 0.0, scene=None, *, normals=True):
+def render_contour(volume: Volume, camera: Camera, iso: float = 0.0, scene=None, *, normals=True, cell_mask=None):
     """Render ``f = iso`` as a flying-edges contour and read colour, depth and normals back.
 
     Parameters
@@ -400,13 +482,16 @@ def render_contour(volume: Volume, camera: Camera, iso: float = 0.0, scene=None,
         Lights and material (see the module notes for what VTK cannot match).
     normals : bool, default: True
         Also read back per-pixel normals (three extra float renders).
+    cell_mask : ndarray of bool, shape (nx - 1, ny - 1, nz - 1), optional
+        Cells whose triangles are dropped (the pole cells; see :func:`contour_mesh`).
 
     Returns
     -------
     VtkRenderResult
+        ``counters["triangles_dropped"]`` counts the triangles of flagged cells.
     """
     t0 = time.perf_counter()
-    plotter, mesh = contour_plotter(volume, camera, iso, scene)
+    plotter, mesh = contour_plotter(volume, camera, iso, scene, cell_mask=cell_mask)
     try:
         w, h = camera.width, camera.height
         plotter.ren_win.Render()
@@ -429,6 +514,7 @@ def render_contour(volume: Volume, camera: Camera, iso: float = 0.0, scene=None,
         counters={
             "method": "vtk-contour",
             "triangles": int(mesh.n_cells),
+            "triangles_dropped": int(mesh.field_data["triangles_dropped"][0]) if "triangles_dropped" in mesh.field_data else 0,
             "render_seconds": time.perf_counter() - t0,
         },
     )

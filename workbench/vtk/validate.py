@@ -93,6 +93,10 @@ class Source:
     expr: object | None = None
     infix: str | None = None
     domain: object | None = None
+    #: Pole cells of ``volume`` (:func:`ga.poles.pole_mask`), None for a volume file or a tree
+    #: without denominators.  DSR and the contour leave them out; the volume mapper cannot, and
+    #: the report counts what it draws there.
+    cell_mask: object | None = None
 
 
 def _library(name: str):
@@ -128,9 +132,10 @@ def resolve_source(source: str, *, grid=None, iso=None, index: int = 1) -> Sourc
         A malformed equation or volume file.
     """
     import dsr
-    from ga import compile_expr, to_infix
+    from ga import to_infix
 
     from workbench.errors import WorkbenchError
+    from workbench.render.executor import volume_pole_mask, voxelise_expr
     from workbench.vtk.volume_io import is_volume_path, load_volume
 
     if iso is not None and not math.isfinite(float(iso)):
@@ -152,9 +157,10 @@ def resolve_source(source: str, *, grid=None, iso=None, index: int = 1) -> Sourc
         domain = parsed.domain_of(index - 1) or dsr.DEFAULT_DOMAIN
         if grid is None:
             grid = getattr(parsed, "grid", None) or 60
-        volume = dsr.voxelise(compile_expr(expr), grid, domain)
-        return Source(label=f"{path.name}#{index}", volume=volume, iso=0.0 if iso is None else float(iso),
-                      expr=expr, infix=to_infix(expr), domain=domain)
+        volume = voxelise_expr(expr, grid, domain)
+        iso = 0.0 if iso is None else float(iso)
+        return Source(label=f"{path.name}#{index}", volume=volume, iso=iso, expr=expr, infix=to_infix(expr),
+                      domain=domain, cell_mask=volume_pole_mask(expr, volume, iso))
     found = _library(source)
     if found is None and (os.sep in source or "/" in source or path.suffix):
         # A path, not a surface name: "no such file" helps more than the library's names.
@@ -172,9 +178,10 @@ def resolve_source(source: str, *, grid=None, iso=None, index: int = 1) -> Sourc
                        f"({', '.join(library.LIBRARY)})")
     expr, domain, lib_iso = found
     domain = domain or dsr.DEFAULT_DOMAIN
-    volume = dsr.voxelise(compile_expr(expr), 60 if grid is None else grid, domain)
-    return Source(label=source, volume=volume, iso=lib_iso if iso is None else float(iso),
-                  expr=expr, infix=to_infix(expr), domain=domain)
+    volume = voxelise_expr(expr, 60 if grid is None else grid, domain)
+    iso = lib_iso if iso is None else float(iso)
+    return Source(label=source, volume=volume, iso=iso, expr=expr, infix=to_infix(expr), domain=domain,
+                  cell_mask=volume_pole_mask(expr, volume, iso))
 
 
 #: Characters of 11 pt text across the 16-inch figure, with a margin (about 170 fit).
@@ -210,6 +217,8 @@ class ValidationResult:
     failures: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
     dsr_iso_offset: float = 0.0
+    #: ``pole_cells``, ``triangles_dropped`` and ``pixels`` (hit pixels in pole cells per renderer).
+    poles: dict = field(default_factory=dict)
 
     @property
     def passed(self) -> bool:
@@ -248,7 +257,7 @@ def validate(
     import dsr
 
     from workbench.imaging.metrics import compare
-    from workbench.vtk.renderers import render_contour, render_volume_mapper
+    from workbench.vtk.renderers import pole_pixel_mask, pole_pixels, render_contour, render_volume_mapper
 
     volume, iso = source.volume, source.iso
     if camera is None:
@@ -259,20 +268,33 @@ def validate(
         scene = replace(scene, lights=tuple(replace(l, casts_shadows=False) for l in scene.lights))
     timings = {}
     t = time.perf_counter()
-    ours = dsr.render(volume, camera, scene, iso=iso + float(dsr_iso_offset), method=method)
+    mask = source.cell_mask
+    ours = dsr.render(volume, camera, scene, iso=iso + float(dsr_iso_offset), method=method, cell_mask=mask)
     timings["dsr"] = time.perf_counter() - t
     t = time.perf_counter()
-    contour = render_contour(volume, camera, iso, scene)
+    contour = render_contour(volume, camera, iso, scene, cell_mask=mask)
     timings["vtk_contour"] = time.perf_counter() - t
     t = time.perf_counter()
     mapper = render_volume_mapper(volume, camera, iso, scene, sample_distance=sample_distance)
     timings["vtk_volume_mapper"] = time.perf_counter() - t
+    poles = {
+        "pole_cells": 0 if mask is None else int(np.count_nonzero(mask)),
+        "triangles_dropped": int(contour.counters.get("triangles_dropped", 0)),
+        # Hit pixels in pole cells: 0 for DSR and the contour by construction (checked, not
+        # assumed); the volume mapper cannot leave cells out, so its count is the marked ones.
+        "pixels": {name: pole_pixels(r, camera, volume, mask)
+                   for name, r in (("dsr", ours), ("contour", contour), ("volume_mapper", mapper))},
+    }
     h = volume.spacing
     bg = tuple(int(round(255 * c)) for c in (scene or dsr.Scene()).background[:3])
+    # Like with like: the pixels where the volume mapper stopped in a pole cell (it cannot leave
+    # cells out) are taken out of the comparisons with it, from both images.
+    where = pole_pixel_mask(mapper, camera, volume, mask)
+    mapper_cmp = _without(mapper, where, bg)
     metrics = {
         "dsr_vs_contour": compare(ours, contour, h, background=bg),
-        "dsr_vs_volume_mapper": compare(ours, mapper, h, background=bg),
-        "contour_vs_volume_mapper": compare(contour, mapper, h, background=bg),
+        "dsr_vs_volume_mapper": compare(_without(ours, where, bg), mapper_cmp, h, background=bg),
+        "contour_vs_volume_mapper": compare(_without(contour, where, bg), mapper_cmp, h, background=bg),
     }
     if not (ours.hit_mask.any() or contour.hit_mask.any() or mapper.hit_mask.any()):
         # Nothing to compare is not agreement: most likely τ lies outside the data's range.
@@ -285,8 +307,24 @@ def validate(
         source=source, camera=camera, method=method,
         renders={"dsr": ours, "contour": contour, "volume_mapper": mapper},
         metrics=metrics, thresholds=thresholds, failures=failures, timings=timings,
-        dsr_iso_offset=float(dsr_iso_offset),
+        dsr_iso_offset=float(dsr_iso_offset), poles=poles,
     )
+
+
+def _without(result, pixels, background):
+    """A render's fields with ``pixels`` (H, W bool) turned into background, for comparisons."""
+    from types import SimpleNamespace
+
+    if not pixels.any():
+        return result
+    rgba = np.array(result.rgba)
+    rgba[pixels, :3] = background
+    depth = np.array(result.depth)
+    depth[pixels] = np.nan
+    normals = None if result.normals is None else np.array(result.normals)
+    if normals is not None:
+        normals[pixels] = np.nan
+    return SimpleNamespace(rgba=rgba, depth=depth, normals=normals, hit_mask=result.hit_mask & ~pixels)
 
 
 # -- outputs -------------------------------------------------------------------------------------
@@ -409,6 +447,7 @@ def report_dict(result: ValidationResult) -> dict:
         "thresholds": asdict(result.thresholds),
         "metrics": result.metrics,
         "timings_s": result.timings,
+        "poles": result.poles,
         "passed": result.passed,
         "failures": result.failures,
     })
@@ -449,6 +488,15 @@ def report_markdown(result: ValidationResult, png_name: str) -> str:
         "Timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in d["timings_s"].items()),
         "",
     ]
+    p = d.get("poles") or {}
+    if p.get("pole_cells"):
+        px = p["pixels"]
+        lines += [
+            f"Poles (ga.poles): {p['pole_cells']} pole cells, left out by DSR and the contour "
+            f"({p['triangles_dropped']} triangles dropped); hit pixels in pole cells: DSR {px['dsr']}, "
+            f"contour {px['contour']}, volume mapper {px['volume_mapper']} (it cannot leave cells out).",
+            "",
+        ]
     return "\n".join(lines)
 
 
