@@ -23,7 +23,7 @@ A grid **edge** (two neighbouring grid points, NaN-free) is a *crossing edge* wh
 ``> 0`` at one end and ``<= 0`` at the other (the side test of the renderers).  A crossing edge
 on which some denominator changes sign or vanishes is **tested** (with the first such
 denominator ``D``): ``D``'s zero on the edge is bracketed, ``[s_lo, s_hi]``, by ``steps``
-(default 6) iterations of Illinois regula falsi on ``D`` (an end in the guard band is the zero
+(default 4) iterations of Illinois regula falsi on ``D`` (an end in the guard band is the zero
 itself, bracketed by ``2**-20`` of the edge next to it), and f is evaluated at the bracket's
 ends.  The edge is a **pole edge** when the sign change of f − τ sits at ``D``'s zero and
 ``|f − τ|`` does not shrink towards it on either side::
@@ -75,10 +75,15 @@ import numpy as np
 from .evaluate import DIVISION_EPSILON, compile_expr, evaluate
 from .tree import ARITY, Expr
 
-__all__ = ["DEFAULT_STEPS", "COUNTER_KEYS", "denominators", "has_denominators", "pole_mask"]
+__all__ = ["DEFAULT_STEPS", "COUNTER_KEYS", "POLE_FACTOR", "denominators", "has_denominators", "pole_mask",
+           "pole_points"]
+
+#: A hit point is counted as *on a pole* (the measure of issue 13, not the rule) when ``|f|`` there
+#: exceeds this many times the field's median magnitude on the grid.
+POLE_FACTOR = 1000.0
 
 #: Illinois iterations locating a denominator's zero on a tested edge.
-DEFAULT_STEPS = 6
+DEFAULT_STEPS = 4
 #: Keys of the ``counters`` dict :func:`pole_mask` fills.
 COUNTER_KEYS = ("calls", "skipped", "denominators", "crossing_edges", "tested_edges", "pole_edges",
                 "pole_cells", "points_evaluated")
@@ -146,6 +151,32 @@ def denominators(expr: Expr) -> tuple[Expr, ...]:
 def has_denominators(expr: Expr) -> bool:
     """Whether :func:`pole_mask` has anything to do for ``expr``."""
     return bool(denominators(expr))
+
+
+def pole_points(expr: Expr, points, field_scale: float, factor: float = POLE_FACTOR) -> np.ndarray:
+    """Which points are "on a pole" by the measure of issue 13: ``|f| > factor · field_scale``.
+
+    A *measure* of how much of a picture is pole sheet (independent of the rule above, which
+    is what renderers use): a true surface point has ``f = τ``, a point on a drawn pole sheet
+    has ``|f|`` growing without bound.
+
+    Parameters
+    ----------
+    expr : Expr
+    points : array_like, shape (n, 3)
+        World points, e.g. a render's hit points.
+    field_scale : float
+        A typical magnitude of f, e.g. the median of ``|f|`` over the voxel grid.
+    factor : float, default: POLE_FACTOR
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    with np.errstate(all="ignore"):
+        f = np.broadcast_to(np.asarray(compile_expr(expr)(p[:, 0], p[:, 1], p[:, 2]), dtype=np.float64), (p.shape[0],))
+        return np.abs(f) > factor * float(field_scale)
 
 
 def _classes(d: np.ndarray) -> np.ndarray:
@@ -228,7 +259,7 @@ def _locate(den_fns, which, start, end, d_ends, steps, counters):
         d_lo[rows] = np.where(same, dm, np.where(zero, fa, fa * 0.5))
         d_hi[rows] = np.where(same, fb * 0.5, np.where(zero, fb, dm))
         s_lo[rows], s_hi[rows] = new_lo, new_hi
-        finished = zero | ~np.isfinite(dm)
+        finished = zero | ~np.isfinite(dm) | (new_hi - new_lo <= tiny)
         open_[rows[finished]] = False
     return s_lo, s_hi
 
@@ -312,11 +343,11 @@ def _pole_mask(expr, domain, shape, values, iso, steps, counters):
     values = np.asarray(values)
     if values.shape != shape:
         raise ValueError(f"values have shape {values.shape}, the grid is {shape}")
-    with np.errstate(invalid="ignore"):
-        g = values.astype(np.float64) - iso
-    nan = np.isnan(g)
-    any_nan = bool(nan.any())
-    above = g > 0
+    # The side test on the samples as stored (float32 or float64), as the renderers make it;
+    # f − τ in float64 only where it is needed (the tested edges' ends).
+    above = values > iso
+    any_nan = bool(np.isnan(values.min())) if values.size else False
+    nan = np.isnan(values) if any_nan else None
     mask = np.zeros(tuple(n - 1 for n in shape), dtype=bool)
     den_fns = [compile_expr(d) for d in dens]
     # The crossing edges of the three axes, as one list: (axis, i, j, k) of the edge's first end.
@@ -350,14 +381,18 @@ def _pole_mask(expr, domain, shape, values, iso, steps, counters):
     counters["crossing_edges"] += n
     # Which crossing edges does a denominator change sign on, or vanish at an end of?  The
     # first such denominator of each edge is the one the test follows.
-    both = np.concatenate([start, end])
+    # The edges' ends as grid points, each evaluated once (neighbouring edges share ends).
+    ends_idx = np.concatenate([e_idx, e_idx + (np.arange(3)[None, :] == e_axis[:, None])])
+    flat = np.ravel_multi_index(ends_idx.T, shape)
+    points, inverse = np.unique(flat, return_inverse=True)
+    pi = np.unravel_index(points, shape)
+    px, py, pz = axes[0][pi[0]], axes[1][pi[1]], axes[2][pi[2]]
     which = np.full(n, -1, dtype=np.int64)
     d_ends = np.zeros((n, 2))
     for k, den in enumerate(dens):
         with np.errstate(all="ignore"):
-            d = np.asarray(den_fns[k](both[:, 0], both[:, 1], both[:, 2]), dtype=np.float64)
-        counters["points_evaluated"] += 2 * n
-        d = np.broadcast_to(d, (2 * n,))
+            d = np.broadcast_to(np.asarray(den_fns[k](px, py, pz), dtype=np.float64), points.shape)[inverse]
+        counters["points_evaluated"] += points.size
         cls = _classes(d)
         c0, c1 = cls[:n], cls[n:]
         hit = (which < 0) & (c0 != 2) & (c1 != 2) & ((c0 != c1) | (c0 == 0) | (c1 == 0))
@@ -371,8 +406,8 @@ def _pole_mask(expr, domain, shape, values, iso, steps, counters):
     ia = e_idx[t]
     ib = ia.copy()
     ib[np.arange(t.size), e_axis[t]] += 1
-    g_a = g[ia[:, 0], ia[:, 1], ia[:, 2]]
-    g_b = g[ib[:, 0], ib[:, 1], ib[:, 2]]
+    g_a = values[ia[:, 0], ia[:, 1], ia[:, 2]].astype(np.float64) - iso
+    g_b = values[ib[:, 0], ib[:, 1], ib[:, 2]].astype(np.float64) - iso
     s_lo, s_hi = _locate(den_fns, which[t], start[t], end[t], d_ends[t], steps, counters)
     seg_a, seg_b = start[t], end[t]
     s = np.concatenate([s_lo, s_hi])
@@ -398,11 +433,32 @@ def _pole_mask(expr, domain, shape, values, iso, steps, counters):
     for axis in range(3):
         sel = p_idx[p_axis == axis]
         pole[axis][sel[:, 0], sel[:, 1], sel[:, 2]] = True
-    # A pole cell touches a pole edge and no root edge (crossing, not pole): two ORs over the
-    # 12 edges of every cell, as whole-grid slices (cheaper than gathering candidates).
-    root = [c & ~q for c, q in zip(crossing, pole)]
-    mask = _cells_touching(pole)
-    mask &= ~_cells_touching(root)
+    # Candidate cells: the (up to) four cells around each pole edge, flagged in the mask; a
+    # candidate stays a pole cell when none of its 12 edges is a root edge (crossing, not pole).
+    cells = np.asarray(mask.shape)
+    for axis in range(3):
+        sel = p_idx[p_axis == axis]
+        others = [a for a in range(3) if a != axis]
+        for d0 in (0, 1):
+            for d1 in (0, 1):
+                c = sel.copy()
+                c[:, others[0]] -= d0
+                c[:, others[1]] -= d1
+                c = c[np.all((c >= 0) & (c < cells), axis=1)]
+                mask[c[:, 0], c[:, 1], c[:, 2]] = True
+    cand = np.argwhere(mask)
+    root = np.zeros(cand.shape[0], dtype=bool)
+    for axis in range(3):
+        others = [a for a in range(3) if a != axis]
+        for d0 in (0, 1):
+            for d1 in (0, 1):
+                e = cand.copy()
+                e[:, others[0]] += d0
+                e[:, others[1]] += d1
+                key = (e[:, 0], e[:, 1], e[:, 2])
+                root |= crossing[axis][key] & ~pole[axis][key]
+    drop = cand[root]
+    mask[drop[:, 0], drop[:, 1], drop[:, 2]] = False
     counters["pole_cells"] += int(np.count_nonzero(mask))
     return mask
 

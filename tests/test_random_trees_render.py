@@ -71,3 +71,21 @@ def test_breed_stream_is_reproducible():
     a = [to_postfix(t) for t in breed_stream(np.random.default_rng(5), 30)]
     b = [to_postfix(t) for t in breed_stream(np.random.default_rng(5), 30)]
     assert a == b and len(set(a)) > 20
+
+
+def test_stress_reports_pole_figures(capsys):
+    # 60 bred trees, every 2nd analytic: the mask removes pole pixels and loses (almost) no true
+    # root.  Measured: pole pixels 35 -> 12, 1 of 389 root pixels lost (a 16³ cell, 4 units
+    # wide, whose only sign changes are across a pole with a root branch hugging it).
+    import re
+
+    from workbench.cli import main
+
+    assert main(["stress", "--count", "60", "--grid", "16", "--size", "24", "--analytic-every", "2", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    m = re.search(r"pole pixels of linear before (\d+) of (\d+) hits, after (\d+) of (\d+); "
+                  r"true-root pixels lost against the analytic renderer (\d+) of (\d+)", out)
+    assert m, out
+    before, _, after, _, lost, seen = (int(g) for g in m.groups())
+    assert before > after and lost <= 0.01 * seen and seen > 100
+    assert "for trees with denominators" in out

@@ -14,6 +14,14 @@ with the analytic renderer) and checks every result:
   their own), ``normals_evaluated <= rays``; the analytic search ends (``unresolved`` is
   reported).
 
+Poles (issue 13): every tree's pole mask (:mod:`ga.poles`) is computed as the workbench does,
+both methods are rendered with it too (and checked), and the summary gives the pole pixels
+(hits where ``|f| > 1000 ×`` the grid's median ``|f|``) of ``linear`` without and with the
+mask, the true-root pixels the mask lost against the analytic renderer (on the analytic trees'
+rays: hits of both the analytic renderer and the unmasked DSR within 2 h that the masked DSR
+no longer has), and the mask's cost against voxelise + render, for trees with and without
+denominators.
+
 Exit status 0 when every tree passed, 1 otherwise; the failing trees are printed as postfix (and
 written to ``--failures FILE``) so that each one is a reproducible test case.  The same
 ``--seed`` breeds the same trees.
@@ -37,7 +45,7 @@ examples:
   workbench stress --count 200 --grid 32 --size 64 --analytic-every 0
 """
 
-__all__ = ["breed_stream", "check_render", "register", "run"]
+__all__ = ["breed_stream", "check_render", "pole_summary", "register", "run", "POLE_STATS"]
 
 
 def breed_stream(rng, count: int, *, pool_size: int = 60):
@@ -156,7 +164,7 @@ def run(args) -> int:
     domain = dsr.DEFAULT_DOMAIN
     failures: list[tuple[int, str, str]] = []
     stats = {"trees": 0, "with_surface": 0, "hit_pixels": 0, "analytic": 0, "unresolved_rays": 0,
-             "max_nodes": 0, "linear_misses_exact_hits": 0}
+             "max_nodes": 0, "linear_misses_exact_hits": 0, **{k: 0 for k in POLE_STATS}}
     started = time.perf_counter()
     interrupted = False
     try:
@@ -177,6 +185,7 @@ def run(args) -> int:
         f"analytic: {stats['analytic']} trees, {stats['unresolved_rays']} rays out of budget; "
         f"failures: {len(failures)}"
     )
+    print(pole_summary(stats))
     for index, problem, text in failures[:20]:
         print(f"  tree {index}: {problem}\n    {text}")
     if args.failures:
@@ -191,11 +200,20 @@ def run(args) -> int:
 
 
 def _check_trees(args, rng, domain, failures, stats, tqdm, dsr, compile_expr, to_postfix, render_analytic):
+    import numpy as np
+
+    from workbench.render.executor import volume_pole_mask, voxelise_expr
+
     for index, tree in enumerate(tqdm(breed_stream(rng, args.count), total=args.count, desc="stress",
                                       unit="tree", disable=args.quiet)):
         stats["max_nodes"] = max(stats["max_nodes"], tree.size)
         try:
-            volume = dsr.voxelise(compile_expr(tree), args.grid, domain)
+            t0 = time.perf_counter()
+            volume = voxelise_expr(tree, args.grid, domain)
+            t1 = time.perf_counter()
+            poles: dict = {}
+            mask = volume_pole_mask(tree, volume, 0.0, poles)
+            t2 = time.perf_counter()
             camera = dsr.auto_camera(volume, 0.0, width=args.size, height=args.size)
             results = {}
             for method in ("linear", "exact"):
@@ -203,6 +221,20 @@ def _check_trees(args, rng, domain, failures, stats, tqdm, dsr, compile_expr, to
                 results[method] = res
                 for problem in check_render(res, camera, volume.shape):
                     failures.append((index, f"dsr-{method}: {problem}", _postfix(tree, to_postfix)))
+            t3 = time.perf_counter()
+            masked = results["linear"]
+            if mask is not None:
+                for method in ("linear", "exact"):
+                    t3 = time.perf_counter()
+                    res = dsr.render(volume, camera, iso=0.0, method=method, cell_mask=mask)
+                    if method == "linear":
+                        masked, t4 = res, time.perf_counter()
+                    for problem in check_render(res, camera, volume.shape):
+                        failures.append((index, f"dsr-{method}+poles: {problem}", _postfix(tree, to_postfix)))
+            else:
+                t4 = t3
+            _pole_stats(stats, tree, volume, results["linear"], masked, mask, t1 - t0, t2 - t1,
+                        (t4 - t3) if mask is not None else 0.0)
             if index % 10 == 0:
                 # Every 10th tree also with everything a scene can ask for: shadow rays and
                 # jittered supersampling.
@@ -220,9 +252,61 @@ def _check_trees(args, rng, domain, failures, stats, tqdm, dsr, compile_expr, to
                 stats["unresolved_rays"] += res.counters["unresolved"]
                 for problem in check_render(res, small):
                     failures.append((index, f"analytic: {problem}", _postfix(tree, to_postfix)))
+                if mask is not None:
+                    # True-root pixels lost to the mask, on the analytic renderer's own rays.
+                    h = volume.min_spacing
+                    before = dsr.render(volume, small, iso=0.0, method="linear", outputs=("depth", "hit_mask"))
+                    after = dsr.render(volume, small, iso=0.0, method="linear", outputs=("depth", "hit_mask"),
+                                       cell_mask=mask)
+                    seen = res.hit_mask & before.hit_mask & (np.abs(before.depth - res.depth) <= 2 * h)
+                    kept = after.hit_mask & (np.abs(after.depth - res.depth) <= 2 * h)
+                    stats["roots_lost"] += int((seen & ~kept).sum())
+                    stats["roots_seen"] += int(seen.sum())
         except Exception as exc:  # the point of the command: report, do not stop
             failures.append((index, f"{type(exc).__name__}: {exc}", _postfix(tree, to_postfix)))
         stats["trees"] += 1  # counted once checked: Ctrl-C mid-tree does not count it
+
+
+#: The pole figures ``workbench stress`` sums (see :func:`pole_summary`).
+POLE_STATS = ("pole_trees", "pole_cells", "pole_hits_before", "pole_hits_after", "hits_before", "hits_after",
+              "roots_lost", "roots_seen", "mask_s_with", "base_s_with", "mask_s_without", "trees_without",
+              "points_without")
+
+
+def _pole_stats(stats, tree, volume, before, after, mask, voxelise_s, mask_s, render_s):
+    import numpy as np
+
+    from ga.poles import pole_points
+
+    if mask is None:
+        stats["trees_without"] += 1
+        stats["mask_s_without"] += mask_s
+        return
+    scale = float(np.median(np.abs(volume.values)))
+    scale = scale if np.isfinite(scale) and scale > 0 else 1.0
+    stats["pole_trees"] += 1
+    stats["pole_cells"] += int(np.count_nonzero(mask))
+    for key, res in (("before", before), ("after", after)):
+        stats[f"hits_{key}"] += int(res.hit_mask.sum())
+        stats[f"pole_hits_{key}"] += int(pole_points(tree, res.world_points()[res.hit_mask], scale).sum())
+    stats["mask_s_with"] += mask_s
+    stats["base_s_with"] += voxelise_s + render_s
+
+
+def pole_summary(stats: dict) -> str:
+    """One paragraph of pole figures from the sums of :func:`_check_trees`."""
+    n_with, n_without = stats["pole_trees"], stats["trees_without"]
+    lines = [
+        f"poles: {n_with} trees with denominators ({stats['pole_cells']} pole cells); pole pixels of linear "
+        f"before {stats['pole_hits_before']} of {stats['hits_before']} hits, after {stats['pole_hits_after']} "
+        f"of {stats['hits_after']}; true-root pixels lost against the analytic renderer {stats['roots_lost']} "
+        f"of {stats['roots_seen']}",
+        f"poles: mask cost {1e3 * stats['mask_s_with']:.0f} ms against voxelise + render "
+        f"{1e3 * stats['base_s_with']:.0f} ms "
+        f"({100.0 * stats['mask_s_with'] / max(stats['base_s_with'], 1e-12):.1f} %) for trees with denominators; "
+        f"{1e6 * stats['mask_s_without'] / max(n_without, 1):.0f} µs per tree without ({n_without} trees)",
+    ]
+    return "\n".join(lines)
 
 
 def _full_scene():

@@ -1,0 +1,145 @@
+"""Measurement: poles and discontinuities before and after the pole mask (issue 13, part 4).
+
+Run on demand (not in CI)::
+
+    python -m bench.poles                      # 200 trees, random_population(200, default_rng(5))
+    python -m bench.poles --trees 50 --grid 32 --size 64
+
+For each tree: voxelise it as the workbench does (``voxelise_task``, 40³ over the default box),
+compute its pole mask (:func:`workbench.render.executor.volume_pole_mask`), frame the camera
+on the unmasked surface (so that both renders cast the same rays), render DSR ``linear``
+without and with the mask, and the analytic renderer on the same camera.  Printed:
+
+pole pixels      hit pixels whose point has ``|f| > 1000 ×`` the median ``|f|`` of the grid
+                 (:func:`ga.poles.pole_points`), before and after; trees with more than 5 % of
+                 their hits on poles
+true-root lost   pixels where the analytic renderer and the unmasked DSR agree on a hit (depth
+                 within 2 h) that the masked DSR no longer has there (target 0)
+cost             pole-mask time against voxelise + render, for trees with denominators (sum of
+                 times, and the median and 90th percentile of the per-tree ratio; target ≤ 10 %),
+                 and for trees without (its counters: nothing evaluated; target 0)
+
+Timings are wall-clock on whatever else the machine runs: ratios of times measured in the
+same loop, not absolute figures, are the result.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic: bool = True) -> dict:
+    """The figures of one tree (see the module notes); a dict of counts and seconds."""
+    import dsr
+    from ga.poles import has_denominators, pole_points
+
+    from workbench.render.executor import (EquationTask, RenderSettings, fit_camera, volume_pole_mask,
+                                           voxelise_task)
+    from workbench.studies.analytic import render_analytic
+
+    domain = dsr.DEFAULT_DOMAIN if domain is None else domain
+    settings = RenderSettings(size=(size, size), grid=(grid,) * 3, domain=domain)
+    task = EquationTask.from_expr(expr)
+    t0 = time.perf_counter()
+    volume = voxelise_task(task, settings)
+    t1 = time.perf_counter()
+    counters: dict = {}
+    mask = volume_pole_mask(expr, volume, 0.0, counters)
+    t2 = time.perf_counter()
+    camera = fit_camera(volume, settings)
+    before = dsr.render(volume, camera, iso=0.0, method="linear")
+    t3 = time.perf_counter()
+    after = dsr.render(volume, camera, iso=0.0, method="linear", cell_mask=mask) if mask is not None else before
+    t4 = time.perf_counter()
+    scale = float(np.median(np.abs(volume.values)))
+    scale = scale if np.isfinite(scale) and scale > 0 else 1.0
+    out = {
+        "denominators": has_denominators(expr),
+        "hits_before": int(before.hit_mask.sum()),
+        "hits_after": int(after.hit_mask.sum()),
+        "pole_before": int(pole_points(expr, before.world_points()[before.hit_mask], scale).sum()),
+        "pole_after": int(pole_points(expr, after.world_points()[after.hit_mask], scale).sum()),
+        "pole_cells": int(counters["pole_cells"]),
+        "points_evaluated": int(counters["points_evaluated"]),
+        "voxelise_s": t1 - t0,
+        "mask_s": t2 - t1,
+        "render_s": (t4 - t3) if mask is not None else (t3 - t2),
+        "lost": 0,
+        "truth_hits": 0,
+        "unresolved": 0,
+    }
+    if analytic:
+        truth = render_analytic(expr, camera, 0.0, domain=domain, max_steps=2000, outputs=("depth",))
+        h = volume.min_spacing
+        seen = truth.hit_mask & before.hit_mask & (np.abs(before.depth - truth.depth) <= 2 * h)
+        kept = after.hit_mask & (np.abs(after.depth - truth.depth) <= 2 * h)
+        out["lost"] = int((seen & ~kept).sum())
+        out["truth_hits"] = int(truth.hit_mask.sum())
+        out["unresolved"] = int(truth.counters["unresolved"])
+    return out
+
+
+def summarise(rows: list[dict]) -> list[str]:
+    """Printable lines of the figures over many trees."""
+    hb = sum(r["hits_before"] for r in rows)
+    ha = sum(r["hits_after"] for r in rows)
+    pb = sum(r["pole_before"] for r in rows)
+    pa = sum(r["pole_after"] for r in rows)
+    over_b = sum(r["pole_before"] > 0.05 * r["hits_before"] and r["hits_before"] > 0 for r in rows)
+    over_a = sum(r["pole_after"] > 0.05 * r["hits_after"] and r["hits_after"] > 0 for r in rows)
+    with_d = [r for r in rows if r["denominators"]]
+    without = [r for r in rows if not r["denominators"]]
+    lines = [
+        f"trees: {len(rows)} ({len(with_d)} with denominators)",
+        f"pole pixels before: {pb} of {hb} hit pixels ({100.0 * pb / max(hb, 1):.2f} %), "
+        f"{over_b} trees with > 5 % of their hits on poles",
+        f"pole pixels after:  {pa} of {ha} hit pixels ({100.0 * pa / max(ha, 1):.2f} %), "
+        f"{over_a} trees with > 5 % of their hits on poles",
+        f"true-root pixels lost against the analytic renderer: {sum(r['lost'] for r in rows)} "
+        f"(of {sum(r['truth_hits'] for r in rows)} analytic hits; {sum(r['unresolved'] for r in rows)} "
+        f"analytic rays out of budget)",
+    ]
+    if with_d:
+        mask_s = sum(r["mask_s"] for r in with_d)
+        base_s = sum(r["voxelise_s"] + r["render_s"] for r in with_d)
+        ratios = np.array([r["mask_s"] / max(r["voxelise_s"] + r["render_s"], 1e-12) for r in with_d])
+        lines.append(
+            f"mask cost, trees with denominators: {1e3 * mask_s:.1f} ms against voxelise + render "
+            f"{1e3 * base_s:.1f} ms = {100.0 * mask_s / base_s:.1f} % (per tree: median "
+            f"{100.0 * np.median(ratios):.1f} %, 90th pct {100.0 * np.percentile(ratios, 90):.1f} %)"
+        )
+    if without:
+        lines.append(
+            f"mask cost, trees without: {1e6 * sum(r['mask_s'] for r in without) / len(without):.1f} µs per tree "
+            f"(a walk over the nodes), points evaluated {sum(r['points_evaluated'] for r in without)}, "
+            f"pole cells {sum(r['pole_cells'] for r in without)}"
+        )
+    return lines
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench.poles", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--trees", type=int, default=200)
+    parser.add_argument("--seed", type=int, default=5)
+    parser.add_argument("--grid", type=int, default=40)
+    parser.add_argument("--size", type=int, default=100)
+    parser.add_argument("--no-analytic", dest="analytic", action="store_false")
+    args = parser.parse_args(argv)
+    from ga.breed import random_population
+
+    trees = random_population(args.trees, np.random.default_rng(args.seed))
+    measure_tree(trees[0], grid=args.grid, size=args.size, analytic=False)  # numba warm-up, not counted
+    started = time.perf_counter()
+    rows = [measure_tree(t, grid=args.grid, size=args.size, analytic=args.analytic) for t in trees]
+    print(f"bench.poles: random_population({args.trees}, default_rng({args.seed})), {args.grid}³, "
+          f"{args.size}², in {time.perf_counter() - started:.1f} s")
+    for line in summarise(rows):
+        print("  " + line)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
