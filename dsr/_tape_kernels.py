@@ -59,10 +59,12 @@ def _div(a, b):
 
 
 @njit(parallel=True)
-def tape_grid(codes, args, depth, xs, ys, zs, out):
+def tape_grid(codes, args, depth, xs, ys, zs, out, store_limit):
     """``out[i, j, k] = program(xs[i], ys[j], zs[k])``; ``out`` (nx, ny, nz), Fortran order.
 
-    Slices ``k`` run in parallel, each with its own ``(depth, nx)`` stack and row buffer.
+    Values beyond ``±store_limit`` are stored as ``±store_limit`` (float32 max for float32
+    storage, ``dsr.volume.storage_values``).  Slices ``k`` run in parallel, each with its own
+    ``(depth, nx)`` stack and row buffer.
     """
     nx = xs.shape[0]
     ny = ys.shape[0]
@@ -76,7 +78,12 @@ def tape_grid(codes, args, depth, xs, ys, zs, out):
             yrow[:] = ys[j]
             _run_points(codes, args, xs, yrow, zrow, stack, row)
             for i in range(nx):
-                out[i, j, k] = row[i]
+                v = row[i]
+                if v > store_limit:
+                    v = store_limit
+                elif v < -store_limit:
+                    v = -store_limit
+                out[i, j, k] = v
 
 
 @njit(parallel=True)

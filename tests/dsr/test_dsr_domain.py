@@ -122,7 +122,8 @@ def test_workbench_uses_dsrs_default_domain_and_validation():
 
 # -- voxelise: one call or slabs, the same samples as before --------------------------------------
 def _voxelise_slab_by_slab(function, shape, domain, dtype):
-    """dsr.voxelise as it was before the fast path moved in (every grid slab by slab)."""
+    """dsr.voxelise as it was before the fast path moved in (every grid slab by slab), with the
+    storage rule of issue 13 (float32 overflow and ±inf stored as ±float32 max)."""
     box = Domain(domain)
     axes = [np.linspace(lo, hi, n) for (lo, hi), n in zip(box, shape)]
     values = np.empty(shape, dtype=dtype, order="F")
@@ -130,7 +131,11 @@ def _voxelise_slab_by_slab(function, shape, domain, dtype):
     for k, zk in enumerate(axes[2]):
         gz = np.full_like(gx, zk)
         with np.errstate(all="ignore"):
-            values[:, :, k] = np.broadcast_to(np.asarray(function(gx, gy, gz)), gx.shape)
+            field = np.asarray(function(gx, gy, gz), dtype=np.float64)
+        if dtype == np.float32:
+            big = np.finfo(np.float32).max
+            field = np.where(field > big, big, np.where(field < -big, -big, field))  # NaN passes
+        values[:, :, k] = np.broadcast_to(field, gx.shape)
     spacing = tuple((hi - lo) / (n - 1) for (lo, hi), n in zip(box, shape))
     return dsr.Volume(values, origin=tuple(lo for lo, _ in box), spacing=spacing)
 

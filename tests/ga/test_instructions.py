@@ -10,6 +10,7 @@ import ga
 from ga.evaluate import compile_expr
 from ga.random_trees import random_population
 from dsr.tape import Tape, evaluate_tape
+from dsr.volume import storage_values
 from ga_strategies import exprs
 
 
@@ -36,8 +37,8 @@ def test_library_volumes_identical(name):
     compiled = dsr.voxelise(f, 24, surface.domain)
     axes = [np.linspace(lo, hi, 24) for lo, hi in surface.domain]
     with np.errstate(all="ignore"):
-        plain = np.asarray(f(axes[0][:, None, None], axes[1][None, :, None], axes[2][None, None, :]),
-                           dtype=np.float32)
+        plain = storage_values(f(axes[0][:, None, None], axes[1][None, :, None], axes[2][None, None, :]),
+                               np.float32)
     np.testing.assert_array_equal(compiled.values.view(np.uint32), plain.view(np.uint32))
 
 

@@ -50,6 +50,8 @@ from workbench.render.tasks import (
     TileResult,
     as_task,
     fit_camera,
+    surface_bounds,
+    volume_pole_mask,
     kernel_guard,
     key_light_direction,
     make_scene,
@@ -60,6 +62,7 @@ from workbench.render.tasks import (
     row_bands,
     run_task,
     voxelise_task,
+    voxelise_expr,
 )
 
 __all__ = [
@@ -75,7 +78,10 @@ __all__ = [
     "key_light_direction",
     "make_scene",
     "fit_camera",
+    "surface_bounds",
+    "volume_pole_mask",
     "voxelise_task",
+    "voxelise_expr",
     "render_volume_tile",
     "render_equation_task",
     "render_band_task",
