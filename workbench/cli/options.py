@@ -86,3 +86,26 @@ def check_bounds(args, **bounds) -> None:
             else:
                 rule = f"<= {high}"
             raise WorkbenchError(f"{option} must be {rule}, got {value}")
+
+
+def memory_size(text: str) -> str:
+    """An argparse type for ``--max-memory``: ``2G``, ``512M``, ``1.5GiB`` or bytes (kept as text,
+    so that messages quote what the user typed; :class:`workbench.budget.Budget` reads it)."""
+    from workbench.budget import parse_size
+
+    try:
+        parse_size(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def add_memory_option(parser) -> None:
+    """Add ``--max-memory SIZE`` (every command that renders, voxelises or breeds has it)."""
+    parser.add_argument("--max-memory", type=memory_size, default=None, metavar="SIZE",
+                        help="refuse a request whose estimated peak memory exceeds SIZE, e.g. 2G or "
+                             "512M (default: half of the memory available); checked before any work")
+
+
+#: Largest count of variants, trees or individuals a command accepts (six-digit tile numbers).
+MAX_COUNT = 999_999

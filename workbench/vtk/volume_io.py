@@ -34,6 +34,8 @@ import numpy as np
 
 from ga.errors import FormatError
 
+from workbench.vtk.volume_headers import check_volume_file
+
 __all__ = ["load_volume", "VOLUME_EXTENSIONS", "is_volume_path"]
 
 VOLUME_EXTENSIONS = (".vti", ".vtk", ".nrrd", ".nhdr", ".mha", ".mhd", ".nii", ".nii.gz", ".npy")
@@ -51,7 +53,7 @@ def is_volume_path(path) -> bool:
     return _extension(Path(path)) in VOLUME_EXTENSIONS
 
 
-def load_volume(path, *, array_name: str | None = None, origin=None, spacing=None):
+def load_volume(path, *, array_name: str | None = None, origin=None, spacing=None, max_bytes=None):
     """Read a scalar volume file.
 
     Parameters
@@ -63,6 +65,9 @@ def load_volume(path, *, array_name: str | None = None, origin=None, spacing=Non
         scalars.
     origin, spacing : (3,) float, optional
         Override the file's (for ``.npy``, which has none, the defaults are 0 and 1).
+    max_bytes : workbench.budget.Budget or int, optional
+        Memory budget the declared volume must fit (default: a share of available memory);
+        checked from the header, with the body's size, before any reader runs.
 
     Returns
     -------
@@ -91,6 +96,7 @@ def load_volume(path, *, array_name: str | None = None, origin=None, spacing=Non
             f"unknown volume extension {ext!r}; expected one of {', '.join(VOLUME_EXTENSIONS)}", where
         )
     _check_magic(path, ext)
+    check_volume_file(path, max_bytes)
     if ext == ".npy":
         values, file_origin, file_spacing = _read_npy(path)
     else:

@@ -14,7 +14,7 @@ import argparse
 import os
 import sys
 
-from workbench.cli.options import grid_shape, image_size, positive_int, samples_per_pixel
+from workbench.cli.options import add_memory_option, grid_shape, image_size, positive_int, samples_per_pixel
 
 #: Largest sheet or image `render` makes (bytes, jitter included): checked before any rendering.
 MAX_SHEET_BYTES = 2**31
@@ -66,6 +66,7 @@ def register(subparsers) -> None:
     from workbench.render.executor import add_executor_arguments  # light: numpy only
 
     add_executor_arguments(p)
+    add_memory_option(p)
     p.add_argument("--no-numbers", dest="numbers", action="store_false", help="do not number the tiles")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -78,10 +79,10 @@ def _is_volume(path: str) -> bool:
     return is_volume_path(path)
 
 
-def _load_volume(path: str):
+def _load_volume(path: str, limit):
     from workbench.vtk.volume_io import load_volume  # VTK only for VTK-family formats
 
-    return load_volume(path)
+    return load_volume(path, max_bytes=limit)
 
 
 def run(args) -> int:
@@ -90,6 +91,7 @@ def run(args) -> int:
     from tqdm import tqdm
 
     from ga.atomic import atomic_write_bytes
+    from workbench import budget as _budget
     from workbench.errors import WorkbenchError
     from workbench.render.executor import RenderSettings, TaskError, executor_from_args, fit_camera
     from workbench.render.sheet import (encode_png, equation_file_tasks, fitted_layout, load_equation_file,
@@ -115,8 +117,14 @@ def run(args) -> int:
     except ValueError as exc:
         raise WorkbenchError(str(exc)) from None
 
+    limit = _budget.Budget.from_args(args)
+    workers = getattr(args, "workers", None) or 2
     if volume_mode:
-        volume = _load_volume(args.file)
+        # The image alone first: a request too large is refused before the file is read.
+        limit.check(_budget.tile_bytes(settings.width, settings.height, settings.samples),
+                    f"a {settings.width}x{settings.height} image at {settings.samples} samples per pixel",
+                    "ask for a smaller --size or fewer --samples")
+        volume = _load_volume(args.file, limit)
         jobs = None
     else:
         eqfile = load_equation_file(args.file)
@@ -130,6 +138,11 @@ def run(args) -> int:
         if sheet_bytes > MAX_SHEET_BYTES:
             raise WorkbenchError(f"a {rows}x{cols} sheet of {settings.width}x{settings.height} tiles needs "
                            f"{sheet_bytes / 2**30:.1f} GiB; ask for a smaller --size")
+        nx, ny, nz = settings.grid if not isinstance(settings.grid, int) else (settings.grid,) * 3
+        limit.check(_budget.equation_render_bytes(len(jobs), settings.width, settings.height, settings.samples,
+                                                  (nx, ny, nz), workers, rows, cols),
+                    f"{len(jobs)} tile(s) of {settings.width}x{settings.height} at {settings.samples} samples "
+                    f"per pixel from a {nx}x{ny}x{nz} grid", "ask for a smaller --size, --grid or fewer --samples")
 
     if volume_mode:
         # The image (RGBA) and, with several samples, 16 bytes of jitter per sample and pixel.
@@ -138,6 +151,11 @@ def run(args) -> int:
         if image_bytes > MAX_SHEET_BYTES:
             raise WorkbenchError(f"a {settings.width}x{settings.height} image at {settings.samples} samples per "
                            f"pixel needs {image_bytes / 2**30:.1f} GiB; ask for a smaller --size or fewer --samples")
+        values = volume.values
+        limit.check(_budget.volume_render_bytes(values.size, values.itemsize, settings.width, settings.height,
+                                                settings.samples),
+                    f"a {settings.width}x{settings.height} image at {settings.samples} samples per pixel of a "
+                    f"{'x'.join(map(str, values.shape))} volume", "ask for a smaller --size or fewer --samples")
 
     executor = executor_from_args(args)
 
