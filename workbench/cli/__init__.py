@@ -90,37 +90,114 @@ def build_parser() -> argparse.ArgumentParser:
 _INPUT_ARGS = ("file", "source", "session")
 _OUTPUT_ARGS = (("output", "-o"), ("screenshot", "--screenshot"), ("lineage", "--lineage"),
                 ("failures", "--failures"))
+#: Files a command writes into its output directory (-o DIR), by command.
+_DIRECTORY_OUTPUTS = {
+    "validate": ("validate.png", "report.json", "report.md"),
+    "accuracy": ("accuracy.csv", "accuracy.md", "accuracy.png"),
+}
+#: Commands whose -o DIR is theirs alone: no input may live inside it.
+_OWNED_DIRECTORIES = ("atlas", "demo")
+
+
+def _stat(path):
+    try:
+        return os.stat(path)
+    except (OSError, ValueError):
+        return None
+
+
+def _inputs(args) -> list[tuple[str, os.stat_result]]:
+    """``(shown name, stat)`` of every file the command reads, data files behind headers included."""
+    found = []
+    for name in _INPUT_ARGS:
+        value = getattr(args, name, None)
+        if not isinstance(value, (str, os.PathLike)):
+            continue
+        value = os.fspath(value)
+        st = _stat(value)
+        if st is None:
+            continue
+        found.append((value, st))
+        if os.path.isdir(value):  # a session directory: its session.json is the input
+            inner = os.path.join(value, "session.json")
+            if _stat(inner) is not None:
+                found.append((inner, _stat(inner)))
+        else:
+            from workbench.vtk.volume_headers import data_files  # light: no VTK
+
+            for data in data_files(value):
+                if _stat(data) is not None:
+                    found.append((f"{data} (the data file of {value})", _stat(data)))
+    return found
 
 
 def _check_overwrites(args) -> None:
-    """Refuse an output that would replace an input (or another output of the same run).
+    """Refuse an output that is the same file as an input (or another output), or not a file.
 
-    ``workbench render gen.txt -o gen.txt`` would otherwise replace the equations by a PNG, and
-    ``workbench lineage s 1 -o s/session.json`` a session by a picture: atomically, but for good.
+    ``workbench render gen.txt -o gen.txt`` would otherwise replace the equations by a PNG,
+    ``render d.mhd -o d.raw`` the volume's own data file, ``atlas --from D/sheet-0001.txt -o D``
+    its own source, and ``-o /dev/null`` (as root) the system's device by a regular file.  Files
+    are compared by :func:`os.path.samestat` (device and inode), which also sees through bind
+    mounts and hard links, where comparing real paths does not.
     """
-    inputs = {}
-    for name in _INPUT_ARGS:
-        value = getattr(args, name, None)
-        if isinstance(value, (str, os.PathLike)) and os.path.exists(value):
-            inputs[os.path.realpath(value)] = os.fspath(value)
-            if os.path.isdir(value):  # a session directory: its session.json is the input
-                inputs[os.path.realpath(os.path.join(value, "session.json"))] = os.fspath(value)
-    seen = {}
+    import stat
+
+    inputs = _inputs(args)
+    seen = []
     for name, option in _OUTPUT_ARGS:
         value = getattr(args, name, None)
-        if not isinstance(value, (str, os.PathLike)) or os.path.isdir(value):
-            continue  # unset, or an output directory (validate, atlas, demo, accuracy)
-        real = os.path.realpath(value)
-        if real in inputs:
-            raise WorkbenchError(f"{option} {os.fspath(value)} would overwrite the input {inputs[real]}; "
-                           "choose another output file")
-        if real in seen:
-            raise WorkbenchError(f"{seen[real]} and {option} name the same file {os.fspath(value)}")
-        seen[real] = option
+        if not isinstance(value, (str, os.PathLike)):
+            continue
+        value = os.fspath(value)
+        st = _stat(value)
+        if st is not None and stat.S_ISDIR(st.st_mode):
+            _check_directory_output(args, option, value, inputs)
+            continue  # an output directory (validate, atlas, demo, accuracy)
+        if st is not None and not stat.S_ISREG(st.st_mode):
+            raise WorkbenchError(f"{option} {value} exists and is not a regular file (a device, FIFO or "
+                                 "socket); it would be replaced: choose a file name")
+        if st is not None:
+            for shown, ist in inputs:
+                if os.path.samestat(st, ist):
+                    raise WorkbenchError(f"{option} {value} would overwrite the input {shown}; "
+                                         "choose another output file")
+        key = (os.path.realpath(os.path.dirname(os.path.abspath(value))), os.path.basename(value))
+        for other, other_key, other_st in seen:
+            if key == other_key or (st is not None and other_st is not None and os.path.samestat(st, other_st)):
+                raise WorkbenchError(f"{other} and {option} name the same file {value}")
+        seen.append((option, key, st))
 
 
-def _one_line(exc: BaseException) -> str:
-    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+def _check_directory_output(args, option: str, directory: str, inputs) -> None:
+    command = getattr(args, "command", None)
+    dst = _stat(directory)
+    for shown, ist in inputs:
+        path = shown.split(" (the data file of ")[0]
+        if command in _OWNED_DIRECTORIES:
+            parent = os.path.dirname(os.path.abspath(path))
+            while True:  # is the input inside the output directory (by inode, not by name)?
+                pst = _stat(parent)
+                if pst is not None and os.path.samestat(pst, dst):
+                    raise WorkbenchError(f"{option} {directory} holds the input {shown}, which the {command} "
+                                         "would rewrite; copy the input out or choose another directory")
+                up = os.path.dirname(parent)
+                if up == parent:
+                    break
+                parent = up
+        for written in _DIRECTORY_OUTPUTS.get(command, ()):
+            wst = _stat(os.path.join(directory, written))
+            if wst is not None and os.path.samestat(wst, ist):
+                raise WorkbenchError(f"{option} {directory}: its {written} is the input {shown}; "
+                                     "choose another output directory")
+
+
+def _one_line(exc: BaseException, args=None) -> str:
+    if isinstance(exc, OSError) and exc.filename is None and exc.errno in _MACHINE_ERRNOS:
+        # Raised through an open handle (write, fsync): the command's outputs are what it writes.
+        outputs = [os.fspath(getattr(args, n)) for n, _ in _OUTPUT_ARGS
+                   if isinstance(getattr(args, n, None), (str, os.PathLike))]
+        text = (exc.strerror or os.strerror(exc.errno)) + (f" (writing {', '.join(outputs)})" if outputs else "")
+    elif isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
         # "[Errno 2] No such file or directory: 'x'" -> "x: No such file or directory"
         text = f"{os.fsdecode(exc.filename)}: {exc.strerror}"
         if exc.filename2 is not None:
@@ -140,9 +217,65 @@ _USER_ERRNOS = frozenset(
     getattr(errno, name) for name in (
         "ENOENT", "EEXIST", "EISDIR", "ENOTDIR", "EACCES", "EPERM", "EROFS", "ENOSPC", "EDQUOT",
         "ENAMETOOLONG", "ELOOP", "EFBIG", "EMFILE", "ENFILE", "EBUSY", "ETXTBSY", "EIO",
-        "ENXIO", "ENODEV",
+        "ENXIO", "ENODEV", "EPIPE", "EBADF",
     ) if hasattr(errno, name)
 )
+
+#: Faults of the machine rather than of the program, reported in one line even when the OSError
+#: names no file (a full disk while writing through an open handle, an I/O error at fsync).
+_MACHINE_ERRNOS = frozenset(
+    getattr(errno, name) for name in ("ENOSPC", "EDQUOT", "EIO", "EROFS", "EFBIG", "EPIPE", "EACCES", "EPERM")
+    if hasattr(errno, name)
+)
+
+
+class _GuardedStream:
+    """stdout whose write errors name it: "stdout: Broken pipe", not a traceback about nothing.
+
+    ``workbench parse F | head -1`` closes the pipe, ``> /dev/full`` fills no disk, and a closed
+    descriptor 1 (``>&-``) leaves Python no stdout at all; each is then one line on stderr.
+    """
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def _fault(self, exc: OSError):
+        kind = BrokenPipeError if exc.errno == errno.EPIPE else OSError
+        return kind(exc.errno, exc.strerror or os.strerror(exc.errno or 0), "stdout")
+
+    def write(self, text):
+        if self._stream is None:
+            raise OSError(errno.EBADF, "closed (file descriptor 1 is not open)", "stdout")
+        try:
+            return self._stream.write(text)
+        except OSError as exc:
+            raise self._fault(exc) from None
+
+    def flush(self):
+        if self._stream is None:
+            return
+        try:
+            self._stream.flush()
+        except OSError as exc:
+            raise self._fault(exc) from None
+
+    def isatty(self):
+        return self._stream is not None and self._stream.isatty()
+
+    def __getattr__(self, name):
+        if self._stream is None:
+            raise AttributeError(name)
+        return getattr(self._stream, name)
+
+
+def _silence_stdout() -> None:
+    # After a broken pipe, the interpreter's own flush at exit would print "Exception ignored".
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 1)
+        os.close(devnull)
+    except OSError:
+        pass
 
 
 def _is_user_error(exc: BaseException) -> bool:
@@ -152,6 +285,8 @@ def _is_user_error(exc: BaseException) -> bool:
         return True
     if isinstance(exc, (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError)):
         return True  # kept wholesale (the CLI has always reported them), filename or not
+    if isinstance(exc, OSError) and exc.filename is None and exc.errno in _MACHINE_ERRNOS:
+        return True
     return isinstance(exc, OSError) and exc.filename is not None and exc.errno in _USER_ERRNOS
 
 
@@ -162,18 +297,28 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    guarded = not isinstance(sys.stdout, _GuardedStream)
+    if guarded:
+        original, sys.stdout = sys.stdout, _GuardedStream(sys.stdout)
     try:
         _check_overwrites(args)
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        sys.stdout.flush()  # inside the try: a full or closed stdout is reported, not lost
+        return status
     except Exception as exc:
         # WORKBENCH_TRACEBACK=1 shows the traceback of an expected failure too (debugging).
         if not _is_user_error(exc) or os.environ.get("WORKBENCH_TRACEBACK"):
             raise
-        print(f"workbench {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+        if isinstance(exc, OSError) and exc.errno == errno.EPIPE and exc.filename == "stdout":
+            _silence_stdout()
+        print(f"workbench {args.command}: error: {_one_line(exc, args)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"workbench {args.command}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if guarded:
+            sys.stdout = original
 
 
 if __name__ == "__main__":  # pragma: no cover

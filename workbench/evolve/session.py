@@ -771,6 +771,10 @@ def _decode_session(text: str, path: str, directory) -> Session:
         raise FormatError(f"{what}: {exc.msg}", path, exc.lineno, exc.colno) from None
     except ValueError as exc:  # from _refuse_constant
         raise FormatError(str(exc), path) from None
+    except RecursionError:
+        # json's decoder recurses once per [ or {: a hostile file nested 100,000 deep exhausts
+        # the stack; no session is nested more than a few levels.
+        raise FormatError("JSON nested too deeply to be a session", path) from None
     r = _Reader(path)
     if not isinstance(data, dict):
         r.fail("top level", "expected a JSON object")

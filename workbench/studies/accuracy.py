@@ -522,15 +522,36 @@ _INT_COLUMNS = ("grid", "repeats", "missed", "extra", "hits", "true_hits")
 
 
 def read_csv(path) -> list[dict]:
-    """Rows written by :func:`write_csv`, with their types (for re-plotting a run)."""
+    """Rows written by :func:`write_csv`, with their types (for re-plotting a run).
+
+    Raises
+    ------
+    ga.errors.FormatError
+        An empty file, a header without the columns of :data:`COLUMNS`, a row with a bad value
+        (naming its line), or no rows at all: there is nothing to plot.
+    """
+    from ga.errors import FormatError
+
+    path = os.fspath(path)
     rows = []
     with open(path, newline="") as fh:
-        for raw in csv.DictReader(fh):
+        reader = csv.DictReader(fh)
+        if reader.fieldnames is None:
+            raise FormatError("empty file; expected the CSV that `workbench accuracy` writes", path)
+        missing = [key for key in COLUMNS if key not in reader.fieldnames]
+        if missing:
+            raise FormatError(f"not an accuracy CSV: no column {', '.join(missing[:3])}", path, 1, 1)
+        for raw in reader:
             row = {}
             for key in COLUMNS:
                 value = raw[key]
-                row[key] = value if key in _TEXT_COLUMNS else int(value) if key in _INT_COLUMNS else float(value)
+                try:
+                    row[key] = value if key in _TEXT_COLUMNS else int(value) if key in _INT_COLUMNS else float(value)
+                except (TypeError, ValueError):
+                    raise FormatError(f"column {key}: not a number: {value!r}", path, reader.line_num) from None
             rows.append(row)
+    if not rows:
+        raise FormatError("no measurements (only a header); run `workbench accuracy` without --replot", path)
     return rows
 
 

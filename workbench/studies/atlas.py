@@ -29,6 +29,13 @@ interruption, or with a larger ``count`` – and the result is byte for byte the
 uninterrupted run writes.  Tiles that failed on their input are recorded (``.err``) and not
 retried; tiles lost to dying workers are retried on the next run.
 
+Breeding is lazy: a variant is bred in the batch that renders its tile (the first batches are
+small, so the first tile appears after a few breedings, whatever ``count`` is), a sheet's
+equations are collected when its last tile is in, and the index lines of tiles already on disk
+are read back from ``index.tsv`` instead of being bred again.  Memory grows with the sheets in
+progress, not with ``count``; ``index.tsv`` is written at the end of every run (an interrupted
+one included) and lists the tiles on disk.
+
 Examples
 --------
 >>> import tempfile
@@ -50,6 +57,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import itertools
 import json
 import math
 import os
@@ -192,19 +200,62 @@ def _domain_text(domain) -> str:
     return " ".join(_fmt(v) for pair in domain for v in pair)
 
 
-def _index_text(variants: Sequence[Variant], layout: tuple[int, int]) -> str:
+def _index_row(v: Variant, layout: tuple[int, int]) -> str:
     from ga.postfix import to_postfix
 
     rows, cols = layout
-    per_sheet = rows * cols
-    lines = ["\t".join(_INDEX_COLUMNS)]
-    for v in variants:
-        sheet, pos = divmod(v.index, per_sheet)
-        r, c = divmod(pos, cols)
-        consts = " ".join(f"{k}={_fmt(x)}" for k, x in v.expr.constants.items())
-        lines.append("\t".join([str(v.index + 1), str(sheet + 1), str(r + 1), str(c + 1), v.line,
-                                to_postfix(v.expr), consts, _domain_text(v.domain)]))
-    return "\n".join(lines) + "\n"
+    sheet, pos = divmod(v.index, rows * cols)
+    r, c = divmod(pos, cols)
+    consts = " ".join(f"{k}={_fmt(x)}" for k, x in v.expr.constants.items())
+    return "\t".join([str(v.index + 1), str(sheet + 1), str(r + 1), str(c + 1), v.line,
+                      to_postfix(v.expr), consts, _domain_text(v.domain)])
+
+
+def _index_from_rows(rows: dict, count: int) -> bytes:
+    lines = ["\t".join(_INDEX_COLUMNS)] + [rows[i] for i in sorted(rows) if i < count]
+    return ("\n".join(lines) + "\n").encode()
+
+
+def _read_index_rows(directory: str, count: int) -> dict:
+    """``{tile index: index line}`` of an earlier run (same atlas: its identity was checked)."""
+    rows = {}
+    try:
+        with open(os.path.join(directory, INDEX_FILE), encoding="utf-8") as fh:
+            header = fh.readline().rstrip("\n")
+            if header != "\t".join(_INDEX_COLUMNS):
+                return {}
+            for line in fh:
+                line = line.rstrip("\n")
+                first = line.split("\t", 1)[0]
+                if line.count("\t") == len(_INDEX_COLUMNS) - 1 and first.isdigit() and 1 <= int(first) <= count:
+                    rows[int(first) - 1] = line
+    except (OSError, UnicodeDecodeError):
+        return {}
+    return rows
+
+
+def _variant_from_row(index: int, row: str) -> Variant | None:
+    """The variant an index line describes (None if the line cannot be read back exactly)."""
+    from ga.postfix import parse_postfix
+
+    try:
+        _, _, _, _, line, postfix, consts, domain = row.split("\t")
+        values = {k: float(x) for k, x in (item.split("=", 1) for item in consts.split())}
+        expr = parse_postfix(postfix, values)
+        box = [float(x) for x in domain.split()]
+        return Variant(index, expr, ((box[0], box[1]), (box[2], box[3]), (box[4], box[5])), line)
+    except (ValueError, IndexError):
+        return None
+
+
+def _printable(expr) -> bool:
+    from ga.postfix import to_postfix
+
+    try:
+        to_postfix(expr)
+    except ValueError:
+        return False
+    return True
 
 
 def _parents_digest(parents, domains) -> str:
@@ -321,6 +372,9 @@ def _describe(progress, what: str) -> None:
 #: The last 12 bytes of every PNG: an IEND chunk (length 0, type, CRC).
 _PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"
 _TMP_MARK = ".part-"
+#: Tiles bred and sent to the executor at once: first, and at most (doubling in between).
+_FIRST_BATCH = 16
+_MAX_BATCH = 1024
 
 
 def _tile_complete(path: str) -> bool:
@@ -365,8 +419,17 @@ def _remove_stale_parts(directory: str) -> None:
                 os.unlink(os.path.join(tiles, name))
 
 
-def _done(directory: str, index: int) -> bool:
-    return _tile_complete(tile_path(directory, index)) or os.path.exists(tile_path(directory, index, "err"))
+def _done_tiles(directory: str, count: int) -> set[int]:
+    """Indices of the tiles on disk: complete PNGs and recorded failures (one directory scan)."""
+    done = set()
+    with os.scandir(os.path.join(directory, "tiles")) as entries:
+        for entry in entries:
+            stem, _, kind = entry.name.partition(".")
+            if not stem.isdigit() or kind not in ("png", "err") or not 1 <= int(stem) <= count:
+                continue
+            if kind == "err" or _tile_complete(entry.path):
+                done.add(int(stem) - 1)
+    return done
 
 
 def _compose_sheet(directory: str, sheet: int, count: int, layout, settings) -> bytes:
@@ -446,7 +509,8 @@ def build_atlas(
     count = int(count)
     if count < 1:
         raise ValueError(f"count must be >= 1, got {count}")
-    parents = [e if e.has_consistent_constants() else e.renamed_constants() for e in parents]
+    # Names such as "tau" (a surface f = tau moved to f - tau = 0) cannot be written in postfix.
+    parents = [e if e.has_consistent_constants() and _printable(e) else e.renamed_constants() for e in parents]
     if not parents:
         raise ValueError("an atlas needs at least one parent surface")
     settings = settings or RenderSettings()
@@ -469,44 +533,64 @@ def build_atlas(
         dict(identity, count=count, source=str(source), parent_equations=_parent_records(parents, domains)),
         indent=1, sort_keys=True) + "\n")
 
-    _describe(progress, "breeding")
-    variants = breed_variants(parents, domains, count, seed, crossover=crossover, max_tries=max_tries)
-    _write_if_changed(os.path.join(directory, INDEX_FILE), _index_text(variants, layout).encode())
     per_sheet = rows * cols
     n_sheets = math.ceil(count / per_sheet)
-    for s in range(n_sheets):
-        chunk = variants[s * per_sheet:(s + 1) * per_sheet]
-        text = format_equation_file([v.expr for v in chunk], grid=settings.grid, layout=layout,
-                                    domains=[v.domain for v in chunk], comments=False)
-        _write_if_changed(sheet_path(directory, s, "txt"), text.encode())
-
     result = AtlasResult(directory, count)
-    pending = [v for v in variants if not _done(directory, v.index)]
-    result.skipped = count - len(pending)
-    if limit is not None:
-        pending = pending[:max(0, int(limit))]
+    done = _done_tiles(directory, count)
+    result.skipped = len(done)
     if progress is not None:
         progress.total = count
         progress.update(result.skipped)
-    _describe(progress, "rendering")
+    # Breeding is lazy (issue 16): a variant is bred when its tile is rendered, or when a sheet
+    # whose tiles are all in needs its equations; rows of the index an earlier run wrote are read
+    # back, not bred again.  The first tile appears after one breeding, not after ``count``.
+    known_rows = _read_index_rows(directory, count)
+    bred: dict[int, Variant] = {}
 
-    sheet_left = [0] * n_sheets  # tiles of each sheet not on disk yet
-    for v in variants:
-        if not _done(directory, v.index):
-            sheet_left[v.index // per_sheet] += 1
+    def variant(i: int) -> Variant:
+        if i not in bred:
+            row = known_rows.get(i)
+            v = _variant_from_row(i, row) if row is not None else None
+            bred[i] = v or breed_variant(parents, domains, i, seed, crossover=crossover, max_tries=max_tries)
+        return bred[i]
+
+    def sheet_range(s: int) -> range:
+        return range(s * per_sheet, min(count, (s + 1) * per_sheet))
+
+    sheet_left = [len(sheet_range(s)) for s in range(n_sheets)]  # tiles of each sheet not on disk yet
+    for i in done:
+        sheet_left[i // per_sheet] -= 1
     touched = set()
     written_sheets: set[int] = set()
 
     def finish_sheet(s: int) -> None:
+        chunk = [variant(i) for i in sheet_range(s)]
+        text = format_equation_file([v.expr for v in chunk], grid=settings.grid, layout=layout,
+                                    domains=[v.domain for v in chunk], comments=False)
+        _write_if_changed(sheet_path(directory, s, "txt"), text.encode())
         data = _compose_sheet(directory, s, count, layout, settings)
         _write_if_changed(sheet_path(directory, s), data)
         written_sheets.add(s)
+        for i in sheet_range(s):  # memory in proportion to the sheets in progress, not to count
+            bred.pop(i, None)
 
-    tasks = [EquationTask.from_expr(v.expr, label=f"atlas tile {v.index + 1}", domain=v.domain) for v in pending]
+    left = count if limit is None else max(0, int(limit))
+    todo = (i for i in range(count) if i not in done)
+    batch = _FIRST_BATCH
     own = executor is None
     executor = executor or LocalExecutor()
+    _describe(progress, "rendering")
     try:
-        if tasks:
+        while left > 0:
+            # Small first batches put the first tiles on disk after a few breedings; larger
+            # ones later keep the executor's workers busy across the batch boundaries.
+            pending = [variant(i) for i in itertools.islice(todo, min(batch, left))]
+            if not pending:
+                break
+            left -= len(pending)
+            batch = min(2 * batch, _MAX_BATCH)
+            tasks = [EquationTask.from_expr(v.expr, label=f"atlas tile {v.index + 1}", domain=v.domain)
+                     for v in pending]
             for k, tile in executor.map(render_equation_task, tasks, args=(settings,)):
                 v = pending[k]
                 if isinstance(tile, TaskError):
@@ -516,6 +600,9 @@ def build_atlas(
                                       f"tile {v.index + 1} ({tile.equation}): {tile.message}\n")
                 else:
                     _write_tile(tile_path(directory, v.index), tile.png)
+                done.add(v.index)
+                if v.index not in known_rows:
+                    known_rows[v.index] = _index_row(v, layout)
                 result.rendered += 1
                 s = v.index // per_sheet
                 touched.add(s)
@@ -527,19 +614,24 @@ def build_atlas(
     finally:
         if own:
             executor.close()
+        # Whatever happened, the index lists every tile on disk (an interrupted run's too).
+        for i in done:
+            if i not in known_rows:
+                known_rows[i] = _index_row(variant(i), layout)
+        _write_if_changed(os.path.join(directory, INDEX_FILE), _index_from_rows(known_rows, count))
 
     # Sheets completed by an earlier run but never written (or whose tile count changed).
     for s in range(n_sheets):
         if sheet_left[s] == 0 and s not in written_sheets:
-            if s in touched or not os.path.exists(sheet_path(directory, s)) or s == n_sheets - 1:
+            if (s in touched or s == n_sheets - 1 or not os.path.exists(sheet_path(directory, s))
+                    or not os.path.exists(sheet_path(directory, s, "txt"))):
                 finish_sheet(s)
     # Sheets of a larger earlier atlas are left alone; this atlas's sheets are listed.
     result.sheets = [sheet_path(directory, s) for s in range(n_sheets) if sheet_left[s] == 0]
     result.missing = sum(sheet_left)
-    for v in variants:
-        p = tile_path(directory, v.index, "err")
-        if os.path.exists(p):
-            with open(p, encoding="utf-8") as fh:
-                result.errors.append(fh.read().strip())
+    errors = sorted(i for i in done if os.path.exists(tile_path(directory, i, "err")))
+    for i in errors:
+        with open(tile_path(directory, i, "err"), encoding="utf-8") as fh:
+            result.errors.append(fh.read().strip())
     result.seconds = time.perf_counter() - t0
     return result

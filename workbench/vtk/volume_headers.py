@@ -34,7 +34,7 @@ from ga.errors import FormatError
 
 from workbench.budget import Budget
 
-__all__ = ["check_volume_file", "declared_volume"]
+__all__ = ["check_volume_file", "declared_volume", "data_files"]
 
 _BLOCK = 1 << 20
 
@@ -100,6 +100,32 @@ def check_volume_file(path, budget: Budget | int | None = None) -> tuple[int, in
                  "use a smaller volume")
     declared[2]()  # the body: only once the size is known to be affordable
     return voxels, itemsize
+
+
+def data_files(path) -> list[str]:
+    """The files a volume header reads its samples from (``.mhd`` ElementDataFile, ``.nhdr``
+    data file), so that no output replaces them; empty for anything else or unreadable."""
+    path = Path(os.fspath(path))
+    ext = _extension(path)
+    if ext not in (".mha", ".mhd", ".nrrd", ".nhdr") or not path.is_file():
+        return []
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(1 << 16)
+    except OSError:
+        return []
+    names = []
+    if ext in (".mha", ".mhd"):
+        match = re.search(rb"^\s*ElementDataFile\s*=\s*(.+?)\s*$", head, re.MULTILINE)
+        if match and match.group(1) not in (b"LOCAL", b"LIST") and not match.group(1).startswith(b"LIST"):
+            names = [match.group(1)]
+    else:
+        end = head.find(b"\n\n")
+        header = head if end < 0 else head[:end]
+        match = re.search(rb"^data ?file:\s*(.+?)\s*$", header, re.MULTILINE | re.IGNORECASE)
+        if match and not match.group(1).upper().startswith(b"LIST"):
+            names = [match.group(1).split()[0]]
+    return [str(path.parent / n.decode("latin-1")) for n in names]
 
 
 def declared_volume(path: Path):

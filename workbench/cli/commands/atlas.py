@@ -13,7 +13,7 @@ import argparse
 import os
 import sys
 
-from workbench.cli.options import non_negative_int, positive_int, samples_per_pixel
+from workbench.cli.options import MAX_COUNT, add_memory_option, non_negative_int, positive_int, samples_per_pixel
 
 _HELP = "breed N variants of some surfaces and render them into numbered contact sheets (resumable)"
 
@@ -88,6 +88,7 @@ def register(subparsers) -> None:
     from workbench.render.executor import add_executor_arguments  # light: numpy only
 
     add_executor_arguments(p)
+    add_memory_option(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -105,7 +106,8 @@ def load_parents(source: str, generation: int | None = None, ranked: bool = Fals
     def zero_level(expr, iso):
         if iso == 0.0:
             return expr
-        return Expr(expr.nodes + (Node("const", "tau", float(iso)), Node("-")))
+        # f = tau as f - tau = 0; constants named a1, a2, ... again ("tau" is no postfix name)
+        return Expr(expr.nodes + (Node("const", "tau", float(iso)), Node("-"))).renamed_constants()
 
     if not os.path.exists(source):
         from ga import library
@@ -147,10 +149,23 @@ def load_parents(source: str, generation: int | None = None, ranked: bool = Fals
 def run(args) -> int:
     from tqdm import tqdm
 
-    from workbench.studies.atlas import AtlasMismatch, build_atlas
+    from workbench import budget as _budget
+    from workbench.cli.options import check_bounds
     from workbench.errors import WorkbenchError
+    from workbench.locking import DirectoryLock
     from workbench.render.executor import RenderSettings, executor_from_args
+    from workbench.studies.atlas import AtlasMismatch, build_atlas
 
+    check_bounds(args, count=(1, MAX_COUNT), size=(1, 4096), grid=(2, 1024))
+    rows, cols = args.sheet
+    workers = args.workers or 2
+    # Per worker a grid and a tile; one sheet composed at a time; a line of index per tile.
+    need = (min(workers, args.count) * (_budget.voxel_bytes(args.grid) + _budget.tile_bytes(args.size, args.size,
+                                                                                            args.samples))
+            + _budget.sheet_bytes(rows, cols, args.size, args.size) + args.count * 400)
+    _budget.Budget.from_args(args).check(
+        need, f"an atlas of {args.count} tiles of {args.size}x{args.size} at {args.samples} samples from a "
+              f"{args.grid}^3 grid on {rows}x{cols} sheets", "ask for a smaller --size, --grid or --sheet")
     parents, domains, described = load_parents(args.source, args.generation, args.ranked)
     try:
         settings = RenderSettings(size=args.size, grid=args.grid, method=args.method, samples=args.samples,
@@ -160,7 +175,7 @@ def run(args) -> int:
     parent_dir = os.path.dirname(os.path.abspath(args.output))
     if not os.path.isdir(parent_dir):
         raise WorkbenchError(f"the parent of {args.output} ({parent_dir}) does not exist")
-    with executor_from_args(args) as executor, \
+    with DirectoryLock(args.output, "workbench atlas"), executor_from_args(args) as executor, \
             tqdm(total=args.count, desc="atlas", unit="tile", file=sys.stderr, disable=args.quiet,
                  dynamic_ncols=True) as bar:
         where = repr(executor)  # (a closed DaskExecutor cannot say its address)
