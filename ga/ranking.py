@@ -184,37 +184,80 @@ def _balance(singles: list[int], paired: list[int]) -> None:
     """Move a dominant parent's surplus from the pair slots to the mutation slots.
 
     A rank holding more than half of the pair slots must repeat in some pair; swapping its
-    surplus with mutation slots of other ranks keeps every rank's count and avoids that.
+    surplus with mutation slots of other ranks keeps every rank's count and avoids that.  Each
+    swap takes the first mutation slot of another rank and the last pair slot of the dominant
+    one; both positions only move on, so the whole is linear.  (At most one rank can hold more
+    than half, and no other rank can reach more than half by the swaps, ``len(paired)`` being
+    even.)
     """
     half = len(paired) // 2
-    for _ in range(len(paired)):
-        counts = {r: paired.count(r) for r in set(paired)}
-        heavy = [r for r, c in counts.items() if c > half]
-        if not heavy:
+    if not paired:
+        return
+    counts: dict[int, int] = {}
+    for r in paired:
+        counts[r] = counts.get(r, 0) + 1
+    heavy = [r for r, c in counts.items() if c > half]
+    if not heavy:
+        return
+    r = heavy[0]
+    surplus = counts[r] - half
+    k = 0
+    j = len(paired) - 1
+    while surplus > 0:
+        while k < len(singles) and singles[k] == r:
+            k += 1
+        if k == len(singles):
             return
-        r = heavy[0]
-        k = next((k for k, s in enumerate(singles) if s != r), None)
-        if k is None:
-            return
-        j = len(paired) - 1 - paired[::-1].index(r)
+        while paired[j] != r:
+            j -= 1
         singles[k], paired[j] = paired[j], singles[k]
+        surplus -= 1
 
 
 def _repair_pairs(pairs: list[list[int]]) -> None:
-    """Swap second members between pairs so that as few pairs as possible repeat a parent."""
-    for k, pair in enumerate(pairs):
+    """Swap second members between pairs so that as few pairs as possible repeat a parent.
+
+    A pair ``[a, a]`` takes the first member of the *first* pair (in list order) that holds no
+    ``a`` and gives it an ``a``: both pairs are then distinct.  That pair is found with one
+    lazy min-heap of candidate positions per rank, in O(n log n) for n pairs: a rank occupying
+    ``C`` slots blocks at most ``C`` pairs, so the first free position is below ``C + 1`` and
+    only those positions are candidates; a position popped because it held ``a`` is pushed
+    again when it loses ``a``.
+    """
+    import heapq
+
+    if not pairs:
+        return
+    slots: dict[int, int] = {}
+    for x, y in pairs:
+        slots[x] = slots.get(x, 0) + 1
+        slots[y] = slots.get(y, 0) + 1
+    n = len(pairs)
+    heaps: dict[int, list[int]] = {}
+
+    def candidates(a: int) -> list[int]:
+        heap = heaps.get(a)
+        if heap is None:
+            heap = [m for m in range(min(n, slots[a] + 2)) if a not in pairs[m]]
+            heaps[a] = heap  # already sorted: a valid heap
+        return heap
+
+    for k in range(n):
+        pair = pairs[k]
         if pair[0] != pair[1]:
             continue
-        for other in pairs:
-            if other is pair:
-                continue
-            # swap pair[1] with other[j] if that leaves both pairs with distinct members
-            for j in (0, 1):
-                if other[j] != pair[0] and other[1 - j] != pair[1]:
-                    pair[1], other[j] = other[j], pair[1]
-                    break
-            if pair[0] != pair[1]:
-                break
+        a = pair[0]
+        heap = candidates(a)
+        while heap and a in pairs[heap[0]]:
+            heapq.heappop(heap)  # holds a now; pushed again if it loses a
+        if not heap:
+            continue
+        m = heap[0]
+        other = pairs[m]
+        b = other[0]
+        pair[1], other[0] = b, a
+        if b not in other and b in heaps and m < slots[b] + 2:
+            heapq.heappush(heaps[b], m)  # pair m no longer holds b: free for b again
 
 
 def parent_counts(description, ranking: Sequence[int]) -> list[int]:
