@@ -109,3 +109,26 @@ def add_memory_option(parser) -> None:
 
 #: Largest count of variants, trees or individuals a command accepts (six-digit tile numbers).
 MAX_COUNT = 999_999
+
+
+def check_source_memory(args) -> None:
+    """Refuse before any work a ``validate`` or ``inspect`` of ``args.source`` that the memory
+    budget (``--max-memory``) cannot hold: a volume file by its header, an equation by its grid."""
+    import os
+
+    from workbench import budget as _budget
+    from workbench.vtk.volume_io import is_volume_path
+
+    limit = _budget.Budget.from_args(args)
+    w, h = args.size
+    if is_volume_path(args.source) and os.path.isfile(args.source):
+        from workbench.vtk.volume_headers import check_volume_file
+
+        declared = check_volume_file(args.source, limit)
+        voxels = declared[0] if declared else 0
+    else:
+        grid = args.grid or (60, 60, 60)
+        voxels = grid[0] * grid[1] * grid[2]
+    # The volume (voxelised or read), VTK's copy and iso-surface, DSR's and VTK's images.
+    need = voxels * (_budget.VOXEL_BYTES + _budget.MESH_VOXEL_BYTES) + 3 * _budget.tile_bytes(w, h)
+    limit.check(need, f"a {w}x{h} comparison of a {voxels:,}-voxel volume", "ask for a smaller --grid or --size")

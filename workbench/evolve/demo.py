@@ -140,7 +140,7 @@ def run_demo(output: str = "demo-output", *, generations: int = 4, population: i
         if not ranking:
             raise RuntimeError(f"generation {gen.id}: no surface rendered; nothing to choose")
         session.set_ranking(ranking)
-        session.autosave()
+        _save(session, session_dir)
         path = contact_sheet_path(session, gen.id)
         os.makedirs(os.path.dirname(path), exist_ok=True)
         write_contact_sheet(path, tiles, badges={i: r + 1 for r, i in enumerate(ranking)},
@@ -150,12 +150,12 @@ def run_demo(output: str = "demo-output", *, generations: int = 4, population: i
         if g == generations:
             break
         session.breed()
-        session.autosave()
+        _save(session, session_dir)
         tiles = render_current()
 
     gen, index = session.current_id, session.current.ranking[0]
     session.toggle_favourite(index)
-    session.autosave()
+    _save(session, session_dir)
     result.favourite = (gen, index)
     favourite = session.individual(gen, index)
     from ga.postfix import to_infix
@@ -196,11 +196,28 @@ def _digest(path: str) -> str:
         return hashlib.sha256(fh.read()).hexdigest()
 
 
-def _write_marker(session_dir: str) -> None:
+def _write_marker(session_dir: str, *digests: str) -> None:
     from ga.atomic import atomic_write_text
 
-    atomic_write_text(os.path.join(session_dir, DEMO_MARKER),
-                      _digest(os.path.join(session_dir, "session.json")) + "\n")
+    digests = digests or (_digest(os.path.join(session_dir, "session.json")),)
+    atomic_write_text(os.path.join(session_dir, DEMO_MARKER), "".join(d + "\n" for d in digests))
+
+
+def _save(session, session_dir: str) -> None:
+    """Save the session with the marker always naming it, so that an interrupted demo (at any
+    point, even between the two writes) leaves a directory the next demo may replace.
+
+    The marker first names both the session on disk and the one about to be written, then
+    only the new one.
+    """
+    import hashlib
+
+    path = os.path.join(session_dir, "session.json")
+    new = hashlib.sha256(session.to_json().encode("utf-8")).hexdigest()
+    old = _digest(path) if os.path.exists(path) else None
+    _write_marker(session_dir, *([old] if old else []), new)
+    session.autosave()
+    _write_marker(session_dir, new)
 
 
 def _refuse_foreign_session(session_dir: str) -> None:
@@ -211,7 +228,7 @@ def _refuse_foreign_session(session_dir: str) -> None:
         return
     try:
         with open(os.path.join(session_dir, DEMO_MARKER)) as fh:
-            mine = fh.read().strip() == _digest(session_file)
+            mine = _digest(session_file) in fh.read().split()
     except FileNotFoundError:
         mine = False
     if not mine:

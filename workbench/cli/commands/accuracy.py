@@ -77,6 +77,9 @@ def register(subparsers) -> None:
                    help="analytic search levels to time (default 4,6,8)")
     p.add_argument("--no-vtk", action="store_true", help="leave out the VTK methods")
     p.add_argument("--replot", action="store_true", help="only redraw accuracy.png and accuracy.md from DIR/accuracy.csv")
+    from workbench.cli.options import add_memory_option
+
+    add_memory_option(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     from workbench.render.executor import add_executor_arguments  # light: numpy only
 
@@ -101,6 +104,13 @@ def run(args) -> int:
         return 0
     if args.warmup < 0:
         raise WorkbenchError("--warmup must be >= 0")
+    from workbench import budget as _budget
+
+    # The largest grid's volume, VTK's copy and iso-surface, and the images of each method.
+    grid = max(args.grids)
+    _budget.Budget.from_args(args).check(
+        _budget.voxel_bytes(grid) + _budget.mesh_bytes(grid) + 4 * _budget.tile_bytes(args.size, args.size),
+        f"a {grid}^3 grid at {args.size}x{args.size}", "ask for smaller --grids or --size")
     surfaces = args.surfaces or list(acc.default_surfaces())
     for name in surfaces:
         try:

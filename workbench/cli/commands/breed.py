@@ -148,6 +148,9 @@ def register(subparsers) -> None:
     p.add_argument("--iso", type=_finite_float, default=0.0, help="iso-value tau (default 0)")
     p.add_argument("--simplify", action="store_true", help="fold constants and drop identities in the output")
     p.add_argument("--lineage", default=None, metavar="OUT.json", help="write every child's lineage as JSON")
+    from workbench.cli.options import add_memory_option
+
+    add_memory_option(p)
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
     add_ranking_options(p)
     p.set_defaults(func=run)
@@ -237,6 +240,19 @@ def run(args) -> int:
     check_bounds(args, spread=(0, None))
     if args.grid is not None:
         check_bounds(args, grid=(2, 4096))
+    from workbench import budget as _budget
+    from workbench.cli.options import MAX_COUNT
+
+    if args.population is not None:
+        check_bounds(args, population=(1, MAX_COUNT))
+    # The children (at most --max-size nodes each) and, with --grid, one voxel grid to test them.
+    children = args.population or 1000
+    need = 2 * _budget.population_bytes(children, args.max_size) + (
+        _budget.voxel_bytes(args.grid) if args.grid else 0)
+    _budget.Budget.from_args(args).check(
+        need, f"{children} children of up to {args.max_size} nodes" + (f" tested on a {args.grid}^3 grid"
+                                                                       if args.grid else ""),
+        "ask for a smaller --population, --max-size or --grid")
     seed = args.seed
     if seed is None:
         seed = int(np.random.SeedSequence().entropy % (2**63))

@@ -32,6 +32,9 @@ def register(subparsers) -> None:
     p.add_argument("--population", type=int, default=20, metavar="N", help="surfaces per generation (default: 20)")
     p.add_argument("--seed", type=int, default=2026, metavar="S", help="seed (default: 2026)")
     p.add_argument("--grid", type=int, default=40, metavar="G", help="voxels per axis (default: 40)")
+    from workbench.cli.options import add_memory_option
+
+    add_memory_option(p)
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--interactive", dest="interactive", action="store_true", default=None,
                       help="open the evolve window at the end (default: when a display is available)")
@@ -41,16 +44,26 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from workbench.errors import WorkbenchError
+    from workbench import budget as _budget
     from workbench.cli.options import check_bounds
+    from workbench.errors import WorkbenchError
     from workbench.evolve.demo import has_display, run_demo
+    from workbench.locking import DirectoryLock
 
-    check_bounds(args, generations=(0, None), population=(1, 100), seed=(0, None), grid=(8, None))
+    check_bounds(args, generations=(0, 10_000), population=(1, 100), seed=(0, None), grid=(8, None))
+    # Two tiles of 200² from the grid at a time, a 4x5 sheet, the favourite's 60³ validation
+    # (DSR and VTK at 320²) and its 80³ export; trees of at most 512 nodes.
+    need = (2 * (_budget.voxel_bytes(args.grid) + _budget.tile_bytes(200, 200))
+            + _budget.sheet_bytes(5, 5, 200, 200) + _budget.mesh_bytes(80) + _budget.tile_bytes(320, 320)
+            + _budget.population_bytes(args.population * (args.generations + 1), 512))
+    _budget.Budget.from_args(args).check(need, f"a demo of {args.population} surfaces from a {args.grid}^3 grid",
+                                         "ask for a smaller --grid")
     interactive = has_display() if args.interactive is None else args.interactive
     if interactive and not has_display():
         raise WorkbenchError("--interactive: no display (DISPLAY is not set or cannot be opened)")
-    result = run_demo(args.output, generations=args.generations, population=args.population, seed=args.seed,
-                      grid=args.grid, progress=sys.stderr.isatty())
+    with DirectoryLock(args.output, "workbench demo"):
+        result = run_demo(args.output, generations=args.generations, population=args.population, seed=args.seed,
+                          grid=args.grid, progress=sys.stderr.isatty())
     print(f"\ndemo finished in {result.seconds:.1f} s; files written:")
     for path in result.files():
         print(f"  {path}")

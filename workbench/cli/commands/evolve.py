@@ -45,6 +45,9 @@ def register(subparsers) -> None:
     source.add_argument("--random", action="store_true", help="first generation of random equations")
     p.add_argument("--grid", type=positive_int, default=40, metavar="G", help="voxels per axis (default: 40)")
     p.add_argument("--tile", type=positive_int, default=200, metavar="PX", help="tile size in pixels (default: 200)")
+    from workbench.cli.options import add_memory_option
+
+    add_memory_option(p)
     p.add_argument("--window", metavar="WxH", help="window size in pixels (default: from the grid and tile)")
     from workbench.render.executor import add_executor_arguments  # light: numpy only
 
@@ -105,7 +108,23 @@ def run(args) -> int:
             raise WorkbenchError(f"--window {args.window!r}: expected WIDTHxHEIGHT, e.g. 1000x800") from None
     if args.workers is not None and args.workers < 1:
         raise WorkbenchError(f"--workers must be >= 1, got {args.workers}")
+    from workbench import budget as _budget
+    from workbench.locking import DirectoryLock
+
+    # A tile per individual on the sheet, two being rendered from the grid, the window.
+    pixels = (window[0] * window[1]) if window else 0
+    need = (args.population * _budget.tile_bytes(args.tile, args.tile) + 2 * _budget.voxel_bytes(args.grid)
+            + _budget.mesh_bytes(args.grid) + pixels * _budget.PIXEL_BYTES
+            + _budget.population_bytes(args.population, 512))
+    _budget.Budget.from_args(args).check(
+        need, f"a population of {args.population} tiles of {args.tile}x{args.tile} from a {args.grid}^3 grid",
+        "ask for a smaller --population, --tile or --grid")
+    lock = DirectoryLock(args.session, "workbench evolve") if args.session else None
+    if lock is not None:
+        lock.acquire()  # released when the process ends (the window runs to the end of it)
     session, resumed = open_session(args)  # a bad session file is reported even without a display
+    if lock is None and session.directory:
+        DirectoryLock(session.directory, "workbench evolve").acquire()
     need_display()
     from workbench.render.executor import LocalExecutor, executor_from_args
 

@@ -40,6 +40,9 @@ def register(subparsers) -> None:
     p.add_argument("--export-dir", default=".", metavar="DIR", help="where F2–F6 write (default .)")
     p.add_argument("--screenshot", metavar="FILE", default=None,
                    help="render one frame off-screen to FILE (PNG) instead of opening a window")
+    from workbench.cli.options import add_memory_option
+
+    add_memory_option(p)
     p.add_argument("--view", choices=VIEW_CHOICES, default="mesh", help="view of the screenshot (default mesh)")
     p.set_defaults(func=run)
 
@@ -59,6 +62,9 @@ def run(args) -> int:
             where = os.environ.get("DISPLAY")
             why = f"cannot open display {where}" if where else "DISPLAY is not set"
             raise WorkbenchError(f"no display ({why}): --screenshot FILE renders one frame off-screen")
+    from workbench.cli.options import check_source_memory
+
+    check_source_memory(args)
     source = resolve_source(args.source, grid=args.grid, iso=args.iso, index=args.index)
     state = InspectState(source, export_dir=args.export_dir)
     if not state.mesh.n_points:

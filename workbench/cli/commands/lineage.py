@@ -24,6 +24,9 @@ def register(subparsers) -> None:
     p.add_argument("--generation", type=int, metavar="G", help="generation id (default: the current one)")
     p.add_argument("--depth", type=int, default=8, metavar="D", help="generations of ancestors (default: 8)")
     p.add_argument("--thumb", type=int, default=110, metavar="PX", help="thumbnail size (default: 110)")
+    from workbench.cli.options import add_memory_option
+
+    add_memory_option(p)
     p.set_defaults(func=run)
 
 
@@ -41,6 +44,14 @@ def run(args) -> int:
     if not 1 <= args.index <= n:
         raise WorkbenchError(f"INDEX {args.index}: generation {gen} has surfaces 1 to {n}")
     check_bounds(args, depth=(0, None), thumb=(16, 1024))
+    from workbench import budget as _budget
+
+    # A thumbnail per ancestor (at most the session's individuals), one grid voxelised at a time.
+    ancestors = min(sum(len(g) for g in session.generations), 2 ** min(args.depth + 1, 40))
+    need = (ancestors * _budget.tile_bytes(args.thumb, args.thumb) + _budget.voxel_bytes(session.params.grid)
+            + _budget.sheet_bytes(1, ancestors, args.thumb, args.thumb))
+    _budget.Budget.from_args(args).check(need, f"a lineage of up to {ancestors} thumbnails of {args.thumb}x{args.thumb}",
+                                         "ask for a smaller --depth or --thumb")
     path = render_lineage(session, gen, args.index - 1, args.output, max_depth=args.depth, thumb=args.thumb)
     print(path)
     return 0

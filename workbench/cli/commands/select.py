@@ -42,6 +42,9 @@ def register(subparsers) -> None:
     p.add_argument("--population", type=_positive_int, default=None, metavar="N",
                    help="size of the next generation (default: as many as equations in GEN)")
     p.add_argument("--seed", type=_seed, default=None, help="random seed (default: fresh, printed)")
+    from workbench.cli.options import add_memory_option
+
+    add_memory_option(p)
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
     add_ranking_options(p)
     p.set_defaults(func=run)
@@ -56,6 +59,14 @@ def run(args) -> int:
 
     from workbench.cli.commands.breed import read_generation
 
+    from workbench import budget as _budget
+    from workbench.cli.options import MAX_COUNT, check_bounds
+
+    if args.population is not None:
+        check_bounds(args, population=(1, MAX_COUNT))
+        # A description line (and its slots) per child.
+        _budget.Budget.from_args(args).check(args.population * 400, f"a description of {args.population} lines",
+                                             "ask for a smaller --population")
     equations, _, _, _ = read_generation(args.source)
     ranking = list(args.rank)
     if len(set(ranking)) != len(ranking):

@@ -125,6 +125,9 @@ def register(subparsers) -> None:
     p.add_argument("--analytic-every", type=int, default=20, metavar="K",
                    help="also render every K-th tree analytically at 16×16 (0: never; default 20)")
     p.add_argument("--failures", metavar="FILE", help="write the failing trees (postfix + constants) here")
+    from workbench.cli.options import add_memory_option
+
+    add_memory_option(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -140,7 +143,16 @@ def run(args) -> int:
     from workbench.errors import WorkbenchError
     from workbench.cli.options import check_bounds
 
-    check_bounds(args, count=(1, None), grid=(2, None), size=(1, None), analytic_every=(0, None))
+    from workbench import budget as _budget
+    from workbench.cli.options import MAX_COUNT
+
+    check_bounds(args, count=(1, MAX_COUNT), grid=(2, 2048), size=(1, 16384), analytic_every=(0, None))
+    # One tree at a time: its grid, its image, the analytic reference's image; the failures kept.
+    need = (_budget.voxel_bytes(args.grid) + 2 * _budget.tile_bytes(args.size, args.size)
+            + _budget.population_bytes(args.count, 64))
+    _budget.Budget.from_args(args).check(
+        need, f"{args.count} trees rendered at {args.size}x{args.size} from a {args.grid}^3 grid",
+        "ask for a smaller --grid, --size or --count")
     if args.failures:
         # Found out now, not after an hour of trees: the failures must have somewhere to go.
         import os

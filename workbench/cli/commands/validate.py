@@ -50,6 +50,9 @@ def register(subparsers) -> None:
     g.add_argument("--max-depth-p95", type=float, default=1.0, help="95th percentile depth difference in h at most (default 1.0)")
     g.add_argument("--max-normal-mean", type=float, default=6.0, help="mean normal angle in degrees at most (default 6)")
     g.add_argument("--min-ssim", type=float, default=0.90, help="SSIM of the shaded images at least (default 0.9)")
+    from workbench.cli.options import add_memory_option
+
+    add_memory_option(p)
     p.add_argument("--dsr-iso-offset", type=float, default=0.0,
                    help="debugging: shift DSR's τ by this much (VTK keeps τ) to see validation fail")
     p.set_defaults(func=run)
@@ -64,8 +67,12 @@ def run(args) -> int:
         min_iou=args.min_iou, max_depth_mean_h=args.max_depth_mean, max_depth_p95_h=args.max_depth_p95,
         max_normal_mean_deg=args.max_normal_mean, min_ssim=args.min_ssim,
     )
-    source = resolve_source(args.source, grid=args.grid, iso=args.iso, index=args.index)
     from workbench.errors import WorkbenchError
+
+    from workbench.cli.options import check_source_memory
+
+    check_source_memory(args)
+    source = resolve_source(args.source, grid=args.grid, iso=args.iso, index=args.index)
 
     try:
         result = validate(
