@@ -684,6 +684,12 @@ class DaskExecutor(Executor):
     name = "dask"
 
     def __init__(self, address, *, retries: int = 2, timeout: float = 10.0, kernel_threads="auto"):
+        if isinstance(address, str):
+            # Fail fast and in one line (issue 16): a bad address, a closed port or a server that
+            # is not a Dask scheduler (an HTTP server, which never answers, or one that sends bytes
+            # that the comm would read as a frame length of exabytes) is found out by a probe
+            # bounded by ``timeout``, before dask is even imported.
+            address = _probe_scheduler(address, timeout)
         try:
             from distributed import Client
         except ImportError as exc:  # pragma: no cover - dask is in the test and cluster extras
@@ -696,9 +702,9 @@ class DaskExecutor(Executor):
             self._owns_client = False
         else:
             try:
-                self.client = Client(str(address), timeout=timeout, set_as_default=False)
-            except (OSError, TimeoutError) as exc:
-                raise ConnectionError(f"cannot reach the Dask scheduler at {address}: {_one_line(exc)}") from exc
+                self.client = Client(address, timeout=timeout, set_as_default=False)
+            except Exception as exc:  # noqa: BLE001 - whatever the client raises, one line
+                raise ConnectionError(f"cannot reach the Dask scheduler at {address}: {_one_line(exc)}") from None
             self._owns_client = True
         self.retries = int(retries)
         self._kernel_threads = kernel_threads
@@ -786,7 +792,7 @@ class DaskExecutor(Executor):
         return f"DaskExecutor({self.address!r})"
 
 
-def get_executor(scheduler=None, *, max_workers: int | None = None, timeout: float = 10.0) -> Executor:
+def get_executor(scheduler=None, *, max_workers: int | None = None, timeout: float = 5.0) -> Executor:
     """The executor the user asked for.
 
     Parameters
@@ -796,8 +802,8 @@ def get_executor(scheduler=None, *, max_workers: int | None = None, timeout: flo
         (``WORKBENCH_SCHEDULER``); empty, unset or ``"local"`` gives local threads.
     max_workers : int, optional
         Threads for the local executor.
-    timeout : float, default: 10
-        Seconds to wait for a named scheduler.
+    timeout : float, default: 5
+        Seconds to wait for a named scheduler (connecting, and its first message).
 
     Raises
     ------
@@ -808,7 +814,88 @@ def get_executor(scheduler=None, *, max_workers: int | None = None, timeout: flo
         scheduler = os.environ.get(ENV_SCHEDULER, "").strip() or None
     if scheduler is None or (isinstance(scheduler, str) and scheduler.strip().lower() in ("", "local")):
         return LocalExecutor(max_workers)
+    if not (isinstance(timeout, (int, float)) and 0 < timeout <= 3600):
+        raise ConnectionError(f"the scheduler timeout must be between 0 and 3600 seconds, got {timeout!r}")
     return DaskExecutor(scheduler, timeout=timeout)
+
+
+#: Largest first message a Dask scheduler sends (its handshake is ~100 bytes).
+_HANDSHAKE_LIMIT = 1 << 20
+
+
+def _probe_scheduler(address, timeout: float) -> str:
+    """``address`` normalised (``tcp://host:port``) once a Dask scheduler answers there.
+
+    A TCP connection is opened with ``timeout`` and the scheduler's handshake – it speaks
+    first: an 8-byte length, then frames whose count and lengths fit that length – is read
+    with the same timeout.  TLS and other transports are only connected to.
+
+    Raises
+    ------
+    ConnectionError
+        One line naming the address: not an address, unreachable, or not a Dask scheduler.
+    """
+    import struct
+    import urllib.parse
+
+    text = str(address).strip()
+    shown = text or repr(address)
+    scheme, sep, rest = text.partition("://")
+    if not sep:
+        scheme, rest = "tcp", text
+    scheme = scheme.lower()
+    try:
+        parsed = urllib.parse.urlsplit(f"//{rest}")
+        host, port = parsed.hostname, parsed.port
+    except ValueError:
+        host = port = None
+    if scheme not in ("tcp", "tls") or not host or port is None or parsed.path not in ("", "/") \
+            or any(c.isspace() for c in text):
+        raise ConnectionError(f"--scheduler {shown!r} is not a Dask scheduler address; expected "
+                              "tcp://HOST:PORT (or tls://HOST:PORT), e.g. tcp://scheduler-host:8786")
+    normal = f"{scheme}://{host if ':' not in host else '[' + host + ']'}:{port}"
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout)
+    except socket.timeout:
+        raise ConnectionError(f"cannot reach the Dask scheduler at {normal}: no answer within {timeout:g} s") from None
+    except OSError as exc:
+        raise ConnectionError(f"cannot reach the Dask scheduler at {normal}: "
+                              f"{exc.strerror or _one_line(exc)}") from None
+    with sock:
+        if scheme != "tcp":
+            return normal
+        sock.settimeout(timeout)
+
+        def read(n: int) -> bytes:
+            data = b""
+            while len(data) < n:
+                chunk = sock.recv(n - len(data))
+                if not chunk:
+                    raise ConnectionError("closed the connection")
+                data += chunk
+            return data
+
+        try:
+            (length,) = struct.unpack("<Q", read(8))
+            if not 8 <= length <= _HANDSHAKE_LIMIT:
+                raise ValueError
+            body = read(length)
+            (frames,) = struct.unpack_from("<Q", body)
+            if not 1 <= frames <= 64 or 8 * (frames + 1) > length:
+                raise ValueError
+            sizes = struct.unpack_from(f"<{frames}Q", body, 8)
+            if 8 * (frames + 1) + sum(sizes) > length:
+                raise ValueError
+        except socket.timeout:
+            raise ConnectionError(f"{normal} is not a Dask scheduler: it sent nothing within {timeout:g} s "
+                                  "(a Dask scheduler greets first; is this an HTTP server, e.g. the dashboard?)") from None
+        except (ValueError, struct.error):
+            raise ConnectionError(f"{normal} is not a Dask scheduler: its first bytes are not a Dask handshake") from None
+        except ConnectionError as exc:
+            raise ConnectionError(f"{normal} is not a Dask scheduler: it {exc}") from None
+        except OSError as exc:
+            raise ConnectionError(f"cannot reach the Dask scheduler at {normal}: {_one_line(exc)}") from None
+    return normal
 
 
 def add_executor_arguments(parser) -> None:
@@ -820,7 +907,12 @@ def add_executor_arguments(parser) -> None:
     parser.add_argument(
         "--scheduler", default=None, metavar="ADDRESS",
         help=f"Dask scheduler address, e.g. tcp://scheduler-host:8786 (default: ${ENV_SCHEDULER}, "
-             "else local threads)",
+             "else local threads). Dask exchanges pickles: the scheduler and its workers are trusted "
+             "with running code here, so name only a cluster you control",
+    )
+    parser.add_argument(
+        "--scheduler-timeout", type=float, default=5.0, metavar="SECONDS",
+        help="seconds to wait for the scheduler to answer (default 5)",
     )
     parser.add_argument(
         "--workers", type=int, default=None, metavar="N",
@@ -842,7 +934,8 @@ def executor_from_args(args) -> Executor:
     if workers is not None and workers < 1:
         raise WorkbenchError(f"--workers must be >= 1, got {workers}")
     try:
-        return get_executor(getattr(args, "scheduler", None), max_workers=workers)
+        return get_executor(getattr(args, "scheduler", None), max_workers=workers,
+                            timeout=5.0 if getattr(args, "scheduler_timeout", None) is None else args.scheduler_timeout)
     except (ConnectionError, RuntimeError) as exc:
         raise WorkbenchError(str(exc)) from None
 
