@@ -87,10 +87,14 @@ class DirectoryLock:
             if not same:
                 os.close(fd)
                 continue
-            os.ftruncate(fd, 0)
-            started = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime())
-            os.write(fd, f"{self.what} (pid {os.getpid()} on {socket.gethostname()}, since {started})\n".encode())
             self._fd = fd
+            try:
+                os.ftruncate(fd, 0)
+                started = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime())
+                os.write(fd, f"{self.what} (pid {os.getpid()} on {socket.gethostname()}, since {started})\n".encode())
+            except BaseException:
+                self.release()  # a full disk: no lock file left behind
+                raise
             return self
         raise WorkbenchError(f"{self.directory}: could not take its lock {self.path} (it keeps changing)")
 
