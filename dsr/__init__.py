@@ -5,7 +5,9 @@ NumPy + numba only: this package never imports ``ga``, VTK or PyVista, and impor
 
 Public API
 ----------
-Volume, voxelise, DEFAULT_DOMAIN
+Domain, DEFAULT_DOMAIN
+    The box a field is sampled in, validated once, and the default box (``dsr.domain``).
+Volume, voxelise
     Scalar fields on regular grids (``dsr.volume``).
 Camera
     A camera with the meaning of VTK's ``vtkCamera`` (``dsr.camera``).
@@ -13,26 +15,33 @@ Scene, Light, Material
     What a render simulates (``dsr.scene``).
 render, RenderResult
     The ray caster (``dsr.rendering``).
+Tape, evaluate_tape
+    Postfix programs evaluated in compiled code (``dsr.tape``); ``voxelise`` uses them.
 transverse_cells, transverse_bounds, auto_camera
     Where the surface is, and cameras framed on it (``dsr.framing``).
 """
 
 from .camera import Camera
+from .domain import DEFAULT_DOMAIN, Domain
 from .framing import auto_camera, transverse_bounds, transverse_cells
 from .rendering import RenderResult, render
 from .scene import MAX_SAMPLES, Light, Material, Scene
-from .volume import DEFAULT_DOMAIN, Volume, voxelise
+from .tape import Tape, evaluate_tape
+from .volume import Volume, voxelise
 
 __all__ = [
     "Camera",
     "DEFAULT_DOMAIN",
+    "Domain",
     "Light",
     "MAX_SAMPLES",
     "Material",
     "RenderResult",
     "Scene",
+    "Tape",
     "Volume",
     "auto_camera",
+    "evaluate_tape",
     "render",
     "transverse_bounds",
     "transverse_cells",

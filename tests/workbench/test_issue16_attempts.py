@@ -45,7 +45,7 @@ def _one_error(capsys, argv, code=2) -> str:
 # =============================================================================================
 _CHILD = """
 import json, resource, sys, time
-import numpy, tqdm, workbench.render.executor, workbench.render.sheet  # imports are not the request's
+import numpy, tqdm, workbench.render  # imports are not the request's
 from workbench.cli import build_parser, main
 build_parser()  # imports every command module (compiled anew where bytecode is not cached)
 t0 = time.perf_counter()
@@ -82,7 +82,8 @@ def _needs(monkeypatch, argv) -> int:
 
     with monkeypatch.context() as m:
         m.setattr(budget.Budget, "check", spy)
-        m.setattr("workbench.render.executor.executor_from_args", lambda args: (_ for _ in ()).throw(Reached()))
+        for module in ("workbench.cli.options", "workbench.cli.commands.render", "workbench.cli.commands.atlas"):
+            m.setattr(f"{module}.executor_from_args", lambda args: (_ for _ in ()).throw(Reached()))
         m.setattr("ga.files.write_breeder_file", lambda *a, **k: (_ for _ in ()).throw(Reached()))
         m.setattr("ga.breeding.breed", lambda *a, **k: (_ for _ in ()).throw(Reached()))
         m.setattr("workbench.studies.analytic.render_analytic", lambda *a, **k: (_ for _ in ()).throw(Reached()))
@@ -393,7 +394,7 @@ def test_a_session_surface_with_tau_makes_an_atlas(tmp_path, capsys):
     from ga.tree import Expr, Node
 
     from workbench.studies.atlas import build_atlas
-    from workbench.render.executor import RenderSettings
+    from workbench.render import RenderSettings
 
     sphere = library.get("sphere").expr
     shifted = Expr(sphere.nodes + (Node("const", "tau", 0.5), Node("-")))

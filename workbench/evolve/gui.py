@@ -30,6 +30,7 @@ from typing import Sequence
 
 import numpy as np
 
+from workbench.imaging.text import font_path
 from workbench.render.generation import BACKGROUND, composite, render_generation, tile_note, write_contact_sheet
 from workbench.evolve.selection import Selection, grid_shape, subplot_at
 from workbench.evolve.session import Session
@@ -96,9 +97,7 @@ def export_individual(session: Session, gen: int, index: int, directory: str | N
 
     Returns ``{"mesh": path, "volume": path, "equation": path}``.  Files are written atomically.
     """
-    import tempfile
-
-    from ga.atomic import atomic_write_bytes, atomic_write_text
+    from ga.atomic import atomic_path, atomic_write_text
     from workbench.render.generation import voxelise_individual
     from workbench.vtk.bridge import volume_to_imagedata
 
@@ -109,20 +108,17 @@ def export_individual(session: Session, gen: int, index: int, directory: str | N
     volume = voxelise_individual(ind, grid or session.params.grid)
     mesh = _mesh_of(volume, ind.iso)
     paths = {"mesh": stem + ".ply", "volume": stem + ".vti", "equation": stem + ".txt"}
-    with tempfile.TemporaryDirectory(dir=directory) as tmp:
-        for key, obj in (("mesh", mesh), ("volume", volume_to_imagedata(volume))):
-            scratch = os.path.join(tmp, os.path.basename(paths[key]))
-            obj.save(scratch)
-            with open(scratch, "rb") as handle:
-                atomic_write_bytes(paths[key], handle.read())
+    for key, obj in (("mesh", mesh), ("volume", volume_to_imagedata(volume))):
+        with atomic_path(paths[key]) as tmp:
+            obj.save(tmp)
     from ga.files import format_equation_file
 
-    from workbench.evolve.session import _zero_level
+    from workbench.evolve.session import zero_level
 
     # An equation-renderer file (the paper's format plus our domain line): `workbench render`,
     # `workbench inspect` and `workbench validate` read it as it is.
     atomic_write_text(paths["equation"], format_equation_file(
-        [_zero_level(ind)], grid=grid or session.params.grid, layout=(1, 1), domain=ind.domain))
+        [zero_level(ind)], grid=grid or session.params.grid, layout=(1, 1), domain=ind.domain))
     return paths
 
 
@@ -139,7 +135,7 @@ class EvolveApp:
         Render without a window (tests, benchmarks).
     workers : int, optional
         Threads for rendering a generation (default: all cores); ignored with ``executor``.
-    executor : workbench.render.executor.Executor, optional
+    executor : workbench.render.executors.Executor, optional
         Where generations render (e.g. a ``DaskExecutor``); left open.  Default: local threads.
     progress : bool, default: True
         A tqdm progress bar on stderr while a generation renders.
@@ -233,6 +229,8 @@ class EvolveApp:
         actor = vtk.vtkTextActor()
         actor.SetInput(text)
         prop = actor.GetTextProperty()
+        prop.SetFontFamily(vtk.VTK_FONT_FILE)  # the contact sheets' typeface
+        prop.SetFontFile(font_path())
         prop.SetFontSize(int(size))
         prop.SetColor(*colour)
         prop.SetBold(bold)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from workbench.cli.options import positive_int
+from workbench.cli.options import add_executor_arguments, executor_from_args, positive_int
 
 _HELP = "time every renderer and measure its error against the analytic ground truth"
 
@@ -81,8 +81,6 @@ def register(subparsers) -> None:
 
     add_memory_option(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    from workbench.render.executor import add_executor_arguments  # light: numpy only
-
     add_executor_arguments(p)
     p.set_defaults(func=run)
 
@@ -122,7 +120,7 @@ def run(args) -> int:
 
         vtk.vtkObject.GlobalWarningDisplayOff()  # "bad X server connection" on headless machines
     methods = acc.default_methods(args.sample_distances, args.levels, vtk=not args.no_vtk)
-    from workbench.render.executor import ENV_SCHEDULER, executor_from_args
+    from workbench.render import ENV_SCHEDULER
 
     # By default one measurement at a time in this process, so that no timing shares the cores.
     # With a scheduler (or --workers N) every (surface, grid, method) is a task: its times are
