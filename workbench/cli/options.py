@@ -189,7 +189,12 @@ def add_executor_arguments(parser) -> None:
     parser.add_argument(
         "--scheduler", default=None, metavar="ADDRESS",
         help=f"Dask scheduler address, e.g. tcp://scheduler-host:8786 (default: ${_ENV_SCHEDULER}, "
-             "else local threads)",
+             "else local threads). Dask exchanges pickles: the scheduler and its workers are trusted "
+             "with running code here, so name only a cluster you control",
+    )
+    parser.add_argument(
+        "--scheduler-timeout", type=float, default=5.0, metavar="SECONDS",
+        help="seconds to wait for the scheduler to answer (default 5)",
     )
     parser.add_argument(
         "--workers", type=int, default=None, metavar="N",
@@ -211,6 +216,53 @@ def executor_from_args(args):
     if workers is not None and workers < 1:
         raise WorkbenchError(f"--workers must be >= 1, got {workers}")
     try:
-        return get_executor(getattr(args, "scheduler", None), max_workers=workers)
+        return get_executor(getattr(args, "scheduler", None), max_workers=workers,
+                            timeout=5.0 if getattr(args, "scheduler_timeout", None) is None else args.scheduler_timeout)
     except (ConnectionError, RuntimeError) as exc:
         raise WorkbenchError(str(exc)) from None
+
+
+def memory_size(text: str) -> str:
+    """An argparse type for ``--max-memory``: ``2G``, ``512M``, ``1.5GiB`` or bytes (kept as text,
+    so that messages quote what the user typed; :class:`workbench.budget.Budget` reads it)."""
+    from workbench.budget import parse_size
+
+    try:
+        parse_size(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def add_memory_option(parser) -> None:
+    """Add ``--max-memory SIZE`` (every command that renders, voxelises or breeds has it)."""
+    parser.add_argument("--max-memory", type=memory_size, default=None, metavar="SIZE",
+                        help="refuse a request whose estimated peak memory exceeds SIZE, e.g. 2G or "
+                             "512M (default: half of the memory available); checked before any work")
+
+
+#: Largest count of variants, trees or individuals a command accepts (six-digit tile numbers).
+MAX_COUNT = 999_999
+
+
+def check_source_memory(args) -> None:
+    """Refuse before any work a ``validate`` or ``inspect`` of ``args.source`` that the memory
+    budget (``--max-memory``) cannot hold: a volume file by its header, an equation by its grid."""
+    import os
+
+    from workbench import budget as _budget
+    from workbench.vtk.volume_io import is_volume_path
+
+    limit = _budget.Budget.from_args(args)
+    w, h = args.size
+    if is_volume_path(args.source) and os.path.isfile(args.source):
+        from workbench.vtk.volume_headers import check_volume_file
+
+        declared = check_volume_file(args.source, limit)
+        voxels = declared[0] if declared else 0
+    else:
+        grid = args.grid or (60, 60, 60)
+        voxels = grid[0] * grid[1] * grid[2]
+    # The volume (voxelised or read), VTK's copy and iso-surface, DSR's and VTK's images.
+    need = voxels * (_budget.VOXEL_BYTES + _budget.MESH_VOXEL_BYTES) + 3 * _budget.tile_bytes(w, h)
+    limit.check(need, f"a {w}x{h} comparison of a {voxels:,}-voxel volume", "ask for a smaller --grid or --size")

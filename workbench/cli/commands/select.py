@@ -13,7 +13,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from workbench.cli.options import add_ranking_options, positive_int, random_seed, ranking_list, ranking_params
+from workbench.cli.options import (add_memory_option, add_ranking_options, positive_int, random_seed, ranking_list,
+                                   ranking_params)
 
 _HELP = "write a genetic-breeder file from a ranking of the equations of a generation"
 
@@ -42,6 +43,7 @@ def register(subparsers) -> None:
     p.add_argument("--population", type=positive_int, default=None, metavar="N",
                    help="size of the next generation (default: as many as equations in GEN)")
     p.add_argument("--seed", type=random_seed, default=None, help="random seed (default: fresh, printed)")
+    add_memory_option(p)
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
     add_ranking_options(p)
     p.set_defaults(func=run)
@@ -56,6 +58,14 @@ def run(args) -> int:
 
     from workbench.cli.commands.breed import read_generation
 
+    from workbench import budget as _budget
+    from workbench.cli.options import MAX_COUNT, check_bounds
+
+    if args.population is not None:
+        check_bounds(args, population=(1, MAX_COUNT))
+        # A description line (and its slots) per child.
+        _budget.Budget.from_args(args).check(args.population * 400, f"a description of {args.population} lines",
+                                             "ask for a smaller --population")
     equations, _, _, _ = read_generation(args.source)
     ranking = list(args.rank)
     if len(set(ranking)) != len(ranking):
