@@ -9,7 +9,7 @@ Note: ``ga.breed`` as an *attribute* of the package is the function :func:`breed
 names from this module with ``from ga.breed import mutate, crossover, ...``.
 """
 
-from .breeding import BREED_OPS, Child, Lineage, breed
+from .breeding import BREED_OPS, NEWCOMER_OPTIONS, Child, Lineage, Screen, Verdict, breed
 from .operators import (
     DEFAULT_LIMITS,
     MUTABLE_OPERATORS,
@@ -23,10 +23,14 @@ from .operators import (
     mutate,
     mutate_at,
     mutation_points,
+    root_chain,
     static_limit,
 )
 from .random_trees import (
+    ENVELOPE_STRENGTH,
+    closed_in,
     crosses_level,
+    library_members,
     library_population,
     population_from_file,
     random_expr,
@@ -43,6 +47,9 @@ __all__ = [
     "Child",
     "Lineage",
     "breed",
+    "NEWCOMER_OPTIONS",
+    "Screen",
+    "Verdict",
     "DEFAULT_LIMITS",
     "MUTABLE_OPERATORS",
     "Limits",
@@ -55,8 +62,12 @@ __all__ = [
     "mutate",
     "mutate_at",
     "mutation_points",
+    "root_chain",
     "static_limit",
+    "ENVELOPE_STRENGTH",
+    "closed_in",
     "crosses_level",
+    "library_members",
     "library_population",
     "population_from_file",
     "random_expr",

@@ -16,14 +16,28 @@ numbers are 1-based):
 =============  =================================================================================
 
 Every child carries a :class:`Lineage`: the operation, the parents, the node indices chosen and
-a note on what happened.  A generation is a pure function of the parents, the description, the
+a note on what happened.
+
+Screening (viability)
+---------------------
+``breed(..., screen=S, retries=R)`` shows a child to ``S.check`` before it takes its place; a
+child ``S`` refuses is drawn again **by the same line** (same operation, same parents, fresh
+random choices), up to ``R`` times.  The lineage records how many re-draws there were and why
+(:attr:`Lineage.retries`, :attr:`Lineage.rejected`).  A refusal is *hard* (no surface, a plane,
+a repeat: the tile would be wasted) or *soft* (:class:`Verdict` ``soft=True``, e.g. "cut by the
+box" when the user prefers closed surfaces).  When every draw of a line is refused, the last one
+is kept if its refusals were all soft; after hard ones the line falls back to newcomers (``n``,
+``R`` more tries, recorded in the note), and the last draw is kept whatever it is, so a
+generation always has its full size.  ``S.take`` is told of every child kept (elites too), so
+that later lines are compared with their siblings.  ``ga`` has no renderer; the screen comes from
+the caller (the workbench's is :class:`workbench.render.viability.Screen`).  A generation is a pure function of the parents, the description, the
 parameters and the random generator's state: the same seed gives the same children.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Iterable, Sequence
+from typing import Iterable, NamedTuple, Protocol, Sequence
 
 import numpy as np
 
@@ -40,11 +54,28 @@ from .operators import (
 from .random_trees import DEFAULT_DOMAIN, random_population
 from .tree import Expr
 
-__all__ = ["Lineage", "Child", "breed", "BREED_OPS"]
+__all__ = ["Lineage", "Child", "breed", "BREED_OPS", "Verdict", "Screen"]
 
 #: The operation letters of a breeder description.
 BREED_OPS = ("m", "c", "k", "n", "b")
 _ARITY = {"m": 1, "c": 2, "k": 1, "n": 0, "b": 2}
+
+
+class Verdict(NamedTuple):
+    """Why a screen refuses a child: a short reason and whether the refusal is soft."""
+
+    reason: str
+    soft: bool = False
+
+
+class Screen(Protocol):
+    """What :func:`breed` needs of a viability screen (see the module notes)."""
+
+    def check(self, expr: Expr, line: str) -> Verdict | None:
+        """None to accept ``expr`` (bred by description line ``line``), else why not."""
+
+    def take(self, expr: Expr, line: str) -> None:
+        """``expr`` (bred by ``line``) takes a tile (accepted, kept after retries, an elite)."""
 
 
 @dataclass(frozen=True)
@@ -66,6 +97,11 @@ class Lineage:
     note : str
         What happened, e.g. ``"+ -> *"``, ``"no crossover point in parent 1: copy of
         parent 1"``, ``"too large (size 530 > 512): copy of parent 1"``.
+    retries : int
+        How many draws of this line a screen refused (0 without a screen): the number of
+        re-draws, plus one when the child was kept although refused.
+    rejected : tuple of str
+        The reasons of those refusals, in order (e.g. ``("plane", "repeats sibling 3")``).
     """
 
     op: str
@@ -73,6 +109,8 @@ class Lineage:
     nodes: tuple[int, ...] = ()
     weight: float | None = None
     note: str = ""
+    retries: int = 0
+    rejected: tuple[str, ...] = ()
 
     @property
     def line(self) -> str:
@@ -88,12 +126,15 @@ class Lineage:
             text += " at node " + ",".join(str(n) for n in self.nodes)
         if self.note:
             text += f" ({self.note})"
+        if self.retries:
+            text += f" [re-drawn {self.retries}x: {', '.join(self.rejected)}]"
         return text
 
     def to_dict(self) -> dict:
         """A JSON-ready dictionary."""
         return {"op": self.op, "parents": list(self.parents), "nodes": list(self.nodes),
-                "weight": self.weight, "note": self.note, "line": self.line}
+                "weight": self.weight, "note": self.note, "line": self.line,
+                "retries": self.retries, "rejected": list(self.rejected)}
 
 
 @dataclass(frozen=True)
@@ -131,6 +172,11 @@ def breed(
     iso: float = 0.0,
     normalise_blends: bool = True,
     random_options: dict | None = None,
+    screen: Screen | None = None,
+    retries: int = 0,
+    to_power: bool = False,
+    in_exponents: bool = False,
+    into_exponents: bool = False,
 ) -> list[Child]:
     """Breed the next generation, one child per description line, in order.
 
@@ -159,8 +205,18 @@ def breed(
         turn inside-out parents the right way round (:func:`~ga.operators.field_orientation`),
         so that the blend lies between the two surfaces.
     random_options : dict, optional
-        Keyword arguments of :func:`ga.random_trees.random_population` (e.g. ``envelope=True``)
-        and :func:`ga.random_trees.random_expr` for newcomers.
+        Keyword arguments of :func:`ga.random_trees.random_population` and
+        :func:`ga.random_trees.random_expr` for newcomers.  Default
+        :data:`NEWCOMER_OPTIONS`: closed shapes (an ellipsoid deformed by a random tree,
+        drawn until closed in the box); ``{"envelope": False, "closed": False}`` is the old
+        behaviour (free random trees, mostly planes and sheets).
+    screen : Screen, optional
+        A viability screen (see the module notes); None: every child is kept as drawn.
+    retries : int, default: 0
+        Re-draws per line a screen may ask for.
+    to_power, in_exponents, into_exponents : bool, default: False
+        The paper's future work (see :mod:`ga.operators`): mutation into ``^``, mutation inside
+        exponents, crossover into exponents.
 
     Returns
     -------
@@ -200,44 +256,102 @@ def breed(
                          if normalise_blends else 1.0)
         return scales[k]
 
-    children: list[Child] = []
-    for item in description:
-        op, parents, weight, text = _as_op(item)
+    retries = int(retries)
+    if retries < 0:
+        raise ValueError(f"retries must be >= 0, got {retries}")
+    newcomer_options = NEWCOMER_OPTIONS if random_options is None else random_options
+    lines = [_as_op(item) for item in description]
+    for op, parents, weight, text in lines:
         for p in parents:
             if not 1 <= p <= len(equations):
                 raise ValueError(f"{text!r}: equation {p} does not exist (there are "
                                  f"{len(equations)})")
+
+    def draw(op, parents, weight) -> Child:
         trees = [equations[p - 1] for p in parents]
         if op == "k":
-            child = Child(trees[0].renamed_constants(), Lineage("k", parents, note="kept"))
-        elif op == "m":
-            tree, node, change = _mutate(trees[0], rng, None, spread, constants)
-            child = Child(tree, Lineage("m", parents, (node,), note=change))
-        elif op == "c":
-            first, _, points = _crossover(trees[0], trees[1], rng)
+            return Child(trees[0].renamed_constants(), Lineage("k", parents, note="kept"))
+        if op == "m":
+            tree, node, change = _mutate(trees[0], rng, None, spread, constants, to_power,
+                                         in_exponents)
+            return Child(tree, Lineage("m", parents, (node,), note=change))
+        if op == "c":
+            first, _, points = _crossover(trees[0], trees[1], rng, into_exponents)
             if points is None:
-                which = 1 if not _has_point(trees[0]) else 2
-                child = Child(first.renamed_constants(), Lineage(
+                which = 1 if not _has_point(trees[0], into_exponents) else 2
+                return Child(first.renamed_constants(), Lineage(
                     "c", parents, note=f"no crossover point in parent {which}: copy of parent 1"))
-            else:
-                child = _limited(Child(first, Lineage("c", parents, points)), trees[0], limits)
-        elif op == "b":
+            return _limited(Child(first, Lineage("c", parents, points)), trees[0], limits)
+        if op == "b":
             w = 0.5 if weight is None else weight
             tree = blend(trees[0], trees[1], w, scales=(scale(parents[0]), scale(parents[1])),
                          iso=iso)
-            child = _limited(Child(tree, Lineage("b", parents, weight=weight)), trees[0], limits)
-        else:  # "n"
-            (tree,) = random_population(1, rng, domain=domain, iso=iso, limits=limits,
-                                        **(random_options or {}))
-            child = Child(tree, Lineage("n", note="random"))
+            return _limited(Child(tree, Lineage("b", parents, weight=weight)), trees[0], limits)
+        (tree,) = random_population(1, rng, domain=domain, iso=iso, limits=limits,
+                                    **newcomer_options)
+        return Child(tree, Lineage("n", note="random"))
+
+    children: list[Child] = []
+    for op, parents, weight, text in lines:
+        child = draw(op, parents, weight)
+        if screen is not None and op != "k":
+            child = _screened(child, lambda: draw(op, parents, weight),
+                              lambda: draw("n", (), None), screen, text, retries)
+        if screen is not None:
+            screen.take(child.expr, child.lineage.line)
         children.append(child)
     return children
 
 
-def _has_point(expr: Expr) -> bool:
+#: Newcomers' options by default: closed shapes (see :func:`ga.random_trees.random_population`).
+NEWCOMER_OPTIONS = {"envelope": True, "closed": True}
+
+
+def _screened(child: Child, again, newcomer, screen: Screen, line: str, retries: int) -> Child:
+    """The first draw of ``line`` the screen accepts (see the module notes)."""
+    rejected: list[str] = []
+
+    def verdict_of(candidate: Child) -> Verdict | None:
+        verdict = screen.check(candidate.expr, candidate.lineage.line)
+        if isinstance(verdict, str):
+            verdict = Verdict(verdict)
+        if verdict is not None:
+            rejected.append(verdict.reason)
+        return verdict
+
+    soft_kept = None  # the last draw refused only softly (e.g. cut by the box)
+    for attempt in range(retries + 1):
+        if attempt:
+            child = again()
+        verdict = verdict_of(child)
+        if verdict is None:
+            return _with_retries(child, rejected, "")
+        if verdict.soft:
+            soft_kept = child
+    if soft_kept is not None or line.startswith("n") or retries == 0:
+        kept = soft_kept if soft_kept is not None else child
+        return _with_retries(kept, rejected, "kept after every draw was refused")
+    for _ in range(retries):
+        child = newcomer()
+        if verdict_of(child) is None:
+            return _with_retries(child, rejected, f"newcomer after {retries + 1} refused draws of {line}")
+    return _with_retries(child, rejected, f"newcomer after {retries + 1} refused draws of {line}; "
+                                          "kept after every draw was refused")
+
+
+def _with_retries(child: Child, rejected: list[str], why: str) -> Child:
+    if not rejected:
+        return child
+    old = child.lineage
+    note = "; ".join(part for part in (old.note, why) if part)
+    return Child(child.expr, Lineage(old.op, old.parents, old.nodes, old.weight, note,
+                                     len(rejected), tuple(rejected)))
+
+
+def _has_point(expr: Expr, into_exponents: bool = False) -> bool:
     from .operators import crossover_points
 
-    return bool(crossover_points(expr))
+    return bool(crossover_points(expr, into_exponents=into_exponents))
 
 
 def _limited(child: Child, parent: Expr, limits: Limits) -> Child:
@@ -249,5 +363,6 @@ def _limited(child: Child, parent: Expr, limits: Limits) -> Child:
            else f"too tall (height {e.height} > {limits.max_height})")
     old = child.lineage
     note = f"{old.note}; " if old.note else ""
-    lineage = Lineage(old.op, old.parents, old.nodes, old.weight, f"{note}{why}: copy of parent 1")
+    lineage = Lineage(old.op, old.parents, old.nodes, old.weight, f"{note}{why}: copy of parent 1",
+                      old.retries, old.rejected)
     return Child(parent.renamed_constants(), lineage)

@@ -36,10 +36,27 @@ Crossover (:func:`crossover`)
     no subtree – and in particular none containing a variable – ever lands in an exponent: the
     overflow the paper warns about cannot happen.  A ``^`` moves together with its exponent.
 
+    **A negation at the root is part of the root** (our rule for the paper's breeder torus, whose
+    trailing ``-`` reads as a unary minus at the root).  Without it the torus body – the operand
+    of that root negation – would be a legal crossover point, and swapping it would hand the
+    child nothing but the sign: exactly the "no genetic information" the paper excludes the root
+    for.  So the root, and every node of the chain of ``neg`` nodes that starts at the root
+    together with the first operand below the chain, are excluded (:func:`root_chain`).
+
     A parent without a crossover point (a single leaf, or a tree whose only operators are the
-    root and nodes inside exponents, e.g. ``xy+``) cannot take part: the two offspring are then
+    root and nodes inside exponents, e.g. ``xy+`` or ``-(x+y)``) cannot take part: the two offspring are then
     unchanged copies of their parents.  :func:`crossover_at` raises instead, and the breeder
     records the copy in the child's lineage.
+
+The paper's future work: "enabling some of the disallowed operations"
+    Off by default, each one a keyword of :func:`mutate` / :func:`crossover` (and of
+    :func:`ga.breeding.breed`): ``to_power=True`` lets ``+ - * /`` mutate into ``^`` too (and a
+    ``^`` into the others); ``in_exponents=True`` (mutation) lets the nodes inside an exponent
+    mutate (a number in an exponent changes by the spread, so ``x^2`` may become ``x^2.6``);
+    ``into_exponents=True`` (crossover) makes the exponent operand of every ``^`` (and the
+    operators inside it) a crossover point, so a subtree – possibly holding a variable – lands in
+    an exponent.  :mod:`ga.evaluate`'s protected semantics keep such children finite; the
+    benchmark (``python -m bench.breeding --allow-power``) measures how many of them are viable.
 
 Naming
     Every offspring is returned with its constants renamed ``a1, a2, …`` in order of first use
@@ -68,6 +85,7 @@ __all__ = [
     "DEFAULT_LIMITS",
     "mutation_points",
     "crossover_points",
+    "root_chain",
     "mutate",
     "mutate_at",
     "crossover",
@@ -156,7 +174,7 @@ def static_limit(limits: Limits = DEFAULT_LIMITS) -> Callable:
 
 
 # -- where operators may act -------------------------------------------------------------------
-def mutation_points(expr: Expr) -> tuple[int, ...]:
+def mutation_points(expr: Expr, *, in_exponents: bool = False, to_power: bool = False) -> tuple[int, ...]:
     """Indices of the nodes that may mutate: all but ``^`` nodes and nodes inside exponents.
 
     Never empty: the leftmost leaf of a tree is never inside an exponent.
@@ -164,6 +182,10 @@ def mutation_points(expr: Expr) -> tuple[int, ...]:
     Parameters
     ----------
     expr : Expr
+    in_exponents : bool, default: False
+        Also the nodes inside exponents (the paper's future work; see the module notes).
+    to_power : bool, default: False
+        Also the ``^`` nodes (which then mutate into ``+ - * /``).
 
     Returns
     -------
@@ -171,11 +193,14 @@ def mutation_points(expr: Expr) -> tuple[int, ...]:
         Postfix indices, increasing.
     """
     flags = expr.in_exponent()
-    return tuple(i for i, node in enumerate(expr.nodes) if node.kind != "^" and not flags[i])
+    return tuple(i for i, node in enumerate(expr.nodes)
+                 if (to_power or node.kind != "^") and (in_exponents or not flags[i]))
 
 
-def crossover_points(expr: Expr) -> tuple[int, ...]:
-    """Indices of the operator nodes that may be crossover points: not the root, not in an exponent.
+def root_chain(expr: Expr) -> tuple[int, ...]:
+    """The root, and below a root negation the chain of negations and the first other node.
+
+    These nodes are never crossover points: swapping any of them passes on at most a sign.
 
     Parameters
     ----------
@@ -184,12 +209,50 @@ def crossover_points(expr: Expr) -> tuple[int, ...]:
     Returns
     -------
     tuple of int
+        Postfix indices, decreasing (the root first); ``(size - 1,)`` unless the root is ``neg``.
+
+    Examples
+    --------
+    >>> from ga import X, Y
+    >>> root_chain(-(-(X + Y)))   # postfix x y + neg neg
+    (4, 3, 2)
+    """
+    i = expr.size - 1
+    chain = [i]
+    while expr.nodes[i].kind == "neg":
+        i -= 1  # in postfix a unary operator's operand ends just before it
+        chain.append(i)
+    return tuple(chain)
+
+
+def crossover_points(expr: Expr, *, into_exponents: bool = False) -> tuple[int, ...]:
+    """Indices of the operator nodes that may be crossover points: not the root, not in an exponent.
+
+    The root includes a negation chain at the root (:func:`root_chain`).
+
+    Parameters
+    ----------
+    expr : Expr
+    into_exponents : bool, default: False
+        Also the exponent operand of every ``^`` (leaf or not) and the operators inside
+        exponents (the paper's future work).
+
+    Returns
+    -------
+    tuple of int
         Postfix indices, increasing; empty when the tree has no valid point.
     """
     flags = expr.in_exponent()
-    root = expr.size - 1
+    excluded = set(root_chain(expr))
+    exponent_roots = set()
+    if into_exponents:
+        for i, node in enumerate(expr.nodes):
+            if node.kind == "^":
+                exponent_roots.add(expr.children(i)[1])
     return tuple(
-        i for i, node in enumerate(expr.nodes) if ARITY[node.kind] > 0 and i != root and not flags[i]
+        i for i, node in enumerate(expr.nodes)
+        if i not in excluded and (
+            i in exponent_roots or (ARITY[node.kind] > 0 and (into_exponents or not flags[i])))
     )
 
 
@@ -210,6 +273,8 @@ def mutate(
     *,
     spread: float = 0.5,
     constants: str = "leaf",
+    to_power: bool = False,
+    in_exponents: bool = False,
 ) -> Expr:
     """The paper's mutation: one valid node, chosen at random, changes.
 
@@ -225,6 +290,9 @@ def mutate(
     constants : {"leaf", "name"}, default: "leaf"
         Whether a mutated constant changes only at the chosen leaf or at every leaf outside an
         exponent that shares its name (see the module notes).
+    to_power, in_exponents : bool, default: False
+        The paper's future work, off by default: ``+ - * /`` may become ``^`` (and ``^`` one of
+        them); nodes inside exponents may mutate (see the module notes).
 
     Returns
     -------
@@ -236,7 +304,7 @@ def mutate(
     --------
     mutation_points, mutate_at
     """
-    child, _, _ = _mutate(expr, rng, None, spread, constants)
+    child, _, _ = _mutate(expr, rng, None, spread, constants, to_power, in_exponents)
     return child
 
 
@@ -247,6 +315,8 @@ def mutate_at(
     *,
     spread: float = 0.5,
     constants: str = "leaf",
+    to_power: bool = False,
+    in_exponents: bool = False,
 ) -> Expr:
     """Mutate the node at ``index``, which must be one of :func:`mutation_points`.
 
@@ -255,11 +325,12 @@ def mutate_at(
     ValueError
         If the node at ``index`` may not mutate (a ``^`` or a node inside an exponent).
     """
-    child, _, _ = _mutate(expr, rng, index, spread, constants)
+    child, _, _ = _mutate(expr, rng, index, spread, constants, to_power, in_exponents)
     return child
 
 
-def _mutate(expr, rng, index, spread, constants) -> tuple[Expr, int, str]:
+def _mutate(expr, rng, index, spread, constants, to_power=False, in_exponents=False
+            ) -> tuple[Expr, int, str]:
     """Mutation returning (child, chosen index, a short description of the change)."""
     _check_rng(rng)
     spread = float(spread)
@@ -267,7 +338,7 @@ def _mutate(expr, rng, index, spread, constants) -> tuple[Expr, int, str]:
         raise ValueError(f"spread must be a finite number >= 0, got {spread}")
     if constants not in _CONSTANT_MODES:
         raise ValueError(f"constants must be one of {_CONSTANT_MODES}, got {constants!r}")
-    points = mutation_points(expr)
+    points = mutation_points(expr, in_exponents=in_exponents, to_power=to_power)
     if index is None:
         index = _pick(points, rng)
     else:
@@ -280,8 +351,8 @@ def _mutate(expr, rng, index, spread, constants) -> tuple[Expr, int, str]:
                              "it is a ^ or lies inside an exponent")
     node = expr.nodes[index]
     kind = node.kind
-    if kind in MUTABLE_OPERATORS:
-        others = [op for op in MUTABLE_OPERATORS if op != kind]
+    if kind in MUTABLE_OPERATORS or kind == "^":
+        others = [op for op in MUTABLE_OPERATORS + (("^",) if to_power else ()) if op != kind]
         new = others[int(rng.integers(len(others)))]
         child = expr.replace_node(index, Node(new))
         change = f"{kind} -> {new}"
@@ -299,7 +370,7 @@ def _mutate(expr, rng, index, spread, constants) -> tuple[Expr, int, str]:
             flags = expr.in_exponent()
             nodes = list(expr.nodes)
             for i, other in enumerate(nodes):
-                if other.kind == "const" and other.name == node.name and not flags[i]:
+                if other.kind == "const" and other.name == node.name and flags[i] == flags[index]:
                     nodes[i] = Node("const", node.name, value)
             child = Expr(nodes)
         # Six significant digits: the record is read by people (lineage pictures, logs); the
@@ -309,13 +380,14 @@ def _mutate(expr, rng, index, spread, constants) -> tuple[Expr, int, str]:
         (operand,) = expr.children(index)
         child = expr.replace_subtree(index, expr.subtree(operand))
         change = "neg removed"
-    else:  # pragma: no cover - mutation_points excludes ^
+    else:  # pragma: no cover - mutation_points excludes ^ unless to_power
         raise AssertionError(kind)
     return child.renamed_constants(), index, change
 
 
 # -- crossover ---------------------------------------------------------------------------------
-def crossover(a: Expr, b: Expr, rng: np.random.Generator) -> tuple[Expr, Expr]:
+def crossover(a: Expr, b: Expr, rng: np.random.Generator, *, into_exponents: bool = False
+              ) -> tuple[Expr, Expr]:
     """The paper's crossover: swap two random operator subtrees, giving two offspring.
 
     Parameters
@@ -324,6 +396,8 @@ def crossover(a: Expr, b: Expr, rng: np.random.Generator) -> tuple[Expr, Expr]:
         The parents (may be the same tree: different points give different offspring).
     rng : numpy.random.Generator
         Source of randomness.
+    into_exponents : bool, default: False
+        The paper's future work: exponents may be crossover points (see the module notes).
 
     Returns
     -------
@@ -335,21 +409,23 @@ def crossover(a: Expr, b: Expr, rng: np.random.Generator) -> tuple[Expr, Expr]:
     --------
     crossover_points, crossover_at
     """
-    first, second, _ = _crossover(a, b, rng)
+    first, second, _ = _crossover(a, b, rng, into_exponents)
     return first, second
 
 
-def _crossover(a, b, rng) -> tuple[Expr, Expr, tuple[int, int] | None]:
+def _crossover(a, b, rng, into_exponents=False) -> tuple[Expr, Expr, tuple[int, int] | None]:
     _check_rng(rng)
-    pa, pb = crossover_points(a), crossover_points(b)
+    pa = crossover_points(a, into_exponents=into_exponents)
+    pb = crossover_points(b, into_exponents=into_exponents)
     if not pa or not pb:
         return a.copy(), b.copy(), None
     i, j = _pick(pa, rng), _pick(pb, rng)
-    first, second = crossover_at(a, b, i, j)
+    first, second = crossover_at(a, b, i, j, into_exponents=into_exponents)
     return first, second, (i, j)
 
 
-def crossover_at(a: Expr, b: Expr, i: int, j: int) -> tuple[Expr, Expr]:
+def crossover_at(a: Expr, b: Expr, i: int, j: int, *, into_exponents: bool = False
+                 ) -> tuple[Expr, Expr]:
     """Swap the subtree of ``a`` at ``i`` with the subtree of ``b`` at ``j``.
 
     Raises
@@ -358,9 +434,9 @@ def crossover_at(a: Expr, b: Expr, i: int, j: int) -> tuple[Expr, Expr]:
         If ``i`` or ``j`` is not a crossover point of its tree.
     """
     for name, tree, k in (("a", a, i), ("b", b, j)):
-        if int(k) not in set(crossover_points(tree)):
+        if int(k) not in set(crossover_points(tree, into_exponents=into_exponents)):
             raise ValueError(f"node {k} of {name} is not a crossover point (an operator, "
-                             "not the root, not inside an exponent)")
+                             "not the root or a negation at the root, not inside an exponent)")
     first = a.replace_subtree(i, b.subtree(j))
     second = b.replace_subtree(j, a.subtree(i))
     return first.renamed_constants(), second.renamed_constants()

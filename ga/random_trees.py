@@ -29,6 +29,7 @@ __all__ = [
     "DEFAULT_DOMAIN",
     "random_expr",
     "crosses_level",
+    "closed_in",
     "random_population",
     "library_population",
     "rescaled",
@@ -182,6 +183,42 @@ def crosses_level(
     return bool(np.any(values <= iso) and np.any(values > iso))
 
 
+def closed_in(
+    expr: Expr,
+    domain: Sequence[tuple[float, float]] = DEFAULT_DOMAIN,
+    *,
+    iso: float = 0.0,
+    samples: int = 16,
+) -> bool:
+    """True when the surface ``f = iso`` lies inside ``domain`` without touching its faces.
+
+    On a ``samples³`` grid: some sample is inside (``f <= iso``), and no cell of the outer layer
+    of cells is transverse – the samples on the faces and those one step in are all outside.  A
+    surface "cut by the box" fails.  (The workbench's tile classifier,
+    :func:`workbench.render.viability.is_closed`, applies the same rule to the rendered volume.)
+
+    Parameters
+    ----------
+    expr : Expr
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax)), default: ((-29.5, 29.5),) * 3
+        World units.
+    iso : float, default: 0.0
+    samples : int, default: 16
+        Grid points per axis (>= 4).
+    """
+    from .evaluate import evaluate
+
+    samples = int(samples)
+    if samples < 4:
+        raise ValueError(f"samples must be >= 4, got {samples}")
+    x, y, z = _grid(domain, samples)
+    values = evaluate(expr, x, y, z).reshape((samples,) * 3)
+    inside = ~(values > float(iso))  # NaN counts as inside here: it is no outside sample
+    shell = np.ones_like(inside)
+    shell[2:-2, 2:-2, 2:-2] = False
+    return bool(inside[2:-2, 2:-2, 2:-2].any() and not inside[shell].any())
+
+
 def random_population(
     n: int,
     rng: np.random.Generator,
@@ -191,6 +228,7 @@ def random_population(
     ensure_crossing: bool = True,
     max_tries: int = 50,
     envelope: bool = False,
+    closed: bool = False,
     limits: Limits = DEFAULT_LIMITS,
     **tree_options,
 ) -> list[Expr]:
@@ -211,6 +249,10 @@ def random_population(
         [0.3, 1.5]): the random part deforms a closed surface instead of cutting planes through
         the box – far more often an "object" (the paper: random surfaces "do not often produce
         usable objects").
+    closed : bool, default: False
+        Draw again (up to ``max_tries`` times) while the surface is not closed in ``domain``
+        (:func:`closed_in`); with ``envelope`` at least 90 % of the members are closed shapes
+        (measured by ``python -m bench.breeding``, tested).
     limits : Limits
         ``max_height`` of the trees is at most ``limits.max_height``.
     **tree_options
@@ -220,14 +262,22 @@ def random_population(
     tree_options.setdefault("max_height", min(5, limits.max_height))
     out = []
     for _ in range(int(n)):
-        for _ in range(max(1, int(max_tries)) if ensure_crossing else 1):
+        for _ in range(max(1, int(max_tries)) if (ensure_crossing or closed) else 1):
             tree = random_expr(rng, **tree_options)
             if envelope:
-                tree = enveloped(tree, domain, strength=float(rng.uniform(0.3, 1.5)), iso=iso)
-            if not ensure_crossing or crosses_level(tree, domain, iso=iso):
+                tree = enveloped(tree, domain, strength=float(rng.uniform(*ENVELOPE_STRENGTH)), iso=iso)
+            if closed:
+                if closed_in(tree, domain, iso=iso):
+                    break
+            elif not ensure_crossing or crosses_level(tree, domain, iso=iso):
                 break
         out.append(tree)
     return out
+
+
+#: Range of the random part's weight in :func:`enveloped` newcomers: below 0.5 most look like the
+#: bare ellipsoid (not distinct), above 2 most are cut by the box (tuned with bench.breeding).
+ENVELOPE_STRENGTH = (0.5, 2.0)
 
 
 def enveloped(
@@ -299,24 +349,27 @@ def rescaled(expr: Expr, source, target) -> Expr:
     return Expr(nodes).renamed_constants()
 
 
-def library_population(
+def library_members(
     n: int,
     rng: np.random.Generator,
     *,
     names: Sequence[str] | None = None,
-    domain: Sequence[tuple[float, float]] = DEFAULT_DOMAIN,
     spread: float = 0.3,
     limits: Limits = DEFAULT_LIMITS,
-) -> list[Expr]:
-    """``n`` trees from the classic library: the classics themselves, then variations of them.
+) -> list[tuple[Expr, tuple]]:
+    """``n`` (tree, domain) pairs from the classic library: the classics, then variations.
 
-    Every classic is first written as ``f - iso`` (so that every surface is ``f = 0``) and
-    :func:`rescaled` from its own library domain into the common box ``domain`` – the unit
-    sphere fills the box as the torus does, and crossovers and blends between them mix shapes
-    of one size.  The first members are these classics (in ``names`` order); the rest are, in
-    turn, a mutation of one classic, a crossover of two and a blend of two (weight uniform in
-    [0.25, 0.75], fields normalised by :func:`ga.operators.field_scale` and oriented by
-    :func:`ga.operators.field_orientation`), the classics drawn uniformly.
+    The classics are used **verbatim**, as printed (paper, section 4: the torus and the heart of
+    figures 6–7 are bred as they stand): every classic is only written as ``f - iso`` when its
+    iso is not 0 (so that every surface is ``f = 0``), and keeps its own library ``domain``.
+    Surfaces share one *tile* because the renderer fits each one's domain into it – not because
+    their trees were rewritten (rescaling the variables would add nodes, ``x * 0.678``, that then
+    mutate into shapes the paper's torus cannot have).  The first members are these classics (in
+    ``names`` order); the rest are, in turn, a mutation of one classic, a crossover of two and a
+    blend of two (weight uniform in [0.25, 0.75], fields normalised by
+    :func:`ga.operators.field_scale` and oriented by :func:`ga.operators.field_orientation` over
+    the first parent's domain), the classics drawn uniformly; a variation lives in its first
+    parent's domain.
 
     Parameters
     ----------
@@ -325,12 +378,14 @@ def library_population(
     rng : numpy.random.Generator
     names : sequence of str, optional
         Library names to use (default: all, in library order).
-    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax)), default: ((-29.5, 29.5),) * 3
-        The common box of the population, world units.
     spread : float, default: 0.3
         Mutation spread (see :func:`ga.operators.mutate`).
     limits : Limits
         Bloat control for the variations.
+
+    Returns
+    -------
+    list of (Expr, ((xmin, xmax), (ymin, ymax), (zmin, zmax)))
     """
     from . import library
     from .operators import blend, crossover, field_orientation, field_scale, mutate, static_limit
@@ -345,24 +400,40 @@ def library_population(
         expr = s.expr
         if float(s.iso) != 0.0:
             expr = expr - Expr((Node("const", "t", float(s.iso)),))
-        classics.append(rescaled(expr, s.domain, domain))
-    scales = [field_orientation(c, domain) * field_scale(c, domain) for c in classics]
+        classics.append((expr, s.domain))
     limited_cross = static_limit(limits)(crossover)
     limited_blend = static_limit(limits)(blend)
-    out = classics[: int(n)]
+    out = list(classics[: int(n)])
     k = len(classics)
     turn = 0
     while len(out) < int(n):
         i, j = int(rng.integers(k)), int(rng.integers(k))
+        (a, dom), (b, _) = classics[i], classics[j]
         if turn % 3 == 0:
-            out.append(mutate(classics[i], rng, spread=spread))
+            out.append((mutate(a, rng, spread=spread), dom))
         elif turn % 3 == 1:
-            out.append(limited_cross(classics[i], classics[j], rng)[0])
+            out.append((limited_cross(a, b, rng)[0], dom))
         else:
             w = float(rng.uniform(0.25, 0.75))
-            out.append(limited_blend(classics[i], classics[j], w, scales=(scales[i], scales[j])))
+            scales = tuple(field_orientation(e, dom) * field_scale(e, dom) for e in (a, b))
+            out.append((limited_blend(a, b, w, scales=scales), dom))
         turn += 1
     return out
+
+
+def library_population(
+    n: int,
+    rng: np.random.Generator,
+    *,
+    names: Sequence[str] | None = None,
+    spread: float = 0.3,
+    limits: Limits = DEFAULT_LIMITS,
+) -> list[Expr]:
+    """The trees of :func:`library_members` (verbatim classics, then variations of them).
+
+    Each tree belongs in its own box: use :func:`library_members` to get the domains too.
+    """
+    return [expr for expr, _ in library_members(n, rng, names=names, spread=spread, limits=limits)]
 
 
 def population_from_file(path) -> list[Expr]:

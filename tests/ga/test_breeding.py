@@ -15,6 +15,7 @@ from ga.operators import Limits, blend, crossover_at, crossover_points, field_sc
 from ga.postfix import parse_postfix, to_postfix
 from ga.random_trees import (
     crosses_level,
+    library_members,
     library_population,
     population_from_file,
     random_expr,
@@ -194,7 +195,7 @@ def test_lineage_text():
     lineage = Lineage("c", (1, 2), (5, 9), None, "")
     assert str(lineage) == "c1,2 at node 5,9"
     assert lineage.to_dict() == {"op": "c", "parents": [1, 2], "nodes": [5, 9], "weight": None,
-                                 "note": "", "line": "c1,2"}
+                                 "note": "", "line": "c1,2", "retries": 0, "rejected": []}
     assert isinstance(Child(X), Child)
 
 
@@ -241,12 +242,17 @@ def test_library_population_mixes_and_varies_the_classics():
     assert all(t.has_consistent_constants() for t in population)
     assert len(set(population[k:])) == 9  # varied
     assert library_population(n, np.random.default_rng(3)) == population
-    # every classic fills the common box: its surface crosses 0 on a coarse grid of it
-    assert all(crosses_level(t, DOMAIN, samples=16) for t in population[:k])
-    # the unit sphere, moved to the ±29.5 box, has radius 29.5 / 1.5
-    sphere = population[library.names().index("sphere")]
-    r = 29.5 / 1.5
-    np.testing.assert_allclose(evaluate(sphere, np.array([r, 0.0]), 0.0, 0.0), [0.0, -1.0], atol=1e-12)
+    # the classics are the library's trees verbatim (f - iso), each in its own library box, where
+    # its surface crosses 0; nothing was added to them (issue 12: no x -> x*k rescaling)
+    members = library_members(n, np.random.default_rng(3))
+    assert [e for e, _ in members] == population
+    for name, (tree, dom) in zip(library.names(), members[:k]):
+        s = library.get(name)
+        assert dom == s.domain
+        assert tree == (s.expr if s.iso == 0.0 else s.expr - const("t", s.iso)).renamed_constants()
+        assert crosses_level(tree, dom, samples=16)
+    torus = population[library.names().index("torus")]
+    assert torus == library.get("torus").expr and torus.size == 53
     for t in population:
         assert np.all(np.isfinite(quiet(t)))
 

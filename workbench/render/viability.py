@@ -1,0 +1,423 @@
+"""Is a bred surface worth a tile?  Cheap fingerprints and the breeder's viability screen.
+
+Issue 12: about half of every generation used to be wasted on empty frames, planes, sheets cut
+by the box and near-copies of a parent.  Before a child takes a tile, :class:`Screen` (the
+:class:`ga.breeding.Screen` of the workbench) looks at a **fingerprint** of it and refuses it
+when it
+
+(a) has no surface in its domain – fewer than ``min_pixels`` of the fingerprint image hit;
+(b) has only poles as "surface" – a hook, :func:`pole_only_surface`, that says no by default
+    (the pole rule of issue 13, ``ga.poles``, plugs in there);
+(c) is a plane or a union of planes – the hit normals all lie within ``plane_tolerance``
+    degrees of at most ``plane_directions`` directions;
+(d) repeats a sibling, a parent or an elite – :func:`similarity` of the fingerprints at least
+    ``similarity``.
+
+and, when the user prefers closed surfaces, softly refuses one cut by the box (kept if every
+re-draw is cut too).  Every rule is a field of :class:`ViabilityParams`.
+
+Fingerprint (:func:`fingerprint`)
+---------------------------------
+The function is evaluated by ``ga`` on a ``grid³`` lattice of its domain (20³ = 8000 points),
+giving the *sign grid* (inside ``f <= τ``), and that lattice is DSR-rendered into an ``image²``
+(32²) picture framed as the tiles are (:func:`workbench.render.generation.frame_camera`: on the
+transverse cells), giving a silhouette, a normalised depth map and the hit normals.  About 3 ms
+a surface on this machine.  Because tiles are framed on their surface, two surfaces that differ
+only in size or position *look* alike; the image part of the similarity says so, the sign-grid
+part catches a repeat even when its picture is too small to judge.
+
+Closed or cut (:func:`is_closed`)
+---------------------------------
+A surface is closed when its transverse cells keep off the domain's faces: no transverse cell in
+the outer layer of cells.  Tiles show it (``closed`` / ``cut``); the camera framing on the
+transverse cells already makes a small closed surface fill its tile.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, fields
+from typing import Callable, Sequence
+
+import numpy as np
+
+from ga.breeding import Verdict
+from ga.evaluate import evaluate
+from ga.tree import Expr
+
+__all__ = [
+    "ViabilityParams",
+    "Fingerprint",
+    "Screen",
+    "fingerprint",
+    "similarity",
+    "silhouette_iou",
+    "is_closed",
+    "surface_kind",
+    "is_planar",
+    "pole_only_surface",
+]
+
+
+@dataclass(frozen=True)
+class ViabilityParams:
+    """The viability rules of the breeder (issue 12, part 1); each can be turned off.
+
+    Parameters
+    ----------
+    empty : bool, default: True
+        Rule (a): refuse a child with no surface in its domain.
+    poles : bool, default: True
+        Rule (b): refuse a child whose only "surface" is poles (needs a pole check, see
+        :func:`pole_only_surface`).
+    planes : bool, default: True
+        Rule (c): refuse a plane or a union of planes.
+    repeats : bool, default: True
+        Rule (d): refuse a child that looks like a sibling, a parent or an elite.
+    prefer_closed : bool, default: False
+        Softly refuse a child cut by the box (kept when every re-draw is cut as well).
+    similarity : float, default: 0.9
+        Two fingerprints at least this similar (:func:`similarity`, 0..1) are repeats.
+    retries : int, default: 6
+        Re-draws per description line (then newcomers as many times, see
+        :func:`ga.breeding.breed`).
+    grid : int, default: 20
+        Lattice points per axis of the fingerprint's sign grid and volume.
+    image : int, default: 32
+        Pixels per side of the fingerprint image.
+    min_pixels : int, default: 4
+        Fewer hit pixels than this in the fingerprint image: no surface.
+    plane_tolerance : float, default: 6.0
+        Degrees: normals this close to a direction count as that direction.
+    plane_directions : int, default: 3
+        At most this many directions (and ``plane_share`` of the normals in them): planes.
+    plane_share : float, default: 0.9
+        Share of hit normals that must lie in those directions.
+    """
+
+    empty: bool = True
+    poles: bool = True
+    planes: bool = True
+    repeats: bool = True
+    prefer_closed: bool = False
+    similarity: float = 0.9
+    retries: int = 6
+    grid: int = 20
+    image: int = 32
+    min_pixels: int = 4
+    plane_tolerance: float = 6.0
+    plane_directions: int = 3
+    plane_share: float = 0.9
+
+    def __post_init__(self):
+        if not 0.0 < float(self.similarity) <= 1.0:
+            raise ValueError(f"similarity must lie in (0, 1], got {self.similarity}")
+        for name, low in (("retries", 0), ("grid", 4), ("image", 8), ("min_pixels", 1),
+                          ("plane_directions", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or int(value) != value or int(value) < low:
+                raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+        if not 0.0 < float(self.plane_tolerance) < 90.0:
+            raise ValueError(f"plane_tolerance must lie in (0, 90) degrees, got {self.plane_tolerance}")
+        if not 0.0 < float(self.plane_share) <= 1.0:
+            raise ValueError(f"plane_share must lie in (0, 1], got {self.plane_share}")
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "ViabilityParams":
+        """The parameters named in ``values`` (others default); unknown names are refused."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown viability parameter(s) {unknown}; known: {sorted(known)}")
+        return cls(**values)
+
+
+@dataclass(frozen=True, eq=False)
+class Fingerprint:
+    """A cheap picture of one surface (see the module notes).
+
+    Attributes
+    ----------
+    inside : ndarray of bool, shape (grid, grid, grid)
+        ``f <= τ`` on the lattice, flipped so that it is the smaller side (a field and its
+        negation have one fingerprint).
+    hits : ndarray of bool, shape (image, image)
+        Silhouette of the fingerprint image.
+    depth : ndarray of float, shape (image, image)
+        Hit depth scaled to [0, 1] over the silhouette (0 elsewhere).
+    normals : ndarray of float, shape (hits, 3)
+        Unit normals of the hits.
+    closed : bool
+        :func:`is_closed` of the lattice.
+    """
+
+    inside: np.ndarray
+    hits: np.ndarray
+    depth: np.ndarray
+    normals: np.ndarray
+    closed: bool
+
+    @property
+    def pixels(self) -> int:
+        """Number of hit pixels."""
+        return int(self.hits.sum())
+
+
+def _lattice(domain, n: int):
+    axes = [np.linspace(float(lo), float(hi), n) for lo, hi in domain]
+    x, y, z = np.meshgrid(*axes, indexing="ij")
+    origin = tuple(float(lo) for lo, _ in domain)
+    spacing = tuple((float(hi) - float(lo)) / (n - 1) for lo, hi in domain)
+    return x, y, z, origin, spacing
+
+
+def fingerprint(expr: Expr, domain, iso: float = 0.0, params: ViabilityParams | None = None
+                ) -> Fingerprint:
+    """The fingerprint of the surface ``expr = iso`` in ``domain``.
+
+    Parameters
+    ----------
+    expr : ga.Expr
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+        World units.
+    iso : float, default: 0.0
+    params : ViabilityParams, optional
+        ``grid`` and ``image`` sizes.
+
+    Returns
+    -------
+    Fingerprint
+    """
+    import dsr
+
+    from workbench.render.executor import kernel_guard
+    from workbench.render.generation import frame_camera
+
+    params = params or ViabilityParams()
+    n, size = int(params.grid), int(params.image)
+    x, y, z, origin, spacing = _lattice(domain, n)
+    with np.errstate(all="ignore"):
+        values = np.asarray(evaluate(expr, x, y, z), dtype=np.float32).reshape(n, n, n)
+    inside = ~(values > iso)
+    if inside.mean() > 0.5:
+        inside = ~inside
+    volume = dsr.Volume(values, origin, spacing)
+    camera = frame_camera(volume, iso, size, size)
+    with kernel_guard():
+        result = dsr.render(volume, camera, iso=iso, outputs=("depth", "normals", "hit_mask"))
+    hits = np.asarray(result.hit_mask, bool)
+    depth = np.zeros(hits.shape)
+    normals = np.zeros((0, 3))
+    if hits.any():
+        d = np.asarray(result.depth, float)[hits]
+        span = float(d.max() - d.min())
+        depth[hits] = (d - d.min()) / span if span > 0 else 0.0
+        normals = np.asarray(result.normals, float)[hits]
+        length = np.linalg.norm(normals, axis=1)
+        normals = normals[length > 0] / length[length > 0, None]
+    return Fingerprint(inside, hits, depth, normals, is_closed(values, iso))
+
+
+def silhouette_iou(a: np.ndarray, b: np.ndarray) -> float:
+    """Intersection over union of two boolean masks (1.0 for two empty ones).
+
+    Parameters
+    ----------
+    a, b : ndarray of bool, same shape
+    """
+    a, b = np.asarray(a, bool), np.asarray(b, bool)
+    union = int(np.count_nonzero(a | b))
+    return 1.0 if union == 0 else int(np.count_nonzero(a & b)) / union
+
+
+def _dilated(mask: np.ndarray) -> np.ndarray:
+    out = mask.copy()
+    out[1:, :] |= mask[:-1, :]
+    out[:-1, :] |= mask[1:, :]
+    out[:, 1:] |= mask[:, :-1]
+    out[:, :-1] |= mask[:, 1:]
+    return out
+
+
+def _tolerant_overlap(a: np.ndarray, b: np.ndarray) -> float:
+    # The share of each silhouette's pixels that the other one covers within one pixel: on a
+    # 32² image one pixel of framing is a large part of an outline, which plain IoU would count.
+    total = int(np.count_nonzero(a)) + int(np.count_nonzero(b))
+    if total == 0:
+        return 1.0
+    return (int(np.count_nonzero(a & _dilated(b))) + int(np.count_nonzero(b & _dilated(a)))) / total
+
+
+def similarity(a: Fingerprint, b: Fingerprint) -> float:
+    """How alike two fingerprints are, 0..1: the larger of the sign-grid and the image similarity.
+
+    * sign grid: intersection over union of the (smaller) inside sets;
+    * image: the silhouettes' overlap (each one's share of pixels the other covers within one
+      pixel) times one minus the mean depth difference over the common silhouette – two tiles
+      that would look the same.
+    """
+    sign = silhouette_iou(a.inside, b.inside)
+    sil = _tolerant_overlap(a.hits, b.hits)
+    both = a.hits & b.hits
+    depth = 1.0 - float(np.abs(a.depth[both] - b.depth[both]).mean()) if both.any() else 0.0
+    return max(sign, sil * depth)
+
+
+def is_closed(values: np.ndarray, iso: float = 0.0) -> bool:
+    """True when the surface has transverse cells and none of them touches the grid's faces.
+
+    Parameters
+    ----------
+    values : ndarray, shape (nx, ny, nz)
+        Samples of the field on a lattice (a ``dsr.Volume``'s values).
+    iso : float, default: 0.0
+    """
+    v = np.asarray(values)
+    above = v > iso
+    below = v <= iso  # NaN is neither: a cell with a NaN is never transverse (dsr's rule)
+    shape = tuple(s - 1 for s in v.shape)
+    any_above = np.zeros(shape, bool)
+    any_below = np.zeros(shape, bool)
+    for di in (0, 1):
+        for dj in (0, 1):
+            for dk in (0, 1):
+                sl = (slice(di, di + shape[0]), slice(dj, dj + shape[1]), slice(dk, dk + shape[2]))
+                any_above |= above[sl]
+                any_below |= below[sl]
+    transverse = any_above & any_below
+    if not transverse.any():
+        return False
+    shell = np.ones(shape, bool)
+    shell[1:-1, 1:-1, 1:-1] = False
+    return not transverse[shell].any()
+
+
+def surface_kind(values: np.ndarray, iso: float = 0.0) -> str:
+    """``"closed"``, ``"cut"`` (by the box) or ``"empty"`` for a lattice of samples."""
+    v = np.asarray(values)
+    if not (np.any(v > iso) and np.any(v <= iso)):
+        return "empty"
+    return "closed" if is_closed(v, iso) else "cut"
+
+
+def is_planar(normals: np.ndarray, *, tolerance: float = 6.0, directions: int = 3,
+              share: float = 0.9) -> bool:
+    """True when ``share`` of the unit ``normals`` lie within ``tolerance`` degrees of at most
+    ``directions`` directions (a normal and its opposite are one direction).
+
+    Greedy: the direction shared by most normals is taken first, then the next among the rest.
+
+    Parameters
+    ----------
+    normals : ndarray, shape (n, 3)
+        Unit vectors (an empty array is not planar: there is no surface to judge).
+    """
+    n = np.asarray(normals, float).reshape(-1, 3)
+    if len(n) == 0:
+        return False
+    cos_tol = math.cos(math.radians(float(tolerance)))
+    left = n
+    # A subsample picks candidate directions (a 32² image has up to 1024 normals).
+    for _ in range(int(directions)):
+        if len(left) <= (1.0 - share) * len(n):
+            return True
+        candidates = left[:: max(1, len(left) // 64)]
+        close = np.abs(candidates @ left.T) >= cos_tol
+        best = candidates[int(np.argmax(close.sum(axis=1)))]
+        left = left[np.abs(left @ best) < cos_tol]
+    return len(left) <= (1.0 - share) * len(n)
+
+
+def pole_only_surface(expr: Expr, domain, iso: float = 0.0) -> bool:
+    """Rule (b)'s hook: True when the "surface" of ``expr = iso`` in ``domain`` is only poles.
+
+    A sign change across a pole (``1/x`` changes sign at ``x = 0`` without crossing 0) renders
+    as a surface.  The pole analysis is issue 13's (``ga.poles``); until it is plugged in here
+    this says False – no child is refused for poles.  :class:`Screen` takes any predicate of
+    this signature as ``pole_check``.
+    """
+    return False
+
+
+@dataclass
+class Screen:
+    """The breeder's viability screen (:class:`ga.breeding.Screen`; see the module notes).
+
+    Parameters
+    ----------
+    params : ViabilityParams
+    domain_of : callable (description line) -> domain
+        The box a child of that line lives in (its first parent's; a newcomer's is the lead's).
+    iso : float, default: 0.0
+    known : sequence of (label, ga.Expr, domain)
+        Surfaces a child must not repeat: the ranked parents (labels such as ``"parent 3"``).
+    pole_check : callable (expr, domain, iso) -> bool, default: :func:`pole_only_surface`
+
+    Attributes
+    ----------
+    counters : dict
+        ``checked``, ``refused``, and refusals per rule (``empty``, ``poles``, ``plane``,
+        ``repeat``, ``cut``), ``seconds`` spent fingerprinting.
+    """
+
+    params: ViabilityParams
+    domain_of: Callable[[str], tuple]
+    iso: float = 0.0
+    known: Sequence[tuple[str, Expr, tuple]] = ()
+    pole_check: Callable[[Expr, tuple, float], bool] = pole_only_surface
+    counters: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.counters = {"checked": 0, "refused": 0, "empty": 0, "poles": 0, "plane": 0,
+                         "repeat": 0, "cut": 0, "seconds": 0.0}
+        self._seen: list[tuple[str, Fingerprint]] = []
+        self._last: tuple[Expr, Fingerprint] | None = None
+        self._taken = 0
+        if self.params.repeats:
+            for label, expr, domain in self.known:
+                self._seen.append((label, self._fingerprint(expr, domain)))
+
+    def _fingerprint(self, expr: Expr, domain) -> Fingerprint:
+        start = time.perf_counter()
+        fp = fingerprint(expr, domain, self.iso, self.params)
+        self.counters["seconds"] += time.perf_counter() - start
+        return fp
+
+    def check(self, expr: Expr, line: str) -> Verdict | None:
+        """None when ``expr`` (bred by ``line``) may take a tile, else the :class:`Verdict`."""
+        p = self.params
+        domain = self.domain_of(line)
+        fp = self._fingerprint(expr, domain)
+        self._last = (expr, fp)
+        self.counters["checked"] += 1
+        verdict = None
+        if p.empty and fp.pixels < p.min_pixels:
+            verdict = Verdict("empty")
+        elif p.poles and self.pole_check(expr, domain, self.iso):
+            verdict = Verdict("poles")
+        elif p.planes and is_planar(fp.normals, tolerance=p.plane_tolerance,
+                                    directions=p.plane_directions, share=p.plane_share):
+            verdict = Verdict("plane")
+        elif p.repeats:
+            for label, other in self._seen:
+                if similarity(fp, other) >= p.similarity:
+                    verdict = Verdict(f"repeat of {label}")
+                    break
+        if verdict is None and p.prefer_closed and not fp.closed:
+            verdict = Verdict("cut", soft=True)
+        if verdict is not None:
+            self.counters["refused"] += 1
+            self.counters[verdict.reason.split()[0]] += 1
+        return verdict
+
+    def take(self, expr: Expr, line: str) -> None:
+        """``expr`` (bred by ``line``) took the next tile: later children must not repeat it."""
+        self._taken += 1
+        if not self.params.repeats:
+            return
+        if self._last is not None and self._last[0] is expr:
+            fp = self._last[1]
+        else:  # an elite, never checked
+            fp = self._fingerprint(expr, self.domain_of(line))
+        self._seen.append((f"sibling {self._taken}", fp))
