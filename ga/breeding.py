@@ -174,6 +174,7 @@ def breed(
     random_options: dict | None = None,
     screen: Screen | None = None,
     retries: int = 0,
+    max_checks: int | None = None,
     to_power: bool = False,
     in_exponents: bool = False,
     into_exponents: bool = False,
@@ -214,6 +215,10 @@ def breed(
         A viability screen (see the module notes); None: every child is kept as drawn.
     retries : int, default: 0
         Re-draws per line a screen may ask for.
+    max_checks : int, optional
+        Checks the screen may make beyond one per line, for the whole generation (default:
+        twice the number of lines): bounds the time from the breed key to the grid.  A line
+        that finds them spent takes an unchecked newcomer after a hard refusal.
     to_power, in_exponents, into_exponents : bool, default: False
         The paper's future work (see :mod:`ga.operators`): mutation into ``^``, mutation inside
         exponents, crossover into exponents.
@@ -292,11 +297,12 @@ def breed(
         return Child(tree, Lineage("n", note="random"))
 
     children: list[Child] = []
+    budget = [len(lines) * 2 if max_checks is None else int(max_checks)]
     for op, parents, weight, text in lines:
         child = draw(op, parents, weight)
         if screen is not None and op != "k":
             child = _screened(child, lambda: draw(op, parents, weight),
-                              lambda: draw("n", (), None), screen, text, retries)
+                              lambda: draw("n", (), None), screen, text, retries, budget)
         if screen is not None:
             screen.take(child.expr, child.lineage.line)
         children.append(child)
@@ -307,11 +313,19 @@ def breed(
 NEWCOMER_OPTIONS = {"envelope": True, "closed": True}
 
 
-def _screened(child: Child, again, newcomer, screen: Screen, line: str, retries: int) -> Child:
-    """The first draw of ``line`` the screen accepts (see the module notes)."""
+def _screened(child: Child, again, newcomer, screen: Screen, line: str, retries: int,
+              budget: list[int]) -> Child:
+    """The first draw of ``line`` the screen accepts (see the module notes).
+
+    ``budget[0]`` is the number of checks left for the generation; every check but a line's
+    first spends one, and a line that finds it spent takes an unchecked newcomer after a hard
+    refusal.
+    """
     rejected: list[str] = []
 
-    def verdict_of(candidate: Child) -> Verdict | None:
+    def verdict_of(candidate: Child, first: bool = False) -> Verdict | None:
+        if not first:
+            budget[0] -= 1
         verdict = screen.check(candidate.expr, candidate.lineage.line)
         if isinstance(verdict, str):
             verdict = Verdict(verdict)
@@ -319,24 +333,39 @@ def _screened(child: Child, again, newcomer, screen: Screen, line: str, retries:
             rejected.append(verdict.reason)
         return verdict
 
+    def out_of_budget() -> bool:
+        return budget[0] <= 0
+
     soft_kept = None  # the last draw refused only softly (e.g. cut by the box)
-    for attempt in range(retries + 1):
-        if attempt:
-            child = again()
+    verdict = verdict_of(child, first=True)
+    if verdict is None:
+        return child
+    if verdict.soft:
+        soft_kept = child
+    for _ in range(retries):
+        if out_of_budget():
+            break
+        child = again()
         verdict = verdict_of(child)
         if verdict is None:
             return _with_retries(child, rejected, "")
         if verdict.soft:
             soft_kept = child
-    if soft_kept is not None or line.startswith("n") or retries == 0:
+    if soft_kept is not None or line.startswith("n") and not out_of_budget() or retries == 0:
         kept = soft_kept if soft_kept is not None else child
         return _with_retries(kept, rejected, "kept after every draw was refused")
+    why = f"newcomer after {len(rejected)} refused draws of {line}"
+    if out_of_budget():
+        # No checks left: a newcomer is a closed shape by construction (no empty frame, no
+        # plane), only perhaps a repeat.
+        return _with_retries(newcomer(), rejected, why + "; screen budget spent: unchecked")
     for _ in range(retries):
+        if out_of_budget():
+            return _with_retries(newcomer(), rejected, why + "; screen budget spent: unchecked")
         child = newcomer()
         if verdict_of(child) is None:
-            return _with_retries(child, rejected, f"newcomer after {retries + 1} refused draws of {line}")
-    return _with_retries(child, rejected, f"newcomer after {retries + 1} refused draws of {line}; "
-                                          "kept after every draw was refused")
+            return _with_retries(child, rejected, why)
+    return _with_retries(child, rejected, why + "; kept after every draw was refused")
 
 
 def _with_retries(child: Child, rejected: list[str], why: str) -> Child:

@@ -275,9 +275,10 @@ def random_population(
     return out
 
 
-#: Range of the random part's weight in :func:`enveloped` newcomers: below 0.5 most look like the
-#: bare ellipsoid (not distinct), above 2 most are cut by the box (tuned with bench.breeding).
-ENVELOPE_STRENGTH = (0.5, 2.0)
+#: Range of the random part's weight in :func:`enveloped` newcomers.  Below 1 most look like the
+#: bare ellipsoid (not distinct); the bounded form keeps the faces outside for any weight below
+#: 2·(1/0.36 − 1) ≈ 3.56 (tuned with ``python -m bench.breeding``).
+ENVELOPE_STRENGTH = (1.0, 3.4)
 
 
 def enveloped(
@@ -287,11 +288,17 @@ def enveloped(
     strength: float = 1.0,
     iso: float = 0.0,
 ) -> Expr:
-    """``q + strength · (g - iso) / s + iso``: a random field ``g`` deforming an ellipsoid ``q``.
+    """``q + strength · h + iso`` with ``h = u / (1 + u²)``, ``u = (g - iso) / s``: a random field
+    ``g`` deforming an ellipsoid ``q``.
 
     ``q = Σ ((v - c_v) / (0.6 h_v))² - 1`` is the ellipsoid filling 60 % of the box (centre
-    ``c``, half-widths ``h``), ``s`` the :func:`~ga.operators.field_scale` of ``g``.  Built from
-    ``+ - *`` and constants only; exponents are untouched.
+    ``c``, half-widths ``h``), ``s`` the :func:`~ga.operators.field_scale` of ``g``.  ``h`` lies
+    in [-½, ½] whatever ``g`` does, so the random part makes bumps, dents, holes and splits
+    where ``g`` changes sign or has its typical size, but cannot reach the faces of the box,
+    where ``q >= 1/0.36 - 1``: for ``strength < 3.56`` the surface is closed.  (A plain sum
+    ``q + k g`` lets a polynomial ``g``, largest in the corners, cut the box, and smooth
+    quadratics only turn the ellipsoid.)  Built from ``+ - * /`` and constants only (the
+    division never divides by less than 1); exponents are untouched.
 
     Parameters
     ----------
@@ -312,9 +319,14 @@ def enveloped(
             v = v - Expr((Node("const", "c", centre),))
         term = v * v * Expr((Node("const", "k", 1.0 / radius**2),))
         q = term if q is None else q + term
-    k = float(strength) / field_scale(expr, domain, iso=iso)
+
+    def c(value: float) -> Expr:
+        return Expr((Node("const", "k", float(value)),))
+
     g = expr if float(iso) == 0.0 else expr - Expr((Node("const", "t", float(iso)),))
-    out = q - Expr((Node("const", "one", 1.0),)) + Expr((Node("const", "k", k),)) * g
+    u = c(1.0 / field_scale(expr, domain, iso=iso)) * g
+    h = u / (c(1.0) + u * u)
+    out = q - c(1.0) + c(float(strength)) * h
     if float(iso) != 0.0:
         out = out + Expr((Node("const", "t", float(iso)),))
     return out.renamed_constants()

@@ -54,6 +54,9 @@ __all__ = [
     "Session",
     "SessionParams",
     "ancestry",
+    "diversity_settings",
+    "DIVERSITY_RANGE",
+    "PAPER_RANKING",
 ]
 
 #: Version of the ``session.json`` layout this code writes; files with a larger one are refused.
@@ -93,6 +96,10 @@ class Individual:
         reports them.
     note : str, default: ""
         What the breeder says happened (``"+ -> *"``, ``"too large: copy of parent 1"``).
+    retries : int, default: 0
+        How many draws of its line the viability screen refused before it (issue 12).
+    rejected : tuple of str, default: ()
+        Why, one reason per refused draw (``"plane"``, ``"repeat of parent 1"``, ``"cut"``).
     """
 
     expr: Expr
@@ -103,6 +110,8 @@ class Individual:
     parents: tuple[int, ...] = ()
     nodes: tuple[int, ...] = ()
     note: str = ""
+    retries: int = 0
+    rejected: tuple[str, ...] = ()
 
     def __post_init__(self):
         if not isinstance(self.expr, Expr):
@@ -115,6 +124,8 @@ class Individual:
         object.__setattr__(self, "iso", float(self.iso))
         object.__setattr__(self, "parents", tuple(int(p) for p in self.parents))
         object.__setattr__(self, "nodes", tuple(int(n) for n in self.nodes))
+        object.__setattr__(self, "retries", int(self.retries))
+        object.__setattr__(self, "rejected", tuple(str(r) for r in self.rejected))
 
 
 @dataclass
@@ -143,6 +154,11 @@ class Generation:
     def __len__(self) -> int:
         return len(self.individuals)
 
+    @property
+    def redraws(self) -> int:
+        """Draws the viability screen refused while breeding this generation."""
+        return sum(ind.retries for ind in self.individuals)
+
 
 @dataclass(frozen=True)
 class SessionParams:
@@ -158,7 +174,24 @@ class SessionParams:
         Tile size in pixels (square) of the contact sheets.
     breed : dict, default: {}
         Keyword arguments passed to the breeder (``ga.breed.describe_ranking`` / ``breed``);
-        JSON values only (numbers, strings, booleans, lists).
+        JSON values only (numbers, strings, booleans, lists).  Besides those (``spread``,
+        ``mutation``, ``elites``, ``to_power`` …) the session reads:
+
+        ``paper`` (bool, default False)
+            The paper's system exactly: mutation and crossover lines only (half each), no
+            elites, blends or newcomers, no viability screen; ``from_random`` draws free random
+            trees.
+        ``diversity`` (int, default 0, -3..3)
+            "More different" (> 0) / "more similar" (< 0): scales the mutation spread, the
+            shares of crossovers and newcomers and the repeat threshold
+            (:func:`diversity_settings`).
+        ``viability`` (dict, default {})
+            Fields of :class:`workbench.render.viability.ViabilityParams` (``prefer_closed``,
+            ``similarity``, ``retries``, ``planes`` …).
+        ``envelope`` (bool, default True)
+            Newcomers (``n`` lines, ``from_random``) are closed shapes: a random tree deforming
+            an ellipsoid, drawn until closed in the box.  False: free random trees (the old
+            behaviour).
     """
 
     population: int = 20
@@ -221,6 +254,8 @@ class Session:
         self._current = 0
         self.current_id = current
         self.directory = None if directory is None else os.fspath(directory)
+        #: The viability screen of the last :meth:`breed` (its ``counters``), None in paper mode.
+        self.last_screen = None
         for position, g in enumerate(self.generations):
             self._validate_generation(position, g)
 
@@ -313,13 +348,29 @@ class Session:
     def from_random(
         cls, *, population: int = 20, seed: int = 0, params: SessionParams | None = None, directory=None
     ) -> "Session":
-        """A first generation of random equations that cross 0 in the default box."""
+        """A first generation of random surfaces in the default box.
+
+        By default closed shapes (``params.breed["envelope"]``), screened for viability and
+        pairwise repeats like any bred generation (:meth:`breed`); in paper mode, or with
+        ``envelope`` False, free random trees that cross 0 (the old behaviour).
+        """
         from ga.random_trees import random_population
 
         params = params or SessionParams(population=population)
         rng = _generation_rng(seed, 0)
-        trees = random_population(params.population, rng, domain=_DEFAULT_DOMAIN, iso=0.0)
-        individuals = [Individual(t, op="n") for t in trees]
+        options = params.breed
+        if options.get("paper", False) or not options.get("envelope", True):
+            trees = random_population(params.population, rng, domain=_DEFAULT_DOMAIN, iso=0.0)
+            individuals = [Individual(t, op="n") for t in trees]
+        else:
+            _, breed, _ = _breeder()
+            viability = _viability_params(options)
+            screen = _screen(viability, [], lambda line: _DEFAULT_DOMAIN)
+            children = breed([], ["n"] * params.population, rng, domain=_DEFAULT_DOMAIN, iso=0.0,
+                             screen=screen, retries=viability.retries,
+                             random_options=_newcomer_options(options))
+            individuals = [Individual(c.expr, op="n", note=c.lineage.note, retries=c.lineage.retries,
+                                      rejected=c.lineage.rejected) for c in children]
         return cls(params, seed, [Generation(0, None, individuals)], directory=directory)
 
     @classmethod
@@ -431,8 +482,21 @@ class Session:
         new_id = len(self.generations)
         rng = _generation_rng(self.seed, new_id)
         options = dict(self.params.breed)
+        paper = bool(options.get("paper", False))
         rank_kwargs = {k: _tuple_lists(v) for k, v in options.items() if k in _RANKING_KEYS}
         breed_kwargs = {k: v for k, v in options.items() if k in _BREED_KEYS}
+        viability = None
+        if paper:
+            rank_kwargs.update(PAPER_RANKING)
+        else:
+            viability = _viability_params(options)
+            tuned = diversity_settings(int(options.get("diversity", 0)),
+                                       ranking_params(**rank_kwargs),
+                                       float(breed_kwargs.get("spread", 0.5)), viability.similarity)
+            rank_kwargs.update(tuned["ranking"])
+            breed_kwargs["spread"] = tuned["spread"]
+            viability = replace(viability, similarity=tuned["similarity"])
+            breed_kwargs.setdefault("random_options", _newcomer_options(options))
         if description is None:
             if not parent.ranking:
                 raise ValueError("rank at least one surface before breeding")
@@ -444,12 +508,24 @@ class Session:
         # whose children are the majority.
         lead = parent.individuals[parent.ranking[0]] if parent.ranking else parent.individuals[0]
         exprs = [_zero_level(ind) for ind in parent.individuals]
-        children = breed(exprs, ops, rng, domain=lead.domain, iso=0.0, **breed_kwargs)
+        screen = None
+        if viability is not None:
+            # Children live in their first parent's box (_child_individual); newcomers in the lead's.
+            def domain_of(line: str, parent=parent, lead=lead):
+                first = _first_parent(line)
+                return lead.domain if first is None else parent.individuals[first - 1].domain
+
+            ranked = parent.ranking or [0]
+            known = [(f"parent {i + 1}", exprs[i], parent.individuals[i].domain) for i in ranked]
+            screen = _screen(viability, known, domain_of)
+        children = breed(exprs, ops, rng, domain=lead.domain, iso=0.0, screen=screen,
+                         retries=0 if viability is None else viability.retries, **breed_kwargs)
         individuals = [_child_individual(child, parent, lead) for child in children]
         lines = [_op_line(op) for op in ops]
         generation = Generation(new_id, parent.id, individuals, [], lines)
         self.generations.append(generation)
         self._current = new_id
+        self.last_screen = screen
         return generation
 
     # -- lineage ----------------------------------------------------------------------------
@@ -606,7 +682,75 @@ def _generation_rng(seed: int, gen: int) -> np.random.Generator:
 
 
 _RANKING_KEYS = ("mutation", "crossover", "blend", "newcomer", "steepness", "elites", "blend_weights")
-_BREED_KEYS = ("spread", "constants", "normalise_blends", "random_options")
+_BREED_KEYS = ("spread", "constants", "normalise_blends", "random_options", "to_power", "in_exponents",
+               "into_exponents")
+
+#: The ranking of paper mode (issue 12, part 5): mutation and crossover lines only.
+PAPER_RANKING = {"mutation": 0.5, "crossover": 0.5, "blend": 0.0, "newcomer": 0.0, "elites": 0}
+
+#: The range of the ``diversity`` level (more similar < 0 < more different).
+DIVERSITY_RANGE = (-3, 3)
+
+
+def diversity_settings(level: int, ranking, spread: float = 0.5, similarity: float = 0.9) -> dict:
+    """What the "more different / more similar" level does to the breeder's parameters.
+
+    Each step up multiplies the mutation spread by 1.4, the crossover share by 1.2 and the
+    newcomer share by 1.5, divides the mutation share by 1.2, and lowers the repeat threshold by
+    0.03 (children must differ more from each other and from their parents); each step down
+    does the opposite.  Level 0 changes nothing.
+
+    Parameters
+    ----------
+    level : int
+        In :data:`DIVERSITY_RANGE`.
+    ranking : ga.ranking.RankingParams
+        The shares to scale.
+    spread : float, default: 0.5
+    similarity : float, default: 0.9
+
+    Returns
+    -------
+    dict
+        ``{"ranking": {"mutation", "crossover", "newcomer"}, "spread", "similarity"}``.
+    """
+    lo, hi = DIVERSITY_RANGE
+    if isinstance(level, bool) or int(level) != level or not lo <= int(level) <= hi:
+        raise ValueError(f"diversity must be an integer in [{lo}, {hi}], got {level!r}")
+    d = int(level)
+    return {
+        "ranking": {"mutation": ranking.mutation / 1.2**d, "crossover": ranking.crossover * 1.2**d,
+                    "newcomer": ranking.newcomer * 1.5**d},
+        "spread": float(spread) * 1.4**d,
+        "similarity": float(min(0.99, max(0.5, similarity - 0.03 * d))),
+    }
+
+
+def _viability_params(options: dict):
+    from workbench.render.viability import ViabilityParams
+
+    return ViabilityParams.from_dict(dict(options.get("viability", {}) or {}))
+
+
+def _screen(viability, known, domain_of):
+    from workbench.render.viability import Screen
+
+    return Screen(viability, domain_of, 0.0, known)
+
+
+def _newcomer_options(options: dict) -> dict:
+    from ga.breeding import NEWCOMER_OPTIONS
+
+    return dict(NEWCOMER_OPTIONS) if options.get("envelope", True) else {"envelope": False, "closed": False}
+
+
+def _first_parent(line: str) -> int | None:
+    digits = ""
+    for ch in line[1:]:
+        if not ch.isdigit():
+            break
+        digits += ch
+    return int(digits) if digits else None
 
 
 def _tuple_lists(value):
@@ -645,7 +789,8 @@ def _child_individual(child, parent: Generation, lead: "Individual") -> Individu
     first = parent.individuals[parents[0]] if parents else lead
     name = first.name if lineage.op == "k" else ""
     return Individual(child.expr, first.domain, 0.0, name=name, op=lineage.line, parents=parents,
-                      nodes=tuple(lineage.nodes), note=str(getattr(lineage, "note", "") or ""))
+                      nodes=tuple(lineage.nodes), note=str(getattr(lineage, "note", "") or ""),
+                      retries=lineage.retries, rejected=lineage.rejected)
 
 
 # --------------------------------------------------------------------------------------------
@@ -671,6 +816,8 @@ def _encode_individual(ind: Individual) -> dict:
         "parents": list(ind.parents),
         "nodes": list(ind.nodes),
         "note": ind.note,
+        "retries": ind.retries,
+        "rejected": list(ind.rejected),
     }
 
 
@@ -819,10 +966,17 @@ def _decode_session(text: str, path: str, directory) -> Session:
                 if any(not isinstance(v, int) or isinstance(v, bool) for v in values):
                     r.fail(f"{w}.{key}", "expected a list of integers")
                 ints.append(tuple(values))
+            # retries / rejected came with issue 12; older files have none
+            retries = d.get("retries", 0)
+            rejected = d.get("rejected", [])
+            if not isinstance(retries, int) or isinstance(retries, bool) or retries < 0:
+                r.fail(f"{w}.retries", "expected a non-negative integer")
+            if not isinstance(rejected, list) or any(not isinstance(v, str) for v in rejected):
+                r.fail(f"{w}.rejected", "expected a list of strings")
             individuals.append(Individual(
                 expr, domain, r.read_float(r.get(d, "iso", str, w), f"{w}.iso"),
                 name=r.get(d, "name", str, w), op=r.get(d, "op", str, w), parents=ints[0], nodes=ints[1],
-                note=r.get(d, "note", str, w),
+                note=r.get(d, "note", str, w), retries=retries, rejected=tuple(rejected),
             ))
         parent = g.get("parent") if isinstance(g, dict) else None
         if parent is not None and (not isinstance(parent, int) or isinstance(parent, bool)):

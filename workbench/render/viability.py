@@ -18,7 +18,7 @@ re-draw is cut too).  Every rule is a field of :class:`ViabilityParams`.
 
 Fingerprint (:func:`fingerprint`)
 ---------------------------------
-The function is evaluated by ``ga`` on a ``grid³`` lattice of its domain (20³ = 8000 points),
+The function is evaluated by ``ga`` on a ``grid³`` lattice of its domain (16³ = 4096 points),
 giving the *sign grid* (inside ``f <= τ``), and that lattice is DSR-rendered into an ``image²``
 (32²) picture framed as the tiles are (:func:`workbench.render.generation.frame_camera`: on the
 transverse cells), giving a silhouette, a normalised depth map and the hit normals.  About 3 ms
@@ -52,6 +52,7 @@ __all__ = [
     "Screen",
     "fingerprint",
     "similarity",
+    "similarities",
     "silhouette_iou",
     "is_closed",
     "surface_kind",
@@ -82,7 +83,7 @@ class ViabilityParams:
     retries : int, default: 6
         Re-draws per description line (then newcomers as many times, see
         :func:`ga.breeding.breed`).
-    grid : int, default: 20
+    grid : int, default: 16
         Lattice points per axis of the fingerprint's sign grid and volume.
     image : int, default: 32
         Pixels per side of the fingerprint image.
@@ -103,7 +104,7 @@ class ViabilityParams:
     prefer_closed: bool = False
     similarity: float = 0.9
     retries: int = 6
-    grid: int = 20
+    grid: int = 16
     image: int = 32
     min_pixels: int = 4
     plane_tolerance: float = 6.0
@@ -158,10 +159,16 @@ class Fingerprint:
     normals: np.ndarray
     closed: bool
 
+    def __post_init__(self):
+        # Kept for the comparisons: a screen compares every child with some 25 others.
+        object.__setattr__(self, "_inside_flat", np.ascontiguousarray(self.inside).ravel())
+        object.__setattr__(self, "_grown", _dilated(self.hits))
+        object.__setattr__(self, "_count", int(np.count_nonzero(self.hits)))
+
     @property
     def pixels(self) -> int:
         """Number of hit pixels."""
-        return int(self.hits.sum())
+        return self._count
 
 
 def _lattice(domain, n: int):
@@ -240,13 +247,15 @@ def _dilated(mask: np.ndarray) -> np.ndarray:
     return out
 
 
-def _tolerant_overlap(a: np.ndarray, b: np.ndarray) -> float:
+def _tolerant_overlap(a: np.ndarray, b: np.ndarray, grown_a=None, grown_b=None) -> float:
     # The share of each silhouette's pixels that the other one covers within one pixel: on a
     # 32² image one pixel of framing is a large part of an outline, which plain IoU would count.
     total = int(np.count_nonzero(a)) + int(np.count_nonzero(b))
     if total == 0:
         return 1.0
-    return (int(np.count_nonzero(a & _dilated(b))) + int(np.count_nonzero(b & _dilated(a)))) / total
+    grown_a = _dilated(a) if grown_a is None else grown_a
+    grown_b = _dilated(b) if grown_b is None else grown_b
+    return (int(np.count_nonzero(a & grown_b)) + int(np.count_nonzero(b & grown_a))) / total
 
 
 def similarity(a: Fingerprint, b: Fingerprint) -> float:
@@ -254,14 +263,54 @@ def similarity(a: Fingerprint, b: Fingerprint) -> float:
 
     * sign grid: intersection over union of the (smaller) inside sets;
     * image: the silhouettes' overlap (each one's share of pixels the other covers within one
-      pixel) times one minus the mean depth difference over the common silhouette – two tiles
-      that would look the same.
+      pixel) times one minus half the mean depth difference over the common silhouette – two
+      tiles that would look the same.
     """
-    sign = silhouette_iou(a.inside, b.inside)
-    sil = _tolerant_overlap(a.hits, b.hits)
+    ia, ib = a._inside_flat, b._inside_flat
+    union = int(np.count_nonzero(ia | ib))
+    sign = 1.0 if union == 0 else int(np.count_nonzero(ia & ib)) / union
+    sil = _tolerant_overlap(a.hits, b.hits, a._grown, b._grown)
+    if sil <= sign:
+        return sign  # the depth factor is at most 1: the sign grid decides
     both = a.hits & b.hits
-    depth = 1.0 - float(np.abs(a.depth[both] - b.depth[both]).mean()) if both.any() else 0.0
+    # Half weight on depth: framing on a 20³ lattice shifts depths by a few per cent between two
+    # copies of one shape, while different shapes with one outline differ by 20 % and more.
+    common = int(np.count_nonzero(both))
+    if common == 0:
+        return sign
+    depth = 1.0 - 0.5 * float(np.sum(np.abs(a.depth - b.depth), where=both)) / common
     return max(sign, sil * depth)
+
+
+def similarities(fp: Fingerprint, others: Sequence[Fingerprint]) -> np.ndarray:
+    """:func:`similarity` of ``fp`` with each of ``others`` at once (the screen's inner loop).
+
+    Returns
+    -------
+    ndarray of float, shape (len(others),)
+    """
+    if not others:
+        return np.zeros(0)
+    inside = np.stack([o._inside_flat for o in others])
+    hits = np.stack([o.hits.ravel() for o in others])
+    grown = np.stack([o._grown.ravel() for o in others])
+    depth = np.stack([o.depth.ravel() for o in others])
+    return _similarities(fp, inside, hits, grown, depth)
+
+
+def _similarities(fp: Fingerprint, inside, hits, grown, depth) -> np.ndarray:
+    union = np.count_nonzero(inside | fp._inside_flat, axis=1)
+    common_inside = np.count_nonzero(inside & fp._inside_flat, axis=1)
+    sign = np.where(union == 0, 1.0, common_inside / np.maximum(union, 1))
+    h, g = fp.hits.ravel(), fp._grown.ravel()
+    total = fp._count + np.count_nonzero(hits, axis=1)
+    covered = np.count_nonzero(h & grown, axis=1) + np.count_nonzero(hits & g, axis=1)
+    sil = np.where(total == 0, 1.0, covered / np.maximum(total, 1))
+    both = hits & h
+    common = np.count_nonzero(both, axis=1)
+    diff = np.sum(np.abs(depth - fp.depth.ravel()), axis=1, where=both)
+    image = np.where(common == 0, 0.0, sil * (1.0 - 0.5 * diff / np.maximum(common, 1)))
+    return np.maximum(sign, image)
 
 
 def is_closed(values: np.ndarray, iso: float = 0.0) -> bool:
@@ -373,10 +422,20 @@ class Screen:
                          "repeat": 0, "cut": 0, "seconds": 0.0}
         self._seen: list[tuple[str, Fingerprint]] = []
         self._last: tuple[Expr, Fingerprint] | None = None
+        self._stack = None
         self._taken = 0
         if self.params.repeats:
             for label, expr, domain in self.known:
                 self._seen.append((label, self._fingerprint(expr, domain)))
+
+    def _similar_to(self, fp: Fingerprint) -> np.ndarray:
+        if self._stack is None or len(self._stack[0]) != len(self._seen):
+            others = [o for _, o in self._seen]
+            self._stack = (np.stack([o._inside_flat for o in others]),
+                           np.stack([o.hits.ravel() for o in others]),
+                           np.stack([o._grown.ravel() for o in others]),
+                           np.stack([o.depth.ravel() for o in others]))
+        return _similarities(fp, *self._stack)
 
     def _fingerprint(self, expr: Expr, domain) -> Fingerprint:
         start = time.perf_counter()
@@ -399,11 +458,11 @@ class Screen:
         elif p.planes and is_planar(fp.normals, tolerance=p.plane_tolerance,
                                     directions=p.plane_directions, share=p.plane_share):
             verdict = Verdict("plane")
-        elif p.repeats:
-            for label, other in self._seen:
-                if similarity(fp, other) >= p.similarity:
-                    verdict = Verdict(f"repeat of {label}")
-                    break
+        elif p.repeats and self._seen:
+            sims = self._similar_to(fp)
+            k = int(np.argmax(sims))
+            if sims[k] >= p.similarity:
+                verdict = Verdict(f"repeat of {self._seen[k][0]}")
         if verdict is None and p.prefer_closed and not fp.closed:
             verdict = Verdict("cut", soft=True)
         if verdict is not None:
