@@ -126,6 +126,7 @@ __all__ = [
     "MAX_GRID",
     "RENDERER_CONSTANT_BASE",
     "BREEDER_CONSTANT_BASE",
+    "NUMBERINGS",
 ]
 
 #: Files larger than this are refused (bytes).
@@ -142,6 +143,14 @@ RENDERER_CONSTANT_BASE = 1
 BREEDER_CONSTANT_BASE = 0
 
 Domain = tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
+
+#: The readings of constant names (issue 12, part 7): ``"file"`` – the paper's, numbered through
+#: the whole file from the format's base (rule C); ``"equation"`` – every equation's own
+#: constants are ``a1, a2, …`` (what a user writing a file by hand, or the breeder example's
+#: comments "Constants in first equation … # a1", naturally does); ``"auto"`` – the one reading
+#: under which every equation's constants are defined, the paper's when both are.  Writing always
+#: uses the file-wide numbering.
+NUMBERINGS = ("file", "equation", "auto")
 
 _INT = re.compile(r"\+?[0-9]{1,12}")
 _FLOAT = re.compile(
@@ -170,6 +179,8 @@ class EquationFile:
         The file's ``domain`` line (our extension); None when absent (the paper's files).
     domains : tuple of (domain or None)
         Per-equation ``domain`` lines, one entry per equation (None where absent).
+    numbering : {"file", "equation"}
+        The reading of the constant names that was used (see :data:`NUMBERINGS`).
     """
 
     grid: tuple[int, int, int]
@@ -177,6 +188,7 @@ class EquationFile:
     equations: tuple[Expr, ...]
     domain: Domain | None = None
     domains: tuple[Domain | None, ...] = field(default=())
+    numbering: str = "file"
 
     def domain_of(self, index: int) -> Domain | None:
         """The domain that applies to equation ``index`` (0-based): its own, else the file's."""
@@ -198,12 +210,15 @@ class BreederFile:
         The file's ``domain`` line (our extension), None when absent.
     domains : tuple of (domain or None)
         Per-equation ``domain`` lines.
+    numbering : {"file", "equation"}
+        The reading of the constant names that was used (see :data:`NUMBERINGS`).
     """
 
     equations: tuple[Expr, ...]
     description: tuple[BreedOp, ...]
     domain: Domain | None = None
     domains: tuple[Domain | None, ...] = field(default=())
+    numbering: str = "file"
 
     def domain_of(self, index: int) -> Domain | None:
         """The domain that applies to equation ``index`` (0-based): its own, else the file's."""
@@ -435,9 +450,10 @@ def _parse_domain(toks, path: str, number: int, code: str) -> Domain:
 class _Constants:
     """The constants of a file, numbered globally (rule C); lookups limited to one equation."""
 
-    def __init__(self, base: int):
+    def __init__(self, base: int, per_equation: bool = False):
         self.base = base
         self.next = base
+        self.per_equation = per_equation
         self.owner: dict[str, int] = {}
 
     def lookup_for(self, equation: int, first: int, values: list[float]):
@@ -462,6 +478,9 @@ class _Constants:
 
 def _read_equation(reader: _Reader, table: _Constants, equation: int) -> Expr:
     (count,), number, _ = reader.ints(1, f"the number of constants in equation {equation}", 0, MAX_COUNT)
+    if table.per_equation:
+        table.next = 1  # "equation" numbering: every equation's constants are a1, a2, ...
+        table.owner.clear()
     first = table.next
     values = []
     for k in range(count):
@@ -518,7 +537,28 @@ def _check_base(base: int | None, default: int) -> int:
     return base
 
 
-def parse_equation_text(data, path=None, *, constant_base: int | None = None) -> EquationFile:
+def _check_numbering(numbering: str) -> str:
+    if numbering not in NUMBERINGS:
+        raise ValueError(f"numbering must be one of {NUMBERINGS}, got {numbering!r}")
+    return numbering
+
+
+def _with_numbering(parse, data, path, constant_base, numbering: str):
+    """``parse`` under the reading ``numbering`` asks for; ``auto`` tries the paper's first."""
+    numbering = _check_numbering(numbering)
+    if numbering != "auto":
+        return parse(data, path, constant_base, numbering == "equation")
+    try:
+        return parse(data, path, constant_base, False)
+    except FormatError as first:
+        try:
+            return parse(data, path, constant_base, True)
+        except FormatError:
+            raise first from None  # neither reading fits: report the paper's
+
+
+def parse_equation_text(data, path=None, *, constant_base: int | None = None,
+                        numbering: str = "file") -> EquationFile:
     """Read an equation-renderer file from ``str`` or ``bytes`` (see the module docstring).
 
     Parameters
@@ -528,7 +568,10 @@ def parse_equation_text(data, path=None, *, constant_base: int | None = None) ->
     path : str, optional
         Shown in error messages.
     constant_base : int, default: RENDERER_CONSTANT_BASE (1)
-        Number of the file's first constant.
+        Number of the file's first constant (``"file"`` numbering).
+    numbering : {"file", "equation", "auto"}, default: "file"
+        How constant names are read (:data:`NUMBERINGS`); the result's ``numbering`` says
+        which reading was used.
 
     Returns
     -------
@@ -538,6 +581,10 @@ def parse_equation_text(data, path=None, *, constant_base: int | None = None) ->
     ------
     FormatError
     """
+    return _with_numbering(_parse_equation_text, data, path, constant_base, numbering)
+
+
+def _parse_equation_text(data, path, constant_base, per_equation: bool) -> EquationFile:
     reader = _Reader(data, path)
     base = _check_base(constant_base, RENDERER_CONSTANT_BASE)
     try:
@@ -557,7 +604,7 @@ def parse_equation_text(data, path=None, *, constant_base: int | None = None) ->
     domain = reader.maybe_domain()
     (rows, cols), number, _ = reader.ints(2, "the display layout 'rows columns'", 1, 100_000)
     cells = rows * cols
-    table = _Constants(base)
+    table = _Constants(base, per_equation)
     equations: list[Expr] = []
     domains: list[Domain | None] = []
     while True:
@@ -579,10 +626,12 @@ def parse_equation_text(data, path=None, *, constant_base: int | None = None) ->
             raise FormatError(f"more than {MAX_COUNT} equations", reader.path, item[0], 1)
         equations.append(_read_equation(reader, table, len(equations) + 1))
         domains.append(own)
-    return EquationFile(tuple(grid), (rows, cols), tuple(equations), domain, tuple(domains))  # type: ignore[arg-type]
+    return EquationFile(tuple(grid), (rows, cols), tuple(equations), domain, tuple(domains),  # type: ignore[arg-type]
+                        "equation" if per_equation else "file")
 
 
-def parse_breeder_text(data, path=None, *, constant_base: int | None = None) -> BreederFile:
+def parse_breeder_text(data, path=None, *, constant_base: int | None = None,
+                       numbering: str = "file") -> BreederFile:
     """Read a genetic-breeder file from ``str`` or ``bytes`` (see the module docstring).
 
     Parameters
@@ -592,7 +641,9 @@ def parse_breeder_text(data, path=None, *, constant_base: int | None = None) -> 
     path : str, optional
         Shown in error messages.
     constant_base : int, default: BREEDER_CONSTANT_BASE (0)
-        Number of the file's first constant.
+        Number of the file's first constant (``"file"`` numbering).
+    numbering : {"file", "equation", "auto"}, default: "file"
+        How constant names are read (:data:`NUMBERINGS`).
 
     Returns
     -------
@@ -602,11 +653,15 @@ def parse_breeder_text(data, path=None, *, constant_base: int | None = None) -> 
     ------
     FormatError
     """
+    return _with_numbering(_parse_breeder_text, data, path, constant_base, numbering)
+
+
+def _parse_breeder_text(data, path, constant_base, per_equation: bool) -> BreederFile:
     reader = _Reader(data, path)
     base = _check_base(constant_base, BREEDER_CONSTANT_BASE)
     domain = reader.maybe_domain()
     (n,), _, _ = reader.ints(1, "the number of equations", 1, MAX_COUNT)
-    table = _Constants(base)
+    table = _Constants(base, per_equation)
     equations: list[Expr] = []
     domains: list[Domain | None] = []
     for k in range(n):
@@ -618,7 +673,8 @@ def parse_breeder_text(data, path=None, *, constant_base: int | None = None) -> 
         number, code = reader.next(f"description line {k + 1} of {m} (e.g. m2 or c1,2)")
         description.append(parse_breed_op(code, n_equations=n, path=reader.path, line=number, column=1))
     reader.expect_end(f"the {m} description line{'s' if m != 1 else ''}")
-    return BreederFile(tuple(equations), tuple(description), domain, tuple(domains))
+    return BreederFile(tuple(equations), tuple(description), domain, tuple(domains),
+                       "equation" if per_equation else "file")
 
 
 def sniff_format(data, path=None) -> str:
@@ -643,11 +699,11 @@ def sniff_format(data, path=None) -> str:
     )
 
 
-def parse_text(data, path=None) -> EquationFile | BreederFile:
+def parse_text(data, path=None, *, numbering: str = "file") -> EquationFile | BreederFile:
     """Read either format, telling them apart with :func:`sniff_format`."""
     if sniff_format(data, path) == "renderer":
-        return parse_equation_text(data, path)
-    return parse_breeder_text(data, path)
+        return parse_equation_text(data, path, numbering=numbering)
+    return parse_breeder_text(data, path, numbering=numbering)
 
 
 def _read_bytes(path) -> bytes:
@@ -657,7 +713,7 @@ def _read_bytes(path) -> bytes:
     return data
 
 
-def read_equation_file(path, *, constant_base: int | None = None) -> EquationFile:
+def read_equation_file(path, *, constant_base: int | None = None, numbering: str = "file") -> EquationFile:
     """Read an equation-renderer file (grid size, layout, equations; see the module docstring).
 
     Raises
@@ -665,17 +721,20 @@ def read_equation_file(path, *, constant_base: int | None = None) -> EquationFil
     FormatError
         For any bad content; ``OSError`` (e.g. FileNotFoundError) if the file cannot be read.
     """
-    return parse_equation_text(_read_bytes(path), os.fspath(path), constant_base=constant_base)
+    return parse_equation_text(_read_bytes(path), os.fspath(path), constant_base=constant_base,
+                               numbering=numbering)
 
 
-def read_breeder_file(path, *, constant_base: int | None = None) -> BreederFile:
+def read_breeder_file(path, *, constant_base: int | None = None, numbering: str = "file") -> BreederFile:
     """Read a genetic-breeder file (equations, next-generation count, description lines)."""
-    return parse_breeder_text(_read_bytes(path), os.fspath(path), constant_base=constant_base)
+    return parse_breeder_text(_read_bytes(path), os.fspath(path), constant_base=constant_base,
+                              numbering=numbering)
 
 
-def read_file(path) -> EquationFile | BreederFile:
-    """Read a file of either format (see :func:`sniff_format`)."""
-    return parse_text(_read_bytes(path), os.fspath(path))
+def read_file(path, *, numbering: str = "file") -> EquationFile | BreederFile:
+    """Read a file of either format (see :func:`sniff_format`); ``numbering`` as in
+    :func:`parse_equation_text`."""
+    return parse_text(_read_bytes(path), os.fspath(path), numbering=numbering)
 
 
 # -- writing ----------------------------------------------------------------------------------

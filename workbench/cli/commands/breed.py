@@ -6,6 +6,11 @@ next generation as an equation-renderer file, which ``workbench render`` draws a
 ``workbench breed`` reads again (with ``--rank`` or ``--describe``, since an equation file has
 no description).
 
+By default the children are screened (issue 12): a child with no surface, a plane, or a look-alike
+of a sibling or a parent is drawn again by its line (``workbench.render.viability``); newcomers
+are closed shapes.  ``--paper`` is the paper's breeder exactly (no screen; with ``--rank``
+mutation and crossover lines only).
+
 The output is a pure function of the input, the options and the seed: the same seed gives the
 same file, byte for byte.  Without ``--seed`` a fresh seed is drawn and printed, so that any
 run can be repeated.
@@ -29,6 +34,8 @@ examples:
   workbench breed --init library --population 30 -o gen0.txt --seed 1
   workbench breed gen1.txt --rank 7,3,12 --population 30 -o gen2.txt --seed 2
   workbench breed gen1.txt --describe "m1 c1,2 b1,2,0.3" -o gen2.txt --lineage gen2.json
+  workbench breed gen1.txt --rank 1,2,3 --paper -o paper2.txt --seed 2      # the paper's rules
+  workbench breed gen1.txt --rank 1,2,3 --diversity 2 --prefer-closed -o gen2.txt
 """
 
 
@@ -121,9 +128,35 @@ def register(subparsers) -> None:
                    help="instead of FILE: an initial population of --population equations from the "
                         "classic library (classics, then their mutations, crossovers and blends) or "
                         "random trees that cross tau in the domain")
-    p.add_argument("--envelope", action="store_true",
-                   help="random trees (--init random, and newcomers 'n') deform an ellipsoid instead "
-                        "of standing alone: closed shapes far more often")
+    envelope = p.add_mutually_exclusive_group()
+    envelope.add_argument("--envelope", dest="envelope", action="store_true", default=True,
+                          help="random trees (--init random, and newcomers 'n') are closed shapes: a "
+                               "random tree deforming an ellipsoid, drawn until closed (the default)")
+    envelope.add_argument("--no-envelope", dest="envelope", action="store_false",
+                          help="free random trees instead (the old behaviour: mostly planes and sheets)")
+    p.add_argument("--paper", action="store_true",
+                   help="the paper's breeder exactly: no viability screen; with --rank mutation and "
+                        "crossover lines only (no elites, blends or newcomers)")
+    p.add_argument("--diversity", type=int, default=0, metavar="D",
+                   help="more different (1..3) or more similar (-1..-3) children: mutation spread, "
+                        "shares of crossovers and newcomers, repeat threshold (default 0)")
+    p.add_argument("--prefer-closed", action="store_true",
+                   help="re-draw children cut by the box (kept if every re-draw is cut too)")
+    p.add_argument("--screen", choices=("on", "off"), default="on",
+                   help="the viability screen: re-draw empty, planar and look-alike children (default on)")
+    p.add_argument("--similarity", type=_finite_float, default=None, metavar="S",
+                   help="fingerprints at least this similar (0..1) are repeats (default 0.9)")
+    p.add_argument("--retries", type=int, default=None, metavar="R",
+                   help="re-draws per description line (default 6)")
+    p.add_argument("--allow-power", action="store_true",
+                   help="the paper's future work: + - * / may mutate into ^")
+    p.add_argument("--mutate-exponents", action="store_true",
+                   help="the paper's future work: nodes inside exponents may mutate")
+    p.add_argument("--cross-exponents", action="store_true",
+                   help="the paper's future work: crossover may put subtrees into exponents")
+    from workbench.cli.commands.parse import add_numbering_argument
+
+    add_numbering_argument(p)
     p.add_argument("-o", "--output", required=True, metavar="NEXT",
                    help="equation-renderer file to write (atomically)")
     p.add_argument("--seed", type=_seed, default=None, help="random seed (default: fresh, printed)")
@@ -153,18 +186,27 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def read_generation(path: str):
+def read_generation(path: str, numbering: str = "auto"):
     """``(equations, description or None, grid or None, domain or None)`` of either file format.
 
-    The format is told from the first line (:func:`ga.files.sniff_format`).  Per-equation
-    ``domain`` lines are not carried over: children live in the file's box.
+    The format is told from the first line (:func:`ga.files.sniff_format`); ``numbering`` is
+    :data:`ga.files.NUMBERINGS`' reading of the constant names.  Per-equation ``domain`` lines:
+    :func:`equation_domains`.
     """
     from ga import files
 
-    data = files.read_file(path)
+    data = files.read_file(path, numbering=numbering)
     if isinstance(data, files.BreederFile):
         return list(data.equations), list(data.description), None, data.domain
     return list(data.equations), None, data.grid, data.domain
+
+
+def equation_domains(path: str, numbering: str = "auto") -> list:
+    """Each equation's own ``domain`` line (None where it has none) of either file format."""
+    from ga import files
+
+    data = files.read_file(path, numbering=numbering)
+    return [data.domains[k] if k < len(data.domains) else None for k in range(len(data.equations))]
 
 
 #: Grid line of a bred file when the input has none (the paper's figure 1 torus: 40³).
@@ -194,7 +236,7 @@ def write_equations(path, exprs, **options) -> None:
 def _initial(args, rng, seed) -> int:
     from ga import files
     from ga.operators import Limits
-    from ga.random_trees import DEFAULT_DOMAIN, library_population, random_population
+    from ga.random_trees import DEFAULT_DOMAIN, library_members, random_population
 
     domain = _domain(args.domain) if args.domain is not None else DEFAULT_DOMAIN
     n = args.population or 16
@@ -202,15 +244,20 @@ def _initial(args, rng, seed) -> int:
 
     try:
         limits = Limits(max_height=args.max_height, max_size=args.max_size)
+        domains = None
         if args.init == "library":
-            exprs = library_population(n, rng, domain=domain, spread=args.spread, limits=limits)
+            # The classics verbatim, each in its own library box (issue 12): per-equation
+            # domain lines; --domain is the file's box for newcomers bred later.
+            members = library_members(n, rng, spread=args.spread, limits=limits)
+            exprs, domains = [e for e, _ in members], [d for _, d in members]
         else:
+            plain = args.paper or not args.envelope
             exprs = random_population(n, rng, domain=domain, iso=args.iso, limits=limits,
-                                      envelope=args.envelope)
+                                      envelope=not plain, closed=not plain)
     except ValueError as exc:
         raise WorkbenchError(f"--init {args.init}: {exc}") from None
     write_equations(args.output, exprs, grid=args.grid or DEFAULT_GRID,
-                    domain=None if args.domain is None else domain)
+                    domain=None if args.domain is None else domain, domains=domains)
     if not args.quiet:
         print(f"wrote {n} {args.init} equations to {args.output} (seed {seed})")
     return 0
@@ -245,7 +292,8 @@ def run(args) -> int:
     if args.init is not None:
         return _initial(args, rng, seed)
 
-    equations, description, grid, domain = read_generation(args.file)
+    equations, description, grid, domain = read_generation(args.file, args.numbering)
+    own_domains = equation_domains(args.file, args.numbering)
     if not equations:
         raise WorkbenchError(f"{args.file}: the file has no equations")
 
@@ -268,7 +316,7 @@ def run(args) -> int:
             raise WorkbenchError(f"--rank: no equation {bad[0]} in {args.file} (it has {len(equations)})")
         try:
             description = describe_ranking(args.rank, args.population or len(equations),
-                                           ranking_params(args), rng)
+                                           tuned_ranking_params(args), rng)
         except ValueError as exc:
             raise WorkbenchError(f"--rank: {exc}") from None
     if description is None:
@@ -284,22 +332,33 @@ def run(args) -> int:
 
     if args.domain is not None:
         domain = _domain(args.domain)
+    from ga.random_trees import DEFAULT_DOMAIN
+
+    box = domain if domain is not None else DEFAULT_DOMAIN
+    # A child lives in its first parent's box (its own domain line, else the file's).
+    parent_boxes = [own if own is not None else box for own in own_domains]
     try:
         limits = Limits(max_height=args.max_height, max_size=args.max_size)
-        kwargs = dict(spread=args.spread, constants=args.constants, limits=limits, iso=args.iso,
-                      random_options={"envelope": True} if args.envelope else None)
-        if domain is not None:
-            kwargs["domain"] = domain
-        children = breed(equations, description, rng, **kwargs)
+        plain = args.paper or not args.envelope
+        kwargs = dict(spread=_tuned(args)["spread"], constants=args.constants, limits=limits,
+                      iso=args.iso, domain=box,
+                      random_options={"envelope": False, "closed": False} if plain else None,
+                      to_power=args.allow_power, in_exponents=args.mutate_exponents,
+                      into_exponents=args.cross_exponents)
+        screen, retries = make_screen(args, equations, parent_boxes, box, description)
+        children = breed(equations, description, rng, screen=screen, retries=retries, **kwargs)
     except ValueError as exc:
         raise WorkbenchError(f"{args.file}: {exc}") from None
+    child_boxes = [parent_boxes[c.lineage.parents[0] - 1] if c.lineage.parents else box
+                   for c in children]
 
     exprs = [c.expr for c in children]
     if args.simplify:
         exprs = [simplify(e) for e in exprs]
     n = len(exprs)
     grid = grid if args.grid is None else args.grid
-    write_equations(args.output, exprs, grid=grid or DEFAULT_GRID, domain=domain)
+    write_equations(args.output, exprs, grid=grid or DEFAULT_GRID, domain=domain,
+                    domains=None if all(b == box for b in child_boxes) else child_boxes)
     if args.lineage:
         record = {"seed": seed, "input": args.file,
                   "children": [dict(c.lineage.to_dict(), index=k) for k, c in enumerate(children, 1)]}
@@ -307,5 +366,67 @@ def run(args) -> int:
     if not args.quiet:
         for k, c in enumerate(children, 1):
             print(f"{k:4d}  {c.lineage}")
+        redrawn = sum(c.lineage.retries for c in children)
+        if screen is not None:
+            print(f"screen: {redrawn} draw{'s' if redrawn != 1 else ''} refused "
+                  f"({', '.join(f'{k} {v}' for k, v in screen.counters.items() if k in _RULES and v) or 'none'})")
         print(f"wrote {n} equations to {args.output}")
     return 0
+
+
+_RULES = ("empty", "poles", "plane", "repeat", "cut")
+
+
+def _tuned(args) -> dict:
+    """``workbench.evolve.session.diversity_settings`` of ``--diversity`` (paper mode: none)."""
+    from workbench.errors import WorkbenchError
+    from workbench.evolve.session import diversity_settings
+
+    base = ranking_params(args)
+    if args.paper:
+        return {"ranking": {}, "spread": args.spread, "similarity": 0.9}
+    try:
+        return diversity_settings(args.diversity, base, args.spread,
+                                  0.9 if getattr(args, "similarity", None) is None else args.similarity)
+    except ValueError as exc:
+        raise WorkbenchError(f"--diversity: {exc}") from None
+
+
+def tuned_ranking_params(args):
+    """:func:`ranking_params` with ``--paper`` (mutation and crossover only) or ``--diversity``."""
+    from dataclasses import replace
+
+    from workbench.errors import WorkbenchError
+    from workbench.evolve.session import PAPER_RANKING
+
+    base = ranking_params(args)
+    try:
+        if getattr(args, "paper", False):
+            return replace(base, **PAPER_RANKING)
+        return replace(base, **_tuned(args)["ranking"])
+    except ValueError as exc:
+        raise WorkbenchError(str(exc)) from None
+
+
+def make_screen(args, equations, boxes, box, description):
+    """The viability screen of ``workbench breed`` and its retries (None, 0 with --paper)."""
+    from workbench.errors import WorkbenchError
+    from workbench.render.viability import Screen, ViabilityParams
+
+    if args.paper or args.screen == "off":
+        return None, 0
+    options = {"prefer_closed": args.prefer_closed, "similarity": _tuned(args)["similarity"]}
+    if args.retries is not None:
+        options["retries"] = args.retries
+    try:
+        params = ViabilityParams(**options)
+    except ValueError as exc:
+        raise WorkbenchError(f"screen: {exc}") from None
+    used = sorted({p for op in description for p in op.parents}) if args.rank is None else list(args.rank)
+    known = [(f"parent {k}", equations[k - 1], boxes[k - 1]) for k in used if 1 <= k <= len(equations)]
+
+    def domain_of(line: str):
+        digits = "".join(ch for ch in line[1:].split(",")[0] if ch.isdigit())
+        return boxes[int(digits) - 1] if digits else box
+
+    return Screen(params, domain_of, float(args.iso), known), params.retries

@@ -40,7 +40,26 @@ def register(subparsers) -> None:
         default="auto",
         help="file format (default: auto, from the first line)",
     )
+    add_numbering_argument(parser)
     parser.set_defaults(func=run)
+
+
+#: What ``workbench parse`` says about each reading of the constant names.
+_NUMBERING_TEXT = {
+    "file": "constants numbered through the file (the paper's reading)",
+    "equation": "constants numbered per equation from a1",
+}
+
+
+def add_numbering_argument(parser) -> None:
+    """``--numbering file|equation|auto`` (``ga.files.NUMBERINGS``), for every command that
+    reads equation-renderer or genetic-breeder files."""
+    parser.add_argument(
+        "--numbering", choices=("file", "equation", "auto"), default="auto",
+        help="how constant names are read: numbered through the whole file as in the paper "
+             "(breeder files from a0, renderer files from a1), per equation from a1, or auto "
+             "(the reading under which every equation's constants are defined; the paper's "
+             "when both are) (default: auto)")
 
 
 def _domain_text(domain) -> str:
@@ -61,7 +80,7 @@ def run(args) -> int:
         "renderer": files.read_equation_file,
         "breeder": files.read_breeder_file,
     }[args.format]
-    f = reader(path)
+    f = reader(path, numbering=args.numbering)
     n = len(f.equations)
     if isinstance(f, files.EquationFile):
         print(
@@ -74,6 +93,7 @@ def run(args) -> int:
             f"{path}: genetic-breeder file, {n} equation{'s' if n != 1 else ''}, "
             f"next generation {len(f.description)}: {ops}"
         )
+    print(f"numbering: {f.numbering} – {_NUMBERING_TEXT[f.numbering]}")
     if f.domain is not None:
         print(f"domain {_domain_text(f.domain)}")
     for k, expr in enumerate(f.equations, 1):
