@@ -32,6 +32,7 @@ import numpy as np
 
 from workbench.render.generation import BACKGROUND, composite, render_generation, tile_note, write_contact_sheet
 from workbench.evolve.selection import Selection, grid_shape, subplot_at
+from workbench.render.viability import tile_badge
 from workbench.evolve.session import Session
 
 __all__ = ["EvolveApp", "KEYS", "contact_sheet_path", "export_individual"]
@@ -52,6 +53,10 @@ KEYS = {
     "c": ("clear", "unchoose all"),
     "r": ("reset_cameras", "reset the cameras"),
     "p": ("save_screenshot", "save a screenshot into the session's screenshots/"),
+    "plus": ("more_different", "more different children (mutation spread, crossovers, newcomers)"),
+    "equal": ("more_different", None),
+    "minus": ("more_similar", "more similar children"),
+    "o": ("toggle_prefer_closed", "prefer closed surfaces (re-draw children cut by the box)"),
     "h": ("toggle_help", "show / hide this help"),
     "question": ("toggle_help", None),
     "q": ("quit", "save and quit"),
@@ -375,7 +380,7 @@ class EvolveApp:
         import pyvista as pv
 
         ren = self.renderers[tile.index]
-        note = tile_note(tile)
+        note = tile_note(tile) or tile_badge(tile)  # "closed" / "cut" (issue 12)
         self._notes[tile.index].SetInput(note)
         self._notes[tile.index].SetVisibility(bool(note))
         rgb = composite(tile.rgba)
@@ -605,6 +610,40 @@ class EvolveApp:
         self._write_sheet(self.session.current_id)
         self._autosave()
         return self.session.current
+
+    # -- breeding controls (issue 12): diversity and closed surfaces ---------------------------
+    def _set_breed_option(self, key, value):
+        from dataclasses import replace
+
+        options = dict(self.session.params.breed)
+        options[key] = value
+        self.session.params = replace(self.session.params, breed=options)
+        self._autosave()
+
+    def more_different(self):
+        """One step towards more different children (``diversity`` + 1, see the session)."""
+        return self._step_diversity(+1)
+
+    def more_similar(self):
+        """One step towards more similar children (``diversity`` - 1)."""
+        return self._step_diversity(-1)
+
+    def _step_diversity(self, step: int):
+        from workbench.evolve.session import DIVERSITY_RANGE
+
+        lo, hi = DIVERSITY_RANGE
+        level = min(hi, max(lo, int(self.session.params.breed.get("diversity", 0)) + step))
+        self._set_breed_option("diversity", level)
+        self._say(f"diversity {level:+d} (from {lo} more similar to {hi} more different)")
+        return level
+
+    def toggle_prefer_closed(self):
+        """Prefer closed surfaces: children cut by the box are drawn again."""
+        viability = dict(self.session.params.breed.get("viability", {}) or {})
+        viability["prefer_closed"] = not viability.get("prefer_closed", False)
+        self._set_breed_option("viability", viability)
+        self._say("prefer closed surfaces: " + ("on" if viability["prefer_closed"] else "off"))
+        return viability["prefer_closed"]
 
     def back(self):
         """Show the generation the current one was bred from."""

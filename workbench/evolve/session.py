@@ -375,11 +375,13 @@ class Session:
 
     @classmethod
     def from_file(
-        cls, path, *, seed: int = 0, params: SessionParams | None = None, directory=None
+        cls, path, *, seed: int = 0, params: SessionParams | None = None, directory=None,
+        numbering: str = "auto",
     ) -> "Session":
         """A first generation read from an equation-renderer or genetic-breeder file (``ga.files``).
 
         A session file (``session.json`` or a directory holding one) is loaded as it is.
+        ``numbering`` is the reading of constant names (:data:`ga.files.NUMBERINGS`).
         """
         path = os.fspath(path)
         if os.path.isdir(path) or path.endswith(".json"):
@@ -389,7 +391,7 @@ class Session:
             return session
         from ga import files
 
-        parsed = files.read_file(path)
+        parsed = files.read_file(path, numbering=numbering)
         individuals = [Individual(e, parsed.domain_of(k) or _DEFAULT_DOMAIN)
                        for k, e in enumerate(parsed.equations)]
         if not individuals:

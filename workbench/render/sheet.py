@@ -419,7 +419,7 @@ def contact_sheet(
 # =============================================================================================
 # Equation files → sheets
 # =============================================================================================
-def load_equation_file(path):
+def load_equation_file(path, numbering: str = "file"):
     """Read an equation-renderer file (``ga.files.read_equation_file``).
 
     Returns
@@ -435,7 +435,7 @@ def load_equation_file(path):
     """
     from ga.files import read_equation_file
 
-    return read_equation_file(path)
+    return read_equation_file(path, numbering=numbering)  # ga.files.NUMBERINGS
 
 
 def equation_file_tasks(eqfile, domain=None) -> list:

@@ -56,6 +56,7 @@ __all__ = [
     "silhouette_iou",
     "is_closed",
     "surface_kind",
+    "tile_badge",
     "is_planar",
     "pole_only_surface",
 ]
@@ -348,6 +349,19 @@ def surface_kind(values: np.ndarray, iso: float = 0.0) -> str:
     if not (np.any(v > iso) and np.any(v <= iso)):
         return "empty"
     return "closed" if is_closed(v, iso) else "cut"
+
+
+def tile_badge(tile) -> str:
+    """``"closed"``, ``"cut"`` or ``""`` for a rendered tile (:class:`~workbench.render.generation.Tile`).
+
+    Uses the tile's volume only if it is here already (never voxelises: a remote tile has none
+    until the mesh view asks for it); ``""`` without one or for an empty volume.
+    """
+    volume = getattr(tile, "voxelised", None)
+    if volume is None:
+        return ""
+    kind = surface_kind(volume.values, float(getattr(getattr(tile, "result", None), "iso", 0.0) or 0.0))
+    return "" if kind == "empty" else kind
 
 
 def is_planar(normals: np.ndarray, *, tolerance: float = 6.0, directions: int = 3,

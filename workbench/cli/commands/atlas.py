@@ -89,10 +89,14 @@ def register(subparsers) -> None:
 
     add_executor_arguments(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    from workbench.cli.commands.parse import add_numbering_argument
+
+    add_numbering_argument(p)
     p.set_defaults(func=run)
 
 
-def load_parents(source: str, generation: int | None = None, ranked: bool = False):
+def load_parents(source: str, generation: int | None = None, ranked: bool = False,
+                 numbering: str = "auto"):
     """``(exprs, domains, description)`` of the surfaces named by ``--from``.
 
     Each expression is the surface as ``f = 0`` (an individual or library surface with iso τ
@@ -139,7 +143,7 @@ def load_parents(source: str, generation: int | None = None, ranked: bool = Fals
 
     import dsr
 
-    parsed = files.read_file(source)
+    parsed = files.read_file(source, numbering=numbering)
     exprs = list(parsed.equations)
     return exprs, [parsed.domain_of(k) or dsr.DEFAULT_DOMAIN for k in range(len(exprs))], f"file {source}"
 
@@ -151,7 +155,8 @@ def run(args) -> int:
     from workbench.errors import WorkbenchError
     from workbench.render.executor import RenderSettings, executor_from_args
 
-    parents, domains, described = load_parents(args.source, args.generation, args.ranked)
+    parents, domains, described = load_parents(args.source, args.generation, args.ranked,
+                                               getattr(args, "numbering", "auto"))
     try:
         settings = RenderSettings(size=args.size, grid=args.grid, method=args.method, samples=args.samples,
                                   shadows=args.shadows)

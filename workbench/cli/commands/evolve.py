@@ -17,6 +17,11 @@ keys (also shown in the window with h):
   n  breed the next generation      b  back        f  forward      s  save
   x  export the chosen (mesh + volume)   i  inspect   t  DSR / mesh   l  lineage
   m  mark favourite   c  clear   r  reset cameras   p  screenshot   h  help   q  quit
+  +  more different children   -  more similar children   o  prefer closed surfaces
+
+Children are screened (no empty frames, planes or look-alikes; re-drawn by their line) and
+newcomers are closed shapes; --paper is the paper's breeder exactly (mutations and crossovers
+only, nothing screened).
 
 The session directory holds session.json (autosaved after every click and every generation),
 one contact sheet per generation (generations/gen-NNNN.png), exports and lineage pictures.
@@ -26,6 +31,7 @@ examples:
   workbench evolve --session my-session               start (from the library) or resume
   workbench evolve --from examples/data/paper_renderer.txt --session s2
   workbench evolve --random --population 100 --seed 3 --session s3
+  workbench evolve --paper --session s4                the paper's rules, for comparison
 """
 
 
@@ -46,10 +52,47 @@ def register(subparsers) -> None:
     p.add_argument("--grid", type=positive_int, default=40, metavar="G", help="voxels per axis (default: 40)")
     p.add_argument("--tile", type=positive_int, default=200, metavar="PX", help="tile size in pixels (default: 200)")
     p.add_argument("--window", metavar="WxH", help="window size in pixels (default: from the grid and tile)")
+    add_breeding_arguments(p)
     from workbench.render.executor import add_executor_arguments  # light: numpy only
 
     add_executor_arguments(p)
     p.set_defaults(func=run)
+
+
+def add_breeding_arguments(p) -> None:
+    """The breeder's mode flags of a new session (issue 12); a resumed session keeps its own."""
+    from workbench.cli.commands.parse import add_numbering_argument
+
+    p.add_argument("--paper", action="store_true",
+                   help="the paper's breeder exactly: mutation and crossover lines only, no elites, "
+                        "blends, newcomers or viability screen")
+    p.add_argument("--diversity", type=int, default=0, metavar="D",
+                   help="more different (1..3) or more similar (-1..-3) children (keys + and -; default 0)")
+    p.add_argument("--prefer-closed", action="store_true",
+                   help="re-draw children cut by the box (key o)")
+    p.add_argument("--no-envelope", dest="envelope", action="store_false",
+                   help="newcomers and --random are free random trees (the old behaviour), not closed shapes")
+    add_numbering_argument(p)
+
+
+def breeding_options(args) -> dict:
+    """``SessionParams.breed`` of the mode flags (see :func:`add_breeding_arguments`)."""
+    from workbench.errors import WorkbenchError
+    from workbench.evolve.session import DIVERSITY_RANGE
+
+    lo, hi = DIVERSITY_RANGE
+    if not lo <= args.diversity <= hi:
+        raise WorkbenchError(f"--diversity {args.diversity}: expected an integer in [{lo}, {hi}]")
+    options: dict = {}
+    if args.paper:
+        options["paper"] = True
+    if args.diversity:
+        options["diversity"] = int(args.diversity)
+    if args.prefer_closed:
+        options["viability"] = {"prefer_closed": True}
+    if not args.envelope:
+        options["envelope"] = False
+    return options
 
 
 def open_session(args):
@@ -67,9 +110,11 @@ def open_session(args):
         directory = os.path.join("sessions", time.strftime("%Y%m%d-%H%M%S", time.gmtime()))
     if args.population > 100:
         raise WorkbenchError(f"--population {args.population}: at most 100 surfaces fit on screen (10x10)")
-    params = SessionParams(population=args.population, grid=args.grid, tile=args.tile)
+    params = SessionParams(population=args.population, grid=args.grid, tile=args.tile,
+                           breed=breeding_options(args))
     if args.source:
-        session = Session.from_file(args.source, seed=args.seed, directory=directory)
+        session = Session.from_file(args.source, seed=args.seed, directory=directory,
+                                    numbering=getattr(args, "numbering", "auto"))
         if len(session.current) > 100:
             raise WorkbenchError(f"{args.source} holds {len(session.current)} equations; at most 100 fit on screen")
         session.params = params  # the file's equations are the first generation; children: --population

@@ -68,6 +68,9 @@ def register(subparsers) -> None:
     add_executor_arguments(p)
     p.add_argument("--no-numbers", dest="numbers", action="store_false", help="do not number the tiles")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    from workbench.cli.commands.parse import add_numbering_argument
+
+    add_numbering_argument(p)
     p.set_defaults(func=run)
 
 
@@ -119,7 +122,7 @@ def run(args) -> int:
         volume = _load_volume(args.file)
         jobs = None
     else:
-        eqfile = load_equation_file(args.file)
+        eqfile = load_equation_file(args.file, getattr(args, "numbering", "auto"))
         try:
             settings = replace(settings, grid=args.grid or eqfile.grid)
             jobs = equation_file_tasks(eqfile, args.domain)

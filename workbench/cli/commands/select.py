@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from workbench.cli.commands.breed import _positive_int, _ranking, _seed, add_ranking_options, ranking_params
+from workbench.cli.commands.breed import _positive_int, _ranking, _seed, add_ranking_options, ranking_params, tuned_ranking_params
 
 _HELP = "write a genetic-breeder file from a ranking of the equations of a generation"
 
@@ -44,6 +44,16 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=_seed, default=None, help="random seed (default: fresh, printed)")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
     add_ranking_options(p)
+    p.add_argument("--paper", action="store_true",
+                   help="the paper's description: mutation and crossover lines only (no elites, "
+                        "blends or newcomers)")
+    p.add_argument("--diversity", type=int, default=0, metavar="D",
+                   help="more different (1..3) or more similar (-1..-3): shares of crossovers and "
+                        "newcomers (default 0)")
+    p.add_argument("--spread", type=float, default=0.5, help=argparse.SUPPRESS)  # for --diversity
+    from workbench.cli.commands.parse import add_numbering_argument
+
+    add_numbering_argument(p)
     p.set_defaults(func=run)
 
 
@@ -56,14 +66,14 @@ def run(args) -> int:
 
     from workbench.cli.commands.breed import read_generation
 
-    equations, _, _, _ = read_generation(args.source)
+    equations, _, _, _ = read_generation(args.source, args.numbering)
     ranking = list(args.rank)
     if len(set(ranking)) != len(ranking):
         raise WorkbenchError(f"--rank repeats an equation: {','.join(map(str, ranking))}")
     bad = [r for r in ranking if not 1 <= r <= len(equations)]
     if bad:
         raise WorkbenchError(f"--rank: no equation {bad[0]} in {args.source} (it has {len(equations)})")
-    params = ranking_params(args)
+    params = tuned_ranking_params(args)
     seed = args.seed
     if seed is None:
         seed = int(np.random.SeedSequence().entropy % (2**63))
