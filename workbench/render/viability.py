@@ -8,8 +8,9 @@ when it
 (a) has no surface in its domain – fewer than ``min_pixels`` of the fingerprint image hit;
 (b) has only poles as "surface" – a hook, :func:`pole_only_surface`, that says no by default
     (the pole rule of issue 13, ``ga.poles``, plugs in there);
-(c) is a plane or a union of planes – the hit normals all lie within ``plane_tolerance``
-    degrees of at most ``plane_directions`` directions;
+(c) is a plane or a union of planes – the normals at the hit points (central differences of
+    the field there) all lie within ``plane_tolerance`` degrees of at most ``plane_directions``
+    directions;
 (d) repeats a sibling, a parent or an elite – :func:`similarity` of the fingerprints at least
     ``similarity``.
 
@@ -58,6 +59,7 @@ __all__ = [
     "surface_kind",
     "tile_badge",
     "is_planar",
+    "hit_normals",
     "pole_only_surface",
 ]
 
@@ -221,10 +223,42 @@ def fingerprint(expr: Expr, domain, iso: float = 0.0, params: ViabilityParams | 
         d = np.asarray(result.depth, float)[hits]
         span = float(d.max() - d.min())
         depth[hits] = (d - d.min()) / span if span > 0 else 0.0
-        normals = np.asarray(result.normals, float)[hits]
-        length = np.linalg.norm(normals, axis=1)
-        normals = normals[length > 0] / length[length > 0, None]
+        normals = hit_normals(expr, result, domain)
     return Fingerprint(inside, hits, depth, normals, is_closed(values, iso))
+
+
+def hit_normals(expr: Expr, result, domain) -> np.ndarray:
+    """Unit normals of ``expr`` at the hit points of a DSR render (``dsr.RenderResult``).
+
+    Central differences of the field itself at the hits (step 1/1000 of the box), not the
+    lattice's gradients, so that the normals of a plane stay exact next to a pole or where two
+    planes cross.
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        One unit vector per hit pixel with a finite, non-zero gradient.
+    """
+    hits = np.asarray(result.hit_mask, bool)
+    if not hits.any():
+        return np.zeros((0, 3))
+    step = 1e-3 * min(float(hi) - float(lo) for lo, hi in domain)
+    return _field_normals(expr, result.world_points()[hits], step)
+
+
+def _field_normals(expr: Expr, points: np.ndarray, step: float) -> np.ndarray:
+    # Central differences of the field itself at the hit points (one evaluation of 6 n points):
+    # the coarse lattice's gradients blur the normals near a pole or where two planes cross,
+    # which would hide a union of planes.
+    n = len(points)
+    offsets = np.repeat(np.vstack([np.eye(3), -np.eye(3)]) * step, n, axis=0)
+    p = np.tile(points, (6, 1)) + offsets
+    with np.errstate(all="ignore"):
+        v = np.asarray(evaluate(expr, p[:, 0], p[:, 1], p[:, 2]), float).reshape(6, n)
+    g = (v[:3] - v[3:]).T
+    length = np.linalg.norm(g, axis=1)
+    ok = np.isfinite(length) & (length > 0)
+    return g[ok] / length[ok, None]
 
 
 def silhouette_iou(a: np.ndarray, b: np.ndarray) -> float:

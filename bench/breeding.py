@@ -1,0 +1,247 @@
+"""``python -m bench.breeding``: a scripted user breeds, and we count the wasted tiles (issue 12).
+
+For each mode (the default breeder, and ``--paper``: the paper's system exactly), each start (the
+classic library, and ``--random``), each scripted ranking (the first three tiles, or three drawn
+at random) and each seed, a session breeds ``generations`` generations of ``population`` tiles
+at ``grid``³ and ``size``² – exactly what the ``evolve`` window does on the breed key – and every
+generation's rendered tiles are judged:
+
+=============  ==================================================================================
+empty          no pixel of the tile hits a surface
+pole-only      the pole rule's hook (``workbench.render.viability.pole_only_surface``) says so
+planes         the normals at the tile's 200² hits lie in at most 3 directions (``is_planar``)
+cut            the surface's transverse cells reach the domain's faces (``surface_kind``)
+repeats (fp)   tiles whose fingerprint is at least 0.9 similar to an earlier tile of the grid
+repeats (IoU)  independent measure: silhouette IoU > 0.9 of the rendered tiles with an earlier one
+distinct       tiles that are no repeat (IoU) of an earlier tile
+re-draws       draws the viability screen refused while breeding the generation
+seconds        breed key -> full grid: ``Session.breed`` plus rendering the grid (median)
+=============  ==================================================================================
+
+Writes ``bench/results/breeding.txt`` (the table), ``breeding.csv`` (one row per generation) and a
+contact sheet per mode and start of the last generation (first-three ranking, first seed), e.g.
+``breeding_default_library.png``.  The targets for the default: 0 empty, 0 pole-only, 0 planes,
+<= 1 near-repeat per 20 tiles, <= 1 s to the full grid.
+
+Options: ``--quick`` (2 seeds, 3 generations), ``--seeds N``, ``--generations N``,
+``--allow-power`` (also a default run with the paper's disallowed operations enabled:
+mutation into ``^``, mutation inside exponents, crossover into exponents), ``--out DIR``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import itertools
+import os
+import platform
+import statistics
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+COLUMNS = ("empty", "poles", "planes", "cut", "repeats_fp", "repeats_iou", "distinct", "redraws", "seconds")
+TARGETS = {"empty": 0, "poles": 0, "planes": 0, "repeats_iou": 1, "seconds": 1.0}
+
+
+@dataclass(frozen=True)
+class Config:
+    mode: str          # "default", "paper" or "power"
+    start: str         # "library" or "random"
+    ranking: str       # "first3" or "random3"
+    seed: int
+
+    def params(self, population: int, grid: int, tile: int):
+        from workbench.evolve.session import SessionParams
+
+        breed = {"paper": True} if self.mode == "paper" else {}
+        if self.mode == "power":
+            breed = {"to_power": True, "in_exponents": True, "into_exponents": True}
+        return SessionParams(population=population, grid=grid, tile=tile, breed=breed)
+
+
+def judge(tiles, individuals) -> dict:
+    """The waste counts of one rendered generation (see the module notes)."""
+    from workbench.render.viability import (fingerprint, hit_normals, is_planar, pole_only_surface,
+                                            silhouette_iou, similarity, surface_kind)
+
+    counts = dict.fromkeys(COLUMNS[:-2], 0)
+    masks = []
+    for tile, ind in zip(tiles, individuals):
+        hit = np.asarray(tile.result.hit_mask, bool) if tile.result is not None else np.zeros((1, 1), bool)
+        masks.append(hit)
+        if not hit.any():
+            counts["empty"] += 1
+            continue
+        if pole_only_surface(ind.expr, ind.domain, ind.iso):
+            counts["poles"] += 1
+        if is_planar(hit_normals(ind.expr, tile.result, ind.domain)):
+            counts["planes"] += 1
+        if surface_kind(tile.volume.values, ind.iso) == "cut":
+            counts["cut"] += 1
+    fps = [fingerprint(ind.expr, ind.domain, ind.iso) for ind in individuals]
+    for k in range(1, len(individuals)):
+        if any(similarity(fps[k], fps[j]) >= 0.9 for j in range(k)):
+            counts["repeats_fp"] += 1
+        if masks[k].any() and any(masks[j].any() and silhouette_iou(masks[k], masks[j]) > 0.9 for j in range(k)):
+            counts["repeats_iou"] += 1
+    counts["distinct"] = len(individuals) - counts["repeats_iou"] - counts["empty"]
+    return counts
+
+
+def run_config(cfg: Config, *, generations: int, population: int, grid: int, size: int,
+               executor, sheet: str | None = None) -> list[dict]:
+    """Breed one session as the scripted user does; one row of counts per generation."""
+    from workbench.evolve.session import Session
+    from workbench.render.generation import render_generation
+
+    params = cfg.params(population, grid, size)
+    if cfg.start == "library":
+        session = Session.from_library(seed=cfg.seed, params=params)
+    else:
+        session = Session.from_random(seed=cfg.seed, params=params)
+    render = dict(grid=grid, size=size, executor=executor, progress=False)
+    render_generation(session.current.individuals, **render)  # the first grid (kernels loaded)
+    picker = np.random.default_rng(np.random.SeedSequence(cfg.seed, spawn_key=(99,)))
+    rows = []
+    tiles = None
+    for g in range(1, generations + 1):
+        n = len(session.current)
+        ranking = [0, 1, 2] if cfg.ranking == "first3" else [int(v) for v in picker.choice(n, 3, replace=False)]
+        session.set_ranking(ranking)
+        start = time.perf_counter()
+        gen = session.breed()
+        tiles = render_generation(gen.individuals, **render)
+        seconds = time.perf_counter() - start
+        row = judge(tiles, gen.individuals)
+        row.update(redraws=gen.redraws, seconds=seconds, generation=g, **cfg.__dict__)
+        rows.append(row)
+    if sheet is not None and tiles is not None:
+        write_sheet(sheet, tiles, gen.individuals,
+                            title=f"{cfg.mode} breeder, {cfg.start} start, generation {generations} "
+                                  f"(seed {cfg.seed}, first three ranked each time)")
+    return rows
+
+
+def write_sheet(path: str, tiles, individuals, title: str) -> str:
+    """A contact sheet with each tile's kind (closed / cut) and re-draws in its bottom line."""
+    from workbench.imaging.text import draw_text, text_size
+    from workbench.render.generation import composite, tile_note, write_contact_sheet
+    from workbench.render.viability import tile_badge
+
+    images = []
+    for tile, ind in zip(tiles, individuals):
+        rgb = np.ascontiguousarray(composite(tile.rgba))
+        label = (tile_badge(tile) + (f" R{ind.retries}" if ind.retries else "")).strip().upper()
+        if label:
+            h, w = text_size(label, 1)
+            draw_text(rgb, label, (rgb.shape[0] - h - 3, rgb.shape[1] - w - 3), scale=1,
+                      color=(255, 255, 255), outline=(0, 0, 0))
+        images.append(rgb)
+    notes = {i: tile_note(t) for i, t in enumerate(tiles) if tile_note(t)}
+    return write_contact_sheet(path, images, notes=notes, title=title)
+
+
+def summarise(rows: list[dict]) -> list[dict]:
+    """Per (mode, start, ranking): the mean count per generation, the median seconds."""
+    out = []
+    key = lambda r: (r["mode"], r["start"], r["ranking"])  # noqa: E731
+    for (mode, start, ranking), group in itertools.groupby(sorted(rows, key=key), key=key):
+        group = list(group)
+        s = {"mode": mode, "start": start, "ranking": ranking, "generations": len(group)}
+        for c in COLUMNS[:-1]:
+            s[c] = statistics.fmean(r[c] for r in group)
+        s["seconds"] = statistics.median(r["seconds"] for r in group)
+        s["seconds_max"] = max(r["seconds"] for r in group)
+        s["max_repeats_iou"] = max(r["repeats_iou"] for r in group)
+        out.append(s)
+    return out
+
+
+def format_table(summary: list[dict], population: int, grid: int, size: int, header: str) -> str:
+    buf = io.StringIO()
+    print(header, file=buf)
+    print(f"mean per generation of {population} tiles ({grid}³, {size}² tiles); seconds: median (max) "
+          "from breed key to the full grid", file=buf)
+    names = ("empty", "poles", "planes", "cut", "repeats_fp", "repeats_iou", "distinct", "redraws")
+    print(f"{'mode':8s} {'start':8s} {'ranking':8s} " + " ".join(f"{n:>11s}" for n in names)
+          + f" {'seconds':>14s}", file=buf)
+    for s in summary:
+        print(f"{s['mode']:8s} {s['start']:8s} {s['ranking']:8s} "
+              + " ".join(f"{s[n]:11.2f}" for n in names)
+              + f" {s['seconds']:6.2f} ({s['seconds_max']:.2f})", file=buf)
+    print("", file=buf)
+    print("targets for the default: " + ", ".join(f"{k} <= {v}" for k, v in TARGETS.items())
+          + " (per 20 tiles; repeats by silhouette IoU > 0.9)", file=buf)
+    for s in summary:
+        if s["mode"] != "default":
+            continue
+        met = [s["empty"] <= 0, s["poles"] <= 0, s["planes"] <= 0, s["repeats_iou"] <= 1.0, s["seconds"] <= 1.0]
+        print(f"  {s['start']:8s} {s['ranking']:8s}: "
+              + ("all met" if all(met) else "NOT met: " + ", ".join(
+                  n for n, ok in zip(("empty", "poles", "planes", "repeats", "seconds"), met) if not ok)),
+              file=buf)
+    return buf.getvalue()
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="2 seeds x 3 generations")
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--generations", type=int, default=8)
+    parser.add_argument("--population", type=int, default=20)
+    parser.add_argument("--grid", type=int, default=40)
+    parser.add_argument("--size", type=int, default=200)
+    parser.add_argument("--modes", default="default,paper")
+    parser.add_argument("--starts", default="library,random")
+    parser.add_argument("--allow-power", action="store_true",
+                        help="also the default breeder with the paper's disallowed operations")
+    parser.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results"))
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.seeds, args.generations = 2, 3
+    from workbench.render.executor import LocalExecutor
+
+    modes = args.modes.split(",") + (["power"] if args.allow_power else [])
+    os.makedirs(args.out, exist_ok=True)
+    rows: list[dict] = []
+    started = time.time()
+    with LocalExecutor() as executor:
+        for mode in modes:
+            for start in args.starts.split(","):
+                for ranking in ("first3", "random3"):
+                    for seed in range(args.seeds):
+                        cfg = Config(mode, start, ranking, seed)
+                        sheet = (os.path.join(args.out, f"breeding_{mode}_{start}.png")
+                                 if ranking == "first3" and seed == 0 else None)
+                        rows += run_config(cfg, generations=args.generations, population=args.population,
+                                           grid=args.grid, size=args.size, executor=executor, sheet=sheet)
+                        last = rows[-1]
+                        print(f"[breeding] {mode} {start} {ranking} seed {seed}: last generation "
+                              + ", ".join(f"{c} {last[c]:.2f}" if c == "seconds" else f"{c} {last[c]}"
+                                          for c in COLUMNS), file=sys.stderr)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    header = (f"python -m bench.breeding {' '.join(argv if argv is not None else sys.argv[1:])}".rstrip()
+              + f"\n{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {platform.node()}, "
+              f"{os.cpu_count()} cores, load {load:.2f}, {time.time() - started:.0f} s, "
+              f"{args.seeds} seeds x {args.generations} generations")
+    table = format_table(summarise(rows), args.population, args.grid, args.size, header)
+    print(table)
+    from ga.atomic import atomic_write_text
+
+    atomic_write_text(os.path.join(args.out, "breeding.txt"), table)
+    buf = io.StringIO()
+    fields = ["mode", "start", "ranking", "seed", "generation", *COLUMNS]
+    writer = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore", lineterminator="\n")
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({**r, "seconds": f"{r['seconds']:.3f}"})
+    atomic_write_text(os.path.join(args.out, "breeding.csv"), buf.getvalue())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
