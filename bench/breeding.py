@@ -43,7 +43,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-COLUMNS = ("empty", "poles", "planes", "cut", "repeats_fp", "repeats_iou", "distinct", "redraws", "seconds")
+COLUMNS = ("empty", "poles", "planes", "cut", "repeats_fp", "repeats_iou", "distinct", "redraws", "cpu",
+           "seconds")
 TARGETS = {"empty": 0, "poles": 0, "planes": 0, "repeats_iou": 1, "seconds": 1.0}
 
 
@@ -68,7 +69,7 @@ def judge(tiles, individuals) -> dict:
     from workbench.render.viability import (fingerprint, hit_normals, is_planar, pole_only_surface,
                                             silhouette_iou, similarity, surface_kind)
 
-    counts = dict.fromkeys(COLUMNS[:-2], 0)
+    counts = dict.fromkeys(COLUMNS[:-3], 0)
     masks = []
     for tile, ind in zip(tiles, individuals):
         hit = np.asarray(tile.result.hit_mask, bool) if tile.result is not None else np.zeros((1, 1), bool)
@@ -112,12 +113,12 @@ def run_config(cfg: Config, *, generations: int, population: int, grid: int, siz
         n = len(session.current)
         ranking = [0, 1, 2] if cfg.ranking == "first3" else [int(v) for v in picker.choice(n, 3, replace=False)]
         session.set_ranking(ranking)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         gen = session.breed()
         tiles = render_generation(gen.individuals, **render)
-        seconds = time.perf_counter() - start
+        seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
         row = judge(tiles, gen.individuals)
-        row.update(redraws=gen.redraws, seconds=seconds, generation=g, **cfg.__dict__)
+        row.update(redraws=gen.redraws, seconds=seconds, cpu=cpu, generation=g, **cfg.__dict__)
         rows.append(row)
     if sheet is not None and tiles is not None:
         write_sheet(sheet, tiles, gen.individuals,
@@ -152,8 +153,9 @@ def summarise(rows: list[dict]) -> list[dict]:
     for (mode, start, ranking), group in itertools.groupby(sorted(rows, key=key), key=key):
         group = list(group)
         s = {"mode": mode, "start": start, "ranking": ranking, "generations": len(group)}
-        for c in COLUMNS[:-1]:
+        for c in COLUMNS[:-2]:
             s[c] = statistics.fmean(r[c] for r in group)
+        s["cpu"] = statistics.median(r["cpu"] for r in group)
         s["seconds"] = statistics.median(r["seconds"] for r in group)
         s["seconds_max"] = max(r["seconds"] for r in group)
         s["max_repeats_iou"] = max(r["repeats_iou"] for r in group)
@@ -165,8 +167,9 @@ def format_table(summary: list[dict], population: int, grid: int, size: int, hea
     buf = io.StringIO()
     print(header, file=buf)
     print(f"mean per generation of {population} tiles ({grid}³, {size}² tiles); seconds: median (max) "
-          "from breed key to the full grid", file=buf)
-    names = ("empty", "poles", "planes", "cut", "repeats_fp", "repeats_iou", "distinct", "redraws")
+          "wall time from breed key to the full grid; cpu: median CPU seconds of the process (both "
+          "cores) for it", file=buf)
+    names = ("empty", "poles", "planes", "cut", "repeats_fp", "repeats_iou", "distinct", "redraws", "cpu")
     print(f"{'mode':8s} {'start':8s} {'ranking':8s} " + " ".join(f"{n:>11s}" for n in names)
           + f" {'seconds':>14s}", file=buf)
     for s in summary:
@@ -221,7 +224,7 @@ def main(argv=None) -> int:
                                            grid=args.grid, size=args.size, executor=executor, sheet=sheet)
                         last = rows[-1]
                         print(f"[breeding] {mode} {start} {ranking} seed {seed}: last generation "
-                              + ", ".join(f"{c} {last[c]:.2f}" if c == "seconds" else f"{c} {last[c]}"
+                              + ", ".join(f"{c} {last[c]:.2f}" if c in ("seconds", "cpu") else f"{c} {last[c]}"
                                           for c in COLUMNS), file=sys.stderr)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     header = (f"python -m bench.breeding {' '.join(argv if argv is not None else sys.argv[1:])}".rstrip()
@@ -238,7 +241,7 @@ def main(argv=None) -> int:
     writer = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore", lineterminator="\n")
     writer.writeheader()
     for r in rows:
-        writer.writerow({**r, "seconds": f"{r['seconds']:.3f}"})
+        writer.writerow({**r, "seconds": f"{r['seconds']:.3f}", "cpu": f"{r['cpu']:.3f}"})
     atomic_write_text(os.path.join(args.out, "breeding.csv"), buf.getvalue())
     return 0
 

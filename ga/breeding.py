@@ -217,7 +217,7 @@ def breed(
         Re-draws per line a screen may ask for.
     max_checks : int, optional
         Checks the screen may make beyond one per line, for the whole generation (default:
-        the number of lines): bounds the time from the breed key to the grid.  A line
+        twice the number of lines, at least ``3 * retries``): bounds the time from the breed key to the grid.  A line
         that finds them spent takes an unchecked newcomer after a hard refusal.
     to_power, in_exponents, into_exponents : bool, default: False
         The paper's future work (see :mod:`ga.operators`): mutation into ``^``, mutation inside
@@ -297,7 +297,7 @@ def breed(
         return Child(tree, Lineage("n", note="random"))
 
     children: list[Child] = []
-    budget = [len(lines) if max_checks is None else int(max_checks)]
+    budget = [max(2 * len(lines), 3 * retries) if max_checks is None else int(max_checks)]
     for op, parents, weight, text in lines:
         child = draw(op, parents, weight)
         if screen is not None and op != "k":

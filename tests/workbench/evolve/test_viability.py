@@ -1,0 +1,155 @@
+"""The viability screen (workbench.render.viability): each rule both ways – a bad child is caught,
+a good one is not – and the screen inside a session (issue 12)."""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+
+from ga import X, Y, Z, const
+from workbench.render.viability import (
+    Screen,
+    ViabilityParams,
+    fingerprint,
+    is_closed,
+    is_planar,
+    silhouette_iou,
+    similarities,
+    similarity,
+    surface_kind,
+)
+
+BOX = ((-29.5, 29.5),) * 3
+
+
+def c(name, value):
+    return const(name, float(value))
+
+
+SPHERE = X * X + Y * Y + Z * Z - c("r", 400.0)
+TORUS_LIKE = (X * X + Y * Y + Z * Z + c("a", 100.0)) * (X * X + Y * Y + Z * Z + c("a", 100.0)) - c(
+    "b", 800.0) * (X * X + Y * Y)
+
+
+def screen(**params):
+    return Screen(ViabilityParams(**params), lambda line: BOX)
+
+
+# -- rule (a): no surface ----------------------------------------------------------------------
+def test_an_empty_child_is_refused_a_surface_is_not():
+    s = screen()
+    assert s.check(X * X + c("a", 1.0), "m1").reason == "empty"
+    assert s.check(SPHERE, "m1") is None
+    assert s.counters["empty"] == 1 and s.counters["checked"] == 2
+
+
+# -- rule (c): planes and unions of planes -----------------------------------------------------
+@pytest.mark.parametrize("expr", [
+    X + Y * c("k", 0.5) - c("a", 3.0),                           # a plane
+    X * Y,                                                        # two planes
+    (X - c("a", 3.0)) * (X - c("a", 3.0)) * (X - c("a", 3.0)),   # a plane from a cubic
+    X * Y * Z,                                                    # three planes
+    Y * Y / (Z * Z) - c("a", 1.0),                               # y = ±z, with a pole at z = 0
+], ids=["plane", "two", "cubic", "three", "pole"])
+def test_planes_are_refused(expr):
+    assert screen().check(expr, "c1,2").reason == "plane"
+
+
+@pytest.mark.parametrize("expr", [SPHERE, X * X + Y * Y - c("a", 100.0), X * Y - Z * c("k", 10.0),
+                                  X * X + Y * Y - Z * Z, TORUS_LIKE],
+                         ids=["sphere", "cylinder", "saddle", "cone", "torus"])
+def test_curved_surfaces_are_not_planes(expr):
+    assert screen().check(expr, "m1") is None
+
+
+def test_is_planar_on_normals():
+    rng = np.random.default_rng(0)
+    sphere = rng.normal(size=(500, 3))
+    sphere /= np.linalg.norm(sphere, axis=1)[:, None]
+    assert not is_planar(sphere)
+    two = np.repeat([[1.0, 0, 0], [0, -0.6, 0.8]], 250, axis=0) * rng.choice([-1, 1], size=(500, 1))
+    assert is_planar(two)
+    assert not is_planar(two, directions=1)
+    assert not is_planar(np.zeros((0, 3)))
+
+
+# -- rule (d): repeats -------------------------------------------------------------------------
+def test_a_repeat_of_a_parent_is_caught_a_distinct_surface_is_not():
+    known = [("parent 1", SPHERE, BOX)]
+    s = Screen(ViabilityParams(), lambda line: BOX, 0.0, known)
+    # the same sphere a little larger: on its framed tile it looks the same
+    assert s.check(X * X + Y * Y + Z * Z - c("r", 380.0), "m1").reason == "repeat of parent 1"
+    # the same surface written inside-out is a repeat too
+    assert s.check(c("z", 0.0) - SPHERE, "m1").reason == "repeat of parent 1"
+    assert s.check(TORUS_LIKE, "m1") is None
+    assert s.check(X * X * c("k", 4.0) + Y * Y + Z * Z - c("r", 400.0), "m1") is None  # flat ellipsoid
+
+
+def test_a_repeat_of_a_sibling_is_caught_once_the_sibling_took_its_tile():
+    s = screen()
+    assert s.check(TORUS_LIKE, "m1") is None
+    s.take(TORUS_LIKE, "m1")
+    assert s.check(TORUS_LIKE, "m2").reason == "repeat of sibling 1"
+    s2 = screen(repeats=False)
+    s2.take(TORUS_LIKE, "m1")
+    assert s2.check(TORUS_LIKE, "m2") is None
+
+
+def test_vectorised_similarities_match_the_pairwise_similarity():
+    exprs = [SPHERE, TORUS_LIKE, X * Y - Z * c("k", 10.0), X * X + Y * Y - c("a", 100.0), X * X + c("a", 1.0)]
+    fps = [fingerprint(e, BOX) for e in exprs]
+    for fp in fps:
+        np.testing.assert_allclose(similarities(fp, fps), [similarity(fp, o) for o in fps], atol=1e-12)
+    assert all(similarity(fp, fp) == pytest.approx(1.0) for fp in fps[:4])
+    assert max(similarity(a, b) for a, b in itertools.combinations(fps[:4], 2)) < 0.9
+
+
+def test_silhouette_iou():
+    a = np.zeros((4, 4), bool)
+    a[:2] = True
+    b = np.zeros((4, 4), bool)
+    b[1:3] = True
+    assert silhouette_iou(a, b) == pytest.approx(4 / 12)
+    assert silhouette_iou(np.zeros((2, 2), bool), np.zeros((2, 2), bool)) == 1.0
+
+
+# -- closed or cut -----------------------------------------------------------------------------
+def test_closed_and_cut_surfaces():
+    axis = np.linspace(-29.5, 29.5, 20)
+    x, y, z = np.meshgrid(axis, axis, axis, indexing="ij")
+    assert surface_kind(x * x + y * y + z * z - 400.0) == "closed"
+    assert surface_kind(x - 3.0) == "cut"
+    assert surface_kind(x * x + 1.0) == "empty"
+    assert not is_closed(x * x + y * y + z * z - 860.0)  # reaches the faces
+    s = screen(prefer_closed=True)
+    verdict = s.check(X * X + Y * Y - Z * c("k", 10.0) - c("a", 30.0), "m1")
+    assert verdict.reason == "cut" and verdict.soft
+    assert s.check(SPHERE, "m1") is None
+
+
+def test_params_are_validated_and_read_from_a_dict():
+    assert ViabilityParams.from_dict({"prefer_closed": True}).prefer_closed
+    with pytest.raises(ValueError, match="unknown viability parameter"):
+        ViabilityParams.from_dict({"prefered_closed": True})
+    with pytest.raises(ValueError):
+        ViabilityParams(similarity=1.5)
+    with pytest.raises(ValueError):
+        ViabilityParams(retries=-1)
+
+
+def test_pole_rule_hook_is_used_when_given():
+    calls = []
+
+    def only_poles(expr, domain, iso):
+        calls.append(domain)
+        return expr is SPHERE
+
+    s = Screen(ViabilityParams(), lambda line: BOX, 0.0, (), only_poles)
+    assert s.check(SPHERE, "m1").reason == "poles"
+    assert s.check(TORUS_LIKE, "m1") is None
+    assert calls == [BOX, BOX]
+    off = Screen(ViabilityParams(poles=False), lambda line: BOX, 0.0, (), only_poles)
+    assert off.check(SPHERE, "m1") is None
