@@ -23,6 +23,9 @@ contact sheet per mode and start of the last generation (first-three ranking, fi
 ``breeding_default_library.png``.  The targets for the default: 0 empty, 0 pole-only, 0 planes,
 <= 1 near-repeat per 20 tiles, <= 1 s to the full grid.
 
+Side by side on a loaded machine: ``--modes default --starts library --part a`` etc. write only
+their rows (``breeding-a.csv``), ``--combine bench/results/breeding-*.csv`` makes the table.
+
 Options: ``--quick`` (2 seeds, 3 generations), ``--seeds N``, ``--generations N``,
 ``--allow-power`` (also a default run with the paper's disallowed operations enabled:
 mutation into ``^``, mutation inside exponents, crossover into exponents), ``--out DIR``.
@@ -203,7 +206,18 @@ def main(argv=None) -> int:
     parser.add_argument("--allow-power", action="store_true",
                         help="also the default breeder with the paper's disallowed operations")
     parser.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results"))
+    parser.add_argument("--part", default=None, metavar="NAME",
+                        help="write only the rows, as breeding-NAME.csv (run parts side by side)")
+    parser.add_argument("--combine", nargs="+", default=None, metavar="CSV",
+                        help="no breeding: the table of the rows in these CSV files")
     args = parser.parse_args(argv)
+    if args.combine:
+        rows = []
+        for path in args.combine:
+            with open(path, newline="") as handle:
+                for r in csv.DictReader(handle):
+                    rows.append({k: (v if k in ("mode", "start", "ranking") else float(v)) for k, v in r.items()})
+        return _write(rows, args, argv, started=None)
     if args.quick:
         args.seeds, args.generations = 2, 3
     from workbench.render.executor import LocalExecutor
@@ -226,23 +240,34 @@ def main(argv=None) -> int:
                         print(f"[breeding] {mode} {start} {ranking} seed {seed}: last generation "
                               + ", ".join(f"{c} {last[c]:.2f}" if c in ("seconds", "cpu") else f"{c} {last[c]}"
                                           for c in COLUMNS), file=sys.stderr)
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    header = (f"python -m bench.breeding {' '.join(argv if argv is not None else sys.argv[1:])}".rstrip()
-              + f"\n{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {platform.node()}, "
-              f"{os.cpu_count()} cores, load {load:.2f}, {time.time() - started:.0f} s, "
-              f"{args.seeds} seeds x {args.generations} generations")
-    table = format_table(summarise(rows), args.population, args.grid, args.size, header)
-    print(table)
+    return _write(rows, args, argv, started)
+
+
+def _write(rows, args, argv, started) -> int:
     from ga.atomic import atomic_write_text
 
-    atomic_write_text(os.path.join(args.out, "breeding.txt"), table)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    took = "" if started is None else f"{time.time() - started:.0f} s, "
+    seeds = len({r["seed"] for r in rows})
+    gens = len({r["generation"] for r in rows})
+    header = (f"python -m bench.breeding {' '.join(argv if argv is not None else sys.argv[1:])}".rstrip()
+              + f"\n{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {platform.node()}, "
+              f"{os.cpu_count()} cores, load {load:.2f}, {took}"
+              f"{seeds} seeds x {gens} generations")
+    if args.part is None:
+        table = format_table(summarise(rows), args.population, args.grid, args.size, header)
+        print(table)
+        atomic_write_text(os.path.join(args.out, "breeding.txt"), table)
     buf = io.StringIO()
     fields = ["mode", "start", "ranking", "seed", "generation", *COLUMNS]
     writer = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore", lineterminator="\n")
     writer.writeheader()
     for r in rows:
-        writer.writerow({**r, "seconds": f"{r['seconds']:.3f}", "cpu": f"{r['cpu']:.3f}"})
-    atomic_write_text(os.path.join(args.out, "breeding.csv"), buf.getvalue())
+        writer.writerow({**r, "seed": int(r["seed"]), "generation": int(r["generation"]),
+                         "seconds": f"{r['seconds']:.3f}", "cpu": f"{r['cpu']:.3f}",
+                         **{c: int(r[c]) for c in COLUMNS[:-2]}})
+    name = "breeding.csv" if args.part is None else f"breeding-{args.part}.csv"
+    atomic_write_text(os.path.join(args.out, name), buf.getvalue())
     return 0
 
 

@@ -5,6 +5,12 @@ Run::
 
     python examples/breeding_figures.py --out figures/          # three PNGs and their equations
 
+The torus and the heart are bred **as printed** (issue 12): their trees are the library's,
+verbatim – no variable is rescaled, so a mutation can only touch the paper's own nodes – and each
+child lives in its first parent's box (the torus's ±20, the heart's ±1.5), written as a per-equation
+``domain`` line; the renderer fits every box into its tile.  Figure 8 (one pair bred many times,
+and a session's favourites) is :mod:`examples.breeding_figure8`.
+
 Each figure is an equation-renderer file written by the breeder (``ga.breed``) and drawn by
 ``workbench render`` (DSR), so every picture can be re-rendered or bred further::
 
@@ -19,49 +25,43 @@ import os
 import numpy as np
 
 from ga import files, library
-from ga.breed import (
-    DEFAULT_DOMAIN,
-    blend,
-    crossover,
-    field_orientation,
-    field_scale,
-    mutate,
-    rescaled,
-)
+from ga.breed import blend, crossover, field_orientation, field_scale, mutate
 from workbench.cli import main as workbench
 
 
 def classic(name: str):
-    """A library surface moved into the default box, as ``f = 0``."""
+    """A library surface as printed, and its own box (both classics here have iso 0)."""
     s = library.get(name)
-    return rescaled(s.expr, s.domain, DEFAULT_DOMAIN)
+    return s.expr, s.domain
 
 
 def figures(out: str, seed: int = 6, size: int = 120, grid: int = 40) -> list[str]:
     os.makedirs(out, exist_ok=True)
     rng = np.random.default_rng(seed)
-    torus, heart = classic("torus"), classic("heart")
+    (torus, torus_box), (heart, heart_box) = classic("torus"), classic("heart")
 
-    # figure 6: the torus and 15 first-generation mutations of it
+    # figure 6: the torus and 15 first-generation mutations of it (all in the torus's box)
     mutations = [torus] + [mutate(torus, rng) for _ in range(15)]
-    # figure 7: the parents, then 14 first offspring of crossovers torus x heart / heart x torus
-    crossings = [torus, heart]
+    mutation_boxes = [torus_box] * 16
+    # figure 7: the parents, then 14 first offspring of crossovers torus x heart / heart x torus;
+    # each child in its first parent's box
+    crossings, crossing_boxes = [torus, heart], [torus_box, heart_box]
     for k in range(14):
-        a, b = (torus, heart) if k % 2 == 0 else (heart, torus)
+        (a, box_a), b = ((torus, torus_box), heart) if k % 2 == 0 else ((heart, heart_box), torus)
         crossings.append(crossover(a, b, rng)[0])
-    # future work: blends from the torus (w = 1) to the heart (w = 0), fields normalised and
-    # oriented (the paper's heart is inside-out)
-    scales = tuple(field_orientation(e, DEFAULT_DOMAIN) * field_scale(e, DEFAULT_DOMAIN)
-                   for e in (torus, heart))
+        crossing_boxes.append(box_a)
+    # future work: blends from the torus (w = 1) to the heart (w = 0) in the torus's box, fields
+    # normalised and oriented there (the paper's heart is inside-out)
+    scales = tuple(field_orientation(e, torus_box) * field_scale(e, torus_box) for e in (torus, heart))
     blends = [blend(torus, heart, w, scales=scales) for w in np.linspace(1.0, 0.0, 8)]
 
     written = []
-    for name, exprs, layout in (("fig6_mutations", mutations, (4, 4)),
-                                ("fig7_crossovers", crossings, (4, 4)),
-                                ("blend_torus_heart", blends, (1, 8))):
+    for name, exprs, boxes, layout in (("fig6_mutations", mutations, mutation_boxes, (4, 4)),
+                                       ("fig7_crossovers", crossings, crossing_boxes, (4, 4)),
+                                       ("blend_torus_heart", blends, [torus_box] * 8, (1, 8))):
         text = os.path.join(out, name + ".txt")
         png = os.path.join(out, name + ".png")
-        files.write_equation_file(text, exprs, grid=grid, layout=layout)
+        files.write_equation_file(text, exprs, grid=grid, layout=layout, domains=boxes)
         if workbench(["render", text, "-o", png, "--size", str(size), "-q"]) != 0:
             raise SystemExit(f"rendering {text} failed")
         written.append(png)

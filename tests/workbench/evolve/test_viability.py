@@ -153,3 +153,17 @@ def test_pole_rule_hook_is_used_when_given():
     assert calls == [BOX, BOX]
     off = Screen(ViabilityParams(poles=False), lambda line: BOX, 0.0, (), only_poles)
     assert off.check(SPHERE, "m1") is None
+
+
+def test_a_small_closed_surface_is_framed_to_fill_its_tile():
+    from workbench.evolve.session import Individual
+    from workbench.render.generation import render_individual
+    from workbench.render.viability import tile_badge
+
+    small = Individual(X * X + Y * Y + Z * Z - c("r", 49.0), BOX)  # radius 7 in a box of 59
+    tile = render_individual(small, grid=40, size=64)
+    share = float(np.asarray(tile.hit_mask).mean())
+    assert share > 0.1  # framed on the box instead it would cover about 1.5 % of the tile
+    assert tile_badge(tile) == "closed"
+    cut = render_individual(Individual(X - c("a", 3.0), BOX), grid=40, size=64)
+    assert tile_badge(cut) == "cut"
