@@ -6,7 +6,7 @@ Run on demand (not in CI)::
     python -m bench.poles --trees 50 --grid 32 --size 64
 
 For each tree: voxelise it as the workbench does (``voxelise_task``, 40³ over the default box),
-compute its pole mask (:func:`workbench.render.executor.volume_pole_mask`), frame the camera
+compute its pole mask (:func:`workbench.render.volume_pole_mask`), frame the camera
 on the unmasked surface (so that both renders cast the same rays), render DSR ``linear``
 without and with the mask, and the analytic renderer on the same camera.  Printed:
 

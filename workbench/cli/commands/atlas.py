@@ -89,10 +89,14 @@ def register(subparsers) -> None:
     add_executor_arguments(p)
     add_memory_option(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    from workbench.cli.commands.parse import add_numbering_argument
+
+    add_numbering_argument(p)
     p.set_defaults(func=run)
 
 
-def load_parents(source: str, generation: int | None = None, ranked: bool = False):
+def load_parents(source: str, generation: int | None = None, ranked: bool = False,
+                 numbering: str = "auto"):
     """``(exprs, domains, description)`` of the surfaces named by ``--from``.
 
     Each expression is the surface as ``f = 0`` (an individual or library surface with iso τ
@@ -140,7 +144,7 @@ def load_parents(source: str, generation: int | None = None, ranked: bool = Fals
 
     import dsr
 
-    parsed = files.read_file(source)
+    parsed = files.read_file(source, numbering=numbering)
     exprs = list(parsed.equations)
     return exprs, [parsed.domain_of(k) or dsr.DEFAULT_DOMAIN for k in range(len(exprs))], f"file {source}"
 
@@ -165,7 +169,8 @@ def run(args) -> int:
     _budget.Budget.from_args(args).check(
         need, f"an atlas of {args.count} tiles of {args.size}x{args.size} at {args.samples} samples from a "
               f"{args.grid}^3 grid on {rows}x{cols} sheets", "ask for a smaller --size, --grid or --sheet")
-    parents, domains, described = load_parents(args.source, args.generation, args.ranked)
+    parents, domains, described = load_parents(args.source, args.generation, args.ranked,
+                                               getattr(args, "numbering", "auto"))
     try:
         settings = RenderSettings(size=args.size, grid=args.grid, method=args.method, samples=args.samples,
                                   shadows=args.shadows)
