@@ -284,6 +284,69 @@ def _clip(x, n):
 
 
 @njit()
+def _block_rect(a, b, c, bs, box, origin, spacing, cam, H, W):
+    """Projected pixel rectangle of occupied block ``(a, b, c)`` (clipped to ``box``).
+
+    Returns ``(ok, c0, c1, r0, r1, zmin, zmax)``: columns ``[c0, c1)`` and rows ``[r0, r1)``
+    that a ray meeting the block can pass through (one pixel of margin for rounding and
+    sub-pixel samples), and the least and greatest eye-space depth of the block's corners (a
+    point of the block lies between them: depth is linear); ``ok`` is False when a
+    corner is not in front of a perspective eye (the projection is then unbounded).
+    """
+    ex = cam[0]
+    ey = cam[1]
+    ez = cam[2]
+    rnorm = cam[6] * cam[6] + cam[7] * cam[7] + cam[8] * cam[8]
+    unorm = cam[9] * cam[9] + cam[10] * cam[10] + cam[11] * cam[11]
+    parallel = cam[12] != 0.0
+    lo0 = max(a * bs, box[0])
+    lo1 = max(b * bs, box[1])
+    lo2 = max(c * bs, box[2])
+    hi0 = min((a + 1) * bs, box[3])
+    hi1 = min((b + 1) * bs, box[4])
+    hi2 = min((c + 1) * bs, box[5])
+    xmin = _INF
+    xmax = -_INF
+    ymin = _INF
+    ymax = -_INF
+    zmin = _INF
+    zmax = -_INF
+    relmax = 1.0
+    for corner in range(8):
+        px = origin[0] + (hi0 if corner & 1 else lo0) * spacing[0] - ex
+        py = origin[1] + (hi1 if corner & 2 else lo1) * spacing[1] - ey
+        pz = origin[2] + (hi2 if corner & 4 else lo2) * spacing[2] - ez
+        relmax = max(relmax, abs(px), abs(py), abs(pz))
+        x = (px * cam[6] + py * cam[7] + pz * cam[8]) / rnorm
+        y = (px * cam[9] + py * cam[10] + pz * cam[11]) / unorm
+        z = px * cam[3] + py * cam[4] + pz * cam[5]
+        zmin = min(zmin, z)
+        zmax = max(zmax, z)
+        if not parallel:
+            if not z > 0.0:
+                return False, 0, 0, 0, 0, zmin, zmax  # also NaN
+            x /= z
+            y /= z
+        xmin = min(xmin, x)
+        xmax = max(xmax, x)
+        ymin = min(ymin, y)
+        ymax = max(ymax, y)
+    # near or behind the eye: no bound (also keeps the division far from zero)
+    if not parallel and not zmin > 1e-6 * relmax:
+        return False, 0, 0, 0, 0, zmin, zmax
+    if not (math.isfinite(xmin) and math.isfinite(xmax) and math.isfinite(ymin)
+            and math.isfinite(ymax)):
+        return False, 0, 0, 0, 0, zmin, zmax
+    # u = (col + ox) * 2/W - 1 and v = 1 - (row + oy) * 2/H, offsets in [0, 1)
+    # (clamped as floats first: a far-off corner must not overflow the int cast)
+    c0 = min(max(int(math.floor(_clip(0.5 * W * (xmin + 1.0), W))) - 1, 0), W)
+    c1 = min(max(int(math.ceil(_clip(0.5 * W * (xmax + 1.0), W))) + 1, 0), W)
+    r0 = min(max(int(math.floor(_clip(0.5 * H * (1.0 - ymax), H))) - 1, 0), H)
+    r1 = min(max(int(math.ceil(_clip(0.5 * H * (1.0 - ymin), H))) + 1, 0), H)
+    return True, c0, c1, r0, r1, zmin, zmax
+
+
+@njit()
 def row_spans(masks, shift, box, origin, spacing, cam, spans):
     """Per image row, the columns ``[spans[r, 0], spans[r, 1])`` whose rays can meet an occupied
     block (clipped to ``box``); ``spans`` (H, 2) int64 is filled, ``W`` is ``spans[0, 1]`` on
@@ -301,12 +364,6 @@ def row_spans(masks, shift, box, origin, spacing, cam, spans):
     for r in range(H):
         spans[r, 0] = W
         spans[r, 1] = 0
-    ex = cam[0]
-    ey = cam[1]
-    ez = cam[2]
-    rnorm = cam[6] * cam[6] + cam[7] * cam[7] + cam[8] * cam[8]
-    unorm = cam[9] * cam[9] + cam[10] * cam[10] + cam[11] * cam[11]
-    parallel = cam[12] != 0.0
     nbx, nby, nbz = masks.shape
     bs = 1 << shift
     for c in range(nbz):
@@ -314,50 +371,62 @@ def row_spans(masks, shift, box, origin, spacing, cam, spans):
             for a in range(nbx):
                 if masks[a, b, c] == 0:
                     continue
-                lo = (max(a * bs, box[0]), max(b * bs, box[1]), max(c * bs, box[2]))
-                hi = (min((a + 1) * bs, box[3]), min((b + 1) * bs, box[4]),
-                      min((c + 1) * bs, box[5]))
-                xmin = _INF
-                xmax = -_INF
-                ymin = _INF
-                ymax = -_INF
-                zmin = _INF
-                relmax = 1.0
-                for corner in range(8):
-                    px = origin[0] + (hi[0] if corner & 1 else lo[0]) * spacing[0] - ex
-                    py = origin[1] + (hi[1] if corner & 2 else lo[1]) * spacing[1] - ey
-                    pz = origin[2] + (hi[2] if corner & 4 else lo[2]) * spacing[2] - ez
-                    relmax = max(relmax, abs(px), abs(py), abs(pz))
-                    x = (px * cam[6] + py * cam[7] + pz * cam[8]) / rnorm
-                    y = (px * cam[9] + py * cam[10] + pz * cam[11]) / unorm
-                    if not parallel:
-                        z = px * cam[3] + py * cam[4] + pz * cam[5]
-                        zmin = min(zmin, z)
-                        if not z > 0.0:
-                            return False  # also NaN
-                        x /= z
-                        y /= z
-                    xmin = min(xmin, x)
-                    xmax = max(xmax, x)
-                    ymin = min(ymin, y)
-                    ymax = max(ymax, y)
-                # near or behind the eye: no bound (also keeps the division far from zero)
-                if not parallel and not zmin > 1e-6 * relmax:
+                ok, c0, c1, r0, r1, _z0, _z1 = _block_rect(a, b, c, bs, box, origin, spacing, cam, H, W)
+                if not ok:
                     return False
-                if not (math.isfinite(xmin) and math.isfinite(xmax) and math.isfinite(ymin)
-                        and math.isfinite(ymax)):
-                    return False
-                # u = (col + ox) * 2/W - 1 and v = 1 - (row + oy) * 2/H, offsets in [0, 1)
-                # (clamped as floats first: a far-off corner must not overflow the int cast)
-                c0 = min(max(int(math.floor(_clip(0.5 * W * (xmin + 1.0), W))) - 1, 0), W)
-                c1 = min(max(int(math.ceil(_clip(0.5 * W * (xmax + 1.0), W))) + 1, 0), W)
-                r0 = min(max(int(math.floor(_clip(0.5 * H * (1.0 - ymax), H))) - 1, 0), H)
-                r1 = min(max(int(math.ceil(_clip(0.5 * H * (1.0 - ymin), H))) + 1, 0), H)
                 for r in range(r0, r1):
                     if c0 < spans[r, 0]:
                         spans[r, 0] = c0
                     if c1 > spans[r, 1]:
                         spans[r, 1] = c1
+    return True
+
+
+#: Edge, as a power of two, of the square pixel tiles of :func:`start_depths` (8×8 pixels).
+TILE_SHIFT = 3
+
+
+@njit()
+def start_depths(masks, shift, box, origin, spacing, cam, H, W, tiles):
+    """Per tile of ``2**TILE_SHIFT`` square pixels, the least and the greatest eye-space depth
+    of the occupied blocks whose projected rectangle overlaps it (``(+inf, -inf)``: none does);
+    ``tiles`` (ceil(H/T), ceil(W/T), 2) float64 is filled.  Returns False, leaving
+    ``(-inf, +inf)`` everywhere, when a block's projection is unbounded (see :func:`row_spans`).
+
+    Every primary ray's parameter *is* eye-space depth (its direction has unit component along
+    the direction of projection), and a ray that meets a block passes through a pixel of the
+    block's rectangle: so no ray of a tile meets an occupied block outside the tile's depth
+    range, and it may march that range only – the empty blocks in front and behind are never
+    stepped through.
+    """
+    nty, ntx, _ = tiles.shape
+    for ty in range(nty):
+        for tx in range(ntx):
+            tiles[ty, tx, 0] = _INF
+            tiles[ty, tx, 1] = -_INF
+    nbx, nby, nbz = masks.shape
+    bs = 1 << shift
+    for c in range(nbz):
+        for b in range(nby):
+            for a in range(nbx):
+                if masks[a, b, c] == 0:
+                    continue
+                ok, c0, c1, r0, r1, zmin, zmax = _block_rect(a, b, c, bs, box, origin, spacing,
+                                                             cam, H, W)
+                if not ok:
+                    for ty in range(nty):
+                        for tx in range(ntx):
+                            tiles[ty, tx, 0] = -_INF
+                            tiles[ty, tx, 1] = _INF
+                    return False
+                if c1 <= c0 or r1 <= r0:
+                    continue
+                for ty in range(r0 >> TILE_SHIFT, ((r1 - 1) >> TILE_SHIFT) + 1):
+                    for tx in range(c0 >> TILE_SHIFT, ((c1 - 1) >> TILE_SHIFT) + 1):
+                        if zmin < tiles[ty, tx, 0]:
+                            tiles[ty, tx, 0] = zmin
+                        if zmax > tiles[ty, tx, 1]:
+                            tiles[ty, tx, 1] = zmax
     return True
 
 
@@ -536,7 +605,7 @@ def _slab(o, d, lo, hi):
 
 
 @njit()
-def cast(flat, cand, grid, ox, oy, oz, dx, dy, dz, tlimit, iso, exact):
+def cast(flat, cand, grid, ox, oy, oz, dx, dy, dz, tstart, tlimit, iso, exact):
     """March one ray (index space) through the cells; return its first surface hit.
 
     ``flat`` is the volume's Fortran-order buffer (voxel ``(i, j, k)`` at ``i + nx*j + nxy*k``)
@@ -548,7 +617,9 @@ def cast(flat, cand, grid, ox, oy, oz, dx, dy, dz, tlimit, iso, exact):
     ihi1, ihi2)`` (see :func:`grid_tuple`): ``[ilo, ihi]`` is the box, in voxel coordinates, of
     the blocks that may hold the surface (rays that miss it are culled at once).  Blocks
     (``2**shift`` cells a side) without a transverse cell (mask 0) are crossed a whole block at
-    a time.
+    a time.  The march starts at ``max(tstart, 0)`` (or where the ray enters the box, if
+    later): a caller that knows no occupied block lies before ``tstart`` (see
+    :func:`start_depths`) passes it to skip the empty blocks in front.
 
     Returns ``(t, i, j, k, cells, transverse, blocks)``: ray parameter of the hit (``inf`` for
     none), the hit cell, and the work done.
@@ -564,7 +635,7 @@ def cast(flat, cand, grid, ox, oy, oz, dx, dy, dz, tlimit, iso, exact):
     # ``ent`` is the axis of the face through which the ray entered the current cell (-1: it
     # started inside): alpha's coordinate on that axis is then exactly the face's.
     ent = -1
-    t0 = 0.0
+    t0 = tstart if tstart > 0.0 else 0.0
     t1 = tlimit
     # Clip to the box axis by axis (see _slab for components too small to invert).
     ix, sx, ta, tb, inside = _slab(ox, dx, ilo0, ihi0)
@@ -919,7 +990,7 @@ def shade(flat, cand, grid, params, lights, material, shin_int, exact, px, py, p
                 flat, cand, grid,
                 (sxw - params[P_ORIGIN]) * ihx, (syw - params[P_ORIGIN + 1]) * ihy,
                 (szw - params[P_ORIGIN + 2]) * ihz,
-                lx * ihx, ly * ihy, lz * ihz, dist, params[P_ISO], exact)
+                lx * ihx, ly * ihy, lz * ihz, 0.0, dist, params[P_ISO], exact)
             n_cells += nc
             n_trans += nt
             n_blocks += nb
@@ -969,16 +1040,18 @@ def render_image(field, params, flags, samples, shading, work, out):
               pattern) or band rows * W (per pixel, row ``row0`` first); weights (S,) colour
               weight of each sample; sample 0 gives depth / normal / mask.
     shading : (lights, material) – (L, NLIGHT) table and (NMATERIAL,) array, ``L_*``/``M_*``.
-    work : (rows, spans) – the image rows to render (absolute), and per row of the whole image
-           the columns ``[col0, col1)`` whose rays can meet an occupied block (see
-           :func:`row_spans`); the other pixels get the background without rays.
+    work : (rows, spans, tiles) – the image rows to render (absolute); per row of the whole
+           image the columns ``[col0, col1)`` whose rays can meet an occupied block (see
+           :func:`row_spans`), the other pixels get the background without rays; per tile of
+           the whole image the depth before which no occupied block lies (see
+           :func:`start_depths`), where its rays start marching.
     out : (rgba, depth, normals, hit, counters) – band-sized outputs (row 0 is image row
           ``row0``); ``rgba`` / ``normals`` may be (1, 1, ·) dummies when not asked for.
     """
     values, flat, cand = field
     offsets, weights = samples
     lights, material = shading
-    rows, spans = work
+    rows, spans, tiles = work
     rgba, depth, normals, hit, counters = out
     H = spans.shape[0]  # the whole image; the outputs may hold only rows row0 onwards
     W = depth.shape[1]
@@ -1002,6 +1075,10 @@ def render_image(field, params, flags, samples, shading, work, out):
     ihx = 1.0 / hx
     ihy = 1.0 / hy
     ihz = 1.0 / hz
+    # Rays march from this far (t is eye-space depth) before their tile's nearest occupied
+    # block to as far behind its farthest: any margin keeps both ends in empty space; half a
+    # cell is far above rounding.
+    start_margin = 0.5 * min(hx, hy, hz)
     sw = 2.0 / W
     sh = 2.0 / H
     ex = params[P_CAM]
@@ -1052,6 +1129,7 @@ def render_image(field, params, flags, samples, shading, work, out):
         n_blocks = 0
         c0 = spans[row, 0]
         c1 = spans[row, 1]
+        trow = row >> TILE_SHIFT
         for col in range(W):
             pix = orow * W + col  # per-pixel offsets hold the band's rows only
             acc_r = 0.0
@@ -1100,10 +1178,13 @@ def render_image(field, params, flags, samples, shading, work, out):
                     wdz = fz + rz
                 n_rays += 1
                 # Rays that miss the box leave cast at its slab test (the per-row spans have
-                # already culled most of them, so a separate pre-test would cost more).
+                # already culled most of them, so a separate pre-test would cost more); they
+                # march only the depths of the occupied blocks of their tile.
+                tcol = col >> TILE_SHIFT
                 t, ci, cj, ck, nc, nt, nb = cast(
                     flat, cand, grid, (wox - ox0) * ihx, (woy - oy0) * ihy, (woz - oz0) * ihz,
-                    wdx * ihx, wdy * ihy, wdz * ihz, _INF, iso, exact)
+                    wdx * ihx, wdy * ihy, wdz * ihz, tiles[trow, tcol, 0] - start_margin,
+                    tiles[trow, tcol, 1] + start_margin, iso, exact)
                 n_cells += nc
                 n_trans += nt
                 n_blocks += nb

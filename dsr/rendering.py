@@ -238,6 +238,20 @@ def _row_spans(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int, W
     return spans
 
 
+def _start_depths(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int, W: int) -> np.ndarray:
+    """(ceil(H/8), ceil(W/8), 2) float64: per 8×8 tile of pixels the eye-space depths outside
+    which none of its rays can meet an occupied block (``(+inf, -inf)``: none can;
+    ``(-inf, +inf)``: unknown)."""
+    from . import _kernels
+
+    t = 1 << _kernels.TILE_SHIFT
+    tiles = np.empty(((H + t - 1) // t, (W + t - 1) // t, 2), dtype=np.float64)
+    _kernels.start_depths(cand, BLOCK_SIZE.bit_length() - 1, box,
+                          np.asarray(volume.origin, np.float64),
+                          np.asarray(volume.spacing, np.float64), cam, H, W, tiles)
+    return tiles
+
+
 def render(
     volume: Volume,
     camera: Camera,
@@ -456,7 +470,8 @@ def render(
                 params, flags,
                 (np.ascontiguousarray(offsets, np.float64), weights.astype(np.float64)),
                 (_light_table(scene), _material_array(scene)),
-                (row_order, _row_spans(volume, cand, box, cam, H, W)),
+                (row_order, _row_spans(volume, cand, box, cam, H, W),
+                 _start_depths(volume, cand, box, cam, H, W)),
                 (rgba, depth, normals, hit, counts),
             )
         finally:

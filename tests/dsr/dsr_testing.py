@@ -31,7 +31,7 @@ def kernel_cast(values, o, d, iso, exact=False, block=4, cand=None, box=None, tl
     grid = _kernels.grid_tuple(values.shape, cand.shape, block.bit_length() - 1, box)
     t, *_cell, cells, trans, blocks = _kernels.cast(
         values.ravel(order="F"), cand.ravel(order="F"), grid,
-        *map(float, o), *map(float, d), tlimit, iso, exact)
+        *map(float, o), *map(float, d), 0.0, tlimit, iso, exact)
     return t, cells
 
 

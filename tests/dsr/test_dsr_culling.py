@@ -1,4 +1,5 @@
-"""Pixel culling by the per-row spans of the projected occupied blocks must change no pixel."""
+"""Pixel culling by the per-row spans of the projected occupied blocks, and the per-tile depth
+range that rays march, must change no pixel."""
 
 from __future__ import annotations
 
@@ -16,6 +17,13 @@ def _full_spans(volume, cand, box, cam, H, W):
     spans[:, 0] = 0
     spans[:, 1] = W
     return spans
+
+
+def _full_depths(volume, cand, box, cam, H, W):
+    tiles = np.empty(((H + 7) // 8, (W + 7) // 8, 2))
+    tiles[..., 0] = -np.inf
+    tiles[..., 1] = np.inf
+    return tiles
 
 
 def _cameras(volume):
@@ -40,6 +48,7 @@ def test_culling_changes_no_pixel(monkeypatch, seed):
                 culled = dsr.render(vol, cam, scene, method=method)
                 with monkeypatch.context() as m:
                     m.setattr(rendering, "_row_spans", _full_spans)
+                    m.setattr(rendering, "_start_depths", _full_depths)
                     full = dsr.render(vol, cam, scene, method=method)
                 assert culled.rgba.tobytes() == full.rgba.tobytes()
                 np.testing.assert_array_equal(culled.depth, full.depth)
@@ -78,3 +87,45 @@ def test_row_spans_give_up_when_a_block_is_behind_the_eye():
                                   np.asarray(vol.spacing, float), camv, spans)
     full = rendering._row_spans(vol, cand, box, camv, 6, 8)
     assert (full[:, 0] == 0).all() and (full[:, 1] == 8).all()
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_start_depths_bracket_every_hit_and_skip_empty_blocks(monkeypatch, parallel):
+    vol = sphere_volume(40, radius=16.0)
+    cam = dsr.Camera.fit(vol.bounds, 96, 72, direction=(1.0, -0.6, 0.4),
+                         parallel_projection=parallel)
+    cand, box = rendering._volume_acceleration(vol, np.asfortranarray(vol.values), 0.0,
+                                               rendering.BLOCK_SIZE)
+    eye, forward, half_right, half_up = cam.image_plane()
+    camv = np.concatenate([eye, forward, half_right, half_up, [1.0 if parallel else 0.0]])
+    tiles = rendering._start_depths(vol, cand, box, camv, cam.height, cam.width)
+    res = dsr.render(vol, cam, outputs=("depth", "hit_mask"))
+    near = np.repeat(np.repeat(tiles[..., 0], 8, 0), 8, 1)[: cam.height, : cam.width]
+    far = np.repeat(np.repeat(tiles[..., 1], 8, 0), 8, 1)[: cam.height, : cam.width]
+    hits = res.hit_mask
+    assert hits.sum() > 200
+    assert (res.depth[hits] >= near[hits]).all() and (res.depth[hits] <= far[hits]).all()
+    assert np.isinf(near).any() and np.isfinite(near).any()  # tiles without blocks exist
+    # Marching only the tiles' depth ranges never adds work and changes no depth.
+    with monkeypatch.context() as m:
+        m.setattr(rendering, "_start_depths", _full_depths)
+        full = dsr.render(vol, cam, outputs=("depth", "hit_mask"))
+    assert res.counters["blocks_skipped"] <= full.counters["blocks_skipped"]
+    assert res.counters["cells_visited"] == full.counters["cells_visited"]
+    np.testing.assert_array_equal(res.depth, full.depth)
+
+
+def test_start_depths_skip_the_empty_blocks_in_front_of_a_small_surface():
+    # a small ball in the far corner of a big box: most of each ray's march is empty space
+    # the tiles' depth range cuts away
+    vol = dsr.voxelise(lambda x, y, z: np.minimum(
+        (x - 20) ** 2 + (y - 20) ** 2 + (z - 20) ** 2 - 36.0,
+        (x + 20) ** 2 + (y + 20) ** 2 + (z + 20) ** 2 - 36.0), 48)
+    cam = dsr.Camera.fit(vol.bounds, 64, 64, direction=(1.0, -0.8, 0.3))
+    res = dsr.render(vol, cam, outputs="depth")
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(rendering, "_start_depths", _full_depths)
+        full = dsr.render(vol, cam, outputs="depth")
+    np.testing.assert_array_equal(res.depth, full.depth)
+    assert np.isfinite(res.depth).sum() > 40
+    assert res.counters["blocks_skipped"] < 0.75 * full.counters["blocks_skipped"]
