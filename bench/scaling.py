@@ -8,7 +8,9 @@ Run on demand (not in CI)::
 Two sweeps over one surface (the paper's torus by default):
 
 grid   n = 20, 40, 60, 120, 240 voxels per axis at a fixed 500 × 500 image;
-image  100², 200², 500², 1000² pixels from a fixed 60³ grid.
+image  100², 200², 500², 1000² pixels from a fixed 60³ grid;
+screen 1920 × 1080 (the live inspector on a full screen) from the fixed grid – one point of
+       its own, outside the fitted slopes (``--screen ''`` leaves it out).
 
 Each point times (medians of ``repeats``) the voxelisation (``dsr.voxelise`` of the compiled
 tree), DSR's render (``dsr.render`` with one headlight, everything after voxelisation) and VTK's
@@ -43,9 +45,9 @@ RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
 COLUMNS = ("sweep", "surface", "grid", "width", "height", "voxelise_s", "dsr_s", "vtk_s", "hits")
 
 
-def measure_point(surface: str, grid: int, size: int, *, repeats: int = 3, vtk: VtkPath | None = None,
+def measure_point(surface: str, grid: int, size, *, repeats: int = 3, vtk: VtkPath | None = None,
                   sweep_name: str = "") -> dict:
-    """Time voxelisation, DSR and (optionally) VTK for one surface, grid and square image.
+    """Time voxelisation, DSR and (optionally) VTK for one surface, grid and image.
 
     Parameters
     ----------
@@ -53,18 +55,19 @@ def measure_point(surface: str, grid: int, size: int, *, repeats: int = 3, vtk: 
         A ``ga.library`` name (``bench.render._surface``).
     grid : int
         Voxels per axis.
-    size : int
-        Image width and height, pixels.
+    size : int or (int, int)
+        Image width and height (a square), or ``(width, height)``, pixels.
     repeats : int, default: 3
         Timed calls per figure (median), after one warm-up call.
     vtk : bench.render.VtkPath, optional
-        A VTK window of ``size × size`` pixels; None leaves VTK out (``vtk_s`` NaN).
+        A VTK window of the image's size; None leaves VTK out (``vtk_s`` NaN).
 
     Returns
     -------
     dict
         The keys of :data:`COLUMNS`; times in seconds.
     """
+    width, height = (size, size) if isinstance(size, int) else (int(size[0]), int(size[1]))
     expr, domain, iso = _surface(surface)
     volume = None
 
@@ -73,23 +76,26 @@ def measure_point(surface: str, grid: int, size: int, *, repeats: int = 3, vtk: 
         volume = _voxelise(expr, grid, domain)
 
     t_vox = _median_time(vox, repeats, warmup=0)
-    cam = _camera(volume, iso, size, size)
+    cam = _camera(volume, iso, width, height)
     scene = _plain_scene()
     hits = int(_dsr(volume, cam, scene, iso, outputs=("rgba", "hit_mask")).hit_mask.sum())
     t_dsr = _median_time(lambda: _dsr(volume, cam, scene, iso), repeats)
     t_vtk = math.nan
     if vtk is not None:
-        if (vtk.width, vtk.height) != (size, size):
-            raise ValueError(f"the VTK window is {vtk.width}x{vtk.height}, not {size}x{size}")
+        if (vtk.width, vtk.height) != (width, height):
+            raise ValueError(f"the VTK window is {vtk.width}x{vtk.height}, not {width}x{height}")
         t_vtk = _median_time(lambda: vtk.new_surface(volume, cam, iso), repeats)
-    return {"sweep": sweep_name, "surface": surface, "grid": int(grid), "width": int(size), "height": int(size),
+    return {"sweep": sweep_name, "surface": surface, "grid": int(grid), "width": width, "height": height,
             "voxelise_s": t_vox, "dsr_s": t_dsr, "vtk_s": t_vtk, "hits": hits}
 
 
 def sweep(surface: str = "torus", grids=(20, 40, 60, 120, 240), sizes=(100, 200, 500, 1000), *,
           fixed_grid: int = 60, fixed_size: int = 500, repeats: int = 3, vtk: bool = True,
-          echo=None) -> list[dict]:
+          echo=None, screens=()) -> list[dict]:
     """Both sweeps (grid at ``fixed_size``, image at ``fixed_grid``); one dict per point.
+
+    ``screens`` adds points of non-square images ``(width, height)`` at ``fixed_grid`` (sweep
+    ``"screen"``, not part of the fitted slopes).
 
     ``echo`` (e.g. ``print``) is called with one line per point as it is measured.
     """
@@ -99,19 +105,23 @@ def sweep(surface: str = "torus", grids=(20, 40, 60, 120, 240), sizes=(100, 200,
     def window(size):
         if not vtk:
             return None
-        if size not in windows:
-            windows[size] = VtkPath(size, size)
-        return windows[size]
+        w, h = (size, size) if isinstance(size, int) else size
+        if (w, h) not in windows:
+            windows[(w, h)] = VtkPath(w, h)
+        return windows[(w, h)]
 
     try:
         for name, points in (("grid", [(g, fixed_size) for g in grids]),
-                             ("image", [(fixed_grid, s) for s in sizes])):
+                             ("image", [(fixed_grid, s) for s in sizes]),
+                             ("screen", [(fixed_grid, tuple(s)) for s in screens])):
             for g, s in points:
                 row = measure_point(surface, g, s, repeats=repeats, vtk=window(s), sweep_name=name)
                 rows.append(row)
                 if echo:
-                    echo(f"scaling {name:5s} {g:4d}³ {s:5d}²: voxelise {row['voxelise_s'] * 1e3:8.1f} ms  "
-                         f"DSR {row['dsr_s'] * 1e3:8.1f} ms  VTK {row['vtk_s'] * 1e3:8.1f} ms")
+                    image = f"{s:5d}²" if isinstance(s, int) else f"{s[0]}×{s[1]}"
+                    echo(f"scaling {name:6s} {g:4d}³ {image:>9s}: voxelise {row['voxelise_s'] * 1e3:8.1f} ms  "
+                         f"DSR {row['dsr_s'] * 1e3:8.1f} ms  VTK {row['vtk_s'] * 1e3:8.1f} ms  "
+                         f"ratio {row['dsr_s'] / row['vtk_s']:5.2f}×")
     finally:
         for w in windows.values():
             w.close()
@@ -226,6 +236,15 @@ def _ints(text: str) -> list[int]:
     return [int(p) for p in text.split(",") if p.strip()]
 
 
+def _screens(text: str) -> list[tuple[int, int]]:
+    out = []
+    for part in (p.strip() for p in text.split(",")):
+        if part:
+            w, _, h = part.partition("x")
+            out.append((int(w), int(h)))
+    return out
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.scaling", description=__doc__.split("\n\n")[0])
     p.add_argument("--surface", default="torus")
@@ -233,13 +252,16 @@ def main(argv=None) -> int:
     p.add_argument("--sizes", type=_ints, default=[100, 200, 500, 1000])
     p.add_argument("--fixed-grid", type=int, default=60)
     p.add_argument("--fixed-size", type=int, default=500)
+    p.add_argument("--screens", type=_screens, default=[(1920, 1080)],
+                   help="comma-separated WIDTHxHEIGHT images at the fixed grid ('' for none)")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--no-vtk", action="store_true")
     p.add_argument("--out", default=RESULTS, help="directory for scaling.csv and scaling.png")
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     rows = sweep(args.surface, args.grids, args.sizes, fixed_grid=args.fixed_grid, fixed_size=args.fixed_size,
-                 repeats=args.repeats, vtk=not args.no_vtk, echo=lambda s: print(s, flush=True))
+                 repeats=args.repeats, vtk=not args.no_vtk, echo=lambda s: print(s, flush=True),
+                 screens=args.screens)
     os.makedirs(args.out, exist_ok=True)
     write_csv(rows, os.path.join(args.out, "scaling.csv"))
     plot(rows, os.path.join(args.out, "scaling.png"))

@@ -10,9 +10,18 @@ component along ``forward`` is 1, so ``t`` *is* the eye-space depth (VTK's depth
 hit nothing never pay for a square root.
 
 Inputs are normalised by the wrapper (``values`` float32 or float64 Fortran-ordered, everything
-else float64/int64 arrays), so each kernel compiles for at most two signatures.  No allocation
+else float64/int64 arrays), so each kernel compiles for at most two signatures.  The image kernel
+takes them bundled – seven arguments whose slots ``dsr/_layout.py`` names (see
+:func:`render_image`) – and shades in a function of its own (:func:`shade`).  No allocation
 happens per ray: per-row counters are written into a preallocated ``(H, NCOUNTERS)`` array and
 summed by the caller.
+
+References: M. W. Jones, "Direct surface rendering of general and genetically bred implicit
+surfaces", section 2 (equations 1–3); J. Amanatides and A. Woo, "A fast voxel traversal
+algorithm for ray tracing", Eurographics 1987 (the DDA); S. Parker et al., "Interactive ray
+tracing for isosurface rendering", IEEE Visualization 1998, and G. Marmitt et al., "Fast and
+accurate ray-voxel intersection techniques for iso-surface ray tracing", VMV 2004 (the cubic
+of ``exact``).
 """
 
 from __future__ import annotations

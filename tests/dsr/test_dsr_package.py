@@ -34,7 +34,8 @@ def test_kernels_run_without_jit():
     # The same kernel-vs-reference and guard tests with numba's JIT off: the kernels stay valid
     # plain Python (STUMPY's coverage pattern).
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
-    tests = ["tests/dsr/test_dsr_kernel_vs_reference.py", "tests/dsr/test_dsr_guards.py"]
+    tests = ["tests/dsr/test_dsr_kernel_vs_reference.py", "tests/dsr/test_dsr_guards.py",
+             "tests/dsr/test_dsr_cell_mask.py"]
     out = subprocess.run(
         [sys.executable, "-m", "pytest", "-q", "-x",
          "-W", "ignore::RuntimeWarning", *tests],
@@ -60,6 +61,10 @@ def test_inputs_are_normalised_to_two_kernel_signatures():
              "linear", True)]:
             cam = dsr.auto_camera(vol, 0.5, 6, 5, parallel_projection=parallel)
             dsr.render(vol, cam, scene, iso=0.5, outputs=outputs, method=method)
+            # a cell mask is folded into the occupancy bits: no signature of its own
+            mask = np.zeros(tuple(n - 1 for n in vol.shape), dtype=bool)
+            mask[::2] = True
+            dsr.render(vol, cam, scene, iso=0.5, outputs=outputs, method=method, cell_mask=mask)
     assert len(_kernels.render_image.signatures) <= 2
     # the first argument is the tuple (values, flat, occupancy): its first member the volume
     assert {sig[0][0].dtype.name for sig in _kernels.render_image.signatures} <= {"float32", "float64"}
