@@ -72,7 +72,7 @@ def register(subparsers) -> None:
                    help="re-draw children cut by the box (kept if every re-draw is cut too)")
     p.add_argument("--screen", choices=("on", "off"), default="on",
                    help="the viability screen: re-draw empty, planar and look-alike children (default on)")
-    p.add_argument("--similarity", type=_finite_float, default=None, metavar="S",
+    p.add_argument("--similarity", type=finite_float, default=None, metavar="S",
                    help="fingerprints at least this similar (0..1) are repeats (default 0.9)")
     p.add_argument("--retries", type=int, default=None, metavar="R",
                    help="re-draws per description line (default 6)")
