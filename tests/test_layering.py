@@ -146,20 +146,9 @@ def _static_violations(part: str) -> list[str]:
     return sorted(found)
 
 
-# Two faults of workbench/render that the render-pipeline branch removes (it rewrites those
-# modules): render/generation.py imports workbench.evolve.selection inside a function, and
-# render/executor.py <-> render/sheet.py import each other.  When it lands these XPASS, which
-# fails (strict): then delete the marks.
-_RENDER_PENDING = pytest.mark.xfail(strict=True, reason="render/generation.py imports evolve.selection; "
-                                                        "the render-pipeline branch moves grid_shape down")
-_RENDER_CYCLE = pytest.mark.xfail(strict=True, reason="render/executor.py <-> render/sheet.py; "
-                                                      "the render-pipeline branch splits them")
-
-
 @pytest.mark.parametrize("part", [
     "ga", "dsr",
-    *[pytest.param(p, marks=_RENDER_PENDING) if p == "workbench.render" else p
-      for p in sorted(LAYERS, key=LAYERS.get)],
+    *sorted(LAYERS, key=LAYERS.get),
 ])
 def test_no_import_statement_reaches_a_higher_layer(part):
     assert _static_violations(part) == []
@@ -246,8 +235,7 @@ def _cycles_touching(prefix: str) -> list[list[str]]:
 
 @pytest.mark.parametrize("part", [
     "ga", "dsr",
-    *[pytest.param(p, marks=_RENDER_CYCLE) if p == "workbench.render" else p
-      for p in sorted(LAYERS, key=LAYERS.get)],
+    *sorted(LAYERS, key=LAYERS.get),
 ])
 def test_no_import_cycles(part):
     assert _cycles_touching(part) == []

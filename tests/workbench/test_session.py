@@ -286,7 +286,14 @@ def test_failed_save_keeps_previous_session(tmp_path, monkeypatch, step):
         raise _Boom(step)
 
     if step == "open":
-        monkeypatch.setattr(atomic.tempfile, "mkstemp", boom)
+        real_open = os.open
+
+        def failing_create(path, flags, *a, **k):  # the temporary file is the only file created
+            if flags & os.O_CREAT:
+                raise _Boom("open")
+            return real_open(path, flags, *a, **k)
+
+        monkeypatch.setattr(atomic.os, "open", failing_create)
     elif step in ("write", "flush"):
         monkeypatch.setattr(atomic.os, "fdopen", lambda fd, mode="r", *a, **k: Failing(fd, "wb"))
     elif step == "fsync":
