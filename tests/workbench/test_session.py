@@ -286,7 +286,9 @@ def test_failed_save_keeps_previous_session(tmp_path, monkeypatch, step):
         raise _Boom(step)
 
     if step == "open":
-        monkeypatch.setattr(atomic.tempfile, "mkstemp", boom)
+        real_open = os.open
+        monkeypatch.setattr(atomic.os, "open", lambda name, flags, *a, **k: boom() if flags & os.O_CREAT
+                            else real_open(name, flags, *a, **k))
     elif step in ("write", "flush"):
         monkeypatch.setattr(atomic.os, "fdopen", lambda fd, mode="r", *a, **k: Failing(fd, "wb"))
     elif step == "fsync":

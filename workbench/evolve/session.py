@@ -41,10 +41,14 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from dsr import DEFAULT_DOMAIN, Domain
-from ga.errors import FormatError
-from ga.tree import Expr, Node
-
+from ga import files, library
 from ga.atomic import atomic_write_text
+from ga.breeding import breed
+from ga.errors import FormatError
+from ga.postfix import parse_postfix, to_postfix
+from ga.random_trees import crosses_level, random_population
+from ga.ranking import RankingParams, describe_ranking
+from ga.tree import Expr, Node
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -261,8 +265,6 @@ class Session:
         population : int, default: 20
             Ignored when ``params`` is given.
         """
-        from ga import library
-
         if names is None:
             names = list(library.LIBRARY)
         surfaces = [library.get(n) for n in names]
@@ -282,8 +284,6 @@ class Session:
             # Their ``op`` names the classics (1-based); generation 0 has no parent generation,
             # so no lineage links.
             _, breed, _ = _breeder()
-            from ga.random_trees import crosses_level
-
             rng = _generation_rng(seed, 0)
             k = len(classics)
             breed_kwargs = {key: v for key, v in params.breed.items() if key in _BREED_KEYS}
@@ -311,8 +311,6 @@ class Session:
         cls, *, population: int = 20, seed: int = 0, params: SessionParams | None = None, directory=None
     ) -> "Session":
         """A first generation of random equations that cross 0 in the default box."""
-        from ga.random_trees import random_population
-
         params = params or SessionParams(population=population)
         rng = _generation_rng(seed, 0)
         trees = random_population(params.population, rng, domain=DEFAULT_DOMAIN, iso=0.0)
@@ -333,7 +331,6 @@ class Session:
             if directory is not None:
                 session.directory = os.fspath(directory)
             return session
-        from ga import files
 
         parsed = files.read_file(path)
         individuals = [Individual(e, parsed.domain_of(k) or DEFAULT_DOMAIN)
@@ -612,9 +609,6 @@ def _tuple_lists(value):
 
 def _breeder():
     """(describe_ranking, breed, RankingParams) from the breeder's modules."""
-    from ga.breeding import breed
-    from ga.ranking import RankingParams, describe_ranking
-
     return describe_ranking, breed, RankingParams
 
 
@@ -658,8 +652,6 @@ def _fstr(value: float) -> str:
 
 
 def _encode_individual(ind: Individual) -> dict:
-    from ga.postfix import to_postfix
-
     return {
         "postfix": to_postfix(ind.expr),
         "constants": {name: _fstr(v) for name, v in ind.expr.constants.items()},
@@ -781,7 +773,6 @@ def _decode_session(text: str, path: str, directory) -> Session:
                                  f"up to {SCHEMA_VERSION}); upgrade the workbench")
     if version < 1:
         r.fail("schema_version", f"invalid version {version}")
-    from ga.postfix import parse_postfix
 
     p = r.get(data, "params", dict, "top level")
     try:
