@@ -15,12 +15,20 @@ Deterministic: the same seed gives the same files.
 
 from __future__ import annotations
 
+import errno
+import hashlib
 import os
 import sys
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from ga.atomic import atomic_write_text
+from ga.postfix import to_infix
+from workbench.evolve.lineage import render_lineage
+from workbench.evolve.session import Session, SessionParams
+from workbench.vtk.validate import Source, validate, write_outputs
 
 __all__ = ["run_demo", "DemoResult", "scripted_ranking"]
 
@@ -72,10 +80,7 @@ def _validation(individual, label: str, grid: int, size: int, out_dir: str) -> t
 
     Returns the PNG's path and the DSR-vs-contour measures.
     """
-    from ga.postfix import to_infix
-
     from workbench.render.generation import voxelise_individual
-    from workbench.vtk.validate import Source, validate, write_outputs
 
     volume = voxelise_individual(individual, grid)
     source = Source(label=label, volume=volume, iso=individual.iso, expr=individual.expr,
@@ -113,8 +118,6 @@ def run_demo(output: str = "demo-output", *, generations: int = 4, population: i
     """
     from workbench.evolve.gui import contact_sheet_path, export_individual
     from workbench.render.generation import render_generation, write_contact_sheet
-    from workbench.evolve.lineage import render_lineage
-    from workbench.evolve.session import Session, SessionParams
 
     start = time.perf_counter()
     output = os.path.abspath(output)
@@ -158,7 +161,6 @@ def run_demo(output: str = "demo-output", *, generations: int = 4, population: i
     session.autosave()
     result.favourite = (gen, index)
     favourite = session.individual(gen, index)
-    from ga.postfix import to_infix
 
     log(f"favourite: generation {gen}, surface {index + 1} ({favourite.op or 'first generation'}): "
         f"f = {_shorten(to_infix(favourite.expr))}")
@@ -190,22 +192,16 @@ DEMO_MARKER = ".written-by-demo"
 
 
 def _digest(path: str) -> str:
-    import hashlib
-
     with open(path, "rb") as fh:
         return hashlib.sha256(fh.read()).hexdigest()
 
 
 def _write_marker(session_dir: str) -> None:
-    from ga.atomic import atomic_write_text
-
     atomic_write_text(os.path.join(session_dir, DEMO_MARKER),
                       _digest(os.path.join(session_dir, "session.json")) + "\n")
 
 
 def _refuse_foreign_session(session_dir: str) -> None:
-    import errno
-
     session_file = os.path.join(session_dir, "session.json")
     if not os.path.exists(session_file):
         return

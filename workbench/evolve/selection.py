@@ -26,6 +26,7 @@ Examples
 
 from __future__ import annotations
 
+import math
 from typing import Iterable, Sequence
 
 __all__ = ["Selection", "subplot_at", "subplot_index", "subplot_rect", "grid_shape"]
@@ -109,8 +110,6 @@ def grid_shape(n: int, max_cols: int = 10) -> tuple[int, int]:
 
     Columns are at least rows (screens are wider than tall) and at most ``max_cols``.
     """
-    import math
-
     if n < 1:
         raise ValueError(f"need at least one tile, got {n}")
     cols = min(max_cols, max(1, math.ceil(math.sqrt(n))))

@@ -36,16 +36,21 @@ the Pareto front of each panel marked).
 from __future__ import annotations
 
 import csv
+import io
 import math
 import os
 import statistics
 import threading
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
 import dsr
+from ga import X, Y, Z, const
+from ga.evaluate import compile_expr
+from workbench.studies.analytic import render_analytic
 
 __all__ = [
     "Method",
@@ -132,8 +137,6 @@ class SurfaceCase:
 
 # Fallbacks while ga.library is not there: the paper's torus and heart, and a sphere.
 def _builtin_surfaces():
-    from ga import X, Y, Z, const
-
     a, b = const("a1", 12.0), const("a2", 5.0)
     r2 = X * X + Y * Y + Z * Z
     torus = (r2 - (a * a + b * b)) * (r2 - (a * a + b * b)) - const("a3", 4.0) * a * a * (b * b - Z * Z)
@@ -178,10 +181,6 @@ def surface_case(name: str) -> SurfaceCase:
 
 def _prepare(case: SurfaceCase, size: int, scene) -> None:
     """Camera framed on the surface (transverse cells of a 60³ grid) and the ground truth."""
-    from ga.evaluate import compile_expr
-
-    from workbench.studies.analytic import render_analytic
-
     vol = dsr.voxelise(compile_expr(case.expr), 60, case.domain)
     case.camera = dsr.auto_camera(vol, case.iso, width=size, height=size)
     case.truth = render_analytic(case.expr, case.camera, case.iso, domain=case.domain, scene=scene)
@@ -296,8 +295,6 @@ _VOLUMES_KEPT = 2
 
 
 def _volume_of(case: SurfaceCase, n: int):
-    from ga.evaluate import compile_expr
-
     key = (case.name, int(n))
     with _VOLUMES_LOCK:
         if key in _VOLUMES:
@@ -392,8 +389,6 @@ def run_accuracy(
         If the ground truth of a surface cannot be computed.  A single measurement that fails
         is left out with a warning naming it; the others are still returned.
     """
-    import warnings
-
     from tqdm.auto import tqdm
 
     from workbench.render.executor import LocalExecutor, TaskError
@@ -497,8 +492,6 @@ def _fmt(value, digits=3) -> str:
 
 def write_csv(rows, path) -> None:
     """One row per measurement, columns :data:`COLUMNS` (written atomically)."""
-    import io
-
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
     writer.writeheader()
@@ -570,8 +563,6 @@ def plot_accuracy(rows, path, *, metrics=(("depth_mean_frac", "mean depth error 
     so that its *time* can be read against the others.  The Pareto front of each panel – the
     points nothing else beats in both time and error – is a grey step line with ringed points.
     """
-    import io
-
     import matplotlib
 
     matplotlib.use("Agg")

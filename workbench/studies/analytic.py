@@ -59,6 +59,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import dsr
+from ga.derivative import gradient
+from ga.evaluate import CompiledExpr, compile_expr
+from workbench.studies.interval import interval_evaluate
 
 __all__ = ["AnalyticResult", "render_analytic", "render_expr", "first_roots", "clip_rays", "METHODS"]
 
@@ -106,8 +109,6 @@ def _evaluate(fn, x, y, z):
 
 
 def _compiled(expr):
-    from ga.evaluate import CompiledExpr, compile_expr
-
     return expr if isinstance(expr, CompiledExpr) else compile_expr(expr)
 
 
@@ -199,8 +200,6 @@ def first_roots(
     counters : dict
         ``iterations``, ``intervals_evaluated``, ``points_evaluated``, ``unresolved``.
     """
-    from workbench.studies.interval import interval_evaluate
-
     branching = int(branching)
     levels = int(levels)
     if not 2 <= branching <= 16:
@@ -374,8 +373,6 @@ def _illinois(fn, o, d, iso, a, b, tol, counters, max_iter: int = 200) -> np.nda
 
 def _gradient_at(expr, points: np.ndarray, scale: float) -> tuple[np.ndarray, bool]:
     """The gradient at ``points`` (n, 3): symbolic when possible, else central differences."""
-    from ga.derivative import gradient
-
     x, y, z = points[:, 0], points[:, 1], points[:, 2]
     fn = _compiled(expr)
     try:
@@ -568,7 +565,6 @@ def render_expr(
     if method == "analytic":
         kwargs = {} if outputs is None else {"outputs": outputs}
         return render_analytic(expr, camera, iso, domain=domain, scene=scene, **kwargs)
-    from ga.evaluate import compile_expr
 
     volume = dsr.voxelise(compile_expr(expr), grid, domain, dtype=dtype)
     return dsr.render(volume, camera, scene, iso=iso, method=method, outputs=outputs)

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ga.evaluate import LIMIT, evaluate
 from ga.tree import ARITY, Expr
 
 __all__ = ["interval_evaluate", "check_containment"]
@@ -87,8 +88,6 @@ def interval_evaluate(expr: Expr, xlo, xhi, ylo, yhi, zlo, zhi, *, zero_signs: b
     ``+`` only if both operands are ``-0``; a product's or quotient's sign is the exclusive or of
     its operands'), because the division guard maps ``+0`` to ``+eps`` and ``-0`` to ``-eps``.
     """
-    from ga.evaluate import LIMIT
-
     boxes = [np.asarray(a, dtype=np.float64) for a in (xlo, xhi, ylo, yhi, zlo, zhi)]
     n = np.broadcast(*boxes).shape
     boxes = [np.broadcast_to(np.clip(a, -LIMIT, LIMIT), n) for a in boxes]
@@ -283,8 +282,6 @@ def check_containment(expr: Expr, rng: np.random.Generator, n_boxes: int = 64, s
     A test helper: returns ``(boxes_index, values, lo, hi)`` of violations (empty when the
     interval evaluator is conservative for this tree).
     """
-    from ga.evaluate import evaluate
-
     centre = rng.uniform(-scale, scale, size=(n_boxes, 3))
     half = rng.uniform(0, scale, size=(n_boxes, 3)) * rng.choice([1e-6, 1e-2, 1.0], size=(n_boxes, 1))
     lo3, hi3 = centre - half, centre + half

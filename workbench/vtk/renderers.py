@@ -51,8 +51,8 @@ import pyvista as pv
 import vtk
 from vtk.util.numpy_support import vtk_to_numpy
 
+import dsr
 from dsr import Camera, Volume
-
 from workbench.vtk.bridge import SCALARS_NAME, apply_camera, volume_to_imagedata, zbuffer_to_depth
 
 __all__ = [
@@ -132,8 +132,6 @@ def scene_params(scene=None) -> SceneParams:
     Shadows (``Light.casts_shadows``), a ``back_colour`` different from ``colour``, a specular
     colour other than white and several samples per pixel are not reproduced (module notes).
     """
-    import dsr
-
     if isinstance(scene, SceneParams):
         return scene
     if scene is None:

@@ -44,6 +44,14 @@ from pathlib import Path
 
 import numpy as np
 
+import dsr
+from ga import compile_expr, library, to_infix
+from ga.atomic import atomic_write_bytes, atomic_write_text
+from workbench.errors import WorkbenchError
+from workbench.imaging.metrics import METRIC_KEYS, compare, difference_maps, shaded_rgb
+from workbench.vtk.renderers import render_contour, render_volume_mapper
+from workbench.vtk.volume_io import is_volume_path, load_volume
+
 __all__ = [
     "Thresholds",
     "Source",
@@ -97,8 +105,6 @@ class Source:
 
 def _library(name: str):
     """``(expr, domain, iso)`` of a ``ga.library`` surface, or None for an unknown name."""
-    from ga import library
-
     try:
         surface = library.get(name)
     except LookupError:
@@ -127,12 +133,6 @@ def resolve_source(source: str, *, grid=None, iso=None, index: int = 1) -> Sourc
     ga.errors.FormatError
         A malformed equation or volume file.
     """
-    import dsr
-    from ga import compile_expr, to_infix
-
-    from workbench.errors import WorkbenchError
-    from workbench.vtk.volume_io import is_volume_path, load_volume
-
     if iso is not None and not math.isfinite(float(iso)):
         raise WorkbenchError(f"--iso must be a finite number, got {iso}")
     path = Path(source)
@@ -245,11 +245,6 @@ def validate(
     sample_distance : float, optional
         Step of the VTK volume mapper (default ``DEFAULT_SAMPLE_DISTANCE · h``).
     """
-    import dsr
-
-    from workbench.imaging.metrics import compare
-    from workbench.vtk.renderers import render_contour, render_volume_mapper
-
     volume, iso = source.volume, source.iso
     if camera is None:
         camera = dsr.auto_camera(volume, iso, width=int(size[0]), height=int(size[1]))
@@ -304,8 +299,6 @@ def side_by_side_figure(result: ValidationResult) -> bytes:
 
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
-
-    from workbench.imaging.metrics import difference_maps, shaded_rgb
 
     r = result.renders
     h = result.source.volume.spacing
@@ -432,7 +425,6 @@ def report_markdown(result: ValidationResult, png_name: str) -> str:
         "| measure | DSR vs contour | DSR vs volume mapper | contour vs volume mapper |",
         "|---|---|---|---|",
     ]
-    from workbench.imaging.metrics import METRIC_KEYS
 
     for key in METRIC_KEYS:
         row = [d["metrics"][k][key] for k in ("dsr_vs_contour", "dsr_vs_volume_mapper", "contour_vs_volume_mapper")]
@@ -460,8 +452,6 @@ def write_outputs(result: ValidationResult, out_dir) -> dict:
     dict
         ``{"png": path, "json": path, "md": path}``.
     """
-    from ga.atomic import atomic_write_bytes, atomic_write_text
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"png": out / "validate.png", "json": out / "report.json", "md": out / "report.md"}

@@ -25,14 +25,18 @@ an axis, non-finite spacing – raises :class:`ga.errors.FormatError` naming the
 
 from __future__ import annotations
 
+import gzip
 import os
 import re
+import zlib
 from pathlib import Path
 from tokenize import TokenError
 
 import numpy as np
 
+from dsr import Volume
 from ga.errors import FormatError
+from workbench.vtk.bridge import imagedata_to_volume
 
 __all__ = ["load_volume", "VOLUME_EXTENSIONS", "is_volume_path"]
 
@@ -77,8 +81,6 @@ def load_volume(path, *, array_name: str | None = None, origin=None, spacing=Non
     FileNotFoundError
         When ``path`` does not exist.
     """
-    from dsr import Volume
-
     path = Path(os.fspath(path))
     where = str(path)
     if not path.exists():
@@ -347,9 +349,6 @@ def _check_legacy_vtk(path: Path) -> None:
 
 def _check_gzip(path: Path) -> None:
     """Decompress once to check the stream: VTK's gzip reading ignores a damaged trailer."""
-    import gzip
-    import zlib
-
     try:
         with gzip.open(path, "rb") as fh:
             while fh.read(1 << 22):
@@ -393,8 +392,6 @@ def _reader(path: Path, ext: str):
 def _read_vtk(path: Path, ext: str, array_name):
     import pyvista as pv
     import vtk
-
-    from workbench.vtk.bridge import imagedata_to_volume
 
     where = str(path)
     reader = _reader(path, ext)
