@@ -22,7 +22,7 @@ import tracemalloc
 import numpy as np
 
 
-def _random_tree(n_nodes: int, seed: int):
+def random_tree(n_nodes: int, seed: int):
     """A random tree of exactly ``n_nodes`` nodes (odd), all operators, seeded."""
     from ga.tree import Expr, Node
 
@@ -61,7 +61,7 @@ def main(argv=None) -> int:
     axis = np.linspace(-2.0, 2.0, n)
     x, y, z = axis[:, None, None], axis[None, :, None], axis[None, None, :]  # broadcast, not expanded
     full = n**3 * 8
-    trees = {"random 199 nodes": _random_tree(199, seed=1), "right-deep 199 nodes": _right_deep(100)}
+    trees = {"random 199 nodes": random_tree(199, seed=1), "right-deep 199 nodes": _right_deep(100)}
     print(f"grid {n}^3 = {n**3:,} points; one full float64 array = {full / 2**20:.0f} MiB")
     for label, expr in trees.items():
         for chunk in (None, 16384, 65536, 262144):

@@ -317,12 +317,12 @@ def _evaluate_adapter(n: int, repeats: int) -> tuple[float, int]:
     # bench.evaluate has no callable measurement (only main(), which prints): time its tree here.
     import numpy as np
 
-    from bench.evaluate import _random_tree
+    from bench.evaluate import random_tree
     from ga import compile_expr
 
     axis = np.linspace(-2.0, 2.0, n)
     x, y, z = axis[:, None, None], axis[None, :, None], axis[None, None, :]
-    f = compile_expr(_random_tree(199, seed=1))
+    f = compile_expr(random_tree(199, seed=1))
     times = []
     for _ in range(max(1, repeats)):
         t0 = time.perf_counter()
