@@ -59,6 +59,8 @@ from typing import Sequence
 
 import numpy as np
 
+from dsr import Domain
+
 __all__ = [
     "ATLAS_FILE",
     "INDEX_FILE",
@@ -456,7 +458,7 @@ def build_atlas(
     layout = (rows, cols)
     if domains is None:
         domains = [settings.domain] * len(parents)
-    domains = [tuple((float(a), float(b)) for a, b in np.asarray(d, float).reshape(3, 2)) for d in domains]
+    domains = [Domain(d) for d in domains]
     if len(domains) != len(parents):
         raise ValueError(f"need one domain per parent ({len(parents)}), got {len(domains)}")
     directory = os.fspath(directory)
