@@ -36,7 +36,6 @@ import numpy as np
 
 from dsr import Volume
 from ga.errors import FormatError
-from workbench.vtk.bridge import imagedata_to_volume
 
 __all__ = ["load_volume", "VOLUME_EXTENSIONS", "is_volume_path"]
 
@@ -390,8 +389,12 @@ def _reader(path: Path, ext: str):
 
 
 def _read_vtk(path: Path, ext: str, array_name):
+    # VTK only here: loading a .npy volume (and `workbench render` of an equation file, which
+    # asks is_volume_path) must not import VTK or PyVista.
     import pyvista as pv
     import vtk
+
+    from workbench.vtk.bridge import imagedata_to_volume
 
     where = str(path)
     reader = _reader(path, ext)
