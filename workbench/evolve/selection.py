@@ -26,6 +26,7 @@ Examples
 
 from __future__ import annotations
 
+import math
 from typing import Iterable, Sequence
 
 # The grid layout is the contact sheets' too: it lives in the imaging layer, below render.

@@ -41,10 +41,14 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from dsr import DEFAULT_DOMAIN, Domain
-from ga.errors import FormatError
-from ga.tree import Expr, Node
-
+from ga import files, library
 from ga.atomic import atomic_write_text
+from ga.breeding import breed
+from ga.errors import FormatError
+from ga.postfix import parse_postfix, to_postfix
+from ga.random_trees import crosses_level, random_population
+from ga.ranking import RankingParams, describe_ranking
+from ga.tree import Expr, Node
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -296,8 +300,6 @@ class Session:
         population : int, default: 20
             Ignored when ``params`` is given.
         """
-        from ga import library
-
         if names is None:
             names = list(library.LIBRARY)
         surfaces = [library.get(n) for n in names]
@@ -317,8 +319,6 @@ class Session:
             # Their ``op`` names the classics (1-based); generation 0 has no parent generation,
             # so no lineage links.
             _, breed, _ = _breeder()
-            from ga.random_trees import crosses_level
-
             rng = _generation_rng(seed, 0)
             k = len(classics)
             breed_kwargs = {key: v for key, v in params.breed.items() if key in _BREED_KEYS}
@@ -351,8 +351,6 @@ class Session:
         pairwise repeats like any bred generation (:meth:`breed`); in paper mode, or with
         ``envelope`` False, free random trees that cross 0 (the old behaviour).
         """
-        from ga.random_trees import random_population
-
         params = params or SessionParams(population=population)
         rng = _generation_rng(seed, 0)
         options = params.breed
@@ -386,7 +384,6 @@ class Session:
             if directory is not None:
                 session.directory = os.fspath(directory)
             return session
-        from ga import files
 
         parsed = files.read_file(path, numbering=numbering)
         individuals = [Individual(e, parsed.domain_of(k) or DEFAULT_DOMAIN)
@@ -758,9 +755,6 @@ def _tuple_lists(value):
 
 def _breeder():
     """(describe_ranking, breed, RankingParams) from the breeder's modules."""
-    from ga.breeding import breed
-    from ga.ranking import RankingParams, describe_ranking
-
     return describe_ranking, breed, RankingParams
 
 
@@ -805,8 +799,6 @@ def _fstr(value: float) -> str:
 
 
 def _encode_individual(ind: Individual) -> dict:
-    from ga.postfix import to_postfix
-
     return {
         "postfix": to_postfix(ind.expr),
         "constants": {name: _fstr(v) for name, v in ind.expr.constants.items()},
@@ -934,7 +926,6 @@ def _decode_session(text: str, path: str, directory) -> Session:
                                  f"up to {SCHEMA_VERSION}); upgrade the workbench")
     if version < 1:
         r.fail("schema_version", f"invalid version {version}")
-    from ga.postfix import parse_postfix
 
     p = r.get(data, "params", dict, "top level")
     try:

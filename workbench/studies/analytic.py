@@ -71,6 +71,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import dsr
+from ga.derivative import gradient
+from ga.evaluate import CompiledExpr, compile_expr
+from workbench.render import volume_pole_mask, voxelise_expr
+from workbench.studies.interval import interval_evaluate
 
 __all__ = ["AnalyticResult", "render_analytic", "render_expr", "first_roots", "clip_rays", "METHODS"]
 
@@ -119,8 +123,6 @@ def _evaluate(fn, x, y, z):
 
 
 def _compiled(expr):
-    from ga.evaluate import CompiledExpr, compile_expr
-
     return expr if isinstance(expr, CompiledExpr) else compile_expr(expr)
 
 
@@ -217,8 +219,6 @@ def first_roots(
         ``iterations``, ``intervals_evaluated``, ``points_evaluated``, ``unresolved``,
         ``poles_rejected`` (leaves dropped as poles or jumps).
     """
-    from workbench.studies.interval import interval_evaluate
-
     branching = int(branching)
     levels = int(levels)
     if not 2 <= branching <= 16:
@@ -421,8 +421,6 @@ def _illinois(fn, o, d, iso, a, b, tol, counters, max_iter: int = 200) -> np.nda
 
 def _gradient_at(expr, points: np.ndarray, scale: float) -> tuple[np.ndarray, bool]:
     """The gradient at ``points`` (n, 3): symbolic when possible, else central differences."""
-    from ga.derivative import gradient
-
     x, y, z = points[:, 0], points[:, 1], points[:, 2]
     fn = _compiled(expr)
     try:
@@ -618,7 +616,6 @@ def render_expr(
     if method == "analytic":
         kwargs = {} if outputs is None else {"outputs": outputs}
         return render_analytic(expr, camera, iso, domain=domain, scene=scene, **kwargs)
-    from workbench.render import volume_pole_mask, voxelise_expr
 
     volume = voxelise_expr(expr, grid, domain, dtype)
     mask = volume_pole_mask(expr, volume, iso)  # None for a tree without denominators

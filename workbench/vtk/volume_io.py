@@ -25,13 +25,16 @@ an axis, non-finite spacing – raises :class:`ga.errors.FormatError` naming the
 
 from __future__ import annotations
 
+import gzip
 import os
 import re
+import zlib
 from pathlib import Path
 from tokenize import TokenError
 
 import numpy as np
 
+from dsr import Volume
 from ga.errors import FormatError
 
 from workbench.vtk.volume_headers import check_volume_file
@@ -82,8 +85,6 @@ def load_volume(path, *, array_name: str | None = None, origin=None, spacing=Non
     FileNotFoundError
         When ``path`` does not exist.
     """
-    from dsr import Volume
-
     path = Path(os.fspath(path))
     where = str(path)
     if not path.exists():
@@ -353,9 +354,6 @@ def _check_legacy_vtk(path: Path) -> None:
 
 def _check_gzip(path: Path) -> None:
     """Decompress once to check the stream: VTK's gzip reading ignores a damaged trailer."""
-    import gzip
-    import zlib
-
     try:
         with gzip.open(path, "rb") as fh:
             while fh.read(1 << 22):
@@ -397,6 +395,8 @@ def _reader(path: Path, ext: str):
 
 
 def _read_vtk(path: Path, ext: str, array_name):
+    # VTK only here: loading a .npy volume (and `workbench render` of an equation file, which
+    # asks is_volume_path) must not import VTK or PyVista.
     import pyvista as pv
     import vtk
 
