@@ -549,15 +549,17 @@ def make_scene(settings: RenderSettings):
 
 
 def fit_camera(volume, settings: RenderSettings):
-    """The camera of a tile: ``dsr.Camera.fit`` to the cells the surface ``settings.iso`` crosses
-    (the grid's box if it crosses none), from ``settings.direction``, ``settings.size`` pixels."""
+    """The camera of a tile: ``dsr.auto_camera`` – ``dsr.Camera.fit`` to the cells the surface
+    ``settings.iso`` crosses (the grid's box if it crosses none) – from ``settings.direction``,
+    ``settings.size`` pixels, perspective or parallel.
+
+    The studies (``accuracy``, ``validate``) frame with ``dsr.auto_camera`` too, so every
+    picture of a surface is framed by the same rule.
+    """
     import dsr
 
-    bounds = dsr.transverse_bounds(volume, settings.iso)
-    if bounds is None or not np.all(np.isfinite(np.asarray(bounds, float))):
-        bounds = volume.bounds  # nothing to frame: show the (empty) grid
-    return dsr.Camera.fit(bounds, settings.width, settings.height, direction=settings.direction,
-                          parallel_projection=settings.parallel_projection)
+    return dsr.auto_camera(volume, settings.iso, settings.width, settings.height, direction=settings.direction,
+                           parallel_projection=settings.parallel_projection)
 
 
 def _counters(result) -> dict:

@@ -5,6 +5,8 @@ The same generation on a Dask cluster is tested in ``test_cluster.py`` (one shar
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 
@@ -19,7 +21,8 @@ from workbench.render.generation import (
     voxelise_individual,
     write_contact_sheet,
 )
-from workbench.render.tasks import EquationTask, TaskError, TileResult, render_equation_task
+from workbench.render.executors import Executor
+from workbench.render.tasks import EquationTask, TaskError, TileResult, render_equation_task, run_task
 from workbench.evolve.session import Individual
 
 
@@ -139,3 +142,39 @@ def test_a_bad_equation_gives_a_blank_tile_that_says_why():
     tile = TileResult.failed(error, settings.width, settings.height)
     assert tile.rgba.shape == (10, 20, 4) and not tile.rgba.any()
     assert "FormatError" in tile.error and tile_note(tile) == "render failed"
+
+
+class _PicklingExecutor(Executor):
+    """An executor as another process sees tasks: everything crosses a pickle both ways."""
+
+    name = "remote"
+
+    def map(self, fn, items, *, args=(), progress=None):
+        for i, item in enumerate(items):
+            item, wire_args = pickle.loads(pickle.dumps((item, tuple(args))))
+            yield i, pickle.loads(pickle.dumps(run_task(fn, i, item, *wire_args)))
+
+    def scatter(self, obj):
+        return obj
+
+
+def test_any_executor_renders_a_generation_through_the_interface_alone():
+    inds = _inds()
+    here = render_generation(inds, grid=16, size=(30, 24), workers=2, progress=False)
+    volumes = [t.volume for t in here]
+    there = render_generation(inds, grid=16, size=(30, 24), executor=_PicklingExecutor(), progress=False,
+                              volumes=volumes)
+    for a, b in zip(here, there):
+        np.testing.assert_array_equal(a.rgba, b.rgba)
+        np.testing.assert_array_equal(a.hit_mask, b.hit_mask)
+        assert a.camera == b.camera and tile_note(a) == tile_note(b)
+    assert all(t.voxelised is None for t in there)  # the volumes did not travel, either way
+    np.testing.assert_array_equal(there[0].volume.values, volumes[0].values)
+
+
+def test_executors_say_where_and_how_wide_through_the_interface():
+    from workbench.render.executors import LocalExecutor
+
+    with LocalExecutor(3) as ex:
+        assert ex.slots == 3 and ex.where == "this machine"
+    assert _PicklingExecutor().slots == 1
