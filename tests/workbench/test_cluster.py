@@ -83,6 +83,8 @@ def test_cluster_tiles_are_byte_identical_to_local_threads(cluster, local_tiles)
     assert all(w and not w.endswith(f":{os.getpid()}") for w in workers)  # really rendered remotely
     # Two one-thread workers on this machine: each task's kernels get half the cores.
     assert ex.kernel_threads == max(1, (os.cpu_count() or 1) // 2)
+    # What a command shows and how it splits a large image: through the interface.
+    assert ex.where == f"the Dask cluster at {ex.address}" and ex.slots == 2
     ex.close()  # not ours: the client stays open
     assert client.status == "running"
 
