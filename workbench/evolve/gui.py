@@ -235,7 +235,7 @@ class EvolveApp:
         actor.SetInput(text)
         prop = actor.GetTextProperty()
         prop.SetFontFamily(vtk.VTK_FONT_FILE)  # the contact sheets' typeface
-        prop.SetFontFile(font_path())
+        prop.SetFontFile(font_path(bold))
         prop.SetFontSize(int(size))
         prop.SetColor(*colour)
         prop.SetBold(bold)

@@ -121,7 +121,8 @@ def _badge(cell, rank: int, size: int) -> None:
     pad = max(1, size // 8)
     r = max(th, tw) / 2 + 2 * pad
     cy, cx = r + pad + 1, cell_width - r - pad - 1
-    ImageDraw.Draw(cell).ellipse((cx - r, cy - r, cx + r, cy + r), fill=BADGE_FILL, outline=(0, 0, 0), width=max(1, size // 12))
+    ImageDraw.Draw(cell).ellipse((cx - r, cy - r, cx + r, cy + r), fill=BADGE_FILL, outline=(0, 0, 0),
+                                 width=max(1, size // 12))
     draw_text(cell, text, (int(round(cy - th / 2)), int(round(cx - tw / 2))), size=size,
               color=BADGE_INK, outline=None)
 

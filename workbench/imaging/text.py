@@ -47,12 +47,18 @@ import numpy as np
 
 __all__ = ["font_path", "font", "stroke_width", "text_size", "text_mask", "draw_text", "wrap_text"]
 
-_FONT_FILE = ("mpl-data", "fonts", "ttf", "DejaVuSans.ttf")
+_FONT_DIR = ("mpl-data", "fonts", "ttf")
+_FONT_FILES = {False: "DejaVuSans.ttf", True: "DejaVuSans-Bold.ttf"}
 
 
-@functools.lru_cache(maxsize=1)
-def font_path() -> str:
-    """Path of the workbench's one typeface, DejaVu Sans (a TrueType file matplotlib installs).
+@functools.lru_cache(maxsize=2)
+def font_path(bold: bool = False) -> str:
+    """Path of the workbench's one typeface, DejaVu Sans (TrueType files matplotlib installs).
+
+    Parameters
+    ----------
+    bold : bool, default: False
+        The bold weight of the same face (VTK draws a font file's weight as it is).
 
     Returns
     -------
@@ -64,12 +70,13 @@ def font_path() -> str:
     FileNotFoundError
         If matplotlib (a dependency) is not installed or lacks the file.
     """
+    name = _FONT_FILES[bool(bold)]
     spec = importlib.util.find_spec("matplotlib")  # locates the package without importing it
     for root in (spec.submodule_search_locations or []) if spec is not None else []:
-        path = os.path.join(root, *_FONT_FILE)
+        path = os.path.join(root, *_FONT_DIR, name)
         if os.path.isfile(path):
             return path
-    raise FileNotFoundError("DejaVuSans.ttf not found: matplotlib (a dependency of the workbench) is missing")
+    raise FileNotFoundError(f"{name} not found: matplotlib (a dependency of the workbench) is missing")
 
 
 @functools.lru_cache(maxsize=64)

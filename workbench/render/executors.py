@@ -93,12 +93,14 @@ import concurrent.futures as _cf
 import os
 import traceback
 import weakref
+from dataclasses import replace
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
 from workbench.render import tasks
-from workbench.render.tasks import ENVIRONMENTAL_ERRORS, RenderSettings, TaskError, as_task, row_bands, run_task
+from workbench.render.tasks import (ENVIRONMENTAL_ERRORS, RenderSettings, TaskError, as_task, one_line, row_bands,
+                                    run_task)
 
 __all__ = [
     "ENV_SCHEDULER",
@@ -411,7 +413,7 @@ class DaskExecutor(Executor):
             try:
                 self.client = Client(str(address), timeout=timeout, set_as_default=False)
             except (OSError, TimeoutError) as exc:
-                raise ConnectionError(f"cannot reach the Dask scheduler at {' '.join(str(exc).split()) or type(exc).__name__}") from exc
+                raise ConnectionError(f"cannot reach the Dask scheduler at {address}: {one_line(exc)}") from exc
             self._owns_client = True
         self.retries = int(retries)
         self._kernel_threads = kernel_threads
@@ -469,8 +471,8 @@ class DaskExecutor(Executor):
                 try:
                     result = fut.result()
                 except KilledWorker as exc:
-                    lost = TaskError.from_exception(index, items[index], exc, "worker", "")
-                    result = TaskError(index, lost.equation, f"its worker died repeatedly ({lost.message})", "worker")
+                    result = TaskError.from_exception(index, items[index], exc, "worker", "")
+                    result = replace(result, message=f"its worker died repeatedly ({result.message})")
                 except Exception as exc:  # noqa: BLE001 - retries exhausted: report, keep going
                     kind = "worker" if isinstance(exc, ENVIRONMENTAL_ERRORS) else "input"
                     result = TaskError.from_exception(index, items[index], exc, kind)

@@ -41,7 +41,8 @@ from workbench.imaging.png import write_png
 from workbench.imaging.sheets import TILE_BACKGROUND, contact_sheet, grid_shape
 from workbench.imaging.sheets import composite as _composite
 from workbench.render.executors import LocalExecutor
-from workbench.render.tasks import EquationTask, RenderSettings, TaskError, TileResult, render_equation_task, voxelise_task
+from workbench.render.tasks import (EquationTask, RenderSettings, TaskError, TileResult, render_equation_task,
+                                    voxelise_task)
 
 __all__ = [
     "BACKGROUND",

@@ -63,6 +63,7 @@ __all__ = [
     "TaskError",
     "ENVIRONMENTAL_ERRORS",
     "as_task",
+    "one_line",
     "run_task",
     "kernel_guard",
     "key_light_direction",
@@ -263,7 +264,8 @@ def _describe(item) -> str:
     return text if len(text) <= 200 else text[:197] + "..."
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
+    """An exception as one line for a person: ``"ValueError: the message"``."""
     text = " ".join(str(exc).split())
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
@@ -299,7 +301,7 @@ class TaskError:
         """The record of ``exc`` raised by the task of ``item`` (traceback from ``exc`` unless given)."""
         if details is None:
             details = "".join(traceback.format_exception(exc))
-        return cls(int(index), _describe(item), _one_line(exc), kind, details)
+        return cls(int(index), _describe(item), one_line(exc), kind, details)
 
     def __str__(self) -> str:
         eq = self.equation if len(self.equation) <= 80 else self.equation[:77] + "..."
@@ -351,8 +353,8 @@ class TileResult:
             raise ValueError("a TileResult needs its image (rgba) or its PNG bytes")
         self._rgba = None if rgba is None else np.asarray(rgba)
         self._png = None if png is None else bytes(png)
-        if self._rgba is not None:
-            height, width = self._rgba.shape[:2] if height is None or width is None else (height, width)
+        if height is None or width is None:
+            height, width = self.rgba.shape[:2]  # decodes a PNG given without its size
         self.width, self.height = int(width), int(height)
         self.counters = dict(counters or {})
         self.voxelise_seconds = float(voxelise_seconds)

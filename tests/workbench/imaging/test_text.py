@@ -15,6 +15,7 @@ from workbench.imaging.text import draw_text, font_path, text_mask, text_size, w
 def test_the_font_is_a_truetype_file_found_without_importing_matplotlib():
     path = font_path()
     assert os.path.basename(path) == "DejaVuSans.ttf"
+    assert os.path.basename(font_path(bold=True)) == "DejaVuSans-Bold.ttf"  # the same face, bold
     with open(path, "rb") as fh:
         assert fh.read(4) == b"\x00\x01\x00\x00"  # the TrueType signature
     code = ("import sys; from workbench.imaging.text import font_path; font_path(); "
