@@ -569,7 +569,7 @@ def _counters(result) -> dict:
 
 
 def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelise_seconds: float = 0.0,
-                       source=None) -> TileResult:
+                       source=None, keep_volume: bool = False) -> TileResult:
     """Render one volume into a :class:`TileResult` (camera fitted to the surface if not given).
 
     Parameters
@@ -583,6 +583,8 @@ def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelis
         Recorded in the result.
     source : (EquationTask, RenderSettings), optional
         What the volume was voxelised from (for :attr:`TileResult.volume` elsewhere).
+    keep_volume : bool, default: False
+        Keep a reference to ``volume`` in the result (never pickled).
     """
     import dsr
 
@@ -597,7 +599,7 @@ def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelis
                             outputs=outputs)
     return TileResult(result.rgba, counters=_counters(result), voxelise_seconds=voxelise_seconds,
                       render_seconds=time.perf_counter() - t0, worker=_worker_id(), camera=camera,
-                      hit_mask=result.hit_mask, volume=volume, source=source)
+                      hit_mask=result.hit_mask, volume=volume if keep_volume else None, source=source)
 
 
 #: Grids up to this many points are evaluated in one call (broadcast axes, no Python loop over
@@ -651,10 +653,8 @@ def render_equation_task(task: EquationTask, settings: RenderSettings, keep_volu
         volume = voxelise_task(task, settings)
         seconds = time.perf_counter() - t0
     source = (replace(task, volume=None, camera=None), settings)
-    tile = render_volume_tile(volume, settings, task.camera, voxelise_seconds=seconds, source=source)
-    if not keep_volume:
-        tile._volume = None
-    return tile
+    return render_volume_tile(volume, settings, task.camera, voxelise_seconds=seconds, source=source,
+                              keep_volume=keep_volume)
 
 
 def render_band_task(rows, volume, camera, settings: RenderSettings) -> TileResult:
