@@ -67,6 +67,7 @@ __all__ = [
     "TaskError",
     "ENVIRONMENTAL_ERRORS",
     "as_task",
+    "one_line",
     "run_task",
     "kernel_guard",
     "key_light_direction",
@@ -262,7 +263,8 @@ def _describe(item) -> str:
     return text if len(text) <= 200 else text[:197] + "..."
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
+    """An exception as one line for a person: ``"ValueError: the message"``."""
     text = " ".join(str(exc).split())
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
@@ -298,7 +300,7 @@ class TaskError:
         """The record of ``exc`` raised by the task of ``item`` (traceback from ``exc`` unless given)."""
         if details is None:
             details = "".join(traceback.format_exception(exc))
-        return cls(int(index), _describe(item), _one_line(exc), kind, details)
+        return cls(int(index), _describe(item), one_line(exc), kind, details)
 
     def __str__(self) -> str:
         eq = self.equation if len(self.equation) <= 80 else self.equation[:77] + "..."
@@ -350,8 +352,8 @@ class TileResult:
             raise ValueError("a TileResult needs its image (rgba) or its PNG bytes")
         self._rgba = None if rgba is None else np.asarray(rgba)
         self._png = None if png is None else bytes(png)
-        if self._rgba is not None:
-            height, width = self._rgba.shape[:2] if height is None or width is None else (height, width)
+        if height is None or width is None:
+            height, width = self.rgba.shape[:2]  # decodes a PNG given without its size
         self.width, self.height = int(width), int(height)
         self.counters = dict(counters or {})
         self.voxelise_seconds = float(voxelise_seconds)
@@ -573,8 +575,14 @@ def surface_bounds(volume, iso: float, cell_mask=None):
 def fit_camera(volume, settings: RenderSettings, cell_mask=None):
     """The camera of a tile: ``dsr.Camera.fit`` to the cells the surface ``settings.iso`` crosses,
     less the ``cell_mask`` (pole) cells – the grid's box if there are none – from
-    ``settings.direction``, ``settings.size`` pixels."""
+    ``settings.direction``, ``settings.size`` pixels, perspective or parallel.
 
+    Without a mask this is ``dsr.auto_camera``, the framing the studies (``accuracy``,
+    ``validate``) use too, so every picture of a surface is framed by the same rule.
+    """
+    if cell_mask is None:
+        return dsr.auto_camera(volume, settings.iso, settings.width, settings.height, direction=settings.direction,
+                               parallel_projection=settings.parallel_projection)
     bounds = surface_bounds(volume, settings.iso, cell_mask)
     if bounds is None or not np.all(np.isfinite(np.asarray(bounds, float))):
         bounds = volume.bounds  # nothing to frame: show the (empty) grid
@@ -599,7 +607,8 @@ def _counters(result) -> dict:
 
 
 def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelise_seconds: float = 0.0,
-                       source=None, cell_mask=None, extra_counters=None) -> TileResult:
+                       source=None, keep_volume: bool = False, cell_mask=None,
+                       extra_counters=None) -> TileResult:
     """Render one volume into a :class:`TileResult` (camera fitted to the surface if not given).
 
     Parameters
@@ -613,6 +622,8 @@ def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelis
         Recorded in the result.
     source : (EquationTask, RenderSettings), optional
         What the volume was voxelised from (for :attr:`TileResult.volume` elsewhere).
+    keep_volume : bool, default: False
+        Keep a reference to ``volume`` in the result (never pickled).
     cell_mask : ndarray of bool, shape (nx - 1, ny - 1, nz - 1), optional
         Cells never hit (the pole cells, :func:`volume_pole_mask`); also left out of the framing.
     extra_counters : dict, optional
@@ -630,7 +641,7 @@ def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelis
                             outputs=outputs, cell_mask=cell_mask)
     return TileResult(result.rgba, counters={**_counters(result), **(extra_counters or {})}, voxelise_seconds=voxelise_seconds,
                       render_seconds=time.perf_counter() - t0, worker=_worker_id(), camera=camera,
-                      hit_mask=result.hit_mask, volume=volume, source=source)
+                      hit_mask=result.hit_mask, volume=volume if keep_volume else None, source=source)
 
 
 def voxelise_expr(expr, grid, domain=DEFAULT_DOMAIN, dtype=np.float32):
@@ -690,11 +701,8 @@ def render_equation_task(task: EquationTask, settings: RenderSettings, keep_volu
     mask = volume_pole_mask(task.expr(), volume, settings.iso, poles)
     extra = {"pole_cells": poles["pole_cells"], "pole_points_evaluated": poles["points_evaluated"],
              "pole_mask_seconds": time.perf_counter() - t1}
-    tile = render_volume_tile(volume, settings, task.camera, voxelise_seconds=seconds, source=source,
-                              cell_mask=mask, extra_counters=extra)
-    if not keep_volume:
-        tile._volume = None
-    return tile
+    return render_volume_tile(volume, settings, task.camera, voxelise_seconds=seconds, source=source,
+                              keep_volume=keep_volume, cell_mask=mask, extra_counters=extra)
 
 
 def render_band_task(rows, volume, camera, settings: RenderSettings) -> TileResult:
