@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._counters import COUNTER_NAMES as _COUNTER_NAMES
+from ._png import encode_png
 from .camera import Camera
 from .scene import Scene
 from .volume import Volume
@@ -87,6 +88,10 @@ class RenderResult:
         forward = self.camera.frame()[0]
         t = self.depth.astype(np.float64) / (directions @ forward)
         return origins + t[..., None] * directions
+
+    def _repr_png_(self) -> bytes | None:
+        """PNG of ``rgba`` for IPython's display protocol (a result shows itself in a notebook)."""
+        return None if self.rgba is None else encode_png(self.rgba)
 
 
 @functools.lru_cache(maxsize=1)
@@ -216,6 +221,17 @@ def _row_spans(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int, W
     return spans
 
 
+def _not_a_volume(obj) -> str:
+    # dsr never imports VTK or PyVista; recognise their images by their class's module to say
+    # where the conversion lives.
+    kind = type(obj)
+    text = f"volume must be a dsr.Volume, got {kind.__name__}"
+    if kind.__module__.split(".")[0] in ("pyvista", "vtkmodules", "vtk"):
+        text += (" (a VTK/PyVista image: convert it with workbench.vtk.as_volume(grid), or add it"
+                 " to a plotter with workbench.vtk.add_dsr(plotter, grid))")
+    return text
+
+
 def render(
     volume: Volume,
     camera: Camera,
@@ -342,7 +358,7 @@ def render(
     """
     started = time.perf_counter()
     if not isinstance(volume, Volume):
-        raise TypeError(f"volume must be a dsr.Volume, got {type(volume).__name__}")
+        raise TypeError(_not_a_volume(volume))
     if not isinstance(camera, Camera):
         raise TypeError(f"camera must be a dsr.Camera, got {type(camera).__name__}")
     if scene is None:

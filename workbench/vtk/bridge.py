@@ -24,6 +24,7 @@ import vtk
 from dsr import Camera, Volume
 
 __all__ = [
+    "as_volume",
     "volume_to_imagedata",
     "imagedata_to_volume",
     "apply_camera",
@@ -78,7 +79,10 @@ def imagedata_to_volume(grid, array_name: str | None = None) -> Volume:
     -------
     dsr.Volume
         ``values`` of shape ``grid.dimensions``, a view of the VTK array when it is float32 or
-        float64 (other real types are converted, as :class:`dsr.Volume` does).
+        float64 (other real types are converted, as :class:`dsr.Volume` does).  Its ``origin``
+        is the world position of the grid's *first* point, ``origin + extent_min * spacing``
+        in VTK's terms: an image whose extent does not start at 0 (``pyvista.Wavelet()``,
+        extent −10…10) keeps its world coordinates.
 
     Raises
     ------
@@ -113,7 +117,40 @@ def imagedata_to_volume(grid, array_name: str | None = None) -> Volume:
         )
     dims = tuple(int(n) for n in grid.dimensions)
     values = flat.reshape(dims, order="F")
-    return Volume(values, origin=tuple(grid.origin), spacing=tuple(grid.spacing))
+    # VTK's origin is the position of index (0, 0, 0), which need not be a point of the grid:
+    # the points are indices extent[0]…extent[1] (and so on), so the first sample sits at
+    # origin + extent_min · spacing (the direction matrix is the identity here).
+    spacing = np.asarray(grid.spacing, float)
+    first = np.asarray(grid.GetExtent()[::2], float)
+    origin = np.asarray(grid.origin, float) + first * spacing
+    return Volume(values, origin=tuple(origin), spacing=tuple(spacing))
+
+
+def as_volume(source, array_name: str | None = None) -> Volume:
+    """A :class:`dsr.Volume` from anything the workbench accepts as a volume.
+
+    Parameters
+    ----------
+    source : dsr.Volume, pyvista.ImageData or vtkImageData
+        A volume is returned as it is; an image is viewed through :func:`imagedata_to_volume`
+        (no copy for float32/float64 scalars, world coordinates kept).
+    array_name : str, optional
+        Point array of an image (default its active scalars, else its only point array).
+
+    Raises
+    ------
+    TypeError
+        For anything else (a mesh, an array: give an array to ``dsr.Volume`` first).
+    ValueError
+        An image that cannot be a volume (see :func:`imagedata_to_volume`).
+    """
+    if isinstance(source, Volume):
+        return source
+    if isinstance(source, vtk.vtkImageData):  # pyvista.ImageData is one too
+        return imagedata_to_volume(source, array_name)
+    raise TypeError(
+        f"expected a dsr.Volume, pyvista.ImageData or vtkImageData, got {type(source).__name__}"
+    )
 
 
 # -- cameras -----------------------------------------------------------------------------------
