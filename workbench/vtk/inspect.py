@@ -1,46 +1,57 @@
-"""Interactive 3-D inspection of one surface: the VTK contour mesh, picking, DSR / VTK images.
+"""Interactive 3-D inspection of one surface: live DSR, the VTK contour mesh, picking, exports.
 
 :class:`InspectState` holds everything that is not a window (the volume, the contour mesh, the
 current view, the last pick, exports) so that tests drive it directly; :class:`Inspector` wires
 it to a PyVista plotter.
 
+The window opens on the **live DSR view**: the surface is rendered by ``dsr.render`` for every
+camera move (:class:`workbench.vtk.plotting.DsrView`) – at half resolution while the mouse
+drags, at full resolution on release – and composited by depth with the picked point.
+
 Keys (shown in the window)
 --------------------------
 =========  ===================================================================================
-``i``      cycle the view: 3-D mesh → DSR image → VTK contour image → VTK volume-mapper image,
-           each image rendered for the *current* camera at the window's size
-right-click  pick a point of the mesh: its coordinates and f there (trilinear from the volume,
-           and exact from the equation when there is one)
-``F2``     export the mesh as STL        ``F3``  … as PLY      ``F4``  … as OBJ
+``i``      cycle the view: live DSR → 3-D VTK contour mesh → VTK contour image → VTK
+           volume-mapper image (the images are of the *current* camera, redone on release; the
+           volume mapper takes seconds and says so in the status line while it works)
+right-click  pick a point of the surface (the DSR hit under the mouse, or the mesh): its
+           coordinates and f there (trilinear from the volume, and exact from the equation)
+``x``      export a watertight, printable STL in millimetres (:mod:`workbench.vtk.export`)
+``F2``     export the contour mesh as STL   ``F3``  … as PLY      ``F4``  … as OBJ
 ``F5``     export the mesh as VTP        ``F6``  export the volume as VTI
 ``q``      quit
 =========  ===================================================================================
 
-Exports are written into ``export_dir`` as ``<label>.<ext>`` (atomically: a temporary file in
-the same directory, then renamed).
+Exports are written into ``export_dir`` as ``<label>.<ext>`` (``<label>-print.stl`` for ``x``;
+atomically: a temporary file in the same directory, then renamed).
 """
 
 from __future__ import annotations
 
 import os
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["InspectState", "Inspector", "PickInfo", "VIEWS", "EXPORT_KEYS", "VIEW_KEY"]
+__all__ = ["InspectState", "Inspector", "PickInfo", "VIEWS", "EXPORT_KEYS", "VIEW_KEY",
+           "PRINT_KEY", "PRINT_SIZE_MM"]
 
-#: The views ``i`` cycles through, in order.
-VIEWS = ("mesh", "dsr", "vtk-contour", "vtk-volume")
+#: The views ``i`` cycles through, in order; the window opens on the first.
+VIEWS = ("dsr", "mesh", "vtk-contour", "vtk-volume")
 VIEW_KEY = "i"
 #: Key → export format.
 EXPORT_KEYS = {"F2": "stl", "F3": "ply", "F4": "obj", "F5": "vtp", "F6": "vti"}
+#: Key of the printable (watertight, millimetre) STL, and its largest extent.
+PRINT_KEY = "x"
+PRINT_SIZE_MM = 50.0
 _VIEW_TITLES = {
+    "dsr": "live DSR, follows the camera (right-click picks)",
     "mesh": "3-D: VTK flying-edges contour (rotate / zoom; right-click picks)",
-    "dsr": "image: DSR (dsr.render) of the current camera",
-    "vtk-contour": "image: VTK contour, current camera",
-    "vtk-volume": "image: VTK GPU volume mapper (iso-surface), current camera",
+    "vtk-contour": "image: VTK contour, current camera (redone on release)",
+    "vtk-volume": "image: VTK GPU volume mapper (iso-surface), current camera (redone on release)",
 }
 
 
@@ -109,6 +120,7 @@ class InspectState:
         self.view_index = 0
         self.last_pick: PickInfo | None = None
         self.exported: list[Path] = []
+        self.print_report = None
         self._f = None
         if source.expr is not None:
             from ga import compile_expr
@@ -165,8 +177,17 @@ class InspectState:
         raise ValueError(f"no image for view {view!r}; expected one of {VIEWS[1:]}")
 
     def export(self, fmt: str) -> Path:
-        """Write the mesh (stl, ply, obj, vtp) or the volume (vti); returns the path."""
+        """Write the mesh (stl, ply, obj, vtp), the volume (vti) or, for ``"print"``, the
+        watertight millimetre STL of :func:`workbench.vtk.export.export_mesh`; returns the path."""
         fmt = fmt.lower().lstrip(".")
+        if fmt == "print":
+            from workbench.vtk.export import export_mesh
+
+            self.export_dir.mkdir(parents=True, exist_ok=True)
+            path, self.print_report = export_mesh(self.volume, self.export_dir / f"{self.label}-print.stl",
+                                                  iso=self.iso, size_mm=PRINT_SIZE_MM)
+            self.exported.append(path)
+            return path
         path = self.export_dir / f"{self.label}.{fmt}"
         if fmt in ("stl", "ply", "vtp"):
             _atomic_save(lambda tmp: self.mesh.save(tmp), path)
@@ -186,7 +207,7 @@ class InspectState:
 
             _atomic_save(lambda tmp: volume_to_imagedata(self.volume).save(tmp), path)
         else:
-            raise ValueError(f"unknown export format {fmt!r}; expected stl, ply, obj, vtp or vti")
+            raise ValueError(f"unknown export format {fmt!r}; expected stl, ply, obj, vtp, vti or print")
         self.exported.append(path)
         return path
 
@@ -199,15 +220,24 @@ class Inspector:
     state : InspectState
     off_screen : bool, default: False
     window_size : (width, height), default: (800, 800)
+    interactive_scale : float, default: 0.5
+        Resolution of the live DSR view while the mouse drags, relative to the window.
+
+    Attributes
+    ----------
+    dsr_view : workbench.vtk.plotting.DsrView
+        The live DSR surface (visible in the ``dsr`` view).
     """
 
-    def __init__(self, state: InspectState, *, off_screen: bool = False, window_size=(800, 800)):
+    def __init__(self, state: InspectState, *, off_screen: bool = False, window_size=(800, 800),
+                 interactive_scale: float = 0.5):
         import pyvista as pv
         import vtk
 
         import dsr
 
         from workbench.vtk.bridge import apply_camera
+        from workbench.vtk.plotting import DsrView
         from workbench.vtk.renderers import scene_params
 
         self.state = state
@@ -223,6 +253,8 @@ class Inspector:
         if state.mesh.n_points:
             self.mesh_actor = pl.add_mesh(state.mesh, color=params.colour, smooth_shading=True,
                                           show_scalar_bar=False, name="surface", scalars=None)
+        self.dsr_view = DsrView(pl.renderer, state.volume, state.iso, state.scene,
+                                method=state.method, interactive_scale=interactive_scale)
         apply_camera(dsr.auto_camera(state.volume, state.iso, width=w, height=h), pl,
                      bounds=state.volume.bounds)
         # font_size 8 is about 5.6 px a character: wrap to the window, or a small window (or a
@@ -256,20 +288,32 @@ class Inspector:
             pl.renderer.RemoveActor(annotation)  # on top of images too
             self.image_renderer.AddActor(annotation)
         self.current_image: np.ndarray | None = None
+        self.pick_actor = None
+        self._show_view()
 
         pl.add_key_event(VIEW_KEY, self.on_view_key)
         for key, fmt in EXPORT_KEYS.items():
             pl.add_key_event(key, lambda fmt=fmt: self.on_export_key(fmt))
+        pl.add_key_event(PRINT_KEY, lambda: self.on_export_key("print"))
+        iren = pl.iren.interactor if pl.iren is not None else None
+        if iren is not None:
+            iren.AddObserver("StartInteractionEvent", self.on_drag_start)
+            iren.AddObserver("EndInteractionEvent", self.on_drag_end)
+            iren.AddObserver("RightButtonPressEvent", self.on_right_click, 1.0)
         if self.mesh_actor is not None:
             pl.enable_point_picking(callback=self.on_pick, picker="cell", show_message=False,
-                                    show_point=True, color="red", point_size=12)
+                                    show_point=False)
 
     # -- events ------------------------------------------------------------------------------
-    def _status(self) -> str:
+    def _status(self, note: str = "") -> str:
         columns = getattr(self, "_columns", 1000)
-        return (_wrap(f"view: {_VIEW_TITLES[self.state.view]}", columns) + "\n"
-                + _wrap(f"[{VIEW_KEY}] next view   [F2] STL  [F3] PLY  [F4] OBJ  [F5] VTP  [F6] volume VTI   [q] quit",
-                        columns))
+        first = f"view: {_VIEW_TITLES[self.state.view]}"
+        return (_wrap(note or first, columns) + "\n"
+                + _wrap(f"[{VIEW_KEY}] view  [{PRINT_KEY}] print STL  [F2-F4] STL/PLY/OBJ  [F5] VTP  "
+                        "[F6] VTI  [q] quit", columns))
+
+    def _say(self, note: str = "") -> None:
+        self.status_text.set_text("lower_left", self._status(note))
 
     def current_camera(self):
         from workbench.vtk.bridge import camera_from_vtk
@@ -277,17 +321,45 @@ class Inspector:
         w, h = self.plotter.window_size
         return camera_from_vtk(self.plotter.renderer.GetActiveCamera(), w, h)
 
-    def on_view_key(self) -> None:
-        view = self.state.next_view()
-        if view == "mesh":
+    def _show_view(self) -> None:
+        """Show the state's view: the live DSR actor, the mesh actor, or an image of it."""
+        view = self.state.view
+        live = view in ("dsr", "mesh")
+        self.dsr_view.actor.SetVisibility(view == "dsr")
+        if self.mesh_actor is not None:
+            self.mesh_actor.SetVisibility(view == "mesh")
+        if live:
             self.image_actor.VisibilityOff()
-            if self.mesh_actor is not None:
-                self.mesh_actor.SetVisibility(True)
             self.current_image = None
+            self._say()
         else:
-            self.show_image(self.state.image(view, self.current_camera()))
-        self.status_text.set_text("lower_left", self._status())
+            self._render_image()
+
+    def _render_image(self) -> None:
+        view = self.state.view
+        if view == "vtk-volume":
+            # Seconds of work on a software GL: say so first (one frame with the note), so the
+            # window is never frozen without a word.
+            self._say(f"working: VTK GPU volume mapper at {self.plotter.window_size[0]}×"
+                      f"{self.plotter.window_size[1]} … (this takes seconds)")
+            self.plotter.render()
+        started = time.perf_counter()
+        self.show_image(self.state.image(view, self.current_camera()))
+        self._say(f"view: {_VIEW_TITLES[view]} – rendered in {time.perf_counter() - started:.2f} s")
+
+    def on_view_key(self) -> None:
+        self.state.next_view()
+        self._show_view()
         self.plotter.render()
+
+    def on_drag_start(self, *_) -> None:
+        self.dsr_view.interacting = True
+
+    def on_drag_end(self, *_) -> None:
+        self.dsr_view.interacting = False
+        if self.state.view in ("vtk-contour", "vtk-volume"):
+            self._render_image()  # an image of the camera the drag left
+        self.plotter.render()  # DSR: the full-resolution frame on release
 
     def show_image(self, rgba: np.ndarray) -> None:
         """Show an (H, W, 4) image pixel for pixel over the 3-D view."""
@@ -300,6 +372,7 @@ class Inspector:
         self._image_data = img
         self.image_actor.SetInputData(img)
         self.image_actor.VisibilityOn()
+        self.dsr_view.actor.SetVisibility(False)
         if self.mesh_actor is not None:
             self.mesh_actor.SetVisibility(False)
         cam = self.image_renderer.GetActiveCamera()
@@ -313,15 +386,47 @@ class Inspector:
         self.current_image = rgba
 
     def on_export_key(self, fmt: str) -> None:
-        path = self.state.export(fmt)
-        self.pick_text.set_text("upper_right", f"wrote {path}")
+        try:
+            path = self.state.export(fmt)
+        except ValueError as exc:  # e.g. no solid to print at this iso value
+            self.pick_text.set_text("upper_right", f"not written: {exc}")
+        else:
+            note = f"wrote {path}"
+            if fmt == "print" and self.state.print_report is not None:
+                r = self.state.print_report
+                note += f" ({r.triangles} triangles, watertight, {max(r.extent):.0f} mm)"
+            self.pick_text.set_text("upper_right", _wrap(note, max(16, self._columns // 2)))
         self.plotter.render()
+
+    def pick_pixel(self, x: int, y: int):
+        """Pick the DSR hit under display pixel ``(x, y)`` (VTK's: y from the bottom).
+
+        Returns the :class:`PickInfo`, or None when the ray there missed the surface.
+        """
+        point = self.dsr_view.world_point(x, y)
+        if point is None:
+            return None
+        self.on_pick(point)
+        return self.state.last_pick
+
+    def on_right_click(self, *_) -> None:
+        if self.state.view != "dsr":
+            return  # the mesh view picks with VTK's cell picker
+        x, y = self.plotter.iren.interactor.GetEventPosition()
+        self.pick_pixel(x, y)
 
     def on_pick(self, point) -> None:
         if point is None:
             return
+        import pyvista as pv
+
         info = self.state.pick(point)
         self.pick_text.set_text("upper_right", info.text())
+        radius = 0.012 * max(hi - lo for lo, hi in self.state.volume.bounds)
+        marker = pv.Sphere(radius=radius, center=info.point)
+        # A real sphere in the scene: in front of or behind the DSR surface as it should be.
+        self.pick_actor = self.plotter.add_mesh(marker, color="red", name="pick-marker",
+                                                pickable=False, reset_camera=False)
         self.plotter.render()
 
     # -- running ----------------------------------------------------------------------------
@@ -345,6 +450,7 @@ class Inspector:
         return path
 
     def close(self) -> None:
+        self.dsr_view.remove()
         self.plotter.close()
 
 

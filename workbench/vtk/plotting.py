@@ -260,6 +260,21 @@ class DsrView:
         image.GetPointData().SetScalars(array)
         image.Modified()
 
+    def world_point(self, x: int, y: int):
+        """World position (3,) of the last render's hit under display pixel ``(x, y)`` of the
+        window (VTK's convention: y from the bottom), or None where the ray missed."""
+        res = self.result
+        if res is None or res.depth is None:
+            return None
+        vw, vh = self.renderer.GetSize()
+        ox, oy = self.renderer.GetOrigin()
+        h, w = res.depth.shape
+        col = int((x - ox) * w / max(vw, 1))
+        row = h - 1 - int((y - oy) * h / max(vh, 1))
+        if not (0 <= row < h and 0 <= col < w) or not np.isfinite(res.depth[row, col]):
+            return None
+        return res.world_points()[row, col]
+
     def remove(self) -> None:
         """Take the surface out of its renderer."""
         self.renderer.RemoveObserver(self._observer)

@@ -8,7 +8,8 @@ import pyvista as pv
 
 import dsr
 from workbench.cli import main
-from workbench.vtk.inspect import EXPORT_KEYS, VIEW_KEY, VIEWS, Inspector, InspectState
+from workbench.vtk.export import mesh_report
+from workbench.vtk.inspect import EXPORT_KEYS, PRINT_KEY, VIEW_KEY, VIEWS, Inspector, InspectState
 from workbench.vtk.validate import resolve_source
 from workbench.vtk.volume_io import load_volume
 
@@ -30,8 +31,8 @@ def press(plotter, key: str) -> None:
 
 def test_state_views_cycle_and_wrap(torus_source, tmp_path):
     state = InspectState(torus_source, export_dir=tmp_path)
-    assert state.view == "mesh"
-    assert [state.next_view() for _ in VIEWS] == list(VIEWS[1:]) + ["mesh"]
+    assert state.view == "dsr"  # DSR is the live view the window opens on
+    assert [state.next_view() for _ in VIEWS] == list(VIEWS[1:]) + ["dsr"]
     assert state.mesh.n_cells > 500
     assert "a1 = 12" in state.constants_text and "x*x" in state.infix
 
@@ -76,8 +77,6 @@ def test_window_keys_switch_views_and_export(torus_source, tmp_path):
     pl = inspector.plotter
     try:
         pl.show(auto_close=False)
-        mesh_frame = pl.screenshot(return_img=True)
-        press(pl, VIEW_KEY)
         assert state.view == "dsr"
         assert "DSR" in inspector.status_text.GetText(inspector.status_text.LowerLeft)
         # The window shows the DSR render of the current camera pixel for pixel (away from the
@@ -86,20 +85,81 @@ def test_window_keys_switch_views_and_export(torus_source, tmp_path):
         shown = pl.screenshot(return_img=True)
         band = slice(40, 160)
         assert np.mean(np.all(shown[band] == expected[band], axis=-1)) > 0.995
+        press(pl, VIEW_KEY)
+        assert state.view == "mesh"
+        mesh_frame = pl.screenshot(return_img=True)
         assert not np.array_equal(shown, mesh_frame)
+        assert inspector.mesh_actor.GetVisibility() and not inspector.dsr_view.actor.GetVisibility()
         press(pl, VIEW_KEY)
         assert state.view == "vtk-contour"
         press(pl, VIEW_KEY)
         assert state.view == "vtk-volume"
         assert inspector.current_image is not None and inspector.current_image.shape == (200, 240, 4)
+        assert "rendered in" in inspector.status_text.GetText(inspector.status_text.LowerLeft)
         press(pl, VIEW_KEY)
-        assert state.view == "mesh" and inspector.current_image is None
-        assert not inspector.image_actor.GetVisibility() and inspector.mesh_actor.GetVisibility()
+        assert state.view == "dsr" and inspector.current_image is None
+        assert not inspector.image_actor.GetVisibility() and inspector.dsr_view.actor.GetVisibility()
+        assert not inspector.mesh_actor.GetVisibility()
         for key, fmt in EXPORT_KEYS.items():
             press(pl, key)
             assert (tmp_path / f"torus.{fmt}").is_file(), key
         assert "wrote" in inspector.pick_text.GetText(inspector.pick_text.UpperRight)
+        press(pl, PRINT_KEY)
+        printed = tmp_path / "torus-print.stl"
+        report = mesh_report(pv.read(printed))
+        assert report.watertight and max(report.extent) == pytest.approx(50.0, rel=1e-5)
+        assert "watertight" in inspector.pick_text.GetText(inspector.pick_text.UpperRight)
         assert "x*x" in inspector.equation_text.GetText(inspector.equation_text.UpperLeft)
+    finally:
+        inspector.close()
+
+
+def test_volume_mapper_view_says_it_is_working_before_it_blocks(torus_source, tmp_path, monkeypatch):
+    state = InspectState(torus_source, export_dir=tmp_path)
+    inspector = Inspector(state, off_screen=True, window_size=(160, 120))
+    seen = []
+    real = state.image
+
+    def image(view, camera):
+        # What the window showed when the slow render started.
+        seen.append(inspector.status_text.GetText(inspector.status_text.LowerLeft))
+        return real(view, camera)
+
+    monkeypatch.setattr(state, "image", image)
+    try:
+        inspector.plotter.show(auto_close=False)
+        while state.view != "vtk-volume":
+            press(inspector.plotter, VIEW_KEY)
+        said = " ".join(seen[-1].split())
+        assert "working: VTK GPU volume mapper" in said and "takes seconds" in said
+    finally:
+        inspector.close()
+
+
+def test_live_dsr_follows_a_drag_at_reduced_resolution_then_full(torus_source, tmp_path):
+    state = InspectState(torus_source, export_dir=tmp_path)
+    inspector = Inspector(state, off_screen=True, window_size=(320, 240))
+    pl = inspector.plotter
+    try:
+        pl.show(auto_close=False)
+        view = inspector.dsr_view
+        before = pl.screenshot(return_img=True).copy()
+        renders = view.renders
+        iren = pl.iren.interactor
+        iren.InvokeEvent("StartInteractionEvent")
+        for step in range(3):  # a drag: three camera moves, one frame each
+            pl.camera.azimuth = 10.0 * (step + 1)
+            pl.render()
+            assert view.result.rgba.shape[:2] == (120, 160)
+        assert view.renders == renders + 3
+        dragged = pl.screenshot(return_img=True)
+        assert np.count_nonzero(np.any(dragged != before, axis=-1)) > 500  # it follows
+        iren.InvokeEvent("EndInteractionEvent")
+        assert view.result.rgba.shape[:2] == (240, 320)
+        expected = dsr.render(state.volume, inspector.current_camera(), iso=0.0).rgba[..., :3]
+        shown = pl.screenshot(return_img=True)
+        band = slice(40, 170)  # away from the text at the top and bottom
+        assert np.mean(np.all(shown[band] == expected[band], axis=-1)) > 0.995
     finally:
         inspector.close()
 
@@ -113,11 +173,20 @@ def test_window_pick_shows_f(torus_source, tmp_path):
         hit = dsr.render(state.volume, inspector.current_camera(), outputs="hit_mask").hit_mask
         rows, cols = np.nonzero(hit)
         r, c = rows[len(rows) // 2], cols[len(cols) // 2]
-        pl.iren.picker.Pick(float(c), float(199 - r), 0.0, pl.renderer)  # VTK: y from the bottom
+        # DSR view: the hit under the mouse.
+        info = inspector.pick_pixel(int(c), int(199 - r))  # VTK: y from the bottom
+        assert info is not None and "f =" in inspector.pick_text.GetText(inspector.pick_text.UpperRight)
+        assert abs(info.f_volume) < 0.02 * np.abs(state.volume.values).max()
+        assert inspector.pick_pixel(0, 0) is None  # the corner: background
+        # Mesh view: VTK's cell picker on the contour mesh.
+        press(pl, VIEW_KEY)
+        state.last_pick = None
+        pl.iren.picker.Pick(float(c), float(199 - r), 0.0, pl.renderer)
         assert state.last_pick is not None
         assert "f =" in inspector.pick_text.GetText(inspector.pick_text.UpperRight)
         # The picked point is on the contour mesh, so f there is small next to f's scale.
         assert abs(state.last_pick.f_volume) < 0.02 * np.abs(state.volume.values).max()
+        assert np.linalg.norm(np.subtract(state.last_pick.point, info.point)) < 2 * max(state.volume.spacing)
     finally:
         inspector.close()
 

@@ -1,9 +1,11 @@
 """``workbench inspect SOURCE`` – look at one surface in 3-D, pick points, compare renderers.
 
-Opens a PyVista window with the VTK contour mesh of the surface.  Keys: ``i`` cycles 3-D mesh →
-DSR image → VTK contour image → VTK volume-mapper image of the current camera; right-click picks
-a point and shows its coordinates and f; F2–F5 export the mesh as STL, PLY, OBJ, VTP and F6 the
-volume as VTI (into --export-dir); ``q`` quits.  With ``--screenshot FILE`` nothing is shown:
+Opens a PyVista window on the live DSR view of the surface: it is re-rendered for every camera
+move (half resolution while the mouse drags, full on release).  Keys: ``i`` cycles live DSR →
+3-D VTK contour mesh → VTK contour image → VTK volume-mapper image of the current camera;
+right-click picks a point and shows its coordinates and f; ``x`` writes a watertight printable
+STL in millimetres (as ``workbench export``); F2–F5 export the contour mesh as STL, PLY, OBJ,
+VTP and F6 the volume as VTI (into --export-dir); ``q`` quits.  With ``--screenshot FILE`` nothing is shown:
 one frame of ``--view`` is rendered off-screen and written as PNG.
 """
 
@@ -13,7 +15,7 @@ import argparse
 
 from workbench.cli.options import grid_shape, image_size, positive_int
 
-_HELP = "3-D inspection of one surface: contour mesh, picking, DSR/VTK images, exports"
+_HELP = "3-D inspection of one surface: live DSR, contour mesh, picking, VTK images, exports"
 
 _EPILOG = """\
 SOURCE is a library surface name, an equation file (--index), or a volume file with --iso.
@@ -24,7 +26,7 @@ examples:
   workbench inspect heart --screenshot heart.png --view dsr --size 400
 """
 
-VIEW_CHOICES = ("mesh", "dsr", "vtk-contour", "vtk-volume")
+VIEW_CHOICES = ("dsr", "mesh", "vtk-contour", "vtk-volume")
 
 
 def register(subparsers) -> None:
@@ -40,7 +42,7 @@ def register(subparsers) -> None:
     p.add_argument("--export-dir", default=".", metavar="DIR", help="where F2–F6 write (default .)")
     p.add_argument("--screenshot", metavar="FILE", default=None,
                    help="render one frame off-screen to FILE (PNG) instead of opening a window")
-    p.add_argument("--view", choices=VIEW_CHOICES, default="mesh", help="view of the screenshot (default mesh)")
+    p.add_argument("--view", choices=VIEW_CHOICES, default="dsr", help="view of the screenshot (default dsr)")
     p.set_defaults(func=run)
 
 
