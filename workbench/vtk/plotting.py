@@ -7,12 +7,13 @@ size changed), and the picture is **composited by depth** with everything else i
 
 How the depth gets in
 ---------------------
-The DSR image is drawn by one full-viewport quad, a :class:`vtkActor` whose polydata mapper
+The DSR image is drawn by one screen-aligned quad, a :class:`vtkActor` whose polydata mapper
 carries two textures – the DSR colours (RGBA, alpha 0 where the ray missed) and the DSR hit
 depth, packed as a 24-bit window depth in the RGB bytes of a second texture.  A shader
-replacement places the quad's corners at the viewport's corners (clip coordinates from the
-texture coordinates, the camera matrices are not used) and writes ``gl_FragDepth`` from the
-depth texture, discarding missed pixels.  The GPU's depth test then orders DSR pixels against
+replacement places the quad's corners by their texture coordinates (clip coordinates
+``2·tcoord − 1``; the camera matrices are not used), so a quad with texture coordinates of the
+hits' bounding rectangle covers exactly that rectangle of the viewport, and writes
+``gl_FragDepth`` from the depth texture, discarding missed pixels.  The GPU's depth test then orders DSR pixels against
 meshes, glyphs, axes and picked points exactly as it orders two meshes – which a background
 image or a textured plane cannot do.
 
@@ -25,8 +26,11 @@ clipping range VTK chose for the frame is the one used.  The quad's points are t
 the volume's box, so ``ResetCamera`` and the automatic clipping range include the surface.
 
 While the mouse drags (between the interactor's ``StartInteractionEvent`` and
-``EndInteractionEvent``) the surface is rendered at ``interactive_scale`` of the viewport's
-resolution and stretched over it; on release a full-resolution frame follows.
+``EndInteractionEvent``) the surface is rendered at a reduced resolution and stretched over the
+viewport; on release a full-resolution frame follows.  The reduced resolution starts at
+``interactive_scale`` of the viewport's and adapts, frame by frame, so that one DSR render
+takes about ``interactive_budget`` seconds (never below ``min_scale``): a 256³ volume drags
+as smoothly as a 60³ one, only coarser.
 """
 
 from __future__ import annotations
@@ -145,15 +149,25 @@ class DsrView:
     renders : int
         How many DSR renders were made (a frame with an unchanged camera and size makes none).
     interacting : bool
-        True while the mouse drags: frames are rendered at ``interactive_scale``.
+        True while the mouse drags: frames are rendered at ``scale``.
+    scale : float
+        Resolution of the frames drawn while dragging, relative to the viewport (adapted to
+        ``interactive_budget`` between ``min_scale`` and ``interactive_scale``).
     last_render_seconds : float
         Wall time of the last DSR render and texture update.
     """
 
     def __init__(self, renderer, volume, iso=0.0, scene=None, *, method="linear",
-                 interactive_scale=0.5, threads=None):
+                 interactive_scale=0.5, interactive_budget=0.025, min_scale=0.2, threads=None):
         if not 0.0 < float(interactive_scale) <= 1.0:
             raise ValueError(f"interactive_scale must be in (0, 1], got {interactive_scale}")
+        if not 0.0 < float(min_scale) <= float(interactive_scale):
+            raise ValueError(f"min_scale must be in (0, interactive_scale], got {min_scale}")
+        if not float(interactive_budget) > 0.0:
+            raise ValueError(f"interactive_budget must be positive, got {interactive_budget}")
+        self.interactive_budget = float(interactive_budget)
+        self.min_scale = float(min_scale)
+        self.scale = float(interactive_scale)
         self.renderer = renderer
         self.volume = volume
         self.iso = float(iso)
@@ -172,6 +186,7 @@ class DsrView:
                            faces=np.array([4, 0, 1, 2, 3]))
         # Points: the volume's box (for bounds and the clipping range); tcoords: the viewport.
         quad.active_texture_coordinates = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+        self._quad = quad
         self._colour_image, self.colour_texture = self._texture(4)
         self._depth_image, self.depth_texture = self._texture(3)
         mapper = vtk.vtkPolyDataMapper()
@@ -205,9 +220,9 @@ class DsrView:
 
     def _size(self) -> tuple[int, int]:
         w, h = self.renderer.GetSize()
-        if self.interacting and self.interactive_scale < 1.0:
-            w = max(1, int(round(w * self.interactive_scale)))
-            h = max(1, int(round(h * self.interactive_scale)))
+        if self.interacting and self.scale < 1.0:
+            w = max(1, int(round(w * self.scale)))
+            h = max(1, int(round(h * self.scale)))
         return int(w), int(h)
 
     def _before_frame(self, *_):
@@ -237,17 +252,40 @@ class DsrView:
         camera = camera_from_vtk(vcam, width, height)
         res = dsr.render(self.volume, camera, self.scene, iso=self.iso, method=self.method,
                          outputs=("rgba", "depth"), threads=self.threads)
+        if self.interacting and res.elapsed > 0.0:
+            # Render time grows with the pixel count, i.e. with scale²: aim the next frame at
+            # the budget (damped, so one slow frame does not halve the resolution).
+            wanted = self.scale * (self.interactive_budget / res.elapsed) ** 0.5
+            self.scale = float(np.clip(0.5 * (self.scale + wanted), self.min_scale,
+                                       self.interactive_scale))
         zw = window_depth(res.depth, vcam, aspect)
         hit = np.isfinite(zw) & (zw >= 0.0) & (zw <= 1.0)
         colour = res.rgba.copy()
         colour[..., 3] = np.where(hit, 255, 0)
         self._load(self._colour_image, colour)
         self._load(self._depth_image, _pack_depth(np.where(hit, zw, 1.0)))
+        self._crop(hit)
         self.colour_texture.Modified()
         self.depth_texture.Modified()
         self.result = res
         self.renders += 1
         self.last_render_seconds = time.perf_counter() - started
+
+    def _crop(self, hit: np.ndarray) -> None:
+        # The quad covers only the rectangle of the hits: every fragment costs (software GL
+        # shades ~10⁶ of them per frame at 800²), and those outside it would be discarded.
+        h, w = hit.shape
+        rows, cols = np.any(hit, axis=1), np.any(hit, axis=0)
+        if not rows.any():
+            u0 = u1 = v0 = v1 = 0.0  # no hit: a quad of zero area
+        else:
+            r0, r1 = np.argmax(rows), h - np.argmax(rows[::-1])
+            c0, c1 = np.argmax(cols), w - np.argmax(cols[::-1])
+            u0, u1 = c0 / w, c1 / w
+            v0, v1 = (h - r1) / h, (h - r0) / h  # texture rows run bottom-up
+        tc = np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]], float)
+        self._quad.active_texture_coordinates = tc
+        self._quad.Modified()
 
     @staticmethod
     def _load(image, pixels: np.ndarray) -> None:
@@ -282,7 +320,7 @@ class DsrView:
 
 
 def add_dsr(plotter, source, *, iso=None, scene=None, method="linear", grid=60, domain=None,
-            array_name=None, interactive_scale=0.5, reset_camera=None) -> DsrView:
+            array_name=None, interactive_scale=0.5, interactive_budget=0.025, reset_camera=None) -> DsrView:
     """Add a live, depth-composited DSR view of a surface to a PyVista plotter.
 
     Parameters
@@ -299,7 +337,9 @@ def add_dsr(plotter, source, *, iso=None, scene=None, method="linear", grid=60, 
     grid, domain, array_name
         For equations and images, see :func:`resolve_volume`.
     interactive_scale : float, default: 0.5
-        Resolution, relative to the viewport, of frames drawn while the mouse drags.
+        Resolution, relative to the viewport, of frames drawn while the mouse drags (at most).
+    interactive_budget : float, default: 0.025
+        Seconds one DSR render may take while dragging; the resolution adapts to it.
     reset_camera : bool, optional
         Frame the surface (``plotter.reset_camera()``); by default when the plotter has no
         camera of its own yet.
@@ -322,7 +362,7 @@ def add_dsr(plotter, source, *, iso=None, scene=None, method="linear", grid=60, 
     """
     volume, iso, _ = resolve_volume(source, iso=iso, grid=grid, domain=domain, array_name=array_name)
     view = DsrView(plotter.renderer, volume, iso, scene, method=method,
-                   interactive_scale=interactive_scale)
+                   interactive_scale=interactive_scale, interactive_budget=interactive_budget)
     iren = getattr(plotter, "iren", None)
     if iren is not None and getattr(iren, "interactor", None) is not None:
         def start(*_):

@@ -143,6 +143,7 @@ def test_live_dsr_follows_a_drag_at_reduced_resolution_then_full(torus_source, t
     try:
         pl.show(auto_close=False)
         view = inspector.dsr_view
+        view.interactive_budget = 60.0  # the resolution stays at interactive_scale, whatever the load
         before = pl.screenshot(return_img=True).copy()
         renders = view.renders
         iren = pl.iren.interactor

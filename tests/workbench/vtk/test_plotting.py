@@ -106,7 +106,7 @@ def test_the_view_follows_the_camera_and_renders_only_when_it_moves():
 
 def test_dragging_renders_at_reduced_resolution_and_release_at_full():
     pl = plotter(240)
-    view = add_dsr(pl, "torus", grid=32, interactive_scale=0.5)
+    view = add_dsr(pl, "torus", grid=32, interactive_scale=0.5, interactive_budget=60.0)
     pl.show(auto_close=False)
     iren = pl.iren.interactor
     iren.InvokeEvent("StartInteractionEvent")
@@ -117,6 +117,37 @@ def test_dragging_renders_at_reduced_resolution_and_release_at_full():
     iren.InvokeEvent("EndInteractionEvent")  # the release renders a full frame by itself
     assert not view.interacting
     assert view.result.rgba.shape[:2] == (240, 240)
+    pl.close()
+
+
+def test_drag_resolution_adapts_to_the_time_budget():
+    pl = plotter(240)
+    view = add_dsr(pl, "torus", grid=32, interactive_scale=0.5, interactive_budget=1e-7)
+    pl.show(auto_close=False)
+    view.interacting = True
+    sizes = []
+    for step in range(8):
+        pl.camera.azimuth = 5.0 * (step + 1)
+        pl.render()
+        sizes.append(view.result.rgba.shape[1])
+    assert sizes[0] == 120  # starts at interactive_scale
+    assert sizes == sorted(sizes, reverse=True) and sizes[-1] == round(240 * view.min_scale)
+    view.interacting = False
+    pl.render()
+    assert view.result.rgba.shape[:2] == (240, 240)
+    pl.close()
+
+
+def test_the_quad_covers_only_the_hits_rectangle():
+    pl = plotter(200)
+    view = add_dsr(pl, "torus", grid=32)
+    pl.render()
+    hit = np.isfinite(view.result.depth)
+    rows, cols = np.nonzero(hit)
+    tc = vtk_to_numpy(view.actor.GetMapper().GetInput().GetPointData().GetTCoords())
+    assert tc[:, 0].min() == pytest.approx(cols.min() / 200) and tc[:, 0].max() == pytest.approx((cols.max() + 1) / 200)
+    assert tc[:, 1].min() == pytest.approx((200 - rows.max() - 1) / 200)
+    assert tc[:, 1].max() == pytest.approx((200 - rows.min()) / 200)
     pl.close()
 
 
