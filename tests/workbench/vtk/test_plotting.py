@@ -141,7 +141,7 @@ def test_drag_resolution_adapts_to_the_time_budget():
 def test_the_quad_covers_only_the_hits_rectangle():
     pl = plotter(200)
     view = add_dsr(pl, "torus", grid=32)
-    pl.render()
+    pl.show(auto_close=False)
     hit = np.isfinite(view.result.depth)
     rows, cols = np.nonzero(hit)
     tc = vtk_to_numpy(view.actor.GetMapper().GetInput().GetPointData().GetTCoords())
