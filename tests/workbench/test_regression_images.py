@@ -144,7 +144,7 @@ def test_dsr_figure2_scanned_mri(update_dsr_cache):
 
     from workbench.vtk.volume_io import load_volume
 
-    vol = load_volume(os.path.join(data_path, "anatomical.nii")).astype(np.float32)
+    vol = load_volume(os.path.join(data_path, "anatomical.nii"), orientation="voxel").astype(np.float32)
     cam = dsr.auto_camera(vol, 8000.0, 200, 200)
     res = dsr.render(vol, cam, iso=8000.0, method="exact")
     check_dsr_image("figure2_mri", res.rgba, update_dsr_cache)
@@ -194,6 +194,6 @@ def test_vtk_contour_mri(vtk_cache):
     from workbench.vtk.volume_io import load_volume
     from workbench.vtk.renderers import contour_plotter
 
-    vol = load_volume(os.path.join(data_path, "anatomical.nii")).astype(np.float32)
+    vol = load_volume(os.path.join(data_path, "anatomical.nii"), orientation="voxel").astype(np.float32)
     plotter, _ = contour_plotter(vol, dsr.auto_camera(vol, 8000.0, 200, 200), 8000.0)
     plotter.show()

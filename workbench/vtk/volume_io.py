@@ -7,16 +7,30 @@ extension              reader                                      origin / spac
 =====================  ==========================================  ======================
 ``.vti``               ``vtkXMLImageDataReader``                   the file
 ``.vtk``               ``vtkDataSetReader`` (structured points)    the file
-``.nrrd``, ``.nhdr``   ``vtkNrrdReader``                           the file
+``.nrrd``, ``.nhdr``   ``vtkNrrdReader``                           the file (``space
+                                                                   directions``/``origin``)
 ``.mha``, ``.mhd``     ``vtkMetaImageReader``                      the file
-``.nii``, ``.nii.gz``  ``vtkNIFTIImageReader``                     ``pixdim``; origin 0
+``.nii``, ``.nii.gz``  ``vtkNIFTIImageReader``                     the affine (sform/qform)
 ``.npy``               ``numpy.load`` (no VTK)                     arguments (default 0, 1)
 =====================  ==========================================  ======================
 
-NIfTI: ``vtkNIFTIImageReader`` reverses the slice order when the file's ``qfac`` is -1 (to keep
-a right-handed VTK frame); the loader undoes that, so ``values[i, j, k]`` is voxel ``(i, j, k)``
-of the file – the index order nibabel gives.  The voxel-to-world affine (qform/sform) is not
-applied: the volume lives in voxel-aligned coordinates scaled by ``pixdim``.
+Orientation (``orientation="world"``, the default)
+--------------------------------------------------
+A volume is placed where the file says its voxels are, so that DSR images, picked points and
+exported meshes share the coordinates of the user's other data.  NIfTI: the voxel-to-world
+affine nibabel calls ``img.affine`` (the sform when ``sform_code > 0``, else the qform when
+``qform_code > 0``, else ``pixdim`` scaling; NIfTI-1 headers).  NRRD: ``space directions`` and
+``space origin``.  A ``dsr.Volume`` is axis-aligned with positive spacing, so
+
+* an affine that only permutes and flips axes (the usual scanner case, e.g. x running
+  right-to-left) is applied exactly: the axes of ``values`` are permuted and flipped;
+* an oblique affine is resampled (trilinear) onto an axis-aligned grid covering the scan's
+  world bounding box at the finest voxel size; samples outside the scan are NaN (no surface
+  there).  Refused before allocating when that grid exceeds :data:`MAX_RESAMPLED`.
+
+``orientation="voxel"`` keeps the file's voxel order instead: ``values[i, j, k]`` is voxel
+``(i, j, k)`` of the file (the index order nibabel gives; ``vtkNIFTIImageReader``'s slice
+reversal for ``qfac = -1`` is undone), at origin 0 with spacing ``pixdim`` for NIfTI.
 
 Anything that cannot be read – a missing or truncated file, an unknown extension, a dataset that
 is not a regular grid, a multi-component (vector, RGB) or 4-D array, fewer than 2 samples along
@@ -34,7 +48,10 @@ import numpy as np
 
 from ga.errors import FormatError
 
-__all__ = ["load_volume", "VOLUME_EXTENSIONS", "is_volume_path"]
+__all__ = ["load_volume", "VOLUME_EXTENSIONS", "is_volume_path", "nifti_affine", "MAX_RESAMPLED"]
+
+#: Most samples an oblique volume is resampled to (float64 while resampling).
+MAX_RESAMPLED = 512 ** 3
 
 VOLUME_EXTENSIONS = (".vti", ".vtk", ".nrrd", ".nhdr", ".mha", ".mhd", ".nii", ".nii.gz", ".npy")
 
@@ -51,7 +68,8 @@ def is_volume_path(path) -> bool:
     return _extension(Path(path)) in VOLUME_EXTENSIONS
 
 
-def load_volume(path, *, array_name: str | None = None, origin=None, spacing=None):
+def load_volume(path, *, array_name: str | None = None, origin=None, spacing=None,
+                orientation: str = "world"):
     """Read a scalar volume file.
 
     Parameters
@@ -62,7 +80,11 @@ def load_volume(path, *, array_name: str | None = None, origin=None, spacing=Non
         Point array to use when the file holds several (VTK formats); default the active
         scalars.
     origin, spacing : (3,) float, optional
-        Override the file's (for ``.npy``, which has none, the defaults are 0 and 1).
+        Override the file's (for ``.npy``, which has none, the defaults are 0 and 1); they
+        replace the file's orientation as well.
+    orientation : {"world", "voxel"}, default: "world"
+        Place the samples by the file's voxel-to-world transform (module notes), or keep the
+        file's voxel order.
 
     Returns
     -------
@@ -90,11 +112,17 @@ def load_volume(path, *, array_name: str | None = None, origin=None, spacing=Non
         raise FormatError(
             f"unknown volume extension {ext!r}; expected one of {', '.join(VOLUME_EXTENSIONS)}", where
         )
+    if orientation not in ("world", "voxel"):
+        raise ValueError(f"orientation must be 'world' or 'voxel', got {orientation!r}")
     _check_magic(path, ext)
     if ext == ".npy":
         values, file_origin, file_spacing = _read_npy(path)
     else:
         values, file_origin, file_spacing = _read_vtk(path, ext, array_name)
+        if orientation == "world" and origin is None and spacing is None:
+            affine = _file_affine(path, ext, values.shape, file_origin, file_spacing)
+            if affine is not None:
+                values, file_origin, file_spacing = _apply_affine(np.asarray(values), affine, where)
     origin = file_origin if origin is None else origin
     spacing = file_spacing if spacing is None else spacing
     if values.ndim != 3:
@@ -445,3 +473,131 @@ def _read_vtk(path: Path, ext: str, array_name):
     else:
         origin = volume.origin
     return np.asarray(values), origin, volume.spacing
+
+
+# -- orientation -------------------------------------------------------------------------------
+def nifti_affine(path) -> np.ndarray | None:
+    """The voxel-to-world affine (4, 4) of a NIfTI-1 file, as nibabel's ``img.affine``.
+
+    The sform when ``sform_code > 0``, else the qform when ``qform_code > 0`` (quaternion,
+    ``qfac`` from ``pixdim[0]``), else ``diag(pixdim)``.  None for a header that is not
+    NIfTI-1 (NIfTI-2: voxel coordinates are kept).
+    """
+    import gzip
+    import struct
+
+    path = Path(path)
+    opener = gzip.open if _extension(path) == ".nii.gz" else open
+    with opener(path, "rb") as fh:
+        head = fh.read(348)
+    if len(head) < 348:
+        return None
+    for endian in "<>":
+        if struct.unpack(endian + "i", head[:4])[0] == 348:
+            break
+    else:
+        return None
+    pixdim = np.array(struct.unpack(endian + "8f", head[76:108]), np.float64)
+    qform_code, sform_code = struct.unpack(endian + "hh", head[252:256])
+    if sform_code > 0:
+        rows = np.array(struct.unpack(endian + "12f", head[280:328]), np.float64).reshape(3, 4)
+        return np.vstack([rows, [0.0, 0.0, 0.0, 1.0]])
+    affine = np.eye(4)
+    if qform_code > 0:
+        b, c, d, qx, qy, qz = struct.unpack(endian + "6f", head[256:280])
+        a = np.sqrt(max(0.0, 1.0 - (b * b + c * c + d * d)))
+        rot = np.array([
+            [a * a + b * b - c * c - d * d, 2 * (b * c - a * d), 2 * (b * d + a * c)],
+            [2 * (b * c + a * d), a * a + c * c - b * b - d * d, 2 * (c * d - a * b)],
+            [2 * (b * d - a * c), 2 * (c * d + a * b), a * a + d * d - c * c - b * b],
+        ])
+        qfac = -1.0 if pixdim[0] < 0 else 1.0
+        affine[:3, :3] = rot * np.array([pixdim[1], pixdim[2], qfac * pixdim[3]])
+        affine[:3, 3] = (qx, qy, qz)
+    else:
+        affine[:3, :3] = np.diag(pixdim[1:4])
+    return affine
+
+
+def _nrrd_affine(path: Path, origin, spacing) -> np.ndarray | None:
+    """Affine from ``space directions`` / ``space origin`` of a NRRD header, None without them."""
+    head = _header_lines(path)
+    end = head.find(b"\n\n")
+    fields = {}
+    for raw in head[:end].split(b"\n")[1:]:
+        line = raw.decode("latin-1").rstrip("\r")
+        if ": " in line and not line.startswith("#"):
+            key, value = line.split(": ", 1)
+            fields[key.strip().lower()] = value.strip()
+    directions = fields.get("space directions")
+    if directions is None:
+        return None
+    vectors = re.findall(r"\(([^)]*)\)", directions)
+    if len(vectors) != 3:
+        raise FormatError(f"NRRD 'space directions' needs 3 vectors, got {directions[:60]!r}", str(path))
+    try:
+        cols = np.array([[float(v) for v in vec.split(",")] for vec in vectors], np.float64).T
+        found = re.findall(r"\(([^)]*)\)", fields.get("space origin", ""))
+        shift = np.array([float(v) for v in found[0].split(",")]) if found else np.zeros(3)
+    except ValueError:
+        raise FormatError("NRRD 'space directions'/'space origin' must be numbers", str(path)) from None
+    if cols.shape != (3, 3) or shift.shape != (3,) or not np.isfinite(cols).all():
+        raise FormatError("NRRD orientation is not a 3-D space", str(path))
+    affine = np.eye(4)
+    affine[:3, :3] = cols
+    affine[:3, 3] = shift
+    return affine
+
+
+def _file_affine(path: Path, ext: str, shape, origin, spacing) -> np.ndarray | None:
+    if ext in (".nii", ".nii.gz"):
+        return nifti_affine(path)
+    if ext in (".nrrd", ".nhdr"):
+        return _nrrd_affine(path, origin, spacing)
+    return None  # the other formats are axis-aligned and carry origin/spacing themselves
+
+
+def _apply_affine(values: np.ndarray, affine: np.ndarray, where: str):
+    """``(values, origin, spacing)`` of the axis-aligned volume in world coordinates."""
+    m = affine[:3, :3]
+    if not np.isfinite(affine).all() or abs(np.linalg.det(m)) < 1e-12 * max(np.abs(m).max(), 1e-300) ** 3:
+        raise FormatError("the voxel-to-world transform is singular", where)
+    scale = np.abs(m).max()
+    big = np.abs(m) > 1e-9 * scale
+    if (big.sum(axis=0) == 1).all() and (big.sum(axis=1) == 1).all():
+        # A permutation with flips and scaling: exact, a view of the samples.
+        axis_of = np.argmax(big, axis=0)  # voxel axis v runs along world axis axis_of[v]
+        order = np.argsort(axis_of)  # voxel axis for each world axis
+        out = np.transpose(values, order)
+        steps = np.array([m[w, order[w]] for w in range(3)])
+        flips = tuple(slice(None, None, -1) if s < 0 else slice(None) for s in steps)
+        out = out[flips]
+        shape = np.array(values.shape)[order]
+        first = affine[:3, 3] + np.where(steps < 0, steps * (shape - 1), 0.0)
+        return np.asfortranarray(out), tuple(first), tuple(np.abs(steps))
+    return _resample(values, affine, where)
+
+
+def _resample(values: np.ndarray, affine: np.ndarray, where: str):
+    from scipy.ndimage import map_coordinates
+
+    shape = np.array(values.shape)
+    corners = np.array(np.meshgrid(*[[0, n - 1] for n in shape], indexing="ij")).reshape(3, -1)
+    world = affine[:3, :3] @ corners + affine[:3, 3:4]
+    lo, hi = world.min(axis=1), world.max(axis=1)
+    step = float(np.linalg.norm(affine[:3, :3], axis=0).min())
+    dims = np.maximum(2, np.floor((hi - lo) / step + 1e-9).astype(np.int64) + 1)
+    if int(np.prod(dims)) > MAX_RESAMPLED:
+        raise FormatError(f"oblique volume: resampling it axis-aligned needs {tuple(dims)} samples, "
+                          f"more than {MAX_RESAMPLED}; load it with orientation='voxel'", where)
+    inverse = np.linalg.inv(affine)
+    src = np.asarray(values, np.float64)
+    out = np.empty(tuple(dims), np.float64, order="F")
+    gx, gy = np.meshgrid(lo[0] + step * np.arange(dims[0]), lo[1] + step * np.arange(dims[1]), indexing="ij")
+    for k in range(dims[2]):  # one slab at a time: the coordinates stay small
+        pts = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, lo[2] + step * k), np.ones(gx.size)])
+        idx = (inverse @ pts)[:3]
+        out[:, :, k] = map_coordinates(src, idx, order=1, mode="constant", cval=np.nan,
+                                       prefilter=False).reshape(gx.shape)
+        # Inside the scan up to rounding on its faces: map_coordinates leaves those at cval.
+    return out, tuple(lo), (step, step, step)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import vtk
 
+import dsr
 from dsr import Volume
 from ga.errors import FormatError
 from workbench.vtk.volume_io import VOLUME_EXTENSIONS, is_volume_path, load_volume
@@ -91,11 +92,19 @@ def test_nibabel_shipped_mri_matches_nibabel():
     from nibabel.testing import data_path
 
     path = os.path.join(data_path, "anatomical.nii")
-    vol = load_volume(path)
+    vol = load_volume(path, orientation="voxel")
     ref = np.asanyarray(nibabel.load(path).dataobj)
     assert vol.shape == ref.shape == (33, 41, 25)
     np.testing.assert_array_equal(vol.values, ref)  # qfac = -1: slice order restored
     assert vol.spacing == tuple(float(z) for z in nibabel.load(path).header.get_zooms())
+    # In world coordinates (the default) x runs right to left in this file: affine diag(-2, 2, 2).
+    affine = nibabel.load(path).affine
+    world = load_volume(path)
+    np.testing.assert_array_equal(world.values, ref[::-1])
+    i, j, k = 5, 17, 9  # voxel (i, j, k) of the file sits at affine @ (i, j, k, 1)
+    x, y, z = (affine @ [i, j, k, 1.0])[:3]
+    idx = np.rint((np.array([x, y, z]) - world.origin) / world.spacing).astype(int)
+    assert world.values[tuple(idx)] == ref[i, j, k]
 
 
 def test_4d_nifti_is_rejected():
@@ -183,3 +192,95 @@ def test_path_errors(tmp_path):
 def test_extension_helper():
     assert all(is_volume_path(f"a{e}") for e in VOLUME_EXTENSIONS)
     assert is_volume_path("A.NII.GZ") and not is_volume_path("eq.txt")
+
+
+def _world_field(points: np.ndarray) -> np.ndarray:
+    """A smooth field of world position: a sphere of radius 9 about (4, -3, 7), plus a slope."""
+    c = np.array([4.0, -3.0, 7.0])
+    return np.linalg.norm(points - c, axis=-1) - 9.0 + 0.05 * points[..., 0]
+
+
+def _oblique_nifti(path, affine, shape=(30, 34, 28)):
+    import nibabel
+
+    idx = np.stack(np.meshgrid(*[np.arange(n) for n in shape], indexing="ij"), axis=-1).astype(float)
+    world = idx @ affine[:3, :3].T + affine[:3, 3]
+    nibabel.save(nibabel.Nifti1Image(_world_field(world).astype(np.float32), affine), str(path))
+
+
+def _rotation(axis, degrees):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    t = np.radians(degrees)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(t) * k + (1 - np.cos(t)) * k @ k
+
+
+def test_oblique_nifti_is_resampled_into_world_coordinates(tmp_path):
+    nibabel = pytest.importorskip("nibabel")
+    affine = np.eye(4)
+    affine[:3, :3] = _rotation((1, 2, 0.5), 35.0) @ np.diag([0.9, 0.8, 1.1])
+    affine[:3, 3] = (-10.0, -16.0, -6.0)
+    path = tmp_path / "oblique.nii.gz"
+    _oblique_nifti(path, affine)
+    from workbench.vtk.volume_io import nifti_affine
+
+    np.testing.assert_allclose(nifti_affine(path), nibabel.load(str(path)).affine, atol=1e-6)
+    vol = load_volume(path)
+    assert vol.spacing == pytest.approx((0.8, 0.8, 0.8))
+    values = np.asarray(vol.values)
+    pts = np.stack(np.meshgrid(*[o + s * np.arange(n) for o, s, n in zip(vol.origin, vol.spacing, vol.shape)],
+                               indexing="ij"), axis=-1)
+    inside = np.isfinite(values)
+    assert 0.3 < inside.mean() < 0.9  # the scan's rotated box within its world bounding box
+    # Trilinear resampling of a smooth field: its error is ~h²·curvature (about 0.01 here); a
+    # voxel of misplacement would be ~1.
+    err = np.abs(values[inside] - _world_field(pts[inside]))
+    assert np.median(err) < 0.03 and np.percentile(err, 99) < 0.1, (np.median(err), err.max())
+    # The surface comes out where the user's data has it: DSR hits lie on the world sphere.
+    res = dsr.render(vol, dsr.auto_camera(vol, 0.0, width=64, height=64), iso=0.0, outputs="depth")
+    hits = res.world_points()[np.isfinite(res.depth)]
+    assert len(hits) > 300
+    assert np.abs(_world_field(hits)).max() < 0.1
+
+
+def test_axis_aligned_flipped_nifti_is_exact_and_voxel_keeps_the_file_order(tmp_path):
+    pytest.importorskip("nibabel")
+    affine = np.array([[0.0, 0.0, -1.5, 20.0], [2.0, 0.0, 0.0, -30.0], [0.0, -1.0, 0.0, 12.0],
+                       [0.0, 0.0, 0.0, 1.0]])  # world x = -k, y = i, z = -j
+    path = tmp_path / "permuted.nii"
+    shape = (12, 10, 14)
+    _oblique_nifti(path, affine, shape)
+    vol = load_volume(path)
+    assert vol.shape == (14, 12, 10) and vol.spacing == (1.5, 2.0, 1.0)
+    pts = np.stack(np.meshgrid(*[o + s * np.arange(n) for o, s, n in zip(vol.origin, vol.spacing, vol.shape)],
+                               indexing="ij"), axis=-1)
+    np.testing.assert_allclose(vol.values, _world_field(pts), atol=1e-4)
+    raw = load_volume(path, orientation="voxel")
+    assert raw.shape == shape and raw.origin == (0.0, 0.0, 0.0)
+
+
+def test_nrrd_space_directions_place_the_volume(tmp_path):
+    directions = np.array([[0.0, 1.25, 0.0], [-0.5, 0.0, 0.0], [0.0, 0.0, 2.0]])  # columns: i, j, k
+    origin = np.array([3.0, 1.0, -4.0])
+    shape = (11, 12, 6)
+    idx = np.stack(np.meshgrid(*[np.arange(n) for n in shape], indexing="ij"), axis=-1).astype(float)
+    world = idx @ directions + origin  # row vectors: point = i·d_i + j·d_j + k·d_k + origin
+    data = _world_field(world).astype("<f4")
+    vecs = " ".join("(" + ",".join(repr(float(v)) for v in row) + ")" for row in directions)
+    header = ("NRRD0004\ntype: float\ndimension: 3\nspace: right-anterior-superior\n"
+              f"sizes: {' '.join(map(str, shape))}\nspace directions: {vecs}\n"
+              f"space origin: ({','.join(map(repr, map(float, origin)))})\nendian: little\nencoding: raw\n\n")
+    path = tmp_path / "oriented.nrrd"
+    path.write_bytes(header.encode() + data.ravel(order="F").tobytes())
+    vol = load_volume(path)
+    assert vol.spacing == (0.5, 1.25, 2.0)
+    pts = np.stack(np.meshgrid(*[o + s * np.arange(n) for o, s, n in zip(vol.origin, vol.spacing, vol.shape)],
+                               indexing="ij"), axis=-1)
+    np.testing.assert_allclose(vol.values, _world_field(pts), atol=1e-4)
+
+
+def test_orientation_argument_is_checked(tmp_path, volume):
+    path = str(tmp_path / "v.vti")
+    _write(volume, path)
+    with pytest.raises(ValueError, match="orientation"):
+        load_volume(path, orientation="scanner")
