@@ -53,7 +53,7 @@ from vtk.util.numpy_support import vtk_to_numpy
 
 from dsr import Camera, Volume
 
-from workbench.vtk.bridge import SCALARS_NAME, apply_camera, volume_to_imagedata, zbuffer_to_depth
+from workbench.vtk.bridge import SCALARS_NAME, apply_camera, as_volume, volume_to_imagedata, zbuffer_to_depth
 
 __all__ = [
     "VtkRenderResult",
@@ -224,7 +224,7 @@ def contour_mesh(volume: Volume, iso: float = 0.0) -> pv.PolyData:
     normals would darken every front face); :func:`render_contour` reports them negated, along
     +grad f, like the other renderers.
     """
-    grid = volume_to_imagedata(volume)
+    grid = volume_to_imagedata(as_volume(volume))
     return grid.contour(
         [float(iso)], scalars=SCALARS_NAME, method="flying_edges", compute_normals=True,
         compute_scalars=True,
@@ -240,6 +240,7 @@ def contour_plotter(volume: Volume, camera: Camera, iso: float = 0.0, scene=None
         Camera, lights and material set; call ``plotter.show()`` or :func:`render_contour`.
     mesh : pyvista.PolyData
     """
+    volume = as_volume(volume)  # a pyvista.ImageData is a volume too
     iso = _check(volume, camera, iso)
     params = scene_params(scene)
     if mesh is None:
@@ -279,6 +280,7 @@ def volume_mapper_plotter(
     plotter : pyvista.Plotter
     mapper : vtkGPUVolumeRayCastMapper
     """
+    volume = as_volume(volume)  # a pyvista.ImageData is a volume too
     iso = _check(volume, camera, iso)
     params = scene_params(scene)
     if sample_distance is None:
@@ -406,6 +408,7 @@ def render_contour(volume: Volume, camera: Camera, iso: float = 0.0, scene=None,
     VtkRenderResult
     """
     t0 = time.perf_counter()
+    volume = as_volume(volume)  # a pyvista.ImageData is a volume too
     plotter, mesh = contour_plotter(volume, camera, iso, scene)
     try:
         w, h = camera.width, camera.height
@@ -498,6 +501,7 @@ def render_volume_mapper(
     corrected for the mapper's texture scaling (see ``_undo_texture_scaling``).
     """
     t0 = time.perf_counter()
+    volume = as_volume(volume)  # a pyvista.ImageData is a volume too
     plotter, mapper = volume_mapper_plotter(volume, camera, iso, scene, sample_distance=sample_distance)
     try:
         w, h = camera.width, camera.height

@@ -225,3 +225,13 @@ def test_render_result_shows_itself_as_png():
     np.testing.assert_array_equal(decoded, res.rgba)
     depth_only = dsr.render(vol, res.camera, iso=150.0, outputs="depth")
     assert depth_only._repr_png_() is None
+
+
+def test_vtk_renderers_take_imagedata_too():
+    from workbench.vtk.renderers import contour_mesh, render_contour
+
+    wavelet = pv.Wavelet()
+    vol = as_volume(wavelet)
+    np.testing.assert_allclose(contour_mesh(wavelet, 150.0).bounds, contour_mesh(vol, 150.0).bounds)
+    cam = dsr.auto_camera(vol, 150.0, width=48, height=40)
+    np.testing.assert_array_equal(render_contour(wavelet, cam, 150.0).rgba, render_contour(vol, cam, 150.0).rgba)
