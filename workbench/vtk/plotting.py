@@ -35,11 +35,13 @@ as smoothly as a 60³ one, only coarser.
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
 import pyvista as pv
 import vtk
+from vtk.util.numpy_support import numpy_to_vtk
 
 import dsr
 
@@ -119,8 +121,6 @@ def resolve_volume(source, *, iso=None, grid=60, domain=None, array_name=None):
         volume = dsr.voxelise(compile_expr(source), grid, domain or dsr.DEFAULT_DOMAIN)
         return volume, 0.0 if iso is None else float(iso), "equation"
     if isinstance(source, str):
-        import os
-
         from ga import library
 
         from workbench.vtk.validate import resolve_source
@@ -138,7 +138,21 @@ def resolve_volume(source, *, iso=None, grid=60, domain=None, array_name=None):
 class DsrView:
     """A DSR surface drawn into a VTK renderer, re-rendered for its camera, depth-composited.
 
-    Made by :func:`add_dsr`; see the module notes for how.
+    Made by :func:`add_dsr` (and by ``workbench inspect`` for its live view); see the module
+    notes for how.
+
+    Parameters
+    ----------
+    renderer : vtkRenderer
+    volume : dsr.Volume
+    iso : float, default: 0.0
+    scene : dsr.Scene, optional
+    method : {"linear", "exact"}, default: "linear"
+    interactive_scale, interactive_budget, min_scale : float
+        Resolution while dragging: at most ``interactive_scale`` of the viewport's, adapted so a
+        DSR render takes about ``interactive_budget`` seconds, at least ``min_scale``.
+    threads : int, optional
+        Passed to :func:`dsr.render`.
 
     Attributes
     ----------
@@ -290,8 +304,6 @@ class DsrView:
     @staticmethod
     def _load(image, pixels: np.ndarray) -> None:
         h, w, c = pixels.shape
-        from vtk.util.numpy_support import numpy_to_vtk
-
         flat = np.ascontiguousarray(pixels[::-1]).reshape(-1, c)  # VTK: bottom row first
         array = numpy_to_vtk(flat, deep=True, array_type=vtk.VTK_UNSIGNED_CHAR)
         image.SetDimensions(w, h, 1)

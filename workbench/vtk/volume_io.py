@@ -120,7 +120,7 @@ def load_volume(path, *, array_name: str | None = None, origin=None, spacing=Non
     else:
         values, file_origin, file_spacing = _read_vtk(path, ext, array_name)
         if orientation == "world" and origin is None and spacing is None:
-            affine = _file_affine(path, ext, values.shape, file_origin, file_spacing)
+            affine = _file_affine(path, ext)
             if affine is not None:
                 values, file_origin, file_spacing = _apply_affine(np.asarray(values), affine, where)
     origin = file_origin if origin is None else origin
@@ -519,7 +519,7 @@ def nifti_affine(path) -> np.ndarray | None:
     return affine
 
 
-def _nrrd_affine(path: Path, origin, spacing) -> np.ndarray | None:
+def _nrrd_affine(path: Path) -> np.ndarray | None:
     """Affine from ``space directions`` / ``space origin`` of a NRRD header, None without them."""
     head = _header_lines(path)
     end = head.find(b"\n\n")
@@ -549,11 +549,11 @@ def _nrrd_affine(path: Path, origin, spacing) -> np.ndarray | None:
     return affine
 
 
-def _file_affine(path: Path, ext: str, shape, origin, spacing) -> np.ndarray | None:
+def _file_affine(path: Path, ext: str) -> np.ndarray | None:
     if ext in (".nii", ".nii.gz"):
         return nifti_affine(path)
     if ext in (".nrrd", ".nhdr"):
-        return _nrrd_affine(path, origin, spacing)
+        return _nrrd_affine(path)
     return None  # the other formats are axis-aligned and carry origin/spacing themselves
 
 
@@ -599,5 +599,4 @@ def _resample(values: np.ndarray, affine: np.ndarray, where: str):
         idx = (inverse @ pts)[:3]
         out[:, :, k] = map_coordinates(src, idx, order=1, mode="constant", cval=np.nan,
                                        prefilter=False).reshape(gx.shape)
-        # Inside the scan up to rounding on its faces: map_coordinates leaves those at cval.
     return out, tuple(lo), (step, step, step)
