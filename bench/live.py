@@ -11,8 +11,9 @@ one frame is drawn (``vtkRenderWindow.Render`` then ``WaitForCompletion``) – t
 for the new camera, the texture upload and VTK's drawing of the quad with its depth – in an
 off-screen 800×800 window.
 
-* **drag**: while the mouse is down (``DsrView.interacting``) DSR renders at half the window's
-  resolution (400×400 for 800²) and the picture is stretched over the window;
+* **drag**: while the mouse is down (``DsrView.interacting``) DSR renders at a reduced
+  resolution – at most half the window's (400×400 for 800²), lowered frame by frame so that a
+  whole frame fits 1/20 s (``interactive_fps``) – and the picture is stretched over the window;
 * **release**: the full-resolution frame (800×800);
 * **VTK mesh**: the same camera path drawing VTK's flying-edges contour of the same volume
   (normals, smooth shading) in the same kind of window, measured in the same run – what

@@ -28,9 +28,11 @@ the volume's box, so ``ResetCamera`` and the automatic clipping range include th
 While the mouse drags (between the interactor's ``StartInteractionEvent`` and
 ``EndInteractionEvent``) the surface is rendered at a reduced resolution and stretched over the
 viewport; on release a full-resolution frame follows.  The reduced resolution starts at
-``interactive_scale`` of the viewport's and adapts, frame by frame, so that one DSR render
-takes about ``interactive_budget`` seconds (never below ``min_scale``): a 256³ volume drags
-as smoothly as a 60³ one, only coarser.
+``interactive_scale`` of the viewport's and adapts, frame by frame, so that a whole frame takes
+``1 / interactive_fps`` seconds: the DSR render gets what the rest of the last frame (VTK's
+drawing of everything, measured between the renderer's ``StartEvent`` and ``EndEvent``) left
+of it – or a fixed ``interactive_budget`` – never below ``min_scale``.  A 256³ volume drags as
+smoothly as a 60³ one, only coarser.
 """
 
 from __future__ import annotations
@@ -148,9 +150,13 @@ class DsrView:
     iso : float, default: 0.0
     scene : dsr.Scene, optional
     method : {"linear", "exact"}, default: "linear"
-    interactive_scale, interactive_budget, min_scale : float
-        Resolution while dragging: at most ``interactive_scale`` of the viewport's, adapted so a
-        DSR render takes about ``interactive_budget`` seconds, at least ``min_scale``.
+    interactive_scale, min_scale : float
+        Resolution while dragging, relative to the viewport's: at most ``interactive_scale``,
+        at least ``min_scale``.
+    interactive_fps : float, default: 20
+        Frame rate aimed at while dragging (module notes).
+    interactive_budget : float, optional
+        A fixed time for one DSR render while dragging instead (seconds).
     threads : int, optional
         Passed to :func:`dsr.render`.
 
@@ -165,21 +171,30 @@ class DsrView:
     interacting : bool
         True while the mouse drags: frames are rendered at ``scale``.
     scale : float
-        Resolution of the frames drawn while dragging, relative to the viewport (adapted to
-        ``interactive_budget`` between ``min_scale`` and ``interactive_scale``).
+        Resolution of the frames drawn while dragging, relative to the viewport (adapted
+        between ``min_scale`` and ``interactive_scale``).
+    frame_seconds : float
+        Wall time of the last frame the renderer drew (DSR included).
     last_render_seconds : float
         Wall time of the last DSR render and texture update.
     """
 
     def __init__(self, renderer, volume, iso=0.0, scene=None, *, method="linear",
-                 interactive_scale=0.5, interactive_budget=0.025, min_scale=0.2, threads=None):
+                 interactive_scale=0.5, interactive_fps=20.0, interactive_budget=None,
+                 min_scale=0.2, threads=None):
         if not 0.0 < float(interactive_scale) <= 1.0:
             raise ValueError(f"interactive_scale must be in (0, 1], got {interactive_scale}")
         if not 0.0 < float(min_scale) <= float(interactive_scale):
             raise ValueError(f"min_scale must be in (0, interactive_scale], got {min_scale}")
-        if not float(interactive_budget) > 0.0:
+        if interactive_budget is not None and not float(interactive_budget) > 0.0:
             raise ValueError(f"interactive_budget must be positive, got {interactive_budget}")
-        self.interactive_budget = float(interactive_budget)
+        if not float(interactive_fps) > 0.0:
+            raise ValueError(f"interactive_fps must be positive, got {interactive_fps}")
+        self.interactive_budget = None if interactive_budget is None else float(interactive_budget)
+        self.interactive_fps = float(interactive_fps)
+        self.frame_seconds = 0.0
+        self._frame_started = None
+        self._frame_dsr = 0.0
         self.min_scale = float(min_scale)
         self.scale = float(interactive_scale)
         self.renderer = renderer
@@ -217,6 +232,7 @@ class DsrView:
         shaders.AddFragmentShaderReplacement("//VTK::TCoord::Impl", True, _FS_TCOORD, False)
         renderer.AddActor(actor)
         self._observer = renderer.AddObserver("StartEvent", self._before_frame)
+        self._end_observer = renderer.AddObserver("EndEvent", self._after_frame)
 
     @staticmethod
     def _texture(components: int):
@@ -239,7 +255,21 @@ class DsrView:
             h = max(1, int(round(h * self.scale)))
         return int(w), int(h)
 
+    def dsr_budget(self) -> float:
+        """Seconds the next DSR render may take while dragging (module notes)."""
+        if self.interactive_budget is not None:
+            return self.interactive_budget
+        rest = max(0.0, self.frame_seconds - self._frame_dsr)  # VTK's share of the last frame
+        return max(0.004, 1.0 / self.interactive_fps - rest)
+
+    def _after_frame(self, *_):
+        if self._frame_started is not None:
+            self.frame_seconds = time.perf_counter() - self._frame_started
+            self._frame_started = None
+
     def _before_frame(self, *_):
+        self._frame_started = time.perf_counter()
+        self._frame_dsr = 0.0
         if not self.actor.GetVisibility():
             return
         vcam = self.renderer.GetActiveCamera()
@@ -266,12 +296,6 @@ class DsrView:
         camera = camera_from_vtk(vcam, width, height)
         res = dsr.render(self.volume, camera, self.scene, iso=self.iso, method=self.method,
                          outputs=("rgba", "depth"), threads=self.threads)
-        if self.interacting and res.elapsed > 0.0:
-            # Render time grows with the pixel count, i.e. with scale²: aim the next frame at
-            # the budget (damped, so one slow frame does not halve the resolution).
-            wanted = self.scale * (self.interactive_budget / res.elapsed) ** 0.5
-            self.scale = float(np.clip(0.5 * (self.scale + wanted), self.min_scale,
-                                       self.interactive_scale))
         zw = window_depth(res.depth, vcam, aspect)
         hit = np.isfinite(zw) & (zw >= 0.0) & (zw <= 1.0)
         colour = res.rgba.copy()
@@ -284,6 +308,14 @@ class DsrView:
         self.result = res
         self.renders += 1
         self.last_render_seconds = time.perf_counter() - started
+        self._frame_dsr = self.last_render_seconds
+        if self.interacting and self.last_render_seconds > 0.0:
+            # Render, depth packing and texture load grow with the pixel count, i.e. with
+            # scale²: aim the next frame at the budget (damped, so that one slow frame does not
+            # halve the resolution).
+            wanted = self.scale * (self.dsr_budget() / self.last_render_seconds) ** 0.5
+            self.scale = float(np.clip(0.5 * (self.scale + wanted), self.min_scale,
+                                       self.interactive_scale))
 
     def _crop(self, hit: np.ndarray) -> None:
         # The quad covers only the rectangle of the hits: every fragment costs (software GL
@@ -328,11 +360,13 @@ class DsrView:
     def remove(self) -> None:
         """Take the surface out of its renderer."""
         self.renderer.RemoveObserver(self._observer)
+        self.renderer.RemoveObserver(self._end_observer)
         self.renderer.RemoveActor(self.actor)
 
 
 def add_dsr(plotter, source, *, iso=None, scene=None, method="linear", grid=60, domain=None,
-            array_name=None, interactive_scale=0.5, interactive_budget=0.025, reset_camera=None) -> DsrView:
+            array_name=None, interactive_scale=0.5, interactive_fps=20.0, interactive_budget=None,
+            reset_camera=None) -> DsrView:
     """Add a live, depth-composited DSR view of a surface to a PyVista plotter.
 
     Parameters
@@ -350,8 +384,10 @@ def add_dsr(plotter, source, *, iso=None, scene=None, method="linear", grid=60, 
         For equations and images, see :func:`resolve_volume`.
     interactive_scale : float, default: 0.5
         Resolution, relative to the viewport, of frames drawn while the mouse drags (at most).
-    interactive_budget : float, default: 0.025
-        Seconds one DSR render may take while dragging; the resolution adapts to it.
+    interactive_fps : float, default: 20
+        Frame rate aimed at while dragging: the resolution adapts to it.
+    interactive_budget : float, optional
+        A fixed time (seconds) for one DSR render while dragging instead.
     reset_camera : bool, optional
         Frame the surface (``plotter.reset_camera()``); by default when the plotter has no
         camera of its own yet.
@@ -374,7 +410,8 @@ def add_dsr(plotter, source, *, iso=None, scene=None, method="linear", grid=60, 
     """
     volume, iso, _ = resolve_volume(source, iso=iso, grid=grid, domain=domain, array_name=array_name)
     view = DsrView(plotter.renderer, volume, iso, scene, method=method,
-                   interactive_scale=interactive_scale, interactive_budget=interactive_budget)
+                   interactive_scale=interactive_scale, interactive_fps=interactive_fps,
+                   interactive_budget=interactive_budget)
     iren = getattr(plotter, "iren", None)
     if iren is not None and getattr(iren, "interactor", None) is not None:
         def start(*_):

@@ -138,6 +138,20 @@ def test_drag_resolution_adapts_to_the_time_budget():
     pl.close()
 
 
+def test_the_drag_budget_is_what_the_frame_rate_leaves_after_vtk():
+    pl = plotter(200)
+    view = add_dsr(pl, "torus", grid=32, interactive_fps=10.0)
+    pl.show(auto_close=False)
+    pl.camera.azimuth = 10.0
+    pl.render()
+    assert view.frame_seconds >= view.last_render_seconds > 0.0
+    vtk_share = view.frame_seconds - view.last_render_seconds
+    assert view.dsr_budget() == pytest.approx(max(0.004, 0.1 - vtk_share))
+    view.interactive_budget = 0.5
+    assert view.dsr_budget() == 0.5
+    pl.close()
+
+
 def test_the_quad_covers_only_the_hits_rectangle():
     pl = plotter(200)
     view = add_dsr(pl, "torus", grid=32)
