@@ -28,10 +28,9 @@ def kernel_cast(values, o, d, iso, exact=False, block=4, cand=None, box=None, tl
         if box is None:
             return np.inf, 0
     cand = np.asfortranarray(cand, dtype=np.int64)
-    nx, ny, _ = values.shape
+    grid = _kernels.grid_tuple(values.shape, cand.shape, block.bit_length() - 1, box)
     t, *_cell, cells, trans, blocks = _kernels.cast(
-        values.ravel(order="F"), nx, nx * ny, cand.ravel(order="F"), cand.shape[0],
-        cand.shape[0] * cand.shape[1], block.bit_length() - 1, *box,
+        values.ravel(order="F"), cand.ravel(order="F"), grid,
         *map(float, o), *map(float, d), tlimit, iso, exact)
     return t, cells
 
@@ -49,10 +48,10 @@ def sphere_volume(n: int = 60, radius: float = 20.0, dtype=np.float32) -> dsr.Vo
 
 
 def assert_matches_reference(volume, camera, scene=None, *, iso=0.0, method="linear",
-                             rgba_tol=1, depth_tol=1e-5):
+                             rgba_tol=1, depth_tol=1e-5, cell_mask=None):
     """Kernel and NumPy reference agree on every output; returns the kernel's result."""
-    got = dsr.render(volume, camera, scene, iso=iso, method=method)
-    ref = render_reference(volume, camera, scene, iso=iso, method=method)
+    got = dsr.render(volume, camera, scene, iso=iso, method=method, cell_mask=cell_mask)
+    ref = render_reference(volume, camera, scene, iso=iso, method=method, cell_mask=cell_mask)
     np.testing.assert_array_equal(got.hit_mask, ref["hit_mask"])
     np.testing.assert_array_equal(np.isnan(got.depth), ~ref["hit_mask"])
     scale = max(1.0, float(np.nanmax(np.abs(ref["depth"]), initial=1.0)))

@@ -30,8 +30,10 @@ from typing import Sequence
 
 import numpy as np
 
+from workbench.imaging.text import font_path
 from workbench.render.generation import BACKGROUND, composite, render_generation, tile_note, write_contact_sheet
 from workbench.evolve.selection import Selection, grid_shape, subplot_at
+from workbench.render.viability import tile_badge
 from workbench.evolve.session import Session
 
 __all__ = ["EvolveApp", "KEYS", "contact_sheet_path", "export_individual"]
@@ -52,6 +54,10 @@ KEYS = {
     "c": ("clear", "unchoose all"),
     "r": ("reset_cameras", "reset the cameras"),
     "p": ("save_screenshot", "save a screenshot into the session's screenshots/"),
+    "plus": ("more_different", "more different children (mutation spread, crossovers, newcomers)"),
+    "equal": ("more_different", None),
+    "minus": ("more_similar", "more similar children"),
+    "o": ("toggle_prefer_closed", "prefer closed surfaces (re-draw children cut by the box)"),
     "h": ("toggle_help", "show / hide this help"),
     "question": ("toggle_help", None),
     "q": ("quit", "save and quit"),
@@ -96,9 +102,7 @@ def export_individual(session: Session, gen: int, index: int, directory: str | N
 
     Returns ``{"mesh": path, "volume": path, "equation": path}``.  Files are written atomically.
     """
-    import tempfile
-
-    from ga.atomic import atomic_write_bytes, atomic_write_text
+    from ga.atomic import atomic_path, atomic_write_text
     from workbench.render.generation import voxelise_individual
     from workbench.vtk.bridge import volume_to_imagedata
 
@@ -109,20 +113,17 @@ def export_individual(session: Session, gen: int, index: int, directory: str | N
     volume = voxelise_individual(ind, grid or session.params.grid)
     mesh = _mesh_of(volume, ind.iso)
     paths = {"mesh": stem + ".ply", "volume": stem + ".vti", "equation": stem + ".txt"}
-    with tempfile.TemporaryDirectory(dir=directory) as tmp:
-        for key, obj in (("mesh", mesh), ("volume", volume_to_imagedata(volume))):
-            scratch = os.path.join(tmp, os.path.basename(paths[key]))
-            obj.save(scratch)
-            with open(scratch, "rb") as handle:
-                atomic_write_bytes(paths[key], handle.read())
+    for key, obj in (("mesh", mesh), ("volume", volume_to_imagedata(volume))):
+        with atomic_path(paths[key]) as tmp:
+            obj.save(tmp)
     from ga.files import format_equation_file
 
-    from workbench.evolve.session import _zero_level
+    from workbench.evolve.session import zero_level
 
     # An equation-renderer file (the paper's format plus our domain line): `workbench render`,
     # `workbench inspect` and `workbench validate` read it as it is.
     atomic_write_text(paths["equation"], format_equation_file(
-        [_zero_level(ind)], grid=grid or session.params.grid, layout=(1, 1), domain=ind.domain))
+        [zero_level(ind)], grid=grid or session.params.grid, layout=(1, 1), domain=ind.domain))
     return paths
 
 
@@ -139,7 +140,7 @@ class EvolveApp:
         Render without a window (tests, benchmarks).
     workers : int, optional
         Threads for rendering a generation (default: all cores); ignored with ``executor``.
-    executor : workbench.render.executor.Executor, optional
+    executor : workbench.render.executors.Executor, optional
         Where generations render (e.g. a ``DaskExecutor``); left open.  Default: local threads.
     progress : bool, default: True
         A tqdm progress bar on stderr while a generation renders.
@@ -233,6 +234,8 @@ class EvolveApp:
         actor = vtk.vtkTextActor()
         actor.SetInput(text)
         prop = actor.GetTextProperty()
+        prop.SetFontFamily(vtk.VTK_FONT_FILE)  # the contact sheets' typeface
+        prop.SetFontFile(font_path())
         prop.SetFontSize(int(size))
         prop.SetColor(*colour)
         prop.SetBold(bold)
@@ -375,7 +378,7 @@ class EvolveApp:
         import pyvista as pv
 
         ren = self.renderers[tile.index]
-        note = tile_note(tile)
+        note = tile_note(tile) or tile_badge(tile)  # "closed" / "cut" (issue 12)
         self._notes[tile.index].SetInput(note)
         self._notes[tile.index].SetVisibility(bool(note))
         rgb = composite(tile.rgba)
@@ -605,6 +608,40 @@ class EvolveApp:
         self._write_sheet(self.session.current_id)
         self._autosave()
         return self.session.current
+
+    # -- breeding controls (issue 12): diversity and closed surfaces ---------------------------
+    def _set_breed_option(self, key, value):
+        from dataclasses import replace
+
+        options = dict(self.session.params.breed)
+        options[key] = value
+        self.session.params = replace(self.session.params, breed=options)
+        self._autosave()
+
+    def more_different(self):
+        """One step towards more different children (``diversity`` + 1, see the session)."""
+        return self._step_diversity(+1)
+
+    def more_similar(self):
+        """One step towards more similar children (``diversity`` - 1)."""
+        return self._step_diversity(-1)
+
+    def _step_diversity(self, step: int):
+        from workbench.evolve.session import DIVERSITY_RANGE
+
+        lo, hi = DIVERSITY_RANGE
+        level = min(hi, max(lo, int(self.session.params.breed.get("diversity", 0)) + step))
+        self._set_breed_option("diversity", level)
+        self._say(f"diversity {level:+d} (from {lo} more similar to {hi} more different)")
+        return level
+
+    def toggle_prefer_closed(self):
+        """Prefer closed surfaces: children cut by the box are drawn again."""
+        viability = dict(self.session.params.breed.get("viability", {}) or {})
+        viability["prefer_closed"] = not viability.get("prefer_closed", False)
+        self._set_breed_option("viability", viability)
+        self._say("prefer closed surfaces: " + ("on" if viability["prefer_closed"] else "off"))
+        return viability["prefer_closed"]
 
     def back(self):
         """Show the generation the current one was bred from."""

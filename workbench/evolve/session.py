@@ -34,15 +34,15 @@ from __future__ import annotations
 
 import errno
 import json
-import math
 import os
 from dataclasses import dataclass, field, replace
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from dsr import DEFAULT_DOMAIN, Domain
 from ga.errors import FormatError
-from ga.tree import Expr
+from ga.tree import Expr, Node
 
 from ga.atomic import atomic_write_text
 
@@ -54,6 +54,10 @@ __all__ = [
     "Session",
     "SessionParams",
     "ancestry",
+    "zero_level",
+    "diversity_settings",
+    "DIVERSITY_RANGE",
+    "PAPER_RANKING",
 ]
 
 #: Version of the ``session.json`` layout this code writes; files with a larger one are refused.
@@ -61,9 +65,6 @@ SCHEMA_VERSION = 1
 #: Name of the session file inside a session directory.
 SESSION_FILE = "session.json"
 _FORMAT = "dsr-workbench-session"
-
-_DEFAULT_DOMAIN = ((-29.5, 29.5), (-29.5, 29.5), (-29.5, 29.5))  # = dsr.DEFAULT_DOMAIN
-
 
 # --------------------------------------------------------------------------------------------
 # data model
@@ -93,16 +94,22 @@ class Individual:
         reports them.
     note : str, default: ""
         What the breeder says happened (``"+ -> *"``, ``"too large: copy of parent 1"``).
+    retries : int, default: 0
+        How many draws of its line the viability screen refused before it (issue 12).
+    rejected : tuple of str, default: ()
+        Why, one reason per refused draw (``"plane"``, ``"repeat of parent 1"``, ``"cut"``).
     """
 
     expr: Expr
-    domain: tuple = _DEFAULT_DOMAIN
+    domain: tuple = DEFAULT_DOMAIN
     iso: float = 0.0
     name: str = ""
     op: str = ""
     parents: tuple[int, ...] = ()
     nodes: tuple[int, ...] = ()
     note: str = ""
+    retries: int = 0
+    rejected: tuple[str, ...] = ()
 
     def __post_init__(self):
         if not isinstance(self.expr, Expr):
@@ -110,11 +117,12 @@ class Individual:
         # Canonical constant names (a1, a2, ... by first use): what the postfix format can spell,
         # so that a saved and re-loaded individual compares equal to the one in memory.
         object.__setattr__(self, "expr", self.expr.renamed_constants())
-        dom = np.asarray(self.domain, dtype=float).reshape(3, 2)
-        object.__setattr__(self, "domain", tuple((float(a), float(b)) for a, b in dom))
+        object.__setattr__(self, "domain", Domain(self.domain))
         object.__setattr__(self, "iso", float(self.iso))
         object.__setattr__(self, "parents", tuple(int(p) for p in self.parents))
         object.__setattr__(self, "nodes", tuple(int(n) for n in self.nodes))
+        object.__setattr__(self, "retries", int(self.retries))
+        object.__setattr__(self, "rejected", tuple(str(r) for r in self.rejected))
 
 
 @dataclass
@@ -143,6 +151,11 @@ class Generation:
     def __len__(self) -> int:
         return len(self.individuals)
 
+    @property
+    def redraws(self) -> int:
+        """Draws the viability screen refused while breeding this generation."""
+        return sum(ind.retries for ind in self.individuals)
+
 
 @dataclass(frozen=True)
 class SessionParams:
@@ -158,7 +171,24 @@ class SessionParams:
         Tile size in pixels (square) of the contact sheets.
     breed : dict, default: {}
         Keyword arguments passed to the breeder (``ga.breed.describe_ranking`` / ``breed``);
-        JSON values only (numbers, strings, booleans, lists).
+        JSON values only (numbers, strings, booleans, lists).  Besides those (``spread``,
+        ``mutation``, ``elites``, ``to_power`` …) the session reads:
+
+        ``paper`` (bool, default False)
+            The paper's system exactly: mutation and crossover lines only (half each), no
+            elites, blends or newcomers, no viability screen; ``from_random`` draws free random
+            trees.
+        ``diversity`` (int, default 0, -3..3)
+            "More different" (> 0) / "more similar" (< 0): scales the mutation spread, the
+            shares of crossovers and newcomers and the repeat threshold
+            (:func:`diversity_settings`).
+        ``viability`` (dict, default {})
+            Fields of :class:`workbench.render.viability.ViabilityParams` (``prefer_closed``,
+            ``similarity``, ``retries``, ``planes`` …).
+        ``envelope`` (bool, default True)
+            Newcomers (``n`` lines, ``from_random``) are closed shapes: a random tree deforming
+            an ellipsoid, drawn until closed in the box.  False: free random trees (the old
+            behaviour).
     """
 
     population: int = 20
@@ -221,6 +251,8 @@ class Session:
         self._current = 0
         self.current_id = current
         self.directory = None if directory is None else os.fspath(directory)
+        #: The viability screen of the last :meth:`breed` (its ``counters``), None in paper mode.
+        self.last_screen = None
         for position, g in enumerate(self.generations):
             self._validate_generation(position, g)
 
@@ -274,10 +306,10 @@ class Session:
         params = params or SessionParams(population=population)
         population = params.population
         classics = [
-            _zero_level(Individual(s.expr, s.domain or _DEFAULT_DOMAIN, s.iso, name=s.name)) for s in surfaces
+            zero_level(Individual(s.expr, s.domain or DEFAULT_DOMAIN, s.iso, name=s.name)) for s in surfaces
         ]
         individuals = [
-            Individual(e, s.domain or _DEFAULT_DOMAIN, 0.0, name=s.name)
+            Individual(e, s.domain or DEFAULT_DOMAIN, 0.0, name=s.name)
             for e, s in zip(classics[:population], surfaces)
         ]
         if len(individuals) < population:
@@ -313,22 +345,40 @@ class Session:
     def from_random(
         cls, *, population: int = 20, seed: int = 0, params: SessionParams | None = None, directory=None
     ) -> "Session":
-        """A first generation of random equations that cross 0 in the default box."""
+        """A first generation of random surfaces in the default box.
+
+        By default closed shapes (``params.breed["envelope"]``), screened for viability and
+        pairwise repeats like any bred generation (:meth:`breed`); in paper mode, or with
+        ``envelope`` False, free random trees that cross 0 (the old behaviour).
+        """
         from ga.random_trees import random_population
 
         params = params or SessionParams(population=population)
         rng = _generation_rng(seed, 0)
-        trees = random_population(params.population, rng, domain=_DEFAULT_DOMAIN, iso=0.0)
-        individuals = [Individual(t, op="n") for t in trees]
+        options = params.breed
+        if options.get("paper", False) or not options.get("envelope", True):
+            trees = random_population(params.population, rng, domain=DEFAULT_DOMAIN, iso=0.0)
+            individuals = [Individual(t, op="n") for t in trees]
+        else:
+            _, breed, _ = _breeder()
+            viability = _viability_params(options)
+            screen = _screen(viability, [], lambda line: DEFAULT_DOMAIN)
+            children = breed([], ["n"] * params.population, rng, domain=DEFAULT_DOMAIN, iso=0.0,
+                             screen=screen, retries=viability.retries,
+                             random_options=_newcomer_options(options))
+            individuals = [Individual(c.expr, op="n", note=c.lineage.note, retries=c.lineage.retries,
+                                      rejected=c.lineage.rejected) for c in children]
         return cls(params, seed, [Generation(0, None, individuals)], directory=directory)
 
     @classmethod
     def from_file(
-        cls, path, *, seed: int = 0, params: SessionParams | None = None, directory=None
+        cls, path, *, seed: int = 0, params: SessionParams | None = None, directory=None,
+        numbering: str = "auto",
     ) -> "Session":
         """A first generation read from an equation-renderer or genetic-breeder file (``ga.files``).
 
         A session file (``session.json`` or a directory holding one) is loaded as it is.
+        ``numbering`` is the reading of constant names (:data:`ga.files.NUMBERINGS`).
         """
         path = os.fspath(path)
         if os.path.isdir(path) or path.endswith(".json"):
@@ -338,8 +388,8 @@ class Session:
             return session
         from ga import files
 
-        parsed = files.read_file(path)
-        individuals = [Individual(e, parsed.domain_of(k) or _DEFAULT_DOMAIN)
+        parsed = files.read_file(path, numbering=numbering)
+        individuals = [Individual(e, parsed.domain_of(k) or DEFAULT_DOMAIN)
                        for k, e in enumerate(parsed.equations)]
         if not individuals:
             raise FormatError("the file holds no equations", path)
@@ -431,8 +481,21 @@ class Session:
         new_id = len(self.generations)
         rng = _generation_rng(self.seed, new_id)
         options = dict(self.params.breed)
+        paper = bool(options.get("paper", False))
         rank_kwargs = {k: _tuple_lists(v) for k, v in options.items() if k in _RANKING_KEYS}
         breed_kwargs = {k: v for k, v in options.items() if k in _BREED_KEYS}
+        viability = None
+        if paper:
+            rank_kwargs.update(PAPER_RANKING)
+        else:
+            viability = _viability_params(options)
+            tuned = diversity_settings(int(options.get("diversity", 0)),
+                                       ranking_params(**rank_kwargs),
+                                       float(breed_kwargs.get("spread", 0.5)), viability.similarity)
+            rank_kwargs.update(tuned["ranking"])
+            breed_kwargs["spread"] = tuned["spread"]
+            viability = replace(viability, similarity=tuned["similarity"])
+            breed_kwargs.setdefault("random_options", _newcomer_options(options))
         if description is None:
             if not parent.ranking:
                 raise ValueError("rank at least one surface before breeding")
@@ -443,13 +506,25 @@ class Session:
         # The breeder works on one box and threshold: those of the favourite (the first ranked),
         # whose children are the majority.
         lead = parent.individuals[parent.ranking[0]] if parent.ranking else parent.individuals[0]
-        exprs = [_zero_level(ind) for ind in parent.individuals]
-        children = breed(exprs, ops, rng, domain=lead.domain, iso=0.0, **breed_kwargs)
+        exprs = [zero_level(ind) for ind in parent.individuals]
+        screen = None
+        if viability is not None:
+            # Children live in their first parent's box (_child_individual); newcomers in the lead's.
+            def domain_of(line: str, parent=parent, lead=lead):
+                first = _first_parent(line)
+                return lead.domain if first is None else parent.individuals[first - 1].domain
+
+            ranked = parent.ranking or [0]
+            known = [(f"parent {i + 1}", exprs[i], parent.individuals[i].domain) for i in ranked]
+            screen = _screen(viability, known, domain_of)
+        children = breed(exprs, ops, rng, domain=lead.domain, iso=0.0, screen=screen,
+                         retries=0 if viability is None else viability.retries, **breed_kwargs)
         individuals = [_child_individual(child, parent, lead) for child in children]
         lines = [_op_line(op) for op in ops]
         generation = Generation(new_id, parent.id, individuals, [], lines)
         self.generations.append(generation)
         self._current = new_id
+        self.last_screen = screen
         return generation
 
     # -- lineage ----------------------------------------------------------------------------
@@ -606,7 +681,75 @@ def _generation_rng(seed: int, gen: int) -> np.random.Generator:
 
 
 _RANKING_KEYS = ("mutation", "crossover", "blend", "newcomer", "steepness", "elites", "blend_weights")
-_BREED_KEYS = ("spread", "constants", "normalise_blends", "random_options")
+_BREED_KEYS = ("spread", "constants", "normalise_blends", "random_options", "to_power", "in_exponents",
+               "into_exponents")
+
+#: The ranking of paper mode (issue 12, part 5): mutation and crossover lines only.
+PAPER_RANKING = {"mutation": 0.5, "crossover": 0.5, "blend": 0.0, "newcomer": 0.0, "elites": 0}
+
+#: The range of the ``diversity`` level (more similar < 0 < more different).
+DIVERSITY_RANGE = (-3, 3)
+
+
+def diversity_settings(level: int, ranking, spread: float = 0.5, similarity: float = 0.9) -> dict:
+    """What the "more different / more similar" level does to the breeder's parameters.
+
+    Each step up multiplies the mutation spread by 1.4, the crossover share by 1.2 and the
+    newcomer share by 1.5, divides the mutation share by 1.2, and lowers the repeat threshold by
+    0.03 (children must differ more from each other and from their parents); each step down
+    does the opposite.  Level 0 changes nothing.
+
+    Parameters
+    ----------
+    level : int
+        In :data:`DIVERSITY_RANGE`.
+    ranking : ga.ranking.RankingParams
+        The shares to scale.
+    spread : float, default: 0.5
+    similarity : float, default: 0.9
+
+    Returns
+    -------
+    dict
+        ``{"ranking": {"mutation", "crossover", "newcomer"}, "spread", "similarity"}``.
+    """
+    lo, hi = DIVERSITY_RANGE
+    if isinstance(level, bool) or int(level) != level or not lo <= int(level) <= hi:
+        raise ValueError(f"diversity must be an integer in [{lo}, {hi}], got {level!r}")
+    d = int(level)
+    return {
+        "ranking": {"mutation": ranking.mutation / 1.2**d, "crossover": ranking.crossover * 1.2**d,
+                    "newcomer": ranking.newcomer * 1.5**d},
+        "spread": float(spread) * 1.4**d,
+        "similarity": float(min(0.99, max(0.5, similarity - 0.03 * d))),
+    }
+
+
+def _viability_params(options: dict):
+    from workbench.render.viability import ViabilityParams
+
+    return ViabilityParams.from_dict(dict(options.get("viability", {}) or {}))
+
+
+def _screen(viability, known, domain_of):
+    from workbench.render.viability import Screen
+
+    return Screen(viability, domain_of, 0.0, known)
+
+
+def _newcomer_options(options: dict) -> dict:
+    from ga.breeding import NEWCOMER_OPTIONS
+
+    return dict(NEWCOMER_OPTIONS) if options.get("envelope", True) else {"envelope": False, "closed": False}
+
+
+def _first_parent(line: str) -> int | None:
+    digits = ""
+    for ch in line[1:]:
+        if not ch.isdigit():
+            break
+        digits += ch
+    return int(digits) if digits else None
 
 
 def _tuple_lists(value):
@@ -621,12 +764,14 @@ def _breeder():
     return describe_ranking, breed, RankingParams
 
 
-def _zero_level(ind: "Individual") -> Expr:
-    # The breeder works on f = 0; an individual with iso tau is bred as f - tau.
+def zero_level(ind: "Individual") -> Expr:
+    """The individual's surface as ``f = 0``: its ``expr`` if ``iso`` is 0, else ``expr - tau``.
+
+    The breeder works on f = 0; an individual with iso tau is bred (and exported) as f - tau,
+    with the constant ``tau`` and canonical constant names (a1, a2, …).
+    """
     if ind.iso == 0.0:
         return ind.expr
-    from ga.tree import Node
-
     return Expr(ind.expr.nodes + (Node("const", "tau", ind.iso), Node("-")), _trusted=True).renamed_constants()
 
 
@@ -645,7 +790,8 @@ def _child_individual(child, parent: Generation, lead: "Individual") -> Individu
     first = parent.individuals[parents[0]] if parents else lead
     name = first.name if lineage.op == "k" else ""
     return Individual(child.expr, first.domain, 0.0, name=name, op=lineage.line, parents=parents,
-                      nodes=tuple(lineage.nodes), note=str(getattr(lineage, "note", "") or ""))
+                      nodes=tuple(lineage.nodes), note=str(getattr(lineage, "note", "") or ""),
+                      retries=lineage.retries, rejected=lineage.rejected)
 
 
 # --------------------------------------------------------------------------------------------
@@ -671,6 +817,8 @@ def _encode_individual(ind: Individual) -> dict:
         "parents": list(ind.parents),
         "nodes": list(ind.nodes),
         "note": ind.note,
+        "retries": ind.retries,
+        "rejected": list(ind.rejected),
     }
 
 
@@ -771,6 +919,10 @@ def _decode_session(text: str, path: str, directory) -> Session:
         raise FormatError(f"{what}: {exc.msg}", path, exc.lineno, exc.colno) from None
     except ValueError as exc:  # from _refuse_constant
         raise FormatError(str(exc), path) from None
+    except RecursionError:
+        # json's decoder recurses once per [ or {: a hostile file nested 100,000 deep exhausts
+        # the stack; no session is nested more than a few levels.
+        raise FormatError("JSON nested too deeply to be a session", path) from None
     r = _Reader(path)
     if not isinstance(data, dict):
         r.fail("top level", "expected a JSON object")
@@ -810,8 +962,9 @@ def _decode_session(text: str, path: str, directory) -> Session:
             dom = r.get(d, "domain", list, w)
             if len(dom) != 3 or any(not isinstance(ab, list) or len(ab) != 2 for ab in dom):
                 r.fail(f"{w}.domain", "expected three [min, max] pairs")
-            domain = tuple(tuple(r.read_float(v, f"{w}.domain") for v in ab) for ab in dom)
-            if not all(math.isfinite(v) for ab in domain for v in ab) or any(a >= b for a, b in domain):
+            try:
+                domain = Domain([[r.read_float(v, f"{w}.domain") for v in ab] for ab in dom])
+            except ValueError:
                 r.fail(f"{w}.domain", "expected finite [min, max] pairs with min < max")
             ints = []
             for key in ("parents", "nodes"):
@@ -819,10 +972,17 @@ def _decode_session(text: str, path: str, directory) -> Session:
                 if any(not isinstance(v, int) or isinstance(v, bool) for v in values):
                     r.fail(f"{w}.{key}", "expected a list of integers")
                 ints.append(tuple(values))
+            # retries / rejected came with issue 12; older files have none
+            retries = d.get("retries", 0)
+            rejected = d.get("rejected", [])
+            if not isinstance(retries, int) or isinstance(retries, bool) or retries < 0:
+                r.fail(f"{w}.retries", "expected a non-negative integer")
+            if not isinstance(rejected, list) or any(not isinstance(v, str) for v in rejected):
+                r.fail(f"{w}.rejected", "expected a list of strings")
             individuals.append(Individual(
                 expr, domain, r.read_float(r.get(d, "iso", str, w), f"{w}.iso"),
                 name=r.get(d, "name", str, w), op=r.get(d, "op", str, w), parents=ints[0], nodes=ints[1],
-                note=r.get(d, "note", str, w),
+                note=r.get(d, "note", str, w), retries=retries, rejected=tuple(rejected),
             ))
         parent = g.get("parent") if isinstance(g, dict) else None
         if parent is not None and (not isinstance(parent, int) or isinstance(parent, bool)):

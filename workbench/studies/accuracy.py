@@ -45,6 +45,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+import dsr
+
 __all__ = [
     "Method",
     "SurfaceCase",
@@ -142,7 +144,7 @@ def _builtin_surfaces():
         - Y * Y * z3
     )
     sphere = r2 - const("a1", 20.0**2)
-    big = ((-29.5, 29.5),) * 3
+    big = dsr.DEFAULT_DOMAIN
     return {
         "torus": (torus, 0.0, big),
         "heart": (heart, 0.0, ((-1.5, 1.5),) * 3),
@@ -176,7 +178,6 @@ def surface_case(name: str) -> SurfaceCase:
 
 def _prepare(case: SurfaceCase, size: int, scene) -> None:
     """Camera framed on the surface (transverse cells of a 60³ grid) and the ground truth."""
-    import dsr
     from ga.evaluate import compile_expr
 
     from workbench.studies.analytic import render_analytic
@@ -189,8 +190,6 @@ def _prepare(case: SurfaceCase, size: int, scene) -> None:
 
 
 def _call(method: Method, case: SurfaceCase, volume, scene):
-    import dsr
-
     if method.kind == "dsr":
         return dsr.render(volume, case.camera, scene, iso=case.iso, method=method.param)
     if method.kind == "vtk-contour":
@@ -297,7 +296,6 @@ _VOLUMES_KEPT = 2
 
 
 def _volume_of(case: SurfaceCase, n: int):
-    import dsr
     from ga.evaluate import compile_expr
 
     key = (case.name, int(n))
@@ -372,10 +370,10 @@ def run_accuracy(
         Passed to every renderer (default: one headlight, no shadows).
     progress : bool, default: True
         A tqdm progress bar on stderr.
-    executor : workbench.render.executor.Executor, optional
+    executor : workbench.render.executors.Executor, optional
         Where the measurements run (left open).  Default: one after the other in this thread
         (``LocalExecutor(max_workers=1)``), so that no measurement shares the cores with
-        another.  On a :class:`~workbench.render.executor.DaskExecutor` the ground truth of each
+        another.  On a :class:`~workbench.render.executors.DaskExecutor` the ground truth of each
         surface is computed on a worker, scattered to all of them, and every (surface, grid,
         method) measurement is a task: **its times are those of the worker that ran it** (with
         whatever else that machine was doing) – compare times from one executor only.  The
@@ -398,7 +396,7 @@ def run_accuracy(
 
     from tqdm.auto import tqdm
 
-    from workbench.render.executor import LocalExecutor, TaskError
+    from workbench.render import LocalExecutor, TaskError
 
     surfaces = list(surfaces or default_surfaces())
     grids = [int(g) for g in grids]
@@ -522,15 +520,36 @@ _INT_COLUMNS = ("grid", "repeats", "missed", "extra", "hits", "true_hits")
 
 
 def read_csv(path) -> list[dict]:
-    """Rows written by :func:`write_csv`, with their types (for re-plotting a run)."""
+    """Rows written by :func:`write_csv`, with their types (for re-plotting a run).
+
+    Raises
+    ------
+    ga.errors.FormatError
+        An empty file, a header without the columns of :data:`COLUMNS`, a row with a bad value
+        (naming its line), or no rows at all: there is nothing to plot.
+    """
+    from ga.errors import FormatError
+
+    path = os.fspath(path)
     rows = []
     with open(path, newline="") as fh:
-        for raw in csv.DictReader(fh):
+        reader = csv.DictReader(fh)
+        if reader.fieldnames is None:
+            raise FormatError("empty file; expected the CSV that `workbench accuracy` writes", path)
+        missing = [key for key in COLUMNS if key not in reader.fieldnames]
+        if missing:
+            raise FormatError(f"not an accuracy CSV: no column {', '.join(missing[:3])}", path, 1, 1)
+        for raw in reader:
             row = {}
             for key in COLUMNS:
                 value = raw[key]
-                row[key] = value if key in _TEXT_COLUMNS else int(value) if key in _INT_COLUMNS else float(value)
+                try:
+                    row[key] = value if key in _TEXT_COLUMNS else int(value) if key in _INT_COLUMNS else float(value)
+                except (TypeError, ValueError):
+                    raise FormatError(f"column {key}: not a number: {value!r}", path, reader.line_num) from None
             rows.append(row)
+    if not rows:
+        raise FormatError("no measurements (only a header); run `workbench accuracy` without --replot", path)
     return rows
 
 

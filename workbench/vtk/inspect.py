@@ -22,19 +22,21 @@ right-click  pick a point of the surface (the DSR hit under the mouse, or the me
 ``q``      quit
 =========  ===================================================================================
 
-Exports are written into ``export_dir`` as ``<label>.<ext>`` (``<label>-print.stl`` for ``x``;
-atomically: a temporary file in the same directory, then renamed).
+Exports are written into ``export_dir`` as ``<label>.<ext>`` (``<label>-print.stl`` for ``x``),
+atomically by the project's one recipe (:func:`ga.atomic.atomic_path`): a temporary file in the
+same directory, then renamed; a new file gets the usual permissions (0644 under umask 022).
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from ga.atomic import atomic_path
+from workbench.imaging.text import font_path
 
 __all__ = ["InspectState", "Inspector", "PickInfo", "VIEWS", "EXPORT_KEYS", "VIEW_KEY",
            "PRINT_KEY", "PRINT_SIZE_MM"]
@@ -77,22 +79,6 @@ def _trilinear(volume, point) -> float:
     idx = (np.asarray(point, float) - np.asarray(volume.origin)) / np.asarray(volume.spacing)
     return float(map_coordinates(np.asarray(volume.values, np.float64), idx.reshape(3, 1),
                                  order=1, mode="nearest")[0])
-
-
-def _atomic_save(save, path: Path) -> None:
-    """Call ``save(tmp_path)`` for a temporary file beside ``path`` and rename it over ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        save(tmp)
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 class InspectState:
@@ -188,26 +174,28 @@ class InspectState:
                                                   iso=self.iso, size_mm=PRINT_SIZE_MM)
             self.exported.append(path)
             return path
+        if fmt not in EXPORT_KEYS.values():
+            raise ValueError(f"unknown export format {fmt!r}; expected stl, ply, obj, vtp, vti or print")
         path = self.export_dir / f"{self.label}.{fmt}"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # Every writer here needs a file name: each writes a temporary one that replaces `path`.
         if fmt in ("stl", "ply", "vtp"):
-            _atomic_save(lambda tmp: self.mesh.save(tmp), path)
+            with atomic_path(path) as tmp:
+                self.mesh.save(tmp)
         elif fmt == "obj":
             import vtk
 
-            def save_obj(tmp):
-                writer = vtk.vtkOBJWriter()
-                writer.SetInputData(self.mesh)
+            writer = vtk.vtkOBJWriter()
+            writer.SetInputData(self.mesh)
+            with atomic_path(path) as tmp:
                 writer.SetFileName(tmp)
                 if not writer.Write():
                     raise OSError(f"could not write {path}")
-
-            _atomic_save(save_obj, path)
-        elif fmt == "vti":
+        else:
             from workbench.vtk.bridge import volume_to_imagedata
 
-            _atomic_save(lambda tmp: volume_to_imagedata(self.volume).save(tmp), path)
-        else:
-            raise ValueError(f"unknown export format {fmt!r}; expected stl, ply, obj, vtp, vti or print")
+            with atomic_path(path) as tmp:
+                volume_to_imagedata(self.volume).save(tmp)
         self.exported.append(path)
         return path
 
@@ -264,11 +252,11 @@ class Inspector:
         text = _wrap(text, columns) + ("\n" + _wrap(state.constants_text, columns) if state.constants_text else "")
         ink = "black" if np.mean(params.background) > 0.5 else "white"
         self.equation_text = pl.add_text(text, position="upper_left", font_size=8,
-                                         name="equation", color=ink)
+                                         name="equation", color=ink, font_file=font_path())
         self.status_text = pl.add_text(self._status(), position="lower_left", font_size=8,
-                                       name="status", color=ink)
+                                       name="status", color=ink, font_file=font_path())
         self.pick_text = pl.add_text("", position="upper_right", font_size=8, name="pick",
-                                     color=ink)
+                                     color=ink, font_file=font_path())
         # Images are shown on a second layer with a pixel-exact parallel camera, so that the
         # 3-D camera they were rendered for stays untouched underneath.
         pl.ren_win.SetNumberOfLayers(2)

@@ -48,6 +48,8 @@ import numpy as np
 
 from ga.errors import FormatError
 
+from workbench.vtk.volume_headers import check_volume_file
+
 __all__ = ["load_volume", "VOLUME_EXTENSIONS", "is_volume_path", "nifti_affine", "MAX_RESAMPLED"]
 
 #: Most samples an oblique volume is resampled to (float64 while resampling).
@@ -68,7 +70,7 @@ def is_volume_path(path) -> bool:
     return _extension(Path(path)) in VOLUME_EXTENSIONS
 
 
-def load_volume(path, *, array_name: str | None = None, origin=None, spacing=None,
+def load_volume(path, *, array_name: str | None = None, origin=None, spacing=None, max_bytes=None,
                 orientation: str = "world"):
     """Read a scalar volume file.
 
@@ -85,6 +87,9 @@ def load_volume(path, *, array_name: str | None = None, origin=None, spacing=Non
     orientation : {"world", "voxel"}, default: "world"
         Place the samples by the file's voxel-to-world transform (module notes), or keep the
         file's voxel order.
+    max_bytes : workbench.budget.Budget or int, optional
+        Memory budget the declared volume must fit (default: a share of available memory);
+        checked from the header, with the body's size, before any reader runs.
 
     Returns
     -------
@@ -115,6 +120,7 @@ def load_volume(path, *, array_name: str | None = None, origin=None, spacing=Non
     if orientation not in ("world", "voxel"):
         raise ValueError(f"orientation must be 'world' or 'voxel', got {orientation!r}")
     _check_magic(path, ext)
+    check_volume_file(path, max_bytes)
     if ext == ".npy":
         values, file_origin, file_spacing = _read_npy(path)
     else:

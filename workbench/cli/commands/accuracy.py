@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from workbench.cli.options import positive_int
+from workbench.cli.options import add_executor_arguments, executor_from_args, positive_int
 
 _HELP = "time every renderer and measure its error against the analytic ground truth"
 
@@ -77,9 +77,10 @@ def register(subparsers) -> None:
                    help="analytic search levels to time (default 4,6,8)")
     p.add_argument("--no-vtk", action="store_true", help="leave out the VTK methods")
     p.add_argument("--replot", action="store_true", help="only redraw accuracy.png and accuracy.md from DIR/accuracy.csv")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    from workbench.render.executor import add_executor_arguments  # light: numpy only
+    from workbench.cli.options import add_memory_option
 
+    add_memory_option(p)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_executor_arguments(p)
     p.set_defaults(func=run)
 
@@ -101,6 +102,13 @@ def run(args) -> int:
         return 0
     if args.warmup < 0:
         raise WorkbenchError("--warmup must be >= 0")
+    from workbench import budget as _budget
+
+    # The largest grid's volume, VTK's copy and iso-surface, and the images of each method.
+    grid = max(args.grids)
+    _budget.Budget.from_args(args).check(
+        _budget.voxel_bytes(grid) + _budget.mesh_bytes(grid) + 4 * _budget.tile_bytes(args.size, args.size),
+        f"a {grid}^3 grid at {args.size}x{args.size}", "ask for smaller --grids or --size")
     surfaces = args.surfaces or list(acc.default_surfaces())
     for name in surfaces:
         try:
@@ -112,7 +120,7 @@ def run(args) -> int:
 
         vtk.vtkObject.GlobalWarningDisplayOff()  # "bad X server connection" on headless machines
     methods = acc.default_methods(args.sample_distances, args.levels, vtk=not args.no_vtk)
-    from workbench.render.executor import ENV_SCHEDULER, executor_from_args
+    from workbench.render import ENV_SCHEDULER
 
     # By default one measurement at a time in this process, so that no timing shares the cores.
     # With a scheduler (or --workers N) every (surface, grid, method) is a task: its times are

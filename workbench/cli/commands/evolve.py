@@ -7,7 +7,8 @@ import os
 import sys
 import time
 
-from workbench.cli.options import non_negative_int, positive_int
+from workbench.cli.options import (add_executor_arguments, add_memory_option, executor_from_args, non_negative_int,
+                                   positive_int)
 
 _HELP = "breed surfaces interactively in a grid of DSR images (click to rank, n to breed)"
 
@@ -17,6 +18,11 @@ keys (also shown in the window with h):
   n  breed the next generation      b  back        f  forward      s  save
   x  export the chosen (mesh + volume)   i  inspect   t  DSR / mesh   l  lineage
   m  mark favourite   c  clear   r  reset cameras   p  screenshot   h  help   q  quit
+  +  more different children   -  more similar children   o  prefer closed surfaces
+
+Children are screened (no empty frames, planes or look-alikes; re-drawn by their line) and
+newcomers are closed shapes; --paper is the paper's breeder exactly (mutations and crossovers
+only, nothing screened).
 
 The session directory holds session.json (autosaved after every click and every generation),
 one contact sheet per generation (generations/gen-NNNN.png), exports and lineage pictures.
@@ -26,6 +32,7 @@ examples:
   workbench evolve --session my-session               start (from the library) or resume
   workbench evolve --from examples/data/paper_renderer.txt --session s2
   workbench evolve --random --population 100 --seed 3 --session s3
+  workbench evolve --paper --session s4                the paper's rules, for comparison
 """
 
 
@@ -45,11 +52,47 @@ def register(subparsers) -> None:
     source.add_argument("--random", action="store_true", help="first generation of random equations")
     p.add_argument("--grid", type=positive_int, default=40, metavar="G", help="voxels per axis (default: 40)")
     p.add_argument("--tile", type=positive_int, default=200, metavar="PX", help="tile size in pixels (default: 200)")
+    add_breeding_arguments(p)
+    add_memory_option(p)
     p.add_argument("--window", metavar="WxH", help="window size in pixels (default: from the grid and tile)")
-    from workbench.render.executor import add_executor_arguments  # light: numpy only
-
     add_executor_arguments(p)
     p.set_defaults(func=run)
+
+
+def add_breeding_arguments(p) -> None:
+    """The breeder's mode flags of a new session (issue 12); a resumed session keeps its own."""
+    from workbench.cli.commands.parse import add_numbering_argument
+
+    p.add_argument("--paper", action="store_true",
+                   help="the paper's breeder exactly: mutation and crossover lines only, no elites, "
+                        "blends, newcomers or viability screen")
+    p.add_argument("--diversity", type=int, default=0, metavar="D",
+                   help="more different (1..3) or more similar (-1..-3) children (keys + and -; default 0)")
+    p.add_argument("--prefer-closed", action="store_true",
+                   help="re-draw children cut by the box (key o)")
+    p.add_argument("--no-envelope", dest="envelope", action="store_false",
+                   help="newcomers and --random are free random trees (the old behaviour), not closed shapes")
+    add_numbering_argument(p)
+
+
+def breeding_options(args) -> dict:
+    """``SessionParams.breed`` of the mode flags (see :func:`add_breeding_arguments`)."""
+    from workbench.errors import WorkbenchError
+    from workbench.evolve.session import DIVERSITY_RANGE
+
+    lo, hi = DIVERSITY_RANGE
+    if not lo <= args.diversity <= hi:
+        raise WorkbenchError(f"--diversity {args.diversity}: expected an integer in [{lo}, {hi}]")
+    options: dict = {}
+    if args.paper:
+        options["paper"] = True
+    if args.diversity:
+        options["diversity"] = int(args.diversity)
+    if args.prefer_closed:
+        options["viability"] = {"prefer_closed": True}
+    if not args.envelope:
+        options["envelope"] = False
+    return options
 
 
 def open_session(args):
@@ -67,9 +110,11 @@ def open_session(args):
         directory = os.path.join("sessions", time.strftime("%Y%m%d-%H%M%S", time.gmtime()))
     if args.population > 100:
         raise WorkbenchError(f"--population {args.population}: at most 100 surfaces fit on screen (10x10)")
-    params = SessionParams(population=args.population, grid=args.grid, tile=args.tile)
+    params = SessionParams(population=args.population, grid=args.grid, tile=args.tile,
+                           breed=breeding_options(args))
     if args.source:
-        session = Session.from_file(args.source, seed=args.seed, directory=directory)
+        session = Session.from_file(args.source, seed=args.seed, directory=directory,
+                                    numbering=getattr(args, "numbering", "auto"))
         if len(session.current) > 100:
             raise WorkbenchError(f"{args.source} holds {len(session.current)} equations; at most 100 fit on screen")
         session.params = params  # the file's equations are the first generation; children: --population
@@ -105,14 +150,29 @@ def run(args) -> int:
             raise WorkbenchError(f"--window {args.window!r}: expected WIDTHxHEIGHT, e.g. 1000x800") from None
     if args.workers is not None and args.workers < 1:
         raise WorkbenchError(f"--workers must be >= 1, got {args.workers}")
+    from workbench import budget as _budget
+    from workbench.locking import DirectoryLock
+
+    # A tile per individual on the sheet, two being rendered from the grid, the window.
+    pixels = (window[0] * window[1]) if window else 0
+    need = (args.population * _budget.tile_bytes(args.tile, args.tile) + 2 * _budget.voxel_bytes(args.grid)
+            + _budget.mesh_bytes(args.grid) + pixels * _budget.PIXEL_BYTES
+            + _budget.population_bytes(args.population, 512))
+    _budget.Budget.from_args(args).check(
+        need, f"a population of {args.population} tiles of {args.tile}x{args.tile} from a {args.grid}^3 grid",
+        "ask for a smaller --population, --tile or --grid")
+    lock = DirectoryLock(args.session, "workbench evolve") if args.session else None
+    if lock is not None:
+        lock.acquire()  # released when the process ends (the window runs to the end of it)
     session, resumed = open_session(args)  # a bad session file is reported even without a display
+    if lock is None and session.directory:
+        DirectoryLock(session.directory, "workbench evolve").acquire()
     need_display()
-    from workbench.render.executor import LocalExecutor, executor_from_args
 
     # Local threads, or a Dask cluster (--scheduler / $WORKBENCH_SCHEDULER): the workers then
     # send the tiles back as PNG and the mesh view voxelises a surface here when it is shown.
     executor = executor_from_args(args)
-    where = "this machine" if isinstance(executor, LocalExecutor) else f"the Dask cluster at {executor.address}"
+    where = executor.where
     print(f"evolve: {'resumed' if resumed else 'new'} session {session.directory} "
           f"(generation {session.current_id} of {len(session.generations)}); rendering on {where}",
           file=sys.stderr)

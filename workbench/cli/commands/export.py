@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-from workbench.cli.options import grid_shape, positive_int
+from workbench.cli.options import add_memory_option, grid_shape, positive_int
 
 _HELP = "write a watertight, printable mesh (STL, PLY, OBJ) of one surface, in millimetres"
 
@@ -50,7 +50,33 @@ def register(subparsers) -> None:
                    help="largest extent of the mesh in millimetres (default 50)")
     p.add_argument("--inside", choices=("below", "above"), default="below",
                    help="which side of τ is solid: f < τ (default) or f > τ")
+    add_memory_option(p)
     p.set_defaults(func=run)
+
+
+#: Bytes per voxel of the export's working arrays beyond the volume and the mesh: the field,
+#: its neighbour spread and the padded grid in float64, and NumPy's temporaries.
+EXPORT_VOXEL_BYTES = 40
+
+
+def _check_memory(args) -> None:
+    """Refuse before any work an export the memory budget (``--max-memory``) cannot hold."""
+    import os
+
+    from workbench import budget
+    from workbench.vtk.volume_io import is_volume_path
+
+    limit = budget.Budget.from_args(args)
+    if is_volume_path(args.source) and os.path.isfile(args.source):
+        from workbench.vtk.volume_headers import check_volume_file
+
+        declared = check_volume_file(args.source, limit)
+        voxels = declared[0] if declared else 0
+    else:
+        grid = args.grid or (60, 60, 60)
+        voxels = grid[0] * grid[1] * grid[2]
+    need = voxels * (budget.VOXEL_BYTES + budget.MESH_VOXEL_BYTES + EXPORT_VOXEL_BYTES)
+    limit.check(need, f"a printable mesh of a {voxels:,}-voxel volume", "ask for a smaller --grid")
 
 
 def run(args) -> int:
@@ -64,6 +90,7 @@ def run(args) -> int:
     if fmt not in EXPORT_FORMATS:
         raise WorkbenchError(f"-o {args.output}: unknown mesh format; use one of "
                              f"{', '.join('.' + f for f in EXPORT_FORMATS)}")
+    _check_memory(args)
     source = resolve_source(args.source, grid=args.grid, iso=args.iso, index=args.index)
     try:
         path, report = export_mesh(source.volume, args.output, iso=source.iso,

@@ -14,7 +14,8 @@ import argparse
 import os
 import sys
 
-from workbench.cli.options import grid_shape, image_size, positive_int, samples_per_pixel
+from workbench.cli.options import (add_executor_arguments, add_memory_option, executor_from_args, grid_shape,
+                                    image_size, positive_int, samples_per_pixel)
 
 #: Largest sheet or image `render` makes (bytes, jitter included): checked before any rendering.
 MAX_SHEET_BYTES = 2**31
@@ -63,11 +64,13 @@ def register(subparsers) -> None:
     p.add_argument("--iso", type=float, default=0.0, help="iso-value tau of the surface (default 0)")
     p.add_argument("--parallel", action="store_true",
                    help="orthographic camera instead of a perspective one")
-    from workbench.render.executor import add_executor_arguments  # light: numpy only
-
     add_executor_arguments(p)
+    add_memory_option(p)
     p.add_argument("--no-numbers", dest="numbers", action="store_false", help="do not number the tiles")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    from workbench.cli.commands.parse import add_numbering_argument
+
+    add_numbering_argument(p)
     p.set_defaults(func=run)
 
 
@@ -78,10 +81,10 @@ def _is_volume(path: str) -> bool:
     return is_volume_path(path)
 
 
-def _load_volume(path: str):
+def _load_volume(path: str, limit):
     from workbench.vtk.volume_io import load_volume  # VTK only for VTK-family formats
 
-    return load_volume(path)
+    return load_volume(path, max_bytes=limit)
 
 
 def run(args) -> int:
@@ -90,10 +93,11 @@ def run(args) -> int:
     from tqdm import tqdm
 
     from ga.atomic import atomic_write_bytes
+    from workbench import budget as _budget
     from workbench.errors import WorkbenchError
-    from workbench.render.executor import RenderSettings, TaskError, executor_from_args, fit_camera
-    from workbench.render.sheet import (encode_png, equation_file_tasks, fitted_layout, load_equation_file,
-                                        render_equations_sheet)
+    from workbench.imaging.png import encode_png
+    from workbench.render import (RenderSettings, TaskError, equation_file_tasks, fit_camera, fitted_layout,
+                                  load_equation_file, render_equations_sheet)
 
     out = args.output
     out_dir = os.path.dirname(os.path.abspath(out))
@@ -115,11 +119,17 @@ def run(args) -> int:
     except ValueError as exc:
         raise WorkbenchError(str(exc)) from None
 
+    limit = _budget.Budget.from_args(args)
+    workers = getattr(args, "workers", None) or 2
     if volume_mode:
-        volume = _load_volume(args.file)
+        # The image alone first: a request too large is refused before the file is read.
+        limit.check(_budget.tile_bytes(settings.width, settings.height, settings.samples),
+                    f"a {settings.width}x{settings.height} image at {settings.samples} samples per pixel",
+                    "ask for a smaller --size or fewer --samples")
+        volume = _load_volume(args.file, limit)
         jobs = None
     else:
-        eqfile = load_equation_file(args.file)
+        eqfile = load_equation_file(args.file, getattr(args, "numbering", "auto"))
         try:
             settings = replace(settings, grid=args.grid or eqfile.grid)
             jobs = equation_file_tasks(eqfile, args.domain)
@@ -130,6 +140,11 @@ def run(args) -> int:
         if sheet_bytes > MAX_SHEET_BYTES:
             raise WorkbenchError(f"a {rows}x{cols} sheet of {settings.width}x{settings.height} tiles needs "
                            f"{sheet_bytes / 2**30:.1f} GiB; ask for a smaller --size")
+        nx, ny, nz = settings.grid if not isinstance(settings.grid, int) else (settings.grid,) * 3
+        limit.check(_budget.equation_render_bytes(len(jobs), settings.width, settings.height, settings.samples,
+                                                  (nx, ny, nz), workers, rows, cols),
+                    f"{len(jobs)} tile(s) of {settings.width}x{settings.height} at {settings.samples} samples "
+                    f"per pixel from a {nx}x{ny}x{nz} grid", "ask for a smaller --size, --grid or fewer --samples")
 
     if volume_mode:
         # The image (RGBA) and, with several samples, 16 bytes of jitter per sample and pixel.
@@ -138,6 +153,11 @@ def run(args) -> int:
         if image_bytes > MAX_SHEET_BYTES:
             raise WorkbenchError(f"a {settings.width}x{settings.height} image at {settings.samples} samples per "
                            f"pixel needs {image_bytes / 2**30:.1f} GiB; ask for a smaller --size or fewer --samples")
+        values = volume.values
+        limit.check(_budget.volume_render_bytes(values.size, values.itemsize, settings.width, settings.height,
+                                                settings.samples),
+                    f"a {settings.width}x{settings.height} image at {settings.samples} samples per pixel of a "
+                    f"{'x'.join(map(str, values.shape))} volume", "ask for a smaller --size or fewer --samples")
 
     executor = executor_from_args(args)
 
@@ -147,7 +167,7 @@ def run(args) -> int:
         if volume_mode:
             # One large image as bands of rows, so that every worker shares it.
             camera = fit_camera(volume, settings)
-            bands = min(camera.height, 4 * getattr(executor, "max_workers", 4))
+            bands = min(camera.height, 4 * executor.slots)
             bar.unit = "band"
             bar.reset(total=bands)
             try:
