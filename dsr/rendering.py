@@ -13,6 +13,7 @@ import numpy as np
 
 from . import _layout as _L
 from ._counters import COUNTER_NAMES as _COUNTER_NAMES
+from ._png import encode_png
 from .camera import Camera
 from .scene import Scene
 from .volume import Volume
@@ -90,6 +91,10 @@ class RenderResult:
         forward = self.camera.frame()[0]
         t = self.depth.astype(np.float64) / (directions @ forward)
         return origins + t[..., None] * directions
+
+    def _repr_png_(self) -> bytes | None:
+        """PNG of ``rgba`` for IPython's display protocol (a result shows itself in a notebook)."""
+        return None if self.rgba is None else encode_png(self.rgba)
 
 
 @functools.lru_cache(maxsize=1)
@@ -252,6 +257,17 @@ def _start_depths(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int
     return tiles
 
 
+def _not_a_volume(obj) -> str:
+    # dsr never imports VTK or PyVista; recognise their images by their class's module to say
+    # where the conversion lives.
+    kind = type(obj)
+    text = f"volume must be a dsr.Volume, got {kind.__name__}"
+    if kind.__module__.split(".")[0] in ("pyvista", "vtkmodules", "vtk"):
+        text += (" (a VTK/PyVista image: convert it with workbench.vtk.as_volume(grid), or add it"
+                 " to a plotter with workbench.vtk.add_dsr(plotter, grid))")
+    return text
+
+
 def render(
     volume: Volume,
     camera: Camera,
@@ -364,7 +380,7 @@ def render(
     """
     started = time.perf_counter()
     if not isinstance(volume, Volume):
-        raise TypeError(f"volume must be a dsr.Volume, got {type(volume).__name__}")
+        raise TypeError(_not_a_volume(volume))
     if not isinstance(camera, Camera):
         raise TypeError(f"camera must be a dsr.Camera, got {type(camera).__name__}")
     if scene is None:

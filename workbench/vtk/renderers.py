@@ -53,7 +53,7 @@ from vtk.util.numpy_support import vtk_to_numpy
 
 import dsr
 from dsr import Camera, Volume
-from workbench.vtk.bridge import SCALARS_NAME, apply_camera, volume_to_imagedata, zbuffer_to_depth
+from workbench.vtk.bridge import SCALARS_NAME, apply_camera, as_volume, volume_to_imagedata, zbuffer_to_depth
 
 __all__ = [
     "VtkRenderResult",
@@ -234,7 +234,7 @@ def contour_mesh(volume: Volume, iso: float = 0.0, cell_mask=None) -> pv.PolyDat
     both cells and goes if either is flagged.  ``mesh.field_data["triangles_dropped"]`` says
     how many went.
     """
-    grid = volume_to_imagedata(volume)
+    grid = volume_to_imagedata(as_volume(volume))
     mesh = grid.contour(
         [float(iso)], scalars=SCALARS_NAME, method="flying_edges", compute_normals=True,
         compute_scalars=True,
@@ -320,6 +320,7 @@ def contour_plotter(volume: Volume, camera: Camera, iso: float = 0.0, scene=None
         Camera, lights and material set; call ``plotter.show()`` or :func:`render_contour`.
     mesh : pyvista.PolyData
     """
+    volume = as_volume(volume)  # a pyvista.ImageData is a volume too
     iso = _check(volume, camera, iso)
     params = scene_params(scene)
     if mesh is None:
@@ -359,6 +360,7 @@ def volume_mapper_plotter(
     plotter : pyvista.Plotter
     mapper : vtkGPUVolumeRayCastMapper
     """
+    volume = as_volume(volume)  # a pyvista.ImageData is a volume too
     iso = _check(volume, camera, iso)
     params = scene_params(scene)
     if sample_distance is None:
@@ -489,6 +491,7 @@ def render_contour(volume: Volume, camera: Camera, iso: float = 0.0, scene=None,
         ``counters["triangles_dropped"]`` counts the triangles of flagged cells.
     """
     t0 = time.perf_counter()
+    volume = as_volume(volume)  # a pyvista.ImageData is a volume too
     plotter, mesh = contour_plotter(volume, camera, iso, scene, cell_mask=cell_mask)
     try:
         w, h = camera.width, camera.height
@@ -582,6 +585,7 @@ def render_volume_mapper(
     corrected for the mapper's texture scaling (see ``_undo_texture_scaling``).
     """
     t0 = time.perf_counter()
+    volume = as_volume(volume)  # a pyvista.ImageData is a volume too
     plotter, mapper = volume_mapper_plotter(volume, camera, iso, scene, sample_distance=sample_distance)
     try:
         w, h = camera.width, camera.height
