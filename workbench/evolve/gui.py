@@ -34,9 +34,14 @@ from workbench.render.generation import BACKGROUND, composite, render_generation
 from workbench.evolve.selection import Selection, grid_shape, subplot_at
 from workbench.evolve.session import Session
 
-__all__ = ["EvolveApp", "KEYS", "contact_sheet_path", "export_individual"]
+__all__ = ["EvolveApp", "KEYS", "contact_sheet_path", "export_individual", "key_help"]
 
-#: Key bindings: keysym → (method name, help text).
+#: Key bindings: keysym → (method name, help text); the one table of the window's keys (the
+#: help overlay, the README and `workbench evolve --help` list it).  One meaning per key across
+#: the workbench's windows: ``h`` help, ``q`` quit and ``p`` screenshot mean the same in
+#: ``workbench inspect``; ``i`` is the inspector's view key there, so the inspector opens with ``o``
+#: here.  ``+``, ``-`` and ``c`` are the breeding controls' (more different / more similar,
+#: prefer closed surfaces).
 KEYS = {
     "n": ("breed", "breed the next generation from the ranking"),
     "Return": ("breed", None),
@@ -45,11 +50,11 @@ KEYS = {
     "f": ("forward", "forward to the newest generation bred from this one"),
     "s": ("save", "save the session (it also autosaves)"),
     "x": ("export_chosen", "export the chosen surfaces (mesh .ply + volume .vti)"),
-    "i": ("inspect", "open the first chosen surface in `workbench inspect`"),
+    "o": ("inspect", "open the first chosen surface in `workbench inspect`"),
     "t": ("toggle_view", "toggle DSR image / interactive mesh"),
     "l": ("toggle_lineage", "show / hide the lineage of the first chosen surface"),
     "m": ("toggle_favourite", "mark / unmark the first chosen surface as a favourite"),
-    "c": ("clear", "unchoose all"),
+    "u": ("clear", "unchoose all"),
     "r": ("reset_cameras", "reset the cameras"),
     "p": ("save_screenshot", "save a screenshot into the session's screenshots/"),
     "h": ("toggle_help", "show / hide this help"),
@@ -59,7 +64,12 @@ KEYS = {
 
 _CACHED_GENERATIONS = 8  # generations whose tiles (and volumes) stay in memory
 _CLICK_SLOP = 4  # pixels a press may move and still count as a click, not a drag
-_BADGE_COLOUR = (0.95, 0.62, 0.08)
+_BADGE_COLOUR = (0.95, 0.62, 0.08)  # = #f29e14, also the web page's
+_BORDER_PX = 3  # width of the border around a chosen tile
+#: While the mouse drags, the DSR images are re-rendered at 1/scale of the tile size, the scale
+#: chosen so that a frame of the whole grid stays within this many seconds (20 frames/s).
+_PREVIEW_BUDGET = 0.05
+_PREVIEW_SCALES = (2, 3, 4, 6, 8)
 _LABEL_COLOUR = (1.0, 1.0, 1.0)
 
 
@@ -68,12 +78,31 @@ def contact_sheet_path(session: Session, gen: int) -> str:
     return os.path.join(session.directory, "generations", f"gen-{gen:04d}.png")
 
 
-def _help_text() -> str:
-    lines = ["click: choose / unchoose (order = ranking)", "drag: turn all views"]
-    for key, (_, text) in KEYS.items():
+_KEY_NAMES = {"Return": "Enter", "BackSpace": "Backspace", "question": "?"}
+
+
+def key_help(keys: dict, mouse: Sequence[str] = ()) -> str:
+    """The help overlay's text: mouse actions, then each action once with all of its keys.
+
+    ``keys`` maps keysym → (method, text or None); a None text is another key for the action
+    named by the first key bound to the same method (``n`` and ``Enter`` both breed).
+    """
+    names: dict[str, list[str]] = {}
+    texts: dict[str, str] = {}
+    for key, (method, text) in keys.items():
+        names.setdefault(method, []).append(_KEY_NAMES.get(key, key))
         if text:
-            lines.append(f"{key:>3}: {text}")
+            texts.setdefault(method, text)
+    lines = list(mouse)
+    for method, text in texts.items():
+        lines.append(f"{', '.join(names[method])}: {text}")
     return "\n".join(lines)
+
+
+def _help_text() -> str:
+    return key_help(KEYS, ["click: choose / unchoose (click order = ranking, badges 1, 2, 3 ...)",
+                           "drag: turn all views (DSR follows at reduced resolution)",
+                           "wheel: zoom all views", ""])
 
 
 def _mesh_of(volume, iso: float):
@@ -179,6 +208,10 @@ class EvolveApp:
         self._labels: list = []
         self._badges: list = []
         self._notes: list = []  # "no surface" where a tile shows nothing
+        self._borders: list = []  # around the chosen tiles
+        self._interacting = False  # the views are turning: DSR previews at reduced resolution
+        self._preview_scale = _PREVIEW_SCALES[1]
+        self.preview_seconds: list[float] = []  # time of each preview frame (the benchmark reads it)
         self._press: tuple[int, int] | None = None
         self._dragging = False
         self._base: list = [None] * len(self.renderers)  # per subplot (focal, distance) of the fit
@@ -250,12 +283,46 @@ class EvolveApp:
         renderer.AddViewProp(actor)
         return actor
 
+    @staticmethod
+    def _border_actor(renderer, inset: tuple[float, float]):
+        """A rectangle just inside ``renderer``'s viewport (normalized viewport coordinates)."""
+        import vtk
+
+        ix, iy = inset
+        points = vtk.vtkPoints()
+        for x, y in ((ix, iy), (1 - ix, iy), (1 - ix, 1 - iy), (ix, 1 - iy)):
+            points.InsertNextPoint(x, y, 0.0)
+        lines = vtk.vtkCellArray()
+        lines.InsertNextCell(5)
+        for k in (0, 1, 2, 3, 0):
+            lines.InsertCellPoint(k)
+        poly = vtk.vtkPolyData()
+        poly.SetPoints(points)
+        poly.SetLines(lines)
+        coordinate = vtk.vtkCoordinate()
+        coordinate.SetCoordinateSystemToNormalizedViewport()
+        mapper = vtk.vtkPolyDataMapper2D()
+        mapper.SetInputData(poly)
+        mapper.SetTransformCoordinate(coordinate)
+        actor = vtk.vtkActor2D()
+        actor.SetMapper(mapper)
+        actor.GetProperty().SetColor(*_BADGE_COLOUR)
+        actor.GetProperty().SetLineWidth(_BORDER_PX)
+        actor.VisibilityOff()
+        renderer.AddViewProp(actor)
+        return actor
+
     def _build_labels(self):
         rows, cols = self.shape
         size = max(9, int(min(self.window_size[0] / cols, self.window_size[1] / rows) / 11))
+        w, h = self.tile_size()
+        # The border's centre line half its width plus a pixel inside the tile, so all of it shows.
+        inset = ((_BORDER_PX / 2 + 1) / w, (_BORDER_PX / 2 + 1) / h)
         for i, ren in enumerate(self.renderers):
-            self._labels.append(self._text_actor(ren, str(i + 1), (0.03, 0.97), size))
-            badge = self._text_actor(ren, "", (0.97, 0.97), int(size * 1.3), justify="right", colour=(0, 0, 0),
+            self._labels.append(self._text_actor(ren, str(i + 1), (0.04, 0.96), size))
+            # The rank badge sits inside its own tile's border, clear of the next tile's number
+            # (a badge on the edge read as "1 8" with the number beside it).
+            badge = self._text_actor(ren, "", (0.93, 0.93), int(size * 1.3), justify="right", colour=(0, 0, 0),
                                      bold=True, background=_BADGE_COLOUR, opacity=1.0)
             badge.GetTextProperty().SetFrame(True)
             badge.GetTextProperty().SetFrameColor(0, 0, 0)
@@ -265,6 +332,7 @@ class EvolveApp:
                                     colour=(0.6, 0.6, 0.65))
             note.VisibilityOff()
             self._notes.append(note)
+            self._borders.append(self._border_actor(ren, inset))
 
     def _bind_events(self):
         iren = self.plotter.iren
@@ -293,7 +361,7 @@ class EvolveApp:
         inter.AddObserver("TimerEvent", self._on_timer)
         # The wheel zooms without a release event: re-render the DSR images the same way.
         for event in ("MouseWheelForwardEvent", "MouseWheelBackwardEvent"):
-            inter.AddObserver(event, lambda *_: self._schedule_rerender())
+            inter.AddObserver(event, self._on_wheel)
 
     # -- properties -------------------------------------------------------------------------
     @property
@@ -372,16 +440,22 @@ class EvolveApp:
         return tiles
 
     def _set_tile_image(self, tile):
-        import pyvista as pv
-
         ren = self.renderers[tile.index]
         note = tile_note(tile)
         self._notes[tile.index].SetInput(note)
         self._notes[tile.index].SetVisibility(bool(note))
-        rgb = composite(tile.rgba)
-        texture = pv.Texture(np.ascontiguousarray(rgb))
-        ren.SetBackgroundTexture(texture)
+        self._set_texture(tile.index, tile.rgba)
         ren.SetTexturedBackground(self.mode == "dsr")
+
+    def _set_texture(self, index: int, rgba: np.ndarray):
+        """Show ``rgba`` (any size: it is stretched over the tile) as subplot ``index``'s image."""
+        import pyvista as pv
+
+        ren = self.renderers[index]
+        texture = pv.Texture(np.ascontiguousarray(composite(rgba)))
+        w, h = self.tile_size()
+        texture.SetInterpolate(rgba.shape[1] < w or rgba.shape[0] < h)  # a preview: smooth, not blocks
+        ren.SetBackgroundTexture(texture)
         ren._dsr_texture = texture  # noqa: SLF001 - keep the texture alive with the renderer
 
     def _set_camera(self, index: int, camera):
@@ -431,6 +505,7 @@ class EvolveApp:
         gen = self.session.current
         for i, badge in enumerate(self._badges):
             rank = badges.get(i)
+            self._borders[i].SetVisibility(rank is not None)
             fav = (gen.id, i) in self.session.favourites
             if rank is None and not fav:
                 badge.VisibilityOff()
@@ -457,8 +532,9 @@ class EvolveApp:
         x, y = self.plotter.iren.interactor.GetEventPosition()
         if abs(x - self._press[0]) > _CLICK_SLOP or abs(y - self._press[1]) > _CLICK_SLOP:
             self._dragging = True
-            if self.mode == "dsr":
-                self._show_meshes(True)  # the meshes turn while the mouse drags
+            # The DSR images follow the views at reduced resolution while the mouse drags
+            # (see _sync_cameras), full resolution on release.
+            self._interacting = self.mode == "dsr"
 
     def _on_release(self, obj, _event):
         if self._press is None:
@@ -467,7 +543,7 @@ class EvolveApp:
         if self._dragging:
             self._dragging = False
             if self.mode == "dsr":
-                self.rerender_dsr()
+                self.rerender_dsr()  # full resolution for the view where the mouse let go
             return
         self.click(*press)
 
@@ -494,6 +570,11 @@ class EvolveApp:
         return index
 
     # -- window size ------------------------------------------------------------------------
+    def _on_wheel(self, *_):
+        # Previews while the wheel turns (its zoom renders follow), full resolution once still.
+        self._interacting = self.mode == "dsr"
+        self._schedule_rerender()
+
     def _on_resize(self, *_):
         if self.tile_size() != self._drawn_tile_size:
             self._schedule_rerender()
@@ -563,8 +644,46 @@ class EvolveApp:
                     cam.SetViewAngle(src.GetViewAngle())
                     self.renderers[i].ResetCameraClippingRange()
             self._states = {i: self._camera_state(c) for i, c in enumerate(cams)}
+            if self._interacting and self.mode == "dsr":
+                # Here, before the frame is drawn: the frame shows the previews, never the
+                # images of the previous view (one render per mouse move, not two).
+                self.preview_dsr()
         finally:
             self._syncing = False
+
+    def preview_dsr(self) -> float:
+        """Re-render every DSR image for the current cameras at reduced resolution.
+
+        The scale (1/2 … 1/8 of the tile size) adapts so that the whole grid takes about
+        ``_PREVIEW_BUDGET`` seconds; the images are stretched over their tiles until the full
+        resolution ones replace them (:meth:`rerender_dsr`).  Returns the seconds it took.
+        """
+        from workbench.render.generation import render_individual
+        from workbench.vtk.bridge import camera_from_vtk
+
+        gen = self.session.current
+        tiles = self.tiles.get(gen.id)
+        if not tiles:
+            return 0.0
+        start = time.perf_counter()
+        w, h = self.tile_size()
+        scale = self._preview_scale
+        pw, ph = max(8, w // scale), max(8, h // scale)
+        for tile in tiles:
+            if tile.error:
+                continue  # a blank with its note: nothing to turn
+            camera = camera_from_vtk(self.renderers[tile.index].GetActiveCamera(), pw, ph)
+            small = render_individual(gen.individuals[tile.index], tile.index, grid=self.session.params.grid,
+                                      camera=camera, volume=tile.volume)
+            self._set_texture(tile.index, small.rgba)
+        seconds = time.perf_counter() - start
+        self.preview_seconds.append(seconds)
+        k = _PREVIEW_SCALES.index(scale)
+        if seconds > _PREVIEW_BUDGET and k + 1 < len(_PREVIEW_SCALES):
+            self._preview_scale = _PREVIEW_SCALES[k + 1]
+        elif seconds < _PREVIEW_BUDGET / 3 and k > 0:
+            self._preview_scale = _PREVIEW_SCALES[k - 1]
+        return seconds
 
     def dsr_cameras(self) -> list:
         """The subplots' VTK cameras as ``dsr.Camera`` at the subplot's pixel size."""
@@ -575,6 +694,7 @@ class EvolveApp:
 
     def rerender_dsr(self):
         """Re-render the DSR images for the cameras as they are now (after the view turned)."""
+        self._interacting = False
         self._sync_cameras()
         gen = self.session.current
         volumes = [t.voxelised for t in self.tiles[gen.id]]  # none from a cluster: workers voxelise

@@ -13,6 +13,7 @@ right-click  pick a point of the mesh: its coordinates and f there (trilinear fr
            and exact from the equation when there is one)
 ``F2``     export the mesh as STL        ``F3``  … as PLY      ``F4``  … as OBJ
 ``F5``     export the mesh as VTP        ``F6``  export the volume as VTI
+``h``      show / hide the help (these keys)
 ``q``      quit
 =========  ===================================================================================
 
@@ -29,13 +30,24 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["InspectState", "Inspector", "PickInfo", "VIEWS", "EXPORT_KEYS", "VIEW_KEY"]
+__all__ = ["InspectState", "Inspector", "PickInfo", "VIEWS", "EXPORT_KEYS", "VIEW_KEY", "HELP_KEYS"]
 
 #: The views ``i`` cycles through, in order.
 VIEWS = ("mesh", "dsr", "vtk-contour", "vtk-volume")
 VIEW_KEY = "i"
 #: Key → export format.
 EXPORT_KEYS = {"F2": "stl", "F3": "ply", "F4": "obj", "F5": "vtp", "F6": "vti"}
+#: (key, what it does) as the ``h`` overlay lists them; keys the evolve window has too mean the
+#: same there (``h``, ``q``).
+HELP_KEYS = (
+    ("i", "next view: mesh, DSR, VTK contour, VTK volume mapper"),
+    ("right-click", "pick a point: coordinates and f there"),
+    ("drag / wheel", "turn / zoom"),
+    ("F2 F3 F4", "export the mesh as STL / PLY / OBJ"),
+    ("F5 F6", "export the mesh as VTP / the volume as VTI"),
+    ("h", "show / hide this help"),
+    ("q", "quit"),
+)
 _VIEW_TITLES = {
     "mesh": "3-D: VTK flying-edges contour (rotate / zoom; right-click picks)",
     "dsr": "image: DSR (dsr.render) of the current camera",
@@ -256,6 +268,15 @@ class Inspector:
             pl.renderer.RemoveActor(annotation)  # on top of images too
             self.image_renderer.AddActor(annotation)
         self.current_image: np.ndarray | None = None
+        help_text = "\n".join(f"{key}: {text}" for key, text in HELP_KEYS)
+        self.help_text = pl.add_text(help_text, position=(0.2 * w, 0.35 * h), font_size=10, name="help",
+                                     color="white")
+        self.help_text.GetTextProperty().SetBackgroundColor(0.05, 0.05, 0.1)
+        self.help_text.GetTextProperty().SetBackgroundOpacity(0.85)
+        self.help_text.VisibilityOff()
+        pl.renderer.RemoveActor(self.help_text)  # on top of the images, like the other texts
+        self.image_renderer.AddActor(self.help_text)
+        pl.add_key_event("h", self.on_help_key)
 
         pl.add_key_event(VIEW_KEY, self.on_view_key)
         for key, fmt in EXPORT_KEYS.items():
@@ -311,6 +332,11 @@ class Inspector:
         cam.SetParallelScale(h / 2.0)
         cam.SetClippingRange(1.0, 2000.0)
         self.current_image = rgba
+
+    def on_help_key(self) -> None:
+        """Show or hide the list of keys."""
+        self.help_text.SetVisibility(not self.help_text.GetVisibility())
+        self.plotter.render()
 
     def on_export_key(self, fmt: str) -> None:
         path = self.state.export(fmt)

@@ -13,10 +13,12 @@ _HELP = "breed surfaces interactively in a grid of DSR images (click to rank, n 
 
 _EPILOG = """\
 keys (also shown in the window with h):
-  click choose / unchoose (the click order is the ranking)   drag  turn all views
+  click choose / unchoose (the click order is the ranking: badges 1, 2, 3 and a border)
+  drag  turn all views (the DSR images follow at reduced resolution, full on release)
   n  breed the next generation      b  back        f  forward      s  save
-  x  export the chosen (mesh + volume)   i  inspect   t  DSR / mesh   l  lineage
-  m  mark favourite   c  clear   r  reset cameras   p  screenshot   h  help   q  quit
+  x  export the chosen (mesh + volume)   o  open in the inspector   t  DSR / mesh
+  l  lineage   m  mark favourite   u  unchoose all   r  reset cameras   p  screenshot
+  h  help   q  quit
 
 The session directory holds session.json (autosaved after every click and every generation),
 one contact sheet per generation (generations/gen-NNNN.png), exports and lineage pictures.

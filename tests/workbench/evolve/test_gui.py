@@ -165,10 +165,10 @@ def test_inspect_key_opens_workbench_inspect_on_the_chosen(app, monkeypatch):
     import workbench.evolve.gui as gui
 
     monkeypatch.setattr(gui.subprocess, "Popen", FakePopen)
-    app.key("i")
+    app.key("o")
     assert launched == [] and "choose" in app.messages[-1]
     app.mouse_click(*app.centre_of(1))
-    app.key("i")
+    app.key("o")
     (cmd,) = launched
     assert cmd[1:4] == ["-m", "workbench.cli", "inspect"] and cmd[4].endswith("gen-0000-002.txt")
     # The command line is one `workbench inspect` accepts.
@@ -266,7 +266,7 @@ def test_evolve_sessions_new_resumed_and_from_file(tmp_path):
         open_session(_args(session=str(d), random=True))
     with pytest.raises(WorkbenchError, match="at most 100"):
         open_session(_args(session=str(tmp_path / "big"), population=101))
-    paper = os.path.join(os.path.dirname(__file__), "..", "..", "examples", "data", "paper_breeder.txt")
+    paper = os.path.join(os.path.dirname(__file__), "..", "..", "..", "examples", "data", "paper_breeder.txt")
     from_file, _ = open_session(_args(session=str(tmp_path / "f"), source=paper))
     assert len(from_file.current) == 2 and from_file.params.population == 20
     rand, _ = open_session(_args(session=str(tmp_path / "r"), random=True, population=5, seed=1))
@@ -336,3 +336,104 @@ def test_window_title_names_the_generation(app):
     app.mouse_click(*app.centre_of(0))
     app.key("n")
     assert app.plotter.render_window.GetWindowName().endswith("generation 1")
+
+
+def _press_and_move(app, start, end, steps=4):
+    """Press the left button at ``start`` and move to ``end`` without releasing it."""
+    inter = app.plotter.iren.interactor
+    inter.Enable()
+    inter.SetEventInformation(int(start[0]), int(start[1]), 0, 0, "\0", 0, None)
+    inter.MouseMoveEvent()
+    inter.LeftButtonPressEvent()
+    for k in range(1, steps + 1):
+        x = start[0] + (end[0] - start[0]) * k / steps
+        y = start[1] + (end[1] - start[1]) * k / steps
+        inter.SetEventInformation(int(x), int(y), 0, 0, "\0", 0, None)
+        inter.MouseMoveEvent()
+    return inter
+
+
+def test_dragging_keeps_dsr_images_at_reduced_resolution_then_full_on_release(app):
+    shown = []
+    set_texture = app._set_texture
+    app._set_texture = lambda index, rgba: (shown.append((index, rgba.shape[:2])), set_texture(index, rgba))
+    start = app.centre_of(4)
+    before = app.screenshot()
+    inter = _press_and_move(app, start, (start[0] - 50, start[1] + 20))
+    # Mid-drag: DSR images (no meshes) for the turned views, at a fraction of the tile size.
+    assert all(a is None or not a.GetVisibility() for a in app._mesh_actors)
+    assert all(app.renderers[i].GetTexturedBackground() for i in range(6))
+    previews = [(i, hw) for i, hw in shown if hw != (100, 100)]
+    assert {i for i, _ in previews} == set(range(6))
+    assert all(h <= 50 and w <= 50 for _, (h, w) in previews)
+    assert len(app.preview_seconds) >= 1
+    mid = app.screenshot()
+    assert np.abs(mid.astype(int) - before.astype(int)).mean() > 1  # the pictures turned too
+    lit = mid.max(axis=2) > 70
+    assert lit.mean() > 0.1  # surfaces, not empty tiles
+    shown.clear()
+    inter.LeftButtonReleaseEvent()
+    # On release: every tile again at full resolution, for the camera it shows now.
+    assert sorted(i for i, hw in shown if hw == (100, 100)) == list(range(6))
+    for i in range(6):
+        cam = app.renderers[i].GetActiveCamera()
+        d = np.subtract(cam.GetFocalPoint(), cam.GetPosition())
+        np.testing.assert_allclose(app.tiles[0][i].camera.frame()[0], d / np.linalg.norm(d), atol=1e-6)
+    assert app.selection.ranking == []
+
+
+def test_preview_resolution_adapts_to_the_frame_budget(app, monkeypatch):
+    import workbench.evolve.gui as gui
+
+    monkeypatch.setattr(gui, "_PREVIEW_BUDGET", 1e-9)  # every frame too slow: coarser
+    scales = []
+    for _ in range(3):
+        app.preview_dsr()
+        scales.append(app._preview_scale)
+    assert scales == sorted(scales) and scales[-1] > scales[0]
+    monkeypatch.setattr(gui, "_PREVIEW_BUDGET", 1e9)  # every frame fast: finer again
+    app.preview_dsr()
+    assert app._preview_scale < scales[-1]
+
+
+def test_chosen_tiles_have_a_border_and_the_badge_inside(app):
+    for i in (5, 1):
+        app.mouse_click(*app.centre_of(i))
+    after = app.screenshot().astype(int)
+    orange = (after[..., 0] > 190) & (after[..., 1] > 120) & (after[..., 1] < 185) & (after[..., 2] < 70)
+    for i in range(6):
+        row, col = divmod(i, 3)
+        tile = orange[row * 100:(row + 1) * 100, col * 100:(col + 1) * 100]
+        edges = [tile[:6, 10:90].any(axis=0), tile[10:90, :6].any(axis=1), tile[10:90, -6:].any(axis=1)]
+        if row == 0:  # (the status line covers the bottom row's lower edge)
+            edges.append(tile[-6:, 10:90].any(axis=0))
+        if i in (5, 1):
+            assert all(e.mean() > 0.8 for e in edges), i  # a border all round (less label, status)
+            assert tile[6:30, 50:95].mean() > 0.1, i  # the badge: top right, inside the border
+        else:
+            assert tile.mean() == 0, i
+    assert [app._badges[i].GetInput().strip() for i in (5, 1)] == ["1", "2"]
+    app.mouse_click(*app.centre_of(5))  # unchosen: its border goes, the other's badge is 1 now
+    assert not app._borders[5].GetVisibility() and app._borders[1].GetVisibility()
+    assert app._badges[1].GetInput().strip() == "1"
+
+
+def test_one_meaning_per_key_and_help_lists_every_key():
+    from workbench.evolve.gui import KEYS, _help_text
+    from workbench.vtk.inspect import HELP_KEYS
+
+    for reserved in ("plus", "minus", "c"):  # the breeding controls' keys
+        assert reserved not in KEYS
+    methods = {}
+    for key, (method, _) in KEYS.items():
+        methods.setdefault(key, set()).add(method)
+    assert all(len(m) == 1 for m in methods.values())
+    text = _help_text()
+    for key, (method, help_text) in KEYS.items():
+        if help_text:
+            assert f"{key}" in text and help_text in text
+    # A key both windows have means the same in both; the inspector's view key is not evolve's.
+    inspector = {key: text for key, text in HELP_KEYS}
+    assert "i" not in KEYS and "i" in inspector
+    for shared in ("h", "q"):
+        assert shared in KEYS and shared in inspector
