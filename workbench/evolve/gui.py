@@ -39,9 +39,9 @@ __all__ = ["EvolveApp", "KEYS", "contact_sheet_path", "export_individual", "key_
 #: Key bindings: keysym → (method name, help text); the one table of the window's keys (the
 #: help overlay, the README and `workbench evolve --help` list it).  One meaning per key across
 #: the workbench's windows: ``h`` help, ``q`` quit and ``p`` screenshot mean the same in
-#: ``workbench inspect``; ``i`` is the inspector's view key there, so the inspector opens with ``o``
-#: here.  ``+``, ``-`` and ``c`` are the breeding controls' (more different / more similar,
-#: prefer closed surfaces).
+#: ``workbench inspect``; ``i`` is the inspector's view key there, so the inspector opens with ``v``
+#: here.  ``+``/``=``, ``-``, ``c`` and ``o`` are left to the breeding controls (more different /
+#: more similar children, prefer closed surfaces).
 KEYS = {
     "n": ("breed", "breed the next generation from the ranking"),
     "Return": ("breed", None),
@@ -50,7 +50,7 @@ KEYS = {
     "f": ("forward", "forward to the newest generation bred from this one"),
     "s": ("save", "save the session (it also autosaves)"),
     "x": ("export_chosen", "export the chosen surfaces (mesh .ply + volume .vti)"),
-    "o": ("inspect", "open the first chosen surface in `workbench inspect`"),
+    "v": ("inspect", "view the first chosen surface in `workbench inspect`"),
     "t": ("toggle_view", "toggle DSR image / interactive mesh"),
     "l": ("toggle_lineage", "show / hide the lineage of the first chosen surface"),
     "m": ("toggle_favourite", "mark / unmark the first chosen surface as a favourite"),

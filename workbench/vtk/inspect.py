@@ -30,24 +30,13 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["InspectState", "Inspector", "PickInfo", "VIEWS", "EXPORT_KEYS", "VIEW_KEY", "HELP_KEYS"]
+__all__ = ["InspectState", "Inspector", "PickInfo", "VIEWS", "EXPORT_KEYS", "VIEW_KEY"]
 
 #: The views ``i`` cycles through, in order.
 VIEWS = ("mesh", "dsr", "vtk-contour", "vtk-volume")
 VIEW_KEY = "i"
 #: Key → export format.
 EXPORT_KEYS = {"F2": "stl", "F3": "ply", "F4": "obj", "F5": "vtp", "F6": "vti"}
-#: (key, what it does) as the ``h`` overlay lists them; keys the evolve window has too mean the
-#: same there (``h``, ``q``).
-HELP_KEYS = (
-    ("i", "next view: mesh, DSR, VTK contour, VTK volume mapper"),
-    ("right-click", "pick a point: coordinates and f there"),
-    ("drag / wheel", "turn / zoom"),
-    ("F2 F3 F4", "export the mesh as STL / PLY / OBJ"),
-    ("F5 F6", "export the mesh as VTP / the volume as VTI"),
-    ("h", "show / hide this help"),
-    ("q", "quit"),
-)
 _VIEW_TITLES = {
     "mesh": "3-D: VTK flying-edges contour (rotate / zoom; right-click picks)",
     "dsr": "image: DSR (dsr.render) of the current camera",
@@ -264,19 +253,19 @@ class Inspector:
         self.image_actor.VisibilityOff()
         self.image_renderer.AddActor(self.image_actor)
         pl.ren_win.AddRenderer(self.image_renderer)
+        # `h`: the keys, over the 3-D view and the images alike (on the image layer).
+        self.help_text = pl.add_text("\n".join(f"{key}: {text}" for key, text in HELP_KEYS),
+                                     position=(0.2 * w, 0.35 * h), font_size=10, name="help", color="white")
+        self.help_text.GetTextProperty().SetBackgroundColor(0.05, 0.05, 0.1)
+        self.help_text.GetTextProperty().SetBackgroundOpacity(0.85)
+        self.help_text.VisibilityOff()
+        pl.renderer.RemoveActor(self.help_text)
+        self.image_renderer.AddActor(self.help_text)
+        pl.add_key_event("h", self.on_help_key)
         for annotation in (self.equation_text, self.status_text, self.pick_text):
             pl.renderer.RemoveActor(annotation)  # on top of images too
             self.image_renderer.AddActor(annotation)
         self.current_image: np.ndarray | None = None
-        help_text = "\n".join(f"{key}: {text}" for key, text in HELP_KEYS)
-        self.help_text = pl.add_text(help_text, position=(0.2 * w, 0.35 * h), font_size=10, name="help",
-                                     color="white")
-        self.help_text.GetTextProperty().SetBackgroundColor(0.05, 0.05, 0.1)
-        self.help_text.GetTextProperty().SetBackgroundOpacity(0.85)
-        self.help_text.VisibilityOff()
-        pl.renderer.RemoveActor(self.help_text)  # on top of the images, like the other texts
-        self.image_renderer.AddActor(self.help_text)
-        pl.add_key_event("h", self.on_help_key)
 
         pl.add_key_event(VIEW_KEY, self.on_view_key)
         for key, fmt in EXPORT_KEYS.items():
@@ -333,11 +322,6 @@ class Inspector:
         cam.SetClippingRange(1.0, 2000.0)
         self.current_image = rgba
 
-    def on_help_key(self) -> None:
-        """Show or hide the list of keys."""
-        self.help_text.SetVisibility(not self.help_text.GetVisibility())
-        self.plotter.render()
-
     def on_export_key(self, fmt: str) -> None:
         path = self.state.export(fmt)
         self.pick_text.set_text("upper_right", f"wrote {path}")
@@ -353,6 +337,11 @@ class Inspector:
     # -- running ----------------------------------------------------------------------------
     def show(self) -> None:
         self.plotter.show(title=f"workbench inspect {self.state.source.label}")
+
+    def on_help_key(self) -> None:
+        """Show or hide the list of keys (``h``, as in every workbench window)."""
+        self.help_text.SetVisibility(not self.help_text.GetVisibility())
+        self.plotter.render()
 
     def screenshot(self, path) -> Path:
         """Render one frame and write it as PNG (atomically)."""
@@ -388,3 +377,17 @@ def _wrap(text: str, width: int) -> str:
             line = f"{line} {word}" if line else word
     lines.append(line)
     return "\n".join(lines)
+
+
+#: (key, what it does) as the ``h`` overlay lists them; keys the evolve window has too mean the
+#: same there (``h`` help, ``q`` quit).
+HELP_KEYS = (
+    ("i", "next view: mesh, DSR, VTK contour, VTK volume mapper"),
+    ("right-click", "pick a point: coordinates and f there"),
+    ("drag / wheel", "turn / zoom"),
+    ("F2 F3 F4", "export the mesh as STL / PLY / OBJ"),
+    ("F5 F6", "export the mesh as VTP / the volume as VTI"),
+    ("h", "show / hide this help"),
+    ("q", "quit"),
+)
+__all__.append("HELP_KEYS")

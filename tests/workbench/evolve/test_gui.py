@@ -165,10 +165,10 @@ def test_inspect_key_opens_workbench_inspect_on_the_chosen(app, monkeypatch):
     import workbench.evolve.gui as gui
 
     monkeypatch.setattr(gui.subprocess, "Popen", FakePopen)
-    app.key("o")
+    app.key("v")
     assert launched == [] and "choose" in app.messages[-1]
     app.mouse_click(*app.centre_of(1))
-    app.key("o")
+    app.key("v")
     (cmd,) = launched
     assert cmd[1:4] == ["-m", "workbench.cli", "inspect"] and cmd[4].endswith("gen-0000-002.txt")
     # The command line is one `workbench inspect` accepts.
@@ -422,16 +422,18 @@ def test_one_meaning_per_key_and_help_lists_every_key():
     from workbench.evolve.gui import KEYS, _help_text
     from workbench.vtk.inspect import HELP_KEYS
 
-    for reserved in ("plus", "minus", "c"):  # the breeding controls' keys
-        assert reserved not in KEYS
-    methods = {}
+    # The keys left to the breeding controls are not taken by the window's own actions.
+    ours = {key for key, (method, _) in KEYS.items() if method in ("inspect", "clear", "export_chosen")}
+    assert not ours & {"plus", "equal", "minus", "c", "o"}
+    # Each action is described once; its other keys are aliases shown on the same help line.
+    described = [method for method, text in KEYS.values() if text]
+    assert len(described) == len(set(described))
+    texts = {method: text for method, text in KEYS.values() if text}
+    lines = _help_text().splitlines()
     for key, (method, _) in KEYS.items():
-        methods.setdefault(key, set()).add(method)
-    assert all(len(m) == 1 for m in methods.values())
-    text = _help_text()
-    for key, (method, help_text) in KEYS.items():
-        if help_text:
-            assert f"{key}" in text and help_text in text
+        (line,) = [line for line in lines if line.endswith(": " + texts[method])]
+        shown = {"Return": "Enter", "BackSpace": "Backspace", "question": "?"}.get(key, key)
+        assert shown in line.split(": ")[0].split(", "), key
     # A key both windows have means the same in both; the inspector's view key is not evolve's.
     inspector = {key: text for key, text in HELP_KEYS}
     assert "i" not in KEYS and "i" in inspector

@@ -16,7 +16,7 @@ keys (also shown in the window with h):
   click choose / unchoose (the click order is the ranking: badges 1, 2, 3 and a border)
   drag  turn all views (the DSR images follow at reduced resolution, full on release)
   n  breed the next generation      b  back        f  forward      s  save
-  x  export the chosen (mesh + volume)   o  open in the inspector   t  DSR / mesh
+  x  export the chosen (mesh + volume)   v  view in the inspector   t  DSR / mesh
   l  lineage   m  mark favourite   u  unchoose all   r  reset cameras   p  screenshot
   h  help   q  quit
 
@@ -42,8 +42,8 @@ def register(subparsers) -> None:
                         "(default: a new directory under ./sessions)")
     source = p.add_mutually_exclusive_group()
     source.add_argument("--from", dest="source", metavar="FILE",
-                        help="first generation from an equation-renderer or genetic-breeder file "
-                             "(or a session.json)")
+                        help="first generation from an equation-renderer or genetic-breeder file, "
+                             "a session.json, or library names (torus,heart)")
     source.add_argument("--random", action="store_true", help="first generation of random equations")
     p.add_argument("--grid", type=positive_int, default=40, metavar="G", help="voxels per axis (default: 40)")
     p.add_argument("--tile", type=positive_int, default=200, metavar="PX", help="tile size in pixels (default: 200)")
@@ -70,7 +70,13 @@ def open_session(args):
     if args.population > 100:
         raise WorkbenchError(f"--population {args.population}: at most 100 surfaces fit on screen (10x10)")
     params = SessionParams(population=args.population, grid=args.grid, tile=args.tile)
-    if args.source:
+    names = args.source.split(",") if args.source and not os.path.exists(args.source) else []
+    from ga import library
+
+    if names and all(n in library.LIBRARY for n in names):
+        # Library names: those surfaces, filled up to the population with their variations.
+        session = Session.from_library(names, seed=args.seed, params=params, directory=directory)
+    elif args.source:
         session = Session.from_file(args.source, seed=args.seed, directory=directory)
         if len(session.current) > 100:
             raise WorkbenchError(f"{args.source} holds {len(session.current)} equations; at most 100 fit on screen")

@@ -20,6 +20,7 @@ _EPILOG = """\
 examples:
   workbench parse examples/data/paper_renderer.txt
   workbench parse examples/data/paper_breeder.txt --format breeder
+  workbench parse torus                  a library surface (`workbench library` lists them)
 """
 
 
@@ -33,7 +34,8 @@ def register(subparsers) -> None:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("file", metavar="FILE", help="equation-renderer or genetic-breeder file")
+    parser.add_argument("file", metavar="FILE",
+                        help="equation-renderer or genetic-breeder file, or a library name (torus)")
     parser.add_argument(
         "--format",
         choices=("auto", "renderer", "breeder"),
@@ -61,7 +63,12 @@ def run(args) -> int:
         "renderer": files.read_equation_file,
         "breeder": files.read_breeder_file,
     }[args.format]
-    f = reader(path)
+    if os.path.exists(path):
+        f = reader(path)
+    else:
+        from workbench.cli.options import library_or_file
+
+        f = library_or_file(path)
     n = len(f.equations)
     if isinstance(f, files.EquationFile):
         print(

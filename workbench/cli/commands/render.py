@@ -24,6 +24,7 @@ _HELP = "render every equation of an equation-renderer file (or a volume) to a P
 _EPILOG = """\
 examples:
   workbench render examples/data/paper_renderer.txt -o sheet.png
+  workbench render torus -o torus.png --size 500
   workbench render gen3.txt -o gen3.png --size 150 --grid 40 --samples 4
   workbench render head.npy --iso 80 -o head.png --size 800x600 --shadows
   workbench render gen3.txt -o gen3.png --scheduler tcp://scheduler-host:8786
@@ -45,7 +46,8 @@ def register(subparsers) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("file", metavar="FILE",
-                   help="equation-renderer file, or a volume (.npy, .vti, .vtk, .nrrd, .mha, .nii, ...)")
+                   help="equation-renderer file, a library name (torus; `workbench library` lists them), "
+                        "or a volume (.npy, .vti, .vtk, .nrrd, .mha, .nii, ...)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.png", help="PNG to write (atomically)")
     p.add_argument("--size", type=image_size(1, 16384), default=None, metavar="N|WxH",
                    help="tile size for equation files (default 200), image size for volumes (default 500)")
@@ -99,10 +101,7 @@ def run(args) -> int:
     out_dir = os.path.dirname(os.path.abspath(out))
     if not os.path.isdir(out_dir):
         raise WorkbenchError(f"output directory {out_dir} does not exist")
-    if not os.path.exists(args.file):
-        raise FileNotFoundError(f"{args.file}: no such file")
-
-    volume_mode = _is_volume(args.file)
+    volume_mode = os.path.exists(args.file) and _is_volume(args.file)
     try:
         settings = RenderSettings(
             size=args.size or ((500, 500) if volume_mode else (200, 200)),
@@ -119,7 +118,10 @@ def run(args) -> int:
         volume = _load_volume(args.file)
         jobs = None
     else:
-        eqfile = load_equation_file(args.file)
+        from workbench.cli.options import library_or_file
+
+        # A file, else a library name (one surface, 60³, its own domain).
+        eqfile = load_equation_file(args.file) if os.path.exists(args.file) else library_or_file(args.file)
         try:
             settings = replace(settings, grid=args.grid or eqfile.grid)
             jobs = equation_file_tasks(eqfile, args.domain)

@@ -43,8 +43,8 @@ def register(subparsers) -> None:
                         "(default: a new directory under ./sessions)")
     source = p.add_mutually_exclusive_group()
     source.add_argument("--from", dest="source", metavar="FILE",
-                        help="first generation from an equation-renderer or genetic-breeder file "
-                             "(or a session.json)")
+                        help="first generation from an equation-renderer or genetic-breeder file, "
+                             "a session.json, or library names (torus,heart)")
     source.add_argument("--random", action="store_true", help="first generation of random equations")
     p.add_argument("--grid", type=positive_int, default=40, metavar="G", help="voxels per axis (default: 40)")
     p.add_argument("--tile", type=positive_int, default=200, metavar="PX", help="tile size in pixels (default: 200)")
