@@ -121,6 +121,10 @@ class WebApp:
         self.progress = progress
         self.server = get_server(name or f"workbench-web-{os.getpid()}-{WebApp._count}", client_type="vue3")
         self.state, self.ctrl = self.server.state, self.server.controller
+        # trame reads its own options from sys.argv when it starts; ours were parsed already
+        # (and pytest's or a Jupyter kernel's are not trame's), so it reads none.
+        cli = self.server.cli
+        cli.parse_known_args = lambda *_a, **_k: argparse.ArgumentParser.parse_known_args(cli, [])
         self._images: dict[int, list[str]] = {}   # generation id -> tile data URIs
         self._notes: dict[int, list[str]] = {}
         self._tiles: dict[int, list] = {}         # generation id -> Tile (volumes for the 3-D view)
@@ -321,11 +325,7 @@ class WebApp:
         timeout : float, optional
             Stop the server after this many seconds (tests, demos); default: never.
         """
-        # trame reads its own options from sys.argv; ours were parsed already (and pytest's
-        # or the kernel's must not be read as trame's), so it gets none.
         self._host = host
-        cli = self.server.cli
-        cli.parse_known_args = lambda *_a, **_k: argparse.ArgumentParser.parse_known_args(cli, [])
 
         @self.ctrl.add("on_server_ready")
         def _ready(**_):
