@@ -11,7 +11,7 @@ from PIL import Image
 
 from ga import library
 from workbench.cli import main
-from workbench.cli.options import library_or_file
+from workbench.cli.sources import library_or_file
 
 
 def test_library_lists_every_shipped_surface(capsys):

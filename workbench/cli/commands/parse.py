@@ -66,7 +66,7 @@ def run(args) -> int:
     if os.path.exists(path):
         f = reader(path)
     else:
-        from workbench.cli.options import library_or_file
+        from workbench.cli.sources import library_or_file
 
         f = library_or_file(path)
     n = len(f.equations)

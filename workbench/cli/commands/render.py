@@ -118,7 +118,7 @@ def run(args) -> int:
         volume = _load_volume(args.file)
         jobs = None
     else:
-        from workbench.cli.options import library_or_file
+        from workbench.cli.sources import library_or_file
 
         # A file, else a library name (one surface, 60³, its own domain).
         eqfile = load_equation_file(args.file) if os.path.exists(args.file) else library_or_file(args.file)
