@@ -385,7 +385,12 @@ class Session:
 
     # -- ranking and favourites --------------------------------------------------------------
     def set_ranking(self, ranking: Sequence[int], gen: int | None = None) -> None:
-        """Set the ranking (0-based indices, best first) of generation ``gen`` (default current)."""
+        """Set the ranking of generation ``gen`` (default the current one), best first.
+
+        The Python API counts from 0 (``ranking`` holds indices into ``individuals``, as stored
+        in ``session.json``); every user interface numbers the tiles from 1, so the tiles a
+        person calls 5, 1, 3 are ``set_ranking([4, 0, 2])``.
+        """
         g = self.generations[self._current if gen is None else gen]
         ranking = [int(i) for i in ranking]
         if len(set(ranking)) != len(ranking):

@@ -439,3 +439,13 @@ def test_one_meaning_per_key_and_help_lists_every_key():
     assert "i" not in KEYS and "i" in inspector
     for shared in ("h", "q"):
         assert shared in KEYS and shared in inspector
+
+
+def test_ranking_is_one_based_on_screen_and_zero_based_in_the_api(app, tmp_path):
+    for i in (4, 0, 2):
+        app.mouse_click(*app.centre_of(i))
+    assert "chosen: 5, 1, 3" in app._status.GetInput()
+    assert [app._badges[i].GetInput().strip() for i in (4, 0, 2)] == ["1", "2", "3"]
+    assert [app._labels[i].GetInput() for i in (4, 0, 2)] == ["5", "1", "3"]
+    assert app.session.current.ranking == [4, 0, 2]
+    assert _saved(tmp_path)["generations"][0]["ranking"] == [4, 0, 2]
