@@ -44,7 +44,7 @@ def test_the_tour_notebook_breeds_renders_validates_and_serves(tmp_path, monkeyp
     assert _outputs(by_source["contour_mesh"], "image/png")  # the 3-D view (static backend)
     page = "".join(o["data"]["text/html"] for o in _outputs(by_source["await app.ui.ready"], "text/html"))
     assert "<iframe" in page and "http://localhost:" in page
-    assert "generation 4 (bred from generation 3" in _text(by_source["app.breed()"])
+    assert "generation 4 (bred from 3)" in _text(by_source["app.breed()"])
     saved = json.loads((tmp_path / "tour-session" / "session.json").read_text())
     assert len(saved["generations"]) == 5 and saved["current"] == 4
     assert saved["generations"][3]["ranking"] == [0, 3]  # the page's two clicks, 0-based in the file

@@ -361,7 +361,7 @@ class EvolveApp:
         inter.AddObserver("TimerEvent", self._on_timer)
         # The wheel zooms without a release event: re-render the DSR images the same way.
         for event in ("MouseWheelForwardEvent", "MouseWheelBackwardEvent"):
-            inter.AddObserver(event, self._on_wheel)
+            inter.AddObserver(event, self._on_wheel, 10.0)  # before the style zooms and draws
 
     # -- properties -------------------------------------------------------------------------
     @property

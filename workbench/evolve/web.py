@@ -59,6 +59,17 @@ _PAGE_CSS = """
 """ % {"c": _CHOSEN_COLOUR}
 
 
+_HELP_LINES = (
+    "click a tile: choose it; the order of the clicks is the ranking (badge 1 = best)",
+    "click a chosen tile again: unchoose it",
+    "breed: the next generation from the ranking (the first choice parents the most children)",
+    "back / forward: the parent generation / the newest one bred from this one",
+    "clear: unchoose all    save: write session.json (it also autosaves after every click)",
+    "3-D: the first chosen surface in a view you can turn (drag) and zoom (wheel)",
+    "Tiles are numbered from 1, as in the evolve window and on the contact sheets.",
+)
+
+
 def _no_result(method):
     """``method`` for a page event: trame sends a handler's result back, and ours are objects."""
 
@@ -143,8 +154,8 @@ class WebApp:
         from trame.widgets import vuetify3 as v3
 
         self.state.update({"tiles": [], "columns": 5, "rows": 4, "title": "", "status": "", "chosen": "none",
-                           "show3d": False, "label3d": "", "can_back": False, "can_forward": False,
-                           "busy": False})
+                           "show3d": False, "label3d": "", "show_help": False, "can_back": False, "can_forward": False,
+                           "busy": False, "generations": 1})
         with VAppLayout(self.server, full_height=True) as layout:
             self.ui = layout
             client.Style(_PAGE_CSS)
@@ -158,8 +169,10 @@ class WebApp:
                 v3.VBtn("clear", id="wb-clear", click=_no_result(self.clear), classes="mx-1")
                 v3.VBtn("save", id="wb-save", click=_no_result(self.save), classes="mx-1")
                 v3.VBtn("3-D", id="wb-3d", click=_no_result(self.open_3d), classes="mx-1")
+                v3.VBtn("help", id="wb-help", click="show_help = !show_help", classes="mx-1")
             with v3.VMain():
-                html.Div("chosen (best first): {{ chosen }} | {{ status }}", id="wb-status",
+                html.Div("chosen (best first): {{ chosen }} | {{ generations }} generations in the session"
+                         " | {{ status }}", id="wb-status",
                          style="padding: 4px 10px; font: 13px sans-serif;")
                 # The whole grid fits the window's height: a person compares tiles side by side.
                 with html.Div(classes="wb-grid",
@@ -174,6 +187,14 @@ class WebApp:
                         html.Span("{{ t.rank }}{{ t.favourite ? ' *' : '' }}", classes="wb-badge",
                                   v_if="t.rank || t.favourite")
                         html.Span("{{ t.note }}", classes="wb-note", v_if="t.note")
+            with v3.VDialog(v_model=("show_help",), width="36em"):
+                with v3.VCard(id="wb-helptext"):
+                    v3.VCardTitle("How to breed")
+                    with v3.VCardText():
+                        for line in _HELP_LINES:
+                            html.Div(line, style="margin: 2px 0;")
+                    with v3.VCardActions():
+                        v3.VBtn("close", click="show_help = false")
             with v3.VDialog(v_model=("show3d",), width="70vw"):
                 with v3.VCard(id="wb-view3d"):
                     v3.VCardTitle("{{ label3d }} (drag to turn, wheel to zoom)")
@@ -199,8 +220,10 @@ class WebApp:
             for i, src in enumerate(self._images[gen.id])
         ]
         self.state.rows, self.state.columns = grid_shape(len(gen))
-        origin = "first generation" if gen.parent is None else f"bred from generation {gen.parent}"
-        self.state.title = f"generation {gen.id} ({origin}, {len(self.session.generations)} in session)"
+        # Short: the toolbar's buttons share its line.
+        origin = "first" if gen.parent is None else f"bred from {gen.parent}"
+        self.state.title = f"generation {gen.id} ({origin})"
+        self.state.generations = len(self.session.generations)
         self.state.chosen = ", ".join(str(i + 1) for i in self.selection.ranking) or "none"
         self.state.can_back = gen.parent is not None
         self.state.can_forward = any(g.parent == gen.id for g in self.session.generations)

@@ -449,3 +449,20 @@ def test_ranking_is_one_based_on_screen_and_zero_based_in_the_api(app, tmp_path)
     assert [app._labels[i].GetInput() for i in (4, 0, 2)] == ["5", "1", "3"]
     assert app.session.current.ranking == [4, 0, 2]
     assert _saved(tmp_path)["generations"][0]["ranking"] == [4, 0, 2]
+
+
+def test_wheel_zoom_shows_dsr_previews_for_the_new_view_then_full_resolution(app):
+    shown = []
+    set_texture = app._set_texture
+    app._set_texture = lambda index, rgba: (shown.append((index, rgba.shape[:2])), set_texture(index, rgba))
+    inter = app.plotter.iren.interactor
+    inter.Enable()
+    x, y = app.centre_of(2)
+    inter.SetEventInformation(x, y, 0, 0, "\0", 0, None)
+    before = app.renderers[0].GetActiveCamera().GetDistance()
+    inter.MouseWheelForwardEvent()
+    assert app.renderers[0].GetActiveCamera().GetDistance() < before  # every view zoomed in
+    assert {i for i, hw in shown if hw[0] < 100} == set(range(6))  # previews in the same frame
+    shown.clear()
+    app._on_timer(inter, "TimerEvent")  # the debounce timer fires: full resolution
+    assert sorted(i for i, hw in shown if hw == (100, 100)) == list(range(6))

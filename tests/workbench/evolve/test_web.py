@@ -62,7 +62,7 @@ def test_clicks_rank_one_based_on_the_page_and_breed_autosaves(tmp_path):
     app.choose(1)
     child = app.breed()
     assert child is app.session.current and child.parent == 0
-    assert app.state.title.startswith("generation 1 (bred from generation 0")
+    assert app.state.title == "generation 1 (bred from 0)"
     assert app.state.can_back and not app.state.can_forward
     assert all(t["rank"] == 0 for t in app.state.tiles)
     saved = json.loads((tmp_path / "s" / SESSION_FILE).read_text())
@@ -140,6 +140,10 @@ def test_browser_click_three_tiles_breed_and_open_in_3d(served, tmp_path):
             tiles = page.locator(".wb-tile")
             assert tiles.count() == 6
             assert page.inner_text("#wb-title").startswith("generation 0")
+            page.click("#wb-help")
+            assert "order of the clicks is the ranking" in page.locator("#wb-helptext").inner_text()
+            page.keyboard.press("Escape")
+            page.locator("#wb-helptext").wait_for(state="hidden")
             before = np.asarray(Image.open(io.BytesIO(page.screenshot())))
             assert _orange(before) < 100  # nothing chosen: no border, no badge
             for index in (3, 0, 5):
@@ -157,7 +161,7 @@ def test_browser_click_three_tiles_breed_and_open_in_3d(served, tmp_path):
             page.click("#wb-breed")
             page.wait_for_function("document.querySelector('#wb-title').innerText.startsWith('generation 1')",
                                    timeout=60_000)
-            assert "bred from generation 0" in page.inner_text("#wb-title")
+            assert page.inner_text("#wb-title") == "generation 1 (bred from 0)"
             assert page.locator(".wb-badge").count() == 0
             gen1 = [tiles.nth(i).locator("img").get_attribute("src") for i in range(6)]
             assert gen1 != gen0
