@@ -41,6 +41,7 @@ from workbench.render.generation import composite, render_generation, tile_note
 
 __all__ = ["WebApp", "tile_png_uri"]
 
+_CACHED_VOLUMES = 8  # generations whose volumes stay in memory (4·grid³ bytes per surface)
 _CHOSEN_COLOUR = "#f29e14"  # the badge and border colour of the evolve window
 _PAGE_CSS = """
 .v-application, .v-main { background: #26282f !important; color: #e8e8ec; }
@@ -234,6 +235,9 @@ class WebApp:
         self._images[gen.id] = [tile_png_uri(t.rgba) for t in tiles]
         self._notes[gen.id] = [tile_note(t) for t in tiles]
         self._tiles[gen.id] = tiles
+        # The pictures stay (a few kB each: back is instant), the volumes of old generations go.
+        while len(self._tiles) > _CACHED_VOLUMES:
+            del self._tiles[next(iter(self._tiles))]
 
     def _say(self, message: str) -> None:
         self.messages.append(message)
@@ -304,8 +308,12 @@ class WebApp:
                 return self._say("choose a surface to open in 3-D first")
             index = self.selection.ranking[0]
         gen = self.session.current
-        tile = self._tiles[gen.id][index]
-        volume = tile.volume
+        if gen.id in self._tiles:
+            volume = self._tiles[gen.id][index].volume
+        else:
+            from workbench.render.generation import voxelise_individual
+
+            volume = voxelise_individual(gen.individuals[index], self.session.params.grid)
         from workbench.vtk.renderers import contour_mesh
 
         mesh = contour_mesh(volume, gen.individuals[index].iso)

@@ -188,3 +188,21 @@ def test_browser_click_three_tiles_breed_and_open_in_3d(served, tmp_path):
         finally:
             browser.close()
     print("screenshots:", tmp_path)
+
+
+def test_old_generations_keep_their_pictures_not_their_volumes(monkeypatch):
+    import workbench.evolve.web as web
+
+    monkeypatch.setattr(web, "_CACHED_VOLUMES", 2)
+    app = WebApp(_session())
+    for _ in range(3):
+        app.choose(1)
+        app.breed()
+    assert len(app._images) == 4 and len(app._tiles) == 2  # noqa: SLF001 - the caches
+    while app.session.back():
+        pass
+    app._show_current()  # noqa: SLF001
+    assert app.session.current_id == 0 and len(app.state.tiles) == 6
+    assert app.selection.ranking == [1]  # its ranking came back with it
+    mesh = app.open_3d()  # voxelised again for the 3-D view
+    assert mesh.n_points > 0
