@@ -3,11 +3,14 @@
 Every subplot shows one surface of the current generation – its DSR image as the renderer's
 textured background, or (toggle ``t``) an interactive mesh, the contour of the same volume seen
 through the same camera.  Turning one subplot turns all of them (each keeps its own framing); in
-DSR view the meshes stand in while the mouse drags and the DSR images are re-rendered for the new
-view when it is released.
+DSR view the DSR images follow the mouse at reduced resolution while it drags or the wheel turns
+(:meth:`EvolveApp.preview_dsr`, the resolution adapting to a frame budget) and are re-rendered at
+full resolution when it is released – never a stale image of a previous view.
 
 A click (press and release without moving) chooses a surface; the order of the clicks is the
-ranking, shown as a badge; a second click unchooses.  The subplot under the mouse is computed
+ranking, shown as a badge inside the tile and a border round it; a second click unchooses.
+Tiles are numbered from 1 on screen; :attr:`EvolveApp.selection` and the session hold 0-based
+indices.  The subplot under the mouse is computed
 from the pixel position and the grid shape (:func:`workbench.evolve.selection.subplot_at`), not by
 VTK's picking, so it is right in every subplot of a 10×10 grid.
 
@@ -284,21 +287,28 @@ class EvolveApp:
         return actor
 
     @staticmethod
-    def _border_actor(renderer, inset: tuple[float, float]):
-        """A rectangle just inside ``renderer``'s viewport (normalized viewport coordinates)."""
+    def _border_actor(renderer, tile_size: tuple[int, int]):
+        """A frame ``_BORDER_PX`` wide just inside ``renderer``'s viewport.
+
+        Four filled quads in normalized viewport coordinates, not wide lines: OpenGL draws wide
+        lines slowly in software (a 10 × 10 grid of framed tiles lagged behind the clicks).
+        """
         import vtk
 
-        ix, iy = inset
+        w, h = tile_size
+        ex, ey = 1.0 / w, 1.0 / h  # one pixel of margin
+        bx, by = _BORDER_PX / w, _BORDER_PX / h
+        quads = [(ex, ey, 1 - ex, ey + by), (ex, 1 - ey - by, 1 - ex, 1 - ey),  # bottom, top
+                 (ex, ey, ex + bx, 1 - ey), (1 - ex - bx, ey, 1 - ex, 1 - ey)]  # left, right
         points = vtk.vtkPoints()
-        for x, y in ((ix, iy), (1 - ix, iy), (1 - ix, 1 - iy), (ix, 1 - iy)):
-            points.InsertNextPoint(x, y, 0.0)
-        lines = vtk.vtkCellArray()
-        lines.InsertNextCell(5)
-        for k in (0, 1, 2, 3, 0):
-            lines.InsertCellPoint(k)
+        polys = vtk.vtkCellArray()
+        for x0, y0, x1, y1 in quads:
+            polys.InsertNextCell(4)
+            for x, y in ((x0, y0), (x1, y0), (x1, y1), (x0, y1)):
+                polys.InsertCellPoint(points.InsertNextPoint(x, y, 0.0))
         poly = vtk.vtkPolyData()
         poly.SetPoints(points)
-        poly.SetLines(lines)
+        poly.SetPolys(polys)
         coordinate = vtk.vtkCoordinate()
         coordinate.SetCoordinateSystemToNormalizedViewport()
         mapper = vtk.vtkPolyDataMapper2D()
@@ -307,7 +317,6 @@ class EvolveApp:
         actor = vtk.vtkActor2D()
         actor.SetMapper(mapper)
         actor.GetProperty().SetColor(*_BADGE_COLOUR)
-        actor.GetProperty().SetLineWidth(_BORDER_PX)
         actor.VisibilityOff()
         renderer.AddViewProp(actor)
         return actor
@@ -315,9 +324,6 @@ class EvolveApp:
     def _build_labels(self):
         rows, cols = self.shape
         size = max(9, int(min(self.window_size[0] / cols, self.window_size[1] / rows) / 11))
-        w, h = self.tile_size()
-        # The border's centre line half its width plus a pixel inside the tile, so all of it shows.
-        inset = ((_BORDER_PX / 2 + 1) / w, (_BORDER_PX / 2 + 1) / h)
         for i, ren in enumerate(self.renderers):
             self._labels.append(self._text_actor(ren, str(i + 1), (0.04, 0.96), size))
             # The rank badge sits inside its own tile's border, clear of the next tile's number
@@ -332,7 +338,7 @@ class EvolveApp:
                                     colour=(0.6, 0.6, 0.65))
             note.VisibilityOff()
             self._notes.append(note)
-            self._borders.append(self._border_actor(ren, inset))
+            self._borders.append(self._border_actor(ren, self.tile_size()))
 
     def _bind_events(self):
         iren = self.plotter.iren
