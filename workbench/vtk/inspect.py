@@ -19,6 +19,7 @@ right-click  pick a point of the surface (the DSR hit under the mouse, or the me
 ``x``      export a watertight, printable STL in millimetres (:mod:`workbench.vtk.export`)
 ``F2``     export the contour mesh as STL   ``F3``  … as PLY      ``F4``  … as OBJ
 ``F5``     export the mesh as VTP        ``F6``  export the volume as VTI
+``h``      show / hide the help (these keys)
 ``q``      quit
 =========  ===================================================================================
 
@@ -272,6 +273,15 @@ class Inspector:
         self.image_actor.VisibilityOff()
         self.image_renderer.AddActor(self.image_actor)
         pl.ren_win.AddRenderer(self.image_renderer)
+        # `h`: the keys, over the 3-D view and the images alike (on the image layer).
+        self.help_text = pl.add_text("\n".join(f"{key}: {text}" for key, text in HELP_KEYS),
+                                     position=(0.2 * w, 0.35 * h), font_size=10, name="help", color="white")
+        self.help_text.GetTextProperty().SetBackgroundColor(0.05, 0.05, 0.1)
+        self.help_text.GetTextProperty().SetBackgroundOpacity(0.85)
+        self.help_text.VisibilityOff()
+        pl.renderer.RemoveActor(self.help_text)
+        self.image_renderer.AddActor(self.help_text)
+        pl.add_key_event("h", self.on_help_key)
         for annotation in (self.equation_text, self.status_text, self.pick_text):
             pl.renderer.RemoveActor(annotation)  # on top of images too
             self.image_renderer.AddActor(annotation)
@@ -421,6 +431,11 @@ class Inspector:
     def show(self) -> None:
         self.plotter.show(title=f"workbench inspect {self.state.source.label}")
 
+    def on_help_key(self) -> None:
+        """Show or hide the list of keys (``h``, as in every workbench window)."""
+        self.help_text.SetVisibility(not self.help_text.GetVisibility())
+        self.plotter.render()
+
     def screenshot(self, path) -> Path:
         """Render one frame and write it as PNG (atomically)."""
         import io
@@ -456,3 +471,17 @@ def _wrap(text: str, width: int) -> str:
             line = f"{line} {word}" if line else word
     lines.append(line)
     return "\n".join(lines)
+
+
+#: (key, what it does) as the ``h`` overlay lists them; keys the evolve window has too mean the
+#: same there (``h`` help, ``q`` quit).
+HELP_KEYS = (
+    ("i", "next view: mesh, DSR, VTK contour, VTK volume mapper"),
+    ("right-click", "pick a point: coordinates and f there"),
+    ("drag / wheel", "turn / zoom"),
+    ("F2 F3 F4", "export the mesh as STL / PLY / OBJ"),
+    ("F5 F6", "export the mesh as VTP / the volume as VTI"),
+    ("h", "show / hide this help"),
+    ("q", "quit"),
+)
+__all__.append("HELP_KEYS")

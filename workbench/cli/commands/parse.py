@@ -8,6 +8,10 @@ malformed file is one line on stderr naming file, line and column, and exit stat
 
 from __future__ import annotations
 
+import os
+
+from workbench.cli.sources import library_or_file
+
 _HELP = "show each equation of an equation-renderer or genetic-breeder file (infix, postfix, size, height)"
 
 _DESCRIPTION = """\
@@ -20,6 +24,7 @@ _EPILOG = """\
 examples:
   workbench parse examples/data/paper_renderer.txt
   workbench parse examples/data/paper_breeder.txt --format breeder
+  workbench parse torus                  a library surface (`workbench library` lists them)
 """
 
 
@@ -33,7 +38,8 @@ def register(subparsers) -> None:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("file", metavar="FILE", help="equation-renderer or genetic-breeder file")
+    parser.add_argument("file", metavar="FILE",
+                        help="equation-renderer or genetic-breeder file, or a library name (torus)")
     parser.add_argument(
         "--format",
         choices=("auto", "renderer", "breeder"),
@@ -67,7 +73,6 @@ def _domain_text(domain) -> str:
 
 
 def run(args) -> int:
-    import os
 
     from ga import files
     from ga.postfix import to_infix, to_postfix
@@ -80,7 +85,10 @@ def run(args) -> int:
         "renderer": files.read_equation_file,
         "breeder": files.read_breeder_file,
     }[args.format]
-    f = reader(path, numbering=args.numbering)
+    if os.path.exists(path):
+        f = reader(path, numbering=args.numbering)
+    else:
+        f = library_or_file(path)
     n = len(f.equations)
     if isinstance(f, files.EquationFile):
         print(
