@@ -31,11 +31,29 @@ def test_quick_start_is_exactly_make_demo_and_make_test():
     assert " ".join(commands) == "make demo make test"
 
 
-def test_pyvista_example_is_python_and_uses_the_front_door():
-    # It needs workbench.vtk.plotting.add_dsr (the PyVista front door) and a window to show.
+def test_pyvista_example_runs_and_composites_by_depth(tmp_path):
+    # The README's PyVista example, run off-screen as written (show() renders and returns), with a
+    # screenshot: the DSR torus and the red rod are both in the picture.
+    import numpy as np
+    import pyvista as pv
+
     (code,) = [block for block in _blocks("python") if "import pyvista" in block]
-    compile(code, str(README), "exec")
     assert "from workbench.vtk.plotting import add_dsr" in code and "add_dsr(plotter, " in code
+    shot = tmp_path / "readme.png"
+    code = code.replace("plotter.show()", f"plotter.show(screenshot={str(shot)!r}, auto_close=False)")
+    namespace: dict = {}
+    pv.OFF_SCREEN = True
+    try:
+        exec(compile(code, str(README), "exec"), namespace)
+    finally:
+        namespace["plotter"].close()
+    from PIL import Image
+
+    rgb = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    red = (rgb[..., 0] > 150) & (rgb[..., 1] < 80) & (rgb[..., 2] < 80)
+    background = np.all(np.abs(rgb - rgb[0, 0]) < 8, axis=-1)
+    assert red.sum() > 100                    # the rod shows where it is in front
+    assert (~background & ~red).sum() > 5000  # and the DSR surface around it
 
 
 def _table(title: str) -> str:
@@ -58,12 +76,14 @@ def test_readme_keys_are_the_windows_keys():
     from workbench.evolve.gui import KEYS
     from workbench.vtk.inspect import EXPORT_KEYS, HELP_KEYS, VIEW_KEY
 
-    names = {"Return": "Enter", "BackSpace": "Backspace", "question": "`?`"}
+    names = {"Return": "Enter", "BackSpace": "Backspace", "question": "`?`", "plus": "`+`", "equal": "`=`",
+             "minus": "`-`"}
     evolve = _table("`workbench evolve`")
     for key in KEYS:
         assert (names.get(key) or f"`{key}`") in evolve, key
     documented = set(re.findall(r"`([^`]+)`", evolve))
-    assert documented - {"workbench inspect", ".ply", ".vti", ".txt"} <= set(KEYS) | {"?"}
+    spelled = {names[k].strip("`") for k in KEYS if k in names}
+    assert documented - {"workbench inspect", ".ply", ".vti", ".txt", "workbench export"} <= set(KEYS) | spelled
     inspect = _table("`workbench inspect`")
     for key in [VIEW_KEY, *EXPORT_KEYS, *(k for k, _ in HELP_KEYS if len(k) == 1)]:
         assert f"`{key}`" in inspect, key

@@ -476,11 +476,12 @@ def _wrap(text: str, width: int) -> str:
 #: (key, what it does) as the ``h`` overlay lists them; keys the evolve window has too mean the
 #: same there (``h`` help, ``q`` quit).
 HELP_KEYS = (
-    ("i", "next view: mesh, DSR, VTK contour, VTK volume mapper"),
+    ("i", "next view: DSR, mesh, VTK contour, VTK volume mapper"),
     ("right-click", "pick a point: coordinates and f there"),
     ("drag / wheel", "turn / zoom"),
     ("F2 F3 F4", "export the mesh as STL / PLY / OBJ"),
     ("F5 F6", "export the mesh as VTP / the volume as VTI"),
+    ("x", "write a watertight, printable STL in millimetres"),
     ("h", "show / hide this help"),
     ("q", "quit"),
 )
