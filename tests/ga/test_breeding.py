@@ -249,7 +249,7 @@ def test_library_population_mixes_and_varies_the_classics():
     for name, (tree, dom) in zip(library.names(), members[:k]):
         s = library.get(name)
         assert dom == s.domain
-        assert tree == (s.expr if s.iso == 0.0 else s.expr - const("t", s.iso)).renamed_constants()
+        assert tree == (s.expr if s.iso == 0.0 else s.expr - const("t", s.iso))
         assert crosses_level(tree, dom, samples=16)
     torus = population[library.names().index("torus")]
     assert torus == library.get("torus").expr and torus.size == 53
