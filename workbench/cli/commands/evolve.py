@@ -81,16 +81,19 @@ def breeding_options(args) -> dict:
     from workbench.evolve.session import DIVERSITY_RANGE
 
     lo, hi = DIVERSITY_RANGE
-    if not lo <= args.diversity <= hi:
-        raise WorkbenchError(f"--diversity {args.diversity}: expected an integer in [{lo}, {hi}]")
+    # Callers that build their own namespace (scripts, tests) may leave the flags out.
+    paper, diversity = getattr(args, "paper", False), int(getattr(args, "diversity", 0))
+    prefer_closed, envelope = getattr(args, "prefer_closed", False), getattr(args, "envelope", True)
+    if not lo <= diversity <= hi:
+        raise WorkbenchError(f"--diversity {diversity}: expected an integer in [{lo}, {hi}]")
     options: dict = {}
-    if args.paper:
+    if paper:
         options["paper"] = True
-    if args.diversity:
-        options["diversity"] = int(args.diversity)
-    if args.prefer_closed:
+    if diversity:
+        options["diversity"] = diversity
+    if prefer_closed:
         options["viability"] = {"prefer_closed": True}
-    if not args.envelope:
+    if not envelope:
         options["envelope"] = False
     return options
 
