@@ -6,8 +6,8 @@ by the box and near-copies of a parent.  Before a child takes a tile, :class:`Sc
 when it
 
 (a) has no surface in its domain – fewer than ``min_pixels`` of the fingerprint image hit;
-(b) has only poles as "surface" – a hook, :func:`pole_only_surface`, that says no by default
-    (the pole rule of issue 13, ``ga.poles``, plugs in there);
+(b) has only poles as "surface": every cell it crosses is a pole cell of ``ga.poles``
+    (:func:`pole_only_surface`, issue 13's rule);
 (c) is a plane or a union of planes – the normals at the hit points (central differences of
     the field there) all lie within ``plane_tolerance`` degrees of at most ``plane_directions``
     directions;
@@ -46,7 +46,8 @@ import numpy as np
 import dsr
 
 from ga.breeding import Verdict
-from ga.evaluate import evaluate
+from ga.evaluate import compile_expr, evaluate
+from ga.poles import has_denominators, pole_mask
 from ga.tree import Expr
 from workbench.render.generation import generation_settings
 from workbench.render.tasks import fit_camera, kernel_guard
@@ -65,6 +66,7 @@ __all__ = [
     "is_planar",
     "hit_normals",
     "pole_only_surface",
+    "POLE_GRID",
 ]
 
 
@@ -77,8 +79,7 @@ class ViabilityParams:
     empty : bool, default: True
         Rule (a): refuse a child with no surface in its domain.
     poles : bool, default: True
-        Rule (b): refuse a child whose only "surface" is poles (needs a pole check, see
-        :func:`pole_only_surface`).
+        Rule (b): refuse a child whose only "surface" is poles (:func:`pole_only_surface`).
     planes : bool, default: True
         Rule (c): refuse a plane or a union of planes.
     repeats : bool, default: True
@@ -425,15 +426,27 @@ def is_planar(normals: np.ndarray, *, tolerance: float = 6.0, directions: int = 
     return len(left) <= (1.0 - share) * len(n)
 
 
+#: Grid of the pole test of rule (b): fine enough that a real root beside a pole has cells of its own.
+POLE_GRID = 24
+
+
 def pole_only_surface(expr: Expr, domain, iso: float = 0.0) -> bool:
-    """Rule (b)'s hook: True when the "surface" of ``expr = iso`` in ``domain`` is only poles.
+    """Rule (b): True when every sign change of ``expr - iso`` in ``domain`` is a pole.
 
     A sign change across a pole (``1/x`` changes sign at ``x = 0`` without crossing 0) renders
-    as a surface.  The pole analysis is issue 13's (``ga.poles``); until it is plugged in here
-    this says False – no child is refused for poles.  :class:`Screen` takes any predicate of
-    this signature as ``pole_check``.
+    as a surface unless the renderer masks it.  On a :data:`POLE_GRID`³ grid, the cells the
+    surface crosses are compared with the pole cells of :func:`ga.poles.pole_mask` (the rule
+    every renderer honours): a child whose crossing cells are all pole cells has nothing to show.
+    A tree without denominators costs one check of its nodes and is never refused here.
     """
-    return False
+    if not has_denominators(expr):
+        return False
+    volume = dsr.voxelise(compile_expr(expr), POLE_GRID, domain)
+    crossing = dsr.transverse_cells(volume, iso)
+    if not crossing.any():
+        return False  # empty, not pole-only: rule (a)'s to refuse
+    mask = pole_mask(expr, volume.bounds, volume.shape, values=volume.values, iso=iso)
+    return mask is not None and not np.any(crossing & ~mask)
 
 
 @dataclass

@@ -16,6 +16,7 @@ from workbench.render.viability import (
     fingerprint,
     is_closed,
     is_planar,
+    pole_only_surface,
     silhouette_iou,
     similarities,
     similarity,
@@ -153,6 +154,19 @@ def test_pole_rule_hook_is_used_when_given():
     assert calls == [BOX, BOX]
     off = Screen(ViabilityParams(poles=False), lambda line: BOX, 0.0, (), only_poles)
     assert off.check(SPHERE, "m1") is None
+
+
+@pytest.mark.parametrize("expr, only_poles", [
+    (c("a", 1.0) / ((X - c("b", 3.0)) * (Y + Z)), True),           # two crossing pole planes, no zero set
+    (c("a", 1.0) / (X * X + Y * Y + Z * Z - c("r", 100.0)), True),  # a pole on a sphere
+    (c("a", 1.0) / X - Y / c("s", 10.0), False),                   # the hyperbola branches are real
+    (SPHERE, False),                                               # no denominator: never refused here
+    (c("a", 1.0) / (X * X + c("b", 1.0)), False),                  # a denominator that never vanishes
+])
+def test_the_pole_rule_refuses_children_that_are_only_poles(expr, only_poles):
+    assert pole_only_surface(expr, BOX) is only_poles
+    verdict = Screen(ViabilityParams(repeats=False, planes=False), lambda line: BOX).check(expr, "m1")
+    assert (verdict is not None and verdict.reason == "poles") is only_poles
 
 
 def test_a_small_closed_surface_is_framed_to_fill_its_tile():
