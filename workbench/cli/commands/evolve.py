@@ -42,6 +42,14 @@ examples:
 def register(subparsers) -> None:
     p = subparsers.add_parser("evolve", help=_HELP, description=_HELP + ".", epilog=_EPILOG,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_session_arguments(p)
+    p.add_argument("--window", metavar="WxH", help="window size in pixels (default: from the grid and tile)")
+    add_executor_arguments(p)
+    p.set_defaults(func=run)
+
+
+def add_session_arguments(p) -> None:
+    """The options that open or create a session: ``evolve`` and ``serve`` take the same."""
     p.add_argument("--population", type=positive_int, default=20, metavar="N",
                    help="surfaces per generation, up to 100 (default: 20, a 4x5 grid)")
     p.add_argument("--seed", type=non_negative_int, default=0, metavar="S", help="seed of all random choices (default: 0)")
@@ -57,9 +65,6 @@ def register(subparsers) -> None:
     p.add_argument("--tile", type=positive_int, default=200, metavar="PX", help="tile size in pixels (default: 200)")
     add_breeding_arguments(p)
     add_memory_option(p)
-    p.add_argument("--window", metavar="WxH", help="window size in pixels (default: from the grid and tile)")
-    add_executor_arguments(p)
-    p.set_defaults(func=run)
 
 
 def add_breeding_arguments(p) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from workbench.cli.commands.evolve import add_session_arguments, open_session
 from workbench.cli.options import non_negative_int, positive_int
 
 _HELP = "breed surfaces in a web browser: the evolve grid as a page (click to rank, breed)"
@@ -35,24 +36,11 @@ def register(subparsers) -> None:
                    help="address to bind (default: 127.0.0.1, this machine only; 0.0.0.0: every interface)")
     p.add_argument("--exit-after", type=positive_int, default=None, metavar="SECONDS",
                    help="stop the server after this many seconds (default: run until Ctrl-C)")
-    p.add_argument("--population", type=positive_int, default=20, metavar="N",
-                   help="surfaces per generation, up to 100 (default: 20)")
-    p.add_argument("--seed", type=non_negative_int, default=0, metavar="S", help="seed of all random choices (default: 0)")
-    p.add_argument("--session", metavar="DIR",
-                   help="session directory: resumed if it holds a session, else created "
-                        "(default: a new directory under ./sessions)")
-    source = p.add_mutually_exclusive_group()
-    source.add_argument("--from", dest="source", metavar="FILE",
-                        help="first generation from an equation-renderer or genetic-breeder file, "
-                             "a session.json, or library names (torus,heart)")
-    source.add_argument("--random", action="store_true", help="first generation of random equations")
-    p.add_argument("--grid", type=positive_int, default=40, metavar="G", help="voxels per axis (default: 40)")
-    p.add_argument("--tile", type=positive_int, default=200, metavar="PX", help="tile size in pixels (default: 200)")
+    add_session_arguments(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from workbench.cli.commands.evolve import open_session
     from workbench.errors import WorkbenchError
 
     if args.port > 65535:
