@@ -127,13 +127,18 @@ def main(argv=None) -> int:
     parser.add_argument("--grid", type=int, default=40)
     parser.add_argument("--size", type=int, default=100)
     parser.add_argument("--no-analytic", dest="analytic", action="store_false")
+    parser.add_argument("--progress", type=int, default=0, metavar="K", help="print the figures so far every K trees")
     args = parser.parse_args(argv)
     from ga.breed import random_population
 
     trees = random_population(args.trees, np.random.default_rng(args.seed))
     measure_tree(trees[0], grid=args.grid, size=args.size, analytic=False)  # numba warm-up, not counted
     started = time.perf_counter()
-    rows = [measure_tree(t, grid=args.grid, size=args.size, analytic=args.analytic) for t in trees]
+    rows = []
+    for k, t in enumerate(trees, 1):
+        rows.append(measure_tree(t, grid=args.grid, size=args.size, analytic=args.analytic))
+        if args.progress and k % args.progress == 0 and k < len(trees):
+            print(f"after {k} trees: " + "; ".join(summarise(rows)), flush=True)
     print(f"bench.poles: random_population({args.trees}, default_rng({args.seed})), {args.grid}³, "
           f"{args.size}², in {time.perf_counter() - started:.1f} s")
     for line in summarise(rows):
