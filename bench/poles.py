@@ -19,8 +19,9 @@ cost             pole-mask time against voxelise + render, for trees with denomi
                  times, and the median and 90th percentile of the per-tree ratio; target ≤ 10 %),
                  and for trees without (its counters: nothing evaluated; target 0)
 
-Timings are wall-clock on whatever else the machine runs: ratios of times measured in the
-same loop, not absolute figures, are the result.
+Timings are CPU time of the measuring thread (``time.thread_time``; renders on one thread), so
+that a busy machine does not distort them; ratios of times measured in the same loop, not
+absolute figures, are the result.
 """
 
 from __future__ import annotations
@@ -43,18 +44,22 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
     domain = dsr.DEFAULT_DOMAIN if domain is None else domain
     settings = RenderSettings(size=(size, size), grid=(grid,) * 3, domain=domain)
     task = EquationTask.from_expr(expr)
-    t0 = time.perf_counter()
+    # CPU time of this thread, not wall time: the figures are ratios, and a busy machine
+    # stretches wall time of many small NumPy calls more than that of a few large ones.
+    clock = time.thread_time
+    t0 = clock()
     volume = voxelise_task(task, settings)
-    t1 = time.perf_counter()
+    t1 = clock()
     counters: dict = {}
     mask = volume_pole_mask(expr, volume, 0.0, counters)
-    t2 = time.perf_counter()
+    t2 = clock()
     camera = fit_camera(volume, settings)
-    before = dsr.render(volume, camera, iso=0.0, method="linear")
-    t3 = time.perf_counter()
-    after = dsr.render(volume, camera, iso=0.0, method="linear", cell_mask=mask) if mask is not None else before
-    t4 = time.perf_counter()
-    scale = float(np.median(np.abs(volume.values)))
+    before = dsr.render(volume, camera, iso=0.0, method="linear", threads=1)
+    t3 = clock()
+    after = (dsr.render(volume, camera, iso=0.0, method="linear", cell_mask=mask, threads=1)
+             if mask is not None else before)
+    t4 = clock()
+    scale = float(np.median(np.abs(volume.values.astype(np.float64))))
     scale = scale if np.isfinite(scale) and scale > 0 else 1.0
     out = {
         "denominators": has_denominators(expr),

@@ -19,8 +19,8 @@ both methods are rendered with it too (and checked), and the summary gives the p
 (hits where ``|f| > 1000 ×`` the grid's median ``|f|``) of ``linear`` without and with the
 mask, the true-root pixels the mask lost against the analytic renderer (on the analytic trees'
 rays: hits of both the analytic renderer and the unmasked DSR within 2 h that the masked DSR
-no longer has), and the mask's cost against voxelise + render, for trees with and without
-denominators.
+no longer has), and the mask's cost against voxelise + render (CPU time of the thread, so that
+a busy machine does not distort the ratio), for trees with and without denominators.
 
 Exit status 0 when every tree passed, 1 otherwise; the failing trees are printed as postfix (and
 written to ``--failures FILE``) so that each one is a reproducible test case.  The same
@@ -208,12 +208,12 @@ def _check_trees(args, rng, domain, failures, stats, tqdm, dsr, compile_expr, to
                                       unit="tree", disable=args.quiet)):
         stats["max_nodes"] = max(stats["max_nodes"], tree.size)
         try:
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             volume = voxelise_expr(tree, args.grid, domain)
-            t1 = time.perf_counter()
+            t1 = time.thread_time()
             poles: dict = {}
             mask = volume_pole_mask(tree, volume, 0.0, poles)
-            t2 = time.perf_counter()
+            t2 = time.thread_time()
             camera = dsr.auto_camera(volume, 0.0, width=args.size, height=args.size)
             results = {}
             for method in ("linear", "exact"):
@@ -221,14 +221,14 @@ def _check_trees(args, rng, domain, failures, stats, tqdm, dsr, compile_expr, to
                 results[method] = res
                 for problem in check_render(res, camera, volume.shape):
                     failures.append((index, f"dsr-{method}: {problem}", _postfix(tree, to_postfix)))
-            t3 = time.perf_counter()
+            t3 = time.thread_time()
             masked = results["linear"]
             if mask is not None:
                 for method in ("linear", "exact"):
-                    t3 = time.perf_counter()
+                    t3 = time.thread_time()
                     res = dsr.render(volume, camera, iso=0.0, method=method, cell_mask=mask)
                     if method == "linear":
-                        masked, t4 = res, time.perf_counter()
+                        masked, t4 = res, time.thread_time()
                     for problem in check_render(res, camera, volume.shape):
                         failures.append((index, f"dsr-{method}+poles: {problem}", _postfix(tree, to_postfix)))
             else:
@@ -282,7 +282,7 @@ def _pole_stats(stats, tree, volume, before, after, mask, voxelise_s, mask_s, re
         stats["trees_without"] += 1
         stats["mask_s_without"] += mask_s
         return
-    scale = float(np.median(np.abs(volume.values)))
+    scale = float(np.median(np.abs(volume.values.astype(np.float64))))  # float32 would overflow
     scale = scale if np.isfinite(scale) and scale > 0 else 1.0
     stats["pole_trees"] += 1
     stats["pole_cells"] += int(np.count_nonzero(mask))
