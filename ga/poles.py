@@ -384,7 +384,13 @@ def _pole_mask(expr, domain, shape, values, iso, steps, counters):
     # The edges' ends as grid points, each evaluated once (neighbouring edges share ends).
     ends_idx = np.concatenate([e_idx, e_idx + (np.arange(3)[None, :] == e_axis[:, None])])
     flat = np.ravel_multi_index(ends_idx.T, shape)
-    points, inverse = np.unique(flat, return_inverse=True)
+    # Unique points through a flag array over the grid (np.unique sorts: slower at these sizes).
+    flag = np.zeros(math.prod(shape), dtype=bool)
+    flag[flat] = True
+    points = np.flatnonzero(flag)
+    slot = np.empty(flag.size, dtype=np.int64)
+    slot[points] = np.arange(points.size)
+    inverse = slot[flat]
     pi = np.unravel_index(points, shape)
     px, py, pz = axes[0][pi[0]], axes[1][pi[1]], axes[2][pi[2]]
     which = np.full(n, -1, dtype=np.int64)
