@@ -467,22 +467,3 @@ def _pole_mask(expr, domain, shape, values, iso, steps, counters):
     mask[drop[:, 0], drop[:, 1], drop[:, 2]] = False
     counters["pole_cells"] += int(np.count_nonzero(mask))
     return mask
-
-
-def _cells_touching(edges) -> np.ndarray:
-    """OR over the 12 edges of every cell; ``edges[a]`` holds the grid's edges along axis ``a``
-    (shape ``n`` less one along ``a``), indexed by their first end."""
-    out = None
-    for axis, e in enumerate(edges):
-        others = [a for a in range(3) if a != axis]
-        for d0 in (0, 1):
-            for d1 in (0, 1):
-                sl = [slice(None)] * 3
-                sl[others[0]] = slice(d0, e.shape[others[0]] - 1 + d0)
-                sl[others[1]] = slice(d1, e.shape[others[1]] - 1 + d1)
-                part = e[tuple(sl)]
-                if out is None:
-                    out = part.copy()
-                else:
-                    out |= part
-    return out
