@@ -27,8 +27,9 @@ Containment, not tightness, is what matters:
 
 The sign of zero is followed too (``may_pos_zero``, ``may_neg_zero``): the division guard sends
 ``+0`` to ``+eps`` and ``-0`` to ``-eps``, so ``1 / ((a − y)·(y − y))`` – a constant ``±1/eps``
-on either side of ``y = a`` – is bounded on one side of the guard only, and the jump at ``y = a``
-is found like any other crossing.
+on either side of ``y = a`` – is bounded on one side of the guard only, so the segments around the
+jump at ``y = a`` are kept and the analytic renderer's refinement then rejects it as a jump, not
+a crossing (:mod:`workbench.studies.analytic`, step 2; :mod:`ga.poles`).
 
 The protected semantics mirrored here are those of :mod:`ga.evaluate` (see its module docstring);
 :func:`check_containment` is the test's tool for holding the two together on random boxes.
