@@ -384,7 +384,13 @@ def _pole_mask(expr, domain, shape, values, iso, steps, counters):
     # The edges' ends as grid points, each evaluated once (neighbouring edges share ends).
     ends_idx = np.concatenate([e_idx, e_idx + (np.arange(3)[None, :] == e_axis[:, None])])
     flat = np.ravel_multi_index(ends_idx.T, shape)
-    points, inverse = np.unique(flat, return_inverse=True)
+    # Unique points through a flag array over the grid (np.unique sorts: slower at these sizes).
+    flag = np.zeros(math.prod(shape), dtype=bool)
+    flag[flat] = True
+    points = np.flatnonzero(flag)
+    slot = np.empty(flag.size, dtype=np.int64)
+    slot[points] = np.arange(points.size)
+    inverse = slot[flat]
     pi = np.unravel_index(points, shape)
     px, py, pz = axes[0][pi[0]], axes[1][pi[1]], axes[2][pi[2]]
     which = np.full(n, -1, dtype=np.int64)
@@ -461,22 +467,3 @@ def _pole_mask(expr, domain, shape, values, iso, steps, counters):
     mask[drop[:, 0], drop[:, 1], drop[:, 2]] = False
     counters["pole_cells"] += int(np.count_nonzero(mask))
     return mask
-
-
-def _cells_touching(edges) -> np.ndarray:
-    """OR over the 12 edges of every cell; ``edges[a]`` holds the grid's edges along axis ``a``
-    (shape ``n`` less one along ``a``), indexed by their first end."""
-    out = None
-    for axis, e in enumerate(edges):
-        others = [a for a in range(3) if a != axis]
-        for d0 in (0, 1):
-            for d1 in (0, 1):
-                sl = [slice(None)] * 3
-                sl[others[0]] = slice(d0, e.shape[others[0]] - 1 + d0)
-                sl[others[1]] = slice(d1, e.shape[others[1]] - 1 + d1)
-                part = e[tuple(sl)]
-                if out is None:
-                    out = part.copy()
-                else:
-                    out |= part
-    return out
