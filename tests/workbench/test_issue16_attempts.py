@@ -80,6 +80,12 @@ def _needs(monkeypatch, argv) -> int:
         seen.append(int(need))
         return real(self, need, what, advice)
 
+    import importlib
+
+    # Imported before anything is patched, so that no module binds a patched name for good.
+    for module in ("workbench.cli.options", "workbench.cli.commands.render", "workbench.cli.commands.atlas",
+                   "ga.files", "ga.breeding", "workbench.studies.analytic"):
+        importlib.import_module(module)
     with monkeypatch.context() as m:
         m.setattr(budget.Budget, "check", spy)
         for module in ("workbench.cli.options", "workbench.cli.commands.render", "workbench.cli.commands.atlas"):
@@ -180,7 +186,7 @@ def test_counts_are_bounded(capsys, tmp_path):
         capsys, ["atlas", "--from", "torus", "--count", str(10**12), "--limit", "1", "-o", str(tmp_path / "a")])
     assert "--population must be between" in _one_error(
         capsys, ["breed", "--init", "random", "--population", str(10**7), "-o", str(tmp_path / "g.txt")])
-    assert "--count must be between" in _one_error(capsys, ["stress", "--count", str(10**7)])
+    assert "--count must be <= 999999" in _one_error(capsys, ["stress", "--count", str(10**7)])
 
 
 # =============================================================================================

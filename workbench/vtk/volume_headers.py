@@ -135,6 +135,13 @@ def declared_volume(path: Path):
     size = path.stat().st_size
     if size == 0:
         raise FormatError("empty file; expected a volume", where)
+    with open(path, "rb") as fh:
+        head = fh.read(64)
+    # A file that is not what its extension says is the loader's to name ("this is a PNG image").
+    magic = {".npy": (b"\x93NUMPY",), ".vti": (b"<?xml", b"<VTKFile"), ".nrrd": (b"NRRD",), ".nhdr": (b"NRRD",),
+             ".nii.gz": (b"\x1f\x8b",)}.get(ext)
+    if magic is not None and not head.lstrip().startswith(magic):
+        return None
     if ext == ".npy":
         return _npy(path)
     if ext in (".nrrd", ".nhdr"):
@@ -374,9 +381,7 @@ def _vti(path: Path):
     vtkfile = re.search(rb"<VTKFile\b([^>]*)>", text)
     image = re.search(rb"<ImageData\b([^>]*)>", text)
     if vtkfile is None or image is None:
-        line = text.count(b"\n", 0, (vtkfile or image).start()) + 1 if (vtkfile or image) else 1
-        raise FormatError("not a VTK XML image file (no <VTKFile type=\"ImageData\"> with an <ImageData> element)",
-                          where, line, 1)
+        return None  # declares no size: the reader's own parse error is the message
     attrs = dict(_ATTR.findall(vtkfile.group(1)))
     if attrs.get(b"type", b"ImageData") != b"ImageData":
         raise FormatError(f"VTK XML file of type {attrs[b'type'].decode('latin-1')!r}, not ImageData", where)

@@ -146,7 +146,8 @@ def run(args) -> int:
     from workbench import budget as _budget
     from workbench.cli.options import MAX_COUNT
 
-    check_bounds(args, count=(1, MAX_COUNT), grid=(2, 2048), size=(1, 16384), analytic_every=(0, None))
+    check_bounds(args, count=(1, None), grid=(2, None), size=(1, None), analytic_every=(0, None))
+    check_bounds(args, count=(None, MAX_COUNT), grid=(None, 2048), size=(None, 16384))
     # One tree at a time: its grid, its image, the analytic reference's image; the failures kept.
     need = (_budget.voxel_bytes(args.grid) + 2 * _budget.tile_bytes(args.size, args.size)
             + _budget.population_bytes(args.count, 64))
