@@ -553,3 +553,33 @@ def test_the_pickle_trust_is_stated(capsys):
         main(["render", "--help"])
     assert "trusted" in " ".join(capsys.readouterr().out.split())
     assert "trusted with code" in " ".join((ROOT / "README.md").read_text().split())
+
+
+@pytest.mark.parametrize("compressor", [None, "zlib"])
+@pytest.mark.parametrize("mode", ["binary", "appended", "raw"])
+def test_every_vti_encoding_is_checked_against_its_body(compressor, mode, tmp_path):
+    import pyvista as pv
+    import vtk
+
+    from ga.errors import FormatError
+    from workbench.vtk.volume_headers import check_volume_file
+    from workbench.vtk.volume_io import load_volume
+
+    grid = pv.ImageData(dimensions=(40, 30, 20))
+    grid.point_data["s"] = np.random.default_rng(0).random(grid.n_points).astype(np.float32)
+    writer = vtk.vtkXMLImageDataWriter()
+    writer.SetInputData(grid)
+    path = tmp_path / "g.vti"
+    writer.SetFileName(str(path))
+    writer.SetDataModeToBinary() if mode == "binary" else writer.SetDataModeToAppended()
+    if mode == "raw":
+        writer.EncodeAppendedDataOff()
+    writer.SetCompressorTypeToZLib() if compressor else writer.SetCompressorTypeToNone()
+    writer.Write()
+    assert check_volume_file(path, 2**30) == (24000, 4)
+    assert load_volume(path).values.shape == (40, 30, 20)
+    cut = tmp_path / "cut.vti"
+    data = path.read_bytes()
+    cut.write_bytes(data[:len(data) // 2])
+    with pytest.raises(FormatError, match="holds"):
+        check_volume_file(cut, 2**30)

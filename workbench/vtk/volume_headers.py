@@ -423,9 +423,9 @@ def _vti(path: Path):
                                       f"holds only {have:,}", where, line, 1)
             elif fmt == b"binary":
                 stop = head.find(b"<", start)
-                if stop < 0:
+                if stop < 0 and len(head) < size:
                     return  # a body longer than the header window: large enough to be real
-                encoded = head[start:stop].strip()
+                encoded = head[start:stop if stop >= 0 else len(head)].strip()
                 _check_binary(encoded, n * kind, compressed, header_bytes, where, line)
             elif fmt == b"appended":
                 if appended_at < 0:
@@ -462,19 +462,41 @@ def _block_header(raw: bytes, header_bytes: int, where: str, line: int):
 
 
 def _check_binary(encoded: bytes, need: int, compressed: bool, header_bytes: int, where: str, line: int):
+    """Inline base64 data: its length (uncompressed) or its block header (zlib, which VTK encodes
+    as a base64 block of its own, 4 characters per 3 bytes: the first ``4 * header_bytes``
+    characters hold the three counts)."""
+    if not compressed:
+        have = max(0, len(encoded.rstrip(b"=")) * 3 // 4 - header_bytes)
+        if have < need:
+            raise FormatError(f"the header declares {need:,} bytes of data but the array holds {have:,}",
+                              where, line, 1)
+        return
     try:
-        if not compressed:
-            raw = base64.b64decode(encoded[: 4 * math.ceil(min(len(encoded), 4 * (header_bytes + need) // 3 + 8) / 4)])
-            have = max(0, len(raw) - header_bytes)
-            if have < need:
-                raise FormatError(f"the header declares {need:,} bytes of data but the array holds {have:,}",
-                                  where, line, 1)
-            return
-        head = base64.b64decode(encoded[:4 * math.ceil(3 * header_bytes / 3)])
-    except (ValueError, base64.binascii.Error) as exc:
+        head = base64.b64decode(encoded[:4 * header_bytes])
+    except ValueError as exc:  # binascii.Error is a ValueError
         raise FormatError(f"damaged base64 data ({exc})", where, line, 1) from None
     nblocks, block, last = _block_header(head, header_bytes, where, line)
     _check_blocks(nblocks, block, last, need, where, line)
+    _check_packed_base64(encoded, nblocks, header_bytes, where, line)
+
+
+def _check_packed_base64(encoded: bytes, nblocks: int, header_bytes: int, where: str, line: int):
+    """zlib blocks in base64: the block table's compressed sizes against the characters present."""
+    if nblocks >= 1 << 24:
+        raise FormatError(f"implausible compressed-block count {nblocks:,}", where, line, 1)
+    table_chars = 4 * math.ceil((3 + nblocks) * header_bytes / 3)
+    try:
+        table = base64.b64decode(encoded[:table_chars])
+    except ValueError as exc:
+        raise FormatError(f"damaged base64 data ({exc})", where, line, 1) from None
+    if len(table) < (3 + nblocks) * header_bytes:
+        raise FormatError("truncated compressed-block table", where, line, 1)
+    code = "<Q" if header_bytes == 8 else "<I"
+    packed = sum(struct.unpack_from(code, table, (3 + k) * header_bytes)[0] for k in range(nblocks))
+    have = len(encoded[table_chars:].split(b"<")[0].strip().rstrip(b"=")) * 3 // 4
+    if have < packed:
+        raise FormatError(f"the compressed blocks declare {packed:,} bytes but the file holds about {have:,}",
+                          where, line, 1)
 
 
 def _check_blocks(nblocks, block, last, need, where, line):
@@ -509,8 +531,19 @@ def _check_appended(data, offset: int, need: int, compressed: bool, header_bytes
                                   where, line, 1)
         return
     # base64 appended data: 4 characters per 3 bytes
+    if compressed:
+        encoded = _read_at(path, start + offset, 4 * header_bytes)
+        try:
+            nblocks, block, last = _block_header(base64.b64decode(encoded), header_bytes, where, line)
+        except ValueError as exc:
+            raise FormatError(f"damaged base64 data ({exc})", where, line, 1) from None
+        _check_blocks(nblocks, block, last, need, where, line)
+        table_chars = 4 * math.ceil((3 + min(nblocks, 1 << 24)) * header_bytes / 3)
+        length = min(size - start - offset, table_chars + 4 * math.ceil(need / 3) + 64)
+        _check_packed_base64(_read_at(path, start + offset, length), nblocks, header_bytes, where, line)
+        return
     have = max(0, (size - start - offset) * 3 // 4 - header_bytes)
-    if not compressed and have < need:
+    if have < need:
         raise FormatError(f"the header declares {need:,} bytes of data but the file holds about {have:,}",
                           where, line, 1)
 
