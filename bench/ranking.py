@@ -65,10 +65,10 @@ def _time_quadratic(n: int, repeats: int) -> float:
     from ga import ranking
 
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "tests", "ga"))
-    from test_ranking_fast import _balance_reference, _repair_reference
+    from test_ranking_fast import balance_reference, repair_reference
 
     fast = (ranking._balance, ranking._repair_pairs)
-    ranking._balance, ranking._repair_pairs = _balance_reference, _repair_reference
+    ranking._balance, ranking._repair_pairs = balance_reference, repair_reference
     try:
         return time_describe(n, repeats)
     finally:

@@ -12,7 +12,7 @@ from ga import ranking
 from ga.ranking import RankingParams, describe_ranking
 
 
-def _balance_reference(singles, paired):
+def balance_reference(singles, paired):
     half = len(paired) // 2
     for _ in range(len(paired)):
         counts = {r: paired.count(r) for r in set(paired)}
@@ -27,7 +27,7 @@ def _balance_reference(singles, paired):
         singles[k], paired[j] = paired[j], singles[k]
 
 
-def _repair_reference(pairs):
+def repair_reference(pairs):
     for pair in pairs:
         if pair[0] != pair[1]:
             continue
@@ -60,12 +60,12 @@ def test_balance_and_repair_equal_the_reference(case, _all_cases=list(_cases()))
     singles, paired = _all_cases[case]
     s1, p1 = list(singles), list(paired)
     s2, p2 = list(singles), list(paired)
-    _balance_reference(s1, p1)
+    balance_reference(s1, p1)
     ranking._balance(s2, p2)
     assert (s2, p2) == (s1, p1)
     pairs1 = [[p1[2 * k], p1[2 * k + 1]] for k in range(len(p1) // 2)]
     pairs2 = [list(x) for x in pairs1]
-    _repair_reference(pairs1)
+    repair_reference(pairs1)
     ranking._repair_pairs(pairs2)
     assert pairs2 == pairs1
 
@@ -73,7 +73,7 @@ def test_balance_and_repair_equal_the_reference(case, _all_cases=list(_cases()))
 def test_edge_inputs():
     for singles, paired in (([], []), ([0], []), ([], [0, 0]), ([0, 0], [0, 0, 0, 0]), ([1], [0, 0, 0, 0])):
         s1, p1, s2, p2 = list(singles), list(paired), list(singles), list(paired)
-        _balance_reference(s1, p1)
+        balance_reference(s1, p1)
         ranking._balance(s2, p2)
         assert (s2, p2) == (s1, p1)
     pairs = [[0, 0], [0, 0]]
@@ -101,6 +101,6 @@ def test_describe_ranking_equals_the_quadratic_original(monkeypatch, steepness):
     ranking_ = list(range(1, 301))
     params = RankingParams(steepness=steepness)
     fast = describe_ranking(ranking_, 3000, params, np.random.default_rng(7))
-    monkeypatch.setattr(ranking, "_balance", _balance_reference)
-    monkeypatch.setattr(ranking, "_repair_pairs", _repair_reference)
+    monkeypatch.setattr(ranking, "_balance", balance_reference)
+    monkeypatch.setattr(ranking, "_repair_pairs", repair_reference)
     assert describe_ranking(ranking_, 3000, params, np.random.default_rng(7)) == fast
