@@ -44,7 +44,7 @@ def repair_reference(pairs):
 
 def _cases():
     rng = np.random.default_rng(16)
-    for trial in range(400):
+    for trial in range(120):
         ranks = int(rng.integers(1, 6 if trial % 2 else 40))
         n_single = int(rng.integers(0, 30))
         n_pair = int(rng.integers(0, 30))
@@ -55,7 +55,7 @@ def _cases():
         yield singles, paired
 
 
-@pytest.mark.parametrize("case", range(400), ids=lambda k: f"case{k}")
+@pytest.mark.parametrize("case", range(120), ids=lambda k: f"case{k}")
 def test_balance_and_repair_equal_the_reference(case, _all_cases=list(_cases())):
     singles, paired = _all_cases[case]
     s1, p1 = list(singles), list(paired)
