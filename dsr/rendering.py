@@ -13,6 +13,7 @@ import numpy as np
 
 from . import _layout as _L
 from ._counters import COUNTER_NAMES as _COUNTER_NAMES
+from ._png import encode_png
 from .camera import Camera
 from .scene import Scene
 from .volume import Volume
@@ -90,6 +91,10 @@ class RenderResult:
         forward = self.camera.frame()[0]
         t = self.depth.astype(np.float64) / (directions @ forward)
         return origins + t[..., None] * directions
+
+    def _repr_png_(self) -> bytes | None:
+        """PNG of ``rgba`` for IPython's display protocol (a result shows itself in a notebook)."""
+        return None if self.rgba is None else encode_png(self.rgba)
 
 
 @functools.lru_cache(maxsize=1)
@@ -238,6 +243,31 @@ def _row_spans(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int, W
     return spans
 
 
+def _start_depths(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int, W: int) -> np.ndarray:
+    """(ceil(H/8), ceil(W/8), 2) float64: per 8×8 tile of pixels the eye-space depths outside
+    which none of its rays can meet an occupied block (``(+inf, -inf)``: none can;
+    ``(-inf, +inf)``: unknown)."""
+    from . import _kernels
+
+    t = 1 << _kernels.TILE_SHIFT
+    tiles = np.empty(((H + t - 1) // t, (W + t - 1) // t, 2), dtype=np.float64)
+    _kernels.start_depths(cand, BLOCK_SIZE.bit_length() - 1, box,
+                          np.asarray(volume.origin, np.float64),
+                          np.asarray(volume.spacing, np.float64), cam, H, W, tiles)
+    return tiles
+
+
+def _not_a_volume(obj) -> str:
+    # dsr never imports VTK or PyVista; recognise their images by their class's module to say
+    # where the conversion lives.
+    kind = type(obj)
+    text = f"volume must be a dsr.Volume, got {kind.__name__}"
+    if kind.__module__.split(".")[0] in ("pyvista", "vtkmodules", "vtk"):
+        text += (" (a VTK/PyVista image: convert it with workbench.vtk.as_volume(grid), or add it"
+                 " to a plotter with workbench.vtk.add_dsr(plotter, grid))")
+    return text
+
+
 def render(
     volume: Volume,
     camera: Camera,
@@ -350,7 +380,7 @@ def render(
     """
     started = time.perf_counter()
     if not isinstance(volume, Volume):
-        raise TypeError(f"volume must be a dsr.Volume, got {type(volume).__name__}")
+        raise TypeError(_not_a_volume(volume))
     if not isinstance(camera, Camera):
         raise TypeError(f"camera must be a dsr.Camera, got {type(camera).__name__}")
     if scene is None:
@@ -456,7 +486,8 @@ def render(
                 params, flags,
                 (np.ascontiguousarray(offsets, np.float64), weights.astype(np.float64)),
                 (_light_table(scene), _material_array(scene)),
-                (row_order, _row_spans(volume, cand, box, cam, H, W)),
+                (row_order, _row_spans(volume, cand, box, cam, H, W),
+                 _start_depths(volume, cand, box, cam, H, W)),
                 (rgba, depth, normals, hit, counts),
             )
         finally:

@@ -160,15 +160,17 @@ def voxelise_tape(tape: Tape, axes, dtype=np.float32) -> np.ndarray:
     axes : three 1-D float64 arrays
         Sample coordinates along x, y and z (world units).
     dtype : {float32, float64}, default: float32
-        Storage type; a float64 value beyond float32's range is stored as ±inf, exactly as
-        ``numpy.asarray(values, float32)`` stores it.
+        Storage type; for float32 a value beyond float32's range is stored as ±float32 max,
+        exactly as :func:`dsr.volume.storage_values` stores it.
 
     Returns
     -------
     ndarray, shape (nx, ny, nz), Fortran-contiguous
     """
     xs, ys, zs = (np.array(a, dtype=np.float64, order="C").ravel() for a in axes)
-    out = np.empty((xs.shape[0], ys.shape[0], zs.shape[0]), dtype=np.dtype(dtype), order="F")
+    dtype = np.dtype(dtype)
+    out = np.empty((xs.shape[0], ys.shape[0], zs.shape[0]), dtype=dtype, order="F")
+    limit = float(np.finfo(np.float32).max) if dtype == np.float32 else np.inf
     with np.errstate(all="ignore"):
-        _kernels().tape_grid(tape.codes, tape.args, tape.depth, xs, ys, zs, out)
+        _kernels().tape_grid(tape.codes, tape.args, tape.depth, xs, ys, zs, out, limit)
     return out

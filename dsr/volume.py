@@ -25,7 +25,7 @@ import numpy as np
 from .domain import DEFAULT_DOMAIN, Domain, grid_shape
 from .tape import Tape, voxelise_tape
 
-__all__ = ["Volume", "DEFAULT_DOMAIN", "WHOLE_GRID_POINTS", "voxelise"]
+__all__ = ["Volume", "DEFAULT_DOMAIN", "WHOLE_GRID_POINTS", "storage_values", "voxelise"]
 
 #: Grids up to this many points are evaluated by :func:`voxelise` in one call on broadcast axes
 #: (no Python loop over slabs: 3× faster at 40³); larger grids go slab by slab to bound memory.
@@ -134,6 +134,23 @@ class Volume:
         )
 
 
+def storage_values(values, dtype) -> np.ndarray:
+    """Samples as a volume of ``dtype`` stores them: Fortran order, and for float32 every value
+    beyond ``±finfo(float32).max`` (±inf included) stored as **±float32 max** – finite, sign kept.
+
+    float32 cannot hold the evaluator's range (``ga.evaluate`` clamps at 1e300): a cell between
+    an overflowing sample and a real root must stay a transverse cell with its crossing next to
+    the finite sample, where a ±inf sample would make it a no-surface cell.  NaN stays NaN.
+    No warning is printed.
+    """
+    dtype = np.dtype(dtype)
+    values = np.asarray(values)
+    if dtype == np.float32:
+        big = float(np.finfo(np.float32).max)
+        values = np.clip(values, -big, big)  # NaN passes through clip
+    return np.asarray(values, dtype=dtype, order="F")
+
+
 def voxelise(
     function: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
     shape: int | tuple[int, int, int] = 60,
@@ -186,16 +203,15 @@ def voxelise(
         # same values bit for bit (dsr.tape).
         values = voxelise_tape(Tape(instructions), (ax, ay, az), dtype)
         return Volume(values, origin=box.lower, spacing=box.spacing(shape))
-    # Overflow to inf, 0/0 and the float32 cast of huge values are part of a field's meaning
-    # here (the renderer handles inf and NaN samples), not something to warn the user about.
+    # 0/0 and huge values are part of a field's meaning here, not something to warn about.
     with np.errstate(all="ignore"):
         if math.prod(shape) <= WHOLE_GRID_POINTS:
             field = function(ax[:, None, None], ay[None, :, None], az[None, None, :])
-            values = np.asarray(np.broadcast_to(np.asarray(field), shape), dtype=dtype, order="F")
+            values = storage_values(np.broadcast_to(np.asarray(field), shape), dtype)
         else:
             values = np.empty(shape, dtype=dtype, order="F")
             gx, gy = np.meshgrid(ax, ay, indexing="ij")
             for k, zk in enumerate(az):
                 gz = np.full_like(gx, zk)
-                values[:, :, k] = np.broadcast_to(np.asarray(function(gx, gy, gz)), gx.shape)
+                values[:, :, k] = storage_values(np.broadcast_to(np.asarray(function(gx, gy, gz)), gx.shape), dtype)
     return Volume(values, origin=box.lower, spacing=box.spacing(shape))

@@ -89,15 +89,17 @@ def test_grid_matches_points_and_reference():
     np.testing.assert_array_equal(_bits(evaluate_tape(tape, X, Y, Z)), _bits(want))
 
 
-def test_float32_storage_matches_numpy_cast():
+def test_float32_storage_clamps_to_float32_max():
+    from dsr.volume import storage_values
+
     tape = Tape([("x", None), ("const", 1e200), ("*", None)])
     axes = [np.array([-1.0, 0.0, 1e-190, 1.0]), np.zeros(2), np.zeros(2)]
     got = voxelise_tape(tape, axes, np.float32)
-    with np.errstate(over="ignore"):
-        want = np.asarray(evaluate_tape(tape, axes[0][:, None, None], 0.0, 0.0) + np.zeros((4, 2, 2)),
-                          dtype=np.float32)
-    np.testing.assert_array_equal(got, want)  # +-inf beyond float32, exactly as NumPy casts
-    assert np.isinf(got[0, 0, 0]) and got[2, 0, 0] == np.float32(1e10)
+    want = storage_values(evaluate_tape(tape, axes[0][:, None, None], 0.0, 0.0) + np.zeros((4, 2, 2)), np.float32)
+    np.testing.assert_array_equal(got, want)  # the one storage rule of dsr.volume
+    big = np.finfo(np.float32).max
+    assert got[0, 0, 0] == -big and got[3, 0, 0] == big and got[2, 0, 0] == np.float32(1e10)
+    assert np.all(np.isfinite(got))
 
 
 @pytest.mark.parametrize("program, message", [

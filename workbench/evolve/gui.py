@@ -3,11 +3,14 @@
 Every subplot shows one surface of the current generation – its DSR image as the renderer's
 textured background, or (toggle ``t``) an interactive mesh, the contour of the same volume seen
 through the same camera.  Turning one subplot turns all of them (each keeps its own framing); in
-DSR view the meshes stand in while the mouse drags and the DSR images are re-rendered for the new
-view when it is released.
+DSR view the DSR images follow the mouse at reduced resolution while it drags or the wheel turns
+(:meth:`EvolveApp.preview_dsr`, the resolution adapting to a frame budget) and are re-rendered at
+full resolution when it is released – never a stale image of a previous view.
 
 A click (press and release without moving) chooses a surface; the order of the clicks is the
-ranking, shown as a badge; a second click unchooses.  The subplot under the mouse is computed
+ranking, shown as a badge inside the tile and a border round it; a second click unchooses.
+Tiles are numbered from 1 on screen; :attr:`EvolveApp.selection` and the session hold 0-based
+indices.  The subplot under the mouse is computed
 from the pixel position and the grid shape (:func:`workbench.evolve.selection.subplot_at`), not by
 VTK's picking, so it is right in every subplot of a 10×10 grid.
 
@@ -33,11 +36,17 @@ import numpy as np
 from workbench.imaging.text import font_path
 from workbench.render.generation import BACKGROUND, composite, render_generation, tile_note, write_contact_sheet
 from workbench.evolve.selection import Selection, grid_shape, subplot_at
+from workbench.render.viability import tile_badge
 from workbench.evolve.session import Session
 
-__all__ = ["EvolveApp", "KEYS", "contact_sheet_path", "export_individual"]
+__all__ = ["EvolveApp", "KEYS", "contact_sheet_path", "export_individual", "key_help"]
 
-#: Key bindings: keysym → (method name, help text).
+#: Key bindings: keysym → (method name, help text); the one table of the window's keys (the
+#: help overlay, the README and `workbench evolve --help` list it).  One meaning per key across
+#: the workbench's windows: ``h`` help, ``q`` quit and ``p`` screenshot mean the same in
+#: ``workbench inspect``; ``i`` is the inspector's view key there, so the inspector opens with ``v``
+#: here.  ``+``/``=``, ``-``, ``c`` and ``o`` are left to the breeding controls (more different /
+#: more similar children, prefer closed surfaces).
 KEYS = {
     "n": ("breed", "breed the next generation from the ranking"),
     "Return": ("breed", None),
@@ -46,13 +55,17 @@ KEYS = {
     "f": ("forward", "forward to the newest generation bred from this one"),
     "s": ("save", "save the session (it also autosaves)"),
     "x": ("export_chosen", "export the chosen surfaces (mesh .ply + volume .vti)"),
-    "i": ("inspect", "open the first chosen surface in `workbench inspect`"),
+    "v": ("inspect", "view the first chosen surface in `workbench inspect`"),
     "t": ("toggle_view", "toggle DSR image / interactive mesh"),
     "l": ("toggle_lineage", "show / hide the lineage of the first chosen surface"),
     "m": ("toggle_favourite", "mark / unmark the first chosen surface as a favourite"),
-    "c": ("clear", "unchoose all"),
+    "u": ("clear", "unchoose all"),
     "r": ("reset_cameras", "reset the cameras"),
     "p": ("save_screenshot", "save a screenshot into the session's screenshots/"),
+    "plus": ("more_different", "more different children (mutation spread, crossovers, newcomers)"),
+    "equal": ("more_different", None),
+    "minus": ("more_similar", "more similar children"),
+    "o": ("toggle_prefer_closed", "prefer closed surfaces (re-draw children cut by the box)"),
     "h": ("toggle_help", "show / hide this help"),
     "question": ("toggle_help", None),
     "q": ("quit", "save and quit"),
@@ -60,7 +73,12 @@ KEYS = {
 
 _CACHED_GENERATIONS = 8  # generations whose tiles (and volumes) stay in memory
 _CLICK_SLOP = 4  # pixels a press may move and still count as a click, not a drag
-_BADGE_COLOUR = (0.95, 0.62, 0.08)
+_BADGE_COLOUR = (0.95, 0.62, 0.08)  # = #f29e14, also the web page's
+_BORDER_PX = 3  # width of the border around a chosen tile
+#: While the mouse drags, the DSR images are re-rendered at 1/scale of the tile size, the scale
+#: chosen so that a frame of the whole grid stays within this many seconds (20 frames/s).
+_PREVIEW_BUDGET = 0.05
+_PREVIEW_SCALES = (2, 3, 4, 6, 8)
 _LABEL_COLOUR = (1.0, 1.0, 1.0)
 
 
@@ -69,12 +87,31 @@ def contact_sheet_path(session: Session, gen: int) -> str:
     return os.path.join(session.directory, "generations", f"gen-{gen:04d}.png")
 
 
-def _help_text() -> str:
-    lines = ["click: choose / unchoose (order = ranking)", "drag: turn all views"]
-    for key, (_, text) in KEYS.items():
+_KEY_NAMES = {"Return": "Enter", "BackSpace": "Backspace", "question": "?"}
+
+
+def key_help(keys: dict, mouse: Sequence[str] = ()) -> str:
+    """The help overlay's text: mouse actions, then each action once with all of its keys.
+
+    ``keys`` maps keysym → (method, text or None); a None text is another key for the action
+    named by the first key bound to the same method (``n`` and ``Enter`` both breed).
+    """
+    names: dict[str, list[str]] = {}
+    texts: dict[str, str] = {}
+    for key, (method, text) in keys.items():
+        names.setdefault(method, []).append(_KEY_NAMES.get(key, key))
         if text:
-            lines.append(f"{key:>3}: {text}")
+            texts.setdefault(method, text)
+    lines = list(mouse)
+    for method, text in texts.items():
+        lines.append(f"{', '.join(names[method])}: {text}")
     return "\n".join(lines)
+
+
+def _help_text() -> str:
+    return key_help(KEYS, ["click: choose / unchoose (click order = ranking, badges 1, 2, 3 ...)",
+                           "drag: turn all views (DSR follows at reduced resolution)",
+                           "wheel: zoom all views", ""])
 
 
 def _mesh_of(volume, iso: float):
@@ -175,6 +212,10 @@ class EvolveApp:
         self._labels: list = []
         self._badges: list = []
         self._notes: list = []  # "no surface" where a tile shows nothing
+        self._borders: list = []  # around the chosen tiles
+        self._interacting = False  # the views are turning: DSR previews at reduced resolution
+        self._preview_scale = _PREVIEW_SCALES[1]
+        self.preview_seconds: list[float] = []  # time of each preview frame (the benchmark reads it)
         self._press: tuple[int, int] | None = None
         self._dragging = False
         self._base: list = [None] * len(self.renderers)  # per subplot (focal, distance) of the fit
@@ -230,7 +271,7 @@ class EvolveApp:
         actor.SetInput(text)
         prop = actor.GetTextProperty()
         prop.SetFontFamily(vtk.VTK_FONT_FILE)  # the contact sheets' typeface
-        prop.SetFontFile(font_path())
+        prop.SetFontFile(font_path(bold))
         prop.SetFontSize(int(size))
         prop.SetColor(*colour)
         prop.SetBold(bold)
@@ -248,12 +289,49 @@ class EvolveApp:
         renderer.AddViewProp(actor)
         return actor
 
+    @staticmethod
+    def _border_actor(renderer, tile_size: tuple[int, int]):
+        """A frame ``_BORDER_PX`` wide just inside ``renderer``'s viewport.
+
+        Four filled quads in normalized viewport coordinates, not wide lines: OpenGL draws wide
+        lines slowly in software (a 10 × 10 grid of framed tiles lagged behind the clicks).
+        """
+        import vtk
+
+        w, h = tile_size
+        ex, ey = 1.0 / w, 1.0 / h  # one pixel of margin
+        bx, by = _BORDER_PX / w, _BORDER_PX / h
+        quads = [(ex, ey, 1 - ex, ey + by), (ex, 1 - ey - by, 1 - ex, 1 - ey),  # bottom, top
+                 (ex, ey, ex + bx, 1 - ey), (1 - ex - bx, ey, 1 - ex, 1 - ey)]  # left, right
+        points = vtk.vtkPoints()
+        polys = vtk.vtkCellArray()
+        for x0, y0, x1, y1 in quads:
+            polys.InsertNextCell(4)
+            for x, y in ((x0, y0), (x1, y0), (x1, y1), (x0, y1)):
+                polys.InsertCellPoint(points.InsertNextPoint(x, y, 0.0))
+        poly = vtk.vtkPolyData()
+        poly.SetPoints(points)
+        poly.SetPolys(polys)
+        coordinate = vtk.vtkCoordinate()
+        coordinate.SetCoordinateSystemToNormalizedViewport()
+        mapper = vtk.vtkPolyDataMapper2D()
+        mapper.SetInputData(poly)
+        mapper.SetTransformCoordinate(coordinate)
+        actor = vtk.vtkActor2D()
+        actor.SetMapper(mapper)
+        actor.GetProperty().SetColor(*_BADGE_COLOUR)
+        actor.VisibilityOff()
+        renderer.AddViewProp(actor)
+        return actor
+
     def _build_labels(self):
         rows, cols = self.shape
         size = max(9, int(min(self.window_size[0] / cols, self.window_size[1] / rows) / 11))
         for i, ren in enumerate(self.renderers):
-            self._labels.append(self._text_actor(ren, str(i + 1), (0.03, 0.97), size))
-            badge = self._text_actor(ren, "", (0.97, 0.97), int(size * 1.3), justify="right", colour=(0, 0, 0),
+            self._labels.append(self._text_actor(ren, str(i + 1), (0.04, 0.96), size))
+            # The rank badge sits inside its own tile's border, clear of the next tile's number
+            # (a badge on the edge read as "1 8" with the number beside it).
+            badge = self._text_actor(ren, "", (0.93, 0.93), int(size * 1.3), justify="right", colour=(0, 0, 0),
                                      bold=True, background=_BADGE_COLOUR, opacity=1.0)
             badge.GetTextProperty().SetFrame(True)
             badge.GetTextProperty().SetFrameColor(0, 0, 0)
@@ -263,6 +341,7 @@ class EvolveApp:
                                     colour=(0.6, 0.6, 0.65))
             note.VisibilityOff()
             self._notes.append(note)
+            self._borders.append(self._border_actor(ren, self.tile_size()))
 
     def _bind_events(self):
         iren = self.plotter.iren
@@ -291,7 +370,7 @@ class EvolveApp:
         inter.AddObserver("TimerEvent", self._on_timer)
         # The wheel zooms without a release event: re-render the DSR images the same way.
         for event in ("MouseWheelForwardEvent", "MouseWheelBackwardEvent"):
-            inter.AddObserver(event, lambda *_: self._schedule_rerender())
+            inter.AddObserver(event, self._on_wheel, 10.0)  # before the style zooms and draws
 
     # -- properties -------------------------------------------------------------------------
     @property
@@ -370,16 +449,22 @@ class EvolveApp:
         return tiles
 
     def _set_tile_image(self, tile):
-        import pyvista as pv
-
         ren = self.renderers[tile.index]
-        note = tile_note(tile)
+        note = tile_note(tile) or tile_badge(tile)  # "closed" / "cut" (issue 12)
         self._notes[tile.index].SetInput(note)
         self._notes[tile.index].SetVisibility(bool(note))
-        rgb = composite(tile.rgba)
-        texture = pv.Texture(np.ascontiguousarray(rgb))
-        ren.SetBackgroundTexture(texture)
+        self._set_texture(tile.index, tile.rgba)
         ren.SetTexturedBackground(self.mode == "dsr")
+
+    def _set_texture(self, index: int, rgba: np.ndarray):
+        """Show ``rgba`` (any size: it is stretched over the tile) as subplot ``index``'s image."""
+        import pyvista as pv
+
+        ren = self.renderers[index]
+        texture = pv.Texture(np.ascontiguousarray(composite(rgba)))
+        w, h = self.tile_size()
+        texture.SetInterpolate(rgba.shape[1] < w or rgba.shape[0] < h)  # a preview: smooth, not blocks
+        ren.SetBackgroundTexture(texture)
         ren._dsr_texture = texture  # noqa: SLF001 - keep the texture alive with the renderer
 
     def _set_camera(self, index: int, camera):
@@ -429,6 +514,7 @@ class EvolveApp:
         gen = self.session.current
         for i, badge in enumerate(self._badges):
             rank = badges.get(i)
+            self._borders[i].SetVisibility(rank is not None)
             fav = (gen.id, i) in self.session.favourites
             if rank is None and not fav:
                 badge.VisibilityOff()
@@ -455,8 +541,9 @@ class EvolveApp:
         x, y = self.plotter.iren.interactor.GetEventPosition()
         if abs(x - self._press[0]) > _CLICK_SLOP or abs(y - self._press[1]) > _CLICK_SLOP:
             self._dragging = True
-            if self.mode == "dsr":
-                self._show_meshes(True)  # the meshes turn while the mouse drags
+            # The DSR images follow the views at reduced resolution while the mouse drags
+            # (see _sync_cameras), full resolution on release.
+            self._interacting = self.mode == "dsr"
 
     def _on_release(self, obj, _event):
         if self._press is None:
@@ -465,7 +552,7 @@ class EvolveApp:
         if self._dragging:
             self._dragging = False
             if self.mode == "dsr":
-                self.rerender_dsr()
+                self.rerender_dsr()  # full resolution for the view where the mouse let go
             return
         self.click(*press)
 
@@ -492,6 +579,11 @@ class EvolveApp:
         return index
 
     # -- window size ------------------------------------------------------------------------
+    def _on_wheel(self, *_):
+        # Previews while the wheel turns (its zoom renders follow), full resolution once still.
+        self._interacting = self.mode == "dsr"
+        self._schedule_rerender()
+
     def _on_resize(self, *_):
         if self.tile_size() != self._drawn_tile_size:
             self._schedule_rerender()
@@ -561,8 +653,46 @@ class EvolveApp:
                     cam.SetViewAngle(src.GetViewAngle())
                     self.renderers[i].ResetCameraClippingRange()
             self._states = {i: self._camera_state(c) for i, c in enumerate(cams)}
+            if self._interacting and self.mode == "dsr":
+                # Here, before the frame is drawn: the frame shows the previews, never the
+                # images of the previous view (one render per mouse move, not two).
+                self.preview_dsr()
         finally:
             self._syncing = False
+
+    def preview_dsr(self) -> float:
+        """Re-render every DSR image for the current cameras at reduced resolution.
+
+        The scale (1/2 … 1/8 of the tile size) adapts so that the whole grid takes about
+        ``_PREVIEW_BUDGET`` seconds; the images are stretched over their tiles until the full
+        resolution ones replace them (:meth:`rerender_dsr`).  Returns the seconds it took.
+        """
+        from workbench.render.generation import render_individual
+        from workbench.vtk.bridge import camera_from_vtk
+
+        gen = self.session.current
+        tiles = self.tiles.get(gen.id)
+        if not tiles:
+            return 0.0
+        start = time.perf_counter()
+        w, h = self.tile_size()
+        scale = self._preview_scale
+        pw, ph = max(8, w // scale), max(8, h // scale)
+        for tile in tiles:
+            if tile.error:
+                continue  # a blank with its note: nothing to turn
+            camera = camera_from_vtk(self.renderers[tile.index].GetActiveCamera(), pw, ph)
+            small = render_individual(gen.individuals[tile.index], tile.index, grid=self.session.params.grid,
+                                      camera=camera, volume=tile.volume)
+            self._set_texture(tile.index, small.rgba)
+        seconds = time.perf_counter() - start
+        self.preview_seconds.append(seconds)
+        k = _PREVIEW_SCALES.index(scale)
+        if seconds > _PREVIEW_BUDGET and k + 1 < len(_PREVIEW_SCALES):
+            self._preview_scale = _PREVIEW_SCALES[k + 1]
+        elif seconds < _PREVIEW_BUDGET / 3 and k > 0:
+            self._preview_scale = _PREVIEW_SCALES[k - 1]
+        return seconds
 
     def dsr_cameras(self) -> list:
         """The subplots' VTK cameras as ``dsr.Camera`` at the subplot's pixel size."""
@@ -573,6 +703,7 @@ class EvolveApp:
 
     def rerender_dsr(self):
         """Re-render the DSR images for the cameras as they are now (after the view turned)."""
+        self._interacting = False
         self._sync_cameras()
         gen = self.session.current
         volumes = [t.voxelised for t in self.tiles[gen.id]]  # none from a cluster: workers voxelise
@@ -603,6 +734,40 @@ class EvolveApp:
         self._write_sheet(self.session.current_id)
         self._autosave()
         return self.session.current
+
+    # -- breeding controls (issue 12): diversity and closed surfaces ---------------------------
+    def _set_breed_option(self, key, value):
+        from dataclasses import replace
+
+        options = dict(self.session.params.breed)
+        options[key] = value
+        self.session.params = replace(self.session.params, breed=options)
+        self._autosave()
+
+    def more_different(self):
+        """One step towards more different children (``diversity`` + 1, see the session)."""
+        return self._step_diversity(+1)
+
+    def more_similar(self):
+        """One step towards more similar children (``diversity`` - 1)."""
+        return self._step_diversity(-1)
+
+    def _step_diversity(self, step: int):
+        from workbench.evolve.session import DIVERSITY_RANGE
+
+        lo, hi = DIVERSITY_RANGE
+        level = min(hi, max(lo, int(self.session.params.breed.get("diversity", 0)) + step))
+        self._set_breed_option("diversity", level)
+        self._say(f"diversity {level:+d} (from {lo} more similar to {hi} more different)")
+        return level
+
+    def toggle_prefer_closed(self):
+        """Prefer closed surfaces: children cut by the box are drawn again."""
+        viability = dict(self.session.params.breed.get("viability", {}) or {})
+        viability["prefer_closed"] = not viability.get("prefer_closed", False)
+        self._set_breed_option("viability", viability)
+        self._say("prefer closed surfaces: " + ("on" if viability["prefer_closed"] else "off"))
+        return viability["prefer_closed"]
 
     def back(self):
         """Show the generation the current one was bred from."""

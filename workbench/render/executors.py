@@ -94,12 +94,14 @@ import os
 import socket
 import traceback
 import weakref
+from dataclasses import replace
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
 from workbench.render import tasks
-from workbench.render.tasks import ENVIRONMENTAL_ERRORS, RenderSettings, TaskError, as_task, row_bands, run_task
+from workbench.render.tasks import (ENVIRONMENTAL_ERRORS, RenderSettings, TaskError, as_task, one_line, row_bands,
+                                    run_task)
 
 __all__ = [
     "ENV_SCHEDULER",
@@ -416,7 +418,7 @@ class DaskExecutor(Executor):
             self._owns_client = False
         else:
             try:
-                self.client = Client(address, timeout=timeout, set_as_default=False)
+                self.client = Client(str(address), timeout=timeout, set_as_default=False)
             except Exception as exc:  # noqa: BLE001 - whatever the client raises, one line
                 raise ConnectionError(f"cannot reach the Dask scheduler at {address}: {_line(exc)}") from None
             self._owns_client = True
@@ -476,8 +478,8 @@ class DaskExecutor(Executor):
                 try:
                     result = fut.result()
                 except KilledWorker as exc:
-                    lost = TaskError.from_exception(index, items[index], exc, "worker", "")
-                    result = TaskError(index, lost.equation, f"its worker died repeatedly ({lost.message})", "worker")
+                    result = TaskError.from_exception(index, items[index], exc, "worker", "")
+                    result = replace(result, message=f"its worker died repeatedly ({result.message})")
                 except Exception as exc:  # noqa: BLE001 - retries exhausted: report, keep going
                     kind = "worker" if isinstance(exc, ENVIRONMENTAL_ERRORS) else "input"
                     result = TaskError.from_exception(index, items[index], exc, kind)

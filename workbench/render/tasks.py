@@ -57,6 +57,7 @@ import numpy as np
 import dsr
 from dsr import DEFAULT_DOMAIN, Domain
 from ga.evaluate import compile_expr
+from ga.poles import pole_mask
 from workbench.imaging.png import decode_png, encode_png
 
 __all__ = [
@@ -66,12 +67,16 @@ __all__ = [
     "TaskError",
     "ENVIRONMENTAL_ERRORS",
     "as_task",
+    "one_line",
     "run_task",
     "kernel_guard",
     "key_light_direction",
     "make_scene",
     "fit_camera",
+    "surface_bounds",
+    "volume_pole_mask",
     "voxelise_task",
+    "voxelise_expr",
     "render_volume_tile",
     "render_equation_task",
     "render_band_task",
@@ -258,7 +263,8 @@ def _describe(item) -> str:
     return text if len(text) <= 200 else text[:197] + "..."
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
+    """An exception as one line for a person: ``"ValueError: the message"``."""
     text = " ".join(str(exc).split())
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
@@ -294,7 +300,7 @@ class TaskError:
         """The record of ``exc`` raised by the task of ``item`` (traceback from ``exc`` unless given)."""
         if details is None:
             details = "".join(traceback.format_exception(exc))
-        return cls(int(index), _describe(item), _one_line(exc), kind, details)
+        return cls(int(index), _describe(item), one_line(exc), kind, details)
 
     def __str__(self) -> str:
         eq = self.equation if len(self.equation) <= 80 else self.equation[:77] + "..."
@@ -346,8 +352,8 @@ class TileResult:
             raise ValueError("a TileResult needs its image (rgba) or its PNG bytes")
         self._rgba = None if rgba is None else np.asarray(rgba)
         self._png = None if png is None else bytes(png)
-        if self._rgba is not None:
-            height, width = self._rgba.shape[:2] if height is None or width is None else (height, width)
+        if height is None or width is None:
+            height, width = self.rgba.shape[:2]  # decodes a PNG given without its size
         self.width, self.height = int(width), int(height)
         self.counters = dict(counters or {})
         self.voxelise_seconds = float(voxelise_seconds)
@@ -542,15 +548,58 @@ def make_scene(settings: RenderSettings):
     return dsr.Scene(lights=lights, samples=settings.samples, background=background)
 
 
-def fit_camera(volume, settings: RenderSettings):
-    """The camera of a tile: ``dsr.Camera.fit`` to the cells the surface ``settings.iso`` crosses
-    (the grid's box if it crosses none), from ``settings.direction``, ``settings.size`` pixels."""
+def surface_bounds(volume, iso: float, cell_mask=None):
+    """World box of the cells a render can hit: the transverse cells less the ``cell_mask`` ones.
 
-    bounds = dsr.transverse_bounds(volume, settings.iso)
+    Parameters
+    ----------
+    volume : dsr.Volume
+    iso : float
+    cell_mask : ndarray of bool, shape (nx - 1, ny - 1, nz - 1), optional
+        Cells the render never hits (the pole cells of :func:`volume_pole_mask`).
+
+    Returns
+    -------
+    ((xmin, xmax), (ymin, ymax), (zmin, zmax)) or None
+        None when there is no such cell.
+    """
+    if cell_mask is None:
+        return dsr.transverse_bounds(volume, iso)
+    cells = np.argwhere(dsr.transverse_cells(volume, iso) & ~cell_mask)
+    if not cells.size:
+        return None
+    lo, hi = cells.min(axis=0), cells.max(axis=0) + 1
+    return tuple((float(o + a * s), float(o + b * s)) for o, s, a, b in zip(volume.origin, volume.spacing, lo, hi))
+
+
+def fit_camera(volume, settings: RenderSettings, cell_mask=None):
+    """The camera of a tile: ``dsr.Camera.fit`` to the cells the surface ``settings.iso`` crosses,
+    less the ``cell_mask`` (pole) cells – the grid's box if there are none – from
+    ``settings.direction``, ``settings.size`` pixels, perspective or parallel.
+
+    Without a mask this is ``dsr.auto_camera``, the framing the studies (``accuracy``,
+    ``validate``) use too, so every picture of a surface is framed by the same rule.
+    """
+    if cell_mask is None:
+        return dsr.auto_camera(volume, settings.iso, settings.width, settings.height, direction=settings.direction,
+                               parallel_projection=settings.parallel_projection)
+    bounds = surface_bounds(volume, settings.iso, cell_mask)
     if bounds is None or not np.all(np.isfinite(np.asarray(bounds, float))):
         bounds = volume.bounds  # nothing to frame: show the (empty) grid
     return dsr.Camera.fit(bounds, settings.width, settings.height, direction=settings.direction,
                           parallel_projection=settings.parallel_projection)
+
+
+def volume_pole_mask(expr, volume, iso: float, counters: dict | None = None):
+    """The pole cells of a volume voxelised from ``expr``: :func:`ga.poles.pole_mask` on the
+    volume's grid and samples, or None (cheaply) for a tree without denominators.
+
+    Returns
+    -------
+    ndarray of bool, shape (nx - 1, ny - 1, nz - 1), or None
+        For ``dsr.render(cell_mask=...)``.
+    """
+    return pole_mask(expr, volume.bounds, volume.shape, values=volume.values, iso=iso, counters=counters)
 
 
 def _counters(result) -> dict:
@@ -558,7 +607,8 @@ def _counters(result) -> dict:
 
 
 def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelise_seconds: float = 0.0,
-                       source=None) -> TileResult:
+                       source=None, keep_volume: bool = False, cell_mask=None,
+                       extra_counters=None) -> TileResult:
     """Render one volume into a :class:`TileResult` (camera fitted to the surface if not given).
 
     Parameters
@@ -572,20 +622,44 @@ def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelis
         Recorded in the result.
     source : (EquationTask, RenderSettings), optional
         What the volume was voxelised from (for :attr:`TileResult.volume` elsewhere).
+    keep_volume : bool, default: False
+        Keep a reference to ``volume`` in the result (never pickled).
+    cell_mask : ndarray of bool, shape (nx - 1, ny - 1, nz - 1), optional
+        Cells never hit (the pole cells, :func:`volume_pole_mask`); also left out of the framing.
+    extra_counters : dict, optional
+        Added to the tile's counters.
     """
 
     t0 = time.perf_counter()
     if camera is None:
-        camera = fit_camera(volume, settings)
+        camera = fit_camera(volume, settings, cell_mask)
     # The hit mask is free with one sample per pixel (the colour ray is the centre ray); with
     # several it would cost one more ray per pixel, so it is not measured then.
     outputs = ("rgba", "hit_mask") if settings.samples == 1 else ("rgba",)
     with kernel_guard():
         result = dsr.render(volume, camera, make_scene(settings), iso=settings.iso, method=settings.method,
-                            outputs=outputs)
-    return TileResult(result.rgba, counters=_counters(result), voxelise_seconds=voxelise_seconds,
+                            outputs=outputs, cell_mask=cell_mask)
+    return TileResult(result.rgba, counters={**_counters(result), **(extra_counters or {})}, voxelise_seconds=voxelise_seconds,
                       render_seconds=time.perf_counter() - t0, worker=_worker_id(), camera=camera,
-                      hit_mask=result.hit_mask, volume=volume, source=source)
+                      hit_mask=result.hit_mask, volume=volume if keep_volume else None, source=source)
+
+
+def voxelise_expr(expr, grid, domain=DEFAULT_DOMAIN, dtype=np.float32):
+    """``dsr.voxelise`` of a tree: its program evaluated in compiled code (:mod:`dsr.tape`), float32
+    overflow stored as ±float32 max (:func:`dsr.volume.storage_values`), no warning.
+
+    Parameters
+    ----------
+    expr : ga.Expr
+    grid : int or (nx, ny, nz)
+    domain : dsr.Domain or ((xmin, xmax), (ymin, ymax), (zmin, zmax)), default: dsr.DEFAULT_DOMAIN
+    dtype : float32 or float64, default: float32
+
+    Returns
+    -------
+    dsr.Volume
+    """
+    return dsr.voxelise(compile_expr(expr), grid, domain, dtype)
 
 
 def voxelise_task(task: EquationTask, settings: RenderSettings):
@@ -594,14 +668,16 @@ def voxelise_task(task: EquationTask, settings: RenderSettings):
     The box is the task's own ``domain`` if it has one, else ``settings.domain``; the samples are
     ``dsr.voxelise``'s (compiled evaluation of the tree's program, :mod:`dsr.tape`).
     """
-    f = compile_expr(task.expr())
     domain = task.domain if task.domain is not None else settings.domain
-    return dsr.voxelise(f, settings.grid, domain, np.dtype(settings.dtype))
+    return voxelise_expr(task.expr(), settings.grid, domain, np.dtype(settings.dtype))
 
 
 def render_equation_task(task: EquationTask, settings: RenderSettings, keep_volume: bool = False) -> TileResult:
     """The worker side of every equation render: voxelise (unless the task brings its volume),
-    frame (unless it brings its camera), render.
+    mask the pole cells (:mod:`ga.poles`), frame (unless it brings its camera), render.
+
+    Counters ``pole_cells``, ``pole_points_evaluated`` and ``pole_mask_seconds`` say what the
+    mask found and cost (0, 0 and 0.0 for a tree without denominators).
 
     Parameters
     ----------
@@ -620,10 +696,13 @@ def render_equation_task(task: EquationTask, settings: RenderSettings, keep_volu
         volume = voxelise_task(task, settings)
         seconds = time.perf_counter() - t0
     source = (replace(task, volume=None, camera=None), settings)
-    tile = render_volume_tile(volume, settings, task.camera, voxelise_seconds=seconds, source=source)
-    if not keep_volume:
-        tile._volume = None
-    return tile
+    t1 = time.perf_counter()
+    poles: dict = {}
+    mask = volume_pole_mask(task.expr(), volume, settings.iso, poles)
+    extra = {"pole_cells": poles["pole_cells"], "pole_points_evaluated": poles["points_evaluated"],
+             "pole_mask_seconds": time.perf_counter() - t1}
+    return render_volume_tile(volume, settings, task.camera, voxelise_seconds=seconds, source=source,
+                              keep_volume=keep_volume, cell_mask=mask, extra_counters=extra)
 
 
 def render_band_task(rows, volume, camera, settings: RenderSettings) -> TileResult:

@@ -8,6 +8,10 @@ malformed file is one line on stderr naming file, line and column, and exit stat
 
 from __future__ import annotations
 
+import os
+
+from workbench.cli.sources import library_or_file
+
 _HELP = "show each equation of an equation-renderer or genetic-breeder file (infix, postfix, size, height)"
 
 _DESCRIPTION = """\
@@ -20,6 +24,7 @@ _EPILOG = """\
 examples:
   workbench parse examples/data/paper_renderer.txt
   workbench parse examples/data/paper_breeder.txt --format breeder
+  workbench parse torus                  a library surface (`workbench library` lists them)
 """
 
 
@@ -33,14 +38,34 @@ def register(subparsers) -> None:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("file", metavar="FILE", help="equation-renderer or genetic-breeder file")
+    parser.add_argument("file", metavar="FILE",
+                        help="equation-renderer or genetic-breeder file, or a library name (torus)")
     parser.add_argument(
         "--format",
         choices=("auto", "renderer", "breeder"),
         default="auto",
         help="file format (default: auto, from the first line)",
     )
+    add_numbering_argument(parser)
     parser.set_defaults(func=run)
+
+
+#: What ``workbench parse`` says about each reading of the constant names.
+_NUMBERING_TEXT = {
+    "file": "constants numbered through the file (the paper's reading)",
+    "equation": "constants numbered per equation from a1",
+}
+
+
+def add_numbering_argument(parser) -> None:
+    """``--numbering file|equation|auto`` (``ga.files.NUMBERINGS``), for every command that
+    reads equation-renderer or genetic-breeder files."""
+    parser.add_argument(
+        "--numbering", choices=("file", "equation", "auto"), default="auto",
+        help="how constant names are read: numbered through the whole file as in the paper "
+             "(breeder files from a0, renderer files from a1), per equation from a1, or auto "
+             "(the reading under which every equation's constants are defined; the paper's "
+             "when both are) (default: auto)")
 
 
 def _domain_text(domain) -> str:
@@ -48,7 +73,6 @@ def _domain_text(domain) -> str:
 
 
 def run(args) -> int:
-    import os
 
     from ga import files
     from ga.postfix import to_infix, to_postfix
@@ -61,7 +85,10 @@ def run(args) -> int:
         "renderer": files.read_equation_file,
         "breeder": files.read_breeder_file,
     }[args.format]
-    f = reader(path)
+    if os.path.exists(path):
+        f = reader(path, numbering=args.numbering)
+    else:
+        f = library_or_file(path)
     n = len(f.equations)
     if isinstance(f, files.EquationFile):
         print(
@@ -74,6 +101,7 @@ def run(args) -> int:
             f"{path}: genetic-breeder file, {n} equation{'s' if n != 1 else ''}, "
             f"next generation {len(f.description)}: {ops}"
         )
+    print(f"numbering: {f.numbering} – {_NUMBERING_TEXT[f.numbering]}")
     if f.domain is not None:
         print(f"domain {_domain_text(f.domain)}")
     for k, expr in enumerate(f.equations, 1):

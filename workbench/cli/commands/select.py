@@ -13,7 +13,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from workbench.cli.commands.breed import _positive_int, _ranking, _seed, add_ranking_options, ranking_params
+from workbench.cli.commands.breed import tuned_ranking_params
+from workbench.cli.options import (add_memory_option, add_ranking_options, positive_int, random_seed, ranking_list,
+                                   ranking_params)
 
 _HELP = "write a genetic-breeder file from a ranking of the equations of a generation"
 
@@ -33,20 +35,28 @@ def register(subparsers) -> None:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--rank", type=_ranking, required=True, metavar="I,J,...",
+    p.add_argument("--rank", type=ranking_list, required=True, metavar="I,J,...",
                    help="chosen equations of GEN, best first (1-based)")
     p.add_argument("--from", dest="source", required=True, metavar="GEN",
                    help="the generation: an equation-renderer or genetic-breeder file")
     p.add_argument("-o", "--output", required=True, metavar="BREEDFILE",
                    help="genetic-breeder file to write (atomically)")
-    p.add_argument("--population", type=_positive_int, default=None, metavar="N",
+    p.add_argument("--population", type=positive_int, default=None, metavar="N",
                    help="size of the next generation (default: as many as equations in GEN)")
-    p.add_argument("--seed", type=_seed, default=None, help="random seed (default: fresh, printed)")
-    from workbench.cli.options import add_memory_option
-
+    p.add_argument("--seed", type=random_seed, default=None, help="random seed (default: fresh, printed)")
     add_memory_option(p)
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
     add_ranking_options(p)
+    p.add_argument("--paper", action="store_true",
+                   help="the paper's description: mutation and crossover lines only (no elites, "
+                        "blends or newcomers)")
+    p.add_argument("--diversity", type=int, default=0, metavar="D",
+                   help="more different (1..3) or more similar (-1..-3): shares of crossovers and "
+                        "newcomers (default 0)")
+    p.add_argument("--spread", type=float, default=0.5, help=argparse.SUPPRESS)  # for --diversity
+    from workbench.cli.commands.parse import add_numbering_argument
+
+    add_numbering_argument(p)
     p.set_defaults(func=run)
 
 
@@ -67,14 +77,14 @@ def run(args) -> int:
         # A description line (and its slots) per child.
         _budget.Budget.from_args(args).check(args.population * 400, f"a description of {args.population} lines",
                                              "ask for a smaller --population")
-    equations, _, _, _ = read_generation(args.source)
+    equations, _, _, _ = read_generation(args.source, args.numbering)
     ranking = list(args.rank)
     if len(set(ranking)) != len(ranking):
         raise WorkbenchError(f"--rank repeats an equation: {','.join(map(str, ranking))}")
     bad = [r for r in ranking if not 1 <= r <= len(equations)]
     if bad:
         raise WorkbenchError(f"--rank: no equation {bad[0]} in {args.source} (it has {len(equations)})")
-    params = ranking_params(args)
+    params = tuned_ranking_params(args)
     seed = args.seed
     if seed is None:
         seed = int(np.random.SeedSequence().entropy % (2**63))
