@@ -80,6 +80,12 @@ def _needs(monkeypatch, argv) -> int:
         seen.append(int(need))
         return real(self, need, what, advice)
 
+    import importlib
+
+    # Imported before anything is patched, so that no module binds a patched name for good.
+    for module in ("workbench.cli.options", "workbench.cli.commands.render", "workbench.cli.commands.atlas",
+                   "ga.files", "ga.breeding", "workbench.studies.analytic"):
+        importlib.import_module(module)
     with monkeypatch.context() as m:
         m.setattr(budget.Budget, "check", spy)
         for module in ("workbench.cli.options", "workbench.cli.commands.render", "workbench.cli.commands.atlas"):
@@ -151,6 +157,7 @@ def test_just_under_the_budget_runs_and_just_over_is_refused_at_once(command, in
 ])
 def test_the_issues_requests_are_refused_before_any_work(argv, what, inputs, tmp_path, capsys):
     argv = [a.format(sphere=inputs / "sphere.txt", o=tmp_path) for a in argv]
+    _one_error(capsys, argv + ["--max-memory", "8G"])  # the command's imports, once
     t0 = time.perf_counter()
     line = _one_error(capsys, argv + ["--max-memory", "8G"])
     assert time.perf_counter() - t0 < 1.0
@@ -180,7 +187,7 @@ def test_counts_are_bounded(capsys, tmp_path):
         capsys, ["atlas", "--from", "torus", "--count", str(10**12), "--limit", "1", "-o", str(tmp_path / "a")])
     assert "--population must be between" in _one_error(
         capsys, ["breed", "--init", "random", "--population", str(10**7), "-o", str(tmp_path / "g.txt")])
-    assert "--count must be between" in _one_error(capsys, ["stress", "--count", str(10**7)])
+    assert "--count must be <= 999999" in _one_error(capsys, ["stress", "--count", str(10**7)])
 
 
 # =============================================================================================
@@ -470,7 +477,7 @@ def test_a_stale_lock_is_taken_over(tmp_path):
 
 @pytest.mark.slow
 def test_an_interrupted_demo_can_be_rerun_into_its_directory(tmp_path, monkeypatch, capsys):
-    import workbench.evolve.lineage as lineage
+    import workbench.evolve.demo as demo
 
     d = tmp_path / "demo"
     argv = ["demo", "-o", str(d), "--generations", "1", "--population", "4", "--grid", "8", "--no-interactive"]
@@ -479,7 +486,7 @@ def test_an_interrupted_demo_can_be_rerun_into_its_directory(tmp_path, monkeypat
         raise KeyboardInterrupt
 
     with monkeypatch.context() as m:
-        m.setattr(lineage, "render_lineage", interrupt)
+        m.setattr(demo, "render_lineage", interrupt)
         assert main(argv) == 130  # interrupted after the session was saved, before the end
     assert (d / "session" / "session.json").exists()
     capsys.readouterr()
@@ -547,3 +554,33 @@ def test_the_pickle_trust_is_stated(capsys):
         main(["render", "--help"])
     assert "trusted" in " ".join(capsys.readouterr().out.split())
     assert "trusted with code" in " ".join((ROOT / "README.md").read_text().split())
+
+
+@pytest.mark.parametrize("compressor", [None, "zlib"])
+@pytest.mark.parametrize("mode", ["binary", "appended", "raw"])
+def test_every_vti_encoding_is_checked_against_its_body(compressor, mode, tmp_path):
+    import pyvista as pv
+    import vtk
+
+    from ga.errors import FormatError
+    from workbench.vtk.volume_headers import check_volume_file
+    from workbench.vtk.volume_io import load_volume
+
+    grid = pv.ImageData(dimensions=(40, 30, 20))
+    grid.point_data["s"] = np.random.default_rng(0).random(grid.n_points).astype(np.float32)
+    writer = vtk.vtkXMLImageDataWriter()
+    writer.SetInputData(grid)
+    path = tmp_path / "g.vti"
+    writer.SetFileName(str(path))
+    writer.SetDataModeToBinary() if mode == "binary" else writer.SetDataModeToAppended()
+    if mode == "raw":
+        writer.EncodeAppendedDataOff()
+    writer.SetCompressorTypeToZLib() if compressor else writer.SetCompressorTypeToNone()
+    writer.Write()
+    assert check_volume_file(path, 2**30) == (24000, 4)
+    assert load_volume(path).values.shape == (40, 30, 20)
+    cut = tmp_path / "cut.vti"
+    data = path.read_bytes()
+    cut.write_bytes(data[:len(data) // 2])
+    with pytest.raises(FormatError, match="holds"):
+        check_volume_file(cut, 2**30)
