@@ -33,8 +33,9 @@ def test_h_shows_and_hides_the_keys_over_every_view(tmp_path):
             assert key in text, key
         helped = pl.screenshot(return_img=True).astype(int)
         assert np.abs(helped - plain).sum(axis=2).astype(bool).mean() > 0.05  # it shows
-        _press(pl, VIEW_KEY)  # over the DSR image too: the text is on the image layer
-        assert state.view == "dsr" and inspector.help_text.GetVisibility()
+        assert state.view == "dsr"  # the inspector opens on the live DSR view
+        _press(pl, VIEW_KEY)  # over the mesh too: the text is on the top layer
+        assert state.view == "mesh" and inspector.help_text.GetVisibility()
         _press(pl, "h")
         assert not inspector.help_text.GetVisibility()
         assert [k for k, _ in HELP_KEYS].count("h") == 1
