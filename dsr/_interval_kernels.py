@@ -1,0 +1,299 @@
+"""numba interval interpreter of postfix programs (private; :mod:`dsr.analytic` is the public
+wrapper and ``dsr/_interval_reference.py`` the slow NumPy twin the tests hold it to).
+
+One box at a time, scalar bounds on a small stack: ``lo, hi`` (every non-NaN value the point
+interpreter :mod:`dsr._tape_kernels` computes at a point of the box lies in ``[lo, hi]``;
+``lo > hi`` means NaN on the whole box), ``nan`` (some point may be NaN) and the two signed-zero
+flags (the division guard sends ``+0`` to ``+eps`` and ``-0`` to ``-eps``).  The rules are those of
+``workbench.studies.interval`` operation for operation, on the opcodes of :data:`dsr.tape.OPCODES`;
+``same[p]`` marks a binary instruction whose two operands are the same sub-program (``u - u`` is
+exactly 0, ``u / u`` exactly 1 outside the guard).
+
+The point functions here repeat the protected semantics of ``_tape_kernels`` for one scalar
+point (the renderer evaluates one ray at a time); ``tests/dsr/test_dsr_analytic.py`` holds them
+bit-identical to :func:`dsr.evaluate_tape`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._numba_config import njit, prange
+
+OP_VAR, OP_CONST, OP_NEG, OP_ADD, OP_SUB, OP_MUL, OP_DIV, OP_POW = range(8)
+
+LIMIT = 1e300
+EPS = 1e-12
+# libm's pow is within 1-2 ulp; 8 ulp outward is safe (as workbench.studies.interval).
+REL = 8.0 * 2.220446049250313e-16
+TINY = 2.2250738585072014e-308
+
+
+@njit(inline=True)
+def _clamp(v):
+    if v > LIMIT:
+        return LIMIT
+    if v < -LIMIT:
+        return -LIMIT
+    return v  # NaN passes
+
+
+@njit(inline=True)
+def _power(a, c):
+    # np.power's IEEE results (0 ** negative = inf, overflow = inf) without Python's exceptions
+    # when the kernels run under NUMBA_DISABLE_JIT=1.
+    if a == 0.0 and c < 0.0:
+        return math.inf
+    return np.power(a, c)
+
+
+@njit(inline=True)
+def _point_pow(a, b):
+    if math.isnan(a) or math.isnan(b):
+        return math.nan
+    r = _power(abs(a), b)
+    if a < 0.0 or (a == 0.0 and math.copysign(1.0, a) < 0.0):
+        if np.fmod(b, 2.0) != 0.0:
+            r = -r
+    return _clamp(r)
+
+
+@njit(inline=True)
+def _point_div(a, b):
+    if abs(b) < EPS:
+        b = math.copysign(EPS, b)
+    return _clamp(a / b)
+
+
+@njit()
+def point_value(codes, args, x, y, z, stack):
+    """The program at one point (bit-identical to ``_tape_kernels``); ``stack`` (depth,) scratch."""
+    top = -1
+    for p in range(codes.shape[0]):
+        code = codes[p]
+        if code == OP_VAR:
+            top += 1
+            which = int(args[p])
+            stack[top] = _clamp(x if which == 0 else (y if which == 1 else z))
+        elif code == OP_CONST:
+            top += 1
+            stack[top] = args[p]
+        elif code == OP_NEG:
+            stack[top] = -stack[top]
+        else:
+            top -= 1
+            a = stack[top]
+            b = stack[top + 1]
+            if code == OP_ADD:
+                stack[top] = _clamp(a + b)
+            elif code == OP_SUB:
+                stack[top] = _clamp(a - b)
+            elif code == OP_MUL:
+                stack[top] = _clamp(a * b)
+            elif code == OP_DIV:
+                stack[top] = _point_div(a, b)
+            else:
+                stack[top] = _point_pow(a, b)
+    return stack[0]
+
+
+@njit(inline=True)
+def _min2(a, b):
+    # np.minimum: NaN propagates.
+    if math.isnan(a) or math.isnan(b):
+        return math.nan
+    return a if a < b else b
+
+
+@njit(inline=True)
+def _max2(a, b):
+    if math.isnan(a) or math.isnan(b):
+        return math.nan
+    return a if a > b else b
+
+
+@njit(inline=True)
+def _mul_lo(alo, ahi, blo, bhi):
+    return _min2(_min2(alo * blo, alo * bhi), _min2(ahi * blo, ahi * bhi))
+
+
+@njit(inline=True)
+def _mul_hi(alo, ahi, blo, bhi):
+    return _max2(_max2(alo * blo, alo * bhi), _max2(ahi * blo, ahi * bhi))
+
+
+@njit(inline=True)
+def _signed_pow(a, c):
+    out = _power(abs(a), c)
+    if math.copysign(1.0, a) < 0.0 and np.fmod(c, 2.0) != 0.0:
+        return -out
+    return out
+
+
+@njit(inline=True)
+def _pad_lo(lo):
+    return 0.0 if lo == 0.0 else lo - (abs(lo) * REL + TINY)
+
+
+@njit(inline=True)
+def _pad_hi(hi):
+    return 0.0 if hi == 0.0 else hi + (abs(hi) * REL + TINY)
+
+
+@njit()
+def interval_box(codes, args, same, xlo, xhi, ylo, yhi, zlo, zhi, slo, shi, snan, spz, snz):
+    """Bounds of the program on one box; the stacks ``s*`` (depth,) are scratch.
+
+    Returns ``(lo, hi, may_nan, may_pos_zero, may_neg_zero)``.
+    """
+    top = -1
+    for p in range(codes.shape[0]):
+        code = codes[p]
+        if code == OP_VAR:
+            top += 1
+            which = int(args[p])
+            if which == 0:
+                lo, hi = _clamp(xlo), _clamp(xhi)
+            elif which == 1:
+                lo, hi = _clamp(ylo), _clamp(yhi)
+            else:
+                lo, hi = _clamp(zlo), _clamp(zhi)
+            nan = math.isnan(lo) or math.isnan(hi)
+            zero = lo <= 0.0 and hi >= 0.0
+            slo[top] = math.inf if nan else lo
+            shi[top] = -math.inf if nan else hi
+            snan[top] = nan
+            spz[top] = zero
+            snz[top] = zero
+            continue
+        if code == OP_CONST:
+            top += 1
+            v = args[p]
+            if math.isnan(v):
+                slo[top] = math.inf
+                shi[top] = -math.inf
+                snan[top] = True
+                spz[top] = False
+                snz[top] = False
+            else:
+                v = _clamp(v)
+                slo[top] = v
+                shi[top] = v
+                snan[top] = False
+                neg = math.copysign(1.0, v) < 0.0
+                spz[top] = v == 0.0 and not neg
+                snz[top] = v == 0.0 and neg
+            continue
+        if code == OP_NEG:
+            lo = slo[top]
+            slo[top] = -shi[top]
+            shi[top] = -lo
+            pz = spz[top]
+            spz[top] = snz[top]
+            snz[top] = pz
+            continue
+        top -= 1
+        alo, ahi, anan, apz, anz = slo[top], shi[top], snan[top], spz[top], snz[top]
+        blo, bhi, bnan, bpz, bnz = slo[top + 1], shi[top + 1], snan[top + 1], spz[top + 1], snz[top + 1]
+        if same[p] and code == OP_SUB:
+            # u - u is exactly +0 wherever u is not NaN.
+            empty = alo > ahi
+            slo[top] = math.inf if empty else 0.0
+            shi[top] = -math.inf if empty else 0.0
+            snan[top] = anan
+            spz[top] = not empty
+            snz[top] = False
+            continue
+        nz = False
+        if code == OP_ADD:
+            lo, hi = alo + blo, ahi + bhi
+            nz = anz and bnz
+        elif code == OP_SUB:
+            lo, hi = alo - bhi, ahi - blo
+            nz = anz and bpz
+        elif code == OP_MUL:
+            lo, hi = _mul_lo(alo, ahi, blo, bhi), _mul_hi(alo, ahi, blo, bhi)
+        elif code == OP_DIV:
+            has_pos = bhi > 0.0 or bpz
+            has_neg = blo < 0.0 or bnz
+            lo, hi = math.inf, -math.inf
+            if has_pos:
+                # b with a clear sign bit becomes max(b, eps)
+                plo, phi = max(blo, EPS), max(bhi, EPS)
+                lo = _min2(lo, _min2(_min2(alo / plo, alo / phi), _min2(ahi / plo, ahi / phi)))
+                hi = _max2(hi, _max2(_max2(alo / plo, alo / phi), _max2(ahi / plo, ahi / phi)))
+            if has_neg:
+                nlo, nhi = min(blo, -EPS), min(bhi, -EPS)
+                lo = _min2(lo, _min2(_min2(alo / nlo, alo / nhi), _min2(ahi / nlo, ahi / nhi)))
+                hi = _max2(hi, _max2(_max2(alo / nlo, alo / nhi), _max2(ahi / nlo, ahi / nhi)))
+            if same[p] and (alo >= EPS or ahi <= -EPS):
+                lo, hi = 1.0, 1.0
+        else:
+            lo, hi = -LIMIT, LIMIT
+            if blo == bhi:
+                c = blo
+                zero_in = alo <= 0.0 and ahi >= 0.0
+                if np.fmod(c, 2.0) == 0.0:
+                    amin = 0.0 if zero_in else min(abs(alo), abs(ahi))
+                    amax = max(abs(alo), abs(ahi))
+                    e1, e2 = _power(amin, c), _power(amax, c)
+                    lo, hi = _min2(e1, e2), _max2(e1, e2)
+                elif c > 0.0:
+                    lo, hi = _signed_pow(alo, c), _signed_pow(ahi, c)
+                elif c < 0.0 and not zero_in:
+                    lo, hi = _signed_pow(ahi, c), _signed_pow(alo, c)
+            elif alo > 0.0:
+                # exp(b ln a) is monotone in a and in b: extremes at the corners.
+                c1, c2 = _power(alo, blo), _power(alo, bhi)
+                c3, c4 = _power(ahi, blo), _power(ahi, bhi)
+                lo = _min2(_min2(c1, c2), _min2(c3, c4))
+                hi = _max2(_max2(c1, c2), _max2(c3, c4))
+            lo, hi = _pad_lo(lo), _pad_hi(hi)
+        nan = anan or bnan
+        empty = alo > ahi or blo > bhi
+        lo = _clamp(lo)
+        hi = _clamp(hi)
+        if empty:
+            lo, hi = math.inf, -math.inf
+        else:
+            if math.isnan(lo):
+                lo = -LIMIT
+            if math.isnan(hi):
+                hi = LIMIT
+        zero = lo <= 0.0 and hi >= 0.0
+        if code == OP_MUL or code == OP_DIV:
+            pa, na = ahi > 0.0 or apz, alo < 0.0 or anz
+            pb, nb = bhi > 0.0 or bpz, blo < 0.0 or bnz
+            pz = zero and ((pa and pb) or (na and nb))
+            nz = zero and ((pa and nb) or (na and pb))
+        elif code == OP_ADD or code == OP_SUB:
+            pz = zero
+            nz = zero and nz
+        else:
+            pz = zero
+            nz = zero
+        slo[top] = lo
+        shi[top] = hi
+        snan[top] = nan
+        spz[top] = pz
+        snz[top] = nz
+    return slo[0], shi[0], snan[0], spz[0], snz[0]
+
+
+@njit(parallel=True)
+def interval_boxes(codes, args, same, depth, boxes, lo, hi, may_nan, pz, nz):
+    """:func:`interval_box` over ``boxes`` (n, 6) = ``xlo xhi ylo yhi zlo zhi`` → the five (n,) outputs."""
+    n = boxes.shape[0]
+    nblocks = (n + 255) // 256
+    for blk in prange(nblocks):
+        slo = np.empty(max(depth, 1))
+        shi = np.empty(max(depth, 1))
+        snan = np.empty(max(depth, 1), dtype=np.bool_)
+        spz = np.empty(max(depth, 1), dtype=np.bool_)
+        snz = np.empty(max(depth, 1), dtype=np.bool_)
+        for i in range(blk * 256, min(n, blk * 256 + 256)):
+            r = interval_box(codes, args, same, boxes[i, 0], boxes[i, 1], boxes[i, 2], boxes[i, 3],
+                             boxes[i, 4], boxes[i, 5], slo, shi, snan, spz, snz)
+            lo[i], hi[i], may_nan[i], pz[i], nz[i] = r

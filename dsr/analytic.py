@@ -1,0 +1,213 @@
+"""Voxel-free rendering of a postfix program: interval bounds and the first root along rays.
+
+The compiled twin of ``workbench.studies.analytic`` (whose module docstring states the algorithm
+and the **guarantee**, which hold here unchanged): :func:`first_roots` searches every ray's segment
+``[t0, t1]`` front to back with a segment tree bounded by interval arithmetic, brackets the first
+sign change of f − τ at the leaves (length ``δ = (t1 − t0) / branching**levels``), rejects poles
+and jumps (a bracket whose ``|f − τ|`` does not shrink under ``jump_steps`` bisections), and refines
+the crossing by Illinois regula falsi – in numba, one ray per loop iteration, rays in parallel.
+It computes every ``t`` and every point with the NumPy twin's formulas, so the two report the same
+hits; tiles of neighbouring rays whose whole hull is bounded away from τ are skipped at once.
+
+:func:`interval_tape` is the interval interpreter on its own: bounds of a :class:`dsr.Tape` over
+boxes that contain every value :func:`dsr.evaluate_tape` computes in the box.
+
+``dsr`` knows no trees: the program is a :class:`dsr.Tape`, and identical operands (``u − u`` is
+exactly 0, ``u / u`` exactly 1) are recognised on the program itself (:func:`same_operands`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .tape import OPCODES, Tape
+
+__all__ = ["first_roots", "interval_tape", "same_operands", "tile_order"]
+
+_BINARY = {OPCODES[k] for k in ("+", "-", "*", "/", "^")}
+_SUB_DIV = (OPCODES["-"], OPCODES["/"])
+
+
+def _kernels():
+    from . import _analytic_kernels, _interval_kernels  # numba on first use only
+
+    return _interval_kernels, _analytic_kernels
+
+
+def same_operands(tape: Tape) -> np.ndarray:
+    """Which ``-`` and ``/`` instructions have two bitwise-identical operand sub-programs.
+
+    Parameters
+    ----------
+    tape : Tape
+
+    Returns
+    -------
+    ndarray of bool, shape (len(tape),)
+        True at instruction ``p`` when its operands are the same sub-program (same opcodes, same
+        argument bits), so that they evaluate to the same float at every point.
+    """
+    if not isinstance(tape, Tape):
+        raise TypeError(f"expected a dsr.Tape, not {type(tape).__name__}")
+    codes = tape.codes
+    bits = tape.args.view(np.int64)
+    n = codes.shape[0]
+    starts = np.empty(n, dtype=np.int64)
+    same = np.zeros(n, dtype=bool)
+    # One pass, no recursion: a sub-program ending at p starts where its first operand starts.
+    for p in range(n):
+        code = int(codes[p])
+        if code in _BINARY:
+            b = p - 1
+            a = starts[b] - 1
+            starts[p] = starts[a]
+            if code in _SUB_DIV and a - starts[a] == b - starts[b]:
+                sa, sb = starts[a], starts[b]
+                same[p] = bool(np.array_equal(codes[sa : a + 1], codes[sb : b + 1])
+                               and np.array_equal(bits[sa : a + 1], bits[sb : b + 1]))
+        elif code == OPCODES["neg"]:
+            starts[p] = starts[p - 1]
+        else:
+            starts[p] = p
+    return same
+
+
+def _same(tape: Tape, same) -> np.ndarray:
+    if same is None:
+        return same_operands(tape)
+    same = np.ascontiguousarray(same, dtype=np.bool_)
+    if same.shape != (len(tape),):
+        raise ValueError(f"same must have shape ({len(tape)},), got {same.shape}")
+    return same
+
+
+def interval_tape(tape: Tape, boxes, *, same=None):
+    """Bounds of the program over axis-aligned boxes, in compiled code.
+
+    Parameters
+    ----------
+    tape : Tape
+    boxes : array_like, shape (n, 6)
+        ``xlo, xhi, ylo, yhi, zlo, zhi`` per box (world units, ``lo <= hi``).
+    same : array_like of bool, shape (len(tape),), optional
+        Identical-operand flags; default :func:`same_operands`.  Passing all False gives the
+        plain (wider) bounds; a True where the operands differ breaks containment.
+
+    Returns
+    -------
+    lo, hi : ndarray, shape (n,), float64
+        Every non-NaN value of f at a point of the box lies in ``[lo, hi]``; ``lo > hi`` where f
+        is NaN on the whole box.
+    may_nan, may_pos_zero, may_neg_zero : ndarray, shape (n,), bool
+        False where f is certainly not NaN (``+0.0``, ``-0.0``) on the box.
+    """
+    if not isinstance(tape, Tape):
+        raise TypeError(f"expected a dsr.Tape, not {type(tape).__name__}")
+    boxes = np.array(boxes, dtype=np.float64, order="C")
+    if boxes.ndim != 2 or boxes.shape[1] != 6:
+        raise ValueError(f"boxes must have shape (n, 6), got {boxes.shape}")
+    n = boxes.shape[0]
+    lo, hi = np.empty(n), np.empty(n)
+    nan, pz, nz = (np.empty(n, dtype=np.bool_) for _ in range(3))
+    interval, _ = _kernels()
+    with np.errstate(all="ignore"):  # only reachable without JIT
+        interval.interval_boxes(tape.codes, tape.args, _same(tape, same), tape.depth, boxes, lo, hi, nan, pz, nz)
+    return lo, hi, nan, pz, nz
+
+
+def tile_order(height: int, width: int, tile: int = 8) -> np.ndarray:
+    """A permutation of the ``height × width`` pixels (row-major) that lists them tile by tile.
+
+    Consecutive runs of ``tile**2`` pixels of the result are ``tile × tile`` squares of the image
+    (smaller at the right and bottom edges), which :func:`first_roots` culls as a whole.
+
+    Returns
+    -------
+    ndarray of int64, shape (height * width,)
+    """
+    rows, cols = np.divmod(np.arange(height * width, dtype=np.int64), width)
+    key = ((rows // tile) * ((width + tile - 1) // tile) + cols // tile) * tile * tile + (rows % tile) * tile + cols % tile
+    return np.argsort(key, kind="stable")
+
+
+def first_roots(
+    tape: Tape,
+    origins,
+    directions,
+    iso: float = 0.0,
+    *,
+    t0,
+    t1,
+    branching: int = 8,
+    levels: int = 8,
+    tolerance: float = 1e-10,
+    max_steps: int = 4000,
+    jump_steps: int = 30,
+    tile: int = 64,
+    same=None,
+):
+    """The first crossing of ``f = iso`` on each ray segment ``[t0, t1]``, in compiled code.
+
+    Parameters
+    ----------
+    tape : Tape
+        f.
+    origins, directions : array_like, shape (n, 3)
+        Rays ``origin + t · direction`` (world units; t in units of ``|direction|``).
+    iso : float
+        τ; a point is above the surface where ``f > τ``.
+    t0, t1 : array_like, shape (n,)
+        Search range per ray; rays with ``t1 <= t0`` are misses.
+    branching, levels, tolerance, max_steps, jump_steps
+        As ``workbench.studies.analytic.first_roots`` (children per segment 2..16, depth of the
+        segment tree, final bracket width relative to ``t1 − t0``, search steps per ray before it
+        is given up, bisections of the pole/jump test).
+    tile : int, default: 64
+        Consecutive rays culled together when the interval of f on the hull of their segments
+        excludes τ (order rays with :func:`tile_order` so that a run is a square of pixels).
+    same : array_like of bool, optional
+        Identical-operand flags (:func:`same_operands`).
+
+    Returns
+    -------
+    t : ndarray, shape (n,)
+        Hit parameter, NaN where none.
+    counters : dict
+        ``iterations`` (largest number of search steps of a ray), ``intervals_evaluated``,
+        ``points_evaluated``, ``unresolved`` (rays out of budget), ``poles_rejected``.
+    """
+    if not isinstance(tape, Tape):
+        raise TypeError(f"expected a dsr.Tape, not {type(tape).__name__}")
+    branching, levels, max_steps, jump_steps, tile = (int(v) for v in (branching, levels, max_steps, jump_steps, tile))
+    if not 2 <= branching <= 16:
+        raise ValueError(f"branching must be 2..16, got {branching}")
+    if levels < 1 or branching**levels > 2**52:
+        raise ValueError(f"levels must be >= 1 with branching**levels <= 2**52, got {levels}")
+    if max_steps < 0 or jump_steps < 0 or tile < 1:
+        raise ValueError("max_steps and jump_steps must be >= 0 and tile >= 1")
+    tolerance = float(tolerance)
+    iso = float(iso)
+    if not np.isfinite(iso):
+        raise ValueError(f"iso must be finite, got {iso}")
+    o = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 3)
+    d = np.ascontiguousarray(directions, dtype=np.float64).reshape(-1, 3)
+    n = o.shape[0]
+    if d.shape[0] != n:
+        raise ValueError(f"origins and directions differ in length: {n} and {d.shape[0]}")
+    t0 = np.ascontiguousarray(np.broadcast_to(np.asarray(t0, dtype=np.float64), (n,)))
+    t1 = np.ascontiguousarray(np.broadcast_to(np.asarray(t1, dtype=np.float64), (n,)))
+    t = np.empty(n)
+    counts = np.zeros((n, 5), dtype=np.int64)
+    _, kernels = _kernels()
+    with np.errstate(all="ignore"):  # only reachable without JIT
+        kernels.first_roots_kernel(tape.codes, tape.args, _same(tape, same), tape.depth, o, d, iso, t0, t1,
+                                   branching, levels, tolerance, max_steps, jump_steps, tile, t, counts)
+    total = counts.sum(axis=0)
+    counters = {
+        "iterations": int(counts[:, 2].max(initial=0)),
+        "intervals_evaluated": int(total[0]),
+        "points_evaluated": int(total[1]),
+        "unresolved": int(total[3]),
+        "poles_rejected": int(total[4]),
+    }
+    return t, counters
