@@ -17,10 +17,14 @@ render, RenderResult
     The ray caster (``dsr.rendering``).
 Tape, evaluate_tape
     Postfix programs evaluated in compiled code (``dsr.tape``); ``voxelise`` uses them.
+first_roots, interval_tape
+    Voxel-free rendering of a Tape: interval bounds over boxes and the first root along rays
+    (``dsr.analytic``).
 transverse_cells, transverse_bounds, auto_camera
     Where the surface is, and cameras framed on it (``dsr.framing``).
 """
 
+from .analytic import first_roots, interval_tape
 from .camera import Camera
 from .domain import DEFAULT_DOMAIN, Domain
 from .framing import auto_camera, transverse_bounds, transverse_cells
@@ -42,6 +46,8 @@ __all__ = [
     "Volume",
     "auto_camera",
     "evaluate_tape",
+    "first_roots",
+    "interval_tape",
     "render",
     "transverse_bounds",
     "transverse_cells",

@@ -7,7 +7,7 @@ interpreter :mod:`dsr._tape_kernels` computes at a point of the box lies in ``[l
 flags (the division guard sends ``+0`` to ``+eps`` and ``-0`` to ``-eps``).  The rules are those of
 ``workbench.studies.interval`` operation for operation, on the opcodes of :data:`dsr.tape.OPCODES`;
 ``same[p]`` marks a binary instruction whose two operands are the same sub-program (``u - u`` is
-exactly 0, ``u / u`` exactly 1 outside the guard).
+exactly 0, ``u / u`` exactly 1 outside the guard, ``u * u`` is a square, never negative).
 
 The point functions here repeat the protected semantics of ``_tape_kernels`` for one scalar
 point (the renderer evaluates one ray at a time); ``tests/dsr/test_dsr_analytic.py`` holds them
@@ -101,16 +101,13 @@ def point_value(codes, args, x, y, z, stack):
 
 @njit(inline=True)
 def _min2(a, b):
-    # np.minimum: NaN propagates.
-    if math.isnan(a) or math.isnan(b):
-        return math.nan
+    # Only an empty operand (±inf bounds) can make a corner NaN, and an empty operand's result
+    # is replaced below: no NaN test needed.
     return a if a < b else b
 
 
 @njit(inline=True)
 def _max2(a, b):
-    if math.isnan(a) or math.isnan(b):
-        return math.nan
     return a if a > b else b
 
 
@@ -214,7 +211,14 @@ def interval_box(codes, args, same, xlo, xhi, ylo, yhi, zlo, zhi, slo, shi, snan
             lo, hi = alo - bhi, ahi - blo
             nz = anz and bpz
         elif code == OP_MUL:
-            lo, hi = _mul_lo(alo, ahi, blo, bhi), _mul_hi(alo, ahi, blo, bhi)
+            if same[p]:
+                # u * u >= 0: the square's bounds, not the product's (x·x on [-1, 2] is [0, 4],
+                # not [-2, 4]); squaring is correctly rounded and monotone in |u|.
+                s1, s2 = alo * alo, ahi * ahi
+                lo = 0.0 if (alo <= 0.0 and ahi >= 0.0) else min(s1, s2)
+                hi = max(s1, s2)
+            else:
+                lo, hi = _mul_lo(alo, ahi, blo, bhi), _mul_hi(alo, ahi, blo, bhi)
         elif code == OP_DIV:
             has_pos = bhi > 0.0 or bpz
             has_neg = blo < 0.0 or bnz

@@ -13,7 +13,7 @@ hits; tiles of neighbouring rays whose whole hull is bounded away from τ are sk
 boxes that contain every value :func:`dsr.evaluate_tape` computes in the box.
 
 ``dsr`` knows no trees: the program is a :class:`dsr.Tape`, and identical operands (``u − u`` is
-exactly 0, ``u / u`` exactly 1) are recognised on the program itself (:func:`same_operands`).
+exactly 0, ``u / u`` exactly 1, ``u * u`` a square) are recognised on the program itself (:func:`same_operands`).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from .tape import OPCODES, Tape
 __all__ = ["first_roots", "interval_tape", "same_operands", "tile_order"]
 
 _BINARY = {OPCODES[k] for k in ("+", "-", "*", "/", "^")}
-_SUB_DIV = (OPCODES["-"], OPCODES["/"])
+_SAME_OPS = (OPCODES["-"], OPCODES["/"], OPCODES["*"])
 
 
 def _kernels():
@@ -35,7 +35,7 @@ def _kernels():
 
 
 def same_operands(tape: Tape) -> np.ndarray:
-    """Which ``-`` and ``/`` instructions have two bitwise-identical operand sub-programs.
+    """Which ``-``, ``/`` and ``*`` instructions have two bitwise-identical operand sub-programs.
 
     Parameters
     ----------
@@ -61,7 +61,7 @@ def same_operands(tape: Tape) -> np.ndarray:
             b = p - 1
             a = starts[b] - 1
             starts[p] = starts[a]
-            if code in _SUB_DIV and a - starts[a] == b - starts[b]:
+            if code in _SAME_OPS and a - starts[a] == b - starts[b]:
                 sa, sb = starts[a], starts[b]
                 same[p] = bool(np.array_equal(codes[sa : a + 1], codes[sb : b + 1])
                                and np.array_equal(bits[sa : a + 1], bits[sb : b + 1]))

@@ -60,7 +60,12 @@ variable in an exponent – then ``counters["normals_symbolic"]`` is 0).  They p
 increasing f.  Where the gradient vanishes or is not finite the normal is the reversed ray
 direction (documented fallback, never NaN).
 
-Everything is vectorised over the rays with NumPy; nothing recurses.
+Two engines run this algorithm: ``render_analytic(..., engine="compiled")`` (the default) calls
+:func:`dsr.analytic.first_roots`, the numba twin – one ray per loop iteration, rays in parallel,
+8×8-pixel tiles culled at once when f's interval on the hull of their segments excludes τ – and
+``engine="numpy"`` runs :func:`first_roots` here, vectorised over the rays with NumPy, the slow
+reference the tests hold the compiled one to.  Both compute every t and every point with the
+same formulas and report the same hits.  Nothing recurses in either.
 """
 
 from __future__ import annotations
@@ -419,8 +424,11 @@ def _illinois(fn, o, d, iso, a, b, tol, counters, max_iter: int = 200) -> np.nda
     return np.where(bad, 0.5 * (a + b), t)
 
 
-def _gradient_at(expr, points: np.ndarray, scale: float) -> tuple[np.ndarray, bool]:
-    """The gradient at ``points`` (n, 3): symbolic when possible, else central differences."""
+def _gradient_at(expr, points: np.ndarray, scale: float, compiled: bool = False) -> tuple[np.ndarray, bool]:
+    """The gradient at ``points`` (n, 3): symbolic when possible, else central differences.
+
+    ``compiled``: the derivative trees run on :func:`dsr.evaluate_tape` (bit-identical values).
+    """
     from ga.derivative import gradient
 
     x, y, z = points[:, 0], points[:, 1], points[:, 2]
@@ -437,6 +445,8 @@ def _gradient_at(expr, points: np.ndarray, scale: float) -> tuple[np.ndarray, bo
             minus[:, axis] -= h
             g[:, axis] = (_evaluate(fn, *plus.T) - _evaluate(fn, *minus.T)) / (2 * h)
         return g, False
+    if compiled:
+        return np.stack([dsr.evaluate_tape(dsr.Tape(_compiled(t).instructions), x, y, z) for t in trees], axis=-1), True
     return np.stack([_evaluate(_compiled(t), x, y, z) for t in trees], axis=-1), True
 
 
@@ -465,6 +475,7 @@ def render_analytic(
     max_steps: int = 4000,
     chunk_rays: int = 32768,
     jump_steps: int = 30,
+    engine: str = "compiled",
 ) -> AnalyticResult:
     """Render ``f = iso`` by finding the first root of f − τ along every pixel's ray.
 
@@ -490,7 +501,13 @@ def render_analytic(
     branching, levels, tolerance, max_steps, jump_steps
         Search parameters, see :func:`first_roots` and the module notes (the guarantee).
     chunk_rays : int, default: 32768
-        Rays searched together; bounds the memory of one sweep.
+        Rays searched together by the NumPy engine; bounds the memory of one sweep.
+    engine : {"compiled", "numpy"}, default: "compiled"
+        ``compiled``: :func:`dsr.analytic.first_roots` (numba, rays in parallel, tiles of 8×8
+        pixels culled together) with the gradient trees evaluated by :func:`dsr.evaluate_tape`;
+        ``numpy``: :func:`first_roots` here, the slow reference twin.  Both search the same
+        points with the same formulas and report the same hits (``t`` bit for bit); the
+        guarantee of the module notes holds for both.
 
     Returns
     -------
@@ -506,6 +523,8 @@ def render_analytic(
     iso = float(iso)
     if not math.isfinite(iso):
         raise ValueError(f"iso must be finite, got {iso}")
+    if engine not in ("compiled", "numpy"):
+        raise ValueError(f"engine must be 'compiled' or 'numpy', got {engine!r}")
     fn = _compiled(expr)
     origins, directions = camera.rays()
     h, w = origins.shape[:2]
@@ -516,7 +535,18 @@ def render_analytic(
     t = np.full(n, np.nan)
     totals = {"iterations": 0, "intervals_evaluated": 0, "points_evaluated": 0, "unresolved": 0,
               "poles_rejected": 0}
-    for start in range(0, n, chunk_rays):
+    if engine == "compiled":
+        from dsr.analytic import first_roots as compiled_first_roots
+        from dsr.analytic import tile_order
+
+        order = tile_order(h, w, 8)  # runs of 64 rays are 8×8 pixel tiles, culled together
+        t_tiled, totals = compiled_first_roots(
+            dsr.Tape(fn.instructions), o[order], d[order], iso, t0=t0[order], t1=t1[order],
+            branching=branching, levels=levels, tolerance=tolerance, max_steps=max_steps,
+            jump_steps=jump_steps, tile=64,
+        )
+        t[order] = t_tiled
+    for start in range(0, n if engine == "numpy" else 0, chunk_rays):
         sl = slice(start, min(n, start + chunk_rays))
         t[sl], c = first_roots(
             fn, o[sl], d[sl], iso, t0=t0[sl], t1=t1[sl], branching=branching, levels=levels,
@@ -539,7 +569,8 @@ def render_analytic(
     rgba[:, :3] = np.clip(np.round(background * 255), 0, 255).astype(np.uint8)
     rgba[:, 3] = 255
     if hit.any() and ({"normals", "rgba"} & outputs):
-        grad, symbolic = _gradient_at(expr, points[hit], float(np.max(box[:, 1] - box[:, 0])))
+        grad, symbolic = _gradient_at(expr, points[hit], float(np.max(box[:, 1] - box[:, 0])),
+                                      compiled=engine == "compiled")
         n_normals = int(hit.sum())
         # Scale by the largest component first: a clamped gradient of 1e300 squares to inf.
         big = np.max(np.abs(grad), axis=-1)
