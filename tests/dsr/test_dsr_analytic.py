@@ -1,0 +1,178 @@
+"""dsr.analytic: the interval interpreter contains the point interpreter; the scalar point
+evaluator is the tape kernel bit for bit; the compiled first-root search finds what it must."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import dsr
+from dsr import _interval_kernels
+from dsr.analytic import first_roots, interval_tape, same_operands, tile_order
+from dsr.tape import Tape, evaluate_tape
+
+NASTY = [0.0, -0.0, 1.0, -1.0, 0.5, -2.5, 3.0, 2.0, -3.0, 1e-13, -1e-13, 1e-12, 1e300, -1e300,
+         np.inf, np.nan, 7.25, 4.0]
+
+
+@st.composite
+def programs(draw, max_leaves=10):
+    """Random valid postfix programs; a leaf may repeat the previous operand (u − u, u / u, u · u)."""
+    program, starts, leaves = [], [], draw(st.integers(1, max_leaves))
+    while leaves or len(starts) > 1:
+        moves = (["leaf"] if leaves else []) + (["neg"] if starts else []) \
+            + (["+", "-", "*", "/", "^", "copy"] if len(starts) >= 2 else []) + (["copy"] if starts else [])
+        move = draw(st.sampled_from(moves))
+        if move == "leaf":
+            leaves -= 1
+            starts.append(len(program))
+            if draw(st.booleans()):
+                program.append((draw(st.sampled_from("xyz")), None))
+            else:
+                program.append(("const", float(draw(st.sampled_from(NASTY)))))
+        elif move == "neg":
+            program.append(("neg", None))
+        elif move == "copy":
+            # the top operand again, then a binary op on the two copies
+            start = starts[-1]
+            program.extend(program[start:])
+            program.append((draw(st.sampled_from(["-", "/", "*"])), None))
+        else:
+            starts.pop()
+            program.append((move, None))
+    return program
+
+
+def _boxes(rng, n, scale=4.0):
+    centre = rng.uniform(-scale, scale, (n, 3)) * rng.choice([1.0, 1e-13, 100.0], (n, 1))
+    half = rng.uniform(0, scale, (n, 3)) * rng.choice([0.0, 1e-6, 1e-2, 1.0], (n, 1))
+    lo, hi = centre - half, centre + half
+    signed = rng.random(n) < 0.1  # boxes starting at -0.0
+    lo[signed, 0] = -0.0
+    hi[signed, 0] = np.abs(hi[signed, 0])
+    return np.stack([lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1], lo[:, 2], hi[:, 2]], axis=1)
+
+
+def _sample(rng, boxes, k):
+    u = rng.uniform(0, 1, (boxes.shape[0], k, 3))
+    u[:, 0], u[:, 1] = 0.0, 1.0  # corners: where bounds are attained
+    lo, hi = boxes[:, 0::2], boxes[:, 1::2]
+    return np.clip(lo[:, None] + u * (hi - lo)[:, None], lo[:, None], hi[:, None])
+
+
+@settings(max_examples=300, deadline=None)
+@given(programs(), st.integers(0, 2**32 - 1))
+def test_interval_bounds_contain_every_computed_value(program, seed):
+    tape = Tape(program)
+    rng = np.random.default_rng(seed)
+    boxes = _boxes(rng, 24)
+    lo, hi, may_nan, pz, nz = interval_tape(tape, boxes)
+    pts = _sample(rng, boxes, 12)
+    vals = evaluate_tape(tape, pts[..., 0], pts[..., 1], pts[..., 2])
+    finite = ~np.isnan(vals)
+    assert not (finite & ((vals < lo[:, None]) | (vals > hi[:, None]))).any()
+    assert not (~finite & ~may_nan[:, None]).any()
+    zero = vals == 0
+    assert not (zero & np.signbit(vals) & ~nz[:, None]).any()
+    assert not (zero & ~np.signbit(vals) & ~pz[:, None]).any()
+
+
+@settings(max_examples=200, deadline=None)
+@given(programs(), st.integers(0, 2**32 - 1))
+def test_scalar_point_evaluator_is_the_tape_kernel_bit_for_bit(program, seed):
+    tape = Tape(program)
+    rng = np.random.default_rng(seed)
+    x, y, z = (rng.choice(NASTY, 16) * rng.choice([1.0, 3.7, -0.3], 16) for _ in range(3))
+    want = evaluate_tape(tape, x, y, z)
+    stack = np.empty(max(tape.depth, 1))
+    got = np.array([_interval_kernels.point_value(tape.codes, tape.args, a, b, c, stack) for a, b, c in zip(x, y, z)])
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+    ok = ~np.isnan(want)
+    np.testing.assert_array_equal(got[ok].view(np.uint64), want[ok].view(np.uint64))
+
+
+def test_same_operands_are_found_on_the_program_and_tighten_the_bounds():
+    x, y = ("x", None), ("y", None)
+    # (x*y - x*y) + x*x
+    prog = [x, y, ("*", None), x, y, ("*", None), ("-", None), x, x, ("*", None), ("+", None)]
+    tape = Tape(prog)
+    np.testing.assert_array_equal(np.nonzero(same_operands(tape))[0], [6, 9])
+    box = [[-1.0, 2.0, -3.0, 1.0, 0.0, 0.0]]
+    lo, hi, *_ = interval_tape(tape, box)
+    assert (lo[0], hi[0]) == (0.0, 4.0)  # u - u = 0, x·x on [-1, 2] = [0, 4]
+    lo, hi, *_ = interval_tape(tape, box, same=np.zeros(len(tape), bool))
+    assert lo[0] < -5 and hi[0] > 5  # without the flags: the naive, wider bounds
+    # different constants are different operands
+    assert not same_operands(Tape([("const", 1.0), ("const", 2.0), ("-", None)])).any()
+    assert not same_operands(Tape([x, ("const", 0.0), ("-", None), x, ("const", -0.0), ("-", None), ("/", None)])).any()
+
+
+def test_interval_guards_by_example():
+    x, y = ("x", None), ("y", None)
+    quotient = Tape([x, y, ("/", None)])
+    # denominator [1e-13, 1], inside the guard band at its low end: 1/[eps, 1] = [1, 1e12]
+    lo, hi, *_ = interval_tape(quotient, [[1.0, 1.0, 1e-13, 1.0, 0.0, 0.0]])
+    assert (lo[0], hi[0]) == (1.0, 1e12)
+    # a coordinate range holding 0 may hold -0.0 too: both sides of the guard
+    lo, hi, *_ = interval_tape(quotient, [[1.0, 1.0, 0.0, 1.0, 0.0, 0.0]])
+    assert (lo[0], hi[0]) == (-1e12, 1e12)
+    nan = Tape([x, ("const", float("nan")), ("+", None)])
+    lo, hi, may_nan, *_ = interval_tape(nan, [[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]])
+    assert lo[0] > hi[0] and may_nan[0]
+
+
+def sphere_tape(r):
+    x, y, z = ("x", None), ("y", None), ("z", None)
+    return Tape([x, x, ("*", None), y, y, ("*", None), ("+", None), z, z, ("*", None), ("+", None),
+                 ("const", r * r), ("-", None)])
+
+
+def test_first_roots_on_a_sphere_are_exact():
+    rng = np.random.default_rng(5)
+    n = 300
+    o = np.column_stack([rng.uniform(-12, 12, n), rng.uniform(-12, 12, n), np.full(n, 40.0)])
+    d = np.tile([0.0, 0.0, -1.0], (n, 1))
+    t, c = first_roots(sphere_tape(10.0), o, d, t0=np.full(n, 10.5), t1=np.full(n, 69.5), tile=16)
+    q = 100.0 - o[:, 0] ** 2 - o[:, 1] ** 2
+    clear = np.abs(q) > 1e-6
+    np.testing.assert_array_equal(~np.isnan(t[clear]), q[clear] > 0)
+    inside = q > 1e-6
+    np.testing.assert_allclose(t[inside], 40.0 - np.sqrt(q[inside]), atol=1e-8)
+    assert c["unresolved"] == 0 and c["intervals_evaluated"] > 0
+
+
+def test_a_shell_thinner_than_any_voxel_is_found_and_a_pole_is_not_a_hit():
+    # f = (z - 1)^2 - 1e-8: two crossings 2e-4 apart
+    z = ("z", None)
+    shell = Tape([z, ("const", 1.0), ("-", None), ("const", 2.0), ("^", None), ("const", 1e-8), ("-", None)])
+    o = np.array([[0.3, 0.2, 10.0]])
+    d = np.array([[0.0, 0.0, -1.0]])
+    t, _ = first_roots(shell, o, d, t0=[0.0], t1=[20.0])
+    assert abs(t[0] - (9.0 - 1e-4)) < 1e-9
+    # f = 1 / (z - 1): a sign change at z = 1 that is a pole, never a hit
+    pole = Tape([("const", 1.0), z, ("const", 1.0), ("-", None), ("/", None)])
+    t, c = first_roots(pole, o, d, t0=[0.0], t1=[20.0])
+    assert np.isnan(t[0]) and c["poles_rejected"] >= 1
+
+
+def test_tile_order_is_a_permutation_of_square_tiles():
+    order = tile_order(5, 7, 2)
+    assert sorted(order.tolist()) == list(range(35))
+    rows, cols = np.divmod(order[:4], 7)
+    assert set(zip(rows.tolist(), cols.tolist())) == {(0, 0), (0, 1), (1, 0), (1, 1)}
+
+
+def test_bad_arguments():
+    tape = sphere_tape(1.0)
+    o = np.zeros((2, 3))
+    with pytest.raises(ValueError, match="branching"):
+        first_roots(tape, o, o, t0=0.0, t1=1.0, branching=1)
+    with pytest.raises(ValueError, match="iso"):
+        first_roots(tape, o, o, np.nan, t0=0.0, t1=1.0)
+    with pytest.raises(TypeError, match="Tape"):
+        interval_tape([("x", None)], [[0, 1, 0, 1, 0, 1]])
+    with pytest.raises(ValueError, match="shape"):
+        interval_tape(tape, [[0, 1, 0, 1]])
+    with pytest.raises(ValueError, match="same"):
+        interval_tape(tape, [[0, 1, 0, 1, 0, 1]], same=[True])
+    assert dsr.first_roots is first_roots
