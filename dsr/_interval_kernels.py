@@ -22,22 +22,25 @@ import numpy as np
 
 from ._numba_config import njit, prange
 
-OP_VAR, OP_CONST, OP_NEG, OP_ADD, OP_SUB, OP_MUL, OP_DIV, OP_POW = range(8)
+# The opcodes, the limits and the point arithmetic are the point interpreter's (bit-identical).
+from ._tape_kernels import (
+    DIVISION_EPSILON as EPS,
+    LIMIT,
+    OP_ADD,
+    OP_CONST,
+    OP_DIV,
+    OP_MUL,
+    OP_NEG,
+    OP_SUB,
+    OP_VAR,
+    clamp,
+    protected_div,
+    protected_pow,
+)
 
-LIMIT = 1e300
-EPS = 1e-12
 # libm's pow is within 1-2 ulp; 8 ulp outward is safe (as workbench.studies.interval).
 REL = 8.0 * 2.220446049250313e-16
 TINY = 2.2250738585072014e-308
-
-
-@njit(inline=True)
-def _clamp(v):
-    if v > LIMIT:
-        return LIMIT
-    if v < -LIMIT:
-        return -LIMIT
-    return v  # NaN passes
 
 
 @njit(inline=True)
@@ -49,24 +52,6 @@ def _power(a, c):
     return np.power(a, c)
 
 
-@njit(inline=True)
-def _point_pow(a, b):
-    if math.isnan(a) or math.isnan(b):
-        return math.nan
-    r = _power(abs(a), b)
-    if a < 0.0 or (a == 0.0 and math.copysign(1.0, a) < 0.0):
-        if np.fmod(b, 2.0) != 0.0:
-            r = -r
-    return _clamp(r)
-
-
-@njit(inline=True)
-def _point_div(a, b):
-    if abs(b) < EPS:
-        b = math.copysign(EPS, b)
-    return _clamp(a / b)
-
-
 @njit()
 def point_value(codes, args, x, y, z, stack):
     """The program at one point (bit-identical to ``_tape_kernels``); ``stack`` (depth,) scratch."""
@@ -76,7 +61,7 @@ def point_value(codes, args, x, y, z, stack):
         if code == OP_VAR:
             top += 1
             which = int(args[p])
-            stack[top] = _clamp(x if which == 0 else (y if which == 1 else z))
+            stack[top] = clamp(x if which == 0 else (y if which == 1 else z))
         elif code == OP_CONST:
             top += 1
             stack[top] = args[p]
@@ -87,15 +72,15 @@ def point_value(codes, args, x, y, z, stack):
             a = stack[top]
             b = stack[top + 1]
             if code == OP_ADD:
-                stack[top] = _clamp(a + b)
+                stack[top] = clamp(a + b)
             elif code == OP_SUB:
-                stack[top] = _clamp(a - b)
+                stack[top] = clamp(a - b)
             elif code == OP_MUL:
-                stack[top] = _clamp(a * b)
+                stack[top] = clamp(a * b)
             elif code == OP_DIV:
-                stack[top] = _point_div(a, b)
+                stack[top] = protected_div(a, b)
             else:
-                stack[top] = _point_pow(a, b)
+                stack[top] = protected_pow(a, b)
     return stack[0]
 
 
@@ -152,11 +137,11 @@ def interval_box(codes, args, same, xlo, xhi, ylo, yhi, zlo, zhi, slo, shi, snan
             top += 1
             which = int(args[p])
             if which == 0:
-                lo, hi = _clamp(xlo), _clamp(xhi)
+                lo, hi = clamp(xlo), clamp(xhi)
             elif which == 1:
-                lo, hi = _clamp(ylo), _clamp(yhi)
+                lo, hi = clamp(ylo), clamp(yhi)
             else:
-                lo, hi = _clamp(zlo), _clamp(zhi)
+                lo, hi = clamp(zlo), clamp(zhi)
             nan = math.isnan(lo) or math.isnan(hi)
             zero = lo <= 0.0 and hi >= 0.0
             slo[top] = math.inf if nan else lo
@@ -175,7 +160,7 @@ def interval_box(codes, args, same, xlo, xhi, ylo, yhi, zlo, zhi, slo, shi, snan
                 spz[top] = False
                 snz[top] = False
             else:
-                v = _clamp(v)
+                v = clamp(v)
                 slo[top] = v
                 shi[top] = v
                 snan[top] = False
@@ -257,8 +242,8 @@ def interval_box(codes, args, same, xlo, xhi, ylo, yhi, zlo, zhi, slo, shi, snan
             lo, hi = _pad_lo(lo), _pad_hi(hi)
         nan = anan or bnan
         empty = alo > ahi or blo > bhi
-        lo = _clamp(lo)
-        hi = _clamp(hi)
+        lo = clamp(lo)
+        hi = clamp(hi)
         if empty:
             lo, hi = math.inf, -math.inf
         else:

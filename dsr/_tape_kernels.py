@@ -26,8 +26,8 @@ DIVISION_EPSILON = 1e-12
 
 
 @njit(inline=True)
-def _clamp(v):
-    # NaN fails both comparisons and passes (rule 4).
+def clamp(v):
+    """``v`` clamped to ``[-LIMIT, LIMIT]`` (rule 1); NaN passes (rule 4)."""
     if v > LIMIT:
         return LIMIT
     if v < -LIMIT:
@@ -36,7 +36,9 @@ def _clamp(v):
 
 
 @njit(inline=True)
-def _pow(a, b):
+def protected_pow(a, b):
+    """``a ^ b`` by rule 3 of ``ga.evaluate``: ``|a| ** b``, the sign of ``a`` kept unless ``b`` is an
+    even integer, NaN from NaN, clamped."""
     if math.isnan(a) or math.isnan(b):
         return math.nan
     base = abs(a)
@@ -48,14 +50,15 @@ def _pow(a, b):
     if a < 0.0 or (a == 0.0 and math.copysign(1.0, a) < 0.0):
         if np.fmod(b, 2.0) != 0.0:
             r = -r
-    return _clamp(r)
+    return clamp(r)
 
 
 @njit(inline=True)
-def _div(a, b):
+def protected_div(a, b):
+    """``a / b`` by rule 2: a denominator with ``|b| < DIVISION_EPSILON`` divides by ``±eps``."""
     if abs(b) < DIVISION_EPSILON:
         b = math.copysign(DIVISION_EPSILON, b)
-    return _clamp(a / b)
+    return clamp(a / b)
 
 
 @njit(parallel=True)
@@ -111,7 +114,7 @@ def _run_points(codes, args, x, y, z, stack, out):
             which = int(args[p])
             src = x if which == 0 else (y if which == 1 else z)
             for i in range(n):
-                stack[top, i] = _clamp(src[i])
+                stack[top, i] = clamp(src[i])
         elif code == OP_CONST:
             top += 1
             v = args[p]
@@ -124,18 +127,18 @@ def _run_points(codes, args, x, y, z, stack, out):
             top -= 1
             if code == OP_ADD:
                 for i in range(n):
-                    stack[top, i] = _clamp(stack[top, i] + stack[top + 1, i])
+                    stack[top, i] = clamp(stack[top, i] + stack[top + 1, i])
             elif code == OP_SUB:
                 for i in range(n):
-                    stack[top, i] = _clamp(stack[top, i] - stack[top + 1, i])
+                    stack[top, i] = clamp(stack[top, i] - stack[top + 1, i])
             elif code == OP_MUL:
                 for i in range(n):
-                    stack[top, i] = _clamp(stack[top, i] * stack[top + 1, i])
+                    stack[top, i] = clamp(stack[top, i] * stack[top + 1, i])
             elif code == OP_DIV:
                 for i in range(n):
-                    stack[top, i] = _div(stack[top, i], stack[top + 1, i])
+                    stack[top, i] = protected_div(stack[top, i], stack[top + 1, i])
             else:
                 for i in range(n):
-                    stack[top, i] = _pow(stack[top, i], stack[top + 1, i])
+                    stack[top, i] = protected_pow(stack[top, i], stack[top + 1, i])
     for i in range(n):
         out[i] = stack[0, i]
