@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from bench.breeding import COLUMNS, Config, format_table, run_config, summarise
-from workbench.render.executor import LocalExecutor
+from workbench.render import LocalExecutor
 
 
 @pytest.mark.parametrize("mode", ["default", "paper"])
