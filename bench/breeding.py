@@ -69,24 +69,26 @@ class Config:
 
 def judge(tiles, individuals) -> dict:
     """The waste counts of one rendered generation (see the module notes)."""
-    from workbench.render.viability import (fingerprint, hit_normals, is_planar, pole_only_surface,
-                                            silhouette_iou, similarity, surface_kind)
+    from workbench.render.viability import (fingerprint, is_planar, pole_only_surface, silhouette_iou,
+                                            similarity, surface_kind)
 
     counts = dict.fromkeys(COLUMNS[:-3], 0)
     masks = []
-    for tile, ind in zip(tiles, individuals):
-        hit = np.asarray(tile.result.hit_mask, bool) if tile.result is not None else np.zeros((1, 1), bool)
+    # The plane test reads the field's normals at the hits of a small render of each surface (the
+    # fingerprint's); the repeat counts below compare the tiles' own silhouettes as well.
+    fps = [fingerprint(ind.expr, ind.domain, ind.iso) for ind in individuals]
+    for tile, ind, fp in zip(tiles, individuals, fps):
+        hit = np.asarray(tile.hit_mask, bool) if tile.hit_mask is not None else np.zeros((1, 1), bool)
         masks.append(hit)
         if not hit.any():
             counts["empty"] += 1
             continue
         if pole_only_surface(ind.expr, ind.domain, ind.iso):
             counts["poles"] += 1
-        if is_planar(hit_normals(ind.expr, tile.result, ind.domain)):
+        if is_planar(fp.normals):
             counts["planes"] += 1
         if surface_kind(tile.volume.values, ind.iso) == "cut":
             counts["cut"] += 1
-    fps = [fingerprint(ind.expr, ind.domain, ind.iso) for ind in individuals]
     for k in range(1, len(individuals)):
         if any(similarity(fps[k], fps[j]) >= 0.9 for j in range(k)):
             counts["repeats_fp"] += 1
@@ -139,10 +141,10 @@ def write_sheet(path: str, tiles, individuals, title: str) -> str:
     images = []
     for tile, ind in zip(tiles, individuals):
         rgb = np.ascontiguousarray(composite(tile.rgba))
-        label = (tile_badge(tile) + (f" R{ind.retries}" if ind.retries else "")).strip().upper()
+        label = (tile_badge(tile) + (f" r{ind.retries}" if ind.retries else "")).strip()
         if label:
-            h, w = text_size(label, 1)
-            draw_text(rgb, label, (rgb.shape[0] - h - 3, rgb.shape[1] - w - 3), scale=1,
+            h, w = text_size(label, 11)
+            draw_text(rgb, label, (rgb.shape[0] - h - 3, rgb.shape[1] - w - 3), size=11,
                       color=(255, 255, 255), outline=(0, 0, 0))
         images.append(rgb)
     notes = {i: tile_note(t) for i, t in enumerate(tiles) if tile_note(t)}
