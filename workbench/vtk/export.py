@@ -36,14 +36,16 @@ from pathlib import Path
 
 import numpy as np
 import pyvista as pv
+import vtk
 
 from dsr import Volume
+from ga.atomic import atomic_path
 
 __all__ = ["EXPORT_FORMATS", "MeshReport", "mesh_report", "solid_mesh", "printable_mesh",
            "write_mesh", "export_mesh", "MAX_EXPORT_SAMPLES"]
 
 #: File formats :func:`write_mesh` writes, by extension.
-EXPORT_FORMATS = ("stl", "ply", "obj")
+EXPORT_FORMATS = ("stl", "ply", "obj", "3mf")
 #: The padded grid (float64) and the contour are held in memory: larger grids are refused.
 MAX_EXPORT_SAMPLES = 520 ** 3
 _TIE = 1e-3
@@ -268,34 +270,33 @@ def printable_mesh(volume, iso: float = 0.0, *, size_mm: float = 50.0, inside: s
 
 
 def write_mesh(mesh: pv.PolyData, path) -> Path:
-    """Write ``mesh`` as STL (binary), PLY (binary) or OBJ by the extension, atomically.
+    """Write ``mesh`` as STL (binary), PLY (binary), OBJ or 3MF by the extension, atomically.
 
-    VTK's writers write only to a file name: the file is made in a private temporary directory
-    and its bytes are then written atomically to ``path`` (:func:`ga.atomic.atomic_write_bytes`).
+    The writers write to a temporary name beside ``path`` that replaces it only once complete
+    (:func:`ga.atomic.atomic_path`).  3MF (the 3-D printing consortium's format, unit millimetre)
+    is written by ``trimesh``.
     """
-    import tempfile
-
-    import vtk
-
-    from ga.atomic import atomic_write_bytes
-
     path = Path(path)
     fmt = path.suffix.lower().lstrip(".")
     if fmt not in EXPORT_FORMATS:
         raise ValueError(f"{path}: unknown mesh format {path.suffix!r}; expected one of "
                          f"{', '.join('.' + f for f in EXPORT_FORMATS)}")
-    with tempfile.TemporaryDirectory(prefix="workbench-export-") as tmp:
-        scratch = str(Path(tmp) / f"mesh.{fmt}")
+    with atomic_path(path) as scratch:
         if fmt == "obj":
             writer = vtk.vtkOBJWriter()
             writer.SetInputData(mesh)
             writer.SetFileName(scratch)
             if not writer.Write():
                 raise OSError(f"could not write {path}")
+        elif fmt == "3mf":
+            import trimesh  # only for this format
+
+            faces = np.asarray(mesh.faces).reshape(-1, 4)[:, 1:]  # a printable mesh is all triangles
+            solid = trimesh.Trimesh(np.asarray(mesh.points, dtype=np.float64), faces, process=False)
+            with open(scratch, "wb") as fh:
+                fh.write(trimesh.exchange.threemf.export_3MF(solid))
         else:
             mesh.save(scratch, binary=True)
-        data = Path(scratch).read_bytes()
-    atomic_write_bytes(path, data)
     return path
 
 

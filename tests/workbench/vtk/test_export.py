@@ -142,11 +142,21 @@ def test_inside_above_exports_the_complement():
     assert below == pytest.approx(4 / 3 * math.pi * 0.5**1.5, rel=0.03)
 
 
-@pytest.mark.parametrize("ext", ["stl", "ply", "obj"])
+def _read_back(path) -> pv.PolyData:
+    if path.suffix == ".3mf":  # VTK reads no 3MF: trimesh, the writer's library, reads it back
+        import trimesh
+
+        solid = trimesh.load(path, force="mesh")
+        faces = np.column_stack([np.full(len(solid.faces), 3), solid.faces]).ravel()
+        return pv.PolyData(np.asarray(solid.vertices), faces)
+    return pv.read(path)
+
+
+@pytest.mark.parametrize("ext", ["stl", "ply", "obj", "3mf"])
 def test_written_files_read_back_watertight_in_mm(tmp_path, ext):
     path, report = export_mesh("torus", tmp_path / f"torus.{ext}", size_mm=40.0, grid=32)
     assert isinstance(report, MeshReport) and report.watertight
-    back = pv.read(path)
+    back = _read_back(path)
     again = mesh_report(back)
     assert again.watertight, again.text()
     assert max(again.extent) == pytest.approx(40.0, rel=1e-5)
@@ -172,7 +182,9 @@ def test_cli_export(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "watertight" in text and "0 open" in text and "mm" in text
     assert mesh_report(pv.read(out)).watertight
-    assert main(["export", "heart", "-o", str(tmp_path / "heart.3mf")]) == 2
+    assert main(["export", "heart", "--grid", "30", "-o", str(tmp_path / "heart.3mf")]) == 0
+    assert _read_back(tmp_path / "heart.3mf").n_cells > 0 and "watertight" in capsys.readouterr().out
+    assert main(["export", "heart", "-o", str(tmp_path / "heart.xyz")]) == 2
     assert "unknown mesh format" in capsys.readouterr().err
     assert main(["export", "sphere", "--iso", "-1e9", "-o", str(tmp_path / "none.stl")]) == 2
     assert "no solid" in capsys.readouterr().err

@@ -4,7 +4,7 @@ The mesh is the boundary of the solid {f < τ} cut by the sampling box: where th
 surface the cut is closed by flat caps on the box faces, so the mesh is watertight, manifold and
 wound outward (checked before writing, and printed).  It is scaled so that its largest extent is
 --size-mm millimetres and placed at positive coordinates.  Formats by extension: .stl (binary),
-.ply (binary), .obj.
+.ply (binary), .obj, .3mf (unit millimetre).
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ def register(subparsers) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("source", metavar="SOURCE", help="library name, equation file or volume file")
-    p.add_argument("-o", "--output", required=True, metavar="FILE", help="FILE.stl, FILE.ply or FILE.obj")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="FILE.stl, FILE.ply, FILE.obj or FILE.3mf")
     p.add_argument("--index", type=positive_int, default=1, help="equation of a file, 1-based (default 1)")
     p.add_argument("--iso", type=float, default=None, help="iso value τ (required for volume files)")
     p.add_argument("--grid", type=grid_shape(512), default=None,
