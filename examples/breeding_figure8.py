@@ -22,14 +22,13 @@ sheet.  Both are equation-renderer files drawn by ``workbench render``::
 
 from __future__ import annotations
 
-import argparse
 import os
 
 import numpy as np
 
-from ga import files, library
+from breeding_figures import run, write_figure  # examples/: the figure scripts' shared steps
+from ga import library
 from ga.breeding import breed
-from workbench.cli import main as workbench
 from workbench.evolve.session import Session, SessionParams
 from workbench.render.generation import render_generation
 from workbench.render.viability import Screen, ViabilityParams, tile_badge
@@ -77,25 +76,12 @@ def figures(out: str, seed: int = 8, size: int = 120, grid: int = 40) -> list[st
     fav, fav_boxes = favourites(seed, grid=grid, size=size)
     written = []
     for name, exprs, boxes in (("fig8_pair", pair, pair_boxes), ("fig8_favourites", fav, fav_boxes)):
-        text = os.path.join(out, name + ".txt")
-        png = os.path.join(out, name + ".png")
-        files.write_equation_file(text, exprs, grid=grid, layout=(1, len(exprs)), domains=boxes)
-        if workbench(["render", text, "-o", png, "--size", str(size), "-q"]) != 0:
-            raise SystemExit(f"rendering {text} failed")
-        written.append(png)
+        written.append(write_figure(out, name, exprs, boxes, (1, len(exprs)), grid=grid, size=size))
     return written
 
 
 def _main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="figures", help="output directory (default: figures)")
-    parser.add_argument("--seed", type=int, default=8)
-    parser.add_argument("--size", type=int, default=120, help="tile size in pixels (default 120)")
-    parser.add_argument("--grid", type=int, default=40, help="voxel grid (default 40)")
-    args = parser.parse_args(argv)
-    for path in figures(args.out, args.seed, args.size, args.grid):
-        print("wrote", path)
-    return 0
+    return run(figures, 8, __doc__.splitlines()[0], argv)
 
 
 if __name__ == "__main__":

@@ -59,25 +59,36 @@ def figures(out: str, seed: int = 6, size: int = 120, grid: int = 40) -> list[st
     for name, exprs, boxes, layout in (("fig6_mutations", mutations, mutation_boxes, (4, 4)),
                                        ("fig7_crossovers", crossings, crossing_boxes, (4, 4)),
                                        ("blend_torus_heart", blends, [torus_box] * 8, (1, 8))):
-        text = os.path.join(out, name + ".txt")
-        png = os.path.join(out, name + ".png")
-        files.write_equation_file(text, exprs, grid=grid, layout=layout, domains=boxes)
-        if workbench(["render", text, "-o", png, "--size", str(size), "-q"]) != 0:
-            raise SystemExit(f"rendering {text} failed")
-        written.append(png)
+        written.append(write_figure(out, name, exprs, boxes, layout, grid=grid, size=size))
     return written
 
 
-def _main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def write_figure(out: str, name: str, exprs, boxes, layout, *, grid: int, size: int) -> str:
+    """``OUT/NAME.txt`` (an equation-renderer file, each equation in its own box) and its sheet
+    ``OUT/NAME.png`` rendered by ``workbench render``; returns the PNG's path."""
+    text = os.path.join(out, name + ".txt")
+    png = os.path.join(out, name + ".png")
+    files.write_equation_file(text, exprs, grid=grid, layout=layout, domains=boxes)
+    if workbench(["render", text, "-o", png, "--size", str(size), "-q"]) != 0:
+        raise SystemExit(f"rendering {text} failed")
+    return png
+
+
+def run(figures_fn, seed: int, description: str, argv=None) -> int:
+    """The command line shared by the figure scripts: ``--out --seed --size --grid``."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--out", default="figures", help="output directory (default: figures)")
-    parser.add_argument("--seed", type=int, default=6)
+    parser.add_argument("--seed", type=int, default=seed)
     parser.add_argument("--size", type=int, default=120, help="tile size in pixels (default 120)")
     parser.add_argument("--grid", type=int, default=40, help="voxel grid (default 40)")
     args = parser.parse_args(argv)
-    for path in figures(args.out, args.seed, args.size, args.grid):
+    for path in figures_fn(args.out, args.seed, args.size, args.grid):
         print("wrote", path)
     return 0
+
+
+def _main(argv=None) -> int:
+    return run(figures, 6, __doc__.splitlines()[0], argv)
 
 
 if __name__ == "__main__":
