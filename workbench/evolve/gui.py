@@ -971,8 +971,12 @@ class EvolveApp:
         inter.LeftButtonPressEvent()
         inter.LeftButtonReleaseEvent()
 
-    def mouse_drag(self, start, end, steps: int = 5):
-        """Simulate a left-button drag from ``start`` to ``end`` (display coordinates)."""
+    def mouse_drag(self, start, end, steps: int = 5, *, release: bool = True):
+        """Simulate a left-button drag from ``start`` to ``end`` (display coordinates).
+
+        ``release=False`` keeps the button down (a drag in progress) and returns the interactor,
+        whose ``LeftButtonReleaseEvent()`` ends it.
+        """
         inter = self.plotter.iren.interactor
         inter.Enable()  # an off-screen interactor ignores events until enabled
         inter.SetEventInformation(int(start[0]), int(start[1]), 0, 0, "\0", 0, None)
@@ -983,7 +987,9 @@ class EvolveApp:
             y = start[1] + (end[1] - start[1]) * k / steps
             inter.SetEventInformation(int(x), int(y), 0, 0, "\0", 0, None)
             inter.MouseMoveEvent()
-        inter.LeftButtonReleaseEvent()
+        if release:
+            inter.LeftButtonReleaseEvent()
+        return inter
 
     def centre_of(self, index: int) -> tuple[int, int]:
         """Display position (VTK, y up) of the centre of subplot ``index``."""

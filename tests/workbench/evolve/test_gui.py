@@ -347,28 +347,13 @@ def test_window_title_names_the_generation(app):
     assert app.plotter.render_window.GetWindowName().endswith("generation 1")
 
 
-def _press_and_move(app, start, end, steps=4):
-    """Press the left button at ``start`` and move to ``end`` without releasing it."""
-    inter = app.plotter.iren.interactor
-    inter.Enable()
-    inter.SetEventInformation(int(start[0]), int(start[1]), 0, 0, "\0", 0, None)
-    inter.MouseMoveEvent()
-    inter.LeftButtonPressEvent()
-    for k in range(1, steps + 1):
-        x = start[0] + (end[0] - start[0]) * k / steps
-        y = start[1] + (end[1] - start[1]) * k / steps
-        inter.SetEventInformation(int(x), int(y), 0, 0, "\0", 0, None)
-        inter.MouseMoveEvent()
-    return inter
-
-
 def test_dragging_keeps_dsr_images_at_reduced_resolution_then_full_on_release(app):
     shown = []
     set_texture = app._set_texture
     app._set_texture = lambda index, rgba: (shown.append((index, rgba.shape[:2])), set_texture(index, rgba))
     start = app.centre_of(4)
     before = app.screenshot()
-    inter = _press_and_move(app, start, (start[0] - 50, start[1] + 20))
+    inter = app.mouse_drag(start, (start[0] - 50, start[1] + 20), 4, release=False)
     # Mid-drag: DSR images (no meshes) for the turned views, at a fraction of the tile size.
     assert all(a is None or not a.GetVisibility() for a in app._mesh_actors)
     assert all(app.renderers[i].GetTexturedBackground() for i in range(6))
