@@ -169,10 +169,33 @@ def _row_band(rows, height: int) -> tuple[int, int]:
     return first, stop
 
 
-def _interleaved_rows(height: int, nthreads: int) -> np.ndarray:
+@functools.lru_cache(maxsize=32)
+def _interleaved_rows(first: int, height: int, nthreads: int) -> np.ndarray:
     # prange hands each thread one contiguous chunk; interleaving the rows gives every thread a
-    # fair share of the surface whatever its position in the image.
-    return np.concatenate([np.arange(p, height, nthreads) for p in range(nthreads)]).astype(np.int64)
+    # fair share of the surface whatever its position in the image.  Cached (never written to):
+    # every render of one image size asks for the same order.
+    return first + np.concatenate([np.arange(p, height, nthreads) for p in range(nthreads)]).astype(np.int64)
+
+
+def _scene_arrays(scene: Scene):
+    try:
+        return _cached_scene_arrays(scene)
+    except TypeError:  # a scene holding something unhashable: build the arrays afresh
+        return _cached_scene_arrays.__wrapped__(scene)
+
+
+@functools.lru_cache(maxsize=16)
+def _cached_scene_arrays(scene: Scene):
+    """``(lights, material, background)`` float64 arrays of ``scene`` for the kernel, cached per
+    scene (scenes are immutable values): a new view of the same scene – the live inspector, a
+    generation of tiles – rebuilds none of them.  Never written to; not flagged read-only, as
+    numba would compile the kernel again for read-only arrays."""
+    return _light_table(scene), _material_array(scene), np.asarray(scene.background, dtype=np.float64)
+
+
+#: One sample per pixel: its (pattern, weights) for the kernel, shared by every such render.
+_ONE_SAMPLE = (np.full((1, 1, 2), 0.5), np.ones(1))
+_NO_COLOUR = (np.full((1, 1, 2), 0.5), np.zeros(1))
 
 
 # Per-volume block min/max and the occupancy masks of the last iso value, reused by every render
@@ -404,7 +427,9 @@ def render(
 
     # Samples: sample 0 gives depth / normals / mask and must be the pixel centre; several
     # colour samples get a weightless centre ray in front when geometry is asked for.
-    if want_rgba:
+    if want_rgba and scene.samples == 1:
+        offsets, weights = _ONE_SAMPLE  # the pixel centre, weight 1: what the general case builds
+    elif want_rgba:
         offsets = scene.sample_offsets(H, W, rows=(first, stop))  # per-pixel jitter: the band's rows only
         weights = np.full(scene.samples, 1.0 / scene.samples)
         if scene.samples > 1 and want_geometry:
@@ -412,8 +437,7 @@ def render(
             offsets = np.concatenate([centre, offsets], axis=1)
             weights = np.concatenate([[0.0], weights])
     else:
-        offsets = np.full((1, 1, 2), 0.5)
-        weights = np.zeros(1)
+        offsets, weights = _NO_COLOUR
     spp = scene.samples if want_rgba else 1
 
     values = np.asfortranarray(volume.values)  # a view: Volume already stores F-ordered floats
@@ -434,7 +458,7 @@ def render(
     rgba = np.empty((band, W, 4), dtype=np.uint8) if want_rgba else np.empty((1, 1, 4), np.uint8)
     normals = np.empty((band, W, 3), dtype=np.float32) if want_normals else np.empty((1, 1, 3), np.float32)
     counts = np.zeros((band, len(_COUNTER_NAMES)), dtype=np.int64)
-    background = np.asarray(scene.background, dtype=np.float64)
+    lights, material, background = _scene_arrays(scene)
 
     if box is None:
         # No surface at this iso value: every ray is culled at once.
@@ -467,7 +491,7 @@ def render(
         flags[_L.F_NORMALS] = want_normals
         import numba
 
-        available = numba.get_num_threads()
+        previous = available = numba.get_num_threads()
         if threads is None:
             # With the pool's threads sleeping between renders (OMP_WAIT_POLICY=PASSIVE, see
             # _numba_config) a busy second core costs next to nothing: measured on 30 bred
@@ -477,21 +501,22 @@ def render(
             nthreads = available if band * W * weights.shape[0] >= PARALLEL_MIN_RAYS else 1
         else:
             nthreads = min(int(threads), available)  # 2.0 passes the check; numba wants an int
-        row_order = first + _interleaved_rows(band, nthreads)
-        previous = numba.get_num_threads()
-        numba.set_num_threads(nthreads)  # thread-local in numba: other threads are unaffected
+        row_order = _interleaved_rows(first, band, nthreads)
+        if nthreads != previous:
+            numba.set_num_threads(nthreads)  # thread-local in numba: other threads are unaffected
         try:
             _kernels.render_image(
                 (values, values.ravel(order="K"), cand.ravel(order="F")),
                 params, flags,
-                (np.ascontiguousarray(offsets, np.float64), weights.astype(np.float64)),
-                (_light_table(scene), _material_array(scene)),
+                (np.ascontiguousarray(offsets, np.float64), np.asarray(weights, np.float64)),
+                (lights, material),
                 (row_order, _row_spans(volume, cand, box, cam, H, W),
                  _start_depths(volume, cand, box, cam, H, W)),
                 (rgba, depth, normals, hit, counts),
             )
         finally:
-            numba.set_num_threads(previous)
+            if nthreads != previous:
+                numba.set_num_threads(previous)
     counters = {name: int(v) for name, v in zip(_COUNTER_NAMES, counts.sum(axis=0))}
     counters["samples_per_pixel"] = int(spp)
     counters["masked_cells_tested"] = mask_looked
