@@ -24,6 +24,10 @@ Cases (issue 3, part 8)
 (c)  a generation: 100 different surfaces (mutations of the torus and the heart) at 200×200 from
      40³ grids, rendered one after another;
 effects  shadows, specular, 4 samples/pixel relative to plain diffuse shading (torus, 60³, 500²);
+stages   the cost model: one thread's CPU time per stage of a render (per-volume preparation,
+     pixel culling, the march, normals, shading, the Python wrapper) and the work counters, for
+     the cases above and the sweeps' extremes (20³ → 500², 60³ → 1000², 60³ → 1920×1080); see
+     :func:`case_stages`;
 cold     numba compile time with an empty cache (fresh process, temporary ``NUMBA_CACHE_DIR``), and
      wall time from launching ``workbench render`` on a one-equation file to the PNG on disk
      with a warm cache;
@@ -425,6 +429,108 @@ def case_effects(repeats: int) -> list[Row]:
     return rows
 
 
+#: (surface, grid, width, height) of the stage profile: the cases where DSR is furthest from its
+#: targets (bench.render a and c, and the ends of bench.scaling's sweeps).
+STAGE_CASES = (("torus", 60, 500, 500), ("heart", 60, 500, 500), ("torus", 40, 200, 200),
+               ("torus", 20, 500, 500), ("torus", 60, 1000, 1000), ("torus", 60, 1920, 1080))
+
+
+def _cpu_ms(fn, repeats: int) -> float:
+    """Least CPU time of the calling thread over ``repeats`` calls (after one warm-up), in ms.
+
+    The least, not the median: on a shared machine a thread's CPU time is inflated by whatever
+    shares its core (cache, the SMT sibling), never deflated, so the least is the stablest figure.
+    """
+    fn()
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.thread_time()
+        fn()
+        best = min(best, time.thread_time() - t0)
+    return best * 1e3
+
+
+def stage_profile(surface: str, grid: int, width: int, height: int, repeats: int = 15) -> dict:
+    """Where one render's time goes, stage by stage: one thread's CPU time (``threads=1``), ms.
+
+    Stages are measured as differences of renders that do successively more (``hit_mask`` only:
+    rays and march; ``+ normals``; ``rgba``: + shading and the colour conversion), plus the
+    per-volume preparation (block min/max and occupancy masks: what a new surface adds to a new
+    view), the two per-view culling structures (per-row spans, per-tile depth ranges) and the
+    Python wrapper (a render's CPU time minus its kernel's).  ``two_threads_ms`` is the wall
+    time of the default (two-thread) render, ``cast_rays`` the rays the spans let through.
+    """
+    import dsr
+    from dsr import _kernels, rendering
+
+    expr, domain, iso = _surface(surface)
+    vol = _voxelise(expr, grid, domain)
+    cam = _camera(vol, iso, width, height)
+    scene = _plain_scene()
+
+    def view(outputs):
+        return lambda: dsr.render(vol, cam, scene, iso=iso, outputs=outputs, threads=1)
+
+    march = _cpu_ms(view(("hit_mask",)), repeats)
+    normals = _cpu_ms(view(("normals",)), repeats)
+    rgba = _cpu_ms(view(("rgba",)), repeats)
+    new_surface = _cpu_ms(lambda: dsr.render(_fresh(vol), cam, scene, iso=iso, outputs=("rgba",), threads=1),
+                          repeats)
+    values = np.asfortranarray(vol.values)
+    minmax = _cpu_ms(lambda: _kernels.block_minmax(values, rendering.BLOCK_SIZE), repeats)
+    bmm = _kernels.block_minmax(values, rendering.BLOCK_SIZE)
+    masks = _cpu_ms(lambda: _kernels.block_masks(values, rendering.BLOCK_SIZE, *bmm, iso), repeats)
+    cand, box = rendering._volume_acceleration(vol, values, iso, rendering.BLOCK_SIZE)
+    eye, forward, half_right, half_up = cam.image_plane()
+    camv = np.concatenate([eye, forward, half_right, half_up, [1.0 if cam.parallel_projection else 0.0]])
+    spans_ms = _cpu_ms(lambda: rendering._row_spans(vol, cand, box, camv, height, width), repeats)
+    tiles_ms = _cpu_ms(lambda: rendering._start_depths(vol, cand, box, camv, height, width), repeats)
+    spans = rendering._row_spans(vol, cand, box, camv, height, width)
+    cast_rays = int(np.maximum(spans[:, 1] - spans[:, 0], 0).sum())
+
+    # The wrapper: a render's CPU time minus its kernel's, the kernel timed from inside.
+    kernel = [0.0]
+    real = _kernels.render_image
+
+    def timed(*args):
+        t0 = time.thread_time()
+        real(*args)
+        kernel[0] = time.thread_time() - t0
+
+    wrapper = float("inf")
+    _kernels.render_image = timed
+    try:
+        for _ in range(repeats):
+            t0 = time.thread_time()
+            dsr.render(vol, cam, scene, iso=iso, outputs=("rgba",), threads=1)
+            wrapper = min(wrapper, time.thread_time() - t0 - kernel[0])
+    finally:
+        _kernels.render_image = real
+    counters = dsr.render(vol, cam, scene, iso=iso, outputs=("rgba",), threads=1).counters
+    two = _median_time(lambda: dsr.render(vol, cam, scene, iso=iso, outputs=("rgba",)), repeats)
+    return {"case": f"{surface} {grid}³ → {width}×{height}", "prep_ms": minmax + masks, "minmax_ms": minmax,
+            "masks_ms": masks, "spans_ms": spans_ms, "tiles_ms": tiles_ms, "march_ms": march,
+            "normals_ms": normals - march, "shading_ms": rgba - normals, "wrapper_ms": wrapper * 1e3,
+            "view_ms": rgba, "surface_ms": new_surface, "two_threads_ms": two * 1e3,
+            "pixels": width * height, "cast_rays": cast_rays, "cells": counters["cells_visited"],
+            "transverse": counters["transverse_cells"], "hits": counters["hits"],
+            "blocks": counters["blocks_skipped"]}
+
+
+def case_stages(repeats: int) -> list[Row]:
+    rows = []
+    for surface, grid, width, height in STAGE_CASES:
+        p = stage_profile(surface, grid, width, height, repeats)
+        note = (f"CPU 1 thread: march {p['march_ms']:.2f} (incl. wrapper {p['wrapper_ms']:.2f}, spans "
+                f"{p['spans_ms']:.2f}, tiles {p['tiles_ms']:.2f}) + normals {p['normals_ms']:.2f} + shading "
+                f"{p['shading_ms']:.2f} = view {p['view_ms']:.2f}; + prep {p['prep_ms']:.2f} "
+                f"(min/max {p['minmax_ms']:.2f}, masks {p['masks_ms']:.2f}) → surface {p['surface_ms']:.2f} ms; "
+                f"{p['cast_rays']} of {p['pixels']} rays cast, {p['cells']} cells, {p['transverse']} transverse, "
+                f"{p['blocks']} empty blocks, {p['hits']} hits")
+        rows.append(Row("stages", f"{p['case']} new view, 2 threads (wall)", p["two_threads_ms"] / 1e3, note=note))
+    return rows
+
+
 _COLD_SCRIPT = """
 import time, sys
 t0 = time.perf_counter()
@@ -545,6 +651,7 @@ CASES = {
     "b": lambda q: case_b(2 if q else 5),
     "c": lambda q: case_c(1 if q else 3, 30 if q else 100),
     "effects": lambda q: case_effects(3 if q else 7),
+    "stages": lambda q: case_stages(5 if q else 15),
     "cold": lambda q: case_cold(),
     "memory": lambda q: case_memory(),
 }
