@@ -9,10 +9,11 @@ of being OOM-killed minutes later.
 The limit is ``--max-memory SIZE`` (``2G``, ``512M``, ``1.5GiB``, a byte count) or, by default,
 :data:`DEFAULT_SHARE` of the memory the machine has available when the command starts.
 
-The estimates are deliberately an upper bound of what the code allocates (measured with
-``/usr/bin/time -v``; see the constants), not of the interpreter, which is not counted: a
-request that passes the check fits in ``limit`` plus the ~250 MB that Python, NumPy and numba
-take before any work.
+The estimates are deliberately an upper bound of what the code allocates (measured as the peak
+RSS, ``VmHWM``, of a child process; see the constants), not of the interpreter, which is not
+counted: a request that passes the check fits in ``limit`` plus :data:`BASELINE_BYTES`, what
+Python, NumPy and numba with its loaded kernels take.  Commands that use VTK count
+:data:`VTK_BYTES` for its libraries and render window in their estimate.
 
 Examples
 --------
@@ -37,6 +38,8 @@ from workbench.errors import WorkbenchError
 
 __all__ = [
     "DEFAULT_SHARE",
+    "BASELINE_BYTES",
+    "VTK_BYTES",
     "Budget",
     "parse_size",
     "format_size",
@@ -72,6 +75,15 @@ SHEET_PIXEL_BYTES = 12
 MESH_VOXEL_BYTES = 40
 #: Bytes per node of a bred tree held in memory (a Node tuple, its list slot and postfix text).
 NODE_BYTES = 160
+#: Bytes of the interpreter that no estimate counts: Python, NumPy, the workbench's modules and
+#: numba with LLVM and the kernels it loads from its cache (peak RSS of a 600² render measured
+#: 186 MB, of which 40 MB before the first kernel).
+BASELINE_BYTES = 256 * 2**20
+#: Bytes VTK takes before any data: its libraries (170 MB imported) and an off-screen render
+#: window with Mesa's llvmpipe (a 64² validate of a 24³ grid peaked at 308 MB above the
+#: interpreter).  Counted by the commands that use VTK (validate, inspect, demo, evolve,
+#: accuracy, export).
+VTK_BYTES = 320 * 2**20
 
 _UNITS = {"": 1, "b": 1, "k": 2**10, "m": 2**20, "g": 2**30, "t": 2**40, "p": 2**50}
 _SIZE = re.compile(r"^\s*(\d+(?:\.\d*)?|\.\d+)\s*([kmgtp]?)(?:i?b)?\s*$", re.IGNORECASE)

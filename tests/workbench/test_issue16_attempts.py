@@ -44,58 +44,75 @@ def _one_error(capsys, argv, code=2) -> str:
 # 1. one budget, checked before work: the edge, with RSS and time measured in a child
 # =============================================================================================
 _CHILD = """
-import json, resource, sys, time
+import importlib, json, sys, time
 import numpy, tqdm, workbench.render  # imports are not the request's
 from workbench.cli import build_parser, main
 build_parser()  # imports every command module (compiled anew where bytecode is not cached)
+for name in filter(None, sys.argv[2].split(",")):  # the command's heavy imports (VTK, PyVista)
+    importlib.import_module(name)
 t0 = time.perf_counter()
-code = main(sys.argv[2:])
+code = main(sys.argv[3:])
 seconds = time.perf_counter() - t0
+# The peak of this process's own memory (VmHWM): getrusage's ru_maxrss keeps the peak of the
+# process that forked it (pytest's hundreds of MB) across exec, which hides the child's.
+with open("/proc/self/status") as fh:
+    peak = next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmHWM:"))
 with open(sys.argv[1], "w") as fh:
-    json.dump({"code": code, "seconds": seconds,
-               "rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}, fh)
+    json.dump({"code": code, "seconds": seconds, "rss": peak}, fh)
 """
 
 
-def _child(tmp_path, argv) -> dict:
+def _child(tmp_path, argv, preload=(), env=None) -> dict:
     report = tmp_path / f"report-{time.monotonic_ns()}.json"
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    run = subprocess.run([sys.executable, "-c", _CHILD, str(report), *argv], env=env, capture_output=True,
-                         text=True, timeout=300)
+    env = dict(os.environ, PYTHONPATH=str(ROOT), **(env or {}))
+    run = subprocess.run([sys.executable, "-c", _CHILD, str(report), ",".join(preload), *argv], env=env,
+                         capture_output=True, text=True, timeout=300)
     assert run.returncode in (0, 1, 2), run.stderr
     out = json.loads(report.read_text())
     out["stderr"] = run.stderr.strip().splitlines()
     return out
 
 
-def _needs(monkeypatch, argv) -> int:
-    """The largest estimate the command checks for ``argv`` (recorded, nothing run)."""
+class _Reached(Exception):
+    """The command got past its budget check (raised instead of doing the work)."""
+
+
+def _needs(monkeypatch, argv, first=False) -> int:
+    """The largest estimate the command checks for ``argv`` (recorded, nothing run).
+
+    ``first``: stop at the command's first own check (a volume file's header check comes before
+    it), for commands that check their budget once, before any work, so that nothing after the
+    check needs patching.
+    """
     seen = []
     real = budget.Budget.check
 
-    class Reached(Exception):
-        pass
-
     def spy(self, need, what, advice):
         seen.append(int(need))
-        return real(self, need, what, advice)
+        real(self, need, what, advice)
+        if first and sys._getframe(1).f_globals["__name__"] != "workbench.vtk.volume_headers":
+            raise _Reached()
+
+    def reached(*args, **kwargs):
+        raise _Reached()
 
     import importlib
 
     # Imported before anything is patched, so that no module binds a patched name for good.
     for module in ("workbench.cli.options", "workbench.cli.commands.render", "workbench.cli.commands.atlas",
-                   "ga.files", "ga.breeding", "workbench.studies.analytic"):
+                   "ga.files", "ga.breeding", "workbench.studies.analytic", "workbench.studies.atlas",
+                   "workbench.evolve.session", "workbench.evolve.demo"):
         importlib.import_module(module)
     with monkeypatch.context() as m:
         m.setattr(budget.Budget, "check", spy)
         for module in ("workbench.cli.options", "workbench.cli.commands.render", "workbench.cli.commands.atlas"):
-            m.setattr(f"{module}.executor_from_args", lambda args: (_ for _ in ()).throw(Reached()))
-        m.setattr("ga.files.write_breeder_file", lambda *a, **k: (_ for _ in ()).throw(Reached()))
-        m.setattr("ga.breeding.breed", lambda *a, **k: (_ for _ in ()).throw(Reached()))
-        m.setattr("workbench.studies.analytic.render_analytic", lambda *a, **k: (_ for _ in ()).throw(Reached()))
+            m.setattr(f"{module}.executor_from_args", reached)
+        m.setattr("ga.files.write_breeder_file", reached)
+        m.setattr("ga.breeding.breed", reached)
+        m.setattr("workbench.studies.analytic.render_analytic", reached)
         try:
             main(argv + ["--max-memory", "1P"])
-        except Reached:
+        except _Reached:
             pass
     assert seen, argv
     return max(seen)
@@ -136,9 +153,61 @@ def test_just_under_the_budget_runs_and_just_over_is_refused_at_once(command, in
     assert over["seconds"] < 0.5  # from the request alone: nothing read, voxelised or rendered
     under = _child(tmp_path, argv + ["--max-memory", str(need)])
     assert under["code"] in (0, 1), under  # stress exits 1 when a tree fails a check: it ran
-    # The estimate bounds what the work allocated: RSS above the refused run's (same imports
-    # and inputs, no work) stays within it.
-    assert under["rss"] - over["rss"] <= need, (under["rss"], over["rss"], need)
+    # The estimate is honest: the peak RSS of the run (the child's own, VmHWM) stays within it
+    # plus the interpreter that no estimate counts (numba's LLVM and the kernels it loads).
+    assert under["rss"] <= need + budget.BASELINE_BYTES, (under["rss"], over["rss"], need)
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    """A two-generation session of four surfaces (for ``lineage``)."""
+    d = tmp_path_factory.mktemp("session") / "demo"
+    assert main(["demo", "-o", str(d), "--generations", "1", "--population", "4", "--grid", "8",
+                 "--no-interactive"]) == 0
+    return d / "session"
+
+
+_OFFSCREEN = {"WORKBENCH_EVOLVE_OFFSCREEN": "1"}  # the window renders one frame and closes
+_VTK = ("vtk", "pyvista")
+
+#: The commands that check their budget once, before any work: (argv, heavy imports, environment).
+_EDGE_ONCE = {
+    "demo": (lambda d, s, o: ["demo", "-o", str(o / "demo"), "--generations", "0", "--population", "4",
+                              "--grid", "8", "--no-interactive"],
+             _VTK + ("workbench.evolve.demo", "workbench.vtk.validate", "workbench.vtk.export"), {}),
+    "validate": (lambda d, s, o: ["validate", "sphere", "-o", str(o / "v"), "--grid", "24", "--size", "64"],
+                 _VTK + ("workbench.vtk.validate",), {}),
+    "validate-volume": (lambda d, s, o: ["validate", str(d / "ball.npy"), "--iso", "0.5", "-o", str(o / "v"),
+                                         "--size", "64"], _VTK + ("workbench.vtk.validate",), {}),
+    "inspect": (lambda d, s, o: ["inspect", "torus", "--grid", "24", "--size", "64", "--screenshot",
+                                 str(o / "i.png")], _VTK + ("workbench.vtk.inspect",), {}),
+    "accuracy": (lambda d, s, o: ["accuracy", "-o", str(o / "acc"), "--surfaces", "sphere", "--grids", "12",
+                                  "--size", "32", "--repeats", "1", "--warmup", "0", "--sample-distances", "0.5",
+                                  "--levels", "4", "--quiet"], _VTK + ("workbench.studies.accuracy",), {}),
+    "lineage": (lambda d, s, o: ["lineage", str(s), "1", "-o", str(o / "l.png"), "--thumb", "32"],
+                ("workbench.evolve.lineage",), {}),
+    "evolve": (lambda d, s, o: ["evolve", "--population", "4", "--grid", "12", "--tile", "40", "--window",
+                                "160x80", "--session", str(o / "s")], _VTK + ("workbench.evolve.gui",), _OFFSCREEN),
+    "export": (lambda d, s, o: ["export", "torus", "-o", str(o / "t.stl"), "--grid", "24"],
+               _VTK + ("workbench.vtk.export", "workbench.vtk.volume_io", "workbench.vtk.validate"), {}),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", list(_EDGE_ONCE))
+def test_every_other_command_runs_just_under_its_budget(command, inputs, session, tmp_path, monkeypatch):
+    build, preload, env = _EDGE_ONCE[command]
+    argv = build(inputs, session, tmp_path)
+    for key, value in env.items():
+        monkeypatch.setenv(key, value)
+    need = _needs(monkeypatch, argv, first=True)
+    over = _child(tmp_path, argv + ["--max-memory", str(need - 1)], preload, env)
+    assert over["code"] == 2 and len(over["stderr"]) == 1, over
+    assert "over the memory limit" in over["stderr"][0]
+    assert over["seconds"] < 0.5  # from the request alone
+    under = _child(tmp_path, argv + ["--max-memory", str(need)], preload, env)
+    assert under["code"] in (0, 1), under  # validate exits 1 when a threshold fails: it ran
+    assert under["rss"] <= need + budget.BASELINE_BYTES, (under["rss"], over["rss"], need)
 
 
 @pytest.mark.parametrize("argv, what", [

@@ -260,9 +260,13 @@ def check_source_memory(args) -> None:
 
         declared = check_volume_file(args.source, limit)
         voxels = declared[0] if declared else 0
+        evaluator = 0
     else:
         grid = args.grid or (60, 60, 60)
         voxels = grid[0] * grid[1] * grid[2]
-    # The volume (voxelised or read), VTK's copy and iso-surface, DSR's and VTK's images.
-    need = voxels * (_budget.VOXEL_BYTES + _budget.MESH_VOXEL_BYTES) + 3 * _budget.tile_bytes(w, h)
+        evaluator = _budget.EVALUATOR_BYTES  # an equation is voxelised in chunks
+    # The volume (voxelised or read), VTK's copy and iso-surface, DSR's and VTK's images, and
+    # VTK itself with its render window.
+    need = (voxels * (_budget.VOXEL_BYTES + _budget.MESH_VOXEL_BYTES) + evaluator + 3 * _budget.tile_bytes(w, h)
+            + _budget.VTK_BYTES)
     limit.check(need, f"a {w}x{h} comparison of a {voxels:,}-voxel volume", "ask for a smaller --grid or --size")

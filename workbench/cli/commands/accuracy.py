@@ -104,10 +104,11 @@ def run(args) -> int:
         raise WorkbenchError("--warmup must be >= 0")
     from workbench import budget as _budget
 
-    # The largest grid's volume, VTK's copy and iso-surface, and the images of each method.
+    # The largest grid's volume, VTK's copy and iso-surface, the images of each method, VTK.
     grid = max(args.grids)
     _budget.Budget.from_args(args).check(
-        _budget.voxel_bytes(grid) + _budget.mesh_bytes(grid) + 4 * _budget.tile_bytes(args.size, args.size),
+        _budget.voxel_bytes(grid) + _budget.mesh_bytes(grid) + 4 * _budget.tile_bytes(args.size, args.size)
+        + (0 if args.no_vtk else _budget.VTK_BYTES),
         f"a {grid}^3 grid at {args.size}x{args.size}", "ask for smaller --grids or --size")
     surfaces = args.surfaces or list(acc.default_surfaces())
     for name in surfaces:

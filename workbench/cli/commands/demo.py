@@ -52,10 +52,10 @@ def run(args) -> int:
 
     check_bounds(args, generations=(0, 10_000), population=(1, 100), seed=(0, None), grid=(8, None))
     # Two tiles of 200² from the grid at a time, a 4x5 sheet, the favourite's 60³ validation
-    # (DSR and VTK at 320²) and its 80³ export; trees of at most 512 nodes.
+    # (DSR and VTK at 320²) and its 80³ export; trees of at most 512 nodes; VTK itself.
     need = (2 * (_budget.voxel_bytes(args.grid) + _budget.tile_bytes(200, 200))
             + _budget.sheet_bytes(5, 5, 200, 200) + _budget.mesh_bytes(80) + _budget.tile_bytes(320, 320)
-            + _budget.population_bytes(args.population * (args.generations + 1), 512))
+            + _budget.population_bytes(args.population * (args.generations + 1), 512) + _budget.VTK_BYTES)
     _budget.Budget.from_args(args).check(need, f"a demo of {args.population} surfaces from a {args.grid}^3 grid",
                                          "ask for a smaller --grid")
     interactive = has_display() if args.interactive is None else args.interactive

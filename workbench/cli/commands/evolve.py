@@ -168,11 +168,11 @@ def run(args) -> int:
     from workbench import budget as _budget
     from workbench.locking import DirectoryLock
 
-    # A tile per individual on the sheet, two being rendered from the grid, the window.
+    # A tile per individual on the sheet, two being rendered from the grid, the window (VTK's).
     pixels = (window[0] * window[1]) if window else 0
     need = (args.population * _budget.tile_bytes(args.tile, args.tile) + 2 * _budget.voxel_bytes(args.grid)
             + _budget.mesh_bytes(args.grid) + pixels * _budget.PIXEL_BYTES
-            + _budget.population_bytes(args.population, 512))
+            + _budget.population_bytes(args.population, 512) + _budget.VTK_BYTES)
     _budget.Budget.from_args(args).check(
         need, f"a population of {args.population} tiles of {args.tile}x{args.tile} from a {args.grid}^3 grid",
         "ask for a smaller --population, --tile or --grid")

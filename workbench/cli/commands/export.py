@@ -75,7 +75,7 @@ def _check_memory(args) -> None:
     else:
         grid = args.grid or (60, 60, 60)
         voxels = grid[0] * grid[1] * grid[2]
-    need = voxels * (budget.VOXEL_BYTES + budget.MESH_VOXEL_BYTES + EXPORT_VOXEL_BYTES)
+    need = voxels * (budget.VOXEL_BYTES + budget.MESH_VOXEL_BYTES + EXPORT_VOXEL_BYTES) + budget.VTK_BYTES
     limit.check(need, f"a printable mesh of a {voxels:,}-voxel volume", "ask for a smaller --grid")
 
 

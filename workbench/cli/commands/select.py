@@ -74,8 +74,8 @@ def run(args) -> int:
 
     if args.population is not None:
         check_bounds(args, population=(1, MAX_COUNT))
-        # A description line (and its slots) per child.
-        _budget.Budget.from_args(args).check(args.population * 400, f"a description of {args.population} lines",
+        # A description line (and its slots) per child (measured 455 bytes at 40,000).
+        _budget.Budget.from_args(args).check(args.population * 512, f"a description of {args.population} lines",
                                              "ask for a smaller --population")
     equations, _, _, _ = read_generation(args.source, args.numbering)
     ranking = list(args.rank)
