@@ -345,6 +345,32 @@ def test_header_checks_accept_real_volumes_and_name_the_declared_size(tmp_path):
         check_volume_file(tmp_path / "v.nrrd", 6000 * 12 - 1)
 
 
+def test_one_header_parser_serves_the_format_check_and_the_size_check(tmp_path):
+    from ga.errors import FormatError
+    from workbench.vtk.volume_headers import check_volume_file, read_metaimage_header, read_nrrd_header
+    from workbench.vtk.volume_io import load_volume
+
+    head = b"NRRD0004\n# a comment\ntype: float\ndimension: 3\nkey:=value\nsizes: 10 20 30\nencoding: raw\n\n"
+    (tmp_path / "v.nrrd").write_bytes(head + np.zeros(6000, np.float32).tobytes())
+    h = read_nrrd_header(tmp_path / "v.nrrd")
+    assert h.fields["sizes"] == ("10 20 30", 6) and h.data_offset == len(head) and h.bad_line is None
+    assert "key" not in h.fields and "# a comment" not in h.fields
+    (tmp_path / "bad.nrrd").write_bytes(head.replace(b"encoding: raw", b"encoding raw") + bytes(24000))
+    assert read_nrrd_header(tmp_path / "bad.nrrd").bad_line == (7, "encoding raw")
+    assert check_volume_file(tmp_path / "bad.nrrd", 2**30) == (6000, 4)  # the size check is lenient
+    with pytest.raises(FormatError, match="expected 'field: value'") as info:
+        load_volume(tmp_path / "bad.nrrd")  # the loader's check is strict, with the same line
+    assert info.value.line == 7
+    meta = b"ObjectType = Image\nNDims = 3\n\nDimSize = 20 20 20\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n"
+    (tmp_path / "v.mha").write_bytes(meta + bytes(8000))
+    h = read_metaimage_header(tmp_path / "v.mha")
+    assert h.fields["DimSize"] == ("20 20 20", 4) and h.data_offset == len(meta) and h.bad_line is None
+    (tmp_path / "none.mha").write_bytes(meta.replace(b"ElementDataFile = LOCAL\n", b""))
+    assert read_metaimage_header(tmp_path / "none.mha").data_offset is None
+    with pytest.raises(FormatError, match="no ElementDataFile"):
+        load_volume(tmp_path / "none.mha")
+
+
 def test_the_loader_keeps_vtk_formats_working(tmp_path):
     import pyvista as pv
 

@@ -28,17 +28,20 @@ import os
 import re
 import struct
 import zlib
+from dataclasses import dataclass
 from pathlib import Path
 
 from ga.errors import FormatError
 
 from workbench.budget import Budget
 
-__all__ = ["check_volume_file", "declared_volume", "data_files"]
+__all__ = ["check_volume_file", "declared_volume", "data_files", "NrrdHeader", "read_nrrd_header",
+           "MetaImageHeader", "read_metaimage_header", "NRRD_TYPE_BYTES", "MET_TYPE_BYTES"]
 
 _BLOCK = 1 << 20
 
-_NRRD_BYTES = {
+#: Bytes per sample of each NRRD ``type`` spelling.
+NRRD_TYPE_BYTES = {
     "signed char": 1, "int8": 1, "int8_t": 1, "uchar": 1, "unsigned char": 1, "uint8": 1, "uint8_t": 1,
     "short": 2, "short int": 2, "signed short": 2, "signed short int": 2, "int16": 2, "int16_t": 2,
     "ushort": 2, "unsigned short": 2, "unsigned short int": 2, "uint16": 2, "uint16_t": 2, "int": 4,
@@ -47,7 +50,8 @@ _NRRD_BYTES = {
     "int64": 8, "int64_t": 8, "ulonglong": 8, "unsigned long long": 8, "unsigned long long int": 8,
     "uint64": 8, "uint64_t": 8, "float": 4, "double": 8,
 }
-_MET_BYTES = {"MET_CHAR": 1, "MET_UCHAR": 1, "MET_SHORT": 2, "MET_USHORT": 2, "MET_INT": 4, "MET_UINT": 4,
+#: Bytes per sample of each MetaImage ``ElementType``.
+MET_TYPE_BYTES = {"MET_CHAR": 1, "MET_UCHAR": 1, "MET_SHORT": 2, "MET_USHORT": 2, "MET_INT": 4, "MET_UINT": 4,
               "MET_LONG": 4, "MET_ULONG": 4, "MET_LONG_LONG": 8, "MET_ULONG_LONG": 8, "MET_FLOAT": 4,
               "MET_DOUBLE": 8}
 _VTK_BYTES = {"int8": 1, "uint8": 1, "int16": 2, "uint16": 2, "int32": 4, "uint32": 4, "int64": 8,
@@ -228,6 +232,102 @@ def _count_numbers(chunks, limit: int) -> int:
     return count + (1 if carry.strip() else 0)
 
 
+# -- the header parsers (the size check here and the loader's format check share them) ---------
+#: Bytes read for a NRRD or MetaImage header: enough for any sane one.
+HEADER_WINDOW = 1 << 16
+
+
+@dataclass(frozen=True)
+class NrrdHeader:
+    """The fields of a NRRD header, as :func:`read_nrrd_header` found them.
+
+    Attributes
+    ----------
+    fields : dict
+        ``field`` (lower case) -> ``(value, line)``, 1-based line numbers; comments and
+        ``key:=value`` lines are left out.
+    data_offset : int
+        Byte offset of the body (after the blank line).
+    bad_line : (int, str) or None
+        The first line that is not ``field: value`` (number, text), for a strict check.
+    """
+
+    fields: dict
+    data_offset: int
+    bad_line: tuple | None
+
+
+def read_nrrd_header(path) -> NrrdHeader:
+    """Parse the header of a NRRD file (the first :data:`HEADER_WINDOW` bytes).
+
+    Raises
+    ------
+    ga.errors.FormatError
+        No ``NRRD000x`` magic, or no blank line before the data.
+    """
+    path = Path(os.fspath(path))
+    where = str(path)
+    with open(path, "rb") as fh:
+        head = fh.read(HEADER_WINDOW)
+    if not head.startswith(b"NRRD"):
+        raise FormatError("not a NRRD file (no 'NRRD000x' magic)", where, 1, 1)
+    end = head.find(b"\n\n")
+    if end < 0:
+        raise FormatError("truncated NRRD header (no blank line before the data)", where)
+    fields, bad = {}, None
+    for number, raw in enumerate(head[:end].split(b"\n")[1:], start=2):
+        line = raw.decode("latin-1").rstrip("\r")
+        if not line or line.startswith("#") or ":=" in line:
+            continue
+        if ": " not in line:
+            bad = bad or (number, line)
+            continue
+        key, value = line.split(": ", 1)
+        fields[key.strip().lower()] = (value.strip(), number)
+    return NrrdHeader(fields, end + 2, bad)
+
+
+@dataclass(frozen=True)
+class MetaImageHeader:
+    """The fields of a MetaImage header, as :func:`read_metaimage_header` found them.
+
+    Attributes
+    ----------
+    fields : dict
+        ``Key`` (as spelt) -> ``(value, line)``, up to and including ``ElementDataFile``.
+    data_offset : int or None
+        Byte offset of the body after the ``ElementDataFile`` line; None without that line.
+    bad_line : (int, str) or None
+        The first line that is not ``Key = value`` (number, text), for a strict check.
+    """
+
+    fields: dict
+    data_offset: int | None
+    bad_line: tuple | None
+
+
+def read_metaimage_header(path) -> MetaImageHeader:
+    """Parse the header of a ``.mha`` / ``.mhd`` file (the first :data:`HEADER_WINDOW` bytes)."""
+    path = Path(os.fspath(path))
+    with open(path, "rb") as fh:
+        head = fh.read(HEADER_WINDOW)
+    fields, bad = {}, None
+    offset = 0
+    for number, raw in enumerate(head.split(b"\n"), start=1):
+        offset += len(raw) + 1
+        line = raw.decode("latin-1").strip()
+        if not line:
+            continue
+        if "=" not in line:
+            bad = bad or (number, line)
+            continue
+        key, value = (part.strip() for part in line.split("=", 1))
+        fields[key] = (value, number)
+        if key == "ElementDataFile":
+            return MetaImageHeader(fields, offset, bad)
+    return MetaImageHeader(fields, None, bad)
+
+
 # -- formats ----------------------------------------------------------------------------------
 def _npy(path: Path):
     import numpy as np
@@ -255,34 +355,10 @@ def _npy(path: Path):
     return voxels, itemsize, body
 
 
-def _header_fields(head: bytes, separator: str, where: str, first_line: int):
-    fields = {}
-    for number, raw in enumerate(head.split(b"\n"), start=first_line):
-        line = raw.decode("latin-1").strip()
-        if not line or line.startswith("#"):
-            continue
-        if separator not in line:
-            continue
-        key, value = (part.strip() for part in line.split(separator, 1))
-        fields[key.lower()] = (value, number)
-    return fields
-
-
 def _nrrd(path: Path):
     where = str(path)
-    with open(path, "rb") as fh:
-        head = fh.read(1 << 16)
-    if not head.startswith(b"NRRD"):
-        raise FormatError("not a NRRD file (no 'NRRD000x' magic)", where, 1, 1)
-    end = head.find(b"\n\n")
-    if end < 0:
-        raise FormatError("truncated NRRD header (no blank line before the data)", where)
-    fields = {}
-    for number, raw in enumerate(head[:end].split(b"\n")[1:], start=2):
-        line = raw.decode("latin-1").rstrip("\r")
-        if ": " in line and not line.startswith("#") and ":=" not in line:
-            key, value = line.split(": ", 1)
-            fields[key.strip().lower()] = (value.strip(), number)
+    header = read_nrrd_header(path)
+    fields = header.fields
     if "sizes" not in fields or "type" not in fields:
         return None  # the loader's own header check names what is missing
     try:
@@ -290,11 +366,11 @@ def _nrrd(path: Path):
     except ValueError:
         raise FormatError("NRRD 'sizes' must be integers", where, fields["sizes"][1], 1) from None
     voxels = _product(sizes, where, fields["sizes"][1])
-    itemsize = _NRRD_BYTES.get(fields["type"][0].lower())
+    itemsize = NRRD_TYPE_BYTES.get(fields["type"][0].lower())
     if itemsize is None:
         return None
     encoding = fields.get("encoding", ("raw", 0))[0].lower()
-    offset = end + 2
+    offset = header.data_offset
     need = voxels * itemsize
 
     def body():
@@ -318,20 +394,10 @@ def _nrrd(path: Path):
 
 def _metaimage(path: Path):
     where = str(path)
-    with open(path, "rb") as fh:
-        head = fh.read(1 << 16)
-    fields = {}
-    offset = 0
-    for number, raw in enumerate(head.split(b"\n"), start=1):
-        offset += len(raw) + 1
-        line = raw.decode("latin-1").strip()
-        if "=" in line:
-            key, value = (part.strip() for part in line.split("=", 1))
-            fields[key] = (value, number)
-            if key == "ElementDataFile":
-                break
-    else:
-        return None
+    header = read_metaimage_header(path)
+    if header.data_offset is None:
+        return None  # the loader's check says the ElementDataFile line is missing
+    fields, offset = header.fields, header.data_offset
     if "DimSize" not in fields or "ElementType" not in fields:
         return None
     try:
@@ -340,7 +406,7 @@ def _metaimage(path: Path):
     except ValueError:
         raise FormatError("MetaImage DimSize must be integers", where, fields["DimSize"][1], 1) from None
     voxels = _product(sizes, where, fields["DimSize"][1])
-    itemsize = _MET_BYTES.get(fields["ElementType"][0])
+    itemsize = MET_TYPE_BYTES.get(fields["ElementType"][0])
     if itemsize is None:
         return None
     itemsize *= max(1, channels)

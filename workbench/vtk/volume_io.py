@@ -51,7 +51,8 @@ import numpy as np
 from dsr import Volume
 from ga.errors import FormatError
 
-from workbench.vtk.volume_headers import check_volume_file
+from workbench.vtk.volume_headers import (MET_TYPE_BYTES, NRRD_TYPE_BYTES, check_volume_file, read_metaimage_header,
+                                           read_nrrd_header)
 
 __all__ = ["load_volume", "VOLUME_EXTENSIONS", "is_volume_path", "nifti_affine", "MAX_RESAMPLED"]
 
@@ -206,23 +207,6 @@ def _read_npy(path: Path):
     return values, (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)
 
 
-_NRRD_TYPES = {
-    "signed char": 1, "int8": 1, "int8_t": 1, "uchar": 1, "unsigned char": 1, "uint8": 1,
-    "uint8_t": 1, "short": 2, "short int": 2, "signed short": 2, "signed short int": 2, "int16": 2,
-    "int16_t": 2, "ushort": 2, "unsigned short": 2, "unsigned short int": 2, "uint16": 2,
-    "uint16_t": 2, "int": 4, "signed int": 4, "int32": 4, "int32_t": 4, "uint": 4,
-    "unsigned int": 4, "uint32": 4, "uint32_t": 4, "longlong": 8, "long long": 8,
-    "long long int": 8, "signed long long": 8, "signed long long int": 8, "int64": 8,
-    "int64_t": 8, "ulonglong": 8, "unsigned long long": 8, "unsigned long long int": 8,
-    "uint64": 8, "uint64_t": 8, "float": 4, "double": 8,
-}
-_MET_TYPES = {
-    "MET_CHAR": 1, "MET_UCHAR": 1, "MET_SHORT": 2, "MET_USHORT": 2, "MET_INT": 4, "MET_UINT": 4,
-    "MET_LONG": 4, "MET_ULONG": 4, "MET_LONG_LONG": 8, "MET_ULONG_LONG": 8, "MET_FLOAT": 4,
-    "MET_DOUBLE": 8,
-}
-
-
 def _header_lines(path: Path, limit: int = 1 << 16) -> bytes:
     """The first bytes of a file, enough for any sane NRRD / MetaImage header."""
     with open(path, "rb") as fh:
@@ -233,21 +217,11 @@ def _header_lines(path: Path, limit: int = 1 << 16) -> bytes:
 def _check_nrrd(path: Path) -> None:
     """Validate a NRRD header before VTK sees it: ``vtkNrrdReader`` crashes on some bad ones."""
     where = str(path)
-    head = _header_lines(path)
-    if not head.startswith(b"NRRD"):
-        raise FormatError("not a NRRD file (no 'NRRD000x' magic)", where, 1, 1)
-    end = head.find(b"\n\n")
-    if end < 0:
-        raise FormatError("truncated NRRD header (no blank line before the data)", where)
-    fields = {}
-    for number, raw in enumerate(head[:end].split(b"\n")[1:], start=2):
-        line = raw.decode("latin-1").rstrip("\r")
-        if not line or line.startswith("#") or ":=" in line:
-            continue
-        if ": " not in line:
-            raise FormatError(f"expected 'field: value', got {line[:40]!r}", where, number, 1)
-        key, value = line.split(": ", 1)
-        fields[key.strip().lower()] = (value.strip(), number)
+    header = read_nrrd_header(path)
+    if header.bad_line is not None:
+        number, line = header.bad_line
+        raise FormatError(f"expected 'field: value', got {line[:40]!r}", where, number, 1)
+    fields = header.fields
     for key in ("type", "dimension", "sizes"):
         if key not in fields:
             raise FormatError(f"NRRD header has no '{key}' field", where)
@@ -267,7 +241,7 @@ def _check_nrrd(path: Path) -> None:
         raise FormatError(f"first axis has {sizes[0]} samples; vtkNrrdReader reads an axis of "
                           "<= 9 as vector components, not a scalar volume", where, fields["sizes"][1], 1)
     kind = fields["type"][0].lower()
-    if kind not in _NRRD_TYPES:
+    if kind not in NRRD_TYPE_BYTES:
         raise FormatError(f"unknown NRRD type {kind!r}", where, fields["type"][1], 1)
     encoding = fields.get("encoding", ("raw", 0))[0].lower()
     if encoding not in ("raw", "ascii", "txt", "text", "gzip", "gz"):
@@ -276,8 +250,8 @@ def _check_nrrd(path: Path) -> None:
     if "data file" in fields or "datafile" in fields:
         raise FormatError("detached NRRD data files are not supported; use an attached header", where)
     if encoding == "raw":
-        need = _NRRD_TYPES[kind] * int(np.prod(sizes))
-        have = path.stat().st_size - (end + 2)
+        need = NRRD_TYPE_BYTES[kind] * int(np.prod(sizes))
+        have = path.stat().st_size - header.data_offset
         if have < need:
             raise FormatError(f"truncated NRRD data: {have} bytes, expected {need}", where)
 
@@ -285,22 +259,13 @@ def _check_nrrd(path: Path) -> None:
 def _check_metaimage(path: Path) -> None:
     """Validate a MetaImage header (``vtkMetaImageReader`` reads short data silently)."""
     where = str(path)
-    head = _header_lines(path)
-    fields = {}
-    offset = 0
-    for number, raw in enumerate(head.split(b"\n"), start=1):
-        offset += len(raw) + 1
-        line = raw.decode("latin-1").strip()
-        if not line:
-            continue
-        if "=" not in line:
-            raise FormatError(f"expected 'Key = value', got {line[:40]!r}", where, number, 1)
-        key, value = (part.strip() for part in line.split("=", 1))
-        fields[key] = (value, number)
-        if key == "ElementDataFile":
-            break
-    else:
+    header = read_metaimage_header(path)
+    if header.bad_line is not None:
+        number, line = header.bad_line
+        raise FormatError(f"expected 'Key = value', got {line[:40]!r}", where, number, 1)
+    if header.data_offset is None:
         raise FormatError("MetaImage header has no ElementDataFile line", where)
+    fields, offset = header.fields, header.data_offset
     for key in ("NDims", "DimSize", "ElementType"):
         if key not in fields:
             raise FormatError(f"MetaImage header has no '{key}'", where)
@@ -316,9 +281,9 @@ def _check_metaimage(path: Path) -> None:
     if channels != 1:
         raise FormatError(f"MetaImage has {channels} channels per voxel; expected scalars", where)
     etype = fields["ElementType"][0]
-    if etype not in _MET_TYPES:
+    if etype not in MET_TYPE_BYTES:
         raise FormatError(f"unknown ElementType {etype!r}", where, fields["ElementType"][1], 1)
-    need = _MET_TYPES[etype] * int(np.prod(sizes))
+    need = MET_TYPE_BYTES[etype] * int(np.prod(sizes))
     if fields.get("CompressedData", ("False", 0))[0].lower() == "true":
         try:
             need = int(fields["CompressedDataSize"][0])
@@ -527,14 +492,7 @@ def nifti_affine(path) -> np.ndarray | None:
 
 def _nrrd_affine(path: Path) -> np.ndarray | None:
     """Affine from ``space directions`` / ``space origin`` of a NRRD header, None without them."""
-    head = _header_lines(path)
-    end = head.find(b"\n\n")
-    fields = {}
-    for raw in head[:end].split(b"\n")[1:]:
-        line = raw.decode("latin-1").rstrip("\r")
-        if ": " in line and not line.startswith("#"):
-            key, value = line.split(": ", 1)
-            fields[key.strip().lower()] = value.strip()
+    fields = {key: value for key, (value, _) in read_nrrd_header(path).fields.items()}
     directions = fields.get("space directions")
     if directions is None:
         return None
