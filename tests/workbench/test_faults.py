@@ -151,7 +151,36 @@ def _commands(files) -> dict:
 
 
 @pytest.fixture(scope="module")
-def prepared(tmp_path_factory):
+def figures():
+    """``validate``'s side-by-side figure drawn once per result, not once per injection.
+
+    Matplotlib draws it into memory (no file is opened, renamed or synced: no injection point)
+    before the first write, and it took most of each of the 16 ``validate`` cases (about 1 s of
+    CPU each); every case still runs the command and all of its writes.
+    """
+    import json
+
+    from workbench.vtk import validate
+
+    real = validate.side_by_side_figure
+    drawn = {}
+
+    def once(result):
+        # What the figure shows: the report without its timings, which differ run to run.
+        report = dict(validate.report_dict(result), timings_s=None)
+        key = json.dumps(report, sort_keys=True, default=str)
+        if key not in drawn:
+            drawn[key] = real(result)
+        return drawn[key]
+
+    patch = pytest.MonkeyPatch()
+    patch.setattr(validate, "side_by_side_figure", once)
+    yield drawn
+    patch.undo()
+
+
+@pytest.fixture(scope="module")
+def prepared(tmp_path_factory, figures):
     tmp = tmp_path_factory.mktemp("faults")
     files = _setup(tmp)
     commands = _commands(files)
