@@ -50,15 +50,15 @@ from workbench.cli import build_parser, main
 build_parser()  # imports every command module (compiled anew where bytecode is not cached)
 for name in filter(None, sys.argv[2].split(",")):  # the command's heavy imports (VTK, PyVista)
     importlib.import_module(name)
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 code = main(sys.argv[3:])
-seconds = time.perf_counter() - t0
+seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
 # The peak of this process's own memory (VmHWM): getrusage's ru_maxrss keeps the peak of the
 # process that forked it (pytest's hundreds of MB) across exec, which hides the child's.
 with open("/proc/self/status") as fh:
     peak = next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmHWM:"))
 with open(sys.argv[1], "w") as fh:
-    json.dump({"code": code, "seconds": seconds, "rss": peak}, fh)
+    json.dump({"code": code, "seconds": seconds, "cpu": cpu, "rss": peak}, fh)
 """
 
 
@@ -161,10 +161,15 @@ def test_just_under_the_budget_runs_and_just_over_is_refused_at_once(command, in
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
     """A two-generation session of four surfaces (for ``lineage``)."""
-    d = tmp_path_factory.mktemp("session") / "demo"
-    assert main(["demo", "-o", str(d), "--generations", "1", "--population", "4", "--grid", "8",
-                 "--no-interactive"]) == 0
-    return d / "session"
+    from workbench.evolve.session import Session, SessionParams
+
+    d = tmp_path_factory.mktemp("session") / "session"
+    s = Session.from_library(["sphere", "torus", "heart", "ellipsoid"], params=SessionParams(population=4, grid=12),
+                             seed=3, directory=d)
+    s.set_ranking([0, 1])
+    s.breed()
+    s.save()
+    return d
 
 
 _OFFSCREEN = {"WORKBENCH_EVOLVE_OFFSCREEN": "1"}  # the window renders one frame and closes
@@ -204,7 +209,7 @@ def test_every_other_command_runs_just_under_its_budget(command, inputs, session
     over = _child(tmp_path, argv + ["--max-memory", str(need - 1)], preload, env)
     assert over["code"] == 2 and len(over["stderr"]) == 1, over
     assert "over the memory limit" in over["stderr"][0]
-    assert over["seconds"] < 0.5  # from the request alone
+    assert over["cpu"] < 0.5  # from the request alone (CPU time: the machine may be shared)
     under = _child(tmp_path, argv + ["--max-memory", str(need)], preload, env)
     assert under["code"] in (0, 1), under  # validate exits 1 when a threshold fails: it ran
     assert under["rss"] <= need + budget.BASELINE_BYTES, (under["rss"], over["rss"], need)
