@@ -1,26 +1,39 @@
 """What accuracy costs in time: every renderer against the voxel-free ground truth.
 
 For each surface and grid size, every method renders the same view at the same image size, and
-is compared with :func:`workbench.studies.analytic.render_analytic` – the first root of f − τ along each
-ray, found on the expression tree itself (no voxels), with exact normals:
+is compared with :func:`workbench.studies.analytic.render_analytic` – the first root of f − τ along
+each ray, found on the expression tree itself (no voxels), with exact normals:
 
 ==================  ==========================================================================
-``dsr-linear``      ``dsr.render(method="linear")``: the paper's span test and equation 2
-``dsr-exact``       ``dsr.render(method="exact")``: first root of the trilinear interpolant
+``dsr-<method>``    ``dsr.render(method=<method>)``, one series per ``dsr.rendering.METHODS``
+                    (today ``linear``: the paper's span test and equation 2; ``exact``: first
+                    root of the trilinear interpolant).  A method that needs the field's
+                    program (anything but ``linear`` and ``exact``, e.g. ``refine``) gets the
+                    tree's ``dsr.Tape``; a grid-free one (``analytic``) is the ``analytic@L``
+                    series instead.
 ``vtk-contour``     flying-edges contour + off-screen OpenGL render + read-back (a *new*
                     surface: the contour is part of the time)
 ``vtk-volume@s``    ``vtkGPUVolumeRayCastMapper`` in iso-surface mode, sample distance s·h
-``analytic@L``      the analytic renderer itself with a search of ``L`` levels (leaves of
-                    1/8^L of the ray's path): its cost.  Every found root is refined to 1e-10,
+``analytic@L``      the compiled analytic renderer itself with a search of ``L`` levels (leaves
+                    of 1/8^L of the ray's path): its cost.  Every found root is refined to 1e-10,
                     so its error sits at the floor of the figure; ``L`` only sets how thin a
                     feature is guaranteed to be found (see :mod:`workbench.studies.analytic`)
 ==================  ==========================================================================
 
+The volumes are the pipeline's (:func:`workbench.render.voxelise_expr`: the tree's program in
+compiled code) and every DSR and contour render leaves out the pole cells of
+:func:`workbench.render.volume_pole_mask`, as ``render_equation_task`` does, so that what is
+measured here is what ``render``, ``breed`` and ``evolve`` draw.
+
 Measured per method and grid
 ----------------------------
-* **time** – the median of ``repeats`` timed calls after one warm-up call (numba compilation,
-  OpenGL context), in the same process on the same machine; the volume exists already
-  (voxelisation is timed separately, ``voxelise_s``, and is the same for every voxel method);
+* **new view** (``time_s``) – the median of ``repeats`` timed renders after one warm-up call
+  (numba compilation, OpenGL context), in the same process on the same machine, of a volume
+  that exists already: what turning an inspected surface costs;
+* **new surface** (``new_surface_s``) – the median of ``repeats`` timed runs of the whole
+  pipeline for a surface not seen before: voxelise (``voxelise_s``, its median part), the pole
+  mask, render – what breeding pays per individual, and where a fine grid stops being cheap.
+  The analytic renderer needs no grid: its new-surface cost is its render cost;
 * **depth error** where both the method and the truth hit: mean, 95th percentile and maximum of
   ``|depth − depth_true|``, in units of the grid spacing h and as a fraction of the object's size
   (the diagonal of the bounding box of the true hit points);
@@ -30,12 +43,14 @@ Measured per method and grid
 
 Outputs: ``accuracy.csv`` (one row per surface × method × grid), ``accuracy.md`` (the table) and
 ``accuracy.png`` (log–log error against time, one line per method, points labelled by grid size,
-the Pareto front of each panel marked).
+the Pareto front of each panel marked; the new-view panels on the left, the new-surface panels
+beside them on the right).
 """
 
 from __future__ import annotations
 
 import csv
+import inspect
 import io
 import math
 import os
@@ -48,8 +63,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import dsr
+from dsr.rendering import METHODS as DSR_METHODS
 from ga import X, Y, Z, const
 from ga.evaluate import compile_expr
+from workbench.render import LocalExecutor, TaskError, surface_bounds, volume_pole_mask, voxelise_expr
 from workbench.studies.analytic import render_analytic
 
 __all__ = [
@@ -70,16 +87,33 @@ __all__ = [
     "read_csv",
     "measure",
     "COLUMNS",
+    "TIME_COLUMNS",
+    "COSTS",
 ]
 
 #: CSV columns, in order.
 COLUMNS = (
     "surface", "method", "family", "grid", "h", "time_s", "time_min_s", "repeats", "voxelise_s",
+    "new_surface_s", "new_surface_min_s",
     "iou", "missed", "extra", "hits", "true_hits",
     "depth_mean_h", "depth_p95_h", "depth_max_h",
     "depth_mean_frac", "depth_p95_frac", "depth_max_frac",
     "normal_mean_deg", "normal_p95_deg", "normal_max_deg",
 )
+
+#: The columns that are clocks (the worker's own; everything else is the same on every machine).
+TIME_COLUMNS = ("time_s", "time_min_s", "voxelise_s", "new_surface_s", "new_surface_min_s")
+
+#: The two costs the figure sets side by side: ``(column, axis label)``.
+COSTS = (
+    ("time_s", "new view: render an existing volume (s, median)"),
+    ("new_surface_s", "new surface: voxelise + pole mask + render (s, median)"),
+)
+
+# DSR methods that need nothing but the volume; any other name in METHODS gets the program.
+_VOLUME_ONLY = frozenset({"linear", "exact"})
+# Names in METHODS that need no grid: measured as the analytic@L series, not per grid.
+_GRID_FREE = frozenset({"analytic"})
 
 
 @dataclass(frozen=True)
@@ -107,10 +141,22 @@ class Method:
     def uses_grid(self) -> bool:
         return self.kind != "analytic"
 
+    @property
+    def needs_program(self) -> bool:
+        """True for a DSR method that finishes on the tree (``refine``): it gets the ``dsr.Tape``."""
+        return self.kind == "dsr" and self.param not in _VOLUME_ONLY
+
+    @property
+    def uses_pole_mask(self) -> bool:
+        """The renderers that take ``cell_mask`` (the volume mapper draws what it samples)."""
+        return self.kind in ("dsr", "vtk-contour")
+
 
 def default_methods(sample_distances=(0.5, 0.25, 0.1), levels=(4, 6, 8), vtk: bool = True):
-    """The methods of the study: DSR linear and exact, VTK contour and volume mapper, analytic."""
-    methods = [Method("dsr-linear", "dsr-linear", "dsr", "linear"), Method("dsr-exact", "dsr-exact", "dsr", "exact")]
+    """The methods of the study: one DSR series per name in ``dsr.rendering.METHODS`` (the grid-free
+    ``analytic`` excepted: it is the ``analytic@L`` series), VTK contour and volume mapper,
+    the compiled analytic renderer at each of ``levels``."""
+    methods = [Method(f"dsr-{m}", f"dsr-{m}", "dsr", m) for m in DSR_METHODS if m not in _GRID_FREE]
     if vtk:
         methods.append(Method("vtk-contour", "vtk-contour", "vtk-contour"))
         for s in sample_distances:
@@ -180,44 +226,80 @@ def surface_case(name: str) -> SurfaceCase:
 
 
 def _prepare(case: SurfaceCase, size: int, scene) -> None:
-    """Camera framed on the surface (transverse cells of a 60³ grid) and the ground truth."""
-    vol = dsr.voxelise(compile_expr(case.expr), 60, case.domain)
-    case.camera = dsr.auto_camera(vol, case.iso, width=size, height=size)
+    """Camera framed on the surface (transverse cells of a 60³ grid, less its pole cells, as the
+    pipeline frames) and the ground truth."""
+    vol = voxelise_expr(case.expr, 60, case.domain)
+    bounds = surface_bounds(vol, case.iso, volume_pole_mask(case.expr, vol, case.iso))
+    case.camera = dsr.Camera.fit(vol.bounds if bounds is None else bounds, size, size)
     case.truth = render_analytic(case.expr, case.camera, case.iso, domain=case.domain, scene=scene)
     pts = case.truth.points[case.truth.hit_mask]
     case.size = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))) if len(pts) else math.nan
 
 
-def _call(method: Method, case: SurfaceCase, volume, scene):
+def _program_keyword():
+    """The name under which ``dsr.render`` takes the field's program, or None if it takes none."""
+    parameters = inspect.signature(dsr.render).parameters
+    return next((name for name in ("program", "tape") if name in parameters), None)
+
+
+def _program_of(expr):
+    return dsr.Tape(compile_expr(expr).instructions)
+
+
+def _call(method: Method, case: SurfaceCase, volume, scene, mask=None, program=None):
+    """One render by ``method``; ``mask`` the pole cells, ``program`` the tape (if it needs one)."""
     if method.kind == "dsr":
-        return dsr.render(volume, case.camera, scene, iso=case.iso, method=method.param)
+        extra = {}
+        keyword = _program_keyword() if method.needs_program else None
+        if keyword is not None:
+            extra[keyword] = program if program is not None else _program_of(case.expr)
+        return dsr.render(volume, case.camera, scene, iso=case.iso, method=method.param, cell_mask=mask, **extra)
     if method.kind == "vtk-contour":
         from workbench.vtk.renderers import render_contour
 
-        return render_contour(volume, case.camera, case.iso, scene)
+        return render_contour(volume, case.camera, case.iso, scene, cell_mask=mask)
     if method.kind == "vtk-volume":
         from workbench.vtk.renderers import render_volume_mapper
 
         return render_volume_mapper(volume, case.camera, case.iso, scene,
                                     sample_distance=method.param * volume.min_spacing)
     if method.kind == "analytic":
-        from workbench.studies.analytic import render_analytic
-
         return render_analytic(case.expr, case.camera, case.iso, domain=case.domain, scene=scene,
                                levels=method.param)
     raise ValueError(f"unknown method kind {method.kind!r}")
 
 
-def _timed(method, case, volume, scene, repeats: int, warmup: int):
+def _timed(method, case, volume, scene, repeats: int, warmup: int, mask=None, program=None):
+    """A new view: ``repeats`` timed renders of the given volume after ``warmup`` untimed ones."""
     for _ in range(warmup):
-        _call(method, case, volume, scene)
+        _call(method, case, volume, scene, mask, program)
     times = []
     result = None
     for _ in range(repeats):
         t0 = time.perf_counter()
-        result = _call(method, case, volume, scene)
+        result = _call(method, case, volume, scene, mask, program)
         times.append(time.perf_counter() - t0)
     return result, times
+
+
+def _timed_new_surface(method, case, n: int, scene, repeats: int):
+    """A new surface: ``repeats`` timed runs of voxelise + pole mask + render, as
+    ``render_equation_task`` does them (the camera is the study's: every grid sees one view).
+
+    Returns ``(total times, voxelise times)`` in seconds.
+    """
+    totals, voxelising = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        volume = voxelise_expr(case.expr, n, case.domain)
+        t1 = time.perf_counter()
+        mask = volume_pole_mask(case.expr, volume, case.iso) if method.uses_pole_mask else None
+        program = _program_of(case.expr) if method.needs_program else None
+        _call(method, case, volume, scene, mask, program)
+        totals.append(time.perf_counter() - t0)
+        voxelising.append(t1 - t0)
+        del volume, mask  # the next run allocates its own, as a new individual would
+    return totals, voxelising
 
 
 def measure(result, truth, h: float, size: float) -> dict:
@@ -288,20 +370,20 @@ def truth_task(name: str, size: int, scene):
 
 
 # Volumes voxelised on this worker, reused by the next measurement on the same surface and grid
-# (the methods of one grid follow each other in the task list): {(surface, grid): (volume, s)}.
+# (the methods of one grid follow each other in the task list): {(surface, grid): (volume, pole mask)}.
 _VOLUMES: dict = {}
 _VOLUMES_LOCK = threading.Lock()
 _VOLUMES_KEPT = 2
 
 
 def _volume_of(case: SurfaceCase, n: int):
+    """``(volume, pole mask)`` of a surface at grid ``n``, voxelised once per worker."""
     key = (case.name, int(n))
     with _VOLUMES_LOCK:
         if key in _VOLUMES:
             return _VOLUMES[key]
-    t0 = time.perf_counter()
-    volume = dsr.voxelise(compile_expr(case.expr), n, case.domain)
-    entry = (volume, time.perf_counter() - t0)
+    volume = voxelise_expr(case.expr, n, case.domain)
+    entry = (volume, volume_pole_mask(case.expr, volume, case.iso))
     with _VOLUMES_LOCK:
         _VOLUMES[key] = entry
         while len(_VOLUMES) > _VOLUMES_KEPT:
@@ -310,7 +392,8 @@ def _volume_of(case: SurfaceCase, n: int):
 
 
 def measurement_task(task: Measurement, truths, scene, repeats: int, warmup: int) -> dict:
-    """The worker side of one measurement: voxelise (or reuse), time the method, measure it.
+    """The worker side of one measurement: voxelise (or reuse), time a new view and a new
+    surface by the method, measure its error.
 
     Parameters
     ----------
@@ -329,12 +412,18 @@ def measurement_task(task: Measurement, truths, scene, repeats: int, warmup: int
     case.camera, case.truth, case.size = truths[task.surface]
     if not task.method.uses_grid:
         result, times = _timed(task.method, case, None, scene, repeats, warmup)
-        return _row(case, task.method, 0, math.nan, times, math.nan,
+        # No grid: a new surface costs what a new view does.
+        return _row(case, task.method, 0, math.nan, times, times, [math.nan],
                     measure(result, case.truth, math.nan, case.size))
-    volume, vox = _volume_of(case, task.grid)
+    volume, mask = _volume_of(case, task.grid)
     h = volume.min_spacing
-    result, times = _timed(task.method, case, volume, scene, repeats, warmup)
-    return _row(case, task.method, task.grid, h, times, vox, measure(result, case.truth, h, case.size))
+    program = _program_of(case.expr) if task.method.needs_program else None
+    result, times = _timed(task.method, case, volume, scene, repeats, warmup, mask if task.method.uses_pole_mask
+                           else None, program)
+    errors = measure(result, case.truth, h, case.size)
+    del result
+    totals, voxelising = _timed_new_surface(task.method, case, task.grid, scene, repeats)
+    return _row(case, task.method, task.grid, h, times, totals, voxelising, errors)
 
 
 def run_accuracy(
@@ -391,8 +480,6 @@ def run_accuracy(
     """
     from tqdm.auto import tqdm
 
-    from workbench.render import LocalExecutor, TaskError
-
     surfaces = list(surfaces or default_surfaces())
     grids = [int(g) for g in grids]
     if not grids or min(grids) < 2:
@@ -445,7 +532,7 @@ def run_accuracy(
     return rows
 
 
-def _row(case, method, grid, h, times, vox, errors) -> dict:
+def _row(case, method, grid, h, times, new_surface, voxelising, errors) -> dict:
     row = {
         "surface": case.name,
         "method": method.name,
@@ -455,7 +542,9 @@ def _row(case, method, grid, h, times, vox, errors) -> dict:
         "time_s": float(statistics.median(times)),
         "time_min_s": float(min(times)),
         "repeats": len(times),
-        "voxelise_s": float(vox),
+        "voxelise_s": float(statistics.median(voxelising)),
+        "new_surface_s": float(statistics.median(new_surface)),
+        "new_surface_min_s": float(min(new_surface)),
     }
     row.update(errors)
     return {k: row.get(k, math.nan) for k in COLUMNS}
@@ -548,20 +637,23 @@ def read_csv(path) -> list[dict]:
 
 def write_markdown(rows, path, *, title="Accuracy against the analytic ground truth") -> None:
     """The table: per surface, every method and grid with time and the main error measures."""
-    head = ("surface", "method", "grid", "time ms", "depth mean h", "depth p95 h", "depth max h",
+    head = ("surface", "method", "grid", "new view ms", "new surface ms", "depth mean h", "depth p95 h", "depth max h",
             "depth mean % size", "normal mean °", "normal p95 °", "IoU", "missed", "extra")
     lines = [f"# {title}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         frac = r["depth_mean_frac"] * 100 if r["depth_mean_frac"] == r["depth_mean_frac"] else math.nan
         cells = (
             r["surface"], r["method"], str(r["grid"]) if r["grid"] else "–", _fmt(r["time_s"] * 1e3),
+            _fmt(r["new_surface_s"] * 1e3),
             _fmt(r["depth_mean_h"]), _fmt(r["depth_p95_h"]), _fmt(r["depth_max_h"]), _fmt(frac),
             _fmt(r["normal_mean_deg"]), _fmt(r["normal_p95_deg"]), f"{r['iou']:.4f}", str(r["missed"]),
             str(r["extra"]),
         )
         lines.append("| " + " | ".join(cells) + " |")
-    lines += ["", "time: median of repeats after warm-up (volume already voxelised); depth errors where "
-              "both hit, in grid spacings h and as % of the object's size; normals in degrees."]
+    lines += ["", "new view: median of repeats after warm-up, the volume already voxelised; new surface: "
+              "median of repeats of voxelise + pole mask + render (grid-free methods: their render); "
+              "depth errors where both hit, in grid spacings h and as % of the object's size; normals in "
+              "degrees."]
     _write_text(path, "\n".join(lines) + "\n")
 
 
@@ -576,13 +668,18 @@ def _write_text(path, text: str) -> None:
 
 
 def plot_accuracy(rows, path, *, metrics=(("depth_mean_frac", "mean depth error / object size"),
-                                          ("normal_mean_deg", "mean normal error (degrees)"))) -> None:
-    """Log–log error against time: one panel per surface and metric, one line per method.
+                                          ("normal_mean_deg", "mean normal error (degrees)")),
+                  costs=COSTS) -> None:
+    """Log–log error against time: one row of panels per surface and metric, one column per cost.
 
-    Points are labelled by grid size.  The analytic renderer is the reference (error 0 by
-    construction): it is drawn on the bottom edge of each panel, labelled by its search levels,
-    so that its *time* can be read against the others.  The Pareto front of each panel – the
-    points nothing else beats in both time and error – is a grey step line with ringed points.
+    The columns are :data:`COSTS`: on the left a *new view* (render an existing volume), beside
+    it a *new surface* (voxelise + pole mask + render), on one time axis so that the shift from
+    one to the other – small for a coarse grid, the voxelisation for a fine one – reads across.
+    One line per method, points labelled by grid size.  The analytic renderer is the reference
+    (error 0 by construction): it is drawn on the bottom edge of each panel, labelled by its
+    search levels, with a dotted vertical line at its fastest time – a grid method right of that
+    line costs more than the exact answer.  The Pareto front of each panel – the points nothing
+    else beats in both time and error – is a grey step line with ringed points.
     """
     import matplotlib
 
@@ -595,35 +692,41 @@ def plot_accuracy(rows, path, *, metrics=(("depth_mean_frac", "mean depth error 
     cmap = plt.get_cmap("tab10")
     colours = {f: cmap(i % 10) for i, f in enumerate(families)}
     markers = {f: "osD^v<>phX"[i % 10] for i, f in enumerate(families)}
-    fig, axes = plt.subplots(len(metrics), len(surfaces), figsize=(6.4 * len(surfaces), 4.8 * len(metrics)),
-                             squeeze=False)
-    for col, surface in enumerate(surfaces):
+    panel_rows = [(surface, metric) for surface in surfaces for metric in metrics]
+    fig, axes = plt.subplots(len(panel_rows), len(costs), figsize=(6.4 * len(costs), 4.2 * len(panel_rows)),
+                             squeeze=False, sharex=True)
+    times_all = [r[c] for r in rows for c, _ in costs if np.isfinite(r[c]) and r[c] > 0]
+    for row_i, (surface, (key, label)) in enumerate(panel_rows):
         srows = [r for r in rows if r["surface"] == surface]
-        for row_i, (key, label) in enumerate(metrics):
+        measured = [r[key] for r in srows if r["grid"] and np.isfinite(r[key]) and r[key] > 0]
+        floor = 0.4 * min(measured) if measured else 1e-9
+
+        def shown(r):
+            # The reference's own error is 0 (or rounding): draw it on the floor.
+            return floor if not r["grid"] else r[key]
+
+        for col, (cost, cost_label) in enumerate(costs):
             ax = axes[row_i][col]
-            measured = [r[key] for r in srows if r["grid"] and np.isfinite(r[key]) and r[key] > 0]
-            floor = 0.4 * min(measured) if measured else 1e-9
-
-            def shown(r):
-                # The reference's own error is 0 (or rounding): draw it on the floor.
-                return floor if not r["grid"] else r[key]
-
             for fam in families:
-                fr = [r for r in srows if r["family"] == fam and np.isfinite(r[key])]
+                fr = [r for r in srows if r["family"] == fam and np.isfinite(r[key]) and np.isfinite(r[cost])]
                 if not fr:
                     continue
-                fr.sort(key=lambda r: (r["grid"], r["time_s"]))
-                t = np.array([r["time_s"] for r in fr])
+                fr.sort(key=lambda r: (r["grid"], r[cost]))
+                t = np.array([r[cost] for r in fr])
                 e = np.array([shown(r) for r in fr])
-                name = fam if fr[0]["grid"] else f"{fam} (reference, error 0)"
+                name = fam if fr[0]["grid"] else f"{fam} (reference, error 0; needs no grid)"
                 ax.plot(t, e, marker=markers[fam], color=colours[fam], label=name, lw=1.4, ms=5,
                         clip_on=False)
                 for r, ti, ei in zip(fr, t, e):
                     text = str(r["grid"]) if r["grid"] else "L" + r["method"].split("@")[1]
                     ax.annotate(text, (ti, ei), textcoords="offset points", xytext=(4, 3), fontsize=7,
                                 color=colours[fam])
-            ok = [r for r in srows if np.isfinite(r[key])]
-            t_all = np.array([r["time_s"] for r in ok])
+            exact = [r[cost] for r in srows if not r["grid"] and np.isfinite(r[cost])]
+            if exact:
+                ax.axvline(min(exact), color=colours.get("analytic", "0.3"), ls=":", lw=1.2, zorder=0,
+                           label="fastest analytic render")
+            ok = [r for r in srows if np.isfinite(r[key]) and np.isfinite(r[cost])]
+            t_all = np.array([r[cost] for r in ok])
             e_all = np.array([shown(r) for r in ok])
             front = pareto_front(t_all, e_all)
             if front.size:
@@ -636,22 +739,30 @@ def plot_accuracy(rows, path, *, metrics=(("depth_mean_frac", "mean depth error 
             ax.set_ylim(bottom=floor)
             ax.xaxis.set_minor_formatter(NullFormatter())
             ax.xaxis.set_major_locator(LogLocator(base=10))
-            ax.set_xlabel("time per render (s, median)")
+            ax.tick_params(labelbottom=True)
+            ax.set_xlabel(cost_label)
             ax.set_ylabel(label)
-            ax.set_title(f"{surface}: {label}", fontsize=10)
+            ax.set_title(f"{surface}: {label} – {cost_label.split(':')[0]}", fontsize=10)
             ax.grid(True, which="both", alpha=0.25)
+        # Both costs of one surface and metric on one error axis, so that a point moves only sideways.
+        lows, highs = zip(*(axes[row_i][c].get_ylim() for c in range(len(costs))))
+        for c in range(len(costs)):
+            axes[row_i][c].set_ylim(min(lows), max(highs))
+    if times_all:
+        axes[0][0].set_xlim(0.7 * min(times_all), 1.5 * max(times_all))
     # One legend for all panels, under them, so that it hides no point.
     handles: dict = {}
     for ax in axes.ravel():
         for handle, text in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(text, handle)
-    fig.suptitle("Error against the analytic ground truth vs time per render (point labels: grid size n³)",
-                 fontsize=11)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
-    fig.legend(list(handles.values()), list(handles.keys()), loc="lower center", ncol=min(5, len(handles)),
+    fig.suptitle("Error against the analytic ground truth vs time – left: a new view of an existing volume; "
+                 "right: a new surface (point labels: grid size n³)", fontsize=11)
+    bottom = 0.9 / fig.get_figheight()  # the legend's rows, in figure fractions
+    fig.tight_layout(rect=(0, bottom, 1, 0.99))
+    fig.legend(list(handles.values()), list(handles.keys()), loc="lower center", ncol=min(4, len(handles)),
                fontsize=8, frameon=False)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
+    fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
     try:
         from ga.atomic import atomic_write_bytes

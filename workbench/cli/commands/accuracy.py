@@ -1,9 +1,11 @@
 """``workbench accuracy -o DIR`` – what accuracy costs in time.
 
-Renders each surface with every method (DSR linear and exact, VTK contour, VTK volume mapper at
-several sample distances, the analytic renderer) at each grid size, times them and measures
-their error against the voxel-free analytic ground truth; writes ``accuracy.csv``,
-``accuracy.md`` and ``accuracy.png`` into DIR.  See :mod:`workbench.studies.accuracy`.
+Renders each surface with every method (each DSR method, VTK contour, VTK volume mapper at
+several sample distances, the compiled analytic renderer) at each grid size, times each twice –
+a new view of an existing volume, and a new surface (voxelise + pole mask + render, what
+breeding pays) – and measures their error against the voxel-free analytic ground truth; writes
+``accuracy.csv``, ``accuracy.md`` and ``accuracy.png`` (new-view and new-surface panels side by
+side) into DIR.  See :mod:`workbench.studies.accuracy`.
 
 By default the measurements run one after the other in this process.  With ``--scheduler``
 (or ``$WORKBENCH_SCHEDULER``) each (surface, grid, method) measurement is a task on the Dask
@@ -20,8 +22,9 @@ from workbench.cli.options import add_executor_arguments, executor_from_args, po
 _HELP = "time every renderer and measure its error against the analytic ground truth"
 
 _EPILOG = """\
-methods: dsr-linear, dsr-exact, vtk-contour, vtk-volume@<s>h (one per --sample-distances),
-         analytic@<L> (one per --levels; the reference itself, error 0 – its time)
+methods: dsr-<m> (one per DSR method: linear, exact, ...), vtk-contour,
+         vtk-volume@<s>h (one per --sample-distances),
+         analytic@<L> (one per --levels; the reference itself, error 0 – its time; no grid)
 
 examples:
   workbench accuracy -o out/accuracy                       torus and heart, grids 20..240
@@ -104,10 +107,11 @@ def run(args) -> int:
         raise WorkbenchError("--warmup must be >= 0")
     from workbench import budget as _budget
 
-    # The largest grid's volume, VTK's copy and iso-surface, and the images of each method.
+    # The largest grid's volume twice (the kept one and a new surface's), VTK's copy and
+    # iso-surface, and the images of each method.
     grid = max(args.grids)
     _budget.Budget.from_args(args).check(
-        _budget.voxel_bytes(grid) + _budget.mesh_bytes(grid) + 4 * _budget.tile_bytes(args.size, args.size),
+        2 * _budget.voxel_bytes(grid) + _budget.mesh_bytes(grid) + 4 * _budget.tile_bytes(args.size, args.size),
         f"a {grid}^3 grid at {args.size}x{args.size}", "ask for smaller --grids or --size")
     surfaces = args.surfaces or list(acc.default_surfaces())
     for name in surfaces:
