@@ -276,8 +276,8 @@ def test_the_accuracy_study_on_the_cluster_gives_the_local_error_figures(cluster
     local = acc.run_accuracy(["sphere"], **kw)
     remote = acc.run_accuracy(["sphere"], executor=DaskExecutor(client), **kw)
     assert [(r["method"], r["grid"]) for r in remote] == [(r["method"], r["grid"]) for r in local]
-    assert len(local) == 1 + 2 * 2
-    timing = {"time_s", "time_min_s", "voxelise_s"}
+    assert len(local) == 1 + 2 * sum(m.uses_grid for m in methods)
+    timing = set(acc.TIME_COLUMNS)
     for a, b in zip(local, remote):
         for key in acc.COLUMNS:
             if key in timing:  # the workers' own clocks; NaN (no voxelisation) where local has NaN
@@ -333,9 +333,9 @@ def test_workbench_accuracy_with_scheduler_writes_the_local_error_figures(cluste
     assert "warning" not in err
     local = acc.read_csv(tmp_path / "local" / "accuracy.csv")
     remote = acc.read_csv(tmp_path / "remote" / "accuracy.csv")
-    assert len(local) == len(remote) == 5
+    assert len(local) == len(remote) == 1 + 2 * sum(m.uses_grid for m in acc.default_methods(vtk=False))
     for a, b in zip(local, remote):
-        for key in set(acc.COLUMNS) - {"time_s", "time_min_s", "voxelise_s"}:
+        for key in set(acc.COLUMNS) - set(acc.TIME_COLUMNS):
             assert a[key] == b[key] or (math.isnan(a[key]) and math.isnan(b[key])), key
 
 

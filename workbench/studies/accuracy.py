@@ -63,7 +63,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import dsr
-from dsr.rendering import METHODS as DSR_METHODS
+import dsr.rendering
 from ga import X, Y, Z, const
 from ga.evaluate import compile_expr
 from workbench.render import LocalExecutor, TaskError, surface_bounds, volume_pole_mask, voxelise_expr
@@ -156,7 +156,8 @@ def default_methods(sample_distances=(0.5, 0.25, 0.1), levels=(4, 6, 8), vtk: bo
     """The methods of the study: one DSR series per name in ``dsr.rendering.METHODS`` (the grid-free
     ``analytic`` excepted: it is the ``analytic@L`` series), VTK contour and volume mapper,
     the compiled analytic renderer at each of ``levels``."""
-    methods = [Method(f"dsr-{m}", f"dsr-{m}", "dsr", m) for m in DSR_METHODS if m not in _GRID_FREE]
+    methods = [Method(f"dsr-{m}", f"dsr-{m}", "dsr", m) for m in dsr.rendering.METHODS
+               if m not in _GRID_FREE]  # looked up now: a method added to dsr is a series by itself
     if vtk:
         methods.append(Method("vtk-contour", "vtk-contour", "vtk-contour"))
         for s in sample_distances:
@@ -669,7 +670,7 @@ def _write_text(path, text: str) -> None:
 
 def plot_accuracy(rows, path, *, metrics=(("depth_mean_frac", "mean depth error / object size"),
                                           ("normal_mean_deg", "mean normal error (degrees)")),
-                  costs=COSTS) -> None:
+                  costs=COSTS) -> list[str]:
     """Log–log error against time: one row of panels per surface and metric, one column per cost.
 
     The columns are :data:`COSTS`: on the left a *new view* (render an existing volume), beside
@@ -680,6 +681,22 @@ def plot_accuracy(rows, path, *, metrics=(("depth_mean_frac", "mean depth error 
     search levels, with a dotted vertical line at its fastest time – a grid method right of that
     line costs more than the exact answer.  The Pareto front of each panel – the points nothing
     else beats in both time and error – is a grey step line with ringed points.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Rows of :func:`run_accuracy` or :func:`read_csv`.
+    path : str or path-like
+        The PNG written (atomically).
+    metrics : sequence of (column, label)
+        The error measures, one row of panels each per surface.
+    costs : sequence of (column, label), default: :data:`COSTS`
+        The time columns, one column of panels each.
+
+    Returns
+    -------
+    list of str
+        The panels' titles, row by row (``"<surface>: <metric> – <cost>"``).
     """
     import matplotlib
 
@@ -696,6 +713,7 @@ def plot_accuracy(rows, path, *, metrics=(("depth_mean_frac", "mean depth error 
     fig, axes = plt.subplots(len(panel_rows), len(costs), figsize=(6.4 * len(costs), 4.2 * len(panel_rows)),
                              squeeze=False, sharex=True)
     times_all = [r[c] for r in rows for c, _ in costs if np.isfinite(r[c]) and r[c] > 0]
+    titles: list[str] = []
     for row_i, (surface, (key, label)) in enumerate(panel_rows):
         srows = [r for r in rows if r["surface"] == surface]
         measured = [r[key] for r in srows if r["grid"] and np.isfinite(r[key]) and r[key] > 0]
@@ -742,7 +760,8 @@ def plot_accuracy(rows, path, *, metrics=(("depth_mean_frac", "mean depth error 
             ax.tick_params(labelbottom=True)
             ax.set_xlabel(cost_label)
             ax.set_ylabel(label)
-            ax.set_title(f"{surface}: {label} – {cost_label.split(':')[0]}", fontsize=10)
+            titles.append(f"{surface}: {label} – {cost_label.split(':')[0]}")
+            ax.set_title(titles[-1], fontsize=10)
             ax.grid(True, which="both", alpha=0.25)
         # Both costs of one surface and metric on one error axis, so that a point moves only sideways.
         lows, highs = zip(*(axes[row_i][c].get_ylim() for c in range(len(costs))))
@@ -769,8 +788,9 @@ def plot_accuracy(rows, path, *, metrics=(("depth_mean_frac", "mean depth error 
     except ImportError:  # pragma: no cover
         with open(path, "wb") as fh:
             fh.write(buf.getvalue())
-        return
+        return titles
     atomic_write_bytes(path, buf.getvalue())
+    return titles
 
 
 def write_outputs(rows, directory) -> dict:
