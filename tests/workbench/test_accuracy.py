@@ -111,8 +111,8 @@ def test_every_dsr_method_is_a_series_and_a_program_method_gets_the_tape(monkeyp
     seen = []
 
     def render_with_program(volume, camera, scene=None, *, iso=0.0, method="linear", cell_mask=None,
-                            program=None, **kw):
-        seen.append((method, program))
+                            program=None, gradient=None, **kw):
+        seen.append((method, program, gradient))
         # A stand-in for a method that needs the program: the linear render, given it.
         return render(volume, camera, scene, iso=iso, method="linear" if method == "refine" else method,
                       cell_mask=cell_mask, **kw)
@@ -121,10 +121,12 @@ def test_every_dsr_method_is_a_series_and_a_program_method_gets_the_tape(monkeyp
     rows = acc.run_accuracy(["sphere"], grids=(12,), size=24, methods=methods[1:3], repeats=2, warmup=1,
                             progress=False)
     assert [r["method"] for r in rows] == ["dsr-exact", "dsr-refine"]
-    refine_calls = [p for m, p in seen if m == "refine"]
+    refine_calls = [(p, g) for m, p, g in seen if m == "refine"]
     assert len(refine_calls) == 1 + 2 + 2  # warm-up, new views, new surfaces
-    assert all(isinstance(p, dsr.Tape) and len(p) > 5 for p in refine_calls)
-    assert all(p is None for m, p in seen if m == "exact")
+    for program, partials in refine_calls:
+        assert isinstance(program, dsr.Tape) and len(program) > 5
+        assert len(partials) == 3 and all(isinstance(g, dsr.Tape) for g in partials)
+    assert all(p is None and g is None for m, p, g in seen if m == "exact")
 
 
 def _with_a_pole(name):

@@ -9,8 +9,9 @@ each ray, found on the expression tree itself (no voxels), with exact normals:
                     (today ``linear``: the paper's span test and equation 2; ``exact``: first
                     root of the trilinear interpolant).  A method that needs the field's
                     program (anything but ``linear`` and ``exact``, e.g. ``refine``) gets the
-                    tree's ``dsr.Tape``; a grid-free one (``analytic``) is the ``analytic@L``
-                    series instead.
+                    tree's ``dsr.Tape`` (``program=``, and ``gradient=`` the tapes of its
+                    symbolic partial derivatives where ``dsr.render`` takes them); a grid-free
+                    one (``analytic``) is the ``analytic@L`` series instead.
 ``vtk-contour``     flying-edges contour + off-screen OpenGL render + read-back (a *new*
                     surface: the contour is part of the time)
 ``vtk-volume@s``    ``vtkGPUVolumeRayCastMapper`` in iso-surface mode, sample distance s·h
@@ -65,6 +66,7 @@ import numpy as np
 import dsr
 import dsr.rendering
 from ga import X, Y, Z, const
+from ga.derivative import gradient as symbolic_gradient
 from ga.evaluate import compile_expr
 from workbench.render import LocalExecutor, TaskError, surface_bounds, volume_pole_mask, voxelise_expr
 from workbench.studies.analytic import render_analytic
@@ -143,7 +145,8 @@ class Method:
 
     @property
     def needs_program(self) -> bool:
-        """True for a DSR method that finishes on the tree (``refine``): it gets the ``dsr.Tape``."""
+        """True for a DSR method that finishes on the tree (``refine``): it gets the tree's
+        ``dsr.Tape`` (and its gradient's, if ``dsr.render`` takes them)."""
         return self.kind == "dsr" and self.param not in _VOLUME_ONLY
 
     @property
@@ -237,23 +240,31 @@ def _prepare(case: SurfaceCase, size: int, scene) -> None:
     case.size = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))) if len(pts) else math.nan
 
 
-def _program_keyword():
-    """The name under which ``dsr.render`` takes the field's program, or None if it takes none."""
+def _program_of(expr) -> dict:
+    """``dsr.render``'s keywords for a method that finishes on the tree (``refine``): the field's
+    ``program`` (a ``dsr.Tape``) and, if ``dsr.render`` takes it, the ``gradient`` – the programs
+    of the symbolic partial derivatives (:func:`ga.derivative.gradient`), None when the tree has
+    none in the node set or they would be too large (the renderer then shades with the grid's
+    normals).  The same inputs as the pipeline's, built here so that a new surface pays them."""
     parameters = inspect.signature(dsr.render).parameters
-    return next((name for name in ("program", "tape") if name in parameters), None)
-
-
-def _program_of(expr):
-    return dsr.Tape(compile_expr(expr).instructions)
+    keywords = {}
+    if "program" in parameters:
+        keywords["program"] = dsr.Tape(compile_expr(expr).instructions)
+    if "gradient" in parameters:
+        try:
+            keywords["gradient"] = tuple(dsr.Tape(compile_expr(g).instructions) for g in symbolic_gradient(expr))
+        except ValueError:
+            keywords["gradient"] = None
+    return keywords
 
 
 def _call(method: Method, case: SurfaceCase, volume, scene, mask=None, program=None):
-    """One render by ``method``; ``mask`` the pole cells, ``program`` the tape (if it needs one)."""
+    """One render by ``method``; ``mask`` the pole cells, ``program`` the keywords of
+    :func:`_program_of` (for a method that needs them)."""
     if method.kind == "dsr":
         extra = {}
-        keyword = _program_keyword() if method.needs_program else None
-        if keyword is not None:
-            extra[keyword] = program if program is not None else _program_of(case.expr)
+        if method.needs_program:
+            extra = program if program is not None else _program_of(case.expr)
         return dsr.render(volume, case.camera, scene, iso=case.iso, method=method.param, cell_mask=mask, **extra)
     if method.kind == "vtk-contour":
         from workbench.vtk.renderers import render_contour
