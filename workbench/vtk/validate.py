@@ -117,7 +117,7 @@ def _library(name: str):
     return surface.expr, surface.domain, float(surface.iso)
 
 
-def resolve_source(source: str, *, grid=None, iso=None, index: int = 1) -> Source:
+def resolve_source(source: str, *, grid=None, iso=None, index: int = 1, numbering: str = "auto") -> Source:
     """Turn a ``SOURCE`` argument into a :class:`Source`.
 
     Parameters
@@ -130,6 +130,8 @@ def resolve_source(source: str, *, grid=None, iso=None, index: int = 1) -> Sourc
     iso : float, optional
         Iso value; default the library's (0 for files).  Required for a volume file.
     index : int, default: 1
+    numbering : {"file", "equation", "auto"}, default: "auto"
+        How an equation file's constant names are read (:data:`ga.files.NUMBERINGS`).
 
     Raises
     ------
@@ -149,7 +151,7 @@ def resolve_source(source: str, *, grid=None, iso=None, index: int = 1) -> Sourc
             return Source(label=path.name, volume=volume, iso=float(iso))
         from ga.files import read_file
 
-        parsed = read_file(path)
+        parsed = read_file(path, numbering=numbering)
         n = len(parsed.equations)
         if not 1 <= index <= n:
             raise WorkbenchError(f"{source}: --index {index} out of range; the file has {n} equations")

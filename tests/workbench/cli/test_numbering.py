@@ -101,3 +101,33 @@ def test_every_reading_command_takes_the_option(hand, tmp_path):
                  "--seed", "1", "-q", "--numbering", "auto"]) == 0
     assert main(["render", renderer, "-o", str(tmp_path / "r.png"), "-q", "--numbering", "auto"]) == 0
     assert main(["render", renderer, "-o", str(tmp_path / "r2.png"), "-q", "--numbering", "file"]) == 2
+
+
+def test_resolve_source_reads_either_numbering(hand):
+    from workbench.vtk.validate import resolve_source
+
+    renderer, breeder = hand
+    with pytest.raises(FormatError, match="undefined constant a1"):
+        resolve_source(renderer, grid=12, index=2, numbering="file")
+    source = resolve_source(renderer, grid=12, index=2, numbering="equation")
+    assert dict(source.expr.constants) == {"a1": 2.0, "a2": 300.0}
+    assert resolve_source(renderer, grid=12, index=2).expr == source.expr  # auto by default
+    assert dict(resolve_source(breeder, grid=12, index=2, numbering="auto").expr.constants) == {"a1": 100.0}
+
+
+@pytest.mark.parametrize("command", ["validate", "inspect", "export"])
+def test_validate_inspect_export_take_the_option(command, hand, tmp_path, capsys):
+    renderer, _ = hand
+    out = {"validate": ["-o", str(tmp_path / "v")],
+           "inspect": ["--screenshot", str(tmp_path / "i.png")],
+           "export": ["-o", str(tmp_path / "e.stl")]}[command]
+    base = [command, renderer, "--index", "2", "--grid", "16", *out]
+    size = ["--size", "64"] if command != "export" else []
+    assert main([*base, *size, "--numbering", "file"]) == 2  # the paper's reading: a1 undefined
+    err = capsys.readouterr().err
+    assert "hand.txt:9" in err and err.count("\n") == 1
+    assert main([*base, *size, "--numbering", "equation"]) in (0, 1)  # read; validate may flag agreement
+    assert main([*base, *size]) in (0, 1)  # auto is the default
+    written = {"validate": tmp_path / "v" / "report.json", "inspect": tmp_path / "i.png",
+               "export": tmp_path / "e.stl"}[command]
+    assert written.is_file() and written.stat().st_size > 0

@@ -43,6 +43,9 @@ def register(subparsers) -> None:
     p.add_argument("source", metavar="SOURCE", help="library name, equation file or volume file")
     p.add_argument("-o", "--output", required=True, metavar="FILE", help="FILE.stl, FILE.ply, FILE.obj or FILE.3mf")
     p.add_argument("--index", type=positive_int, default=1, help="equation of a file, 1-based (default 1)")
+    from workbench.cli.commands.parse import add_numbering_argument
+
+    add_numbering_argument(p)
     p.add_argument("--iso", type=float, default=None, help="iso value τ (required for volume files)")
     p.add_argument("--grid", type=grid_shape(512), default=None,
                    help="voxel grid for equations, N or NX,NY,NZ (default: file's, else 60)")
@@ -91,7 +94,8 @@ def run(args) -> int:
         raise WorkbenchError(f"-o {args.output}: unknown mesh format; use one of "
                              f"{', '.join('.' + f for f in EXPORT_FORMATS)}")
     _check_memory(args)
-    source = resolve_source(args.source, grid=args.grid, iso=args.iso, index=args.index)
+    source = resolve_source(args.source, grid=args.grid, iso=args.iso, index=args.index,
+                            numbering=args.numbering)
     try:
         path, report = export_mesh(source.volume, args.output, iso=source.iso,
                                    size_mm=args.size_mm, inside=args.inside)

@@ -38,6 +38,9 @@ def register(subparsers) -> None:
     p.add_argument("source", metavar="SOURCE", help="library name, equation file or volume file")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="directory for the PNG and reports")
     p.add_argument("--index", type=positive_int, default=1, help="equation of a file, 1-based (default 1)")
+    from workbench.cli.commands.parse import add_numbering_argument
+
+    add_numbering_argument(p)
     p.add_argument("--iso", type=float, default=None, help="iso value τ (required for volume files)")
     p.add_argument("--grid", type=grid_shape(1024), default=None, help="voxel grid for equations, N or NX,NY,NZ (default: file's, else 60)")
     p.add_argument("--size", type=image_size(8, 4096), default=(500, 500), help="image size N or WxH (default 500)")
@@ -72,7 +75,8 @@ def run(args) -> int:
     from workbench.cli.options import check_source_memory
 
     check_source_memory(args)
-    source = resolve_source(args.source, grid=args.grid, iso=args.iso, index=args.index)
+    source = resolve_source(args.source, grid=args.grid, iso=args.iso, index=args.index,
+                            numbering=args.numbering)
 
     try:
         result = validate(
