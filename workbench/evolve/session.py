@@ -295,8 +295,11 @@ class Session:
             Library names; all of them (in the library's order) when omitted.  When there are
             fewer than ``population``, the rest of the generation are mutations, crossovers and
             blends of them in turn, each drawn again (up to 20 times) until it crosses 0 in its
-            box; their ``op`` names the library surfaces, e.g. ``"c3,7"``.  Every surface is
-            stored as ``f - iso = 0``.
+            box; their ``op`` names the library surfaces, e.g. ``"c3,7"``.  Outside paper mode
+            each variation passes the bred generations' viability screen (no empty frame, no
+            plane, no pole-only surface, no repeat of a classic or of another variation; up to
+            20 draws, recorded in ``retries`` / ``rejected``); in paper mode it only has to
+            cross 0 in its box.  Every surface is stored as ``f - iso = 0``.
         population : int, default: 20
             Ignored when ``params`` is given.
         """
@@ -322,10 +325,22 @@ class Session:
             rng = _generation_rng(seed, 0)
             k = len(classics)
             breed_kwargs = {key: v for key, v in params.breed.items() if key in _BREED_KEYS}
+            screen = None
+            if not params.breed.get("paper", False):
+                # The bred generations' viability screen (issue 12): the first grid is the one
+                # a new user judges the program by.  The classics are its known surfaces, so a
+                # variation that only resizes one of them is a repeat.
+                viability = _viability_params(params.breed)
+                known = [(f"library {ind.name}", e, ind.domain) for e, ind in zip(classics, individuals)]
+                screen = _screen(viability, known,
+                                 lambda line: individuals[_first_parent(line) - 1].domain)
             turn = 0
             while len(individuals) < population:
-                # A variation with no surface in its box is drawn again (up to 20 times): a
-                # first generation should show surfaces, not empty frames.
+                # A variation is drawn again (up to 20 times) until the screen takes it – in
+                # paper mode, until it crosses 0 in its box: a first generation should show
+                # surfaces, not empty frames.
+                rejected: list[str] = []
+                soft = None
                 for _attempt in range(20):
                     i, j = (int(v) + 1 for v in rng.integers(k, size=2))
                     while k > 1 and j == i:
@@ -334,10 +349,24 @@ class Session:
                     line = f"m{i}" if kind == 0 or k == 1 else f"c{i},{j}" if kind == 1 else f"b{i},{j}"
                     first = individuals[i - 1]
                     (child,) = breed(classics, [line], rng, domain=first.domain, **breed_kwargs)
-                    if crosses_level(child.expr, first.domain):
+                    if screen is None:
+                        if crosses_level(child.expr, first.domain):
+                            break
+                        continue
+                    verdict = screen.check(child.expr, line)
+                    if verdict is None:
                         break
+                    rejected.append(verdict.reason)
+                    if verdict.soft:
+                        soft = (child, line, first)
+                else:
+                    if soft is not None:  # only softly refused (cut by the box): better than a hard one
+                        child, line, first = soft
+                if screen is not None:
+                    screen.take(child.expr, line)
                 individuals.append(Individual(child.expr, first.domain, 0.0, op=line,
-                                              nodes=tuple(child.lineage.nodes), note=child.lineage.note))
+                                              nodes=tuple(child.lineage.nodes), note=child.lineage.note,
+                                              retries=len(rejected), rejected=tuple(rejected)))
                 turn += 1
         return cls(params, seed, [Generation(0, None, individuals)], directory=directory)
 

@@ -8,9 +8,12 @@ when it
 (a) has no surface in its domain – fewer than ``min_pixels`` of the fingerprint image hit;
 (b) has only poles as "surface": every cell it crosses is a pole cell of ``ga.poles``
     (:func:`pole_only_surface`, issue 13's rule);
-(c) is a plane or a union of planes – the normals at the hit points (central differences of
-    the field there) all lie within ``plane_tolerance`` degrees of at most ``plane_directions``
-    directions;
+(c) is a plane or a union of planes – at ``plane_share`` of the hit points the surface is
+    flat: its curvature there (the shape operator of the level set, from central differences
+    of the field at the hit, :func:`hit_curvatures`) times the box's longest side is below
+    ``plane_curvature``.  Any number of planes in any directions (``x*y*z``, a stack
+    ``sin``-like in one variable, ``y²/z² = 1``) is flat everywhere but on its crossing lines;
+    a gently curved sheet whose normals turn by a few degrees over the box is not, and is kept;
 (d) repeats a sibling, a parent or an elite – :func:`similarity` of the fingerprints at least
     ``similarity``.
 
@@ -64,7 +67,9 @@ __all__ = [
     "surface_kind",
     "tile_badge",
     "is_planar",
+    "is_flat",
     "hit_normals",
+    "hit_curvatures",
     "pole_only_surface",
     "POLE_GRID",
 ]
@@ -97,12 +102,15 @@ class ViabilityParams:
         Pixels per side of the fingerprint image.
     min_pixels : int, default: 4
         Fewer hit pixels than this in the fingerprint image: no surface.
-    plane_tolerance : float, default: 6.0
-        Degrees: normals this close to a direction count as that direction.
-    plane_directions : int, default: 3
-        At most this many directions (and ``plane_share`` of the normals in them): planes.
+    plane_curvature : float, default: 0.1
+        Rule (c): a hit is flat when the surface's curvature there (Frobenius norm of the shape
+        operator, 1/world units) times the box's longest side L is below this.  0.1: a sheet
+        across the box bows by κL²/8 < L/80 from its tangent plane, half a voxel of a 40³
+        tile – it renders as a plane.  A plane computes to about 1e-9.
     plane_share : float, default: 0.9
-        Share of hit normals that must lie in those directions.
+        Share of the hits (with a finite curvature) that must be flat for a plane.
+    plane_points : int, default: 256
+        Hits (an even subsample of the fingerprint image's) whose curvature is computed.
     """
 
     empty: bool = True
@@ -115,20 +123,20 @@ class ViabilityParams:
     grid: int = 16
     image: int = 32
     min_pixels: int = 4
-    plane_tolerance: float = 6.0
-    plane_directions: int = 3
+    plane_curvature: float = 0.1
     plane_share: float = 0.9
+    plane_points: int = 256
 
     def __post_init__(self):
         if not 0.0 < float(self.similarity) <= 1.0:
             raise ValueError(f"similarity must lie in (0, 1], got {self.similarity}")
         for name, low in (("retries", 0), ("grid", 4), ("image", 8), ("min_pixels", 1),
-                          ("plane_directions", 1)):
+                          ("plane_points", 8)):
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or int(value) < low:
                 raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-        if not 0.0 < float(self.plane_tolerance) < 90.0:
-            raise ValueError(f"plane_tolerance must lie in (0, 90) degrees, got {self.plane_tolerance}")
+        if not float(self.plane_curvature) > 0.0:
+            raise ValueError(f"plane_curvature must be positive, got {self.plane_curvature}")
         if not 0.0 < float(self.plane_share) <= 1.0:
             raise ValueError(f"plane_share must lie in (0, 1], got {self.plane_share}")
 
@@ -155,10 +163,13 @@ class Fingerprint:
         Silhouette of the fingerprint image.
     depth : ndarray of float, shape (image, image)
         Hit depth scaled to [0, 1] over the silhouette (0 elsewhere).
-    normals : ndarray of float, shape (hits, 3)
-        Unit normals of the hits.
+    normals : ndarray of float, shape (m, 3)
+        Unit normals of the field at an even subsample of the hits (``m <= plane_points``).
     closed : bool
         :func:`is_closed` of the lattice.
+    curvatures : ndarray of float, shape (m,)
+        The surface's curvature at those hits times the box's longest side
+        (:func:`hit_curvatures`; NaN where the field's derivatives are not finite).
     """
 
     inside: np.ndarray
@@ -166,6 +177,7 @@ class Fingerprint:
     depth: np.ndarray
     normals: np.ndarray
     closed: bool
+    curvatures: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self):
         # Kept for the comparisons: a screen compares every child with some 25 others.
@@ -209,22 +221,129 @@ def fingerprint(expr: Expr, domain, iso: float = 0.0, params: ViabilityParams | 
     x, y, z, origin, spacing = _lattice(domain, n)
     with np.errstate(all="ignore"):
         values = np.asarray(evaluate(expr, x, y, z), dtype=np.float32).reshape(n, n, n)
-    inside = ~(values > iso)
+    above = values > iso
+    inside = ~above
     if inside.mean() > 0.5:
         inside = ~inside
+    if not (above.any() and (values <= iso).any()):
+        # No transverse cell, so no ray can hit: the render would only confirm the empty frame.
+        empty = np.zeros((size, size), bool)
+        return Fingerprint(inside, empty, np.zeros(empty.shape), np.zeros((0, 3)), False)
     volume = dsr.Volume(values, origin, spacing)
     camera = fit_camera(volume, replace(generation_settings(n, size), iso=float(iso)))
     with kernel_guard():
-        result = dsr.render(volume, camera, iso=iso, outputs=("depth", "normals", "hit_mask"))
+        result = dsr.render(volume, camera, iso=iso, outputs=("depth", "hit_mask"))
     hits = np.asarray(result.hit_mask, bool)
     depth = np.zeros(hits.shape)
-    normals = np.zeros((0, 3))
+    normals, curvatures = np.zeros((0, 3)), np.zeros(0)
     if hits.any():
         d = np.asarray(result.depth, float)[hits]
         span = float(d.max() - d.min())
         depth[hits] = (d - d.min()) / span if span > 0 else 0.0
-        normals = hit_normals(expr, result, domain)
-    return Fingerprint(inside, hits, depth, normals, is_closed(values, iso))
+        points = result.world_points()[hits]
+        points = points[_even_subsample(len(points), int(params.plane_points))]
+        normals, curvatures = hit_curvatures(expr, points, domain, iso)
+    return Fingerprint(inside, hits, depth, normals, is_closed(values, iso), curvatures)
+
+
+def _even_subsample(n: int, most: int) -> np.ndarray:
+    # Evenly spread indices (deterministic): the hits come in image order, so this keeps every
+    # part of the picture.
+    if n <= most:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, most).round().astype(np.intp))
+
+
+#: Offsets of the 19-point stencil of :func:`hit_curvatures` (in steps): the centre, ±e_i, and
+#: the four diagonal neighbours of each pair of axes.
+_PAIRS = ((0, 1), (0, 2), (1, 2))
+_STENCIL = np.vstack([np.zeros((1, 3)), np.eye(3), -np.eye(3)]
+                     + [np.array([[a, b] for a in (1, -1) for b in (1, -1)], float) @ np.eye(3)[[i, j]]
+                        for i, j in _PAIRS])
+
+
+def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Unit normals and scaled curvatures of the surface ``expr = iso`` near ``points``.
+
+    Each point is first moved onto the surface by two Newton steps along the gradient (a DSR
+    hit interpolates between samples, and the level set through a point just off ``x*y = 0`` is a
+    sharply curved hyperbola, not the plane).  There the field's gradient g and Hessian H are
+    central differences (step 1/1000 of the box's shortest side; 19 points).  With n = g/|g|
+    and P = I − n nᵀ, S = P H P / |g| is the shape operator of the level set – a property of
+    the surface, not of how its field is written: zero on any plane, whatever f does off it
+    (``x*y`` on ``x = 0``, ``(x−3)³``, ``y²/z² − 1``).  Its Frobenius norm is
+    sqrt(κ₁² + κ₂²) of the principal curvatures.
+
+    Parameters
+    ----------
+    expr : ga.Expr
+    points : ndarray, shape (m, 3)
+        World points on or near the surface (a render's hits).
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+        The box: it sets the step and the scale.
+    iso : float, default: 0.0
+
+    Returns
+    -------
+    normals : ndarray, shape (k, 3)
+        Unit normals where the gradient is finite and non-zero (k <= m).
+    curvatures : ndarray, shape (k,)
+        ``|S|_F`` times the box's longest side (dimensionless); NaN where the Hessian is not
+        finite or Newton left the point's neighbourhood (a pole, a vanishing gradient).
+    """
+    p = np.asarray(points, float).reshape(-1, 3)
+    sides = [float(hi) - float(lo) for lo, hi in domain]
+    step = 1e-3 * min(sides)
+    m = len(p)
+    if m == 0:
+        return np.zeros((0, 3)), np.zeros(0)
+    start = p.copy()
+    with np.errstate(all="ignore"):
+        for _ in range(2):
+            v, g = _values_and_gradient(expr, p, step, _STENCIL[:7])
+            p = p - ((v[0] - iso) / np.einsum("ij,ij->i", g, g))[:, None] * g
+        v, g = _values_and_gradient(expr, p, step, _STENCIL)
+        hess = np.empty((m, 3, 3))
+        for i in range(3):
+            hess[:, i, i] = (v[1 + i] - 2 * v[0] + v[4 + i]) / step**2
+        for k, (i, j) in enumerate(_PAIRS):
+            pp, pm, mp, mm = v[7 + 4 * k: 11 + 4 * k]
+            hess[:, i, j] = hess[:, j, i] = (pp - pm - mp + mm) / (4 * step**2)
+        length = np.linalg.norm(g, axis=1)
+        ok = np.isfinite(length) & (length > 0)
+        n = g[ok] / length[ok, None]
+        proj = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
+        shape = proj @ hess[ok] @ proj / length[ok, None, None]
+        curv = np.linalg.norm(shape.reshape(-1, 9), axis=1) * max(sides)
+        # A hit is within a cell of the surface: a longer Newton path went somewhere else.
+        moved = np.linalg.norm(p - start, axis=1)[ok]
+    far = ~(moved <= 0.05 * min(sides))
+    return n, np.where(np.isfinite(curv) & ~far, curv, np.nan)
+
+
+def _values_and_gradient(expr: Expr, p: np.ndarray, step: float, stencil: np.ndarray):
+    # The field at p + step * stencil (rows: stencil points) and the central-difference gradient.
+    q = (p[None, :, :] + step * stencil[:, None, :]).reshape(-1, 3)
+    v = np.asarray(evaluate(expr, q[:, 0], q[:, 1], q[:, 2]), float).reshape(len(stencil), len(p))
+    return v, (v[1:4] - v[4:7]).T / (2 * step)
+
+
+def is_flat(curvatures: np.ndarray, *, tolerance: float = 0.1, share: float = 0.9) -> bool:
+    """Rule (c): True when ``share`` of the finite ``curvatures`` (:func:`hit_curvatures`) are
+    below ``tolerance`` – a plane or a union of planes.  No finite curvature: not flat (there is
+    nothing to judge).
+
+    Parameters
+    ----------
+    curvatures : ndarray, shape (m,)
+        Scaled curvatures (dimensionless).
+    """
+    c = np.asarray(curvatures, float).ravel()
+    c = c[np.isfinite(c)]
+    if len(c) == 0:
+        return False
+    return bool(np.count_nonzero(c < float(tolerance)) >= float(share) * len(c))
 
 
 def hit_normals(expr: Expr, result, domain) -> np.ndarray:
@@ -513,16 +632,16 @@ class Screen:
         verdict = None
         if p.empty and fp.pixels < p.min_pixels:
             verdict = Verdict("empty")
-        elif p.poles and self.pole_check(expr, domain, self.iso):
-            verdict = Verdict("poles")
-        elif p.planes and is_planar(fp.normals, tolerance=p.plane_tolerance,
-                                    directions=p.plane_directions, share=p.plane_share):
+        elif p.planes and is_flat(fp.curvatures, tolerance=p.plane_curvature, share=p.plane_share):
             verdict = Verdict("plane")
-        elif p.repeats and self._seen:
+        if verdict is None and p.repeats and self._seen:
             sims = self._similar_to(fp)
             k = int(np.argmax(sims))
             if sims[k] >= p.similarity:
                 verdict = Verdict(f"repeat of {self._seen[k][0]}")
+        # The pole rule voxelises a finer grid: the dearest check goes last.
+        if verdict is None and p.poles and self.pole_check(expr, domain, self.iso):
+            verdict = Verdict("poles")
         if verdict is None and p.prefer_closed and not fp.closed:
             verdict = Verdict("cut", soft=True)
         if verdict is not None:

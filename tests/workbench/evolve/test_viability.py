@@ -14,7 +14,9 @@ from workbench.render.viability import (
     Screen,
     ViabilityParams,
     fingerprint,
+    hit_curvatures,
     is_closed,
+    is_flat,
     is_planar,
     pole_only_surface,
     silhouette_iou,
@@ -59,11 +61,46 @@ def test_planes_are_refused(expr):
     assert screen().check(expr, "c1,2").reason == "plane"
 
 
+@pytest.mark.parametrize("expr", [
+    X * Y * Z * (X + Y + Z - c("a", 5.0)),                        # four directions, seven planes
+    (X * X - c("a", 100.0)) * (Y * Y - c("b", 49.0)),            # a grid of four planes
+    Z * Z * Z * Z - c("a", 50.0) * Z * Z + c("b", 300.0),        # a stack of parallel planes
+], ids=["four-directions", "grid", "stack"])
+def test_unions_of_planes_in_any_number_of_directions_are_refused(expr):
+    assert screen().check(expr, "c1,2").reason == "plane"
+
+
 @pytest.mark.parametrize("expr", [SPHERE, X * X + Y * Y - c("a", 100.0), X * Y - Z * c("k", 10.0),
-                                  X * X + Y * Y - Z * Z, TORUS_LIKE],
-                         ids=["sphere", "cylinder", "saddle", "cone", "torus"])
+                                  X * X + Y * Y - Z * Z, TORUS_LIKE,
+                                  (X * X + Y * Y) / c("k", 1000.0) - Z,
+                                  Z * (X + Y + Z) - c("a", 9.0),
+                                  X * X * c("k", 0.0576) + Y * Y * c("k", 0.0576) + Z * Z - c("r", 36.0)],
+                         ids=["sphere", "cylinder", "saddle", "cone", "torus", "gently-curved-sheet",
+                              "hyperbolic-sheet", "pancake"])
 def test_curved_surfaces_are_not_planes(expr):
     assert screen().check(expr, "m1") is None
+
+
+def test_curvatures_are_the_surfaces_own():
+    # sphere of radius r: both principal curvatures 1/r, |S|_F = sqrt(2)/r, times the box's side
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=(40, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    normals, curv = hit_curvatures(SPHERE, 20.0 * d * 1.02, BOX)  # hits a little off the surface
+    np.testing.assert_allclose(curv, np.sqrt(2) / 20.0 * 59.0, rtol=1e-4)
+    np.testing.assert_allclose(np.abs(np.einsum("ij,ij->i", normals, d)), 1.0, atol=1e-6)
+    # a cylinder of radius 10: one principal curvature 1/10
+    p = np.column_stack([10.0 * np.cos(d[:, 0]), 10.0 * np.sin(d[:, 0]), 20.0 * d[:, 2]])
+    _, curv = hit_curvatures(X * X + Y * Y - c("a", 100.0), p, BOX)
+    np.testing.assert_allclose(curv, 5.9, rtol=1e-4)
+    # planes written in ways whose fields curve off the surface: flat on it (away from where
+    # the planes of x*y cross)
+    for expr, x0 in ((X * Y, 0.0), ((X - c("a", 3.0)) * (X - c("a", 3.0)) * (X - c("a", 3.0)), 3.0)):
+        pts = np.column_stack([np.full(40, x0 + 0.3), 5.0 + 20.0 * np.abs(d[:, 1]), 25.0 * d[:, 2]])
+        _, curv = hit_curvatures(expr, pts, BOX)
+        assert np.nanmax(curv) < 1e-6
+    assert is_flat(np.r_[np.zeros(9), 5.0]) and not is_flat(np.r_[np.zeros(8), 5.0, 5.0])
+    assert not is_flat(np.array([np.nan, np.nan])) and not is_flat(np.zeros(0))
 
 
 def test_is_planar_on_normals():
