@@ -155,3 +155,29 @@ def test_breed_cli_paper_mode_and_screen(tmp_path, capsys):
     assert sum(c["retries"] for c in record["children"]) > 0
     parsed = files.read_file(screened)
     assert len(parsed.equations) == 20
+
+
+@pytest.mark.parametrize("seed", [0, 4])
+def test_the_first_library_generation_is_screened_too(seed):
+    from workbench.render.viability import is_flat
+
+    # seeds 0 and 4 drew stacks of planes (z^a1 + z*z - a2*a2) among their variations before
+    session = Session.from_library(seed=seed)
+    inds = session.current.individuals
+    classics = [ind for ind in inds if not ind.op]
+    variations = [ind for ind in inds if ind.op]
+    assert len(classics) == 12 and len(variations) == 8
+    assert any(ind.retries for ind in variations)
+    assert all(len(ind.rejected) == ind.retries < 20 for ind in variations)
+    fps = [fingerprint(ind.expr, ind.domain) for ind in inds]
+    for ind, fp in zip(inds, fps):
+        if ind.op:
+            assert fp.pixels >= 4 and not is_flat(fp.curvatures)
+    for k, ind in enumerate(inds):
+        if ind.op:
+            assert max(similarity(fps[k], fps[j]) for j in range(len(inds)) if j != k) < 0.9
+    again = Session.from_library(seed=seed)
+    assert again.to_json() == session.to_json()
+    # paper mode: the variations only have to cross 0, as before (no screen, no records)
+    paper = Session.from_library(seed=seed, params=SessionParams(breed={"paper": True}))
+    assert all(ind.retries == 0 for ind in paper.current.individuals)
