@@ -169,7 +169,10 @@ class Fingerprint:
         :func:`is_closed` of the lattice.
     curvatures : ndarray of float, shape (m,)
         The surface's curvature at those hits times the box's longest side
-        (:func:`hit_curvatures`; NaN where the field's derivatives are not finite).
+        (:func:`hit_curvatures`; NaN where the field's derivatives are not finite).  Empty
+        when made with ``curvatures=False``.
+    points : ndarray of float, shape (m, 3)
+        Those hits, world units.
     """
 
     inside: np.ndarray
@@ -178,6 +181,7 @@ class Fingerprint:
     normals: np.ndarray
     closed: bool
     curvatures: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     def __post_init__(self):
         # Kept for the comparisons: a screen compares every child with some 25 others.
@@ -199,8 +203,8 @@ def _lattice(domain, n: int):
     return x, y, z, origin, spacing
 
 
-def fingerprint(expr: Expr, domain, iso: float = 0.0, params: ViabilityParams | None = None
-                ) -> Fingerprint:
+def fingerprint(expr: Expr, domain, iso: float = 0.0, params: ViabilityParams | None = None,
+                *, curvatures: bool = True) -> Fingerprint:
     """The fingerprint of the surface ``expr = iso`` in ``domain``.
 
     Parameters
@@ -210,7 +214,11 @@ def fingerprint(expr: Expr, domain, iso: float = 0.0, params: ViabilityParams | 
         World units.
     iso : float, default: 0.0
     params : ViabilityParams, optional
-        ``grid`` and ``image`` sizes.
+        ``grid``, ``image`` and ``plane_points`` sizes.
+    curvatures : bool, default: True
+        Compute the normals and curvatures at the hits (:func:`hit_curvatures`, most of the
+        cost); False leaves them empty – the screen asks for them only when its plane rule
+        needs them.
 
     Returns
     -------
@@ -235,15 +243,16 @@ def fingerprint(expr: Expr, domain, iso: float = 0.0, params: ViabilityParams | 
         result = dsr.render(volume, camera, iso=iso, outputs=("depth", "hit_mask"))
     hits = np.asarray(result.hit_mask, bool)
     depth = np.zeros(hits.shape)
-    normals, curvatures = np.zeros((0, 3)), np.zeros(0)
+    normals, curv, points = np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3))
     if hits.any():
         d = np.asarray(result.depth, float)[hits]
         span = float(d.max() - d.min())
         depth[hits] = (d - d.min()) / span if span > 0 else 0.0
         points = result.world_points()[hits]
         points = points[_even_subsample(len(points), int(params.plane_points))]
-        normals, curvatures = hit_curvatures(expr, points, domain, iso)
-    return Fingerprint(inside, hits, depth, normals, is_closed(values, iso), curvatures)
+        if curvatures:
+            normals, curv = hit_curvatures(expr, points, domain, iso)
+    return Fingerprint(inside, hits, depth, normals, is_closed(values, iso), curv, points)
 
 
 def _even_subsample(n: int, most: int) -> np.ndarray:
@@ -618,7 +627,7 @@ class Screen:
 
     def _fingerprint(self, expr: Expr, domain) -> Fingerprint:
         start = time.perf_counter()
-        fp = fingerprint(expr, domain, self.iso, self.params)
+        fp = fingerprint(expr, domain, self.iso, self.params, curvatures=False)
         self.counters["seconds"] += time.perf_counter() - start
         return fp
 
@@ -632,13 +641,18 @@ class Screen:
         verdict = None
         if p.empty and fp.pixels < p.min_pixels:
             verdict = Verdict("empty")
-        elif p.planes and is_flat(fp.curvatures, tolerance=p.plane_curvature, share=p.plane_share):
-            verdict = Verdict("plane")
-        if verdict is None and p.repeats and self._seen:
+        elif p.repeats and self._seen:
             sims = self._similar_to(fp)
             k = int(np.argmax(sims))
             if sims[k] >= p.similarity:
                 verdict = Verdict(f"repeat of {self._seen[k][0]}")
+        # Curvatures are most of a fingerprint's cost: only for a child that is no repeat.
+        if verdict is None and p.planes:
+            start = time.perf_counter()
+            _, curvatures = hit_curvatures(expr, fp.points, domain, self.iso)
+            self.counters["seconds"] += time.perf_counter() - start
+            if is_flat(curvatures, tolerance=p.plane_curvature, share=p.plane_share):
+                verdict = Verdict("plane")
         # The pole rule voxelises a finer grid: the dearest check goes last.
         if verdict is None and p.poles and self.pole_check(expr, domain, self.iso):
             verdict = Verdict("poles")
