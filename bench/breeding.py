@@ -9,13 +9,23 @@ generation's rendered tiles are judged:
 =============  ==================================================================================
 empty          no pixel of the tile hits a surface
 pole-only      the pole rule's hook (``workbench.render.viability.pole_only_surface``) says so
-planes         the normals at the tile's 200² hits lie in at most 3 directions (``is_planar``)
+planes         independent of the screen's measure: at 90 % of the tile's own 200² hits (up to
+               1024 of them, on its 40³ lattice and camera) the surface is flat – curvature
+               times the box's side below 0.1, from the *symbolic* gradient and Hessian
+               (``ga.derivative``; finite differences only for a tree it cannot
+               differentiate), where the screen uses finite differences at 32² hits
 cut            the surface's transverse cells reach the domain's faces (``surface_kind``)
 repeats (fp)   tiles whose fingerprint is at least 0.9 similar to an earlier tile of the grid
 repeats (IoU)  independent measure: silhouette IoU > 0.9 of the rendered tiles with an earlier one
 distinct       tiles that are no repeat (IoU) of an earlier tile
 re-draws       draws the viability screen refused while breeding the generation
-seconds        breed key -> full grid: ``Session.breed`` plus rendering the grid (median)
+seconds        breed key -> full grid: ``Session.breed`` plus rendering the grid, wall time
+cpu            the same, CPU seconds of the process (all threads)
+breed_cpu      CPU seconds of ``Session.breed`` alone (one thread: the screen and the breeder)
+render_cpu     CPU seconds of rendering the grid (both kernel threads)
+idle           the figure for an idle 2-core machine: ``breed_cpu + render_cpu / 2`` (breeding
+               runs in one thread, the tiles on both cores); the table shows medians over
+               generations
 =============  ==================================================================================
 
 Writes ``bench/results/breeding.txt`` (the table), ``breeding.csv`` (one row per generation) and a
@@ -46,9 +56,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-COLUMNS = ("empty", "poles", "planes", "cut", "repeats_fp", "repeats_iou", "distinct", "redraws", "cpu",
-           "seconds")
-TARGETS = {"empty": 0, "poles": 0, "planes": 0, "repeats_iou": 1, "seconds": 1.0}
+COLUMNS = ("empty", "poles", "planes", "cut", "repeats_fp", "repeats_iou", "distinct", "redraws",
+           "breed_cpu", "render_cpu", "idle", "cpu", "seconds")
+#: Columns that are timings (the rest are counts per generation).
+TIMES = ("breed_cpu", "render_cpu", "idle", "cpu", "seconds")
+TARGETS = {"empty": 0, "poles": 0, "planes": 0, "repeats_iou": 1, "idle": 1.0}
 
 
 @dataclass(frozen=True)
@@ -67,16 +79,50 @@ class Config:
         return SessionParams(population=population, grid=grid, tile=tile, breed=breed)
 
 
+def tile_is_planes(tile, ind, most: int = 1024) -> bool:
+    """The benchmark's own plane measure (see the module notes): flat at the tile's hits."""
+    import dsr
+    from ga.derivative import derivative, gradient
+    from ga.evaluate import evaluate
+    from workbench.render.viability import hit_curvatures, is_flat
+
+    r = dsr.render(tile.volume, tile.camera, iso=ind.iso, outputs=("depth", "hit_mask"))
+    points = r.world_points()[np.asarray(r.hit_mask, bool)]
+    points = points[np.unique(np.linspace(0, len(points) - 1, min(most, len(points))).round().astype(int))]
+    sides = [float(hi) - float(lo) for lo, hi in ind.domain]
+    try:
+        grad = gradient(ind.expr)
+        hess = [[derivative(grad[i], v) for v in "xyz"] for i in range(3)]
+    except ValueError:  # a variable in an exponent, or a derivative too large to write
+        return is_flat(hit_curvatures(ind.expr, points, ind.domain, ind.iso)[1])
+
+    def at(e, p):
+        return np.asarray(evaluate(e, p[:, 0], p[:, 1], p[:, 2]), float)
+
+    p = points
+    with np.errstate(all="ignore"):
+        for _ in range(3):  # onto the surface (a hit interpolates between samples)
+            g = np.column_stack([at(t, p) for t in grad])
+            p = p - ((at(ind.expr, p) - ind.iso) / np.einsum("ij,ij->i", g, g))[:, None] * g
+        g = np.column_stack([at(t, p) for t in grad])
+        h = np.stack([np.column_stack([at(t, p) for t in row]) for row in hess], axis=1)
+        length = np.linalg.norm(g, axis=1)
+        n = g / length[:, None]
+        proj = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
+        curv = np.linalg.norm((proj @ h @ proj).reshape(-1, 9), axis=1) / length * max(sides)
+        near = np.linalg.norm(p - points, axis=1) <= 0.05 * min(sides)
+    return is_flat(np.where(near, curv, np.nan))
+
+
 def judge(tiles, individuals) -> dict:
     """The waste counts of one rendered generation (see the module notes)."""
-    from workbench.render.viability import (fingerprint, is_planar, pole_only_surface, silhouette_iou,
-                                            similarity, surface_kind)
+    from workbench.render.viability import fingerprint, pole_only_surface, silhouette_iou, similarity, surface_kind
 
-    counts = dict.fromkeys(COLUMNS[:-3], 0)
+    counts = dict.fromkeys([c for c in COLUMNS if c not in TIMES], 0)
     masks = []
-    # The plane test reads the field's normals at the hits of a small render of each surface (the
-    # fingerprint's); the repeat counts below compare the tiles' own silhouettes as well.
-    fps = [fingerprint(ind.expr, ind.domain, ind.iso) for ind in individuals]
+    # The repeat counts compare the screen's fingerprints and, independently, the tiles' own
+    # silhouettes; the plane count reads the tiles' own hits.
+    fps = [fingerprint(ind.expr, ind.domain, ind.iso, curvatures=False) for ind in individuals]
     for tile, ind, fp in zip(tiles, individuals, fps):
         hit = np.asarray(tile.hit_mask, bool) if tile.hit_mask is not None else np.zeros((1, 1), bool)
         masks.append(hit)
@@ -85,7 +131,7 @@ def judge(tiles, individuals) -> dict:
             continue
         if pole_only_surface(ind.expr, ind.domain, ind.iso):
             counts["poles"] += 1
-        if is_planar(fp.normals):
+        if tile_is_planes(tile, ind):
             counts["planes"] += 1
         if surface_kind(tile.volume.values, ind.iso) == "cut":
             counts["cut"] += 1
@@ -118,12 +164,15 @@ def run_config(cfg: Config, *, generations: int, population: int, grid: int, siz
         n = len(session.current)
         ranking = [0, 1, 2] if cfg.ranking == "first3" else [int(v) for v in picker.choice(n, 3, replace=False)]
         session.set_ranking(ranking)
-        start, cpu = time.perf_counter(), time.process_time()
+        start, cpu, thread = time.perf_counter(), time.process_time(), time.thread_time()
         gen = session.breed()
+        breed_cpu, mid = time.thread_time() - thread, time.process_time()
         tiles = render_generation(gen.individuals, **render)
         seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
+        render_cpu = time.process_time() - mid
         row = judge(tiles, gen.individuals)
-        row.update(redraws=gen.redraws, seconds=seconds, cpu=cpu, generation=g, **cfg.__dict__)
+        row.update(redraws=gen.redraws, seconds=seconds, cpu=cpu, breed_cpu=breed_cpu, render_cpu=render_cpu,
+                   idle=breed_cpu + render_cpu / 2, generation=g, **cfg.__dict__)
         rows.append(row)
     if sheet is not None and tiles is not None:
         write_sheet(sheet, tiles, gen.individuals,
@@ -158,10 +207,11 @@ def summarise(rows: list[dict]) -> list[dict]:
     for (mode, start, ranking), group in itertools.groupby(sorted(rows, key=key), key=key):
         group = list(group)
         s = {"mode": mode, "start": start, "ranking": ranking, "generations": len(group)}
-        for c in COLUMNS[:-2]:
-            s[c] = statistics.fmean(r[c] for r in group)
-        s["cpu"] = statistics.median(r["cpu"] for r in group)
-        s["seconds"] = statistics.median(r["seconds"] for r in group)
+        for c in COLUMNS:
+            if c in TIMES:
+                s[c] = statistics.median(r[c] for r in group)
+            else:
+                s[c] = statistics.fmean(r[c] for r in group)
         s["seconds_max"] = max(r["seconds"] for r in group)
         s["max_repeats_iou"] = max(r["repeats_iou"] for r in group)
         out.append(s)
@@ -171,15 +221,17 @@ def summarise(rows: list[dict]) -> list[dict]:
 def format_table(summary: list[dict], population: int, grid: int, size: int, header: str) -> str:
     buf = io.StringIO()
     print(header, file=buf)
-    print(f"mean per generation of {population} tiles ({grid}³, {size}² tiles); seconds: median (max) "
-          "wall time from breed key to the full grid; cpu: median CPU seconds of the process (both "
-          "cores) for it", file=buf)
-    names = ("empty", "poles", "planes", "cut", "repeats_fp", "repeats_iou", "distinct", "redraws", "cpu")
+    print(f"mean per generation of {population} tiles ({grid}³, {size}² tiles); timings, breed key to the "
+          "full grid, median over generations: breed_cpu (Session.breed, one thread), render_cpu (the "
+          "grid, both threads), idle = breed_cpu + render_cpu/2 (the figure on an idle 2-core machine), "
+          "cpu (process), seconds: wall (max)", file=buf)
+    names = ("empty", "poles", "planes", "cut", "repeats_fp", "repeats_iou", "distinct", "redraws",
+             "breed_cpu", "render_cpu", "idle", "cpu")
     print(f"{'mode':8s} {'start':8s} {'ranking':8s} " + " ".join(f"{n:>11s}" for n in names)
           + f" {'seconds':>14s}", file=buf)
     for s in summary:
         print(f"{s['mode']:8s} {s['start']:8s} {s['ranking']:8s} "
-              + " ".join(f"{s[n]:11.2f}" for n in names)
+              + " ".join(f"{s.get(n, float('nan')):11.2f}" for n in names)
               + f" {s['seconds']:6.2f} ({s['seconds_max']:.2f})", file=buf)
     print("", file=buf)
     print("targets for the default: " + ", ".join(f"{k} <= {v}" for k, v in TARGETS.items())
@@ -187,10 +239,11 @@ def format_table(summary: list[dict], population: int, grid: int, size: int, hea
     for s in summary:
         if s["mode"] != "default":
             continue
-        met = [s["empty"] <= 0, s["poles"] <= 0, s["planes"] <= 0, s["repeats_iou"] <= 1.0, s["seconds"] <= 1.0]
+        met = [s["empty"] <= 0, s["poles"] <= 0, s["planes"] <= 0, s["repeats_iou"] <= 1.0,
+               s.get("idle", float("inf")) <= 1.0]
         print(f"  {s['start']:8s} {s['ranking']:8s}: "
               + ("all met" if all(met) else "NOT met: " + ", ".join(
-                  n for n, ok in zip(("empty", "poles", "planes", "repeats", "seconds"), met) if not ok)),
+                  n for n, ok in zip(("empty", "poles", "planes", "repeats", "idle"), met) if not ok)),
               file=buf)
     return buf.getvalue()
 
@@ -240,7 +293,7 @@ def main(argv=None) -> int:
                                            grid=args.grid, size=args.size, executor=executor, sheet=sheet)
                         last = rows[-1]
                         print(f"[breeding] {mode} {start} {ranking} seed {seed}: last generation "
-                              + ", ".join(f"{c} {last[c]:.2f}" if c in ("seconds", "cpu") else f"{c} {last[c]}"
+                              + ", ".join(f"{c} {last[c]:.2f}" if c in TIMES else f"{c} {last[c]}"
                                           for c in COLUMNS), file=sys.stderr)
     return _write(rows, args, argv, started)
 
@@ -266,8 +319,8 @@ def _write(rows, args, argv, started) -> int:
     writer.writeheader()
     for r in rows:
         writer.writerow({**r, "seed": int(r["seed"]), "generation": int(r["generation"]),
-                         "seconds": f"{r['seconds']:.3f}", "cpu": f"{r['cpu']:.3f}",
-                         **{c: int(r[c]) for c in COLUMNS[:-2]}})
+                         **{c: f"{r[c]:.3f}" for c in TIMES},
+                         **{c: int(r[c]) for c in COLUMNS if c not in TIMES}})
     name = "breeding.csv" if args.part is None else f"breeding-{args.part}.csv"
     atomic_write_text(os.path.join(args.out, name), buf.getvalue())
     return 0

@@ -22,3 +22,27 @@ def test_a_tiny_scripted_session_is_judged(mode, tmp_path):
     assert (tmp_path / "sheet.png").stat().st_size > 0
     table = format_table(summarise(rows), 6, 16, 48, "header")
     assert mode in table and "targets for the default" in table
+
+
+
+def _surfaces():
+    from ga import X, Y, Z, const
+
+    return {
+        "two": (X * Y, True),                                                          # two planes
+        "stack": (Z * Z * Z * Z - const("a", 50.0) * Z * Z + const("b", 300.0), True),  # four parallel
+        "sphere": (X * X + Y * Y + Z * Z - const("r", 400.0), False),
+        "gentle": ((X * X + Y * Y) / const("k", 1000.0) - Z, False),                   # gently curved
+    }
+
+
+@pytest.mark.parametrize("name", ["two", "stack", "sphere", "gentle"])
+def test_the_benchmarks_own_plane_measure(name):
+    from bench.breeding import tile_is_planes
+    from workbench.evolve.session import Individual
+    from workbench.render.generation import render_individual
+
+    expr, planes = _surfaces()[name]
+    ind = Individual(expr, ((-29.5, 29.5),) * 3)
+    tile = render_individual(ind, grid=24, size=64)
+    assert tile_is_planes(tile, ind) is planes
