@@ -11,9 +11,10 @@ empty          no pixel of the tile hits a surface
 pole-only      the pole rule's hook (``workbench.render.viability.pole_only_surface``) says so
 planes         independent of the screen's measure: at 90 % of the tile's own 200² hits (up to
                1024 of them, on its 40³ lattice and camera) the surface is flat – curvature
-               times the box's side below 0.1, from the *symbolic* gradient and Hessian
-               (``ga.derivative``; finite differences only for a tree it cannot
-               differentiate), where the screen uses finite differences at 32² hits
+               times the box's side below 0.25 (``ViabilityParams.plane_curvature``), from the
+               *symbolic* gradient and Hessian (``ga.derivative``; finite differences only for
+               a tree it cannot differentiate), where the screen uses finite differences at
+               the 32² fingerprint's hits
 cut            the surface's transverse cells reach the domain's faces (``surface_kind``)
 repeats (fp)   tiles whose fingerprint is at least 0.9 similar to an earlier tile of the grid
 repeats (IoU)  independent measure: silhouette IoU > 0.9 of the rendered tiles with an earlier one

@@ -32,7 +32,7 @@ def _surfaces():
         "two": (X * Y, True),                                                          # two planes
         "stack": (Z * Z * Z * Z - const("a", 50.0) * Z * Z + const("b", 300.0), True),  # four parallel
         "sphere": (X * X + Y * Y + Z * Z - const("r", 400.0), False),
-        "gentle": ((X * X + Y * Y) / const("k", 1000.0) - Z, False),                   # gently curved
+        "gentle": ((X * X + Y * Y) / const("k", 400.0) - Z, False),                    # gently curved
     }
 
 

@@ -102,11 +102,14 @@ class ViabilityParams:
         Pixels per side of the fingerprint image.
     min_pixels : int, default: 4
         Fewer hit pixels than this in the fingerprint image: no surface.
-    plane_curvature : float, default: 0.1
+    plane_curvature : float, default: 0.25
         Rule (c): a hit is flat when the surface's curvature there (Frobenius norm of the shape
-        operator, 1/world units) times the box's longest side L is below this.  0.1: a sheet
-        across the box bows by κL²/8 < L/80 from its tangent plane, half a voxel of a 40³
-        tile – it renders as a plane.  A plane computes to about 1e-9.
+        operator, 1/world units) times the box's longest side L is below this.  0.25: a sheet
+        across the box bows by κL²/8 < L/32 from its tangent plane, about one voxel of a 40³
+        tile, and its normals turn by less than 15° across the box – on a tile it looks like
+        a plane (a paraboloid z = r²/400 across a box of 59 is 0.41 and is kept; the
+        hyperbolic sheet y·(x + 2y) = 1 across a box of 3 is 0.22 and is refused).  A plane
+        computes to about 1e-9.
     plane_share : float, default: 0.9
         Share of the hits (with a finite curvature) that must be flat for a plane.
     plane_points : int, default: 256
@@ -123,7 +126,7 @@ class ViabilityParams:
     grid: int = 16
     image: int = 32
     min_pixels: int = 4
-    plane_curvature: float = 0.1
+    plane_curvature: float = 0.25
     plane_share: float = 0.9
     plane_points: int = 256
 
@@ -338,7 +341,7 @@ def _values_and_gradient(expr: Expr, p: np.ndarray, step: float, stencil: np.nda
     return v, (v[1:4] - v[4:7]).T / (2 * step)
 
 
-def is_flat(curvatures: np.ndarray, *, tolerance: float = 0.1, share: float = 0.9) -> bool:
+def is_flat(curvatures: np.ndarray, *, tolerance: float = 0.25, share: float = 0.9) -> bool:
     """Rule (c): True when ``share`` of the finite ``curvatures`` (:func:`hit_curvatures`) are
     below ``tolerance`` – a plane or a union of planes.  No finite curvature: not flat (there is
     nothing to judge).

@@ -70,9 +70,17 @@ def test_unions_of_planes_in_any_number_of_directions_are_refused(expr):
     assert screen().check(expr, "c1,2").reason == "plane"
 
 
+def test_a_sheet_that_bows_by_less_than_a_voxel_is_a_plane():
+    # a hyperbolic sheet bred from the library's sphere (box ±1.5): two nearly flat branches
+    small = ((-1.5, 1.5),) * 3
+    near_planes = Y * X + Y * Y * c("k", 2.0) - c("a", 1.0)
+    assert Screen(ViabilityParams(), lambda line: small).check(near_planes, "c3,1").reason == "plane"
+    assert Screen(ViabilityParams(plane_curvature=0.1), lambda line: small).check(near_planes, "c3,1") is None
+
+
 @pytest.mark.parametrize("expr", [SPHERE, X * X + Y * Y - c("a", 100.0), X * Y - Z * c("k", 10.0),
                                   X * X + Y * Y - Z * Z, TORUS_LIKE,
-                                  (X * X + Y * Y) / c("k", 1000.0) - Z,
+                                  (X * X + Y * Y) / c("k", 400.0) - Z,
                                   Z * (X + Y + Z) - c("a", 9.0),
                                   X * X * c("k", 0.0576) + Y * Y * c("k", 0.0576) + Z * Z - c("r", 36.0)],
                          ids=["sphere", "cylinder", "saddle", "cone", "torus", "gently-curved-sheet",
