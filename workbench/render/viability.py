@@ -534,6 +534,10 @@ def is_planar(normals: np.ndarray, *, tolerance: float = 6.0, directions: int = 
     """True when ``share`` of the unit ``normals`` lie within ``tolerance`` degrees of at most
     ``directions`` directions (a normal and its opposite are one direction).
 
+    The first plane rule, no longer the screen's (:func:`is_flat` is): it misses unions of
+    planes in more than ``directions`` directions and refuses gently curved sheets and flat
+    ellipsoids, whose normals stay within the tolerance.
+
     Greedy: the direction shared by most normals is taken first, then the next among the rest.
 
     Parameters
