@@ -378,6 +378,8 @@ def library_members(
     names: Sequence[str] | None = None,
     spread: float = 0.3,
     limits: Limits = DEFAULT_LIMITS,
+    accept: Callable[[Expr, tuple, str], bool] | None = None,
+    tries: int = 20,
 ) -> list[tuple[Expr, tuple]]:
     """``n`` (tree, domain) pairs from the classic library: the classics, then variations.
 
@@ -404,6 +406,12 @@ def library_members(
         Mutation spread (see :func:`ga.operators.mutate`).
     limits : Limits
         Bloat control for the variations.
+    accept : callable (tree, domain, line) -> bool, optional
+        A viability screen for the variations (``line`` such as ``"m3"``, ``"c2,7"``,
+        ``"b1,4"``, 1-based classics): a refused variation is drawn again, up to ``tries``
+        times (the last draw is kept).  ``ga`` has none; the workbench passes its own.
+    tries : int, default: 20
+        Draws per variation when ``accept`` is given.
 
     Returns
     -------
@@ -426,16 +434,20 @@ def library_members(
     k = len(classics)
     turn = 0
     while len(out) < int(n):
-        i, j = int(rng.integers(k)), int(rng.integers(k))
-        (a, dom), (b, _) = classics[i], classics[j]
-        if turn % 3 == 0:
-            out.append((mutate(a, rng, spread=spread), dom))
-        elif turn % 3 == 1:
-            out.append((limited_cross(a, b, rng)[0], dom))
-        else:
-            w = float(rng.uniform(0.25, 0.75))
-            scales = tuple(field_orientation(e, dom) * field_scale(e, dom) for e in (a, b))
-            out.append((limited_blend(a, b, w, scales=scales), dom))
+        for _ in range(max(1, int(tries)) if accept is not None else 1):
+            i, j = int(rng.integers(k)), int(rng.integers(k))
+            (a, dom), (b, _) = classics[i], classics[j]
+            if turn % 3 == 0:
+                child, line = mutate(a, rng, spread=spread), f"m{i + 1}"
+            elif turn % 3 == 1:
+                child, line = limited_cross(a, b, rng)[0], f"c{i + 1},{j + 1}"
+            else:
+                w = float(rng.uniform(0.25, 0.75))
+                scales = tuple(field_orientation(e, dom) * field_scale(e, dom) for e in (a, b))
+                child, line = limited_blend(a, b, w, scales=scales), f"b{i + 1},{j + 1}"
+            if accept is None or accept(child, dom, line):
+                break
+        out.append((child, dom))
         turn += 1
     return out
 

@@ -181,3 +181,20 @@ def test_the_first_library_generation_is_screened_too(seed):
     # paper mode: the variations only have to cross 0, as before (no screen, no records)
     paper = Session.from_library(seed=seed, params=SessionParams(breed={"paper": True}))
     assert all(ind.retries == 0 for ind in paper.current.individuals)
+
+
+def test_breed_init_library_screens_its_variations(tmp_path):
+    from workbench.cli import main
+    from workbench.render.viability import is_flat
+
+    out, paper = tmp_path / "g0.txt", tmp_path / "p0.txt"
+    assert main(["breed", "--init", "library", "--population", "20", "-o", str(out), "--seed", "4", "-q"]) == 0
+    assert main(["breed", "--init", "library", "--population", "20", "-o", str(paper), "--seed", "4", "-q",
+                 "--paper"]) == 0
+    screened, plain = files.read_file(str(out)), files.read_file(str(paper))
+    assert screened.equations[:12] == plain.equations[:12]  # the classics, verbatim, either way
+    assert screened.equations[12:] != plain.equations[12:]
+    fps = [fingerprint(e, screened.domain_of(k) or BOX) for k, e in enumerate(screened.equations)]
+    for k in range(12, 20):
+        assert fps[k].pixels >= 4 and not is_flat(fps[k].curvatures)
+        assert max(similarity(fps[k], fps[j]) for j in range(20) if j != k) < 0.9

@@ -181,7 +181,8 @@ def _initial(args, rng, seed) -> int:
         if args.init == "library":
             # The classics verbatim, each in its own library box (issue 12): per-equation
             # domain lines; --domain is the file's box for newcomers bred later.
-            members = library_members(n, rng, spread=args.spread, limits=limits)
+            members = library_members(n, rng, spread=args.spread, limits=limits,
+                                      accept=_library_screen(args))
             exprs, domains = [e for e, _ in members], [d for _, d in members]
         else:
             plain = args.paper or not args.envelope
@@ -352,6 +353,34 @@ def tuned_ranking_params(args):
         return replace(base, **_tuned(args)["ranking"])
     except ValueError as exc:
         raise WorkbenchError(str(exc)) from None
+
+
+def _library_screen(args):
+    """``accept`` of :func:`ga.random_trees.library_members` for ``--init library``: the bred
+    generations' viability screen, the classics as its known surfaces (None with --paper or
+    --screen off: the variations as drawn)."""
+    from ga import const, library
+    from workbench.render.viability import Screen, ViabilityParams
+
+    if args.paper or args.screen == "off":
+        return None
+    known = []
+    for name in library.names():
+        s = library.get(name)
+        expr = s.expr if float(s.iso) == 0.0 else s.expr - const("tau", float(s.iso))
+        known.append((f"library {name}", expr, s.domain))
+    box = [None]
+    screen = Screen(ViabilityParams(prefer_closed=args.prefer_closed, similarity=_tuned(args)["similarity"]),
+                    lambda line: box[0], 0.0, known)
+
+    def accept(expr, domain, line) -> bool:
+        box[0] = domain
+        if screen.check(expr, line) is not None:
+            return False
+        screen.take(expr, line)
+        return True
+
+    return accept
 
 
 def make_screen(args, equations, boxes, box, description):
