@@ -268,6 +268,7 @@ def main(argv=None) -> int:
                         help="no breeding: the table of the rows in these CSV files")
     args = parser.parse_args(argv)
     if args.combine:
+        os.makedirs(args.out, exist_ok=True)
         rows = []
         for path in args.combine:
             with open(path, newline="") as handle:

@@ -7,7 +7,8 @@ when it
 
 (a) has no surface in its domain – fewer than ``min_pixels`` of the fingerprint image hit;
 (b) has only poles as "surface": every cell it crosses is a pole cell of ``ga.poles``
-    (:func:`pole_only_surface`, issue 13's rule);
+    (:func:`pole_only_surface`, issue 13's rule), or most of its picture is – from more than
+    :data:`POLE_HITS` of the hits Newton finds no zero of the field close by;
 (c) is a plane or a union of planes – at ``plane_share`` of the hit points the surface is
     flat: its curvature there (the shape operator of the level set, from central differences
     of the field at the hit, :func:`hit_curvatures`) times the box's longest side is below
@@ -72,6 +73,7 @@ __all__ = [
     "hit_curvatures",
     "pole_only_surface",
     "POLE_GRID",
+    "POLE_HITS",
 ]
 
 
@@ -561,6 +563,10 @@ def is_planar(normals: np.ndarray, *, tolerance: float = 6.0, directions: int = 
     return len(left) <= (1.0 - share) * len(n)
 
 
+#: Rule (b) at the hits: more than this share of the fingerprint's hits without a zero of the
+#: field close by (:func:`hit_curvatures` NaN) – the picture is mostly a pole.
+POLE_HITS = 0.5
+
 #: Grid of the pole test of rule (b): fine enough that a real root beside a pole has cells of its own.
 POLE_GRID = 24
 
@@ -654,11 +660,16 @@ class Screen:
             if sims[k] >= p.similarity:
                 verdict = Verdict(f"repeat of {self._seen[k][0]}")
         # Curvatures are most of a fingerprint's cost: only for a child that is no repeat.
-        if verdict is None and p.planes:
+        if verdict is None and (p.planes or p.poles):
             start = time.perf_counter()
             _, curvatures = hit_curvatures(expr, fp.points, domain, self.iso)
             self.counters["seconds"] += time.perf_counter() - start
-            if is_flat(curvatures, tolerance=p.plane_curvature, share=p.plane_share):
+            # Hits from which Newton finds no zero of the field close by are sign changes
+            # across a pole: when they are most of the picture, it shows poles (rule b).
+            lost = len(fp.points) - int(np.count_nonzero(np.isfinite(curvatures)))
+            if p.poles and lost > POLE_HITS * len(fp.points):
+                verdict = Verdict("poles")
+            elif p.planes and is_flat(curvatures, tolerance=p.plane_curvature, share=p.plane_share):
                 verdict = Verdict("plane")
         # The pole rule voxelises a finer grid: the dearest check goes last.
         if verdict is None and p.poles and self.pole_check(expr, domain, self.iso):

@@ -226,3 +226,21 @@ def test_a_small_closed_surface_is_framed_to_fill_its_tile():
     assert tile_badge(tile) == "closed"
     cut = render_individual(Individual(X - c("a", 3.0), BOX), grid=40, size=64)
     assert tile_badge(cut) == "cut"
+
+
+def test_a_picture_that_is_mostly_a_pole_is_refused():
+    # A newcomer bred from the sphere's box: its ellipsoid shrank to nothing and what shows is
+    # the sign change across the pole plane x = z (a thin sliver on its tile).
+    from ga.postfix import parse_postfix
+
+    postfix = ("xx*a1*yy*a1*+zz*a1*+a2-a3a4a5a6+a7^xa8*xz-/+a9y+~a10a11+a12a13++/+*a2a4a5a6+a7^xa8*"
+               "xz-/+a9y+~a10a11+a12a13++/+*a4a5a6+a7^xa8*xz-/+a9y+~a10a11+a12a13++/+**+/*+")
+    constants = {"a1": 1.234567901234568, "a2": 1.0, "a3": 3.26943669054037, "a4": 0.004282123753775811,
+                 "a5": -8.17, "a6": 23.5, "a7": 2.0, "a8": -5.09, "a9": -18.4, "a10": -1.56,
+                 "a11": -3.98, "a12": 13.4, "a13": 17.3}
+    sliver = parse_postfix(postfix, constants)
+    small = ((-1.5, 1.5),) * 3
+    assert Screen(ViabilityParams(), lambda line: small).check(sliver, "n").reason == "poles"
+    assert Screen(ViabilityParams(poles=False), lambda line: small).check(sliver, "n") is None
+    # a real surface next to a pole is not: 1/x - y/10 has its hyperbola branches
+    assert Screen(ViabilityParams(), lambda line: BOX).check(c("a", 1.0) / X - Y / c("s", 10.0), "m1") is None
