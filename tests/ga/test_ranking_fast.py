@@ -3,8 +3,6 @@ obviously-correct quadratic versions they replaced, kept here as the reference."
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
@@ -84,14 +82,13 @@ def test_edge_inputs():
     assert pairs == [[0, 1], [0, 2]]
 
 
-def test_describe_ranking_is_unchanged_and_fast_at_scale():
-    # The module's doctest pins small outputs; here a large population stays well below the
-    # 22 s the quadratic repair took at 40,000 (the benchmark measures 160,000).
+def test_describe_ranking_at_scale_has_no_self_pairs():
+    # The module's doctest pins small outputs; here a large population (the quadratic repair
+    # took 22 s at 40,000) is still described in full with every blend between two parents.
+    # Its time is the benchmark's business (python -m bench.ranking measures 160,000), not a test's.
     rng = np.random.default_rng(3)
     ranking_ = [int(x) for x in rng.permutation(40_000)[:2000] + 1]
-    t0 = time.perf_counter()
     lines = describe_ranking(ranking_, 40_000, RankingParams(steepness=2.0), np.random.default_rng(1))
-    assert time.perf_counter() - t0 < 5.0
     assert len(lines) == 40_000
     assert sum(1 for line in lines if line.op == "b" and line.parents[0] == line.parents[1]) == 0
 
