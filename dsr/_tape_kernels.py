@@ -142,3 +142,8 @@ def _run_points(codes, args, x, y, z, stack, out):
                     stack[top, i] = protected_pow(stack[top, i], stack[top + 1, i])
     for i in range(n):
         out[i] = stack[0, i]
+
+
+#: The block interpreter for other kernel modules (``dsr/_refine_kernels.py``): a public name for
+#: the one definition, so its semantics cannot drift between the voxeliser and the refinement.
+run_points = _run_points

@@ -15,6 +15,7 @@ from . import _layout as _L
 from ._counters import COUNTER_NAMES as _COUNTER_NAMES
 from ._png import encode_png
 from .camera import Camera
+from .refine import check_program, refine_pass
 from .scene import Scene
 from .volume import Volume
 
@@ -23,8 +24,8 @@ __all__ = ["render", "RenderResult", "clear_cache", "transverse_box", "OUTPUTS",
 
 #: Names accepted by ``render(outputs=...)``.
 OUTPUTS = ("rgba", "depth", "normals", "hit_mask")
-#: Accuracy modes of ``render(method=...)``.
-METHODS = ("linear", "exact")
+#: Accuracy modes of ``render(method=...)`` (``"refine"`` needs ``program=``, :mod:`dsr.refine`).
+METHODS = ("linear", "exact", "refine")
 #: Renders of fewer rays than this run on one thread unless ``threads`` says otherwise.
 PARALLEL_MIN_RAYS = 1 << 15
 #: Edge, in cells, of the blocks that let empty space be crossed in one step: 4³ = 64 cells, one
@@ -279,6 +280,8 @@ def render(
     threads: int | None = None,
     rows: tuple[int, int] | None = None,
     cell_mask: np.ndarray | None = None,
+    program=None,
+    gradient=None,
 ) -> RenderResult:
     """Direct Surface Rendering of the iso-surface ``f = iso`` of a volume (Jones, section 2).
 
@@ -296,6 +299,12 @@ def render(
       extrema into monotone pieces and refined by bisection.  Finds the double crossings
       ``linear`` misses and lies exactly on the trilinear surface that VTK's volume mapper and
       a fine marching-cubes mesh approximate.
+    * ``method="refine"`` – ``linear``'s transverse cell and hit, then finished on the true field:
+      safeguarded secant (Illinois) steps on ``program`` along the ray around the hit, the
+      bracket checked on the true f (no sign change there: the interpolated hit is kept and
+      counted), the normal from the symbolic ``gradient`` (:mod:`dsr.refine`; counters
+      ``refined``, ``refine_kept``, ``refine_rejected``, ``refine_evaluations``).  With
+      ``scene.samples > 1`` the colour stays ``linear``'s; depth, normals and the mask are refined.
 
     The normal is the trilinear interpolation of the voxels' central-difference gradients
     (equation 3, divided by the spacing so anisotropic grids shade right; one-sided on the
@@ -322,7 +331,7 @@ def render(
         Lights, material, background and sampling; ``Scene()`` (one headlight) by default.
     iso : float, default: 0.0
         The iso-value τ.
-    method : {"linear", "exact"}, default: "linear"
+    method : {"linear", "exact", "refine"}, default: "linear"
         How the hit inside a transverse cell is found (see above).
     outputs : str or sequence of str, optional
         Any of ``"rgba"``, ``"depth"``, ``"normals"``, ``"hit_mask"``; all by default.  Outputs
@@ -343,6 +352,12 @@ def render(
         crossing.  It is folded into a copy of the occupancy bits before the march, so it costs
         one look-up per transverse cell and nothing per ray; without it
         ``counters["masked_cells_tested"]`` is 0.
+    program : dsr.Tape, optional
+        The field's program (``method="refine"`` only, where it is required): the volume's
+        values are its samples.
+    gradient : (Tape, Tape, Tape), optional
+        Programs of ∂f/∂x, ∂f/∂y, ∂f/∂z for refine's normals (``ga.derivative.gradient``);
+        without them the normal is the grid's, at the refined point.
 
     Returns
     -------
@@ -354,7 +369,8 @@ def render(
         ``volume``, ``camera``, ``scene`` of the wrong type; ``cell_mask`` not bool or uint8.
     ValueError
         A non-finite ``iso``, an unknown ``method`` or output, bad ``threads`` or ``rows``, a
-        ``cell_mask`` of another shape than the volume's cells.
+        ``cell_mask`` of another shape than the volume's cells; ``method="refine"`` without a
+        ``program``, or a ``program`` / ``gradient`` with another method.
 
     References
     ----------
@@ -394,6 +410,11 @@ def render(
         raise ValueError(f"threads must be a positive integer, got {threads!r}")
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    refine = method == "refine"
+    if refine:
+        program, gradient = check_program(program, gradient)
+    elif program is not None or gradient is not None:
+        raise ValueError(f'program and gradient are for method="refine", not {method!r}')
     outputs = _outputs(outputs)
     mask = _cell_mask(cell_mask, volume)
     want_rgba = "rgba" in outputs
@@ -421,6 +442,7 @@ def render(
 
     cand, box = _volume_acceleration(volume, values, iso, BLOCK_SIZE)
     mask_looked = mask_removed = 0
+    refined = dict.fromkeys(("refined", "refine_kept", "refine_rejected", "refine_evaluations"), 0)
     if mask is not None and box is not None:
         # The mask is folded into a copy of the occupancy bits: masked cells are simply not
         # transverse any more, so the march pays nothing per ray for it (and no extra compiled
@@ -463,8 +485,10 @@ def render(
         flags[_L.F_BOX : _L.F_BOX + 6] = box
         flags[_L.F_ROW0] = first
         flags[_L.F_EXACT] = method == "exact"
-        flags[_L.F_RGBA] = want_rgba
-        flags[_L.F_NORMALS] = want_normals
+        # refine shades one-sample images and writes the normals itself, after the march.
+        refine_colour = refine and want_rgba and scene.samples == 1
+        flags[_L.F_RGBA] = want_rgba and not refine_colour
+        flags[_L.F_NORMALS] = want_normals and not refine
         import numba
 
         available = numba.get_num_threads()
@@ -490,9 +514,17 @@ def render(
                  _start_depths(volume, cand, box, cam, H, W)),
                 (rgba, depth, normals, hit, counts),
             )
+            if refine:
+                refined = refine_pass(
+                    volume, (values, values.ravel(order="K"), cand.ravel(order="F")),
+                    _kernels.grid_tuple(values.shape, cand.shape, flags[_L.F_SHIFT], box), params,
+                    (_light_table(scene), _material_array(scene)), camera, scene, iso, program, gradient,
+                    mask, first, (rgba, depth, normals if want_normals else None, hit), refine_colour)
         finally:
             numba.set_num_threads(previous)
     counters = {name: int(v) for name, v in zip(_COUNTER_NAMES, counts.sum(axis=0))}
+    if refine:
+        counters.update({k: counters.get(k, 0) + v for k, v in refined.items()})
     counters["samples_per_pixel"] = int(spp)
     counters["masked_cells_tested"] = mask_looked
     counters["masked_cells"] = mask_removed

@@ -1,0 +1,247 @@
+"""``method="refine"``: DSR's hits finished on the true field f (issue 15, part 4).
+
+DSR finds the transverse cell and the first hit as ``method="linear"`` does (Jones, section 2);
+then the field's *program* – a :class:`dsr.Tape`, ``dsr`` knows no trees – finishes the job for
+every hit pixel, in a pass after the ray caster:
+
+1. **Bracket on the true f.**  ``g(s) = f(o + s d) − τ`` is evaluated at DSR's hit ``t`` and at
+   ``t ± w`` (``w`` = ``window`` cells, in units of the depth): the bracket is ``[t − w, t]`` if g
+   changes sign there (the earlier crossing, so the first hit stays the first), else
+   ``[t, t + w]``.  Sides are ``g > τ`` and ``g <= τ``, as in the transverse test.  Where the true
+   g has no sign change around the hit (or is NaN) DSR's interpolated hit is **kept and counted**
+   (``counters["refine_kept"]``).
+2. **Safeguarded secant steps.**  Illinois regula falsi (a secant step that never leaves the
+   bracket, with the Illinois halving against one-sided convergence) on g itself until the
+   bracket is narrower than ``tolerance`` cells.  Superlinear from DSR's start, which is already
+   within a few hundredths of a cell: 3–6 steps.  Newton would need the derivative along the ray
+   at every step (three gradient programs per step); the secant needs f only.
+3. **Poles are not roots.**  A sign change of a protected division ``1/u`` across ``u = 0`` is a
+   bracket too; it is told from a root by ``|g|`` at the converged point, which for a root is
+   below ``|g|`` at both ends of the bracket and for a pole above: such hits are kept
+   (``counters["refine_rejected"]``), and so are refined hits that would land in a
+   ``cell_mask`` cell.
+4. **Normal from the symbolic gradient.**  ``gradient`` – three programs of ∂f/∂x, ∂f/∂y, ∂f/∂z,
+   built by ``ga.derivative.gradient`` (iterative symbolic differentiation with the protected
+   semantics of ``ga.evaluate``) – evaluated at the refined point.  Symbolic programs rather than
+   forward-mode dual numbers in the interpreter: the derivative rules of the protected operators
+   (guarded division, sign-preserving power, clamp) then live in one place, ``ga.derivative``,
+   already tested there and already used by the analytic renderer's normals – so refine's
+   normals are the ground truth's formulas, and ``dsr``'s interpreter stays the one bit-exact
+   twin of ``ga.evaluate``.  They cost one evaluation of three programs per *hit*, once, not per
+   step.  Without ``gradient`` the normal is the grid's (trilinear voxel gradients, as
+   ``linear``) at the refined point.
+5. **Re-shading.**  The hit is shaded with the ray caster's own two-sided Blinn–Phong shading
+   (``dsr._kernels.shade``), shadow rays through the grid included.
+
+Supersampling: with ``scene.samples > 1`` the colour is the supersampled image of ``linear``
+(its colour samples hit the grid's surface; refining each would multiply the cost by the sample
+count for sub-pixel changes); ``depth``, ``normals`` and ``hit_mask`` – the pixel-centre ray –
+are refined.  With one sample everything is refined.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._layout import M_EXPONENT
+from .tape import Tape, evaluate_tape
+
+__all__ = ["refine_hits", "refine_pass", "check_program", "WINDOW", "TOLERANCE", "MAX_STEPS", "STATUS"]
+
+#: Half-width of the search window around DSR's hit, in cells (largest spacing) of depth.
+WINDOW = 1.0
+#: Width of the final bracket, in cells (smallest spacing) of depth: far below float32 depth.
+TOLERANCE = 1e-6
+#: Illinois steps at most per ray (a healthy ray needs 3–6).
+MAX_STEPS = 40
+#: Rays evaluated together by the compiled interpreter.
+_BLOCK = 64
+#: Meaning of the ``status`` codes :func:`refine_hits` returns.
+STATUS = ("refined", "kept", "rejected")
+
+
+def _kernels():
+    from . import _refine_kernels  # numba on first use only
+
+    return _refine_kernels
+
+
+def check_program(program, gradient):
+    """Validate ``render(method="refine")``'s ``program`` and ``gradient``.
+
+    Returns
+    -------
+    (Tape, tuple of three Tapes or None)
+
+    Raises
+    ------
+    ValueError
+        ``program`` missing (refine needs the field's program), ``gradient`` not three programs.
+    TypeError
+        Not :class:`dsr.Tape` objects.
+    """
+    if program is None:
+        raise ValueError('method="refine" needs the field\'s program: pass program=dsr.Tape(...) '
+                         "(e.g. dsr.Tape(ga.compile_expr(expr).instructions))")
+    if not isinstance(program, Tape):
+        raise TypeError(f"program must be a dsr.Tape, got {type(program).__name__}")
+    if gradient is None:
+        return program, None
+    gradient = tuple(gradient)
+    if len(gradient) != 3:
+        raise ValueError(f"gradient must be three programs (d/dx, d/dy, d/dz), got {len(gradient)}")
+    for g in gradient:
+        if not isinstance(g, Tape):
+            raise TypeError(f"gradient must hold dsr.Tape objects, got {type(g).__name__}")
+    return program, gradient
+
+
+def refine_hits(tape: Tape, origins, directions, t, iso: float = 0.0, *, window: float, tolerance: float,
+                max_steps: int = MAX_STEPS):
+    """Refine ray hits ``t`` to the crossing of ``f = iso`` of the program, in compiled code.
+
+    Parameters
+    ----------
+    tape : Tape
+        f.
+    origins, directions : array_like, shape (n, 3)
+        Rays ``origin + s · direction`` (world units).
+    t : array_like, shape (n,)
+        Approximate hits (units of ``|direction|``), e.g. DSR's.
+    iso : float
+        τ.
+    window : float > 0
+        The bracket is sought in ``[t − window, t + window]`` (units of ``t``).
+    tolerance : float > 0
+        Final bracket width (units of ``t``).
+    max_steps : int >= 0
+        Secant (Illinois) steps at most.
+
+    Returns
+    -------
+    t : ndarray of float64, shape (n,)
+        Refined hits; the input ``t`` where not refined.
+    status : ndarray of int64, shape (n,)
+        0 refined, 1 kept (no sign change of the true f in the window, or NaN), 2 rejected (a pole).
+    evaluations : ndarray of int64, shape (n,)
+        Point evaluations of the program per ray.
+    """
+    if not isinstance(tape, Tape):
+        raise TypeError(f"expected a dsr.Tape, not {type(tape).__name__}")
+    window, tolerance, iso = float(window), float(tolerance), float(iso)
+    if not (window > 0 and tolerance > 0 and np.isfinite(window) and np.isfinite(tolerance)):
+        raise ValueError(f"window and tolerance must be positive, got {window} and {tolerance}")
+    if not np.isfinite(iso):
+        raise ValueError(f"iso must be finite, got {iso}")
+    max_steps = int(max_steps)
+    if max_steps < 0:
+        raise ValueError(f"max_steps must be >= 0, got {max_steps}")
+    o = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 3)
+    d = np.ascontiguousarray(directions, dtype=np.float64).reshape(-1, 3)
+    t = np.ascontiguousarray(t, dtype=np.float64).reshape(-1)
+    n = t.shape[0]
+    if o.shape[0] != n or d.shape[0] != n:
+        raise ValueError(f"origins, directions and t differ in length: {o.shape[0]}, {d.shape[0]}, {n}")
+    t_out = np.empty(n)
+    status = np.empty(n, dtype=np.int64)
+    evals = np.empty(n, dtype=np.int64)
+    if n:
+        with np.errstate(all="ignore"):  # only reachable without JIT
+            _kernels().refine_rays(tape.codes, tape.args, tape.depth, o, d, t, window, iso, tolerance,
+                                   max_steps, _BLOCK, t_out, status, evals)
+    return t_out, status, evals
+
+
+def _rays(camera, rows: np.ndarray, cols: np.ndarray):
+    """World origins and directions of the pixel-centre rays, as the ray caster builds them."""
+    eye, forward, half_right, half_up = camera.image_plane()
+    uu = (cols + 0.5) * (2.0 / camera.width) - 1.0
+    vv = 1.0 - (rows + 0.5) * (2.0 / camera.height)
+    r = uu[:, None] * half_right + vv[:, None] * half_up
+    if camera.parallel_projection:
+        return eye + r, np.broadcast_to(forward, r.shape).copy(), forward
+    return np.broadcast_to(eye, r.shape).copy(), forward + r, forward
+
+
+def refine_pass(volume, field, grid, params, shading, camera, scene, iso, program, gradient, mask, first,
+                outputs, colour: bool):
+    """The pass ``dsr.render(method="refine")`` runs after the ray caster, in place.
+
+    Parameters
+    ----------
+    volume : Volume
+    field : (values, flat, occupancy) as the ray caster's.
+    grid, params : the ray caster's ``grid_tuple`` and parameter array.
+    shading : (lights, material)
+    camera, scene, iso
+    program, gradient : from :func:`check_program`.
+    mask : uint8 ndarray of the cells, or None
+    first : int
+        Image row of the outputs' row 0.
+    outputs : (rgba, depth, normals, hit)
+        ``depth`` and ``hit`` as the ray caster wrote them; ``normals`` (band, W, 3) or None;
+        ``rgba`` (band, W, 4) or None – written whole when ``colour``.
+    colour : bool
+        Shade the image here (one sample per pixel); else ``rgba`` is left as it is.
+
+    Returns
+    -------
+    dict
+        Counters: ``refined``, ``refine_kept``, ``refine_rejected``, ``refine_evaluations``,
+        and the shading's ``normals_evaluated``, ``shadow_rays``, ``specular_terms``,
+        ``cells_visited``, ``transverse_cells``, ``blocks_skipped``.
+    """
+    rgba, depth, normals, hit = outputs
+    values, flat, cand = field
+    lights, material = shading
+    orow, col = np.nonzero(hit)
+    origins, directions, forward = _rays(camera, orow + first, col)
+    along = directions @ forward  # depth = t · along
+    t = depth[orow, col].astype(np.float64) / along
+    t_new, status, evals = refine_hits(program, origins, directions, t, iso,
+                                       window=WINDOW * float(max(volume.spacing)),
+                                       tolerance=TOLERANCE * volume.min_spacing)
+    points = origins + t_new[:, None] * directions
+    if mask is not None and points.shape[0]:
+        cell = np.floor((points - np.asarray(volume.origin)) / np.asarray(volume.spacing)).astype(np.int64)
+        cell = np.clip(cell, 0, np.asarray(mask.shape) - 1)
+        masked = (status == 0) & (mask[cell[:, 0], cell[:, 1], cell[:, 2]] != 0)
+        status[masked] = 2
+        t_new[masked] = t[masked]
+        points[masked] = origins[masked] + t[masked, None] * directions[masked]
+    depth[orow, col] = (t_new * along).astype(np.float32)
+    counters = {"refined": int(np.count_nonzero(status == 0)), "refine_kept": int(np.count_nonzero(status == 1)),
+                "refine_rejected": int(np.count_nonzero(status == 2)), "refine_evaluations": int(evals.sum())}
+    if colour:
+        background = np.asarray(scene.background, dtype=np.float64)
+        rgba[:] = (np.clip(background, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    need_normals = normals is not None or colour
+    work = dict.fromkeys(("normals_evaluated", "shadow_rays", "specular_terms", "cells_visited",
+                          "transverse_cells", "blocks_skipped"), 0)
+    if need_normals:
+        n = points.shape[0]
+        if gradient is not None:
+            grads = np.stack([evaluate_tape(g, points[:, 0], points[:, 1], points[:, 2]) for g in gradient], axis=-1)
+            counters["refine_evaluations"] += 3 * n
+        else:
+            grads = np.empty((1, 3))
+        unit = np.empty((n, 3))
+        colours = np.empty((n, 3) if colour else (1, 3))
+        counts = np.zeros((n, 6), dtype=np.int64)
+        shin = float(material[M_EXPONENT])
+        shin_int = int(shin) if (shin == np.floor(shin) and shin <= 1024.0) else -1
+        if n:
+            with np.errstate(all="ignore"):
+                _kernels().shade_hits(values, flat, cand, grid, params, lights, material, shin_int,
+                                      np.ascontiguousarray(points), np.ascontiguousarray(directions),
+                                      np.ascontiguousarray(grads), gradient is None, colour, colours, unit, counts)
+        for key, column in zip(work, counts.sum(axis=0)):
+            work[key] = int(column)
+        if normals is not None:
+            normals.fill(np.nan)  # the ray caster was not asked for them
+            normals[orow, col] = unit.astype(np.float32)
+        if colour:
+            rgba[orow, col, :3] = (np.clip(colours, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+            rgba[orow, col, 3] = 255
+    counters.update(work)
+    return counters
