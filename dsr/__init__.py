@@ -13,8 +13,10 @@ Camera
     A camera with the meaning of VTK's ``vtkCamera`` (``dsr.camera``).
 Scene, Light, Material
     What a render simulates (``dsr.scene``).
-render, RenderResult
-    The ray caster (``dsr.rendering``).
+render, RenderResult, METHODS
+    The ray caster (``dsr.rendering``) and its hit methods.
+refine_hits
+    Ray hits finished on a Tape's true field (``dsr.refine``, ``render(method="refine")``).
 Tape, evaluate_tape
     Postfix programs evaluated in compiled code (``dsr.tape``); ``voxelise`` uses them.
 first_roots, interval_tape
@@ -28,7 +30,8 @@ from .analytic import first_roots, interval_tape
 from .camera import Camera
 from .domain import DEFAULT_DOMAIN, Domain
 from .framing import auto_camera, transverse_bounds, transverse_cells
-from .rendering import RenderResult, render
+from .refine import refine_hits
+from .rendering import METHODS, RenderResult, render
 from .scene import MAX_SAMPLES, Light, Material, Scene
 from .tape import Tape, evaluate_tape
 from .volume import Volume, voxelise
@@ -39,6 +42,7 @@ __all__ = [
     "Domain",
     "Light",
     "MAX_SAMPLES",
+    "METHODS",
     "Material",
     "RenderResult",
     "Scene",
@@ -48,6 +52,7 @@ __all__ = [
     "evaluate_tape",
     "first_roots",
     "interval_tape",
+    "refine_hits",
     "render",
     "transverse_bounds",
     "transverse_cells",

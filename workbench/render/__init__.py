@@ -44,6 +44,8 @@ from workbench.render.sheet import (
 )
 from workbench.render.tasks import (
     ENVIRONMENTAL_ERRORS,
+    METHODS,
+    refine_inputs,
     EquationTask,
     RenderSettings,
     TaskError,
@@ -68,6 +70,8 @@ from workbench.render.tasks import (
 
 __all__ = [
     # tasks
+    "METHODS",
+    "refine_inputs",
     "RenderSettings",
     "EquationTask",
     "TileResult",

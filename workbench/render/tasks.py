@@ -56,11 +56,14 @@ import numpy as np
 
 import dsr
 from dsr import DEFAULT_DOMAIN, Domain
+from ga.derivative import gradient as symbolic_gradient
 from ga.evaluate import compile_expr
 from ga.poles import pole_mask
 from workbench.imaging.png import decode_png, encode_png
 
 __all__ = [
+    "METHODS",
+    "refine_inputs",
     "RenderSettings",
     "EquationTask",
     "TileResult",
@@ -89,6 +92,10 @@ __all__ = [
 ENVIRONMENTAL_ERRORS = (MemoryError, OSError)
 
 
+#: The DSR methods a :class:`RenderSettings` (and every ``--method`` option) accepts.
+METHODS = tuple(dsr.METHODS)
+
+
 # =============================================================================================
 # Task and result records (plain, small, picklable)
 # =============================================================================================
@@ -106,8 +113,9 @@ class RenderSettings:
         World box voxelised for equations.
     iso : float, default: 0.0
         Iso-value τ of the surface.
-    method : {"linear", "exact"}, default: "linear"
-        DSR accuracy mode (``dsr.render``'s ``method``).
+    method : one of :data:`METHODS`, default: "linear"
+        DSR accuracy mode (``dsr.render``'s ``method``); ``"refine"`` needs the tree, so only
+        equation tasks (:func:`render_equation_task`) refine – a bare volume renders ``linear``.
     samples : int, default: 1
         Samples per pixel.
     shadows : bool, default: False
@@ -148,8 +156,8 @@ class RenderSettings:
             raise ValueError(f"grid must be three integers >= 2, got {self.grid!r}")
         set_(self, "grid", tuple(int(g) for g in grid))
         set_(self, "domain", Domain(self.domain))
-        if self.method not in ("linear", "exact"):
-            raise ValueError(f"method must be 'linear' or 'exact', got {self.method!r}")
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
         if int(self.samples) != self.samples or int(self.samples) < 1:
             raise ValueError(f"samples must be a positive integer, got {self.samples!r}")
         set_(self, "samples", int(self.samples))
@@ -606,9 +614,37 @@ def _counters(result) -> dict:
     return {k: (int(v) if isinstance(v, (int, np.integer)) else v) for k, v in dict(result.counters).items()}
 
 
+def refine_inputs(expr):
+    """``dsr.render``'s ``program`` and ``gradient`` for ``method="refine"`` of a tree.
+
+    Returns
+    -------
+    (dsr.Tape, tuple of three dsr.Tape or None)
+        f's program and those of its symbolic partial derivatives (:func:`ga.derivative.gradient`);
+        None instead of the derivatives when the tree has none in the node set (a variable in an
+        exponent) or they would be too large – refine then shades with the grid's normals.
+    """
+    program = dsr.Tape(compile_expr(expr).instructions)
+    try:
+        partials = tuple(dsr.Tape(compile_expr(g).instructions) for g in symbolic_gradient(expr))
+    except ValueError:
+        partials = None
+    return program, partials
+
+
+def _method_keywords(settings: RenderSettings, refine=None) -> dict:
+    """``dsr.render``'s keywords for ``settings.method``: the one place a method needs more than
+    its name (``refine``: the tree's programs, from :func:`refine_inputs`)."""
+    if settings.method == "refine":
+        if refine is None:
+            raise ValueError('method "refine" needs the surface\'s tree; a bare volume has none')
+        return {"method": "refine", "program": refine[0], "gradient": refine[1]}
+    return {"method": settings.method}
+
+
 def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelise_seconds: float = 0.0,
                        source=None, keep_volume: bool = False, cell_mask=None,
-                       extra_counters=None) -> TileResult:
+                       extra_counters=None, refine=None) -> TileResult:
     """Render one volume into a :class:`TileResult` (camera fitted to the surface if not given).
 
     Parameters
@@ -628,6 +664,8 @@ def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelis
         Cells never hit (the pole cells, :func:`volume_pole_mask`); also left out of the framing.
     extra_counters : dict, optional
         Added to the tile's counters.
+    refine : (program, gradient), optional
+        :func:`refine_inputs` of the surface's tree; needed for ``settings.method == "refine"``.
     """
 
     t0 = time.perf_counter()
@@ -637,8 +675,8 @@ def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelis
     # several it would cost one more ray per pixel, so it is not measured then.
     outputs = ("rgba", "hit_mask") if settings.samples == 1 else ("rgba",)
     with kernel_guard():
-        result = dsr.render(volume, camera, make_scene(settings), iso=settings.iso, method=settings.method,
-                            outputs=outputs, cell_mask=cell_mask)
+        result = dsr.render(volume, camera, make_scene(settings), iso=settings.iso,
+                            **_method_keywords(settings, refine), outputs=outputs, cell_mask=cell_mask)
     return TileResult(result.rgba, counters={**_counters(result), **(extra_counters or {})}, voxelise_seconds=voxelise_seconds,
                       render_seconds=time.perf_counter() - t0, worker=_worker_id(), camera=camera,
                       hit_mask=result.hit_mask, volume=volume if keep_volume else None, source=source)
@@ -701,8 +739,9 @@ def render_equation_task(task: EquationTask, settings: RenderSettings, keep_volu
     mask = volume_pole_mask(task.expr(), volume, settings.iso, poles)
     extra = {"pole_cells": poles["pole_cells"], "pole_points_evaluated": poles["points_evaluated"],
              "pole_mask_seconds": time.perf_counter() - t1}
+    refine = refine_inputs(task.expr()) if settings.method == "refine" else None
     return render_volume_tile(volume, settings, task.camera, voxelise_seconds=seconds, source=source,
-                              keep_volume=keep_volume, cell_mask=mask, extra_counters=extra)
+                              keep_volume=keep_volume, cell_mask=mask, extra_counters=extra, refine=refine)
 
 
 def render_band_task(rows, volume, camera, settings: RenderSettings) -> TileResult:
@@ -710,7 +749,7 @@ def render_band_task(rows, volume, camera, settings: RenderSettings) -> TileResu
 
     t0 = time.perf_counter()
     with kernel_guard():
-        result = dsr.render(volume, camera, make_scene(settings), iso=settings.iso, method=settings.method,
+        result = dsr.render(volume, camera, make_scene(settings), iso=settings.iso, **_method_keywords(settings),
                             outputs=("rgba",), rows=tuple(rows))
     return TileResult(result.rgba, counters=_counters(result), render_seconds=time.perf_counter() - t0,
                       worker=_worker_id())
