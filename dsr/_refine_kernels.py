@@ -26,79 +26,155 @@ from ._tape_kernels import run_points
 REFINED, KEPT, REJECTED = 0, 1, 2
 
 
+@njit(inline=True)
+def _point(o, d, r, s, xs, ys, zs, k):
+    xs[k] = o[r, 0] + s * d[r, 0]
+    ys[k] = o[r, 1] + s * d[r, 1]
+    zs[k] = o[r, 2] + s * d[r, 2]
+
+
+@njit(inline=True)
+def _changes(ga, gb):
+    """Whether the true g has a (NaN-free) sign change between two values (sides ``> 0``, ``<= 0``)."""
+    return not (math.isnan(ga) or math.isnan(gb)) and (ga > 0.0) != (gb > 0.0)
+
+
 @njit(parallel=True)
-def refine_rays(codes, args, depth, o, d, t, window, iso, tol, max_steps, block, t_out, status, evals):
+def refine_rays(codes, args, depth, o, d, t, slope, window, iso, tol, max_steps, block, t_out, status, evals):
     """Safeguarded root of ``g(s) = program(o + s d) - iso`` near ``s = t`` on every ray.
 
     Parameters (all float64 / int64, C order)
     ----------
     codes, args, depth : the program (:class:`dsr.Tape`).
     o, d : (n, 3) ray origins and directions; t : (n,) DSR's hit parameters.
+    slope : (n,) an estimate of dg/ds at ``t`` (the grid's), NaN where none.
     window : half-width of the search window ``[t - window, t + window]`` (units of s).
     iso : τ.  tol : bracket width at which a root is accepted (units of s).
     max_steps : Illinois steps at most.  block : rays evaluated together.
     t_out, status, evals : (n,) outputs – refined parameter (``t`` where not refined), REFINED /
-        KEPT (no sign change of the true g in the window, or NaN) / REJECTED (a sign change that
-        is a pole: ``|g|`` at the converged point not below ``|g|`` at the bracket's ends), and
+        KEPT (no sign change of the true g found in the window, or NaN) / REJECTED (a sign change
+        that is a pole: ``|g|`` at the converged point not below ``|g|`` at the bracket's ends), and
         the number of point evaluations of the program.
 
-    The bracket is ``[t - window, t]`` when the true g changes sign there (the earlier crossing
-    is the first hit), else ``[t, t + window]``; the sides are ``g > 0`` and ``g <= 0``, as in the
-    transverse test.  Illinois regula falsi (Dowell & Jarratt 1971) then shrinks it below ``tol``.
+    Steps (each one evaluation of the program over the block's rays that need it):
+
+    1. ``g(t)``; zero: refined, NaN: kept.
+    2. A probe ``p1``: the Newton step ``t - g(t) / slope`` clipped to the window, or without a
+       slope the window's near end ``t - window``.  A sign change between t and p1 is the bracket.
+    3. Else a probe ``p2`` at the window's end beyond ``p1`` (the other end if p1 is that end); a
+       sign change between p1 and p2 is the bracket.  Else, if one end of the window is still
+       untried (a Newton probe that went the wrong way), a probe there, against g(t).  No sign
+       change at all: the hit is kept.
+    4. Illinois regula falsi (Dowell & Jarratt 1971) shrinks the bracket below ``tol``.
+
+    The sides are ``g > 0`` and ``g <= 0``, as in the transverse test.
     """
     n = t.shape[0]
     nblocks = (n + block - 1) // block
     for bi in prange(nblocks):
         start = bi * block
         m = min(start + block, n) - start
-        size = 3 * m
-        stack = np.empty((max(depth, 1), size))
-        xs = np.empty(size)
-        ys = np.empty(size)
-        zs = np.empty(size)
-        g = np.empty(size)
+        stack = np.empty((max(depth, 1), m))
+        xs = np.empty(m)
+        ys = np.empty(m)
+        zs = np.empty(m)
+        g = np.empty(m)
         a = np.empty(m)
         b = np.empty(m)
         ga = np.empty(m)
         gb = np.empty(m)
         gmin = np.empty(m)
         c = np.empty(m)
+        g0 = np.empty(m)
+        g1 = np.empty(m)
+        p1 = np.empty(m)
+        p2 = np.empty(m)
         act = np.empty(m, dtype=np.int64)
+        # 1. g at DSR's hit.
         for q in range(m):
             r = start + q
-            for s in range(3):
-                tt = t[r] + (s - 1) * window
-                xs[3 * q + s] = o[r, 0] + tt * d[r, 0]
-                ys[3 * q + s] = o[r, 1] + tt * d[r, 1]
-                zs[3 * q + s] = o[r, 2] + tt * d[r, 2]
+            _point(o, d, r, t[r], xs, ys, zs, q)
         run_points(codes, args, xs, ys, zs, stack, g)
         nact = 0
         for q in range(m):
             r = start + q
-            evals[r] = 3
+            evals[r] = 1
             t_out[r] = t[r]
             status[r] = KEPT
-            g0 = g[3 * q] - iso
-            g1 = g[3 * q + 1] - iso
-            g2 = g[3 * q + 2] - iso
-            if g1 == 0.0:
+            gq = g[q] - iso
+            if gq == 0.0:
                 status[r] = REFINED  # DSR's hit is a root of the true g
-                continue
-            if math.isnan(g1):
-                continue
-            if not math.isnan(g0) and (g0 > 0.0) != (g1 > 0.0):
-                a[q] = t[r] - window
-                ga[q] = g0
-            elif not math.isnan(g2) and (g1 > 0.0) != (g2 > 0.0):
-                a[q] = t[r] + window
-                ga[q] = g2
-            else:
-                continue
-            b[q] = t[r]
-            gb[q] = g1
-            gmin[q] = min(abs(ga[q]), abs(gb[q]))
-            act[nact] = q
-            nact += 1
+            elif not math.isnan(gq):
+                g0[q] = gq
+                act[nact] = q
+                nact += 1
+        # 2. and 3.: the probes, until a sign change brackets a root.
+        for probe in range(3):
+            for k in range(nact):
+                q = act[k]
+                r = start + q
+                lo = t[r] - window
+                hi = t[r] + window
+                sq = slope[r]
+                if probe == 0:
+                    if math.isfinite(sq) and sq != 0.0:
+                        tq = min(max(t[r] - g0[q] / sq, lo), hi)
+                    else:
+                        tq = lo
+                    p1[q] = tq
+                elif probe == 1:
+                    tq = lo if p1[q] < t[r] else hi  # the window's end beyond the first probe
+                    if tq == p1[q]:
+                        tq = hi if tq == lo else lo
+                    p2[q] = tq
+                else:
+                    tq = hi if p2[q] == lo else lo  # the end not tried yet (if any)
+                c[q] = tq
+                _point(o, d, r, tq, xs, ys, zs, k)
+            run_points(codes, args, xs[:nact], ys[:nact], zs[:nact], stack, g)
+            keep = 0
+            for k in range(nact):
+                q = act[k]
+                r = start + q
+                evals[r] += 1
+                gc = g[k] - iso
+                # Probe 1 is compared with probe 0 (all of [t, p1] is one side), the others with g(t).
+                if probe == 1:
+                    ref = g1[q]
+                    tref = p1[q]
+                else:
+                    ref = g0[q]
+                    tref = t[r]
+                if _changes(ref, gc):
+                    a[q] = tref
+                    ga[q] = ref
+                    b[q] = c[q]
+                    gb[q] = gc
+                    gmin[q] = min(abs(ga[q]), abs(gb[q]))
+                    status[r] = -1  # bracketed
+                    continue
+                if math.isnan(gc):
+                    continue
+                if probe == 0:
+                    g1[q] = gc
+                elif probe == 1:
+                    lo = t[r] - window
+                    hi = t[r] + window
+                    if (p1[q] == lo or p1[q] == hi) and p1[q] != p2[q]:
+                        continue  # both ends tried: no sign change anywhere in the window
+                else:
+                    continue
+                act[keep] = q
+                keep += 1
+            nact = keep
+        nact = 0
+        for q in range(m):
+            r = start + q
+            if status[r] == -1:
+                status[r] = KEPT  # until the bracket converges to a root
+                act[nact] = q
+                nact += 1
+        # 4. Illinois inside the bracket [a, b] (either order).
         for _step in range(max_steps):
             if nact == 0:
                 break
@@ -107,13 +183,9 @@ def refine_rays(codes, args, depth, o, d, t, window, iso, tol, max_steps, block,
                 r = start + q
                 # Regula falsi point, clipped into the bracket against rounding.
                 cq = b[q] - gb[q] * (b[q] - a[q]) / (gb[q] - ga[q])
-                lo = min(a[q], b[q])
-                hi = max(a[q], b[q])
-                cq = min(max(cq, lo), hi)
+                cq = min(max(cq, min(a[q], b[q])), max(a[q], b[q]))
                 c[q] = cq
-                xs[k] = o[r, 0] + cq * d[r, 0]
-                ys[k] = o[r, 1] + cq * d[r, 1]
-                zs[k] = o[r, 2] + cq * d[r, 2]
+                _point(o, d, r, cq, xs, ys, zs, k)
             run_points(codes, args, xs[:nact], ys[:nact], zs[:nact], stack, g)
             keep = 0
             for k in range(nact):
@@ -135,11 +207,51 @@ def refine_rays(codes, args, depth, o, d, t, window, iso, tol, max_steps, block,
                         t_out[r] = c[q]
                         status[r] = REFINED
                     else:
-                        status[r] = REJECTED  # |g| grew towards the crossing: a pole, not a root
+                        # |g| not below the bracket's ends when the search ends: a pole (|g| grows
+                        # towards the sign change), not a root – DSR's hit is kept.
+                        status[r] = REJECTED
                     continue
                 act[keep] = q
                 keep += 1
             nact = keep
+
+
+@njit()
+def _trilinear_at(values, fi, fj, fk):
+    nx, ny, nz = values.shape
+    i = min(max(int(math.floor(fi)), 0), nx - 2)
+    j = min(max(int(math.floor(fj)), 0), ny - 2)
+    k = min(max(int(math.floor(fk)), 0), nz - 2)
+    u = _unit01(fi - i)
+    v = _unit01(fj - j)
+    w = _unit01(fk - k)
+    acc = 0.0
+    for dk in range(2):
+        wk = w if dk == 1 else 1.0 - w
+        for dj in range(2):
+            wj = v if dj == 1 else 1.0 - v
+            for di in range(2):
+                wi = u if di == 1 else 1.0 - u
+                acc += wi * wj * wk * values[i + di, j + dj, k + dk]
+    return acc
+
+
+@njit(parallel=True)
+def grid_slopes(values, params, o, d, t, eta, out):
+    """``out[r]``: the central difference, over ``t[r] ± eta``, of the trilinear interpolant of
+    the voxels along ray ``r`` (world rays; ``params`` the ray caster's, for origin and spacing)
+    – the slope of the grid's field at DSR's hit, the start of refine's Newton probe."""
+    ihx = 1.0 / params[P_SPACING]
+    ihy = 1.0 / params[P_SPACING + 1]
+    ihz = 1.0 / params[P_SPACING + 2]
+    for r in prange(t.shape[0]):
+        f = np.empty(2)
+        for s in range(2):
+            tt = t[r] + (2 * s - 1) * eta
+            f[s] = _trilinear_at(values, (o[r, 0] + tt * d[r, 0] - params[P_ORIGIN]) * ihx,
+                                 (o[r, 1] + tt * d[r, 1] - params[P_ORIGIN + 1]) * ihy,
+                                 (o[r, 2] + tt * d[r, 2] - params[P_ORIGIN + 2]) * ihz)
+        out[r] = (f[1] - f[0]) / (2.0 * eta)
 
 
 @njit(inline=True)

@@ -1,6 +1,6 @@
-"""Slow, obviously correct NumPy twin of :func:`dsr._refine_kernels.refine_rays` (the tests hold
-the kernel to it): one ray at a time, one point at a time, written from the rules in
-:mod:`dsr.refine` and not from the kernel."""
+"""Slow, obviously correct NumPy twins of ``dsr/_refine_kernels.py``'s :func:`refine_rays` and
+:func:`grid_slopes` (the tests hold the kernels to them): one ray at a time, one point at a time,
+written from the steps in the kernel's docstring and :mod:`dsr.refine`."""
 
 from __future__ import annotations
 
@@ -13,7 +13,11 @@ from ._tape_reference import evaluate_reference
 REFINED, KEPT, REJECTED = 0, 1, 2
 
 
-def refine_reference(codes, args, o, d, t, window, iso, tol, max_steps):
+def _changes(ga: float, gb: float) -> bool:
+    return not (math.isnan(ga) or math.isnan(gb)) and (ga > 0) != (gb > 0)
+
+
+def refine_reference(codes, args, o, d, t, slope, window, iso, tol, max_steps):
     """``(t_out, status, evals)`` as :func:`dsr._refine_kernels.refine_rays` returns them."""
     n = len(t)
     t_out = np.array(t, dtype=np.float64)
@@ -26,20 +30,39 @@ def refine_reference(codes, args, o, d, t, window, iso, tol, max_steps):
             p = o[r] + s * d[r]
             return float(evaluate_reference(codes, args, p[:1], p[1:2], p[2:3])[0]) - iso
 
-        # The three window points first (the kernel evaluates them together).
-        before, here, after = g(t[r] - window), g(t[r]), g(t[r] + window)
+        here = g(t[r])
         if here == 0.0:
             status[r] = REFINED
             continue
         if math.isnan(here):
             continue
-        if not math.isnan(before) and (before > 0) != (here > 0):
-            far, gfar = t[r] - window, before
-        elif not math.isnan(after) and (here > 0) != (after > 0):
-            far, gfar = t[r] + window, after
+        lo, hi = t[r] - window, t[r] + window
+        newton = math.isfinite(slope[r]) and slope[r] != 0.0
+        # First probe: the Newton step on the grid's slope, or the window's near end.
+        p1 = min(max(t[r] - here / slope[r], lo), hi) if newton else lo
+        g1 = g(p1)
+        if _changes(here, g1):
+            bracket = (t[r], here, p1, g1)
+        elif math.isnan(g1):
+            continue
         else:
-            continue  # no sign change of the true g around DSR's hit: keep it
-        near, gnear = t[r], here
+            # Second probe: the window's end beyond the first (the other end if it sat there).
+            p2 = lo if p1 < t[r] else hi
+            if p2 == p1:
+                p2 = hi if p2 == lo else lo
+            g2 = g(p2)
+            if _changes(g1, g2):
+                bracket = (p1, g1, p2, g2)
+            elif math.isnan(g2) or p1 in (lo, hi):
+                continue  # both ends tried (or NaN): no sign change of the true g around DSR's hit
+            else:
+                # Third: the end not tried (the Newton probe went the wrong way), against g(t).
+                p3 = hi if p2 == lo else lo
+                g3 = g(p3)
+                if not _changes(here, g3):
+                    continue
+                bracket = (t[r], here, p3, g3)
+        far, gfar, near, gnear = bracket
         smallest = min(abs(gfar), abs(gnear))
         for step in range(max_steps):
             c = near - gnear * (near - far) / (gnear - gfar)
@@ -56,6 +79,27 @@ def refine_reference(codes, args, o, d, t, window, iso, tol, max_steps):
                 if abs(gc) <= smallest:
                     t_out[r], status[r] = c, REFINED
                 else:
-                    status[r] = REJECTED
+                    status[r] = REJECTED  # a pole: |g| grew towards the sign change
                 break
     return t_out, status, evals
+
+
+def _trilinear(values, p):
+    """The trilinear interpolant of ``values`` (index space) at ``p``, clamped into the grid."""
+    shape = np.array(values.shape)
+    cell = np.clip(np.floor(p).astype(int), 0, shape - 2)
+    u, v, w = np.clip(p - cell, 0.0, 1.0)
+    i, j, k = cell
+    c = values[i:i + 2, j:j + 2, k:k + 2].astype(np.float64)
+    c = c[0] * (1 - u) + c[1] * u
+    c = c[0] * (1 - v) + c[1] * v
+    return c[0] * (1 - w) + c[1] * w
+
+
+def grid_slopes_reference(values, origin, spacing, o, d, t, eta):
+    """The central difference over ``t ± eta`` of the grid's trilinear field along each ray."""
+    out = np.empty(len(t))
+    for r in range(len(t)):
+        ends = [_trilinear(values, (o[r] + s * d[r] - origin) / spacing) for s in (t[r] - eta, t[r] + eta)]
+        out[r] = (ends[1] - ends[0]) / (2 * eta)
+    return out

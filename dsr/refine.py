@@ -5,16 +5,17 @@ then the field's *program* – a :class:`dsr.Tape`, ``dsr`` knows no trees – f
 every hit pixel, in a pass after the ray caster:
 
 1. **Bracket on the true f.**  ``g(s) = f(o + s d) − τ`` is evaluated at DSR's hit ``t`` and at
-   ``t ± w`` (``w`` = ``window`` cells, in units of the depth): the bracket is ``[t − w, t]`` if g
-   changes sign there (the earlier crossing, so the first hit stays the first), else
-   ``[t, t + w]``.  Sides are ``g > τ`` and ``g <= τ``, as in the transverse test.  Where the true
-   g has no sign change around the hit (or is NaN) DSR's interpolated hit is **kept and counted**
+   a probe: one Newton step from ``t`` with the *grid's* slope along the ray (a central
+   difference of the trilinear field, voxel reads only – no derivative program per step),
+   clipped to the window ``t ± w`` (``w`` = :data:`WINDOW` cells of depth).  A sign change
+   between them is the bracket; else a second probe at the window's end beyond the first.
+   Sides are ``g > 0`` and ``g <= 0``, as in the transverse test.  Where the true g shows no
+   sign change around the hit (or is NaN) DSR's interpolated hit is **kept and counted**
    (``counters["refine_kept"]``).
 2. **Safeguarded secant steps.**  Illinois regula falsi (a secant step that never leaves the
    bracket, with the Illinois halving against one-sided convergence) on g itself until the
-   bracket is narrower than ``tolerance`` cells.  Superlinear from DSR's start, which is already
-   within a few hundredths of a cell: 3–6 steps.  Newton would need the derivative along the ray
-   at every step (three gradient programs per step); the secant needs f only.
+   bracket is narrower than :data:`TOLERANCE` cells.  DSR's hit is within a few hundredths of a
+   cell and the Newton probe closer still, so 2–3 steps do: about 4 evaluations of f per hit.
 3. **Poles are not roots.**  A sign change of a protected division ``1/u`` across ``u = 0`` is a
    bracket too; it is told from a root by ``|g|`` at the converged point, which for a root is
    below ``|g|`` at both ends of the bracket and for a pole above: such hits are kept
@@ -54,6 +55,8 @@ WINDOW = 1.0
 TOLERANCE = 1e-6
 #: Illinois steps at most per ray (a healthy ray needs 3–6).
 MAX_STEPS = 40
+#: Half-span, in cells, of the grid's central difference that gives the Newton probe its slope.
+_SLOPE_SPAN = 0.5
 #: Rays evaluated together by the compiled interpreter.
 _BLOCK = 64
 #: Meaning of the ``status`` codes :func:`refine_hits` returns.
@@ -97,7 +100,7 @@ def check_program(program, gradient):
 
 
 def refine_hits(tape: Tape, origins, directions, t, iso: float = 0.0, *, window: float, tolerance: float,
-                max_steps: int = MAX_STEPS):
+                max_steps: int = MAX_STEPS, slope=None):
     """Refine ray hits ``t`` to the crossing of ``f = iso`` of the program, in compiled code.
 
     Parameters
@@ -116,6 +119,11 @@ def refine_hits(tape: Tape, origins, directions, t, iso: float = 0.0, *, window:
         Final bracket width (units of ``t``).
     max_steps : int >= 0
         Secant (Illinois) steps at most.
+    slope : array_like, shape (n,), optional
+        An estimate of ``d(f − iso)/dt`` at ``t`` (e.g. the grid's, :func:`refine_pass`): the
+        first probe is then the Newton step it gives, clipped to the window; NaN or none: the
+        probes are the window's ends.  Only where the probes go depends on it – every bracket is
+        checked on the true f.
 
     Returns
     -------
@@ -136,18 +144,19 @@ def refine_hits(tape: Tape, origins, directions, t, iso: float = 0.0, *, window:
     max_steps = int(max_steps)
     if max_steps < 0:
         raise ValueError(f"max_steps must be >= 0, got {max_steps}")
-    o = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 3)
-    d = np.ascontiguousarray(directions, dtype=np.float64).reshape(-1, 3)
-    t = np.ascontiguousarray(t, dtype=np.float64).reshape(-1)
+    # Writable C-ordered float64: one kernel signature whatever the caller passes.
+    o, d, t = (np.require(np.asarray(a, dtype=np.float64).reshape(shape), requirements=("C", "W"))
+               for a, shape in ((origins, (-1, 3)), (directions, (-1, 3)), (t, (-1,))))
     n = t.shape[0]
     if o.shape[0] != n or d.shape[0] != n:
         raise ValueError(f"origins, directions and t differ in length: {o.shape[0]}, {d.shape[0]}, {n}")
+    slope = np.full(n, np.nan) if slope is None else np.array(np.broadcast_to(np.asarray(slope, np.float64), (n,)))
     t_out = np.empty(n)
     status = np.empty(n, dtype=np.int64)
     evals = np.empty(n, dtype=np.int64)
     if n:
         with np.errstate(all="ignore"):  # only reachable without JIT
-            _kernels().refine_rays(tape.codes, tape.args, tape.depth, o, d, t, window, iso, tolerance,
+            _kernels().refine_rays(tape.codes, tape.args, tape.depth, o, d, t, slope, window, iso, tolerance,
                                    max_steps, _BLOCK, t_out, status, evals)
     return t_out, status, evals
 
@@ -198,9 +207,12 @@ def refine_pass(volume, field, grid, params, shading, camera, scene, iso, progra
     origins, directions, forward = _rays(camera, orow + first, col)
     along = directions @ forward  # depth = t · along
     t = depth[orow, col].astype(np.float64) / along
+    slope = np.empty(t.shape[0])
+    if t.shape[0]:
+        _kernels().grid_slopes(values, params, origins, directions, t, _SLOPE_SPAN * volume.min_spacing, slope)
     t_new, status, evals = refine_hits(program, origins, directions, t, iso,
                                        window=WINDOW * float(max(volume.spacing)),
-                                       tolerance=TOLERANCE * volume.min_spacing)
+                                       tolerance=TOLERANCE * volume.min_spacing, slope=slope)
     points = origins + t_new[:, None] * directions
     if mask is not None and points.shape[0]:
         cell = np.floor((points - np.asarray(volume.origin)) / np.asarray(volume.spacing)).astype(np.int64)

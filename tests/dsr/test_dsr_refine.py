@@ -12,7 +12,7 @@ import pytest
 
 import dsr
 from dsr import _refine_kernels
-from dsr._refine_reference import refine_reference
+from dsr._refine_reference import grid_slopes_reference, refine_reference
 from dsr.refine import refine_hits
 
 # Postfix programs written out by hand: dsr knows no trees.
@@ -38,10 +38,11 @@ def sphere_field(radius):
 RECIPROCAL_X = dsr.Tape([C(1.0), V("x"), OP("/")])  # 1/x: a pole at x = 0, no root
 
 
-def _compare(tape, o, d, t, window=0.5, iso=0.0, tol=1e-9, max_steps=40):
-    got = refine_hits(tape, o, d, t, iso, window=window, tolerance=tol, max_steps=max_steps)
+def _compare(tape, o, d, t, window=0.5, iso=0.0, tol=1e-9, max_steps=40, slope=None):
+    got = refine_hits(tape, o, d, t, iso, window=window, tolerance=tol, max_steps=max_steps, slope=slope)
+    slope = np.full(len(t), np.nan) if slope is None else np.broadcast_to(np.asarray(slope, float), (len(t),))
     ref = refine_reference(tape.codes, tape.args, np.asarray(o, float), np.asarray(d, float),
-                           np.asarray(t, float), window, iso, tol, max_steps)
+                           np.asarray(t, float), slope, window, iso, tol, max_steps)
     for a, b in zip(got, ref):
         np.testing.assert_array_equal(a, b)
     return got
@@ -61,12 +62,36 @@ def _rays_at_sphere(n, radius, seed, jitter):
     return o, d, root, root + rng.uniform(-jitter, jitter, n)
 
 
-def test_kernel_matches_reference_and_finds_the_root():
+def _true_slope(o, d, t):
+    return 2.0 * ((o + t[:, None] * d) * d).sum(1)  # d/dt |o + t d|²
+
+
+@pytest.mark.parametrize("slope", ["none", "close", "wrong_sign", "zero", "huge"])
+def test_kernel_matches_reference_and_finds_the_root(slope):
     o, d, root, guess = _rays_at_sphere(150, 2.0, 1, 0.05)  # 150 rays: three blocks, a partial one
-    t, status, evals = _compare(sphere_program(2.0), o, d, guess)
+    s = {"none": None, "close": 1.1 * _true_slope(o, d, guess), "wrong_sign": -_true_slope(o, d, guess),
+         "zero": 0.0, "huge": 1e300}[slope]
+    t, status, evals = _compare(sphere_program(2.0), o, d, guess, window=0.15, slope=s)
     assert (status == 0).all()
     np.testing.assert_allclose(t, root, rtol=0, atol=1e-8)
-    assert (evals >= 4).all() and (evals < 20).all()
+    assert (evals >= 3).all() and (evals < 25).all()
+    if slope == "close":  # a good Newton probe saves evaluations
+        _, _, plain = _compare(sphere_program(2.0), o, d, guess, window=0.15)
+        assert evals.mean() < plain.mean()
+
+
+def test_grid_slopes_match_reference():
+    rng = np.random.default_rng(5)
+    values = np.asfortranarray(rng.normal(size=(6, 5, 7)))
+    origin, spacing = np.array([-1.0, 0.5, 2.0]), np.array([0.5, 0.7, 1.1])
+    params = np.zeros(32)
+    params[0:3], params[3:6] = origin, spacing
+    o = origin + rng.uniform(-1, 5, size=(40, 3))  # some rays start or end outside the grid
+    d = rng.normal(size=(40, 3))
+    t = rng.uniform(0, 2, 40)
+    got = np.empty(40)
+    _refine_kernels.grid_slopes(values, params, o, d, t, 0.3, got)
+    np.testing.assert_allclose(got, grid_slopes_reference(values, origin, spacing, o, d, t, 0.3), rtol=1e-12, atol=1e-12)
 
 
 def test_nasty_inputs_match_reference():
@@ -81,7 +106,7 @@ def test_nasty_inputs_match_reference():
                   3.0,  # window [2.5, 3.5] holds no root: kept
                   2.0, 2.0, 4.0])  # NaN, miss, and the far root (z = 1) from behind
     got_t, status, evals = _compare(tape, o, d, t)
-    assert status[0] == 0 and got_t[0] == 2.0 and evals[0] == 3
+    assert status[0] == 0 and got_t[0] == 2.0 and evals[0] == 1
     np.testing.assert_allclose(got_t[[1, 2, 3]], 2.0, atol=1e-9)
     assert list(status[[4, 5, 6]]) == [1, 1, 1]
     np.testing.assert_array_equal(got_t[[4, 5, 6]], t[[4, 5, 6]])  # kept: DSR's hit unchanged
@@ -103,10 +128,12 @@ def test_pole_is_rejected_not_refined():
 def test_step_budget_and_empty_input():
     o, d, root, guess = _rays_at_sphere(5, 2.0, 3, 0.05)
     _, status, evals = _compare(sphere_program(2.0), o, d, guess, max_steps=0)
-    assert (status == 1).all() and (evals == 3).all()  # no step: nothing refined
+    assert (status == 1).all() and (evals <= 3).all()  # no step: nothing refined
     t, status, _ = _compare(sphere_program(2.0), o, d, guess, max_steps=2, tol=1e-15)
-    assert (status == 0).all()  # out of steps: the last secant point, inside the checked bracket
-    assert np.all(np.abs(t - root) < np.abs(guess - root))
+    # out of steps: the last secant point where |g| is below the bracket's ends, else DSR's hit
+    assert set(status) <= {0, 2} and (status == 0).any()
+    assert np.all(np.abs(t - root)[status == 0] < np.abs(guess - root)[status == 0])
+    np.testing.assert_array_equal(t[status == 2], guess[status == 2])
     out = refine_hits(sphere_program(2.0), np.empty((0, 3)), np.empty((0, 3)), [], window=1, tolerance=1e-9)
     assert all(a.shape == (0,) for a in out)
 
