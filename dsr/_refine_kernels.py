@@ -18,12 +18,16 @@ import math
 import numpy as np
 
 from ._kernels import normal_at, shade
-from ._layout import P_ORIGIN, P_SPACING
+from ._layout import P_CAM, P_ORIGIN, P_SPACING
 from ._numba_config import njit, prange
 from ._tape_kernels import run_points
 
 #: Values of ``status``.
 REFINED, KEPT, REJECTED = 0, 1, 2
+#: The Newton probe goes this many Newton steps: past the root unless the grid's slope is more
+#: than 1.5× too steep, so that it brackets the root with DSR's hit (a probe short of the root
+#: would send the next one to the window's end, and the bracket would be a cell wide).
+OVERSHOOT = 1.5
 
 
 @njit(inline=True)
@@ -59,13 +63,15 @@ def refine_rays(codes, args, depth, o, d, t, slope, window, iso, tol, max_steps,
     Steps (each one evaluation of the program over the block's rays that need it):
 
     1. ``g(t)``; zero: refined, NaN: kept.
-    2. A probe ``p1``: the Newton step ``t - g(t) / slope`` clipped to the window, or without a
+    2. A probe ``p1``: the Newton step ``t - OVERSHOOT * g(t) / slope`` clipped to the window, or without a
        slope the window's near end ``t - window``.  A sign change between t and p1 is the bracket.
     3. Else a probe ``p2`` at the window's end beyond ``p1`` (the other end if p1 is that end); a
        sign change between p1 and p2 is the bracket.  Else, if one end of the window is still
        untried (a Newton probe that went the wrong way), a probe there, against g(t).  No sign
        change at all: the hit is kept.
-    4. Illinois regula falsi (Dowell & Jarratt 1971) shrinks the bracket below ``tol``.
+    4. Illinois regula falsi (Dowell & Jarratt 1971) inside the bracket until it is narrower than
+       ``tol`` or the error of the latest point, estimated by the secant step through it and the
+       point before (not evaluated), is below ``tol``.
 
     The sides are ``g > 0`` and ``g <= 0``, as in the transverse test.
     """
@@ -118,7 +124,7 @@ def refine_rays(codes, args, depth, o, d, t, slope, window, iso, tol, max_steps,
                 sq = slope[r]
                 if probe == 0:
                     if math.isfinite(sq) and sq != 0.0:
-                        tq = min(max(t[r] - g0[q] / sq, lo), hi)
+                        tq = min(max(t[r] - OVERSHOOT * g0[q] / sq, lo), hi)
                     else:
                         tq = lo
                     p1[q] = tq
@@ -195,6 +201,10 @@ def refine_rays(codes, args, depth, o, d, t, slope, window, iso, tol, max_steps,
                 gc = g[k] - iso
                 if math.isnan(gc):
                     continue  # NaN inside the bracket: keep DSR's hit (status stays KEPT)
+                # The next secant step, through the two latest points, estimates the error of the
+                # new one without evaluating it (superlinear convergence: it is far smaller still).
+                dg = gc - gb[q]
+                est = abs(gc * (c[q] - b[q]) / dg) if dg != 0.0 else np.inf
                 if (gc > 0.0) != (gb[q] > 0.0):
                     a[q] = b[q]
                     ga[q] = gb[q]
@@ -202,7 +212,7 @@ def refine_rays(codes, args, depth, o, d, t, slope, window, iso, tol, max_steps,
                     ga[q] *= 0.5  # Illinois: the end kept twice has its value halved
                 b[q] = c[q]
                 gb[q] = gc
-                if gc == 0.0 or abs(b[q] - a[q]) <= tol or _step == max_steps - 1:
+                if gc == 0.0 or est <= tol or abs(b[q] - a[q]) <= tol or _step == max_steps - 1:
                     if abs(gc) <= gmin[q]:
                         t_out[r] = c[q]
                         status[r] = REFINED
@@ -216,7 +226,7 @@ def refine_rays(codes, args, depth, o, d, t, slope, window, iso, tol, max_steps,
             nact = keep
 
 
-@njit()
+@njit(inline=True)
 def _trilinear_at(values, fi, fj, fk):
     nx, ny, nz = values.shape
     i = min(max(int(math.floor(fi)), 0), nx - 2)
@@ -260,18 +270,83 @@ def _unit01(x):
 
 
 @njit(parallel=True)
-def shade_hits(values, flat, cand, grid, params, lights, material, shin_int, points, dirs, grads,
-               use_grid, want_rgba, colours, normals, counts):
-    """Normal and colour of each refined hit.
+def gather_hits(hit, depth, row0, height, params, values, eta, starts, rows, cols, o, d, t, along, slope):
+    """The pixel-centre rays of the hit pixels, as the ray caster builds them, and DSR's hits.
 
-    ``points`` (n, 3) world hits, ``dirs`` (n, 3) ray directions (any length), ``grads`` (n, 3)
-    the field's gradient there (ignored when ``use_grid``: then the trilinear interpolation of
-    the voxel gradients at the point, :func:`dsr._kernels.normal_at`, as the ray caster's own
-    normals).  Writes ``normals`` (n, 3, unit; ``-direction`` where the gradient vanishes or is
-    not finite), ``colours`` (n, 3, in [0, 1], when ``want_rgba``) and ``counts`` (n, 5: normals,
-    shadow rays, specular terms, cells, transverse cells, blocks skipped → columns 0..5).
+    ``hit``/``depth`` (band, W) the ray caster's outputs (row 0 is image row ``row0`` of an image
+    ``height`` rows high), ``params`` its parameter array (camera at ``P_CAM``), ``starts`` (band,)
+    the index of each row's first hit in the outputs.  Writes per hit ``rows``/``cols`` (band
+    coordinates), world ``o``/``d`` (n, 3), ``t = depth / along`` (ray parameter) with ``along =
+    d · forward``, and ``slope``: :func:`grid_slopes`'s central difference over ``t ± eta``.
     """
-    n = points.shape[0]
+    band, W = hit.shape
+    ihx = 1.0 / params[P_SPACING]
+    ihy = 1.0 / params[P_SPACING + 1]
+    ihz = 1.0 / params[P_SPACING + 2]
+    parallel = params[P_CAM + 12] != 0.0
+    for rr in prange(band):
+        k = starts[rr]
+        row = rr + row0
+        vv = 1.0 - (row + 0.5) * (2.0 / height)
+        for col in range(W):
+            if not hit[rr, col]:
+                continue
+            uu = (col + 0.5) * (2.0 / W) - 1.0
+            rx = uu * params[P_CAM + 6] + vv * params[P_CAM + 9]
+            ry = uu * params[P_CAM + 7] + vv * params[P_CAM + 10]
+            rz = uu * params[P_CAM + 8] + vv * params[P_CAM + 11]
+            if parallel:
+                o[k, 0] = params[P_CAM] + rx
+                o[k, 1] = params[P_CAM + 1] + ry
+                o[k, 2] = params[P_CAM + 2] + rz
+                d[k, 0] = params[P_CAM + 3]
+                d[k, 1] = params[P_CAM + 4]
+                d[k, 2] = params[P_CAM + 5]
+            else:
+                o[k, 0] = params[P_CAM]
+                o[k, 1] = params[P_CAM + 1]
+                o[k, 2] = params[P_CAM + 2]
+                d[k, 0] = params[P_CAM + 3] + rx
+                d[k, 1] = params[P_CAM + 4] + ry
+                d[k, 2] = params[P_CAM + 5] + rz
+            al = d[k, 0] * params[P_CAM + 3] + d[k, 1] * params[P_CAM + 4] + d[k, 2] * params[P_CAM + 5]
+            along[k] = al
+            tk = depth[rr, col] / al
+            t[k] = tk
+            f0 = 0.0
+            f1 = 0.0
+            for s in range(2):
+                tt = tk + (2 * s - 1) * eta
+                fs = _trilinear_at(values, (o[k, 0] + tt * d[k, 0] - params[P_ORIGIN]) * ihx,
+                                   (o[k, 1] + tt * d[k, 1] - params[P_ORIGIN + 1]) * ihy,
+                                   (o[k, 2] + tt * d[k, 2] - params[P_ORIGIN + 2]) * ihz)
+                if s == 0:
+                    f0 = fs
+                else:
+                    f1 = fs
+            slope[k] = (f1 - f0) / (2.0 * eta)
+            rows[k] = rr
+            cols[k] = col
+            k += 1
+
+
+@njit(parallel=True)
+def shade_hits(values, flat, cand, grid, params, lights, material, shin_int, hits, grads, use_grid, want_rgba,
+               want_normals, image):
+    """Depth, normal and colour of each refined hit, written into the render's outputs.
+
+    ``hits = (rows, cols, o, d, t, along)``: band pixel, world ray (``d`` any length), refined
+    ray parameter and ``d · forward`` per hit.  ``grads`` (n, 3) the field's gradient at the hits
+    (ignored when ``use_grid``: then the trilinear interpolation of the voxel gradients at the
+    point, :func:`dsr._kernels.normal_at`, as the ray caster's own normals).  ``image = (depth,
+    normals, rgba, counts)``: writes ``depth`` (``t · along``), ``normals`` (unit; ``-direction``
+    where the gradient vanishes or is not finite) when ``want_normals``, ``rgba`` (opaque) when
+    ``want_rgba``, and ``counts`` (n, 6: normals, shadow rays, specular terms, cells, transverse
+    cells, blocks skipped).
+    """
+    rows, cols, o, d, t, along = hits
+    depth, normals, rgba, counts = image
+    n = t.shape[0]
     nx, ny, nz = values.shape
     ox0 = params[P_ORIGIN]
     oy0 = params[P_ORIGIN + 1]
@@ -280,13 +355,18 @@ def shade_hits(values, flat, cand, grid, params, lights, material, shin_int, poi
     hy = params[P_SPACING + 1]
     hz = params[P_SPACING + 2]
     for p in prange(n):
-        px = points[p, 0]
-        py = points[p, 1]
-        pz = points[p, 2]
-        dl = math.sqrt(dirs[p, 0] ** 2 + dirs[p, 1] ** 2 + dirs[p, 2] ** 2)
-        ux = dirs[p, 0] / dl
-        uy = dirs[p, 1] / dl
-        uz = dirs[p, 2] / dl
+        rr = rows[p]
+        cc = cols[p]
+        depth[rr, cc] = t[p] * along[p]
+        if not (want_normals or want_rgba):
+            continue
+        px = o[p, 0] + t[p] * d[p, 0]
+        py = o[p, 1] + t[p] * d[p, 1]
+        pz = o[p, 2] + t[p] * d[p, 2]
+        dl = math.sqrt(d[p, 0] ** 2 + d[p, 1] ** 2 + d[p, 2] ** 2)
+        ux = d[p, 0] / dl
+        uy = d[p, 1] / dl
+        uz = d[p, 2] / dl
         if use_grid:
             fi = (px - ox0) / hx
             fj = (py - oy0) / hy
@@ -314,16 +394,18 @@ def shade_hits(values, flat, cand, grid, params, lights, material, shin_int, poi
             nx_ = -ux
             ny_ = -uy
             nz_ = -uz
-        normals[p, 0] = nx_
-        normals[p, 1] = ny_
-        normals[p, 2] = nz_
+        if want_normals:
+            normals[rr, cc, 0] = nx_
+            normals[rr, cc, 1] = ny_
+            normals[rr, cc, 2] = nz_
         counts[p, 0] = 1
         if want_rgba:
             r_, g_, b_, ns, nsp, nc, nt, nb = shade(flat, cand, grid, params, lights, material, shin_int, False,
                                                     px, py, pz, nx_, ny_, nz_, ux, uy, uz)
-            colours[p, 0] = r_
-            colours[p, 1] = g_
-            colours[p, 2] = b_
+            rgba[rr, cc, 0] = np.uint8(min(max(r_, 0.0), 1.0) * 255.0 + 0.5)
+            rgba[rr, cc, 1] = np.uint8(min(max(g_, 0.0), 1.0) * 255.0 + 0.5)
+            rgba[rr, cc, 2] = np.uint8(min(max(b_, 0.0), 1.0) * 255.0 + 0.5)
+            rgba[rr, cc, 3] = 255
             counts[p, 1] = ns
             counts[p, 2] = nsp
             counts[p, 3] = nc

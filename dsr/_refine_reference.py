@@ -11,6 +11,7 @@ import numpy as np
 from ._tape_reference import evaluate_reference
 
 REFINED, KEPT, REJECTED = 0, 1, 2
+OVERSHOOT = 1.5  # the Newton probe goes 1.5 Newton steps, to land past the root
 
 
 def _changes(ga: float, gb: float) -> bool:
@@ -39,7 +40,7 @@ def refine_reference(codes, args, o, d, t, slope, window, iso, tol, max_steps):
         lo, hi = t[r] - window, t[r] + window
         newton = math.isfinite(slope[r]) and slope[r] != 0.0
         # First probe: the Newton step on the grid's slope, or the window's near end.
-        p1 = min(max(t[r] - here / slope[r], lo), hi) if newton else lo
+        p1 = min(max(t[r] - OVERSHOOT * here / slope[r], lo), hi) if newton else lo
         g1 = g(p1)
         if _changes(here, g1):
             bracket = (t[r], here, p1, g1)
@@ -70,12 +71,14 @@ def refine_reference(codes, args, o, d, t, slope, window, iso, tol, max_steps):
             gc = g(c)
             if math.isnan(gc):
                 break
+            # error of c estimated by the next secant step through (near, c), not evaluated
+            estimate = abs(gc * (c - near) / (gc - gnear)) if gc != gnear else math.inf
             if (gc > 0) != (gnear > 0):
                 far, gfar = near, gnear
             else:
                 gfar *= 0.5
             near, gnear = c, gc
-            if gc == 0.0 or abs(near - far) <= tol or step == max_steps - 1:
+            if gc == 0.0 or estimate <= tol or abs(near - far) <= tol or step == max_steps - 1:
                 if abs(gc) <= smallest:
                     t_out[r], status[r] = c, REFINED
                 else:

@@ -5,7 +5,7 @@ then the field's *program* – a :class:`dsr.Tape`, ``dsr`` knows no trees – f
 every hit pixel, in a pass after the ray caster:
 
 1. **Bracket on the true f.**  ``g(s) = f(o + s d) − τ`` is evaluated at DSR's hit ``t`` and at
-   a probe: one Newton step from ``t`` with the *grid's* slope along the ray (a central
+   a probe: 1.5 Newton steps from ``t`` (to land past the root) with the *grid's* slope along the ray (a central
    difference of the trilinear field, voxel reads only – no derivative program per step),
    clipped to the window ``t ± w`` (``w`` = :data:`WINDOW` cells of depth).  A sign change
    between them is the bracket; else a second probe at the window's end beyond the first.
@@ -14,8 +14,10 @@ every hit pixel, in a pass after the ray caster:
    (``counters["refine_kept"]``).
 2. **Safeguarded secant steps.**  Illinois regula falsi (a secant step that never leaves the
    bracket, with the Illinois halving against one-sided convergence) on g itself until the
-   bracket is narrower than :data:`TOLERANCE` cells.  DSR's hit is within a few hundredths of a
-   cell and the Newton probe closer still, so 2–3 steps do: about 4 evaluations of f per hit.
+   bracket is narrower than :data:`TOLERANCE` cells or the latest point's error, estimated by
+   the secant step through it and the point before, is.  DSR's hit is within a few hundredths
+   of a cell and the overshooting Newton probe brackets the root with it, so two steps usually
+   do: about 4 evaluations of f per hit.
 3. **Poles are not roots.**  A sign change of a protected division ``1/u`` across ``u = 0`` is a
    bracket too; it is told from a root by ``|g|`` at the converged point, which for a root is
    below ``|g|`` at both ends of the bracket and for a pole above: such hits are kept
@@ -57,8 +59,9 @@ TOLERANCE = 1e-6
 MAX_STEPS = 40
 #: Half-span, in cells, of the grid's central difference that gives the Newton probe its slope.
 _SLOPE_SPAN = 0.5
-#: Rays evaluated together by the compiled interpreter.
-_BLOCK = 64
+#: Rays evaluated together by the compiled interpreter (measured on the torus 60³ → 500²: 64 rays
+#: 9-10 ms, 256 8 ms, 1024 5-7 ms, 4096 5-7 ms of CPU for its 49k hits).
+_BLOCK = 1024
 #: Meaning of the ``status`` codes :func:`refine_hits` returns.
 STATUS = ("refined", "kept", "rejected")
 
@@ -161,18 +164,7 @@ def refine_hits(tape: Tape, origins, directions, t, iso: float = 0.0, *, window:
     return t_out, status, evals
 
 
-def _rays(camera, rows: np.ndarray, cols: np.ndarray):
-    """World origins and directions of the pixel-centre rays, as the ray caster builds them."""
-    eye, forward, half_right, half_up = camera.image_plane()
-    uu = (cols + 0.5) * (2.0 / camera.width) - 1.0
-    vv = 1.0 - (rows + 0.5) * (2.0 / camera.height)
-    r = uu[:, None] * half_right + vv[:, None] * half_up
-    if camera.parallel_projection:
-        return eye + r, np.broadcast_to(forward, r.shape).copy(), forward
-    return np.broadcast_to(eye, r.shape).copy(), forward + r, forward
-
-
-def refine_pass(volume, field, grid, params, shading, camera, scene, iso, program, gradient, mask, first,
+def refine_pass(volume, field, grid, params, shading, scene, iso, program, gradient, mask, first, height,
                 outputs, colour: bool):
     """The pass ``dsr.render(method="refine")`` runs after the ray caster, in place.
 
@@ -180,13 +172,13 @@ def refine_pass(volume, field, grid, params, shading, camera, scene, iso, progra
     ----------
     volume : Volume
     field : (values, flat, occupancy) as the ray caster's.
-    grid, params : the ray caster's ``grid_tuple`` and parameter array.
+    grid, params : the ray caster's ``grid_tuple`` and parameter array (camera included).
     shading : (lights, material)
-    camera, scene, iso
+    scene, iso
     program, gradient : from :func:`check_program`.
     mask : uint8 ndarray of the cells, or None
-    first : int
-        Image row of the outputs' row 0.
+    first, height : int
+        Image row of the outputs' row 0; rows of the whole image.
     outputs : (rgba, depth, normals, hit)
         ``depth`` and ``hit`` as the ray caster wrote them; ``normals`` (band, W, 3) or None;
         ``rgba`` (band, W, 4) or None – written whole when ``colour``.
@@ -203,57 +195,49 @@ def refine_pass(volume, field, grid, params, shading, camera, scene, iso, progra
     rgba, depth, normals, hit = outputs
     values, flat, cand = field
     lights, material = shading
-    orow, col = np.nonzero(hit)
-    origins, directions, forward = _rays(camera, orow + first, col)
-    along = directions @ forward  # depth = t · along
-    t = depth[orow, col].astype(np.float64) / along
-    slope = np.empty(t.shape[0])
-    if t.shape[0]:
-        _kernels().grid_slopes(values, params, origins, directions, t, _SLOPE_SPAN * volume.min_spacing, slope)
-    t_new, status, evals = refine_hits(program, origins, directions, t, iso,
-                                       window=WINDOW * float(max(volume.spacing)),
+    kernels = _kernels()
+    per_row = np.count_nonzero(hit, axis=1)
+    n = int(per_row.sum())
+    starts = np.zeros(hit.shape[0], dtype=np.int64)
+    np.cumsum(per_row[:-1], out=starts[1:])
+    rows, cols = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+    o, d = np.empty((n, 3)), np.empty((n, 3))
+    t, along, slope = np.empty(n), np.empty(n), np.empty(n)
+    kernels.gather_hits(hit, depth, first, height, params, values, _SLOPE_SPAN * volume.min_spacing, starts,
+                        rows, cols, o, d, t, along, slope)
+    t_new, status, evals = refine_hits(program, o, d, t, iso, window=WINDOW * float(max(volume.spacing)),
                                        tolerance=TOLERANCE * volume.min_spacing, slope=slope)
-    points = origins + t_new[:, None] * directions
-    if mask is not None and points.shape[0]:
+    if mask is not None and n:
+        # A refined hit never lands in a masked (pole) cell: such a hit keeps DSR's.
+        points = o + t_new[:, None] * d
         cell = np.floor((points - np.asarray(volume.origin)) / np.asarray(volume.spacing)).astype(np.int64)
         cell = np.clip(cell, 0, np.asarray(mask.shape) - 1)
         masked = (status == 0) & (mask[cell[:, 0], cell[:, 1], cell[:, 2]] != 0)
         status[masked] = 2
         t_new[masked] = t[masked]
-        points[masked] = origins[masked] + t[masked, None] * directions[masked]
-    depth[orow, col] = (t_new * along).astype(np.float32)
     counters = {"refined": int(np.count_nonzero(status == 0)), "refine_kept": int(np.count_nonzero(status == 1)),
                 "refine_rejected": int(np.count_nonzero(status == 2)), "refine_evaluations": int(evals.sum())}
     if colour:
         background = np.asarray(scene.background, dtype=np.float64)
         rgba[:] = (np.clip(background, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
-    need_normals = normals is not None or colour
-    work = dict.fromkeys(("normals_evaluated", "shadow_rays", "specular_terms", "cells_visited",
-                          "transverse_cells", "blocks_skipped"), 0)
-    if need_normals:
-        n = points.shape[0]
-        if gradient is not None:
-            grads = np.stack([evaluate_tape(g, points[:, 0], points[:, 1], points[:, 2]) for g in gradient], axis=-1)
-            counters["refine_evaluations"] += 3 * n
-        else:
-            grads = np.empty((1, 3))
-        unit = np.empty((n, 3))
-        colours = np.empty((n, 3) if colour else (1, 3))
-        counts = np.zeros((n, 6), dtype=np.int64)
-        shin = float(material[M_EXPONENT])
-        shin_int = int(shin) if (shin == np.floor(shin) and shin <= 1024.0) else -1
-        if n:
-            with np.errstate(all="ignore"):
-                _kernels().shade_hits(values, flat, cand, grid, params, lights, material, shin_int,
-                                      np.ascontiguousarray(points), np.ascontiguousarray(directions),
-                                      np.ascontiguousarray(grads), gradient is None, colour, colours, unit, counts)
-        for key, column in zip(work, counts.sum(axis=0)):
-            work[key] = int(column)
-        if normals is not None:
-            normals.fill(np.nan)  # the ray caster was not asked for them
-            normals[orow, col] = unit.astype(np.float32)
-        if colour:
-            rgba[orow, col, :3] = (np.clip(colours, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
-            rgba[orow, col, 3] = 255
-    counters.update(work)
+    if normals is not None:
+        normals.fill(np.nan)  # the ray caster was not asked for them
+    grads = np.empty((1, 3))
+    if gradient is not None and (normals is not None or colour):
+        x, y, z = (o[:, i] + t_new * d[:, i] for i in range(3))
+        grads = np.stack([evaluate_tape(g, x, y, z) for g in gradient], axis=-1)
+        counters["refine_evaluations"] += 3 * n
+    counts = np.zeros((n, 6), dtype=np.int64)
+    dummy_rgba = np.empty((1, 1, 4), np.uint8)
+    dummy_normals = np.empty((1, 1, 3), np.float32)
+    shin = float(material[M_EXPONENT])
+    shin_int = int(shin) if (shin == np.floor(shin) and shin <= 1024.0) else -1
+    if n:
+        with np.errstate(all="ignore"):
+            kernels.shade_hits(values, flat, cand, grid, params, lights, material, shin_int,
+                               (rows, cols, o, d, t_new, along), grads, gradient is None, colour, normals is not None,
+                               (depth, dummy_normals if normals is None else normals,
+                                rgba if colour else dummy_rgba, counts))
+    counters.update(zip(("normals_evaluated", "shadow_rays", "specular_terms", "cells_visited",
+                         "transverse_cells", "blocks_skipped"), (int(v) for v in counts.sum(axis=0))))
     return counters

@@ -518,8 +518,8 @@ def render(
                 refined = refine_pass(
                     volume, (values, values.ravel(order="K"), cand.ravel(order="F")),
                     _kernels.grid_tuple(values.shape, cand.shape, flags[_L.F_SHIFT], box), params,
-                    (_light_table(scene), _material_array(scene)), camera, scene, iso, program, gradient,
-                    mask, first, (rgba, depth, normals if want_normals else None, hit), refine_colour)
+                    (_light_table(scene), _material_array(scene)), scene, iso, program, gradient,
+                    mask, first, H, (rgba, depth, normals if want_normals else None, hit), refine_colour)
         finally:
             numba.set_num_threads(previous)
     counters = {name: int(v) for name, v in zip(_COUNTER_NAMES, counts.sum(axis=0))}
