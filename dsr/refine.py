@@ -103,7 +103,7 @@ def check_program(program, gradient):
 
 
 def refine_hits(tape: Tape, origins, directions, t, iso: float = 0.0, *, window: float, tolerance: float,
-                max_steps: int = MAX_STEPS, slope=None):
+                max_steps: int = MAX_STEPS, slope=None, block: int = _BLOCK):
     """Refine ray hits ``t`` to the crossing of ``f = iso`` of the program, in compiled code.
 
     Parameters
@@ -127,6 +127,8 @@ def refine_hits(tape: Tape, origins, directions, t, iso: float = 0.0, *, window:
         first probe is then the Newton step it gives, clipped to the window; NaN or none: the
         probes are the window's ends.  Only where the probes go depends on it – every bracket is
         checked on the true f.
+    block : int >= 1
+        Rays evaluated together (only the speed depends on it).
 
     Returns
     -------
@@ -144,9 +146,9 @@ def refine_hits(tape: Tape, origins, directions, t, iso: float = 0.0, *, window:
         raise ValueError(f"window and tolerance must be positive, got {window} and {tolerance}")
     if not np.isfinite(iso):
         raise ValueError(f"iso must be finite, got {iso}")
-    max_steps = int(max_steps)
-    if max_steps < 0:
-        raise ValueError(f"max_steps must be >= 0, got {max_steps}")
+    max_steps, block = int(max_steps), int(block)
+    if max_steps < 0 or block < 1:
+        raise ValueError(f"max_steps must be >= 0 and block >= 1, got {max_steps} and {block}")
     # Writable C-ordered float64: one kernel signature whatever the caller passes.
     o, d, t = (np.require(np.asarray(a, dtype=np.float64).reshape(shape), requirements=("C", "W"))
                for a, shape in ((origins, (-1, 3)), (directions, (-1, 3)), (t, (-1,))))
@@ -160,7 +162,7 @@ def refine_hits(tape: Tape, origins, directions, t, iso: float = 0.0, *, window:
     if n:
         with np.errstate(all="ignore"):  # only reachable without JIT
             _kernels().refine_rays(tape.codes, tape.args, tape.depth, o, d, t, slope, window, iso, tolerance,
-                                   max_steps, _BLOCK, t_out, status, evals)
+                                   max_steps, block, t_out, status, evals)
     return t_out, status, evals
 
 

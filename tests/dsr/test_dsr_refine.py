@@ -38,8 +38,9 @@ def sphere_field(radius):
 RECIPROCAL_X = dsr.Tape([C(1.0), V("x"), OP("/")])  # 1/x: a pole at x = 0, no root
 
 
-def _compare(tape, o, d, t, window=0.5, iso=0.0, tol=1e-9, max_steps=40, slope=None):
-    got = refine_hits(tape, o, d, t, iso, window=window, tolerance=tol, max_steps=max_steps, slope=slope)
+def _compare(tape, o, d, t, window=0.5, iso=0.0, tol=1e-9, max_steps=40, slope=None, block=64):
+    got = refine_hits(tape, o, d, t, iso, window=window, tolerance=tol, max_steps=max_steps, slope=slope,
+                      block=block)
     slope = np.full(len(t), np.nan) if slope is None else np.broadcast_to(np.asarray(slope, float), (len(t),))
     ref = refine_reference(tape.codes, tape.args, np.asarray(o, float), np.asarray(d, float),
                            np.asarray(t, float), slope, window, iso, tol, max_steps)
@@ -147,6 +148,41 @@ def test_refine_hits_validates():
         refine_hits(RECIPROCAL_X, [[0, 0, 0]], [[1, 0, 0]], [0, 1], window=1, tolerance=1e-9)
     with pytest.raises(ValueError, match="max_steps"):
         refine_hits(RECIPROCAL_X, [[0, 0, 0]], [[1, 0, 0]], [0], window=1, tolerance=1e-9, max_steps=-1)
+    with pytest.raises(ValueError, match="block"):
+        refine_hits(RECIPROCAL_X, [[0, 0, 0]], [[1, 0, 0]], [0], window=1, tolerance=1e-9, block=0)
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_gather_hits_rebuilds_the_camera_rays(parallel):
+    vol = dsr.voxelise(sphere_field(R), 10, DOMAIN)
+    cam = dsr.auto_camera(vol, 0.0, width=9, height=7, parallel_projection=parallel)
+    rng = np.random.default_rng(2)
+    first, band = 2, 4  # a band of rows 2..5
+    hit = rng.random((band, 9)) < 0.5
+    depth = rng.uniform(1, 5, (band, 9)).astype(np.float32)
+    params = np.zeros(32)
+    params[0:3], params[3:6] = vol.origin, vol.spacing
+    eye, forward, right, up = cam.image_plane()
+    params[6:19] = np.concatenate([eye, forward, right, up, [float(parallel)]])
+    per_row = hit.sum(1)
+    starts = np.concatenate([[0], np.cumsum(per_row)[:-1]]).astype(np.int64)
+    n = int(per_row.sum())
+    rows, cols = np.empty(n, np.int64), np.empty(n, np.int64)
+    o, d, t, along, slope = np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n), np.empty(n)
+    _refine_kernels.gather_hits(hit, depth, first, cam.height, params, np.asfortranarray(vol.values), 0.1, starts,
+                                rows, cols, o, d, t, along, slope)
+    r, c = np.nonzero(hit)
+    np.testing.assert_array_equal(rows, r)
+    np.testing.assert_array_equal(cols, c)
+    origins, directions = cam.rays()
+    np.testing.assert_allclose(o, origins[r + first, c], atol=1e-12)
+    # the same line: directions parallel (the caster's are not normalised)
+    unit = directions[r + first, c] / np.linalg.norm(directions[r + first, c], axis=1, keepdims=True)
+    np.testing.assert_allclose(d / np.linalg.norm(d, axis=1, keepdims=True), unit, atol=1e-12)
+    np.testing.assert_allclose(t * along, depth[r, c], rtol=1e-12)
+    np.testing.assert_allclose(along, d @ forward, rtol=1e-12)
+    np.testing.assert_allclose(slope, grid_slopes_reference(vol.values, np.array(vol.origin), np.array(vol.spacing),
+                                                            o, d, t, 0.1), rtol=1e-10, atol=1e-10)
 
 
 # -- dsr.render(method="refine") ------------------------------------------------------------------
