@@ -14,6 +14,8 @@ import math
 from workbench.errors import WorkbenchError
 
 __all__ = [
+    "METHODS",
+    "add_method_option",
     "add_ranking_options",
     "check_bounds",
     "finite_float",
@@ -26,6 +28,20 @@ __all__ = [
     "ranking_params",
     "samples_per_pixel",
 ]
+
+
+#: The ``--method`` choices: ``workbench.render.METHODS`` (= ``dsr.METHODS``) spelled out, so that
+#: building the parser imports no NumPy (``workbench --help`` stays fast); a test checks they agree.
+METHODS = ("linear", "exact", "refine")
+
+_METHOD_HELP = ("DSR hit method: linear (the paper's), exact (trilinear root), refine (linear's hit finished "
+                "on the equation itself: depth to ~1e-6 cells, normals from its symbolic gradient)")
+
+
+def add_method_option(parser, help: str | None = None) -> None:
+    """``--method {linear,exact,refine}`` (default linear), the same on every subcommand."""
+    parser.add_argument("--method", choices=METHODS, default="linear",
+                        help=(help or _METHOD_HELP) + " (default linear)")
 
 
 def positive_int(text: str) -> int:

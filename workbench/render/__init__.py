@@ -45,6 +45,7 @@ from workbench.render.sheet import (
 from workbench.render.tasks import (
     ENVIRONMENTAL_ERRORS,
     METHODS,
+    dsr_method_keywords,
     refine_inputs,
     EquationTask,
     RenderSettings,
@@ -71,6 +72,7 @@ from workbench.render.tasks import (
 __all__ = [
     # tasks
     "METHODS",
+    "dsr_method_keywords",
     "refine_inputs",
     "RenderSettings",
     "EquationTask",

@@ -63,6 +63,7 @@ from workbench.imaging.png import decode_png, encode_png
 
 __all__ = [
     "METHODS",
+    "dsr_method_keywords",
     "refine_inputs",
     "RenderSettings",
     "EquationTask",
@@ -632,14 +633,26 @@ def refine_inputs(expr):
     return program, partials
 
 
-def _method_keywords(settings: RenderSettings, refine=None) -> dict:
-    """``dsr.render``'s keywords for ``settings.method``: the one place a method needs more than
-    its name (``refine``: the tree's programs, from :func:`refine_inputs`)."""
-    if settings.method == "refine":
+def dsr_method_keywords(method: str, expr=None, *, refine=None) -> dict:
+    """``dsr.render``'s keywords for ``method``: the one place where a method needs more than its
+    name (``refine``: the tree's programs, :func:`refine_inputs` – given as ``refine`` or built
+    from ``expr``).
+
+    Raises
+    ------
+    ValueError
+        ``method`` not in :data:`METHODS`; ``"refine"`` with neither ``refine`` nor ``expr`` (a
+        bare volume has no tree).
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if method == "refine":
         if refine is None:
-            raise ValueError('method "refine" needs the surface\'s tree; a bare volume has none')
+            if expr is None:
+                raise ValueError('method "refine" needs the surface\'s equation; a volume file has none')
+            refine = refine_inputs(expr)
         return {"method": "refine", "program": refine[0], "gradient": refine[1]}
-    return {"method": settings.method}
+    return {"method": method}
 
 
 def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelise_seconds: float = 0.0,
@@ -676,7 +689,7 @@ def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelis
     outputs = ("rgba", "hit_mask") if settings.samples == 1 else ("rgba",)
     with kernel_guard():
         result = dsr.render(volume, camera, make_scene(settings), iso=settings.iso,
-                            **_method_keywords(settings, refine), outputs=outputs, cell_mask=cell_mask)
+                            **dsr_method_keywords(settings.method, refine=refine), outputs=outputs, cell_mask=cell_mask)
     return TileResult(result.rgba, counters={**_counters(result), **(extra_counters or {})}, voxelise_seconds=voxelise_seconds,
                       render_seconds=time.perf_counter() - t0, worker=_worker_id(), camera=camera,
                       hit_mask=result.hit_mask, volume=volume if keep_volume else None, source=source)
@@ -749,7 +762,7 @@ def render_band_task(rows, volume, camera, settings: RenderSettings) -> TileResu
 
     t0 = time.perf_counter()
     with kernel_guard():
-        result = dsr.render(volume, camera, make_scene(settings), iso=settings.iso, **_method_keywords(settings),
+        result = dsr.render(volume, camera, make_scene(settings), iso=settings.iso, **dsr_method_keywords(settings.method),
                             outputs=("rgba",), rows=tuple(rows))
     return TileResult(result.rgba, counters=_counters(result), render_seconds=time.perf_counter() - t0,
                       worker=_worker_id())

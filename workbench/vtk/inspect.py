@@ -38,6 +38,7 @@ import numpy as np
 
 from ga.atomic import atomic_path
 from workbench.imaging.text import font_path
+from workbench.render import dsr_method_keywords
 
 __all__ = ["InspectState", "Inspector", "PickInfo", "VIEWS", "EXPORT_KEYS", "VIEW_KEY",
            "PRINT_KEY", "PRINT_SIZE_MM"]
@@ -102,6 +103,8 @@ class InspectState:
         self.iso = float(source.iso)
         self.scene = scene
         self.method = method
+        # refine's programs, built once (ValueError for a volume file: it has no equation)
+        self.refine = dsr_method_keywords(method, source.expr) if method == "refine" else None
         self.export_dir = Path(export_dir)
         self.mesh = contour_mesh(self.volume, self.iso)
         self.view_index = 0
@@ -155,8 +158,8 @@ class InspectState:
         from workbench.vtk.renderers import render_contour, render_volume_mapper
 
         if view == "dsr":
-            return dsr.render(self.volume, camera, self.scene, iso=self.iso, method=self.method,
-                              outputs=("rgba",)).rgba
+            return dsr.render(self.volume, camera, self.scene, iso=self.iso, outputs=("rgba",),
+                              **(self.refine or {"method": self.method})).rgba
         if view == "vtk-contour":
             return render_contour(self.volume, camera, self.iso, self.scene, normals=False).rgba
         if view == "vtk-volume":
@@ -243,7 +246,8 @@ class Inspector:
             self.mesh_actor = pl.add_mesh(state.mesh, color=params.colour, smooth_shading=True,
                                           show_scalar_bar=False, name="surface", scalars=None)
         self.dsr_view = DsrView(pl.renderer, state.volume, state.iso, state.scene,
-                                method=state.method, interactive_scale=interactive_scale)
+                                method=state.method, interactive_scale=interactive_scale,
+                                method_keywords=state.refine)
         apply_camera(dsr.auto_camera(state.volume, state.iso, width=w, height=h), pl,
                      bounds=state.volume.bounds)
         # font_size 8 is about 5.6 px a character: wrap to the window, or a small window (or a

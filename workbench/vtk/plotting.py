@@ -150,6 +150,10 @@ class DsrView:
     iso : float, default: 0.0
     scene : dsr.Scene, optional
     method : {"linear", "exact"}, default: "linear"
+        ``"refine"`` needs ``method_keywords``.
+    method_keywords : dict, optional
+        ``dsr.render``'s method keywords instead of ``method=method`` alone: refine's programs
+        (``workbench.render.dsr_method_keywords``).
     interactive_scale, min_scale : float
         Resolution while dragging, relative to the viewport's: at most ``interactive_scale``,
         at least ``min_scale``.
@@ -181,7 +185,7 @@ class DsrView:
 
     def __init__(self, renderer, volume, iso=0.0, scene=None, *, method="linear",
                  interactive_scale=0.5, interactive_fps=20.0, interactive_budget=None,
-                 min_scale=0.2, threads=None):
+                 min_scale=0.2, threads=None, method_keywords=None):
         if not 0.0 < float(interactive_scale) <= 1.0:
             raise ValueError(f"interactive_scale must be in (0, 1], got {interactive_scale}")
         if not 0.0 < float(min_scale) <= float(interactive_scale):
@@ -202,6 +206,8 @@ class DsrView:
         self.iso = float(iso)
         self.scene = scene
         self.method = method
+        # dsr.render's method keywords (workbench.render.dsr_method_keywords: refine's programs)
+        self.method_keywords = dict(method_keywords or {"method": method})
         self.interactive_scale = float(interactive_scale)
         self.threads = threads
         self.interacting = False
@@ -294,7 +300,7 @@ class DsrView:
             vw, vh = self.renderer.GetSize()
             aspect = vw / max(vh, 1)
         camera = camera_from_vtk(vcam, width, height)
-        res = dsr.render(self.volume, camera, self.scene, iso=self.iso, method=self.method,
+        res = dsr.render(self.volume, camera, self.scene, iso=self.iso, **self.method_keywords,
                          outputs=("rgba", "depth"), threads=self.threads)
         zw = window_depth(res.depth, vcam, aspect)
         hit = np.isfinite(zw) & (zw >= 0.0) & (zw <= 1.0)

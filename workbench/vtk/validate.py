@@ -49,7 +49,7 @@ from ga import compile_expr, library, to_infix
 from ga.atomic import atomic_write_bytes, atomic_write_text
 from workbench.errors import WorkbenchError
 from workbench.imaging.metrics import METRIC_KEYS, compare, difference_maps, shaded_rgb
-from workbench.render import volume_pole_mask, voxelise_expr
+from workbench.render import dsr_method_keywords, volume_pole_mask, voxelise_expr
 from workbench.vtk.renderers import pole_pixel_mask, pole_pixels, render_contour, render_volume_mapper
 from workbench.vtk.volume_io import is_volume_path, load_volume
 
@@ -242,8 +242,8 @@ def validate(
     ----------
     source : Source
     size : (width, height), default: (500, 500)
-    method : {"linear", "exact"}, default: "linear"
-        DSR's hit method.
+    method : one of ``workbench.render.METHODS``, default: "linear"
+        DSR's hit method (``"refine"`` needs ``source.expr``).
     thresholds : Thresholds
     camera : dsr.Camera, optional
         Default ``dsr.auto_camera`` framing the surface.
@@ -264,7 +264,8 @@ def validate(
     timings = {}
     t = time.perf_counter()
     mask = source.cell_mask
-    ours = dsr.render(volume, camera, scene, iso=iso + float(dsr_iso_offset), method=method, cell_mask=mask)
+    ours = dsr.render(volume, camera, scene, iso=iso + float(dsr_iso_offset), cell_mask=mask,
+                      **dsr_method_keywords(method, source.expr))
     timings["dsr"] = time.perf_counter() - t
     t = time.perf_counter()
     contour = render_contour(volume, camera, iso, scene, cell_mask=mask)

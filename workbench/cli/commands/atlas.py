@@ -13,7 +13,8 @@ import argparse
 import os
 import sys
 
-from workbench.cli.options import (MAX_COUNT, add_executor_arguments, add_memory_option, executor_from_args,
+from workbench.cli.options import (MAX_COUNT, add_executor_arguments, add_memory_option, add_method_option,
+                                    executor_from_args,
                                     non_negative_int, positive_int, samples_per_pixel)
 
 _HELP = "breed N variants of some surfaces and render them into numbered contact sheets (resumable)"
@@ -78,7 +79,7 @@ def register(subparsers) -> None:
     p.add_argument("--sheet", type=_layout, default=(10, 10), metavar="RxC", help="tiles per sheet (default 10x10)")
     p.add_argument("--crossover", type=_probability, default=0.5, metavar="P",
                    help="share of crossovers; the rest are mutations (default 0.5)")
-    p.add_argument("--method", choices=("linear", "exact"), default="linear", help="DSR accuracy mode (default linear)")
+    add_method_option(p)
     p.add_argument("--samples", type=samples_per_pixel, default=1, metavar="N", help="samples per pixel, 1 to 256 (default 1)")
     p.add_argument("--shadows", action="store_true", help="the key light casts shadows")
     p.add_argument("--generation", type=non_negative_int, default=None, metavar="G",

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import argparse
 
-from workbench.cli.options import grid_shape, image_size, positive_int
+from workbench.cli.options import add_method_option, grid_shape, image_size, positive_int
 
 _HELP = "3-D inspection of one surface: live DSR, contour mesh, picking, VTK images, exports"
 
@@ -46,6 +46,7 @@ def register(subparsers) -> None:
 
     add_memory_option(p)
     p.add_argument("--view", choices=VIEW_CHOICES, default="dsr", help="view of the screenshot (default dsr)")
+    add_method_option(p, "hit method of the live DSR view")
     p.set_defaults(func=run)
 
 
@@ -68,7 +69,12 @@ def run(args) -> int:
 
     check_source_memory(args)
     source = resolve_source(args.source, grid=args.grid, iso=args.iso, index=args.index)
-    state = InspectState(source, export_dir=args.export_dir)
+    try:
+        state = InspectState(source, export_dir=args.export_dir, method=args.method)
+    except ValueError as exc:  # --method refine of a volume file: no equation to refine on
+        from workbench.errors import WorkbenchError
+
+        raise WorkbenchError(f"{args.source}: {exc}") from None
     if not state.mesh.n_points:
         import sys
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from workbench.cli.options import grid_shape, image_size, positive_int
+from workbench.cli.options import add_method_option, grid_shape, image_size, positive_int
 
 _HELP = "render one surface by DSR and by VTK (contour, volume mapper) and compare"
 
@@ -41,7 +41,7 @@ def register(subparsers) -> None:
     p.add_argument("--iso", type=float, default=None, help="iso value τ (required for volume files)")
     p.add_argument("--grid", type=grid_shape(1024), default=None, help="voxel grid for equations, N or NX,NY,NZ (default: file's, else 60)")
     p.add_argument("--size", type=image_size(8, 4096), default=(500, 500), help="image size N or WxH (default 500)")
-    p.add_argument("--method", choices=("linear", "exact"), default="linear", help="DSR hit method (default linear, the paper's)")
+    add_method_option(p)
     p.add_argument("--sample-distance", type=float, default=None,
                    help="VTK volume mapper ray step, world units (default 0.1 h)")
     g = p.add_argument_group("thresholds")
