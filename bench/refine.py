@@ -11,7 +11,10 @@ engine), and ``dsr.render`` with ``method="linear"`` and ``method="refine"`` (pr
 from :func:`workbench.render.refine_inputs`), headlight, one sample, all outputs.
 
 Printed per surface: depth error against the truth where both hit, in grid spacings h (median,
-mean, 95th percentile, max) for linear and refine; the hits refine kept (no sign change of the
+mean, 95th percentile, max) for linear and refine, and the share of those pixels within 1e-4 h
+(the max – and through it the mean – is set by the few silhouette pixels where the grid's first
+crossing is another crossing of the true surface than the truth's first: refine finishes the hit
+DSR found, it does not move it to another sheet); the hits refine kept (no sign change of the
 true f around DSR's hit) or rejected (poles); and the time of a render (a new view of the volume)
 as the median of ``repeats`` alternating linear/refine calls, both as wall time with the default
 threads and as CPU time of the calling thread with one kernel thread (``threads=1``,
@@ -78,7 +81,8 @@ def measure(name: str, size: int = 500, grid: int = 60, repeats: int = 7) -> dic
            "rejected": results["refine"].counters["refine_rejected"]}
     for k, res in results.items():
         e = _errors(res, truth, h)
-        out.update({f"{k}_median_h": float(np.median(e)), f"{k}_mean_h": float(np.mean(e)),
+        out.update({f"{k}_within": float(np.mean(e <= 1e-4)),
+                    f"{k}_median_h": float(np.median(e)), f"{k}_mean_h": float(np.mean(e)),
                     f"{k}_p95_h": float(np.percentile(e, 95)), f"{k}_max_h": float(np.max(e)),
                     f"{k}_wall_ms": 1e3 * statistics.median(wall[k]), f"{k}_cpu_ms": 1e3 * statistics.median(cpu[k])})
     return out
@@ -94,6 +98,7 @@ def main(argv=None) -> int:
     print(f"{args.grid}³ → {args.size}²; depth error vs analytic truth in h (median / mean / p95 / max); "
           "time: median ms, wall (default threads) and CPU (1 thread)")
     print(f"{'surface':<12} {'hits':>7} {'kept':>5} {'rej':>4} | {'linear error':^31} | {'refine error':^31} | "
+          f"{'≤1e-4h lin/ref':>14} | "
           f"{'wall lin/ref':>13} {'ratio':>6} | {'cpu lin/ref':>13} {'ratio':>6}")
     rows = []
     for name in args.surfaces:
@@ -104,11 +109,14 @@ def main(argv=None) -> int:
             return " ".join(f"{r[f'{k}_{s}_h']:.1e}" for s in ("median", "mean", "p95", "max"))
 
         print(f"{name:<12} {r['hits']:>7} {r['kept']:>5} {r['rejected']:>4} | {err('linear')} | {err('refine')} | "
+              f"{100 * r['linear_within']:>5.1f}%/{100 * r['refine_within']:>5.1f}% | "
               f"{r['linear_wall_ms']:>6.1f}/{r['refine_wall_ms']:<6.1f} {r['refine_wall_ms'] / r['linear_wall_ms']:>6.2f} | "
               f"{r['linear_cpu_ms']:>6.1f}/{r['refine_cpu_ms']:<6.1f} {r['refine_cpu_ms'] / r['linear_cpu_ms']:>6.2f}",
               flush=True)
     med = statistics.median
-    print(f"median over {len(rows)} surfaces: refine mean error {med(r['refine_mean_h'] for r in rows):.1e} h "
+    print(f"median over {len(rows)} surfaces: pixels within 1e-4 h {100 * med(r['refine_within'] for r in rows):.1f}% "
+          f"(linear {100 * med(r['linear_within'] for r in rows):.1f}%), "
+          f"refine mean error {med(r['refine_mean_h'] for r in rows):.1e} h "
           f"(linear {med(r['linear_mean_h'] for r in rows):.1e} h), time ratio wall "
           f"{med(r['refine_wall_ms'] / r['linear_wall_ms'] for r in rows):.2f}, cpu "
           f"{med(r['refine_cpu_ms'] / r['linear_cpu_ms'] for r in rows):.2f}; load average "

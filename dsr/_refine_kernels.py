@@ -44,7 +44,8 @@ def _changes(ga, gb):
 
 
 @njit(parallel=True)
-def refine_rays(codes, args, depth, o, d, t, slope, window, iso, tol, max_steps, block, t_out, status, evals):
+def refine_rays(codes, args, depth, o, d, t, slope, window, iso, tol, accept, max_steps, block, t_out, status,
+                evals):
     """Safeguarded root of ``g(s) = program(o + s d) - iso`` near ``s = t`` on every ray.
 
     Parameters (all float64 / int64, C order)
@@ -54,6 +55,8 @@ def refine_rays(codes, args, depth, o, d, t, slope, window, iso, tol, max_steps,
     slope : (n,) an estimate of dg/ds at ``t`` (the grid's), NaN where none.
     window : half-width of the search window ``[t - window, t + window]`` (units of s).
     iso : τ.  tol : bracket width at which a root is accepted (units of s).
+    accept : the estimated error of the latest point (the next secant step through it and the
+        point before) below which that secant step is taken, unevaluated, as the root.
     max_steps : Illinois steps at most.  block : rays evaluated together.
     t_out, status, evals : (n,) outputs – refined parameter (``t`` where not refined), REFINED /
         KEPT (no sign change of the true g found in the window, or NaN) / REJECTED (a sign change
@@ -70,8 +73,9 @@ def refine_rays(codes, args, depth, o, d, t, slope, window, iso, tol, max_steps,
        untried (a Newton probe that went the wrong way), a probe there, against g(t).  No sign
        change at all: the hit is kept.
     4. Illinois regula falsi (Dowell & Jarratt 1971) inside the bracket until it is narrower than
-       ``tol`` or the error of the latest point, estimated by the secant step through it and the
-       point before (not evaluated), is below ``tol``.
+       ``tol``, or the next secant step (through the latest point and the one before) is shorter
+       than ``accept``: then that step is taken without evaluating its end (superlinear
+       convergence: its end is far closer than ``accept``), clipped into the bracket.
 
     The sides are ``g > 0`` and ``g <= 0``, as in the transverse test.
     """
@@ -204,7 +208,8 @@ def refine_rays(codes, args, depth, o, d, t, slope, window, iso, tol, max_steps,
                 # The next secant step, through the two latest points, estimates the error of the
                 # new one without evaluating it (superlinear convergence: it is far smaller still).
                 dg = gc - gb[q]
-                est = abs(gc * (c[q] - b[q]) / dg) if dg != 0.0 else np.inf
+                secant = c[q] - gc * (c[q] - b[q]) / dg if dg != 0.0 else c[q]
+                est = abs(secant - c[q]) if dg != 0.0 else np.inf
                 if (gc > 0.0) != (gb[q] > 0.0):
                     a[q] = b[q]
                     ga[q] = gb[q]
@@ -212,9 +217,13 @@ def refine_rays(codes, args, depth, o, d, t, slope, window, iso, tol, max_steps,
                     ga[q] *= 0.5  # Illinois: the end kept twice has its value halved
                 b[q] = c[q]
                 gb[q] = gc
-                if gc == 0.0 or est <= tol or abs(b[q] - a[q]) <= tol or _step == max_steps - 1:
+                if gc == 0.0 or est <= accept or abs(b[q] - a[q]) <= tol or _step == max_steps - 1:
                     if abs(gc) <= gmin[q]:
                         t_out[r] = c[q]
+                        if gc != 0.0 and est <= accept:
+                            # That secant step, taken without evaluating its end (its error is
+                            # of the order of est times the bracket's), inside the bracket.
+                            t_out[r] = min(max(secant, min(a[q], b[q])), max(a[q], b[q]))
                         status[r] = REFINED
                     else:
                         # |g| not below the bracket's ends when the search ends: a pole (|g| grows

@@ -18,7 +18,7 @@ def _changes(ga: float, gb: float) -> bool:
     return not (math.isnan(ga) or math.isnan(gb)) and (ga > 0) != (gb > 0)
 
 
-def refine_reference(codes, args, o, d, t, slope, window, iso, tol, max_steps):
+def refine_reference(codes, args, o, d, t, slope, window, iso, tol, accept, max_steps):
     """``(t_out, status, evals)`` as :func:`dsr._refine_kernels.refine_rays` returns them."""
     n = len(t)
     t_out = np.array(t, dtype=np.float64)
@@ -72,15 +72,18 @@ def refine_reference(codes, args, o, d, t, slope, window, iso, tol, max_steps):
             if math.isnan(gc):
                 break
             # error of c estimated by the next secant step through (near, c), not evaluated
-            estimate = abs(gc * (c - near) / (gc - gnear)) if gc != gnear else math.inf
+            secant = c - gc * (c - near) / (gc - gnear) if gc != gnear else c
+            estimate = abs(secant - c) if gc != gnear else math.inf
             if (gc > 0) != (gnear > 0):
                 far, gfar = near, gnear
             else:
                 gfar *= 0.5
             near, gnear = c, gc
-            if gc == 0.0 or estimate <= tol or abs(near - far) <= tol or step == max_steps - 1:
+            if gc == 0.0 or estimate <= accept or abs(near - far) <= tol or step == max_steps - 1:
                 if abs(gc) <= smallest:
                     t_out[r], status[r] = c, REFINED
+                    if gc != 0.0 and estimate <= accept:  # one more secant step, not evaluated
+                        t_out[r] = min(max(secant, min(far, near)), max(far, near))
                 else:
                     status[r] = REJECTED  # a pole: |g| grew towards the sign change
                 break

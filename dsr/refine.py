@@ -14,10 +14,12 @@ every hit pixel, in a pass after the ray caster:
    (``counters["refine_kept"]``).
 2. **Safeguarded secant steps.**  Illinois regula falsi (a secant step that never leaves the
    bracket, with the Illinois halving against one-sided convergence) on g itself until the
-   bracket is narrower than :data:`TOLERANCE` cells or the latest point's error, estimated by
-   the secant step through it and the point before, is.  DSR's hit is within a few hundredths
-   of a cell and the overshooting Newton probe brackets the root with it, so two steps usually
-   do: about 4 evaluations of f per hit.
+   bracket is narrower than :data:`TOLERANCE` cells or the next secant step (through the latest
+   point and the one before) is shorter than :data:`ACCEPT` cells – then that step is taken
+   without evaluating its end: convergence is superlinear, so its end is about ``ACCEPT`` times
+   the bracket's width from the root, ~1e-6 cells.  DSR's hit is within a few hundredths of a
+   cell and the overshooting Newton probe brackets the root with it, so one or two steps do:
+   3–4 evaluations of f per hit.
 3. **Poles are not roots.**  A sign change of a protected division ``1/u`` across ``u = 0`` is a
    bracket too; it is told from a root by ``|g|`` at the converged point, which for a root is
    below ``|g|`` at both ends of the bracket and for a pole above: such hits are kept
@@ -49,12 +51,14 @@ import numpy as np
 from ._layout import M_EXPONENT
 from .tape import Tape, evaluate_tape
 
-__all__ = ["refine_hits", "refine_pass", "check_program", "WINDOW", "TOLERANCE", "MAX_STEPS", "STATUS"]
+__all__ = ["refine_hits", "refine_pass", "check_program", "WINDOW", "TOLERANCE", "ACCEPT", "MAX_STEPS", "STATUS"]
 
 #: Half-width of the search window around DSR's hit, in cells (largest spacing) of depth.
 WINDOW = 1.0
 #: Width of the final bracket, in cells (smallest spacing) of depth: far below float32 depth.
 TOLERANCE = 1e-6
+#: The next secant step, in cells of depth, below which it is taken without evaluating its end.
+ACCEPT = 1e-3
 #: Illinois steps at most per ray (a healthy ray needs 3–6).
 MAX_STEPS = 40
 #: Half-span, in cells, of the grid's central difference that gives the Newton probe its slope.
@@ -103,7 +107,7 @@ def check_program(program, gradient):
 
 
 def refine_hits(tape: Tape, origins, directions, t, iso: float = 0.0, *, window: float, tolerance: float,
-                max_steps: int = MAX_STEPS, slope=None, block: int = _BLOCK):
+                accept: float | None = None, max_steps: int = MAX_STEPS, slope=None, block: int = _BLOCK):
     """Refine ray hits ``t`` to the crossing of ``f = iso`` of the program, in compiled code.
 
     Parameters
@@ -120,6 +124,9 @@ def refine_hits(tape: Tape, origins, directions, t, iso: float = 0.0, *, window:
         The bracket is sought in ``[t − window, t + window]`` (units of ``t``).
     tolerance : float > 0
         Final bracket width (units of ``t``).
+    accept : float >= 0, optional
+        When the next secant step is shorter than this (units of ``t``) it is taken without
+        evaluating its end; default ``tolerance``.
     max_steps : int >= 0
         Secant (Illinois) steps at most.
     slope : array_like, shape (n,), optional
@@ -142,6 +149,9 @@ def refine_hits(tape: Tape, origins, directions, t, iso: float = 0.0, *, window:
     if not isinstance(tape, Tape):
         raise TypeError(f"expected a dsr.Tape, not {type(tape).__name__}")
     window, tolerance, iso = float(window), float(tolerance), float(iso)
+    accept = tolerance if accept is None else float(accept)
+    if not accept >= 0:
+        raise ValueError(f"accept must be >= 0, got {accept}")
     if not (window > 0 and tolerance > 0 and np.isfinite(window) and np.isfinite(tolerance)):
         raise ValueError(f"window and tolerance must be positive, got {window} and {tolerance}")
     if not np.isfinite(iso):
@@ -161,7 +171,7 @@ def refine_hits(tape: Tape, origins, directions, t, iso: float = 0.0, *, window:
     evals = np.empty(n, dtype=np.int64)
     if n:
         with np.errstate(all="ignore"):  # only reachable without JIT
-            _kernels().refine_rays(tape.codes, tape.args, tape.depth, o, d, t, slope, window, iso, tolerance,
+            _kernels().refine_rays(tape.codes, tape.args, tape.depth, o, d, t, slope, window, iso, tolerance, accept,
                                    max_steps, block, t_out, status, evals)
     return t_out, status, evals
 
@@ -208,7 +218,8 @@ def refine_pass(volume, field, grid, params, shading, scene, iso, program, gradi
     kernels.gather_hits(hit, depth, first, height, params, values, _SLOPE_SPAN * volume.min_spacing, starts,
                         rows, cols, o, d, t, along, slope)
     t_new, status, evals = refine_hits(program, o, d, t, iso, window=WINDOW * float(max(volume.spacing)),
-                                       tolerance=TOLERANCE * volume.min_spacing, slope=slope)
+                                       tolerance=TOLERANCE * volume.min_spacing, accept=ACCEPT * volume.min_spacing,
+                                       slope=slope)
     if mask is not None and n:
         # A refined hit never lands in a masked (pole) cell: such a hit keeps DSR's.
         points = o + t_new[:, None] * d

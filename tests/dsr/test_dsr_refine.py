@@ -38,12 +38,13 @@ def sphere_field(radius):
 RECIPROCAL_X = dsr.Tape([C(1.0), V("x"), OP("/")])  # 1/x: a pole at x = 0, no root
 
 
-def _compare(tape, o, d, t, window=0.5, iso=0.0, tol=1e-9, max_steps=40, slope=None, block=64):
+def _compare(tape, o, d, t, window=0.5, iso=0.0, tol=1e-9, max_steps=40, slope=None, block=64, accept=None):
     got = refine_hits(tape, o, d, t, iso, window=window, tolerance=tol, max_steps=max_steps, slope=slope,
-                      block=block)
+                      block=block, accept=accept)
+    accept = tol if accept is None else accept
     slope = np.full(len(t), np.nan) if slope is None else np.broadcast_to(np.asarray(slope, float), (len(t),))
     ref = refine_reference(tape.codes, tape.args, np.asarray(o, float), np.asarray(d, float),
-                           np.asarray(t, float), slope, window, iso, tol, max_steps)
+                           np.asarray(t, float), slope, window, iso, tol, accept, max_steps)
     for a, b in zip(got, ref):
         np.testing.assert_array_equal(a, b)
     return got
@@ -79,6 +80,11 @@ def test_kernel_matches_reference_and_finds_the_root(slope):
     if slope == "close":  # a good Newton probe saves evaluations
         _, _, plain = _compare(sphere_program(2.0), o, d, guess, window=0.15)
         assert evals.mean() < plain.mean()
+        # an unevaluated last secant step: fewer evaluations, still near the root
+        # (accept 1e-3 of the window, the render's 1e-3 cells)
+        t2, status2, evals2 = _compare(sphere_program(2.0), o, d, guess, window=0.15, slope=s, accept=1.5e-4)
+        assert (status2 == 0).all() and evals2.mean() < evals.mean()
+        np.testing.assert_allclose(t2, root, rtol=0, atol=0.1 * 1.5e-4)  # well below accept
 
 
 def test_grid_slopes_match_reference():
