@@ -42,14 +42,19 @@ def _cameras(volume):
 def test_culling_changes_no_pixel(monkeypatch, seed):
     vols = [random_volume(seed, shape=(9, 8, 10)), sphere_volume(16, radius=9.0 + seed)]
     scene = dsr.Scene(samples=4 if seed % 2 else 1, seed=seed, background=(0.1, 0.2, 0.3, 0.4))
+    # refine's program: the sphere's zero set (on the random volume it just finds few roots)
+    r2 = (9.0 + seed) ** 2
+    sphere = dsr.Tape([("x", None), ("x", None), ("*", None), ("y", None), ("y", None), ("*", None), ("+", None),
+                       ("z", None), ("z", None), ("*", None), ("+", None), ("const", r2), ("-", None)])
     for vol in vols:
         for cam in _cameras(vol):
             for method in rendering.METHODS:
-                culled = dsr.render(vol, cam, scene, method=method)
+                extra = {"program": sphere} if method == "refine" else {}
+                culled = dsr.render(vol, cam, scene, method=method, **extra)
                 with monkeypatch.context() as m:
                     m.setattr(rendering, "_row_spans", _full_spans)
                     m.setattr(rendering, "_start_depths", _full_depths)
-                    full = dsr.render(vol, cam, scene, method=method)
+                    full = dsr.render(vol, cam, scene, method=method, **extra)
                 assert culled.rgba.tobytes() == full.rgba.tobytes()
                 np.testing.assert_array_equal(culled.depth, full.depth)
                 np.testing.assert_array_equal(culled.normals, full.normals)
