@@ -61,7 +61,10 @@ class RenderResult:
         ``specular_terms``, ``blocks_skipped`` (empty blocks crossed in one step),
         ``samples_per_pixel`` (colour samples per pixel; 1 when no image is asked for),
         ``masked_cells_tested`` (transverse cells looked up in ``cell_mask``; 0 without one)
-        and ``masked_cells`` (those of them the mask removed).
+        and ``masked_cells`` (those of them the mask removed); with ``method="refine"`` also
+        ``refined``, ``refine_kept``, ``refine_rejected`` (hits moved to the true f's root, kept
+        for want of a sign change, kept as poles) and ``refine_evaluations`` (point evaluations
+        of the program and its gradient).
     camera : Camera
     iso : float
     method : str
@@ -514,7 +517,7 @@ def render(
                  _start_depths(volume, cand, box, cam, H, W)),
                 (rgba, depth, normals, hit, counts),
             )
-            if refine:
+            if refine and (refine_colour or want_normals or "depth" in outputs):  # else: nothing to refine
                 refined = refine_pass(
                     volume, (values, values.ravel(order="K"), cand.ravel(order="F")),
                     _kernels.grid_tuple(values.shape, cand.shape, flags[_L.F_SHIFT], box), params,
