@@ -255,24 +255,6 @@ def _trilinear_at(values, fi, fj, fk):
     return acc
 
 
-@njit(parallel=True)
-def grid_slopes(values, params, o, d, t, eta, out):
-    """``out[r]``: the central difference, over ``t[r] ± eta``, of the trilinear interpolant of
-    the voxels along ray ``r`` (world rays; ``params`` the ray caster's, for origin and spacing)
-    – the slope of the grid's field at DSR's hit, the start of refine's Newton probe."""
-    ihx = 1.0 / params[P_SPACING]
-    ihy = 1.0 / params[P_SPACING + 1]
-    ihz = 1.0 / params[P_SPACING + 2]
-    for r in prange(t.shape[0]):
-        f = np.empty(2)
-        for s in range(2):
-            tt = t[r] + (2 * s - 1) * eta
-            f[s] = _trilinear_at(values, (o[r, 0] + tt * d[r, 0] - params[P_ORIGIN]) * ihx,
-                                 (o[r, 1] + tt * d[r, 1] - params[P_ORIGIN + 1]) * ihy,
-                                 (o[r, 2] + tt * d[r, 2] - params[P_ORIGIN + 2]) * ihz)
-        out[r] = (f[1] - f[0]) / (2.0 * eta)
-
-
 @njit(inline=True)
 def _unit01(x):
     return 0.0 if x < 0.0 else (1.0 if x > 1.0 else x)
@@ -286,7 +268,8 @@ def gather_hits(hit, depth, row0, height, params, values, eta, starts, rows, col
     ``height`` rows high), ``params`` its parameter array (camera at ``P_CAM``), ``starts`` (band,)
     the index of each row's first hit in the outputs.  Writes per hit ``rows``/``cols`` (band
     coordinates), world ``o``/``d`` (n, 3), ``t = depth / along`` (ray parameter) with ``along =
-    d · forward``, and ``slope``: :func:`grid_slopes`'s central difference over ``t ± eta``.
+    d · forward``, and ``slope``: the central difference over ``t ± eta`` of the voxels' trilinear
+    interpolant along the ray (the start of refine's Newton probe).
     """
     band, W = hit.shape
     ihx = 1.0 / params[P_SPACING]

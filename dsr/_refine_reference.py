@@ -1,5 +1,5 @@
 """Slow, obviously correct NumPy twins of ``dsr/_refine_kernels.py``'s :func:`refine_rays` and
-:func:`grid_slopes` (the tests hold the kernels to them): one ray at a time, one point at a time,
+the slopes of :func:`gather_hits` (the tests hold the kernels to them): one ray at a time, one point at a time,
 written from the steps in the kernel's docstring and :mod:`dsr.refine`."""
 
 from __future__ import annotations

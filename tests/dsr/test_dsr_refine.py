@@ -87,20 +87,6 @@ def test_kernel_matches_reference_and_finds_the_root(slope):
         np.testing.assert_allclose(t2, root, rtol=0, atol=0.1 * 1.5e-4)  # well below accept
 
 
-def test_grid_slopes_match_reference():
-    rng = np.random.default_rng(5)
-    values = np.asfortranarray(rng.normal(size=(6, 5, 7)))
-    origin, spacing = np.array([-1.0, 0.5, 2.0]), np.array([0.5, 0.7, 1.1])
-    params = np.zeros(32)
-    params[0:3], params[3:6] = origin, spacing
-    o = origin + rng.uniform(-1, 5, size=(40, 3))  # some rays start or end outside the grid
-    d = rng.normal(size=(40, 3))
-    t = rng.uniform(0, 2, 40)
-    got = np.empty(40)
-    _refine_kernels.grid_slopes(values, params, o, d, t, 0.3, got)
-    np.testing.assert_allclose(got, grid_slopes_reference(values, origin, spacing, o, d, t, 0.3), rtol=1e-12, atol=1e-12)
-
-
 def test_nasty_inputs_match_reference():
     tape = sphere_program(1.0)
     o = np.array([[0, 0, -3.0]] * 8)
