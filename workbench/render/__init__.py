@@ -44,6 +44,9 @@ from workbench.render.sheet import (
 )
 from workbench.render.tasks import (
     ENVIRONMENTAL_ERRORS,
+    METHODS,
+    dsr_method_keywords,
+    refine_inputs,
     EquationTask,
     RenderSettings,
     TaskError,
@@ -68,6 +71,9 @@ from workbench.render.tasks import (
 
 __all__ = [
     # tasks
+    "METHODS",
+    "dsr_method_keywords",
+    "refine_inputs",
     "RenderSettings",
     "EquationTask",
     "TileResult",
