@@ -544,10 +544,12 @@ def test_an_atlas_breeds_lazily_and_resumes_without_breeding_again(tmp_path, mon
 def test_select_of_40000_is_quick(tmp_path, capsys):
     src = tmp_path / "g.txt"
     _big_equation_file(src)
-    t0 = time.perf_counter()
+    # CPU time, not wall clock: a regression guard against the quadratic repair (22 s of CPU
+    # before), not a performance target (python -m bench.ranking measures 160,000).
+    t0 = time.process_time()
     assert main(["select", "--rank", "7,3,12", "--from", str(src), "-o", str(tmp_path / "b.txt"),
                  "--population", "40000", "--seed", "1", "-q"]) == 0
-    assert time.perf_counter() - t0 < 5  # 22 s before, growing quadratically
+    assert time.process_time() - t0 < 10
 
 
 # =============================================================================================
