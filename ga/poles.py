@@ -76,7 +76,7 @@ from .evaluate import DIVISION_EPSILON, compile_expr, evaluate
 from .tree import ARITY, Expr
 
 __all__ = ["DEFAULT_STEPS", "COUNTER_KEYS", "POLE_FACTOR", "denominators", "has_denominators", "pole_mask",
-           "pole_points"]
+           "pole_points", "pole_programs"]
 
 #: A hit point is counted as *on a pole* (the measure of issue 13, not the rule) when ``|f|`` there
 #: exceeds this many times the field's median magnitude on the grid.
@@ -151,6 +151,30 @@ def denominators(expr: Expr) -> tuple[Expr, ...]:
 def has_denominators(expr: Expr) -> bool:
     """Whether :func:`pole_mask` has anything to do for ``expr``."""
     return bool(denominators(expr))
+
+
+def pole_programs(expr: Expr):
+    """The programs a compiled pole test needs: f's and its denominators', or None.
+
+    The postfix instructions of :attr:`ga.evaluate.CompiledExpr.instructions` (the format of
+    ``dsr.Tape``), so that ``dsr.poles.pole_cells`` applies the rule of this module in compiled
+    code to exactly the values :func:`ga.evaluate.evaluate` computes.
+
+    Parameters
+    ----------
+    expr : Expr
+
+    Returns
+    -------
+    (field, denominators) or None
+        ``field``: tuple of ``(name, value)`` pairs; ``denominators``: a tuple of such programs,
+        in the order of :func:`denominators`.  ``None`` – after a walk over the nodes, nothing
+        compiled – for a tree without denominators.
+    """
+    dens = denominators(expr)
+    if not dens:
+        return None
+    return compile_expr(expr).instructions, tuple(compile_expr(d).instructions for d in dens)
 
 
 def pole_points(expr: Expr, points, field_scale: float, factor: float = POLE_FACTOR) -> np.ndarray:
@@ -343,9 +367,9 @@ def _pole_mask(expr, domain, shape, values, iso, steps, counters):
     values = np.asarray(values)
     if values.shape != shape:
         raise ValueError(f"values have shape {values.shape}, the grid is {shape}")
-    # The side test on the samples as stored (float32 or float64), as the renderers make it;
-    # f − τ in float64 only where it is needed (the tested edges' ends).
-    above = values > iso
+    # The side test on the samples as stored (float32 or float64) against τ in float64, as the
+    # renderers make it (NumPy would compare float32 samples with τ rounded to float32).
+    above = values.astype(np.float64) > iso
     any_nan = bool(np.isnan(values.min())) if values.size else False
     nan = np.isnan(values) if any_nan else None
     mask = np.zeros(tuple(n - 1 for n in shape), dtype=bool)

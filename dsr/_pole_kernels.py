@@ -1,0 +1,294 @@
+"""numba pole-cell test (private; :mod:`dsr.poles` is the public wrapper, and ``ga.poles.pole_mask``
+the NumPy twin the tests hold it to, cell for cell and counter for counter).
+
+One sequential pass over the grid finds the crossing edges; the denominators are evaluated once
+per end point of a crossing edge (a per-point slot table shares the ends of neighbouring edges),
+the tested edges are bracketed and decided one by one with the point interpreter, and the cells
+around the pole edges are marked.  Every ``t``, every point and every comparison is the twin's
+formula, so the two agree bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._interval_kernels import point_value
+from ._numba_config import njit
+from ._tape_kernels import DIVISION_EPSILON as EPS
+
+# Slots of the counters array (dsr.poles.COUNTER_KEYS names them in this order).
+C_CROSSING, C_TESTED, C_POLE_EDGES, C_POLE_CELLS, C_POINTS = range(5)
+
+#: The bracket of a zero met at an end point or exactly: this fraction of the edge next to it.
+TINY = 2.0**-20
+
+
+@njit(inline=True)
+def _cls(d):
+    """P = 1, N = -1, Z = 0 (``|d| < eps``), NaN = 2 (no information)."""
+    if math.isnan(d):
+        return 2
+    if abs(d) < EPS:
+        return 0
+    return 1 if d > 0 else -1
+
+
+@njit(inline=True)
+def _at(codes, args, start, stop, x, y, z, stack):
+    """The program ``codes[start:stop]`` at ``(x, y, z)``."""
+    return point_value(codes[start:stop], args[start:stop], x, y, z, stack)
+
+
+@njit()
+def pole_cells(values, xs, ys, zs, iso, f_codes, f_args, d_codes, d_args, d_starts, depth, steps, mask, counts):
+    """Mark the pole cells of ``values`` in ``mask`` (``(nx-1, ny-1, nz-1)`` bool, all False on entry).
+
+    ``values`` (nx, ny, nz) the samples at ``xs[i], ys[j], zs[k]``; ``f_*`` the field's program;
+    ``d_*`` the denominators' programs concatenated, denominator ``q`` at
+    ``d_starts[q]:d_starts[q + 1]``; ``depth`` the largest stack of them all; ``counts`` int64
+    counters (slots ``C_*``), incremented.
+    """
+    nx, ny, nz = values.shape
+    nd = d_starts.shape[0] - 1
+    stack = np.empty(max(depth, 1))
+    # Edge states: 0 not crossing, 1 crossing (a root edge unless found to be a pole), 2 pole.
+    e0 = np.zeros((nx - 1, ny, nz), dtype=np.int8)
+    e1 = np.zeros((nx, ny - 1, nz), dtype=np.int8)
+    e2 = np.zeros((nx, ny, nz - 1), dtype=np.int8)
+    n = 0
+    for k in range(nz):
+        for j in range(ny):
+            for i in range(nx):
+                v = np.float64(values[i, j, k])
+                if math.isnan(v):
+                    continue
+                a = v > iso
+                if i + 1 < nx:
+                    w = np.float64(values[i + 1, j, k])
+                    if not math.isnan(w) and (w > iso) != a:
+                        e0[i, j, k] = 1
+                        n += 1
+                if j + 1 < ny:
+                    w = np.float64(values[i, j + 1, k])
+                    if not math.isnan(w) and (w > iso) != a:
+                        e1[i, j, k] = 1
+                        n += 1
+                if k + 1 < nz:
+                    w = np.float64(values[i, j, k + 1])
+                    if not math.isnan(w) and (w > iso) != a:
+                        e2[i, j, k] = 1
+                        n += 1
+    counts[C_CROSSING] += n
+    if n == 0:
+        return
+    # The crossing edges as a list (axis, first end), and their ends' slots in a table of the
+    # distinct end points, where each denominator is evaluated once.
+    eax = np.empty(n, dtype=np.int64)
+    eidx = np.empty((n, 3), dtype=np.int64)
+    slot = np.full(nx * ny * nz, -1, dtype=np.int64)
+    ends = np.empty((n, 2), dtype=np.int64)
+    px = np.empty(2 * n, dtype=np.int64)
+    npts = 0
+    m = 0
+    for axis in range(3):
+        st = e0 if axis == 0 else (e1 if axis == 1 else e2)
+        sx, sy, sz = st.shape
+        for k in range(sz):
+            for j in range(sy):
+                for i in range(sx):
+                    if st[i, j, k] == 0:
+                        continue
+                    eax[m] = axis
+                    eidx[m, 0] = i
+                    eidx[m, 1] = j
+                    eidx[m, 2] = k
+                    for end in range(2):
+                        ii = i + (end if axis == 0 else 0)
+                        jj = j + (end if axis == 1 else 0)
+                        kk = k + (end if axis == 2 else 0)
+                        flat = ii + nx * (jj + ny * kk)
+                        if slot[flat] < 0:
+                            slot[flat] = npts
+                            px[npts] = flat
+                            npts += 1
+                        ends[m, end] = slot[flat]
+                    m += 1
+    dv = np.empty((nd, npts))
+    for p in range(npts):
+        flat = px[p]
+        ii = flat % nx
+        jj = (flat // nx) % ny
+        kk = flat // (nx * ny)
+        for q in range(nd):
+            dv[q, p] = _at(d_codes, d_args, d_starts[q], d_starts[q + 1], xs[ii], ys[jj], zs[kk], stack)
+    counts[C_POINTS] += nd * npts
+    # The tested edges: the first denominator that changes class (or is in the guard band) on it.
+    for e in range(n):
+        which = -1
+        da = 0.0
+        db = 0.0
+        for q in range(nd):
+            ca = _cls(dv[q, ends[e, 0]])
+            cb = _cls(dv[q, ends[e, 1]])
+            if ca != 2 and cb != 2 and (ca != cb or ca == 0 or cb == 0):
+                which = q
+                da = dv[q, ends[e, 0]]
+                db = dv[q, ends[e, 1]]
+                break
+        if which < 0:
+            continue
+        counts[C_TESTED] += 1
+        axis = eax[e]
+        i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
+        x0, y0, z0 = xs[i], ys[j], zs[k]
+        if axis == 0:
+            c0, c1 = xs[i], xs[i + 1]
+        elif axis == 1:
+            c0, c1 = ys[j], ys[j + 1]
+        else:
+            c0, c1 = zs[k], zs[k + 1]
+        d0, d1 = d_starts[which], d_starts[which + 1]
+        # Bracket the denominator's zero on the edge (Illinois; see ga.poles._locate).
+        s_lo, s_hi = 0.0, 1.0
+        f_lo, f_hi = da, db
+        z_lo = abs(da) < EPS
+        z_hi = abs(db) < EPS
+        if z_lo and not z_hi:
+            s_hi = TINY
+        if z_hi and not z_lo:
+            s_lo = 1.0 - TINY
+        if not (z_lo or z_hi):
+            for it in range(steps):
+                lo, hi, fa, fb = s_lo, s_hi, f_lo, f_hi
+                den = fb - fa
+                bisect = den == 0.0 or it % 3 == 2
+                mid = 0.5 * (lo + hi)
+                if not bisect:
+                    mid = lo - fa * (hi - lo) / den
+                    if not math.isfinite(mid) or mid <= lo or mid >= hi:
+                        mid = 0.5 * (lo + hi)
+                c = c0 + mid * (c1 - c0)
+                if axis == 0:
+                    dm = _at(d_codes, d_args, d0, d1, c, y0, z0, stack)
+                elif axis == 1:
+                    dm = _at(d_codes, d_args, d0, d1, x0, c, z0, stack)
+                else:
+                    dm = _at(d_codes, d_args, d0, d1, x0, y0, c, stack)
+                counts[C_POINTS] += 1
+                zero = abs(dm) < EPS
+                same = (math.copysign(1.0, dm) < 0) == (math.copysign(1.0, fa) < 0) and not zero
+                if same:
+                    s_lo, s_hi = mid, hi
+                    f_lo, f_hi = dm, fb * 0.5
+                elif zero:
+                    s_lo, s_hi = max(lo, mid - TINY), min(hi, mid + TINY)
+                    f_lo, f_hi = fa, fb
+                else:
+                    s_lo, s_hi = lo, mid
+                    f_lo, f_hi = fa * 0.5, dm
+                if zero or not math.isfinite(dm) or s_hi - s_lo <= TINY:
+                    break
+        g_a = np.float64(values[i, j, k]) - iso
+        if axis == 0:
+            g_b = np.float64(values[i + 1, j, k]) - iso
+        elif axis == 1:
+            g_b = np.float64(values[i, j + 1, k]) - iso
+        else:
+            g_b = np.float64(values[i, j, k + 1]) - iso
+        # f − τ at the bracket's ends.
+        g_lo = 0.0
+        g_hi = 0.0
+        for end in range(2):
+            c = c0 + (s_lo if end == 0 else s_hi) * (c1 - c0)
+            if axis == 0:
+                g = _at(f_codes, f_args, 0, f_codes.shape[0], c, y0, z0, stack) - iso
+            elif axis == 1:
+                g = _at(f_codes, f_args, 0, f_codes.shape[0], x0, c, z0, stack) - iso
+            else:
+                g = _at(f_codes, f_args, 0, f_codes.shape[0], x0, y0, c, stack) - iso
+            if end == 0:
+                g_lo = g
+            else:
+                g_hi = g
+        counts[C_POINTS] += 2
+        sides = ((g_lo > 0) == (g_a > 0)) and ((g_hi > 0) == (g_b > 0))
+        if z_lo and z_hi:
+            # A denominator zero along a grid line: no zero of D to bracket; bracket the sign
+            # change of f itself by bisection (see ga.poles._bisect_f).
+            b_lo, b_hi = 0.0, 1.0
+            g_lo, g_hi = g_a, g_b
+            side_a = g_a > 0
+            for _ in range(2 * steps):
+                mid = 0.5 * (b_lo + b_hi)
+                c = c0 + mid * (c1 - c0)
+                if axis == 0:
+                    gm = _at(f_codes, f_args, 0, f_codes.shape[0], c, y0, z0, stack) - iso
+                elif axis == 1:
+                    gm = _at(f_codes, f_args, 0, f_codes.shape[0], x0, c, z0, stack) - iso
+                else:
+                    gm = _at(f_codes, f_args, 0, f_codes.shape[0], x0, y0, c, stack) - iso
+                counts[C_POINTS] += 1
+                if (gm > 0) == side_a:
+                    b_lo, g_lo = mid, gm
+                else:
+                    b_hi, g_hi = mid, gm
+            sides = True
+        # NaN makes the comparisons False: a root edge (never drop a surface on doubtful evidence).
+        if sides and abs(g_lo) >= 0.5 * abs(g_a) and abs(g_hi) >= 0.5 * abs(g_b):
+            counts[C_POLE_EDGES] += 1
+            if axis == 0:
+                e0[i, j, k] = 2
+            elif axis == 1:
+                e1[i, j, k] = 2
+            else:
+                e2[i, j, k] = 2
+    # Candidate cells: the (up to) four around each pole edge; a candidate is a pole cell when
+    # none of its 12 edges is a root edge (crossing, not pole).
+    cx, cy, cz = nx - 1, ny - 1, nz - 1
+    cand = np.empty((4 * counts[C_POLE_EDGES] + 4, 3), dtype=np.int64)
+    nc = 0
+    for e in range(n):
+        axis = eax[e]
+        i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
+        st = e0 if axis == 0 else (e1 if axis == 1 else e2)
+        if st[i, j, k] != 2:
+            continue
+        for u in range(2):
+            for w in range(2):
+                ci, cj, ck = i, j, k
+                if axis == 0:
+                    cj -= u
+                    ck -= w
+                elif axis == 1:
+                    ci -= u
+                    ck -= w
+                else:
+                    ci -= u
+                    cj -= w
+                if ci < 0 or cj < 0 or ck < 0 or ci >= cx or cj >= cy or ck >= cz:
+                    continue
+                if not mask[ci, cj, ck]:
+                    mask[ci, cj, ck] = True
+                    if nc >= cand.shape[0]:
+                        grown = np.empty((2 * cand.shape[0], 3), dtype=np.int64)
+                        grown[:nc] = cand[:nc]
+                        cand = grown
+                    cand[nc, 0] = ci
+                    cand[nc, 1] = cj
+                    cand[nc, 2] = ck
+                    nc += 1
+    kept = 0
+    for c in range(nc):
+        i, j, k = cand[c, 0], cand[c, 1], cand[c, 2]
+        root = False
+        for u in range(2):
+            for w in range(2):
+                if e0[i, j + u, k + w] == 1 or e1[i + u, j, k + w] == 1 or e2[i + u, j + w, k] == 1:
+                    root = True
+        if root:
+            mask[i, j, k] = False
+        else:
+            kept += 1
+    counts[C_POLE_CELLS] += kept
