@@ -20,6 +20,8 @@ Tape, evaluate_tape
 first_roots, interval_tape
     Voxel-free rendering of a Tape: interval bounds over boxes and the first root along rays
     (``dsr.analytic``).
+pole_cells
+    The cells where a sign change of a sampled Tape is a pole, not a surface (``dsr.poles``).
 transverse_cells, transverse_bounds, auto_camera
     Where the surface is, and cameras framed on it (``dsr.framing``).
 """
@@ -28,6 +30,7 @@ from .analytic import first_roots, interval_tape
 from .camera import Camera
 from .domain import DEFAULT_DOMAIN, Domain
 from .framing import auto_camera, transverse_bounds, transverse_cells
+from .poles import pole_cells
 from .rendering import RenderResult, render
 from .scene import MAX_SAMPLES, Light, Material, Scene
 from .tape import Tape, evaluate_tape
@@ -48,6 +51,7 @@ __all__ = [
     "evaluate_tape",
     "first_roots",
     "interval_tape",
+    "pole_cells",
     "render",
     "transverse_bounds",
     "transverse_cells",

@@ -57,7 +57,7 @@ import numpy as np
 import dsr
 from dsr import DEFAULT_DOMAIN, Domain
 from ga.evaluate import compile_expr
-from ga.poles import pole_mask
+from ga.poles import COUNTER_KEYS as POLE_COUNTER_KEYS, pole_programs
 from workbench.imaging.png import decode_png, encode_png
 
 __all__ = [
@@ -591,15 +591,41 @@ def fit_camera(volume, settings: RenderSettings, cell_mask=None):
 
 
 def volume_pole_mask(expr, volume, iso: float, counters: dict | None = None):
-    """The pole cells of a volume voxelised from ``expr``: :func:`ga.poles.pole_mask` on the
-    volume's grid and samples, or None (cheaply) for a tree without denominators.
+    """The pole cells of a volume voxelised from ``expr`` (the rule of :mod:`ga.poles`), or None.
+
+    The tree's programs (:func:`ga.poles.pole_programs`) go to the compiled test
+    :func:`dsr.poles.pole_cells` with the volume's samples; a tree without denominators returns
+    None after a walk over its nodes – nothing compiled, nothing evaluated (``counters``).
+
+    Parameters
+    ----------
+    expr : ga.Expr
+        The tree ``volume`` was voxelised from.
+    volume : dsr.Volume
+    iso : float
+    counters : dict, optional
+        Incremented in place: the keys of :data:`ga.poles.COUNTER_KEYS`.
 
     Returns
     -------
     ndarray of bool, shape (nx - 1, ny - 1, nz - 1), or None
         For ``dsr.render(cell_mask=...)``.
     """
-    return pole_mask(expr, volume.bounds, volume.shape, values=volume.values, iso=iso, counters=counters)
+    tally = dict.fromkeys(POLE_COUNTER_KEYS, 0)
+    tally["calls"] = 1
+    programs = pole_programs(expr)
+    if programs is None:
+        tally["skipped"] = 1
+        mask = None
+    else:
+        field, dens = programs
+        tally["denominators"] = len(dens)
+        mask = dsr.pole_cells(volume.values, volume.bounds, dsr.Tape(field), [dsr.Tape(d) for d in dens], iso,
+                              counters=tally)
+    if counters is not None:
+        for key, v in tally.items():
+            counters[key] = counters.get(key, 0) + v
+    return mask
 
 
 def _counters(result) -> dict:
