@@ -14,9 +14,21 @@ import math
 
 import numpy as np
 
-from ._interval_kernels import point_value
 from ._numba_config import njit
-from ._tape_kernels import DIVISION_EPSILON as EPS
+# The protected arithmetic is the point interpreter's, operation for operation (bit-identical).
+from ._tape_kernels import (
+    DIVISION_EPSILON as EPS,
+    OP_ADD,
+    OP_CONST,
+    OP_DIV,
+    OP_MUL,
+    OP_NEG,
+    OP_SUB,
+    OP_VAR,
+    clamp,
+    protected_div,
+    protected_pow,
+)
 
 # Slots of the counters array (dsr.poles.COUNTER_KEYS names them in this order).
 C_CROSSING, C_TESTED, C_POLE_EDGES, C_POLE_CELLS, C_POINTS = range(5)
@@ -37,8 +49,83 @@ def _cls(d):
 
 @njit(inline=True)
 def _at(codes, args, start, stop, x, y, z, stack):
-    """The program ``codes[start:stop]`` at ``(x, y, z)``."""
-    return point_value(codes[start:stop], args[start:stop], x, y, z, stack)
+    """The program ``codes[start:stop]`` at one point ``(x, y, z)``; ``stack`` (depth,) scratch.
+
+    Offsets rather than a slice: a view per call costs more than the program (measured 75 ns
+    against 100 ns for a 19-instruction program).
+    """
+    top = -1
+    for p in range(start, stop):
+        code = codes[p]
+        if code == OP_VAR:
+            top += 1
+            which = int(args[p])
+            stack[top] = clamp(x if which == 0 else (y if which == 1 else z))
+        elif code == OP_CONST:
+            top += 1
+            stack[top] = args[p]
+        elif code == OP_NEG:
+            stack[top] = -stack[top]
+        else:
+            top -= 1
+            a = stack[top]
+            b = stack[top + 1]
+            if code == OP_ADD:
+                stack[top] = clamp(a + b)
+            elif code == OP_SUB:
+                stack[top] = clamp(a - b)
+            elif code == OP_MUL:
+                stack[top] = clamp(a * b)
+            elif code == OP_DIV:
+                stack[top] = protected_div(a, b)
+            else:
+                stack[top] = protected_pow(a, b)
+    return stack[0]
+
+
+@njit(inline=True)
+def _block(codes, args, start, stop, x, y, z, n, stack, out):
+    """The program ``codes[start:stop]`` at the points ``(x[i], y[i], z[i])``, ``i < n`` → ``out``;
+    one loop per instruction (``stack`` (depth, >= n) scratch), as ``dsr.tape`` evaluates blocks."""
+    top = -1
+    for p in range(start, stop):
+        code = codes[p]
+        if code == OP_VAR:
+            top += 1
+            which = int(args[p])
+            for i in range(n):
+                stack[top, i] = clamp(x[i] if which == 0 else (y[i] if which == 1 else z[i]))
+        elif code == OP_CONST:
+            top += 1
+            v = args[p]
+            for i in range(n):
+                stack[top, i] = v
+        elif code == OP_NEG:
+            for i in range(n):
+                stack[top, i] = -stack[top, i]
+        else:
+            top -= 1
+            if code == OP_ADD:
+                for i in range(n):
+                    stack[top, i] = clamp(stack[top, i] + stack[top + 1, i])
+            elif code == OP_SUB:
+                for i in range(n):
+                    stack[top, i] = clamp(stack[top, i] - stack[top + 1, i])
+            elif code == OP_MUL:
+                for i in range(n):
+                    stack[top, i] = clamp(stack[top, i] * stack[top + 1, i])
+            elif code == OP_DIV:
+                for i in range(n):
+                    stack[top, i] = protected_div(stack[top, i], stack[top + 1, i])
+            else:
+                for i in range(n):
+                    stack[top, i] = protected_pow(stack[top, i], stack[top + 1, i])
+    for i in range(n):
+        out[i] = stack[0, i]
+
+
+#: Points per block of the denominators' evaluation at the crossing edges' ends.
+BLOCK = 512
 
 
 @njit()
@@ -53,33 +140,60 @@ def pole_cells(values, xs, ys, zs, iso, f_codes, f_args, d_codes, d_args, d_star
     nx, ny, nz = values.shape
     nd = d_starts.shape[0] - 1
     stack = np.empty(max(depth, 1))
-    # Edge states: 0 not crossing, 1 crossing (a root edge unless found to be a pole), 2 pole.
-    e0 = np.zeros((nx - 1, ny, nz), dtype=np.int8)
-    e1 = np.zeros((nx, ny - 1, nz), dtype=np.int8)
-    e2 = np.zeros((nx, ny, nz - 1), dtype=np.int8)
-    n = 0
+    # Sides (1: f > τ, 0: f <= τ or NaN) in one branch-free pass; NaN points are rare and
+    # cleared from the edges afterwards, only if there are any.
+    side = np.empty((nz, ny, nx), dtype=np.int8)
+    nan_seen = False
     for k in range(nz):
         for j in range(ny):
             for i in range(nx):
                 v = np.float64(values[i, j, k])
-                if math.isnan(v):
-                    continue
-                a = v > iso
-                if i + 1 < nx:
-                    w = np.float64(values[i + 1, j, k])
-                    if not math.isnan(w) and (w > iso) != a:
-                        e0[i, j, k] = 1
-                        n += 1
-                if j + 1 < ny:
-                    w = np.float64(values[i, j + 1, k])
-                    if not math.isnan(w) and (w > iso) != a:
-                        e1[i, j, k] = 1
-                        n += 1
-                if k + 1 < nz:
-                    w = np.float64(values[i, j, k + 1])
-                    if not math.isnan(w) and (w > iso) != a:
-                        e2[i, j, k] = 1
-                        n += 1
+                side[k, j, i] = v > iso
+                nan_seen |= v != v
+    # Edge states: 0 not crossing, 1 crossing (a root edge unless found to be a pole), 2 pole.
+    e0 = np.empty((nz, ny, nx - 1), dtype=np.int8)
+    e1 = np.empty((nz, ny - 1, nx), dtype=np.int8)
+    e2 = np.empty((nz - 1, ny, nx), dtype=np.int8)
+    for k in range(nz):
+        for j in range(ny):
+            for i in range(nx - 1):
+                e0[k, j, i] = side[k, j, i] ^ side[k, j, i + 1]
+        for j in range(ny - 1):
+            for i in range(nx):
+                e1[k, j, i] = side[k, j, i] ^ side[k, j + 1, i]
+    for k in range(nz - 1):
+        for j in range(ny):
+            for i in range(nx):
+                e2[k, j, i] = side[k, j, i] ^ side[k + 1, j, i]
+    if nan_seen:
+        for k in range(nz):
+            for j in range(ny):
+                for i in range(nx):
+                    if values[i, j, k] != values[i, j, k]:
+                        if i > 0:
+                            e0[k, j, i - 1] = 0
+                        if i + 1 < nx:
+                            e0[k, j, i] = 0
+                        if j > 0:
+                            e1[k, j - 1, i] = 0
+                        if j + 1 < ny:
+                            e1[k, j, i] = 0
+                        if k > 0:
+                            e2[k - 1, j, i] = 0
+                        if k + 1 < nz:
+                            e2[k, j, i] = 0
+    n = 0
+    for k in range(nz):
+        for j in range(ny):
+            for i in range(nx - 1):
+                n += e0[k, j, i]
+        for j in range(ny - 1):
+            for i in range(nx):
+                n += e1[k, j, i]
+    for k in range(nz - 1):
+        for j in range(ny):
+            for i in range(nx):
+                n += e2[k, j, i]
     counts[C_CROSSING] += n
     if n == 0:
         return
@@ -87,18 +201,18 @@ def pole_cells(values, xs, ys, zs, iso, f_codes, f_args, d_codes, d_args, d_star
     # distinct end points, where each denominator is evaluated once.
     eax = np.empty(n, dtype=np.int64)
     eidx = np.empty((n, 3), dtype=np.int64)
-    slot = np.full(nx * ny * nz, -1, dtype=np.int64)
+    slot = np.full(nx * ny * nz, -1, dtype=np.int32)
     ends = np.empty((n, 2), dtype=np.int64)
     px = np.empty(2 * n, dtype=np.int64)
     npts = 0
     m = 0
     for axis in range(3):
         st = e0 if axis == 0 else (e1 if axis == 1 else e2)
-        sx, sy, sz = st.shape
+        sz, sy, sx = st.shape
         for k in range(sz):
             for j in range(sy):
                 for i in range(sx):
-                    if st[i, j, k] == 0:
+                    if st[k, j, i] == 0:
                         continue
                     eax[m] = axis
                     eidx[m, 0] = i
@@ -116,13 +230,19 @@ def pole_cells(values, xs, ys, zs, iso, f_codes, f_args, d_codes, d_args, d_star
                         ends[m, end] = slot[flat]
                     m += 1
     dv = np.empty((nd, npts))
-    for p in range(npts):
-        flat = px[p]
-        ii = flat % nx
-        jj = (flat // nx) % ny
-        kk = flat // (nx * ny)
+    bx = np.empty(BLOCK)
+    by = np.empty(BLOCK)
+    bz = np.empty(BLOCK)
+    bstack = np.empty((max(depth, 1), BLOCK))
+    for b0 in range(0, npts, BLOCK):
+        nb = min(BLOCK, npts - b0)
+        for p in range(nb):
+            flat = px[b0 + p]
+            bx[p] = xs[flat % nx]
+            by[p] = ys[(flat // nx) % ny]
+            bz[p] = zs[flat // (nx * ny)]
         for q in range(nd):
-            dv[q, p] = _at(d_codes, d_args, d_starts[q], d_starts[q + 1], xs[ii], ys[jj], zs[kk], stack)
+            _block(d_codes, d_args, d_starts[q], d_starts[q + 1], bx, by, bz, nb, bstack, dv[q, b0 : b0 + nb])
     counts[C_POINTS] += nd * npts
     # The tested edges: the first denominator that changes class (or is in the guard band) on it.
     for e in range(n):
@@ -239,11 +359,11 @@ def pole_cells(values, xs, ys, zs, iso, f_codes, f_args, d_codes, d_args, d_star
         if sides and abs(g_lo) >= 0.5 * abs(g_a) and abs(g_hi) >= 0.5 * abs(g_b):
             counts[C_POLE_EDGES] += 1
             if axis == 0:
-                e0[i, j, k] = 2
+                e0[k, j, i] = 2
             elif axis == 1:
-                e1[i, j, k] = 2
+                e1[k, j, i] = 2
             else:
-                e2[i, j, k] = 2
+                e2[k, j, i] = 2
     # Candidate cells: the (up to) four around each pole edge; a candidate is a pole cell when
     # none of its 12 edges is a root edge (crossing, not pole).
     cx, cy, cz = nx - 1, ny - 1, nz - 1
@@ -253,7 +373,7 @@ def pole_cells(values, xs, ys, zs, iso, f_codes, f_args, d_codes, d_args, d_star
         axis = eax[e]
         i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
         st = e0 if axis == 0 else (e1 if axis == 1 else e2)
-        if st[i, j, k] != 2:
+        if st[k, j, i] != 2:
             continue
         for u in range(2):
             for w in range(2):
@@ -285,7 +405,7 @@ def pole_cells(values, xs, ys, zs, iso, f_codes, f_args, d_codes, d_args, d_star
         root = False
         for u in range(2):
             for w in range(2):
-                if e0[i, j + u, k + w] == 1 or e1[i + u, j, k + w] == 1 or e2[i + u, j + w, k] == 1:
+                if e0[k + w, j + u, i] == 1 or e1[k + w, j, i + u] == 1 or e2[k, j + w, i + u] == 1:
                     root = True
         if root:
             mask[i, j, k] = False
