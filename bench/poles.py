@@ -19,7 +19,7 @@ cost             pole-mask time against voxelise + render, for trees with denomi
                  times, and the median and 90th percentile of the per-tree ratio; target ≤ 10 %),
                  and for trees without (its counters: nothing evaluated; target 0)
 
-Timings are CPU time of the measuring thread (``time.thread_time``; renders on one thread), so
+Timings are CPU time of the measuring thread (``time.thread_time``; numba on one thread), so
 that a busy machine does not distort them; ratios of times measured in the same loop, not
 absolute figures, are the result.
 """
@@ -134,7 +134,13 @@ def main(argv=None) -> int:
     parser.add_argument("--no-analytic", dest="analytic", action="store_false")
     parser.add_argument("--progress", type=int, default=0, metavar="K", help="print the figures so far every K trees")
     args = parser.parse_args(argv)
+    import numba
+
     from ga.breed import random_population
+
+    # One kernel thread: thread CPU time then counts all of voxelise's and render's work (with
+    # more, the pool's other threads would escape the clock and flatter the mask's ratio).
+    numba.set_num_threads(1)
 
     trees = random_population(args.trees, np.random.default_rng(args.seed))
     measure_tree(trees[0], grid=args.grid, size=args.size, analytic=False)  # numba warm-up, not counted

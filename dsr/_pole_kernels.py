@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from ._interval_kernels import interval_box
 from ._numba_config import njit
 # The protected arithmetic is the point interpreter's, operation for operation (bit-identical).
 from ._tape_kernels import (
@@ -31,7 +32,10 @@ from ._tape_kernels import (
 )
 
 # Slots of the counters array (dsr.poles.COUNTER_KEYS names them in this order).
-C_CROSSING, C_TESTED, C_POLE_EDGES, C_POLE_CELLS, C_POINTS = range(5)
+C_CROSSING, C_TESTED, C_POLE_EDGES, C_POLE_CELLS, C_POINTS, C_BOXES = range(6)
+
+#: Cells per axis of the blocks over which each denominator is bounded once.
+CELLS = 8
 
 #: The bracket of a zero met at an end point or exactly: this fraction of the edge next to it.
 TINY = 2.0**-20
@@ -128,17 +132,32 @@ def _block(codes, args, start, stop, x, y, z, n, stack, out):
 BLOCK = 512
 
 
+@njit(inline=True)
+def _linspace(lo, hi, n):
+    """``numpy.linspace(lo, hi, n)`` bit for bit (``i * step + lo``, the last sample ``hi``), n >= 2."""
+    out = np.empty(n)
+    step = (hi - lo) / (n - 1)
+    for i in range(n):
+        out[i] = i * step + lo
+    out[n - 1] = hi
+    return out
+
+
 @njit()
-def pole_cells(values, xs, ys, zs, iso, f_codes, f_args, d_codes, d_args, d_starts, depth, steps, mask, counts):
+def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_same, d_starts, depth, steps, mask, counts):
     """Mark the pole cells of ``values`` in ``mask`` (``(nx-1, ny-1, nz-1)`` bool, all False on entry).
 
-    ``values`` (nx, ny, nz) the samples at ``xs[i], ys[j], zs[k]``; ``f_*`` the field's program;
+    ``values`` (nx, ny, nz) the samples at ``xs[i], ys[j], zs[k]``, the axes spanning ``box``
+    ((3, 2): min, max per axis) as ``numpy.linspace`` spaces them; ``f_*`` the field's program;
     ``d_*`` the denominators' programs concatenated, denominator ``q`` at
     ``d_starts[q]:d_starts[q + 1]``; ``depth`` the largest stack of them all; ``counts`` int64
     counters (slots ``C_*``), incremented.
     """
     nx, ny, nz = values.shape
     nd = d_starts.shape[0] - 1
+    xs = _linspace(box[0, 0], box[0, 1], nx)
+    ys = _linspace(box[1, 0], box[1, 1], ny)
+    zs = _linspace(box[2, 0], box[2, 1], nz)
     stack = np.empty(max(depth, 1))
     # Sides (1: f > τ, 0: f <= τ or NaN) in one branch-free pass; NaN points are rare and
     # cleared from the edges afterwards, only if there are any.
@@ -154,17 +173,24 @@ def pole_cells(values, xs, ys, zs, iso, f_codes, f_args, d_codes, d_args, d_star
     e0 = np.empty((nz, ny, nx - 1), dtype=np.int8)
     e1 = np.empty((nz, ny - 1, nx), dtype=np.int8)
     e2 = np.empty((nz - 1, ny, nx), dtype=np.int8)
+    n = 0
     for k in range(nz):
         for j in range(ny):
             for i in range(nx - 1):
-                e0[k, j, i] = side[k, j, i] ^ side[k, j, i + 1]
+                c = side[k, j, i] ^ side[k, j, i + 1]
+                e0[k, j, i] = c
+                n += c
         for j in range(ny - 1):
             for i in range(nx):
-                e1[k, j, i] = side[k, j, i] ^ side[k, j + 1, i]
+                c = side[k, j, i] ^ side[k, j + 1, i]
+                e1[k, j, i] = c
+                n += c
     for k in range(nz - 1):
         for j in range(ny):
             for i in range(nx):
-                e2[k, j, i] = side[k, j, i] ^ side[k + 1, j, i]
+                c = side[k, j, i] ^ side[k + 1, j, i]
+                e2[k, j, i] = c
+                n += c
     if nan_seen:
         for k in range(nz):
             for j in range(ny):
@@ -182,18 +208,19 @@ def pole_cells(values, xs, ys, zs, iso, f_codes, f_args, d_codes, d_args, d_star
                             e2[k - 1, j, i] = 0
                         if k + 1 < nz:
                             e2[k, j, i] = 0
-    n = 0
-    for k in range(nz):
-        for j in range(ny):
-            for i in range(nx - 1):
-                n += e0[k, j, i]
-        for j in range(ny - 1):
-            for i in range(nx):
-                n += e1[k, j, i]
-    for k in range(nz - 1):
-        for j in range(ny):
-            for i in range(nx):
-                n += e2[k, j, i]
+    if nan_seen:
+        n = 0
+        for k in range(nz):
+            for j in range(ny):
+                for i in range(nx - 1):
+                    n += e0[k, j, i]
+            for j in range(ny - 1):
+                for i in range(nx):
+                    n += e1[k, j, i]
+        for k in range(nz - 1):
+            for j in range(ny):
+                for i in range(nx):
+                    n += e2[k, j, i]
     counts[C_CROSSING] += n
     if n == 0:
         return
@@ -229,27 +256,73 @@ def pole_cells(values, xs, ys, zs, iso, f_codes, f_args, d_codes, d_args, d_star
                             npts += 1
                         ends[m, end] = slot[flat]
                     m += 1
+    # Which denominators can change class in which block of ``CELLS``³ cells: one interval
+    # bound of D over the block's box (it holds every value the point interpreter computes
+    # there).  D bounded away from the guard band, NaN-free, has no tested edge in the block and
+    # is not evaluated at its points – most of the surface lies far from most denominators' zeros.
+    nbx = (nx - 2) // CELLS + 1
+    nby = (ny - 2) // CELLS + 1
+    nbz = (nz - 2) // CELLS + 1
+    need = np.zeros((nd, nbx * nby * nbz), dtype=np.int8)  # 0 not yet bounded, 1 evaluate, 2 safe
+    eblk = np.empty(n, dtype=np.int64)
+    slo = np.empty(max(depth, 1))
+    shi = np.empty(max(depth, 1))
+    snan = np.empty(max(depth, 1), dtype=np.bool_)
+    spz = np.empty(max(depth, 1), dtype=np.bool_)
+    snz = np.empty(max(depth, 1), dtype=np.bool_)
+    for e in range(n):
+        bi, bj, bk = eidx[e, 0] // CELLS, eidx[e, 1] // CELLS, eidx[e, 2] // CELLS
+        blk = bi + nbx * (bj + nby * bk)
+        eblk[e] = blk
+        if need[0, blk] != 0:
+            continue
+        i0, j0, k0 = bi * CELLS, bj * CELLS, bk * CELLS
+        i1, j1, k1 = min(i0 + CELLS, nx - 1), min(j0 + CELLS, ny - 1), min(k0 + CELLS, nz - 1)
+        for q in range(nd):
+            q0, q1 = d_starts[q], d_starts[q + 1]
+            lo, hi, may_nan, _, _ = interval_box(d_codes[q0:q1], d_args[q0:q1], d_same[q0:q1], xs[i0], xs[i1],
+                                                 ys[j0], ys[j1], zs[k0], zs[k1], slo, shi, snan, spz, snz)
+            away = lo <= hi and (lo >= EPS or hi <= -EPS)
+            need[q, blk] = 2 if away and not may_nan else 1
+        counts[C_BOXES] += nd
     dv = np.empty((nd, npts))
+    mark = np.full(npts, -1, dtype=np.int64)
+    todo = np.empty(npts, dtype=np.int64)
     bx = np.empty(BLOCK)
     by = np.empty(BLOCK)
     bz = np.empty(BLOCK)
+    bout = np.empty(BLOCK)
     bstack = np.empty((max(depth, 1), BLOCK))
-    for b0 in range(0, npts, BLOCK):
-        nb = min(BLOCK, npts - b0)
-        for p in range(nb):
-            flat = px[b0 + p]
-            bx[p] = xs[flat % nx]
-            by[p] = ys[(flat // nx) % ny]
-            bz[p] = zs[flat // (nx * ny)]
-        for q in range(nd):
-            _block(d_codes, d_args, d_starts[q], d_starts[q + 1], bx, by, bz, nb, bstack, dv[q, b0 : b0 + nb])
-    counts[C_POINTS] += nd * npts
+    for q in range(nd):
+        nt = 0
+        for e in range(n):
+            if need[q, eblk[e]] != 1:
+                continue
+            for end in range(2):
+                p = ends[e, end]
+                if mark[p] != q:
+                    mark[p] = q
+                    todo[nt] = p
+                    nt += 1
+        for b0 in range(0, nt, BLOCK):
+            nb = min(BLOCK, nt - b0)
+            for r in range(nb):
+                flat = px[todo[b0 + r]]
+                bx[r] = xs[flat % nx]
+                by[r] = ys[(flat // nx) % ny]
+                bz[r] = zs[flat // (nx * ny)]
+            _block(d_codes, d_args, d_starts[q], d_starts[q + 1], bx, by, bz, nb, bstack, bout)
+            for r in range(nb):
+                dv[q, todo[b0 + r]] = bout[r]
+        counts[C_POINTS] += nt
     # The tested edges: the first denominator that changes class (or is in the guard band) on it.
     for e in range(n):
         which = -1
         da = 0.0
         db = 0.0
         for q in range(nd):
+            if need[q, eblk[e]] != 1:
+                continue
             ca = _cls(dv[q, ends[e, 0]])
             cb = _cls(dv[q, ends[e, 1]])
             if ca != 2 and cb != 2 and (ca != cb or ca == 0 or cb == 0):

@@ -32,13 +32,26 @@ __all__ = ["COUNTER_KEYS", "DEFAULT_STEPS", "pole_cells"]
 #: Illinois iterations locating a denominator's zero on a tested edge (``ga.poles.DEFAULT_STEPS``).
 DEFAULT_STEPS = 4
 #: Keys of the ``counters`` dict :func:`pole_cells` fills, in the kernel's slot order.
-COUNTER_KEYS = ("crossing_edges", "tested_edges", "pole_edges", "pole_cells", "points_evaluated")
+COUNTER_KEYS = ("crossing_edges", "tested_edges", "pole_edges", "pole_cells", "points_evaluated",
+                "boxes_bounded")
 
 
 def _kernels():
     from . import _pole_kernels  # numba on first use only, never at `import dsr`
 
     return _pole_kernels
+
+
+def _box(domain) -> np.ndarray:
+    """``domain`` as a (3, 2) float64 array, accepted exactly when :class:`dsr.Domain` accepts it
+    (whose message a bad one gets); a plain check first, because this runs once per tree."""
+    try:
+        box = np.array(domain, dtype=np.float64)
+    except (TypeError, ValueError):
+        box = None
+    if box is None or box.shape != (3, 2) or not np.isfinite(box).all() or not (box[:, 0] < box[:, 1]).all():
+        box = np.array(Domain(domain), dtype=np.float64)  # raises the Domain's error
+    return box
 
 
 def pole_cells(
@@ -96,7 +109,7 @@ def pole_cells(
         raise TypeError(f"values must be float32 or float64, got dtype {arr.dtype}")
     if arr.ndim != 3 or min(arr.shape) < 2:
         raise ValueError(f"values must be a 3-D grid with at least 2 samples per axis, got shape {arr.shape}")
-    box = Domain(domain)
+    box = _box(domain)
     iso = float(iso)
     if not math.isfinite(iso):
         raise ValueError(f"iso must be finite, got {iso}")
@@ -106,13 +119,14 @@ def pole_cells(
     mask = np.zeros(tuple(n - 1 for n in arr.shape), dtype=bool)
     counts = np.zeros(len(COUNTER_KEYS), dtype=np.int64)
     if dens:
-        xs, ys, zs = box.axes(arr.shape)
         d_codes = np.concatenate([d.codes for d in dens])
         d_args = np.concatenate([d.args for d in dens])
+        # Plain interval arithmetic (no same-operand tightening): bounds stay valid, only looser.
+        d_same = np.zeros(d_codes.shape[0], dtype=np.bool_)
         d_starts = np.cumsum([0] + [len(d) for d in dens]).astype(np.int64)
         depth = max([field.depth] + [d.depth for d in dens])
         with np.errstate(all="ignore"):  # only reachable without JIT (NUMBA_DISABLE_JIT=1)
-            _kernels().pole_cells(arr, xs, ys, zs, iso, field.codes, field.args, d_codes, d_args, d_starts,
+            _kernels().pole_cells(arr, box, iso, field.codes, field.args, d_codes, d_args, d_same, d_starts,
                                   depth, steps, mask, counts)
     if counters is not None:
         for key, v in zip(COUNTER_KEYS, counts):
