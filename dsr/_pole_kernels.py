@@ -51,12 +51,13 @@ def _cls(d):
     return 1 if d > 0 else -1
 
 
-@njit(inline=True)
+@njit()
 def _at(codes, args, start, stop, x, y, z, stack):
     """The program ``codes[start:stop]`` at one point ``(x, y, z)``; ``stack`` (depth,) scratch.
 
     Offsets rather than a slice: a view per call costs more than the program (measured 75 ns
-    against 100 ns for a 19-instruction program).
+    against 100 ns for a 19-instruction program).  Not inlined: it has ten call sites, and
+    ten copies of the interpreter would triple the kernel's compile time.
     """
     top = -1
     for p in range(start, stop):
@@ -260,9 +261,9 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_same, d_sta
     # bound of D over the block's box (it holds every value the point interpreter computes
     # there).  D bounded away from the guard band, NaN-free, has no tested edge in the block and
     # is not evaluated at its points – most of the surface lies far from most denominators' zeros.
-    nbx = (nx - 2) // CELLS + 1
-    nby = (ny - 2) // CELLS + 1
-    nbz = (nz - 2) // CELLS + 1
+    nbx = (nx - 1) // CELLS + 1  # an edge along y or z may start at i = nx - 1
+    nby = (ny - 1) // CELLS + 1
+    nbz = (nz - 1) // CELLS + 1
     need = np.zeros((nd, nbx * nby * nbz), dtype=np.int8)  # 0 not yet bounded, 1 evaluate, 2 safe
     eblk = np.empty(n, dtype=np.int64)
     slo = np.empty(max(depth, 1))

@@ -116,6 +116,10 @@ def pole_cells(
     steps = int(steps)
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
+    # One kernel signature per dtype: Fortran order (as dsr.Volume stores it; a copy otherwise)
+    # and a read-only view (numba types writable and read-only arrays apart).
+    arr = np.asfortranarray(arr).view()
+    arr.flags.writeable = False
     mask = np.zeros(tuple(n - 1 for n in arr.shape), dtype=bool)
     counts = np.zeros(len(COUNTER_KEYS), dtype=np.int64)
     if dens:

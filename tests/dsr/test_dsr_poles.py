@@ -1,0 +1,143 @@
+"""dsr.pole_cells: the compiled pole-cell test, held cell for cell to its NumPy twin ga.poles.pole_mask.
+
+Small grids on purpose: the file also runs with NUMBA_DISABLE_JIT=1 (tests/dsr/test_dsr_package.py).
+"""
+
+import numpy as np
+import pytest
+
+import dsr
+from ga import X, Y, Z, const, parse_postfix
+from ga.breed import library_population, random_population
+from ga.evaluate import compile_expr
+from ga.poles import pole_mask, pole_programs
+
+DOM = ((-10.0, 10.0),) * 3
+#: Counters both implementations keep with the same meaning (the compiled one evaluates fewer
+#: points: interval bounds spare it the denominators far from their zeros).
+SHARED = ("crossing_edges", "tested_edges", "pole_edges", "pole_cells")
+
+
+def c(v, name="a1"):
+    return const(name, v)
+
+
+def compiled(expr, values, domain, iso=0.0, counters=None):
+    field, dens = pole_programs(expr)
+    return dsr.pole_cells(values, domain, dsr.Tape(field), [dsr.Tape(d) for d in dens], iso, counters=counters)
+
+
+def assert_twins(expr, n, domain=DOM, iso=0.0, dtype=np.float32, values=None):
+    if values is None:
+        values = dsr.voxelise(compile_expr(expr), n, domain, dtype).values
+    ref_counts, counts = {}, {}
+    ref = pole_mask(expr, domain, values.shape, values=values, iso=iso, counters=ref_counts)
+    got = compiled(expr, values, domain, iso, counts)
+    np.testing.assert_array_equal(got, ref, err_msg=str(expr))
+    assert {k: counts[k] for k in SHARED} == {k: ref_counts[k] for k in SHARED}, str(expr)
+    assert counts["pole_cells"] == int(got.sum())
+    return got, counts
+
+
+HARD = {
+    "pole plane": c(1.0) / (X - c(3.0, "a2")),
+    "two crossing pole planes": c(1.0) / ((X - c(3.0, "a2")) * (Y + Z)),
+    "pole on a sphere": c(1.0) / (X * X + Y * Y + Z * Z - c(25.0, "a2")),
+    "1/x - y": c(1.0) / X - Y,
+    "root through a pole line": Z / (X * Y),
+    "negative powers": (X - c(2.0)) ** c(-1.0, "a2") + (Y + c(1.0, "a3")) ** c(-3.0, "a4"),
+    "fractional negative power": (X - c(1.0)) ** c(-1.0 / 3.0, "a2") + Z * c(1e-9, "a3"),
+    "removable": (X - c(1.0)) / (X - c(1.0)) - c(0.5, "a2"),
+    "true root through 0/0": (X - c(1.0)) * (X - c(1.0)) / (X - c(1.0)),
+    "variable exponent": X ** Y - c(0.5),
+    "overflow next to a root": c(1e300) / (X * Y * Z) + c(1e300) * (X - c(2.0, "a2")),
+    "nested denominators": c(1.0) / (c(1.0) / X - Y) - Z,
+}
+
+
+@pytest.mark.parametrize("n", [16, 21])
+@pytest.mark.parametrize("name", sorted(HARD))
+def test_equals_the_numpy_twin_on_the_hard_cases(name, n):
+    got, counts = assert_twins(HARD[name], n)
+    if name in ("pole plane", "two crossing pole planes", "pole on a sphere", "1/x - y"):
+        assert got.any() and counts["tested_edges"] > 0
+
+
+def test_equals_the_twin_with_zeros_on_grid_planes_float64_and_another_iso():
+    # x = 1 and y = 0 on the grid: denominators exactly 0 (guard band) at whole planes of samples.
+    dom = ((-9.0, 11.0), (-10.0, 10.0), (-10.0, 10.0))
+    for expr in (HARD["removable"], HARD["true root through 0/0"], c(1.0) / (Y * (X - c(1.0, "a2")))):
+        got, counts = assert_twins(expr, 21, dom)
+        assert counts["crossing_edges"] > 0
+    for dtype in (np.float32, np.float64):
+        for iso in (0.0, 2.0, -0.75):
+            assert_twins(HARD["1/x - y"], 17, iso=iso, dtype=dtype)
+
+
+def test_equals_the_twin_with_nan_samples():
+    values = np.array(dsr.voxelise(compile_expr(HARD["1/x - y"]), 14, DOM).values)
+    values[:, :, :6] = np.nan
+    values[3, 4, 9] = np.nan
+    got, _ = assert_twins(HARD["1/x - y"], 14, values=values)
+    assert not got[:, :, :5].any()
+
+
+def test_equals_the_twin_on_the_library_and_random_populations():
+    rng = np.random.default_rng(3)
+    trees = list(library_population(12, rng)) + list(random_population(60, np.random.default_rng(5)))
+    tested = 0
+    for expr in trees:
+        if pole_programs(expr) is None:
+            continue
+        _, counts = assert_twins(expr, 15, dsr.DEFAULT_DOMAIN)
+        tested += counts["tested_edges"] > 0
+    assert tested > 10
+
+
+def test_denominators_far_from_the_surface_are_bounded_not_evaluated():
+    # A denominator that vanishes outside the box (x = 25): bounded once per block of cells the
+    # surface crosses, never evaluated at a point.
+    counts = {}
+    got, counts = assert_twins((X * X + Y * Y + Z * Z - c(25.0)) / (X - c(25.0, "a2")), 21)
+    assert counts["crossing_edges"] > 300 and counts["boxes_bounded"] > 0
+    assert counts["points_evaluated"] == 0 and not got.any()
+    # Vanishing at x = 9, away from the sphere r = 5: evaluated only in the blocks of the pole
+    # plane, which is found and dropped; the sphere is kept.
+    ref = {}
+    expr = (X * X + Y * Y + Z * Z - c(25.0)) / (X - c(9.0, "a2"))
+    pole_mask(expr, DOM, 21, counters=ref)
+    got, counts = assert_twins(expr, 21)
+    assert 0 < counts["points_evaluated"] < ref["points_evaluated"]
+    assert got[-2:].any() and not got[:16].any()
+
+
+def test_no_denominators_no_cells():
+    values = dsr.voxelise(lambda x, y, z: x * x + y * y - 9.0, 12, DOM).values
+    counts = {}
+    mask = dsr.pole_cells(values, DOM, dsr.Tape(compile_expr(X * X + Y * Y - c(9.0)).instructions), [],
+                          counters=counts)
+    assert mask.shape == (11, 11, 11) and mask.dtype == bool and not mask.any()
+    assert counts["points_evaluated"] == 0 and counts["crossing_edges"] == 0
+
+
+def test_bad_arguments():
+    expr = parse_postfix("a1x/y-", {"a1": 1.0})
+    field, dens = pole_programs(expr)
+    f, d = dsr.Tape(field), [dsr.Tape(p) for p in dens]
+    values = dsr.voxelise(compile_expr(expr), 8, DOM).values
+    with pytest.raises(TypeError, match="field"):
+        dsr.pole_cells(values, DOM, field, d)
+    with pytest.raises(TypeError, match="denominator 0"):
+        dsr.pole_cells(values, DOM, f, dens)
+    with pytest.raises(TypeError, match="float32 or float64"):
+        dsr.pole_cells(values.astype(np.int32), DOM, f, d)
+    with pytest.raises(ValueError, match="3-D"):
+        dsr.pole_cells(values[0], DOM, f, d)
+    with pytest.raises(ValueError, match="3-D"):
+        dsr.pole_cells(values[:1], DOM, f, d)
+    with pytest.raises(ValueError, match="min < max"):
+        dsr.pole_cells(values, ((1, 0), (0, 1), (0, 1)), f, d)
+    with pytest.raises(ValueError, match="iso"):
+        dsr.pole_cells(values, DOM, f, d, np.inf)
+    with pytest.raises(ValueError, match="steps"):
+        dsr.pole_cells(values, DOM, f, d, steps=0)
