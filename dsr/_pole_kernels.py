@@ -180,18 +180,18 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_same, d_sta
             for i in range(nx - 1):
                 c = side[k, j, i] ^ side[k, j, i + 1]
                 e0[k, j, i] = c
-                n += c
+                n += int(c)  # int: an int8 sum would wrap without JIT
         for j in range(ny - 1):
             for i in range(nx):
                 c = side[k, j, i] ^ side[k, j + 1, i]
                 e1[k, j, i] = c
-                n += c
+                n += int(c)  # int: an int8 sum would wrap without JIT
     for k in range(nz - 1):
         for j in range(ny):
             for i in range(nx):
                 c = side[k, j, i] ^ side[k + 1, j, i]
                 e2[k, j, i] = c
-                n += c
+                n += int(c)  # int: an int8 sum would wrap without JIT
     if nan_seen:
         for k in range(nz):
             for j in range(ny):
@@ -214,14 +214,14 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_same, d_sta
         for k in range(nz):
             for j in range(ny):
                 for i in range(nx - 1):
-                    n += e0[k, j, i]
+                    n += int(e0[k, j, i])
             for j in range(ny - 1):
                 for i in range(nx):
-                    n += e1[k, j, i]
+                    n += int(e1[k, j, i])
         for k in range(nz - 1):
             for j in range(ny):
                 for i in range(nx):
-                    n += e2[k, j, i]
+                    n += int(e2[k, j, i])
     counts[C_CROSSING] += n
     if n == 0:
         return

@@ -95,6 +95,7 @@ class InspectState:
     """
 
     def __init__(self, source, *, export_dir=".", scene=None, method: str = "linear"):
+        from workbench.render import volume_pole_mask
         from workbench.vtk.renderers import contour_mesh
 
         self.source = source
@@ -103,7 +104,13 @@ class InspectState:
         self.scene = scene
         self.method = method
         self.export_dir = Path(export_dir)
-        self.mesh = contour_mesh(self.volume, self.iso)
+        # The pole cells of a tree (issue 13): no view draws a sheet where f jumps through
+        # infinity; None for a volume file or a tree without denominators.  resolve_source has
+        # them already; a Source built by hand gets them here.
+        self.cell_mask = getattr(source, "cell_mask", None)
+        if self.cell_mask is None and source.expr is not None:
+            self.cell_mask = volume_pole_mask(source.expr, self.volume, self.iso)
+        self.mesh = contour_mesh(self.volume, self.iso, cell_mask=self.cell_mask)
         self.view_index = 0
         self.last_pick: PickInfo | None = None
         self.exported: list[Path] = []
@@ -156,9 +163,10 @@ class InspectState:
 
         if view == "dsr":
             return dsr.render(self.volume, camera, self.scene, iso=self.iso, method=self.method,
-                              outputs=("rgba",)).rgba
+                              outputs=("rgba",), cell_mask=self.cell_mask).rgba
         if view == "vtk-contour":
-            return render_contour(self.volume, camera, self.iso, self.scene, normals=False).rgba
+            return render_contour(self.volume, camera, self.iso, self.scene, normals=False,
+                                  cell_mask=self.cell_mask).rgba
         if view == "vtk-volume":
             return render_volume_mapper(self.volume, camera, self.iso, self.scene).rgba
         raise ValueError(f"no image for view {view!r}; expected one of {VIEWS[1:]}")
@@ -243,7 +251,8 @@ class Inspector:
             self.mesh_actor = pl.add_mesh(state.mesh, color=params.colour, smooth_shading=True,
                                           show_scalar_bar=False, name="surface", scalars=None)
         self.dsr_view = DsrView(pl.renderer, state.volume, state.iso, state.scene,
-                                method=state.method, interactive_scale=interactive_scale)
+                                method=state.method, interactive_scale=interactive_scale,
+                                cell_mask=state.cell_mask)
         apply_camera(dsr.auto_camera(state.volume, state.iso, width=w, height=h), pl,
                      bounds=state.volume.bounds)
         # font_size 8 is about 5.6 px a character: wrap to the window, or a small window (or a

@@ -159,6 +159,9 @@ class DsrView:
         A fixed time for one DSR render while dragging instead (seconds).
     threads : int, optional
         Passed to :func:`dsr.render`.
+    cell_mask : ndarray of bool, shape (nx - 1, ny - 1, nz - 1), optional
+        Cells never hit (the pole cells of ``workbench.render.volume_pole_mask``), passed to
+        :func:`dsr.render`.
 
     Attributes
     ----------
@@ -181,7 +184,7 @@ class DsrView:
 
     def __init__(self, renderer, volume, iso=0.0, scene=None, *, method="linear",
                  interactive_scale=0.5, interactive_fps=20.0, interactive_budget=None,
-                 min_scale=0.2, threads=None):
+                 min_scale=0.2, threads=None, cell_mask=None):
         if not 0.0 < float(interactive_scale) <= 1.0:
             raise ValueError(f"interactive_scale must be in (0, 1], got {interactive_scale}")
         if not 0.0 < float(min_scale) <= float(interactive_scale):
@@ -204,6 +207,7 @@ class DsrView:
         self.method = method
         self.interactive_scale = float(interactive_scale)
         self.threads = threads
+        self.cell_mask = cell_mask
         self.interacting = False
         self.result = None
         self.renders = 0
@@ -295,7 +299,7 @@ class DsrView:
             aspect = vw / max(vh, 1)
         camera = camera_from_vtk(vcam, width, height)
         res = dsr.render(self.volume, camera, self.scene, iso=self.iso, method=self.method,
-                         outputs=("rgba", "depth"), threads=self.threads)
+                         outputs=("rgba", "depth"), threads=self.threads, cell_mask=self.cell_mask)
         zw = window_depth(res.depth, vcam, aspect)
         hit = np.isfinite(zw) & (zw >= 0.0) & (zw <= 1.0)
         colour = res.rgba.copy()

@@ -221,3 +221,42 @@ def test_cli_screenshot(tmp_path, capsys):
 def test_cli_bad_source(capsys):
     assert main(["inspect", "no-such-surface", "--screenshot", "x.png"]) == 2
     assert "unknown SOURCE" in capsys.readouterr().err
+
+
+def test_every_view_leaves_the_pole_cells_of_a_tree_out(tmp_path):
+    # Issue 13: 1/((x - 3)(y + z)) has no zero set – no view may draw its two pole planes – and
+    # 1/x - y keeps its hyperbola branches but not the pole plane x = 0.
+    from ga import X, Y, Z, const
+    from workbench.render import voxelise_expr
+    from workbench.vtk.validate import Source
+
+    dom = ((-10.0, 10.0),) * 3
+    planes = const("a1", 1.0) / ((X - const("a2", 3.0)) * (Y + Z))
+    vol = voxelise_expr(planes, 32, dom)
+    state = InspectState(Source(label="planes", volume=vol, iso=0.0, expr=planes), export_dir=tmp_path)
+    assert state.cell_mask is not None and state.cell_mask.any()
+    assert state.mesh.n_cells == 0  # every contour triangle lies in a pole cell
+    cam = dsr.Camera.fit(dom, 64, 48, direction=(-1.0, -0.7, -0.5))
+    background = dsr.render(vol, cam, iso=0.0, cell_mask=np.ones_like(state.cell_mask)).rgba
+    assert dsr.render(vol, cam, iso=0.0).hit_mask.sum() > 500  # unmasked, the planes are drawn
+    for view in ("dsr", "vtk-contour"):
+        assert np.array_equal(state.image(view, cam)[..., :3], background[..., :3]), view
+
+    branches = const("a1", 1.0) / X - Y
+    vol = voxelise_expr(branches, 32, dom)
+    # resolve_source brings the mask along; the inspector uses it as it is.
+    given = Source(label="branches", volume=vol, iso=0.0, expr=branches,
+                   cell_mask=np.zeros(tuple(n - 1 for n in vol.shape), dtype=bool))
+    assert InspectState(given, export_dir=tmp_path).cell_mask is given.cell_mask
+    state = InspectState(Source(label="branches", volume=vol, iso=0.0, expr=branches), export_dir=tmp_path)
+    inspector = Inspector(state, off_screen=True, window_size=(160, 120))
+    try:
+        inspector.plotter.show(auto_close=False)
+        camera = inspector.current_camera()
+        live = inspector.dsr_view.result
+        masked = dsr.render(vol, camera, iso=0.0, outputs=("rgba", "hit_mask"), cell_mask=state.cell_mask)
+        unmasked = dsr.render(vol, camera, iso=0.0, outputs=("rgba", "hit_mask"))
+        assert masked.hit_mask.sum() > 200 and (unmasked.hit_mask & ~masked.hit_mask).sum() > 20
+        assert np.array_equal(live.rgba, masked.rgba)  # the live view is the masked render
+    finally:
+        inspector.close()
