@@ -14,7 +14,9 @@ pole pixels      hit pixels whose point has ``|f| > 1000 ×`` the median ``|f|``
                  (:func:`ga.poles.pole_points`), before and after; trees with more than 5 % of
                  their hits on poles
 true-root lost   pixels where the analytic renderer and the unmasked DSR agree on a hit (depth
-                 within 2 h) that the masked DSR no longer has there (target 0)
+                 within 2 h) that the masked DSR no longer has there (target 0); split into
+                 those whose unmasked hit was itself a pole pixel (a pole sheet near a root
+                 the grid does not resolve) and the rest
 cost             pole-mask time against voxelise + render, for trees with denominators (sum of
                  times, and the median and 90th percentile of the per-tree ratio; target ≤ 10 %),
                  and for trees without (its counters: nothing evaluated; target 0)
@@ -73,6 +75,7 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
         "mask_s": t2 - t1,
         "render_s": (t4 - t3) if mask is not None else (t3 - t2),
         "lost": 0,
+        "lost_on_poles": 0,
         "truth_hits": 0,
         "unresolved": 0,
     }
@@ -81,7 +84,14 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
         h = volume.min_spacing
         seen = truth.hit_mask & before.hit_mask & (np.abs(before.depth - truth.depth) <= 2 * h)
         kept = after.hit_mask & (np.abs(after.depth - truth.depth) <= 2 * h)
-        out["lost"] = int((seen & ~kept).sum())
+        lost = seen & ~kept
+        out["lost"] = int(lost.sum())
+        # Of those, the pixels whose unmasked hit was itself on a pole (|f| > 1000 × median):
+        # a pole sheet that happens to lie within 2 h of a root the grid does not resolve – the
+        # unmasked render never drew that root either.
+        on_pole = np.zeros(lost.shape, dtype=bool)
+        on_pole[before.hit_mask] = pole_points(expr, before.world_points()[before.hit_mask], scale)
+        out["lost_on_poles"] = int((lost & on_pole).sum())
         out["truth_hits"] = int(truth.hit_mask.sum())
         out["unresolved"] = int(truth.counters["unresolved"])
     return out
@@ -105,7 +115,9 @@ def summarise(rows: list[dict]) -> list[str]:
         f"{over_a} trees with > 5 % of their hits on poles",
         f"true-root pixels lost against the analytic renderer: {sum(r['lost'] for r in rows)} "
         f"(of {sum(r['truth_hits'] for r in rows)} analytic hits; {sum(r['unresolved'] for r in rows)} "
-        f"analytic rays out of budget)",
+        f"analytic rays out of budget); {sum(r['lost_on_poles'] for r in rows)} of them were pole pixels "
+        f"before (a pole sheet within 2 h of an unresolved root), "
+        f"{sum(r['lost'] - r['lost_on_poles'] for r in rows)} were not",
     ]
     if with_d:
         mask_s = sum(r["mask_s"] for r in with_d)

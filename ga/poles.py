@@ -60,7 +60,9 @@ What follows from the rule
 
 Cost
 ----
-A tree without a denominator returns ``None`` at once (a walk over its nodes, nothing on the
+This module is the rule's reference; the workbench runs its compiled twin ``dsr.pole_cells``
+(given :func:`pole_programs`), tested equal to :func:`pole_mask` cell for cell.  A tree without a
+denominator returns ``None`` at once (a walk over its nodes, nothing on the
 grid; the ``counters`` prove it).  Otherwise the work is the denominators at the ends of the
 crossing edges (the surface's edges, not the grid), ``steps`` evaluations of the denominator and
 two of f at the tested edges (the pole sheets only), and a few boolean passes over the grid.
