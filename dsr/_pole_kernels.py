@@ -316,7 +316,13 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_same, d_sta
             for r in range(nb):
                 dv[q, todo[b0 + r]] = bout[r]
         counts[C_POINTS] += nt
-    # The tested edges: the first denominator that changes class (or is in the guard band) on it.
+    # The tested edges: the first denominator that changes class (or is in the guard band) on it;
+    # its zero bracketed here, f at the bracket's ends evaluated below, all edges at once.
+    t_edge = np.empty(n, dtype=np.int64)
+    t_lo = np.empty(n)
+    t_hi = np.empty(n)
+    t_zz = np.empty(n, dtype=np.bool_)
+    nt = 0
     for e in range(n):
         which = -1
         da = 0.0
@@ -384,6 +390,44 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_same, d_sta
                     f_lo, f_hi = fa * 0.5, dm
                 if zero or not math.isfinite(dm) or s_hi - s_lo <= TINY:
                     break
+        t_edge[nt] = e
+        t_lo[nt] = s_lo
+        t_hi[nt] = s_hi
+        t_zz[nt] = z_lo and z_hi
+        nt += 1
+    # f − τ at the brackets' ends, in blocks of points (f is the longest program: evaluated
+    # point by point it cost more than the rest of the test).
+    g_ends = np.empty(2 * nt)
+    for b0 in range(0, 2 * nt, BLOCK):
+        nb = min(BLOCK, 2 * nt - b0)
+        for r in range(nb):
+            t = (b0 + r) // 2
+            e = t_edge[t]
+            axis = eax[e]
+            i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
+            sv = t_lo[t] if (b0 + r) % 2 == 0 else t_hi[t]
+            bx[r], by[r], bz[r] = xs[i], ys[j], zs[k]
+            if axis == 0:
+                bx[r] = xs[i] + sv * (xs[i + 1] - xs[i])
+            elif axis == 1:
+                by[r] = ys[j] + sv * (ys[j + 1] - ys[j])
+            else:
+                bz[r] = zs[k] + sv * (zs[k + 1] - zs[k])
+        _block(f_codes, f_args, 0, f_codes.shape[0], bx, by, bz, nb, bstack, bout)
+        for r in range(nb):
+            g_ends[b0 + r] = bout[r] - iso
+    counts[C_POINTS] += 2 * nt
+    for t in range(nt):
+        e = t_edge[t]
+        axis = eax[e]
+        i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
+        x0, y0, z0 = xs[i], ys[j], zs[k]
+        if axis == 0:
+            c0, c1 = xs[i], xs[i + 1]
+        elif axis == 1:
+            c0, c1 = ys[j], ys[j + 1]
+        else:
+            c0, c1 = zs[k], zs[k + 1]
         g_a = np.float64(values[i, j, k]) - iso
         if axis == 0:
             g_b = np.float64(values[i + 1, j, k]) - iso
@@ -391,24 +435,10 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_same, d_sta
             g_b = np.float64(values[i, j + 1, k]) - iso
         else:
             g_b = np.float64(values[i, j, k + 1]) - iso
-        # f − τ at the bracket's ends.
-        g_lo = 0.0
-        g_hi = 0.0
-        for end in range(2):
-            c = c0 + (s_lo if end == 0 else s_hi) * (c1 - c0)
-            if axis == 0:
-                g = _at(f_codes, f_args, 0, f_codes.shape[0], c, y0, z0, stack) - iso
-            elif axis == 1:
-                g = _at(f_codes, f_args, 0, f_codes.shape[0], x0, c, z0, stack) - iso
-            else:
-                g = _at(f_codes, f_args, 0, f_codes.shape[0], x0, y0, c, stack) - iso
-            if end == 0:
-                g_lo = g
-            else:
-                g_hi = g
-        counts[C_POINTS] += 2
+        g_lo = g_ends[2 * t]
+        g_hi = g_ends[2 * t + 1]
         sides = ((g_lo > 0) == (g_a > 0)) and ((g_hi > 0) == (g_b > 0))
-        if z_lo and z_hi:
+        if t_zz[t]:
             # A denominator zero along a grid line: no zero of D to bracket; bracket the sign
             # change of f itself by bisection (see ga.poles._bisect_f).
             b_lo, b_hi = 0.0, 1.0
