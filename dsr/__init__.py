@@ -22,6 +22,8 @@ Tape, evaluate_tape
 first_roots, interval_tape
     Voxel-free rendering of a Tape: interval bounds over boxes and the first root along rays
     (``dsr.analytic``).
+pole_cells
+    The cells where a sign change of a sampled Tape is a pole, not a surface (``dsr.poles``).
 transverse_cells, transverse_bounds, auto_camera
     Where the surface is, and cameras framed on it (``dsr.framing``).
 """
@@ -30,6 +32,7 @@ from .analytic import first_roots, interval_tape
 from .camera import Camera
 from .domain import DEFAULT_DOMAIN, Domain
 from .framing import auto_camera, transverse_bounds, transverse_cells
+from .poles import pole_cells
 from .refine import refine_hits
 from .rendering import METHODS, RenderResult, render
 from .scene import MAX_SAMPLES, Light, Material, Scene
@@ -52,6 +55,7 @@ __all__ = [
     "evaluate_tape",
     "first_roots",
     "interval_tape",
+    "pole_cells",
     "refine_hits",
     "render",
     "transverse_bounds",
