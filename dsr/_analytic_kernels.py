@@ -21,11 +21,11 @@ import math
 
 import numpy as np
 
-from ._interval_kernels import interval_box, point_value
+from ._interval_kernels import interval_box, point_value, slope_box
 from ._numba_config import njit, prange
 
-# Counter slots of the (n, 5) per-ray counter array.
-C_INTERVALS, C_POINTS, C_STEPS, C_UNRESOLVED, C_POLES = range(5)
+# Counter slots of the (n, 5) per-ray counter array (the tiled kernel's (n, 6) adds the sixth).
+C_INTERVALS, C_POINTS, C_STEPS, C_UNRESOLVED, C_POLES, C_MONOTONE = range(6)
 
 
 @njit(inline=True)
@@ -219,3 +219,361 @@ def first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branching, l
             count[C_STEPS] = steps
             if found:
                 t_out[r] = _illinois(codes, args, o, d, r, iso, a_hit, b_hit, tolerance * width, stack, 200, count)
+
+
+# -- the tiled search (image tiles × depth slabs, then per-ray search with a slope test) ----------
+
+#: Occupied depth ranges a tile may hand to its rays; beyond it the rest of the tile's range is
+#: handed over as one (sound: only slower).
+MAX_REGIONS = 256
+#: Depth of the tile pass's binary subdivision of a tile's range.
+MAX_SLAB_DEPTH = 24
+
+
+@njit(inline=True)
+def _pad(lo, hi):
+    # A ray's computed point o + t·d (rounded) may lie an ulp outside the exact box.
+    pad = 1e-9 * (abs(lo) + abs(hi) + (hi - lo)) + 1e-300
+    return lo - pad, hi + pad
+
+
+@njit(inline=True)
+def _span(olo, ohi, dlo, dhi, ta, tb):
+    """Exact-arithmetic hull of o + t·d over o in [olo, ohi], d in [dlo, dhi], t in [ta, tb]."""
+    lo = olo + min(min(ta * dlo, ta * dhi), min(tb * dlo, tb * dhi))
+    hi = ohi + max(max(ta * dlo, ta * dhi), max(tb * dlo, tb * dhi))
+    return _pad(lo, hi)
+
+
+@njit()
+def _tile_regions(codes, args, same, o, d, t0, t1, start, stop, iso, slo, shi, snan, spz, snz,
+                  vlo, vhi, dlo_s, dhi_s, reg_a, reg_b, reg_m, count):
+    """The tile pass: depth ranges of rays ``start:stop`` that may hold a crossing, front to back.
+
+    The tile's range ``[min t0, max t1]`` is halved front to back; a slab is dropped when f's
+    interval on the box holding every ray's segment over it (:func:`_span`) is on one side of
+    τ, and kept whole once it is no longer than the box is wide.  Two dropped slabs on opposite
+    sides with nothing kept between them can only meet in a layer where f is NaN; the second is
+    kept anyway, so that every sign change between leaf ends stays inside a kept range.
+    A kept slab on whose box f is proved strictly monotone along every direction of the tile's
+    rays (:func:`slope_box`) is flagged in ``reg_m`` and never merged with its neighbours.
+    Returns the number of ranges written to ``reg_a``/``reg_b``/``reg_m``; ``count`` gets the
+    intervals.
+    """
+    olo = np.empty(3)
+    ohi = np.empty(3)
+    dlo = np.empty(3)
+    dhi = np.empty(3)
+    olo[:] = math.inf
+    ohi[:] = -math.inf
+    dlo[:] = math.inf
+    dhi[:] = -math.inf
+    tmin, tmax = math.inf, -math.inf
+    for r in range(start, stop):
+        if not t1[r] - t0[r] > 0.0:
+            continue
+        tmin = min(tmin, t0[r])
+        tmax = max(tmax, t1[r])
+        for ax in range(3):
+            olo[ax] = min(olo[ax], o[r, ax])
+            ohi[ax] = max(ohi[ax], o[r, ax])
+            dlo[ax] = min(dlo[ax], d[r, ax])
+            dhi[ax] = max(dhi[ax], d[r, ax])
+    if not tmax > tmin:
+        return 0
+    # t of a leaf end is rounded too: widen the range by a relative margin.
+    tpad = 1e-9 * (abs(tmin) + abs(tmax))
+    tmin, tmax = max(0.0, tmin - tpad), tmax + tpad
+    dmax = 0.0
+    for ax in range(3):
+        dmax = max(dmax, max(abs(dlo[ax]), abs(dhi[ax])))
+    sa = np.empty(MAX_SLAB_DEPTH + 2)
+    sb = np.empty(MAX_SLAB_DEPTH + 2)
+    sdepth = np.empty(MAX_SLAB_DEPTH + 2, dtype=np.int64)
+    sa[0], sb[0], sdepth[0] = tmin, tmax, 0
+    top = 0
+    nreg = 0
+    last_side = 0
+    while top >= 0:
+        ta, tb, depth = sa[top], sb[top], sdepth[top]
+        top -= 1
+        if nreg == MAX_REGIONS:
+            reg_b[nreg - 1] = tmax  # out of room: hand the rest over whole
+            break
+        xlo, xhi = _span(olo[0], ohi[0], dlo[0], dhi[0], ta, tb)
+        ylo, yhi = _span(olo[1], ohi[1], dlo[1], dhi[1], ta, tb)
+        zlo, zhi = _span(olo[2], ohi[2], dlo[2], dhi[2], ta, tb)
+        lo, hi, _, _, _ = interval_box(codes, args, same, xlo, xhi, ylo, yhi, zlo, zhi, slo, shi, snan, spz, snz)
+        count[C_INTERVALS] += 1
+        empty = lo > hi
+        side = 0 if empty else (-1 if hi <= iso else (1 if lo > iso else 0))
+        if (side != 0 or empty) and not (side != 0 and side == -last_side):
+            if side != 0:
+                last_side = side
+            continue
+        width = max(xhi - xlo, max(yhi - ylo, zhi - zlo))
+        if depth < MAX_SLAB_DEPTH and (tb - ta) * dmax > width - (tb - ta) * dmax and side == 0:
+            mid = 0.5 * (ta + tb)
+            top += 1
+            sa[top], sb[top], sdepth[top] = mid, tb, depth + 1
+            top += 1
+            sa[top], sb[top], sdepth[top] = ta, mid, depth + 1
+            continue
+        last_side = 0
+        monotone = False
+        if side == 0:
+            ok, glo, ghi = slope_box(codes, args, xlo, xhi, ylo, yhi, zlo, zhi, dlo[0], dhi[0], dlo[1], dhi[1],
+                                     dlo[2], dhi[2], vlo, vhi, dlo_s, dhi_s)
+            count[C_INTERVALS] += 1
+            monotone = ok and (glo > 0.0 or ghi < 0.0)
+        if nreg > 0 and reg_b[nreg - 1] >= ta and not monotone and not reg_m[nreg - 1]:
+            reg_b[nreg - 1] = max(reg_b[nreg - 1], tb)
+        else:
+            reg_a[nreg] = ta
+            reg_b[nreg] = tb
+            reg_m[nreg] = monotone
+            nreg += 1
+    return nreg
+
+
+@njit()
+def _refine(codes, args, o, d, r, iso, a, b, ga, gb, tol, stack, count):
+    """Illinois regula falsi on a bracket where f is continuous and strictly monotone.
+
+    No forced bisections (the general :func:`_illinois` has them for brackets it knows nothing
+    about): on a monotone bracket the Illinois halving alone keeps both ends converging.
+    """
+    side_a = ga > 0.0
+    last = 0  # which end the previous step replaced: halve the other's value when it repeats
+    for _ in range(200):
+        if not abs(b - a) > tol:
+            break
+        den = gb - ga
+        m = b - gb * (b - a) / den if den != 0.0 else math.nan
+        if not (math.isfinite(m) and min(a, b) < m < max(a, b)):
+            m = 0.5 * (a + b)
+        fm = _g(codes, args, o, d, r, m, iso, stack)
+        count[C_POINTS] += 1
+        if fm == 0.0:
+            return m
+        if (fm > 0.0) == side_a:
+            a, ga = m, fm
+            if last == -1:
+                gb = gb * 0.5
+            last = -1
+        else:
+            b, gb = m, fm
+            if last == 1:
+                ga = ga * 0.5
+            last = 1
+    den = gb - ga
+    t = b - gb * (b - a) / den if den != 0.0 else math.nan
+    if not (math.isfinite(t) and min(a, b) <= t <= max(a, b)):
+        t = 0.5 * (a + b)
+    return t
+
+
+@njit(inline=True)
+def _clipped_t(t0r, width, leaf_scale, first, last, k_lo, k_hi):
+    ta = t0r + width * (float(max(first, k_lo)) * leaf_scale)
+    tb = t0r + width * (float(min(last, k_hi)) * leaf_scale)
+    return ta, tb
+
+
+@njit()
+def _ray_search(codes, args, same, o, d, r, iso, t0r, width, k_lo, k_hi, branching, levels, leaf_scale,
+                jump_steps, max_steps, steps, mask, mono, g, tt, slo, shi, snan, spz, snz, stack,
+                vlo, vhi, dlo, dhi, count, out):
+    """The leaves ``k_lo:k_hi`` of one ray's segment tree, front to back (:func:`first_roots_kernel`'s
+    walk restricted to them), with the slope test: a node on which f is proved strictly monotone
+    and continuous along the ray (:func:`slope_box`) holds a crossing iff f − τ changes sign
+    between its ends, and such a bracket goes straight to refinement once the walk reaches it.
+
+    ``out`` (3,) receives ``found`` (0.0: no; 1.0: a leaf's bracket; 2.0: a monotone node's) and
+    the bracket; returns the steps used so far
+    (``> max_steps``: out of budget).
+    """
+    B = branching
+    level = 0
+    index = 0
+    for lv in range(levels):
+        mask[lv] = 0
+        mono[lv] = 0
+    out[0] = 0.0
+    while True:
+        if steps >= max_steps:
+            return steps + 1
+        steps += 1
+        if level < levels - 1:
+            span = B ** (levels - level - 1)
+            bits = 0
+            mbits = 0
+            for j in range(B):
+                first = (index * B) * span + j * span
+                last = first + span
+                if last <= k_lo or first >= k_hi:
+                    continue
+                ta, tb = _clipped_t(t0r, width, leaf_scale, first, last, k_lo, k_hi)
+                xa, xb = o[r, 0] + ta * d[r, 0], o[r, 0] + tb * d[r, 0]
+                ya, yb = o[r, 1] + ta * d[r, 1], o[r, 1] + tb * d[r, 1]
+                za, zb = o[r, 2] + ta * d[r, 2], o[r, 2] + tb * d[r, 2]
+                bx0, bx1 = min(xa, xb), max(xa, xb)
+                by0, by1 = min(ya, yb), max(ya, yb)
+                bz0, bz1 = min(za, zb), max(za, zb)
+                lo, hi, _, _, _ = interval_box(codes, args, same, bx0, bx1, by0, by1, bz0, bz1,
+                                               slo, shi, snan, spz, snz)
+                count[C_INTERVALS] += 1
+                if hi <= iso or lo > iso or lo > hi:
+                    continue
+                ok, glo, ghi = slope_box(codes, args, bx0, bx1, by0, by1, bz0, bz1, d[r, 0], d[r, 0], d[r, 1], d[r, 1],
+                                         d[r, 2], d[r, 2], vlo, vhi, dlo, dhi)
+                count[C_INTERVALS] += 1
+                if ok and (glo > 0.0 or ghi < 0.0):
+                    # Strictly monotone and continuous on [ta, tb]: a crossing iff the ends differ.
+                    ga = _g(codes, args, o, d, r, ta, iso, stack)
+                    gb = _g(codes, args, o, d, r, tb, iso, stack)
+                    count[C_POINTS] += 2
+                    count[C_MONOTONE] += 1
+                    if (ga > 0.0) != (gb > 0.0):
+                        bits |= 1 << j
+                        mbits |= 1 << j
+                        break  # the crossing in this child comes before any in the later ones
+                    continue
+                bits |= 1 << j
+            mask[level] = bits
+            mono[level] = mbits
+        else:
+            base = index * B
+            jlo = max(0, k_lo - base)
+            jhi = min(B, k_hi - base)
+            for j in range(jlo, jhi + 1):
+                tt[j] = t0r + width * (float(base + j) * leaf_scale)
+                g[j] = _g(codes, args, o, d, r, tt[j], iso, stack)
+            count[C_POINTS] += jhi + 1 - jlo
+            for j in range(jlo, jhi):
+                ga, gb = g[j], g[j + 1]
+                if math.isnan(ga) or math.isnan(gb) or (ga > 0.0) == (gb > 0.0):
+                    continue
+                if jump_steps > 0:
+                    jump = _is_jump(codes, args, o, d, r, iso, tt[j], tt[j + 1], ga, gb, jump_steps, stack)
+                    count[C_POINTS] += jump_steps
+                    if jump:
+                        count[C_POLES] += 1
+                        continue
+                out[0], out[1], out[2] = 1.0, tt[j], tt[j + 1]
+                return steps
+            mask[levels - 1] = 0
+        while mask[level] == 0:
+            if level == 0:
+                return steps
+            level -= 1
+            index //= B
+        m = mask[level]
+        child = 0
+        while not (m >> child) & 1:
+            child += 1
+        mask[level] = m & ~(1 << child)
+        if (mono[level] >> child) & 1:
+            span = B ** (levels - level - 1)
+            first = (index * B + child) * span
+            ta, tb = _clipped_t(t0r, width, leaf_scale, first, first + span, k_lo, k_hi)
+            out[0], out[1], out[2] = 2.0, ta, tb
+            return steps
+        index = index * B + child
+        level += 1
+
+
+@njit(parallel=True)
+def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branching, levels, tolerance,
+                             max_steps, jump_steps, tile, t_out, counts):
+    """First crossing of ``f = iso`` on ``[t0[r], t1[r]]`` for every ray, tile by tile.
+
+    Rays ``tile·k : tile·(k + 1)`` form tile ``k`` (an image square when ordered by
+    ``dsr.analytic.tile_order``).  The tile pass (:func:`_tile_regions`) leaves the depth ranges
+    that may hold a crossing; each ray searches the leaves of its segment tree that meet them,
+    front to back (:func:`_ray_search`), and the first bracket is refined by Illinois regula falsi.
+    ``counts`` (n, 6): intervals, points, steps, unresolved, poles rejected, monotone nodes.
+    """
+    n = o.shape[0]
+    B = branching
+    nleaves = float(B) ** levels
+    leaf_scale = float(B) ** (-levels)
+    nblocks = (n + tile - 1) // tile
+    for blk in prange(nblocks):
+        dd = max(depth, 1)
+        slo = np.empty(dd)
+        shi = np.empty(dd)
+        snan = np.empty(dd, dtype=np.bool_)
+        spz = np.empty(dd, dtype=np.bool_)
+        snz = np.empty(dd, dtype=np.bool_)
+        vlo = np.empty(dd)
+        vhi = np.empty(dd)
+        dlo = np.empty(dd)
+        dhi = np.empty(dd)
+        stack = np.empty(dd)
+        mask = np.zeros(levels, dtype=np.int64)
+        mono = np.zeros(levels, dtype=np.int64)
+        g = np.empty(B + 1)
+        tt = np.empty(B + 1)
+        reg_a = np.empty(MAX_REGIONS)
+        reg_b = np.empty(MAX_REGIONS)
+        reg_m = np.zeros(MAX_REGIONS, dtype=np.bool_)
+        out = np.empty(3)
+        start = blk * tile
+        stop = min(n, start + tile)
+        for r in range(start, stop):
+            t_out[r] = math.nan
+        nreg = _tile_regions(codes, args, same, o, d, t0, t1, start, stop, iso, slo, shi, snan, spz, snz,
+                             vlo, vhi, dlo, dhi, reg_a, reg_b, reg_m, counts[start])
+        for r in range(start, stop):
+            width = t1[r] - t0[r]
+            if not width > 0.0 or nreg == 0:
+                continue
+            count = counts[r]
+            steps = 0
+            found = False
+            out[0] = 0.0
+            k_done = 0.0  # leaves below this index were searched already
+            for q in range(nreg):
+                if reg_m[q]:
+                    # f strictly monotone on the slab for every ray of the tile: a crossing iff
+                    # the ray's ends in it differ in sign.
+                    a = max(reg_a[q], t0[r])
+                    b = min(reg_b[q], t1[r])
+                    if not b > a:
+                        continue
+                    ga = _g(codes, args, o, d, r, a, iso, stack)
+                    gb = _g(codes, args, o, d, r, b, iso, stack)
+                    count[C_POINTS] += 2
+                    count[C_MONOTONE] += 1
+                    if (ga > 0.0) != (gb > 0.0):
+                        found = True
+                        t_out[r] = _refine(codes, args, o, d, r, iso, a, b, ga, gb, tolerance * width, stack, count)
+                        break
+                    continue
+                # The leaves meeting the range, one leaf of margin for the rounding of t.
+                a = math.floor((reg_a[q] - t0[r]) / width * nleaves) - 1.0
+                b = math.ceil((reg_b[q] - t0[r]) / width * nleaves) + 1.0
+                a = max(a, k_done)
+                b = min(b, nleaves)
+                if not b > a:
+                    continue
+                k_done = b
+                steps = _ray_search(codes, args, same, o, d, r, iso, t0[r], width, int(a), int(b),
+                                    B, levels, leaf_scale, jump_steps, max_steps, steps, mask, mono, g, tt,
+                                    slo, shi, snan, spz, snz, stack, vlo, vhi, dlo, dhi, count, out)
+                if steps > max_steps:
+                    count[C_UNRESOLVED] = 1
+                    steps = max_steps
+                    break
+                if out[0] > 0.0:
+                    found = True
+                    break
+            count[C_STEPS] = steps
+            if found and out[0] == 1.0:
+                t_out[r] = _illinois(codes, args, o, d, r, iso, out[1], out[2], tolerance * width, stack, 200, count)
+            elif found and out[0] == 2.0:
+                ga = _g(codes, args, o, d, r, out[1], iso, stack)
+                gb = _g(codes, args, o, d, r, out[2], iso, stack)
+                count[C_POINTS] += 2
+                t_out[r] = _refine(codes, args, o, d, r, iso, out[1], out[2], ga, gb, tolerance * width, stack, count)

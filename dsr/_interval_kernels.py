@@ -286,3 +286,145 @@ def interval_boxes(codes, args, same, depth, boxes, lo, hi, may_nan, pz, nz):
             r = interval_box(codes, args, same, boxes[i, 0], boxes[i, 1], boxes[i, 2], boxes[i, 3],
                              boxes[i, 4], boxes[i, 5], slo, shi, snan, spz, snz)
             lo[i], hi[i], may_nan[i], pz[i], nz[i] = r
+
+
+# Relative widening of the slope pass's bounds: its plain interval products and quotients are
+# rounded to nearest, not outward; 1e-9 covers their few-ulp errors with a wide margin.
+SLOPE_PAD = 1e-9
+# Beyond this a value may meet the clamp (rule 1), where f stops being differentiable.
+SLOPE_LIMIT = 1e299
+
+
+@njit(inline=True)
+def _wide(lo, hi):
+    pad = SLOPE_PAD * (abs(lo) + abs(hi)) + TINY
+    return lo - pad, hi + pad
+
+
+@njit()
+def slope_box(codes, args, xlo, xhi, ylo, yhi, zlo, zhi, dxlo, dxhi, dylo, dyhi, dzlo, dzhi, vlo, vhi, dlo, dhi):
+    """Bounds of ``d/dt f(p + t·v)`` for ``p`` in the box and ``v`` in the box of directions
+    ``[dxlo, dxhi] × [dylo, dyhi] × [dzlo, dzhi]``, where f is smooth there.
+
+    Forward-mode interval differentiation of the program along the directions (world units; the
+    directions of a tile's rays, or one ray's with ``lo == hi``).  The stacks ``v*`` (values) and ``d*`` (derivatives),
+    shape (depth,), are scratch.
+
+    Returns ``(ok, lo, hi)``.  ``ok`` is True only where every instruction is a smooth function
+    of its operands on the whole box: no division whose denominator may come within
+    ``2·DIVISION_EPSILON`` of 0 (the guard of rule 2 is inactive), no value that may reach the
+    clamp (rule 1), powers only with a constant exponent and a base that keeps its sign (or an
+    exponent >= 1).  Then f is continuously differentiable on the box and its derivative along
+    the direction lies in ``[lo, hi]`` – so ``lo > 0`` or ``hi < 0`` proves f strictly monotone
+    along every such segment inside the box.  With ``ok`` False the bounds mean nothing.
+    """
+    top = -1
+    for p in range(codes.shape[0]):
+        code = codes[p]
+        if code == OP_VAR:
+            top += 1
+            which = int(args[p])
+            if which == 0:
+                vlo[top], vhi[top], dlo[top], dhi[top] = xlo, xhi, dxlo, dxhi
+            elif which == 1:
+                vlo[top], vhi[top], dlo[top], dhi[top] = ylo, yhi, dylo, dyhi
+            else:
+                vlo[top], vhi[top], dlo[top], dhi[top] = zlo, zhi, dzlo, dzhi
+            if not (abs(vlo[top]) < SLOPE_LIMIT and abs(vhi[top]) < SLOPE_LIMIT):
+                return False, -math.inf, math.inf
+            continue
+        if code == OP_CONST:
+            top += 1
+            v = args[p]
+            if not abs(v) < SLOPE_LIMIT:
+                return False, -math.inf, math.inf
+            vlo[top], vhi[top], dlo[top], dhi[top] = v, v, 0.0, 0.0
+            continue
+        if code == OP_NEG:
+            lo = vlo[top]
+            vlo[top] = -vhi[top]
+            vhi[top] = -lo
+            lo = dlo[top]
+            dlo[top] = -dhi[top]
+            dhi[top] = -lo
+            continue
+        top -= 1
+        alo, ahi, adlo, adhi = vlo[top], vhi[top], dlo[top], dhi[top]
+        blo, bhi, bdlo, bdhi = vlo[top + 1], vhi[top + 1], dlo[top + 1], dhi[top + 1]
+        if code == OP_ADD:
+            lo, hi = alo + blo, ahi + bhi
+            glo, ghi = adlo + bdlo, adhi + bdhi
+        elif code == OP_SUB:
+            lo, hi = alo - bhi, ahi - blo
+            glo, ghi = adlo - bdhi, adhi - bdlo
+        elif code == OP_MUL:
+            lo, hi = _mul_lo(alo, ahi, blo, bhi), _mul_hi(alo, ahi, blo, bhi)
+            # (ab)' = a'b + ab'
+            glo = _mul_lo(adlo, adhi, blo, bhi) + _mul_lo(alo, ahi, bdlo, bdhi)
+            ghi = _mul_hi(adlo, adhi, blo, bhi) + _mul_hi(alo, ahi, bdlo, bdhi)
+        elif code == OP_DIV:
+            if not (blo > 2.0 * EPS or bhi < -2.0 * EPS):
+                return False, -math.inf, math.inf
+            rlo, rhi = 1.0 / bhi, 1.0 / blo  # 1/b, b of one sign
+            lo, hi = _mul_lo(alo, ahi, rlo, rhi), _mul_hi(alo, ahi, rlo, rhi)
+            qlo, qhi = _wide(lo, hi)
+            # (a/b)' = (a' - (a/b)·b') / b
+            nlo = adlo - _mul_hi(qlo, qhi, bdlo, bdhi)
+            nhi = adhi - _mul_lo(qlo, qhi, bdlo, bdhi)
+            glo, ghi = _mul_lo(nlo, nhi, rlo, rhi), _mul_hi(nlo, nhi, rlo, rhi)
+        else:
+            if not (blo == bhi and bdlo == 0.0 and bdhi == 0.0):
+                return False, -math.inf, math.inf
+            c = blo
+            even = np.fmod(c, 2.0) == 0.0
+            zero_in = alo <= 0.0 and ahi >= 0.0
+            amin = 0.0 if zero_in else min(abs(alo), abs(ahi))
+            amax = max(abs(alo), abs(ahi))
+            if zero_in and c < 1.0:
+                return False, -math.inf, math.inf  # |a|**c has no bounded slope at 0
+            if even:
+                lo, hi = _power(amin, c), _power(amax, c)
+            elif c > 0.0:
+                lo, hi = _signed_pow(alo, c), _signed_pow(ahi, c)
+            else:
+                lo, hi = _signed_pow(ahi, c), _signed_pow(alo, c)
+            # (|a|**c)' = c·|a|**(c-1)·sign(a)·a' ; with the sign of a restored (c not even)
+            # the sign factors cancel: c·|a|**(c-1)·a'.
+            if c == 1.0:
+                klo, khi = 1.0, 1.0
+            else:
+                e1, e2 = _power(amin, c - 1.0), _power(amax, c - 1.0)
+                klo, khi = c * min(e1, e2), c * max(e1, e2)
+                if klo > khi:
+                    klo, khi = khi, klo
+                klo, khi = _wide(klo, khi)
+            if even:
+                if zero_in:
+                    klo, khi = min(klo, -khi), max(khi, -klo)
+                elif ahi < 0.0:
+                    klo, khi = -khi, -klo
+            glo, ghi = _mul_lo(klo, khi, adlo, adhi), _mul_hi(klo, khi, adlo, adhi)
+            lo, hi = _wide(lo, hi)
+        lo, hi = _wide(lo, hi)
+        glo, ghi = _wide(glo, ghi)
+        if not (abs(lo) < SLOPE_LIMIT and abs(hi) < SLOPE_LIMIT and abs(glo) < math.inf and abs(ghi) < math.inf):
+            return False, -math.inf, math.inf
+        vlo[top], vhi[top], dlo[top], dhi[top] = lo, hi, glo, ghi
+    return True, dlo[0], dhi[0]
+
+
+@njit(parallel=True)
+def slope_boxes(codes, args, depth, boxes, directions, ok, lo, hi):
+    """:func:`slope_box` over ``boxes`` (n, 6) and ``directions`` (n, 3) → ``ok, lo, hi`` (n,)."""
+    n = boxes.shape[0]
+    nblocks = (n + 255) // 256
+    for blk in prange(nblocks):
+        vlo = np.empty(max(depth, 1))
+        vhi = np.empty(max(depth, 1))
+        dlo = np.empty(max(depth, 1))
+        dhi = np.empty(max(depth, 1))
+        for i in range(blk * 256, min(n, blk * 256 + 256)):
+            ok[i], lo[i], hi[i] = slope_box(codes, args, boxes[i, 0], boxes[i, 1], boxes[i, 2], boxes[i, 3],
+                                            boxes[i, 4], boxes[i, 5], directions[i, 0], directions[i, 0],
+                                            directions[i, 1], directions[i, 1], directions[i, 2], directions[i, 2],
+                                            vlo, vhi, dlo, dhi)

@@ -145,6 +145,7 @@ def first_roots(
     jump_steps: int = 30,
     tile: int = 64,
     same=None,
+    algorithm: str = "tiles",
 ):
     """The first crossing of ``f = iso`` on each ray segment ``[t0, t1]``, in compiled code.
 
@@ -167,6 +168,14 @@ def first_roots(
         excludes τ (order rays with :func:`tile_order` so that a run is a square of pixels).
     same : array_like of bool, optional
         Identical-operand flags (:func:`same_operands`).
+    algorithm : {"tiles", "rays"}, default: "tiles"
+        ``tiles``: the tile pass first (each run of ``tile`` rays is a tile whose depth range is
+        halved front to back, slabs culled by f's interval on the box holding all its rays'
+        segments), then every ray searches only the leaves of its segment tree that meet the
+        tile's kept slabs, with the slope test (a node on which f is proved strictly monotone
+        along the ray goes straight to refinement).  ``rays``: the search of every leaf of
+        every ray's tree, the tile only culled as a whole – the reference the tiled search is
+        tested against.  See the module notes for what the two share and where they may differ.
 
     Returns
     -------
@@ -174,7 +183,8 @@ def first_roots(
         Hit parameter, NaN where none.
     counters : dict
         ``iterations`` (largest number of search steps of a ray), ``intervals_evaluated``,
-        ``points_evaluated``, ``unresolved`` (rays out of budget), ``poles_rejected``.
+        ``points_evaluated``, ``unresolved`` (rays out of budget), ``poles_rejected``,
+        ``monotone_brackets`` (nodes the slope test settled; 0 for ``rays``).
     """
     if not isinstance(tape, Tape):
         raise TypeError(f"expected a dsr.Tape, not {type(tape).__name__}")
@@ -183,6 +193,8 @@ def first_roots(
         raise ValueError(f"branching must be 2..16, got {branching}")
     if levels < 1 or branching**levels > 2**52:
         raise ValueError(f"levels must be >= 1 with branching**levels <= 2**52, got {levels}")
+    if algorithm not in ("tiles", "rays"):
+        raise ValueError(f"algorithm must be 'tiles' or 'rays', got {algorithm!r}")
     if max_steps < 0 or jump_steps < 0 or tile < 1:
         raise ValueError("max_steps and jump_steps must be >= 0 and tile >= 1")
     tolerance = float(tolerance)
@@ -197,11 +209,12 @@ def first_roots(
     t0 = np.ascontiguousarray(np.broadcast_to(np.asarray(t0, dtype=np.float64), (n,)))
     t1 = np.ascontiguousarray(np.broadcast_to(np.asarray(t1, dtype=np.float64), (n,)))
     t = np.empty(n)
-    counts = np.zeros((n, 5), dtype=np.int64)
+    counts = np.zeros((n, 6), dtype=np.int64)
     _, kernels = _kernels()
+    kernel = kernels.tiled_first_roots_kernel if algorithm == "tiles" else kernels.first_roots_kernel
     with np.errstate(all="ignore"):  # only reachable without JIT
-        kernels.first_roots_kernel(tape.codes, tape.args, _same(tape, same), tape.depth, o, d, iso, t0, t1,
-                                   branching, levels, tolerance, max_steps, jump_steps, tile, t, counts)
+        kernel(tape.codes, tape.args, _same(tape, same), tape.depth, o, d, iso, t0, t1,
+               branching, levels, tolerance, max_steps, jump_steps, tile, t, counts)
     total = counts.sum(axis=0)
     counters = {
         "iterations": int(counts[:, 2].max(initial=0)),
@@ -209,5 +222,6 @@ def first_roots(
         "points_evaluated": int(total[1]),
         "unresolved": int(total[3]),
         "poles_rejected": int(total[4]),
+        "monotone_brackets": int(total[5]),
     }
     return t, counters
