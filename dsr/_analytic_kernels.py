@@ -228,6 +228,8 @@ def first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branching, l
 MAX_REGIONS = 256
 #: Depth of the tile pass's binary subdivision of a tile's range.
 MAX_SLAB_DEPTH = 24
+#: A kept slab not proved monotone is halved until it is this many times shorter than wide.
+FINE_SLABS = 2.0
 
 
 @njit(inline=True)
@@ -246,19 +248,24 @@ def _span(olo, ohi, dlo, dhi, ta, tb):
 
 
 @njit()
-def _tile_regions(codes, args, same, o, d, t0, t1, start, stop, iso, slo, shi, snan, spz, snz,
-                  vlo, vhi, dlo_s, dhi_s, reg_a, reg_b, reg_m, count):
-    """The tile pass: depth ranges of rays ``start:stop`` that may hold a crossing, front to back.
+def _group_regions(codes, args, same, o, d, t0, t1, start, stop, iso, fine, merge, slo, shi, snan, spz, snz,
+                   vlo, vhi, dlo_s, dhi_s, in_a, in_b, in_m, in_sb, in_sa, nin,
+                   reg_a, reg_b, reg_m, reg_sb, reg_sa, count):
+    """One level of the tile pass: the depth ranges of rays ``start:stop`` that may hold a crossing,
+    front to back, from the ranges ``in_*[:nin]`` their enclosing group kept.
 
-    The tile's range ``[min t0, max t1]`` is halved front to back; a slab is dropped when f's
+    Each kept range not proved monotone is halved front to back; a slab is dropped when f's
     interval on the box holding every ray's segment over it (:func:`_span`) is on one side of
-    τ, and kept whole once it is no longer than the box is wide.  Two dropped slabs on opposite
-    sides with nothing kept between them can only meet in a layer where f is NaN; the second is
-    kept anyway, so that every sign change between leaf ends stays inside a kept range.
-    A kept slab on whose box f is proved strictly monotone along every direction of the tile's
-    rays (:func:`slope_box`) is flagged in ``reg_m`` and never merged with its neighbours.
-    Returns the number of ranges written to ``reg_a``/``reg_b``/``reg_m``; ``count`` gets the
-    intervals.
+    τ, and kept whole once it is no longer than the box is wide – or, when the slope test
+    (:func:`slope_box`, over every direction of the group's rays) does not prove f strictly
+    monotone on it, ``fine`` times shorter.  Two dropped slabs on opposite sides with nothing
+    kept between them can only meet in a layer where f is NaN; the second is kept anyway, so
+    that every sign change between leaf ends stays inside a kept range – across levels too:
+    ``*_sb``/``*_sa`` carry the side (−1 below, +1 above, 0 none) of the dropped slabs just
+    before and after a range.  Monotone ranges (``*_m`` ±1: the sense) pass down as they are
+    (clipped); neighbours merge when both are monotone in the same sense, or (with ``merge``,
+    the last level) when neither is.
+    Returns the number of ranges written to ``reg_*``; ``count`` gets the intervals.
     """
     olo = np.empty(3)
     ohi = np.empty(3)
@@ -290,49 +297,95 @@ def _tile_regions(codes, args, same, o, d, t0, t1, start, stop, iso, slo, shi, s
     sa = np.empty(MAX_SLAB_DEPTH + 2)
     sb = np.empty(MAX_SLAB_DEPTH + 2)
     sdepth = np.empty(MAX_SLAB_DEPTH + 2, dtype=np.int64)
-    sa[0], sb[0], sdepth[0] = tmin, tmax, 0
-    top = 0
     nreg = 0
-    last_side = 0
-    while top >= 0:
-        ta, tb, depth = sa[top], sb[top], sdepth[top]
-        top -= 1
-        if nreg == MAX_REGIONS:
-            reg_b[nreg - 1] = tmax  # out of room: hand the rest over whole
-            break
-        xlo, xhi = _span(olo[0], ohi[0], dlo[0], dhi[0], ta, tb)
-        ylo, yhi = _span(olo[1], ohi[1], dlo[1], dhi[1], ta, tb)
-        zlo, zhi = _span(olo[2], ohi[2], dlo[2], dhi[2], ta, tb)
-        lo, hi, _, _, _ = interval_box(codes, args, same, xlo, xhi, ylo, yhi, zlo, zhi, slo, shi, snan, spz, snz)
-        count[C_INTERVALS] += 1
-        empty = lo > hi
-        side = 0 if empty else (-1 if hi <= iso else (1 if lo > iso else 0))
-        if (side != 0 or empty) and not (side != 0 and side == -last_side):
-            if side != 0:
-                last_side = side
+    for q in range(nin):
+        ra = max(in_a[q], tmin)
+        rb = min(in_b[q], tmax)
+        if not rb >= ra:
             continue
-        width = max(xhi - xlo, max(yhi - ylo, zhi - zlo))
-        if depth < MAX_SLAB_DEPTH and (tb - ta) * dmax > width - (tb - ta) * dmax and side == 0:
-            mid = 0.5 * (ta + tb)
-            top += 1
-            sa[top], sb[top], sdepth[top] = mid, tb, depth + 1
-            top += 1
-            sa[top], sb[top], sdepth[top] = ta, mid, depth + 1
-            continue
-        last_side = 0
-        monotone = False
-        if side == 0:
-            ok, glo, ghi = slope_box(codes, args, xlo, xhi, ylo, yhi, zlo, zhi, dlo[0], dhi[0], dlo[1], dhi[1],
-                                     dlo[2], dhi[2], vlo, vhi, dlo_s, dhi_s)
-            count[C_INTERVALS] += 1
-            monotone = ok and (glo > 0.0 or ghi < 0.0)
-        if nreg > 0 and reg_b[nreg - 1] >= ta and not monotone and not reg_m[nreg - 1]:
-            reg_b[nreg - 1] = max(reg_b[nreg - 1], tb)
-        else:
-            reg_a[nreg] = ta
-            reg_b[nreg] = tb
-            reg_m[nreg] = monotone
+        if nreg >= MAX_REGIONS - 1:
+            # Out of room: the rest of the range is handed over whole (sound, only slower).
+            reg_a[nreg] = ra
+            reg_b[nreg] = tmax
+            reg_m[nreg] = 0
+            reg_sb[nreg] = 0
+            reg_sa[nreg] = 0
             nreg += 1
+            break
+        if in_m[q] != 0:
+            if nreg > 0 and reg_b[nreg - 1] >= ra and reg_m[nreg - 1] == in_m[q]:
+                reg_b[nreg - 1] = max(reg_b[nreg - 1], rb)
+                reg_sa[nreg - 1] = in_sa[q]
+            else:
+                reg_a[nreg], reg_b[nreg], reg_m[nreg] = ra, rb, in_m[q]
+                reg_sb[nreg], reg_sa[nreg] = in_sb[q], in_sa[q]
+                nreg += 1
+            continue
+        last_side = in_sb[q]
+        open_after = False  # the last range written is still waiting for its after-side
+        culled_a, culled_b = ra, ra
+        sa[0], sb[0], sdepth[0] = ra, rb, 0
+        top = 0
+        while top >= 0:
+            ta, tb, depth = sa[top], sb[top], sdepth[top]
+            top -= 1
+            xlo, xhi = _span(olo[0], ohi[0], dlo[0], dhi[0], ta, tb)
+            ylo, yhi = _span(olo[1], ohi[1], dlo[1], dhi[1], ta, tb)
+            zlo, zhi = _span(olo[2], ohi[2], dlo[2], dhi[2], ta, tb)
+            lo, hi, _, _, _ = interval_box(codes, args, same, xlo, xhi, ylo, yhi, zlo, zhi, slo, shi, snan, spz, snz)
+            count[C_INTERVALS] += 1
+            empty = lo > hi
+            side = 0 if empty else (-1 if hi <= iso else (1 if lo > iso else 0))
+            if empty or (side != 0 and side != -last_side):
+                if side != 0:
+                    if open_after:
+                        reg_sa[nreg - 1] = side
+                        open_after = False
+                    last_side = side
+                    culled_a, culled_b = ta, tb
+                continue
+            width = max(xhi - xlo, max(yhi - ylo, zhi - zlo))
+            seg = (tb - ta) * dmax
+            lateral = width - seg
+            split = side == 0 and depth < MAX_SLAB_DEPTH and seg > lateral
+            monotone = 0
+            if side == 0 and not split:
+                ok, glo, ghi = slope_box(codes, args, xlo, xhi, ylo, yhi, zlo, zhi, dlo[0], dhi[0], dlo[1], dhi[1],
+                                         dlo[2], dhi[2], vlo, vhi, dlo_s, dhi_s)
+                count[C_INTERVALS] += 1
+                monotone = (1 if glo > 0.0 else (-1 if ghi < 0.0 else 0)) if ok else 0
+                # Not proved monotone: split further (these intervals serve every ray of the
+                # group, the per-ray search's serve one).
+                split = monotone == 0 and depth < MAX_SLAB_DEPTH and seg * fine > lateral
+            if split:
+                mid = 0.5 * (ta + tb)
+                top += 1
+                sa[top], sb[top], sdepth[top] = mid, tb, depth + 1
+                top += 1
+                sa[top], sb[top], sdepth[top] = ta, mid, depth + 1
+                continue
+            if nreg >= MAX_REGIONS - 1:
+                reg_a[nreg], reg_b[nreg], reg_m[nreg], reg_sb[nreg], reg_sa[nreg] = ta, tmax, 0, 0, 0
+                return nreg + 1
+            if nreg > 0 and reg_b[nreg - 1] >= ta and monotone == reg_m[nreg - 1] and (merge or monotone != 0):
+                reg_b[nreg - 1] = max(reg_b[nreg - 1], tb)
+            else:
+                reg_a[nreg], reg_b[nreg], reg_m[nreg] = ta, tb, monotone
+                reg_sb[nreg], reg_sa[nreg] = last_side, 0
+                nreg += 1
+            open_after = True
+            last_side = 0
+        if open_after:
+            reg_sa[nreg - 1] = in_sa[q]
+        elif last_side != 0 and last_side == -in_sa[q]:
+            # The range ends in a dropped slab whose side is opposite to the slab dropped after it.
+            if nreg > 0 and reg_b[nreg - 1] >= culled_a and reg_m[nreg - 1] == 0:
+                reg_b[nreg - 1] = max(reg_b[nreg - 1], culled_b)
+                reg_sa[nreg - 1] = in_sa[q]
+            else:
+                reg_a[nreg], reg_b[nreg], reg_m[nreg] = culled_a, culled_b, 0
+                reg_sb[nreg], reg_sa[nreg] = 0, in_sa[q]
+                nreg += 1
     return nreg
 
 
@@ -483,15 +536,72 @@ def _ray_search(codes, args, same, o, d, r, iso, t0r, width, k_lo, k_hi, branchi
         level += 1
 
 
+@njit()
+def _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves, leaf_scale, tolerance,
+                    max_steps, jump_steps, reg_a, reg_b, reg_m, nreg, mask, mono, g, tt, slo, shi, snan, spz,
+                    snz, stack, vlo, vhi, dlo, dhi, count, out):
+    """Ray ``r``'s first crossing in the kept ranges ``reg_*[:nreg]`` of its group, or NaN."""
+    width = t1[r] - t0[r]
+    if not width > 0.0 or nreg == 0:
+        return math.nan
+    steps = 0
+    out[0] = 0.0
+    k_done = 0.0  # leaves below this index were searched already
+    for q in range(nreg):
+        if reg_m[q] != 0:
+            # f strictly monotone on the slab for every ray of the group: a crossing iff the
+            # ray's ends in it differ in sign.
+            a = max(reg_a[q], t0[r])
+            b = min(reg_b[q], t1[r])
+            if not b > a:
+                continue
+            ga = _g(codes, args, o, d, r, a, iso, stack)
+            gb = _g(codes, args, o, d, r, b, iso, stack)
+            count[C_POINTS] += 2
+            count[C_MONOTONE] += 1
+            if (ga > 0.0) != (gb > 0.0):
+                count[C_STEPS] = steps
+                return _refine(codes, args, o, d, r, iso, a, b, ga, gb, tolerance * width, stack, count)
+            continue
+        # The leaves meeting the range, one leaf of margin for the rounding of t.
+        a = math.floor((reg_a[q] - t0[r]) / width * nleaves) - 1.0
+        b = math.ceil((reg_b[q] - t0[r]) / width * nleaves) + 1.0
+        a = max(a, k_done)
+        b = min(b, nleaves)
+        if not b > a:
+            continue
+        k_done = b
+        steps = _ray_search(codes, args, same, o, d, r, iso, t0[r], width, int(a), int(b),
+                            B, levels, leaf_scale, jump_steps, max_steps, steps, mask, mono, g, tt,
+                            slo, shi, snan, spz, snz, stack, vlo, vhi, dlo, dhi, count, out)
+        if steps > max_steps:
+            count[C_UNRESOLVED] = 1
+            count[C_STEPS] = max_steps
+            return math.nan
+        if out[0] > 0.0:
+            break
+    count[C_STEPS] = steps
+    if out[0] == 1.0:
+        return _illinois(codes, args, o, d, r, iso, out[1], out[2], tolerance * width, stack, 200, count)
+    if out[0] == 2.0:
+        ga = _g(codes, args, o, d, r, out[1], iso, stack)
+        gb = _g(codes, args, o, d, r, out[2], iso, stack)
+        count[C_POINTS] += 2
+        return _refine(codes, args, o, d, r, iso, out[1], out[2], ga, gb, tolerance * width, stack, count)
+    return math.nan
+
+
 @njit(parallel=True)
 def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branching, levels, tolerance,
                              max_steps, jump_steps, tile, t_out, counts):
     """First crossing of ``f = iso`` on ``[t0[r], t1[r]]`` for every ray, tile by tile.
 
     Rays ``tile·k : tile·(k + 1)`` form tile ``k`` (an image square when ordered by
-    ``dsr.analytic.tile_order``).  The tile pass (:func:`_tile_regions`) leaves the depth ranges
-    that may hold a crossing; each ray searches the leaves of its segment tree that meet them,
-    front to back (:func:`_ray_search`), and the first bracket is refined by Illinois regula falsi.
+    ``dsr.analytic.tile_order``, whose Z order inside a tile makes every aligned run of
+    ``tile / 4`` and ``tile / 16`` rays a square as well).  The tile pass (:func:`_group_regions`)
+    runs on the tile, then on its quarters, then on theirs, each level refining the depth ranges
+    its parent kept; each ray then searches the leaves of its segment tree that meet its smallest
+    group's ranges, front to back (:func:`_ray_search`; monotone ranges straight to refinement).
     ``counts`` (n, 6): intervals, points, steps, unresolved, poles rejected, monotone nodes.
     """
     n = o.shape[0]
@@ -499,6 +609,8 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
     nleaves = float(B) ** levels
     leaf_scale = float(B) ** (-levels)
     nblocks = (n + tile - 1) // tile
+    g1 = max(1, tile // 4)
+    g2 = max(1, tile // 16)
     for blk in prange(nblocks):
         dd = max(depth, 1)
         slo = np.empty(dd)
@@ -515,65 +627,37 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
         mono = np.zeros(levels, dtype=np.int64)
         g = np.empty(B + 1)
         tt = np.empty(B + 1)
-        reg_a = np.empty(MAX_REGIONS)
-        reg_b = np.empty(MAX_REGIONS)
-        reg_m = np.zeros(MAX_REGIONS, dtype=np.bool_)
+        ra = np.empty((4, MAX_REGIONS))
+        rb = np.empty((4, MAX_REGIONS))
+        rm = np.zeros((4, MAX_REGIONS), dtype=np.int64)
+        rsb = np.zeros((4, MAX_REGIONS), dtype=np.int64)
+        rsa = np.zeros((4, MAX_REGIONS), dtype=np.int64)
         out = np.empty(3)
         start = blk * tile
         stop = min(n, start + tile)
         for r in range(start, stop):
             t_out[r] = math.nan
-        nreg = _tile_regions(codes, args, same, o, d, t0, t1, start, stop, iso, slo, shi, snan, spz, snz,
-                             vlo, vhi, dlo, dhi, reg_a, reg_b, reg_m, counts[start])
-        for r in range(start, stop):
-            width = t1[r] - t0[r]
-            if not width > 0.0 or nreg == 0:
+        # Level 0 starts from the whole line; its ranges are clipped to the tile's rays.
+        ra[3, 0], rb[3, 0], rm[3, 0], rsb[3, 0], rsa[3, 0] = 0.0, math.inf, 0, 0, 0
+        n0 = _group_regions(codes, args, same, o, d, t0, t1, start, stop, iso, 1.0, False, slo, shi, snan, spz, snz,
+                            vlo, vhi, dlo, dhi, ra[3], rb[3], rm[3], rsb[3], rsa[3], 1,
+                            ra[0], rb[0], rm[0], rsb[0], rsa[0], counts[start])
+        if n0 == 0:
+            continue
+        for s1 in range(start, stop, g1):
+            e1 = min(stop, s1 + g1)
+            n1 = _group_regions(codes, args, same, o, d, t0, t1, s1, e1, iso, 1.0, False, slo, shi, snan, spz, snz,
+                                vlo, vhi, dlo, dhi, ra[0], rb[0], rm[0], rsb[0], rsa[0], n0,
+                                ra[1], rb[1], rm[1], rsb[1], rsa[1], counts[s1])
+            if n1 == 0:
                 continue
-            count = counts[r]
-            steps = 0
-            found = False
-            out[0] = 0.0
-            k_done = 0.0  # leaves below this index were searched already
-            for q in range(nreg):
-                if reg_m[q]:
-                    # f strictly monotone on the slab for every ray of the tile: a crossing iff
-                    # the ray's ends in it differ in sign.
-                    a = max(reg_a[q], t0[r])
-                    b = min(reg_b[q], t1[r])
-                    if not b > a:
-                        continue
-                    ga = _g(codes, args, o, d, r, a, iso, stack)
-                    gb = _g(codes, args, o, d, r, b, iso, stack)
-                    count[C_POINTS] += 2
-                    count[C_MONOTONE] += 1
-                    if (ga > 0.0) != (gb > 0.0):
-                        found = True
-                        t_out[r] = _refine(codes, args, o, d, r, iso, a, b, ga, gb, tolerance * width, stack, count)
-                        break
-                    continue
-                # The leaves meeting the range, one leaf of margin for the rounding of t.
-                a = math.floor((reg_a[q] - t0[r]) / width * nleaves) - 1.0
-                b = math.ceil((reg_b[q] - t0[r]) / width * nleaves) + 1.0
-                a = max(a, k_done)
-                b = min(b, nleaves)
-                if not b > a:
-                    continue
-                k_done = b
-                steps = _ray_search(codes, args, same, o, d, r, iso, t0[r], width, int(a), int(b),
-                                    B, levels, leaf_scale, jump_steps, max_steps, steps, mask, mono, g, tt,
-                                    slo, shi, snan, spz, snz, stack, vlo, vhi, dlo, dhi, count, out)
-                if steps > max_steps:
-                    count[C_UNRESOLVED] = 1
-                    steps = max_steps
-                    break
-                if out[0] > 0.0:
-                    found = True
-                    break
-            count[C_STEPS] = steps
-            if found and out[0] == 1.0:
-                t_out[r] = _illinois(codes, args, o, d, r, iso, out[1], out[2], tolerance * width, stack, 200, count)
-            elif found and out[0] == 2.0:
-                ga = _g(codes, args, o, d, r, out[1], iso, stack)
-                gb = _g(codes, args, o, d, r, out[2], iso, stack)
-                count[C_POINTS] += 2
-                t_out[r] = _refine(codes, args, o, d, r, iso, out[1], out[2], ga, gb, tolerance * width, stack, count)
+            for s2 in range(s1, e1, g2):
+                e2 = min(e1, s2 + g2)
+                n2 = _group_regions(codes, args, same, o, d, t0, t1, s2, e2, iso, FINE_SLABS, True, slo, shi, snan, spz,
+                                    snz, vlo, vhi, dlo, dhi, ra[1], rb[1], rm[1], rsb[1], rsa[1], n1,
+                                    ra[2], rb[2], rm[2], rsb[2], rsa[2], counts[s2])
+                for r in range(s2, e2):
+                    t_out[r] = _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves,
+                                               leaf_scale, tolerance, max_steps, jump_steps, ra[2], rb[2], rm[2],
+                                               n2, mask, mono, g, tt, slo, shi, snan, spz, snz, stack, vlo, vhi,
+                                               dlo, dhi, counts[r], out)

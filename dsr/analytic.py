@@ -119,14 +119,21 @@ def tile_order(height: int, width: int, tile: int = 8) -> np.ndarray:
     """A permutation of the ``height × width`` pixels (row-major) that lists them tile by tile.
 
     Consecutive runs of ``tile**2`` pixels of the result are ``tile × tile`` squares of the image
-    (smaller at the right and bottom edges), which :func:`first_roots` culls as a whole.
+    (smaller at the right and bottom edges), which :func:`first_roots` culls as a whole.  Inside
+    a tile the pixels follow the Z (Morton) order, so that in a whole tile every aligned run of
+    ``tile**2 / 4`` and ``tile**2 / 16`` pixels is a square too (the tiled search's sub-tiles).
 
     Returns
     -------
     ndarray of int64, shape (height * width,)
     """
     rows, cols = np.divmod(np.arange(height * width, dtype=np.int64), width)
-    key = ((rows // tile) * ((width + tile - 1) // tile) + cols // tile) * tile * tile + (rows % tile) * tile + cols % tile
+    r, c = rows % tile, cols % tile
+    z = np.zeros_like(r)
+    nbits = max(1, int(tile - 1).bit_length())
+    for bit in range(nbits):
+        z |= ((c >> bit) & 1) << (2 * bit) | ((r >> bit) & 1) << (2 * bit + 1)
+    key = ((rows // tile) * ((width + tile - 1) // tile) + cols // tile) * (1 << (2 * nbits)) + z
     return np.argsort(key, kind="stable")
 
 
