@@ -17,14 +17,14 @@ render, RenderResult
     The ray caster (``dsr.rendering``).
 Tape, evaluate_tape
     Postfix programs evaluated in compiled code (``dsr.tape``); ``voxelise`` uses them.
-first_roots, interval_tape
-    Voxel-free rendering of a Tape: interval bounds over boxes and the first root along rays
-    (``dsr.analytic``).
+first_roots, interval_tape, render_analytic
+    Voxel-free rendering of a Tape: interval bounds over boxes, the first root along rays, and
+    the image of those roots with :func:`render`'s outputs (``dsr.analytic``).
 transverse_cells, transverse_bounds, auto_camera
     Where the surface is, and cameras framed on it (``dsr.framing``).
 """
 
-from .analytic import first_roots, interval_tape
+from .analytic import first_roots, interval_tape, render_analytic
 from .camera import Camera
 from .domain import DEFAULT_DOMAIN, Domain
 from .framing import auto_camera, transverse_bounds, transverse_cells
@@ -49,6 +49,7 @@ __all__ = [
     "first_roots",
     "interval_tape",
     "render",
+    "render_analytic",
     "transverse_bounds",
     "transverse_cells",
     "voxelise",

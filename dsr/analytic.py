@@ -18,11 +18,17 @@ exactly 0, ``u / u`` exactly 1, ``u * u`` a square) are recognised on the progra
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
-from .tape import OPCODES, Tape
+from .domain import Domain
+from .rendering import RenderResult
 
-__all__ = ["first_roots", "interval_tape", "same_operands", "tile_order"]
+from .tape import OPCODES, Tape, evaluate_tape
+
+__all__ = ["ANALYTIC_COLOUR", "camera_roots", "clip_rays", "first_roots", "hit_normals", "interval_tape",
+           "render_analytic", "same_operands", "shade_headlight", "tile_order"]
 
 _BINARY = {OPCODES[k] for k in ("+", "-", "*", "/", "^")}
 _SAME_OPS = (OPCODES["-"], OPCODES["/"], OPCODES["*"])
@@ -232,3 +238,224 @@ def first_roots(
         "monotone_brackets": int(total[5]),
     }
     return t, counters
+
+
+def clip_rays(origins, directions, box) -> tuple[np.ndarray, np.ndarray]:
+    """Parameter range ``[t0, t1]`` of each ray inside an axis-aligned box, ``t >= 0``.
+
+    Parameters
+    ----------
+    origins, directions : array_like, shape (n, 3)
+        Rays ``origin + t * direction``.  Zero and −0.0 direction components are handled: such a
+        ray is inside the slab for every t or for none.
+    box : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+
+    Returns
+    -------
+    t0, t1 : ndarray, shape (n,)
+        ``t0 > t1`` (both NaN-free) where the ray misses the box.
+    """
+    box = np.asarray(box, dtype=float).reshape(3, 2)
+    o = np.asarray(origins, dtype=float)
+    d = np.asarray(directions, dtype=float)
+    t0 = np.zeros(o.shape[0])
+    t1 = np.full(o.shape[0], np.inf)
+    for axis in range(3):
+        lo, hi = box[axis]
+        da = d[:, axis]
+        oa = o[:, axis]
+        flat = da == 0.0  # true for -0.0 as well
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta = (lo - oa) / np.where(flat, 1.0, da)
+            tb = (hi - oa) / np.where(flat, 1.0, da)
+        near = np.where(flat, np.where((oa >= lo) & (oa <= hi), -np.inf, np.inf), np.minimum(ta, tb))
+        far = np.where(flat, np.where((oa >= lo) & (oa <= hi), np.inf, -np.inf), np.maximum(ta, tb))
+        t0 = np.maximum(t0, near)
+        t1 = np.minimum(t1, far)
+    t1 = np.where(np.isfinite(t1), t1, -1.0)  # only a zero direction leaves it infinite
+    return t0, t1
+
+
+def camera_roots(tape: Tape, camera, iso: float = 0.0, *, domain, algorithm: str = "tiles", **search):
+    """The first crossing of ``f = iso`` along every pixel's ray of ``camera`` inside ``domain``.
+
+    Rays are clipped to the box (:func:`clip_rays`), ordered tile by tile (:func:`tile_order`,
+    8×8 pixels) and searched by :func:`first_roots`.
+
+    Parameters
+    ----------
+    tape : Tape
+    camera : dsr.Camera
+    iso : float
+    domain : dsr.Domain or ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+    algorithm : {"tiles", "rays"}
+    **search
+        ``branching``, ``levels``, ``tolerance``, ``max_steps``, ``jump_steps`` of :func:`first_roots`.
+
+    Returns
+    -------
+    t : ndarray, shape (H, W), float64
+        Ray parameter of the hit (``camera.rays()``), NaN where none.
+    counters : dict
+        As :func:`first_roots`.
+    """
+    box = np.array(Domain(domain), dtype=float)
+    origins, directions = camera.rays()
+    h, w = origins.shape[:2]
+    o = origins.reshape(-1, 3)
+    d = directions.reshape(-1, 3)
+    t0, t1 = clip_rays(o, d, box)
+    order = tile_order(h, w, 8)  # runs of 64 rays are 8×8 pixel tiles
+    t = np.empty(h * w)
+    t[order], counters = first_roots(tape, o[order], d[order], iso, t0=t0[order], t1=t1[order], tile=64,
+                                     algorithm=algorithm, **search)
+    return t.reshape(h, w), counters
+
+
+#: Colour of the analytic renderer's surface (RGB in [0, 1]); ambient 0.1, diffuse 0.75,
+#: specular 0.25 with exponent 30 – a fixed two-sided headlight Phong.
+ANALYTIC_COLOUR = (0.85, 0.80, 0.70)
+
+
+def shade_headlight(normals, directions) -> np.ndarray:
+    """Two-sided headlight Phong of unit ``normals`` (n, 3) seen along ``directions`` (n, 3).
+
+    Ambient 0.1, diffuse 0.75 and specular 0.25 with exponent 30 (the headlight's half vector is
+    the view direction) on :data:`ANALYTIC_COLOUR`.
+
+    Returns
+    -------
+    ndarray of uint8, shape (n, 3)
+    """
+    normals = np.asarray(normals, dtype=float)
+    light = -np.asarray(directions, dtype=float)
+    ndotl = np.abs(np.sum(normals * light, axis=-1))
+    spec = ndotl**30
+    value = 0.1 + 0.75 * ndotl
+    rgb = value[:, None] * np.asarray(ANALYTIC_COLOUR)[None, :] + 0.25 * spec[:, None]
+    return np.clip(np.round(rgb * 255), 0, 255).astype(np.uint8)
+
+
+def hit_normals(tape: Tape, points, directions, *, gradient=None, scale: float = 1.0):
+    """Unit normals at hit ``points`` (n, 3): the gradient of f, towards increasing f.
+
+    Parameters
+    ----------
+    tape : Tape
+        f (for central differences when ``gradient`` is None).
+    points, directions : array_like, shape (n, 3)
+        Hits and their rays' directions.
+    gradient : (Tape, Tape, Tape), optional
+        ∂f/∂x, ∂f/∂y, ∂f/∂z as programs (the exact gradient); default central differences of f
+        with step ``1e-6 · scale``.
+    scale : float
+        World size of the scene (the domain's largest edge).
+
+    Returns
+    -------
+    unit : ndarray, shape (n, 3), float64
+        Where the gradient vanishes or is not finite: ``-direction`` (never NaN).
+    """
+    p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    if gradient is not None:
+        grad = np.stack([evaluate_tape(g, x, y, z) for g in gradient], axis=-1)
+    else:
+        h = 1e-6 * float(scale)
+        grad = np.empty_like(p)
+        for axis in range(3):
+            plus, minus = p.copy(), p.copy()
+            plus[:, axis] += h
+            minus[:, axis] -= h
+            grad[:, axis] = (evaluate_tape(tape, *plus.T) - evaluate_tape(tape, *minus.T)) / (2 * h)
+    # Scale by the largest component first: a clamped gradient of 1e300 squares to inf.
+    big = np.max(np.abs(grad), axis=-1) if grad.size else np.zeros(0)
+    good = np.isfinite(big) & (big > 0)
+    scaled = grad / np.where(good, big, 1.0)[:, None]
+    length = np.linalg.norm(scaled, axis=-1)
+    return np.where(good[:, None], scaled / np.where(good, length, 1.0)[:, None], -d)
+
+
+def render_analytic(tape: Tape, camera, scene=None, *, iso: float = 0.0, domain, gradient=None, outputs=None,
+                    algorithm: str = "tiles", **search):
+    """Render ``f = iso`` without voxels: the first root of f − τ along every pixel's ray.
+
+    The voxel-free counterpart of :func:`dsr.render`, with the same outputs: the hits of
+    :func:`camera_roots` (the guarantee of the module notes), normals from ``gradient`` (or
+    central differences, :func:`hit_normals`), shaded by :func:`shade_headlight` on the scene's
+    background.
+
+    Parameters
+    ----------
+    tape : Tape
+    camera : dsr.Camera
+    scene : dsr.Scene, optional
+        Only ``scene.background`` is used.
+    iso : float, default: 0.0
+    domain : dsr.Domain or ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+        The box searched (world units).
+    gradient : (Tape, Tape, Tape), optional
+        The exact gradient's programs.
+    outputs : str or sequence of {"rgba", "depth", "normals", "hit_mask"}, optional
+        All by default; the gradient is evaluated only for ``rgba`` or ``normals``.
+    algorithm, **search
+        As :func:`camera_roots`.
+
+    Returns
+    -------
+    dsr.RenderResult
+        ``method="analytic"``; counters as :func:`first_roots` plus ``rays``, ``hits``,
+        ``normals_evaluated``, ``samples_per_pixel`` (1) and ``cells_visited``,
+        ``transverse_cells``, ``shadow_rays`` (0: there are no cells).
+    """
+    if not isinstance(tape, Tape):
+        raise TypeError(f"expected a dsr.Tape, not {type(tape).__name__}")
+    if gradient is not None:
+        gradient = tuple(gradient)
+        if len(gradient) != 3 or not all(isinstance(g, Tape) for g in gradient):
+            raise TypeError("gradient must be three dsr.Tape programs")
+    outputs = ("rgba", "depth", "normals", "hit_mask") if outputs is None else (
+        (outputs,) if isinstance(outputs, str) else tuple(outputs))
+    unknown = set(outputs) - {"rgba", "depth", "normals", "hit_mask"}
+    if unknown:
+        raise ValueError(f"unknown outputs {sorted(unknown)}; expected rgba, depth, normals, hit_mask")
+    start = time.perf_counter()
+    box = np.array(Domain(domain), dtype=float)
+    t, counters = camera_roots(tape, camera, iso, domain=box, algorithm=algorithm, **search)
+    h, w = t.shape
+    origins, directions = camera.rays()
+    o = origins.reshape(-1, 3)
+    d = directions.reshape(-1, 3)
+    t = t.reshape(-1)
+    hit = ~np.isnan(t)
+    points = o[hit] + t[hit, None] * d[hit]
+    depth = np.full(h * w, np.nan, dtype=np.float32)
+    if hit.any():
+        depth[hit] = camera.depth_of(points).astype(np.float32)
+    normals = rgba = None
+    n_normals = 0
+    if {"rgba", "normals"} & set(outputs):
+        unit = hit_normals(tape, points, d[hit], gradient=gradient, scale=float(np.max(box[:, 1] - box[:, 0])))
+        n_normals = int(hit.sum())
+        normals = np.full((h * w, 3), np.nan, dtype=np.float32)
+        normals[hit] = unit.astype(np.float32)
+        if "rgba" in outputs:
+            background = np.asarray(getattr(scene, "background", (0.0, 0.0, 0.0)), dtype=float)[:3]
+            rgba = np.zeros((h * w, 4), dtype=np.uint8)
+            rgba[:, :3] = np.clip(np.round(background * 255), 0, 255).astype(np.uint8)
+            rgba[:, 3] = 255
+            rgba[hit, :3] = shade_headlight(unit, d[hit])
+            rgba = rgba.reshape(h, w, 4)
+        normals = normals.reshape(h, w, 3) if "normals" in outputs else None
+    counters = {"rays": int(h * w), "hits": int(hit.sum()), "cells_visited": 0, "transverse_cells": 0,
+                "shadow_rays": 0, "normals_evaluated": n_normals, "normals_symbolic": int(gradient is not None),
+                "samples_per_pixel": 1, **counters}
+    return RenderResult(
+        rgba=rgba,
+        depth=depth.reshape(h, w) if "depth" in outputs else None,
+        normals=normals,
+        hit_mask=hit.reshape(h, w) if "hit_mask" in outputs else None,
+        counters=counters, camera=camera, iso=float(iso), method="analytic",
+        elapsed=time.perf_counter() - start, rows=(0, h),
+    )

@@ -56,6 +56,7 @@ import numpy as np
 
 import dsr
 from dsr import DEFAULT_DOMAIN, Domain
+from ga.derivative import gradient
 from ga.evaluate import compile_expr
 from ga.poles import pole_mask
 from workbench.imaging.png import decode_png, encode_png
@@ -106,8 +107,9 @@ class RenderSettings:
         World box voxelised for equations.
     iso : float, default: 0.0
         Iso-value τ of the surface.
-    method : {"linear", "exact"}, default: "linear"
-        DSR accuracy mode (``dsr.render``'s ``method``).
+    method : {"linear", "exact", "analytic"}, default: "linear"
+        DSR accuracy mode (``dsr.render``'s ``method``), or ``analytic``: equations rendered
+        without voxels by ``dsr.render_analytic`` (the grid then only frames the camera).
     samples : int, default: 1
         Samples per pixel.
     shadows : bool, default: False
@@ -148,8 +150,8 @@ class RenderSettings:
             raise ValueError(f"grid must be three integers >= 2, got {self.grid!r}")
         set_(self, "grid", tuple(int(g) for g in grid))
         set_(self, "domain", Domain(self.domain))
-        if self.method not in ("linear", "exact"):
-            raise ValueError(f"method must be 'linear' or 'exact', got {self.method!r}")
+        if self.method not in ("linear", "exact", "analytic"):
+            raise ValueError(f"method must be 'linear', 'exact' or 'analytic', got {self.method!r}")
         if int(self.samples) != self.samples or int(self.samples) < 1:
             raise ValueError(f"samples must be a positive integer, got {self.samples!r}")
         set_(self, "samples", int(self.samples))
@@ -690,6 +692,8 @@ def render_equation_task(task: EquationTask, settings: RenderSettings, keep_volu
         voxelise it again.
     """
     settings = task.settings_for(settings)
+    if settings.method == "analytic":
+        return render_analytic_task(task, settings, keep_volume)
     volume, seconds = task.volume, 0.0
     if volume is None:
         t0 = time.perf_counter()
@@ -703,6 +707,42 @@ def render_equation_task(task: EquationTask, settings: RenderSettings, keep_volu
              "pole_mask_seconds": time.perf_counter() - t1}
     return render_volume_tile(volume, settings, task.camera, voxelise_seconds=seconds, source=source,
                               keep_volume=keep_volume, cell_mask=mask, extra_counters=extra)
+
+
+def analytic_gradient(expr):
+    """The exact gradient of a tree as three ``dsr.Tape`` programs, or None where it cannot be
+    written (a variable in an exponent: ``dsr.render_analytic`` then takes central differences)."""
+    try:
+        trees = gradient(expr)
+    except ValueError:
+        return None
+    return tuple(dsr.Tape(compile_expr(t).instructions) for t in trees)
+
+
+def render_analytic_task(task: EquationTask, settings: RenderSettings, keep_volume: bool = False) -> TileResult:
+    """``method="analytic"``: the equation rendered on its tree (``dsr.render_analytic``), no voxels
+    sampled for the picture; the camera is framed as for DSR (:func:`fit_camera` on the
+    ``settings.grid`` voxelisation, pole cells left out) unless the task brings its own.
+    """
+    volume, seconds = task.volume, 0.0
+    expr = task.expr()
+    camera, mask = task.camera, None
+    if camera is None or keep_volume:
+        t0 = time.perf_counter()
+        volume = volume if volume is not None else voxelise_task(task, settings)
+        seconds = time.perf_counter() - t0
+        mask = volume_pole_mask(expr, volume, settings.iso)
+        camera = camera if camera is not None else fit_camera(volume, settings, mask)
+    domain = task.domain if task.domain is not None else settings.domain
+    t1 = time.perf_counter()
+    outputs = ("rgba", "hit_mask")
+    with kernel_guard():
+        result = dsr.render_analytic(dsr.Tape(compile_expr(expr).instructions), camera, make_scene(settings),
+                                     iso=settings.iso, domain=domain, gradient=analytic_gradient(expr), outputs=outputs)
+    return TileResult(result.rgba, counters=_counters(result), voxelise_seconds=seconds,
+                      render_seconds=time.perf_counter() - t1, worker=_worker_id(), camera=camera,
+                      hit_mask=result.hit_mask, volume=volume if keep_volume else None,
+                      source=(replace(task, volume=None, camera=None), settings))
 
 
 def render_band_task(rows, volume, camera, settings: RenderSettings) -> TileResult:

@@ -76,15 +76,20 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import dsr
-from ga.derivative import gradient
+from dsr.analytic import camera_roots, clip_rays, hit_normals, shade_headlight
 from ga.evaluate import CompiledExpr, compile_expr
 from workbench.render import volume_pole_mask, voxelise_expr
+from workbench.render.tasks import analytic_gradient as gradient_tapes
 from workbench.studies.interval import interval_evaluate
 
-__all__ = ["AnalyticResult", "render_analytic", "render_expr", "first_roots", "clip_rays", "METHODS"]
+__all__ = ["AnalyticResult", "render_analytic", "render_expr", "first_roots", "clip_rays", "METHODS", "ENGINES"]
 
 #: Methods :func:`render_expr` accepts: the two DSR modes and this module's renderer.
 METHODS = ("linear", "exact", "analytic")
+
+#: Engines of :func:`render_analytic`: the tiled compiled search (default), the per-ray compiled
+#: search and the NumPy twin (the last two report the same ``t`` bit for bit).
+ENGINES = ("compiled", "rays", "numpy")
 
 
 @dataclass
@@ -133,42 +138,6 @@ def _compiled(expr):
 
 def _domain_box(domain) -> np.ndarray:
     return np.array(dsr.Domain(domain), dtype=float)  # (3, 2), validated by dsr
-
-
-def clip_rays(origins: np.ndarray, directions: np.ndarray, box) -> tuple[np.ndarray, np.ndarray]:
-    """Parameter range ``[t0, t1]`` of each ray inside an axis-aligned box, ``t >= 0``.
-
-    Parameters
-    ----------
-    origins, directions : ndarray, shape (n, 3)
-        Rays ``origin + t * direction``.  Zero and −0.0 direction components are handled: such a
-        ray is inside the slab for every t or for none.
-    box : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
-
-    Returns
-    -------
-    t0, t1 : ndarray, shape (n,)
-        ``t0 > t1`` (both NaN-free) where the ray misses the box.
-    """
-    box = np.asarray(box, dtype=float).reshape(3, 2)
-    o = np.asarray(origins, dtype=float)
-    d = np.asarray(directions, dtype=float)
-    t0 = np.zeros(o.shape[0])
-    t1 = np.full(o.shape[0], np.inf)
-    for axis in range(3):
-        lo, hi = box[axis]
-        da = d[:, axis]
-        oa = o[:, axis]
-        flat = da == 0.0  # true for -0.0 as well
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ta = (lo - oa) / np.where(flat, 1.0, da)
-            tb = (hi - oa) / np.where(flat, 1.0, da)
-        near = np.where(flat, np.where((oa >= lo) & (oa <= hi), -np.inf, np.inf), np.minimum(ta, tb))
-        far = np.where(flat, np.where((oa >= lo) & (oa <= hi), np.inf, -np.inf), np.maximum(ta, tb))
-        t0 = np.maximum(t0, near)
-        t1 = np.minimum(t1, far)
-    t1 = np.where(np.isfinite(t1), t1, -1.0)  # only a zero direction leaves it infinite
-    return t0, t1
 
 
 def _lowest_bit_table(branching: int) -> np.ndarray:
@@ -424,41 +393,6 @@ def _illinois(fn, o, d, iso, a, b, tol, counters, max_iter: int = 200) -> np.nda
     return np.where(bad, 0.5 * (a + b), t)
 
 
-def _gradient_at(expr, points: np.ndarray, scale: float, compiled: bool = False) -> tuple[np.ndarray, bool]:
-    """The gradient at ``points`` (n, 3): symbolic when possible, else central differences.
-
-    ``compiled``: the derivative trees run on :func:`dsr.evaluate_tape` (bit-identical values).
-    """
-    x, y, z = points[:, 0], points[:, 1], points[:, 2]
-    fn = _compiled(expr)
-    try:
-        trees = gradient(expr)
-    except ValueError:
-        h = 1e-6 * scale
-        g = np.empty_like(points)
-        for axis in range(3):
-            plus = points.copy()
-            minus = points.copy()
-            plus[:, axis] += h
-            minus[:, axis] -= h
-            g[:, axis] = (_evaluate(fn, *plus.T) - _evaluate(fn, *minus.T)) / (2 * h)
-        return g, False
-    if compiled:
-        return np.stack([dsr.evaluate_tape(dsr.Tape(_compiled(t).instructions), x, y, z) for t in trees], axis=-1), True
-    return np.stack([_evaluate(_compiled(t), x, y, z) for t in trees], axis=-1), True
-
-
-def _shade(normals: np.ndarray, directions: np.ndarray, scene) -> np.ndarray:
-    """Two-sided headlight Phong: ambient 0.1, diffuse 0.75, specular 0.25 with exponent 30."""
-    colour = np.array([0.85, 0.80, 0.70])
-    light = -directions
-    ndotl = np.abs(np.sum(normals * light, axis=-1))
-    spec = ndotl ** 30  # the headlight's half vector is the view direction
-    value = 0.1 + 0.75 * ndotl
-    rgb = value[:, None] * colour[None, :] + 0.25 * spec[:, None]
-    return np.clip(np.round(rgb * 255), 0, 255).astype(np.uint8)
-
-
 def render_analytic(
     expr,
     camera,
@@ -521,38 +455,32 @@ def render_analytic(
     iso = float(iso)
     if not math.isfinite(iso):
         raise ValueError(f"iso must be finite, got {iso}")
-    if engine not in ("compiled", "numpy"):
-        raise ValueError(f"engine must be 'compiled' or 'numpy', got {engine!r}")
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     fn = _compiled(expr)
     origins, directions = camera.rays()
     h, w = origins.shape[:2]
     o = origins.reshape(-1, 3)
     d = directions.reshape(-1, 3)
     n = o.shape[0]
-    t0, t1 = clip_rays(o, d, box)
-    t = np.full(n, np.nan)
+    tape = dsr.Tape(fn.instructions)
+    search = dict(branching=branching, levels=levels, tolerance=tolerance, max_steps=max_steps,
+                  jump_steps=jump_steps)
     totals = {"iterations": 0, "intervals_evaluated": 0, "points_evaluated": 0, "unresolved": 0,
-              "poles_rejected": 0}
-    if engine == "compiled":
-        from dsr.analytic import first_roots as compiled_first_roots
-        from dsr.analytic import tile_order
-
-        order = tile_order(h, w, 8)  # runs of 64 rays are 8×8 pixel tiles, culled together
-        t_tiled, totals = compiled_first_roots(
-            dsr.Tape(fn.instructions), o[order], d[order], iso, t0=t0[order], t1=t1[order],
-            branching=branching, levels=levels, tolerance=tolerance, max_steps=max_steps,
-            jump_steps=jump_steps, tile=64,
-        )
-        t[order] = t_tiled
-    for start in range(0, n if engine == "numpy" else 0, chunk_rays):
-        sl = slice(start, min(n, start + chunk_rays))
-        t[sl], c = first_roots(
-            fn, o[sl], d[sl], iso, t0=t0[sl], t1=t1[sl], branching=branching, levels=levels,
-            tolerance=tolerance, max_steps=max_steps, jump_steps=jump_steps,
-        )
-        totals["iterations"] = max(totals["iterations"], c["iterations"])
-        for key in ("intervals_evaluated", "points_evaluated", "unresolved", "poles_rejected"):
-            totals[key] += c[key]
+              "poles_rejected": 0, "monotone_brackets": 0}
+    if engine == "numpy":
+        t0, t1 = clip_rays(o, d, box)
+        t = np.full(n, np.nan)
+        for start in range(0, n, chunk_rays):
+            sl = slice(start, min(n, start + chunk_rays))
+            t[sl], c = first_roots(fn, o[sl], d[sl], iso, t0=t0[sl], t1=t1[sl], **search)
+            totals["iterations"] = max(totals["iterations"], c["iterations"])
+            for key in ("intervals_evaluated", "points_evaluated", "unresolved", "poles_rejected"):
+                totals[key] += c[key]
+    else:
+        t, totals = camera_roots(tape, camera, iso, domain=box, algorithm="tiles" if engine == "compiled" else "rays",
+                                 **search)
+        t = t.reshape(-1)
     hit = ~np.isnan(t)
     points = np.full((n, 3), np.nan)
     points[hit] = o[hit] + t[hit, None] * d[hit]
@@ -567,19 +495,14 @@ def render_analytic(
     rgba[:, :3] = np.clip(np.round(background * 255), 0, 255).astype(np.uint8)
     rgba[:, 3] = 255
     if hit.any() and ({"normals", "rgba"} & outputs):
-        grad, symbolic = _gradient_at(expr, points[hit], float(np.max(box[:, 1] - box[:, 0])),
-                                      compiled=engine == "compiled")
+        grad = gradient_tapes(fn.expr)
+        symbolic = grad is not None
+        unit = hit_normals(tape, points[hit], d[hit], gradient=grad, scale=float(np.max(box[:, 1] - box[:, 0])))
         n_normals = int(hit.sum())
-        # Scale by the largest component first: a clamped gradient of 1e300 squares to inf.
-        big = np.max(np.abs(grad), axis=-1)
-        good = np.isfinite(big) & (big > 0)
-        scaled = grad / np.where(good, big, 1.0)[:, None]
-        length = np.linalg.norm(scaled, axis=-1)
-        unit = np.where(good[:, None], scaled / np.where(good, length, 1.0)[:, None], -d[hit])
         if "normals" in outputs:
             normals[hit] = unit.astype(np.float32)
         if "rgba" in outputs:
-            rgba[hit, :3] = _shade(unit, d[hit], scene)
+            rgba[hit, :3] = shade_headlight(unit, d[hit])
     counters = {
         "rays": int(n),
         "hits": int(hit.sum()),

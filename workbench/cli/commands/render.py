@@ -55,9 +55,9 @@ def register(subparsers) -> None:
                    help="tile size for equation files (default 200), image size for volumes (default 500)")
     p.add_argument("--grid", type=grid_shape(2048), default=None, metavar="N|NX,NY,NZ",
                    help="voxel grid, overriding the file's grid line")
-    p.add_argument("--method", choices=("linear", "exact"), default="linear",
-                   help="DSR accuracy mode: the paper's linear span test, or the exact trilinear root "
-                        "(default: linear)")
+    p.add_argument("--method", choices=("linear", "exact", "analytic"), default="linear",
+                   help="DSR accuracy mode: the paper's linear span test, or the exact trilinear root; or "
+                        "analytic: equations rendered on their trees without voxels (default: linear)")
     p.add_argument("--samples", type=samples_per_pixel, default=1, metavar="N", help="samples per pixel, 1 to 256 (default 1)")
     p.add_argument("--shadows", action="store_true",
                    help="light by a key light above the viewer that casts shadows (instead of the headlight)")
@@ -107,6 +107,8 @@ def run(args) -> int:
     if not os.path.isdir(out_dir):
         raise WorkbenchError(f"output directory {out_dir} does not exist")
     volume_mode = os.path.exists(args.file) and _is_volume(args.file)
+    if volume_mode and args.method == "analytic":
+        raise WorkbenchError(f"{args.file}: --method analytic renders equations; a volume has no tree")
     try:
         settings = RenderSettings(
             size=args.size or ((500, 500) if volume_mode else (200, 200)),
