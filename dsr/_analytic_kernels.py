@@ -661,3 +661,34 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
                                                leaf_scale, tolerance, max_steps, jump_steps, ra[2], rb[2], rm[2],
                                                n2, mask, mono, g, tt, slo, shi, snan, spz, snz, stack, vlo, vhi,
                                                dlo, dhi, counts[r], out)
+
+
+@njit(parallel=True)
+def clip_kernel(o, d, box, t0, t1):
+    """``[t0, t1]`` of each ray inside ``box`` (3, 2), ``t >= 0`` – ``dsr.analytic.clip_rays``'s
+    NumPy formulas ray by ray (the test holds the two bit for bit); ``t1 = -1`` where a zero
+    direction leaves it infinite."""
+    n = o.shape[0]
+    for r in prange(n):
+        a = 0.0
+        b = math.inf
+        for axis in range(3):
+            lo = box[axis, 0]
+            hi = box[axis, 1]
+            da = d[r, axis]
+            oa = o[r, axis]
+            if da == 0.0:
+                inside = oa >= lo and oa <= hi
+                near = -math.inf if inside else math.inf
+                far = math.inf if inside else -math.inf
+            else:
+                ta = (lo - oa) / da
+                tb = (hi - oa) / da
+                near = min(ta, tb)
+                far = max(ta, tb)
+            # np.maximum(a, b) is (a > b ? a : b), NaN from either side: ties (0.0 and -0.0) and
+            # NaN come out as NumPy's
+            a = math.nan if (math.isnan(a) or math.isnan(near)) else (a if a > near else near)
+            b = math.nan if (math.isnan(b) or math.isnan(far)) else (b if b < far else far)
+        t0[r] = a
+        t1[r] = b if math.isfinite(b) else -1.0

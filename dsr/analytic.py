@@ -1,13 +1,33 @@
 """Voxel-free rendering of a postfix program: interval bounds and the first root along rays.
 
-The compiled twin of ``workbench.studies.analytic`` (whose module docstring states the algorithm
-and the **guarantee**, which hold here unchanged): :func:`first_roots` searches every ray's segment
-``[t0, t1]`` front to back with a segment tree bounded by interval arithmetic, brackets the first
-sign change of f − τ at the leaves (length ``δ = (t1 − t0) / branching**levels``), rejects poles
-and jumps (a bracket whose ``|f − τ|`` does not shrink under ``jump_steps`` bisections), and refines
-the crossing by Illinois regula falsi – in numba, one ray per loop iteration, rays in parallel.
-It computes every ``t`` and every point with the NumPy twin's formulas, so the two report the same
-hits; tiles of neighbouring rays whose whole hull is bounded away from τ are skipped at once.
+The compiled engines of ``workbench.studies.analytic`` (whose module docstring states the
+algorithm and the **guarantee**): :func:`first_roots` searches every ray's segment ``[t0, t1]``
+front to back with a segment tree bounded by interval arithmetic, brackets the first sign change
+of f − τ at the leaves (length ``δ = (t1 − t0) / branching**levels``), rejects poles and jumps (a
+bracket whose ``|f − τ|`` does not shrink under ``jump_steps`` bisections), and refines the
+crossing by Illinois regula falsi – in numba.
+
+Two algorithms (``first_roots(algorithm=...)``):
+
+``"rays"``
+    One ray per loop iteration, rays in parallel; a tile of neighbouring rays whose whole hull is
+    bounded away from τ is skipped at once.  Computes every ``t`` and every point with the NumPy
+    twin's formulas, so the two report the same hits bit for bit – the reference.
+``"tiles"`` (default)
+    Keeter's tile subdivision (*Massively Parallel Rendering of Complex Closed-Form Implicit
+    Surfaces*, SIGGRAPH 2020) on the same leaf grid.  A run of ``tile`` rays (8×8 pixels in
+    :func:`tile_order`), then its quarters and theirs (4×4, 2×2: Z order), × depth slabs halved
+    front to back: a slab is dropped when f's interval on the box holding all the group's rays'
+    segments over it excludes τ, kept whole once it is about as short as the box is wide, and
+    flagged **monotone** when the interval of f's derivative along every direction of the group
+    (:func:`slope_tape`, forward-mode interval differentiation, defined only where f is smooth)
+    excludes 0.  A monotone range needs two point values per ray and the refinement; the rest is
+    searched ray by ray, on the leaves that meet it, with the same slope shortcut on each node.
+    Hits agree with ``"rays"`` within ``2 · tolerance · (t1 − t0)`` or are earlier crossings the
+    slope test proves inside a sub-δ pair (module notes of ``workbench.studies.analytic``).
+
+:func:`render_analytic` turns the hits into :func:`dsr.render`'s outputs (depth, normals from the
+exact gradient's programs, headlight shading): ``--method analytic``.
 
 :func:`interval_tape` is the interval interpreter on its own: bounds of a :class:`dsr.Tape` over
 boxes that contain every value :func:`dsr.evaluate_tape` computes in the box.
@@ -18,6 +38,7 @@ exactly 0, ``u / u`` exactly 1, ``u * u`` a square) are recognised on the progra
 
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
@@ -28,7 +49,7 @@ from .rendering import RenderResult
 from .tape import OPCODES, Tape, evaluate_tape
 
 __all__ = ["ANALYTIC_COLOUR", "camera_roots", "clip_rays", "first_roots", "hit_normals", "interval_tape",
-           "render_analytic", "same_operands", "shade_headlight", "tile_order"]
+           "clip_rays_compiled", "render_analytic", "same_operands", "shade_headlight", "slope_tape", "tile_order"]
 
 _BINARY = {OPCODES[k] for k in ("+", "-", "*", "/", "^")}
 _SAME_OPS = (OPCODES["-"], OPCODES["/"], OPCODES["*"])
@@ -121,6 +142,42 @@ def interval_tape(tape: Tape, boxes, *, same=None):
     return lo, hi, nan, pz, nz
 
 
+def slope_tape(tape: Tape, boxes, directions):
+    """Bounds of the derivative of the program along ``directions`` over ``boxes``, where smooth.
+
+    Parameters
+    ----------
+    tape : Tape
+    boxes : array_like, shape (n, 6)
+        ``xlo, xhi, ylo, yhi, zlo, zhi`` per box (world units).
+    directions : array_like, shape (n, 3)
+        One direction per box (world units; ``t`` of ``p + t · direction``).
+
+    Returns
+    -------
+    ok : ndarray of bool, shape (n,)
+        True where every operation is smooth on the whole box (no division guard, no clamp, no
+        power at its base's zero); elsewhere the bounds mean nothing.
+    lo, hi : ndarray, shape (n,)
+        Where ``ok``: ``d/dt f(p + t · direction)`` lies in ``[lo, hi]`` for every ``p`` of the
+        box, so ``lo > 0`` or ``hi < 0`` proves f strictly monotone along the direction there.
+    """
+    if not isinstance(tape, Tape):
+        raise TypeError(f"expected a dsr.Tape, not {type(tape).__name__}")
+    boxes = np.array(boxes, dtype=np.float64, order="C")
+    dirs = np.array(directions, dtype=np.float64, order="C")
+    if boxes.ndim != 2 or boxes.shape[1] != 6:
+        raise ValueError(f"boxes must have shape (n, 6), got {boxes.shape}")
+    if dirs.shape != (boxes.shape[0], 3):
+        raise ValueError(f"directions must have shape ({boxes.shape[0]}, 3), got {dirs.shape}")
+    n = boxes.shape[0]
+    ok, lo, hi = np.empty(n, dtype=np.bool_), np.empty(n), np.empty(n)
+    interval, _ = _kernels()
+    with np.errstate(all="ignore"):  # only reachable without JIT
+        interval.slope_boxes(tape.codes, tape.args, tape.depth, boxes, dirs, ok, lo, hi)
+    return ok, lo, hi
+
+
 def tile_order(height: int, width: int, tile: int = 8) -> np.ndarray:
     """A permutation of the ``height × width`` pixels (row-major) that lists them tile by tile.
 
@@ -132,7 +189,13 @@ def tile_order(height: int, width: int, tile: int = 8) -> np.ndarray:
     Returns
     -------
     ndarray of int64, shape (height * width,)
+        Read-only (cached per size).
     """
+    return _tile_order(int(height), int(width), int(tile))
+
+
+@functools.lru_cache(maxsize=8)
+def _tile_order(height: int, width: int, tile: int) -> np.ndarray:
     rows, cols = np.divmod(np.arange(height * width, dtype=np.int64), width)
     r, c = rows % tile, cols % tile
     z = np.zeros_like(r)
@@ -140,7 +203,9 @@ def tile_order(height: int, width: int, tile: int = 8) -> np.ndarray:
     for bit in range(nbits):
         z |= ((c >> bit) & 1) << (2 * bit) | ((r >> bit) & 1) << (2 * bit + 1)
     key = ((rows // tile) * ((width + tile - 1) // tile) + cols // tile) * (1 << (2 * nbits)) + z
-    return np.argsort(key, kind="stable")
+    order = np.argsort(key, kind="stable")
+    order.flags.writeable = False  # cached: shared by every render of this size
+    return order
 
 
 def first_roots(
@@ -276,7 +341,21 @@ def clip_rays(origins, directions, box) -> tuple[np.ndarray, np.ndarray]:
     return t0, t1
 
 
-def camera_roots(tape: Tape, camera, iso: float = 0.0, *, domain, algorithm: str = "tiles", **search):
+def clip_rays_compiled(origins, directions, box) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`clip_rays` in compiled code (the same values bit for bit; rays in parallel)."""
+    o = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 3)
+    d = np.ascontiguousarray(directions, dtype=np.float64).reshape(-1, 3)
+    if d.shape != o.shape:
+        raise ValueError(f"origins and directions differ in shape: {o.shape} and {d.shape}")
+    box = np.ascontiguousarray(box, dtype=np.float64).reshape(3, 2)
+    t0, t1 = np.empty(o.shape[0]), np.empty(o.shape[0])
+    _, kernels = _kernels()
+    with np.errstate(all="ignore"):  # only reachable without JIT
+        kernels.clip_kernel(o, d, box, t0, t1)
+    return t0, t1
+
+
+def camera_roots(tape: Tape, camera, iso: float = 0.0, *, domain, algorithm: str = "tiles", rays=None, **search):
     """The first crossing of ``f = iso`` along every pixel's ray of ``camera`` inside ``domain``.
 
     Rays are clipped to the box (:func:`clip_rays`), ordered tile by tile (:func:`tile_order`,
@@ -289,6 +368,8 @@ def camera_roots(tape: Tape, camera, iso: float = 0.0, *, domain, algorithm: str
     iso : float
     domain : dsr.Domain or ((xmin, xmax), (ymin, ymax), (zmin, zmax))
     algorithm : {"tiles", "rays"}
+    rays : (origins, directions), optional
+        ``camera.rays()`` when the caller has them already.
     **search
         ``branching``, ``levels``, ``tolerance``, ``max_steps``, ``jump_steps`` of :func:`first_roots`.
 
@@ -300,15 +381,15 @@ def camera_roots(tape: Tape, camera, iso: float = 0.0, *, domain, algorithm: str
         As :func:`first_roots`.
     """
     box = np.array(Domain(domain), dtype=float)
-    origins, directions = camera.rays()
+    origins, directions = camera.rays() if rays is None else rays
     h, w = origins.shape[:2]
     o = origins.reshape(-1, 3)
     d = directions.reshape(-1, 3)
-    t0, t1 = clip_rays(o, d, box)
     order = tile_order(h, w, 8)  # runs of 64 rays are 8×8 pixel tiles
+    o, d = o[order], d[order]
+    t0, t1 = clip_rays_compiled(o, d, box)
     t = np.empty(h * w)
-    t[order], counters = first_roots(tape, o[order], d[order], iso, t0=t0[order], t1=t1[order], tile=64,
-                                     algorithm=algorithm, **search)
+    t[order], counters = first_roots(tape, o, d, iso, t0=t0, t1=t1, tile=64, algorithm=algorithm, **search)
     return t.reshape(h, w), counters
 
 
@@ -422,9 +503,9 @@ def render_analytic(tape: Tape, camera, scene=None, *, iso: float = 0.0, domain,
         raise ValueError(f"unknown outputs {sorted(unknown)}; expected rgba, depth, normals, hit_mask")
     start = time.perf_counter()
     box = np.array(Domain(domain), dtype=float)
-    t, counters = camera_roots(tape, camera, iso, domain=box, algorithm=algorithm, **search)
-    h, w = t.shape
     origins, directions = camera.rays()
+    t, counters = camera_roots(tape, camera, iso, domain=box, algorithm=algorithm, rays=(origins, directions), **search)
+    h, w = t.shape
     o = origins.reshape(-1, 3)
     d = directions.reshape(-1, 3)
     t = t.reshape(-1)

@@ -176,3 +176,23 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match="same"):
         interval_tape(tape, [[0, 1, 0, 1, 0, 1]], same=[True])
     assert dsr.first_roots is first_roots
+
+
+def test_compiled_clipping_is_the_numpy_clipping_bit_for_bit():
+    from dsr.analytic import clip_rays, clip_rays_compiled
+
+    rng = np.random.default_rng(3)
+    o = rng.uniform(-3, 3, (400, 3))
+    d = rng.normal(size=(400, 3))
+    # nasty directions: zero, -0.0, tiny components; origins on faces and outside
+    d[:40, 0] = 0.0
+    d[40:80, 1] = -0.0
+    d[80:100] = 0.0
+    d[100:120, 2] = 1e-300
+    o[120:140, 0] = 2.0
+    o[140:160] *= 10
+    box = ((-2.0, 2.0), (-1.0, 1.5), (0.0, 2.5))
+    want = clip_rays(o, d, box)
+    got = clip_rays_compiled(o, d, box)
+    for g, w in zip(got, want):
+        np.testing.assert_array_equal(g.view(np.uint64), w.view(np.uint64))

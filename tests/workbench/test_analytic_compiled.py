@@ -199,19 +199,18 @@ def test_tiled_search_on_random_trees_and_poles(seed):
 def test_slope_test_proves_monotone_segments_only():
     # d/dt of x·x + y − 1 along (1, 0, 0) is 2x: positive on x in [0.5, 1], unknown across 0;
     # and a division whose denominator may vanish is never "smooth".
-    from dsr import _interval_kernels as k
+    from dsr.analytic import slope_tape
 
     tape = dsr.Tape([("x", None), ("x", None), ("*", None), ("y", None), ("+", None), ("const", 1.0), ("-", None)])
     boxes = np.array([[0.5, 1.0, 0, 1, 0, 1], [-0.5, 1.0, 0, 1, 0, 1], [-1.0, -0.5, 0, 1, 0, 1]])
     dirs = np.tile([1.0, 0.0, 0.0], (3, 1))
-    ok, lo, hi = np.empty(3, bool), np.empty(3), np.empty(3)
-    k.slope_boxes(tape.codes, tape.args, tape.depth, boxes, dirs, ok, lo, hi)
+    ok, lo, hi = slope_tape(tape, boxes, dirs)
     assert ok.all()
     assert lo[0] > 0 and lo[0] <= 1.0 <= 2.0 <= hi[0]
     assert lo[1] < 0 < hi[1]
     assert hi[2] < 0
     pole = dsr.Tape([("const", 1.0), ("x", None), ("/", None)])
-    k.slope_boxes(pole.codes, pole.args, pole.depth, boxes, dirs, ok, lo, hi)
+    ok, lo, hi = slope_tape(pole, boxes, dirs)
     assert ok[0] and not ok[1] and ok[2]
     assert hi[0] < 0 and hi[2] < 0  # 1/x falls on either side of its pole
     # Sampled slopes lie inside the bounds (a random smooth tree, random boxes and directions).
@@ -223,8 +222,7 @@ def test_slope_test_proves_monotone_segments_only():
         h = rng.uniform(0.01, 0.5, 3)
         v = rng.normal(size=3)
         box = np.array([[c[0] - h[0], c[0] + h[0], c[1] - h[1], c[1] + h[1], c[2] - h[2], c[2] + h[2]]])
-        ok1, lo1, hi1 = np.empty(1, bool), np.empty(1), np.empty(1)
-        k.slope_boxes(tape.codes, tape.args, tape.depth, box, v[None, :], ok1, lo1, hi1)
+        ok1, lo1, hi1 = slope_tape(tape, box, v[None, :])
         if not ok1[0]:
             continue
         p = c + (rng.uniform(-1, 1, (200, 3)) * h) * 0.999

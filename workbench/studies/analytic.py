@@ -60,12 +60,28 @@ variable in an exponent – then ``counters["normals_symbolic"]`` is 0).  They p
 increasing f.  Where the gradient vanishes or is not finite the normal is the reversed ray
 direction (documented fallback, never NaN).
 
-Two engines run this algorithm: ``render_analytic(..., engine="compiled")`` (the default) calls
-:func:`dsr.analytic.first_roots`, the numba twin – one ray per loop iteration, rays in parallel,
-8×8-pixel tiles culled at once when f's interval on the hull of their segments excludes τ – and
-``engine="numpy"`` runs :func:`first_roots` here, vectorised over the rays with NumPy, the slow
-reference the tests hold the compiled one to.  Both compute every t and every point with the
-same formulas and report the same hits.  Nothing recurses in either.
+Three engines run this search.  ``render_analytic(..., engine="numpy")`` runs :func:`first_roots`
+here, vectorised over the rays with NumPy, the slow reference; ``engine="rays"`` is its numba twin
+(:func:`dsr.analytic.first_roots` with ``algorithm="rays"``: one ray per loop iteration, rays in
+parallel, 8×8-pixel tiles culled at once) – the two compute every t and every point with the same
+formulas and report the same hits, ``t`` bit for bit.  ``engine="compiled"`` (the default, and
+``--method analytic``) is the **tiled search** of :mod:`dsr.analytic` (after Keeter, *Massively
+Parallel Rendering of Complex Closed-Form Implicit Surfaces*, 2020): 8×8-pixel tiles, then their
+4×4 and 2×2 quarters, × depth slabs halved front to back, each slab bounded by interval
+arithmetic on the box that holds all its rays' segments and dropped when the bounds exclude τ; a
+kept slab on which the interval of the *directional derivative* of f (forward-mode interval
+differentiation, defined only where every operation is smooth – no division guard, no clamp, no
+power at a base's zero – on the whole box) excludes 0 is a **monotone** slab: f is continuous and
+strictly monotone along every ray through it, so it holds a crossing iff f − τ differs in sign at
+the ray's two ends in it, and that bracket goes straight to refinement (Illinois regula falsi
+without forced bisections).  What is left is searched ray by ray on the same leaf grid as above,
+restricted to the kept ranges (and with the same slope shortcut on each node).  Its guarantee is
+the one stated above, with one addition in its favour: a crossing inside a monotone node or slab
+is found even where it is half of a sub-δ pair (say within δ of a pole), because there the slope,
+not the leaf's end points, proves it.  Against the per-ray engines (tested on the library and
+on random trees with poles): every hit they report is reported, at a ``t`` within
+``2 · tolerance · (t1 − t0)`` (both lie within ``tolerance · (t1 − t0)`` of the same crossing) or
+earlier, at such a proved crossing; the pole rejection is theirs.  Nothing recurses in any engine.
 """
 
 from __future__ import annotations
@@ -434,12 +450,12 @@ def render_analytic(
         Search parameters, see :func:`first_roots` and the module notes (the guarantee).
     chunk_rays : int, default: 32768
         Rays searched together by the NumPy engine; bounds the memory of one sweep.
-    engine : {"compiled", "numpy"}, default: "compiled"
-        ``compiled``: :func:`dsr.analytic.first_roots` (numba, rays in parallel, tiles of 8×8
-        pixels culled together) with the gradient trees evaluated by :func:`dsr.evaluate_tape`;
-        ``numpy``: :func:`first_roots` here, the slow reference twin.  Both search the same
-        points with the same formulas and report the same hits (``t`` bit for bit); the
-        guarantee of the module notes holds for both.
+    engine : {"compiled", "rays", "numpy"}, default: "compiled"
+        ``compiled``: the tiled search of :func:`dsr.analytic.first_roots` (module notes);
+        ``rays``: its per-ray search; ``numpy``: :func:`first_roots` here, the slow reference
+        twin of ``rays`` (``t`` bit for bit).  The gradient trees are evaluated by
+        :func:`dsr.evaluate_tape` (bit-identical to ``ga.evaluate``), the image shaded by
+        :func:`dsr.analytic.shade_headlight`; the guarantee of the module notes holds for all.
 
     Returns
     -------
