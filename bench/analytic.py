@@ -45,7 +45,7 @@ def measure(name: str, size: int, repeats: int = 5, reference_repeats: int = 1, 
     import dsr
     from ga.evaluate import compile_expr
     from ga.library import LIBRARY
-    from workbench.render.tasks import analytic_gradient
+    from workbench.render import analytic_gradient
     from workbench.studies.analytic import render_expr
 
     clock = _clock(cpu)

@@ -10,7 +10,7 @@ from ga.evaluate import compile_expr
 from ga.library import LIBRARY
 from workbench.cli import main
 from workbench.imaging import decode_png
-from workbench.render.tasks import EquationTask, RenderSettings, analytic_gradient, render_equation_task
+from workbench.render import EquationTask, RenderSettings, analytic_gradient, render_equation_task
 from workbench.studies.analytic import render_analytic as study_render
 
 

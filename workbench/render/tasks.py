@@ -80,6 +80,8 @@ __all__ = [
     "voxelise_expr",
     "render_volume_tile",
     "render_equation_task",
+    "render_analytic_task",
+    "analytic_gradient",
     "render_band_task",
     "render_view_task",
     "row_bands",

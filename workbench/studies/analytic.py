@@ -94,8 +94,7 @@ import numpy as np
 import dsr
 from dsr.analytic import camera_roots, clip_rays, hit_normals, shade_headlight
 from ga.evaluate import CompiledExpr, compile_expr
-from workbench.render import volume_pole_mask, voxelise_expr
-from workbench.render.tasks import analytic_gradient as gradient_tapes
+from workbench.render import analytic_gradient, volume_pole_mask, voxelise_expr
 from workbench.studies.interval import interval_evaluate
 
 __all__ = ["AnalyticResult", "render_analytic", "render_expr", "first_roots", "clip_rays", "METHODS", "ENGINES"]
@@ -511,7 +510,7 @@ def render_analytic(
     rgba[:, :3] = np.clip(np.round(background * 255), 0, 255).astype(np.uint8)
     rgba[:, 3] = 255
     if hit.any() and ({"normals", "rgba"} & outputs):
-        grad = gradient_tapes(fn.expr)
+        grad = analytic_gradient(fn.expr)
         symbolic = grad is not None
         unit = hit_normals(tape, points[hit], d[hit], gradient=grad, scale=float(np.max(box[:, 1] - box[:, 0])))
         n_normals = int(hit.sum())
