@@ -21,11 +21,11 @@ import math
 
 import numpy as np
 
-from ._interval_kernels import interval_box, point_value
+from ._interval_kernels import interval_box, point_value, slope_box
 from ._numba_config import njit, prange
 
-# Counter slots of the (n, 5) per-ray counter array.
-C_INTERVALS, C_POINTS, C_STEPS, C_UNRESOLVED, C_POLES = range(5)
+# Counter slots of the (n, 5) per-ray counter array (the tiled kernel's (n, 6) adds the sixth).
+C_INTERVALS, C_POINTS, C_STEPS, C_UNRESOLVED, C_POLES, C_MONOTONE = range(6)
 
 
 @njit(inline=True)
@@ -219,3 +219,476 @@ def first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branching, l
             count[C_STEPS] = steps
             if found:
                 t_out[r] = _illinois(codes, args, o, d, r, iso, a_hit, b_hit, tolerance * width, stack, 200, count)
+
+
+# -- the tiled search (image tiles × depth slabs, then per-ray search with a slope test) ----------
+
+#: Occupied depth ranges a tile may hand to its rays; beyond it the rest of the tile's range is
+#: handed over as one (sound: only slower).
+MAX_REGIONS = 256
+#: Depth of the tile pass's binary subdivision of a tile's range.
+MAX_SLAB_DEPTH = 24
+#: A kept slab not proved monotone is halved until it is this many times shorter than wide.
+FINE_SLABS = 2.0
+
+
+@njit(inline=True)
+def _pad(lo, hi):
+    # A ray's computed point o + t·d (rounded) may lie an ulp outside the exact box.
+    pad = 1e-9 * (abs(lo) + abs(hi) + (hi - lo)) + 1e-300
+    return lo - pad, hi + pad
+
+
+@njit(inline=True)
+def _span(olo, ohi, dlo, dhi, ta, tb):
+    """Exact-arithmetic hull of o + t·d over o in [olo, ohi], d in [dlo, dhi], t in [ta, tb]."""
+    lo = olo + min(min(ta * dlo, ta * dhi), min(tb * dlo, tb * dhi))
+    hi = ohi + max(max(ta * dlo, ta * dhi), max(tb * dlo, tb * dhi))
+    return _pad(lo, hi)
+
+
+@njit()
+def _group_regions(codes, args, same, o, d, t0, t1, start, stop, iso, fine, merge, slo, shi, snan, spz, snz,
+                   vlo, vhi, dlo_s, dhi_s, in_a, in_b, in_m, in_sb, in_sa, nin,
+                   reg_a, reg_b, reg_m, reg_sb, reg_sa, count):
+    """One level of the tile pass: the depth ranges of rays ``start:stop`` that may hold a crossing,
+    front to back, from the ranges ``in_*[:nin]`` their enclosing group kept.
+
+    Each kept range not proved monotone is halved front to back; a slab is dropped when f's
+    interval on the box holding every ray's segment over it (:func:`_span`) is on one side of
+    τ, and kept whole once it is no longer than the box is wide – or, when the slope test
+    (:func:`slope_box`, over every direction of the group's rays) does not prove f strictly
+    monotone on it, ``fine`` times shorter.  Two dropped slabs on opposite sides with nothing
+    kept between them can only meet in a layer where f is NaN; the second is kept anyway, so
+    that every sign change between leaf ends stays inside a kept range – across levels too:
+    ``*_sb``/``*_sa`` carry the side (−1 below, +1 above, 0 none) of the dropped slabs just
+    before and after a range.  Monotone ranges (``*_m`` ±1: the sense) pass down as they are
+    (clipped); neighbours merge when both are monotone in the same sense, or (with ``merge``,
+    the last level) when neither is.
+    Returns the number of ranges written to ``reg_*``; ``count`` gets the intervals.
+    """
+    olo = np.empty(3)
+    ohi = np.empty(3)
+    dlo = np.empty(3)
+    dhi = np.empty(3)
+    olo[:] = math.inf
+    ohi[:] = -math.inf
+    dlo[:] = math.inf
+    dhi[:] = -math.inf
+    tmin, tmax = math.inf, -math.inf
+    for r in range(start, stop):
+        if not t1[r] - t0[r] > 0.0:
+            continue
+        tmin = min(tmin, t0[r])
+        tmax = max(tmax, t1[r])
+        for ax in range(3):
+            olo[ax] = min(olo[ax], o[r, ax])
+            ohi[ax] = max(ohi[ax], o[r, ax])
+            dlo[ax] = min(dlo[ax], d[r, ax])
+            dhi[ax] = max(dhi[ax], d[r, ax])
+    if not tmax > tmin:
+        return 0
+    # t of a leaf end is rounded too: widen the range by a relative margin.
+    tpad = 1e-9 * (abs(tmin) + abs(tmax))
+    tmin, tmax = max(0.0, tmin - tpad), tmax + tpad
+    dmax = 0.0
+    for ax in range(3):
+        dmax = max(dmax, max(abs(dlo[ax]), abs(dhi[ax])))
+    sa = np.empty(MAX_SLAB_DEPTH + 2)
+    sb = np.empty(MAX_SLAB_DEPTH + 2)
+    sdepth = np.empty(MAX_SLAB_DEPTH + 2, dtype=np.int64)
+    nreg = 0
+    for q in range(nin):
+        ra = max(in_a[q], tmin)
+        rb = min(in_b[q], tmax)
+        if not rb >= ra:
+            continue
+        if nreg >= MAX_REGIONS - 1:
+            # Out of room: the rest of the range is handed over whole (sound, only slower).
+            reg_a[nreg] = ra
+            reg_b[nreg] = tmax
+            reg_m[nreg] = 0
+            reg_sb[nreg] = 0
+            reg_sa[nreg] = 0
+            nreg += 1
+            break
+        if in_m[q] != 0:
+            if nreg > 0 and reg_b[nreg - 1] >= ra and reg_m[nreg - 1] == in_m[q]:
+                reg_b[nreg - 1] = max(reg_b[nreg - 1], rb)
+                reg_sa[nreg - 1] = in_sa[q]
+            else:
+                reg_a[nreg], reg_b[nreg], reg_m[nreg] = ra, rb, in_m[q]
+                reg_sb[nreg], reg_sa[nreg] = in_sb[q], in_sa[q]
+                nreg += 1
+            continue
+        last_side = in_sb[q]
+        open_after = False  # the last range written is still waiting for its after-side
+        culled_a, culled_b = ra, ra
+        sa[0], sb[0], sdepth[0] = ra, rb, 0
+        top = 0
+        while top >= 0:
+            ta, tb, depth = sa[top], sb[top], sdepth[top]
+            top -= 1
+            xlo, xhi = _span(olo[0], ohi[0], dlo[0], dhi[0], ta, tb)
+            ylo, yhi = _span(olo[1], ohi[1], dlo[1], dhi[1], ta, tb)
+            zlo, zhi = _span(olo[2], ohi[2], dlo[2], dhi[2], ta, tb)
+            lo, hi, _, _, _ = interval_box(codes, args, same, xlo, xhi, ylo, yhi, zlo, zhi, slo, shi, snan, spz, snz)
+            count[C_INTERVALS] += 1
+            empty = lo > hi
+            side = 0 if empty else (-1 if hi <= iso else (1 if lo > iso else 0))
+            if empty or (side != 0 and side != -last_side):
+                if side != 0:
+                    if open_after:
+                        reg_sa[nreg - 1] = side
+                        open_after = False
+                    last_side = side
+                    culled_a, culled_b = ta, tb
+                continue
+            width = max(xhi - xlo, max(yhi - ylo, zhi - zlo))
+            seg = (tb - ta) * dmax
+            lateral = width - seg
+            split = side == 0 and depth < MAX_SLAB_DEPTH and seg > lateral
+            monotone = 0
+            if side == 0 and not split:
+                ok, glo, ghi = slope_box(codes, args, xlo, xhi, ylo, yhi, zlo, zhi, dlo[0], dhi[0], dlo[1], dhi[1],
+                                         dlo[2], dhi[2], vlo, vhi, dlo_s, dhi_s)
+                count[C_INTERVALS] += 1
+                monotone = (1 if glo > 0.0 else (-1 if ghi < 0.0 else 0)) if ok else 0
+                # Not proved monotone: split further (these intervals serve every ray of the
+                # group, the per-ray search's serve one).
+                split = monotone == 0 and depth < MAX_SLAB_DEPTH and seg * fine > lateral
+            if split:
+                mid = 0.5 * (ta + tb)
+                top += 1
+                sa[top], sb[top], sdepth[top] = mid, tb, depth + 1
+                top += 1
+                sa[top], sb[top], sdepth[top] = ta, mid, depth + 1
+                continue
+            if nreg >= MAX_REGIONS - 1:
+                reg_a[nreg], reg_b[nreg], reg_m[nreg], reg_sb[nreg], reg_sa[nreg] = ta, tmax, 0, 0, 0
+                return nreg + 1
+            if nreg > 0 and reg_b[nreg - 1] >= ta and monotone == reg_m[nreg - 1] and (merge or monotone != 0):
+                reg_b[nreg - 1] = max(reg_b[nreg - 1], tb)
+            else:
+                reg_a[nreg], reg_b[nreg], reg_m[nreg] = ta, tb, monotone
+                reg_sb[nreg], reg_sa[nreg] = last_side, 0
+                nreg += 1
+            open_after = True
+            last_side = 0
+        if open_after:
+            reg_sa[nreg - 1] = in_sa[q]
+        elif last_side != 0 and last_side == -in_sa[q]:
+            # The range ends in a dropped slab whose side is opposite to the slab dropped after it.
+            if nreg > 0 and reg_b[nreg - 1] >= culled_a and reg_m[nreg - 1] == 0:
+                reg_b[nreg - 1] = max(reg_b[nreg - 1], culled_b)
+                reg_sa[nreg - 1] = in_sa[q]
+            else:
+                reg_a[nreg], reg_b[nreg], reg_m[nreg] = culled_a, culled_b, 0
+                reg_sb[nreg], reg_sa[nreg] = 0, in_sa[q]
+                nreg += 1
+    return nreg
+
+
+@njit()
+def _refine(codes, args, o, d, r, iso, a, b, ga, gb, tol, stack, count):
+    """Illinois regula falsi on a bracket where f is continuous and strictly monotone.
+
+    No forced bisections (the general :func:`_illinois` has them for brackets it knows nothing
+    about): on a monotone bracket the Illinois halving alone keeps both ends converging.
+    """
+    side_a = ga > 0.0
+    last = 0  # which end the previous step replaced: halve the other's value when it repeats
+    for _ in range(200):
+        if not abs(b - a) > tol:
+            break
+        den = gb - ga
+        m = b - gb * (b - a) / den if den != 0.0 else math.nan
+        if not (math.isfinite(m) and min(a, b) < m < max(a, b)):
+            m = 0.5 * (a + b)
+        fm = _g(codes, args, o, d, r, m, iso, stack)
+        count[C_POINTS] += 1
+        if fm == 0.0:
+            return m
+        if (fm > 0.0) == side_a:
+            a, ga = m, fm
+            if last == -1:
+                gb = gb * 0.5
+            last = -1
+        else:
+            b, gb = m, fm
+            if last == 1:
+                ga = ga * 0.5
+            last = 1
+    den = gb - ga
+    t = b - gb * (b - a) / den if den != 0.0 else math.nan
+    if not (math.isfinite(t) and min(a, b) <= t <= max(a, b)):
+        t = 0.5 * (a + b)
+    return t
+
+
+@njit(inline=True)
+def _clipped_t(t0r, width, leaf_scale, first, last, k_lo, k_hi):
+    ta = t0r + width * (float(max(first, k_lo)) * leaf_scale)
+    tb = t0r + width * (float(min(last, k_hi)) * leaf_scale)
+    return ta, tb
+
+
+@njit()
+def _ray_search(codes, args, same, o, d, r, iso, t0r, width, k_lo, k_hi, branching, levels, leaf_scale,
+                jump_steps, max_steps, steps, mask, mono, g, tt, slo, shi, snan, spz, snz, stack,
+                vlo, vhi, dlo, dhi, count, out):
+    """The leaves ``k_lo:k_hi`` of one ray's segment tree, front to back (:func:`first_roots_kernel`'s
+    walk restricted to them), with the slope test: a node on which f is proved strictly monotone
+    and continuous along the ray (:func:`slope_box`) holds a crossing iff f − τ changes sign
+    between its ends, and such a bracket goes straight to refinement once the walk reaches it.
+
+    ``out`` (3,) receives ``found`` (0.0: no; 1.0: a leaf's bracket; 2.0: a monotone node's) and
+    the bracket; returns the steps used so far
+    (``> max_steps``: out of budget).
+    """
+    B = branching
+    level = 0
+    index = 0
+    for lv in range(levels):
+        mask[lv] = 0
+        mono[lv] = 0
+    out[0] = 0.0
+    while True:
+        if steps >= max_steps:
+            return steps + 1
+        steps += 1
+        if level < levels - 1:
+            span = B ** (levels - level - 1)
+            bits = 0
+            mbits = 0
+            for j in range(B):
+                first = (index * B) * span + j * span
+                last = first + span
+                if last <= k_lo or first >= k_hi:
+                    continue
+                ta, tb = _clipped_t(t0r, width, leaf_scale, first, last, k_lo, k_hi)
+                xa, xb = o[r, 0] + ta * d[r, 0], o[r, 0] + tb * d[r, 0]
+                ya, yb = o[r, 1] + ta * d[r, 1], o[r, 1] + tb * d[r, 1]
+                za, zb = o[r, 2] + ta * d[r, 2], o[r, 2] + tb * d[r, 2]
+                bx0, bx1 = min(xa, xb), max(xa, xb)
+                by0, by1 = min(ya, yb), max(ya, yb)
+                bz0, bz1 = min(za, zb), max(za, zb)
+                lo, hi, _, _, _ = interval_box(codes, args, same, bx0, bx1, by0, by1, bz0, bz1,
+                                               slo, shi, snan, spz, snz)
+                count[C_INTERVALS] += 1
+                if hi <= iso or lo > iso or lo > hi:
+                    continue
+                ok, glo, ghi = slope_box(codes, args, bx0, bx1, by0, by1, bz0, bz1, d[r, 0], d[r, 0], d[r, 1], d[r, 1],
+                                         d[r, 2], d[r, 2], vlo, vhi, dlo, dhi)
+                count[C_INTERVALS] += 1
+                if ok and (glo > 0.0 or ghi < 0.0):
+                    # Strictly monotone and continuous on [ta, tb]: a crossing iff the ends differ.
+                    ga = _g(codes, args, o, d, r, ta, iso, stack)
+                    gb = _g(codes, args, o, d, r, tb, iso, stack)
+                    count[C_POINTS] += 2
+                    count[C_MONOTONE] += 1
+                    if (ga > 0.0) != (gb > 0.0):
+                        bits |= 1 << j
+                        mbits |= 1 << j
+                        break  # the crossing in this child comes before any in the later ones
+                    continue
+                bits |= 1 << j
+            mask[level] = bits
+            mono[level] = mbits
+        else:
+            base = index * B
+            jlo = max(0, k_lo - base)
+            jhi = min(B, k_hi - base)
+            for j in range(jlo, jhi + 1):
+                tt[j] = t0r + width * (float(base + j) * leaf_scale)
+                g[j] = _g(codes, args, o, d, r, tt[j], iso, stack)
+            count[C_POINTS] += jhi + 1 - jlo
+            for j in range(jlo, jhi):
+                ga, gb = g[j], g[j + 1]
+                if math.isnan(ga) or math.isnan(gb) or (ga > 0.0) == (gb > 0.0):
+                    continue
+                if jump_steps > 0:
+                    jump = _is_jump(codes, args, o, d, r, iso, tt[j], tt[j + 1], ga, gb, jump_steps, stack)
+                    count[C_POINTS] += jump_steps
+                    if jump:
+                        count[C_POLES] += 1
+                        continue
+                out[0], out[1], out[2] = 1.0, tt[j], tt[j + 1]
+                return steps
+            mask[levels - 1] = 0
+        while mask[level] == 0:
+            if level == 0:
+                return steps
+            level -= 1
+            index //= B
+        m = mask[level]
+        child = 0
+        while not (m >> child) & 1:
+            child += 1
+        mask[level] = m & ~(1 << child)
+        if (mono[level] >> child) & 1:
+            span = B ** (levels - level - 1)
+            first = (index * B + child) * span
+            ta, tb = _clipped_t(t0r, width, leaf_scale, first, first + span, k_lo, k_hi)
+            out[0], out[1], out[2] = 2.0, ta, tb
+            return steps
+        index = index * B + child
+        level += 1
+
+
+@njit()
+def _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves, leaf_scale, tolerance,
+                    max_steps, jump_steps, reg_a, reg_b, reg_m, nreg, mask, mono, g, tt, slo, shi, snan, spz,
+                    snz, stack, vlo, vhi, dlo, dhi, count, out):
+    """Ray ``r``'s first crossing in the kept ranges ``reg_*[:nreg]`` of its group, or NaN."""
+    width = t1[r] - t0[r]
+    if not width > 0.0 or nreg == 0:
+        return math.nan
+    steps = 0
+    out[0] = 0.0
+    k_done = 0.0  # leaves below this index were searched already
+    for q in range(nreg):
+        if reg_m[q] != 0:
+            # f strictly monotone on the slab for every ray of the group: a crossing iff the
+            # ray's ends in it differ in sign.
+            a = max(reg_a[q], t0[r])
+            b = min(reg_b[q], t1[r])
+            if not b > a:
+                continue
+            ga = _g(codes, args, o, d, r, a, iso, stack)
+            gb = _g(codes, args, o, d, r, b, iso, stack)
+            count[C_POINTS] += 2
+            count[C_MONOTONE] += 1
+            if (ga > 0.0) != (gb > 0.0):
+                count[C_STEPS] = steps
+                return _refine(codes, args, o, d, r, iso, a, b, ga, gb, tolerance * width, stack, count)
+            continue
+        # The leaves meeting the range, one leaf of margin for the rounding of t.
+        a = math.floor((reg_a[q] - t0[r]) / width * nleaves) - 1.0
+        b = math.ceil((reg_b[q] - t0[r]) / width * nleaves) + 1.0
+        a = max(a, k_done)
+        b = min(b, nleaves)
+        if not b > a:
+            continue
+        k_done = b
+        steps = _ray_search(codes, args, same, o, d, r, iso, t0[r], width, int(a), int(b),
+                            B, levels, leaf_scale, jump_steps, max_steps, steps, mask, mono, g, tt,
+                            slo, shi, snan, spz, snz, stack, vlo, vhi, dlo, dhi, count, out)
+        if steps > max_steps:
+            count[C_UNRESOLVED] = 1
+            count[C_STEPS] = max_steps
+            return math.nan
+        if out[0] > 0.0:
+            break
+    count[C_STEPS] = steps
+    if out[0] == 1.0:
+        return _illinois(codes, args, o, d, r, iso, out[1], out[2], tolerance * width, stack, 200, count)
+    if out[0] == 2.0:
+        ga = _g(codes, args, o, d, r, out[1], iso, stack)
+        gb = _g(codes, args, o, d, r, out[2], iso, stack)
+        count[C_POINTS] += 2
+        return _refine(codes, args, o, d, r, iso, out[1], out[2], ga, gb, tolerance * width, stack, count)
+    return math.nan
+
+
+@njit(parallel=True)
+def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branching, levels, tolerance,
+                             max_steps, jump_steps, tile, t_out, counts):
+    """First crossing of ``f = iso`` on ``[t0[r], t1[r]]`` for every ray, tile by tile.
+
+    Rays ``tile·k : tile·(k + 1)`` form tile ``k`` (an image square when ordered by
+    ``dsr.analytic.tile_order``, whose Z order inside a tile makes every aligned run of
+    ``tile / 4`` and ``tile / 16`` rays a square as well).  The tile pass (:func:`_group_regions`)
+    runs on the tile, then on its quarters, then on theirs, each level refining the depth ranges
+    its parent kept; each ray then searches the leaves of its segment tree that meet its smallest
+    group's ranges, front to back (:func:`_ray_search`; monotone ranges straight to refinement).
+    ``counts`` (n, 6): intervals, points, steps, unresolved, poles rejected, monotone nodes.
+    """
+    n = o.shape[0]
+    B = branching
+    nleaves = float(B) ** levels
+    leaf_scale = float(B) ** (-levels)
+    nblocks = (n + tile - 1) // tile
+    g1 = max(1, tile // 4)
+    g2 = max(1, tile // 16)
+    for blk in prange(nblocks):
+        dd = max(depth, 1)
+        slo = np.empty(dd)
+        shi = np.empty(dd)
+        snan = np.empty(dd, dtype=np.bool_)
+        spz = np.empty(dd, dtype=np.bool_)
+        snz = np.empty(dd, dtype=np.bool_)
+        vlo = np.empty(dd)
+        vhi = np.empty(dd)
+        dlo = np.empty(dd)
+        dhi = np.empty(dd)
+        stack = np.empty(dd)
+        mask = np.zeros(levels, dtype=np.int64)
+        mono = np.zeros(levels, dtype=np.int64)
+        g = np.empty(B + 1)
+        tt = np.empty(B + 1)
+        ra = np.empty((4, MAX_REGIONS))
+        rb = np.empty((4, MAX_REGIONS))
+        rm = np.zeros((4, MAX_REGIONS), dtype=np.int64)
+        rsb = np.zeros((4, MAX_REGIONS), dtype=np.int64)
+        rsa = np.zeros((4, MAX_REGIONS), dtype=np.int64)
+        out = np.empty(3)
+        start = blk * tile
+        stop = min(n, start + tile)
+        for r in range(start, stop):
+            t_out[r] = math.nan
+        # Level 0 starts from the whole line; its ranges are clipped to the tile's rays.
+        ra[3, 0], rb[3, 0], rm[3, 0], rsb[3, 0], rsa[3, 0] = 0.0, math.inf, 0, 0, 0
+        n0 = _group_regions(codes, args, same, o, d, t0, t1, start, stop, iso, 1.0, False, slo, shi, snan, spz, snz,
+                            vlo, vhi, dlo, dhi, ra[3], rb[3], rm[3], rsb[3], rsa[3], 1,
+                            ra[0], rb[0], rm[0], rsb[0], rsa[0], counts[start])
+        if n0 == 0:
+            continue
+        for s1 in range(start, stop, g1):
+            e1 = min(stop, s1 + g1)
+            n1 = _group_regions(codes, args, same, o, d, t0, t1, s1, e1, iso, 1.0, False, slo, shi, snan, spz, snz,
+                                vlo, vhi, dlo, dhi, ra[0], rb[0], rm[0], rsb[0], rsa[0], n0,
+                                ra[1], rb[1], rm[1], rsb[1], rsa[1], counts[s1])
+            if n1 == 0:
+                continue
+            for s2 in range(s1, e1, g2):
+                e2 = min(e1, s2 + g2)
+                n2 = _group_regions(codes, args, same, o, d, t0, t1, s2, e2, iso, FINE_SLABS, True, slo, shi, snan, spz,
+                                    snz, vlo, vhi, dlo, dhi, ra[1], rb[1], rm[1], rsb[1], rsa[1], n1,
+                                    ra[2], rb[2], rm[2], rsb[2], rsa[2], counts[s2])
+                for r in range(s2, e2):
+                    t_out[r] = _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves,
+                                               leaf_scale, tolerance, max_steps, jump_steps, ra[2], rb[2], rm[2],
+                                               n2, mask, mono, g, tt, slo, shi, snan, spz, snz, stack, vlo, vhi,
+                                               dlo, dhi, counts[r], out)
+
+
+@njit(parallel=True)
+def clip_kernel(o, d, box, t0, t1):
+    """``[t0, t1]`` of each ray inside ``box`` (3, 2), ``t >= 0`` – ``dsr.analytic.clip_rays``'s
+    NumPy formulas ray by ray (the test holds the two bit for bit); ``t1 = -1`` where a zero
+    direction leaves it infinite."""
+    n = o.shape[0]
+    for r in prange(n):
+        a = 0.0
+        b = math.inf
+        for axis in range(3):
+            lo = box[axis, 0]
+            hi = box[axis, 1]
+            da = d[r, axis]
+            oa = o[r, axis]
+            if da == 0.0:
+                inside = oa >= lo and oa <= hi
+                near = -math.inf if inside else math.inf
+                far = math.inf if inside else -math.inf
+            else:
+                ta = (lo - oa) / da
+                tb = (hi - oa) / da
+                near = min(ta, tb)
+                far = max(ta, tb)
+            # np.maximum(a, b) is (a > b ? a : b), NaN from either side: ties (0.0 and -0.0) and
+            # NaN come out as NumPy's
+            a = math.nan if (math.isnan(a) or math.isnan(near)) else (a if a > near else near)
+            b = math.nan if (math.isnan(b) or math.isnan(far)) else (b if b < far else far)
+        t0[r] = a
+        t1[r] = b if math.isfinite(b) else -1.0

@@ -1,13 +1,33 @@
 """Voxel-free rendering of a postfix program: interval bounds and the first root along rays.
 
-The compiled twin of ``workbench.studies.analytic`` (whose module docstring states the algorithm
-and the **guarantee**, which hold here unchanged): :func:`first_roots` searches every ray's segment
-``[t0, t1]`` front to back with a segment tree bounded by interval arithmetic, brackets the first
-sign change of f − τ at the leaves (length ``δ = (t1 − t0) / branching**levels``), rejects poles
-and jumps (a bracket whose ``|f − τ|`` does not shrink under ``jump_steps`` bisections), and refines
-the crossing by Illinois regula falsi – in numba, one ray per loop iteration, rays in parallel.
-It computes every ``t`` and every point with the NumPy twin's formulas, so the two report the same
-hits; tiles of neighbouring rays whose whole hull is bounded away from τ are skipped at once.
+The compiled engines of ``workbench.studies.analytic`` (whose module docstring states the
+algorithm and the **guarantee**): :func:`first_roots` searches every ray's segment ``[t0, t1]``
+front to back with a segment tree bounded by interval arithmetic, brackets the first sign change
+of f − τ at the leaves (length ``δ = (t1 − t0) / branching**levels``), rejects poles and jumps (a
+bracket whose ``|f − τ|`` does not shrink under ``jump_steps`` bisections), and refines the
+crossing by Illinois regula falsi – in numba.
+
+Two algorithms (``first_roots(algorithm=...)``):
+
+``"rays"``
+    One ray per loop iteration, rays in parallel; a tile of neighbouring rays whose whole hull is
+    bounded away from τ is skipped at once.  Computes every ``t`` and every point with the NumPy
+    twin's formulas, so the two report the same hits bit for bit – the reference.
+``"tiles"`` (default)
+    Keeter's tile subdivision (*Massively Parallel Rendering of Complex Closed-Form Implicit
+    Surfaces*, SIGGRAPH 2020) on the same leaf grid.  A run of ``tile`` rays (8×8 pixels in
+    :func:`tile_order`), then its quarters and theirs (4×4, 2×2: Z order), × depth slabs halved
+    front to back: a slab is dropped when f's interval on the box holding all the group's rays'
+    segments over it excludes τ, kept whole once it is about as short as the box is wide, and
+    flagged **monotone** when the interval of f's derivative along every direction of the group
+    (:func:`slope_tape`, forward-mode interval differentiation, defined only where f is smooth)
+    excludes 0.  A monotone range needs two point values per ray and the refinement; the rest is
+    searched ray by ray, on the leaves that meet it, with the same slope shortcut on each node.
+    Hits agree with ``"rays"`` within ``2 · tolerance · (t1 − t0)`` or are earlier crossings the
+    slope test proves inside a sub-δ pair (module notes of ``workbench.studies.analytic``).
+
+:func:`render_analytic` turns the hits into :func:`dsr.render`'s outputs (depth, normals from the
+exact gradient's programs, headlight shading): ``--method analytic``.
 
 :func:`interval_tape` is the interval interpreter on its own: bounds of a :class:`dsr.Tape` over
 boxes that contain every value :func:`dsr.evaluate_tape` computes in the box.
@@ -18,11 +38,18 @@ exactly 0, ``u / u`` exactly 1, ``u * u`` a square) are recognised on the progra
 
 from __future__ import annotations
 
+import functools
+import time
+
 import numpy as np
 
-from .tape import OPCODES, Tape
+from .domain import Domain
+from .rendering import RenderResult
 
-__all__ = ["first_roots", "interval_tape", "same_operands", "tile_order"]
+from .tape import OPCODES, Tape, evaluate_tape
+
+__all__ = ["ANALYTIC_COLOUR", "camera_roots", "clip_rays", "first_roots", "hit_normals", "interval_tape",
+           "clip_rays_compiled", "render_analytic", "same_operands", "shade_headlight", "slope_tape", "tile_order"]
 
 _BINARY = {OPCODES[k] for k in ("+", "-", "*", "/", "^")}
 _SAME_OPS = (OPCODES["-"], OPCODES["/"], OPCODES["*"])
@@ -115,19 +142,70 @@ def interval_tape(tape: Tape, boxes, *, same=None):
     return lo, hi, nan, pz, nz
 
 
+def slope_tape(tape: Tape, boxes, directions):
+    """Bounds of the derivative of the program along ``directions`` over ``boxes``, where smooth.
+
+    Parameters
+    ----------
+    tape : Tape
+    boxes : array_like, shape (n, 6)
+        ``xlo, xhi, ylo, yhi, zlo, zhi`` per box (world units).
+    directions : array_like, shape (n, 3)
+        One direction per box (world units; ``t`` of ``p + t · direction``).
+
+    Returns
+    -------
+    ok : ndarray of bool, shape (n,)
+        True where every operation is smooth on the whole box (no division guard, no clamp, no
+        power at its base's zero); elsewhere the bounds mean nothing.
+    lo, hi : ndarray, shape (n,)
+        Where ``ok``: ``d/dt f(p + t · direction)`` lies in ``[lo, hi]`` for every ``p`` of the
+        box, so ``lo > 0`` or ``hi < 0`` proves f strictly monotone along the direction there.
+    """
+    if not isinstance(tape, Tape):
+        raise TypeError(f"expected a dsr.Tape, not {type(tape).__name__}")
+    boxes = np.array(boxes, dtype=np.float64, order="C")
+    dirs = np.array(directions, dtype=np.float64, order="C")
+    if boxes.ndim != 2 or boxes.shape[1] != 6:
+        raise ValueError(f"boxes must have shape (n, 6), got {boxes.shape}")
+    if dirs.shape != (boxes.shape[0], 3):
+        raise ValueError(f"directions must have shape ({boxes.shape[0]}, 3), got {dirs.shape}")
+    n = boxes.shape[0]
+    ok, lo, hi = np.empty(n, dtype=np.bool_), np.empty(n), np.empty(n)
+    interval, _ = _kernels()
+    with np.errstate(all="ignore"):  # only reachable without JIT
+        interval.slope_boxes(tape.codes, tape.args, tape.depth, boxes, dirs, ok, lo, hi)
+    return ok, lo, hi
+
+
 def tile_order(height: int, width: int, tile: int = 8) -> np.ndarray:
     """A permutation of the ``height × width`` pixels (row-major) that lists them tile by tile.
 
     Consecutive runs of ``tile**2`` pixels of the result are ``tile × tile`` squares of the image
-    (smaller at the right and bottom edges), which :func:`first_roots` culls as a whole.
+    (smaller at the right and bottom edges), which :func:`first_roots` culls as a whole.  Inside
+    a tile the pixels follow the Z (Morton) order, so that in a whole tile every aligned run of
+    ``tile**2 / 4`` and ``tile**2 / 16`` pixels is a square too (the tiled search's sub-tiles).
 
     Returns
     -------
     ndarray of int64, shape (height * width,)
+        Read-only (cached per size).
     """
+    return _tile_order(int(height), int(width), int(tile))
+
+
+@functools.lru_cache(maxsize=8)
+def _tile_order(height: int, width: int, tile: int) -> np.ndarray:
     rows, cols = np.divmod(np.arange(height * width, dtype=np.int64), width)
-    key = ((rows // tile) * ((width + tile - 1) // tile) + cols // tile) * tile * tile + (rows % tile) * tile + cols % tile
-    return np.argsort(key, kind="stable")
+    r, c = rows % tile, cols % tile
+    z = np.zeros_like(r)
+    nbits = max(1, int(tile - 1).bit_length())
+    for bit in range(nbits):
+        z |= ((c >> bit) & 1) << (2 * bit) | ((r >> bit) & 1) << (2 * bit + 1)
+    key = ((rows // tile) * ((width + tile - 1) // tile) + cols // tile) * (1 << (2 * nbits)) + z
+    order = np.argsort(key, kind="stable")
+    order.flags.writeable = False  # cached: shared by every render of this size
+    return order
 
 
 def first_roots(
@@ -145,6 +223,7 @@ def first_roots(
     jump_steps: int = 30,
     tile: int = 64,
     same=None,
+    algorithm: str = "tiles",
 ):
     """The first crossing of ``f = iso`` on each ray segment ``[t0, t1]``, in compiled code.
 
@@ -167,6 +246,14 @@ def first_roots(
         excludes τ (order rays with :func:`tile_order` so that a run is a square of pixels).
     same : array_like of bool, optional
         Identical-operand flags (:func:`same_operands`).
+    algorithm : {"tiles", "rays"}, default: "tiles"
+        ``tiles``: the tile pass first (each run of ``tile`` rays is a tile whose depth range is
+        halved front to back, slabs culled by f's interval on the box holding all its rays'
+        segments), then every ray searches only the leaves of its segment tree that meet the
+        tile's kept slabs, with the slope test (a node on which f is proved strictly monotone
+        along the ray goes straight to refinement).  ``rays``: the search of every leaf of
+        every ray's tree, the tile only culled as a whole – the reference the tiled search is
+        tested against.  See the module notes for what the two share and where they may differ.
 
     Returns
     -------
@@ -174,7 +261,8 @@ def first_roots(
         Hit parameter, NaN where none.
     counters : dict
         ``iterations`` (largest number of search steps of a ray), ``intervals_evaluated``,
-        ``points_evaluated``, ``unresolved`` (rays out of budget), ``poles_rejected``.
+        ``points_evaluated``, ``unresolved`` (rays out of budget), ``poles_rejected``,
+        ``monotone_brackets`` (nodes the slope test settled; 0 for ``rays``).
     """
     if not isinstance(tape, Tape):
         raise TypeError(f"expected a dsr.Tape, not {type(tape).__name__}")
@@ -183,6 +271,8 @@ def first_roots(
         raise ValueError(f"branching must be 2..16, got {branching}")
     if levels < 1 or branching**levels > 2**52:
         raise ValueError(f"levels must be >= 1 with branching**levels <= 2**52, got {levels}")
+    if algorithm not in ("tiles", "rays"):
+        raise ValueError(f"algorithm must be 'tiles' or 'rays', got {algorithm!r}")
     if max_steps < 0 or jump_steps < 0 or tile < 1:
         raise ValueError("max_steps and jump_steps must be >= 0 and tile >= 1")
     tolerance = float(tolerance)
@@ -197,11 +287,12 @@ def first_roots(
     t0 = np.ascontiguousarray(np.broadcast_to(np.asarray(t0, dtype=np.float64), (n,)))
     t1 = np.ascontiguousarray(np.broadcast_to(np.asarray(t1, dtype=np.float64), (n,)))
     t = np.empty(n)
-    counts = np.zeros((n, 5), dtype=np.int64)
+    counts = np.zeros((n, 6), dtype=np.int64)
     _, kernels = _kernels()
+    kernel = kernels.tiled_first_roots_kernel if algorithm == "tiles" else kernels.first_roots_kernel
     with np.errstate(all="ignore"):  # only reachable without JIT
-        kernels.first_roots_kernel(tape.codes, tape.args, _same(tape, same), tape.depth, o, d, iso, t0, t1,
-                                   branching, levels, tolerance, max_steps, jump_steps, tile, t, counts)
+        kernel(tape.codes, tape.args, _same(tape, same), tape.depth, o, d, iso, t0, t1,
+               branching, levels, tolerance, max_steps, jump_steps, tile, t, counts)
     total = counts.sum(axis=0)
     counters = {
         "iterations": int(counts[:, 2].max(initial=0)),
@@ -209,5 +300,243 @@ def first_roots(
         "points_evaluated": int(total[1]),
         "unresolved": int(total[3]),
         "poles_rejected": int(total[4]),
+        "monotone_brackets": int(total[5]),
     }
     return t, counters
+
+
+def clip_rays(origins, directions, box) -> tuple[np.ndarray, np.ndarray]:
+    """Parameter range ``[t0, t1]`` of each ray inside an axis-aligned box, ``t >= 0``.
+
+    Parameters
+    ----------
+    origins, directions : array_like, shape (n, 3)
+        Rays ``origin + t * direction``.  Zero and −0.0 direction components are handled: such a
+        ray is inside the slab for every t or for none.
+    box : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+
+    Returns
+    -------
+    t0, t1 : ndarray, shape (n,)
+        ``t0 > t1`` (both NaN-free) where the ray misses the box.
+    """
+    box = np.asarray(box, dtype=float).reshape(3, 2)
+    o = np.asarray(origins, dtype=float)
+    d = np.asarray(directions, dtype=float)
+    t0 = np.zeros(o.shape[0])
+    t1 = np.full(o.shape[0], np.inf)
+    for axis in range(3):
+        lo, hi = box[axis]
+        da = d[:, axis]
+        oa = o[:, axis]
+        flat = da == 0.0  # true for -0.0 as well
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta = (lo - oa) / np.where(flat, 1.0, da)
+            tb = (hi - oa) / np.where(flat, 1.0, da)
+        near = np.where(flat, np.where((oa >= lo) & (oa <= hi), -np.inf, np.inf), np.minimum(ta, tb))
+        far = np.where(flat, np.where((oa >= lo) & (oa <= hi), np.inf, -np.inf), np.maximum(ta, tb))
+        t0 = np.maximum(t0, near)
+        t1 = np.minimum(t1, far)
+    t1 = np.where(np.isfinite(t1), t1, -1.0)  # only a zero direction leaves it infinite
+    return t0, t1
+
+
+def clip_rays_compiled(origins, directions, box) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`clip_rays` in compiled code (the same values bit for bit; rays in parallel)."""
+    o = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 3)
+    d = np.ascontiguousarray(directions, dtype=np.float64).reshape(-1, 3)
+    if d.shape != o.shape:
+        raise ValueError(f"origins and directions differ in shape: {o.shape} and {d.shape}")
+    box = np.ascontiguousarray(box, dtype=np.float64).reshape(3, 2)
+    t0, t1 = np.empty(o.shape[0]), np.empty(o.shape[0])
+    _, kernels = _kernels()
+    with np.errstate(all="ignore"):  # only reachable without JIT
+        kernels.clip_kernel(o, d, box, t0, t1)
+    return t0, t1
+
+
+def camera_roots(tape: Tape, camera, iso: float = 0.0, *, domain, algorithm: str = "tiles", rays=None, **search):
+    """The first crossing of ``f = iso`` along every pixel's ray of ``camera`` inside ``domain``.
+
+    Rays are clipped to the box (:func:`clip_rays`), ordered tile by tile (:func:`tile_order`,
+    8×8 pixels) and searched by :func:`first_roots`.
+
+    Parameters
+    ----------
+    tape : Tape
+    camera : dsr.Camera
+    iso : float
+    domain : dsr.Domain or ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+    algorithm : {"tiles", "rays"}
+    rays : (origins, directions), optional
+        ``camera.rays()`` when the caller has them already.
+    **search
+        ``branching``, ``levels``, ``tolerance``, ``max_steps``, ``jump_steps`` of :func:`first_roots`.
+
+    Returns
+    -------
+    t : ndarray, shape (H, W), float64
+        Ray parameter of the hit (``camera.rays()``), NaN where none.
+    counters : dict
+        As :func:`first_roots`.
+    """
+    box = np.array(Domain(domain), dtype=float)
+    origins, directions = camera.rays() if rays is None else rays
+    h, w = origins.shape[:2]
+    o = origins.reshape(-1, 3)
+    d = directions.reshape(-1, 3)
+    order = tile_order(h, w, 8)  # runs of 64 rays are 8×8 pixel tiles
+    o, d = o[order], d[order]
+    t0, t1 = clip_rays_compiled(o, d, box)
+    t = np.empty(h * w)
+    t[order], counters = first_roots(tape, o, d, iso, t0=t0, t1=t1, tile=64, algorithm=algorithm, **search)
+    return t.reshape(h, w), counters
+
+
+#: Colour of the analytic renderer's surface (RGB in [0, 1]); ambient 0.1, diffuse 0.75,
+#: specular 0.25 with exponent 30 – a fixed two-sided headlight Phong.
+ANALYTIC_COLOUR = (0.85, 0.80, 0.70)
+
+
+def shade_headlight(normals, directions) -> np.ndarray:
+    """Two-sided headlight Phong of unit ``normals`` (n, 3) seen along ``directions`` (n, 3).
+
+    Ambient 0.1, diffuse 0.75 and specular 0.25 with exponent 30 (the headlight's half vector is
+    the view direction) on :data:`ANALYTIC_COLOUR`.
+
+    Returns
+    -------
+    ndarray of uint8, shape (n, 3)
+    """
+    normals = np.asarray(normals, dtype=float)
+    light = -np.asarray(directions, dtype=float)
+    ndotl = np.abs(np.sum(normals * light, axis=-1))
+    spec = ndotl**30
+    value = 0.1 + 0.75 * ndotl
+    rgb = value[:, None] * np.asarray(ANALYTIC_COLOUR)[None, :] + 0.25 * spec[:, None]
+    return np.clip(np.round(rgb * 255), 0, 255).astype(np.uint8)
+
+
+def hit_normals(tape: Tape, points, directions, *, gradient=None, scale: float = 1.0):
+    """Unit normals at hit ``points`` (n, 3): the gradient of f, towards increasing f.
+
+    Parameters
+    ----------
+    tape : Tape
+        f (for central differences when ``gradient`` is None).
+    points, directions : array_like, shape (n, 3)
+        Hits and their rays' directions.
+    gradient : (Tape, Tape, Tape), optional
+        ∂f/∂x, ∂f/∂y, ∂f/∂z as programs (the exact gradient); default central differences of f
+        with step ``1e-6 · scale``.
+    scale : float
+        World size of the scene (the domain's largest edge).
+
+    Returns
+    -------
+    unit : ndarray, shape (n, 3), float64
+        Where the gradient vanishes or is not finite: ``-direction`` (never NaN).
+    """
+    p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    if gradient is not None:
+        grad = np.stack([evaluate_tape(g, x, y, z) for g in gradient], axis=-1)
+    else:
+        h = 1e-6 * float(scale)
+        grad = np.empty_like(p)
+        for axis in range(3):
+            plus, minus = p.copy(), p.copy()
+            plus[:, axis] += h
+            minus[:, axis] -= h
+            grad[:, axis] = (evaluate_tape(tape, *plus.T) - evaluate_tape(tape, *minus.T)) / (2 * h)
+    # Scale by the largest component first: a clamped gradient of 1e300 squares to inf.
+    big = np.max(np.abs(grad), axis=-1) if grad.size else np.zeros(0)
+    good = np.isfinite(big) & (big > 0)
+    scaled = grad / np.where(good, big, 1.0)[:, None]
+    length = np.linalg.norm(scaled, axis=-1)
+    return np.where(good[:, None], scaled / np.where(good, length, 1.0)[:, None], -d)
+
+
+def render_analytic(tape: Tape, camera, scene=None, *, iso: float = 0.0, domain, gradient=None, outputs=None,
+                    algorithm: str = "tiles", **search):
+    """Render ``f = iso`` without voxels: the first root of f − τ along every pixel's ray.
+
+    The voxel-free counterpart of :func:`dsr.render`, with the same outputs: the hits of
+    :func:`camera_roots` (the guarantee of the module notes), normals from ``gradient`` (or
+    central differences, :func:`hit_normals`), shaded by :func:`shade_headlight` on the scene's
+    background.
+
+    Parameters
+    ----------
+    tape : Tape
+    camera : dsr.Camera
+    scene : dsr.Scene, optional
+        Only ``scene.background`` is used.
+    iso : float, default: 0.0
+    domain : dsr.Domain or ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+        The box searched (world units).
+    gradient : (Tape, Tape, Tape), optional
+        The exact gradient's programs.
+    outputs : str or sequence of {"rgba", "depth", "normals", "hit_mask"}, optional
+        All by default; the gradient is evaluated only for ``rgba`` or ``normals``.
+    algorithm, **search
+        As :func:`camera_roots`.
+
+    Returns
+    -------
+    dsr.RenderResult
+        ``method="analytic"``; counters as :func:`first_roots` plus ``rays``, ``hits``,
+        ``normals_evaluated``, ``samples_per_pixel`` (1) and ``cells_visited``,
+        ``transverse_cells``, ``shadow_rays`` (0: there are no cells).
+    """
+    if not isinstance(tape, Tape):
+        raise TypeError(f"expected a dsr.Tape, not {type(tape).__name__}")
+    if gradient is not None:
+        gradient = tuple(gradient)
+        if len(gradient) != 3 or not all(isinstance(g, Tape) for g in gradient):
+            raise TypeError("gradient must be three dsr.Tape programs")
+    outputs = ("rgba", "depth", "normals", "hit_mask") if outputs is None else (
+        (outputs,) if isinstance(outputs, str) else tuple(outputs))
+    unknown = set(outputs) - {"rgba", "depth", "normals", "hit_mask"}
+    if unknown:
+        raise ValueError(f"unknown outputs {sorted(unknown)}; expected rgba, depth, normals, hit_mask")
+    start = time.perf_counter()
+    box = np.array(Domain(domain), dtype=float)
+    origins, directions = camera.rays()
+    t, counters = camera_roots(tape, camera, iso, domain=box, algorithm=algorithm, rays=(origins, directions), **search)
+    h, w = t.shape
+    o = origins.reshape(-1, 3)
+    d = directions.reshape(-1, 3)
+    t = t.reshape(-1)
+    hit = ~np.isnan(t)
+    points = o[hit] + t[hit, None] * d[hit]
+    depth = np.full(h * w, np.nan, dtype=np.float32)
+    if hit.any():
+        depth[hit] = camera.depth_of(points).astype(np.float32)
+    normals = rgba = None
+    n_normals = 0
+    if {"rgba", "normals"} & set(outputs):
+        unit = hit_normals(tape, points, d[hit], gradient=gradient, scale=float(np.max(box[:, 1] - box[:, 0])))
+        n_normals = int(hit.sum())
+        normals = np.full((h * w, 3), np.nan, dtype=np.float32)
+        normals[hit] = unit.astype(np.float32)
+        if "rgba" in outputs:
+            background = np.asarray(getattr(scene, "background", (0.0, 0.0, 0.0)), dtype=float)[:3]
+            rgba = np.zeros((h * w, 4), dtype=np.uint8)
+            rgba[:, :3] = np.clip(np.round(background * 255), 0, 255).astype(np.uint8)
+            rgba[:, 3] = 255
+            rgba[hit, :3] = shade_headlight(unit, d[hit])
+            rgba = rgba.reshape(h, w, 4)
+        normals = normals.reshape(h, w, 3) if "normals" in outputs else None
+    counters = {"rays": int(h * w), "hits": int(hit.sum()), "cells_visited": 0, "transverse_cells": 0,
+                "shadow_rays": 0, "normals_evaluated": n_normals, "normals_symbolic": int(gradient is not None),
+                "samples_per_pixel": 1, **counters}
+    return RenderResult(
+        rgba=rgba,
+        depth=depth.reshape(h, w) if "depth" in outputs else None,
+        normals=normals,
+        hit_mask=hit.reshape(h, w) if "hit_mask" in outputs else None,
+        counters=counters, camera=camera, iso=float(iso), method="analytic",
+        elapsed=time.perf_counter() - start, rows=(0, h),
+    )

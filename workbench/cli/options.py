@@ -15,6 +15,7 @@ from workbench.errors import WorkbenchError
 
 __all__ = [
     "METHODS",
+    "TASK_METHODS",
     "add_method_option",
     "add_ranking_options",
     "check_bounds",
@@ -33,15 +34,21 @@ __all__ = [
 #: The ``--method`` choices: ``workbench.render.METHODS`` (= ``dsr.METHODS``) spelled out, so that
 #: building the parser imports no NumPy (``workbench --help`` stays fast); a test checks they agree.
 METHODS = ("linear", "exact", "refine")
+#: ``workbench.render.TASK_METHODS``: the DSR methods and ``analytic`` (equations only, no voxels),
+#: for the commands that render equations through ``render_equation_task``.
+TASK_METHODS = METHODS + ("analytic",)
 
 _METHOD_HELP = ("DSR hit method: linear (the paper's), exact (trilinear root), refine (linear's hit finished "
                 "on the equation itself: depth to ~1e-6 cells, normals from its symbolic gradient)")
 
 
-def add_method_option(parser, help: str | None = None) -> None:
-    """``--method {linear,exact,refine}`` (default linear), the same on every subcommand."""
-    parser.add_argument("--method", choices=METHODS, default="linear",
-                        help=(help or _METHOD_HELP) + " (default linear)")
+def add_method_option(parser, help: str | None = None, *, analytic: bool = False) -> None:
+    """``--method {linear,exact,refine}`` (default linear), the same on every subcommand;
+    ``analytic=True`` adds ``analytic`` where the command renders equations on their trees."""
+    extra = ("; analytic: the equation rendered on its tree by interval arithmetic, no voxels"
+             if analytic else "")
+    parser.add_argument("--method", choices=TASK_METHODS if analytic else METHODS, default="linear",
+                        help=(help or _METHOD_HELP) + extra + " (default linear)")
 
 
 def positive_int(text: str) -> int:

@@ -63,6 +63,7 @@ from workbench.imaging.png import decode_png, encode_png
 
 __all__ = [
     "METHODS",
+    "TASK_METHODS",
     "dsr_method_keywords",
     "refine_inputs",
     "RenderSettings",
@@ -83,6 +84,8 @@ __all__ = [
     "voxelise_expr",
     "render_volume_tile",
     "render_equation_task",
+    "render_analytic_task",
+    "analytic_gradient",
     "render_band_task",
     "render_view_task",
     "row_bands",
@@ -95,6 +98,8 @@ ENVIRONMENTAL_ERRORS = (MemoryError, OSError)
 
 #: The DSR methods a :class:`RenderSettings` (and every ``--method`` option) accepts.
 METHODS = tuple(dsr.METHODS)
+#: What a task may ask for: the DSR methods and ``"analytic"`` (the tree itself, no voxels).
+TASK_METHODS = METHODS + ("analytic",)
 
 
 # =============================================================================================
@@ -114,9 +119,11 @@ class RenderSettings:
         World box voxelised for equations.
     iso : float, default: 0.0
         Iso-value τ of the surface.
-    method : one of :data:`METHODS`, default: "linear"
+    method : one of :data:`TASK_METHODS`, default: "linear"
         DSR accuracy mode (``dsr.render``'s ``method``); ``"refine"`` needs the tree, so only
-        equation tasks (:func:`render_equation_task`) refine – a bare volume renders ``linear``.
+        equation tasks (:func:`render_equation_task`) refine – a bare volume renders ``linear``;
+        ``"analytic"``: equations rendered without voxels by ``dsr.render_analytic`` (the grid then
+        only frames the camera).
     samples : int, default: 1
         Samples per pixel.
     shadows : bool, default: False
@@ -157,8 +164,8 @@ class RenderSettings:
             raise ValueError(f"grid must be three integers >= 2, got {self.grid!r}")
         set_(self, "grid", tuple(int(g) for g in grid))
         set_(self, "domain", Domain(self.domain))
-        if self.method not in METHODS:
-            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.method not in TASK_METHODS:
+            raise ValueError(f"method must be one of {', '.join(TASK_METHODS)}, got {self.method!r}")
         if int(self.samples) != self.samples or int(self.samples) < 1:
             raise ValueError(f"samples must be a positive integer, got {self.samples!r}")
         set_(self, "samples", int(self.samples))
@@ -767,6 +774,8 @@ def render_equation_task(task: EquationTask, settings: RenderSettings, keep_volu
         voxelise it again.
     """
     settings = task.settings_for(settings)
+    if settings.method == "analytic":
+        return render_analytic_task(task, settings, keep_volume)
     volume, seconds = task.volume, 0.0
     if volume is None:
         t0 = time.perf_counter()
@@ -781,6 +790,42 @@ def render_equation_task(task: EquationTask, settings: RenderSettings, keep_volu
     refine = refine_inputs(task.expr()) if settings.method == "refine" else None
     return render_volume_tile(volume, settings, task.camera, voxelise_seconds=seconds, source=source,
                               keep_volume=keep_volume, cell_mask=mask, extra_counters=extra, refine=refine)
+
+
+def analytic_gradient(expr):
+    """The exact gradient of a tree as three ``dsr.Tape`` programs, or None where it cannot be
+    written (a variable in an exponent: ``dsr.render_analytic`` then takes central differences)."""
+    try:
+        trees = symbolic_gradient(expr)
+    except ValueError:
+        return None
+    return tuple(dsr.Tape(compile_expr(t).instructions) for t in trees)
+
+
+def render_analytic_task(task: EquationTask, settings: RenderSettings, keep_volume: bool = False) -> TileResult:
+    """``method="analytic"``: the equation rendered on its tree (``dsr.render_analytic``), no voxels
+    sampled for the picture; the camera is framed as for DSR (:func:`fit_camera` on the
+    ``settings.grid`` voxelisation, pole cells left out) unless the task brings its own.
+    """
+    volume, seconds = task.volume, 0.0
+    expr = task.expr()
+    camera, mask = task.camera, None
+    if camera is None or keep_volume:
+        t0 = time.perf_counter()
+        volume = volume if volume is not None else voxelise_task(task, settings)
+        seconds = time.perf_counter() - t0
+        mask = volume_pole_mask(expr, volume, settings.iso)
+        camera = camera if camera is not None else fit_camera(volume, settings, mask)
+    domain = task.domain if task.domain is not None else settings.domain
+    t1 = time.perf_counter()
+    outputs = ("rgba", "hit_mask")
+    with kernel_guard():
+        result = dsr.render_analytic(dsr.Tape(compile_expr(expr).instructions), camera, make_scene(settings),
+                                     iso=settings.iso, domain=domain, gradient=analytic_gradient(expr), outputs=outputs)
+    return TileResult(result.rgba, counters=_counters(result), voxelise_seconds=seconds,
+                      render_seconds=time.perf_counter() - t1, worker=_worker_id(), camera=camera,
+                      hit_mask=result.hit_mask, volume=volume if keep_volume else None,
+                      source=(replace(task, volume=None, camera=None), settings))
 
 
 def render_band_task(rows, volume, camera, settings: RenderSettings) -> TileResult:

@@ -11,8 +11,9 @@ import dsr
 from ga import library
 from workbench.cli import build_parser, main
 from workbench.cli.options import METHODS as CLI_METHODS
+from workbench.cli.options import TASK_METHODS as CLI_TASK_METHODS
 from workbench.imaging import decode_png
-from workbench.render import (METHODS, EquationTask, RenderSettings, dsr_method_keywords, refine_inputs,
+from workbench.render import (METHODS, TASK_METHODS, EquationTask, RenderSettings, dsr_method_keywords, refine_inputs,
                               render_equation_task, render_volume_tile, voxelise_expr)
 
 SPHERE = EquationTask("xx*yy*+zz*+a1-", {"a1": 100.0})
@@ -20,11 +21,15 @@ SPHERE = EquationTask("xx*yy*+zz*+a1-", {"a1": 100.0})
 
 def test_one_method_list_everywhere():
     assert METHODS == tuple(dsr.METHODS) == CLI_METHODS and "refine" in METHODS
+    assert TASK_METHODS == CLI_TASK_METHODS == METHODS + ("analytic",)
     parser = build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    for command in ("render", "atlas", "validate", "inspect"):
+    for command in ("atlas", "validate", "inspect"):
         (method,) = [a for a in sub.choices[command]._actions if "--method" in a.option_strings]
         assert tuple(method.choices) == METHODS, command
+    # render draws equations through render_equation_task, which also renders them on the tree
+    (method,) = [a for a in sub.choices["render"]._actions if "--method" in a.option_strings]
+    assert tuple(method.choices) == TASK_METHODS
 
 
 def test_settings_accept_refine_and_reject_others():

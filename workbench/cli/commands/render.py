@@ -56,7 +56,7 @@ def register(subparsers) -> None:
                    help="tile size for equation files (default 200), image size for volumes (default 500)")
     p.add_argument("--grid", type=grid_shape(2048), default=None, metavar="N|NX,NY,NZ",
                    help="voxel grid, overriding the file's grid line")
-    add_method_option(p)
+    add_method_option(p, analytic=True)
     p.add_argument("--samples", type=samples_per_pixel, default=1, metavar="N", help="samples per pixel, 1 to 256 (default 1)")
     p.add_argument("--shadows", action="store_true",
                    help="light by a key light above the viewer that casts shadows (instead of the headlight)")
@@ -109,6 +109,8 @@ def run(args) -> int:
     if volume_mode and args.method == "refine":
         raise WorkbenchError(f"{args.file}: --method refine needs the surface's equation; a volume file has none "
                              "(use linear or exact)")
+    if volume_mode and args.method == "analytic":
+        raise WorkbenchError(f"{args.file}: --method analytic renders equations; a volume has no tree")
     try:
         settings = RenderSettings(
             size=args.size or ((500, 500) if volume_mode else (200, 200)),
