@@ -392,14 +392,18 @@ def row_spans(masks, shift, box, origin, spacing, cam, spans):
 
 
 #: Edge, as a power of two, of the square pixel tiles of :func:`start_depths` (8×8 pixels).
+#: Per-pixel start depths (0) and 2×2 tiles (1) were measured and lost: the march saves only
+#: the few empty blocks in front (torus 60³ → 500²: 98k → 93k blocks stepped, cells unchanged)
+#: while the rasterising grows with the tiles (0.10 → 1.6 ms) – see docs/performance.md.
 TILE_SHIFT = 3
 
 
 @njit()
-def start_depths(masks, shift, box, origin, spacing, cam, H, W, tiles):
-    """Per tile of ``2**TILE_SHIFT`` square pixels, the least and the greatest eye-space depth
-    of the occupied blocks whose projected rectangle overlaps it (``(+inf, -inf)``: none does);
-    ``tiles`` (ceil(H/T), ceil(W/T), 2) float64 is filled.  Returns False, leaving
+def start_depths(masks, shift, box, origin, spacing, cam, H, W, tiles, tile_shift):
+    """Per tile of ``T = 2**tile_shift`` square pixels (the image kernel's tiles are
+    ``TILE_SHIFT``; ``tile_shift = 0`` gives a per-pixel start-depth buffer), the least and the
+    greatest eye-space depth of the occupied blocks whose projected rectangle overlaps it
+    (``(+inf, -inf)``: none does); ``tiles`` (ceil(H/T), ceil(W/T), 2) float64 is filled.  Returns False, leaving
     ``(-inf, +inf)`` everywhere, when a block's projection is unbounded (see :func:`row_spans`).
 
     Every primary ray's parameter *is* eye-space depth (its direction has unit component along
@@ -430,8 +434,8 @@ def start_depths(masks, shift, box, origin, spacing, cam, H, W, tiles):
                     return False
                 if c1 <= c0 or r1 <= r0:
                     continue
-                for ty in range(r0 >> TILE_SHIFT, ((r1 - 1) >> TILE_SHIFT) + 1):
-                    for tx in range(c0 >> TILE_SHIFT, ((c1 - 1) >> TILE_SHIFT) + 1):
+                for ty in range(r0 >> tile_shift, ((r1 - 1) >> tile_shift) + 1):
+                    for tx in range(c0 >> tile_shift, ((c1 - 1) >> tile_shift) + 1):
                         if zmin < tiles[ty, tx, 0]:
                             tiles[ty, tx, 0] = zmin
                         if zmax > tiles[ty, tx, 1]:

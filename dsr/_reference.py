@@ -23,7 +23,7 @@ from .camera import Camera
 from .scene import Scene
 from .volume import Volume
 
-__all__ = ["cast_reference", "render_reference"]
+__all__ = ["cast_reference", "render_reference", "start_depths_reference"]
 
 _DENSE = 4001
 
@@ -262,3 +262,71 @@ def render_reference(volume: Volume, camera: Camera, scene: Scene | None = None,
             rgba[row, col] = acc
     rgba8 = (np.clip(rgba, 0, 1) * 255 + 0.5).astype(np.uint8)
     return dict(rgba=rgba8, depth=depth, normals=normals, hit_mask=hit)
+
+
+def start_depths_reference(masks: np.ndarray, block: int, box, origin, spacing, cam, H: int, W: int,
+                           tile_shift: int) -> tuple[bool, np.ndarray]:
+    """NumPy twin of ``dsr._kernels.start_depths``: per tile of ``2**tile_shift`` square pixels
+    (``tile_shift = 0``: per pixel), the least and greatest eye-space depth of the occupied
+    blocks whose projected rectangle (one pixel of margin) covers it.
+
+    Built differently: all occupied blocks' corners are projected at once as arrays, and the
+    buffer is the element-wise min / max of one full-image layer per block (no rasterising loop
+    over rectangles).  Returns ``(bounded, tiles)``, tiles ``(ceil(H/T), ceil(W/T), 2)``;
+    ``(+inf, -inf)`` where no block covers, everything ``(-inf, +inf)`` when not bounded.
+    """
+    t = 1 << tile_shift
+    nty, ntx = -(-H // t), -(-W // t)
+    near = np.full((nty, ntx), np.inf)
+    far = np.full((nty, ntx), -np.inf)
+    cam = np.asarray(cam, np.float64)
+    eye, fwd, right, up = cam[0:3], cam[3:6], cam[6:9], cam[9:12]
+    parallel = cam[12] != 0.0
+    a, b, c = (np.asarray(x, np.int64) for x in np.nonzero(np.asarray(masks) != 0))
+    if a.size == 0:
+        return True, np.stack([near, far], axis=-1)
+    lo = np.stack([np.maximum(a * block, box[0]), np.maximum(b * block, box[1]),
+                   np.maximum(c * block, box[2])], axis=1).astype(np.float64)
+    hi = np.stack([np.minimum((a + 1) * block, box[3]), np.minimum((b + 1) * block, box[4]),
+                   np.minimum((c + 1) * block, box[5])], axis=1).astype(np.float64)
+    bits = np.arange(8)
+    pick = np.stack([(bits & 1) != 0, (bits & 2) != 0, (bits & 4) != 0], axis=1)  # (8, 3)
+    corner = np.where(pick[None], hi[:, None, :], lo[:, None, :])  # (blocks, 8, 3) index space
+    p = (np.asarray(origin, np.float64) + corner * np.asarray(spacing, np.float64)) - eye
+    px, py, pz = p[..., 0], p[..., 1], p[..., 2]
+    rnorm = right[0] * right[0] + right[1] * right[1] + right[2] * right[2]
+    unorm = up[0] * up[0] + up[1] * up[1] + up[2] * up[2]
+    x = (px * right[0] + py * right[1] + pz * right[2]) / rnorm
+    y = (px * up[0] + py * up[1] + pz * up[2]) / unorm
+    z = px * fwd[0] + py * fwd[1] + pz * fwd[2]
+    zmin, zmax = z.min(axis=1), z.max(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if not parallel:
+            relmax = np.maximum(1.0, np.abs(p).max(axis=(1, 2)))
+            if not (np.all(z > 0.0) and np.all(zmin > 1e-6 * relmax)):
+                return False, np.stack([np.full((nty, ntx), -np.inf),
+                                        np.full((nty, ntx), np.inf)], axis=-1)
+            x = x / z
+            y = y / z
+    xmin, xmax, ymin, ymax = x.min(axis=1), x.max(axis=1), y.min(axis=1), y.max(axis=1)
+    if not np.all(np.isfinite([xmin, xmax, ymin, ymax])):
+        return False, np.stack([np.full((nty, ntx), -np.inf), np.full((nty, ntx), np.inf)], axis=-1)
+
+    def edge(v, n, rnd, pad):
+        return np.clip(rnd(np.clip(v, -2.0, n + 2.0)).astype(np.int64) + pad, 0, n)
+
+    c0 = edge(0.5 * W * (xmin + 1.0), W, np.floor, -1)
+    c1 = edge(0.5 * W * (xmax + 1.0), W, np.ceil, 1)
+    r0 = edge(0.5 * H * (1.0 - ymax), H, np.floor, -1)
+    r1 = edge(0.5 * H * (1.0 - ymin), H, np.ceil, 1)
+    rows = np.arange(H)[:, None]
+    cols = np.arange(W)[None, :]
+    for n in range(a.size):
+        cover = (rows >= r0[n]) & (rows < r1[n]) & (cols >= c0[n]) & (cols < c1[n])
+        # a tile is covered when any of its pixels is
+        tile_cover = np.zeros((nty * t, ntx * t), dtype=bool)
+        tile_cover[:H, :W] = cover
+        tile_cover = tile_cover.reshape(nty, t, ntx, t).any(axis=(1, 3))
+        near = np.where(tile_cover, np.minimum(near, zmin[n]), near)
+        far = np.where(tile_cover, np.maximum(far, zmax[n]), far)
+    return True, np.stack([near, far], axis=-1)

@@ -276,7 +276,8 @@ def _start_depths(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int
     tiles = np.empty(((H + t - 1) // t, (W + t - 1) // t, 2), dtype=np.float64)
     _kernels.start_depths(cand, BLOCK_SIZE.bit_length() - 1, box,
                           np.asarray(volume.origin, np.float64),
-                          np.asarray(volume.spacing, np.float64), cam, H, W, tiles)
+                          np.asarray(volume.spacing, np.float64), cam, H, W, tiles,
+                          _kernels.TILE_SHIFT)
     return tiles
 
 

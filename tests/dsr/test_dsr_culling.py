@@ -20,7 +20,8 @@ def _full_spans(volume, cand, box, cam, H, W):
 
 
 def _full_depths(volume, cand, box, cam, H, W):
-    tiles = np.empty(((H + 7) // 8, (W + 7) // 8, 2))
+    t = 1 << _kernels.TILE_SHIFT
+    tiles = np.empty(((H + t - 1) // t, (W + t - 1) // t, 2))
     tiles[..., 0] = -np.inf
     tiles[..., 1] = np.inf
     return tiles
@@ -100,8 +101,9 @@ def test_start_depths_bracket_every_hit_and_skip_empty_blocks(monkeypatch, paral
     camv = np.concatenate([eye, forward, half_right, half_up, [1.0 if parallel else 0.0]])
     tiles = rendering._start_depths(vol, cand, box, camv, cam.height, cam.width)
     res = dsr.render(vol, cam, outputs=("depth", "hit_mask"))
-    near = np.repeat(np.repeat(tiles[..., 0], 8, 0), 8, 1)[: cam.height, : cam.width]
-    far = np.repeat(np.repeat(tiles[..., 1], 8, 0), 8, 1)[: cam.height, : cam.width]
+    t = 1 << _kernels.TILE_SHIFT
+    near = np.repeat(np.repeat(tiles[..., 0], t, 0), t, 1)[: cam.height, : cam.width]
+    far = np.repeat(np.repeat(tiles[..., 1], t, 0), t, 1)[: cam.height, : cam.width]
     hits = res.hit_mask
     assert hits.sum() > 200
     assert (res.depth[hits] >= near[hits]).all() and (res.depth[hits] <= far[hits]).all()

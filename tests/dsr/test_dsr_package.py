@@ -35,7 +35,8 @@ def test_kernels_run_without_jit():
     # plain Python (STUMPY's coverage pattern).
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     tests = ["tests/dsr/test_dsr_kernel_vs_reference.py", "tests/dsr/test_dsr_guards.py",
-             "tests/dsr/test_dsr_cell_mask.py", "tests/dsr/test_dsr_tape.py"]
+             "tests/dsr/test_dsr_cell_mask.py", "tests/dsr/test_dsr_tape.py",
+             "tests/dsr/test_dsr_start_depths.py"]
     out = subprocess.run(
         [sys.executable, "-m", "pytest", "-q", "-x",
          "-W", "ignore::RuntimeWarning", *tests],
