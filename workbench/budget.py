@@ -79,11 +79,14 @@ NODE_BYTES = 160
 #: numba with LLVM and the kernels it loads from its cache (peak RSS of a 600² render measured
 #: 186 MB, of which 40 MB before the first kernel).
 BASELINE_BYTES = 256 * 2**20
-#: Bytes VTK takes before any data: its libraries (170 MB imported) and an off-screen render
+#: Bytes VTK takes before any data: its libraries (151–188 MB imported) and an off-screen render
 #: window with Mesa's llvmpipe (a 64² validate of a 24³ grid peaked at 308 MB above the
-#: interpreter).  Counted by the commands that use VTK (validate, inspect, demo, evolve,
-#: accuracy, export).
-VTK_BYTES = 320 * 2**20
+#: interpreter in a long-used environment).  A freshly installed environment – CI's, a user's
+#: first run – maps ~100 MB more of the same libraries (their files are all in the page cache,
+#: so the kernel's fault-around maps every neighbouring page: ``import vtk`` 188 against 151 MB,
+#: ``import numba`` 128 against 66 MB), so the figure is the fresh one's.  Counted by the
+#: commands that use VTK (validate, inspect, demo, evolve, accuracy, export).
+VTK_BYTES = 416 * 2**20
 
 _UNITS = {"": 1, "b": 1, "k": 2**10, "m": 2**20, "g": 2**30, "t": 2**40, "p": 2**50}
 _SIZE = re.compile(r"^\s*(\d+(?:\.\d*)?|\.\d+)\s*([kmgtp]?)(?:i?b)?\s*$", re.IGNORECASE)
