@@ -52,11 +52,23 @@ def _power(a, c):
     return np.power(a, c)
 
 
-@njit()
+@njit(inline=True)
 def point_value(codes, args, x, y, z, stack):
     """The program at one point (bit-identical to ``_tape_kernels``); ``stack`` (depth,) scratch."""
+    return point_value_range(codes, args, 0, codes.shape[0], x, y, z, stack)
+
+
+@njit()
+def point_value_range(codes, args, start, stop, x, y, z, stack):
+    """The program ``codes[start:stop]`` at one point ``(x, y, z)``; ``stack`` (depth,) scratch.
+
+    Offsets rather than a slice: a view per call costs more than a short program (measured 75 ns
+    against 100 ns for a 19-instruction program) – ``dsr/_pole_kernels.py`` evaluates one
+    denominator of a concatenated program at a time.  Not inlined: it has many call sites, and a
+    copy of the interpreter at each would multiply the kernels' compile time.
+    """
     top = -1
-    for p in range(codes.shape[0]):
+    for p in range(start, stop):
         code = codes[p]
         if code == OP_VAR:
             top += 1

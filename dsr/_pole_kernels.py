@@ -14,22 +14,12 @@ import math
 
 import numpy as np
 
-from ._interval_kernels import interval_box
+from ._interval_kernels import interval_box, point_value_range
 from ._numba_config import njit
-# The protected arithmetic is the point interpreter's, operation for operation (bit-identical).
-from ._tape_kernels import (
-    DIVISION_EPSILON as EPS,
-    OP_ADD,
-    OP_CONST,
-    OP_DIV,
-    OP_MUL,
-    OP_NEG,
-    OP_SUB,
-    OP_VAR,
-    clamp,
-    protected_div,
-    protected_pow,
-)
+# The field and its denominators are evaluated by the voxeliser's own interpreters (the tape's
+# block loop, the interval module's point loop): bit-identical to dsr.tape by construction.
+from ._tape_kernels import DIVISION_EPSILON as EPS
+from ._tape_kernels import run_points
 
 # Slots of the counters array (dsr.poles.COUNTER_KEYS names them in this order).
 C_CROSSING, C_TESTED, C_POLE_EDGES, C_POLE_CELLS, C_POINTS, C_BOXES = range(6)
@@ -49,84 +39,6 @@ def _cls(d):
     if abs(d) < EPS:
         return 0
     return 1 if d > 0 else -1
-
-
-@njit()
-def _at(codes, args, start, stop, x, y, z, stack):
-    """The program ``codes[start:stop]`` at one point ``(x, y, z)``; ``stack`` (depth,) scratch.
-
-    Offsets rather than a slice: a view per call costs more than the program (measured 75 ns
-    against 100 ns for a 19-instruction program).  Not inlined: it has ten call sites, and
-    ten copies of the interpreter would triple the kernel's compile time.
-    """
-    top = -1
-    for p in range(start, stop):
-        code = codes[p]
-        if code == OP_VAR:
-            top += 1
-            which = int(args[p])
-            stack[top] = clamp(x if which == 0 else (y if which == 1 else z))
-        elif code == OP_CONST:
-            top += 1
-            stack[top] = args[p]
-        elif code == OP_NEG:
-            stack[top] = -stack[top]
-        else:
-            top -= 1
-            a = stack[top]
-            b = stack[top + 1]
-            if code == OP_ADD:
-                stack[top] = clamp(a + b)
-            elif code == OP_SUB:
-                stack[top] = clamp(a - b)
-            elif code == OP_MUL:
-                stack[top] = clamp(a * b)
-            elif code == OP_DIV:
-                stack[top] = protected_div(a, b)
-            else:
-                stack[top] = protected_pow(a, b)
-    return stack[0]
-
-
-@njit(inline=True)
-def _block(codes, args, start, stop, x, y, z, n, stack, out):
-    """The program ``codes[start:stop]`` at the points ``(x[i], y[i], z[i])``, ``i < n`` → ``out``;
-    one loop per instruction (``stack`` (depth, >= n) scratch), as ``dsr.tape`` evaluates blocks."""
-    top = -1
-    for p in range(start, stop):
-        code = codes[p]
-        if code == OP_VAR:
-            top += 1
-            which = int(args[p])
-            for i in range(n):
-                stack[top, i] = clamp(x[i] if which == 0 else (y[i] if which == 1 else z[i]))
-        elif code == OP_CONST:
-            top += 1
-            v = args[p]
-            for i in range(n):
-                stack[top, i] = v
-        elif code == OP_NEG:
-            for i in range(n):
-                stack[top, i] = -stack[top, i]
-        else:
-            top -= 1
-            if code == OP_ADD:
-                for i in range(n):
-                    stack[top, i] = clamp(stack[top, i] + stack[top + 1, i])
-            elif code == OP_SUB:
-                for i in range(n):
-                    stack[top, i] = clamp(stack[top, i] - stack[top + 1, i])
-            elif code == OP_MUL:
-                for i in range(n):
-                    stack[top, i] = clamp(stack[top, i] * stack[top + 1, i])
-            elif code == OP_DIV:
-                for i in range(n):
-                    stack[top, i] = protected_div(stack[top, i], stack[top + 1, i])
-            else:
-                for i in range(n):
-                    stack[top, i] = protected_pow(stack[top, i], stack[top + 1, i])
-    for i in range(n):
-        out[i] = stack[0, i]
 
 
 #: Points per block of the denominators' evaluation at the crossing edges' ends.
@@ -312,7 +224,8 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_same, d_sta
                 bx[r] = xs[flat % nx]
                 by[r] = ys[(flat // nx) % ny]
                 bz[r] = zs[flat // (nx * ny)]
-            _block(d_codes, d_args, d_starts[q], d_starts[q + 1], bx, by, bz, nb, bstack, bout)
+            qa, qb = d_starts[q], d_starts[q + 1]
+            run_points(d_codes[qa:qb], d_args[qa:qb], bx[:nb], by[:nb], bz[:nb], bstack, bout)
             for r in range(nb):
                 dv[q, todo[b0 + r]] = bout[r]
         counts[C_POINTS] += nt
@@ -371,11 +284,11 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_same, d_sta
                         mid = 0.5 * (lo + hi)
                 c = c0 + mid * (c1 - c0)
                 if axis == 0:
-                    dm = _at(d_codes, d_args, d0, d1, c, y0, z0, stack)
+                    dm = point_value_range(d_codes, d_args, d0, d1, c, y0, z0, stack)
                 elif axis == 1:
-                    dm = _at(d_codes, d_args, d0, d1, x0, c, z0, stack)
+                    dm = point_value_range(d_codes, d_args, d0, d1, x0, c, z0, stack)
                 else:
-                    dm = _at(d_codes, d_args, d0, d1, x0, y0, c, stack)
+                    dm = point_value_range(d_codes, d_args, d0, d1, x0, y0, c, stack)
                 counts[C_POINTS] += 1
                 zero = abs(dm) < EPS
                 same = (math.copysign(1.0, dm) < 0) == (math.copysign(1.0, fa) < 0) and not zero
@@ -413,7 +326,7 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_same, d_sta
                 by[r] = ys[j] + sv * (ys[j + 1] - ys[j])
             else:
                 bz[r] = zs[k] + sv * (zs[k + 1] - zs[k])
-        _block(f_codes, f_args, 0, f_codes.shape[0], bx, by, bz, nb, bstack, bout)
+        run_points(f_codes, f_args, bx[:nb], by[:nb], bz[:nb], bstack, bout)
         for r in range(nb):
             g_ends[b0 + r] = bout[r] - iso
     counts[C_POINTS] += 2 * nt
@@ -448,11 +361,11 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_same, d_sta
                 mid = 0.5 * (b_lo + b_hi)
                 c = c0 + mid * (c1 - c0)
                 if axis == 0:
-                    gm = _at(f_codes, f_args, 0, f_codes.shape[0], c, y0, z0, stack) - iso
+                    gm = point_value_range(f_codes, f_args, 0, f_codes.shape[0], c, y0, z0, stack) - iso
                 elif axis == 1:
-                    gm = _at(f_codes, f_args, 0, f_codes.shape[0], x0, c, z0, stack) - iso
+                    gm = point_value_range(f_codes, f_args, 0, f_codes.shape[0], x0, c, z0, stack) - iso
                 else:
-                    gm = _at(f_codes, f_args, 0, f_codes.shape[0], x0, y0, c, stack) - iso
+                    gm = point_value_range(f_codes, f_args, 0, f_codes.shape[0], x0, y0, c, stack) - iso
                 counts[C_POINTS] += 1
                 if (gm > 0) == side_a:
                     b_lo, g_lo = mid, gm
