@@ -41,6 +41,21 @@ def _cls(d):
     return 1 if d > 0 else -1
 
 
+@njit(inline=True)
+def _edge(eax, eidx, e, xs, ys, zs):
+    """Edge ``e``: its axis, its first end's index ``(i, j, k)`` and point ``(x0, y0, z0)``, and
+    the coordinates ``c0, c1`` of its two ends along its axis."""
+    axis = eax[e]
+    i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
+    if axis == 0:
+        c0, c1 = xs[i], xs[i + 1]
+    elif axis == 1:
+        c0, c1 = ys[j], ys[j + 1]
+    else:
+        c0, c1 = zs[k], zs[k + 1]
+    return axis, i, j, k, xs[i], ys[j], zs[k], c0, c1
+
+
 #: Points per block of the denominators' evaluation at the crossing edges' ends.
 BLOCK = 512
 
@@ -253,15 +268,7 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_same, d_sta
         if which < 0:
             continue
         counts[C_TESTED] += 1
-        axis = eax[e]
-        i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
-        x0, y0, z0 = xs[i], ys[j], zs[k]
-        if axis == 0:
-            c0, c1 = xs[i], xs[i + 1]
-        elif axis == 1:
-            c0, c1 = ys[j], ys[j + 1]
-        else:
-            c0, c1 = zs[k], zs[k + 1]
+        axis, i, j, k, x0, y0, z0, c0, c1 = _edge(eax, eidx, e, xs, ys, zs)
         d0, d1 = d_starts[which], d_starts[which + 1]
         # Bracket the denominator's zero on the edge (Illinois; see ga.poles._locate).
         s_lo, s_hi = 0.0, 1.0
@@ -332,15 +339,7 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_same, d_sta
     counts[C_POINTS] += 2 * nt
     for t in range(nt):
         e = t_edge[t]
-        axis = eax[e]
-        i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
-        x0, y0, z0 = xs[i], ys[j], zs[k]
-        if axis == 0:
-            c0, c1 = xs[i], xs[i + 1]
-        elif axis == 1:
-            c0, c1 = ys[j], ys[j + 1]
-        else:
-            c0, c1 = zs[k], zs[k + 1]
+        axis, i, j, k, x0, y0, z0, c0, c1 = _edge(eax, eidx, e, xs, ys, zs)
         g_a = np.float64(values[i, j, k]) - iso
         if axis == 0:
             g_b = np.float64(values[i + 1, j, k]) - iso
