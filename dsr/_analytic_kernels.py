@@ -230,6 +230,8 @@ MAX_REGIONS = 256
 MAX_SLAB_DEPTH = 24
 #: A kept slab not proved monotone is halved until it is this many times shorter than wide.
 FINE_SLABS = 2.0
+#: Parallel workers of the tiled search (each takes every WORKERS-th tile).
+WORKERS = 256
 
 
 @njit(inline=True)
@@ -250,7 +252,7 @@ def _span(olo, ohi, dlo, dhi, ta, tb):
 @njit()
 def _group_regions(codes, args, same, o, d, t0, t1, start, stop, iso, fine, merge, slo, shi, snan, spz, snz,
                    vlo, vhi, dlo_s, dhi_s, in_a, in_b, in_m, in_sb, in_sa, nin,
-                   reg_a, reg_b, reg_m, reg_sb, reg_sa, count):
+                   reg_a, reg_b, reg_m, reg_sb, reg_sa, count, hull, sa, sb, sdepth):
     """One level of the tile pass: the depth ranges of rays ``start:stop`` that may hold a crossing,
     front to back, from the ranges ``in_*[:nin]`` their enclosing group kept.
 
@@ -265,12 +267,14 @@ def _group_regions(codes, args, same, o, d, t0, t1, start, stop, iso, fine, merg
     before and after a range.  Monotone ranges (``*_m`` ±1: the sense) pass down as they are
     (clipped); neighbours merge when both are monotone in the same sense, or (with ``merge``,
     the last level) when neither is.
-    Returns the number of ranges written to ``reg_*``; ``count`` gets the intervals.
+    Returns the number of ranges written to ``reg_*``; ``count`` gets the intervals.  ``hull``
+    (4, 3), ``sa``, ``sb``, ``sdepth`` (MAX_SLAB_DEPTH + 2,) are scratch (allocated once per
+    worker: this runs some 80,000 times a 500² image).
     """
-    olo = np.empty(3)
-    ohi = np.empty(3)
-    dlo = np.empty(3)
-    dhi = np.empty(3)
+    olo = hull[0]
+    ohi = hull[1]
+    dlo = hull[2]
+    dhi = hull[3]
     olo[:] = math.inf
     ohi[:] = -math.inf
     dlo[:] = math.inf
@@ -294,9 +298,6 @@ def _group_regions(codes, args, same, o, d, t0, t1, start, stop, iso, fine, merg
     dmax = 0.0
     for ax in range(3):
         dmax = max(dmax, max(abs(dlo[ax]), abs(dhi[ax])))
-    sa = np.empty(MAX_SLAB_DEPTH + 2)
-    sb = np.empty(MAX_SLAB_DEPTH + 2)
-    sdepth = np.empty(MAX_SLAB_DEPTH + 2, dtype=np.int64)
     nreg = 0
     for q in range(nin):
         ra = max(in_a[q], tmin)
@@ -391,39 +392,67 @@ def _group_regions(codes, args, same, o, d, t0, t1, start, stop, iso, fine, merg
 
 @njit()
 def _refine(codes, args, o, d, r, iso, a, b, ga, gb, tol, stack, count):
-    """Illinois regula falsi on a bracket where f is continuous and strictly monotone.
+    """The crossing in a bracket ``[a, b]`` (``ga``, ``gb`` on opposite sides of τ), to ``tol``.
 
-    No forced bisections (the general :func:`_illinois` has them for brackets it knows nothing
-    about): on a monotone bracket the Illinois halving alone keeps both ends converging.
+    Dekker's safeguarded secant with Brent's guard: the secant step through the two latest
+    iterates where it falls between the best end and the bracket's midpoint, else bisection; a
+    step shorter than ``tol / 2`` is lengthened to ``tol / 2`` towards the other end, so that once
+    the estimate is that close the next point lands across the crossing and closes the bracket
+    (regula falsi only closes it from one side: ~9 points a hit, this ~4); bisection is forced
+    when three steps have not halved the bracket, so a bracket of width ``w`` takes at most
+    about ``4 log2(w / tol)`` points whatever f does inside.  The bracket always has its ends on
+    opposite sides ("above" is ``g > 0``, NaN below – the search's rule); the result is its later
+    end, within ``tol`` after a sign change of the computed f − τ, as regula falsi's is within
+    ``tol`` of one.
     """
-    side_a = ga > 0.0
-    last = 0  # which end the previous step replaced: halve the other's value when it repeats
+    if not (abs(gb) <= abs(ga)):  # b is the best estimate: the smaller |g| (NaN never best)
+        a, b, ga, gb = b, a, gb, ga
+    c, gc = a, ga
+    width = abs(b - a)
+    checkpoint = width
+    since = 0
+    bisect = False
     for _ in range(200):
         if not abs(b - a) > tol:
             break
-        den = gb - ga
-        m = b - gb * (b - a) / den if den != 0.0 else math.nan
-        if not (math.isfinite(m) and min(a, b) < m < max(a, b)):
-            m = 0.5 * (a + b)
-        fm = _g(codes, args, o, d, r, m, iso, stack)
+        m = 0.5 * (a + b)
+        s = m
+        if not bisect:
+            den = gb - gc
+            if den != 0.0 and math.isfinite(den):
+                s = b - gb * (b - c) / den
+            if not (math.isfinite(s) and min(b, m) <= s <= max(b, m)):
+                s = m
+            if abs(s - b) < 0.5 * tol:
+                s = b + math.copysign(0.5 * tol, a - b)
+        bisect = False
+        gs = _g(codes, args, o, d, r, s, iso, stack)
         count[C_POINTS] += 1
-        if fm == 0.0:
-            return m
-        if (fm > 0.0) == side_a:
-            a, ga = m, fm
-            if last == -1:
-                gb = gb * 0.5
-            last = -1
+        if gs == 0.0:
+            return s
+        c, gc = b, gb
+        if (gs > 0.0) == (gb > 0.0):
+            b, gb = s, gs  # a stays the contrapoint
         else:
-            b, gb = m, fm
-            if last == 1:
-                ga = ga * 0.5
-            last = 1
-    den = gb - ga
-    t = b - gb * (b - a) / den if den != 0.0 else math.nan
-    if not (math.isfinite(t) and min(a, b) <= t <= max(a, b)):
-        t = 0.5 * (a + b)
-    return t
+            a, ga = b, gb  # the old best becomes the contrapoint
+            b, gb = s, gs
+        if math.isnan(gb):
+            gb = -math.inf  # NaN is "below" (the search's rule); never the best estimate
+            bisect = True
+        if not (abs(gb) <= abs(ga)):
+            a, b, ga, gb = b, a, gb, ga
+            c, gc = a, ga
+        since += 1
+        w = abs(b - a)
+        if w <= 0.5 * checkpoint:
+            checkpoint, since = w, 0
+        elif since >= 3:
+            bisect = True
+            checkpoint, since = w, 0
+    # The later end: the crossing lies at most tol before it, and nothing but that crossing
+    # between it and a point tol earlier (the search is front to back) – not the end with the
+    # smaller |g|, which beside a pole may sit just before a second sign change.
+    return max(a, b)
 
 
 @njit(inline=True)
@@ -435,15 +464,16 @@ def _clipped_t(t0r, width, leaf_scale, first, last, k_lo, k_hi):
 
 @njit()
 def _ray_search(codes, args, same, o, d, r, iso, t0r, width, k_lo, k_hi, branching, levels, leaf_scale,
-                jump_steps, max_steps, steps, mask, mono, g, tt, slo, shi, snan, spz, snz, stack,
+                jump_steps, max_steps, steps, mask, mono, mono_g, g, tt, slo, shi, snan, spz, snz, stack,
                 vlo, vhi, dlo, dhi, count, out):
     """The leaves ``k_lo:k_hi`` of one ray's segment tree, front to back (:func:`first_roots_kernel`'s
     walk restricted to them), with the slope test: a node on which f is proved strictly monotone
     and continuous along the ray (:func:`slope_box`) holds a crossing iff f − τ changes sign
     between its ends, and such a bracket goes straight to refinement once the walk reaches it.
 
-    ``out`` (3,) receives ``found`` (0.0: no; 1.0: a leaf's bracket; 2.0: a monotone node's) and
-    the bracket; returns the steps used so far
+    ``out`` (5,) receives ``found`` (0.0: no; 1.0: a leaf's bracket; 2.0: a monotone node's), the
+    bracket and f − τ at its ends (``mono_g`` (levels, 2) keeps those of a level's monotone
+    child until the walk reaches it); returns the steps used so far
     (``> max_steps``: out of budget).
     """
     B = branching
@@ -490,6 +520,7 @@ def _ray_search(codes, args, same, o, d, r, iso, t0r, width, k_lo, k_hi, branchi
                     if (ga > 0.0) != (gb > 0.0):
                         bits |= 1 << j
                         mbits |= 1 << j
+                        mono_g[level, 0], mono_g[level, 1] = ga, gb
                         break  # the crossing in this child comes before any in the later ones
                     continue
                 bits |= 1 << j
@@ -513,7 +544,7 @@ def _ray_search(codes, args, same, o, d, r, iso, t0r, width, k_lo, k_hi, branchi
                     if jump:
                         count[C_POLES] += 1
                         continue
-                out[0], out[1], out[2] = 1.0, tt[j], tt[j + 1]
+                out[0], out[1], out[2], out[3], out[4] = 1.0, tt[j], tt[j + 1], ga, gb
                 return steps
             mask[levels - 1] = 0
         while mask[level] == 0:
@@ -530,7 +561,7 @@ def _ray_search(codes, args, same, o, d, r, iso, t0r, width, k_lo, k_hi, branchi
             span = B ** (levels - level - 1)
             first = (index * B + child) * span
             ta, tb = _clipped_t(t0r, width, leaf_scale, first, first + span, k_lo, k_hi)
-            out[0], out[1], out[2] = 2.0, ta, tb
+            out[0], out[1], out[2], out[3], out[4] = 2.0, ta, tb, mono_g[level, 0], mono_g[level, 1]
             return steps
         index = index * B + child
         level += 1
@@ -538,7 +569,7 @@ def _ray_search(codes, args, same, o, d, r, iso, t0r, width, k_lo, k_hi, branchi
 
 @njit()
 def _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves, leaf_scale, tolerance,
-                    max_steps, jump_steps, reg_a, reg_b, reg_m, nreg, mask, mono, g, tt, slo, shi, snan, spz,
+                    max_steps, jump_steps, reg_a, reg_b, reg_m, nreg, mask, mono, mono_g, g, tt, slo, shi, snan, spz,
                     snz, stack, vlo, vhi, dlo, dhi, count, out):
     """Ray ``r``'s first crossing in the kept ranges ``reg_*[:nreg]`` of its group, or NaN."""
     width = t1[r] - t0[r]
@@ -572,7 +603,7 @@ def _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves,
             continue
         k_done = b
         steps = _ray_search(codes, args, same, o, d, r, iso, t0[r], width, int(a), int(b),
-                            B, levels, leaf_scale, jump_steps, max_steps, steps, mask, mono, g, tt,
+                            B, levels, leaf_scale, jump_steps, max_steps, steps, mask, mono, mono_g, g, tt,
                             slo, shi, snan, spz, snz, stack, vlo, vhi, dlo, dhi, count, out)
         if steps > max_steps:
             count[C_UNRESOLVED] = 1
@@ -581,13 +612,8 @@ def _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves,
         if out[0] > 0.0:
             break
     count[C_STEPS] = steps
-    if out[0] == 1.0:
-        return _illinois(codes, args, o, d, r, iso, out[1], out[2], tolerance * width, stack, 200, count)
-    if out[0] == 2.0:
-        ga = _g(codes, args, o, d, r, out[1], iso, stack)
-        gb = _g(codes, args, o, d, r, out[2], iso, stack)
-        count[C_POINTS] += 2
-        return _refine(codes, args, o, d, r, iso, out[1], out[2], ga, gb, tolerance * width, stack, count)
+    if out[0] > 0.0:
+        return _refine(codes, args, o, d, r, iso, out[1], out[2], out[3], out[4], tolerance * width, stack, count)
     return math.nan
 
 
@@ -611,7 +637,12 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
     nblocks = (n + tile - 1) // tile
     g1 = max(1, tile // 4)
     g2 = max(1, tile // 16)
-    for blk in prange(nblocks):
+    # Workers, each with its scratch, take every nworkers-th tile: prange hands each thread a
+    # contiguous run of iterations, and the surface fills one part of the image more than
+    # another (heart: 38 / 62 % of the work in the two halves); interleaved tiles balance the
+    # threads, and the scratch is allocated once per worker instead of once per tile.
+    nworkers = min(nblocks, WORKERS)
+    for w in prange(nworkers):
         dd = max(depth, 1)
         slo = np.empty(dd)
         shi = np.empty(dd)
@@ -625,6 +656,7 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
         stack = np.empty(dd)
         mask = np.zeros(levels, dtype=np.int64)
         mono = np.zeros(levels, dtype=np.int64)
+        mono_g = np.empty((levels, 2))
         g = np.empty(B + 1)
         tt = np.empty(B + 1)
         ra = np.empty((4, MAX_REGIONS))
@@ -632,35 +664,43 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
         rm = np.zeros((4, MAX_REGIONS), dtype=np.int64)
         rsb = np.zeros((4, MAX_REGIONS), dtype=np.int64)
         rsa = np.zeros((4, MAX_REGIONS), dtype=np.int64)
-        out = np.empty(3)
-        start = blk * tile
-        stop = min(n, start + tile)
-        for r in range(start, stop):
-            t_out[r] = math.nan
-        # Level 0 starts from the whole line; its ranges are clipped to the tile's rays.
-        ra[3, 0], rb[3, 0], rm[3, 0], rsb[3, 0], rsa[3, 0] = 0.0, math.inf, 0, 0, 0
-        n0 = _group_regions(codes, args, same, o, d, t0, t1, start, stop, iso, 1.0, False, slo, shi, snan, spz, snz,
-                            vlo, vhi, dlo, dhi, ra[3], rb[3], rm[3], rsb[3], rsa[3], 1,
-                            ra[0], rb[0], rm[0], rsb[0], rsa[0], counts[start])
-        if n0 == 0:
-            continue
-        for s1 in range(start, stop, g1):
-            e1 = min(stop, s1 + g1)
-            n1 = _group_regions(codes, args, same, o, d, t0, t1, s1, e1, iso, 1.0, False, slo, shi, snan, spz, snz,
-                                vlo, vhi, dlo, dhi, ra[0], rb[0], rm[0], rsb[0], rsa[0], n0,
-                                ra[1], rb[1], rm[1], rsb[1], rsa[1], counts[s1])
-            if n1 == 0:
+        out = np.empty(5)
+        hull = np.empty((4, 3))
+        sa = np.empty(MAX_SLAB_DEPTH + 2)
+        sb = np.empty(MAX_SLAB_DEPTH + 2)
+        sdepth = np.empty(MAX_SLAB_DEPTH + 2, dtype=np.int64)
+        for blk in range(w, nblocks, nworkers):
+            start = blk * tile
+            stop = min(n, start + tile)
+            for r in range(start, stop):
+                t_out[r] = math.nan
+            # Level 0 starts from the whole line; its ranges are clipped to the tile's rays.
+            ra[3, 0], rb[3, 0], rm[3, 0], rsb[3, 0], rsa[3, 0] = 0.0, math.inf, 0, 0, 0
+            n0 = _group_regions(codes, args, same, o, d, t0, t1, start, stop, iso, 1.0, False, slo, shi, snan, spz, snz,
+                                vlo, vhi, dlo, dhi, ra[3], rb[3], rm[3], rsb[3], rsa[3], 1,
+                                ra[0], rb[0], rm[0], rsb[0], rsa[0], counts[start],
+                                hull, sa, sb, sdepth)
+            if n0 == 0:
                 continue
-            for s2 in range(s1, e1, g2):
-                e2 = min(e1, s2 + g2)
-                n2 = _group_regions(codes, args, same, o, d, t0, t1, s2, e2, iso, FINE_SLABS, True, slo, shi, snan, spz,
-                                    snz, vlo, vhi, dlo, dhi, ra[1], rb[1], rm[1], rsb[1], rsa[1], n1,
-                                    ra[2], rb[2], rm[2], rsb[2], rsa[2], counts[s2])
-                for r in range(s2, e2):
-                    t_out[r] = _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves,
-                                               leaf_scale, tolerance, max_steps, jump_steps, ra[2], rb[2], rm[2],
-                                               n2, mask, mono, g, tt, slo, shi, snan, spz, snz, stack, vlo, vhi,
-                                               dlo, dhi, counts[r], out)
+            for s1 in range(start, stop, g1):
+                e1 = min(stop, s1 + g1)
+                n1 = _group_regions(codes, args, same, o, d, t0, t1, s1, e1, iso, 1.0, False, slo, shi, snan, spz, snz,
+                                    vlo, vhi, dlo, dhi, ra[0], rb[0], rm[0], rsb[0], rsa[0], n0,
+                                    ra[1], rb[1], rm[1], rsb[1], rsa[1], counts[s1],
+                                    hull, sa, sb, sdepth)
+                if n1 == 0:
+                    continue
+                for s2 in range(s1, e1, g2):
+                    e2 = min(e1, s2 + g2)
+                    n2 = _group_regions(codes, args, same, o, d, t0, t1, s2, e2, iso, FINE_SLABS, True, slo, shi, snan, spz,
+                                        snz, vlo, vhi, dlo, dhi, ra[1], rb[1], rm[1], rsb[1], rsa[1], n1,
+                                        ra[2], rb[2], rm[2], rsb[2], rsa[2], counts[s2],
+                                        hull, sa, sb, sdepth)
+                    for r in range(s2, e2):
+                        t_out[r] = _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves,
+                                                   leaf_scale, tolerance, max_steps, jump_steps, ra[2], rb[2], rm[2],
+                                                   n2, mask, mono, mono_g, g, tt, slo, shi, snan, spz, snz, stack, vlo, vhi,
+                                                   dlo, dhi, counts[r], out)
 
 
 @njit(parallel=True)

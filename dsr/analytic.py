@@ -23,6 +23,8 @@ Two algorithms (``first_roots(algorithm=...)``):
     (:func:`slope_tape`, forward-mode interval differentiation, defined only where f is smooth)
     excludes 0.  A monotone range needs two point values per ray and the refinement; the rest is
     searched ray by ray, on the leaves that meet it, with the same slope shortcut on each node.
+    Brackets are refined by Dekker's safeguarded secant (Brent's bisection guard; a step shorter
+    than half the tolerance is lengthened to it, so that the bracket closes from both sides).
     Hits agree with ``"rays"`` within ``2 · tolerance · (t1 − t0)`` or are earlier crossings the
     slope test proves inside a sub-δ pair (module notes of ``workbench.studies.analytic``).
 

@@ -73,8 +73,9 @@ kept slab on which the interval of the *directional derivative* of f (forward-mo
 differentiation, defined only where every operation is smooth – no division guard, no clamp, no
 power at a base's zero – on the whole box) excludes 0 is a **monotone** slab: f is continuous and
 strictly monotone along every ray through it, so it holds a crossing iff f − τ differs in sign at
-the ray's two ends in it, and that bracket goes straight to refinement (Illinois regula falsi
-without forced bisections).  What is left is searched ray by ray on the same leaf grid as above,
+the ray's two ends in it, and that bracket goes straight to refinement (the tiled search refines
+every bracket by Dekker's safeguarded secant with Brent's bisection guard, ~4 points to the
+tolerance instead of regula falsi's ~9, and reports the later end of the final bracket).  What is left is searched ray by ray on the same leaf grid as above,
 restricted to the kept ranges (and with the same slope shortcut on each node).  Its guarantee is
 the one stated above, with one addition in its favour: a crossing inside a monotone node or slab
 is found even where it is half of a sub-δ pair (say within δ of a pole), because there the slope,
