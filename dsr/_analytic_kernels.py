@@ -398,13 +398,17 @@ def _refine(codes, args, o, d, r, iso, a, b, ga, gb, tol, stack, count):
     iterates where it falls between the best end and the bracket's midpoint, else bisection; a
     step shorter than ``tol / 2`` is lengthened to ``tol / 2`` towards the other end, so that once
     the estimate is that close the next point lands across the crossing and closes the bracket
-    (regula falsi only closes it from one side: ~9 points a hit, this ~4); bisection is forced
+    (regula falsi only closes it from one side); bisection is forced
     when three steps have not halved the bracket, so a bracket of width ``w`` takes at most
     about ``4 log2(w / tol)`` points whatever f does inside.  The bracket always has its ends on
     opposite sides ("above" is ``g > 0``, NaN below – the search's rule); the result is its later
     end, within ``tol`` after a sign change of the computed f − τ, as regula falsi's is within
     ``tol`` of one.
     """
+    # Closed to a sixteenth of the tolerance: the secant's last steps are far more accurate than
+    # the bracket, so this costs few points, and the later end (returned) is then about as close
+    # to the crossing as regula falsi's estimate (a thin shell's radius to 1e-9, say).
+    tol = tol / 16.0
     if not (abs(gb) <= abs(ga)):  # b is the best estimate: the smaller |g| (NaN never best)
         a, b, ga, gb = b, a, gb, ga
     c, gc = a, ga
