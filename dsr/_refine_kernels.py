@@ -1,11 +1,20 @@
 """numba kernels of ``method="refine"`` (private; :mod:`dsr.refine` is the public wrapper and
-``dsr/_refine_reference.py`` the slow NumPy twin the tests hold :func:`refine_rays` to).
+``dsr/_refine_reference.py`` the slow NumPy twin the tests hold these kernels to).
 
-:func:`refine_rays` finishes DSR's hits on the true field: rays are taken in blocks of ``block``
-and every step evaluates the program once over all still-active rays of the block (the tape
-interpreter's dispatch is paid once per instruction per block, not per ray – the same layout as
-:func:`dsr._tape_kernels.tape_points`).  :func:`shade_hits` gives the refined hits their normal
-and colour with the ray caster's own shading (:func:`dsr._kernels.shade`, shadow rays included).
+* :func:`run_program` – the interpreter of refine's own program (:class:`dsr.refine.RefineTape`):
+  :func:`dsr._tape_kernels.run_points`'s block layout and protected semantics, plus fused
+  instructions (a binary operator with a constant or variable right operand, one pass over the
+  block instead of two) and integer powers by multiplication (``x ^ 4`` is two squarings, not a
+  libm ``pow``: the power-heavy surfaces of the library spent most of refine's time there).
+* :func:`refine_block` – the safeguarded root search of a block of rays; every step evaluates
+  the program once over the block's still-active rays (dispatch once per instruction per block).
+* :func:`refine_rays` – :func:`refine_block` over blocks of given rays (``dsr.refine_hits``).
+* :func:`refine_image` – the whole pass of ``dsr.render(method="refine")`` in one parallel
+  kernel: per chunk of image rows (about a block of hits each), the hit pixels' rays
+  (:func:`gather_rows`), the root search, the cell-mask check, the symbolic gradient at the
+  final points (three programs, once per hit), and depth, normal and colour written with the ray
+  caster's own shading (:func:`dsr._kernels.shade`, shadow rays included).  No per-hit arrays
+  leave the kernel and no NumPy pass runs over the image.
 
 Numba's cache does not notice edits to ``dsr/_kernels.py`` or ``dsr/_tape_kernels.py`` (the
 callees inlined here): after editing them delete this module's ``__pycache__`` entries.
@@ -20,7 +29,7 @@ import numpy as np
 from ._kernels import normal_at, shade
 from ._layout import P_CAM, P_ORIGIN, P_SPACING
 from ._numba_config import njit, prange
-from ._tape_kernels import run_points
+from ._tape_kernels import clamp, protected_div, protected_pow
 
 #: Values of ``status``.
 REFINED, KEPT, REJECTED = 0, 1, 2
@@ -28,6 +37,128 @@ REFINED, KEPT, REJECTED = 0, 1, 2
 #: than 1.5× too steep, so that it brackets the root with DSR's hit (a probe short of the root
 #: would send the next one to the window's end, and the bracket would be a cell wide).
 OVERSHOOT = 1.5
+
+# Opcodes of refine's program: those of dsr.tape.OPCODES (0-7), then
+OP_VAR, OP_CONST, OP_NEG, OP_ADD, OP_SUB, OP_MUL, OP_DIV, OP_POW = range(8)
+#: ``top ^ n`` for an integer constant ``1 <= n <= MAX_INTEGER_POWER`` (arg ``n``), by squaring.
+OP_IPOW = 8
+#: ``top ^ c`` for any other constant ``c`` (arg ``c``), the protected libm power.
+OP_POWC = 9
+#: ``top (op) c`` for a constant right operand: OP_ADD + OFFSET_CONST … (arg ``c``).
+OFFSET_CONST = 10
+#: ``top (op) v`` for a variable right operand: OP_ADD + OFFSET_VAR … (arg the variable's index).
+OFFSET_VAR = 20
+MAX_INTEGER_POWER = 32
+
+
+@njit(inline=True)
+def integer_power(v, n):
+    """``v ^ n`` for an integer ``n >= 1`` by binary powering, clamped; the sign rule of
+    ``ga.evaluate`` (odd n keeps v's sign, even n drops it) is that of the product itself.
+    Relative error at most ``γ(n−1) = (n−1)u / (1 − (n−1)u)``, ``u = 2⁻⁵³`` (Higham, *Accuracy
+    and Stability of Numerical Algorithms*, 2002, §3.1), in the normal range."""
+    r = 1.0
+    b = v
+    k = n
+    while True:
+        if k & 1:
+            r = r * b
+        k >>= 1
+        if k == 0:
+            break
+        b = b * b
+    return clamp(r)
+
+
+@njit()
+def run_program(codes, args, x, y, z, stack, out):
+    """Evaluate refine's program at the points ``(x[i], y[i], z[i])`` → ``out``; one loop per opcode."""
+    n = x.shape[0]
+    top = -1
+    for p in range(codes.shape[0]):
+        code = codes[p]
+        arg = args[p]
+        if code == OP_VAR:
+            top += 1
+            which = int(arg)
+            src = x if which == 0 else (y if which == 1 else z)
+            for i in range(n):
+                stack[top, i] = clamp(src[i])
+        elif code == OP_CONST:
+            top += 1
+            for i in range(n):
+                stack[top, i] = arg
+        elif code == OP_NEG:
+            for i in range(n):
+                stack[top, i] = -stack[top, i]
+        elif code <= OP_POW:
+            top -= 1
+            if code == OP_ADD:
+                for i in range(n):
+                    stack[top, i] = clamp(stack[top, i] + stack[top + 1, i])
+            elif code == OP_SUB:
+                for i in range(n):
+                    stack[top, i] = clamp(stack[top, i] - stack[top + 1, i])
+            elif code == OP_MUL:
+                for i in range(n):
+                    stack[top, i] = clamp(stack[top, i] * stack[top + 1, i])
+            elif code == OP_DIV:
+                for i in range(n):
+                    stack[top, i] = protected_div(stack[top, i], stack[top + 1, i])
+            else:
+                for i in range(n):
+                    stack[top, i] = protected_pow(stack[top, i], stack[top + 1, i])
+        elif code == OP_IPOW:
+            k = int(arg)
+            for i in range(n):
+                stack[top, i] = integer_power(stack[top, i], k)
+        elif code == OP_POWC:
+            for i in range(n):
+                stack[top, i] = protected_pow(stack[top, i], arg)
+        elif code < OFFSET_VAR:
+            op = code - OFFSET_CONST
+            if op == OP_ADD:
+                for i in range(n):
+                    stack[top, i] = clamp(stack[top, i] + arg)
+            elif op == OP_SUB:
+                for i in range(n):
+                    stack[top, i] = clamp(stack[top, i] - arg)
+            elif op == OP_MUL:
+                for i in range(n):
+                    stack[top, i] = clamp(stack[top, i] * arg)
+            else:
+                for i in range(n):
+                    stack[top, i] = protected_div(stack[top, i], arg)
+        else:
+            op = code - OFFSET_VAR
+            which = int(arg)
+            src = x if which == 0 else (y if which == 1 else z)
+            if op == OP_ADD:
+                for i in range(n):
+                    stack[top, i] = clamp(stack[top, i] + clamp(src[i]))
+            elif op == OP_SUB:
+                for i in range(n):
+                    stack[top, i] = clamp(stack[top, i] - clamp(src[i]))
+            elif op == OP_MUL:
+                for i in range(n):
+                    stack[top, i] = clamp(stack[top, i] * clamp(src[i]))
+            else:
+                for i in range(n):
+                    stack[top, i] = protected_div(stack[top, i], clamp(src[i]))
+    for i in range(n):
+        out[i] = stack[0, i]
+
+
+@njit(parallel=True)
+def program_points(codes, args, depth, x, y, z, out, block):
+    """``out[p] = program(x[p], y[p], z[p])`` for 1-D arrays, in blocks of ``block`` points."""
+    n = x.shape[0]
+    nblocks = (n + block - 1) // block
+    for b in prange(nblocks):
+        start = b * block
+        stop = min(start + block, n)
+        stack = np.empty((max(depth, 1), stop - start))
+        run_program(codes, args, x[start:stop], y[start:stop], z[start:stop], stack, out[start:stop])
 
 
 @njit(inline=True)
@@ -43,21 +174,21 @@ def _changes(ga, gb):
     return not (math.isnan(ga) or math.isnan(gb)) and (ga > 0.0) != (gb > 0.0)
 
 
-@njit(parallel=True)
-def refine_rays(codes, args, depth, o, d, t, slope, window, iso, tol, accept, max_steps, block, t_out, status,
-                evals):
+@njit()
+def refine_block(codes, args, o, d, t, slope, start, m, window, iso, tol, accept, max_steps, stack, t_out, status,
+                 evals):
     """Safeguarded root of ``g(s) = program(o + s d) - iso`` near ``s = t`` on every ray.
 
-    Parameters (all float64 / int64, C order)
+    Rays ``start … start + m − 1``.  Parameters (all float64 / int64, C order)
     ----------
-    codes, args, depth : the program (:class:`dsr.Tape`).
+    codes, args : refine's program (:class:`dsr.refine.RefineTape`); stack : (depth, >= m) scratch.
     o, d : (n, 3) ray origins and directions; t : (n,) DSR's hit parameters.
     slope : (n,) an estimate of dg/ds at ``t`` (the grid's), NaN where none.
     window : half-width of the search window ``[t - window, t + window]`` (units of s).
     iso : τ.  tol : bracket width at which a root is accepted (units of s).
     accept : the estimated error of the latest point (the next secant step through it and the
         point before) below which that secant step is taken, unevaluated, as the root.
-    max_steps : Illinois steps at most.  block : rays evaluated together.
+    max_steps : Illinois steps at most.
     t_out, status, evals : (n,) outputs – refined parameter (``t`` where not refined), REFINED /
         KEPT (no sign change of the true g found in the window, or NaN) / REJECTED (a sign change
         that is a pole: ``|g|`` at the converged point not below ``|g|`` at the bracket's ends), and
@@ -79,160 +210,168 @@ def refine_rays(codes, args, depth, o, d, t, slope, window, iso, tol, accept, ma
 
     The sides are ``g > 0`` and ``g <= 0``, as in the transverse test.
     """
+    xs = np.empty(m)
+    ys = np.empty(m)
+    zs = np.empty(m)
+    g = np.empty(m)
+    a = np.empty(m)
+    b = np.empty(m)
+    ga = np.empty(m)
+    gb = np.empty(m)
+    gmin = np.empty(m)
+    c = np.empty(m)
+    g0 = np.empty(m)
+    g1 = np.empty(m)
+    p1 = np.empty(m)
+    p2 = np.empty(m)
+    act = np.empty(m, dtype=np.int64)
+    # 1. g at DSR's hit.
+    for q in range(m):
+        r = start + q
+        _point(o, d, r, t[r], xs, ys, zs, q)
+    run_program(codes, args, xs, ys, zs, stack, g)
+    nact = 0
+    for q in range(m):
+        r = start + q
+        evals[r] = 1
+        t_out[r] = t[r]
+        status[r] = KEPT
+        gq = g[q] - iso
+        if gq == 0.0:
+            status[r] = REFINED  # DSR's hit is a root of the true g
+        elif not math.isnan(gq):
+            g0[q] = gq
+            act[nact] = q
+            nact += 1
+    # 2. and 3.: the probes, until a sign change brackets a root.
+    for probe in range(3):
+        for k in range(nact):
+            q = act[k]
+            r = start + q
+            lo = t[r] - window
+            hi = t[r] + window
+            sq = slope[r]
+            if probe == 0:
+                if math.isfinite(sq) and sq != 0.0:
+                    tq = min(max(t[r] - OVERSHOOT * g0[q] / sq, lo), hi)
+                else:
+                    tq = lo
+                p1[q] = tq
+            elif probe == 1:
+                tq = lo if p1[q] < t[r] else hi  # the window's end beyond the first probe
+                if tq == p1[q]:
+                    tq = hi if tq == lo else lo
+                p2[q] = tq
+            else:
+                tq = hi if p2[q] == lo else lo  # the end not tried yet (if any)
+            c[q] = tq
+            _point(o, d, r, tq, xs, ys, zs, k)
+        run_program(codes, args, xs[:nact], ys[:nact], zs[:nact], stack, g)
+        keep = 0
+        for k in range(nact):
+            q = act[k]
+            r = start + q
+            evals[r] += 1
+            gc = g[k] - iso
+            # Probe 1 is compared with probe 0 (all of [t, p1] is one side), the others with g(t).
+            if probe == 1:
+                ref = g1[q]
+                tref = p1[q]
+            else:
+                ref = g0[q]
+                tref = t[r]
+            if _changes(ref, gc):
+                a[q] = tref
+                ga[q] = ref
+                b[q] = c[q]
+                gb[q] = gc
+                gmin[q] = min(abs(ga[q]), abs(gb[q]))
+                status[r] = -1  # bracketed
+                continue
+            if math.isnan(gc):
+                continue
+            if probe == 0:
+                g1[q] = gc
+            elif probe == 1:
+                lo = t[r] - window
+                hi = t[r] + window
+                if (p1[q] == lo or p1[q] == hi) and p1[q] != p2[q]:
+                    continue  # both ends tried: no sign change anywhere in the window
+            else:
+                continue
+            act[keep] = q
+            keep += 1
+        nact = keep
+    nact = 0
+    for q in range(m):
+        r = start + q
+        if status[r] == -1:
+            status[r] = KEPT  # until the bracket converges to a root
+            act[nact] = q
+            nact += 1
+    # 4. Illinois inside the bracket [a, b] (either order).
+    for _step in range(max_steps):
+        if nact == 0:
+            break
+        for k in range(nact):
+            q = act[k]
+            r = start + q
+            # Regula falsi point, clipped into the bracket against rounding.
+            cq = b[q] - gb[q] * (b[q] - a[q]) / (gb[q] - ga[q])
+            cq = min(max(cq, min(a[q], b[q])), max(a[q], b[q]))
+            c[q] = cq
+            _point(o, d, r, cq, xs, ys, zs, k)
+        run_program(codes, args, xs[:nact], ys[:nact], zs[:nact], stack, g)
+        keep = 0
+        for k in range(nact):
+            q = act[k]
+            r = start + q
+            evals[r] += 1
+            gc = g[k] - iso
+            if math.isnan(gc):
+                continue  # NaN inside the bracket: keep DSR's hit (status stays KEPT)
+            # The next secant step, through the two latest points, estimates the error of the
+            # new one without evaluating it (superlinear convergence: it is far smaller still).
+            dg = gc - gb[q]
+            secant = c[q] - gc * (c[q] - b[q]) / dg if dg != 0.0 else c[q]
+            est = abs(secant - c[q]) if dg != 0.0 else np.inf
+            if (gc > 0.0) != (gb[q] > 0.0):
+                a[q] = b[q]
+                ga[q] = gb[q]
+            else:
+                ga[q] *= 0.5  # Illinois: the end kept twice has its value halved
+            b[q] = c[q]
+            gb[q] = gc
+            if gc == 0.0 or est <= accept or abs(b[q] - a[q]) <= tol or _step == max_steps - 1:
+                if abs(gc) <= gmin[q]:
+                    t_out[r] = c[q]
+                    if gc != 0.0 and est <= accept:
+                        # That secant step, taken without evaluating its end (its error is
+                        # of the order of est times the bracket's), inside the bracket.
+                        t_out[r] = min(max(secant, min(a[q], b[q])), max(a[q], b[q]))
+                    status[r] = REFINED
+                else:
+                    # |g| not below the bracket's ends when the search ends: a pole (|g| grows
+                    # towards the sign change), not a root – DSR's hit is kept.
+                    status[r] = REJECTED
+                continue
+            act[keep] = q
+            keep += 1
+        nact = keep
+
+
+@njit(parallel=True)
+def refine_rays(codes, args, depth, o, d, t, slope, window, iso, tol, accept, max_steps, block, t_out, status,
+                evals):
+    """:func:`refine_block` over the rays in blocks of ``block`` (``depth``: the program's stack depth)."""
     n = t.shape[0]
     nblocks = (n + block - 1) // block
     for bi in prange(nblocks):
         start = bi * block
         m = min(start + block, n) - start
         stack = np.empty((max(depth, 1), m))
-        xs = np.empty(m)
-        ys = np.empty(m)
-        zs = np.empty(m)
-        g = np.empty(m)
-        a = np.empty(m)
-        b = np.empty(m)
-        ga = np.empty(m)
-        gb = np.empty(m)
-        gmin = np.empty(m)
-        c = np.empty(m)
-        g0 = np.empty(m)
-        g1 = np.empty(m)
-        p1 = np.empty(m)
-        p2 = np.empty(m)
-        act = np.empty(m, dtype=np.int64)
-        # 1. g at DSR's hit.
-        for q in range(m):
-            r = start + q
-            _point(o, d, r, t[r], xs, ys, zs, q)
-        run_points(codes, args, xs, ys, zs, stack, g)
-        nact = 0
-        for q in range(m):
-            r = start + q
-            evals[r] = 1
-            t_out[r] = t[r]
-            status[r] = KEPT
-            gq = g[q] - iso
-            if gq == 0.0:
-                status[r] = REFINED  # DSR's hit is a root of the true g
-            elif not math.isnan(gq):
-                g0[q] = gq
-                act[nact] = q
-                nact += 1
-        # 2. and 3.: the probes, until a sign change brackets a root.
-        for probe in range(3):
-            for k in range(nact):
-                q = act[k]
-                r = start + q
-                lo = t[r] - window
-                hi = t[r] + window
-                sq = slope[r]
-                if probe == 0:
-                    if math.isfinite(sq) and sq != 0.0:
-                        tq = min(max(t[r] - OVERSHOOT * g0[q] / sq, lo), hi)
-                    else:
-                        tq = lo
-                    p1[q] = tq
-                elif probe == 1:
-                    tq = lo if p1[q] < t[r] else hi  # the window's end beyond the first probe
-                    if tq == p1[q]:
-                        tq = hi if tq == lo else lo
-                    p2[q] = tq
-                else:
-                    tq = hi if p2[q] == lo else lo  # the end not tried yet (if any)
-                c[q] = tq
-                _point(o, d, r, tq, xs, ys, zs, k)
-            run_points(codes, args, xs[:nact], ys[:nact], zs[:nact], stack, g)
-            keep = 0
-            for k in range(nact):
-                q = act[k]
-                r = start + q
-                evals[r] += 1
-                gc = g[k] - iso
-                # Probe 1 is compared with probe 0 (all of [t, p1] is one side), the others with g(t).
-                if probe == 1:
-                    ref = g1[q]
-                    tref = p1[q]
-                else:
-                    ref = g0[q]
-                    tref = t[r]
-                if _changes(ref, gc):
-                    a[q] = tref
-                    ga[q] = ref
-                    b[q] = c[q]
-                    gb[q] = gc
-                    gmin[q] = min(abs(ga[q]), abs(gb[q]))
-                    status[r] = -1  # bracketed
-                    continue
-                if math.isnan(gc):
-                    continue
-                if probe == 0:
-                    g1[q] = gc
-                elif probe == 1:
-                    lo = t[r] - window
-                    hi = t[r] + window
-                    if (p1[q] == lo or p1[q] == hi) and p1[q] != p2[q]:
-                        continue  # both ends tried: no sign change anywhere in the window
-                else:
-                    continue
-                act[keep] = q
-                keep += 1
-            nact = keep
-        nact = 0
-        for q in range(m):
-            r = start + q
-            if status[r] == -1:
-                status[r] = KEPT  # until the bracket converges to a root
-                act[nact] = q
-                nact += 1
-        # 4. Illinois inside the bracket [a, b] (either order).
-        for _step in range(max_steps):
-            if nact == 0:
-                break
-            for k in range(nact):
-                q = act[k]
-                r = start + q
-                # Regula falsi point, clipped into the bracket against rounding.
-                cq = b[q] - gb[q] * (b[q] - a[q]) / (gb[q] - ga[q])
-                cq = min(max(cq, min(a[q], b[q])), max(a[q], b[q]))
-                c[q] = cq
-                _point(o, d, r, cq, xs, ys, zs, k)
-            run_points(codes, args, xs[:nact], ys[:nact], zs[:nact], stack, g)
-            keep = 0
-            for k in range(nact):
-                q = act[k]
-                r = start + q
-                evals[r] += 1
-                gc = g[k] - iso
-                if math.isnan(gc):
-                    continue  # NaN inside the bracket: keep DSR's hit (status stays KEPT)
-                # The next secant step, through the two latest points, estimates the error of the
-                # new one without evaluating it (superlinear convergence: it is far smaller still).
-                dg = gc - gb[q]
-                secant = c[q] - gc * (c[q] - b[q]) / dg if dg != 0.0 else c[q]
-                est = abs(secant - c[q]) if dg != 0.0 else np.inf
-                if (gc > 0.0) != (gb[q] > 0.0):
-                    a[q] = b[q]
-                    ga[q] = gb[q]
-                else:
-                    ga[q] *= 0.5  # Illinois: the end kept twice has its value halved
-                b[q] = c[q]
-                gb[q] = gc
-                if gc == 0.0 or est <= accept or abs(b[q] - a[q]) <= tol or _step == max_steps - 1:
-                    if abs(gc) <= gmin[q]:
-                        t_out[r] = c[q]
-                        if gc != 0.0 and est <= accept:
-                            # That secant step, taken without evaluating its end (its error is
-                            # of the order of est times the bracket's), inside the bracket.
-                            t_out[r] = min(max(secant, min(a[q], b[q])), max(a[q], b[q]))
-                        status[r] = REFINED
-                    else:
-                        # |g| not below the bracket's ends when the search ends: a pole (|g| grows
-                        # towards the sign change), not a root – DSR's hit is kept.
-                        status[r] = REJECTED
-                    continue
-                act[keep] = q
-                keep += 1
-            nact = keep
+        refine_block(codes, args, o, d, t, slope, start, m, window, iso, tol, accept, max_steps, stack, t_out,
+                     status, evals)
 
 
 @njit(inline=True)
@@ -260,24 +399,25 @@ def _unit01(x):
     return 0.0 if x < 0.0 else (1.0 if x > 1.0 else x)
 
 
-@njit(parallel=True)
-def gather_hits(hit, depth, row0, height, params, values, eta, starts, rows, cols, o, d, t, along, slope):
-    """The pixel-centre rays of the hit pixels, as the ray caster builds them, and DSR's hits.
+@njit()
+def gather_rows(hit, depth, row0, height, params, values, eta, r0, r1, rows, cols, o, d, t, along, slope):
+    """The pixel-centre rays of the hit pixels of band rows ``r0 … r1 − 1``, as the ray caster
+    builds them, and DSR's hits; returns their number.
 
     ``hit``/``depth`` (band, W) the ray caster's outputs (row 0 is image row ``row0`` of an image
-    ``height`` rows high), ``params`` its parameter array (camera at ``P_CAM``), ``starts`` (band,)
-    the index of each row's first hit in the outputs.  Writes per hit ``rows``/``cols`` (band
-    coordinates), world ``o``/``d`` (n, 3), ``t = depth / along`` (ray parameter) with ``along =
-    d · forward``, and ``slope``: the central difference over ``t ± eta`` of the voxels' trilinear
-    interpolant along the ray (the start of refine's Newton probe).
+    ``height`` rows high), ``params`` its parameter array (camera at ``P_CAM``).  Writes per hit,
+    from index 0, ``rows``/``cols`` (band coordinates), world ``o``/``d`` (·, 3), ``t = depth /
+    along`` (ray parameter) with ``along = d · forward``, and ``slope``: the central difference
+    over ``t ± eta`` of the voxels' trilinear interpolant along the ray (the start of refine's
+    Newton probe).
     """
-    band, W = hit.shape
+    W = hit.shape[1]
     ihx = 1.0 / params[P_SPACING]
     ihy = 1.0 / params[P_SPACING + 1]
     ihz = 1.0 / params[P_SPACING + 2]
     parallel = params[P_CAM + 12] != 0.0
-    for rr in prange(band):
-        k = starts[rr]
+    k = 0
+    for rr in range(r0, r1):
         row = rr + row0
         vv = 1.0 - (row + 0.5) * (2.0 / height)
         for col in range(W):
@@ -320,86 +460,185 @@ def gather_hits(hit, depth, row0, height, params, values, eta, starts, rows, col
             rows[k] = rr
             cols[k] = col
             k += 1
+    return k
 
 
 @njit(parallel=True)
-def shade_hits(values, flat, cand, grid, params, lights, material, shin_int, hits, grads, use_grid, want_rgba,
-               want_normals, image):
-    """Depth, normal and colour of each refined hit, written into the render's outputs.
+def refine_image(field, grid, params, shading, program, gradient, search, chunks, mask, image, counts):
+    """``dsr.render(method="refine")``'s pass after the ray caster, in place, chunk by chunk of rows.
 
-    ``hits = (rows, cols, o, d, t, along)``: band pixel, world ray (``d`` any length), refined
-    ray parameter and ``d · forward`` per hit.  ``grads`` (n, 3) the field's gradient at the hits
-    (ignored when ``use_grid``: then the trilinear interpolation of the voxel gradients at the
-    point, :func:`dsr._kernels.normal_at`, as the ray caster's own normals).  ``image = (depth,
-    normals, rgba, counts)``: writes ``depth`` (``t · along``), ``normals`` (unit; ``-direction``
-    where the gradient vanishes or is not finite) when ``want_normals``, ``rgba`` (opaque) when
-    ``want_rgba``, and ``counts`` (n, 6: normals, shadow rays, specular terms, cells, transverse
-    cells, blocks skipped).
+    Parameters
+    ----------
+    field : (values, flat, cand) as the ray caster's.
+    grid, params : the ray caster's ``grid_tuple`` and parameter array (camera included).
+    shading : (lights, material, shin_int, background) – ``background`` (4,) uint8.
+    program : (codes, args) refine's program of f.
+    gradient : (codes_x, args_x, codes_y, args_y, codes_z, args_z, use_grid) – the programs of
+        ∂f/∂x, ∂f/∂y, ∂f/∂z; ``use_grid``: ignore them, the normal is the grid's (trilinear voxel
+        gradients, :func:`dsr._kernels.normal_at`) at the refined point.
+    search : (eta, window, iso, tol, accept, max_steps, stack_depth, has_mask) – the Newton
+        slope's half-span, :func:`refine_block`'s settings, the programs' largest stack, and
+        whether ``mask`` (uint8, one per cell) is a real cell mask: a refined hit that lands in a
+        masked cell keeps DSR's hit and counts as rejected.
+    chunks : (nchunks + 1,) int64 – band rows ``chunks[c] … chunks[c + 1] − 1`` form chunk ``c``
+        (its hits are evaluated together), ``chunks[-1]`` the band's height.
+    image : (hit, depth, row0, height, normals, rgba, want_normals, want_rgba) – the ray caster's
+        ``hit`` and ``depth`` (band, W) (depth rewritten here), the band's first image row and the
+        image's height, ``normals`` (band, W, 3) and ``rgba`` (band, W, 4) written whole when
+        wanted (NaN / the background where nothing is hit).
+    counts : (nchunks, 10) int64 – per chunk: refined, kept, rejected, program evaluations,
+        normals, shadow rays, specular terms, cells visited, transverse cells, blocks skipped.
     """
-    rows, cols, o, d, t, along = hits
-    depth, normals, rgba, counts = image
-    n = t.shape[0]
+    values, flat, cand = field
+    lights, material, shin_int, background = shading
+    codes, args = program
+    gcx, gax, gcy, gay, gcz, gaz, use_grid = gradient
+    eta, window, iso, tol, accept, max_steps, stack_depth, has_mask = search
+    hit, depth, row0, height, normals, rgba, want_normals, want_rgba = image
+    W = hit.shape[1]
     nx, ny, nz = values.shape
+    mx, my, mz = mask.shape
     ox0 = params[P_ORIGIN]
     oy0 = params[P_ORIGIN + 1]
     oz0 = params[P_ORIGIN + 2]
     hx = params[P_SPACING]
     hy = params[P_SPACING + 1]
     hz = params[P_SPACING + 2]
-    for p in prange(n):
-        rr = rows[p]
-        cc = cols[p]
-        depth[rr, cc] = t[p] * along[p]
-        if not (want_normals or want_rgba):
+    for c in prange(chunks.shape[0] - 1):
+        r0 = chunks[c]
+        r1 = chunks[c + 1]
+        m = 0
+        for rr in range(r0, r1):
+            for col in range(W):
+                if hit[rr, col]:
+                    m += 1
+                else:
+                    if want_rgba:
+                        for ch in range(4):
+                            rgba[rr, col, ch] = background[ch]
+                    if want_normals:
+                        for ch in range(3):
+                            normals[rr, col, ch] = np.nan
+        if m == 0:
             continue
-        px = o[p, 0] + t[p] * d[p, 0]
-        py = o[p, 1] + t[p] * d[p, 1]
-        pz = o[p, 2] + t[p] * d[p, 2]
-        dl = math.sqrt(d[p, 0] ** 2 + d[p, 1] ** 2 + d[p, 2] ** 2)
-        ux = d[p, 0] / dl
-        uy = d[p, 1] / dl
-        uz = d[p, 2] / dl
-        if use_grid:
-            fi = (px - ox0) / hx
-            fj = (py - oy0) / hy
-            fk = (pz - oz0) / hz
-            ci = min(max(int(math.floor(fi)), 0), nx - 2)
-            cj = min(max(int(math.floor(fj)), 0), ny - 2)
-            ck = min(max(int(math.floor(fk)), 0), nz - 2)
-            gx, gy, gz = normal_at(values, flat, ci, cj, ck, _unit01(fi - ci), _unit01(fj - cj),
-                                   _unit01(fk - ck), hx, hy, hz)
-        else:
-            gx = grads[p, 0]
-            gy = grads[p, 1]
-            gz = grads[p, 2]
-        # Scaled by the largest component first: a clamped 1e300 component would square to inf.
-        big = max(abs(gx), abs(gy), abs(gz))
-        if big > 0.0 and big < np.inf:
-            gx /= big
-            gy /= big
-            gz /= big
-            gl = math.sqrt(gx * gx + gy * gy + gz * gz)
-            nx_ = gx / gl
-            ny_ = gy / gl
-            nz_ = gz / gl
-        else:
-            nx_ = -ux
-            ny_ = -uy
-            nz_ = -uz
-        if want_normals:
-            normals[rr, cc, 0] = nx_
-            normals[rr, cc, 1] = ny_
-            normals[rr, cc, 2] = nz_
-        counts[p, 0] = 1
-        if want_rgba:
-            r_, g_, b_, ns, nsp, nc, nt, nb = shade(flat, cand, grid, params, lights, material, shin_int, False,
-                                                    px, py, pz, nx_, ny_, nz_, ux, uy, uz)
-            rgba[rr, cc, 0] = np.uint8(min(max(r_, 0.0), 1.0) * 255.0 + 0.5)
-            rgba[rr, cc, 1] = np.uint8(min(max(g_, 0.0), 1.0) * 255.0 + 0.5)
-            rgba[rr, cc, 2] = np.uint8(min(max(b_, 0.0), 1.0) * 255.0 + 0.5)
-            rgba[rr, cc, 3] = 255
-            counts[p, 1] = ns
-            counts[p, 2] = nsp
-            counts[p, 3] = nc
-            counts[p, 4] = nt
-            counts[p, 5] = nb
+        rows = np.empty(m, dtype=np.int64)
+        cols = np.empty(m, dtype=np.int64)
+        o = np.empty((m, 3))
+        d = np.empty((m, 3))
+        t = np.empty(m)
+        along = np.empty(m)
+        slope = np.empty(m)
+        gather_rows(hit, depth, row0, height, params, values, eta, r0, r1, rows, cols, o, d, t, along, slope)
+        t_new = np.empty(m)
+        status = np.empty(m, dtype=np.int64)
+        evals = np.empty(m, dtype=np.int64)
+        stack = np.empty((max(stack_depth, 1), m))
+        refine_block(codes, args, o, d, t, slope, 0, m, window, iso, tol, accept, max_steps, stack, t_new, status,
+                     evals)
+        n_eval = 0
+        for q in range(m):
+            n_eval += evals[q]
+            if has_mask and status[q] == REFINED:
+                # A refined hit never lands in a masked (pole) cell: such a hit keeps DSR's.
+                ci = min(max(int(math.floor((o[q, 0] + t_new[q] * d[q, 0] - ox0) / hx)), 0), mx - 1)
+                cj = min(max(int(math.floor((o[q, 1] + t_new[q] * d[q, 1] - oy0) / hy)), 0), my - 1)
+                ck = min(max(int(math.floor((o[q, 2] + t_new[q] * d[q, 2] - oz0) / hz)), 0), mz - 1)
+                if mask[ci, cj, ck] != 0:
+                    status[q] = REJECTED
+                    t_new[q] = t[q]
+            depth[rows[q], cols[q]] = t_new[q] * along[q]
+        gx = np.empty(m)
+        gy = np.empty(m)
+        gz = np.empty(m)
+        want_shading = want_normals or want_rgba
+        if want_shading and not use_grid:
+            xs = np.empty(m)
+            ys = np.empty(m)
+            zs = np.empty(m)
+            for q in range(m):
+                _point(o, d, q, t_new[q], xs, ys, zs, q)
+            run_program(gcx, gax, xs, ys, zs, stack, gx)
+            run_program(gcy, gay, xs, ys, zs, stack, gy)
+            run_program(gcz, gaz, xs, ys, zs, stack, gz)
+            n_eval += 3 * m
+        n_refined = 0
+        n_kept = 0
+        n_rejected = 0
+        n_shadow = 0
+        n_spec = 0
+        n_cells = 0
+        n_trans = 0
+        n_blocks = 0
+        for q in range(m):
+            s = status[q]
+            if s == REFINED:
+                n_refined += 1
+            elif s == KEPT:
+                n_kept += 1
+            else:
+                n_rejected += 1
+            if not want_shading:
+                continue
+            rr = rows[q]
+            cc = cols[q]
+            tq = t_new[q]
+            px = o[q, 0] + tq * d[q, 0]
+            py = o[q, 1] + tq * d[q, 1]
+            pz = o[q, 2] + tq * d[q, 2]
+            dl = math.sqrt(d[q, 0] ** 2 + d[q, 1] ** 2 + d[q, 2] ** 2)
+            ux = d[q, 0] / dl
+            uy = d[q, 1] / dl
+            uz = d[q, 2] / dl
+            if use_grid:
+                fi = (px - ox0) / hx
+                fj = (py - oy0) / hy
+                fk = (pz - oz0) / hz
+                ci = min(max(int(math.floor(fi)), 0), nx - 2)
+                cj = min(max(int(math.floor(fj)), 0), ny - 2)
+                ck = min(max(int(math.floor(fk)), 0), nz - 2)
+                vx, vy, vz = normal_at(values, flat, ci, cj, ck, _unit01(fi - ci), _unit01(fj - cj),
+                                       _unit01(fk - ck), hx, hy, hz)
+            else:
+                vx = gx[q]
+                vy = gy[q]
+                vz = gz[q]
+            # Scaled by the largest component first: a clamped 1e300 component would square to inf.
+            big = max(abs(vx), abs(vy), abs(vz))
+            if big > 0.0 and big < np.inf:
+                vx /= big
+                vy /= big
+                vz /= big
+                gl = math.sqrt(vx * vx + vy * vy + vz * vz)
+                nx_ = vx / gl
+                ny_ = vy / gl
+                nz_ = vz / gl
+            else:
+                nx_ = -ux
+                ny_ = -uy
+                nz_ = -uz
+            if want_normals:
+                normals[rr, cc, 0] = nx_
+                normals[rr, cc, 1] = ny_
+                normals[rr, cc, 2] = nz_
+            if want_rgba:
+                r_, g_, b_, ns, nsp, nc, nt, nb = shade(flat, cand, grid, params, lights, material, shin_int, False,
+                                                        px, py, pz, nx_, ny_, nz_, ux, uy, uz)
+                rgba[rr, cc, 0] = np.uint8(min(max(r_, 0.0), 1.0) * 255.0 + 0.5)
+                rgba[rr, cc, 1] = np.uint8(min(max(g_, 0.0), 1.0) * 255.0 + 0.5)
+                rgba[rr, cc, 2] = np.uint8(min(max(b_, 0.0), 1.0) * 255.0 + 0.5)
+                rgba[rr, cc, 3] = 255
+                n_shadow += ns
+                n_spec += nsp
+                n_cells += nc
+                n_trans += nt
+                n_blocks += nb
+        counts[c, 0] = n_refined
+        counts[c, 1] = n_kept
+        counts[c, 2] = n_rejected
+        counts[c, 3] = n_eval
+        counts[c, 4] = m if want_shading else 0
+        counts[c, 5] = n_shadow
+        counts[c, 6] = n_spec
+        counts[c, 7] = n_cells
+        counts[c, 8] = n_trans
+        counts[c, 9] = n_blocks

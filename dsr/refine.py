@@ -38,6 +38,19 @@ every hit pixel, in a pass after the ray caster:
 5. **Re-shading.**  The hit is shaded with the ray caster's own two-sided Blinn–Phong shading
    (``dsr._kernels.shade``), shadow rays through the grid included.
 
+Refine's program
+----------------
+The field's :class:`dsr.Tape` is repacked once per render into a :class:`RefineTape`: the same
+protected semantics with fused instructions (a binary operator whose right operand is a constant
+or a variable: one pass over the block instead of two) and integer powers ``x ^ n``, ``1 <= n <=
+32``, by binary powering instead of a libm ``pow`` (on the heart, whose three cubes cost more
+than the rest of its program, refine's evaluations took 4× the time of the sphere's).  Every
+instruction but those powers gives the bit-identical result of ``ga.evaluate``; a power differs
+from ``ga.evaluate``'s by at most ``n`` ulps in the normal range (relative error ``γ(n−1)`` of
+binary powering against ``pow``'s half ulp; tested), so a whole program differs by the
+propagation of such relative errors – far below the depth tolerance of a root, and the reason
+the voxeliser (which must reproduce ``ga.evaluate`` bit for bit) keeps the plain tape.
+
 Supersampling: with ``scene.samples > 1`` the colour is the supersampled image of ``linear``
 (its colour samples hit the grid's surface; refining each would multiply the cost by the sample
 count for sub-pixel changes); ``depth``, ``normals`` and ``hit_mask`` – the pixel-centre ray –
@@ -49,9 +62,10 @@ from __future__ import annotations
 import numpy as np
 
 from ._layout import M_EXPONENT
-from .tape import Tape, evaluate_tape
+from .tape import OPCODES, Tape
 
-__all__ = ["refine_hits", "refine_pass", "check_program", "WINDOW", "TOLERANCE", "ACCEPT", "MAX_STEPS", "STATUS"]
+__all__ = ["RefineTape", "evaluate_refine_tape", "refine_hits", "refine_pass", "check_program", "WINDOW",
+           "TOLERANCE", "ACCEPT", "MAX_STEPS", "STATUS", "MAX_INTEGER_POWER"]
 
 #: Half-width of the search window around DSR's hit, in cells (largest spacing) of depth.
 WINDOW = 1.0
@@ -68,6 +82,90 @@ _SLOPE_SPAN = 0.5
 _BLOCK = 1024
 #: Meaning of the ``status`` codes :func:`refine_hits` returns.
 STATUS = ("refined", "kept", "rejected")
+#: Largest integer exponent :class:`RefineTape` evaluates by multiplication (binary powering:
+#: at most 2·log2(n) multiplications; larger exponents keep the protected ``pow``).
+MAX_INTEGER_POWER = 32
+# Opcodes of RefineTape beyond dsr.tape.OPCODES (the kernel module's, repeated here so that
+# packing a program does not import numba).
+_OP_VAR, _OP_CONST, _OP_POW = OPCODES["x"], OPCODES["const"], OPCODES["^"]
+_BINARY = (OPCODES["+"], OPCODES["-"], OPCODES["*"], OPCODES["/"])
+_OP_IPOW, _OP_POWC, _OFFSET_CONST, _OFFSET_VAR = 8, 9, 10, 20
+
+
+class RefineTape:
+    """refine's own packing of a :class:`dsr.Tape`: fused leaf operands, integer powers by
+    multiplication (module notes).
+
+    Parameters
+    ----------
+    tape : Tape
+
+    Attributes
+    ----------
+    codes : ndarray of int64, shape (m,)
+        Opcodes: those of :data:`dsr.tape.OPCODES`; 8 ``top ^ n`` (integer ``n``, by binary
+        powering); 9 ``top ^ c`` (another constant, protected ``pow``); 13–16 ``top + − × ÷ c``
+        (constant ``c``); 23–26 ``top + − × ÷ v`` (variable ``v``).
+    args : ndarray of float64, shape (m,)
+        The variable index, the constant or the exponent.
+    depth : int
+        Largest number of operands on the stack (at most the tape's).
+    """
+
+    __slots__ = ("codes", "args", "depth")
+
+    def __init__(self, tape: Tape):
+        if not isinstance(tape, Tape):
+            raise TypeError(f"expected a dsr.Tape, not {type(tape).__name__}")
+        codes: list[int] = []
+        args: list[float] = []
+        for code, arg in zip(tape.codes.tolist(), tape.args.tolist()):
+            # In postfix a leaf just before a binary operator is that operator's whole right operand.
+            leaf = codes[-1] if codes and codes[-1] in (_OP_VAR, _OP_CONST) else None
+            if leaf is not None and code in _BINARY:
+                codes[-1] = code + (_OFFSET_CONST if leaf == _OP_CONST else _OFFSET_VAR)
+            elif leaf == _OP_CONST and code == _OP_POW:
+                exponent = args[-1]
+                integer = 1 <= exponent <= MAX_INTEGER_POWER and exponent == int(exponent)  # NaN: False
+                codes[-1] = _OP_IPOW if integer else _OP_POWC
+            else:
+                codes.append(code)
+                args.append(arg)
+        self.codes = np.asarray(codes, dtype=np.int64)
+        self.args = np.asarray(args, dtype=np.float64)
+        depth = top = 0
+        for code in codes:
+            top += 1 if code in (_OP_VAR, _OP_CONST) else (-1 if code in _BINARY or code == _OP_POW else 0)
+            depth = max(depth, top)
+        self.depth = depth
+
+    def __len__(self) -> int:
+        return int(self.codes.shape[0])
+
+    def __repr__(self) -> str:
+        return f"RefineTape({len(self)} instructions, depth {self.depth})"
+
+
+def evaluate_refine_tape(program, x, y, z) -> np.ndarray:
+    """Evaluate refine's program (a :class:`RefineTape`, or a :class:`dsr.Tape` to pack) at the
+    points ``(x, y, z)`` (broadcast), in compiled code.
+
+    Returns
+    -------
+    ndarray of float64, shape ``broadcast(x, y, z).shape``
+        f; bit-identical to :func:`dsr.evaluate_tape` except in integer powers (module notes).
+    """
+    program = program if isinstance(program, RefineTape) else RefineTape(program)
+    arrays = [np.asarray(a) for a in (x, y, z)]
+    for name, arr in zip("xyz", arrays):
+        if arr.dtype.kind not in "biuf":
+            raise TypeError(f"{name} must be real numbers, got dtype {arr.dtype}")
+    shape = np.broadcast_shapes(*(a.shape for a in arrays))
+    flat = [np.array(np.broadcast_to(a, shape), dtype=np.float64, order="C").ravel() for a in arrays]
+    out = np.empty(flat[0].shape[0])
+    with np.errstate(all="ignore"):  # only reachable without JIT
+        _kernels().program_points(program.codes, program.args, program.depth, *flat, out, _BLOCK)
+    return out.reshape(shape)
 
 
 def _kernels():
@@ -112,8 +210,8 @@ def refine_hits(tape: Tape, origins, directions, t, iso: float = 0.0, *, window:
 
     Parameters
     ----------
-    tape : Tape
-        f.
+    tape : Tape or RefineTape
+        f (a Tape is packed into a :class:`RefineTape`).
     origins, directions : array_like, shape (n, 3)
         Rays ``origin + s · direction`` (world units).
     t : array_like, shape (n,)
@@ -146,8 +244,7 @@ def refine_hits(tape: Tape, origins, directions, t, iso: float = 0.0, *, window:
     evaluations : ndarray of int64, shape (n,)
         Point evaluations of the program per ray.
     """
-    if not isinstance(tape, Tape):
-        raise TypeError(f"expected a dsr.Tape, not {type(tape).__name__}")
+    program = tape if isinstance(tape, RefineTape) else RefineTape(tape)
     window, tolerance, iso = float(window), float(tolerance), float(iso)
     accept = tolerance if accept is None else float(accept)
     if not accept >= 0:
@@ -171,7 +268,7 @@ def refine_hits(tape: Tape, origins, directions, t, iso: float = 0.0, *, window:
     evals = np.empty(n, dtype=np.int64)
     if n:
         with np.errstate(all="ignore"):  # only reachable without JIT
-            _kernels().refine_rays(tape.codes, tape.args, tape.depth, o, d, t, slope, window, iso, tolerance, accept,
+            _kernels().refine_rays(program.codes, program.args, program.depth, o, d, t, slope, window, iso, tolerance, accept,
                                    max_steps, block, t_out, status, evals)
     return t_out, status, evals
 
@@ -205,52 +302,35 @@ def refine_pass(volume, field, grid, params, shading, scene, iso, program, gradi
         ``cells_visited``, ``transverse_cells``, ``blocks_skipped``.
     """
     rgba, depth, normals, hit = outputs
-    values, flat, cand = field
     lights, material = shading
     kernels = _kernels()
+    f = RefineTape(program)
+    partials = None if gradient is None else tuple(RefineTape(g) for g in gradient)
+    # Chunks of whole rows of about _BLOCK hits each: the unit of parallel work and of evaluation.
     per_row = np.count_nonzero(hit, axis=1)
-    n = int(per_row.sum())
-    starts = np.zeros(hit.shape[0], dtype=np.int64)
-    np.cumsum(per_row[:-1], out=starts[1:])
-    rows, cols = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
-    o, d = np.empty((n, 3)), np.empty((n, 3))
-    t, along, slope = np.empty(n), np.empty(n), np.empty(n)
-    kernels.gather_hits(hit, depth, first, height, params, values, _SLOPE_SPAN * volume.min_spacing, starts,
-                        rows, cols, o, d, t, along, slope)
-    t_new, status, evals = refine_hits(program, o, d, t, iso, window=WINDOW * float(max(volume.spacing)),
-                                       tolerance=TOLERANCE * volume.min_spacing, accept=ACCEPT * volume.min_spacing,
-                                       slope=slope)
-    if mask is not None and n:
-        # A refined hit never lands in a masked (pole) cell: such a hit keeps DSR's.
-        points = o + t_new[:, None] * d
-        cell = np.floor((points - np.asarray(volume.origin)) / np.asarray(volume.spacing)).astype(np.int64)
-        cell = np.clip(cell, 0, np.asarray(mask.shape) - 1)
-        masked = (status == 0) & (mask[cell[:, 0], cell[:, 1], cell[:, 2]] != 0)
-        status[masked] = 2
-        t_new[masked] = t[masked]
-    counters = {"refined": int(np.count_nonzero(status == 0)), "refine_kept": int(np.count_nonzero(status == 1)),
-                "refine_rejected": int(np.count_nonzero(status == 2)), "refine_evaluations": int(evals.sum())}
-    if colour:
-        background = np.asarray(scene.background, dtype=np.float64)
-        rgba[:] = (np.clip(background, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
-    if normals is not None:
-        normals.fill(np.nan)  # the ray caster was not asked for them
-    grads = np.empty((1, 3))
-    if gradient is not None and (normals is not None or colour):
-        x, y, z = (o[:, i] + t_new * d[:, i] for i in range(3))
-        grads = np.stack([evaluate_tape(g, x, y, z) for g in gradient], axis=-1)
-        counters["refine_evaluations"] += 3 * n
-    counts = np.zeros((n, 6), dtype=np.int64)
-    dummy_rgba = np.empty((1, 1, 4), np.uint8)
-    dummy_normals = np.empty((1, 1, 3), np.float32)
+    ends = np.cumsum(per_row)
+    cuts = np.searchsorted(ends, np.arange(_BLOCK, int(ends[-1]) if ends.size else 0, _BLOCK), side="left") + 1
+    chunks = np.unique(np.concatenate([[0], cuts, [hit.shape[0]]])).astype(np.int64)
     shin = float(material[M_EXPONENT])
     shin_int = int(shin) if (shin == np.floor(shin) and shin <= 1024.0) else -1
-    if n:
-        with np.errstate(all="ignore"):
-            kernels.shade_hits(values, flat, cand, grid, params, lights, material, shin_int,
-                               (rows, cols, o, d, t_new, along), grads, gradient is None, colour, normals is not None,
-                               (depth, dummy_normals if normals is None else normals,
-                                rgba if colour else dummy_rgba, counts))
-    counters.update(zip(("normals_evaluated", "shadow_rays", "specular_terms", "cells_visited",
-                         "transverse_cells", "blocks_skipped"), (int(v) for v in counts.sum(axis=0))))
-    return counters
+    background = (np.clip(np.asarray(scene.background, dtype=np.float64), 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    empty_codes, empty_args = np.empty(0, np.int64), np.empty(0)
+    grads = (empty_codes, empty_args) * 3 if partials is None else sum(((g.codes, g.args) for g in partials), ())
+    stack_depth = max([f.depth] + ([] if partials is None else [g.depth for g in partials]))
+    has_mask = mask is not None
+    cells = np.ascontiguousarray(mask, dtype=np.uint8) if has_mask else np.zeros((1, 1, 1), np.uint8)
+    search = (float(_SLOPE_SPAN * volume.min_spacing), float(WINDOW * max(volume.spacing)), float(iso),
+              float(TOLERANCE * volume.min_spacing), float(ACCEPT * volume.min_spacing), int(MAX_STEPS),
+              int(stack_depth), has_mask)
+    want_normals = normals is not None
+    counts = np.zeros((chunks.shape[0] - 1, 10), dtype=np.int64)
+    with np.errstate(all="ignore"):  # only reachable without JIT
+        kernels.refine_image(field, grid, params, (lights, material, shin_int, background), (f.codes, f.args),
+                             grads + (partials is None,), search, chunks, cells,
+                             (hit, depth, int(first), int(height),
+                              normals if want_normals else np.empty((1, 1, 3), np.float32),
+                              rgba if colour else np.empty((1, 1, 4), np.uint8), want_normals, bool(colour)),
+                             counts)
+    totals = (int(v) for v in counts.sum(axis=0))
+    return dict(zip(("refined", "refine_kept", "refine_rejected", "refine_evaluations", "normals_evaluated",
+                     "shadow_rays", "specular_terms", "cells_visited", "transverse_cells", "blocks_skipped"), totals))

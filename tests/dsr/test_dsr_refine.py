@@ -145,7 +145,7 @@ def test_refine_hits_validates():
 
 
 @pytest.mark.parametrize("parallel", [False, True])
-def test_gather_hits_rebuilds_the_camera_rays(parallel):
+def test_gather_rows_rebuilds_the_camera_rays(parallel):
     vol = dsr.voxelise(sphere_field(R), 10, DOMAIN)
     cam = dsr.auto_camera(vol, 0.0, width=9, height=7, parallel_projection=parallel)
     rng = np.random.default_rng(2)
@@ -156,13 +156,18 @@ def test_gather_hits_rebuilds_the_camera_rays(parallel):
     params[0:3], params[3:6] = vol.origin, vol.spacing
     eye, forward, right, up = cam.image_plane()
     params[6:19] = np.concatenate([eye, forward, right, up, [float(parallel)]])
-    per_row = hit.sum(1)
-    starts = np.concatenate([[0], np.cumsum(per_row)[:-1]]).astype(np.int64)
-    n = int(per_row.sum())
+    n = int(hit.sum())
     rows, cols = np.empty(n, np.int64), np.empty(n, np.int64)
     o, d, t, along, slope = np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n), np.empty(n)
-    _refine_kernels.gather_hits(hit, depth, first, cam.height, params, np.asfortranarray(vol.values), 0.1, starts,
-                                rows, cols, o, d, t, along, slope)
+    # two calls over band rows [0, 1) and [1, band): the second writes from index 0 again
+    k = _refine_kernels.gather_rows(hit, depth, first, cam.height, params, np.asfortranarray(vol.values), 0.1, 0, 1,
+                                    rows, cols, o, d, t, along, slope)
+    assert k == hit[0].sum()
+    parts = [a[:k].copy() for a in (rows, cols, o, d, t, along, slope)]
+    assert _refine_kernels.gather_rows(hit, depth, first, cam.height, params, np.asfortranarray(vol.values), 0.1, 1,
+                                       band, rows, cols, o, d, t, along, slope) == n - k
+    rows, cols, o, d, t, along, slope = (np.concatenate([a, b[:n - k]]) for a, b in
+                                         zip(parts, (rows, cols, o, d, t, along, slope)))
     r, c = np.nonzero(hit)
     np.testing.assert_array_equal(rows, r)
     np.testing.assert_array_equal(cols, c)
@@ -302,4 +307,4 @@ def test_refine_kernels_compile_once():
                        gradient=sphere_gradient() if outputs else None, outputs=outputs)
     if hasattr(_refine_kernels.refine_rays, "signatures"):  # not under NUMBA_DISABLE_JIT=1
         assert len(_refine_kernels.refine_rays.signatures) == 1
-        assert len(_refine_kernels.shade_hits.signatures) <= 2  # one per volume dtype
+        assert len(_refine_kernels.refine_image.signatures) <= 2  # one per volume dtype
