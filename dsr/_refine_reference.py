@@ -1,6 +1,7 @@
-"""Slow, obviously correct NumPy twins of ``dsr/_refine_kernels.py``'s :func:`refine_rays` and
-the slopes of :func:`gather_hits` (the tests hold the kernels to them): one ray at a time, one point at a time,
-written from the steps in the kernel's docstring and :mod:`dsr.refine`."""
+"""Slow, obviously correct NumPy twins of ``dsr/_refine_kernels.py``'s :func:`run_program`,
+:func:`refine_block` and the slopes of :func:`gather_rows` (the tests hold the kernels to them):
+one instruction at a time over all points, one ray at a time, written from the steps in the
+kernel's docstring and :mod:`dsr.refine`."""
 
 from __future__ import annotations
 
@@ -8,7 +9,11 @@ import math
 
 import numpy as np
 
-from ._tape_reference import evaluate_reference
+from ._tape_reference import EPS, LIMIT
+
+
+def _clamp(v: np.ndarray) -> np.ndarray:
+    return np.where(v > LIMIT, LIMIT, np.where(v < -LIMIT, -LIMIT, v))  # NaN passes
 
 REFINED, KEPT, REJECTED = 0, 1, 2
 OVERSHOOT = 1.5  # the Newton probe goes 1.5 Newton steps, to land past the root
@@ -18,8 +23,86 @@ def _changes(ga: float, gb: float) -> bool:
     return not (math.isnan(ga) or math.isnan(gb)) and (ga > 0) != (gb > 0)
 
 
+def _power_by_squaring(a: np.ndarray, n: int) -> np.ndarray:
+    """``a ** n`` for an integer ``n >= 1``: the bits of ``n`` from the lowest, squaring the base."""
+    result, base = np.ones_like(a), a.copy()
+    while True:
+        if n & 1:
+            result = result * base
+        n >>= 1
+        if n == 0:
+            return result
+        base = base * base
+
+
+def evaluate_program_reference(codes, args, x, y, z) -> np.ndarray:
+    """A :class:`dsr.refine.RefineTape`'s program at the points ``(x, y, z)`` (1-D float64 arrays):
+    each fused instruction unfolded into the push of its operand and :func:`dsr._tape_reference.evaluate_reference`'s
+    operator, integer powers by squaring."""
+    coords = [_clamp(np.asarray(c, dtype=np.float64)) for c in (x, y, z)]
+    n = coords[0].shape[0]
+    plain, stack = [], []
+    with np.errstate(all="ignore"):
+        for code, arg in zip(codes, args):
+            code = int(code)
+            if code <= 7:
+                plain.append((code, arg))
+                continue
+            # flush the plain run onto the stack, then apply the fused instruction to its top
+            if plain:
+                stack, plain = _run_plain(plain, coords, stack, n), []
+            top = stack.pop()
+            if code == 8:
+                stack.append(_clamp(_power_by_squaring(top, int(arg))))
+                continue
+            if code == 9:
+                operand, op = np.full(n, arg), 7
+            elif code < 20:
+                operand, op = np.full(n, arg), code - 10
+            else:
+                operand, op = coords[int(arg)], code - 20
+            stack.append(_binary(op, top, operand))
+        if plain:
+            stack = _run_plain(plain, coords, stack, n)
+    (result,) = stack
+    return result
+
+
+def _run_plain(plain, coords, stack, n):
+    """A run of plain Tape instructions on top of ``stack`` (a list of arrays)."""
+    for code, arg in plain:
+        if code == 0:
+            stack.append(coords[int(arg)].copy())
+        elif code == 1:
+            stack.append(np.full(n, arg))
+        elif code == 2:
+            stack.append(-stack.pop())
+        else:
+            b = stack.pop()
+            stack.append(_binary(code, stack.pop(), b))
+    return stack
+
+
+def _binary(code, a, b):
+    # the rules of ga.evaluate, as evaluate_reference spells them
+    if code == 3:
+        r = a + b
+    elif code == 4:
+        r = a - b
+    elif code == 5:
+        r = a * b
+    elif code == 6:
+        r = a / np.where(np.abs(b) < EPS, np.copysign(EPS, b), b)
+    else:
+        r = np.abs(a) ** b
+        r = np.where(np.signbit(a) & (np.fmod(b, 2.0) != 0.0), -r, r)
+        r = np.where(np.isnan(a) | np.isnan(b), np.nan, r)
+    return _clamp(r)
+
+
 def refine_reference(codes, args, o, d, t, slope, window, iso, tol, accept, max_steps):
-    """``(t_out, status, evals)`` as :func:`dsr._refine_kernels.refine_rays` returns them."""
+    """``(t_out, status, evals)`` as :func:`dsr._refine_kernels.refine_rays` returns them for the
+    program ``(codes, args)`` of a :class:`dsr.refine.RefineTape`."""
     n = len(t)
     t_out = np.array(t, dtype=np.float64)
     status = np.full(n, KEPT, dtype=np.int64)
@@ -29,7 +112,7 @@ def refine_reference(codes, args, o, d, t, slope, window, iso, tol, accept, max_
         def g(s):
             evals[r] += 1
             p = o[r] + s * d[r]
-            return float(evaluate_reference(codes, args, p[:1], p[1:2], p[2:3])[0]) - iso
+            return float(evaluate_program_reference(codes, args, p[:1], p[1:2], p[2:3])[0]) - iso
 
         here = g(t[r])
         if here == 0.0:

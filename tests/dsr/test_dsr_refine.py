@@ -12,8 +12,8 @@ import pytest
 
 import dsr
 from dsr import _refine_kernels
-from dsr._refine_reference import grid_slopes_reference, refine_reference
-from dsr.refine import refine_hits
+from dsr._refine_reference import evaluate_program_reference, grid_slopes_reference, refine_reference
+from dsr.refine import MAX_INTEGER_POWER, RefineTape, evaluate_refine_tape, refine_hits
 
 # Postfix programs written out by hand: dsr knows no trees.
 V, C = (lambda n: (n, None)), (lambda v: ("const", v))
@@ -43,11 +43,79 @@ def _compare(tape, o, d, t, window=0.5, iso=0.0, tol=1e-9, max_steps=40, slope=N
                       block=block, accept=accept)
     accept = tol if accept is None else accept
     slope = np.full(len(t), np.nan) if slope is None else np.broadcast_to(np.asarray(slope, float), (len(t),))
-    ref = refine_reference(tape.codes, tape.args, np.asarray(o, float), np.asarray(d, float),
+    program = RefineTape(tape)
+    ref = refine_reference(program.codes, program.args, np.asarray(o, float), np.asarray(d, float),
                            np.asarray(t, float), slope, window, iso, tol, accept, max_steps)
     for a, b in zip(got, ref):
         np.testing.assert_array_equal(a, b)
     return got
+
+
+# -- refine's program: fused leaf operands, integer powers by squaring ---------------------------
+NASTY = np.array([0.0, -0.0, 1.0, -1.0, 0.5, -2.0, 3.7, -1e-12, 1e-200, -1e-200, 1e150, -1e150, 1e300, -1e300,
+                  1e-160, 7e-80, np.nan, np.inf, -np.inf, 2.0**0.5, -(3.0**0.5)])
+
+
+def _powers_program(exponent):
+    """``x ^ exponent`` (a constant), and fused leaves of every kind around it."""
+    body = [V("x"), C(exponent), OP("^"), V("y"), OP("*"), C(0.5), OP("+"), V("z"), OP("/"), C(3.0), OP("-"), V("x"), OP("-")]
+    return dsr.Tape(body)
+
+
+@pytest.mark.parametrize("exponent", [1.0, 2.0, 3.0, 4.0, 7.0, 8.0, 16.0, 17.0, 32.0, 33.0, 2.5, -2.0, 0.0])
+def test_refine_tape_matches_its_reference_and_ga_within_the_ulp_bound(exponent):
+    rng = np.random.default_rng(int(exponent * 10) + 100)
+    tape = _powers_program(exponent)
+    program = RefineTape(tape)
+    assert len(program) < len(tape) and program.depth <= tape.depth
+    integer = exponent == int(exponent) and 1 <= exponent <= MAX_INTEGER_POWER
+    assert (8 in program.codes) == integer and (9 in program.codes) == (not integer)
+    x = np.concatenate([NASTY, rng.normal(0, 3, 400), rng.uniform(-1e3, 1e3, 100)])
+    y, z = rng.permutation(x), rng.permutation(x)
+    got = evaluate_refine_tape(program, x, y, z)
+    np.testing.assert_array_equal(got, evaluate_program_reference(program.codes, program.args, x, y, z))
+    # the power alone against ga's rule (dsr.evaluate_tape is bit-identical to ga.evaluate):
+    # n ulps at most for x ^ n, equal when the exponent keeps the libm pow
+    power = dsr.Tape([V("x"), C(exponent), OP("^")])
+    fast, exact = evaluate_refine_tape(power, x, 0, 0), dsr.evaluate_tape(power, x, 0, 0)
+    np.testing.assert_array_equal(np.isnan(fast), np.isnan(exact))
+    np.testing.assert_array_equal(np.signbit(fast), np.signbit(exact))
+    ok = np.isfinite(exact) & (np.abs(exact) >= np.finfo(float).tiny)  # the normal range
+    bound = (exponent if integer else 0) * np.spacing(np.abs(exact[ok]))
+    assert np.all(np.abs(fast[ok] - exact[ok]) <= bound)
+    if integer and exponent >= 3:
+        assert np.any(fast[ok] != exact[ok])  # the bound is not vacuous: squaring does round differently
+    sub = np.isfinite(exact) & ~ok  # subnormal and zero results: within n ulps of the smallest subnormal
+    assert np.all(np.abs(fast[sub] - exact[sub]) <= max(exponent, 1) * np.finfo(float).smallest_subnormal)
+    # every other instruction, fused or not, is bit-identical to the tape's
+    plain = dsr.Tape([V("x"), V("y"), OP("*"), C(2.0), OP("-"), V("z"), OP("/"), C(1e-13), OP("/"), OP("neg"),
+                      V("y"), OP("+")])
+    np.testing.assert_array_equal(evaluate_refine_tape(plain, x, y, z), dsr.evaluate_tape(plain, x, y, z))
+
+
+def test_refine_tape_of_the_library_is_close_to_ga():
+    from ga.evaluate import compile_expr
+    from ga.library import LIBRARY
+
+    rng = np.random.default_rng(5)
+    for name in ("heart", "goursat", "cube_sphere", "chmutov4", "genus2"):
+        s = LIBRARY[name]
+        tape = dsr.Tape(compile_expr(s.expr).instructions)
+        program = RefineTape(tape)
+        assert 8 in program.codes and len(program) < len(tape)
+        p = [rng.uniform(lo, hi, 2000) for lo, hi in s.domain]
+        got, want = evaluate_refine_tape(program, *p), compile_expr(s.expr)(*p)
+        np.testing.assert_array_equal(got, evaluate_program_reference(program.codes, program.args, *p))
+        # rounding of a few ulps in the powers, propagated: relative to the terms' size, not to f
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * (1 + np.abs(want).max()))
+
+
+def test_refine_tape_validates():
+    with pytest.raises(TypeError, match="dsr.Tape"):
+        RefineTape([("x", None)])
+    nan_power = dsr.Tape([V("x"), C(np.nan), OP("^")])  # a NaN exponent keeps the protected pow
+    assert list(RefineTape(nan_power).codes) == [0, 9]
+    assert np.isnan(evaluate_refine_tape(nan_power, 2.0, 0, 0))
 
 
 def _rays_at_sphere(n, radius, seed, jitter):
