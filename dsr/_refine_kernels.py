@@ -463,6 +463,54 @@ def gather_rows(hit, depth, row0, height, params, values, eta, r0, r1, rows, col
     return k
 
 
+@njit(inline=True)
+def _hit_normal(values, flat, params, px, py, pz, ux, uy, uz, gxq, gyq, gzq, slope_unit, use_grid):
+    """The unit normal of a refined hit: the programs' gradient ``(gxq, gyq, gzq)``, or the grid's
+    (:func:`dsr._kernels.normal_at`) where ``use_grid`` or where that gradient is NaN or below 1e-3
+    of the grid's slope along the unit ray ``slope_unit``; ``-ray`` where both vanish."""
+    nx, ny, nz = values.shape
+    ox0 = params[P_ORIGIN]
+    oy0 = params[P_ORIGIN + 1]
+    oz0 = params[P_ORIGIN + 2]
+    hx = params[P_SPACING]
+    hy = params[P_SPACING + 1]
+    hz = params[P_SPACING + 2]
+    vx = gxq
+    vy = gyq
+    vz = gzq
+    grid_normal = use_grid
+    if not use_grid:
+        # A singular curve of the surface (the heart's rim: f has a triple root there and
+        # its gradient vanishes) gives a tiny gradient of noisy direction: where the true
+        # gradient is below 1e-3 of the grid's slope along the ray, the grid's normal.
+        size = max(abs(vx), abs(vy), abs(vz))
+        grid_normal = not (size >= 1e-3 * abs(slope_unit))
+    if grid_normal:
+        fi = (px - ox0) / hx
+        fj = (py - oy0) / hy
+        fk = (pz - oz0) / hz
+        ci = min(max(int(math.floor(fi)), 0), nx - 2)
+        cj = min(max(int(math.floor(fj)), 0), ny - 2)
+        ck = min(max(int(math.floor(fk)), 0), nz - 2)
+        vx, vy, vz = normal_at(values, flat, ci, cj, ck, _unit01(fi - ci), _unit01(fj - cj),
+                               _unit01(fk - ck), hx, hy, hz)
+    # Scaled by the largest component first: a clamped 1e300 component would square to inf.
+    big = max(abs(vx), abs(vy), abs(vz))
+    if big > 0.0 and big < np.inf:
+        vx /= big
+        vy /= big
+        vz /= big
+        gl = math.sqrt(vx * vx + vy * vy + vz * vz)
+        nx_ = vx / gl
+        ny_ = vy / gl
+        nz_ = vz / gl
+    else:
+        nx_ = -ux
+        ny_ = -uy
+        nz_ = -uz
+    return nx_, ny_, nz_
+
+
 @njit(parallel=True)
 def refine_image(field, grid, params, shading, program, gradient, search, chunks, mask, image, counts):
     """``dsr.render(method="refine")``'s pass after the ray caster, in place, chunk by chunk of rows.
@@ -475,7 +523,9 @@ def refine_image(field, grid, params, shading, program, gradient, search, chunks
     program : (codes, args) refine's program of f.
     gradient : (codes_x, args_x, codes_y, args_y, codes_z, args_z, use_grid) – the programs of
         ∂f/∂x, ∂f/∂y, ∂f/∂z; ``use_grid``: ignore them, the normal is the grid's (trilinear voxel
-        gradients, :func:`dsr._kernels.normal_at`) at the refined point.
+        gradients, :func:`dsr._kernels.normal_at`) at the refined point.  The grid's normal also
+        where the programs' gradient is NaN or below 1e-3 of the grid's slope along the ray (a
+        singular curve of the surface, where the true gradient vanishes).
     search : (eta, window, iso, tol, accept, max_steps, stack_depth, has_mask) – the Newton
         slope's half-span, :func:`refine_block`'s settings, the programs' largest stack, and
         whether ``mask`` (uint8, one per cell) is a real cell mask: a refined hit that lands in a
@@ -589,33 +639,8 @@ def refine_image(field, grid, params, shading, program, gradient, search, chunks
             ux = d[q, 0] / dl
             uy = d[q, 1] / dl
             uz = d[q, 2] / dl
-            if use_grid:
-                fi = (px - ox0) / hx
-                fj = (py - oy0) / hy
-                fk = (pz - oz0) / hz
-                ci = min(max(int(math.floor(fi)), 0), nx - 2)
-                cj = min(max(int(math.floor(fj)), 0), ny - 2)
-                ck = min(max(int(math.floor(fk)), 0), nz - 2)
-                vx, vy, vz = normal_at(values, flat, ci, cj, ck, _unit01(fi - ci), _unit01(fj - cj),
-                                       _unit01(fk - ck), hx, hy, hz)
-            else:
-                vx = gx[q]
-                vy = gy[q]
-                vz = gz[q]
-            # Scaled by the largest component first: a clamped 1e300 component would square to inf.
-            big = max(abs(vx), abs(vy), abs(vz))
-            if big > 0.0 and big < np.inf:
-                vx /= big
-                vy /= big
-                vz /= big
-                gl = math.sqrt(vx * vx + vy * vy + vz * vz)
-                nx_ = vx / gl
-                ny_ = vy / gl
-                nz_ = vz / gl
-            else:
-                nx_ = -ux
-                ny_ = -uy
-                nz_ = -uz
+            nx_, ny_, nz_ = _hit_normal(values, flat, params, px, py, pz, ux, uy, uz, gx[q], gy[q], gz[q],
+                                        slope[q] / dl, use_grid)
             if want_normals:
                 normals[rr, cc, 0] = nx_
                 normals[rr, cc, 1] = ny_

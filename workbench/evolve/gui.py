@@ -66,6 +66,7 @@ KEYS = {
     "equal": ("more_different", None),
     "minus": ("more_similar", "more similar children"),
     "o": ("toggle_prefer_closed", "prefer closed surfaces (re-draw children cut by the box)"),
+    "d": ("cycle_method", "next render method: linear, exact, refine (DSR), analytic (on the tree)"),
     "h": ("toggle_help", "show / hide this help"),
     "question": ("toggle_help", None),
     "q": ("quit", "save and quit"),
@@ -435,6 +436,7 @@ class EvolveApp:
         tiles = render_generation(
             gen.individuals, grid=self.session.params.grid, size=(w, h), cameras=cameras, volumes=volumes,
             workers=self.workers, executor=self.executor, on_tile=on_tile, progress=self.progress, desc=f"generation {gen.id}",
+            method=self.session.params.method,
         )
         self.tiles.pop(gen.id, None)
         self.tiles[gen.id] = tiles
@@ -527,7 +529,7 @@ class EvolveApp:
         origin = "first generation" if gen.parent is None else f"bred from generation {gen.parent}"
         chosen = ", ".join(str(i + 1) for i in self.selection.ranking) or "none"
         self._status.SetInput(f"generation {gen.id} ({origin}, {len(self.session.generations)} in session) | "
-                              f"view: {self.mode} | chosen: {chosen} | h: help")
+                              f"view: {self.mode} ({self.session.params.method}) | chosen: {chosen} | h: help")
         self.plotter.render_window.SetWindowName(f"{self._title} - generation {gen.id}")
 
     # -- mouse ------------------------------------------------------------------------------
@@ -683,7 +685,7 @@ class EvolveApp:
                 continue  # a blank with its note: nothing to turn
             camera = camera_from_vtk(self.renderers[tile.index].GetActiveCamera(), pw, ph)
             small = render_individual(gen.individuals[tile.index], tile.index, grid=self.session.params.grid,
-                                      camera=camera, volume=tile.volume)
+                                      camera=camera, volume=tile.volume, method=self.session.params.method)
             self._set_texture(tile.index, small.rgba)
         seconds = time.perf_counter() - start
         self.preview_seconds.append(seconds)
@@ -768,6 +770,25 @@ class EvolveApp:
         self._set_breed_option("viability", viability)
         self._say("prefer closed surfaces: " + ("on" if viability["prefer_closed"] else "off"))
         return viability["prefer_closed"]
+
+    def cycle_method(self):
+        """The next render method of the tiles (``SessionParams.method``: linear → exact → refine
+        → analytic → linear), saved with the session; the generation on screen is re-rendered."""
+        from dataclasses import replace
+
+        from workbench.render import TASK_METHODS
+
+        method = TASK_METHODS[(TASK_METHODS.index(self.session.params.method) + 1) % len(TASK_METHODS)]
+        self.session.params = replace(self.session.params, method=method)
+        self._autosave()
+        current = self.session.current_id
+        for gid in [g for g in self.tiles if g != current]:  # rendered by the old method
+            del self.tiles[gid]
+        if current in self.tiles and self.mode == "dsr":
+            self.rerender_dsr()
+        self._update_status()
+        self._say(f"render method: {method}")
+        return method
 
     def back(self):
         """Show the generation the current one was bred from."""

@@ -49,6 +49,7 @@ from ga.postfix import parse_postfix, to_postfix
 from ga.random_trees import crosses_level, random_population
 from ga.ranking import RankingParams, describe_ranking
 from ga.tree import Expr, Node
+from workbench.render import TASK_METHODS
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -193,12 +194,17 @@ class SessionParams:
             Newcomers (``n`` lines, ``from_random``) are closed shapes: a random tree deforming
             an ellipsoid, drawn until closed in the box.  False: free random trees (the old
             behaviour).
+    method : one of ``workbench.render.TASK_METHODS``, default: "linear"
+        How the generations' tiles are rendered (``RenderSettings.method``): DSR's ``linear``,
+        ``exact`` or ``refine`` on the grid, or ``analytic`` on the tree, no voxels.  Saved with
+        the session; a session file without it (written before it existed) renders ``linear``.
     """
 
     population: int = 20
     grid: int = 40
     tile: int = 200
     breed: dict = field(default_factory=dict)
+    method: str = "linear"
 
     def __post_init__(self):
         for name in ("population", "grid", "tile"):
@@ -207,6 +213,8 @@ class SessionParams:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
             object.__setattr__(self, name, int(value))
         object.__setattr__(self, "breed", dict(self.breed))
+        if self.method not in TASK_METHODS:
+            raise ValueError(f"method must be one of {', '.join(TASK_METHODS)}, got {self.method!r}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -859,6 +867,7 @@ def _encode_session(s: Session) -> dict:
             "grid": s.params.grid,
             "tile": s.params.tile,
             "breed": _encode_params(s.params.breed),
+            "method": s.params.method,
         },
         "favourites": [list(f) for f in s.favourites],
         "generations": [
@@ -968,6 +977,8 @@ def _decode_session(text: str, path: str, directory) -> Session:
             grid=r.get(p, "grid", int, "params"),
             tile=r.get(p, "tile", int, "params"),
             breed=r.params(r.get(p, "breed", dict, "params"), "params.breed"),
+            # optional: sessions written before the field existed render linear
+            method=r.get(p, "method", str, "params") if "method" in p else "linear",
         )
     except ValueError as exc:
         r.fail("params", str(exc))

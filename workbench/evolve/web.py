@@ -231,7 +231,8 @@ class WebApp:
 
     def _render(self, gen):
         tiles = render_generation(gen.individuals, grid=self.session.params.grid, size=(self.tile, self.tile),
-                                  workers=self.workers, progress=self.progress, desc=f"generation {gen.id}")
+                                  workers=self.workers, progress=self.progress, desc=f"generation {gen.id}",
+                                  method=self.session.params.method)
         self._images[gen.id] = [tile_png_uri(t.rgba) for t in tiles]
         self._notes[gen.id] = [tile_note(t) for t in tiles]
         self._tiles[gen.id] = tiles

@@ -65,7 +65,7 @@ def _size(size) -> tuple[int, int]:
     return (int(size), int(size)) if np.isscalar(size) else (int(size[0]), int(size[1]))
 
 
-def generation_settings(grid: int = 40, size=200) -> RenderSettings:
+def generation_settings(grid: int = 40, size=200, method: str = "linear") -> RenderSettings:
     """The :class:`~workbench.render.tasks.RenderSettings` of a generation's tiles.
 
     Parameters
@@ -74,11 +74,13 @@ def generation_settings(grid: int = 40, size=200) -> RenderSettings:
         Voxels per axis.
     size : int or (width, height), default: 200
         Tile size, pixels.
+    method : one of :data:`~workbench.render.tasks.TASK_METHODS`, default: "linear"
+        ``RenderSettings.method`` (``analytic``: on the tree, no voxels).
     """
     grid = int(grid)
     if grid < 2:
         raise ValueError(f"grid must be at least 2, got {grid}")
-    return RenderSettings(size=_size(size), grid=grid, dtype="float32", background=BACKGROUND)
+    return RenderSettings(size=_size(size), grid=grid, dtype="float32", background=BACKGROUND, method=method)
 
 
 def generation_tasks(individuals: Sequence, cameras: Sequence | None = None,
@@ -118,7 +120,7 @@ def voxelise_individual(individual, grid: int = 40):
 
 
 def render_individual(individual, index: int = 0, *, grid: int = 40, size: int = 200, camera=None,
-                      volume=None) -> TileResult:
+                      volume=None, method: str = "linear") -> TileResult:
     """Voxelise and DSR-render one individual here; never raises for a bad surface.
 
     Parameters
@@ -134,15 +136,17 @@ def render_individual(individual, index: int = 0, *, grid: int = 40, size: int =
         Default: :func:`~workbench.render.tasks.fit_camera` of the surface.
     volume : dsr.Volume, optional
         Re-use a volume voxelised before (re-rendering after the camera turned).
+    method : str, default: "linear"
+        See :func:`generation_settings`.
     """
     with LocalExecutor(1) as executor:  # in this thread, through the one error-capture path
-        (tile,) = _render(executor, [individual], [camera], [volume], grid, size, None, None)
+        (tile,) = _render(executor, [individual], [camera], [volume], grid, size, None, None, method)
     tile.index = int(index)
     return tile
 
 
-def _render(executor, individuals, cameras, volumes, grid, size, on_tile, bar) -> list[TileResult]:
-    settings = generation_settings(grid, size)
+def _render(executor, individuals, cameras, volumes, grid, size, on_tile, bar, method="linear") -> list[TileResult]:
+    settings = generation_settings(grid, size, method)
     tasks = generation_tasks(individuals, cameras, volumes)
     tiles: list = [None] * len(tasks)
     for i, tile in executor.map(render_equation_task, tasks, args=(settings, True), progress=bar):
@@ -167,6 +171,7 @@ def render_generation(
     on_tile: Callable[[TileResult], None] | None = None,
     progress: bool = True,
     desc: str = "rendering",
+    method: str = "linear",
 ) -> list[TileResult]:
     """Render every individual of a generation through an executor.
 
@@ -191,6 +196,8 @@ def render_generation(
         completion (so a GUI may draw it right away).
     progress : bool, default: True
         A tqdm bar on stderr.
+    method : str, default: "linear"
+        See :func:`generation_settings` (a session's ``SessionParams.method``).
 
     Returns
     -------
@@ -208,7 +215,7 @@ def render_generation(
         executor = LocalExecutor(max(1, min(n, workers or os.cpu_count() or 1)))
     bar = tqdm(total=n, desc=desc, unit="surface", file=sys.stderr, disable=not progress, leave=False)
     try:
-        return _render(executor, individuals, cameras, volumes, grid, size, on_tile, bar)
+        return _render(executor, individuals, cameras, volumes, grid, size, on_tile, bar, method)
     finally:
         bar.close()
         if own:

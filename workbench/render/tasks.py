@@ -86,6 +86,7 @@ __all__ = [
     "render_equation_task",
     "render_analytic_task",
     "analytic_gradient",
+    "analytic_keywords",
     "render_band_task",
     "render_view_task",
     "row_bands",
@@ -686,6 +687,22 @@ def dsr_method_keywords(method: str, expr=None, *, refine=None) -> dict:
             refine = refine_inputs(expr)
         return {"method": "refine", "program": refine[0], "gradient": refine[1]}
     return {"method": method}
+
+
+def analytic_keywords(expr, domain) -> dict:
+    """``dsr.render_analytic``'s keywords for a tree: ``tape`` (f's program), ``gradient``
+    (:func:`analytic_gradient`) and ``domain`` (the box searched) – for the live views
+    (``workbench inspect --method analytic``, ``add_dsr(method="analytic")``).
+
+    Raises
+    ------
+    ValueError
+        No tree (``expr`` None: a volume file has no equation to render without voxels).
+    """
+    if expr is None:
+        raise ValueError('method "analytic" needs the surface\'s equation; a volume file has none')
+    return {"tape": dsr.Tape(compile_expr(expr).instructions), "gradient": analytic_gradient(expr),
+            "domain": dsr.Domain(domain)}
 
 
 def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelise_seconds: float = 0.0,

@@ -38,7 +38,7 @@ import numpy as np
 
 from ga.atomic import atomic_path
 from workbench.imaging.text import font_path
-from workbench.render import dsr_method_keywords
+from workbench.render import analytic_keywords, dsr_method_keywords
 
 __all__ = ["InspectState", "Inspector", "PickInfo", "VIEWS", "EXPORT_KEYS", "VIEW_KEY",
            "PRINT_KEY", "PRINT_SIZE_MM"]
@@ -93,6 +93,15 @@ class InspectState:
     export_dir : path, default: "."
     scene : dsr.Scene, optional
         Lights and material of the image views.
+    method : one of ``workbench.render.TASK_METHODS``, default: "linear"
+        How the live DSR view renders: ``dsr.render``'s linear, exact or refine from the
+        volume, or ``analytic`` – the equation on its tree (``dsr.render_analytic``, no grid).
+        The mesh and VTK views are the volume's whatever the method.
+
+    Raises
+    ------
+    ValueError
+        ``refine`` or ``analytic`` of a volume file (it has no equation), or an unknown method.
     """
 
     def __init__(self, source, *, export_dir=".", scene=None, method: str = "linear"):
@@ -104,8 +113,11 @@ class InspectState:
         self.iso = float(source.iso)
         self.scene = scene
         self.method = method
-        # refine's programs, built once (ValueError for a volume file: it has no equation)
-        self.refine = dsr_method_keywords(method, source.expr) if method == "refine" else None
+        # dsr.render's method keywords, or analytic's programs: built once (ValueError for
+        # refine or analytic of a volume file: it has no equation)
+        self.analytic = (analytic_keywords(source.expr, source.domain or self.volume.bounds)
+                         if method == "analytic" else None)
+        self.refine = dsr_method_keywords(method, source.expr) if self.analytic is None else None
         self.export_dir = Path(export_dir)
         # The pole cells of a tree (issue 13): no view draws a sheet where f jumps through
         # infinity; None for a volume file or a tree without denominators.  resolve_source has
@@ -164,9 +176,13 @@ class InspectState:
 
         from workbench.vtk.renderers import render_contour, render_volume_mapper
 
+        if view == "dsr" and self.analytic is not None:
+            kw = self.analytic
+            return dsr.render_analytic(kw["tape"], camera, self.scene, iso=self.iso, domain=kw["domain"],
+                                       gradient=kw["gradient"], outputs=("rgba",)).rgba
         if view == "dsr":
             return dsr.render(self.volume, camera, self.scene, iso=self.iso, outputs=("rgba",),
-                              cell_mask=self.cell_mask, **(self.refine or {"method": self.method})).rgba
+                              cell_mask=self.cell_mask, **self.refine).rgba
         if view == "vtk-contour":
             return render_contour(self.volume, camera, self.iso, self.scene, normals=False,
                                   cell_mask=self.cell_mask).rgba
@@ -255,7 +271,8 @@ class Inspector:
                                           show_scalar_bar=False, name="surface", scalars=None)
         self.dsr_view = DsrView(pl.renderer, state.volume, state.iso, state.scene,
                                 method=state.method, interactive_scale=interactive_scale,
-                                method_keywords=state.refine, cell_mask=state.cell_mask)
+                                method_keywords=state.refine, cell_mask=state.cell_mask,
+                                analytic_keywords=state.analytic)
         apply_camera(dsr.auto_camera(state.volume, state.iso, width=w, height=h), pl,
                      bounds=state.volume.bounds)
         # font_size 8 is about 5.6 px a character: wrap to the window, or a small window (or a
@@ -318,6 +335,8 @@ class Inspector:
     def _status(self, note: str = "") -> str:
         columns = getattr(self, "_columns", 1000)
         first = f"view: {_VIEW_TITLES[self.state.view]}"
+        if self.state.view == "dsr" and self.state.method != "linear":
+            first += f" – method {self.state.method}"
         return (_wrap(note or first, columns) + "\n"
                 + _wrap(f"[{VIEW_KEY}] view  [{PRINT_KEY}] print STL  [F2-F4] STL/PLY/OBJ  [F5] VTP  "
                         "[F6] VTI  [q] quit", columns))

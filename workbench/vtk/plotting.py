@@ -47,6 +47,7 @@ from vtk.util.numpy_support import numpy_to_vtk
 
 import dsr
 
+from workbench.render import TASK_METHODS, analytic_keywords, dsr_method_keywords
 from workbench.vtk.bridge import as_volume, camera_from_vtk
 
 __all__ = ["add_dsr", "DsrView", "resolve_volume", "window_depth"]
@@ -115,13 +116,17 @@ def resolve_volume(source, *, iso=None, grid=60, domain=None, array_name=None):
     array_name : str, optional
         Point array of an image.
     """
+    volume, iso, label, _, _ = _resolve(source, iso=iso, grid=grid, domain=domain, array_name=array_name)
+    return volume, iso, label
+
+
+def _resolve(source, *, iso, grid, domain, array_name):
+    """:func:`resolve_volume`'s ``(volume, iso, label)``, then the tree (None for a volume or an
+    image) and the box it was voxelised over."""
     from ga import Expr, compile_expr, parse_postfix
 
     if isinstance(source, (dsr.Volume, vtk.vtkImageData)):
-        return as_volume(source, array_name), 0.0 if iso is None else float(iso), "volume"
-    if isinstance(source, Expr):
-        volume = dsr.voxelise(compile_expr(source), grid, domain or dsr.DEFAULT_DOMAIN)
-        return volume, 0.0 if iso is None else float(iso), "equation"
+        return as_volume(source, array_name), 0.0 if iso is None else float(iso), "volume", None, None
     if isinstance(source, str):
         from ga import library
 
@@ -129,10 +134,12 @@ def resolve_volume(source, *, iso=None, grid=60, domain=None, array_name=None):
 
         if os.path.exists(source) or source in library.LIBRARY:
             found = resolve_source(source, grid=grid, iso=iso)
-            return found.volume, float(found.iso), found.label
-        expr = parse_postfix(source)
-        volume = dsr.voxelise(compile_expr(expr), grid, domain or dsr.DEFAULT_DOMAIN)
-        return volume, 0.0 if iso is None else float(iso), "equation"
+            return found.volume, float(found.iso), found.label, found.expr, found.domain
+        source = parse_postfix(source)
+    if isinstance(source, Expr):
+        box = domain or dsr.DEFAULT_DOMAIN
+        volume = dsr.voxelise(compile_expr(source), grid, box)
+        return volume, 0.0 if iso is None else float(iso), "equation", source, box
     raise TypeError("source must be a dsr.Volume, pyvista.ImageData, vtkImageData, ga.Expr or a "
                     f"string (library name, file or postfix equation), got {type(source).__name__}")
 
@@ -149,11 +156,16 @@ class DsrView:
     volume : dsr.Volume
     iso : float, default: 0.0
     scene : dsr.Scene, optional
-    method : {"linear", "exact"}, default: "linear"
-        ``"refine"`` needs ``method_keywords``.
+    method : {"linear", "exact", "refine", "analytic"}, default: "linear"
+        ``"refine"`` needs ``method_keywords``, ``"analytic"`` needs ``analytic_keywords``.
     method_keywords : dict, optional
         ``dsr.render``'s method keywords instead of ``method=method`` alone: refine's programs
         (``workbench.render.dsr_method_keywords``).
+    analytic_keywords : dict, optional
+        With ``method="analytic"``: the surface is rendered on its tree by
+        :func:`dsr.render_analytic` with these keywords (``tape``, ``gradient``, ``domain``:
+        ``workbench.render.analytic_keywords``), not from the volume (which then only gives the
+        box and the clipping range).
     interactive_scale, min_scale : float
         Resolution while dragging, relative to the viewport's: at most ``interactive_scale``,
         at least ``min_scale``.
@@ -188,7 +200,7 @@ class DsrView:
 
     def __init__(self, renderer, volume, iso=0.0, scene=None, *, method="linear",
                  interactive_scale=0.5, interactive_fps=20.0, interactive_budget=None,
-                 min_scale=0.2, threads=None, method_keywords=None, cell_mask=None):
+                 min_scale=0.2, threads=None, method_keywords=None, cell_mask=None, analytic_keywords=None):
         if not 0.0 < float(interactive_scale) <= 1.0:
             raise ValueError(f"interactive_scale must be in (0, 1], got {interactive_scale}")
         if not 0.0 < float(min_scale) <= float(interactive_scale):
@@ -209,6 +221,9 @@ class DsrView:
         self.iso = float(iso)
         self.scene = scene
         self.method = method
+        if (method == "analytic") != (analytic_keywords is not None):
+            raise ValueError('method="analytic" needs analytic_keywords (the tree\'s program and box), and only it')
+        self.analytic_keywords = None if analytic_keywords is None else dict(analytic_keywords)
         # dsr.render's method keywords (workbench.render.dsr_method_keywords: refine's programs)
         self.method_keywords = dict(method_keywords or {"method": method})
         self.interactive_scale = float(interactive_scale)
@@ -304,8 +319,13 @@ class DsrView:
             vw, vh = self.renderer.GetSize()
             aspect = vw / max(vh, 1)
         camera = camera_from_vtk(vcam, width, height)
-        res = dsr.render(self.volume, camera, self.scene, iso=self.iso, **self.method_keywords,
-                         outputs=("rgba", "depth"), threads=self.threads, cell_mask=self.cell_mask)
+        if self.analytic_keywords is not None:
+            kw = self.analytic_keywords
+            res = dsr.render_analytic(kw["tape"], camera, self.scene, iso=self.iso, domain=kw["domain"],
+                                      gradient=kw["gradient"], outputs=("rgba", "depth"))
+        else:
+            res = dsr.render(self.volume, camera, self.scene, iso=self.iso, **self.method_keywords,
+                             outputs=("rgba", "depth"), threads=self.threads, cell_mask=self.cell_mask)
         zw = window_depth(res.depth, vcam, aspect)
         hit = np.isfinite(zw) & (zw >= 0.0) & (zw <= 1.0)
         colour = res.rgba.copy()
@@ -389,7 +409,10 @@ def add_dsr(plotter, source, *, iso=None, scene=None, method="linear", grid=60, 
         The iso-value τ (default: the library's, else 0).
     scene : dsr.Scene, optional
         Lights and material of the DSR render (default ``dsr.Scene()``, a headlight).
-    method : {"linear", "exact"}, default: "linear"
+    method : {"linear", "exact", "refine", "analytic"}, default: "linear"
+        ``refine`` (DSR's hits finished on the tree) and ``analytic`` (the tree rendered without
+        voxels, :func:`dsr.render_analytic`) need an equation: a tree, a library name, an
+        equation file or postfix text, not a volume.
     grid, domain, array_name
         For equations and images, see :func:`resolve_volume`.
     interactive_scale : float, default: 0.5
@@ -418,10 +441,15 @@ def add_dsr(plotter, source, *, iso=None, scene=None, method="linear", grid=60, 
     >>> view.renders >= 1
     True
     """
-    volume, iso, _ = resolve_volume(source, iso=iso, grid=grid, domain=domain, array_name=array_name)
+    if method not in TASK_METHODS:
+        raise ValueError(f"method must be one of {', '.join(TASK_METHODS)}, got {method!r}")
+    volume, iso, _, expr, box = _resolve(source, iso=iso, grid=grid, domain=domain, array_name=array_name)
+    # ValueError for refine / analytic of a volume: it has no tree
+    analytic = analytic_keywords(expr, box) if method == "analytic" else None
+    keywords = None if analytic else dsr_method_keywords(method, expr)
     view = DsrView(plotter.renderer, volume, iso, scene, method=method,
                    interactive_scale=interactive_scale, interactive_fps=interactive_fps,
-                   interactive_budget=interactive_budget)
+                   interactive_budget=interactive_budget, method_keywords=keywords, analytic_keywords=analytic)
     iren = getattr(plotter, "iren", None)
     if iren is not None and getattr(iren, "interactor", None) is not None:
         def start(*_):

@@ -24,12 +24,14 @@ def test_one_method_list_everywhere():
     assert TASK_METHODS == CLI_TASK_METHODS == METHODS + ("analytic",)
     parser = build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    for command in ("atlas", "validate", "inspect"):
+    for command in ("atlas", "validate"):
         (method,) = [a for a in sub.choices[command]._actions if "--method" in a.option_strings]
         assert tuple(method.choices) == METHODS, command
-    # render draws equations through render_equation_task, which also renders them on the tree
-    (method,) = [a for a in sub.choices["render"]._actions if "--method" in a.option_strings]
-    assert tuple(method.choices) == TASK_METHODS
+    # render, evolve and serve draw equations through render_equation_task, which also renders
+    # them on the tree; inspect's live view calls dsr.render_analytic
+    for command in ("render", "inspect", "evolve", "serve"):
+        (method,) = [a for a in sub.choices[command]._actions if "--method" in a.option_strings]
+        assert tuple(method.choices) == TASK_METHODS, command
 
 
 def test_settings_accept_refine_and_reject_others():

@@ -8,8 +8,8 @@ import sys
 import time
 
 from ga import library
-from workbench.cli.options import (add_executor_arguments, add_memory_option, executor_from_args, non_negative_int,
-                                   positive_int)
+from workbench.cli.options import (add_executor_arguments, add_memory_option, add_method_option, executor_from_args,
+                                   non_negative_int, positive_int)
 
 _HELP = "breed surfaces interactively in a grid of DSR images (click to rank, n to breed)"
 
@@ -21,7 +21,7 @@ keys (also shown in the window with h):
   x  export the chosen (mesh + volume)   v  view in the inspector   t  DSR / mesh
   l  lineage   m  mark favourite   u  unchoose all   r  reset cameras   p  screenshot
   +  more different children   -  more similar children   o  prefer closed surfaces
-  h  help   q  quit
+  d  next render method (linear, exact, refine, analytic)   h  help   q  quit
 
 Children are screened (no empty frames, planes or look-alikes; re-drawn by their line) and
 newcomers are closed shapes; --paper is the paper's breeder exactly (mutations and crossovers
@@ -63,6 +63,10 @@ def add_session_arguments(p) -> None:
     source.add_argument("--random", action="store_true", help="first generation of random equations")
     p.add_argument("--grid", type=positive_int, default=40, metavar="G", help="voxels per axis (default: 40)")
     p.add_argument("--tile", type=positive_int, default=200, metavar="PX", help="tile size in pixels (default: 200)")
+    add_method_option(p, "how the tiles are rendered: DSR's linear (the paper's), exact (trilinear root) or refine "
+                         "(linear's hit finished on the equation, normals from its gradient); key d cycles; a "
+                         "resumed session keeps its own unless given", analytic=True)
+    p.set_defaults(method=None)  # None: not given (a new session renders linear, a resumed one keeps its own)
     add_breeding_arguments(p)
     add_memory_option(p)
 
@@ -116,13 +120,18 @@ def open_session(args):
         if args.source or args.random:
             raise WorkbenchError(f"{directory} already holds a session; --from/--random start a new one "
                            "(choose another --session DIR)")
-        return Session.load(directory), True
+        session = Session.load(directory)
+        if getattr(args, "method", None):  # an explicit --method wins over the saved one
+            from dataclasses import replace
+
+            session.params = replace(session.params, method=args.method)
+        return session, True
     if directory is None:
         directory = os.path.join("sessions", time.strftime("%Y%m%d-%H%M%S", time.gmtime()))
     if args.population > 100:
         raise WorkbenchError(f"--population {args.population}: at most 100 surfaces fit on screen (10x10)")
     params = SessionParams(population=args.population, grid=args.grid, tile=args.tile,
-                           breed=breeding_options(args))
+                           breed=breeding_options(args), method=getattr(args, "method", None) or "linear")
     names = args.source.split(",") if args.source and not os.path.exists(args.source) else []
     if names and all(n in library.LIBRARY for n in names):
         # Library names: those surfaces, filled up to the population with their variations.

@@ -24,6 +24,7 @@ examples:
   workbench inspect torus
   workbench inspect gen3.txt --index 4 --export-dir meshes/
   workbench inspect heart --screenshot heart.png --view dsr --size 400
+  workbench inspect goursat --method analytic   the live view on the tree itself, no grid
 """
 
 VIEW_CHOICES = ("dsr", "mesh", "vtk-contour", "vtk-volume")
@@ -49,7 +50,8 @@ def register(subparsers) -> None:
 
     add_memory_option(p)
     p.add_argument("--view", choices=VIEW_CHOICES, default="dsr", help="view of the screenshot (default dsr)")
-    add_method_option(p, "hit method of the live DSR view")
+    add_method_option(p, "how the live view renders: DSR's linear (the paper's), exact (trilinear root) or "
+                         "refine (linear's hit finished on the equation) from the grid", analytic=True)
     p.set_defaults(func=run)
 
 
@@ -75,7 +77,7 @@ def run(args) -> int:
                             numbering=args.numbering)
     try:
         state = InspectState(source, export_dir=args.export_dir, method=args.method)
-    except ValueError as exc:  # --method refine of a volume file: no equation to refine on
+    except ValueError as exc:  # --method refine / analytic of a volume file: no equation
         from workbench.errors import WorkbenchError
 
         raise WorkbenchError(f"{args.source}: {exc}") from None
