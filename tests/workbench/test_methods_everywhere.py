@@ -95,7 +95,9 @@ def test_gui_key_cycles_the_method_and_rerenders(tmp_path):
         before = [t.rgba.copy() for t in app.tiles[session.current_id]]
         seen = [app.cycle_method() for _ in TASK_METHODS]
         assert seen == list(TASK_METHODS[1:]) + [TASK_METHODS[0]]  # exact, refine, analytic, linear
-        assert "(linear)" in app._status.GetInput()
+        assert "render method: linear" in app._status.GetInput()
+        app._update_status()
+        assert "view: dsr (linear)" in app._status.GetInput()
         assert app.cycle_method() == "exact" and app.cycle_method() == "refine"
         tiles = app.tiles[session.current_id]
         assert all(t.counters["refined"] > 0 for t in tiles)  # re-rendered by refine
