@@ -169,6 +169,25 @@ def _point(o, d, r, s, xs, ys, zs, k):
 
 
 @njit(inline=True)
+def _secant_probe(t, g0, p1, g1, slope, lo, hi):
+    """After a Newton probe ``p1`` that did not bracket: the secant through ``(t, g0)`` and
+    ``(p1, g1)`` (the true g's own slope) extrapolated ``OVERSHOOT`` times past its root from the
+    nearer of the two points, clipped to ``[lo, hi]``; NaN where there is none (no Newton probe,
+    g1 NaN or equal to g0, or the probe would repeat a point tried)."""
+    if not (math.isfinite(slope) and slope != 0.0) or math.isnan(g1) or g1 == g0 or p1 == t:
+        return math.nan
+    root = p1 - g1 * (p1 - t) / (g1 - g0)
+    if (root - t) * (p1 - t) > 0.0:
+        probe = p1 + OVERSHOOT * (root - p1)  # beyond p1 (the root is not between t and p1)
+    else:
+        probe = t + OVERSHOOT * (root - t)  # behind t
+    probe = min(max(probe, lo), hi)
+    if probe == p1 or probe == t or not math.isfinite(probe):
+        return math.nan
+    return probe
+
+
+@njit(inline=True)
 def _changes(ga, gb):
     """Whether the true g has a (NaN-free) sign change between two values (sides ``> 0``, ``<= 0``)."""
     return not (math.isnan(ga) or math.isnan(gb)) and (ga > 0.0) != (gb > 0.0)
@@ -199,7 +218,12 @@ def refine_block(codes, args, o, d, t, slope, start, m, window, iso, tol, accept
     1. ``g(t)``; zero: refined, NaN: kept.
     2. A probe ``p1``: the Newton step ``t - OVERSHOOT * g(t) / slope`` clipped to the window, or without a
        slope the window's near end ``t - window``.  A sign change between t and p1 is the bracket.
-    3. Else a probe ``p2`` at the window's end beyond ``p1`` (the other end if p1 is that end); a
+    3. Else, after a Newton probe, the secant probe: the secant through ``(t, g(t))`` and
+       ``(p1, g(p1))`` – the true g's slope – extrapolated ``OVERSHOOT`` times past its root from
+       the nearer point (:func:`_secant_probe`), compared with ``g(p1)`` if beyond ``p1``, else
+       with ``g(t)``: where the grid's slope is too steep (the heart's cusp) it brackets the root
+       closely instead of the window's end a cell away.
+       Else a probe ``p2`` at the window's end beyond ``p1`` (the other end if p1 is that end); a
        sign change between p1 and p2 is the bracket.  Else, if one end of the window is still
        untried (a Newton probe that went the wrong way), a probe there, against g(t).  No sign
        change at all: the hit is kept.
@@ -224,6 +248,7 @@ def refine_block(codes, args, o, d, t, slope, start, m, window, iso, tol, accept
     g1 = np.empty(m)
     p1 = np.empty(m)
     p2 = np.empty(m)
+    ps = np.empty(m)
     act = np.empty(m, dtype=np.int64)
     # 1. g at DSR's hit.
     for q in range(m):
@@ -243,21 +268,32 @@ def refine_block(codes, args, o, d, t, slope, start, m, window, iso, tol, accept
             g0[q] = gq
             act[nact] = q
             nact += 1
-    # 2. and 3.: the probes, until a sign change brackets a root.
-    for probe in range(3):
+    # 2. and 3.: the probes, until a sign change brackets a root.  Stage 1 is the secant probe
+    # (only after a Newton probe short of the root); stages 2 and 3 the window's ends.
+    ev = np.empty(m, dtype=np.int64)
+    for stage in range(4):
+        nev = 0
+        npass = 0
         for k in range(nact):
             q = act[k]
             r = start + q
             lo = t[r] - window
             hi = t[r] + window
             sq = slope[r]
-            if probe == 0:
+            if stage == 0:
                 if math.isfinite(sq) and sq != 0.0:
                     tq = min(max(t[r] - OVERSHOOT * g0[q] / sq, lo), hi)
                 else:
                     tq = lo
                 p1[q] = tq
-            elif probe == 1:
+            elif stage == 1:
+                tq = _secant_probe(t[r], g0[q], p1[q], g1[q], sq, lo, hi)
+                ps[q] = tq
+                if math.isnan(tq):
+                    act[npass] = q  # not a Newton probe short of the root: straight to stage 2
+                    npass += 1
+                    continue
+            elif stage == 2:
                 tq = lo if p1[q] < t[r] else hi  # the window's end beyond the first probe
                 if tq == p1[q]:
                     tq = hi if tq == lo else lo
@@ -265,16 +301,18 @@ def refine_block(codes, args, o, d, t, slope, start, m, window, iso, tol, accept
             else:
                 tq = hi if p2[q] == lo else lo  # the end not tried yet (if any)
             c[q] = tq
-            _point(o, d, r, tq, xs, ys, zs, k)
-        run_program(codes, args, xs[:nact], ys[:nact], zs[:nact], stack, g)
-        keep = 0
-        for k in range(nact):
-            q = act[k]
+            ev[nev] = q
+            _point(o, d, r, tq, xs, ys, zs, nev)
+            nev += 1
+        run_program(codes, args, xs[:nev], ys[:nev], zs[:nev], stack, g)
+        keep = npass
+        for k in range(nev):
+            q = ev[k]
             r = start + q
             evals[r] += 1
             gc = g[k] - iso
-            # Probe 1 is compared with probe 0 (all of [t, p1] is one side), the others with g(t).
-            if probe == 1:
+            # All of [t, p1] is one side: a probe beyond p1 is compared with p1, others with t.
+            if stage == 2 or (stage == 1 and (ps[q] - t[r]) * (p1[q] - t[r]) > 0.0):
                 ref = g1[q]
                 tref = p1[q]
             else:
@@ -290,14 +328,14 @@ def refine_block(codes, args, o, d, t, slope, start, m, window, iso, tol, accept
                 continue
             if math.isnan(gc):
                 continue
-            if probe == 0:
+            if stage == 0:
                 g1[q] = gc
-            elif probe == 1:
+            elif stage == 2:
                 lo = t[r] - window
                 hi = t[r] + window
                 if (p1[q] == lo or p1[q] == hi) and p1[q] != p2[q]:
                     continue  # both ends tried: no sign change anywhere in the window
-            else:
+            elif stage == 3:
                 continue
             act[keep] = q
             keep += 1

@@ -125,11 +125,25 @@ def refine_reference(codes, args, o, d, t, slope, window, iso, tol, accept, max_
         # First probe: the Newton step on the grid's slope, or the window's near end.
         p1 = min(max(t[r] - OVERSHOOT * here / slope[r], lo), hi) if newton else lo
         g1 = g(p1)
+        bracket = None
         if _changes(here, g1):
             bracket = (t[r], here, p1, g1)
         elif math.isnan(g1):
             continue
-        else:
+        elif newton and g1 != here and p1 != t[r]:
+            # The secant probe: the line through (t, g(t)) and (p1, g(p1)), 1.5 times past its
+            # root from the nearer of the two, compared with that one.
+            root = p1 - g1 * (p1 - t[r]) / (g1 - here)
+            beyond = (root - t[r]) * (p1 - t[r]) > 0
+            ps = min(max((p1 + OVERSHOOT * (root - p1)) if beyond else (t[r] + OVERSHOOT * (root - t[r])), lo), hi)
+            if ps not in (p1, t[r]) and math.isfinite(ps):
+                gs = g(ps)
+                near = (p1, g1) if (ps - t[r]) * (p1 - t[r]) > 0 else (t[r], here)
+                if _changes(near[1], gs):
+                    bracket = (near[0], near[1], ps, gs)
+                elif math.isnan(gs):
+                    continue
+        if bracket is None:
             # Second probe: the window's end beyond the first (the other end if it sat there).
             p2 = lo if p1 < t[r] else hi
             if p2 == p1:
