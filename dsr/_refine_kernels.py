@@ -110,8 +110,24 @@ def run_program(codes, args, x, y, z, stack, out):
                     stack[top, i] = protected_pow(stack[top, i], stack[top + 1, i])
         elif code == OP_IPOW:
             k = int(arg)
-            for i in range(n):
-                stack[top, i] = integer_power(stack[top, i], k)
+            # Squares, cubes and fourth powers unrolled (the library's powers): the same products
+            # in the same order as integer_power's binary powering, so the same bits.
+            if k == 2:
+                for i in range(n):
+                    v = stack[top, i]
+                    stack[top, i] = clamp(v * v)
+            elif k == 3:
+                for i in range(n):
+                    v = stack[top, i]
+                    stack[top, i] = clamp(v * (v * v))
+            elif k == 4:
+                for i in range(n):
+                    v = stack[top, i]
+                    v = v * v
+                    stack[top, i] = clamp(v * v)
+            else:
+                for i in range(n):
+                    stack[top, i] = integer_power(stack[top, i], k)
         elif code == OP_POWC:
             for i in range(n):
                 stack[top, i] = protected_pow(stack[top, i], arg)
