@@ -110,7 +110,7 @@ def run_program(codes, args, x, y, z, stack, out):
                     stack[top, i] = protected_pow(stack[top, i], stack[top + 1, i])
         elif code == OP_IPOW:
             k = int(arg)
-            # Squares, cubes and fourth powers unrolled (the library's powers): the same products
+            # Powers 2, 3, 4 and 8 unrolled (the library's): the same products
             # in the same order as integer_power's binary powering, so the same bits.
             if k == 2:
                 for i in range(n):
@@ -123,6 +123,12 @@ def run_program(codes, args, x, y, z, stack, out):
             elif k == 4:
                 for i in range(n):
                     v = stack[top, i]
+                    v = v * v
+                    stack[top, i] = clamp(v * v)
+            elif k == 8:
+                for i in range(n):
+                    v = stack[top, i]
+                    v = v * v
                     v = v * v
                     stack[top, i] = clamp(v * v)
             else:
