@@ -8,7 +8,9 @@ every hit pixel, in a pass after the ray caster:
    a probe: 1.5 Newton steps from ``t`` (to land past the root) with the *grid's* slope along the ray (a central
    difference of the trilinear field, voxel reads only – no derivative program per step),
    clipped to the window ``t ± w`` (``w`` = :data:`WINDOW` cells of depth).  A sign change
-   between them is the bracket; else a second probe at the window's end beyond the first.
+   between them is the bracket; else (the grid's slope was too steep, the probe fell short) a
+   secant probe – the true g's own slope through ``t`` and the first probe, 1.5 times past its
+   root – and after that the window's ends.
    Sides are ``g > 0`` and ``g <= 0``, as in the transverse test.  Where the true g shows no
    sign change around the hit (or is NaN) DSR's interpolated hit is **kept and counted**
    (``counters["refine_kept"]``).
@@ -37,6 +39,9 @@ every hit pixel, in a pass after the ray caster:
    ``linear``) at the refined point.
 5. **Re-shading.**  The hit is shaded with the ray caster's own two-sided Blinn–Phong shading
    (``dsr._kernels.shade``), shadow rays through the grid included.
+
+All of it – the hit pixels' rays, the search, the mask check, the gradient and the shading –
+is one parallel kernel over chunks of image rows (``dsr._refine_kernels.refine_image``).
 
 Refine's program
 ----------------
