@@ -14,7 +14,8 @@ planes         independent of the screen's measure: at 90 % of the tile's own 20
                times the box's side below 0.25 (``ViabilityParams.plane_curvature``), from the
                *symbolic* gradient and Hessian (``ga.derivative``; finite differences only for
                a tree it cannot differentiate), where the screen uses finite differences at
-               the 32² fingerprint's hits
+               the 32² fingerprint's hits; hits where Newton's residual grows (a drawn pole
+               sheet, no surface point) are left out, as the screen leaves them out
 cut            the surface's transverse cells reach the domain's faces (``surface_kind``)
 repeats (fp)   tiles whose fingerprint is at least 0.9 similar to an earlier tile of the grid
 repeats (IoU)  independent measure: silhouette IoU > 0.9 of the rendered tiles with an earlier one
@@ -102,9 +103,13 @@ def tile_is_planes(tile, ind, most: int = 1024) -> bool:
 
     p = points
     with np.errstate(all="ignore"):
+        residual = None
         for _ in range(3):  # onto the surface (a hit interpolates between samples)
             g = np.column_stack([at(t, p) for t in grad])
-            p = p - ((at(ind.expr, p) - ind.iso) / np.einsum("ij,ij->i", g, g))[:, None] * g
+            v = at(ind.expr, p) - ind.iso
+            if residual is None:
+                residual = np.abs(v) / np.linalg.norm(g, axis=1)
+            p = p - (v / np.einsum("ij,ij->i", g, g))[:, None] * g
         g = np.column_stack([at(t, p) for t in grad])
         h = np.stack([np.column_stack([at(t, p) for t in row]) for row in hess], axis=1)
         length = np.linalg.norm(g, axis=1)
@@ -112,6 +117,9 @@ def tile_is_planes(tile, ind, most: int = 1024) -> bool:
         proj = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
         curv = np.linalg.norm((proj @ h @ proj).reshape(-1, 9), axis=1) / length * max(sides)
         near = np.linalg.norm(p - points, axis=1) <= 0.05 * min(sides)
+        # A hit on a drawn pole sheet is no surface point: Newton's residual grows there.
+        left = np.abs(at(ind.expr, p) - ind.iso) / length
+        near &= (left < residual) | (left <= 1e-8 * min(sides))
     return is_flat(np.where(near, curv, np.nan))
 
 

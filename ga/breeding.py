@@ -27,8 +27,9 @@ random choices), up to ``R`` times.  The lineage records how many re-draws there
 a repeat: the tile would be wasted) or *soft* (:class:`Verdict` ``soft=True``, e.g. "cut by the
 box" when the user prefers closed surfaces).  When every draw of a line is refused, the last one
 is kept if its refusals were all soft; after hard ones the line falls back to newcomers (``n``,
-``R`` more tries, recorded in the note), and the last draw is kept whatever it is, so a
-generation always has its full size.  ``S.take`` is told of every child kept (elites too), so
+``R`` more tries, recorded in the note), and then the draw whose refusal costs least
+(:attr:`Verdict.cost`: a repeat is still a surface, a pole sliver is not; the last of equal
+ones) is kept, so a generation always has its full size.  ``S.take`` is told of every child kept (elites too), so
 that later lines are compared with their siblings.  ``ga`` has no renderer; the screen comes from
 the caller (the workbench's is :class:`workbench.render.viability.Screen`).  A generation is a pure function of the parents, the description, the
 parameters and the random generator's state: the same seed gives the same children.
@@ -64,10 +65,16 @@ _ARITY = {"m": 1, "c": 2, "k": 1, "n": 0, "b": 2}
 
 
 class Verdict(NamedTuple):
-    """Why a screen refuses a child: a short reason and whether the refusal is soft."""
+    """Why a screen refuses a child: a short reason, whether the refusal is soft, and its cost.
+
+    ``cost`` says how bad the refused child would be on a tile (1: wasted, e.g. no surface;
+    less: a surface, e.g. only a repeat): when every draw of a line and of its newcomers is
+    refused, the draw of least cost is kept, the last of equal ones (see the module notes).
+    """
 
     reason: str
     soft: bool = False
+    cost: float = 1.0
 
 
 class Screen(Protocol):
@@ -322,8 +329,10 @@ def _screened(child: Child, again, newcomer, screen: Screen, line: str, retries:
     refusal.
     """
     rejected: list[str] = []
+    # The hard-refused draw of least cost so far, and whether a newcomer drew it.
+    best: list = [None, float("inf"), False]
 
-    def verdict_of(candidate: Child, first: bool = False) -> Verdict | None:
+    def verdict_of(candidate: Child, first: bool = False, newcomer_draw: bool = False) -> Verdict | None:
         if not first:
             budget[0] -= 1
         verdict = screen.check(candidate.expr, candidate.lineage.line)
@@ -331,6 +340,8 @@ def _screened(child: Child, again, newcomer, screen: Screen, line: str, retries:
             verdict = Verdict(verdict)
         if verdict is not None:
             rejected.append(verdict.reason)
+            if not verdict.soft and float(verdict.cost) <= best[1]:
+                best[:] = [candidate, float(verdict.cost), newcomer_draw]
         return verdict
 
     def out_of_budget() -> bool:
@@ -352,7 +363,7 @@ def _screened(child: Child, again, newcomer, screen: Screen, line: str, retries:
         if verdict.soft:
             soft_kept = child
     if soft_kept is not None or line.startswith("n") and not out_of_budget() or retries == 0:
-        kept = soft_kept if soft_kept is not None else child
+        kept = soft_kept if soft_kept is not None else best[0]
         return _with_retries(kept, rejected, "kept after every draw was refused")
     why = f"newcomer after {len(rejected)} refused draws of {line}"
     if out_of_budget():
@@ -363,9 +374,12 @@ def _screened(child: Child, again, newcomer, screen: Screen, line: str, retries:
         if out_of_budget():
             return _with_retries(newcomer(), rejected, why + "; screen budget spent: unchecked")
         child = newcomer()
-        if verdict_of(child) is None:
+        if verdict_of(child, newcomer_draw=True) is None:
             return _with_retries(child, rejected, why)
-    return _with_retries(child, rejected, why + "; kept after every draw was refused")
+    if not best[2]:  # a draw of the line itself refused more mildly than every newcomer
+        return _with_retries(best[0], rejected, f"kept the mildest of {len(rejected)} refused draws "
+                                                f"(newcomers too)")
+    return _with_retries(best[0], rejected, why + "; kept after every draw was refused")
 
 
 def _with_retries(child: Child, rejected: list[str], why: str) -> Child:

@@ -139,6 +139,37 @@ def test_after_every_hard_refusal_the_line_falls_back_to_a_newcomer():
     assert "newcomer after 3 refused draws of m1" in child.lineage.note
 
 
+class Costs:
+    """Refuses every draw: the draws numbered in ``mild`` (1-based) as cheap repeats."""
+
+    def __init__(self, mild):
+        self.mild, self.checked = set(mild), []
+
+    def check(self, expr, line):
+        self.checked.append((expr, line))
+        if len(self.checked) in self.mild:
+            return Verdict("repeat of parent 1", cost=0.5)
+        return Verdict("poles")
+
+    def take(self, expr, line):
+        pass
+
+
+@pytest.mark.parametrize("mild, op", [((2,), "m"), ((4,), "n"), ((), "n")])
+def test_when_every_draw_is_refused_the_mildest_refusal_is_kept(mild, op):
+    # issue 12: a newcomer refused as a pole sliver took a tile, where an earlier draw of the
+    # line was only a repeat
+    screen = Costs(mild)
+    (child,) = breed([SPHERE], ["m1"], np.random.default_rng(0), screen=screen, retries=2)
+    assert len(screen.checked) == 5  # 3 draws of the line, 2 newcomers
+    expected = screen.checked[mild[0] - 1][0] if mild else screen.checked[-1][0]
+    assert child.expr == expected and child.lineage.op == op
+    assert child.lineage.retries == 5
+    if mild == (2,):
+        assert "kept the mildest of 5 refused draws" in child.lineage.note
+        assert "newcomer" not in child.lineage.note.split("(")[0]
+
+
 def test_a_soft_refusal_keeps_the_last_draw_and_elites_are_never_checked():
     screen = RefuseFirst(10, "cut", soft=True)
     children = breed([SPHERE], ["k1", "m1"], np.random.default_rng(0), screen=screen, retries=2)

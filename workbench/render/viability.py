@@ -74,6 +74,10 @@ __all__ = [
     "pole_only_surface",
     "POLE_GRID",
     "POLE_HITS",
+    "REPEAT_COST",
+    "NEWTON_STEP",
+    "CURVATURE_STEPS",
+    "CONVERGED",
 ]
 
 
@@ -276,6 +280,26 @@ _STENCIL = np.vstack([np.zeros((1, 3)), np.eye(3), -np.eye(3)]
                         for i, j in _PAIRS])
 
 
+#: Steps of :func:`hit_curvatures`, in units of the box's shortest side: the Newton steps'
+#: gradient, and the 19-point stencils of the curvature.  One step does not suit every hit: next
+#: to a pole the field changes on the scale of the hit's distance to it, and the differences of
+#: ``z/x`` near ``x = 0`` at 1/1000 of the box call a pencil of planes curved (issue 12: a stack
+#: of near-pole planes passed the screen that way), while at 1e-7 rounding in large terms does.
+#: Both errors only add to the norm of a flat surface's shape operator (zero): a smaller step's
+#: estimate replaces a larger one's when it is less than half of it; on a curved surface away
+#: from poles they agree, and the largest step's (the least rounded) stands.  The Newton steps'
+#: gradient needs no second differences, so its step is small: at 1/1000 of the box its
+#: differences straddled a pole 0.02 away and sent the hit to a root on the pole's far side.
+NEWTON_STEP = 1e-5
+CURVATURE_STEPS = (1e-3, 1e-5, 1e-7)
+
+#: A hit from which Newton's residual distance |f − τ|/|∇f| has not shrunk after its steps is
+#: not near a zero of f, whatever the distance moved: at a pole ``a/y`` Newton doubles |y| (the
+#: residual grows), at a root of any multiplicity m it shrinks by (1 − 1/m) or faster.  Below
+#: this many box sides the residual counts as converged (rounding).
+CONVERGED = 1e-8
+
+
 def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Unit normals and scaled curvatures of the surface ``expr = iso`` near ``points``.
@@ -283,11 +307,16 @@ def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0
     Each point is first moved onto the surface by two Newton steps along the gradient (a DSR
     hit interpolates between samples, and the level set through a point just off ``x*y = 0`` is a
     sharply curved hyperbola, not the plane).  There the field's gradient g and Hessian H are
-    central differences (step 1/1000 of the box's shortest side; 19 points).  With n = g/|g|
-    and P = I − n nᵀ, S = P H P / |g| is the shape operator of the level set – a property of
-    the surface, not of how its field is written: zero on any plane, whatever f does off it
-    (``x*y`` on ``x = 0``, ``(x−3)³``, ``y²/z² − 1``).  Its Frobenius norm is
+    central differences (19 points, at each step of :data:`CURVATURE_STEPS` of the box's
+    shortest side; a smaller step's norm is kept when it halves a larger one's, see there).
+    With n = g/|g| and P = I − n nᵀ, S = P H P / |g| is the shape operator of the level set – a
+    property of the surface, not of how its field is written: zero on any plane, whatever f
+    does off it (``x*y`` on ``x = 0``, ``(x−3)³``, ``y²/z² − 1``).  Its Frobenius norm is
     sqrt(κ₁² + κ₂²) of the principal curvatures.
+
+    A hit is *lost* (NaN curvature) when Newton did not find a zero of f near it: its residual
+    distance ``|f − τ| / |∇f|`` did not shrink over the steps (:data:`CONVERGED`; a sign change
+    across a pole, which Newton walks away from), or it moved more than 5 % of the box.
 
     Parameters
     ----------
@@ -295,7 +324,7 @@ def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0
     points : ndarray, shape (m, 3)
         World points on or near the surface (a render's hits).
     domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
-        The box: it sets the step and the scale.
+        The box: it sets the steps and the scale.
     iso : float, default: 0.0
 
     Returns
@@ -304,36 +333,66 @@ def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0
         Unit normals where the gradient is finite and non-zero (k <= m).
     curvatures : ndarray, shape (k,)
         ``|S|_F`` times the box's longest side (dimensionless); NaN where the Hessian is not
-        finite or Newton left the point's neighbourhood (a pole, a vanishing gradient).
+        finite or Newton found no zero near the point (a pole, a vanishing gradient).
     """
     p = np.asarray(points, float).reshape(-1, 3)
     sides = [float(hi) - float(lo) for lo, hi in domain]
-    step = 1e-3 * min(sides)
+    newton = NEWTON_STEP * min(sides)
     m = len(p)
     if m == 0:
         return np.zeros((0, 3)), np.zeros(0)
     start = p.copy()
     with np.errstate(all="ignore"):
+        residual = None
         for _ in range(2):
-            v, g = _values_and_gradient(expr, p, step, _STENCIL[:7])
+            v, g = _values_and_gradient(expr, p, newton, _STENCIL[:7])
+            if residual is None:
+                residual = np.abs(v[0] - iso) / np.linalg.norm(g, axis=1)
             p = p - ((v[0] - iso) / np.einsum("ij,ij->i", g, g))[:, None] * g
-        v, g = _values_and_gradient(expr, p, step, _STENCIL)
-        hess = np.empty((m, 3, 3))
-        for i in range(3):
-            hess[:, i, i] = (v[1 + i] - 2 * v[0] + v[4 + i]) / step**2
-        for k, (i, j) in enumerate(_PAIRS):
-            pp, pm, mp, mm = v[7 + 4 * k: 11 + 4 * k]
-            hess[:, i, j] = hess[:, j, i] = (pp - pm - mp + mm) / (4 * step**2)
+        # One evaluation for every stencil: the centre, then 18 offsets per step.
+        steps = [s * min(sides) for s in CURVATURE_STEPS]
+        offsets = np.vstack([np.zeros((1, 3))] + [s * _STENCIL[1:] for s in steps])
+        q = (p[None, :, :] + offsets[:, None, :]).reshape(-1, 3)
+        values = np.asarray(evaluate(expr, q[:, 0], q[:, 1], q[:, 2]), float).reshape(len(offsets), m)
+        g, curv = None, np.full(m, np.nan)
+        for k, step in enumerate(steps):
+            v = np.vstack([values[:1], values[1 + 18 * k: 19 + 18 * k]])
+            gk, ck = _shape_norm(v, step)
+            g = gk if g is None else g  # the normal from the largest step (least rounding)
+            # A smaller step replaces the estimate only when it halves it: truncation next to
+            # a pole overstates by far more, while rounding moves a curved surface's value by
+            # a fraction of a per cent either way (the larger step is exact to 1e-5 there).
+            better = np.isfinite(ck) & ~(ck >= 0.5 * curv)
+            curv = np.where(better, ck, curv)
         length = np.linalg.norm(g, axis=1)
         ok = np.isfinite(length) & (length > 0)
         n = g[ok] / length[ok, None]
-        proj = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
-        shape = proj @ hess[ok] @ proj / length[ok, None, None]
-        curv = np.linalg.norm(shape.reshape(-1, 9), axis=1) * max(sides)
+        curv = curv[ok] * max(sides)
         # A hit is within a cell of the surface: a longer Newton path went somewhere else.
         moved = np.linalg.norm(p - start, axis=1)[ok]
-    far = ~(moved <= 0.05 * min(sides))
+        left = (np.abs(values[0] - iso) / length)[ok]
+        converged = (left < residual[ok]) | (left <= CONVERGED * min(sides))
+    far = ~(moved <= 0.05 * min(sides)) | ~converged
     return n, np.where(np.isfinite(curv) & ~far, curv, np.nan)
+
+
+def _shape_norm(v: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    # The central-difference gradient and |P H P| / |g| (1/world units) from the 19 values of
+    # _STENCIL at one step; NaN where they are not finite.
+    g = (v[1:4] - v[4:7]).T / (2 * step)
+    m = v.shape[1]
+    hess = np.empty((m, 3, 3))
+    for i in range(3):
+        hess[:, i, i] = (v[1 + i] - 2 * v[0] + v[4 + i]) / step**2
+    for k, (i, j) in enumerate(_PAIRS):
+        pp, pm, mp, mm = v[7 + 4 * k: 11 + 4 * k]
+        hess[:, i, j] = hess[:, j, i] = (pp - pm - mp + mm) / (4 * step**2)
+    length = np.linalg.norm(g, axis=1)
+    n = g / length[:, None]
+    proj = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
+    shape = proj @ hess @ proj / length[:, None, None]
+    norm = np.linalg.norm(shape.reshape(-1, 9), axis=1)
+    return g, np.where(np.isfinite(norm), norm, np.nan)
 
 
 def _values_and_gradient(expr: Expr, p: np.ndarray, step: float, stencil: np.ndarray):
@@ -567,6 +626,11 @@ def is_planar(normals: np.ndarray, *, tolerance: float = 6.0, directions: int = 
 #: field close by (:func:`hit_curvatures` NaN) – the picture is mostly a pole.
 POLE_HITS = 0.5
 
+#: :attr:`ga.breeding.Verdict.cost` of a repeat (the other hard refusals cost 1): when every draw
+#: of a line is refused, a child that looks like another is kept before one that shows nothing,
+#: a plane or poles.
+REPEAT_COST = 0.5
+
 #: Grid of the pole test of rule (b): fine enough that a real root beside a pole has cells of its own.
 POLE_GRID = 24
 
@@ -658,7 +722,9 @@ class Screen:
             sims = self._similar_to(fp)
             k = int(np.argmax(sims))
             if sims[k] >= p.similarity:
-                verdict = Verdict(f"repeat of {self._seen[k][0]}")
+                # A repeat is still a surface: kept before a plane or a pole sliver when every
+                # draw of a line is refused (ga.breeding's fallback).
+                verdict = Verdict(f"repeat of {self._seen[k][0]}", cost=REPEAT_COST)
         # Curvatures are most of a fingerprint's cost: only for a child that is no repeat.
         if verdict is None and (p.planes or p.poles):
             start = time.perf_counter()

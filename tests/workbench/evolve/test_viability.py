@@ -111,6 +111,58 @@ def test_curvatures_are_the_surfaces_own():
     assert not is_flat(np.array([np.nan, np.nan])) and not is_flat(np.zeros(0))
 
 
+# Children of the scripted-user benchmark (bench.breeding, default breeder) that the screen let
+# through and that are planes on their tiles (issue 12, the last 0.03-0.05 planes a generation).
+PENCIL_WITH_POLE = ("xx*xa1^-xy*/a2-", {"a1": 4.0, "a2": 0.1})  # (x - x³)/y = 0.1 in ±1.3: 3 sheets
+NEAR_POLE_STACK = (  # the ellipsoid envelope of z/x next to its poles z = -6.04 x, z = -7.41 x
+    "xx*a1*yy*a1*+zz*a1*+a2-a3a4a5a6a7*+a8a9a10*zx/+-/*a2a4a5a6a7*+a8a9a10*zx/+*/*a4a5a6a7*+a8a9a10*zx/+-/**++*+",
+    {"a1": 0.0031919307989402793, "a2": 1.0, "a3": 1.6749393076543218, "a4": 4.17088048578526,
+     "a5": 0.928, "a6": -0.566, "a7": 4.2, "a8": 1.37, "a9": 0.822, "a10": 9.02})
+
+
+def test_the_benchmarks_planes_are_refused():
+    from ga.postfix import parse_postfix
+
+    for (postfix, constants), box in ((PENCIL_WITH_POLE, ((-1.3, 1.3),) * 3), (NEAR_POLE_STACK, BOX)):
+        child = parse_postfix(postfix, constants)
+        assert Screen(ViabilityParams(), lambda line: box).check(child, "m1").reason == "plane"
+        assert Screen(ViabilityParams(planes=False, poles=False), lambda line: box).check(child, "m1") is None
+
+
+def test_a_pencil_of_planes_is_flat_next_to_its_axis():
+    # z = 3x with a pole at x = 0: at 1/1000 of the box (0.059) the differences straddle the
+    # pole for hits nearer than that to the axis, and called the planes curved
+    rng = np.random.default_rng(4)
+    x = rng.uniform(0.01, 0.05, 40) * rng.choice([-1, 1], 40)
+    pts = np.column_stack([x, rng.uniform(-25, 25, 40), 3.0 * x])
+    _, curv = hit_curvatures(Z / X - c("a", 3.0), pts, BOX)
+    assert np.all(np.isfinite(curv)) and np.max(curv) < 0.01
+    # ... and a curved surface next to a pole keeps its curvature: the circle x² + z² = 25 in a
+    # field with a pole at y = 0 (hits 0.01 from it)
+    t = rng.uniform(0, 2 * np.pi, 40)
+    ring = np.column_stack([5 * np.cos(t), rng.choice([-0.01, 0.01], 40), 5 * np.sin(t)])
+    _, curv = hit_curvatures((X * X + Z * Z - c("r", 25.0)) / Y, ring, BOX)
+    np.testing.assert_allclose(curv, 59.0 / 5.0, rtol=1e-3)
+
+
+def test_hits_on_a_pole_are_lost_hits_on_the_surface_are_not():
+    # 1/x + y/10 = 0: the hyperbola x = -10/y is the surface; x = 0 is a pole, whose sign change
+    # a renderer may draw.  Newton walks away from a pole (|x| doubles), so those hits have no
+    # zero of the field near them, however short the walk.
+    rng = np.random.default_rng(5)
+    y = rng.uniform(5, 25, 30)
+    on_pole = np.column_stack([rng.choice([-0.02, 0.02], 30), y, rng.uniform(-25, 25, 30)])
+    on_curve = np.column_stack([-10.0 / y * 1.01, y, rng.uniform(-25, 25, 30)])
+    expr = c("a", 1.0) / X + Y / c("s", 10.0)
+    _, lost = hit_curvatures(expr, on_pole, BOX)
+    _, kept = hit_curvatures(expr, on_curve, BOX)
+    assert np.all(np.isnan(lost))
+    # the hyperbola's own curvature |y''| / (1 + y'²)^1.5 of y = -10/x, times the box's side
+    x = -10.0 / y
+    exact = 20.0 / np.abs(x) ** 3 / (1.0 + 100.0 / x ** 4) ** 1.5 * 59.0
+    np.testing.assert_allclose(kept, exact, rtol=0.05)
+
+
 def test_is_planar_on_normals():
     rng = np.random.default_rng(0)
     sphere = rng.normal(size=(500, 3))
