@@ -16,6 +16,10 @@ planes         independent of the screen's measure: at 90 % of the tile's own 20
                a tree it cannot differentiate), where the screen uses finite differences at
                the 32² fingerprint's hits; hits where Newton's residual grows (a drawn pole
                sheet, no surface point) are left out, as the screen leaves them out
+debris         independent of the screen's rule (e) (fragments next to pole cells, in 3-D): the
+               tile's own 200² picture has 3 or more *specks* – separate pieces of its
+               silhouette each smaller than 0.5 % of its hit pixels (debris that overlaps the
+               shape in the picture is not counted: a lower bound)
 cut            the surface's transverse cells reach the domain's faces (``surface_kind``)
 repeats (fp)   tiles whose fingerprint is at least 0.9 similar to an earlier tile of the grid
 repeats (IoU)  independent measure: silhouette IoU > 0.9 of the rendered tiles with an earlier one
@@ -58,11 +62,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-COLUMNS = ("empty", "poles", "planes", "cut", "repeats_fp", "repeats_iou", "distinct", "redraws",
+COLUMNS = ("empty", "poles", "planes", "debris", "cut", "repeats_fp", "repeats_iou", "distinct", "redraws",
            "breed_cpu", "render_cpu", "idle", "cpu", "seconds")
 #: Columns that are timings (the rest are counts per generation).
 TIMES = ("breed_cpu", "render_cpu", "idle", "cpu", "seconds")
 TARGETS = {"empty": 0, "poles": 0, "planes": 0, "repeats_iou": 1, "idle": 1.0}
+#: A tile shows debris when its picture has this many specks or more: separate pieces of its
+#: silhouette (8-connected) each smaller than SPECK_SHARE of its hit pixels.
+SPECKS = 3
+SPECK_SHARE = 0.005
 
 
 @dataclass(frozen=True)
@@ -123,6 +131,16 @@ def tile_is_planes(tile, ind, most: int = 1024) -> bool:
     return is_flat(np.where(near, curv, np.nan))
 
 
+def tile_specks(hit_mask) -> int:
+    """Specks of a tile's picture (see the module notes): small separate pieces of its silhouette."""
+    from scipy import ndimage
+
+    hit = np.asarray(hit_mask, bool)
+    labels, n = ndimage.label(hit, structure=np.ones((3, 3), bool))
+    sizes = np.bincount(labels.ravel(), minlength=n + 1)[1:]
+    return int(np.count_nonzero(sizes < SPECK_SHARE * int(np.count_nonzero(hit))))
+
+
 def judge(tiles, individuals) -> dict:
     """The waste counts of one rendered generation (see the module notes)."""
     from workbench.render.viability import fingerprint, pole_only_surface, silhouette_iou, similarity, surface_kind
@@ -142,6 +160,8 @@ def judge(tiles, individuals) -> dict:
             counts["poles"] += 1
         if tile_is_planes(tile, ind):
             counts["planes"] += 1
+        if tile_specks(hit) >= SPECKS:
+            counts["debris"] += 1
         if surface_kind(tile.volume.values, ind.iso) == "cut":
             counts["cut"] += 1
     for k in range(1, len(individuals)):
@@ -219,8 +239,8 @@ def summarise(rows: list[dict]) -> list[dict]:
         for c in COLUMNS:
             if c in TIMES:
                 s[c] = statistics.median(r[c] for r in group)
-            else:
-                s[c] = statistics.fmean(r[c] for r in group)
+            else:  # a column missing from an older CSV: NaN
+                s[c] = statistics.fmean(r.get(c, float("nan")) for r in group)
         s["seconds_max"] = max(r["seconds"] for r in group)
         s["max_repeats_iou"] = max(r["repeats_iou"] for r in group)
         out.append(s)
@@ -234,7 +254,7 @@ def format_table(summary: list[dict], population: int, grid: int, size: int, hea
           "full grid, median over generations: breed_cpu (Session.breed, one thread), render_cpu (the "
           "grid, both threads), idle = breed_cpu + render_cpu/2 (the figure on an idle 2-core machine), "
           "cpu (process), seconds: wall (max)", file=buf)
-    names = ("empty", "poles", "planes", "cut", "repeats_fp", "repeats_iou", "distinct", "redraws",
+    names = ("empty", "poles", "planes", "debris", "cut", "repeats_fp", "repeats_iou", "distinct", "redraws",
              "breed_cpu", "render_cpu", "idle", "cpu")
     print(f"{'mode':8s} {'start':8s} {'ranking':8s} " + " ".join(f"{n:>11s}" for n in names)
           + f" {'seconds':>14s}", file=buf)

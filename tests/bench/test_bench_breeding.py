@@ -46,3 +46,18 @@ def test_the_benchmarks_own_plane_measure(name):
     ind = Individual(expr, ((-29.5, 29.5),) * 3)
     tile = render_individual(ind, grid=24, size=64)
     assert tile_is_planes(tile, ind) is planes
+
+
+def test_the_benchmarks_own_debris_measure_counts_specks_not_shapes():
+    import numpy as np
+
+    from bench.breeding import SPECKS, tile_specks
+
+    picture = np.zeros((100, 100), bool)
+    picture[20:80, 20:80] = True                      # the shape
+    assert tile_specks(picture) == 0
+    picture[5:15, 5:15] = True                        # a second piece, not small: still no speck
+    assert tile_specks(picture) == 0
+    for r, c in ((90, 10), (92, 50), (95, 95)):       # three one-pixel specks
+        picture[r, c] = True
+    assert tile_specks(picture) == SPECKS == 3

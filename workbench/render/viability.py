@@ -16,7 +16,14 @@ when it
     ``sin``-like in one variable, ``y²/z² = 1``) is flat everywhere but on its crossing lines;
     a gently curved sheet whose normals turn by a few degrees over the box is not, and is kept;
 (d) repeats a sibling, a parent or an elite – :func:`similarity` of the fingerprints at least
-    ``similarity``.
+    ``similarity``;
+(e) shows debris around its poles: ``debris_fragments`` or more *fragments* – small separate
+    pieces of surface next to pole cells (:func:`pole_report`, :data:`DEBRIS_SIZE`,
+    :data:`DEBRIS_NEAR`).  They are the specks and scraps a tile shows around a pole sheet:
+    roots that hug the pole within a cell, and cells the pole rule keeps because a root edge
+    shares them, which the grid resolves into small pieces (issue 12: on about a quarter of the
+    random-start tiles, the main visible flaw of the sheets).  A surface that merely crosses a
+    pole sheet (``(x² + y² + z² − r²)/x``, ``1/x − y/10``) has none.
 
 and, when the user prefers closed surfaces, softly refuses one cut by the box (kept if every
 re-draw is cut too).  Every rule is a field of :class:`ViabilityParams`.
@@ -46,15 +53,16 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Callable, Sequence
 
 import numpy as np
+from scipy import ndimage
 
 import dsr
 
 from ga.breeding import Verdict
 from ga.evaluate import compile_expr, evaluate
-from ga.poles import has_denominators, pole_mask
+from ga.poles import has_denominators
 from ga.tree import Expr
 from workbench.render.generation import generation_settings
-from workbench.render.tasks import fit_camera, kernel_guard
+from workbench.render.tasks import fit_camera, kernel_guard, volume_pole_mask
 
 __all__ = [
     "ViabilityParams",
@@ -73,6 +81,10 @@ __all__ = [
     "hit_curvatures",
     "pole_only_surface",
     "POLE_GRID",
+    "PoleReport",
+    "pole_report",
+    "DEBRIS_SIZE",
+    "DEBRIS_NEAR",
     "POLE_HITS",
     "REPEAT_COST",
     "NEWTON_STEP",
@@ -95,6 +107,8 @@ class ViabilityParams:
         Rule (c): refuse a plane or a union of planes.
     repeats : bool, default: True
         Rule (d): refuse a child that looks like a sibling, a parent or an elite.
+    debris : bool, default: True
+        Rule (e): refuse a child with ``debris_fragments`` or more fragments next to its poles.
     prefer_closed : bool, default: False
         Softly refuse a child cut by the box (kept when every re-draw is cut as well).
     similarity : float, default: 0.9
@@ -120,6 +134,11 @@ class ViabilityParams:
         Share of the hits (with a finite curvature) that must be flat for a plane.
     plane_points : int, default: 256
         Hits (an even subsample of the fingerprint image's) whose curvature is computed.
+    debris_fragments : int, default: 3
+        Rule (e): this many fragments next to poles (:func:`pole_report`) or more are debris.
+        3: of the children the default breeder showed (bench.breeding, 400 tiles) 27 had three
+        or more on the pole grid, and every one of them showed specks or scraps on its 40³
+        tile; one or two are often a single scrap where a sheet meets a pole.
     """
 
     empty: bool = True
@@ -135,12 +154,14 @@ class ViabilityParams:
     plane_curvature: float = 0.25
     plane_share: float = 0.9
     plane_points: int = 256
+    debris: bool = True
+    debris_fragments: int = 3
 
     def __post_init__(self):
         if not 0.0 < float(self.similarity) <= 1.0:
             raise ValueError(f"similarity must lie in (0, 1], got {self.similarity}")
         for name, low in (("retries", 0), ("grid", 4), ("image", 8), ("min_pixels", 1),
-                          ("plane_points", 8)):
+                          ("plane_points", 8), ("debris_fragments", 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or int(value) < low:
                 raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
@@ -631,8 +652,84 @@ POLE_HITS = 0.5
 #: a plane or poles.
 REPEAT_COST = 0.5
 
-#: Grid of the pole test of rule (b): fine enough that a real root beside a pole has cells of its own.
-POLE_GRID = 24
+#: Grid of the pole tests of rules (b) and (e): fine enough that a real root beside a pole has
+#: cells of its own, and that the fragments a 40³ tile shows next to a pole sheet show (at 24³
+#: half of them merged or vanished).
+POLE_GRID = 32
+
+#: Rule (e): a *fragment* is a connected piece of the surface's cells (26-neighbours, pole cells
+#: left out) with fewer than this share of those cells, within :data:`DEBRIS_NEAR` cells of a
+#: pole cell.
+DEBRIS_SIZE = 0.02
+DEBRIS_NEAR = 2
+
+
+@dataclass(frozen=True)
+class PoleReport:
+    """What the pole rule finds on a :data:`POLE_GRID`³ voxelisation (:func:`pole_report`).
+
+    Attributes
+    ----------
+    crossing : int
+        Transverse cells (the cells a voxel renderer could draw).
+    poles : int
+        Those of them that are pole cells (``dsr.pole_cells``, the rule of :mod:`ga.poles`).
+    fragments : int
+        Fragments next to poles: connected pieces of the other crossing cells smaller than
+        :data:`DEBRIS_SIZE` of them within :data:`DEBRIS_NEAR` cells of a pole cell.
+    fragment_cells : int
+        Cells in those fragments.
+    """
+
+    crossing: int
+    poles: int
+    fragments: int
+    fragment_cells: int
+
+    @property
+    def pole_only(self) -> bool:
+        """Rule (b): there are crossing cells and every one is a pole cell."""
+        return self.crossing > 0 and self.poles == self.crossing
+
+
+def pole_report(expr: Expr, domain, iso: float = 0.0, grid: int = POLE_GRID) -> PoleReport | None:
+    """The pole cells and the fragments beside them of ``expr = iso`` in ``domain``.
+
+    The tree is voxelised on a ``grid``³ lattice (compiled, :func:`dsr.voxelise` of its
+    program) and its pole cells come from the compiled rule
+    (:func:`workbench.render.tasks.volume_pole_mask`, the cells of :func:`ga.poles.pole_mask`).
+    A fragment (rule (e)) is what a 40³ tile shows as specks and scraps around a pole sheet: the
+    sign changes of roots that hug the pole within a cell, or of pole cells the rule keeps
+    because a root edge shares them, which the grid resolves into small separate pieces.
+
+    Returns
+    -------
+    PoleReport or None
+        None for a tree without denominators (a walk over its nodes; nothing evaluated).
+    """
+    if not has_denominators(expr):
+        return None
+    volume = dsr.voxelise(compile_expr(expr), int(grid), domain)
+    crossing = dsr.transverse_cells(volume, iso)
+    total = int(np.count_nonzero(crossing))
+    if total == 0:
+        return PoleReport(0, 0, 0, 0)
+    mask = volume_pole_mask(expr, volume, iso)
+    if mask is None:
+        return PoleReport(total, 0, 0, 0)
+    mask = mask & crossing
+    poles = int(np.count_nonzero(mask))
+    rest = crossing & ~mask
+    if poles == 0 or not rest.any():
+        return PoleReport(total, poles, 0, 0)
+    cube = np.ones((3, 3, 3), bool)
+    labels, n = ndimage.label(rest, structure=cube)
+    sizes = np.bincount(labels.ravel(), minlength=n + 1)[1:]
+    near = ndimage.binary_dilation(mask, structure=cube, iterations=DEBRIS_NEAR)
+    touching = np.zeros(n + 1, bool)
+    touching[labels[near & rest]] = True
+    small = (sizes < DEBRIS_SIZE * int(sizes.sum())) & touching[1:]
+    return PoleReport(total, poles, int(np.count_nonzero(small)), int(sizes[small].sum()))
 
 
 def pole_only_surface(expr: Expr, domain, iso: float = 0.0) -> bool:
@@ -640,18 +737,13 @@ def pole_only_surface(expr: Expr, domain, iso: float = 0.0) -> bool:
 
     A sign change across a pole (``1/x`` changes sign at ``x = 0`` without crossing 0) renders
     as a surface unless the renderer masks it.  On a :data:`POLE_GRID`³ grid, the cells the
-    surface crosses are compared with the pole cells of :func:`ga.poles.pole_mask` (the rule
-    every renderer honours): a child whose crossing cells are all pole cells has nothing to show.
-    A tree without denominators costs one check of its nodes and is never refused here.
+    surface crosses are compared with the pole cells of the compiled rule
+    (:func:`pole_report`; the rule every renderer honours): a child whose crossing cells are all
+    pole cells has nothing to show.  A tree without denominators costs one check of its nodes
+    and is never refused here.
     """
-    if not has_denominators(expr):
-        return False
-    volume = dsr.voxelise(compile_expr(expr), POLE_GRID, domain)
-    crossing = dsr.transverse_cells(volume, iso)
-    if not crossing.any():
-        return False  # empty, not pole-only: rule (a)'s to refuse
-    mask = pole_mask(expr, volume.bounds, volume.shape, values=volume.values, iso=iso)
-    return mask is not None and not np.any(crossing & ~mask)
+    report = pole_report(expr, domain, iso)
+    return report is not None and report.pole_only
 
 
 @dataclass
@@ -672,7 +764,7 @@ class Screen:
     ----------
     counters : dict
         ``checked``, ``refused``, and refusals per rule (``empty``, ``poles``, ``plane``,
-        ``repeat``, ``cut``), ``seconds`` spent fingerprinting.
+        ``repeat``, ``debris``, ``cut``), ``seconds`` spent fingerprinting.
     """
 
     params: ViabilityParams
@@ -684,7 +776,7 @@ class Screen:
 
     def __post_init__(self):
         self.counters = {"checked": 0, "refused": 0, "empty": 0, "poles": 0, "plane": 0,
-                         "repeat": 0, "cut": 0, "seconds": 0.0}
+                         "repeat": 0, "debris": 0, "cut": 0, "seconds": 0.0}
         self._seen: list[tuple[str, Fingerprint]] = []
         self._last: tuple[Expr, Fingerprint] | None = None
         self._stack = None
@@ -737,9 +829,19 @@ class Screen:
                 verdict = Verdict("poles")
             elif p.planes and is_flat(curvatures, tolerance=p.plane_curvature, share=p.plane_share):
                 verdict = Verdict("plane")
-        # The pole rule voxelises a finer grid: the dearest check goes last.
-        if verdict is None and p.poles and self.pole_check(expr, domain, self.iso):
-            verdict = Verdict("poles")
+        # The pole rules voxelise a finer grid: the dearest check goes last, once for both
+        # rules when the pole test is the default one.
+        if verdict is None and (p.poles or p.debris):
+            start = time.perf_counter()
+            report = None
+            if p.debris or self.pole_check is pole_only_surface:
+                report = pole_report(expr, domain, self.iso)
+            if p.poles and (report is not None and report.pole_only if self.pole_check is pole_only_surface
+                            else self.pole_check(expr, domain, self.iso)):
+                verdict = Verdict("poles")
+            elif p.debris and report is not None and report.fragments >= p.debris_fragments:
+                verdict = Verdict("debris")
+            self.counters["seconds"] += time.perf_counter() - start
         if verdict is None and p.prefer_closed and not fp.closed:
             verdict = Verdict("cut", soft=True)
         if verdict is not None:

@@ -38,7 +38,7 @@ def test_default_breeding_records_every_redraw(bred):
     redrawn = [ind for ind in gen.individuals if ind.retries]
     assert all(len(ind.rejected) == ind.retries for ind in redrawn)
     reasons = {r.split()[0] for ind in redrawn for r in ind.rejected}
-    assert reasons <= {"empty", "poles", "plane", "repeat", "cut", "kept:"}
+    assert reasons <= {"empty", "poles", "plane", "repeat", "debris", "cut", "kept:"}
     counters = bred.last_screen.counters
     assert counters["refused"] == gen.redraws
     # the records survive a save

@@ -19,6 +19,7 @@ from workbench.render.viability import (
     is_flat,
     is_planar,
     pole_only_surface,
+    pole_report,
     silhouette_iou,
     similarities,
     similarity,
@@ -296,3 +297,58 @@ def test_a_picture_that_is_mostly_a_pole_is_refused():
     assert Screen(ViabilityParams(poles=False), lambda line: small).check(sliver, "n") is None
     # a real surface next to a pole is not: 1/x - y/10 has its hyperbola branches
     assert Screen(ViabilityParams(), lambda line: BOX).check(c("a", 1.0) / X - Y / c("s", 10.0), "m1") is None
+
+
+# -- rule (e): debris next to poles --------------------------------------------------------------
+# A child of the random start (its ellipsoid envelope with y/z inside the denominator): a sphere
+# with specks and scraps around its pole sheets on its 40³ tile.
+SPECKLED_SPHERE = (
+    "xx*a1*yy*a1*+zz*a1*+a2-a3a4a5a6^yz/-x-xa7*xz**a8/**a2a4a5a6^yz/-x-xa7*xz**a8/**a5a6^*+/*+",
+    {"a1": 0.0031919307989402793, "a2": 1.0, "a3": 2.3838059877271847, "a4": 1.599191325781584e-05,
+     "a5": -4.95, "a6": 2.0, "a7": -14.2, "a8": 8.2})
+
+
+def test_a_child_with_debris_around_its_poles_is_refused():
+    from ga.postfix import parse_postfix
+
+    speckled = parse_postfix(*SPECKLED_SPHERE)
+    report = pole_report(speckled, BOX)
+    assert report.fragments >= 3 and 0 < report.fragment_cells < 0.05 * report.crossing
+    assert Screen(ViabilityParams(), lambda line: BOX).check(speckled, "m1").reason == "debris"
+    assert Screen(ViabilityParams(debris=False), lambda line: BOX).check(speckled, "m1") is None
+    assert Screen(ViabilityParams(debris_fragments=report.fragments + 1),
+                  lambda line: BOX).check(speckled, "m1") is None
+
+
+@pytest.mark.parametrize("expr, box", [
+    ((X * X + Y * Y + Z * Z - c("r", 400.0)) / X, BOX),          # a sphere and the pole plane x = 0 across it
+    (c("a", 1.0) / X - Y / c("s", 10.0), BOX),                   # hyperbola branches beside their pole
+    (X * X / (Z * Y) + Z * Z - c("a", 1.0), ((-1.5, 1.5),) * 3),  # a library child: lobes between two pole planes
+], ids=["sphere-across-a-pole", "hyperbola", "lobes"])
+def test_a_surface_that_crosses_a_pole_sheet_has_no_debris(expr, box):
+    report = pole_report(expr, box)
+    assert report.poles > 0 and report.fragments == 0
+    assert Screen(ViabilityParams(planes=False), lambda line: box).check(expr, "m1") is None
+
+
+def test_the_pole_rules_use_the_compiled_pole_cells_which_are_the_numpy_rules(monkeypatch):
+    import dsr
+    import ga.poles
+    from ga.evaluate import compile_expr
+    from ga.postfix import parse_postfix
+    from workbench.render.tasks import volume_pole_mask
+    from workbench.render.viability import POLE_GRID
+
+    for expr in (parse_postfix(*SPECKLED_SPHERE), c("a", 1.0) / X - Y / c("s", 10.0),
+                 c("a", 1.0) / ((X - c("b", 3.0)) * (Y + Z))):
+        volume = dsr.voxelise(compile_expr(expr), POLE_GRID, BOX)
+        numpy_cells = ga.poles.pole_mask(expr, volume.bounds, volume.shape, values=volume.values)
+        np.testing.assert_array_equal(volume_pole_mask(expr, volume, 0.0), numpy_cells)
+        assert pole_report(expr, BOX).poles == int(np.count_nonzero(numpy_cells & dsr.transverse_cells(volume, 0.0)))
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the screen called the NumPy pole mask")
+
+    monkeypatch.setattr(ga.poles, "pole_mask", refuse)
+    assert pole_only_surface(c("a", 1.0) / ((X - c("b", 3.0)) * (Y + Z)), BOX)
+    assert Screen(ViabilityParams(), lambda line: BOX).check(parse_postfix(*SPECKLED_SPHERE), "m1").reason == "debris"

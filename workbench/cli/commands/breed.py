@@ -321,7 +321,7 @@ def run(args) -> int:
     return 0
 
 
-_RULES = ("empty", "poles", "plane", "repeat", "cut")
+_RULES = ("empty", "poles", "plane", "repeat", "debris", "cut")
 
 
 def _tuned(args) -> dict:
