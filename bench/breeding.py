@@ -350,7 +350,9 @@ def _write(rows, args, argv, started) -> int:
     for r in rows:
         writer.writerow({**r, "seed": int(r["seed"]), "generation": int(r["generation"]),
                          **{c: f"{r[c]:.3f}" for c in TIMES},
-                         **{c: int(r[c]) for c in COLUMNS if c not in TIMES}})
+                         # a count missing from an older CSV (NaN) stays empty
+                         **{c: int(r[c]) if r.get(c, float("nan")) == r.get(c, float("nan")) else ""
+                            for c in COLUMNS if c not in TIMES}})
     name = "breeding.csv" if args.part is None else f"breeding-{args.part}.csv"
     atomic_write_text(os.path.join(args.out, name), buf.getvalue())
     return 0
