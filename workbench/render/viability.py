@@ -16,7 +16,14 @@ when it
     ``sin``-like in one variable, ``y²/z² = 1``) is flat everywhere but on its crossing lines;
     a gently curved sheet whose normals turn by a few degrees over the box is not, and is kept;
 (d) repeats a sibling, a parent or an elite – :func:`similarity` of the fingerprints at least
-    ``similarity``.
+    ``similarity``;
+(e) shows debris around its poles: ``debris_fragments`` or more *fragments* – small separate
+    pieces of surface next to pole cells (:func:`pole_report`, :data:`DEBRIS_SIZE`,
+    :data:`DEBRIS_NEAR`).  They are the specks and scraps a tile shows around a pole sheet:
+    roots that hug the pole within a cell, and cells the pole rule keeps because a root edge
+    shares them, which the grid resolves into small pieces (issue 12: on about a quarter of the
+    random-start tiles, the main visible flaw of the sheets).  A surface that merely crosses a
+    pole sheet (``(x² + y² + z² − r²)/x``, ``1/x − y/10``) has none.
 
 and, when the user prefers closed surfaces, softly refuses one cut by the box (kept if every
 re-draw is cut too).  Every rule is a field of :class:`ViabilityParams`.
@@ -46,15 +53,16 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Callable, Sequence
 
 import numpy as np
+from scipy import ndimage
 
 import dsr
 
 from ga.breeding import Verdict
 from ga.evaluate import compile_expr, evaluate
-from ga.poles import has_denominators, pole_mask
+from ga.poles import has_denominators
 from ga.tree import Expr
 from workbench.render.generation import generation_settings
-from workbench.render.tasks import fit_camera, kernel_guard
+from workbench.render.tasks import fit_camera, kernel_guard, volume_pole_mask
 
 __all__ = [
     "ViabilityParams",
@@ -73,7 +81,15 @@ __all__ = [
     "hit_curvatures",
     "pole_only_surface",
     "POLE_GRID",
+    "PoleReport",
+    "pole_report",
+    "DEBRIS_SIZE",
+    "DEBRIS_NEAR",
     "POLE_HITS",
+    "REPEAT_COST",
+    "NEWTON_STEP",
+    "CURVATURE_STEPS",
+    "CONVERGED",
 ]
 
 
@@ -91,6 +107,8 @@ class ViabilityParams:
         Rule (c): refuse a plane or a union of planes.
     repeats : bool, default: True
         Rule (d): refuse a child that looks like a sibling, a parent or an elite.
+    debris : bool, default: True
+        Rule (e): refuse a child with ``debris_fragments`` or more fragments next to its poles.
     prefer_closed : bool, default: False
         Softly refuse a child cut by the box (kept when every re-draw is cut as well).
     similarity : float, default: 0.9
@@ -116,6 +134,11 @@ class ViabilityParams:
         Share of the hits (with a finite curvature) that must be flat for a plane.
     plane_points : int, default: 256
         Hits (an even subsample of the fingerprint image's) whose curvature is computed.
+    debris_fragments : int, default: 3
+        Rule (e): this many fragments next to poles (:func:`pole_report`) or more are debris.
+        3: of the children the default breeder showed (bench.breeding, 400 tiles) 27 had three
+        or more on the pole grid, and every one of them showed specks or scraps on its 40³
+        tile; one or two are often a single scrap where a sheet meets a pole.
     """
 
     empty: bool = True
@@ -131,12 +154,14 @@ class ViabilityParams:
     plane_curvature: float = 0.25
     plane_share: float = 0.9
     plane_points: int = 256
+    debris: bool = True
+    debris_fragments: int = 3
 
     def __post_init__(self):
         if not 0.0 < float(self.similarity) <= 1.0:
             raise ValueError(f"similarity must lie in (0, 1], got {self.similarity}")
         for name, low in (("retries", 0), ("grid", 4), ("image", 8), ("min_pixels", 1),
-                          ("plane_points", 8)):
+                          ("plane_points", 8), ("debris_fragments", 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or int(value) < low:
                 raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
@@ -276,6 +301,26 @@ _STENCIL = np.vstack([np.zeros((1, 3)), np.eye(3), -np.eye(3)]
                         for i, j in _PAIRS])
 
 
+#: Steps of :func:`hit_curvatures`, in units of the box's shortest side: the Newton steps'
+#: gradient, and the 19-point stencils of the curvature.  One step does not suit every hit: next
+#: to a pole the field changes on the scale of the hit's distance to it, and the differences of
+#: ``z/x`` near ``x = 0`` at 1/1000 of the box call a pencil of planes curved (issue 12: a stack
+#: of near-pole planes passed the screen that way), while at 1e-7 rounding in large terms does.
+#: Both errors only add to the norm of a flat surface's shape operator (zero): a smaller step's
+#: estimate replaces a larger one's when it is less than half of it; on a curved surface away
+#: from poles they agree, and the largest step's (the least rounded) stands.  The Newton steps'
+#: gradient needs no second differences, so its step is small: at 1/1000 of the box its
+#: differences straddled a pole 0.02 away and sent the hit to a root on the pole's far side.
+NEWTON_STEP = 1e-5
+CURVATURE_STEPS = (1e-3, 1e-5, 1e-7)
+
+#: A hit from which Newton's residual distance |f − τ|/|∇f| has not shrunk after its steps is
+#: not near a zero of f, whatever the distance moved: at a pole ``a/y`` Newton doubles |y| (the
+#: residual grows), at a root of any multiplicity m it shrinks by (1 − 1/m) or faster.  Below
+#: this many box sides the residual counts as converged (rounding).
+CONVERGED = 1e-8
+
+
 def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Unit normals and scaled curvatures of the surface ``expr = iso`` near ``points``.
@@ -283,11 +328,16 @@ def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0
     Each point is first moved onto the surface by two Newton steps along the gradient (a DSR
     hit interpolates between samples, and the level set through a point just off ``x*y = 0`` is a
     sharply curved hyperbola, not the plane).  There the field's gradient g and Hessian H are
-    central differences (step 1/1000 of the box's shortest side; 19 points).  With n = g/|g|
-    and P = I − n nᵀ, S = P H P / |g| is the shape operator of the level set – a property of
-    the surface, not of how its field is written: zero on any plane, whatever f does off it
-    (``x*y`` on ``x = 0``, ``(x−3)³``, ``y²/z² − 1``).  Its Frobenius norm is
+    central differences (19 points, at each step of :data:`CURVATURE_STEPS` of the box's
+    shortest side; a smaller step's norm is kept when it halves a larger one's, see there).
+    With n = g/|g| and P = I − n nᵀ, S = P H P / |g| is the shape operator of the level set – a
+    property of the surface, not of how its field is written: zero on any plane, whatever f
+    does off it (``x*y`` on ``x = 0``, ``(x−3)³``, ``y²/z² − 1``).  Its Frobenius norm is
     sqrt(κ₁² + κ₂²) of the principal curvatures.
+
+    A hit is *lost* (NaN curvature) when Newton did not find a zero of f near it: its residual
+    distance ``|f − τ| / |∇f|`` did not shrink over the steps (:data:`CONVERGED`; a sign change
+    across a pole, which Newton walks away from), or it moved more than 5 % of the box.
 
     Parameters
     ----------
@@ -295,7 +345,7 @@ def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0
     points : ndarray, shape (m, 3)
         World points on or near the surface (a render's hits).
     domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
-        The box: it sets the step and the scale.
+        The box: it sets the steps and the scale.
     iso : float, default: 0.0
 
     Returns
@@ -304,36 +354,66 @@ def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0
         Unit normals where the gradient is finite and non-zero (k <= m).
     curvatures : ndarray, shape (k,)
         ``|S|_F`` times the box's longest side (dimensionless); NaN where the Hessian is not
-        finite or Newton left the point's neighbourhood (a pole, a vanishing gradient).
+        finite or Newton found no zero near the point (a pole, a vanishing gradient).
     """
     p = np.asarray(points, float).reshape(-1, 3)
     sides = [float(hi) - float(lo) for lo, hi in domain]
-    step = 1e-3 * min(sides)
+    newton = NEWTON_STEP * min(sides)
     m = len(p)
     if m == 0:
         return np.zeros((0, 3)), np.zeros(0)
     start = p.copy()
     with np.errstate(all="ignore"):
+        residual = None
         for _ in range(2):
-            v, g = _values_and_gradient(expr, p, step, _STENCIL[:7])
+            v, g = _values_and_gradient(expr, p, newton, _STENCIL[:7])
+            if residual is None:
+                residual = np.abs(v[0] - iso) / np.linalg.norm(g, axis=1)
             p = p - ((v[0] - iso) / np.einsum("ij,ij->i", g, g))[:, None] * g
-        v, g = _values_and_gradient(expr, p, step, _STENCIL)
-        hess = np.empty((m, 3, 3))
-        for i in range(3):
-            hess[:, i, i] = (v[1 + i] - 2 * v[0] + v[4 + i]) / step**2
-        for k, (i, j) in enumerate(_PAIRS):
-            pp, pm, mp, mm = v[7 + 4 * k: 11 + 4 * k]
-            hess[:, i, j] = hess[:, j, i] = (pp - pm - mp + mm) / (4 * step**2)
+        # One evaluation for every stencil: the centre, then 18 offsets per step.
+        steps = [s * min(sides) for s in CURVATURE_STEPS]
+        offsets = np.vstack([np.zeros((1, 3))] + [s * _STENCIL[1:] for s in steps])
+        q = (p[None, :, :] + offsets[:, None, :]).reshape(-1, 3)
+        values = np.asarray(evaluate(expr, q[:, 0], q[:, 1], q[:, 2]), float).reshape(len(offsets), m)
+        g, curv = None, np.full(m, np.nan)
+        for k, step in enumerate(steps):
+            v = np.vstack([values[:1], values[1 + 18 * k: 19 + 18 * k]])
+            gk, ck = _shape_norm(v, step)
+            g = gk if g is None else g  # the normal from the largest step (least rounding)
+            # A smaller step replaces the estimate only when it halves it: truncation next to
+            # a pole overstates by far more, while rounding moves a curved surface's value by
+            # a fraction of a per cent either way (the larger step is exact to 1e-5 there).
+            better = np.isfinite(ck) & ~(ck >= 0.5 * curv)
+            curv = np.where(better, ck, curv)
         length = np.linalg.norm(g, axis=1)
         ok = np.isfinite(length) & (length > 0)
         n = g[ok] / length[ok, None]
-        proj = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
-        shape = proj @ hess[ok] @ proj / length[ok, None, None]
-        curv = np.linalg.norm(shape.reshape(-1, 9), axis=1) * max(sides)
+        curv = curv[ok] * max(sides)
         # A hit is within a cell of the surface: a longer Newton path went somewhere else.
         moved = np.linalg.norm(p - start, axis=1)[ok]
-    far = ~(moved <= 0.05 * min(sides))
+        left = (np.abs(values[0] - iso) / length)[ok]
+        converged = (left < residual[ok]) | (left <= CONVERGED * min(sides))
+    far = ~(moved <= 0.05 * min(sides)) | ~converged
     return n, np.where(np.isfinite(curv) & ~far, curv, np.nan)
+
+
+def _shape_norm(v: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    # The central-difference gradient and |P H P| / |g| (1/world units) from the 19 values of
+    # _STENCIL at one step; NaN where they are not finite.
+    g = (v[1:4] - v[4:7]).T / (2 * step)
+    m = v.shape[1]
+    hess = np.empty((m, 3, 3))
+    for i in range(3):
+        hess[:, i, i] = (v[1 + i] - 2 * v[0] + v[4 + i]) / step**2
+    for k, (i, j) in enumerate(_PAIRS):
+        pp, pm, mp, mm = v[7 + 4 * k: 11 + 4 * k]
+        hess[:, i, j] = hess[:, j, i] = (pp - pm - mp + mm) / (4 * step**2)
+    length = np.linalg.norm(g, axis=1)
+    n = g / length[:, None]
+    proj = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
+    shape = proj @ hess @ proj / length[:, None, None]
+    norm = np.linalg.norm(shape.reshape(-1, 9), axis=1)
+    return g, np.where(np.isfinite(norm), norm, np.nan)
 
 
 def _values_and_gradient(expr: Expr, p: np.ndarray, step: float, stencil: np.ndarray):
@@ -567,8 +647,89 @@ def is_planar(normals: np.ndarray, *, tolerance: float = 6.0, directions: int = 
 #: field close by (:func:`hit_curvatures` NaN) – the picture is mostly a pole.
 POLE_HITS = 0.5
 
-#: Grid of the pole test of rule (b): fine enough that a real root beside a pole has cells of its own.
-POLE_GRID = 24
+#: :attr:`ga.breeding.Verdict.cost` of a repeat (the other hard refusals cost 1): when every draw
+#: of a line is refused, a child that looks like another is kept before one that shows nothing,
+#: a plane or poles.
+REPEAT_COST = 0.5
+
+#: Grid of the pole tests of rules (b) and (e): fine enough that a real root beside a pole has
+#: cells of its own, and that the fragments a 40³ tile shows next to a pole sheet show (at 24³
+#: half of them merged or vanished).
+POLE_GRID = 32
+
+#: Rule (e): a *fragment* is a connected piece of the surface's cells (26-neighbours, pole cells
+#: left out) with fewer than this share of those cells, within :data:`DEBRIS_NEAR` cells of a
+#: pole cell.
+DEBRIS_SIZE = 0.02
+DEBRIS_NEAR = 2
+
+
+@dataclass(frozen=True)
+class PoleReport:
+    """What the pole rule finds on a :data:`POLE_GRID`³ voxelisation (:func:`pole_report`).
+
+    Attributes
+    ----------
+    crossing : int
+        Transverse cells (the cells a voxel renderer could draw).
+    poles : int
+        Those of them that are pole cells (``dsr.pole_cells``, the rule of :mod:`ga.poles`).
+    fragments : int
+        Fragments next to poles: connected pieces of the other crossing cells smaller than
+        :data:`DEBRIS_SIZE` of them within :data:`DEBRIS_NEAR` cells of a pole cell.
+    fragment_cells : int
+        Cells in those fragments.
+    """
+
+    crossing: int
+    poles: int
+    fragments: int
+    fragment_cells: int
+
+    @property
+    def pole_only(self) -> bool:
+        """Rule (b): there are crossing cells and every one is a pole cell."""
+        return self.crossing > 0 and self.poles == self.crossing
+
+
+def pole_report(expr: Expr, domain, iso: float = 0.0, grid: int = POLE_GRID) -> PoleReport | None:
+    """The pole cells and the fragments beside them of ``expr = iso`` in ``domain``.
+
+    The tree is voxelised on a ``grid``³ lattice (compiled, :func:`dsr.voxelise` of its
+    program) and its pole cells come from the compiled rule
+    (:func:`workbench.render.tasks.volume_pole_mask`, the cells of :func:`ga.poles.pole_mask`).
+    A fragment (rule (e)) is what a 40³ tile shows as specks and scraps around a pole sheet: the
+    sign changes of roots that hug the pole within a cell, or of pole cells the rule keeps
+    because a root edge shares them, which the grid resolves into small separate pieces.
+
+    Returns
+    -------
+    PoleReport or None
+        None for a tree without denominators (a walk over its nodes; nothing evaluated).
+    """
+    if not has_denominators(expr):
+        return None
+    volume = dsr.voxelise(compile_expr(expr), int(grid), domain)
+    crossing = dsr.transverse_cells(volume, iso)
+    total = int(np.count_nonzero(crossing))
+    if total == 0:
+        return PoleReport(0, 0, 0, 0)
+    mask = volume_pole_mask(expr, volume, iso)
+    if mask is None:
+        return PoleReport(total, 0, 0, 0)
+    mask = mask & crossing
+    poles = int(np.count_nonzero(mask))
+    rest = crossing & ~mask
+    if poles == 0 or not rest.any():
+        return PoleReport(total, poles, 0, 0)
+    cube = np.ones((3, 3, 3), bool)
+    labels, n = ndimage.label(rest, structure=cube)
+    sizes = np.bincount(labels.ravel(), minlength=n + 1)[1:]
+    near = ndimage.binary_dilation(mask, structure=cube, iterations=DEBRIS_NEAR)
+    touching = np.zeros(n + 1, bool)
+    touching[labels[near & rest]] = True
+    small = (sizes < DEBRIS_SIZE * int(sizes.sum())) & touching[1:]
+    return PoleReport(total, poles, int(np.count_nonzero(small)), int(sizes[small].sum()))
 
 
 def pole_only_surface(expr: Expr, domain, iso: float = 0.0) -> bool:
@@ -576,18 +737,13 @@ def pole_only_surface(expr: Expr, domain, iso: float = 0.0) -> bool:
 
     A sign change across a pole (``1/x`` changes sign at ``x = 0`` without crossing 0) renders
     as a surface unless the renderer masks it.  On a :data:`POLE_GRID`³ grid, the cells the
-    surface crosses are compared with the pole cells of :func:`ga.poles.pole_mask` (the rule
-    every renderer honours): a child whose crossing cells are all pole cells has nothing to show.
-    A tree without denominators costs one check of its nodes and is never refused here.
+    surface crosses are compared with the pole cells of the compiled rule
+    (:func:`pole_report`; the rule every renderer honours): a child whose crossing cells are all
+    pole cells has nothing to show.  A tree without denominators costs one check of its nodes
+    and is never refused here.
     """
-    if not has_denominators(expr):
-        return False
-    volume = dsr.voxelise(compile_expr(expr), POLE_GRID, domain)
-    crossing = dsr.transverse_cells(volume, iso)
-    if not crossing.any():
-        return False  # empty, not pole-only: rule (a)'s to refuse
-    mask = pole_mask(expr, volume.bounds, volume.shape, values=volume.values, iso=iso)
-    return mask is not None and not np.any(crossing & ~mask)
+    report = pole_report(expr, domain, iso)
+    return report is not None and report.pole_only
 
 
 @dataclass
@@ -608,7 +764,7 @@ class Screen:
     ----------
     counters : dict
         ``checked``, ``refused``, and refusals per rule (``empty``, ``poles``, ``plane``,
-        ``repeat``, ``cut``), ``seconds`` spent fingerprinting.
+        ``repeat``, ``debris``, ``cut``), ``seconds`` spent fingerprinting.
     """
 
     params: ViabilityParams
@@ -620,7 +776,7 @@ class Screen:
 
     def __post_init__(self):
         self.counters = {"checked": 0, "refused": 0, "empty": 0, "poles": 0, "plane": 0,
-                         "repeat": 0, "cut": 0, "seconds": 0.0}
+                         "repeat": 0, "debris": 0, "cut": 0, "seconds": 0.0}
         self._seen: list[tuple[str, Fingerprint]] = []
         self._last: tuple[Expr, Fingerprint] | None = None
         self._stack = None
@@ -658,7 +814,9 @@ class Screen:
             sims = self._similar_to(fp)
             k = int(np.argmax(sims))
             if sims[k] >= p.similarity:
-                verdict = Verdict(f"repeat of {self._seen[k][0]}")
+                # A repeat is still a surface: kept before a plane or a pole sliver when every
+                # draw of a line is refused (ga.breeding's fallback).
+                verdict = Verdict(f"repeat of {self._seen[k][0]}", cost=REPEAT_COST)
         # Curvatures are most of a fingerprint's cost: only for a child that is no repeat.
         if verdict is None and (p.planes or p.poles):
             start = time.perf_counter()
@@ -671,9 +829,19 @@ class Screen:
                 verdict = Verdict("poles")
             elif p.planes and is_flat(curvatures, tolerance=p.plane_curvature, share=p.plane_share):
                 verdict = Verdict("plane")
-        # The pole rule voxelises a finer grid: the dearest check goes last.
-        if verdict is None and p.poles and self.pole_check(expr, domain, self.iso):
-            verdict = Verdict("poles")
+        # The pole rules voxelise a finer grid: the dearest check goes last, once for both
+        # rules when the pole test is the default one.
+        if verdict is None and (p.poles or p.debris):
+            start = time.perf_counter()
+            report = None
+            if p.debris or self.pole_check is pole_only_surface:
+                report = pole_report(expr, domain, self.iso)
+            if p.poles and (report is not None and report.pole_only if self.pole_check is pole_only_surface
+                            else self.pole_check(expr, domain, self.iso)):
+                verdict = Verdict("poles")
+            elif p.debris and report is not None and report.fragments >= p.debris_fragments:
+                verdict = Verdict("debris")
+            self.counters["seconds"] += time.perf_counter() - start
         if verdict is None and p.prefer_closed and not fp.closed:
             verdict = Verdict("cut", soft=True)
         if verdict is not None:
