@@ -130,8 +130,15 @@ class ViabilityParams:
         a plane (a paraboloid z = r²/400 across a box of 59 is 0.41 and is kept; the
         hyperbolic sheet y·(x + 2y) = 1 across a box of 3 is 0.22 and is refused).  A plane
         computes to about 1e-9.
-    plane_share : float, default: 0.9
-        Share of the hits (with a finite curvature) that must be flat for a plane.
+    plane_share : float, default: 0.85
+        Share of the hits (with a finite curvature) that must be flat for a plane.  The share
+        the screen sees is an estimate from ``plane_points`` hits of a 32² image, whose standard
+        error at a share of 0.9 is sqrt(0.9 · 0.1 / 256) ≈ 0.019; 0.85 lies 2.6 of them below
+        0.9, so that a surface flat at 90 % of its tile's own hits (the benchmark's measure,
+        ``bench.breeding``) is refused although its fingerprint shows fewer: the sheets
+        ``33.8 z x² = 0.003 r² − 1`` the default breeder bred, folded along x = 0 and flat
+        elsewhere, read 88 % here.  What 0.85 refuses besides is flat at 85–90 % of its hits:
+        a plane with a crease, not a shape.
     plane_points : int, default: 256
         Hits (an even subsample of the fingerprint image's) whose curvature is computed.
     debris_fragments : int, default: 3
@@ -152,7 +159,7 @@ class ViabilityParams:
     image: int = 32
     min_pixels: int = 4
     plane_curvature: float = 0.25
-    plane_share: float = 0.9
+    plane_share: float = 0.85
     plane_points: int = 256
     debris: bool = True
     debris_fragments: int = 3

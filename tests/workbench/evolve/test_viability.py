@@ -130,6 +130,16 @@ def test_the_benchmarks_planes_are_refused():
         assert Screen(ViabilityParams(planes=False, poles=False), lambda line: box).check(child, "m1") is None
 
 
+def test_a_plane_with_a_fold_is_refused_within_the_screens_sampling_error():
+    # bred by the default breeder (bench.breeding, random start): 33.8 z x² = 0.003 r² − 1, the
+    # plane z ≈ 0 folded down along x = 0 – flat at ≥ 90 % of its tile's hits, 88 % of the
+    # fingerprint's 256; the screen's share (0.85) sits below the benchmark's (0.9) by its
+    # sampling error
+    fold = Z * X * X * c("k", 33.8) - (c("a", 0.003) * (X * X + Y * Y + Z * Z) - c("b", 1.0))
+    assert screen().check(fold, "m1").reason == "plane"
+    assert screen(plane_share=0.9).check(fold, "m1") is None
+
+
 def test_a_pencil_of_planes_is_flat_next_to_its_axis():
     # z = 3x with a pole at x = 0: at 1/1000 of the box (0.059) the differences straddle the
     # pole for hits nearer than that to the axis, and called the planes curved
