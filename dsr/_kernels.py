@@ -596,26 +596,6 @@ def _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw
 # ------------------------------------------------------------------------------------------------
 # Traversal
 # ------------------------------------------------------------------------------------------------
-def _octant_table():
-    """``_OCTANT[shift, axis, s + 1, l]``: the bits of a block of ``2**shift`` cells a side
-    whose local coordinate on ``axis`` a ray stepping ``s`` (-1, 0, +1) on that axis can still
-    reach from local coordinate ``l`` (<= l, == l, >= l)."""
-    table = np.zeros((3, 3, 3, 4), dtype=np.int64)
-    for shift in range(3):
-        n = 1 << shift
-        for bit in range(n ** 3):
-            loc = (bit & (n - 1), (bit >> shift) & (n - 1), (bit >> (2 * shift)) & (n - 1))
-            for axis in range(3):
-                for l in range(n):
-                    for s, ok in ((0, loc[axis] <= l), (1, loc[axis] == l), (2, loc[axis] >= l)):
-                        if ok:
-                            table[shift, axis, s, l] |= np.int64(1) << np.int64(bit)
-    return table
-
-
-_OCTANT = _octant_table()
-
-
 @njit()
 def _slab(o, d, lo, hi):
     """One axis of clipping the ray ``o + t d`` to ``[lo, hi]``.
@@ -774,81 +754,12 @@ def cast(flat, cand, grid, ox, oy, oz, dx, dy, dz, tstart, tlimit, iso, exact):
                 tz = (k + offz - oz) * iz
             continue
 
-        # The cell's bit in its block's occupancy mask: transverse (equation 1, NaN-free)?
-        li = i & bmask
-        lj = j & bmask
-        lk = k & bmask
-        bit = li | (lj << shift) | (lk << shift2)
-        if not (m >> bit) & 1 and (m & _OCTANT[shift, 0, sx + 1, li] & _OCTANT[shift, 1, sy + 1, lj]
-                                     & _OCTANT[shift, 2, sz + 1, lk]) == 0:
-            # No transverse cell of this block is left in the octant ahead of the ray (its
-            # indices never go back): go straight to where the cell-by-cell march would leave
-            # the block.  That march crosses the planes in the order of their parameters (ties:
-            # x, then y, then z), all computed as below, so it leaves through the least block
-            # face and has crossed exactly the interior planes before it: the same cell,
-            # ``ent``, ``tcur`` and cell count, hence the same hit.
-            bx = (((a + offx) << shift) - ox) * ix if sx != 0 else _INF
-            by = (((b + offy) << shift) - oy) * iy if sy != 0 else _INF
-            bz = (((c + offz) << shift) - oz) * iz if sz != 0 else _INF
-            if bx <= by and bx <= bz:
-                e = 0
-                tface = bx
-            elif by <= bz:
-                e = 1
-                tface = by
-            else:
-                e = 2
-                tface = bz
-            texit = tface if tface > tcur else tcur
-            if texit < t1:  # else the march ends in this block: step it out cell by cell
-                cells += 1
-                # Interior planes crossed before the exit face: parameter below it, or equal
-                # on an axis the tie order takes first.
-                if e != 0 and sx != 0:
-                    last = min((a + 1) << shift, ihi0) - 1 if sx > 0 else max(a << shift, ilo0)
-                    while i != last and (tx < tface or (tx == tface and e > 0)):
-                        i += sx
-                        cells += 1
-                        tx = (i + offx - ox) * ix
-                if e != 1 and sy != 0:
-                    last = min((b + 1) << shift, ihi1) - 1 if sy > 0 else max(b << shift, ilo1)
-                    while j != last and (ty < tface or (ty == tface and e > 1)):
-                        j += sy
-                        cells += 1
-                        ty = (j + offy - oy) * iy
-                if e != 2 and sz != 0:
-                    last = min((c + 1) << shift, ihi2) - 1 if sz > 0 else max(c << shift, ilo2)
-                    while k != last and tz < tface:
-                        k += sz
-                        cells += 1
-                        tz = (k + offz - oz) * iz
-                if e == 0:
-                    cells += (((a + 1) << shift) - 1 - i) if sx > 0 else (i - (a << shift))
-                    i = ((a + 1) << shift) if sx > 0 else (a << shift) - 1
-                    ent = 0
-                    if i < ilo0 or i >= ihi0:
-                        return _INF, -1, -1, -1, cells, trans, blocks
-                    tx = (i + offx - ox) * ix
-                elif e == 1:
-                    cells += (((b + 1) << shift) - 1 - j) if sy > 0 else (j - (b << shift))
-                    j = ((b + 1) << shift) if sy > 0 else (b << shift) - 1
-                    ent = 1
-                    if j < ilo1 or j >= ihi1:
-                        return _INF, -1, -1, -1, cells, trans, blocks
-                    ty = (j + offy - oy) * iy
-                else:
-                    cells += (((c + 1) << shift) - 1 - k) if sz > 0 else (k - (c << shift))
-                    k = ((c + 1) << shift) if sz > 0 else (c << shift) - 1
-                    ent = 2
-                    if k < ilo2 or k >= ihi2:
-                        return _INF, -1, -1, -1, cells, trans, blocks
-                    tz = (k + offz - oz) * iz
-                tcur = texit
-                continue
         tnext = min(tx, ty, tz, t1)
         if tnext < tcur:
             tnext = tcur
         cells += 1
+        # The cell's bit in its block's occupancy mask: transverse (equation 1, NaN-free)?
+        bit = (i & bmask) | ((j & bmask) << shift) | ((k & bmask) << shift2)
         if (m >> bit) & 1:
             base = i + nx * j + nxy * k
             c000 = flat[base]
