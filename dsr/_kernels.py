@@ -862,20 +862,58 @@ def normal_at(values, flat, i, j, k, u, v, w, hx, hy, hz):
         # (the common case; the general loop below handles the grid's faces).
         sy = nx
         sz = nx * ny
-        base = i + sy * j + sz * k
+        p0 = i + sy * j + sz * k
+        p1 = p0 + sy
+        p2 = p0 + sz
+        p3 = p2 + sy
+        # The 32 distinct voxels of the eight central differences, each read once, and the
+        # sums in the order of the corner loop (di fastest): the same bits as that loop.
+        a00 = flat[p0]
+        a01 = flat[p0 + 1]
+        a10 = flat[p1]
+        a11 = flat[p1 + 1]
+        a20 = flat[p2]
+        a21 = flat[p2 + 1]
+        a30 = flat[p3]
+        a31 = flat[p3 + 1]
+        u0 = 1.0 - u
+        v0 = 1.0 - v
+        w0 = 1.0 - w
+        w000 = u0 * v0 * w0
+        w100 = u * v0 * w0
+        w010 = u0 * v * w0
+        w110 = u * v * w0
+        w001 = u0 * v0 * w
+        w101 = u * v0 * w
+        w011 = u0 * v * w
+        w111 = u * v * w
         gx = 0.0
+        gx += w000 * (a01 - flat[p0 - 1])
+        gx += w100 * (flat[p0 + 2] - a00)
+        gx += w010 * (a11 - flat[p1 - 1])
+        gx += w110 * (flat[p1 + 2] - a10)
+        gx += w001 * (a21 - flat[p2 - 1])
+        gx += w101 * (flat[p2 + 2] - a20)
+        gx += w011 * (a31 - flat[p3 - 1])
+        gx += w111 * (flat[p3 + 2] - a30)
         gy = 0.0
+        gy += w000 * (a10 - flat[p0 - sy])
+        gy += w100 * (a11 - flat[p0 + 1 - sy])
+        gy += w010 * (flat[p1 + sy] - a00)
+        gy += w110 * (flat[p1 + 1 + sy] - a01)
+        gy += w001 * (a30 - flat[p2 - sy])
+        gy += w101 * (a31 - flat[p2 + 1 - sy])
+        gy += w011 * (flat[p3 + sy] - a20)
+        gy += w111 * (flat[p3 + 1 + sy] - a21)
         gz = 0.0
-        for dk in range(2):
-            wk = w if dk == 1 else 1.0 - w
-            for dj in range(2):
-                wj = v if dj == 1 else 1.0 - v
-                for di in range(2):
-                    wgt = (u if di == 1 else 1.0 - u) * wj * wk
-                    p = base + di + sy * dj + sz * dk
-                    gx += wgt * (flat[p + 1] - flat[p - 1])
-                    gy += wgt * (flat[p + sy] - flat[p - sy])
-                    gz += wgt * (flat[p + sz] - flat[p - sz])
+        gz += w000 * (a20 - flat[p0 - sz])
+        gz += w100 * (a21 - flat[p0 + 1 - sz])
+        gz += w010 * (a30 - flat[p1 - sz])
+        gz += w110 * (a31 - flat[p1 + 1 - sz])
+        gz += w001 * (flat[p2 + sz] - a00)
+        gz += w101 * (flat[p2 + 1 + sz] - a01)
+        gz += w011 * (flat[p3 + sz] - a10)
+        gz += w111 * (flat[p3 + 1 + sz] - a11)
         return gx * (0.5 / hx), gy * (0.5 / hy), gz * (0.5 / hz)
     gx = 0.0
     gy = 0.0
