@@ -73,7 +73,8 @@ def _linspace(lo, hi, n):
 
 @njit()
 def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_same, d_starts, depth, steps, mask, counts):
-    """Mark the pole cells of ``values`` in ``mask`` (``(nx-1, ny-1, nz-1)`` bool, all False on entry).
+    """Mark the cell kinds of ``values`` in ``mask`` (``(nx-1, ny-1, nz-1)`` uint8, all 0 on entry):
+    1 a pole cell (a pole edge, no root edge), 2 a mixed cell (a pole edge and a root edge).
 
     ``values`` (nx, ny, nz) the samples at ``xs[i], ys[j], zs[k]``, the axes spanning ``box``
     ((3, 2): min, max per axis) as ``numpy.linspace`` spaces them; ``f_*`` the field's program;
@@ -380,8 +381,8 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_same, d_sta
                 e1[k, j, i] = 2
             else:
                 e2[k, j, i] = 2
-    # Candidate cells: the (up to) four around each pole edge; a candidate is a pole cell when
-    # none of its 12 edges is a root edge (crossing, not pole).
+    # Candidate cells: the (up to) four around each pole edge; a candidate is a pole cell (1) when
+    # none of its 12 edges is a root edge (crossing, not pole), a mixed cell (2) otherwise.
     cx, cy, cz = nx - 1, ny - 1, nz - 1
     cand = np.empty((4 * counts[C_POLE_EDGES] + 4, 3), dtype=np.int64)
     nc = 0
@@ -405,8 +406,8 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_same, d_sta
                     cj -= w
                 if ci < 0 or cj < 0 or ck < 0 or ci >= cx or cj >= cy or ck >= cz:
                     continue
-                if not mask[ci, cj, ck]:
-                    mask[ci, cj, ck] = True
+                if mask[ci, cj, ck] == 0:
+                    mask[ci, cj, ck] = 1
                     if nc >= cand.shape[0]:
                         grown = np.empty((2 * cand.shape[0], 3), dtype=np.int64)
                         grown[:nc] = cand[:nc]
@@ -424,7 +425,7 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_same, d_sta
                 if e0[k + w, j + u, i] == 1 or e1[k + w, j, i + u] == 1 or e2[k, j + w, i + u] == 1:
                     root = True
         if root:
-            mask[i, j, k] = False
+            mask[i, j, k] = 2
         else:
             kept += 1
     counts[C_POLE_CELLS] += kept

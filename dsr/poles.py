@@ -27,10 +27,12 @@ import numpy as np
 from .domain import Domain
 from .tape import Tape
 
-__all__ = ["COUNTER_KEYS", "DEFAULT_STEPS", "pole_cells"]
+__all__ = ["COUNTER_KEYS", "DEFAULT_STEPS", "MIXED", "NO_POLE", "POLE", "pole_cells"]
 
 #: Illinois iterations locating a denominator's zero on a tested edge (``ga.poles.DEFAULT_STEPS``).
 DEFAULT_STEPS = 4
+#: Cell kinds of ``pole_cells(..., kinds=True)`` (uint8; ``ga.poles.NO_POLE, POLE, MIXED``).
+NO_POLE, POLE, MIXED = 0, 1, 2
 #: Keys of the ``counters`` dict :func:`pole_cells` fills, in the kernel's slot order.
 COUNTER_KEYS = ("crossing_edges", "tested_edges", "pole_edges", "pole_cells", "points_evaluated",
                 "boxes_bounded")
@@ -63,6 +65,7 @@ def pole_cells(
     *,
     steps: int = DEFAULT_STEPS,
     counters: dict | None = None,
+    kinds: bool = False,
 ) -> np.ndarray:
     """Per-cell pole mask of the samples ``values`` of ``field`` (rule: ``ga.poles``).
 
@@ -84,11 +87,16 @@ def pole_cells(
         Illinois iterations per tested edge.
     counters : dict, optional
         Incremented in place (keys :data:`COUNTER_KEYS`).
+    kinds : bool, default: False
+        Return the cell kinds instead of the mask.
 
     Returns
     -------
-    ndarray of bool, shape (nx - 1, ny - 1, nz - 1)
-        True for pole cells (renderers must not hit there); all False without denominators.
+    ndarray of bool or uint8, shape (nx - 1, ny - 1, nz - 1)
+        ``kinds=False``: True for pole cells (renderers must not hit there); all False without
+        denominators.  ``kinds=True``: uint8 per cell, :data:`NO_POLE` (0, no pole edge),
+        :data:`POLE` (1, a pole edge and no root edge: the mask's True) or :data:`MIXED` (2, a
+        pole edge and a root edge – a cell that holds a root and a pole).
 
     Raises
     ------
@@ -120,7 +128,7 @@ def pole_cells(
     # and a read-only view (numba types writable and read-only arrays apart).
     arr = np.asfortranarray(arr).view()
     arr.flags.writeable = False
-    mask = np.zeros(tuple(n - 1 for n in arr.shape), dtype=bool)
+    mask = np.zeros(tuple(n - 1 for n in arr.shape), dtype=np.uint8)
     counts = np.zeros(len(COUNTER_KEYS), dtype=np.int64)
     if dens:
         d_codes = np.concatenate([d.codes for d in dens])
@@ -135,4 +143,4 @@ def pole_cells(
     if counters is not None:
         for key, v in zip(COUNTER_KEYS, counts):
             counters[key] = counters.get(key, 0) + int(v)
-    return mask
+    return mask if kinds else mask == POLE

@@ -42,7 +42,9 @@ change of f itself is bisected ``2 * steps`` times, with the same shrink test.
 A **cell** (the unit cube of 8 grid points, axis order of the volume) is a **pole cell** when at
 least one of its 12 edges is a pole edge and none is a root edge: every sign change of f − τ
 among its corners is explained by a pole or jump.  A cell with both keeps its surface (a true
-root is never dropped to remove a pole).
+root is never dropped to remove a pole); it is a **mixed cell** (``pole_mask(..., kinds=True)``
+tells the three kinds apart: no pole edge, pole cell, mixed cell), where a finer decision than
+the cell's – along the ray – can keep the root and drop the pole.
 
 What follows from the rule
 --------------------------
@@ -77,8 +79,8 @@ import numpy as np
 from .evaluate import DIVISION_EPSILON, compile_expr, evaluate
 from .tree import ARITY, Expr
 
-__all__ = ["DEFAULT_STEPS", "COUNTER_KEYS", "POLE_FACTOR", "denominators", "has_denominators", "pole_mask",
-           "pole_points", "pole_programs"]
+__all__ = ["DEFAULT_STEPS", "COUNTER_KEYS", "MIXED", "NO_POLE", "POLE", "POLE_FACTOR", "denominators",
+           "has_denominators", "pole_mask", "pole_points", "pole_programs"]
 
 #: A hit point is counted as *on a pole* (the measure of issue 13, not the rule) when ``|f|`` there
 #: exceeds this many times the field's median magnitude on the grid.
@@ -86,6 +88,9 @@ POLE_FACTOR = 1000.0
 
 #: Illinois iterations locating a denominator's zero on a tested edge.
 DEFAULT_STEPS = 4
+#: Cell kinds of ``pole_mask(..., kinds=True)`` (uint8): no pole edge; a pole edge and no root
+#: edge (a pole cell); a pole edge and a root edge (mixed: the cell holds a root and a pole).
+NO_POLE, POLE, MIXED = 0, 1, 2
 #: Keys of the ``counters`` dict :func:`pole_mask` fills.
 COUNTER_KEYS = ("calls", "skipped", "denominators", "crossing_edges", "tested_edges", "pole_edges",
                 "pole_cells", "points_evaluated")
@@ -311,6 +316,7 @@ def pole_mask(
     iso: float = 0.0,
     steps: int = DEFAULT_STEPS,
     counters: dict | None = None,
+    kinds: bool = False,
 ) -> np.ndarray | None:
     """Per-cell pole mask of ``expr`` sampled on a grid (see the module's rule).
 
@@ -333,16 +339,23 @@ def pole_mask(
         Incremented in place (keys :data:`COUNTER_KEYS`): ``calls``, ``skipped`` (trees without
         a denominator), ``denominators``, ``crossing_edges``, ``tested_edges``, ``pole_edges``,
         ``pole_cells``, ``points_evaluated`` (point evaluations of f or a denominator).
+    kinds : bool, default: False
+        Return the cell kinds (:data:`NO_POLE`, :data:`POLE`, :data:`MIXED`) instead of the mask.
 
     Returns
     -------
-    ndarray of bool, shape (nx - 1, ny - 1, nz - 1), or None
-        True for pole cells (renderers must not hit there).  ``None`` – before anything is
-        allocated – when the tree has no denominator.
+    ndarray of bool or uint8, shape (nx - 1, ny - 1, nz - 1), or None
+        ``kinds=False``: True for pole cells (renderers must not hit there).  ``kinds=True``:
+        per cell :data:`NO_POLE` (0: no pole edge), :data:`POLE` (1: a pole edge and no root
+        edge – the True of the mask) or :data:`MIXED` (2: a pole edge *and* a root edge).
+        ``None`` – before anything is allocated – when the tree has no denominator.
     """
     tally = {key: 0 for key in COUNTER_KEYS}
     try:
-        return _pole_mask(expr, domain, shape, values, float(iso), int(steps), tally)
+        out = _pole_mask(expr, domain, shape, values, float(iso), int(steps), tally)
+        if out is None or kinds:
+            return out
+        return out == POLE
     finally:
         if counters is not None:
             for key, v in tally.items():
@@ -374,7 +387,7 @@ def _pole_mask(expr, domain, shape, values, iso, steps, counters):
     above = values.astype(np.float64) > iso
     any_nan = bool(np.isnan(values.min())) if values.size else False
     nan = np.isnan(values) if any_nan else None
-    mask = np.zeros(tuple(n - 1 for n in shape), dtype=bool)
+    mask = np.zeros(tuple(n - 1 for n in shape), dtype=np.uint8)
     den_fns = [compile_expr(d) for d in dens]
     # The crossing edges of the three axes, as one list: (axis, i, j, k) of the edge's first end.
     crossing = []
@@ -477,7 +490,7 @@ def _pole_mask(expr, domain, shape, values, iso, steps, counters):
                 c[:, others[0]] -= d0
                 c[:, others[1]] -= d1
                 c = c[np.all((c >= 0) & (c < cells), axis=1)]
-                mask[c[:, 0], c[:, 1], c[:, 2]] = True
+                mask[c[:, 0], c[:, 1], c[:, 2]] = POLE
     cand = np.argwhere(mask)
     root = np.zeros(cand.shape[0], dtype=bool)
     for axis in range(3):
@@ -489,7 +502,7 @@ def _pole_mask(expr, domain, shape, values, iso, steps, counters):
                 e[:, others[1]] += d1
                 key = (e[:, 0], e[:, 1], e[:, 2])
                 root |= crossing[axis][key] & ~pole[axis][key]
-    drop = cand[root]
-    mask[drop[:, 0], drop[:, 1], drop[:, 2]] = False
-    counters["pole_cells"] += int(np.count_nonzero(mask))
+    mixed = cand[root]
+    mask[mixed[:, 0], mixed[:, 1], mixed[:, 2]] = MIXED
+    counters["pole_cells"] += int(np.count_nonzero(mask == POLE))
     return mask

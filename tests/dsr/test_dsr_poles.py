@@ -36,6 +36,14 @@ def assert_twins(expr, n, domain=DOM, iso=0.0, dtype=np.float32, values=None):
     np.testing.assert_array_equal(got, ref, err_msg=str(expr))
     assert {k: counts[k] for k in SHARED} == {k: ref_counts[k] for k in SHARED}, str(expr)
     assert counts["pole_cells"] == int(got.sum())
+    # The cell kinds agree too, and are the mask's refinement: POLE exactly where the mask is True.
+    field, dens = pole_programs(expr)
+    kinds = dsr.pole_cells(values, domain, dsr.Tape(field), [dsr.Tape(d) for d in dens], iso, kinds=True)
+    ref_kinds = pole_mask(expr, domain, values.shape, values=values, iso=iso, kinds=True)
+    assert kinds.dtype == np.uint8 and ref_kinds.dtype == np.uint8 and kinds.shape == got.shape
+    np.testing.assert_array_equal(kinds, ref_kinds, err_msg=str(expr))
+    np.testing.assert_array_equal(kinds == dsr.poles.POLE, got)
+    assert set(np.unique(kinds)) <= {dsr.poles.NO_POLE, dsr.poles.POLE, dsr.poles.MIXED}
     return got, counts
 
 
@@ -141,3 +149,21 @@ def test_bad_arguments():
         dsr.pole_cells(values, DOM, f, d, np.inf)
     with pytest.raises(ValueError, match="steps"):
         dsr.pole_cells(values, DOM, f, d, steps=0)
+
+
+def test_kinds_tell_pole_cells_from_mixed_cells():
+    # z / (x y): the root plane z = 0 passes through the pole lines; the cells where it meets
+    # the pole planes x = 0, y = 0 hold a root edge and a pole edge – mixed, not pole cells.
+    expr = HARD["root through a pole line"]
+    values = dsr.voxelise(compile_expr(expr), 16, DOM).values
+    field, dens = pole_programs(expr)
+    kinds = dsr.pole_cells(values, DOM, dsr.Tape(field), [dsr.Tape(d) for d in dens], kinds=True)
+    assert (kinds == dsr.poles.POLE).sum() > 50 and (kinds == dsr.poles.MIXED).sum() > 10
+    mixed = np.argwhere(kinds == dsr.poles.MIXED)
+    # every mixed cell straddles z = 0 (the root plane; 16 samples: the plane lies between k = 7 and 8)
+    assert set(mixed[:, 2]) == {7}
+    # A pole without a root nearby has no mixed cell; a tree's kinds are None-free arrays.
+    kinds = dsr.pole_cells(dsr.voxelise(compile_expr(HARD["pole plane"]), 16, DOM).values, DOM,
+                           *(lambda f, d: (dsr.Tape(f), [dsr.Tape(p) for p in d]))(*pole_programs(HARD["pole plane"])),
+                           kinds=True)
+    assert (kinds == dsr.poles.POLE).any() and not (kinds == dsr.poles.MIXED).any()
