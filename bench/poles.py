@@ -17,9 +17,11 @@ true-root lost   pixels where the analytic renderer and the unmasked DSR agree o
                  within 2 h) that the masked DSR no longer has there (target 0); split into
                  those whose unmasked hit was itself a pole pixel (a pole sheet near a root
                  the grid does not resolve) and the rest
-cost             pole-mask time against voxelise + render, for trees with denominators (sum of
-                 times, and the median and 90th percentile of the per-tree ratio; target ≤ 10 %),
-                 and for trees without (its counters: nothing evaluated; target 0)
+cost             pole-mask time plus what recording the denominators' classes adds to voxelising
+                 (the same voxelisation timed without them), against voxelise + render, for
+                 trees with denominators (sum of times, and the median and 90th percentile of
+                 the per-tree ratio; target ≤ 10 %), and for trees without (its counters:
+                 nothing evaluated; target 0)
 
 Timings are CPU time of the measuring thread (``time.thread_time``; numba on one thread), so
 that a busy machine does not distort them; ratios of times measured in the same loop, not
@@ -34,9 +36,10 @@ import time
 import numpy as np
 
 
-def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic: bool = True) -> dict:
+def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic: bool = True, order: int = 0) -> dict:
     """The figures of one tree (see the module notes); a dict of counts and seconds."""
     import dsr
+    from ga.evaluate import compile_expr
     from ga.poles import has_denominators, pole_points
 
     from workbench.render import (EquationTask, RenderSettings, fit_camera, volume_pole_mask,
@@ -49,9 +52,18 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
     # CPU time of this thread, not wall time: the figures are ratios, and a busy machine
     # stretches wall time of many small NumPy calls more than that of a few large ones.
     clock = time.thread_time
+    # The voxeliser records the denominators' classes for the mask: what that adds is the mask's
+    # cost too, so the same voxelisation is also timed without them (the order alternates).
+    def plain():
+        p0 = clock()
+        dsr.voxelise(compile_expr(task.expr()), settings.grid, domain, np.dtype(settings.dtype))
+        return clock() - p0
+    plain_s = plain() if order % 2 == 0 else 0.0
     t0 = clock()
     volume = voxelise_task(task, settings)
     t1 = clock()
+    plain_s = plain_s if order % 2 == 0 else plain()
+    t1b = clock()
     counters: dict = {}
     mask = volume_pole_mask(expr, volume, 0.0, counters)
     t2 = clock()
@@ -71,8 +83,9 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
         "pole_after": int(pole_points(expr, after.world_points()[after.hit_mask], scale).sum()),
         "pole_cells": int(counters["pole_cells"]),
         "points_evaluated": int(counters["points_evaluated"]),
-        "voxelise_s": t1 - t0,
-        "mask_s": t2 - t1,
+        "voxelise_s": plain_s,
+        "classes_s": (t1 - t0) - plain_s,
+        "mask_s": t2 - t1b,
         "render_s": (t4 - t3) if mask is not None else (t3 - t2),
         "lost": 0,
         "lost_on_poles": 0,
@@ -121,18 +134,21 @@ def summarise(rows: list[dict]) -> list[str]:
     ]
     if with_d:
         mask_s = sum(r["mask_s"] for r in with_d)
+        classes_s = sum(r["classes_s"] for r in with_d)
         base_s = sum(r["voxelise_s"] + r["render_s"] for r in with_d)
-        ratios = np.array([r["mask_s"] / max(r["voxelise_s"] + r["render_s"], 1e-12) for r in with_d])
+        ratios = np.array([(r["mask_s"] + r["classes_s"]) / max(r["voxelise_s"] + r["render_s"], 1e-12) for r in with_d])
         lines.append(
-            f"mask cost, trees with denominators: {1e3 * mask_s:.1f} ms against voxelise + render "
-            f"{1e3 * base_s:.1f} ms = {100.0 * mask_s / base_s:.1f} % (per tree: median "
-            f"{100.0 * np.median(ratios):.1f} %, 90th pct {100.0 * np.percentile(ratios, 90):.1f} %)"
+            f"mask cost, trees with denominators: {1e3 * mask_s:.1f} ms mask + {1e3 * classes_s:.1f} ms the voxeliser's "
+            f"class recording against voxelise + render {1e3 * base_s:.1f} ms = {100.0 * (mask_s + classes_s) / base_s:.1f} % "
+            f"(per tree: median {100.0 * np.median(ratios):.1f} %, 90th pct {100.0 * np.percentile(ratios, 90):.1f} %)"
         )
     if without:
+        extra = sum(r["classes_s"] for r in without)
         lines.append(
             f"mask cost, trees without: {1e6 * sum(r['mask_s'] for r in without) / len(without):.1f} µs per tree "
-            f"(a walk over the nodes), points evaluated {sum(r['points_evaluated'] for r in without)}, "
-            f"pole cells {sum(r['pole_cells'] for r in without)}"
+            f"(a look-up), voxelise with − without the pole bookkeeping {1e6 * extra / len(without):+.1f} µs per tree "
+            f"(noise: the same kernel, no class recorded), points evaluated "
+            f"{sum(r['points_evaluated'] for r in without)}, pole cells {sum(r['pole_cells'] for r in without)}"
         )
     return lines
 
@@ -159,11 +175,13 @@ def main(argv=None) -> int:
     started = time.perf_counter()
     rows = []
     for k, t in enumerate(trees, 1):
-        rows.append(measure_tree(t, grid=args.grid, size=args.size, analytic=args.analytic))
+        rows.append(measure_tree(t, grid=args.grid, size=args.size, analytic=args.analytic, order=k))
         if args.progress and k % args.progress == 0 and k < len(trees):
             print(f"after {k} trees: " + "; ".join(summarise(rows)), flush=True)
+    import os
+
     print(f"bench.poles: random_population({args.trees}, default_rng({args.seed})), {args.grid}³, "
-          f"{args.size}², in {time.perf_counter() - started:.1f} s")
+          f"{args.size}², in {time.perf_counter() - started:.1f} s; load average {os.getloadavg()[0]:.1f}")
     for line in summarise(rows):
         print("  " + line)
     return 0

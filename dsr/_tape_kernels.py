@@ -23,6 +23,9 @@ OP_VAR, OP_CONST, OP_NEG, OP_ADD, OP_SUB, OP_MUL, OP_DIV, OP_POW = range(8)
 
 LIMIT = 1e300
 DIVISION_EPSILON = 1e-12
+#: A denominator's class per sample (2 bits, ``dsr.tape.voxelise_tape(..., sites=...)``): the
+#: guard band ``|d| < DIVISION_EPSILON``, positive, negative, NaN.
+CLASS_Z, CLASS_P, CLASS_N, CLASS_NAN = 0, 1, 2, 3
 
 
 @njit(inline=True)
@@ -62,24 +65,32 @@ def protected_div(a, b):
 
 
 @njit(parallel=True)
-def tape_grid(codes, args, depth, xs, ys, zs, out, store_limit):
+def tape_grid(codes, args, sites, depth, xs, ys, zs, out, store_limit, classes):
     """``out[i, j, k] = program(xs[i], ys[j], zs[k])``; ``out`` (nx, ny, nz), Fortran order.
 
     Values beyond ``±store_limit`` are stored as ``±store_limit`` (float32 max for float32
     storage, ``dsr.volume.storage_values``).  Slices ``k`` run in parallel, each with its own
     ``(depth, nx)`` stack and row buffer.
+
+    ``sites`` (n,) int64: ``q >= 0`` at a ``/`` (its right operand) or ``^`` (its base) whose
+    operand is denominator ``q`` (see :func:`run_points_sites`), -1 elsewhere; ``classes``
+    (nz, ny, nx, nw) uint8 receives the denominators' classes per sample (``nw = 0``: none are
+    recorded, and the grid costs what it costs without them).
     """
     nx = xs.shape[0]
     ny = ys.shape[0]
     nz = zs.shape[0]
+    nw = classes.shape[3]
     for k in prange(nz):
         stack = np.empty((max(depth, 1), nx))
         yrow = np.empty(nx)
         zrow = np.full(nx, zs[k])
         row = np.empty(nx)
+        crow = np.empty((nw, nx), dtype=np.uint8)
         for j in range(ny):
             yrow[:] = ys[j]
-            _run_points(codes, args, xs, yrow, zrow, stack, row)
+            crow[:] = 0
+            run_points_sites(codes, args, sites, xs, yrow, zrow, stack, row, crow)
             for i in range(nx):
                 v = row[i]
                 if v > store_limit:
@@ -87,6 +98,9 @@ def tape_grid(codes, args, depth, xs, ys, zs, out, store_limit):
                 elif v < -store_limit:
                     v = -store_limit
                 out[i, j, k] = v
+            for w in range(nw):
+                for i in range(nx):
+                    classes[k, j, i, w] = crow[w, i]
 
 
 @njit(parallel=True)
@@ -102,10 +116,28 @@ def tape_points(codes, args, depth, x, y, z, out, block):
         _run_points(codes, args, x[start:stop], y[start:stop], z[start:stop], stack, out[start:stop])
 
 
+@njit(inline=True)
+def den_class(d):
+    """The class of a denominator's value: :data:`CLASS_Z` (``|d| < eps``, the guard band),
+    :data:`CLASS_P` (``d >= eps``), :data:`CLASS_N` (``d <= -eps``), :data:`CLASS_NAN` (the
+    rule of ``ga.poles``).  Branch-free (a sum of comparisons, each False for NaN), so that the
+    voxeliser's loop over a row stays vectorised: with branches it cost a third of the grid."""
+    return (np.uint8(d >= DIVISION_EPSILON) * np.uint8(CLASS_P) + np.uint8(d <= -DIVISION_EPSILON) * np.uint8(CLASS_N)
+            + np.uint8(d != d) * np.uint8(CLASS_NAN))
+
+
 @njit()
-def _run_points(codes, args, x, y, z, stack, out):
-    """Evaluate the program at the points ``(x[i], y[i], z[i])`` → ``out``; one loop per opcode."""
+def run_points_sites(codes, args, sites, x, y, z, stack, out, crow):
+    """Evaluate the program at the points ``(x[i], y[i], z[i])`` → ``out``; one loop per opcode.
+
+    Where ``sites[p] = q >= 0`` (only at ``/`` and ``^``; ``sites`` may be empty), the class of
+    the denominator operand there – the right operand of ``/``, the base of ``^`` – is OR-ed into
+    ``crow[q // 4, i]`` at bits ``2 (q % 4)``: the pole test gets every denominator's class at
+    every sample from the one evaluation of f (its values are the denominator's own program's,
+    bit for bit: the same operations on the same inputs).
+    """
     n = x.shape[0]
+    record = sites.shape[0] != 0
     top = -1
     for p in range(codes.shape[0]):
         code = codes[p]
@@ -135,13 +167,30 @@ def _run_points(codes, args, x, y, z, stack, out):
                 for i in range(n):
                     stack[top, i] = clamp(stack[top, i] * stack[top + 1, i])
             elif code == OP_DIV:
+                if record and sites[p] >= 0:
+                    w, shift = sites[p] // 4, np.uint8(2 * (sites[p] % 4))
+                    for i in range(n):
+                        crow[w, i] |= den_class(stack[top + 1, i]) << shift
                 for i in range(n):
                     stack[top, i] = protected_div(stack[top, i], stack[top + 1, i])
             else:
+                if record and sites[p] >= 0:
+                    w, shift = sites[p] // 4, np.uint8(2 * (sites[p] % 4))
+                    for i in range(n):
+                        crow[w, i] |= den_class(stack[top, i]) << shift
                 for i in range(n):
                     stack[top, i] = protected_pow(stack[top, i], stack[top + 1, i])
     for i in range(n):
         out[i] = stack[0, i]
+
+
+@njit()
+def _run_points(codes, args, x, y, z, stack, out):
+    """Evaluate the program at the points ``(x[i], y[i], z[i])`` → ``out`` (no classes recorded).
+
+    The one interpreter, :func:`run_points_sites`, with no sites (empty arrays of the types
+    ``tape_grid`` passes: one compiled variant of it)."""
+    run_points_sites(codes, args, np.empty(0, dtype=np.int64), x, y, z, stack, out, np.empty((0, 1), dtype=np.uint8))
 
 
 #: The block interpreter for other kernel modules (``dsr/_refine_kernels.py``): a public name for

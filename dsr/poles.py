@@ -38,34 +38,82 @@ COUNTER_KEYS = ("crossing_edges", "tested_edges", "pole_edges", "pole_cells", "p
                 "boxes_bounded")
 
 
-def _kernels():
-    from . import _pole_kernels  # numba on first use only, never at `import dsr`
+_KERNELS = []
 
-    return _pole_kernels
+
+def _kernels():
+    # numba on first use only, never at `import dsr`; kept, because an import statement per call
+    # cost 9 µs of a call that must stay cheap.
+    if not _KERNELS:
+        from . import _pole_kernels
+
+        _KERNELS.append(_pole_kernels)
+    return _KERNELS[0]
 
 
 def _box(domain) -> np.ndarray:
     """``domain`` as a (3, 2) float64 array, accepted exactly when :class:`dsr.Domain` accepts it
     (whose message a bad one gets); a plain check first, because this runs once per tree."""
     try:
-        box = np.array(domain, dtype=np.float64)
+        (a, b), (c, d), (e, f) = domain
+        lows, highs = (float(a), float(c), float(e)), (float(b), float(d), float(f))
+        if all(math.isfinite(lo) and math.isfinite(hi) and lo < hi for lo, hi in zip(lows, highs)):
+            return np.array([[lows[0], highs[0]], [lows[1], highs[1]], [lows[2], highs[2]]])
     except (TypeError, ValueError):
-        box = None
-    if box is None or box.shape != (3, 2) or not np.isfinite(box).all() or not (box[:, 0] < box[:, 1]).all():
-        box = np.array(Domain(domain), dtype=np.float64)  # raises the Domain's error
-    return box
+        pass
+    return np.array(Domain(domain), dtype=np.float64)  # raises the Domain's error
+
+
+_NO_CLASSES = np.zeros((1, 1, 1, 0), dtype=np.uint8)
+_NO_CLASSES.flags.writeable = False
+#: Stack effect of each opcode (dsr.tape.OPCODES order): variables and constants push, neg keeps.
+_EFFECT = (1, 1, 0, -1, -1, -1, -1, -1)
+
+
+def _check_span(field: Tape, q: int, span) -> None:
+    """A span of ``field`` is a denominator only if it is a whole program (else the kernel's
+    stack would underflow)."""
+    try:
+        start, stop = (int(v) for v in span)
+    except (TypeError, ValueError):
+        raise TypeError(f"denominator {q} must be a dsr.Tape or a (start, stop) span of the field, "
+                        f"not {span!r}") from None
+    if not 0 <= start < stop <= len(field):
+        raise ValueError(f"denominator {q}: span {start}:{stop} is not inside the field's {len(field)} instructions")
+    depth = 0
+    for code in field.codes[start:stop].tolist():
+        depth += _EFFECT[code]
+        if depth < 1:
+            break
+    if depth != 1:
+        raise ValueError(f"denominator {q}: span {start}:{stop} is not a whole program of the field")
+
+
+def _check_classes(classes, shape, nd: int) -> np.ndarray:
+    cls = np.asarray(classes)
+    nx, ny, nz = shape
+    if cls.dtype != np.uint8 or cls.ndim != 4 or cls.shape[:3] != (nz, ny, nx) or cls.shape[3] < (nd + 3) // 4:
+        raise ValueError(f"classes must be uint8 of shape ({nz}, {ny}, {nx}, >= {(nd + 3) // 4}) "
+                         f"(dsr.tape.voxelise_tape's), got {cls.dtype} {cls.shape}")
+    # One kernel signature: C order, read-only (as dsr.tape.voxelise_tape returns them: no copy).
+    if cls.flags.c_contiguous and not cls.flags.writeable:
+        return cls
+    cls = np.ascontiguousarray(cls).view()
+    cls.flags.writeable = False
+    return cls
 
 
 def pole_cells(
     values,
     domain,
     field: Tape,
-    denominators: Sequence[Tape],
+    denominators: Sequence,
     iso: float = 0.0,
     *,
     steps: int = DEFAULT_STEPS,
     counters: dict | None = None,
     kinds: bool = False,
+    classes=None,
 ) -> np.ndarray:
     """Per-cell pole mask of the samples ``values`` of ``field`` (rule: ``ga.poles``).
 
@@ -79,8 +127,9 @@ def pole_cells(
         World box whose corners are the first and last samples, world units.
     field : Tape
         The program sampled (f).
-    denominators : sequence of Tape
-        f's denominators, in the order the rule tries them.
+    denominators : sequence of Tape, or of (start, stop)
+        f's denominators, in the order the rule tries them: programs of their own, or spans of
+        ``field``'s instructions (a denominator is a subtree of f: no second program needed).
     iso : float, default: 0.0
         τ.
     steps : int, default: DEFAULT_STEPS
@@ -89,6 +138,12 @@ def pole_cells(
         Incremented in place (keys :data:`COUNTER_KEYS`).
     kinds : bool, default: False
         Return the cell kinds instead of the mask.
+    classes : ndarray of uint8, shape (nz, ny, nx, nw), optional
+        The denominators' classes at every sample, as :func:`dsr.tape.voxelise_tape` records
+        them (``sites`` numbering these denominators in this order), from the evaluation that
+        made ``values``.  With them the crossing edges' class test is free; without, each
+        denominator is bounded per block of cells and evaluated at the crossing edges' ends.
+        Either way the result is the same.
 
     Returns
     -------
@@ -109,8 +164,11 @@ def pole_cells(
     if not isinstance(field, Tape):
         raise TypeError(f"field must be a dsr.Tape, not {type(field).__name__}")
     dens = list(denominators)
+    spans = bool(dens) and not isinstance(dens[0], Tape)
     for q, d in enumerate(dens):
-        if not isinstance(d, Tape):
+        if spans:
+            _check_span(field, q, d)
+        elif not isinstance(d, Tape):
             raise TypeError(f"denominator {q} must be a dsr.Tape, not {type(d).__name__}")
     arr = np.asarray(values)
     if arr.dtype not in (np.float32, np.float64):
@@ -126,20 +184,34 @@ def pole_cells(
         raise ValueError(f"steps must be >= 1, got {steps}")
     # One kernel signature per dtype: Fortran order (as dsr.Volume stores it; a copy otherwise)
     # and a read-only view (numba types writable and read-only arrays apart).
-    arr = np.asfortranarray(arr).view()
-    arr.flags.writeable = False
+    if not (arr.flags.f_contiguous and not arr.flags.writeable):  # a dsr.Volume's values already are
+        arr = np.asfortranarray(arr).view()
+        arr.flags.writeable = False
     mask = np.zeros(tuple(n - 1 for n in arr.shape), dtype=np.uint8)
     counts = np.zeros(len(COUNTER_KEYS), dtype=np.int64)
     if dens:
-        d_codes = np.concatenate([d.codes for d in dens])
-        d_args = np.concatenate([d.args for d in dens])
+        if spans:
+            d_codes, d_args = field.codes, field.args
+            d_lo = np.array([int(d[0]) for d in dens], dtype=np.int64)
+            d_hi = np.array([int(d[1]) for d in dens], dtype=np.int64)
+            depth = field.depth  # a subtree's stack never outgrows its tree's
+        else:
+            d_codes = np.concatenate([d.codes for d in dens])
+            d_args = np.concatenate([d.args for d in dens])
+            d_hi = np.cumsum([len(d) for d in dens]).astype(np.int64)
+            d_lo = d_hi - np.array([len(d) for d in dens], dtype=np.int64)
+            depth = max([field.depth] + [d.depth for d in dens])
         # Plain interval arithmetic (no same-operand tightening): bounds stay valid, only looser.
         d_same = np.zeros(d_codes.shape[0], dtype=np.bool_)
-        d_starts = np.cumsum([0] + [len(d) for d in dens]).astype(np.int64)
-        depth = max([field.depth] + [d.depth for d in dens])
-        with np.errstate(all="ignore"):  # only reachable without JIT (NUMBA_DISABLE_JIT=1)
-            _kernels().pole_cells(arr, box, iso, field.codes, field.args, d_codes, d_args, d_same, d_starts,
-                                  depth, steps, mask, counts)
+        cls = _NO_CLASSES if classes is None else _check_classes(classes, arr.shape, len(dens))
+        kernels = _kernels()
+        args = (arr, box, iso, field.codes, field.args, d_codes, d_args, d_lo, d_hi, d_same, cls, depth, steps, mask,
+                counts)
+        if kernels.JIT_DISABLED:
+            with np.errstate(all="ignore"):  # plain Python floats would warn (NUMBA_DISABLE_JIT=1)
+                kernels.pole_cells(*args)
+        else:
+            kernels.pole_cells(*args)
     if counters is not None:
         for key, v in zip(COUNTER_KEYS, counts):
             counters[key] = counters.get(key, 0) + int(v)

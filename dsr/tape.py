@@ -33,7 +33,7 @@ from typing import Iterable
 
 import numpy as np
 
-__all__ = ["OPCODES", "Tape", "evaluate_tape", "voxelise_tape"]
+__all__ = ["CLASS_N", "CLASS_NAN", "CLASS_P", "CLASS_Z", "OPCODES", "Tape", "evaluate_tape", "voxelise_tape"]
 
 #: Instruction name → opcode of the packed program (``Tape.codes``).
 OPCODES = {"x": 0, "y": 0, "z": 0, "const": 1, "neg": 2, "+": 3, "-": 4, "*": 5, "/": 6, "^": 7}
@@ -112,6 +112,32 @@ class Tape:
     def __len__(self) -> int:
         return int(self.codes.shape[0])
 
+    def slice(self, start: int, stop: int) -> "Tape":
+        """The sub-program ``instructions[start:stop]`` as a Tape of its own (e.g. a subtree's:
+        a denominator of f), checked to leave exactly one value, without a Python loop.
+
+        Raises
+        ------
+        ValueError
+            The span is empty, out of range, or not a whole program (an operator short of
+            operands, or not exactly one result).
+        """
+        start, stop = int(start), int(stop)
+        if not 0 <= start < stop <= len(self):
+            raise ValueError(f"span {start}:{stop} is not inside a program of {len(self)} instructions")
+        codes = self.codes[start:stop]
+        # Stack effect per instruction: +1 for a variable or constant, 0 for neg, -1 for a binary
+        # operator; before each operator the stack must hold its operands.
+        effect = np.where(codes <= OPCODES["const"], 1, np.where(codes == OPCODES["neg"], 0, -1))
+        depth = np.cumsum(effect)
+        if depth[-1] != 1 or np.any(depth < 1):
+            raise ValueError(f"span {start}:{stop} is not a whole program (it must leave exactly one value)")
+        sub = Tape.__new__(Tape)
+        sub.codes = codes.copy()
+        sub.args = self.args[start:stop].copy()
+        sub.depth = int(depth.max())
+        return sub
+
     def __repr__(self) -> str:
         return f"Tape({len(self)} instructions, depth {self.depth})"
 
@@ -151,7 +177,7 @@ def evaluate_tape(tape: Tape, x, y, z) -> np.ndarray:
     return out.reshape(shape)
 
 
-def voxelise_tape(tape: Tape, axes, dtype=np.float32) -> np.ndarray:
+def voxelise_tape(tape: Tape, axes, dtype=np.float32, *, sites=None):
     """The grid ``values[i, j, k] = f(axes[0][i], axes[1][j], axes[2][k])``, Fortran order.
 
     Parameters
@@ -162,15 +188,56 @@ def voxelise_tape(tape: Tape, axes, dtype=np.float32) -> np.ndarray:
     dtype : {float32, float64}, default: float32
         Storage type; for float32 a value beyond float32's range is stored as ±float32 max,
         exactly as :func:`dsr.volume.storage_values` stores it.
+    sites : sequence of int, shape (len(tape),), optional
+        Denominators whose class to record while evaluating: ``sites[p] = q >= 0`` at a ``/``
+        (its right operand is denominator ``q``) or a ``^`` (its base), -1 elsewhere; the ``q``
+        are ``0 .. nd - 1``.  A caller that knows which operands are denominators (a tree
+        library: ``ga.poles.pole_sites``) gets their classes at every sample from the one
+        evaluation (measured: ~50 µs per denominator on a 40³ grid, against ~1.3 ms for f).
 
     Returns
     -------
-    ndarray, shape (nx, ny, nz), Fortran-contiguous
+    values : ndarray, shape (nx, ny, nz), Fortran-contiguous
+    classes : ndarray of uint8, shape (nz, ny, nx, (nd + 3) // 4), C order, read-only
+        Only with ``sites``: denominator ``q``'s class at sample ``(i, j, k)`` is
+        ``(classes[k, j, i, q // 4] >> 2 (q % 4)) & 3`` – :data:`CLASS_Z` (``|d| < 1e-12``, the
+        guard band of rule 2), :data:`CLASS_P` (``d >= 1e-12``), :data:`CLASS_N`
+        (``d <= -1e-12``), :data:`CLASS_NAN`; from the very values the program divides by.
+
+    Raises
+    ------
+    ValueError
+        ``sites`` of the wrong length, with a ``q`` out of range or not at a ``/`` or ``^``.
     """
     xs, ys, zs = (np.array(a, dtype=np.float64, order="C").ravel() for a in axes)
     dtype = np.dtype(dtype)
     out = np.empty((xs.shape[0], ys.shape[0], zs.shape[0]), dtype=dtype, order="F")
     limit = float(np.finfo(np.float32).max) if dtype == np.float32 else np.inf
+    if sites is None:
+        site_array = np.empty(0, dtype=np.int64)
+        classes = np.empty((zs.shape[0], ys.shape[0], xs.shape[0], 0), dtype=np.uint8)
+    else:
+        site_array = _check_sites(tape, sites)
+        nw = (int(site_array.max()) + 4) // 4 if site_array.size else 0
+        classes = np.empty((zs.shape[0], ys.shape[0], xs.shape[0], nw), dtype=np.uint8)
     with np.errstate(all="ignore"):
-        _kernels().tape_grid(tape.codes, tape.args, tape.depth, xs, ys, zs, out, limit)
-    return out
+        _kernels().tape_grid(tape.codes, tape.args, site_array, tape.depth, xs, ys, zs, out, limit, classes)
+    if sites is None:
+        return out
+    classes.flags.writeable = False  # read-only, as dsr.pole_cells takes them (no copy there)
+    return out, classes
+
+
+#: Denominator classes of :func:`voxelise_tape` (2 bits per denominator and sample).
+CLASS_Z, CLASS_P, CLASS_N, CLASS_NAN = 0, 1, 2, 3
+
+
+def _check_sites(tape: Tape, sites) -> np.ndarray:
+    arr = np.array(sites, dtype=np.int64).ravel()
+    if arr.shape[0] != len(tape):
+        raise ValueError(f"sites must have one entry per instruction ({len(tape)}), got {arr.shape[0]}")
+    # The bounds the kernel relies on (a number q picks word q // 4 of nw = max + 1 over 4); a
+    # number left out only leaves its class 0 – the caller's numbering is the caller's.
+    if (arr < -1).any() or ((arr >= 0) & (tape.codes != OPCODES["/"]) & (tape.codes != OPCODES["^"])).any():
+        raise ValueError("sites must be -1, or a denominator number >= 0 at a '/' or '^' instruction")
+    return arr

@@ -156,7 +156,9 @@ def voxelise(
     shape: int | tuple[int, int, int] = 60,
     domain=DEFAULT_DOMAIN,
     dtype=np.float32,
-) -> Volume:
+    *,
+    sites=None,
+):
     """Sample a vectorised f(x, y, z) on a regular grid spanning ``domain``.
 
     Parameters
@@ -170,24 +172,32 @@ def voxelise(
         full ``(nx, ny)`` arrays, so that peak memory stays at a few slabs however large the
         grid.  Both give the same samples, bit for bit.  A function with an ``instructions``
         attribute (its postfix program, e.g. ``ga.compile_expr(e)``) is not called: the program
-        runs in compiled code on all cores (:mod:`dsr.tape`), with the same values bit for bit.
+        runs in compiled code on all cores (:mod:`dsr.tape`), with the same values bit for bit;
+        so does a :class:`dsr.Tape` given instead of a function.
     shape : int or (nx, ny, nz), default: 60
         Number of samples per axis, each at least 2.
     domain : Domain or ((xmin, xmax), (ymin, ymax), (zmin, zmax)), default: DEFAULT_DOMAIN
         The box whose corners are the first and last samples, world units.
     dtype : {float32, float64}, default: float32
         Storage type of the samples.
+    sites : sequence of int, optional
+        Only for a function with a program, or a :class:`dsr.Tape` itself: the denominators whose class per sample to record
+        (:func:`dsr.tape.voxelise_tape`), for :func:`dsr.pole_cells` ``(classes=...)``.
 
     Returns
     -------
     Volume
         ``values[i, j, k] = function(x_i, y_j, z_k)`` with ``x_i = Domain(domain).axes(shape)[0][i]``
         (likewise y, z); origin ``domain.lower``, spacing ``domain.spacing(shape)``.
+    classes : ndarray of uint8, shape (nz, ny, nx, nw)
+        Only with ``sites`` (then the result is ``(volume, classes)``): the denominators' classes
+        (:func:`dsr.tape.voxelise_tape`).
 
     Raises
     ------
     ValueError
-        On a bad grid shape or domain (see :class:`Domain`).
+        On a bad grid shape or domain (see :class:`Domain`), bad ``sites``, or ``sites`` for a
+        function without a program.
     TypeError
         If ``dtype`` is neither float32 nor float64.
     """
@@ -198,10 +208,18 @@ def voxelise(
     box = Domain(domain)
     ax, ay, az = box.axes(shape)
     instructions = getattr(function, "instructions", None)
-    if instructions is not None:
+    if sites is not None:
+        if not isinstance(function, Tape) and instructions is None:
+            raise ValueError("sites need a dsr.Tape or a function with a postfix program (an 'instructions' attribute)")
+        # A Tape the caller has already packed is used as it is (no second Tape of the program).
+        tape = function if isinstance(function, Tape) else Tape(instructions)
+        values, classes = voxelise_tape(tape, (ax, ay, az), dtype, sites=sites)
+        return Volume(values, origin=box.lower, spacing=box.spacing(shape)), classes
+    if instructions is not None or isinstance(function, Tape):
         # A function that carries its postfix program is evaluated in compiled code, with the
         # same values bit for bit (dsr.tape).
-        values = voxelise_tape(Tape(instructions), (ax, ay, az), dtype)
+        tape = function if isinstance(function, Tape) else Tape(instructions)
+        values = voxelise_tape(tape, (ax, ay, az), dtype)
         return Volume(values, origin=box.lower, spacing=box.spacing(shape))
     # 0/0 and huge values are part of a field's meaning here, not something to warn about.
     with np.errstate(all="ignore"):

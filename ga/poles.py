@@ -62,12 +62,16 @@ What follows from the rule
 
 Cost
 ----
-This module is the rule's reference; the workbench runs its compiled twin ``dsr.pole_cells``
-(given :func:`pole_programs`), tested equal to :func:`pole_mask` cell for cell.  A tree without a
-denominator returns ``None`` at once (a walk over its nodes, nothing on the
-grid; the ``counters`` prove it).  Otherwise the work is the denominators at the ends of the
-crossing edges (the surface's edges, not the grid), ``steps`` evaluations of the denominator and
-two of f at the tested edges (the pole sheets only), and a few boolean passes over the grid.
+This module is the rule's reference; the workbench runs its compiled twin ``dsr.pole_cells``,
+tested equal to :func:`pole_mask` cell for cell.  The denominators are found on f's compiled
+program too (:func:`pole_sites`, the same list as :func:`denominators`, tested so), which lets the
+voxeliser record every denominator's class at every sample while it evaluates f, from the value f
+divides by: the class test of the crossing edges is then free, and only the tested edges are
+evaluated (D at their ends and in ``steps`` Illinois steps, f at the brackets' ends).  A tree
+without a denominator returns ``None`` at once (a walk over its nodes, nothing on the grid; the
+``counters`` prove it).  Otherwise the work is the denominators at the ends of the crossing
+edges (the surface's edges, not the grid), ``steps`` evaluations of the denominator and two of
+f at the tested edges (the pole sheets only), and a few boolean passes over the grid.
 """
 
 from __future__ import annotations
@@ -80,7 +84,7 @@ from .evaluate import DIVISION_EPSILON, compile_expr, evaluate
 from .tree import ARITY, Expr
 
 __all__ = ["DEFAULT_STEPS", "COUNTER_KEYS", "MIXED", "NO_POLE", "POLE", "POLE_FACTOR", "denominators",
-           "has_denominators", "pole_mask", "pole_points", "pole_programs"]
+           "has_denominators", "pole_mask", "pole_points", "pole_programs", "pole_sites"]
 
 #: A hit point is counted as *on a pole* (the measure of issue 13, not the rule) when ``|f|`` there
 #: exceeds this many times the field's median magnitude on the grid.
@@ -165,7 +169,8 @@ def pole_programs(expr: Expr):
 
     The postfix instructions of :attr:`ga.evaluate.CompiledExpr.instructions` (the format of
     ``dsr.Tape``), so that ``dsr.poles.pole_cells`` applies the rule of this module in compiled
-    code to exactly the values :func:`ga.evaluate.evaluate` computes.
+    code to exactly the values :func:`ga.evaluate.evaluate` computes.  f is compiled once; the
+    denominators' programs are spans of f's (:func:`pole_sites`).
 
     Parameters
     ----------
@@ -175,13 +180,86 @@ def pole_programs(expr: Expr):
     -------
     (field, denominators) or None
         ``field``: tuple of ``(name, value)`` pairs; ``denominators``: a tuple of such programs,
-        in the order of :func:`denominators`.  ``None`` – after a walk over the nodes, nothing
-        compiled – for a tree without denominators.
+        the distinct programs of :func:`denominators` in its order.  ``None`` – after a walk
+        over the nodes, nothing compiled – for a tree without denominators.
     """
-    dens = denominators(expr)
-    if not dens:
+    if not isinstance(expr, Expr):
+        raise TypeError(f"expected a ga.Expr, not {type(expr).__name__}")
+    if not any(node.kind in ("/", "^") for node in expr.nodes):
         return None
-    return compile_expr(expr).instructions, tuple(compile_expr(d).instructions for d in dens)
+    field = compile_expr(expr).instructions
+    found = pole_sites(field)
+    if found is None:
+        return None
+    return field, tuple(field[a:b] for a, b in found[1])
+
+
+def pole_sites(instructions):
+    """Where f's denominators are in its program: for ``dsr.voxelise(sites=...)`` and the spans of
+    ``dsr.pole_cells``.
+
+    The rule's denominators (:func:`denominators`) found on the postfix program instead of the
+    tree, so that the program f is voxelised with is also the one that yields them: the right
+    operand of each ``/`` and the base of each ``^`` whose exponent holds a variable or is a
+    constant ``< 0``, when it holds a variable.  Equal programs are one denominator (they have
+    the same values everywhere).
+
+    Parameters
+    ----------
+    instructions : sequence of (str, float or None)
+        A postfix program in ``dsr.Tape``'s format, constant subtrees folded
+        (:attr:`ga.evaluate.CompiledExpr.instructions`; an unfolded constant exponent counts as
+        possibly negative).
+
+    Returns
+    -------
+    (sites, spans) or None
+        ``sites``: tuple of int, one per instruction, ``q`` at the ``/`` or ``^`` whose operand
+        is denominator ``q``'s first occurrence, -1 elsewhere; ``spans``: tuple of ``(start,
+        stop)`` – denominator ``q`` is ``instructions[start:stop]`` – in the order of
+        :func:`denominators`.  None for a program without denominators (one pass over its names).
+    """
+    if not any(name == "/" or name == "^" for name, _ in instructions):
+        return None
+    sites = [-1] * len(instructions)
+    spans: list[tuple[int, int]] = []
+    # Equal subprograms get one id (hash-consing, bottom-up), so that telling denominators apart
+    # costs O(1) each: comparing their instructions would be quadratic in nested denominators.
+    ids: dict = {}
+    first: dict = {}
+    # Per stack entry: where its subprogram starts, its id, and whether it holds a variable.
+    starts: list[int] = []
+    sub_ids: list[int] = []
+    has_var: list[bool] = []
+    for p, (name, value) in enumerate(instructions):
+        if name in ("x", "y", "z", "const"):
+            starts.append(p)
+            sub_ids.append(ids.setdefault((name, value), len(ids)))
+            has_var.append(name != "const")
+            continue
+        if name == "neg":
+            sub_ids[-1] = ids.setdefault((name, sub_ids[-1]), len(ids))
+            continue
+        b_start, b_id, b_var = starts.pop(), sub_ids.pop(), has_var.pop()
+        a_start, a_id, a_var = starts[-1], sub_ids[-1], has_var[-1]
+        sub_ids[-1] = ids.setdefault((name, a_id, b_id), len(ids))
+        has_var[-1] = a_var or b_var
+        if name == "/":
+            span, den, var = (b_start, p), b_id, b_var
+        elif name == "^":
+            if not b_var and p - b_start == 1 and not instructions[b_start][1] < 0:
+                continue  # a constant exponent >= 0 (or NaN): no pole at a zero base
+            span, den, var = (a_start, b_start), a_id, a_var
+        else:
+            continue
+        if not var or den in first:
+            continue
+        first[den] = len(spans)
+        sites[p] = len(spans)
+        spans.append(span)
+    if not spans:
+        return None
+    return tuple(sites), tuple(spans)
 
 
 def pole_points(expr: Expr, points, field_scale: float, factor: float = POLE_FACTOR) -> np.ndarray:

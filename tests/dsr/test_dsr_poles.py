@@ -10,7 +10,7 @@ import dsr
 from ga import X, Y, Z, const, parse_postfix
 from ga.breed import library_population, random_population
 from ga.evaluate import compile_expr
-from ga.poles import pole_mask, pole_programs
+from ga.poles import pole_mask, pole_programs, pole_sites
 
 DOM = ((-10.0, 10.0),) * 3
 #: Counters both implementations keep with the same meaning (the compiled one evaluates fewer
@@ -44,7 +44,26 @@ def assert_twins(expr, n, domain=DOM, iso=0.0, dtype=np.float32, values=None):
     np.testing.assert_array_equal(kinds, ref_kinds, err_msg=str(expr))
     np.testing.assert_array_equal(kinds == dsr.poles.POLE, got)
     assert set(np.unique(kinds)) <= {dsr.poles.NO_POLE, dsr.poles.POLE, dsr.poles.MIXED}
+    # The voxeliser's path: the denominators as spans of f's program, their classes recorded
+    # while voxelising (the values' own grid), no denominator evaluated for the class test.
+    fast_counts = {}
+    fast = with_classes(expr, values, domain, iso, fast_counts, kinds=True)
+    np.testing.assert_array_equal(fast, ref_kinds, err_msg=str(expr))
+    assert {k: fast_counts[k] for k in SHARED} == {k: ref_counts[k] for k in SHARED}, str(expr)
+    assert fast_counts["boxes_bounded"] == 0
+    # only the tested edges are evaluated: D at both ends, <= steps Illinois steps, f at the
+    # bracket (and 2 steps bisections of f where D vanishes along a grid line)
+    assert fast_counts["points_evaluated"] <= 16 * fast_counts["tested_edges"]
     return got, counts
+
+
+def with_classes(expr, values, domain, iso=0.0, counters=None, kinds=False):
+    """dsr.pole_cells as workbench.render.volume_pole_mask calls it for a volume it voxelised."""
+    field = compile_expr(expr).instructions
+    sites, spans = pole_sites(field)
+    tape = dsr.Tape(field)
+    _, classes = dsr.voxelise(tape, values.shape, domain, values.dtype, sites=sites)
+    return dsr.pole_cells(values, domain, tape, spans, iso, counters=counters, kinds=kinds, classes=classes)
 
 
 HARD = {
@@ -167,3 +186,27 @@ def test_kinds_tell_pole_cells_from_mixed_cells():
                            *(lambda f, d: (dsr.Tape(f), [dsr.Tape(p) for p in d]))(*pole_programs(HARD["pole plane"])),
                            kinds=True)
     assert (kinds == dsr.poles.POLE).any() and not (kinds == dsr.poles.MIXED).any()
+
+
+def test_spans_and_classes_are_checked():
+    expr = parse_postfix("a1x/y-", {"a1": 1.0})
+    field = compile_expr(expr).instructions
+    sites, spans = pole_sites(field)
+    assert spans == ((1, 2),)
+    tape = dsr.Tape(field)
+    values, classes = dsr.voxelise(tape, 8, DOM, sites=sites)
+    want = pole_mask(expr, DOM, 8, values=values.values)
+    np.testing.assert_array_equal(dsr.pole_cells(values.values, DOM, tape, spans, classes=classes), want)
+    np.testing.assert_array_equal(dsr.pole_cells(values.values, DOM, tape, spans), want)  # no classes: evaluated
+    with pytest.raises(ValueError, match="whole program"):
+        dsr.pole_cells(values.values, DOM, tape, [(1, 3)])
+    with pytest.raises(ValueError, match="inside"):
+        dsr.pole_cells(values.values, DOM, tape, [(2, 9)])
+    with pytest.raises(TypeError, match="span"):
+        dsr.pole_cells(values.values, DOM, tape, ["ab"])
+    with pytest.raises(ValueError, match="classes"):
+        dsr.pole_cells(values.values, DOM, tape, spans, classes=classes[:, :, :4])
+    with pytest.raises(ValueError, match="classes"):
+        dsr.pole_cells(values.values, DOM, tape, spans, classes=classes.astype(np.int16))
+    with pytest.raises(ValueError, match="sites"):
+        dsr.voxelise(lambda x, y, z: x, 8, DOM, sites=sites)

@@ -146,3 +146,68 @@ def test_one_compiled_signature_per_entry_point():
     if hasattr(_tape_kernels.tape_points, "signatures"):  # not under NUMBA_DISABLE_JIT=1
         assert len(_tape_kernels.tape_points.signatures) == 1
         assert len(_tape_kernels.tape_grid.signatures) == 2  # float32 and float64 storage
+
+
+def _classes_reference(d):
+    """The classes of dsr.tape.voxelise_tape(sites=...), from the rule: Z |d| < 1e-12, P, N, NaN."""
+    with np.errstate(invalid="ignore"):
+        return np.where(np.isnan(d), 3, np.where(np.abs(d) < 1e-12, 0, np.where(d > 0, 1, 2)))
+
+
+def test_grid_records_the_denominators_classes_and_the_same_values():
+    # f = y/(x - 1) + (x*z)^(-1.5) / (x - 1): three denominator operands, two distinct; the
+    # grid hits the guard band (x = 1 exactly), NaN (0 * inf) and both signs.
+    program = [("y", None), ("x", None), ("const", 1.0), ("-", None), ("/", None),
+               ("x", None), ("z", None), ("*", None), ("const", -1.5), ("^", None),
+               ("x", None), ("const", 1.0), ("-", None), ("/", None), ("+", None)]
+    tape = Tape(program)
+    sites = [-1, -1, -1, -1, 0, -1, -1, -1, -1, 1, -1, -1, -1, -1, -1]
+    axes = [np.array([-2.0, 0.0, 1.0, 1.0 + 1e-13, 3.0]), np.array([-1.0, 0.0, np.inf]),
+            np.array([0.0, -0.5, 2.0, np.nan])]
+    for dtype in (np.float32, np.float64):
+        plain = voxelise_tape(tape, axes, dtype)
+        values, classes = voxelise_tape(tape, axes, dtype, sites=sites)
+        np.testing.assert_array_equal(_bits(values), _bits(plain))  # recording changes no value
+        assert classes.dtype == np.uint8 and classes.shape == (4, 3, 5, 1) and classes.flags.c_contiguous
+        X, Y, Z = (a.ravel() for a in np.meshgrid(*axes, indexing="ij"))
+        for q, den in enumerate(([("x", None), ("const", 1.0), ("-", None)],
+                                 [("x", None), ("z", None), ("*", None)])):
+            d = Tape(den)
+            want = _classes_reference(evaluate_reference(d.codes, d.args, X, Y, Z)).reshape(5, 3, 4)
+            got = (classes[..., 0] >> (2 * q)) & 3
+            np.testing.assert_array_equal(got.transpose(2, 1, 0), want)
+        assert {0, 1, 2, 3} <= set(np.unique(classes[..., 0] & 3)) | set(np.unique((classes[..., 0] >> 2) & 3))
+    # Five denominators take two words; q = 4 sits in the second.
+    five = []
+    for c in range(5):
+        five += [("const", 1.0), ("x", None), ("const", float(c)), ("-", None), ("/", None)] + ([("+", None)] if c else [])
+    tape5 = Tape(five)
+    sites5 = [-1] * len(tape5)
+    for q, p in enumerate(i for i, (name, _) in enumerate(five) if name == "/"):
+        sites5[p] = q
+    _, classes = voxelise_tape(tape5, [np.array([-1.0, 0.5, 4.0, 9.0]), np.zeros(2), np.zeros(2)], sites=sites5)
+    assert classes.shape == (2, 2, 4, 2)
+    np.testing.assert_array_equal(classes[0, 0, :, 1] & 3, [2, 2, 0, 1])  # x - 4 at x = -1, 0.5, 4, 9
+
+
+def test_bad_sites_are_refused():
+    tape = Tape([("x", None), ("y", None), ("/", None)])
+    axes = [np.zeros(2)] * 3
+    with pytest.raises(ValueError, match="one entry per instruction"):
+        voxelise_tape(tape, axes, sites=[0])
+    with pytest.raises(ValueError, match="'/' or '\\^'"):
+        voxelise_tape(tape, axes, sites=[0, -1, -1])
+    with pytest.raises(ValueError, match="'/' or '\\^'"):
+        voxelise_tape(tape, axes, sites=[-2, -1, 0])
+
+
+def test_slice_is_the_subprogram():
+    tape = Tape([("x", None), ("y", None), ("const", 2.0), ("*", None), ("neg", None), ("/", None)])
+    sub = tape.slice(1, 5)
+    want = Tape([("y", None), ("const", 2.0), ("*", None), ("neg", None)])
+    np.testing.assert_array_equal(sub.codes, want.codes)
+    np.testing.assert_array_equal(sub.args, want.args)
+    assert sub.depth == want.depth == 2
+    for bad in ((0, 2), (2, 5), (3, 3), (-1, 2), (0, 7)):
+        with pytest.raises(ValueError):
+            tape.slice(*bad)

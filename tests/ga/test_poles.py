@@ -211,3 +211,52 @@ def test_nan_and_bad_arguments():
 def test_parsed_postfix_tree():
     expr = parse_postfix("a1x/y-", {"a1": 1.0})
     assert pole_mask(expr, DOM, 20).any()
+
+
+def test_pole_sites_find_the_denominators_on_the_program():
+    # The program-side statement of "denominator" (what the voxeliser records) is the tree-side
+    # one (denominators), on the library, a random population and hand-made edge cases.
+    from ga.breed import library_population, random_population
+    from ga.poles import pole_programs, pole_sites
+
+    trees = list(library_population(12, np.random.default_rng(3))) + list(random_population(150, np.random.default_rng(5)))
+    trees += [X ** c(-2.0) + Y, X ** (c(1.0) - c(3.0, "a2")), X ** (c(3.0) - c(1.0, "a2")), Y ** X, c(2.0) ** X,
+              c(1.0) / (X + (c(1.0, "a2") + c(2.0, "a3"))) + c(1.0) / (X + c(3.0, "a4")),  # equal once folded
+              c(1.0) / X + Y / X, c(1.0) / c(2.0, "a2") + X, (c(1.0) / X) / (c(1.0) / X)]
+    with_dens = 0
+    for expr in trees:
+        field = compile_expr(expr).instructions
+        found = pole_sites(field)
+        want = []
+        for d in denominators(expr):
+            program = compile_expr(d).instructions
+            if program not in want:
+                want.append(program)
+        if found is None:
+            assert want == [] and pole_programs(expr) is None, str(expr)
+            continue
+        with_dens += 1
+        sites, spans = found
+        assert [field[a:b] for a, b in spans] == want, str(expr)
+        assert pole_programs(expr) == (field, tuple(want))
+        assert sorted(q for q in sites if q >= 0) == list(range(len(spans)))
+        for p, q in enumerate(sites):
+            if q >= 0:
+                assert field[p][0] in ("/", "^")
+                a, b = spans[q]
+                assert b == p if field[p][0] == "/" else b < p
+    assert with_dens > 60
+
+
+def test_pole_sites_of_nested_denominators_take_linear_time():
+    # 20,000 nested divisions: telling the denominators apart must not compare their programs.
+    import time
+
+    from ga.poles import pole_sites
+
+    # 1 / (1 / (... 1 / (x + 0.5) ...) + 0.5) in postfix: a1 … a1 x (a2 + /) … (a2 + /)
+    nodes = [Node("const", "a1", 1.0)] * 20_000 + list(X.nodes) + [Node("const", "a2", 0.5), Node("+"), Node("/")] * 20_000
+    field = compile_expr(Expr(nodes)).instructions
+    t0 = time.process_time()
+    sites, spans = pole_sites(field)
+    assert len(spans) == 20_000 and time.process_time() - t0 < 5.0

@@ -49,6 +49,7 @@ import socket
 import threading
 import time
 import traceback
+import weakref
 from dataclasses import dataclass, field, replace
 from typing import Callable, Mapping
 
@@ -58,7 +59,7 @@ import dsr
 from dsr import DEFAULT_DOMAIN, Domain
 from ga.derivative import gradient as symbolic_gradient
 from ga.evaluate import compile_expr
-from ga.poles import COUNTER_KEYS as POLE_COUNTER_KEYS, pole_programs
+from ga.poles import COUNTER_KEYS as POLE_COUNTER_KEYS, pole_programs, pole_sites
 from workbench.imaging.png import decode_png, encode_png
 
 __all__ = [
@@ -606,12 +607,26 @@ def fit_camera(volume, settings: RenderSettings, cell_mask=None):
                           parallel_projection=settings.parallel_projection)
 
 
+def _same_tree(a, b) -> bool:
+    """``a == b`` for the trees of :func:`volume_pole_mask`, without hashing both (a tree parsed
+    again is a new object: ``Expr.__eq__`` hashes it, 40 µs for 20 nodes).  Plain tuple
+    comparison of the nodes: a NaN constant compares unequal, which only costs the other path."""
+    if a is b:
+        return True
+    na, nb = a.nodes, b.nodes
+    return len(na) == len(nb) and all(map(tuple.__eq__, na, nb))
+
+
 def volume_pole_mask(expr, volume, iso: float, counters: dict | None = None):
     """The pole cells of a volume voxelised from ``expr`` (the rule of :mod:`ga.poles`), or None.
 
-    The tree's programs (:func:`ga.poles.pole_programs`) go to the compiled test
-    :func:`dsr.poles.pole_cells` with the volume's samples; a tree without denominators returns
-    None after a walk over its nodes – nothing compiled, nothing evaluated (``counters``).
+    A volume :func:`voxelise_expr` made from ``expr`` (as :func:`voxelise_task` does) brings what
+    the test needs from its voxelisation: f's program, its denominators' spans in it and their
+    classes at every sample (:func:`ga.poles.pole_sites`, ``dsr.voxelise(sites=...)``), so the
+    compiled test :func:`dsr.poles.pole_cells` evaluates only at the edges it tests, and a tree
+    without denominators returns None at once – nothing compiled, nothing evaluated
+    (``counters``).  Any other volume of ``expr`` gets the same mask from
+    :func:`ga.poles.pole_programs`.
 
     Parameters
     ----------
@@ -629,15 +644,25 @@ def volume_pole_mask(expr, volume, iso: float, counters: dict | None = None):
     """
     tally = dict.fromkeys(POLE_COUNTER_KEYS, 0)
     tally["calls"] = 1
-    programs = pole_programs(expr)
-    if programs is None:
-        tally["skipped"] = 1
-        mask = None
+    known = _POLE_INPUTS.get(volume)
+    if known is not None and _same_tree(known[0], expr):
+        _, tape, spans, classes = known
+        if tape is None:
+            tally["skipped"] = 1
+            mask = None
+        else:
+            tally["denominators"] = len(spans)
+            mask = dsr.pole_cells(volume.values, volume.bounds, tape, spans, iso, counters=tally, classes=classes)
     else:
-        field, dens = programs
-        tally["denominators"] = len(dens)
-        mask = dsr.pole_cells(volume.values, volume.bounds, dsr.Tape(field), [dsr.Tape(d) for d in dens], iso,
-                              counters=tally)
+        programs = pole_programs(expr)
+        if programs is None:
+            tally["skipped"] = 1
+            mask = None
+        else:
+            field, dens = programs
+            tally["denominators"] = len(dens)
+            mask = dsr.pole_cells(volume.values, volume.bounds, dsr.Tape(field), [dsr.Tape(d) for d in dens], iso,
+                                  counters=tally)
     if counters is not None:
         for key, v in tally.items():
             counters[key] = counters.get(key, 0) + v
@@ -728,9 +753,23 @@ def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelis
                       hit_mask=result.hit_mask, volume=volume if keep_volume else None, source=source)
 
 
+#: What :func:`volume_pole_mask` needs of a volume :func:`voxelise_expr` made: ``(expr, tape, spans,
+#: classes)``, ``tape`` None for a tree without denominators.  Weak keys: it lives as long as the
+#: volume, in the process that voxelised it (a volume shipped elsewhere takes the other path).
+_POLE_INPUTS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+#: Denominator classes are recorded while voxelising for trees of up to 4 × this many distinct
+#: denominators (1 byte per sample per 4; the pole test's own scratch is ~5 bytes per sample);
+#: a tree with more gets its mask by evaluating the denominators at the crossing edges' ends.
+CLASS_WORDS = 2
+
+
 def voxelise_expr(expr, grid, domain=DEFAULT_DOMAIN, dtype=np.float32):
     """``dsr.voxelise`` of a tree: its program evaluated in compiled code (:mod:`dsr.tape`), float32
     overflow stored as ±float32 max (:func:`dsr.volume.storage_values`), no warning.
+
+    A tree with denominators (:func:`ga.poles.pole_sites`) has their classes recorded at every
+    sample by the same evaluation, for :func:`volume_pole_mask` (kept beside the volume, not in it).
 
     Parameters
     ----------
@@ -743,7 +782,18 @@ def voxelise_expr(expr, grid, domain=DEFAULT_DOMAIN, dtype=np.float32):
     -------
     dsr.Volume
     """
-    return dsr.voxelise(compile_expr(expr), grid, domain, dtype)
+    instructions = compile_expr(expr).instructions
+    tape = dsr.Tape(instructions)
+    found = pole_sites(instructions)
+    if found is None or len(found[1]) > 4 * CLASS_WORDS:
+        volume = dsr.voxelise(tape, grid, domain, dtype)
+        if found is None:
+            _POLE_INPUTS[volume] = (expr, None, (), None)
+        return volume
+    sites, spans = found
+    volume, classes = dsr.voxelise(tape, grid, domain, dtype, sites=sites)
+    _POLE_INPUTS[volume] = (expr, tape, spans, classes)
+    return volume
 
 
 def voxelise_task(task: EquationTask, settings: RenderSettings):
