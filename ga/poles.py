@@ -42,7 +42,9 @@ change of f itself is bisected ``2 * steps`` times, with the same shrink test.
 A **cell** (the unit cube of 8 grid points, axis order of the volume) is a **pole cell** when at
 least one of its 12 edges is a pole edge and none is a root edge: every sign change of f − τ
 among its corners is explained by a pole or jump.  A cell with both keeps its surface (a true
-root is never dropped to remove a pole).
+root is never dropped to remove a pole); it is a **mixed cell** (``pole_mask(..., kinds=True)``
+tells the three kinds apart: no pole edge, pole cell, mixed cell), where a finer decision than
+the cell's – along the ray – can keep the root and drop the pole.
 
 What follows from the rule
 --------------------------
@@ -60,12 +62,16 @@ What follows from the rule
 
 Cost
 ----
-This module is the rule's reference; the workbench runs its compiled twin ``dsr.pole_cells``
-(given :func:`pole_programs`), tested equal to :func:`pole_mask` cell for cell.  A tree without a
-denominator returns ``None`` at once (a walk over its nodes, nothing on the
-grid; the ``counters`` prove it).  Otherwise the work is the denominators at the ends of the
-crossing edges (the surface's edges, not the grid), ``steps`` evaluations of the denominator and
-two of f at the tested edges (the pole sheets only), and a few boolean passes over the grid.
+This module is the rule's reference; the workbench runs its compiled twin ``dsr.pole_cells``,
+tested equal to :func:`pole_mask` cell for cell.  The denominators are found on f's compiled
+program too (:func:`pole_sites`, the same list as :func:`denominators`, tested so), which lets the
+voxeliser record every denominator's class at every sample while it evaluates f, from the value f
+divides by: the class test of the crossing edges is then free, and only the tested edges are
+evaluated (D at their ends and in ``steps`` Illinois steps, f at the brackets' ends).  A tree
+without a denominator returns ``None`` at once (a walk over its nodes, nothing on the grid; the
+``counters`` prove it).  Otherwise the work is the denominators at the ends of the crossing
+edges (the surface's edges, not the grid), ``steps`` evaluations of the denominator and two of
+f at the tested edges (the pole sheets only), and a few boolean passes over the grid.
 """
 
 from __future__ import annotations
@@ -77,8 +83,8 @@ import numpy as np
 from .evaluate import DIVISION_EPSILON, compile_expr, evaluate
 from .tree import ARITY, Expr
 
-__all__ = ["DEFAULT_STEPS", "COUNTER_KEYS", "POLE_FACTOR", "denominators", "has_denominators", "pole_mask",
-           "pole_points", "pole_programs"]
+__all__ = ["DEFAULT_STEPS", "COUNTER_KEYS", "MIXED", "NO_POLE", "POLE", "POLE_FACTOR", "denominators",
+           "has_denominators", "pole_mask", "pole_points", "pole_programs", "pole_sites"]
 
 #: A hit point is counted as *on a pole* (the measure of issue 13, not the rule) when ``|f|`` there
 #: exceeds this many times the field's median magnitude on the grid.
@@ -86,6 +92,9 @@ POLE_FACTOR = 1000.0
 
 #: Illinois iterations locating a denominator's zero on a tested edge.
 DEFAULT_STEPS = 4
+#: Cell kinds of ``pole_mask(..., kinds=True)`` (uint8): no pole edge; a pole edge and no root
+#: edge (a pole cell); a pole edge and a root edge (mixed: the cell holds a root and a pole).
+NO_POLE, POLE, MIXED = 0, 1, 2
 #: Keys of the ``counters`` dict :func:`pole_mask` fills.
 COUNTER_KEYS = ("calls", "skipped", "denominators", "crossing_edges", "tested_edges", "pole_edges",
                 "pole_cells", "points_evaluated")
@@ -160,7 +169,8 @@ def pole_programs(expr: Expr):
 
     The postfix instructions of :attr:`ga.evaluate.CompiledExpr.instructions` (the format of
     ``dsr.Tape``), so that ``dsr.poles.pole_cells`` applies the rule of this module in compiled
-    code to exactly the values :func:`ga.evaluate.evaluate` computes.
+    code to exactly the values :func:`ga.evaluate.evaluate` computes.  f is compiled once; the
+    denominators' programs are spans of f's (:func:`pole_sites`).
 
     Parameters
     ----------
@@ -170,13 +180,86 @@ def pole_programs(expr: Expr):
     -------
     (field, denominators) or None
         ``field``: tuple of ``(name, value)`` pairs; ``denominators``: a tuple of such programs,
-        in the order of :func:`denominators`.  ``None`` – after a walk over the nodes, nothing
-        compiled – for a tree without denominators.
+        the distinct programs of :func:`denominators` in its order.  ``None`` – after a walk
+        over the nodes, nothing compiled – for a tree without denominators.
     """
-    dens = denominators(expr)
-    if not dens:
+    if not isinstance(expr, Expr):
+        raise TypeError(f"expected a ga.Expr, not {type(expr).__name__}")
+    if not any(node.kind in ("/", "^") for node in expr.nodes):
         return None
-    return compile_expr(expr).instructions, tuple(compile_expr(d).instructions for d in dens)
+    field = compile_expr(expr).instructions
+    found = pole_sites(field)
+    if found is None:
+        return None
+    return field, tuple(field[a:b] for a, b in found[1])
+
+
+def pole_sites(instructions):
+    """Where f's denominators are in its program: for ``dsr.voxelise(sites=...)`` and the spans of
+    ``dsr.pole_cells``.
+
+    The rule's denominators (:func:`denominators`) found on the postfix program instead of the
+    tree, so that the program f is voxelised with is also the one that yields them: the right
+    operand of each ``/`` and the base of each ``^`` whose exponent holds a variable or is a
+    constant ``< 0``, when it holds a variable.  Equal programs are one denominator (they have
+    the same values everywhere).
+
+    Parameters
+    ----------
+    instructions : sequence of (str, float or None)
+        A postfix program in ``dsr.Tape``'s format, constant subtrees folded
+        (:attr:`ga.evaluate.CompiledExpr.instructions`; an unfolded constant exponent counts as
+        possibly negative).
+
+    Returns
+    -------
+    (sites, spans) or None
+        ``sites``: tuple of int, one per instruction, ``q`` at the ``/`` or ``^`` whose operand
+        is denominator ``q``'s first occurrence, -1 elsewhere; ``spans``: tuple of ``(start,
+        stop)`` – denominator ``q`` is ``instructions[start:stop]`` – in the order of
+        :func:`denominators`.  None for a program without denominators (one pass over its names).
+    """
+    if not any(name == "/" or name == "^" for name, _ in instructions):
+        return None
+    sites = [-1] * len(instructions)
+    spans: list[tuple[int, int]] = []
+    # Equal subprograms get one id (hash-consing, bottom-up), so that telling denominators apart
+    # costs O(1) each: comparing their instructions would be quadratic in nested denominators.
+    ids: dict = {}
+    first: dict = {}
+    # Per stack entry: where its subprogram starts, its id, and whether it holds a variable.
+    starts: list[int] = []
+    sub_ids: list[int] = []
+    has_var: list[bool] = []
+    for p, (name, value) in enumerate(instructions):
+        if name in ("x", "y", "z", "const"):
+            starts.append(p)
+            sub_ids.append(ids.setdefault((name, value), len(ids)))
+            has_var.append(name != "const")
+            continue
+        if name == "neg":
+            sub_ids[-1] = ids.setdefault((name, sub_ids[-1]), len(ids))
+            continue
+        b_start, b_id, b_var = starts.pop(), sub_ids.pop(), has_var.pop()
+        a_start, a_id, a_var = starts[-1], sub_ids[-1], has_var[-1]
+        sub_ids[-1] = ids.setdefault((name, a_id, b_id), len(ids))
+        has_var[-1] = a_var or b_var
+        if name == "/":
+            span, den, var = (b_start, p), b_id, b_var
+        elif name == "^":
+            if not b_var and p - b_start == 1 and not instructions[b_start][1] < 0:
+                continue  # a constant exponent >= 0 (or NaN): no pole at a zero base
+            span, den, var = (a_start, b_start), a_id, a_var
+        else:
+            continue
+        if not var or den in first:
+            continue
+        first[den] = len(spans)
+        sites[p] = len(spans)
+        spans.append(span)
+    if not spans:
+        return None
+    return tuple(sites), tuple(spans)
 
 
 def pole_points(expr: Expr, points, field_scale: float, factor: float = POLE_FACTOR) -> np.ndarray:
@@ -311,6 +394,7 @@ def pole_mask(
     iso: float = 0.0,
     steps: int = DEFAULT_STEPS,
     counters: dict | None = None,
+    kinds: bool = False,
 ) -> np.ndarray | None:
     """Per-cell pole mask of ``expr`` sampled on a grid (see the module's rule).
 
@@ -333,16 +417,23 @@ def pole_mask(
         Incremented in place (keys :data:`COUNTER_KEYS`): ``calls``, ``skipped`` (trees without
         a denominator), ``denominators``, ``crossing_edges``, ``tested_edges``, ``pole_edges``,
         ``pole_cells``, ``points_evaluated`` (point evaluations of f or a denominator).
+    kinds : bool, default: False
+        Return the cell kinds (:data:`NO_POLE`, :data:`POLE`, :data:`MIXED`) instead of the mask.
 
     Returns
     -------
-    ndarray of bool, shape (nx - 1, ny - 1, nz - 1), or None
-        True for pole cells (renderers must not hit there).  ``None`` – before anything is
-        allocated – when the tree has no denominator.
+    ndarray of bool or uint8, shape (nx - 1, ny - 1, nz - 1), or None
+        ``kinds=False``: True for pole cells (renderers must not hit there).  ``kinds=True``:
+        per cell :data:`NO_POLE` (0: no pole edge), :data:`POLE` (1: a pole edge and no root
+        edge – the True of the mask) or :data:`MIXED` (2: a pole edge *and* a root edge).
+        ``None`` – before anything is allocated – when the tree has no denominator.
     """
     tally = {key: 0 for key in COUNTER_KEYS}
     try:
-        return _pole_mask(expr, domain, shape, values, float(iso), int(steps), tally)
+        out = _pole_mask(expr, domain, shape, values, float(iso), int(steps), tally)
+        if out is None or kinds:
+            return out
+        return out == POLE
     finally:
         if counters is not None:
             for key, v in tally.items():
@@ -374,7 +465,7 @@ def _pole_mask(expr, domain, shape, values, iso, steps, counters):
     above = values.astype(np.float64) > iso
     any_nan = bool(np.isnan(values.min())) if values.size else False
     nan = np.isnan(values) if any_nan else None
-    mask = np.zeros(tuple(n - 1 for n in shape), dtype=bool)
+    mask = np.zeros(tuple(n - 1 for n in shape), dtype=np.uint8)
     den_fns = [compile_expr(d) for d in dens]
     # The crossing edges of the three axes, as one list: (axis, i, j, k) of the edge's first end.
     crossing = []
@@ -477,7 +568,7 @@ def _pole_mask(expr, domain, shape, values, iso, steps, counters):
                 c[:, others[0]] -= d0
                 c[:, others[1]] -= d1
                 c = c[np.all((c >= 0) & (c < cells), axis=1)]
-                mask[c[:, 0], c[:, 1], c[:, 2]] = True
+                mask[c[:, 0], c[:, 1], c[:, 2]] = POLE
     cand = np.argwhere(mask)
     root = np.zeros(cand.shape[0], dtype=bool)
     for axis in range(3):
@@ -489,7 +580,7 @@ def _pole_mask(expr, domain, shape, values, iso, steps, counters):
                 e[:, others[1]] += d1
                 key = (e[:, 0], e[:, 1], e[:, 2])
                 root |= crossing[axis][key] & ~pole[axis][key]
-    drop = cand[root]
-    mask[drop[:, 0], drop[:, 1], drop[:, 2]] = False
-    counters["pole_cells"] += int(np.count_nonzero(mask))
+    mixed = cand[root]
+    mask[mixed[:, 0], mixed[:, 1], mixed[:, 2]] = MIXED
+    counters["pole_cells"] += int(np.count_nonzero(mask == POLE))
     return mask

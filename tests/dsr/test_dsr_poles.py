@@ -10,7 +10,7 @@ import dsr
 from ga import X, Y, Z, const, parse_postfix
 from ga.breed import library_population, random_population
 from ga.evaluate import compile_expr
-from ga.poles import pole_mask, pole_programs
+from ga.poles import pole_mask, pole_programs, pole_sites
 
 DOM = ((-10.0, 10.0),) * 3
 #: Counters both implementations keep with the same meaning (the compiled one evaluates fewer
@@ -36,7 +36,34 @@ def assert_twins(expr, n, domain=DOM, iso=0.0, dtype=np.float32, values=None):
     np.testing.assert_array_equal(got, ref, err_msg=str(expr))
     assert {k: counts[k] for k in SHARED} == {k: ref_counts[k] for k in SHARED}, str(expr)
     assert counts["pole_cells"] == int(got.sum())
+    # The cell kinds agree too, and are the mask's refinement: POLE exactly where the mask is True.
+    field, dens = pole_programs(expr)
+    kinds = dsr.pole_cells(values, domain, dsr.Tape(field), [dsr.Tape(d) for d in dens], iso, kinds=True)
+    ref_kinds = pole_mask(expr, domain, values.shape, values=values, iso=iso, kinds=True)
+    assert kinds.dtype == np.uint8 and ref_kinds.dtype == np.uint8 and kinds.shape == got.shape
+    np.testing.assert_array_equal(kinds, ref_kinds, err_msg=str(expr))
+    np.testing.assert_array_equal(kinds == dsr.poles.POLE, got)
+    assert set(np.unique(kinds)) <= {dsr.poles.NO_POLE, dsr.poles.POLE, dsr.poles.MIXED}
+    # The voxeliser's path: the denominators as spans of f's program, their classes recorded
+    # while voxelising (the values' own grid), no denominator evaluated for the class test.
+    fast_counts = {}
+    fast = with_classes(expr, values, domain, iso, fast_counts, kinds=True)
+    np.testing.assert_array_equal(fast, ref_kinds, err_msg=str(expr))
+    assert {k: fast_counts[k] for k in SHARED} == {k: ref_counts[k] for k in SHARED}, str(expr)
+    assert fast_counts["boxes_bounded"] == 0
+    # only the tested edges are evaluated: D at both ends, <= steps Illinois steps, f at the
+    # bracket (and 2 steps bisections of f where D vanishes along a grid line)
+    assert fast_counts["points_evaluated"] <= 16 * fast_counts["tested_edges"]
     return got, counts
+
+
+def with_classes(expr, values, domain, iso=0.0, counters=None, kinds=False):
+    """dsr.pole_cells as workbench.render.volume_pole_mask calls it for a volume it voxelised."""
+    field = compile_expr(expr).instructions
+    sites, spans = pole_sites(field)
+    tape = dsr.Tape(field)
+    _, classes = dsr.voxelise(tape, values.shape, domain, values.dtype, sites=sites)
+    return dsr.pole_cells(values, domain, tape, spans, iso, counters=counters, kinds=kinds, classes=classes)
 
 
 HARD = {
@@ -141,3 +168,45 @@ def test_bad_arguments():
         dsr.pole_cells(values, DOM, f, d, np.inf)
     with pytest.raises(ValueError, match="steps"):
         dsr.pole_cells(values, DOM, f, d, steps=0)
+
+
+def test_kinds_tell_pole_cells_from_mixed_cells():
+    # z / (x y): the root plane z = 0 passes through the pole lines; the cells where it meets
+    # the pole planes x = 0, y = 0 hold a root edge and a pole edge – mixed, not pole cells.
+    expr = HARD["root through a pole line"]
+    values = dsr.voxelise(compile_expr(expr), 16, DOM).values
+    field, dens = pole_programs(expr)
+    kinds = dsr.pole_cells(values, DOM, dsr.Tape(field), [dsr.Tape(d) for d in dens], kinds=True)
+    assert (kinds == dsr.poles.POLE).sum() > 50 and (kinds == dsr.poles.MIXED).sum() > 10
+    mixed = np.argwhere(kinds == dsr.poles.MIXED)
+    # every mixed cell straddles z = 0 (the root plane; 16 samples: the plane lies between k = 7 and 8)
+    assert set(mixed[:, 2]) == {7}
+    # A pole without a root nearby has no mixed cell; a tree's kinds are None-free arrays.
+    kinds = dsr.pole_cells(dsr.voxelise(compile_expr(HARD["pole plane"]), 16, DOM).values, DOM,
+                           *(lambda f, d: (dsr.Tape(f), [dsr.Tape(p) for p in d]))(*pole_programs(HARD["pole plane"])),
+                           kinds=True)
+    assert (kinds == dsr.poles.POLE).any() and not (kinds == dsr.poles.MIXED).any()
+
+
+def test_spans_and_classes_are_checked():
+    expr = parse_postfix("a1x/y-", {"a1": 1.0})
+    field = compile_expr(expr).instructions
+    sites, spans = pole_sites(field)
+    assert spans == ((1, 2),)
+    tape = dsr.Tape(field)
+    values, classes = dsr.voxelise(tape, 8, DOM, sites=sites)
+    want = pole_mask(expr, DOM, 8, values=values.values)
+    np.testing.assert_array_equal(dsr.pole_cells(values.values, DOM, tape, spans, classes=classes), want)
+    np.testing.assert_array_equal(dsr.pole_cells(values.values, DOM, tape, spans), want)  # no classes: evaluated
+    with pytest.raises(ValueError, match="whole program"):
+        dsr.pole_cells(values.values, DOM, tape, [(1, 3)])
+    with pytest.raises(ValueError, match="inside"):
+        dsr.pole_cells(values.values, DOM, tape, [(2, 9)])
+    with pytest.raises(TypeError, match="span"):
+        dsr.pole_cells(values.values, DOM, tape, ["ab"])
+    with pytest.raises(ValueError, match="classes"):
+        dsr.pole_cells(values.values, DOM, tape, spans, classes=classes[:, :, :4])
+    with pytest.raises(ValueError, match="classes"):
+        dsr.pole_cells(values.values, DOM, tape, spans, classes=classes.astype(np.int16))
+    with pytest.raises(ValueError, match="sites"):
+        dsr.voxelise(lambda x, y, z: x, 8, DOM, sites=sites)
