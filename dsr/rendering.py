@@ -17,6 +17,8 @@ from ._png import encode_png
 from .camera import Camera
 from .refine import check_program, refine_pass
 from .scene import Scene
+from .verify import COUNTER_KEYS as _VERIFY_KEYS
+from .verify import check_verify, verify_pass
 from .volume import Volume
 
 __all__ = ["render", "RenderResult", "clear_cache", "transverse_box", "OUTPUTS", "METHODS", "BLOCK_SIZE",
@@ -309,6 +311,7 @@ def render(
     cell_mask: np.ndarray | None = None,
     program=None,
     gradient=None,
+    verify=None,
 ) -> RenderResult:
     """Direct Surface Rendering of the iso-surface ``f = iso`` of a volume (Jones, section 2).
 
@@ -385,6 +388,14 @@ def render(
     gradient : (Tape, Tape, Tape), optional
         Programs of ∂f/∂x, ∂f/∂y, ∂f/∂z for refine's normals (``ga.derivative.gradient``);
         without them the normal is the grid's, at the refined point.
+    verify : (Tape, ndarray of uint8 or bool), optional
+        ``(program, kinds)``: the field's program and, per cell (shape of ``cell_mask``), whether
+        its hits are to be checked on the true field (non-zero; e.g. the pole and mixed cells of
+        ``dsr.pole_cells(..., kinds=True)``).  Such a hit is kept – moved to the true root in
+        the cell – or, if the cell's sign change is a pole, passed through (:mod:`dsr.verify`;
+        methods ``"linear"`` and ``"exact"``; counters ``verify_pixels``, ``verify_tested``,
+        ``verify_roots``, ``verify_rejected``, ``verify_evaluations``).  No flagged cell:
+        nothing runs.
 
     Returns
     -------
@@ -444,6 +455,7 @@ def render(
         raise ValueError(f'program and gradient are for method="refine", not {method!r}')
     outputs = _outputs(outputs)
     mask = _cell_mask(cell_mask, volume)
+    verify = check_verify(verify, volume, method)
     want_rgba = "rgba" in outputs
     want_normals = "normals" in outputs
     want_geometry = any(o in outputs for o in ("depth", "normals", "hit_mask"))
@@ -470,6 +482,7 @@ def render(
 
     cand, box = _volume_acceleration(volume, values, iso, BLOCK_SIZE)
     mask_looked = mask_removed = 0
+    verified = dict.fromkeys((*_VERIFY_KEYS, "hits"), 0)
     refined = dict.fromkeys(("refined", "refine_kept", "refine_rejected", "refine_evaluations"), 0)
     if mask is not None and box is not None:
         # The mask is folded into a copy of the occupancy bits: masked cells are simply not
@@ -533,15 +546,18 @@ def render(
         if nthreads != previous:
             numba.set_num_threads(nthreads)  # thread-local in numba: other threads are unaffected
         try:
-            _kernels.render_image(
+            kernel_inputs = (
                 (values, values.ravel(order="K"), cand.ravel(order="F")),
                 params, flags,
                 (np.ascontiguousarray(offsets, np.float64), np.asarray(weights, np.float64)),
                 (lights, material),
                 (row_order, _row_spans(volume, cand, box, cam, H, W),
                  _start_depths(volume, cand, box, cam, H, W)),
-                (rgba, depth, normals, hit, counts),
             )
+            _kernels.render_image(*kernel_inputs, (rgba, depth, normals, hit, counts))
+            if verify is not None:
+                verified = verify_pass(volume, camera, scene, *verify, kernel_inputs,
+                                       (rgba, depth, normals, hit, counts), first, cand, BLOCK_SIZE)
             if refine and (refine_colour or want_normals or "depth" in outputs):  # else: nothing to refine
                 refined = refine_pass(
                     volume, (values, values.ravel(order="K"), cand.ravel(order="F")),
@@ -557,6 +573,8 @@ def render(
     counters["samples_per_pixel"] = int(spp)
     counters["masked_cells_tested"] = mask_looked
     counters["masked_cells"] = mask_removed
+    counters["hits"] += verified.pop("hits")
+    counters.update(verified)
     return RenderResult(
         rgba=rgba if want_rgba else None,
         depth=depth if "depth" in outputs else None,

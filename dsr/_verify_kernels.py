@@ -1,0 +1,387 @@
+"""numba kernels of per-hit pole verification (private; :mod:`dsr.verify` is the public wrapper
+and ``dsr/_verify_reference.py`` the slow NumPy twin the tests hold :func:`verified_cast` to).
+
+A per-cell pole mask can only keep or drop a cell's whole trilinear surface.  In the cells the
+caller flags (``kinds != 0``: pole cells and mixed cells of :func:`dsr.pole_cells`) the decision
+is made per hit instead: the ray caster's hit there (:func:`dsr._kernels.cast`, unchanged) is
+checked on the true field along the ray's segment through that cell –
+
+* ``g(t) = f(o + t d) − τ`` is sampled at ``nsub + 1`` evenly spaced points of the segment; each
+  sign change between neighbours is a bracket;
+* a bracket is bisected ``steps`` times; it is a **root** unless ``|g|`` at *both* ends stays at
+  least half its starting value (the analytic renderer's pole/jump rule, ``dsr/_analytic_kernels``:
+  a root shrinks, a pole grows, a jump stays); the first root is the hit, at the final bracket's
+  midpoint (its width is ``2**-steps`` of the sub-segment's);
+* no root in the segment: the hit was a pole's, and the march goes on from the cell's exit
+  (``cast``'s ``tstart``), verifying again if the next hit is in a flagged cell.
+
+:func:`render_pixels` is the image kernel's per-pixel body (``dsr._kernels.render_image``) for
+a list of pixels, with :func:`verified_cast` in place of ``cast`` and the same normal and
+shading functions in the same order, so that a re-cast pixel none of whose hits is in a flagged
+cell gets exactly the image kernel's bytes.
+
+Numba's cache does not notice edits to ``dsr/_kernels.py`` or ``dsr/_interval_kernels.py`` (the
+callees compiled into these kernels): after editing them delete this module's ``__pycache__``
+entries.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._interval_kernels import point_value
+from ._kernels import TILE_SHIFT, cast, normal_at, shade
+from ._layout import (
+    F_BOX,
+    F_EXACT,
+    F_NBX,
+    F_NBXY,
+    F_NORMALS,
+    F_RGBA,
+    F_ROW0,
+    F_SHIFT,
+    M_EXPONENT,
+    P_BACKGROUND,
+    P_CAM,
+    P_ISO,
+    P_ORIGIN,
+    P_SPACING,
+)
+from ._numba_config import njit, prange
+
+_INF = np.inf
+
+#: Columns of the per-pixel counters of :func:`render_pixels` (and of ``tally`` in
+#: :func:`verified_cast`, whose first eight are the ray caster's: see ``dsr._counters``).
+V_RAYS, V_CELLS, V_TRANSVERSE, V_HITS, V_SHADOW, V_NORMALS, V_SPECULAR, V_BLOCKS = range(8)
+V_TESTED = 8  # hits in flagged cells checked on the true field
+V_ROOTS = 9  # of them, roots (the hit moves to the true root in the segment)
+V_REJECTED = 10  # of them, poles (the march went on past the cell)
+V_EVALUATIONS = 11  # point evaluations of the program
+NV = 12
+
+
+@njit()
+def cell_segment(ox, oy, oz, dx, dy, dz, i, j, k):
+    """``(t_enter, t_exit)`` of the index-space ray ``o + t d`` in the unit cube of cell
+    ``(i, j, k)`` (``t_enter > t_exit``: the ray misses it).  A zero component is tested by
+    position, never divided by."""
+    ta = -_INF
+    tb = _INF
+    for axis in range(3):
+        if axis == 0:
+            o, d, lo = ox, dx, float(i)
+        elif axis == 1:
+            o, d, lo = oy, dy, float(j)
+        else:
+            o, d, lo = oz, dz, float(k)
+        if d == 0.0:
+            if o < lo or o > lo + 1.0:
+                return _INF, -_INF
+            continue
+        a = (lo - o) / d
+        b = (lo + 1.0 - o) / d
+        if a > b:
+            a, b = b, a
+        ta = max(ta, a)
+        tb = min(tb, b)
+    return ta, tb
+
+
+@njit()
+def _g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t, iso):
+    return point_value(codes, args, wox + t * wdx, woy + t * wdy, woz + t * wdz, stack) - iso
+
+
+@njit()
+def segment_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, ta, tb, iso, nsub, steps):
+    """The first root of ``g(t) = f(o + t d) − τ`` on ``[ta, tb]`` (world ray ``o + t d``).
+
+    Returns ``(t, evaluations, poles)``: the root (``inf``: none – every sign change on the
+    ``nsub`` sub-segments is a pole or a jump), the program's point evaluations, and the
+    brackets rejected.  Sides are ``g > 0`` and ``g <= 0`` (NaN on the ``<=`` side), as in the
+    analytic renderer's search.
+    """
+    evals = 1
+    poles = 0
+    t_prev = ta
+    g_prev = _g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, ta, iso)
+    for q in range(1, nsub + 1):
+        t_q = tb if q == nsub else ta + (tb - ta) * (q / nsub)
+        g_q = _g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t_q, iso)
+        evals += 1
+        side = g_prev > 0.0
+        if (g_q > 0.0) != side:
+            lo = t_prev
+            hi = t_q
+            g_lo = g_prev
+            g_hi = g_q
+            for _ in range(steps):
+                m = 0.5 * (lo + hi)
+                gm = _g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, m, iso)
+                evals += 1
+                if (gm > 0.0) == side:
+                    lo = m
+                    g_lo = gm
+                else:
+                    hi = m
+                    g_hi = gm
+            if not (abs(g_lo) >= 0.5 * abs(g_prev) and abs(g_hi) >= 0.5 * abs(g_q)):
+                return 0.5 * (lo + hi), evals, poles
+            poles += 1
+        t_prev = t_q
+        g_prev = g_q
+    return _INF, evals, poles
+
+
+@njit()
+def verified_cast(flat, cand, grid, kinds, codes, args, stack, ox, oy, oz, dx, dy, dz, wox, woy, woz,
+                  wdx, wdy, wdz, tstart, tlimit, iso, exact, nsub, steps, tally):
+    """:func:`dsr._kernels.cast` with every hit in a flagged cell (``kinds[i, j, k] != 0``)
+    checked on the true field (see the module notes).
+
+    ``o``/``d`` the ray in index space (as ``cast``'s), ``wo``/``wd`` the same ray in world
+    space (the program's coordinates; one ``t`` for both).  ``tally`` (NV,) int64 is incremented:
+    the ray caster's work (columns ``V_CELLS``, ``V_TRANSVERSE``, ``V_BLOCKS``) and the
+    verification's (``V_TESTED`` … ``V_EVALUATIONS``).
+
+    Returns ``(t, i, j, k)``: the hit (``inf``: none) and its cell.
+    """
+    t, i, j, k, nc, nt, nb = cast(flat, cand, grid, ox, oy, oz, dx, dy, dz, tstart, tlimit, iso, exact)
+    tally[V_CELLS] += nc
+    tally[V_TRANSVERSE] += nt
+    tally[V_BLOCKS] += nb
+    t_from = tstart if tstart > 0.0 else 0.0
+    # Every round leaves the flagged cell for a later one, so the cells of the box bound it.
+    nrounds = kinds.shape[0] + kinds.shape[1] + kinds.shape[2] + 3
+    for _ in range(nrounds):
+        if not t < _INF:
+            break
+        if kinds[i, j, k] == 0:
+            break
+        tally[V_TESTED] += 1
+        ta, tb = cell_segment(ox, oy, oz, dx, dy, dz, i, j, k)
+        ta = max(ta, t_from)
+        tb = min(tb, tlimit)
+        if not ta <= tb:  # rounding: the hit cell's segment is empty; test the hit's point
+            ta = t
+            tb = t
+        root, ev, npole = segment_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, ta, tb, iso,
+                                       nsub, steps)
+        tally[V_EVALUATIONS] += ev
+        if root < _INF:
+            tally[V_ROOTS] += 1
+            return root, i, j, k
+        tally[V_REJECTED] += 1
+        # On from the cell's exit.  A start on the exit face may round back into the same cell
+        # (a zero-length segment there, no hit); a hit in it again means rounding: step on by
+        # a millionth of the segment.
+        t_from = tb
+        t, i2, j2, k2, nc, nt, nb = cast(flat, cand, grid, ox, oy, oz, dx, dy, dz, t_from, tlimit, iso, exact)
+        tally[V_CELLS] += nc
+        tally[V_TRANSVERSE] += nt
+        tally[V_BLOCKS] += nb
+        if t < _INF and i2 == i and j2 == j and k2 == k:
+            t_from = tb + 1e-6 * max(tb - ta, 1e-9)
+            t, i2, j2, k2, nc, nt, nb = cast(flat, cand, grid, ox, oy, oz, dx, dy, dz, t_from, tlimit, iso,
+                                             exact)
+            tally[V_CELLS] += nc
+            tally[V_TRANSVERSE] += nt
+            tally[V_BLOCKS] += nb
+            if t < _INF and i2 == i and j2 == j and k2 == k:
+                return _INF, -1, -1, -1
+        i, j, k = i2, j2, k2
+    if not t < _INF:
+        return _INF, -1, -1, -1
+    return t, i, j, k
+
+
+@njit()
+def _unit01(x):
+    # As dsr._kernels._clamp01 (a private name of another module: copied, not imported).
+    if x < 0.0:
+        return 0.0
+    if x > 1.0:
+        return 1.0
+    return x
+
+
+@njit(parallel=True)
+def render_pixels(field, params, flags, samples, shading, work, verify, pixels, out):
+    """Render the listed pixels as :func:`dsr._kernels.render_image` does, every sample's hit
+    verified (:func:`verified_cast`).
+
+    field, params, flags, samples, shading : as ``render_image``'s.
+    work : (spans, tiles) – ``render_image``'s per-row spans and per-tile start depths.
+    verify : (kinds, codes, args, depth, shadow_cand, nsub, steps) – the cells to verify (uint8,
+             shape of the cells), the program (``Tape.codes``/``args``/``depth``), the flat
+             occupancy the shadow rays march (flagged cells masked: a pole casts no shadow),
+             sub-segments and bisection steps of :func:`segment_root`.
+    pixels : (rows, cols) int64 (n,) each – absolute image rows, columns.
+    out : (rgba, depth, normals, hit, counters) – the render's band outputs, overwritten at the
+          listed pixels (row 0 is image row ``flags[F_ROW0]``), and (n, NV) int64 counters.
+    """
+    values, flat, cand = field
+    offsets, weights = samples
+    lights, material = shading
+    spans, tiles = work
+    kinds, codes, args, depth_, shadow_cand, nsub, steps = verify
+    prow, pcol = pixels
+    rgba, depth, normals, hit, counters = out
+    H = spans.shape[0]
+    W = depth.shape[1]
+    grid = (np.int64(values.shape[0]), np.int64(values.shape[0] * values.shape[1]),
+            flags[F_NBX], flags[F_NBXY], flags[F_SHIFT],
+            flags[F_BOX], flags[F_BOX + 1], flags[F_BOX + 2],
+            flags[F_BOX + 3], flags[F_BOX + 4], flags[F_BOX + 5])
+    row0 = flags[F_ROW0]
+    exact = flags[F_EXACT] != 0
+    want_rgba = flags[F_RGBA] != 0
+    want_normals = flags[F_NORMALS] != 0
+    iso = params[P_ISO]
+    nsamp = weights.shape[0]
+    per_pixel = offsets.shape[0] > 1
+    ox0 = params[P_ORIGIN]
+    oy0 = params[P_ORIGIN + 1]
+    oz0 = params[P_ORIGIN + 2]
+    hx = params[P_SPACING]
+    hy = params[P_SPACING + 1]
+    hz = params[P_SPACING + 2]
+    ihx = 1.0 / hx
+    ihy = 1.0 / hy
+    ihz = 1.0 / hz
+    start_margin = 0.5 * min(hx, hy, hz)
+    sw = 2.0 / W
+    sh = 2.0 / H
+    ex = params[P_CAM]
+    ey = params[P_CAM + 1]
+    ez = params[P_CAM + 2]
+    fx = params[P_CAM + 3]
+    fy = params[P_CAM + 4]
+    fz = params[P_CAM + 5]
+    rx_u = params[P_CAM + 6]
+    ry_u = params[P_CAM + 7]
+    rz_u = params[P_CAM + 8]
+    rx_v = params[P_CAM + 9]
+    ry_v = params[P_CAM + 10]
+    rz_v = params[P_CAM + 11]
+    parallel = params[P_CAM + 12] != 0.0
+    bg0 = params[P_BACKGROUND]
+    bg1 = params[P_BACKGROUND + 1]
+    bg2 = params[P_BACKGROUND + 2]
+    bg3 = params[P_BACKGROUND + 3]
+    shin = material[M_EXPONENT]
+    shin_int = int(shin) if (shin == math.floor(shin) and shin <= 1024.0) else -1
+    n = prow.shape[0]
+    for p in prange(n):
+        row = prow[p]
+        col = pcol[p]
+        orow = row - row0
+        tally = counters[p]
+        if col < spans[row, 0] or col >= spans[row, 1]:
+            continue  # render_image cast no ray here: nothing can be hit
+        stack = np.empty(max(depth_, 1))
+        pix = orow * W + col
+        trow = row >> TILE_SHIFT
+        tcol = col >> TILE_SHIFT
+        acc_r = 0.0
+        acc_g = 0.0
+        acc_b = 0.0
+        acc_a = 0.0
+        for s in range(nsamp):
+            wgt = weights[s]
+            po = pix if per_pixel else 0
+            uu = (col + offsets[po, s, 0]) * sw - 1.0
+            vv = 1.0 - (row + offsets[po, s, 1]) * sh
+            rx = uu * rx_u + vv * rx_v
+            ry = uu * ry_u + vv * ry_v
+            rz = uu * rz_u + vv * rz_v
+            if parallel:
+                wox = ex + rx
+                woy = ey + ry
+                woz = ez + rz
+                wdx = fx
+                wdy = fy
+                wdz = fz
+            else:
+                wox = ex
+                woy = ey
+                woz = ez
+                wdx = fx + rx
+                wdy = fy + ry
+                wdz = fz + rz
+            tally[V_RAYS] += 1
+            t, ci, cj, ck = verified_cast(
+                flat, cand, grid, kinds, codes, args, stack,
+                (wox - ox0) * ihx, (woy - oy0) * ihy, (woz - oz0) * ihz,
+                wdx * ihx, wdy * ihy, wdz * ihz, wox, woy, woz, wdx, wdy, wdz,
+                tiles[trow, tcol, 0] - start_margin, tiles[trow, tcol, 1] + start_margin, iso, exact,
+                nsub, steps, tally)
+            is_hit = t < _INF
+            if s == 0:
+                hit[orow, col] = is_hit
+                if is_hit:
+                    depth[orow, col] = t * (wdx * fx + wdy * fy + wdz * fz)
+                else:
+                    depth[orow, col] = np.nan
+                if want_normals:
+                    normals[orow, col, 0] = np.nan
+                    normals[orow, col, 1] = np.nan
+                    normals[orow, col, 2] = np.nan
+            if not is_hit:
+                acc_r += wgt * bg0
+                acc_g += wgt * bg1
+                acc_b += wgt * bg2
+                acc_a += wgt * bg3
+                continue
+            if s == 0:
+                tally[V_HITS] += 1
+            need_normal = (want_rgba and wgt > 0.0) or (want_normals and s == 0)
+            if not need_normal:
+                continue
+            gx_w = wox + t * wdx
+            gy_w = woy + t * wdy
+            gz_w = woz + t * wdz
+            inrm = 1.0 / math.sqrt(wdx * wdx + wdy * wdy + wdz * wdz)
+            ux = wdx * inrm
+            uy = wdy * inrm
+            uz = wdz * inrm
+            lu = _unit01((gx_w - ox0) * ihx - ci)
+            lv = _unit01((gy_w - oy0) * ihy - cj)
+            lw = _unit01((gz_w - oz0) * ihz - ck)
+            gx, gy, gz = normal_at(values, flat, ci, cj, ck, lu, lv, lw, hx, hy, hz)
+            tally[V_NORMALS] += 1
+            gl = math.sqrt(gx * gx + gy * gy + gz * gz)
+            if gl > 0.0 and gl < _INF:
+                nx_ = gx / gl
+                ny_ = gy / gl
+                nz_ = gz / gl
+            else:
+                nx_ = -ux
+                ny_ = -uy
+                nz_ = -uz
+            if want_normals and s == 0:
+                normals[orow, col, 0] = nx_
+                normals[orow, col, 1] = ny_
+                normals[orow, col, 2] = nz_
+            if not (want_rgba and wgt > 0.0):
+                continue
+            out_r, out_g, out_b, ns, nsp, nc, nt, nb = shade(
+                flat, shadow_cand, grid, params, lights, material, shin_int, exact,
+                gx_w, gy_w, gz_w, nx_, ny_, nz_, ux, uy, uz)
+            tally[V_SHADOW] += ns
+            tally[V_SPECULAR] += nsp
+            tally[V_CELLS] += nc
+            tally[V_TRANSVERSE] += nt
+            tally[V_BLOCKS] += nb
+            acc_r += wgt * out_r
+            acc_g += wgt * out_g
+            acc_b += wgt * out_b
+            acc_a += wgt
+        if want_rgba:
+            rgba[orow, col, 0] = np.uint8(min(max(acc_r, 0.0), 1.0) * 255.0 + 0.5)
+            rgba[orow, col, 1] = np.uint8(min(max(acc_g, 0.0), 1.0) * 255.0 + 0.5)
+            rgba[orow, col, 2] = np.uint8(min(max(acc_b, 0.0), 1.0) * 255.0 + 0.5)
+            rgba[orow, col, 3] = np.uint8(min(max(acc_a, 0.0), 1.0) * 255.0 + 0.5)

@@ -1,0 +1,199 @@
+"""``render(verify=(program, kinds))``: DSR's hits in pole and mixed cells checked on the true field
+(issue 13, part 4).
+
+A per-cell pole mask (``render(cell_mask=...)``, :func:`dsr.pole_cells`) keeps or drops a
+cell's whole trilinear surface.  Where a cell holds both a root and a pole of f – a *mixed*
+cell, or a pole cell that a root passes through – neither is right: dropping it loses the root
+pixels, keeping it draws the pole's.  ``verify`` makes the decision per hit instead:
+
+1. The ray caster runs as without it, on the whole occupancy (flagged cells are *not* masked).
+2. The hit pixels whose hit point lies in, or within one cell of, a flagged cell
+   (``kinds != 0``: pole and mixed cells, ``dsr.pole_cells(..., kinds=True)``) are cast again by
+   a small compiled pass (``dsr/_verify_kernels.py``) with the same ray caster, in which every
+   hit in a flagged cell is checked on the true f along the ray's segment through that cell:
+   ``g = f − τ`` at :data:`SUBSEGMENTS` + 1 points, each sign change bisected :data:`STEPS` times
+   and called a root unless ``|g|`` at both ends of the final bracket is still at least half its
+   starting value (the analytic renderer's pole/jump rule: a root shrinks, a pole grows, a jump
+   stays).  The first root found is the hit (at the final bracket's midpoint, a few 1e-10 cells
+   from the true root); no root: the hit was a pole's, and the march goes on from the cell's exit.
+3. Normal and shading are the ray caster's own (``dsr._kernels.normal_at``, ``shade``), so a
+   re-cast pixel none of whose hits was in a flagged cell has exactly the first pass's bytes.
+
+Supersampling (``scene.samples > 1``): every sample of a re-cast pixel is verified; the pixels
+re-cast are those whose pixel-centre hit is near a flagged cell and their eight neighbours
+(a sample lies within its pixel, between the centres of the neighbours).  A sample that hits a
+pole sheet in a pixel whose centre ray and all eight neighbours' centre rays miss it keeps it
+(a sliver at the silhouette of a pole sheet, tested in ``tests/dsr/test_dsr_verify.py``).
+
+Shadows: when a light casts shadows, shadow rays march the occupancy with the flagged cells
+masked (a pole casts no shadow; nor does a root inside a flagged cell), and every hit pixel is
+re-shaded by the pass, so that all pixels see the same shadows.
+
+Without a flagged cell nothing of this runs (``counters["verify_pixels"] == 0``; the kernel
+module is not even imported).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .tape import Tape
+
+__all__ = ["check_verify", "verify_pass", "SUBSEGMENTS", "STEPS", "COUNTER_KEYS"]
+
+#: Points at which g is sampled along a flagged cell's segment, less one (sign changes between
+#: neighbours are the brackets; more catch a root and a pole closer together, at 1 evaluation each).
+SUBSEGMENTS = 4
+#: Bisections of a bracket before the root/pole rule is applied (the analytic renderer's
+#: ``jump_steps``: the two must decide alike, and the final bracket is then 1e-9 of a sub-segment).
+STEPS = 30
+#: The counters ``render(verify=...)`` adds to the result.
+COUNTER_KEYS = ("verify_pixels", "verify_tested", "verify_roots", "verify_rejected", "verify_evaluations")
+
+
+def check_verify(verify, volume, method: str):
+    """Validate ``render(verify=...)``.
+
+    Parameters
+    ----------
+    verify : (Tape, ndarray of uint8 or bool) or None
+        f's program and the cells to verify (shape of the volume's cells, non-zero: verify).
+    volume : Volume
+    method : str
+
+    Returns
+    -------
+    (Tape, ndarray of uint8, C-ordered) or None
+        None also when no cell is flagged: there is nothing to verify.
+
+    Raises
+    ------
+    ValueError
+        Not a pair, kinds of another shape, or a method other than ``"linear"`` / ``"exact"``
+        (``"refine"`` checks its hits on the program already).
+    TypeError
+        Not a :class:`dsr.Tape`, kinds of another dtype.
+    """
+    if verify is None:
+        return None
+    try:
+        program, kinds = verify
+    except (TypeError, ValueError):
+        raise ValueError("verify must be a pair (program, kinds): the field's dsr.Tape and its cells' kinds "
+                         "(dsr.pole_cells(..., kinds=True))") from None
+    if method not in ("linear", "exact"):
+        raise ValueError(f'verify is for method="linear" or "exact", not {method!r}')
+    if not isinstance(program, Tape):
+        raise TypeError(f"verify's program must be a dsr.Tape, got {type(program).__name__}")
+    kinds = np.asarray(kinds)
+    if kinds.dtype not in (np.bool_, np.uint8):
+        raise TypeError(f"verify's kinds must be a bool or uint8 array, got dtype {kinds.dtype}")
+    cells = tuple(n - 1 for n in volume.shape)
+    if kinds.shape != cells:
+        raise ValueError(f"verify's kinds must have the shape of the volume's cells {cells}, got {kinds.shape}")
+    kinds = np.ascontiguousarray(kinds).view(np.uint8) if kinds.dtype == np.bool_ else np.ascontiguousarray(kinds)
+    if not kinds.any():
+        return None
+    return program, kinds
+
+
+def _dilate(a: np.ndarray) -> np.ndarray:
+    """``a`` (bool, any dimension) grown by one element along every axis, diagonals included."""
+    out = a.copy()
+    for axis in range(a.ndim):
+        grown = out.copy()
+        lo = [slice(None)] * a.ndim
+        hi = [slice(None)] * a.ndim
+        lo[axis], hi[axis] = slice(None, -1), slice(1, None)
+        grown[tuple(hi)] |= out[tuple(lo)]
+        grown[tuple(lo)] |= out[tuple(hi)]
+        out = grown
+    return out
+
+
+def _selected(volume, camera, kinds, hit, depth, first, supersampled: bool, everything: bool) -> np.ndarray:
+    """Band pixels to re-cast: (rows, cols) int64, rows absolute."""
+    if everything:
+        chosen = hit.copy()
+    else:
+        rows, cols = np.nonzero(hit)
+        H, W = camera.height, camera.width
+        eye, forward, half_right, half_up = camera.image_plane()
+        uu = (cols + 0.5) * (2.0 / W) - 1.0
+        vv = 1.0 - (rows + first + 0.5) * (2.0 / H)
+        offset = uu[:, None] * half_right + vv[:, None] * half_up
+        if camera.parallel_projection:
+            o, d = eye + offset, np.broadcast_to(forward, offset.shape)
+        else:
+            o, d = np.broadcast_to(eye, offset.shape), forward + offset
+        t = depth[rows, cols].astype(np.float64) / (d @ forward)
+        cell = np.floor((o + t[:, None] * d - np.asarray(volume.origin)) / np.asarray(volume.spacing))
+        cell = np.clip(np.nan_to_num(cell), 0, np.asarray(kinds.shape) - 1).astype(np.int64)
+        near = _dilate(kinds != 0)  # a hit on a cell's face may round into its neighbour
+        chosen = np.zeros(hit.shape, dtype=bool)
+        chosen[rows, cols] = near[cell[:, 0], cell[:, 1], cell[:, 2]]
+    if supersampled:
+        chosen = _dilate(chosen)
+    rows, cols = np.nonzero(chosen)
+    return (rows + first).astype(np.int64), cols.astype(np.int64)
+
+
+def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, kernel_inputs, outputs, first: int,
+                occupancy: np.ndarray, block: int) -> dict:
+    """The pass ``dsr.render(verify=...)`` runs after the ray caster, in place.
+
+    Parameters
+    ----------
+    volume : Volume
+    camera : Camera
+    scene : Scene
+    program, kinds : from :func:`check_verify`.
+    kernel_inputs : (field, params, flags, samples, shading, work)
+        What the ray caster was given (``work`` = its ``(rows, spans, tiles)``).
+    outputs : (rgba, depth, normals, hit, counts)
+        The ray caster's outputs, overwritten at the re-cast pixels.
+    first : int
+        Image row of the outputs' row 0.
+    occupancy : ndarray of int64, shape (nbx, nby, nbz), F-ordered
+        The per-block occupancy masks the ray caster marched (``field``'s flat buffer is their
+        ravel), from which the shadow rays' are made.
+    block : int
+        Their block size.
+
+    Returns
+    -------
+    dict
+        :data:`COUNTER_KEYS`, and ``hits`` – the change in pixel-centre hits (≤ 0).
+    """
+    from . import _kernels, _verify_kernels  # numba only now
+
+    field, params, flags, samples, shading, work = kernel_inputs
+    rgba, depth, normals, hit, _counts = outputs
+    values, flat, cand = field
+    shadows = scene.casts_shadows
+    supersampled = samples[1].shape[0] > 1
+    rows, cols = _selected(volume, camera, kinds, hit, depth, first, supersampled, shadows)
+    out = dict.fromkeys(COUNTER_KEYS, 0)
+    out["hits"] = 0
+    if rows.size == 0:
+        return out
+    shadow_cand = cand
+    if shadows:
+        masked, _looked, _removed = _kernels.mask_cells(occupancy, block, (kinds != 0).view(np.uint8))
+        shadow_cand = masked.ravel(order="F")
+    before = int(np.count_nonzero(hit[rows - first, cols]))
+    tallies = np.zeros((rows.size, _verify_kernels.NV), dtype=np.int64)
+    with np.errstate(all="ignore"):  # only reachable without JIT
+        _verify_kernels.render_pixels(
+            field, params, flags, samples, shading, (work[1], work[2]),
+            (kinds, program.codes, program.args, np.int64(program.depth), shadow_cand, np.int64(SUBSEGMENTS),
+             np.int64(STEPS)),
+            (rows, cols), (rgba, depth, normals, hit, tallies))
+    total = tallies.sum(axis=0)
+    out["verify_pixels"] = int(rows.size)
+    out["verify_tested"] = int(total[_verify_kernels.V_TESTED])
+    out["verify_roots"] = int(total[_verify_kernels.V_ROOTS])
+    out["verify_rejected"] = int(total[_verify_kernels.V_REJECTED])
+    out["verify_evaluations"] = int(total[_verify_kernels.V_EVALUATIONS])
+    out["hits"] = int(np.count_nonzero(hit[rows - first, cols])) - before
+    return out
