@@ -34,13 +34,18 @@ import time
 import numpy as np
 
 
-def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic: bool = True) -> dict:
-    """The figures of one tree (see the module notes); a dict of counts and seconds."""
+def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic: bool = True,
+                 verify: str = "all", method: str = "linear") -> dict:
+    """The figures of one tree (see the module notes); a dict of counts and seconds.
+
+    ``verify``: which cells' hits the verified render checks – ``"all"`` (pole and mixed cells,
+    the pipeline's choice) or ``"mixed"`` (pole cells masked, mixed cells verified).
+    """
     import dsr
     from ga.poles import has_denominators, pole_points
 
-    from workbench.render import (EquationTask, RenderSettings, fit_camera, volume_pole_mask,
-                                           voxelise_task)
+    from workbench.render import (EquationTask, RenderSettings, fit_camera, pole_render_keywords,
+                                  volume_pole_kinds, voxelise_task)
     from workbench.studies.analytic import render_analytic
 
     domain = dsr.DEFAULT_DOMAIN if domain is None else domain
@@ -53,14 +58,26 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
     volume = voxelise_task(task, settings)
     t1 = clock()
     counters: dict = {}
-    mask = volume_pole_mask(expr, volume, 0.0, counters)
+    kinds, program = volume_pole_kinds(expr, volume, 0.0, counters)
+    mask = None if kinds is None else kinds == dsr.poles.POLE
     t2 = clock()
     camera = fit_camera(volume, settings)
-    before = dsr.render(volume, camera, iso=0.0, method="linear", threads=1)
+    before = dsr.render(volume, camera, iso=0.0, method=method, threads=1)
     t3 = clock()
-    after = (dsr.render(volume, camera, iso=0.0, method="linear", cell_mask=mask, threads=1)
+    after = (dsr.render(volume, camera, iso=0.0, method=method, cell_mask=mask, threads=1)
              if mask is not None else before)
     t4 = clock()
+    verified, t4v, t5 = after, t4, t4
+    if kinds is not None:
+        t4v = clock()  # the suspect cells of pole_render_keywords count as verification
+        if verify == "all":
+            keywords = pole_render_keywords(kinds, program, method, volume)
+        elif verify == "kinds":
+            keywords = {"verify": (program, kinds)}
+        else:
+            keywords = {"cell_mask": mask, "verify": (program, kinds == dsr.poles.MIXED)}
+        verified = dsr.render(volume, camera, iso=0.0, method=method, threads=1, **keywords)
+        t5 = clock()
     scale = float(np.median(np.abs(volume.values.astype(np.float64))))
     scale = scale if np.isfinite(scale) and scale > 0 else 1.0
     out = {
@@ -74,6 +91,13 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
         "voxelise_s": t1 - t0,
         "mask_s": t2 - t1,
         "render_s": (t4 - t3) if mask is not None else (t3 - t2),
+        "plain_render_s": t3 - t2,
+        "verified_render_s": (t5 - t4v) if kinds is not None else (t3 - t2),
+        "hits_verified": int(verified.hit_mask.sum()),
+        "pole_verified": int(pole_points(expr, verified.world_points()[verified.hit_mask], scale).sum()),
+        "verify_pixels": int(verified.counters["verify_pixels"]),
+        "verify_tested": int(verified.counters["verify_tested"]),
+        "lost_verified": 0,
         "lost": 0,
         "lost_on_poles": 0,
         "truth_hits": 0,
@@ -86,6 +110,9 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
         kept = after.hit_mask & (np.abs(after.depth - truth.depth) <= 2 * h)
         lost = seen & ~kept
         out["lost"] = int(lost.sum())
+        kept_v = verified.hit_mask & (np.abs(verified.depth - truth.depth) <= 2 * h)
+        out["lost_verified"] = int((seen & ~kept_v).sum())
+        out["lost_verified_pixels"] = np.argwhere(seen & ~kept_v)
         # Of those, the pixels whose unmasked hit was itself on a pole (|f| > 1000 × median):
         # a pole sheet that happens to lie within 2 h of a root the grid does not resolve – the
         # unmasked render never drew that root either.
@@ -119,6 +146,28 @@ def summarise(rows: list[dict]) -> list[str]:
         f"before (a pole sheet within 2 h of an unresolved root), "
         f"{sum(r['lost'] - r['lost_on_poles'] for r in rows)} were not",
     ]
+    hv = sum(r["hits_verified"] for r in rows)
+    pv = sum(r["pole_verified"] for r in rows)
+    over_v = sum(r["pole_verified"] > 0.05 * r["hits_verified"] and r["hits_verified"] > 0 for r in rows)
+    lines += [
+        f"pole pixels verified: {pv} of {hv} hit pixels ({100.0 * pv / max(hv, 1):.3f} %), "
+        f"{over_v} trees with > 5 % of their hits on poles",
+        f"true-root pixels lost, verified: {sum(r['lost_verified'] for r in rows)} "
+        f"(of {sum(r['truth_hits'] for r in rows)} analytic hits)",
+    ]
+    if with_d:
+        plain = sum(r["plain_render_s"] for r in with_d)
+        ver = sum(r["verified_render_s"] for r in with_d)
+        base = sum(r["voxelise_s"] + r["plain_render_s"] for r in with_d)
+        ratios = np.array([(r["verified_render_s"] - r["plain_render_s"]) / max(r["voxelise_s"] + r["plain_render_s"], 1e-12)
+                           for r in with_d])
+        lines.append(
+            f"verification cost, trees with denominators: verified render {1e3 * ver:.1f} ms against the plain "
+            f"render {1e3 * plain:.1f} ms: {1e3 * (ver - plain):.1f} ms = {100.0 * (ver - plain) / base:.1f} % of "
+            f"voxelise + render {1e3 * base:.1f} ms (per tree: median {100.0 * np.median(ratios):.1f} %); "
+            f"{sum(r['verify_pixels'] for r in with_d)} pixels re-cast, {sum(r['verify_tested'] for r in with_d)} "
+            f"hits tested"
+        )
     if with_d:
         mask_s = sum(r["mask_s"] for r in with_d)
         base_s = sum(r["voxelise_s"] + r["render_s"] for r in with_d)
@@ -145,6 +194,13 @@ def main(argv=None) -> int:
     parser.add_argument("--size", type=int, default=100)
     parser.add_argument("--no-analytic", dest="analytic", action="store_false")
     parser.add_argument("--progress", type=int, default=0, metavar="K", help="print the figures so far every K trees")
+    parser.add_argument("--method", choices=("linear", "exact"), default="linear")
+    parser.add_argument("--verify", choices=("all", "kinds", "mixed"), default="all",
+                        help="cells whose hits are verified: pole, mixed and suspect cells (the pipeline's, "
+                             "workbench.render.pole_render_keywords), pole and mixed cells only, or only mixed cells "
+                             "with the pole cells masked")
+    parser.add_argument("--worst", type=int, default=0, metavar="N",
+                        help="list the N trees with most pole or lost pixels left after verification")
     args = parser.parse_args(argv)
     import numba
 
@@ -155,17 +211,30 @@ def main(argv=None) -> int:
     numba.set_num_threads(1)
 
     trees = random_population(args.trees, np.random.default_rng(args.seed))
-    measure_tree(trees[0], grid=args.grid, size=args.size, analytic=False)  # numba warm-up, not counted
+    from ga import X, Y, const
+
+    # numba warm-up, not counted: a tree without and one with denominators (the verification).
+    for t in (trees[0], const("a1", 1.0) / X - Y):
+        measure_tree(t, grid=args.grid, size=args.size, analytic=False, verify=args.verify, method=args.method)
     started = time.perf_counter()
     rows = []
     for k, t in enumerate(trees, 1):
-        rows.append(measure_tree(t, grid=args.grid, size=args.size, analytic=args.analytic))
+        rows.append(measure_tree(t, grid=args.grid, size=args.size, analytic=args.analytic, verify=args.verify,
+                                 method=args.method))
         if args.progress and k % args.progress == 0 and k < len(trees):
             print(f"after {k} trees: " + "; ".join(summarise(rows)), flush=True)
     print(f"bench.poles: random_population({args.trees}, default_rng({args.seed})), {args.grid}³, "
           f"{args.size}², in {time.perf_counter() - started:.1f} s")
+    print(f"  method {args.method}, verified cells: {args.verify}")
     for line in summarise(rows):
         print("  " + line)
+    if args.worst:
+        order = sorted(range(len(rows)), key=lambda k: -(rows[k]["pole_verified"] + rows[k]["lost_verified"]))
+        for k in order[: args.worst]:
+            r = rows[k]
+            if r["pole_verified"] + r["lost_verified"] == 0:
+                break
+            print(f"  tree {k}: {r['pole_verified']} pole pixels, {r['lost_verified']} lost; {trees[k]}")
     return 0
 
 

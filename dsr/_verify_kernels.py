@@ -96,13 +96,17 @@ def _g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t, iso):
 
 
 @njit()
-def segment_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, ta, tb, iso, nsub, steps):
+def segment_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, ta, tb, iso, nsub, steps, tol):
     """The first root of ``g(t) = f(o + t d) − τ`` on ``[ta, tb]`` (world ray ``o + t d``).
 
-    Returns ``(t, evaluations, poles)``: the root (``inf``: none – every sign change on the
-    ``nsub`` sub-segments is a pole or a jump), the program's point evaluations, and the
-    brackets rejected.  Sides are ``g > 0`` and ``g <= 0`` (NaN on the ``<=`` side), as in the
-    analytic renderer's search.
+    ``g`` is sampled at ``nsub + 1`` evenly spaced points; a sign change between neighbours is
+    bisected until ``|g|`` at one end of the bracket falls below half its starting value (a
+    root: then Illinois regula falsi to a bracket of ``tol``) or for ``steps`` bisections without
+    (a pole or a jump: the analytic renderer's rule).  Sides are ``g > 0`` and ``g <= 0`` (NaN
+    on the ``<=`` side), as in the analytic renderer's search.
+
+    Returns ``(t, evaluations, poles)``: the root (``inf``: none), the program's point
+    evaluations, and the brackets rejected.
     """
     evals = 1
     poles = 0
@@ -118,7 +122,10 @@ def segment_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, ta, tb, iso, 
             hi = t_q
             g_lo = g_prev
             g_hi = g_q
+            root = g_prev == 0.0 or g_q == 0.0
             for _ in range(steps):
+                if root:
+                    break
                 m = 0.5 * (lo + hi)
                 gm = _g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, m, iso)
                 evals += 1
@@ -128,8 +135,35 @@ def segment_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, ta, tb, iso, 
                 else:
                     hi = m
                     g_hi = gm
-            if not (abs(g_lo) >= 0.5 * abs(g_prev) and abs(g_hi) >= 0.5 * abs(g_q)):
-                return 0.5 * (lo + hi), evals, poles
+                root = abs(g_lo) < 0.5 * abs(g_prev) or abs(g_hi) < 0.5 * abs(g_q)
+            if root:
+                # Illinois regula falsi inside [lo, hi] (g_lo on ``side``, g_hi not).
+                a = lo
+                b = hi
+                ga = g_lo
+                gb = g_hi
+                for it in range(60):
+                    if not abs(b - a) > tol or ga == 0.0 or gb == 0.0:
+                        break
+                    den = gb - ga
+                    m = b - gb * (b - a) / den if den != 0.0 else 0.5 * (a + b)
+                    if not (m > min(a, b) and m < max(a, b)) or it % 4 == 3:
+                        m = 0.5 * (a + b)
+                    gm = _g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, m, iso)
+                    evals += 1
+                    if (gm > 0.0) == side:
+                        a = m
+                        ga = gm
+                        gb *= 0.5
+                    else:
+                        b = m
+                        gb = gm
+                        ga *= 0.5
+                if ga == 0.0:
+                    return a, evals, poles
+                if gb == 0.0:
+                    return b, evals, poles
+                return 0.5 * (a + b), evals, poles
             poles += 1
         t_prev = t_q
         g_prev = g_q
@@ -138,7 +172,7 @@ def segment_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, ta, tb, iso, 
 
 @njit()
 def verified_cast(flat, cand, grid, kinds, codes, args, stack, ox, oy, oz, dx, dy, dz, wox, woy, woz,
-                  wdx, wdy, wdz, tstart, tlimit, iso, exact, nsub, steps, tally):
+                  wdx, wdy, wdz, tstart, tlimit, iso, exact, per_cell, steps, tally):
     """:func:`dsr._kernels.cast` with every hit in a flagged cell (``kinds[i, j, k] != 0``)
     checked on the true field (see the module notes).
 
@@ -147,13 +181,22 @@ def verified_cast(flat, cand, grid, kinds, codes, args, stack, ox, oy, oz, dx, d
     the ray caster's work (columns ``V_CELLS``, ``V_TRANSVERSE``, ``V_BLOCKS``) and the
     verification's (``V_TESTED`` … ``V_EVALUATIONS``).
 
-    Returns ``(t, i, j, k)``: the hit (``inf``: none) and its cell.
+    The true field is searched on the hit cell's segment widened by one cell's crossing
+    (``1 / max |d|``) on either side, never before where this march (re)started: the grid's
+    surface near a pole is displaced from the true one, whose root may lie in the cell before
+    or after.  ``per_cell`` samples per cell crossing; ``steps`` bisections (see
+    :func:`segment_root`).
+
+    Returns ``(t, i, j, k)``: the hit (``inf``: none) and its cell (the root's, when a root
+    moved it).
     """
     t, i, j, k, nc, nt, nb = cast(flat, cand, grid, ox, oy, oz, dx, dy, dz, tstart, tlimit, iso, exact)
     tally[V_CELLS] += nc
     tally[V_TRANSVERSE] += nt
     tally[V_BLOCKS] += nb
     t_from = tstart if tstart > 0.0 else 0.0
+    big = max(abs(dx), abs(dy), abs(dz))
+    crossing = 1.0 / big if big > 0.0 else 0.0
     # Every round leaves the flagged cell for a later one, so the cells of the box bound it.
     nrounds = kinds.shape[0] + kinds.shape[1] + kinds.shape[2] + 3
     for _ in range(nrounds):
@@ -165,15 +208,22 @@ def verified_cast(flat, cand, grid, kinds, codes, args, stack, ox, oy, oz, dx, d
         ta, tb = cell_segment(ox, oy, oz, dx, dy, dz, i, j, k)
         ta = max(ta, t_from)
         tb = min(tb, tlimit)
-        if not ta <= tb:  # rounding: the hit cell's segment is empty; test the hit's point
+        if not ta <= tb:  # rounding: the hit cell's segment is empty; test around the hit's point
             ta = t
             tb = t
-        root, ev, npole = segment_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, ta, tb, iso,
-                                       nsub, steps)
+        sa = max(ta - crossing, t_from)
+        sb = min(tb + crossing, tlimit)
+        nsub = min(max(int(math.ceil((sb - sa) / crossing * per_cell)), 2), 16 * per_cell)
+        root, ev, npole = segment_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, sa, sb, iso,
+                                       nsub, steps, 1e-7 * crossing)
         tally[V_EVALUATIONS] += ev
         if root < _INF:
             tally[V_ROOTS] += 1
-            return root, i, j, k
+            nci, ncj, nck = kinds.shape
+            ri = min(max(int(math.floor(ox + root * dx)), 0), nci - 1)
+            rj = min(max(int(math.floor(oy + root * dy)), 0), ncj - 1)
+            rk = min(max(int(math.floor(oz + root * dz)), 0), nck - 1)
+            return root, ri, rj, rk
         tally[V_REJECTED] += 1
         # On from the cell's exit.  A start on the exit face may round back into the same cell
         # (a zero-length segment there, no hit); a hit in it again means rounding: step on by
@@ -218,7 +268,7 @@ def render_pixels(field, params, flags, samples, shading, work, verify, pixels, 
     verify : (kinds, codes, args, depth, shadow_cand, nsub, steps) – the cells to verify (uint8,
              shape of the cells), the program (``Tape.codes``/``args``/``depth``), the flat
              occupancy the shadow rays march (flagged cells masked: a pole casts no shadow),
-             sub-segments and bisection steps of :func:`segment_root`.
+             samples per cell crossing and bisection steps (:func:`verified_cast`).
     pixels : (rows, cols) int64 (n,) each – absolute image rows, columns.
     out : (rgba, depth, normals, hit, counters) – the render's band outputs, overwritten at the
           listed pixels (row 0 is image row ``flags[F_ROW0]``), and (n, NV) int64 counters.
@@ -227,7 +277,7 @@ def render_pixels(field, params, flags, samples, shading, work, verify, pixels, 
     offsets, weights = samples
     lights, material = shading
     spans, tiles = work
-    kinds, codes, args, depth_, shadow_cand, nsub, steps = verify
+    kinds, codes, args, depth_, shadow_cand, per_cell, steps = verify
     prow, pcol = pixels
     rgba, depth, normals, hit, counters = out
     H = spans.shape[0]
@@ -318,7 +368,7 @@ def render_pixels(field, params, flags, samples, shading, work, verify, pixels, 
                 (wox - ox0) * ihx, (woy - oy0) * ihy, (woz - oz0) * ihz,
                 wdx * ihx, wdy * ihy, wdz * ihz, wox, woy, woz, wdx, wdy, wdz,
                 tiles[trow, tcol, 0] - start_margin, tiles[trow, tcol, 1] + start_margin, iso, exact,
-                nsub, steps, tally)
+                per_cell, steps, tally)
             is_hit = t < _INF
             if s == 0:
                 hit[orow, col] = is_hit

@@ -39,14 +39,15 @@ import numpy as np
 
 from .tape import Tape
 
-__all__ = ["check_verify", "verify_pass", "SUBSEGMENTS", "STEPS", "COUNTER_KEYS"]
+__all__ = ["check_verify", "verify_pass", "SAMPLES_PER_CELL", "STEPS", "COUNTER_KEYS"]
 
-#: Points at which g is sampled along a flagged cell's segment, less one (sign changes between
-#: neighbours are the brackets; more catch a root and a pole closer together, at 1 evaluation each).
-SUBSEGMENTS = 4
-#: Bisections of a bracket before the root/pole rule is applied (the analytic renderer's
-#: ``jump_steps``: the two must decide alike, and the final bracket is then 1e-9 of a sub-segment).
-STEPS = 30
+#: Samples of g per cell crossing of the ray along the searched window (sign changes between
+#: neighbours are the brackets: a root and a pole closer than 1/6 of a cell along the ray, with no
+#: sign change between them at the samples, are both missed; more cost 1 evaluation each).
+SAMPLES_PER_CELL = 6
+#: Bisections without ``|g|`` halving at an end before a bracket is called a pole (a root halves
+#: within one or two; a pole's ``|g|`` doubles with each).
+STEPS = 12
 #: The counters ``render(verify=...)`` adds to the result.
 COUNTER_KEYS = ("verify_pixels", "verify_tested", "verify_roots", "verify_rejected", "verify_evaluations")
 
@@ -186,7 +187,7 @@ def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, kernel_
     with np.errstate(all="ignore"):  # only reachable without JIT
         _verify_kernels.render_pixels(
             field, params, flags, samples, shading, (work[1], work[2]),
-            (kinds, program.codes, program.args, np.int64(program.depth), shadow_cand, np.int64(SUBSEGMENTS),
+            (kinds, program.codes, program.args, np.int64(program.depth), shadow_cand, np.int64(SAMPLES_PER_CELL),
              np.int64(STEPS)),
             (rows, cols), (rgba, depth, normals, hit, tallies))
     total = tallies.sum(axis=0)

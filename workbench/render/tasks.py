@@ -58,7 +58,7 @@ import dsr
 from dsr import DEFAULT_DOMAIN, Domain
 from ga.derivative import gradient as symbolic_gradient
 from ga.evaluate import compile_expr
-from ga.poles import COUNTER_KEYS as POLE_COUNTER_KEYS, pole_programs
+from ga.poles import COUNTER_KEYS as POLE_COUNTER_KEYS, POLE_FACTOR, pole_programs
 from workbench.imaging.png import decode_png, encode_png
 
 __all__ = [
@@ -80,6 +80,8 @@ __all__ = [
     "fit_camera",
     "surface_bounds",
     "volume_pole_mask",
+    "volume_pole_kinds",
+    "pole_render_keywords",
     "voxelise_task",
     "voxelise_expr",
     "render_volume_tile",
@@ -644,6 +646,88 @@ def volume_pole_mask(expr, volume, iso: float, counters: dict | None = None):
     return mask
 
 
+def volume_pole_kinds(expr, volume, iso: float, counters: dict | None = None):
+    """The cell kinds of a volume voxelised from ``expr`` and f's program, or ``(None, None)``.
+
+    As :func:`volume_pole_mask`, but the kinds (``dsr.pole_cells(..., kinds=True)``: 0 no pole
+    edge, 1 pole cell, 2 mixed cell) for the per-hit verification of ``dsr.render(verify=...)``.
+
+    Parameters
+    ----------
+    expr : ga.Expr
+    volume : dsr.Volume
+    iso : float
+    counters : dict, optional
+        Incremented in place: the keys of :data:`ga.poles.COUNTER_KEYS`.
+
+    Returns
+    -------
+    (ndarray of uint8, shape (nx - 1, ny - 1, nz - 1), dsr.Tape) or (None, None)
+        None for a tree without denominators (a walk over its nodes; nothing evaluated).
+    """
+    tally = dict.fromkeys(POLE_COUNTER_KEYS, 0)
+    tally["calls"] = 1
+    programs = pole_programs(expr)
+    if programs is None:
+        tally["skipped"] = 1
+        kinds = program = None
+    else:
+        field, dens = programs
+        tally["denominators"] = len(dens)
+        program = dsr.Tape(field)
+        kinds = dsr.pole_cells(volume.values, volume.bounds, program, [dsr.Tape(d) for d in dens], iso,
+                               counters=tally, kinds=True)
+    if counters is not None:
+        for key, v in tally.items():
+            counters[key] = counters.get(key, 0) + v
+    return kinds, program
+
+
+#: ``pole_render_keywords``' mark of a cell without a pole edge whose samples reach
+#: ``POLE_FACTOR`` × the grid's median ``|f|`` (verified too; see there).
+SUSPECT = 3
+
+
+def pole_render_keywords(kinds, program, method: str, volume=None) -> dict:
+    """``dsr.render``'s keywords that make a render honour the poles of its cell ``kinds``.
+
+    ``"linear"`` and ``"exact"``: ``verify=(program, cells)`` – every hit in a pole or mixed cell
+    is checked on the true field, a root's kept and a pole's passed through (:mod:`dsr.verify`).
+    With ``volume`` (the samples ``kinds`` were computed on) the cells without a pole edge whose
+    largest ``|sample|`` exceeds ``ga.poles.POLE_FACTOR`` × the grid's median ``|f|`` are
+    verified too (:data:`SUSPECT`): a pole the denominators' class test cannot see (a
+    denominator that changes sign twice between samples, or a nested one) still has huge
+    samples beside it, and the test on the true field tells it from a steep root.
+    ``"refine"``: ``cell_mask`` – the pole cells, never hit (refine checks its own hits on the
+    program).  No kinds (a tree without denominators): no keywords.
+    """
+    if kinds is None:
+        return {}
+    if method not in ("linear", "exact"):
+        return {"cell_mask": kinds == dsr.poles.POLE}
+    cells = kinds
+    if volume is not None:
+        magnitude = np.abs(np.asarray(volume.values))
+        with np.errstate(invalid="ignore"):
+            scale = float(np.median(magnitude))
+        if math.isfinite(scale) and scale > 0.0:
+            big = magnitude > POLE_FACTOR * scale
+            if big.any():
+                # A cell is suspect when any of its eight samples is (big grown by one sample
+                # towards lower indices on each axis, cropped to the cells).
+                grown = big.copy()
+                for axis in range(3):
+                    lo = [slice(None)] * 3
+                    hi = [slice(None)] * 3
+                    lo[axis], hi[axis] = slice(None, -1), slice(1, None)
+                    grown[tuple(lo)] |= grown[tuple(hi)]
+                suspect = grown[:-1, :-1, :-1] & (kinds == dsr.poles.NO_POLE)
+                if suspect.any():
+                    cells = kinds.copy()
+                    cells[suspect] = SUSPECT
+    return {"verify": (program, cells)}
+
+
 def _counters(result) -> dict:
     return {k: (int(v) if isinstance(v, (int, np.integer)) else v) for k, v in dict(result.counters).items()}
 
@@ -690,7 +774,7 @@ def dsr_method_keywords(method: str, expr=None, *, refine=None) -> dict:
 
 def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelise_seconds: float = 0.0,
                        source=None, keep_volume: bool = False, cell_mask=None,
-                       extra_counters=None, refine=None) -> TileResult:
+                       extra_counters=None, refine=None, verify=None) -> TileResult:
     """Render one volume into a :class:`TileResult` (camera fitted to the surface if not given).
 
     Parameters
@@ -712,6 +796,9 @@ def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelis
         Added to the tile's counters.
     refine : (program, gradient), optional
         :func:`refine_inputs` of the surface's tree; needed for ``settings.method == "refine"``.
+    verify : (dsr.Tape, ndarray of uint8), optional
+        ``dsr.render(verify=...)``: f's program and the cell kinds whose hits are checked on it
+        (:func:`pole_render_keywords`).
     """
 
     t0 = time.perf_counter()
@@ -722,7 +809,8 @@ def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelis
     outputs = ("rgba", "hit_mask") if settings.samples == 1 else ("rgba",)
     with kernel_guard():
         result = dsr.render(volume, camera, make_scene(settings), iso=settings.iso,
-                            **dsr_method_keywords(settings.method, refine=refine), outputs=outputs, cell_mask=cell_mask)
+                            **dsr_method_keywords(settings.method, refine=refine), outputs=outputs, cell_mask=cell_mask,
+                            **({} if verify is None else {"verify": verify}))
     return TileResult(result.rgba, counters={**_counters(result), **(extra_counters or {})}, voxelise_seconds=voxelise_seconds,
                       render_seconds=time.perf_counter() - t0, worker=_worker_id(), camera=camera,
                       hit_mask=result.hit_mask, volume=volume if keep_volume else None, source=source)
@@ -784,12 +872,17 @@ def render_equation_task(task: EquationTask, settings: RenderSettings, keep_volu
     source = (replace(task, volume=None, camera=None), settings)
     t1 = time.perf_counter()
     poles: dict = {}
-    mask = volume_pole_mask(task.expr(), volume, settings.iso, poles)
+    kinds, program = volume_pole_kinds(task.expr(), volume, settings.iso, poles)
     extra = {"pole_cells": poles["pole_cells"], "pole_points_evaluated": poles["points_evaluated"],
              "pole_mask_seconds": time.perf_counter() - t1}
     refine = refine_inputs(task.expr()) if settings.method == "refine" else None
-    return render_volume_tile(volume, settings, task.camera, voxelise_seconds=seconds, source=source,
-                              keep_volume=keep_volume, cell_mask=mask, extra_counters=extra, refine=refine)
+    keywords = pole_render_keywords(kinds, program, settings.method, volume)
+    camera = task.camera
+    if camera is None:
+        # Framed on the surface without the pole cells, whichever way the render honours them.
+        camera = fit_camera(volume, settings, None if kinds is None else kinds == dsr.poles.POLE)
+    return render_volume_tile(volume, settings, camera, voxelise_seconds=seconds, source=source,
+                              keep_volume=keep_volume, extra_counters=extra, refine=refine, **keywords)
 
 
 def analytic_gradient(expr):
