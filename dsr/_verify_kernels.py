@@ -50,6 +50,7 @@ from ._layout import (
     P_SPACING,
 )
 from ._numba_config import njit, prange
+from ._tape_kernels import run_points
 
 _INF = np.inf
 
@@ -96,7 +97,7 @@ def _g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t, iso):
 
 
 @njit()
-def segment_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, ta, tb, iso, nsub, steps, tol):
+def segment_root(codes, args, scratch, wox, woy, woz, wdx, wdy, wdz, ta, tb, iso, nsub, steps, tol):
     """The first root of ``g(t) = f(o + t d) − τ`` on ``[ta, tb]`` (world ray ``o + t d``).
 
     ``g`` is sampled at ``nsub + 1`` evenly spaced points; a sign change between neighbours is
@@ -105,17 +106,30 @@ def segment_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, ta, tb, iso, 
     (a pole or a jump: the analytic renderer's rule).  Sides are ``g > 0`` and ``g <= 0`` (NaN
     on the ``<=`` side), as in the analytic renderer's search.
 
+    ``scratch = (stack, block_stack, ts, xs, ys, zs, gs)``: the point interpreter's stack
+    (depth,), and for the samples – evaluated together by the block interpreter
+    (``_tape_kernels.run_points``, bit-identical) – its stack (depth, m) and (m,) arrays,
+    ``m >= nsub + 1``.
+
     Returns ``(t, evaluations, poles)``: the root (``inf``: none), the program's point
     evaluations, and the brackets rejected.
     """
-    evals = 1
+    stack, block_stack, ts, xs, ys, zs, gs = scratch
+    npts = nsub + 1
+    for q in range(npts):
+        tq = tb if q == nsub else ta + (tb - ta) * (q / nsub)
+        ts[q] = tq
+        xs[q] = wox + tq * wdx
+        ys[q] = woy + tq * wdy
+        zs[q] = woz + tq * wdz
+    run_points(codes, args, xs[:npts], ys[:npts], zs[:npts], block_stack, gs[:npts])
+    evals = npts
     poles = 0
     t_prev = ta
-    g_prev = _g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, ta, iso)
+    g_prev = gs[0] - iso
     for q in range(1, nsub + 1):
-        t_q = tb if q == nsub else ta + (tb - ta) * (q / nsub)
-        g_q = _g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t_q, iso)
-        evals += 1
+        t_q = ts[q]
+        g_q = gs[q] - iso
         side = g_prev > 0.0
         if (g_q > 0.0) != side:
             lo = t_prev
@@ -171,7 +185,7 @@ def segment_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, ta, tb, iso, 
 
 
 @njit()
-def verified_cast(flat, cand, grid, kinds, codes, args, stack, ox, oy, oz, dx, dy, dz, wox, woy, woz,
+def verified_cast(flat, cand, grid, kinds, codes, args, scratch, ox, oy, oz, dx, dy, dz, wox, woy, woz,
                   wdx, wdy, wdz, tstart, tlimit, iso, exact, per_cell, steps, tally):
     """:func:`dsr._kernels.cast` with every hit in a flagged cell (``kinds[i, j, k] != 0``)
     checked on the true field (see the module notes).
@@ -197,6 +211,7 @@ def verified_cast(flat, cand, grid, kinds, codes, args, stack, ox, oy, oz, dx, d
     t_from = tstart if tstart > 0.0 else 0.0
     big = max(abs(dx), abs(dy), abs(dz))
     crossing = 1.0 / big if big > 0.0 else 0.0
+    searched = -_INF  # g has no root before this (searched in an earlier round)
     # Every round leaves the flagged cell for a later one, so the cells of the box bound it.
     nrounds = kinds.shape[0] + kinds.shape[1] + kinds.shape[2] + 3
     for _ in range(nrounds):
@@ -211,11 +226,12 @@ def verified_cast(flat, cand, grid, kinds, codes, args, stack, ox, oy, oz, dx, d
         if not ta <= tb:  # rounding: the hit cell's segment is empty; test around the hit's point
             ta = t
             tb = t
-        sa = max(ta - crossing, t_from)
+        sa = max(ta - crossing, t_from, searched)
         sb = min(tb + crossing, tlimit)
-        nsub = min(max(int(math.ceil((sb - sa) / crossing * per_cell)), 2), 16 * per_cell)
-        root, ev, npole = segment_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, sa, sb, iso,
-                                       nsub, steps, 1e-7 * crossing)
+        searched = sb
+        nsub = min(max(int(math.ceil((sb - sa) / crossing * per_cell)), 2), scratch[2].shape[0] - 1)
+        root, ev, npole = segment_root(codes, args, scratch, wox, woy, woz, wdx, wdy, wdz, sa, sb, iso,
+                                       nsub, steps, 1e-5 * crossing)
         tally[V_EVALUATIONS] += ev
         if root < _INF:
             tally[V_ROOTS] += 1
@@ -332,7 +348,9 @@ def render_pixels(field, params, flags, samples, shading, work, verify, pixels, 
         tally = counters[p]
         if col < spans[row, 0] or col >= spans[row, 1]:
             continue  # render_image cast no ray here: nothing can be hit
-        stack = np.empty(max(depth_, 1))
+        cap = 16 * per_cell + 1  # samples at most: 16 cell crossings (a window is about 3)
+        scratch = (np.empty(max(depth_, 1)), np.empty((max(depth_, 1), cap)), np.empty(cap), np.empty(cap),
+                   np.empty(cap), np.empty(cap), np.empty(cap))
         pix = orow * W + col
         trow = row >> TILE_SHIFT
         tcol = col >> TILE_SHIFT
@@ -364,7 +382,7 @@ def render_pixels(field, params, flags, samples, shading, work, verify, pixels, 
                 wdz = fz + rz
             tally[V_RAYS] += 1
             t, ci, cj, ck = verified_cast(
-                flat, cand, grid, kinds, codes, args, stack,
+                flat, cand, grid, kinds, codes, args, scratch,
                 (wox - ox0) * ihx, (woy - oy0) * ihy, (woz - oz0) * ihz,
                 wdx * ihx, wdy * ihy, wdz * ihz, wox, woy, woz, wdx, wdy, wdz,
                 tiles[trow, tcol, 0] - start_margin, tiles[trow, tcol, 1] + start_margin, iso, exact,
@@ -435,3 +453,66 @@ def render_pixels(field, params, flags, samples, shading, work, verify, pixels, 
             rgba[orow, col, 1] = np.uint8(min(max(acc_g, 0.0), 1.0) * 255.0 + 0.5)
             rgba[orow, col, 2] = np.uint8(min(max(acc_b, 0.0), 1.0) * 255.0 + 0.5)
             rgba[orow, col, 3] = np.uint8(min(max(acc_a, 0.0), 1.0) * 255.0 + 0.5)
+
+
+@njit()
+def select_pixels(hit, depth, params, kinds, row0, height, grow, chosen):
+    """Mark in ``chosen`` (band, W) uint8 the hit pixels whose pixel-centre hit point lies in or
+    next to (3×3×3 cells) a flagged cell; with ``grow`` also their eight neighbouring pixels.
+
+    ``hit``/``depth`` the ray caster's band outputs (row 0 is image row ``row0`` of ``height``),
+    ``params`` its parameter array (camera at ``P_CAM``, depth = ``t · (d · forward)``).
+    """
+    band, W = hit.shape
+    nci, ncj, nck = kinds.shape
+    ihx = 1.0 / params[P_SPACING]
+    ihy = 1.0 / params[P_SPACING + 1]
+    ihz = 1.0 / params[P_SPACING + 2]
+    fx = params[P_CAM + 3]
+    fy = params[P_CAM + 4]
+    fz = params[P_CAM + 5]
+    parallel = params[P_CAM + 12] != 0.0
+    for rr in range(band):
+        for col in range(W):
+            chosen[rr, col] = 0
+    for rr in range(band):
+        vv = 1.0 - (rr + row0 + 0.5) * (2.0 / height)
+        for col in range(W):
+            if not hit[rr, col]:
+                continue
+            uu = (col + 0.5) * (2.0 / W) - 1.0
+            rx = uu * params[P_CAM + 6] + vv * params[P_CAM + 9]
+            ry = uu * params[P_CAM + 7] + vv * params[P_CAM + 10]
+            rz = uu * params[P_CAM + 8] + vv * params[P_CAM + 11]
+            if parallel:
+                ox, oy, oz = params[P_CAM] + rx, params[P_CAM + 1] + ry, params[P_CAM + 2] + rz
+                dx, dy, dz = fx, fy, fz
+            else:
+                ox, oy, oz = params[P_CAM], params[P_CAM + 1], params[P_CAM + 2]
+                dx, dy, dz = fx + rx, fy + ry, fz + rz
+            along = dx * fx + dy * fy + dz * fz
+            t = depth[rr, col] / along
+            fi = (ox + t * dx - params[P_ORIGIN]) * ihx
+            fj = (oy + t * dy - params[P_ORIGIN + 1]) * ihy
+            fk = (oz + t * dz - params[P_ORIGIN + 2]) * ihz
+            if not (math.isfinite(fi) and math.isfinite(fj) and math.isfinite(fk)):
+                continue
+            ci = min(max(int(math.floor(fi)), 0), nci - 1)
+            cj = min(max(int(math.floor(fj)), 0), ncj - 1)
+            ck = min(max(int(math.floor(fk)), 0), nck - 1)
+            near = False
+            for a in range(max(ci - 1, 0), min(ci + 2, nci)):
+                for b in range(max(cj - 1, 0), min(cj + 2, ncj)):
+                    for c in range(max(ck - 1, 0), min(ck + 2, nck)):
+                        if kinds[a, b, c] != 0:
+                            near = True
+            if near:
+                chosen[rr, col] = 1
+    if grow:
+        for rr in range(band):
+            for col in range(W):
+                if chosen[rr, col] == 1:
+                    for a in range(max(rr - 1, 0), min(rr + 2, band)):
+                        for b in range(max(col - 1, 0), min(col + 2, W)):
+                            if chosen[a, b] == 0:
+                                chosen[a, b] = 2

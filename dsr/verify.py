@@ -42,12 +42,12 @@ from .tape import Tape
 __all__ = ["check_verify", "verify_pass", "SAMPLES_PER_CELL", "STEPS", "COUNTER_KEYS"]
 
 #: Samples of g per cell crossing of the ray along the searched window (sign changes between
-#: neighbours are the brackets: a root and a pole closer than 1/6 of a cell along the ray, with no
+#: neighbours are the brackets: a root and a pole closer than 1/4 of a cell along the ray, with no
 #: sign change between them at the samples, are both missed; more cost 1 evaluation each).
-SAMPLES_PER_CELL = 6
-#: Bisections without ``|g|`` halving at an end before a bracket is called a pole (a root halves
-#: within one or two; a pole's ``|g|`` doubles with each).
-STEPS = 12
+SAMPLES_PER_CELL = 4
+#: Bisections without ``|g|`` halving at an end before a bracket is called a pole (a root's halves
+#: within one or two; a pole's ``|g|`` doubles with each, a jump's stays).
+STEPS = 4
 #: The counters ``render(verify=...)`` adds to the result.
 COUNTER_KEYS = ("verify_pixels", "verify_tested", "verify_roots", "verify_rejected", "verify_evaluations")
 
@@ -98,43 +98,20 @@ def check_verify(verify, volume, method: str):
     return program, kinds
 
 
-def _dilate(a: np.ndarray) -> np.ndarray:
-    """``a`` (bool, any dimension) grown by one element along every axis, diagonals included."""
-    out = a.copy()
-    for axis in range(a.ndim):
-        grown = out.copy()
-        lo = [slice(None)] * a.ndim
-        hi = [slice(None)] * a.ndim
-        lo[axis], hi[axis] = slice(None, -1), slice(1, None)
-        grown[tuple(hi)] |= out[tuple(lo)]
-        grown[tuple(lo)] |= out[tuple(hi)]
-        out = grown
-    return out
-
-
-def _selected(volume, camera, kinds, hit, depth, first, supersampled: bool, everything: bool) -> np.ndarray:
+def _selected(kernels, hit, depth, params, kinds, first: int, height: int, supersampled: bool, everything: bool):
     """Band pixels to re-cast: (rows, cols) int64, rows absolute."""
     if everything:
         chosen = hit.copy()
+        if supersampled:
+            grown = chosen.copy()
+            grown[1:] |= chosen[:-1]
+            grown[:-1] |= chosen[1:]
+            chosen = grown.copy()
+            chosen[:, 1:] |= grown[:, :-1]
+            chosen[:, :-1] |= grown[:, 1:]
     else:
-        rows, cols = np.nonzero(hit)
-        H, W = camera.height, camera.width
-        eye, forward, half_right, half_up = camera.image_plane()
-        uu = (cols + 0.5) * (2.0 / W) - 1.0
-        vv = 1.0 - (rows + first + 0.5) * (2.0 / H)
-        offset = uu[:, None] * half_right + vv[:, None] * half_up
-        if camera.parallel_projection:
-            o, d = eye + offset, np.broadcast_to(forward, offset.shape)
-        else:
-            o, d = np.broadcast_to(eye, offset.shape), forward + offset
-        t = depth[rows, cols].astype(np.float64) / (d @ forward)
-        cell = np.floor((o + t[:, None] * d - np.asarray(volume.origin)) / np.asarray(volume.spacing))
-        cell = np.clip(np.nan_to_num(cell), 0, np.asarray(kinds.shape) - 1).astype(np.int64)
-        near = _dilate(kinds != 0)  # a hit on a cell's face may round into its neighbour
-        chosen = np.zeros(hit.shape, dtype=bool)
-        chosen[rows, cols] = near[cell[:, 0], cell[:, 1], cell[:, 2]]
-    if supersampled:
-        chosen = _dilate(chosen)
+        chosen = np.empty(hit.shape, dtype=np.uint8)
+        kernels.select_pixels(hit, depth, params, kinds, np.int64(first), np.int64(height), supersampled, chosen)
     rows, cols = np.nonzero(chosen)
     return (rows + first).astype(np.int64), cols.astype(np.int64)
 
@@ -173,7 +150,7 @@ def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, kernel_
     values, flat, cand = field
     shadows = scene.casts_shadows
     supersampled = samples[1].shape[0] > 1
-    rows, cols = _selected(volume, camera, kinds, hit, depth, first, supersampled, shadows)
+    rows, cols = _selected(_verify_kernels, hit, depth, params, kinds, first, camera.height, supersampled, shadows)
     out = dict.fromkeys(COUNTER_KEYS, 0)
     out["hits"] = 0
     if rows.size == 0:

@@ -709,7 +709,8 @@ def pole_render_keywords(kinds, program, method: str, volume=None) -> dict:
     if volume is not None:
         magnitude = np.abs(np.asarray(volume.values))
         with np.errstate(invalid="ignore"):
-            scale = float(np.median(magnitude))
+            # Every 7th sample is median enough for a threshold, at a seventh of the cost.
+            scale = float(np.median(magnitude.ravel(order="K")[::7]))
         if math.isfinite(scale) and scale > 0.0:
             big = magnitude > POLE_FACTOR * scale
             if big.any():
