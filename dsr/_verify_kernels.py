@@ -196,7 +196,8 @@ def verified_cast(flat, cand, grid, kinds, codes, args, scratch, ox, oy, oz, dx,
     verification's (``V_TESTED`` … ``V_EVALUATIONS``).
 
     The true field is searched on the hit cell's segment widened by one cell's crossing
-    (``1 / max |d|``) on either side, never before where this march (re)started: the grid's
+    (``1 / max |d|``) on either side, never before the ray's origin, the exit of a cell passed
+    through, or the end of an earlier window: the grid's
     surface near a pole is displaced from the true one, whose root may lie in the cell before
     or after.  ``per_cell`` samples per cell crossing; ``steps`` bisections (see
     :func:`segment_root`).
@@ -208,7 +209,9 @@ def verified_cast(flat, cand, grid, kinds, codes, args, scratch, ox, oy, oz, dx,
     tally[V_CELLS] += nc
     tally[V_TRANSVERSE] += nt
     tally[V_BLOCKS] += nb
-    t_from = tstart if tstart > 0.0 else 0.0
+    # The search windows start at the ray's origin, not at ``tstart``: where the march starts
+    # is the acceleration's business (the tiles' start depths), the true field's roots are not.
+    t_from = 0.0
     big = max(abs(dx), abs(dy), abs(dz))
     crossing = 1.0 / big if big > 0.0 else 0.0
     searched = -_INF  # g has no root before this (searched in an earlier round)
@@ -222,12 +225,11 @@ def verified_cast(flat, cand, grid, kinds, codes, args, scratch, ox, oy, oz, dx,
         tally[V_TESTED] += 1
         ta, tb = cell_segment(ox, oy, oz, dx, dy, dz, i, j, k)
         ta = max(ta, t_from)
-        tb = min(tb, tlimit)
         if not ta <= tb:  # rounding: the hit cell's segment is empty; test around the hit's point
             ta = t
             tb = t
         sa = max(ta - crossing, t_from, searched)
-        sb = min(tb + crossing, tlimit)
+        sb = tb + crossing
         searched = sb
         nsub = min(max(int(math.ceil((sb - sa) / crossing * per_cell)), 2), scratch[2].shape[0] - 1)
         root, ev, npole = segment_root(codes, args, scratch, wox, woy, woz, wdx, wdy, wdz, sa, sb, iso,
