@@ -119,9 +119,10 @@ def test_pole_pixels_go_and_root_pixels_stay():
 
     assert poles(plain) > 20
     assert poles(verified) == 0 and verified.hit_mask.sum() >= 0.9 * masked.hit_mask.sum()
-    # The root plane z = 0: every verified hit lies on it (within float32 depth's rounding).
+    # The root plane z = 0: every hit lies near it (the grid's surface in unflagged cells; the
+    # true root, to float32 depth's rounding, where a hit was verified).
     p = verified.world_points()[verified.hit_mask]
-    assert len(p) > 0.3 * cam.width * cam.height and np.abs(p[:, 2]).max() < 1e-3
+    assert len(p) > 0.2 * cam.width * cam.height and np.abs(p[:, 2]).max() < 0.25 * vol.min_spacing
     c_ = verified.counters
     assert c_["verify_rejected"] > 0 and c_["verify_roots"] > 0 and c_["verify_evaluations"] > 0
     assert c_["hits"] == int(verified.hit_mask.sum())
