@@ -627,3 +627,38 @@ def test_render_of_the_hard_cases_file_prints_no_warning(tmp_path):
         tiles = ex.render_equations([as_task(e) for e in eq.equations], settings)
     hits = [t.hits for t in tiles]
     assert [h == 0 for h in hits] == [True, True, True, False, False, False, True, False]
+
+
+@pytest.mark.parametrize("n", [40, 41])
+@pytest.mark.parametrize("name", sorted(POLES_WITH_ROOT))
+def test_per_hit_verification_keeps_the_root_pixels_and_drops_the_pole_pixels(name, n):
+    # A cell that holds a root and a pole – the root plane through the pole lines of z/(xy), a
+    # branch of 1/x − y beside its asymptote, the negative powers' sheets beside their poles – is
+    # decided per hit on the true field (dsr.render(verify=...), as render_equation_task does).
+    # Measured (48², this view, against the analytic renderer): 0 pole pixels for every case,
+    # n and method (unmasked 0-527, cell-masked 0-12); root pixels of the unmasked render lost
+    # 0-5 (masked 0-19); 0-4 hits where the truth has none (pole planes on grid planes at 41³).
+    from ga.poles import pole_points
+    from workbench.render import pole_render_keywords, volume_pole_kinds, voxelise_expr
+    from workbench.studies.analytic import render_analytic
+
+    expr = POLES_WITH_ROOT[name]
+    vol = voxelise_expr(expr, n, POLE_DOMAIN)
+    kinds, program = volume_pole_kinds(expr, vol, 0.0)
+    assert kinds is not None and (kinds == dsr.poles.MIXED).any()
+    cam = Camera.fit(POLE_DOMAIN, 48, 48, direction=(-1.0, -0.25, -0.3))
+    truth = render_analytic(expr, cam, domain=POLE_DOMAIN)
+    h = vol.min_spacing
+    scale = float(np.median(np.abs(vol.values)))
+    for method in METHODS:
+        plain = dsr.render(vol, cam, iso=0.0, method=method)
+        res = _checked(dsr.render(vol, cam, iso=0.0, method=method,
+                                  **pole_render_keywords(kinds, program, method, vol)), cam)
+        assert res.counters["verify_tested"] > 0
+        assert pole_points(expr, res.world_points()[res.hit_mask], scale).sum() == 0, method
+        seen = truth.hit_mask & plain.hit_mask & (np.abs(plain.depth - truth.depth) <= 2 * h)
+        kept = res.hit_mask & (np.abs(res.depth - truth.depth) <= 2 * h)
+        assert seen.sum() > 80
+        assert (seen & ~kept).sum() <= max(2, 0.02 * seen.sum()), (method, int((seen & ~kept).sum()))
+        only, off = _spurious(res, truth, h)
+        assert only <= 0.02 * res.hit_mask.sum() and off <= 0.1 * res.hit_mask.sum(), (method, only, off)
