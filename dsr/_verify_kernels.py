@@ -13,7 +13,9 @@ checked on the true field along the ray's segment through that cell –
   a root shrinks, a pole grows, a jump stays); the first root is the hit, at the final bracket's
   midpoint (its width is ``2**-steps`` of the sub-segment's);
 * no root in the segment: the hit was a pole's, and the march goes on from the cell's exit
-  (``cast``'s ``tstart``), verifying again if the next hit is in a flagged cell.
+  (``cast``'s ``tstart``), verifying again if the next hit is in a flagged cell – except in a
+  weakly flagged cell (``kinds >= 3``) where the window shows no sign change at all: there the
+  grid's hit is kept, as in an unflagged cell.
 
 :func:`render_pixels` is the image kernel's per-pixel body (``dsr._kernels.render_image``) for
 a list of pixels, with :func:`verified_cast` in place of ``cast`` and the same normal and
@@ -242,6 +244,12 @@ def verified_cast(flat, cand, grid, kinds, codes, args, scratch, ox, oy, oz, dx,
             rj = min(max(int(math.floor(oy + root * dy)), 0), ncj - 1)
             rk = min(max(int(math.floor(oz + root * dz)), 0), nck - 1)
             return root, ri, rj, rk
+        if npole == 0 and kinds[i, j, k] >= 3:
+            # A weakly flagged cell (suspect, no pole edge) whose window shows no sign change
+            # of the true field at all: nothing tells the grid's hit from a root hugging a pole
+            # closer than the samples – keep it, as an unflagged cell would.
+            tally[V_ROOTS] += 1
+            return t, i, j, k
         tally[V_REJECTED] += 1
         # On from the cell's exit.  A start on the exit face may round back into the same cell
         # (a zero-length segment there, no hit); a hit in it again means rounding: step on by

@@ -113,10 +113,12 @@ def verified_cast_reference(volume, program, kinds, o_world, d_world, iso: float
         sa, sb = max(ta - crossing, t_from, searched), tb + crossing
         searched = sb
         nsub = min(max(int(math.ceil((sb - sa) / crossing * per_cell)), 2), cap - 1)
-        root, _evals, _poles = segment_root_reference(program, o_world, d_world, sa, sb, iso, nsub, steps,
+        root, _evals, npole = segment_root_reference(program, o_world, d_world, sa, sb, iso, nsub, steps,
                                                       1e-5 * crossing)
         if root < math.inf:
             p = np.floor(o + root * d).astype(int)
             return root, tuple(int(v) for v in np.clip(p, 0, np.asarray(kinds.shape) - 1))
+        if npole == 0 and kinds[cell] >= 3:
+            return t, cell
         skip[cell] = True
         t_from = tb

@@ -391,7 +391,8 @@ def render(
     verify : (Tape, ndarray of uint8 or bool), optional
         ``(program, kinds)``: the field's program and, per cell (shape of ``cell_mask``), whether
         its hits are to be checked on the true field (non-zero; e.g. the pole and mixed cells of
-        ``dsr.pole_cells(..., kinds=True)``).  Such a hit is kept – moved to the true root in
+        ``dsr.pole_cells(..., kinds=True)``; values >= 3: weakly, the grid's hit is kept unless
+        a pole is found).  Such a hit is kept – moved to the true root in
         the cell – or, if the cell's sign change is a pole, passed through (:mod:`dsr.verify`;
         methods ``"linear"`` and ``"exact"``; counters ``verify_pixels``, ``verify_tested``,
         ``verify_roots``, ``verify_rejected``, ``verify_evaluations``).  No flagged cell:

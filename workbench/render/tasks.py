@@ -697,7 +697,10 @@ def pole_render_keywords(kinds, program, method: str, volume=None) -> dict:
     largest ``|sample|`` exceeds ``ga.poles.POLE_FACTOR`` × the grid's median ``|f|`` are
     verified too (:data:`SUSPECT`): a pole the denominators' class test cannot see (a
     denominator that changes sign twice between samples, or a nested one) still has huge
-    samples beside it, and the test on the true field tells it from a steep root.
+    samples beside it, and the test on the true field tells it from a steep root.  They are
+    flagged weakly (``dsr.render``'s kinds >= 3): a hit there is dropped only where the true
+    field shows a pole along the ray, and kept where it shows no sign change at all (a root
+    hugging a pole closer than the samples).
     ``"refine"``: ``cell_mask`` – the pole cells, never hit (refine checks its own hits on the
     program).  No kinds (a tree without denominators): no keywords.
     """
