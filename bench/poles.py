@@ -4,6 +4,7 @@ Run on demand (not in CI)::
 
     python -m bench.poles                      # 200 trees, random_population(200, default_rng(5))
     python -m bench.poles --trees 50 --grid 32 --size 64
+    python -m bench.poles --trees 100 --worst 10  # the figures of docs/poles.md's per-hit rule
 
 For each tree: voxelise it as the workbench does (``voxelise_task``, 40³ over the default box),
 compute its pole mask (:func:`workbench.render.volume_pole_mask`), frame the camera
@@ -17,6 +18,11 @@ true-root lost   pixels where the analytic renderer and the unmasked DSR agree o
                  within 2 h) that the masked DSR no longer has there (target 0); split into
                  those whose unmasked hit was itself a pole pixel (a pole sheet near a root
                  the grid does not resolve) and the rest
+verified         the same figures for the render with per-hit verification (``dsr.render(verify=
+                 ...)`` with :func:`workbench.render.pole_render_keywords`, as render_equation_task;
+                 ``--verify kinds|mixed`` compares other choices of cells), its cost (the verified
+                 render's time less the plain render's, against voxelise + render), and with
+                 ``--worst N`` the trees with most pole or lost pixels left
 cost             pole-mask time against voxelise + render, for trees with denominators (sum of
                  times, and the median and 90th percentile of the per-tree ratio; target ≤ 10 %),
                  and for trees without (its counters: nothing evaluated; target 0)
