@@ -59,7 +59,7 @@ import dsr
 from dsr import DEFAULT_DOMAIN, Domain
 from ga.derivative import gradient as symbolic_gradient
 from ga.evaluate import compile_expr
-from ga.poles import COUNTER_KEYS as POLE_COUNTER_KEYS, pole_programs, pole_sites
+from ga.poles import COUNTER_KEYS as POLE_COUNTER_KEYS, POLE_FACTOR, pole_programs, pole_sites
 from workbench.imaging.png import decode_png, encode_png
 
 __all__ = [
@@ -81,6 +81,8 @@ __all__ = [
     "fit_camera",
     "surface_bounds",
     "volume_pole_mask",
+    "volume_pole_kinds",
+    "pole_render_keywords",
     "voxelise_task",
     "voxelise_expr",
     "render_volume_tile",
@@ -643,6 +645,13 @@ def volume_pole_mask(expr, volume, iso: float, counters: dict | None = None):
     ndarray of bool, shape (nx - 1, ny - 1, nz - 1), or None
         For ``dsr.render(cell_mask=...)``.
     """
+    mask, _ = _pole_cells(expr, volume, iso, counters, kinds=False)
+    return mask
+
+
+def _pole_cells(expr, volume, iso: float, counters: dict | None, kinds: bool):
+    """:func:`volume_pole_mask`'s and :func:`volume_pole_kinds`' one path: the mask (or the
+    kinds) and f's program, ``(None, None)`` for a tree without denominators."""
     tally = dict.fromkeys(POLE_COUNTER_KEYS, 0)
     tally["calls"] = 1
     known = _POLE_INPUTS.get(volume)
@@ -653,21 +662,94 @@ def volume_pole_mask(expr, volume, iso: float, counters: dict | None = None):
             mask = None
         else:
             tally["denominators"] = len(spans)
-            mask = dsr.pole_cells(volume.values, volume.bounds, tape, spans, iso, counters=tally, classes=classes)
+            mask = dsr.pole_cells(volume.values, volume.bounds, tape, spans, iso, counters=tally, classes=classes,
+                                  kinds=kinds)
     else:
         programs = pole_programs(expr)
         if programs is None:
             tally["skipped"] = 1
-            mask = None
+            tape = mask = None
         else:
             field, dens = programs
             tally["denominators"] = len(dens)
-            mask = dsr.pole_cells(volume.values, volume.bounds, dsr.Tape(field), [dsr.Tape(d) for d in dens], iso,
-                                  counters=tally)
+            tape = dsr.Tape(field)
+            mask = dsr.pole_cells(volume.values, volume.bounds, tape, [dsr.Tape(d) for d in dens], iso,
+                                  counters=tally, kinds=kinds)
     if counters is not None:
         for key, v in tally.items():
             counters[key] = counters.get(key, 0) + v
-    return mask
+    return mask, (tape if mask is not None else None)
+
+
+def volume_pole_kinds(expr, volume, iso: float, counters: dict | None = None):
+    """The cell kinds of a volume voxelised from ``expr`` and f's program, or ``(None, None)``.
+
+    As :func:`volume_pole_mask`, but the kinds (``dsr.pole_cells(..., kinds=True)``: 0 no pole
+    edge, 1 pole cell, 2 mixed cell) for the per-hit verification of ``dsr.render(verify=...)``.
+
+    Parameters
+    ----------
+    expr : ga.Expr
+    volume : dsr.Volume
+    iso : float
+    counters : dict, optional
+        Incremented in place: the keys of :data:`ga.poles.COUNTER_KEYS`.
+
+    Returns
+    -------
+    (ndarray of uint8, shape (nx - 1, ny - 1, nz - 1), dsr.Tape) or (None, None)
+        None for a tree without denominators (a walk over its nodes; nothing evaluated).
+    """
+    return _pole_cells(expr, volume, iso, counters, kinds=True)
+
+
+#: ``pole_render_keywords``' mark of a cell without a pole edge whose samples reach
+#: ``POLE_FACTOR`` × the grid's median ``|f|`` (verified too; see there).
+SUSPECT = 3
+
+
+def pole_render_keywords(kinds, program, method: str, volume=None) -> dict:
+    """``dsr.render``'s keywords that make a render honour the poles of its cell ``kinds``.
+
+    ``"linear"`` and ``"exact"``: ``verify=(program, cells)`` – every hit in a pole or mixed cell
+    is checked on the true field, a root's kept and a pole's passed through (:mod:`dsr.verify`).
+    With ``volume`` (the samples ``kinds`` were computed on) the cells without a pole edge whose
+    largest ``|sample|`` exceeds ``ga.poles.POLE_FACTOR`` × the grid's median ``|f|`` are
+    verified too (:data:`SUSPECT`): a pole the denominators' class test cannot see (a
+    denominator that changes sign twice between samples, or a nested one) still has huge
+    samples beside it, and the test on the true field tells it from a steep root.  They are
+    flagged weakly (``dsr.render``'s kinds >= 3): a hit there is dropped only where the true
+    field shows a pole along the ray, and kept where it shows no sign change at all (a root
+    hugging a pole closer than the samples).
+    ``"refine"``: ``cell_mask`` – the pole cells, never hit (refine checks its own hits on the
+    program).  No kinds (a tree without denominators): no keywords.
+    """
+    if kinds is None:
+        return {}
+    if method not in ("linear", "exact"):
+        return {"cell_mask": kinds == dsr.poles.POLE}
+    cells = kinds
+    if volume is not None:
+        magnitude = np.abs(np.asarray(volume.values))
+        with np.errstate(invalid="ignore"):
+            # Every 7th sample is median enough for a threshold, at a seventh of the cost.
+            scale = float(np.median(magnitude.ravel(order="K")[::7]))
+        if math.isfinite(scale) and scale > 0.0:
+            big = magnitude > POLE_FACTOR * scale
+            if big.any():
+                # A cell is suspect when any of its eight samples is (big grown by one sample
+                # towards lower indices on each axis, cropped to the cells).
+                grown = big.copy()
+                for axis in range(3):
+                    lo = [slice(None)] * 3
+                    hi = [slice(None)] * 3
+                    lo[axis], hi[axis] = slice(None, -1), slice(1, None)
+                    grown[tuple(lo)] |= grown[tuple(hi)]
+                suspect = grown[:-1, :-1, :-1] & (kinds == dsr.poles.NO_POLE)
+                if suspect.any():
+                    cells = kinds.copy()
+                    cells[suspect] = SUSPECT
+    return {"verify": (program, cells)}
 
 
 def _counters(result) -> dict:
@@ -732,7 +814,7 @@ def analytic_keywords(expr, domain) -> dict:
 
 def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelise_seconds: float = 0.0,
                        source=None, keep_volume: bool = False, cell_mask=None,
-                       extra_counters=None, refine=None) -> TileResult:
+                       extra_counters=None, refine=None, verify=None) -> TileResult:
     """Render one volume into a :class:`TileResult` (camera fitted to the surface if not given).
 
     Parameters
@@ -754,6 +836,9 @@ def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelis
         Added to the tile's counters.
     refine : (program, gradient), optional
         :func:`refine_inputs` of the surface's tree; needed for ``settings.method == "refine"``.
+    verify : (dsr.Tape, ndarray of uint8), optional
+        ``dsr.render(verify=...)``: f's program and the cell kinds whose hits are checked on it
+        (:func:`pole_render_keywords`).
     """
 
     t0 = time.perf_counter()
@@ -764,7 +849,8 @@ def render_volume_tile(volume, settings: RenderSettings, camera=None, *, voxelis
     outputs = ("rgba", "hit_mask") if settings.samples == 1 else ("rgba",)
     with kernel_guard():
         result = dsr.render(volume, camera, make_scene(settings), iso=settings.iso,
-                            **dsr_method_keywords(settings.method, refine=refine), outputs=outputs, cell_mask=cell_mask)
+                            **dsr_method_keywords(settings.method, refine=refine), outputs=outputs, cell_mask=cell_mask,
+                            **({} if verify is None else {"verify": verify}))
     return TileResult(result.rgba, counters={**_counters(result), **(extra_counters or {})}, voxelise_seconds=voxelise_seconds,
                       render_seconds=time.perf_counter() - t0, worker=_worker_id(), camera=camera,
                       hit_mask=result.hit_mask, volume=volume if keep_volume else None, source=source)
@@ -851,12 +937,17 @@ def render_equation_task(task: EquationTask, settings: RenderSettings, keep_volu
     source = (replace(task, volume=None, camera=None), settings)
     t1 = time.perf_counter()
     poles: dict = {}
-    mask = volume_pole_mask(task.expr(), volume, settings.iso, poles)
+    kinds, program = volume_pole_kinds(task.expr(), volume, settings.iso, poles)
     extra = {"pole_cells": poles["pole_cells"], "pole_points_evaluated": poles["points_evaluated"],
              "pole_mask_seconds": time.perf_counter() - t1}
     refine = refine_inputs(task.expr()) if settings.method == "refine" else None
-    return render_volume_tile(volume, settings, task.camera, voxelise_seconds=seconds, source=source,
-                              keep_volume=keep_volume, cell_mask=mask, extra_counters=extra, refine=refine)
+    keywords = pole_render_keywords(kinds, program, settings.method, volume)
+    camera = task.camera
+    if camera is None:
+        # Framed on the surface without the pole cells, whichever way the render honours them.
+        camera = fit_camera(volume, settings, None if kinds is None else kinds == dsr.poles.POLE)
+    return render_volume_tile(volume, settings, camera, voxelise_seconds=seconds, source=source,
+                              keep_volume=keep_volume, extra_counters=extra, refine=refine, **keywords)
 
 
 def analytic_gradient(expr):

@@ -1,0 +1,177 @@
+"""``render(verify=(program, kinds))``: DSR's hits in pole and mixed cells checked on the true field
+(issue 13, part 4).
+
+A per-cell pole mask (``render(cell_mask=...)``, :func:`dsr.pole_cells`) keeps or drops a
+cell's whole trilinear surface.  Where a cell holds both a root and a pole of f – a *mixed*
+cell, or a pole cell that a root passes through – neither is right: dropping it loses the root
+pixels, keeping it draws the pole's.  ``verify`` makes the decision per hit instead:
+
+1. The ray caster runs as without it, on the whole occupancy (flagged cells are *not* masked).
+2. The hit pixels whose hit point lies in, or within one cell of, a flagged cell
+   (``kinds != 0``: pole and mixed cells, ``dsr.pole_cells(..., kinds=True)``) are cast again by
+   a small compiled pass (``dsr/_verify_kernels.py``) with the same ray caster, in which every
+   hit in a flagged cell is checked on the true f along the ray's segment through that cell:
+   ``g = f − τ`` at :data:`SUBSEGMENTS` + 1 points, each sign change bisected :data:`STEPS` times
+   and called a root unless ``|g|`` at both ends of the final bracket is still at least half its
+   starting value (the analytic renderer's pole/jump rule: a root shrinks, a pole grows, a jump
+   stays).  The first root found is the hit (at the final bracket's midpoint, a few 1e-10 cells
+   from the true root); no root: the hit was a pole's, and the march goes on from the cell's exit.
+3. Normal and shading are the ray caster's own (``dsr._kernels.normal_at``, ``shade``), so a
+   re-cast pixel none of whose hits was in a flagged cell has exactly the first pass's bytes.
+
+Supersampling (``scene.samples > 1``): every sample of a re-cast pixel is verified; the pixels
+re-cast are those whose pixel-centre hit is near a flagged cell and their eight neighbours
+(a sample lies within its pixel, between the centres of the neighbours).  A sample that hits a
+pole sheet in a pixel whose centre ray and all eight neighbours' centre rays miss it keeps it
+(a sliver at the silhouette of a pole sheet, tested in ``tests/dsr/test_dsr_verify.py``).
+
+Shadows: when a light casts shadows, shadow rays march the occupancy with the flagged cells
+masked (a pole casts no shadow; nor does a root inside a flagged cell), and every hit pixel is
+re-shaded by the pass, so that all pixels see the same shadows.
+
+Without a flagged cell nothing of this runs (``counters["verify_pixels"] == 0``; the kernel
+module is not even imported).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .tape import Tape
+
+__all__ = ["check_verify", "verify_pass", "SAMPLES_PER_CELL", "STEPS", "COUNTER_KEYS"]
+
+#: Samples of g per cell crossing of the ray along the searched window (sign changes between
+#: neighbours are the brackets: a root and a pole closer than 1/4 of a cell along the ray, with no
+#: sign change between them at the samples, are both missed; more cost 1 evaluation each).
+SAMPLES_PER_CELL = 4
+#: Bisections without ``|g|`` halving at an end before a bracket is called a pole (a root's halves
+#: within one or two; a pole's ``|g|`` doubles with each, a jump's stays).
+STEPS = 4
+#: The counters ``render(verify=...)`` adds to the result.
+COUNTER_KEYS = ("verify_pixels", "verify_tested", "verify_roots", "verify_rejected", "verify_evaluations")
+
+
+def check_verify(verify, volume, method: str):
+    """Validate ``render(verify=...)``.
+
+    Parameters
+    ----------
+    verify : (Tape, ndarray of uint8 or bool) or None
+        f's program and the cells to verify (shape of the volume's cells, non-zero: verify).
+    volume : Volume
+    method : str
+
+    Returns
+    -------
+    (Tape, ndarray of uint8, C-ordered) or None
+        None also when no cell is flagged: there is nothing to verify.
+
+    Raises
+    ------
+    ValueError
+        Not a pair, kinds of another shape, or a method other than ``"linear"`` / ``"exact"``
+        (``"refine"`` checks its hits on the program already).
+    TypeError
+        Not a :class:`dsr.Tape`, kinds of another dtype.
+    """
+    if verify is None:
+        return None
+    try:
+        program, kinds = verify
+    except (TypeError, ValueError):
+        raise ValueError("verify must be a pair (program, kinds): the field's dsr.Tape and its cells' kinds "
+                         "(dsr.pole_cells(..., kinds=True))") from None
+    if method not in ("linear", "exact"):
+        raise ValueError(f'verify is for method="linear" or "exact", not {method!r}')
+    if not isinstance(program, Tape):
+        raise TypeError(f"verify's program must be a dsr.Tape, got {type(program).__name__}")
+    kinds = np.asarray(kinds)
+    if kinds.dtype not in (np.bool_, np.uint8):
+        raise TypeError(f"verify's kinds must be a bool or uint8 array, got dtype {kinds.dtype}")
+    cells = tuple(n - 1 for n in volume.shape)
+    if kinds.shape != cells:
+        raise ValueError(f"verify's kinds must have the shape of the volume's cells {cells}, got {kinds.shape}")
+    kinds = np.ascontiguousarray(kinds).view(np.uint8) if kinds.dtype == np.bool_ else np.ascontiguousarray(kinds)
+    if not kinds.any():
+        return None
+    return program, kinds
+
+
+def _selected(kernels, hit, depth, params, kinds, first: int, height: int, supersampled: bool, everything: bool):
+    """Band pixels to re-cast: (rows, cols) int64, rows absolute."""
+    if everything:
+        chosen = hit.copy()
+        if supersampled:
+            grown = chosen.copy()
+            grown[1:] |= chosen[:-1]
+            grown[:-1] |= chosen[1:]
+            chosen = grown.copy()
+            chosen[:, 1:] |= grown[:, :-1]
+            chosen[:, :-1] |= grown[:, 1:]
+    else:
+        chosen = np.empty(hit.shape, dtype=np.uint8)
+        kernels.select_pixels(hit, depth, params, kinds, np.int64(first), np.int64(height), supersampled, chosen)
+    rows, cols = np.nonzero(chosen)
+    return (rows + first).astype(np.int64), cols.astype(np.int64)
+
+
+def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, kernel_inputs, outputs, first: int,
+                occupancy: np.ndarray, block: int) -> dict:
+    """The pass ``dsr.render(verify=...)`` runs after the ray caster, in place.
+
+    Parameters
+    ----------
+    volume : Volume
+    camera : Camera
+    scene : Scene
+    program, kinds : from :func:`check_verify`.
+    kernel_inputs : (field, params, flags, samples, shading, work)
+        What the ray caster was given (``work`` = its ``(rows, spans, tiles)``).
+    outputs : (rgba, depth, normals, hit, counts)
+        The ray caster's outputs, overwritten at the re-cast pixels.
+    first : int
+        Image row of the outputs' row 0.
+    occupancy : ndarray of int64, shape (nbx, nby, nbz), F-ordered
+        The per-block occupancy masks the ray caster marched (``field``'s flat buffer is their
+        ravel), from which the shadow rays' are made.
+    block : int
+        Their block size.
+
+    Returns
+    -------
+    dict
+        :data:`COUNTER_KEYS`, and ``hits`` – the change in pixel-centre hits (≤ 0).
+    """
+    from . import _kernels, _verify_kernels  # numba only now
+
+    field, params, flags, samples, shading, work = kernel_inputs
+    rgba, depth, normals, hit, _counts = outputs
+    values, flat, cand = field
+    shadows = scene.casts_shadows
+    supersampled = samples[1].shape[0] > 1
+    rows, cols = _selected(_verify_kernels, hit, depth, params, kinds, first, camera.height, supersampled, shadows)
+    out = dict.fromkeys(COUNTER_KEYS, 0)
+    out["hits"] = 0
+    if rows.size == 0:
+        return out
+    shadow_cand = cand
+    if shadows:
+        masked, _looked, _removed = _kernels.mask_cells(occupancy, block, (kinds != 0).view(np.uint8))
+        shadow_cand = masked.ravel(order="F")
+    before = int(np.count_nonzero(hit[rows - first, cols]))
+    tallies = np.zeros((rows.size, _verify_kernels.NV), dtype=np.int64)
+    with np.errstate(all="ignore"):  # only reachable without JIT
+        _verify_kernels.render_pixels(
+            field, params, flags, samples, shading, (work[1], work[2]),
+            (kinds, program.codes, program.args, np.int64(program.depth), shadow_cand, np.int64(SAMPLES_PER_CELL),
+             np.int64(STEPS)),
+            (rows, cols), (rgba, depth, normals, hit, tallies))
+    total = tallies.sum(axis=0)
+    out["verify_pixels"] = int(rows.size)
+    out["verify_tested"] = int(total[_verify_kernels.V_TESTED])
+    out["verify_roots"] = int(total[_verify_kernels.V_ROOTS])
+    out["verify_rejected"] = int(total[_verify_kernels.V_REJECTED])
+    out["verify_evaluations"] = int(total[_verify_kernels.V_EVALUATIONS])
+    out["hits"] = int(np.count_nonzero(hit[rows - first, cols])) - before
+    return out
