@@ -28,7 +28,10 @@ Failures
 --------
 * A task whose *worker dies* (crash, OOM kill, lost machine) is rescheduled by the Dask scheduler on
   another worker; one that keeps killing workers (``distributed.scheduler.allowed-failures``, 3 by
-  default) comes back as a :class:`TaskError` instead of failing the batch.  Exceptions that escape
+  default) comes back as a :class:`TaskError` instead of failing the batch.  A worker's death counts
+  against every task the scheduler had placed on it, the innocent too, so a task given up that way
+  is run once more *alone* after the batch: only one that kills a worker on its own is reported.
+  Exceptions that escape
   a task for environmental reasons (``MemoryError``, ``OSError``) are retried ``retries`` times.
 * A task that fails on its *input* (a bad equation, a surface that cannot be framed) returns a
   :class:`TaskError` naming the surface and the reason; the rest of the batch completes.
@@ -472,22 +475,43 @@ class DaskExecutor(Executor):
             for i, item in enumerate(items)
         ]
         index_of = {fut.key: i for i, fut in enumerate(futures)}
+        suspects = []  # given up by the scheduler after worker deaths: theirs, or a neighbour's?
         try:
             for fut in as_completed(futures, loop=self.client.loop):
                 index = index_of[fut.key]
-                try:
-                    result = fut.result()
-                except KilledWorker as exc:
-                    result = TaskError.from_exception(index, items[index], exc, "worker", "")
-                    result = replace(result, message=f"its worker died repeatedly ({result.message})")
-                except Exception as exc:  # noqa: BLE001 - retries exhausted: report, keep going
-                    kind = "worker" if isinstance(exc, ENVIRONMENTAL_ERRORS) else "input"
-                    result = TaskError.from_exception(index, items[index], exc, kind)
+                result = self._outcome(fut, index, items[index], KilledWorker)
                 fut.release()
+                if result is None:
+                    suspects.append(index)
+                    continue
                 _notify(progress, index, result)
                 yield index, result
         finally:
             self.client.cancel([f for f in futures if not f.done()])
+        for index in suspects:  # one at a time, so that no other task shares a worker with it
+            fut = self.client.submit(run_task, fn, index, items[index], *args, kernel_threads=self.kernel_threads,
+                                     retries=self.retries, pure=False)
+            try:
+                result = self._outcome(fut, index, items[index], KilledWorker, alone=True)
+            finally:
+                fut.release()
+            _notify(progress, index, result)
+            yield index, result
+
+    @staticmethod
+    def _outcome(fut, index, item, killed_worker, alone: bool = False):
+        """The result of a finished task, a :class:`TaskError` for one that failed, or None for
+        one the scheduler gave up after worker deaths when it did not run ``alone``."""
+        try:
+            return fut.result()
+        except killed_worker as exc:
+            if not alone:
+                return None
+            result = TaskError.from_exception(index, item, exc, "worker", "")
+            return replace(result, message=f"its worker died repeatedly ({result.message})")
+        except Exception as exc:  # noqa: BLE001 - retries exhausted: report, keep going
+            kind = "worker" if isinstance(exc, ENVIRONMENTAL_ERRORS) else "input"
+            return TaskError.from_exception(index, item, exc, kind)
 
     def scatter(self, obj):
         """Send ``obj`` to every worker once; the same object again gives the same handle.
