@@ -121,22 +121,31 @@ def test_evolve_in_a_real_window(xvfb, tmp_path):
             time.sleep(0.3)
         _wait_for(lambda: json.loads((tmp_path / SESSION_FILE).read_text())["generations"][0]["ranking"]
                   == [4, 0, 2], 30, "the ranking to be autosaved")
-        n = len(os.listdir(shots))
-        press("p")
-        _wait_for(lambda: len(os.listdir(shots)) > n, 30, "the second screenshot")
+        def shot(what):
+            """Key p until a new screenshot lands (a key sent while the window re-renders or
+            reconfigures can be dropped); the newest file's name (screenshots sort by time)."""
+            n = len(os.listdir(shots))
+            deadline = time.monotonic() + 45
+            while time.monotonic() < deadline:
+                press("p")
+                try:
+                    _wait_for(lambda: len(os.listdir(shots)) > n, 8, what)
+                except pytest.fail.Exception:
+                    continue
+                time.sleep(0.5)  # a second key may still be in the queue: take the last file
+                return sorted(os.listdir(shots))[-1]
+            pytest.fail(f"timed out waiting for {what}")
+
+        after_name = shot("the second screenshot")
         # Resizing the window re-renders the DSR images at the new subplot size (debounced).
         _xdotool(xvfb, "windowsize", window, "750", "500")
         _wait_for(lambda: "re-rendered the images at 250x250" in open(tmp_path / "evolve.log").read(), 30,
                   "the images to be re-rendered after the resize")
-        n = len(os.listdir(shots))
-        press("p")
-        _wait_for(lambda: len(os.listdir(shots)) > n, 30, "the screenshot after the resize")
+        resized_name = shot("the screenshot after the resize")
         # The wheel zooms every view in (linked cameras) and the DSR images follow.
         _xdotool(xvfb, "mousemove", "--window", window, "375", "125", "click", "4", "click", "4", "click", "4")
         time.sleep(1.5)
-        n = len(os.listdir(shots))
-        press("p")
-        _wait_for(lambda: len(os.listdir(shots)) > n, 30, "the screenshot after zooming")
+        zoomed_name = shot("the screenshot after zooming")
         press("q")
         proc.wait(60)
     finally:
@@ -147,9 +156,9 @@ def test_evolve_in_a_real_window(xvfb, tmp_path):
 
     files = sorted(os.listdir(shots))
     before = np.asarray(Image.open(shots / files[0]).convert("RGB")).astype(int)
-    after = np.asarray(Image.open(shots / files[1]).convert("RGB")).astype(int)
-    resized = np.asarray(Image.open(shots / files[2]).convert("RGB")).astype(int)
-    zoomed = np.asarray(Image.open(shots / files[3]).convert("RGB")).astype(int)
+    after = np.asarray(Image.open(shots / after_name).convert("RGB")).astype(int)
+    resized = np.asarray(Image.open(shots / resized_name).convert("RGB")).astype(int)
+    zoomed = np.asarray(Image.open(shots / zoomed_name).convert("RGB")).astype(int)
     assert resized.shape[:2] == zoomed.shape[:2] == (500, 750)
     lit = lambda image: (image[:480].max(axis=2) > 80).mean()  # noqa: E731 - surface pixels
     assert lit(zoomed) > 1.5 * lit(resized)
