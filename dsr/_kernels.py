@@ -443,6 +443,128 @@ def start_depths(masks, shift, box, origin, spacing, cam, H, W, tiles, tile_shif
     return True
 
 
+@njit()
+def cell_depths(masks, shift, origin, spacing, cam, H, W, tiles, tile_shift):
+    """Per tile of ``T = 2**tile_shift`` square pixels, the least and the greatest eye-space
+    depth of the *transverse cells* (the set bits of ``masks``) whose projected rectangle (one
+    pixel of margin) overlaps it; ``(+inf, -inf)``: none does.  ``tiles`` (ceil(H/T),
+    ceil(W/T), 2) float64 is filled.  Returns False, leaving ``(-inf, +inf)`` everywhere, when
+    a cell's projection is unbounded (a corner not in front of a perspective eye).
+
+    A ray's first hit is in a transverse cell it passes through, and a cell the ray passes
+    through contains a point of the ray, so its projection contains the ray's pixel (its
+    sub-pixel sample, within the margin): no ray of a tile can hit outside the tile's depth
+    range, and a tile no transverse cell covers needs no ray.  Each cell's rectangle and depth
+    range are interval bounds – the cell is the box ``centre ± spacing / 2``, so its image
+    coordinates' numerators ``X`` and depth ``Z`` are the centre's ± a radius that is the same
+    for every cell (``|right| · spacing / 2``), and ``X / Z`` lies between the four quotients of
+    the intervals' ends – three dot products and four divisions a cell instead of eight corner
+    projections, and conservative (never smaller than the eight corners' rectangle).
+    """
+    nty, ntx, _ = tiles.shape
+    for ty in range(nty):
+        for tx in range(ntx):
+            tiles[ty, tx, 0] = _INF
+            tiles[ty, tx, 1] = -_INF
+    ex = cam[0]
+    ey = cam[1]
+    ez = cam[2]
+    rnorm = cam[6] * cam[6] + cam[7] * cam[7] + cam[8] * cam[8]
+    unorm = cam[9] * cam[9] + cam[10] * cam[10] + cam[11] * cam[11]
+    parallel = cam[12] != 0.0
+    hx = spacing[0]
+    hy = spacing[1]
+    hz = spacing[2]
+    # Numerators X = p·right / |right|², Y = p·up / |up|², depth Z = p·forward of a point p
+    # relative to the eye are linear in the cell index: value at cell (0, 0, 0)'s centre, steps
+    # per index, and the half-extent of a cell.
+    px0 = origin[0] + 0.5 * hx - ex
+    py0 = origin[1] + 0.5 * hy - ey
+    pz0 = origin[2] + 0.5 * hz - ez
+    X0 = (px0 * cam[6] + py0 * cam[7] + pz0 * cam[8]) / rnorm
+    Y0 = (px0 * cam[9] + py0 * cam[10] + pz0 * cam[11]) / unorm
+    Z0 = px0 * cam[3] + py0 * cam[4] + pz0 * cam[5]
+    Xi = hx * cam[6] / rnorm
+    Xj = hy * cam[7] / rnorm
+    Xk = hz * cam[8] / rnorm
+    Yi = hx * cam[9] / unorm
+    Yj = hy * cam[10] / unorm
+    Yk = hz * cam[11] / unorm
+    Zi = hx * cam[3]
+    Zj = hy * cam[4]
+    Zk = hz * cam[5]
+    rX = 0.5 * (abs(Xi) + abs(Xj) + abs(Xk))
+    rY = 0.5 * (abs(Yi) + abs(Yj) + abs(Yk))
+    rZ = 0.5 * (abs(Zi) + abs(Zj) + abs(Zk))
+    # the eye-relative extent of the cells, for the guard against dividing by a depth ~ 0
+    ext = max(1.0, abs(px0), abs(py0), abs(pz0))
+    nbx, nby, nbz = masks.shape
+    nx = nbx << shift
+    ny = nby << shift
+    nz = nbz << shift
+    ext = max(ext, abs(px0 + nx * hx), abs(py0 + ny * hy), abs(pz0 + nz * hz))
+    bmask = (1 << shift) - 1
+    for c in range(nbz):
+        for b in range(nby):
+            for a in range(nbx):
+                m = masks[a, b, c]
+                if m == 0:
+                    continue
+                for bit in range(64):
+                    if not (m >> np.int64(bit)) & 1:
+                        continue
+                    i = (a << shift) + (bit & bmask)
+                    j = (b << shift) + ((bit >> shift) & bmask)
+                    k = (c << shift) + ((bit >> (2 * shift)) & bmask)
+                    Xc = X0 + (i * Xi + j * Xj + k * Xk)
+                    Yc = Y0 + (i * Yi + j * Yj + k * Yk)
+                    Zc = Z0 + (i * Zi + j * Zj + k * Zk)
+                    zlo = Zc - rZ
+                    zhi = Zc + rZ
+                    xlo = Xc - rX
+                    xhi = Xc + rX
+                    ylo = Yc - rY
+                    yhi = Yc + rY
+                    if not parallel:
+                        # near or behind the eye: no bound (also keeps the division far from 0)
+                        if not zlo > 1e-6 * ext:  # also NaN
+                            for ty in range(nty):
+                                for tx in range(ntx):
+                                    tiles[ty, tx, 0] = -_INF
+                                    tiles[ty, tx, 1] = _INF
+                            return False
+                        xmin = min(xlo / zlo, xlo / zhi)
+                        xmax = max(xhi / zlo, xhi / zhi)
+                        ymin = min(ylo / zlo, ylo / zhi)
+                        ymax = max(yhi / zlo, yhi / zhi)
+                    else:
+                        xmin = xlo
+                        xmax = xhi
+                        ymin = ylo
+                        ymax = yhi
+                    if not (math.isfinite(xmin) and math.isfinite(xmax) and math.isfinite(ymin)
+                            and math.isfinite(ymax) and math.isfinite(zhi)):
+                        for ty in range(nty):
+                            for tx in range(ntx):
+                                tiles[ty, tx, 0] = -_INF
+                                tiles[ty, tx, 1] = _INF
+                        return False
+                    # u = (col + ox) * 2/W - 1 and v = 1 - (row + oy) * 2/H, offsets in [0, 1)
+                    c0 = min(max(int(math.floor(_clip(0.5 * W * (xmin + 1.0), W))) - 1, 0), W)
+                    c1 = min(max(int(math.ceil(_clip(0.5 * W * (xmax + 1.0), W))) + 1, 0), W)
+                    r0 = min(max(int(math.floor(_clip(0.5 * H * (1.0 - ymax), H))) - 1, 0), H)
+                    r1 = min(max(int(math.ceil(_clip(0.5 * H * (1.0 - ymin), H))) + 1, 0), H)
+                    if c1 <= c0 or r1 <= r0:
+                        continue
+                    for ty in range(r0 >> tile_shift, ((r1 - 1) >> tile_shift) + 1):
+                        for tx in range(c0 >> tile_shift, ((c1 - 1) >> tile_shift) + 1):
+                            if zlo < tiles[ty, tx, 0]:
+                                tiles[ty, tx, 0] = zlo
+                            if zhi > tiles[ty, tx, 1]:
+                                tiles[ty, tx, 1] = zhi
+    return True
+
+
 def block_masks(values, block, bmin, bmax, iso):
     """Per-block occupancy masks (int64, one bit per cell, ``block`` in {1, 2, 4})."""
     if block not in (1, 2, 4):
@@ -618,6 +740,34 @@ def _slab(o, d, lo, hi):
 
 
 @njit()
+def _cut(n, s, off, o, inv, t, before):
+    """Index, on one axis, of the DDA's cell at the *cut* ``(t, e)`` of the ray, from a guess
+    ``n`` (``floor`` of the coordinate at ``t``) that rounding may have put one cell off.
+
+    The cell-by-cell march crosses the grid planes in the order of ``(parameter, axis)``: each
+    plane's parameter is ``(plane - o) * inv``, computed the same way every time (as ``tx``,
+    ``ty``, ``tz`` and the block faces are), each axis' sequence is monotone, and ties go x, y,
+    z.  The cut ``(t, e)`` consumes every plane before it in that order – on this axis the
+    planes with parameter ``< t``, and those ``== t`` too when this axis comes before ``e``
+    (``before``; ``e = -1``, a start inside the box, consumes no tie).  The cell is the one
+    whose entry plane is consumed and whose exit plane is not.  ``s`` is the step (±1) and
+    ``off`` the exit plane's offset (1 going up, 0 going down) on this axis.
+
+    Two marches of one ray that start at different cuts therefore walk the same cells from the
+    later cut on, with the same ``tcur`` and ``ent`` on entering each (both are the parameter and
+    axis of the plane crossed into it): that is what lets a ray start at its tile's first
+    transverse cell and still draw the full march's picture (docs/performance.md).
+    """
+    h = (n + off - o) * inv  # the exit plane of cell n
+    if h < t or (before and h == t):
+        return n + s
+    p = (n + off - s - o) * inv  # its entry plane
+    if p > t or (not before and p == t):
+        return n - s
+    return n
+
+
+@njit()
 def cast(flat, cand, grid, ox, oy, oz, dx, dy, dz, tstart, tlimit, iso, exact):
     """March one ray (index space) through the cells; return its first surface hit.
 
@@ -675,17 +825,27 @@ def cast(flat, cand, grid, ox, oy, oz, dx, dy, dz, tstart, tlimit, iso, exact):
     if not (t0 <= t1):  # also false for NaN
         return _INF, -1, -1, -1, cells, trans, blocks
 
-    # Entry cell, clamped into the box (the entry point may round to just outside it).
-    i = min(max(int(math.floor(ox + t0 * dx)), ilo0), ihi0 - 1)
-    j = min(max(int(math.floor(oy + t0 * dy)), ilo1), ihi1 - 1)
-    k = min(max(int(math.floor(oz + t0 * dz)), ilo2), ihi2 - 1)
-    tcur = t0
-    bmask = (1 << shift) - 1
-    shift2 = 2 * shift
     # Offsets from a cell index to its exit plane on each axis (1 going up, 0 going down).
     offx = 1 if sx > 0 else 0
     offy = 1 if sy > 0 else 0
     offz = 1 if sz > 0 else 0
+    # Entry cell: the DDA's cell at the cut (t0, ent) – see _cut – clamped into the box (the
+    # entry point may round to just outside it; on the entry axis the clamp is the face).
+    i = int(math.floor(ox + t0 * dx))
+    if sx != 0 and ent != 0:
+        i = _cut(i, sx, offx, ox, ix, t0, 0 < ent)
+    i = min(max(i, ilo0), ihi0 - 1)
+    j = int(math.floor(oy + t0 * dy))
+    if sy != 0 and ent != 1:
+        j = _cut(j, sy, offy, oy, iy, t0, 1 < ent)
+    j = min(max(j, ilo1), ihi1 - 1)
+    k = int(math.floor(oz + t0 * dz))
+    if sz != 0 and ent != 2:
+        k = _cut(k, sz, offz, oz, iz, t0, 2 < ent)
+    k = min(max(k, ilo2), ihi2 - 1)
+    tcur = t0
+    bmask = (1 << shift) - 1
+    shift2 = 2 * shift
     # Parameters of the next cell boundary on each axis.  Each is recomputed from the index when
     # that axis steps (never accumulated), so long rays do not drift.
     tx = (i + offx - ox) * ix if sx != 0 else _INF
@@ -716,34 +876,54 @@ def cast(flat, cand, grid, ox, oy, oz, dx, dy, dz, tstart, tlimit, iso, exact):
                 return _INF, -1, -1, -1, cells, trans, blocks
             if texit < tcur:
                 texit = tcur
-            # Non-exit axes: the cell containing the exit point, kept inside this block and never
-            # behind the current cell, so progress stays monotone.
-            if sx > 0:
-                i = min(max(int(math.floor(ox + texit * dx)), i), min((a + 1) << shift, ihi0) - 1)
-            elif sx < 0:
-                i = max(min(int(math.floor(ox + texit * dx)), i), max(a << shift, ilo0))
-            if sy > 0:
-                j = min(max(int(math.floor(oy + texit * dy)), j), min((b + 1) << shift, ihi1) - 1)
-            elif sy < 0:
-                j = max(min(int(math.floor(oy + texit * dy)), j), max(b << shift, ilo1))
-            if sz > 0:
-                k = min(max(int(math.floor(oz + texit * dz)), k), min((c + 1) << shift, ihi2) - 1)
-            elif sz < 0:
-                k = max(min(int(math.floor(oz + texit * dz)), k), max(c << shift, ilo2))
             # Exit axis (ties: x, then y, then z; the other tied axis steps next iteration).
-            if bx <= by and bx <= bz:
-                i = ((a + 1) << shift) if sx > 0 else (a << shift) - 1
-            elif by <= bz:
-                j = ((b + 1) << shift) if sy > 0 else (b << shift) - 1
-            else:
-                k = ((c + 1) << shift) if sz > 0 else (c << shift) - 1
-            tcur = texit
             if bx <= by and bx <= bz:
                 ent = 0
             elif by <= bz:
                 ent = 1
             else:
                 ent = 2
+            # Non-exit axes: the DDA's cell at the cut (texit, ent) (see _cut: the landing is
+            # where the cell-by-cell march would be, whatever cell of the block the ray is in),
+            # kept inside this block and never behind the current cell – both no-ops for a
+            # march that was on the DDA's path, kept as guards for degenerate rays.
+            if sx > 0:
+                if ent != 0:
+                    i = min(max(_cut(int(math.floor(ox + texit * dx)), sx, offx, ox, ix, texit, True), i),
+                            min((a + 1) << shift, ihi0) - 1)
+                else:
+                    i = (a + 1) << shift
+            elif sx < 0:
+                if ent != 0:
+                    i = max(min(_cut(int(math.floor(ox + texit * dx)), sx, offx, ox, ix, texit, True), i),
+                            max(a << shift, ilo0))
+                else:
+                    i = (a << shift) - 1
+            if sy > 0:
+                if ent != 1:
+                    j = min(max(_cut(int(math.floor(oy + texit * dy)), sy, offy, oy, iy, texit, 1 < ent), j),
+                            min((b + 1) << shift, ihi1) - 1)
+                else:
+                    j = (b + 1) << shift
+            elif sy < 0:
+                if ent != 1:
+                    j = max(min(_cut(int(math.floor(oy + texit * dy)), sy, offy, oy, iy, texit, 1 < ent), j),
+                            max(b << shift, ilo1))
+                else:
+                    j = (b << shift) - 1
+            if sz > 0:
+                if ent != 2:
+                    k = min(max(_cut(int(math.floor(oz + texit * dz)), sz, offz, oz, iz, texit, False), k),
+                            min((c + 1) << shift, ihi2) - 1)
+                else:
+                    k = (c + 1) << shift
+            elif sz < 0:
+                if ent != 2:
+                    k = max(min(_cut(int(math.floor(oz + texit * dz)), sz, offz, oz, iz, texit, False), k),
+                            max(c << shift, ilo2))
+                else:
+                    k = (c << shift) - 1
+            tcur = texit
             if i < ilo0 or i >= ihi0 or j < ilo1 or j >= ihi1 or k < ilo2 or k >= ihi2:
                 return _INF, -1, -1, -1, cells, trans, blocks
             if sx != 0:
@@ -1126,10 +1306,11 @@ def render_image(field, params, flags, samples, shading, work, out):
     ihx = 1.0 / hx
     ihy = 1.0 / hy
     ihz = 1.0 / hz
-    # Rays march from this far (t is eye-space depth) before their tile's nearest occupied
-    # block to as far behind its farthest: any margin keeps both ends in empty space; half a
-    # cell is far above rounding.
+    # Rays march from this far (t is eye-space depth) before their tile's nearest transverse
+    # cell to as far behind its farthest: any margin keeps both ends out of those cells (the
+    # start cell is then never transverse, see _cut); half a cell is far above rounding.
     start_margin = 0.5 * min(hx, hy, hz)
+    tile_mask = (1 << TILE_SHIFT) - 1
     sw = 2.0 / W
     sh = 2.0 / H
     ex = params[P_CAM]
@@ -1181,15 +1362,29 @@ def render_image(field, params, flags, samples, shading, work, out):
         c0 = spans[row, 0]
         c1 = spans[row, 1]
         trow = row >> TILE_SHIFT
+        lo = 0
+        hi = 0
+        tnear = 0.0
+        tfar = 0.0
         for col in range(W):
             pix = orow * W + col  # per-pixel offsets hold the band's rows only
             acc_r = 0.0
             acc_g = 0.0
             acc_b = 0.0
             acc_a = 0.0
-            if col < c0 or col >= c1:
-                # Off the projected occupied blocks: every sample misses (the same sums as a
-                # missed ray, computed once above).
+            if (col & tile_mask) == 0:
+                # A new tile: its depth range, and the columns of it that cast rays – none when
+                # no transverse cell covers it (near > far), else those in the row's span.
+                tcol = col >> TILE_SHIFT
+                tnear = tiles[trow, tcol, 0] - start_margin
+                tfar = tiles[trow, tcol, 1] + start_margin
+                lo = max(c0, col)
+                hi = min(c1, col + tile_mask + 1)
+                if not (tnear <= tfar):
+                    hi = lo
+            if col < lo or col >= hi:
+                # Off the projected occupied blocks, or in a tile no transverse cell covers:
+                # every sample misses (the same sums as a missed ray, computed once above).
                 n_rays += nsamp
                 hit[orow, col] = False
                 depth[orow, col] = np.nan
@@ -1230,12 +1425,10 @@ def render_image(field, params, flags, samples, shading, work, out):
                 n_rays += 1
                 # Rays that miss the box leave cast at its slab test (the per-row spans have
                 # already culled most of them, so a separate pre-test would cost more); they
-                # march only the depths of the occupied blocks of their tile.
-                tcol = col >> TILE_SHIFT
+                # march only the depths of the transverse cells of their tile.
                 t, ci, cj, ck, nc, nt, nb = cast(
                     flat, cand, grid, (wox - ox0) * ihx, (woy - oy0) * ihy, (woz - oz0) * ihz,
-                    wdx * ihx, wdy * ihy, wdz * ihz, tiles[trow, tcol, 0] - start_margin,
-                    tiles[trow, tcol, 1] + start_margin, iso, exact)
+                    wdx * ihx, wdy * ihy, wdz * ihz, tnear, tfar, iso, exact)
                 n_cells += nc
                 n_trans += nt
                 n_blocks += nb
