@@ -456,9 +456,10 @@ def stage_profile(surface: str, grid: int, width: int, height: int, repeats: int
     Stages are measured as differences of renders that do successively more (``hit_mask`` only:
     rays and march; ``+ normals``; ``rgba``: + shading and the colour conversion), plus the
     per-volume preparation (block min/max and occupancy masks: what a new surface adds to a new
-    view), the two per-view culling structures (per-row spans, per-tile depth ranges) and the
-    Python wrapper (a render's CPU time minus its kernel's).  ``two_threads_ms`` is the wall
-    time of the default (two-thread) render, ``cast_rays`` the rays the spans let through.
+    view), the two per-view culling structures (per-row spans of the occupied blocks, per-tile
+    depth ranges of the transverse cells) and the Python wrapper (a render's CPU time minus its
+    kernel's).  ``two_threads_ms`` is the wall time of the default (two-thread) render,
+    ``cast_rays`` the rays the spans and the covered tiles let through.
     """
     import dsr
     from dsr import _kernels, rendering
@@ -486,7 +487,12 @@ def stage_profile(surface: str, grid: int, width: int, height: int, repeats: int
     spans_ms = _cpu_ms(lambda: rendering._row_spans(vol, cand, box, camv, height, width), repeats)
     tiles_ms = _cpu_ms(lambda: rendering._start_depths(vol, cand, box, camv, height, width), repeats)
     spans = rendering._row_spans(vol, cand, box, camv, height, width)
-    cast_rays = int(np.maximum(spans[:, 1] - spans[:, 0], 0).sum())
+    # Rays cast: pixels inside their row's span and in a tile some transverse cell covers.
+    tiles = rendering._start_depths(vol, cand, box, camv, height, width)
+    t = 1 << _kernels.TILE_SHIFT
+    covered = np.repeat(np.repeat(tiles[..., 0] <= tiles[..., 1], t, 0), t, 1)[:height, :width]
+    cols = np.arange(width)[None, :]
+    cast_rays = int((covered & (cols >= spans[:, :1]) & (cols < spans[:, 1:])).sum())
 
     # The wrapper: a render's CPU time minus its kernel's, the kernel timed from inside.
     kernel = [0.0]

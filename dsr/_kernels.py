@@ -458,7 +458,7 @@ def cell_depths(masks, shift, origin, spacing, cam, H, W, tiles, tile_shift):
     range are interval bounds – the cell is the box ``centre ± spacing / 2``, so its image
     coordinates' numerators ``X`` and depth ``Z`` are the centre's ± a radius that is the same
     for every cell (``|right| · spacing / 2``), and ``X / Z`` lies between the four quotients of
-    the intervals' ends – three dot products and four divisions a cell instead of eight corner
+    the intervals' ends – three dot products and two reciprocals a cell instead of eight corner
     projections, and conservative (never smaller than the eight corners' rectangle).
     """
     nty, ntx, _ = tiles.shape
@@ -533,10 +533,14 @@ def cell_depths(masks, shift, origin, spacing, cam, H, W, tiles, tile_shift):
                                     tiles[ty, tx, 0] = -_INF
                                     tiles[ty, tx, 1] = _INF
                             return False
-                        xmin = min(xlo / zlo, xlo / zhi)
-                        xmax = max(xhi / zlo, xhi / zhi)
-                        ymin = min(ylo / zlo, ylo / zhi)
-                        ymax = max(yhi / zlo, yhi / zhi)
+                        # two reciprocals instead of four divisions: an ulp apart, far inside
+                        # the pixel of margin
+                        rlo = 1.0 / zlo
+                        rhi = 1.0 / zhi
+                        xmin = min(xlo * rlo, xlo * rhi)
+                        xmax = max(xhi * rlo, xhi * rhi)
+                        ymin = min(ylo * rlo, ylo * rhi)
+                        ymax = max(yhi * rlo, yhi * rhi)
                     else:
                         xmin = xlo
                         xmax = xhi

@@ -23,7 +23,7 @@ from .camera import Camera
 from .scene import Scene
 from .volume import Volume
 
-__all__ = ["cast_reference", "render_reference", "start_depths_reference"]
+__all__ = ["cast_reference", "cell_depths_reference", "render_reference", "start_depths_reference"]
 
 _DENSE = 4001
 
@@ -329,4 +329,90 @@ def start_depths_reference(masks: np.ndarray, block: int, box, origin, spacing, 
         tile_cover = tile_cover.reshape(nty, t, ntx, t).any(axis=(1, 3))
         near = np.where(tile_cover, np.minimum(near, zmin[n]), near)
         far = np.where(tile_cover, np.maximum(far, zmax[n]), far)
+    return True, np.stack([near, far], axis=-1)
+
+
+def cell_depths_reference(masks: np.ndarray, block: int, origin, spacing, cam, H: int, W: int,
+                          tile_shift: int) -> tuple[bool, np.ndarray]:
+    """NumPy twin of ``dsr._kernels.cell_depths``: per tile of ``2**tile_shift`` square pixels,
+    the least and greatest eye-space depth of the transverse cells (set bits of ``masks``) whose
+    interval-bounded projected rectangle (one pixel of margin) covers it.
+
+    Built differently: the cells are unpacked from the bits with array operations, their bounds
+    computed all at once, and the buffer is the element-wise min / max of one full-image layer
+    per cell (no rasterising loop over tiles).  The bounds are the kernel's formulas, operation
+    for operation, so the two agree to the bit.  Returns ``(bounded, tiles)``, tiles
+    ``(ceil(H/T), ceil(W/T), 2)``; ``(+inf, -inf)`` where no cell covers, everything
+    ``(-inf, +inf)`` when not bounded.
+    """
+    t = 1 << tile_shift
+    nty, ntx = -(-H // t), -(-W // t)
+    near = np.full((nty, ntx), np.inf)
+    far = np.full((nty, ntx), -np.inf)
+    unbounded = np.stack([np.full((nty, ntx), -np.inf), np.full((nty, ntx), np.inf)], axis=-1)
+    masks = np.asarray(masks)
+    a, b, c = np.nonzero(masks != 0)
+    words = masks[a, b, c].astype(np.int64)
+    bits = np.arange(block ** 3, dtype=np.int64)
+    on = ((words[:, None] >> bits[None, :]) & 1) != 0  # (blocks, bits)
+    blk, bit = np.nonzero(on)
+    shift = block.bit_length() - 1
+    i = (a[blk] << shift) + (bit & (block - 1))
+    j = (b[blk] << shift) + ((bit >> shift) & (block - 1))
+    k = (c[blk] << shift) + ((bit >> (2 * shift)) & (block - 1))
+    if i.size == 0:
+        return True, np.stack([near, far], axis=-1)
+    cam = np.asarray(cam, np.float64)
+    origin = np.asarray(origin, np.float64)
+    h = np.asarray(spacing, np.float64)
+    eye, fwd, right, up = cam[0:3], cam[3:6], cam[6:9], cam[9:12]
+    rnorm = right[0] * right[0] + right[1] * right[1] + right[2] * right[2]
+    unorm = up[0] * up[0] + up[1] * up[1] + up[2] * up[2]
+    p0 = [origin[a_] + 0.5 * h[a_] - eye[a_] for a_ in range(3)]
+    X0 = (p0[0] * right[0] + p0[1] * right[1] + p0[2] * right[2]) / rnorm
+    Y0 = (p0[0] * up[0] + p0[1] * up[1] + p0[2] * up[2]) / unorm
+    Z0 = p0[0] * fwd[0] + p0[1] * fwd[1] + p0[2] * fwd[2]
+    Xs = [h[a_] * right[a_] / rnorm for a_ in range(3)]
+    Ys = [h[a_] * up[a_] / unorm for a_ in range(3)]
+    Zs = [h[a_] * fwd[a_] for a_ in range(3)]
+    rX = 0.5 * (abs(Xs[0]) + abs(Xs[1]) + abs(Xs[2]))
+    rY = 0.5 * (abs(Ys[0]) + abs(Ys[1]) + abs(Ys[2]))
+    rZ = 0.5 * (abs(Zs[0]) + abs(Zs[1]) + abs(Zs[2]))
+    n = np.asarray(masks.shape, np.int64) << shift
+    ext = max(1.0, abs(p0[0]), abs(p0[1]), abs(p0[2]), abs(p0[0] + n[0] * h[0]), abs(p0[1] + n[1] * h[1]),
+              abs(p0[2] + n[2] * h[2]))
+    fi, fj, fk = (x.astype(np.float64) for x in (i, j, k))
+    Xc = X0 + (fi * Xs[0] + fj * Xs[1] + fk * Xs[2])
+    Yc = Y0 + (fi * Ys[0] + fj * Ys[1] + fk * Ys[2])
+    Zc = Z0 + (fi * Zs[0] + fj * Zs[1] + fk * Zs[2])
+    zlo, zhi = Zc - rZ, Zc + rZ
+    xlo, xhi, ylo, yhi = Xc - rX, Xc + rX, Yc - rY, Yc + rY
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        if cam[12] == 0.0:
+            if not np.all(zlo > 1e-6 * ext):
+                return False, unbounded
+            rlo, rhi = 1.0 / zlo, 1.0 / zhi
+            xmin, xmax = np.minimum(xlo * rlo, xlo * rhi), np.maximum(xhi * rlo, xhi * rhi)
+            ymin, ymax = np.minimum(ylo * rlo, ylo * rhi), np.maximum(yhi * rlo, yhi * rhi)
+        else:
+            xmin, xmax, ymin, ymax = xlo, xhi, ylo, yhi
+    if not np.all(np.isfinite([xmin, xmax, ymin, ymax, zhi])):
+        return False, unbounded
+
+    def edge(v, size, rnd, pad):
+        return np.clip(rnd(np.clip(v, -2.0, size + 2.0)).astype(np.int64) + pad, 0, size)
+
+    c0 = edge(0.5 * W * (xmin + 1.0), W, np.floor, -1)
+    c1 = edge(0.5 * W * (xmax + 1.0), W, np.ceil, 1)
+    r0 = edge(0.5 * H * (1.0 - ymax), H, np.floor, -1)
+    r1 = edge(0.5 * H * (1.0 - ymin), H, np.ceil, 1)
+    rows = np.arange(H)[:, None]
+    cols = np.arange(W)[None, :]
+    for m in range(i.size):
+        cover = (rows >= r0[m]) & (rows < r1[m]) & (cols >= c0[m]) & (cols < c1[m])
+        tile_cover = np.zeros((nty * t, ntx * t), dtype=bool)
+        tile_cover[:H, :W] = cover
+        tile_cover = tile_cover.reshape(nty, t, ntx, t).any(axis=(1, 3))
+        near = np.where(tile_cover, np.minimum(near, zlo[m]), near)
+        far = np.where(tile_cover, np.maximum(far, zhi[m]), far)
     return True, np.stack([near, far], axis=-1)

@@ -60,8 +60,13 @@ def test_culling_changes_no_pixel(monkeypatch, seed):
                 np.testing.assert_array_equal(culled.depth, full.depth)
                 np.testing.assert_array_equal(culled.normals, full.normals)
                 np.testing.assert_array_equal(culled.hit_mask, full.hit_mask)
-                for name in ("rays", "hits", "normals_evaluated", "cells_visited"):
+                for name in ("rays", "hits", "normals_evaluated"):
                     assert culled.counters[name] == full.counters[name]
+                # The contract (issue 15, part 1): cells visited *by the rays that were cast* –
+                # culling starts rays at their tile's first transverse cell and casts none where
+                # no transverse cell projects, so it never visits more cells than the unculled
+                # render, and changes no byte of any output (above).
+                assert culled.counters["cells_visited"] <= full.counters["cells_visited"]
 
 
 def test_row_spans_bound_the_hits_and_cull_most_of_a_small_ball():
@@ -118,7 +123,7 @@ def test_start_depths_bracket_every_hit_and_skip_empty_blocks(monkeypatch, paral
         m.setattr(rendering, "_start_depths", _full_depths)
         full = dsr.render(vol, cam, outputs=("depth", "hit_mask"))
     assert res.counters["blocks_skipped"] <= full.counters["blocks_skipped"]
-    assert res.counters["cells_visited"] == full.counters["cells_visited"]
+    assert res.counters["cells_visited"] <= full.counters["cells_visited"]  # see the contract above
     np.testing.assert_array_equal(res.depth, full.depth)
 
 

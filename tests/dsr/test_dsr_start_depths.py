@@ -89,3 +89,106 @@ def test_the_eye_inside_gives_up_everywhere():
     ok, tiles = _kernel(vol, cand, box, cam, 0)
     assert not ok
     assert np.isneginf(tiles[..., 0]).all() and np.isposinf(tiles[..., 1]).all()
+
+
+# ------------------------------------------------------------------------------------------------
+# cell_depths: the same per-tile buffer from the transverse cells (what the renderer uses)
+# ------------------------------------------------------------------------------------------------
+def _cells_kernel(vol, cand, cam, shift):
+    H, W = cam.height, cam.width
+    t = 1 << shift
+    tiles = np.empty(((H + t - 1) // t, (W + t - 1) // t, 2))
+    ok = _kernels.cell_depths(cand, rendering.BLOCK_SIZE.bit_length() - 1,
+                              np.asarray(vol.origin, np.float64), np.asarray(vol.spacing, np.float64),
+                              _camv(cam), H, W, tiles, shift)
+    return ok, tiles
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("shift", [0, 1, 3])
+def test_cell_depths_match_their_numpy_twin(seed, shift):
+    vols = [random_volume(seed, shape=(9, 8, 10)), sphere_volume(14, radius=4.0 + seed)]
+    bounded = covered = uncovered = 0
+    for vol in vols:
+        cand, box = rendering._volume_acceleration(vol, np.asfortranarray(vol.values), 0.0,
+                                                   rendering.BLOCK_SIZE)
+        if box is None:
+            continue
+        for cam in _views(vol):
+            ok, tiles = _cells_kernel(vol, cand, cam, shift)
+            ok_ref, ref = _reference.cell_depths_reference(cand, rendering.BLOCK_SIZE, vol.origin,
+                                                           vol.spacing, _camv(cam), cam.height,
+                                                           cam.width, shift)
+            assert ok == ok_ref
+            np.testing.assert_array_equal(tiles, ref)
+            bounded += ok
+            covered += np.isfinite(tiles[..., 0]).sum() if ok else 0
+            uncovered += np.isposinf(tiles[..., 0]).sum() if ok else 0
+    assert 0 < bounded < 2 * 5 and covered > 0 and uncovered > 0
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_every_point_of_a_transverse_cell_projects_into_its_tiles_depth_range(parallel):
+    # The property the ray starts rest on, checked on the geometry itself: a point of a
+    # transverse cell seen through pixel (r, c) has a depth inside the range of that pixel's tile
+    # – corners, edges and random interior points of every cell, anisotropic spacing.
+    vol = dsr.voxelise(lambda x, y, z: x * x / 4.0 + y * y + z * z - 9.0, (11, 9, 13),
+                       ((-7.0, 7.0), (-4.0, 4.0), (-4.0, 4.0)))
+    cand, box = rendering._volume_acceleration(vol, np.asfortranarray(vol.values), 0.0,
+                                               rendering.BLOCK_SIZE)
+    rng = np.random.default_rng(5)
+    for direction in ((1.0, -1.4, 0.9), (0.0, 0.0, -1.0), (-0.3, 1.0, 0.2)):
+        cam = dsr.Camera.fit(vol.bounds, 37, 29, direction=direction, parallel_projection=parallel,
+                             view_up=(0, 1, 0) if direction[2] == -1.0 else (0, 0, 1))
+        for shift in (0, 3):
+            ok, tiles = _cells_kernel(vol, cand, cam, shift)
+            assert ok
+            i, j, k = np.nonzero(_unpacked(cand, vol.shape))
+            local = np.concatenate([np.stack(np.meshgrid(*[[0.0, 0.5, 1.0]] * 3), -1).reshape(-1, 3),
+                                    rng.random((20, 3))])
+            pts = (np.stack([i, j, k], -1)[:, None, :] + local[None]).reshape(-1, 3)
+            world = np.asarray(vol.origin) + pts * np.asarray(vol.spacing)
+            eye, fwd, hr, hu = cam.image_plane()
+            rel = world - eye
+            z = rel @ fwd
+            x = (rel @ hr) / (hr @ hr)
+            y = (rel @ hu) / (hu @ hu)
+            if not parallel:
+                x, y = x / z, y / z
+            col = np.floor(0.5 * cam.width * (x + 1.0)).astype(int)
+            row = np.floor(0.5 * cam.height * (1.0 - y)).astype(int)
+            inside = (col >= 0) & (col < cam.width) & (row >= 0) & (row < cam.height)
+            assert inside.sum() > 100
+            t = tiles[row[inside] >> shift, col[inside] >> shift]
+            # a corner's depth is the bound itself, computed by another formula here: an ulp's
+            # slack (the renderer keeps half a cell)
+            ulp = 1e-12 * np.abs(z[inside]).max()
+            assert (t[:, 0] <= z[inside] + ulp).all() and (z[inside] <= t[:, 1] + ulp).all()
+            assert np.isfinite(t).all()  # bounded: not vacuous
+
+
+def _unpacked(cand, shape):
+    cells = np.zeros(tuple(n - 1 for n in shape), dtype=bool)
+    B = rendering.BLOCK_SIZE
+    for a, b, c in zip(*np.nonzero(cand)):
+        m = int(cand[a, b, c])
+        for bit in range(B ** 3):
+            if (m >> bit) & 1:
+                cells[a * B + (bit % B), b * B + (bit // B) % B, c * B + bit // (B * B)] = True
+    return cells
+
+
+def test_cell_depths_of_a_volume_without_transverse_cells_cover_nothing_and_the_eye_inside_gives_up():
+    vol = sphere_volume(12, radius=3.0)
+    cam = dsr.Camera.fit(vol.bounds, 9, 7)
+    ok, tiles = _cells_kernel(vol, np.zeros((3, 3, 3), dtype=np.int64, order="F"), cam, 0)
+    assert ok and np.isposinf(tiles[..., 0]).all() and np.isneginf(tiles[..., 1]).all()
+    vol = sphere_volume(20, radius=8.0)
+    cand, _box = rendering._volume_acceleration(vol, np.asfortranarray(vol.values), 0.0,
+                                                rendering.BLOCK_SIZE)
+    cam = dsr.Camera(position=(0.0, 0.0, 0.0), focal_point=(1.0, 0.0, 0.0), width=8, height=6)
+    ok, tiles = _cells_kernel(vol, cand, cam, 0)
+    assert not ok and np.isneginf(tiles[..., 0]).all() and np.isposinf(tiles[..., 1]).all()
+    ok_ref, _ref = _reference.cell_depths_reference(cand, rendering.BLOCK_SIZE, vol.origin, vol.spacing,
+                                                    _camv(cam), 6, 8, 0)
+    assert not ok_ref
