@@ -804,25 +804,28 @@ def cast(flat, cand, grid, ox, oy, oz, dx, dy, dz, tstart, tlimit, iso, exact):
     ent = -1
     t0 = tstart if tstart > 0.0 else 0.0
     t1 = tlimit
-    # Clip to the box axis by axis (see _slab for components too small to invert).
+    # Clip to the box axis by axis (see _slab for components too small to invert).  A start
+    # on a box face, or faces entered at one parameter, enter through the last such face
+    # (>=): the cut (t0, ent) then consumes every face at t0, as the box clamp below does –
+    # a start exactly at the box entry is the box entry.
     ix, sx, ta, tb, inside = _slab(ox, dx, ilo0, ihi0)
     if not inside:
         return _INF, -1, -1, -1, cells, trans, blocks
-    if ta > t0:
+    if ta >= t0:
         t0 = ta
         ent = 0
     t1 = min(t1, tb)
     iy, sy, ta, tb, inside = _slab(oy, dy, ilo1, ihi1)
     if not inside:
         return _INF, -1, -1, -1, cells, trans, blocks
-    if ta > t0:
+    if ta >= t0:
         t0 = ta
         ent = 1
     t1 = min(t1, tb)
     iz, sz, ta, tb, inside = _slab(oz, dz, ilo2, ihi2)
     if not inside:
         return _INF, -1, -1, -1, cells, trans, blocks
-    if ta > t0:
+    if ta >= t0:
         t0 = ta
         ent = 2
     t1 = min(t1, tb)

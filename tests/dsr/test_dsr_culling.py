@@ -141,3 +141,55 @@ def test_start_depths_skip_the_empty_blocks_in_front_of_a_small_surface():
     np.testing.assert_array_equal(res.depth, full.depth)
     assert np.isfinite(res.depth).sum() > 40
     assert res.counters["blocks_skipped"] < 0.75 * full.counters["blocks_skipped"]
+
+
+def _first_transverse_entry(cand, shape, o, d):
+    # From the NumPy twin's sorted plane crossings (not the DDA): where the ray enters its first
+    # transverse cell, per the occupancy bits of the 4³ blocks.
+    from dsr import _reference
+
+    for ta, _tb, (i, j, k), _a, _b in _reference._segments(shape, np.asarray(o), np.asarray(d), np.inf):
+        if (int(cand[i >> 2, j >> 2, k >> 2]) >> ((i & 3) | ((j & 3) << 2) | ((k & 3) << 4))) & 1:
+            return ta
+    return None
+
+
+@pytest.mark.parametrize("exact", [False, True])
+def test_a_march_started_at_any_cut_before_the_first_transverse_cell_finds_the_same_hit(exact):
+    # What the ray starts rest on (see dsr._kernels._cut): a march started at any parameter up to
+    # the ray's first transverse cell walks the full march's cells from there on – same hit, same
+    # cell, bit for bit, never more cells.  Rays through grid edges and corners (integer origins,
+    # directions of small integers: plane crossings tie exactly) and random ones; starts at random
+    # parameters and exactly on plane crossings (the ties of the cut).
+    rng = np.random.default_rng(11)
+    checked = 0
+    for vol in (sphere_volume(22, radius=7.5), random_volume(3, shape=(13, 11, 12))):
+        values = np.asfortranarray(vol.values)
+        cand, box = rendering._volume_acceleration(vol, values, 0.0, rendering.BLOCK_SIZE)
+        grid = _kernels.grid_tuple(values.shape, cand.shape, 2, box)
+        flat, cflat = values.ravel(order="F"), cand.ravel(order="F")
+        n = np.asarray(values.shape, np.float64)
+        for r in range(400):
+            if r % 2:
+                o = rng.integers(-3, 3, 3).astype(np.float64) + (n - 1) * rng.integers(0, 2, 3)
+                d = rng.choice([-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0], 3)
+            else:
+                o = rng.uniform(-4.0, n + 3.0)
+                d = rng.normal(size=3)
+            if not d.any():
+                continue
+            # aim at the grid's centre half the time, so that most rays meet the surface
+            if r % 4 < 2:
+                d = (n - 1) / 2 + rng.integers(-2, 3, 3) - o if r % 4 == 1 else d
+            full = _kernels.cast(flat, cflat, grid, *o, *d, 0.0, np.inf, 0.0, exact)
+            ta = _first_transverse_entry(cand, values.shape, o, d)
+            if ta is None:
+                continue
+            planes = [(p - o[a]) / d[a] for a in range(3) if d[a] != 0.0 for p in range(values.shape[a])]
+            starts = [t for t in planes if 0.0 < t <= ta] + list(rng.uniform(0.0, ta, 3)) + [ta]
+            for t0 in starts:
+                got = _kernels.cast(flat, cflat, grid, *o, *d, t0, np.inf, 0.0, exact)
+                assert got[:4] == full[:4], (o, d, t0)
+                assert got[4] <= full[4]
+                checked += 1
+    assert checked > 1000
