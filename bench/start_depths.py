@@ -8,7 +8,9 @@ Run on demand (not in CI)::
 Printed per case (torus / heart of :mod:`bench.render`, its camera):
 
 rasterise   one thread's CPU time (median of ``--repeats``) of the start-depth structure at
-            8×8 tiles (what the renderer uses), 2×2 tiles and per pixel (``tile_shift`` 3, 1, 0)
+            8×8 tiles, 2×2 tiles and per pixel (``tile_shift`` 3, 1, 0): from the occupied
+            blocks (``start_depths``) and from the transverse cells (``cell_depths``, what the
+            renderer uses at 8×8 since issue 15 part 1's fourth attempt)
 ideal start cells visited by ``--rays`` cast rays (seeded sample of the pixels the row spans
             let through) marched as today, and again from the entry of the first transverse
             cell along each ray – the most a cell-level start-depth buffer could remove; split
@@ -58,6 +60,7 @@ def measure(surface, grid, width, height, rays, repeats, seed=0):
     spacing = np.asarray(vol.spacing, np.float64)
     shift = rendering.BLOCK_SIZE.bit_length() - 1
     raster = {}
+    cells_raster = {}
     for tile_shift in (3, 1, 0):
         t = 1 << tile_shift
 
@@ -73,6 +76,18 @@ def measure(surface, grid, width, height, rays, repeats, seed=0):
             once()
             times.append(time.thread_time() - t0)
         raster[tile_shift] = statistics.median(times) * 1e3
+
+        def cells_once():
+            tiles = np.empty(((height + t - 1) // t, (width + t - 1) // t, 2))
+            _kernels.cell_depths(cand, shift, origin, spacing, camv, height, width, tiles, tile_shift)
+
+        cells_once()
+        times = []
+        for _ in range(repeats):
+            t0 = time.thread_time()
+            cells_once()
+            times.append(time.thread_time() - t0)
+        cells_raster[tile_shift] = statistics.median(times) * 1e3
 
     spans = rendering._row_spans(vol, cand, box, camv, height, width)
     grid_t = _kernels.grid_tuple(values.shape, cand.shape, shift, box)
@@ -103,7 +118,7 @@ def measure(surface, grid, width, height, rays, repeats, seed=0):
         _t, _i, _j, _k, cells2, _tr, _bl = _kernels.cast(flat, cflat, grid_t, *o, *d, ta, np.inf,
                                                          iso, False)
         ideal += cells2
-    return {"case": f"{surface} {grid}³ → {width}×{height}", "raster_ms": raster,
+    return {"case": f"{surface} {grid}³ → {width}×{height}", "raster_ms": raster, "cells_raster_ms": cells_raster,
             "rays": len(pick), "hits": hits, "cells": full_hit + full_miss,
             "cells_hit": full_hit, "cells_miss": full_miss, "ideal": ideal}
 
@@ -122,7 +137,9 @@ def main(argv=None) -> int:
     for case in CASES:
         m = measure(*case, rays=args.rays, repeats=args.repeats)
         rs = m["raster_ms"]
-        print(f"{m['case']}: rasterise 8×8 {rs[3]:.3f} ms, 2×2 {rs[1]:.3f} ms, per pixel {rs[0]:.3f} ms; "
+        rc = m["cells_raster_ms"]
+        print(f"{m['case']}: rasterise blocks 8×8 {rs[3]:.3f} ms, 2×2 {rs[1]:.3f} ms, per pixel {rs[0]:.3f} ms; "
+              f"transverse cells 8×8 {rc[3]:.3f} ms, 2×2 {rc[1]:.3f} ms, per pixel {rc[0]:.3f} ms; "
               f"{m['rays']} rays ({m['hits']} hit): cells {m['cells']} → {m['ideal']} from the first "
               f"transverse cell ({100 * (1 - m['ideal'] / max(m['cells'], 1)):.0f} % fewer; hits "
               f"{m['cells_hit']} → {m['ideal']}, misses {m['cells_miss']})")

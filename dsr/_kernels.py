@@ -391,16 +391,17 @@ def row_spans(masks, shift, box, origin, spacing, cam, spans):
     return True
 
 
-#: Edge, as a power of two, of the square pixel tiles of :func:`start_depths` (8×8 pixels).
-#: Per-pixel start depths (0) and 2×2 tiles (1) were measured and lost: the march saves only
-#: the few empty blocks in front (torus 60³ → 500²: 98k → 93k blocks stepped, cells unchanged)
-#: while the rasterising grows with the tiles (0.10 → 1.6 ms) – see docs/performance.md.
+#: Edge, as a power of two, of the square pixel tiles of :func:`cell_depths` (8×8 pixels), the
+#: ray starts of the image kernel.  Smaller tiles start rays closer to their first transverse
+#: cell (torus 60³ → 500²: 419k cells at 8×8, 390k at 4×4, 371k at 2×2, 359k per pixel) but
+#: rasterise more and were not faster – see docs/performance.md.
 TILE_SHIFT = 3
 
 
 @njit()
 def start_depths(masks, shift, box, origin, spacing, cam, H, W, tiles, tile_shift):
-    """Per tile of ``T = 2**tile_shift`` square pixels (the image kernel's tiles are
+    """(The occupied blocks' version of :func:`cell_depths`, which the image kernel uses since
+    issue 15 part 1's fourth attempt; kept for ``python -m bench.start_depths``.)  Per tile of ``T = 2**tile_shift`` square pixels (the image kernel's tiles are
     ``TILE_SHIFT``; ``tile_shift = 0`` gives a per-pixel start-depth buffer), the least and the
     greatest eye-space depth of the occupied blocks whose projected rectangle overlaps it
     (``(+inf, -inf)``: none does); ``tiles`` (ceil(H/T), ceil(W/T), 2) float64 is filled.  Returns False, leaving
@@ -785,8 +786,10 @@ def cast(flat, cand, grid, ox, oy, oz, dx, dy, dz, tstart, tlimit, iso, exact):
     the blocks that may hold the surface (rays that miss it are culled at once).  Blocks
     (``2**shift`` cells a side) without a transverse cell (mask 0) are crossed a whole block at
     a time.  The march starts at ``max(tstart, 0)`` (or where the ray enters the box, if
-    later): a caller that knows no occupied block lies before ``tstart`` (see
-    :func:`start_depths`) passes it to skip the empty blocks in front.
+    later): a caller that knows no transverse cell of the ray lies before ``tstart`` (see
+    :func:`cell_depths`) passes it to skip the cells and empty blocks in front – the march from
+    that cut walks the cells of the march from 0 (see :func:`_cut`), so the hit is the same to
+    the bit.  It ends at ``tlimit`` (or where the ray leaves the box).
 
     Returns ``(t, i, j, k, cells, transverse, blocks)``: ray parameter of the hit (``inf`` for
     none), the hit cell, and the work done.
@@ -1281,8 +1284,9 @@ def render_image(field, params, flags, samples, shading, work, out):
     work : (rows, spans, tiles) – the image rows to render (absolute); per row of the whole
            image the columns ``[col0, col1)`` whose rays can meet an occupied block (see
            :func:`row_spans`), the other pixels get the background without rays; per tile of
-           the whole image the depth before which no occupied block lies (see
-           :func:`start_depths`), where its rays start marching.
+           the whole image the depth range of the transverse cells that project onto it (see
+           :func:`cell_depths`): its rays march that range only (less half a cell either
+           side), and a tile no transverse cell covers takes the background without rays.
     out : (rgba, depth, normals, hit, counters) – band-sized outputs (row 0 is image row
           ``row0``); ``rgba`` / ``normals`` may be (1, 1, ·) dummies when not asked for.
     """

@@ -10,7 +10,7 @@ The kernel takes seven arguments instead of thirty loose ones:
 ``render_image(field, params, flags, samples, shading, work, out)`` with
 ``field = (values, flat, occupancy)``, ``params`` (float64, ``P_*``), ``flags`` (int64,
 ``F_*``), ``samples = (offsets, weights)``, ``shading = (lights, material)`` (rows ``L_*``,
-slots ``M_*``), ``work = (rows, spans)`` and ``out = (rgba, depth, normals, hit, counters)``.
+slots ``M_*``), ``work = (rows, spans, tiles)`` and ``out = (rgba, depth, normals, hit, counters)``.
 """
 
 #: Light kinds, in the order of their codes (column ``L_KIND`` of the light table).
