@@ -118,7 +118,8 @@ def measure(surface, grid, width, height, rays, repeats, seed=0):
         _t, _i, _j, _k, cells2, _tr, _bl = _kernels.cast(flat, cflat, grid_t, *o, *d, ta, np.inf,
                                                          iso, False)
         ideal += cells2
-    return {"case": f"{surface} {grid}³ → {width}×{height}", "raster_ms": raster, "cells_raster_ms": cells_raster,
+    return {"case": f"{surface} {grid}³ → {width}×{height}", "raster_ms": raster,
+            "cells_raster_ms": cells_raster,
             "rays": len(pick), "hits": hits, "cells": full_hit + full_miss,
             "cells_hit": full_hit, "cells_miss": full_miss, "ideal": ideal}
 
@@ -138,7 +139,8 @@ def main(argv=None) -> int:
         m = measure(*case, rays=args.rays, repeats=args.repeats)
         rs = m["raster_ms"]
         rc = m["cells_raster_ms"]
-        print(f"{m['case']}: rasterise blocks 8×8 {rs[3]:.3f} ms, 2×2 {rs[1]:.3f} ms, per pixel {rs[0]:.3f} ms; "
+        print(f"{m['case']}: rasterise blocks 8×8 {rs[3]:.3f} ms, 2×2 {rs[1]:.3f} ms, "
+              f"per pixel {rs[0]:.3f} ms; "
               f"transverse cells 8×8 {rc[3]:.3f} ms, 2×2 {rc[1]:.3f} ms, per pixel {rc[0]:.3f} ms; "
               f"{m['rays']} rays ({m['hits']} hit): cells {m['cells']} → {m['ideal']} from the first "
               f"transverse cell ({100 * (1 - m['ideal'] / max(m['cells'], 1)):.0f} % fewer; hits "
