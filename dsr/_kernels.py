@@ -401,11 +401,12 @@ TILE_SHIFT = 3
 @njit()
 def start_depths(masks, shift, box, origin, spacing, cam, H, W, tiles, tile_shift):
     """(The occupied blocks' version of :func:`cell_depths`, which the image kernel uses since
-    issue 15 part 1's fourth attempt; kept for ``python -m bench.start_depths``.)  Per tile of ``T = 2**tile_shift`` square pixels (the image kernel's tiles are
-    ``TILE_SHIFT``; ``tile_shift = 0`` gives a per-pixel start-depth buffer), the least and the
-    greatest eye-space depth of the occupied blocks whose projected rectangle overlaps it
-    (``(+inf, -inf)``: none does); ``tiles`` (ceil(H/T), ceil(W/T), 2) float64 is filled.  Returns False, leaving
-    ``(-inf, +inf)`` everywhere, when a block's projection is unbounded (see :func:`row_spans`).
+    issue 15 part 1's fourth attempt; kept for ``python -m bench.start_depths``.)  Per tile of
+    ``T = 2**tile_shift`` square pixels (``tile_shift = 0`` gives a per-pixel start-depth
+    buffer), the least and the greatest eye-space depth of the occupied blocks whose projected
+    rectangle overlaps it (``(+inf, -inf)``: none does); ``tiles`` (ceil(H/T), ceil(W/T), 2)
+    float64 is filled.  Returns False, leaving ``(-inf, +inf)`` everywhere, when a block's
+    projection is unbounded (see :func:`row_spans`).
 
     Every primary ray's parameter *is* eye-space depth (its direction has unit component along
     the direction of projection), and a ray that meets a block passes through a pixel of the
