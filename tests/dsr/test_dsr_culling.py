@@ -123,7 +123,9 @@ def test_start_depths_bracket_every_hit_and_skip_empty_blocks(monkeypatch, paral
         m.setattr(rendering, "_start_depths", _full_depths)
         full = dsr.render(vol, cam, outputs=("depth", "hit_mask"))
     assert res.counters["blocks_skipped"] <= full.counters["blocks_skipped"]
-    assert res.counters["cells_visited"] <= full.counters["cells_visited"]  # see the contract above
+    # The contract above, both ways: never more cells, and the tiles' transverse-cell ranges do
+    # cut the march (the equality this replaced held while starts were only block-level).
+    assert res.counters["cells_visited"] < full.counters["cells_visited"]
     np.testing.assert_array_equal(res.depth, full.depth)
 
 
