@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 
+from ._batch_kernels import interval_batch
 from ._interval_kernels import interval_box, point_value, slope_box
 from ._numba_config import njit, prange
 
@@ -390,6 +391,223 @@ def _group_regions(codes, args, same, o, d, t0, t1, start, stop, iso, fine, merg
     return nreg
 
 
+# -- the tile pass over batches of slabs (instruction-major interval evaluation) ------------------
+
+#: Slabs evaluated per call of the batched interval interpreter (its cost per box falls from ~150 ns
+#: at 4 to ~45 at 16 and ~32 at 64 for these programs: ``docs/accuracy.md``).
+BATCH = 128
+#: Slabs waiting for evaluation / settled, over all groups of one level of one tile; beyond either
+#: the level falls back to :func:`_group_regions` group by group (the same ranges, only slower).
+WORK_CAP = 4096
+DONE_CAP = 8192
+#: Settled slab kinds: dropped below / above τ, NaN on the whole box, kept (sense in ``dmono``).
+K_BELOW, K_ABOVE, K_EMPTY, K_KEPT = -1, 1, 2, 0
+
+
+@njit()
+def _batched_regions(codes, args, same, signs, o, d, t0, t1, gstart, gstop, gparent, ngroups, iso, fine, merge,
+                     in_a, in_b, in_m, in_sb, in_sa, nin, out_a, out_b, out_m, out_sb, out_sa, nout, counts,
+                     hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, vlo, vhi, dlo_s, dhi_s):
+    """:func:`_group_regions` for ``ngroups`` groups at once – group ``k``: rays
+    ``gstart[k]:gstop[k]``, refining its parent's ranges ``in_*[gparent[k], :nin[gparent[k]]]`` –
+    with the interval bounds of the slabs of all of them evaluated in batches of up to
+    :data:`BATCH` (:func:`dsr._batch_kernels.interval_batch`).
+
+    The slabs are subdivided breadth-first, not depth-first: whether a slab is dropped, kept or
+    split depends on its own box only (a slab on one side of τ is never split; the depth-first
+    pass's side rule – a dropped slab opposite to the dropped slab before it is kept – turns a
+    dropped slab into a kept one and needs the order, so it is applied afterwards), so the settled
+    slabs are the same, and :func:`_write_regions` writes the ranges front to back by
+    :func:`_group_regions`'s rules: the same ranges (bounds of integer powers aside, which differ in
+    the last ulps: ``dsr._batch_kernels``).  Writes ``out_*[k]`` and ``nout[k]``;
+    ``counts[gstart[k]]`` gets the intervals.  Returns False (nothing written) when the scratch
+    would overflow.  ``hulls`` (ngroups, 4, 3), ``tr`` (ngroups, 3) and the rest are scratch.
+    """
+    nwork = 0
+    for k in range(ngroups):
+        nout[k] = 0
+        h = hulls[k]
+        for ax in range(3):
+            h[0, ax], h[1, ax], h[2, ax], h[3, ax] = math.inf, -math.inf, math.inf, -math.inf
+        tmin, tmax = math.inf, -math.inf
+        for r in range(gstart[k], gstop[k]):
+            if not t1[r] - t0[r] > 0.0:
+                continue
+            tmin = min(tmin, t0[r])
+            tmax = max(tmax, t1[r])
+            for ax in range(3):
+                h[0, ax] = min(h[0, ax], o[r, ax])
+                h[1, ax] = max(h[1, ax], o[r, ax])
+                h[2, ax] = min(h[2, ax], d[r, ax])
+                h[3, ax] = max(h[3, ax], d[r, ax])
+        if not tmax > tmin:
+            tr[k, 0], tr[k, 1], tr[k, 2] = 1.0, 0.0, 0.0  # no ray: no range
+            continue
+        tpad = 1e-9 * (abs(tmin) + abs(tmax))
+        tmin, tmax = max(0.0, tmin - tpad), tmax + tpad
+        dmax = 0.0
+        for ax in range(3):
+            dmax = max(dmax, max(abs(h[2, ax]), abs(h[3, ax])))
+        tr[k, 0], tr[k, 1], tr[k, 2] = tmin, tmax, dmax
+        par = gparent[k]
+        for q in range(nin[par]):
+            ra = max(in_a[par, q], tmin)
+            rb = min(in_b[par, q], tmax)
+            if not rb >= ra or in_m[par, q] != 0:
+                continue
+            if nwork >= WORK_CAP:
+                return False
+            work[nwork, 0], work[nwork, 1] = ra, rb
+            wint[nwork, 0], wint[nwork, 1], wint[nwork, 2] = k, q, 0
+            nwork += 1
+    ndone = 0
+    while nwork > 0:
+        m = min(BATCH, nwork)
+        nwork -= m
+        for i in range(m):
+            w = nwork + i
+            bw[i, 0], bw[i, 1] = work[w, 0], work[w, 1]
+            bwi[i, 0], bwi[i, 1], bwi[i, 2] = wint[w, 0], wint[w, 1], wint[w, 2]
+            h = hulls[bwi[i, 0]]
+            ta, tb = bw[i, 0], bw[i, 1]
+            bx[0, i], bx[1, i] = _span(h[0, 0], h[1, 0], h[2, 0], h[3, 0], ta, tb)
+            bx[2, i], bx[3, i] = _span(h[0, 1], h[1, 1], h[2, 1], h[3, 1], ta, tb)
+            bx[4, i], bx[5, i] = _span(h[0, 2], h[1, 2], h[2, 2], h[3, 2], ta, tb)
+        interval_batch(codes, args, same, signs, m, bx, bsl, bsh, bpz, bnz)
+        for i in range(m):
+            k, q, depth = bwi[i, 0], bwi[i, 1], bwi[i, 2]
+            ta, tb = bw[i, 0], bw[i, 1]
+            lo, hi = bsl[0, i], bsh[0, i]
+            counts[gstart[k], C_INTERVALS] += 1
+            empty = lo > hi
+            side = 0 if empty else (-1 if hi <= iso else (1 if lo > iso else 0))
+            kind = K_EMPTY if empty else side
+            monotone = 0
+            split = False
+            if kind == K_KEPT:
+                xlo, xhi, ylo, yhi, zlo, zhi = bx[0, i], bx[1, i], bx[2, i], bx[3, i], bx[4, i], bx[5, i]
+                width = max(xhi - xlo, max(yhi - ylo, zhi - zlo))
+                seg = (tb - ta) * tr[k, 2]
+                lateral = width - seg
+                split = depth < MAX_SLAB_DEPTH and seg > lateral
+                if not split:
+                    h = hulls[k]
+                    ok, glo, ghi = slope_box(codes, args, xlo, xhi, ylo, yhi, zlo, zhi, h[2, 0], h[3, 0], h[2, 1],
+                                             h[3, 1], h[2, 2], h[3, 2], vlo, vhi, dlo_s, dhi_s)
+                    counts[gstart[k], C_INTERVALS] += 1
+                    monotone = (1 if glo > 0.0 else (-1 if ghi < 0.0 else 0)) if ok else 0
+                    split = monotone == 0 and depth < MAX_SLAB_DEPTH and seg * fine > lateral
+            if split:
+                if nwork + 2 > WORK_CAP:
+                    return False
+                mid = 0.5 * (ta + tb)
+                work[nwork, 0], work[nwork, 1] = ta, mid
+                wint[nwork, 0], wint[nwork, 1], wint[nwork, 2] = k, q, depth + 1
+                work[nwork + 1, 0], work[nwork + 1, 1] = mid, tb
+                wint[nwork + 1, 0], wint[nwork + 1, 1], wint[nwork + 1, 2] = k, q, depth + 1
+                nwork += 2
+                continue
+            if ndone >= DONE_CAP:
+                return False
+            done[ndone, 0], done[ndone, 1] = ta, tb
+            dint[ndone, 0], dint[ndone, 1], dint[ndone, 2], dint[ndone, 3] = k, q, kind, monotone
+            ndone += 1
+    _write_regions(ngroups, gparent, in_a, in_b, in_m, in_sb, in_sa, nin, out_a, out_b, out_m, out_sb, out_sa,
+                   nout, tr, done, dint, ndone, merge)
+    return True
+
+
+@njit()
+def _write_regions(ngroups, gparent, in_a, in_b, in_m, in_sb, in_sa, nin, out_a, out_b, out_m, out_sb, out_sa,
+                   nout, tr, done, dint, ndone, merge):
+    """The ranges of :func:`_batched_regions`' groups from their settled slabs ``done[:ndone]``
+    (``ta, tb``; ``dint``: group, parent range, kind, monotone sense), front to back by
+    :func:`_group_regions`'s rules (which this repeats, statement for statement, on the slabs in
+    the order its depth-first walk settles them)."""
+    # Front to back within a range: by tb, then (stably) ta – a zero-width slab [ta, ta] left by
+    # halving between neighbouring floats comes before [ta, tb], as in the depth-first walk.
+    order = np.argsort(done[:ndone, 1], kind="mergesort")
+    order = order[np.argsort(done[order, 0], kind="mergesort")]
+    key = np.empty(ndone, dtype=np.int64)
+    for j in range(ndone):
+        key[j] = dint[order[j], 0] * (MAX_REGIONS + 1) + dint[order[j], 1]
+    order = order[np.argsort(key, kind="mergesort")]
+    j = 0
+    for k in range(ngroups):
+        tmin, tmax = tr[k, 0], tr[k, 1]
+        if not tmax > tmin:
+            nout[k] = 0
+            continue
+        par = gparent[k]
+        reg_a, reg_b, reg_m, reg_sb, reg_sa = out_a[k], out_b[k], out_m[k], out_sb[k], out_sa[k]
+        nreg = 0
+        stop = False
+        for q in range(nin[par]):
+            ra = max(in_a[par, q], tmin)
+            rb = min(in_b[par, q], tmax)
+            if not rb >= ra:
+                continue
+            if nreg >= MAX_REGIONS - 1:
+                reg_a[nreg], reg_b[nreg], reg_m[nreg], reg_sb[nreg], reg_sa[nreg] = ra, tmax, 0, 0, 0
+                nreg += 1
+                break
+            if in_m[par, q] != 0:
+                if nreg > 0 and reg_b[nreg - 1] >= ra and reg_m[nreg - 1] == in_m[par, q]:
+                    reg_b[nreg - 1] = max(reg_b[nreg - 1], rb)
+                    reg_sa[nreg - 1] = in_sa[par, q]
+                else:
+                    reg_a[nreg], reg_b[nreg], reg_m[nreg] = ra, rb, in_m[par, q]
+                    reg_sb[nreg], reg_sa[nreg] = in_sb[par, q], in_sa[par, q]
+                    nreg += 1
+                continue
+            want = k * (MAX_REGIONS + 1) + q
+            while j < ndone and dint[order[j], 0] * (MAX_REGIONS + 1) + dint[order[j], 1] < want:
+                j += 1
+            last_side = in_sb[par, q]
+            open_after = False
+            culled_a, culled_b = ra, ra
+            while j < ndone and dint[order[j], 0] * (MAX_REGIONS + 1) + dint[order[j], 1] == want:
+                s = order[j]
+                j += 1
+                ta, tb, kind, monotone = done[s, 0], done[s, 1], dint[s, 2], dint[s, 3]
+                empty = kind == K_EMPTY
+                side = kind if (kind == K_BELOW or kind == K_ABOVE) else 0
+                if empty or (side != 0 and side != -last_side):
+                    if side != 0:
+                        if open_after:
+                            reg_sa[nreg - 1] = side
+                            open_after = False
+                        last_side = side
+                        culled_a, culled_b = ta, tb
+                    continue
+                if nreg >= MAX_REGIONS - 1:
+                    reg_a[nreg], reg_b[nreg], reg_m[nreg], reg_sb[nreg], reg_sa[nreg] = ta, tmax, 0, 0, 0
+                    nreg += 1
+                    stop = True
+                    break
+                if nreg > 0 and reg_b[nreg - 1] >= ta and monotone == reg_m[nreg - 1] and (merge or monotone != 0):
+                    reg_b[nreg - 1] = max(reg_b[nreg - 1], tb)
+                else:
+                    reg_a[nreg], reg_b[nreg], reg_m[nreg] = ta, tb, monotone
+                    reg_sb[nreg], reg_sa[nreg] = last_side, 0
+                    nreg += 1
+                open_after = True
+                last_side = 0
+            if stop:
+                break
+            if open_after:
+                reg_sa[nreg - 1] = in_sa[par, q]
+            elif last_side != 0 and last_side == -in_sa[par, q]:
+                if nreg > 0 and reg_b[nreg - 1] >= culled_a and reg_m[nreg - 1] == 0:
+                    reg_b[nreg - 1] = max(reg_b[nreg - 1], culled_b)
+                    reg_sa[nreg - 1] = in_sa[par, q]
+                else:
+                    reg_a[nreg], reg_b[nreg], reg_m[nreg] = culled_a, culled_b, 0
+                    reg_sb[nreg], reg_sa[nreg] = 0, in_sa[par, q]
+                    nreg += 1
+        nout[k] = nreg
+
+
 @njit()
 def _refine(codes, args, o, d, r, iso, a, b, ga, gb, tol, stack, count):
     """The crossing in a bracket ``[a, b]`` (``ga``, ``gb`` on opposite sides of τ), to ``tol``.
@@ -621,9 +839,66 @@ def _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves,
     return math.nan
 
 
+@njit()
+def _batched_tile(codes, args, same, signs, o, d, t0, t1, start, stop, g1, g2, iso, B, levels, nleaves, leaf_scale,
+                  tolerance, max_steps, jump_steps, t_out, counts, la, lb, lm, lsb, lsa, ln, gstart, gstop, gparent,
+                  hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, slo, shi, snan, spz, snz,
+                  vlo, vhi, dlo, dhi, stack, mask, mono, mono_g, g, tt, out, hull, sa, sb, sdepth):
+    """One tile of :func:`tiled_first_roots_kernel` with the batched pass: level ``L`` of the tile
+    pass for all its groups at once (``l*[L]``: their ranges; ``l*[3, 0]``: the whole line), then
+    every ray's search in its 2×2 group's ranges."""
+    la[3, 0, 0], lb[3, 0, 0], lm[3, 0, 0], lsb[3, 0, 0], lsa[3, 0, 0] = 0.0, math.inf, 0, 0, 0
+    ln[3, 0] = 1
+    ng = 0
+    for level in range(3):
+        src = 3 if level == 0 else level - 1
+        ng = 0
+        if level == 0:
+            gstart[0], gstop[0], gparent[0] = start, stop, 0
+            ng = 1
+        elif level == 1:
+            for s1 in range(start, stop, g1):
+                gstart[ng], gstop[ng], gparent[ng] = s1, min(stop, s1 + g1), 0
+                ng += 1
+        else:
+            p = 0
+            for s1 in range(start, stop, g1):
+                e1 = min(stop, s1 + g1)
+                for s2 in range(s1, e1, g2):
+                    gstart[ng], gstop[ng], gparent[ng] = s2, min(e1, s2 + g2), p
+                    ng += 1
+                p += 1
+        fine = FINE_SLABS if level == 2 else 1.0
+        ok = _batched_regions(codes, args, same, signs, o, d, t0, t1, gstart, gstop, gparent, ng, iso, fine,
+                              level == 2, la[src], lb[src], lm[src], lsb[src], lsa[src], ln[src],
+                              la[level], lb[level], lm[level], lsb[level], lsa[level], ln[level], counts,
+                              hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, vlo, vhi, dlo, dhi)
+        if not ok:
+            # Out of scratch: group by group (the same ranges).
+            for k in range(ng):
+                par = gparent[k]
+                if ln[src, par] == 0:
+                    ln[level, k] = 0
+                    continue
+                ln[level, k] = _group_regions(codes, args, same, o, d, t0, t1, gstart[k], gstop[k], iso, fine,
+                                              level == 2, slo, shi, snan, spz, snz, vlo, vhi, dlo, dhi,
+                                              la[src, par], lb[src, par], lm[src, par], lsb[src, par],
+                                              lsa[src, par], ln[src, par], la[level, k], lb[level, k],
+                                              lm[level, k], lsb[level, k], lsa[level, k], counts[gstart[k]],
+                                              hull, sa, sb, sdepth)
+        if level == 0 and ln[0, 0] == 0:
+            return
+    for k in range(ng):
+        for r in range(gstart[k], gstop[k]):
+            t_out[r] = _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves, leaf_scale,
+                                       tolerance, max_steps, jump_steps, la[2, k], lb[2, k], lm[2, k], ln[2, k],
+                                       mask, mono, mono_g, g, tt, slo, shi, snan, spz, snz, stack, vlo, vhi, dlo, dhi,
+                                       counts[r], out)
+
+
 @njit(parallel=True)
 def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branching, levels, tolerance,
-                             max_steps, jump_steps, tile, t_out, counts):
+                             max_steps, jump_steps, tile, t_out, counts, batched, signs):
     """First crossing of ``f = iso`` on ``[t0[r], t1[r]]`` for every ray, tile by tile.
 
     Rays ``tile·k : tile·(k + 1)`` form tile ``k`` (an image square when ordered by
@@ -633,6 +908,10 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
     its parent kept; each ray then searches the leaves of its segment tree that meet its smallest
     group's ranges, front to back (:func:`_ray_search`; monotone ranges straight to refinement).
     ``counts`` (n, 6): intervals, points, steps, unresolved, poles rejected, monotone nodes.
+
+    ``batched``: each level of the tile pass runs for all the tile's groups of that level at once
+    (:func:`_batched_regions`, the slabs' bounds evaluated in batches; ``signs``: the program
+    divides) – the same ranges as the group-by-group pass, which runs when False.
     """
     n = o.shape[0]
     B = branching
@@ -673,11 +952,44 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
         sa = np.empty(MAX_SLAB_DEPTH + 2)
         sb = np.empty(MAX_SLAB_DEPTH + 2)
         sdepth = np.empty(MAX_SLAB_DEPTH + 2, dtype=np.int64)
+        # Scratch of the batched pass: the ranges of the 1 / 4 / 16 groups of a tile's levels.
+        ng1 = (tile + g1 - 1) // g1
+        ng2 = ng1 * ((g1 + g2 - 1) // g2)
+        la = np.empty((4, max(ng2, 1), MAX_REGIONS))
+        lb = np.empty((4, max(ng2, 1), MAX_REGIONS))
+        lm = np.empty((4, max(ng2, 1), MAX_REGIONS), dtype=np.int64)
+        lsb = np.empty((4, max(ng2, 1), MAX_REGIONS), dtype=np.int64)
+        lsa = np.empty((4, max(ng2, 1), MAX_REGIONS), dtype=np.int64)
+        ln = np.zeros((4, max(ng2, 1)), dtype=np.int64)
+        gstart = np.empty(max(ng2, 1), dtype=np.int64)
+        gstop = np.empty(max(ng2, 1), dtype=np.int64)
+        gparent = np.empty(max(ng2, 1), dtype=np.int64)
+        hulls = np.empty((max(ng2, 1), 4, 3))
+        tr = np.empty((max(ng2, 1), 3))
+        nb = BATCH if batched else 1
+        work = np.empty((WORK_CAP if batched else 1, 2))
+        wint = np.empty((WORK_CAP if batched else 1, 3), dtype=np.int64)
+        done = np.empty((DONE_CAP if batched else 1, 2))
+        dint = np.empty((DONE_CAP if batched else 1, 4), dtype=np.int64)
+        bw = np.empty((nb, 2))
+        bwi = np.empty((nb, 3), dtype=np.int64)
+        bx = np.empty((6, nb))
+        bsl = np.empty((dd, nb))
+        bsh = np.empty((dd, nb))
+        bpz = np.empty((dd, nb), dtype=np.bool_)
+        bnz = np.empty((dd, nb), dtype=np.bool_)
         for blk in range(w, nblocks, nworkers):
             start = blk * tile
             stop = min(n, start + tile)
             for r in range(start, stop):
                 t_out[r] = math.nan
+            if batched:
+                _batched_tile(codes, args, same, signs, o, d, t0, t1, start, stop, g1, g2, iso, B, levels, nleaves,
+                              leaf_scale, tolerance, max_steps, jump_steps, t_out, counts, la, lb, lm, lsb, lsa, ln,
+                              gstart, gstop, gparent, hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz,
+                              bnz, slo, shi, snan, spz, snz, vlo, vhi, dlo, dhi, stack, mask, mono, mono_g, g, tt,
+                              out, hull, sa, sb, sdepth)
+                continue
             # Level 0 starts from the whole line; its ranges are clipped to the tile's rays.
             ra[3, 0], rb[3, 0], rm[3, 0], rsb[3, 0], rsa[3, 0] = 0.0, math.inf, 0, 0, 0
             n0 = _group_regions(codes, args, same, o, d, t0, t1, start, stop, iso, 1.0, False, slo, shi, snan, spz, snz,

@@ -226,6 +226,7 @@ def first_roots(
     tile: int = 64,
     same=None,
     algorithm: str = "tiles",
+    batched: bool = True,
 ):
     """The first crossing of ``f = iso`` on each ray segment ``[t0, t1]``, in compiled code.
 
@@ -256,6 +257,10 @@ def first_roots(
         along the ray goes straight to refinement).  ``rays``: the search of every leaf of
         every ray's tree, the tile only culled as a whole – the reference the tiled search is
         tested against.  See the module notes for what the two share and where they may differ.
+    batched : bool, default: True
+        ``tiles`` only: run each level of the tile pass for all the tile's groups at once, the
+        slabs' interval bounds evaluated in batches (instruction-major, SIMD); False runs it
+        group by group, one box at a time (the same ranges; kept for A/B measurement).
 
     Returns
     -------
@@ -291,10 +296,14 @@ def first_roots(
     t = np.empty(n)
     counts = np.zeros((n, 6), dtype=np.int64)
     _, kernels = _kernels()
-    kernel = kernels.tiled_first_roots_kernel if algorithm == "tiles" else kernels.first_roots_kernel
     with np.errstate(all="ignore"):  # only reachable without JIT
-        kernel(tape.codes, tape.args, _same(tape, same), tape.depth, o, d, iso, t0, t1,
-               branching, levels, tolerance, max_steps, jump_steps, tile, t, counts)
+        if algorithm == "rays":
+            kernels.first_roots_kernel(tape.codes, tape.args, _same(tape, same), tape.depth, o, d, iso, t0, t1,
+                                       branching, levels, tolerance, max_steps, jump_steps, tile, t, counts)
+        else:
+            kernels.tiled_first_roots_kernel(tape.codes, tape.args, _same(tape, same), tape.depth, o, d, iso, t0, t1,
+                                             branching, levels, tolerance, max_steps, jump_steps, tile, t, counts,
+                                             bool(batched), bool(np.any(tape.codes == OPCODES["/"])))
     total = counts.sum(axis=0)
     counters = {
         "iterations": int(counts[:, 2].max(initial=0)),
