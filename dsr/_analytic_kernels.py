@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from ._batch_kernels import interval_batch
+from ._batch_kernels import interval_batch, slope_batch
 from ._interval_kernels import interval_box, point_value, slope_box
 from ._numba_config import njit, prange
 
@@ -407,7 +407,8 @@ K_BELOW, K_ABOVE, K_EMPTY, K_KEPT = -1, 1, 2, 0
 @njit()
 def _batched_regions(codes, args, same, signs, o, d, t0, t1, gstart, gstop, gparent, ngroups, iso, fine, merge,
                      in_a, in_b, in_m, in_sb, in_sa, nin, out_a, out_b, out_m, out_sb, out_sa, nout, counts,
-                     hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, vlo, vhi, dlo_s, dhi_s):
+                     hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, bkind, bslot, bseg,
+                     sbx, sdx, svlo, svhi, sdlo, sdhi, sok):
     """:func:`_group_regions` for ``ngroups`` groups at once – group ``k``: rays
     ``gstart[k]:gstop[k]``, refining its parent's ranges ``in_*[gparent[k], :nin[gparent[k]]]`` –
     with the interval bounds of the slabs of all of them evaluated in batches of up to
@@ -474,28 +475,45 @@ def _batched_regions(codes, args, same, signs, o, d, t0, t1, gstart, gstop, gpar
             bx[2, i], bx[3, i] = _span(h[0, 1], h[1, 1], h[2, 1], h[3, 1], ta, tb)
             bx[4, i], bx[5, i] = _span(h[0, 2], h[1, 2], h[2, 2], h[3, 2], ta, tb)
         interval_batch(codes, args, same, signs, m, bx, bsl, bsh, bpz, bnz)
+        # First the sides and the geometric splits; the slabs kept whole so far get the slope
+        # test, all in one batch (slope_batch), before the second loop settles or splits them.
+        ns = 0
         for i in range(m):
-            k, q, depth = bwi[i, 0], bwi[i, 1], bwi[i, 2]
+            k, depth = bwi[i, 0], bwi[i, 2]
             ta, tb = bw[i, 0], bw[i, 1]
             lo, hi = bsl[0, i], bsh[0, i]
             counts[gstart[k], C_INTERVALS] += 1
             empty = lo > hi
             side = 0 if empty else (-1 if hi <= iso else (1 if lo > iso else 0))
-            kind = K_EMPTY if empty else side
+            bkind[i] = K_EMPTY if empty else side
+            bslot[i] = -1
+            if bkind[i] == K_KEPT:
+                width = max(bx[1, i] - bx[0, i], max(bx[3, i] - bx[2, i], bx[5, i] - bx[4, i]))
+                seg = (tb - ta) * tr[k, 2]
+                bseg[i, 0], bseg[i, 1] = seg, width - seg
+                if not (depth < MAX_SLAB_DEPTH and seg > width - seg):
+                    h = hulls[k]
+                    for c in range(6):
+                        sbx[c, ns] = bx[c, i]
+                        sdx[c, ns] = h[2 + c % 2, c // 2]
+                    bslot[i] = ns
+                    ns += 1
+        if ns > 0:
+            slope_batch(codes, args, ns, sbx, sdx, svlo, svhi, sdlo, sdhi, sok)
+        for i in range(m):
+            k, q, depth = bwi[i, 0], bwi[i, 1], bwi[i, 2]
+            ta, tb = bw[i, 0], bw[i, 1]
+            kind = bkind[i]
             monotone = 0
             split = False
             if kind == K_KEPT:
-                xlo, xhi, ylo, yhi, zlo, zhi = bx[0, i], bx[1, i], bx[2, i], bx[3, i], bx[4, i], bx[5, i]
-                width = max(xhi - xlo, max(yhi - ylo, zhi - zlo))
-                seg = (tb - ta) * tr[k, 2]
-                lateral = width - seg
+                seg, lateral = bseg[i, 0], bseg[i, 1]
                 split = depth < MAX_SLAB_DEPTH and seg > lateral
-                if not split:
-                    h = hulls[k]
-                    ok, glo, ghi = slope_box(codes, args, xlo, xhi, ylo, yhi, zlo, zhi, h[2, 0], h[3, 0], h[2, 1],
-                                             h[3, 1], h[2, 2], h[3, 2], vlo, vhi, dlo_s, dhi_s)
+                j = bslot[i]
+                if j >= 0:
                     counts[gstart[k], C_INTERVALS] += 1
-                    monotone = (1 if glo > 0.0 else (-1 if ghi < 0.0 else 0)) if ok else 0
+                    glo, ghi = sdlo[0, j], sdhi[0, j]
+                    monotone = (1 if glo > 0.0 else (-1 if ghi < 0.0 else 0)) if sok[j] else 0
                     split = monotone == 0 and depth < MAX_SLAB_DEPTH and seg * fine > lateral
             if split:
                 if nwork + 2 > WORK_CAP:
@@ -842,7 +860,8 @@ def _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves,
 @njit()
 def _batched_tile(codes, args, same, signs, o, d, t0, t1, start, stop, g1, g2, iso, B, levels, nleaves, leaf_scale,
                   tolerance, max_steps, jump_steps, t_out, counts, la, lb, lm, lsb, lsa, ln, gstart, gstop, gparent,
-                  hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, slo, shi, snan, spz, snz,
+                  hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, bkind, bslot, bseg, sbx, sdx,
+                  svlo, svhi, sdlo, sdhi, sok, slo, shi, snan, spz, snz,
                   vlo, vhi, dlo, dhi, stack, mask, mono, mono_g, g, tt, out, hull, sa, sb, sdepth):
     """One tile of :func:`tiled_first_roots_kernel` with the batched pass: level ``L`` of the tile
     pass for all its groups at once (``l*[L]``: their ranges; ``l*[3, 0]``: the whole line), then
@@ -872,7 +891,8 @@ def _batched_tile(codes, args, same, signs, o, d, t0, t1, start, stop, g1, g2, i
         ok = _batched_regions(codes, args, same, signs, o, d, t0, t1, gstart, gstop, gparent, ng, iso, fine,
                               level == 2, la[src], lb[src], lm[src], lsb[src], lsa[src], ln[src],
                               la[level], lb[level], lm[level], lsb[level], lsa[level], ln[level], counts,
-                              hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, vlo, vhi, dlo, dhi)
+                              hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, bkind, bslot,
+                              bseg, sbx, sdx, svlo, svhi, sdlo, sdhi, sok)
         if not ok:
             # Out of scratch: group by group (the same ranges).
             for k in range(ng):
@@ -978,6 +998,16 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
         bsh = np.empty((dd, nb))
         bpz = np.empty((dd, nb), dtype=np.bool_)
         bnz = np.empty((dd, nb), dtype=np.bool_)
+        bkind = np.empty(nb, dtype=np.int64)
+        bslot = np.empty(nb, dtype=np.int64)
+        bseg = np.empty((nb, 2))
+        sbx = np.empty((6, nb))
+        sdx = np.empty((6, nb))
+        svlo = np.empty((dd, nb))
+        svhi = np.empty((dd, nb))
+        sdlo = np.empty((dd, nb))
+        sdhi = np.empty((dd, nb))
+        sok = np.empty(nb, dtype=np.bool_)
         for blk in range(w, nblocks, nworkers):
             start = blk * tile
             stop = min(n, start + tile)
@@ -987,7 +1017,7 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
                 _batched_tile(codes, args, same, signs, o, d, t0, t1, start, stop, g1, g2, iso, B, levels, nleaves,
                               leaf_scale, tolerance, max_steps, jump_steps, t_out, counts, la, lb, lm, lsb, lsa, ln,
                               gstart, gstop, gparent, hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz,
-                              bnz, slo, shi, snan, spz, snz, vlo, vhi, dlo, dhi, stack, mask, mono, mono_g, g, tt,
+                              bnz, bkind, bslot, bseg, sbx, sdx, svlo, svhi, sdlo, sdhi, sok, slo, shi, snan, spz, snz, vlo, vhi, dlo, dhi, stack, mask, mono, mono_g, g, tt,
                               out, hull, sa, sb, sdepth)
                 continue
             # Level 0 starts from the whole line; its ranges are clipped to the tile's rays.

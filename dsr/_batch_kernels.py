@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from ._interval_kernels import REL, TINY
+from ._interval_kernels import REL, SLOPE_LIMIT, SLOPE_PAD, TINY
 from ._numba_config import njit
 from ._tape_kernels import (
     DIVISION_EPSILON as EPS,
@@ -353,3 +353,223 @@ def interval_boxes_batched(codes, args, same, signs, depth, boxes, batch, lo, hi
         for i in range(m):
             lo[start + i] = slo[0, i]
             hi[start + i] = shi[0, i]
+
+
+@njit(inline=True)
+def _wide(lo, hi):
+    pad = SLOPE_PAD * (abs(lo) + abs(hi)) + TINY
+    return lo - pad, hi + pad
+
+
+@njit(inline=True)
+def _mul_lo(alo, ahi, blo, bhi):
+    return _min2(_min2(alo * blo, alo * bhi), _min2(ahi * blo, ahi * bhi))
+
+
+@njit(inline=True)
+def _mul_hi(alo, ahi, blo, bhi):
+    return _max2(_max2(alo * blo, alo * bhi), _max2(ahi * blo, ahi * bhi))
+
+
+@njit()
+def slope_batch(codes, args, n, bx, dx, vlo, vhi, dlo, dhi, ok):
+    """:func:`dsr._interval_kernels.slope_box` on the boxes ``i < n`` (``bx`` (6, nmax)) with the
+    direction boxes ``dx`` (6, nmax) (``dxlo dxhi dylo dyhi dzlo dzhi``), instruction-major.
+
+    ``vlo, vhi, dlo, dhi`` (depth, nmax) are the stacks; the result is ``ok[:n]`` and the bounds
+    ``dlo[0, :n]``, ``dhi[0, :n]`` (meaningless where not ``ok``).  The same rules and operations
+    as :func:`slope_box` (a box's evaluation goes on after it stops being smooth, on values that
+    are then ignored), except that a power with a constant integer exponent ``1 <= c <= 16`` is
+    computed by binary powering – within a few ulps of ``np.power``, far inside the relative pad
+    :data:`dsr._interval_kernels.SLOPE_PAD` both apply.
+    """
+    for i in range(n):
+        ok[i] = True
+    top = -1
+    for p in range(codes.shape[0]):
+        code = codes[p]
+        if code == OP_VAR:
+            top += 1
+            which = int(args[p])
+            k = 0 if which == 0 else (2 if which == 1 else 4)
+            for i in range(n):
+                a, b = bx[k, i], bx[k + 1, i]
+                vlo[top, i], vhi[top, i], dlo[top, i], dhi[top, i] = a, b, dx[k, i], dx[k + 1, i]
+                ok[i] = ok[i] & (abs(a) < SLOPE_LIMIT) & (abs(b) < SLOPE_LIMIT)
+            continue
+        if code == OP_CONST:
+            top += 1
+            v = args[p]
+            good = abs(v) < SLOPE_LIMIT
+            for i in range(n):
+                vlo[top, i], vhi[top, i], dlo[top, i], dhi[top, i] = v, v, 0.0, 0.0
+                ok[i] = ok[i] & good
+            continue
+        if code == OP_NEG:
+            for i in range(n):
+                lo = vlo[top, i]
+                vlo[top, i] = -vhi[top, i]
+                vhi[top, i] = -lo
+                lo = dlo[top, i]
+                dlo[top, i] = -dhi[top, i]
+                dhi[top, i] = -lo
+            continue
+        top -= 1
+        ci = 0
+        if code != OP_ADD and code != OP_SUB and code != OP_MUL and code != OP_DIV:
+            c = args[p - 1]
+            if codes[p - 1] == OP_CONST and c == math.floor(c) and 1.0 <= c <= MAX_INT_POWER:
+                ci = int(c)
+        if ci > 0:
+            # |a|**(c-1) at both ends by binary powering over the batch; the exponent's rows (a
+            # constant) are the scratch: vlo/vhi[top + 1] the bases, dlo/dhi[top + 1] the powers.
+            for i in range(n):
+                vlo[top + 1, i] = abs(vlo[top, i])
+                vhi[top + 1, i] = abs(vhi[top, i])
+                dlo[top + 1, i] = 1.0
+                dhi[top + 1, i] = 1.0
+            kk = ci - 1
+            while kk > 0:
+                if kk & 1:
+                    for i in range(n):
+                        dlo[top + 1, i] = dlo[top + 1, i] * vlo[top + 1, i]
+                        dhi[top + 1, i] = dhi[top + 1, i] * vhi[top + 1, i]
+                kk >>= 1
+                if kk > 0:
+                    for i in range(n):
+                        vlo[top + 1, i] = vlo[top + 1, i] * vlo[top + 1, i]
+                        vhi[top + 1, i] = vhi[top + 1, i] * vhi[top + 1, i]
+            cf = float(ci)
+            even = ci % 2 == 0
+            for i in range(n):
+                alo, ahi, adlo, adhi = vlo[top, i], vhi[top, i], dlo[top, i], dhi[top, i]
+                plo, phi = dlo[top + 1, i], dhi[top + 1, i]  # |alo|**(c-1), |ahi|**(c-1)
+                zero_in = alo <= 0.0 and ahi >= 0.0
+                if even:
+                    e1, e2 = abs(alo) * plo, abs(ahi) * phi
+                    lo = 0.0 if zero_in else min(e1, e2)
+                    hi = max(e1, e2)
+                else:
+                    lo, hi = alo * plo, ahi * phi
+                if ci == 1:
+                    klo, khi = 1.0, 1.0
+                else:
+                    emin = 0.0 if zero_in else min(plo, phi)
+                    emax = max(plo, phi)
+                    klo, khi = _wide(cf * emin, cf * emax)
+                if even:
+                    if zero_in:
+                        klo, khi = min(klo, -khi), max(khi, -klo)
+                    elif ahi < 0.0:
+                        klo, khi = -khi, -klo
+                glo, ghi = _mul_lo(klo, khi, adlo, adhi), _mul_hi(klo, khi, adlo, adhi)
+                lo, hi = _wide(lo, hi)
+                lo, hi = _wide(lo, hi)
+                glo, ghi = _wide(glo, ghi)
+                _store(vlo, vhi, dlo, dhi, ok, top, i, lo, hi, glo, ghi, True)
+            continue
+        if code == OP_ADD:
+            for i in range(n):
+                lo, hi = _wide(vlo[top, i] + vlo[top + 1, i], vhi[top, i] + vhi[top + 1, i])
+                glo, ghi = _wide(dlo[top, i] + dlo[top + 1, i], dhi[top, i] + dhi[top + 1, i])
+                _store(vlo, vhi, dlo, dhi, ok, top, i, lo, hi, glo, ghi, True)
+        elif code == OP_SUB:
+            for i in range(n):
+                lo, hi = _wide(vlo[top, i] - vhi[top + 1, i], vhi[top, i] - vlo[top + 1, i])
+                glo, ghi = _wide(dlo[top, i] - dhi[top + 1, i], dhi[top, i] - dlo[top + 1, i])
+                _store(vlo, vhi, dlo, dhi, ok, top, i, lo, hi, glo, ghi, True)
+        elif code == OP_MUL:
+            for i in range(n):
+                alo, ahi, adlo, adhi = vlo[top, i], vhi[top, i], dlo[top, i], dhi[top, i]
+                blo, bhi, bdlo, bdhi = vlo[top + 1, i], vhi[top + 1, i], dlo[top + 1, i], dhi[top + 1, i]
+                lo, hi = _wide(_mul_lo(alo, ahi, blo, bhi), _mul_hi(alo, ahi, blo, bhi))
+                glo = _mul_lo(adlo, adhi, blo, bhi) + _mul_lo(alo, ahi, bdlo, bdhi)
+                ghi = _mul_hi(adlo, adhi, blo, bhi) + _mul_hi(alo, ahi, bdlo, bdhi)
+                glo, ghi = _wide(glo, ghi)
+                _store(vlo, vhi, dlo, dhi, ok, top, i, lo, hi, glo, ghi, True)
+        elif code == OP_DIV:
+            for i in range(n):
+                alo, ahi, adlo, adhi = vlo[top, i], vhi[top, i], dlo[top, i], dhi[top, i]
+                blo, bhi, bdlo, bdhi = vlo[top + 1, i], vhi[top + 1, i], dlo[top + 1, i], dhi[top + 1, i]
+                good = (blo > 2.0 * EPS) | (bhi < -2.0 * EPS)
+                rlo = 1.0 / bhi if good else 1.0
+                rhi = 1.0 / blo if good else 1.0
+                lo, hi = _mul_lo(alo, ahi, rlo, rhi), _mul_hi(alo, ahi, rlo, rhi)
+                qlo, qhi = _wide(lo, hi)
+                nlo = adlo - _mul_hi(qlo, qhi, bdlo, bdhi)
+                nhi = adhi - _mul_lo(qlo, qhi, bdlo, bdhi)
+                glo, ghi = _mul_lo(nlo, nhi, rlo, rhi), _mul_hi(nlo, nhi, rlo, rhi)
+                lo, hi = _wide(lo, hi)
+                glo, ghi = _wide(glo, ghi)
+                _store(vlo, vhi, dlo, dhi, ok, top, i, lo, hi, glo, ghi, good)
+        else:
+            for i in range(n):
+                alo, ahi, adlo, adhi = vlo[top, i], vhi[top, i], dlo[top, i], dhi[top, i]
+                blo, bhi, bdlo, bdhi = vlo[top + 1, i], vhi[top + 1, i], dlo[top + 1, i], dhi[top + 1, i]
+                lo, hi, glo, ghi = 0.0, 0.0, 0.0, 0.0
+                good = blo == bhi and bdlo == 0.0 and bdhi == 0.0
+                c = blo
+                zero_in = alo <= 0.0 and ahi >= 0.0
+                if zero_in and c < 1.0:
+                    good = False
+                if good:
+                    even = np.fmod(c, 2.0) == 0.0
+                    amin = 0.0 if zero_in else min(abs(alo), abs(ahi))
+                    amax = max(abs(alo), abs(ahi))
+                    if even:
+                        lo, hi = _power(amin, c), _power(amax, c)
+                    elif c > 0.0:
+                        lo, hi = _signed_pow(alo, c), _signed_pow(ahi, c)
+                    else:
+                        lo, hi = _signed_pow(ahi, c), _signed_pow(alo, c)
+                    if c == 1.0:
+                        klo, khi = 1.0, 1.0
+                    else:
+                        e1, e2 = _power(amin, c - 1.0), _power(amax, c - 1.0)
+                        klo, khi = c * min(e1, e2), c * max(e1, e2)
+                        if klo > khi:
+                            klo, khi = khi, klo
+                        klo, khi = _wide(klo, khi)
+                    if even:
+                        if zero_in:
+                            klo, khi = min(klo, -khi), max(khi, -klo)
+                        elif ahi < 0.0:
+                            klo, khi = -khi, -klo
+                    glo, ghi = _mul_lo(klo, khi, adlo, adhi), _mul_hi(klo, khi, adlo, adhi)
+                    lo, hi = _wide(lo, hi)
+                lo, hi = _wide(lo, hi)
+                glo, ghi = _wide(glo, ghi)
+                _store(vlo, vhi, dlo, dhi, ok, top, i, lo, hi, glo, ghi, good)
+
+
+@njit(inline=True)
+def _store(vlo, vhi, dlo, dhi, ok, top, i, lo, hi, glo, ghi, good):
+    # Non-short-circuit tests: no branch in the loop over the batch.
+    ok[i] = ok[i] & good & (abs(lo) < SLOPE_LIMIT) & (abs(hi) < SLOPE_LIMIT) & (abs(glo) < math.inf) & \
+        (abs(ghi) < math.inf)
+    vlo[top, i], vhi[top, i], dlo[top, i], dhi[top, i] = lo, hi, glo, ghi
+
+
+@njit()
+def slope_boxes_batched(codes, args, depth, boxes, directions, batch, ok, lo, hi):
+    """:func:`slope_batch` over ``boxes`` (n, 6), one direction ``directions`` (n, 3) each."""
+    n = boxes.shape[0]
+    dd = max(depth, 1)
+    vlo = np.empty((dd, batch))
+    vhi = np.empty((dd, batch))
+    dlo = np.empty((dd, batch))
+    dhi = np.empty((dd, batch))
+    okb = np.empty(batch, dtype=np.bool_)
+    bx = np.empty((6, batch))
+    dx = np.empty((6, batch))
+    for start in range(0, n, batch):
+        m = min(batch, n - start)
+        for k in range(6):
+            for i in range(m):
+                bx[k, i] = boxes[start + i, k]
+                dx[k, i] = directions[start + i, k // 2]
+        slope_batch(codes, args, m, bx, dx, vlo, vhi, dlo, dhi, okb)
+        for i in range(m):
+            ok[start + i] = okb[i]
+            lo[start + i] = dlo[0, i]
+            hi[start + i] = dhi[0, i]
