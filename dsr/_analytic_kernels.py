@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from ._batch_kernels import interval_batch, slope_batch
+from ._batch_kernels import interval_batch, point_batch, slope_batch
 from ._interval_kernels import interval_box, point_value, slope_box
 from ._numba_config import njit, prange
 
@@ -695,6 +695,98 @@ def _refine(codes, args, o, d, r, iso, a, b, ga, gb, tol, stack, count):
     return max(a, b)
 
 
+@njit()
+def _refine_batch(codes, args, o, d, iso, nb, rf, ri, t_out, counts, px, py, pz, pstack, slot):
+    """:func:`_refine` for ``nb`` brackets at once, in lockstep: each round every unfinished
+    bracket proposes its next point by :func:`_refine`'s rules and all the points are evaluated
+    in one batch (:func:`dsr._batch_kernels.point_batch`, bit-identical to the point
+    interpreter), so each ray gets the same points, the same counter and the same ``t``.
+
+    ``rf`` (9, nmax): ``a, b, c, ga, gb, gc, tol, checkpoint, s`` per bracket (``a, b, ga, gb,
+    tol`` filled by the caller: the bracket and :func:`_refine`'s ``tol``); ``ri`` (4, nmax):
+    ray, ``since``, ``bisect``, points used (ray filled by the caller).  ``t_out[ray]`` gets the
+    crossing.  ``px, py, pz``, ``pstack`` (depth, nmax), ``slot`` (nmax,) are scratch.
+    """
+    for j in range(nb):
+        tol = rf[6, j] / 16.0
+        a, b, ga, gb = rf[0, j], rf[1, j], rf[3, j], rf[4, j]
+        if not (abs(gb) <= abs(ga)):
+            a, b, ga, gb = b, a, gb, ga
+        rf[0, j], rf[1, j], rf[2, j], rf[3, j], rf[4, j], rf[5, j] = a, b, a, ga, gb, ga
+        rf[6, j] = tol
+        rf[7, j] = abs(b - a)
+        ri[1, j], ri[2, j], ri[3, j] = 0, 0, 0
+    left = nb
+    while left > 0:
+        ns = 0
+        for j in range(nb):
+            if ri[3, j] < 0:
+                continue
+            a, b, c, gb, gc, tol = rf[0, j], rf[1, j], rf[2, j], rf[4, j], rf[5, j], rf[6, j]
+            if not abs(b - a) > tol or ri[3, j] >= 200:
+                t_out[ri[0, j]] = max(a, b)
+                ri[3, j] = -1
+                left -= 1
+                continue
+            m = 0.5 * (a + b)
+            s = m
+            if ri[2, j] == 0:
+                den = gb - gc
+                if den != 0.0 and math.isfinite(den):
+                    s = b - gb * (b - c) / den
+                if not (math.isfinite(s) and min(b, m) <= s <= max(b, m)):
+                    s = m
+                if abs(s - b) < 0.5 * tol:
+                    s = b + math.copysign(0.5 * tol, a - b)
+            ri[2, j] = 0
+            rf[8, j] = s
+            r = ri[0, j]
+            px[ns] = o[r, 0] + s * d[r, 0]
+            py[ns] = o[r, 1] + s * d[r, 1]
+            pz[ns] = o[r, 2] + s * d[r, 2]
+            slot[ns] = j
+            ns += 1
+        if ns == 0:
+            break
+        point_batch(codes, args, ns, px, py, pz, pstack)
+        for i in range(ns):
+            j = slot[i]
+            r = ri[0, j]
+            gs = pstack[0, i] - iso
+            s = rf[8, j]
+            ri[3, j] += 1
+            counts[r, C_POINTS] += 1
+            if gs == 0.0:
+                t_out[r] = s
+                ri[3, j] = -1
+                left -= 1
+                continue
+            a, b, ga, gb = rf[0, j], rf[1, j], rf[3, j], rf[4, j]
+            c, gc = b, gb
+            if (gs > 0.0) == (gb > 0.0):
+                b, gb = s, gs
+            else:
+                a, ga = b, gb
+                b, gb = s, gs
+            bisect = 0
+            if math.isnan(gb):
+                gb = -math.inf
+                bisect = 1
+            if not (abs(gb) <= abs(ga)):
+                a, b, ga, gb = b, a, gb, ga
+                c, gc = a, ga
+            since = ri[1, j] + 1
+            w = abs(b - a)
+            checkpoint = rf[7, j]
+            if w <= 0.5 * checkpoint:
+                checkpoint, since = w, 0
+            elif since >= 3:
+                bisect = 1
+                checkpoint, since = w, 0
+            rf[0, j], rf[1, j], rf[2, j], rf[3, j], rf[4, j], rf[5, j], rf[7, j] = a, b, c, ga, gb, gc, checkpoint
+            ri[1, j], ri[2, j] = since, bisect
+
+
 @njit(inline=True)
 def _clipped_t(t0r, width, leaf_scale, first, last, k_lo, k_hi):
     ta = t0r + width * (float(max(first, k_lo)) * leaf_scale)
@@ -810,8 +902,12 @@ def _ray_search(codes, args, same, o, d, r, iso, t0r, width, k_lo, k_hi, branchi
 @njit()
 def _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves, leaf_scale, tolerance,
                     max_steps, jump_steps, reg_a, reg_b, reg_m, nreg, mask, mono, mono_g, g, tt, slo, shi, snan, spz,
-                    snz, stack, vlo, vhi, dlo, dhi, count, out):
-    """Ray ``r``'s first crossing in the kept ranges ``reg_*[:nreg]`` of its group, or NaN."""
+                    snz, stack, vlo, vhi, dlo, dhi, count, out, defer):
+    """Ray ``r``'s first crossing in the kept ranges ``reg_*[:nreg]`` of its group, or NaN.
+
+    ``defer``: the bracket is not refined but left in ``out`` (``out[0] = 3``, then ``a, b, ga,
+    gb`` and :func:`_refine`'s ``tol``) for :func:`_refine_batch`; NaN is returned.
+    """
     width = t1[r] - t0[r]
     if not width > 0.0 or nreg == 0:
         return math.nan
@@ -832,6 +928,9 @@ def _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves,
             count[C_MONOTONE] += 1
             if (ga > 0.0) != (gb > 0.0):
                 count[C_STEPS] = steps
+                if defer:
+                    out[0], out[1], out[2], out[3], out[4], out[5] = 3.0, a, b, ga, gb, tolerance * width
+                    return math.nan
                 return _refine(codes, args, o, d, r, iso, a, b, ga, gb, tolerance * width, stack, count)
             continue
         # The leaves meeting the range, one leaf of margin for the rounding of t.
@@ -852,6 +951,9 @@ def _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves,
         if out[0] > 0.0:
             break
     count[C_STEPS] = steps
+    if out[0] > 0.0 and defer:
+        out[0], out[5] = 3.0, tolerance * width
+        return math.nan
     if out[0] > 0.0:
         return _refine(codes, args, o, d, r, iso, out[1], out[2], out[3], out[4], tolerance * width, stack, count)
     return math.nan
@@ -862,7 +964,7 @@ def _batched_tile(codes, args, same, signs, o, d, t0, t1, start, stop, g1, g2, i
                   tolerance, max_steps, jump_steps, t_out, counts, la, lb, lm, lsb, lsa, ln, gstart, gstop, gparent,
                   hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, bkind, bslot, bseg, sbx, sdx,
                   svlo, svhi, sdlo, sdhi, sok, slo, shi, snan, spz, snz,
-                  vlo, vhi, dlo, dhi, stack, mask, mono, mono_g, g, tt, out, hull, sa, sb, sdepth):
+                  vlo, vhi, dlo, dhi, stack, mask, mono, mono_g, g, tt, out, hull, sa, sb, sdepth, rf, ri, pxyz, pst, pslot):
     """One tile of :func:`tiled_first_roots_kernel` with the batched pass: level ``L`` of the tile
     pass for all its groups at once (``l*[L]``: their ranges; ``l*[3, 0]``: the whole line), then
     every ray's search in its 2×2 group's ranges."""
@@ -908,12 +1010,20 @@ def _batched_tile(codes, args, same, signs, o, d, t0, t1, start, stop, g1, g2, i
                                               hull, sa, sb, sdepth)
         if level == 0 and ln[0, 0] == 0:
             return
+    nb = 0
     for k in range(ng):
         for r in range(gstart[k], gstop[k]):
+            out[0] = 0.0  # _ray_first_root leaves it alone for a ray with nothing to search
             t_out[r] = _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves, leaf_scale,
                                        tolerance, max_steps, jump_steps, la[2, k], lb[2, k], lm[2, k], ln[2, k],
                                        mask, mono, mono_g, g, tt, slo, shi, snan, spz, snz, stack, vlo, vhi, dlo, dhi,
-                                       counts[r], out)
+                                       counts[r], out, True)
+            if out[0] == 3.0:
+                rf[0, nb], rf[1, nb], rf[3, nb], rf[4, nb], rf[6, nb] = out[1], out[2], out[3], out[4], out[5]
+                ri[0, nb] = r
+                nb += 1
+    if nb > 0:
+        _refine_batch(codes, args, o, d, iso, nb, rf, ri, t_out, counts, pxyz[0], pxyz[1], pxyz[2], pst, pslot)
 
 
 @njit(parallel=True)
@@ -967,7 +1077,7 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
         rm = np.zeros((4, MAX_REGIONS), dtype=np.int64)
         rsb = np.zeros((4, MAX_REGIONS), dtype=np.int64)
         rsa = np.zeros((4, MAX_REGIONS), dtype=np.int64)
-        out = np.empty(5)
+        out = np.empty(6)
         hull = np.empty((4, 3))
         sa = np.empty(MAX_SLAB_DEPTH + 2)
         sb = np.empty(MAX_SLAB_DEPTH + 2)
@@ -1008,6 +1118,11 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
         sdlo = np.empty((dd, nb))
         sdhi = np.empty((dd, nb))
         sok = np.empty(nb, dtype=np.bool_)
+        rf = np.empty((9, tile if batched else 1))
+        ri = np.empty((4, tile if batched else 1), dtype=np.int64)
+        pxyz = np.empty((3, tile if batched else 1))
+        pst = np.empty((dd, tile if batched else 1))
+        pslot = np.empty(tile if batched else 1, dtype=np.int64)
         for blk in range(w, nblocks, nworkers):
             start = blk * tile
             stop = min(n, start + tile)
@@ -1018,7 +1133,7 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
                               leaf_scale, tolerance, max_steps, jump_steps, t_out, counts, la, lb, lm, lsb, lsa, ln,
                               gstart, gstop, gparent, hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz,
                               bnz, bkind, bslot, bseg, sbx, sdx, svlo, svhi, sdlo, sdhi, sok, slo, shi, snan, spz, snz, vlo, vhi, dlo, dhi, stack, mask, mono, mono_g, g, tt,
-                              out, hull, sa, sb, sdepth)
+                              out, hull, sa, sb, sdepth, rf, ri, pxyz, pst, pslot)
                 continue
             # Level 0 starts from the whole line; its ranges are clipped to the tile's rays.
             ra[3, 0], rb[3, 0], rm[3, 0], rsb[3, 0], rsa[3, 0] = 0.0, math.inf, 0, 0, 0
@@ -1046,7 +1161,7 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
                         t_out[r] = _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves,
                                                    leaf_scale, tolerance, max_steps, jump_steps, ra[2], rb[2], rm[2],
                                                    n2, mask, mono, mono_g, g, tt, slo, shi, snan, spz, snz, stack, vlo, vhi,
-                                                   dlo, dhi, counts[r], out)
+                                                   dlo, dhi, counts[r], out, False)
 
 
 @njit(parallel=True)
