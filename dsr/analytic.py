@@ -63,6 +63,12 @@ def _kernels():
     return _interval_kernels, _analytic_kernels
 
 
+def _batch_kernels():
+    from . import _batch_kernels  # numba on first use only
+
+    return _batch_kernels
+
+
 def same_operands(tape: Tape) -> np.ndarray:
     """Which ``-``, ``/`` and ``*`` instructions have two bitwise-identical operand sub-programs.
 
@@ -110,7 +116,7 @@ def _same(tape: Tape, same) -> np.ndarray:
     return same
 
 
-def interval_tape(tape: Tape, boxes, *, same=None):
+def interval_tape(tape: Tape, boxes, *, same=None, batch: int = 0):
     """Bounds of the program over axis-aligned boxes, in compiled code.
 
     Parameters
@@ -121,6 +127,11 @@ def interval_tape(tape: Tape, boxes, *, same=None):
     same : array_like of bool, shape (len(tape),), optional
         Identical-operand flags; default :func:`same_operands`.  Passing all False gives the
         plain (wider) bounds; a True where the operands differ breaks containment.
+    batch : int, default: 0
+        0: one box at a time.  ``> 0``: the batched interpreter the tiled search uses (each
+        instruction over ``batch`` boxes at once, branch-free and SIMD; ``dsr._batch_kernels``):
+        the same bounds but for integer powers (binary powering, within the same pad); it keeps
+        no NaN flag, so ``may_nan``, ``may_pos_zero`` and ``may_neg_zero`` are all True.
 
     Returns
     -------
@@ -138,13 +149,23 @@ def interval_tape(tape: Tape, boxes, *, same=None):
     n = boxes.shape[0]
     lo, hi = np.empty(n), np.empty(n)
     nan, pz, nz = (np.empty(n, dtype=np.bool_) for _ in range(3))
+    batch = int(batch)
+    if batch < 0:
+        raise ValueError(f"batch must be >= 0, got {batch}")
+    if batch:
+        bk = _batch_kernels()
+        nan[:], pz[:], nz[:] = True, True, True
+        with np.errstate(all="ignore"):  # only reachable without JIT
+            bk.interval_boxes_batched(tape.codes, tape.args, _same(tape, same), bk.program_flags(tape.codes, tape.args),
+                                      tape.depth, boxes, batch, lo, hi)
+        return lo, hi, nan, pz, nz
     interval, _ = _kernels()
     with np.errstate(all="ignore"):  # only reachable without JIT
         interval.interval_boxes(tape.codes, tape.args, _same(tape, same), tape.depth, boxes, lo, hi, nan, pz, nz)
     return lo, hi, nan, pz, nz
 
 
-def slope_tape(tape: Tape, boxes, directions):
+def slope_tape(tape: Tape, boxes, directions, *, batch: int = 0):
     """Bounds of the derivative of the program along ``directions`` over ``boxes``, where smooth.
 
     Parameters
@@ -154,6 +175,9 @@ def slope_tape(tape: Tape, boxes, directions):
         ``xlo, xhi, ylo, yhi, zlo, zhi`` per box (world units).
     directions : array_like, shape (n, 3)
         One direction per box (world units; ``t`` of ``p + t · direction``).
+    batch : int, default: 0
+        0: one box at a time; ``> 0``: instruction-major over ``batch`` boxes at once (the tiled
+        search's; integer powers by binary powering, inside the same relative pad).
 
     Returns
     -------
@@ -174,9 +198,14 @@ def slope_tape(tape: Tape, boxes, directions):
         raise ValueError(f"directions must have shape ({boxes.shape[0]}, 3), got {dirs.shape}")
     n = boxes.shape[0]
     ok, lo, hi = np.empty(n, dtype=np.bool_), np.empty(n), np.empty(n)
-    interval, _ = _kernels()
+    batch = int(batch)
+    if batch < 0:
+        raise ValueError(f"batch must be >= 0, got {batch}")
     with np.errstate(all="ignore"):  # only reachable without JIT
-        interval.slope_boxes(tape.codes, tape.args, tape.depth, boxes, dirs, ok, lo, hi)
+        if batch:
+            _batch_kernels().slope_boxes_batched(tape.codes, tape.args, tape.depth, boxes, dirs, batch, ok, lo, hi)
+        else:
+            _kernels()[0].slope_boxes(tape.codes, tape.args, tape.depth, boxes, dirs, ok, lo, hi)
     return ok, lo, hi
 
 
@@ -382,7 +411,7 @@ def camera_roots(tape: Tape, camera, iso: float = 0.0, *, domain, algorithm: str
     rays : (origins, directions), optional
         ``camera.rays()`` when the caller has them already.
     **search
-        ``branching``, ``levels``, ``tolerance``, ``max_steps``, ``jump_steps`` of :func:`first_roots`.
+        ``branching``, ``levels``, ``tolerance``, ``max_steps``, ``jump_steps``, ``batched`` of :func:`first_roots`.
 
     Returns
     -------

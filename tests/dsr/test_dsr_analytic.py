@@ -196,3 +196,134 @@ def test_compiled_clipping_is_the_numpy_clipping_bit_for_bit():
     got = clip_rays_compiled(o, d, box)
     for g, w in zip(got, want):
         np.testing.assert_array_equal(g.view(np.uint64), w.view(np.uint64))
+
+
+# -- the batched (instruction-major) interpreters of the tiled search ------------------------------
+
+def _has_int_power(tape):
+    from dsr.tape import OPCODES
+
+    codes, args = tape.codes, tape.args
+    return any(codes[p] == OPCODES["^"] and codes[p - 1] == OPCODES["const"] and float(args[p - 1]).is_integer()
+               and 1 <= args[p - 1] <= 16 for p in range(1, len(codes)))
+
+
+@settings(max_examples=300, deadline=None)
+@given(programs(), st.integers(0, 2**32 - 1), st.sampled_from([1, 3, 16, 64]))
+def test_batched_interval_bounds_contain_every_computed_value(program, seed, batch):
+    tape = Tape(program)
+    rng = np.random.default_rng(seed)
+    boxes = _boxes(rng, 40)
+    lo, hi, *_ = interval_tape(tape, boxes, batch=batch)
+    pts = _sample(rng, boxes, 12)
+    vals = evaluate_tape(tape, pts[..., 0], pts[..., 1], pts[..., 2])
+    finite = ~np.isnan(vals)
+    assert not (finite & ((vals < lo[:, None]) | (vals > hi[:, None]))).any()
+    # The one-box interpreter's bounds, bit for bit, unless an integer power was powered by
+    # multiplication (then within its pad: a few ulps).
+    want_lo, want_hi, *_ = interval_tape(tape, boxes)
+    if not _has_int_power(tape):
+        np.testing.assert_array_equal(lo, want_lo)
+        np.testing.assert_array_equal(hi, want_hi)
+    else:
+        np.testing.assert_array_equal(lo > hi, want_lo > want_hi)
+
+
+def test_batched_integer_powers_are_within_the_pad_and_as_tight():
+    # x^4 − 5x² + x³ on boxes around the turning points: binary powering, not libm's pow.
+    tape = Tape([("x", None), ("const", 4.0), ("^", None), ("x", None), ("x", None), ("*", None),
+                 ("const", 5.0), ("*", None), ("-", None), ("x", None), ("const", 3.0), ("^", None), ("+", None)])
+    rng = np.random.default_rng(5)
+    c = rng.uniform(-3, 3, 500)
+    w = rng.uniform(0, 0.3, 500)
+    boxes = np.zeros((500, 6))
+    boxes[:, 0], boxes[:, 1] = c - w, c + w
+    lo, hi, *_ = interval_tape(tape, boxes, batch=64)
+    want_lo, want_hi, *_ = interval_tape(tape, boxes)
+    scale = np.abs(want_lo) + np.abs(want_hi) + 1.0
+    assert np.max(np.abs(lo - want_lo) / scale) < 1e-13 and np.max(np.abs(hi - want_hi) / scale) < 1e-13
+    assert np.any(lo != want_lo)  # not vacuous: the powers were computed differently
+    x = c[:, None] + w[:, None] * np.linspace(-1, 1, 33)[None, :]
+    f = evaluate_tape(tape, x, 0 * x, 0 * x)
+    assert np.all(f >= lo[:, None]) and np.all(f <= hi[:, None])
+
+
+@settings(max_examples=200, deadline=None)
+@given(programs(), st.integers(0, 2**32 - 1), st.sampled_from([1, 5, 64]))
+def test_batched_slope_bounds_are_the_one_box_bounds(program, seed, batch):
+    from dsr.analytic import slope_tape
+
+    tape = Tape(program)
+    rng = np.random.default_rng(seed)
+    boxes = _boxes(rng, 40)
+    dirs = rng.normal(size=(40, 3))
+    ok, lo, hi = slope_tape(tape, boxes, dirs, batch=batch)
+    want_ok, want_lo, want_hi = slope_tape(tape, boxes, dirs)
+    np.testing.assert_array_equal(ok, want_ok)
+    if not _has_int_power(tape):
+        np.testing.assert_array_equal(lo[ok], want_lo[ok])
+        np.testing.assert_array_equal(hi[ok], want_hi[ok])
+    else:
+        # Powers by multiplication: a few ulps apart, far inside the 1e-9 relative pad.
+        scale = np.abs(want_lo[ok]) + np.abs(want_hi[ok]) + 1e-300
+        assert np.all(np.abs(lo[ok] - want_lo[ok]) <= 1e-12 * scale)
+        assert np.all(np.abs(hi[ok] - want_hi[ok]) <= 1e-12 * scale)
+
+
+@settings(max_examples=200, deadline=None)
+@given(programs(), st.integers(0, 2**32 - 1))
+def test_batched_point_evaluator_is_the_tape_kernel_bit_for_bit(program, seed):
+    from dsr import _batch_kernels
+
+    tape = Tape(program)
+    rng = np.random.default_rng(seed)
+    x, y, z = (rng.choice(NASTY, 40) * rng.choice([1.0, 3.7, -0.3], 40) for _ in range(3))
+    want = evaluate_tape(tape, x, y, z)
+    stack = np.empty((max(tape.depth, 1), 40))
+    with np.errstate(all="ignore"):
+        _batch_kernels.point_batch(tape.codes, tape.args, 40, x, y, z, stack)
+    got = stack[0]
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+    ok = ~np.isnan(want)
+    np.testing.assert_array_equal(got[ok].view(np.uint64), want[ok].view(np.uint64))
+
+
+@pytest.mark.parametrize("name", ["torus", "heart", "goursat", "genus2", "chmutov4"])
+def test_batched_tile_pass_finds_the_group_by_group_hits_bit_for_bit(name):
+    # Breadth-first batches, the ranges written front to back afterwards, lockstep refinement:
+    # the same ranges, the same brackets, the same points – the same t and counters.
+    from ga.evaluate import compile_expr
+    from ga.library import LIBRARY
+
+    s = LIBRARY[name]
+    tape = Tape(compile_expr(s.expr).instructions)
+    size = max(hi - lo for lo, hi in s.domain)
+    cam = dsr.Camera(position=(0.3, 0.2, 2.0 * size), focal_point=(0, 0, 0), view_up=(0, 1, 0), width=48, height=40,
+                     parallel_projection=True, parallel_scale=0.4 * size)
+    a, ca = dsr.analytic.camera_roots(tape, cam, s.iso, domain=s.domain, batched=True)
+    b, cb = dsr.analytic.camera_roots(tape, cam, s.iso, domain=s.domain, batched=False)
+    assert np.isfinite(a).sum() > 100
+    np.testing.assert_array_equal(a, b)
+    assert ca == cb
+
+
+@settings(max_examples=60, deadline=None)
+@given(programs(max_leaves=14), st.integers(0, 2**32 - 1))
+def test_batched_tile_pass_is_the_group_by_group_pass_on_random_programs(program, seed):
+    # Divisions (the signed-zero flags), poles, NaN layers, powers of any exponent.
+    from dsr.analytic import clip_rays
+
+    tape = Tape(program)
+    rng = np.random.default_rng(seed)
+    o = rng.uniform(-3, 3, (128, 3)) * np.array([1, 1, 0]) + np.array([0, 0, 9.0])
+    d = rng.normal(size=(128, 3)) * 0.05 + np.array([0, 0, -1.0])
+    t0, t1 = clip_rays(o, d, ((-3.0, 3.0),) * 3)
+    a, ca = first_roots(tape, o, d, 0.5, t0=t0, t1=t1, tile=64, max_steps=3000, batched=True)
+    b, cb = first_roots(tape, o, d, 0.5, t0=t0, t1=t1, tile=64, max_steps=3000, batched=False)
+    if _has_int_power(tape):
+        # Bounds a few ulps apart may settle a slab differently: the same hits, within ε.
+        np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
+        assert np.all(np.abs(a - b)[~np.isnan(a)] <= 2e-10 * (t1 - t0)[~np.isnan(a)])
+    else:
+        np.testing.assert_array_equal(a, b)
+        assert ca == cb
