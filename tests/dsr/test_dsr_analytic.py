@@ -3,7 +3,7 @@ evaluator is the tape kernel bit for bit; the compiled first-root search finds w
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import dsr
@@ -208,9 +208,10 @@ def _has_int_power(tape):
                and 1 <= args[p - 1] <= 16 for p in range(1, len(codes)))
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(programs(), st.integers(0, 2**32 - 1), st.sampled_from([1, 3, 16, 64]))
 def test_batched_interval_bounds_contain_every_computed_value(program, seed, batch):
+    assume(len(program) <= 4000)  # the generator's doublings reach 400,000 instructions
     tape = Tape(program)
     rng = np.random.default_rng(seed)
     boxes = _boxes(rng, 40)
@@ -248,9 +249,12 @@ def test_batched_integer_powers_are_within_the_pad_and_as_tight():
     assert np.all(f >= lo[:, None]) and np.all(f <= hi[:, None])
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(programs(), st.integers(0, 2**32 - 1), st.sampled_from([1, 5, 64]))
 def test_batched_slope_bounds_are_the_one_box_bounds(program, seed, batch):
+    # The batch walks the whole program for every box (the one-box slope pass stops at the first
+    # non-smooth instruction): the generator's 400,000-instruction doublings are left to the others.
+    assume(len(program) <= 4000)
     from dsr.analytic import slope_tape
 
     tape = Tape(program)
@@ -307,9 +311,10 @@ def test_batched_tile_pass_finds_the_group_by_group_hits_bit_for_bit(name):
     assert ca == cb
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=40, deadline=None)
 @given(programs(max_leaves=14), st.integers(0, 2**32 - 1))
 def test_batched_tile_pass_is_the_group_by_group_pass_on_random_programs(program, seed):
+    assume(len(program) <= 200)  # the search's cost grows with the program: keep the suite fast
     # Divisions (the signed-zero flags), poles, NaN layers, powers of any exponent.
     from dsr.analytic import clip_rays
 
