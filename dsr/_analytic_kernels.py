@@ -232,7 +232,7 @@ MAX_SLAB_DEPTH = 24
 #: A kept slab not proved monotone is halved until it is this many times shorter than wide.
 FINE_SLABS = 2.0
 #: Parallel workers of the tiled search (each takes every WORKERS-th tile).
-WORKERS = 256
+WORKERS = 32
 
 
 @njit(inline=True)
@@ -535,6 +535,18 @@ def _batched_regions(codes, args, same, signs, o, d, t0, t1, gstart, gstop, gpar
     return True
 
 
+@njit(inline=True)
+def _later(dint, done, u, v):
+    """Whether settled slab ``u`` sorts after ``v`` (group, parent range, ta, tb)."""
+    if dint[u, 0] != dint[v, 0]:
+        return dint[u, 0] > dint[v, 0]
+    if dint[u, 1] != dint[v, 1]:
+        return dint[u, 1] > dint[v, 1]
+    if done[u, 0] != done[v, 0]:
+        return done[u, 0] > done[v, 0]
+    return done[u, 1] > done[v, 1]
+
+
 @njit()
 def _write_regions(ngroups, gparent, in_a, in_b, in_m, in_sb, in_sa, nin, out_a, out_b, out_m, out_sb, out_sa,
                    nout, tr, done, dint, ndone, merge):
@@ -542,14 +554,30 @@ def _write_regions(ngroups, gparent, in_a, in_b, in_m, in_sb, in_sa, nin, out_a,
     (``ta, tb``; ``dint``: group, parent range, kind, monotone sense), front to back by
     :func:`_group_regions`'s rules (which this repeats, statement for statement, on the slabs in
     the order its depth-first walk settles them)."""
-    # Front to back within a range: by tb, then (stably) ta – a zero-width slab [ta, ta] left by
-    # halving between neighbouring floats comes before [ta, tb], as in the depth-first walk.
-    order = np.argsort(done[:ndone, 1], kind="mergesort")
-    order = order[np.argsort(done[order, 0], kind="mergesort")]
-    key = np.empty(ndone, dtype=np.int64)
-    for j in range(ndone):
-        key[j] = dint[order[j], 0] * (MAX_REGIONS + 1) + dint[order[j], 1]
-    order = order[np.argsort(key, kind="mergesort")]
+    # By group, parent range, then front to back: ta, and tb for a zero-width slab [ta, ta] left
+    # by halving between neighbouring floats (it comes before [ta, tb], as in the depth-first
+    # walk).  Insertion sort in place for the usual few dozen slabs (no allocation: this runs
+    # three times a tile), argsort beyond.
+    order = dint[:, 4]
+    if ndone <= 48:
+        for j in range(ndone):
+            order[j] = j
+        for j in range(1, ndone):
+            v = order[j]
+            i = j - 1
+            while i >= 0 and _later(dint, done, order[i], v):
+                order[i + 1] = order[i]
+                i -= 1
+            order[i + 1] = v
+    else:
+        srt = np.argsort(done[:ndone, 1], kind="mergesort")
+        srt = srt[np.argsort(done[srt, 0], kind="mergesort")]
+        key = np.empty(ndone, dtype=np.int64)
+        for j in range(ndone):
+            key[j] = dint[srt[j], 0] * (MAX_REGIONS + 1) + dint[srt[j], 1]
+        srt = srt[np.argsort(key, kind="mergesort")]
+        for j in range(ndone):
+            order[j] = srt[j]
     j = 0
     for k in range(ngroups):
         tmin, tmax = tr[k, 0], tr[k, 1]
@@ -1100,7 +1128,7 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
         work = np.empty((WORK_CAP if batched else 1, 2))
         wint = np.empty((WORK_CAP if batched else 1, 3), dtype=np.int64)
         done = np.empty((DONE_CAP if batched else 1, 2))
-        dint = np.empty((DONE_CAP if batched else 1, 4), dtype=np.int64)
+        dint = np.empty((DONE_CAP if batched else 1, 5), dtype=np.int64)
         bw = np.empty((nb, 2))
         bwi = np.empty((nb, 3), dtype=np.int64)
         bx = np.empty((6, nb))
