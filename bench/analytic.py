@@ -12,7 +12,8 @@ voxelisation) and the renderers, timed in the same loop (A and B alternated, med
 
 analytic   ``dsr.render_analytic`` with the exact gradient (``--method analytic``: the tiled
            search – tile pass over 8×8 / 4×4 / 2×2 pixel groups × depth slabs, slope test,
-           per-ray search of what is left – normals, shading)
+           per-ray search of what is left, bounds and refinement points evaluated in batches –
+           normals, shading)
 dsr 60³    ``render_expr(method="linear", grid=60)``: voxelise + pole mask + ``dsr.render``
 rays       the same with ``algorithm="rays"`` (the per-ray search the tiled one is tested
            against; fewer repeats: it is slow)

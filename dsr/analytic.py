@@ -27,6 +27,11 @@ Two algorithms (``first_roots(algorithm=...)``):
     than half the tolerance is lengthened to it, so that the bracket closes from both sides).
     Hits agree with ``"rays"`` within ``2 · tolerance · (t1 − t0)`` or are earlier crossings the
     slope test proves inside a sub-δ pair (module notes of ``workbench.studies.analytic``).
+    Evaluated in batches, instruction-major (``dsr/_batch_kernels.py``, as Keeter's MPR and
+    fidget do): each level of the tile pass runs for all the tile's groups at once, its slabs
+    subdivided breadth-first and bounded 128 at a time (interval and slope batches), and the
+    tile's brackets are refined in lockstep, each round's points one batch – the same ranges,
+    points and hits as one box and one point at a time (``first_roots(batched=False)``).
 
 :func:`render_analytic` turns the hits into :func:`dsr.render`'s outputs (depth, normals from the
 exact gradient's programs, headlight shading): ``--method analytic``.
