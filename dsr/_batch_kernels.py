@@ -10,11 +10,11 @@ into SIMD code – the structure of Keeter's MPR and of fidget's interval evalua
 (``python -m bench.analytic --micro``): see ``docs/accuracy.md``.
 
 The rules are :func:`interval_box`'s operation for operation, in the same order of floating-point
-operations, so the bounds are the same bits – with one exception that only tightens nothing and
-loosens nothing beyond the pad: a power with a constant integer exponent ``2 <= c <= 16`` is
-computed by binary powering (at most 7 rounded products, within 4 ulp of the exact power, so
-within 5 ulp of libm's ``pow`` that the point interpreter calls – inside the 8-ulp pad
-:data:`dsr._interval_kernels.REL` both interpreters apply).  The bounds are a box's only output
+operations, so the bounds are the same bits – with one exception, whose bounds differ in the last
+ulps only: a power with a constant integer exponent ``1 <= c <= 16`` is computed by binary
+powering, one bit of the exponent at a time over the whole batch (at most 7 rounded products,
+within 4 ulp of the exact power, so within 5 ulp of libm's ``pow`` that the point interpreter
+calls – inside the 8-ulp pad :data:`dsr._interval_kernels.REL` both interpreters apply).  The bounds are a box's only output
 the search uses: the NaN flag is not kept; the signed-zero flags (consumed only by division) are
 kept only when the program divides (``signs``).
 """
