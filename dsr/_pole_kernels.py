@@ -15,11 +15,11 @@ import math
 import numba
 import numpy as np
 
-from ._interval_kernels import interval_box, point_value_range
+from ._interval_kernels import interval_box
 from ._numba_config import njit
 # The field and its denominators are evaluated by the voxeliser's own interpreters (the tape's
 # block loop, the interval module's point loop): bit-identical to dsr.tape by construction.
-from ._tape_kernels import CLASS_N, CLASS_P, CLASS_Z, run_points
+from ._tape_kernels import CLASS_NAN, CLASS_Z, run_points
 from ._tape_kernels import DIVISION_EPSILON as EPS
 
 #: Whether numba compiles (the wrapper silences NumPy's warnings only for the plain-Python run).
@@ -75,20 +75,6 @@ def _linspace(lo, hi, n):
     return out
 
 
-@njit(inline=True)
-def _den_class_at(classes, q, i, j, k):
-    """Denominator ``q``'s class at sample ``(i, j, k)`` as the voxeliser recorded it, mapped to
-    :func:`_cls`'s codes (P = 1, N = -1, Z = 0, NaN = 2)."""
-    c = (classes[k, j, i, q >> 2] >> (2 * (q & 3))) & 3
-    if c == CLASS_P:
-        return 1
-    if c == CLASS_N:
-        return -1
-    if c == CLASS_Z:
-        return 0
-    return 2
-
-
 @njit()
 def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d_same, classes, depth, steps,
                mask, counts):
@@ -110,14 +96,15 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d
     xs = _linspace(box[0, 0], box[0, 1], nx)
     ys = _linspace(box[1, 0], box[1, 1], ny)
     zs = _linspace(box[2, 0], box[2, 1], nz)
-    stack = np.empty(max(depth, 1))
-    side = _sides(values, iso)
-    b0, b1, b2 = _edge_states(side)
-    e0 = b0[: nz * ny * (nx - 1)].reshape((nz, ny, nx - 1))
-    e1 = b1[: nz * (ny - 1) * nx].reshape((nz, ny - 1, nx))
-    e2 = b2[: (nz - 1) * ny * nx].reshape((nz - 1, ny, nx))
-    eax, eidx = _list_edges(b0, b1, b2, nx, ny)
-    n = eax.shape[0]
+    # One pass over the grid: the sides, the crossing edges and (with classes) their class test.
+    nxp = (nx + 7) // 8 * 8
+    side = np.full(nxp * ny * nz, 2, dtype=np.uint8)
+    nw = classes.shape[3]
+    zmask = np.empty(max(nw, 1), dtype=np.uint8)
+    for w in range(nw):
+        used = max(min(4, nd - 4 * w), 0)
+        zmask[w] = np.uint8(0x55 & ((1 << (2 * used)) - 1))
+    n, m, eax, eidx, eq = _scan(values, iso, classes.reshape((nz * ny * nx, nw)), nd, zmask, side)
     counts[C_CROSSING] += n
     if n == 0:
         return
@@ -128,65 +115,133 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d
     bstack = np.empty((max(depth, 1), BLOCK))
     # The tested edges: the first denominator that changes class (or is in the guard band) on
     # each, and its values at the edge's ends.
-    t_edge = np.empty(n, dtype=np.int64)
-    t_q = np.empty(n, dtype=np.int64)
-    t_da = np.empty(n)
-    t_db = np.empty(n)
-    nt = 0
+    t_edge = np.empty(m, dtype=np.int64)
+    t_q = np.empty(m, dtype=np.int64)
+    t_da = np.empty(m)
+    t_db = np.empty(m)
     if use_classes:
-        # Every sample's classes came with the samples: the class test costs no evaluation.
-        for e in range(n):
-            axis = eax[e]
-            i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
-            i1 = i + (1 if axis == 0 else 0)
-            j1 = j + (1 if axis == 1 else 0)
-            k1 = k + (1 if axis == 2 else 0)
-            for q in range(nd):
-                ca = _den_class_at(classes, q, i, j, k)
-                cb = _den_class_at(classes, q, i1, j1, k1)
-                if ca != 2 and cb != 2 and (ca != cb or ca == 0 or cb == 0):
-                    t_edge[nt] = e
-                    t_q[nt] = q
-                    nt += 1
-                    break
-        # The chosen denominator's values at the tested edges' ends (the bracket starts from
-        # them), in blocks of points per denominator.
-        order = _by_denominator(t_q, nt, nd)
-        for q in range(nd):
-            r0, r1 = order[1][q], order[1][q + 1]
-            qa, qb = d_lo[q], d_hi[q]
-            for b0 in range(2 * r0, 2 * r1, BLOCK):
-                nb = min(BLOCK, 2 * r1 - b0)
-                for r in range(nb):
-                    e = t_edge[order[0][(b0 + r) // 2]]
-                    end = (b0 + r) % 2
-                    axis = eax[e]
-                    i = eidx[e, 0] + (end if axis == 0 else 0)
-                    j = eidx[e, 1] + (end if axis == 1 else 0)
-                    k = eidx[e, 2] + (end if axis == 2 else 0)
-                    bx[r], by[r], bz[r] = xs[i], ys[j], zs[k]
-                run_points(d_codes[qa:qb], d_args[qa:qb], bx[:nb], by[:nb], bz[:nb], bstack, bout)
-                for r in range(nb):
-                    t = order[0][(b0 + r) // 2]
-                    if (b0 + r) % 2 == 0:
-                        t_da[t] = bout[r]
-                    else:
-                        t_db[t] = bout[r]
-            counts[C_POINTS] += 2 * (r1 - r0)
+        # Every sample's classes came with the samples: the scan listed only the tested edges.
+        nt = m
+        for t in range(nt):
+            t_edge[t] = t
+            t_q[t] = eq[t]
     else:
-        nt = _tested_by_evaluation(xs, ys, zs, eax, eidx, n, d_codes, d_args, d_lo, d_hi, d_same, depth, t_edge,
+        nt = _tested_by_evaluation(xs, ys, zs, eax, eidx, m, d_codes, d_args, d_lo, d_hi, d_same, depth, t_edge,
                                    t_q, t_da, t_db, bx, by, bz, bout, bstack, counts)
     counts[C_TESTED] += nt
     if nt == 0:
         return
-    # Bracket each tested edge's denominator zero (Illinois; see ga.poles._locate), all edges of
-    # one denominator at once, one block evaluation per step.
+    order, starts = _by_denominator(t_q, nt, nd)
+    # Each tested edge's geometry, once: its axis, its first end and its ends' coordinates along
+    # its axis (a point at s along it is the first end with that coordinate c0 + s (c1 - c0)).
+    t_ax = np.empty(nt, dtype=np.int64)
+    t_p = np.empty((nt, 3))
+    t_c = np.empty((nt, 2))
+    for t in range(nt):
+        axis, i, j, k, x0, y0, z0, c0, c1 = _edge(eax, eidx, t_edge[t], xs, ys, zs)
+        t_ax[t] = axis
+        t_p[t, 0], t_p[t, 1], t_p[t, 2] = x0, y0, z0
+        t_c[t, 0], t_c[t, 1] = c0, c1
+    if use_classes:
+        _den_at_ends(t_ax, t_p, t_c, order, starts, d_codes, d_args, d_lo, d_hi, t_da, t_db, bx, by, bz, bout,
+                     bstack, counts)
     t_lo = np.empty(nt)
     t_hi = np.empty(nt)
+    t_zz = np.empty(nt, dtype=np.bool_)
+    _illinois(t_ax, t_p, t_c, t_da, t_db, order, starts, d_codes, d_args, d_lo, d_hi, steps, t_lo, t_hi, t_zz, bx, by,
+              bz, bout, bstack, counts)
+    # f − τ at the ends of each bracket (of D's zero; of f's own sign change where D vanishes
+    # along a grid line), in blocks of points.
+    g_a = np.empty(nt)
+    g_b = np.empty(nt)
+    for t in range(nt):
+        e = t_edge[t]
+        axis = eax[e]
+        i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
+        g_a[t] = np.float64(values[i, j, k]) - iso
+        if axis == 0:
+            g_b[t] = np.float64(values[i + 1, j, k]) - iso
+        elif axis == 1:
+            g_b[t] = np.float64(values[i, j + 1, k]) - iso
+        else:
+            g_b[t] = np.float64(values[i, j, k + 1]) - iso
+    g_lo = np.empty(nt)
+    g_hi = np.empty(nt)
+    _f_at_brackets(t_ax, t_p, t_c, t_lo, t_hi, t_zz, f_codes, f_args, iso, g_lo, g_hi, bx, by, bz, bout, bstack,
+                   counts)
+    _bisect_f(t_ax, t_p, t_c, t_zz, g_a, g_b, 2 * steps, f_codes, f_args, iso, g_lo, g_hi, bx, by, bz, bout, bstack,
+              counts)
+    npole = 0
+    # pole[s] bit a: the edge along axis a from sample s (of the side table) is a pole edge.
+    pole = np.zeros(nxp * ny * nz, dtype=np.uint8)
+    for t in range(nt):
+        # The sign change must sit at the zero (each bracket end on its grid end's side; the
+        # bisection of f keeps that by construction), and |f − τ| must not shrink towards it.
+        # NaN makes the comparisons False: a root edge (never drop a surface on doubtful evidence).
+        sides = t_zz[t] or (((g_lo[t] > 0) == (g_a[t] > 0)) and ((g_hi[t] > 0) == (g_b[t] > 0)))
+        if sides and abs(g_lo[t]) >= 0.5 * abs(g_a[t]) and abs(g_hi[t]) >= 0.5 * abs(g_b[t]):
+            npole += 1
+            e = t_edge[t]
+            pole[eidx[e, 0] + nxp * (eidx[e, 1] + ny * eidx[e, 2])] |= np.uint8(1 << t_ax[t])
+    counts[C_POLE_EDGES] += npole
+    if npole:
+        counts[C_POLE_CELLS] += _mark(side, pole, nxp, ny, nz, eax, eidx, t_edge, nt, mask)
+
+
+@njit(inline=True)
+def _at(axis, x0, y0, z0, c0, c1, s):
+    """The point at ``s`` in [0, 1] along an edge from ``(x0, y0, z0)`` whose ends' coordinates
+    along its ``axis`` are ``c0``, ``c1`` (scalars only: array arguments cost a reference count
+    per call)."""
+    c = c0 + s * (c1 - c0)
+    if axis == 0:
+        return c, y0, z0
+    if axis == 1:
+        return x0, c, z0
+    return x0, y0, c
+
+
+@njit()
+def _den_at_ends(t_ax, t_p, t_c, order, starts, d_codes, d_args, d_lo, d_hi, t_da, t_db, bx, by, bz, bout, bstack,
+                 counts):
+    """The chosen denominator's values at the tested edges' ends (the bracket starts from them),
+    in blocks of points per denominator: ``t_da``, ``t_db``."""
+    nd = d_lo.shape[0]
+    for q in range(nd):
+        r0, r1 = starts[q], starts[q + 1]
+        qa, qb = d_lo[q], d_hi[q]
+        for b0 in range(r0, r1, BLOCK // 2):
+            nb = min(BLOCK // 2, r1 - b0)
+            for r in range(nb):
+                t = order[b0 + r]
+                # the grid points themselves (c0 + 1 (c1 - c0) need not be c1)
+                bx[2 * r], by[2 * r], bz[2 * r] = t_p[t, 0], t_p[t, 1], t_p[t, 2]
+                bx[2 * r + 1], by[2 * r + 1], bz[2 * r + 1] = t_p[t, 0], t_p[t, 1], t_p[t, 2]
+                if t_ax[t] == 0:
+                    bx[2 * r + 1] = t_c[t, 1]
+                elif t_ax[t] == 1:
+                    by[2 * r + 1] = t_c[t, 1]
+                else:
+                    bz[2 * r + 1] = t_c[t, 1]
+            run_points(d_codes[qa:qb], d_args[qa:qb], bx[:2 * nb], by[:2 * nb], bz[:2 * nb], bstack, bout)
+            for r in range(nb):
+                t = order[b0 + r]
+                t_da[t] = bout[2 * r]
+                t_db[t] = bout[2 * r + 1]
+        counts[C_POINTS] += 2 * (r1 - r0)
+
+
+@njit()
+def _illinois(t_ax, t_p, t_c, t_da, t_db, order, starts, d_codes, d_args, d_lo, d_hi, steps, t_lo, t_hi, t_zz, bx, by,
+              bz, bout, bstack, counts):
+    """Bracket each tested edge's denominator zero, ``[t_lo, t_hi]`` (Illinois; see
+    ``ga.poles._locate``), all open edges of one denominator advancing one step per block
+    evaluation; ``t_zz``: both ends in the guard band (no zero of D to bracket)."""
+    nt = t_lo.shape[0]
+    nd = d_lo.shape[0]
     f_lo = np.empty(nt)
     f_hi = np.empty(nt)
     t_open = np.empty(nt, dtype=np.bool_)
-    t_zz = np.empty(nt, dtype=np.bool_)
     t_mid = np.empty(nt)
     for t in range(nt):
         da, db = t_da[t], t_db[t]
@@ -202,14 +257,14 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d
         f_hi[t] = db
         t_open[t] = not (z_lo or z_hi)
         t_zz[t] = z_lo and z_hi
-    order = _by_denominator(t_q, nt, nd)
     todo = np.empty(nt, dtype=np.int64)
     for it in range(steps):
+        secant = it % 3 != 2  # every third step a bisection, so that a bracket always shrinks
         for q in range(nd):
             qa, qb = d_lo[q], d_hi[q]
             nopen = 0
-            for r in range(order[1][q], order[1][q + 1]):
-                t = order[0][r]
+            for r in range(starts[q], starts[q + 1]):
+                t = order[r]
                 if t_open[t]:
                     todo[nopen] = t
                     nopen += 1
@@ -220,21 +275,12 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d
                     lo, hi, fa, fb = t_lo[t], t_hi[t], f_lo[t], f_hi[t]
                     den = fb - fa
                     mid = 0.5 * (lo + hi)
-                    if not (den == 0.0 or it % 3 == 2):
+                    if secant and den != 0.0:
                         mid = lo - fa * (hi - lo) / den
                         if not math.isfinite(mid) or mid <= lo or mid >= hi:
                             mid = 0.5 * (lo + hi)
                     t_mid[t] = mid
-                    e = t_edge[t]
-                    axis, i, j, k, x0, y0, z0, c0, c1 = _edge(eax, eidx, e, xs, ys, zs)
-                    bx[r], by[r], bz[r] = x0, y0, z0
-                    c = c0 + mid * (c1 - c0)
-                    if axis == 0:
-                        bx[r] = c
-                    elif axis == 1:
-                        by[r] = c
-                    else:
-                        bz[r] = c
+                    bx[r], by[r], bz[r] = _at(t_ax[t], t_p[t, 0], t_p[t, 1], t_p[t, 2], t_c[t, 0], t_c[t, 1], mid)
                 run_points(d_codes[qa:qb], d_args[qa:qb], bx[:nb], by[:nb], bz[:nb], bstack, bout)
                 for r in range(nb):
                     t = todo[b0 + r]
@@ -254,118 +300,74 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d
                     if zero or not math.isfinite(dm) or t_hi[t] - t_lo[t] <= TINY:
                         t_open[t] = False
                 counts[C_POINTS] += nb
-    # f − τ at the brackets' ends, in blocks of points (f is the longest program: evaluated
-    # point by point it cost more than the rest of the test).
-    g_ends = np.empty(2 * nt)
-    for b0 in range(0, 2 * nt, BLOCK):
-        nb = min(BLOCK, 2 * nt - b0)
-        for r in range(nb):
-            t = (b0 + r) // 2
-            e = t_edge[t]
-            axis = eax[e]
-            i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
-            sv = t_lo[t] if (b0 + r) % 2 == 0 else t_hi[t]
-            bx[r], by[r], bz[r] = xs[i], ys[j], zs[k]
-            if axis == 0:
-                bx[r] = xs[i] + sv * (xs[i + 1] - xs[i])
-            elif axis == 1:
-                by[r] = ys[j] + sv * (ys[j + 1] - ys[j])
-            else:
-                bz[r] = zs[k] + sv * (zs[k + 1] - zs[k])
+
+
+@njit()
+def _f_at_brackets(t_ax, t_p, t_c, t_lo, t_hi, t_zz, f_codes, f_args, iso, g_lo, g_hi, bx, by, bz, bout, bstack,
+                   counts):
+    """f − τ at both ends of each bracket of D's zero (not where D vanishes along the edge: there
+    f's own sign change is bisected), in blocks of points (f is the longest program: evaluated
+    point by point it cost more than the rest of the test)."""
+    nt = t_lo.shape[0]
+    t = 0
+    while t < nt:
+        nb = 0
+        first = t
+        while t < nt and nb + 2 <= BLOCK:
+            if not t_zz[t]:
+                axis, x0, y0, z0, c0, c1 = t_ax[t], t_p[t, 0], t_p[t, 1], t_p[t, 2], t_c[t, 0], t_c[t, 1]
+                bx[nb], by[nb], bz[nb] = _at(axis, x0, y0, z0, c0, c1, t_lo[t])
+                bx[nb + 1], by[nb + 1], bz[nb + 1] = _at(axis, x0, y0, z0, c0, c1, t_hi[t])
+                nb += 2
+            t += 1
         run_points(f_codes, f_args, bx[:nb], by[:nb], bz[:nb], bstack, bout)
-        for r in range(nb):
-            g_ends[b0 + r] = bout[r] - iso
-    counts[C_POINTS] += 2 * nt
-    npole = 0
+        r = 0
+        for u in range(first, t):
+            if not t_zz[u]:
+                g_lo[u] = bout[r] - iso
+                g_hi[u] = bout[r + 1] - iso
+                r += 2
+        counts[C_POINTS] += nb
+
+
+@njit()
+def _bisect_f(t_ax, t_p, t_c, t_zz, g_a, g_b, rounds, f_codes, f_args, iso, g_lo, g_hi, bx, by, bz, bout, bstack,
+              counts):
+    """Where D vanishes along a whole edge (``t_zz``): f − τ at the ends of the bracket of f's own
+    sign change after ``rounds`` bisections (``ga.poles._bisect_f``), all such edges advancing
+    one bisection per block evaluation: ``g_lo`` on the first end's side, ``g_hi``."""
+    nt = t_zz.shape[0]
+    nz = 0
     for t in range(nt):
-        e = t_edge[t]
-        axis, i, j, k, x0, y0, z0, c0, c1 = _edge(eax, eidx, e, xs, ys, zs)
-        g_a = np.float64(values[i, j, k]) - iso
-        if axis == 0:
-            g_b = np.float64(values[i + 1, j, k]) - iso
-        elif axis == 1:
-            g_b = np.float64(values[i, j + 1, k]) - iso
-        else:
-            g_b = np.float64(values[i, j, k + 1]) - iso
-        g_lo = g_ends[2 * t]
-        g_hi = g_ends[2 * t + 1]
-        sides = ((g_lo > 0) == (g_a > 0)) and ((g_hi > 0) == (g_b > 0))
+        nz += t_zz[t]
+    if nz == 0:
+        return
+    zz = np.empty(nz, dtype=np.int64)
+    b_lo = np.zeros(nz)
+    b_hi = np.ones(nz)
+    u = 0
+    for t in range(nt):
         if t_zz[t]:
-            # A denominator zero along a grid line: no zero of D to bracket; bracket the sign
-            # change of f itself by bisection (see ga.poles._bisect_f).
-            b_lo, b_hi = 0.0, 1.0
-            g_lo, g_hi = g_a, g_b
-            side_a = g_a > 0
-            for _ in range(2 * steps):
-                mid = 0.5 * (b_lo + b_hi)
-                c = c0 + mid * (c1 - c0)
-                if axis == 0:
-                    gm = point_value_range(f_codes, f_args, 0, f_codes.shape[0], c, y0, z0, stack) - iso
-                elif axis == 1:
-                    gm = point_value_range(f_codes, f_args, 0, f_codes.shape[0], x0, c, z0, stack) - iso
+            zz[u] = t
+            g_lo[t], g_hi[t] = g_a[t], g_b[t]
+            u += 1
+    for _ in range(rounds):
+        for b0 in range(0, nz, BLOCK):
+            nb = min(BLOCK, nz - b0)
+            for r in range(nb):
+                t = zz[b0 + r]
+                bx[r], by[r], bz[r] = _at(t_ax[t], t_p[t, 0], t_p[t, 1], t_p[t, 2], t_c[t, 0], t_c[t, 1],
+                                          0.5 * (b_lo[b0 + r] + b_hi[b0 + r]))
+            run_points(f_codes, f_args, bx[:nb], by[:nb], bz[:nb], bstack, bout)
+            for r in range(nb):
+                t = zz[b0 + r]
+                mid = 0.5 * (b_lo[b0 + r] + b_hi[b0 + r])
+                gm = bout[r] - iso
+                if (gm > 0) == (g_a[t] > 0):
+                    b_lo[b0 + r], g_lo[t] = mid, gm
                 else:
-                    gm = point_value_range(f_codes, f_args, 0, f_codes.shape[0], x0, y0, c, stack) - iso
-                counts[C_POINTS] += 1
-                if (gm > 0) == side_a:
-                    b_lo, g_lo = mid, gm
-                else:
-                    b_hi, g_hi = mid, gm
-            sides = True
-        # NaN makes the comparisons False: a root edge (never drop a surface on doubtful evidence).
-        if sides and abs(g_lo) >= 0.5 * abs(g_a) and abs(g_hi) >= 0.5 * abs(g_b):
-            npole += 1
-            if axis == 0:
-                e0[k, j, i] = 2
-            elif axis == 1:
-                e1[k, j, i] = 2
-            else:
-                e2[k, j, i] = 2
-    counts[C_POLE_EDGES] += npole
-    # Candidate cells: the (up to) four around each pole edge; a candidate is a pole cell (1) when
-    # none of its 12 edges is a root edge (crossing, not pole), a mixed cell (2) otherwise.
-    cx, cy, cz = nx - 1, ny - 1, nz - 1
-    cand = np.empty((4 * npole + 4, 3), dtype=np.int64)
-    nc = 0
-    for t in range(nt):
-        e = t_edge[t]
-        axis = eax[e]
-        i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
-        st = e0 if axis == 0 else (e1 if axis == 1 else e2)
-        if st[k, j, i] != 2:
-            continue
-        for u in range(2):
-            for w in range(2):
-                ci, cj, ck = i, j, k
-                if axis == 0:
-                    cj -= u
-                    ck -= w
-                elif axis == 1:
-                    ci -= u
-                    ck -= w
-                else:
-                    ci -= u
-                    cj -= w
-                if ci < 0 or cj < 0 or ck < 0 or ci >= cx or cj >= cy or ck >= cz:
-                    continue
-                if mask[ci, cj, ck] == 0:
-                    mask[ci, cj, ck] = 1
-                    cand[nc, 0] = ci
-                    cand[nc, 1] = cj
-                    cand[nc, 2] = ck
-                    nc += 1
-    kept = 0
-    for c in range(nc):
-        i, j, k = cand[c, 0], cand[c, 1], cand[c, 2]
-        root = False
-        for u in range(2):
-            for w in range(2):
-                if e0[k + w, j + u, i] == 1 or e1[k + w, j, i + u] == 1 or e2[k, j + w, i + u] == 1:
-                    root = True
-        if root:
-            mask[i, j, k] = 2
-        else:
-            kept += 1
-    counts[C_POLE_CELLS] += kept
+                    b_hi[b0 + r], g_hi[t] = mid, gm
+            counts[C_POINTS] += nb
 
 
 @njit()
@@ -485,93 +487,200 @@ def _tested_by_evaluation(xs, ys, zs, eax, eidx, n, d_codes, d_args, d_lo, d_hi,
     return nt
 
 
-# The passes over the whole grid are separate functions: compiled on their own, their loops
-# vectorise (inside the long kernel they did not, and cost twice as much).
 @njit()
-def _sides(values, iso):
-    """Sides (nz, ny, nx) uint8: 0 f <= τ, 1 f > τ, 2 NaN – an edge crosses exactly when its ends'
-    sides sum to 1 (a NaN end never does), so the edge pass is branch-free and NaN needs none."""
+def _grow(codes, qs, need):
+    """The scan's edge list with room for at least ``need`` entries (doubling), entries kept."""
+    cap = max(2 * codes.shape[0], need)
+    c = np.empty(cap, dtype=np.int64)
+    q = np.empty(cap, dtype=np.int64)
+    c[: codes.shape[0]] = codes
+    q[: qs.shape[0]] = qs
+    return c, q
+
+
+#: Bytes of the side table per byte of a word; the crossing bits of a word of eight sides.
+LOW = np.uint64(0x0101010101010101)
+#: A word of eight sides of padding (2, "NaN": never an end of a crossing edge).
+PAD = np.uint64(0x0202020202020202)
+
+
+@njit(inline=True)
+def _crossings(a, b):
+    """Bit 0 of byte ``r`` of the result: sides ``a`` and ``b`` (words of eight) cross at byte
+    ``r`` – one is 0, the other 1 (``a ^ b == 1``; NaN, 2, never)."""
+    x = a ^ b
+    return x & ~(x >> np.uint64(1)) & LOW
+
+
+@njit()
+def _scan(values, iso, cls2, nd, zmask, side):
+    """The one pass over the grid, slab by slab: the sides, the crossing edges and, with classes,
+    their class test.
+
+    ``side`` (nz * ny * nxp,) uint8, ``nxp`` = nx rounded up to whole words of 8, all 2 on
+    entry, receives the sides row by row (x fastest, rows padded with 2): 0 f <= τ, 1 f > τ, 2
+    NaN – an edge crosses exactly when its ends' sides are 0 and 1, so eight edges are tested in
+    one word operation and NaN needs no branch.  ``cls2`` (nz * ny * nx, nw) the recorded
+    classes (``nw = 0``: none), ``zmask[w]`` the low bits of word ``w``'s fields in use (a field
+    0 is the guard band).  Returns ``(n, m, eax, eidx, eq)``: ``n`` crossing edges; the ``m``
+    listed – every crossing edge without classes, the *tested* ones with classes (the first
+    denominator ``eq`` that changes class or is in the guard band on the edge, NaN ends
+    excluded) – as axis ``eax`` (m,) and first end ``eidx`` (m, 3).  A row's edges along x, to
+    the row before (y) and to the slab before (z) are found while its sides are cache-hot.
+    """
     nx, ny, nz = values.shape
-    side = np.empty((nz, ny, nx), dtype=np.uint8)
-    for k in range(nz):
-        for j in range(ny):
-            for i in range(nx):
-                v = np.float64(values[i, j, k])
-                side[k, j, i] = np.uint8(v > iso) + np.uint8(2) * np.uint8(v != v)
-    return side
-
-
-@njit()
-def _edge_states(side):
-    """Edge states of the three axes, 1 crossing, 0 not: flat buffers of the (nz, ny, nx - 1),
-    (nz, ny - 1, nx), (nz - 1, ny, nx) grids padded with zeros to whole 8-byte words (the
-    listing skips 8 edges at once)."""
-    nz, ny, nx = side.shape
-    s0, s1, s2 = nz * ny * (nx - 1), nz * (ny - 1) * nx, (nz - 1) * ny * nx
-    b0 = np.zeros((s0 + 7) // 8 * 8, dtype=np.uint8)
-    b1 = np.zeros((s1 + 7) // 8 * 8, dtype=np.uint8)
-    b2 = np.zeros((s2 + 7) // 8 * 8, dtype=np.uint8)
-    e0 = b0[:s0].reshape((nz, ny, nx - 1))
-    e1 = b1[:s1].reshape((nz, ny - 1, nx))
-    e2 = b2[:s2].reshape((nz - 1, ny, nx))
-    for k in range(nz):
-        for j in range(ny):
-            for i in range(nx - 1):
-                e0[k, j, i] = np.uint8(side[k, j, i] + side[k, j, i + 1] == 1)
-        for j in range(ny - 1):
-            for i in range(nx):
-                e1[k, j, i] = np.uint8(side[k, j, i] + side[k, j + 1, i] == 1)
-    for k in range(nz - 1):
-        for j in range(ny):
-            for i in range(nx):
-                e2[k, j, i] = np.uint8(side[k, j, i] + side[k + 1, j, i] == 1)
-    return b0, b1, b2
-
-
-@njit()
-def _list_edges(b0, b1, b2, nx, ny):
-    """The crossing edges as a list: axis (n,) and first end (n, 3); whole zero words skipped."""
+    nxp = (nx + 7) // 8 * 8
+    nwx = nxp // 8
+    nw = cls2.shape[1]
+    use = nw > 0
+    sw = side.view(np.uint64)
+    # The samples as one flat array (x fastest; indexing the 3-D array the loop did not vectorise).
+    flat = values.T.reshape(nx * ny * nz)
+    # A slab's crossing words, then its edges: two tight loops (one loop doing both cost twice as
+    # much), the edges into a buffer of a slab's capacity appended to the list after the slab.
+    cw_words = np.empty(nwx * ny, dtype=np.uint64)
+    cw_at = np.empty(nwx * ny, dtype=np.int64)
+    buf = np.empty(3 * nx * ny, dtype=np.int64)
+    bufq = np.empty(3 * nx * ny, dtype=np.int64)
+    codes = np.empty(3 * nx * ny, dtype=np.int64)
+    qs = np.empty(3 * nx * ny, dtype=np.int64)
     n = 0
-    for axis in range(3):
-        buf = b0 if axis == 0 else (b1 if axis == 1 else b2)
-        words = buf.view(np.uint64)
-        for w in range(words.shape[0]):
-            if words[w] != 0:
-                for f in range(8 * w, 8 * w + 8):
-                    n += int(buf[f])
-    eax = np.empty(n, dtype=np.int64)
-    eidx = np.empty((n, 3), dtype=np.int64)
     m = 0
-    for axis in range(3):
-        buf = b0 if axis == 0 else (b1 if axis == 1 else b2)
-        sx = nx - 1 if axis == 0 else nx
-        sy = ny - 1 if axis == 1 else ny
-        words = buf.view(np.uint64)
-        # (i, j, k) of the word's first edge, carried along (integer division per edge cost
-        # more than the rest of the listing).
-        i, j, k = 0, 0, 0
-        for w in range(words.shape[0]):
-            if words[w] != 0:
-                ii, jj, kk = i, j, k
-                for f in range(8 * w, 8 * w + 8):
-                    if buf[f] != 0:
-                        eax[m] = axis
-                        eidx[m, 0] = ii
-                        eidx[m, 1] = jj
-                        eidx[m, 2] = kk
-                        m += 1
-                    ii += 1
-                    if ii == sx:
-                        ii = 0
-                        jj += 1
-                        if jj == sy:
-                            jj = 0
-                            kk += 1
-            i += 8
-            while i >= sx:
-                i -= sx
-                j += 1
-                if j == sy:
-                    j = 0
-                    k += 1
-    return eax, eidx
+    for k in range(nz):
+        for j in range(ny):
+            src = (k * ny + j) * nx
+            dst = (k * ny + j) * nxp
+            for i in range(nx):
+                v = np.float64(flat[src + i])
+                side[dst + i] = np.uint8(v > iso) | (np.uint8(v != v) << np.uint8(1))
+        nc = 0
+        for j in range(ny):
+            r0 = (k * ny + j) * nwx
+            for w in range(nwx):
+                a = sw[r0 + w]
+                an = sw[r0 + w + 1] if w + 1 < nwx else PAD
+                # byte r: bit 0 the x edge from sample 8w + r, bit 1 the y edge to it from row
+                # j - 1, bit 2 the z edge to it from slab k - 1
+                c = _crossings(a, (a >> np.uint64(8)) | (an << np.uint64(56)))
+                if j > 0:
+                    c |= _crossings(sw[r0 + w - nwx], a) << np.uint64(1)
+                if k > 0:
+                    c |= _crossings(sw[r0 + w - nwx * ny], a) << np.uint64(2)
+                cw_words[nc] = c
+                cw_at[nc] = j * nwx + w
+                nc += np.int64(c != 0)
+        nb = 0
+        for t in range(nc):
+            c = cw_words[t]
+            j = cw_at[t] // nwx
+            w = cw_at[t] - j * nwx
+            for byte in range(8):
+                cb = (c >> np.uint64(8 * byte)) & np.uint64(7)
+                if cb == 0:
+                    continue
+                i = 8 * w + byte
+                s1 = i + nx * (j + ny * k)  # the sample, in the classes' numbering
+                for axis in range(3):
+                    if (cb >> np.uint64(axis)) & np.uint64(1) == 0:
+                        continue
+                    s0 = s1 - (0 if axis == 0 else (nx if axis == 1 else nx * ny))
+                    sb = s1 + (1 if axis == 0 else 0)
+                    n += 1
+                    q = -1
+                    if use:
+                        q = _first_class_change(cls2, nd, zmask, s0, sb)
+                        if q < 0:
+                            continue
+                    buf[nb] = 4 * s0 + axis
+                    bufq[nb] = q
+                    nb += 1
+        if m + nb > codes.shape[0]:
+            codes, qs = _grow(codes, qs, m + nb)
+        codes[m:m + nb] = buf[:nb]
+        qs[m:m + nb] = bufq[:nb]
+        m += nb
+    eax = np.empty(m, dtype=np.int64)
+    eidx = np.empty((m, 3), dtype=np.int64)
+    for e in range(m):
+        code = codes[e]
+        eax[e] = code & 3
+        flat = code >> 2
+        eidx[e, 0] = flat % nx
+        eidx[e, 1] = (flat // nx) % ny
+        eidx[e, 2] = flat // (nx * ny)
+    return n, m, eax, eidx, qs
+
+
+@njit()
+def _first_class_change(cls2, nd, zmask, s0, s1):
+    """The first denominator whose recorded class differs between samples ``s0`` and ``s1`` or
+    is the guard band at one of them (NaN at either: no evidence), or -1."""
+    for cw in range(cls2.shape[1]):
+        xa = cls2[s0, cw]
+        xb = cls2[s1, cw]
+        zm = zmask[cw]
+        if xa == xb and ((xa | (xa >> 1)) & zm) == zm:
+            continue  # no denominator of this word changes class or vanishes
+        for fld in range(min(4, nd - 4 * cw)):
+            ca = (xa >> (2 * fld)) & 3
+            cb = (xb >> (2 * fld)) & 3
+            if ca != CLASS_NAN and cb != CLASS_NAN and (ca != cb or ca == CLASS_Z or cb == CLASS_Z):
+                return 4 * cw + fld
+    return -1
+
+
+@njit()
+def _mark(side, pole, nx, ny, nz, eax, eidx, t_edge, nt, mask):
+    """Mark the cells around the pole edges (``pole[s]`` bit ``a``: the edge along axis ``a`` from
+    sample ``s`` of the table ``side``, rows of ``nx`` – padded – entries): 1 when none of a
+    cell's 12 edges is a root edge (crossing – by ``side`` – and not a pole edge), 2 otherwise;
+    returns the number of pole cells (1)."""
+    cx, cy, cz = mask.shape[0], ny - 1, nz - 1
+    cand = np.empty((4 * nt + 4, 3), dtype=np.int64)
+    nc = 0
+    for t in range(nt):
+        e = t_edge[t]
+        axis = eax[e]
+        i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
+        if (pole[i + nx * (j + ny * k)] >> axis) & 1 == 0:
+            continue
+        for u in range(2):
+            for w in range(2):
+                ci, cj, ck = i, j, k
+                if axis == 0:
+                    cj -= u
+                    ck -= w
+                elif axis == 1:
+                    ci -= u
+                    ck -= w
+                else:
+                    ci -= u
+                    cj -= w
+                if ci < 0 or cj < 0 or ck < 0 or ci >= cx or cj >= cy or ck >= cz:
+                    continue
+                if mask[ci, cj, ck] == 0:
+                    mask[ci, cj, ck] = 1
+                    cand[nc, 0] = ci
+                    cand[nc, 1] = cj
+                    cand[nc, 2] = ck
+                    nc += 1
+    kept = 0
+    dy, dz = nx, nx * ny
+    for c in range(nc):
+        s = cand[c, 0] + nx * (cand[c, 1] + ny * cand[c, 2])
+        # The cell's 12 edges from its 8 corners' sides; a root edge crosses and is no pole edge.
+        a, b = side[s], side[s + 1]
+        cc, d = side[s + dy], side[s + dy + 1]
+        e, f = side[s + dz], side[s + dz + 1]
+        g, h = side[s + dy + dz], side[s + dy + dz + 1]
+        root = ((a + b == 1 and pole[s] & 1 == 0) or (cc + d == 1 and pole[s + dy] & 1 == 0)
+                or (e + f == 1 and pole[s + dz] & 1 == 0) or (g + h == 1 and pole[s + dy + dz] & 1 == 0)
+                or (a + cc == 1 and pole[s] & 2 == 0) or (b + d == 1 and pole[s + 1] & 2 == 0)
+                or (e + g == 1 and pole[s + dz] & 2 == 0) or (f + h == 1 and pole[s + dz + 1] & 2 == 0)
+                or (a + e == 1 and pole[s] & 4 == 0) or (b + f == 1 and pole[s + 1] & 4 == 0)
+                or (cc + g == 1 and pole[s + dy] & 4 == 0) or (d + h == 1 and pole[s + dy + 1] & 4 == 0))
+        if root:
+            mask[cand[c, 0], cand[c, 1], cand[c, 2]] = 2
+        else:
+            kept += 1
+    return kept
