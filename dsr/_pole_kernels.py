@@ -539,41 +539,46 @@ def _scan(values, iso, cls2, nd, zmask, side):
     # A slab's crossing words, then its edges: two tight loops (one loop doing both cost twice as
     # much), the edges into a buffer of a slab's capacity appended to the list after the slab.
     cw_words = np.empty(nwx * ny, dtype=np.uint64)
-    cw_at = np.empty(nwx * ny, dtype=np.int64)
+    cw_at = np.empty(nwx * ny, dtype=np.uint64)
     buf = np.empty(3 * nx * ny, dtype=np.int64)
     bufq = np.empty(3 * nx * ny, dtype=np.int64)
     codes = np.empty(3 * nx * ny, dtype=np.int64)
     qs = np.empty(3 * nx * ny, dtype=np.int64)
     n = 0
     m = 0
+    # Unsigned indices in the grid loops: numba checks a signed index for wrap-around (negative
+    # from the end), and that branch kept these loops from vectorising (2x slower).
+    unx, unxp, uny, unwx = np.uint64(nx), np.uint64(nxp), np.uint64(ny), np.uint64(nwx)
+    one = np.uint64(1)
     for k in range(nz):
-        for j in range(ny):
-            src = (k * ny + j) * nx
-            dst = (k * ny + j) * nxp
-            for i in range(nx):
+        uk = np.uint64(k)
+        for j in range(uny):
+            src = (uk * uny + j) * unx
+            dst = (uk * uny + j) * unxp
+            for i in range(unx):
                 v = np.float64(flat[src + i])
                 side[dst + i] = np.uint8(v > iso) | (np.uint8(v != v) << np.uint8(1))
-        nc = 0
-        for j in range(ny):
-            r0 = (k * ny + j) * nwx
-            for w in range(nwx):
+        nc = np.uint64(0)
+        for j in range(uny):
+            r0 = (uk * uny + j) * unwx
+            for w in range(unwx):
                 a = sw[r0 + w]
-                an = sw[r0 + w + 1] if w + 1 < nwx else PAD
+                an = sw[r0 + w + one] if w + one < unwx else PAD
                 # byte r: bit 0 the x edge from sample 8w + r, bit 1 the y edge to it from row
                 # j - 1, bit 2 the z edge to it from slab k - 1
                 c = _crossings(a, (a >> np.uint64(8)) | (an << np.uint64(56)))
                 if j > 0:
-                    c |= _crossings(sw[r0 + w - nwx], a) << np.uint64(1)
+                    c |= _crossings(sw[r0 + w - unwx], a) << one
                 if k > 0:
-                    c |= _crossings(sw[r0 + w - nwx * ny], a) << np.uint64(2)
+                    c |= _crossings(sw[r0 + w - unwx * uny], a) << np.uint64(2)
                 cw_words[nc] = c
-                cw_at[nc] = j * nwx + w
-                nc += np.int64(c != 0)
+                cw_at[nc] = (j << np.uint64(32)) | w  # no division to unpack (64-bit idiv: ~40 cycles)
+                nc += np.uint64(c != 0)
         nb = 0
         for t in range(nc):
             c = cw_words[t]
-            j = cw_at[t] // nwx
-            w = cw_at[t] - j * nwx
+            j = np.int64(cw_at[t] >> np.uint64(32))
+            w = np.int64(cw_at[t] & np.uint64(0xFFFFFFFF))
             for byte in range(8):
                 cb = (c >> np.uint64(8 * byte)) & np.uint64(7)
                 if cb == 0:
@@ -591,7 +596,8 @@ def _scan(values, iso, cls2, nd, zmask, side):
                         q = _first_class_change(cls2, nd, zmask, s0, sb)
                         if q < 0:
                             continue
-                    buf[nb] = 4 * s0 + axis
+                    # axis | i << 2 | j << 22 | k << 42 of the edge's first end (unpacked by shifts)
+                    buf[nb] = axis | (i << 2) | ((j - (axis == 1)) << 22) | ((k - (axis == 2)) << 42)
                     bufq[nb] = q
                     nb += 1
         if m + nb > codes.shape[0]:
@@ -604,10 +610,9 @@ def _scan(values, iso, cls2, nd, zmask, side):
     for e in range(m):
         code = codes[e]
         eax[e] = code & 3
-        flat = code >> 2
-        eidx[e, 0] = flat % nx
-        eidx[e, 1] = (flat // nx) % ny
-        eidx[e, 2] = flat // (nx * ny)
+        eidx[e, 0] = (code >> 2) & 0xFFFFF
+        eidx[e, 1] = (code >> 22) & 0xFFFFF
+        eidx[e, 2] = code >> 42
     return n, m, eax, eidx, qs
 
 

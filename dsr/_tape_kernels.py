@@ -86,11 +86,12 @@ def tape_grid(codes, args, sites, depth, xs, ys, zs, out, store_limit, classes):
         yrow = np.empty(nx)
         zrow = np.full(nx, zs[k])
         row = np.empty(nx)
-        crow = np.empty((nw, nx), dtype=np.uint8)
+        # The slab's classes, cleared and copied out once per slab (per row, that cost as much as
+        # the recording itself).
+        cslab = np.zeros((ny, nw, nx), dtype=np.uint8)
         for j in range(ny):
             yrow[:] = ys[j]
-            crow[:] = 0
-            run_points_sites(codes, args, sites, xs, yrow, zrow, stack, row, crow)
+            run_points_sites(codes, args, sites, xs, yrow, zrow, stack, row, cslab[j])
             for i in range(nx):
                 v = row[i]
                 if v > store_limit:
@@ -98,9 +99,10 @@ def tape_grid(codes, args, sites, depth, xs, ys, zs, out, store_limit, classes):
                 elif v < -store_limit:
                     v = -store_limit
                 out[i, j, k] = v
+        for j in range(ny):
             for w in range(nw):
                 for i in range(nx):
-                    classes[k, j, i, w] = crow[w, i]
+                    classes[k, j, i, w] = cslab[j, w, i]
 
 
 @njit(parallel=True)
