@@ -86,12 +86,11 @@ def tape_grid(codes, args, sites, depth, xs, ys, zs, out, store_limit, classes):
         yrow = np.empty(nx)
         zrow = np.full(nx, zs[k])
         row = np.empty(nx)
-        # The slab's classes, cleared and copied out once per slab (per row, that cost as much as
-        # the recording itself).
-        cslab = np.zeros((ny, nw, nx), dtype=np.uint8)
         for j in range(ny):
             yrow[:] = ys[j]
-            run_points_sites(codes, args, sites, xs, yrow, zrow, stack, row, cslab[j])
+            # The row's classes are OR-ed straight into the result (all 0 on entry): a row buffer
+            # to clear and copy per row cost as much as the recording itself.
+            run_points_sites(codes, args, sites, xs, yrow, zrow, stack, row, classes[k, j])
             for i in range(nx):
                 v = row[i]
                 if v > store_limit:
@@ -99,10 +98,6 @@ def tape_grid(codes, args, sites, depth, xs, ys, zs, out, store_limit, classes):
                 elif v < -store_limit:
                     v = -store_limit
                 out[i, j, k] = v
-        for j in range(ny):
-            for w in range(nw):
-                for i in range(nx):
-                    classes[k, j, i, w] = cslab[j, w, i]
 
 
 @njit(parallel=True)
@@ -134,9 +129,9 @@ def run_points_sites(codes, args, sites, x, y, z, stack, out, crow):
 
     Where ``sites[p] = q >= 0`` (only at ``/`` and ``^``; ``sites`` may be empty), the class of
     the denominator operand there – the right operand of ``/``, the base of ``^`` – is OR-ed into
-    ``crow[q // 4, i]`` at bits ``2 (q % 4)``: the pole test gets every denominator's class at
-    every sample from the one evaluation of f (its values are the denominator's own program's,
-    bit for bit: the same operations on the same inputs).
+    ``crow[i, q // 4]`` (a row of the voxeliser's classes) at bits ``2 (q % 4)``: the pole test
+    gets every denominator's class at every sample from the one evaluation of f (its values are
+    the denominator's own program's, bit for bit: the same operations on the same inputs).
     """
     n = x.shape[0]
     record = sites.shape[0] != 0
@@ -172,14 +167,14 @@ def run_points_sites(codes, args, sites, x, y, z, stack, out, crow):
                 if record and sites[p] >= 0:
                     w, shift = sites[p] // 4, np.uint8(2 * (sites[p] % 4))
                     for i in range(n):
-                        crow[w, i] |= den_class(stack[top + 1, i]) << shift
+                        crow[i, w] |= den_class(stack[top + 1, i]) << shift
                 for i in range(n):
                     stack[top, i] = protected_div(stack[top, i], stack[top + 1, i])
             else:
                 if record and sites[p] >= 0:
                     w, shift = sites[p] // 4, np.uint8(2 * (sites[p] % 4))
                     for i in range(n):
-                        crow[w, i] |= den_class(stack[top, i]) << shift
+                        crow[i, w] |= den_class(stack[top, i]) << shift
                 for i in range(n):
                     stack[top, i] = protected_pow(stack[top, i], stack[top + 1, i])
     for i in range(n):

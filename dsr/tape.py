@@ -219,7 +219,7 @@ def voxelise_tape(tape: Tape, axes, dtype=np.float32, *, sites=None):
     else:
         site_array = _check_sites(tape, sites)
         nw = (int(site_array.max()) + 4) // 4 if site_array.size else 0
-        classes = np.empty((zs.shape[0], ys.shape[0], xs.shape[0], nw), dtype=np.uint8)
+        classes = np.zeros((zs.shape[0], ys.shape[0], xs.shape[0], nw), dtype=np.uint8)  # OR-ed into
     with np.errstate(all="ignore"):
         _kernels().tape_grid(tape.codes, tape.args, site_array, tape.depth, xs, ys, zs, out, limit, classes)
     if sites is None:
