@@ -137,11 +137,20 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d
     t_ax = np.empty(nt, dtype=np.int64)
     t_p = np.empty((nt, 3))
     t_c = np.empty((nt, 2))
+    g_a = np.empty(nt)  # f − τ at the edge's ends, as the samples store it
+    g_b = np.empty(nt)
     for t in range(nt):
         axis, i, j, k, x0, y0, z0, c0, c1 = _edge(eax, eidx, t_edge[t], xs, ys, zs)
         t_ax[t] = axis
         t_p[t, 0], t_p[t, 1], t_p[t, 2] = x0, y0, z0
         t_c[t, 0], t_c[t, 1] = c0, c1
+        g_a[t] = np.float64(values[i, j, k]) - iso
+        if axis == 0:
+            g_b[t] = np.float64(values[i + 1, j, k]) - iso
+        elif axis == 1:
+            g_b[t] = np.float64(values[i, j + 1, k]) - iso
+        else:
+            g_b[t] = np.float64(values[i, j, k + 1]) - iso
     if use_classes:
         _den_at_ends(t_ax, t_p, t_c, order, starts, d_codes, d_args, d_lo, d_hi, t_da, t_db, bx, by, bz, bout,
                      bstack, counts)
@@ -152,19 +161,6 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d
               bz, bout, bstack, counts)
     # f − τ at the ends of each bracket (of D's zero; of f's own sign change where D vanishes
     # along a grid line), in blocks of points.
-    g_a = np.empty(nt)
-    g_b = np.empty(nt)
-    for t in range(nt):
-        e = t_edge[t]
-        axis = eax[e]
-        i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
-        g_a[t] = np.float64(values[i, j, k]) - iso
-        if axis == 0:
-            g_b[t] = np.float64(values[i + 1, j, k]) - iso
-        elif axis == 1:
-            g_b[t] = np.float64(values[i, j + 1, k]) - iso
-        else:
-            g_b[t] = np.float64(values[i, j, k + 1]) - iso
     g_lo = np.empty(nt)
     g_hi = np.empty(nt)
     _f_at_brackets(t_ax, t_p, t_c, t_lo, t_hi, t_zz, f_codes, f_args, iso, g_lo, g_hi, bx, by, bz, bout, bstack,
@@ -375,6 +371,9 @@ def _by_denominator(t_q, nt, nd):
     """The tested edges ``0 .. nt-1`` ordered by denominator (stable counting sort): ``(order,
     starts)``, denominator ``q``'s edges ``order[starts[q]:starts[q + 1]]``."""
     starts = np.zeros(nd + 1, dtype=np.int64)
+    if nd == 1:
+        starts[1] = nt
+        return np.arange(nt), starts
     for t in range(nt):
         starts[t_q[t] + 1] += 1
     for q in range(nd):
