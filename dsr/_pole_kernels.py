@@ -548,7 +548,9 @@ def _scan(values, iso, cls2, nd, zmask, side):
     # Unsigned indices in the grid loops: numba checks a signed index for wrap-around (negative
     # from the end), and that branch kept these loops from vectorising (2x slower).
     unx, unxp, uny, unwx = np.uint64(nx), np.uint64(nxp), np.uint64(ny), np.uint64(nwx)
+    uslab = uny * unwx
     one = np.uint64(1)
+    cw = np.empty(nwx * ny, dtype=np.uint64)
     for k in range(nz):
         uk = np.uint64(k)
         for j in range(uny):
@@ -557,22 +559,30 @@ def _scan(values, iso, cls2, nd, zmask, side):
             for i in range(unx):
                 v = np.float64(flat[src + i])
                 side[dst + i] = np.uint8(v > iso) | (np.uint8(v != v) << np.uint8(1))
+        # The slab's crossing words in flat loops over its words (they vectorise): byte r of word
+        # w of row j – bit 0 the x edge from sample 8w + r, bit 1 the y edge to it from row j - 1,
+        # bit 2 the z edge to it from slab k - 1.
+        base = uk * uslab
+        for w in range(uslab - one):
+            a = sw[base + w]
+            cw[w] = _crossings(a, (a >> np.uint64(8)) | (sw[base + w + one] << np.uint64(56)))
+        a = sw[base + uslab - one]
+        cw[uslab - one] = _crossings(a, (a >> np.uint64(8)) | (PAD << np.uint64(56)))
+        if nxp == nx:  # no padding: a row's last x edge would run into the next row
+            for j in range(uny):
+                cw[j * unwx + unwx - one] &= ~(one << np.uint64(56))
+        for w in range(unwx, uslab):
+            cw[w] |= _crossings(sw[base + w - unwx], sw[base + w]) << one
+        if k > 0:
+            for w in range(uslab):
+                cw[w] |= _crossings(sw[base + w - uslab], sw[base + w]) << np.uint64(2)
         nc = np.uint64(0)
         for j in range(uny):
-            r0 = (uk * uny + j) * unwx
+            r0 = j * unwx
             for w in range(unwx):
-                a = sw[r0 + w]
-                an = sw[r0 + w + one] if w + one < unwx else PAD
-                # byte r: bit 0 the x edge from sample 8w + r, bit 1 the y edge to it from row
-                # j - 1, bit 2 the z edge to it from slab k - 1
-                c = _crossings(a, (a >> np.uint64(8)) | (an << np.uint64(56)))
-                if j > 0:
-                    c |= _crossings(sw[r0 + w - unwx], a) << one
-                if k > 0:
-                    c |= _crossings(sw[r0 + w - unwx * uny], a) << np.uint64(2)
-                cw_words[nc] = c
+                cw_words[nc] = cw[r0 + w]
                 cw_at[nc] = (j << np.uint64(32)) | w  # no division to unpack (64-bit idiv: ~40 cycles)
-                nc += np.uint64(c != 0)
+                nc += np.uint64(cw[r0 + w] != 0)
         nb = 0
         for t in range(nc):
             c = cw_words[t]
