@@ -6,9 +6,13 @@ slow twin this is tested against cell for cell).  This module applies the same r
 samples of a :class:`dsr.Tape` ``f`` given ``f``'s denominators as Tapes of their own (a tree
 library finds them; ``ga.poles.pole_programs`` does), in one numba pass:
 
-1. the crossing edges of the grid (f − τ ``> 0`` at one end, ``<= 0`` at the other, no NaN);
-2. each denominator at the distinct end points of those edges (the surface's edges, not the
-   grid: a few thousand points at 40³);
+1. the crossing edges of the grid (f − τ ``> 0`` at one end, ``<= 0`` at the other, no NaN),
+   found in one pass over the samples, eight edges per word operation; with the classes the
+   voxeliser recorded (``classes=``), the same pass reads which denominator changes class on
+   each, and only those edges are listed;
+2. without classes, each denominator bounded per block of cells and evaluated at the distinct
+   end points of the crossing edges (the surface's edges, not the grid: a few thousand points
+   at 40³);
 3. every crossing edge on which a denominator changes sign or vanishes is *tested*: the
    denominator's zero bracketed by Illinois regula falsi, f at the bracket's ends, and the edge
    is a **pole edge** when ``|f − τ|`` does not shrink towards the zero on either side;
@@ -63,6 +67,9 @@ def _box(domain) -> np.ndarray:
         pass
     return np.array(Domain(domain), dtype=np.float64)  # raises the Domain's error
 
+
+#: Samples per axis the kernel's packed edge indices hold (a grid that size could not be allocated).
+_MAX_AXIS = 2**20
 
 _NO_CLASSES = np.zeros((1, 1, 1, 0), dtype=np.uint8)
 _NO_CLASSES.flags.writeable = False
@@ -175,6 +182,8 @@ def pole_cells(
         raise TypeError(f"values must be float32 or float64, got dtype {arr.dtype}")
     if arr.ndim != 3 or min(arr.shape) < 2:
         raise ValueError(f"values must be a 3-D grid with at least 2 samples per axis, got shape {arr.shape}")
+    if max(arr.shape) >= _MAX_AXIS:  # the kernel packs an edge's indices in 20 bits each
+        raise ValueError(f"values must have fewer than {_MAX_AXIS} samples per axis, got shape {arr.shape}")
     box = _box(domain)
     iso = float(iso)
     if not math.isfinite(iso):

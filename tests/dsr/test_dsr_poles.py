@@ -170,6 +170,14 @@ def test_bad_arguments():
         dsr.pole_cells(values, DOM, f, d, steps=0)
 
 
+def test_a_grid_too_long_for_the_packed_edges_is_refused_from_its_shape():
+    expr = parse_postfix("a1x/y-", {"a1": 1.0})
+    field, dens = pole_programs(expr)
+    huge = np.broadcast_to(np.float32(1.0), (2**20, 2, 2))  # no memory behind it: refused before any copy
+    with pytest.raises(ValueError, match="fewer than"):
+        dsr.pole_cells(huge, DOM, dsr.Tape(field), [dsr.Tape(d) for d in dens])
+
+
 def test_kinds_tell_pole_cells_from_mixed_cells():
     # z / (x y): the root plane z = 0 passes through the pole lines; the cells where it meets
     # the pole planes x = 0, y = 0 hold a root edge and a pole edge – mixed, not pole cells.
