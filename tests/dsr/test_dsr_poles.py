@@ -170,6 +170,21 @@ def test_bad_arguments():
         dsr.pole_cells(values, DOM, f, d, steps=0)
 
 
+def test_equals_the_twin_with_more_than_four_denominators():
+    # Six denominators: their classes take two bytes per sample, and the class test reads the
+    # second byte (whose fields 2 and 3 are unused) – the first denominator that changes class wins.
+    dens = [X - c(1.0, "b1"), Y - c(2.0, "b2"), Z + c(3.0, "b3"), X + Y, Y - Z, X - Z - c(1.5, "b4")]
+    expr = c(1.0) / dens[0]
+    for d in dens[1:]:
+        expr = expr + c(1.0) / d
+    expr = expr - c(0.25, "a2")
+    field = compile_expr(expr).instructions
+    assert len(pole_sites(field)[1]) == 6
+    for n in (15, 16):
+        _, counts = assert_twins(expr, n)
+        assert counts["tested_edges"] > 0 and counts["pole_edges"] > 0
+
+
 def test_a_grid_too_long_for_the_packed_edges_is_refused_from_its_shape():
     expr = parse_postfix("a1x/y-", {"a1": 1.0})
     field, dens = pole_programs(expr)
