@@ -71,7 +71,8 @@ evaluated (D at their ends and in ``steps`` Illinois steps, f at the brackets' e
 without a denominator returns ``None`` at once (a walk over its nodes, nothing on the grid; the
 ``counters`` prove it).  Otherwise the work is the denominators at the ends of the crossing
 edges (the surface's edges, not the grid), ``steps`` evaluations of the denominator and two of
-f at the tested edges (the pole sheets only), and a few boolean passes over the grid.
+f at the tested edges (the pole sheets only), and one pass over the grid (the compiled twin's:
+the crossing edges eight per word operation, the class test read while a slab is cache-hot).
 """
 
 from __future__ import annotations
