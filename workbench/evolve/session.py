@@ -341,7 +341,7 @@ class Session:
                 viability = _viability_params(params.breed)
                 known = [(f"library {ind.name}", e, ind.domain) for e, ind in zip(classics, individuals)]
                 screen = _screen(viability, known,
-                                 lambda line: individuals[_first_parent(line) - 1].domain)
+                                 lambda line: individuals[_first_parent(line) - 1].domain, params.grid)
             turn = 0
             while len(individuals) < population:
                 # A variation is drawn again (up to 20 times) until the screen takes it – in
@@ -397,7 +397,7 @@ class Session:
         else:
             _, breed, _ = _breeder()
             viability = _viability_params(options)
-            screen = _screen(viability, [], lambda line: DEFAULT_DOMAIN)
+            screen = _screen(viability, [], lambda line: DEFAULT_DOMAIN, params.grid)
             children = breed([], ["n"] * params.population, rng, domain=DEFAULT_DOMAIN, iso=0.0,
                              screen=screen, retries=viability.retries,
                              random_options=_newcomer_options(options))
@@ -555,7 +555,7 @@ class Session:
 
             ranked = parent.ranking or [0]
             known = [(f"parent {i + 1}", exprs[i], parent.individuals[i].domain) for i in ranked]
-            screen = _screen(viability, known, domain_of)
+            screen = _screen(viability, known, domain_of, self.params.grid)
         children = breed(exprs, ops, rng, domain=lead.domain, iso=0.0, screen=screen,
                          retries=0 if viability is None else viability.retries, **breed_kwargs)
         individuals = [_child_individual(child, parent, lead) for child in children]
@@ -770,10 +770,11 @@ def _viability_params(options: dict):
     return ViabilityParams.from_dict(dict(options.get("viability", {}) or {}))
 
 
-def _screen(viability, known, domain_of):
+def _screen(viability, known, domain_of, grid: int):
     from workbench.render.viability import Screen
 
-    return Screen(viability, domain_of, 0.0, known)
+    # The tile rules judge each child on the session's own tile grid.
+    return Screen(viability, domain_of, 0.0, known, grid=int(grid))
 
 
 def _newcomer_options(options: dict) -> dict:

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import os
 import sys
+from collections import OrderedDict
 from typing import Callable, Sequence
 
 import numpy as np
@@ -49,6 +50,8 @@ __all__ = [
     "generation_settings",
     "generation_tasks",
     "voxelise_individual",
+    "offer_volume",
+    "OFFERED_VOLUMES",
     "render_individual",
     "render_generation",
     "write_contact_sheet",
@@ -103,6 +106,52 @@ def generation_tasks(individuals: Sequence, cameras: Sequence | None = None,
             for i, ind in enumerate(individuals)]
 
 
+#: How many volumes :func:`offer_volume` keeps (the latest): two generations of 20 tiles and their
+#: re-draws, about 16 MB at 40³.
+OFFERED_VOLUMES = 64
+
+_OFFERED: "OrderedDict[tuple, object]" = OrderedDict()
+
+
+def _offer_key(expr, domain, grid: int) -> tuple:
+    # The tree itself (its hash is cached, equality compares the nodes), the box as floats.
+    return expr, tuple((float(lo), float(hi)) for lo, hi in domain), int(grid)
+
+
+def offer_volume(expr, domain, grid: int, volume) -> None:
+    """Offer a volume voxelised from ``expr`` for the next render of that tree in that box.
+
+    The breeder's viability screen renders each child on its tile's grid before the child takes
+    its tile (:func:`workbench.render.viability.tile_hits`); :func:`render_generation` then renders
+    the tile from that volume instead of voxelising the tree again.  Only exact matches are taken
+    (the same nodes, constant names included, box and grid); the last :data:`OFFERED_VOLUMES`
+    offers are kept, in this process only.
+
+    Parameters
+    ----------
+    expr : ga.Expr
+        The tree, as the individual holds it (canonical constant names).
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+    grid : int
+        Voxels per axis.
+    volume : dsr.Volume
+        ``workbench.render.tasks.voxelise_expr(expr, grid, domain)`` (float32), the samples a
+        worker would make.
+    """
+    key = _offer_key(expr, domain, grid)
+    _OFFERED[key] = volume
+    _OFFERED.move_to_end(key)
+    while len(_OFFERED) > OFFERED_VOLUMES:
+        _OFFERED.popitem(last=False)
+
+
+def _offered(individual, grid: int):
+    try:
+        return _OFFERED.get(_offer_key(individual.expr, individual.domain, grid))
+    except TypeError:  # an unhashable tree (a NaN constant hashes, but never compares equal)
+        return None
+
+
 def voxelise_individual(individual, grid: int = 40):
     """Sample an individual's function on a ``grid³`` lattice over its domain.
 
@@ -147,6 +196,10 @@ def render_individual(individual, index: int = 0, *, grid: int = 40, size: int =
 
 def _render(executor, individuals, cameras, volumes, grid, size, on_tile, bar, method="linear") -> list[TileResult]:
     settings = generation_settings(grid, size, method)
+    volumes = list(volumes) if volumes is not None else [None] * len(individuals)
+    if len(volumes) == len(individuals):
+        # A volume the viability screen voxelised for this tile (offer_volume): the same samples.
+        volumes = [v if v is not None else _offered(ind, grid) for ind, v in zip(individuals, volumes)]
     tasks = generation_tasks(individuals, cameras, volumes)
     tiles: list = [None] * len(tasks)
     for i, tile in executor.map(render_equation_task, tasks, args=(settings, True), progress=bar):

@@ -61,8 +61,9 @@ from ga.breeding import Verdict
 from ga.evaluate import compile_expr, evaluate
 from ga.poles import has_denominators
 from ga.tree import Expr
-from workbench.render.generation import generation_settings
-from workbench.render.tasks import fit_camera, kernel_guard, volume_pole_mask
+from workbench.render.generation import generation_settings, offer_volume
+from workbench.render.tasks import (fit_camera, kernel_guard, pole_render_keywords, volume_pole_kinds, volume_pole_mask,
+                                    voxelise_expr)
 
 __all__ = [
     "ViabilityParams",
@@ -80,6 +81,8 @@ __all__ = [
     "hit_normals",
     "hit_curvatures",
     "pole_only_surface",
+    "TileHits",
+    "tile_hits",
     "POLE_GRID",
     "PoleReport",
     "pole_report",
@@ -146,6 +149,23 @@ class ViabilityParams:
         3: of the children the default breeder showed (bench.breeding, 400 tiles) 27 had three
         or more on the pole grid, and every one of them showed specks or scraps on its 40³
         tile; one or two are often a single scrap where a sheet meets a pole.
+    tile_planes : bool, default: True
+        Rule (c) once more (with ``planes`` only), on the child's own tile, for a child every
+        other rule passed: it is
+        voxelised on its tile's grid (:attr:`Screen.grid`, the session's) and rendered as its
+        tile is (framed on the surface without its pole cells, pole and mixed cells verified on
+        the true field; :func:`tile_hits`) at ``tile_image``² pixels, and the plane rule
+        (``plane_curvature``, ``plane_share``, ``plane_points``) judges those hits; such a child
+        is refused as ``"plane (render)"``.  The fingerprint's 16³ grid can place its hits far
+        off a surface whose field is steep and skewed (issue 12: a tilted plane whose
+        fingerprint hits lay |f| ≈ 10 off it, where Newton carried them 1.7 units onto a curved
+        part of the surface – 30 % of them flat, 99 % of its tile's own).  The volume is handed
+        to the tile's render (:func:`workbench.render.generation.offer_volume`): the tile is not
+        voxelised twice.
+    tile_image : int, default: 64
+        Pixels per side of that render.  64² gives some 600–1300 hits on a tile, of which
+        ``plane_points`` (evenly spread) are judged; the tile's 200² would spread the judged
+        hits the same way at ten times the rays.
     """
 
     empty: bool = True
@@ -163,12 +183,14 @@ class ViabilityParams:
     plane_points: int = 256
     debris: bool = True
     debris_fragments: int = 3
+    tile_planes: bool = True
+    tile_image: int = 64
 
     def __post_init__(self):
         if not 0.0 < float(self.similarity) <= 1.0:
             raise ValueError(f"similarity must lie in (0, 1], got {self.similarity}")
         for name, low in (("retries", 0), ("grid", 4), ("image", 8), ("min_pixels", 1),
-                          ("plane_points", 8), ("debris_fragments", 1)):
+                          ("plane_points", 8), ("debris_fragments", 1), ("tile_image", 8)):
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or int(value) < low:
                 raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
@@ -753,6 +775,71 @@ def pole_only_surface(expr: Expr, domain, iso: float = 0.0) -> bool:
     return report is not None and report.pole_only
 
 
+@dataclass(frozen=True, eq=False)
+class TileHits:
+    """A child rendered as its tile is, on its tile's grid (:func:`tile_hits`).
+
+    Attributes
+    ----------
+    points : ndarray of float, shape (m, 3)
+        The hit points, world units, in image order.
+    near_poles : ndarray of bool, shape (m,)
+        Whether each hit lies in or next to (26-neighbours) a pole or mixed cell of the grid.
+    volume : dsr.Volume
+        The tile's volume (``grid``³ samples of the tree, as :func:`workbench.render.tasks.voxelise_task`
+        makes them).
+    """
+
+    points: np.ndarray
+    near_poles: np.ndarray
+    volume: object
+
+
+def tile_hits(expr: Expr, domain, iso: float = 0.0, grid: int = 40, image: int = 64) -> TileHits:
+    """Render ``expr = iso`` as a tile of ``grid``³ voxels is rendered, at ``image``² pixels.
+
+    The same samples (:func:`workbench.render.tasks.voxelise_expr`), pole cells
+    (:func:`~workbench.render.tasks.volume_pole_kinds`), framing (the surface's cells without
+    the pole cells) and per-hit verification (:func:`~workbench.render.tasks.pole_render_keywords`,
+    linear interpolation) as :func:`~workbench.render.tasks.render_equation_task`: these are the
+    tile's own hits, on fewer rays.
+
+    Parameters
+    ----------
+    expr : ga.Expr
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+        World units.
+    iso : float, default: 0.0
+    grid : int, default: 40
+        Voxels per axis (the session's tile grid).
+    image : int, default: 64
+        Pixels per side.
+
+    Returns
+    -------
+    TileHits
+    """
+    volume = voxelise_expr(expr, int(grid), domain)
+    kinds, program = volume_pole_kinds(expr, volume, iso)
+    keywords = pole_render_keywords(kinds, program, "linear", volume)
+    settings = replace(generation_settings(int(grid), int(image)), iso=float(iso))
+    camera = fit_camera(volume, settings, None if kinds is None else kinds == dsr.poles.POLE)
+    with kernel_guard():
+        result = dsr.render(volume, camera, iso=iso, outputs=("depth", "hit_mask"), **keywords)
+    points = result.world_points()[np.asarray(result.hit_mask, bool)]
+    if kinds is None or len(points) == 0:
+        return TileHits(points, np.zeros(len(points), bool), volume)
+    flagged = ndimage.binary_dilation(kinds != dsr.poles.NO_POLE, structure=np.ones((3, 3, 3), bool))
+    origin, spacing = np.asarray(volume.origin, float), np.asarray(volume.spacing, float)
+    cells = np.floor((points - origin) / spacing).astype(np.intp)
+    cells = np.clip(cells, 0, np.asarray(flagged.shape) - 1)  # a hit on the box's far faces
+    return TileHits(points, flagged[cells[:, 0], cells[:, 1], cells[:, 2]], volume)
+
+
+#: Counter of a refusal whose reason's first word is not its rule's counter.
+_COUNTER_OF = {"plane (render)": "plane_render"}
+
+
 @dataclass
 class Screen:
     """The breeder's viability screen (:class:`ga.breeding.Screen`; see the module notes).
@@ -766,12 +853,16 @@ class Screen:
     known : sequence of (label, ga.Expr, domain)
         Surfaces a child must not repeat: the ranked parents (labels such as ``"parent 3"``).
     pole_check : callable (expr, domain, iso) -> bool, default: :func:`pole_only_surface`
+    grid : int, default: 40
+        Voxels per axis of the tiles (the session's ``grid``): the grid of the rules judged on
+        the child's tile (``ViabilityParams.tile_planes``).
 
     Attributes
     ----------
     counters : dict
         ``checked``, ``refused``, and refusals per rule (``empty``, ``poles``, ``plane``,
-        ``repeat``, ``debris``, ``cut``), ``seconds`` spent fingerprinting.
+        ``plane_render`` – the plane rule on the tile's own hits –, ``repeat``, ``debris``,
+        ``cut``), ``seconds`` spent fingerprinting and rendering.
     """
 
     params: ViabilityParams
@@ -780,12 +871,14 @@ class Screen:
     known: Sequence[tuple[str, Expr, tuple]] = ()
     pole_check: Callable[[Expr, tuple, float], bool] = pole_only_surface
     counters: dict = field(default_factory=dict)
+    grid: int = 40
 
     def __post_init__(self):
-        self.counters = {"checked": 0, "refused": 0, "empty": 0, "poles": 0, "plane": 0,
+        self.counters = {"checked": 0, "refused": 0, "empty": 0, "poles": 0, "plane": 0, "plane_render": 0,
                          "repeat": 0, "debris": 0, "cut": 0, "seconds": 0.0}
         self._seen: list[tuple[str, Fingerprint]] = []
         self._last: tuple[Expr, Fingerprint] | None = None
+        self._last_volume = None  # (expr, domain, volume) of the last check's tile render
         self._stack = None
         self._taken = 0
         if self.params.repeats:
@@ -849,16 +942,36 @@ class Screen:
             elif p.debris and report is not None and report.fragments >= p.debris_fragments:
                 verdict = Verdict("debris")
             self.counters["seconds"] += time.perf_counter() - start
+        # The child rendered as its tile will be: the last check, for a child every other rule
+        # took (most of them), its volume then kept for the tile's render.
+        self._last_volume = None
+        if verdict is None and p.planes and p.tile_planes:
+            start = time.perf_counter()
+            # Voxelised from the tree the tile's Individual holds (canonical constant names), so
+            # that the render finds the volume's pole inputs for that tree.
+            renamed = expr.renamed_constants()
+            tile = tile_hits(renamed, domain, self.iso, self.grid, p.tile_image)
+            self._last_volume = (expr, renamed, domain, tile.volume)
+            if p.tile_planes:
+                points = tile.points[_even_subsample(len(tile.points), int(p.plane_points))]
+                _, curvatures = hit_curvatures(expr, points, domain, self.iso)
+                if is_flat(curvatures, tolerance=p.plane_curvature, share=p.plane_share):
+                    verdict = Verdict("plane (render)")
+            self.counters["seconds"] += time.perf_counter() - start
         if verdict is None and p.prefer_closed and not fp.closed:
             verdict = Verdict("cut", soft=True)
         if verdict is not None:
             self.counters["refused"] += 1
-            self.counters[verdict.reason.split()[0]] += 1
+            self.counters[_COUNTER_OF.get(verdict.reason, verdict.reason.split()[0])] += 1
         return verdict
 
     def take(self, expr: Expr, line: str) -> None:
         """``expr`` (bred by ``line``) took the next tile: later children must not repeat it."""
         self._taken += 1
+        last = self._last_volume
+        if last is not None and last[0] is expr:
+            # The tile's render takes the volume the check voxelised (same tree, box and grid).
+            offer_volume(last[1], last[2], self.grid, last[3])
         if not self.params.repeats:
             return
         if self._last is not None and self._last[0] is expr:

@@ -24,6 +24,7 @@ from workbench.render.viability import (
     similarities,
     similarity,
     surface_kind,
+    tile_hits,
 )
 
 BOX = ((-29.5, 29.5),) * 3
@@ -137,7 +138,117 @@ def test_a_plane_with_a_fold_is_refused_within_the_screens_sampling_error():
     # sampling error
     fold = Z * X * X * c("k", 33.8) - (c("a", 0.003) * (X * X + Y * Y + Z * Z) - c("b", 1.0))
     assert screen().check(fold, "m1").reason == "plane"
-    assert screen(plane_share=0.9).check(fold, "m1") is None
+    assert screen(plane_share=0.9, tile_planes=False).check(fold, "m1") is None
+    # ... and on its tile's own hits (no sampling gap there) it is a plane at 0.9 too
+    assert screen(plane_share=0.9).check(fold, "m1").reason == "plane (render)"
+
+
+# The one plane the screen let through in bench.breeding's default rows at the last stop (random
+# start, random three ranked, seed 4, generation 7, tile 12): a tilted plane whose fingerprint
+# hits, on the 16³ grid, lie |f| ≈ 10 off it and are carried by Newton onto a curved part of the
+# surface (30 % flat); 99 % of its tile's own hits are flat.
+TILTED_PLANE = (
+    "ya1-ya2^*yy*a3*+zz*a3*+a4-a5a6a7y-xy/-xx-a8z/-/z~a9^xzx*/-**a4a6a7y-xy/-xx-a8z/-/z~a9^xzx*/-**"
+    "a6a7y-xy/-xx-a8z/-/z~a9^xzx*/-***+/*+",
+    {"a1": -3.39, "a2": 3.0, "a3": 0.0031919307989402793, "a4": 1.0, "a5": 2.1206411976012793,
+     "a6": 0.00017456941161193279, "a7": -1.34, "a8": -15.5, "a9": 2.0})
+
+
+def tile_is_flat(expr, box=BOX, grid=40, params=ViabilityParams()):
+    """The tile rule alone: the plane rule on the hits of the tile's own grid."""
+    hits = tile_hits(expr, box, 0.0, grid, params.tile_image)
+    assert len(hits.points) >= params.min_pixels  # there is a surface to judge
+    points = hits.points[np.unique(np.linspace(0, len(hits.points) - 1, params.plane_points).round().astype(int))]
+    return is_flat(hit_curvatures(expr, points, box)[1], tolerance=params.plane_curvature, share=params.plane_share)
+
+
+def test_the_benchmarks_last_plane_is_refused_on_its_tile():
+    from ga.postfix import parse_postfix
+
+    plane = parse_postfix(*TILTED_PLANE)
+    fp = fingerprint(plane, BOX)
+    assert not is_flat(fp.curvatures, share=0.85)  # the fingerprint alone misses it
+    assert screen(tile_planes=False).check(plane, "c17,8") is None
+    s = screen()
+    assert s.check(plane, "c17,8").reason == "plane (render)"
+    assert s.counters["plane_render"] == 1 and s.counters["plane"] == 0 and s.counters["refused"] == 1
+    assert screen(planes=False).check(plane, "c17,8") is None  # rule (c) off: both of its checks
+
+
+@pytest.mark.parametrize("expr", [
+    X * c("k", 0.7) + Y * c("l", 0.5) - Z - c("a", 3.0),           # a tilted plane
+    X * Y * Z,                                                     # three planes
+    (X - Y) * (X + Y * c("k", 0.3) - c("a", 4.0)),                 # two crossing tilted planes
+    Z * Z * Z * Z - c("a", 50.0) * Z * Z + c("b", 300.0),          # a stack of four
+], ids=["tilted", "three", "crossing", "stack"])
+def test_planes_are_flat_on_their_tiles(expr):
+    assert tile_is_flat(expr)
+
+
+@pytest.mark.parametrize("expr", [SPHERE, X * X + Y * Y - c("a", 100.0), X * Y - Z * c("k", 10.0),
+                                  X * X + Y * Y - Z * Z, TORUS_LIKE,
+                                  (X * X + Y * Y) / c("k", 400.0) - Z,
+                                  Z * (X + Y + Z) - c("a", 9.0),
+                                  X * X * c("k", 0.0576) + Y * Y * c("k", 0.0576) + Z * Z - c("r", 36.0),
+                                  X * X * X / c("k", 400.0) - Z,
+                                  Z * X * X * c("k", 0.02) - (c("a", 0.003) * (X * X + Y * Y + Z * Z) - c("b", 1.0)),
+                                  (X * X + Y * Y + Z * Z - c("r", 400.0)) / X],
+                         ids=["sphere", "cylinder", "saddle", "cone", "torus", "gently-curved-sheet",
+                              "hyperbolic-sheet", "pancake", "cubic-fold", "soft-fold", "sphere-across-a-pole"])
+def test_curved_surfaces_are_not_flat_on_their_tiles(expr):
+    assert not tile_is_flat(expr)
+    assert not tile_is_flat(expr, grid=24)  # a coarser session grid
+    assert screen().check(expr, "m1") is None
+
+
+def test_a_re_draw_after_a_plane_on_the_tile_is_recorded_in_the_lineage():
+    from ga.breeding import breed
+    from ga.postfix import parse_postfix
+
+    plane = parse_postfix(*TILTED_PLANE)
+    s = screen()
+    (child,) = breed([plane], ["m1"], np.random.default_rng(1), domain=BOX, screen=s, retries=2)
+    assert "plane (render)" in child.lineage.rejected
+    assert child.lineage.retries == len(child.lineage.rejected) >= 1
+    assert s.counters["plane_render"] == child.lineage.rejected.count("plane (render)")
+
+
+def test_tile_hits_are_the_tiles_own():
+    from workbench.render.generation import render_individual
+    from workbench.evolve.session import Individual
+
+    hits = tile_hits(SPHERE, BOX, grid=40, image=64)
+    assert hits.volume.shape == (40, 40, 40) and not hits.near_poles.any()
+    np.testing.assert_allclose(np.linalg.norm(hits.points, axis=1), 20.0, atol=0.05)
+    tile = render_individual(Individual(SPHERE, BOX), grid=40, size=64)
+    assert len(hits.points) == int(np.count_nonzero(tile.hit_mask))  # its tile's rays, its tile's hits
+    np.testing.assert_array_equal(hits.volume.values, tile.volume.values)
+    across = tile_hits((X * X + Y * Y + Z * Z - c("r", 400.0)) / X, BOX)
+    near = across.near_poles
+    assert near.any() and not near.all()
+    assert np.all(np.abs(across.points[near, 0]) < 3 * 59.0 / 39)  # within a cell or two of x = 0
+
+
+@pytest.mark.parametrize("expr", [TORUS_LIKE, (X * X + Y * Y + Z * Z - c("r", 400.0)) / (X - c("a", 2.0))],
+                         ids=["torus", "sphere-across-a-pole"])
+def test_the_screens_volume_is_the_one_the_tile_is_rendered_from(expr):
+    from workbench.evolve.session import Individual
+    from workbench.render.generation import generation_settings, generation_tasks, render_generation
+    from workbench.render.tasks import render_equation_task
+
+    s = screen(planes=True)
+    child = expr.renamed_constants()
+    assert s.check(child, "m1") is None
+    s.take(child, "m1")
+    ind = Individual(child, BOX)
+    (offered,) = render_generation([ind], grid=40, size=48, progress=False)
+    assert offered.voxelise_seconds == 0.0  # not voxelised again
+    fresh = render_equation_task(generation_tasks([ind])[0], generation_settings(40, 48), True)
+    assert fresh.voxelise_seconds > 0.0
+    np.testing.assert_array_equal(offered.rgba, fresh.rgba)
+    np.testing.assert_array_equal(offered.volume.values, fresh.volume.values)
+    (other_grid,) = render_generation([ind], grid=24, size=48, progress=False)
+    assert other_grid.volume.shape == (24, 24, 24)
 
 
 def test_a_pencil_of_planes_is_flat_next_to_its_axis():
@@ -304,7 +415,9 @@ def test_a_picture_that_is_mostly_a_pole_is_refused():
     sliver = parse_postfix(postfix, constants)
     small = ((-1.5, 1.5),) * 3
     assert Screen(ViabilityParams(), lambda line: small).check(sliver, "n").reason == "poles"
-    assert Screen(ViabilityParams(poles=False), lambda line: small).check(sliver, "n") is None
+    # without rule (b), what its tile shows besides the pole is a flat sliver along x = z
+    assert Screen(ViabilityParams(poles=False), lambda line: small).check(sliver, "n").reason == "plane (render)"
+    assert Screen(ViabilityParams(poles=False, tile_planes=False), lambda line: small).check(sliver, "n") is None
     # a real surface next to a pole is not: 1/x - y/10 has its hyperbola branches
     assert Screen(ViabilityParams(), lambda line: BOX).check(c("a", 1.0) / X - Y / c("s", 10.0), "m1") is None
 
