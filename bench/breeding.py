@@ -25,6 +25,8 @@ repeats (fp)   tiles whose fingerprint is at least 0.9 similar to an earlier til
 repeats (IoU)  independent measure: silhouette IoU > 0.9 of the rendered tiles with an earlier one
 distinct       tiles that are no repeat (IoU) of an earlier tile
 re-draws       draws the viability screen refused while breeding the generation
+tile planes    of them, draws refused by the plane rule on the child's own tile (``"plane
+               (render)"``, ``ViabilityParams.tile_planes``)
 seconds        breed key -> full grid: ``Session.breed`` plus rendering the grid, wall time
 cpu            the same, CPU seconds of the process (all threads)
 breed_cpu      CPU seconds of ``Session.breed`` alone (one thread: the screen and the breeder)
@@ -42,6 +44,10 @@ contact sheet per mode and start of the last generation (first-three ranking, fi
 Side by side on a loaded machine: ``--modes default --starts library --part a`` etc. write only
 their rows (``breeding-a.csv``), ``--combine bench/results/breeding-*.csv`` makes the table.
 
+One session alone (e.g. the known case of a plane, random start, random three, seed 4):
+``--modes default --starts random --rankings random3 --seed-list 4 --part one --out /tmp/b``.  ``--viability
+'{"tile_planes": false}'`` sets the screen's parameters (an A/B of a rule).
+
 Options: ``--quick`` (2 seeds, 3 generations), ``--seeds N``, ``--generations N``,
 ``--allow-power`` (also a default run with the paper's disallowed operations enabled:
 mutation into ``^``, mutation inside exponents, crossover into exponents), ``--out DIR``.
@@ -53,6 +59,7 @@ import argparse
 import csv
 import io
 import itertools
+import json
 import os
 import platform
 import statistics
@@ -63,7 +70,7 @@ from dataclasses import dataclass
 import numpy as np
 
 COLUMNS = ("empty", "poles", "planes", "debris", "cut", "repeats_fp", "repeats_iou", "distinct", "redraws",
-           "breed_cpu", "render_cpu", "idle", "cpu", "seconds")
+           "tile_planes", "breed_cpu", "render_cpu", "idle", "cpu", "seconds")
 #: Columns that are timings (the rest are counts per generation).
 TIMES = ("breed_cpu", "render_cpu", "idle", "cpu", "seconds")
 TARGETS = {"empty": 0, "poles": 0, "planes": 0, "repeats_iou": 1, "idle": 1.0}
@@ -79,6 +86,7 @@ class Config:
     start: str         # "library" or "random"
     ranking: str       # "first3" or "random3"
     seed: int
+    viability: tuple = ()  # (name, value) pairs of ViabilityParams (not in paper mode)
 
     def params(self, population: int, grid: int, tile: int):
         from workbench.evolve.session import SessionParams
@@ -86,6 +94,8 @@ class Config:
         breed = {"paper": True} if self.mode == "paper" else {}
         if self.mode == "power":
             breed = {"to_power": True, "in_exponents": True, "into_exponents": True}
+        if self.viability and self.mode != "paper":
+            breed["viability"] = dict(self.viability)
         return SessionParams(population=population, grid=grid, tile=tile, breed=breed)
 
 
@@ -200,8 +210,10 @@ def run_config(cfg: Config, *, generations: int, population: int, grid: int, siz
         seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
         render_cpu = time.process_time() - mid
         row = judge(tiles, gen.individuals)
-        row.update(redraws=gen.redraws, seconds=seconds, cpu=cpu, breed_cpu=breed_cpu, render_cpu=render_cpu,
-                   idle=breed_cpu + render_cpu / 2, generation=g, **cfg.__dict__)
+        refused = session.last_screen.counters if session.last_screen is not None else {}
+        row.update(redraws=gen.redraws, tile_planes=int(refused.get("plane_render", 0)), seconds=seconds, cpu=cpu, breed_cpu=breed_cpu, render_cpu=render_cpu,
+                   idle=breed_cpu + render_cpu / 2, generation=g,
+                   **{k: v for k, v in cfg.__dict__.items() if k != "viability"})
         rows.append(row)
     if sheet is not None and tiles is not None:
         write_sheet(sheet, tiles, gen.individuals,
@@ -255,7 +267,7 @@ def format_table(summary: list[dict], population: int, grid: int, size: int, hea
           "grid, both threads), idle = breed_cpu + render_cpu/2 (the figure on an idle 2-core machine), "
           "cpu (process), seconds: wall (max)", file=buf)
     names = ("empty", "poles", "planes", "debris", "cut", "repeats_fp", "repeats_iou", "distinct", "redraws",
-             "breed_cpu", "render_cpu", "idle", "cpu")
+             "tile_planes", "breed_cpu", "render_cpu", "idle", "cpu")
     print(f"{'mode':8s} {'start':8s} {'ranking':8s} " + " ".join(f"{n:>11s}" for n in names)
           + f" {'seconds':>14s}", file=buf)
     for s in summary:
@@ -287,6 +299,11 @@ def main(argv=None) -> int:
     parser.add_argument("--size", type=int, default=200)
     parser.add_argument("--modes", default="default,paper")
     parser.add_argument("--starts", default="library,random")
+    parser.add_argument("--rankings", default="first3,random3")
+    parser.add_argument("--seed-list", default=None, metavar="N,N,...",
+                        help="these seeds instead of 0 .. --seeds - 1")
+    parser.add_argument("--viability", default="{}", metavar="JSON",
+                        help="ViabilityParams fields of the default breeder, e.g. '{\"tile_planes\": false}'")
     parser.add_argument("--allow-power", action="store_true",
                         help="also the default breeder with the paper's disallowed operations")
     parser.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results"))
@@ -308,15 +325,17 @@ def main(argv=None) -> int:
     from workbench.render import LocalExecutor
 
     modes = args.modes.split(",") + (["power"] if args.allow_power else [])
+    seeds = range(args.seeds) if args.seed_list is None else [int(v) for v in args.seed_list.split(",")]
+    viability = tuple(sorted(json.loads(args.viability).items()))
     os.makedirs(args.out, exist_ok=True)
     rows: list[dict] = []
     started = time.time()
     with LocalExecutor() as executor:
         for mode in modes:
             for start in args.starts.split(","):
-                for ranking in ("first3", "random3"):
-                    for seed in range(args.seeds):
-                        cfg = Config(mode, start, ranking, seed)
+                for ranking in args.rankings.split(","):
+                    for seed in seeds:
+                        cfg = Config(mode, start, ranking, seed, viability)
                         sheet = (os.path.join(args.out, f"breeding_{mode}_{start}.png")
                                  if ranking == "first3" and seed == 0 else None)
                         rows += run_config(cfg, generations=args.generations, population=args.population,

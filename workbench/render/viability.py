@@ -23,7 +23,18 @@ when it
     roots that hug the pole within a cell, and cells the pole rule keeps because a root edge
     shares them, which the grid resolves into small pieces (issue 12: on about a quarter of the
     random-start tiles, the main visible flaw of the sheets).  A surface that merely crosses a
-    pole sheet (``(x² + y² + z² − r²)/x``, ``1/x − y/10``) has none.
+    pole sheet (``(x² + y² + z² − r²)/x``, ``1/x − y/10``) has none;
+(f) shows fringes along a pole seam: more than ``fringe_share`` of its tile's hits lie next to
+    a pole or mixed cell and are shaded with a normal more than :data:`FRINGE_ANGLE` off the
+    surface's (:func:`fringe_share`) – roots hugging a pole that the grid cannot resolve, drawn
+    as serrated fringes joined to the shape (connected to it, so rule (e) does not see them).
+
+Rules (c) and (f) are judged, last, on the child's own tile as well (:func:`tile_hits`: its
+tile's grid, samples, pole cells and framing, fewer rays): the fingerprint's 16³ grid can miss a
+plane whose field is steep and skewed (``ViabilityParams.tile_planes``; refused as ``"plane
+(render)"``), and fringes only show at the tile's resolution.  That volume is then rendered as
+the tile (:func:`workbench.render.generation.offer_volume`), so the check costs a 64² render and
+the derivatives at its hits, not another voxelisation.
 
 and, when the user prefers closed surfaces, softly refuses one cut by the box (kept if every
 re-draw is cut too).  Every rule is a field of :class:`ViabilityParams`.
@@ -83,6 +94,8 @@ __all__ = [
     "pole_only_surface",
     "TileHits",
     "tile_hits",
+    "fringe_share",
+    "FRINGE_ANGLE",
     "POLE_GRID",
     "PoleReport",
     "pole_report",
@@ -162,6 +175,18 @@ class ViabilityParams:
         part of the surface – 30 % of them flat, 99 % of its tile's own).  The volume is handed
         to the tile's render (:func:`workbench.render.generation.offer_volume`): the tile is not
         voxelised twice.
+    fringes : bool, default: True
+        Rule (f), on the same render of the child's tile: refuse a child more than
+        ``fringe_share`` of whose tile's hits are fringe (:func:`fringe_share`) – next to a pole
+        or mixed cell and shaded with a normal more than :data:`FRINGE_ANGLE` off the
+        surface's: roots hugging a pole that the grid draws as serrated fringes along the pole
+        seam.
+    fringe_share : float, default: 0.1
+        0.1: the children of the random start whose tiles showed such fringes (bench.breeding,
+        default breeder, seeds 0 and 4) had 0.12–0.19 of their hits fringe, those that looked
+        clean 0–0.03, and a real surface beside its pole 0.04–0.05 (the branches of
+        ``1/x − y/10`` close to their asymptote, lobes of ``x²/(zy) + z² = 1``, the plane
+        through the pole lines of ``z/(xy)``); 0.06 is a seam with a short fringe.
     tile_image : int, default: 64
         Pixels per side of that render.  64² gives some 600–1300 hits on a tile, of which
         ``plane_points`` (evenly spread) are judged; the tile's 200² would spread the judged
@@ -185,6 +210,8 @@ class ViabilityParams:
     debris_fragments: int = 3
     tile_planes: bool = True
     tile_image: int = 64
+    fringes: bool = True
+    fringe_share: float = 0.1
 
     def __post_init__(self):
         if not 0.0 < float(self.similarity) <= 1.0:
@@ -198,6 +225,8 @@ class ViabilityParams:
             raise ValueError(f"plane_curvature must be positive, got {self.plane_curvature}")
         if not 0.0 < float(self.plane_share) <= 1.0:
             raise ValueError(f"plane_share must lie in (0, 1], got {self.plane_share}")
+        if not 0.0 < float(self.fringe_share) <= 1.0:
+            raise ValueError(f"fringe_share must lie in (0, 1], got {self.fringe_share}")
 
     @classmethod
     def from_dict(cls, values: dict) -> "ViabilityParams":
@@ -785,6 +814,8 @@ class TileHits:
         The hit points, world units, in image order.
     near_poles : ndarray of bool, shape (m,)
         Whether each hit lies in or next to (26-neighbours) a pole or mixed cell of the grid.
+    normals : ndarray of float, shape (m, 3)
+        The normals the tile is shaded with (the grid's, unit vectors).
     volume : dsr.Volume
         The tile's volume (``grid``³ samples of the tree, as :func:`workbench.render.tasks.voxelise_task`
         makes them).
@@ -792,6 +823,7 @@ class TileHits:
 
     points: np.ndarray
     near_poles: np.ndarray
+    normals: np.ndarray
     volume: object
 
 
@@ -825,15 +857,61 @@ def tile_hits(expr: Expr, domain, iso: float = 0.0, grid: int = 40, image: int =
     settings = replace(generation_settings(int(grid), int(image)), iso=float(iso))
     camera = fit_camera(volume, settings, None if kinds is None else kinds == dsr.poles.POLE)
     with kernel_guard():
-        result = dsr.render(volume, camera, iso=iso, outputs=("depth", "hit_mask"), **keywords)
-    points = result.world_points()[np.asarray(result.hit_mask, bool)]
+        result = dsr.render(volume, camera, iso=iso, outputs=("depth", "hit_mask", "normals"), **keywords)
+    hit = np.asarray(result.hit_mask, bool)
+    points, normals = result.world_points()[hit], np.asarray(result.normals, float)[hit]
     if kinds is None or len(points) == 0:
-        return TileHits(points, np.zeros(len(points), bool), volume)
+        return TileHits(points, np.zeros(len(points), bool), normals, volume)
     flagged = ndimage.binary_dilation(kinds != dsr.poles.NO_POLE, structure=np.ones((3, 3, 3), bool))
     origin, spacing = np.asarray(volume.origin, float), np.asarray(volume.spacing, float)
     cells = np.floor((points - origin) / spacing).astype(np.intp)
     cells = np.clip(cells, 0, np.asarray(flagged.shape) - 1)  # a hit on the box's far faces
-    return TileHits(points, flagged[cells[:, 0], cells[:, 1], cells[:, 2]], volume)
+    return TileHits(points, flagged[cells[:, 0], cells[:, 1], cells[:, 2]], normals, volume)
+
+
+#: Rule (f): a hit next to a pole is unresolved when the normal its tile is shaded with is more
+#: than this many degrees off the field's own normal there.
+FRINGE_ANGLE = 30.0
+
+
+def fringe_share(expr: Expr, hits: TileHits, domain) -> float:
+    """Rule (f): the share of a tile's hits that are *fringe* – next to a pole or mixed cell, and
+    shaded with a normal more than :data:`FRINGE_ANGLE` off the surface's.
+
+    A root that hugs a pole (``g + a/h = 0`` where ``g`` is large: ``h = -a/g``, close to the
+    pole sheet ``h = 0``) is a real surface, but its field changes sign within a fraction of a
+    cell, and the grid draws it as a serrated fringe joined to the shape along the pole seam –
+    connected to it, so rule (e) does not see it.  Where the grid resolves the surface its
+    interpolated gradient is the field's within a few degrees; in a fringe it points anywhere.
+    The field's normal is a central difference of the tree at ``NEWTON_STEP`` of the box.
+
+    Parameters
+    ----------
+    expr : ga.Expr
+    hits : TileHits
+        :func:`tile_hits` of ``expr``.
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+
+    Returns
+    -------
+    float
+        0..1 (0 without hits, or without hits next to poles: nothing is evaluated then).
+    """
+    near = np.flatnonzero(hits.near_poles)
+    if len(hits.points) == 0 or len(near) == 0:
+        return 0.0
+    step = NEWTON_STEP * min(float(hi) - float(lo) for lo, hi in domain)
+    p = hits.points[near]
+    q = (p[None, :, :] + step * _STENCIL[1:7, None, :]).reshape(-1, 3)
+    with np.errstate(all="ignore"):
+        v = np.asarray(evaluate(expr, q[:, 0], q[:, 1], q[:, 2]), float).reshape(6, len(p))
+        g = (v[:3] - v[3:6]).T
+        shaded = hits.normals[near]
+        cosine = np.abs(np.einsum("ij,ij->i", g, shaded)) / (np.linalg.norm(g, axis=1)
+                                                             * np.linalg.norm(shaded, axis=1))
+    # NaN (no finite gradient: on the pole itself) counts as unresolved
+    off = ~(cosine >= math.cos(math.radians(FRINGE_ANGLE)))
+    return float(np.count_nonzero(off)) / len(hits.points)
 
 
 #: Counter of a refusal whose reason's first word is not its rule's counter.
@@ -862,7 +940,7 @@ class Screen:
     counters : dict
         ``checked``, ``refused``, and refusals per rule (``empty``, ``poles``, ``plane``,
         ``plane_render`` – the plane rule on the tile's own hits –, ``repeat``, ``debris``,
-        ``cut``), ``seconds`` spent fingerprinting and rendering.
+        ``fringes``, ``cut``), ``seconds`` spent fingerprinting and rendering.
     """
 
     params: ViabilityParams
@@ -875,7 +953,7 @@ class Screen:
 
     def __post_init__(self):
         self.counters = {"checked": 0, "refused": 0, "empty": 0, "poles": 0, "plane": 0, "plane_render": 0,
-                         "repeat": 0, "debris": 0, "cut": 0, "seconds": 0.0}
+                         "repeat": 0, "debris": 0, "fringes": 0, "cut": 0, "seconds": 0.0}
         self._seen: list[tuple[str, Fingerprint]] = []
         self._last: tuple[Expr, Fingerprint] | None = None
         self._last_volume = None  # (expr, domain, volume) of the last check's tile render
@@ -945,18 +1023,21 @@ class Screen:
         # The child rendered as its tile will be: the last check, for a child every other rule
         # took (most of them), its volume then kept for the tile's render.
         self._last_volume = None
-        if verdict is None and p.planes and p.tile_planes:
+        tile_planes = p.planes and p.tile_planes
+        if verdict is None and (tile_planes or p.fringes):
             start = time.perf_counter()
             # Voxelised from the tree the tile's Individual holds (canonical constant names), so
             # that the render finds the volume's pole inputs for that tree.
             renamed = expr.renamed_constants()
             tile = tile_hits(renamed, domain, self.iso, self.grid, p.tile_image)
             self._last_volume = (expr, renamed, domain, tile.volume)
-            if p.tile_planes:
+            if tile_planes:
                 points = tile.points[_even_subsample(len(tile.points), int(p.plane_points))]
                 _, curvatures = hit_curvatures(expr, points, domain, self.iso)
                 if is_flat(curvatures, tolerance=p.plane_curvature, share=p.plane_share):
                     verdict = Verdict("plane (render)")
+            if verdict is None and p.fringes and fringe_share(expr, tile, domain) > p.fringe_share:
+                verdict = Verdict("fringes")
             self.counters["seconds"] += time.perf_counter() - start
         if verdict is None and p.prefer_closed and not fp.closed:
             verdict = Verdict("cut", soft=True)

@@ -25,6 +25,7 @@ from workbench.render.viability import (
     similarity,
     surface_kind,
     tile_hits,
+    fringe_share,
 )
 
 BOX = ((-29.5, 29.5),) * 3
@@ -128,7 +129,8 @@ def test_the_benchmarks_planes_are_refused():
     for (postfix, constants), box in ((PENCIL_WITH_POLE, ((-1.3, 1.3),) * 3), (NEAR_POLE_STACK, BOX)):
         child = parse_postfix(postfix, constants)
         assert Screen(ViabilityParams(), lambda line: box).check(child, "m1").reason == "plane"
-        assert Screen(ViabilityParams(planes=False, poles=False), lambda line: box).check(child, "m1") is None
+        assert Screen(ViabilityParams(planes=False, poles=False, fringes=False),
+                      lambda line: box).check(child, "m1") is None
 
 
 def test_a_plane_with_a_fold_is_refused_within_the_screens_sampling_error():
@@ -438,8 +440,10 @@ def test_a_child_with_debris_around_its_poles_is_refused():
     report = pole_report(speckled, BOX)
     assert report.fragments >= 3 and 0 < report.fragment_cells < 0.05 * report.crossing
     assert Screen(ViabilityParams(), lambda line: BOX).check(speckled, "m1").reason == "debris"
-    assert Screen(ViabilityParams(debris=False), lambda line: BOX).check(speckled, "m1") is None
-    assert Screen(ViabilityParams(debris_fragments=report.fragments + 1),
+    # its specks lie along fringes of the same pole seams: rule (f) refuses it too
+    assert Screen(ViabilityParams(debris=False), lambda line: BOX).check(speckled, "m1").reason == "fringes"
+    assert Screen(ViabilityParams(debris=False, fringes=False), lambda line: BOX).check(speckled, "m1") is None
+    assert Screen(ViabilityParams(debris_fragments=report.fragments + 1, fringes=False),
                   lambda line: BOX).check(speckled, "m1") is None
 
 
@@ -452,6 +456,48 @@ def test_a_surface_that_crosses_a_pole_sheet_has_no_debris(expr, box):
     report = pole_report(expr, box)
     assert report.poles > 0 and report.fragments == 0
     assert Screen(ViabilityParams(planes=False), lambda line: box).check(expr, "m1") is None
+
+
+# -- rule (f): fringes along pole seams ----------------------------------------------------------
+# Children the default breeder showed (bench.breeding, random start, seed 0, generation 8, tiles 4
+# and 2): shapes with serrated fringes joined to them along a pole seam (roots hugging the pole
+# sheets of y/z), connected to the shape, so no debris for rule (e).
+FRINGED_BLOB = (
+    "xx*a1*yy*a1*+zz*a1*+a2-a3a4a5a6^yz/-x-xa7*xz**a8/**a2a4a5a6^yz/-x-xa7*xz**a8/**a4a5a6^yz/-x-za7*xz**a8/***+/*+",
+    {"a1": 0.0031919307989402793, "a2": 1.0, "a3": 2.3838059877271847, "a4": 1.599191325781584e-05,
+     "a5": -4.95, "a6": 2.0, "a7": -14.2, "a8": 8.2})
+FRINGED_SHEETS = (
+    "xx*a1*yy*a1*+yz*a1*+a2-a3a4a5a6^yz/-x-xa7*xz**a8/**a2a4a5a6^yz/-x-xa7*xy**a8/**a4a5a6^yz/-x-xa7*xz**a8/***+/*+",
+    FRINGED_BLOB[1])
+
+
+@pytest.mark.parametrize("child", [FRINGED_BLOB, FRINGED_SHEETS], ids=["blob", "sheets"])
+def test_a_child_with_fringes_along_a_pole_seam_is_refused(child):
+    from ga.postfix import parse_postfix
+
+    expr = parse_postfix(*child)
+    share = fringe_share(expr, tile_hits(expr, BOX), BOX)
+    assert share > ViabilityParams().fringe_share
+    assert pole_report(expr, BOX).fragments < ViabilityParams().debris_fragments  # no debris
+    s = screen()
+    assert s.check(expr, "m1").reason == "fringes" and s.counters["fringes"] == 1
+    assert screen(fringes=False).check(expr, "m1") is None
+    assert screen(fringe_share=min(1.0, 1.5 * share)).check(expr, "m1") is None
+
+
+@pytest.mark.parametrize("expr, box", [
+    ((X * X + Y * Y + Z * Z - c("r", 400.0)) / X, BOX),          # a sphere and the pole plane x = 0 across it
+    (c("a", 1.0) / X - Y / c("s", 10.0), BOX),                   # hyperbola branches beside their asymptote
+    (X * X / (Z * Y) + Z * Z - c("a", 1.0), ((-1.5, 1.5),) * 3),  # lobes between two pole planes
+    (Z / (X * Y) - c("a", 0.05), BOX),                           # the plane through the pole lines of z/(xy)
+    (SPHERE, BOX),                                               # no poles: nothing evaluated
+], ids=["sphere-across-a-pole", "hyperbola", "lobes", "plane-through-pole-lines", "sphere"])
+def test_a_real_surface_beside_its_pole_has_few_fringe_hits(expr, box):
+    hits = tile_hits(expr, box)
+    share = fringe_share(expr, hits, box)
+    assert share <= 0.5 * ViabilityParams().fringe_share
+    if expr is SPHERE:
+        assert share == 0.0 and not hits.near_poles.any()
 
 
 def test_the_pole_rules_use_the_compiled_pole_cells_which_are_the_numpy_rules(monkeypatch):
