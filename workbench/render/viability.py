@@ -379,7 +379,7 @@ CURVATURE_STEPS = (1e-3, 1e-5, 1e-7)
 CONVERGED = 1e-8
 
 
-def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0
+def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0, *, program=None
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Unit normals and scaled curvatures of the surface ``expr = iso`` near ``points``.
 
@@ -405,6 +405,9 @@ def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0
     domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
         The box: it sets the steps and the scale.
     iso : float, default: 0.0
+    program : dsr.Tape, optional
+        ``expr``'s compiled program: the field is then evaluated in compiled code (within an
+        ulp of ``ga.evaluate``; twice as fast on a tree of a hundred nodes).
 
     Returns
     -------
@@ -424,7 +427,7 @@ def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0
     with np.errstate(all="ignore"):
         residual = None
         for _ in range(2):
-            v, g = _values_and_gradient(expr, p, newton, _STENCIL[:7])
+            v, g = _values_and_gradient(expr, p, newton, _STENCIL[:7], program)
             if residual is None:
                 residual = np.abs(v[0] - iso) / np.linalg.norm(g, axis=1)
             p = p - ((v[0] - iso) / np.einsum("ij,ij->i", g, g))[:, None] * g
@@ -432,7 +435,7 @@ def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0
         steps = [s * min(sides) for s in CURVATURE_STEPS]
         offsets = np.vstack([np.zeros((1, 3))] + [s * _STENCIL[1:] for s in steps])
         q = (p[None, :, :] + offsets[:, None, :]).reshape(-1, 3)
-        values = np.asarray(evaluate(expr, q[:, 0], q[:, 1], q[:, 2]), float).reshape(len(offsets), m)
+        values = _field(expr, program, q).reshape(len(offsets), m)
         g, curv = None, np.full(m, np.nan)
         for k, step in enumerate(steps):
             v = np.vstack([values[:1], values[1 + 18 * k: 19 + 18 * k]])
@@ -474,11 +477,18 @@ def _shape_norm(v: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
     return g, np.where(np.isfinite(norm), norm, np.nan)
 
 
-def _values_and_gradient(expr: Expr, p: np.ndarray, step: float, stencil: np.ndarray):
+def _values_and_gradient(expr: Expr, p: np.ndarray, step: float, stencil: np.ndarray, program=None):
     # The field at p + step * stencil (rows: stencil points) and the central-difference gradient.
     q = (p[None, :, :] + step * stencil[:, None, :]).reshape(-1, 3)
-    v = np.asarray(evaluate(expr, q[:, 0], q[:, 1], q[:, 2]), float).reshape(len(stencil), len(p))
+    v = _field(expr, program, q).reshape(len(stencil), len(p))
     return v, (v[1:4] - v[4:7]).T / (2 * step)
+
+
+def _field(expr: Expr, program, q: np.ndarray) -> np.ndarray:
+    # f at the points q (n, 3), float64: by ga, or by the tree's compiled program when given.
+    if program is not None:
+        return dsr.evaluate_tape(program, q[:, 0], q[:, 1], q[:, 2])
+    return np.asarray(evaluate(expr, q[:, 0], q[:, 1], q[:, 2]), float)
 
 
 def is_flat(curvatures: np.ndarray, *, tolerance: float = 0.25, share: float = 0.9) -> bool:
@@ -816,6 +826,8 @@ class TileHits:
         Whether each hit lies in or next to (26-neighbours) a pole or mixed cell of the grid.
     normals : ndarray of float, shape (m, 3)
         The normals the tile is shaded with (the grid's, unit vectors).
+    program : dsr.Tape
+        The tree's compiled program (what the volume was sampled with).
     volume : dsr.Volume
         The tile's volume (``grid``³ samples of the tree, as :func:`workbench.render.tasks.voxelise_task`
         makes them).
@@ -824,6 +836,7 @@ class TileHits:
     points: np.ndarray
     near_poles: np.ndarray
     normals: np.ndarray
+    program: object
     volume: object
 
 
@@ -853,6 +866,7 @@ def tile_hits(expr: Expr, domain, iso: float = 0.0, grid: int = 40, image: int =
     """
     volume = voxelise_expr(expr, int(grid), domain)
     kinds, program = volume_pole_kinds(expr, volume, iso)
+    tape = program if program is not None else dsr.Tape(compile_expr(expr).instructions)
     keywords = pole_render_keywords(kinds, program, "linear", volume)
     settings = replace(generation_settings(int(grid), int(image)), iso=float(iso))
     camera = fit_camera(volume, settings, None if kinds is None else kinds == dsr.poles.POLE)
@@ -861,12 +875,12 @@ def tile_hits(expr: Expr, domain, iso: float = 0.0, grid: int = 40, image: int =
     hit = np.asarray(result.hit_mask, bool)
     points, normals = result.world_points()[hit], np.asarray(result.normals, float)[hit]
     if kinds is None or len(points) == 0:
-        return TileHits(points, np.zeros(len(points), bool), normals, volume)
+        return TileHits(points, np.zeros(len(points), bool), normals, tape, volume)
     flagged = ndimage.binary_dilation(kinds != dsr.poles.NO_POLE, structure=np.ones((3, 3, 3), bool))
     origin, spacing = np.asarray(volume.origin, float), np.asarray(volume.spacing, float)
     cells = np.floor((points - origin) / spacing).astype(np.intp)
     cells = np.clip(cells, 0, np.asarray(flagged.shape) - 1)  # a hit on the box's far faces
-    return TileHits(points, flagged[cells[:, 0], cells[:, 1], cells[:, 2]], normals, volume)
+    return TileHits(points, flagged[cells[:, 0], cells[:, 1], cells[:, 2]], normals, tape, volume)
 
 
 #: Rule (f): a hit next to a pole is unresolved when the normal its tile is shaded with is more
@@ -874,7 +888,7 @@ def tile_hits(expr: Expr, domain, iso: float = 0.0, grid: int = 40, image: int =
 FRINGE_ANGLE = 30.0
 
 
-def fringe_share(expr: Expr, hits: TileHits, domain) -> float:
+def fringe_share(expr: Expr, hits: TileHits, domain, *, program=None) -> float:
     """Rule (f): the share of a tile's hits that are *fringe* – next to a pole or mixed cell, and
     shaded with a normal more than :data:`FRINGE_ANGLE` off the surface's.
 
@@ -891,6 +905,8 @@ def fringe_share(expr: Expr, hits: TileHits, domain) -> float:
     hits : TileHits
         :func:`tile_hits` of ``expr``.
     domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+    program : dsr.Tape, optional
+        ``expr``'s compiled program (see :func:`hit_curvatures`).
 
     Returns
     -------
@@ -904,7 +920,7 @@ def fringe_share(expr: Expr, hits: TileHits, domain) -> float:
     p = hits.points[near]
     q = (p[None, :, :] + step * _STENCIL[1:7, None, :]).reshape(-1, 3)
     with np.errstate(all="ignore"):
-        v = np.asarray(evaluate(expr, q[:, 0], q[:, 1], q[:, 2]), float).reshape(6, len(p))
+        v = _field(expr, program, q).reshape(6, len(p))
         g = (v[:3] - v[3:6]).T
         shaded = hits.normals[near]
         cosine = np.abs(np.einsum("ij,ij->i", g, shaded)) / (np.linalg.norm(g, axis=1)
@@ -1033,10 +1049,10 @@ class Screen:
             self._last_volume = (expr, renamed, domain, tile.volume)
             if tile_planes:
                 points = tile.points[_even_subsample(len(tile.points), int(p.plane_points))]
-                _, curvatures = hit_curvatures(expr, points, domain, self.iso)
+                _, curvatures = hit_curvatures(expr, points, domain, self.iso, program=tile.program)
                 if is_flat(curvatures, tolerance=p.plane_curvature, share=p.plane_share):
                     verdict = Verdict("plane (render)")
-            if verdict is None and p.fringes and fringe_share(expr, tile, domain) > p.fringe_share:
+            if verdict is None and p.fringes and fringe_share(expr, tile, domain, program=tile.program) > p.fringe_share:
                 verdict = Verdict("fringes")
             self.counters["seconds"] += time.perf_counter() - start
         if verdict is None and p.prefer_closed and not fp.closed:

@@ -215,6 +215,24 @@ def test_a_re_draw_after_a_plane_on_the_tile_is_recorded_in_the_lineage():
     assert s.counters["plane_render"] == child.lineage.rejected.count("plane (render)")
 
 
+def test_curvatures_by_the_compiled_program_are_ga_evaluates():
+    import dsr
+    from ga.evaluate import compile_expr
+    from ga.postfix import parse_postfix
+
+    rng = np.random.default_rng(7)
+    for expr in (TORUS_LIKE, parse_postfix(*TILTED_PLANE), parse_postfix(*FRINGED_BLOB)):
+        hits = tile_hits(expr, BOX)
+        points = hits.points[:: max(1, len(hits.points) // 100)] + rng.normal(0, 0.1, (1, 3))
+        program = dsr.Tape(compile_expr(expr).instructions)
+        n0, c0 = hit_curvatures(expr, points, BOX)
+        n1, c1 = hit_curvatures(expr, points, BOX, program=program)
+        np.testing.assert_allclose(n1, n0, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(c1, c0, rtol=1e-5, atol=1e-6)  # NaN where NaN
+        assert np.isfinite(c0).sum() > 0.5 * len(points)
+        assert fringe_share(expr, hits, BOX, program=program) == pytest.approx(fringe_share(expr, hits, BOX), abs=0.01)
+
+
 def test_tile_hits_are_the_tiles_own():
     from workbench.render.generation import render_individual
     from workbench.evolve.session import Individual
