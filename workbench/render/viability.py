@@ -720,9 +720,11 @@ POLE_HITS = 0.5
 #: a plane or poles.
 REPEAT_COST = 0.5
 
-#: Grid of the pole tests of rules (b) and (e): fine enough that a real root beside a pole has
-#: cells of its own, and that the fragments a 40³ tile shows next to a pole sheet show (at 24³
-#: half of them merged or vanished).
+#: Grid of :func:`pole_report` and :func:`pole_only_surface` by default: fine enough that a real
+#: root beside a pole has cells of its own, and that the fragments a 40³ tile shows next to a
+#: pole sheet show (at 24³ half of them merged or vanished).  The screen judges rules (b) and
+#: (e) on the child's tile volume instead (:attr:`Screen.grid`, 40³ by default): the fragments
+#: it counts are its tile's, and the volume is voxelised once for every rule and the tile.
 POLE_GRID = 32
 
 #: Rule (e): a *fragment* is a connected piece of the surface's cells (26-neighbours, pole cells
@@ -760,7 +762,7 @@ class PoleReport:
         return self.crossing > 0 and self.poles == self.crossing
 
 
-def pole_report(expr: Expr, domain, iso: float = 0.0, grid: int = POLE_GRID) -> PoleReport | None:
+def pole_report(expr: Expr, domain, iso: float = 0.0, grid: int = POLE_GRID, *, volume=None) -> PoleReport | None:
     """The pole cells and the fragments beside them of ``expr = iso`` in ``domain``.
 
     The tree is voxelised on a ``grid``³ lattice (compiled, :func:`dsr.voxelise` of its
@@ -770,6 +772,17 @@ def pole_report(expr: Expr, domain, iso: float = 0.0, grid: int = POLE_GRID) -> 
     sign changes of roots that hug the pole within a cell, or of pole cells the rule keeps
     because a root edge shares them, which the grid resolves into small separate pieces.
 
+    Parameters
+    ----------
+    expr : ga.Expr
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+    iso : float, default: 0.0
+    grid : int, default: :data:`POLE_GRID`
+        Voxels per axis.
+    volume : dsr.Volume, optional
+        ``expr`` voxelised already (:func:`workbench.render.tasks.voxelise_expr`; the screen's
+        tile volume): ``grid`` is then its own.
+
     Returns
     -------
     PoleReport or None
@@ -777,7 +790,8 @@ def pole_report(expr: Expr, domain, iso: float = 0.0, grid: int = POLE_GRID) -> 
     """
     if not has_denominators(expr):
         return None
-    volume = dsr.voxelise(compile_expr(expr), int(grid), domain)
+    if volume is None:
+        volume = dsr.voxelise(compile_expr(expr), int(grid), domain)
     crossing = dsr.transverse_cells(volume, iso)
     total = int(np.count_nonzero(crossing))
     if total == 0:
@@ -840,7 +854,7 @@ class TileHits:
     volume: object
 
 
-def tile_hits(expr: Expr, domain, iso: float = 0.0, grid: int = 40, image: int = 64) -> TileHits:
+def tile_hits(expr: Expr, domain, iso: float = 0.0, grid: int = 40, image: int = 64, *, volume=None) -> TileHits:
     """Render ``expr = iso`` as a tile of ``grid``³ voxels is rendered, at ``image``² pixels.
 
     The same samples (:func:`workbench.render.tasks.voxelise_expr`), pole cells
@@ -859,12 +873,15 @@ def tile_hits(expr: Expr, domain, iso: float = 0.0, grid: int = 40, image: int =
         Voxels per axis (the session's tile grid).
     image : int, default: 64
         Pixels per side.
+    volume : dsr.Volume, optional
+        ``voxelise_expr(expr, grid, domain)`` made already.
 
     Returns
     -------
     TileHits
     """
-    volume = voxelise_expr(expr, int(grid), domain)
+    if volume is None:
+        volume = voxelise_expr(expr, int(grid), domain)
     kinds, program = volume_pole_kinds(expr, volume, iso)
     tape = program if program is not None else dsr.Tape(compile_expr(expr).instructions)
     keywords = pole_render_keywords(kinds, program, "linear", volume)
@@ -1014,7 +1031,10 @@ class Screen:
         # Curvatures are most of a fingerprint's cost: only for a child that is no repeat.
         if verdict is None and (p.planes or p.poles):
             start = time.perf_counter()
-            _, curvatures = hit_curvatures(expr, fp.points, domain, self.iso)
+            # In compiled code: the hits' stencils are some 14,000 points of a tree of up to a
+            # few hundred nodes (ga.evaluate's NumPy passes cost twice as much there).
+            program = dsr.Tape(compile_expr(expr).instructions)
+            _, curvatures = hit_curvatures(expr, fp.points, domain, self.iso, program=program)
             self.counters["seconds"] += time.perf_counter() - start
             # Hits from which Newton finds no zero of the field close by are sign changes
             # across a pole: when they are most of the picture, it shows poles (rule b).
@@ -1023,13 +1043,17 @@ class Screen:
                 verdict = Verdict("poles")
             elif p.planes and is_flat(curvatures, tolerance=p.plane_curvature, share=p.plane_share):
                 verdict = Verdict("plane")
-        # The pole rules voxelise a finer grid: the dearest check goes last, once for both
-        # rules when the pole test is the default one.
+        # The pole rules and the tile rules judge the child's tile volume (voxelised from the
+        # tree the tile's Individual holds – canonical constant names –, so that its render finds
+        # the volume's pole inputs): the dearest checks go last, one volume for all of them.
+        renamed, volume = expr.renamed_constants(), None
         if verdict is None and (p.poles or p.debris):
             start = time.perf_counter()
             report = None
             if p.debris or self.pole_check is pole_only_surface:
-                report = pole_report(expr, domain, self.iso)
+                if has_denominators(expr):
+                    volume = voxelise_expr(renamed, self.grid, domain)
+                    report = pole_report(renamed, domain, self.iso, volume=volume)
             if p.poles and (report is not None and report.pole_only if self.pole_check is pole_only_surface
                             else self.pole_check(expr, domain, self.iso)):
                 verdict = Verdict("poles")
@@ -1042,10 +1066,7 @@ class Screen:
         tile_planes = p.planes and p.tile_planes
         if verdict is None and (tile_planes or p.fringes):
             start = time.perf_counter()
-            # Voxelised from the tree the tile's Individual holds (canonical constant names), so
-            # that the render finds the volume's pole inputs for that tree.
-            renamed = expr.renamed_constants()
-            tile = tile_hits(renamed, domain, self.iso, self.grid, p.tile_image)
+            tile = tile_hits(renamed, domain, self.iso, self.grid, p.tile_image, volume=volume)
             self._last_volume = (expr, renamed, domain, tile.volume)
             if tile_planes:
                 points = tile.points[_even_subsample(len(tile.points), int(p.plane_points))]

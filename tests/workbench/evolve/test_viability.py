@@ -461,7 +461,12 @@ def test_a_child_with_debris_around_its_poles_is_refused():
     # its specks lie along fringes of the same pole seams: rule (f) refuses it too
     assert Screen(ViabilityParams(debris=False), lambda line: BOX).check(speckled, "m1").reason == "fringes"
     assert Screen(ViabilityParams(debris=False, fringes=False), lambda line: BOX).check(speckled, "m1") is None
-    assert Screen(ViabilityParams(debris_fragments=report.fragments + 1, fringes=False),
+    # the screen counts them on its tile's grid (Screen.grid, 40³): more of them show there
+    tile = pole_report(speckled, BOX, grid=40)
+    assert tile.fragments >= report.fragments
+    assert Screen(ViabilityParams(debris_fragments=tile.fragments, fringes=False),
+                  lambda line: BOX).check(speckled, "m1").reason == "debris"
+    assert Screen(ViabilityParams(debris_fragments=tile.fragments + 1, fringes=False),
                   lambda line: BOX).check(speckled, "m1") is None
 
 

@@ -321,7 +321,7 @@ def run(args) -> int:
     return 0
 
 
-_RULES = ("empty", "poles", "plane", "repeat", "debris", "cut")
+_RULES = ("empty", "poles", "plane", "plane_render", "repeat", "debris", "fringes", "cut")
 
 
 def _tuned(args) -> dict:
