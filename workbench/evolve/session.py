@@ -102,7 +102,8 @@ class Individual:
     retries : int, default: 0
         How many draws of its line the viability screen refused before it (issue 12).
     rejected : tuple of str, default: ()
-        Why, one reason per refused draw (``"plane"``, ``"repeat of parent 1"``, ``"cut"``).
+        Why, one reason per refused draw (``"plane"``, ``"plane (render)"``, ``"fringes"``,
+        ``"repeat of parent 1"``, ``"cut"``).
     """
 
     expr: Expr

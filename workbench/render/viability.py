@@ -58,6 +58,7 @@ transverse cells already makes a small closed surface fill its tile.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass, field, fields, replace
@@ -893,11 +894,16 @@ def tile_hits(expr: Expr, domain, iso: float = 0.0, grid: int = 40, image: int =
     points, normals = result.world_points()[hit], np.asarray(result.normals, float)[hit]
     if kinds is None or len(points) == 0:
         return TileHits(points, np.zeros(len(points), bool), normals, tape, volume)
-    flagged = ndimage.binary_dilation(kinds != dsr.poles.NO_POLE, structure=np.ones((3, 3, 3), bool))
+    # The 27 cells around each hit's cell (a padded grid: no bounds tests), not a dilation of
+    # the whole grid – a tile has some 1000 hits and 60,000 cells.
+    flagged = np.pad(kinds != dsr.poles.NO_POLE, 1)
     origin, spacing = np.asarray(volume.origin, float), np.asarray(volume.spacing, float)
     cells = np.floor((points - origin) / spacing).astype(np.intp)
-    cells = np.clip(cells, 0, np.asarray(flagged.shape) - 1)  # a hit on the box's far faces
-    return TileHits(points, flagged[cells[:, 0], cells[:, 1], cells[:, 2]], normals, tape, volume)
+    cells = np.clip(cells, 0, np.asarray(kinds.shape) - 1) + 1  # a hit on the box's far faces
+    near = np.zeros(len(points), bool)
+    for di, dj, dk in itertools.product((-1, 0, 1), repeat=3):
+        near |= flagged[cells[:, 0] + di, cells[:, 1] + dj, cells[:, 2] + dk]
+    return TileHits(points, near, normals, tape, volume)
 
 
 #: Rule (f): a hit next to a pole is unresolved when the normal its tile is shaded with is more
