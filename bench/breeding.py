@@ -36,6 +36,15 @@ idle           the figure for an idle 2-core machine: ``breed_cpu + render_cpu /
                generations
 =============  ==================================================================================
 
+The default rows alone, side by side (what ``bench/results/breeding.txt`` holds for the default
+breeder; ~8 min on an idle machine)::
+
+    python -m bench.breeding --modes default --starts library --part default-library &
+    python -m bench.breeding --modes default --starts random --part default-random; wait
+    python -m bench.breeding --combine bench/results/breeding-default-library.csv \
+        bench/results/breeding-default-random.csv bench/results/breeding-paper-library.csv \
+        bench/results/breeding-paper-random.csv
+
 Writes ``bench/results/breeding.txt`` (the table), ``breeding.csv`` (one row per generation) and a
 contact sheet per mode and start of the last generation (first-three ranking, first seed), e.g.
 ``breeding_default_library.png``.  The targets for the default: 0 empty, 0 pole-only, 0 planes,

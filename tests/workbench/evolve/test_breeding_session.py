@@ -38,7 +38,7 @@ def test_default_breeding_records_every_redraw(bred):
     redrawn = [ind for ind in gen.individuals if ind.retries]
     assert all(len(ind.rejected) == ind.retries for ind in redrawn)
     reasons = {r.split()[0] for ind in redrawn for r in ind.rejected}
-    assert reasons <= {"empty", "poles", "plane", "repeat", "debris", "cut", "kept:"}
+    assert reasons <= {"empty", "poles", "plane", "repeat", "debris", "fringes", "cut", "kept:"}
     counters = bred.last_screen.counters
     assert counters["refused"] == gen.redraws
     # the records survive a save
@@ -55,6 +55,24 @@ def test_default_children_have_surfaces_and_do_not_repeat_each_other(bred):
     assert all(fps[k].pixels >= 4 for k in checked)
     repeats = sum(1 for a, b in itertools.combinations(checked, 2) if similarity(fps[a], fps[b]) >= 0.9)
     assert repeats <= 1
+
+
+def test_the_screen_judges_the_sessions_tiles_and_hands_their_volumes_to_the_render():
+    from workbench.render.generation import render_generation
+
+    session = Session.from_library(seed=4, params=SessionParams(grid=24))
+    session.set_ranking([0, 1, 2])
+    gen = session.breed()
+    assert session.last_screen.grid == 24
+    assert session.last_screen.counters["plane_render"] == sum(
+        ind.rejected.count("plane (render)") for ind in gen.individuals)
+    tiles = render_generation(gen.individuals, grid=24, size=48, progress=False)
+    # every child the screen took was rendered from its volume (elites and the newcomers drawn
+    # once the screen's budget was spent are never checked)
+    checked = [not ind.op.startswith("k") and "unchecked" not in ind.note for ind in gen.individuals]
+    handed = [t.voxelise_seconds == 0.0 for t in tiles]
+    assert sum(checked) >= len(gen) // 2 and handed == checked
+    assert all(t.volume.shape == (24, 24, 24) for t in tiles)
 
 
 def test_the_same_seed_breeds_the_same_generation_screen_included():
