@@ -23,7 +23,18 @@ when it
     roots that hug the pole within a cell, and cells the pole rule keeps because a root edge
     shares them, which the grid resolves into small pieces (issue 12: on about a quarter of the
     random-start tiles, the main visible flaw of the sheets).  A surface that merely crosses a
-    pole sheet (``(x² + y² + z² − r²)/x``, ``1/x − y/10``) has none.
+    pole sheet (``(x² + y² + z² − r²)/x``, ``1/x − y/10``) has none;
+(f) shows fringes along a pole seam: more than ``fringe_share`` of its tile's hits lie next to
+    a pole or mixed cell and are shaded with a normal more than :data:`FRINGE_ANGLE` off the
+    surface's (:func:`fringe_share`) – roots hugging a pole that the grid cannot resolve, drawn
+    as serrated fringes joined to the shape (connected to it, so rule (e) does not see them).
+
+Rules (c) and (f) are judged, last, on the child's own tile as well (:func:`tile_hits`: its
+tile's grid, samples, pole cells and framing, fewer rays): the fingerprint's 16³ grid can miss a
+plane whose field is steep and skewed (``ViabilityParams.tile_planes``; refused as ``"plane
+(render)"``), and fringes only show at the tile's resolution.  That volume is then rendered as
+the tile (:func:`workbench.render.generation.offer_volume`), so the check costs a 64² render and
+the derivatives at its hits, not another voxelisation.
 
 and, when the user prefers closed surfaces, softly refuses one cut by the box (kept if every
 re-draw is cut too).  Every rule is a field of :class:`ViabilityParams`.
@@ -47,6 +58,7 @@ transverse cells already makes a small closed surface fill its tile.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass, field, fields, replace
@@ -61,8 +73,9 @@ from ga.breeding import Verdict
 from ga.evaluate import compile_expr, evaluate
 from ga.poles import has_denominators
 from ga.tree import Expr
-from workbench.render.generation import generation_settings
-from workbench.render.tasks import fit_camera, kernel_guard, volume_pole_mask
+from workbench.render.generation import generation_settings, offer_volume
+from workbench.render.tasks import (fit_camera, kernel_guard, pole_render_keywords, volume_pole_kinds, volume_pole_mask,
+                                    voxelise_expr)
 
 __all__ = [
     "ViabilityParams",
@@ -80,6 +93,10 @@ __all__ = [
     "hit_normals",
     "hit_curvatures",
     "pole_only_surface",
+    "TileHits",
+    "tile_hits",
+    "fringe_share",
+    "FRINGE_ANGLE",
     "POLE_GRID",
     "PoleReport",
     "pole_report",
@@ -146,6 +163,35 @@ class ViabilityParams:
         3: of the children the default breeder showed (bench.breeding, 400 tiles) 27 had three
         or more on the pole grid, and every one of them showed specks or scraps on its 40³
         tile; one or two are often a single scrap where a sheet meets a pole.
+    tile_planes : bool, default: True
+        Rule (c) once more (with ``planes`` only), on the child's own tile, for a child every
+        other rule passed: it is
+        voxelised on its tile's grid (:attr:`Screen.grid`, the session's) and rendered as its
+        tile is (framed on the surface without its pole cells, pole and mixed cells verified on
+        the true field; :func:`tile_hits`) at ``tile_image``² pixels, and the plane rule
+        (``plane_curvature``, ``plane_share``, ``plane_points``) judges those hits; such a child
+        is refused as ``"plane (render)"``.  The fingerprint's 16³ grid can place its hits far
+        off a surface whose field is steep and skewed (issue 12: a tilted plane whose
+        fingerprint hits lay |f| ≈ 10 off it, where Newton carried them 1.7 units onto a curved
+        part of the surface – 30 % of them flat, 99 % of its tile's own).  The volume is handed
+        to the tile's render (:func:`workbench.render.generation.offer_volume`): the tile is not
+        voxelised twice.
+    fringes : bool, default: True
+        Rule (f), on the same render of the child's tile: refuse a child more than
+        ``fringe_share`` of whose tile's hits are fringe (:func:`fringe_share`) – next to a pole
+        or mixed cell and shaded with a normal more than :data:`FRINGE_ANGLE` off the
+        surface's: roots hugging a pole that the grid draws as serrated fringes along the pole
+        seam.
+    fringe_share : float, default: 0.1
+        0.1: the children of the random start whose tiles showed such fringes (bench.breeding,
+        default breeder, seeds 0 and 4) had 0.12–0.19 of their hits fringe, those that looked
+        clean 0–0.03, and a real surface beside its pole 0.04–0.05 (the branches of
+        ``1/x − y/10`` close to their asymptote, lobes of ``x²/(zy) + z² = 1``, the plane
+        through the pole lines of ``z/(xy)``); 0.06 is a seam with a short fringe.
+    tile_image : int, default: 64
+        Pixels per side of that render.  64² gives some 600–1300 hits on a tile, of which
+        ``plane_points`` (evenly spread) are judged; the tile's 200² would spread the judged
+        hits the same way at ten times the rays.
     """
 
     empty: bool = True
@@ -163,12 +209,16 @@ class ViabilityParams:
     plane_points: int = 256
     debris: bool = True
     debris_fragments: int = 3
+    tile_planes: bool = True
+    tile_image: int = 64
+    fringes: bool = True
+    fringe_share: float = 0.1
 
     def __post_init__(self):
         if not 0.0 < float(self.similarity) <= 1.0:
             raise ValueError(f"similarity must lie in (0, 1], got {self.similarity}")
         for name, low in (("retries", 0), ("grid", 4), ("image", 8), ("min_pixels", 1),
-                          ("plane_points", 8), ("debris_fragments", 1)):
+                          ("plane_points", 8), ("debris_fragments", 1), ("tile_image", 8)):
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or int(value) < low:
                 raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
@@ -176,6 +226,8 @@ class ViabilityParams:
             raise ValueError(f"plane_curvature must be positive, got {self.plane_curvature}")
         if not 0.0 < float(self.plane_share) <= 1.0:
             raise ValueError(f"plane_share must lie in (0, 1], got {self.plane_share}")
+        if not 0.0 < float(self.fringe_share) <= 1.0:
+            raise ValueError(f"fringe_share must lie in (0, 1], got {self.fringe_share}")
 
     @classmethod
     def from_dict(cls, values: dict) -> "ViabilityParams":
@@ -328,7 +380,7 @@ CURVATURE_STEPS = (1e-3, 1e-5, 1e-7)
 CONVERGED = 1e-8
 
 
-def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0
+def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0, *, program=None
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Unit normals and scaled curvatures of the surface ``expr = iso`` near ``points``.
 
@@ -354,6 +406,9 @@ def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0
     domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
         The box: it sets the steps and the scale.
     iso : float, default: 0.0
+    program : dsr.Tape, optional
+        ``expr``'s compiled program: the field is then evaluated in compiled code (within an
+        ulp of ``ga.evaluate``; twice as fast on a tree of a hundred nodes).
 
     Returns
     -------
@@ -373,7 +428,7 @@ def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0
     with np.errstate(all="ignore"):
         residual = None
         for _ in range(2):
-            v, g = _values_and_gradient(expr, p, newton, _STENCIL[:7])
+            v, g = _values_and_gradient(expr, p, newton, _STENCIL[:7], program)
             if residual is None:
                 residual = np.abs(v[0] - iso) / np.linalg.norm(g, axis=1)
             p = p - ((v[0] - iso) / np.einsum("ij,ij->i", g, g))[:, None] * g
@@ -381,7 +436,7 @@ def hit_curvatures(expr: Expr, points: np.ndarray, domain, iso: float = 0.0
         steps = [s * min(sides) for s in CURVATURE_STEPS]
         offsets = np.vstack([np.zeros((1, 3))] + [s * _STENCIL[1:] for s in steps])
         q = (p[None, :, :] + offsets[:, None, :]).reshape(-1, 3)
-        values = np.asarray(evaluate(expr, q[:, 0], q[:, 1], q[:, 2]), float).reshape(len(offsets), m)
+        values = _field(expr, program, q).reshape(len(offsets), m)
         g, curv = None, np.full(m, np.nan)
         for k, step in enumerate(steps):
             v = np.vstack([values[:1], values[1 + 18 * k: 19 + 18 * k]])
@@ -423,11 +478,18 @@ def _shape_norm(v: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
     return g, np.where(np.isfinite(norm), norm, np.nan)
 
 
-def _values_and_gradient(expr: Expr, p: np.ndarray, step: float, stencil: np.ndarray):
+def _values_and_gradient(expr: Expr, p: np.ndarray, step: float, stencil: np.ndarray, program=None):
     # The field at p + step * stencil (rows: stencil points) and the central-difference gradient.
     q = (p[None, :, :] + step * stencil[:, None, :]).reshape(-1, 3)
-    v = np.asarray(evaluate(expr, q[:, 0], q[:, 1], q[:, 2]), float).reshape(len(stencil), len(p))
+    v = _field(expr, program, q).reshape(len(stencil), len(p))
     return v, (v[1:4] - v[4:7]).T / (2 * step)
+
+
+def _field(expr: Expr, program, q: np.ndarray) -> np.ndarray:
+    # f at the points q (n, 3), float64: by ga, or by the tree's compiled program when given.
+    if program is not None:
+        return dsr.evaluate_tape(program, q[:, 0], q[:, 1], q[:, 2])
+    return np.asarray(evaluate(expr, q[:, 0], q[:, 1], q[:, 2]), float)
 
 
 def is_flat(curvatures: np.ndarray, *, tolerance: float = 0.25, share: float = 0.9) -> bool:
@@ -659,9 +721,11 @@ POLE_HITS = 0.5
 #: a plane or poles.
 REPEAT_COST = 0.5
 
-#: Grid of the pole tests of rules (b) and (e): fine enough that a real root beside a pole has
-#: cells of its own, and that the fragments a 40³ tile shows next to a pole sheet show (at 24³
-#: half of them merged or vanished).
+#: Grid of :func:`pole_report` and :func:`pole_only_surface` by default: fine enough that a real
+#: root beside a pole has cells of its own, and that the fragments a 40³ tile shows next to a
+#: pole sheet show (at 24³ half of them merged or vanished).  The screen judges rules (b) and
+#: (e) on the child's tile volume instead (:attr:`Screen.grid`, 40³ by default): the fragments
+#: it counts are its tile's, and the volume is voxelised once for every rule and the tile.
 POLE_GRID = 32
 
 #: Rule (e): a *fragment* is a connected piece of the surface's cells (26-neighbours, pole cells
@@ -699,7 +763,7 @@ class PoleReport:
         return self.crossing > 0 and self.poles == self.crossing
 
 
-def pole_report(expr: Expr, domain, iso: float = 0.0, grid: int = POLE_GRID) -> PoleReport | None:
+def pole_report(expr: Expr, domain, iso: float = 0.0, grid: int = POLE_GRID, *, volume=None) -> PoleReport | None:
     """The pole cells and the fragments beside them of ``expr = iso`` in ``domain``.
 
     The tree is voxelised on a ``grid``³ lattice (compiled, :func:`dsr.voxelise` of its
@@ -709,6 +773,17 @@ def pole_report(expr: Expr, domain, iso: float = 0.0, grid: int = POLE_GRID) -> 
     sign changes of roots that hug the pole within a cell, or of pole cells the rule keeps
     because a root edge shares them, which the grid resolves into small separate pieces.
 
+    Parameters
+    ----------
+    expr : ga.Expr
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+    iso : float, default: 0.0
+    grid : int, default: :data:`POLE_GRID`
+        Voxels per axis.
+    volume : dsr.Volume, optional
+        ``expr`` voxelised already (:func:`workbench.render.tasks.voxelise_expr`; the screen's
+        tile volume): ``grid`` is then its own.
+
     Returns
     -------
     PoleReport or None
@@ -716,7 +791,8 @@ def pole_report(expr: Expr, domain, iso: float = 0.0, grid: int = POLE_GRID) -> 
     """
     if not has_denominators(expr):
         return None
-    volume = dsr.voxelise(compile_expr(expr), int(grid), domain)
+    if volume is None:
+        volume = dsr.voxelise(compile_expr(expr), int(grid), domain)
     crossing = dsr.transverse_cells(volume, iso)
     total = int(np.count_nonzero(crossing))
     if total == 0:
@@ -753,6 +829,134 @@ def pole_only_surface(expr: Expr, domain, iso: float = 0.0) -> bool:
     return report is not None and report.pole_only
 
 
+@dataclass(frozen=True, eq=False)
+class TileHits:
+    """A child rendered as its tile is, on its tile's grid (:func:`tile_hits`).
+
+    Attributes
+    ----------
+    points : ndarray of float, shape (m, 3)
+        The hit points, world units, in image order.
+    near_poles : ndarray of bool, shape (m,)
+        Whether each hit lies in or next to (26-neighbours) a pole or mixed cell of the grid.
+    normals : ndarray of float, shape (m, 3)
+        The normals the tile is shaded with (the grid's, unit vectors).
+    program : dsr.Tape
+        The tree's compiled program (what the volume was sampled with).
+    volume : dsr.Volume
+        The tile's volume (``grid``³ samples of the tree, as :func:`workbench.render.tasks.voxelise_task`
+        makes them).
+    """
+
+    points: np.ndarray
+    near_poles: np.ndarray
+    normals: np.ndarray
+    program: object
+    volume: object
+
+
+def tile_hits(expr: Expr, domain, iso: float = 0.0, grid: int = 40, image: int = 64, *, volume=None) -> TileHits:
+    """Render ``expr = iso`` as a tile of ``grid``³ voxels is rendered, at ``image``² pixels.
+
+    The same samples (:func:`workbench.render.tasks.voxelise_expr`), pole cells
+    (:func:`~workbench.render.tasks.volume_pole_kinds`), framing (the surface's cells without
+    the pole cells) and per-hit verification (:func:`~workbench.render.tasks.pole_render_keywords`,
+    linear interpolation) as :func:`~workbench.render.tasks.render_equation_task`: these are the
+    tile's own hits, on fewer rays.
+
+    Parameters
+    ----------
+    expr : ga.Expr
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+        World units.
+    iso : float, default: 0.0
+    grid : int, default: 40
+        Voxels per axis (the session's tile grid).
+    image : int, default: 64
+        Pixels per side.
+    volume : dsr.Volume, optional
+        ``voxelise_expr(expr, grid, domain)`` made already.
+
+    Returns
+    -------
+    TileHits
+    """
+    if volume is None:
+        volume = voxelise_expr(expr, int(grid), domain)
+    kinds, program = volume_pole_kinds(expr, volume, iso)
+    tape = program if program is not None else dsr.Tape(compile_expr(expr).instructions)
+    keywords = pole_render_keywords(kinds, program, "linear", volume)
+    settings = replace(generation_settings(int(grid), int(image)), iso=float(iso))
+    camera = fit_camera(volume, settings, None if kinds is None else kinds == dsr.poles.POLE)
+    with kernel_guard():
+        result = dsr.render(volume, camera, iso=iso, outputs=("depth", "hit_mask", "normals"), **keywords)
+    hit = np.asarray(result.hit_mask, bool)
+    points, normals = result.world_points()[hit], np.asarray(result.normals, float)[hit]
+    if kinds is None or len(points) == 0:
+        return TileHits(points, np.zeros(len(points), bool), normals, tape, volume)
+    # The 27 cells around each hit's cell (a padded grid: no bounds tests), not a dilation of
+    # the whole grid – a tile has some 1000 hits and 60,000 cells.
+    flagged = np.pad(kinds != dsr.poles.NO_POLE, 1)
+    origin, spacing = np.asarray(volume.origin, float), np.asarray(volume.spacing, float)
+    cells = np.floor((points - origin) / spacing).astype(np.intp)
+    cells = np.clip(cells, 0, np.asarray(kinds.shape) - 1) + 1  # a hit on the box's far faces
+    near = np.zeros(len(points), bool)
+    for di, dj, dk in itertools.product((-1, 0, 1), repeat=3):
+        near |= flagged[cells[:, 0] + di, cells[:, 1] + dj, cells[:, 2] + dk]
+    return TileHits(points, near, normals, tape, volume)
+
+
+#: Rule (f): a hit next to a pole is unresolved when the normal its tile is shaded with is more
+#: than this many degrees off the field's own normal there.
+FRINGE_ANGLE = 30.0
+
+
+def fringe_share(expr: Expr, hits: TileHits, domain, *, program=None) -> float:
+    """Rule (f): the share of a tile's hits that are *fringe* – next to a pole or mixed cell, and
+    shaded with a normal more than :data:`FRINGE_ANGLE` off the surface's.
+
+    A root that hugs a pole (``g + a/h = 0`` where ``g`` is large: ``h = -a/g``, close to the
+    pole sheet ``h = 0``) is a real surface, but its field changes sign within a fraction of a
+    cell, and the grid draws it as a serrated fringe joined to the shape along the pole seam –
+    connected to it, so rule (e) does not see it.  Where the grid resolves the surface its
+    interpolated gradient is the field's within a few degrees; in a fringe it points anywhere.
+    The field's normal is a central difference of the tree at ``NEWTON_STEP`` of the box.
+
+    Parameters
+    ----------
+    expr : ga.Expr
+    hits : TileHits
+        :func:`tile_hits` of ``expr``.
+    domain : ((xmin, xmax), (ymin, ymax), (zmin, zmax))
+    program : dsr.Tape, optional
+        ``expr``'s compiled program (see :func:`hit_curvatures`).
+
+    Returns
+    -------
+    float
+        0..1 (0 without hits, or without hits next to poles: nothing is evaluated then).
+    """
+    near = np.flatnonzero(hits.near_poles)
+    if len(hits.points) == 0 or len(near) == 0:
+        return 0.0
+    step = NEWTON_STEP * min(float(hi) - float(lo) for lo, hi in domain)
+    p = hits.points[near]
+    q = (p[None, :, :] + step * _STENCIL[1:7, None, :]).reshape(-1, 3)
+    with np.errstate(all="ignore"):
+        v = _field(expr, program, q).reshape(6, len(p))
+        g = (v[:3] - v[3:6]).T
+        shaded = hits.normals[near]
+        cosine = np.abs(np.einsum("ij,ij->i", g, shaded)) / (np.linalg.norm(g, axis=1)
+                                                             * np.linalg.norm(shaded, axis=1))
+    # NaN (no finite gradient: on the pole itself) counts as unresolved
+    off = ~(cosine >= math.cos(math.radians(FRINGE_ANGLE)))
+    return float(np.count_nonzero(off)) / len(hits.points)
+
+
+#: Counter of a refusal whose reason's first word is not its rule's counter.
+_COUNTER_OF = {"plane (render)": "plane_render"}
+
+
 @dataclass
 class Screen:
     """The breeder's viability screen (:class:`ga.breeding.Screen`; see the module notes).
@@ -766,12 +970,16 @@ class Screen:
     known : sequence of (label, ga.Expr, domain)
         Surfaces a child must not repeat: the ranked parents (labels such as ``"parent 3"``).
     pole_check : callable (expr, domain, iso) -> bool, default: :func:`pole_only_surface`
+    grid : int, default: 40
+        Voxels per axis of the tiles (the session's ``grid``): the grid of the rules judged on
+        the child's tile (``ViabilityParams.tile_planes``).
 
     Attributes
     ----------
     counters : dict
         ``checked``, ``refused``, and refusals per rule (``empty``, ``poles``, ``plane``,
-        ``repeat``, ``debris``, ``cut``), ``seconds`` spent fingerprinting.
+        ``plane_render`` – the plane rule on the tile's own hits –, ``repeat``, ``debris``,
+        ``fringes``, ``cut``), ``seconds`` spent fingerprinting and rendering.
     """
 
     params: ViabilityParams
@@ -780,12 +988,14 @@ class Screen:
     known: Sequence[tuple[str, Expr, tuple]] = ()
     pole_check: Callable[[Expr, tuple, float], bool] = pole_only_surface
     counters: dict = field(default_factory=dict)
+    grid: int = 40
 
     def __post_init__(self):
-        self.counters = {"checked": 0, "refused": 0, "empty": 0, "poles": 0, "plane": 0,
-                         "repeat": 0, "debris": 0, "cut": 0, "seconds": 0.0}
+        self.counters = {"checked": 0, "refused": 0, "empty": 0, "poles": 0, "plane": 0, "plane_render": 0,
+                         "repeat": 0, "debris": 0, "fringes": 0, "cut": 0, "seconds": 0.0}
         self._seen: list[tuple[str, Fingerprint]] = []
         self._last: tuple[Expr, Fingerprint] | None = None
+        self._last_volume = None  # (expr, domain, volume) of the last check's tile render
         self._stack = None
         self._taken = 0
         if self.params.repeats:
@@ -827,7 +1037,10 @@ class Screen:
         # Curvatures are most of a fingerprint's cost: only for a child that is no repeat.
         if verdict is None and (p.planes or p.poles):
             start = time.perf_counter()
-            _, curvatures = hit_curvatures(expr, fp.points, domain, self.iso)
+            # In compiled code: the hits' stencils are some 14,000 points of a tree of up to a
+            # few hundred nodes (ga.evaluate's NumPy passes cost twice as much there).
+            program = dsr.Tape(compile_expr(expr).instructions)
+            _, curvatures = hit_curvatures(expr, fp.points, domain, self.iso, program=program)
             self.counters["seconds"] += time.perf_counter() - start
             # Hits from which Newton finds no zero of the field close by are sign changes
             # across a pole: when they are most of the picture, it shows poles (rule b).
@@ -836,29 +1049,53 @@ class Screen:
                 verdict = Verdict("poles")
             elif p.planes and is_flat(curvatures, tolerance=p.plane_curvature, share=p.plane_share):
                 verdict = Verdict("plane")
-        # The pole rules voxelise a finer grid: the dearest check goes last, once for both
-        # rules when the pole test is the default one.
+        # The pole rules and the tile rules judge the child's tile volume (voxelised from the
+        # tree the tile's Individual holds – canonical constant names –, so that its render finds
+        # the volume's pole inputs): the dearest checks go last, one volume for all of them.
+        renamed, volume = expr.renamed_constants(), None
         if verdict is None and (p.poles or p.debris):
             start = time.perf_counter()
             report = None
             if p.debris or self.pole_check is pole_only_surface:
-                report = pole_report(expr, domain, self.iso)
+                if has_denominators(expr):
+                    volume = voxelise_expr(renamed, self.grid, domain)
+                    report = pole_report(renamed, domain, self.iso, volume=volume)
             if p.poles and (report is not None and report.pole_only if self.pole_check is pole_only_surface
                             else self.pole_check(expr, domain, self.iso)):
                 verdict = Verdict("poles")
             elif p.debris and report is not None and report.fragments >= p.debris_fragments:
                 verdict = Verdict("debris")
             self.counters["seconds"] += time.perf_counter() - start
+        # The child rendered as its tile will be: the last check, for a child every other rule
+        # took (most of them), its volume then kept for the tile's render.
+        self._last_volume = None
+        tile_planes = p.planes and p.tile_planes
+        if verdict is None and (tile_planes or p.fringes):
+            start = time.perf_counter()
+            tile = tile_hits(renamed, domain, self.iso, self.grid, p.tile_image, volume=volume)
+            self._last_volume = (expr, renamed, domain, tile.volume)
+            if tile_planes:
+                points = tile.points[_even_subsample(len(tile.points), int(p.plane_points))]
+                _, curvatures = hit_curvatures(expr, points, domain, self.iso, program=tile.program)
+                if is_flat(curvatures, tolerance=p.plane_curvature, share=p.plane_share):
+                    verdict = Verdict("plane (render)")
+            if verdict is None and p.fringes and fringe_share(expr, tile, domain, program=tile.program) > p.fringe_share:
+                verdict = Verdict("fringes")
+            self.counters["seconds"] += time.perf_counter() - start
         if verdict is None and p.prefer_closed and not fp.closed:
             verdict = Verdict("cut", soft=True)
         if verdict is not None:
             self.counters["refused"] += 1
-            self.counters[verdict.reason.split()[0]] += 1
+            self.counters[_COUNTER_OF.get(verdict.reason, verdict.reason.split()[0])] += 1
         return verdict
 
     def take(self, expr: Expr, line: str) -> None:
         """``expr`` (bred by ``line``) took the next tile: later children must not repeat it."""
         self._taken += 1
+        last = self._last_volume
+        if last is not None and last[0] is expr:
+            # The tile's render takes the volume the check voxelised (same tree, box and grid).
+            offer_volume(last[1], last[2], self.grid, last[3])
         if not self.params.repeats:
             return
         if self._last is not None and self._last[0] is expr:

@@ -24,6 +24,8 @@ from workbench.render.viability import (
     similarities,
     similarity,
     surface_kind,
+    tile_hits,
+    fringe_share,
 )
 
 BOX = ((-29.5, 29.5),) * 3
@@ -127,7 +129,8 @@ def test_the_benchmarks_planes_are_refused():
     for (postfix, constants), box in ((PENCIL_WITH_POLE, ((-1.3, 1.3),) * 3), (NEAR_POLE_STACK, BOX)):
         child = parse_postfix(postfix, constants)
         assert Screen(ViabilityParams(), lambda line: box).check(child, "m1").reason == "plane"
-        assert Screen(ViabilityParams(planes=False, poles=False), lambda line: box).check(child, "m1") is None
+        assert Screen(ViabilityParams(planes=False, poles=False, fringes=False),
+                      lambda line: box).check(child, "m1") is None
 
 
 def test_a_plane_with_a_fold_is_refused_within_the_screens_sampling_error():
@@ -137,7 +140,135 @@ def test_a_plane_with_a_fold_is_refused_within_the_screens_sampling_error():
     # sampling error
     fold = Z * X * X * c("k", 33.8) - (c("a", 0.003) * (X * X + Y * Y + Z * Z) - c("b", 1.0))
     assert screen().check(fold, "m1").reason == "plane"
-    assert screen(plane_share=0.9).check(fold, "m1") is None
+    assert screen(plane_share=0.9, tile_planes=False).check(fold, "m1") is None
+    # ... and on its tile's own hits (no sampling gap there) it is a plane at 0.9 too
+    assert screen(plane_share=0.9).check(fold, "m1").reason == "plane (render)"
+
+
+# The one plane the screen let through in bench.breeding's default rows at the last stop (random
+# start, random three ranked, seed 4, generation 7, tile 12): a tilted plane whose fingerprint
+# hits, on the 16³ grid, lie |f| ≈ 10 off it and are carried by Newton onto a curved part of the
+# surface (30 % flat); 99 % of its tile's own hits are flat.
+TILTED_PLANE = (
+    "ya1-ya2^*yy*a3*+zz*a3*+a4-a5a6a7y-xy/-xx-a8z/-/z~a9^xzx*/-**a4a6a7y-xy/-xx-a8z/-/z~a9^xzx*/-**"
+    "a6a7y-xy/-xx-a8z/-/z~a9^xzx*/-***+/*+",
+    {"a1": -3.39, "a2": 3.0, "a3": 0.0031919307989402793, "a4": 1.0, "a5": 2.1206411976012793,
+     "a6": 0.00017456941161193279, "a7": -1.34, "a8": -15.5, "a9": 2.0})
+
+
+def tile_is_flat(expr, box=BOX, grid=40, params=ViabilityParams()):
+    """The tile rule alone: the plane rule on the hits of the tile's own grid."""
+    hits = tile_hits(expr, box, 0.0, grid, params.tile_image)
+    assert len(hits.points) >= params.min_pixels  # there is a surface to judge
+    points = hits.points[np.unique(np.linspace(0, len(hits.points) - 1, params.plane_points).round().astype(int))]
+    return is_flat(hit_curvatures(expr, points, box)[1], tolerance=params.plane_curvature, share=params.plane_share)
+
+
+def test_the_benchmarks_last_plane_is_refused_on_its_tile():
+    from ga.postfix import parse_postfix
+
+    plane = parse_postfix(*TILTED_PLANE)
+    fp = fingerprint(plane, BOX)
+    assert not is_flat(fp.curvatures, share=0.85)  # the fingerprint alone misses it
+    assert screen(tile_planes=False).check(plane, "c17,8") is None
+    s = screen()
+    assert s.check(plane, "c17,8").reason == "plane (render)"
+    assert s.counters["plane_render"] == 1 and s.counters["plane"] == 0 and s.counters["refused"] == 1
+    assert screen(planes=False).check(plane, "c17,8") is None  # rule (c) off: both of its checks
+
+
+@pytest.mark.parametrize("expr", [
+    X * c("k", 0.7) + Y * c("l", 0.5) - Z - c("a", 3.0),           # a tilted plane
+    X * Y * Z,                                                     # three planes
+    (X - Y) * (X + Y * c("k", 0.3) - c("a", 4.0)),                 # two crossing tilted planes
+    Z * Z * Z * Z - c("a", 50.0) * Z * Z + c("b", 300.0),          # a stack of four
+], ids=["tilted", "three", "crossing", "stack"])
+def test_planes_are_flat_on_their_tiles(expr):
+    assert tile_is_flat(expr)
+
+
+@pytest.mark.parametrize("expr", [SPHERE, X * X + Y * Y - c("a", 100.0), X * Y - Z * c("k", 10.0),
+                                  X * X + Y * Y - Z * Z, TORUS_LIKE,
+                                  (X * X + Y * Y) / c("k", 400.0) - Z,
+                                  Z * (X + Y + Z) - c("a", 9.0),
+                                  X * X * c("k", 0.0576) + Y * Y * c("k", 0.0576) + Z * Z - c("r", 36.0),
+                                  X * X * X / c("k", 400.0) - Z,
+                                  Z * X * X * c("k", 0.02) - (c("a", 0.003) * (X * X + Y * Y + Z * Z) - c("b", 1.0)),
+                                  (X * X + Y * Y + Z * Z - c("r", 400.0)) / X],
+                         ids=["sphere", "cylinder", "saddle", "cone", "torus", "gently-curved-sheet",
+                              "hyperbolic-sheet", "pancake", "cubic-fold", "soft-fold", "sphere-across-a-pole"])
+def test_curved_surfaces_are_not_flat_on_their_tiles(expr):
+    assert not tile_is_flat(expr)
+    assert not tile_is_flat(expr, grid=24)  # a coarser session grid
+    assert screen().check(expr, "m1") is None
+
+
+def test_a_re_draw_after_a_plane_on_the_tile_is_recorded_in_the_lineage():
+    from ga.breeding import breed
+    from ga.postfix import parse_postfix
+
+    plane = parse_postfix(*TILTED_PLANE)
+    s = screen()
+    (child,) = breed([plane], ["m1"], np.random.default_rng(1), domain=BOX, screen=s, retries=2)
+    assert "plane (render)" in child.lineage.rejected
+    assert child.lineage.retries == len(child.lineage.rejected) >= 1
+    assert s.counters["plane_render"] == child.lineage.rejected.count("plane (render)")
+
+
+def test_curvatures_by_the_compiled_program_are_ga_evaluates():
+    import dsr
+    from ga.evaluate import compile_expr
+    from ga.postfix import parse_postfix
+
+    rng = np.random.default_rng(7)
+    for expr in (TORUS_LIKE, parse_postfix(*TILTED_PLANE), parse_postfix(*FRINGED_BLOB)):
+        hits = tile_hits(expr, BOX)
+        points = hits.points[:: max(1, len(hits.points) // 100)] + rng.normal(0, 0.1, (1, 3))
+        program = dsr.Tape(compile_expr(expr).instructions)
+        n0, c0 = hit_curvatures(expr, points, BOX)
+        n1, c1 = hit_curvatures(expr, points, BOX, program=program)
+        np.testing.assert_allclose(n1, n0, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(c1, c0, rtol=1e-5, atol=1e-6)  # NaN where NaN
+        assert np.isfinite(c0).sum() > 0.5 * len(points)
+        assert fringe_share(expr, hits, BOX, program=program) == pytest.approx(fringe_share(expr, hits, BOX), abs=0.01)
+
+
+def test_tile_hits_are_the_tiles_own():
+    from workbench.render.generation import render_individual
+    from workbench.evolve.session import Individual
+
+    hits = tile_hits(SPHERE, BOX, grid=40, image=64)
+    assert hits.volume.shape == (40, 40, 40) and not hits.near_poles.any()
+    np.testing.assert_allclose(np.linalg.norm(hits.points, axis=1), 20.0, atol=0.05)
+    tile = render_individual(Individual(SPHERE, BOX), grid=40, size=64)
+    assert len(hits.points) == int(np.count_nonzero(tile.hit_mask))  # its tile's rays, its tile's hits
+    np.testing.assert_array_equal(hits.volume.values, tile.volume.values)
+    across = tile_hits((X * X + Y * Y + Z * Z - c("r", 400.0)) / X, BOX)
+    near = across.near_poles
+    assert near.any() and not near.all()
+    assert np.all(np.abs(across.points[near, 0]) < 3 * 59.0 / 39)  # within a cell or two of x = 0
+
+
+@pytest.mark.parametrize("expr", [TORUS_LIKE, (X * X + Y * Y + Z * Z - c("r", 400.0)) / (X - c("a", 2.0))],
+                         ids=["torus", "sphere-across-a-pole"])
+def test_the_screens_volume_is_the_one_the_tile_is_rendered_from(expr):
+    from workbench.evolve.session import Individual
+    from workbench.render.generation import generation_settings, generation_tasks, render_generation
+    from workbench.render.tasks import render_equation_task
+
+    s = screen(planes=True)
+    child = expr.renamed_constants()
+    assert s.check(child, "m1") is None
+    s.take(child, "m1")
+    ind = Individual(child, BOX)
+    (offered,) = render_generation([ind], grid=40, size=48, progress=False)
+    assert offered.voxelise_seconds == 0.0  # not voxelised again
+    fresh = render_equation_task(generation_tasks([ind])[0], generation_settings(40, 48), True)
+    assert fresh.voxelise_seconds > 0.0
+    np.testing.assert_array_equal(offered.rgba, fresh.rgba)
+    np.testing.assert_array_equal(offered.volume.values, fresh.volume.values)
+    (other_grid,) = render_generation([ind], grid=24, size=48, progress=False)
+    assert other_grid.volume.shape == (24, 24, 24)
 
 
 def test_a_pencil_of_planes_is_flat_next_to_its_axis():
@@ -304,7 +435,9 @@ def test_a_picture_that_is_mostly_a_pole_is_refused():
     sliver = parse_postfix(postfix, constants)
     small = ((-1.5, 1.5),) * 3
     assert Screen(ViabilityParams(), lambda line: small).check(sliver, "n").reason == "poles"
-    assert Screen(ViabilityParams(poles=False), lambda line: small).check(sliver, "n") is None
+    # without rule (b), what its tile shows besides the pole is a flat sliver along x = z
+    assert Screen(ViabilityParams(poles=False), lambda line: small).check(sliver, "n").reason == "plane (render)"
+    assert Screen(ViabilityParams(poles=False, tile_planes=False), lambda line: small).check(sliver, "n") is None
     # a real surface next to a pole is not: 1/x - y/10 has its hyperbola branches
     assert Screen(ViabilityParams(), lambda line: BOX).check(c("a", 1.0) / X - Y / c("s", 10.0), "m1") is None
 
@@ -325,8 +458,15 @@ def test_a_child_with_debris_around_its_poles_is_refused():
     report = pole_report(speckled, BOX)
     assert report.fragments >= 3 and 0 < report.fragment_cells < 0.05 * report.crossing
     assert Screen(ViabilityParams(), lambda line: BOX).check(speckled, "m1").reason == "debris"
-    assert Screen(ViabilityParams(debris=False), lambda line: BOX).check(speckled, "m1") is None
-    assert Screen(ViabilityParams(debris_fragments=report.fragments + 1),
+    # its specks lie along fringes of the same pole seams: rule (f) refuses it too
+    assert Screen(ViabilityParams(debris=False), lambda line: BOX).check(speckled, "m1").reason == "fringes"
+    assert Screen(ViabilityParams(debris=False, fringes=False), lambda line: BOX).check(speckled, "m1") is None
+    # the screen counts them on its tile's grid (Screen.grid, 40³): more of them show there
+    tile = pole_report(speckled, BOX, grid=40)
+    assert tile.fragments >= report.fragments
+    assert Screen(ViabilityParams(debris_fragments=tile.fragments, fringes=False),
+                  lambda line: BOX).check(speckled, "m1").reason == "debris"
+    assert Screen(ViabilityParams(debris_fragments=tile.fragments + 1, fringes=False),
                   lambda line: BOX).check(speckled, "m1") is None
 
 
@@ -339,6 +479,48 @@ def test_a_surface_that_crosses_a_pole_sheet_has_no_debris(expr, box):
     report = pole_report(expr, box)
     assert report.poles > 0 and report.fragments == 0
     assert Screen(ViabilityParams(planes=False), lambda line: box).check(expr, "m1") is None
+
+
+# -- rule (f): fringes along pole seams ----------------------------------------------------------
+# Children the default breeder showed (bench.breeding, random start, seed 0, generation 8, tiles 4
+# and 2): shapes with serrated fringes joined to them along a pole seam (roots hugging the pole
+# sheets of y/z), connected to the shape, so no debris for rule (e).
+FRINGED_BLOB = (
+    "xx*a1*yy*a1*+zz*a1*+a2-a3a4a5a6^yz/-x-xa7*xz**a8/**a2a4a5a6^yz/-x-xa7*xz**a8/**a4a5a6^yz/-x-za7*xz**a8/***+/*+",
+    {"a1": 0.0031919307989402793, "a2": 1.0, "a3": 2.3838059877271847, "a4": 1.599191325781584e-05,
+     "a5": -4.95, "a6": 2.0, "a7": -14.2, "a8": 8.2})
+FRINGED_SHEETS = (
+    "xx*a1*yy*a1*+yz*a1*+a2-a3a4a5a6^yz/-x-xa7*xz**a8/**a2a4a5a6^yz/-x-xa7*xy**a8/**a4a5a6^yz/-x-xa7*xz**a8/***+/*+",
+    FRINGED_BLOB[1])
+
+
+@pytest.mark.parametrize("child", [FRINGED_BLOB, FRINGED_SHEETS], ids=["blob", "sheets"])
+def test_a_child_with_fringes_along_a_pole_seam_is_refused(child):
+    from ga.postfix import parse_postfix
+
+    expr = parse_postfix(*child)
+    share = fringe_share(expr, tile_hits(expr, BOX), BOX)
+    assert share > ViabilityParams().fringe_share
+    assert pole_report(expr, BOX).fragments < ViabilityParams().debris_fragments  # no debris
+    s = screen()
+    assert s.check(expr, "m1").reason == "fringes" and s.counters["fringes"] == 1
+    assert screen(fringes=False).check(expr, "m1") is None
+    assert screen(fringe_share=min(1.0, 1.5 * share)).check(expr, "m1") is None
+
+
+@pytest.mark.parametrize("expr, box", [
+    ((X * X + Y * Y + Z * Z - c("r", 400.0)) / X, BOX),          # a sphere and the pole plane x = 0 across it
+    (c("a", 1.0) / X - Y / c("s", 10.0), BOX),                   # hyperbola branches beside their asymptote
+    (X * X / (Z * Y) + Z * Z - c("a", 1.0), ((-1.5, 1.5),) * 3),  # lobes between two pole planes
+    (Z / (X * Y) - c("a", 0.05), BOX),                           # the plane through the pole lines of z/(xy)
+    (SPHERE, BOX),                                               # no poles: nothing evaluated
+], ids=["sphere-across-a-pole", "hyperbola", "lobes", "plane-through-pole-lines", "sphere"])
+def test_a_real_surface_beside_its_pole_has_few_fringe_hits(expr, box):
+    hits = tile_hits(expr, box)
+    share = fringe_share(expr, hits, box)
+    assert share <= 0.5 * ViabilityParams().fringe_share
+    if expr is SPHERE:
+        assert share == 0.0 and not hits.near_poles.any()
 
 
 def test_the_pole_rules_use_the_compiled_pole_cells_which_are_the_numpy_rules(monkeypatch):
