@@ -43,8 +43,11 @@ import numpy as np
 
 
 def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic: bool = True,
-                 verify: str = "all", method: str = "linear", order: int = 0) -> dict:
+                 verify: str = "all", method: str = "linear", order: int = 0, keep: bool = False) -> dict:
     """The figures of one tree (see the module notes); a dict of counts and seconds.
+
+    ``keep``: also return the pictures (``"pictures"``: the unmasked and the verified render's
+    rgba, and the pixels the verified render has on poles and has lost) for :func:`picture`.
 
     ``verify``: which cells' hits the verified render checks – ``"all"`` (pole and mixed cells,
     the pipeline's choice) or ``"mixed"`` (pole cells masked, mixed cells verified).  ``order``
@@ -133,6 +136,10 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
         kept_v = verified.hit_mask & (np.abs(verified.depth - truth.depth) <= 2 * h)
         out["lost_verified"] = int((seen & ~kept_v).sum())
         out["lost_verified_pixels"] = np.argwhere(seen & ~kept_v)
+        if keep:
+            on_pole_v = np.zeros(lost.shape, dtype=bool)
+            on_pole_v[verified.hit_mask] = pole_points(expr, verified.world_points()[verified.hit_mask], scale)
+            out["pictures"] = (before.rgba, verified.rgba, on_pole_v, seen & ~kept_v, truth.hit_mask)
         # Of those, the pixels whose unmasked hit was itself on a pole (|f| > 1000 × median):
         # a pole sheet that happens to lie within 2 h of a root the grid does not resolve – the
         # unmasked render never drew that root either.
@@ -142,6 +149,22 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
         out["truth_hits"] = int(truth.hit_mask.sum())
         out["unresolved"] = int(truth.counters["unresolved"])
     return out
+
+
+def picture(pictures, zoom: int = 3) -> np.ndarray:
+    """One diagnostic image of a tree (``measure_tree(..., keep=True)["pictures"]``), zoomed:
+    the unmasked render | the verified render with its pole pixels magenta and its lost root
+    pixels red | the analytic renderer's hits (white) with the same marks."""
+    before, verified, on_pole, lost, truth = pictures
+    marked = verified[..., :3].copy()
+    marked[on_pole] = (255, 0, 255)
+    marked[lost] = (255, 0, 0)
+    reference = np.where(truth[..., None], np.uint8(200), np.uint8(40)).repeat(3, axis=-1)
+    reference[on_pole] = (255, 0, 255)
+    reference[lost] = (255, 0, 0)
+    gap = np.full((before.shape[0], 2, 3), 128, np.uint8)
+    row = np.concatenate([before[..., :3], gap, marked, gap, reference], axis=1)
+    return row.repeat(zoom, axis=0).repeat(zoom, axis=1)
 
 
 def summarise(rows: list[dict]) -> list[str]:
@@ -224,6 +247,8 @@ def main(argv=None) -> int:
                              "with the pole cells masked")
     parser.add_argument("--worst", type=int, default=0, metavar="N",
                         help="list the N trees with most pole or lost pixels left after verification")
+    parser.add_argument("--pictures", metavar="DIR",
+                        help="with --worst: write each listed tree's diagnostic PNG (bench.poles.picture) here")
     args = parser.parse_args(argv)
     import numba
 
@@ -260,6 +285,15 @@ def main(argv=None) -> int:
             if r["pole_verified"] + r["lost_verified"] == 0:
                 break
             print(f"  tree {k}: {r['pole_verified']} pole pixels, {r['lost_verified']} lost; {trees[k]}")
+            if args.pictures:
+                from pathlib import Path
+
+                from workbench.imaging.png import write_png
+
+                again = measure_tree(trees[k], grid=args.grid, size=args.size, verify=args.verify,
+                                     method=args.method, keep=True)
+                Path(args.pictures).mkdir(parents=True, exist_ok=True)
+                write_png(Path(args.pictures) / f"tree{k:03d}.png", picture(again["pictures"]))
     return 0
 
 

@@ -33,7 +33,7 @@ import math
 
 import numpy as np
 
-from ._interval_kernels import point_value
+from ._interval_kernels import interval_box, point_value, point_value_range
 from ._kernels import TILE_SHIFT, cast, normal_at, shade
 from ._layout import (
     F_BOX,
@@ -52,7 +52,7 @@ from ._layout import (
     P_SPACING,
 )
 from ._numba_config import njit, prange
-from ._tape_kernels import run_points
+from ._tape_kernels import run_points, run_points_sites
 
 _INF = np.inf
 
@@ -62,8 +62,12 @@ V_RAYS, V_CELLS, V_TRANSVERSE, V_HITS, V_SHADOW, V_NORMALS, V_SPECULAR, V_BLOCKS
 V_TESTED = 8  # hits in flagged cells checked on the true field
 V_ROOTS = 9  # of them, roots (the hit moves to the true root in the segment)
 V_REJECTED = 10  # of them, poles (the march went on past the cell)
-V_EVALUATIONS = 11  # point evaluations of the program
-NV = 12
+V_EVALUATIONS = 11  # point evaluations of the program (and of its denominators)
+V_SPLITS = 12  # pole brackets split out between two samples (segment_root)
+NV = 13
+#: Pole brackets split out between two samples at most (more denominators changing sign between
+#: the same two samples are bisected but not split at).
+SPLITS = 8
 
 
 @njit()
@@ -99,24 +103,134 @@ def _g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t, iso):
 
 
 @njit()
-def segment_root(codes, args, scratch, wox, woy, woz, wdx, wdy, wdz, ta, tb, iso, nsub, steps, tol):
+def bracket_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, lo, hi, g_lo, g_hi, iso, steps, tol, trusted):
+    """Decide the bracket ``[lo, hi]`` of a sign change of ``g`` (``g_lo``, ``g_hi`` its ends,
+    ``g_lo`` on the side ``g > 0`` or not, ``g_hi`` on the other).
+
+    Bisected until ``|g|`` at one end falls below half its starting value (a root: then
+    Illinois regula falsi to a bracket of ``tol``) or for ``steps`` bisections without (a pole
+    or a jump: the analytic renderer's rule).  ``trusted``: the bracket is known to hold no
+    pole (no denominator changes sign in it), so its sign change is a root at once – the
+    halving test would fail where one end is a pole bracket's (``|g|`` there is huge, and the
+    root may lie many bisections away from the other end).
+
+    Returns ``(t, evaluations)``: the root (``inf``: a pole or a jump) and the program's point
+    evaluations.
+    """
+    side = g_lo > 0.0
+    g0 = g_lo
+    g1 = g_hi
+    evals = 0
+    root = trusted or g_lo == 0.0 or g_hi == 0.0
+    for _ in range(steps):
+        if root:
+            break
+        m = 0.5 * (lo + hi)
+        gm = _g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, m, iso)
+        evals += 1
+        if (gm > 0.0) == side:
+            lo = m
+            g_lo = gm
+        else:
+            hi = m
+            g_hi = gm
+        root = abs(g_lo) < 0.5 * abs(g0) or abs(g_hi) < 0.5 * abs(g1)
+    if not root:
+        return _INF, evals
+    # Illinois regula falsi inside [lo, hi] (g_lo on ``side``, g_hi not).
+    a = lo
+    b = hi
+    ga = g_lo
+    gb = g_hi
+    for it in range(60):
+        if not abs(b - a) > tol or ga == 0.0 or gb == 0.0:
+            break
+        den = gb - ga
+        m = b - gb * (b - a) / den if den != 0.0 else 0.5 * (a + b)
+        if not (m > min(a, b) and m < max(a, b)) or it % 4 == 3:
+            m = 0.5 * (a + b)
+        gm = _g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, m, iso)
+        evals += 1
+        if (gm > 0.0) == side:
+            a = m
+            ga = gm
+            gb *= 0.5
+        else:
+            b = m
+            gb = gm
+            ga *= 0.5
+    if ga == 0.0:
+        return a, evals
+    if gb == 0.0:
+        return b, evals
+    return 0.5 * (a + b), evals
+
+
+@njit()
+def denominator_zero(codes, args, start, stop, stack, wox, woy, woz, wdx, wdy, wdz, lo, hi, d_lo, width):
+    """Bisect the sign change of the denominator ``codes[start:stop]`` on ``[lo, hi]`` (``d_lo``
+    its value at ``lo``; sides ``d > 0`` and not) to a bracket no wider than ``width``.
+
+    Returns ``(lo, hi, evaluations)``.
+    """
+    side = d_lo > 0.0
+    evals = 0
+    for _ in range(64):
+        if not hi - lo > width:
+            break
+        m = 0.5 * (lo + hi)
+        if not (m > lo and m < hi):
+            break
+        dm = point_value_range(codes, args, start, stop, wox + m * wdx, woy + m * wdy, woz + m * wdz, stack)
+        evals += 1
+        if (dm > 0.0) == side:
+            lo = m
+        else:
+            hi = m
+    return lo, hi, evals
+
+
+@njit()
+def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, tb, iso, nsub, steps, tol):
     """The first root of ``g(t) = f(o + t d) − τ`` on ``[ta, tb]`` (world ray ``o + t d``).
 
-    ``g`` is sampled at ``nsub + 1`` evenly spaced points; a sign change between neighbours is
-    bisected until ``|g|`` at one end of the bracket falls below half its starting value (a
-    root: then Illinois regula falsi to a bracket of ``tol``) or for ``steps`` bisections without
-    (a pole or a jump: the analytic renderer's rule).  Sides are ``g > 0`` and ``g <= 0`` (NaN
-    on the ``<=`` side), as in the analytic renderer's search.
+    ``g`` is sampled at ``nsub + 1`` evenly spaced points; a sign change between neighbours is a
+    bracket, decided by :func:`bracket_root` (a root, or a pole or a jump).  Sides are ``g > 0``
+    and ``g <= 0`` (NaN on the ``<=`` side), as in the analytic renderer's search.
 
-    ``scratch = (stack, block_stack, ts, xs, ys, zs, gs)``: the point interpreter's stack
-    (depth,), and for the samples – evaluated together by the block interpreter
-    (``_tape_kernels.run_points``, bit-identical) – its stack (depth, m) and (m,) arrays,
-    ``m >= nsub + 1``.
+    Poles split the samples (``dens`` given): the class of every denominator is recorded at the
+    samples by the one evaluation of f (``_tape_kernels.run_points_sites``); between two
+    neighbouring points where a denominator's class differs and its sign changes, its zero is
+    bisected on the denominator's own program (:func:`denominator_zero`) to a bracket of
+    ``tol``, whose two ends become points too (g and the classes evaluated there), and the new
+    neighbours are tested again – so a nested denominator that changes sign twice between two
+    samples, around an inner one's zero, is split at too.  A sign change between two points of
+    which one is a pole bracket's end is a root (:func:`bracket_root`'s ``trusted``: no
+    denominator changes sign between them); the pole bracket's own sign change is decided by
+    the rule.  So a root that hugs a pole closer
+    than the samples (both sign changes between the same two samples, neither seen) is found,
+    and a root at a removable singularity (the pole bracket's own sign change, ``|g|``
+    shrinking) is kept.  At most ``SPLITS`` pole brackets between two samples.
 
-    Returns ``(t, evaluations, poles)``: the root (``inf``: none), the program's point
-    evaluations, and the brackets rejected.
+    ``dens = (sites, starts, stops)``: ``sites`` (len(codes),) int64 as ``run_points_sites``'
+    (empty: no split), denominator ``q`` is ``codes[starts[q]:stops[q]]``.
+
+    ``scratch = (stack, block_stack, ts, xs, ys, zs, gs, crow, split)``: the point interpreter's
+    stack (depth,), and for the samples – evaluated together by the block interpreter
+    (``_tape_kernels.run_points`` / ``run_points_sites``, bit-identical) – its stack (depth, m),
+    (m,) arrays, ``m >= nsub + 1``, the class rows (ceil(q / 4), m) uint8; ``split`` – see
+    :func:`split_scratch`.
+
+    Returns ``(t, evaluations, poles, splits)``: the root (``inf``: none), the program's point
+    evaluations (the denominators' included), the brackets rejected, and the pole brackets split
+    out.
     """
-    stack, block_stack, ts, xs, ys, zs, gs = scratch
+    stack, block_stack, ts, xs, ys, zs, gs, crow, split = scratch
+    pt, pg, pc, ppole, e2, o2, c2, stack2 = split
+    sites, starts, stops = dens
+    nden = starts.shape[0] if sites.shape[0] != 0 else 0
+    pmax = pt.shape[0]
+    nw = (nden + 3) // 4
     npts = nsub + 1
     for q in range(npts):
         tq = tb if q == nsub else ta + (tb - ta) * (q / nsub)
@@ -124,70 +238,112 @@ def segment_root(codes, args, scratch, wox, woy, woz, wdx, wdy, wdz, ta, tb, iso
         xs[q] = wox + tq * wdx
         ys[q] = woy + tq * wdy
         zs[q] = woz + tq * wdz
-    run_points(codes, args, xs[:npts], ys[:npts], zs[:npts], block_stack, gs[:npts])
+    if nden == 0:
+        run_points(codes, args, xs[:npts], ys[:npts], zs[:npts], block_stack, gs[:npts])
+    else:
+        for w in range(nw):
+            for q in range(npts):
+                crow[w, q] = 0
+        run_points_sites(codes, args, sites, xs[:npts], ys[:npts], zs[:npts], block_stack, gs[:npts],
+                         crow[:nw, :npts])
     evals = npts
     poles = 0
-    t_prev = ta
-    g_prev = gs[0] - iso
+    splits = 0
     for q in range(1, nsub + 1):
-        t_q = ts[q]
-        g_q = gs[q] - iso
-        side = g_prev > 0.0
-        if (g_q > 0.0) != side:
-            lo = t_prev
-            hi = t_q
-            g_lo = g_prev
-            g_hi = g_q
-            root = g_prev == 0.0 or g_q == 0.0
-            for _ in range(steps):
-                if root:
-                    break
-                m = 0.5 * (lo + hi)
-                gm = _g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, m, iso)
-                evals += 1
-                if (gm > 0.0) == side:
-                    lo = m
-                    g_lo = gm
-                else:
-                    hi = m
-                    g_hi = gm
-                root = abs(g_lo) < 0.5 * abs(g_prev) or abs(g_hi) < 0.5 * abs(g_q)
-            if root:
-                # Illinois regula falsi inside [lo, hi] (g_lo on ``side``, g_hi not).
-                a = lo
-                b = hi
-                ga = g_lo
-                gb = g_hi
-                for it in range(60):
-                    if not abs(b - a) > tol or ga == 0.0 or gb == 0.0:
-                        break
-                    den = gb - ga
-                    m = b - gb * (b - a) / den if den != 0.0 else 0.5 * (a + b)
-                    if not (m > min(a, b) and m < max(a, b)) or it % 4 == 3:
-                        m = 0.5 * (a + b)
-                    gm = _g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, m, iso)
-                    evals += 1
-                    if (gm > 0.0) == side:
-                        a = m
-                        ga = gm
-                        gb *= 0.5
-                    else:
-                        b = m
-                        gb = gm
-                        ga *= 0.5
-                if ga == 0.0:
-                    return a, evals, poles
-                if gb == 0.0:
-                    return b, evals, poles
-                return 0.5 * (a + b), evals, poles
-            poles += 1
-        t_prev = t_q
-        g_prev = g_q
-    return _INF, evals, poles
+        # The points between samples q − 1 and q: the two samples, and the pole brackets' ends.
+        pt[0] = ts[q - 1]
+        pg[0] = gs[q - 1] - iso
+        pt[1] = ts[q]
+        pg[1] = gs[q] - iso
+        for w in range(nw):
+            pc[w, 0] = crow[w, q - 1]
+            pc[w, 1] = crow[w, q]
+        ppole[0] = 0
+        npt = 2
+        k = 0
+        while nden > 0 and k < npt - 1:
+            if ppole[k] != 0 or npt + 2 > pmax:
+                k += 1
+                continue
+            found = False
+            for d in range(nden):
+                w = d // 4
+                shift = 2 * (d % 4)
+                if ((pc[w, k] >> shift) & 3) == ((pc[w, k + 1] >> shift) & 3):
+                    continue
+                ta_ = pt[k]
+                tb_ = pt[k + 1]
+                d_a = point_value_range(codes, args, starts[d], stops[d], wox + ta_ * wdx, woy + ta_ * wdy,
+                                        woz + ta_ * wdz, stack)
+                d_b = point_value_range(codes, args, starts[d], stops[d], wox + tb_ * wdx, woy + tb_ * wdy,
+                                        woz + tb_ * wdz, stack)
+                evals += 2
+                if (d_a > 0.0) == (d_b > 0.0) or d_a != d_a or d_b != d_b:
+                    continue  # into or out of the guard band, or NaN: no sign change to split at
+                lo, hi, ev = denominator_zero(codes, args, starts[d], stops[d], stack, wox, woy, woz, wdx, wdy,
+                                              wdz, ta_, tb_, d_a, tol)
+                evals += ev
+                if not (lo > ta_ and hi < tb_):
+                    continue  # the zero is at a point already: nothing to split
+                # g and the classes at the bracket's ends, by the same interpreter.
+                e2[0, 0] = wox + lo * wdx
+                e2[1, 0] = woy + lo * wdy
+                e2[2, 0] = woz + lo * wdz
+                e2[0, 1] = wox + hi * wdx
+                e2[1, 1] = woy + hi * wdy
+                e2[2, 1] = woz + hi * wdz
+                for w2 in range(nw):
+                    c2[w2, 0] = 0
+                    c2[w2, 1] = 0
+                run_points_sites(codes, args, sites, e2[0], e2[1], e2[2], stack2, o2, c2)
+                evals += 2
+                for r in range(npt - 1, k, -1):
+                    pt[r + 2] = pt[r]
+                    pg[r + 2] = pg[r]
+                    ppole[r + 2] = ppole[r]
+                    for w2 in range(nw):
+                        pc[w2, r + 2] = pc[w2, r]
+                pt[k + 1] = lo
+                pg[k + 1] = o2[0] - iso
+                pt[k + 2] = hi
+                pg[k + 2] = o2[1] - iso
+                for w2 in range(nw):
+                    pc[w2, k + 1] = c2[w2, 0]
+                    pc[w2, k + 2] = c2[w2, 1]
+                ppole[k + 2] = ppole[k]
+                ppole[k] = 0
+                ppole[k + 1] = 1
+                npt += 2
+                splits += 1
+                found = True
+                break
+            if not found:
+                k += 1
+        for k in range(npt - 1):
+            if (pg[k + 1] > 0.0) != (pg[k] > 0.0):
+                # Beside a pole bracket, a pair that passed the class test holds no pole.
+                root, ev = bracket_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, pt[k], pt[k + 1], pg[k],
+                                        pg[k + 1], iso, steps, tol, npt > 2 and ppole[k] == 0)
+                evals += ev
+                if root < _INF:
+                    return root, evals, poles, splits
+                poles += 1
+    return _INF, evals, poles, splits
 
 
 @njit()
-def verified_cast(flat, cand, grid, kinds, codes, args, scratch, ox, oy, oz, dx, dy, dz, wox, woy, woz,
+def split_scratch(depth, nden):
+    """``segment_root``'s scratch for the pole split: the points between two samples (times,
+    g, classes, whether the pair from a point to the next is a pole bracket), and the two-point
+    evaluation's coordinates, values, classes and stack."""
+    nw = max((nden + 3) // 4, 1)
+    pmax = 2 * SPLITS + 2
+    return (np.empty(pmax), np.empty(pmax), np.empty((nw, pmax), dtype=np.uint8), np.empty(pmax, dtype=np.uint8),
+            np.empty((3, 2)), np.empty(2), np.empty((nw, 2), dtype=np.uint8), np.empty((max(depth, 1), 2)))
+
+
+@njit()
+def verified_cast(flat, cand, grid, kinds, codes, args, dens, scratch, ox, oy, oz, dx, dy, dz, wox, woy, woz,
                   wdx, wdy, wdz, tstart, tlimit, iso, exact, per_cell, steps, tally):
     """:func:`dsr._kernels.cast` with every hit in a flagged cell (``kinds[i, j, k] != 0``)
     checked on the true field (see the module notes).
@@ -234,9 +390,10 @@ def verified_cast(flat, cand, grid, kinds, codes, args, scratch, ox, oy, oz, dx,
         sb = tb + crossing
         searched = sb
         nsub = min(max(int(math.ceil((sb - sa) / crossing * per_cell)), 2), scratch[2].shape[0] - 1)
-        root, ev, npole = segment_root(codes, args, scratch, wox, woy, woz, wdx, wdy, wdz, sa, sb, iso,
-                                       nsub, steps, 1e-5 * crossing)
+        root, ev, npole, nsplit = segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, sa, sb,
+                                               iso, nsub, steps, 1e-5 * crossing)
         tally[V_EVALUATIONS] += ev
+        tally[V_SPLITS] += nsplit
         if root < _INF:
             tally[V_ROOTS] += 1
             nci, ncj, nck = kinds.shape
@@ -244,10 +401,10 @@ def verified_cast(flat, cand, grid, kinds, codes, args, scratch, ox, oy, oz, dx,
             rj = min(max(int(math.floor(oy + root * dy)), 0), ncj - 1)
             rk = min(max(int(math.floor(oz + root * dz)), 0), nck - 1)
             return root, ri, rj, rk
-        if npole == 0 and kinds[i, j, k] >= 3:
+        if npole == 0 and nsplit == 0 and kinds[i, j, k] >= 3:
             # A weakly flagged cell (suspect, no pole edge) whose window shows no sign change
-            # of the true field at all: nothing tells the grid's hit from a root hugging a pole
-            # closer than the samples – keep it, as an unflagged cell would.
+            # of the true field and no denominator's sign change: nothing tells the grid's hit
+            # from a root pair closer than the samples – keep it, as an unflagged cell would.
             tally[V_ROOTS] += 1
             return t, i, j, k
         tally[V_REJECTED] += 1
@@ -291,10 +448,11 @@ def render_pixels(field, params, flags, samples, shading, work, verify, pixels, 
 
     field, params, flags, samples, shading : as ``render_image``'s.
     work : (spans, tiles) – ``render_image``'s per-row spans and per-tile start depths.
-    verify : (kinds, codes, args, depth, shadow_cand, nsub, steps) – the cells to verify (uint8,
-             shape of the cells), the program (``Tape.codes``/``args``/``depth``), the flat
-             occupancy the shadow rays march (flagged cells masked: a pole casts no shadow),
-             samples per cell crossing and bisection steps (:func:`verified_cast`).
+    verify : (kinds, codes, args, depth, shadow_cand, nsub, steps, dens) – the cells to verify
+             (uint8, shape of the cells), the program (``Tape.codes``/``args``/``depth``), the
+             flat occupancy the shadow rays march (flagged cells masked: a pole casts no
+             shadow), samples per cell crossing, bisection steps, and the denominators
+             ``(sites, starts, stops)`` (:func:`segment_root`; empty ``sites``: none).
     pixels : (rows, cols) int64 (n,) each – absolute image rows, columns.
     out : (rgba, depth, normals, hit, counters) – the render's band outputs, overwritten at the
           listed pixels (row 0 is image row ``flags[F_ROW0]``), and (n, NV) int64 counters.
@@ -303,7 +461,7 @@ def render_pixels(field, params, flags, samples, shading, work, verify, pixels, 
     offsets, weights = samples
     lights, material = shading
     spans, tiles = work
-    kinds, codes, args, depth_, shadow_cand, per_cell, steps = verify
+    kinds, codes, args, depth_, shadow_cand, per_cell, steps, dens = verify
     prow, pcol = pixels
     rgba, depth, normals, hit, counters = out
     H = spans.shape[0]
@@ -360,7 +518,9 @@ def render_pixels(field, params, flags, samples, shading, work, verify, pixels, 
             continue  # render_image cast no ray here: nothing can be hit
         cap = 16 * per_cell + 1  # samples at most: 16 cell crossings (a window is about 3)
         scratch = (np.empty(max(depth_, 1)), np.empty((max(depth_, 1), cap)), np.empty(cap), np.empty(cap),
-                   np.empty(cap), np.empty(cap), np.empty(cap))
+                   np.empty(cap), np.empty(cap), np.empty(cap),
+                   np.empty((max((dens[1].shape[0] + 3) // 4, 1), cap), dtype=np.uint8),
+                   split_scratch(depth_, dens[1].shape[0]))
         pix = orow * W + col
         trow = row >> TILE_SHIFT
         tcol = col >> TILE_SHIFT
@@ -392,7 +552,7 @@ def render_pixels(field, params, flags, samples, shading, work, verify, pixels, 
                 wdz = fz + rz
             tally[V_RAYS] += 1
             t, ci, cj, ck = verified_cast(
-                flat, cand, grid, kinds, codes, args, scratch,
+                flat, cand, grid, kinds, codes, args, dens, scratch,
                 (wox - ox0) * ihx, (woy - oy0) * ihy, (woz - oz0) * ihz,
                 wdx * ihx, wdy * ihy, wdz * ihz, wox, woy, woz, wdx, wdy, wdz,
                 tiles[trow, tcol, 0] - start_margin, tiles[trow, tcol, 1] + start_margin, iso, exact,
@@ -526,3 +686,86 @@ def select_pixels(hit, depth, params, kinds, row0, height, grow, chosen):
                         for b in range(max(col - 1, 0), min(col + 2, W)):
                             if chosen[a, b] == 0:
                                 chosen[a, b] = 2
+
+
+@njit()
+def interval_cells(hit, depth, params, kinds, row0, height, program, dens, tested):
+    """Bound the denominators on the cells of the hit pixels whose hit cell is not flagged.
+
+    ``hit``/``depth``/``params``/``row0``/``height`` as :func:`select_pixels`'; ``program =
+    (codes, args, same, depth)`` with ``same`` as ``dsr.analytic.same_operands``; ``dens =
+    (starts, stops)``.  For each such cell, once (``tested`` (cells) uint8, 0 on entry: not yet),
+    every denominator is bounded on the cell's box by interval arithmetic
+    (``_interval_kernels.interval_box``); ``tested`` becomes 2 where some bound holds 0 (a pole
+    may lie in the cell: a nested denominator's, or one that changes sign twice between two
+    samples, which the class test of the grid edges cannot see), else 1.
+
+    Returns the number of cells bounded.
+    """
+    band, W = hit.shape
+    nci, ncj, nck = kinds.shape
+    codes, args, same, depth_ = program
+    starts, stops = dens
+    ihx = 1.0 / params[P_SPACING]
+    ihy = 1.0 / params[P_SPACING + 1]
+    ihz = 1.0 / params[P_SPACING + 2]
+    fx = params[P_CAM + 3]
+    fy = params[P_CAM + 4]
+    fz = params[P_CAM + 5]
+    parallel = params[P_CAM + 12] != 0.0
+    d1 = max(depth_, 1)
+    slo = np.empty(d1)
+    shi = np.empty(d1)
+    snan = np.empty(d1, dtype=np.bool_)
+    spz = np.empty(d1, dtype=np.bool_)
+    snz = np.empty(d1, dtype=np.bool_)
+    bounded = 0
+    for rr in range(band):
+        vv = 1.0 - (rr + row0 + 0.5) * (2.0 / height)
+        for col in range(W):
+            if not hit[rr, col]:
+                continue
+            uu = (col + 0.5) * (2.0 / W) - 1.0
+            rx = uu * params[P_CAM + 6] + vv * params[P_CAM + 9]
+            ry = uu * params[P_CAM + 7] + vv * params[P_CAM + 10]
+            rz = uu * params[P_CAM + 8] + vv * params[P_CAM + 11]
+            if parallel:
+                ox, oy, oz = params[P_CAM] + rx, params[P_CAM + 1] + ry, params[P_CAM + 2] + rz
+                dx, dy, dz = fx, fy, fz
+            else:
+                ox, oy, oz = params[P_CAM], params[P_CAM + 1], params[P_CAM + 2]
+                dx, dy, dz = fx + rx, fy + ry, fz + rz
+            t = depth[rr, col] / (dx * fx + dy * fy + dz * fz)
+            fi = (ox + t * dx - params[P_ORIGIN]) * ihx
+            fj = (oy + t * dy - params[P_ORIGIN + 1]) * ihy
+            fk = (oz + t * dz - params[P_ORIGIN + 2]) * ihz
+            if not (math.isfinite(fi) and math.isfinite(fj) and math.isfinite(fk)):
+                continue
+            ci = min(max(int(math.floor(fi)), 0), nci - 1)
+            cj = min(max(int(math.floor(fj)), 0), ncj - 1)
+            ck = min(max(int(math.floor(fk)), 0), nck - 1)
+            if kinds[ci, cj, ck] != 0 or tested[ci, cj, ck] != 0:
+                continue
+            bounded += 1
+            # The cell's box, widened by a millionth of a cell: the samples' coordinates were
+            # rounded their own way.
+            px = 1e-6 * params[P_SPACING]
+            py = 1e-6 * params[P_SPACING + 1]
+            pz = 1e-6 * params[P_SPACING + 2]
+            xlo = params[P_ORIGIN] + ci * params[P_SPACING] - px
+            xhi = params[P_ORIGIN] + (ci + 1) * params[P_SPACING] + px
+            ylo = params[P_ORIGIN + 1] + cj * params[P_SPACING + 1] - py
+            yhi = params[P_ORIGIN + 1] + (cj + 1) * params[P_SPACING + 1] + py
+            zlo = params[P_ORIGIN + 2] + ck * params[P_SPACING + 2] - pz
+            zhi = params[P_ORIGIN + 2] + (ck + 1) * params[P_SPACING + 2] + pz
+            mark = np.uint8(1)
+            for q in range(starts.shape[0]):
+                a = starts[q]
+                b = stops[q]
+                lo, hi, _nan, _pz, _nz = interval_box(codes[a:b], args[a:b], same[a:b], xlo, xhi, ylo, yhi,
+                                                      zlo, zhi, slo, shi, snan, spz, snz)
+                if lo <= 0.0 and hi >= 0.0:
+                    mark = np.uint8(2)
+                    break
+            tested[ci, cj, ck] = mark
+    return bounded

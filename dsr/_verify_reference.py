@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from ._reference import cast_reference
+from ._tape_reference import EPS as DIVISION_EPSILON
 from ._tape_reference import evaluate_reference
 
 __all__ = ["verified_cast_reference", "segment_root_reference"]
@@ -25,50 +26,119 @@ def _g(program, o, d, t, iso):
     return evaluate_reference(program.codes, program.args, p[:, 0], p[:, 1], p[:, 2]) - iso
 
 
-def segment_root_reference(program, o, d, ta: float, tb: float, iso: float, nsub: int, steps: int, tol: float):
+def _bracket_reference(program, o, d, lo, hi, glo, ghi, iso, steps, tol, trusted=False):
+    """The kernel's ``bracket_root``: the root in ``[lo, hi]`` or inf, and the evaluations."""
+    side = glo > 0.0
+    g0, g1 = glo, ghi
+    evals = 0
+    root = trusted or glo == 0.0 or ghi == 0.0
+    for _ in range(steps):
+        if root:
+            break
+        m = 0.5 * (lo + hi)
+        gm = _g(program, o, d, m, iso)[0]
+        evals += 1
+        if (gm > 0.0) == side:
+            lo, glo = m, gm
+        else:
+            hi, ghi = m, gm
+        root = abs(glo) < 0.5 * abs(g0) or abs(ghi) < 0.5 * abs(g1)
+    if not root:
+        return math.inf, evals
+    # Plain bisection to the tolerance (the kernel's Illinois gets there faster).
+    while abs(hi - lo) > tol and glo != 0.0 and ghi != 0.0:
+        m = 0.5 * (lo + hi)
+        gm = _g(program, o, d, m, iso)[0]
+        evals += 1
+        if (gm > 0.0) == side:
+            lo, glo = m, gm
+        else:
+            hi, ghi = m, gm
+    if glo == 0.0:
+        return lo, evals
+    if ghi == 0.0:
+        return hi, evals
+    return 0.5 * (lo + hi), evals
+
+
+def _den_class(v):
+    """The class of a denominator's value (``_tape_kernels.den_class``): 0 guard band, 1 +, 2 −, 3 NaN."""
+    if v != v:
+        return 3
+    return 1 if v >= DIVISION_EPSILON else (2 if v <= -DIVISION_EPSILON else 0)
+
+
+def _split(program, dens, o, d, t0, t1, g0, g1, iso, width, pmax):
+    """The points between the samples ``t0 < t1``: the samples and, wherever a denominator's
+    class differs between two neighbouring points and its sign changes, its zero bisected on the
+    denominator to ``width`` – both ends added, their neighbours tested again (at most
+    ``pmax`` points).  Returns ``(points, values, pole)``: ``pole[k]`` for the pair ``k, k + 1``."""
+    points, values, pole = [t0, t1], [g0, g1], [False]
+    dv = {}  # the denominators' values at the points (each evaluated on its own program)
+
+    def den(q, t):
+        if (q, t) not in dv:
+            dv[q, t] = float(_g(dens[q], o, d, t, 0.0)[0])
+        return dv[q, t]
+
+    k = 0
+    while dens and k < len(points) - 1:
+        if pole[k] or len(points) + 2 > pmax:
+            k += 1
+            continue
+        for q in range(len(dens)):
+            a, b = den(q, points[k]), den(q, points[k + 1])
+            if _den_class(a) == _den_class(b) or (a > 0.0) == (b > 0.0) or a != a or b != b:
+                continue
+            lo, hi, side = points[k], points[k + 1], a > 0.0
+            for _ in range(64):
+                m = 0.5 * (lo + hi)
+                if not (hi - lo > width and lo < m < hi):
+                    break
+                if (den(q, m) > 0.0) == side:
+                    lo = m
+                else:
+                    hi = m
+            if not (lo > points[k] and hi < points[k + 1]):
+                continue
+            points[k + 1:k + 1] = [lo, hi]
+            values[k + 1:k + 1] = [float(v) for v in _g(program, o, d, [lo, hi], iso)]
+            pole[k:k + 1] = [False, True, False]
+            break
+        else:
+            k += 1
+    return points, values, pole
+
+
+def segment_root_reference(program, o, d, ta: float, tb: float, iso: float, nsub: int, steps: int, tol: float,
+                           denominators=None, splits_max: int = 8):
     """First root of ``f(o + t d) − τ`` on ``[ta, tb]`` by the rule of the kernel's
-    ``segment_root``: ``(t or inf, evaluations, poles)``."""
+    ``segment_root``: ``(t or inf, evaluations, poles, splits)``.
+
+    ``denominators``: ``(sites, spans)`` of ``ga.poles.pole_sites`` (the sites are the kernel's
+    way of recording the classes; here each denominator is evaluated on its own).
+    Evaluations are not counted as the kernel's (its Illinois takes fewer).
+    """
+    dens = [] if denominators is None else [program.slice(a, b) for a, b in denominators[1]]
     q = np.arange(nsub + 1)
     ts = ta + (tb - ta) * (q / nsub)
     ts[-1] = tb
     gs = _g(program, o, d, ts, iso)
-    evals, poles = nsub + 1, 0
+    evals, poles, splits = nsub + 1, 0, 0
     for a in range(nsub):
-        g0, g1 = gs[a], gs[a + 1]
-        side = g0 > 0.0
-        if (g1 > 0.0) == side:
-            continue
-        lo, hi, glo, ghi = ts[a], ts[a + 1], g0, g1
-        root = g0 == 0.0 or g1 == 0.0
-        for _ in range(steps):
-            if root:
-                break
-            m = 0.5 * (lo + hi)
-            gm = _g(program, o, d, m, iso)[0]
-            evals += 1
-            if (gm > 0.0) == side:
-                lo, glo = m, gm
-            else:
-                hi, ghi = m, gm
-            root = abs(glo) < 0.5 * abs(g0) or abs(ghi) < 0.5 * abs(g1)
-        if not root:
+        points, values, pole = _split(program, dens, o, d, ts[a], ts[a + 1], gs[a], gs[a + 1], iso, tol,
+                                      2 * splits_max + 2)
+        splits += sum(pole)
+        for k in range(len(points) - 1):
+            if (values[k] > 0.0) == (values[k + 1] > 0.0):
+                continue
+            root, ev = _bracket_reference(program, o, d, points[k], points[k + 1], values[k], values[k + 1], iso,
+                                          steps, tol, trusted=len(points) > 2 and not pole[k])
+            evals += ev
+            if root < math.inf:
+                return root, evals, poles, splits
             poles += 1
-            continue
-        # Plain bisection to the tolerance (the kernel's Illinois gets there faster).
-        while abs(hi - lo) > tol and glo != 0.0 and ghi != 0.0:
-            m = 0.5 * (lo + hi)
-            gm = _g(program, o, d, m, iso)[0]
-            evals += 1
-            if (gm > 0.0) == side:
-                lo, glo = m, gm
-            else:
-                hi, ghi = m, gm
-        if glo == 0.0:
-            return lo, evals, poles
-        if ghi == 0.0:
-            return hi, evals, poles
-        return 0.5 * (lo + hi), evals, poles
-    return math.inf, evals, poles
+    return math.inf, evals, poles, splits
 
 
 def _cell_segment(o, d, cell):
@@ -84,11 +154,13 @@ def _cell_segment(o, d, cell):
 
 
 def verified_cast_reference(volume, program, kinds, o_world, d_world, iso: float, exact: bool,
-                            per_cell: int, steps: int, tlimit: float = math.inf, cap: int | None = None):
+                            per_cell: int, steps: int, tlimit: float = math.inf, cap: int | None = None,
+                            denominators=None):
     """The first verified hit of the world ray ``o + t d``: ``(t, cell)`` or ``(inf, None)``.
 
-    ``kinds`` flags (non-zero) the cells whose hits are checked; ``per_cell``, ``steps`` and
-    ``cap`` (samples at most, default ``16 * per_cell + 1``) as the kernel's.
+    ``kinds`` flags (non-zero) the cells whose hits are checked; ``per_cell``, ``steps``, ``cap``
+    (samples at most, default ``16 * per_cell + 1``) and ``denominators`` (``(sites, spans)``)
+    as the kernel's.
     """
     values = np.asarray(volume.values, dtype=np.float64)
     origin, spacing = np.asarray(volume.origin), np.asarray(volume.spacing)
@@ -113,12 +185,12 @@ def verified_cast_reference(volume, program, kinds, o_world, d_world, iso: float
         sa, sb = max(ta - crossing, t_from, searched), tb + crossing
         searched = sb
         nsub = min(max(int(math.ceil((sb - sa) / crossing * per_cell)), 2), cap - 1)
-        root, _evals, npole = segment_root_reference(program, o_world, d_world, sa, sb, iso, nsub, steps,
-                                                      1e-5 * crossing)
+        root, _evals, npole, nsplit = segment_root_reference(program, o_world, d_world, sa, sb, iso, nsub, steps,
+                                                              1e-5 * crossing, denominators)
         if root < math.inf:
             p = np.floor(o + root * d).astype(int)
             return root, tuple(int(v) for v in np.clip(p, 0, np.asarray(kinds.shape) - 1))
-        if npole == 0 and kinds[cell] >= 3:
+        if npole == 0 and nsplit == 0 and kinds[cell] >= 3:
             return t, cell
         skip[cell] = True
         t_from = tb

@@ -39,7 +39,7 @@ import numpy as np
 
 from .tape import Tape
 
-__all__ = ["check_verify", "verify_pass", "SAMPLES_PER_CELL", "STEPS", "COUNTER_KEYS"]
+__all__ = ["check_verify", "verify_pass", "SAMPLES_PER_CELL", "STEPS", "COUNTER_KEYS", "WEAK"]
 
 #: Samples of g per cell crossing of the ray along the searched window (sign changes between
 #: neighbours are the brackets: a root and a pole closer than 1/4 of a cell along the ray, with no
@@ -49,7 +49,11 @@ SAMPLES_PER_CELL = 4
 #: within one or two; a pole's ``|g|`` doubles with each, a jump's stays).
 STEPS = 4
 #: The counters ``render(verify=...)`` adds to the result.
-COUNTER_KEYS = ("verify_pixels", "verify_tested", "verify_roots", "verify_rejected", "verify_evaluations")
+COUNTER_KEYS = ("verify_pixels", "verify_tested", "verify_roots", "verify_rejected", "verify_evaluations",
+                "verify_splits", "verify_cells_bounded", "verify_cells_flagged")
+#: The kind a hit cell gets when the denominators' interval bounds on it hold 0 (a weak flag,
+#: as ``kinds >= 3``: the grid's hit is dropped only where the true field shows a pole).
+WEAK = 4
 
 
 def check_verify(verify, volume, method: str):
@@ -57,31 +61,39 @@ def check_verify(verify, volume, method: str):
 
     Parameters
     ----------
-    verify : (Tape, ndarray of uint8 or bool) or None
-        f's program and the cells to verify (shape of the volume's cells, non-zero: verify).
-    volume : Volume
-    method : str
+    verify : (Tape, ndarray of uint8 or bool[, (sites, spans)]) or None
+        f's program and the cells to verify (shape of the volume's cells, non-zero: verify);
+        optionally f's denominators on that program, as ``ga.poles.pole_sites`` gives them:
+        ``sites`` (one int per instruction, ``q`` at the ``/`` or ``^`` whose operand is
+        denominator ``q``, -1 elsewhere) and ``spans`` (``(start, stop)`` per denominator: it is
+        ``program[start:stop]``).  With them the search splits its samples at the denominators'
+        zeros, and the hit cells not flagged are bounded for poles too (:func:`verify_pass`).
 
     Returns
     -------
-    (Tape, ndarray of uint8, C-ordered) or None
-        None also when no cell is flagged: there is nothing to verify.
+    (Tape, ndarray of uint8, C-ordered, (sites, starts, stops) int64 arrays or None) or None
+        None also when no cell is flagged and no denominators are given: there is nothing to
+        verify.
 
     Raises
     ------
     ValueError
-        Not a pair, kinds of another shape, or a method other than ``"linear"`` / ``"exact"``
-        (``"refine"`` checks its hits on the program already).
+        Not a pair or a triple, kinds of another shape, denominators that do not fit the
+        program, or a method other than ``"linear"`` / ``"exact"`` (``"refine"`` checks its
+        hits on the program already).
     TypeError
         Not a :class:`dsr.Tape`, kinds of another dtype.
     """
     if verify is None:
         return None
     try:
-        program, kinds = verify
+        program, kinds, *rest = verify
     except (TypeError, ValueError):
-        raise ValueError("verify must be a pair (program, kinds): the field's dsr.Tape and its cells' kinds "
-                         "(dsr.pole_cells(..., kinds=True))") from None
+        rest = [None, None]
+    if len(rest) > 1:
+        raise ValueError("verify must be a pair (program, kinds) or a triple (program, kinds, (sites, spans)): the "
+                         "field's dsr.Tape, its cells' kinds (dsr.pole_cells(..., kinds=True)) and its "
+                         "denominators (ga.poles.pole_sites)")
     if method not in ("linear", "exact"):
         raise ValueError(f'verify is for method="linear" or "exact", not {method!r}')
     if not isinstance(program, Tape):
@@ -93,9 +105,33 @@ def check_verify(verify, volume, method: str):
     if kinds.shape != cells:
         raise ValueError(f"verify's kinds must have the shape of the volume's cells {cells}, got {kinds.shape}")
     kinds = np.ascontiguousarray(kinds).view(np.uint8) if kinds.dtype == np.bool_ else np.ascontiguousarray(kinds)
-    if not kinds.any():
+    dens = _denominators(rest[0], program) if rest and rest[0] is not None else None
+    if dens is None and not kinds.any():
         return None
-    return program, kinds
+    return program, kinds, dens
+
+
+def _denominators(denominators, program: Tape):
+    """``(sites, starts, stops)`` int64 arrays of ``pole_sites``' pair, checked against the
+    program; None for no denominator."""
+    try:
+        sites, spans = denominators
+        sites = np.asarray(sites, dtype=np.int64).reshape(-1)
+        spans = np.asarray(spans, dtype=np.int64).reshape(-1, 2)
+    except (TypeError, ValueError):
+        raise ValueError("verify's denominators must be a pair (sites, spans), as ga.poles.pole_sites gives "
+                         "them") from None
+    n = len(program)
+    m = spans.shape[0]
+    if m == 0:
+        return None
+    if sites.shape[0] != n:
+        raise ValueError(f"verify's denominator sites must have one entry per instruction ({n}), got {sites.shape[0]}")
+    if not ((sites >= -1) & (sites < m)).all():
+        raise ValueError(f"verify's denominator sites must lie in -1 .. {m - 1}")
+    if not ((spans[:, 0] >= 0) & (spans[:, 0] < spans[:, 1]) & (spans[:, 1] <= n)).all():
+        raise ValueError(f"verify's denominator spans must lie inside the program's {n} instructions")
+    return sites, np.ascontiguousarray(spans[:, 0]), np.ascontiguousarray(spans[:, 1])
 
 
 def _selected(kernels, hit, depth, params, kinds, first: int, height: int, supersampled: bool, everything: bool):
@@ -116,8 +152,8 @@ def _selected(kernels, hit, depth, params, kinds, first: int, height: int, super
     return (rows + first).astype(np.int64), cols.astype(np.int64)
 
 
-def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, kernel_inputs, outputs, first: int,
-                occupancy: np.ndarray, block: int) -> dict:
+def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, denominators, kernel_inputs, outputs,
+                first: int, occupancy: np.ndarray, block: int) -> dict:
     """The pass ``dsr.render(verify=...)`` runs after the ray caster, in place.
 
     Parameters
@@ -125,7 +161,7 @@ def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, kernel_
     volume : Volume
     camera : Camera
     scene : Scene
-    program, kinds : from :func:`check_verify`.
+    program, kinds, denominators : from :func:`check_verify`.
     kernel_inputs : (field, params, flags, samples, shading, work)
         What the ray caster was given (``work`` = its ``(rows, spans, tiles)``).
     outputs : (rgba, depth, normals, hit, counts)
@@ -148,11 +184,35 @@ def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, kernel_
     field, params, flags, samples, shading, work = kernel_inputs
     rgba, depth, normals, hit, _counts = outputs
     values, flat, cand = field
+    out = dict.fromkeys(COUNTER_KEYS, 0)
+    out["hits"] = 0
+    if denominators is not None:
+        sites, starts, stops = denominators
+        if hit.any():
+            # The hit cells no pole edge flagged: a pole the class test of the grid's edges cannot
+            # see (a nested denominator's, or one changing sign twice between two samples) is
+            # found by bounding the denominators on the cell; such cells are verified weakly.
+            from .analytic import same_operands
+
+            tested = np.zeros(kinds.shape, dtype=np.uint8)
+            out["verify_cells_bounded"] = int(_verify_kernels.interval_cells(
+                hit, depth, params, kinds, np.int64(first), np.int64(camera.height),
+                (program.codes, program.args, same_operands(program), np.int64(program.depth)), (starts, stops),
+                tested))
+            flagged = tested == 2
+            out["verify_cells_flagged"] = int(np.count_nonzero(flagged))
+            if out["verify_cells_flagged"]:
+                kinds = kinds.copy()
+                kinds[flagged] = WEAK
+        dens = (sites, starts, stops)
+    else:
+        empty = np.zeros(0, dtype=np.int64)
+        dens = (empty, empty, empty)
+    if not kinds.any():
+        return out
     shadows = scene.casts_shadows
     supersampled = samples[1].shape[0] > 1
     rows, cols = _selected(_verify_kernels, hit, depth, params, kinds, first, camera.height, supersampled, shadows)
-    out = dict.fromkeys(COUNTER_KEYS, 0)
-    out["hits"] = 0
     if rows.size == 0:
         return out
     shadow_cand = cand
@@ -165,7 +225,7 @@ def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, kernel_
         _verify_kernels.render_pixels(
             field, params, flags, samples, shading, (work[1], work[2]),
             (kinds, program.codes, program.args, np.int64(program.depth), shadow_cand, np.int64(SAMPLES_PER_CELL),
-             np.int64(STEPS)),
+             np.int64(STEPS), dens),
             (rows, cols), (rgba, depth, normals, hit, tallies))
     total = tallies.sum(axis=0)
     out["verify_pixels"] = int(rows.size)
@@ -173,5 +233,6 @@ def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, kernel_
     out["verify_roots"] = int(total[_verify_kernels.V_ROOTS])
     out["verify_rejected"] = int(total[_verify_kernels.V_REJECTED])
     out["verify_evaluations"] = int(total[_verify_kernels.V_EVALUATIONS])
+    out["verify_splits"] = int(total[_verify_kernels.V_SPLITS])
     out["hits"] = int(np.count_nonzero(hit[rows - first, cols])) - before
     return out

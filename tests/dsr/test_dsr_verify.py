@@ -79,6 +79,13 @@ def test_the_kernel_equals_its_numpy_twin(name, method):
     assert agree >= cam.width * cam.height - 2 and off <= 2, (agree, off)
 
 
+def _scratch(p, nden, cap=33):
+    from dsr._verify_kernels import split_scratch
+
+    return (np.empty(p.depth), np.empty((p.depth, cap)), *(np.empty(cap) for _ in range(5)),
+            np.empty((max((nden + 3) // 4, 1), cap), np.uint8), split_scratch(p.depth, nden))
+
+
 def test_segment_root_tells_roots_from_poles_and_jumps():
     from dsr._verify_kernels import segment_root
 
@@ -87,12 +94,12 @@ def test_segment_root_tells_roots_from_poles_and_jumps():
         ("pole then root", c(1.0) / (X - c(0.2)) + c(1.0, "a2") - X * c(0.0, "a3") - c(3.0, "a4")),
     )}
     o, d = np.zeros(3), np.array([1.0, 0.0, 0.0])
+    none = np.zeros(0, dtype=np.int64)
     for name, p in prog.items():
-        cap = 33
-        scratch = (np.empty(p.depth), np.empty((p.depth, cap)), *(np.empty(cap) for _ in range(5)))
-        t, evals, poles = segment_root(p.codes, p.args, scratch, *o, *d, 0.0, 1.0, 0.0, 8, STEPS, 1e-9)
-        t_ref, evals_ref, poles_ref = segment_root_reference(p, o, d, 0.0, 1.0, 0.0, 8, STEPS, 1e-9)
-        assert poles == poles_ref, name
+        t, evals, poles, splits = segment_root(p.codes, p.args, (none, none, none), _scratch(p, 0), *o, *d, 0.0, 1.0,
+                                               0.0, 8, STEPS, 1e-9)
+        t_ref, evals_ref, poles_ref, splits_ref = segment_root_reference(p, o, d, 0.0, 1.0, 0.0, 8, STEPS, 1e-9)
+        assert poles == poles_ref and splits == splits_ref == 0, name
         if name == "root":
             assert abs(t - 0.3) < 1e-8 and poles == 0
         elif name == "pole then root":  # 1/(x − 0.2) − 2: a pole at 0.2, its root at 0.7
@@ -188,3 +195,129 @@ def test_bad_arguments_are_refused():
         dsr.render(vol, cam, verify=(program, kinds[1:]))
     with pytest.raises(TypeError, match="dtype"):
         dsr.render(vol, cam, verify=(program, kinds.astype(np.int32)))
+
+
+def _sites(expr):
+    from ga.poles import pole_sites
+
+    instructions = compile_expr(expr).instructions
+    sites, spans = pole_sites(instructions)
+    return dsr.Tape(instructions), (sites, spans)
+
+
+def _arrays(found):
+    sites, spans = found
+    spans = np.asarray(spans, dtype=np.int64).reshape(-1, 2)
+    return (np.asarray(sites, dtype=np.int64), np.ascontiguousarray(spans[:, 0]), np.ascontiguousarray(spans[:, 1]))
+
+
+# Along x on [0, 1], 8 samples (at multiples of 1/8): a pole at 0.53 between the samples 0.5 and
+# 0.625, and roots closer to it than the samples.
+HUGGING = {
+    # 1 − 1e-3/(x − 0.53): one root at 0.531, a hundredth of a sample step past the pole; the
+    # samples straddle both sign changes and see neither.
+    "root past a pole": (c(1.0) - c(1e-3, "a2") / (X - c(0.53, "a3")), 0.531),
+    # (x − 0.53) − 1e-4/(x − 0.53): roots at 0.52 and 0.54 around the pole, one sign change of
+    # the samples for three of g.
+    "roots around a pole": ((X - c(0.53, "a3")) - c(1e-4, "a2") / (X - c(0.53, "a3")), 0.52),
+    # (x − 0.53)²/(x − 0.53): removable (0/±eps = 0 at 0.53), a root at the denominator's zero.
+    "removable": ((X - c(0.53, "a3")) * (X - c(0.53, "a3")) / (X - c(0.53, "a3")), 0.53),
+    # a nested denominator: 1/(1/(x − 0.53) − 50) − 0.01 has its pole at 0.55 (where the inner
+    # fraction is 50) and a root where 1/(x − 0.53) = 150, at 0.53 + 1/150.
+    "nested": (c(1.0) / (c(1.0, "a2") / (X - c(0.53, "a3")) - c(50.0, "a4")) - c(0.01, "a5"), 0.53 + 1.0 / 150.0),
+}
+
+
+@pytest.mark.parametrize("name", sorted(HUGGING))
+def test_the_split_at_a_denominators_zero_finds_a_root_hugging_the_pole(name):
+    from dsr._verify_kernels import segment_root
+
+    expr, truth = HUGGING[name]
+    p, found = _sites(expr)
+    o, d = np.zeros(3), np.array([1.0, 0.0, 0.0])
+    none = np.zeros(0, dtype=np.int64)
+    dens = _arrays(found)
+    t, _ev, poles, splits = segment_root(p.codes, p.args, dens, _scratch(p, dens[1].shape[0]), *o, *d, 0.0, 1.0,
+                                         0.0, 8, STEPS, 1e-9)
+    t_ref, _ev_ref, poles_ref, splits_ref = segment_root_reference(p, o, d, 0.0, 1.0, 0.0, 8, STEPS, 1e-9, found)
+    assert abs(t - truth) < 1e-6, (name, t)
+    assert abs(t - t_ref) < 1e-8 and poles == poles_ref and splits == splits_ref >= 1, (name, t_ref, poles, poles_ref)
+    # Without the denominators the samples alone miss these two: the split is what finds them.
+    t0, _ev, _poles, splits0 = segment_root(p.codes, p.args, (none, none, none), _scratch(p, 0), *o, *d, 0.0, 1.0,
+                                            0.0, 8, STEPS, 1e-9)
+    assert splits0 == 0
+    if name in ("root past a pole", "nested"):
+        assert t0 == math.inf, (name, t0)
+
+
+def test_the_split_keeps_a_pole_a_pole():
+    # No root anywhere: the split brackets are poles (|g| grows), nothing is found.
+    from dsr._verify_kernels import segment_root
+
+    for expr in (c(1.0) / (X - c(0.53)), c(1.0) / ((X - c(0.53)) * (X - c(0.66, "a2"))),
+                 c(1.0) / (X - c(0.53)) - c(1.0, "a2") / (X - c(0.56, "a3"))):
+        p, found = _sites(expr)
+        dens = _arrays(found)
+        o, d = np.zeros(3), np.array([1.0, 0.0, 0.0])
+        t, _ev, poles, splits = segment_root(p.codes, p.args, dens, _scratch(p, dens[1].shape[0]), *o, *d, 0.0, 1.0,
+                                             0.0, 8, STEPS, 1e-9)
+        t_ref, _e, poles_ref, splits_ref = segment_root_reference(p, o, d, 0.0, 1.0, 0.0, 8, STEPS, 1e-9, found)
+        assert t == t_ref == math.inf and poles == poles_ref >= 1 and splits == splits_ref >= 1, expr
+
+
+@pytest.mark.parametrize("method", ["linear", "exact"])
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_with_denominators_the_kernel_equals_its_numpy_twin(name, method):
+    vol, program, kinds, cam = setup(CASES[name], n=17 if name == "1/x - y" else 16)
+    _p, found = _sites(CASES[name])
+    res = dsr.render(vol, cam, method=method, verify=(program, kinds, found))
+    assert res.counters["verify_tested"] > 0
+    plain = dsr.render(vol, cam, method=method)
+    cells, flagged = _weak_reference(vol, plain, kinds, CASES[name])
+    c_ = res.counters
+    assert abs(c_["verify_cells_bounded"] - len(cells)) <= 2 and abs(c_["verify_cells_flagged"] - flagged.sum()) <= 2
+    weak = kinds.copy()
+    weak[tuple(cells[flagged].T)] = dsr.verify.WEAK
+    agree = off = 0
+    for row in range(cam.height):
+        for col in range(cam.width):
+            o, d = kernel_ray(cam, row, col)
+            t, _cell = verified_cast_reference(vol, program, weak, o, d, 0.0, method == "exact",
+                                               SAMPLES_PER_CELL, STEPS, denominators=found)
+            hit = t < math.inf
+            agree += hit == res.hit_mask[row, col]
+            if hit and res.hit_mask[row, col]:
+                depth = t * float(d @ cam.image_plane()[1])
+                off += abs(res.depth[row, col] - depth) > 1e-4 * abs(depth) + 1e-3 * vol.min_spacing
+    assert agree >= cam.width * cam.height - 2 and off <= 2, (agree, off)
+
+
+def kernel_ray(cam, row, col):
+    """:func:`pixel_ray` summed in the image kernel's order (``f + (u·r + v·u)``), bit for bit:
+    a split at a denominator's zero near a pole line is decided on the last bits of the ray."""
+    eye, forward, half_right, half_up = cam.image_plane()
+    uu = (col + 0.5) * (2.0 / cam.width) - 1.0
+    vv = 1.0 - (row + 0.5) * (2.0 / cam.height)
+    if cam.parallel_projection:
+        return eye + (uu * half_right + vv * half_up), forward
+    return eye, forward + (uu * half_right + vv * half_up)
+
+
+def _weak_reference(vol, plain, kinds, expr):
+    """The cells verify_pass bounds (the unflagged hit cells of the plain render) and which of
+    them a denominator's bounds hold 0 on – by workbench.studies.interval, the NumPy rules."""
+    from ga.poles import denominators
+    from workbench.studies.interval import interval_evaluate
+
+    p = plain.world_points()[plain.hit_mask]
+    origin, h = np.asarray(vol.origin, float), np.asarray(vol.spacing, float)
+    cells = np.clip(np.floor((p - origin) / h).astype(np.int64), 0, np.array(kinds.shape) - 1)
+    cells = np.unique(cells, axis=0)
+    cells = cells[kinds[tuple(cells.T)] == 0]
+    lo_box, hi_box = origin + cells * h - 1e-6 * h, origin + (cells + 1) * h + 1e-6 * h
+    flagged = np.zeros(len(cells), dtype=bool)
+    for den in denominators(expr):
+        lo, hi, *_ = interval_evaluate(den, lo_box[:, 0], hi_box[:, 0], lo_box[:, 1], hi_box[:, 1], lo_box[:, 2],
+                                       hi_box[:, 2])
+        flagged |= (lo <= 0.0) & (hi >= 0.0)
+    return cells, flagged

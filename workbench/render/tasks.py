@@ -721,6 +721,10 @@ def pole_render_keywords(kinds, program, method: str, volume=None) -> dict:
     flagged weakly (``dsr.render``'s kinds >= 3): a hit there is dropped only where the true
     field shows a pole along the ray, and kept where it shows no sign change at all (a root
     hugging a pole closer than the samples).
+    The denominators go with them (``verify``'s third element, :func:`ga.poles.pole_sites` of
+    the program): the search along a ray splits its samples at their zeros (a root hugging a pole
+    closer than the samples is found), and the hit cells no other flag covers are bounded for a
+    pole by interval arithmetic (:mod:`dsr.verify`).
     ``"refine"``: ``cell_mask`` – the pole cells, never hit (refine checks its own hits on the
     program).  No kinds (a tree without denominators): no keywords.
     """
@@ -728,6 +732,7 @@ def pole_render_keywords(kinds, program, method: str, volume=None) -> dict:
         return {}
     if method not in ("linear", "exact"):
         return {"cell_mask": kinds == dsr.poles.POLE}
+    found = pole_sites(_instructions(program))
     cells = kinds
     if volume is not None:
         magnitude = np.abs(np.asarray(volume.values))
@@ -749,7 +754,27 @@ def pole_render_keywords(kinds, program, method: str, volume=None) -> dict:
                 if suspect.any():
                     cells = kinds.copy()
                     cells[suspect] = SUSPECT
-    return {"verify": (program, cells)}
+    return {"verify": (program, cells) if found is None else (program, cells, found)}
+
+
+#: ``dsr.Tape`` opcodes of the operators → their names (variables and constants by their args).
+_OPERATOR_NAMES = {code: name for name, code in dsr.tape.OPCODES.items() if code > dsr.tape.OPCODES["const"]}
+
+
+def _instructions(program):
+    """The ``(name, value)`` program a ``dsr.Tape`` was made from (constants as the tape clamped
+    them), for :func:`ga.poles.pole_sites`."""
+    const = dsr.tape.OPCODES["const"]
+    names = ("x", "y", "z")
+    out = []
+    for code, arg in zip(program.codes.tolist(), program.args.tolist()):
+        if code < const:
+            out.append((names[int(arg)], None))
+        elif code == const:
+            out.append(("const", arg))
+        else:
+            out.append((_OPERATOR_NAMES[code], None))
+    return out
 
 
 def _counters(result) -> dict:
