@@ -167,26 +167,36 @@ def bracket_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, lo, hi, g_lo,
 
 
 @njit()
-def denominator_zero(codes, args, start, stop, stack, wox, woy, woz, wdx, wdy, wdz, lo, hi, d_lo, width):
-    """Bisect the sign change of the denominator ``codes[start:stop]`` on ``[lo, hi]`` (``d_lo``
-    its value at ``lo``; sides ``d > 0`` and not) to a bracket no wider than ``width``.
+def denominator_zero(codes, args, start, stop, stack, wox, woy, woz, wdx, wdy, wdz, lo, hi, d_lo, d_hi, width):
+    """Bracket the sign change of the denominator ``codes[start:stop]`` on ``[lo, hi]`` (``d_lo``,
+    ``d_hi`` its values at the ends, of opposite sides ``d > 0`` and not) to no wider than
+    ``width``: Illinois regula falsi (every fourth step a bisection), so that a smooth
+    denominator takes a handful of evaluations rather than a bisection's twenty.
 
     Returns ``(lo, hi, evaluations)``.
     """
-    side = d_lo > 0.0
+    # Sides by the sign bit, as the protected division sees them (+0 divides by +eps).
+    side = math.copysign(1.0, d_lo) > 0.0
     evals = 0
-    for _ in range(64):
+    for it in range(64):
         if not hi - lo > width:
             break
-        m = 0.5 * (lo + hi)
-        if not (m > lo and m < hi):
-            break
+        den = d_hi - d_lo
+        m = hi - d_hi * (hi - lo) / den if den != 0.0 and den == den else 0.5 * (lo + hi)
+        if not (m > lo and m < hi) or it % 4 == 3:
+            m = 0.5 * (lo + hi)
+            if not (m > lo and m < hi):
+                break
         dm = point_value_range(codes, args, start, stop, wox + m * wdx, woy + m * wdy, woz + m * wdz, stack)
         evals += 1
-        if (dm > 0.0) == side:
+        if (math.copysign(1.0, dm) > 0.0) == side:
             lo = m
+            d_lo = dm
+            d_hi *= 0.5
         else:
             hi = m
+            d_hi = dm
+            d_lo *= 0.5
     return lo, hi, evals
 
 
@@ -278,10 +288,10 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
                 d_b = point_value_range(codes, args, starts[d], stops[d], wox + tb_ * wdx, woy + tb_ * wdy,
                                         woz + tb_ * wdz, stack)
                 evals += 2
-                if (d_a > 0.0) == (d_b > 0.0) or d_a != d_a or d_b != d_b:
+                if d_a != d_a or d_b != d_b or (math.copysign(1.0, d_a) > 0.0) == (math.copysign(1.0, d_b) > 0.0):
                     continue  # into or out of the guard band, or NaN: no sign change to split at
                 lo, hi, ev = denominator_zero(codes, args, starts[d], stops[d], stack, wox, woy, woz, wdx, wdy,
-                                              wdz, ta_, tb_, d_a, tol)
+                                              wdz, ta_, tb_, d_a, d_b, tol)
                 evals += ev
                 if not (lo > ta_ and hi < tb_):
                     continue  # the zero is at a point already: nothing to split

@@ -68,9 +68,14 @@ def _den_class(v):
     return 1 if v >= DIVISION_EPSILON else (2 if v <= -DIVISION_EPSILON else 0)
 
 
+def _positive(v):
+    """The side of a denominator's value as the protected division sees it: +0 divides by +eps."""
+    return math.copysign(1.0, v) > 0.0
+
+
 def _split(program, dens, o, d, t0, t1, g0, g1, iso, width, pmax):
     """The points between the samples ``t0 < t1``: the samples and, wherever a denominator's
-    class differs between two neighbouring points and its sign changes, its zero bisected on the
+    class differs between two neighbouring points and its sign changes, its zero bracketed on the
     denominator to ``width`` – both ends added, their neighbours tested again (at most
     ``pmax`` points).  Returns ``(points, values, pole)``: ``pole[k]`` for the pair ``k, k + 1``."""
     points, values, pole = [t0, t1], [g0, g1], [False]
@@ -88,17 +93,23 @@ def _split(program, dens, o, d, t0, t1, g0, g1, iso, width, pmax):
             continue
         for q in range(len(dens)):
             a, b = den(q, points[k]), den(q, points[k + 1])
-            if _den_class(a) == _den_class(b) or (a > 0.0) == (b > 0.0) or a != a or b != b:
+            if _den_class(a) == _den_class(b) or a != a or b != b or _positive(a) == _positive(b):
                 continue
-            lo, hi, side = points[k], points[k + 1], a > 0.0
-            for _ in range(64):
-                m = 0.5 * (lo + hi)
-                if not (hi - lo > width and lo < m < hi):
+            lo, hi, side = points[k], points[k + 1], _positive(a)
+            for it in range(64):  # Illinois, as the kernel's denominator_zero
+                if not hi - lo > width:
                     break
-                if (den(q, m) > 0.0) == side:
-                    lo = m
+                step = b - a
+                m = hi - b * (hi - lo) / step if step != 0.0 and step == step else 0.5 * (lo + hi)
+                if not lo < m < hi or it % 4 == 3:
+                    m = 0.5 * (lo + hi)
+                    if not lo < m < hi:
+                        break
+                dm = den(q, m)
+                if _positive(dm) == side:
+                    lo, a, b = m, dm, 0.5 * b
                 else:
-                    hi = m
+                    hi, b, a = m, dm, 0.5 * a
             if not (lo > points[k] and hi < points[k + 1]):
                 continue
             points[k + 1:k + 1] = [lo, hi]
