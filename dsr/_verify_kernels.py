@@ -216,8 +216,10 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
     neighbours are tested again – so a nested denominator that changes sign twice between two
     samples, around an inner one's zero, is split at too.  A sign change between two points of
     which one is a pole bracket's end is a root (:func:`bracket_root`'s ``trusted``: no
-    denominator changes sign between them); the pole bracket's own sign change is decided by
-    the rule.  So a root that hugs a pole closer
+    denominator changes sign between them); the pole bracket's own sign change is a root only
+    where ``|g|`` at both its ends is below half its smaller value at the neighbouring points
+    (a removable singularity; a pole's ``|g|`` grows towards it – no bisection needed, the
+    bracket is already no wider than ``tol``).  So a root that hugs a pole closer
     than the samples (both sign changes between the same two samples, neither seen) is found,
     and a root at a removable singularity (the pole bracket's own sign change, ``|g|``
     shrinking) is kept.  At most ``SPLITS`` pole brackets between two samples.
@@ -331,9 +333,16 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
                 k += 1
         for k in range(npt - 1):
             if (pg[k + 1] > 0.0) != (pg[k] > 0.0):
+                if ppole[k] != 0:
+                    # A pole bracket (no wider than tol): a root only where |g| at its ends is
+                    # below half its smaller value at the neighbouring points (a removable
+                    # singularity shrinks towards the denominator's zero, a pole grows).
+                    if not max(abs(pg[k]), abs(pg[k + 1])) < 0.5 * min(abs(pg[k - 1]), abs(pg[k + 2])):
+                        poles += 1
+                        continue
                 # Beside a pole bracket, a pair that passed the class test holds no pole.
                 root, ev = bracket_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, pt[k], pt[k + 1], pg[k],
-                                        pg[k + 1], iso, steps, tol, npt > 2 and ppole[k] == 0)
+                                        pg[k + 1], iso, steps, tol, npt > 2)
                 evals += ev
                 if root < _INF:
                     return root, evals, poles, splits

@@ -143,8 +143,12 @@ def segment_root_reference(program, o, d, ta: float, tb: float, iso: float, nsub
         for k in range(len(points) - 1):
             if (values[k] > 0.0) == (values[k + 1] > 0.0):
                 continue
+            if pole[k] and not (max(abs(values[k]), abs(values[k + 1]))
+                                < 0.5 * min(abs(values[k - 1]), abs(values[k + 2]))):
+                poles += 1  # |g| does not shrink towards the denominator's zero: a pole
+                continue
             root, ev = _bracket_reference(program, o, d, points[k], points[k + 1], values[k], values[k + 1], iso,
-                                          steps, tol, trusted=len(points) > 2 and not pole[k])
+                                          steps, tol, trusted=len(points) > 2)
             evals += ev
             if root < math.inf:
                 return root, evals, poles, splits

@@ -20,7 +20,10 @@ both methods are rendered with it too (and checked), and the summary gives the p
 mask, the true-root pixels the mask lost against the analytic renderer (on the analytic trees'
 rays: hits of both the analytic renderer and the unmasked DSR within 2 h that the masked DSR
 no longer has), and the mask's cost against voxelise + render (CPU time of the thread, so that
-a busy machine does not distort the ratio), for trees with and without denominators.
+a busy machine does not distort the ratio), for trees with and without denominators; and the
+same pole and lost-root figures for ``linear`` rendered as ``render_equation_task`` renders it
+(every hit near a pole verified on the tree: ``workbench.render.pole_render_keywords``), with
+the verified render's time against voxelise + render.
 
 Exit status 0 when every tree passed, 1 otherwise; the failing trees are printed as postfix (and
 written to ``--failures FILE``) so that each one is a reproducible test case.  The same
@@ -215,7 +218,7 @@ def run(args) -> int:
 def _check_trees(args, rng, domain, failures, stats, tqdm, dsr, compile_expr, to_postfix, render_analytic):
     import numpy as np
 
-    from workbench.render import volume_pole_mask, voxelise_expr
+    from workbench.render import pole_render_keywords, volume_pole_kinds, voxelise_expr
 
     for index, tree in enumerate(tqdm(breed_stream(rng, args.count), total=args.count, desc="stress",
                                       unit="tree", disable=args.quiet)):
@@ -225,7 +228,8 @@ def _check_trees(args, rng, domain, failures, stats, tqdm, dsr, compile_expr, to
             volume = voxelise_expr(tree, args.grid, domain)
             t1 = time.thread_time()
             poles: dict = {}
-            mask = volume_pole_mask(tree, volume, 0.0, poles)
+            kinds, program = volume_pole_kinds(tree, volume, 0.0, poles)
+            mask = None if kinds is None else kinds == dsr.poles.POLE  # volume_pole_mask's cells
             t2 = time.thread_time()
             camera = dsr.auto_camera(volume, 0.0, width=args.size, height=args.size)
             results = {}
@@ -241,13 +245,24 @@ def _check_trees(args, rng, domain, failures, stats, tqdm, dsr, compile_expr, to
                     t3 = time.thread_time()
                     res = dsr.render(volume, camera, iso=0.0, method=method, cell_mask=mask)
                     if method == "linear":
-                        masked, t4 = res, time.thread_time()
+                        # t3 is reset for "exact" next: the linear render's own start is kept.
+                        masked, t4, t3_linear = res, time.thread_time(), t3
                     for problem in check_render(res, camera, volume.shape):
                         failures.append((index, f"dsr-{method}+poles: {problem}", _postfix(tree, to_postfix)))
             else:
-                t4 = t3
+                t4 = t3_linear = t3
             _pole_stats(stats, tree, volume, results["linear"], masked, mask, t1 - t0, t2 - t1,
-                        (t4 - t3) if mask is not None else 0.0)
+                        (t4 - t3_linear) if mask is not None else 0.0)
+            keywords = pole_render_keywords(kinds, program, "linear", volume)
+            if keywords:
+                # As render_equation_task renders it: every hit near a pole verified on the tree.
+                t5 = time.thread_time()
+                res = dsr.render(volume, camera, iso=0.0, method="linear", **keywords)
+                stats["verify_s_with"] += time.thread_time() - t5
+                stats["render_s_with"] += t4 - t3_linear  # the masked linear render's
+                for problem in check_render(res, camera, volume.shape):
+                    failures.append((index, f"dsr-linear+verify: {problem}", _postfix(tree, to_postfix)))
+                _verified_stats(stats, tree, volume, res)
             if index % 10 == 0:
                 # Every 10th tree also with everything a scene can ask for: shadow rays and
                 # jittered supersampling.
@@ -275,6 +290,10 @@ def _check_trees(args, rng, domain, failures, stats, tqdm, dsr, compile_expr, to
                     kept = after.hit_mask & (np.abs(after.depth - res.depth) <= 2 * h)
                     stats["roots_lost"] += int((seen & ~kept).sum())
                     stats["roots_seen"] += int(seen.sum())
+                    verified = dsr.render(volume, small, iso=0.0, method="linear", outputs=("depth", "hit_mask"),
+                                          **keywords)
+                    kept = verified.hit_mask & (np.abs(verified.depth - res.depth) <= 2 * h)
+                    stats["roots_lost_verified"] += int((seen & ~kept).sum())
         except Exception as exc:  # the point of the command: report, do not stop
             failures.append((index, f"{type(exc).__name__}: {exc}", _postfix(tree, to_postfix)))
         stats["trees"] += 1  # counted once checked: Ctrl-C mid-tree does not count it
@@ -283,7 +302,8 @@ def _check_trees(args, rng, domain, failures, stats, tqdm, dsr, compile_expr, to
 #: The pole figures ``workbench stress`` sums (see :func:`pole_summary`).
 POLE_STATS = ("pole_trees", "pole_cells", "pole_hits_before", "pole_hits_after", "hits_before", "hits_after",
               "roots_lost", "roots_seen", "mask_s_with", "base_s_with", "mask_s_without", "trees_without",
-              "points_without")
+              "points_without", "pole_hits_verified", "hits_verified", "roots_lost_verified", "verify_s_with",
+              "render_s_with")
 
 
 def _pole_stats(stats, tree, volume, before, after, mask, voxelise_s, mask_s, render_s):
@@ -306,6 +326,18 @@ def _pole_stats(stats, tree, volume, before, after, mask, voxelise_s, mask_s, re
     stats["base_s_with"] += voxelise_s + render_s
 
 
+def _verified_stats(stats, tree, volume, res):
+    """The pole pixels of the render with per-hit verification (``pole_render_keywords``)."""
+    import numpy as np
+
+    from ga.poles import pole_points
+
+    scale = float(np.median(np.abs(volume.values.astype(np.float64))))
+    scale = scale if np.isfinite(scale) and scale > 0 else 1.0
+    stats["hits_verified"] += int(res.hit_mask.sum())
+    stats["pole_hits_verified"] += int(pole_points(tree, res.world_points()[res.hit_mask], scale).sum())
+
+
 def pole_summary(stats: dict) -> str:
     """One paragraph of pole figures from the sums of :func:`_check_trees`."""
     n_with, n_without = stats["pole_trees"], stats["trees_without"]
@@ -318,6 +350,12 @@ def pole_summary(stats: dict) -> str:
         f"{1e3 * stats['base_s_with']:.0f} ms "
         f"({100.0 * stats['mask_s_with'] / max(stats['base_s_with'], 1e-12):.1f} %) for trees with denominators; "
         f"{1e6 * stats['mask_s_without'] / max(n_without, 1):.0f} µs per tree without ({n_without} trees)",
+        f"poles, verified per hit (render_equation_task's linear): pole pixels {stats['pole_hits_verified']} of "
+        f"{stats['hits_verified']} hits; true-root pixels lost {stats['roots_lost_verified']} of "
+        f"{stats['roots_seen']}; the verified render {1e3 * stats['verify_s_with']:.0f} ms against the masked one "
+        f"{1e3 * stats['render_s_with']:.0f} ms: "
+        f"{100.0 * (stats['verify_s_with'] - stats['render_s_with']) / max(stats['base_s_with'], 1e-12):.1f} % "
+        f"of voxelise + render",
     ]
     return "\n".join(lines)
 
