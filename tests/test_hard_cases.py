@@ -662,3 +662,39 @@ def test_per_hit_verification_keeps_the_root_pixels_and_drops_the_pole_pixels(na
         assert (seen & ~kept).sum() <= max(2, 0.02 * seen.sum()), (method, int((seen & ~kept).sum()))
         only, off = _spurious(res, truth, h)
         assert only <= 0.02 * res.hit_mask.sum() and off <= 0.1 * res.hit_mask.sum(), (method, only, off)
+
+
+@pytest.mark.parametrize("n", [40, 41])
+def test_a_root_hugging_a_pole_closer_than_the_samples_is_kept(n):
+    # z² + y + 2x − 0.05/(x − y): the root sheet lies 0.05/|z² + y + 2x| from the pole plane
+    # x = y – a hundredth of a cell where the rest is ~10 – so the verification's samples along
+    # a ray straddle both sign changes and see neither; split at the denominator's zero (its
+    # sites handed over by pole_render_keywords) they see the root.  Measured (48², this view,
+    # against the analytic renderer): lost 2-9 of 292-385 seen root pixels with the split, 13-43
+    # without it (and with the cell mask); 0 pole pixels either way.
+    from ga.poles import pole_points
+    from workbench.render import pole_render_keywords, volume_pole_kinds, voxelise_expr
+    from workbench.studies.analytic import render_analytic
+
+    expr = Z * Z + Y + const("a1", 2.0) * X - const("a2", 0.05) / (X - Y)
+    vol = voxelise_expr(expr, n, POLE_DOMAIN)
+    kinds, program = volume_pole_kinds(expr, vol, 0.0)
+    cam = Camera.fit(POLE_DOMAIN, 48, 48, direction=(-1.0, -0.25, -0.3))
+    truth = render_analytic(expr, cam, domain=POLE_DOMAIN)
+    h = vol.min_spacing
+    scale = float(np.median(np.abs(vol.values)))
+    for method in METHODS:
+        plain = dsr.render(vol, cam, iso=0.0, method=method)
+        keywords = pole_render_keywords(kinds, program, method, vol)
+        assert len(keywords["verify"]) == 3  # the denominators go with the program
+        res = _checked(dsr.render(vol, cam, iso=0.0, method=method, **keywords), cam)
+        without = dsr.render(vol, cam, iso=0.0, method=method, verify=keywords["verify"][:2])
+        assert res.counters["verify_splits"] > 0 and without.counters["verify_splits"] == 0
+        seen = truth.hit_mask & plain.hit_mask & (np.abs(plain.depth - truth.depth) <= 2 * h)
+        assert seen.sum() > 250
+
+        def lost(r):
+            return int((seen & ~(r.hit_mask & (np.abs(r.depth - truth.depth) <= 2 * h))).sum())
+
+        assert lost(res) <= 0.03 * seen.sum() and lost(without) >= 2 * lost(res), (method, lost(res), lost(without))
+        assert pole_points(expr, res.world_points()[res.hit_mask], scale).sum() == 0, method
