@@ -388,15 +388,18 @@ def render(
     gradient : (Tape, Tape, Tape), optional
         Programs of ∂f/∂x, ∂f/∂y, ∂f/∂z for refine's normals (``ga.derivative.gradient``);
         without them the normal is the grid's, at the refined point.
-    verify : (Tape, ndarray of uint8 or bool), optional
+    verify : (Tape, ndarray of uint8 or bool[, (sites, spans)]), optional
         ``(program, kinds)``: the field's program and, per cell (shape of ``cell_mask``), whether
         its hits are to be checked on the true field (non-zero; e.g. the pole and mixed cells of
         ``dsr.pole_cells(..., kinds=True)``; values >= 3: weakly, the grid's hit is kept unless
         a pole is found).  Such a hit is kept – moved to the true root in
         the cell – or, if the cell's sign change is a pole, passed through (:mod:`dsr.verify`;
         methods ``"linear"`` and ``"exact"``; counters ``verify_pixels``, ``verify_tested``,
-        ``verify_roots``, ``verify_rejected``, ``verify_evaluations``).  No flagged cell:
-        nothing runs.
+        ``verify_roots``, ``verify_rejected``, ``verify_evaluations``, ``verify_splits``,
+        ``verify_cells_bounded``, ``verify_cells_flagged``).  A third element, the program's
+        denominators (``ga.poles.pole_sites``), splits the search at their zeros and bounds
+        them on the unflagged hit cells (:func:`dsr.verify.check_verify`).  Nothing flagged and
+        no denominators: nothing runs.
 
     Returns
     -------

@@ -19,6 +19,26 @@ pixels, keeping it draws the pole's.  ``verify`` makes the decision per hit inst
 3. Normal and shading are the ray caster's own (``dsr._kernels.normal_at``, ``shade``), so a
    re-cast pixel none of whose hits was in a flagged cell has exactly the first pass's bytes.
 
+With f's denominators (``verify=(program, kinds, (sites, spans))``, ``ga.poles.pole_sites``):
+
+4. **Split at the poles.**  The samples' evaluation of f records every denominator's class (as
+   the voxeliser does); between two neighbouring points where a denominator's class differs and
+   its sign changes, its zero is bracketed on its own program (Illinois) to 1e-5 of a cell, and
+   both ends become points – their new neighbours tested again, so nested denominators are
+   split too.  A sign change between a pole bracket's end and its neighbour is a root (no
+   denominator changes sign there); the pole bracket's own sign change is a root only where
+   ``|g|`` shrinks towards it (a removable singularity).  So a root hugging a pole closer than
+   the samples – both sign changes between two samples, neither seen – is found
+   (``counters["verify_splits"]``).
+5. **Bound the unflagged hit cells.**  Before the pass, each hit pixel's cell that no flag
+   covers has its denominators bounded by interval arithmetic
+   (``_interval_kernels.interval_box``, once per cell: ``verify_cells_bounded``); a cell where a
+   bound holds 0 may hold a pole the class test of the grid's edges cannot see (a nested
+   denominator's, or one changing sign twice between two samples) and is verified weakly
+   (:data:`WEAK`, ``verify_cells_flagged``): a hit there is dropped only where the true field
+   shows a pole.  A cell whose bounds exclude 0 has f continuous on it: its sign change is a
+   root.
+
 Supersampling (``scene.samples > 1``): every sample of a re-cast pixel is verified; the pixels
 re-cast are those whose pixel-centre hit is near a flagged cell and their eight neighbours
 (a sample lies within its pixel, between the centres of the neighbours).  A sample that hits a
@@ -29,8 +49,8 @@ Shadows: when a light casts shadows, shadow rays march the occupancy with the fl
 masked (a pole casts no shadow; nor does a root inside a flagged cell), and every hit pixel is
 re-shaded by the pass, so that all pixels see the same shadows.
 
-Without a flagged cell nothing of this runs (``counters["verify_pixels"] == 0``; the kernel
-module is not even imported).
+Without a flagged cell and without denominators nothing of this runs
+(``counters["verify_pixels"] == 0``; the kernel module is not even imported).
 """
 
 from __future__ import annotations
