@@ -395,11 +395,10 @@ def render(
         a pole is found).  Such a hit is kept – moved to the true root in
         the cell – or, if the cell's sign change is a pole, passed through (:mod:`dsr.verify`;
         methods ``"linear"`` and ``"exact"``; counters ``verify_pixels``, ``verify_tested``,
-        ``verify_roots``, ``verify_rejected``, ``verify_evaluations``, ``verify_splits``,
-        ``verify_cells_bounded``, ``verify_cells_flagged``).  A third element, the program's
-        denominators (``ga.poles.pole_sites``), splits the search at their zeros and bounds
-        them on the unflagged hit cells (:func:`dsr.verify.check_verify`).  Nothing flagged and
-        no denominators: nothing runs.
+        ``verify_roots``, ``verify_rejected``, ``verify_evaluations``, ``verify_splits``).  A
+        third element, the program's denominators (``ga.poles.pole_sites``), splits the search
+        at their zeros and bounds them on the unflagged hit cells
+        (:func:`dsr.verify.check_verify`).  Nothing flagged and no denominators: nothing runs.
 
     Returns
     -------

@@ -32,11 +32,10 @@ With f's denominators (``verify=(program, kinds, (sites, spans))``, ``ga.poles.p
    (``counters["verify_splits"]``).
 5. **Bound the unflagged hit cells.**  Before the pass, each hit pixel's cell that no flag
    covers has its denominators bounded by interval arithmetic
-   (``_interval_kernels.interval_box``, once per cell: ``verify_cells_bounded``); a cell where a
-   bound holds 0 may hold a pole the class test of the grid's edges cannot see (a nested
-   denominator's, or one changing sign twice between two samples) and is verified weakly
-   (:data:`WEAK`, ``verify_cells_flagged``): a hit there is dropped only where the true field
-   shows a pole.  A cell whose bounds exclude 0 has f continuous on it: its sign change is a
+   (``_interval_kernels.interval_box``, once per cell); a cell where a bound holds 0 may hold a
+   pole the class test of the grid's edges cannot see (a nested denominator's, or one changing
+   sign twice between two samples) and is verified weakly (:data:`WEAK`): a hit there is
+   dropped only where the true field shows a pole.  A cell whose bounds exclude 0 has f continuous on it: its sign change is a
    root.
 
 Supersampling (``scene.samples > 1``): every sample of a re-cast pixel is verified; the pixels
@@ -70,7 +69,7 @@ SAMPLES_PER_CELL = 4
 STEPS = 4
 #: The counters ``render(verify=...)`` adds to the result.
 COUNTER_KEYS = ("verify_pixels", "verify_tested", "verify_roots", "verify_rejected", "verify_evaluations",
-                "verify_splits", "verify_cells_bounded", "verify_cells_flagged")
+                "verify_splits")
 #: The kind a hit cell gets when the denominators' interval bounds on it hold 0 (a weak flag,
 #: as ``kinds >= 3``: the grid's hit is dropped only where the true field shows a pole).
 WEAK = 4
@@ -215,13 +214,12 @@ def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, denomin
             from .analytic import same_operands
 
             tested = np.zeros(kinds.shape, dtype=np.uint8)
-            out["verify_cells_bounded"] = int(_verify_kernels.interval_cells(
+            _verify_kernels.interval_cells(
                 hit, depth, params, kinds, np.int64(first), np.int64(camera.height),
                 (program.codes, program.args, same_operands(program), np.int64(program.depth)), (starts, stops),
-                tested))
+                tested)
             flagged = tested == 2
-            out["verify_cells_flagged"] = int(np.count_nonzero(flagged))
-            if out["verify_cells_flagged"]:
+            if flagged.any():
                 kinds = kinds.copy()
                 kinds[flagged] = WEAK
         dens = (sites, starts, stops)
