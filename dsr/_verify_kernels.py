@@ -68,6 +68,8 @@ NV = 13
 #: Pole brackets split out between two samples at most (more denominators changing sign between
 #: the same two samples are bisected but not split at).
 SPLITS = 8
+#: Pixels per chunk of :func:`render_pixels` (one scratch allocation each).
+CHUNK = 16
 
 
 @njit()
@@ -528,120 +530,124 @@ def render_pixels(field, params, flags, samples, shading, work, verify, pixels, 
     shin = material[M_EXPONENT]
     shin_int = int(shin) if (shin == math.floor(shin) and shin <= 1024.0) else -1
     n = prow.shape[0]
-    for p in prange(n):
-        row = prow[p]
-        col = pcol[p]
-        orow = row - row0
-        tally = counters[p]
-        if col < spans[row, 0] or col >= spans[row, 1]:
-            continue  # render_image cast no ray here: nothing can be hit
+    # Scratch per chunk of pixels, not per pixel: its ~16 allocations cost as much as a
+    # window's evaluation (every pixel sets what it reads).
+    nchunks = (n + CHUNK - 1) // CHUNK
+    for chunk in prange(nchunks):
         cap = 16 * per_cell + 1  # samples at most: 16 cell crossings (a window is about 3)
         scratch = (np.empty(max(depth_, 1)), np.empty((max(depth_, 1), cap)), np.empty(cap), np.empty(cap),
                    np.empty(cap), np.empty(cap), np.empty(cap),
                    np.empty((max((dens[1].shape[0] + 3) // 4, 1), cap), dtype=np.uint8),
                    split_scratch(depth_, dens[1].shape[0]))
-        pix = orow * W + col
-        trow = row >> TILE_SHIFT
-        tcol = col >> TILE_SHIFT
-        acc_r = 0.0
-        acc_g = 0.0
-        acc_b = 0.0
-        acc_a = 0.0
-        for s in range(nsamp):
-            wgt = weights[s]
-            po = pix if per_pixel else 0
-            uu = (col + offsets[po, s, 0]) * sw - 1.0
-            vv = 1.0 - (row + offsets[po, s, 1]) * sh
-            rx = uu * rx_u + vv * rx_v
-            ry = uu * ry_u + vv * ry_v
-            rz = uu * rz_u + vv * rz_v
-            if parallel:
-                wox = ex + rx
-                woy = ey + ry
-                woz = ez + rz
-                wdx = fx
-                wdy = fy
-                wdz = fz
-            else:
-                wox = ex
-                woy = ey
-                woz = ez
-                wdx = fx + rx
-                wdy = fy + ry
-                wdz = fz + rz
-            tally[V_RAYS] += 1
-            t, ci, cj, ck = verified_cast(
-                flat, cand, grid, kinds, codes, args, dens, scratch,
-                (wox - ox0) * ihx, (woy - oy0) * ihy, (woz - oz0) * ihz,
-                wdx * ihx, wdy * ihy, wdz * ihz, wox, woy, woz, wdx, wdy, wdz,
-                tiles[trow, tcol, 0] - start_margin, tiles[trow, tcol, 1] + start_margin, iso, exact,
-                per_cell, steps, tally)
-            is_hit = t < _INF
-            if s == 0:
-                hit[orow, col] = is_hit
-                if is_hit:
-                    depth[orow, col] = t * (wdx * fx + wdy * fy + wdz * fz)
+        for p in range(chunk * CHUNK, min(n, chunk * CHUNK + CHUNK)):
+            row = prow[p]
+            col = pcol[p]
+            orow = row - row0
+            tally = counters[p]
+            if col < spans[row, 0] or col >= spans[row, 1]:
+                continue  # render_image cast no ray here: nothing can be hit
+            pix = orow * W + col
+            trow = row >> TILE_SHIFT
+            tcol = col >> TILE_SHIFT
+            acc_r = 0.0
+            acc_g = 0.0
+            acc_b = 0.0
+            acc_a = 0.0
+            for s in range(nsamp):
+                wgt = weights[s]
+                po = pix if per_pixel else 0
+                uu = (col + offsets[po, s, 0]) * sw - 1.0
+                vv = 1.0 - (row + offsets[po, s, 1]) * sh
+                rx = uu * rx_u + vv * rx_v
+                ry = uu * ry_u + vv * ry_v
+                rz = uu * rz_u + vv * rz_v
+                if parallel:
+                    wox = ex + rx
+                    woy = ey + ry
+                    woz = ez + rz
+                    wdx = fx
+                    wdy = fy
+                    wdz = fz
                 else:
-                    depth[orow, col] = np.nan
-                if want_normals:
-                    normals[orow, col, 0] = np.nan
-                    normals[orow, col, 1] = np.nan
-                    normals[orow, col, 2] = np.nan
-            if not is_hit:
-                acc_r += wgt * bg0
-                acc_g += wgt * bg1
-                acc_b += wgt * bg2
-                acc_a += wgt * bg3
-                continue
-            if s == 0:
-                tally[V_HITS] += 1
-            need_normal = (want_rgba and wgt > 0.0) or (want_normals and s == 0)
-            if not need_normal:
-                continue
-            gx_w = wox + t * wdx
-            gy_w = woy + t * wdy
-            gz_w = woz + t * wdz
-            inrm = 1.0 / math.sqrt(wdx * wdx + wdy * wdy + wdz * wdz)
-            ux = wdx * inrm
-            uy = wdy * inrm
-            uz = wdz * inrm
-            lu = _unit01((gx_w - ox0) * ihx - ci)
-            lv = _unit01((gy_w - oy0) * ihy - cj)
-            lw = _unit01((gz_w - oz0) * ihz - ck)
-            gx, gy, gz = normal_at(values, flat, ci, cj, ck, lu, lv, lw, hx, hy, hz)
-            tally[V_NORMALS] += 1
-            gl = math.sqrt(gx * gx + gy * gy + gz * gz)
-            if gl > 0.0 and gl < _INF:
-                nx_ = gx / gl
-                ny_ = gy / gl
-                nz_ = gz / gl
-            else:
-                nx_ = -ux
-                ny_ = -uy
-                nz_ = -uz
-            if want_normals and s == 0:
-                normals[orow, col, 0] = nx_
-                normals[orow, col, 1] = ny_
-                normals[orow, col, 2] = nz_
-            if not (want_rgba and wgt > 0.0):
-                continue
-            out_r, out_g, out_b, ns, nsp, nc, nt, nb = shade(
-                flat, shadow_cand, grid, params, lights, material, shin_int, exact,
-                gx_w, gy_w, gz_w, nx_, ny_, nz_, ux, uy, uz)
-            tally[V_SHADOW] += ns
-            tally[V_SPECULAR] += nsp
-            tally[V_CELLS] += nc
-            tally[V_TRANSVERSE] += nt
-            tally[V_BLOCKS] += nb
-            acc_r += wgt * out_r
-            acc_g += wgt * out_g
-            acc_b += wgt * out_b
-            acc_a += wgt
-        if want_rgba:
-            rgba[orow, col, 0] = np.uint8(min(max(acc_r, 0.0), 1.0) * 255.0 + 0.5)
-            rgba[orow, col, 1] = np.uint8(min(max(acc_g, 0.0), 1.0) * 255.0 + 0.5)
-            rgba[orow, col, 2] = np.uint8(min(max(acc_b, 0.0), 1.0) * 255.0 + 0.5)
-            rgba[orow, col, 3] = np.uint8(min(max(acc_a, 0.0), 1.0) * 255.0 + 0.5)
+                    wox = ex
+                    woy = ey
+                    woz = ez
+                    wdx = fx + rx
+                    wdy = fy + ry
+                    wdz = fz + rz
+                tally[V_RAYS] += 1
+                t, ci, cj, ck = verified_cast(
+                    flat, cand, grid, kinds, codes, args, dens, scratch,
+                    (wox - ox0) * ihx, (woy - oy0) * ihy, (woz - oz0) * ihz,
+                    wdx * ihx, wdy * ihy, wdz * ihz, wox, woy, woz, wdx, wdy, wdz,
+                    tiles[trow, tcol, 0] - start_margin, tiles[trow, tcol, 1] + start_margin, iso, exact,
+                    per_cell, steps, tally)
+                is_hit = t < _INF
+                if s == 0:
+                    hit[orow, col] = is_hit
+                    if is_hit:
+                        depth[orow, col] = t * (wdx * fx + wdy * fy + wdz * fz)
+                    else:
+                        depth[orow, col] = np.nan
+                    if want_normals:
+                        normals[orow, col, 0] = np.nan
+                        normals[orow, col, 1] = np.nan
+                        normals[orow, col, 2] = np.nan
+                if not is_hit:
+                    acc_r += wgt * bg0
+                    acc_g += wgt * bg1
+                    acc_b += wgt * bg2
+                    acc_a += wgt * bg3
+                    continue
+                if s == 0:
+                    tally[V_HITS] += 1
+                need_normal = (want_rgba and wgt > 0.0) or (want_normals and s == 0)
+                if not need_normal:
+                    continue
+                gx_w = wox + t * wdx
+                gy_w = woy + t * wdy
+                gz_w = woz + t * wdz
+                inrm = 1.0 / math.sqrt(wdx * wdx + wdy * wdy + wdz * wdz)
+                ux = wdx * inrm
+                uy = wdy * inrm
+                uz = wdz * inrm
+                lu = _unit01((gx_w - ox0) * ihx - ci)
+                lv = _unit01((gy_w - oy0) * ihy - cj)
+                lw = _unit01((gz_w - oz0) * ihz - ck)
+                gx, gy, gz = normal_at(values, flat, ci, cj, ck, lu, lv, lw, hx, hy, hz)
+                tally[V_NORMALS] += 1
+                gl = math.sqrt(gx * gx + gy * gy + gz * gz)
+                if gl > 0.0 and gl < _INF:
+                    nx_ = gx / gl
+                    ny_ = gy / gl
+                    nz_ = gz / gl
+                else:
+                    nx_ = -ux
+                    ny_ = -uy
+                    nz_ = -uz
+                if want_normals and s == 0:
+                    normals[orow, col, 0] = nx_
+                    normals[orow, col, 1] = ny_
+                    normals[orow, col, 2] = nz_
+                if not (want_rgba and wgt > 0.0):
+                    continue
+                out_r, out_g, out_b, ns, nsp, nc, nt, nb = shade(
+                    flat, shadow_cand, grid, params, lights, material, shin_int, exact,
+                    gx_w, gy_w, gz_w, nx_, ny_, nz_, ux, uy, uz)
+                tally[V_SHADOW] += ns
+                tally[V_SPECULAR] += nsp
+                tally[V_CELLS] += nc
+                tally[V_TRANSVERSE] += nt
+                tally[V_BLOCKS] += nb
+                acc_r += wgt * out_r
+                acc_g += wgt * out_g
+                acc_b += wgt * out_b
+                acc_a += wgt
+            if want_rgba:
+                rgba[orow, col, 0] = np.uint8(min(max(acc_r, 0.0), 1.0) * 255.0 + 0.5)
+                rgba[orow, col, 1] = np.uint8(min(max(acc_g, 0.0), 1.0) * 255.0 + 0.5)
+                rgba[orow, col, 2] = np.uint8(min(max(acc_b, 0.0), 1.0) * 255.0 + 0.5)
+                rgba[orow, col, 3] = np.uint8(min(max(acc_a, 0.0), 1.0) * 255.0 + 0.5)
 
 
 @njit()
