@@ -56,7 +56,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .tape import Tape
+from .tape import OPCODES, Tape
 
 __all__ = ["check_verify", "verify_pass", "SAMPLES_PER_CELL", "STEPS", "COUNTER_KEYS", "WEAK"]
 
@@ -153,6 +153,38 @@ def _denominators(denominators, program: Tape):
     return sites, np.ascontiguousarray(spans[:, 0]), np.ascontiguousarray(spans[:, 1])
 
 
+_BINARY = frozenset(OPCODES[k] for k in ("+", "-", "*", "/", "^"))
+_SAME_OPS = frozenset(OPCODES[k] for k in ("-", "/", "*"))
+
+
+def _same_operands(tape: Tape) -> np.ndarray:
+    """``dsr.analytic.same_operands`` (the interval interpreter's ``same``: ``-``, ``/``, ``*``
+    of two bitwise-identical operand sub-programs), the same rule in this module: importing
+    :mod:`dsr.analytic` here would close an import cycle through :mod:`dsr.rendering`
+    (``tests/dsr/test_dsr_verify.py`` holds the two equal)."""
+    codes = tape.codes
+    bits = tape.args.view(np.int64)
+    n = codes.shape[0]
+    starts = np.empty(n, dtype=np.int64)
+    same = np.zeros(n, dtype=bool)
+    neg = OPCODES["neg"]
+    for p in range(n):  # one pass, no recursion: a sub-program ending at p starts at its first operand's start
+        code = int(codes[p])
+        if code in _BINARY:
+            b = p - 1
+            a = starts[b] - 1
+            starts[p] = starts[a]
+            if code in _SAME_OPS and a - starts[a] == b - starts[b]:
+                sa, sb = starts[a], starts[b]
+                same[p] = bool(np.array_equal(codes[sa:a + 1], codes[sb:b + 1])
+                               and np.array_equal(bits[sa:a + 1], bits[sb:b + 1]))
+        elif code == neg:
+            starts[p] = starts[p - 1]
+        else:
+            starts[p] = p
+    return same
+
+
 def _selected(kernels, hit, depth, params, kinds, first: int, height: int, supersampled: bool, everything: bool):
     """Band pixels to re-cast: (rows, cols) int64, rows absolute."""
     if everything:
@@ -211,12 +243,10 @@ def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, denomin
             # The hit cells no pole edge flagged: a pole the class test of the grid's edges cannot
             # see (a nested denominator's, or one changing sign twice between two samples) is
             # found by bounding the denominators on the cell; such cells are verified weakly.
-            from .analytic import same_operands
-
             tested = np.zeros(kinds.shape, dtype=np.uint8)
             _verify_kernels.interval_cells(
                 hit, depth, params, kinds, np.int64(first), np.int64(camera.height),
-                (program.codes, program.args, same_operands(program), np.int64(program.depth)), (starts, stops),
+                (program.codes, program.args, _same_operands(program), np.int64(program.depth)), (starts, stops),
                 tested)
             flagged = tested == 2
             if flagged.any():

@@ -320,3 +320,19 @@ def _weak_reference(vol, plain, kinds, expr):
                                        hi_box[:, 2])
         flagged |= (lo <= 0.0) & (hi >= 0.0)
     return cells, flagged
+
+
+def test_the_interval_bounds_see_the_same_operands_as_the_analytic_renderer():
+    # dsr.verify keeps its own copy of the rule (importing dsr.analytic would close a cycle).
+    from dsr.analytic import same_operands
+    from dsr.verify import _same_operands
+    from ga.breed import random_population
+
+    exprs = [*CASES.values(), *(e for e, _t in HUGGING.values()), X * X / (X * X + c(1.0)) - (Y - Z) / (Y - Z),
+             *random_population(30, np.random.default_rng(3))]
+    flagged = 0
+    for e in exprs:
+        tape = dsr.Tape(compile_expr(e).instructions)
+        np.testing.assert_array_equal(_same_operands(tape), same_operands(tape))
+        flagged += int(same_operands(tape).sum())
+    assert flagged >= 3
