@@ -4,7 +4,8 @@ Run on demand (not in CI)::
 
     python -m bench.poles                      # 200 trees, random_population(200, default_rng(5))
     python -m bench.poles --trees 50 --grid 32 --size 64
-    python -m bench.poles --trees 100 --worst 10  # the figures of docs/poles.md's per-hit rule
+    python -m bench.poles --trees 100 --worst 15  # the figures of docs/poles.md's per-hit rule
+    python -m bench.poles --trees 100 --worst 15 --pictures /tmp/poles  # and each worst tree's PNG
 
 For each tree: voxelise it as the workbench does (``voxelise_task``, 40³ over the default box),
 compute its pole mask (:func:`workbench.render.volume_pole_mask`), frame the camera
@@ -22,7 +23,9 @@ verified         the same figures for the render with per-hit verification (``ds
                  ...)`` with :func:`workbench.render.pole_render_keywords`, as render_equation_task;
                  ``--verify kinds|mixed`` compares other choices of cells), its cost (the verified
                  render's time less the plain render's, against voxelise + render), and with
-                 ``--worst N`` the trees with most pole or lost pixels left
+                 ``--worst N`` the trees with most pole or lost pixels left (``--pictures DIR``:
+                 each one's :func:`picture` – unmasked | verified, pole pixels magenta, lost
+                 pixels red | the analytic hits)
 cost             pole-mask time plus what recording the denominators' classes adds to voxelising
                  (the same voxelisation timed without them), against voxelise + render, for
                  trees with denominators (sum of times, and the median and 90th percentile of
