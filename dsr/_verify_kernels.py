@@ -299,6 +299,13 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
                 evals += ev
                 if not (lo > ta_ and hi < tb_):
                     continue  # the zero is at a point already: nothing to split
+                # A bracket end may sit on the zero itself (Illinois lands there on a linear
+                # denominator), where the protected division divides 0 by eps – at a removable
+                # singularity a value its neighbours do not have: the ends go a width further out.
+                if lo - tol > ta_:
+                    lo -= tol
+                if hi + tol < tb_:
+                    hi += tol
                 # g and the classes at the bracket's ends, by the same interpreter.
                 e2[0, 0] = wox + lo * wdx
                 e2[1, 0] = woy + lo * wdy

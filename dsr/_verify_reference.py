@@ -112,6 +112,9 @@ def _split(program, dens, o, d, t0, t1, g0, g1, iso, width, pmax):
                     hi, b, a = m, dm, 0.5 * a
             if not (lo > points[k] and hi < points[k + 1]):
                 continue
+            # The ends a width further out, off the zero itself (as the kernel's split).
+            lo = lo - width if lo - width > points[k] else lo
+            hi = hi + width if hi + width < points[k + 1] else hi
             points[k + 1:k + 1] = [lo, hi]
             values[k + 1:k + 1] = [float(v) for v in _g(program, o, d, [lo, hi], iso)]
             pole[k:k + 1] = [False, True, False]
