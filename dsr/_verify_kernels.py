@@ -232,8 +232,8 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
     ``scratch = (stack, block_stack, ts, xs, ys, zs, gs, crow, split)``: the point interpreter's
     stack (depth,), and for the samples – evaluated together by the block interpreter
     (``_tape_kernels.run_points`` / ``run_points_sites``, bit-identical) – its stack (depth, m),
-    (m,) arrays, ``m >= nsub + 1``, the class rows (ceil(q / 4), m) uint8; ``split`` – see
-    :func:`split_scratch`.
+    (m,) arrays, ``m >= nsub + 1``, the class rows (m, ceil(q / 4)) uint8 (a sample per row, as
+    the voxeliser's); ``split`` – see :func:`split_scratch`.
 
     Returns ``(t, evaluations, poles, splits)``: the root (``inf``: none), the program's point
     evaluations (the denominators' included), the brackets rejected, and the pole brackets split
@@ -257,9 +257,9 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
     else:
         for w in range(nw):
             for q in range(npts):
-                crow[w, q] = 0
+                crow[q, w] = 0
         run_points_sites(codes, args, sites, xs[:npts], ys[:npts], zs[:npts], block_stack, gs[:npts],
-                         crow[:nw, :npts])
+                         crow[:npts, :nw])
     evals = npts
     poles = 0
     splits = 0
@@ -270,8 +270,8 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
         pt[1] = ts[q]
         pg[1] = gs[q] - iso
         for w in range(nw):
-            pc[w, 0] = crow[w, q - 1]
-            pc[w, 1] = crow[w, q]
+            pc[w, 0] = crow[q - 1, w]
+            pc[w, 1] = crow[q, w]
         ppole[0] = 0
         npt = 2
         k = 0
@@ -314,8 +314,8 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
                 e2[1, 1] = woy + hi * wdy
                 e2[2, 1] = woz + hi * wdz
                 for w2 in range(nw):
-                    c2[w2, 0] = 0
-                    c2[w2, 1] = 0
+                    c2[0, w2] = 0
+                    c2[1, w2] = 0
                 run_points_sites(codes, args, sites, e2[0], e2[1], e2[2], stack2, o2, c2)
                 evals += 2
                 for r in range(npt - 1, k, -1):
@@ -329,8 +329,8 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
                 pt[k + 2] = hi
                 pg[k + 2] = o2[1] - iso
                 for w2 in range(nw):
-                    pc[w2, k + 1] = c2[w2, 0]
-                    pc[w2, k + 2] = c2[w2, 1]
+                    pc[w2, k + 1] = c2[0, w2]
+                    pc[w2, k + 2] = c2[1, w2]
                 ppole[k + 2] = ppole[k]
                 ppole[k] = 0
                 ppole[k + 1] = 1
@@ -367,7 +367,7 @@ def split_scratch(depth, nden):
     nw = max((nden + 3) // 4, 1)
     pmax = 2 * SPLITS + 2
     return (np.empty(pmax), np.empty(pmax), np.empty((nw, pmax), dtype=np.uint8), np.empty(pmax, dtype=np.uint8),
-            np.empty((3, 2)), np.empty(2), np.empty((nw, 2), dtype=np.uint8), np.empty((max(depth, 1), 2)))
+            np.empty((3, 2)), np.empty(2), np.empty((2, nw), dtype=np.uint8), np.empty((max(depth, 1), 2)))
 
 
 @njit()
@@ -544,7 +544,7 @@ def render_pixels(field, params, flags, samples, shading, work, verify, pixels, 
         cap = 16 * per_cell + 1  # samples at most: 16 cell crossings (a window is about 3)
         scratch = (np.empty(max(depth_, 1)), np.empty((max(depth_, 1), cap)), np.empty(cap), np.empty(cap),
                    np.empty(cap), np.empty(cap), np.empty(cap),
-                   np.empty((max((dens[1].shape[0] + 3) // 4, 1), cap), dtype=np.uint8),
+                   np.empty((cap, max((dens[1].shape[0] + 3) // 4, 1)), dtype=np.uint8),
                    split_scratch(depth_, dens[1].shape[0]))
         for p in range(chunk * CHUNK, min(n, chunk * CHUNK + CHUNK)):
             row = prow[p]
