@@ -83,7 +83,7 @@ def _scratch(p, nden, cap=33):
     from dsr._verify_kernels import split_scratch
 
     return (np.empty(p.depth), np.empty((p.depth, cap)), *(np.empty(cap) for _ in range(5)),
-            np.empty((max((nden + 3) // 4, 1), cap), np.uint8), split_scratch(p.depth, nden))
+            np.empty((cap, max((nden + 3) // 4, 1)), np.uint8), split_scratch(p.depth, nden))
 
 
 def test_segment_root_tells_roots_from_poles_and_jumps():
