@@ -37,9 +37,7 @@ from ._tape_kernels import (
     OP_NEG,
     OP_SUB,
     OP_VAR,
-    clamp,
-    protected_div,
-    protected_pow,
+    run_points,
 )
 
 #: Largest integer exponent powered by multiplication (its error, ≤ 2·log2(c) roundings, stays
@@ -581,39 +579,7 @@ def slope_boxes_batched(codes, args, depth, boxes, directions, batch, ok, lo, hi
 @njit()
 def point_batch(codes, args, n, px, py, pz, stack):
     """The program at the points ``(px[i], py[i], pz[i])``, ``i < n``, instruction-major: ``stack``
-    (depth, nmax) is the stack, the values are ``stack[0, :n]`` – bit for bit those of
-    :func:`dsr._interval_kernels.point_value` (the same protected operations in the same order)."""
-    top = -1
-    for p in range(codes.shape[0]):
-        code = codes[p]
-        if code == OP_VAR:
-            top += 1
-            which = int(args[p])
-            src = px if which == 0 else (py if which == 1 else pz)
-            for i in range(n):
-                stack[top, i] = clamp(src[i])
-        elif code == OP_CONST:
-            top += 1
-            v = args[p]
-            for i in range(n):
-                stack[top, i] = v
-        elif code == OP_NEG:
-            for i in range(n):
-                stack[top, i] = -stack[top, i]
-        else:
-            top -= 1
-            if code == OP_ADD:
-                for i in range(n):
-                    stack[top, i] = clamp(stack[top, i] + stack[top + 1, i])
-            elif code == OP_SUB:
-                for i in range(n):
-                    stack[top, i] = clamp(stack[top, i] - stack[top + 1, i])
-            elif code == OP_MUL:
-                for i in range(n):
-                    stack[top, i] = clamp(stack[top, i] * stack[top + 1, i])
-            elif code == OP_DIV:
-                for i in range(n):
-                    stack[top, i] = protected_div(stack[top, i], stack[top + 1, i])
-            else:
-                for i in range(n):
-                    stack[top, i] = protected_pow(stack[top, i], stack[top + 1, i])
+    (depth, nmax) is the stack, the values are ``stack[0, :n]`` – the one block interpreter,
+    :func:`dsr._tape_kernels.run_points` (bit for bit :func:`dsr._interval_kernels.point_value`:
+    the same protected operations in the same order)."""
+    run_points(codes, args, px[:n], py[:n], pz[:n], stack, stack[0, :n])
