@@ -51,6 +51,7 @@ import time
 import numpy as np
 
 from .domain import Domain
+from .refine import RefineTape
 from .rendering import RenderResult
 
 from .tape import OPCODES, Tape, evaluate_tape
@@ -414,7 +415,8 @@ def camera_roots(tape: Tape, camera, iso: float = 0.0, *, domain, algorithm: str
     domain : dsr.Domain or ((xmin, xmax), (ymin, ymax), (zmin, zmax))
     algorithm : {"tiles", "rays"}
     rays : (origins, directions), optional
-        ``camera.rays()`` when the caller has them already.
+        ``camera.rays()`` when the caller has them already; by default they are generated in
+        compiled code straight in tile order (the same bits as ``camera.rays()``).
     **search
         ``branching``, ``levels``, ``tolerance``, ``max_steps``, ``jump_steps``, ``batched`` of :func:`first_roots`.
 
@@ -425,17 +427,40 @@ def camera_roots(tape: Tape, camera, iso: float = 0.0, *, domain, algorithm: str
     counters : dict
         As :func:`first_roots`.
     """
+    order, _, _, tt, counters = _tile_search(tape, camera, iso, domain, algorithm, rays, search)
+    t = np.empty(order.shape[0])
+    t[order] = tt
+    return t.reshape(camera.height, camera.width), counters
+
+
+def _tile_search(tape, camera, iso, domain, algorithm, rays, search):
+    """``order``, the rays ``o, d`` (n, 3) in tile order (ray ``j`` is pixel ``order[j]``), their
+    hits ``t`` (n,) and the counters of :func:`first_roots`."""
     box = np.array(Domain(domain), dtype=float)
-    origins, directions = camera.rays() if rays is None else rays
-    h, w = origins.shape[:2]
-    o = origins.reshape(-1, 3)
-    d = directions.reshape(-1, 3)
+    h, w = camera.height, camera.width
     order = tile_order(h, w, 8)  # runs of 64 rays are 8×8 pixel tiles
-    o, d = o[order], d[order]
+    if rays is None:
+        o, d = _tile_rays(camera, order)
+    else:
+        o, d = (np.asarray(a, dtype=np.float64).reshape(-1, 3)[order] for a in rays)
     t0, t1 = clip_rays_compiled(o, d, box)
-    t = np.empty(h * w)
-    t[order], counters = first_roots(tape, o, d, iso, t0=t0, t1=t1, tile=64, algorithm=algorithm, **search)
-    return t.reshape(h, w), counters
+    t, counters = first_roots(tape, o, d, iso, t0=t0, t1=t1, tile=64, algorithm=algorithm, **search)
+    return order, o, d, t, counters
+
+
+def _tile_rays(camera, order):
+    """``camera.rays()`` of the pixels ``order`` (row-major numbers), in compiled code: (n, 3) each."""
+    from . import _analytic_pixels  # numba on first use only
+
+    eye, forward, half_right, half_up = camera.image_plane()
+    n = order.shape[0]
+    o, d = np.empty((n, 3)), np.empty((n, 3))
+    with np.errstate(all="ignore"):  # only reachable without JIT
+        _analytic_pixels.tile_rays(*(np.ascontiguousarray(a, dtype=np.float64) for a in (eye, forward, half_right,
+                                                                                          half_up)),
+                                   bool(camera.parallel_projection), int(camera.width), int(camera.height), order,
+                                   o, d)
+    return o, d
 
 
 #: Colour of the analytic renderer's surface (RGB in [0, 1]); ambient 0.1, diffuse 0.75,
@@ -503,6 +528,43 @@ def hit_normals(tape: Tape, points, directions, *, gradient=None, scale: float =
     return np.where(good[:, None], scaled / np.where(good, length, 1.0)[:, None], -d)
 
 
+#: Pixels per parallel chunk of the compiled shading pass (their hits evaluated together).
+_SHADE_CHUNK = 2048
+
+
+def _gradient_programs(gradient):
+    """The gradient's programs packed as refine packs them (``dsr.refine.RefineTape``) and their
+    largest stack."""
+    packed = [RefineTape(g) for g in gradient]
+    programs = (packed[0].codes, packed[0].args, packed[1].codes, packed[1].args, packed[2].codes, packed[2].args)
+    return programs, max(p.depth for p in packed)
+
+
+def _shade_compiled(o, d, t, order, camera, gradient, back, want_normals, want_rgba):
+    """Depth (n,) float32, normals (n, 3) float32 and rgba (n, 4) uint8, by pixel, of the hits
+    ``t`` (n,) of the rays ``o, d`` of pixels ``order``."""
+    from . import _analytic_pixels  # numba on first use only
+
+    n = t.shape[0]
+    if gradient is None:  # depth only
+        empty = (np.zeros(1, dtype=np.int64), np.zeros(1))
+        programs, depth_stack = (empty[0], empty[1]) * 3, 1
+        want_normals = want_rgba = False
+    else:
+        programs, depth_stack = _gradient_programs(gradient)
+    forward, _, _ = camera.frame()
+    depth = np.empty(n, dtype=np.float32)
+    normals = np.empty((n, 3) if want_normals else (1, 3), dtype=np.float32)
+    rgba = np.empty((n, 4) if want_rgba else (1, 4), dtype=np.uint8)
+    with np.errstate(all="ignore"):  # only reachable without JIT
+        _analytic_pixels.shade_hits(o, d, t, order,
+                                    np.asarray(camera.position, dtype=np.float64),
+                                    np.ascontiguousarray(forward, dtype=np.float64), programs, depth_stack,
+                                    np.asarray(ANALYTIC_COLOUR, dtype=np.float64), back, _SHADE_CHUNK,
+                                    depth, normals, rgba, want_normals, want_rgba)
+    return depth, normals, rgba
+
+
 def render_analytic(tape: Tape, camera, scene=None, *, iso: float = 0.0, domain, gradient=None, outputs=None,
                     algorithm: str = "tiles", **search):
     """Render ``f = iso`` without voxels: the first root of f − τ along every pixel's ray.
@@ -548,33 +610,39 @@ def render_analytic(tape: Tape, camera, scene=None, *, iso: float = 0.0, domain,
         raise ValueError(f"unknown outputs {sorted(unknown)}; expected rgba, depth, normals, hit_mask")
     start = time.perf_counter()
     box = np.array(Domain(domain), dtype=float)
-    origins, directions = camera.rays()
-    t, counters = camera_roots(tape, camera, iso, domain=box, algorithm=algorithm, rays=(origins, directions), **search)
-    h, w = t.shape
-    o = origins.reshape(-1, 3)
-    d = directions.reshape(-1, 3)
-    t = t.reshape(-1)
-    hit = ~np.isnan(t)
-    points = o[hit] + t[hit, None] * d[hit]
-    depth = np.full(h * w, np.nan, dtype=np.float32)
-    if hit.any():
-        depth[hit] = camera.depth_of(points).astype(np.float32)
+    order, o, d, t, counters = _tile_search(tape, camera, iso, box, algorithm, None, search)
+    h, w = camera.height, camera.width
+    n_hits = int(np.count_nonzero(~np.isnan(t)))
+    background = np.asarray(getattr(scene, "background", (0.0, 0.0, 0.0)), dtype=float)[:3]
+    back = np.clip(np.round(background * 255), 0, 255).astype(np.uint8)
+    want_normals, want_rgba = "normals" in outputs, "rgba" in outputs
+    shaded = want_normals or want_rgba
     normals = rgba = None
-    n_normals = 0
-    if {"rgba", "normals"} & set(outputs):
-        unit = hit_normals(tape, points, d[hit], gradient=gradient, scale=float(np.max(box[:, 1] - box[:, 0])))
-        n_normals = int(hit.sum())
+    if gradient is not None or not shaded:
+        # Compiled: depth, the exact gradient by refine's interpreter, shading (module notes of
+        # dsr._analytic_pixels); hit_normals and shade_headlight are its NumPy twin.
+        depth, normals, rgba = _shade_compiled(o, d, t, order, camera, gradient, back, want_normals, want_rgba)
+    else:
+        o_img, d_img, t_img = (np.empty_like(a) for a in (o, d, t))
+        o_img[order], d_img[order], t_img[order] = o, d, t
+        hit = ~np.isnan(t_img)
+        points = o_img[hit] + t_img[hit, None] * d_img[hit]
+        depth = np.full(h * w, np.nan, dtype=np.float32)
+        if n_hits:
+            depth[hit] = camera.depth_of(points).astype(np.float32)
+        unit = hit_normals(tape, points, d_img[hit], gradient=None, scale=float(np.max(box[:, 1] - box[:, 0])))
         normals = np.full((h * w, 3), np.nan, dtype=np.float32)
         normals[hit] = unit.astype(np.float32)
-        if "rgba" in outputs:
-            background = np.asarray(getattr(scene, "background", (0.0, 0.0, 0.0)), dtype=float)[:3]
+        if want_rgba:
             rgba = np.zeros((h * w, 4), dtype=np.uint8)
-            rgba[:, :3] = np.clip(np.round(background * 255), 0, 255).astype(np.uint8)
+            rgba[:, :3] = back
             rgba[:, 3] = 255
-            rgba[hit, :3] = shade_headlight(unit, d[hit])
-            rgba = rgba.reshape(h, w, 4)
-        normals = normals.reshape(h, w, 3) if "normals" in outputs else None
-    counters = {"rays": int(h * w), "hits": int(hit.sum()), "cells_visited": 0, "transverse_cells": 0,
+            rgba[hit, :3] = shade_headlight(unit, d_img[hit])
+    hit = ~np.isnan(depth)  # by pixel (t is by ray): a hit's depth is finite
+    n_normals = n_hits if shaded else 0
+    rgba = rgba.reshape(h, w, 4) if want_rgba else None
+    normals = normals.reshape(h, w, 3) if want_normals else None
+    counters = {"rays": int(h * w), "hits": n_hits, "cells_visited": 0, "transverse_cells": 0,
                 "shadow_rays": 0, "normals_evaluated": n_normals, "normals_symbolic": int(gradient is not None),
                 "samples_per_pixel": 1, **counters}
     return RenderResult(
