@@ -251,7 +251,7 @@ def _span(olo, ohi, dlo, dhi, ta, tb):
 
 
 @njit()
-def _group_regions(codes, args, same, o, d, t0, t1, start, stop, iso, fine, merge, slo, shi, snan, spz, snz,
+def _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, start, stop, iso, fine, merge, slo, shi, snan, spz, snz,
                    vlo, vhi, dlo_s, dhi_s, in_a, in_b, in_m, in_sb, in_sa, nin,
                    reg_a, reg_b, reg_m, reg_sb, reg_sa, count, hull, sa, sb, sdepth):
     """One level of the tile pass: the depth ranges of rays ``start:stop`` that may hold a crossing,
@@ -334,7 +334,7 @@ def _group_regions(codes, args, same, o, d, t0, t1, start, stop, iso, fine, merg
             xlo, xhi = _span(olo[0], ohi[0], dlo[0], dhi[0], ta, tb)
             ylo, yhi = _span(olo[1], ohi[1], dlo[1], dhi[1], ta, tb)
             zlo, zhi = _span(olo[2], ohi[2], dlo[2], dhi[2], ta, tb)
-            lo, hi, _, _, _ = interval_box(codes, args, same, xlo, xhi, ylo, yhi, zlo, zhi, slo, shi, snan, spz, snz)
+            lo, hi, _, _, _ = interval_box(icodes, iargs, same, xlo, xhi, ylo, yhi, zlo, zhi, slo, shi, snan, spz, snz)
             count[C_INTERVALS] += 1
             empty = lo > hi
             side = 0 if empty else (-1 if hi <= iso else (1 if lo > iso else 0))
@@ -405,7 +405,7 @@ K_BELOW, K_ABOVE, K_EMPTY, K_KEPT = -1, 1, 2, 0
 
 
 @njit()
-def _batched_regions(codes, args, same, signs, o, d, t0, t1, gstart, gstop, gparent, ngroups, iso, fine, merge,
+def _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gstart, gstop, gparent, ngroups, iso, fine, merge,
                      in_a, in_b, in_m, in_sb, in_sa, nin, out_a, out_b, out_m, out_sb, out_sa, nout, counts,
                      hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, bkind, bslot, bseg,
                      sbx, sdx, svlo, svhi, sdlo, sdhi, sok):
@@ -474,7 +474,7 @@ def _batched_regions(codes, args, same, signs, o, d, t0, t1, gstart, gstop, gpar
             bx[0, i], bx[1, i] = _span(h[0, 0], h[1, 0], h[2, 0], h[3, 0], ta, tb)
             bx[2, i], bx[3, i] = _span(h[0, 1], h[1, 1], h[2, 1], h[3, 1], ta, tb)
             bx[4, i], bx[5, i] = _span(h[0, 2], h[1, 2], h[2, 2], h[3, 2], ta, tb)
-        interval_batch(codes, args, same, signs, m, bx, bsl, bsh, bpz, bnz)
+        interval_batch(icodes, iargs, same, signs, m, bx, bsl, bsh, bpz, bnz)
         # First the sides and the geometric splits; the slabs kept whole so far get the slope
         # test, all in one batch (slope_batch), before the second loop settles or splits them.
         ns = 0
@@ -823,7 +823,7 @@ def _clipped_t(t0r, width, leaf_scale, first, last, k_lo, k_hi):
 
 
 @njit()
-def _ray_search(codes, args, same, o, d, r, iso, t0r, width, k_lo, k_hi, branching, levels, leaf_scale,
+def _ray_search(codes, args, icodes, iargs, same, o, d, r, iso, t0r, width, k_lo, k_hi, branching, levels, leaf_scale,
                 jump_steps, max_steps, steps, mask, mono, mono_g, g, tt, slo, shi, snan, spz, snz, stack,
                 vlo, vhi, dlo, dhi, count, out):
     """The leaves ``k_lo:k_hi`` of one ray's segment tree, front to back (:func:`first_roots_kernel`'s
@@ -863,7 +863,7 @@ def _ray_search(codes, args, same, o, d, r, iso, t0r, width, k_lo, k_hi, branchi
                 bx0, bx1 = min(xa, xb), max(xa, xb)
                 by0, by1 = min(ya, yb), max(ya, yb)
                 bz0, bz1 = min(za, zb), max(za, zb)
-                lo, hi, _, _, _ = interval_box(codes, args, same, bx0, bx1, by0, by1, bz0, bz1,
+                lo, hi, _, _, _ = interval_box(icodes, iargs, same, bx0, bx1, by0, by1, bz0, bz1,
                                                slo, shi, snan, spz, snz)
                 count[C_INTERVALS] += 1
                 if hi <= iso or lo > iso or lo > hi:
@@ -928,7 +928,7 @@ def _ray_search(codes, args, same, o, d, r, iso, t0r, width, k_lo, k_hi, branchi
 
 
 @njit()
-def _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves, leaf_scale, tolerance,
+def _ray_first_root(codes, args, icodes, iargs, same, o, d, r, iso, t0, t1, B, levels, nleaves, leaf_scale, tolerance,
                     max_steps, jump_steps, reg_a, reg_b, reg_m, nreg, mask, mono, mono_g, g, tt, slo, shi, snan, spz,
                     snz, stack, vlo, vhi, dlo, dhi, count, out, defer):
     """Ray ``r``'s first crossing in the kept ranges ``reg_*[:nreg]`` of its group, or NaN.
@@ -969,7 +969,7 @@ def _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves,
         if not b > a:
             continue
         k_done = b
-        steps = _ray_search(codes, args, same, o, d, r, iso, t0[r], width, int(a), int(b),
+        steps = _ray_search(codes, args, icodes, iargs, same, o, d, r, iso, t0[r], width, int(a), int(b),
                             B, levels, leaf_scale, jump_steps, max_steps, steps, mask, mono, mono_g, g, tt,
                             slo, shi, snan, spz, snz, stack, vlo, vhi, dlo, dhi, count, out)
         if steps > max_steps:
@@ -988,7 +988,7 @@ def _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves,
 
 
 @njit()
-def _batched_tile(codes, args, same, signs, o, d, t0, t1, start, stop, g1, g2, iso, B, levels, nleaves, leaf_scale,
+def _batched_tile(codes, args, icodes, iargs, same, signs, o, d, t0, t1, start, stop, g1, g2, iso, B, levels, nleaves, leaf_scale,
                   tolerance, max_steps, jump_steps, t_out, counts, la, lb, lm, lsb, lsa, ln, gstart, gstop, gparent,
                   hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, bkind, bslot, bseg, sbx, sdx,
                   svlo, svhi, sdlo, sdhi, sok, slo, shi, snan, spz, snz,
@@ -1018,7 +1018,7 @@ def _batched_tile(codes, args, same, signs, o, d, t0, t1, start, stop, g1, g2, i
                     ng += 1
                 p += 1
         fine = FINE_SLABS if level == 2 else 1.0
-        ok = _batched_regions(codes, args, same, signs, o, d, t0, t1, gstart, gstop, gparent, ng, iso, fine,
+        ok = _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gstart, gstop, gparent, ng, iso, fine,
                               level == 2, la[src], lb[src], lm[src], lsb[src], lsa[src], ln[src],
                               la[level], lb[level], lm[level], lsb[level], lsa[level], ln[level], counts,
                               hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, bkind, bslot,
@@ -1030,7 +1030,7 @@ def _batched_tile(codes, args, same, signs, o, d, t0, t1, start, stop, g1, g2, i
                 if ln[src, par] == 0:
                     ln[level, k] = 0
                     continue
-                ln[level, k] = _group_regions(codes, args, same, o, d, t0, t1, gstart[k], gstop[k], iso, fine,
+                ln[level, k] = _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, gstart[k], gstop[k], iso, fine,
                                               level == 2, slo, shi, snan, spz, snz, vlo, vhi, dlo, dhi,
                                               la[src, par], lb[src, par], lm[src, par], lsb[src, par],
                                               lsa[src, par], ln[src, par], la[level, k], lb[level, k],
@@ -1042,7 +1042,7 @@ def _batched_tile(codes, args, same, signs, o, d, t0, t1, start, stop, g1, g2, i
     for k in range(ng):
         for r in range(gstart[k], gstop[k]):
             out[0] = 0.0  # _ray_first_root leaves it alone for a ray with nothing to search
-            t_out[r] = _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves, leaf_scale,
+            t_out[r] = _ray_first_root(codes, args, icodes, iargs, same, o, d, r, iso, t0, t1, B, levels, nleaves, leaf_scale,
                                        tolerance, max_steps, jump_steps, la[2, k], lb[2, k], lm[2, k], ln[2, k],
                                        mask, mono, mono_g, g, tt, slo, shi, snan, spz, snz, stack, vlo, vhi, dlo, dhi,
                                        counts[r], out, True)
@@ -1055,9 +1055,14 @@ def _batched_tile(codes, args, same, signs, o, d, t0, t1, start, stop, g1, g2, i
 
 
 @njit(parallel=True)
-def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branching, levels, tolerance,
-                             max_steps, jump_steps, tile, t_out, counts, batched, signs):
+def tiled_first_roots_kernel(codes, args, icodes, iargs, same, depth, o, d, iso, t0, t1, branching, levels,
+                             tolerance, max_steps, jump_steps, tile, t_out, counts, batched, signs):
     """First crossing of ``f = iso`` on ``[t0[r], t1[r]]`` for every ray, tile by tile.
+
+    ``codes, args``: f's program (points, slopes); ``icodes, iargs``: its interval program
+    (``dsr.analytic.interval_program``: the same function with tighter-bounded patterns such as
+    ``u⁴ − c·u²`` as one instruction), with ``same`` its identical-operand flags – every interval
+    bound of the tiled search is taken on it.
 
     Rays ``tile·k : tile·(k + 1)`` form tile ``k`` (an image square when ordered by
     ``dsr.analytic.tile_order``, whose Z order inside a tile makes every aligned run of
@@ -1157,7 +1162,7 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
             for r in range(start, stop):
                 t_out[r] = math.nan
             if batched:
-                _batched_tile(codes, args, same, signs, o, d, t0, t1, start, stop, g1, g2, iso, B, levels, nleaves,
+                _batched_tile(codes, args, icodes, iargs, same, signs, o, d, t0, t1, start, stop, g1, g2, iso, B, levels, nleaves,
                               leaf_scale, tolerance, max_steps, jump_steps, t_out, counts, la, lb, lm, lsb, lsa, ln,
                               gstart, gstop, gparent, hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz,
                               bnz, bkind, bslot, bseg, sbx, sdx, svlo, svhi, sdlo, sdhi, sok, slo, shi, snan, spz, snz, vlo, vhi, dlo, dhi, stack, mask, mono, mono_g, g, tt,
@@ -1165,7 +1170,7 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
                 continue
             # Level 0 starts from the whole line; its ranges are clipped to the tile's rays.
             ra[3, 0], rb[3, 0], rm[3, 0], rsb[3, 0], rsa[3, 0] = 0.0, math.inf, 0, 0, 0
-            n0 = _group_regions(codes, args, same, o, d, t0, t1, start, stop, iso, 1.0, False, slo, shi, snan, spz, snz,
+            n0 = _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, start, stop, iso, 1.0, False, slo, shi, snan, spz, snz,
                                 vlo, vhi, dlo, dhi, ra[3], rb[3], rm[3], rsb[3], rsa[3], 1,
                                 ra[0], rb[0], rm[0], rsb[0], rsa[0], counts[start],
                                 hull, sa, sb, sdepth)
@@ -1173,7 +1178,7 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
                 continue
             for s1 in range(start, stop, g1):
                 e1 = min(stop, s1 + g1)
-                n1 = _group_regions(codes, args, same, o, d, t0, t1, s1, e1, iso, 1.0, False, slo, shi, snan, spz, snz,
+                n1 = _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, s1, e1, iso, 1.0, False, slo, shi, snan, spz, snz,
                                     vlo, vhi, dlo, dhi, ra[0], rb[0], rm[0], rsb[0], rsa[0], n0,
                                     ra[1], rb[1], rm[1], rsb[1], rsa[1], counts[s1],
                                     hull, sa, sb, sdepth)
@@ -1181,12 +1186,12 @@ def tiled_first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branch
                     continue
                 for s2 in range(s1, e1, g2):
                     e2 = min(e1, s2 + g2)
-                    n2 = _group_regions(codes, args, same, o, d, t0, t1, s2, e2, iso, FINE_SLABS, True, slo, shi, snan, spz,
+                    n2 = _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, s2, e2, iso, FINE_SLABS, True, slo, shi, snan, spz,
                                         snz, vlo, vhi, dlo, dhi, ra[1], rb[1], rm[1], rsb[1], rsa[1], n1,
                                         ra[2], rb[2], rm[2], rsb[2], rsa[2], counts[s2],
                                         hull, sa, sb, sdepth)
                     for r in range(s2, e2):
-                        t_out[r] = _ray_first_root(codes, args, same, o, d, r, iso, t0, t1, B, levels, nleaves,
+                        t_out[r] = _ray_first_root(codes, args, icodes, iargs, same, o, d, r, iso, t0, t1, B, levels, nleaves,
                                                    leaf_scale, tolerance, max_steps, jump_steps, ra[2], rb[2], rm[2],
                                                    n2, mask, mono, mono_g, g, tt, slo, shi, snan, spz, snz, stack, vlo, vhi,
                                                    dlo, dhi, counts[r], out, False)

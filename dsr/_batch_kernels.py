@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from ._interval_kernels import REL, SLOPE_LIMIT, SLOPE_PAD, TINY
+from ._interval_kernels import OP_QUARTIC, REL, SLOPE_LIMIT, SLOPE_PAD, TINY, quartic_bounds
 from ._numba_config import njit
 from ._tape_kernels import (
     DIVISION_EPSILON as EPS,
@@ -162,6 +162,25 @@ def interval_batch(codes, args, same, signs, n, bx, slo, shi, spz, snz):
                     t = spz[top, i]
                     spz[top, i] = snz[top, i]
                     snz[top, i] = t
+            continue
+        if code == OP_QUARTIC:
+            # l u c QUARTIC: (l + u⁴) − (u·u)·c by the parabola's range (interval_box's rule).
+            top -= 2
+            c = args[p - 1]
+            for i in range(n):
+                llo, lhi, alo, ahi = slo[top, i], shi[top, i], slo[top + 1, i], shi[top + 1, i]
+                lo, hi = math.inf, -math.inf
+                if not (llo > lhi or alo > ahi):
+                    lo, hi = quartic_bounds(llo, lhi, alo, ahi, c)
+                    lo = _clamp(lo)
+                    hi = _clamp(hi)
+                slo[top, i] = lo
+                shi[top, i] = hi
+            if signs:
+                for i in range(n):
+                    zero = slo[top, i] <= 0.0 and shi[top, i] >= 0.0
+                    spz[top, i] = zero
+                    snz[top, i] = zero
             continue
         top -= 1
         # The sign flags of the result need the operands' before they are overwritten.

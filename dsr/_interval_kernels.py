@@ -42,6 +42,49 @@ from ._tape_kernels import (
 REL = 8.0 * 2.220446049250313e-16
 TINY = 2.2250738585072014e-308
 
+#: An instruction of interval programs only (``dsr.analytic.interval_program``; never in a
+#: :class:`dsr.Tape`), of three operands: ``l u c QUARTIC`` bounds ``(l + u ^ 4) − (u · u) · c`` as
+#: the tape computes it (libm's power, the square, the product, the sum, the difference; ``l`` a
+#: constant 0 for a bare ``u ^ 4 − (u · u) · c``) by the exact range of ``s² − c·s`` over the
+#: square's range ``s ∈ [smin, smax]`` (a parabola: its vertex ``−c²/4`` at ``s = c/2`` where that
+#: lies inside) – the plain rules bound the terms independently, tens of times too wide near the
+#: turning points of Goursat's ``x⁴ − 5x²``.  ``c`` is the instruction before it (a constant).
+OP_QUARTIC = 8
+#: Beyond these the clamp may bite: the rule gives the whole clamped line.
+QUARTIC_LIMIT = 1e140
+QUARTIC_SUM_LIMIT = 1e290
+
+
+@njit(inline=True)
+def quartic_bounds(llo, lhi, alo, ahi, c):
+    """Bounds of the computed ``(l + u^4) − (u·u)·c`` for every computed ``l`` in ``[llo, lhi]``
+    and ``u`` in ``[alo, ahi]`` (both non-empty), ``c`` finite with ``|c| < QUARTIC_LIMIT``.
+
+    Enclosure: at a point the tape computes ``s = fl(u·u)`` (monotone in ``|u|``, so inside
+    ``[smin, smax]`` as computed here), ``A = pow(|u|, 4) = s²(1 + ε)`` with ``|ε| <= 4u``
+    (``pow`` within 2 ulp, ``s`` within half an ulp of ``u²``; ``u = 2⁻⁵³``), ``B = fl(s·c)``,
+    then ``fl(fl(l + A) − B)``: within ``8u·M``, ``M = max|l| + smax² + |c|·smax``, of
+    ``l + g(s)``, ``g(s) = s² − c·s``.  ``g``'s range over ``[smin, smax]`` is ``[min(g(smin),
+    g(smax)), max(g(smin), g(smax))]``, or down to the vertex ``−c²/4`` where ``c/2`` lies inside;
+    these and the sums with ``l``'s bounds are computed within ``4u·M``.  The pad ``4·REL·M``
+    (``64u·M``) covers both with a wide margin.
+    """
+    s1, s2 = alo * alo, ahi * ahi
+    smin = 0.0 if (alo <= 0.0 and ahi >= 0.0) else min(s1, s2)
+    smax = max(s1, s2)
+    lmax = max(abs(llo), abs(lhi))
+    if not (smax < QUARTIC_LIMIT and lmax < QUARTIC_SUM_LIMIT):
+        return -LIMIT, LIMIT
+    g1 = smin * smin - c * smin
+    g2 = smax * smax - c * smax
+    lo = min(g1, g2)
+    hi = max(g1, g2)
+    half = 0.5 * c
+    if smin < half and half < smax:
+        lo = -(half * half)
+    pad = 4.0 * REL * (lmax + smax * smax + abs(c) * smax) + TINY
+    return (llo + lo) - pad, (lhi + hi) + pad
+
 
 @njit(inline=True)
 def _power(a, c):
@@ -187,6 +230,21 @@ def interval_box(codes, args, same, xlo, xhi, ylo, yhi, zlo, zhi, slo, shi, snan
             pz = spz[top]
             spz[top] = snz[top]
             snz[top] = pz
+            continue
+        if code == OP_QUARTIC:
+            top -= 2
+            llo, lhi, alo, ahi = slo[top], shi[top], slo[top + 1], shi[top + 1]
+            lo, hi = math.inf, -math.inf
+            if not (llo > lhi or alo > ahi):
+                lo, hi = quartic_bounds(llo, lhi, alo, ahi, args[p - 1])
+                lo = clamp(lo)
+                hi = clamp(hi)
+            zero = lo <= 0.0 and hi >= 0.0
+            slo[top] = lo
+            shi[top] = hi
+            snan[top] = snan[top] or snan[top + 1]
+            spz[top] = zero
+            snz[top] = zero
             continue
         top -= 1
         alo, ahi, anan, apz, anz = slo[top], shi[top], snan[top], spz[top], snz[top]

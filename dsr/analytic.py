@@ -56,7 +56,8 @@ from .rendering import RenderResult
 
 from .tape import OPCODES, Tape, evaluate_tape
 
-__all__ = ["ANALYTIC_COLOUR", "camera_roots", "clip_rays", "first_roots", "hit_normals", "interval_tape",
+__all__ = ["ANALYTIC_COLOUR", "OP_QUARTIC", "camera_roots", "clip_rays", "first_roots", "hit_normals",
+           "interval_program", "interval_tape",
            "clip_rays_compiled", "render_analytic", "same_operands", "shade_headlight", "slope_tape", "tile_order"]
 
 _BINARY = {OPCODES[k] for k in ("+", "-", "*", "/", "^")}
@@ -113,6 +114,123 @@ def same_operands(tape: Tape) -> np.ndarray:
     return same
 
 
+#: The opcode of ``u c QUARTIC`` in interval programs (:func:`interval_program`); the kernels'.
+OP_QUARTIC = 8
+_POW, _MUL, _SUB, _CONST = OPCODES["^"], OPCODES["*"], OPCODES["-"], OPCODES["const"]
+
+
+def interval_program(tape: Tape, same=None):
+    """f's program for interval bounds: the tape with each ``(l + u ^ 4) − (u · u) · c`` and each
+    bare ``u ^ 4 − (u · u) · c`` (also ``c · (u · u)``; the three ``u`` the same sub-program, ``c``
+    a finite constant) as the one instruction ``l u c QUARTIC`` (``l`` a constant 0 when bare).
+
+    The point interpreter still runs the tape; only the bounds change: QUARTIC is bounded by the
+    exact range of ``s² − c·s`` over the square's range (``dsr._interval_kernels.quartic_bounds``:
+    an enclosure of what the tape computes, rounding included), where the plain rules bound ``u⁴``
+    and ``c·u²`` independently (on Goursat's ``x⁴ − 5x²`` near ``x² = 5/2``: tens of times wider).
+
+    Parameters
+    ----------
+    tape : Tape
+    same : array_like of bool, shape (len(tape),), optional
+        The tape's identical-operand flags (default :func:`same_operands`).
+
+    Returns
+    -------
+    codes : ndarray of int64, shape (m,)
+        ``dsr.tape.OPCODES`` and :data:`OP_QUARTIC`.
+    args : ndarray of float64, shape (m,)
+    same : ndarray of bool, shape (m,)
+        The flags of the instructions kept (a rewrite maps distinct sub-programs to distinct
+        ones), False at the new ones.
+    depth : int
+        The program's largest stack (a bare pattern needs one slot more than the tape).
+    """
+    if not isinstance(tape, Tape):
+        raise TypeError(f"expected a dsr.Tape, not {type(tape).__name__}")
+    same = _same(tape, same)
+    codes = tape.codes
+    args = tape.args
+    bits = args.view(np.int64)
+    n = codes.shape[0]
+    starts = np.empty(n, dtype=np.int64)
+    for p in range(n):  # where the sub-program ending at p starts (as same_operands)
+        code = int(codes[p])
+        if code in _BINARY:
+            starts[p] = starts[starts[p - 1] - 1]
+        elif code == OPCODES["neg"]:
+            starts[p] = starts[p - 1]
+        else:
+            starts[p] = p
+
+    def equal(a, b):  # the sub-programs ending at a and at b, bit for bit
+        sa, sb = starts[a], starts[b]
+        return (a - sa == b - sb and np.array_equal(codes[sa:a + 1], codes[sb:b + 1])
+                and np.array_equal(bits[sa:a + 1], bits[sb:b + 1]))
+
+    def fourth_power(q):  # u 4 ^ ending at q: the end of u, else -1
+        return q - 2 if q >= 2 and codes[q] == _POW and codes[q - 1] == _CONST and args[q - 1] == 4.0 else -1
+
+    drop = np.zeros(n, dtype=bool)
+    zero_before = set()  # a constant 0 (the bare pattern's l) goes before these instructions
+    quartic = {}
+    for p in range(n):
+        if codes[p] != _SUB:
+            continue
+        b = p - 1
+        a = starts[b] - 1
+        # The right operand: (u u *) c *  or  c (u u *) *, the square flagged same.
+        if codes[b] != _MUL:
+            continue
+        if codes[b - 1] == _CONST:
+            c, sq = float(args[b - 1]), b - 2
+        elif starts[b - 1] - 1 == starts[b] and codes[starts[b]] == _CONST:
+            c, sq = float(args[starts[b]]), b - 1
+        else:
+            continue
+        if not (codes[sq] == _MUL and same[sq] and np.isfinite(c) and abs(c) < 1e140):
+            continue
+        v = sq - 1  # the end of the square's u
+        # The left operand: u 4 ^  or  l (u 4 ^) +.
+        u_end = fourth_power(a)
+        bare = u_end >= 0
+        if not bare and codes[a] == OPCODES["+"]:
+            u_end = fourth_power(a - 1)
+        if u_end < 0 or not equal(u_end, v):
+            continue
+        if bare:
+            zero_before.add(int(starts[u_end]))
+            drop[a - 1 : a + 1] = True
+        else:
+            drop[a - 2 : a + 1] = True
+        drop[starts[b] : b + 1] = True
+        quartic[p] = c
+    if not quartic:
+        return codes, args, same, int(tape.depth)
+    out_codes, out_args, out_same = [], [], []
+    depth = top = 0
+    for p in range(n):
+        if p in zero_before and not drop[p]:
+            out_codes.append(_CONST)
+            out_args.append(0.0)
+            out_same.append(False)
+        if drop[p]:
+            continue
+        if p in quartic:
+            out_codes += [_CONST, OP_QUARTIC]
+            out_args += [quartic[p], 0.0]
+            out_same += [False, False]
+        else:
+            out_codes.append(int(codes[p]))
+            out_args.append(float(args[p]))
+            out_same.append(bool(same[p]))
+    for code in out_codes:
+        top += 1 if code in (OPCODES["x"], _CONST) else (-2 if code == OP_QUARTIC else (-1 if code in _BINARY else 0))
+        depth = max(depth, top)
+    return (np.asarray(out_codes, dtype=np.int64), np.asarray(out_args, dtype=np.float64),
+            np.asarray(out_same, dtype=np.bool_), max(depth, int(tape.depth)))
+
+
 def _same(tape: Tape, same) -> np.ndarray:
     if same is None:
         return same_operands(tape)
@@ -122,7 +240,7 @@ def _same(tape: Tape, same) -> np.ndarray:
     return same
 
 
-def interval_tape(tape: Tape, boxes, *, same=None, batch: int = 0):
+def interval_tape(tape: Tape, boxes, *, same=None, batch: int = 0, tight: bool = False):
     """Bounds of the program over axis-aligned boxes, in compiled code.
 
     Parameters
@@ -138,6 +256,9 @@ def interval_tape(tape: Tape, boxes, *, same=None, batch: int = 0):
         instruction over ``batch`` boxes at once, branch-free and SIMD; ``dsr._batch_kernels``):
         the same bounds but for integer powers (binary powering, within the same pad); it keeps
         no NaN flag, so ``may_nan``, ``may_pos_zero`` and ``may_neg_zero`` are all True.
+    tight : bool, default: False
+        Bounds on :func:`interval_program` (the tiled search's: ``u⁴ − c·u²`` by its exact
+        range) instead of the tape's plain rules.
 
     Returns
     -------
@@ -158,16 +279,17 @@ def interval_tape(tape: Tape, boxes, *, same=None, batch: int = 0):
     batch = int(batch)
     if batch < 0:
         raise ValueError(f"batch must be >= 0, got {batch}")
+    codes, args, same, depth = (interval_program(tape, same) if tight
+                                else (tape.codes, tape.args, _same(tape, same), tape.depth))
     if batch:
         bk = _batch_kernels()
         nan[:], pz[:], nz[:] = True, True, True
         with np.errstate(all="ignore"):  # only reachable without JIT
-            bk.interval_boxes_batched(tape.codes, tape.args, _same(tape, same), bk.program_flags(tape.codes, tape.args),
-                                      tape.depth, boxes, batch, lo, hi)
+            bk.interval_boxes_batched(codes, args, same, bk.program_flags(codes, args), depth, boxes, batch, lo, hi)
         return lo, hi, nan, pz, nz
     interval, _ = _kernels()
     with np.errstate(all="ignore"):  # only reachable without JIT
-        interval.interval_boxes(tape.codes, tape.args, _same(tape, same), tape.depth, boxes, lo, hi, nan, pz, nz)
+        interval.interval_boxes(codes, args, same, depth, boxes, lo, hi, nan, pz, nz)
     return lo, hi, nan, pz, nz
 
 
@@ -262,6 +384,7 @@ def first_roots(
     same=None,
     algorithm: str = "tiles",
     batched: bool = True,
+    tight: bool = True,
 ):
     """The first crossing of ``f = iso`` on each ray segment ``[t0, t1]``, in compiled code.
 
@@ -296,6 +419,9 @@ def first_roots(
         ``tiles`` only: run each level of the tile pass for all the tile's groups at once, the
         slabs' interval bounds evaluated in batches (instruction-major, SIMD); False runs it
         group by group, one box at a time (the same ranges; kept for A/B measurement).
+    tight : bool, default: True
+        ``tiles`` only: every interval bound on :func:`interval_program` (tighter bounds of
+        ``u⁴ − c·u²``); False: on the tape itself, the plain rules (kept for A/B measurement).
 
     Returns
     -------
@@ -336,8 +462,10 @@ def first_roots(
             kernels.first_roots_kernel(tape.codes, tape.args, _same(tape, same), tape.depth, o, d, iso, t0, t1,
                                        branching, levels, tolerance, max_steps, jump_steps, tile, t, counts)
         else:
-            kernels.tiled_first_roots_kernel(tape.codes, tape.args, _same(tape, same), tape.depth, o, d, iso, t0, t1,
-                                             branching, levels, tolerance, max_steps, jump_steps, tile, t, counts,
+            icodes, iargs, isame, depth = (interval_program(tape, same) if tight
+                                           else (tape.codes, tape.args, _same(tape, same), tape.depth))
+            kernels.tiled_first_roots_kernel(tape.codes, tape.args, icodes, iargs, isame, depth, o, d, iso, t0,
+                                             t1, branching, levels, tolerance, max_steps, jump_steps, tile, t, counts,
                                              bool(batched), bool(np.any(tape.codes == OPCODES["/"])))
     total = counts.sum(axis=0)
     counters = {

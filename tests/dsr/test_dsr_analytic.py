@@ -332,3 +332,127 @@ def test_batched_tile_pass_is_the_group_by_group_pass_on_random_programs(program
     else:
         np.testing.assert_array_equal(a, b)
         assert ca == cb
+
+
+# -- the interval program: (l + u⁴) − c·u² by the parabola's range ----------------------------------
+
+def _quartic_programs(rng):
+    """Programs holding the QUARTIC patterns: u a variable or a sub-program, bare or after a sum,
+    c·(u·u) either way round, any sign and size of c."""
+    us = [[("x", None)], [("x", None), ("y", None), ("+", None)], [("x", None), ("y", None), ("*", None),
+          ("const", 1.5), ("-", None)], [("z", None), ("neg", None)], [("y", None), ("const", 1e40), ("*", None)]]
+    for _ in range(40):
+        u = us[rng.integers(len(us))]
+        c = float(rng.choice([5.0, -3.0, 0.0, 1e-9, 2.5, 7e5, 1e139]) * rng.uniform(0.5, 2.0))
+        square = u + u + [("*", None)]
+        cu2 = square + [("const", c), ("*", None)] if rng.random() < 0.5 else [("const", c)] + square + [("*", None)]
+        quart = u + [("const", 4.0), ("^", None)]
+        if rng.random() < 0.5:
+            yield quart + cu2 + [("-", None)]
+        else:
+            ell = [("z", None), ("z", None), ("*", None)] if rng.random() < 0.5 else [("const", float(rng.normal() * 1e3))]
+            yield ell + quart + [("+", None)] + cu2 + [("-", None)]
+
+
+def test_interval_program_bounds_contain_every_computed_value_and_are_tighter():
+    from dsr.analytic import OP_QUARTIC, interval_program
+
+    rng = np.random.default_rng(5)
+    narrower = 0
+    for program in _quartic_programs(rng):
+        tape = Tape(program)
+        codes, _, _, depth = interval_program(tape)
+        assert np.count_nonzero(codes == OP_QUARTIC) == 1 and depth >= tape.depth
+        boxes = _boxes(rng, 300, scale=3.0)
+        pts = _sample(rng, boxes, 48)  # corners and dense interior points
+        v = evaluate_tape(tape, pts[..., 0], pts[..., 1], pts[..., 2])
+        lo, hi, nan, _, _ = interval_tape(tape, boxes, tight=True)
+        blo, bhi, _, _, _ = interval_tape(tape, boxes, tight=True, batch=64)
+        np.testing.assert_array_equal(lo.view(np.uint64), blo.view(np.uint64))  # one rule, two interpreters
+        np.testing.assert_array_equal(hi.view(np.uint64), bhi.view(np.uint64))
+        ok = ~np.isnan(v)
+        inside = (v >= lo[:, None]) & (v <= hi[:, None])
+        assert np.all(inside | ~ok), program
+        plo, phi, _, _, _ = interval_tape(tape, boxes)
+        narrower += int(np.sum((hi - lo) < 0.9 * (phi - plo)))
+    assert narrower > 1000
+
+
+def test_interval_program_on_goursat_and_at_the_vertex():
+    from ga.evaluate import compile_expr
+    from ga.library import LIBRARY
+
+    from dsr.analytic import OP_QUARTIC, interval_program
+
+    tape = Tape(compile_expr(LIBRARY["goursat"].expr).instructions)
+    codes, args, same, _ = interval_program(tape)
+    assert np.count_nonzero(codes == OP_QUARTIC) == 3 and len(codes) < len(tape) // 2
+    # Around x² = 5/2 (the vertex of s² − 5s): the bound is the range of x⁴ − 5x² and 0 for y, z.
+    r = np.sqrt(2.5)
+    for w in (1e-3, 0.1, 0.5):
+        box = np.array([[r - w, r + w, 0.0, 0.0, 0.0, 0.0]])
+        lo, hi, _, _, _ = interval_tape(tape, box, tight=True)
+        xs = np.linspace(r - w, r + w, 20001)
+        g = xs**4 - 5 * xs**2 + 11.8
+        assert lo[0] <= g.min() and hi[0] >= g.max()
+        assert lo[0] >= -6.25 + 11.8 - 1e-9 and hi[0] - lo[0] <= 1.001 * (g.max() - g.min()) + 1e-9
+        plo, phi, _, _, _ = interval_tape(tape, box)
+        assert phi[0] - plo[0] > 5 * (hi[0] - lo[0])
+    # Programs without the pattern are passed through.
+    sphere = Tape([("x", None), ("x", None), ("*", None), ("const", 1.0), ("-", None)])
+    c, a, s, dpt = interval_program(sphere)
+    assert c is sphere.codes and dpt == sphere.depth
+
+
+def test_tight_tiled_search_finds_the_plain_searchs_hits():
+    from ga.evaluate import compile_expr
+    from ga.library import LIBRARY
+
+    s = LIBRARY["goursat"]
+    tape = Tape(compile_expr(s.expr).instructions)
+    cam = dsr.Camera(position=(7.0, -5.0, 6.0), focal_point=(0, 0, 0), view_up=(0, 0, 1), width=64, height=48)
+    from dsr.analytic import _tile_rays, clip_rays_compiled
+
+    o, d = _tile_rays(cam, tile_order(48, 64, 8))
+    t0, t1 = clip_rays_compiled(o, d, dsr.Domain(s.domain))
+    a, ca = first_roots(tape, o, d, s.iso, t0=t0, t1=t1, tile=64)
+    b, cb = first_roots(tape, o, d, s.iso, t0=t0, t1=t1, tile=64, tight=False)
+    assert np.isfinite(a).sum() > 500
+    np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
+    ok = ~np.isnan(a)
+    assert np.all(np.abs(a - b)[ok] <= 2e-10 * (t1 - t0)[ok])
+    assert ca["intervals_evaluated"] < 0.5 * cb["intervals_evaluated"]
+
+
+def test_interval_program_runs_without_jit():
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from ga.evaluate import compile_expr
+    from ga.library import LIBRARY
+
+    root = Path(__file__).resolve().parents[2]
+    tape = Tape(compile_expr(LIBRARY["goursat"].expr).instructions)
+    boxes = _boxes(np.random.default_rng(3), 50, scale=2.5)
+    want = [interval_tape(tape, boxes, tight=True, batch=b)[:2] for b in (0, 16)]
+    code = (
+        "import sys, numpy as np, dsr\n"
+        "from ga.library import LIBRARY\n"
+        "from ga.evaluate import compile_expr\n"
+        "from dsr.analytic import interval_tape\n"
+        "tape = dsr.Tape(compile_expr(LIBRARY['goursat'].expr).instructions)\n"
+        "boxes = np.frombuffer(sys.stdin.buffer.read()).reshape(-1, 6)\n"
+        "for b in (0, 16):\n"
+        "    lo, hi = interval_tape(tape, boxes, tight=True, batch=b)[:2]\n"
+        "    sys.stdout.write(lo.tobytes().hex() + ' ' + hi.tobytes().hex() + '\\n')\n"
+    )
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1", PYTHONPATH=str(root))
+    out = subprocess.run([sys.executable, "-c", code], input=boxes.tobytes(), capture_output=True, cwd=root, env=env,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    for line, (lo, hi) in zip(out.stdout.decode().split("\n"), want):
+        a, b = line.split()
+        np.testing.assert_array_equal(np.frombuffer(bytes.fromhex(a)), lo)
+        np.testing.assert_array_equal(np.frombuffer(bytes.fromhex(b)), hi)
