@@ -10,10 +10,11 @@ Run on demand (not in CI)::
 For each surface of ``ga.library`` and image size, one camera (``dsr.auto_camera`` on the 60³
 voxelisation) and the renderers, timed in the same loop (A and B alternated, medians):
 
-analytic   ``dsr.render_analytic`` with the exact gradient (``--method analytic``: the tiled
-           search – tile pass over 8×8 / 4×4 / 2×2 pixel groups × depth slabs, slope test,
+analytic   ``dsr.render_analytic`` with the exact gradient (``--method analytic``: rays in tile
+           order, the tiled search – tile pass over 8×8 / 4×4 / 2×2 pixel groups × depth slabs
+           bounded on the interval program (``u⁴ − c·u²`` by its exact range), slope test,
            per-ray search of what is left, bounds and refinement points evaluated in batches –
-           normals, shading)
+           then depth, exact normals and shading in one compiled pass)
 dsr 60³    ``render_expr(method="linear", grid=60)``: voxelise + pole mask + ``dsr.render``
 rays       the same with ``algorithm="rays"`` (the per-ray search the tiled one is tested
            against; fewer repeats: it is slow)

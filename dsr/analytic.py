@@ -32,9 +32,17 @@ Two algorithms (``first_roots(algorithm=...)``):
     subdivided breadth-first and bounded 128 at a time (interval and slope batches), and the
     tile's brackets are refined in lockstep, each round's points one batch – the same ranges,
     points and hits as one box and one point at a time (``first_roots(batched=False)``).
+    Every interval bound of the tiled search is taken on :func:`interval_program`: the tape with
+    each ``(l + u⁴) − c·u²`` as one instruction bounded by the exact range of the parabola
+    ``s² − c·s`` over ``u²``'s range – still an enclosure of what the tape computes, rounding
+    included (``dsr._interval_kernels.quartic_bounds``), and on Goursat's surface 4× fewer boxes
+    (``first_roots(tight=False)``: the plain rules, for A/B measurement).
 
 :func:`render_analytic` turns the hits into :func:`dsr.render`'s outputs (depth, normals from the
-exact gradient's programs, headlight shading): ``--method analytic``.
+exact gradient's programs, headlight shading): ``--method analytic``.  The rays (generated straight
+in tile order) and the pass after the search (the gradient's programs by refine's interpreter,
+normalisation, shading) are compiled too (``dsr/_analytic_pixels.py``; :func:`hit_normals` and
+:func:`shade_headlight` are its NumPy twin).
 
 :func:`interval_tape` is the interval interpreter on its own: bounds of a :class:`dsr.Tape` over
 boxes that contain every value :func:`dsr.evaluate_tape` computes in the box.
@@ -91,8 +99,11 @@ def same_operands(tape: Tape) -> np.ndarray:
     """
     if not isinstance(tape, Tape):
         raise TypeError(f"expected a dsr.Tape, not {type(tape).__name__}")
-    codes = tape.codes
-    bits = tape.args.view(np.int64)
+    return _same_flags(tape.codes, tape.args)
+
+
+def _same_flags(codes, args) -> np.ndarray:
+    bits = args.view(np.int64)
     n = codes.shape[0]
     starts = np.empty(n, dtype=np.int64)
     same = np.zeros(n, dtype=bool)
@@ -148,9 +159,22 @@ def interval_program(tape: Tape, same=None):
     """
     if not isinstance(tape, Tape):
         raise TypeError(f"expected a dsr.Tape, not {type(tape).__name__}")
-    same = _same(tape, same)
-    codes = tape.codes
-    args = tape.args
+    if same is None:
+        # Cached on the program's bytes: 0.7 ms of Python a call, paid by every render otherwise.
+        return _interval_program_cached(tape.codes.tobytes(), tape.args.tobytes(), int(tape.depth))
+    return _interval_program(tape.codes, tape.args, _same(tape, same), int(tape.depth))
+
+
+@functools.lru_cache(maxsize=64)
+def _interval_program_cached(codes: bytes, args: bytes, depth: int):
+    # Writeable copies (a read-only array is another type to numba: another compile of the
+    # search); nothing writes them.
+    codes_a = np.frombuffer(codes, dtype=np.int64).copy()
+    args_a = np.frombuffer(args, dtype=np.float64).copy()
+    return _interval_program(codes_a, args_a, _same_flags(codes_a, args_a), depth)
+
+
+def _interval_program(codes, args, same, depth):
     bits = args.view(np.int64)
     n = codes.shape[0]
     starts = np.empty(n, dtype=np.int64)
@@ -206,9 +230,9 @@ def interval_program(tape: Tape, same=None):
         drop[starts[b] : b + 1] = True
         quartic[p] = c
     if not quartic:
-        return codes, args, same, int(tape.depth)
+        return codes, args, same, depth
     out_codes, out_args, out_same = [], [], []
-    depth = top = 0
+    top_depth = top = 0
     for p in range(n):
         if p in zero_before and not drop[p]:
             out_codes.append(_CONST)
@@ -226,9 +250,9 @@ def interval_program(tape: Tape, same=None):
             out_same.append(bool(same[p]))
     for code in out_codes:
         top += 1 if code in (OPCODES["x"], _CONST) else (-2 if code == OP_QUARTIC else (-1 if code in _BINARY else 0))
-        depth = max(depth, top)
+        top_depth = max(top_depth, top)
     return (np.asarray(out_codes, dtype=np.int64), np.asarray(out_args, dtype=np.float64),
-            np.asarray(out_same, dtype=np.bool_), max(depth, int(tape.depth)))
+            np.asarray(out_same, dtype=np.bool_), max(top_depth, depth))
 
 
 def _same(tape: Tape, same) -> np.ndarray:

@@ -401,7 +401,10 @@ def test_interval_program_on_goursat_and_at_the_vertex():
     # Programs without the pattern are passed through.
     sphere = Tape([("x", None), ("x", None), ("*", None), ("const", 1.0), ("-", None)])
     c, a, s, dpt = interval_program(sphere)
-    assert c is sphere.codes and dpt == sphere.depth
+    np.testing.assert_array_equal(c, sphere.codes)
+    np.testing.assert_array_equal(a.view(np.uint64), sphere.args.view(np.uint64))
+    np.testing.assert_array_equal(s, same_operands(sphere))
+    assert dpt == sphere.depth
 
 
 def test_tight_tiled_search_finds_the_plain_searchs_hits():

@@ -76,7 +76,11 @@ strictly monotone along every ray through it, so it holds a crossing iff f − �
 the ray's two ends in it, and that bracket goes straight to refinement (the tiled search refines
 every bracket by Dekker's safeguarded secant with Brent's bisection guard, ~4 points to the
 tolerance instead of regula falsi's ~9, and reports the later end of the final bracket).  What is left is searched ray by ray on the same leaf grid as above,
-restricted to the kept ranges (and with the same slope shortcut on each node).  Its guarantee is
+restricted to the kept ranges (and with the same slope shortcut on each node).  Its interval
+bounds are taken on :func:`dsr.analytic.interval_program`, where each ``(l + u⁴) − c·u²`` of the
+tree (Goursat's ``x⁴ − 5x²``) is bounded by the exact range of the parabola ``s² − c·s`` over
+``u²``'s range, padded for the evaluator's rounding – an enclosure as the rules above are, only
+tighter.  Its guarantee is
 the one stated above, with one addition in its favour: a crossing inside a monotone node or slab
 is found even where it is half of a sub-δ pair (say within δ of a pole), because there the slope,
 not the leaf's end points, proves it.  Against the per-ray engines (tested on the library and
