@@ -285,6 +285,16 @@ def _start_depths(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int
     return tiles
 
 
+#: Which renders take the object-order path (dsr/_splat_kernels.py): ``"auto"`` where it pays
+#: (:func:`_object_order_pays`), ``"always"`` wherever it applies, ``"never"``.  It draws the
+#: march's bytes either way; tests and ``bench.splat`` switch it to compare the two paths.
+OBJECT_ORDER = "auto"
+
+
+def _object_order_pays(cand: np.ndarray, H: int, W: int) -> bool:
+    return True
+
+
 def _not_a_volume(obj) -> str:
     # dsr never imports VTK or PyVista; recognise their images by their class's module to say
     # where the conversion lives.
@@ -500,6 +510,7 @@ def render(
     counts = np.zeros((band, len(_COUNTER_NAMES)), dtype=np.int64)
     lights, material, background = _scene_arrays(scene)
 
+    splat = None
     if box is None:
         # No surface at this iso value: every ray is culled at once.
         depth.fill(np.nan)
@@ -547,15 +558,31 @@ def render(
         if nthreads != previous:
             numba.set_num_threads(nthreads)  # thread-local in numba: other threads are unaffected
         try:
-            kernel_inputs = (
-                (values, values.ravel(order="K"), cand.ravel(order="F")),
-                params, flags,
-                (np.ascontiguousarray(offsets, np.float64), np.asarray(weights, np.float64)),
-                (lights, material),
-                (row_order, _row_spans(volume, cand, box, cam, H, W),
-                 _start_depths(volume, cand, box, cam, H, W)),
-            )
-            _kernels.render_image(*kernel_inputs, (rgba, depth, normals, hit, counts))
+            # Object order (issue 15 part 1, dsr/_splat_kernels.py): the same bytes as the march
+            # for one-sample linear renders whose transverse cells all lie in front of the eye.
+            if (OBJECT_ORDER != "never" and method == "linear" and verify is None
+                    and offsets.shape[:2] == (1, 1) and (not want_rgba or weights[0] == 1.0)
+                    and (OBJECT_ORDER == "always" or _object_order_pays(cand, H, W))):
+                from . import _splat_kernels
+
+                splat = _splat_kernels.splat_inputs(cand, BLOCK_SIZE, volume.origin, volume.spacing,
+                                                    cam, H, W, first, stop, nthreads)
+            if splat is not None:
+                tile_counts = np.zeros((splat[0].shape[0], len(_COUNTER_NAMES)), dtype=np.int64)
+                _splat_kernels.splat_image((values, values.ravel(order="K"), cand.ravel(order="F")),
+                                           params, flags, (lights, material), splat,
+                                           (rgba, depth, normals, hit, tile_counts))
+                counts = tile_counts
+            else:
+                kernel_inputs = (
+                    (values, values.ravel(order="K"), cand.ravel(order="F")),
+                    params, flags,
+                    (np.ascontiguousarray(offsets, np.float64), np.asarray(weights, np.float64)),
+                    (lights, material),
+                    (row_order, _row_spans(volume, cand, box, cam, H, W),
+                     _start_depths(volume, cand, box, cam, H, W)),
+                )
+                _kernels.render_image(*kernel_inputs, (rgba, depth, normals, hit, counts))
             if verify is not None:
                 verified = verify_pass(volume, camera, scene, *verify, kernel_inputs,
                                        (rgba, depth, normals, hit, counts), first, cand, BLOCK_SIZE)
@@ -572,6 +599,7 @@ def render(
     if refine:
         counters.update({k: counters.get(k, 0) + v for k, v in refined.items()})
     counters["samples_per_pixel"] = int(spp)
+    counters["object_order"] = int(splat is not None)
     counters["masked_cells_tested"] = mask_looked
     counters["masked_cells"] = mask_removed
     counters["hits"] += verified.pop("hits")

@@ -1,0 +1,730 @@
+"""Object-order DSR: the transverse cells splatted onto the image (private; issue 15 part 1).
+
+The ray caster of ``dsr/_kernels.py`` works in image order: each pixel's ray marches cell by cell
+until its span test passes, reloading the eight voxels of every transverse cell it meets.  Here
+the loop is turned round.  Per view, every transverse cell (a set bit of the occupancy masks)
+gets its conservative screen rectangle (the interval bound of :func:`dsr._kernels.cell_depths`)
+and is binned into the 8×8 pixel tiles it overlaps; then each tile loads each of its cells'
+voxels *once* and, for every pixel of the cell's rectangle, runs the march's per-cell test on
+the pixel's ray.  The first hit by the march's order wins.
+
+Why the picture is the march's, bit for bit (tests: ``tests/dsr/test_dsr_splat.py``):
+
+* The march crosses the grid planes in the order of ``(parameter, axis)`` – each plane's
+  parameter ``(plane - o) * inv`` computed by one formula, each axis' sequence monotone, ties
+  x, y, z (see ``_kernels._cut``).  So it visits cell ``(i, j, k)`` exactly when, in that order,
+  each of the cell's three entry planes comes before each of its exit planes on another axis:
+  ``ex <= ty, ex <= tz, ey < tx, ey <= tz, ez < tx, ez < ty`` (``<=`` where the entry's axis
+  comes first).  It then enters at ``tcur`` = the last entry plane's parameter, through that
+  plane's axis (``ent``), and leaves at ``tnext = min(tx, ty, tz)``: the very numbers the march
+  feeds its test, computed here by the same expressions – hence the same α, β, ``F(α)``,
+  ``F(β)`` and hit.
+* Cells entered later in that order have a later ``(tcur, ent)``; the march returns its first
+  passing cell, so the hit kept per pixel is the passing cell of least ``(tcur, ent)``,
+  whatever order the cells are splatted in (front to back only lets pixels stop early).
+* A march starts at its tile's nearest transverse cell less half a cell, at the eye or where
+  the ray enters the transverse cells' box; the first two are never inside a transverse cell
+  when every transverse cell lies in front of the eye (checked here, else the caller marches),
+  and the box entry is a plane of the same formula.  Its end is behind every cell.
+* A ray with a component the march treats as parallel stays in the cell column of
+  ``floor(o)`` on that axis (``d == 0``), as the march's; a component so small that ``1 / d``
+  overflows but is not zero, and any non-finite ray, is left to the march itself
+  (:func:`dsr._kernels.cast` from ``t = 0``, which finds the same hit as from the tile's start).
+
+Normals, shading and shadow rays are the image kernel's code (``normal_at``, ``shade``), fed the
+same hit.  Only one sample per pixel, methods ``linear``; the caller dispatches the rest to the
+march.  NumPy twin of the geometry: ``dsr/_splat_reference.py``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._counters import (
+    C_BLOCKS,
+    C_CELLS,
+    C_HITS,
+    C_NORMALS,
+    C_RAYS,
+    C_SHADOW,
+    C_SPECULAR,
+    C_TRANSVERSE,
+    NCOUNTERS,
+)
+from ._kernels import cast, normal_at, shade
+from ._layout import (
+    F_BOX,
+    F_NBX,
+    F_NBXY,
+    F_NORMALS,
+    F_RGBA,
+    F_ROW0,
+    F_SHIFT,
+    M_EXPONENT,
+    P_BACKGROUND,
+    P_CAM,
+    P_ISO,
+    P_ORIGIN,
+    P_SPACING,
+)
+from ._numba_config import njit, prange
+
+__all__ = ["SPLAT_TILE_SHIFT", "splat_cells", "splat_image", "splat_inputs"]
+
+_INF = np.inf
+
+#: Edge, as a power of two, of the square pixel tiles the cells are binned into (8×8): a tile is
+#: the unit of parallel work and of the per-pixel ray set-up.
+SPLAT_TILE_SHIFT = 3
+
+
+@njit()
+def _clamp01(x):
+    # As dsr._kernels._clamp01 (a private name of another module: copied, not imported).
+    if x < 0.0:
+        return 0.0
+    if x > 1.0:
+        return 1.0
+    return x
+
+
+@njit()
+def _trilinear(c000, c100, c010, c110, c001, c101, c011, c111, u, v, w):
+    # As dsr._kernels._trilinear, operation for operation (the span test must see its bits).
+    c00 = c000 + u * (c100 - c000)
+    c10 = c010 + u * (c110 - c010)
+    c01 = c001 + u * (c101 - c001)
+    c11 = c011 + u * (c111 - c011)
+    c0 = c00 + v * (c10 - c00)
+    c1 = c01 + v * (c11 - c01)
+    return c0 + w * (c1 - c0)
+
+
+@njit()
+def _clip(x, n):
+    return min(max(x, -2.0), n + 2.0)
+
+
+@njit()
+def splat_cells(masks, shift, origin, spacing, cam, H, W, row0, row1, tile_shift):
+    """Bin the transverse cells of ``masks`` into the pixel tiles of rows ``[row0, row1)``.
+
+    Returns ``(ok, cells, rects, zlo, tile_start, tile_list)``: the cells' indices ``(N, 3)``
+    int64, their pixel rectangles ``(N, 4)`` ``(c0, c1, r0, r1)`` (columns ``[c0, c1)``, rows
+    ``[r0, r1)`` clipped to the band; a pixel whose centre ray passes through the cell lies in
+    it, with a pixel of margin), the least eye-space depth of each cell ``(N,)`` float64 (world
+    units), and per tile ``ty * ntx + tx`` of the whole image (``T = 2**tile_shift``) the cells
+    overlapping it, ``tile_list[tile_start[t]:tile_start[t + 1]]``, in front-to-back order per
+    axis (the eye's side of the grid first).  ``ok`` is False when a cell is not wholly in
+    front of the eye (``zlo <= 1e-6`` of the scene's extent), for a parallel projection too:
+    the march may then start inside a transverse cell, which this path does not reproduce.
+
+    The rectangles are the interval bounds of :func:`dsr._kernels.cell_depths` (centre ± a
+    radius common to all cells).
+    """
+    nbx, nby, nbz = masks.shape
+    bs = 1 << shift
+    bmask = bs - 1
+    n = 0
+    for c in range(nbz):
+        for b in range(nby):
+            for a in range(nbx):
+                m = masks[a, b, c]
+                while m != 0:
+                    m &= m - 1
+                    n += 1
+    T = 1 << tile_shift
+    nty = (H + T - 1) >> tile_shift
+    ntx = (W + T - 1) >> tile_shift
+    cells = np.empty((n, 3), dtype=np.int64)
+    rects = np.empty((n, 4), dtype=np.int64)
+    zlo = np.empty(n, dtype=np.float64)
+    counts = np.zeros(nty * ntx + 1, dtype=np.int64)
+    ex = cam[0]
+    ey = cam[1]
+    ez = cam[2]
+    rnorm = cam[6] * cam[6] + cam[7] * cam[7] + cam[8] * cam[8]
+    unorm = cam[9] * cam[9] + cam[10] * cam[10] + cam[11] * cam[11]
+    parallel = cam[12] != 0.0
+    hx = spacing[0]
+    hy = spacing[1]
+    hz = spacing[2]
+    px0 = origin[0] + 0.5 * hx - ex
+    py0 = origin[1] + 0.5 * hy - ey
+    pz0 = origin[2] + 0.5 * hz - ez
+    X0 = (px0 * cam[6] + py0 * cam[7] + pz0 * cam[8]) / rnorm
+    Y0 = (px0 * cam[9] + py0 * cam[10] + pz0 * cam[11]) / unorm
+    Z0 = px0 * cam[3] + py0 * cam[4] + pz0 * cam[5]
+    Xi = hx * cam[6] / rnorm
+    Xj = hy * cam[7] / rnorm
+    Xk = hz * cam[8] / rnorm
+    Yi = hx * cam[9] / unorm
+    Yj = hy * cam[10] / unorm
+    Yk = hz * cam[11] / unorm
+    Zi = hx * cam[3]
+    Zj = hy * cam[4]
+    Zk = hz * cam[5]
+    rX = 0.5 * (abs(Xi) + abs(Xj) + abs(Xk))
+    rY = 0.5 * (abs(Yi) + abs(Yj) + abs(Yk))
+    rZ = 0.5 * (abs(Zi) + abs(Zj) + abs(Zk))
+    nx = nbx << shift
+    ny = nby << shift
+    nz = nbz << shift
+    ext = max(1.0, abs(px0), abs(py0), abs(pz0))
+    ext = max(ext, abs(px0 + nx * hx), abs(py0 + ny * hy), abs(pz0 + nz * hz))
+    # Front to back per axis: from the eye's side of the grid (parallel: along forward).  Only
+    # the early stop of pixels already hit depends on it, never the picture.
+    if parallel:
+        upx = cam[3] >= 0.0
+        upy = cam[4] >= 0.0
+        upz = cam[5] >= 0.0
+    else:
+        upx = ex <= origin[0] + 0.5 * nx * hx
+        upy = ey <= origin[1] + 0.5 * ny * hy
+        upz = ez <= origin[2] + 0.5 * nz * hz
+    q = 0
+    for cc in range(nbz):
+        c = cc if upz else nbz - 1 - cc
+        for bb in range(nby):
+            b = bb if upy else nby - 1 - bb
+            for aa in range(nbx):
+                a = aa if upx else nbx - 1 - aa
+                m = masks[a, b, c]
+                if m == 0:
+                    continue
+                for lkk in range(bs):
+                    lk = lkk if upz else bmask - lkk
+                    for ljj in range(bs):
+                        lj = ljj if upy else bmask - ljj
+                        for lii in range(bs):
+                            li = lii if upx else bmask - lii
+                            bit = li | (lj << shift) | (lk << (2 * shift))
+                            if not (m >> np.int64(bit)) & 1:
+                                continue
+                            i = (a << shift) + li
+                            j = (b << shift) + lj
+                            k = (c << shift) + lk
+                            Xc = X0 + (i * Xi + j * Xj + k * Xk)
+                            Yc = Y0 + (i * Yi + j * Yj + k * Yk)
+                            Zc = Z0 + (i * Zi + j * Zj + k * Zk)
+                            zl = Zc - rZ
+                            zh = Zc + rZ
+                            xlo = Xc - rX
+                            xhi = Xc + rX
+                            ylo = Yc - rY
+                            yhi = Yc + rY
+                            if not zl > 1e-6 * ext:  # also NaN
+                                return (False, cells[:0], rects[:0], zlo[:0], counts[:1],
+                                        np.empty(0, dtype=np.int64))
+                            if not parallel:
+                                rlo = 1.0 / zl
+                                rhi = 1.0 / zh
+                                xmin = min(xlo * rlo, xlo * rhi)
+                                xmax = max(xhi * rlo, xhi * rhi)
+                                ymin = min(ylo * rlo, ylo * rhi)
+                                ymax = max(yhi * rlo, yhi * rhi)
+                            else:
+                                xmin = xlo
+                                xmax = xhi
+                                ymin = ylo
+                                ymax = yhi
+                            if not (math.isfinite(xmin) and math.isfinite(xmax)
+                                    and math.isfinite(ymin) and math.isfinite(ymax)
+                                    and math.isfinite(zh)):
+                                return (False, cells[:0], rects[:0], zlo[:0], counts[:1],
+                                        np.empty(0, dtype=np.int64))
+                            # The pixels whose *centre* lies in the rectangle (one sample per
+                            # pixel: no margin for sub-pixel samples), less a thousandth of a
+                            # pixel for rounding: u = (col + 0.5) * 2/W - 1, v = 1 - (row + 0.5) * 2/H.
+                            c0 = min(max(int(math.ceil(_clip(0.5 * W * (xmin + 1.0), W) - 0.5 - 1e-3)), 0), W)
+                            c1 = min(max(int(math.floor(_clip(0.5 * W * (xmax + 1.0), W) - 0.5 + 1e-3)) + 1, 0), W)
+                            r0 = min(max(int(math.ceil(_clip(0.5 * H * (1.0 - ymax), H) - 0.5 - 1e-3)), row0), row1)
+                            r1 = min(max(int(math.floor(_clip(0.5 * H * (1.0 - ymin), H) - 0.5 + 1e-3)) + 1, row0), row1)
+                            if c1 <= c0 or r1 <= r0:
+                                continue
+                            cells[q, 0] = i
+                            cells[q, 1] = j
+                            cells[q, 2] = k
+                            rects[q, 0] = c0
+                            rects[q, 1] = c1
+                            rects[q, 2] = r0
+                            rects[q, 3] = r1
+                            zlo[q] = zl
+                            for ty in range(r0 >> tile_shift, ((r1 - 1) >> tile_shift) + 1):
+                                for tx in range(c0 >> tile_shift, ((c1 - 1) >> tile_shift) + 1):
+                                    counts[ty * ntx + tx + 1] += 1
+                            q += 1
+    for t in range(nty * ntx):
+        counts[t + 1] += counts[t]
+    tile_list = np.empty(counts[nty * ntx], dtype=np.int64)
+    fill = counts[:-1].copy()
+    for e in range(q):
+        for ty in range(rects[e, 2] >> tile_shift, ((rects[e, 3] - 1) >> tile_shift) + 1):
+            for tx in range(rects[e, 0] >> tile_shift, ((rects[e, 1] - 1) >> tile_shift) + 1):
+                t = ty * ntx + tx
+                tile_list[fill[t]] = e
+                fill[t] += 1
+    return True, cells[:q], rects[:q], zlo[:q], counts, tile_list
+
+
+@njit(parallel=True)
+def splat_image(field, params, flags, shading, work, out):
+    """Render the band's pixels from the binned transverse cells (see the module docstring).
+
+    field : (values, flat, occupancy) – as :func:`dsr._kernels.render_image`'s.
+    params, flags, shading : as :func:`dsr._kernels.render_image`'s (one sample per pixel).
+    work : (tile_rows, tile_start, tile_list, cells, rects, zlo, H) – the tile rows to render
+           (absolute, any order: each is one unit of parallel work, its pixels written by it
+           alone), :func:`splat_cells`' bins, and the whole image's height.
+    out : (rgba, depth, normals, hit, counters) – band-sized outputs as ``render_image``'s,
+          ``counters`` (len(tile_rows), NCOUNTERS): ``cells_visited`` counts the (cell, pixel)
+          pairs examined, ``transverse_cells`` those whose ray passes through the cell (the
+          span tests), ``blocks_skipped`` the shadow rays' empty blocks.
+    """
+    values, flat, cand = field
+    lights, material = shading
+    tile_rows, tile_start, tile_list, cells, rects, zlo, H = work
+    rgba, depth, normals, hit, counters = out
+    W = depth.shape[1]
+    grid = (np.int64(values.shape[0]), np.int64(values.shape[0] * values.shape[1]),
+            flags[F_NBX], flags[F_NBXY], flags[F_SHIFT],
+            flags[F_BOX], flags[F_BOX + 1], flags[F_BOX + 2],
+            flags[F_BOX + 3], flags[F_BOX + 4], flags[F_BOX + 5])
+    ilo0 = flags[F_BOX]
+    ilo1 = flags[F_BOX + 1]
+    ilo2 = flags[F_BOX + 2]
+    ihi0 = flags[F_BOX + 3]
+    ihi1 = flags[F_BOX + 4]
+    ihi2 = flags[F_BOX + 5]
+    row0 = flags[F_ROW0]
+    row1 = row0 + depth.shape[0]
+    want_rgba = flags[F_RGBA] != 0
+    want_normals = flags[F_NORMALS] != 0
+    iso = params[P_ISO]
+    nx = values.shape[0]
+    nxy = values.shape[0] * values.shape[1]
+    ox0 = params[P_ORIGIN]
+    oy0 = params[P_ORIGIN + 1]
+    oz0 = params[P_ORIGIN + 2]
+    hx = params[P_SPACING]
+    hy = params[P_SPACING + 1]
+    hz = params[P_SPACING + 2]
+    ihx = 1.0 / hx
+    ihy = 1.0 / hy
+    ihz = 1.0 / hz
+    # A pixel whose best hit entered its cell this far (eye-space depth) before a cell's least
+    # depth keeps it: that cell is entered later.  Half a cell is far above rounding.
+    margin = 0.5 * min(hx, hy, hz)
+    T = 1 << SPLAT_TILE_SHIFT
+    ntx = (W + T - 1) >> SPLAT_TILE_SHIFT
+    sw = 2.0 / W
+    sh = 2.0 / H
+    ex = params[P_CAM]
+    ey = params[P_CAM + 1]
+    ez = params[P_CAM + 2]
+    fx = params[P_CAM + 3]
+    fy = params[P_CAM + 4]
+    fz = params[P_CAM + 5]
+    rx_u = params[P_CAM + 6]
+    ry_u = params[P_CAM + 7]
+    rz_u = params[P_CAM + 8]
+    rx_v = params[P_CAM + 9]
+    ry_v = params[P_CAM + 10]
+    rz_v = params[P_CAM + 11]
+    parallel = params[P_CAM + 12] != 0.0
+    bg0 = params[P_BACKGROUND]
+    bg1 = params[P_BACKGROUND + 1]
+    bg2 = params[P_BACKGROUND + 2]
+    bg3 = params[P_BACKGROUND + 3]
+    shin = material[M_EXPONENT]
+    shin_int = int(shin) if (shin == math.floor(shin) and shin <= 1024.0) else -1
+    # The background of a missed ray, as render_image writes it (weight 1).
+    bg_r = np.uint8(min(max(1.0 * bg0, 0.0), 1.0) * 255.0 + 0.5)
+    bg_g = np.uint8(min(max(1.0 * bg1, 0.0), 1.0) * 255.0 + 0.5)
+    bg_b = np.uint8(min(max(1.0 * bg2, 0.0), 1.0) * 255.0 + 0.5)
+    bg_a = np.uint8(min(max(1.0 * bg3, 0.0), 1.0) * 255.0 + 0.5)
+    for r in prange(tile_rows.shape[0]):
+        ty = tile_rows[r]
+        ra = max(ty << SPLAT_TILE_SHIFT, row0)
+        rb = min((ty + 1) << SPLAT_TILE_SHIFT, row1)
+        n_cells = 0
+        n_trans = 0
+        n_hits = 0
+        n_shadow = 0
+        n_normals = 0
+        n_spec = 0
+        n_blocks = 0
+        # Per pixel of a tile: the index-space ray (origin, direction, inverse, step), the cell
+        # column of an axis the ray runs parallel to, a state (0 splat, 1 miss, 2 march it),
+        # and the best hit so far: entry parameter and axis, hit parameter, cell.
+        pox = np.empty(T * T)
+        poy = np.empty(T * T)
+        poz = np.empty(T * T)
+        pdx = np.empty(T * T)
+        pdy = np.empty(T * T)
+        pdz = np.empty(T * T)
+        pix = np.empty(T * T)
+        piy = np.empty(T * T)
+        piz = np.empty(T * T)
+        psx = np.empty(T * T, dtype=np.int64)
+        psy = np.empty(T * T, dtype=np.int64)
+        psz = np.empty(T * T, dtype=np.int64)
+        pfi = np.empty(T * T, dtype=np.int64)
+        pfj = np.empty(T * T, dtype=np.int64)
+        pfk = np.empty(T * T, dtype=np.int64)
+        pstate = np.empty(T * T, dtype=np.int64)
+        btc = np.empty(T * T)
+        bent = np.empty(T * T, dtype=np.int64)
+        bt = np.empty(T * T)
+        bi = np.empty(T * T, dtype=np.int64)
+        bj = np.empty(T * T, dtype=np.int64)
+        bk = np.empty(T * T, dtype=np.int64)
+        for tx in range(ntx):
+            ca = tx << SPLAT_TILE_SHIFT
+            cb = min(ca + T, W)
+            tile = ty * ntx + tx
+            e0 = tile_start[tile]
+            e1 = tile_start[tile + 1]
+            if e0 < e1:
+                for row in range(ra, rb):
+                    for col in range(ca, cb):
+                        p = ((row - ra) << SPLAT_TILE_SHIFT) | (col - ca)
+                        btc[p] = _INF
+                        bent[p] = 3
+                        # The ray of render_image, expression for expression.
+                        uu = (col + 0.5) * sw - 1.0
+                        vv = 1.0 - (row + 0.5) * sh
+                        rx = uu * rx_u + vv * rx_v
+                        ry = uu * ry_u + vv * ry_v
+                        rz = uu * rz_u + vv * rz_v
+                        if parallel:
+                            wox = ex + rx
+                            woy = ey + ry
+                            woz = ez + rz
+                            wdx = fx
+                            wdy = fy
+                            wdz = fz
+                        else:
+                            wox = ex
+                            woy = ey
+                            woz = ez
+                            wdx = fx + rx
+                            wdy = fy + ry
+                            wdz = fz + rz
+                        ox = (wox - ox0) * ihx
+                        oy = (woy - oy0) * ihy
+                        oz = (woz - oz0) * ihz
+                        dx = wdx * ihx
+                        dy = wdy * ihy
+                        dz = wdz * ihz
+                        pox[p] = ox
+                        poy[p] = oy
+                        poz[p] = oz
+                        pdx[p] = dx
+                        pdy[p] = dy
+                        pdz[p] = dz
+                        state = 0
+                        if not (math.isfinite(dx) and math.isfinite(dy) and math.isfinite(dz)
+                                and math.isfinite(ox) and math.isfinite(oy) and math.isfinite(oz)):
+                            state = 2
+                        # Per axis as _kernels._slab: a component whose inverse overflows runs
+                        # parallel to the planes, in the cell column the march clamps it to.
+                        inv = 1.0 / dx if dx != 0.0 else _INF
+                        if abs(inv) < _INF:
+                            pix[p] = inv
+                            psx[p] = 1 if dx > 0.0 else -1
+                        else:
+                            pix[p] = 0.0
+                            psx[p] = 0
+                            if dx != 0.0:
+                                state = 2
+                            elif ox < ilo0 or ox > ihi0:
+                                state = max(state, 1)
+                            else:
+                                pfi[p] = min(max(int(math.floor(ox)), ilo0), ihi0 - 1)
+                        inv = 1.0 / dy if dy != 0.0 else _INF
+                        if abs(inv) < _INF:
+                            piy[p] = inv
+                            psy[p] = 1 if dy > 0.0 else -1
+                        else:
+                            piy[p] = 0.0
+                            psy[p] = 0
+                            if dy != 0.0:
+                                state = 2
+                            elif oy < ilo1 or oy > ihi1:
+                                state = max(state, 1)
+                            else:
+                                pfj[p] = min(max(int(math.floor(oy)), ilo1), ihi1 - 1)
+                        inv = 1.0 / dz if dz != 0.0 else _INF
+                        if abs(inv) < _INF:
+                            piz[p] = inv
+                            psz[p] = 1 if dz > 0.0 else -1
+                        else:
+                            piz[p] = 0.0
+                            psz[p] = 0
+                            if dz != 0.0:
+                                state = 2
+                            elif oz < ilo2 or oz > ihi2:
+                                state = max(state, 1)
+                            else:
+                                pfk[p] = min(max(int(math.floor(oz)), ilo2), ihi2 - 1)
+                        if psx[p] == 0 and psy[p] == 0 and psz[p] == 0:
+                            state = 2  # no direction at all: whatever the march makes of it
+                        pstate[p] = state
+                for e in range(e0, e1):
+                    q = tile_list[e]
+                    i = cells[q, 0]
+                    j = cells[q, 1]
+                    k = cells[q, 2]
+                    c0 = max(rects[q, 0], ca)
+                    c1 = min(rects[q, 1], cb)
+                    r0 = max(rects[q, 2], ra)
+                    r1 = min(rects[q, 3], rb)
+                    zstop = zlo[q] - margin
+                    base = i + nx * j + nxy * k
+                    c000 = flat[base]
+                    c100 = flat[base + 1]
+                    c010 = flat[base + nx]
+                    c110 = flat[base + nx + 1]
+                    c001 = flat[base + nxy]
+                    c101 = flat[base + nxy + 1]
+                    c011 = flat[base + nxy + nx]
+                    c111 = flat[base + nxy + nx + 1]
+                    for row in range(r0, r1):
+                        for col in range(c0, c1):
+                            p = ((row - ra) << SPLAT_TILE_SHIFT) | (col - ca)
+                            if btc[p] < zstop or pstate[p] != 0:
+                                continue
+                            n_cells += 1
+                            ox = pox[p]
+                            oy = poy[p]
+                            oz = poz[p]
+                            sx = psx[p]
+                            sy = psy[p]
+                            sz = psz[p]
+                            # Entry and exit planes: the march's expressions (exit of cell i
+                            # going up: (i + 1 - o) * inv; its entry, the exit of cell i - 1).
+                            if sx > 0:
+                                ix = pix[p]
+                                enx = (i - ox) * ix
+                                tx = (i + 1 - ox) * ix
+                            elif sx < 0:
+                                ix = pix[p]
+                                enx = (i + 1 - ox) * ix
+                                tx = (i - ox) * ix
+                            else:
+                                if i != pfi[p]:
+                                    continue
+                                enx = -_INF
+                                tx = _INF
+                            if sy > 0:
+                                iy = piy[p]
+                                eny = (j - oy) * iy
+                                ty_ = (j + 1 - oy) * iy
+                            elif sy < 0:
+                                iy = piy[p]
+                                eny = (j + 1 - oy) * iy
+                                ty_ = (j - oy) * iy
+                            else:
+                                if j != pfj[p]:
+                                    continue
+                                eny = -_INF
+                                ty_ = _INF
+                            if sz > 0:
+                                iz = piz[p]
+                                enz = (k - oz) * iz
+                                tz = (k + 1 - oz) * iz
+                            elif sz < 0:
+                                iz = piz[p]
+                                enz = (k + 1 - oz) * iz
+                                tz = (k - oz) * iz
+                            else:
+                                if k != pfk[p]:
+                                    continue
+                                enz = -_INF
+                                tz = _INF
+                            # Visited by the march: every entry plane before every exit plane
+                            # of another axis in (parameter, axis) order.
+                            # (& rather than `and`: one branch, not six unpredictable ones)
+                            if not ((enx <= ty_) & (enx <= tz) & (eny < tx) & (eny <= tz)
+                                    & (enz < tx) & (enz < ty_)):
+                                continue
+                            tcur = enx
+                            ent = 0
+                            if eny >= tcur:
+                                tcur = eny
+                                ent = 1
+                            if enz >= tcur:
+                                tcur = enz
+                                ent = 2
+                            if tcur > btc[p] or (tcur == btc[p] and ent > bent[p]):
+                                continue  # entered after the pixel's best hit
+                            tnext = min(tx, ty_, tz)
+                            n_trans += 1
+                            dx = pdx[p]
+                            dy = pdy[p]
+                            dz = pdz[p]
+                            au = _clamp01(ox + tcur * dx - i)
+                            av = _clamp01(oy + tcur * dy - j)
+                            aw = _clamp01(oz + tcur * dz - k)
+                            if ent == 0:
+                                au = 0.0 if sx > 0 else 1.0
+                            elif ent == 1:
+                                av = 0.0 if sy > 0 else 1.0
+                            else:
+                                aw = 0.0 if sz > 0 else 1.0
+                            bu = _clamp01(ox + tnext * dx - i)
+                            bv = _clamp01(oy + tnext * dy - j)
+                            bw = _clamp01(oz + tnext * dz - k)
+                            if tnext == tx:
+                                bu = 1.0 if sx > 0 else 0.0
+                            if tnext == ty_:
+                                bv = 1.0 if sy > 0 else 0.0
+                            if tnext == tz:
+                                bw = 1.0 if sz > 0 else 0.0
+                            fa = _trilinear(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw)
+                            fb = _trilinear(c000, c100, c010, c110, c001, c101, c011, c111, bu, bv, bw)
+                            if (fa <= iso < fb) or (fb <= iso < fa):
+                                s = (iso - fa) / (fb - fa)
+                                btc[p] = tcur
+                                bent[p] = ent
+                                bt[p] = tcur + s * (tnext - tcur)
+                                bi[p] = i
+                                bj[p] = j
+                                bk[p] = k
+            for row in range(ra, rb):
+                orow = row - row0
+                for col in range(ca, cb):
+                    p = ((row - ra) << SPLAT_TILE_SHIFT) | (col - ca)
+                    t = _INF
+                    ci = -1
+                    cj = -1
+                    ck = -1
+                    if e0 < e1:
+                        if pstate[p] == 2:
+                            # A ray this path does not model: the march itself.
+                            t, ci, cj, ck, nc, nt, nb = cast(
+                                flat, cand, grid, pox[p], poy[p], poz[p], pdx[p], pdy[p], pdz[p],
+                                0.0, _INF, iso, False)
+                            n_cells += nc
+                            n_trans += nt
+                            n_blocks += nb
+                        elif btc[p] < _INF:
+                            t = bt[p]
+                            ci = bi[p]
+                            cj = bj[p]
+                            ck = bk[p]
+                    if not t < _INF:
+                        hit[orow, col] = False
+                        depth[orow, col] = np.nan
+                        if want_normals:
+                            normals[orow, col, 0] = np.nan
+                            normals[orow, col, 1] = np.nan
+                            normals[orow, col, 2] = np.nan
+                        if want_rgba:
+                            rgba[orow, col, 0] = bg_r
+                            rgba[orow, col, 1] = bg_g
+                            rgba[orow, col, 2] = bg_b
+                            rgba[orow, col, 3] = bg_a
+                        continue
+                    n_hits += 1
+                    # The world ray again (render_image's expressions), for depth and shading.
+                    uu = (col + 0.5) * sw - 1.0
+                    vv = 1.0 - (row + 0.5) * sh
+                    rx = uu * rx_u + vv * rx_v
+                    ry = uu * ry_u + vv * ry_v
+                    rz = uu * rz_u + vv * rz_v
+                    if parallel:
+                        wox = ex + rx
+                        woy = ey + ry
+                        woz = ez + rz
+                        wdx = fx
+                        wdy = fy
+                        wdz = fz
+                    else:
+                        wox = ex
+                        woy = ey
+                        woz = ez
+                        wdx = fx + rx
+                        wdy = fy + ry
+                        wdz = fz + rz
+                    hit[orow, col] = True
+                    depth[orow, col] = t * (wdx * fx + wdy * fy + wdz * fz)
+                    if want_normals:
+                        normals[orow, col, 0] = np.nan
+                        normals[orow, col, 1] = np.nan
+                        normals[orow, col, 2] = np.nan
+                    if not (want_rgba or want_normals):
+                        continue
+                    gx_w = wox + t * wdx
+                    gy_w = woy + t * wdy
+                    gz_w = woz + t * wdz
+                    inrm = 1.0 / math.sqrt(wdx * wdx + wdy * wdy + wdz * wdz)
+                    ux = wdx * inrm
+                    uy = wdy * inrm
+                    uz = wdz * inrm
+                    lu = _clamp01((gx_w - ox0) * ihx - ci)
+                    lv = _clamp01((gy_w - oy0) * ihy - cj)
+                    lw = _clamp01((gz_w - oz0) * ihz - ck)
+                    gx, gy, gz = normal_at(values, flat, ci, cj, ck, lu, lv, lw, hx, hy, hz)
+                    n_normals += 1
+                    gl = math.sqrt(gx * gx + gy * gy + gz * gz)
+                    if gl > 0.0 and gl < _INF:
+                        nx_ = gx / gl
+                        ny_ = gy / gl
+                        nz_ = gz / gl
+                    else:
+                        nx_ = -ux
+                        ny_ = -uy
+                        nz_ = -uz
+                    if want_normals:
+                        normals[orow, col, 0] = nx_
+                        normals[orow, col, 1] = ny_
+                        normals[orow, col, 2] = nz_
+                    if not want_rgba:
+                        continue
+                    out_r, out_g, out_b, ns, nsp, nc, nt, nb = shade(
+                        flat, cand, grid, params, lights, material, shin_int, False,
+                        gx_w, gy_w, gz_w, nx_, ny_, nz_, ux, uy, uz)
+                    n_shadow += ns
+                    n_spec += nsp
+                    n_cells += nc
+                    n_trans += nt
+                    n_blocks += nb
+                    # render_image accumulates wgt * colour from 0 with wgt = 1: the same bits.
+                    acc_r = 0.0 + 1.0 * out_r
+                    acc_g = 0.0 + 1.0 * out_g
+                    acc_b = 0.0 + 1.0 * out_b
+                    acc_a = 0.0 + 1.0
+                    rgba[orow, col, 0] = np.uint8(min(max(acc_r, 0.0), 1.0) * 255.0 + 0.5)
+                    rgba[orow, col, 1] = np.uint8(min(max(acc_g, 0.0), 1.0) * 255.0 + 0.5)
+                    rgba[orow, col, 2] = np.uint8(min(max(acc_b, 0.0), 1.0) * 255.0 + 0.5)
+                    rgba[orow, col, 3] = np.uint8(min(max(acc_a, 0.0), 1.0) * 255.0 + 0.5)
+        counters[r, C_RAYS] = (rb - ra) * W
+        counters[r, C_CELLS] = n_cells
+        counters[r, C_TRANSVERSE] = n_trans
+        counters[r, C_HITS] = n_hits
+        counters[r, C_SHADOW] = n_shadow
+        counters[r, C_NORMALS] = n_normals
+        counters[r, C_SPECULAR] = n_spec
+        counters[r, C_BLOCKS] = n_blocks
+
+
+def splat_inputs(cand, block, origin, spacing, cam, H, W, first, stop, nthreads):
+    """The ``work`` tuple of :func:`splat_image` for rows ``[first, stop)`` of an ``H × W``
+    image, or None when a transverse cell is not wholly in front of the eye (the march must
+    render that view).  ``cand`` is the (F-ordered) occupancy masks, ``cam`` the 13 camera
+    numbers of ``render_image``'s parameters."""
+    ok, cells, rects, zlo, tile_start, tile_list = splat_cells(
+        cand, block.bit_length() - 1, np.asarray(origin, np.float64), np.asarray(spacing, np.float64),
+        cam, H, W, first, stop, SPLAT_TILE_SHIFT)
+    if not ok:
+        return None
+    t0 = first >> SPLAT_TILE_SHIFT
+    t1 = ((stop - 1) >> SPLAT_TILE_SHIFT) + 1
+    # Tile rows interleaved between the threads (prange gives each a contiguous chunk), so that
+    # each gets a share of the surface wherever it is in the image.
+    rows = np.concatenate([np.arange(t0 + p, t1, nthreads) for p in range(nthreads)]).astype(np.int64)
+    return rows, tile_start, tile_list, cells, rects, zlo, np.int64(H)
