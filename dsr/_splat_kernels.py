@@ -103,6 +103,19 @@ def _trilinear(c000, c100, c010, c110, c001, c101, c011, c111, u, v, w):
 
 
 @njit()
+def _trilinear_d(c000, c010, c001, c011, d00, d10, d01, d11, u, v, w):
+    # _trilinear with its first four differences (c100 - c000, …) computed once per cell: the
+    # same operations on the same operands, so the same bits.
+    c00 = c000 + u * d00
+    c10 = c010 + u * d10
+    c01 = c001 + u * d01
+    c11 = c011 + u * d11
+    c0 = c00 + v * (c10 - c00)
+    c1 = c01 + v * (c11 - c01)
+    return c0 + w * (c1 - c0)
+
+
+@njit()
 def _clip(x, n):
     return min(max(x, -2.0), n + 2.0)
 
@@ -338,6 +351,10 @@ def splat_image(field, params, flags, shading, work, out):
     bg1 = params[P_BACKGROUND + 1]
     bg2 = params[P_BACKGROUND + 2]
     bg3 = params[P_BACKGROUND + 3]
+    # The eye in index space (a perspective ray's origin; render_image's expressions).
+    eox = (ex - ox0) * ihx
+    eoy = (ey - oy0) * ihy
+    eoz = (ez - oz0) * ihz
     shin = material[M_EXPONENT]
     shin_int = int(shin) if (shin == math.floor(shin) and shin <= 1024.0) else -1
     # The background of a missed ray, as render_image writes it (weight 1).
@@ -492,28 +509,50 @@ def splat_image(field, params, flags, shading, work, out):
                     c101 = flat[base + nxy + 1]
                     c011 = flat[base + nxy + nx]
                     c111 = flat[base + nxy + nx + 1]
+                    # A perspective ray starts at the eye, the same for every pixel: the
+                    # planes' offsets (plane - o) are the cell's, computed once (same bits).
+                    ox = eox
+                    oy = eoy
+                    oz = eoz
+                    gx0 = i - ox
+                    gx1 = i + 1 - ox
+                    gy0 = j - oy
+                    gy1 = j + 1 - oy
+                    gz0 = k - oz
+                    gz1 = k + 1 - oz
+                    d00 = c100 - c000
+                    d10 = c110 - c010
+                    d01 = c101 - c001
+                    d11 = c111 - c011
                     for row in range(r0, r1):
                         for col in range(c0, c1):
                             p = ((row - ra) << SPLAT_TILE_SHIFT) | (col - ca)
                             if btc[p] < zstop or pstate[p] != 0:
                                 continue
                             n_cells += 1
-                            ox = pox[p]
-                            oy = poy[p]
-                            oz = poz[p]
                             sx = psx[p]
                             sy = psy[p]
                             sz = psz[p]
+                            if parallel:
+                                ox = pox[p]
+                                oy = poy[p]
+                                oz = poz[p]
+                                gx0 = i - ox
+                                gx1 = i + 1 - ox
+                                gy0 = j - oy
+                                gy1 = j + 1 - oy
+                                gz0 = k - oz
+                                gz1 = k + 1 - oz
                             # Entry and exit planes: the march's expressions (exit of cell i
                             # going up: (i + 1 - o) * inv; its entry, the exit of cell i - 1).
                             if sx > 0:
                                 ix = pix[p]
-                                enx = (i - ox) * ix
-                                tx = (i + 1 - ox) * ix
+                                enx = gx0 * ix
+                                tx = gx1 * ix
                             elif sx < 0:
                                 ix = pix[p]
-                                enx = (i + 1 - ox) * ix
-                                tx = (i - ox) * ix
+                                enx = gx1 * ix
+                                tx = gx0 * ix
                             else:
                                 if i != pfi[p]:
                                     continue
@@ -521,12 +560,12 @@ def splat_image(field, params, flags, shading, work, out):
                                 tx = _INF
                             if sy > 0:
                                 iy = piy[p]
-                                eny = (j - oy) * iy
-                                ty_ = (j + 1 - oy) * iy
+                                eny = gy0 * iy
+                                ty_ = gy1 * iy
                             elif sy < 0:
                                 iy = piy[p]
-                                eny = (j + 1 - oy) * iy
-                                ty_ = (j - oy) * iy
+                                eny = gy1 * iy
+                                ty_ = gy0 * iy
                             else:
                                 if j != pfj[p]:
                                     continue
@@ -534,12 +573,12 @@ def splat_image(field, params, flags, shading, work, out):
                                 ty_ = _INF
                             if sz > 0:
                                 iz = piz[p]
-                                enz = (k - oz) * iz
-                                tz = (k + 1 - oz) * iz
+                                enz = gz0 * iz
+                                tz = gz1 * iz
                             elif sz < 0:
                                 iz = piz[p]
-                                enz = (k + 1 - oz) * iz
-                                tz = (k - oz) * iz
+                                enz = gz1 * iz
+                                tz = gz0 * iz
                             else:
                                 if k != pfk[p]:
                                     continue
@@ -584,8 +623,8 @@ def splat_image(field, params, flags, shading, work, out):
                                 bv = 1.0 if sy > 0 else 0.0
                             if tnext == tz:
                                 bw = 1.0 if sz > 0 else 0.0
-                            fa = _trilinear(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw)
-                            fb = _trilinear(c000, c100, c010, c110, c001, c101, c011, c111, bu, bv, bw)
+                            fa = _trilinear_d(c000, c010, c001, c011, d00, d10, d01, d11, au, av, aw)
+                            fb = _trilinear_d(c000, c010, c001, c011, d00, d10, d01, d11, bu, bv, bw)
                             if (fa <= iso < fb) or (fb <= iso < fa):
                                 s = (iso - fa) / (fb - fa)
                                 btc[p] = tcur
