@@ -28,6 +28,8 @@ stages   the cost model: one thread's CPU time per stage of a render (per-volume
      pixel culling, the march, normals, shading, the Python wrapper) and the work counters, for
      the cases above and the sweeps' extremes (20³ → 500², 60³ → 1000², 60³ → 1920×1080); see
      :func:`case_stages`;
+splat    object-order DSR against the march, A/B: one thread's CPU time, alternating, medians,
+     on the cases above and the sweeps' points (issue 15 part 1; see :func:`case_splat`);
 cold     numba compile time with an empty cache (fresh process, temporary ``NUMBA_CACHE_DIR``), and
      wall time from launching ``workbench render`` on a one-equation file to the PNG on disk
      with a warm cache;
@@ -537,6 +539,95 @@ def case_stages(repeats: int) -> list[Row]:
     return rows
 
 
+#: The A/B cases of object order against the march: ``bench.render``'s (a), (b) and the
+#: generation's render size, and the points of ``bench.scaling``'s sweeps.
+SPLAT_CASES = (("torus", 60, 500, 500), ("heart", 60, 500, 500), ("torus", 256, 500, 500),
+               ("torus", 20, 500, 500), ("torus", 40, 500, 500), ("torus", 120, 500, 500),
+               ("torus", 60, 1000, 1000), ("torus", 60, 1920, 1080), ("torus", 40, 200, 200))
+
+
+def _ab_cpu(fns, repeats: int) -> list[float]:
+    """Median CPU time of the calling thread (s) of each function, called in alternation."""
+    for fn in fns:
+        fn()
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeats):
+        for k, fn in enumerate(fns):
+            t0 = time.thread_time()
+            fn()
+            times[k].append(time.thread_time() - t0)
+    return [statistics.median(t) for t in times]
+
+
+def case_splat(repeats: int, n: int = 100) -> list[Row]:
+    """Object-order DSR (``dsr/_splat_kernels.py``) against the march, A/B in one process.
+
+    One thread (``threads=1``), one thread's CPU time, the two paths alternated call by call,
+    medians; ``dsr.rendering.OBJECT_ORDER`` switches the path ("never": the march, "always":
+    object order).  In the table the "DSR" column is object order, the "VTK" column the march
+    and the ratio object order / march.  The note says whether the two drew the same bytes.
+    """
+    import hashlib
+
+    import numba
+
+    import dsr
+    from dsr import rendering
+
+    numba.set_num_threads(1)
+    rows = []
+    scene = _plain_scene()
+    saved = rendering.OBJECT_ORDER
+
+    def render(mode, vol, cam, iso):
+        rendering.OBJECT_ORDER = mode
+        return dsr.render(vol, cam, scene, iso=iso, outputs=("rgba",), threads=1)
+
+    try:
+        for surface, grid, w, h in SPLAT_CASES:
+            expr, domain, iso = _surface(surface)
+            vol = _voxelise(expr, grid, domain)
+            cam, cam2 = _camera(vol, iso, w, h), _other_view(vol, iso, w, h)
+            digests = {m: hashlib.md5(render(m, vol, cam, iso).rgba.tobytes()).hexdigest()
+                       for m in ("never", "always")}
+            same = "same bytes" if digests["never"] == digests["always"] else "BYTES DIFFER"
+            res = render("always", vol, cam, iso)
+            tag = f"{surface} {grid}³ → {w}×{h}"
+            view_m, view_s = _alternating([cam2, cam]), _alternating([cam2, cam])
+            t_march, t_splat = _ab_cpu([lambda: render("never", vol, view_m(), iso),
+                                        lambda: render("always", vol, view_s(), iso)], repeats)
+            rows.append(Row("splat", f"{tag} new view, object order vs march", t_splat, t_march,
+                            note=f"{same}; object_order={res.counters['object_order']}, "
+                                 f"{res.counters['cells_visited']} (cell, pixel) pairs, "
+                                 f"{res.counters['transverse_cells']} span tests, {res.counters['hits']} hits"))
+            t_march, t_splat = _ab_cpu([lambda: render("never", _fresh(vol), cam, iso),
+                                        lambda: render("always", _fresh(vol), cam, iso)], repeats)
+            rows.append(Row("splat", f"{tag} new surface, object order vs march", t_splat, t_march, note=same))
+        surfaces = generation(n)
+        vols = [_voxelise(e, 40, d) for e, d in surfaces]
+        cams = [_camera(v, 0.0, 200, 200) for v in vols]
+        sums = {"never": [], "always": []}
+        differ = 0
+        for _ in range(max(1, repeats // 5)):
+            tot = {"never": 0.0, "always": 0.0}
+            for v, c in zip(vols, cams):
+                out = {}
+                for mode in ("never", "always"):
+                    fresh = _fresh(v)
+                    t0 = time.thread_time()
+                    out[mode] = render(mode, fresh, c, 0.0)
+                    tot[mode] += time.thread_time() - t0
+                differ += out["never"].rgba.tobytes() != out["always"].rgba.tobytes()
+            for mode in tot:
+                sums[mode].append(tot[mode])
+        rows.append(Row("splat", f"generation of {n}, 40³ → 200², new surfaces, object order vs march",
+                        statistics.median(sums["always"]), statistics.median(sums["never"]),
+                        note=f"{differ} images differ"))
+    finally:
+        rendering.OBJECT_ORDER = saved
+    return rows
+
+
 _COLD_SCRIPT = """
 import time, sys
 t0 = time.perf_counter()
@@ -660,6 +751,7 @@ CASES = {
     "stages": lambda q: case_stages(5 if q else 15),
     "cold": lambda q: case_cold(),
     "memory": lambda q: case_memory(),
+    "splat": lambda q: case_splat(5 if q else 15, 30 if q else 100),
 }
 
 

@@ -286,13 +286,28 @@ def _start_depths(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int
 
 
 #: Which renders take the object-order path (dsr/_splat_kernels.py): ``"auto"`` where it pays
-#: (:func:`_object_order_pays`), ``"always"`` wherever it applies, ``"never"``.  It draws the
-#: march's bytes either way; tests and ``bench.splat`` switch it to compare the two paths.
+#: (:func:`_object_order_pays`), ``"always"`` wherever it applies, ``"never"``.  Both paths draw
+#: the same bytes; tests and ``python -m bench.render --only splat`` switch it to compare them.
 OBJECT_ORDER = "auto"
+#: Object order pays while the view has at most this many transverse cells per pixel rendered:
+#: its per-view binning is per cell and serial (A/B, one thread's CPU time: 0.81-0.96× the
+#: march from 20³ to 120³ → 500², 60³ → 1000² and 1920×1080, 40³ → 200² – 0.03 to 0.12 cells
+#: a pixel; 1.10-1.20× at 256³ → 500², 0.53; docs/performance.md, "object-order DSR").
+OBJECT_ORDER_CELLS_PER_PIXEL = 0.25
 
 
-def _object_order_pays(cand: np.ndarray, H: int, W: int) -> bool:
-    return True
+def _object_order_pays(cand: np.ndarray, pixels: int) -> bool:
+    # The transverse cells are the set bits of the masks: counted once per masks array (the
+    # cached one of a volume and iso value serves every new view).
+    global _CELL_COUNT
+    ref, n = _CELL_COUNT
+    if ref() is not cand:
+        n = int(np.bitwise_count(cand.ravel(order="K")).sum())
+        _CELL_COUNT = (weakref.ref(cand), n)  # one tuple, replaced whole: safe across threads
+    return n <= OBJECT_ORDER_CELLS_PER_PIXEL * pixels
+
+
+_CELL_COUNT = (lambda: None, 0)  # (weak reference to the last masks counted, their cells)
 
 
 def _not_a_volume(obj) -> str:
@@ -562,7 +577,7 @@ def render(
             # for one-sample linear renders whose transverse cells all lie in front of the eye.
             if (OBJECT_ORDER != "never" and method == "linear" and verify is None
                     and offsets.shape[:2] == (1, 1) and (not want_rgba or weights[0] == 1.0)
-                    and (OBJECT_ORDER == "always" or _object_order_pays(cand, H, W))):
+                    and (OBJECT_ORDER == "always" or _object_order_pays(cand, band * W))):
                 from . import _splat_kernels
 
                 splat = _splat_kernels.splat_inputs(cand, BLOCK_SIZE, volume.origin, volume.spacing,

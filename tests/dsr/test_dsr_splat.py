@@ -19,6 +19,7 @@ import pytest
 import dsr
 from dsr import rendering
 from dsr._splat_reference import splat_reference
+from dsr.rendering import _acceleration
 
 from dsr_testing import random_volume, sphere_volume
 
@@ -175,6 +176,7 @@ _NO_JIT = r"""
 import numpy as np, dsr
 from dsr import rendering
 from dsr._splat_reference import splat_reference
+from dsr.rendering import _acceleration
 vol = dsr.Volume(np.random.default_rng(2).normal(size=(6, 5, 7)), origin=(-1.0, 0.5, 2.0),
                  spacing=(0.5, 0.7, 1.1))
 for parallel in (False, True):
@@ -198,3 +200,32 @@ def test_kernels_run_without_jit():
                          env=env, timeout=600)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     assert out.stdout.startswith("ok ") and int(out.stdout.split()[1]) > 0
+
+
+def test_auto_takes_object_order_where_it_pays(monkeypatch):
+    monkeypatch.setattr(rendering, "OBJECT_ORDER", "auto")
+    volume = _torus(24)
+    masks, _box = _acceleration(np.asfortranarray(volume.values), 0.0, rendering.BLOCK_SIZE)
+    cells = int(np.bitwise_count(masks).sum())  # the transverse cells
+    side = int(np.ceil(np.sqrt(cells / rendering.OBJECT_ORDER_CELLS_PER_PIXEL)))
+    assert dsr.render(volume, _fit(volume, side + 2, side + 2)).counters["object_order"] == 1
+    assert dsr.render(volume, _fit(volume, side - 2, side - 2)).counters["object_order"] == 0
+    # a band of rows counts its own pixels
+    big = _fit(volume, side + 2, side + 2)
+    assert dsr.render(volume, big, rows=(0, side // 2)).counters["object_order"] == 0
+
+
+def test_the_image_kernel_compiles_once_per_volume_dtype(monkeypatch):
+    from dsr import _splat_kernels
+
+    monkeypatch.setattr(rendering, "OBJECT_ORDER", "always")
+    for dtype in (np.float32, np.float64):
+        volume = random_volume(4, shape=(8, 7, 9), dtype=dtype)
+        for parallel in (False, True):
+            camera = _fit(volume, 30, 20, parallel_projection=parallel)
+            for outputs in ("rgba", "depth", ("normals", "hit_mask")):
+                dsr.render(volume, camera, outputs=outputs, rows=(3, 17))
+                dsr.render(volume, camera, dsr.Scene(samples=4), outputs=outputs)
+    if hasattr(_splat_kernels.splat_image, "signatures"):  # not under NUMBA_DISABLE_JIT=1
+        assert len(_splat_kernels.splat_image.signatures) <= 2
+        assert len(_splat_kernels.splat_cells.signatures) <= 1
