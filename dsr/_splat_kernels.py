@@ -121,10 +121,12 @@ def _clip(x, n):
 
 
 @njit()
-def splat_cells(masks, shift, origin, spacing, cam, H, W, row0, row1, tile_shift):
+def splat_cells(masks, nbx, nby, nbz, shift, origin, spacing, cam, H, W, row0, row1, tile_shift):
     """Bin the transverse cells of ``masks`` into the pixel tiles of rows ``[row0, row1)``.
 
-    Returns ``(ok, cells, rects, zlo, tile_start, tile_list)``: the cells' indices ``(N, 3)``
+    ``masks`` is the occupancy masks' F-ordered flat buffer (``nbx × nby × nbz`` blocks: one
+    layout whatever the shape, so one compiled signature).  Returns ``(ok, cells, rects, zlo,
+    tile_start, tile_list)``: the cells' indices ``(N, 3)``
     int64, their pixel rectangles ``(N, 4)`` ``(c0, c1, r0, r1)`` (columns ``[c0, c1)``, rows
     ``[r0, r1)`` clipped to the band; a pixel whose centre ray passes through the cell lies in
     it, with a pixel of margin), the least eye-space depth of each cell ``(N,)`` float64 (world
@@ -137,17 +139,14 @@ def splat_cells(masks, shift, origin, spacing, cam, H, W, row0, row1, tile_shift
     The rectangles are the interval bounds of :func:`dsr._kernels.cell_depths` (centre ± a
     radius common to all cells).
     """
-    nbx, nby, nbz = masks.shape
     bs = 1 << shift
     bmask = bs - 1
     n = 0
-    for c in range(nbz):
-        for b in range(nby):
-            for a in range(nbx):
-                m = masks[a, b, c]
-                while m != 0:
-                    m &= m - 1
-                    n += 1
+    for e in range(masks.shape[0]):
+        m = masks[e]
+        while m != 0:
+            m &= m - 1
+            n += 1
     T = 1 << tile_shift
     nty = (H + T - 1) >> tile_shift
     ntx = (W + T - 1) >> tile_shift
@@ -204,7 +203,7 @@ def splat_cells(masks, shift, origin, spacing, cam, H, W, row0, row1, tile_shift
             b = bb if upy else nby - 1 - bb
             for aa in range(nbx):
                 a = aa if upx else nbx - 1 - aa
-                m = masks[a, b, c]
+                m = masks[a + nbx * (b + nby * c)]
                 if m == 0:
                     continue
                 for lkk in range(bs):
@@ -757,7 +756,7 @@ def splat_inputs(cand, block, origin, spacing, cam, H, W, first, stop, nthreads)
     render that view).  ``cand`` is the (F-ordered) occupancy masks, ``cam`` the 13 camera
     numbers of ``render_image``'s parameters."""
     ok, cells, rects, zlo, tile_start, tile_list = splat_cells(
-        cand, block.bit_length() - 1, np.asarray(origin, np.float64), np.asarray(spacing, np.float64),
+        cand.ravel(order="F"), cand.shape[0], cand.shape[1], cand.shape[2], block.bit_length() - 1, np.asarray(origin, np.float64), np.asarray(spacing, np.float64),
         cam, H, W, first, stop, SPLAT_TILE_SHIFT)
     if not ok:
         return None

@@ -62,8 +62,10 @@ class RenderResult:
         ``hits`` (pixel-centre rays that hit), ``shadow_rays``, ``normals_evaluated``,
         ``specular_terms``, ``blocks_skipped`` (empty blocks crossed in one step),
         ``samples_per_pixel`` (colour samples per pixel; 1 when no image is asked for),
-        ``masked_cells_tested`` (transverse cells looked up in ``cell_mask``; 0 without one)
-        and ``masked_cells`` (those of them the mask removed); with ``method="refine"`` also
+        ``masked_cells_tested`` (transverse cells looked up in ``cell_mask``; 0 without one),
+        ``masked_cells`` (those of them the mask removed) and ``object_order`` (1 when the
+        object-order path drew the image – the same bytes as the march, see ``OBJECT_ORDER`` –
+        whose ``cells_visited`` counts (cell, pixel) pairs and ``transverse_cells`` span tests); with ``method="refine"`` also
         ``refined``, ``refine_kept``, ``refine_rejected`` (hits moved to the true f's root, kept
         for want of a sign change, kept as poles) and ``refine_evaluations`` (point evaluations
         of the program and its gradient).
@@ -291,8 +293,8 @@ def _start_depths(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int
 OBJECT_ORDER = "auto"
 #: Object order pays while the view has at most this many transverse cells per pixel rendered:
 #: its per-view binning is per cell and serial (A/B, one thread's CPU time: 0.81-0.96× the
-#: march from 20³ to 120³ → 500², 60³ → 1000² and 1920×1080, 40³ → 200² – 0.03 to 0.12 cells
-#: a pixel; 1.10-1.20× at 256³ → 500², 0.53; docs/performance.md, "object-order DSR").
+#: march from 20³ to 120³ → 500², 60³ → 1000² and 1920×1080, 40³ → 200² – 0.003 to 0.13 cells
+#: a pixel; 1.10-1.20× at 256³ → 500², 0.59; docs/performance.md, "object-order DSR").
 OBJECT_ORDER_CELLS_PER_PIXEL = 0.25
 
 

@@ -41,6 +41,7 @@ def _cameras(volume):
 
 @pytest.mark.parametrize("seed", range(4))
 def test_culling_changes_no_pixel(monkeypatch, seed):
+    monkeypatch.setattr(rendering, "OBJECT_ORDER", "never")  # the march's culling (not object order's)
     vols = [random_volume(seed, shape=(9, 8, 10)), sphere_volume(16, radius=9.0 + seed)]
     scene = dsr.Scene(samples=4 if seed % 2 else 1, seed=seed, background=(0.1, 0.2, 0.3, 0.4))
     # refine's program: the sphere's zero set (on the random volume it just finds few roots)
@@ -102,6 +103,7 @@ def test_row_spans_give_up_when_a_block_is_behind_the_eye():
 
 @pytest.mark.parametrize("parallel", [False, True])
 def test_start_depths_bracket_every_hit_and_skip_empty_blocks(monkeypatch, parallel):
+    monkeypatch.setattr(rendering, "OBJECT_ORDER", "never")  # the march's start depths
     vol = sphere_volume(40, radius=16.0)
     cam = dsr.Camera.fit(vol.bounds, 96, 72, direction=(1.0, -0.6, 0.4),
                          parallel_projection=parallel)
@@ -129,7 +131,8 @@ def test_start_depths_bracket_every_hit_and_skip_empty_blocks(monkeypatch, paral
     np.testing.assert_array_equal(res.depth, full.depth)
 
 
-def test_start_depths_skip_the_empty_blocks_in_front_of_a_small_surface():
+def test_start_depths_skip_the_empty_blocks_in_front_of_a_small_surface(monkeypatch):
+    monkeypatch.setattr(rendering, "OBJECT_ORDER", "never")  # the march's start depths
     # a small ball in the far corner of a big box: most of each ray's march is empty space
     # the tiles' depth range cuts away
     vol = dsr.voxelise(lambda x, y, z: np.minimum(
