@@ -65,7 +65,8 @@ class RenderResult:
         ``masked_cells_tested`` (transverse cells looked up in ``cell_mask``; 0 without one),
         ``masked_cells`` (those of them the mask removed) and ``object_order`` (1 when the
         object-order path drew the image – the same bytes as the march, see ``OBJECT_ORDER`` –
-        whose ``cells_visited`` counts (cell, pixel) pairs and ``transverse_cells`` span tests); with ``method="refine"`` also
+        whose ``cells_visited`` counts (cell, pixel) pairs and ``transverse_cells`` span
+        tests); with ``method="refine"`` also
         ``refined``, ``refine_kept``, ``refine_rejected`` (hits moved to the true f's root, kept
         for want of a sign change, kept as poles) and ``refine_evaluations`` (point evaluations
         of the program and its gradient).
