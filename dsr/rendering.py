@@ -62,8 +62,11 @@ class RenderResult:
         ``hits`` (pixel-centre rays that hit), ``shadow_rays``, ``normals_evaluated``,
         ``specular_terms``, ``blocks_skipped`` (empty blocks crossed in one step),
         ``samples_per_pixel`` (colour samples per pixel; 1 when no image is asked for),
-        ``masked_cells_tested`` (transverse cells looked up in ``cell_mask``; 0 without one)
-        and ``masked_cells`` (those of them the mask removed); with ``method="refine"`` also
+        ``masked_cells_tested`` (transverse cells looked up in ``cell_mask``; 0 without one),
+        ``masked_cells`` (those of them the mask removed) and ``object_order`` (1 when the
+        object-order path drew the image – the same bytes as the march, see ``OBJECT_ORDER`` –
+        whose ``cells_visited`` counts (cell, pixel) pairs and ``transverse_cells`` span
+        tests); with ``method="refine"`` also
         ``refined``, ``refine_kept``, ``refine_rejected`` (hits moved to the true f's root, kept
         for want of a sign change, kept as poles) and ``refine_evaluations`` (point evaluations
         of the program and its gradient).
@@ -285,6 +288,31 @@ def _start_depths(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int
     return tiles
 
 
+#: Which renders take the object-order path (dsr/_splat_kernels.py): ``"auto"`` where it pays
+#: (:func:`_object_order_pays`), ``"always"`` wherever it applies, ``"never"``.  Both paths draw
+#: the same bytes; tests and ``python -m bench.render --only splat`` switch it to compare them.
+OBJECT_ORDER = "auto"
+#: Object order pays while the view has at most this many transverse cells per pixel rendered:
+#: its per-view binning is per cell and serial (A/B, one thread's CPU time: 0.81-0.96× the
+#: march from 20³ to 120³ → 500², 60³ → 1000² and 1920×1080, 40³ → 200² – 0.003 to 0.13 cells
+#: a pixel; 1.10-1.20× at 256³ → 500², 0.59; docs/performance.md, "object-order DSR").
+OBJECT_ORDER_CELLS_PER_PIXEL = 0.25
+
+
+def _object_order_pays(cand: np.ndarray, pixels: int) -> bool:
+    # The transverse cells are the set bits of the masks: counted once per masks array (the
+    # cached one of a volume and iso value serves every new view).
+    global _CELL_COUNT
+    ref, n = _CELL_COUNT
+    if ref() is not cand:
+        n = int(np.bitwise_count(cand.ravel(order="K")).sum())
+        _CELL_COUNT = (weakref.ref(cand), n)  # one tuple, replaced whole: safe across threads
+    return n <= OBJECT_ORDER_CELLS_PER_PIXEL * pixels
+
+
+_CELL_COUNT = (lambda: None, 0)  # (weak reference to the last masks counted, their cells)
+
+
 def _not_a_volume(obj) -> str:
     # dsr never imports VTK or PyVista; recognise their images by their class's module to say
     # where the conversion lives.
@@ -500,6 +528,7 @@ def render(
     counts = np.zeros((band, len(_COUNTER_NAMES)), dtype=np.int64)
     lights, material, background = _scene_arrays(scene)
 
+    splat = None
     if box is None:
         # No surface at this iso value: every ray is culled at once.
         depth.fill(np.nan)
@@ -547,15 +576,31 @@ def render(
         if nthreads != previous:
             numba.set_num_threads(nthreads)  # thread-local in numba: other threads are unaffected
         try:
-            kernel_inputs = (
-                (values, values.ravel(order="K"), cand.ravel(order="F")),
-                params, flags,
-                (np.ascontiguousarray(offsets, np.float64), np.asarray(weights, np.float64)),
-                (lights, material),
-                (row_order, _row_spans(volume, cand, box, cam, H, W),
-                 _start_depths(volume, cand, box, cam, H, W)),
-            )
-            _kernels.render_image(*kernel_inputs, (rgba, depth, normals, hit, counts))
+            # Object order (issue 15 part 1, dsr/_splat_kernels.py): the same bytes as the march
+            # for one-sample linear renders whose transverse cells all lie in front of the eye.
+            if (OBJECT_ORDER != "never" and method == "linear" and verify is None
+                    and offsets.shape[:2] == (1, 1) and (not want_rgba or weights[0] == 1.0)
+                    and (OBJECT_ORDER == "always" or _object_order_pays(cand, band * W))):
+                from . import _splat_kernels
+
+                splat = _splat_kernels.splat_inputs(cand, BLOCK_SIZE, volume.origin, volume.spacing,
+                                                    cam, H, W, first, stop, nthreads)
+            if splat is not None:
+                tile_counts = np.zeros((splat[0].shape[0], len(_COUNTER_NAMES)), dtype=np.int64)
+                _splat_kernels.splat_image((values, values.ravel(order="K"), cand.ravel(order="F")),
+                                           params, flags, (lights, material), splat,
+                                           (rgba, depth, normals, hit, tile_counts))
+                counts = tile_counts
+            else:
+                kernel_inputs = (
+                    (values, values.ravel(order="K"), cand.ravel(order="F")),
+                    params, flags,
+                    (np.ascontiguousarray(offsets, np.float64), np.asarray(weights, np.float64)),
+                    (lights, material),
+                    (row_order, _row_spans(volume, cand, box, cam, H, W),
+                     _start_depths(volume, cand, box, cam, H, W)),
+                )
+                _kernels.render_image(*kernel_inputs, (rgba, depth, normals, hit, counts))
             if verify is not None:
                 verified = verify_pass(volume, camera, scene, *verify, kernel_inputs,
                                        (rgba, depth, normals, hit, counts), first, cand, BLOCK_SIZE)
@@ -572,6 +617,7 @@ def render(
     if refine:
         counters.update({k: counters.get(k, 0) + v for k, v in refined.items()})
     counters["samples_per_pixel"] = int(spp)
+    counters["object_order"] = int(splat is not None)
     counters["masked_cells_tested"] = mask_looked
     counters["masked_cells"] = mask_removed
     counters["hits"] += verified.pop("hits")
