@@ -450,8 +450,12 @@ def cell_depths(masks, shift, origin, spacing, cam, H, W, tiles, tile_shift):
     """Per tile of ``T = 2**tile_shift`` square pixels, the least and the greatest eye-space
     depth of the *transverse cells* (the set bits of ``masks``) whose projected rectangle (one
     pixel of margin) overlaps it; ``(+inf, -inf)``: none does.  ``tiles`` (ceil(H/T),
-    ceil(W/T), 2) float64 is filled.  Returns False, leaving ``(-inf, +inf)`` everywhere, when
-    a cell's projection is unbounded (a corner not in front of a perspective eye).
+    ceil(W/T), 2 or 6) float64 is filled; with 6 columns also the bounding box, in pixels, of
+    those rectangles – columns ``[tiles[., ., 2], tiles[., ., 3])``, rows ``[tiles[., ., 4],
+    tiles[., ., 5])``, not clipped to the tile (``(+inf, -inf)`` when none) – so that the image
+    kernel casts no ray from the pixels of a covered tile that no such rectangle reaches.
+    Returns False, leaving ``(-inf, +inf)`` everywhere (every pixel of every tile), when a
+    cell's projection is unbounded (a corner not in front of a perspective eye).
 
     A ray's first hit is in a transverse cell it passes through, and a cell the ray passes
     through contains a point of the ray, so its projection contains the ray's pixel (its
@@ -463,11 +467,13 @@ def cell_depths(masks, shift, origin, spacing, cam, H, W, tiles, tile_shift):
     the intervals' ends – three dot products and two reciprocals a cell instead of eight corner
     projections, and conservative (never smaller than the eight corners' rectangle).
     """
-    nty, ntx, _ = tiles.shape
+    nty, ntx, ncol = tiles.shape
     for ty in range(nty):
         for tx in range(ntx):
-            tiles[ty, tx, 0] = _INF
-            tiles[ty, tx, 1] = -_INF
+            for q in range(0, ncol, 2):
+                tiles[ty, tx, q] = _INF
+                tiles[ty, tx, q + 1] = -_INF
+    boxes = ncol >= 6
     ex = cam[0]
     ey = cam[1]
     ez = cam[2]
@@ -512,63 +518,82 @@ def cell_depths(masks, shift, origin, spacing, cam, H, W, tiles, tile_shift):
                 m = masks[a, b, c]
                 if m == 0:
                     continue
-                for bit in range(64):
-                    if not (m >> np.int64(bit)) & 1:
+                # A byte of the mask at a time: most bytes of an occupied block are 0 (the
+                # sheet crosses a few of its 64 cells), and skipping one costs one test.
+                for q in range(0, 64, 8):
+                    if ((m >> np.int64(q)) & 0xFF) == 0:
                         continue
-                    i = (a << shift) + (bit & bmask)
-                    j = (b << shift) + ((bit >> shift) & bmask)
-                    k = (c << shift) + ((bit >> (2 * shift)) & bmask)
-                    Xc = X0 + (i * Xi + j * Xj + k * Xk)
-                    Yc = Y0 + (i * Yi + j * Yj + k * Yk)
-                    Zc = Z0 + (i * Zi + j * Zj + k * Zk)
-                    zlo = Zc - rZ
-                    zhi = Zc + rZ
-                    xlo = Xc - rX
-                    xhi = Xc + rX
-                    ylo = Yc - rY
-                    yhi = Yc + rY
-                    if not parallel:
-                        # near or behind the eye: no bound (also keeps the division far from 0)
-                        if not zlo > 1e-6 * ext:  # also NaN
-                            for ty in range(nty):
-                                for tx in range(ntx):
-                                    tiles[ty, tx, 0] = -_INF
-                                    tiles[ty, tx, 1] = _INF
+                    for bit in range(q, q + 8):
+                        if not (m >> np.int64(bit)) & 1:
+                            continue
+                        i = (a << shift) + (bit & bmask)
+                        j = (b << shift) + ((bit >> shift) & bmask)
+                        k = (c << shift) + ((bit >> (2 * shift)) & bmask)
+                        Xc = X0 + (i * Xi + j * Xj + k * Xk)
+                        Yc = Y0 + (i * Yi + j * Yj + k * Yk)
+                        Zc = Z0 + (i * Zi + j * Zj + k * Zk)
+                        zlo = Zc - rZ
+                        zhi = Zc + rZ
+                        xlo = Xc - rX
+                        xhi = Xc + rX
+                        ylo = Yc - rY
+                        yhi = Yc + rY
+                        if not parallel:
+                            # near or behind the eye: no bound (also keeps the division far from 0)
+                            if not zlo > 1e-6 * ext:  # also NaN
+                                _unbounded(tiles)
+                                return False
+                            # two reciprocals instead of four divisions: an ulp apart, far inside
+                            # the pixel of margin
+                            rlo = 1.0 / zlo
+                            rhi = 1.0 / zhi
+                            xmin = min(xlo * rlo, xlo * rhi)
+                            xmax = max(xhi * rlo, xhi * rhi)
+                            ymin = min(ylo * rlo, ylo * rhi)
+                            ymax = max(yhi * rlo, yhi * rhi)
+                        else:
+                            xmin = xlo
+                            xmax = xhi
+                            ymin = ylo
+                            ymax = yhi
+                        if not (math.isfinite(xmin) and math.isfinite(xmax) and math.isfinite(ymin)
+                                and math.isfinite(ymax) and math.isfinite(zhi)):
+                            _unbounded(tiles)
                             return False
-                        # two reciprocals instead of four divisions: an ulp apart, far inside
-                        # the pixel of margin
-                        rlo = 1.0 / zlo
-                        rhi = 1.0 / zhi
-                        xmin = min(xlo * rlo, xlo * rhi)
-                        xmax = max(xhi * rlo, xhi * rhi)
-                        ymin = min(ylo * rlo, ylo * rhi)
-                        ymax = max(yhi * rlo, yhi * rhi)
-                    else:
-                        xmin = xlo
-                        xmax = xhi
-                        ymin = ylo
-                        ymax = yhi
-                    if not (math.isfinite(xmin) and math.isfinite(xmax) and math.isfinite(ymin)
-                            and math.isfinite(ymax) and math.isfinite(zhi)):
-                        for ty in range(nty):
-                            for tx in range(ntx):
-                                tiles[ty, tx, 0] = -_INF
-                                tiles[ty, tx, 1] = _INF
-                        return False
-                    # u = (col + ox) * 2/W - 1 and v = 1 - (row + oy) * 2/H, offsets in [0, 1)
-                    c0 = min(max(int(math.floor(_clip(0.5 * W * (xmin + 1.0), W))) - 1, 0), W)
-                    c1 = min(max(int(math.ceil(_clip(0.5 * W * (xmax + 1.0), W))) + 1, 0), W)
-                    r0 = min(max(int(math.floor(_clip(0.5 * H * (1.0 - ymax), H))) - 1, 0), H)
-                    r1 = min(max(int(math.ceil(_clip(0.5 * H * (1.0 - ymin), H))) + 1, 0), H)
-                    if c1 <= c0 or r1 <= r0:
-                        continue
-                    for ty in range(r0 >> tile_shift, ((r1 - 1) >> tile_shift) + 1):
-                        for tx in range(c0 >> tile_shift, ((c1 - 1) >> tile_shift) + 1):
-                            if zlo < tiles[ty, tx, 0]:
-                                tiles[ty, tx, 0] = zlo
-                            if zhi > tiles[ty, tx, 1]:
-                                tiles[ty, tx, 1] = zhi
+                        # u = (col + ox) * 2/W - 1 and v = 1 - (row + oy) * 2/H, offsets in [0, 1)
+                        c0 = min(max(int(math.floor(_clip(0.5 * W * (xmin + 1.0), W))) - 1, 0), W)
+                        c1 = min(max(int(math.ceil(_clip(0.5 * W * (xmax + 1.0), W))) + 1, 0), W)
+                        r0 = min(max(int(math.floor(_clip(0.5 * H * (1.0 - ymax), H))) - 1, 0), H)
+                        r1 = min(max(int(math.ceil(_clip(0.5 * H * (1.0 - ymin), H))) + 1, 0), H)
+                        if c1 <= c0 or r1 <= r0:
+                            continue
+                        for ty in range(r0 >> tile_shift, ((r1 - 1) >> tile_shift) + 1):
+                            for tx in range(c0 >> tile_shift, ((c1 - 1) >> tile_shift) + 1):
+                                if zlo < tiles[ty, tx, 0]:
+                                    tiles[ty, tx, 0] = zlo
+                                if zhi > tiles[ty, tx, 1]:
+                                    tiles[ty, tx, 1] = zhi
+                                if boxes:
+                                    if c0 < tiles[ty, tx, 2]:
+                                        tiles[ty, tx, 2] = c0
+                                    if c1 > tiles[ty, tx, 3]:
+                                        tiles[ty, tx, 3] = c1
+                                    if r0 < tiles[ty, tx, 4]:
+                                        tiles[ty, tx, 4] = r0
+                                    if r1 > tiles[ty, tx, 5]:
+                                        tiles[ty, tx, 5] = r1
     return True
+
+
+@njit()
+def _unbounded(tiles):
+    """Every tile ``(-inf, +inf)`` in each pair of columns: every depth, every pixel."""
+    nty, ntx, ncol = tiles.shape
+    for ty in range(nty):
+        for tx in range(ntx):
+            for q in range(0, ncol, 2):
+                tiles[ty, tx, q] = -_INF
+                tiles[ty, tx, q + 1] = _INF
 
 
 def block_masks(values, block, bmin, bmax, iso):
@@ -1286,8 +1311,9 @@ def render_image(field, params, flags, samples, shading, work, out):
            image the columns ``[col0, col1)`` whose rays can meet an occupied block (see
            :func:`row_spans`), the other pixels get the background without rays; per tile of
            the whole image the depth range of the transverse cells that project onto it (see
-           :func:`cell_depths`): its rays march that range only (less half a cell either
-           side), and a tile no transverse cell covers takes the background without rays.
+           :func:`cell_depths`, six columns): its rays march that range only (less half a
+           cell either side), a tile no transverse cell covers takes the background without
+           rays, and so do its pixels outside the box of the cells' rectangles.
     out : (rgba, depth, normals, hit, counters) – band-sized outputs (row 0 is image row
           ``row0``); ``rgba`` / ``normals`` may be (1, 1, ·) dummies when not asked for.
     """
@@ -1386,14 +1412,21 @@ def render_image(field, params, flags, samples, shading, work, out):
             acc_a = 0.0
             if (col & tile_mask) == 0:
                 # A new tile: its depth range, and the columns of it that cast rays – none when
-                # no transverse cell covers it (near > far), else those in the row's span.
+                # no transverse cell covers it (near > far) or this row is outside the box of
+                # the cells' rectangles that reach the tile, else those in the row's span and
+                # in that box (a ray that can hit passes through one of those rectangles).
                 tcol = col >> TILE_SHIFT
                 tnear = tiles[trow, tcol, 0] - start_margin
                 tfar = tiles[trow, tcol, 1] + start_margin
                 lo = max(c0, col)
                 hi = min(c1, col + tile_mask + 1)
-                if not (tnear <= tfar):
+                if not (tnear <= tfar and tiles[trow, tcol, 4] <= row < tiles[trow, tcol, 5]):
                     hi = lo
+                else:
+                    if tiles[trow, tcol, 2] > lo:
+                        lo = int(tiles[trow, tcol, 2])
+                    if tiles[trow, tcol, 3] < hi:
+                        hi = int(tiles[trow, tcol, 3])
             if col < lo or col >= hi:
                 # Off the projected occupied blocks, or in a tile no transverse cell covers:
                 # every sample misses (the same sums as a missed ray, computed once above).

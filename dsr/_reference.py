@@ -333,7 +333,7 @@ def start_depths_reference(masks: np.ndarray, block: int, box, origin, spacing, 
 
 
 def cell_depths_reference(masks: np.ndarray, block: int, origin, spacing, cam, H: int, W: int,
-                          tile_shift: int) -> tuple[bool, np.ndarray]:
+                          tile_shift: int, boxes: bool = False) -> tuple[bool, np.ndarray]:
     """NumPy twin of ``dsr._kernels.cell_depths``: per tile of ``2**tile_shift`` square pixels,
     the least and greatest eye-space depth of the transverse cells (set bits of ``masks``) whose
     interval-bounded projected rectangle (one pixel of margin) covers it.
@@ -342,14 +342,16 @@ def cell_depths_reference(masks: np.ndarray, block: int, origin, spacing, cam, H
     computed all at once, and the buffer is the element-wise min / max of one full-image layer
     per cell (no rasterising loop over tiles).  The bounds are the kernel's formulas, operation
     for operation, so the two agree to the bit.  Returns ``(bounded, tiles)``, tiles
-    ``(ceil(H/T), ceil(W/T), 2)``; ``(+inf, -inf)`` where no cell covers, everything
-    ``(-inf, +inf)`` when not bounded.
+    ``(ceil(H/T), ceil(W/T), 2)`` – ``6`` with ``boxes``: then also the bounding box of the
+    covering cells' pixel rectangles, columns ``[lo, hi)`` then rows ``[lo, hi)``; ``(+inf,
+    -inf)`` in each pair where no cell covers, everything ``(-inf, +inf)`` when not bounded.
     """
     t = 1 << tile_shift
     nty, ntx = -(-H // t), -(-W // t)
     near = np.full((nty, ntx), np.inf)
     far = np.full((nty, ntx), -np.inf)
-    unbounded = np.stack([np.full((nty, ntx), -np.inf), np.full((nty, ntx), np.inf)], axis=-1)
+    unbounded = np.stack([np.full((nty, ntx), -np.inf), np.full((nty, ntx), np.inf)] * (3 if boxes else 1),
+                         axis=-1)
     masks = np.asarray(masks)
     a, b, c = np.nonzero(masks != 0)
     words = masks[a, b, c].astype(np.int64)
@@ -361,7 +363,7 @@ def cell_depths_reference(masks: np.ndarray, block: int, origin, spacing, cam, H
     j = (b[blk] << shift) + ((bit >> shift) & (block - 1))
     k = (c[blk] << shift) + ((bit >> (2 * shift)) & (block - 1))
     if i.size == 0:
-        return True, np.stack([near, far], axis=-1)
+        return True, np.stack([near, far] * (3 if boxes else 1), axis=-1)
     cam = np.asarray(cam, np.float64)
     origin = np.asarray(origin, np.float64)
     h = np.asarray(spacing, np.float64)
@@ -408,6 +410,7 @@ def cell_depths_reference(masks: np.ndarray, block: int, origin, spacing, cam, H
     r1 = edge(0.5 * H * (1.0 - ymin), H, np.ceil, 1)
     rows = np.arange(H)[:, None]
     cols = np.arange(W)[None, :]
+    box = [np.full((nty, ntx), v) for v in (np.inf, -np.inf, np.inf, -np.inf)]
     for m in range(i.size):
         cover = (rows >= r0[m]) & (rows < r1[m]) & (cols >= c0[m]) & (cols < c1[m])
         tile_cover = np.zeros((nty * t, ntx * t), dtype=bool)
@@ -415,4 +418,7 @@ def cell_depths_reference(masks: np.ndarray, block: int, origin, spacing, cam, H
         tile_cover = tile_cover.reshape(nty, t, ntx, t).any(axis=(1, 3))
         near = np.where(tile_cover, np.minimum(near, zlo[m]), near)
         far = np.where(tile_cover, np.maximum(far, zhi[m]), far)
-    return True, np.stack([near, far], axis=-1)
+        for q, (v, pick) in enumerate(((c0[m], np.minimum), (c1[m], np.maximum), (r0[m], np.minimum),
+                                       (r1[m], np.maximum))):
+            box[q] = np.where(tile_cover, pick(box[q], v), box[q])
+    return True, np.stack([near, far, *box] if boxes else [near, far], axis=-1)

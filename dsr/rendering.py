@@ -273,13 +273,14 @@ def _row_spans(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int, W
 
 
 def _start_depths(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int, W: int) -> np.ndarray:
-    """(ceil(H/8), ceil(W/8), 2) float64: per 8×8 tile of pixels the eye-space depths outside
+    """(ceil(H/8), ceil(W/8), 6) float64: per 8×8 tile of pixels the eye-space depths outside
     which none of its rays can meet a transverse cell (``(+inf, -inf)``: none can – the tile
-    takes the background without rays; ``(-inf, +inf)``: unknown)."""
+    takes the background without rays; ``(-inf, +inf)``: unknown), then the columns and the
+    rows (two pairs ``[lo, hi)``, image pixels) outside which none of its rays can."""
     from . import _kernels
 
     t = 1 << _kernels.TILE_SHIFT
-    tiles = np.empty(((H + t - 1) // t, (W + t - 1) // t, 2), dtype=np.float64)
+    tiles = np.empty(((H + t - 1) // t, (W + t - 1) // t, 6), dtype=np.float64)
     _kernels.cell_depths(cand, BLOCK_SIZE.bit_length() - 1, np.asarray(volume.origin, np.float64),
                          np.asarray(volume.spacing, np.float64), cam, H, W, tiles, _kernels.TILE_SHIFT)
     return tiles

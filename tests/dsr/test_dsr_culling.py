@@ -21,9 +21,9 @@ def _full_spans(volume, cand, box, cam, H, W):
 
 def _full_depths(volume, cand, box, cam, H, W):
     t = 1 << _kernels.TILE_SHIFT
-    tiles = np.empty(((H + t - 1) // t, (W + t - 1) // t, 2))
-    tiles[..., 0] = -np.inf
-    tiles[..., 1] = np.inf
+    tiles = np.empty(((H + t - 1) // t, (W + t - 1) // t, 6))
+    tiles[..., 0::2] = -np.inf  # every depth, column and row
+    tiles[..., 1::2] = np.inf
     return tiles
 
 
@@ -117,6 +117,14 @@ def test_start_depths_bracket_every_hit_and_skip_empty_blocks(monkeypatch, paral
     hits = res.hit_mask
     assert hits.sum() > 200
     assert (res.depth[hits] >= near[hits]).all() and (res.depth[hits] <= far[hits]).all()
+    # The pixel boxes of the cells' rectangles per tile hold every hit, and leave out pixels of
+    # covered tiles (they are what culls those pixels' rays).
+    rows, cols = np.indices(hits.shape)
+    tr, tc = rows >> _kernels.TILE_SHIFT, cols >> _kernels.TILE_SHIFT
+    in_box = ((tiles[tr, tc, 2] <= cols) & (cols < tiles[tr, tc, 3])
+              & (tiles[tr, tc, 4] <= rows) & (rows < tiles[tr, tc, 5]))
+    assert in_box[hits].all()
+    assert (~in_box & (near <= far)).any()
     assert np.isinf(near).any() and np.isfinite(near).any()  # tiles without blocks exist
     # Marching only the tiles' depth ranges never adds work and changes no depth.
     with monkeypatch.context() as m:

@@ -94,10 +94,10 @@ def test_the_eye_inside_gives_up_everywhere():
 # ------------------------------------------------------------------------------------------------
 # cell_depths: the same per-tile buffer from the transverse cells (what the renderer uses)
 # ------------------------------------------------------------------------------------------------
-def _cells_kernel(vol, cand, cam, shift):
+def _cells_kernel(vol, cand, cam, shift, columns=2):
     H, W = cam.height, cam.width
     t = 1 << shift
-    tiles = np.empty(((H + t - 1) // t, (W + t - 1) // t, 2))
+    tiles = np.empty(((H + t - 1) // t, (W + t - 1) // t, columns))
     ok = _kernels.cell_depths(cand, rendering.BLOCK_SIZE.bit_length() - 1,
                               np.asarray(vol.origin, np.float64), np.asarray(vol.spacing, np.float64),
                               _camv(cam), H, W, tiles, shift)
@@ -121,6 +121,14 @@ def test_cell_depths_match_their_numpy_twin(seed, shift):
                                                            cam.width, shift)
             assert ok == ok_ref
             np.testing.assert_array_equal(tiles, ref)
+            # with the pixel boxes (what the renderer asks for): the same depths, and the boxes
+            ok6, tiles6 = _cells_kernel(vol, cand, cam, shift, columns=6)
+            ok6_ref, ref6 = _reference.cell_depths_reference(cand, rendering.BLOCK_SIZE, vol.origin,
+                                                             vol.spacing, _camv(cam), cam.height,
+                                                             cam.width, shift, boxes=True)
+            assert ok6 == ok6_ref == ok
+            np.testing.assert_array_equal(tiles6, ref6)
+            np.testing.assert_array_equal(tiles6[..., :2], tiles)
             bounded += ok
             covered += np.isfinite(tiles[..., 0]).sum() if ok else 0
             uncovered += np.isposinf(tiles[..., 0]).sum() if ok else 0
