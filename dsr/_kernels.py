@@ -518,70 +518,66 @@ def cell_depths(masks, shift, origin, spacing, cam, H, W, tiles, tile_shift):
                 m = masks[a, b, c]
                 if m == 0:
                     continue
-                # A byte of the mask at a time: most bytes of an occupied block are 0 (the
-                # sheet crosses a few of its 64 cells), and skipping one costs one test.
-                for q in range(0, 64, 8):
-                    if ((m >> np.int64(q)) & 0xFF) == 0:
+                for bit in range(64):
+                    if not (m >> np.int64(bit)) & 1:
                         continue
-                    for bit in range(q, q + 8):
-                        if not (m >> np.int64(bit)) & 1:
-                            continue
-                        i = (a << shift) + (bit & bmask)
-                        j = (b << shift) + ((bit >> shift) & bmask)
-                        k = (c << shift) + ((bit >> (2 * shift)) & bmask)
-                        Xc = X0 + (i * Xi + j * Xj + k * Xk)
-                        Yc = Y0 + (i * Yi + j * Yj + k * Yk)
-                        Zc = Z0 + (i * Zi + j * Zj + k * Zk)
-                        zlo = Zc - rZ
-                        zhi = Zc + rZ
-                        xlo = Xc - rX
-                        xhi = Xc + rX
-                        ylo = Yc - rY
-                        yhi = Yc + rY
-                        if not parallel:
-                            # near or behind the eye: no bound (also keeps the division far from 0)
-                            if not zlo > 1e-6 * ext:  # also NaN
-                                _unbounded(tiles)
-                                return False
-                            # two reciprocals instead of four divisions: an ulp apart, far inside
-                            # the pixel of margin
-                            rlo = 1.0 / zlo
-                            rhi = 1.0 / zhi
-                            xmin = min(xlo * rlo, xlo * rhi)
-                            xmax = max(xhi * rlo, xhi * rhi)
-                            ymin = min(ylo * rlo, ylo * rhi)
-                            ymax = max(yhi * rlo, yhi * rhi)
-                        else:
-                            xmin = xlo
-                            xmax = xhi
-                            ymin = ylo
-                            ymax = yhi
-                        if not (math.isfinite(xmin) and math.isfinite(xmax) and math.isfinite(ymin)
-                                and math.isfinite(ymax) and math.isfinite(zhi)):
+                    i = (a << shift) + (bit & bmask)
+                    j = (b << shift) + ((bit >> shift) & bmask)
+                    k = (c << shift) + ((bit >> (2 * shift)) & bmask)
+                    Xc = X0 + (i * Xi + j * Xj + k * Xk)
+                    Yc = Y0 + (i * Yi + j * Yj + k * Yk)
+                    Zc = Z0 + (i * Zi + j * Zj + k * Zk)
+                    zlo = Zc - rZ
+                    zhi = Zc + rZ
+                    xlo = Xc - rX
+                    xhi = Xc + rX
+                    ylo = Yc - rY
+                    yhi = Yc + rY
+                    if not parallel:
+                        # near or behind the eye: no bound (also keeps the division far from 0)
+                        if not zlo > 1e-6 * ext:  # also NaN
                             _unbounded(tiles)
                             return False
-                        # u = (col + ox) * 2/W - 1 and v = 1 - (row + oy) * 2/H, offsets in [0, 1)
-                        c0 = min(max(int(math.floor(_clip(0.5 * W * (xmin + 1.0), W))) - 1, 0), W)
-                        c1 = min(max(int(math.ceil(_clip(0.5 * W * (xmax + 1.0), W))) + 1, 0), W)
-                        r0 = min(max(int(math.floor(_clip(0.5 * H * (1.0 - ymax), H))) - 1, 0), H)
-                        r1 = min(max(int(math.ceil(_clip(0.5 * H * (1.0 - ymin), H))) + 1, 0), H)
-                        if c1 <= c0 or r1 <= r0:
-                            continue
-                        for ty in range(r0 >> tile_shift, ((r1 - 1) >> tile_shift) + 1):
-                            for tx in range(c0 >> tile_shift, ((c1 - 1) >> tile_shift) + 1):
-                                if zlo < tiles[ty, tx, 0]:
-                                    tiles[ty, tx, 0] = zlo
-                                if zhi > tiles[ty, tx, 1]:
-                                    tiles[ty, tx, 1] = zhi
-                                if boxes:
-                                    if c0 < tiles[ty, tx, 2]:
-                                        tiles[ty, tx, 2] = c0
-                                    if c1 > tiles[ty, tx, 3]:
-                                        tiles[ty, tx, 3] = c1
-                                    if r0 < tiles[ty, tx, 4]:
-                                        tiles[ty, tx, 4] = r0
-                                    if r1 > tiles[ty, tx, 5]:
-                                        tiles[ty, tx, 5] = r1
+                        # two reciprocals instead of four divisions: an ulp apart, far inside
+                        # the pixel of margin
+                        rlo = 1.0 / zlo
+                        rhi = 1.0 / zhi
+                        xmin = min(xlo * rlo, xlo * rhi)
+                        xmax = max(xhi * rlo, xhi * rhi)
+                        ymin = min(ylo * rlo, ylo * rhi)
+                        ymax = max(yhi * rlo, yhi * rhi)
+                    else:
+                        xmin = xlo
+                        xmax = xhi
+                        ymin = ylo
+                        ymax = yhi
+                    if not (math.isfinite(xmin) and math.isfinite(xmax) and math.isfinite(ymin)
+                            and math.isfinite(ymax) and math.isfinite(zhi)):
+                        _unbounded(tiles)
+                        return False
+                    # u = (col + ox) * 2/W - 1 and v = 1 - (row + oy) * 2/H, offsets in [0, 1)
+                    c0 = min(max(int(math.floor(_clip(0.5 * W * (xmin + 1.0), W))) - 1, 0), W)
+                    c1 = min(max(int(math.ceil(_clip(0.5 * W * (xmax + 1.0), W))) + 1, 0), W)
+                    r0 = min(max(int(math.floor(_clip(0.5 * H * (1.0 - ymax), H))) - 1, 0), H)
+                    r1 = min(max(int(math.ceil(_clip(0.5 * H * (1.0 - ymin), H))) + 1, 0), H)
+                    if c1 <= c0 or r1 <= r0:
+                        continue
+                    fc0 = float(c0)
+                    fc1 = float(c1)
+                    fr0 = float(r0)
+                    fr1 = float(r1)
+                    for ty in range(r0 >> tile_shift, ((r1 - 1) >> tile_shift) + 1):
+                        for tx in range(c0 >> tile_shift, ((c1 - 1) >> tile_shift) + 1):
+                            if zlo < tiles[ty, tx, 0]:
+                                tiles[ty, tx, 0] = zlo
+                            if zhi > tiles[ty, tx, 1]:
+                                tiles[ty, tx, 1] = zhi
+                            if boxes:
+                                # min / max, not compare-and-store: a third of the cost
+                                tiles[ty, tx, 2] = min(tiles[ty, tx, 2], fc0)
+                                tiles[ty, tx, 3] = max(tiles[ty, tx, 3], fc1)
+                                tiles[ty, tx, 4] = min(tiles[ty, tx, 4], fr0)
+                                tiles[ty, tx, 5] = max(tiles[ty, tx, 5], fr1)
     return True
 
 
@@ -1309,7 +1305,8 @@ def render_image(field, params, flags, samples, shading, work, out):
     shading : (lights, material) – (L, NLIGHT) table and (NMATERIAL,) array, ``L_*``/``M_*``.
     work : (rows, spans, tiles) – the image rows to render (absolute); per row of the whole
            image the columns ``[col0, col1)`` whose rays can meet an occupied block (see
-           :func:`row_spans`), the other pixels get the background without rays; per tile of
+           :func:`row_spans`; ``dsr.render`` passes whole rows, the tiles cull), the other
+           pixels get the background without rays; per tile of
            the whole image the depth range of the transverse cells that project onto it (see
            :func:`cell_depths`, six columns): its rays march that range only (less half a
            cell either side), a tile no transverse cell covers takes the background without

@@ -259,7 +259,9 @@ def transverse_box(volume: Volume, iso: float):
 def _row_spans(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int, W: int) -> np.ndarray:
     """(H, 2) int64: per row the columns ``[col0, col1)`` whose rays can meet an occupied block
     (the union of the blocks' projected rectangles, a pixel of margin); the whole image when a
-    block corner is not in front of the eye (the projection is then unbounded)."""
+    block corner is not in front of the eye (the projection is then unbounded).  Not used by
+    :func:`render` since the tiles' pixel boxes (they cull the same rays and more, see
+    docs/performance.md); kept for ``python -m bench.start_depths`` and its tests."""
     from . import _kernels
 
     spans = np.empty((H, 2), dtype=np.int64)
@@ -269,6 +271,18 @@ def _row_spans(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int, W
                               np.asarray(volume.spacing, np.float64), cam, spans):
         spans[:, 0] = 0
         spans[:, 1] = W
+    return spans
+
+
+@functools.lru_cache(maxsize=32)
+def _whole_rows(H: int, W: int) -> np.ndarray:
+    """(H, 2) int64 spans ``[0, W)``: the image kernel's per-row spans, left open – the tiles' pixel
+    boxes of the transverse cells' rectangles (:func:`_start_depths`) cull within the blocks' row
+    spans (:func:`_row_spans`), so computing those too cost more than they culled.  Cached (never
+    written to) like the row order."""
+    spans = np.empty((H, 2), dtype=np.int64)
+    spans[:, 0] = 0
+    spans[:, 1] = W
     return spans
 
 
@@ -553,8 +567,7 @@ def render(
                 params, flags,
                 (np.ascontiguousarray(offsets, np.float64), np.asarray(weights, np.float64)),
                 (lights, material),
-                (row_order, _row_spans(volume, cand, box, cam, H, W),
-                 _start_depths(volume, cand, box, cam, H, W)),
+                (row_order, _whole_rows(H, W), _start_depths(volume, cand, box, cam, H, W)),
             )
             _kernels.render_image(*kernel_inputs, (rgba, depth, normals, hit, counts))
             if verify is not None:

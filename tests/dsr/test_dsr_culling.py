@@ -1,5 +1,6 @@
-"""Pixel culling by the per-row spans of the projected occupied blocks, and the per-tile depth
-range that rays march, must change no pixel."""
+"""Pixel culling by the per-tile boxes of the transverse cells' projected rectangles (and, before
+them, the per-row spans of the projected occupied blocks), and the per-tile depth range that rays
+march, must change no pixel."""
 
 from __future__ import annotations
 
@@ -10,13 +11,6 @@ import dsr
 from dsr import _kernels, rendering
 
 from dsr_testing import random_volume, sphere_volume
-
-
-def _full_spans(volume, cand, box, cam, H, W):
-    spans = np.empty((H, 2), dtype=np.int64)
-    spans[:, 0] = 0
-    spans[:, 1] = W
-    return spans
 
 
 def _full_depths(volume, cand, box, cam, H, W):
@@ -53,7 +47,6 @@ def test_culling_changes_no_pixel(monkeypatch, seed):
                 extra = {"program": sphere} if method == "refine" else {}
                 culled = dsr.render(vol, cam, scene, method=method, **extra)
                 with monkeypatch.context() as m:
-                    m.setattr(rendering, "_row_spans", _full_spans)
                     m.setattr(rendering, "_start_depths", _full_depths)
                     full = dsr.render(vol, cam, scene, method=method, **extra)
                 assert culled.rgba.tobytes() == full.rgba.tobytes()
