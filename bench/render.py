@@ -456,10 +456,11 @@ def stage_profile(surface: str, grid: int, width: int, height: int, repeats: int
     Stages are measured as differences of renders that do successively more (``hit_mask`` only:
     rays and march; ``+ normals``; ``rgba``: + shading and the colour conversion), plus the
     per-volume preparation (block min/max and occupancy masks: what a new surface adds to a new
-    view), the two per-view culling structures (per-row spans of the occupied blocks, per-tile
-    depth ranges of the transverse cells) and the Python wrapper (a render's CPU time minus its
+    view), the per-view culling structure (per tile, the depth range and the pixel box of the
+    transverse cells' rectangles; ``spans_ms`` is the blocks' per-row spans that ``dsr.render``
+    no longer computes, for comparison) and the Python wrapper (a render's CPU time minus its
     kernel's).  ``two_threads_ms`` is the wall time of the default (two-thread) render,
-    ``cast_rays`` the rays the spans and the covered tiles let through.
+    ``cast_rays`` the rays the covered tiles' pixel boxes let through.
     """
     import dsr
     from dsr import _kernels, rendering
@@ -486,13 +487,12 @@ def stage_profile(surface: str, grid: int, width: int, height: int, repeats: int
     camv = np.concatenate([eye, forward, half_right, half_up, [1.0 if cam.parallel_projection else 0.0]])
     spans_ms = _cpu_ms(lambda: rendering._row_spans(vol, cand, box, camv, height, width), repeats)
     tiles_ms = _cpu_ms(lambda: rendering._start_depths(vol, cand, box, camv, height, width), repeats)
-    spans = rendering._row_spans(vol, cand, box, camv, height, width)
-    # Rays cast: pixels inside their row's span and in a tile some transverse cell covers.
+    # Rays cast: pixels of a tile some transverse cell covers, inside that tile's pixel box.
     tiles = rendering._start_depths(vol, cand, box, camv, height, width)
-    t = 1 << _kernels.TILE_SHIFT
-    covered = np.repeat(np.repeat(tiles[..., 0] <= tiles[..., 1], t, 0), t, 1)[:height, :width]
-    cols = np.arange(width)[None, :]
-    cast_rays = int((covered & (cols >= spans[:, :1]) & (cols < spans[:, 1:])).sum())
+    rows, cols = np.indices((height, width))
+    tt = tiles[rows >> _kernels.TILE_SHIFT, cols >> _kernels.TILE_SHIFT]
+    cast_rays = int(((tt[..., 0] <= tt[..., 1]) & (tt[..., 2] <= cols) & (cols < tt[..., 3])
+                     & (tt[..., 4] <= rows) & (rows < tt[..., 5])).sum())
 
     # The wrapper: a render's CPU time minus its kernel's, the kernel timed from inside.
     kernel = [0.0]
@@ -527,8 +527,8 @@ def case_stages(repeats: int) -> list[Row]:
     rows = []
     for surface, grid, width, height in STAGE_CASES:
         p = stage_profile(surface, grid, width, height, repeats)
-        note = (f"CPU 1 thread: march {p['march_ms']:.2f} (incl. wrapper {p['wrapper_ms']:.2f}, spans "
-                f"{p['spans_ms']:.2f}, tiles {p['tiles_ms']:.2f}) + normals {p['normals_ms']:.2f} + shading "
+        note = (f"CPU 1 thread: march {p['march_ms']:.2f} (incl. wrapper {p['wrapper_ms']:.2f}, tiles "
+                f"{p['tiles_ms']:.2f}; blocks' spans, not used: {p['spans_ms']:.2f}) + normals {p['normals_ms']:.2f} + shading "
                 f"{p['shading_ms']:.2f} = view {p['view_ms']:.2f}; + prep {p['prep_ms']:.2f} "
                 f"(min/max {p['minmax_ms']:.2f}, masks {p['masks_ms']:.2f}) → surface {p['surface_ms']:.2f} ms; "
                 f"{p['cast_rays']} of {p['pixels']} rays cast, {p['cells']} cells, {p['transverse']} transverse, "
