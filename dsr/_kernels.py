@@ -1342,9 +1342,14 @@ def render_image(field, params, flags, samples, shading, work, out):
     ihy = 1.0 / hy
     ihz = 1.0 / hz
     # Rays march from this far (t is eye-space depth) before their tile's nearest transverse
-    # cell to as far behind its farthest: any margin keeps both ends out of those cells (the
-    # start cell is then never transverse, see _cut); half a cell is far above rounding.
-    start_margin = 0.5 * min(hx, hy, hz)
+    # cell to as far behind its farthest: any margin above the rounding of the depths and the
+    # plane parameters keeps both ends out of those cells (the start cell is then never
+    # transverse, see _cut).  Those errors are a few ulps of the distances involved (the eye's
+    # from the grid plus its extent), so 1e-4 of a cell is far above them for an eye closer
+    # than ~10¹⁰ cells; half a cell (until issue 15 part 1's fifth attempt) stepped 5–8 % more
+    # cells.  Coded as this constant on purpose: the same margin read from ``params`` or with a
+    # term for the scene's scale made the kernel 3–9 % slower (docs/performance.md).
+    start_margin = 1e-4 * min(hx, hy, hz)
     tile_mask = (1 << TILE_SHIFT) - 1
     sw = 2.0 / W
     sh = 2.0 / H
