@@ -450,8 +450,12 @@ def cell_depths(masks, shift, origin, spacing, cam, H, W, tiles, tile_shift):
     """Per tile of ``T = 2**tile_shift`` square pixels, the least and the greatest eye-space
     depth of the *transverse cells* (the set bits of ``masks``) whose projected rectangle (one
     pixel of margin) overlaps it; ``(+inf, -inf)``: none does.  ``tiles`` (ceil(H/T),
-    ceil(W/T), 2) float64 is filled.  Returns False, leaving ``(-inf, +inf)`` everywhere, when
-    a cell's projection is unbounded (a corner not in front of a perspective eye).
+    ceil(W/T), 2 or 6) float64 is filled; with 6 columns also the bounding box, in pixels, of
+    those rectangles – columns ``[tiles[., ., 2], tiles[., ., 3])``, rows ``[tiles[., ., 4],
+    tiles[., ., 5])``, not clipped to the tile (``(+inf, -inf)`` when none) – so that the image
+    kernel casts no ray from the pixels of a covered tile that no such rectangle reaches.
+    Returns False, leaving ``(-inf, +inf)`` everywhere (every pixel of every tile), when a
+    cell's projection is unbounded (a corner not in front of a perspective eye).
 
     A ray's first hit is in a transverse cell it passes through, and a cell the ray passes
     through contains a point of the ray, so its projection contains the ray's pixel (its
@@ -463,11 +467,13 @@ def cell_depths(masks, shift, origin, spacing, cam, H, W, tiles, tile_shift):
     the intervals' ends – three dot products and two reciprocals a cell instead of eight corner
     projections, and conservative (never smaller than the eight corners' rectangle).
     """
-    nty, ntx, _ = tiles.shape
+    nty, ntx, ncol = tiles.shape
     for ty in range(nty):
         for tx in range(ntx):
-            tiles[ty, tx, 0] = _INF
-            tiles[ty, tx, 1] = -_INF
+            for q in range(0, ncol, 2):
+                tiles[ty, tx, q] = _INF
+                tiles[ty, tx, q + 1] = -_INF
+    boxes = ncol >= 6
     ex = cam[0]
     ey = cam[1]
     ez = cam[2]
@@ -530,10 +536,7 @@ def cell_depths(masks, shift, origin, spacing, cam, H, W, tiles, tile_shift):
                     if not parallel:
                         # near or behind the eye: no bound (also keeps the division far from 0)
                         if not zlo > 1e-6 * ext:  # also NaN
-                            for ty in range(nty):
-                                for tx in range(ntx):
-                                    tiles[ty, tx, 0] = -_INF
-                                    tiles[ty, tx, 1] = _INF
+                            _unbounded(tiles)
                             return False
                         # two reciprocals instead of four divisions: an ulp apart, far inside
                         # the pixel of margin
@@ -550,10 +553,7 @@ def cell_depths(masks, shift, origin, spacing, cam, H, W, tiles, tile_shift):
                         ymax = yhi
                     if not (math.isfinite(xmin) and math.isfinite(xmax) and math.isfinite(ymin)
                             and math.isfinite(ymax) and math.isfinite(zhi)):
-                        for ty in range(nty):
-                            for tx in range(ntx):
-                                tiles[ty, tx, 0] = -_INF
-                                tiles[ty, tx, 1] = _INF
+                        _unbounded(tiles)
                         return False
                     # u = (col + ox) * 2/W - 1 and v = 1 - (row + oy) * 2/H, offsets in [0, 1)
                     c0 = min(max(int(math.floor(_clip(0.5 * W * (xmin + 1.0), W))) - 1, 0), W)
@@ -562,13 +562,34 @@ def cell_depths(masks, shift, origin, spacing, cam, H, W, tiles, tile_shift):
                     r1 = min(max(int(math.ceil(_clip(0.5 * H * (1.0 - ymin), H))) + 1, 0), H)
                     if c1 <= c0 or r1 <= r0:
                         continue
+                    fc0 = float(c0)
+                    fc1 = float(c1)
+                    fr0 = float(r0)
+                    fr1 = float(r1)
                     for ty in range(r0 >> tile_shift, ((r1 - 1) >> tile_shift) + 1):
                         for tx in range(c0 >> tile_shift, ((c1 - 1) >> tile_shift) + 1):
                             if zlo < tiles[ty, tx, 0]:
                                 tiles[ty, tx, 0] = zlo
                             if zhi > tiles[ty, tx, 1]:
                                 tiles[ty, tx, 1] = zhi
+                            if boxes:
+                                # min / max, not compare-and-store: a third of the cost
+                                tiles[ty, tx, 2] = min(tiles[ty, tx, 2], fc0)
+                                tiles[ty, tx, 3] = max(tiles[ty, tx, 3], fc1)
+                                tiles[ty, tx, 4] = min(tiles[ty, tx, 4], fr0)
+                                tiles[ty, tx, 5] = max(tiles[ty, tx, 5], fr1)
     return True
+
+
+@njit()
+def _unbounded(tiles):
+    """Every tile ``(-inf, +inf)`` in each pair of columns: every depth, every pixel."""
+    nty, ntx, ncol = tiles.shape
+    for ty in range(nty):
+        for tx in range(ntx):
+            for q in range(0, ncol, 2):
+                tiles[ty, tx, q] = -_INF
+                tiles[ty, tx, q + 1] = _INF
 
 
 def block_masks(values, block, bmin, bmax, iso):
@@ -1284,10 +1305,12 @@ def render_image(field, params, flags, samples, shading, work, out):
     shading : (lights, material) – (L, NLIGHT) table and (NMATERIAL,) array, ``L_*``/``M_*``.
     work : (rows, spans, tiles) – the image rows to render (absolute); per row of the whole
            image the columns ``[col0, col1)`` whose rays can meet an occupied block (see
-           :func:`row_spans`), the other pixels get the background without rays; per tile of
+           :func:`row_spans`; ``dsr.render`` passes whole rows, the tiles cull), the other
+           pixels get the background without rays; per tile of
            the whole image the depth range of the transverse cells that project onto it (see
-           :func:`cell_depths`): its rays march that range only (less half a cell either
-           side), and a tile no transverse cell covers takes the background without rays.
+           :func:`cell_depths`, six columns): its rays march that range only (less half a
+           cell either side), a tile no transverse cell covers takes the background without
+           rays, and so do its pixels outside the box of the cells' rectangles.
     out : (rgba, depth, normals, hit, counters) – band-sized outputs (row 0 is image row
           ``row0``); ``rgba`` / ``normals`` may be (1, 1, ·) dummies when not asked for.
     """
@@ -1319,9 +1342,14 @@ def render_image(field, params, flags, samples, shading, work, out):
     ihy = 1.0 / hy
     ihz = 1.0 / hz
     # Rays march from this far (t is eye-space depth) before their tile's nearest transverse
-    # cell to as far behind its farthest: any margin keeps both ends out of those cells (the
-    # start cell is then never transverse, see _cut); half a cell is far above rounding.
-    start_margin = 0.5 * min(hx, hy, hz)
+    # cell to as far behind its farthest: any margin above the rounding of the depths and the
+    # plane parameters keeps both ends out of those cells (the start cell is then never
+    # transverse, see _cut).  Those errors are a few ulps of the distances involved (the eye's
+    # from the grid plus its extent), so 1e-4 of a cell is far above them for an eye closer
+    # than ~10¹⁰ cells; half a cell (until issue 15 part 1's fifth attempt) stepped 5–8 % more
+    # cells.  Coded as this constant on purpose: the same margin read from ``params`` or with a
+    # term for the scene's scale made the kernel 3–9 % slower (docs/performance.md).
+    start_margin = 1e-4 * min(hx, hy, hz)
     tile_mask = (1 << TILE_SHIFT) - 1
     sw = 2.0 / W
     sh = 2.0 / H
@@ -1386,14 +1414,21 @@ def render_image(field, params, flags, samples, shading, work, out):
             acc_a = 0.0
             if (col & tile_mask) == 0:
                 # A new tile: its depth range, and the columns of it that cast rays – none when
-                # no transverse cell covers it (near > far), else those in the row's span.
+                # no transverse cell covers it (near > far) or this row is outside the box of
+                # the cells' rectangles that reach the tile, else those in the row's span and
+                # in that box (a ray that can hit passes through one of those rectangles).
                 tcol = col >> TILE_SHIFT
                 tnear = tiles[trow, tcol, 0] - start_margin
                 tfar = tiles[trow, tcol, 1] + start_margin
                 lo = max(c0, col)
                 hi = min(c1, col + tile_mask + 1)
-                if not (tnear <= tfar):
+                if not (tnear <= tfar and tiles[trow, tcol, 4] <= row < tiles[trow, tcol, 5]):
                     hi = lo
+                else:
+                    if tiles[trow, tcol, 2] > lo:
+                        lo = int(tiles[trow, tcol, 2])
+                    if tiles[trow, tcol, 3] < hi:
+                        hi = int(tiles[trow, tcol, 3])
             if col < lo or col >= hi:
                 # Off the projected occupied blocks, or in a tile no transverse cell covers:
                 # every sample misses (the same sums as a missed ray, computed once above).

@@ -262,7 +262,9 @@ def transverse_box(volume: Volume, iso: float):
 def _row_spans(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int, W: int) -> np.ndarray:
     """(H, 2) int64: per row the columns ``[col0, col1)`` whose rays can meet an occupied block
     (the union of the blocks' projected rectangles, a pixel of margin); the whole image when a
-    block corner is not in front of the eye (the projection is then unbounded)."""
+    block corner is not in front of the eye (the projection is then unbounded).  Not used by
+    :func:`render` since the tiles' pixel boxes (they cull the same rays and more, see
+    docs/performance.md); kept for ``python -m bench.start_depths`` and its tests."""
     from . import _kernels
 
     spans = np.empty((H, 2), dtype=np.int64)
@@ -275,14 +277,27 @@ def _row_spans(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int, W
     return spans
 
 
+@functools.lru_cache(maxsize=32)
+def _whole_rows(H: int, W: int) -> np.ndarray:
+    """(H, 2) int64 spans ``[0, W)``: the image kernel's per-row spans, left open – the tiles' pixel
+    boxes of the transverse cells' rectangles (:func:`_start_depths`) cull within the blocks' row
+    spans (:func:`_row_spans`), so computing those too cost more than they culled.  Cached (never
+    written to) like the row order."""
+    spans = np.empty((H, 2), dtype=np.int64)
+    spans[:, 0] = 0
+    spans[:, 1] = W
+    return spans
+
+
 def _start_depths(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int, W: int) -> np.ndarray:
-    """(ceil(H/8), ceil(W/8), 2) float64: per 8×8 tile of pixels the eye-space depths outside
+    """(ceil(H/8), ceil(W/8), 6) float64: per 8×8 tile of pixels the eye-space depths outside
     which none of its rays can meet a transverse cell (``(+inf, -inf)``: none can – the tile
-    takes the background without rays; ``(-inf, +inf)``: unknown)."""
+    takes the background without rays; ``(-inf, +inf)``: unknown), then the columns and the
+    rows (two pairs ``[lo, hi)``, image pixels) outside which none of its rays can."""
     from . import _kernels
 
     t = 1 << _kernels.TILE_SHIFT
-    tiles = np.empty(((H + t - 1) // t, (W + t - 1) // t, 2), dtype=np.float64)
+    tiles = np.empty(((H + t - 1) // t, (W + t - 1) // t, 6), dtype=np.float64)
     _kernels.cell_depths(cand, BLOCK_SIZE.bit_length() - 1, np.asarray(volume.origin, np.float64),
                          np.asarray(volume.spacing, np.float64), cam, H, W, tiles, _kernels.TILE_SHIFT)
     return tiles
@@ -597,7 +612,7 @@ def render(
                     params, flags,
                     (np.ascontiguousarray(offsets, np.float64), np.asarray(weights, np.float64)),
                     (lights, material),
-                    (row_order, _row_spans(volume, cand, box, cam, H, W),
+                    (row_order, _whole_rows(H, W),
                      _start_depths(volume, cand, box, cam, H, W)),
                 )
                 _kernels.render_image(*kernel_inputs, (rgba, depth, normals, hit, counts))

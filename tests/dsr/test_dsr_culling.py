@@ -1,5 +1,6 @@
-"""Pixel culling by the per-row spans of the projected occupied blocks, and the per-tile depth
-range that rays march, must change no pixel."""
+"""Pixel culling by the per-tile boxes of the transverse cells' projected rectangles (and, before
+them, the per-row spans of the projected occupied blocks), and the per-tile depth range that rays
+march, must change no pixel."""
 
 from __future__ import annotations
 
@@ -12,18 +13,11 @@ from dsr import _kernels, rendering
 from dsr_testing import random_volume, sphere_volume
 
 
-def _full_spans(volume, cand, box, cam, H, W):
-    spans = np.empty((H, 2), dtype=np.int64)
-    spans[:, 0] = 0
-    spans[:, 1] = W
-    return spans
-
-
 def _full_depths(volume, cand, box, cam, H, W):
     t = 1 << _kernels.TILE_SHIFT
-    tiles = np.empty(((H + t - 1) // t, (W + t - 1) // t, 2))
-    tiles[..., 0] = -np.inf
-    tiles[..., 1] = np.inf
+    tiles = np.empty(((H + t - 1) // t, (W + t - 1) // t, 6))
+    tiles[..., 0::2] = -np.inf  # every depth, column and row
+    tiles[..., 1::2] = np.inf
     return tiles
 
 
@@ -54,7 +48,6 @@ def test_culling_changes_no_pixel(monkeypatch, seed):
                 extra = {"program": sphere} if method == "refine" else {}
                 culled = dsr.render(vol, cam, scene, method=method, **extra)
                 with monkeypatch.context() as m:
-                    m.setattr(rendering, "_row_spans", _full_spans)
                     m.setattr(rendering, "_start_depths", _full_depths)
                     full = dsr.render(vol, cam, scene, method=method, **extra)
                 assert culled.rgba.tobytes() == full.rgba.tobytes()
@@ -119,6 +112,14 @@ def test_start_depths_bracket_every_hit_and_skip_empty_blocks(monkeypatch, paral
     hits = res.hit_mask
     assert hits.sum() > 200
     assert (res.depth[hits] >= near[hits]).all() and (res.depth[hits] <= far[hits]).all()
+    # The pixel boxes of the cells' rectangles per tile hold every hit, and leave out pixels of
+    # covered tiles (they are what culls those pixels' rays).
+    rows, cols = np.indices(hits.shape)
+    tr, tc = rows >> _kernels.TILE_SHIFT, cols >> _kernels.TILE_SHIFT
+    in_box = ((tiles[tr, tc, 2] <= cols) & (cols < tiles[tr, tc, 3])
+              & (tiles[tr, tc, 4] <= rows) & (rows < tiles[tr, tc, 5]))
+    assert in_box[hits].all()
+    assert (~in_box & (near <= far)).any()
     assert np.isinf(near).any() and np.isfinite(near).any()  # tiles without blocks exist
     # Marching only the tiles' depth ranges never adds work and changes no depth.
     with monkeypatch.context() as m:
