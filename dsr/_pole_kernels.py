@@ -55,21 +55,6 @@ def _cls(d):
     return 1 if d > 0 else -1
 
 
-@njit(inline=True)
-def _edge(eax, eidx, e, xs, ys, zs):
-    """Edge ``e``: its axis, its first end's index ``(i, j, k)`` and point ``(x0, y0, z0)``, and
-    the coordinates ``c0, c1`` of its two ends along its axis."""
-    axis = eax[e]
-    i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
-    if axis == 0:
-        c0, c1 = xs[i], xs[i + 1]
-    elif axis == 1:
-        c0, c1 = ys[j], ys[j + 1]
-    else:
-        c0, c1 = zs[k], zs[k + 1]
-    return axis, i, j, k, xs[i], ys[j], zs[k], c0, c1
-
-
 #: Points per block of the denominators' evaluation at the crossing edges' ends.
 BLOCK = 512
 
@@ -114,7 +99,7 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d
     for w in range(nw):
         used = max(min(4, nd - 4 * w), 0)
         zmask[w] = np.uint8(0x55 & ((1 << (2 * used)) - 1))
-    n, m, eax, eidx, eq = _scan(values, iso, classes.reshape((nz * ny * nx, nw)), nd, zmask, side)
+    n, m, codes, eq = _scan(values, iso, classes.reshape((nz * ny * nx, nw)), nd, zmask, side)
     counts[C_CROSSING] += n
     if n == 0:
         return
@@ -123,52 +108,74 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d
     bz = np.empty(BLOCK)
     bout = np.empty(BLOCK)
     bstack = np.empty((max(depth, 1), BLOCK))
-    # The tested edges: the first denominator that changes class (or is in the guard band) on
-    # each, and its values at the edge's ends.
-    t_edge = np.empty(m, dtype=np.int64)
-    t_q = np.empty(m, dtype=np.int64)
-    t_da = np.empty(m)
-    t_db = np.empty(m)
+    # The tested edges (packed as the scan packs them): the first denominator that changes class
+    # (or is in the guard band) on each, and its values at the edge's ends.
     if use_classes:
         # Every sample's classes came with the samples: the scan listed only the tested edges.
         nt = m
-        for t in range(nt):
-            t_edge[t] = t
-            t_q[t] = eq[t]
+        t_code, t_q = codes, eq
+        t_da = np.empty(nt)
+        t_db = np.empty(nt)
     else:
+        eax, eidx = _unpack(codes, m)
+        t_edge = np.empty(m, dtype=np.int64)
+        t_q = np.empty(m, dtype=np.int64)
+        t_da = np.empty(m)
+        t_db = np.empty(m)
         nt = _tested_by_evaluation(xs, ys, zs, eax, eidx, m, d_codes, d_args, d_lo, d_hi, d_same, depth, t_edge,
                                    t_q, t_da, t_db, bx, by, bz, bout, bstack, counts)
+        t_code = np.empty(nt, dtype=np.int64)
+        for t in range(nt):
+            t_code[t] = codes[t_edge[t]]
     counts[C_TESTED] += nt
     if nt == 0:
         return
-    order, starts = _by_denominator(t_q, nt, nd)
-    # Each tested edge's geometry, once: its axis, its first end and its ends' coordinates along
-    # its axis (a point at s along it is the first end with that coordinate c0 + s (c1 - c0)).
+    # Ordered by denominator once (a stable counting sort: each denominator's edges in scan
+    # order), so that every later stage walks one contiguous range per denominator.
+    starts = np.zeros(nd + 1, dtype=np.int64)
+    starts[nd] = nt
+    if nd > 1:
+        order = _by_denominator(t_q, nt, nd, starts)
+        t_code = t_code[order]
+        if not use_classes:
+            t_da = t_da[order]
+            t_db = t_db[order]
+    # Each tested edge's geometry, once: its axis, its first end (point and side-table index)
+    # and its ends' coordinates along its axis (a point at s along it is the first end with
+    # that coordinate c0 + s (c1 - c0)); f − τ at its ends as the samples store it.
     t_ax = np.empty(nt, dtype=np.int64)
+    t_s = np.empty(nt, dtype=np.int64)
     t_p = np.empty((nt, 3))
     t_c = np.empty((nt, 2))
-    g_a = np.empty(nt)  # f − τ at the edge's ends, as the samples store it
+    g_a = np.empty(nt)
     g_b = np.empty(nt)
     for t in range(nt):
-        axis, i, j, k, x0, y0, z0, c0, c1 = _edge(eax, eidx, t_edge[t], xs, ys, zs)
+        code = t_code[t]
+        axis = code & 3
+        i = (code >> 2) & 0xFFFFF
+        j = (code >> 22) & 0xFFFFF
+        k = code >> 42
         t_ax[t] = axis
-        t_p[t, 0], t_p[t, 1], t_p[t, 2] = x0, y0, z0
-        t_c[t, 0], t_c[t, 1] = c0, c1
+        t_s[t] = i + nxp * (j + ny * k)
+        t_p[t, 0], t_p[t, 1], t_p[t, 2] = xs[i], ys[j], zs[k]
         g_a[t] = np.float64(values[i, j, k]) - iso
         if axis == 0:
+            t_c[t, 0], t_c[t, 1] = xs[i], xs[i + 1]
             g_b[t] = np.float64(values[i + 1, j, k]) - iso
         elif axis == 1:
+            t_c[t, 0], t_c[t, 1] = ys[j], ys[j + 1]
             g_b[t] = np.float64(values[i, j + 1, k]) - iso
         else:
+            t_c[t, 0], t_c[t, 1] = zs[k], zs[k + 1]
             g_b[t] = np.float64(values[i, j, k + 1]) - iso
     if use_classes:
-        _den_at_ends(t_ax, t_p, t_c, order, starts, d_codes, d_args, d_lo, d_hi, t_da, t_db, bx, by, bz, bout,
-                     bstack, counts)
+        _den_at_ends(t_ax, t_p, t_c, starts, d_codes, d_args, d_lo, d_hi, t_da, t_db, bx, by, bz, bout, bstack,
+                     counts)
     t_lo = np.empty(nt)
     t_hi = np.empty(nt)
     t_zz = np.empty(nt, dtype=np.bool_)
-    _illinois(t_ax, t_p, t_c, t_da, t_db, order, starts, d_codes, d_args, d_lo, d_hi, steps, t_lo, t_hi, t_zz, bx, by,
-              bz, bout, bstack, counts)
+    _illinois(t_ax, t_p, t_c, t_da, t_db, starts, d_codes, d_args, d_lo, d_hi, steps, t_lo, t_hi, t_zz, bx, by, bz,
+              bout, bstack, counts)
     # f − τ at the ends of each bracket (of D's zero; of f's own sign change where D vanishes
     # along a grid line), in blocks of points.
     g_lo = np.empty(nt)
@@ -187,11 +194,10 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d
         sides = t_zz[t] or (((g_lo[t] > 0) == (g_a[t] > 0)) and ((g_hi[t] > 0) == (g_b[t] > 0)))
         if sides and abs(g_lo[t]) >= 0.5 * abs(g_a[t]) and abs(g_hi[t]) >= 0.5 * abs(g_b[t]):
             npole += 1
-            e = t_edge[t]
-            pole[eidx[e, 0] + nxp * (eidx[e, 1] + ny * eidx[e, 2])] |= np.uint8(1 << t_ax[t])
+            pole[t_s[t]] |= np.uint8(1 << t_ax[t])
     counts[C_POLE_EDGES] += npole
     if npole:
-        counts[C_POLE_CELLS] += _mark(side, pole, nxp, ny, nz, eax, eidx, t_edge, nt, mask)
+        counts[C_POLE_CELLS] += _mark(side, pole, nxp, ny, nz, t_code, t_ax, t_s, nt, npole, mask)
 
 
 @njit(inline=True)
@@ -208,10 +214,10 @@ def _at(axis, x0, y0, z0, c0, c1, s):
 
 
 @njit()
-def _den_at_ends(t_ax, t_p, t_c, order, starts, d_codes, d_args, d_lo, d_hi, t_da, t_db, bx, by, bz, bout, bstack,
-                 counts):
+def _den_at_ends(t_ax, t_p, t_c, starts, d_codes, d_args, d_lo, d_hi, t_da, t_db, bx, by, bz, bout, bstack, counts):
     """The chosen denominator's values at the tested edges' ends (the bracket starts from them),
-    in blocks of points per denominator: ``t_da``, ``t_db``."""
+    in blocks of points per denominator (denominator ``q``'s edges ``starts[q]:starts[q + 1]``):
+    ``t_da``, ``t_db``."""
     nd = d_lo.shape[0]
     for q in range(nd):
         r0, r1 = starts[q], starts[q + 1]
@@ -219,7 +225,7 @@ def _den_at_ends(t_ax, t_p, t_c, order, starts, d_codes, d_args, d_lo, d_hi, t_d
         for b0 in range(r0, r1, BLOCK // 2):
             nb = min(BLOCK // 2, r1 - b0)
             for r in range(nb):
-                t = order[b0 + r]
+                t = b0 + r
                 # the grid points themselves (c0 + 1 (c1 - c0) need not be c1)
                 bx[2 * r], by[2 * r], bz[2 * r] = t_p[t, 0], t_p[t, 1], t_p[t, 2]
                 bx[2 * r + 1], by[2 * r + 1], bz[2 * r + 1] = t_p[t, 0], t_p[t, 1], t_p[t, 2]
@@ -231,15 +237,15 @@ def _den_at_ends(t_ax, t_p, t_c, order, starts, d_codes, d_args, d_lo, d_hi, t_d
                     bz[2 * r + 1] = t_c[t, 1]
             run_points(d_codes[qa:qb], d_args[qa:qb], bx[:2 * nb], by[:2 * nb], bz[:2 * nb], bstack, bout)
             for r in range(nb):
-                t = order[b0 + r]
+                t = b0 + r
                 t_da[t] = bout[2 * r]
                 t_db[t] = bout[2 * r + 1]
         counts[C_POINTS] += 2 * (r1 - r0)
 
 
 @njit()
-def _illinois(t_ax, t_p, t_c, t_da, t_db, order, starts, d_codes, d_args, d_lo, d_hi, steps, t_lo, t_hi, t_zz, bx, by,
-              bz, bout, bstack, counts):
+def _illinois(t_ax, t_p, t_c, t_da, t_db, starts, d_codes, d_args, d_lo, d_hi, steps, t_lo, t_hi, t_zz, bx, by, bz,
+              bout, bstack, counts):
     """Bracket each tested edge's denominator zero, ``[t_lo, t_hi]`` (Illinois; see
     ``ga.poles._locate``), all open edges of one denominator advancing one step per block
     evaluation; ``t_zz``: both ends in the guard band (no zero of D to bracket)."""
@@ -269,8 +275,7 @@ def _illinois(t_ax, t_p, t_c, t_da, t_db, order, starts, d_codes, d_args, d_lo, 
         for q in range(nd):
             qa, qb = d_lo[q], d_hi[q]
             nopen = 0
-            for r in range(starts[q], starts[q + 1]):
-                t = order[r]
+            for t in range(starts[q], starts[q + 1]):
                 if t_open[t]:
                     todo[nopen] = t
                     nopen += 1
@@ -377,13 +382,10 @@ def _bisect_f(t_ax, t_p, t_c, t_zz, g_a, g_b, rounds, f_codes, f_args, iso, g_lo
 
 
 @njit()
-def _by_denominator(t_q, nt, nd):
-    """The tested edges ``0 .. nt-1`` ordered by denominator (stable counting sort): ``(order,
-    starts)``, denominator ``q``'s edges ``order[starts[q]:starts[q + 1]]``."""
-    starts = np.zeros(nd + 1, dtype=np.int64)
-    if nd == 1:
-        starts[1] = nt
-        return np.arange(nt), starts
+def _by_denominator(t_q, nt, nd, starts):
+    """The tested edges ``0 .. nt-1`` ordered by denominator (stable counting sort): ``order``;
+    ``starts`` (nd + 1,) receives the ranges, denominator ``q``'s edges ``order[starts[q]:starts[q + 1]]``."""
+    starts[:] = 0
     for t in range(nt):
         starts[t_q[t] + 1] += 1
     for q in range(nd):
@@ -394,7 +396,21 @@ def _by_denominator(t_q, nt, nd):
         q = t_q[t]
         order[fill[q]] = t
         fill[q] += 1
-    return order, starts
+    return order
+
+
+@njit()
+def _unpack(codes, m):
+    """The scan's packed edges ``codes[:m]`` as axis ``eax`` (m,) and first end ``eidx`` (m, 3)."""
+    eax = np.empty(m, dtype=np.int64)
+    eidx = np.empty((m, 3), dtype=np.int64)
+    for e in range(m):
+        code = codes[e]
+        eax[e] = code & 3
+        eidx[e, 0] = (code >> 2) & 0xFFFFF
+        eidx[e, 1] = (code >> 22) & 0xFFFFF
+        eidx[e, 2] = code >> 42
+    return eax, eidx
 
 
 @njit()
@@ -531,10 +547,10 @@ def _scan(values, iso, cls2, nd, zmask, side):
     NaN – an edge crosses exactly when its ends' sides are 0 and 1, so eight edges are tested in
     one word operation and NaN needs no branch.  ``cls2`` (nz * ny * nx, nw) the recorded
     classes (``nw = 0``: none), ``zmask[w]`` the low bits of word ``w``'s fields in use (a field
-    0 is the guard band).  Returns ``(n, m, eax, eidx, eq)``: ``n`` crossing edges; the ``m``
+    0 is the guard band).  Returns ``(n, m, codes, eq)``: ``n`` crossing edges; the ``m``
     listed – every crossing edge without classes, the *tested* ones with classes (the first
     denominator ``eq`` that changes class or is in the guard band on the edge, NaN ends
-    excluded) – as axis ``eax`` (m,) and first end ``eidx`` (m, 3).  A row's edges along x, to
+    excluded) – packed ``axis | i << 2 | j << 22 | k << 42`` (the edge's axis and first end).  A row's edges along x, to
     the row before (y) and to the slab before (z) are found while its sides are cache-hot.
     """
     nx, ny, nz = values.shape
@@ -624,15 +640,7 @@ def _scan(values, iso, cls2, nd, zmask, side):
         codes[m:m + nb] = buf[:nb]
         qs[m:m + nb] = bufq[:nb]
         m += nb
-    eax = np.empty(m, dtype=np.int64)
-    eidx = np.empty((m, 3), dtype=np.int64)
-    for e in range(m):
-        code = codes[e]
-        eax[e] = code & 3
-        eidx[e, 0] = (code >> 2) & 0xFFFFF
-        eidx[e, 1] = (code >> 22) & 0xFFFFF
-        eidx[e, 2] = code >> 42
-    return n, m, eax, eidx, qs
+    return n, m, codes[:m], qs[:m]
 
 
 @njit()
@@ -654,20 +662,21 @@ def _first_class_change(cls2, nd, zmask, s0, s1):
 
 
 @njit()
-def _mark(side, pole, nx, ny, nz, eax, eidx, t_edge, nt, mask):
+def _mark(side, pole, nx, ny, nz, t_code, t_ax, t_s, nt, npole, mask):
     """Mark the cells around the pole edges (``pole[s]`` bit ``a``: the edge along axis ``a`` from
-    sample ``s`` of the table ``side``, rows of ``nx`` – padded – entries): 1 when none of a
-    cell's 12 edges is a root edge (crossing – by ``side`` – and not a pole edge), 2 otherwise;
-    returns the number of pole cells (1)."""
+    sample ``s`` of the table ``side``, rows of ``nx`` – padded – entries; the tested edges packed
+    in ``t_code``, their axes ``t_ax`` and first ends' samples ``t_s``): 1 when none of a cell's 12
+    edges is a root edge (crossing – by ``side`` – and not a pole edge), 2 otherwise; returns the
+    number of pole cells (1)."""
     cx, cy, cz = mask.shape[0], ny - 1, nz - 1
-    cand = np.empty((4 * nt + 4, 3), dtype=np.int64)
+    cand = np.empty((4 * npole, 3), dtype=np.int64)
     nc = 0
     for t in range(nt):
-        e = t_edge[t]
-        axis = eax[e]
-        i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
-        if (pole[i + nx * (j + ny * k)] >> axis) & 1 == 0:
+        axis = t_ax[t]
+        if (pole[t_s[t]] >> axis) & 1 == 0:
             continue
+        code = t_code[t]
+        i, j, k = (code >> 2) & 0xFFFFF, (code >> 22) & 0xFFFFF, code >> 42
         for u in range(2):
             for w in range(2):
                 ci, cj, ck = i, j, k
