@@ -180,7 +180,7 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d
     # along a grid line), in blocks of points.
     g_lo = np.empty(nt)
     g_hi = np.empty(nt)
-    _f_at_brackets(t_ax, t_p, t_c, t_lo, t_hi, t_zz, f_codes, f_args, iso, g_lo, g_hi, bx, by, bz, bout, bstack,
+    _f_at_brackets(t_ax, t_p, t_c, t_lo, t_hi, t_zz, g_a, f_codes, f_args, iso, g_lo, g_hi, bx, by, bz, bout, bstack,
                    counts)
     _bisect_f(t_ax, t_p, t_c, t_zz, g_a, g_b, 2 * steps, f_codes, f_args, iso, g_lo, g_hi, bx, by, bz, bout, bstack,
               counts)
@@ -314,30 +314,44 @@ def _illinois(t_ax, t_p, t_c, t_da, t_db, starts, d_codes, d_args, d_lo, d_hi, s
 
 
 @njit()
-def _f_at_brackets(t_ax, t_p, t_c, t_lo, t_hi, t_zz, f_codes, f_args, iso, g_lo, g_hi, bx, by, bz, bout, bstack,
+def _f_at_brackets(t_ax, t_p, t_c, t_lo, t_hi, t_zz, g_a, f_codes, f_args, iso, g_lo, g_hi, bx, by, bz, bout, bstack,
                    counts):
-    """f − τ at both ends of each bracket of D's zero (not where D vanishes along the edge: there
+    """f − τ at the ends of each bracket of D's zero (not where D vanishes along the edge: there
     f's own sign change is bisected), in blocks of points (f is the longest program: evaluated
-    point by point it cost more than the rest of the test)."""
+    point by point it cost more than the rest of the test).
+
+    The first end everywhere, the second only where the first passes the rule's test (on its
+    grid end's side, ``|g|`` not shrunk below half): elsewhere the edge is a root edge whatever
+    the second end holds, and ``g_hi`` is NaN (which fails the test too)."""
     nt = t_lo.shape[0]
-    t = 0
-    while t < nt:
-        nb = 0
-        first = t
-        while t < nt and nb + 2 <= BLOCK:
-            if not t_zz[t]:
-                axis, x0, y0, z0, c0, c1 = t_ax[t], t_p[t, 0], t_p[t, 1], t_p[t, 2], t_c[t, 0], t_c[t, 1]
-                bx[nb], by[nb], bz[nb] = _at(axis, x0, y0, z0, c0, c1, t_lo[t])
-                bx[nb + 1], by[nb + 1], bz[nb + 1] = _at(axis, x0, y0, z0, c0, c1, t_hi[t])
-                nb += 2
-            t += 1
+    todo = np.empty(nt, dtype=np.int64)
+    nb = 0
+    for t in range(nt):
+        if not t_zz[t]:
+            todo[nb] = t
+            nb += 1
+    _f_at(todo, nb, t_lo, t_ax, t_p, t_c, f_codes, f_args, iso, g_lo, bx, by, bz, bout, bstack, counts)
+    nhi = 0
+    for r in range(nb):
+        t = todo[r]
+        g_hi[t] = math.nan
+        if ((g_lo[t] > 0) == (g_a[t] > 0)) and abs(g_lo[t]) >= 0.5 * abs(g_a[t]):
+            todo[nhi] = t
+            nhi += 1
+    _f_at(todo, nhi, t_hi, t_ax, t_p, t_c, f_codes, f_args, iso, g_hi, bx, by, bz, bout, bstack, counts)
+
+
+@njit()
+def _f_at(todo, n, t_s, t_ax, t_p, t_c, f_codes, f_args, iso, g, bx, by, bz, bout, bstack, counts):
+    """``g[t] = f − τ`` at ``t_s[t]`` along edge ``t`` for the edges ``todo[:n]``, in blocks of points."""
+    for b0 in range(0, n, BLOCK):
+        nb = min(BLOCK, n - b0)
+        for r in range(nb):
+            t = todo[b0 + r]
+            bx[r], by[r], bz[r] = _at(t_ax[t], t_p[t, 0], t_p[t, 1], t_p[t, 2], t_c[t, 0], t_c[t, 1], t_s[t])
         run_points(f_codes, f_args, bx[:nb], by[:nb], bz[:nb], bstack, bout)
-        r = 0
-        for u in range(first, t):
-            if not t_zz[u]:
-                g_lo[u] = bout[r] - iso
-                g_hi[u] = bout[r + 1] - iso
-                r += 2
+        for r in range(nb):
+            g[todo[b0 + r]] = bout[r] - iso
         counts[C_POINTS] += nb
 
 
@@ -659,6 +673,12 @@ def _first_class_change(cls2, nd, zmask, s0, s1):
             if ca != CLASS_NAN and cb != CLASS_NAN and (ca != cb or ca == CLASS_Z or cb == CLASS_Z):
                 return 4 * cw + fld
     return -1
+
+
+@njit(inline=True)
+def _bit(a, b):
+    """1 when sides ``a``, ``b`` (0, 1, 2 for NaN) cross, else 0 (int64)."""
+    return np.int64((a ^ b) == 1)
 
 
 @njit()
