@@ -675,12 +675,6 @@ def _first_class_change(cls2, nd, zmask, s0, s1):
     return -1
 
 
-@njit(inline=True)
-def _bit(a, b):
-    """1 when sides ``a``, ``b`` (0, 1, 2 for NaN) cross, else 0 (int64)."""
-    return np.int64((a ^ b) == 1)
-
-
 @njit()
 def _mark(side, pole, nx, ny, nz, t_code, t_ax, t_s, nt, npole, mask):
     """Mark the cells around the pole edges (``pole[s]`` bit ``a``: the edge along axis ``a`` from
