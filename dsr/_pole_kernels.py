@@ -539,6 +539,13 @@ def _grow(codes, qs, need):
 
 #: Bytes of the side table per byte of a word; the crossing bits of a word of eight sides.
 LOW = np.uint64(0x0101010101010101)
+#: The index of a word's lowest set bit from the bit alone (de Bruijn: ``(bit * MAGIC) >> 58``
+#: is distinct for each of the 64 bits; integer operations only, so it also runs without numba).
+_DEBRUIJN_MAGIC = np.uint64(0x03F79D71B4CB0A89)
+_DEBRUIJN = np.zeros(64, dtype=np.uint8)
+for _b in range(64):
+    _DEBRUIJN[((1 << _b) * 0x03F79D71B4CB0A89 & 0xFFFFFFFFFFFFFFFF) >> 58] = _b
+del _b
 #: A word of eight sides of padding (2, "NaN": never an end of a crossing edge).
 PAD = np.uint64(0x0202020202020202)
 
@@ -593,12 +600,18 @@ def _scan(values, iso, cls2, nd, zmask, side):
     cw = np.empty(nwx * ny, dtype=np.uint64)
     for k in range(nz):
         uk = np.uint64(k)
-        for j in range(uny):
-            src = (uk * uny + j) * unx
-            dst = (uk * uny + j) * unxp
-            for i in range(unx):
+        if nxp == nx:  # rows without padding: the slab's sides in one loop (no loop set-up per row)
+            src = uk * uny * unx
+            for i in range(uny * unx):
                 v = np.float64(flat[src + i])
-                side[dst + i] = np.uint8(v > iso) | (np.uint8(v != v) << np.uint8(1))
+                side[src + i] = np.uint8(v > iso) | (np.uint8(v != v) << np.uint8(1))
+        else:
+            for j in range(uny):
+                src = (uk * uny + j) * unx
+                dst = (uk * uny + j) * unxp
+                for i in range(unx):
+                    v = np.float64(flat[src + i])
+                    side[dst + i] = np.uint8(v > iso) | (np.uint8(v != v) << np.uint8(1))
         # The slab's crossing words in flat loops over its words (they vectorise): byte r of word
         # w of row j – bit 0 the x edge from sample 8w + r, bit 1 the y edge to it from row j - 1,
         # bit 2 the z edge to it from slab k - 1.
@@ -628,27 +641,28 @@ def _scan(values, iso, cls2, nd, zmask, side):
             c = cw_words[t]
             j = np.int64(cw_at[t] >> np.uint64(32))
             w = np.int64(cw_at[t] & np.uint64(0xFFFFFFFF))
-            for byte in range(8):
-                cb = (c >> np.uint64(8 * byte)) & np.uint64(7)
-                if cb == 0:
-                    continue
-                i = 8 * w + byte
-                s1 = i + nx * (j + ny * k)  # the sample, in the classes' numbering
-                for axis in range(3):
-                    if (cb >> np.uint64(axis)) & np.uint64(1) == 0:
+            row = nx * (j + ny * k)  # the row's first sample, in the classes' numbering
+            # The word's set bits, lowest first (bit 8 r + a: the edge along axis a to byte r's
+            # sample): one iteration per crossing edge, not 24 tests per word.
+            while c != np.uint64(0):
+                low = c & (~c + one)
+                c ^= low
+                bit = np.int64(_DEBRUIJN[(low * _DEBRUIJN_MAGIC) >> np.uint64(58)])
+                axis = bit & 7
+                i = 8 * w + (bit >> 3)
+                s1 = i + row
+                s0 = s1 - (0 if axis == 0 else (nx if axis == 1 else nx * ny))
+                sb = s1 + (1 if axis == 0 else 0)
+                n += 1
+                q = -1
+                if use:
+                    q = _first_class_change(cls2, nd, zmask, s0, sb)
+                    if q < 0:
                         continue
-                    s0 = s1 - (0 if axis == 0 else (nx if axis == 1 else nx * ny))
-                    sb = s1 + (1 if axis == 0 else 0)
-                    n += 1
-                    q = -1
-                    if use:
-                        q = _first_class_change(cls2, nd, zmask, s0, sb)
-                        if q < 0:
-                            continue
-                    # axis | i << 2 | j << 22 | k << 42 of the edge's first end (unpacked by shifts)
-                    buf[nb] = axis | (i << 2) | ((j - (axis == 1)) << 22) | ((k - (axis == 2)) << 42)
-                    bufq[nb] = q
-                    nb += 1
+                # axis | i << 2 | j << 22 | k << 42 of the edge's first end (unpacked by shifts)
+                buf[nb] = axis | (i << 2) | ((j - (axis == 1)) << 22) | ((k - (axis == 2)) << 42)
+                bufq[nb] = q
+                nb += 1
         if m + nb > codes.shape[0]:
             codes, qs = _grow(codes, qs, m + nb)
         codes[m:m + nb] = buf[:nb]
