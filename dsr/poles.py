@@ -58,6 +58,15 @@ def _kernels():
 def _box(domain) -> np.ndarray:
     """``domain`` as a (3, 2) float64 array, accepted exactly when :class:`dsr.Domain` accepts it
     (whose message a bad one gets); a plain check first, because this runs once per tree."""
+    if type(domain) is tuple and len(domain) == 3:
+        # the common case, a volume's bounds: plain floats checked in one expression (~2 µs)
+        try:
+            (a, b), (c, d), (e, f) = domain
+            if type(a) is type(b) is type(c) is type(d) is type(e) is type(f) is float and (
+                    -math.inf < a < b < math.inf and -math.inf < c < d < math.inf and -math.inf < e < f < math.inf):
+                return np.array(domain)
+        except (TypeError, ValueError):
+            pass
     try:
         (a, b), (c, d), (e, f) = domain
         lows, highs = (float(a), float(c), float(e)), (float(b), float(d), float(f))

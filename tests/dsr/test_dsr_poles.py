@@ -233,3 +233,16 @@ def test_spans_and_classes_are_checked():
         dsr.pole_cells(values.values, DOM, tape, spans, classes=classes.astype(np.int16))
     with pytest.raises(ValueError, match="sites"):
         dsr.voxelise(lambda x, y, z: x, 8, DOM, sites=sites)
+
+
+def test_sites_are_checked_before_voxelising():
+    # 1/x - y: instructions const, x, /, y, -; a site may only sit at the '/' (or a '^').
+    field = compile_expr(parse_postfix("a1x/y-", {"a1": 1.0})).instructions
+    tape = dsr.Tape(field)
+    sites, _ = pole_sites(field)
+    assert list(sites) == [-1, -1, 0, -1, -1]
+    _, classes = dsr.voxelise(tape, 6, DOM, sites=np.array(sites))
+    assert classes.shape == (6, 6, 6, 1)
+    for bad in ([-1, -1, 0, -1], [-1, 0, -1, -1, -1], [-1, -1, -2, -1, -1], [-1, -1, 0, -1, 1]):
+        with pytest.raises(ValueError, match="sites"):
+            dsr.voxelise(tape, 6, DOM, sites=bad)
