@@ -697,7 +697,11 @@ def _mark(side, pole, nx, ny, nz, t_code, t_ax, t_s, nt, npole, mask):
     edges is a root edge (crossing – by ``side`` – and not a pole edge), 2 otherwise; returns the
     number of pole cells (1)."""
     cx, cy, cz = mask.shape[0], ny - 1, nz - 1
-    cand = np.empty((4 * npole, 3), dtype=np.int64)
+    # Candidates as flat indices, unsigned (a signed computed index costs numba a wrap-around
+    # check per access): the cell's first corner in the side table, the cell in the mask.
+    cand_s = np.empty(4 * npole, dtype=np.uint64)
+    cand_m = np.empty(4 * npole, dtype=np.uint64)
+    mflat = mask.reshape(cx * cy * cz)
     nc = 0
     for t in range(nt):
         axis = t_ax[t]
@@ -719,29 +723,29 @@ def _mark(side, pole, nx, ny, nz, t_code, t_ax, t_s, nt, npole, mask):
                     cj -= w
                 if ci < 0 or cj < 0 or ck < 0 or ci >= cx or cj >= cy or ck >= cz:
                     continue
-                if mask[ci, cj, ck] == 0:
-                    mask[ci, cj, ck] = 1
-                    cand[nc, 0] = ci
-                    cand[nc, 1] = cj
-                    cand[nc, 2] = ck
+                cm = np.uint64((ci * cy + cj) * cz + ck)
+                if mflat[cm] == 0:
+                    mflat[cm] = 1
+                    cand_s[nc] = np.uint64(ci + nx * (cj + ny * ck))
+                    cand_m[nc] = cm
                     nc += 1
     kept = 0
-    dy, dz = nx, nx * ny
+    dy, dz, one = np.uint64(nx), np.uint64(nx * ny), np.uint64(1)
     for c in range(nc):
-        s = cand[c, 0] + nx * (cand[c, 1] + ny * cand[c, 2])
+        s = cand_s[c]
         # The cell's 12 edges from its 8 corners' sides; a root edge crosses and is no pole edge.
-        a, b = side[s], side[s + 1]
-        cc, d = side[s + dy], side[s + dy + 1]
-        e, f = side[s + dz], side[s + dz + 1]
-        g, h = side[s + dy + dz], side[s + dy + dz + 1]
+        a, b = side[s], side[s + one]
+        cc, d = side[s + dy], side[s + dy + one]
+        e, f = side[s + dz], side[s + dz + one]
+        g, h = side[s + dy + dz], side[s + dy + dz + one]
         root = ((a + b == 1 and pole[s] & 1 == 0) or (cc + d == 1 and pole[s + dy] & 1 == 0)
                 or (e + f == 1 and pole[s + dz] & 1 == 0) or (g + h == 1 and pole[s + dy + dz] & 1 == 0)
-                or (a + cc == 1 and pole[s] & 2 == 0) or (b + d == 1 and pole[s + 1] & 2 == 0)
-                or (e + g == 1 and pole[s + dz] & 2 == 0) or (f + h == 1 and pole[s + dz + 1] & 2 == 0)
-                or (a + e == 1 and pole[s] & 4 == 0) or (b + f == 1 and pole[s + 1] & 4 == 0)
-                or (cc + g == 1 and pole[s + dy] & 4 == 0) or (d + h == 1 and pole[s + dy + 1] & 4 == 0))
+                or (a + cc == 1 and pole[s] & 2 == 0) or (b + d == 1 and pole[s + one] & 2 == 0)
+                or (e + g == 1 and pole[s + dz] & 2 == 0) or (f + h == 1 and pole[s + dz + one] & 2 == 0)
+                or (a + e == 1 and pole[s] & 4 == 0) or (b + f == 1 and pole[s + one] & 4 == 0)
+                or (cc + g == 1 and pole[s + dy] & 4 == 0) or (d + h == 1 and pole[s + dy + one] & 4 == 0))
         if root:
-            mask[cand[c, 0], cand[c, 1], cand[c, 2]] = 2
+            mflat[cand_m[c]] = 2
         else:
             kept += 1
     return kept
