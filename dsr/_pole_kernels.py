@@ -144,7 +144,7 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d
     # and its ends' coordinates along its axis (a point at s along it is the first end with
     # that coordinate c0 + s (c1 - c0)); f − τ at its ends as the samples store it.
     t_ax = np.empty(nt, dtype=np.int64)
-    t_s = np.empty(nt, dtype=np.int64)
+    t_s = np.empty(nt, dtype=np.uint64)  # unsigned: an index read from an array, no wrap-around check
     t_p = np.empty((nt, 3))
     t_c = np.empty((nt, 2))
     g_a = np.empty(nt)
@@ -269,13 +269,15 @@ def _illinois(t_ax, t_p, t_c, t_da, t_db, starts, d_codes, d_args, d_lo, d_hi, s
         f_hi[t] = db
         t_open[t] = not (z_lo or z_hi)
         t_zz[t] = z_lo and z_hi
-    todo = np.empty(nt, dtype=np.int64)
+    # Unsigned edge numbers: indices read from an array cost numba a wrap-around check per
+    # access when signed (nine arrays are indexed by each).
+    todo = np.empty(nt, dtype=np.uint64)
     for it in range(steps):
         secant = it % 3 != 2  # every third step a bisection, so that a bracket always shrinks
         for q in range(nd):
             qa, qb = d_lo[q], d_hi[q]
             nopen = 0
-            for t in range(starts[q], starts[q + 1]):
+            for t in range(np.uint64(starts[q]), np.uint64(starts[q + 1])):
                 if t_open[t]:
                     todo[nopen] = t
                     nopen += 1
@@ -324,7 +326,7 @@ def _f_at_brackets(t_ax, t_p, t_c, t_lo, t_hi, t_zz, g_a, f_codes, f_args, iso, 
     grid end's side, ``|g|`` not shrunk below half): elsewhere the edge is a root edge whatever
     the second end holds, and ``g_hi`` is NaN (which fails the test too)."""
     nt = t_lo.shape[0]
-    todo = np.empty(nt, dtype=np.int64)
+    todo = np.empty(nt, dtype=np.uint64)  # unsigned: no wrap-around check per access
     nb = 0
     for t in range(nt):
         if not t_zz[t]:
@@ -367,7 +369,7 @@ def _bisect_f(t_ax, t_p, t_c, t_zz, g_a, g_b, rounds, f_codes, f_args, iso, g_lo
         nz += t_zz[t]
     if nz == 0:
         return
-    zz = np.empty(nz, dtype=np.int64)
+    zz = np.empty(nz, dtype=np.uint64)
     b_lo = np.zeros(nz)
     b_hi = np.ones(nz)
     u = 0
