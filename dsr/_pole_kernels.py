@@ -149,25 +149,27 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d
     t_c = np.empty((nt, 2))
     g_a = np.empty(nt)
     g_b = np.empty(nt)
+    unxp, uny, m20, two, one = np.uint64(nxp), np.uint64(ny), np.uint64(0xFFFFF), np.uint64(2), np.uint64(1)
     for t in range(nt):
-        code = t_code[t]
-        axis = code & 3
-        i = (code >> 2) & 0xFFFFF
-        j = (code >> 22) & 0xFFFFF
-        k = code >> 42
+        # unpacked unsigned: the indices below then need no wrap-around check
+        code = np.uint64(t_code[t])
+        axis = np.int64(code & np.uint64(3))
+        i = (code >> two) & m20
+        j = (code >> np.uint64(22)) & m20
+        k = code >> np.uint64(42)
         t_ax[t] = axis
-        t_s[t] = i + nxp * (j + ny * k)
+        t_s[t] = i + unxp * (j + uny * k)
         t_p[t, 0], t_p[t, 1], t_p[t, 2] = xs[i], ys[j], zs[k]
         g_a[t] = np.float64(values[i, j, k]) - iso
         if axis == 0:
-            t_c[t, 0], t_c[t, 1] = xs[i], xs[i + 1]
-            g_b[t] = np.float64(values[i + 1, j, k]) - iso
+            t_c[t, 0], t_c[t, 1] = xs[i], xs[i + one]
+            g_b[t] = np.float64(values[i + one, j, k]) - iso
         elif axis == 1:
-            t_c[t, 0], t_c[t, 1] = ys[j], ys[j + 1]
-            g_b[t] = np.float64(values[i, j + 1, k]) - iso
+            t_c[t, 0], t_c[t, 1] = ys[j], ys[j + one]
+            g_b[t] = np.float64(values[i, j + one, k]) - iso
         else:
-            t_c[t, 0], t_c[t, 1] = zs[k], zs[k + 1]
-            g_b[t] = np.float64(values[i, j, k + 1]) - iso
+            t_c[t, 0], t_c[t, 1] = zs[k], zs[k + one]
+            g_b[t] = np.float64(values[i, j, k + one]) - iso
     if use_classes:
         _den_at_ends(t_ax, t_p, t_c, starts, d_codes, d_args, d_lo, d_hi, t_da, t_db, bx, by, bz, bout, bstack,
                      counts)
@@ -658,7 +660,7 @@ def _scan(values, iso, cls2, nd, zmask, side):
                 n += 1
                 q = -1
                 if use:
-                    q = _first_class_change(cls2, nd, zmask, s0, sb)
+                    q = _first_class_change(cls2, nd, zmask, np.uint64(s0), np.uint64(sb))
                     if q < 0:
                         continue
                 # axis | i << 2 | j << 22 | k << 42 of the edge's first end (unpacked by shifts)
