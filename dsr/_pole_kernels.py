@@ -3,16 +3,18 @@ the NumPy twin the tests hold it to, cell for cell and counter for counter).
 
 One pass over the grid, slab by slab (:func:`_scan`), computes the sides of the samples, finds the
 crossing edges eight at a time in word operations and – with the classes the voxeliser recorded
-– lists only the *tested* edges with their denominator; then, in blocks of points per
-denominator, D at the tested edges' ends (:func:`_den_at_ends`), D's Illinois steps
-(:func:`_illinois`), f at the brackets' ends (:func:`_f_at_brackets`) or, where D vanishes along
-a grid line, f's own bisection (:func:`_bisect_f`); the decision, and the cells around the pole
-edges marked (:func:`_mark`).  Without classes the denominators are bounded per block of cells and
+– lists only the *tested* edges with their denominator, ordered by denominator once; then, in
+blocks of points per denominator, D at the tested edges' ends (:func:`_den_at_ends`), D's
+Illinois steps (:func:`_illinois`), f at the brackets' ends (:func:`_f_at_brackets`: the second
+end only where the first passes the test) or, where D vanishes along a grid line, f's own
+bisection (:func:`_bisect_f`); the decision, and the cells around the pole edges marked
+(:func:`_mark`).  Without classes the denominators are bounded per block of cells and
 evaluated at the crossing edges' ends (:func:`_tested_by_evaluation`).  Every ``t``, every point
 and every comparison is the twin's formula, so the two agree bit for bit.
 
-Performance notes (each measured, ``docs/poles.md``): indices computed in the grid loops are
-unsigned (numba's wrap-around check on a signed index kept those loops scalar); per-point helpers
+Performance notes (each measured, ``docs/poles.md``): indices computed in the grid loops, and
+indices read from arrays (edge numbers, packed edges), are unsigned (numba checks a signed index
+for wrap-around on every access; in the grid loops that check also kept them scalar); per-point helpers
 take scalars, never arrays (each array argument costs a reference count per call); lists that
 grow inside a hot loop are slab buffers appended after the slab; packed edges are unpacked by
 shifts (a 64-bit division costs ~40 cycles).
