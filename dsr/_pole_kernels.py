@@ -3,16 +3,18 @@ the NumPy twin the tests hold it to, cell for cell and counter for counter).
 
 One pass over the grid, slab by slab (:func:`_scan`), computes the sides of the samples, finds the
 crossing edges eight at a time in word operations and – with the classes the voxeliser recorded
-– lists only the *tested* edges with their denominator; then, in blocks of points per
-denominator, D at the tested edges' ends (:func:`_den_at_ends`), D's Illinois steps
-(:func:`_illinois`), f at the brackets' ends (:func:`_f_at_brackets`) or, where D vanishes along
-a grid line, f's own bisection (:func:`_bisect_f`); the decision, and the cells around the pole
-edges marked (:func:`_mark`).  Without classes the denominators are bounded per block of cells and
+– lists only the *tested* edges with their denominator, ordered by denominator once; then, in
+blocks of points per denominator, D at the tested edges' ends (:func:`_den_at_ends`), D's
+Illinois steps (:func:`_illinois`), f at the brackets' ends (:func:`_f_at_brackets`: the second
+end only where the first passes the test) or, where D vanishes along a grid line, f's own
+bisection (:func:`_bisect_f`); the decision, and the cells around the pole edges marked
+(:func:`_mark`).  Without classes the denominators are bounded per block of cells and
 evaluated at the crossing edges' ends (:func:`_tested_by_evaluation`).  Every ``t``, every point
 and every comparison is the twin's formula, so the two agree bit for bit.
 
-Performance notes (each measured, ``docs/poles.md``): indices computed in the grid loops are
-unsigned (numba's wrap-around check on a signed index kept those loops scalar); per-point helpers
+Performance notes (each measured, ``docs/poles.md``): indices computed in the grid loops, and
+indices read from arrays (edge numbers, packed edges), are unsigned (numba checks a signed index
+for wrap-around on every access; in the grid loops that check also kept them scalar); per-point helpers
 take scalars, never arrays (each array argument costs a reference count per call); lists that
 grow inside a hot loop are slab buffers appended after the slab; packed edges are unpacked by
 shifts (a 64-bit division costs ~40 cycles).
@@ -53,21 +55,6 @@ def _cls(d):
     if abs(d) < EPS:
         return 0
     return 1 if d > 0 else -1
-
-
-@njit(inline=True)
-def _edge(eax, eidx, e, xs, ys, zs):
-    """Edge ``e``: its axis, its first end's index ``(i, j, k)`` and point ``(x0, y0, z0)``, and
-    the coordinates ``c0, c1`` of its two ends along its axis."""
-    axis = eax[e]
-    i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
-    if axis == 0:
-        c0, c1 = xs[i], xs[i + 1]
-    elif axis == 1:
-        c0, c1 = ys[j], ys[j + 1]
-    else:
-        c0, c1 = zs[k], zs[k + 1]
-    return axis, i, j, k, xs[i], ys[j], zs[k], c0, c1
 
 
 #: Points per block of the denominators' evaluation at the crossing edges' ends.
@@ -114,7 +101,7 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d
     for w in range(nw):
         used = max(min(4, nd - 4 * w), 0)
         zmask[w] = np.uint8(0x55 & ((1 << (2 * used)) - 1))
-    n, m, eax, eidx, eq = _scan(values, iso, classes.reshape((nz * ny * nx, nw)), nd, zmask, side)
+    n, m, codes, eq = _scan(values, iso, classes.reshape((nz * ny * nx, nw)), nd, zmask, side)
     counts[C_CROSSING] += n
     if n == 0:
         return
@@ -123,57 +110,81 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d
     bz = np.empty(BLOCK)
     bout = np.empty(BLOCK)
     bstack = np.empty((max(depth, 1), BLOCK))
-    # The tested edges: the first denominator that changes class (or is in the guard band) on
-    # each, and its values at the edge's ends.
-    t_edge = np.empty(m, dtype=np.int64)
-    t_q = np.empty(m, dtype=np.int64)
-    t_da = np.empty(m)
-    t_db = np.empty(m)
+    # The tested edges (packed as the scan packs them): the first denominator that changes class
+    # (or is in the guard band) on each, and its values at the edge's ends.
     if use_classes:
         # Every sample's classes came with the samples: the scan listed only the tested edges.
         nt = m
-        for t in range(nt):
-            t_edge[t] = t
-            t_q[t] = eq[t]
+        t_code, t_q = codes, eq
+        t_da = np.empty(nt)
+        t_db = np.empty(nt)
     else:
+        eax, eidx = _unpack(codes, m)
+        t_edge = np.empty(m, dtype=np.int64)
+        t_q = np.empty(m, dtype=np.int64)
+        t_da = np.empty(m)
+        t_db = np.empty(m)
         nt = _tested_by_evaluation(xs, ys, zs, eax, eidx, m, d_codes, d_args, d_lo, d_hi, d_same, depth, t_edge,
                                    t_q, t_da, t_db, bx, by, bz, bout, bstack, counts)
+        t_code = np.empty(nt, dtype=np.int64)
+        for t in range(nt):
+            t_code[t] = codes[t_edge[t]]
     counts[C_TESTED] += nt
     if nt == 0:
         return
-    order, starts = _by_denominator(t_q, nt, nd)
-    # Each tested edge's geometry, once: its axis, its first end and its ends' coordinates along
-    # its axis (a point at s along it is the first end with that coordinate c0 + s (c1 - c0)).
+    # Ordered by denominator once (a stable counting sort: each denominator's edges in scan
+    # order), so that every later stage walks one contiguous range per denominator.
+    starts = np.zeros(nd + 1, dtype=np.int64)
+    starts[nd] = nt
+    if nd > 1:
+        order = _by_denominator(t_q, nt, nd, starts)
+        t_code = t_code[order]
+        if not use_classes:
+            t_da = t_da[order]
+            t_db = t_db[order]
+    # Each tested edge's geometry, once: its axis, its first end (point and side-table index)
+    # and its ends' coordinates along its axis (a point at s along it is the first end with
+    # that coordinate c0 + s (c1 - c0)); f − τ at its ends as the samples store it.
     t_ax = np.empty(nt, dtype=np.int64)
+    t_s = np.empty(nt, dtype=np.uint64)  # unsigned: an index read from an array, no wrap-around check
     t_p = np.empty((nt, 3))
     t_c = np.empty((nt, 2))
-    g_a = np.empty(nt)  # f − τ at the edge's ends, as the samples store it
+    g_a = np.empty(nt)
     g_b = np.empty(nt)
+    unxp, uny, m20, two, one = np.uint64(nxp), np.uint64(ny), np.uint64(0xFFFFF), np.uint64(2), np.uint64(1)
     for t in range(nt):
-        axis, i, j, k, x0, y0, z0, c0, c1 = _edge(eax, eidx, t_edge[t], xs, ys, zs)
+        # unpacked unsigned: the indices below then need no wrap-around check
+        code = np.uint64(t_code[t])
+        axis = np.int64(code & np.uint64(3))
+        i = (code >> two) & m20
+        j = (code >> np.uint64(22)) & m20
+        k = code >> np.uint64(42)
         t_ax[t] = axis
-        t_p[t, 0], t_p[t, 1], t_p[t, 2] = x0, y0, z0
-        t_c[t, 0], t_c[t, 1] = c0, c1
+        t_s[t] = i + unxp * (j + uny * k)
+        t_p[t, 0], t_p[t, 1], t_p[t, 2] = xs[i], ys[j], zs[k]
         g_a[t] = np.float64(values[i, j, k]) - iso
         if axis == 0:
-            g_b[t] = np.float64(values[i + 1, j, k]) - iso
+            t_c[t, 0], t_c[t, 1] = xs[i], xs[i + one]
+            g_b[t] = np.float64(values[i + one, j, k]) - iso
         elif axis == 1:
-            g_b[t] = np.float64(values[i, j + 1, k]) - iso
+            t_c[t, 0], t_c[t, 1] = ys[j], ys[j + one]
+            g_b[t] = np.float64(values[i, j + one, k]) - iso
         else:
-            g_b[t] = np.float64(values[i, j, k + 1]) - iso
+            t_c[t, 0], t_c[t, 1] = zs[k], zs[k + one]
+            g_b[t] = np.float64(values[i, j, k + one]) - iso
     if use_classes:
-        _den_at_ends(t_ax, t_p, t_c, order, starts, d_codes, d_args, d_lo, d_hi, t_da, t_db, bx, by, bz, bout,
-                     bstack, counts)
+        _den_at_ends(t_ax, t_p, t_c, starts, d_codes, d_args, d_lo, d_hi, t_da, t_db, bx, by, bz, bout, bstack,
+                     counts)
     t_lo = np.empty(nt)
     t_hi = np.empty(nt)
     t_zz = np.empty(nt, dtype=np.bool_)
-    _illinois(t_ax, t_p, t_c, t_da, t_db, order, starts, d_codes, d_args, d_lo, d_hi, steps, t_lo, t_hi, t_zz, bx, by,
-              bz, bout, bstack, counts)
+    _illinois(t_ax, t_p, t_c, t_da, t_db, starts, d_codes, d_args, d_lo, d_hi, steps, t_lo, t_hi, t_zz, bx, by, bz,
+              bout, bstack, counts)
     # f − τ at the ends of each bracket (of D's zero; of f's own sign change where D vanishes
     # along a grid line), in blocks of points.
     g_lo = np.empty(nt)
     g_hi = np.empty(nt)
-    _f_at_brackets(t_ax, t_p, t_c, t_lo, t_hi, t_zz, f_codes, f_args, iso, g_lo, g_hi, bx, by, bz, bout, bstack,
+    _f_at_brackets(t_ax, t_p, t_c, t_lo, t_hi, t_zz, g_a, f_codes, f_args, iso, g_lo, g_hi, bx, by, bz, bout, bstack,
                    counts)
     _bisect_f(t_ax, t_p, t_c, t_zz, g_a, g_b, 2 * steps, f_codes, f_args, iso, g_lo, g_hi, bx, by, bz, bout, bstack,
               counts)
@@ -187,11 +198,10 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d
         sides = t_zz[t] or (((g_lo[t] > 0) == (g_a[t] > 0)) and ((g_hi[t] > 0) == (g_b[t] > 0)))
         if sides and abs(g_lo[t]) >= 0.5 * abs(g_a[t]) and abs(g_hi[t]) >= 0.5 * abs(g_b[t]):
             npole += 1
-            e = t_edge[t]
-            pole[eidx[e, 0] + nxp * (eidx[e, 1] + ny * eidx[e, 2])] |= np.uint8(1 << t_ax[t])
+            pole[t_s[t]] |= np.uint8(1 << t_ax[t])
     counts[C_POLE_EDGES] += npole
     if npole:
-        counts[C_POLE_CELLS] += _mark(side, pole, nxp, ny, nz, eax, eidx, t_edge, nt, mask)
+        counts[C_POLE_CELLS] += _mark(side, pole, nxp, ny, nz, t_code, t_ax, t_s, nt, npole, mask)
 
 
 @njit(inline=True)
@@ -208,10 +218,10 @@ def _at(axis, x0, y0, z0, c0, c1, s):
 
 
 @njit()
-def _den_at_ends(t_ax, t_p, t_c, order, starts, d_codes, d_args, d_lo, d_hi, t_da, t_db, bx, by, bz, bout, bstack,
-                 counts):
+def _den_at_ends(t_ax, t_p, t_c, starts, d_codes, d_args, d_lo, d_hi, t_da, t_db, bx, by, bz, bout, bstack, counts):
     """The chosen denominator's values at the tested edges' ends (the bracket starts from them),
-    in blocks of points per denominator: ``t_da``, ``t_db``."""
+    in blocks of points per denominator (denominator ``q``'s edges ``starts[q]:starts[q + 1]``):
+    ``t_da``, ``t_db``."""
     nd = d_lo.shape[0]
     for q in range(nd):
         r0, r1 = starts[q], starts[q + 1]
@@ -219,7 +229,7 @@ def _den_at_ends(t_ax, t_p, t_c, order, starts, d_codes, d_args, d_lo, d_hi, t_d
         for b0 in range(r0, r1, BLOCK // 2):
             nb = min(BLOCK // 2, r1 - b0)
             for r in range(nb):
-                t = order[b0 + r]
+                t = b0 + r
                 # the grid points themselves (c0 + 1 (c1 - c0) need not be c1)
                 bx[2 * r], by[2 * r], bz[2 * r] = t_p[t, 0], t_p[t, 1], t_p[t, 2]
                 bx[2 * r + 1], by[2 * r + 1], bz[2 * r + 1] = t_p[t, 0], t_p[t, 1], t_p[t, 2]
@@ -231,15 +241,15 @@ def _den_at_ends(t_ax, t_p, t_c, order, starts, d_codes, d_args, d_lo, d_hi, t_d
                     bz[2 * r + 1] = t_c[t, 1]
             run_points(d_codes[qa:qb], d_args[qa:qb], bx[:2 * nb], by[:2 * nb], bz[:2 * nb], bstack, bout)
             for r in range(nb):
-                t = order[b0 + r]
+                t = b0 + r
                 t_da[t] = bout[2 * r]
                 t_db[t] = bout[2 * r + 1]
         counts[C_POINTS] += 2 * (r1 - r0)
 
 
 @njit()
-def _illinois(t_ax, t_p, t_c, t_da, t_db, order, starts, d_codes, d_args, d_lo, d_hi, steps, t_lo, t_hi, t_zz, bx, by,
-              bz, bout, bstack, counts):
+def _illinois(t_ax, t_p, t_c, t_da, t_db, starts, d_codes, d_args, d_lo, d_hi, steps, t_lo, t_hi, t_zz, bx, by, bz,
+              bout, bstack, counts):
     """Bracket each tested edge's denominator zero, ``[t_lo, t_hi]`` (Illinois; see
     ``ga.poles._locate``), all open edges of one denominator advancing one step per block
     evaluation; ``t_zz``: both ends in the guard band (no zero of D to bracket)."""
@@ -263,14 +273,15 @@ def _illinois(t_ax, t_p, t_c, t_da, t_db, order, starts, d_codes, d_args, d_lo, 
         f_hi[t] = db
         t_open[t] = not (z_lo or z_hi)
         t_zz[t] = z_lo and z_hi
-    todo = np.empty(nt, dtype=np.int64)
+    # Unsigned edge numbers: indices read from an array cost numba a wrap-around check per
+    # access when signed (nine arrays are indexed by each).
+    todo = np.empty(nt, dtype=np.uint64)
     for it in range(steps):
         secant = it % 3 != 2  # every third step a bisection, so that a bracket always shrinks
         for q in range(nd):
             qa, qb = d_lo[q], d_hi[q]
             nopen = 0
-            for r in range(starts[q], starts[q + 1]):
-                t = order[r]
+            for t in range(np.uint64(starts[q]), np.uint64(starts[q + 1])):
                 if t_open[t]:
                     todo[nopen] = t
                     nopen += 1
@@ -309,30 +320,44 @@ def _illinois(t_ax, t_p, t_c, t_da, t_db, order, starts, d_codes, d_args, d_lo, 
 
 
 @njit()
-def _f_at_brackets(t_ax, t_p, t_c, t_lo, t_hi, t_zz, f_codes, f_args, iso, g_lo, g_hi, bx, by, bz, bout, bstack,
+def _f_at_brackets(t_ax, t_p, t_c, t_lo, t_hi, t_zz, g_a, f_codes, f_args, iso, g_lo, g_hi, bx, by, bz, bout, bstack,
                    counts):
-    """f − τ at both ends of each bracket of D's zero (not where D vanishes along the edge: there
+    """f − τ at the ends of each bracket of D's zero (not where D vanishes along the edge: there
     f's own sign change is bisected), in blocks of points (f is the longest program: evaluated
-    point by point it cost more than the rest of the test)."""
+    point by point it cost more than the rest of the test).
+
+    The first end everywhere, the second only where the first passes the rule's test (on its
+    grid end's side, ``|g|`` not shrunk below half): elsewhere the edge is a root edge whatever
+    the second end holds, and ``g_hi`` is NaN (which fails the test too)."""
     nt = t_lo.shape[0]
-    t = 0
-    while t < nt:
-        nb = 0
-        first = t
-        while t < nt and nb + 2 <= BLOCK:
-            if not t_zz[t]:
-                axis, x0, y0, z0, c0, c1 = t_ax[t], t_p[t, 0], t_p[t, 1], t_p[t, 2], t_c[t, 0], t_c[t, 1]
-                bx[nb], by[nb], bz[nb] = _at(axis, x0, y0, z0, c0, c1, t_lo[t])
-                bx[nb + 1], by[nb + 1], bz[nb + 1] = _at(axis, x0, y0, z0, c0, c1, t_hi[t])
-                nb += 2
-            t += 1
+    todo = np.empty(nt, dtype=np.uint64)  # unsigned: no wrap-around check per access
+    nb = 0
+    for t in range(nt):
+        if not t_zz[t]:
+            todo[nb] = t
+            nb += 1
+    _f_at(todo, nb, t_lo, t_ax, t_p, t_c, f_codes, f_args, iso, g_lo, bx, by, bz, bout, bstack, counts)
+    nhi = 0
+    for r in range(nb):
+        t = todo[r]
+        g_hi[t] = math.nan
+        if ((g_lo[t] > 0) == (g_a[t] > 0)) and abs(g_lo[t]) >= 0.5 * abs(g_a[t]):
+            todo[nhi] = t
+            nhi += 1
+    _f_at(todo, nhi, t_hi, t_ax, t_p, t_c, f_codes, f_args, iso, g_hi, bx, by, bz, bout, bstack, counts)
+
+
+@njit()
+def _f_at(todo, n, t_s, t_ax, t_p, t_c, f_codes, f_args, iso, g, bx, by, bz, bout, bstack, counts):
+    """``g[t] = f − τ`` at ``t_s[t]`` along edge ``t`` for the edges ``todo[:n]``, in blocks of points."""
+    for b0 in range(0, n, BLOCK):
+        nb = min(BLOCK, n - b0)
+        for r in range(nb):
+            t = todo[b0 + r]
+            bx[r], by[r], bz[r] = _at(t_ax[t], t_p[t, 0], t_p[t, 1], t_p[t, 2], t_c[t, 0], t_c[t, 1], t_s[t])
         run_points(f_codes, f_args, bx[:nb], by[:nb], bz[:nb], bstack, bout)
-        r = 0
-        for u in range(first, t):
-            if not t_zz[u]:
-                g_lo[u] = bout[r] - iso
-                g_hi[u] = bout[r + 1] - iso
-                r += 2
+        for r in range(nb):
+            g[todo[b0 + r]] = bout[r] - iso
         counts[C_POINTS] += nb
 
 
@@ -348,7 +373,7 @@ def _bisect_f(t_ax, t_p, t_c, t_zz, g_a, g_b, rounds, f_codes, f_args, iso, g_lo
         nz += t_zz[t]
     if nz == 0:
         return
-    zz = np.empty(nz, dtype=np.int64)
+    zz = np.empty(nz, dtype=np.uint64)
     b_lo = np.zeros(nz)
     b_hi = np.ones(nz)
     u = 0
@@ -377,13 +402,10 @@ def _bisect_f(t_ax, t_p, t_c, t_zz, g_a, g_b, rounds, f_codes, f_args, iso, g_lo
 
 
 @njit()
-def _by_denominator(t_q, nt, nd):
-    """The tested edges ``0 .. nt-1`` ordered by denominator (stable counting sort): ``(order,
-    starts)``, denominator ``q``'s edges ``order[starts[q]:starts[q + 1]]``."""
-    starts = np.zeros(nd + 1, dtype=np.int64)
-    if nd == 1:
-        starts[1] = nt
-        return np.arange(nt), starts
+def _by_denominator(t_q, nt, nd, starts):
+    """The tested edges ``0 .. nt-1`` ordered by denominator (stable counting sort): ``order``;
+    ``starts`` (nd + 1,) receives the ranges, denominator ``q``'s edges ``order[starts[q]:starts[q + 1]]``."""
+    starts[:] = 0
     for t in range(nt):
         starts[t_q[t] + 1] += 1
     for q in range(nd):
@@ -394,7 +416,21 @@ def _by_denominator(t_q, nt, nd):
         q = t_q[t]
         order[fill[q]] = t
         fill[q] += 1
-    return order, starts
+    return order
+
+
+@njit()
+def _unpack(codes, m):
+    """The scan's packed edges ``codes[:m]`` as axis ``eax`` (m,) and first end ``eidx`` (m, 3)."""
+    eax = np.empty(m, dtype=np.int64)
+    eidx = np.empty((m, 3), dtype=np.int64)
+    for e in range(m):
+        code = codes[e]
+        eax[e] = code & 3
+        eidx[e, 0] = (code >> 2) & 0xFFFFF
+        eidx[e, 1] = (code >> 22) & 0xFFFFF
+        eidx[e, 2] = code >> 42
+    return eax, eidx
 
 
 @njit()
@@ -509,6 +545,13 @@ def _grow(codes, qs, need):
 
 #: Bytes of the side table per byte of a word; the crossing bits of a word of eight sides.
 LOW = np.uint64(0x0101010101010101)
+#: The index of a word's lowest set bit from the bit alone (de Bruijn: ``(bit * MAGIC) >> 58``
+#: is distinct for each of the 64 bits; integer operations only, so it also runs without numba).
+_DEBRUIJN_MAGIC = np.uint64(0x03F79D71B4CB0A89)
+_DEBRUIJN = np.zeros(64, dtype=np.uint8)
+for _b in range(64):
+    _DEBRUIJN[((1 << _b) * 0x03F79D71B4CB0A89 & 0xFFFFFFFFFFFFFFFF) >> 58] = _b
+del _b
 #: A word of eight sides of padding (2, "NaN": never an end of a crossing edge).
 PAD = np.uint64(0x0202020202020202)
 
@@ -531,10 +574,10 @@ def _scan(values, iso, cls2, nd, zmask, side):
     NaN – an edge crosses exactly when its ends' sides are 0 and 1, so eight edges are tested in
     one word operation and NaN needs no branch.  ``cls2`` (nz * ny * nx, nw) the recorded
     classes (``nw = 0``: none), ``zmask[w]`` the low bits of word ``w``'s fields in use (a field
-    0 is the guard band).  Returns ``(n, m, eax, eidx, eq)``: ``n`` crossing edges; the ``m``
+    0 is the guard band).  Returns ``(n, m, codes, eq)``: ``n`` crossing edges; the ``m``
     listed – every crossing edge without classes, the *tested* ones with classes (the first
     denominator ``eq`` that changes class or is in the guard band on the edge, NaN ends
-    excluded) – as axis ``eax`` (m,) and first end ``eidx`` (m, 3).  A row's edges along x, to
+    excluded) – packed ``axis | i << 2 | j << 22 | k << 42`` (the edge's axis and first end).  A row's edges along x, to
     the row before (y) and to the slab before (z) are found while its sides are cache-hot.
     """
     nx, ny, nz = values.shape
@@ -563,12 +606,18 @@ def _scan(values, iso, cls2, nd, zmask, side):
     cw = np.empty(nwx * ny, dtype=np.uint64)
     for k in range(nz):
         uk = np.uint64(k)
-        for j in range(uny):
-            src = (uk * uny + j) * unx
-            dst = (uk * uny + j) * unxp
-            for i in range(unx):
+        if nxp == nx:  # rows without padding: the slab's sides in one loop (no loop set-up per row)
+            src = uk * uny * unx
+            for i in range(uny * unx):
                 v = np.float64(flat[src + i])
-                side[dst + i] = np.uint8(v > iso) | (np.uint8(v != v) << np.uint8(1))
+                side[src + i] = np.uint8(v > iso) | (np.uint8(v != v) << np.uint8(1))
+        else:
+            for j in range(uny):
+                src = (uk * uny + j) * unx
+                dst = (uk * uny + j) * unxp
+                for i in range(unx):
+                    v = np.float64(flat[src + i])
+                    side[dst + i] = np.uint8(v > iso) | (np.uint8(v != v) << np.uint8(1))
         # The slab's crossing words in flat loops over its words (they vectorise): byte r of word
         # w of row j – bit 0 the x edge from sample 8w + r, bit 1 the y edge to it from row j - 1,
         # bit 2 the z edge to it from slab k - 1.
@@ -598,41 +647,34 @@ def _scan(values, iso, cls2, nd, zmask, side):
             c = cw_words[t]
             j = np.int64(cw_at[t] >> np.uint64(32))
             w = np.int64(cw_at[t] & np.uint64(0xFFFFFFFF))
-            for byte in range(8):
-                cb = (c >> np.uint64(8 * byte)) & np.uint64(7)
-                if cb == 0:
-                    continue
-                i = 8 * w + byte
-                s1 = i + nx * (j + ny * k)  # the sample, in the classes' numbering
-                for axis in range(3):
-                    if (cb >> np.uint64(axis)) & np.uint64(1) == 0:
+            row = nx * (j + ny * k)  # the row's first sample, in the classes' numbering
+            # The word's set bits, lowest first (bit 8 r + a: the edge along axis a to byte r's
+            # sample): one iteration per crossing edge, not 24 tests per word.
+            while c != np.uint64(0):
+                low = c & (~c + one)
+                c ^= low
+                bit = np.int64(_DEBRUIJN[(low * _DEBRUIJN_MAGIC) >> np.uint64(58)])
+                axis = bit & 7
+                i = 8 * w + (bit >> 3)
+                s1 = i + row
+                s0 = s1 - (0 if axis == 0 else (nx if axis == 1 else nx * ny))
+                sb = s1 + (1 if axis == 0 else 0)
+                n += 1
+                q = -1
+                if use:
+                    q = _first_class_change(cls2, nd, zmask, np.uint64(s0), np.uint64(sb))
+                    if q < 0:
                         continue
-                    s0 = s1 - (0 if axis == 0 else (nx if axis == 1 else nx * ny))
-                    sb = s1 + (1 if axis == 0 else 0)
-                    n += 1
-                    q = -1
-                    if use:
-                        q = _first_class_change(cls2, nd, zmask, s0, sb)
-                        if q < 0:
-                            continue
-                    # axis | i << 2 | j << 22 | k << 42 of the edge's first end (unpacked by shifts)
-                    buf[nb] = axis | (i << 2) | ((j - (axis == 1)) << 22) | ((k - (axis == 2)) << 42)
-                    bufq[nb] = q
-                    nb += 1
+                # axis | i << 2 | j << 22 | k << 42 of the edge's first end (unpacked by shifts)
+                buf[nb] = axis | (i << 2) | ((j - (axis == 1)) << 22) | ((k - (axis == 2)) << 42)
+                bufq[nb] = q
+                nb += 1
         if m + nb > codes.shape[0]:
             codes, qs = _grow(codes, qs, m + nb)
         codes[m:m + nb] = buf[:nb]
         qs[m:m + nb] = bufq[:nb]
         m += nb
-    eax = np.empty(m, dtype=np.int64)
-    eidx = np.empty((m, 3), dtype=np.int64)
-    for e in range(m):
-        code = codes[e]
-        eax[e] = code & 3
-        eidx[e, 0] = (code >> 2) & 0xFFFFF
-        eidx[e, 1] = (code >> 22) & 0xFFFFF
-        eidx[e, 2] = code >> 42
-    return n, m, eax, eidx, qs
+    return n, m, codes[:m], qs[:m]
 
 
 @njit()
@@ -654,20 +696,25 @@ def _first_class_change(cls2, nd, zmask, s0, s1):
 
 
 @njit()
-def _mark(side, pole, nx, ny, nz, eax, eidx, t_edge, nt, mask):
+def _mark(side, pole, nx, ny, nz, t_code, t_ax, t_s, nt, npole, mask):
     """Mark the cells around the pole edges (``pole[s]`` bit ``a``: the edge along axis ``a`` from
-    sample ``s`` of the table ``side``, rows of ``nx`` – padded – entries): 1 when none of a
-    cell's 12 edges is a root edge (crossing – by ``side`` – and not a pole edge), 2 otherwise;
-    returns the number of pole cells (1)."""
+    sample ``s`` of the table ``side``, rows of ``nx`` – padded – entries; the tested edges packed
+    in ``t_code``, their axes ``t_ax`` and first ends' samples ``t_s``): 1 when none of a cell's 12
+    edges is a root edge (crossing – by ``side`` – and not a pole edge), 2 otherwise; returns the
+    number of pole cells (1)."""
     cx, cy, cz = mask.shape[0], ny - 1, nz - 1
-    cand = np.empty((4 * nt + 4, 3), dtype=np.int64)
+    # Candidates as flat indices, unsigned (a signed computed index costs numba a wrap-around
+    # check per access): the cell's first corner in the side table, the cell in the mask.
+    cand_s = np.empty(4 * npole, dtype=np.uint64)
+    cand_m = np.empty(4 * npole, dtype=np.uint64)
+    mflat = mask.reshape(cx * cy * cz)
     nc = 0
     for t in range(nt):
-        e = t_edge[t]
-        axis = eax[e]
-        i, j, k = eidx[e, 0], eidx[e, 1], eidx[e, 2]
-        if (pole[i + nx * (j + ny * k)] >> axis) & 1 == 0:
+        axis = t_ax[t]
+        if (pole[t_s[t]] >> axis) & 1 == 0:
             continue
+        code = t_code[t]
+        i, j, k = (code >> 2) & 0xFFFFF, (code >> 22) & 0xFFFFF, code >> 42
         for u in range(2):
             for w in range(2):
                 ci, cj, ck = i, j, k
@@ -682,29 +729,29 @@ def _mark(side, pole, nx, ny, nz, eax, eidx, t_edge, nt, mask):
                     cj -= w
                 if ci < 0 or cj < 0 or ck < 0 or ci >= cx or cj >= cy or ck >= cz:
                     continue
-                if mask[ci, cj, ck] == 0:
-                    mask[ci, cj, ck] = 1
-                    cand[nc, 0] = ci
-                    cand[nc, 1] = cj
-                    cand[nc, 2] = ck
+                cm = np.uint64((ci * cy + cj) * cz + ck)
+                if mflat[cm] == 0:
+                    mflat[cm] = 1
+                    cand_s[nc] = np.uint64(ci + nx * (cj + ny * ck))
+                    cand_m[nc] = cm
                     nc += 1
     kept = 0
-    dy, dz = nx, nx * ny
+    dy, dz, one = np.uint64(nx), np.uint64(nx * ny), np.uint64(1)
     for c in range(nc):
-        s = cand[c, 0] + nx * (cand[c, 1] + ny * cand[c, 2])
+        s = cand_s[c]
         # The cell's 12 edges from its 8 corners' sides; a root edge crosses and is no pole edge.
-        a, b = side[s], side[s + 1]
-        cc, d = side[s + dy], side[s + dy + 1]
-        e, f = side[s + dz], side[s + dz + 1]
-        g, h = side[s + dy + dz], side[s + dy + dz + 1]
+        a, b = side[s], side[s + one]
+        cc, d = side[s + dy], side[s + dy + one]
+        e, f = side[s + dz], side[s + dz + one]
+        g, h = side[s + dy + dz], side[s + dy + dz + one]
         root = ((a + b == 1 and pole[s] & 1 == 0) or (cc + d == 1 and pole[s + dy] & 1 == 0)
                 or (e + f == 1 and pole[s + dz] & 1 == 0) or (g + h == 1 and pole[s + dy + dz] & 1 == 0)
-                or (a + cc == 1 and pole[s] & 2 == 0) or (b + d == 1 and pole[s + 1] & 2 == 0)
-                or (e + g == 1 and pole[s + dz] & 2 == 0) or (f + h == 1 and pole[s + dz + 1] & 2 == 0)
-                or (a + e == 1 and pole[s] & 4 == 0) or (b + f == 1 and pole[s + 1] & 4 == 0)
-                or (cc + g == 1 and pole[s + dy] & 4 == 0) or (d + h == 1 and pole[s + dy + 1] & 4 == 0))
+                or (a + cc == 1 and pole[s] & 2 == 0) or (b + d == 1 and pole[s + one] & 2 == 0)
+                or (e + g == 1 and pole[s + dz] & 2 == 0) or (f + h == 1 and pole[s + dz + one] & 2 == 0)
+                or (a + e == 1 and pole[s] & 4 == 0) or (b + f == 1 and pole[s + one] & 4 == 0)
+                or (cc + g == 1 and pole[s + dy] & 4 == 0) or (d + h == 1 and pole[s + dy + one] & 4 == 0))
         if root:
-            mask[cand[c, 0], cand[c, 1], cand[c, 2]] = 2
+            mflat[cand_m[c]] = 2
         else:
             kept += 1
     return kept
