@@ -172,33 +172,70 @@ def bracket_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, lo, hi, g_lo,
 def denominator_zero(codes, args, start, stop, stack, wox, woy, woz, wdx, wdy, wdz, lo, hi, d_lo, d_hi, width):
     """Bracket the sign change of the denominator ``codes[start:stop]`` on ``[lo, hi]`` (``d_lo``,
     ``d_hi`` its values at the ends, of opposite sides ``d > 0`` and not) to no wider than
-    ``width``: Illinois regula falsi (every fourth step a bisection), so that a smooth
-    denominator takes a handful of evaluations rather than a bisection's twenty.
+    ``width``.
+
+    Each round: a regula falsi step ``m`` (a bisection where it leaves the bracket, or where
+    the last three evaluations did not halve it), then a *probe* past ``m`` towards the other end
+    by 1.5 × the distance to the zero that the secant through ``m`` and that end predicts (at
+    least half a width; 4 × more after each probe that falls short, for a multiple zero).  A
+    probe across the zero closes the bracket to that distance: a linear denominator takes two
+    evaluations, a smooth one 4–6, a triple zero ~29 – where plain Illinois steps closed in from
+    one side and took 12–14, 45 (``tests/dsr/test_dsr_verify.py`` holds the counts).
 
     Returns ``(lo, hi, evaluations)``.
     """
     # Sides by the sign bit, as the protected division sees them (+0 divides by +eps).
     side = math.copysign(1.0, d_lo) > 0.0
     evals = 0
-    for it in range(64):
+    checkpoint = hi - lo
+    since = 0
+    factor = 1.5
+    for _ in range(128):
         if not hi - lo > width:
             break
         den = d_hi - d_lo
         m = hi - d_hi * (hi - lo) / den if den != 0.0 and den == den else 0.5 * (lo + hi)
-        if not (m > lo and m < hi) or it % 4 == 3:
+        if not (m > lo and m < hi) or (since >= 3 and hi - lo > 0.5 * checkpoint):
             m = 0.5 * (lo + hi)
             if not (m > lo and m < hi):
                 break
+        if since >= 3:
+            since = 0
+            checkpoint = hi - lo
         dm = point_value_range(codes, args, start, stop, wox + m * wdx, woy + m * wdy, woz + m * wdz, stack)
         evals += 1
+        since += 1
         if (math.copysign(1.0, dm) > 0.0) == side:
+            x_o = hi
+            d_o = d_hi
             lo = m
             d_lo = dm
-            d_hi *= 0.5
+            up = True
         else:
+            x_o = lo
+            d_o = d_lo
             hi = m
             d_hi = dm
-            d_lo *= 0.5
+            up = False
+        if not hi - lo > width:
+            break
+        slope = (d_o - dm) / (x_o - m)
+        e = abs(dm / slope) if slope != 0.0 and slope == slope else _INF
+        delta = max(0.5 * width, factor * e)
+        if not delta < 0.5 * (hi - lo):
+            continue
+        p = m + delta if up else m - delta
+        dp = point_value_range(codes, args, start, stop, wox + p * wdx, woy + p * wdy, woz + p * wdz, stack)
+        evals += 1
+        since += 1
+        same = (math.copysign(1.0, dp) > 0.0) == side
+        if same:
+            lo = p
+            d_lo = dp
+        else:
+            hi = p
+            d_hi = dp
+        factor = 4.0 * factor if same == up else 1.5
     return lo, hi, evals
 
 

@@ -73,6 +73,49 @@ def _positive(v):
     return math.copysign(1.0, v) > 0.0
 
 
+def _zero_bracket(den, lo, hi, a, b, side, width):
+    """The kernel's ``denominator_zero``: a regula falsi step (a bisection where it leaves the
+    bracket or the last three evaluations did not halve it), then a probe 1.5 × the secant's
+    predicted distance past it (at least half a width; 4 × more after a probe that fell short).
+    ``a``, ``b``: the denominator at ``lo``, ``hi``.  Returns ``(lo, hi)``, no wider than ``width``."""
+    checkpoint, since, factor = hi - lo, 0, 1.5
+    for _ in range(128):
+        if not hi - lo > width:
+            break
+        step = b - a
+        m = hi - b * (hi - lo) / step if step != 0.0 and step == step else 0.5 * (lo + hi)
+        if not lo < m < hi or (since >= 3 and hi - lo > 0.5 * checkpoint):
+            m = 0.5 * (lo + hi)
+            if not lo < m < hi:
+                break
+        if since >= 3:
+            since, checkpoint = 0, hi - lo
+        dm = den(m)
+        since += 1
+        up = _positive(dm) == side
+        if up:
+            x_o, d_o, lo, a = hi, b, m, dm
+        else:
+            x_o, d_o, hi, b = lo, a, m, dm
+        if not hi - lo > width:
+            break
+        slope = (d_o - dm) / (x_o - m)
+        e = abs(dm / slope) if slope != 0.0 and slope == slope else math.inf
+        delta = max(0.5 * width, factor * e)
+        if not delta < 0.5 * (hi - lo):
+            continue
+        p = m + delta if up else m - delta
+        dp = den(p)
+        since += 1
+        same = _positive(dp) == side
+        if same:
+            lo, a = p, dp
+        else:
+            hi, b = p, dp
+        factor = 4.0 * factor if same == up else 1.5
+    return lo, hi
+
+
 def _split(program, dens, o, d, t0, t1, g0, g1, iso, width, pmax):
     """The points between the samples ``t0 < t1``: the samples and, wherever a denominator's
     class differs between two neighbouring points and its sign changes, its zero bracketed on the
@@ -96,20 +139,7 @@ def _split(program, dens, o, d, t0, t1, g0, g1, iso, width, pmax):
             if _den_class(a) == _den_class(b) or a != a or b != b or _positive(a) == _positive(b):
                 continue
             lo, hi, side = points[k], points[k + 1], _positive(a)
-            for it in range(64):  # Illinois, as the kernel's denominator_zero
-                if not hi - lo > width:
-                    break
-                step = b - a
-                m = hi - b * (hi - lo) / step if step != 0.0 and step == step else 0.5 * (lo + hi)
-                if not lo < m < hi or it % 4 == 3:
-                    m = 0.5 * (lo + hi)
-                    if not lo < m < hi:
-                        break
-                dm = den(q, m)
-                if _positive(dm) == side:
-                    lo, a, b = m, dm, 0.5 * b
-                else:
-                    hi, b, a = m, dm, 0.5 * a
+            lo, hi = _zero_bracket(lambda t, q=q: den(q, t), lo, hi, a, b, side, width)
             if not (lo > points[k] and hi < points[k + 1]):
                 continue
             # The ends a width further out, off the zero itself (as the kernel's split).
