@@ -16,7 +16,10 @@ pole pixels      hit pixels whose point has ``|f| > 1000 ×`` the median ``|f|``
                  (:func:`ga.poles.pole_points`), before and after; trees with more than 5 % of
                  their hits on poles
 true-root lost   pixels where the analytic renderer and the unmasked DSR agree on a hit (depth
-                 within 2 h) that the masked DSR no longer has there (target 0); split into
+                 within 2 h) that the masked DSR no longer has there (target 0) – less the
+                 analytic hits beside a pole (``|f| > 1000 ×`` median 1e-4 h before or after
+                 along the ray: the protected division's root inside a guard band, e.g.
+                 ``x / x²`` at ``x = 0``, a pole by the issue's rule; counted apart); split into
                  those whose unmasked hit was itself a pole pixel (a pole sheet near a root
                  the grid does not resolve) and the rest
 verified         the same figures for the render with per-hit verification (``dsr.render(verify=
@@ -128,16 +131,27 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
         "lost_on_poles": 0,
         "truth_hits": 0,
         "unresolved": 0,
+        "truth_poles": 0,
+        "lost_verified_truth_poles": 0,
     }
     if analytic:
         truth = render_analytic(expr, camera, 0.0, domain=domain, max_steps=2000, outputs=("depth",))
         h = volume.min_spacing
         seen = truth.hit_mask & before.hit_mask & (np.abs(before.depth - truth.depth) <= 2 * h)
+        # The analytic renderer's hits that are themselves poles: where a denominator vanishes
+        # without changing sign but f's numerator does (15.1 x / x²), the protected division
+        # is continuous inside its guard band and has a root there, which the analytic renderer
+        # keeps; by the issue's rule it is a pole, and losing it is right.
+        on_truth_pole = truth_poles(expr, camera, truth.depth, seen, scale, 1e-4 * h)
+        out["truth_poles"] = int(on_truth_pole.sum())
+        seen_all = seen
+        seen = seen & ~on_truth_pole
         kept = after.hit_mask & (np.abs(after.depth - truth.depth) <= 2 * h)
         lost = seen & ~kept
         out["lost"] = int(lost.sum())
         kept_v = verified.hit_mask & (np.abs(verified.depth - truth.depth) <= 2 * h)
         out["lost_verified"] = int((seen & ~kept_v).sum())
+        out["lost_verified_truth_poles"] = int((seen_all & on_truth_pole & ~kept_v).sum())
         out["lost_verified_pixels"] = np.argwhere(seen & ~kept_v)
         if keep:
             on_pole_v = np.zeros(lost.shape, dtype=bool)
@@ -151,6 +165,28 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
         out["lost_on_poles"] = int((lost & on_pole).sum())
         out["truth_hits"] = int(truth.hit_mask.sum())
         out["unresolved"] = int(truth.counters["unresolved"])
+    return out
+
+
+def truth_poles(expr, camera, depth, mask, scale: float, step: float) -> np.ndarray:
+    """Which of the ``mask``'s pixels have their hit (``depth``, as the render's) beside a pole:
+    ``|f|`` above ``ga.poles.POLE_FACTOR`` × ``scale`` (:func:`ga.poles.pole_points`) at a
+    world distance ``step`` before or after it along the pixel's ray.  (H, W) bool."""
+    from ga.poles import pole_points
+
+    out = np.zeros(mask.shape, dtype=bool)
+    if not mask.any():
+        return out
+    origins, directions = camera.rays()
+    forward = camera.frame()[0]
+    o = origins[mask]
+    d = directions[mask]
+    t = depth[mask].astype(np.float64) / (d @ forward)
+    dt = step / np.linalg.norm(d, axis=1)
+    near = np.zeros(t.shape, dtype=bool)
+    for sign in (-1.0, 1.0):
+        near |= pole_points(expr, o + (t + sign * dt)[:, None] * d, scale)
+    out[mask] = near
     return out
 
 
@@ -200,6 +236,9 @@ def summarise(rows: list[dict]) -> list[str]:
         f"{over_v} trees with > 5 % of their hits on poles",
         f"true-root pixels lost, verified: {sum(r['lost_verified'] for r in rows)} "
         f"(of {sum(r['truth_hits'] for r in rows)} analytic hits)",
+        f"analytic hits beside a pole (|f| > 1000 × median 1e-4 h before or after; not counted as roots "
+        f"above): {sum(r['truth_poles'] for r in rows)} seen by the unmasked render, "
+        f"{sum(r['lost_verified_truth_poles'] for r in rows)} of them dropped by the verified render",
     ]
     if with_d:
         plain = sum(r["plain_render_s"] for r in with_d)

@@ -11,10 +11,10 @@ pixels, keeping it draws the pole's.  ``verify`` makes the decision per hit inst
    (``kinds != 0``: pole and mixed cells, ``dsr.pole_cells(..., kinds=True)``) are cast again by
    a small compiled pass (``dsr/_verify_kernels.py``) with the same ray caster, in which every
    hit in a flagged cell is checked on the true f along the ray's segment through that cell:
-   ``g = f − τ`` at :data:`SUBSEGMENTS` + 1 points, each sign change bisected :data:`STEPS` times
-   and called a root unless ``|g|`` at both ends of the final bracket is still at least half its
-   starting value (the analytic renderer's pole/jump rule: a root shrinks, a pole grows, a jump
-   stays).  The first root found is the hit (at the final bracket's midpoint, a few 1e-10 cells
+   ``g = f − τ`` at :data:`SAMPLES_PER_CELL` points per cell crossing, each sign change bisected
+   until ``|g|`` at an end falls below half its starting value (a root), or for :data:`STEPS`
+   bisections without (a pole or a jump: the analytic renderer's rule – a root shrinks, a pole
+   grows, a jump stays).  The first root found is the hit (at the final bracket's midpoint, a few 1e-10 cells
    from the true root); no root: the hit was a pole's, and the march goes on from the cell's exit.
 3. Normal and shading are the ray caster's own (``dsr._kernels.normal_at``, ``shade``), so a
    re-cast pixel none of whose hits was in a flagged cell has exactly the first pass's bytes.
@@ -64,9 +64,13 @@ __all__ = ["check_verify", "verify_pass", "SAMPLES_PER_CELL", "STEPS", "COUNTER_
 #: neighbours are the brackets: a root and a pole closer than 1/4 of a cell along the ray, with no
 #: sign change between them at the samples, are both missed; more cost 1 evaluation each).
 SAMPLES_PER_CELL = 4
-#: Bisections without ``|g|`` halving at an end before a bracket is called a pole (a root's halves
-#: within one or two; a pole's ``|g|`` doubles with each, a jump's stays).
-STEPS = 4
+#: Bisections without ``|g|`` halving at an end before a bracket is called a pole or a jump (a
+#: root's halves within one or two; a pole's ``|g|`` doubles with each, a jump's stays).  A root
+#: hugging a pole just past the bracket's end halves only once the bisections reach it: with 4
+#: (the analytic renderer's first guess) ``bench.poles`` lost tree 63's roots 0.002 cells from
+#: its pole and most of tree 73's (74 and 39 pixels; 12 and 2 with 8; 2 and 2 with 12).  Stopping
+#: early where ``|g|`` had grown 4× at an end lost more of them (131 on tree 73).
+STEPS = 12
 #: The counters ``render(verify=...)`` adds to the result.
 COUNTER_KEYS = ("verify_pixels", "verify_tested", "verify_roots", "verify_rejected", "verify_evaluations",
                 "verify_splits")

@@ -738,7 +738,7 @@ def pole_render_keywords(kinds, program, method: str, volume=None) -> dict:
         magnitude = np.abs(np.asarray(volume.values))
         with np.errstate(invalid="ignore"):
             # Every 7th sample is median enough for a threshold, at a seventh of the cost.
-            scale = float(np.median(magnitude.ravel(order="K")[::7]))
+            scale = _median(magnitude.ravel(order="K")[::7])
         if math.isfinite(scale) and scale > 0.0:
             big = magnitude > POLE_FACTOR * scale
             if big.any():
@@ -755,6 +755,23 @@ def pole_render_keywords(kinds, program, method: str, volume=None) -> dict:
                     cells = kinds.copy()
                     cells[suspect] = SUSPECT
     return {"verify": (program, cells) if found is None else (program, cells, found)}
+
+
+def _median(values) -> float:
+    """``float(np.median(values))`` of a 1-D array, bit for bit, by one partition at the middle
+    (np.median partitions at the two middle ranks: 8× slower on the 9,000 samples of a 40³ grid,
+    a tenth of ``pole_render_keywords``' time)."""
+    values = np.ascontiguousarray(values)
+    n = values.size
+    if n == 0 or np.isnan(values).any():
+        return math.nan
+    k = n // 2
+    part = np.partition(values, k)
+    if n % 2:
+        return float(part[k])
+    # The rank below the middle is the largest of the partition's lower part; np.median averages
+    # the two in the array's dtype, as here.
+    return float(np.mean(np.stack([part[:k].max(), part[k]])))
 
 
 #: ``dsr.Tape`` opcodes of the operators → their names (variables and constants by their args).

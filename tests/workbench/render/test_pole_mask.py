@@ -63,3 +63,23 @@ def test_a_tree_without_denominators_evaluates_nothing_and_records_no_class(monk
         assert volume_pole_mask(expr, volume, 0.0, counts) is None
         assert counts["skipped"] == 1 and counts["points_evaluated"] == 0 and counts["denominators"] == 0
     assert calls == [(0, 0)] * 3
+
+
+def test_the_suspect_threshold_median_is_numpys_bit_for_bit():
+    # pole_render_keywords' threshold: one partition instead of np.median's two ranks – the same
+    # value for odd and even lengths, both dtypes, infinities; NaN anywhere gives NaN (no cell
+    # suspect), as np.median.
+    import warnings
+
+    rng = np.random.default_rng(1)
+    for n in (1, 2, 3, 10, 9142, 9143):
+        for dtype in (np.float32, np.float64):
+            values = np.abs(rng.standard_cauchy(n)).astype(dtype)
+            assert tasks._median(values) == float(np.median(values)), (n, dtype)
+            assert tasks._median(values[::7]) == float(np.median(values[::7])), (n, dtype)
+    assert tasks._median(np.array([np.inf, 1.0, 2.0, np.inf], np.float32)) == np.inf
+    with_nan = np.ones(10, np.float32)
+    with_nan[3] = np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert np.isnan(tasks._median(with_nan)) and np.isnan(np.median(with_nan))
