@@ -68,6 +68,9 @@ NV = 13
 #: Pole brackets split out between two samples at most (more denominators changing sign between
 #: the same two samples are bisected but not split at).
 SPLITS = 8
+#: The kind a kind-0 cell gets in :func:`verified_cast` when its denominators' bounds hold 0
+#: (``dsr.verify.WEAK``: verified weakly).
+WEAK_KIND = 4
 #: Pixels per chunk of :func:`render_pixels` (one scratch allocation each).
 CHUNK = 16
 
@@ -408,8 +411,35 @@ def split_scratch(depth, nden):
 
 
 @njit()
+def cell_may_hold_pole(codes, args, dens, bounds, i, j, k):
+    """Whether some denominator's interval bound on cell ``(i, j, k)`` holds 0 (as
+    :func:`interval_cells` bounds a cell: its box widened by a millionth of a cell).
+
+    ``dens = (sites, starts, stops)``; ``bounds = (same, slo, shi, snan, spz, snz, ox, oy, oz,
+    hx, hy, hz)`` – ``dsr.analytic.same_operands`` of the program, the interval interpreter's
+    scratch (depth,) each, and the grid's origin and spacing.
+    """
+    same, slo, shi, snan, spz, snz, ox, oy, oz, hx, hy, hz = bounds
+    _sites, starts, stops = dens
+    xlo = ox + i * hx - 1e-6 * hx
+    xhi = ox + (i + 1) * hx + 1e-6 * hx
+    ylo = oy + j * hy - 1e-6 * hy
+    yhi = oy + (j + 1) * hy + 1e-6 * hy
+    zlo = oz + k * hz - 1e-6 * hz
+    zhi = oz + (k + 1) * hz + 1e-6 * hz
+    for q in range(starts.shape[0]):
+        a = starts[q]
+        b = stops[q]
+        lo, hi, _nan, _pz, _nz = interval_box(codes[a:b], args[a:b], same[a:b], xlo, xhi, ylo, yhi, zlo, zhi,
+                                              slo, shi, snan, spz, snz)
+        if lo <= 0.0 and hi >= 0.0:
+            return True
+    return False
+
+
+@njit()
 def verified_cast(flat, cand, grid, kinds, codes, args, dens, scratch, ox, oy, oz, dx, dy, dz, wox, woy, woz,
-                  wdx, wdy, wdz, tstart, tlimit, iso, exact, per_cell, steps, tally):
+                  wdx, wdy, wdz, tstart, tlimit, iso, exact, per_cell, steps, tally, bounds):
     """:func:`dsr._kernels.cast` with every hit in a flagged cell (``kinds[i, j, k] != 0``)
     checked on the true field (see the module notes).
 
@@ -440,11 +470,17 @@ def verified_cast(flat, cand, grid, kinds, codes, args, dens, scratch, ox, oy, o
     searched = -_INF  # g has no root before this (searched in an earlier round)
     # Every round leaves the flagged cell for a later one, so the cells of the box bound it.
     nrounds = kinds.shape[0] + kinds.shape[1] + kinds.shape[2] + 3
-    for _ in range(nrounds):
+    for rnd in range(nrounds):
         if not t < _INF:
             break
-        if kinds[i, j, k] == 0:
-            break
+        kind = kinds[i, j, k]
+        if kind == 0:
+            # After a rejection the march lands in cells the first pass never hit, whose
+            # denominators verify_pass did not bound (interval_cells): bound them here – a pole
+            # sheet beside a rejected one is otherwise kept unchecked (bench.poles trees 73, 94).
+            if rnd == 0 or dens[1].shape[0] == 0 or not cell_may_hold_pole(codes, args, dens, bounds, i, j, k):
+                break
+            kind = WEAK_KIND
         tally[V_TESTED] += 1
         ta, tb = cell_segment(ox, oy, oz, dx, dy, dz, i, j, k)
         ta = max(ta, t_from)
@@ -466,7 +502,7 @@ def verified_cast(flat, cand, grid, kinds, codes, args, dens, scratch, ox, oy, o
             rj = min(max(int(math.floor(oy + root * dy)), 0), ncj - 1)
             rk = min(max(int(math.floor(oz + root * dz)), 0), nck - 1)
             return root, ri, rj, rk
-        if npole == 0 and nsplit == 0 and kinds[i, j, k] >= 3:
+        if npole == 0 and nsplit == 0 and kind >= 3:
             # A weakly flagged cell (suspect, no pole edge) whose window shows no sign change
             # of the true field and no denominator's sign change: nothing tells the grid's hit
             # from a root pair closer than the samples – keep it, as an unflagged cell would.
@@ -513,11 +549,13 @@ def render_pixels(field, params, flags, samples, shading, work, verify, pixels, 
 
     field, params, flags, samples, shading : as ``render_image``'s.
     work : (spans, tiles) – ``render_image``'s per-row spans and per-tile start depths.
-    verify : (kinds, codes, args, depth, shadow_cand, nsub, steps, dens) – the cells to verify
-             (uint8, shape of the cells), the program (``Tape.codes``/``args``/``depth``), the
-             flat occupancy the shadow rays march (flagged cells masked: a pole casts no
-             shadow), samples per cell crossing, bisection steps, and the denominators
-             ``(sites, starts, stops)`` (:func:`segment_root`; empty ``sites``: none).
+    verify : (kinds, codes, args, depth, shadow_cand, nsub, steps, dens, same) – the cells to
+             verify (uint8, shape of the cells), the program (``Tape.codes``/``args``/``depth``),
+             the flat occupancy the shadow rays march (flagged cells masked: a pole casts no
+             shadow), samples per cell crossing, bisection steps, the denominators
+             ``(sites, starts, stops)`` (:func:`segment_root`; empty ``sites``: none), and the
+             program's ``same`` (``dsr.analytic.same_operands``: the unflagged cells the march
+             reaches after a rejection are bounded, :func:`cell_may_hold_pole`).
     pixels : (rows, cols) int64 (n,) each – absolute image rows, columns.
     out : (rgba, depth, normals, hit, counters) – the render's band outputs, overwritten at the
           listed pixels (row 0 is image row ``flags[F_ROW0]``), and (n, NV) int64 counters.
@@ -526,7 +564,7 @@ def render_pixels(field, params, flags, samples, shading, work, verify, pixels, 
     offsets, weights = samples
     lights, material = shading
     spans, tiles = work
-    kinds, codes, args, depth_, shadow_cand, per_cell, steps, dens = verify
+    kinds, codes, args, depth_, shadow_cand, per_cell, steps, dens, same = verify
     prow, pcol = pixels
     rgba, depth, normals, hit, counters = out
     H = spans.shape[0]
@@ -583,6 +621,9 @@ def render_pixels(field, params, flags, samples, shading, work, verify, pixels, 
                    np.empty(cap), np.empty(cap), np.empty(cap),
                    np.empty((cap, max((dens[1].shape[0] + 3) // 4, 1)), dtype=np.uint8),
                    split_scratch(depth_, dens[1].shape[0]))
+        d1 = max(depth_, 1)
+        bounds = (same, np.empty(d1), np.empty(d1), np.empty(d1, dtype=np.bool_), np.empty(d1, dtype=np.bool_),
+                  np.empty(d1, dtype=np.bool_), ox0, oy0, oz0, hx, hy, hz)
         for p in range(chunk * CHUNK, min(n, chunk * CHUNK + CHUNK)):
             row = prow[p]
             col = pcol[p]
@@ -625,7 +666,7 @@ def render_pixels(field, params, flags, samples, shading, work, verify, pixels, 
                     (wox - ox0) * ihx, (woy - oy0) * ihy, (woz - oz0) * ihz,
                     wdx * ihx, wdy * ihy, wdz * ihz, wox, woy, woz, wdx, wdy, wdz,
                     tiles[trow, tcol, 0] - start_margin, tiles[trow, tcol, 1] + start_margin, iso, exact,
-                    per_cell, steps, tally)
+                    per_cell, steps, tally, bounds)
                 is_hit = t < _INF
                 if s == 0:
                     hit[orow, col] = is_hit

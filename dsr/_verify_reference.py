@@ -203,12 +203,14 @@ def _cell_segment(o, d, cell):
 
 def verified_cast_reference(volume, program, kinds, o_world, d_world, iso: float, exact: bool,
                             per_cell: int, steps: int, tlimit: float = math.inf, cap: int | None = None,
-                            denominators=None):
+                            denominators=None, weak=None):
     """The first verified hit of the world ray ``o + t d``: ``(t, cell)`` or ``(inf, None)``.
 
     ``kinds`` flags (non-zero) the cells whose hits are checked; ``per_cell``, ``steps``, ``cap``
     (samples at most, default ``16 * per_cell + 1``) and ``denominators`` (``(sites, spans)``)
-    as the kernel's.
+    as the kernel's.  ``weak``: bool (cells), the cells whose denominators' interval bounds hold
+    0 – an unflagged cell the march reaches after a rejection is verified weakly there (the
+    kernel bounds it then, ``cell_may_hold_pole``).
     """
     values = np.asarray(volume.values, dtype=np.float64)
     origin, spacing = np.asarray(volume.origin), np.asarray(volume.spacing)
@@ -220,12 +222,17 @@ def verified_cast_reference(volume, program, kinds, o_world, d_world, iso: float
     crossing = 1.0 / np.abs(d).max()
     skip = np.zeros(kinds.shape, dtype=bool)
     t_from, searched = 0.0, -math.inf
+    rejected = False
     while True:
         t, cell = cast_reference(values, o, d, iso, exact, tlimit, skip)
         if cell is None:
             return math.inf, None
-        if kinds[cell] == 0:
-            return t, cell
+        kind = int(kinds[cell])
+        if kind == 0:
+            if not (rejected and denominators is not None and len(denominators[1]) and weak is not None
+                    and weak[cell]):
+                return t, cell
+            kind = 4  # dsr.verify.WEAK
         ta, tb = _cell_segment(o, d, cell)
         ta = max(ta, t_from)
         if not ta <= tb:
@@ -238,7 +245,8 @@ def verified_cast_reference(volume, program, kinds, o_world, d_world, iso: float
         if root < math.inf:
             p = np.floor(o + root * d).astype(int)
             return root, tuple(int(v) for v in np.clip(p, 0, np.asarray(kinds.shape) - 1))
-        if npole == 0 and nsplit == 0 and kinds[cell] >= 3:
+        if npole == 0 and nsplit == 0 and kind >= 3:
             return t, cell
         skip[cell] = True
+        rejected = True
         t_from = tb

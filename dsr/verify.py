@@ -23,7 +23,8 @@ With f's denominators (``verify=(program, kinds, (sites, spans))``, ``ga.poles.p
 
 4. **Split at the poles.**  The samples' evaluation of f records every denominator's class (as
    the voxeliser does); between two neighbouring points where a denominator's class differs and
-   its sign changes, its zero is bracketed on its own program (Illinois) to 1e-5 of a cell, and
+   its sign changes, its zero is bracketed on its own program (a regula falsi step and a probe past
+   it, ``_verify_kernels.denominator_zero``) to 1e-5 of a cell, and
    both ends become points – their new neighbours tested again, so nested denominators are
    split too.  A sign change between a pole bracket's end and its neighbour is a root (no
    denominator changes sign there); the pole bracket's own sign change is a root only where
@@ -36,7 +37,9 @@ With f's denominators (``verify=(program, kinds, (sites, spans))``, ``ga.poles.p
    pole the class test of the grid's edges cannot see (a nested denominator's, or one changing
    sign twice between two samples) and is verified weakly (:data:`WEAK`): a hit there is
    dropped only where the true field shows a pole.  A cell whose bounds exclude 0 has f continuous on it: its sign change is a
-   root.
+   root.  The unflagged cells the march reaches after a rejection (never hit by the first pass,
+   so not bounded before it) are bounded there and then, the same way
+   (``_verify_kernels.cell_may_hold_pole``): a pole sheet beside a rejected one is verified too.
 
 Supersampling (``scene.samples > 1``): every sample of a re-cast pixel is verified; the pixels
 re-cast are those whose pixel-centre hit is near a flagged cell and their eight neighbours
@@ -241,6 +244,7 @@ def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, denomin
     values, flat, cand = field
     out = dict.fromkeys(COUNTER_KEYS, 0)
     out["hits"] = 0
+    same = _same_operands(program) if denominators is not None else np.zeros(len(program), dtype=bool)
     if denominators is not None:
         sites, starts, stops = denominators
         if hit.any():
@@ -250,7 +254,7 @@ def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, denomin
             tested = np.zeros(kinds.shape, dtype=np.uint8)
             _verify_kernels.interval_cells(
                 hit, depth, params, kinds, np.int64(first), np.int64(camera.height),
-                (program.codes, program.args, _same_operands(program), np.int64(program.depth)), (starts, stops),
+                (program.codes, program.args, same, np.int64(program.depth)), (starts, stops),
                 tested)
             flagged = tested == 2
             if flagged.any():
@@ -277,7 +281,7 @@ def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, denomin
         _verify_kernels.render_pixels(
             field, params, flags, samples, shading, (work[1], work[2]),
             (kinds, program.codes, program.args, np.int64(program.depth), shadow_cand, np.int64(SAMPLES_PER_CELL),
-             np.int64(STEPS), dens),
+             np.int64(STEPS), dens, same),
             (rows, cols), (rgba, depth, normals, hit, tallies))
     total = tallies.sum(axis=0)
     out["verify_pixels"] = int(rows.size)

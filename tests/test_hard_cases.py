@@ -698,3 +698,37 @@ def test_a_root_hugging_a_pole_closer_than_the_samples_is_kept(n):
 
         assert lost(res) <= 0.03 * seen.sum() and lost(without) >= 2 * lost(res), (method, lost(res), lost(without))
         assert pole_points(expr, res.world_points()[res.hit_mask], scale).sum() == 0, method
+
+
+def test_a_pole_sheet_behind_a_rejected_pole_is_verified_too():
+    # Tree 94 of bench.poles (random_population(100, default_rng(5))): f = 0.83/D, D = −1.34 x (x − y)
+    # + 3.44 y/z – a root plane z = 0 (where the inner y/z is a pole, D infinite) and a pole
+    # sheet near x = 0 (D's zero).  The grid draws the pole sheet in cells with no pole edge;
+    # the verification rejects the first hit and the march lands in the next cell – never hit
+    # by the first pass, so its denominators had not been bounded, and its hit was kept
+    # unchecked (the sheet drawn almost whole).  The march's cells are bounded too now.
+    from ga.poles import pole_points
+    from workbench.render import (EquationTask, RenderSettings, fit_camera, pole_render_keywords, volume_pole_kinds,
+                                  voxelise_task)
+
+    a = [const(f"a{i}", v) for i, v in enumerate((-8.61, 1.33, -5.9, -0.526, -1.34, 3.44), 1)]
+    expr = X / (a[0] / a[1]) * ((a[2] - a[3]) / X) / (X * a[4] * (X - Y) + Y / Z * a[5])
+    settings = RenderSettings(size=(100, 100), grid=(40,) * 3)
+    vol = voxelise_task(EquationTask.from_expr(expr), settings)
+    kinds, program = volume_pole_kinds(expr, vol, 0.0)
+    cam = fit_camera(vol, settings)
+    scale = float(np.median(np.abs(vol.values.astype(np.float64))))
+    plain = dsr.render(vol, cam, iso=0.0, method="linear")
+    res = dsr.render(vol, cam, iso=0.0, method="linear", **pole_render_keywords(kinds, program, "linear", vol))
+
+    def sheet(r):
+        # Hits on the pole sheet: near x = 0, off the root plane, with |f| of the sheet's O(1).
+        wp = r.world_points()[r.hit_mask]
+        f = np.abs(compile_expr(expr)(wp[:, 0], wp[:, 1], wp[:, 2]))
+        away = np.abs(wp[:, 2]) > 2 * vol.min_spacing  # off the root plane z = 0
+        return int(np.count_nonzero((np.abs(wp[:, 0]) < 1.5 * vol.min_spacing) & away & (f > 0.1)))
+
+    # Measured: 581 unmasked, 301 before the march's cells were bounded, 47 after (those left are
+    # in cells flagged weakly whose window shows no sign change: kept as roots).
+    assert sheet(plain) > 500 and sheet(res) <= 0.1 * sheet(plain), (sheet(plain), sheet(res))
+    assert pole_points(expr, res.world_points()[res.hit_mask], scale).sum() == 0

@@ -277,12 +277,17 @@ def test_with_denominators_the_kernel_equals_its_numpy_twin(name, method):
     assert len(cells) > 0 or name == "pole plane"  # there every hit is in a pole cell
     weak = kinds.copy()
     weak[tuple(cells[flagged].T)] = dsr.verify.WEAK
+    # Every unflagged cell bounded: the kernel bounds those the march reaches after a rejection.
+    every = np.argwhere(kinds == 0)
+    bounded = _holds_zero(vol, every, CASES[name])
+    weak_all = np.zeros(kinds.shape, dtype=bool)
+    weak_all[tuple(every[bounded].T)] = True
     agree = off = 0
     for row in range(cam.height):
         for col in range(cam.width):
             o, d = kernel_ray(cam, row, col)
             t, _cell = verified_cast_reference(vol, program, weak, o, d, 0.0, method == "exact",
-                                               SAMPLES_PER_CELL, STEPS, denominators=found)
+                                               SAMPLES_PER_CELL, STEPS, denominators=found, weak=weak_all)
             hit = t < math.inf
             agree += hit == res.hit_mask[row, col]
             if hit and res.hit_mask[row, col]:
@@ -305,21 +310,27 @@ def kernel_ray(cam, row, col):
 def _weak_reference(vol, plain, kinds, expr):
     """The cells verify_pass bounds (the unflagged hit cells of the plain render) and which of
     them a denominator's bounds hold 0 on – by workbench.studies.interval, the NumPy rules."""
-    from ga.poles import denominators
-    from workbench.studies.interval import interval_evaluate
-
     p = plain.world_points()[plain.hit_mask]
     origin, h = np.asarray(vol.origin, float), np.asarray(vol.spacing, float)
     cells = np.clip(np.floor((p - origin) / h).astype(np.int64), 0, np.array(kinds.shape) - 1)
     cells = np.unique(cells, axis=0)
     cells = cells[kinds[tuple(cells.T)] == 0]
+    return cells, _holds_zero(vol, cells, expr)
+
+
+def _holds_zero(vol, cells, expr):
+    """Which of the cells (n, 3) a denominator's interval bound holds 0 on (NumPy rules)."""
+    from ga.poles import denominators
+    from workbench.studies.interval import interval_evaluate
+
+    origin, h = np.asarray(vol.origin, float), np.asarray(vol.spacing, float)
     lo_box, hi_box = origin + cells * h - 1e-6 * h, origin + (cells + 1) * h + 1e-6 * h
     flagged = np.zeros(len(cells), dtype=bool)
     for den in denominators(expr):
         lo, hi, *_ = interval_evaluate(den, lo_box[:, 0], hi_box[:, 0], lo_box[:, 1], hi_box[:, 1], lo_box[:, 2],
                                        hi_box[:, 2])
         flagged |= (lo <= 0.0) & (hi >= 0.0)
-    return cells, flagged
+    return flagged
 
 
 def test_the_interval_bounds_see_the_same_operands_as_the_analytic_renderer():
@@ -336,3 +347,39 @@ def test_the_interval_bounds_see_the_same_operands_as_the_analytic_renderer():
         np.testing.assert_array_equal(_same_operands(tape), same_operands(tape))
         flagged += int(same_operands(tape).sum())
     assert flagged >= 3
+
+
+@pytest.mark.parametrize("name,expr,zero,most", [
+    ("linear", X - c(0.3), 0.3, 2),
+    ("quadratic", X * X - c(0.3), math.sqrt(0.3), 6),
+    ("nested", c(1.0) / (X - c(0.1)) - c(3.0, "a2"), 0.1 + 1.0 / 3.0, 8),
+    ("triple zero", (X - c(0.2)) * (X - c(0.2)) * (X - c(0.2)) * (X + c(1.0, "a2")), 0.2, 36),
+])
+def test_a_denominators_zero_is_bracketed_in_few_evaluations(name, expr, zero, most):
+    # denominator_zero: a regula falsi step and a probe past it.  Brackets of a quarter cell
+    # closed to 1e-5 of it; the old Illinois steps took 12-14 on the first three, 45 on the last.
+    from dsr._interval_kernels import point_value_range
+    from dsr._verify_kernels import denominator_zero
+    from dsr._verify_reference import _zero_bracket
+
+    p = dsr.Tape(compile_expr(expr).instructions)
+    stack = np.empty(max(p.depth, 1))
+
+    def d(t):
+        return float(point_value_range(p.codes, p.args, 0, len(p), t, 0.0, 0.0, stack))
+
+    rng = np.random.default_rng(0)
+    counts = []
+    for _ in range(100):
+        h = 0.25 * rng.uniform(0.2, 1.0)
+        lo = zero - h * rng.uniform(0.01, 0.99)
+        hi = lo + h
+        a, b, evals = denominator_zero(p.codes, p.args, 0, len(p), stack, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, lo, hi,
+                                       d(lo), d(hi), 1e-5)
+        # Sides by the sign bit, as the protected division sees them (+0 divides by +eps).
+        assert lo <= a < b <= hi and b - a <= 1e-5, (name, a, b)
+        assert math.copysign(1.0, d(a)) != math.copysign(1.0, d(b)), (name, a, b)
+        side = math.copysign(1.0, d(lo)) > 0.0
+        assert (a, b) == _zero_bracket(d, lo, hi, d(lo), d(hi), side, 1e-5), name  # the NumPy twin
+        counts.append(evals)
+    assert max(counts) <= most, (name, max(counts), np.mean(counts))
