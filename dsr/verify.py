@@ -11,10 +11,10 @@ pixels, keeping it draws the pole's.  ``verify`` makes the decision per hit inst
    (``kinds != 0``: pole and mixed cells, ``dsr.pole_cells(..., kinds=True)``) are cast again by
    a small compiled pass (``dsr/_verify_kernels.py``) with the same ray caster, in which every
    hit in a flagged cell is checked on the true f along the ray's segment through that cell:
-   ``g = f − τ`` at :data:`SUBSEGMENTS` + 1 points, each sign change bisected :data:`STEPS` times
-   and called a root unless ``|g|`` at both ends of the final bracket is still at least half its
-   starting value (the analytic renderer's pole/jump rule: a root shrinks, a pole grows, a jump
-   stays).  The first root found is the hit (at the final bracket's midpoint, a few 1e-10 cells
+   ``g = f − τ`` at :data:`SAMPLES_PER_CELL` points per cell crossing, each sign change bisected
+   until ``|g|`` at an end falls below half its starting value (a root), or for :data:`STEPS`
+   bisections without (a pole or a jump: the analytic renderer's rule – a root shrinks, a pole
+   grows, a jump stays).  The first root found is the hit (at the final bracket's midpoint, a few 1e-10 cells
    from the true root); no root: the hit was a pole's, and the march goes on from the cell's exit.
 3. Normal and shading are the ray caster's own (``dsr._kernels.normal_at``, ``shade``), so a
    re-cast pixel none of whose hits was in a flagged cell has exactly the first pass's bytes.
@@ -23,7 +23,8 @@ With f's denominators (``verify=(program, kinds, (sites, spans))``, ``ga.poles.p
 
 4. **Split at the poles.**  The samples' evaluation of f records every denominator's class (as
    the voxeliser does); between two neighbouring points where a denominator's class differs and
-   its sign changes, its zero is bracketed on its own program (Illinois) to 1e-5 of a cell, and
+   its sign changes, its zero is bracketed on its own program (a regula falsi step and a probe past
+   it, ``_verify_kernels.denominator_zero``) to 1e-5 of a cell, and
    both ends become points – their new neighbours tested again, so nested denominators are
    split too.  A sign change between a pole bracket's end and its neighbour is a root (no
    denominator changes sign there); the pole bracket's own sign change is a root only where
@@ -36,7 +37,9 @@ With f's denominators (``verify=(program, kinds, (sites, spans))``, ``ga.poles.p
    pole the class test of the grid's edges cannot see (a nested denominator's, or one changing
    sign twice between two samples) and is verified weakly (:data:`WEAK`): a hit there is
    dropped only where the true field shows a pole.  A cell whose bounds exclude 0 has f continuous on it: its sign change is a
-   root.
+   root.  The unflagged cells the march reaches after a rejection (never hit by the first pass,
+   so not bounded before it) are bounded there and then, the same way
+   (``_verify_kernels.cell_may_hold_pole``): a pole sheet beside a rejected one is verified too.
 
 Supersampling (``scene.samples > 1``): every sample of a re-cast pixel is verified; the pixels
 re-cast are those whose pixel-centre hit is near a flagged cell and their eight neighbours
@@ -64,9 +67,13 @@ __all__ = ["check_verify", "verify_pass", "SAMPLES_PER_CELL", "STEPS", "COUNTER_
 #: neighbours are the brackets: a root and a pole closer than 1/4 of a cell along the ray, with no
 #: sign change between them at the samples, are both missed; more cost 1 evaluation each).
 SAMPLES_PER_CELL = 4
-#: Bisections without ``|g|`` halving at an end before a bracket is called a pole (a root's halves
-#: within one or two; a pole's ``|g|`` doubles with each, a jump's stays).
-STEPS = 4
+#: Bisections without ``|g|`` halving at an end before a bracket is called a pole or a jump (a
+#: root's halves within one or two; a pole's ``|g|`` doubles with each, a jump's stays).  A root
+#: hugging a pole just past the bracket's end halves only once the bisections reach it: with 4
+#: (the analytic renderer's first guess) ``bench.poles`` lost tree 63's roots 0.002 cells from
+#: its pole and most of tree 73's (74 and 39 pixels; 12 and 2 with 8; 2 and 2 with 12).  Stopping
+#: early where ``|g|`` had grown 4× at an end lost more of them (131 on tree 73).
+STEPS = 12
 #: The counters ``render(verify=...)`` adds to the result.
 COUNTER_KEYS = ("verify_pixels", "verify_tested", "verify_roots", "verify_rejected", "verify_evaluations",
                 "verify_splits")
@@ -237,6 +244,7 @@ def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, denomin
     values, flat, cand = field
     out = dict.fromkeys(COUNTER_KEYS, 0)
     out["hits"] = 0
+    same = _same_operands(program) if denominators is not None else np.zeros(len(program), dtype=bool)
     if denominators is not None:
         sites, starts, stops = denominators
         if hit.any():
@@ -246,7 +254,7 @@ def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, denomin
             tested = np.zeros(kinds.shape, dtype=np.uint8)
             _verify_kernels.interval_cells(
                 hit, depth, params, kinds, np.int64(first), np.int64(camera.height),
-                (program.codes, program.args, _same_operands(program), np.int64(program.depth)), (starts, stops),
+                (program.codes, program.args, same, np.int64(program.depth)), (starts, stops),
                 tested)
             flagged = tested == 2
             if flagged.any():
@@ -273,7 +281,7 @@ def verify_pass(volume, camera, scene, program: Tape, kinds: np.ndarray, denomin
         _verify_kernels.render_pixels(
             field, params, flags, samples, shading, (work[1], work[2]),
             (kinds, program.codes, program.args, np.int64(program.depth), shadow_cand, np.int64(SAMPLES_PER_CELL),
-             np.int64(STEPS), dens),
+             np.int64(STEPS), dens, same),
             (rows, cols), (rgba, depth, normals, hit, tallies))
     total = tallies.sum(axis=0)
     out["verify_pixels"] = int(rows.size)
