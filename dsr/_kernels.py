@@ -445,6 +445,55 @@ def start_depths(masks, shift, box, origin, spacing, cam, H, W, tiles, tile_shif
     return True
 
 
+@njit(inline=True)
+def cell_frame(origin, spacing, cam):
+    """The screen-space frame of a grid's cells, shared by everything that projects cells.
+
+    The numerators X = p·right / |right|², Y = p·up / |up|² and the depth Z = p·forward of a
+    point p relative to the eye are linear in the cell index: their values at cell (0, 0, 0)'s
+    centre, their steps per index and the half-extent of a cell.  One set of expressions, so
+    the tiles' depth ranges (:func:`cell_depths`) and object order's rectangles
+    (``dsr._splat_kernels``) are computed from the same bits.
+
+    Returns
+    -------
+    tuple
+        ``(parallel, hx, hy, hz, px0, py0, pz0, X0, Y0, Z0, Xi, Xj, Xk, Yi, Yj, Yk, Zi, Zj, Zk,
+        rX, rY, rZ)``: whether the projection is parallel, the spacing (world units), cell
+        (0, 0, 0)'s centre relative to the eye, X, Y, Z there, their steps along i, j, k, and the
+        half-extents of a cell in X, Y, Z.
+    """
+    ex = cam[0]
+    ey = cam[1]
+    ez = cam[2]
+    hx = spacing[0]
+    hy = spacing[1]
+    hz = spacing[2]
+    parallel = cam[12] != 0.0
+    rnorm = cam[6] * cam[6] + cam[7] * cam[7] + cam[8] * cam[8]
+    unorm = cam[9] * cam[9] + cam[10] * cam[10] + cam[11] * cam[11]
+    px0 = origin[0] + 0.5 * hx - ex
+    py0 = origin[1] + 0.5 * hy - ey
+    pz0 = origin[2] + 0.5 * hz - ez
+    X0 = (px0 * cam[6] + py0 * cam[7] + pz0 * cam[8]) / rnorm
+    Y0 = (px0 * cam[9] + py0 * cam[10] + pz0 * cam[11]) / unorm
+    Z0 = px0 * cam[3] + py0 * cam[4] + pz0 * cam[5]
+    Xi = hx * cam[6] / rnorm
+    Xj = hy * cam[7] / rnorm
+    Xk = hz * cam[8] / rnorm
+    Yi = hx * cam[9] / unorm
+    Yj = hy * cam[10] / unorm
+    Yk = hz * cam[11] / unorm
+    Zi = hx * cam[3]
+    Zj = hy * cam[4]
+    Zk = hz * cam[5]
+    rX = 0.5 * (abs(Xi) + abs(Xj) + abs(Xk))
+    rY = 0.5 * (abs(Yi) + abs(Yj) + abs(Yk))
+    rZ = 0.5 * (abs(Zi) + abs(Zj) + abs(Zk))
+    return (parallel, hx, hy, hz, px0, py0, pz0, X0, Y0, Z0, Xi, Xj, Xk, Yi, Yj, Yk, Zi, Zj, Zk,
+            rX, rY, rZ)
+
+
 @njit()
 def cell_depths(masks, shift, origin, spacing, cam, H, W, tiles, tile_shift):
     """Per tile of ``T = 2**tile_shift`` square pixels, the least and the greatest eye-space
@@ -474,36 +523,8 @@ def cell_depths(masks, shift, origin, spacing, cam, H, W, tiles, tile_shift):
                 tiles[ty, tx, q] = _INF
                 tiles[ty, tx, q + 1] = -_INF
     boxes = ncol >= 6
-    ex = cam[0]
-    ey = cam[1]
-    ez = cam[2]
-    rnorm = cam[6] * cam[6] + cam[7] * cam[7] + cam[8] * cam[8]
-    unorm = cam[9] * cam[9] + cam[10] * cam[10] + cam[11] * cam[11]
-    parallel = cam[12] != 0.0
-    hx = spacing[0]
-    hy = spacing[1]
-    hz = spacing[2]
-    # Numerators X = p·right / |right|², Y = p·up / |up|², depth Z = p·forward of a point p
-    # relative to the eye are linear in the cell index: value at cell (0, 0, 0)'s centre, steps
-    # per index, and the half-extent of a cell.
-    px0 = origin[0] + 0.5 * hx - ex
-    py0 = origin[1] + 0.5 * hy - ey
-    pz0 = origin[2] + 0.5 * hz - ez
-    X0 = (px0 * cam[6] + py0 * cam[7] + pz0 * cam[8]) / rnorm
-    Y0 = (px0 * cam[9] + py0 * cam[10] + pz0 * cam[11]) / unorm
-    Z0 = px0 * cam[3] + py0 * cam[4] + pz0 * cam[5]
-    Xi = hx * cam[6] / rnorm
-    Xj = hy * cam[7] / rnorm
-    Xk = hz * cam[8] / rnorm
-    Yi = hx * cam[9] / unorm
-    Yj = hy * cam[10] / unorm
-    Yk = hz * cam[11] / unorm
-    Zi = hx * cam[3]
-    Zj = hy * cam[4]
-    Zk = hz * cam[5]
-    rX = 0.5 * (abs(Xi) + abs(Xj) + abs(Xk))
-    rY = 0.5 * (abs(Yi) + abs(Yj) + abs(Yk))
-    rZ = 0.5 * (abs(Zi) + abs(Zj) + abs(Zk))
+    (parallel, hx, hy, hz, px0, py0, pz0, X0, Y0, Z0, Xi, Xj, Xk, Yi, Yj, Yk, Zi, Zj, Zk,
+     rX, rY, rZ) = cell_frame(origin, spacing, cam)
     # the eye-relative extent of the cells, for the guard against dividing by a depth ~ 0
     ext = max(1.0, abs(px0), abs(py0), abs(pz0))
     nbx, nby, nbz = masks.shape

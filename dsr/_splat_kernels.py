@@ -53,7 +53,7 @@ from ._counters import (
     C_TRANSVERSE,
     NCOUNTERS,
 )
-from ._kernels import cast, normal_at, shade
+from ._kernels import cast, cell_frame, normal_at, shade
 from ._layout import (
     F_BOX,
     F_NBX,
@@ -157,30 +157,8 @@ def splat_cells(masks, nbx, nby, nbz, shift, origin, spacing, cam, H, W, row0, r
     ex = cam[0]
     ey = cam[1]
     ez = cam[2]
-    rnorm = cam[6] * cam[6] + cam[7] * cam[7] + cam[8] * cam[8]
-    unorm = cam[9] * cam[9] + cam[10] * cam[10] + cam[11] * cam[11]
-    parallel = cam[12] != 0.0
-    hx = spacing[0]
-    hy = spacing[1]
-    hz = spacing[2]
-    px0 = origin[0] + 0.5 * hx - ex
-    py0 = origin[1] + 0.5 * hy - ey
-    pz0 = origin[2] + 0.5 * hz - ez
-    X0 = (px0 * cam[6] + py0 * cam[7] + pz0 * cam[8]) / rnorm
-    Y0 = (px0 * cam[9] + py0 * cam[10] + pz0 * cam[11]) / unorm
-    Z0 = px0 * cam[3] + py0 * cam[4] + pz0 * cam[5]
-    Xi = hx * cam[6] / rnorm
-    Xj = hy * cam[7] / rnorm
-    Xk = hz * cam[8] / rnorm
-    Yi = hx * cam[9] / unorm
-    Yj = hy * cam[10] / unorm
-    Yk = hz * cam[11] / unorm
-    Zi = hx * cam[3]
-    Zj = hy * cam[4]
-    Zk = hz * cam[5]
-    rX = 0.5 * (abs(Xi) + abs(Xj) + abs(Xk))
-    rY = 0.5 * (abs(Yi) + abs(Yj) + abs(Yk))
-    rZ = 0.5 * (abs(Zi) + abs(Zj) + abs(Zk))
+    (parallel, hx, hy, hz, px0, py0, pz0, X0, Y0, Z0, Xi, Xj, Xk, Yi, Yj, Yk, Zi, Zj, Zk,
+     rX, rY, rZ) = cell_frame(origin, spacing, cam)
     nx = nbx << shift
     ny = nby << shift
     nz = nbz << shift
