@@ -227,8 +227,14 @@ def first_roots_kernel(codes, args, same, depth, o, d, iso, t0, t1, branching, l
 #: Occupied depth ranges a tile may hand to its rays; beyond it the rest of the tile's range is
 #: handed over as one (sound: only slower).
 MAX_REGIONS = 256
-#: Depth of the tile pass's binary subdivision of a tile's range.
-MAX_SLAB_DEPTH = 24
+#: Depth of the tile pass's binary subdivision of a range a group kept (per level).  It bounds
+#: the pass's work where the split rule cannot: a group whose rays that meet the box have no
+#: lateral spread (one ray, or a few identical ones) has ``lateral ~ 0``, so every undecided slab
+#: would be halved to this depth – at 24, up to 2**24 interval evaluations per range (a
+#: 492-node tree of ``workbench stress``, seed 0, tree 620: minutes at 16²; 20 s at 12).  The
+#: library's slabs stop at depth <= 10 (500², groups of 2×2 pixels), so 12 changes none of them;
+#: deeper ranges go to the per-ray search whole (sound, as for MAX_REGIONS).
+MAX_SLAB_DEPTH = 12
 #: A kept slab not proved monotone is halved until it is this many times shorter than wide.
 FINE_SLABS = 2.0
 #: Parallel workers of the tiled search (each takes every WORKERS-th tile).
