@@ -494,6 +494,21 @@ def cell_frame(origin, spacing, cam):
             rX, rY, rZ)
 
 
+@njit(inline=True)
+def cell_rect(xlo, xhi, ylo, yhi, zlo, zhi, parallel):
+    """A cell's screen rectangle ``(xmin, xmax, ymin, ymax)`` (image-plane units) from the bounds
+    of its numerators X, Y and depth Z (:func:`cell_frame`), for a cell wholly in front of the eye
+    (``zlo > 0``; the caller checks).  One set of expressions for :func:`cell_depths` and object
+    order, so both get the same bits."""
+    if parallel:
+        return xlo, xhi, ylo, yhi
+    # two reciprocals instead of four divisions: an ulp apart, far inside the pixel of margin
+    rlo = 1.0 / zlo
+    rhi = 1.0 / zhi
+    return (min(xlo * rlo, xlo * rhi), max(xhi * rlo, xhi * rhi),
+            min(ylo * rlo, ylo * rhi), max(yhi * rlo, yhi * rhi))
+
+
 @njit()
 def cell_depths(masks, shift, origin, spacing, cam, H, W, tiles, tile_shift):
     """Per tile of ``T = 2**tile_shift`` square pixels, the least and the greatest eye-space
@@ -559,19 +574,7 @@ def cell_depths(masks, shift, origin, spacing, cam, H, W, tiles, tile_shift):
                         if not zlo > 1e-6 * ext:  # also NaN
                             _unbounded(tiles)
                             return False
-                        # two reciprocals instead of four divisions: an ulp apart, far inside
-                        # the pixel of margin
-                        rlo = 1.0 / zlo
-                        rhi = 1.0 / zhi
-                        xmin = min(xlo * rlo, xlo * rhi)
-                        xmax = max(xhi * rlo, xhi * rhi)
-                        ymin = min(ylo * rlo, ylo * rhi)
-                        ymax = max(yhi * rlo, yhi * rhi)
-                    else:
-                        xmin = xlo
-                        xmax = xhi
-                        ymin = ylo
-                        ymax = yhi
+                    xmin, xmax, ymin, ymax = cell_rect(xlo, xhi, ylo, yhi, zlo, zhi, parallel)
                     if not (math.isfinite(xmin) and math.isfinite(xmax) and math.isfinite(ymin)
                             and math.isfinite(ymax) and math.isfinite(zhi)):
                         _unbounded(tiles)

@@ -53,7 +53,7 @@ from ._counters import (
     C_TRANSVERSE,
     NCOUNTERS,
 )
-from ._kernels import cast, cell_frame, normal_at, shade
+from ._kernels import cast, cell_frame, cell_rect, normal_at, shade
 from ._layout import (
     F_BOX,
     F_NBX,
@@ -208,18 +208,7 @@ def splat_cells(masks, nbx, nby, nbz, shift, origin, spacing, cam, H, W, row0, r
                             if not zl > 1e-6 * ext:  # also NaN
                                 return (False, cells[:0], rects[:0], zlo[:0], counts[:1],
                                         np.empty(0, dtype=np.int64))
-                            if not parallel:
-                                rlo = 1.0 / zl
-                                rhi = 1.0 / zh
-                                xmin = min(xlo * rlo, xlo * rhi)
-                                xmax = max(xhi * rlo, xhi * rhi)
-                                ymin = min(ylo * rlo, ylo * rhi)
-                                ymax = max(yhi * rlo, yhi * rhi)
-                            else:
-                                xmin = xlo
-                                xmax = xhi
-                                ymin = ylo
-                                ymax = yhi
+                            xmin, xmax, ymin, ymax = cell_rect(xlo, xhi, ylo, yhi, zl, zh, parallel)
                             if not (math.isfinite(xmin) and math.isfinite(xmax)
                                     and math.isfinite(ymin) and math.isfinite(ymax)
                                     and math.isfinite(zh)):
