@@ -23,7 +23,9 @@ no longer has), and the mask's cost against voxelise + render (CPU time of the t
 a busy machine does not distort the ratio), for trees with and without denominators; and the
 same pole and lost-root figures for ``linear`` rendered as ``render_equation_task`` renders it
 (every hit near a pole verified on the tree: ``workbench.render.pole_render_keywords``), with
-the verified render's time against voxelise + render.
+the verified render's time against voxelise + render.  Before the clock starts one tree
+(100/x − y) runs every path once, so that the times are of compiled kernels, not of numba
+compiling or loading them.
 
 Exit status 0 when every tree passed, 1 otherwise; the failing trees are printed as postfix (and
 written to ``--failures FILE``) so that each one is a reproducible test case.  The same
@@ -215,88 +217,129 @@ def run(args) -> int:
     return 1 if failures else 0
 
 
+#: The tree the figures' warm-up runs through every path of :func:`_check_tree` before the
+#: clock starts: f = 100/x − y, a root (the hyperbola's branches) beside a pole plane (x = 0)
+#: that changes f's sign across nearly the whole box, so that the pole mask finds pole cells
+#: and the masked, verified, shadowed and analytic renders all run once.
+WARM_UP_TREE = "a1x/y-"
+WARM_UP_CONSTANTS = {"a1": 100.0}
+
+
+def warm_up(args, domain, failures, dsr, to_postfix, render_analytic) -> dict:
+    """Run one tree through every path before the clock starts; its figures are not counted.
+
+    The first call of each numba kernel in a process compiles it, or loads it from numba's
+    cache (0.1–0.5 s a kernel, minutes cold): counted in the first trees' thread CPU time, that
+    is seconds against a whole run's few seconds of mask and verification – the pole cost
+    figures read 350–540 % instead of ~20–80 %.  The figures are of the steady state (a kernel
+    path that only a later tree takes still compiles in the run, once).  A problem
+    with the warm-up tree itself is still a failure, reported as the warm-up's.
+
+    Returns
+    -------
+    dict
+        The warm-up tree's own figures (the keys of the run's ``stats``), for tests.
+    """
+    from ga.postfix import parse_postfix
+
+    stats = {k: 0 for k in POLE_STATS} | {"max_nodes": 0, "with_surface": 0, "hit_pixels": 0, "analytic": 0,
+                                             "unresolved_rays": 0, "linear_misses_exact_hits": 0}
+    problems: list[tuple[int, str, str]] = []
+    _check_tree(args, 0, parse_postfix(WARM_UP_TREE, WARM_UP_CONSTANTS), domain, problems, stats, dsr, to_postfix, render_analytic,
+                analytic_every=1)
+    failures.extend((0, f"warm-up tree {WARM_UP_TREE!r}: {problem}", text) for _, problem, text in problems)
+    return stats
+
+
 def _check_trees(args, rng, domain, failures, stats, tqdm, dsr, compile_expr, to_postfix, render_analytic):
+    warm_up(args, domain, failures, dsr, to_postfix, render_analytic)
+    for index, tree in enumerate(tqdm(breed_stream(rng, args.count), total=args.count, desc="stress",
+                                      unit="tree", disable=args.quiet)):
+        _check_tree(args, index, tree, domain, failures, stats, dsr, to_postfix, render_analytic,
+                    analytic_every=args.analytic_every)
+        stats["trees"] += 1  # counted once checked: Ctrl-C mid-tree does not count it
+
+
+def _check_tree(args, index, tree, domain, failures, stats, dsr, to_postfix, render_analytic, *, analytic_every):
+    """Voxelise, mask, render and check one tree; its figures added to ``stats``, its problems to ``failures``."""
     import numpy as np
 
     from workbench.render import pole_render_keywords, volume_pole_kinds, voxelise_expr
 
-    for index, tree in enumerate(tqdm(breed_stream(rng, args.count), total=args.count, desc="stress",
-                                      unit="tree", disable=args.quiet)):
-        stats["max_nodes"] = max(stats["max_nodes"], tree.size)
-        try:
-            t0 = time.thread_time()
-            volume = voxelise_expr(tree, args.grid, domain)
-            t1 = time.thread_time()
-            poles: dict = {}
-            kinds, program = volume_pole_kinds(tree, volume, 0.0, poles)
-            mask = None if kinds is None else kinds == dsr.poles.POLE  # volume_pole_mask's cells
-            t2 = time.thread_time()
-            camera = dsr.auto_camera(volume, 0.0, width=args.size, height=args.size)
-            results = {}
+    stats["max_nodes"] = max(stats["max_nodes"], tree.size)
+    try:
+        t0 = time.thread_time()
+        volume = voxelise_expr(tree, args.grid, domain)
+        t1 = time.thread_time()
+        poles: dict = {}
+        kinds, program = volume_pole_kinds(tree, volume, 0.0, poles)
+        mask = None if kinds is None else kinds == dsr.poles.POLE  # volume_pole_mask's cells
+        t2 = time.thread_time()
+        camera = dsr.auto_camera(volume, 0.0, width=args.size, height=args.size)
+        results = {}
+        for method in ("linear", "exact"):
+            res = dsr.render(volume, camera, iso=0.0, method=method)
+            results[method] = res
+            for problem in check_render(res, camera, volume.shape):
+                failures.append((index, f"dsr-{method}: {problem}", _postfix(tree, to_postfix)))
+        t3 = time.thread_time()
+        masked = results["linear"]
+        if mask is not None:
             for method in ("linear", "exact"):
-                res = dsr.render(volume, camera, iso=0.0, method=method)
-                results[method] = res
+                t3 = time.thread_time()
+                res = dsr.render(volume, camera, iso=0.0, method=method, cell_mask=mask)
+                if method == "linear":
+                    # t3 is reset for "exact" next: the linear render's own start is kept.
+                    masked, t4, t3_linear = res, time.thread_time(), t3
                 for problem in check_render(res, camera, volume.shape):
-                    failures.append((index, f"dsr-{method}: {problem}", _postfix(tree, to_postfix)))
-            t3 = time.thread_time()
-            masked = results["linear"]
+                    failures.append((index, f"dsr-{method}+poles: {problem}", _postfix(tree, to_postfix)))
+        else:
+            t4 = t3_linear = t3
+        _pole_stats(stats, tree, volume, results["linear"], masked, mask, t1 - t0, t2 - t1,
+                    (t4 - t3_linear) if mask is not None else 0.0)
+        keywords = pole_render_keywords(kinds, program, "linear", volume)
+        if keywords:
+            # As render_equation_task renders it: every hit near a pole verified on the tree.
+            t5 = time.thread_time()
+            res = dsr.render(volume, camera, iso=0.0, method="linear", **keywords)
+            stats["verify_s_with"] += time.thread_time() - t5
+            stats["render_s_with"] += t4 - t3_linear  # the masked linear render's
+            for problem in check_render(res, camera, volume.shape):
+                failures.append((index, f"dsr-linear+verify: {problem}", _postfix(tree, to_postfix)))
+            _verified_stats(stats, tree, volume, res)
+        if index % 10 == 0:
+            # Every 10th tree also with everything a scene can ask for: shadow rays and
+            # jittered supersampling.
+            res = dsr.render(volume, camera, _full_scene(), iso=0.0, method="exact")
+            for problem in check_render(res, camera, volume.shape):
+                failures.append((index, f"dsr-exact+shadows+4spp: {problem}", _postfix(tree, to_postfix)))
+        if results["linear"].hit_mask.any() or results["exact"].hit_mask.any():
+            stats["with_surface"] += 1
+        stats["hit_pixels"] += int(results["exact"].hit_mask.sum())
+        stats["linear_misses_exact_hits"] += int((results["exact"].hit_mask & ~results["linear"].hit_mask).sum())
+        if analytic_every and index % analytic_every == 0:
+            small = camera.with_size(16, 16)
+            res = render_analytic(tree, small, 0.0, domain=domain, max_steps=2000)
+            stats["analytic"] += 1
+            stats["unresolved_rays"] += res.counters["unresolved"]
+            for problem in check_render(res, small):
+                failures.append((index, f"analytic: {problem}", _postfix(tree, to_postfix)))
             if mask is not None:
-                for method in ("linear", "exact"):
-                    t3 = time.thread_time()
-                    res = dsr.render(volume, camera, iso=0.0, method=method, cell_mask=mask)
-                    if method == "linear":
-                        # t3 is reset for "exact" next: the linear render's own start is kept.
-                        masked, t4, t3_linear = res, time.thread_time(), t3
-                    for problem in check_render(res, camera, volume.shape):
-                        failures.append((index, f"dsr-{method}+poles: {problem}", _postfix(tree, to_postfix)))
-            else:
-                t4 = t3_linear = t3
-            _pole_stats(stats, tree, volume, results["linear"], masked, mask, t1 - t0, t2 - t1,
-                        (t4 - t3_linear) if mask is not None else 0.0)
-            keywords = pole_render_keywords(kinds, program, "linear", volume)
-            if keywords:
-                # As render_equation_task renders it: every hit near a pole verified on the tree.
-                t5 = time.thread_time()
-                res = dsr.render(volume, camera, iso=0.0, method="linear", **keywords)
-                stats["verify_s_with"] += time.thread_time() - t5
-                stats["render_s_with"] += t4 - t3_linear  # the masked linear render's
-                for problem in check_render(res, camera, volume.shape):
-                    failures.append((index, f"dsr-linear+verify: {problem}", _postfix(tree, to_postfix)))
-                _verified_stats(stats, tree, volume, res)
-            if index % 10 == 0:
-                # Every 10th tree also with everything a scene can ask for: shadow rays and
-                # jittered supersampling.
-                res = dsr.render(volume, camera, _full_scene(), iso=0.0, method="exact")
-                for problem in check_render(res, camera, volume.shape):
-                    failures.append((index, f"dsr-exact+shadows+4spp: {problem}", _postfix(tree, to_postfix)))
-            if results["linear"].hit_mask.any() or results["exact"].hit_mask.any():
-                stats["with_surface"] += 1
-            stats["hit_pixels"] += int(results["exact"].hit_mask.sum())
-            stats["linear_misses_exact_hits"] += int((results["exact"].hit_mask & ~results["linear"].hit_mask).sum())
-            if args.analytic_every and index % args.analytic_every == 0:
-                small = camera.with_size(16, 16)
-                res = render_analytic(tree, small, 0.0, domain=domain, max_steps=2000)
-                stats["analytic"] += 1
-                stats["unresolved_rays"] += res.counters["unresolved"]
-                for problem in check_render(res, small):
-                    failures.append((index, f"analytic: {problem}", _postfix(tree, to_postfix)))
-                if mask is not None:
-                    # True-root pixels lost to the mask, on the analytic renderer's own rays.
-                    h = volume.min_spacing
-                    before = dsr.render(volume, small, iso=0.0, method="linear", outputs=("depth", "hit_mask"))
-                    after = dsr.render(volume, small, iso=0.0, method="linear", outputs=("depth", "hit_mask"),
-                                       cell_mask=mask)
-                    seen = res.hit_mask & before.hit_mask & (np.abs(before.depth - res.depth) <= 2 * h)
-                    kept = after.hit_mask & (np.abs(after.depth - res.depth) <= 2 * h)
-                    stats["roots_lost"] += int((seen & ~kept).sum())
-                    stats["roots_seen"] += int(seen.sum())
-                    verified = dsr.render(volume, small, iso=0.0, method="linear", outputs=("depth", "hit_mask"),
-                                          **keywords)
-                    kept = verified.hit_mask & (np.abs(verified.depth - res.depth) <= 2 * h)
-                    stats["roots_lost_verified"] += int((seen & ~kept).sum())
-        except Exception as exc:  # the point of the command: report, do not stop
-            failures.append((index, f"{type(exc).__name__}: {exc}", _postfix(tree, to_postfix)))
-        stats["trees"] += 1  # counted once checked: Ctrl-C mid-tree does not count it
+                # True-root pixels lost to the mask, on the analytic renderer's own rays.
+                h = volume.min_spacing
+                before = dsr.render(volume, small, iso=0.0, method="linear", outputs=("depth", "hit_mask"))
+                after = dsr.render(volume, small, iso=0.0, method="linear", outputs=("depth", "hit_mask"),
+                                   cell_mask=mask)
+                seen = res.hit_mask & before.hit_mask & (np.abs(before.depth - res.depth) <= 2 * h)
+                kept = after.hit_mask & (np.abs(after.depth - res.depth) <= 2 * h)
+                stats["roots_lost"] += int((seen & ~kept).sum())
+                stats["roots_seen"] += int(seen.sum())
+                verified = dsr.render(volume, small, iso=0.0, method="linear", outputs=("depth", "hit_mask"),
+                                      **keywords)
+                kept = verified.hit_mask & (np.abs(verified.depth - res.depth) <= 2 * h)
+                stats["roots_lost_verified"] += int((seen & ~kept).sum())
+    except Exception as exc:  # the point of the command: report, do not stop
+        failures.append((index, f"{type(exc).__name__}: {exc}", _postfix(tree, to_postfix)))
 
 
 #: The pole figures ``workbench stress`` sums (see :func:`pole_summary`).
