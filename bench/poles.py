@@ -17,9 +17,11 @@ pole pixels      hit pixels whose point has ``|f| > 1000 ×`` the median ``|f|``
                  their hits on poles
 true-root lost   pixels where the analytic renderer and the unmasked DSR agree on a hit (depth
                  within 2 h) that the masked DSR no longer has there (target 0) – less the
-                 analytic hits beside a pole (``|f| > 1000 ×`` median 1e-4 h before or after
-                 along the ray: the protected division's root inside a guard band, e.g.
-                 ``x / x²`` at ``x = 0``, a pole by the issue's rule; counted apart); split into
+                 analytic hits that are no roots (counted apart, :func:`truth_poles`): beside
+                 a pole (``|f| > 1000 ×`` median 1e-4 h before or after along the ray: the
+                 protected division's root inside a guard band, e.g. ``x / x²`` at ``x = 0``,
+                 a pole by the issue's rule), or with no sign change of f across them (an
+                 isolated protected ``0/0``, e.g. ``y/(x y)`` at ``y = 0``); split into
                  those whose unmasked hit was itself a pole pixel (a pole sheet near a root
                  the grid does not resolve) and the rest
 verified         the same figures for the render with per-hit verification (``dsr.render(verify=
@@ -169,9 +171,14 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
 
 
 def truth_poles(expr, camera, depth, mask, scale: float, step: float) -> np.ndarray:
-    """Which of the ``mask``'s pixels have their hit (``depth``, as the render's) beside a pole:
-    ``|f|`` above ``ga.poles.POLE_FACTOR`` × ``scale`` (:func:`ga.poles.pole_points`) at a
-    world distance ``step`` before or after it along the pixel's ray.  (H, W) bool."""
+    """Which of the ``mask``'s pixels have their hit (``depth``, as the render's) where f does
+    not cross 0 continuously – no root by the issue's rule: beside a pole (``|f|`` above
+    ``ga.poles.POLE_FACTOR`` × ``scale``, :func:`ga.poles.pole_points`, at a world distance
+    ``step`` before or after it along the pixel's ray), or with f on the same side (``> 0`` or
+    not) at both (no sign change across the hit: e.g. ``y (x + a)/(x y)``, whose protected
+    ``0/0`` at ``y = 0`` is an isolated 0 – or no 0 at all – where the analytic renderer's
+    interval bounds cannot exclude one).  (H, W) bool."""
+    from ga.evaluate import compile_expr
     from ga.poles import pole_points
 
     out = np.zeros(mask.shape, dtype=bool)
@@ -184,8 +191,14 @@ def truth_poles(expr, camera, depth, mask, scale: float, step: float) -> np.ndar
     t = depth[mask].astype(np.float64) / (d @ forward)
     dt = step / np.linalg.norm(d, axis=1)
     near = np.zeros(t.shape, dtype=bool)
+    f = compile_expr(expr)
+    sides = []
     for sign in (-1.0, 1.0):
-        near |= pole_points(expr, o + (t + sign * dt)[:, None] * d, scale)
+        p = o + (t + sign * dt)[:, None] * d
+        near |= pole_points(expr, p, scale)
+        with np.errstate(all="ignore"):
+            sides.append(np.asarray(f(p[:, 0], p[:, 1], p[:, 2])) > 0.0)
+    near |= sides[0] == sides[1]
     out[mask] = near
     return out
 
@@ -236,8 +249,9 @@ def summarise(rows: list[dict]) -> list[str]:
         f"{over_v} trees with > 5 % of their hits on poles",
         f"true-root pixels lost, verified: {sum(r['lost_verified'] for r in rows)} "
         f"(of {sum(r['truth_hits'] for r in rows)} analytic hits)",
-        f"analytic hits beside a pole (|f| > 1000 × median 1e-4 h before or after; not counted as roots "
-        f"above): {sum(r['truth_poles'] for r in rows)} seen by the unmasked render, "
+        f"analytic hits that are no roots (beside a pole: |f| > 1000 × median 1e-4 h before or after, or no "
+        f"sign change of f across them; not counted as roots above): {sum(r['truth_poles'] for r in rows)} seen "
+        f"by the unmasked render, "
         f"{sum(r['lost_verified_truth_poles'] for r in rows)} of them dropped by the verified render",
     ]
     if with_d:

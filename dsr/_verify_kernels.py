@@ -114,7 +114,8 @@ def bracket_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, lo, hi, g_lo,
 
     Bisected until ``|g|`` at one end falls below half its starting value (a root: then
     Illinois regula falsi to a bracket of ``tol``) or for ``steps`` bisections without (a pole
-    or a jump: the analytic renderer's rule).  ``trusted``: the bracket is known to hold no
+    or a jump: the analytic renderer's rule) – also where ``g`` is exactly 0 at an end (a
+    removable ``0/0`` protected to 0 is such an end, and is no root).  ``trusted``: the bracket is known to hold no
     pole (no denominator changes sign in it), so its sign change is a root at once – the
     halving test would fail where one end is a pole bracket's (``|g|`` there is huge, and the
     root may lie many bisections away from the other end).
@@ -126,7 +127,11 @@ def bracket_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, lo, hi, g_lo,
     g0 = g_lo
     g1 = g_hi
     evals = 0
-    root = trusted or g_lo == 0.0 or g_hi == 0.0
+    # An end where g is exactly 0 is not a root by itself: at a removable singularity the
+    # protected division gives 0/eps = 0 at the one point where a denominator vanishes (bench.poles
+    # tree 75 had samples land there exactly).  The halving test decides it like any bracket: a
+    # root's |g| shrinks towards the 0 from the other end within two bisections, a pole's grows.
+    root = trusted
     for _ in range(steps):
         if root:
             break
@@ -242,6 +247,94 @@ def denominator_zero(codes, args, start, stop, stack, wox, woy, woz, wdx, wdy, w
     return lo, hi, evals
 
 
+#: Probes towards a pole bracket's end at most, per side (:func:`hugging_root`): distances of
+#: the neighbouring pair's width halved down to two split widths (0.25 / 2e-5 of a cell: 14).
+PROBES = 16
+
+
+@njit()
+def _probe_side(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, end, w, direction, iso, tol, qt, qg, n):
+    """Probes of g at ``end + direction · w · 2**-m``, m = 1, 2, … (towards a pole bracket's
+    end ``end``), appended to ``qt``/``qg`` from ``n``, until the distance falls below two
+    ``tol`` or ``|g|`` has doubled, with its sign kept, over two halvings in a row (the pole's
+    ``c / distance`` dominates: no root closer).  Returns ``(n, evaluations)``."""
+    evals = 0
+    dist = 0.5 * w
+    prev = 0.0
+    grown = 0
+    for m in range(PROBES):
+        if not dist > 2.0 * tol or n >= qt.shape[0]:
+            break
+        t = end + direction * dist
+        g = _g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t, iso)
+        evals += 1
+        qt[n] = t
+        qg[n] = g
+        n += 1
+        if m > 0 and (g > 0.0) == (prev > 0.0) and abs(g) >= 1.9 * abs(prev):
+            grown += 1
+            if grown >= 2:
+                break
+        else:
+            grown = 0
+        prev = g
+        dist *= 0.5
+    return n, evals
+
+
+@njit()
+def hugging_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, a, b, ga, gb, pole_a, pole_b, iso, steps, tol,
+                 qt, qg):
+    """The first root in ``[a, b]`` – a pair of points with no sign change of g, beside a pole
+    bracket at ``a`` (``pole_a``) and/or at ``b`` (``pole_b``) – of a root *pair* hugging the
+    pole: g probed at distances halving towards each pole end (:func:`_probe_side`; with both,
+    each side from the middle), the first sign change between neighbouring probes bisected
+    (:func:`bracket_root`, trusted: no denominator changes sign in the pair).
+
+    Where a root sheet meets a pole sheet, a root of the smooth part and a root hugging the pole
+    can lie between a sample and the pole bracket (``bench.poles`` tree 16: ``(x/(z) + z³)(x/y −
+    x² − C)``, roots 0.017 and 0.005 cells before the pole ``y = 0``): the pair's ends have the
+    same sign and the samples see neither.  A pure pole costs 3 probes a side.
+
+    Returns ``(t, evaluations)`` (``inf``: none).
+    """
+    n = 0
+    evals = 0
+    half = pole_a and pole_b
+    w = 0.5 * (b - a) if half else b - a
+    if pole_a:
+        n, ev = _probe_side(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, a, w, 1.0, iso, tol, qt, qg, n)
+        evals += ev
+    if pole_b:
+        n, ev = _probe_side(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, b, w, -1.0, iso, tol, qt, qg, n)
+        evals += ev
+    # In ray order (insertion sort: at most 2 * PROBES).
+    for i in range(1, n):
+        t = qt[i]
+        g = qg[i]
+        j = i - 1
+        while j >= 0 and qt[j] > t:
+            qt[j + 1] = qt[j]
+            qg[j + 1] = qg[j]
+            j -= 1
+        qt[j + 1] = t
+        qg[j + 1] = g
+    lo = a
+    g_lo = ga
+    for i in range(n + 1):
+        hi = qt[i] if i < n else b
+        g_hi = qg[i] if i < n else gb
+        if (g_hi > 0.0) != (g_lo > 0.0):
+            root, ev = bracket_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, lo, hi, g_lo, g_hi, iso, steps,
+                                    tol, True)
+            evals += ev
+            if root < _INF:
+                return root, evals
+        lo = hi
+        g_lo = g_hi
+    return _INF, evals
+
+
 @njit()
 def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, tb, iso, nsub, steps, tol):
     """The first root of ``g(t) = f(o + t d) − τ`` on ``[ta, tb]`` (world ray ``o + t d``).
@@ -280,7 +373,7 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
     out.
     """
     stack, block_stack, ts, xs, ys, zs, gs, crow, split = scratch
-    pt, pg, pc, ppole, e2, o2, c2, stack2 = split
+    pt, pg, pc, ppole, e2, o2, c2, stack2, qt, qg = split
     sites, starts, stops = dens
     nden = starts.shape[0] if sites.shape[0] != 0 else 0
     pmax = pt.shape[0]
@@ -396,18 +489,28 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
                 if root < _INF:
                     return root, evals, poles, splits
                 poles += 1
+            elif ppole[k] == 0 and ((k > 0 and ppole[k - 1] != 0) or (k + 1 < npt - 1 and ppole[k + 1] != 0)):
+                # No sign change beside a pole bracket: a root pair may hug the pole.
+                root, ev = hugging_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, pt[k], pt[k + 1], pg[k],
+                                        pg[k + 1], k > 0 and ppole[k - 1] != 0,
+                                        k + 1 < npt - 1 and ppole[k + 1] != 0, iso, steps, tol, qt, qg)
+                evals += ev
+                if root < _INF:
+                    return root, evals, poles, splits
     return _INF, evals, poles, splits
 
 
 @njit()
 def split_scratch(depth, nden):
     """``segment_root``'s scratch for the pole split: the points between two samples (times,
-    g, classes, whether the pair from a point to the next is a pole bracket), and the two-point
-    evaluation's coordinates, values, classes and stack."""
+    g, classes, whether the pair from a point to the next is a pole bracket), the two-point
+    evaluation's coordinates, values, classes and stack, and :func:`hugging_root`'s probes
+    (times, g)."""
     nw = max((nden + 3) // 4, 1)
     pmax = 2 * SPLITS + 2
     return (np.empty(pmax), np.empty(pmax), np.empty((nw, pmax), dtype=np.uint8), np.empty(pmax, dtype=np.uint8),
-            np.empty((3, 2)), np.empty(2), np.empty((2, nw), dtype=np.uint8), np.empty((max(depth, 1), 2)))
+            np.empty((3, 2)), np.empty(2), np.empty((2, nw), dtype=np.uint8), np.empty((max(depth, 1), 2)),
+            np.empty(2 * PROBES), np.empty(2 * PROBES))
 
 
 @njit()

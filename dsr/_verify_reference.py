@@ -31,7 +31,7 @@ def _bracket_reference(program, o, d, lo, hi, glo, ghi, iso, steps, tol, trusted
     side = glo > 0.0
     g0, g1 = glo, ghi
     evals = 0
-    root = trusted or glo == 0.0 or ghi == 0.0
+    root = trusted  # an exact 0 at an end is decided by the halving test too (0/0 protected to 0)
     for _ in range(steps):
         if root:
             break
@@ -59,6 +59,41 @@ def _bracket_reference(program, o, d, lo, hi, glo, ghi, iso, steps, tol, trusted
     if ghi == 0.0:
         return hi, evals
     return 0.5 * (lo + hi), evals
+
+
+PROBES = 16  # the kernel's
+
+
+def _hugging_reference(program, o, d, a, b, ga, gb, pole_a, pole_b, iso, steps, tol):
+    """The kernel's ``hugging_root``: g probed at distances halving towards each pole end (from
+    the middle when both are), until below two ``tol`` or ``|g|`` doubled twice in a row with its
+    sign kept; the first sign change between neighbours (in ray order) bisected, trusted."""
+    probes = []
+    w = 0.5 * (b - a) if pole_a and pole_b else b - a
+    for end, direction, on in ((a, 1.0, pole_a), (b, -1.0, pole_b)):
+        if not on:
+            continue
+        dist, prev, grown = 0.5 * w, 0.0, 0
+        for m in range(PROBES):
+            if not dist > 2.0 * tol:
+                break
+            t = end + direction * dist
+            g = float(_g(program, o, d, t, iso)[0])
+            probes.append((t, g))
+            if m > 0 and (g > 0.0) == (prev > 0.0) and abs(g) >= 1.9 * abs(prev):
+                grown += 1
+                if grown >= 2:
+                    break
+            else:
+                grown = 0
+            prev, dist = g, 0.5 * dist
+    points = [(a, ga)] + sorted(probes) + [(b, gb)]
+    for (t0, g0), (t1, g1) in zip(points[:-1], points[1:]):
+        if (g0 > 0.0) != (g1 > 0.0):
+            root, _ev = _bracket_reference(program, o, d, t0, t1, g0, g1, iso, steps, tol, trusted=True)
+            if root < math.inf:
+                return root
+    return math.inf
 
 
 def _den_class(v):
@@ -175,6 +210,12 @@ def segment_root_reference(program, o, d, ta: float, tb: float, iso: float, nsub
         splits += sum(pole)
         for k in range(len(points) - 1):
             if (values[k] > 0.0) == (values[k + 1] > 0.0):
+                pole_a, pole_b = k > 0 and pole[k - 1], k + 1 < len(pole) and pole[k + 1]
+                if not pole[k] and (pole_a or pole_b):  # a root pair may hug the pole beside
+                    root = _hugging_reference(program, o, d, points[k], points[k + 1], values[k], values[k + 1],
+                                              pole_a, pole_b, iso, steps, tol)
+                    if root < math.inf:
+                        return root, evals, poles, splits
                 continue
             if pole[k] and not (max(abs(values[k]), abs(values[k + 1]))
                                 < 0.5 * min(abs(values[k - 1]), abs(values[k + 2]))):
