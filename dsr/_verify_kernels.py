@@ -253,16 +253,18 @@ PROBES = 16
 
 
 @njit()
-def _probe_side(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, end, w, direction, iso, tol, qt, qg, n):
+def _probe_side(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, end, w, direction, g_far, iso, tol, qt, qg, n):
     """Probes of g at ``end + direction · w · 2**-m``, m = 1, 2, … (towards a pole bracket's
-    end ``end``), appended to ``qt``/``qg`` from ``n``, until the distance falls below two
-    ``tol`` or ``|g|`` has doubled, with its sign kept, over two halvings in a row (the pole's
-    ``c / distance`` dominates: no root closer).  Returns ``(n, evaluations)``."""
+    end ``end``; ``g_far``: g at distance ``w``, NaN if not known), appended to ``qt``/``qg``
+    from ``n``, until the distance falls below two ``tol``, or ``|g|`` has not shrunk since the
+    point before, its sign kept (the pole's ``c / distance`` grows towards the pole and outgrows a
+    smooth part of the same sign; a root pair closer needs a smooth part of the other sign that
+    outgrows it, and shrinks ``|g|`` on the way), or – walking along the ray – at the first sign
+    change.  Returns ``(n, evaluations)``."""
     evals = 0
     dist = 0.5 * w
-    prev = 0.0
-    grown = 0
-    for m in range(PROBES):
+    prev = g_far
+    for _ in range(PROBES):
         if not dist > 2.0 * tol or n >= qt.shape[0]:
             break
         t = end + direction * dist
@@ -271,12 +273,12 @@ def _probe_side(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, end, w, direct
         qt[n] = t
         qg[n] = g
         n += 1
-        if m > 0 and (g > 0.0) == (prev > 0.0) and abs(g) >= 1.9 * abs(prev):
-            grown += 1
-            if grown >= 2:
-                break
-        else:
-            grown = 0
+        if prev == prev:
+            if (g > 0.0) == (prev > 0.0):
+                if abs(g) >= abs(prev):
+                    break
+            elif direction < 0.0:
+                break  # along the ray: the first sign change is the first root's
         prev = g
         dist *= 0.5
     return n, evals
@@ -294,7 +296,7 @@ def hugging_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, a, b, ga, gb,
     Where a root sheet meets a pole sheet, a root of the smooth part and a root hugging the pole
     can lie between a sample and the pole bracket (``bench.poles`` tree 16: ``(x/(z) + z³)(x/y −
     x² − C)``, roots 0.017 and 0.005 cells before the pole ``y = 0``): the pair's ends have the
-    same sign and the samples see neither.  A pure pole costs 3 probes a side.
+    same sign and the samples see neither.  A pure pole costs one probe a side.
 
     Returns ``(t, evaluations)`` (``inf``: none).
     """
@@ -303,10 +305,12 @@ def hugging_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, a, b, ga, gb,
     half = pole_a and pole_b
     w = 0.5 * (b - a) if half else b - a
     if pole_a:
-        n, ev = _probe_side(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, a, w, 1.0, iso, tol, qt, qg, n)
+        n, ev = _probe_side(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, a, w, 1.0, np.nan if half else gb, iso,
+                            tol, qt, qg, n)
         evals += ev
     if pole_b:
-        n, ev = _probe_side(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, b, w, -1.0, iso, tol, qt, qg, n)
+        n, ev = _probe_side(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, b, w, -1.0, np.nan if half else ga, iso,
+                            tol, qt, qg, n)
         evals += ev
     # In ray order (insertion sort: at most 2 * PROBES).
     for i in range(1, n):

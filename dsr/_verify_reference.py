@@ -66,26 +66,28 @@ PROBES = 16  # the kernel's
 
 def _hugging_reference(program, o, d, a, b, ga, gb, pole_a, pole_b, iso, steps, tol):
     """The kernel's ``hugging_root``: g probed at distances halving towards each pole end (from
-    the middle when both are), until below two ``tol`` or ``|g|`` doubled twice in a row with its
-    sign kept; the first sign change between neighbours (in ray order) bisected, trusted."""
+    the middle when both are), until below two ``tol``, or ``|g|`` not shrunk since the point
+    before with its sign kept, or (along the ray) at a sign change; the first sign change
+    between neighbours (in ray order) bisected, trusted."""
     probes = []
-    w = 0.5 * (b - a) if pole_a and pole_b else b - a
-    for end, direction, on in ((a, 1.0, pole_a), (b, -1.0, pole_b)):
+    half = pole_a and pole_b
+    w = 0.5 * (b - a) if half else b - a
+    for end, direction, on, far in ((a, 1.0, pole_a, gb), (b, -1.0, pole_b, ga)):
         if not on:
             continue
-        dist, prev, grown = 0.5 * w, 0.0, 0
-        for m in range(PROBES):
+        dist, prev = 0.5 * w, (math.nan if half else far)
+        for _ in range(PROBES):
             if not dist > 2.0 * tol:
                 break
             t = end + direction * dist
             g = float(_g(program, o, d, t, iso)[0])
             probes.append((t, g))
-            if m > 0 and (g > 0.0) == (prev > 0.0) and abs(g) >= 1.9 * abs(prev):
-                grown += 1
-                if grown >= 2:
+            if prev == prev:
+                if (g > 0.0) == (prev > 0.0):
+                    if abs(g) >= abs(prev):
+                        break
+                elif direction < 0.0:
                     break
-            else:
-                grown = 0
             prev, dist = g, 0.5 * dist
     points = [(a, ga)] + sorted(probes) + [(b, gb)]
     for (t0, g0), (t1, g1) in zip(points[:-1], points[1:]):

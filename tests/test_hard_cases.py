@@ -732,3 +732,62 @@ def test_a_pole_sheet_behind_a_rejected_pole_is_verified_too():
     # in cells flagged weakly whose window shows no sign change: kept as roots).
     assert sheet(plain) > 500 and sheet(res) <= 0.1 * sheet(plain), (sheet(plain), sheet(res))
     assert pole_points(expr, res.world_points()[res.hit_mask], scale).sum() == 0
+
+
+def _bench_tree_render(expr):
+    """bench.poles' setting for one tree: 40³ over the default box, 100², linear as
+    render_equation_task renders it; (volume, camera, plain render, verified render)."""
+    from workbench.render import (EquationTask, RenderSettings, fit_camera, pole_render_keywords, volume_pole_kinds,
+                                  voxelise_task)
+
+    settings = RenderSettings(size=(100, 100), grid=(40,) * 3)
+    vol = voxelise_task(EquationTask.from_expr(expr), settings)
+    kinds, program = volume_pole_kinds(expr, vol, 0.0)
+    cam = fit_camera(vol, settings)
+    plain = dsr.render(vol, cam, iso=0.0, method="linear")
+    res = dsr.render(vol, cam, iso=0.0, method="linear", **pole_render_keywords(kinds, program, "linear", vol))
+    return vol, cam, plain, res
+
+
+def test_a_sample_on_a_protected_zero_over_zero_is_no_root():
+    # Tree 75 of bench.poles: f = (−y² + 12.74 z y)/(y² − y)³ = (12.74 z − y)/(y² (y − 1)³) – a
+    # double pole on y = 0 (f → ±∞ on both sides, no sign change), where numerator and
+    # denominator vanish together and the protected division gives 0/eps = 0 on the plane itself.
+    # Samples of the verification's windows landed exactly on y = 0 (rays of this camera), g = 0
+    # there was taken as a root at once, and the hit was drawn on the pole (20 pole pixels, 17 of
+    # them on y = 0).  An exact 0 is decided by the halving test now: 0 hits on y = 0.
+    from ga.poles import pole_points
+
+    a = [const(f"a{i}", v) for i, v in enumerate((2.0, -0.64, -12.1, 3.0), 1)]
+    expr = (-(Y ** a[0]) - Z * Y * (a[1] + a[2])) / (-Y + Y ** a[0]) ** a[3]
+    vol, _cam, plain, res = _bench_tree_render(expr)
+    scale = float(np.median(np.abs(vol.values.astype(np.float64))))
+    wp = res.world_points()[res.hit_mask]
+    assert res.counters["verify_tested"] > 1000 and res.hit_mask.sum() > 0.5 * plain.hit_mask.sum()
+    assert int((np.abs(wp[:, 1]) < 1e-3).sum()) == 0
+    # The pole pixels left (3 measured) are roots of the steep sheet 12.74 z = y beside the double
+    # pole, where |f| a 1e-5 cell off the root exceeds 1000 × the grid's tiny median (1.9e-4).
+    assert pole_points(expr, wp, scale).sum() <= 5
+
+
+def test_a_root_pair_between_a_sample_and_a_pole_is_found():
+    # Tree 16 of bench.poles: f = (x²/(z x) + z³)(x/y − x² − C), C = 11.3² · 39.2: the root sheet
+    # z⁴ = −x meets the pole plane y = 0, beside which x/y − x² − C has a root hugging the pole
+    # (y = x/(x² + C), a few thousandths).  Rays there cross both roots between a sample and the
+    # pole bracket, whose ends have the same sign: nothing was found (20 root pixels lost against
+    # the analytic renderer).  Probed towards the pole bracket (dsr._verify_kernels.hugging_root),
+    # the pair is seen: 15 lost – those left are roots a cell from the grid's hit, beyond the window.
+    from ga.poles import pole_points
+    from workbench.studies.analytic import render_analytic
+
+    b = {k: const(k, v) for k, v in {"a1": 2.0, "a2": 3.0, "a3": -11.3, "a4": 26.8, "a5": 12.4}.items()}
+    expr = (X ** b["a1"] / (Z * X) - (-(Z ** b["a2"]))) * (X / Y - X ** b["a1"] - b["a3"] ** b["a1"] * (b["a4"] + b["a5"]))
+    vol, cam, plain, res = _bench_tree_render(expr)
+    truth = render_analytic(expr, cam, 0.0, domain=dsr.DEFAULT_DOMAIN, max_steps=2000, outputs=("depth",))
+    h = vol.min_spacing
+    seen = truth.hit_mask & plain.hit_mask & (np.abs(plain.depth - truth.depth) <= 2 * h)
+    kept = res.hit_mask & (np.abs(res.depth - truth.depth) <= 2 * h)
+    assert seen.sum() > 700
+    assert int((seen & ~kept).sum()) <= 16, int((seen & ~kept).sum())
+    scale = float(np.median(np.abs(vol.values.astype(np.float64))))
+    assert pole_points(expr, res.world_points()[res.hit_mask], scale).sum() == 0

@@ -383,3 +383,61 @@ def test_a_denominators_zero_is_bracketed_in_few_evaluations(name, expr, zero, m
         assert (a, b) == _zero_bracket(d, lo, hi, d(lo), d(hi), side, 1e-5), name  # the NumPy twin
         counts.append(evals)
     assert max(counts) <= most, (name, max(counts), np.mean(counts))
+
+
+def test_a_root_pair_hugging_a_pole_beside_its_bracket_is_found():
+    # (x − 0.51)(1 + 1e-4/(x − 0.53)): roots at 0.51 and 0.5299, then the pole at 0.53, all
+    # between the samples 0.5 and 0.625.  g is negative at 0.5 and at the pole bracket's left
+    # end (−∞ towards the pole), positive right of it: the split's pairs show no sign change
+    # beside the pole, and before the probes towards the pole bracket (hugging_root) nothing
+    # was found – the pattern of bench.poles tree 16, where a root sheet meets a pole plane.
+    from dsr._verify_kernels import hugging_root, segment_root
+
+    expr = (X - c(0.51)) * (c(1.0, "a2") + c(1e-4, "a3") / (X - c(0.53, "a4")))
+    p, found = _sites(expr)
+    dens = _arrays(found)
+    o, d = np.zeros(3), np.array([1.0, 0.0, 0.0])
+    t, _ev, poles, splits = segment_root(p.codes, p.args, dens, _scratch(p, dens[1].shape[0]), *o, *d, 0.0, 1.0,
+                                         0.0, 8, STEPS, 1e-9)
+    t_ref, _ev_ref, poles_ref, splits_ref = segment_root_reference(p, o, d, 0.0, 1.0, 0.0, 8, STEPS, 1e-9, found)
+    assert abs(t - 0.51) < 1e-6 and abs(t - t_ref) < 1e-8, (t, t_ref)
+    assert splits == splits_ref == 1 and poles == poles_ref
+    # The probes alone, on the pair (0.5, pole bracket's end): the root; on a pure pole's pair, none.
+    g = compile_expr(expr)
+    lo = 0.53 - 2e-9
+    stack = np.empty(p.depth)
+    qt, qg = np.empty(32), np.empty(32)
+    ga, gb = float(g(np.array([0.5]), np.zeros(1), np.zeros(1))[0]), float(g(np.array([lo]), np.zeros(1), np.zeros(1))[0])
+    assert ga < 0.0 and gb < 0.0
+    root, _ = hugging_root(p.codes, p.args, stack, *o, *d, 0.5, lo, ga, gb, False, True, 0.0, STEPS, 1e-9, qt, qg)
+    assert abs(root - 0.51) < 1e-6
+    pole = dsr.Tape(compile_expr(c(1.0) / (X - c(0.53, "a4"))).instructions)
+    root, evals = hugging_root(pole.codes, pole.args, np.empty(pole.depth), *o, *d, 0.5, lo, -1.0 / 0.03, -5e8,
+                               False, True, 0.0, STEPS, 1e-9, qt, qg)
+    assert root == math.inf and evals == 1  # a pure pole: one probe, |g| grew
+
+
+def test_an_exact_zero_at_a_protected_0_over_0_is_no_root():
+    # (x − 0.5)/(x − 0.5) is 1 everywhere but at 0.5 itself, where the protected division gives
+    # 0/eps = 0: an isolated 0, no root.  bench.poles tree 75 had samples land exactly on such
+    # points (y = 0 of y(12.7 z − y)/(y² − y)³), and an exact 0 at a bracket's end was taken as
+    # a root at once; the halving test decides it now, as any bracket.
+    from dsr._verify_kernels import bracket_root
+
+    expr = (X - c(0.5)) / (X - c(0.5))
+    p = dsr.Tape(compile_expr(expr).instructions)
+    g = compile_expr(expr)
+    assert float(g(np.array([0.5]), np.zeros(1), np.zeros(1))[0]) == 0.0
+    assert float(g(np.array([0.49]), np.zeros(1), np.zeros(1))[0]) == pytest.approx(1.0)
+    o, d = np.zeros(3), np.array([1.0, 0.0, 0.0])
+    stack = np.empty(p.depth)
+    t, _ = bracket_root(p.codes, p.args, stack, *o, *d, 0.375, 0.5, 1.0, 0.0, 0.0, STEPS, 1e-9, False)
+    assert t == math.inf
+    from dsr._verify_reference import _bracket_reference
+
+    assert _bracket_reference(p, o, d, 0.375, 0.5, 1.0, 0.0, 0.0, STEPS, 1e-9)[0] == math.inf
+    # A true root exactly at a bracket's end is still one (|g| shrinks towards it).
+    lin = dsr.Tape(compile_expr(X - c(0.5)).instructions)
+    t, _ = bracket_root(lin.codes, lin.args, np.empty(lin.depth), *o, *d, 0.375, 0.5, -0.125, 0.0, 0.0, STEPS,
+                        1e-9, False)
+    assert t == 0.5
