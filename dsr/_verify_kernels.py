@@ -73,6 +73,9 @@ SPLITS = 8
 WEAK_KIND = 4
 #: Pixels per chunk of :func:`render_pixels` (one scratch allocation each).
 CHUNK = 16
+#: Samples of a window evaluated together (:func:`segment_root`): about two cell crossings of
+#: 4 samples; a window is ~3 crossings, and a root usually lies in its middle one.
+CHUNK_SAMPLES = 9
 
 
 @njit()
@@ -389,18 +392,26 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
         xs[q] = wox + tq * wdx
         ys[q] = woy + tq * wdy
         zs[q] = woz + tq * wdz
-    if nden == 0:
-        run_points(codes, args, xs[:npts], ys[:npts], zs[:npts], block_stack, gs[:npts])
-    else:
-        for w in range(nw):
-            for q in range(npts):
-                crow[q, w] = 0
-        run_points_sites(codes, args, sites, xs[:npts], ys[:npts], zs[:npts], block_stack, gs[:npts],
-                         crow[:npts, :nw])
-    evals = npts
+    # The samples are evaluated a block of CHUNK_SAMPLES at a time, as the search reaches them:
+    # the first root found ends the search, and the samples past it are never needed (the same
+    # per-point arithmetic whatever the block, so the same bits).
+    done = 0
+    evals = 0
     poles = 0
     splits = 0
     for q in range(1, nsub + 1):
+        if q >= done:
+            stop = min(done + CHUNK_SAMPLES, npts)
+            if nden == 0:
+                run_points(codes, args, xs[done:stop], ys[done:stop], zs[done:stop], block_stack, gs[done:stop])
+            else:
+                for w in range(nw):
+                    for r in range(done, stop):
+                        crow[r, w] = 0
+                run_points_sites(codes, args, sites, xs[done:stop], ys[done:stop], zs[done:stop], block_stack,
+                                 gs[done:stop], crow[done:stop, :nw])
+            evals += stop - done
+            done = stop
         # The points between samples q − 1 and q: the two samples, and the pole brackets' ends.
         pt[0] = ts[q - 1]
         pg[0] = gs[q - 1] - iso

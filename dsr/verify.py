@@ -30,7 +30,14 @@ With f's denominators (``verify=(program, kinds, (sites, spans))``, ``ga.poles.p
    denominator changes sign there); the pole bracket's own sign change is a root only where
    ``|g|`` shrinks towards it (a removable singularity).  So a root hugging a pole closer than
    the samples – both sign changes between two samples, neither seen – is found
-   (``counters["verify_splits"]``).
+   (``counters["verify_splits"]``).  A pair of points beside a pole bracket with ``g`` of the
+   same sign at both ends may still hold a root *pair* (where a root sheet meets a pole sheet:
+   the smooth part's root and one hugging the pole); it is probed at distances halving towards
+   the pole bracket's end until ``|g|`` stops shrinking (``_verify_kernels.hugging_root``: one
+   probe for a pure pole), and the first sign change found is bisected.
+   An exact 0 is no root by itself: where a sample lands on a protected ``0/0`` (numerator and
+   denominator vanishing together, ``g = 0/eps = 0`` at one point) a bracket ending there is
+   decided by the halving test as any other (a root's ``|g|`` shrinks towards it, a pole's grows).
 5. **Bound the unflagged hit cells.**  Before the pass, each hit pixel's cell that no flag
    covers has its denominators bounded by interval arithmetic
    (``_interval_kernels.interval_box``, once per cell); a cell where a bound holds 0 may hold a
