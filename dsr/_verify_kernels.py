@@ -370,7 +370,7 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
     (empty: no split), denominator ``q`` is ``codes[starts[q]:stops[q]]``.
 
     ``scratch = (stack, block_stack, ts, xs, ys, zs, gs, crow, split)``: the point interpreter's
-    stack (depth,), and for the samples – evaluated together by the block interpreter
+    stack (depth,), and for the samples – evaluated :data:`CHUNK_SAMPLES` at a time by the block interpreter
     (``_tape_kernels.run_points`` / ``run_points_sites``, bit-identical) – its stack (depth, m),
     (m,) arrays, ``m >= nsub + 1``, the class rows (m, ceil(q / 4)) uint8 (a sample per row, as
     the voxeliser's); ``split`` – see :func:`split_scratch`.
