@@ -237,6 +237,15 @@ MAX_REGIONS = 256
 MAX_SLAB_DEPTH = 12
 #: A kept slab not proved monotone is halved until it is this many times shorter than wide.
 FINE_SLABS = 2.0
+#: The tile pass's two bounds on its own work (``first_roots(slab_floor=..., slab_budget=...)``
+#: defaults; ``docs/accuracy.md``, "the defect").  A group's ``lateral`` is floored at
+#: ``SLAB_FLOOR`` times the length of the group's whole depth range, so no slab is split below
+#: that length however many ranges it was handed (MAX_SLAB_DEPTH counts from each range);
+#: and a group may evaluate ``SLAB_BUDGET`` boxes (intervals and slopes) a level – one more and
+#: its ranges are its parent's, clipped, handed to the next level (or the rays) as they are.
+#: Sound either way, only slower: a parent's ranges hold every crossing of its rays.
+SLAB_FLOOR = 2.0**-12
+SLAB_BUDGET = 4096
 #: Parallel workers of the tiled search (each takes every WORKERS-th tile).
 WORKERS = 32
 
@@ -257,8 +266,24 @@ def _span(olo, ohi, dlo, dhi, ta, tb):
 
 
 @njit()
-def _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, start, stop, iso, fine, merge, slo, shi, snan, spz, snz,
-                   vlo, vhi, dlo_s, dhi_s, in_a, in_b, in_m, in_sb, in_sa, nin,
+def _pass_through(tmin, tmax, in_a, in_b, in_m, in_sb, in_sa, nin, reg_a, reg_b, reg_m, reg_sb, reg_sa):
+    """A group's ranges when its tile pass ran out of budget: its parent's, clipped to the group's
+    ``[tmin, tmax]``, monotone senses and sides as they were (the parent's ranges hold every
+    crossing of the parent's rays, so of the group's).  Returns their number."""
+    nreg = 0
+    for q in range(nin):
+        ra = max(in_a[q], tmin)
+        rb = min(in_b[q], tmax)
+        if not rb >= ra:
+            continue
+        reg_a[nreg], reg_b[nreg], reg_m[nreg], reg_sb[nreg], reg_sa[nreg] = ra, rb, in_m[q], in_sb[q], in_sa[q]
+        nreg += 1
+    return nreg
+
+
+@njit()
+def _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, start, stop, iso, fine, merge, floor, budget,
+                   slo, shi, snan, spz, snz, vlo, vhi, dlo_s, dhi_s, in_a, in_b, in_m, in_sb, in_sa, nin,
                    reg_a, reg_b, reg_m, reg_sb, reg_sa, count, hull, sa, sb, sdepth):
     """One level of the tile pass: the depth ranges of rays ``start:stop`` that may hold a crossing,
     front to back, from the ranges ``in_*[:nin]`` their enclosing group kept.
@@ -274,6 +299,11 @@ def _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, start, stop, 
     before and after a range.  Monotone ranges (``*_m`` ±1: the sense) pass down as they are
     (clipped); neighbours merge when both are monotone in the same sense, or (with ``merge``,
     the last level) when neither is.
+    The pass bounds its own work: ``lateral`` (box width less the segment's length) is taken at
+    least ``floor`` times the group's depth range (its rays' ``t`` hull times ``max|d|``), and
+    once ``budget`` boxes (intervals and slopes) are evaluated the group's ranges are its
+    parent's, clipped (:func:`_pass_through`) – whether that happens depends on the set of
+    slabs, not the order they are evaluated in, so :func:`_batched_regions` decides alike.
     Returns the number of ranges written to ``reg_*``; ``count`` gets the intervals.  ``hull``
     (4, 3), ``sa``, ``sb``, ``sdepth`` (MAX_SLAB_DEPTH + 2,) are scratch (allocated once per
     worker: this runs some 80,000 times a 500² image).
@@ -305,6 +335,8 @@ def _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, start, stop, 
     dmax = 0.0
     for ax in range(3):
         dmax = max(dmax, max(abs(dlo[ax]), abs(dhi[ax])))
+    lat_floor = floor * ((tmax - tmin) * dmax)
+    used = 0
     nreg = 0
     for q in range(nin):
         ra = max(in_a[q], tmin)
@@ -337,6 +369,9 @@ def _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, start, stop, 
         while top >= 0:
             ta, tb, depth = sa[top], sb[top], sdepth[top]
             top -= 1
+            if used >= budget:
+                return _pass_through(tmin, tmax, in_a, in_b, in_m, in_sb, in_sa, nin, reg_a, reg_b, reg_m, reg_sb, reg_sa)
+            used += 1
             xlo, xhi = _span(olo[0], ohi[0], dlo[0], dhi[0], ta, tb)
             ylo, yhi = _span(olo[1], ohi[1], dlo[1], dhi[1], ta, tb)
             zlo, zhi = _span(olo[2], ohi[2], dlo[2], dhi[2], ta, tb)
@@ -354,10 +389,14 @@ def _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, start, stop, 
                 continue
             width = max(xhi - xlo, max(yhi - ylo, zhi - zlo))
             seg = (tb - ta) * dmax
-            lateral = width - seg
+            lateral = max(width - seg, lat_floor)
             split = side == 0 and depth < MAX_SLAB_DEPTH and seg > lateral
             monotone = 0
             if side == 0 and not split:
+                if used >= budget:
+                    return _pass_through(tmin, tmax, in_a, in_b, in_m, in_sb, in_sa, nin, reg_a, reg_b, reg_m, reg_sb,
+                                         reg_sa)
+                used += 1
                 ok, glo, ghi = slope_box(codes, args, xlo, xhi, ylo, yhi, zlo, zhi, dlo[0], dhi[0], dlo[1], dhi[1],
                                          dlo[2], dhi[2], vlo, vhi, dlo_s, dhi_s)
                 count[C_INTERVALS] += 1
@@ -412,7 +451,7 @@ K_BELOW, K_ABOVE, K_EMPTY, K_KEPT = -1, 1, 2, 0
 
 @njit()
 def _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gstart, gstop, gparent, ngroups, iso, fine, merge,
-                     in_a, in_b, in_m, in_sb, in_sa, nin, out_a, out_b, out_m, out_sb, out_sa, nout, counts,
+                     floor, budget, in_a, in_b, in_m, in_sb, in_sa, nin, out_a, out_b, out_m, out_sb, out_sa, nout, counts,
                      hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, bkind, bslot, bseg,
                      sbx, sdx, svlo, svhi, sdlo, sdhi, sok):
     """:func:`_group_regions` for ``ngroups`` groups at once – group ``k``: rays
@@ -428,7 +467,14 @@ def _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gsta
     :func:`_group_regions`'s rules: the same ranges (bounds of integer powers aside, which differ in
     the last ulps: ``dsr._batch_kernels``).  Writes ``out_*[k]`` and ``nout[k]``;
     ``counts[gstart[k]]`` gets the intervals.  Returns False (nothing written) when the scratch
-    would overflow.  ``hulls`` (ngroups, 4, 3), ``tr`` (ngroups, 3) and the rest are scratch.
+    would overflow.  ``hulls`` (ngroups, 4, 3), ``tr`` (ngroups, 6) and the rest are scratch.
+
+    ``floor`` as :func:`_group_regions`' (a property of each slab: the same slabs).  ``budget``:
+    a group that needs more than ``budget`` boxes is not written: ``tr[k, 5]`` is set and the
+    caller runs :func:`_group_regions` on it.  (Whether a group needs more depends only on its set
+    of slabs; but the depth-first pass stops evaluating once its ranges overflow MAX_REGIONS,
+    which a breadth-first pass cannot foresee – so the group-by-group pass decides: the same
+    ranges, the intervals of both counted.)
     """
     nwork = 0
     for k in range(ngroups):
@@ -447,6 +493,7 @@ def _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gsta
                 h[1, ax] = max(h[1, ax], o[r, ax])
                 h[2, ax] = min(h[2, ax], d[r, ax])
                 h[3, ax] = max(h[3, ax], d[r, ax])
+        tr[k, 3], tr[k, 4], tr[k, 5] = 0.0, 0.0, 0.0
         if not tmax > tmin:
             tr[k, 0], tr[k, 1], tr[k, 2] = 1.0, 0.0, 0.0  # no ray: no range
             continue
@@ -456,6 +503,7 @@ def _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gsta
         for ax in range(3):
             dmax = max(dmax, max(abs(h[2, ax]), abs(h[3, ax])))
         tr[k, 0], tr[k, 1], tr[k, 2] = tmin, tmax, dmax
+        tr[k, 3] = floor * ((tmax - tmin) * dmax)  # _group_regions' lat_floor, the same expression
         par = gparent[k]
         for q in range(nin[par]):
             ra = max(in_a[par, q], tmin)
@@ -469,17 +517,28 @@ def _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gsta
             nwork += 1
     ndone = 0
     while nwork > 0:
-        m = min(BATCH, nwork)
-        nwork -= m
-        for i in range(m):
+        mw = min(BATCH, nwork)
+        nwork -= mw
+        m = 0
+        for i in range(mw):
             w = nwork + i
-            bw[i, 0], bw[i, 1] = work[w, 0], work[w, 1]
-            bwi[i, 0], bwi[i, 1], bwi[i, 2] = wint[w, 0], wint[w, 1], wint[w, 2]
-            h = hulls[bwi[i, 0]]
-            ta, tb = bw[i, 0], bw[i, 1]
-            bx[0, i], bx[1, i] = _span(h[0, 0], h[1, 0], h[2, 0], h[3, 0], ta, tb)
-            bx[2, i], bx[3, i] = _span(h[0, 1], h[1, 1], h[2, 1], h[3, 1], ta, tb)
-            bx[4, i], bx[5, i] = _span(h[0, 2], h[1, 2], h[2, 2], h[3, 2], ta, tb)
+            k = wint[w, 0]
+            if tr[k, 5] != 0.0:
+                continue  # over budget: the group-by-group pass decides
+            if tr[k, 4] >= budget:
+                tr[k, 5] = 1.0
+                continue
+            tr[k, 4] += 1.0
+            bw[m, 0], bw[m, 1] = work[w, 0], work[w, 1]
+            bwi[m, 0], bwi[m, 1], bwi[m, 2] = k, wint[w, 1], wint[w, 2]
+            h = hulls[k]
+            ta, tb = bw[m, 0], bw[m, 1]
+            bx[0, m], bx[1, m] = _span(h[0, 0], h[1, 0], h[2, 0], h[3, 0], ta, tb)
+            bx[2, m], bx[3, m] = _span(h[0, 1], h[1, 1], h[2, 1], h[3, 1], ta, tb)
+            bx[4, m], bx[5, m] = _span(h[0, 2], h[1, 2], h[2, 2], h[3, 2], ta, tb)
+            m += 1
+        if m == 0:
+            continue
         interval_batch(icodes, iargs, same, signs, m, bx, bsl, bsh, bpz, bnz)
         # First the sides and the geometric splits; the slabs kept whole so far get the slope
         # test, all in one batch (slope_batch), before the second loop settles or splits them.
@@ -496,8 +555,14 @@ def _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gsta
             if bkind[i] == K_KEPT:
                 width = max(bx[1, i] - bx[0, i], max(bx[3, i] - bx[2, i], bx[5, i] - bx[4, i]))
                 seg = (tb - ta) * tr[k, 2]
-                bseg[i, 0], bseg[i, 1] = seg, width - seg
-                if not (depth < MAX_SLAB_DEPTH and seg > width - seg):
+                lateral = max(width - seg, tr[k, 3])
+                bseg[i, 0], bseg[i, 1] = seg, lateral
+                if not (depth < MAX_SLAB_DEPTH and seg > lateral) and tr[k, 5] == 0.0:
+                    if tr[k, 4] >= budget:
+                        tr[k, 5] = 1.0
+                        continue
+                    tr[k, 4] += 1.0
+                    counts[gstart[k], C_INTERVALS] += 1
                     h = hulls[k]
                     for c in range(6):
                         sbx[c, ns] = bx[c, i]
@@ -508,6 +573,8 @@ def _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gsta
             slope_batch(codes, args, ns, sbx, sdx, svlo, svhi, sdlo, sdhi, sok)
         for i in range(m):
             k, q, depth = bwi[i, 0], bwi[i, 1], bwi[i, 2]
+            if tr[k, 5] != 0.0:
+                continue
             ta, tb = bw[i, 0], bw[i, 1]
             kind = bkind[i]
             monotone = 0
@@ -517,7 +584,6 @@ def _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gsta
                 split = depth < MAX_SLAB_DEPTH and seg > lateral
                 j = bslot[i]
                 if j >= 0:
-                    counts[gstart[k], C_INTERVALS] += 1
                     glo, ghi = sdlo[0, j], sdhi[0, j]
                     monotone = (1 if glo > 0.0 else (-1 if ghi < 0.0 else 0)) if sok[j] else 0
                     split = monotone == 0 and depth < MAX_SLAB_DEPTH and seg * fine > lateral
@@ -590,6 +656,8 @@ def _write_regions(ngroups, gparent, in_a, in_b, in_m, in_sb, in_sa, nin, out_a,
         if not tmax > tmin:
             nout[k] = 0
             continue
+        if tr[k, 5] != 0.0:
+            continue  # over budget: left to the caller (its slabs here are skipped with the next group's)
         par = gparent[k]
         reg_a, reg_b, reg_m, reg_sb, reg_sa = out_a[k], out_b[k], out_m[k], out_sb[k], out_sa[k]
         nreg = 0
@@ -994,8 +1062,8 @@ def _ray_first_root(codes, args, icodes, iargs, same, o, d, r, iso, t0, t1, B, l
 
 
 @njit()
-def _batched_tile(codes, args, icodes, iargs, same, signs, o, d, t0, t1, start, stop, g1, g2, iso, B, levels, nleaves, leaf_scale,
-                  tolerance, max_steps, jump_steps, t_out, counts, la, lb, lm, lsb, lsa, ln, gstart, gstop, gparent,
+def _batched_tile(codes, args, icodes, iargs, same, signs, o, d, t0, t1, start, stop, g1, g2, iso, floor, budget, B, levels,
+                  nleaves, leaf_scale, tolerance, max_steps, jump_steps, t_out, counts, la, lb, lm, lsb, lsa, ln, gstart, gstop, gparent,
                   hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, bkind, bslot, bseg, sbx, sdx,
                   svlo, svhi, sdlo, sdhi, sok, slo, shi, snan, spz, snz,
                   vlo, vhi, dlo, dhi, stack, mask, mono, mono_g, g, tt, out, hull, sa, sb, sdepth, rf, ri, pxyz, pst, pslot):
@@ -1025,23 +1093,24 @@ def _batched_tile(codes, args, icodes, iargs, same, signs, o, d, t0, t1, start, 
                 p += 1
         fine = FINE_SLABS if level == 2 else 1.0
         ok = _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gstart, gstop, gparent, ng, iso, fine,
-                              level == 2, la[src], lb[src], lm[src], lsb[src], lsa[src], ln[src],
+                              level == 2, floor, budget, la[src], lb[src], lm[src], lsb[src], lsa[src], ln[src],
                               la[level], lb[level], lm[level], lsb[level], lsa[level], ln[level], counts,
                               hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, bkind, bslot,
                               bseg, sbx, sdx, svlo, svhi, sdlo, sdhi, sok)
-        if not ok:
-            # Out of scratch: group by group (the same ranges).
-            for k in range(ng):
-                par = gparent[k]
-                if ln[src, par] == 0:
-                    ln[level, k] = 0
-                    continue
-                ln[level, k] = _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, gstart[k], gstop[k], iso, fine,
-                                              level == 2, slo, shi, snan, spz, snz, vlo, vhi, dlo, dhi,
-                                              la[src, par], lb[src, par], lm[src, par], lsb[src, par],
-                                              lsa[src, par], ln[src, par], la[level, k], lb[level, k],
-                                              lm[level, k], lsb[level, k], lsa[level, k], counts[gstart[k]],
-                                              hull, sa, sb, sdepth)
+        for k in range(ng):
+            # Out of scratch: every group; over budget: that group – group by group (the same ranges).
+            if ok and tr[k, 5] == 0.0:
+                continue
+            par = gparent[k]
+            if ln[src, par] == 0:
+                ln[level, k] = 0
+                continue
+            ln[level, k] = _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, gstart[k], gstop[k], iso, fine,
+                                          level == 2, floor, budget, slo, shi, snan, spz, snz, vlo, vhi, dlo, dhi,
+                                          la[src, par], lb[src, par], lm[src, par], lsb[src, par],
+                                          lsa[src, par], ln[src, par], la[level, k], lb[level, k],
+                                          lm[level, k], lsb[level, k], lsa[level, k], counts[gstart[k]],
+                                          hull, sa, sb, sdepth)
         if level == 0 and ln[0, 0] == 0:
             return
     nb = 0
@@ -1062,7 +1131,7 @@ def _batched_tile(codes, args, icodes, iargs, same, signs, o, d, t0, t1, start, 
 
 @njit(parallel=True)
 def tiled_first_roots_kernel(codes, args, icodes, iargs, same, depth, o, d, iso, t0, t1, branching, levels,
-                             tolerance, max_steps, jump_steps, tile, t_out, counts, batched, signs):
+                             tolerance, max_steps, jump_steps, tile, t_out, counts, batched, signs, floor, budget):
     """First crossing of ``f = iso`` on ``[t0[r], t1[r]]`` for every ray, tile by tile.
 
     ``codes, args``: f's program (points, slopes); ``icodes, iargs``: its interval program
@@ -1081,6 +1150,11 @@ def tiled_first_roots_kernel(codes, args, icodes, iargs, same, depth, o, d, iso,
     ``batched``: each level of the tile pass runs for all the tile's groups of that level at once
     (:func:`_batched_regions`, the slabs' bounds evaluated in batches; ``signs``: the program
     divides) – the same ranges as the group-by-group pass, which runs when False.
+
+    ``floor``, ``budget``: the tile pass's bounds on its own work (:func:`_group_regions`; the
+    defaults :data:`SLAB_FLOOR`, :data:`SLAB_BUDGET`): at most ``budget`` boxes a group and level
+    (twice that when the batched pass hands an over-budget group to the group-by-group one), so
+    at most ``21 · budget`` (``42 · budget`` batched) a tile of 64 rays, whatever the tree.
     """
     n = o.shape[0]
     B = branching
@@ -1134,7 +1208,7 @@ def tiled_first_roots_kernel(codes, args, icodes, iargs, same, depth, o, d, iso,
         gstop = np.empty(max(ng2, 1), dtype=np.int64)
         gparent = np.empty(max(ng2, 1), dtype=np.int64)
         hulls = np.empty((max(ng2, 1), 4, 3))
-        tr = np.empty((max(ng2, 1), 3))
+        tr = np.empty((max(ng2, 1), 6))
         nb = BATCH if batched else 1
         work = np.empty((WORK_CAP if batched else 1, 2))
         wint = np.empty((WORK_CAP if batched else 1, 3), dtype=np.int64)
@@ -1168,15 +1242,15 @@ def tiled_first_roots_kernel(codes, args, icodes, iargs, same, depth, o, d, iso,
             for r in range(start, stop):
                 t_out[r] = math.nan
             if batched:
-                _batched_tile(codes, args, icodes, iargs, same, signs, o, d, t0, t1, start, stop, g1, g2, iso, B, levels, nleaves,
-                              leaf_scale, tolerance, max_steps, jump_steps, t_out, counts, la, lb, lm, lsb, lsa, ln,
+                _batched_tile(codes, args, icodes, iargs, same, signs, o, d, t0, t1, start, stop, g1, g2, iso, floor, budget,
+                              B, levels, nleaves, leaf_scale, tolerance, max_steps, jump_steps, t_out, counts, la, lb, lm, lsb, lsa, ln,
                               gstart, gstop, gparent, hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz,
                               bnz, bkind, bslot, bseg, sbx, sdx, svlo, svhi, sdlo, sdhi, sok, slo, shi, snan, spz, snz, vlo, vhi, dlo, dhi, stack, mask, mono, mono_g, g, tt,
                               out, hull, sa, sb, sdepth, rf, ri, pxyz, pst, pslot)
                 continue
             # Level 0 starts from the whole line; its ranges are clipped to the tile's rays.
             ra[3, 0], rb[3, 0], rm[3, 0], rsb[3, 0], rsa[3, 0] = 0.0, math.inf, 0, 0, 0
-            n0 = _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, start, stop, iso, 1.0, False, slo, shi, snan, spz, snz,
+            n0 = _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, start, stop, iso, 1.0, False, floor, budget, slo, shi, snan, spz, snz,
                                 vlo, vhi, dlo, dhi, ra[3], rb[3], rm[3], rsb[3], rsa[3], 1,
                                 ra[0], rb[0], rm[0], rsb[0], rsa[0], counts[start],
                                 hull, sa, sb, sdepth)
@@ -1184,7 +1258,7 @@ def tiled_first_roots_kernel(codes, args, icodes, iargs, same, depth, o, d, iso,
                 continue
             for s1 in range(start, stop, g1):
                 e1 = min(stop, s1 + g1)
-                n1 = _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, s1, e1, iso, 1.0, False, slo, shi, snan, spz, snz,
+                n1 = _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, s1, e1, iso, 1.0, False, floor, budget, slo, shi, snan, spz, snz,
                                     vlo, vhi, dlo, dhi, ra[0], rb[0], rm[0], rsb[0], rsa[0], n0,
                                     ra[1], rb[1], rm[1], rsb[1], rsa[1], counts[s1],
                                     hull, sa, sb, sdepth)
@@ -1192,7 +1266,7 @@ def tiled_first_roots_kernel(codes, args, icodes, iargs, same, depth, o, d, iso,
                     continue
                 for s2 in range(s1, e1, g2):
                     e2 = min(e1, s2 + g2)
-                    n2 = _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, s2, e2, iso, FINE_SLABS, True, slo, shi, snan, spz,
+                    n2 = _group_regions(codes, args, icodes, iargs, same, o, d, t0, t1, s2, e2, iso, FINE_SLABS, True, floor, budget, slo, shi, snan, spz,
                                         snz, vlo, vhi, dlo, dhi, ra[1], rb[1], rm[1], rsb[1], rsa[1], n1,
                                         ra[2], rb[2], rm[2], rsb[2], rsa[2], counts[s2],
                                         hull, sa, sb, sdepth)

@@ -409,6 +409,8 @@ def first_roots(
     algorithm: str = "tiles",
     batched: bool = True,
     tight: bool = True,
+    slab_floor: float | None = None,
+    slab_budget: int | None = None,
 ):
     """The first crossing of ``f = iso`` on each ray segment ``[t0, t1]``, in compiled code.
 
@@ -446,6 +448,17 @@ def first_roots(
     tight : bool, default: True
         ``tiles`` only: every interval bound on :func:`interval_program` (tighter bounds of
         ``u⁴ − c·u²``); False: on the tape itself, the plain rules (kept for A/B measurement).
+    slab_floor, slab_budget : float, int, optional
+        Default ``2**-12`` and 4096 (``dsr._analytic_kernels.SLAB_FLOOR``, ``SLAB_BUDGET``).
+        ``tiles`` only: the tile pass's bounds on its own work, whatever the tree.  A group's slab
+        is not split below ``slab_floor`` times the group's depth range (its rays' ``t`` hull ×
+        ``max|d|``), however little its rays spread; a group that needs more than
+        ``slab_budget`` boxes (intervals and slopes) on one level hands its parent's ranges,
+        clipped, to the next level (or its rays) – sound (those hold every crossing), only more
+        per-ray work.  So the tile pass evaluates at most ``21 · slab_budget`` boxes a tile of 64
+        rays (``42 ·`` when the batched pass hands an over-budget group to the group-by-group one,
+        which decides it: the same ranges).  ``slab_budget = 0`` skips the tile pass (every ray
+        searches its whole segment, slope test on).
 
     Returns
     -------
@@ -467,6 +480,11 @@ def first_roots(
         raise ValueError(f"algorithm must be 'tiles' or 'rays', got {algorithm!r}")
     if max_steps < 0 or jump_steps < 0 or tile < 1:
         raise ValueError("max_steps and jump_steps must be >= 0 and tile >= 1")
+    _, kernels = _kernels()
+    slab_floor = float(kernels.SLAB_FLOOR if slab_floor is None else slab_floor)
+    slab_budget = int(kernels.SLAB_BUDGET if slab_budget is None else slab_budget)
+    if not 0.0 <= slab_floor <= 1.0 or slab_budget < 0:
+        raise ValueError(f"slab_floor must be in [0, 1] and slab_budget >= 0, got {slab_floor} and {slab_budget}")
     tolerance = float(tolerance)
     iso = float(iso)
     if not np.isfinite(iso):
@@ -490,7 +508,8 @@ def first_roots(
                                            else (tape.codes, tape.args, _same(tape, same), tape.depth))
             kernels.tiled_first_roots_kernel(tape.codes, tape.args, icodes, iargs, isame, depth, o, d, iso, t0,
                                              t1, branching, levels, tolerance, max_steps, jump_steps, tile, t, counts,
-                                             bool(batched), bool(np.any(tape.codes == OPCODES["/"])))
+                                             bool(batched), bool(np.any(tape.codes == OPCODES["/"])), slab_floor,
+                                             slab_budget)
     total = counts.sum(axis=0)
     counters = {
         "iterations": int(counts[:, 2].max(initial=0)),
