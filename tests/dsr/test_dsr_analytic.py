@@ -459,3 +459,116 @@ def test_interval_program_runs_without_jit():
         a, b = line.split()
         np.testing.assert_array_equal(np.frombuffer(bytes.fromhex(a)), lo)
         np.testing.assert_array_equal(np.frombuffer(bytes.fromhex(b)), hi)
+
+
+# -- the tile pass bounds its own work (docs/accuracy.md, "the defect") ------------------------------
+
+def _stress_tree_620():
+    """``workbench stress --seed 0``'s tree 620 (492 nodes) and its analytic 16² camera
+    (``auto_camera`` of the 16³ voxelisation at 32², ``.with_size(16, 16)``)."""
+    from pathlib import Path
+
+    from ga.evaluate import compile_expr
+    from ga.postfix import parse_postfix
+
+    lines = [s for s in (Path(__file__).parent / "data" / "stress_seed0_tree620.txt").read_text().splitlines()
+             if not s.startswith("#")]
+    constants = {k: float(v) for k, v in (s.split("=") for s in lines[1:])}
+    tree = parse_postfix(lines[0], constants)
+    assert tree.size == 492
+    cam = dsr.Camera(position=(106.75913264314859, -149.46278570040803, 96.08321937883373), focal_point=(0, 0, 0),
+                     view_up=(0, 0, 1), view_angle=30.0, width=16, height=16)
+    return Tape(compile_expr(tree).instructions), cam
+
+
+def test_the_tile_pass_bounds_its_work_on_a_tree_whose_bounds_never_decide():
+    # Its interval bounds straddle τ on every box, and some 2×2 (and one 4×4) pixel groups hold a
+    # single ray that meets the domain: no lateral spread, so every undecided slab was halved to
+    # MAX_SLAB_DEPTH – per range handed down, 256 of them: 3,209,346 intervals in the tile pass
+    # at 16² (20 s; minutes at MAX_SLAB_DEPTH 24).  Now the lateral floor and the per-group
+    # budget bound it: at most 21 groups × budget boxes a tile (42 × batched: an over-budget
+    # group is redone group by group, which decides it).
+    from dsr import _analytic_kernels
+    from dsr.analytic import _tile_rays, clip_rays_compiled
+
+    tape, cam = _stress_tree_620()
+    o, d = _tile_rays(cam, tile_order(16, 16, 8))
+    t0, t1 = clip_rays_compiled(o, d, dsr.Domain(dsr.DEFAULT_DOMAIN))
+    inside = int(np.sum(t1 > t0))
+    assert inside == 126
+    tiles = 4
+    found = {}
+    for budget in (None, 300):
+        for batched in (True, False):
+            # max_steps=0: no ray searches anything – every interval is the tile pass's.
+            t, c = first_roots(tape, o, d, 0.0, t0=t0, t1=t1, tile=64, max_steps=0, batched=batched,
+                               slab_budget=budget)
+            b = _analytic_kernels.SLAB_BUDGET if budget is None else budget
+            assert c["intervals_evaluated"] <= tiles * 21 * b * (2 if batched else 1)
+            assert c["unresolved"] == inside and np.all(np.isnan(t))
+            found[budget, batched] = c["intervals_evaluated"]
+    # The stated bound at the defaults: 50,000 intervals at 16² (measured 31,233 batched, 3,209,346
+    # before the cure).
+    assert found[None, True] <= 50_000 and found[None, False] <= 50_000
+    assert found[300, True] < found[None, True] and found[300, False] < found[None, False]
+    # The whole search with a per-ray budget: the tile pass's bound plus the rays' own (each step
+    # bounds at most 8 children, interval and slope).
+    t, c = first_roots(tape, o, d, 0.0, t0=t0, t1=t1, tile=64, max_steps=40)
+    assert c["intervals_evaluated"] <= 50_000 + inside * 2 * 8 * 40
+    assert c["unresolved"] == inside
+
+
+@pytest.mark.parametrize("name", ["torus", "heart", "goursat", "klein"])
+def test_over_budget_groups_keep_every_hit(name):
+    # A budget small enough that most groups run out, and a coarse floor: their parents' ranges go
+    # on – more per-ray work, the same hits as the per-ray search within ε; and the batched pass
+    # hands an over-budget group to the group-by-group one, so the two give the same t.
+    from ga.evaluate import compile_expr
+    from ga.library import LIBRARY
+
+    from dsr.analytic import _tile_rays, clip_rays_compiled
+
+    s = LIBRARY[name]
+    tape = Tape(compile_expr(s.expr).instructions)
+    size = max(hi - lo for lo, hi in s.domain)
+    cam = dsr.Camera(position=(0.4 * size, -0.3 * size, 1.8 * size), focal_point=(0, 0, 0), view_up=(0, 1, 0),
+                     width=40, height=32)
+    o, d = _tile_rays(cam, tile_order(32, 40, 8))
+    t0, t1 = clip_rays_compiled(o, d, dsr.Domain(s.domain))
+    want, cw = first_roots(tape, o, d, s.iso, t0=t0, t1=t1, tile=64, algorithm="rays")
+    assert cw["unresolved"] == 0 and np.isfinite(want).sum() > 100
+    width = t1 - t0
+    for budget, floor in ((0, 0.0), (5, 0.0), (40, 2.0**-4), (None, 0.25)):
+        a, ca = first_roots(tape, o, d, s.iso, t0=t0, t1=t1, tile=64, slab_budget=budget, slab_floor=floor)
+        b, cb = first_roots(tape, o, d, s.iso, t0=t0, t1=t1, tile=64, slab_budget=budget, slab_floor=floor,
+                            batched=False)
+        if name == "goursat":  # its integer powers: bounds a few ulps apart (batched)
+            np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
+        else:
+            np.testing.assert_array_equal(a, b)
+        assert ca["unresolved"] == 0
+        np.testing.assert_array_equal(np.isnan(a), np.isnan(want))
+        hit = ~np.isnan(want)
+        assert np.all(np.abs(a - want)[hit] <= 2e-10 * width[hit]), (budget, floor)
+
+
+@settings(max_examples=20, deadline=None)
+@given(programs(max_leaves=14), st.integers(0, 2**32 - 1), st.sampled_from([0, 3, 17, 60]))
+def test_over_budget_batched_pass_is_the_group_by_group_pass_on_random_programs(program, seed, budget):
+    assume(len(program) <= 200)
+    from dsr.analytic import clip_rays
+
+    tape = Tape(program)
+    rng = np.random.default_rng(seed)
+    o = rng.uniform(-3, 3, (128, 3)) * np.array([1, 1, 0]) + np.array([0, 0, 9.0])
+    d = rng.normal(size=(128, 3)) * 0.05 + np.array([0, 0, -1.0])
+    d[rng.random(128) < 0.3] = d[0]  # runs of identical rays: groups without lateral spread
+    t0, t1 = clip_rays(o, d, ((-3.0, 3.0),) * 3)
+    a, ca = first_roots(tape, o, d, 0.5, t0=t0, t1=t1, tile=64, max_steps=1000, slab_budget=budget)
+    b, cb = first_roots(tape, o, d, 0.5, t0=t0, t1=t1, tile=64, max_steps=1000, slab_budget=budget, batched=False)
+    if _has_int_power(tape):
+        np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
+        assert np.all(np.abs(a - b)[~np.isnan(a)] <= 2e-10 * (t1 - t0)[~np.isnan(a)])
+    else:
+        np.testing.assert_array_equal(a, b)
+    assert ca["unresolved"] == cb["unresolved"]

@@ -118,6 +118,12 @@ def test_compiled_search_runs_without_jit():
         "u, c = first_roots(tape, o, d, s.iso, t0=t0, t1=t1, tile=16)\n"
         "np.testing.assert_array_equal(np.isnan(u), np.isnan(w))\n"
         "assert np.nanmax(np.abs(u - w) / (t1 - t0)) <= 2e-10\n"
+        "for b in (0, 7):  # groups over the tile pass's budget: their parents' ranges, the same hits\n"
+        "    v, _ = first_roots(tape, o, d, s.iso, t0=t0, t1=t1, tile=16, slab_budget=b)\n"
+        "    g, _ = first_roots(tape, o, d, s.iso, t0=t0, t1=t1, tile=16, slab_budget=b, batched=False)\n"
+        "    np.testing.assert_array_equal(np.isnan(v), np.isnan(w))\n"
+        "    np.testing.assert_array_equal(np.isnan(g), np.isnan(w))\n"
+        "    assert np.nanmax(np.abs(v - w) / (t1 - t0)) <= 2e-10 and np.nanmax(np.abs(g - w) / (t1 - t0)) <= 2e-10\n"
         "print('ok', int(np.isfinite(t).sum()))\n"
     )
     import os
