@@ -506,10 +506,19 @@ def first_roots(
         else:
             icodes, iargs, isame, depth = (interval_program(tape, same) if tight
                                            else (tape.codes, tape.args, _same(tape, same), tape.depth))
-            kernels.tiled_first_roots_kernel(tape.codes, tape.args, icodes, iargs, isame, depth, o, d, iso, t0,
-                                             t1, branching, levels, tolerance, max_steps, jump_steps, tile, t, counts,
-                                             bool(batched), bool(np.any(tape.codes == OPCODES["/"])), slab_floor,
-                                             slab_budget)
+            import numba  # with the kernels: numba is loaded already
+
+            # The workers (each a share of the tiles, interleaved) taken one at a time by whichever
+            # thread is free, not in two fixed halves: the surface fills some workers' tiles more
+            # than others' (heart at 500²: 54 / 46 % of the evaluations in the halves).
+            previous = numba.set_parallel_chunksize(1)
+            try:
+                kernels.tiled_first_roots_kernel(tape.codes, tape.args, icodes, iargs, isame, depth, o, d, iso, t0,
+                                                 t1, branching, levels, tolerance, max_steps, jump_steps, tile, t,
+                                                 counts, bool(batched), bool(np.any(tape.codes == OPCODES["/"])),
+                                                 slab_floor, slab_budget)
+            finally:
+                numba.set_parallel_chunksize(previous)
     total = counts.sum(axis=0)
     counters = {
         "iterations": int(counts[:, 2].max(initial=0)),

@@ -76,7 +76,10 @@ strictly monotone along every ray through it, so it holds a crossing iff f − �
 the ray's two ends in it, and that bracket goes straight to refinement (the tiled search refines
 every bracket by Dekker's safeguarded secant with Brent's bisection guard, ~4 points to the
 tolerance instead of regula falsi's ~9, and reports the later end of the final bracket).  What is left is searched ray by ray on the same leaf grid as above,
-restricted to the kept ranges (and with the same slope shortcut on each node).  Its interval
+restricted to the kept ranges (and with the same slope shortcut on each node).  The tile pass
+bounds its own work whatever the tree: no slab is split below ``2**-12`` of its group's depth
+range, and a group that needs more than 4,096 boxes on a level hands its parent's ranges on
+unchanged (clipped) – more per-ray work, never a slab dropped, so nothing below changes.  Its interval
 bounds are taken on :func:`dsr.analytic.interval_program`, where each ``(l + u⁴) − c·u²`` of the
 tree (Goursat's ``x⁴ − 5x²``) is bounded by the exact range of the parabola ``s² − c·s`` over
 ``u²``'s range, padded for the evaluator's rounding – an enclosure as the rules above are, only
