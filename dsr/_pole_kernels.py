@@ -73,13 +73,13 @@ def _linspace(lo, hi, n):
 
 
 @njit()
-def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d_same, classes, depth, steps,
+def pole_cells(values, x0, x1, y0, y1, z0, z1, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d_same, classes, depth, steps,
                mask, counts):
     """Mark the cell kinds of ``values`` in ``mask`` (``(nx-1, ny-1, nz-1)`` uint8, all 0 on entry):
     1 a pole cell (a pole edge, no root edge), 2 a mixed cell (a pole edge and a root edge).
 
-    ``values`` (nx, ny, nz) the samples at ``xs[i], ys[j], zs[k]``, the axes spanning ``box``
-    ((3, 2): min, max per axis) as ``numpy.linspace`` spaces them; ``f_*`` the field's program;
+    ``values`` (nx, ny, nz) the samples at ``xs[i], ys[j], zs[k]``, the axes spanning
+    ``[x0, x1] × [y0, y1] × [z0, z1]`` as ``numpy.linspace`` spaces them; ``f_*`` the field's program;
     denominator ``q``'s program is ``d_codes[d_lo[q]:d_hi[q]]`` (and ``d_args``); ``d_same``
     the interval tightening flags of ``d_codes``; ``depth`` the largest stack of them all;
     ``classes`` (nz, ny, nx, nw) uint8 the denominators' classes per sample as the voxeliser
@@ -90,9 +90,9 @@ def pole_cells(values, box, iso, f_codes, f_args, d_codes, d_args, d_lo, d_hi, d
     nx, ny, nz = values.shape
     nd = d_lo.shape[0]
     use_classes = classes.shape[3] > 0
-    xs = _linspace(box[0, 0], box[0, 1], nx)
-    ys = _linspace(box[1, 0], box[1, 1], ny)
-    zs = _linspace(box[2, 0], box[2, 1], nz)
+    xs = _linspace(x0, x1, nx)
+    ys = _linspace(y0, y1, ny)
+    zs = _linspace(z0, z1, nz)
     # One pass over the grid: the sides, the crossing edges and (with classes) their class test.
     nxp = (nx + 7) // 8 * 8
     side = np.full(nxp * ny * nz, 2, dtype=np.uint8)

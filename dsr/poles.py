@@ -55,26 +55,29 @@ def _kernels():
     return _KERNELS[0]
 
 
-def _box(domain) -> np.ndarray:
-    """``domain`` as a (3, 2) float64 array, accepted exactly when :class:`dsr.Domain` accepts it
-    (whose message a bad one gets); a plain check first, because this runs once per tree."""
+def _box(domain) -> tuple:
+    """``domain`` as six floats ``(xmin, xmax, ymin, ymax, zmin, zmax)``, accepted exactly when
+    :class:`dsr.Domain` accepts it (whose message a bad one gets); a plain check first, because
+    this runs once per tree."""
     if type(domain) is tuple and len(domain) == 3:
-        # the common case, a volume's bounds: plain floats checked in one expression (~2 µs)
+        # the common case, a volume's bounds: plain floats checked in one expression (~1 µs;
+        # no array: the kernel takes the six floats)
         try:
             (a, b), (c, d), (e, f) = domain
             if type(a) is type(b) is type(c) is type(d) is type(e) is type(f) is float and (
                     -math.inf < a < b < math.inf and -math.inf < c < d < math.inf and -math.inf < e < f < math.inf):
-                return np.array(domain)
+                return a, b, c, d, e, f
         except (TypeError, ValueError):
             pass
     try:
         (a, b), (c, d), (e, f) = domain
         lows, highs = (float(a), float(c), float(e)), (float(b), float(d), float(f))
         if all(math.isfinite(lo) and math.isfinite(hi) and lo < hi for lo, hi in zip(lows, highs)):
-            return np.array([[lows[0], highs[0]], [lows[1], highs[1]], [lows[2], highs[2]]])
+            return lows[0], highs[0], lows[1], highs[1], lows[2], highs[2]
     except (TypeError, ValueError):
         pass
-    return np.array(Domain(domain), dtype=np.float64)  # raises the Domain's error
+    (a, b), (c, d), (e, f) = np.array(Domain(domain), dtype=np.float64).tolist()  # raises the Domain's error
+    return a, b, c, d, e, f
 
 
 #: Samples per axis the kernel's packed edge indices hold (a grid that size could not be allocated).
@@ -86,23 +89,33 @@ _NO_CLASSES.flags.writeable = False
 _EFFECT = (1, 1, 0, -1, -1, -1, -1, -1)
 
 
-def _check_span(field: Tape, q: int, span) -> None:
-    """A span of ``field`` is a denominator only if it is a whole program (else the kernel's
-    stack would underflow)."""
-    try:
-        start, stop = (int(v) for v in span)
-    except (TypeError, ValueError):
-        raise TypeError(f"denominator {q} must be a dsr.Tape or a (start, stop) span of the field, "
-                        f"not {span!r}") from None
-    if not 0 <= start < stop <= len(field):
-        raise ValueError(f"denominator {q}: span {start}:{stop} is not inside the field's {len(field)} instructions")
-    depth = 0
-    for code in field.codes[start:stop].tolist():
-        depth += _EFFECT[code]
-        if depth < 1:
-            break
-    if depth != 1:
-        raise ValueError(f"denominator {q}: span {start}:{stop} is not a whole program of the field")
+def _check_spans(field: Tape, spans) -> tuple:
+    """The spans of ``field`` as two lists of ints, starts and stops, each span checked to be a whole
+    program (else the kernel's stack would underflow).  One list of the field's codes for all
+    (this runs once per tree: per-span slices and conversions cost ~4 µs a span)."""
+    codes = field.codes.tolist()
+    n = len(codes)
+    lows, highs = [], []
+    for q, span in enumerate(spans):
+        try:
+            start, stop = span
+            if type(start) is not int or type(stop) is not int:
+                start, stop = int(start), int(stop)
+        except (TypeError, ValueError):
+            raise TypeError(f"denominator {q} must be a dsr.Tape or a (start, stop) span of the field, "
+                            f"not {span!r}") from None
+        if not 0 <= start < stop <= n:
+            raise ValueError(f"denominator {q}: span {start}:{stop} is not inside the field's {n} instructions")
+        depth = 0
+        for code in codes[start:stop]:
+            depth += _EFFECT[code]
+            if depth < 1:
+                break
+        if depth != 1:
+            raise ValueError(f"denominator {q}: span {start}:{stop} is not a whole program of the field")
+        lows.append(start)
+        highs.append(stop)
+    return lows, highs
 
 
 def _check_classes(classes, shape, nd: int) -> np.ndarray:
@@ -181,11 +194,12 @@ def pole_cells(
         raise TypeError(f"field must be a dsr.Tape, not {type(field).__name__}")
     dens = list(denominators)
     spans = bool(dens) and not isinstance(dens[0], Tape)
-    for q, d in enumerate(dens):
-        if spans:
-            _check_span(field, q, d)
-        elif not isinstance(d, Tape):
-            raise TypeError(f"denominator {q} must be a dsr.Tape, not {type(d).__name__}")
+    if spans:
+        lows, highs = _check_spans(field, dens)
+    else:
+        for q, d in enumerate(dens):
+            if not isinstance(d, Tape):
+                raise TypeError(f"denominator {q} must be a dsr.Tape, not {type(d).__name__}")
     arr = np.asarray(values)
     if arr.dtype not in (np.float32, np.float64):
         raise TypeError(f"values must be float32 or float64, got dtype {arr.dtype}")
@@ -205,13 +219,14 @@ def pole_cells(
     if not (arr.flags.f_contiguous and not arr.flags.writeable):  # a dsr.Volume's values already are
         arr = np.asfortranarray(arr).view()
         arr.flags.writeable = False
-    mask = np.zeros(tuple(n - 1 for n in arr.shape), dtype=np.uint8)
+    nx, ny, nz = arr.shape
+    mask = np.zeros((nx - 1, ny - 1, nz - 1), dtype=np.uint8)
     counts = np.zeros(len(COUNTER_KEYS), dtype=np.int64)
     if dens:
         if spans:
             d_codes, d_args = field.codes, field.args
-            d_lo = np.array([int(d[0]) for d in dens], dtype=np.int64)
-            d_hi = np.array([int(d[1]) for d in dens], dtype=np.int64)
+            d_lo = np.array(lows, dtype=np.int64)
+            d_hi = np.array(highs, dtype=np.int64)
             depth = field.depth  # a subtree's stack never outgrows its tree's
         else:
             d_codes = np.concatenate([d.codes for d in dens])
@@ -223,7 +238,7 @@ def pole_cells(
         d_same = np.zeros(d_codes.shape[0], dtype=np.bool_)
         cls = _NO_CLASSES if classes is None else _check_classes(classes, arr.shape, len(dens))
         kernels = _kernels()
-        args = (arr, box, iso, field.codes, field.args, d_codes, d_args, d_lo, d_hi, d_same, cls, depth, steps, mask,
+        args = (arr, *box, iso, field.codes, field.args, d_codes, d_args, d_lo, d_hi, d_same, cls, depth, steps, mask,
                 counts)
         if kernels.JIT_DISABLED:
             with np.errstate(all="ignore"):  # plain Python floats would warn (NUMBA_DISABLE_JIT=1)
@@ -231,6 +246,6 @@ def pole_cells(
         else:
             kernels.pole_cells(*args)
     if counters is not None:
-        for key, v in zip(COUNTER_KEYS, counts):
-            counters[key] = counters.get(key, 0) + int(v)
+        for key, v in zip(COUNTER_KEYS, counts.tolist()):
+            counters[key] = counters.get(key, 0) + v
     return mask if kinds else mask == POLE

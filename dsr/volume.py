@@ -96,9 +96,9 @@ class Volume:
 
     @property
     def bounds(self) -> tuple[tuple[float, float], ...]:
-        return tuple(
-            (o, o + (n - 1) * s) for o, n, s in zip(self.origin, self.shape, self.spacing)
-        )
+        # unrolled (the pole mask asks once per tree; the generator over zips cost ~4 µs)
+        (ox, oy, oz), (sx, sy, sz), (nx, ny, nz) = self.origin, self.spacing, self.values.shape
+        return (ox, ox + (nx - 1) * sx), (oy, oy + (ny - 1) * sy), (oz, oz + (nz - 1) * sz)
 
     @property
     def min_spacing(self) -> float:
