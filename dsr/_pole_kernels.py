@@ -95,7 +95,8 @@ def pole_cells(values, x0, x1, y0, y1, z0, z1, iso, f_codes, f_args, d_codes, d_
     zs = _linspace(z0, z1, nz)
     # One pass over the grid: the sides, the crossing edges and (with classes) their class test.
     nxp = (nx + 7) // 8 * 8
-    side = np.full(nxp * ny * nz, 2, dtype=np.uint8)
+    # 2 ("NaN") in the rows' padding; rows without padding are written whole by the scan
+    side = np.empty(nxp * ny * nz, dtype=np.uint8) if nxp == nx else np.full(nxp * ny * nz, 2, dtype=np.uint8)
     nw = classes.shape[3]
     zmask = np.empty(max(nw, 1), dtype=np.uint8)
     for w in range(nw):
@@ -569,8 +570,8 @@ def _scan(values, iso, cls2, nd, zmask, side):
     """The one pass over the grid, slab by slab: the sides, the crossing edges and, with classes,
     their class test.
 
-    ``side`` (nz * ny * nxp,) uint8, ``nxp`` = nx rounded up to whole words of 8, all 2 on
-    entry, receives the sides row by row (x fastest, rows padded with 2): 0 f <= τ, 1 f > τ, 2
+    ``side`` (nz * ny * nxp,) uint8, ``nxp`` = nx rounded up to whole words of 8, its rows'
+    padding 2 on entry, receives the sides row by row (x fastest, rows padded with 2): 0 f <= τ, 1 f > τ, 2
     NaN – an edge crosses exactly when its ends' sides are 0 and 1, so eight edges are tested in
     one word operation and NaN needs no branch.  ``cls2`` (nz * ny * nx, nw) the recorded
     classes (``nw = 0``: none), ``zmask[w]`` the low bits of word ``w``'s fields in use (a field
