@@ -235,6 +235,28 @@ def test_spans_and_classes_are_checked():
         dsr.voxelise(lambda x, y, z: x, 8, DOM, sites=sites)
 
 
+def test_spans_and_domains_in_any_accepted_form_give_the_same_kinds():
+    # The wrapper's fast paths (a volume's bounds as plain floats, spans as tuples of ints) and
+    # its general ones (a Domain, arrays, NumPy integers, lists) hand the kernel the same numbers.
+    expr = parse_postfix("a1x/y-a2z/+", {"a1": 1.0, "a2": 2.0})
+    field = compile_expr(expr).instructions
+    sites, spans = pole_sites(field)
+    tape = dsr.Tape(field)
+    volume, classes = dsr.voxelise(tape, 9, DOM, sites=sites)
+    want = pole_mask(expr, volume.bounds, 9, values=volume.values, kinds=True)
+    assert (want == dsr.poles.POLE).any()
+    forms = [(volume.bounds, spans), (dsr.Domain(DOM), [list(s) for s in spans]),
+             (np.array(volume.bounds), [tuple(np.int64(v) for v in s) for s in spans]),
+             ([[-10, 10]] * 3, np.array(spans))]
+    for domain, span_form in forms:
+        got = dsr.pole_cells(volume.values, domain, tape, span_form, classes=classes, kinds=True)
+        np.testing.assert_array_equal(got, want)
+    with pytest.raises(ValueError, match="min < max"):
+        dsr.pole_cells(volume.values, ((1.0, 1.0), (0.0, 1.0), (0.0, 1.0)), tape, spans)
+    with pytest.raises(ValueError, match="whole program"):
+        dsr.pole_cells(volume.values, DOM, tape, [spans[0], (0, 2)])
+
+
 def test_sites_are_checked_before_voxelising():
     # 1/x - y: instructions const, x, /, y, -; a site may only sit at the '/' (or a '^').
     field = compile_expr(parse_postfix("a1x/y-", {"a1": 1.0})).instructions
