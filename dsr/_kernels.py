@@ -1311,6 +1311,236 @@ def shade(flat, cand, grid, params, lights, material, shin_int, exact, px, py, p
 
 
 # ------------------------------------------------------------------------------------------------
+# Shading in batches (issue 15 part 1): a tile's hits, structure of arrays
+# ------------------------------------------------------------------------------------------------
+# Rows of the scratch array ``hb`` (NHB, capacity) float64 of :func:`unit_normals` and
+# :func:`shade_hits`: per hit its world point, unit ray direction, gradient (then unit normal)
+# and colour, and temporaries.  One array, not twenty: a called function pays a reference count
+# per array argument, and the rows are contiguous views, which is what LLVM's loop vectoriser
+# needs (checked: ymm, vsqrtpd / vdivpd, no vfmadd).
+HB_PX = 0
+HB_PY = 1
+HB_PZ = 2
+HB_UX = 3
+HB_UY = 4
+HB_UZ = 5
+HB_NX = 6
+HB_NY = 7
+HB_NZ = 8
+HB_R = 9
+HB_G = 10
+HB_B = 11
+HB_SX = 12  # the normal facing the viewer
+HB_SY = 13
+HB_SZ = 14
+HB_CR = 15  # front or back colour
+HB_CG = 16
+HB_CB = 17
+HB_X = 18  # the specular term's base, then its power
+HB_P = 19
+HB_OK = 20  # 1.0 where the specular term applies
+NHB = 21
+
+
+@njit()
+def unit_normals(hb, n):
+    """Normalise the gradients of hits ``[0, n)`` of ``hb`` (rows ``HB_NX..HB_NZ``) in place;
+    a vanishing, infinite or NaN gradient becomes ``-`` the unit ray direction (rows
+    ``HB_UX..HB_UZ``) – :func:`dsr._kernels.render_image`'s per-hit expressions, in a loop of
+    their own so that it runs four hits at a time (the same IEEE operations: the same bits)."""
+    gx = hb[HB_NX]
+    gy = hb[HB_NY]
+    gz = hb[HB_NZ]
+    ux = hb[HB_UX]
+    uy = hb[HB_UY]
+    uz = hb[HB_UZ]
+    for h in range(n):
+        a = gx[h]
+        b = gy[h]
+        c = gz[h]
+        gl = math.sqrt(a * a + b * b + c * c)
+        ok = (gl > 0.0) & (gl < _INF)
+        gx[h] = a / gl if ok else -ux[h]
+        gy[h] = b / gl if ok else -uy[h]
+        gz[h] = c / gl if ok else -uz[h]
+
+
+@njit()
+def shade_hits(hb, n, flat, cand, grid, params, lights, material, shin_int, exact):
+    """:func:`shade` for hits ``[0, n)`` of ``hb`` at once: reads the world points, unit ray
+    directions and unit normals, writes the colours to rows ``HB_R..HB_B``.
+
+    Without shadow-casting lights every hit takes the same operations in the same order as in
+    :func:`shade` – the branches become selects, each light is a pass over the hits (diffuse,
+    then specular, as :func:`shade` adds them per hit), and the integral specular power is
+    :func:`_powi`'s multiplications bit by bit of the exponent across the hits – so the loops
+    vectorise and the colours are :func:`shade`'s to the bit.  A non-integral exponent calls
+    ``pow`` per lit hit, as :func:`shade` does.  With a shadow-casting light each hit calls
+    :func:`shade` (its shadow rays are marches).
+
+    Returns ``(shadow_rays, specular_terms, cells, transverse, blocks)``, as :func:`shade`.
+    """
+    px = hb[HB_PX]
+    py = hb[HB_PY]
+    pz = hb[HB_PZ]
+    ux = hb[HB_UX]
+    uy = hb[HB_UY]
+    uz = hb[HB_UZ]
+    nx = hb[HB_NX]
+    ny = hb[HB_NY]
+    nz = hb[HB_NZ]
+    outr = hb[HB_R]
+    outg = hb[HB_G]
+    outb = hb[HB_B]
+    n_shadow = 0
+    n_spec = 0
+    n_cells = 0
+    n_trans = 0
+    n_blocks = 0
+    shadows = False
+    for li in range(lights.shape[0]):
+        if lights[li, L_SHADOWS] != 0.0:
+            shadows = True
+    if shadows:
+        for h in range(n):
+            r, g, b, ns, nsp, nc, nt, nb = shade(
+                flat, cand, grid, params, lights, material, shin_int, exact,
+                px[h], py[h], pz[h], nx[h], ny[h], nz[h], ux[h], uy[h], uz[h])
+            outr[h] = r
+            outg[h] = g
+            outb[h] = b
+            n_shadow += ns
+            n_spec += nsp
+            n_cells += nc
+            n_trans += nt
+            n_blocks += nb
+        return n_shadow, n_spec, n_cells, n_trans, n_blocks
+    sx = hb[HB_SX]
+    sy = hb[HB_SY]
+    sz = hb[HB_SZ]
+    colr = hb[HB_CR]
+    colg = hb[HB_CG]
+    colb = hb[HB_CB]
+    xs = hb[HB_X]
+    ps = hb[HB_P]
+    oks = hb[HB_OK]
+    fx = params[P_CAM + 3]
+    fy = params[P_CAM + 4]
+    fz = params[P_CAM + 5]
+    ka = material[M_AMBIENT]
+    kd = material[M_DIFFUSE]
+    ks = material[M_SPECULAR]
+    shin = material[M_EXPONENT]
+    fr = material[M_COLOUR]
+    fg = material[M_COLOUR + 1]
+    fb = material[M_COLOUR + 2]
+    br = material[M_BACK]
+    bg = material[M_BACK + 1]
+    bb = material[M_BACK + 2]
+    scr = material[M_SPECULAR_COLOUR]
+    scg = material[M_SPECULAR_COLOUR + 1]
+    scb = material[M_SPECULAR_COLOUR + 2]
+    for h in range(n):
+        a = nx[h]
+        b = ny[h]
+        c = nz[h]
+        back = a * -ux[h] + b * -uy[h] + c * -uz[h] < 0.0
+        sx[h] = -a if back else a
+        sy[h] = -b if back else b
+        sz[h] = -c if back else c
+        cr = br if back else fr
+        cg = bg if back else fg
+        cb = bb if back else fb
+        colr[h] = cr
+        colg[h] = cg
+        colb[h] = cb
+        outr[h] = ka * cr
+        outg[h] = ka * cg
+        outb[h] = ka * cb
+    for li in range(lights.shape[0]):
+        kind = lights[li, L_KIND]
+        point = kind != LIGHT_HEAD and kind != LIGHT_DIRECTIONAL
+        if kind == LIGHT_HEAD:
+            l0x = -fx
+            l0y = -fy
+            l0z = -fz
+        elif kind == LIGHT_DIRECTIONAL:
+            l0x = -lights[li, L_VEC]
+            l0y = -lights[li, L_VEC + 1]
+            l0z = -lights[li, L_VEC + 2]
+        else:
+            l0x = lights[li, L_VEC]
+            l0y = lights[li, L_VEC + 1]
+            l0z = lights[li, L_VEC + 2]
+        lr = lights[li, L_RGB]
+        lg = lights[li, L_RGB + 1]
+        lb = lights[li, L_RGB + 2]
+        spec = ks > 0.0
+        n_lit = 0
+        for h in range(n):
+            lx = l0x
+            ly = l0y
+            lz = l0z
+            ok = True
+            if point:
+                lx = l0x - px[h]
+                ly = l0y - py[h]
+                lz = l0z - pz[h]
+                dist = math.sqrt(lx * lx + ly * ly + lz * lz)
+                ok = dist > 0.0
+                lx /= dist
+                ly /= dist
+                lz /= dist
+            a = sx[h]
+            b = sy[h]
+            c = sz[h]
+            ndl = a * lx + b * ly + c * lz
+            lit = ok & (ndl > 0.0)
+            n_lit += 1 if lit else 0
+            outr[h] = outr[h] + kd * ndl * colr[h] * lr if lit else outr[h]
+            outg[h] = outg[h] + kd * ndl * colg[h] * lg if lit else outg[h]
+            outb[h] = outb[h] + kd * ndl * colb[h] * lb if lit else outb[h]
+            if spec:
+                # Blinn-Phong half vector, as VTK's OpenGL shaders.
+                hx_ = lx + -ux[h]
+                hy_ = ly + -uy[h]
+                hz_ = lz + -uz[h]
+                hl = math.sqrt(hx_ * hx_ + hy_ * hy_ + hz_ * hz_)
+                ndh = (a * hx_ + b * hy_ + c * hz_) / hl
+                xs[h] = ndh
+                oks[h] = 1.0 if (lit & (hl > 0.0) & (ndh > 0.0)) else 0.0
+        if not spec:
+            continue
+        n_spec += n_lit
+        if shin_int >= 0:
+            # _powi across the hits: the same multiplications of each hit's base, in its order.
+            for h in range(n):
+                ps[h] = 1.0
+            e = shin_int
+            while e > 0:
+                if e & 1:
+                    for h in range(n):
+                        ps[h] *= xs[h]
+                for h in range(n):
+                    xs[h] *= xs[h]
+                e >>= 1
+        else:
+            for h in range(n):
+                ps[h] = xs[h] ** shin if oks[h] != 0.0 else 0.0
+        for h in range(n):
+            sp = ks * ps[h]
+            on = oks[h] != 0.0
+            outr[h] = outr[h] + sp * scr * lr if on else outr[h]
+            outg[h] = outg[h] + sp * scg * lg if on else outg[h]
+            outb[h] = outb[h] + sp * scb * lb if on else outb[h]
+    for h in range(n):
+        outr[h] = min(outr[h], 1.0)
+        outg[h] = min(outg[h], 1.0)
+        outb[h] = min(outb[h], 1.0)
+    return n_shadow, n_spec, n_cells, n_trans, n_blocks
+
+
+# ------------------------------------------------------------------------------------------------
 # The image kernel
 # ------------------------------------------------------------------------------------------------
 @njit(parallel=True)

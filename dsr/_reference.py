@@ -23,7 +23,8 @@ from .camera import Camera
 from .scene import Scene
 from .volume import Volume
 
-__all__ = ["cast_reference", "cell_depths_reference", "render_reference", "start_depths_reference"]
+__all__ = ["cast_reference", "cell_depths_reference", "render_reference", "shade_hits_reference",
+           "start_depths_reference"]
 
 _DENSE = 4001
 
@@ -188,6 +189,35 @@ def _shade(normal, view, point, scene: Scene, forward, shadow, bias):
             if ndh > 0:
                 out = out + m.specular * ndh**m.exponent * np.asarray(m.specular_colour) * lc
     return np.minimum(out, 1.0)
+
+
+def shade_hits_reference(points, directions, gradients, scene: Scene, forward):
+    """The NumPy twin of ``dsr._kernels.unit_normals`` and ``shade_hits`` (no shadows).
+
+    Parameters
+    ----------
+    points, directions, gradients : ndarray, shape (n, 3)
+        Per hit its world point, unit ray direction and the field's gradient (world units).
+    scene : Scene
+        Lights (none casting shadows) and material.
+    forward : (3,) array
+        The camera's direction of projection (the headlight's direction).
+
+    Returns
+    -------
+    normals, colours : ndarray, shape (n, 3)
+        The unit normals (``-direction`` where the gradient vanishes or is not finite) and the
+        two-sided Blinn–Phong colours, each channel at most 1.
+    """
+    normals = np.empty((len(points), 3))
+    colours = np.empty((len(points), 3))
+    for h, (p, u, g) in enumerate(zip(np.asarray(points, float), np.asarray(directions, float),
+                                      np.asarray(gradients, float))):
+        gl = float(np.sqrt(g @ g))
+        normals[h] = g / gl if 0.0 < gl < np.inf else -u
+        colours[h] = _shade(normals[h], -u, p, scene, np.asarray(forward, float),
+                            lambda *_: False, 0.0)
+    return normals, colours
 
 
 def render_reference(volume: Volume, camera: Camera, scene: Scene | None = None, *,

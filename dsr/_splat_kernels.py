@@ -53,7 +53,27 @@ from ._counters import (
     C_TRANSVERSE,
     NCOUNTERS,
 )
-from ._kernels import cast, cell_frame, cell_rect, normal_at, shade
+from ._kernels import (
+    HB_NX,
+    HB_NY,
+    HB_NZ,
+    HB_PX,
+    HB_PY,
+    HB_PZ,
+    HB_R,
+    HB_G,
+    HB_B,
+    HB_UX,
+    HB_UY,
+    HB_UZ,
+    NHB,
+    cast,
+    cell_frame,
+    cell_rect,
+    normal_at,
+    shade_hits,
+    unit_normals,
+)
 from ._layout import (
     F_BOX,
     F_NBX,
@@ -364,6 +384,8 @@ def splat_image(field, params, flags, shading, work, out):
         bi = np.empty(T * T, dtype=np.int64)
         bj = np.empty(T * T, dtype=np.int64)
         bk = np.empty(T * T, dtype=np.int64)
+        hb = np.empty((NHB, T * T))  # the tile's hits for the batched normals and shading
+        hpix = np.empty(T * T, dtype=np.int64)
         for tx in range(ntx):
             ca = tx << SPLAT_TILE_SHIFT
             cb = min(ca + T, W)
@@ -599,6 +621,10 @@ def splat_image(field, params, flags, shading, work, out):
                                 bi[p] = i
                                 bj[p] = j
                                 bk[p] = k
+            # The tile's pixels: misses written at once, hits gathered (their normals' voxel
+            # reads are per hit), then normalised and shaded in loops over the tile's hits that
+            # run four at a time (dsr._kernels.unit_normals / shade_hits: the same bits).
+            nh = 0
             for row in range(ra, rb):
                 orow = row - row0
                 for col in range(ca, cb):
@@ -657,51 +683,53 @@ def splat_image(field, params, flags, shading, work, out):
                         wdz = fz + rz
                     hit[orow, col] = True
                     depth[orow, col] = t * (wdx * fx + wdy * fy + wdz * fz)
-                    if want_normals:
-                        normals[orow, col, 0] = np.nan
-                        normals[orow, col, 1] = np.nan
-                        normals[orow, col, 2] = np.nan
                     if not (want_rgba or want_normals):
                         continue
                     gx_w = wox + t * wdx
                     gy_w = woy + t * wdy
                     gz_w = woz + t * wdz
                     inrm = 1.0 / math.sqrt(wdx * wdx + wdy * wdy + wdz * wdz)
-                    ux = wdx * inrm
-                    uy = wdy * inrm
-                    uz = wdz * inrm
                     lu = _clamp01((gx_w - ox0) * ihx - ci)
                     lv = _clamp01((gy_w - oy0) * ihy - cj)
                     lw = _clamp01((gz_w - oz0) * ihz - ck)
                     gx, gy, gz = normal_at(values, flat, ci, cj, ck, lu, lv, lw, hx, hy, hz)
                     n_normals += 1
-                    gl = math.sqrt(gx * gx + gy * gy + gz * gz)
-                    if gl > 0.0 and gl < _INF:
-                        nx_ = gx / gl
-                        ny_ = gy / gl
-                        nz_ = gz / gl
-                    else:
-                        nx_ = -ux
-                        ny_ = -uy
-                        nz_ = -uz
-                    if want_normals:
-                        normals[orow, col, 0] = nx_
-                        normals[orow, col, 1] = ny_
-                        normals[orow, col, 2] = nz_
-                    if not want_rgba:
-                        continue
-                    out_r, out_g, out_b, ns, nsp, nc, nt, nb = shade(
-                        flat, cand, grid, params, lights, material, shin_int, False,
-                        gx_w, gy_w, gz_w, nx_, ny_, nz_, ux, uy, uz)
-                    n_shadow += ns
-                    n_spec += nsp
-                    n_cells += nc
-                    n_trans += nt
-                    n_blocks += nb
+                    hb[HB_PX, nh] = gx_w
+                    hb[HB_PY, nh] = gy_w
+                    hb[HB_PZ, nh] = gz_w
+                    hb[HB_UX, nh] = wdx * inrm
+                    hb[HB_UY, nh] = wdy * inrm
+                    hb[HB_UZ, nh] = wdz * inrm
+                    hb[HB_NX, nh] = gx
+                    hb[HB_NY, nh] = gy
+                    hb[HB_NZ, nh] = gz
+                    hpix[nh] = orow * W + col
+                    nh += 1
+            if nh == 0:
+                continue
+            unit_normals(hb, nh)
+            if want_normals:
+                for h in range(nh):
+                    orow = hpix[h] // W
+                    col = hpix[h] - orow * W
+                    normals[orow, col, 0] = hb[HB_NX, h]
+                    normals[orow, col, 1] = hb[HB_NY, h]
+                    normals[orow, col, 2] = hb[HB_NZ, h]
+            if want_rgba:
+                ns, nsp, nc, nt, nb = shade_hits(hb, nh, flat, cand, grid, params, lights,
+                                                 material, shin_int, False)
+                n_shadow += ns
+                n_spec += nsp
+                n_cells += nc
+                n_trans += nt
+                n_blocks += nb
+                for h in range(nh):
+                    orow = hpix[h] // W
+                    col = hpix[h] - orow * W
                     # render_image accumulates wgt * colour from 0 with wgt = 1: the same bits.
-                    acc_r = 0.0 + 1.0 * out_r
-                    acc_g = 0.0 + 1.0 * out_g
-                    acc_b = 0.0 + 1.0 * out_b
+                    acc_r = 0.0 + 1.0 * hb[HB_R, h]
+                    acc_g = 0.0 + 1.0 * hb[HB_G, h]
+                    acc_b = 0.0 + 1.0 * hb[HB_B, h]
                     acc_a = 0.0 + 1.0
                     rgba[orow, col, 0] = np.uint8(min(max(acc_r, 0.0), 1.0) * 255.0 + 0.5)
                     rgba[orow, col, 1] = np.uint8(min(max(acc_g, 0.0), 1.0) * 255.0 + 0.5)

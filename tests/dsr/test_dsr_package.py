@@ -36,7 +36,8 @@ def test_kernels_run_without_jit():
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     tests = ["tests/dsr/test_dsr_kernel_vs_reference.py", "tests/dsr/test_dsr_guards.py",
              "tests/dsr/test_dsr_cell_mask.py", "tests/dsr/test_dsr_tape.py", "tests/dsr/test_dsr_refine.py",
-             "tests/dsr/test_dsr_poles.py", "tests/dsr/test_dsr_start_depths.py", "tests/dsr/test_dsr_verify.py"]
+             "tests/dsr/test_dsr_poles.py", "tests/dsr/test_dsr_start_depths.py", "tests/dsr/test_dsr_verify.py",
+             "tests/dsr/test_dsr_shade_batch.py"]
     out = subprocess.run(
         [sys.executable, "-m", "pytest", "-q", "-x",
          "-W", "ignore::RuntimeWarning", *tests],
