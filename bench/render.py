@@ -496,29 +496,75 @@ def stage_profile(surface: str, grid: int, width: int, height: int, repeats: int
     cast_rays = int(((tt[..., 0] <= tt[..., 1]) & (tt[..., 2] <= cols) & (cols < tt[..., 3])
                      & (tt[..., 4] <= rows) & (rows < tt[..., 5])).sum())
 
-    # The wrapper: a render's CPU time minus its kernel's, the kernel timed from inside.
-    kernel = [0.0]
-    real = _kernels.render_image
+    # The wrapper: a render's CPU time minus its kernel's, the kernel timed from inside – the
+    # image kernel that runs (the march's render_image or object order's splat_image), and
+    # object order's binning (splat_cells, serial) on its own.
+    from dsr import _splat_kernels
 
-    def timed(*args):
-        t0 = time.thread_time()
-        real(*args)
-        kernel[0] = time.thread_time() - t0
+    kernel = {"image": 0.0, "binning": 0.0}
+    args = {}
+    reals = {"render_image": (_kernels, _kernels.render_image),
+             "splat_image": (_splat_kernels, _splat_kernels.splat_image),
+             "splat_cells": (_splat_kernels, _splat_kernels.splat_cells)}
 
-    wrapper = float("inf")
-    _kernels.render_image = timed
-    try:
-        for _ in range(repeats):
+    def timer(name, fn):
+        def timed(*a):
             t0 = time.thread_time()
-            dsr.render(vol, cam, scene, iso=iso, outputs=("rgba",), threads=1)
-            wrapper = min(wrapper, time.thread_time() - t0 - kernel[0])
+            out = fn(*a)
+            kernel["binning" if name == "splat_cells" else "image"] += time.thread_time() - t0
+            if name != "splat_cells":
+                args["kernel"] = (fn, a)
+            return out
+        return timed
+
+    wrapper = binning = float("inf")
+    for name, (mod, fn) in reals.items():
+        setattr(mod, name, timer(name, fn))
+    try:
+        for threads in (1, 2):
+            for _ in range(repeats):
+                kernel["image"] = kernel["binning"] = 0.0
+                t0 = time.thread_time()
+                dsr.render(vol, cam, scene, iso=iso, outputs=("rgba",), threads=threads)
+                if threads == 1:
+                    wrapper = min(wrapper, time.thread_time() - t0 - kernel["image"] - kernel["binning"])
+                    binning = min(binning, kernel["binning"])
+            if threads == 1:
+                args["one"] = args["kernel"]
     finally:
-        _kernels.render_image = real
+        for name, (mod, fn) in reals.items():
+            setattr(mod, name, fn)
+    # The two threads' shares: the two-thread render's kernel, its rows split as the parallel
+    # loop splits them (thread p the p-th contiguous half, the first the longer), each run on
+    # one thread – so that their CPU times show the load imbalance whatever the machine's load.
+    fn, a = args["kernel"]  # (…, work, out): work[0] the rows in the parallel loop's order
+    order = a[-2][0]
+    half = (order.shape[0] + 1) // 2
+
+    def share(sel):
+        work = (order[sel].copy(), *a[-2][1:])
+        return lambda: fn(*a[:-2], work, (*a[-1][:4], np.zeros_like(a[-1][4])))
+
+    import numba
+
+    previous = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        shares = _ab_cpu([share(slice(0, half)), share(slice(half, None))], repeats)
+    finally:
+        numba.set_num_threads(previous)
+    serial = wrapper + binning
+    ideal_two = serial + max(shares)
     counters = dsr.render(vol, cam, scene, iso=iso, outputs=("rgba",), threads=1).counters
     two = _median_time(lambda: dsr.render(vol, cam, scene, iso=iso, outputs=("rgba",)), repeats)
+    one = _median_time(lambda: dsr.render(vol, cam, scene, iso=iso, outputs=("rgba",), threads=1), repeats)
     return {"case": f"{surface} {grid}³ → {width}×{height}", "prep_ms": minmax + masks, "minmax_ms": minmax,
             "masks_ms": masks, "spans_ms": spans_ms, "tiles_ms": tiles_ms, "march_ms": march,
             "normals_ms": normals - march, "shading_ms": rgba - normals, "wrapper_ms": wrapper * 1e3,
+            "binning_ms": binning * 1e3, "object_order": counters["object_order"],
+            "shares_ms": [t * 1e3 for t in shares], "imbalance": max(shares) / (sum(shares) / 2),
+            "efficiency_cpu": rgba / (2 * ideal_two * 1e3), "one_thread_wall_ms": one * 1e3,
+            "efficiency_wall": one / (2 * two),
             "view_ms": rgba, "surface_ms": new_surface, "two_threads_ms": two * 1e3,
             "pixels": width * height, "cast_rays": cast_rays, "cells": counters["cells_visited"],
             "transverse": counters["transverse_cells"], "hits": counters["hits"],
@@ -529,12 +575,18 @@ def case_stages(repeats: int) -> list[Row]:
     rows = []
     for surface, grid, width, height in STAGE_CASES:
         p = stage_profile(surface, grid, width, height, repeats)
-        note = (f"CPU 1 thread: march {p['march_ms']:.2f} (incl. wrapper {p['wrapper_ms']:.2f}, tiles "
-                f"{p['tiles_ms']:.2f}; blocks' spans, not used: {p['spans_ms']:.2f}) + normals {p['normals_ms']:.2f} + shading "
+        path = "object order" if p["object_order"] else "march"
+        note = (f"{path}; CPU 1 thread: march {p['march_ms']:.2f} (incl. wrapper {p['wrapper_ms']:.2f}, "
+                f"binning {p['binning_ms']:.2f}, tiles {p['tiles_ms']:.2f}; blocks' spans, not used: "
+                f"{p['spans_ms']:.2f}) + normals {p['normals_ms']:.2f} + shading "
                 f"{p['shading_ms']:.2f} = view {p['view_ms']:.2f}; + prep {p['prep_ms']:.2f} "
                 f"(min/max {p['minmax_ms']:.2f}, masks {p['masks_ms']:.2f}) → surface {p['surface_ms']:.2f} ms; "
                 f"{p['cast_rays']} of {p['pixels']} rays cast, {p['cells']} cells, {p['transverse']} transverse, "
-                f"{p['blocks']} empty blocks, {p['hits']} hits")
+                f"{p['blocks']} empty blocks, {p['hits']} hits; two threads: shares "
+                f"{p['shares_ms'][0]:.2f} / {p['shares_ms'][1]:.2f} ms CPU (imbalance {p['imbalance']:.3f}), "
+                f"serial {p['wrapper_ms'] + p['binning_ms']:.2f} ms, parallel efficiency "
+                f"{p['efficiency_cpu']:.2f} from CPU times, {p['efficiency_wall']:.2f} measured (wall 1 thread "
+                f"{p['one_thread_wall_ms']:.2f} ms)")
         rows.append(Row("stages", f"{p['case']} new view, 2 threads (wall)", p["two_threads_ms"] / 1e3, note=note))
     return rows
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import math
 import operator
+import threading
 import time
 import weakref
 from dataclasses import dataclass, field
@@ -214,8 +215,10 @@ _CACHE: "weakref.WeakKeyDictionary[Volume, tuple]" = weakref.WeakKeyDictionary()
 
 
 def clear_cache() -> None:
-    """Forget the per-volume acceleration data that renders reuse (for timing a "new surface")."""
+    """Forget the per-volume acceleration data that renders reuse (for timing a "new surface"),
+    and the calling thread's scratch arrays."""
     _CACHE.clear()
+    _SCRATCH.__dict__.pop("arrays", None)
 
 
 def _volume_acceleration(volume: Volume, values: np.ndarray, iso: float, block: int):
@@ -301,6 +304,28 @@ def _start_depths(volume: Volume, cand: np.ndarray, box, cam: np.ndarray, H: int
     _kernels.cell_depths(cand, BLOCK_SIZE.bit_length() - 1, np.asarray(volume.origin, np.float64),
                          np.asarray(volume.spacing, np.float64), cam, H, W, tiles, _kernels.TILE_SHIFT)
     return tiles
+
+
+_SCRATCH = threading.local()
+
+
+def _scratch(band: int, W: int, depth_scratch: bool, hit_scratch: bool):
+    """``(depth, hit)`` arrays for a ``band × W`` render: fresh ones for the outputs it returns,
+    and this thread's scratch arrays (kept from its last such render, replaced when the size
+    changes) for those it does not.
+
+    Freshly allocated pages cost a page fault and zeroing on their first write, and the
+    kernels write every pixel of both arrays: at 500² their 1.25 MB cost ~0.3 ms, 2 % of a
+    one-thread render (docs/performance.md, "per-hit cost").  Per thread, as renders run in
+    several threads at once; a render never runs inside another on the same thread.
+    """
+    kept = getattr(_SCRATCH, "arrays", None)
+    if (depth_scratch or hit_scratch) and (kept is None or kept[0].shape != (band, W)):
+        kept = (np.empty((band, W), dtype=np.float32), np.empty((band, W), dtype=bool))
+        _SCRATCH.arrays = kept
+    depth = kept[0] if depth_scratch else np.empty((band, W), dtype=np.float32)
+    hit = kept[1] if hit_scratch else np.empty((band, W), dtype=bool)
+    return depth, hit
 
 
 #: Which renders take the object-order path (dsr/_splat_kernels.py): ``"auto"`` where it pays
@@ -536,8 +561,9 @@ def render(
         box = _kernels.cell_box(cand, BLOCK_SIZE)
 
     band = stop - first
-    depth = np.empty((band, W), dtype=np.float32)
-    hit = np.empty((band, W), dtype=bool)
+    # The kernels write depth and the hit mask whatever is asked; a render that returns neither
+    # writes them to this thread's scratch arrays, so that it pays no fresh pages for them.
+    depth, hit = _scratch(band, W, "depth" not in outputs, "hit_mask" not in outputs)
     rgba = np.empty((band, W, 4), dtype=np.uint8) if want_rgba else np.empty((1, 1, 4), np.uint8)
     normals = np.empty((band, W, 3), dtype=np.float32) if want_normals else np.empty((1, 1, 3), np.float32)
     counts = np.zeros((band, len(_COUNTER_NAMES)), dtype=np.int64)

@@ -169,3 +169,45 @@ def test_an_empty_batch_does_nothing():
     flat, cand, grid = _no_volume()
     assert tuple(_kernels.shade_hits(hb, 0, flat, cand, grid, params, lights, material, 5, False)) == (0,) * 5
     assert (hb == 7.0).all()
+
+
+_ASM = """
+import re, sys
+import numpy as np
+from dsr import _kernels
+import tests.dsr.test_dsr_shade_batch as t
+hb = t._buffer(*t._hits(8, 0))
+_kernels.unit_normals(hb, 8)
+params, lights, material = t._arrays(t.SCENES["three kinds"])
+_kernels.shade_hits(hb, 8, *t._no_volume(), params, lights, material, 5, False)
+for f in (_kernels.unit_normals, _kernels.shade_hits):
+    (asm,) = f.inspect_asm().values()
+    print(f.__name__, len(re.findall(r"\\bv?f(n)?m(add|sub)[0-9]{3}", asm)), "ymm" in asm, "sqrtpd" in asm)
+"""
+
+
+@pytest.mark.slow  # compiles shade_hits (and the shadow rays' march) afresh: ~25 s idle
+def test_the_batched_loops_vectorise_without_contraction(tmp_path):
+    # Contraction of a * b + c into one FMA would round once instead of twice: other bits than
+    # the per-hit code.  The loops must vectorise (ymm registers where the CPU has AVX2) and hold
+    # no FMA instruction.  A fresh numba cache: cached code cannot be inspected.
+    import os
+    import pathlib
+    import subprocess
+    import sys
+
+    root = pathlib.Path(__file__).resolve().parents[2]
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=str(root))
+    env.pop("NUMBA_DISABLE_JIT", None)
+    out = subprocess.run([sys.executable, "-W", "ignore", "-c", _ASM], capture_output=True, text=True,
+                         cwd=root, env=env, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    flags = pathlib.Path("/proc/cpuinfo").read_text() if pathlib.Path("/proc/cpuinfo").exists() else ""
+    avx2 = " avx2" in flags
+    lines = dict(line.split(" ", 1) for line in out.stdout.strip().splitlines())
+    assert set(lines) == {"unit_normals", "shade_hits"}
+    for name, rest in lines.items():
+        fma, ymm, sqrtpd = rest.split()
+        assert fma == "0", name
+        if avx2:
+            assert ymm == "True" and sqrtpd == "True", (name, rest)
