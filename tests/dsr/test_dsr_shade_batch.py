@@ -120,7 +120,8 @@ def test_shade_hits_are_shades_bits_and_match_the_twin(name):
     assert (hb[:, n:] == 7.0).all()
     if scene.material.specular > 0:
         assert counts[1] > 0
-    _, ref = shade_hits_reference(points, dirs, grads, scene, FORWARD)
+    with np.errstate(invalid="ignore", divide="ignore"):  # the twin at the point light
+        _, ref = shade_hits_reference(points, dirs, grads, scene, FORWARD)
     if name == "point light on a hit":
         # the twin has no rule for a light at the hit (it divides by the distance 0); the kernel
         # leaves that light out
