@@ -456,7 +456,8 @@ def first_roots(
         ``slab_budget`` boxes (intervals and slopes) on one level hands its parent's ranges,
         clipped, to the next level (or its rays) – sound (those hold every crossing), only more
         per-ray work.  So the tile pass evaluates at most ``21 · slab_budget`` boxes a tile of 64
-        rays (``42 ·`` when the batched pass hands an over-budget group to the group-by-group one,
+        rays – its 1 + 4 + 16 groups of 8×8, 4×4 and 2×2 rays; a ``tile`` of other size has its
+        own count of groups – (``42 ·`` when the batched pass hands an over-budget group to the group-by-group one,
         which decides it: the same ranges).  ``slab_budget = 0`` skips the tile pass (every ray
         searches its whole segment, slope test on).
 
@@ -498,7 +499,6 @@ def first_roots(
     t1 = np.ascontiguousarray(np.broadcast_to(np.asarray(t1, dtype=np.float64), (n,)))
     t = np.empty(n)
     counts = np.zeros((n, 6), dtype=np.int64)
-    _, kernels = _kernels()
     with np.errstate(all="ignore"):  # only reachable without JIT
         if algorithm == "rays":
             kernels.first_roots_kernel(tape.codes, tape.args, _same(tape, same), tape.depth, o, d, iso, t0, t1,

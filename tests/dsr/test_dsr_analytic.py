@@ -169,6 +169,9 @@ def test_bad_arguments():
         first_roots(tape, o, o, t0=0.0, t1=1.0, branching=1)
     with pytest.raises(ValueError, match="iso"):
         first_roots(tape, o, o, np.nan, t0=0.0, t1=1.0)
+    for floor, budget in ((-1.0, 4), (np.nan, 4), (2.0, 4), (0.1, -1)):
+        with pytest.raises(ValueError, match="slab_floor"):
+            first_roots(tape, o, o, t0=0.0, t1=1.0, slab_floor=floor, slab_budget=budget)
     with pytest.raises(TypeError, match="Tape"):
         interval_tape([("x", None)], [[0, 1, 0, 1, 0, 1]])
     with pytest.raises(ValueError, match="shape"):

@@ -441,3 +441,10 @@ def test_an_exact_zero_at_a_protected_0_over_0_is_no_root():
     t, _ = bracket_root(lin.codes, lin.args, np.empty(lin.depth), *o, *d, 0.375, 0.5, -0.125, 0.0, 0.0, STEPS,
                         1e-9, False)
     assert t == 0.5
+
+
+def test_the_twin_probes_as_far_as_the_kernel():
+    # The twin keeps its own copy of the probe count (it must not import numba); they must agree.
+    from dsr import _verify_kernels, _verify_reference
+
+    assert _verify_reference.PROBES == _verify_kernels.PROBES

@@ -77,8 +77,9 @@ the ray's two ends in it, and that bracket goes straight to refinement (the tile
 every bracket by Dekker's safeguarded secant with Brent's bisection guard, ~4 points to the
 tolerance instead of regula falsi's ~9, and reports the later end of the final bracket).  What is left is searched ray by ray on the same leaf grid as above,
 restricted to the kept ranges (and with the same slope shortcut on each node).  The tile pass
-bounds its own work whatever the tree: no slab is split below ``2**-12`` of its group's depth
-range, and a group that needs more than 4,096 boxes on a level hands its parent's ranges on
+bounds its own work whatever the tree: no slab is split below ``SLAB_FLOOR`` (``2**-12``) of its
+group's depth range, and a group that needs more than ``SLAB_BUDGET`` (4,096) boxes on a level
+(both in ``dsr._analytic_kernels``; :func:`dsr.analytic.first_roots` takes others) hands its parent's ranges on
 unchanged (clipped) – more per-ray work, never a slab dropped, so nothing below changes.  Its interval
 bounds are taken on :func:`dsr.analytic.interval_program`, where each ``(l + u⁴) − c·u²`` of the
 tree (Goursat's ``x⁴ − 5x²``) is bounded by the exact range of the parabola ``s² − c·s`` over
