@@ -120,6 +120,140 @@ def _clip(x, n):
     return min(max(x, -2.0), n + 2.0)
 
 
+#: Per tile (``_TT`` pixels), the layout of the structure-of-arrays ray buffer ``rd``: the
+#: index-space origin, direction and inverse direction, each a run of ``_TT`` float64.
+_TT = 1 << (2 * SPLAT_TILE_SHIFT)
+_R_OX = 0
+_R_OY = _TT
+_R_OZ = 2 * _TT
+_R_DX = 3 * _TT
+_R_DY = 4 * _TT
+_R_DZ = 5 * _TT
+_R_IX = 6 * _TT
+_R_IY = 7 * _TT
+_R_IZ = 8 * _TT
+_R_TC = 9 * _TT  # the best hit so far: entry parameter,
+_R_T = 10 * _TT  # hit parameter,
+_R_ENT = 11 * _TT  # entry axis (0, 1, 2; 3: none) and
+_R_Q = 12 * _TT  # cell (an index into splat_cells' cells), as float64 (exact below 2**53)
+_R_N = 13 * _TT
+# The same offsets unsigned: numba wraps a negative signed index around (a select per access,
+# which leaves LLVM no stride to vectorise with); an unsigned index it takes as it is.
+_U_OY = np.uint64(_R_OY)
+_U_OZ = np.uint64(_R_OZ)
+_U_DX = np.uint64(_R_DX)
+_U_DY = np.uint64(_R_DY)
+_U_DZ = np.uint64(_R_DZ)
+_U_IX = np.uint64(_R_IX)
+_U_IY = np.uint64(_R_IY)
+_U_IZ = np.uint64(_R_IZ)
+_U_TC = np.uint64(_R_TC)
+_U_T = np.uint64(_R_T)
+_U_ENT = np.uint64(_R_ENT)
+_U_Q = np.uint64(_R_Q)
+#: Lanes of one pass of :func:`_splat_lanes`: a tile row's pixels in aligned groups of four,
+#: one AVX2 vector of doubles (the loop's constant trip count lets LLVM vectorise it without
+#: a remainder or a runtime check).
+_LANES = 4
+
+
+@njit(inline=True)
+def _splat_lanes(rd, p0, lo, hi, i, j, k, q, zstop,
+               c000, c010, c001, c011, d00, d10, d01, d11, iso):
+    """One cell against one tile row's ``T`` pixels ``p0 .. p0 + T - 1``, branch-free.
+
+    The (cell, pixel) test of ``splat_image``'s scalar loop, lane by lane with selects instead
+    of branches so that LLVM vectorises the fixed ``T``-lane loop (``<4 x double>`` on AVX2):
+    lanes ``[lo, hi)`` are the cell's rectangle on this row, the others are computed and
+    discarded.  Only for *regular* tiles – every pixel's ray finite with three non-zero
+    components whose inverses are finite – so each axis' entry and exit planes are the two
+    products ``(plane - o) * inv`` chosen by the sign of ``inv`` (the march's expressions, the
+    same bits; a choice by sign, not min / max, so that even two products comparing equal as
+    ±0 are taken as the march takes them).  No FMA: the kernels are compiled without
+    fastmath, so LLVM keeps every multiply and add rounded on its own (the march's bits).
+
+    ``rd`` (``_R_N``,) float64 is the tile's ray buffer (see ``_R_OX`` …), ``bb`` (2 T²,)
+    float64 the best hit's entry parameter and hit parameter per pixel, ``bn`` (2 T²,) int64
+    its entry axis and cell (an index into ``splat_cells``' cells); ``zstop`` the cell's least
+    depth less the margin (a pixel whose best entry is before it keeps it).  Returns the
+    lanes examined, the span tests run (visited and not entered after the best) and the hits
+    taken.
+    """
+    n_cells = 0
+    n_trans = 0
+    n_take = 0
+    pu = np.uint64(p0)
+    for l in range(_LANES):
+        p = pu + np.uint64(l)
+        ox = rd[p]
+        oy = rd[_U_OY + p]
+        oz = rd[_U_OZ + p]
+        ix = rd[_U_IX + p]
+        iy = rd[_U_IY + p]
+        iz = rd[_U_IZ + p]
+        b_tc = rd[_U_TC + p]
+        b_ent = rd[_U_ENT + p]
+        # Entry and exit planes: the march's expressions (exit of cell i going up:
+        # (i + 1 - o) * inv; its entry, the exit of cell i - 1), the pair chosen by the step.
+        upx = ix > 0.0
+        upy = iy > 0.0
+        upz = iz > 0.0
+        ax = (i - ox) * ix
+        bx = (i + 1 - ox) * ix
+        ay = (j - oy) * iy
+        by = (j + 1 - oy) * iy
+        az = (k - oz) * iz
+        bz = (k + 1 - oz) * iz
+        enx = ax if upx else bx
+        tx = bx if upx else ax
+        eny = ay if upy else by
+        ty = by if upy else ay
+        enz = az if upz else bz
+        tz = bz if upz else az
+        # Visited by the march: every entry plane before every exit plane of another axis.
+        vis = (enx <= ty) & (enx <= tz) & (eny < tx) & (eny <= tz) & (enz < tx) & (enz < ty)
+        later_y = eny >= enx
+        tcur = eny if later_y else enx
+        ent = 1 if later_y else 0
+        later_z = enz >= tcur
+        tcur = enz if later_z else tcur
+        ent = 2 if later_z else ent
+        before = not ((tcur > b_tc) | ((tcur == b_tc) & (ent > b_ent)))
+        active = (l >= lo) & (l < hi) & (not (b_tc < zstop))
+        tnext = min(tx, ty, tz)
+        dx = rd[_U_DX + p]
+        dy = rd[_U_DY + p]
+        dz = rd[_U_DZ + p]
+        au = _clamp01(ox + tcur * dx - i)
+        av = _clamp01(oy + tcur * dy - j)
+        aw = _clamp01(oz + tcur * dz - k)
+        au = (0.0 if upx else 1.0) if ent == 0 else au
+        av = (0.0 if upy else 1.0) if ent == 1 else av
+        aw = (0.0 if upz else 1.0) if ent == 2 else aw
+        bu = _clamp01(ox + tnext * dx - i)
+        bv = _clamp01(oy + tnext * dy - j)
+        bw = _clamp01(oz + tnext * dz - k)
+        bu = (1.0 if upx else 0.0) if tnext == tx else bu
+        bv = (1.0 if upy else 0.0) if tnext == ty else bv
+        bw = (1.0 if upz else 0.0) if tnext == tz else bw
+        fa = _trilinear_d(c000, c010, c001, c011, d00, d10, d01, d11, au, av, aw)
+        fb = _trilinear_d(c000, c010, c001, c011, d00, d10, d01, d11, bu, bv, bw)
+        passes = ((fa <= iso) & (iso < fb)) | ((fb <= iso) & (iso < fa))
+        # The span test implies fa != fb; other lanes divide by 1 (no 0 / 0 computed at all).
+        s = (iso - fa) / ((fb - fa) if passes else 1.0)
+        t = tcur + s * (tnext - tcur)
+        tested = active & vis & before
+        take = tested & passes
+        n_cells += 1 if active else 0
+        n_trans += 1 if tested else 0
+        n_take += 1 if take else 0
+        rd[_U_TC + p] = tcur if take else b_tc
+        rd[_U_ENT + p] = ent if take else b_ent
+        rd[_U_T + p] = t if take else rd[_U_T + p]
+        rd[_U_Q + p] = q if take else rd[_U_Q + p]
+    return n_cells, n_trans, n_take
+
+
 @njit()
 def splat_cells(masks, nbx, nby, nbz, shift, origin, spacing, cam, H, W, row0, row1, tile_shift):
     """Bin the transverse cells of ``masks`` into the pixel tiles of rows ``[row0, row1)``.
@@ -342,15 +476,18 @@ def splat_image(field, params, flags, shading, work, out):
         # Per pixel of a tile: the index-space ray (origin, direction, inverse, step), the cell
         # column of an axis the ray runs parallel to, a state (0 splat, 1 miss, 2 march it),
         # and the best hit so far: entry parameter and axis, hit parameter, cell.
-        pox = np.empty(T * T)
-        poy = np.empty(T * T)
-        poz = np.empty(T * T)
-        pdx = np.empty(T * T)
-        pdy = np.empty(T * T)
-        pdz = np.empty(T * T)
-        pix = np.empty(T * T)
-        piy = np.empty(T * T)
-        piz = np.empty(T * T)
+        # The rays' numbers are views of one structure-of-arrays buffer (one base pointer for
+        # the vectorised row pass; zeros, so that lanes past the image's edge stay finite).
+        rd = np.zeros(_R_N)
+        pox = rd[_R_OX:_R_OX + _TT]
+        poy = rd[_R_OY:_R_OY + _TT]
+        poz = rd[_R_OZ:_R_OZ + _TT]
+        pdx = rd[_R_DX:_R_DX + _TT]
+        pdy = rd[_R_DY:_R_DY + _TT]
+        pdz = rd[_R_DZ:_R_DZ + _TT]
+        pix = rd[_R_IX:_R_IX + _TT]
+        piy = rd[_R_IY:_R_IY + _TT]
+        piz = rd[_R_IZ:_R_IZ + _TT]
         psx = np.empty(T * T, dtype=np.int64)
         psy = np.empty(T * T, dtype=np.int64)
         psz = np.empty(T * T, dtype=np.int64)
@@ -358,9 +495,12 @@ def splat_image(field, params, flags, shading, work, out):
         pfj = np.empty(T * T, dtype=np.int64)
         pfk = np.empty(T * T, dtype=np.int64)
         pstate = np.empty(T * T, dtype=np.int64)
-        btc = np.empty(T * T)
-        bent = np.empty(T * T, dtype=np.int64)
-        bt = np.empty(T * T)
+        btc = rd[_R_TC:_R_TC + _TT]
+        bt = rd[_R_T:_R_T + _TT]
+        bent = rd[_R_ENT:_R_ENT + _TT]
+        bq = rd[_R_Q:_R_Q + _TT]
+        # Per group of _LANES pixels of a tile row, the latest best entry of its pixels.
+        gmax = np.empty(_TT // _LANES)
         bi = np.empty(T * T, dtype=np.int64)
         bj = np.empty(T * T, dtype=np.int64)
         bk = np.empty(T * T, dtype=np.int64)
@@ -371,6 +511,7 @@ def splat_image(field, params, flags, shading, work, out):
             e0 = tile_start[tile]
             e1 = tile_start[tile + 1]
             if e0 < e1:
+                regular = True
                 for row in range(ra, rb):
                     for col in range(ca, cb):
                         p = ((row - ra) << SPLAT_TILE_SHIFT) | (col - ca)
@@ -456,149 +597,206 @@ def splat_image(field, params, flags, shading, work, out):
                         if psx[p] == 0 and psy[p] == 0 and psz[p] == 0:
                             state = 2  # no direction at all: whatever the march makes of it
                         pstate[p] = state
-                for e in range(e0, e1):
-                    q = tile_list[e]
-                    i = cells[q, 0]
-                    j = cells[q, 1]
-                    k = cells[q, 2]
-                    c0 = max(rects[q, 0], ca)
-                    c1 = min(rects[q, 1], cb)
-                    r0 = max(rects[q, 2], ra)
-                    r1 = min(rects[q, 3], rb)
-                    zstop = zlo[q] - margin
-                    base = i + nx * j + nxy * k
-                    c000 = flat[base]
-                    c100 = flat[base + 1]
-                    c010 = flat[base + nx]
-                    c110 = flat[base + nx + 1]
-                    c001 = flat[base + nxy]
-                    c101 = flat[base + nxy + 1]
-                    c011 = flat[base + nxy + nx]
-                    c111 = flat[base + nxy + nx + 1]
-                    # A perspective ray starts at the eye, the same for every pixel: the
-                    # planes' offsets (plane - o) are the cell's, computed once (same bits).
-                    ox = eox
-                    oy = eoy
-                    oz = eoz
-                    gx0 = i - ox
-                    gx1 = i + 1 - ox
-                    gy0 = j - oy
-                    gy1 = j + 1 - oy
-                    gz0 = k - oz
-                    gz1 = k + 1 - oz
-                    d00 = c100 - c000
-                    d10 = c110 - c010
-                    d01 = c101 - c001
-                    d11 = c111 - c011
-                    for row in range(r0, r1):
-                        for col in range(c0, c1):
+                        regular = regular and state == 0 and psx[p] != 0 and psy[p] != 0 and psz[p] != 0
+                if regular:
+                    # Every ray of the tile regular: the vectorised row pass (same bits).
+                    for g in range(_TT // _LANES):
+                        gmax[g] = _INF
+                    for e in range(e0, e1):
+                        q = tile_list[e]
+                        i = cells[q, 0]
+                        j = cells[q, 1]
+                        k = cells[q, 2]
+                        lo = max(rects[q, 0], ca) - ca
+                        hi = min(rects[q, 1], cb) - ca
+                        r0 = max(rects[q, 2], ra)
+                        r1 = min(rects[q, 3], rb)
+                        zstop = zlo[q] - margin
+                        base = i + nx * j + nxy * k
+                        c000 = flat[base]
+                        c100 = flat[base + 1]
+                        c010 = flat[base + nx]
+                        c110 = flat[base + nx + 1]
+                        c001 = flat[base + nxy]
+                        c101 = flat[base + nxy + 1]
+                        c011 = flat[base + nxy + nx]
+                        c111 = flat[base + nxy + nx + 1]
+                        d00 = c100 - c000
+                        d10 = c110 - c010
+                        d01 = c101 - c001
+                        d11 = c111 - c011
+                        g0 = lo // _LANES
+                        g1 = (hi + _LANES - 1) // _LANES
+                        for row in range(r0, r1):
+                            for g in range(((row - ra) << SPLAT_TILE_SHIFT) // _LANES + g0,
+                                           ((row - ra) << SPLAT_TILE_SHIFT) // _LANES + g1):
+                                # Every pixel of the group hit before this cell's least depth:
+                                # none takes it (the lanes' own test, for all four at once).
+                                if gmax[g] < zstop:
+                                    continue
+                                gl = g * _LANES - ((row - ra) << SPLAT_TILE_SHIFT)
+                                nc, nt, nk = _splat_lanes(rd, g * _LANES, lo - gl, hi - gl,
+                                                          i, j, k, q, zstop, c000, c010, c001, c011,
+                                                          d00, d10, d01, d11, iso)
+                                n_cells += nc
+                                n_trans += nt
+                                if nk > 0:
+                                    m = -_INF
+                                    for l in range(_LANES):
+                                        m = max(m, btc[g * _LANES + l])
+                                    gmax[g] = m
+                    for row in range(ra, rb):
+                        for col in range(ca, cb):
                             p = ((row - ra) << SPLAT_TILE_SHIFT) | (col - ca)
-                            if btc[p] < zstop or pstate[p] != 0:
-                                continue
-                            n_cells += 1
-                            sx = psx[p]
-                            sy = psy[p]
-                            sz = psz[p]
-                            if parallel:
-                                ox = pox[p]
-                                oy = poy[p]
-                                oz = poz[p]
-                                gx0 = i - ox
-                                gx1 = i + 1 - ox
-                                gy0 = j - oy
-                                gy1 = j + 1 - oy
-                                gz0 = k - oz
-                                gz1 = k + 1 - oz
-                            # Entry and exit planes: the march's expressions (exit of cell i
-                            # going up: (i + 1 - o) * inv; its entry, the exit of cell i - 1).
-                            if sx > 0:
-                                ix = pix[p]
-                                enx = gx0 * ix
-                                tx = gx1 * ix
-                            elif sx < 0:
-                                ix = pix[p]
-                                enx = gx1 * ix
-                                tx = gx0 * ix
-                            else:
-                                if i != pfi[p]:
+                            if btc[p] < _INF:
+                                q = int(bq[p])
+                                bi[p] = cells[q, 0]
+                                bj[p] = cells[q, 1]
+                                bk[p] = cells[q, 2]
+                else:
+                    for e in range(e0, e1):
+                        q = tile_list[e]
+                        i = cells[q, 0]
+                        j = cells[q, 1]
+                        k = cells[q, 2]
+                        c0 = max(rects[q, 0], ca)
+                        c1 = min(rects[q, 1], cb)
+                        r0 = max(rects[q, 2], ra)
+                        r1 = min(rects[q, 3], rb)
+                        zstop = zlo[q] - margin
+                        base = i + nx * j + nxy * k
+                        c000 = flat[base]
+                        c100 = flat[base + 1]
+                        c010 = flat[base + nx]
+                        c110 = flat[base + nx + 1]
+                        c001 = flat[base + nxy]
+                        c101 = flat[base + nxy + 1]
+                        c011 = flat[base + nxy + nx]
+                        c111 = flat[base + nxy + nx + 1]
+                        # A perspective ray starts at the eye, the same for every pixel: the
+                        # planes' offsets (plane - o) are the cell's, computed once (same bits).
+                        ox = eox
+                        oy = eoy
+                        oz = eoz
+                        gx0 = i - ox
+                        gx1 = i + 1 - ox
+                        gy0 = j - oy
+                        gy1 = j + 1 - oy
+                        gz0 = k - oz
+                        gz1 = k + 1 - oz
+                        d00 = c100 - c000
+                        d10 = c110 - c010
+                        d01 = c101 - c001
+                        d11 = c111 - c011
+                        for row in range(r0, r1):
+                            for col in range(c0, c1):
+                                p = ((row - ra) << SPLAT_TILE_SHIFT) | (col - ca)
+                                if btc[p] < zstop or pstate[p] != 0:
                                     continue
-                                enx = -_INF
-                                tx = _INF
-                            if sy > 0:
-                                iy = piy[p]
-                                eny = gy0 * iy
-                                ty_ = gy1 * iy
-                            elif sy < 0:
-                                iy = piy[p]
-                                eny = gy1 * iy
-                                ty_ = gy0 * iy
-                            else:
-                                if j != pfj[p]:
+                                n_cells += 1
+                                sx = psx[p]
+                                sy = psy[p]
+                                sz = psz[p]
+                                if parallel:
+                                    ox = pox[p]
+                                    oy = poy[p]
+                                    oz = poz[p]
+                                    gx0 = i - ox
+                                    gx1 = i + 1 - ox
+                                    gy0 = j - oy
+                                    gy1 = j + 1 - oy
+                                    gz0 = k - oz
+                                    gz1 = k + 1 - oz
+                                # Entry and exit planes: the march's expressions (exit of cell i
+                                # going up: (i + 1 - o) * inv; its entry, the exit of cell i - 1).
+                                if sx > 0:
+                                    ix = pix[p]
+                                    enx = gx0 * ix
+                                    tx = gx1 * ix
+                                elif sx < 0:
+                                    ix = pix[p]
+                                    enx = gx1 * ix
+                                    tx = gx0 * ix
+                                else:
+                                    if i != pfi[p]:
+                                        continue
+                                    enx = -_INF
+                                    tx = _INF
+                                if sy > 0:
+                                    iy = piy[p]
+                                    eny = gy0 * iy
+                                    ty_ = gy1 * iy
+                                elif sy < 0:
+                                    iy = piy[p]
+                                    eny = gy1 * iy
+                                    ty_ = gy0 * iy
+                                else:
+                                    if j != pfj[p]:
+                                        continue
+                                    eny = -_INF
+                                    ty_ = _INF
+                                if sz > 0:
+                                    iz = piz[p]
+                                    enz = gz0 * iz
+                                    tz = gz1 * iz
+                                elif sz < 0:
+                                    iz = piz[p]
+                                    enz = gz1 * iz
+                                    tz = gz0 * iz
+                                else:
+                                    if k != pfk[p]:
+                                        continue
+                                    enz = -_INF
+                                    tz = _INF
+                                # Visited by the march: every entry plane before every exit plane
+                                # of another axis in (parameter, axis) order.
+                                # (& rather than `and`: one branch, not six unpredictable ones)
+                                if not ((enx <= ty_) & (enx <= tz) & (eny < tx) & (eny <= tz)
+                                        & (enz < tx) & (enz < ty_)):
                                     continue
-                                eny = -_INF
-                                ty_ = _INF
-                            if sz > 0:
-                                iz = piz[p]
-                                enz = gz0 * iz
-                                tz = gz1 * iz
-                            elif sz < 0:
-                                iz = piz[p]
-                                enz = gz1 * iz
-                                tz = gz0 * iz
-                            else:
-                                if k != pfk[p]:
-                                    continue
-                                enz = -_INF
-                                tz = _INF
-                            # Visited by the march: every entry plane before every exit plane
-                            # of another axis in (parameter, axis) order.
-                            # (& rather than `and`: one branch, not six unpredictable ones)
-                            if not ((enx <= ty_) & (enx <= tz) & (eny < tx) & (eny <= tz)
-                                    & (enz < tx) & (enz < ty_)):
-                                continue
-                            tcur = enx
-                            ent = 0
-                            if eny >= tcur:
-                                tcur = eny
-                                ent = 1
-                            if enz >= tcur:
-                                tcur = enz
-                                ent = 2
-                            if tcur > btc[p] or (tcur == btc[p] and ent > bent[p]):
-                                continue  # entered after the pixel's best hit
-                            tnext = min(tx, ty_, tz)
-                            n_trans += 1
-                            dx = pdx[p]
-                            dy = pdy[p]
-                            dz = pdz[p]
-                            au = _clamp01(ox + tcur * dx - i)
-                            av = _clamp01(oy + tcur * dy - j)
-                            aw = _clamp01(oz + tcur * dz - k)
-                            if ent == 0:
-                                au = 0.0 if sx > 0 else 1.0
-                            elif ent == 1:
-                                av = 0.0 if sy > 0 else 1.0
-                            else:
-                                aw = 0.0 if sz > 0 else 1.0
-                            bu = _clamp01(ox + tnext * dx - i)
-                            bv = _clamp01(oy + tnext * dy - j)
-                            bw = _clamp01(oz + tnext * dz - k)
-                            if tnext == tx:
-                                bu = 1.0 if sx > 0 else 0.0
-                            if tnext == ty_:
-                                bv = 1.0 if sy > 0 else 0.0
-                            if tnext == tz:
-                                bw = 1.0 if sz > 0 else 0.0
-                            fa = _trilinear_d(c000, c010, c001, c011, d00, d10, d01, d11, au, av, aw)
-                            fb = _trilinear_d(c000, c010, c001, c011, d00, d10, d01, d11, bu, bv, bw)
-                            if (fa <= iso < fb) or (fb <= iso < fa):
-                                s = (iso - fa) / (fb - fa)
-                                btc[p] = tcur
-                                bent[p] = ent
-                                bt[p] = tcur + s * (tnext - tcur)
-                                bi[p] = i
-                                bj[p] = j
-                                bk[p] = k
+                                tcur = enx
+                                ent = 0
+                                if eny >= tcur:
+                                    tcur = eny
+                                    ent = 1
+                                if enz >= tcur:
+                                    tcur = enz
+                                    ent = 2
+                                if tcur > btc[p] or (tcur == btc[p] and ent > bent[p]):
+                                    continue  # entered after the pixel's best hit
+                                tnext = min(tx, ty_, tz)
+                                n_trans += 1
+                                dx = pdx[p]
+                                dy = pdy[p]
+                                dz = pdz[p]
+                                au = _clamp01(ox + tcur * dx - i)
+                                av = _clamp01(oy + tcur * dy - j)
+                                aw = _clamp01(oz + tcur * dz - k)
+                                if ent == 0:
+                                    au = 0.0 if sx > 0 else 1.0
+                                elif ent == 1:
+                                    av = 0.0 if sy > 0 else 1.0
+                                else:
+                                    aw = 0.0 if sz > 0 else 1.0
+                                bu = _clamp01(ox + tnext * dx - i)
+                                bv = _clamp01(oy + tnext * dy - j)
+                                bw = _clamp01(oz + tnext * dz - k)
+                                if tnext == tx:
+                                    bu = 1.0 if sx > 0 else 0.0
+                                if tnext == ty_:
+                                    bv = 1.0 if sy > 0 else 0.0
+                                if tnext == tz:
+                                    bw = 1.0 if sz > 0 else 0.0
+                                fa = _trilinear_d(c000, c010, c001, c011, d00, d10, d01, d11, au, av, aw)
+                                fb = _trilinear_d(c000, c010, c001, c011, d00, d10, d01, d11, bu, bv, bw)
+                                if (fa <= iso < fb) or (fb <= iso < fa):
+                                    s = (iso - fa) / (fb - fa)
+                                    btc[p] = tcur
+                                    bent[p] = ent
+                                    bt[p] = tcur + s * (tnext - tcur)
+                                    bi[p] = i
+                                    bj[p] = j
+                                    bk[p] = k
             for row in range(ra, rb):
                 orow = row - row0
                 for col in range(ca, cb):
