@@ -158,26 +158,84 @@ _LANES = 4
 
 
 @njit(inline=True)
+def _lane_planes(ox, oy, oz, ix, iy, iz, i, j, k):
+    """One lane's entry into cell ``(i, j, k)``: the march's plane parameters and visit test.
+
+    Each axis' entry and exit planes are the two products ``(plane - o) * inv`` (the march's
+    expressions: exit of cell i going up ``(i + 1 - o) * inv``, its entry the exit of cell
+    i - 1), the pair chosen by the sign of ``inv`` – by sign, not by min / max, so that even
+    two products comparing equal as ±0 are taken as the march takes them.  Returns the steps'
+    signs, the exit parameters, the entry ``(tcur, ent)`` (the last entry plane, ties to the
+    later axis) and whether the march visits the cell (every entry plane before every exit
+    plane of another axis in (parameter, axis) order).
+    """
+    upx = ix > 0.0
+    upy = iy > 0.0
+    upz = iz > 0.0
+    ax = (i - ox) * ix
+    bx = (i + 1 - ox) * ix
+    ay = (j - oy) * iy
+    by = (j + 1 - oy) * iy
+    az = (k - oz) * iz
+    bz = (k + 1 - oz) * iz
+    enx = ax if upx else bx
+    tx = bx if upx else ax
+    eny = ay if upy else by
+    ty = by if upy else ay
+    enz = az if upz else bz
+    tz = bz if upz else az
+    vis = (enx <= ty) & (enx <= tz) & (eny < tx) & (eny <= tz) & (enz < tx) & (enz < ty)
+    later_y = eny >= enx
+    tcur = eny if later_y else enx
+    ent = 1 if later_y else 0
+    later_z = enz >= tcur
+    tcur = enz if later_z else tcur
+    ent = 2 if later_z else ent
+    return upx, upy, upz, tx, ty, tz, tcur, ent, vis
+
+
+@njit(inline=True)
+def _splat_visits(rd, p0, lo, hi, i, j, k, zstop, lanes):
+    """Of ``_LANES`` pixels ``p0 ..`` of a tile, how many ``[lo, hi)`` examine cell ``(i, j,
+    k)`` (not hit before ``zstop``) and how many of those the march enters before their best
+    hit (the span tests :func:`_splat_lanes` would run): the cheap first half of its test,
+    so that the 40 % of passes with no span test stop here.  Branch-free, vectorised;
+    ``lanes`` (= ``_LANES``) is an argument so that LLVM does not unroll the loop into scalar
+    code before its loop vectoriser sees it."""
+    n_cells = 0
+    n_trans = 0
+    pu = np.uint64(p0)
+    for l in range(lanes):
+        p = pu + np.uint64(l)
+        b_tc = rd[_U_TC + p]
+        b_ent = rd[_U_ENT + p]
+        _upx, _upy, _upz, _tx, _ty, _tz, tcur, ent, vis = _lane_planes(
+            rd[p], rd[_U_OY + p], rd[_U_OZ + p], rd[_U_IX + p], rd[_U_IY + p], rd[_U_IZ + p],
+            i, j, k)
+        before = not ((tcur > b_tc) | ((tcur == b_tc) & (ent > b_ent)))
+        active = (l >= lo) & (l < hi) & (not (b_tc < zstop))
+        n_cells += 1 if active else 0
+        n_trans += 1 if active & vis & before else 0
+    return n_cells, n_trans
+
+
+@njit(inline=True)
 def _splat_lanes(rd, p0, lo, hi, i, j, k, q, zstop,
-               c000, c010, c001, c011, d00, d10, d01, d11, iso):
-    """One cell against one tile row's ``T`` pixels ``p0 .. p0 + T - 1``, branch-free.
+                 c000, c010, c001, c011, d00, d10, d01, d11, iso):
+    """One cell against ``_LANES`` pixels ``p0 ..`` of a tile (aligned, one tile row), branch-free.
 
     The (cell, pixel) test of ``splat_image``'s scalar loop, lane by lane with selects instead
-    of branches so that LLVM vectorises the fixed ``T``-lane loop (``<4 x double>`` on AVX2):
-    lanes ``[lo, hi)`` are the cell's rectangle on this row, the others are computed and
+    of branches so that LLVM vectorises the loop of constant trip count (``<4 x double>`` on
+    AVX2): lanes ``[lo, hi)`` are the cell's rectangle on this row, the others are computed and
     discarded.  Only for *regular* tiles – every pixel's ray finite with three non-zero
-    components whose inverses are finite – so each axis' entry and exit planes are the two
-    products ``(plane - o) * inv`` chosen by the sign of ``inv`` (the march's expressions, the
-    same bits; a choice by sign, not min / max, so that even two products comparing equal as
-    ±0 are taken as the march takes them).  No FMA: the kernels are compiled without
-    fastmath, so LLVM keeps every multiply and add rounded on its own (the march's bits).
+    components whose inverses are finite (:func:`_lane_planes`).  No FMA: the kernels are
+    compiled without fastmath, so LLVM keeps every multiply and add rounded on its own (the
+    march's bits; checked in the tests on the compiled code).
 
-    ``rd`` (``_R_N``,) float64 is the tile's ray buffer (see ``_R_OX`` …), ``bb`` (2 T²,)
-    float64 the best hit's entry parameter and hit parameter per pixel, ``bn`` (2 T²,) int64
-    its entry axis and cell (an index into ``splat_cells``' cells); ``zstop`` the cell's least
-    depth less the margin (a pixel whose best entry is before it keeps it).  Returns the
-    lanes examined, the span tests run (visited and not entered after the best) and the hits
-    taken.
+    ``rd`` (``_R_N``,) float64 is the tile's ray buffer and best hits (see ``_R_OX`` …),
+    ``q`` the cell's index into :func:`splat_cells`' cells, ``zstop`` its least depth less
+    the margin (a pixel whose best entry is before it keeps it).  Returns the lanes examined,
+    the span tests run (visited and not entered after the best) and the hits taken.
     """
     n_cells = 0
     n_trans = 0
@@ -188,36 +246,10 @@ def _splat_lanes(rd, p0, lo, hi, i, j, k, q, zstop,
         ox = rd[p]
         oy = rd[_U_OY + p]
         oz = rd[_U_OZ + p]
-        ix = rd[_U_IX + p]
-        iy = rd[_U_IY + p]
-        iz = rd[_U_IZ + p]
         b_tc = rd[_U_TC + p]
         b_ent = rd[_U_ENT + p]
-        # Entry and exit planes: the march's expressions (exit of cell i going up:
-        # (i + 1 - o) * inv; its entry, the exit of cell i - 1), the pair chosen by the step.
-        upx = ix > 0.0
-        upy = iy > 0.0
-        upz = iz > 0.0
-        ax = (i - ox) * ix
-        bx = (i + 1 - ox) * ix
-        ay = (j - oy) * iy
-        by = (j + 1 - oy) * iy
-        az = (k - oz) * iz
-        bz = (k + 1 - oz) * iz
-        enx = ax if upx else bx
-        tx = bx if upx else ax
-        eny = ay if upy else by
-        ty = by if upy else ay
-        enz = az if upz else bz
-        tz = bz if upz else az
-        # Visited by the march: every entry plane before every exit plane of another axis.
-        vis = (enx <= ty) & (enx <= tz) & (eny < tx) & (eny <= tz) & (enz < tx) & (enz < ty)
-        later_y = eny >= enx
-        tcur = eny if later_y else enx
-        ent = 1 if later_y else 0
-        later_z = enz >= tcur
-        tcur = enz if later_z else tcur
-        ent = 2 if later_z else ent
+        upx, upy, upz, tx, ty, tz, tcur, ent, vis = _lane_planes(
+            ox, oy, oz, rd[_U_IX + p], rd[_U_IY + p], rd[_U_IZ + p], i, j, k)
         before = not ((tcur > b_tc) | ((tcur == b_tc) & (ent > b_ent)))
         active = (l >= lo) & (l < hi) & (not (b_tc < zstop))
         tnext = min(tx, ty, tz)
@@ -432,6 +464,9 @@ def splat_image(field, params, flags, shading, work, out):
     margin = 0.5 * min(hx, hy, hz)
     T = 1 << SPLAT_TILE_SHIFT
     ntx = (W + T - 1) >> SPLAT_TILE_SHIFT
+    # _LANES, as a number LLVM cannot fold (W >= 1): with a constant trip count it unrolls
+    # _splat_visits' small loop into scalar code before the loop vectoriser sees it.
+    lanes = _LANES if W > 0 else 1
     sw = 2.0 / W
     sh = 2.0 / H
     ex = params[P_CAM]
@@ -635,11 +670,14 @@ def splat_image(field, params, flags, shading, work, out):
                                 if gmax[g] < zstop:
                                     continue
                                 gl = g * _LANES - ((row - ra) << SPLAT_TILE_SHIFT)
+                                nc, nt = _splat_visits(rd, g * _LANES, lo - gl, hi - gl, i, j, k, zstop, lanes)
+                                n_cells += nc
+                                n_trans += nt
+                                if nt == 0:
+                                    continue
                                 nc, nt, nk = _splat_lanes(rd, g * _LANES, lo - gl, hi - gl,
                                                           i, j, k, q, zstop, c000, c010, c001, c011,
                                                           d00, d10, d01, d11, iso)
-                                n_cells += nc
-                                n_trans += nt
                                 if nk > 0:
                                     m = -_INF
                                     for l in range(_LANES):
