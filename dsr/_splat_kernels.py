@@ -31,6 +31,14 @@ Why the picture is the march's, bit for bit (tests: ``tests/dsr/test_dsr_splat.p
   overflows but is not zero, and any non-finite ray, is left to the march itself
   (:func:`dsr._kernels.cast` from ``t = 0``, which finds the same hit as from the tile's start).
 
+The (cell, pixel) test is vectorised (docs/performance.md, "object order, vectorised"): in a
+tile whose 64 rays are all *regular* (finite, no component the march treats as parallel) a cell
+is tested against a tile row's pixels four at a time, branch-free, by :func:`_splat_visits` (the
+visit test alone) and, where a lane is left to test, :func:`_splat_lanes` (the span test) –
+loops of selects over a structure-of-arrays buffer that LLVM turns into ``<4 x double>`` code,
+with the march's expressions, so the same bits (no FMA: compiled without fastmath).  Other tiles
+keep the scalar loop, which also handles parallel components.
+
 Normals, shading and shadow rays are the image kernel's code (``normal_at``, ``shade``), fed the
 same hit.  Only one sample per pixel, methods ``linear``; the caller dispatches the rest to the
 march.  NumPy twin of the geometry: ``dsr/_splat_reference.py``.
@@ -460,8 +468,11 @@ def splat_image(field, params, flags, shading, work, out):
     ihy = 1.0 / hy
     ihz = 1.0 / hz
     # A pixel whose best hit entered its cell this far (eye-space depth) before a cell's least
-    # depth keeps it: that cell is entered later.  Half a cell is far above rounding.
-    margin = 0.5 * min(hx, hy, hz)
+    # depth keeps it: that cell is entered later.  The margin only has to exceed the rounding of
+    # the depths and of the plane parameters (a few ulps of the eye's distance from the grid
+    # plus its extent): 1e-4 of a cell is ample for an eye closer than ~1e10 cells, as the
+    # march's start margin (dsr._kernels.render_image); half a cell examined ~10 % more pairs.
+    margin = 1e-4 * min(hx, hy, hz)
     T = 1 << SPLAT_TILE_SHIFT
     ntx = (W + T - 1) >> SPLAT_TILE_SHIFT
     # _LANES, as a number LLVM cannot fold (W >= 1): with a constant trip count it unrolls

@@ -229,3 +229,37 @@ def test_the_image_kernel_compiles_once_per_volume_dtype(monkeypatch):
     if hasattr(_splat_kernels.splat_image, "signatures"):  # not under NUMBA_DISABLE_JIT=1
         assert len(_splat_kernels.splat_image.signatures) <= 2
         assert len(_splat_kernels.splat_cells.signatures) <= 1
+
+
+_VECTOR_CHECK = r"""
+import re, numpy as np, numba
+from dsr import _splat_kernels as K
+kw = dict(cache=False, nogil=True, error_model="numpy", fastmath=False, boundscheck=False)
+rd = np.zeros(K._R_N)
+c = np.ones(8)
+for name, args in (("_splat_visits", (rd, 0, 0, K._LANES, 1, 2, 3, 0.0, K._LANES)),
+                   ("_splat_lanes", (rd, 0, 0, K._LANES, 1, 2, 3, 4, 0.0, *c, 0.0))):
+    f = numba.njit(**kw)(getattr(K, name).py_func)  # a fresh compile: cached code has no IR
+    f(*args)
+    ir = "".join(f.inspect_llvm().values())
+    asm = "".join(f.inspect_asm().values())
+    print(name, len(re.findall(r"<\d+ x double>", ir)), len(re.findall(r"\bcontract\b|llvm\.fmuladd|llvm\.fma\.", ir)),
+          len(re.findall(r"\bv?fn?m(add|sub)\d", asm)))
+"""
+
+
+def test_the_lane_passes_are_vectorised_without_fma():
+    # The point of _splat_visits / _splat_lanes: LLVM turns their lane loops into vector code.
+    # And it must not contract a multiply and an add into an FMA (one rounding instead of two
+    # would change the march's bits).  Checked on the compiled code, in a subprocess (the
+    # module's own dispatchers load cached code, which numba cannot inspect).
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env.pop("NUMBA_DISABLE_JIT", None)
+    out = subprocess.run([sys.executable, "-c", _VECTOR_CHECK], capture_output=True, text=True, cwd=ROOT,
+                         env=env, timeout=600)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    rows = {line.split()[0]: [int(x) for x in line.split()[1:]] for line in out.stdout.splitlines()}
+    assert set(rows) == {"_splat_visits", "_splat_lanes"}
+    for name, (vectors, contractions, fmas) in rows.items():
+        assert vectors > 0, f"{name} not vectorised"
+        assert contractions == 0 and fmas == 0, f"{name}: FMA contraction"
