@@ -310,7 +310,9 @@ OBJECT_ORDER = "auto"
 #: Object order pays while the view has at most this many transverse cells per pixel rendered:
 #: its per-view binning is per cell and serial (A/B, one thread's CPU time: 0.81-0.96× the
 #: march from 20³ to 120³ → 500², 60³ → 1000² and 1920×1080, 40³ → 200² – 0.003 to 0.13 cells
-#: a pixel; 1.10-1.20× at 256³ → 500², 0.59; docs/performance.md, "object-order DSR").
+#: a pixel; 1.10-1.20× at 256³ → 500², 0.59; docs/performance.md, "object-order DSR").  Re-measured
+#: with the vectorised (cell, pixel) test: 0.75-0.95× up to 120³, still 1.17-1.34× at 256³ → 500²
+#: ("object order, vectorised"), so the threshold stays between 0.13 and 0.59.
 OBJECT_ORDER_CELLS_PER_PIXEL = 0.25
 
 
