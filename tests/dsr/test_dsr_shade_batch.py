@@ -199,7 +199,9 @@ def test_the_batched_loops_vectorise_without_contraction(tmp_path):
 
     root = pathlib.Path(__file__).resolve().parents[2]
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=str(root))
+    # The shipped build: no JIT-less run, and no bounds checks (a checked index blocks vectorising).
     env.pop("NUMBA_DISABLE_JIT", None)
+    env.pop("NUMBA_BOUNDSCHECK", None)
     out = subprocess.run([sys.executable, "-W", "ignore", "-c", _ASM], capture_output=True, text=True,
                          cwd=root, env=env, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]

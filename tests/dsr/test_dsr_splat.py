@@ -254,7 +254,9 @@ def test_the_lane_passes_are_vectorised_without_fma():
     # would change the march's bits).  Checked on the compiled code, in a subprocess (the
     # module's own dispatchers load cached code, which numba cannot inspect).
     env = dict(os.environ, PYTHONPATH=str(ROOT))
+    # The shipped build: no JIT-less run, and no bounds checks (a checked index blocks vectorising).
     env.pop("NUMBA_DISABLE_JIT", None)
+    env.pop("NUMBA_BOUNDSCHECK", None)
     out = subprocess.run([sys.executable, "-c", _VECTOR_CHECK], capture_output=True, text=True, cwd=ROOT,
                          env=env, timeout=600)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
