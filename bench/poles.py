@@ -63,7 +63,7 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
     """
     import dsr
     from ga.evaluate import compile_expr
-    from ga.poles import has_denominators, pole_points
+    from ga.poles import field_scale, has_denominators, pole_points
 
     from workbench.render import (EquationTask, RenderSettings, fit_camera, pole_render_keywords,
                                   volume_pole_kinds, voxelise_task)
@@ -108,8 +108,7 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
             keywords = {"cell_mask": mask, "verify": (program, kinds == dsr.poles.MIXED)}
         verified = dsr.render(volume, camera, iso=0.0, method=method, threads=1, **keywords)
         t5 = clock()
-    scale = float(np.median(np.abs(volume.values.astype(np.float64))))
-    scale = scale if np.isfinite(scale) and scale > 0 else 1.0
+    scale = field_scale(expr, *volume.axes())  # f's median magnitude in float64 (the samples clamp)
     out = {
         "denominators": has_denominators(expr),
         "hits_before": int(before.hit_mask.sum()),

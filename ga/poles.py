@@ -85,7 +85,7 @@ from .evaluate import DIVISION_EPSILON, compile_expr, evaluate
 from .tree import ARITY, Expr
 
 __all__ = ["DEFAULT_STEPS", "COUNTER_KEYS", "MIXED", "NO_POLE", "POLE", "POLE_FACTOR", "denominators",
-           "has_denominators", "pole_mask", "pole_points", "pole_programs", "pole_sites"]
+           "field_scale", "has_denominators", "pole_mask", "pole_points", "pole_programs", "pole_sites"]
 
 #: A hit point is counted as *on a pole* (the measure of issue 13, not the rule) when ``|f|`` there
 #: exceeds this many times the field's median magnitude on the grid.
@@ -261,6 +261,37 @@ def pole_sites(instructions):
     if not spans:
         return None
     return tuple(sites), tuple(spans)
+
+
+def field_scale(expr: Expr, x, y, z) -> float:
+    """The typical magnitude of f for :func:`pole_points`: the median of ``|f|`` on a grid, in float64.
+
+    Evaluated on the tree, not read from a voxel grid's samples: a grid stored in float32 clamps
+    every sample beyond ±3.4e38, and where most samples are that large (a factor ``1/ε`` from a
+    protected division makes f ~1e59–1e300 over the whole box) the clamped median is 3.4e38, so
+    every true root of a steeper f would read as "on a pole" (the 10,000-tree stress: 1,063 of its
+    1,462 verified pole pixels were such roots).
+
+    Parameters
+    ----------
+    expr : Expr
+    x, y, z : array_like, shape (nx,), (ny,), (nz,)
+        The grid's sample coordinates along each axis (world units), e.g. ``Volume.axes()``.
+
+    Returns
+    -------
+    float
+        The median of the finite and NaN-free ``|f|`` over the ``nx × ny × nz`` grid points; 1.0
+        where there is none or it is 0.
+    """
+    gx, gy, gz = np.meshgrid(np.asarray(x, np.float64), np.asarray(y, np.float64), np.asarray(z, np.float64),
+                             indexing="ij")
+    with np.errstate(all="ignore"):
+        f = np.abs(np.broadcast_to(np.asarray(compile_expr(expr)(gx.ravel(), gy.ravel(), gz.ravel()),
+                                              dtype=np.float64), (gx.size,)))
+    f = f[np.isfinite(f)]
+    scale = float(np.median(f)) if f.size else 0.0  # |f| <= 1e300 (ga.evaluate's bound): no overflow
+    return scale if scale > 0.0 else 1.0
 
 
 def pole_points(expr: Expr, points, field_scale: float, factor: float = POLE_FACTOR) -> np.ndarray:

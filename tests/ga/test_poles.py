@@ -260,3 +260,22 @@ def test_pole_sites_of_nested_denominators_take_linear_time():
     t0 = time.process_time()
     sites, spans = pole_sites(field)
     assert len(spans) == 20_000 and time.process_time() - t0 < 5.0
+
+
+def test_the_field_scale_is_f_in_float64_not_the_clamped_samples():
+    # f = 1e60·x: a float32 grid clamps nearly every sample at ±3.4e38, so the median of the
+    # stored samples is 3.4e38 and every true root of a steeper f read as "on a pole".
+    from ga.poles import field_scale, pole_points
+
+    axis = np.linspace(-2.0, 2.0, 9)
+    expr = const("a1", 1e60) * X
+    truth = float(np.median(np.abs(1e60 * np.meshgrid(axis, axis, axis, indexing="ij")[0])))
+    assert field_scale(expr, axis, axis, axis) == pytest.approx(truth, rel=1e-12)
+    assert truth > 1e59 > float(np.finfo(np.float32).max)
+    # With it, a point beside the root x = 0 is not on a pole; one on the scale's own magnitude
+    # times 1000 is.
+    near, far = np.array([[1e-6, 0.0, 0.0]]), np.array([[1e4, 0.0, 0.0]])
+    scale = field_scale(expr, axis, axis, axis)
+    assert not pole_points(expr, near, scale)[0] and pole_points(expr, far, scale)[0]
+    # f ≡ 0: the neutral scale 1.
+    assert field_scale(const("a1", 0.0) * X, axis, axis, axis) == 1.0

@@ -770,8 +770,10 @@ def _median(values) -> float:
     if n % 2:
         return float(part[k])
     # The rank below the middle is the largest of the partition's lower part; np.median averages
-    # the two in the array's dtype, as here.
-    return float(np.mean(np.stack([part[:k].max(), part[k]])))
+    # the two in the array's dtype, as here – and, as np.median, overflows to inf for two float32
+    # samples near 3.4e38 (a clamped field): the same value, but no warning on the user's terminal.
+    with np.errstate(over="ignore"):
+        return float(np.mean(np.stack([part[:k].max(), part[k]])))
 
 
 #: ``dsr.Tape`` opcodes of the operators → their names (variables and constants by their args).

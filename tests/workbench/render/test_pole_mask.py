@@ -83,3 +83,28 @@ def test_the_suspect_threshold_median_is_numpys_bit_for_bit():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         assert np.isnan(tasks._median(with_nan)) and np.isnan(np.median(with_nan))
+
+
+def test_a_field_clamped_at_the_float32_limit_warns_nothing():
+    # Tree 1623 of `workbench stress` (seed 0): most of its 16³ samples are clamped at ±3.4e38,
+    # and the median of the suspect-cell rule added two of them in float32 – "overflow
+    # encountered in reduce" on the user's terminal.  The scale is what np.median gives (inf),
+    # silently.
+    import warnings
+
+    import numpy as np
+
+    import dsr
+    from ga.postfix import parse_postfix
+    from workbench.render import pole_render_keywords, volume_pole_kinds, voxelise_expr
+
+    tree = parse_postfix("zz*xx-/a1^a2x+a3^xa4^~-*za5+ya6**a7-za8/a9y/+xz*z/*-+",
+                         {"a1": 3.0, "a2": 13.2, "a3": 2.0, "a4": 0.5, "a5": 6.11, "a6": 0.657, "a7": 7.23,
+                          "a8": 25.3, "a9": -5.45})
+    volume = voxelise_expr(tree, 16, dsr.DEFAULT_DOMAIN)
+    assert np.count_nonzero(np.abs(volume.values) >= np.finfo(np.float32).max) > volume.values.size // 2
+    kinds, program = volume_pole_kinds(tree, volume, 0.0, {})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        keywords = pole_render_keywords(kinds, program, "linear", volume)
+    assert keywords  # the tree has denominators: the render is verified

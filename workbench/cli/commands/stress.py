@@ -352,14 +352,13 @@ POLE_STATS = ("pole_trees", "pole_cells", "pole_hits_before", "pole_hits_after",
 def _pole_stats(stats, tree, volume, before, after, mask, voxelise_s, mask_s, render_s):
     import numpy as np
 
-    from ga.poles import pole_points
+    from ga.poles import field_scale, pole_points
 
     if mask is None:
         stats["trees_without"] += 1
         stats["mask_s_without"] += mask_s
         return
-    scale = float(np.median(np.abs(volume.values.astype(np.float64))))  # float32 would overflow
-    scale = scale if np.isfinite(scale) and scale > 0 else 1.0
+    scale = field_scale(tree, *volume.axes())  # not the float32 samples: they clamp at ±3.4e38
     stats["pole_trees"] += 1
     stats["pole_cells"] += int(np.count_nonzero(mask))
     for key, res in (("before", before), ("after", after)):
@@ -371,12 +370,9 @@ def _pole_stats(stats, tree, volume, before, after, mask, voxelise_s, mask_s, re
 
 def _verified_stats(stats, tree, volume, res):
     """The pole pixels of the render with per-hit verification (``pole_render_keywords``)."""
-    import numpy as np
+    from ga.poles import field_scale, pole_points
 
-    from ga.poles import pole_points
-
-    scale = float(np.median(np.abs(volume.values.astype(np.float64))))
-    scale = scale if np.isfinite(scale) and scale > 0 else 1.0
+    scale = field_scale(tree, *volume.axes())
     stats["hits_verified"] += int(res.hit_mask.sum())
     stats["pole_hits_verified"] += int(pole_points(tree, res.world_points()[res.hit_mask], scale).sum())
 
