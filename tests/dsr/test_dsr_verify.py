@@ -211,6 +211,19 @@ def _arrays(found):
     return (np.asarray(sites, dtype=np.int64), np.ascontiguousarray(spans[:, 0]), np.ascontiguousarray(spans[:, 1]))
 
 
+def _along_x(expr):
+    """``segment_root`` and its NumPy twin on the ray o = 0, d = +x over [0, 1] (8 samples), with
+    the expression's denominators: ``((t, evaluations, poles, splits), the twin's)``."""
+    from dsr._verify_kernels import segment_root
+
+    p, found = _sites(expr)
+    dens = _arrays(found)
+    o, d = np.zeros(3), np.array([1.0, 0.0, 0.0])
+    kernel = segment_root(p.codes, p.args, dens, _scratch(p, dens[1].shape[0]), *o, *d, 0.0, 1.0, 0.0, 8, STEPS,
+                          1e-9)
+    return kernel, segment_root_reference(p, o, d, 0.0, 1.0, 0.0, 8, STEPS, 1e-9, found)
+
+
 # Along x on [0, 1], 8 samples (at multiples of 1/8): a pole at 0.53 between the samples 0.5 and
 # 0.625, and roots closer to it than the samples.
 HUGGING = {
@@ -252,16 +265,9 @@ def test_the_split_at_a_denominators_zero_finds_a_root_hugging_the_pole(name):
 
 def test_the_split_keeps_a_pole_a_pole():
     # No root anywhere: the split brackets are poles (|g| grows), nothing is found.
-    from dsr._verify_kernels import segment_root
-
     for expr in (c(1.0) / (X - c(0.53)), c(1.0) / ((X - c(0.53)) * (X - c(0.66, "a2"))),
                  c(1.0) / (X - c(0.53)) - c(1.0, "a2") / (X - c(0.56, "a3"))):
-        p, found = _sites(expr)
-        dens = _arrays(found)
-        o, d = np.zeros(3), np.array([1.0, 0.0, 0.0])
-        t, _ev, poles, splits = segment_root(p.codes, p.args, dens, _scratch(p, dens[1].shape[0]), *o, *d, 0.0, 1.0,
-                                             0.0, 8, STEPS, 1e-9)
-        t_ref, _e, poles_ref, splits_ref = segment_root_reference(p, o, d, 0.0, 1.0, 0.0, 8, STEPS, 1e-9, found)
+        (t, _ev, poles, splits), (t_ref, _e, poles_ref, splits_ref) = _along_x(expr)
         assert t == t_ref == math.inf and poles == poles_ref >= 1 and splits == splits_ref >= 1, expr
 
 
@@ -391,15 +397,12 @@ def test_a_root_pair_hugging_a_pole_beside_its_bracket_is_found():
     # end (−∞ towards the pole), positive right of it: the split's pairs show no sign change
     # beside the pole, and before the probes towards the pole bracket (hugging_root) nothing
     # was found – the pattern of bench.poles tree 16, where a root sheet meets a pole plane.
-    from dsr._verify_kernels import hugging_root, segment_root
+    from dsr._verify_kernels import hugging_root
 
     expr = (X - c(0.51)) * (c(1.0, "a2") + c(1e-4, "a3") / (X - c(0.53, "a4")))
-    p, found = _sites(expr)
-    dens = _arrays(found)
+    (t, _ev, poles, splits), (t_ref, _ev_ref, poles_ref, splits_ref) = _along_x(expr)
+    p = _sites(expr)[0]
     o, d = np.zeros(3), np.array([1.0, 0.0, 0.0])
-    t, _ev, poles, splits = segment_root(p.codes, p.args, dens, _scratch(p, dens[1].shape[0]), *o, *d, 0.0, 1.0,
-                                         0.0, 8, STEPS, 1e-9)
-    t_ref, _ev_ref, poles_ref, splits_ref = segment_root_reference(p, o, d, 0.0, 1.0, 0.0, 8, STEPS, 1e-9, found)
     assert abs(t - 0.51) < 1e-6 and abs(t - t_ref) < 1e-8, (t, t_ref)
     assert splits == splits_ref == 1 and poles == poles_ref
     # The probes alone, on the pair (0.5, pole bracket's end): the root; on a pure pole's pair, none.
