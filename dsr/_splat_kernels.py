@@ -567,6 +567,7 @@ def splat_image(field, params, flags, shading, work, out):
         bq = rd[_R_Q:_R_Q + _TT]
         # Per group of _LANES pixels of a tile row, the latest best entry of its pixels.
         gmax = np.empty(_TT // _LANES)
+        glist = np.empty(_TT // _LANES, dtype=np.int64)  # a cell's groups left to test
         bi = np.empty(T * T, dtype=np.int64)
         bj = np.empty(T * T, dtype=np.int64)
         bk = np.empty(T * T, dtype=np.int64)
@@ -695,27 +696,37 @@ def splat_image(field, params, flags, shading, work, out):
                         d11 = c111 - c011
                         g0 = lo // _LANES
                         g1 = (hi + _LANES - 1) // _LANES
+                        # The cell's groups in three branch-free passes, each listing the groups
+                        # the next one needs (a group's test depends on its own pixels alone, so
+                        # the order within a cell is free): the groups with a pixel not hit
+                        # before the cell's least depth, those with a span test left, the span
+                        # tests.  A data-dependent branch per group and pass cost more than the
+                        # passes it skipped (docs/performance.md, "seventh attempt").
+                        ng = 0
                         for row in range(r0, r1):
-                            for g in range(((row - ra) << SPLAT_TILE_SHIFT) // _LANES + g0,
-                                           ((row - ra) << SPLAT_TILE_SHIFT) // _LANES + g1):
-                                # Every pixel of the group hit before this cell's least depth:
-                                # none takes it (the lanes' own test, for all four at once).
-                                if gmax[g] < zstop:
-                                    continue
-                                gl = g * _LANES - ((row - ra) << SPLAT_TILE_SHIFT)
-                                nc, nt = _splat_visits(rd, g * _LANES, lo - gl, hi - gl, i, j, k, zstop, lanes)
-                                n_cells += nc
-                                n_trans += nt
-                                if nt == 0:
-                                    continue
-                                nc, nt, nk = _splat_lanes(rd, g * _LANES, lo - gl, hi - gl,
-                                                          i, j, k, q, zstop, c000, c010, c001, c011,
-                                                          d00, d10, d01, d11, iso)
-                                if nk > 0:
-                                    m = -_INF
-                                    for l in range(_LANES):
-                                        m = max(m, btc[g * _LANES + l])
-                                    gmax[g] = m
+                            gr = ((row - ra) << SPLAT_TILE_SHIFT) // _LANES
+                            for g in range(gr + g0, gr + g1):
+                                glist[ng] = g
+                                ng += 0 if gmax[g] < zstop else 1
+                        nv = 0
+                        for e2 in range(ng):
+                            g = glist[e2]
+                            gl = (g * _LANES) & (T - 1)
+                            nc, nt = _splat_visits(rd, g * _LANES, lo - gl, hi - gl, i, j, k, zstop, lanes)
+                            n_cells += nc
+                            n_trans += nt
+                            glist[nv] = g
+                            nv += 1 if nt > 0 else 0
+                        for e2 in range(nv):
+                            g = glist[e2]
+                            gl = (g * _LANES) & (T - 1)
+                            _splat_lanes(rd, g * _LANES, lo - gl, hi - gl, i, j, k, q, zstop,
+                                         c000, c010, c001, c011, d00, d10, d01, d11, iso)
+                            # The group's latest best entry (unchanged where nothing was taken).
+                            m = -_INF
+                            for l in range(_LANES):
+                                m = max(m, btc[g * _LANES + l])
+                            gmax[g] = m
                     for row in range(ra, rb):
                         for col in range(ca, cb):
                             p = ((row - ra) << SPLAT_TILE_SHIFT) | (col - ca)
