@@ -164,7 +164,15 @@ _R_TC = 9 * _TT  # the best hit so far: entry parameter,
 _R_T = 10 * _TT  # hit parameter,
 _R_ENT = 11 * _TT  # entry axis (0, 1, 2; 3: none) and
 _R_Q = 12 * _TT  # cell (an index into splat_cells' cells), as float64 (exact below 2**53)
-_R_N = 13 * _TT
+# What the visit pass found for the span pass (the current cell): entry parameter and axis,
+# the three exit parameters, and whether the lane's span test is to run (1.0) or not (0.0).
+_R_VT = 13 * _TT
+_R_VE = 14 * _TT
+_R_VX = 15 * _TT
+_R_VY = 16 * _TT
+_R_VZ = 17 * _TT
+_R_VM = 18 * _TT
+_R_N = 19 * _TT
 # The same offsets unsigned: numba wraps a negative signed index around (a select per access,
 # which leaves LLVM no stride to vectorise with); an unsigned index it takes as it is.
 _U_OY = np.uint64(_R_OY)
@@ -179,6 +187,12 @@ _U_TC = np.uint64(_R_TC)
 _U_T = np.uint64(_R_T)
 _U_ENT = np.uint64(_R_ENT)
 _U_Q = np.uint64(_R_Q)
+_U_VT = np.uint64(_R_VT)
+_U_VE = np.uint64(_R_VE)
+_U_VX = np.uint64(_R_VX)
+_U_VY = np.uint64(_R_VY)
+_U_VZ = np.uint64(_R_VZ)
+_U_VM = np.uint64(_R_VM)
 #: Lanes of one pass of :func:`_splat_lanes`: a tile row's pixels in aligned groups of four,
 #: one AVX2 vector of doubles (the loop's constant trip count lets LLVM vectorise it without
 #: a remainder or a runtime check).
@@ -227,9 +241,10 @@ def _splat_visits(rd, p0, lo, hi, i, j, k, zstop, lanes):
     """Of ``_LANES`` pixels ``p0 ..`` of a tile, how many ``[lo, hi)`` examine cell ``(i, j,
     k)`` (not hit before ``zstop``) and how many of those the march enters before their best
     hit (the span tests :func:`_splat_lanes` would run): the cheap first half of its test,
-    so that the 40 % of passes with no span test stop here.  Branch-free, vectorised;
-    ``lanes`` (= ``_LANES``) is an argument so that LLVM does not unroll the loop into scalar
-    code before its loop vectoriser sees it."""
+    so that the 40 % of passes with no span test stop here.  Each lane's entry, exit
+    parameters and "span test to run" go to ``rd``'s ``_R_VT`` … runs for ``_splat_lanes``.
+    Branch-free, vectorised; ``lanes`` (= ``_LANES``) is an argument so that LLVM does not
+    unroll the loop into scalar code before its loop vectoriser sees it."""
     n_cells = 0
     n_trans = 0
     pu = np.uint64(p0)
@@ -237,36 +252,41 @@ def _splat_visits(rd, p0, lo, hi, i, j, k, zstop, lanes):
         p = pu + np.uint64(l)
         b_tc = rd[_U_TC + p]
         b_ent = rd[_U_ENT + p]
-        _upx, _upy, _upz, _tx, _ty, _tz, tcur, ent, vis = _lane_planes(
+        _upx, _upy, _upz, tx, ty, tz, tcur, ent, vis = _lane_planes(
             rd[p], rd[_U_OY + p], rd[_U_OZ + p], rd[_U_IX + p], rd[_U_IY + p], rd[_U_IZ + p],
             i, j, k)
         before = not ((tcur > b_tc) | ((tcur == b_tc) & (ent > b_ent)))
         active = (l >= lo) & (l < hi) & (not (b_tc < zstop))
+        tested = active & vis & before
         n_cells += 1 if active else 0
-        n_trans += 1 if active & vis & before else 0
+        n_trans += 1 if tested else 0
+        rd[_U_VT + p] = tcur
+        rd[_U_VE + p] = ent
+        rd[_U_VX + p] = tx
+        rd[_U_VY + p] = ty
+        rd[_U_VZ + p] = tz
+        rd[_U_VM + p] = 1.0 if tested else 0.0
     return n_cells, n_trans
 
 
 @njit(inline=True)
-def _splat_lanes(rd, p0, lo, hi, i, j, k, q, zstop,
-                 c000, c010, c001, c011, d00, d10, d01, d11, iso):
-    """One cell against ``_LANES`` pixels ``p0 ..`` of a tile (aligned, one tile row), branch-free.
+def _splat_lanes(rd, p0, i, j, k, q, c000, c010, c001, c011, d00, d10, d01, d11, iso):
+    """The span tests of cell ``(i, j, k)`` against ``_LANES`` pixels ``p0 ..`` of a tile
+    (aligned, one tile row) that :func:`_splat_visits` has just examined, branch-free.
 
-    The (cell, pixel) test of ``splat_image``'s scalar loop, lane by lane with selects instead
-    of branches so that LLVM vectorises the loop of constant trip count (``<4 x double>`` on
-    AVX2): lanes ``[lo, hi)`` are the cell's rectangle on this row, the others are computed and
-    discarded.  Only for *regular* tiles – every pixel's ray finite with three non-zero
-    components whose inverses are finite (:func:`_lane_planes`).  No FMA: the kernels are
-    compiled without fastmath, so LLVM keeps every multiply and add rounded on its own (the
-    march's bits; checked in the tests on the compiled code).
+    The second half of the (cell, pixel) test of ``splat_image``'s scalar loop, lane by lane
+    with selects instead of branches so that LLVM vectorises the loop of constant trip count
+    (``<4 x double>`` on AVX2): the entry, the exit parameters and which lanes to test are the
+    visit pass's (``_R_VT`` …: the same numbers, stored and reloaded, not recomputed), the
+    other lanes are computed and discarded.  Only for *regular* tiles – every pixel's ray
+    finite with three non-zero components whose inverses are finite (:func:`_lane_planes`).
+    No FMA: the kernels are compiled without fastmath, so LLVM keeps every multiply and add
+    rounded on its own (the march's bits; checked in the tests on the compiled code).
 
     ``rd`` (``_R_N``,) float64 is the tile's ray buffer and best hits (see ``_R_OX`` …),
-    ``q`` the cell's index into :func:`splat_cells`' cells, ``zstop`` its least depth less
-    the margin (a pixel whose best entry is before it keeps it).  Returns the lanes examined,
-    the span tests run (visited and not entered after the best) and the hits taken.
+    ``q`` the cell's index into :func:`splat_cells`' cells, ``c000 …`` its voxels and first
+    differences (``_trilinear_d``).  Returns the hits taken.
     """
-    n_cells = 0
-    n_trans = 0
     n_take = 0
     pu = np.uint64(p0)
     for l in range(_LANES):
@@ -274,12 +294,15 @@ def _splat_lanes(rd, p0, lo, hi, i, j, k, q, zstop,
         ox = rd[p]
         oy = rd[_U_OY + p]
         oz = rd[_U_OZ + p]
-        b_tc = rd[_U_TC + p]
-        b_ent = rd[_U_ENT + p]
-        upx, upy, upz, tx, ty, tz, tcur, ent, vis = _lane_planes(
-            ox, oy, oz, rd[_U_IX + p], rd[_U_IY + p], rd[_U_IZ + p], i, j, k)
-        before = not ((tcur > b_tc) | ((tcur == b_tc) & (ent > b_ent)))
-        active = (l >= lo) & (l < hi) & (not (b_tc < zstop))
+        upx = rd[_U_IX + p] > 0.0
+        upy = rd[_U_IY + p] > 0.0
+        upz = rd[_U_IZ + p] > 0.0
+        tcur = rd[_U_VT + p]
+        ent = rd[_U_VE + p]
+        tx = rd[_U_VX + p]
+        ty = rd[_U_VY + p]
+        tz = rd[_U_VZ + p]
+        tested = rd[_U_VM + p] != 0.0
         tnext = min(tx, ty, tz)
         dx = rd[_U_DX + p]
         dy = rd[_U_DY + p]
@@ -302,16 +325,13 @@ def _splat_lanes(rd, p0, lo, hi, i, j, k, q, zstop,
         # The span test implies fa != fb; other lanes divide by 1 (no 0 / 0 computed at all).
         s = (iso - fa) / ((fb - fa) if passes else 1.0)
         t = tcur + s * (tnext - tcur)
-        tested = active & vis & before
         take = tested & passes
-        n_cells += 1 if active else 0
-        n_trans += 1 if tested else 0
         n_take += 1 if take else 0
-        rd[_U_TC + p] = tcur if take else b_tc
-        rd[_U_ENT + p] = ent if take else b_ent
+        rd[_U_TC + p] = tcur if take else rd[_U_TC + p]
+        rd[_U_ENT + p] = ent if take else rd[_U_ENT + p]
         rd[_U_T + p] = t if take else rd[_U_T + p]
         rd[_U_Q + p] = q if take else rd[_U_Q + p]
-    return n_cells, n_trans, n_take
+    return n_take
 
 
 @njit()
@@ -719,8 +739,7 @@ def splat_image(field, params, flags, shading, work, out):
                             nv += 1 if nt > 0 else 0
                         for e2 in range(nv):
                             g = glist[e2]
-                            gl = (g * _LANES) & (T - 1)
-                            _splat_lanes(rd, g * _LANES, lo - gl, hi - gl, i, j, k, q, zstop,
+                            _splat_lanes(rd, g * _LANES, i, j, k, q,
                                          c000, c010, c001, c011, d00, d10, d01, d11, iso)
                             # The group's latest best entry (unchanged where nothing was taken).
                             m = -_INF

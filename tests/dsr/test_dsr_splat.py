@@ -238,7 +238,7 @@ kw = dict(cache=False, nogil=True, error_model="numpy", fastmath=False, boundsch
 rd = np.zeros(K._R_N)
 c = np.ones(8)
 for name, args in (("_splat_visits", (rd, 0, 0, K._LANES, 1, 2, 3, 0.0, K._LANES)),
-                   ("_splat_lanes", (rd, 0, 0, K._LANES, 1, 2, 3, 4, 0.0, *c, 0.0))):
+                   ("_splat_lanes", (rd, 0, 1, 2, 3, 4, *c, 0.0))):
     f = numba.njit(**kw)(getattr(K, name).py_func)  # a fresh compile: cached code has no IR
     f(*args)
     ir = "".join(f.inspect_llvm().values())
