@@ -265,3 +265,141 @@ def test_the_lane_passes_are_vectorised_without_fma():
     for name, (vectors, contractions, fmas) in rows.items():
         assert vectors > 0, f"{name} not vectorised"
         assert contractions == 0 and fmas == 0, f"{name}: FMA contraction"
+
+
+def _lane_twin(ray, best, cell, lo, hi, zstop, c, iso):
+    """One lane of the vectorised (cell, pixel) test in plain Python: the scalar loop's rules
+    (the march's plane parameters, visit test, entry, span test and equation 2), taken one
+    branch at a time.  Returns (examined, span tested, taken, the new best (tcur, ent, t, q))."""
+    l, o, d, inv = ray
+    b_tc, b_ent, b_t, b_q = best
+    if not (lo <= l < hi) or b_tc < zstop:
+        return False, False, False, best
+    en, ex = [], []
+    for a in range(3):
+        lo_p, hi_p = (cell[a] - o[a]) * inv[a], (cell[a] + 1 - o[a]) * inv[a]
+        en.append(lo_p if inv[a] > 0.0 else hi_p)
+        ex.append(hi_p if inv[a] > 0.0 else lo_p)
+    for a in range(3):
+        for b in range(3):
+            if a != b and not (en[a] < ex[b] or (en[a] == ex[b] and a < b)):
+                return True, False, False, best
+    tcur, ent = en[0], 0
+    for a in (1, 2):
+        if en[a] >= tcur:
+            tcur, ent = en[a], a
+    if tcur > b_tc or (tcur == b_tc and ent > b_ent):
+        return True, False, False, best
+    tnext = min(ex)
+    alpha = [min(max(o[a] + tcur * d[a] - cell[a], 0.0), 1.0) for a in range(3)]
+    beta = [min(max(o[a] + tnext * d[a] - cell[a], 0.0), 1.0) for a in range(3)]
+    alpha[ent] = 0.0 if inv[ent] > 0.0 else 1.0
+    for a in range(3):
+        if tnext == ex[a]:
+            beta[a] = 1.0 if inv[a] > 0.0 else 0.0
+    c000, c100, c010, c110, c001, c101, c011, c111 = c
+
+    def f(u, v, w):
+        c00 = c000 + u * (c100 - c000)
+        c10 = c010 + u * (c110 - c010)
+        c01 = c001 + u * (c101 - c001)
+        c11 = c011 + u * (c111 - c011)
+        c0 = c00 + v * (c10 - c00)
+        c1 = c01 + v * (c11 - c01)
+        return c0 + w * (c1 - c0)
+
+    fa, fb = f(*alpha), f(*beta)
+    if (fa <= iso < fb) or (fb <= iso < fa):
+        return True, True, True, (tcur, float(ent), tcur + (iso - fa) / (fb - fa) * (tnext - tcur), 7.0)
+    return True, True, False, best
+
+
+def _check_lane_passes(seed, rounds=300):
+    """_splat_visits then _splat_lanes on random tile buffers against _lane_twin, lane by lane
+    and bit for bit: rays from grid planes and cell corners (ties of plane parameters between
+    axes), directions with components of ±1e-300 … 1e3, best hits equal to a lane's entry with
+    another axis, lanes stopped early, partial lane ranges, voxels at iso and infinite."""
+    from dsr import _splat_kernels as K
+
+    rng = np.random.default_rng(seed)
+    T, L = K._TT, K._LANES
+    examined = tested = taken = 0
+    for _ in range(rounds):
+        rd = np.zeros(K._R_N)
+        cell = [int(x) for x in rng.integers(-3, 4, 3)]
+        p0 = L * int(rng.integers(0, T // L))
+        for l in range(L):
+            p = p0 + l
+            o = rng.uniform(-4.0, 5.0, 3)
+            kind = rng.integers(0, 3)
+            if kind == 1:
+                o = np.floor(o)  # a cell corner: the three planes' parameters tie pairwise
+            elif kind == 2:
+                o[rng.integers(0, 3)] = cell[0]  # on a grid plane
+            d = rng.normal(size=3) * 10.0 ** rng.uniform(-3.0, 3.0, 3)
+            if rng.random() < 0.3:  # aimed at the cell's corner or centre: exact τ at corners
+                d = (np.array(cell) + rng.integers(0, 2, 3) * rng.random() - o)
+            d = np.where(d == 0.0, 1e-300, d)
+            inv = 1.0 / d
+            inv = np.where(np.abs(inv) < np.inf, inv, 1e300)
+            d = 1.0 / inv
+            for a in range(3):
+                rd[a * T + p] = o[a]
+                rd[(3 + a) * T + p] = d[a]
+                rd[(6 + a) * T + p] = inv[a]
+            rd[K._R_TC + p], rd[K._R_ENT + p], rd[K._R_T + p], rd[K._R_Q + p] = np.inf, 3.0, np.inf, -1.0
+        c = rng.choice([-1.0, 0.0, 1.0, 0.5, -0.25, np.inf, -np.inf], 8) if rng.random() < 0.3 \
+            else rng.normal(size=8)
+        iso = float(rng.choice([0.0, c[0], 0.1]))
+        # Best hits: some lanes at the entry this cell would give (ties of parameter, other axis).
+        for l in range(L):
+            p = p0 + l
+            if rng.random() < 0.4:
+                o = [rd[a * T + p] for a in range(3)]
+                inv = [rd[(6 + a) * T + p] for a in range(3)]
+                en = [((cell[a] if inv[a] > 0 else cell[a] + 1) - o[a]) * inv[a] for a in range(3)]
+                rd[K._R_TC + p] = max(en) if rng.random() < 0.7 else rng.uniform(-5.0, 5.0)
+                rd[K._R_ENT + p] = float(rng.integers(0, 3))
+                rd[K._R_T + p] = rd[K._R_TC + p] + 0.5
+                rd[K._R_Q + p] = 3.0
+        lo = int(rng.integers(0, L))
+        hi = int(rng.integers(lo, L + 1))
+        zstop = float(rng.choice([-np.inf, 0.0, rng.uniform(-3.0, 3.0)]))
+        twins = []
+        for l in range(L):
+            p = p0 + l
+            ray = (l, [rd[a * T + p] for a in range(3)], [rd[(3 + a) * T + p] for a in range(3)],
+                   [rd[(6 + a) * T + p] for a in range(3)])
+            best = (rd[K._R_TC + p], rd[K._R_ENT + p], rd[K._R_T + p], rd[K._R_Q + p])
+            with np.errstate(invalid="ignore", over="ignore"):
+                twins.append(_lane_twin(ray, best, cell, lo, hi, zstop, c, iso))
+        d00, d10, d01, d11 = c[1] - c[0], c[3] - c[2], c[5] - c[4], c[7] - c[6]
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            nc, nt = K._splat_visits(rd, p0, lo, hi, *cell, zstop, L)
+            nk = K._splat_lanes(rd, p0, *cell, 7.0, c[0], c[2], c[4], c[6], d00, d10, d01, d11, iso) \
+                if nt > 0 else 0
+        assert nc == sum(t[0] for t in twins) and nt == sum(t[1] for t in twins)
+        got = [tuple(rd[off + p0 + l] for off in (K._R_TC, K._R_ENT, K._R_T, K._R_Q)) for l in range(L)]
+        want = [t[3] for t in twins]
+        assert np.array(got).tobytes() == np.array(want, dtype=np.float64).tobytes(), (got, want)
+        assert nk == sum(t[2] for t in twins)
+        examined += nc
+        tested += nt
+        taken += nk
+    return examined, tested, taken
+
+
+def test_the_lane_passes_match_a_scalar_twin():
+    examined, tested, taken = _check_lane_passes(5)
+    # The random cases reach every branch: lanes examined, span tested and taken.
+    assert examined > 0 and tested > 0 and taken > 0
+
+
+def test_the_lane_passes_match_a_scalar_twin_without_jit():
+    code = ("import sys; sys.path.insert(0, 'tests/dsr'); import test_dsr_splat as t; "
+            "print('ok', *t._check_lane_passes(6, 60))")
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1", PYTHONPATH=str(ROOT))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                         env=env, timeout=600)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    assert out.stdout.startswith("ok ") and int(out.stdout.split()[3]) > 0
