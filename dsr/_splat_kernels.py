@@ -334,6 +334,67 @@ def _splat_lanes(rd, p0, i, j, k, q, c000, c010, c001, c011, d00, d10, d01, d11,
     return n_take
 
 
+@njit(inline=True)
+def _tile_rays(rd, ntt, ra, nrow, ca, ncol, sw, sh, ex, ey, ez, fx, fy, fz, rx_u, ry_u, rz_u,
+               rx_v, ry_v, rz_v, parallel, ox0, oy0, oz0, ihx, ihy, ihz):
+    """A tile's pixel-centre rays into the ray buffer, branch-free: ``splat_image``'s scalar
+    set-up for a tile of regular rays, vectorised (the same expressions, so the same bits).
+
+    Pixel ``p`` of the ``2**SPLAT_TILE_SHIFT``-square tile is row ``ra + (p >> SHIFT)``, column
+    ``ca + (p & (T - 1))``; all ``ntt`` (= ``_TT``, a run-time number so that LLVM vectorises
+    rather than unrolls) are computed, the ``nrow × ncol`` that exist in the band are checked.
+    Writes origins, directions and inverses (index space) and resets the best hits; returns how
+    many existing pixels' rays are not regular (a component not finite, or one whose inverse
+    is not: zero, or so small that ``1 / d`` overflows) – the caller then redoes the tile with
+    the scalar set-up, which models those.
+    """
+    nbad = 0
+    for pi in range(ntt):
+        p = np.uint64(pi)
+        r = pi >> SPLAT_TILE_SHIFT
+        c = pi & ((1 << SPLAT_TILE_SHIFT) - 1)
+        row = ra + r
+        col = ca + c
+        # The ray of render_image, expression for expression.
+        uu = (col + 0.5) * sw - 1.0
+        vv = 1.0 - (row + 0.5) * sh
+        rx = uu * rx_u + vv * rx_v
+        ry = uu * ry_u + vv * ry_v
+        rz = uu * rz_u + vv * rz_v
+        wox = (ex + rx) if parallel else ex
+        woy = (ey + ry) if parallel else ey
+        woz = (ez + rz) if parallel else ez
+        wdx = fx if parallel else (fx + rx)
+        wdy = fy if parallel else (fy + ry)
+        wdz = fz if parallel else (fz + rz)
+        ox = (wox - ox0) * ihx
+        oy = (woy - oy0) * ihy
+        oz = (woz - oz0) * ihz
+        dx = wdx * ihx
+        dy = wdy * ihy
+        dz = wdz * ihz
+        ix = 1.0 / dx
+        iy = 1.0 / dy
+        iz = 1.0 / dz
+        ok = ((abs(ox) < _INF) & (abs(oy) < _INF) & (abs(oz) < _INF)
+              & (abs(dx) < _INF) & (abs(dy) < _INF) & (abs(dz) < _INF)
+              & (abs(ix) < _INF) & (abs(iy) < _INF) & (abs(iz) < _INF))
+        exists = (r < nrow) & (c < ncol)
+        nbad += 1 if exists & (not ok) else 0
+        rd[p] = ox
+        rd[_U_OY + p] = oy
+        rd[_U_OZ + p] = oz
+        rd[_U_DX + p] = dx
+        rd[_U_DY + p] = dy
+        rd[_U_DZ + p] = dz
+        rd[_U_IX + p] = ix
+        rd[_U_IY + p] = iy
+        rd[_U_IZ + p] = iz
+        rd[_U_TC + p] = _INF
+        rd[_U_ENT + p] = 3.0
+    return nbad
+
+
 @njit()
 def splat_cells(masks, nbx, nby, nbz, shift, origin, spacing, cam, H, W, row0, row1, tile_shift):
     """Bin the transverse cells of ``masks`` into the pixel tiles of rows ``[row0, row1)``.
@@ -518,6 +579,7 @@ def splat_image(field, params, flags, shading, work, out):
     # _LANES, as a number LLVM cannot fold (W >= 1): with a constant trip count it unrolls
     # _splat_visits' small loop into scalar code before the loop vectoriser sees it.
     lanes = _LANES if W > 0 else 1
+    ntt = _TT if W > 0 else 1
     sw = 2.0 / W
     sh = 2.0 / H
     ex = params[P_CAM]
@@ -600,8 +662,15 @@ def splat_image(field, params, flags, shading, work, out):
             e0 = tile_start[tile]
             e1 = tile_start[tile + 1]
             if e0 < e1:
-                regular = True
-                for row in range(ra, rb):
+                # The tile's rays four at a time; only a tile with a ray the vectorised test
+                # does not model (an axis-aligned view's centre rows, say) is set up again,
+                # pixel by pixel (a tile's set-up was ~8 % of a render's CPU time).
+                regular = _tile_rays(rd, ntt, ra, rb - ra, ca, cb - ca, sw, sh, ex, ey, ez,
+                                     fx, fy, fz, rx_u, ry_u, rz_u, rx_v, ry_v, rz_v, parallel,
+                                     ox0, oy0, oz0, ihx, ihy, ihz) == 0
+                if regular:
+                    pstate[:] = 0
+                for row in range(ra, rb if not regular else ra):
                     for col in range(ca, cb):
                         p = ((row - ra) << SPLAT_TILE_SHIFT) | (col - ca)
                         btc[p] = _INF

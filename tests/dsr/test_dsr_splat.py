@@ -238,7 +238,9 @@ kw = dict(cache=False, nogil=True, error_model="numpy", fastmath=False, boundsch
 rd = np.zeros(K._R_N)
 c = np.ones(8)
 for name, args in (("_splat_visits", (rd, 0, 0, K._LANES, 1, 2, 3, 0.0, K._LANES)),
-                   ("_splat_lanes", (rd, 0, 1, 2, 3, 4, *c, 0.0))):
+                   ("_splat_lanes", (rd, 0, 1, 2, 3, 4, *c, 0.0)),
+                   ("_tile_rays", (rd, K._TT, 0, 8, 0, 8, 0.01, 0.01, 0.0, 0.0, -5.0, 0.0, 0.0, 1.0,
+                                   1.0, 0.0, 0.0, 0.0, 1.0, 0.0, False, -1.0, -1.0, -1.0, 2.0, 2.0, 2.0))):
     f = numba.njit(**kw)(getattr(K, name).py_func)  # a fresh compile: cached code has no IR
     f(*args)
     ir = "".join(f.inspect_llvm().values())
@@ -249,7 +251,8 @@ for name, args in (("_splat_visits", (rd, 0, 0, K._LANES, 1, 2, 3, 0.0, K._LANES
 
 
 def test_the_lane_passes_are_vectorised_without_fma():
-    # The point of _splat_visits / _splat_lanes: LLVM turns their lane loops into vector code.
+    # The point of _splat_visits / _splat_lanes / _tile_rays: LLVM turns their lane loops into
+    # vector code.
     # And it must not contract a multiply and an add into an FMA (one rounding instead of two
     # would change the march's bits).  Checked on the compiled code, in a subprocess (the
     # module's own dispatchers load cached code, which numba cannot inspect).
@@ -261,7 +264,7 @@ def test_the_lane_passes_are_vectorised_without_fma():
                          env=env, timeout=600)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     rows = {line.split()[0]: [int(x) for x in line.split()[1:]] for line in out.stdout.splitlines()}
-    assert set(rows) == {"_splat_visits", "_splat_lanes"}
+    assert set(rows) == {"_splat_visits", "_splat_lanes", "_tile_rays"}
     for name, (vectors, contractions, fmas) in rows.items():
         assert vectors > 0, f"{name} not vectorised"
         assert contractions == 0 and fmas == 0, f"{name}: FMA contraction"
@@ -373,8 +376,8 @@ def _check_lane_passes(seed, rounds=300):
             best = (rd[K._R_TC + p], rd[K._R_ENT + p], rd[K._R_T + p], rd[K._R_Q + p])
             with np.errstate(invalid="ignore", over="ignore"):
                 twins.append(_lane_twin(ray, best, cell, lo, hi, zstop, c, iso))
-        d00, d10, d01, d11 = c[1] - c[0], c[3] - c[2], c[5] - c[4], c[7] - c[6]
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            d00, d10, d01, d11 = c[1] - c[0], c[3] - c[2], c[5] - c[4], c[7] - c[6]
             nc, nt = K._splat_visits(rd, p0, lo, hi, *cell, zstop, L)
             nk = K._splat_lanes(rd, p0, *cell, 7.0, c[0], c[2], c[4], c[6], d00, d10, d01, d11, iso) \
                 if nt > 0 else 0
@@ -403,3 +406,60 @@ def test_the_lane_passes_match_a_scalar_twin_without_jit():
                          env=env, timeout=600)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     assert out.stdout.startswith("ok ") and int(out.stdout.split()[3]) > 0
+
+
+def _check_tile_rays(seed, rounds=200):
+    """_tile_rays against render_image's ray expressions in NumPy (IEEE float64 elementwise:
+    the same bits), and its count of irregular rays against the definition, on random cameras
+    with zero, tiny (1 / d overflows) and non-finite components and partial tiles."""
+    from dsr import _splat_kernels as K
+
+    rng = np.random.default_rng(seed)
+    T, S = 1 << K.SPLAT_TILE_SHIFT, K.SPLAT_TILE_SHIFT
+    irregular_tiles = 0
+    for _ in range(rounds):
+        cam = rng.normal(size=12)
+        cam[rng.random(12) < 0.15] = 0.0
+        if rng.random() < 0.1:
+            cam[rng.integers(3, 6)] = rng.choice([1e-310, np.inf, np.nan])
+        parallel = bool(rng.random() < 0.4)
+        W, H = int(rng.integers(1, 40)), int(rng.integers(1, 40))
+        sw, sh = 2.0 / W, 2.0 / H
+        ra, ca = int(rng.integers(0, H)), T * int(rng.integers(0, (W + T - 1) // T))
+        nrow, ncol = min(T, H - ra), min(T, W - ca)
+        org, ih = rng.normal(size=3), 1.0 / rng.uniform(0.1, 2.0, 3)
+        rd = np.full(K._R_N, 7.0)
+        with np.errstate(all="ignore"):
+            nbad = K._tile_rays(rd, K._TT, ra, nrow, ca, ncol, sw, sh, *cam, parallel, *org, *ih)
+            row, col = np.mgrid[ra:ra + nrow, ca:ca + ncol]
+            uu = (col + 0.5) * sw - 1.0
+            vv = 1.0 - (row + 0.5) * sh
+            r = [uu * cam[6 + a] + vv * cam[9 + a] for a in range(3)]
+            wo = [cam[a] + r[a] if parallel else np.full(uu.shape, cam[a]) for a in range(3)]
+            wd = [np.full(uu.shape, cam[3 + a]) if parallel else cam[3 + a] + r[a] for a in range(3)]
+            o = [(wo[a] - org[a]) * ih[a] for a in range(3)]
+            d = [wd[a] * ih[a] for a in range(3)]
+            inv = [1.0 / d[a] for a in range(3)]
+        p = ((row - ra) << S) | (col - ca)
+        for a in range(3):
+            for off, want in ((a * K._TT, o[a]), ((3 + a) * K._TT, d[a]), ((6 + a) * K._TT, inv[a])):
+                assert rd[off + p].tobytes() == want.tobytes()
+        assert np.all(rd[K._R_TC + p] == np.inf) and np.all(rd[K._R_ENT + p] == 3.0)
+        regular = np.all([np.isfinite(x) for x in (*o, *d, *inv)], axis=0)
+        assert nbad == int(np.sum(~regular))
+        irregular_tiles += nbad > 0
+    return irregular_tiles
+
+
+def test_the_tile_rays_are_render_images():
+    assert 0 < _check_tile_rays(8) < 200
+
+
+def test_the_tile_rays_are_render_images_without_jit():
+    code = ("import sys; sys.path.insert(0, 'tests/dsr'); import test_dsr_splat as t; "
+            "print('ok', t._check_tile_rays(9, 40))")
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1", PYTHONPATH=str(ROOT))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                         env=env, timeout=600)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    assert out.stdout.startswith("ok ") and int(out.stdout.split()[1]) > 0
