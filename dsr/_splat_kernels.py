@@ -36,8 +36,10 @@ tile whose 64 rays are all *regular* (finite, no component the march treats as p
 is tested against a tile row's pixels four at a time, branch-free, by :func:`_splat_visits` (the
 visit test alone) and, where a lane is left to test, :func:`_splat_lanes` (the span test) –
 loops of selects over a structure-of-arrays buffer that LLVM turns into ``<4 x double>`` code,
-with the march's expressions, so the same bits (no FMA: compiled without fastmath).  Other tiles
-keep the scalar loop, which also handles parallel components.
+with the march's expressions, so the same bits (no FMA: compiled without fastmath); a cell's
+groups are listed branch-free pass by pass (docs/performance.md, "seventh attempt"), and a tile's
+rays are set up four at a time by :func:`_tile_rays`.  Other tiles keep the scalar set-up and
+loop, which also handle parallel components.
 
 Normals, shading and shadow rays are the image kernel's code (``normal_at``, ``shade``), fed the
 same hit.  Only one sample per pixel, methods ``linear``; the caller dispatches the rest to the
