@@ -317,6 +317,7 @@ def _lane_twin(ray, best, cell, lo, hi, zstop, c, iso):
     return True, True, False, best
 
 
+@np.errstate(all="ignore")  # infinite voxels and huge inverses: NaN and overflow on purpose
 def _check_lane_passes(seed, rounds=300):
     """_splat_visits then _splat_lanes on random tile buffers against _lane_twin, lane by lane
     and bit for bit: rays from grid planes and cell corners (ties of plane parameters between
