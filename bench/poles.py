@@ -12,16 +12,17 @@ compute its pole mask (:func:`workbench.render.volume_pole_mask`), frame the cam
 on the unmasked surface (so that both renders cast the same rays), render DSR ``linear``
 without and with the mask, and the analytic renderer on the same camera.  Printed:
 
-pole pixels      hit pixels whose point has ``|f| > 1000 ×`` the median ``|f|`` of the grid
-                 (:func:`ga.poles.pole_points`), before and after; trees with more than 5 % of
-                 their hits on poles
+pole pixels      hit pixels whose point has ``|f| > 1000 ×`` f's median ``|f|`` on the grid and no
+                 root within ``±1e-4 h`` along the ray (``workbench stress``'s criterion, one
+                 copy: :func:`workbench.cli.commands.stress.pole_pixels`, :func:`ga.poles.pole_hits`),
+                 before and after; trees with more than 5 % of their hits on poles
 true-root lost   pixels where the analytic renderer and the unmasked DSR agree on a hit (depth
-                 within 2 h) that the masked DSR no longer has there (target 0) – less the
-                 analytic hits that are no roots (counted apart, :func:`truth_poles`): beside
-                 a pole (``|f| > 1000 ×`` median 1e-4 h before or after along the ray: the
-                 protected division's root inside a guard band, e.g. ``x / x²`` at ``x = 0``,
-                 a pole by the issue's rule), or with no sign change of f across them (an
-                 isolated protected ``0/0``, e.g. ``y/(x y)`` at ``y = 0``); split into
+                 within 2 h) that the masked DSR no longer has there (target 0) – of the analytic
+                 hits that are roots by :func:`ga.poles.ray_hit_kinds` (the stress's criterion); the
+                 others are counted apart: where ``|f|`` grows towards the sign change (a pole:
+                 the protected division's root inside a guard band, e.g. ``x / x²`` at ``x = 0``)
+                 and where there is no sign change within ``±1e-4 h`` (an isolated protected
+                 ``0/0``, e.g. ``y/(x y)`` at ``y = 0``, a tangent root); split into
                  those whose unmasked hit was itself a pole pixel (a pole sheet near a root
                  the grid does not resolve) and the rest
 verified         the same figures for the render with per-hit verification (``dsr.render(verify=
@@ -63,7 +64,9 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
     """
     import dsr
     from ga.evaluate import compile_expr
-    from ga.poles import field_scale, has_denominators, pole_points
+    from ga.poles import HIT_GROWS, HIT_NO_SIGN_CHANGE, HIT_ROOT, MEASURE_STEP, field_scale, has_denominators, \
+        ray_hit_kinds
+    from workbench.cli.commands.stress import pole_pixels
 
     from workbench.render import (EquationTask, RenderSettings, fit_camera, pole_render_keywords,
                                   volume_pole_kinds, voxelise_task)
@@ -113,8 +116,8 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
         "denominators": has_denominators(expr),
         "hits_before": int(before.hit_mask.sum()),
         "hits_after": int(after.hit_mask.sum()),
-        "pole_before": int(pole_points(expr, before.world_points()[before.hit_mask], scale).sum()),
-        "pole_after": int(pole_points(expr, after.world_points()[after.hit_mask], scale).sum()),
+        "pole_before": int(pole_pixels(expr, before, volume, scale).sum()),
+        "pole_after": int(pole_pixels(expr, after, volume, scale).sum()),
         "pole_cells": int(counters["pole_cells"]),
         "points_evaluated": int(counters["points_evaluated"]),
         "voxelise_s": plain_s,
@@ -124,7 +127,7 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
         "plain_render_s": t3 - t2,
         "verified_render_s": (t5 - t4v) if kinds is not None else (t3 - t2),
         "hits_verified": int(verified.hit_mask.sum()),
-        "pole_verified": int(pole_points(expr, verified.world_points()[verified.hit_mask], scale).sum()),
+        "pole_verified": int(pole_pixels(expr, verified, volume, scale).sum()),
         "verify_pixels": int(verified.counters["verify_pixels"]),
         "verify_tested": int(verified.counters["verify_tested"]),
         "lost_verified": 0,
@@ -133,18 +136,25 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
         "truth_hits": 0,
         "unresolved": 0,
         "truth_poles": 0,
+        "truth_grows": 0,
+        "truth_no_sign_change": 0,
         "lost_verified_truth_poles": 0,
     }
     if analytic:
         truth = render_analytic(expr, camera, 0.0, domain=domain, max_steps=2000, outputs=("depth",))
         h = volume.min_spacing
         seen = truth.hit_mask & before.hit_mask & (np.abs(before.depth - truth.depth) <= 2 * h)
-        # The analytic renderer's hits that are themselves poles: where a denominator vanishes
-        # without changing sign but f's numerator does (15.1 x / x²), the protected division
-        # is continuous inside its guard band and has a root there, which the analytic renderer
-        # keeps; by the issue's rule it is a pole, and losing it is right.
-        on_truth_pole = truth_poles(expr, camera, truth.depth, seen, scale, 1e-4 * h)
+        # The analytic renderer's hits that are no roots by the measure (the stress's criterion,
+        # ga.poles.ray_hit_kinds): where a denominator vanishes without changing sign but f's
+        # numerator does (15.1 x / x²), the protected division is continuous inside its guard
+        # band and has a root there, which the analytic renderer keeps – by the issue's rule a
+        # pole, and losing it is right; and hits with no sign change of f within ±1e-4 h.
+        origins, directions = camera.rays()
+        judged = ray_hit_kinds(expr, origins, directions, camera.frame()[0], truth.depth, seen, MEASURE_STEP * h)
+        on_truth_pole = seen & (judged != HIT_ROOT)
         out["truth_poles"] = int(on_truth_pole.sum())
+        out["truth_grows"] = int(np.count_nonzero(judged == HIT_GROWS))
+        out["truth_no_sign_change"] = int(np.count_nonzero(judged == HIT_NO_SIGN_CHANGE))
         seen_all = seen
         seen = seen & ~on_truth_pole
         kept = after.hit_mask & (np.abs(after.depth - truth.depth) <= 2 * h)
@@ -155,50 +165,15 @@ def measure_tree(expr, *, grid: int = 40, size: int = 100, domain=None, analytic
         out["lost_verified_truth_poles"] = int((seen_all & on_truth_pole & ~kept_v).sum())
         out["lost_verified_pixels"] = np.argwhere(seen & ~kept_v)
         if keep:
-            on_pole_v = np.zeros(lost.shape, dtype=bool)
-            on_pole_v[verified.hit_mask] = pole_points(expr, verified.world_points()[verified.hit_mask], scale)
+            on_pole_v = pole_pixels(expr, verified, volume, scale)
             out["pictures"] = (before.rgba, verified.rgba, on_pole_v, seen & ~kept_v, truth.hit_mask)
         # Of those, the pixels whose unmasked hit was itself on a pole (|f| > 1000 × median):
         # a pole sheet that happens to lie within 2 h of a root the grid does not resolve – the
         # unmasked render never drew that root either.
-        on_pole = np.zeros(lost.shape, dtype=bool)
-        on_pole[before.hit_mask] = pole_points(expr, before.world_points()[before.hit_mask], scale)
+        on_pole = pole_pixels(expr, before, volume, scale)
         out["lost_on_poles"] = int((lost & on_pole).sum())
         out["truth_hits"] = int(truth.hit_mask.sum())
         out["unresolved"] = int(truth.counters["unresolved"])
-    return out
-
-
-def truth_poles(expr, camera, depth, mask, scale: float, step: float) -> np.ndarray:
-    """Which of the ``mask``'s pixels have their hit (``depth``, as the render's) where f does
-    not cross 0 continuously – no root by the issue's rule: beside a pole (``|f|`` above
-    ``ga.poles.POLE_FACTOR`` × ``scale``, :func:`ga.poles.pole_points`, at a world distance
-    ``step`` before or after it along the pixel's ray), or with f on the same side (``> 0`` or
-    not) at both (no sign change across the hit: e.g. ``y (x + a)/(x y)``, whose protected
-    ``0/0`` at ``y = 0`` is an isolated 0 – or no 0 at all – where the analytic renderer's
-    interval bounds cannot exclude one).  (H, W) bool."""
-    from ga.evaluate import compile_expr
-    from ga.poles import pole_points
-
-    out = np.zeros(mask.shape, dtype=bool)
-    if not mask.any():
-        return out
-    origins, directions = camera.rays()
-    forward = camera.frame()[0]
-    o = origins[mask]
-    d = directions[mask]
-    t = depth[mask].astype(np.float64) / (d @ forward)
-    dt = step / np.linalg.norm(d, axis=1)
-    near = np.zeros(t.shape, dtype=bool)
-    f = compile_expr(expr)
-    sides = []
-    for sign in (-1.0, 1.0):
-        p = o + (t + sign * dt)[:, None] * d
-        near |= pole_points(expr, p, scale)
-        with np.errstate(all="ignore"):
-            sides.append(np.asarray(f(p[:, 0], p[:, 1], p[:, 2])) > 0.0)
-    near |= sides[0] == sides[1]
-    out[mask] = near
     return out
 
 
@@ -248,9 +223,10 @@ def summarise(rows: list[dict]) -> list[str]:
         f"{over_v} trees with > 5 % of their hits on poles",
         f"true-root pixels lost, verified: {sum(r['lost_verified'] for r in rows)} "
         f"(of {sum(r['truth_hits'] for r in rows)} analytic hits)",
-        f"analytic hits that are no roots (beside a pole: |f| > 1000 × median 1e-4 h before or after, or no "
-        f"sign change of f across them; not counted as roots above): {sum(r['truth_poles'] for r in rows)} seen "
-        f"by the unmasked render, "
+        f"analytic hits that are no roots (ga.poles.ray_hit_kinds, as workbench stress: |f| grows towards the "
+        f"sign change, {sum(r['truth_grows'] for r in rows)}, or no sign change within ±1e-4 h, "
+        f"{sum(r['truth_no_sign_change'] for r in rows)}; not counted as roots above): "
+        f"{sum(r['truth_poles'] for r in rows)} seen by the unmasked render, "
         f"{sum(r['lost_verified_truth_poles'] for r in rows)} of them dropped by the verified render",
     ]
     if with_d:

@@ -85,7 +85,9 @@ from .evaluate import DIVISION_EPSILON, compile_expr, evaluate
 from .tree import ARITY, Expr
 
 __all__ = ["DEFAULT_STEPS", "COUNTER_KEYS", "MIXED", "NO_POLE", "POLE", "POLE_FACTOR", "denominators",
-           "field_scale", "has_denominators", "pole_mask", "pole_points", "pole_programs", "pole_sites"]
+           "field_scale", "has_denominators", "pole_mask", "pole_points", "pole_programs", "pole_sites",
+           "HIT_ROOT", "HIT_NO_SIGN_CHANGE", "HIT_GROWS", "MEASURE_STEP", "MEASURE_BISECTIONS", "hit_kinds",
+           "pole_hits", "ray_hit_kinds"]
 
 #: A hit point is counted as *on a pole* (the measure of issue 13, not the rule) when ``|f|`` there
 #: exceeds this many times the field's median magnitude on the grid.
@@ -318,6 +320,198 @@ def pole_points(expr: Expr, points, field_scale: float, factor: float = POLE_FAC
     with np.errstate(all="ignore"):
         f = np.broadcast_to(np.asarray(compile_expr(expr)(p[:, 0], p[:, 1], p[:, 2]), dtype=np.float64), (p.shape[0],))
         return np.abs(f) > factor * float(field_scale)
+
+
+#: What :func:`hit_kinds` finds at a hit: a root (a sign change of f − τ within ``±step`` along
+#: the ray towards which ``|f − τ|`` shrinks), no sign change within ``±step`` at all, or a sign
+#: change towards which ``|f − τ|`` grows somewhere (a pole, a jump, a guard band's continuous
+#: "root" of ``N/D`` with ``D`` of an even power).
+HIT_ROOT, HIT_NO_SIGN_CHANGE, HIT_GROWS = 0, 1, 2
+#: The measure's window: ``±MEASURE_STEP · h`` along the ray (``h`` the grid's spacing).  Far wider
+#: than a float32 depth's rounding (~1e-7 of the depth: the hit stored half an ulp from a steep
+#: root, where ``|f|`` is the gradient times that rounding), far narrower than the renderers'
+#: searches (the verification's root is within 1e-5 of a cell).
+MEASURE_STEP = 1e-4
+#: Bisections of the measure's bracket (:func:`hit_kinds`): the bracket shrinks to ``2**-12`` of
+#: ``step``, deep into a guard band ``|D| < eps`` (``|y| < 1e-6`` for ``D = y²``) from any window
+#: wider than ~4e-3 world units.
+MEASURE_BISECTIONS = 12
+
+
+def hit_kinds(expr: Expr, points, directions, step: float, iso: float = 0.0,
+              bisections: int = MEASURE_BISECTIONS) -> np.ndarray:
+    """The measure's decision at render hits: is the hit a root of f − τ (issue 13's criterion)?
+
+    ``g = f − τ`` is evaluated at the hit ``p`` and at ``p ± step · u`` (``u`` the ray's unit
+    direction).  Each neighbouring pair with a sign change (sides ``g > 0`` and not, as the
+    renderers') is bisected ``bisections`` times; it is a **root** when ``|g|`` never grows on
+    the way – every midpoint's ``|g|`` at most that of the end it replaces – and at an end falls
+    below half its starting value (the verification's halving test, made strict: a smooth root's
+    ``|g|`` is linear across ``2 · step``, so every step moves an end closer to it).  A pole's
+    ``|g|`` grows towards it (``c / distance``), a jump's stays, and the continuous "root" the
+    protected division has inside a guard band (``y/(y·y)`` at ``|y| < 1e-6``: ``y/eps``) is
+    reached only after ``|g|`` has grown as ``1/y`` to the band's edge – all three are no root.
+    Where the band is wider than the bisections' first steps (the window's ends then straddle
+    it, and the steps land inside at once), the final bracket tells: a sign change with some
+    denominator ``|D| < eps`` at both its ends is the substitution's, no root (a removable
+    ``(x − a)²/(x − a)`` keeps its root: its band, ``|x − a| < 1e-12``, is far narrower than
+    the final bracket).
+
+    Parameters
+    ----------
+    expr : Expr
+    points : array_like, shape (n, 3)
+        Hit points (world units), e.g. a render's ``world_points()[hit_mask]``.
+    directions : array_like, shape (n, 3)
+        The rays' directions there (any length, not 0).
+    step : float
+        Half the window along the ray (world units), e.g. ``MEASURE_STEP × h``.
+    iso : float, default 0.0
+    bisections : int, default MEASURE_BISECTIONS
+
+    Returns
+    -------
+    ndarray of int8, shape (n,)
+        :data:`HIT_ROOT`, :data:`HIT_NO_SIGN_CHANGE` or :data:`HIT_GROWS` per hit (a NaN of ``g``
+        anywhere on the way is no root).
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+    n = p.shape[0]
+    out = np.full(n, HIT_NO_SIGN_CHANGE, dtype=np.int8)
+    if n == 0:
+        return out
+    u = d / np.linalg.norm(d, axis=1)[:, None]
+    f = compile_expr(expr)
+    dens = [compile_expr(den) for den in denominators(expr)]
+
+    def g(s):  # g at offsets s (n,) along the rays
+        q = p + s[:, None] * u
+        with np.errstate(all="ignore"):
+            return np.broadcast_to(np.asarray(f(q[:, 0], q[:, 1], q[:, 2]), dtype=np.float64), (n,)) - iso
+
+    offsets = (-float(step), 0.0, float(step))
+    values = [g(np.full(n, s)) for s in offsets]
+    root = np.zeros(n, dtype=bool)
+    changed = np.zeros(n, dtype=bool)
+    for a in range(2):  # the pairs (p − step, p) and (p, p + step)
+        ga, gb = values[a], values[a + 1]
+        with np.errstate(invalid="ignore"):
+            pair = (ga > 0.0) != (gb > 0.0)
+        pair &= ~(np.isnan(ga) | np.isnan(gb))
+        changed |= pair
+        if not pair.any():
+            continue
+        lo = np.full(n, offsets[a])
+        hi = np.full(n, offsets[a + 1])
+        g_lo, g_hi = ga.copy(), gb.copy()
+        side = g_lo > 0.0
+        ok = pair.copy()
+        with np.errstate(invalid="ignore"):
+            for _ in range(int(bisections)):
+                m = 0.5 * (lo + hi)
+                gm = g(m)
+                to_lo = (gm > 0.0) == side
+                grew = np.where(to_lo, np.abs(gm) > np.abs(g_lo), np.abs(gm) > np.abs(g_hi)) | np.isnan(gm)
+                ok &= ~grew
+                lo = np.where(to_lo, m, lo)
+                g_lo = np.where(to_lo, gm, g_lo)
+                hi = np.where(to_lo, hi, m)
+                g_hi = np.where(to_lo, g_hi, gm)
+            shrunk = (np.abs(g_lo) < 0.5 * np.abs(ga)) | (np.abs(g_hi) < 0.5 * np.abs(gb))
+        ok &= shrunk
+        if ok.any():
+            # A sign change inside a denominator's guard band (|D| < eps at both ends of the
+            # final bracket) is the protected division's N/eps, continuous there: of an even
+            # power's (y/(y·y), the band |y| < 1e-6) it can be wider than the bisections'
+            # first steps, which then never see |g| grow towards it from outside.
+            for den in dens:
+                with np.errstate(all="ignore"):
+                    band = np.ones(n, dtype=bool)
+                    for s in (lo, hi):
+                        q = p + s[:, None] * u
+                        v = np.broadcast_to(np.asarray(den(q[:, 0], q[:, 1], q[:, 2]), dtype=np.float64), (n,))
+                        band &= ~(np.abs(v) >= DIVISION_EPSILON)
+                ok &= ~band
+        root |= ok
+    out[changed] = HIT_GROWS
+    out[root] = HIT_ROOT
+    return out
+
+
+def pole_hits(expr: Expr, points, directions, field_scale: float, step: float, iso: float = 0.0,
+              factor: float = POLE_FACTOR) -> np.ndarray:
+    """The measure's *pole pixels*: hits with ``|f| > factor · field_scale`` that are no root.
+
+    :func:`pole_points` alone counts every steep root as a pole where the hit is stored half a
+    float32 depth ulp from it (``|f|`` there is the gradient times the rounding: the 10,000-tree
+    stress's ~246 of 399); a hit is on a pole when ``|f|`` is large **and** ``|f − τ|`` does not
+    shrink towards a sign change within ``±step`` along the ray (:func:`hit_kinds`).
+
+    Parameters
+    ----------
+    expr : Expr
+    points, directions : array_like, shape (n, 3)
+        Hit points and their rays' directions (world units).
+    field_scale : float
+        :func:`field_scale` of the grid.
+    step : float
+        The window's half-width along the ray (world units), e.g. ``MEASURE_STEP × h``.
+    iso : float, default 0.0
+    factor : float, default: POLE_FACTOR
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+    """
+    big = pole_points(expr, points, field_scale, factor)
+    if not big.any():
+        return big
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+    big[big] = hit_kinds(expr, p[big], d[big], step, iso) != HIT_ROOT
+    return big
+
+
+def ray_hit_kinds(expr: Expr, origins, directions, forward, depth, mask, step: float,
+                  iso: float = 0.0) -> np.ndarray:
+    """:func:`hit_kinds` of an image's hits given as depths, e.g. a reference renderer's.
+
+    The one criterion by which ``workbench stress`` and ``bench.poles`` tell an analytic hit
+    that is a true root (:data:`HIT_ROOT`: its loss counts) from one that is none – f's sign
+    change there grows (:data:`HIT_GROWS`: a pole, e.g. ``15.1 x / x²``'s continuous guard band
+    at ``x = 0``) or there is none within ``±step`` (:data:`HIT_NO_SIGN_CHANGE`: a tangent root,
+    an isolated protected ``0/0``, e.g. ``y (x + a)/(x y)`` at ``y = 0``).
+
+    Parameters
+    ----------
+    expr : Expr
+    origins, directions : ndarray, shape (H, W, 3)
+        The pixels' rays (``Camera.rays()``), world units.
+    forward : ndarray, shape (3,)
+        The camera's view direction (depth is ``t · (direction · forward)``).
+    depth : ndarray, shape (H, W)
+        Eye-space depth of the hits.
+    mask : ndarray of bool, shape (H, W)
+        The pixels to judge.
+    step : float
+        The window's half-width along the ray (world units).
+    iso : float, default 0.0
+
+    Returns
+    -------
+    ndarray of int8, shape (H, W)
+        The kind per judged pixel, -1 elsewhere.
+    """
+    mask = np.asarray(mask, dtype=bool)
+    out = np.full(mask.shape, -1, dtype=np.int8)
+    if not mask.any():
+        return out
+    o = np.asarray(origins, dtype=np.float64)[mask]
+    d = np.asarray(directions, dtype=np.float64)[mask]
+    t = np.asarray(depth, dtype=np.float64)[mask] / (d @ np.asarray(forward, dtype=np.float64))
+    out[mask] = hit_kinds(expr, o + t[:, None] * d, d, step, iso)
+    return out
 
 
 def _classes(d: np.ndarray) -> np.ndarray:

@@ -279,3 +279,73 @@ def test_the_field_scale_is_f_in_float64_not_the_clamped_samples():
     assert not pole_points(expr, near, scale)[0] and pole_points(expr, far, scale)[0]
     # f ≡ 0: the neutral scale 1.
     assert field_scale(const("a1", 0.0) * X, axis, axis, axis) == 1.0
+
+
+# --- The measure (issue 13's criterion for pole pixels and for the analytic hits that count) ---
+
+_RAY = np.array([[1.0, 0.3, 0.2]])  # a ray direction with every component non-zero
+
+
+def _kind(expr, point, step=1e-5):
+    from ga.poles import hit_kinds
+
+    return int(hit_kinds(expr, np.array([point], dtype=float), _RAY, step)[0])
+
+
+@pytest.mark.parametrize("name, expr, point", [
+    # A steep root stored half a float32 depth ulp off: |f| there is 1e12 × 2e-8 = 2e4, far above
+    # any field scale, and it is a root – |f| shrinks linearly towards the sign change.
+    ("steep root", const("a1", 1e12) * (X - const("a2", 0.3)), (0.3 + 2e-8, 0.0, 0.0)),
+    ("plain root", X - const("a2", 0.3), (0.3, 0.0, 0.0)),
+    # A removable singularity's root (x − a)²/(x − a) at x = a: |f| shrinks towards it.
+    ("removable", (X - const("a2", 0.3)) * (X - const("a2", 0.3)) / (X - const("a2", 0.3)), (0.3 + 1e-9, 0.0, 0.0)),
+    # A root hugging a pole 1e-3 away (1 − 1e-3/(x − 0.3)): the window ±1e-5 holds the root only.
+    ("root beside a pole", const("a1", 1.0) - const("a2", 1e-3) / (X - const("a3", 0.3)), (0.301, 0.0, 0.0)),
+])
+def test_the_measure_keeps_true_roots(name, expr, point):
+    from ga.poles import HIT_ROOT, pole_hits
+
+    assert _kind(expr, point) == HIT_ROOT, name
+    assert not pole_hits(expr, np.array([point]), _RAY, 1e-3, 1e-5)[0], name
+
+
+@pytest.mark.parametrize("name, expr, point, kind", [
+    ("pole", const("a1", 1.0) / (X - const("a2", 0.3)), (0.3 + 1e-9, 0.0, 0.0), "grows"),
+    # y/(y·y): 1/y outside the guard band |y| < 1e-6, y/eps inside – continuous there, with a
+    # "root" at y = 0 that the window's first bisections step into at once (its ends straddle the
+    # band): the final bracket lies inside the band, so it is the protected division's.
+    ("guard band of an even power", Y / (Y * Y), (0.0, 1.1e-6, 0.0), "grows"),
+    ("guard band, 15.1 x / x²", const("a1", 15.1) * X / (X * X), (1e-7, 0.0, 0.0), "grows"),
+    # A double pole (no sign change of f across it); an isolated protected 0/0 (f = 1 but 0 at
+    # x = 0 itself: the hit on it is a "sign change" whose |f| never shrinks – a jump).
+    ("double pole", const("a1", 1.0) / ((X - const("a2", 0.3)) * (X - const("a2", 0.3))), (0.3 + 1e-9, 0.0, 0.0),
+     "none"),
+    ("isolated 0/0", X / X - const("a1", 1e-9) * Y, (0.0, 0.0, 0.0), "grows"),
+    ("tangent", (X - const("a2", 0.3)) * (X - const("a2", 0.3)) + const("a1", 1e-12), (0.3, 0.0, 0.0), "none"),
+])
+def test_the_measure_tells_poles_and_non_roots(name, expr, point, kind):
+    from ga.poles import HIT_GROWS, HIT_NO_SIGN_CHANGE, pole_hits, pole_points
+
+    assert _kind(expr, point) == {"grows": HIT_GROWS, "none": HIT_NO_SIGN_CHANGE}[kind], name
+    p = np.array([point])
+    # A pole pixel when |f| is large too; the same points by |f| alone (pole_points) agree there.
+    assert pole_hits(expr, p, _RAY, 1e-3, 1e-5)[0] == pole_points(expr, p, 1e-3)[0], name
+
+
+def test_the_measure_on_many_hits_at_once_and_along_image_rays():
+    # hit_kinds is vectorised: the same kinds one by one and all together; ray_hit_kinds finds
+    # the hits of an image from their depths (and -1 where it is not asked).
+    from ga.poles import HIT_GROWS, HIT_ROOT, hit_kinds, ray_hit_kinds
+
+    expr = const("a1", 1.0) / (X - const("a2", 0.3)) - Y  # the pole plane x = 0.3, the root y = 1/(x − 0.3)
+    points = np.array([[0.3 + 1e-9, 0.5, 0.1], [0.8, 2.0, 0.0], [1.3, 1.0, 0.2], [0.3 - 1e-9, -1.0, 0.0]])
+    dirs = np.repeat(np.array([[1.0, 0.2, 0.1]]), 4, axis=0)
+    kinds = hit_kinds(expr, points, dirs, 1e-5)
+    assert kinds.tolist() == [HIT_GROWS, HIT_ROOT, HIT_ROOT, HIT_GROWS]
+    assert [int(hit_kinds(expr, points[i:i + 1], dirs[i:i + 1], 1e-5)[0]) for i in range(4)] == kinds.tolist()
+    forward = np.array([1.0, 0.0, 0.0])
+    origins = (points - 2.0 * dirs).reshape(2, 2, 3)
+    depth = np.full((2, 2), 2.0 * (dirs[0] @ forward))
+    mask = np.array([[True, True], [False, True]])
+    judged = ray_hit_kinds(expr, origins, dirs.reshape(2, 2, 3), forward, depth, mask, 1e-5)
+    assert judged.tolist() == [[HIT_GROWS, HIT_ROOT], [-1, HIT_GROWS]]

@@ -16,10 +16,12 @@ with the analytic renderer) and checks every result:
 
 Poles (issue 13): every tree's pole mask (:mod:`ga.poles`) is computed as the workbench does,
 both methods are rendered with it too (and checked), and the summary gives the pole pixels
-(hits where ``|f| > 1000 ×`` the grid's median ``|f|``) of ``linear`` without and with the
+(hits where ``|f| > 1000 ×`` f's median ``|f|`` on the grid and no root within ``±1e-4 h`` along the
+ray: :func:`pole_pixels`, :func:`ga.poles.pole_hits`) of ``linear`` without and with the
 mask, the true-root pixels the mask lost against the analytic renderer (on the analytic trees'
 rays: hits of both the analytic renderer and the unmasked DSR within 2 h that the masked DSR
-no longer has), and the mask's cost against voxelise + render (CPU time of the thread, so that
+no longer has – of the analytic hits that are roots by :func:`ga.poles.ray_hit_kinds`, the others
+counted apart by the reason, as ``bench.poles`` counts them), and the mask's cost against voxelise + render (CPU time of the thread, so that
 a busy machine does not distort the ratio), for trees with and without denominators; and the
 same pole and lost-root figures for ``linear`` rendered as ``render_equation_task`` renders it
 (every hit near a pole verified on the tree: ``workbench.render.pole_render_keywords``), with
@@ -50,7 +52,7 @@ examples:
   workbench stress --count 200 --grid 32 --size 64 --analytic-every 0
 """
 
-__all__ = ["breed_stream", "check_render", "pole_summary", "register", "run", "POLE_STATS"]
+__all__ = ["breed_stream", "check_render", "pole_pixels", "pole_summary", "register", "run", "POLE_STATS", "PER_TREE"]
 
 
 def breed_stream(rng, count: int, *, pool_size: int = 60):
@@ -138,6 +140,12 @@ def register(subparsers) -> None:
     p.add_argument("--analytic-every", type=int, default=20, metavar="K",
                    help="also render every K-th tree analytically at 16×16 (0: never; default 20)")
     p.add_argument("--failures", metavar="FILE", help="write the failing trees (postfix + constants) here")
+    p.add_argument("--only", metavar="LIST", type=_index_list,
+                   help="check only these trees of the stream (indices from 0, e.g. 1320,5380 or 5000-5100; "
+                        "the trees before them are bred, not rendered)")
+    p.add_argument("--per-tree", metavar="FILE",
+                   help="write each tree's verified pole pixels and lost root pixels (those with any) here, "
+                        "tab-separated with its postfix")
     from workbench.cli.options import add_memory_option
 
     add_memory_option(p)
@@ -251,19 +259,58 @@ def warm_up(args, domain, failures, dsr, to_postfix, render_analytic) -> dict:
     return stats
 
 
+#: The per-tree figures ``--per-tree FILE`` lists (deltas of the run's sums).
+PER_TREE = ("pole_hits_verified", "roots_lost_verified", "roots_seen", "truth_grows", "truth_no_sign_change",
+            "hits_verified")
+
+
+def _index_list(text: str) -> frozenset:
+    """``--only``'s tree indices: comma-separated integers and ranges ``a-b`` (inclusive)."""
+    out = set()
+    for part in text.split(","):
+        part = part.strip()
+        try:
+            if "-" in part[1:]:
+                a, b = part.split("-", 1)
+                out.update(range(int(a), int(b) + 1))
+            elif part:
+                out.add(int(part))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a tree index or range: {part!r}") from None
+    if not out or min(out) < 0:
+        raise argparse.ArgumentTypeError(f"--only needs tree indices >= 0, got {text!r}")
+    return frozenset(out)
+
+
 def _check_trees(args, rng, domain, failures, stats, tqdm, dsr, compile_expr, to_postfix, render_analytic):
     warm_up(args, domain, failures, dsr, to_postfix, render_analytic)
-    for index, tree in enumerate(tqdm(breed_stream(rng, args.count), total=args.count, desc="stress",
-                                      unit="tree", disable=args.quiet)):
-        _check_tree(args, index, tree, domain, failures, stats, dsr, to_postfix, render_analytic,
-                    analytic_every=args.analytic_every)
-        stats["trees"] += 1  # counted once checked: Ctrl-C mid-tree does not count it
+    only = getattr(args, "only", None)
+    rows = [] if getattr(args, "per_tree", None) else None
+    try:
+        for index, tree in enumerate(tqdm(breed_stream(rng, args.count), total=args.count, desc="stress",
+                                          unit="tree", disable=args.quiet)):
+            if only is not None and index not in only:
+                continue  # bred (the stream's later trees descend from it), not rendered
+            before = {k: stats[k] for k in PER_TREE}
+            _check_tree(args, index, tree, domain, failures, stats, dsr, to_postfix, render_analytic,
+                        analytic_every=args.analytic_every)
+            stats["trees"] += 1  # counted once checked: Ctrl-C mid-tree does not count it
+            if rows is not None:
+                delta = [stats[k] - before[k] for k in PER_TREE]
+                if delta[0] or delta[1]:
+                    rows.append(f"{index}\t" + "\t".join(str(v) for v in delta) + f"\t{_postfix(tree, to_postfix)}\n")
+    finally:
+        if rows is not None:
+            from ga.atomic import atomic_write_text
+
+            atomic_write_text(args.per_tree, "# tree\t" + "\t".join(PER_TREE) + "\tpostfix\n" + "".join(rows))
 
 
 def _check_tree(args, index, tree, domain, failures, stats, dsr, to_postfix, render_analytic, *, analytic_every):
     """Voxelise, mask, render and check one tree; its figures added to ``stats``, its problems to ``failures``."""
     import numpy as np
 
+    from ga.poles import HIT_GROWS, HIT_NO_SIGN_CHANGE, HIT_ROOT, MEASURE_STEP, field_scale, ray_hit_kinds
     from workbench.render import pole_render_keywords, volume_pole_kinds, voxelise_expr
 
     stats["max_nodes"] = max(stats["max_nodes"], tree.size)
@@ -295,8 +342,9 @@ def _check_tree(args, index, tree, domain, failures, stats, dsr, to_postfix, ren
                     failures.append((index, f"dsr-{method}+poles: {problem}", _postfix(tree, to_postfix)))
         else:
             t4 = t3_linear = t3
+        scale = None if mask is None else field_scale(tree, *volume.axes())  # float64: the samples clamp
         _pole_stats(stats, tree, volume, results["linear"], masked, mask, t1 - t0, t2 - t1,
-                    (t4 - t3_linear) if mask is not None else 0.0)
+                    (t4 - t3_linear) if mask is not None else 0.0, scale)
         keywords = pole_render_keywords(kinds, program, "linear", volume)
         if keywords:
             # As render_equation_task renders it: every hit near a pole verified on the tree.
@@ -306,7 +354,7 @@ def _check_tree(args, index, tree, domain, failures, stats, dsr, to_postfix, ren
             stats["render_s_with"] += t4 - t3_linear  # the masked linear render's
             for problem in check_render(res, camera, volume.shape):
                 failures.append((index, f"dsr-linear+verify: {problem}", _postfix(tree, to_postfix)))
-            _verified_stats(stats, tree, volume, res)
+            _verified_stats(stats, tree, volume, res, scale)
         if index % 10 == 0:
             # Every 10th tree also with everything a scene can ask for: shadow rays and
             # jittered supersampling.
@@ -331,6 +379,14 @@ def _check_tree(args, index, tree, domain, failures, stats, dsr, to_postfix, ren
                 after = dsr.render(volume, small, iso=0.0, method="linear", outputs=("depth", "hit_mask"),
                                    cell_mask=mask)
                 seen = res.hit_mask & before.hit_mask & (np.abs(before.depth - res.depth) <= 2 * h)
+                # Only the analytic hits that are roots by the measure count (ga.poles.ray_hit_kinds,
+                # as bench.poles): the others are counted apart, by the reason.
+                origins, directions = small.rays()
+                judged = ray_hit_kinds(tree, origins, directions, small.frame()[0], res.depth, seen,
+                                       MEASURE_STEP * h)
+                stats["truth_grows"] += int(np.count_nonzero(judged == HIT_GROWS))
+                stats["truth_no_sign_change"] += int(np.count_nonzero(judged == HIT_NO_SIGN_CHANGE))
+                seen &= judged == HIT_ROOT
                 kept = after.hit_mask & (np.abs(after.depth - res.depth) <= 2 * h)
                 stats["roots_lost"] += int((seen & ~kept).sum())
                 stats["roots_seen"] += int(seen.sum())
@@ -346,35 +402,48 @@ def _check_tree(args, index, tree, domain, failures, stats, dsr, to_postfix, ren
 POLE_STATS = ("pole_trees", "pole_cells", "pole_hits_before", "pole_hits_after", "hits_before", "hits_after",
               "roots_lost", "roots_seen", "mask_s_with", "base_s_with", "mask_s_without", "trees_without",
               "points_without", "pole_hits_verified", "hits_verified", "roots_lost_verified", "verify_s_with",
-              "render_s_with")
+              "render_s_with", "truth_grows", "truth_no_sign_change")
 
 
-def _pole_stats(stats, tree, volume, before, after, mask, voxelise_s, mask_s, render_s):
+def pole_pixels(tree, res, volume, scale: float):
+    """The measure's pole pixels of a render, (H, W) bool: hits with ``|f| > 1000 ×`` the scale and
+    no root within ``±ga.poles.MEASURE_STEP`` cells along the ray (:func:`ga.poles.pole_hits`);
+    ``bench.poles`` counts them so too."""
     import numpy as np
 
-    from ga.poles import field_scale, pole_points
+    from ga.poles import MEASURE_STEP, pole_hits
+
+    hit = np.asarray(res.hit_mask)
+    out = np.zeros(hit.shape, dtype=bool)
+    if not hit.any():
+        return out
+    directions = res.camera.rays()[1]
+    if res.rows is not None:
+        directions = directions[res.rows[0]:res.rows[1]]
+    out[hit] = pole_hits(tree, res.world_points()[hit], directions[hit], scale, MEASURE_STEP * volume.min_spacing)
+    return out
+
+
+def _pole_stats(stats, tree, volume, before, after, mask, voxelise_s, mask_s, render_s, scale):
+    import numpy as np
 
     if mask is None:
         stats["trees_without"] += 1
         stats["mask_s_without"] += mask_s
         return
-    scale = field_scale(tree, *volume.axes())  # not the float32 samples: they clamp at ±3.4e38
     stats["pole_trees"] += 1
     stats["pole_cells"] += int(np.count_nonzero(mask))
     for key, res in (("before", before), ("after", after)):
         stats[f"hits_{key}"] += int(res.hit_mask.sum())
-        stats[f"pole_hits_{key}"] += int(pole_points(tree, res.world_points()[res.hit_mask], scale).sum())
+        stats[f"pole_hits_{key}"] += int(pole_pixels(tree, res, volume, scale).sum())
     stats["mask_s_with"] += mask_s
     stats["base_s_with"] += voxelise_s + render_s
 
 
-def _verified_stats(stats, tree, volume, res):
+def _verified_stats(stats, tree, volume, res, scale):
     """The pole pixels of the render with per-hit verification (``pole_render_keywords``)."""
-    from ga.poles import field_scale, pole_points
-
-    scale = field_scale(tree, *volume.axes())
     stats["hits_verified"] += int(res.hit_mask.sum())
-    stats["pole_hits_verified"] += int(pole_points(tree, res.world_points()[res.hit_mask], scale).sum())
+    stats["pole_hits_verified"] += int(pole_pixels(tree, res, volume, scale).sum())
 
 
 def pole_summary(stats: dict) -> str:
@@ -384,7 +453,9 @@ def pole_summary(stats: dict) -> str:
         f"poles: {n_with} trees with denominators ({stats['pole_cells']} pole cells); pole pixels of linear "
         f"before {stats['pole_hits_before']} of {stats['hits_before']} hits, after {stats['pole_hits_after']} "
         f"of {stats['hits_after']}; true-root pixels lost against the analytic renderer {stats['roots_lost']} "
-        f"of {stats['roots_seen']}",
+        f"of {stats['roots_seen']} (analytic hits that are no root, not counted: {stats['truth_grows']} where |f| "
+        f"grows towards the sign change – a pole –, {stats['truth_no_sign_change']} with no sign change within "
+        f"±1e-4 h – tangent, or an isolated 0/0)",
         f"poles: mask cost {1e3 * stats['mask_s_with']:.0f} ms against voxelise + render "
         f"{1e3 * stats['base_s_with']:.0f} ms "
         f"({100.0 * stats['mask_s_with'] / max(stats['base_s_with'], 1e-12):.1f} %) for trees with denominators; "
