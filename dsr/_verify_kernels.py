@@ -52,7 +52,7 @@ from ._layout import (
     P_SPACING,
 )
 from ._numba_config import njit, prange
-from ._tape_kernels import run_points, run_points_sites
+from ._tape_kernels import DIVISION_EPSILON, run_points, run_points_sites
 
 _INF = np.inf
 
@@ -250,6 +250,41 @@ def denominator_zero(codes, args, start, stop, stack, wox, woy, woz, wdx, wdy, w
     return lo, hi, evals
 
 
+@njit()
+def pole_at(codes, args, starts, stops, nden, stack, wox, woy, woz, wdx, wdy, wdz, t, tol, iso):
+    """Whether a root found at ``t`` (to a bracket of ``tol``) is a pole's: some denominator
+    ``codes[starts[q]:stops[q]]`` (``q < nden``) changes sign across ``[t − tol, t + tol]`` (by the
+    sign bit, as the protected division sees it; NaN: no information) or lies in its guard band
+    ``|D| < eps`` at ``t`` (the protected division's ``N/eps``, continuous there: ``y/(y·y)``),
+    **and** ``|g|`` does not shrink towards ``t``: its larger value at ``t ± tol`` is not below
+    its larger value at ``t ± 4 tol`` (a pole's ``c / distance`` is ~2.3× larger nearer, a root's
+    – a removable singularity's, ``a y/(b/y)`` at ``y = 0`` – ~2.3× smaller: ``t`` is within
+    ``tol / 2`` of either; no reference to the bracket's ends, which may be other poles').
+
+    The class test of a pair's ends sees a denominator that changes sign *once* between them;
+    one that changes sign twice (two poles side by side, ``1/((x − a)(x − b))``, or around a
+    nested denominator's zero), or only enters its guard band (an even power's), passes it,
+    and the pair's bisection can land on a pole.  Returns ``(pole, evaluations)``.
+    """
+    evals = 0
+    for q in range(nden):
+        a = point_value_range(codes, args, starts[q], stops[q], wox + (t - tol) * wdx, woy + (t - tol) * wdy,
+                              woz + (t - tol) * wdz, stack)
+        b = point_value_range(codes, args, starts[q], stops[q], wox + (t + tol) * wdx, woy + (t + tol) * wdy,
+                              woz + (t + tol) * wdz, stack)
+        m = point_value_range(codes, args, starts[q], stops[q], wox + t * wdx, woy + t * wdy, woz + t * wdz, stack)
+        evals += 3
+        if (a == a and b == b and (math.copysign(1.0, a) > 0.0) != (math.copysign(1.0, b) > 0.0)) \
+                or abs(m) < DIVISION_EPSILON:
+            near = max(abs(_g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t - tol, iso)),
+                       abs(_g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t + tol, iso)))
+            far = max(abs(_g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t - 4.0 * tol, iso)),
+                      abs(_g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t + 4.0 * tol, iso)))
+            evals += 4
+            return not near < far, evals
+    return False, evals
+
+
 #: Probes towards a pole bracket's end at most, per side (:func:`hugging_root`): distances of
 #: the neighbouring pair's width halved down to two split widths (0.25 / 2e-5 of a cell: 14).
 PROBES = 16
@@ -424,7 +459,18 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
         npt = 2
         k = 0
         while nden > 0 and k < npt - 1:
-            if ppole[k] != 0 or npt + 2 > pmax:
+            if ppole[k] != 0:
+                k += 1
+                continue
+            if npt + 2 > pmax:
+                # The scratch is full: a pair whose classes differ is left untested (2), and
+                # decided by the halving test, not trusted as free of poles.
+                for d in range(nden):
+                    w = d // 4
+                    shift = 2 * (d % 4)
+                    if ((pc[w, k] >> shift) & 3) != ((pc[w, k + 1] >> shift) & 3):
+                        ppole[k] = 2
+                        break
                 k += 1
                 continue
             found = False
@@ -445,15 +491,16 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
                 lo, hi, ev = denominator_zero(codes, args, starts[d], stops[d], stack, wox, woy, woz, wdx, wdy,
                                               wdz, ta_, tb_, d_a, d_b, tol)
                 evals += ev
-                if not (lo > ta_ and hi < tb_):
-                    continue  # the zero is at a point already: nothing to split
+                if not (lo - tol > ta_ and hi + tol < tb_):
+                    # The zero is at a point already (within a bracket's width: a sample on
+                    # y = 0 of a y/(b/y) – a split there made the sample the pole bracket's
+                    # neighbour, its |g| no reference): nothing to split.
+                    continue
                 # A bracket end may sit on the zero itself (Illinois lands there on a linear
                 # denominator), where the protected division divides 0 by eps – at a removable
                 # singularity a value its neighbours do not have: the ends go a width further out.
-                if lo - tol > ta_:
-                    lo -= tol
-                if hi + tol < tb_:
-                    hi += tol
+                lo -= tol
+                hi += tol
                 # g and the classes at the bracket's ends, by the same interpreter.
                 e2[0, 0] = wox + lo * wdx
                 e2[1, 0] = woy + lo * wdy
@@ -490,28 +537,45 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
                 k += 1
         for k in range(npt - 1):
             if (pg[k + 1] > 0.0) != (pg[k] > 0.0):
-                if ppole[k] != 0:
+                if ppole[k] == 1:
                     # A pole bracket (no wider than tol): a root only where |g| at its ends is
                     # below half its smaller value at the neighbouring points (a removable
-                    # singularity shrinks towards the denominator's zero, a pole grows).
-                    if not max(abs(pg[k]), abs(pg[k + 1])) < 0.5 * min(abs(pg[k - 1]), abs(pg[k + 2])):
+                    # singularity shrinks towards the denominator's zero, a pole grows) – and
+                    # neither neighbour is another pole bracket's end (|g| there is that pole's,
+                    # no reference: poles side by side, 1/((x − a)(x − b)…)).
+                    if ((k >= 2 and ppole[k - 2] == 1) or (k + 2 < npt - 1 and ppole[k + 2] == 1)
+                            or not max(abs(pg[k]), abs(pg[k + 1])) < 0.5 * min(abs(pg[k - 1]), abs(pg[k + 2]))):
                         poles += 1
                         continue
-                # Beside a pole bracket, a pair that passed the class test holds no pole.
+                    root, ev = bracket_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, pt[k], pt[k + 1],
+                                            pg[k], pg[k + 1], iso, steps, tol, True)
+                    evals += ev
+                    return root, evals, poles, splits
+                # Beside a pole bracket, a pair that passed the class test holds no pole by its
+                # ends' classes (an untested pair, 2, may: the halving test decides it).
                 root, ev = bracket_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, pt[k], pt[k + 1], pg[k],
-                                        pg[k + 1], iso, steps, tol, npt > 2)
+                                        pg[k + 1], iso, steps, tol, npt > 2 and ppole[k] == 0)
                 evals += ev
                 if root < _INF:
-                    return root, evals, poles, splits
+                    pole, ev = pole_at(codes, args, starts, stops, nden, stack, wox, woy, woz, wdx, wdy, wdz, root,
+                                       tol, iso)
+                    evals += ev
+                    if not pole:
+                        return root, evals, poles, splits
                 poles += 1
-            elif ppole[k] == 0 and ((k > 0 and ppole[k - 1] != 0) or (k + 1 < npt - 1 and ppole[k + 1] != 0)):
+            elif ppole[k] == 0 and ((k > 0 and ppole[k - 1] == 1) or (k + 1 < npt - 1 and ppole[k + 1] == 1)):
                 # No sign change beside a pole bracket: a root pair may hug the pole.
                 root, ev = hugging_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, pt[k], pt[k + 1], pg[k],
-                                        pg[k + 1], k > 0 and ppole[k - 1] != 0,
-                                        k + 1 < npt - 1 and ppole[k + 1] != 0, iso, steps, tol, qt, qg)
+                                        pg[k + 1], k > 0 and ppole[k - 1] == 1,
+                                        k + 1 < npt - 1 and ppole[k + 1] == 1, iso, steps, tol, qt, qg)
                 evals += ev
                 if root < _INF:
-                    return root, evals, poles, splits
+                    pole, ev = pole_at(codes, args, starts, stops, nden, stack, wox, woy, woz, wdx, wdy, wdz, root,
+                                       tol, iso)
+                    evals += ev
+                    if not pole:
+                        return root, evals, poles, splits
+                    poles += 1
     return _INF, evals, poles, splits
 
 

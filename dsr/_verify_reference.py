@@ -153,12 +153,24 @@ def _zero_bracket(den, lo, hi, a, b, side, width):
     return lo, hi
 
 
+def _pole_at(program, dens, o, d, t, tol, iso):
+    """The kernel's ``pole_at``: some denominator changes sign across ``[t − tol, t + tol]`` (sign
+    bits; NaN: no information) or is in its guard band at ``t``, and ``|g|`` does not shrink
+    towards ``t`` (its larger value at ``t ± tol`` not below that at ``t ± 4 tol``)."""
+    for den in dens:
+        a, m, b = (float(v) for v in _g(den, o, d, [t - tol, t, t + tol], 0.0))
+        if (a == a and b == b and _positive(a) != _positive(b)) or abs(m) < DIVISION_EPSILON:
+            g = np.abs(_g(program, o, d, [t - tol, t + tol, t - 4.0 * tol, t + 4.0 * tol], iso))
+            return not max(g[0], g[1]) < max(g[2], g[3])
+    return False
+
+
 def _split(program, dens, o, d, t0, t1, g0, g1, iso, width, pmax):
     """The points between the samples ``t0 < t1``: the samples and, wherever a denominator's
     class differs between two neighbouring points and its sign changes, its zero bracketed on the
     denominator to ``width`` – both ends added, their neighbours tested again (at most
     ``pmax`` points).  Returns ``(points, values, pole)``: ``pole[k]`` for the pair ``k, k + 1``."""
-    points, values, pole = [t0, t1], [g0, g1], [False]
+    points, values, pole = [t0, t1], [g0, g1], [0]  # per pair: 0 tested, 1 a pole bracket, 2 untested
     dv = {}  # the denominators' values at the points (each evaluated on its own program)
 
     def den(q, t):
@@ -168,7 +180,12 @@ def _split(program, dens, o, d, t0, t1, g0, g1, iso, width, pmax):
 
     k = 0
     while dens and k < len(points) - 1:
-        if pole[k] or len(points) + 2 > pmax:
+        if pole[k]:
+            k += 1
+            continue
+        if len(points) + 2 > pmax:  # scratch full: a pair whose classes differ is left untested
+            if any(_den_class(den(q, points[k])) != _den_class(den(q, points[k + 1])) for q in range(len(dens))):
+                pole[k] = 2
             k += 1
             continue
         for q in range(len(dens)):
@@ -177,14 +194,13 @@ def _split(program, dens, o, d, t0, t1, g0, g1, iso, width, pmax):
                 continue
             lo, hi, side = points[k], points[k + 1], _positive(a)
             lo, hi = _zero_bracket(lambda t, q=q: den(q, t), lo, hi, a, b, side, width)
-            if not (lo > points[k] and hi < points[k + 1]):
-                continue
+            if not (lo - width > points[k] and hi + width < points[k + 1]):
+                continue  # the zero is at a point already (within a width)
             # The ends a width further out, off the zero itself (as the kernel's split).
-            lo = lo - width if lo - width > points[k] else lo
-            hi = hi + width if hi + width < points[k + 1] else hi
+            lo, hi = lo - width, hi + width
             points[k + 1:k + 1] = [lo, hi]
             values[k + 1:k + 1] = [float(v) for v in _g(program, o, d, [lo, hi], iso)]
-            pole[k:k + 1] = [False, True, False]
+            pole[k:k + 1] = [0, 1, 0]
             break
         else:
             k += 1
@@ -209,24 +225,33 @@ def segment_root_reference(program, o, d, ta: float, tb: float, iso: float, nsub
     for a in range(nsub):
         points, values, pole = _split(program, dens, o, d, ts[a], ts[a + 1], gs[a], gs[a + 1], iso, tol,
                                       2 * splits_max + 2)
-        splits += sum(pole)
+        splits += sum(v == 1 for v in pole)
         for k in range(len(points) - 1):
             if (values[k] > 0.0) == (values[k + 1] > 0.0):
-                pole_a, pole_b = k > 0 and pole[k - 1], k + 1 < len(pole) and pole[k + 1]
+                pole_a, pole_b = k > 0 and pole[k - 1] == 1, k + 1 < len(pole) and pole[k + 1] == 1
                 if not pole[k] and (pole_a or pole_b):  # a root pair may hug the pole beside
                     root = _hugging_reference(program, o, d, points[k], points[k + 1], values[k], values[k + 1],
                                               pole_a, pole_b, iso, steps, tol)
                     if root < math.inf:
-                        return root, evals, poles, splits
+                        if not _pole_at(program, dens, o, d, root, tol, iso):
+                            return root, evals, poles, splits
+                        poles += 1
                 continue
-            if pole[k] and not (max(abs(values[k]), abs(values[k + 1]))
-                                < 0.5 * min(abs(values[k - 1]), abs(values[k + 2]))):
-                poles += 1  # |g| does not shrink towards the denominator's zero: a pole
-                continue
+            if pole[k] == 1:
+                # A removable singularity shrinks towards the denominator's zero; a pole grows, and
+                # a neighbour that is another pole bracket's end is no reference.
+                beside = (k >= 2 and pole[k - 2] == 1) or (k + 2 < len(pole) and pole[k + 2] == 1)
+                if beside or not (max(abs(values[k]), abs(values[k + 1]))
+                                  < 0.5 * min(abs(values[k - 1]), abs(values[k + 2]))):
+                    poles += 1
+                    continue
+                root, ev = _bracket_reference(program, o, d, points[k], points[k + 1], values[k], values[k + 1],
+                                              iso, steps, tol, trusted=True)
+                return root, evals + ev, poles, splits
             root, ev = _bracket_reference(program, o, d, points[k], points[k + 1], values[k], values[k + 1], iso,
-                                          steps, tol, trusted=len(points) > 2)
+                                          steps, tol, trusted=len(points) > 2 and pole[k] == 0)
             evals += ev
-            if root < math.inf:
+            if root < math.inf and not _pole_at(program, dens, o, d, root, tol, iso):
                 return root, evals, poles, splits
             poles += 1
     return math.inf, evals, poles, splits

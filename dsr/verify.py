@@ -35,6 +35,16 @@ With f's denominators (``verify=(program, kinds, (sites, spans))``, ``ga.poles.p
    the smooth part's root and one hugging the pole); it is probed at distances halving towards
    the pole bracket's end until ``|g|`` stops shrinking (``_verify_kernels.hugging_root``: one
    probe for a pure pole), and the first sign change found is bisected.
+   A root found by a bisection the class test let through – beside a pole bracket, in the
+   probes, or in a pair left untested because the split's scratch was full (more than
+   ``SPLITS`` pole brackets between two samples: such a pair is decided by the halving test,
+   not trusted) – is checked once more (``_verify_kernels.pole_at``): where a denominator
+   changes sign within a bracket's width of it, or is in its guard band there, and ``|g|`` does
+   not shrink towards it (at ``± tol`` against ``± 4 tol``), it is a pole's (two poles side by
+   side, a denominator changing sign twice between two points, ``y/(y·y)``'s band).  A pole
+   bracket whose neighbour is another pole bracket's end is a pole (that neighbour's ``|g|`` is
+   no reference), and a denominator's zero within a bracket's width of a point is not split at
+   (a sample on ``y = 0`` of ``a/(b/y)``: the split made it the bracket's neighbour).
    An exact 0 is no root by itself: where a sample lands on a protected ``0/0`` (numerator and
    denominator vanishing together, ``g = 0/eps = 0`` at one point) a bracket ending there is
    decided by the halving test as any other (a root's ``|g|`` shrinks towards it, a pole's grows).

@@ -791,3 +791,40 @@ def test_a_root_pair_between_a_sample_and_a_pole_is_found():
     assert int((seen & ~kept).sum()) <= 16, int((seen & ~kept).sum())
     scale = float(np.median(np.abs(vol.values.astype(np.float64))))
     assert pole_points(expr, res.world_points()[res.hit_mask], scale).sum() == 0
+
+
+def _stress_tree_lost(expr):
+    """``workbench stress``'s setting for one tree (16³ over the default box, the auto camera at
+    16² for the analytic renderer), ``linear`` as render_equation_task renders it: (true-root
+    pixels seen – analytic hits that are roots by the measure, ``ga.poles.ray_hit_kinds``, and hit
+    by the plain render within 2 h –, of them lost by the verified render, its pole pixels)."""
+    from ga.poles import HIT_ROOT, MEASURE_STEP, field_scale, ray_hit_kinds
+    from workbench.cli.commands.stress import pole_pixels
+    from workbench.render import pole_render_keywords, volume_pole_kinds, voxelise_expr
+    from workbench.studies.analytic import render_analytic
+
+    vol = voxelise_expr(expr, 16, dsr.DEFAULT_DOMAIN)
+    kinds, program = volume_pole_kinds(expr, vol, 0.0)
+    cam = dsr.auto_camera(vol, 0.0, width=32, height=32).with_size(16, 16)
+    truth = render_analytic(expr, cam, 0.0, domain=dsr.DEFAULT_DOMAIN, max_steps=2000)
+    h = vol.min_spacing
+    plain = dsr.render(vol, cam, iso=0.0, method="linear")
+    res = _checked(dsr.render(vol, cam, iso=0.0, method="linear", **pole_render_keywords(kinds, program, "linear", vol)),
+                   cam)
+    seen = truth.hit_mask & plain.hit_mask & (np.abs(plain.depth - truth.depth) <= 2 * h)
+    origins, directions = cam.rays()
+    seen &= ray_hit_kinds(expr, origins, directions, cam.frame()[0], truth.depth, seen, MEASURE_STEP * h) == HIT_ROOT
+    kept = res.hit_mask & (np.abs(res.depth - truth.depth) <= 2 * h)
+    return int(seen.sum()), int((seen & ~kept).sum()), int(pole_pixels(expr, res, vol, field_scale(expr, *vol.axes())).sum())
+
+
+def test_a_root_at_a_nested_denominators_removable_zero_on_a_sample_is_kept():
+    # Stress tree 1320: a1/(a2/y)·a3 = (a1 a3/a2) y – the root plane y = 0 is the inner
+    # denominator's zero, a removable singularity of the outer one.  Window samples of some rays
+    # landed within 1e-13 of y = 0; the split bracketed y's zero beside such a sample, whose |g|
+    # (as tiny as the bracket's) then served as the pole bracket's reference, and the root was
+    # called a pole: 5 of 81 root pixels lost.  Not split within a bracket's width of a point now,
+    # and the pair's root kept where |g| shrinks at it (dsr._verify_kernels.pole_at): 0 lost.
+    expr = const("a1", 1.77) / (const("a2", 23.1) / Y) * const("a3", 1.63)
+    seen, lost, poles = _stress_tree_lost(expr)
+    assert seen > 60 and lost == 0 and poles == 0, (seen, lost, poles)

@@ -451,3 +451,76 @@ def test_the_twin_probes_as_far_as_the_kernel():
     from dsr import _verify_kernels, _verify_reference
 
     assert _verify_reference.PROBES == _verify_kernels.PROBES
+
+
+def _many_poles(count, first=0.505, gap=0.01, scale=100.0):
+    """1/(s (x − c_1))/(s (x − c_2))/… – ``count`` denominators, each with one simple pole,
+    c_i = first + i·gap, all between the samples 0.5 and 0.625 of :func:`_along_x` – and no
+    root anywhere."""
+    f = c(1.0)
+    for i in range(count):
+        f = f / (c(scale, f"s{i}") * (X - c(first + i * gap, f"c{i}")))
+    return f
+
+
+def test_more_pole_brackets_than_the_split_scratch_holds_are_no_roots():
+    # Nine poles between two samples: the split brackets SPLITS (8) of them and the scratch is full.
+    # The pair left untested holds the ninth, and g changes sign across it; it used to be bisected
+    # as "trusted" (no denominator changes sign in it – it was never tested) and its pole taken for
+    # a root at once.  An untested pair is decided by the halving test now: a pole, no root.
+    from dsr._verify_kernels import SPLITS
+
+    for count in (SPLITS - 1, SPLITS + 1, SPLITS + 3):
+        (t, _ev, poles, splits), (t_ref, _e, poles_ref, splits_ref) = _along_x(_many_poles(count))
+        assert t == t_ref == math.inf, (count, t, t_ref)
+        assert splits == splits_ref == min(count, SPLITS) and poles == poles_ref >= 1, (count, splits, poles)
+
+
+def test_a_root_past_a_full_split_scratch_is_still_found():
+    # The same nine poles, and a root (where the small polynomial part crosses 0) past the
+    # ninth pole within the same pair of samples: the untested pair's halving test finds it
+    # (|g| shrinks towards it) where the trusted bisection would have stopped at the pole.
+    expr = _many_poles(9) + (X - c(0.6, "r"))
+    (t, _ev, _poles, splits), (t_ref, _e, _poles_ref, splits_ref) = _along_x(expr)
+    assert splits == splits_ref == 8
+    assert t < math.inf and abs(t - t_ref) < 1e-8, (t, t_ref)
+    g = compile_expr(expr)
+    assert abs(float(g(np.array([t]), np.zeros(1), np.zeros(1))[0])) < 1e-3
+
+
+@pytest.mark.parametrize("offset", [0.0, 3e-14, -3e-14])
+def test_a_removable_zero_on_a_sample_keeps_its_root(offset):
+    # Stress tree 1320, a1/(a2/y)·a3 = (a1 a3/a2) y: the root plane y = 0 is the inner
+    # denominator's zero, a removable singularity of the outer one (f is continuous, linear).  A
+    # window sample landed within 1e-13 of it; the split bracketed y's zero next to that sample, so
+    # the pole bracket's neighbour was the sample itself – |g| there as tiny as at the bracket's
+    # ends, no reference – and the root was called a pole (5 of the tree's 81 root pixels lost).
+    # A zero within a bracket's width of a point is not split at now, and the root found by the
+    # pair's bisection is kept: |g| shrinks at it (dsr._verify_kernels.pole_at).
+    expr = c(1.77) / (c(23.1, "a2") / (X - c(0.5 + offset, "a3"))) * c(1.63, "a4")
+    (t, _ev, poles, _splits), (t_ref, _e, poles_ref, _splits_ref) = _along_x(expr)
+    assert abs(t - 0.5) < 1e-6 and abs(t_ref - 0.5) < 1e-6, (t, t_ref)
+    assert poles == poles_ref == 0
+
+
+def test_a_root_found_at_a_denominators_sign_change_is_checked():
+    # pole_at, kernel and twin: a pole (|g| ~ c/tol beside it) is one, a removable root (|g|
+    # shrinking) is none, and so is a point where no denominator changes sign.  The guard band of
+    # x/(x·x) (|x| < 1e-6) is told at the verification's tolerances (1e-5 of a cell, ~1e-6 world
+    # units at 16³ over the default box and more); a far smaller tol would see only the band's
+    # continuous x/eps.
+    from dsr._verify_kernels import pole_at
+    from dsr._verify_reference import _pole_at
+
+    o, d = np.zeros(3), np.array([1.0, 0.0, 0.0])
+    for expr, t, pole in ((c(1.0) / (X - c(0.3, "a2")), 0.3, True),
+                          (c(2.0) / (c(4.0, "a2") / (X - c(0.3, "a3"))), 0.3, False),
+                          (c(1.0) / (X - c(0.3, "a2")) - c(1.0, "a3"), 1.3, False),
+                          (Y / (Y * Y) + X - c(0.3, "a2"), 0.3, False),
+                          (X / (X * X), 0.0, True)):
+        p, found = _sites(expr)
+        dens = _arrays(found)
+        kernel, _ev = pole_at(p.codes, p.args, dens[1], dens[2], dens[1].shape[0], np.empty(max(p.depth, 1)), *o, *d, t,
+                              2e-6, 0.0)
+        twin = _pole_at(p, [p.slice(a, b) for a, b in found[1]], o, d, t, 2e-6, 0.0)
+        assert kernel == twin == pole, (expr, kernel, twin)
