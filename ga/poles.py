@@ -344,18 +344,16 @@ def hit_kinds(expr: Expr, points, directions, step: float, iso: float = 0.0,
 
     ``g = f − τ`` is evaluated at the hit ``p`` and at ``p ± step · u`` (``u`` the ray's unit
     direction).  Each neighbouring pair with a sign change (sides ``g > 0`` and not, as the
-    renderers') is bisected ``bisections`` times; it is a **root** when ``|g|`` never grows on
-    the way – every midpoint's ``|g|`` at most that of the end it replaces – and at an end falls
-    below half its starting value (the verification's halving test, made strict: a smooth root's
-    ``|g|`` is linear across ``2 · step``, so every step moves an end closer to it).  A pole's
-    ``|g|`` grows towards it (``c / distance``), a jump's stays, and the continuous "root" the
-    protected division has inside a guard band (``y/(y·y)`` at ``|y| < 1e-6``: ``y/eps``) is
-    reached only after ``|g|`` has grown as ``1/y`` to the band's edge – all three are no root.
-    Where the band is wider than the bisections' first steps (the window's ends then straddle
-    it, and the steps land inside at once), the final bracket tells: a sign change with some
-    denominator ``|D| < eps`` at both its ends is the substitution's, no root (a removable
-    ``(x − a)²/(x − a)`` keeps its root: its band, ``|x − a| < 1e-12``, is far narrower than
-    the final bracket).
+    renderers') is bisected ``bisections`` times, to a bracket of ``w = 2**-bisections · step``
+    around ``t``; it is a **root** when ``|g|`` shrinks towards it there – its larger value at
+    ``t ± w`` below its larger value at ``t ± 4w`` (the verification's ``pole_at`` test): f is
+    linear across a root at that scale (a steep root next to a double pole too, where ``|g|``
+    is not monotone across the whole window), a pole's ``|g|`` grows (``c / distance``), a
+    jump's stays.  The continuous "root" the protected division has inside a guard band
+    (``y/(y·y)`` at ``|y| < 1e-6``: ``y/eps``) is linear at that scale too: a sign change with
+    some denominator ``|D| < eps`` at both ends of the final bracket is the substitution's, no
+    root (a removable ``(x − a)²/(x − a)`` keeps its root: its band, ``|x − a| < 1e-12``, is far
+    narrower than the final bracket).
 
     Parameters
     ----------
@@ -404,22 +402,24 @@ def hit_kinds(expr: Expr, points, directions, step: float, iso: float = 0.0,
             continue
         lo = np.full(n, offsets[a])
         hi = np.full(n, offsets[a + 1])
-        g_lo, g_hi = ga.copy(), gb.copy()
+        g_lo = ga.copy()
         side = g_lo > 0.0
         ok = pair.copy()
         with np.errstate(invalid="ignore"):
             for _ in range(int(bisections)):
                 m = 0.5 * (lo + hi)
                 gm = g(m)
+                ok &= ~np.isnan(gm)
                 to_lo = (gm > 0.0) == side
-                grew = np.where(to_lo, np.abs(gm) > np.abs(g_lo), np.abs(gm) > np.abs(g_hi)) | np.isnan(gm)
-                ok &= ~grew
                 lo = np.where(to_lo, m, lo)
-                g_lo = np.where(to_lo, gm, g_lo)
                 hi = np.where(to_lo, hi, m)
-                g_hi = np.where(to_lo, g_hi, gm)
-            shrunk = (np.abs(g_lo) < 0.5 * np.abs(ga)) | (np.abs(g_hi) < 0.5 * np.abs(gb))
-        ok &= shrunk
+            # The sign change located to w = 2**-bisections of step: |g| shrinks towards a root
+            # (linear there: ~2.5× smaller at t ± w than at t ± 4w, t within w/2 of it) and grows
+            # towards a pole (c / distance), a jump's stays.
+            mid, w = 0.5 * (lo + hi), hi - lo
+            near = np.maximum(np.abs(g(mid - w)), np.abs(g(mid + w)))
+            far = np.maximum(np.abs(g(mid - 4.0 * w)), np.abs(g(mid + 4.0 * w)))
+            ok &= near < far
         if ok.any():
             # A sign change inside a denominator's guard band (|D| < eps at both ends of the
             # final bracket) is the protected division's N/eps, continuous there: of an even

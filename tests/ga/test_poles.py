@@ -301,6 +301,11 @@ def _kind(expr, point, step=1e-5):
     ("removable", (X - const("a2", 0.3)) * (X - const("a2", 0.3)) / (X - const("a2", 0.3)), (0.3 + 1e-9, 0.0, 0.0)),
     # A root hugging a pole 1e-3 away (1 − 1e-3/(x − 0.3)): the window ±1e-5 holds the root only.
     ("root beside a pole", const("a1", 1.0) - const("a2", 1e-3) / (X - const("a3", 0.3)), (0.301, 0.0, 0.0)),
+    # Stress tree 5480's kind: a root hugging a double pole, −1e-8/z² − 1e-4/z = 0 at z = −1e-4,
+    # the hit stored 3e-7 off it, the pole 1e-4 away (its tree's 94 "pole pixels" were such
+    # roots, where |g| is not monotone across the window: the test at the located sign change
+    # tells them, test_the_measure_keeps_the_roots_of_stress_tree_5480).
+    ("root beside a double pole", const("a1", -1e-8) / (Z * Z) - const("a2", 1e-4) / Z, (0.0, 0.0, -1e-4 + 3e-7)),
 ])
 def test_the_measure_keeps_true_roots(name, expr, point):
     from ga.poles import HIT_ROOT, pole_hits
@@ -349,3 +354,21 @@ def test_the_measure_on_many_hits_at_once_and_along_image_rays():
     mask = np.array([[True, True], [False, True]])
     judged = ray_hit_kinds(expr, origins, dirs.reshape(2, 2, 3), forward, depth, mask, 1e-5)
     assert judged.tolist() == [[HIT_GROWS, HIT_ROOT], [-1, HIT_GROWS]]
+
+
+def test_the_measure_keeps_the_roots_of_stress_tree_5480():
+    # f = (x⁻¹ − x/z − (a2/a3) y/z)² (a5 y³ z − (a7^½^½ + x)) + x: a double pole at z = 0 and roots
+    # hugging it, 1e-4 away.  Hits on them (the verified render's, stored in float32, ~1e-5 off
+    # the root along the ray) have |f| ~ 1e11 – "pole pixels" by |f| alone – and |g| across the
+    # window ±1.3e-4 rises past the root and falls back: a root by the located sign change.
+    from ga.poles import HIT_ROOT, hit_kinds
+
+    expr = parse_postfix("xa1^xz/-a2a3/yz/*-a4^a5ya6^z**a7a8^a8^x+-*x+",
+                         {"a1": -1.0, "a2": 3.1, "a3": -1.44, "a4": 2.0, "a5": -13.3, "a6": 3.0, "a7": -5.83,
+                          "a8": 0.5})
+    # The verified render's hit of its pixel (14, 24) at 32², and that pixel's ray direction.
+    p = np.array([[1.83631853e01, 2.76183518e01, -5.05727900e-05]])
+    g = compile_expr(expr)
+    assert abs(float(g(p[:, 0], p[:, 1], p[:, 2])[0])) > 1e11
+    direction = np.array([[-0.40178495, 0.8048846, -0.43672604]])
+    assert int(hit_kinds(expr, p, direction, 1e-4 * 20.0 / 15.0)[0]) == HIT_ROOT
