@@ -279,3 +279,96 @@ def test_the_field_scale_is_f_in_float64_not_the_clamped_samples():
     assert not pole_points(expr, near, scale)[0] and pole_points(expr, far, scale)[0]
     # f ≡ 0: the neutral scale 1.
     assert field_scale(const("a1", 0.0) * X, axis, axis, axis) == 1.0
+
+
+# --- The measure (issue 13's criterion for pole pixels and for the analytic hits that count) ---
+
+_RAY = np.array([[1.0, 0.3, 0.2]])  # a ray direction with every component non-zero
+
+
+def _kind(expr, point, step=1e-5):
+    from ga.poles import hit_kinds
+
+    return int(hit_kinds(expr, np.array([point], dtype=float), _RAY, step)[0])
+
+
+@pytest.mark.parametrize("name, expr, point", [
+    # A steep root stored half a float32 depth ulp off: |f| there is 1e12 × 2e-8 = 2e4, far above
+    # any field scale, and it is a root – |f| shrinks linearly towards the sign change.
+    ("steep root", const("a1", 1e12) * (X - const("a2", 0.3)), (0.3 + 2e-8, 0.0, 0.0)),
+    ("plain root", X - const("a2", 0.3), (0.3, 0.0, 0.0)),
+    # A removable singularity's root (x − a)²/(x − a) at x = a: |f| shrinks towards it.
+    ("removable", (X - const("a2", 0.3)) * (X - const("a2", 0.3)) / (X - const("a2", 0.3)), (0.3 + 1e-9, 0.0, 0.0)),
+    # A root hugging a pole 1e-3 away (1 − 1e-3/(x − 0.3)): the window ±1e-5 holds the root only.
+    ("root beside a pole", const("a1", 1.0) - const("a2", 1e-3) / (X - const("a3", 0.3)), (0.301, 0.0, 0.0)),
+    # Stress tree 5480's kind: a root hugging a double pole, −1e-8/z² − 1e-4/z = 0 at z = −1e-4,
+    # the hit stored 3e-7 off it, the pole 1e-4 away (its tree's 94 "pole pixels" were such
+    # roots, where |g| is not monotone across the window: the test at the located sign change
+    # tells them, test_the_measure_keeps_the_roots_of_stress_tree_5480).
+    ("root beside a double pole", const("a1", -1e-8) / (Z * Z) - const("a2", 1e-4) / Z, (0.0, 0.0, -1e-4 + 3e-7)),
+])
+def test_the_measure_keeps_true_roots(name, expr, point):
+    from ga.poles import HIT_ROOT, pole_hits
+
+    assert _kind(expr, point) == HIT_ROOT, name
+    assert not pole_hits(expr, np.array([point]), _RAY, 1e-3, 1e-5)[0], name
+
+
+@pytest.mark.parametrize("name, expr, point, kind", [
+    ("pole", const("a1", 1.0) / (X - const("a2", 0.3)), (0.3 + 1e-9, 0.0, 0.0), "grows"),
+    # y/(y·y): 1/y outside the guard band |y| < 1e-6, y/eps inside – continuous there, with a
+    # "root" at y = 0 that the window's first bisections step into at once (its ends straddle the
+    # band): the final bracket lies inside the band, so it is the protected division's.
+    ("guard band of an even power", Y / (Y * Y), (0.0, 1.1e-6, 0.0), "grows"),
+    ("guard band, 15.1 x / x²", const("a1", 15.1) * X / (X * X), (1e-7, 0.0, 0.0), "grows"),
+    # A double pole (no sign change of f across it); an isolated protected 0/0 (f = 1 but 0 at
+    # x = 0 itself: the hit on it is a "sign change" whose |f| never shrinks – a jump).
+    ("double pole", const("a1", 1.0) / ((X - const("a2", 0.3)) * (X - const("a2", 0.3))), (0.3 + 1e-9, 0.0, 0.0),
+     "none"),
+    ("isolated 0/0", X / X - const("a1", 1e-9) * Y, (0.0, 0.0, 0.0), "grows"),
+    ("tangent", (X - const("a2", 0.3)) * (X - const("a2", 0.3)) + const("a1", 1e-12), (0.3, 0.0, 0.0), "none"),
+])
+def test_the_measure_tells_poles_and_non_roots(name, expr, point, kind):
+    from ga.poles import HIT_GROWS, HIT_NO_SIGN_CHANGE, pole_hits, pole_points
+
+    assert _kind(expr, point) == {"grows": HIT_GROWS, "none": HIT_NO_SIGN_CHANGE}[kind], name
+    p = np.array([point])
+    # A pole pixel when |f| is large too; the same points by |f| alone (pole_points) agree there.
+    assert pole_hits(expr, p, _RAY, 1e-3, 1e-5)[0] == pole_points(expr, p, 1e-3)[0], name
+
+
+def test_the_measure_on_many_hits_at_once_and_along_image_rays():
+    # hit_kinds is vectorised: the same kinds one by one and all together; ray_hit_kinds finds
+    # the hits of an image from their depths (and -1 where it is not asked).
+    from ga.poles import HIT_GROWS, HIT_ROOT, hit_kinds, ray_hit_kinds
+
+    expr = const("a1", 1.0) / (X - const("a2", 0.3)) - Y  # the pole plane x = 0.3, the root y = 1/(x − 0.3)
+    points = np.array([[0.3 + 1e-9, 0.5, 0.1], [0.8, 2.0, 0.0], [1.3, 1.0, 0.2], [0.3 - 1e-9, -1.0, 0.0]])
+    dirs = np.repeat(np.array([[1.0, 0.2, 0.1]]), 4, axis=0)
+    kinds = hit_kinds(expr, points, dirs, 1e-5)
+    assert kinds.tolist() == [HIT_GROWS, HIT_ROOT, HIT_ROOT, HIT_GROWS]
+    assert [int(hit_kinds(expr, points[i:i + 1], dirs[i:i + 1], 1e-5)[0]) for i in range(4)] == kinds.tolist()
+    forward = np.array([1.0, 0.0, 0.0])
+    origins = (points - 2.0 * dirs).reshape(2, 2, 3)
+    depth = np.full((2, 2), 2.0 * (dirs[0] @ forward))
+    mask = np.array([[True, True], [False, True]])
+    judged = ray_hit_kinds(expr, origins, dirs.reshape(2, 2, 3), forward, depth, mask, 1e-5)
+    assert judged.tolist() == [[HIT_GROWS, HIT_ROOT], [-1, HIT_GROWS]]
+
+
+def test_the_measure_keeps_the_roots_of_stress_tree_5480():
+    # f = (x⁻¹ − x/z − (a2/a3) y/z)² (a5 y³ z − (a7^½^½ + x)) + x: a double pole at z = 0 and roots
+    # hugging it, 1e-4 away.  Hits on them (the verified render's, stored in float32, ~1e-5 off
+    # the root along the ray) have |f| ~ 1e11 – "pole pixels" by |f| alone – and |g| across the
+    # window ±1.3e-4 rises past the root and falls back: a root by the located sign change.
+    from ga.poles import HIT_ROOT, hit_kinds
+
+    expr = parse_postfix("xa1^xz/-a2a3/yz/*-a4^a5ya6^z**a7a8^a8^x+-*x+",
+                         {"a1": -1.0, "a2": 3.1, "a3": -1.44, "a4": 2.0, "a5": -13.3, "a6": 3.0, "a7": -5.83,
+                          "a8": 0.5})
+    # The verified render's hit of its pixel (14, 24) at 32², and that pixel's ray direction.
+    p = np.array([[1.83631853e01, 2.76183518e01, -5.05727900e-05]])
+    g = compile_expr(expr)
+    assert abs(float(g(p[:, 0], p[:, 1], p[:, 2])[0])) > 1e11
+    direction = np.array([[-0.40178495, 0.8048846, -0.43672604]])
+    assert int(hit_kinds(expr, p, direction, 1e-4 * 20.0 / 15.0)[0]) == HIT_ROOT
