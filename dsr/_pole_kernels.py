@@ -31,7 +31,7 @@ from ._interval_kernels import interval_box
 from ._numba_config import njit
 # The field and its denominators are evaluated by the voxeliser's own interpreters (the tape's
 # block loop, the interval module's point loop): bit-identical to dsr.tape by construction.
-from ._tape_kernels import CLASS_NAN, CLASS_Z, run_points
+from ._tape_kernels import CLASS_NAN, CLASS_Z, OP_VAR, run_points
 from ._tape_kernels import DIVISION_EPSILON as EPS
 
 #: Whether numba compiles (the wrapper silences NumPy's warnings only for the plain-Python run).
@@ -117,8 +117,7 @@ def pole_cells(values, x0, x1, y0, y1, z0, z1, iso, f_codes, f_args, d_codes, d_
         # Every sample's classes came with the samples: the scan listed only the tested edges.
         nt = m
         t_code, t_q = codes, eq
-        t_da = np.empty(nt)
-        t_db = np.empty(nt)
+        t_da = t_db = np.empty(0)  # D at the ends: on the representative edges (below)
     else:
         eax, eidx = _unpack(codes, m)
         t_edge = np.empty(m, dtype=np.int64)
@@ -173,14 +172,30 @@ def pole_cells(values, x0, x1, y0, y1, z0, z1, iso, f_codes, f_args, d_codes, d_
         else:
             t_c[t, 0], t_c[t, 1] = zs[k], zs[k + one]
             g_b[t] = np.float64(values[i, j, k + one]) - iso
+    # D's bracket on an edge depends only on the coordinates D reads: the edges of one
+    # denominator that agree in those (a pole sheet's edges along the axes D does not read) share
+    # one – found on a representative edge each, and handed to the others.
+    reps, r_starts, rep_of = _representatives(t_code, starts, _reads(d_codes, d_args, d_lo, d_hi), nx, ny, nz)
+    r_ax = t_ax[reps]
+    r_p = t_p[reps]
+    r_c = t_c[reps]
+    nr = reps.shape[0]
     if use_classes:
-        _den_at_ends(t_ax, t_p, t_c, starts, d_codes, d_args, d_lo, d_hi, t_da, t_db, bx, by, bz, bout, bstack,
+        r_da = np.empty(nr)
+        r_db = np.empty(nr)
+        _den_at_ends(r_ax, r_p, r_c, r_starts, d_codes, d_args, d_lo, d_hi, r_da, r_db, bx, by, bz, bout, bstack,
                      counts)
-    t_lo = np.empty(nt)
-    t_hi = np.empty(nt)
-    t_zz = np.empty(nt, dtype=np.bool_)
-    _illinois(t_ax, t_p, t_c, t_da, t_db, starts, d_codes, d_args, d_lo, d_hi, steps, t_lo, t_hi, t_zz, bx, by, bz,
+    else:
+        r_da = t_da[reps]
+        r_db = t_db[reps]
+    r_lo = np.empty(nr)
+    r_hi = np.empty(nr)
+    r_zz = np.empty(nr, dtype=np.bool_)
+    _illinois(r_ax, r_p, r_c, r_da, r_db, r_starts, d_codes, d_args, d_lo, d_hi, steps, r_lo, r_hi, r_zz, bx, by, bz,
               bout, bstack, counts)
+    t_lo = r_lo[rep_of]
+    t_hi = r_hi[rep_of]
+    t_zz = r_zz[rep_of]
     # f − τ at the ends of each bracket (of D's zero; of f's own sign change where D vanishes
     # along a grid line), in blocks of points.
     g_lo = np.empty(nt)
@@ -360,6 +375,75 @@ def _f_at(todo, n, t_s, t_ax, t_p, t_c, f_codes, f_args, iso, g, bx, by, bz, bou
         for r in range(nb):
             g[todo[b0 + r]] = bout[r] - iso
         counts[C_POINTS] += nb
+
+
+@njit()
+def _reads(d_codes, d_args, d_lo, d_hi):
+    """Which coordinates each denominator's program reads: bit ``a`` for axis ``a`` (nd,)."""
+    nd = d_lo.shape[0]
+    out = np.zeros(nd, dtype=np.int64)
+    for q in range(nd):
+        for p in range(d_lo[q], d_hi[q]):
+            if d_codes[p] == OP_VAR:
+                out[q] |= 1 << int(d_args[p])
+    return out
+
+
+@njit()
+def _representatives(t_code, starts, reads, nx, ny, nz):
+    """The tested edges grouped by what D's bracket on them depends on: their denominator, axis,
+    index along the axis and their indices along the other axes that D reads (``reads[q]``
+    bits) – D's values along two edges of a group are the same numbers (its program never
+    loads the coordinates they differ in), so its Illinois steps are too.
+
+    Returns ``(reps, r_starts, rep_of)``: the representative edges (each group's first, in
+    order; denominator ``q``'s ``reps[r_starts[q]:r_starts[q + 1]]``) and each tested edge's
+    group, an index into ``reps``."""
+    nt = t_code.shape[0]
+    nd = reads.shape[0]
+    dom = max(nx * ny, ny * nz, nx * nz)  # the most keys of a group over two axes
+    table = np.empty(3 * dom, dtype=np.int64)
+    reps = np.empty(nt, dtype=np.int64)
+    rep_of = np.empty(nt, dtype=np.int64)
+    r_starts = np.zeros(nd + 1, dtype=np.int64)
+    nr = 0
+    for q in range(nd):
+        if reads[q] == 7:  # D reads x, y and z: every edge its own bracket
+            for t in range(starts[q], starts[q + 1]):
+                reps[nr] = t
+                rep_of[t] = nr
+                nr += 1
+            r_starts[q + 1] = nr
+            continue
+        table[:] = -1
+        for t in range(starts[q], starts[q + 1]):
+            code = t_code[t]
+            axis = code & 3
+            kept = reads[q] | (1 << axis)
+            if kept == 7:
+                reps[nr] = t
+                rep_of[t] = nr
+                nr += 1
+                continue
+            # the group's key: the kept indices (at most two axes) as one flat index
+            key = 0
+            scale = 1
+            if kept & 1:
+                key += ((code >> 2) & 0xFFFFF) * scale
+                scale *= nx
+            if kept & 2:
+                key += ((code >> 22) & 0xFFFFF) * scale
+                scale *= ny
+            if kept & 4:
+                key += (code >> 42) * scale
+            slot = axis * dom + key
+            if table[slot] < 0:
+                table[slot] = nr
+                reps[nr] = t
+                nr += 1
+            rep_of[t] = table[slot]
+        r_starts[q + 1] = nr
+    return reps[:nr], r_starts, rep_of
 
 
 @njit()
