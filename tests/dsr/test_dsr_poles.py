@@ -268,3 +268,24 @@ def test_sites_are_checked_before_voxelising():
     for bad in ([-1, -1, 0, -1], [-1, 0, -1, -1, -1], [-1, -1, -2, -1, -1], [-1, -1, 0, -1, 1]):
         with pytest.raises(ValueError, match="sites"):
             dsr.voxelise(tape, 6, DOM, sites=bad)
+
+
+def test_edges_that_agree_where_the_denominator_looks_share_its_bracket():
+    # D = x − 3 reads x alone: every tested edge (all along x, across the plane) gets the same
+    # D values along it, so D is evaluated on one of them – its two ends and <= 4 Illinois steps
+    # – and f at the two ends of each edge's bracket.
+    expr = c(1.0) / (X - c(3.0, "a2")) - c(0.25, "a3") * Y
+    assert_twins(expr, 21)
+    values = dsr.voxelise(compile_expr(expr), 21, DOM).values
+    counts = {}
+    with_classes(expr, values, DOM, counters=counts)
+    assert counts["tested_edges"] > 100
+    assert counts["points_evaluated"] <= 2 * counts["tested_edges"] + 2 + dsr.poles.DEFAULT_STEPS
+    # A cylinder of poles along y (D reads x and z): the edges along x and z of one (i, k) share
+    # (each edge its own bracket: >= 5 points an edge, D at both ends, a step, f at both ends).
+    expr = c(1.0) / (X * X + Z * Z - c(30.0, "a2")) - c(0.1, "a3") * Y
+    _, twin_counts = assert_twins(expr, 21)
+    counts = {}
+    with_classes(expr, dsr.voxelise(compile_expr(expr), 21, DOM).values, DOM, counters=counts)
+    assert counts["tested_edges"] == twin_counts["tested_edges"] > 100
+    assert counts["points_evaluated"] < 3 * counts["tested_edges"]
