@@ -3,12 +3,14 @@ the NumPy twin the tests hold it to, cell for cell and counter for counter).
 
 One pass over the grid, slab by slab (:func:`_scan`), computes the sides of the samples, finds the
 crossing edges eight at a time in word operations and – with the classes the voxeliser recorded
-– lists only the *tested* edges with their denominator, ordered by denominator once; then, in
-blocks of points per denominator, D at the tested edges' ends (:func:`_den_at_ends`), D's
-Illinois steps (:func:`_illinois`), f at the brackets' ends (:func:`_f_at_brackets`: the second
-end only where the first passes the test) or, where D vanishes along a grid line, f's own
-bisection (:func:`_bisect_f`); the decision, and the cells around the pole edges marked
-(:func:`_mark`).  Without classes the denominators are bounded per block of cells and
+– lists only the *tested* edges with their denominator, ordered by denominator once; the edges
+of a denominator that agree in the coordinates it reads share one bracket of its zero
+(:func:`_representatives`: D's program never loads the others, so its values along them are the
+same numbers); then, in blocks of points per denominator, D at the representatives' ends
+(:func:`_den_at_ends`), D's Illinois steps on them (:func:`_illinois`), f at every tested edge's
+bracket ends (:func:`_f_at_brackets`: the second end only where the first passes the test) or,
+where D vanishes along a grid line, f's own bisection (:func:`_bisect_f`); the decision, and the
+cells around the pole edges marked (:func:`_mark`).  Without classes the denominators are bounded per block of cells and
 evaluated at the crossing edges' ends (:func:`_tested_by_evaluation`).  Every ``t``, every point
 and every comparison is the twin's formula, so the two agree bit for bit.
 
