@@ -14,7 +14,8 @@ library finds them; ``ga.poles.pole_programs`` does), in one numba pass:
    end points of the crossing edges (the surface's edges, not the grid: a few thousand points
    at 40³);
 3. every crossing edge on which a denominator changes sign or vanishes is *tested*: the
-   denominator's zero bracketed by Illinois regula falsi, f at the bracket's ends, and the edge
+   denominator's zero bracketed by Illinois regula falsi (once for all the edges that agree in
+   the coordinates the denominator reads: the same numbers), f at the bracket's ends, and the edge
    is a **pole edge** when ``|f − τ|`` does not shrink towards the zero on either side;
 4. a cell touching a pole edge and no root edge is a **pole cell**.
 
