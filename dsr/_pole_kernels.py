@@ -10,8 +10,8 @@ same numbers); then, in blocks of points per denominator, D at the representativ
 (:func:`_den_at_ends`), D's Illinois steps on them (:func:`_illinois`), f at every tested edge's
 bracket ends (:func:`_f_at_brackets`: the second end only where the first passes the test) or,
 where D vanishes along a grid line, f's own bisection (:func:`_bisect_f`); the decision, and the
-cells around the pole edges marked (:func:`_mark`).  Without classes the denominators are bounded per block of cells and
-evaluated at the crossing edges' ends (:func:`_tested_by_evaluation`).  Every ``t``, every point
+cells around the pole edges marked (:func:`_mark`).  Without classes the denominators are bounded
+per block of cells and evaluated at the crossing edges' ends (:func:`_tested_by_evaluation`).  Every ``t``, every point
 and every comparison is the twin's formula, so the two agree bit for bit.
 
 Performance notes (each measured, ``docs/poles.md``): indices computed in the grid loops, and
