@@ -911,12 +911,20 @@ def _ray_search(codes, args, icodes, iargs, same, o, d, r, iso, t0r, width, k_lo
     (``> max_steps``: out of budget).
     """
     B = branching
-    level = 0
-    index = 0
     for lv in range(levels):
         mask[lv] = 0
         mono[lv] = 0
     out[0] = 0.0
+    # Start at the deepest level one of whose nodes holds all of k_lo:k_hi: every level above it
+    # evaluates just that node's one child that meets the leaves, clipped to the same [ta, tb] –
+    # the same box, so the same bounds, slope and points, and the same outcome (culled, a
+    # monotone bracket, or the descent to here); only the repeats (and their steps) are saved.
+    level = 0
+    span = B ** (levels - 1)
+    while level < levels - 2 and k_lo // (span // B) == (k_hi - 1) // (span // B):
+        span //= B
+        level += 1
+    index = k_lo // (span * B)
     while True:
         if steps >= max_steps:
             return steps + 1
@@ -1004,19 +1012,20 @@ def _ray_search(codes, args, icodes, iargs, same, o, d, r, iso, t0r, width, k_lo
 @njit()
 def _ray_first_root(codes, args, icodes, iargs, same, o, d, r, iso, t0, t1, B, levels, nleaves, leaf_scale, tolerance,
                     max_steps, jump_steps, reg_a, reg_b, reg_m, nreg, mask, mono, mono_g, g, tt, slo, shi, snan, spz,
-                    snz, stack, vlo, vhi, dlo, dhi, count, out, defer):
-    """Ray ``r``'s first crossing in the kept ranges ``reg_*[:nreg]`` of its group, or NaN.
+                    snz, stack, vlo, vhi, dlo, dhi, count, out, defer, q_start):
+    """Ray ``r``'s first crossing in the kept ranges ``reg_*[q_start:nreg]`` of its group, or NaN.
 
     ``defer``: the bracket is not refined but left in ``out`` (``out[0] = 3``, then ``a, b, ga,
     gb`` and :func:`_refine`'s ``tol``) for :func:`_refine_batch`; NaN is returned.
+    ``q_start > 0`` only after monotone ranges the caller searched already (no leaf searched).
     """
     width = t1[r] - t0[r]
-    if not width > 0.0 or nreg == 0:
+    if not width > 0.0 or nreg <= q_start:
         return math.nan
     steps = 0
     out[0] = 0.0
     k_done = 0.0  # leaves below this index were searched already
-    for q in range(nreg):
+    for q in range(q_start, nreg):
         if reg_m[q] != 0:
             # f strictly monotone on the slab for every ray of the group: a crossing iff the
             # ray's ends in it differ in sign.
@@ -1066,10 +1075,12 @@ def _batched_tile(codes, args, icodes, iargs, same, signs, o, d, t0, t1, start, 
                   nleaves, leaf_scale, tolerance, max_steps, jump_steps, t_out, counts, la, lb, lm, lsb, lsa, ln, gstart, gstop, gparent,
                   hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, bkind, bslot, bseg, sbx, sdx,
                   svlo, svhi, sdlo, sdhi, sok, slo, shi, snan, spz, snz,
-                  vlo, vhi, dlo, dhi, stack, mask, mono, mono_g, g, tt, out, hull, sa, sb, sdepth, rf, ri, pxyz, pst, pslot):
+                  vlo, vhi, dlo, dhi, stack, mask, mono, mono_g, g, tt, out, hull, sa, sb, sdepth, rf, ri, pxyz, pst, pslot,
+                  tile, mi, mab):
     """One tile of :func:`tiled_first_roots_kernel` with the batched pass: level ``L`` of the tile
     pass for all its groups at once (``l*[L]``: their ranges; ``l*[3, 0]``: the whole line), then
-    every ray's search in its 2×2 group's ranges."""
+    every ray's search in its 2×2 group's ranges.  ``pxyz`` (3, 2·tile), ``pst`` (depth, 2·tile),
+    ``mi`` (3, tile) int64 and ``mab`` (4, tile) are the first monotone ranges' scratch."""
     la[3, 0, 0], lb[3, 0, 0], lm[3, 0, 0], lsb[3, 0, 0], lsa[3, 0, 0] = 0.0, math.inf, 0, 0, 0
     ln[3, 0] = 1
     ng = 0
@@ -1113,14 +1124,68 @@ def _batched_tile(codes, args, icodes, iargs, same, signs, o, d, t0, t1, start, 
                                           hull, sa, sb, sdepth)
         if level == 0 and ln[0, 0] == 0:
             return
-    nb = 0
+    # Each ray's first range, when monotone (most rays that meet the surface): its two ends for
+    # all the tile's rays in one point batch (point_batch: the bits of _ray_first_root's one point
+    # at a time), then a crossing goes straight to the lockstep refinement and the rest of the
+    # ray's ranges to _ray_first_root, from the next range on – the same points, counters and t.
+    nm = 0
     for k in range(ng):
+        nr = ln[2, k]
+        if nr == 0:
+            continue  # nothing to search: the rays stay NaN (a call per ray saved)
         for r in range(gstart[k], gstop[k]):
+            if not t1[r] - t0[r] > 0.0:
+                continue
+            q = 0
+            while q < nr and lm[2, k, q] != 0 and not min(lb[2, k, q], t1[r]) > max(la[2, k, q], t0[r]):
+                q += 1  # a monotone range the ray misses: _ray_first_root's `continue`
+            if q < nr and lm[2, k, q] != 0:
+                a = max(la[2, k, q], t0[r])
+                b = min(lb[2, k, q], t1[r])
+                pxyz[0, nm], pxyz[1, nm], pxyz[2, nm] = o[r, 0] + a * d[r, 0], o[r, 1] + a * d[r, 1], o[r, 2] + a * d[r, 2]
+                pxyz[0, nm + tile], pxyz[1, nm + tile], pxyz[2, nm + tile] = (o[r, 0] + b * d[r, 0], o[r, 1] + b * d[r, 1],
+                                                                              o[r, 2] + b * d[r, 2])
+                mi[0, nm], mi[1, nm], mi[2, nm] = r, k, q
+                mab[0, nm], mab[1, nm] = a, b
+                nm += 1
+    if nm > 0:
+        # The a ends in slots [0, nm), the b ends in [tile, tile + nm): one batch of both.
+        for i in range(nm):
+            pxyz[0, nm + i], pxyz[1, nm + i], pxyz[2, nm + i] = pxyz[0, tile + i], pxyz[1, tile + i], pxyz[2, tile + i]
+        point_batch(codes, args, 2 * nm, pxyz[0], pxyz[1], pxyz[2], pst)
+        for i in range(nm):
+            mab[2, i], mab[3, i] = pst[0, i] - iso, pst[0, nm + i] - iso
+    nb = 0
+    im = 0
+    for k in range(ng):
+        nr = ln[2, k]
+        if nr == 0:
+            continue
+        for r in range(gstart[k], gstop[k]):
+            if not t1[r] - t0[r] > 0.0:
+                continue
+            q_start = 0
+            if im < nm and mi[0, im] == r:
+                q = mi[2, im]
+                a, b, ga, gb = mab[0, im], mab[1, im], mab[2, im], mab[3, im]
+                im += 1
+                counts[r, C_POINTS] += 2
+                counts[r, C_MONOTONE] += 1
+                if (ga > 0.0) != (gb > 0.0):
+                    # counts[r, C_STEPS] stays 0: no step was taken
+                    rf[0, nb], rf[1, nb], rf[3, nb], rf[4, nb] = a, b, ga, gb
+                    rf[6, nb] = tolerance * (t1[r] - t0[r])
+                    ri[0, nb] = r
+                    nb += 1
+                    continue
+                q_start = q + 1
+                if q_start >= nr:
+                    continue
             out[0] = 0.0  # _ray_first_root leaves it alone for a ray with nothing to search
             t_out[r] = _ray_first_root(codes, args, icodes, iargs, same, o, d, r, iso, t0, t1, B, levels, nleaves, leaf_scale,
-                                       tolerance, max_steps, jump_steps, la[2, k], lb[2, k], lm[2, k], ln[2, k],
+                                       tolerance, max_steps, jump_steps, la[2, k], lb[2, k], lm[2, k], nr,
                                        mask, mono, mono_g, g, tt, slo, shi, snan, spz, snz, stack, vlo, vhi, dlo, dhi,
-                                       counts[r], out, True)
+                                       counts[r], out, True, q_start)
             if out[0] == 3.0:
                 rf[0, nb], rf[1, nb], rf[3, nb], rf[4, nb], rf[6, nb] = out[1], out[2], out[3], out[4], out[5]
                 ri[0, nb] = r
@@ -1233,8 +1298,10 @@ def tiled_first_roots_kernel(codes, args, icodes, iargs, same, depth, o, d, iso,
         sok = np.empty(nb, dtype=np.bool_)
         rf = np.empty((9, tile if batched else 1))
         ri = np.empty((4, tile if batched else 1), dtype=np.int64)
-        pxyz = np.empty((3, tile if batched else 1))
-        pst = np.empty((dd, tile if batched else 1))
+        pxyz = np.empty((3, 2 * tile if batched else 1))
+        pst = np.empty((dd, 2 * tile if batched else 1))
+        mi = np.empty((3, tile if batched else 1), dtype=np.int64)
+        mab = np.empty((4, tile if batched else 1))
         pslot = np.empty(tile if batched else 1, dtype=np.int64)
         for blk in range(w, nblocks, nworkers):
             start = blk * tile
@@ -1246,7 +1313,7 @@ def tiled_first_roots_kernel(codes, args, icodes, iargs, same, depth, o, d, iso,
                               B, levels, nleaves, leaf_scale, tolerance, max_steps, jump_steps, t_out, counts, la, lb, lm, lsb, lsa, ln,
                               gstart, gstop, gparent, hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz,
                               bnz, bkind, bslot, bseg, sbx, sdx, svlo, svhi, sdlo, sdhi, sok, slo, shi, snan, spz, snz, vlo, vhi, dlo, dhi, stack, mask, mono, mono_g, g, tt,
-                              out, hull, sa, sb, sdepth, rf, ri, pxyz, pst, pslot)
+                              out, hull, sa, sb, sdepth, rf, ri, pxyz, pst, pslot, tile, mi, mab)
                 continue
             # Level 0 starts from the whole line; its ranges are clipped to the tile's rays.
             ra[3, 0], rb[3, 0], rm[3, 0], rsb[3, 0], rsa[3, 0] = 0.0, math.inf, 0, 0, 0
@@ -1274,7 +1341,7 @@ def tiled_first_roots_kernel(codes, args, icodes, iargs, same, depth, o, d, iso,
                         t_out[r] = _ray_first_root(codes, args, icodes, iargs, same, o, d, r, iso, t0, t1, B, levels, nleaves,
                                                    leaf_scale, tolerance, max_steps, jump_steps, ra[2], rb[2], rm[2],
                                                    n2, mask, mono, mono_g, g, tt, slo, shi, snan, spz, snz, stack, vlo, vhi,
-                                                   dlo, dhi, counts[r], out, False)
+                                                   dlo, dhi, counts[r], out, False, 0)
 
 
 @njit(parallel=True)
