@@ -531,11 +531,12 @@ def _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gsta
             tr[k, 4] += 1.0
             bw[m, 0], bw[m, 1] = work[w, 0], work[w, 1]
             bwi[m, 0], bwi[m, 1], bwi[m, 2] = k, wint[w, 1], wint[w, 2]
-            h = hulls[k]
             ta, tb = bw[m, 0], bw[m, 1]
-            bx[0, m], bx[1, m] = _span(h[0, 0], h[1, 0], h[2, 0], h[3, 0], ta, tb)
-            bx[2, m], bx[3, m] = _span(h[0, 1], h[1, 1], h[2, 1], h[3, 1], ta, tb)
-            bx[4, m], bx[5, m] = _span(h[0, 2], h[1, 2], h[2, 2], h[3, 2], ta, tb)
+            # Indexed in place, not through a view hulls[k]: a view per slab costs a reference
+            # count up and down (atomic; the profile's largest item, docs/accuracy.md).
+            bx[0, m], bx[1, m] = _span(hulls[k, 0, 0], hulls[k, 1, 0], hulls[k, 2, 0], hulls[k, 3, 0], ta, tb)
+            bx[2, m], bx[3, m] = _span(hulls[k, 0, 1], hulls[k, 1, 1], hulls[k, 2, 1], hulls[k, 3, 1], ta, tb)
+            bx[4, m], bx[5, m] = _span(hulls[k, 0, 2], hulls[k, 1, 2], hulls[k, 2, 2], hulls[k, 3, 2], ta, tb)
             m += 1
         if m == 0:
             continue
@@ -563,10 +564,9 @@ def _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gsta
                         continue
                     tr[k, 4] += 1.0
                     counts[gstart[k], C_INTERVALS] += 1
-                    h = hulls[k]
                     for c in range(6):
                         sbx[c, ns] = bx[c, i]
-                        sdx[c, ns] = h[2 + c % 2, c // 2]
+                        sdx[c, ns] = hulls[k, 2 + c % 2, c // 2]
                     bslot[i] = ns
                     ns += 1
         if ns > 0:

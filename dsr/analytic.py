@@ -519,7 +519,7 @@ def first_roots(
                                                  slab_floor, slab_budget)
             finally:
                 numba.set_parallel_chunksize(previous)
-    total = counts.sum(axis=0)
+    total = _column_totals(counts)
     counters = {
         "iterations": int(counts[:, 2].max(initial=0)),
         "intervals_evaluated": int(total[0]),
@@ -529,6 +529,16 @@ def first_roots(
         "monotone_brackets": int(total[5]),
     }
     return t, counters
+
+
+def _column_totals(counts: np.ndarray) -> np.ndarray:
+    """``counts.sum(axis=0)`` of an (n, k) int64 array, the same integers, ~6× faster: NumPy's
+    reduction over the long axis of a narrow C array runs k-wide rows (6.6 ms for the search's
+    (250,000, 6) counters, 1.1 ms as rows of 128·k)."""
+    n, k = counts.shape
+    whole = n - n % 128
+    wide = counts[:whole].reshape(-1, 128 * k).sum(axis=0).reshape(128, k).sum(axis=0)
+    return wide + counts[whole:].sum(axis=0)
 
 
 def clip_rays(origins, directions, box) -> tuple[np.ndarray, np.ndarray]:

@@ -575,3 +575,12 @@ def test_over_budget_batched_pass_is_the_group_by_group_pass_on_random_programs(
     else:
         np.testing.assert_array_equal(a, b)
     assert ca["unresolved"] == cb["unresolved"]
+
+
+@pytest.mark.parametrize("n", [0, 5, 128, 1000, 250_001])
+def test_the_counters_totals_are_numpys_column_sums(n):
+    # first_roots' totals by rows of 128·k (the long-axis reduction was 6.6 ms at 500²).
+    counts = np.random.default_rng(n).integers(0, 2**40, (n, 6))
+    got = dsr.analytic._column_totals(counts)
+    assert got.dtype == np.int64
+    np.testing.assert_array_equal(got, counts.sum(axis=0))
