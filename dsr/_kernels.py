@@ -1167,6 +1167,146 @@ def normal_at(values, flat, i, j, k, u, v, w, hx, hy, hz):
     return gx, gy, gz
 
 
+# ------------------------------------------------------------------------------------------------
+# The per-hit normal with a cell's differences reused (issue 15 part 1)
+# ------------------------------------------------------------------------------------------------
+# Neighbouring hits nearly always share their cell (at 60³ → 500² a cell covers 8–25 pixels),
+# and so all 24 central differences of :func:`normal_at`'s interior branch: the object-order
+# tail keeps them per cell in a small direct-mapped cache, and per hit only the eight weights
+# and the 24 products and sums remain – the same float operations in the same order, hence
+# normal_at's bits.  Row ``s`` of the cache ``dc`` (NSLOTS, NDIFF) float64 holds the differences
+# of the interior cell whose flat index (``i + nx j + nx ny k``) is ``dkey[s]`` (-1: none):
+# gx's eight in normal_at's corner order (di fastest), then gy's, then gz's.
+NDIFF = 24
+#: Cache slots: a cell's slot is the low two bits of each of its indices, so the up to 4×4×4
+#: neighbouring cells a tile's hits fall in never evict one another.
+NSLOTS = 64
+
+
+@njit(inline=True)
+def diff_slot(i, j, k):
+    """The cache slot of cell ``(i, j, k)`` (see ``NSLOTS``)."""
+    return (i & 3) | ((j & 3) << 2) | ((k & 3) << 4)
+
+
+@njit(inline=True)
+def interior_cell(nx, ny, nz, i, j, k):
+    """Whether all eight corners of cell ``(i, j, k)`` of an ``nx × ny × nz`` grid have central
+    differences on every axis (:func:`normal_at`'s interior branch; else its general loop)."""
+    return 1 <= i and i + 2 < nx and 1 <= j and j + 2 < ny and 1 <= k and k + 2 < nz
+
+
+@njit(inline=True)
+def cell_differences(flat, p0, sy, sz, dc, s):
+    """Write the 24 central differences of the interior cell at flat index ``p0`` (strides
+    ``sy = nx``, ``sz = nx ny``) to ``dc[s]``: :func:`normal_at`'s expressions, so the same
+    values (in the volume's dtype, widened exactly to float64)."""
+    p1 = p0 + sy
+    p2 = p0 + sz
+    p3 = p2 + sy
+    a00 = flat[p0]
+    a01 = flat[p0 + 1]
+    a10 = flat[p1]
+    a11 = flat[p1 + 1]
+    a20 = flat[p2]
+    a21 = flat[p2 + 1]
+    a30 = flat[p3]
+    a31 = flat[p3 + 1]
+    dc[s, 0] = a01 - flat[p0 - 1]
+    dc[s, 1] = flat[p0 + 2] - a00
+    dc[s, 2] = a11 - flat[p1 - 1]
+    dc[s, 3] = flat[p1 + 2] - a10
+    dc[s, 4] = a21 - flat[p2 - 1]
+    dc[s, 5] = flat[p2 + 2] - a20
+    dc[s, 6] = a31 - flat[p3 - 1]
+    dc[s, 7] = flat[p3 + 2] - a30
+    dc[s, 8] = a10 - flat[p0 - sy]
+    dc[s, 9] = a11 - flat[p0 + 1 - sy]
+    dc[s, 10] = flat[p1 + sy] - a00
+    dc[s, 11] = flat[p1 + 1 + sy] - a01
+    dc[s, 12] = a30 - flat[p2 - sy]
+    dc[s, 13] = a31 - flat[p2 + 1 - sy]
+    dc[s, 14] = flat[p3 + sy] - a20
+    dc[s, 15] = flat[p3 + 1 + sy] - a21
+    dc[s, 16] = a20 - flat[p0 - sz]
+    dc[s, 17] = a21 - flat[p0 + 1 - sz]
+    dc[s, 18] = a30 - flat[p1 - sz]
+    dc[s, 19] = a31 - flat[p1 + 1 - sz]
+    dc[s, 20] = flat[p2 + sz] - a00
+    dc[s, 21] = flat[p2 + 1 + sz] - a01
+    dc[s, 22] = flat[p3 + sz] - a10
+    dc[s, 23] = flat[p3 + 1 + sz] - a11
+
+
+@njit(inline=True)
+def normal_from_differences(dc, s, u, v, w, hx, hy, hz):
+    """:func:`normal_at`'s interior branch from the cell's differences ``dc[s]`` (written by
+    :func:`cell_differences`) at local ``(u, v, w)``: its weights, products and sums in its
+    order, so its bits.  Returns the raw gradient ``(gx, gy, gz)`` (world units)."""
+    u0 = 1.0 - u
+    v0 = 1.0 - v
+    w0 = 1.0 - w
+    w000 = u0 * v0 * w0
+    w100 = u * v0 * w0
+    w010 = u0 * v * w0
+    w110 = u * v * w0
+    w001 = u0 * v0 * w
+    w101 = u * v0 * w
+    w011 = u0 * v * w
+    w111 = u * v * w
+    gx = 0.0
+    gx += w000 * dc[s, 0]
+    gx += w100 * dc[s, 1]
+    gx += w010 * dc[s, 2]
+    gx += w110 * dc[s, 3]
+    gx += w001 * dc[s, 4]
+    gx += w101 * dc[s, 5]
+    gx += w011 * dc[s, 6]
+    gx += w111 * dc[s, 7]
+    gy = 0.0
+    gy += w000 * dc[s, 8]
+    gy += w100 * dc[s, 9]
+    gy += w010 * dc[s, 10]
+    gy += w110 * dc[s, 11]
+    gy += w001 * dc[s, 12]
+    gy += w101 * dc[s, 13]
+    gy += w011 * dc[s, 14]
+    gy += w111 * dc[s, 15]
+    gz = 0.0
+    gz += w000 * dc[s, 16]
+    gz += w100 * dc[s, 17]
+    gz += w010 * dc[s, 18]
+    gz += w110 * dc[s, 19]
+    gz += w001 * dc[s, 20]
+    gz += w101 * dc[s, 21]
+    gz += w011 * dc[s, 22]
+    gz += w111 * dc[s, 23]
+    return gx * (0.5 / hx), gy * (0.5 / hy), gz * (0.5 / hz)
+
+
+# Inlined (numba IR) into its callers, as shade: a call would pay the reference counting of its
+# four array arguments per hit.
+@njit(inline=True)
+def normal_cached(values, flat, dc, dkey, i, j, k, u, v, w, hx, hy, hz):
+    """:func:`normal_at` (the same bits), an interior cell's differences taken from the cache
+    ``dc`` / ``dkey`` (see ``NDIFF``) and computed into it on a miss.  Cells on the grid's faces
+    take :func:`normal_at` itself.  Returns ``(gx, gy, gz, computed)``: ``computed`` is 1 when
+    the differences were read from the volume (a miss or a face cell), else 0."""
+    nx, ny, nz = values.shape
+    if not interior_cell(nx, ny, nz, i, j, k):
+        gx, gy, gz = normal_at(values, flat, i, j, k, u, v, w, hx, hy, hz)
+        return gx, gy, gz, 1
+    p0 = i + nx * j + nx * ny * k
+    s = diff_slot(i, j, k)
+    miss = 0
+    if dkey[s] != p0:
+        cell_differences(flat, p0, nx, nx * ny, dc, s)
+        dkey[s] = p0
+        miss = 1
+    gx, gy, gz = normal_from_differences(dc, s, u, v, w, hx, hy, hz)
+    return gx, gy, gz, miss
+
+
 @njit()
 def _powi(x, n):
     """``x ** n`` for an integer ``n >= 0`` by binary exponentiation."""

@@ -74,11 +74,13 @@ from ._kernels import (
     HB_UX,
     HB_UY,
     HB_UZ,
+    NDIFF,
     NHB,
+    NSLOTS,
     cast,
     cell_frame,
     cell_rect,
-    normal_at,
+    normal_cached,
     shade_hits,
     unit_normals,
 )
@@ -572,6 +574,10 @@ def splat_image(field, params, flags, shading, work, out):
         bk = np.empty(T * T, dtype=np.int64)
         hb = np.empty((NHB, T * T))  # the tile's hits for the batched normals and shading
         hpix = np.empty(T * T, dtype=np.int64)
+        # The interior cells' central differences, kept across the tile row's hits (neighbouring
+        # hits share their cell: dsr._kernels.normal_cached).
+        dc = np.empty((NSLOTS, NDIFF))
+        dkey = np.full(NSLOTS, -1, dtype=np.int64)
         for tx in range(ntx):
             ca = tx << SPLAT_TILE_SHIFT
             cb = min(ca + T, W)
@@ -939,7 +945,8 @@ def splat_image(field, params, flags, shading, work, out):
                     lu = _clamp01((gx_w - ox0) * ihx - ci)
                     lv = _clamp01((gy_w - oy0) * ihy - cj)
                     lw = _clamp01((gz_w - oz0) * ihz - ck)
-                    gx, gy, gz = normal_at(values, flat, ci, cj, ck, lu, lv, lw, hx, hy, hz)
+                    gx, gy, gz, _miss = normal_cached(values, flat, dc, dkey, ci, cj, ck,
+                                                      lu, lv, lw, hx, hy, hz)
                     n_normals += 1
                     hb[HB_PX, nh] = gx_w
                     hb[HB_PY, nh] = gy_w
