@@ -23,8 +23,8 @@ from .camera import Camera
 from .scene import Scene
 from .volume import Volume
 
-__all__ = ["cast_reference", "cell_depths_reference", "render_reference", "shade_hits_reference",
-           "start_depths_reference"]
+__all__ = ["cast_reference", "cell_depths_reference", "normals_reference", "render_reference",
+           "shade_hits_reference", "start_depths_reference"]
 
 _DENSE = 4001
 
@@ -218,6 +218,37 @@ def shade_hits_reference(points, directions, gradients, scene: Scene, forward):
         colours[h] = _shade(normals[h], -u, p, scene, np.asarray(forward, float),
                             lambda *_: False, 0.0)
     return normals, colours
+
+
+def normals_reference(values: np.ndarray, spacing, cells: np.ndarray, local: np.ndarray) -> np.ndarray:
+    """The NumPy twin of ``dsr._kernels.normal_at`` and ``normal_cached`` (the raw gradient at
+    each hit): ``numpy.gradient`` of the whole volume in float64 (central differences inside,
+    one-sided on the faces), interpolated trilinearly – no per-cell differences, no cache.
+
+    Parameters
+    ----------
+    values : ndarray, shape (nx, ny, nz)
+        The volume (any real dtype; differenced in float64, so a float32 volume's kernel
+        differences, rounded to float32, agree to ~1e-7 relative).
+    spacing : sequence of 3 float
+        Voxel spacing (world units).
+    cells : ndarray, shape (n, 3), int
+        Each hit's cell ``(i, j, k)``.
+    local : ndarray, shape (n, 3)
+        Each hit's cell-local point in [0, 1]³.
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        The gradients (world units); NaN or inf where the voxels they read are.
+    """
+    vals = np.asarray(values, dtype=np.float64)
+    with np.errstate(invalid="ignore", over="ignore"):
+        grads = np.stack(np.gradient(vals, *np.asarray(spacing, dtype=np.float64), edge_order=1), axis=-1)
+        out = np.empty((len(cells), 3))
+        for h, ((i, j, k), p) in enumerate(zip(np.asarray(cells), np.asarray(local, dtype=np.float64))):
+            out[h] = [_trilinear(grads[i : i + 2, j : j + 2, k : k + 2, a], p) for a in range(3)]
+    return out
 
 
 def render_reference(volume: Volume, camera: Camera, scene: Scene | None = None, *,
