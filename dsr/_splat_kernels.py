@@ -874,9 +874,11 @@ def splat_image(field, params, flags, shading, work, out):
                                     bi[p] = i
                                     bj[p] = j
                                     bk[p] = k
-            # The tile's pixels: misses written at once, hits gathered (their normals' voxel
-            # reads are per hit), then normalised and shaded in loops over the tile's hits that
-            # run four at a time (dsr._kernels.unit_normals / shade_hits: the same bits).
+            # The tile's pixels: misses written at once, hits gathered (their normals from the
+            # tile row's cache of cells' differences, dsr._kernels.normal_cached: a cell's voxels
+            # are read once for all its hits), then normalised and shaded in loops over the
+            # tile's hits that run four at a time (dsr._kernels.unit_normals / shade_hits: the
+            # same bits).
             nh = 0
             for row in range(ra, rb):
                 orow = row - row0
