@@ -13,6 +13,7 @@ hits in face cells, with NaN and infinite voxels, in float32 and float64 (and in
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -251,4 +252,4 @@ def test_kernel_tests_run_without_jit():
          "-k", "not renders and not without_jit", str(Path(__file__).relative_to(ROOT))],
         capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
-    assert " passed" in out.stdout and "skipped" not in out.stdout and " 10 passed" in out.stdout
+    assert re.search(r"\b10 passed", out.stdout) and "skipped" not in out.stdout
