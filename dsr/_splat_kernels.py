@@ -629,7 +629,8 @@ def splat_image(field, params, flags, shading, work, out):
         # column of an axis the ray runs parallel to, a state (0 splat, 1 miss, 2 march it),
         # and the best hit so far: entry parameter and axis, hit parameter, cell.
         # The rays' numbers are views of one structure-of-arrays buffer (one base pointer for
-        # the vectorised row pass; zeros, so that lanes past the image's edge stay finite).
+        # the vectorised row pass; lanes past the image's edge hold extrapolated rays, possibly
+        # inf or NaN, which the passes' selects discard).
         rd = np.zeros(_R_N)
         pox = rd[_R_OX:_R_OX + _TT]
         poy = rd[_R_OY:_R_OY + _TT]

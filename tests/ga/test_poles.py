@@ -314,27 +314,28 @@ def test_the_measure_keeps_true_roots(name, expr, point):
     assert not pole_hits(expr, np.array([point]), _RAY, 1e-3, 1e-5)[0], name
 
 
-@pytest.mark.parametrize("name, expr, point, kind", [
-    ("pole", const("a1", 1.0) / (X - const("a2", 0.3)), (0.3 + 1e-9, 0.0, 0.0), "grows"),
+@pytest.mark.parametrize("name, expr, point, kind, large", [
+    ("pole", const("a1", 1.0) / (X - const("a2", 0.3)), (0.3 + 1e-9, 0.0, 0.0), "grows", True),
     # y/(y·y): 1/y outside the guard band |y| < 1e-6, y/eps inside – continuous there, with a
     # "root" at y = 0 that the window's first bisections step into at once (its ends straddle the
     # band): the final bracket lies inside the band, so it is the protected division's.
-    ("guard band of an even power", Y / (Y * Y), (0.0, 1.1e-6, 0.0), "grows"),
-    ("guard band, 15.1 x / x²", const("a1", 15.1) * X / (X * X), (1e-7, 0.0, 0.0), "grows"),
+    ("guard band of an even power", Y / (Y * Y), (0.0, 1.1e-6, 0.0), "grows", True),
+    ("guard band, 15.1 x / x²", const("a1", 15.1) * X / (X * X), (1e-7, 0.0, 0.0), "grows", True),
     # A double pole (no sign change of f across it); an isolated protected 0/0 (f = 1 but 0 at
     # x = 0 itself: the hit on it is a "sign change" whose |f| never shrinks – a jump).
     ("double pole", const("a1", 1.0) / ((X - const("a2", 0.3)) * (X - const("a2", 0.3))), (0.3 + 1e-9, 0.0, 0.0),
-     "none"),
-    ("isolated 0/0", X / X - const("a1", 1e-9) * Y, (0.0, 0.0, 0.0), "grows"),
-    ("tangent", (X - const("a2", 0.3)) * (X - const("a2", 0.3)) + const("a1", 1e-12), (0.3, 0.0, 0.0), "none"),
+     "none", True),
+    ("isolated 0/0", X / X - const("a1", 1e-9) * Y, (0.0, 0.0, 0.0), "grows", False),
+    ("tangent", (X - const("a2", 0.3)) * (X - const("a2", 0.3)) + const("a1", 1e-12), (0.3, 0.0, 0.0), "none", False),
 ])
-def test_the_measure_tells_poles_and_non_roots(name, expr, point, kind):
+def test_the_measure_tells_poles_and_non_roots(name, expr, point, kind, large):
     from ga.poles import HIT_GROWS, HIT_NO_SIGN_CHANGE, pole_hits, pole_points
 
     assert _kind(expr, point) == {"grows": HIT_GROWS, "none": HIT_NO_SIGN_CHANGE}[kind], name
     p = np.array([point])
-    # A pole pixel when |f| is large too; the same points by |f| alone (pole_points) agree there.
-    assert pole_hits(expr, p, _RAY, 1e-3, 1e-5)[0] == pole_points(expr, p, 1e-3)[0], name
+    # A pole pixel exactly when |f| is large too (the cases say which are): no root to spare it.
+    assert pole_points(expr, p, 1e-3)[0] == large, name
+    assert pole_hits(expr, p, _RAY, 1e-3, 1e-5)[0] == large, name
 
 
 def test_the_measure_on_many_hits_at_once_and_along_image_rays():
