@@ -399,14 +399,21 @@ def test_the_lane_passes_match_a_scalar_twin():
     assert examined > 0 and tested > 0 and taken > 0
 
 
-def test_the_lane_passes_match_a_scalar_twin_without_jit():
+def _without_jit(call):
+    """Run ``t.<call>`` of this module in a subprocess with ``NUMBA_DISABLE_JIT=1``; its printed
+    results as a list of strings."""
     code = ("import sys; sys.path.insert(0, 'tests/dsr'); import test_dsr_splat as t; "
-            "print('ok', *t._check_lane_passes(6, 60))")
+            f"r = t.{call}; print('ok', *(r if isinstance(r, tuple) else (r,)))")
     env = dict(os.environ, NUMBA_DISABLE_JIT="1", PYTHONPATH=str(ROOT))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
                          env=env, timeout=600)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
-    assert out.stdout.startswith("ok ") and int(out.stdout.split()[3]) > 0
+    assert out.stdout.startswith("ok ")
+    return out.stdout.split()[1:]
+
+
+def test_the_lane_passes_match_a_scalar_twin_without_jit():
+    assert int(_without_jit("_check_lane_passes(6, 60)")[2]) > 0
 
 
 def _check_tile_rays(seed, rounds=200):
@@ -457,10 +464,4 @@ def test_the_tile_rays_are_render_images():
 
 
 def test_the_tile_rays_are_render_images_without_jit():
-    code = ("import sys; sys.path.insert(0, 'tests/dsr'); import test_dsr_splat as t; "
-            "print('ok', t._check_tile_rays(9, 40))")
-    env = dict(os.environ, NUMBA_DISABLE_JIT="1", PYTHONPATH=str(ROOT))
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
-                         env=env, timeout=600)
-    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
-    assert out.stdout.startswith("ok ") and int(out.stdout.split()[1]) > 0
+    assert int(_without_jit("_check_tile_rays(9, 40)")[0]) > 0
