@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 
 import cloudpickle  # a dependency of distributed
 import dask
@@ -351,3 +352,44 @@ def test_workbench_evolve_with_scheduler_renders_on_the_cluster(cluster, tmp_pat
     err = capsys.readouterr().err
     assert f"rendering on the Dask cluster at {lc.scheduler_address}" in err and "warning" not in err
     assert len(Session.load(str(tmp_path / "s")).current) == 4
+
+
+# ---------------------------------------------------------------------------------------------
+# A cluster left without workers: a batch gives TaskErrors after no_workers_timeout, not a hang
+# ---------------------------------------------------------------------------------------------
+def sleep_then_render(task, settings, seconds):
+    time.sleep(seconds)
+    return render_equation_task(task, settings)
+
+
+def test_a_cluster_without_workers_gives_task_errors_instead_of_waiting_for_ever():
+    # A scheduler with no worker (all dead, none restarted): as_completed alone never returns.
+    with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None,
+                                  scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}) as lc, \
+            distributed.Client(lc, set_as_default=False) as client:
+        ex = DaskExecutor(client, kernel_threads=1, no_workers_timeout=1.0)
+        seen = []
+        start = time.monotonic()
+        out = list(ex.map(render_equation_task, BATCH[:3], args=(SETTINGS,), progress=lambda i, r: seen.append(i)))
+        elapsed = time.monotonic() - start
+    assert [i for i, _ in out] == [0, 1, 2] and seen == [0, 1, 2]
+    for i, err in out:
+        assert isinstance(err, TaskError) and err.kind == "worker" and err.equation == BATCH[i].postfix
+        assert "had no worker for 1 s" in err.message and "no_workers_timeout" in err.message, err.message
+    assert 1.0 <= elapsed < 30.0
+
+
+def test_busy_workers_are_never_timed_out_however_long_the_tasks(cluster, local_tiles):
+    # Tasks longer than no_workers_timeout on a cluster that has its workers: all results come.
+    _, client = cluster
+    client.wait_for_workers(2, timeout=60)
+    ex = DaskExecutor(client, no_workers_timeout=0.4)
+    out = dict(ex.map(sleep_then_render, BATCH[:2], args=(SETTINGS, 1.5)))
+    assert _pngs([out[0], out[1]]) == _pngs(local_tiles[:2])
+
+
+@pytest.mark.parametrize("bad", [0, -1.0])
+def test_no_workers_timeout_must_be_positive(cluster, bad):
+    _, client = cluster
+    with pytest.raises(ValueError, match="no_workers_timeout must be positive"):
+        DaskExecutor(client, no_workers_timeout=bad)

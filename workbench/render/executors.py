@@ -35,6 +35,10 @@ Failures
   a task for environmental reasons (``MemoryError``, ``OSError``) are retried ``retries`` times.
 * A task that fails on its *input* (a bad equation, a surface that cannot be framed) returns a
   :class:`TaskError` naming the surface and the reason; the rest of the batch completes.
+* A cluster left with *no worker at all* (every worker dead and none restarted, or a scheduler
+  that never had one) would keep a batch waiting for ever: after ``no_workers_timeout`` seconds
+  without a worker, the tasks not yet finished come back as :class:`TaskError` (kind
+  ``"worker"``), the finished ones having been delivered already.
 
 Determinism
 -----------
@@ -95,6 +99,7 @@ import abc
 import concurrent.futures as _cf
 import os
 import socket
+import time
 import traceback
 import weakref
 from dataclasses import replace
@@ -393,6 +398,11 @@ class DaskExecutor(Executor):
         numba threads each task may use.  ``"auto"``: a host's cores divided by the Dask threads
         on that host (at least 1), so that workers sharing a machine do not oversubscribe it;
         ``None`` leaves numba's default (all cores).
+    no_workers_timeout : float or None, default: 60
+        Seconds a batch waits while the cluster has no worker at all (time the scheduler has to
+        bring dead workers back); then each unfinished task comes back as a :class:`TaskError`
+        of kind ``"worker"``.  ``None`` waits for ever.  A cluster whose workers are busy is never
+        timed out, however long its tasks take.
 
     Notes
     -----
@@ -402,7 +412,10 @@ class DaskExecutor(Executor):
 
     name = "dask"
 
-    def __init__(self, address, *, retries: int = 2, timeout: float = 10.0, kernel_threads="auto"):
+    def __init__(self, address, *, retries: int = 2, timeout: float = 10.0, kernel_threads="auto",
+                 no_workers_timeout: float | None = 60.0):
+        if no_workers_timeout is not None and not no_workers_timeout > 0:
+            raise ValueError(f"no_workers_timeout must be positive seconds or None, not {no_workers_timeout!r}")
         if isinstance(address, str):
             # Fail fast and in one line (issue 16): a bad address, a closed port or a server that
             # is not a Dask scheduler (an HTTP server, which never answers, or one that sends bytes
@@ -426,6 +439,7 @@ class DaskExecutor(Executor):
                 raise ConnectionError(f"cannot reach the Dask scheduler at {address}: {_line(exc)}") from None
             self._owns_client = True
         self.retries = int(retries)
+        self.no_workers_timeout = no_workers_timeout
         self._kernel_threads = kernel_threads
         # Volumes already on the cluster, keyed weakly so that a dropped volume is released.
         self._scattered: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -464,7 +478,7 @@ class DaskExecutor(Executor):
         return self._kernel_threads
 
     def map(self, fn, items, *, args=(), progress=None):
-        from distributed import KilledWorker, as_completed
+        from distributed import KilledWorker
 
         items = list(items)
         if not items:
@@ -476,8 +490,9 @@ class DaskExecutor(Executor):
         ]
         index_of = {fut.key: i for i, fut in enumerate(futures)}
         suspects = []  # given up by the scheduler after worker deaths: theirs, or a neighbour's?
+        stranded = []  # unfinished when the cluster had been without workers too long
         try:
-            for fut in as_completed(futures, loop=self.client.loop):
+            for fut in self._completed(futures, stranded):
                 index = index_of[fut.key]
                 result = self._outcome(fut, index, items[index], KilledWorker)
                 fut.release()
@@ -488,15 +503,64 @@ class DaskExecutor(Executor):
                 yield index, result
         finally:
             self.client.cancel([f for f in futures if not f.done()])
+        for index in sorted(index_of[f.key] for f in stranded):
+            result = self._no_workers_error(index, items[index])
+            _notify(progress, index, result)
+            yield index, result
         for index in suspects:  # one at a time, so that no other task shares a worker with it
             fut = self.client.submit(run_task, fn, index, items[index], *args, kernel_threads=self.kernel_threads,
                                      retries=self.retries, pure=False)
             try:
-                result = self._outcome(fut, index, items[index], KilledWorker, alone=True)
+                if list(self._completed([fut], stranded)):
+                    result = self._outcome(fut, index, items[index], KilledWorker, alone=True)
+                else:
+                    result = self._no_workers_error(index, items[index])
             finally:
+                self.client.cancel([fut])
                 fut.release()
             _notify(progress, index, result)
             yield index, result
+
+    def _completed(self, futures, stranded: list) -> Iterator:
+        """``futures`` as they finish; those left when the cluster has had no worker for
+        ``no_workers_timeout`` seconds are appended to ``stranded`` instead.
+
+        ``as_completed`` alone waits for ever on a cluster without workers; here it waits in
+        periods of at most 5 s and looks at the workers in between (one scheduler call a period,
+        never while results arrive).
+        """
+        from distributed import as_completed
+
+        remaining = set(futures)
+        limit = self.no_workers_timeout
+        period = None if limit is None else min(5.0, limit / 2)
+        idle_since = None
+        while remaining:
+            try:
+                for fut in as_completed(list(remaining), loop=self.client.loop, timeout=period):
+                    remaining.discard(fut)
+                    idle_since = None
+                    yield fut
+            except TimeoutError:
+                if self._worker_count() > 0:
+                    idle_since = None
+                    continue
+                now = time.monotonic()
+                idle_since = now if idle_since is None else idle_since
+                if now - idle_since + period >= limit:
+                    stranded.extend(remaining)
+                    return
+
+    def _worker_count(self) -> int:
+        try:
+            return len(self.client.scheduler_info(n_workers=-1)["workers"])
+        except Exception:  # noqa: BLE001 - a scheduler that does not answer has no usable worker either
+            return 0
+
+    def _no_workers_error(self, index: int, item) -> TaskError:
+        lost = TimeoutError(f"{self.where} had no worker for {self.no_workers_timeout:g} s; "
+                            "the task was not run (start workers, or raise no_workers_timeout)")
+        return TaskError.from_exception(index, item, lost, "worker", "")
 
     @staticmethod
     def _outcome(fut, index, item, killed_worker, alone: bool = False):
