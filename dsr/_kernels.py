@@ -666,6 +666,39 @@ def _clamp01(x):
     return x
 
 
+@njit(inline=True)
+def facet_points(ox, oy, oz, dx, dy, dz, tcur, tnext, ent, sx, sy, sz, tx, ty, tz, i, j, k):
+    """Entry α and exit β of the ray ``o + t d`` (index space) in cell ``(i, j, k)``, local.
+
+    ``tcur`` is the entry parameter through a plane of axis ``ent`` (0, 1, 2; anything else:
+    no entry plane, the ray starts inside), ``tnext`` the exit parameter, ``tx, ty, tz`` the
+    axes' exit planes and ``sx, sy, sz`` the steps' signs.  Returns ``(au, av, aw, bu, bv,
+    bw)`` in ``[0, 1]``: on the facet the ray crosses, the coordinate is the facet's exactly –
+    rounding of ``o + t d`` must not move a point on the surface (F = iso on a grid plane) off
+    it, or the span test would see no sign change and leave a pinhole.  The march's
+    (:func:`cast`) and object order's scalar loop's (``dsr._splat_kernels``) one copy.
+    """
+    au = _clamp01(ox + tcur * dx - i)
+    av = _clamp01(oy + tcur * dy - j)
+    aw = _clamp01(oz + tcur * dz - k)
+    if ent == 0:
+        au = 0.0 if sx > 0 else 1.0
+    elif ent == 1:
+        av = 0.0 if sy > 0 else 1.0
+    elif ent == 2:
+        aw = 0.0 if sz > 0 else 1.0
+    bu = _clamp01(ox + tnext * dx - i)
+    bv = _clamp01(oy + tnext * dy - j)
+    bw = _clamp01(oz + tnext * dz - k)
+    if tnext == tx:
+        bu = 1.0 if sx > 0 else 0.0
+    if tnext == ty:
+        bv = 1.0 if sy > 0 else 0.0
+    if tnext == tz:
+        bw = 1.0 if sz > 0 else 0.0
+    return au, av, aw, bu, bv, bw
+
+
 @njit()
 def _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111, au, av, aw, eu, ev, ew, iso):
     """First s in [0, 1] where the trilinear interpolant along ``a + s (e - a)`` crosses ``iso``.
@@ -1008,27 +1041,8 @@ def cast(flat, cand, grid, ox, oy, oz, dx, dy, dz, tstart, tlimit, iso, exact):
             c111 = flat[base + nxy + nx + 1]
             trans += 1
             # Entry alpha and exit beta on the cell's facets, in cell-local coordinates.
-            # On the facet the ray crosses, the coordinate is the facet's exactly: rounding of
-            # o + t d must not move a point on the surface (F = iso on a grid plane) off it,
-            # or the span test would see no sign change and leave a pinhole.
-            au = _clamp01(ox + tcur * dx - i)
-            av = _clamp01(oy + tcur * dy - j)
-            aw = _clamp01(oz + tcur * dz - k)
-            if ent == 0:
-                au = 0.0 if sx > 0 else 1.0
-            elif ent == 1:
-                av = 0.0 if sy > 0 else 1.0
-            elif ent == 2:
-                aw = 0.0 if sz > 0 else 1.0
-            bu = _clamp01(ox + tnext * dx - i)
-            bv = _clamp01(oy + tnext * dy - j)
-            bw = _clamp01(oz + tnext * dz - k)
-            if tnext == tx:
-                bu = 1.0 if sx > 0 else 0.0
-            if tnext == ty:
-                bv = 1.0 if sy > 0 else 0.0
-            if tnext == tz:
-                bw = 1.0 if sz > 0 else 0.0
+            au, av, aw, bu, bv, bw = facet_points(ox, oy, oz, dx, dy, dz, tcur, tnext, ent,
+                                                  sx, sy, sz, tx, ty, tz, i, j, k)
             s = -2.0
             if exact:
                 s = _cubic_first_root(c000, c100, c010, c110, c001, c101, c011, c111,

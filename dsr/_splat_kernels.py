@@ -82,6 +82,7 @@ from ._kernels import (
     cast,
     cell_frame,
     cell_rect,
+    facet_points,
     normal_cached,
     shade_hits,
     unit_normals,
@@ -145,6 +146,20 @@ def _trilinear_d(c000, c010, c001, c011, d00, d10, d01, d11, u, v, w):
     c0 = c00 + v * (c10 - c00)
     c1 = c01 + v * (c11 - c01)
     return c0 + w * (c1 - c0)
+
+
+@njit(inline=True)
+def _axis_planes(s, g0, g1, inv):
+    """One axis' entry and exit plane parameters of a cell, the march's expressions: ``g0``,
+    ``g1`` are the cell's planes less the ray's origin (``i - o``, ``i + 1 - o``), ``inv`` the
+    inverse direction, ``s`` the step's sign – going up the exit is ``(i + 1 - o) * inv`` and
+    the entry the exit of cell ``i - 1``; a ray parallel to the planes (``s == 0``: the caller
+    has checked its cell column) is inside from ``-inf`` to ``inf``."""
+    if s > 0:
+        return g0 * inv, g1 * inv
+    if s < 0:
+        return g1 * inv, g0 * inv
+    return -_INF, _INF
 
 
 @njit()
@@ -886,47 +901,13 @@ def splat_image(field, params, flags, shading, work, out):
                                     gy1 = j + 1 - oy
                                     gz0 = k - oz
                                     gz1 = k + 1 - oz
-                                # Entry and exit planes: the march's expressions (exit of cell i
-                                # going up: (i + 1 - o) * inv; its entry, the exit of cell i - 1).
-                                if sx > 0:
-                                    ix = pix[p]
-                                    enx = gx0 * ix
-                                    tx = gx1 * ix
-                                elif sx < 0:
-                                    ix = pix[p]
-                                    enx = gx1 * ix
-                                    tx = gx0 * ix
-                                else:
-                                    if i != pfi[p]:
-                                        continue
-                                    enx = -_INF
-                                    tx = _INF
-                                if sy > 0:
-                                    iy = piy[p]
-                                    eny = gy0 * iy
-                                    ty_ = gy1 * iy
-                                elif sy < 0:
-                                    iy = piy[p]
-                                    eny = gy1 * iy
-                                    ty_ = gy0 * iy
-                                else:
-                                    if j != pfj[p]:
-                                        continue
-                                    eny = -_INF
-                                    ty_ = _INF
-                                if sz > 0:
-                                    iz = piz[p]
-                                    enz = gz0 * iz
-                                    tz = gz1 * iz
-                                elif sz < 0:
-                                    iz = piz[p]
-                                    enz = gz1 * iz
-                                    tz = gz0 * iz
-                                else:
-                                    if k != pfk[p]:
-                                        continue
-                                    enz = -_INF
-                                    tz = _INF
+                                # A ray parallel to an axis' planes stays in its cell column.
+                                if ((sx == 0) & (i != pfi[p])) | ((sy == 0) & (j != pfj[p])) \
+                                        | ((sz == 0) & (k != pfk[p])):
+                                    continue
+                                enx, tx = _axis_planes(sx, gx0, gx1, pix[p])
+                                eny, ty_ = _axis_planes(sy, gy0, gy1, piy[p])
+                                enz, tz = _axis_planes(sz, gz0, gz1, piz[p])
                                 # Visited by the march: every entry plane before every exit plane
                                 # of another axis in (parameter, axis) order.
                                 # (& rather than `and`: one branch, not six unpredictable ones)
@@ -948,24 +929,9 @@ def splat_image(field, params, flags, shading, work, out):
                                 dx = pdx[p]
                                 dy = pdy[p]
                                 dz = pdz[p]
-                                au = _clamp01(ox + tcur * dx - i)
-                                av = _clamp01(oy + tcur * dy - j)
-                                aw = _clamp01(oz + tcur * dz - k)
-                                if ent == 0:
-                                    au = 0.0 if sx > 0 else 1.0
-                                elif ent == 1:
-                                    av = 0.0 if sy > 0 else 1.0
-                                else:
-                                    aw = 0.0 if sz > 0 else 1.0
-                                bu = _clamp01(ox + tnext * dx - i)
-                                bv = _clamp01(oy + tnext * dy - j)
-                                bw = _clamp01(oz + tnext * dz - k)
-                                if tnext == tx:
-                                    bu = 1.0 if sx > 0 else 0.0
-                                if tnext == ty_:
-                                    bv = 1.0 if sy > 0 else 0.0
-                                if tnext == tz:
-                                    bw = 1.0 if sz > 0 else 0.0
+                                au, av, aw, bu, bv, bw = facet_points(
+                                    ox, oy, oz, dx, dy, dz, tcur, tnext, ent, sx, sy, sz,
+                                    tx, ty_, tz, i, j, k)
                                 fa = _trilinear_d(c000, c010, c001, c011, d00, d10, d01, d11, au, av, aw)
                                 fb = _trilinear_d(c000, c010, c001, c011, d00, d10, d01, d11, bu, bv, bw)
                                 if (fa <= iso < fb) or (fb <= iso < fa):
