@@ -640,6 +640,24 @@ def splat_image(field, params, flags, shading, work, out):
         n_normals = 0
         n_spec = 0
         n_blocks = 0
+        # The band's rows of this tile row as misses first, in runs along the rows (stores the
+        # loop vectoriser packs); the tiles' hits overwrite their pixels below.  Per pixel in
+        # the tail, with a branch on hit or miss, the misses' stores were ~7 % of a view.
+        for orow in range(ra - row0, rb - row0):
+            for col in range(W):
+                hit[orow, col] = False
+                depth[orow, col] = np.nan
+            if want_normals:
+                for col in range(W):
+                    normals[orow, col, 0] = np.nan
+                    normals[orow, col, 1] = np.nan
+                    normals[orow, col, 2] = np.nan
+            if want_rgba:
+                for col in range(W):
+                    rgba[orow, col, 0] = bg_r
+                    rgba[orow, col, 1] = bg_g
+                    rgba[orow, col, 2] = bg_b
+                    rgba[orow, col, 3] = bg_a
         # Per pixel of a tile: the index-space ray (origin, direction, inverse, step), the cell
         # column of an axis the ray runs parallel to, a state (0 splat, 1 miss, 2 march it),
         # and the best hit so far: entry parameter and axis, hit parameter, cell.
@@ -674,7 +692,8 @@ def splat_image(field, params, flags, shading, work, out):
         bj = np.empty(T * T, dtype=np.int64)
         bk = np.empty(T * T, dtype=np.int64)
         hb = np.empty((NHB, T * T))  # the tile's hits for the batched normals and shading
-        hpix = np.empty(T * T, dtype=np.int64)
+        hrow = np.empty(T * T, dtype=np.int64)  # their output rows and columns
+        hcol = np.empty(T * T, dtype=np.int64)
         # The interior cells' central differences, kept across the tile row's hits (neighbouring
         # hits share their cell: dsr._kernels.normal_cached).
         dc = np.empty((NSLOTS, NDIFF))
@@ -942,11 +961,13 @@ def splat_image(field, params, flags, shading, work, out):
                                     bi[p] = i
                                     bj[p] = j
                                     bk[p] = k
-            # The tile's pixels: misses written at once, hits gathered (their normals from the
+            # The tile's hits (its misses are written already) gathered – their normals from the
             # tile row's cache of cells' differences, dsr._kernels.normal_cached: a cell's voxels
-            # are read once for all its hits), then normalised and shaded in loops over the
+            # are read once for all its hits –, then normalised and shaded in loops over the
             # tile's hits that run four at a time (dsr._kernels.unit_normals / shade_hits: the
             # same bits).
+            if e0 >= e1:
+                continue
             nh = 0
             for row in range(ra, rb):
                 orow = row - row0
@@ -956,32 +977,20 @@ def splat_image(field, params, flags, shading, work, out):
                     ci = -1
                     cj = -1
                     ck = -1
-                    if e0 < e1:
-                        if pstate[p] == 2:
-                            # A ray this path does not model: the march itself.
-                            t, ci, cj, ck, nc, nt, nb = cast(
-                                flat, cand, grid, pox[p], poy[p], poz[p], pdx[p], pdy[p], pdz[p],
-                                0.0, _INF, iso, False)
-                            n_cells += nc
-                            n_trans += nt
-                            n_blocks += nb
-                        elif btc[p] < _INF:
-                            t = bt[p]
-                            ci = bi[p]
-                            cj = bj[p]
-                            ck = bk[p]
+                    if pstate[p] == 2:
+                        # A ray this path does not model: the march itself.
+                        t, ci, cj, ck, nc, nt, nb = cast(
+                            flat, cand, grid, pox[p], poy[p], poz[p], pdx[p], pdy[p], pdz[p],
+                            0.0, _INF, iso, False)
+                        n_cells += nc
+                        n_trans += nt
+                        n_blocks += nb
+                    elif btc[p] < _INF:
+                        t = bt[p]
+                        ci = bi[p]
+                        cj = bj[p]
+                        ck = bk[p]
                     if not t < _INF:
-                        hit[orow, col] = False
-                        depth[orow, col] = np.nan
-                        if want_normals:
-                            normals[orow, col, 0] = np.nan
-                            normals[orow, col, 1] = np.nan
-                            normals[orow, col, 2] = np.nan
-                        if want_rgba:
-                            rgba[orow, col, 0] = bg_r
-                            rgba[orow, col, 1] = bg_g
-                            rgba[orow, col, 2] = bg_b
-                            rgba[orow, col, 3] = bg_a
                         continue
                     n_hits += 1
                     # The world ray again (render_image's expressions), for depth and shading.
@@ -1027,15 +1036,16 @@ def splat_image(field, params, flags, shading, work, out):
                     hb[HB_NX, nh] = gx
                     hb[HB_NY, nh] = gy
                     hb[HB_NZ, nh] = gz
-                    hpix[nh] = orow * W + col
+                    hrow[nh] = orow
+                    hcol[nh] = col
                     nh += 1
             if nh == 0:
                 continue
             unit_normals(hb, nh)
             if want_normals:
                 for h in range(nh):
-                    orow = hpix[h] // W
-                    col = hpix[h] - orow * W
+                    orow = hrow[h]
+                    col = hcol[h]
                     normals[orow, col, 0] = hb[HB_NX, h]
                     normals[orow, col, 1] = hb[HB_NY, h]
                     normals[orow, col, 2] = hb[HB_NZ, h]
@@ -1048,8 +1058,8 @@ def splat_image(field, params, flags, shading, work, out):
                 n_trans += nt
                 n_blocks += nb
                 for h in range(nh):
-                    orow = hpix[h] // W
-                    col = hpix[h] - orow * W
+                    orow = hrow[h]
+                    col = hcol[h]
                     # render_image accumulates wgt * colour from 0 with wgt = 1: the same bits.
                     acc_r = 0.0 + 1.0 * hb[HB_R, h]
                     acc_g = 0.0 + 1.0 * hb[HB_G, h]
