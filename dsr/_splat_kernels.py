@@ -216,6 +216,24 @@ _U_VM = np.uint64(_R_VM)
 #: one AVX2 vector of doubles (the loop's constant trip count lets LLVM vectorise it without
 #: a remainder or a runtime check).
 _LANES = 4
+#: Groups of ``_LANES`` pixels in a tile row.
+_GPR = (1 << SPLAT_TILE_SHIFT) // _LANES
+
+
+@njit(inline=True)
+def _cell_load(tile_list, e, cells, rects, zlo, flat, nx, nxy):
+    """Entry ``e`` of a tile's cell list: its index ``q`` into :func:`splat_cells`' cells, the
+    cell ``(i, j, k)``, its pixel rectangle ``(c0, c1, r0, r1)``, least depth and eight voxels
+    ``c000 … c111`` (as stored: float32 or float64)."""
+    q = tile_list[e]
+    i = cells[q, 0]
+    j = cells[q, 1]
+    k = cells[q, 2]
+    base = i + nx * j + nxy * k
+    return (q, i, j, k, rects[q, 0], rects[q, 1], rects[q, 2], rects[q, 3], zlo[q],
+            flat[base], flat[base + 1], flat[base + nx], flat[base + nx + 1],
+            flat[base + nxy], flat[base + nxy + 1], flat[base + nxy + nx],
+            flat[base + nxy + nx + 1])
 
 
 @njit(inline=True)
@@ -674,26 +692,29 @@ def splat_image(field, params, flags, shading, work, out):
         pix = rd[_R_IX:_R_IX + _TT]
         piy = rd[_R_IY:_R_IY + _TT]
         piz = rd[_R_IZ:_R_IZ + _TT]
-        psx = np.empty(T * T, dtype=np.int64)
-        psy = np.empty(T * T, dtype=np.int64)
-        psz = np.empty(T * T, dtype=np.int64)
-        pfi = np.empty(T * T, dtype=np.int64)
-        pfj = np.empty(T * T, dtype=np.int64)
-        pfk = np.empty(T * T, dtype=np.int64)
-        pstate = np.empty(T * T, dtype=np.int64)
+        # The integer per-pixel arrays are views of one buffer too (one allocation per tile
+        # row instead of thirteen).
+        ib = np.empty(12 * _TT + _TT // _LANES, dtype=np.int64)
+        psx = ib[0:_TT]
+        psy = ib[_TT:2 * _TT]
+        psz = ib[2 * _TT:3 * _TT]
+        pfi = ib[3 * _TT:4 * _TT]
+        pfj = ib[4 * _TT:5 * _TT]
+        pfk = ib[5 * _TT:6 * _TT]
+        pstate = ib[6 * _TT:7 * _TT]
         btc = rd[_R_TC:_R_TC + _TT]
         bt = rd[_R_T:_R_T + _TT]
         bent = rd[_R_ENT:_R_ENT + _TT]
         bq = rd[_R_Q:_R_Q + _TT]
         # Per group of _LANES pixels of a tile row, the latest best entry of its pixels.
         gmax = np.empty(_TT // _LANES)
-        glist = np.empty(_TT // _LANES, dtype=np.int64)  # a cell's groups left to test
-        bi = np.empty(T * T, dtype=np.int64)
-        bj = np.empty(T * T, dtype=np.int64)
-        bk = np.empty(T * T, dtype=np.int64)
+        bi = ib[7 * _TT:8 * _TT]
+        bj = ib[8 * _TT:9 * _TT]
+        bk = ib[9 * _TT:10 * _TT]
+        hrow = ib[10 * _TT:11 * _TT]  # the tile's hits' output rows and columns
+        hcol = ib[11 * _TT:12 * _TT]
+        glist = ib[12 * _TT:]  # a cell's groups left to test
         hb = np.empty((NHB, T * T))  # the tile's hits for the batched normals and shading
-        hrow = np.empty(T * T, dtype=np.int64)  # their output rows and columns
-        hcol = np.empty(T * T, dtype=np.int64)
         # The interior cells' central differences, kept across the tile row's hits (neighbouring
         # hits share their cell: dsr._kernels.normal_cached).
         dc = np.empty((NSLOTS, NDIFF))
@@ -803,25 +824,20 @@ def splat_image(field, params, flags, shading, work, out):
                     # Every ray of the tile regular: the vectorised row pass (same bits).
                     for g in range(_TT // _LANES):
                         gmax[g] = _INF
+                    # Each cell's record and voxels are loaded one cell ahead: they are reached
+                    # through tile_list, scattered, and their cache misses then overlap the
+                    # previous cell's tests instead of stalling the next.
+                    nxt = _cell_load(tile_list, e0, cells, rects, zlo, flat, nx, nxy)
                     for e in range(e0, e1):
-                        q = tile_list[e]
-                        i = cells[q, 0]
-                        j = cells[q, 1]
-                        k = cells[q, 2]
-                        lo = max(rects[q, 0], ca) - ca
-                        hi = min(rects[q, 1], cb) - ca
-                        r0 = max(rects[q, 2], ra)
-                        r1 = min(rects[q, 3], rb)
-                        zstop = zlo[q] - margin
-                        base = i + nx * j + nxy * k
-                        c000 = flat[base]
-                        c100 = flat[base + 1]
-                        c010 = flat[base + nx]
-                        c110 = flat[base + nx + 1]
-                        c001 = flat[base + nxy]
-                        c101 = flat[base + nxy + 1]
-                        c011 = flat[base + nxy + nx]
-                        c111 = flat[base + nxy + nx + 1]
+                        (q, i, j, k, rc0, rc1, rr0, rr1, zq,
+                         c000, c100, c010, c110, c001, c101, c011, c111) = nxt
+                        if e + 1 < e1:
+                            nxt = _cell_load(tile_list, e + 1, cells, rects, zlo, flat, nx, nxy)
+                        lo = max(rc0, ca) - ca
+                        hi = min(rc1, cb) - ca
+                        r0 = max(rr0, ra)
+                        r1 = min(rr1, rb)
+                        zstop = zq - margin
                         d00 = c100 - c000
                         d10 = c110 - c010
                         d01 = c101 - c001
@@ -834,12 +850,21 @@ def splat_image(field, params, flags, shading, work, out):
                         # before the cell's least depth, those with a span test left, the span
                         # tests.  A data-dependent branch per group and pass cost more than the
                         # passes it skipped (docs/performance.md, "seventh attempt").
+                        # The groups of rows r0 .. r1, columns g0 .. g1 as one strided run where
+                        # they are (whole rows, or one group a row: always with two groups a row)
+                        # – a loop of one or two iterations per row mispredicted its exit.
                         ng = 0
-                        for row in range(r0, r1):
-                            gr = ((row - ra) << SPLAT_TILE_SHIFT) // _LANES
-                            for g in range(gr + g0, gr + g1):
+                        if g1 - g0 == _GPR or g1 - g0 == 1:
+                            gstep = 1 if g1 - g0 == _GPR else _GPR
+                            for g in range((r0 - ra) * _GPR + g0, (r1 - ra) * _GPR + g0, gstep):
                                 glist[ng] = g
                                 ng += 0 if gmax[g] < zstop else 1
+                        else:
+                            for row in range(r0, r1):
+                                gr = (row - ra) * _GPR
+                                for g in range(gr + g0, gr + g1):
+                                    glist[ng] = g
+                                    ng += 0 if gmax[g] < zstop else 1
                         nv = 0
                         for e2 in range(ng):
                             g = glist[e2]
