@@ -1045,7 +1045,6 @@ def splat_image(field, params, flags, shading, work, out):
                     gx_w = wox + t * wdx
                     gy_w = woy + t * wdy
                     gz_w = woz + t * wdz
-                    inrm = 1.0 / math.sqrt(wdx * wdx + wdy * wdy + wdz * wdz)
                     lu = _clamp01((gx_w - ox0) * ihx - ci)
                     lv = _clamp01((gy_w - oy0) * ihy - cj)
                     lw = _clamp01((gz_w - oz0) * ihz - ck)
@@ -1055,9 +1054,9 @@ def splat_image(field, params, flags, shading, work, out):
                     hb[HB_PX, nh] = gx_w
                     hb[HB_PY, nh] = gy_w
                     hb[HB_PZ, nh] = gz_w
-                    hb[HB_UX, nh] = wdx * inrm
-                    hb[HB_UY, nh] = wdy * inrm
-                    hb[HB_UZ, nh] = wdz * inrm
+                    hb[HB_UX, nh] = wdx  # made unit below, four hits at a time
+                    hb[HB_UY, nh] = wdy
+                    hb[HB_UZ, nh] = wdz
                     hb[HB_NX, nh] = gx
                     hb[HB_NY, nh] = gy
                     hb[HB_NZ, nh] = gz
@@ -1066,6 +1065,19 @@ def splat_image(field, params, flags, shading, work, out):
                     nh += 1
             if nh == 0:
                 continue
+            # The unit rays: render_image's expressions, in a loop of their own (a square root
+            # and a division per hit on the gather's critical path stalled its stores).
+            hux = hb[HB_UX]
+            huy = hb[HB_UY]
+            huz = hb[HB_UZ]
+            for h in range(nh):
+                wdx = hux[h]
+                wdy = huy[h]
+                wdz = huz[h]
+                inrm = 1.0 / math.sqrt(wdx * wdx + wdy * wdy + wdz * wdz)
+                hux[h] = wdx * inrm
+                huy[h] = wdy * inrm
+                huz[h] = wdz * inrm
             unit_normals(hb, nh)
             if want_normals:
                 for h in range(nh):
