@@ -82,6 +82,7 @@ from ._kernels import (
     cast,
     cell_frame,
     cell_rect,
+    facet_points,
     normal_cached,
     shade_hits,
     unit_normals,
@@ -147,6 +148,20 @@ def _trilinear_d(c000, c010, c001, c011, d00, d10, d01, d11, u, v, w):
     return c0 + w * (c1 - c0)
 
 
+@njit(inline=True)
+def _axis_planes(s, g0, g1, inv):
+    """One axis' entry and exit plane parameters of a cell, the march's expressions: ``g0``,
+    ``g1`` are the cell's planes less the ray's origin (``i - o``, ``i + 1 - o``), ``inv`` the
+    inverse direction, ``s`` the step's sign – going up the exit is ``(i + 1 - o) * inv`` and
+    the entry the exit of cell ``i - 1``; a ray parallel to the planes (``s == 0``: the caller
+    has checked its cell column) is inside from ``-inf`` to ``inf``."""
+    if s > 0:
+        return g0 * inv, g1 * inv
+    if s < 0:
+        return g1 * inv, g0 * inv
+    return -_INF, _INF
+
+
 @njit()
 def _clip(x, n):
     return min(max(x, -2.0), n + 2.0)
@@ -201,6 +216,24 @@ _U_VM = np.uint64(_R_VM)
 #: one AVX2 vector of doubles (the loop's constant trip count lets LLVM vectorise it without
 #: a remainder or a runtime check).
 _LANES = 4
+#: Groups of ``_LANES`` pixels in a tile row.
+_GPR = (1 << SPLAT_TILE_SHIFT) // _LANES
+
+
+@njit(inline=True)
+def _cell_load(tile_list, e, cells, rects, zlo, flat, nx, nxy):
+    """Entry ``e`` of a tile's cell list: its index ``q`` into :func:`splat_cells`' cells, the
+    cell ``(i, j, k)``, its pixel rectangle ``(c0, c1, r0, r1)``, least depth and eight voxels
+    ``c000 … c111`` (as stored: float32 or float64)."""
+    q = tile_list[e]
+    i = cells[q, 0]
+    j = cells[q, 1]
+    k = cells[q, 2]
+    base = i + nx * j + nxy * k
+    return (q, i, j, k, rects[q, 0], rects[q, 1], rects[q, 2], rects[q, 3], zlo[q],
+            flat[base], flat[base + 1], flat[base + nx], flat[base + nx + 1],
+            flat[base + nxy], flat[base + nxy + 1], flat[base + nxy + nx],
+            flat[base + nxy + nx + 1])
 
 
 @njit(inline=True)
@@ -625,6 +658,24 @@ def splat_image(field, params, flags, shading, work, out):
         n_normals = 0
         n_spec = 0
         n_blocks = 0
+        # The band's rows of this tile row as misses first, in runs along the rows (stores the
+        # loop vectoriser packs); the tiles' hits overwrite their pixels below.  Per pixel in
+        # the tail, with a branch on hit or miss, the misses' stores were ~7 % of a view.
+        for orow in range(ra - row0, rb - row0):
+            for col in range(W):
+                hit[orow, col] = False
+                depth[orow, col] = np.nan
+            if want_normals:
+                for col in range(W):
+                    normals[orow, col, 0] = np.nan
+                    normals[orow, col, 1] = np.nan
+                    normals[orow, col, 2] = np.nan
+            if want_rgba:
+                for col in range(W):
+                    rgba[orow, col, 0] = bg_r
+                    rgba[orow, col, 1] = bg_g
+                    rgba[orow, col, 2] = bg_b
+                    rgba[orow, col, 3] = bg_a
         # Per pixel of a tile: the index-space ray (origin, direction, inverse, step), the cell
         # column of an axis the ray runs parallel to, a state (0 splat, 1 miss, 2 march it),
         # and the best hit so far: entry parameter and axis, hit parameter, cell.
@@ -641,25 +692,29 @@ def splat_image(field, params, flags, shading, work, out):
         pix = rd[_R_IX:_R_IX + _TT]
         piy = rd[_R_IY:_R_IY + _TT]
         piz = rd[_R_IZ:_R_IZ + _TT]
-        psx = np.empty(T * T, dtype=np.int64)
-        psy = np.empty(T * T, dtype=np.int64)
-        psz = np.empty(T * T, dtype=np.int64)
-        pfi = np.empty(T * T, dtype=np.int64)
-        pfj = np.empty(T * T, dtype=np.int64)
-        pfk = np.empty(T * T, dtype=np.int64)
-        pstate = np.empty(T * T, dtype=np.int64)
+        # The integer per-pixel arrays are views of one buffer too (one allocation per tile
+        # row instead of thirteen).
+        ib = np.empty(12 * _TT + _TT // _LANES, dtype=np.int64)
+        psx = ib[0:_TT]
+        psy = ib[_TT:2 * _TT]
+        psz = ib[2 * _TT:3 * _TT]
+        pfi = ib[3 * _TT:4 * _TT]
+        pfj = ib[4 * _TT:5 * _TT]
+        pfk = ib[5 * _TT:6 * _TT]
+        pstate = ib[6 * _TT:7 * _TT]
         btc = rd[_R_TC:_R_TC + _TT]
         bt = rd[_R_T:_R_T + _TT]
         bent = rd[_R_ENT:_R_ENT + _TT]
         bq = rd[_R_Q:_R_Q + _TT]
         # Per group of _LANES pixels of a tile row, the latest best entry of its pixels.
         gmax = np.empty(_TT // _LANES)
-        glist = np.empty(_TT // _LANES, dtype=np.int64)  # a cell's groups left to test
-        bi = np.empty(T * T, dtype=np.int64)
-        bj = np.empty(T * T, dtype=np.int64)
-        bk = np.empty(T * T, dtype=np.int64)
+        bi = ib[7 * _TT:8 * _TT]
+        bj = ib[8 * _TT:9 * _TT]
+        bk = ib[9 * _TT:10 * _TT]
+        hrow = ib[10 * _TT:11 * _TT]  # the tile's hits' output rows and columns
+        hcol = ib[11 * _TT:12 * _TT]
+        glist = ib[12 * _TT:]  # a cell's groups left to test
         hb = np.empty((NHB, T * T))  # the tile's hits for the batched normals and shading
-        hpix = np.empty(T * T, dtype=np.int64)
         # The interior cells' central differences, kept across the tile row's hits (neighbouring
         # hits share their cell: dsr._kernels.normal_cached).
         dc = np.empty((NSLOTS, NDIFF))
@@ -769,25 +824,20 @@ def splat_image(field, params, flags, shading, work, out):
                     # Every ray of the tile regular: the vectorised row pass (same bits).
                     for g in range(_TT // _LANES):
                         gmax[g] = _INF
+                    # Each cell's record and voxels are loaded one cell ahead: they are reached
+                    # through tile_list, scattered, and their cache misses then overlap the
+                    # previous cell's tests instead of stalling the next.
+                    nxt = _cell_load(tile_list, e0, cells, rects, zlo, flat, nx, nxy)
                     for e in range(e0, e1):
-                        q = tile_list[e]
-                        i = cells[q, 0]
-                        j = cells[q, 1]
-                        k = cells[q, 2]
-                        lo = max(rects[q, 0], ca) - ca
-                        hi = min(rects[q, 1], cb) - ca
-                        r0 = max(rects[q, 2], ra)
-                        r1 = min(rects[q, 3], rb)
-                        zstop = zlo[q] - margin
-                        base = i + nx * j + nxy * k
-                        c000 = flat[base]
-                        c100 = flat[base + 1]
-                        c010 = flat[base + nx]
-                        c110 = flat[base + nx + 1]
-                        c001 = flat[base + nxy]
-                        c101 = flat[base + nxy + 1]
-                        c011 = flat[base + nxy + nx]
-                        c111 = flat[base + nxy + nx + 1]
+                        (q, i, j, k, rc0, rc1, rr0, rr1, zq,
+                         c000, c100, c010, c110, c001, c101, c011, c111) = nxt
+                        if e + 1 < e1:
+                            nxt = _cell_load(tile_list, e + 1, cells, rects, zlo, flat, nx, nxy)
+                        lo = max(rc0, ca) - ca
+                        hi = min(rc1, cb) - ca
+                        r0 = max(rr0, ra)
+                        r1 = min(rr1, rb)
+                        zstop = zq - margin
                         d00 = c100 - c000
                         d10 = c110 - c010
                         d01 = c101 - c001
@@ -800,12 +850,21 @@ def splat_image(field, params, flags, shading, work, out):
                         # before the cell's least depth, those with a span test left, the span
                         # tests.  A data-dependent branch per group and pass cost more than the
                         # passes it skipped (docs/performance.md, "seventh attempt").
+                        # The groups of rows r0 .. r1, columns g0 .. g1 as one strided run where
+                        # they are (whole rows, or one group a row: always with two groups a row)
+                        # – a loop of one or two iterations per row mispredicted its exit.
                         ng = 0
-                        for row in range(r0, r1):
-                            gr = ((row - ra) << SPLAT_TILE_SHIFT) // _LANES
-                            for g in range(gr + g0, gr + g1):
+                        if g1 - g0 == _GPR or g1 - g0 == 1:
+                            gstep = 1 if g1 - g0 == _GPR else _GPR
+                            for g in range((r0 - ra) * _GPR + g0, (r1 - ra) * _GPR + g0, gstep):
                                 glist[ng] = g
                                 ng += 0 if gmax[g] < zstop else 1
+                        else:
+                            for row in range(r0, r1):
+                                gr = (row - ra) * _GPR
+                                for g in range(gr + g0, gr + g1):
+                                    glist[ng] = g
+                                    ng += 0 if gmax[g] < zstop else 1
                         nv = 0
                         for e2 in range(ng):
                             g = glist[e2]
@@ -886,47 +945,13 @@ def splat_image(field, params, flags, shading, work, out):
                                     gy1 = j + 1 - oy
                                     gz0 = k - oz
                                     gz1 = k + 1 - oz
-                                # Entry and exit planes: the march's expressions (exit of cell i
-                                # going up: (i + 1 - o) * inv; its entry, the exit of cell i - 1).
-                                if sx > 0:
-                                    ix = pix[p]
-                                    enx = gx0 * ix
-                                    tx = gx1 * ix
-                                elif sx < 0:
-                                    ix = pix[p]
-                                    enx = gx1 * ix
-                                    tx = gx0 * ix
-                                else:
-                                    if i != pfi[p]:
-                                        continue
-                                    enx = -_INF
-                                    tx = _INF
-                                if sy > 0:
-                                    iy = piy[p]
-                                    eny = gy0 * iy
-                                    ty_ = gy1 * iy
-                                elif sy < 0:
-                                    iy = piy[p]
-                                    eny = gy1 * iy
-                                    ty_ = gy0 * iy
-                                else:
-                                    if j != pfj[p]:
-                                        continue
-                                    eny = -_INF
-                                    ty_ = _INF
-                                if sz > 0:
-                                    iz = piz[p]
-                                    enz = gz0 * iz
-                                    tz = gz1 * iz
-                                elif sz < 0:
-                                    iz = piz[p]
-                                    enz = gz1 * iz
-                                    tz = gz0 * iz
-                                else:
-                                    if k != pfk[p]:
-                                        continue
-                                    enz = -_INF
-                                    tz = _INF
+                                # A ray parallel to an axis' planes stays in its cell column.
+                                if ((sx == 0) & (i != pfi[p])) | ((sy == 0) & (j != pfj[p])) \
+                                        | ((sz == 0) & (k != pfk[p])):
+                                    continue
+                                enx, tx = _axis_planes(sx, gx0, gx1, pix[p])
+                                eny, ty_ = _axis_planes(sy, gy0, gy1, piy[p])
+                                enz, tz = _axis_planes(sz, gz0, gz1, piz[p])
                                 # Visited by the march: every entry plane before every exit plane
                                 # of another axis in (parameter, axis) order.
                                 # (& rather than `and`: one branch, not six unpredictable ones)
@@ -948,24 +973,9 @@ def splat_image(field, params, flags, shading, work, out):
                                 dx = pdx[p]
                                 dy = pdy[p]
                                 dz = pdz[p]
-                                au = _clamp01(ox + tcur * dx - i)
-                                av = _clamp01(oy + tcur * dy - j)
-                                aw = _clamp01(oz + tcur * dz - k)
-                                if ent == 0:
-                                    au = 0.0 if sx > 0 else 1.0
-                                elif ent == 1:
-                                    av = 0.0 if sy > 0 else 1.0
-                                else:
-                                    aw = 0.0 if sz > 0 else 1.0
-                                bu = _clamp01(ox + tnext * dx - i)
-                                bv = _clamp01(oy + tnext * dy - j)
-                                bw = _clamp01(oz + tnext * dz - k)
-                                if tnext == tx:
-                                    bu = 1.0 if sx > 0 else 0.0
-                                if tnext == ty_:
-                                    bv = 1.0 if sy > 0 else 0.0
-                                if tnext == tz:
-                                    bw = 1.0 if sz > 0 else 0.0
+                                au, av, aw, bu, bv, bw = facet_points(
+                                    ox, oy, oz, dx, dy, dz, tcur, tnext, ent, sx, sy, sz,
+                                    tx, ty_, tz, i, j, k)
                                 fa = _trilinear_d(c000, c010, c001, c011, d00, d10, d01, d11, au, av, aw)
                                 fb = _trilinear_d(c000, c010, c001, c011, d00, d10, d01, d11, bu, bv, bw)
                                 if (fa <= iso < fb) or (fb <= iso < fa):
@@ -976,11 +986,13 @@ def splat_image(field, params, flags, shading, work, out):
                                     bi[p] = i
                                     bj[p] = j
                                     bk[p] = k
-            # The tile's pixels: misses written at once, hits gathered (their normals from the
+            # The tile's hits (its misses are written already) gathered – their normals from the
             # tile row's cache of cells' differences, dsr._kernels.normal_cached: a cell's voxels
-            # are read once for all its hits), then normalised and shaded in loops over the
+            # are read once for all its hits –, then normalised and shaded in loops over the
             # tile's hits that run four at a time (dsr._kernels.unit_normals / shade_hits: the
             # same bits).
+            if e0 >= e1:
+                continue
             nh = 0
             for row in range(ra, rb):
                 orow = row - row0
@@ -990,32 +1002,20 @@ def splat_image(field, params, flags, shading, work, out):
                     ci = -1
                     cj = -1
                     ck = -1
-                    if e0 < e1:
-                        if pstate[p] == 2:
-                            # A ray this path does not model: the march itself.
-                            t, ci, cj, ck, nc, nt, nb = cast(
-                                flat, cand, grid, pox[p], poy[p], poz[p], pdx[p], pdy[p], pdz[p],
-                                0.0, _INF, iso, False)
-                            n_cells += nc
-                            n_trans += nt
-                            n_blocks += nb
-                        elif btc[p] < _INF:
-                            t = bt[p]
-                            ci = bi[p]
-                            cj = bj[p]
-                            ck = bk[p]
+                    if pstate[p] == 2:
+                        # A ray this path does not model: the march itself.
+                        t, ci, cj, ck, nc, nt, nb = cast(
+                            flat, cand, grid, pox[p], poy[p], poz[p], pdx[p], pdy[p], pdz[p],
+                            0.0, _INF, iso, False)
+                        n_cells += nc
+                        n_trans += nt
+                        n_blocks += nb
+                    elif btc[p] < _INF:
+                        t = bt[p]
+                        ci = bi[p]
+                        cj = bj[p]
+                        ck = bk[p]
                     if not t < _INF:
-                        hit[orow, col] = False
-                        depth[orow, col] = np.nan
-                        if want_normals:
-                            normals[orow, col, 0] = np.nan
-                            normals[orow, col, 1] = np.nan
-                            normals[orow, col, 2] = np.nan
-                        if want_rgba:
-                            rgba[orow, col, 0] = bg_r
-                            rgba[orow, col, 1] = bg_g
-                            rgba[orow, col, 2] = bg_b
-                            rgba[orow, col, 3] = bg_a
                         continue
                     n_hits += 1
                     # The world ray again (render_image's expressions), for depth and shading.
@@ -1045,7 +1045,6 @@ def splat_image(field, params, flags, shading, work, out):
                     gx_w = wox + t * wdx
                     gy_w = woy + t * wdy
                     gz_w = woz + t * wdz
-                    inrm = 1.0 / math.sqrt(wdx * wdx + wdy * wdy + wdz * wdz)
                     lu = _clamp01((gx_w - ox0) * ihx - ci)
                     lv = _clamp01((gy_w - oy0) * ihy - cj)
                     lw = _clamp01((gz_w - oz0) * ihz - ck)
@@ -1055,21 +1054,35 @@ def splat_image(field, params, flags, shading, work, out):
                     hb[HB_PX, nh] = gx_w
                     hb[HB_PY, nh] = gy_w
                     hb[HB_PZ, nh] = gz_w
-                    hb[HB_UX, nh] = wdx * inrm
-                    hb[HB_UY, nh] = wdy * inrm
-                    hb[HB_UZ, nh] = wdz * inrm
+                    hb[HB_UX, nh] = wdx  # made unit below, four hits at a time
+                    hb[HB_UY, nh] = wdy
+                    hb[HB_UZ, nh] = wdz
                     hb[HB_NX, nh] = gx
                     hb[HB_NY, nh] = gy
                     hb[HB_NZ, nh] = gz
-                    hpix[nh] = orow * W + col
+                    hrow[nh] = orow
+                    hcol[nh] = col
                     nh += 1
             if nh == 0:
                 continue
+            # The unit rays: render_image's expressions, in a loop of their own (a square root
+            # and a division per hit on the gather's critical path stalled its stores).
+            hux = hb[HB_UX]
+            huy = hb[HB_UY]
+            huz = hb[HB_UZ]
+            for h in range(nh):
+                wdx = hux[h]
+                wdy = huy[h]
+                wdz = huz[h]
+                inrm = 1.0 / math.sqrt(wdx * wdx + wdy * wdy + wdz * wdz)
+                hux[h] = wdx * inrm
+                huy[h] = wdy * inrm
+                huz[h] = wdz * inrm
             unit_normals(hb, nh)
             if want_normals:
                 for h in range(nh):
-                    orow = hpix[h] // W
-                    col = hpix[h] - orow * W
+                    orow = hrow[h]
+                    col = hcol[h]
                     normals[orow, col, 0] = hb[HB_NX, h]
                     normals[orow, col, 1] = hb[HB_NY, h]
                     normals[orow, col, 2] = hb[HB_NZ, h]
@@ -1082,8 +1095,8 @@ def splat_image(field, params, flags, shading, work, out):
                 n_trans += nt
                 n_blocks += nb
                 for h in range(nh):
-                    orow = hpix[h] // W
-                    col = hpix[h] - orow * W
+                    orow = hrow[h]
+                    col = hcol[h]
                     # render_image accumulates wgt * colour from 0 with wgt = 1: the same bits.
                     acc_r = 0.0 + 1.0 * hb[HB_R, h]
                     acc_g = 0.0 + 1.0 * hb[HB_G, h]
