@@ -642,6 +642,123 @@ def block_minmax(values, block):
     return bmin, bmax
 
 
+@njit()
+def _plane_codes(flat, off, n, iso, out):
+    """Per voxel ``flat[off:off + n]``: 1 if ``> iso``, 2 if ``<= iso``, 4 if NaN (uint8)."""
+    src = flat[off:off + n]
+    for e in range(n):
+        v = np.float64(src[e])  # float32 voxels compare as float64, as in _mask_layer
+        # Sums of comparisons, not a chain of selects: this form vectorises (half the time).
+        out[e] = (v > iso) * np.uint8(1) + (v <= iso) * np.uint8(2) + (v != v) * np.uint8(4)
+
+
+@njit()
+def _occupancy_layer(flat, nx, ny, nz, shift, iso, masks, boxes, c):
+    """Occupancy masks (as :func:`_mask_layer`'s) of z-layer ``c`` of blocks straight from the
+    voxels, and the box of the layer's transverse cells into ``boxes[c]`` (``lo0, lo1, lo2,
+    hi0, hi1, hi2``, inclusive; ``lo > hi`` when there are none).  ``masks`` must be zero.
+
+    A cell is transverse (equation 1, no NaN voxel) exactly when the OR of its eight voxels'
+    codes (:func:`_plane_codes`) is 3: some voxel ``> iso``, some ``<= iso``, none NaN.  The OR
+    is separable – the two voxel planes of a cell plane, then x, then y neighbours – and each
+    step is one loop over a whole plane of bytes, which LLVM vectorises (per row of cells the
+    loops were too short: 2 ns a cell); only the transverse cells (a few per cent) are then
+    packed into bits, found eight at a time through the plane's 64-bit words.  Byte ``e`` of a
+    plane is voxel / cell ``(e % nx, e // nx)``; the bytes of the last column and row mix two
+    rows or run past the plane and are skipped.
+    """
+    nxy = nx * ny
+    bmask = (1 << shift) - 1
+    k0 = c << shift
+    k1 = min(k0 + (1 << shift), nz - 1)
+    ncell = nx - 1
+    m = nxy - nx  # cells (e % nx, e // nx) for e < m, those with e % nx == nx - 1 excepted
+    nw = (m + 7) >> 3
+    lower = np.empty(nxy, dtype=np.uint8)  # codes of voxel plane k
+    upper = np.empty(nxy, dtype=np.uint8)  # codes of voxel plane k + 1
+    xo = np.empty(nxy, dtype=np.uint8)
+    t = np.zeros(nw << 3, dtype=np.uint8)  # 1 per transverse cell; the tail past m stays 0
+    words = t.view(np.uint64)
+    lo0 = lo1 = lo2 = np.int64(1) << 62
+    hi0 = hi1 = hi2 = np.int64(-1)
+    _plane_codes(flat, k0 * nxy, nxy, iso, lower)
+    for k in range(k0, k1):
+        _plane_codes(flat, (k + 1) * nxy, nxy, iso, upper)
+        for e in range(nxy):
+            lower[e] |= upper[e]  # the cell plane's z pairs (lower is not needed any more)
+        for e in range(nxy - 1):
+            xo[e] = lower[e] | lower[e + 1]
+        for e in range(m):
+            t[e] = (xo[e] | xo[e + nx]) == 3
+        lk = (k - k0) << (2 * shift)
+        for q in range(nw):
+            if words[q] == 0:
+                continue
+            for e in range(q << 3, min((q + 1) << 3, m)):
+                if t[e] != 0:
+                    j = e // nx
+                    i = e - j * nx
+                    if i < ncell:
+                        masks[i >> shift, j >> shift, c] |= np.int64(1) << np.int64(
+                            (i & bmask) | ((j & bmask) << shift) | lk)
+                        lo0 = min(lo0, i)
+                        hi0 = max(hi0, i)
+                        lo1 = min(lo1, j)
+                        hi1 = max(hi1, j)
+                        lo2 = min(lo2, k)
+                        hi2 = max(hi2, k)
+        lower, upper = upper, lower
+    boxes[c, 0] = lo0
+    boxes[c, 1] = lo1
+    boxes[c, 2] = lo2
+    boxes[c, 3] = hi0
+    boxes[c, 4] = hi1
+    boxes[c, 5] = hi2
+
+
+@njit()
+def occupancy_serial(flat, nx, ny, nz, shift, iso, masks, boxes):
+    for c in range(masks.shape[2]):
+        _occupancy_layer(flat, nx, ny, nz, shift, iso, masks, boxes, c)
+
+
+@njit(parallel=True)
+def occupancy_parallel(flat, nx, ny, nz, shift, iso, masks, boxes):
+    for c in prange(masks.shape[2]):
+        _occupancy_layer(flat, nx, ny, nz, shift, iso, masks, boxes, c)
+
+
+def occupancy(values, block, iso, parallel=None):
+    """``(masks, box)`` of the transverse cells of ``values`` at ``iso`` in one pass over the
+    voxels: the per-block occupancy masks (int64, F-ordered, shape ``((n - 2) // block + 1,
+    ...)``, the bits of :func:`block_masks`) and their box as :func:`cell_box` gives it (None
+    when no cell is transverse).
+
+    ``values`` is the volume's F-ordered float32 or float64 array, ``block`` in {1, 2, 4};
+    ``parallel`` (default: from ``PARALLEL_MIN_VOXELS``) runs the layers of blocks on numba's
+    threads.  The same masks as :func:`block_minmax` then :func:`block_masks`, without the
+    block ranges (docs/performance.md, "Issue 15, part 1: serial8").
+    """
+    if block not in (1, 2, 4):
+        raise ValueError(f"block must be 1, 2 or 4 (its cells are the bits of an int64), got {block}")
+    values = np.asfortranarray(values)
+    nx, ny, nz = values.shape
+    if min(nx, ny, nz) < 2:
+        raise ValueError(f"values must have at least 2 voxels along each axis, got shape {values.shape}")
+    shape = ((nx - 2) // block + 1, (ny - 2) // block + 1, (nz - 2) // block + 1)
+    masks = np.zeros(shape, dtype=np.int64, order="F")
+    boxes = np.empty((shape[2], 6), dtype=np.int64)
+    if parallel is None:
+        parallel = values.size >= PARALLEL_MIN_VOXELS
+    kernel = occupancy_parallel if parallel else occupancy_serial
+    kernel(values.ravel(order="K"), nx, ny, nz, block.bit_length() - 1, float(iso), masks, boxes)
+    hi = boxes[:, 3:].max(axis=0)
+    if hi[0] < 0:
+        return masks, None
+    box = boxes[:, :3].min(axis=0)
+    return masks, np.concatenate([box, hi + 1])
+
+
 # ------------------------------------------------------------------------------------------------
 # Interpolation
 # ------------------------------------------------------------------------------------------------

@@ -325,6 +325,37 @@ def render_reference(volume: Volume, camera: Camera, scene: Scene | None = None,
     return dict(rgba=rgba8, depth=depth, normals=normals, hit_mask=hit)
 
 
+def occupancy_reference(values: np.ndarray, iso: float, block: int):
+    """NumPy twin of ``dsr._kernels.occupancy``: ``(masks, box)`` of the transverse cells.
+
+    Built differently: equation 1 on all cells at once (eight shifted views of the voxels, as
+    ``dsr.transverse_cells``; a NaN voxel makes a cell non-transverse), the cells' bits summed
+    into their blocks by index arithmetic, and the box from ``np.nonzero``.  ``masks``: int64,
+    shape ``((n - 2) // block + 1, ...)``; ``box``: int64 ``(lo0, lo1, lo2, hi0, hi1, hi2)``
+    (cell ``i`` spans voxels ``i`` and ``i + 1``), None without a transverse cell.
+    """
+    v = np.asarray(values, dtype=np.float64)  # float32 voxels compared as float64, exactly
+    n = [s - 1 for s in v.shape]
+    above = np.zeros(n, dtype=bool)
+    below = np.zeros(n, dtype=bool)
+    nan = np.zeros(n, dtype=bool)
+    for di in (0, 1):
+        for dj in (0, 1):
+            for dk in (0, 1):
+                c = v[di:di + n[0], dj:dj + n[1], dk:dk + n[2]]
+                above |= c > iso
+                below |= c <= iso
+                nan |= np.isnan(c)
+    i, j, k = np.nonzero(above & below & ~nan)
+    shape = tuple((s - 1) // block + 1 for s in n)
+    masks = np.zeros(shape, dtype=np.int64)
+    bits = (i % block) + block * (j % block) + block * block * (k % block)
+    np.bitwise_or.at(masks, (i // block, j // block, k // block), np.left_shift(np.int64(1), bits.astype(np.int64)))
+    if i.size == 0:
+        return masks, None
+    return masks, np.array([i.min(), j.min(), k.min(), i.max() + 1, j.max() + 1, k.max() + 1], dtype=np.int64)
+
+
 def start_depths_reference(masks: np.ndarray, block: int, box, origin, spacing, cam, H: int, W: int,
                            tile_shift: int) -> tuple[bool, np.ndarray]:
     """NumPy twin of ``dsr._kernels.start_depths``: per tile of ``2**tile_shift`` square pixels

@@ -208,9 +208,10 @@ _ONE_SAMPLE = (np.full((1, 1, 2), 0.5), np.ones(1))
 _NO_COLOUR = (np.full((1, 1, 2), 0.5), np.zeros(1))
 
 
-# Per-volume block min/max and the occupancy masks of the last iso value, reused by every render
-# of the same Volume (new views, other scenes).  Volumes are immutable (read-only values), so an
-# entry cannot go stale; it dies with its volume.
+# Per-volume acceleration data, reused by every render of the same Volume (new views, other
+# scenes): the occupancy masks and box of the last iso value and, once a second iso value has
+# been asked for, the block min/max that make the masks of further iso values cheap.  Volumes
+# are immutable (read-only values), so an entry cannot go stale; it dies with its volume.
 _CACHE: "weakref.WeakKeyDictionary[Volume, tuple]" = weakref.WeakKeyDictionary()
 
 
@@ -222,20 +223,26 @@ def clear_cache() -> None:
 
 
 def _volume_acceleration(volume: Volume, values: np.ndarray, iso: float, block: int):
-    # Renders may run in several threads at once: every entry is an immutable tuple replaced in
-    # one assignment and read once, so a thread never mixes one iso value's masks with another's.
+    # Renders may run in several threads at once: every entry is an immutable tuple
+    # ``(block, minmax or None, (iso, masks, box))`` replaced in one assignment and read once,
+    # so a thread never mixes one iso value's masks with another's.
     entry = _CACHE.get(volume)
+    if entry is not None and entry[0] == block and entry[2][0] == iso:
+        return entry[2][1], entry[2][2]
     if entry is None or entry[0] != block:
+        # A new surface: the masks straight from the voxels in one pass (dsr._kernels.occupancy),
+        # cheaper than the block min/max alone (docs/performance.md, "serial8").
+        minmax = None
+        masks, box = _acceleration(values, iso, block)
+    else:
+        # Another iso value of a volume rendered before: the block min/max (computed once, by
+        # the second iso value) leave only the blocks that bracket the iso value to test.
         from . import _kernels
 
-        entry = (block, _kernels.block_minmax(values, block), None)
-        _CACHE[volume] = entry
-    accel = entry[2]
-    if accel is None or accel[0] != iso:
-        accel = (iso, *_acceleration(values, iso, block, entry[1]))
-        entry = (entry[0], entry[1], accel)
-        _CACHE[volume] = entry
-    return accel[1], accel[2]
+        minmax = entry[1] if entry[1] is not None else _kernels.block_minmax(values, block)
+        masks, box = _acceleration(values, iso, block, minmax)
+    _CACHE[volume] = (block, minmax, (iso, masks, box))
+    return masks, box
 
 
 def _acceleration(values: np.ndarray, iso: float, block: int, minmax=None):
@@ -243,17 +250,19 @@ def _acceleration(values: np.ndarray, iso: float, block: int, minmax=None):
     box ``(lo0, lo1, lo2, hi0, hi1, hi2)`` (int64) of the transverse cells (rays that miss it
     are culled), or ``(masks, None)`` when there are none.
 
-    The masks are computed only for blocks whose voxel min/max brackets ``iso`` (some voxel
-    ``<= iso``, some ``> iso``); the others cannot hold a transverse cell.
+    Without ``minmax`` in one pass over the voxels (:func:`dsr._kernels.occupancy`); with the
+    block ``(bmin, bmax)`` of :func:`dsr._kernels.block_minmax`, only for blocks whose voxel
+    range brackets ``iso`` (some voxel ``<= iso``, some ``> iso``) – the others cannot hold a
+    transverse cell.  The same masks and box either way.
     """
     from . import _kernels
 
     if block not in (1, 2, 4):
         raise ValueError(f"block size must be 1, 2 or 4, got {block}")
-    bmin, bmax = _kernels.block_minmax(values, block) if minmax is None else minmax
-    masks = _kernels.block_masks(values, block, bmin, bmax, iso)
-    box = _kernels.cell_box(masks, block)
-    return masks, box
+    if minmax is None:
+        return _kernels.occupancy(values, block, iso)
+    masks = _kernels.block_masks(values, block, *minmax, iso)
+    return masks, _kernels.cell_box(masks, block)
 
 
 def transverse_box(volume: Volume, iso: float):

@@ -144,25 +144,39 @@ def test_no_surface_casts_nothing(vol, cam):
     assert np.all(res.rgba == [0, 0, 0, 255])
 
 
-def test_block_minmax_is_computed_once_per_volume(monkeypatch):
+def test_the_per_volume_preparation_is_computed_once(monkeypatch):
+    # A new surface: the masks in one pass over the voxels (occupancy), no block min/max; a
+    # second iso value of the same volume: the block min/max, once, then masks of bracketing
+    # blocks only; a volume and iso value seen before: nothing.
     from dsr import _kernels, rendering
 
     rendering.clear_cache()
     calls = []
-    real = _kernels.block_minmax
-    monkeypatch.setattr(_kernels, "block_minmax", lambda v, b: calls.append(1) or real(v, b))
+    real_occupancy, real_minmax = _kernels.occupancy, _kernels.block_minmax
+    monkeypatch.setattr(_kernels, "occupancy", lambda *a, **k: calls.append("occ") or real_occupancy(*a, **k))
+    monkeypatch.setattr(_kernels, "block_minmax", lambda v, b: calls.append("minmax") or real_minmax(v, b))
     vol = sphere_volume(12, radius=12.0)
     cam = dsr.auto_camera(vol, 0.0, 8, 8)
     first = dsr.render(vol, cam)
-    dsr.render(vol, cam.with_size(6, 5), iso=0.5)  # new view, new iso: same volume
-    assert len(calls) == 1
+    assert calls == ["occ"]
+    dsr.render(vol, cam.with_size(6, 5))  # new view, same iso: cached
+    assert calls == ["occ"]
+    at_half = dsr.render(vol, cam.with_size(6, 5), iso=0.5)  # new iso: the block ranges, once
+    assert calls == ["occ", "minmax"]
+    dsr.render(vol, cam, iso=-0.5)
+    dsr.render(vol, cam)
+    assert calls == ["occ", "minmax"]
     same_data = dsr.Volume(vol.values, vol.origin, vol.spacing)  # a new volume: computed anew
     again = dsr.render(same_data, cam)
-    assert len(calls) == 2
+    assert calls == ["occ", "minmax", "occ"]
+    half_again = dsr.render(dsr.Volume(vol.values, vol.origin, vol.spacing), cam.with_size(6, 5), iso=0.5)
     rendering.clear_cache()
     dsr.render(vol, cam)
-    assert len(calls) == 3
+    assert calls == ["occ", "minmax", "occ", "occ", "occ"]
     np.testing.assert_array_equal(first.rgba, again.rgba)
+    # the two ways to the masks draw the same picture
+    np.testing.assert_array_equal(at_half.rgba, half_again.rgba)
+    np.testing.assert_array_equal(at_half.depth, half_again.depth)
 
 
 def test_concurrent_renders_of_one_volume_at_different_iso_values():
