@@ -173,14 +173,16 @@ def _mask_layer(values, shift, bmin, bmax, iso, masks, c):
             for k in range(k0, k1):
                 for j in range(j0, j1):
                     for i in range(i0, i1):
-                        c000 = values[i, j, k]
-                        c100 = values[i + 1, j, k]
-                        c010 = values[i, j + 1, k]
-                        c110 = values[i + 1, j + 1, k]
-                        c001 = values[i, j, k + 1]
-                        c101 = values[i + 1, j, k + 1]
-                        c011 = values[i, j + 1, k + 1]
-                        c111 = values[i + 1, j + 1, k + 1]
+                        # float64, as numba promotes float32 voxels against the float64 iso (without
+                        # it, NUMBA_DISABLE_JIT=1 would compare in float32 under NumPy 2's rules)
+                        c000 = np.float64(values[i, j, k])
+                        c100 = np.float64(values[i + 1, j, k])
+                        c010 = np.float64(values[i, j + 1, k])
+                        c110 = np.float64(values[i + 1, j + 1, k])
+                        c001 = np.float64(values[i, j, k + 1])
+                        c101 = np.float64(values[i + 1, j, k + 1])
+                        c011 = np.float64(values[i, j + 1, k + 1])
+                        c111 = np.float64(values[i + 1, j + 1, k + 1])
                         nabove = (int(c000 > iso) + int(c100 > iso) + int(c010 > iso)
                                   + int(c110 > iso) + int(c001 > iso) + int(c101 > iso)
                                   + int(c011 > iso) + int(c111 > iso))
