@@ -433,11 +433,6 @@ def splat_cells(masks, nbx, nby, nbz, shift, origin, spacing, cam, H, W, row0, r
     rects = np.empty((n, 4), dtype=np.int64)
     zlo = np.empty(n, dtype=np.float64)
     counts = np.zeros(nty * ntx + 1, dtype=np.int64)
-    rc0 = np.empty(n, dtype=np.int64)
-    rc1 = np.empty(n, dtype=np.int64)
-    rr0 = np.empty(n, dtype=np.int64)
-    rr1 = np.empty(n, dtype=np.int64)
-    rzl = np.empty(n, dtype=np.float64)
     ex = cam[0]
     ey = cam[1]
     ez = cam[2]
@@ -458,15 +453,7 @@ def splat_cells(masks, nbx, nby, nbz, shift, origin, spacing, cam, H, W, row0, r
         upx = ex <= origin[0] + 0.5 * nx * hx
         upy = ey <= origin[1] + 0.5 * ny * hy
         upz = ez <= origin[2] + 0.5 * nz * hz
-    # Three passes (docs/performance.md, "serial8"): the set bits' cells in front-to-back order;
-    # their rectangles in one branch-free loop, which LLVM vectorises (the march's expressions per
-    # cell, so the same bits; a cell behind the eye or with a non-finite rectangle is counted,
-    # not returned from, and its numbers are replaced by 0 so that no conversion sees a NaN);
-    # then the non-empty rectangles kept and counted into their tiles.
-    ci = np.empty(n, dtype=np.int64)
-    cj = np.empty(n, dtype=np.int64)
-    ck = np.empty(n, dtype=np.int64)
-    e = 0
+    q = 0
     for cc in range(nbz):
         c = cc if upz else nbz - 1 - cc
         for bb in range(nby):
@@ -485,64 +472,48 @@ def splat_cells(masks, nbx, nby, nbz, shift, origin, spacing, cam, H, W, row0, r
                             bit = li | (lj << shift) | (lk << (2 * shift))
                             if not (m >> np.int64(bit)) & 1:
                                 continue
-                            ci[e] = (a << shift) + li
-                            cj[e] = (b << shift) + lj
-                            ck[e] = (c << shift) + lk
-                            e += 1
-    bad = 0
-    for e in range(n):
-        i = ci[e]
-        j = cj[e]
-        k = ck[e]
-        Xc = X0 + (i * Xi + j * Xj + k * Xk)
-        Yc = Y0 + (i * Yi + j * Yj + k * Yk)
-        Zc = Z0 + (i * Zi + j * Zj + k * Zk)
-        zl = Zc - rZ
-        zh = Zc + rZ
-        xlo = Xc - rX
-        xhi = Xc + rX
-        ylo = Yc - rY
-        yhi = Yc + rY
-        front = zl > 1e-6 * ext  # also NaN
-        # (behind the eye: any positive depth keeps the reciprocals finite; the cell is bad anyway)
-        xmin, xmax, ymin, ymax = cell_rect(xlo, xhi, ylo, yhi, zl if front else 1.0, zh, parallel)
-        ok = (front and math.isfinite(xmin) and math.isfinite(xmax) and math.isfinite(ymin)
-              and math.isfinite(ymax) and math.isfinite(zh))
-        bad += not ok
-        xmin = xmin if ok else 0.0
-        xmax = xmax if ok else 0.0
-        ymin = ymin if ok else 0.0
-        ymax = ymax if ok else 0.0
-        # The pixels whose *centre* lies in the rectangle (one sample per pixel: no margin for
-        # sub-pixel samples), less a thousandth of a pixel for rounding:
-        # u = (col + 0.5) * 2/W - 1, v = 1 - (row + 0.5) * 2/H.
-        rc0[e] = min(max(int(math.ceil(_clip(0.5 * W * (xmin + 1.0), W) - 0.5 - 1e-3)), 0), W)
-        rc1[e] = min(max(int(math.floor(_clip(0.5 * W * (xmax + 1.0), W) - 0.5 + 1e-3)) + 1, 0), W)
-        rr0[e] = min(max(int(math.ceil(_clip(0.5 * H * (1.0 - ymax), H) - 0.5 - 1e-3)), row0), row1)
-        rr1[e] = min(max(int(math.floor(_clip(0.5 * H * (1.0 - ymin), H) - 0.5 + 1e-3)) + 1, row0), row1)
-        rzl[e] = zl
-    if bad:
-        return (False, cells[:0], rects[:0], zlo[:0], counts[:1], np.empty(0, dtype=np.int64))
-    q = 0
-    for e in range(n):
-        c0 = rc0[e]
-        c1 = rc1[e]
-        r0 = rr0[e]
-        r1 = rr1[e]
-        if c1 <= c0 or r1 <= r0:
-            continue
-        cells[q, 0] = ci[e]
-        cells[q, 1] = cj[e]
-        cells[q, 2] = ck[e]
-        rects[q, 0] = c0
-        rects[q, 1] = c1
-        rects[q, 2] = r0
-        rects[q, 3] = r1
-        zlo[q] = rzl[e]
-        for ty in range(r0 >> tile_shift, ((r1 - 1) >> tile_shift) + 1):
-            for tx in range(c0 >> tile_shift, ((c1 - 1) >> tile_shift) + 1):
-                counts[ty * ntx + tx + 1] += 1
-        q += 1
+                            i = (a << shift) + li
+                            j = (b << shift) + lj
+                            k = (c << shift) + lk
+                            Xc = X0 + (i * Xi + j * Xj + k * Xk)
+                            Yc = Y0 + (i * Yi + j * Yj + k * Yk)
+                            Zc = Z0 + (i * Zi + j * Zj + k * Zk)
+                            zl = Zc - rZ
+                            zh = Zc + rZ
+                            xlo = Xc - rX
+                            xhi = Xc + rX
+                            ylo = Yc - rY
+                            yhi = Yc + rY
+                            if not zl > 1e-6 * ext:  # also NaN
+                                return (False, cells[:0], rects[:0], zlo[:0], counts[:1],
+                                        np.empty(0, dtype=np.int64))
+                            xmin, xmax, ymin, ymax = cell_rect(xlo, xhi, ylo, yhi, zl, zh, parallel)
+                            if not (math.isfinite(xmin) and math.isfinite(xmax)
+                                    and math.isfinite(ymin) and math.isfinite(ymax)
+                                    and math.isfinite(zh)):
+                                return (False, cells[:0], rects[:0], zlo[:0], counts[:1],
+                                        np.empty(0, dtype=np.int64))
+                            # The pixels whose *centre* lies in the rectangle (one sample per
+                            # pixel: no margin for sub-pixel samples), less a thousandth of a
+                            # pixel for rounding: u = (col + 0.5) * 2/W - 1, v = 1 - (row + 0.5) * 2/H.
+                            c0 = min(max(int(math.ceil(_clip(0.5 * W * (xmin + 1.0), W) - 0.5 - 1e-3)), 0), W)
+                            c1 = min(max(int(math.floor(_clip(0.5 * W * (xmax + 1.0), W) - 0.5 + 1e-3)) + 1, 0), W)
+                            r0 = min(max(int(math.ceil(_clip(0.5 * H * (1.0 - ymax), H) - 0.5 - 1e-3)), row0), row1)
+                            r1 = min(max(int(math.floor(_clip(0.5 * H * (1.0 - ymin), H) - 0.5 + 1e-3)) + 1, row0), row1)
+                            if c1 <= c0 or r1 <= r0:
+                                continue
+                            cells[q, 0] = i
+                            cells[q, 1] = j
+                            cells[q, 2] = k
+                            rects[q, 0] = c0
+                            rects[q, 1] = c1
+                            rects[q, 2] = r0
+                            rects[q, 3] = r1
+                            zlo[q] = zl
+                            for ty in range(r0 >> tile_shift, ((r1 - 1) >> tile_shift) + 1):
+                                for tx in range(c0 >> tile_shift, ((c1 - 1) >> tile_shift) + 1):
+                                    counts[ty * ntx + tx + 1] += 1
+                            q += 1
     for t in range(nty * ntx):
         counts[t + 1] += counts[t]
     tile_list = np.empty(counts[nty * ntx], dtype=np.int64)
