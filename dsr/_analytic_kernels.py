@@ -451,11 +451,11 @@ K_BELOW, K_ABOVE, K_EMPTY, K_KEPT = -1, 1, 2, 0
 
 @njit()
 def _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gstart, gstop, gparent, ngroups, iso, fine, merge,
-                     floor, budget, in_a, in_b, in_m, in_sb, in_sa, nin, out_a, out_b, out_m, out_sb, out_sa, nout, counts,
+                     floor, budget, la, lb, lm, lsb, lsa, ln, src, dst, counts,
                      hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, bkind, bslot, bseg,
                      sbx, sdx, svlo, svhi, sdlo, sdhi, sok):
     """:func:`_group_regions` for ``ngroups`` groups at once – group ``k``: rays
-    ``gstart[k]:gstop[k]``, refining its parent's ranges ``in_*[gparent[k], :nin[gparent[k]]]`` –
+    ``gstart[k]:gstop[k]``, refining its parent's ranges ``l*[src, gparent[k], :ln[src, gparent[k]]]`` –
     with the interval bounds of the slabs of all of them evaluated in batches of up to
     :data:`BATCH` (:func:`dsr._batch_kernels.interval_batch`).
 
@@ -465,7 +465,8 @@ def _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gsta
     dropped slab into a kept one and needs the order, so it is applied afterwards), so the settled
     slabs are the same, and :func:`_write_regions` writes the ranges front to back by
     :func:`_group_regions`'s rules: the same ranges (bounds of integer powers aside, which differ in
-    the last ulps: ``dsr._batch_kernels``).  Writes ``out_*[k]`` and ``nout[k]``;
+    the last ulps: ``dsr._batch_kernels``).  Writes ``l*[dst, k]`` and ``ln[dst, k]`` (the level's
+    scratch indexed in place: a view per argument costs two atomic reference counts a call);
     ``counts[gstart[k]]`` gets the intervals.  Returns False (nothing written) when the scratch
     would overflow.  ``hulls`` (ngroups, 4, 3), ``tr`` (ngroups, 6) and the rest are scratch.
 
@@ -478,7 +479,7 @@ def _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gsta
     """
     nwork = 0
     for k in range(ngroups):
-        nout[k] = 0
+        ln[dst, k] = 0
         h = hulls[k]
         for ax in range(3):
             h[0, ax], h[1, ax], h[2, ax], h[3, ax] = math.inf, -math.inf, math.inf, -math.inf
@@ -505,15 +506,15 @@ def _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gsta
         tr[k, 0], tr[k, 1], tr[k, 2] = tmin, tmax, dmax
         tr[k, 3] = floor * ((tmax - tmin) * dmax)  # _group_regions' lat_floor, the same expression
         par = gparent[k]
-        for q in range(nin[par]):
-            ra = max(in_a[par, q], tmin)
-            rb = min(in_b[par, q], tmax)
-            if not rb >= ra or in_m[par, q] != 0:
+        for q in range(ln[src, par]):
+            ra = max(la[src, par, q], tmin)
+            rb = min(lb[src, par, q], tmax)
+            if not rb >= ra or lm[src, par, q] != 0:
                 continue
             if nwork >= WORK_CAP:
                 return False
             work[nwork, 0], work[nwork, 1] = ra, rb
-            wint[nwork, 0], wint[nwork, 1], wint[nwork, 2] = k, q, 0
+            wint[nwork, 0], wint[nwork, 1], wint[nwork, 2], wint[nwork, 3] = k, q, 0, 0
             nwork += 1
     ndone = 0
     while nwork > 0:
@@ -530,7 +531,7 @@ def _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gsta
                 continue
             tr[k, 4] += 1.0
             bw[m, 0], bw[m, 1] = work[w, 0], work[w, 1]
-            bwi[m, 0], bwi[m, 1], bwi[m, 2] = k, wint[w, 1], wint[w, 2]
+            bwi[m, 0], bwi[m, 1], bwi[m, 2], bwi[m, 3] = k, wint[w, 1], wint[w, 2], wint[w, 3]
             ta, tb = bw[m, 0], bw[m, 1]
             # Indexed in place, not through a view hulls[k]: a view per slab costs a reference
             # count up and down (atomic; the profile's largest item, docs/accuracy.md).
@@ -592,98 +593,134 @@ def _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gsta
                     return False
                 mid = 0.5 * (ta + tb)
                 work[nwork, 0], work[nwork, 1] = ta, mid
-                wint[nwork, 0], wint[nwork, 1], wint[nwork, 2] = k, q, depth + 1
+                # The path in the range's binary subdivision: front child 2p, back child 2p + 1.
+                wint[nwork, 0], wint[nwork, 1], wint[nwork, 2], wint[nwork, 3] = k, q, depth + 1, 2 * bwi[i, 3]
                 work[nwork + 1, 0], work[nwork + 1, 1] = mid, tb
-                wint[nwork + 1, 0], wint[nwork + 1, 1], wint[nwork + 1, 2] = k, q, depth + 1
+                wint[nwork + 1, 0], wint[nwork + 1, 1], wint[nwork + 1, 2], wint[nwork + 1, 3] = (k, q, depth + 1,
+                                                                                  2 * bwi[i, 3] + 1)
                 nwork += 2
                 continue
             if ndone >= DONE_CAP:
                 return False
             done[ndone, 0], done[ndone, 1] = ta, tb
             dint[ndone, 0], dint[ndone, 1], dint[ndone, 2], dint[ndone, 3] = k, q, kind, monotone
+            dint[ndone, 5] = settled_key(k, q, bwi[i, 3], depth)
             ndone += 1
-    _write_regions(ngroups, gparent, in_a, in_b, in_m, in_sb, in_sa, nin, out_a, out_b, out_m, out_sb, out_sa,
-                   nout, tr, done, dint, ndone, merge)
+    _write_regions(ngroups, gparent, la, lb, lm, lsb, lsa, ln, src, dst, tr, done, dint, ndone, merge)
     return True
 
 
 @njit(inline=True)
-def _later(dint, done, u, v):
-    """Whether settled slab ``u`` sorts after ``v`` (group, parent range, ta, tb)."""
-    if dint[u, 0] != dint[v, 0]:
-        return dint[u, 0] > dint[v, 0]
-    if dint[u, 1] != dint[v, 1]:
-        return dint[u, 1] > dint[v, 1]
-    if done[u, 0] != done[v, 0]:
-        return done[u, 0] > done[v, 0]
-    return done[u, 1] > done[v, 1]
+def settled_key(k, q, path, depth):
+    """The sort key of a settled slab: group ``k``, parent range ``q``, then its place front to back
+    in the range's binary subdivision – ``path`` (its halvings from the range, front 0 / back 1,
+    as bits) at ``depth`` (their number, ``<= MAX_SLAB_DEPTH``) – as one integer.
+
+    Two settled slabs of one range are never nested (a settled slab is not split), so their
+    dyadic places differ, and the front one has the smaller ``ta`` or – a zero-width slab
+    ``[ta, ta]`` left by halving between neighbouring floats – the same ``ta`` and a ``tb`` no
+    later: the key orders them as ``(ta, tb)`` does, where ``(ta, tb)`` orders them at all (two
+    slabs with equal ``ta`` and ``tb`` are the same box: the same kind and sense).
+    """
+    return ((k * (MAX_REGIONS + 1) + q) << (MAX_SLAB_DEPTH + 1)) | (path << (MAX_SLAB_DEPTH - depth))
 
 
 @njit()
-def _write_regions(ngroups, gparent, in_a, in_b, in_m, in_sb, in_sa, nin, out_a, out_b, out_m, out_sb, out_sa,
-                   nout, tr, done, dint, ndone, merge):
-    """The ranges of :func:`_batched_regions`' groups from their settled slabs ``done[:ndone]``
-    (``ta, tb``; ``dint``: group, parent range, kind, monotone sense), front to back by
-    :func:`_group_regions`'s rules (which this repeats, statement for statement, on the slabs in
-    the order its depth-first walk settles them)."""
-    # By group, parent range, then front to back: ta, and tb for a zero-width slab [ta, ta] left
-    # by halving between neighbouring floats (it comes before [ta, tb], as in the depth-first
-    # walk).  Insertion sort in place for the usual few dozen slabs (no allocation: this runs
-    # three times a tile), argsort beyond.
-    order = dint[:, 4]
+def sort_settled(dint, ndone):
+    """The order of the settled slabs ``0:ndone`` by their keys ``dint[:, 5]`` (:func:`settled_key`:
+    group, parent range, then front to back) → ``dint[:ndone, 4]`` (the slabs' numbers).
+
+    In place, no allocation (this runs three times a tile): insertion sort for the usual few dozen
+    slabs, a bottom-up merge sort beyond (``dint[:, 6]`` its buffer).  NumPy's three stable
+    argsorts on ``(ta, tb)`` and the group and their copies were 3–6 % of a render, a heapsort
+    on those comparisons 8 % (heart, docs/accuracy.md).
+    """
+    for j in range(ndone):
+        dint[j, 4] = j
     if ndone <= 48:
-        for j in range(ndone):
-            order[j] = j
         for j in range(1, ndone):
-            v = order[j]
+            v = dint[j, 4]
+            kv = dint[v, 5]
             i = j - 1
-            while i >= 0 and _later(dint, done, order[i], v):
-                order[i + 1] = order[i]
+            while i >= 0 and dint[dint[i, 4], 5] > kv:
+                dint[i + 1, 4] = dint[i, 4]
                 i -= 1
-            order[i + 1] = v
-    else:
-        srt = np.argsort(done[:ndone, 1], kind="mergesort")
-        srt = srt[np.argsort(done[srt, 0], kind="mergesort")]
-        key = np.empty(ndone, dtype=np.int64)
+            dint[i + 1, 4] = v
+        return
+    src, dst = 4, 6
+    width = 1
+    while width < ndone:
+        for lo in range(0, ndone, 2 * width):
+            mid = min(lo + width, ndone)
+            hi = min(lo + 2 * width, ndone)
+            i, j, w = lo, mid, lo
+            while i < mid and j < hi:
+                if dint[dint[j, src], 5] < dint[dint[i, src], 5]:
+                    dint[w, dst] = dint[j, src]
+                    j += 1
+                else:
+                    dint[w, dst] = dint[i, src]
+                    i += 1
+                w += 1
+            while i < mid:
+                dint[w, dst] = dint[i, src]
+                i += 1
+                w += 1
+            while j < hi:
+                dint[w, dst] = dint[j, src]
+                j += 1
+                w += 1
+        src, dst = dst, src
+        width *= 2
+    if src != 4:
         for j in range(ndone):
-            key[j] = dint[srt[j], 0] * (MAX_REGIONS + 1) + dint[srt[j], 1]
-        srt = srt[np.argsort(key, kind="mergesort")]
-        for j in range(ndone):
-            order[j] = srt[j]
+            dint[j, 4] = dint[j, 6]
+
+
+@njit()
+def _write_regions(ngroups, gparent, la, lb, lm, lsb, lsa, ln, src, dst, tr, done, dint, ndone, merge):
+    """The ranges of :func:`_batched_regions`' groups from their settled slabs ``done[:ndone]``
+    (``ta, tb``; ``dint``: group, parent range, kind, monotone sense, and the key of
+    :func:`settled_key` in column 5), front to back by :func:`_group_regions`'s rules (which this repeats, statement for statement, on the slabs in
+    the order its depth-first walk settles them): the parents' ranges ``l*[src]``, the groups'
+    ``l*[dst]`` (``src != dst``)."""
+    sort_settled(dint, ndone)
+    order = dint[:, 4]
     j = 0
     for k in range(ngroups):
         tmin, tmax = tr[k, 0], tr[k, 1]
         if not tmax > tmin:
-            nout[k] = 0
+            ln[dst, k] = 0
             continue
         if tr[k, 5] != 0.0:
             continue  # over budget: left to the caller (its slabs here are skipped with the next group's)
         par = gparent[k]
-        reg_a, reg_b, reg_m, reg_sb, reg_sa = out_a[k], out_b[k], out_m[k], out_sb[k], out_sa[k]
+        # out_*[k, i] in place, not through views out_*[k]: five views a group cost ten atomic
+        # reference counts (docs/accuracy.md, the profiles).
         nreg = 0
         stop = False
-        for q in range(nin[par]):
-            ra = max(in_a[par, q], tmin)
-            rb = min(in_b[par, q], tmax)
+        for q in range(ln[src, par]):
+            ra = max(la[src, par, q], tmin)
+            rb = min(lb[src, par, q], tmax)
             if not rb >= ra:
                 continue
             if nreg >= MAX_REGIONS - 1:
-                reg_a[nreg], reg_b[nreg], reg_m[nreg], reg_sb[nreg], reg_sa[nreg] = ra, tmax, 0, 0, 0
+                la[dst, k, nreg], lb[dst, k, nreg], lm[dst, k, nreg], lsb[dst, k, nreg], lsa[dst, k, nreg] = ra, tmax, 0, 0, 0
                 nreg += 1
                 break
-            if in_m[par, q] != 0:
-                if nreg > 0 and reg_b[nreg - 1] >= ra and reg_m[nreg - 1] == in_m[par, q]:
-                    reg_b[nreg - 1] = max(reg_b[nreg - 1], rb)
-                    reg_sa[nreg - 1] = in_sa[par, q]
+            if lm[src, par, q] != 0:
+                if nreg > 0 and lb[dst, k, nreg - 1] >= ra and lm[dst, k, nreg - 1] == lm[src, par, q]:
+                    lb[dst, k, nreg - 1] = max(lb[dst, k, nreg - 1], rb)
+                    lsa[dst, k, nreg - 1] = lsa[src, par, q]
                 else:
-                    reg_a[nreg], reg_b[nreg], reg_m[nreg] = ra, rb, in_m[par, q]
-                    reg_sb[nreg], reg_sa[nreg] = in_sb[par, q], in_sa[par, q]
+                    la[dst, k, nreg], lb[dst, k, nreg], lm[dst, k, nreg] = ra, rb, lm[src, par, q]
+                    lsb[dst, k, nreg], lsa[dst, k, nreg] = lsb[src, par, q], lsa[src, par, q]
                     nreg += 1
                 continue
             want = k * (MAX_REGIONS + 1) + q
             while j < ndone and dint[order[j], 0] * (MAX_REGIONS + 1) + dint[order[j], 1] < want:
                 j += 1
-            last_side = in_sb[par, q]
+            last_side = lsb[src, par, q]
             open_after = False
             culled_a, culled_b = ra, ra
             while j < ndone and dint[order[j], 0] * (MAX_REGIONS + 1) + dint[order[j], 1] == want:
@@ -695,37 +732,37 @@ def _write_regions(ngroups, gparent, in_a, in_b, in_m, in_sb, in_sa, nin, out_a,
                 if empty or (side != 0 and side != -last_side):
                     if side != 0:
                         if open_after:
-                            reg_sa[nreg - 1] = side
+                            lsa[dst, k, nreg - 1] = side
                             open_after = False
                         last_side = side
                         culled_a, culled_b = ta, tb
                     continue
                 if nreg >= MAX_REGIONS - 1:
-                    reg_a[nreg], reg_b[nreg], reg_m[nreg], reg_sb[nreg], reg_sa[nreg] = ta, tmax, 0, 0, 0
+                    la[dst, k, nreg], lb[dst, k, nreg], lm[dst, k, nreg], lsb[dst, k, nreg], lsa[dst, k, nreg] = ta, tmax, 0, 0, 0
                     nreg += 1
                     stop = True
                     break
-                if nreg > 0 and reg_b[nreg - 1] >= ta and monotone == reg_m[nreg - 1] and (merge or monotone != 0):
-                    reg_b[nreg - 1] = max(reg_b[nreg - 1], tb)
+                if nreg > 0 and lb[dst, k, nreg - 1] >= ta and monotone == lm[dst, k, nreg - 1] and (merge or monotone != 0):
+                    lb[dst, k, nreg - 1] = max(lb[dst, k, nreg - 1], tb)
                 else:
-                    reg_a[nreg], reg_b[nreg], reg_m[nreg] = ta, tb, monotone
-                    reg_sb[nreg], reg_sa[nreg] = last_side, 0
+                    la[dst, k, nreg], lb[dst, k, nreg], lm[dst, k, nreg] = ta, tb, monotone
+                    lsb[dst, k, nreg], lsa[dst, k, nreg] = last_side, 0
                     nreg += 1
                 open_after = True
                 last_side = 0
             if stop:
                 break
             if open_after:
-                reg_sa[nreg - 1] = in_sa[par, q]
-            elif last_side != 0 and last_side == -in_sa[par, q]:
-                if nreg > 0 and reg_b[nreg - 1] >= culled_a and reg_m[nreg - 1] == 0:
-                    reg_b[nreg - 1] = max(reg_b[nreg - 1], culled_b)
-                    reg_sa[nreg - 1] = in_sa[par, q]
+                lsa[dst, k, nreg - 1] = lsa[src, par, q]
+            elif last_side != 0 and last_side == -lsa[src, par, q]:
+                if nreg > 0 and lb[dst, k, nreg - 1] >= culled_a and lm[dst, k, nreg - 1] == 0:
+                    lb[dst, k, nreg - 1] = max(lb[dst, k, nreg - 1], culled_b)
+                    lsa[dst, k, nreg - 1] = lsa[src, par, q]
                 else:
-                    reg_a[nreg], reg_b[nreg], reg_m[nreg] = culled_a, culled_b, 0
-                    reg_sb[nreg], reg_sa[nreg] = 0, in_sa[par, q]
+                    la[dst, k, nreg], lb[dst, k, nreg], lm[dst, k, nreg] = culled_a, culled_b, 0
+                    lsb[dst, k, nreg], lsa[dst, k, nreg] = 0, lsa[src, par, q]
                     nreg += 1
-        nout[k] = nreg
+        ln[dst, k] = nreg
 
 
 @njit()
@@ -1104,8 +1141,7 @@ def _batched_tile(codes, args, icodes, iargs, same, signs, o, d, t0, t1, start, 
                 p += 1
         fine = FINE_SLABS if level == 2 else 1.0
         ok = _batched_regions(codes, args, icodes, iargs, same, signs, o, d, t0, t1, gstart, gstop, gparent, ng, iso, fine,
-                              level == 2, floor, budget, la[src], lb[src], lm[src], lsb[src], lsa[src], ln[src],
-                              la[level], lb[level], lm[level], lsb[level], lsa[level], ln[level], counts,
+                              level == 2, floor, budget, la, lb, lm, lsb, lsa, ln, src, level, counts,
                               hulls, tr, work, wint, bw, bwi, done, dint, bx, bsl, bsh, bpz, bnz, bkind, bslot,
                               bseg, sbx, sdx, svlo, svhi, sdlo, sdhi, sok)
         for k in range(ng):
@@ -1276,11 +1312,11 @@ def tiled_first_roots_kernel(codes, args, icodes, iargs, same, depth, o, d, iso,
         tr = np.empty((max(ng2, 1), 6))
         nb = BATCH if batched else 1
         work = np.empty((WORK_CAP if batched else 1, 2))
-        wint = np.empty((WORK_CAP if batched else 1, 3), dtype=np.int64)
+        wint = np.empty((WORK_CAP if batched else 1, 4), dtype=np.int64)
         done = np.empty((DONE_CAP if batched else 1, 2))
-        dint = np.empty((DONE_CAP if batched else 1, 5), dtype=np.int64)
+        dint = np.empty((DONE_CAP if batched else 1, 7), dtype=np.int64)
         bw = np.empty((nb, 2))
-        bwi = np.empty((nb, 3), dtype=np.int64)
+        bwi = np.empty((nb, 4), dtype=np.int64)
         bx = np.empty((6, nb))
         bsl = np.empty((dd, nb))
         bsh = np.empty((dd, nb))

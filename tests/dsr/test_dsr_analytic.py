@@ -584,3 +584,53 @@ def test_the_counters_totals_are_numpys_column_sums(n):
     got = dsr.analytic._column_totals(counts)
     assert got.dtype == np.int64
     np.testing.assert_array_equal(got, counts.sum(axis=0))
+
+
+@pytest.mark.parametrize("seed, split, cut", [(0, 0.0, None), (1, 0.3, 1), (2, 0.3, 47), (3, 0.45, 48),
+                                              (4, 0.45, 49), (5, 0.6, None), (6, 0.75, None), (7, 0.9, 2000)])
+def test_the_settled_slabs_sort_is_front_to_back(seed, split, cut):
+    # sort_settled (insertion sort up to 48 slabs, merge sort beyond) orders the batched tile pass's
+    # settled slabs by settled_key – group, parent range, place in the range's binary subdivision –
+    # which must be the (group, parent range, ta, tb) order the ranges are written in (NumPy's
+    # three stable argsorts before): on random subdivisions, halvings between neighbouring floats
+    # (zero-width slabs [ta, ta]) included, any subset of them, with the JIT and without it.
+    from dsr import _analytic_kernels as ak
+
+    rng = np.random.default_rng(seed)
+    slabs = []
+    for k in range(4):
+        for q in range(3):
+            ta, tb = np.sort(rng.uniform(0.0, 10.0, 2))
+            first = k == 0 and q == 0
+            if first or rng.random() < 0.3:
+                tb = np.nextafter(ta, np.inf)  # its halving leaves [ta, ta] and [ta, tb]
+            stack = [(ta, tb, 0, 0)]
+            while stack:
+                a, b, path, depth = stack.pop()
+                if depth < ak.MAX_SLAB_DEPTH and (rng.random() < split or (first and depth < 2)):
+                    m = 0.5 * (a + b)
+                    stack += [(m, b, 2 * path + 1, depth + 1), (a, m, 2 * path, depth + 1)]
+                else:
+                    slabs.append((k, q, a, b, path, depth))
+    rng.shuffle(slabs)
+    slabs = slabs[:cut]
+    n = len(slabs)
+    assert cut is not None or sum(a == b for _, _, a, b, _, _ in slabs) >= 2
+    done = np.full((n + 3, 2), np.nan)
+    dint = np.full((n + 3, 7), -7, dtype=np.int64)
+    for i, (k, q, a, b, path, depth) in enumerate(slabs):
+        done[i] = a, b
+        dint[i, :4] = k, q, rng.integers(-1, 3), rng.integers(-1, 2)
+        dint[i, 5] = ak.settled_key(k, q, path, depth)
+    key = np.array([(k, q, a, b) for k, q, a, b, _, _ in slabs]).reshape(-1, 4)
+    want = np.lexsort((key[:, 3], key[:, 2], key[:, 1], key[:, 0])) if n else np.zeros(0, dtype=np.int64)
+    assert len(set(dint[:n, 5])) == n  # distinct keys: one order
+    for sort in (ak.sort_settled, ak.sort_settled.py_func):
+        d = dint.copy()
+        sort(d, n)
+        got = d[:n, 4]
+        np.testing.assert_array_equal(got, np.argsort(dint[:n, 5]))  # by key
+        np.testing.assert_array_equal(key[got], key[want])  # which is (group, range, ta, tb) order
+        np.testing.assert_array_equal(d[:, :4], dint[:, :4])  # nothing else written
+        np.testing.assert_array_equal(d[:, 5], dint[:, 5])
+        np.testing.assert_array_equal(d[n:, 4], dint[n:, 4])
