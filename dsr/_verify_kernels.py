@@ -15,7 +15,8 @@ checked on the true field along the ray's segment through that cell –
 * no root in the segment: the hit was a pole's, and the march goes on from the cell's exit
   (``cast``'s ``tstart``), verifying again if the next hit is in a flagged cell – except in a
   weakly flagged cell (``kinds >= 3``) where the window shows no sign change at all: there the
-  grid's hit is kept, as in an unflagged cell.
+  grid's hit is kept, as in an unflagged cell (not when the window goes on from one that showed
+  a pole, nor when the hit lies in an earlier window's stretch).
 
 :func:`render_pixels` is the image kernel's per-pixel body (``dsr._kernels.render_image``) for
 a list of pixels, with :func:`verified_cast` in place of ``cast`` and the same normal and
@@ -253,36 +254,50 @@ def denominator_zero(codes, args, start, stop, stack, wox, woy, woz, wdx, wdy, w
 @njit()
 def pole_at(codes, args, starts, stops, nden, stack, wox, woy, woz, wdx, wdy, wdz, t, tol, iso):
     """Whether a root found at ``t`` (to a bracket of ``tol``) is a pole's: some denominator
-    ``codes[starts[q]:stops[q]]`` (``q < nden``) changes sign across ``[t − tol, t + tol]`` (by the
-    sign bit, as the protected division sees it; NaN: no information) or lies in its guard band
-    ``|D| < eps`` at ``t`` (the protected division's ``N/eps``, continuous there: ``y/(y·y)``),
-    **and** ``|g|`` does not shrink towards ``t``: its larger value at ``t ± tol`` is not below
-    its larger value at ``t ± 4 tol`` (a pole's ``c / distance`` is ~2.3× larger nearer, a root's
-    – a removable singularity's, ``a y/(b/y)`` at ``y = 0`` – ~2.3× smaller: ``t`` is within
-    ``tol / 2`` of either; no reference to the bracket's ends, which may be other poles').
+    ``codes[starts[q]:stops[q]]`` (``q < nden``) lies in its guard band ``|D| < eps`` at both
+    ``t ± tol`` (the protected division's ``N/eps``, continuous there but no root: the measure's
+    rule, ``ga.poles.hit_kinds``), or some denominator changes sign across ``[t − tol, t + tol]``
+    (by the sign bit, as the protected division sees it; NaN: no information) or lies in its
+    guard band at ``t`` (``y/(y·y)``), **and** ``|g|`` does not shrink towards ``t``: its larger
+    value at ``t ± tol`` is not below its larger value at ``t ± 4 tol`` (a pole's ``c /
+    distance`` is ~2.3× larger nearer, a root's – a removable singularity's, ``a y/(b/y)`` at
+    ``y = 0`` – ~2.3× smaller: ``t`` is within ``tol / 2`` of either; no reference to the
+    bracket's ends, which may be other poles').
 
     The class test of a pair's ends sees a denominator that changes sign *once* between them;
     one that changes sign twice (two poles side by side, ``1/((x − a)(x − b))``, or around a
     nested denominator's zero), or only enters its guard band (an even power's), passes it,
-    and the pair's bisection can land on a pole.  Returns ``(pole, evaluations)``.
+    and the pair's bisection can land on a pole.  An even power's band can be wider than
+    ``4 tol`` (stress tree 6614: ``|D| ~ 1e-16`` over 1e-4 of a cell), and there ``|g| = |N|/eps``
+    shrinks towards ``N``'s sign change on one side: hence the band test first, for every
+    denominator.  Returns ``(pole, evaluations)``.
     """
     evals = 0
+    test = False
     for q in range(nden):
         a = point_value_range(codes, args, starts[q], stops[q], wox + (t - tol) * wdx, woy + (t - tol) * wdy,
                               woz + (t - tol) * wdz, stack)
         b = point_value_range(codes, args, starts[q], stops[q], wox + (t + tol) * wdx, woy + (t + tol) * wdy,
                               woz + (t + tol) * wdz, stack)
+        evals += 2
+        if abs(a) < DIVISION_EPSILON and abs(b) < DIVISION_EPSILON:
+            return True, evals
+        if test:
+            continue  # the |g| test is due already; only a band can still decide
+        if a == a and b == b and (math.copysign(1.0, a) > 0.0) != (math.copysign(1.0, b) > 0.0):
+            test = True
+            continue
         m = point_value_range(codes, args, starts[q], stops[q], wox + t * wdx, woy + t * wdy, woz + t * wdz, stack)
-        evals += 3
-        if (a == a and b == b and (math.copysign(1.0, a) > 0.0) != (math.copysign(1.0, b) > 0.0)) \
-                or abs(m) < DIVISION_EPSILON:
-            near = max(abs(_g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t - tol, iso)),
-                       abs(_g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t + tol, iso)))
-            far = max(abs(_g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t - 4.0 * tol, iso)),
-                      abs(_g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t + 4.0 * tol, iso)))
-            evals += 4
-            return not near < far, evals
-    return False, evals
+        evals += 1
+        test = abs(m) < DIVISION_EPSILON
+    if not test:
+        return False, evals
+    near = max(abs(_g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t - tol, iso)),
+               abs(_g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t + tol, iso)))
+    far = max(abs(_g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t - 4.0 * tol, iso)),
+              abs(_g(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, t + 4.0 * tol, iso)))
+    evals += 4
+    return not near < far, evals
 
 
 #: Probes towards a pole bracket's end at most, per side (:func:`hugging_root`): distances of
@@ -396,7 +411,10 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
     denominator changes sign between them); the pole bracket's own sign change is a root only
     where ``|g|`` at both its ends is below half its smaller value at the neighbouring points
     (a removable singularity; a pole's ``|g|`` grows towards it – no bisection needed, the
-    bracket is already no wider than ``tol``).  So a root that hugs a pole closer
+    bracket is already no wider than ``tol``) – beside another pole bracket (no reference
+    there) where :func:`pole_at` finds none at its bisected sign change.  A zero within a
+    ``tol`` of a point makes that point the bracket's end (one new point, a ``tol`` off the zero
+    on the other side); a pair too short for that is left untested (the halving test decides).  So a root that hugs a pole closer
     than the samples (both sign changes between the same two samples, neither seen) is found,
     and a root at a removable singularity (the pole bracket's own sign change, ``|g|``
     shrinking) is kept.  At most ``SPLITS`` pole brackets between two samples.
@@ -474,6 +492,7 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
                 k += 1
                 continue
             found = False
+            near = False  # a denominator's zero within a bracket's width of a point: untested
             for d in range(nden):
                 w = d // 4
                 shift = 2 * (d % 4)
@@ -491,17 +510,35 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
                 lo, hi, ev = denominator_zero(codes, args, starts[d], stops[d], stack, wox, woy, woz, wdx, wdy,
                                               wdz, ta_, tb_, d_a, d_b, tol)
                 evals += ev
-                if not (lo - tol > ta_ and hi + tol < tb_):
-                    # The zero is at a point already (within a bracket's width: a sample on
-                    # y = 0 of a y/(b/y) – a split there made the sample the pole bracket's
-                    # neighbour, its |g| no reference): nothing to split.
+                # The pole bracket's ends a width off the zero (Illinois lands on a linear
+                # denominator's zero itself, where the protected division divides 0 by eps – at a
+                # removable singularity a value its neighbours do not have).
+                inside_lo = lo - tol > ta_
+                inside_hi = hi + tol < tb_
+                if inside_lo and inside_hi:
+                    lo -= tol
+                    hi += tol
+                    add = 2
+                elif inside_lo and lo - 2.0 * tol > ta_:
+                    # The zero is within a width of the pair's right end (a sample on y = 0 of
+                    # y/(b/y), stress trees 1320 and 5380): that point is the pole bracket's right
+                    # end, and one point a width off the zero on this side its left – the other
+                    # sample, not the point on the zero, stays its neighbour (the reference of
+                    # the removable-singularity test).
+                    lo -= tol
+                    hi = lo
+                    add = -1
+                elif inside_hi and hi + 2.0 * tol < tb_:
+                    hi += tol  # the mirror image: the zero within a width of the left end
+                    lo = hi
+                    add = 1
+                else:
+                    # Both ends within a width of the zero: nothing to split.  The pair holds a
+                    # denominator's sign change, so it is not free of poles by its ends' classes:
+                    # untested (2), the halving test decides it, not trusted.
+                    near = True
                     continue
-                # A bracket end may sit on the zero itself (Illinois lands there on a linear
-                # denominator), where the protected division divides 0 by eps – at a removable
-                # singularity a value its neighbours do not have: the ends go a width further out.
-                lo -= tol
-                hi += tol
-                # g and the classes at the bracket's ends, by the same interpreter.
+                # g and the classes at the new points, by the same interpreter (one point: twice).
                 e2[0, 0] = wox + lo * wdx
                 e2[1, 0] = woy + lo * wdy
                 e2[2, 0] = woz + lo * wdz
@@ -513,27 +550,45 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
                     c2[1, w2] = 0
                 run_points_sites(codes, args, sites, e2[0], e2[1], e2[2], stack2, o2, c2)
                 evals += 2
-                for r in range(npt - 1, k, -1):
-                    pt[r + 2] = pt[r]
-                    pg[r + 2] = pg[r]
-                    ppole[r + 2] = ppole[r]
+                if add == 2:
+                    for r in range(npt - 1, k, -1):
+                        pt[r + 2] = pt[r]
+                        pg[r + 2] = pg[r]
+                        ppole[r + 2] = ppole[r]
+                        for w2 in range(nw):
+                            pc[w2, r + 2] = pc[w2, r]
+                    pt[k + 1] = lo
+                    pg[k + 1] = o2[0] - iso
+                    pt[k + 2] = hi
+                    pg[k + 2] = o2[1] - iso
                     for w2 in range(nw):
-                        pc[w2, r + 2] = pc[w2, r]
-                pt[k + 1] = lo
-                pg[k + 1] = o2[0] - iso
-                pt[k + 2] = hi
-                pg[k + 2] = o2[1] - iso
-                for w2 in range(nw):
-                    pc[w2, k + 1] = c2[0, w2]
-                    pc[w2, k + 2] = c2[1, w2]
-                ppole[k + 2] = ppole[k]
-                ppole[k] = 0
-                ppole[k + 1] = 1
-                npt += 2
+                        pc[w2, k + 1] = c2[0, w2]
+                        pc[w2, k + 2] = c2[1, w2]
+                    ppole[k + 2] = ppole[k]
+                    ppole[k] = 0
+                    ppole[k + 1] = 1
+                    npt += 2
+                else:
+                    for r in range(npt - 1, k, -1):
+                        pt[r + 1] = pt[r]
+                        pg[r + 1] = pg[r]
+                        ppole[r + 1] = ppole[r]
+                        for w2 in range(nw):
+                            pc[w2, r + 1] = pc[w2, r]
+                    pt[k + 1] = lo
+                    pg[k + 1] = o2[0] - iso
+                    for w2 in range(nw):
+                        pc[w2, k + 1] = c2[0, w2]
+                    # The pole bracket is the pair beside the point the zero is at.
+                    ppole[k] = 1 if add == 1 else 0
+                    ppole[k + 1] = 0 if add == 1 else 1
+                    npt += 1
                 splits += 1
                 found = True
                 break
             if not found:
+                if near:
+                    ppole[k] = 2
                 k += 1
         for k in range(npt - 1):
             if (pg[k + 1] > 0.0) != (pg[k] > 0.0):
@@ -542,15 +597,34 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
                     # below half its smaller value at the neighbouring points (a removable
                     # singularity shrinks towards the denominator's zero, a pole grows) – and
                     # neither neighbour is another pole bracket's end (|g| there is that pole's,
-                    # no reference: poles side by side, 1/((x − a)(x − b)…)).
-                    if ((k >= 2 and ppole[k - 2] == 1) or (k + 2 < npt - 1 and ppole[k + 2] == 1)
-                            or not max(abs(pg[k]), abs(pg[k + 1])) < 0.5 * min(abs(pg[k - 1]), abs(pg[k + 2]))):
+                    # no reference: poles side by side, 1/((x − a)(x − b)…)).  Beside another
+                    # pole bracket the sign change is bisected and decided where it lies, by
+                    # pole_at (|g| at ± tol against ± 4 tol): stress tree 1179, C/(z/(a + z) +
+                    # y^b), has the outer denominator's pole 0.016 of a cell before z = −a, where
+                    # z/(a + z) is a pole but f = C (a + z)/(z + y^b (a + z)) a simple root.
+                    beside = (k >= 2 and ppole[k - 2] == 1) or (k + 2 < npt - 1 and ppole[k + 2] == 1)
+                    # A pole bracket ending on a sample (its zero within a width of it) has a
+                    # neighbour on one side only.
+                    ref = _INF
+                    if k >= 1:
+                        ref = abs(pg[k - 1])
+                    if k + 2 <= npt - 1:
+                        ref = min(ref, abs(pg[k + 2]))
+                    if not beside and not max(abs(pg[k]), abs(pg[k + 1])) < 0.5 * ref:
                         poles += 1
                         continue
                     root, ev = bracket_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, pt[k], pt[k + 1],
                                             pg[k], pg[k + 1], iso, steps, tol, True)
                     evals += ev
-                    return root, evals, poles, splits
+                    # Checked where it lies too: a weak pole (c/D with a small c) passes the
+                    # neighbours' test where f's smooth part is large (stress tree 5437).
+                    pole, ev = pole_at(codes, args, starts, stops, nden, stack, wox, woy, woz, wdx, wdy, wdz, root,
+                                       tol, iso)
+                    evals += ev
+                    if not pole:
+                        return root, evals, poles, splits
+                    poles += 1
+                    continue
                 # Beside a pole bracket, a pair that passed the class test holds no pole by its
                 # ends' classes (an untested pair, 2, may: the halving test decides it).
                 root, ev = bracket_root(codes, args, stack, wox, woy, woz, wdx, wdy, wdz, pt[k], pt[k + 1], pg[k],
@@ -650,6 +724,7 @@ def verified_cast(flat, cand, grid, kinds, codes, args, dens, scratch, ox, oy, o
     big = max(abs(dx), abs(dy), abs(dz))
     crossing = 1.0 / big if big > 0.0 else 0.0
     searched = -_INF  # g has no root before this (searched in an earlier round)
+    pole_shown = False  # the last window showed a pole (a rejected sign change or a split)
     # Every round leaves the flagged cell for a later one, so the cells of the box bound it.
     nrounds = kinds.shape[0] + kinds.shape[1] + kinds.shape[2] + 3
     for rnd in range(nrounds):
@@ -671,6 +746,8 @@ def verified_cast(flat, cand, grid, kinds, codes, args, dens, scratch, ox, oy, o
             tb = t
         sa = max(ta - crossing, t_from, searched)
         sb = tb + crossing
+        # This window goes on where the last one, which showed a pole, ended (see below).
+        after_pole = pole_shown and sa <= searched
         searched = sb
         nsub = min(max(int(math.ceil((sb - sa) / crossing * per_cell)), 2), scratch[2].shape[0] - 1)
         root, ev, npole, nsplit = segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, sa, sb,
@@ -684,12 +761,17 @@ def verified_cast(flat, cand, grid, kinds, codes, args, dens, scratch, ox, oy, o
             rj = min(max(int(math.floor(oy + root * dy)), 0), ncj - 1)
             rk = min(max(int(math.floor(oz + root * dz)), 0), nck - 1)
             return root, ri, rj, rk
-        if npole == 0 and nsplit == 0 and kind >= 3:
+        if npole == 0 and nsplit == 0 and kind >= 3 and t >= sa and not after_pole:
             # A weakly flagged cell (suspect, no pole edge) whose window shows no sign change
             # of the true field and no denominator's sign change: nothing tells the grid's hit
             # from a root pair closer than the samples – keep it, as an unflagged cell would.
+            # Not where the hit lies before the window, in an earlier one's stretch (searched,
+            # and rejected), nor where the window continues one that showed a pole: the grid's
+            # hit is then the pole's, one or two cells on, where its huge samples made the cell
+            # suspect (stress trees 1179 and 7260: 16 and 9 pole pixels).
             tally[V_ROOTS] += 1
             return t, i, j, k
+        pole_shown = npole > 0 or nsplit > 0
         tally[V_REJECTED] += 1
         # On from the cell's exit.  A start on the exit face may round back into the same cell
         # (a zero-length segment there, no hit); a hit in it again means rounding: step on by

@@ -154,15 +154,19 @@ def _zero_bracket(den, lo, hi, a, b, side, width):
 
 
 def _pole_at(program, dens, o, d, t, tol, iso):
-    """The kernel's ``pole_at``: some denominator changes sign across ``[t − tol, t + tol]`` (sign
-    bits; NaN: no information) or is in its guard band at ``t``, and ``|g|`` does not shrink
-    towards ``t`` (its larger value at ``t ± tol`` not below that at ``t ± 4 tol``)."""
-    for den in dens:
-        a, m, b = (float(v) for v in _g(den, o, d, [t - tol, t, t + tol], 0.0))
-        if (a == a and b == b and _positive(a) != _positive(b)) or abs(m) < DIVISION_EPSILON:
-            g = np.abs(_g(program, o, d, [t - tol, t + tol, t - 4.0 * tol, t + 4.0 * tol], iso))
-            return not max(g[0], g[1]) < max(g[2], g[3])
-    return False
+    """The kernel's ``pole_at``: some denominator is in its guard band at both ``t ± tol`` (the
+    protected ``N/eps``: no root, as the measure's rule), or some denominator changes sign across
+    ``[t − tol, t + tol]`` (sign bits; NaN: no information) or is in its guard band at ``t``, and
+    ``|g|`` does not shrink towards ``t`` (its larger value at ``t ± tol`` not below that at
+    ``t ± 4 tol``)."""
+    values = [[float(v) for v in _g(den, o, d, [t - tol, t, t + tol], 0.0)] for den in dens]
+    if any(abs(a) < DIVISION_EPSILON and abs(b) < DIVISION_EPSILON for a, _m, b in values):
+        return True
+    if not any((a == a and b == b and _positive(a) != _positive(b)) or abs(m) < DIVISION_EPSILON
+               for a, m, b in values):
+        return False
+    g = np.abs(_g(program, o, d, [t - tol, t + tol, t - 4.0 * tol, t + 4.0 * tol], iso))
+    return not max(g[0], g[1]) < max(g[2], g[3])
 
 
 def _split(program, dens, o, d, t0, t1, g0, g1, iso, width, pmax):
@@ -188,21 +192,36 @@ def _split(program, dens, o, d, t0, t1, g0, g1, iso, width, pmax):
                 pole[k] = 2
             k += 1
             continue
+        near = False  # a zero within a width of a point: the pair is untested (2)
         for q in range(len(dens)):
             a, b = den(q, points[k]), den(q, points[k + 1])
             if _den_class(a) == _den_class(b) or a != a or b != b or _positive(a) == _positive(b):
                 continue
             lo, hi, side = points[k], points[k + 1], _positive(a)
             lo, hi = _zero_bracket(lambda t, q=q: den(q, t), lo, hi, a, b, side, width)
-            if not (lo - width > points[k] and hi + width < points[k + 1]):
-                continue  # the zero is at a point already (within a width)
-            # The ends a width further out, off the zero itself (as the kernel's split).
-            lo, hi = lo - width, hi + width
-            points[k + 1:k + 1] = [lo, hi]
-            values[k + 1:k + 1] = [float(v) for v in _g(program, o, d, [lo, hi], iso)]
-            pole[k:k + 1] = [0, 1, 0]
+            inside_lo, inside_hi = lo - width > points[k], hi + width < points[k + 1]
+            if inside_lo and inside_hi:
+                # The ends a width further out, off the zero itself (as the kernel's split).
+                lo, hi = lo - width, hi + width
+                points[k + 1:k + 1] = [lo, hi]
+                values[k + 1:k + 1] = [float(v) for v in _g(program, o, d, [lo, hi], iso)]
+                pole[k:k + 1] = [0, 1, 0]
+            elif inside_lo and lo - 2.0 * width > points[k]:
+                # The zero within a width of the right end: that point ends the pole bracket.
+                points[k + 1:k + 1] = [lo - width]
+                values[k + 1:k + 1] = [float(_g(program, o, d, lo - width, iso)[0])]
+                pole[k:k + 1] = [0, 1]
+            elif inside_hi and hi + 2.0 * width < points[k + 1]:
+                points[k + 1:k + 1] = [hi + width]  # the mirror image
+                values[k + 1:k + 1] = [float(_g(program, o, d, hi + width, iso)[0])]
+                pole[k:k + 1] = [1, 0]
+            else:
+                near = True  # both ends within a width of the zero: not split at, untested
+                continue
             break
         else:
+            if near:
+                pole[k] = 2
             k += 1
     return points, values, pole
 
@@ -240,14 +259,20 @@ def segment_root_reference(program, o, d, ta: float, tb: float, iso: float, nsub
             if pole[k] == 1:
                 # A removable singularity shrinks towards the denominator's zero; a pole grows, and
                 # a neighbour that is another pole bracket's end is no reference.
+                # Beside another pole bracket: bisected, and decided where the sign change lies.
                 beside = (k >= 2 and pole[k - 2] == 1) or (k + 2 < len(pole) and pole[k + 2] == 1)
-                if beside or not (max(abs(values[k]), abs(values[k + 1]))
-                                  < 0.5 * min(abs(values[k - 1]), abs(values[k + 2]))):
+                # A bracket ending on a sample has a neighbour on one side only.
+                ref = min([abs(values[i]) for i in (k - 1, k + 2) if 0 <= i < len(values)] + [math.inf])
+                if not beside and not max(abs(values[k]), abs(values[k + 1])) < 0.5 * ref:
                     poles += 1
                     continue
                 root, ev = _bracket_reference(program, o, d, points[k], points[k + 1], values[k], values[k + 1],
                                               iso, steps, tol, trusted=True)
-                return root, evals + ev, poles, splits
+                evals += ev
+                if not _pole_at(program, dens, o, d, root, tol, iso):  # where it lies, beside or not
+                    return root, evals, poles, splits
+                poles += 1
+                continue
             root, ev = _bracket_reference(program, o, d, points[k], points[k + 1], values[k], values[k + 1], iso,
                                           steps, tol, trusted=len(points) > 2 and pole[k] == 0)
             evals += ev
@@ -291,6 +316,7 @@ def verified_cast_reference(volume, program, kinds, o_world, d_world, iso: float
     skip = np.zeros(kinds.shape, dtype=bool)
     t_from, searched = 0.0, -math.inf
     rejected = False
+    pole_shown = False
     while True:
         t, cell = cast_reference(values, o, d, iso, exact, tlimit, skip)
         if cell is None:
@@ -306,6 +332,7 @@ def verified_cast_reference(volume, program, kinds, o_world, d_world, iso: float
         if not ta <= tb:
             ta = tb = t
         sa, sb = max(ta - crossing, t_from, searched), tb + crossing
+        after_pole = pole_shown and sa <= searched  # on from a window that showed a pole
         searched = sb
         nsub = min(max(int(math.ceil((sb - sa) / crossing * per_cell)), 2), cap - 1)
         root, _evals, npole, nsplit = segment_root_reference(program, o_world, d_world, sa, sb, iso, nsub, steps,
@@ -313,8 +340,10 @@ def verified_cast_reference(volume, program, kinds, o_world, d_world, iso: float
         if root < math.inf:
             p = np.floor(o + root * d).astype(int)
             return root, tuple(int(v) for v in np.clip(p, 0, np.asarray(kinds.shape) - 1))
-        if npole == 0 and nsplit == 0 and kind >= 3:
+        # Kept weakly: not in an earlier window's stretch, nor on from a window that showed a pole.
+        if npole == 0 and nsplit == 0 and kind >= 3 and t >= sa and not after_pole:
             return t, cell
+        pole_shown = npole > 0 or nsplit > 0
         skip[cell] = True
         rejected = True
         t_from = tb

@@ -41,10 +41,16 @@ With f's denominators (``verify=(program, kinds, (sites, spans))``, ``ga.poles.p
    not trusted) – is checked once more (``_verify_kernels.pole_at``): where a denominator
    changes sign within a bracket's width of it, or is in its guard band there, and ``|g|`` does
    not shrink towards it (at ``± tol`` against ``± 4 tol``), it is a pole's (two poles side by
-   side, a denominator changing sign twice between two points, ``y/(y·y)``'s band).  A pole
-   bracket whose neighbour is another pole bracket's end is a pole (that neighbour's ``|g|`` is
-   no reference), and a denominator's zero within a bracket's width of a point is not split at
-   (a sample on ``y = 0`` of ``a/(b/y)``: the split made it the bracket's neighbour).
+   side, a denominator changing sign twice between two points, ``y/(y·y)``'s band); so is one
+   where a denominator is in its guard band at both ``± tol`` (the protected ``N/eps``: no root
+   by the measure's rule, ``ga.poles.hit_kinds`` – a tree whose denominator is identically 0,
+   ``(z + x)/(x − x)``, draws nothing).  A pole bracket whose neighbour is another pole
+   bracket's end (that neighbour's ``|g|`` is no reference) is bisected and decided by
+   ``pole_at`` where its sign change lies.  A denominator's zero within a bracket's width of a
+   point makes that point the end of its pole bracket, a point a width off the zero on the
+   pair's other side the other end (a sample on ``y = 0`` of ``a/(b/y)``: the next sample, not
+   the point on the zero, is the removable-singularity test's reference); a pair too short for
+   that is left untested.
    An exact 0 is no root by itself: where a sample lands on a protected ``0/0`` (numerator and
    denominator vanishing together, ``g = 0/eps = 0`` at one point) a bracket ending there is
    decided by the halving test as any other (a root's ``|g|`` shrinks towards it, a pole's grows).
@@ -53,8 +59,10 @@ With f's denominators (``verify=(program, kinds, (sites, spans))``, ``ga.poles.p
    (``_interval_kernels.interval_box``, once per cell); a cell where a bound holds 0 may hold a
    pole the class test of the grid's edges cannot see (a nested denominator's, or one changing
    sign twice between two samples) and is verified weakly (:data:`WEAK`): a hit there is
-   dropped only where the true field shows a pole.  A cell whose bounds exclude 0 has f continuous on it: its sign change is a
-   root.  The unflagged cells the march reaches after a rejection (never hit by the first pass,
+   dropped only where the true field shows a pole – in its window, or in the window just before
+   it, which its own goes on from, or where the grid's hit lies before its window (in an earlier
+   one, searched and rejected).  A cell whose bounds exclude 0 has f continuous on it: its sign
+   change is a root.  The unflagged cells the march reaches after a rejection (never hit by the first pass,
    so not bounded before it) are bounded there and then, the same way
    (``_verify_kernels.cell_may_hold_pole``): a pole sheet beside a rejected one is verified too.
 
