@@ -828,3 +828,59 @@ def test_a_root_at_a_nested_denominators_removable_zero_on_a_sample_is_kept():
     expr = const("a1", 1.77) / (const("a2", 23.1) / Y) * const("a3", 1.63)
     seen, lost, poles = _stress_tree_lost(expr)
     assert seen > 60 and lost == 0 and poles == 0, (seen, lost, poles)
+
+
+def _stress_tree(postfix, constants):
+    """A tree of ``workbench stress`` (seed 0) from its ``--per-tree`` line: its pole pixels on
+    the stress's own 32² render (16³, the auto camera, ``linear`` as render_equation_task renders
+    it) and :func:`_stress_tree_lost`'s ``(seen, lost)`` on the 16² analytic camera."""
+    from ga.poles import field_scale
+    from ga.postfix import parse_postfix
+    from workbench.cli.commands.stress import pole_pixels
+    from workbench.render import pole_render_keywords, volume_pole_kinds, voxelise_expr
+
+    expr = parse_postfix(postfix, constants)
+    vol = voxelise_expr(expr, 16, dsr.DEFAULT_DOMAIN)
+    kinds, program = volume_pole_kinds(expr, vol, 0.0)
+    cam = dsr.auto_camera(vol, 0.0, width=32, height=32)
+    res = _checked(dsr.render(vol, cam, iso=0.0, method="linear", **pole_render_keywords(kinds, program, "linear", vol)),
+                   cam)
+    poles = int(pole_pixels(expr, res, vol, field_scale(expr, *vol.axes())).sum())
+    seen, lost, _poles16 = _stress_tree_lost(expr)
+    return poles, seen, lost
+
+
+#: Stress trees (``workbench stress``, seed 0) with verified pole pixels or lost roots at the end of
+#: stop 7, fixed at stop 8 (docs/poles.md): postfix, constants, (pole pixels, lost roots) before.
+STRESS_TREES = {
+    # C/(z/(a6 + z) + y^(2 a7)): the outer denominator's pole 0.016 of a cell before z = −a6,
+    # where z/(a6 + z) is a pole but f = C (a6 + z)/(z + y^(2 a7)(a6 + z)) has a simple root.  Both
+    # sign changes were split out side by side, and a pole bracket beside another was called a
+    # pole outright; the march went on and a suspect cell's grid hit two cells on was kept.
+    1179: ("a1a2a3^+a4a5^-za6z+/yy*a7^+/", dict(a1=0.909, a2=-5.64, a3=-1.0, a4=-1.57, a5=1.0 / 3.0, a6=17.8,
+                                                a7=3.0), (16, 0)),
+    # ((a1/(z y))/((z + a2) − a3/z))^a4: three poles along the rays and no root; the grid's hits a
+    # cell or two past them, in suspect cells whose windows (on from the rejected one) show nothing.
+    7260: ("a1-zy*/za2+a3z/-/a4^", dict(a1=-1.71, a2=20.4, a3=7.76, a4=3.0), (9, 0)),
+    # An even power's guard band |D| ~ 1e-16 wide over 1e-4 of a cell, N/eps changing sign
+    # in it 1.7e-4 of a cell past another pole: kept as a root by pole_at, whose |g| test it passes.
+    6614: ("a1a2a3yx*a4/yy*-zz**a5a6*-*a7a8z/a9+y*x*a10^*+*a11a12xa10^xz+xa13^*yz+a14a15*/*+*a16xx*yy**yy*zz**+zz*"
+           "xx**+a6x*y*z*-a17-*+*+*a18xa19^xx/a4*-ya19^+yy*a4*-za19^/xx*yx*+zy*+a20y*-a6-xz*yy*+xx*+a13y*-a6-*a21zz/*"
+           "-a4*-a22+*+",
+           dict(a1=0.4955482088376094, a2=0.44104443067015076, a3=0.018189086435720037, a4=5.0, a5=1.0875750851983783,
+                a6=1.0, a7=0.98181091356428, a8=-1.05, a9=-2.03, a10=3.0, a11=0.5589555693298492,
+                a12=0.187403031574769, a13=2.0, a14=-7.63, a15=0.846, a16=0.812596968425231, a17=-1e-09,
+                a18=0.5044517911623906, a19=4.0, a20=2.717990027254015, a21=8.0, a22=11.8), (8, 0)),
+    8900: ("a1-z-yy*a2*x/-a3+a4a5-~za6^/a7a8a9++xz/ya10+-/+/",
+           dict(a1=25.3, a2=5.0, a3=-8.35, a4=-4.56, a5=-0.6, a6=-1.0, a7=26.4, a8=4.134017760029793,
+                a9=6.4014681254959305, a10=17.0), (0, 5)),
+}
+
+
+@pytest.mark.parametrize("index", sorted(STRESS_TREES))
+def test_the_stress_trees_left_at_stop_7_have_no_pole_pixel_and_lose_no_root(index):
+    postfix, constants, (poles_before, lost_before) = STRESS_TREES[index]
+    poles, seen, lost = _stress_tree(postfix, constants)
+    assert poles == 0 and lost == 0, (index, poles, seen, lost, poles_before, lost_before)
+    if lost_before:
+        assert seen >= lost_before, (index, seen)

@@ -508,19 +508,102 @@ def test_a_root_found_at_a_denominators_sign_change_is_checked():
     # shrinking) is none, and so is a point where no denominator changes sign.  The guard band of
     # x/(x·x) (|x| < 1e-6) is told at the verification's tolerances (1e-5 of a cell, ~1e-6 world
     # units at 16³ over the default box and more); a far smaller tol would see only the band's
-    # continuous x/eps.
+    # continuous x/eps.  A sign change with a denominator in its guard band at both t ± tol is
+    # the protected division's N/eps, no root, whether |g| shrinks there or not – the measure's
+    # rule (ga.poles.hit_kinds), held to it here: stress tree 6614 had an even power |D| ~ 1e-16
+    # over 1e-4 of a cell, its N/eps sign change 1.7e-4 of a cell past another pole, and kept
+    # it (8 pole pixels).  So is y/(y·y) + x − 0.3 on a ray *in* the plane y = 0 (y·y = 0
+    # all along: 0/eps + x − 0.3, the substitution's; it used to be kept as a root); off the
+    # plane it is a root.
     from dsr._verify_kernels import pole_at
     from dsr._verify_reference import _pole_at
+    from ga.poles import HIT_ROOT, hit_kinds
 
-    o, d = np.zeros(3), np.array([1.0, 0.0, 0.0])
-    for expr, t, pole in ((c(1.0) / (X - c(0.3, "a2")), 0.3, True),
-                          (c(2.0) / (c(4.0, "a2") / (X - c(0.3, "a3"))), 0.3, False),
-                          (c(1.0) / (X - c(0.3, "a2")) - c(1.0, "a3"), 1.3, False),
-                          (Y / (Y * Y) + X - c(0.3, "a2"), 0.3, False),
-                          (X / (X * X), 0.0, True)):
+    x_axis = np.array([1.0, 0.0, 0.0])
+    wide = c(1e-14, "a3") * (Y * Y + c(1.0, "a4"))  # |D| < eps everywhere: a band wider than any tol
+    for expr, o, t, pole in ((c(1.0) / (X - c(0.3, "a2")), np.zeros(3), 0.3, True),
+                             (c(2.0) / (c(4.0, "a2") / (X - c(0.3, "a3"))), np.zeros(3), 0.3, False),
+                             (c(1.0) / (X - c(0.3, "a2")) - c(1.0, "a3"), np.zeros(3), 1.3, False),
+                             (Y / (Y * Y) + X - c(0.3, "a2"), np.zeros(3), 0.3, True),
+                             (Y / (Y * Y) + X - c(0.3, "a2") - c(2.0, "a3"), np.array([0.0, 0.5, 0.0]), 0.3, False),
+                             ((X - c(0.3, "a2")) / wide, np.zeros(3), 0.3, True),
+                             (X / (X * X), np.zeros(3), 0.0, True)):
         p, found = _sites(expr)
         dens = _arrays(found)
-        kernel, _ev = pole_at(p.codes, p.args, dens[1], dens[2], dens[1].shape[0], np.empty(max(p.depth, 1)), *o, *d, t,
-                              2e-6, 0.0)
-        twin = _pole_at(p, [p.slice(a, b) for a, b in found[1]], o, d, t, 2e-6, 0.0)
+        kernel, _ev = pole_at(p.codes, p.args, dens[1], dens[2], dens[1].shape[0], np.empty(max(p.depth, 1)), *o,
+                              *x_axis, t, 2e-6, 0.0)
+        twin = _pole_at(p, [p.slice(a, b) for a, b in found[1]], o, x_axis, t, 2e-6, 0.0)
         assert kernel == twin == pole, (expr, kernel, twin)
+        q = o + t * x_axis
+        measure = hit_kinds(expr, q[None, :], x_axis[None, :], 1e-4)[0]
+        assert (measure != HIT_ROOT) == pole, (expr, measure)
+
+
+def test_a_root_beside_another_pole_bracket_is_decided_where_it_lies():
+    # 1/(0.01/(x − 0.53) + 1) = (x − 0.53)/(x − 0.52): a pole at 0.52 (the outer denominator's
+    # zero) and, at 0.53, the inner one's zero – a pole of 0.01/(x − 0.53) but a simple root of f.
+    # Both between the samples 0.5 and 0.625 (g > 0 at both): the split brackets them side by
+    # side, and a pole bracket beside another was called a pole outright (its neighbour's |g| is
+    # the other pole's, no reference) – stress tree 1179's pattern, C/(z/(a + z) + y^b), 16 pole
+    # pixels and 13 lost roots.  Bisected and decided by pole_at now: the root kept, the pole not.
+    expr = c(1.0) / (c(0.01, "a2") / (X - c(0.53, "a3")) + c(1.0, "a4"))
+    (t, _ev, poles, splits), (t_ref, _e, poles_ref, splits_ref) = _along_x(expr)
+    assert abs(t - 0.53) < 1e-6 and abs(t - t_ref) < 1e-8, (t, t_ref)
+    assert splits == splits_ref == 2 and poles == poles_ref == 1, (splits, poles, poles_ref)
+    # Two poles side by side and no root (the rule's reason), and the first case less 1 (its root
+    # at 0.53 becomes −0.01/(x − 0.52): none): no root.
+    for expr in (c(1.0) / (X - c(0.52, "a2")) - c(1.0, "a4") / (X - c(0.53, "a3")),
+                 c(1.0) / (c(0.01, "a2") / (X - c(0.53, "a3")) + c(1.0, "a4")) - c(1.0, "a5")):
+        (t, _ev, poles, splits), (t_ref, _e, poles_ref, splits_ref) = _along_x(expr)
+        assert t == t_ref == math.inf and poles == poles_ref >= 1 and splits == splits_ref == 2, (expr, t, t_ref)
+
+
+def test_a_denominators_zero_within_a_bracket_width_of_a_point_ends_a_pole_bracket_there():
+    # Between the samples 0.5 and 0.625: x − 0.55 is split at as ever; x − (0.5 + 4e-10) changes
+    # sign within a bracket's width (1e-9) of the sample 0.5.  It was not split at, and the pair
+    # (0.5, the next point) then held a denominator's sign change but was trusted as free of
+    # poles by its ends' classes.  Now the sample ends that zero's pole bracket, a point a width
+    # off the zero on the pair's side begins the next pair: marks [1, 0, 1, 0], kernel and twin.
+    from dsr._verify_kernels import segment_root
+
+    o, d = np.zeros(3), np.array([1.0, 0.0, 0.0])
+    expr = c(1.0) / (X - c(0.55)) + c(1e-3, "a2") / (X - c(0.5 + 4e-10, "a3")) + c(30.0, "a4")
+    p, found = _sites(expr)
+    dens = _arrays(found)
+    for ta, tb, want in ((0.5, 0.625, [1, 0, 1, 0]),
+                         # A pair barely wider than a width: nothing to split, but untested (2),
+                         # decided by the halving test – no longer trusted (0).
+                         (0.5, 0.5 + 1.2e-9, [2])):
+        scratch = _scratch(p, dens[1].shape[0])
+        t, _ev, poles, splits = segment_root(p.codes, p.args, dens, scratch, *o, *d, ta, tb, 0.0, 1, STEPS, 1e-9)
+        _pts, _vals, marks = R_split(p, [p.slice(a, b) for a, b in found[1]], o, d, ta, tb, 1e-9)
+        ppole = scratch[-1][3]
+        assert marks == want and list(ppole[:len(want)]) == want, (ta, tb, marks, ppole[:len(want)])
+        t_ref, _e, poles_ref, splits_ref = segment_root_reference(p, o, d, ta, tb, 0.0, 1, STEPS, 1e-9, found)
+        assert (t == t_ref or abs(t - t_ref) < 1e-8) and poles == poles_ref and splits == splits_ref, (t, t_ref)
+
+
+def test_a_root_on_a_sample_at_a_nested_denominators_zero_behind_a_hidden_pole_is_found():
+    # Stress tree 5380, a1 (y + y) + K/((a6 + y) − a7/y) = y (2 a1 + K/((y + 0.05)(y − 3))) here (y
+    # = x − 0.5, a6 = −2.95, a7 = 0.15): a root at y = 0 (the inner denominator's zero, removable
+    # for the outer) and a pole at y = −0.05 (the outer's zero).  The sample 0.5 lands on y = 0
+    # (g = K/(−a7/eps) ~ −6e-12) and g < 0 at the samples either side: the pole and the root
+    # both lie between 0.375 and 0.5, the outer denominator's class is the same at both (it
+    # changes sign twice: at its zero and through ∞ at y = 0), and y's zero is at the sample, so
+    # nothing was split and the root lost (5 of the tree's 76 root pixels).  The sample now ends
+    # y's pole bracket: its other end shows the outer denominator's class change (split: the
+    # pole), and the bracket's sign change is the root (pole_at: |g| shrinks at it).
+    a1, K, a6, a7 = 0.0575, 0.856, -2.95, 0.15
+    y = X - c(0.5, "b")
+    expr = c(a1) * (y + y) + c(K, "a2") / ((c(a6, "a6") + y) - c(a7, "a7") / y)
+    (t, _ev, poles, splits), (t_ref, _e, poles_ref, splits_ref) = _along_x(expr)
+    assert abs(t - 0.5) < 1e-8 and abs(t - t_ref) < 1e-8, (t, t_ref)
+    assert splits == splits_ref == 2 and poles == poles_ref >= 1, (splits, splits_ref, poles, poles_ref)
+
+
+def R_split(p, dens, o, d, t0, t1, width):
+    """The twin's split of the pair (t0, t1): points, g, pair marks."""
+    from dsr._verify_reference import _g, _split
+
+    g0, g1 = (float(v) for v in _g(p, o, d, [t0, t1], 0.0))
+    return _split(p, dens, o, d, t0, t1, g0, g1, 0.0, width, 18)
