@@ -14,6 +14,9 @@ from __future__ import annotations
 
 import math
 
+import llvmlite.ir
+import numba
+import numba.extending
 import numpy as np
 
 from ._numba_config import njit, prange
@@ -54,6 +57,78 @@ def protected_pow(a, b):
         if np.fmod(b, 2.0) != 0.0:
             r = -r
     return clamp(r)
+
+
+#: Veltkamp's splitter for binary64 (2^27 + 1): the plain-Python ``product_error``'s halves.
+_SPLIT = 134217729.0
+#: Rump's ``ufp`` (unit in the first place, the power of two ``<= x``): ``|q - (1 - 2^-53) q|``, ``q = (2^52 + 1) x``.
+_UFP_PHI = 2.0**52 + 1.0
+_UFP_KEEP = 1.0 - 2.0**-53
+#: ``exact_small_power``'s acceptance: ``|error| <= 0.4 ulp`` (``ulp = ufp 2^-52``).
+_ACCEPT = 0.4 * 2.0**-52
+
+
+def _product_error_python(a, b, p):
+    """``a * b - p`` exactly for ``p = fl(a * b)`` by Dekker's product (no fma in Python 3.11's
+    ``math``), for ``|a|, |b|`` in ``[1e-60, 1e60]``: the plain-Python twin of the fma below."""
+    c = _SPLIT * a
+    ah = c - (c - a)
+    al = a - ah
+    c = _SPLIT * b
+    bh = c - (c - b)
+    bl = b - bh
+    return ((ah * bh - p) + ah * bl + al * bh) + al * bl
+
+
+if numba.config.DISABLE_JIT:
+    product_error = _product_error_python
+else:
+    @numba.extending.intrinsic
+    def _fma(typingctx, a, b, c):
+        """``a * b + c`` with one rounding (LLVM's ``llvm.fma.f64``: the CPU's fused multiply-add)."""
+        sig = numba.types.float64(numba.types.float64, numba.types.float64, numba.types.float64)
+
+        def codegen(context, builder, signature, args):
+            double = llvmlite.ir.DoubleType()
+            fn = builder.module.declare_intrinsic("llvm.fma", [double], llvmlite.ir.FunctionType(double, [double] * 3))
+            return builder.call(fn, args)
+
+        return sig, codegen
+
+    @njit(inline=True)
+    def product_error(a, b, p):
+        """``a * b - p`` exactly for ``p = fl(a * b)`` (one fused multiply-add)."""
+        return _fma(a, b, -p)
+
+
+@njit(inline=True)
+def exact_small_power(a, b):
+    """``(r, done)``: ``r = |a| ** b`` with the sign of ``a`` restored unless ``b`` is even, for the
+    exponents 2.0 and 3.0, by multiplication where that is provably the libm's ``pow`` bit for
+    bit; ``done`` False elsewhere (``r`` is then meaningless and the caller takes
+    ``protected_pow``).  Branch-free (selects), so that a block's loop over it vectorises.
+
+    The product ``p`` (``x²``, or ``x³`` as ``fl(fl(x²) x)``, ``x = |a|`` in ``[1e-60, 1e60]``) is
+    taken where its exact error is at most 0.4 ulp(p) (0.4 of the lower binade's ulp where ``p``
+    is a power of two): then ``p`` is the only float within 0.6 ulp of ``x ** b``, and a ``pow``
+    accurate to better than 0.6 ulp returns it – glibc's to 0.52–0.54 ulp (its ``e_pow.c``).
+    glibc's ``pow`` is not correctly rounded (``pow(x, 2.0) != x * x`` for 0.08 % of random
+    ``x``), so the ~20 % of products near a rounding midpoint are left to it.  The error of
+    ``x²`` is one fma; of ``x³`` ``e3 + e2 x`` (``e2 x`` rounded: ~2^-106 p, inside the margin).
+    """
+    x = abs(a)
+    p2 = x * x
+    e2 = product_error(x, x, p2)
+    p3 = p2 * x
+    e3 = product_error(p2, x, p3) + e2 * x
+    cube = b == 3.0
+    p = p3 if cube else p2
+    e = e3 if cube else e2
+    q = _UFP_PHI * p
+    ufp = abs(q - _UFP_KEEP * q)
+    limit = (0.5 * _ACCEPT if p == ufp else _ACCEPT) * ufp
+    done = (cube or b == 2.0) and 1e-60 < x < 1e60 and abs(e) <= limit
+    return (-p if (cube and a < 0.0) else p), done
 
 
 @njit(inline=True)
@@ -175,8 +250,21 @@ def run_points_sites(codes, args, sites, x, y, z, stack, out, crow):
                     w, shift = sites[p] // 4, np.uint8(2 * (sites[p] % 4))
                     for i in range(n):
                         crow[i, w] |= den_class(stack[top, i]) << shift
+                # The random trees' exponents are mostly 2.0 and 3.0: first their exact products
+                # (exact_small_power, vectorised), then pow for the rest.  Two loops, so that the
+                # compiler never sees pow's exponent known to be 2.0 (LLVM rewrites pow(x, 2.0) as
+                # x * x, which is not glibc's pow bit for bit): an operand done is marked by a NaN
+                # exponent, dead after this instruction (a NaN exponent's result is NaN at once).
                 for i in range(n):
-                    stack[top, i] = protected_pow(stack[top, i], stack[top + 1, i])
+                    a = stack[top, i]
+                    b = stack[top + 1, i]
+                    r, done = exact_small_power(a, b)
+                    stack[top, i] = r if done else (math.nan if b != b else a)
+                    stack[top + 1, i] = math.nan if done else b
+                for i in range(n):
+                    b = stack[top + 1, i]
+                    if b == b:
+                        stack[top, i] = protected_pow(stack[top, i], b)
     for i in range(n):
         out[i] = stack[0, i]
 

@@ -75,6 +75,36 @@ def test_protected_rules_by_example():
     assert run(square, np.inf) == 1e300            # inputs clamp first: inf*inf -> L*L -> L
 
 
+def test_squares_and_cubes_are_pow_bit_for_bit():
+    """``x^2`` and ``x^3`` by multiplication where that provably is ``pow``'s value
+    (``_tape_kernels.exact_small_power``), ``pow`` elsewhere: bit for bit the NumPy twin's
+    ``np.power`` – also at the inputs where ``pow`` is *not* the product (near a rounding
+    midpoint: glibc's ``pow`` is not correctly rounded), at powers of two and their neighbours
+    (the binade's edge), the fast path's range ends, signs, zeros, NaN and inf."""
+    rng = np.random.default_rng(17)
+    x = rng.standard_normal(200_000) * 10.0 ** rng.uniform(-70.0, 70.0, 200_000)
+    ax = np.abs(x)
+    # exponents as arrays: np.power with the scalar 2.0 squares (the twin's are arrays too)
+    hard2 = x[np.power(ax, np.full_like(ax, 2.0)) != ax * ax]
+    hard3 = x[np.power(ax, np.full_like(ax, 3.0)) != ax * ax * ax]
+    assert hard2.size > 50 and hard3.size > 50  # the inputs where the plain product is wrong
+    twos = 2.0 ** np.arange(-60.0, 61.0, 7.0)
+    edges = np.concatenate([twos, twos * (1 + 2.0**-52), twos * (1 - 2.0**-53), -twos * (1 + 2.0**-51),
+                            [0.0, -0.0, 1e-60, -1e-60, 1.0000001e-60, 1e60, 0.9999999e60, 1e-90, 1e90, 1e-300, 5e-324,
+                             1e300, -1e300, np.nan, np.inf, -np.inf]])
+    pts = np.concatenate([x[:300], hard2[:300], hard3[:300], edges])
+    zero = np.zeros_like(pts)
+    for b in (2.0, 3.0, -2.0, 2.5, 1.0, 0.0):
+        tape = Tape([("x", None), ("const", b), ("^", None)])
+        got = evaluate_tape(tape, pts, zero, zero)
+        np.testing.assert_array_equal(_bits(got), _bits(evaluate_reference(tape.codes, tape.args, pts, zero, zero)))
+    # an exponent from the stack, mixed per point (two loops: a slot done, a slot left to pow)
+    exps = rng.choice([2.0, 3.0, 2.0, -1.0, 0.5, np.nan], pts.size)
+    tape = Tape([("x", None), ("y", None), ("^", None)])
+    got = evaluate_tape(tape, pts, exps, zero)
+    np.testing.assert_array_equal(_bits(got), _bits(evaluate_reference(tape.codes, tape.args, pts, exps, zero)))
+
+
 def test_grid_matches_points_and_reference():
     rng = np.random.default_rng(3)
     program = [("x", None), ("y", None), ("*", None), ("z", None), ("const", -1.5), ("^", None),
