@@ -404,7 +404,10 @@ def _representatives(t_code, starts, reads, nx, ny, nz):
     nt = t_code.shape[0]
     nd = reads.shape[0]
     dom = max(nx * ny, ny * nz, nx * nz)  # the most keys of a group over two axes
-    table = np.empty(3 * dom, dtype=np.int64)
+    # A slot holds a representative's number; one of an earlier denominator's (below this one's
+    # first, r0) counts as empty: the table is filled once, not once per denominator (3 × a face
+    # of the grid each time).
+    table = np.full(3 * dom, -1, dtype=np.int64)
     reps = np.empty(nt, dtype=np.int64)
     rep_of = np.empty(nt, dtype=np.int64)
     r_starts = np.zeros(nd + 1, dtype=np.int64)
@@ -417,7 +420,7 @@ def _representatives(t_code, starts, reads, nx, ny, nz):
                 nr += 1
             r_starts[q + 1] = nr
             continue
-        table[:] = -1
+        r0 = nr
         for t in range(starts[q], starts[q + 1]):
             code = t_code[t]
             axis = code & 3
@@ -439,7 +442,7 @@ def _representatives(t_code, starts, reads, nx, ny, nz):
             if kept & 4:
                 key += (code >> 42) * scale
             slot = axis * dom + key
-            if table[slot] < 0:
+            if table[slot] < r0:
                 table[slot] = nr
                 reps[nr] = t
                 nr += 1
