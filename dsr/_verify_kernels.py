@@ -550,13 +550,14 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
                     c2[1, w2] = 0
                 run_points_sites(codes, args, sites, e2[0], e2[1], e2[2], stack2, o2, c2)
                 evals += 2
+                room = 2 if add == 2 else 1  # the new points after k (add = ±1: one)
+                for r in range(npt - 1, k, -1):
+                    pt[r + room] = pt[r]
+                    pg[r + room] = pg[r]
+                    ppole[r + room] = ppole[r]
+                    for w2 in range(nw):
+                        pc[w2, r + room] = pc[w2, r]
                 if add == 2:
-                    for r in range(npt - 1, k, -1):
-                        pt[r + 2] = pt[r]
-                        pg[r + 2] = pg[r]
-                        ppole[r + 2] = ppole[r]
-                        for w2 in range(nw):
-                            pc[w2, r + 2] = pc[w2, r]
                     pt[k + 1] = lo
                     pg[k + 1] = o2[0] - iso
                     pt[k + 2] = hi
@@ -569,12 +570,6 @@ def segment_root(codes, args, dens, scratch, wox, woy, woz, wdx, wdy, wdz, ta, t
                     ppole[k + 1] = 1
                     npt += 2
                 else:
-                    for r in range(npt - 1, k, -1):
-                        pt[r + 1] = pt[r]
-                        pg[r + 1] = pg[r]
-                        ppole[r + 1] = ppole[r]
-                        for w2 in range(nw):
-                            pc[w2, r + 1] = pc[w2, r]
                     pt[k + 1] = lo
                     pg[k + 1] = o2[0] - iso
                     for w2 in range(nw):
